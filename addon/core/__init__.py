@@ -1,0 +1,62 @@
+"""The numeric engine of Intrinsic Morph (numpy only, no bpy).
+
+Every public name is listed in ``_EXPORTS`` with the module that defines it. Modules are
+imported on first use, so ``import addon.core`` is cheap (the add-on registers fast) and a
+script pays only for the shape types it blends.
+
+Module map:
+
+=====================  ==========================================================
+``tolerances``         shared epsilons (one place, as in trimesh)
+``blend_functions``    f(t): linear, smoothstep, ease-*, cubic-Bezier timing curve
+``frames``             local frames <A, B, C>, spherical coordinates, rotations
+``polygon``            planar (19.2) and space (19.3, MSI) polylines, closure
+``anchor``             where P0 and the initial frame go at time t
+``grid``               quad grids (19.4) and Bezier triangle nets (19.5.1)
+``marching``           general triangle meshes by marching (19.5.2)
+``mesh``               ``blend_mesh``: the mesh front door (marching + closure)
+``mesh_closure``       least-squares closure over all edges of a mesh
+``quality``            edge-length, area, volume and flip report of an in-between
+``bezier``             Bezier spline blending with G1/G2 balancing (19.7)
+``resample``           free-form curves resampled to matching point counts (19.6)
+``surfaces``           parametric surfaces sampled on matching grids (19.1)
+=====================  ==========================================================
+"""
+
+from importlib import import_module
+
+_EXPORTS = {
+    # blend functions
+    "blend_function": "blend_functions",
+    # polygons (issue 3)
+    "blend_polyline": "polygon",
+    # meshes (issues 4, 5)
+    "blend_mesh": "mesh",
+    "MeshBlender": "mesh",
+    "blend_grid": "grid",
+    "blend_bezier_net": "grid",
+    "quality_report": "quality",
+    # curves (issue 6)
+    "blend_bezier_spline": "bezier",
+    "bezier_continuity_report": "bezier",
+    "resample_polyline": "resample",
+    # surfaces (issue 8)
+    "sample_surface": "surfaces",
+    "shift_grid": "surfaces",
+    "flip_grid": "surfaces",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    module_name = _EXPORTS.get(name)
+    if module_name is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(f".{module_name}", __name__), name)
+    globals()[name] = value  # cache: the next access skips __getattr__
+    return value
+
+
+def __dir__():
+    return __all__
