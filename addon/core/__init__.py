@@ -26,6 +26,7 @@ Module map:
 from importlib import import_module
 
 _EXPORTS = {
+    "MorphError": "errors",
     # blend functions
     "blend_function": "blend_functions",
     # polygons (issue 3)
@@ -40,6 +41,8 @@ _EXPORTS = {
     "blend_bezier_spline": "bezier",
     "bezier_continuity_report": "bezier",
     "resample_polyline": "resample",
+    "Spline": "curves",
+    "blend_splines": "curves",
     # surfaces (issue 8)
     "sample_surface": "surfaces",
     "shift_grid": "surfaces",
