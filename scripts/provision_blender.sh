@@ -1,0 +1,134 @@
+#!/usr/bin/env bash
+# Provision tier 3's Blender: a minimal Debian 13 (trixie) chroot with Debian's Blender 4.3,
+# Xvfb and the X tools the GUI check uses. Cached: a second run only checks the marker.
+#
+# Usage: scripts/provision_blender.sh [ROOT]
+#   ROOT defaults to ${INTRINSIC_MORPH_CACHE:-$HOME/.cache/intrinsic-morph}/blender-chroot.
+# Needs root (debootstrap, chroot, mount). The chroot is built in ROOT.partial and renamed
+# to ROOT only when complete, so an interrupted run never leaves a half-ready ROOT behind.
+set -euo pipefail
+
+CACHE="${INTRINSIC_MORPH_CACHE:-$HOME/.cache/intrinsic-morph}"
+ROOT="${1:-$CACHE/blender-chroot}"
+SUITE=trixie
+PACKAGES=(blender xvfb xauth imagemagick xdotool libgl1-mesa-dri)
+MARKER_NAME=.intrinsic-morph-ready
+# The marker records what was installed: changing the package list re-provisions.
+MARKER_TEXT="suite=$SUITE packages=${PACKAGES[*]}"
+
+log() { echo "[provision_blender] $*" >&2; }
+die() { log "ERROR: $*"; exit 1; }
+
+if [[ -f "$ROOT/$MARKER_NAME" && "$(cat "$ROOT/$MARKER_NAME")" == "$MARKER_TEXT" \
+      && -x "$ROOT/usr/bin/blender" ]]; then
+    log "ready (cached): $ROOT"
+    exit 0
+fi
+
+[[ "$(id -u)" == 0 ]] || die "building the Debian chroot needs root (debootstrap, chroot, mount); set BLENDER to an existing Blender >= 4.2 instead"
+
+# Mirror: the host's Debian mirror (deb822 sources), else the public one.
+mirror_from_host() {
+    local file uri
+    for file in /etc/apt/sources.list.d/debian.sources /etc/apt/sources.list.d/*.sources; do
+        [[ -f "$file" ]] || continue
+        while read -r uri; do
+            case "$uri" in
+                *security*) ;;
+                */debian|*/debian/) echo "${uri%/}"; return 0 ;;
+            esac
+        done < <(awk '/^URIs:/ {for (i = 2; i <= NF; i++) print $i}' "$file")
+    done
+    return 1
+}
+MIRROR="${INTRINSIC_MORPH_DEBIAN_MIRROR:-$(mirror_from_host || echo http://deb.debian.org/debian)}"
+
+if ! command -v debootstrap >/dev/null 2>&1; then
+    log "installing debootstrap on the host"
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends debootstrap \
+        || die "could not install debootstrap on the host"
+fi
+
+STAGE="$ROOT.partial"
+MOUNTS=()
+
+unmount_all() {
+    local i
+    for ((i = ${#MOUNTS[@]} - 1; i >= 0; i--)); do
+        umount "${MOUNTS[i]}" 2>/dev/null || umount -l "${MOUNTS[i]}" 2>/dev/null || true
+    done
+    MOUNTS=()
+}
+trap unmount_all EXIT
+trap 'exit 130' INT TERM
+
+mount_into() {  # mount_into <target> <mount args...>
+    local target="$1"; shift
+    mkdir -p "$target"
+    mount "$@" "$target"
+    MOUNTS+=("$target")
+}
+
+# Delete a chroot tree only when nothing is mounted inside it: a bind mount of the project
+# (same device) would otherwise be deleted through it. Stale mounts of a killed run are
+# released first (deepest first).
+safe_remove() {
+    local dir="$1" mnt
+    [[ -e "$dir" ]] || return 0
+    dir="$(realpath "$dir")"
+    while read -r mnt; do
+        umount "$mnt" 2>/dev/null || umount -l "$mnt" 2>/dev/null || true
+    done < <(awk -v d="$dir/" 'index($2, d) == 1 {print $2}' /proc/mounts | sort -r)
+    if awk -v d="$dir/" 'index($2, d) == 1 {found = 1} END {exit !found}' /proc/mounts; then
+        die "refusing to delete $dir: something is still mounted inside it"
+    fi
+    rm -rf --one-file-system "$dir"
+}
+safe_remove "$STAGE"
+mkdir -p "$(dirname "$ROOT")"
+
+KEYRING_ARGS=()
+for keyring in /usr/share/keyrings/debian-archive-keyring.gpg; do
+    [[ -f "$keyring" ]] && KEYRING_ARGS=(--keyring="$keyring")
+done
+
+log "debootstrap $SUITE (minbase) from $MIRROR into $STAGE"
+started=$SECONDS
+debootstrap --variant=minbase "${KEYRING_ARGS[@]}" "$SUITE" "$STAGE" "$MIRROR" \
+    >"$STAGE.debootstrap.log" 2>&1 \
+    || { tail -n 30 "$STAGE.debootstrap.log" >&2; die "debootstrap failed (log: $STAGE.debootstrap.log)"; }
+log "debootstrap done in $((SECONDS - started)) s"
+
+# No services may start inside the chroot while packages install.
+printf '#!/bin/sh\nexit 101\n' >"$STAGE/usr/sbin/policy-rc.d"
+chmod +x "$STAGE/usr/sbin/policy-rc.d"
+cp /etc/resolv.conf "$STAGE/etc/resolv.conf" 2>/dev/null || true
+
+mount_into "$STAGE/proc" -t proc proc
+mount_into "$STAGE/dev" --bind /dev
+mount_into "$STAGE/dev/pts" --bind /dev/pts
+mount_into "$STAGE/sys" --bind /sys -o ro 2>/dev/null || true
+
+in_chroot() { chroot "$STAGE" /usr/bin/env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin \
+    DEBIAN_FRONTEND=noninteractive LANG=C.UTF-8 "$@"; }
+
+started=$SECONDS
+log "apt-get install ${PACKAGES[*]}"
+in_chroot apt-get update -qq
+in_chroot apt-get install -y -qq --no-install-recommends "${PACKAGES[@]}" >"$STAGE.apt.log" 2>&1 \
+    || { tail -n 30 "$STAGE.apt.log" >&2; die "apt-get install failed in the chroot (log: $STAGE.apt.log)"; }
+in_chroot apt-get clean
+log "packages installed in $((SECONDS - started)) s"
+
+version="$(in_chroot blender --version 2>/dev/null | head -n 1 || true)"
+[[ "$version" == Blender* ]] || die "blender in the chroot does not run (got: '$version')"
+log "$version"
+
+unmount_all
+rm -f "$STAGE/usr/sbin/policy-rc.d"
+echo "$MARKER_TEXT" >"$STAGE/$MARKER_NAME"
+safe_remove "$ROOT"
+mv "$STAGE" "$ROOT"
+mv -f "$STAGE.debootstrap.log" "$STAGE.apt.log" "$(dirname "$ROOT")/" 2>/dev/null || true
+log "ready: $ROOT"
