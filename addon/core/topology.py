@@ -1,0 +1,346 @@
+"""Mesh topology: faces to triangles, edges, triangle adjacency, connected components.
+
+Topology only: nothing here looks at vertex positions, so both keys of a morph (same
+faces, different shapes) get the same triangles, edges and adjacency. Everything is
+vectorized (sorting and grouping), with no Python loop over vertices or faces.
+
+Faces come in three spellings, all accepted by :func:`as_faces`:
+
+* a sequence of vertex-index sequences (triangles, quads and n-gons mixed);
+* an ``(F, k)`` integer array (all faces of size ``k``);
+* a ``(flat, sizes)`` tuple of two 1-D integer numpy arrays: the faces' vertex indices one
+  after another and the size of each face, as Blender gives them
+  (``mesh.loops.foreach_get("vertex_index")`` and ``mesh.polygons.foreach_get("loop_total")``).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import MorphError
+
+__all__ = [
+    "as_faces",
+    "triangulate",
+    "unique_edges",
+    "face_edges",
+    "TriangleAdjacency",
+    "triangle_adjacency",
+    "connected_components",
+    "check_same_topology",
+]
+
+
+def _is_flat_sizes(faces):
+    """True if ``faces`` is the ``(flat, sizes)`` spelling: two 1-D integer numpy arrays
+    whose sizes add up to the length of the flat array."""
+    if not (isinstance(faces, tuple) and len(faces) == 2):
+        return False
+    flat, sizes = faces
+    if not (isinstance(flat, np.ndarray) and isinstance(sizes, np.ndarray)):
+        return False
+    if flat.ndim != 1 or sizes.ndim != 1:
+        return False
+    if flat.dtype.kind not in "iu" or sizes.dtype.kind not in "iu":
+        return False
+    return int(sizes.sum()) == flat.shape[0] if sizes.size else flat.size == 0
+
+
+def as_faces(faces, n_vertices=None):
+    """Normalise faces to ``(flat, sizes)`` int64 arrays and validate them.
+
+    Parameters
+    ----------
+    faces : sequence of sequences, (F, k) int array, or (flat, sizes) tuple of 1-D arrays
+        See the module docstring.
+    n_vertices : int, optional
+        When given, every index must lie in ``0 .. n_vertices - 1``.
+
+    Returns
+    -------
+    flat : (L,) int64
+        Vertex indices of all faces, face after face.
+    sizes : (F,) int64
+        Number of vertices of each face (>= 3).
+
+    Raises
+    ------
+    MorphError
+        If a face has fewer than 3 vertices, repeats a vertex, or uses an index out of range
+        (the message names the face and the vertex).
+    """
+    if _is_flat_sizes(faces):
+        flat = np.asarray(faces[0], dtype=np.int64).copy()
+        sizes = np.asarray(faces[1], dtype=np.int64).copy()
+    elif isinstance(faces, np.ndarray):
+        if faces.ndim != 2:
+            raise MorphError(f"faces array must have shape (F, k), got {faces.shape}")
+        if faces.size and faces.dtype.kind not in "iu":
+            if not np.all(np.equal(np.mod(faces, 1), 0)):
+                raise MorphError("faces array must hold integer vertex indices")
+        flat = faces.astype(np.int64).reshape(-1)
+        sizes = np.full(faces.shape[0], faces.shape[1], dtype=np.int64)
+    else:
+        try:
+            face_list = [np.asarray(f, dtype=np.int64).reshape(-1) for f in faces]
+        except (TypeError, ValueError) as err:
+            raise MorphError(f"faces must be sequences of integer vertex indices ({err})") from None
+        sizes = np.array([f.size for f in face_list], dtype=np.int64)
+        flat = np.concatenate(face_list) if face_list else np.zeros(0, dtype=np.int64)
+    _validate(flat, sizes, n_vertices)
+    return flat, sizes
+
+
+def _face_ids(sizes):
+    """Face index of every corner of the flat array."""
+    return np.repeat(np.arange(sizes.size, dtype=np.int64), sizes)
+
+
+def _validate(flat, sizes, n_vertices):
+    small = np.flatnonzero(sizes < 3)
+    if small.size:
+        f = int(small[0])
+        raise MorphError(f"face {f} has {int(sizes[f])} vertices; a face needs at least 3")
+    if flat.size == 0:
+        return
+    face_of = _face_ids(sizes)
+    negative = np.flatnonzero(flat < 0)
+    if negative.size:
+        c = int(negative[0])
+        raise MorphError(f"face {int(face_of[c])} uses negative vertex index {int(flat[c])}")
+    if n_vertices is not None:
+        high = np.flatnonzero(flat >= n_vertices)
+        if high.size:
+            c = int(high[0])
+            raise MorphError(
+                f"face {int(face_of[c])} uses vertex {int(flat[c])}, but the mesh has only "
+                f"{n_vertices} vertices"
+            )
+    # A vertex repeated inside one face: sort corners by (face, vertex), look at neighbours.
+    order = np.lexsort((flat, face_of))
+    same = (face_of[order][1:] == face_of[order][:-1]) & (flat[order][1:] == flat[order][:-1])
+    if same.any():
+        c = order[int(np.flatnonzero(same)[0])]
+        raise MorphError(f"face {int(face_of[c])} uses vertex {int(flat[c])} more than once")
+
+
+def triangulate(faces, n_vertices=None):
+    """Fan-triangulate faces: ``(v0, v1, ..., vk-1)`` gives ``(v0, vi, vi+1)``, i = 1..k-2.
+
+    The fan depends on topology only, so two keys with the same faces triangulate the same.
+
+    Returns
+    -------
+    tris : (T, 3) int64
+        Triangles, face after face.
+    tri_face : (T,) int64
+        The original face of each triangle.
+    """
+    flat, sizes = as_faces(faces, n_vertices)
+    n_tri = sizes - 2
+    tri_face = np.repeat(np.arange(sizes.size, dtype=np.int64), n_tri)
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
+    # Position of each triangle inside its face's fan: 1 .. k-2.
+    first_tri = np.concatenate(([0], np.cumsum(n_tri)[:-1])).astype(np.int64)
+    fan = np.arange(tri_face.size, dtype=np.int64) - np.repeat(first_tri, n_tri) + 1
+    base = starts[tri_face]
+    tris = np.stack([flat[base], flat[base + fan], flat[base + fan + 1]], axis=1)
+    return tris, tri_face
+
+
+def face_edges(faces, n_vertices=None):
+    """Every edge of every face, in face order: ``(L, 2)`` int64 (one row per corner: the
+    edge from that corner to the next one around its face)."""
+    flat, sizes = as_faces(faces, n_vertices)
+    starts = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
+    face_of = _face_ids(sizes)
+    corner = np.arange(flat.size, dtype=np.int64)
+    nxt = corner + 1
+    last = starts + sizes - 1
+    nxt[last] = starts  # close each face's cycle
+    return np.stack([flat[corner], flat[nxt]], axis=1), face_of
+
+
+def unique_edges(faces, n_vertices=None, return_inverse=False):
+    """The distinct undirected edges of a set of faces (or triangles).
+
+    Returns
+    -------
+    edges : (E, 2) int64
+        Sorted pairs ``(lo, hi)``, sorted lexicographically.
+    inverse : (L,) int64, only with ``return_inverse``
+        For every face corner (see :func:`face_edges`), the index of its edge in ``edges``.
+    """
+    directed, _ = face_edges(faces, n_vertices)
+    pairs = np.sort(directed, axis=1)
+    if pairs.size == 0:
+        edges = np.zeros((0, 2), dtype=np.int64)
+        inverse = np.zeros(0, dtype=np.int64)
+    else:
+        edges, inverse = np.unique(pairs, axis=0, return_inverse=True)
+        inverse = inverse.reshape(-1)
+    return (edges, inverse) if return_inverse else edges
+
+
+@dataclass(frozen=True)
+class TriangleAdjacency:
+    """Triangles that share an edge.
+
+    Attributes
+    ----------
+    edges : (E, 2) int64
+        The distinct edges of the triangles, sorted pairs.
+    edge_triangle_count : (E,) int64
+        How many triangles use each edge: 1 on a boundary, 2 inside a manifold surface,
+        more at a non-manifold edge.
+    pairs : (P, 2) int64
+        Pairs of triangles ``(s, t)``, ``s < t``, sharing an edge (every pair at a
+        non-manifold edge is listed).
+    pair_edge : (P,) int64
+        Index into ``edges`` of the edge each pair shares.
+    pair_apex : (P, 2) int64
+        The vertex of ``s`` and of ``t`` that is not on the shared edge.
+    """
+
+    edges: np.ndarray
+    edge_triangle_count: np.ndarray
+    pairs: np.ndarray
+    pair_edge: np.ndarray
+    pair_apex: np.ndarray
+
+    @property
+    def boundary_edges(self):
+        """Indices into ``edges`` of edges used by one triangle only."""
+        return np.flatnonzero(self.edge_triangle_count == 1)
+
+    @property
+    def nonmanifold_edges(self):
+        """Indices into ``edges`` of edges used by more than two triangles."""
+        return np.flatnonzero(self.edge_triangle_count > 2)
+
+
+def triangle_adjacency(tris):
+    """Adjacency of triangles across shared edges.
+
+    Parameters
+    ----------
+    tris : (T, 3) int array
+        Triangles (for example from :func:`triangulate`).
+
+    Returns
+    -------
+    TriangleAdjacency
+    """
+    tris = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+    n_tri = tris.shape[0]
+    # Half-edges: triangle t, corner c; the edge opposite corner c and its apex tris[t, c].
+    tri_of = np.repeat(np.arange(n_tri, dtype=np.int64), 3)
+    apex = tris.reshape(-1)
+    a = tris[:, [1, 2, 0]].reshape(-1)
+    b = tris[:, [2, 0, 1]].reshape(-1)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    if n_tri == 0:
+        empty = np.zeros((0, 2), dtype=np.int64)
+        return TriangleAdjacency(empty, np.zeros(0, np.int64), empty, np.zeros(0, np.int64), empty)
+    order = np.lexsort((tri_of, hi, lo))
+    lo_s, hi_s, tri_s, apex_s = lo[order], hi[order], tri_of[order], apex[order]
+    new_group = np.ones(order.size, dtype=bool)
+    new_group[1:] = (lo_s[1:] != lo_s[:-1]) | (hi_s[1:] != hi_s[:-1])
+    group_start = np.flatnonzero(new_group)
+    counts = np.diff(np.append(group_start, order.size))
+    edges = np.stack([lo_s[group_start], hi_s[group_start]], axis=1)
+
+    # All pairs inside each group. Groups of size 2 dominate; larger groups (non-manifold
+    # edges) are handled per distinct group size, a handful of sizes at most.
+    pair_list, edge_list = [], []
+    for m in np.unique(counts[counts >= 2]):
+        groups = np.flatnonzero(counts == m)
+        iu, ju = np.triu_indices(int(m), k=1)
+        first = group_start[groups][:, None]
+        pair_list.append(np.stack([(first + iu).reshape(-1), (first + ju).reshape(-1)], axis=1))
+        edge_list.append(np.repeat(groups, iu.size))
+    if pair_list:
+        idx = np.concatenate(pair_list)
+        pair_edge = np.concatenate(edge_list)
+        pairs = np.stack([tri_s[idx[:, 0]], tri_s[idx[:, 1]]], axis=1)
+        pair_apex = np.stack([apex_s[idx[:, 0]], apex_s[idx[:, 1]]], axis=1)
+        # Half-edges were sorted by triangle inside each group, so s < t already.
+        order_p = np.lexsort((pairs[:, 1], pairs[:, 0]))
+        pairs, pair_edge, pair_apex = pairs[order_p], pair_edge[order_p], pair_apex[order_p]
+    else:
+        pairs = np.zeros((0, 2), dtype=np.int64)
+        pair_edge = np.zeros(0, dtype=np.int64)
+        pair_apex = np.zeros((0, 2), dtype=np.int64)
+    return TriangleAdjacency(edges, counts.astype(np.int64), pairs, pair_edge, pair_apex)
+
+
+def connected_components(n_vertices, tris):
+    """Connected components of the vertices, linked through the edges of the triangles
+    (or of any faces given as an (F, k) array, including (E, 2) edges).
+
+    Union-find done the vectorized way: hook every root onto the smallest root it touches,
+    then compress paths by pointer jumping, until no edge joins two roots (O(log n) rounds
+    in practice).
+
+    Parameters
+    ----------
+    n_vertices : int
+    tris : (T, k) int array, k >= 2
+        Vertices in one row are connected to each other. Vertices in no row are components
+        of their own.
+
+    Returns
+    -------
+    n_components : int
+    labels : (n_vertices,) int64
+        Component of each vertex, numbered 0, 1, ... in order of each component's
+        lowest vertex index.
+    """
+    tris = np.asarray(tris, dtype=np.int64)
+    if tris.ndim != 2:
+        raise MorphError(f"connected_components needs a (T, k) array, got shape {tris.shape}")
+    parent = np.arange(n_vertices, dtype=np.int64)
+    if tris.size and tris.shape[1] >= 2:
+        if tris.min() < 0 or tris.max() >= n_vertices:
+            bad = int(tris[(tris < 0) | (tris >= n_vertices)][0])
+            raise MorphError(f"vertex index {bad} out of range 0..{n_vertices - 1}")
+        a = tris[:, :-1].reshape(-1)
+        b = tris[:, 1:].reshape(-1)
+        while True:
+            ra, rb = parent[a], parent[b]
+            join = ra != rb
+            if not join.any():
+                break
+            a, b = a[join], b[join]  # edges inside one component stay joined for good
+            lo, hi = np.minimum(ra[join], rb[join]), np.maximum(ra[join], rb[join])
+            # Hook roots onto a smaller root (parent[x] <= x always, so no cycles form).
+            parent[hi] = np.minimum(parent[hi], lo)
+            while True:
+                jumped = parent[parent]
+                if np.array_equal(jumped, parent):
+                    break
+                parent = jumped
+    roots, labels = np.unique(parent, return_inverse=True)
+    return int(roots.size), labels.reshape(-1).astype(np.int64)
+
+
+def check_same_topology(faces0, faces1):
+    """Raise a MorphError naming the first difference if two face sets differ.
+
+    Faces must match in number, size and vertex indices, corner by corner (Blender keeps
+    corner order stable between shape keys, so a rotated face is a different face here).
+    """
+    flat0, sizes0 = as_faces(faces0)
+    flat1, sizes1 = as_faces(faces1)
+    if sizes0.size != sizes1.size:
+        raise MorphError(f"the keys have different numbers of faces: {sizes0.size} and {sizes1.size}")
+    bad = np.flatnonzero(sizes0 != sizes1)
+    if bad.size:
+        f = int(bad[0])
+        raise MorphError(
+            f"face {f} has {int(sizes0[f])} vertices in the first key and {int(sizes1[f])} in the second"
+        )
+    diff = np.flatnonzero(flat0 != flat1)
+    if diff.size:
+        f = int(_face_ids(sizes0)[diff[0]])
+        raise MorphError(f"face {f} uses different vertices in the two keys")

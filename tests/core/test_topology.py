@@ -1,0 +1,151 @@
+"""Topology helpers: checked against brute-force Python computations on small meshes."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from addon.core.errors import MorphError
+from addon.core.topology import (
+    as_faces,
+    check_same_topology,
+    connected_components,
+    triangle_adjacency,
+    triangulate,
+    unique_edges,
+)
+
+MIXED = [[0, 1, 2], [1, 3, 4, 2], [3, 5, 6, 7, 4]]  # a triangle, a quad, a pentagon
+
+
+def test_three_spellings_agree():
+    flat = np.array([0, 1, 2, 1, 3, 4, 2, 3, 5, 6, 7, 4])
+    sizes = np.array([3, 4, 5])
+    for spelling in (MIXED, (flat, sizes), [tuple(f) for f in MIXED]):
+        f, s = as_faces(spelling)
+        assert f.tolist() == flat.tolist() and s.tolist() == sizes.tolist()
+    f, s = as_faces(np.array([[0, 1, 2, 3], [3, 2, 4, 5]]))
+    assert f.tolist() == [0, 1, 2, 3, 3, 2, 4, 5] and s.tolist() == [4, 4]
+
+
+def test_flat_sizes_tuple_not_confused_with_two_faces():
+    # Two triangles given as a tuple of two arrays: sizes would not add up, so a face list.
+    f, s = as_faces((np.array([0, 1, 2]), np.array([2, 3, 0])))
+    assert s.tolist() == [3, 3]
+
+
+def test_fan_triangulation_brute_force():
+    tris, tri_face = triangulate(MIXED)
+    expected, owner = [], []
+    for fi, face in enumerate(MIXED):
+        for k in range(1, len(face) - 1):
+            expected.append([face[0], face[k], face[k + 1]])
+            owner.append(fi)
+    assert tris.tolist() == expected
+    assert tri_face.tolist() == owner
+
+
+def test_triangulation_is_topology_only():
+    # Same call, nothing about positions: a permutation of input order permutes output.
+    t1, _ = triangulate(MIXED)
+    t2, _ = triangulate(MIXED[::-1])
+    assert sorted(map(tuple, t1)) == sorted(map(tuple, t2))
+
+
+def test_unique_edges_brute_force():
+    edges, inverse = unique_edges(MIXED, return_inverse=True)
+    brute = set()
+    corners = []
+    for face in MIXED:
+        for a, b in zip(face, face[1:] + face[:1]):
+            brute.add((min(a, b), max(a, b)))
+            corners.append((min(a, b), max(a, b)))
+    assert [tuple(e) for e in edges] == sorted(brute)
+    assert [tuple(edges[i]) for i in inverse] == corners
+
+
+def test_triangle_adjacency_brute_force_with_nonmanifold_edge():
+    # A fan of three triangles on edge (0, 1) (non-manifold) plus a normal neighbour.
+    tris = np.array([[0, 1, 2], [1, 0, 3], [0, 1, 4], [2, 1, 5]])
+    adj = triangle_adjacency(tris)
+    brute_pairs = []
+    for s, t in itertools.combinations(range(len(tris)), 2):
+        shared = set(tris[s]) & set(tris[t])
+        if len(shared) == 2:
+            apex_s = (set(tris[s]) - shared).pop()
+            apex_t = (set(tris[t]) - shared).pop()
+            brute_pairs.append((s, t, tuple(sorted(shared)), apex_s, apex_t))
+    got = [
+        (int(p[0]), int(p[1]), tuple(adj.edges[e]), int(ap[0]), int(ap[1]))
+        for p, e, ap in zip(adj.pairs, adj.pair_edge, adj.pair_apex)
+    ]
+    assert got == brute_pairs
+    nm = [tuple(adj.edges[e]) for e in adj.nonmanifold_edges]
+    assert nm == [(0, 1)]
+    assert adj.edge_triangle_count[adj.nonmanifold_edges].tolist() == [3]
+    boundary = {tuple(adj.edges[e]) for e in adj.boundary_edges}
+    assert (1, 5) in boundary and (0, 1) not in boundary
+
+
+def test_connected_components_against_bfs():
+    rng = np.random.default_rng(3)
+    n = 300
+    # Random sparse triangles: many components, some isolated vertices.
+    tris = rng.integers(0, n, size=(120, 3))
+    tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])]
+    k, labels = connected_components(n, tris)
+    # Brute force: BFS over an adjacency dict.
+    nbrs = {v: set() for v in range(n)}
+    for a, b, c in tris:
+        for u, v in ((a, b), (b, c), (a, c)):
+            nbrs[u].add(v)
+            nbrs[v].add(u)
+    seen, comps = set(), []
+    for v in range(n):
+        if v in seen:
+            continue
+        stack, comp = [v], set()
+        while stack:
+            x = stack.pop()
+            if x in comp:
+                continue
+            comp.add(x)
+            stack.extend(nbrs[x] - comp)
+        seen |= comp
+        comps.append(comp)
+    assert k == len(comps)
+    for ci, comp in enumerate(comps):  # comps are found in order of lowest vertex
+        assert set(np.flatnonzero(labels == ci).tolist()) == comp
+
+
+def test_connected_components_long_chain_is_one():
+    n = 5000
+    perm = np.random.default_rng(0).permutation(n)
+    edges = np.stack([perm[:-1], perm[1:]], axis=1)  # one long path in scrambled order
+    k, labels = connected_components(n, edges)
+    assert k == 1 and np.all(labels == 0)
+
+
+@pytest.mark.parametrize(
+    "faces, n, message",
+    [
+        ([[0, 1]], 3, "face 0 has 2 vertices"),
+        ([[0, 1, 2], [2, 1, 2]], 3, "face 1 uses vertex 2 more than once"),
+        ([[0, 1, 2], [2, 3, 9]], 4, "face 1 uses vertex 9, but the mesh has only 4 vertices"),
+        ([[0, -1, 2]], 4, "face 0 uses negative vertex index -1"),
+        (np.array([0, 1, 2]), 4, "shape (F, k)"),
+    ],
+)
+def test_validation_messages_name_the_culprit(faces, n, message):
+    with pytest.raises(MorphError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        triangulate(faces, n)
+
+
+def test_check_same_topology():
+    check_same_topology(MIXED, [list(f) for f in MIXED])
+    with pytest.raises(MorphError, match="numbers of faces"):
+        check_same_topology(MIXED, MIXED[:2])
+    with pytest.raises(MorphError, match="face 1 has 4 vertices in the first key and 3"):
+        check_same_topology(MIXED, [[0, 1, 2], [1, 3, 4], [3, 5, 6, 7, 4]])
+    with pytest.raises(MorphError, match="face 2 uses different vertices"):
+        check_same_topology(MIXED, [[0, 1, 2], [1, 3, 4, 2], [3, 5, 6, 4, 7]])
