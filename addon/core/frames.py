@@ -1,0 +1,306 @@
+"""Local frames, spherical coordinates, quaternions and the rigid fit (all batched, numpy only).
+
+Conventions (docs/DEVELOPING.md, shared notes):
+
+* Local frame ``<A, B, C>`` (definition 19.3.1): origin C, ``X = unit(C - B)``,
+  ``Z = unit((B - A) x (C - B))``, ``Y = Z x X``. A frame is a rotation matrix whose
+  *columns* are X, Y, Z, so ``world = R @ local`` and ``local = R.T @ world``.
+* Spherical coordinates: ``v = rho (cos phi cos theta, cos phi sin theta, sin phi)`` with
+  ``rho >= 0``, ``-pi < theta <= pi``, ``-pi/2 <= phi <= pi/2``.
+* Quaternions are ``(w, x, y, z)`` (scalar first), unit length, and compose like matrices:
+  ``matrix_from_quat(quat_mul(a, b)) == matrix_from_quat(a) @ matrix_from_quat(b)``.
+
+Shapes: points and vectors are ``(n, 3)``, frames ``(n, 3, 3)``, quaternions ``(n, 4)``;
+leading batch dimensions broadcast where noted.
+"""
+
+import numpy as np
+
+from . import tolerances
+from .errors import MorphError
+
+
+def unit(v):
+    """v / |v| along the last axis; zero vectors stay zero (never NaN)."""
+    v = np.asarray(v, dtype=np.float64)
+    norm = np.linalg.norm(v, axis=-1, keepdims=True)
+    safe = np.where(norm > 0.0, norm, 1.0)
+    return np.where(norm > 0.0, v / safe, 0.0)
+
+
+def any_perpendicular(x):
+    """A unit vector perpendicular to each unit vector in ``x`` (n, 3), chosen stably."""
+    x = np.asarray(x, dtype=np.float64)
+    # cross with the world axis least aligned with x
+    axis = np.zeros_like(x)
+    idx = np.argmin(np.abs(x), axis=-1)
+    np.put_along_axis(axis, idx[..., None], 1.0, axis=-1)
+    return unit(np.cross(x, axis))
+
+
+def frame_from_points(a, b, c, sin_tol=None):
+    """Local frames ``<A, B, C>`` of definition 19.3.1, batched.
+
+    Parameters
+    ----------
+    a, b, c : array_like (n, 3)
+        The three points of each frame; the origin is c (not returned).
+    sin_tol : float, optional
+        Below this |sin| of the angle between B - A and C - B the frame is undefined
+        (default ``tolerances.COLLINEAR_SIN``).
+
+    Returns
+    -------
+    R : ndarray (n, 3, 3)
+        Rotation matrices with columns X, Y, Z (right-handed, det = +1). Where the frame is
+        undefined R is still a finite rotation: X = unit(C - B) (or the world x axis if
+        C == B) and Z an arbitrary perpendicular; callers substitute their own fallback
+        (the chapter reuses the previous frame).
+    valid : ndarray (n,) bool
+        False where A, B, C are collinear or an edge has zero length.
+    """
+    if sin_tol is None:
+        sin_tol = tolerances.COLLINEAR_SIN
+    a, b, c = (np.asarray(p, dtype=np.float64) for p in (a, b, c))
+    e_prev = b - a
+    e_next = c - b
+    x = unit(e_next)
+    cross = np.cross(e_prev, e_next)
+    lengths = np.linalg.norm(e_prev, axis=-1) * np.linalg.norm(e_next, axis=-1)
+    cross_norm = np.linalg.norm(cross, axis=-1)
+    valid = (lengths > 0.0) & (cross_norm > sin_tol * lengths)
+    no_x = np.linalg.norm(e_next, axis=-1) == 0.0
+    x = np.where(no_x[..., None], np.array([1.0, 0.0, 0.0]), x)
+    z = np.where(valid[..., None], unit(cross), any_perpendicular(x))
+    # re-orthogonalize: z is exactly perpendicular to x only up to rounding
+    z = unit(z - np.sum(z * x, axis=-1, keepdims=True) * x)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=-1), valid
+
+
+def to_spherical(local):
+    """Spherical coordinates (rho, theta, phi) of local vectors (n, 3).
+
+    theta in (-pi, pi] (atan2's -pi is mapped to pi), phi in [-pi/2, pi/2]; a zero vector
+    gives (0, 0, 0).
+    """
+    local = np.asarray(local, dtype=np.float64)
+    x, y, z = local[..., 0], local[..., 1], local[..., 2]
+    rho = np.linalg.norm(local, axis=-1)
+    theta = np.arctan2(y, x)
+    theta = np.where(theta == -np.pi, np.pi, theta)
+    phi = np.arctan2(z, np.hypot(x, y))
+    return rho, theta, phi
+
+
+def from_spherical(rho, theta, phi):
+    """Local vectors (n, 3) from spherical coordinates (arrays broadcast together)."""
+    rho, theta, phi = np.broadcast_arrays(
+        *(np.asarray(v, dtype=np.float64) for v in (rho, theta, phi))
+    )
+    cp = np.cos(phi)
+    return np.stack(
+        [rho * cp * np.cos(theta), rho * cp * np.sin(theta), rho * np.sin(phi)], axis=-1
+    )
+
+
+# --- quaternions --------------------------------------------------------------------------
+
+
+def quat_normalize(q):
+    """Unit quaternions (..., 4), with the sign chosen so that w >= 0."""
+    q = unit(q)
+    return np.where(q[..., :1] < 0.0, -q, q)
+
+
+def quat_mul(a, b):
+    """Hamilton product a * b of quaternions (..., 4) (broadcasting)."""
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    return np.stack(
+        [
+            aw * bw - ax * bx - ay * by - az * bz,
+            aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw,
+        ],
+        axis=-1,
+    )
+
+
+def quat_conj(q):
+    """Conjugate (the inverse of a unit quaternion)."""
+    q = np.asarray(q, dtype=np.float64)
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def matrix_from_quat(q):
+    """Rotation matrices (..., 3, 3) of quaternions (..., 4) (normalized first)."""
+    q = unit(q)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    m = np.stack(
+        [
+            1 - 2 * (yy + zz), 2 * (xy - wz), 2 * (xz + wy),
+            2 * (xy + wz), 1 - 2 * (xx + zz), 2 * (yz - wx),
+            2 * (xz - wy), 2 * (yz + wx), 1 - 2 * (xx + yy),
+        ],
+        axis=-1,
+    )
+    return m.reshape(q.shape[:-1] + (3, 3))
+
+
+def quat_from_matrix(m):
+    """Unit quaternions (..., 4), w >= 0, of rotation matrices (..., 3, 3).
+
+    Shepperd's method: of the four algebraically equal formulas it uses, per matrix, the one
+    with the largest pivot, so it is accurate for every rotation (also angle ~ pi).
+    """
+    m = np.asarray(m, dtype=np.float64)
+    m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
+    m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
+    m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
+    # candidate rows: 4 * (w, x, y, z) * pivot for each pivot choice
+    cand = np.stack(
+        [
+            np.stack([1 + m00 + m11 + m22, m21 - m12, m02 - m20, m10 - m01], axis=-1),
+            np.stack([m21 - m12, 1 + m00 - m11 - m22, m01 + m10, m02 + m20], axis=-1),
+            np.stack([m02 - m20, m01 + m10, 1 - m00 + m11 - m22, m12 + m21], axis=-1),
+            np.stack([m10 - m01, m02 + m20, m12 + m21, 1 - m00 - m11 + m22], axis=-1),
+        ],
+        axis=-2,
+    )
+    pivots = np.stack(
+        [cand[..., 0, 0], cand[..., 1, 1], cand[..., 2, 2], cand[..., 3, 3]], axis=-1
+    )
+    best = np.argmax(pivots, axis=-1)
+    q = np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]
+    return quat_normalize(q)
+
+
+def quat_slerp(q0, q1, t):
+    """Spherical linear interpolation of unit quaternions along the shorter arc.
+
+    q0, q1 : (..., 4); t : scalar or array broadcasting against the leading dimensions.
+    Exact at t = 0 (q0) and t = 1 (q1, up to sign); stable for nearly equal quaternions.
+    """
+    q0 = unit(q0)
+    q1 = unit(q1)
+    t = np.asarray(t, dtype=np.float64)[..., None]
+    dot = np.sum(q0 * q1, axis=-1, keepdims=True)
+    q1 = np.where(dot < 0.0, -q1, q1)  # shorter arc
+    # angle between the 4-vectors, accurate also for tiny angles
+    omega = 2.0 * np.arctan2(
+        np.linalg.norm(q1 - q0, axis=-1, keepdims=True),
+        np.linalg.norm(q1 + q0, axis=-1, keepdims=True),
+    )
+    # sin(a w) / sin(w) = a sinc(a w) / sinc(w), well defined as w -> 0
+    s = np.sinc(omega / np.pi)
+    w0 = (1.0 - t) * np.sinc((1.0 - t) * omega / np.pi) / s
+    w1 = t * np.sinc(t * omega / np.pi) / s
+    return unit(w0 * q0 + w1 * q1)
+
+
+def quat_prefix_product(q, block=None):
+    """Inclusive prefix products ``q[0] * q[1] * ... * q[k]`` of quaternions (n, 4).
+
+    A two-level blocked scan: the chain is cut into ~sqrt(n) blocks, each block is scanned
+    in parallel with the others (one vectorized step per position in a block), the block
+    totals are scanned the same way, and each block is finally multiplied by the product of
+    the blocks before it. About 3 sqrt(n) small numpy steps instead of n Python steps;
+    the partial products are re-normalized to keep rounding drift at ~1e-16 per factor.
+    """
+    q = np.asarray(q, dtype=np.float64)
+    n = q.shape[0]
+    if n <= 1:
+        return q.copy()
+    if block is None:
+        block = max(1, int(np.ceil(np.sqrt(n))))
+    if n <= block:
+        return _sequential_scan(q)
+    nblocks = -(-n // block)
+    padded = np.zeros((nblocks * block, 4))
+    padded[:, 0] = 1.0
+    padded[:n] = q
+    blocks = padded.reshape(nblocks, block, 4)
+    inner = _sequential_scan(blocks.transpose(1, 0, 2)).transpose(1, 0, 2)
+    totals = inner[:, -1, :]
+    before = np.empty_like(totals)
+    before[0] = (1.0, 0.0, 0.0, 0.0)
+    if nblocks > 1:
+        before[1:] = quat_prefix_product(totals[:-1])
+    out = quat_mul(before[:, None, :], inner).reshape(-1, 4)[:n]
+    return out / np.linalg.norm(out, axis=-1, keepdims=True)
+
+
+def _sequential_scan(q):
+    """Prefix products along axis 0 of q (m, ..., 4): one vectorized step per position."""
+    out = np.empty_like(q)
+    out[0] = q[0]
+    for k in range(1, q.shape[0]):
+        p = quat_mul(out[k - 1], q[k])
+        out[k] = p / np.linalg.norm(p, axis=-1, keepdims=True)
+    return out
+
+
+# --- rigid fit ----------------------------------------------------------------------------
+
+
+def rigid_fit(src, dst, weights=None):
+    """Least-squares proper rigid motion (Kabsch): ``dst ~ src @ R.T + t``.
+
+    Parameters
+    ----------
+    src, dst : array_like (..., n, d), d = 2 or 3
+        Corresponding point sets (leading batch dimensions allowed).
+    weights : array_like (..., n), optional
+        Non-negative weights (default: all 1).
+
+    Returns
+    -------
+    R : ndarray (..., d, d)
+        Rotation with det = +1 (never a reflection).
+    t : ndarray (..., d)
+
+    Raises
+    ------
+    MorphError
+        For mismatched shapes, non-finite values or weights summing to zero.
+    """
+    src = np.asarray(src, dtype=np.float64)
+    dst = np.asarray(dst, dtype=np.float64)
+    if src.shape != dst.shape or src.ndim < 2:
+        raise MorphError(
+            f"rigid_fit: src and dst must have the same shape (..., n, d), got "
+            f"{src.shape} and {dst.shape}"
+        )
+    if not (np.all(np.isfinite(src)) and np.all(np.isfinite(dst))):
+        raise MorphError("rigid_fit: points must be finite")
+    if weights is None:
+        w = np.ones(src.shape[:-1])
+    else:
+        w = np.broadcast_to(np.asarray(weights, dtype=np.float64), src.shape[:-1])
+        if np.any(w < 0.0) or not np.all(np.isfinite(w)):
+            raise MorphError("rigid_fit: weights must be finite and non-negative")
+    wsum = np.sum(w, axis=-1, keepdims=True)
+    if np.any(wsum <= 0.0):
+        raise MorphError("rigid_fit: weights sum to zero")
+    wn = (w / wsum)[..., None]
+    c_src = np.sum(wn * src, axis=-2)
+    c_dst = np.sum(wn * dst, axis=-2)
+    a = src - c_src[..., None, :]
+    b = dst - c_dst[..., None, :]
+    h = np.swapaxes(a * wn, -1, -2) @ b  # (..., d, d) = sum w a b^T
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.swapaxes(vt, -1, -2) @ np.swapaxes(u, -1, -2)))
+    d = np.where(d == 0.0, 1.0, d)
+    dim = src.shape[-1]
+    corr = np.ones(src.shape[:-2] + (dim,))
+    corr[..., -1] = d
+    r = np.swapaxes(vt, -1, -2) @ (corr[..., :, None] * np.swapaxes(u, -1, -2))
+    t = c_dst - np.einsum("...ij,...j->...i", r, c_src)
+    return r, t
