@@ -1,0 +1,264 @@
+"""Bezier spline blending with G1/G2 balancing (section 19.7).
+
+Continuity is measured independently of the module: each segment is turned into its power
+basis and differentiated at the joint, and the curvature vector (x' x x'') x x' / |x'|^4 is
+compared on both sides.
+"""
+
+import numpy as np
+import pytest
+
+from addon.core import MorphError, bezier_continuity_report, blend_bezier_spline
+from addon.core import bezier as bz
+
+# Power basis of a cubic Bezier segment: x(tau) = [1 tau tau^2 tau^3] M [b0 b1 b2 b3].
+POWER = np.array([[1, 0, 0, 0], [-3, 3, 0, 0], [3, -6, 3, 0], [-1, 3, -3, 1]], float)
+TIMES = np.linspace(0.0, 1.0, 101)
+
+
+def segments(s, cyclic):
+    """Control points (m, 4, 3) of the segments of spline s (k, 3, 3)."""
+    nxt = np.roll(s, -1, axis=0)
+    seg = np.stack([s[:, 1], s[:, 2], nxt[:, 0], nxt[:, 1]], axis=1)
+    return seg if cyclic else seg[:-1]
+
+
+def derivs(seg, tau):
+    coef = np.einsum("ij,mjk->mik", POWER, seg)  # (m, 4, 3) power coefficients
+    d1 = np.array([0, 1, 2 * tau, 3 * tau**2]) @ coef
+    d2 = np.array([0, 0, 2, 6 * tau]) @ coef
+    return d1, d2
+
+
+def kappa(d1, d2):
+    return np.cross(np.cross(d1, d2), d1) / np.linalg.norm(d1, axis=-1, keepdims=True) ** 4
+
+
+def continuity(s, cyclic):
+    """(angle, curvature_rel) at every joint, independently of addon.core.bezier."""
+    seg = segments(s, cyclic)
+    left_d1, left_d2 = derivs(seg, 1.0)  # segment j ends at point j+1
+    right_d1, right_d2 = derivs(seg, 0.0)  # segment j starts at point j
+    if cyclic:
+        right_d1, right_d2 = np.roll(right_d1, -1, 0), np.roll(right_d2, -1, 0)
+    else:
+        left_d1, left_d2, right_d1, right_d2 = left_d1[:-1], left_d2[:-1], right_d1[1:], right_d2[1:]
+    cos = np.einsum("ij,ij->i", left_d1, right_d1)
+    sin = np.linalg.norm(np.cross(left_d1, right_d1), axis=1)
+    ku, kv = kappa(left_d1, left_d2), kappa(right_d1, right_d2)
+    scale = np.maximum(np.linalg.norm(ku, axis=1), np.linalg.norm(kv, axis=1))
+    return np.arctan2(sin, cos), np.linalg.norm(ku - kv, axis=1) / scale
+
+
+def joint_ids(k, cyclic, ids):
+    """Joint numbers (as returned by continuity) of spline points ids."""
+    return (np.asarray(ids) - 1) % k  # joint j of continuity() is at point j + 1
+
+
+def random_g2(rng, k, cyclic):
+    """A random G2 spline: a polygon T, inner handles at r < s on its edges, co by the rule.
+
+    It is checked to be G2 by ``continuity`` (the independent measure) before use.
+    """
+    t = rng.normal(size=(k, 3)) * 2.0
+    r, s = rng.uniform(0.15, 0.4, k), rng.uniform(0.6, 0.85, k)
+    tn = np.roll(t, -1, 0)
+    spl = np.empty((k, 3, 3))
+    spl[:, 2] = t + r[:, None] * (tn - t)
+    spl[:, 0] = np.roll(t + s[:, None] * (tn - t), 1, 0)
+    alpha = (np.roll(s, 1) - np.roll(r, 1)) / (1 - np.roll(s, 1))
+    gamma = (s - r) / r
+    q = np.sqrt(alpha) / (np.sqrt(alpha) + np.sqrt(gamma))
+    spl[:, 1] = spl[:, 0] + q[:, None] * (spl[:, 2] - spl[:, 0])
+    if not cyclic:
+        spl[0, 1], spl[-1, 1] = t[0], t[-1]
+        spl[0, 0] = 2 * t[0] - spl[0, 2]
+        spl[-1, 2] = 2 * t[-1] - spl[-1, 0]
+    angle, curv = continuity(spl, cyclic)
+    assert angle.max() < 1e-12 and curv.max() < 1e-10
+    return spl
+
+
+def slide_co(spl, ids, amount):
+    """Break G2 but keep G1 at points ids: co slides along its handle line."""
+    out = spl.copy()
+    out[ids, 1] = out[ids, 1] + amount * (out[ids, 2] - out[ids, 0])
+    return out
+
+
+def kink(spl, ids, rng):
+    """Break G1 at points ids: co leaves its handle line (neighbouring joints keep G2)."""
+    out = spl.copy()
+    out[ids, 1] += rng.normal(size=(len(ids), 3)) * 0.3
+    return out
+
+
+@pytest.fixture(params=[False, True], ids=["open", "cyclic"])
+def cyclic(request):
+    return request.param
+
+
+def key_pair(seed, k, cyclic):
+    rng = np.random.default_rng(seed)
+    return random_g2(rng, k, cyclic), random_g2(rng, k, cyclic)
+
+
+@pytest.mark.parametrize("method", ["linear", "msi"])
+@pytest.mark.parametrize("seed", range(4))
+def test_g2_balancing_holds_at_every_joint_for_dense_t(seed, cyclic, method):
+    s0, s1 = key_pair(seed, 9, cyclic)
+    out = blend_bezier_spline(s0, s1, TIMES, cyclic=cyclic, method=method, continuity="G2")
+    for spl in out:
+        angle, curv = continuity(spl, cyclic)
+        assert angle.max() < 1e-9
+        assert curv.max() < 1e-6
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_plain_blend_breaks_g1_and_g2(seed, cyclic):
+    s0, s1 = key_pair(seed, 9, cyclic)
+    out = blend_bezier_spline(s0, s1, 0.5, cyclic=cyclic, method="linear")
+    angle, curv = continuity(out, cyclic)
+    assert angle.max() > 1e-3  # the straight-line blend is not even G1
+    assert curv.max() > 1e-2
+
+
+@pytest.mark.parametrize("method", ["linear", "msi"])
+def test_g1_balancing_holds_but_not_g2(cyclic, method):
+    s0, s1 = key_pair(7, 9, cyclic)
+    out = blend_bezier_spline(s0, s1, TIMES, cyclic=cyclic, method=method, continuity="G1")
+    angles, curvs = zip(*(continuity(spl, cyclic) for spl in out[1:-1]))
+    assert np.max(angles) < 1e-9
+    assert np.max(curvs) > 1e-2  # G1 balancing moves co only: curvature still jumps
+
+
+def test_keys_are_reproduced_even_when_nearly_continuous(cyclic):
+    rng = np.random.default_rng(3)
+    s0, s1 = key_pair(3, 8, cyclic)
+    # Keys G2 only to ~1e-7 (as Blender's float32 data): still accepted as G2 ...
+    s0 = s0 + rng.normal(size=s0.shape) * 1e-8
+    report = bezier_continuity_report(s0, s1, cyclic=cyclic, continuity="G2")
+    assert report["G2"] == report["joints"]
+    for method in ("linear", "msi"):
+        out = blend_bezier_spline(s0, s1, np.array([0.0, 1.0]), cyclic=cyclic, method=method,
+                                  continuity="G2")
+        plain = blend_bezier_spline(s0, s1, np.array([0.0, 1.0]), cyclic=cyclic, method=method)
+        # ... and balancing does not move the keys at all (beyond the plain blend's rounding).
+        np.testing.assert_allclose(out, plain, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(out[0], s0, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(out[1], s1, rtol=0, atol=1e-9)
+
+
+def test_mixed_joints_fall_back_and_are_counted(cyclic):
+    rng = np.random.default_rng(11)
+    k = 12
+    s0, s1 = key_pair(11, k, cyclic)
+    s1 = slide_co(s1, [3, 7], 0.1)  # G1 only in key 1
+    s0 = kink(s0, [5], rng)  # not even G1 in key 0
+    report = bezier_continuity_report(s0, s1, cyclic=cyclic, continuity="G2")
+    joints = k if cyclic else k - 2
+    assert report["joints"] == joints
+    assert (report["G2"], report["G1"], report["none"]) == (joints - 3, 2, 1)
+    assert report["classes"][[3, 7]].tolist() == [bz.G1, bz.G1]
+    assert report["classes"][5] == bz.FREE
+
+    out = blend_bezier_spline(s0, s1, TIMES, cyclic=cyclic, method="linear", continuity="G2")
+    plain = blend_bezier_spline(s0, s1, TIMES, cyclic=cyclic, method="linear")
+    g2 = np.flatnonzero(report["classes"] == bz.G2)
+    g1 = np.flatnonzero(report["classes"] == bz.G1)
+    for spl in out:
+        angle, curv = continuity(spl, cyclic)
+        assert angle[joint_ids(k, cyclic, np.concatenate([g1, g2]))].max() < 1e-9
+        assert curv[joint_ids(k, cyclic, g2)].max() < 1e-6
+    # The corner is left alone: its point and handles are the plain blend's.
+    np.testing.assert_allclose(out[:, 5], plain[:, 5], rtol=0, atol=1e-12)
+    corner = joint_ids(k, cyclic, [5])[0]
+    corner_angle = np.array([continuity(spl, cyclic)[0][corner] for spl in out[:-1]])
+    assert corner_angle.min() > 1e-3  # a corner in key 0 (key 1 is smooth there)
+
+
+def test_g1_balancing_is_the_identity_when_theorem_19_7_1_holds():
+    # Handles of both keys parallel at every joint (nabla P^1 = lambda nabla P^0): the
+    # straight-line blend is already G1, and (19.7.9)-(19.7.11) must not move anything.
+    rng = np.random.default_rng(5)
+    k = 6
+    co0, co1 = rng.normal(size=(k, 3)), rng.normal(size=(k, 3))
+    tangent = rng.normal(size=(k, 3))
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+
+    def spline(co):
+        a, c = rng.uniform(0.2, 1.0, (2, k, 1))
+        return np.stack([co - a * tangent, co, co + c * tangent], axis=1)
+
+    s0, s1 = spline(co0), spline(co1)
+    out = blend_bezier_spline(s0, s1, TIMES, method="linear", continuity="G1")
+    plain = blend_bezier_spline(s0, s1, TIMES, method="linear")
+    np.testing.assert_allclose(out, plain, rtol=0, atol=1e-12)
+
+
+def test_g1_moves_only_co_by_19_7_11():
+    s0, s1 = key_pair(2, 7, False)
+    s1 = slide_co(s1, [1, 2, 3, 4, 5], 0.05)  # G1-only keys
+    w = 0.3
+    out = blend_bezier_spline(s0, s1, w, method="linear", continuity="G2")
+    plain = (1 - w) * s0 + w * s1
+    np.testing.assert_allclose(out[:, [0, 2]], plain[:, [0, 2]], rtol=0, atol=1e-12)
+    a = [np.linalg.norm(s[:, 1] - s[:, 0], axis=1) for s in (s0, s1)]
+    c = [np.linalg.norm(s[:, 2] - s[:, 1], axis=1) for s in (s0, s1)]
+    lam = a[1] / a[0]  # (19.7.12)
+    beta0, beta1 = c[0] / a[0], c[1] / a[1]
+    beta = ((1 - w) * beta0 + lam * w * beta1) / ((1 - w) + lam * w)  # (19.7.9)
+    expect = (beta[:, None] * plain[:, 0] + plain[:, 2]) / (1 + beta[:, None])  # (19.7.11)
+    np.testing.assert_allclose(out[1:-1, 1], expect[1:-1], rtol=0, atol=1e-12)
+
+
+def test_rigid_motion_of_both_keys_moves_the_msi_result_rigidly():
+    s0, s1 = key_pair(4, 8, True)
+    rng = np.random.default_rng(4)
+    rot, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    rot *= np.sign(np.linalg.det(rot))
+    shift = rng.normal(size=3)
+    moved = [s @ rot.T + shift for s in (s0, s1)]
+    out = blend_bezier_spline(s0, s1, 0.4, cyclic=True, continuity="G2")
+    out_moved = blend_bezier_spline(*moved, 0.4, cyclic=True, continuity="G2")
+    np.testing.assert_allclose(out_moved, out @ rot.T + shift, rtol=0, atol=1e-9)
+
+
+def test_cyclic_msi_closes_and_stays_g2_across_the_seam():
+    s0, s1 = key_pair(8, 10, True)
+    out = blend_bezier_spline(s0, s1, TIMES, cyclic=True, method="msi", continuity="G2")
+    # Joint 0 is the seam (point 0 follows point k-1): continuous like the others.
+    for spl in out:
+        angle, curv = continuity(spl, True)
+        assert angle[-1] < 1e-9 and curv[-1] < 1e-6
+    # The closing edge of the control polygon has an in-between length, not a gap or a spike.
+    gap = [np.linalg.norm(s[0, 0] - s[-1, 2]) for s in (s0, s1)]
+    blended = np.linalg.norm(out[:, 0, 0] - out[:, -1, 2], axis=1)
+    assert blended.min() > 0.5 * min(gap) and blended.max() < 2.0 * max(gap)
+
+
+def test_report_on_one_spline_measures_it():
+    s0, _ = key_pair(1, 6, False)
+    report = bezier_continuity_report(s0)
+    assert (report["joints"], report["G2"]) == (4, 4)
+    assert report["max_angle"] < 1e-12
+    broken = kink(s0, [2], np.random.default_rng(0))
+    report = bezier_continuity_report(broken)
+    assert (report["G2"], report["G1"], report["none"]) == (3, 0, 1)
+    assert report["max_angle"] > 1e-3
+
+
+def test_errors_name_the_problem():
+    s0, s1 = key_pair(0, 6, False)
+    with pytest.raises(MorphError, match="point count"):
+        blend_bezier_spline(s0, s1[:-1], 0.5)
+    with pytest.raises(MorphError, match=r"shape \(k, 3, 3\)"):
+        blend_bezier_spline(s0[:, :2], s1, 0.5)
+    with pytest.raises(MorphError, match="continuity"):
+        blend_bezier_spline(s0, s1, 0.5, continuity="G3")
+    with pytest.raises(MorphError, match="method"):
+        blend_bezier_spline(s0, s1, 0.5, method="cubic")
+    bad = s1.copy()
+    bad[3, 1, 0] = np.nan
+    with pytest.raises(MorphError, match="point 3"):
+        blend_bezier_spline(s0, bad, 0.5)
