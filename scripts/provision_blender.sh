@@ -11,7 +11,8 @@ set -euo pipefail
 CACHE="${INTRINSIC_MORPH_CACHE:-$HOME/.cache/intrinsic-morph}"
 ROOT="${1:-$CACHE/blender-chroot}"
 SUITE=trixie
-PACKAGES=(blender xvfb xauth imagemagick xdotool libgl1-mesa-dri)
+# python3-numpy: Debian's blender only recommends it, and the add-on needs it.
+PACKAGES=(blender python3-numpy xvfb xauth imagemagick xdotool libgl1-mesa-dri)
 MARKER_NAME=.intrinsic-morph-ready
 # The marker records what was installed: changing the package list re-provisions.
 MARKER_TEXT="suite=$SUITE packages=${PACKAGES[*]}"
@@ -19,9 +20,20 @@ MARKER_TEXT="suite=$SUITE packages=${PACKAGES[*]}"
 log() { echo "[provision_blender] $*" >&2; }
 die() { log "ERROR: $*"; exit 1; }
 
-if [[ -f "$ROOT/$MARKER_NAME" && "$(cat "$ROOT/$MARKER_NAME")" == "$MARKER_TEXT" \
-      && -x "$ROOT/usr/bin/blender" ]]; then
+is_ready() {
+    [[ -f "$ROOT/$MARKER_NAME" && "$(cat "$ROOT/$MARKER_NAME")" == "$MARKER_TEXT" \
+        && -x "$ROOT/usr/bin/blender" ]]
+}
+if is_ready; then
     log "ready (cached): $ROOT"
+    exit 0
+fi
+mkdir -p "$(dirname "$ROOT")"
+# One provisioning at a time; a run that waited finds the chroot ready.
+exec 8>"$ROOT.lock"
+flock 8
+if is_ready; then
+    log "ready (made by a concurrent run): $ROOT"
     exit 0
 fi
 
@@ -121,6 +133,9 @@ in_chroot apt-get install -y -qq --no-install-recommends "${PACKAGES[@]}" >"$STA
 in_chroot apt-get clean
 log "packages installed in $((SECONDS - started)) s"
 
+# Blender asks for the mounted file systems; debootstrap's minbase has no /etc/mtab.
+ln -sf /proc/self/mounts "$STAGE/etc/mtab"
+
 version="$(in_chroot blender --version 2>/dev/null | head -n 1 || true)"
 [[ "$version" == Blender* ]] || die "blender in the chroot does not run (got: '$version')"
 log "$version"
@@ -130,5 +145,6 @@ rm -f "$STAGE/usr/sbin/policy-rc.d"
 echo "$MARKER_TEXT" >"$STAGE/$MARKER_NAME"
 safe_remove "$ROOT"
 mv "$STAGE" "$ROOT"
-mv -f "$STAGE.debootstrap.log" "$STAGE.apt.log" "$(dirname "$ROOT")/" 2>/dev/null || true
+mv -f "$STAGE.debootstrap.log" "$ROOT.debootstrap.log" 2>/dev/null || true
+mv -f "$STAGE.apt.log" "$ROOT.apt.log" 2>/dev/null || true
 log "ready: $ROOT"
