@@ -143,20 +143,24 @@ def _curve(kind, name, value, closed, dims=(3,)):
 def gourd_profile(count=97, height=2.0):
     """Profile (r, z) of a gourd (calabash) for ``sample_surface("revolution", ...)``.
 
-    The shell of colour plate 19.6.1: a large lower bulb, a waist and a smaller upper bulb,
-    on the z axis from ``-height/2`` (r = 0, south pole) to ``+height/2`` (north pole). The
-    profile is ``r(s) = sin(s) g(s)``, ``z(s) = -cos(s) height/2`` for ``s in [0, pi]`` with a
-    smooth positive width ``g``, so the surface is smooth at both poles.
+    The shell of colour plate 19.6.1: a large lower bulb (radius about 0.33 height at 32 % of
+    the height), a waist (0.12 height at 62 %) and a smaller upper bulb (0.18 height at 75 %),
+    on the z axis from ``-height/2`` (r = 0, south pole) to ``+height/2`` (north pole). With
+    ``zeta = -cos(s)`` for ``s in [0, pi]`` the profile is ``z = zeta height/2``,
+    ``r = sin(s) q(zeta) height/2`` with a smooth positive width ``q`` (two Gaussian bulbs on
+    a base), so the surface is smooth at both poles and the points crowd near them.
 
-    Parameters: ``count`` (int >= 3) points, ``height`` (> 0). Returns (count, 2) float64.
+    Parameters: ``count`` (int >= 3) points, ``height`` (> 0). Returns (count, 2) float64,
+    ordered from the south pole up (so revolving it gives outward normals).
     Example: ``sample_surface("revolution", 32, 32, profile=gourd_profile())``.
     """
     count = _count("count", count, 3)
     height = _positive("gourd_profile", "height", height)
     s = np.linspace(0.0, np.pi, count)
-    # Lower bulb wider than the upper one, and a Gaussian waist at 60 % of the height.
-    width = 0.50 - 0.16 * np.cos(s) - 0.24 * np.exp(-(((s - 0.60 * np.pi) / 0.26) ** 2))
-    r = np.sin(s) * width * height
+    zeta = -np.cos(s)
+    width = (0.10 + 0.62 * np.exp(-(((zeta + 0.40) / 0.45) ** 2))
+             + 0.32 * np.exp(-(((zeta - 0.55) / 0.25) ** 2)))
+    r = np.sin(s) * width * height / 2.0
     r[[0, -1]] = 0.0
     return np.stack([r, -np.cos(s) * height / 2.0], axis=1)
 
