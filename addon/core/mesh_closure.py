@@ -1,0 +1,353 @@
+"""Closure correction for triangle meshes: least squares over every edge.
+
+Marching (19.5.2) interpolates only the edges of its traversal tree; where its fronts meet the
+in-between tears. This module makes every edge follow the intrinsic interpolation, the mesh
+analogue of the polygon closure (19.3.2). Two sparse least-squares solves per in-between:
+
+1. Frames. Each triangle k = (p0, p1, p2) has a frame F_k (columns X, Y, Z: X along p1 - p0,
+   Z its normal). For every pair of adjacent triangles (k, l) the relative rotation
+   R_kl = F_k^T F_l of each key is interpolated by quaternion slerp (shortest arc). Relative
+   rotations of neighbours are small even when a limb swings 270 degrees, which is why this
+   beats per-triangle rotation interpolation. Solve ``min sum ||F_l - F_k R_kl(f)||^2`` with
+   one anchor triangle per component held fixed: a connection Laplacian, SPD, solved by PCG
+   for the three rows of F at once, then each F is projected onto SO(3) (polar factor).
+2. Positions. Each triangle's edge vectors in its own frame are rebuilt from its three side
+   lengths, interpolated linearly (so the triangle inequality holds at every f).
+   Solve ``min sum_k sum_(a,b) ||x_b - x_a - F_k e_ab(f)||^2`` with one vertex per component
+   fixed: a graph Laplacian whose matrix depends on topology only (built once, with its
+   multigrid preconditioner, per ``MeshClosure``).
+
+At f = 0 and 1 every least-squares residual can be zero, so a solve warm-started from an exact
+guess (the marching result is exact at the keys) stops at once and returns the key; nothing
+special-cases f. Only intrinsic quantities enter, so the result does not depend on the keys'
+position or orientation; it comes back in the placement of ``initial`` when given (each
+component rigidly fitted to it), else in an arbitrary one, and ``mesh.py`` places it.
+"""
+
+import numpy as np
+
+from . import frames as fr
+from . import sparse
+from .errors import MorphError
+from .topology import connected_components, triangle_adjacency
+
+#: Relative residual at which the PCG solves stop (per right-hand side).
+DEFAULT_TOL = 1e-8
+#: Iteration caps of the frame and position solves.
+DEFAULT_MAXITER = 500
+
+
+def triangle_frames(points, tris):
+    """Frames of triangles (T, 3, 3), columns X = unit(p1 - p0), Y = Z x X, Z = unit normal.
+
+    Degenerate triangles get a finite rotation (X along p1 - p0 or the world x axis, Z an
+    arbitrary perpendicular), so the solves stay defined; they carry no orientation then.
+    """
+    p = np.asarray(points, dtype=np.float64)[tris]
+    # frame_from_points(a, b, c): X = unit(c - b), Z = unit((b - a) x (c - b))
+    rot, _ = fr.frame_from_points(p[:, 2], p[:, 0], p[:, 1])
+    return rot
+
+
+def side_lengths(points, tris):
+    """Side lengths (T, 3) of triangles: |p1 - p0|, |p2 - p0|, |p2 - p1|."""
+    p = np.asarray(points, dtype=np.float64)[tris]
+    return np.stack([np.linalg.norm(p[:, 1] - p[:, 0], axis=1),
+                     np.linalg.norm(p[:, 2] - p[:, 0], axis=1),
+                     np.linalg.norm(p[:, 2] - p[:, 1], axis=1)], axis=1)
+
+
+def local_edges_from_lengths(lengths):
+    """In-frame edge vectors (T, 2, 3) of p1 - p0 and p2 - p0 from side lengths (T, 3).
+
+    p1 - p0 = (a, 0, 0); p2 - p0 = (x, y, 0) with x = (a^2 + b^2 - c^2) / 2a, y >= 0.
+    """
+    a, b, c = lengths[:, 0], lengths[:, 1], lengths[:, 2]
+    safe_a = np.where(a > 0, a, 1.0)
+    x = np.where(a > 0, (a * a + b * b - c * c) / (2.0 * safe_a), 0.0)
+    y = np.sqrt(np.maximum(b * b - x * x, 0.0))
+    out = np.zeros((lengths.shape[0], 2, 3))
+    out[:, 0, 0] = a
+    out[:, 1, 0] = x
+    out[:, 1, 1] = y
+    return out
+
+
+def project_rotations(m, iterations=8):
+    """Nearest rotations (polar factors) of matrices (T, 3, 3), batched.
+
+    Scaled Newton iteration X <- (zeta X + X^-T / zeta) / 2 with the cofactor inverse: a few
+    elementwise steps instead of a batched SVD. Matrices whose polar factor is a reflection
+    (det <= 0, far from any solution) fall back to the SVD with the sign fixed.
+    """
+    x = np.array(m, dtype=np.float64)
+    for _ in range(iterations):
+        c0, c1, c2 = x[..., :, 0], x[..., :, 1], x[..., :, 2]
+        cof = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=-1)
+        det = np.sum(c0 * cof[..., :, 0], axis=-1)
+        ok = det > 1e-300
+        if not np.all(ok):
+            break
+        inv_t = cof / det[..., None, None]
+        # Frobenius scaling (Higham) keeps the iteration quadratic from the first step
+        zeta = np.sqrt(np.sqrt(np.sum(inv_t * inv_t, axis=(-2, -1))
+                               / np.sum(x * x, axis=(-2, -1))))[..., None, None]
+        x_new = 0.5 * (zeta * x + inv_t / zeta)
+        change = np.max(np.abs(x_new - x))
+        x = x_new
+        if change < 1e-15:
+            break
+    c0, c1, c2 = x[..., :, 0], x[..., :, 1], x[..., :, 2]
+    det = np.sum(c0 * np.cross(c1, c2), axis=-1)
+    bad = ~(np.abs(det - 1.0) < 1e-9)
+    if np.any(bad):
+        u, _, vt = np.linalg.svd(np.asarray(m, dtype=np.float64)[bad])
+        d = np.sign(np.linalg.det(u @ vt))
+        d = np.where(d == 0, 1.0, d)
+        u[..., :, 2] *= d[..., None]
+        x[bad] = u @ vt
+    return x
+
+
+class MeshClosure:
+    """Least-squares closure of a triangle mesh between two keys (prepared once, solved per f).
+
+    Parameters
+    ----------
+    v0, v1 : (n, 3) key positions.
+    tris : (T, 3) int triangles (for example ``topology.triangulate(faces)[0]``).
+    tol, maxiter : PCG stopping rule of both solves (relative residual per right-hand side).
+
+    ``solve(f, initial=None)`` returns (n, 3) positions. ``last_report`` holds the iteration
+    counts and residuals of the latest solve.
+
+    Raises MorphError for mismatched or non-finite keys and out-of-range triangles.
+    """
+
+    def __init__(self, v0, v1, tris, *, tol=DEFAULT_TOL, maxiter=DEFAULT_MAXITER):
+        v0 = np.asarray(v0, dtype=np.float64)
+        v1 = np.asarray(v1, dtype=np.float64)
+        tris = np.asarray(tris, dtype=np.int64)
+        if v0.ndim != 2 or v0.shape[1] != 3 or v0.shape != v1.shape:
+            raise MorphError(f"MeshClosure: keys must both be (n, 3), got {v0.shape} and {v1.shape}")
+        if not (np.all(np.isfinite(v0)) and np.all(np.isfinite(v1))):
+            bad = int(np.flatnonzero(~(np.isfinite(v0).all(1) & np.isfinite(v1).all(1)))[0])
+            raise MorphError(f"MeshClosure: vertex {bad} has a non-finite coordinate")
+        tris = tris.reshape(-1, 3)
+        n = v0.shape[0]
+        if tris.size and (tris.min() < 0 or tris.max() >= n):
+            bad = int(np.flatnonzero(((tris < 0) | (tris >= n)).any(1))[0])
+            raise MorphError(f"MeshClosure: triangle {bad} has a vertex index outside 0..{n - 1}")
+        self.v0, self.v1, self.tris = v0, v1, tris
+        self.n_vertices, self.n_triangles = n, tris.shape[0]
+        self.tol, self.maxiter = tol, maxiter
+        self.last_report = {}
+        self._prev = None  # (G, x) of the latest solve, raw placement: warm start of a bake
+        self._prepare_frames()
+        self._prepare_positions()
+
+    # -- preparation (topology and keys only) ------------------------------------------------
+
+    def _prepare_frames(self):
+        tris, n_tri = self.tris, self.n_triangles
+        self.lengths0 = side_lengths(self.v0, tris)
+        self.lengths1 = side_lengths(self.v1, tris)
+        self.frames0 = triangle_frames(self.v0, tris)
+        self.frames1 = triangle_frames(self.v1, tris)
+        adj = triangle_adjacency(tris)
+        pairs = adj.pairs
+        self.pairs = pairs
+        rel0 = np.matmul(np.swapaxes(self.frames0[pairs[:, 0]], 1, 2), self.frames0[pairs[:, 1]])
+        rel1 = np.matmul(np.swapaxes(self.frames1[pairs[:, 0]], 1, 2), self.frames1[pairs[:, 1]])
+        self.rel_q0 = fr.quat_from_matrix(rel0)
+        self.rel_q1 = fr.quat_from_matrix(rel1)
+        # components of the triangles' dual graph: one anchor triangle each (its lowest index)
+        self.n_tri_comp, self.tri_comp = connected_components(n_tri, pairs)
+        first = np.full(self.n_tri_comp, n_tri, dtype=np.int64)
+        np.minimum.at(first, self.tri_comp, np.arange(n_tri))
+        self.anchor_tris = first
+        # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -R_kl, A_lk = -R_kl^T
+        rows = np.r_[pairs[:, 0], pairs[:, 1]]
+        cols = np.r_[pairs[:, 1], pairs[:, 0]]
+        self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
+        self._fixed_tri = np.zeros(n_tri, dtype=bool)
+        self._fixed_tri[self.anchor_tris] = True
+        # entries coupling to a fixed triangle are dropped (the residual form keeps them)
+        self._keep_entry = ~(self._fixed_tri[rows] | self._fixed_tri[cols])
+        deg = np.bincount(rows, minlength=n_tri).astype(np.float64)
+        self._deg = np.where(self._fixed_tri, 1.0, np.maximum(deg, 1.0))
+
+    def _prepare_positions(self):
+        n, tris = self.n_vertices, self.tris
+        # directed triangle edges (a, b): p1 - p0, p2 - p0, p2 - p1 per triangle
+        self._edge_a = tris[:, [0, 0, 1]].reshape(-1)
+        self._edge_b = tris[:, [1, 2, 2]].reshape(-1)
+        a, b = self._edge_a, self._edge_b
+        ones = np.ones(a.size)
+        lap = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
+                                        np.r_[-ones, -ones, ones, ones], (n, n))
+        self.n_vert_comp, self.vert_comp = connected_components(n, tris)
+        fixed = np.full(self.n_vert_comp, n, dtype=np.int64)
+        np.minimum.at(fixed, self.vert_comp, np.arange(n))
+        self.fixed_vertices = fixed
+        self._fixed_vert = np.zeros(n, dtype=bool)
+        self._fixed_vert[fixed] = True
+        self.laplacian = lap
+        self.laplacian_fixed = lap.with_fixed(fixed)
+        self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
+
+    # -- per in-between -------------------------------------------------------------------
+
+    def relative_rotations(self, f):
+        """Interpolated relative rotations R_kl(f) (P, 3, 3) of the adjacent pairs."""
+        return fr.matrix_from_quat(fr.quat_slerp(self.rel_q0, self.rel_q1, f))
+
+    def local_edges(self, f):
+        """In-frame edge vectors (T, 2, 3) of p1 - p0, p2 - p0 at f (side lengths blended)."""
+        lengths = np.maximum((1.0 - f) * self.lengths0 + f * self.lengths1, 0.0)
+        return local_edges_from_lengths(lengths)
+
+    def _frame_matrix(self, f):
+        rel = self.relative_rotations(f)
+        n_tri = self.n_triangles
+        off = np.concatenate([-rel, -np.swapaxes(rel, 1, 2)])
+        full_blocks = np.zeros((self._nbr.shape[0], n_tri, 3, 3))
+        full_blocks[self._slot, self._row] = off
+        diag = self._deg[:, None, None] * np.eye(3)
+        deg_full = np.bincount(self._row, minlength=n_tri).astype(np.float64)
+        full = sparse.BlockELLMatrix(deg_full[:, None, None] * np.eye(3), self._nbr, full_blocks)
+        blocks = full_blocks.copy()
+        blocks[self._slot[~self._keep_entry], self._row[~self._keep_entry]] = 0.0
+        return full, sparse.BlockELLMatrix(diag, self._nbr, blocks)
+
+    def _anchor_frames(self, f, initial):
+        """Frames the anchor triangles are held at: those of ``initial``, else key slerp."""
+        a = self.anchor_tris
+        if initial is not None:
+            return triangle_frames(initial, self.tris[a])
+        q = fr.quat_slerp(fr.quat_from_matrix(self.frames0[a]), fr.quat_from_matrix(self.frames1[a]), f)
+        return fr.matrix_from_quat(q)
+
+    def _rotate_components(self, g, anchor_frames):
+        """Rotate each component of frames G = F^T so its anchor triangle gets anchor_frames."""
+        out = np.empty_like(g)
+        for c in range(self.n_tri_comp):  # loop over components, not triangles
+            idx = self.tri_comp == c
+            cur = g[self.anchor_tris[c]].T  # F of the anchor
+            rot = anchor_frames[c] @ cur.T   # F_new = rot F  =>  G_new = G rot^T
+            out[idx] = g[idx] @ rot.T
+        return out
+
+    def solve_frames(self, f, initial=None):
+        """Least-squares frames (T, 3, 3) (columns X, Y, Z) at blend value f."""
+        full, fixed_mat = self._frame_matrix(f)
+        anchor = self._anchor_frames(f, initial)
+        candidates = []
+        if initial is not None:
+            candidates.append(np.swapaxes(triangle_frames(initial, self.tris), 1, 2))
+        if self._prev is not None:
+            candidates.append(self._prev[0])
+        if not candidates:
+            candidates.append(np.swapaxes(self._anchor_frames(f, None)[self.tri_comp], 1, 2))
+        # warm start: the candidate with the smallest residual, anchors set exactly
+        best, best_res, best_norm = None, None, np.inf
+        for cand in candidates:
+            cand = self._rotate_components(cand, anchor)
+            res = -full.matvec(cand)
+            res[self._fixed_tri] = 0.0
+            norm = float(np.sqrt(np.sum(res * res)))
+            if norm < best_norm:
+                best, best_res, best_norm = cand, res, norm
+        # solve A' delta = r with delta = 0 on the anchors (residual form of the elimination)
+        scale = max(np.sqrt(self.n_triangles * 3.0), 1.0)  # ||A G|| scale of a unit residual
+        precond = sparse.jacobi(self._deg)
+        delta, info = sparse.pcg(fixed_mat.matvec, best_res, precond=precond,
+                                 tol=0.0, atol=self.tol * scale, maxiter=self.maxiter)
+        g = best + delta
+        self.last_report["frames"] = info.as_dict()
+        self.last_report["frames"]["initial_residual"] = best_norm / scale
+        return project_rotations(np.swapaxes(g, 1, 2)), g
+
+    def solve_positions(self, f, frames, initial=None):
+        """Least-squares positions (n, 3) given triangle frames (T, 3, 3) at blend value f."""
+        local = self.local_edges(f)
+        d = np.matmul(frames[:, None], local[..., None])[..., 0]  # (T, 2, 3) world edges
+        d = np.concatenate([d, d[:, 1:2] - d[:, 0:1]], axis=1).reshape(-1, 3)
+        n = self.n_vertices
+        rhs = np.zeros((n, 3))
+        for j in range(3):
+            rhs[:, j] = (np.bincount(self._edge_b, weights=d[:, j], minlength=n)
+                         - np.bincount(self._edge_a, weights=d[:, j], minlength=n))
+        if initial is not None:
+            x0 = np.array(initial, dtype=np.float64)
+        else:
+            x0 = (1.0 - f) * self.v0 + f * self.v1
+        if self._prev is not None:
+            prev = self._prev[1]
+            shift = x0[self.fixed_vertices] - prev[self.fixed_vertices]
+            cand = prev + shift[self.vert_comp]
+            cands = [x0, cand]
+        else:
+            cands = [x0]
+        best, best_res, best_norm = None, None, np.inf
+        for cand in cands:
+            res = rhs - self.laplacian.matvec(cand)
+            res[self._fixed_vert] = 0.0
+            norm = float(np.sqrt(np.sum(res * res)))
+            if norm < best_norm:
+                best, best_res, best_norm = cand, res, norm
+        scale = max(float(np.sqrt(np.sum(rhs * rhs))), 1e-300)
+        delta, info = sparse.pcg(self.laplacian_fixed.matvec, best_res,
+                                 precond=self.position_precond, tol=0.0,
+                                 atol=self.tol * scale, maxiter=self.maxiter)
+        self.last_report["positions"] = info.as_dict()
+        self.last_report["positions"]["initial_residual"] = best_norm / scale
+        return best + delta
+
+    def solve(self, f, initial=None, *, fit_initial=True):
+        """Closed in-between at blend value f (a float; f(t), not t).
+
+        Parameters
+        ----------
+        f : float, the blend value (0 gives key 0, 1 key 1; values outside extrapolate).
+        initial : (n, 3) optional guess (the marching result): warm start, anchor frames and
+            placement. Without it the previous solve (in a bake) or the key blend is used.
+        fit_initial : rigidly fit each connected component to ``initial`` (when given).
+
+        Returns (n, 3) positions.
+        """
+        f = float(f)
+        if initial is not None:
+            initial = np.asarray(initial, dtype=np.float64)
+            if initial.shape != self.v0.shape or not np.all(np.isfinite(initial)):
+                raise MorphError(f"MeshClosure.solve: initial must be finite (n, 3) = "
+                                 f"{self.v0.shape}, got {initial.shape}")
+        self.last_report = {"f": f}
+        if self.n_triangles == 0:
+            return (1.0 - f) * self.v0 + f * self.v1 if initial is None else initial.copy()
+        frames, g = self.solve_frames(f, initial)
+        x = self.solve_positions(f, frames, initial)
+        self._prev = (g, x)
+        in_tri = np.zeros(self.n_vertices, dtype=bool)
+        in_tri[self.tris.reshape(-1)] = True
+        if initial is not None:
+            x[~in_tri] = initial[~in_tri]
+            if fit_initial:
+                x = self._fit_components(x, initial)
+        else:
+            x[~in_tri] = ((1.0 - f) * self.v0 + f * self.v1)[~in_tri]
+        return x
+
+    def _fit_components(self, x, target):
+        out = x.copy()
+        if self.n_vert_comp == 1:
+            rot, shift = fr.rigid_fit(x, target)
+            return x @ rot.T + shift
+        for c in range(self.n_vert_comp):  # loop over components
+            idx = np.flatnonzero(self.vert_comp == c)
+            if idx.size >= 3:
+                rot, shift = fr.rigid_fit(x[idx], target[idx])
+                out[idx] = x[idx] @ rot.T + shift
+            else:
+                out[idx] = target[idx]
+        return out

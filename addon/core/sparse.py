@@ -1,0 +1,420 @@
+"""Sparse symmetric systems in numpy: CSR and block-ELL matrices, preconditioned CG.
+
+Blender ships numpy but not scipy, so the mesh closure (``mesh_closure``) solves its
+least-squares problems here. Everything works on several right-hand sides at once: a vector
+is an array whose *last* axis indexes the right-hand sides (``(n, m)`` for a scalar matrix,
+``(n, b, m)`` for a matrix of ``b x b`` blocks), and CG runs one independent recurrence per
+right-hand side, vectorized.
+
+- ``CSRMatrix``: scalar entries, built from COO triplets (duplicates are summed).
+- ``BlockELLMatrix``: ``b x b`` blocks, each row a diagonal block plus a few off-diagonal
+  slots (ELLPACK layout: a triangle has at most a few neighbours, so padding is cheap and the
+  product is a handful of batched matmuls, no scatter).
+- ``pcg``: preconditioned conjugate gradients with warm start, tolerance and an iteration
+  report; preconditioners: ``jacobi``, ``block_jacobi`` and ``AggregationAMG`` (a smoothed
+  algebraic multigrid V-cycle by pairwise aggregation, for graph Laplacians).
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def _coo_sum_duplicates(rows, cols, vals, n_cols):
+    """Sort COO triplets by (row, col) and sum duplicates; vals may carry trailing axes."""
+    rows = np.asarray(rows, dtype=np.int64).ravel()
+    cols = np.asarray(cols, dtype=np.int64).ravel()
+    vals = np.asarray(vals, dtype=np.float64)
+    key = rows * n_cols + cols
+    order = np.argsort(key, kind="stable")
+    key = key[order]
+    vals = vals[order]
+    if key.size == 0:
+        return rows[:0], cols[:0], vals
+    start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    summed = np.add.reduceat(vals, start, axis=0)
+    return key[start] // n_cols, key[start] % n_cols, summed
+
+
+class CSRMatrix:
+    """A scalar sparse matrix in compressed sparse row form.
+
+    Attributes: ``indptr`` (n_rows + 1,), ``indices`` (nnz,), ``data`` (nnz,), ``shape``.
+    """
+
+    def __init__(self, indptr, indices, data, shape):
+        self.indptr = np.asarray(indptr, dtype=np.int64)
+        self.indices = np.asarray(indices, dtype=np.int64)
+        self.data = np.asarray(data, dtype=np.float64)
+        self.shape = (int(shape[0]), int(shape[1]))
+        if self.indptr.shape != (self.shape[0] + 1,) or self.indices.shape != self.data.shape:
+            raise ValueError("CSRMatrix: inconsistent indptr / indices / data sizes")
+        counts = np.diff(self.indptr)
+        self._row_of = np.repeat(np.arange(self.shape[0]), counts)
+        self._nonempty = np.flatnonzero(counts > 0)
+
+    @classmethod
+    def from_coo(cls, rows, cols, vals, shape):
+        """Build from triplets ``(rows[i], cols[i], vals[i])``; duplicate entries are summed.
+
+        Raises ValueError when an index is outside ``shape``.
+        """
+        n_rows, n_cols = int(shape[0]), int(shape[1])
+        rows = np.asarray(rows, dtype=np.int64).ravel()
+        cols = np.asarray(cols, dtype=np.int64).ravel()
+        vals = np.broadcast_to(np.asarray(vals, dtype=np.float64), rows.shape)
+        if rows.size and (rows.min() < 0 or rows.max() >= n_rows
+                          or cols.min() < 0 or cols.max() >= n_cols):
+            raise ValueError(f"CSRMatrix.from_coo: index outside the shape {shape}")
+        r, c, v = _coo_sum_duplicates(rows, cols, vals, n_cols)
+        indptr = np.zeros(n_rows + 1, dtype=np.int64)
+        np.cumsum(np.bincount(r, minlength=n_rows), out=indptr[1:])
+        return cls(indptr, c, v, (n_rows, n_cols))
+
+    @property
+    def nnz(self):
+        return int(self.data.size)
+
+    def matvec(self, x):
+        """Return ``A @ x`` for x of shape (n_cols,) or (n_cols, m) (m right-hand sides)."""
+        x = np.asarray(x, dtype=np.float64)
+        # np.take is several times faster than fancy indexing on multi-column arrays
+        prod = self.data.reshape((-1,) + (1,) * (x.ndim - 1)) * np.take(x, self.indices, axis=0)
+        out = np.zeros((self.shape[0],) + x.shape[1:])
+        if self._nonempty.size:
+            out[self._nonempty] = np.add.reduceat(prod, self.indptr[self._nonempty], axis=0)
+        return out
+
+    __matmul__ = matvec
+
+    def diagonal(self):
+        """The main diagonal, shape (min(shape),)."""
+        diag = np.zeros(min(self.shape))
+        on_diag = self.indices == self._row_of
+        diag[self._row_of[on_diag]] = self.data[on_diag]
+        return diag
+
+    def to_coo(self):
+        """Return (rows, cols, data)."""
+        return self._row_of.copy(), self.indices.copy(), self.data.copy()
+
+    def toarray(self):
+        """Dense copy (for tests and tiny coarse systems)."""
+        dense = np.zeros(self.shape)
+        np.add.at(dense, (self._row_of, self.indices), self.data)
+        return dense
+
+    def with_fixed(self, fixed):
+        """Dirichlet elimination: rows and columns of ``fixed`` become those of the identity.
+
+        Solve ``A' x = b'`` with ``b'[fixed] = value`` and ``b'[free] = b - A[:, fixed] value``
+        (see ``fixed_rhs_correction``) to get the solution with ``x[fixed] = value``.
+        """
+        fixed_mask = np.zeros(self.shape[0], dtype=bool)
+        fixed_mask[np.asarray(fixed, dtype=np.int64)] = True
+        keep = ~(fixed_mask[self._row_of] | fixed_mask[self.indices])
+        fixed_idx = np.flatnonzero(fixed_mask)
+        rows = np.r_[self._row_of[keep], fixed_idx]
+        cols = np.r_[self.indices[keep], fixed_idx]
+        vals = np.r_[self.data[keep], np.ones(fixed_idx.size)]
+        return CSRMatrix.from_coo(rows, cols, vals, self.shape)
+
+
+@dataclass
+class BlockELLMatrix:
+    """A square matrix of ``b x b`` blocks: one diagonal block per row plus off-diagonal slots.
+
+    ``diag`` (n, b, b); ``neighbours`` (S, n) column indices of the off-diagonal slots (padding
+    slots point at the row itself and hold zero blocks); ``blocks`` (S, n, b, b).
+    """
+
+    diag: np.ndarray
+    neighbours: np.ndarray
+    blocks: np.ndarray = field(repr=False)
+
+    @staticmethod
+    def slots(rows, cols, n):
+        """Slot layout of off-diagonal entries (rows[i], cols[i]): returns (neighbours, slot, row).
+
+        ``slot[i]`` is the position of entry i in its row; build the block array as
+        ``blocks = zeros((S, n, b, b)); blocks[slot, rows] = entry_blocks``.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        cols = np.asarray(cols, dtype=np.int64)
+        order = np.argsort(rows, kind="stable")
+        counts = np.bincount(rows, minlength=n)
+        starts = np.r_[0, np.cumsum(counts)[:-1]]
+        slot = np.empty(rows.size, dtype=np.int64)
+        slot[order] = np.arange(rows.size) - starts[rows[order]]
+        n_slots = int(counts.max()) if rows.size else 0
+        neighbours = np.tile(np.arange(n), (n_slots, 1))
+        neighbours[slot, rows] = cols
+        return neighbours, slot, rows
+
+    @property
+    def n(self):
+        return self.diag.shape[0]
+
+    def matvec(self, x):
+        """Return ``A @ x`` for x of shape (n, b) or (n, b, m)."""
+        x = np.asarray(x, dtype=np.float64)
+        vec = x.ndim == 2
+        if vec:
+            x = x[..., None]
+        out = np.matmul(self.diag, x)
+        for s in range(self.neighbours.shape[0]):
+            out += np.matmul(self.blocks[s], np.take(x, self.neighbours[s], axis=0))
+        return out[..., 0] if vec else out
+
+    __matmul__ = matvec
+
+
+@dataclass
+class CGInfo:
+    """What ``pcg`` did: iterations, relative residual per right-hand side, convergence."""
+
+    iterations: int
+    residual: np.ndarray
+    converged: bool
+
+    def as_dict(self):
+        return {"iterations": self.iterations, "residual": float(np.max(self.residual, initial=0.0)),
+                "converged": bool(self.converged)}
+
+
+def _dot(a, b):
+    """Per-right-hand-side dot products: sum over every axis but the last."""
+    axes = tuple(range(a.ndim - 1))
+    return np.sum(a * b, axis=axes)
+
+
+def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0):
+    """Preconditioned conjugate gradients for SPD ``A x = b``, several right-hand sides at once.
+
+    Parameters
+    ----------
+    matvec : callable x -> A x (x shaped like b).
+    b : array (..., m); the last axis indexes the m right-hand sides (m = 1: add the axis).
+    x0 : warm start, shaped like b (zeros if None).
+    precond : callable r -> M^-1 r (an SPD approximation of A^-1), or None.
+    tol, atol : stop when ``||r_j|| <= max(tol * ||b_j||, atol)`` for every column j.
+    maxiter : iteration cap (the returned info says whether it converged).
+
+    Returns ``(x, CGInfo)``. Columns that converge stop updating (their step is zeroed).
+    """
+    b = np.asarray(b, dtype=np.float64)
+    x = np.zeros_like(b) if x0 is None else np.array(x0, dtype=np.float64)
+    if x.shape != b.shape:
+        raise ValueError(f"pcg: warm start shape {x.shape} differs from right-hand side {b.shape}")
+    if precond is None:
+        precond = lambda r: r  # noqa: E731
+    b_norm = np.sqrt(_dot(b, b))
+    threshold = np.maximum(tol * b_norm, atol)
+    r = b - matvec(x)
+    r_norm = np.sqrt(_dot(r, r))
+    active = r_norm > threshold
+    it = 0
+    if np.any(active):
+        z = precond(r)
+        p = z.copy()
+        rz = _dot(r, z)
+        while it < maxiter:
+            it += 1
+            ap = matvec(p)
+            pap = _dot(p, ap)
+            alpha = np.where(active & (pap > 0), rz / np.where(pap > 0, pap, 1.0), 0.0)
+            x += alpha * p
+            r -= alpha * ap
+            r_norm = np.sqrt(_dot(r, r))
+            active &= r_norm > threshold
+            if not np.any(active):
+                break
+            z = precond(r)
+            rz_new = _dot(r, z)
+            beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
+            p = z + beta * p
+            rz = rz_new
+    rel = r_norm / np.where(b_norm > 0, b_norm, 1.0)
+    return x, CGInfo(it, rel, bool(np.all(r_norm <= threshold)))
+
+
+def jacobi(diagonal):
+    """Jacobi preconditioner r -> r / diag (diag of shape (n,); r of shape (n, ...))."""
+    d = np.asarray(diagonal, dtype=np.float64)
+    if np.any(d <= 0):
+        raise ValueError("jacobi: the diagonal must be positive (is the matrix SPD?)")
+    inv = 1.0 / d
+
+    def apply(r):
+        return inv.reshape((-1,) + (1,) * (r.ndim - 1)) * r
+
+    return apply
+
+
+def block_jacobi(diag_blocks):
+    """Block-Jacobi preconditioner: r_i -> D_i^-1 r_i, D_i the (b, b) diagonal blocks."""
+    inv = np.linalg.inv(np.asarray(diag_blocks, dtype=np.float64))
+
+    def apply(r):
+        return np.matmul(inv, r) if r.ndim == 3 else np.matmul(inv, r[..., None])[..., 0]
+
+    return apply
+
+
+# --------------------------------------------------------------------------------------------
+# Sparse products (for the multigrid hierarchy: P^T A P)
+
+
+def transpose(a):
+    """Transpose of a CSRMatrix."""
+    rows, cols, vals = a.to_coo()
+    return CSRMatrix.from_coo(cols, rows, vals, (a.shape[1], a.shape[0]))
+
+
+def spmatmul(a, b):
+    """Sparse product ``a @ b`` of two CSRMatrix (vectorized row expansion, then COO sum)."""
+    if a.shape[1] != b.shape[0]:
+        raise ValueError(f"spmatmul: shapes {a.shape} and {b.shape} do not chain")
+    a_rows, a_cols, a_vals = a.to_coo()
+    b_counts = np.diff(b.indptr)
+    reps = b_counts[a_cols]  # each a entry (i, k) meets every entry of b's row k
+    total = int(reps.sum())
+    out_rows = np.repeat(a_rows, reps)
+    # position inside b's row k for every expanded entry, then the global b index
+    first = np.repeat(np.cumsum(reps) - reps, reps)
+    b_index = np.repeat(b.indptr[a_cols], reps) + (np.arange(total) - first)
+    out_vals = np.repeat(a_vals, reps) * b.data[b_index]
+    return CSRMatrix.from_coo(out_rows, b.indices[b_index], out_vals, (a.shape[0], b.shape[1]))
+
+
+# --------------------------------------------------------------------------------------------
+# Algebraic multigrid by pairwise aggregation (smoothed aggregation, V-cycle)
+
+
+def _pairwise_aggregates(a, rounds=3, seed=0):
+    """Aggregate the nodes of a's graph into pairs (a few triples and singletons).
+
+    Rounds of mutual strongest-neighbour matching (vectorized, like Luby's algorithm), then
+    unmatched nodes join the aggregate of their strongest neighbour. Returns (agg (n,), n_agg).
+    """
+    n = a.shape[0]
+    rows, cols, vals = a.to_coo()
+    off = rows != cols
+    rows, cols = rows[off], cols[off]
+    strength = np.abs(vals[off])
+    # a fixed random tie-break keeps the matching deterministic and well spread
+    jitter = np.random.default_rng(seed).random(n)
+    score = strength * (1.0 + 1e-3 * (jitter[rows] + jitter[cols]))
+    partner = np.full(n, -1, dtype=np.int64)
+    for _ in range(rounds):
+        free = (partner[rows] < 0) & (partner[cols] < 0)
+        r, c, s = rows[free], cols[free], score[free]
+        if r.size == 0:
+            break
+        order = np.lexsort((-s, r))
+        r, c = r[order], c[order]
+        first = np.r_[True, r[1:] != r[:-1]]
+        choice = np.full(n, -1, dtype=np.int64)
+        choice[r[first]] = c[first]
+        nodes = np.flatnonzero(choice >= 0)
+        mutual = nodes[choice[choice[nodes]] == nodes]
+        partner[mutual] = choice[mutual]
+    agg = np.full(n, -1, dtype=np.int64)
+    leaders = np.flatnonzero((partner >= 0) & (np.arange(n) < np.maximum(partner, 0)))
+    agg[leaders] = np.arange(leaders.size)
+    agg[partner[leaders]] = agg[leaders]
+    n_agg = leaders.size
+    # unmatched nodes join their strongest aggregated neighbour, else stay alone
+    lonely = agg[rows] < 0
+    join = lonely & (agg[cols] >= 0)
+    if np.any(join):
+        r, c, s = rows[join], cols[join], score[join]
+        order = np.lexsort((-s, r))
+        r, c = r[order], c[order]
+        first = np.r_[True, r[1:] != r[:-1]]
+        agg[r[first]] = agg[c[first]]
+    alone = np.flatnonzero(agg < 0)
+    agg[alone] = n_agg + np.arange(alone.size)
+    return agg, n_agg + alone.size
+
+
+def _spectral_radius_dinv_a(a, dinv, iters=12, seed=1):
+    """Power-iteration estimate of rho(D^-1 A) (slightly inflated, for safe damping)."""
+    x = np.random.default_rng(seed).standard_normal(a.shape[0])
+    rho = 1.0
+    for _ in range(iters):
+        y = dinv * a.matvec(x)
+        rho = np.linalg.norm(y) / max(np.linalg.norm(x), 1e-300)
+        x = y / max(np.linalg.norm(y), 1e-300)
+    return 1.05 * rho
+
+
+class AggregationAMG:
+    """Smoothed-aggregation algebraic multigrid for a scalar SPD CSRMatrix (a preconditioner).
+
+    Built once (topology only, for graph Laplacians), applied as a symmetric V-cycle with
+    damped-Jacobi smoothing: ``amg(r)`` approximates ``A^-1 r`` for r of shape (n,) or (n, m),
+    so it can be passed to ``pcg`` as ``precond``. Two pairwise matchings per level coarsen by
+    about 4; the coarsest level (<= ``coarse_size`` nodes) is solved densely.
+    """
+
+    def __init__(self, a, *, coarse_size=200, max_levels=20, smooth_steps=1):
+        self.levels = []  # (A, dinv, omega, P, R) per fine level
+        self.smooth_steps = smooth_steps
+        current = a
+        while current.shape[0] > coarse_size and len(self.levels) < max_levels:
+            diag = current.diagonal()
+            if np.any(diag <= 0):
+                raise ValueError("AggregationAMG: the matrix must have a positive diagonal")
+            dinv = 1.0 / diag
+            rho = _spectral_radius_dinv_a(current, dinv)
+            agg, n_agg = _pairwise_aggregates(current)
+            coarse_a = CSRMatrix.from_coo(agg, agg, np.ones(agg.size), (n_agg, n_agg))
+            # second matching on the aggregated graph: about 4 nodes per aggregate
+            p0_graph = CSRMatrix.from_coo(np.arange(agg.size), agg, np.ones(agg.size),
+                                          (agg.size, n_agg))
+            coarse_a = spmatmul(transpose(p0_graph), spmatmul(current, p0_graph))
+            agg2, n_agg2 = _pairwise_aggregates(coarse_a, seed=len(self.levels) + 1)
+            agg = agg2[agg]
+            n_agg = n_agg2
+            if n_agg >= 0.9 * current.shape[0]:
+                break  # coarsening stalled (graph without edges)
+            p = self._smoothed_prolongator(current, dinv, rho, agg, n_agg)
+            r = transpose(p)
+            coarse = spmatmul(r, spmatmul(current, p))
+            self.levels.append((current, dinv, 4.0 / (3.0 * rho), p, r))
+            current = coarse
+        self.coarse_inverse = np.linalg.pinv(current.toarray())
+        self.coarse_n = current.shape[0]
+
+    @staticmethod
+    def _smoothed_prolongator(a, dinv, rho, agg, n_agg):
+        """P = (I - omega D^-1 A) P0 with P0 the aggregate indicator, omega = 4 / (3 rho)."""
+        omega = 4.0 / (3.0 * rho)
+        rows, cols, vals = a.to_coo()
+        n = a.shape[0]
+        p_rows = np.r_[np.arange(n), rows]
+        p_cols = np.r_[agg, agg[cols]]
+        p_vals = np.r_[np.ones(n), -omega * dinv[rows] * vals]
+        return CSRMatrix.from_coo(p_rows, p_cols, p_vals, (n, n_agg))
+
+    @property
+    def n_levels(self):
+        return len(self.levels) + 1
+
+    def _cycle(self, level, b):
+        if level == len(self.levels):
+            return self.coarse_inverse @ b
+        a, dinv, omega, p, r = self.levels[level]
+        dscale = dinv.reshape((-1,) + (1,) * (b.ndim - 1)) * omega
+        x = dscale * b
+        for _ in range(self.smooth_steps - 1):
+            x += dscale * (b - a.matvec(x))
+        coarse_rhs = r.matvec(b - a.matvec(x))
+        x += p.matvec(self._cycle(level + 1, coarse_rhs))
+        for _ in range(self.smooth_steps):
+            x += dscale * (b - a.matvec(x))
+        return x
+
+    def __call__(self, r):
+        return self._cycle(0, np.asarray(r, dtype=np.float64))
