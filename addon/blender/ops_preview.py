@@ -1,0 +1,120 @@
+"""Live preview: a copy of the source that shows the in-between at the panel's t.
+
+The blender (``MeshBlender`` or the straight line) is prepared once when the preview starts
+and cached; moving the slider only evaluates ``.at(t)`` and writes positions with one
+``foreach_set`` on the ``position`` attribute, fast enough for ~10^4 vertices while dragging.
+Turning the preview off removes the copy, its mesh and nothing else.
+"""
+
+import bpy
+import numpy as np
+from bpy.props import EnumProperty
+
+from . import io_mesh, ops_bake
+from ..core.errors import MorphError
+
+PREVIEW_TAG = "intrinsic_morph_preview"
+
+# scene name -> {"object": name, "blender": ..., "inverse": (4, 4)}
+_cache = {}
+
+
+def preview_object(scene):
+    entry = _cache.get(scene.name)
+    if entry is None:
+        return None
+    return bpy.data.objects.get(entry["object"])
+
+
+def start_preview(context, options):
+    """Prepare the blender once and create the preview copy. Raises MorphError."""
+    stop_preview(context)
+    preview_options = dict(options, output="FRAMES")  # reading only; no output is written
+    job = ops_bake.prepare_job(context, preview_options)
+    source = job.source
+    data = source.data.copy()
+    data.name = f"{source.name} morph preview"
+    obj = bpy.data.objects.new(f"{source.name} Morph Preview", data)
+    if data.shape_keys is not None:
+        obj.shape_key_clear()
+    obj[PREVIEW_TAG] = source.name
+    obj.matrix_world = source.matrix_world
+    obj.show_wire = True
+    context.scene.collection.objects.link(obj)
+    _cache[context.scene.name] = {
+        "object": obj.name,
+        "blender": job.blender,
+        "inverse": np.linalg.inv(np.array(source.matrix_world, dtype=np.float64)),
+    }
+    context.scene.intrinsic_morph.preview_active = True
+    update_preview(context)
+    return obj
+
+
+def update_preview(context):
+    """Show the in-between at the scene's preview t on the preview copy (if any)."""
+    scene = context.scene
+    entry = _cache.get(scene.name)
+    obj = preview_object(scene)
+    if entry is None or obj is None:
+        return
+    world = entry["blender"].at(float(scene.intrinsic_morph.preview_t))
+    inverse = entry["inverse"]
+    io_mesh.set_positions(obj.data, world @ inverse[:3, :3].T + inverse[:3, 3])
+
+
+def stop_preview(context):
+    """Remove the preview copy and its mesh; forget the cached blender."""
+    scene = context.scene
+    _cache.pop(scene.name, None)
+    for obj in [o for o in bpy.data.objects if PREVIEW_TAG in o]:
+        mesh = obj.data
+        bpy.data.objects.remove(obj)
+        if mesh is not None and mesh.users == 0:
+            bpy.data.meshes.remove(mesh)
+    settings = getattr(scene, "intrinsic_morph", None)
+    if settings is not None and settings.preview_active:
+        settings.preview_active = False
+
+
+class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
+    """Show (or hide) a live preview copy of the in-between at the panel's t"""
+
+    bl_idname = "intrinsic_morph.preview"
+    bl_label = "Morph Preview"
+    bl_options = {"REGISTER"}
+
+    action: EnumProperty(
+        name="Action",
+        items=(("TOGGLE", "Toggle", ""), ("START", "Start", ""), ("STOP", "Stop", "")),
+        default="TOGGLE")
+
+    @classmethod
+    def poll(cls, context):
+        if context.scene.intrinsic_morph.preview_active:
+            return True
+        problem = ops_bake.selection_problem(context)
+        if problem:
+            cls.poll_message_set(problem)
+            return False
+        return True
+
+    def execute(self, context):
+        settings = context.scene.intrinsic_morph
+        start = self.action == "START" or (self.action == "TOGGLE" and not settings.preview_active)
+        if not start:
+            stop_preview(context)
+            return {"FINISHED"}
+        try:
+            start_preview(context, ops_bake.options_of(settings))
+        except (MorphError, ValueError) as err:
+            self.report({"ERROR"}, str(err))
+            return {"CANCELLED"}
+        return {"FINISHED"}
+
+
+classes = (INTRINSIC_MORPH_OT_preview,)
+
+
+def unregister():
+    _cache.clear()

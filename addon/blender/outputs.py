@@ -1,0 +1,297 @@
+"""Writing and clearing bake outputs: shape keys, frame objects, point caches.
+
+What a bake makes is tagged so a re-bake replaces only ours and Clear removes only ours:
+
+- shape keys: the Key datablock's custom property ``intrinsic_morph_keys`` lists our key
+  names (and our F-curves are the ones whose data path names those keys);
+- frames: the collection and each frame object carry ``intrinsic_morph_source`` (the source
+  object's name);
+- point cache: the copy carrying the Mesh Cache modifier carries the same tag.
+"""
+
+import contextlib
+import os
+
+import bpy
+import numpy as np
+
+from . import io_mesh, io_pc2
+
+KEYS_TAG = "intrinsic_morph_keys"
+SOURCE_TAG = "intrinsic_morph_source"
+KIND_TAG = "intrinsic_morph_kind"
+
+
+# --------------------------------------------------------------------------- animation
+
+def fcurves_of(id_data):
+    """The F-curves animating an ID (Blender 4.2 actions and 4.4+ layered actions)."""
+    anim = id_data.animation_data
+    if anim is None or anim.action is None:
+        return None
+    action = anim.action
+    if hasattr(action, "layers") and getattr(anim, "action_slot", None) is not None:
+        from bpy_extras import anim_utils
+
+        channelbag = anim_utils.action_get_channelbag_for_slot(action, anim.action_slot)
+        return channelbag.fcurves if channelbag is not None else None
+    return getattr(action, "fcurves", None)
+
+
+def set_linear(id_data, data_paths):
+    """Linear interpolation on every keyframe of the F-curves with these data paths."""
+    fcurves = fcurves_of(id_data)
+    if fcurves is None:
+        return
+    for fcurve in fcurves:
+        if fcurve.data_path in data_paths:
+            for point in fcurve.keyframe_points:
+                point.interpolation = "LINEAR"
+
+
+def remove_fcurves(id_data, data_paths):
+    """Remove the F-curves with these data paths; drop the action when it becomes empty."""
+    fcurves = fcurves_of(id_data)
+    if fcurves is None:
+        return
+    for fcurve in [fc for fc in fcurves if fc.data_path in data_paths]:
+        fcurves.remove(fcurve)
+    if len(fcurves) == 0:
+        action = id_data.animation_data.action
+        id_data.animation_data.action = None
+        if action.users == 0:
+            bpy.data.actions.remove(action)
+
+
+def _key_path(name):
+    return f'key_blocks["{name}"].value'
+
+
+# --------------------------------------------------------------------------- shape keys
+
+def our_key_names(obj):
+    """Names of our shape keys on a mesh object (those that still exist)."""
+    keys = getattr(obj.data, "shape_keys", None)
+    if keys is None or KEYS_TAG not in keys:
+        return []
+    return [name for name in keys[KEYS_TAG] if name in keys.key_blocks]
+
+
+@contextlib.contextmanager
+def our_keys_muted(obj):
+    """Mute our own keys while reading an evaluated mesh, so a re-bake ignores them."""
+    names = our_key_names(obj) if obj.type == "MESH" else []
+    blocks = [obj.data.shape_keys.key_blocks[n] for n in names]
+    before = [b.mute for b in blocks]
+    for b in blocks:
+        b.mute = True
+    try:
+        yield
+    finally:
+        for b, mute in zip(blocks, before):
+            b.mute = mute
+
+
+def clear_shape_keys(obj):
+    """Remove our shape keys and their F-curves; the Basis goes only if nothing else is left."""
+    names = our_key_names(obj)
+    keys = getattr(obj.data, "shape_keys", None)
+    if keys is None or KEYS_TAG not in keys:
+        return 0
+    remove_fcurves(keys, {_key_path(n) for n in names})
+    for name in names:
+        obj.shape_key_remove(keys.key_blocks[name])
+    basis_ours = bool(keys.get("intrinsic_morph_basis", False))
+    del keys[KEYS_TAG]
+    if basis_ours and len(keys.key_blocks) == 1:
+        obj.shape_key_clear()  # we created the Basis and nothing of the user's remains
+    elif "intrinsic_morph_basis" in keys:
+        del keys["intrinsic_morph_basis"]
+    return 1 if names else 0
+
+
+def write_shape_keys(job):
+    """One key per in-between plus the target on the source, keyed to play over the range."""
+    source = job.source
+    clear_shape_keys(source)
+    local = _local(source, job.positions)
+    created_basis = source.data.shape_keys is None
+    if created_basis:
+        source.shape_key_add(name="Basis", from_mix=False)
+    keys = source.data.shape_keys
+    names = []
+    count = len(job.times) - 1
+    for i in range(1, count + 1):
+        name = "Morph Target" if i == count else f"Morph {i:02d}"
+        block = source.shape_key_add(name=name, from_mix=False)
+        io_mesh.set_shape_key_positions(block, local[i])
+        block.slider_min, block.slider_max = 0.0, 1.0
+        names.append(block.name)
+    keys[KEYS_TAG] = names
+    keys["intrinsic_morph_basis"] = created_basis
+    frames = job.frame_numbers
+    for i, name in enumerate(names, start=1):  # a tent: 0 at the neighbours, 1 at its frame
+        block = keys.key_blocks[name]
+        for j, value in ((i - 1, 0.0), (i, 1.0), (i + 1, 0.0)):
+            if j <= count:
+                block.value = value
+                block.keyframe_insert("value", frame=float(frames[j]))
+        block.value = 0.0
+    set_linear(keys, {_key_path(n) for n in names})
+    return f"{len(names)} shape keys on '{source.name}'"
+
+
+# --------------------------------------------------------------------------- frames
+
+def _tagged_collections(source_name):
+    return [c for c in bpy.data.collections
+            if c.get(SOURCE_TAG) == source_name and c.get(KIND_TAG) == "FRAMES"]
+
+
+def _tagged_objects(source_name, kind):
+    return [o for o in bpy.data.objects
+            if o.get(SOURCE_TAG) == source_name and o.get(KIND_TAG) == kind]
+
+
+def _remove_object(obj):
+    data = obj.data
+    action = obj.animation_data.action if obj.animation_data else None
+    bpy.data.objects.remove(obj)
+    if data is not None and data.users == 0:
+        if isinstance(data, bpy.types.Mesh):
+            bpy.data.meshes.remove(data)
+        elif isinstance(data, bpy.types.Curve):
+            bpy.data.curves.remove(data)
+    if action is not None and action.users == 0:
+        bpy.data.actions.remove(action)
+
+
+def clear_frames(source_name):
+    removed = 0
+    for obj in _tagged_objects(source_name, "FRAME"):
+        _remove_object(obj)
+    for collection in _tagged_collections(source_name):
+        bpy.data.collections.remove(collection)
+        removed += 1
+    return removed
+
+
+def _copy_data(source, depsgraph=None):
+    """A copy of the source's data without shape keys (the evaluated mesh if asked)."""
+    if depsgraph is not None:
+        return bpy.data.meshes.new_from_object(source.evaluated_get(depsgraph))
+    data = source.data.copy()
+    if getattr(data, "shape_keys", None) is not None:
+        holder = bpy.data.objects.new("_im_tmp", data)
+        holder.shape_key_clear()
+        bpy.data.objects.remove(holder)
+    return data
+
+
+def write_frames(context, job):
+    """One object per frame in a new collection, each visible from its frame to the next."""
+    source = job.source
+    clear_frames(source.name)
+    collection = bpy.data.collections.new(f"Morph {source.name}")
+    collection[SOURCE_TAG], collection[KIND_TAG] = source.name, "FRAMES"
+    context.scene.collection.children.link(collection)
+    local = _local(source, job.positions)
+    depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
+    frames = job.frame_numbers
+    last = len(frames) - 1
+    current = context.scene.frame_current
+    for i in range(len(frames)):
+        data = _copy_data(source, depsgraph)
+        data.name = f"{source.name} morph {i:03d}"
+        io_mesh.set_positions(data, local[i])
+        obj = bpy.data.objects.new(data.name, data)
+        obj.matrix_world = source.matrix_world
+        obj[SOURCE_TAG], obj[KIND_TAG] = source.name, "FRAME"
+        collection.objects.link(obj)
+        keys = [(frames[i], False)]
+        if i > 0:
+            keys.append((frames[i - 1], True))
+        if i < last:
+            keys.append((frames[i + 1], True))
+        for frame, hidden in keys:
+            obj.hide_viewport = obj.hide_render = hidden
+            obj.keyframe_insert("hide_viewport", frame=float(frame))
+            obj.keyframe_insert("hide_render", frame=float(frame))
+        visible = (frames[i] <= current < frames[i + 1]) if i < last else current >= frames[i]
+        if i == 0 and current < frames[0]:
+            visible = True
+        obj.hide_viewport = obj.hide_render = not visible
+    return f"{len(frames)} frame objects in collection '{collection.name}'"
+
+
+# --------------------------------------------------------------------------- point cache
+
+def clear_cache(source_name):
+    objects = _tagged_objects(source_name, "CACHE")
+    for obj in objects:
+        _remove_object(obj)
+    return len(objects)
+
+
+def write_cache(context, job):
+    """A .pc2 file (one sample per frame) and a copy of the source reading it."""
+    source = job.source
+    path = bpy.path.abspath(job.options["cache_path"])
+    if not path or path.startswith("//"):
+        raise ValueError("Save the .blend first or give an absolute cache file path")
+    local = _local(source, job.positions)
+    frames = job.frame_numbers
+    io_pc2.write_pc2(path, local, start=float(frames[0]), sampling=1.0)
+    clear_cache(source.name)
+    depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
+    data = _copy_data(source, depsgraph)
+    data.name = f"{source.name} morph cache"
+    obj = bpy.data.objects.new(f"{source.name} Morph Cache", data)
+    obj.matrix_world = source.matrix_world
+    obj[SOURCE_TAG], obj[KIND_TAG] = source.name, "CACHE"
+    for collection in source.users_collection:
+        collection.objects.link(obj)
+    modifier = obj.modifiers.new("Morph Cache", "MESH_CACHE")
+    modifier.cache_format = "PC2"
+    modifier.filepath = job.options["cache_path"]
+    modifier.frame_start = float(frames[0])
+    return f"point cache {os.path.basename(path)} ({len(frames)} frames) on '{obj.name}'"
+
+
+# --------------------------------------------------------------------------- front door
+
+def _local(source, world_positions):
+    """World-space (m, n, 3) positions in the source object's own coordinates."""
+    matrix = np.array(source.matrix_world, dtype=np.float64)
+    m, n, _ = world_positions.shape
+    return io_mesh.to_local(matrix, world_positions.reshape(-1, 3)).reshape(m, n, 3)
+
+
+def write(context, job):
+    """Write a computed job's output (our earlier output of the same kind is replaced)."""
+    kind = job.options["output"]
+    if kind == "SHAPE_KEYS":
+        summary = write_shape_keys(job)
+    elif kind == "FRAMES":
+        summary = write_frames(context, job)
+    elif kind == "PC2":
+        summary = write_cache(context, job)
+    else:
+        raise ValueError(f"Unknown output {kind!r}")
+    return f"Baked in world space: {summary}"
+
+
+def source_name_of(obj):
+    """The source object's name for an object: itself, or the source of a Morph output."""
+    return obj.get(SOURCE_TAG) or obj.name
+
+
+def clear(name):
+    """Remove every Morph output made from the object with this name."""
+    removed = 0
+    source = bpy.data.objects.get(name)
+    if source is not None and source.type == "MESH":
+        removed += clear_shape_keys(source)
+    removed += clear_frames(name)
+    removed += clear_cache(name)
+    return removed

@@ -1,0 +1,121 @@
+"""View3D > Sidebar > Morph: the panel an animator bakes from.
+
+When the environment variable ``INTRINSIC_MORPH_DRAW_LOG`` names a file, every draw appends
+``drawn <panel idname> <blender version>`` to it (the GUI check of the test suite reads it).
+"""
+
+import os
+
+import bpy
+
+from . import ops_bake, preferences, properties
+
+
+def _log_draw(panel):
+    path = os.environ.get("INTRINSIC_MORPH_DRAW_LOG")
+    if path:
+        try:
+            with open(path, "a", encoding="utf-8") as stream:
+                stream.write(f"drawn {panel.bl_idname} {bpy.app.version_string}\n")
+        except OSError:
+            pass  # the log is a test aid; never break drawing
+
+
+def _is_bezier(obj):
+    return (obj is not None and obj.type == "CURVE"
+            and any(s.type == "BEZIER" for s in obj.data.splines))
+
+
+def draw_options(layout, holder, context):
+    """The bake options of ``holder`` (scene settings or the operator's redo panel)."""
+    layout.use_property_split = True
+    layout.use_property_decorate = False
+    col = layout.column()
+    col.prop(holder, "method")
+    row = col.row()
+    row.active = holder.method == "MSI"
+    row.prop(holder, "closure")
+    col.prop(holder, "blend")
+    if holder.blend == "CUBIC_BEZIER":
+        col.prop(holder, "bezier")
+    sub = col.column()
+    sub.active = holder.method == "MSI"
+    sub.prop(holder, "anchor")
+    sub.prop(holder, "anchor_vertex")
+    if holder.anchor_vertex == "INDEX":
+        sub.prop(holder, "anchor_index")
+    obj = context.active_object
+    if obj is not None and obj.type == "CURVE":
+        if _is_bezier(obj):
+            col.prop(holder, "continuity")
+        col.prop(holder, "resample")
+    col.prop(holder, "use_evaluated")
+    col.separator()
+    frames = col.column(align=True)
+    frames.prop(holder, "frame_start", text="Frame Start")
+    frames.prop(holder, "frame_end", text="End")
+    col.prop(holder, "count")
+    col.prop(holder, "output")
+    if holder.output == "PC2":
+        col.prop(holder, "cache_path")
+
+
+class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
+    bl_idname = "VIEW3D_PT_intrinsic_morph"
+    bl_label = "Intrinsic Morph"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "Morph"
+
+    def draw(self, context):
+        _log_draw(self)
+        layout = self.layout
+        settings = context.scene.intrinsic_morph
+        if not settings.defaults_loaded and preferences.addon_preferences(context) is not None:
+            layout.operator("intrinsic_morph.load_defaults", icon="PREFERENCES")
+
+        problem = ops_bake.selection_problem(context)
+        box = layout.box()
+        if problem:
+            box.label(text=problem, icon="INFO")
+        else:
+            source, target = ops_bake.source_and_target(context)
+            box.label(text=f"Source: {source.name}", icon="OBJECT_DATA")
+            box.label(text=f"Target: {target.name} (active)", icon="PIVOT_ACTIVE")
+
+        draw_options(layout, settings, context)
+
+        row = layout.row(align=True)
+        row.scale_y = 1.4
+        op = row.operator("intrinsic_morph.bake", icon="RENDER_ANIMATION")
+        properties.copy_options(settings, op)
+        row.operator("intrinsic_morph.clear", icon="TRASH", text="Clear")
+
+        col = layout.column(align=True)
+        label = "Stop Preview" if settings.preview_active else "Live Preview"
+        col.operator("intrinsic_morph.preview", text=label, icon="HIDE_OFF",
+                     depress=settings.preview_active)
+        sub = col.row()
+        sub.active = settings.preview_active
+        sub.prop(settings, "preview_t", slider=True)
+
+        if settings.report:
+            box = layout.box()
+            box.label(text="Last bake (worst frame):")
+            for part in settings.report.split(", "):
+                box.label(text=part)
+
+
+class INTRINSIC_MORPH_OT_load_defaults(bpy.types.Operator):
+    """Load the add-on preferences' defaults into this scene's Morph settings"""
+
+    bl_idname = "intrinsic_morph.load_defaults"
+    bl_label = "Load Morph Defaults"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        preferences.load_defaults(context.scene.intrinsic_morph, context)
+        return {"FINISHED"}
+
+
+classes = (INTRINSIC_MORPH_OT_load_defaults, VIEW3D_PT_intrinsic_morph)

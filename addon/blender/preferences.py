@@ -1,0 +1,49 @@
+"""Add-on preferences: the defaults a new scene's Morph settings start from.
+
+The preferences class is looked up by the add-on's module name, which for an extension is
+``bl_ext.<repo>.intrinsic_morph``: the package two levels above this file's module
+(``...intrinsic_morph.blender.preferences``).
+"""
+
+import bpy
+
+from . import properties
+
+ADDON_ID = __package__.rpartition(".")[0] or __package__
+
+
+def addon_preferences(context=None):
+    """The add-on's preferences, or None when the add-on is not enabled under ADDON_ID."""
+    context = context or bpy.context
+    addon = context.preferences.addons.get(ADDON_ID)
+    return addon.preferences if addon is not None else None
+
+
+def load_defaults(settings, context=None):
+    """Copy the preference defaults into a scene's Morph settings (once per scene)."""
+    prefs = addon_preferences(context)
+    if prefs is not None:
+        for name in properties.PREFERENCE_OPTIONS:
+            setattr(settings, name, getattr(prefs, name))
+    settings.defaults_loaded = True
+
+
+def _option_subset():
+    props = properties.bake_option_props()
+    return {name: props[name] for name in properties.PREFERENCE_OPTIONS}
+
+
+class MorphPreferences(bpy.types.AddonPreferences):
+    bl_idname = ADDON_ID
+
+    __annotations__ = _option_subset()
+
+    def draw(self, context):
+        layout = self.layout
+        layout.use_property_split = True
+        layout.label(text="Defaults for the Morph panel of new scenes")
+        for name in properties.PREFERENCE_OPTIONS:
+            layout.prop(self, name)
+
+
+classes = (MorphPreferences,)

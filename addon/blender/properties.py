@@ -1,0 +1,138 @@
+"""Bake options, shared by the bake operator and the scene settings the panel edits.
+
+``bake_option_props()`` is the single definition of every option: the operator
+``intrinsic_morph.bake`` gets them as its properties (scripts rely on the names
+``frame_start``, ``frame_end``, ``count``, ``method``, ``closure``, ``blend``, ``output``,
+``continuity``), and ``Scene.intrinsic_morph`` (:class:`MorphSettings`) holds the same
+options plus the panel's state (preview, last report).
+"""
+
+import bpy
+from bpy.props import (
+    BoolProperty,
+    EnumProperty,
+    FloatProperty,
+    FloatVectorProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
+
+METHODS = (
+    ("MSI", "Intrinsic (MSI)", "Moving spherical coordinates: keeps edge lengths and angles"),
+    ("LINEAR", "Straight line", "Every vertex on a straight line (Blender's shape keys), for comparison"),
+)
+BLENDS = (
+    ("LINEAR", "Linear", "f(t) = t"),
+    ("SMOOTHSTEP", "Smoothstep", "f(t) = 3t^2 - 2t^3"),
+    ("EASE_IN", "Ease in", "Slow start"),
+    ("EASE_OUT", "Ease out", "Slow end"),
+    ("EASE_IN_OUT", "Ease in-out", "Slow start and end"),
+    ("CUBIC_BEZIER", "Cubic Bezier", "CSS cubic-bezier(x1, y1, x2, y2) timing curve"),
+)
+ANCHORS = (
+    ("INTERPOLATE", "Interpolate", "The anchor vertex and its frame move from source to target"),
+    ("SOURCE", "Source", "The anchor vertex and its frame stay where they are in the source"),
+    ("TARGET", "Target", "The anchor vertex and its frame stay where they are in the target"),
+)
+ANCHOR_VERTEX = (
+    ("INDEX", "Index", "The vertex with the given index"),
+    ("ACTIVE", "Active vertex", "The active vertex of the source in edit mode (index 0 if none)"),
+)
+OUTPUTS = (
+    ("SHAPE_KEYS", "Shape keys", "Keyframed shape keys on the source object"),
+    ("FRAMES", "Frames", "One object per frame in a new collection, with keyed visibility"),
+    ("PC2", "Point cache", "A .pc2 file and a Mesh Cache modifier on a copy of the source"),
+)
+CONTINUITY = (
+    ("NONE", "None", "Blend Bezier points as they are"),
+    ("G1", "G1", "Balance the joints so tangent directions stay continuous"),
+    ("G2", "G2", "Balance the joints so tangents and curvature stay continuous"),
+)
+
+
+# Defaults of the options the add-on preferences can change (PREFERENCE_OPTIONS).
+DEFAULTS = {"method": "MSI", "closure": True, "blend": "LINEAR", "frame_start": 1,
+            "frame_end": 25, "count": 5, "output": "SHAPE_KEYS"}
+PREFERENCE_OPTIONS = tuple(DEFAULTS)
+
+
+def bake_option_props():
+    """Fresh bpy.props definitions of every bake option."""
+    d = DEFAULTS
+    return {
+        "method": EnumProperty(name="Method", items=METHODS, default=d["method"]),
+        "closure": BoolProperty(
+            name="Closure", default=d["closure"],
+            description="Correct the intrinsic in-betweens so every edge length agrees"),
+        "blend": EnumProperty(name="f(t)", items=BLENDS, default=d["blend"],
+                              description="Blend function: how fast the morph runs"),
+        "bezier": FloatVectorProperty(
+            name="Bezier", size=4, default=(0.42, 0.0, 0.58, 1.0), soft_min=-1.0, soft_max=2.0,
+            description="x1, y1, x2, y2 of the cubic-Bezier f(t) (x in [0, 1])"),
+        "anchor": EnumProperty(name="Anchor", items=ANCHORS, default="INTERPOLATE",
+                               description="Where the anchor vertex and its frame go at time t"),
+        "anchor_vertex": EnumProperty(name="Anchor vertex", items=ANCHOR_VERTEX, default="INDEX"),
+        "anchor_index": IntProperty(name="Anchor index", min=0, default=0,
+                                    description="Index of the anchor vertex (start of the march)"),
+        "frame_start": IntProperty(name="Start", default=d["frame_start"],
+                                   description="Frame of the source shape"),
+        "frame_end": IntProperty(name="End", default=d["frame_end"],
+                                 description="Frame of the target shape"),
+        "count": IntProperty(name="In-betweens", min=0, max=1000, default=d["count"],
+                             description="Number of in-between shapes between source and target"),
+        "output": EnumProperty(name="Output", items=OUTPUTS, default=d["output"]),
+        "cache_path": StringProperty(
+            name="Cache file", subtype="FILE_PATH", default="//morph.pc2",
+            description="Where the point cache goes (output Point cache)"),
+        "continuity": EnumProperty(name="Continuity", items=CONTINUITY, default="NONE",
+                                   description="G1/G2 balancing of Bezier curve joints"),
+        "resample": IntProperty(
+            name="Resample", min=0, default=0,
+            description="Curves: resample each spline to this many points (0 keeps the points)"),
+        "use_evaluated": BoolProperty(
+            name="Use evaluated meshes", default=False,
+            description="Bake the meshes with their modifiers applied (off: the base meshes)"),
+    }
+
+
+BAKE_OPTION_NAMES = tuple(bake_option_props())
+
+
+def copy_options(source, target):
+    """Copy every bake option from one property holder (settings, operator) to another."""
+    for name in BAKE_OPTION_NAMES:
+        value = getattr(source, name)
+        setattr(target, name, tuple(value) if name == "bezier" else value)
+
+
+def _preview_update(self, context):
+    from . import ops_preview
+
+    ops_preview.update_preview(context)
+
+
+class MorphSettings(bpy.types.PropertyGroup):
+    """The panel's state: the bake options plus preview and report (Scene.intrinsic_morph)."""
+
+    __annotations__ = {
+        **bake_option_props(),
+        "preview_t": FloatProperty(
+            name="Preview t", min=0.0, max=1.0, default=0.5, subtype="FACTOR",
+            update=_preview_update, description="Time of the in-between shown by the preview"),
+        "preview_active": BoolProperty(name="Preview", default=False, options={"SKIP_SAVE"}),
+        "defaults_loaded": BoolProperty(default=False, options={"HIDDEN"}),
+        "report": StringProperty(name="Last report", default="",
+                                 description="Quality of the worst frame of the last bake"),
+    }
+
+
+classes = (MorphSettings,)
+
+
+def register():
+    bpy.types.Scene.intrinsic_morph = PointerProperty(type=MorphSettings)
+
+
+def unregister():
+    del bpy.types.Scene.intrinsic_morph

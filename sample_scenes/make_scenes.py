@@ -1,0 +1,231 @@
+"""Regenerate the sample scenes: one small .blend per morph the add-on is meant for.
+
+Each scene has two objects named ``Source`` and ``Target`` (the target active and both
+selected, ready for Bake) and a text datablock ``README`` that says what the scene shows.
+
+Run either way (both write ``sample_scenes/<name>.blend``)::
+
+    python sample_scenes/make_scenes.py [NAME ...]          # a Python with the bpy module
+    blender -b --factory-startup --python sample_scenes/make_scenes.py -- [NAME ...]
+
+Write them with the oldest Blender we support (the 4.2 bpy venv:
+``~/.cache/intrinsic-morph/venvs/bpy-4.2.23/bin/python``): Blender 5.0 saves a newer file
+format that 4.2 and 4.3 cannot read, while every newer Blender reads 4.2's files.
+
+The builders (``SCENES``) are also imported by the tests to build a scene in memory.
+"""
+
+import math
+import os
+import sys
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+
+
+# --------------------------------------------------------------------------- helpers
+
+def grid_faces(rows, cols):
+    """Quads of a rows x cols vertex grid (row-major vertex order) as an (F, 4) array."""
+    i, j = np.meshgrid(np.arange(rows - 1), np.arange(cols - 1), indexing="ij")
+    a = (i * cols + j).ravel()
+    return np.stack([a, a + cols, a + cols + 1, a + 1], axis=1)
+
+
+def mesh_object(bpy, name, vertices, faces=(), edges=()):
+    """A new mesh object linked to the scene collection."""
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata(np.asarray(vertices, float).tolist(), [list(map(int, e)) for e in edges],
+                     [list(map(int, f)) for f in faces])
+    mesh.update()
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def finish(bpy, source, target, text, frame_end=25):
+    """Select both, make the target active, write the README text, set the frame range."""
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(False)
+    source.select_set(True)
+    target.select_set(True)
+    bpy.context.view_layer.objects.active = target
+    readme = bpy.data.texts.get("README") or bpy.data.texts.new("README")
+    readme.clear()
+    readme.write(text.strip() + "\n")
+    scene = bpy.context.scene
+    scene.frame_start, scene.frame_end = 1, frame_end
+    bpy.context.view_layer.update()  # matrix_world follows the locations set above
+    return source, target
+
+
+def _material(bpy, name, color):
+    material = bpy.data.materials.new(name)
+    material.diffuse_color = (*color, 1.0)
+    return material
+
+
+# --------------------------------------------------------------------------- scenes
+
+def bar_vertices(length=4.0, width=0.4, segments=24):
+    """A square bar along x: rings of 4 vertices, (segments + 1) rings."""
+    x = np.linspace(0.0, length, segments + 1)
+    h = width / 2
+    ring = np.array([[-h, -h], [h, -h], [h, h], [-h, h]])  # (y, z)
+    xs = np.repeat(x, 4)
+    yz = np.tile(ring, (segments + 1, 1))
+    return np.column_stack([xs, yz])
+
+
+def bar_faces(segments=24):
+    """Side quads of the bar plus the two end caps."""
+    ring = np.arange(segments)[:, None] * 4
+    k = np.arange(4)[None, :]
+    a, b = ring + k, ring + (k + 1) % 4
+    sides = np.stack([a, b, b + 4, a + 4], axis=-1).reshape(-1, 4)
+    caps = np.array([[3, 2, 1, 0], [segments * 4 + 0, segments * 4 + 1, segments * 4 + 2,
+                                    segments * 4 + 3]])
+    return np.vstack([sides, caps])
+
+
+def bend(vertices, angle):
+    """Bend a bar lying along x by ``angle`` about an axis parallel to y (arc length kept)."""
+    length = vertices[:, 0].max()
+    radius = length / angle
+    a = vertices[:, 0] / radius
+    r = radius - vertices[:, 2]
+    return np.column_stack([r * np.sin(a), vertices[:, 1], radius - r * np.cos(a)])
+
+
+def bending_bar(bpy, segments=24):
+    """A straight bar and a copy bent 180 degrees: straight lines shrink the middle."""
+    v = bar_vertices(segments=segments)
+    faces = bar_faces(segments)
+    source = mesh_object(bpy, "Source", v, faces)
+    target = mesh_object(bpy, "Target", bend(v, math.pi), faces)
+    target.location = (0.0, 2.0, 0.0)
+    mat = _material(bpy, "Bar", (0.8, 0.45, 0.2))
+    source.data.materials.append(mat)
+    target.data.materials.append(mat)
+    return finish(bpy, source, target, """
+Bending bar: a subdivided square bar (Source) and a copy bent 180 degrees (Target, moved
+2 units along y: baking works in world space). Straight-line in-betweens cut the corner and
+shrink the bar; the intrinsic (MSI) bake keeps its length and thickness.
+""")
+
+
+def plane_flip(bpy, cells=8):
+    """A grid plane and the same plane turned over (a 180 degree turn in the target's transform)."""
+    s = np.linspace(-1.0, 1.0, cells + 1)
+    x, y = np.meshgrid(s, s, indexing="ij")
+    v = np.column_stack([x.ravel(), y.ravel(), np.zeros(x.size)])
+    faces = grid_faces(cells + 1, cells + 1)
+    source = mesh_object(bpy, "Source", v, faces)
+    target = mesh_object(bpy, "Target", v, faces)
+    target.location = (3.0, 0.0, 0.0)
+    target.rotation_euler = (0.0, math.pi, 0.0)
+    return finish(bpy, source, target, """
+Plane flipped over: a grid plane (Source) and the same plane turned upside down by the
+Target's object rotation (180 degrees about y) and moved 3 units along x. Straight lines
+squash the plane flat to a line half way; the intrinsic bake turns it over rigidly.
+""")
+
+
+def _horse_outline(legs):
+    """A horse-like closed silhouette (x forward, y up); ``legs`` = 4 swing angles (radians)."""
+    body = [(-1.2, 0.0), (-1.3, 0.5), (-0.6, 0.7), (0.4, 0.7), (0.9, 1.2), (1.4, 1.3),
+            (1.6, 1.0), (1.2, 0.9), (0.9, 0.5), (0.9, 0.0)]
+    hips = [(0.7, 0.0), (0.4, 0.0), (-0.7, 0.0), (-1.0, 0.0)]  # front to back, at belly line
+    points = list(body)  # rump -> over the back -> head -> chest
+    leg_length, hoof = 1.0, 0.12
+    for (hx, hy), swing in zip(hips, legs):
+        ca, sa = math.cos(swing), math.sin(swing)
+        down = np.array([sa, -ca])  # leg direction
+        side = np.array([-ca, -sa]) * hoof  # towards the back of the horse
+        top = np.array([hx, hy])
+        foot = top + leg_length * down
+        points += [tuple(top), tuple(foot), tuple(foot + side), tuple(top + side)]
+    return np.array(points)
+
+
+def horse(bpy):
+    """A running figure as a closed planar polygon: the chapter's horse, two strides."""
+    p0 = _horse_outline([0.5, 0.1, -0.2, -0.6])
+    p1 = _horse_outline([-0.5, -0.2, 0.4, 0.6])
+    n = len(p0)
+    v0 = np.column_stack([p0[:, 0], np.zeros(n), p0[:, 1]])
+    v1 = np.column_stack([p1[:, 0], np.zeros(n), p1[:, 1]])
+    ring = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])
+    source = mesh_object(bpy, "Source", v0, edges=ring)
+    target = mesh_object(bpy, "Target", v1, edges=ring)
+    target.location = (4.0, 0.0, 0.0)
+    return finish(bpy, source, target, """
+Running horse: a closed planar polygon (a mesh ring of edges, no faces, vertices in order)
+in two strides of a gallop, as in the chapter's figure. The legs swing about the hips;
+intrinsic blending (edge lengths and turning angles, with closure) keeps the legs' length
+where straight lines shorten them.
+""")
+
+
+def gourd_tyre(bpy, m=24, n=16):
+    """A gourd (surface of revolution) and a tyre (torus) on the same quad grid."""
+    sys.path.insert(0, REPO)
+    from addon.core import sample_surface
+
+    z = np.linspace(-1.0, 1.0, 9)
+    r = 0.12 + 0.55 * np.sin(np.pi * (z + 1) / 2) ** 0.8 * (1.0 - 0.45 * np.exp(-((z - 0.15) / 0.2) ** 2))
+    gourd = sample_surface("revolution", m, n, profile=np.column_stack([r, z]))
+    tyre = sample_surface("torus", m, n, major_radius=1.0, minor_radius=0.35)
+    faces = grid_faces(m + 1, n + 1)
+    source = mesh_object(bpy, "Source", gourd.reshape(-1, 3), faces)
+    target = mesh_object(bpy, "Target", tyre.reshape(-1, 3), faces)
+    target.location = (3.0, 0.0, 0.0)
+    return finish(bpy, source, target, f"""
+Gourd to tyre (the chapter's colour plate 19.6.1): a gourd, a surface of revolution of a
+wavy profile, and a tyre (torus), sampled on the same {m + 1} x {n + 1} quad grid with
+core.sample_surface (seams duplicated, so both are open grids of the same topology).
+""")
+
+
+SCENES = {
+    "bending_bar": bending_bar,
+    "plane_flip": plane_flip,
+    "horse": horse,
+    "gourd_tyre": gourd_tyre,
+}
+
+
+def build(name):
+    """Empty the current file and build scene ``name`` in it; returns (source, target)."""
+    import bpy
+
+    bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    return SCENES[name](bpy)
+
+
+def main(argv):
+    import bpy
+
+    names = argv or list(SCENES)
+    unknown = [n for n in names if n not in SCENES]
+    if unknown:
+        print(f"make_scenes: unknown scene(s) {unknown}; known: {list(SCENES)}", file=sys.stderr)
+        return 2
+    for name in names:
+        build(name)
+        path = os.path.join(HERE, f"{name}.blend")
+        bpy.ops.wm.save_as_mainfile(filepath=path, compress=True)
+        print(f"make_scenes: wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    if "--" in sys.argv:  # blender -b --python make_scenes.py -- NAMES
+        args = sys.argv[sys.argv.index("--") + 1:]
+    elif sys.argv and sys.argv[0].endswith(".py"):  # python make_scenes.py NAMES
+        args = sys.argv[1:]
+    else:  # blender -b --python make_scenes.py: argv is Blender's own
+        args = []
+    sys.exit(main(args))

@@ -1,0 +1,127 @@
+"""A contact sheet of a bake: each baked frame rendered small with Workbench, tiled in a PNG.
+
+Used by ``batch_bake.py --contact-sheet`` after the baked .blend is written (the camera,
+render settings and visibility it changes are never saved). Works headless under
+``blender -b`` and the bpy module; images are composed with numpy and written with Blender's
+image API.
+"""
+
+import math
+import os
+import tempfile
+
+import numpy as np
+
+
+def baked_frames(options):
+    """Frame numbers of the shapes the bake wrote: source, in-betweens, target."""
+    return np.linspace(options["frame_start"], options["frame_end"], options["count"] + 2)
+
+
+def _render_objects(scene, options, source, target):
+    """Objects to show: the keyed source, or the frame/cache objects of the bake."""
+    if options["output"] == "SHAPE_KEYS":
+        keep = {source}
+    else:
+        keep = {o for o in scene.objects if o.get("intrinsic_morph_source") == source.name}
+    return keep
+
+
+def _world_bounds(objects):
+    corners = []
+    for obj in objects:
+        if obj.hide_render:
+            continue
+        m = np.array(obj.matrix_world)
+        local = np.array([tuple(c) for c in obj.bound_box])
+        corners.append(local @ m[:3, :3].T + m[:3, 3])
+    return np.vstack(corners) if corners else np.zeros((1, 3))
+
+
+def _look_at(direction):
+    """Rotation matrix (3, 3) of a camera looking along -direction... towards the origin."""
+    back = direction / np.linalg.norm(direction)  # camera +Z points away from the subject
+    right = np.cross((0.0, 0.0, 1.0), back)
+    right /= np.linalg.norm(right)
+    up = np.cross(back, right)
+    return np.column_stack([right, up, back])
+
+
+def render_contact_sheet(path, options, source_name, target_name, tile_size=(160, 120)):
+    """Render the baked frames of ``source_name`` and tile them into the PNG ``path``."""
+    import bpy
+    import mathutils
+
+    scene = bpy.context.scene
+    source, target = bpy.data.objects[source_name], bpy.data.objects[target_name]
+    shown = _render_objects(scene, options, source, target)
+    for obj in scene.objects:
+        if obj not in shown:
+            obj.hide_render = True
+    frames = baked_frames(options)
+
+    points = []
+    for frame in frames:
+        scene.frame_set(int(math.floor(frame)), subframe=float(frame - math.floor(frame)))
+        points.append(_world_bounds([o.evaluated_get(bpy.context.evaluated_depsgraph_get())
+                                     for o in shown if not o.hide_render]))
+    points = np.vstack(points)
+    centre = (points.min(0) + points.max(0)) / 2
+    rotation = _look_at(np.array([0.35, -1.0, 0.45]))
+    in_view = (points - centre) @ rotation
+    width, height = tile_size
+    aspect = width / height
+    extent = max(np.ptp(in_view[:, 0]), np.ptp(in_view[:, 1]) * aspect, 1e-3)
+    camera_data = bpy.data.cameras.new("Contact sheet camera")
+    camera_data.type = "ORTHO"
+    camera_data.ortho_scale = extent * 1.15
+    camera_data.clip_end = 1000.0
+    camera = bpy.data.objects.new("Contact sheet camera", camera_data)
+    scene.collection.objects.link(camera)
+    distance = np.ptp(in_view[:, 2]) + 10.0
+    matrix = np.eye(4)
+    matrix[:3, :3] = rotation
+    matrix[:3, 3] = centre + rotation[:, 2] * distance
+    camera.matrix_world = mathutils.Matrix(matrix.tolist())
+    scene.camera = camera
+
+    render = scene.render
+    render.engine = "BLENDER_WORKBENCH"
+    render.resolution_x, render.resolution_y = width, height
+    render.resolution_percentage = 100
+    render.film_transparent = False
+    render.image_settings.file_format = "PNG"
+    render.image_settings.color_mode = "RGBA"
+    shading = scene.display.shading
+    shading.light = "STUDIO"
+    shading.color_type = "MATERIAL"
+    shading.show_cavity = False
+
+    tiles = []
+    with tempfile.TemporaryDirectory(prefix="intrinsic_morph_sheet_") as tmp:
+        for k, frame in enumerate(frames):
+            scene.frame_set(int(math.floor(frame)), subframe=float(frame - math.floor(frame)))
+            render.filepath = os.path.join(tmp, f"frame_{k:03d}.png")
+            bpy.ops.render.render(write_still=True)
+            image = bpy.data.images.load(render.filepath)
+            pixels = np.empty(width * height * 4, dtype=np.float32)
+            image.pixels.foreach_get(pixels)
+            tiles.append(pixels.reshape(height, width, 4))
+            bpy.data.images.remove(image)
+
+    cols = math.ceil(math.sqrt(len(tiles) * height / width)) or 1
+    rows = math.ceil(len(tiles) / cols)
+    sheet = np.ones((rows * height, cols * width, 4), dtype=np.float32)
+    for k, tile in enumerate(tiles):
+        r, c = divmod(k, cols)
+        y = (rows - 1 - r) * height  # Blender's pixel rows run bottom to top
+        sheet[y:y + height, c * width:(c + 1) * width] = tile
+    image = bpy.data.images.new("Contact sheet", cols * width, rows * height, alpha=True)
+    image.pixels.foreach_set(sheet.ravel())
+    image.filepath_raw = os.path.abspath(path)
+    image.file_format = "PNG"
+    image.save()
+    bpy.data.images.remove(image)
+    bpy.data.objects.remove(camera)
+    bpy.data.cameras.remove(camera_data)
+    return len(tiles)

@@ -1,0 +1,91 @@
+"""Helpers for the Blender-layer tests: sample scenes in memory, scene fingerprints.
+
+(A plain module next to the tests, imported as ``morph_helpers``: it does not import bpy
+before conftest.py has set up the temporary user resources, because tests import it.)
+"""
+
+import hashlib
+import importlib.util
+import sys
+from pathlib import Path
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _make_scenes():
+    name = "intrinsic_morph_make_scenes"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(
+            name, REPO_ROOT / "sample_scenes" / "make_scenes.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        sys.modules[name] = module
+    return sys.modules[name]
+
+
+def build_scene(name):
+    """Build sample scene ``name`` into the current (empty) file; returns (source, target)."""
+    import bpy
+
+    return _make_scenes().SCENES[name](bpy)
+
+
+def world_positions(obj):
+    """(n, 3) world-space positions of a mesh object's own vertices."""
+    mesh = obj.data
+    flat = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", flat)
+    m = np.array(obj.matrix_world)
+    return flat.reshape(-1, 3).astype(float) @ m[:3, :3].T + m[:3, 3]
+
+
+def key_positions(block):
+    flat = np.empty(len(block.points) * 3, dtype=np.float32)
+    block.points.foreach_get("co", flat)
+    return flat.reshape(-1, 3).astype(float)
+
+
+def _digest(array):
+    return hashlib.sha1(np.ascontiguousarray(array).tobytes()).hexdigest()
+
+
+def _mesh_state(mesh):
+    flat = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", flat)
+    keys = []
+    if mesh.shape_keys is not None:
+        for block in mesh.shape_keys.key_blocks:
+            keys.append((block.name, round(block.value, 6), block.mute, _digest(
+                key_positions(block).astype(np.float32))))
+        keys.append(("props", tuple(sorted(mesh.shape_keys.keys()))))
+    return (mesh.name, len(mesh.vertices), len(mesh.polygons), _digest(flat), tuple(keys),
+            tuple(m.name if m else None for m in mesh.materials))
+
+
+def fingerprint():
+    """Everything a bake could change, as a comparable value (objects, data, keys, anim)."""
+    import bpy
+
+    objects = []
+    for obj in sorted(bpy.data.objects, key=lambda o: o.name):
+        anim = obj.animation_data.action.name if obj.animation_data and obj.animation_data.action else None
+        objects.append((obj.name, obj.type, obj.data.name if obj.data else None,
+                        tuple(tuple(round(x, 6) for x in row) for row in obj.matrix_world),
+                        tuple((m.name, m.type) for m in obj.modifiers), anim,
+                        tuple(sorted(obj.keys())), obj.hide_viewport, obj.hide_render,
+                        tuple(sorted(c.name for c in obj.users_collection))))
+    meshes = tuple(_mesh_state(m) for m in sorted(bpy.data.meshes, key=lambda m: m.name))
+    return {
+        "objects": tuple(objects),
+        "meshes": meshes,
+        "curves": tuple(sorted(c.name for c in bpy.data.curves)),
+        "collections": tuple(sorted(c.name for c in bpy.data.collections)),
+        "actions": tuple(sorted(a.name for a in bpy.data.actions)),
+        "keys": tuple(sorted(k.name for k in bpy.data.shape_keys)),
+        "materials": tuple(sorted(m.name for m in bpy.data.materials)),
+        "selected": tuple(sorted(o.name for o in bpy.context.selected_objects)),
+        "active": bpy.context.view_layer.objects.active.name
+        if bpy.context.view_layer.objects.active else None,
+    }
