@@ -247,20 +247,54 @@ def _blend_values(blend, t):
     return np.asarray(blend_function(blend)(t), dtype=np.float64)
 
 
-def plain_blend(s0, s1, t, *, cyclic=False, method="msi", closure=True, blend="linear"):
-    """The unbalanced blend of the control polygons: ((n, k, 3, 3), f (n,)) for times t (n,)."""
+#: Both keys within this distance (relative to their size) of one plane count as coplanar.
+PLANAR_REL = 1e-9
+
+
+def common_plane(p0, p1):
+    """(origin (3,), axes (2, 3)) of a plane holding both point sets (n, 3), or None."""
+    pts = np.concatenate([p0, p1])
+    origin = pts.mean(axis=0)
+    _, sv, vt = np.linalg.svd(pts - origin, full_matrices=False)
+    size = max(float(sv[0]), _TINY)  # singular values: rms spread along each axis
+    if sv[2] > PLANAR_REL * size or sv[1] <= PLANAR_REL * size:
+        return None  # not planar, or collinear (no unique plane)
+    return origin, vt[:2]
+
+
+def blend_points(p0, p1, t, *, closed=False, method="msi", closure=True, blend="linear"):
+    """Blend two polylines (n, 3): ((len(t), n, 3), f (len(t),)) for times t.
+
+    ``method="linear"``: the straight line (1 - f) p0 + f p1. ``"msi"``: the polygon engine
+    (``polygon.blend_polyline``), in 2-D (the planar algorithm of 19.2) when both keys lie in
+    one plane, mapped back to that plane, else MSI in 3-D.
+    """
     t = np.atleast_1d(np.asarray(t, dtype=np.float64))
     f = np.atleast_1d(_blend_values(blend, t))
     if method == "linear":
-        w = f[:, None, None, None]
-        return (1.0 - w) * s0 + w * s1, f
-    if method == "msi":
-        from .polygon import blend_polyline
+        w = f[:, None, None]
+        return (1.0 - w) * p0 + w * p1, f
+    if method != "msi":
+        raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
+    from .polygon import blend_polyline
 
-        flat = blend_polyline(s0.reshape(-1, 3), s1.reshape(-1, 3), t, closed=cyclic,
+    plane = common_plane(p0, p1)
+    if plane is not None:
+        origin, axes = plane
+        flat = blend_polyline((p0 - origin) @ axes.T, (p1 - origin) @ axes.T, t, closed=closed,
                               closure=closure, blend=blend)
-        return np.asarray(flat, dtype=np.float64).reshape(len(t), *s0.shape), f
-    raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
+        out = origin + np.asarray(flat, dtype=np.float64) @ axes
+    else:
+        out = np.asarray(blend_polyline(p0, p1, t, closed=closed, closure=closure, blend=blend),
+                         dtype=np.float64)
+    return out.reshape(len(t), *p0.shape), f
+
+
+def plain_blend(s0, s1, t, *, cyclic=False, method="msi", closure=True, blend="linear"):
+    """The unbalanced blend of the control polygons: ((n, k, 3, 3), f (n,)) for times t (n,)."""
+    flat, f = blend_points(s0.reshape(-1, 3), s1.reshape(-1, 3), t, closed=cyclic,
+                           method=method, closure=closure, blend=blend)
+    return flat.reshape(len(f), *s0.shape), f
 
 
 def _local_frames(s, cyclic):

@@ -1,0 +1,301 @@
+"""Whole curve objects: lists of splines blended spline by spline.
+
+Splines are matched in order. Each kind keeps its own rules:
+
+* POLY: the points, by the polygon engine (MSI in 3-D, the planar algorithm when both keys
+  lie in one plane; ``bezier.blend_points``), closure on cyclic splines.
+* NURBS curves: the control points the same way, weights linearly; order, resolution and the
+  endpoint/bezier flags must match.
+* NURBS surfaces (``grid`` set): the control net is a quad grid, blended by ``grid.blend_grid``;
+  weights linearly.
+* BEZIER: ``bezier.blend_bezier_spline`` with optional G1/G2 balancing.
+
+Radius and tilt are blended linearly with f(t). Splines whose point counts (or kinds) differ
+are an error unless ``resample`` is given: both keys are then sampled to a common count
+(19.6), cyclic starts aligned, and the polygons blended; the result is a POLY spline or a
+Bezier spline fitted through the blended points.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from . import bezier as bz
+from . import resample as rs
+from .errors import MorphError
+
+KINDS = ("POLY", "NURBS", "BEZIER")
+
+
+@dataclass
+class Spline:
+    """One spline of a curve object, in the object's (or world) coordinates.
+
+    ``points``: (k, 3), or (k, 3, 3) of (handle_left, co, handle_right) for BEZIER; for a
+    NURBS surface (``grid = (count_u, count_v)``) the control net flattened u-fastest as
+    Blender stores it (k = count_u * count_v). ``weights``: (k,) NURBS weights (None = 1).
+    ``radius`` / ``tilt``: (k,) (None = 1 / 0). ``cyclic`` (u) and ``cyclic_v``, ``order_u`` /
+    ``order_v``, ``resolution`` (u) / ``resolution_v`` and ``flags`` (a dict of Blender's
+    boolean spline settings, e.g. use_endpoint_u, use_bezier_u, use_smooth) as in Blender.
+    """
+
+    kind: str
+    points: np.ndarray
+    weights: np.ndarray | None = None
+    radius: np.ndarray | None = None
+    tilt: np.ndarray | None = None
+    cyclic: bool = False
+    order_u: int = 4
+    resolution: int = 12
+    flags: dict = field(default_factory=dict)
+    grid: tuple | None = None
+    cyclic_v: bool = False
+    order_v: int = 4
+    resolution_v: int = 12
+
+    @property
+    def count(self):
+        """Number of points (control points of a surface)."""
+        return len(self.points)
+
+    def radius_or_default(self):
+        return np.ones(self.count) if self.radius is None else np.asarray(self.radius, float)
+
+    def tilt_or_default(self):
+        return np.zeros(self.count) if self.tilt is None else np.asarray(self.tilt, float)
+
+    def weights_or_default(self):
+        return np.ones(self.count) if self.weights is None else np.asarray(self.weights, float)
+
+
+@dataclass
+class Resample:
+    """Options for splines whose point counts differ (19.6).
+
+    ``count``: points after resampling (None: the larger key's point count, times
+    ``per_point`` for Bezier/NURBS curves). ``spacing``: "arc_length" or "parameter".
+    ``align``: rotate the start of cyclic splines to match key 0; ``allow_reverse``: also try
+    the reversed direction. ``output``: "POLY" or "BEZIER" (fitted through the points).
+    """
+
+    count: int | None = None
+    spacing: str = "arc_length"
+    align: bool = True
+    allow_reverse: bool = True
+    output: str = "POLY"
+    per_point: int = 4
+
+
+def _resample_options(resample):
+    if resample is None or resample is False:
+        return None
+    if resample is True:
+        return Resample()
+    if isinstance(resample, Resample):
+        opts = resample
+    elif isinstance(resample, dict):
+        opts = Resample(**resample)
+    else:
+        raise MorphError(f"resample must be None, True, a dict or a Resample, got {resample!r}")
+    if opts.output not in ("POLY", "BEZIER"):
+        raise MorphError(f"resample output must be 'POLY' or 'BEZIER', got {opts.output!r}")
+    if opts.spacing not in rs.SPACINGS:
+        raise MorphError(f"resample spacing must be one of {rs.SPACINGS}, got {opts.spacing!r}")
+    return opts
+
+
+def _shape_of(sp):
+    return (sp.count, 3, 3) if sp.kind == "BEZIER" else (sp.count, 3)
+
+
+def _check_spline(sp, where):
+    if not isinstance(sp, Spline):
+        raise MorphError(f"{where}: expected a Spline, got {type(sp).__name__}")
+    if sp.kind not in KINDS:
+        raise MorphError(f"{where}: kind must be one of {KINDS}, got {sp.kind!r}")
+    pts = np.asarray(sp.points, dtype=np.float64)
+    if pts.shape != _shape_of(sp) or sp.count < (1 if sp.grid else 2):
+        raise MorphError(f"{where}: {sp.kind} points must have shape {_shape_of(sp)[1:]} per "
+                         f"point and at least 2 points, got {pts.shape}")
+    if not np.isfinite(pts).all():
+        raise MorphError(f"{where}: point {int(np.argwhere(~np.isfinite(pts))[0, 0])} is not finite")
+    if sp.grid is not None and int(np.prod(sp.grid)) != sp.count:
+        raise MorphError(f"{where}: surface grid {sp.grid} does not match {sp.count} points")
+    for name in ("weights", "radius", "tilt"):
+        value = getattr(sp, name)
+        if value is not None and np.shape(value) != (sp.count,):
+            raise MorphError(f"{where}: {name} must have shape ({sp.count},), got {np.shape(value)}")
+
+
+def check_compatible(splines0, splines1, resample=None):
+    """Raise MorphError (naming the spline) unless the two keys can be blended.
+
+    Same number of splines; per spline the same kind, cyclic flag and (NURBS) order,
+    resolution, flags and surface shape; the same point count unless ``resample`` is on
+    (surfaces are never resampled).
+    """
+    opts = _resample_options(resample)
+    if len(splines0) != len(splines1):
+        raise MorphError(f"the keys have different numbers of splines ({len(splines0)} vs "
+                         f"{len(splines1)}); splines are matched in order")
+    if not splines0:
+        raise MorphError("the keys have no splines")
+    for i, (a, b) in enumerate(zip(splines0, splines1)):
+        _check_spline(a, f"spline {i} of key 0")
+        _check_spline(b, f"spline {i} of key 1")
+        where = f"spline {i}"
+        if a.cyclic != b.cyclic or a.cyclic_v != b.cyclic_v:
+            raise MorphError(f"{where}: cyclic in one key only")
+        if (a.grid is None) != (b.grid is None):
+            raise MorphError(f"{where}: a surface in one key only")
+        same_count = a.count == b.count and a.grid == b.grid
+        resampled = opts is not None and a.grid is None and (not same_count or a.kind != b.kind)
+        if resampled:
+            continue
+        if a.kind != b.kind:
+            raise MorphError(f"{where}: spline types differ ({a.kind} vs {b.kind}); "
+                             "turn resampling on to blend them as polygons")
+        if not same_count:
+            what = f"grid {a.grid} vs {b.grid}" if a.grid else f"{a.count} vs {b.count} points"
+            hint = "" if a.grid else "; turn resampling on to blend them anyway"
+            raise MorphError(f"{where}: point counts differ ({what}){hint}")
+        if a.kind == "NURBS":
+            for name in ("order_u", "order_v", "resolution", "resolution_v"):
+                if getattr(a, name) != getattr(b, name):
+                    raise MorphError(f"{where}: NURBS {name} differs ({getattr(a, name)} vs "
+                                     f"{getattr(b, name)})")
+            if a.flags != b.flags:
+                diff = sorted(k for k in set(a.flags) | set(b.flags)
+                              if a.flags.get(k) != b.flags.get(k))
+                raise MorphError(f"{where}: NURBS flags differ ({', '.join(diff)})")
+    return opts
+
+
+def _linear(v0, v1, f):
+    w = f[:, None]
+    return (1.0 - w) * v0 + w * v1
+
+
+def _blend_same(a, b, t, method, closure, blend, continuity):
+    """Blend two splines of equal kind and count: (list of Spline per time, report)."""
+    report = {"kind": a.kind, "resampled": False}
+    if a.kind == "BEZIER":
+        f = np.atleast_1d(bz._blend_values(blend, np.atleast_1d(t)))
+        pts = bz.blend_bezier_spline(a.points, b.points, np.atleast_1d(t), cyclic=a.cyclic,
+                                     method=method, continuity=continuity, closure=closure,
+                                     blend=blend)
+        rep = bz.bezier_continuity_report(a.points, b.points, cyclic=a.cyclic,
+                                          continuity=continuity)
+        report.update({key: rep[key] for key in ("joints", "G2", "G1", "none")})
+    elif a.grid is not None:
+        pts, f = _blend_surface(a, b, t, method, closure, blend)
+    else:
+        p0, p1 = np.asarray(a.points, float), np.asarray(b.points, float)
+        pts, f = bz.blend_points(p0, p1, t, closed=a.cyclic, method=method, closure=closure,
+                                 blend=blend)
+        report["planar"] = method == "msi" and bz.common_plane(p0, p1) is not None
+    radius = _linear(a.radius_or_default(), b.radius_or_default(), f)
+    tilt = _linear(a.tilt_or_default(), b.tilt_or_default(), f)
+    weights = None
+    if a.kind == "NURBS":
+        weights = _linear(a.weights_or_default(), b.weights_or_default(), f)
+    out = [replace(a, points=pts[i], radius=radius[i], tilt=tilt[i],
+                   weights=None if weights is None else weights[i]) for i in range(len(f))]
+    return out, report
+
+
+def _blend_surface(a, b, t, method, closure, blend):
+    """NURBS surface control nets (count_v, count_u) by the grid engine."""
+    from .grid import blend_grid
+
+    cu, cv = a.grid
+    g0 = np.asarray(a.points, float).reshape(cv, cu, 3)
+    g1 = np.asarray(b.points, float).reshape(cv, cu, 3)
+    t_arr = np.atleast_1d(np.asarray(t, float))
+    f = np.atleast_1d(bz._blend_values(blend, t_arr))
+    if method == "linear":
+        w = f[:, None, None, None]
+        out = (1.0 - w) * g0 + w * g1
+    else:
+        out = np.asarray(blend_grid(g0, g1, t_arr, closure=closure, blend=blend,
+                                    cyclic=(a.cyclic_v, a.cyclic)), float)
+    return out.reshape(len(t_arr), cu * cv, 3), f
+
+
+def _sample_key(sp, count, spacing):
+    """A resampled key: (points (count, 3), parameter position in [0, 1] of each sample)."""
+    if sp.kind == "BEZIER":
+        pts = rs.sample_bezier(sp.points, count, spacing=spacing, cyclic=sp.cyclic)
+    elif sp.kind == "NURBS":
+        pts = rs.sample_nurbs(sp.points, count, weights=sp.weights, order=sp.order_u,
+                              cyclic=sp.cyclic, endpoint=bool(sp.flags.get("use_endpoint_u")),
+                              bezier=bool(sp.flags.get("use_bezier_u")), spacing=spacing)
+    else:
+        pts = rs.resample_polyline(sp.points, count, spacing=spacing, cyclic=sp.cyclic)
+    return pts
+
+
+def _resampled_attribute(values, count, cyclic):
+    """Radius or tilt carried to ``count`` samples, evenly over the point order."""
+    values = np.asarray(values, float)
+    return rs.resample_polyline(values[:, None], count, spacing="parameter", cyclic=cyclic)[:, 0]
+
+
+def _blend_resampled(a, b, t, method, closure, blend, continuity, opts):
+    per = 1 if (a.kind == "POLY" and b.kind == "POLY") else opts.per_point
+    count = opts.count or per * max(a.count, b.count)
+    p0, p1 = _sample_key(a, count, opts.spacing), _sample_key(b, count, opts.spacing)
+    attrs1 = [_resampled_attribute(v, count, b.cyclic)
+              for v in (b.radius_or_default(), b.tilt_or_default())]
+    report = {"kind": a.kind, "resampled": True, "count": count, "shift": 0, "reversed": False}
+    if a.cyclic and opts.align:
+        p1, shift, reverse = rs.align_cyclic(p0, p1, allow_reverse=opts.allow_reverse)
+        attrs1 = [np.roll(v[::-1] if reverse else v, -shift) for v in attrs1]
+        report.update(shift=shift, reversed=reverse)
+    pts, f = bz.blend_points(p0, p1, t, closed=a.cyclic, method=method, closure=closure,
+                             blend=blend)
+    radius = _linear(_resampled_attribute(a.radius_or_default(), count, a.cyclic), attrs1[0], f)
+    tilt = _linear(_resampled_attribute(a.tilt_or_default(), count, a.cyclic), attrs1[1], f)
+    out = []
+    for i in range(len(f)):
+        points = rs.fit_bezier(pts[i], cyclic=a.cyclic) if opts.output == "BEZIER" else pts[i]
+        out.append(Spline(opts.output, points, radius=radius[i], tilt=tilt[i], cyclic=a.cyclic,
+                          resolution=a.resolution, flags=dict(a.flags) if a.kind == opts.output else {}))
+    return out, report
+
+
+def blend_splines(splines0, splines1, t, *, method="msi", closure=True, blend="linear",
+                  continuity=None, resample=None):
+    """Blend two curve keys, each a list of ``Spline``, matched in order.
+
+    Parameters: ``t`` a float or (n,) times; ``method`` "msi" or "linear" (straight line);
+    ``closure`` closure correction of cyclic splines; ``blend`` the f(t) spec;
+    ``continuity`` None, "G1" or "G2" (Bezier splines, 19.7); ``resample`` None, True, a dict
+    or a ``Resample`` (for splines whose point counts or kinds differ).
+
+    Returns ``(frames, report)``: ``frames[i]`` is the list of Splines at ``t[i]`` (one list
+    when t is a float), ``report`` a dict with ``splines`` (a dict per spline: kind,
+    resampled, and for Bezier the joint counts ``joints``, ``G2``, ``G1``, ``none``) and the
+    totals ``G2``, ``G1``, ``none``. Raises MorphError naming the spline when the keys do not
+    match (see ``check_compatible``); nothing is returned half-done.
+    """
+    opts = check_compatible(splines0, splines1, resample)
+    if continuity not in (None, "G1", "G2"):
+        raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
+    scalar = np.ndim(t) == 0
+    t_arr = np.atleast_1d(np.asarray(t, dtype=np.float64))
+    per_spline, reports = [], []
+    for a, b in zip(splines0, splines1):
+        if opts is not None and a.grid is None and (a.count != b.count or a.kind != b.kind):
+            frames, rep = _blend_resampled(a, b, t_arr, method, closure, blend, continuity, opts)
+        else:
+            frames, rep = _blend_same(a, b, t_arr, method, closure, blend, continuity)
+        per_spline.append(frames)
+        reports.append(rep)
+    frames = [list(row) for row in zip(*per_spline)]
+    report = {"splines": reports}
+    for key in ("G2", "G1", "none"):
+        report[key] = sum(r.get(key, 0) for r in reports)
+    return (frames[0] if scalar else frames), report
