@@ -1,0 +1,143 @@
+"""Bake outputs (shape keys, frames, point cache), re-bake and Clear, on the bending bar."""
+
+import bpy
+import numpy as np
+import pytest
+
+from morph_helpers import build_scene, fingerprint, key_positions, world_positions
+
+
+def _linear_world(source, target, t):
+    v0, v1 = world_positions(source), world_positions(target)
+    return v0 + t * (v1 - v0)
+
+
+def _evaluated_world(obj):
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    flat = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", flat)
+    evaluated.to_mesh_clear()
+    m = np.array(obj.matrix_world)
+    return flat.reshape(-1, 3).astype(float) @ m[:3, :3].T + m[:3, 3]
+
+
+def _add_user_key(source):
+    """A shape key of the user's own, with a value, a keyframe and a modifier next to it."""
+    source.shape_key_add(name="Basis", from_mix=False)
+    smile = source.shape_key_add(name="Smile", from_mix=False)
+    co = key_positions(smile)
+    co[:, 2] += 0.25
+    smile.points.foreach_set("co", co.astype(np.float32).ravel())
+    smile.value = 0.3
+    smile.keyframe_insert("value", frame=7)
+    source.modifiers.new("Bevel", "BEVEL")
+    return smile
+
+
+def test_shape_keys_play_the_morph_in_world_space(empty_scene):
+    source, target = build_scene("bending_bar")
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3, frame_start=1, frame_end=9)
+    # Frames 1, 3, 5, 7, 9 hold t = 0, 1/4, ..., 1; in between the keys mix linearly.
+    for frame, t in ((1, 0.0), (3, 0.25), (4, 0.375), (9, 1.0)):
+        empty_scene.frame_set(frame)
+        np.testing.assert_allclose(_evaluated_world(source), _linear_world(source, target, t),
+                                   atol=1e-5)
+
+
+def test_rebake_is_reproducible_and_keeps_the_users_keys(empty_scene):
+    source, target = build_scene("bending_bar")
+    smile = _add_user_key(source)
+    smile_co = key_positions(smile)
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=5)
+    first = {k.name: key_positions(k) for k in source.data.shape_keys.key_blocks}
+    after_first = fingerprint()
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=5)
+    second = {k.name: key_positions(k) for k in source.data.shape_keys.key_blocks}
+    assert list(first) == list(second)
+    for name in first:
+        np.testing.assert_array_equal(first[name], second[name])
+    assert fingerprint() == after_first
+    smile = source.data.shape_keys.key_blocks["Smile"]
+    np.testing.assert_array_equal(key_positions(smile), smile_co)
+    assert smile.value == pytest.approx(0.3)
+    assert [m.name for m in source.modifiers] == ["Bevel"]
+    # A re-bake with fewer in-betweens leaves no stale key of ours behind.
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2)
+    names = [k.name for k in source.data.shape_keys.key_blocks]
+    assert names == ["Basis", "Smile", "Morph 01", "Morph 02", "Morph Target"]
+    # The user's key is still animated: its own F-curve survived both re-bakes.
+    empty_scene.frame_set(7)
+    assert smile.value == pytest.approx(0.3)
+
+
+def test_clear_restores_the_scene(empty_scene):
+    source, target = build_scene("bending_bar")
+    _add_user_key(source)
+    before = fingerprint()
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=4)
+    assert fingerprint() != before
+    bpy.ops.intrinsic_morph.clear()
+    assert fingerprint() == before
+
+
+def test_clear_removes_basis_we_created(empty_scene):
+    source, target = build_scene("bending_bar")
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2)
+    assert source.data.shape_keys is not None
+    bpy.ops.intrinsic_morph.clear()
+    assert source.data.shape_keys is None
+    assert len(bpy.data.actions) == 0
+
+
+def test_frames_output_one_object_per_frame_with_keyed_visibility(empty_scene):
+    source, target = build_scene("bending_bar")
+    before = fingerprint()
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3, frame_start=1, frame_end=9,
+                                 output="FRAMES")
+    collection = next(c for c in bpy.data.collections if c.get("intrinsic_morph_source"))
+    frames = sorted(collection.objects, key=lambda o: o.name)
+    assert len(frames) == 5
+    for i, obj in enumerate(frames):
+        np.testing.assert_allclose(world_positions(obj), _linear_world(source, target, i / 4),
+                                   atol=1e-5)
+        assert len(obj.data.materials) == 1  # the source's material came along
+    for frame in (1, 3, 4, 9):
+        empty_scene.frame_set(frame)
+        visible = [o.name for o in frames if not o.hide_viewport]
+        rendered = [o.name for o in frames if not o.hide_render]
+        expected = frames[min((frame - 1) // 2, 4)].name
+        assert visible == [expected] and rendered == [expected]
+    # Re-bake replaces our collection; Clear removes it; the scene is as it was.
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    assert len([c for c in bpy.data.collections if c.get("intrinsic_morph_source")]) == 1
+    source.select_set(True)
+    bpy.context.view_layer.objects.active = source
+    bpy.ops.intrinsic_morph.clear()
+    bpy.context.view_layer.objects.active = target
+    assert fingerprint() == before
+
+
+def test_point_cache_drives_a_mesh_cache_copy(empty_scene, tmp_path):
+    source, target = build_scene("bending_bar")
+    path = tmp_path / "bar.pc2"
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", frame_start=1, frame_end=11, output="PC2",
+                                 cache_path=str(path))
+    assert path.is_file()
+    copy = next(o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "CACHE")
+    assert copy.modifiers[0].type == "MESH_CACHE"
+    # Blender's own Mesh Cache modifier reads the file back: the independent check.
+    for frame in (1, 4, 11):
+        empty_scene.frame_set(frame)
+        np.testing.assert_allclose(_evaluated_world(copy),
+                                   _linear_world(source, target, (frame - 1) / 10), atol=1e-5)
+
+
+def test_unwritable_point_cache_fails_and_changes_nothing(empty_scene, tmp_path):
+    build_scene("bending_bar")
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match="does not exist"):
+        bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2",
+                                     cache_path=str(tmp_path / "missing" / "x.pc2"))
+    assert fingerprint() == before
