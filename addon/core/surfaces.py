@@ -219,7 +219,8 @@ def nurbs_knots(count, order, *, endpoint=False, bezier=False, cyclic=False):
         if remaining == 0:
             current += 1.0
             remaining = repeat_inner
-    knots[total - tail:] = current + (knots[:tail] - knots[0])
+    for i in range(tail):  # sequential: with a long tail it reads knots it has just written
+        knots[total - tail + i] = current + (knots[i] - knots[0])
     return knots
 
 
@@ -635,14 +636,22 @@ def _cyclic_pair(cyclic):
     return pair
 
 
-def seam_duplicated(grid, axis):
-    """True when the first and last lines of the grid along ``axis`` coincide (a seam)."""
-    arr = _as_grid(grid)
+def _ends_coincide(arr, axis):
+    """(first and last lines along axis coincide, the first line is more than one point)."""
     first, last = np.take(arr, 0, axis=axis), np.take(arr, -1, axis=axis)
     size = max(float(np.ptp(arr.reshape(-1, 3), axis=0).max()), 1e-300)
     gap = float(np.abs(first - last).max())
-    line_spread = float(np.ptp(first, axis=0).max())
-    return gap <= SEAM_REL * size and line_spread > SEAM_REL * size
+    spread = float(np.ptp(first, axis=0).max())
+    return gap <= SEAM_REL * size, spread > SEAM_REL * size
+
+
+def seam_duplicated(grid, axis):
+    """True when the first and last lines of the grid along ``axis`` coincide (a seam).
+
+    Two lines that are both one repeated point (the poles of a closed surface) are not a seam.
+    """
+    coincide, spread = _ends_coincide(_as_grid(grid), axis)
+    return coincide and spread
 
 
 def shift_grid(grid, du=0, dv=0, *, cyclic=(False, False)):
@@ -721,7 +730,7 @@ def grid_mesh(grid, *, weld=(False, False), cyclic=(False, False)):
     wrap = list(cyclic)
     for axis in (0, 1):
         if weld[axis] and not cyclic[axis]:
-            if not seam_duplicated(arr, axis):
+            if not _ends_coincide(arr, axis)[0]:
                 raise MorphError(f"grid_mesh: cannot weld direction {'uv'[axis]}: its first "
                                  "and last lines do not coincide")
             arr = np.take(arr, np.arange(arr.shape[axis] - 1), axis=axis)

@@ -207,6 +207,8 @@ def test_nurbs_knots_follow_blender_rules():
     assert sf.nurbs_knots(5, 3, endpoint=True, bezier=True).tolist() == [0, 0, 0, 1, 1, 2, 2, 2]
     cyc = sf.nurbs_knots(6, 3, cyclic=True)
     assert len(cyc) == 6 + 2 * 3 - 1 and np.all(np.diff(cyc) == 1)
+    # a tail longer than the head: later tail knots copy earlier tail knots
+    assert sf.nurbs_knots(4, 4, cyclic=True).tolist() == list(range(11))
 
 
 def test_nurbs_basis_is_a_partition_of_unity():
