@@ -10,7 +10,7 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty
 
-from . import io_mesh, ops_bake
+from . import bake_job, io_mesh
 from ..core.errors import MorphError
 
 PREVIEW_TAG = "intrinsic_morph_preview"
@@ -30,7 +30,7 @@ def start_preview(context, options):
     """Prepare the blender once and create the preview copy. Raises MorphError."""
     stop_preview(context)
     preview_options = dict(options, output="FRAMES")  # reading only; no output is written
-    job = ops_bake.prepare_job(context, preview_options)
+    job = bake_job.prepare_job(context, preview_options)
     source = job.source
     data = source.data.copy()
     data.name = f"{source.name} morph preview"
@@ -93,7 +93,7 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
     def poll(cls, context):
         if context.scene.intrinsic_morph.preview_active:
             return True
-        problem = ops_bake.selection_problem(context)
+        problem = bake_job.selection_problem(context)
         if problem:
             cls.poll_message_set(problem)
             return False
@@ -106,7 +106,7 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
             stop_preview(context)
             return {"FINISHED"}
         try:
-            start_preview(context, ops_bake.options_of(settings))
+            start_preview(context, bake_job.options_of(settings))
         except (MorphError, ValueError) as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}

@@ -8,7 +8,7 @@ import os
 
 import bpy
 
-from . import ops_bake, preferences, properties
+from . import bake_job, preferences, properties
 
 
 def _log_draw(panel):
@@ -74,12 +74,12 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
         if not settings.defaults_loaded and preferences.addon_preferences(context) is not None:
             layout.operator("intrinsic_morph.load_defaults", icon="PREFERENCES")
 
-        problem = ops_bake.selection_problem(context)
+        problem = bake_job.selection_problem(context)
         box = layout.box()
         if problem:
             box.label(text=problem, icon="INFO")
         else:
-            source, target = ops_bake.source_and_target(context)
+            source, target = bake_job.source_and_target(context)
             box.label(text=f"Source: {source.name}", icon="OBJECT_DATA")
             box.label(text=f"Target: {target.name} (active)", icon="PIVOT_ACTIVE")
 

@@ -34,6 +34,8 @@ ANCHORS = (
     ("INTERPOLATE", "Interpolate", "The anchor vertex and its frame move from source to target"),
     ("SOURCE", "Source", "The anchor vertex and its frame stay where they are in the source"),
     ("TARGET", "Target", "The anchor vertex and its frame stay where they are in the target"),
+    ("FIT", "Best fit", "Place each in-between by a least-squares rigid fit onto the "
+     "straight-line blend (independent of the anchor vertex)"),
 )
 ANCHOR_VERTEX = (
     ("INDEX", "Index", "The vertex with the given index"),

@@ -1,0 +1,340 @@
+"""A bake job: read and check the selection, compute the in-betweens, hand them to outputs.
+
+A bake runs in three phases so that a failed or cancelled bake leaves the scene as it was:
+
+1. ``prepare_job``  reads and checks the selection (no writes),
+2. ``BakeJob.steps`` computes every in-between (no writes; one step per frame, so the GUI
+   can show progress and cancel between frames),
+3. ``write_job``    replaces our previous output and writes the new one (``outputs``).
+
+The geometry is the core's: meshes with faces go to ``core.MeshBlender``, faceless rings and
+chains of edges to ``core.blend_polyline``, curves to ``core.blend_splines`` (through
+``io_curve``). Everything is computed in world space.
+"""
+
+import bpy
+import numpy as np
+
+from . import io_mesh, outputs, properties
+from ..core.errors import MorphError
+
+# Core names of the panel's enum items.
+BLEND_SPECS = {"LINEAR": "linear", "SMOOTHSTEP": "smoothstep", "EASE_IN": "ease_in",
+               "EASE_OUT": "ease_out", "EASE_IN_OUT": "ease_in_out"}
+ANCHOR_SPECS = {"INTERPOLATE": "interpolate", "SOURCE": "source", "TARGET": "target",
+                "FIT": "fit"}
+
+
+# --------------------------------------------------------------------------- selection
+
+def selection_problem(context):
+    """Why the selection cannot be baked (a sentence), or None when it can."""
+    objects = list(context.selected_objects)
+    active = context.active_object
+    if context.mode not in {"OBJECT"}:
+        return "Leave edit mode to bake (Tab)"
+    if len(objects) != 2:
+        return (f"Select exactly two objects, the source and then the target (active); "
+                f"{len(objects)} selected")
+    if active is None or active not in objects:
+        return "Make one of the two selected objects active: the active one is the target"
+    source = objects[0] if objects[1] == active else objects[1]
+    kinds = {source.type, active.type}
+    if not kinds <= {"MESH", "CURVE"}:
+        return (f"Only meshes and curves can be morphed: '{source.name}' is a {source.type}, "
+                f"'{active.name}' is a {active.type}")
+    if len(kinds) != 1:
+        return (f"Source '{source.name}' is a {source.type.lower()} and target "
+                f"'{active.name}' is a {active.type.lower()}: both must be meshes or both curves")
+    return None
+
+
+def source_and_target(context):
+    """(source, target) of the selection: the active object is the target."""
+    active = context.active_object
+    others = [o for o in context.selected_objects if o != active]
+    return others[0], active
+
+
+# --------------------------------------------------------------------------- the job
+
+class BakeJob:
+    """Everything a bake needs, read from the scene and checked; computes without writing."""
+
+    def __init__(self, source, target, options, v0, v1, faces, times, frames, blender,
+                 blend):
+        self.source, self.target, self.options = source, target, options
+        self.v0, self.v1, self.faces = v0, v1, faces
+        self.times, self.frame_numbers = times, frames
+        self.blender, self.blend = blender, blend
+        self.positions = None  # (m, n, 3) world space once computed
+        self.report = None
+
+    def steps(self):
+        """Compute the in-betweens one frame at a time; yields the frame index after each."""
+        out = np.empty((len(self.times), len(self.v0), 3))
+        for i, t in enumerate(self.times):
+            out[i] = self.blender.at(float(t))
+            yield i
+        self.positions = out
+        self.report = worst_quality(out, self.v0, self.v1, self.faces, self.blend, self.times)
+
+    def compute(self, progress=None):
+        for i in self.steps():
+            if progress is not None:
+                progress(i, len(self.times))
+        return self.positions
+
+
+class LinearBlender:
+    """Straight-line in-betweens v0 + f(t) (v1 - v0): Blender's shape keys, for comparison."""
+
+    def __init__(self, v0, v1, blend):
+        self.v0, self.delta, self.blend = v0, v1 - v0, blend
+
+    def at(self, t):
+        return self.v0 + float(self.blend(t)) * self.delta
+
+
+def blend_callable(options):
+    """The f(t) of the options (``core.blend_function``)."""
+    from ..core import blend_function
+
+    return blend_function(blend_spec(options))
+
+
+def blend_spec(options):
+    if options["blend"] == "CUBIC_BEZIER":
+        return tuple(float(x) for x in options["bezier"])
+    return BLEND_SPECS[options["blend"]]
+
+
+def mesh_blender(options, v0, v1, faces, anchor_index):
+    """The object that computes in-betweens of a mesh with faces: ``.at(t) -> (n, 3)``."""
+    blend = blend_callable(options)
+    if options["method"] == "LINEAR":
+        return LinearBlender(v0, v1, blend), blend
+    try:
+        from ..core import MeshBlender
+    except (ImportError, AttributeError):
+        raise MorphError("The intrinsic (MSI) mesh engine is not available in this build; "
+                         "use method 'Straight line'") from None
+    blender = MeshBlender(v0, v1, faces, method="msi", closure=options["closure"],
+                          blend=blend_spec(options), anchor=ANCHOR_SPECS[options["anchor"]],
+                          anchor_index=anchor_index)
+    return blender, blend
+
+
+class PolylineBlender:
+    """In-betweens of a faceless chain or ring of edges by the polygon engine (19.2, 19.3)."""
+
+    def __init__(self, v0, v1, order, closed, options, anchor_index):
+        from ..core import blend_polyline
+
+        self.v0, self.v1, self.order, self.closed = v0, v1, order, closed
+        self.blend_polyline, self.options = blend_polyline, options
+        # The anchor is a vertex index; the polygon engine counts along the chain.
+        self.anchor_index = int(np.flatnonzero(order == anchor_index)[0])
+        self.inverse = np.argsort(order)
+
+    def at(self, t):
+        o = self.options
+        points = self.blend_polyline(
+            self.v0[self.order], self.v1[self.order], float(t), closed=self.closed,
+            closure=o["closure"], blend=blend_spec(o), anchor=ANCHOR_SPECS[o["anchor"]],
+            anchor_index=self.anchor_index)
+        return np.asarray(points, dtype=np.float64).reshape(-1, 3)[self.inverse]
+
+
+def chain_order(n_vertices, edges, name):
+    """Vertex order of a single chain or ring of edges: (order (n,), closed).
+
+    Raises MorphError when the edges do not form one simple chain or ring through every
+    vertex (branches, several pieces, loose vertices).
+    """
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    degree = np.bincount(edges.ravel(), minlength=n_vertices)
+    closed = len(edges) == n_vertices
+    ends = np.flatnonzero(degree == 1)
+    simple = (np.all(degree == 2) if closed else
+              len(edges) == n_vertices - 1 and len(ends) == 2 and np.all(degree[degree != 1] == 2))
+    if n_vertices < 3 or not simple:
+        raise MorphError(f"'{name}' has no faces, and its edges are not one chain or ring "
+                         f"through all {n_vertices} vertices (a faceless mesh is morphed as a "
+                         "polygon: give it one ring or chain of edges)")
+    consecutive = np.sort(edges, axis=1)
+    ring = np.column_stack([np.arange(n_vertices), (np.arange(n_vertices) + 1) % n_vertices])
+    ring = np.sort(ring if closed else ring[:-1], axis=1)
+    if np.array_equal(np.unique(consecutive, axis=0), np.unique(ring, axis=0)):
+        return np.arange(n_vertices), closed  # vertices already numbered along the chain
+    directed = np.concatenate([edges, edges[:, ::-1]])
+    directed = directed[np.argsort(directed[:, 0], kind="stable")]
+    starts = np.cumsum(degree) - degree
+    neighbours = np.full((n_vertices, 2), -1, dtype=np.int64)
+    neighbours[:, 0] = directed[starts, 1]
+    two = degree == 2
+    neighbours[two, 1] = directed[starts[two] + 1, 1]
+    order = np.empty(n_vertices, dtype=np.int64)
+    start = 0 if closed else int(ends[0])
+    previous, current = -1, start
+    for k in range(n_vertices):  # walking a renumbered chain is sequential by nature
+        order[k] = current
+        a, b = neighbours[current]
+        previous, current = current, (b if a == previous else a)
+    if len(np.unique(order)) != n_vertices:
+        raise MorphError(f"'{name}': the edges form more than one ring")
+    return order, closed
+
+
+def bake_times(options):
+    """(t values, frame numbers) of the shapes a bake writes: source, in-betweens, target."""
+    start, end, count = options["frame_start"], options["frame_end"], options["count"]
+    if end <= start:
+        raise MorphError(f"Frame range is empty: end {end} must be after start {start}")
+    if options["output"] == "PC2":  # a point cache has one sample per scene frame
+        frames = np.arange(start, end + 1, dtype=np.float64)
+    else:
+        frames = np.linspace(start, end, count + 2)
+    return (frames - start) / (end - start), frames
+
+
+def anchor_vertex_index(obj, options):
+    """The anchor vertex: the given index, or the source's active vertex (edit mode history)."""
+    if options["anchor_vertex"] != "ACTIVE" or obj.type != "MESH":
+        return int(options["anchor_index"])
+    import bmesh
+
+    bm = bmesh.new()
+    try:
+        bm.from_mesh(obj.data)  # restores the select history saved when edit mode was left
+        active = bm.select_history.active
+        return active.index if isinstance(active, bmesh.types.BMVert) else 0
+    finally:
+        bm.free()
+
+
+def read_pair(context, source, target, use_evaluated):
+    """World-space positions and topology of source and target, checked to match."""
+    depsgraph = context.evaluated_depsgraph_get() if use_evaluated else None
+    with outputs.our_keys_muted(source):
+        v0, faces0, edges0 = io_mesh.read_mesh_object(source, depsgraph=depsgraph)
+        v1, faces1, edges1 = io_mesh.read_mesh_object(target, depsgraph=depsgraph)
+    if not use_evaluated and source.data.shape_keys is not None:
+        reference = source.data.shape_keys.reference_key
+        v0 = io_mesh.to_world(np.array(source.matrix_world), io_mesh.shape_key_positions(reference))
+    check_topology(source.name, target.name, v0, v1, faces0, faces1)
+    if len(faces0[1]) == 0 and not np.array_equal(np.unique(np.sort(edges0, axis=1), axis=0),
+                                                  np.unique(np.sort(edges1, axis=1), axis=0)):
+        raise MorphError(f"Same vertex count but different edges: the faceless meshes "
+                         f"'{source.name}' and '{target.name}' must share their edges")
+    return v0, v1, faces0, edges0
+
+
+def check_topology(name0, name1, v0, v1, faces0, faces1):
+    """Raise MorphError unless the two meshes have the same vertices and faces."""
+    if len(v0) != len(v1):
+        raise MorphError(f"Different vertex counts: source '{name0}' has {len(v0)}, "
+                         f"target '{name1}' has {len(v1)}")
+    (flat0, sizes0), (flat1, sizes1) = faces0, faces1
+    if len(sizes0) != len(sizes1):
+        raise MorphError(f"Different face counts: source '{name0}' has {len(sizes0)}, "
+                         f"target '{name1}' has {len(sizes1)}")
+    if not np.array_equal(sizes0, sizes1) or not np.array_equal(flat0, flat1):
+        face_of_loop = np.repeat(np.arange(len(sizes0)), sizes0)
+        if np.array_equal(sizes0, sizes1):
+            bad = int(face_of_loop[np.flatnonzero(flat0 != flat1)[0]])
+        else:
+            bad = int(np.flatnonzero(sizes0 != sizes1)[0])
+        raise MorphError(f"Same counts but different faces: face {bad} of source '{name0}' and "
+                         f"of target '{name1}' use different vertices (the meshes must share "
+                         "their topology, e.g. one is an edited copy of the other)")
+
+
+def prepare_job(context, options):
+    """Read and check the selection; no writes. Raises MorphError with the reason."""
+    problem = selection_problem(context)
+    if problem:
+        raise MorphError(problem)
+    source, target = source_and_target(context)
+    context.view_layer.update()  # world matrices of transforms a script just set
+    if source.type == "CURVE":
+        raise MorphError("Curve morphs need the curve engine (io_curve), not in this build yet")
+    if options["output"] == "SHAPE_KEYS":
+        keys = source.data.shape_keys
+        if keys is not None and not keys.use_relative:
+            raise MorphError(f"Source '{source.name}' uses absolute shape keys; Morph writes "
+                             "relative keys: switch its keys to Relative or choose another output")
+    v0, v1, faces, edges = read_pair(context, source, target, options["use_evaluated"])
+    if options["output"] == "SHAPE_KEYS" and len(v0) != len(source.data.vertices):
+        raise MorphError(f"The evaluated source '{source.name}' has {len(v0)} vertices but its "
+                         f"mesh has {len(source.data.vertices)}: shape keys cannot hold it; "
+                         "choose output Frames or Point cache")
+    anchor = anchor_vertex_index(source, options)
+    if not 0 <= anchor < len(v0):
+        raise MorphError(f"Anchor vertex {anchor} does not exist: '{source.name}' has "
+                         f"{len(v0)} vertices")
+    times, frames = bake_times(options)
+    if len(faces[1]) == 0:  # a ring or chain of edges: the polygon engine
+        order, closed = chain_order(len(v0), edges, source.name)
+        blend = blend_callable(options)
+        if options["method"] == "LINEAR":
+            blender = LinearBlender(v0, v1, blend)
+        else:
+            blender = PolylineBlender(v0, v1, order, closed, options, anchor)
+    else:
+        blender, blend = mesh_blender(options, v0, v1, faces, anchor)
+    return BakeJob(source, target, options, v0, v1, faces, times, frames, blender, blend)
+
+
+def worst_quality(positions, v0, v1, faces, blend, times):
+    """The quality report of the worst in-between (largest edge deviation), or None."""
+    from ..core import quality_report
+
+    if len(faces[1]) == 0:
+        return None  # a polygon: the report measures faces
+    worst = None
+    for i in range(1, len(times) - 1):
+        report = quality_report(positions[i], v0, v1, faces, float(blend(times[i])))
+        if worst is None or report["edge_max"] > worst[1]["edge_max"]:
+            worst = (i, report)
+    if worst is None:
+        return None
+    i, report = worst
+    return dict(report, frame=float(times[i]))
+
+
+def format_report(report):
+    """One line for the panel (parts separated by ", "): the worst frame's quality."""
+    if report is None:
+        return "no quality report (it measures meshes with faces)"
+    volume = report.get("volume_change")
+    volume = "open mesh" if volume is None else f"{volume:+.2%}"
+    return (f"worst t={report['frame']:.3f}, edge rms {report['edge_rms']:.2%}, "
+            f"edge max {report['edge_max']:.2%}, area {report['area_change']:+.2%}, "
+            f"volume {volume}, flipped {int(report['flipped'])}")
+
+
+def options_of(holder):
+    """The bake options of an operator or settings as a plain dict."""
+    return {name: (tuple(getattr(holder, name)) if name == "bezier" else getattr(holder, name))
+            for name in properties.BAKE_OPTION_NAMES}
+
+
+def bake(context, options, progress=None):
+    """Prepare, compute and write a bake. Returns a summary line; raises MorphError."""
+    job = prepare_job(context, options)
+    job.compute(progress)
+    return write_job(context, job)
+
+
+def write_job(context, job):
+    """Write a computed job (replacing our earlier output) and store the report."""
+    summary = outputs.write(context, job)
+    settings = getattr(context.scene, "intrinsic_morph", None)
+    if settings is not None:
+        settings.report = format_report(job.report)
+    return summary
+
+
+def print_progress(i, total):
+    print(f"intrinsic_morph: frame {i + 1}/{total}", flush=True)
