@@ -230,6 +230,10 @@ class INTRINSIC_MORPH_OT_make_compatible_pair(bpy.types.Operator):
                                description="Reverse the target's u direction"),
         "flip_v": BoolProperty(name="Flip V", default=False,
                                description="Reverse the target's v direction"),
+        "weld": BoolProperty(name="Weld Common Seams", default=True,
+                             description="Join seams closed in both surfaces into shared "
+                                         "vertices; off keeps duplicated seam lines (open "
+                                         "grids of (m+1) x (n+1) vertices)"),
         "gap": FloatProperty(name="Gap", default=3.0, unit="LENGTH",
                              description="Target placed this far along x from the source"),
     }
@@ -241,6 +245,7 @@ class INTRINSIC_MORPH_OT_make_compatible_pair(bpy.types.Operator):
             grid0, grid1, weld = compatible_grids(
                 spec0, spec1, self.m, self.n, self.spacing,
                 shift=(self.shift_u, self.shift_v), flip=(self.flip_u, self.flip_v))
+            weld = weld if self.weld else (False, False)
             mesh0 = sf.grid_mesh(grid0, weld=weld)
             mesh1 = sf.grid_mesh(grid1, weld=weld)
         except MorphError as err:  # nothing has been created yet
@@ -272,6 +277,7 @@ class INTRINSIC_MORPH_OT_make_compatible_pair(bpy.types.Operator):
         col.prop(self, "m")
         col.prop(self, "n")
         layout.prop(self, "spacing")
+        layout.prop(self, "weld")
         box = layout.box()
         box.label(text="Correspondence (target)")
         row = box.row(align=True)

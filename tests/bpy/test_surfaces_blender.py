@@ -228,3 +228,19 @@ def test_operator_is_undoable_and_registers_a_menu_entry(empty_scene, addon_oper
     assert {"REGISTER", "UNDO"} <= set(cls.bl_options)
     assert any(getattr(f, "__name__", "") == "_menu_entry"
                for f in bpy.types.VIEW3D_MT_mesh_add._dyn_ui_initialize())
+
+
+def test_default_pair_is_the_gourd_and_the_tyre(empty_scene):
+    """Colour plate 19.6.1: the gourd (poles, u closed) and the tyre (u and v closed)."""
+    op = getattr(bpy.ops.intrinsic_morph, OP)
+    assert op(m=24, n=16, gap=0.0) == {"FINISHED"}
+    src, loops0, _ = mesh_arrays(bpy.data.objects["Source"])
+    tgt, loops1, _ = mesh_arrays(bpy.data.objects["Target"])
+    assert np.array_equal(loops0, loops1) and len(src) == 24 * 17  # u welded, v duplicated
+    expected0 = sf.sample_surface("revolution", 24, 16, profile=sf.gourd_profile())[:-1]
+    expected1 = sf.sample_surface("revolution", 24, 16, profile=sf.tyre_profile(
+        major_radius=1.0, minor_radius=0.35), closed=True)[:-1]
+    assert np.abs(src - expected0.reshape(-1, 3)).max() < 1e-6
+    assert np.abs(tgt - expected1.reshape(-1, 3)).max() < 1e-6
+    assert op(m=24, n=16, weld=False, source_name="Open") == {"FINISHED"}
+    assert len(bpy.data.objects["Open"].data.vertices) == 25 * 17

@@ -464,3 +464,23 @@ def test_profiles_are_documented_shapes():
     assert lower > upper > waist > 0
     tyre = sf.tyre_profile(count=64, major_radius=1.0, minor_radius=0.3)
     assert tyre.shape == (64, 2) and tyre[:, 0].min() > 0.6
+
+
+def test_ruled_between_polylines_of_different_counts():
+    """Each curve is uniform in its own point index; rulings join equal parameters."""
+    c0 = np.array([[0, 0, 0], [1, 0, 0], [2, 1, 0]], float)            # 2 segments
+    c1 = np.array([[0, 0, 1], [1, 0, 1], [2, 0, 1], [3, 0, 1], [4, 1, 1]], float)  # 4 segments
+    g = sample_surface("ruled", 4, 3, curve0=c0, curve1=c1)
+    # u = i/4: curve0 at index i/2, curve1 at index i
+    c0_at = np.array([c0[0], (c0[0] + c0[1]) / 2, c0[1], (c0[1] + c0[2]) / 2, c0[2]])
+    v = np.linspace(0, 1, 4)[None, :, None]
+    assert np.abs(g - ((1 - v) * c0_at[:, None] + v * c1[:, None])).max() < TOL
+
+
+def test_revolution_of_a_3d_profile_rotates_the_points_about_z():
+    profile = np.array([[1.0, 0.5, -1.0], [0.5, 1.0, 0.0], [1.0, 0.0, 1.0]])
+    g = sample_surface("revolution", 8, 2, profile=profile)
+    assert np.abs(hypot_xy(g[:, ::1]) - np.hypot(profile[:, 0], profile[:, 1])).max() < TOL
+    assert np.abs(g[..., 2] - profile[:, 2]).max() < TOL
+    angle = np.arctan2(g[2, :, 1], g[2, :, 0]) - np.arctan2(profile[:, 1], profile[:, 0])
+    assert np.allclose(np.mod(angle, 2 * np.pi), np.pi / 2)  # i = 2 of 8: a quarter turn
