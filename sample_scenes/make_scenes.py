@@ -169,23 +169,113 @@ where straight lines shorten them.
 """)
 
 
-def gourd_tyre(bpy, m=24, n=16):
-    """A gourd (surface of revolution) and a tyre (torus) on the same quad grid."""
-    sys.path.insert(0, REPO)
-    from addon.core import sample_surface
+def gourd_tyre(bpy, m=32, n=24):
+    """A gourd (surface of revolution) and a tyre (grooved torus) on the same quad grid."""
+    if REPO not in sys.path:
+        sys.path.insert(0, REPO)
+    from addon.core.surfaces import gourd_profile, grid_mesh, sample_surface, tyre_profile
 
-    z = np.linspace(-1.0, 1.0, 9)
-    r = 0.12 + 0.55 * np.sin(np.pi * (z + 1) / 2) ** 0.8 * (1.0 - 0.45 * np.exp(-((z - 0.15) / 0.2) ** 2))
-    gourd = sample_surface("revolution", m, n, profile=np.column_stack([r, z]))
-    tyre = sample_surface("torus", m, n, major_radius=1.0, minor_radius=0.35)
-    faces = grid_faces(m + 1, n + 1)
-    source = mesh_object(bpy, "Source", gourd.reshape(-1, 3), faces)
-    target = mesh_object(bpy, "Target", tyre.reshape(-1, 3), faces)
+    # The gourd is open at its poles (a few profile points dropped) so that no quad
+    # collapses; the tyre's cross-section is closed. Both are welded around the axis only,
+    # so they share one topology: a tube of (m) x (n + 1) vertices.
+    gourd = sample_surface("revolution", m, n, profile=gourd_profile()[3:-3])
+    tyre = sample_surface("revolution", m, n, profile=tyre_profile(), closed=True)
+    v0, faces = grid_mesh(gourd, weld=(True, False))
+    v1, faces1 = grid_mesh(tyre, weld=(True, False))
+    assert np.array_equal(faces, faces1)
+    source = mesh_object(bpy, "Source", v0, faces)
+    target = mesh_object(bpy, "Target", v1, faces)
     target.location = (3.0, 0.0, 0.0)
+    for obj in (source, target):
+        obj.data.shade_smooth() if hasattr(obj.data, "shade_smooth") else None
     return finish(bpy, source, target, f"""
 Gourd to tyre (the chapter's colour plate 19.6.1): a gourd, a surface of revolution of a
-wavy profile, and a tyre (torus), sampled on the same {m + 1} x {n + 1} quad grid with
-core.sample_surface (seams duplicated, so both are open grids of the same topology).
+two-bulb profile (open at the poles), and a grooved tyre, sampled on the same {m} x {n + 1}
+quad grid with core.sample_surface and welded around the axis, so both are tubes of the
+same topology. The intrinsic bake grows the gourd into the ring without tearing the grid.
+""")
+
+
+def _bezier_object(bpy, name, points, handles_left, handles_right):
+    curve = bpy.data.curves.new(name, "CURVE")
+    curve.dimensions = "3D"
+    spline = curve.splines.new("BEZIER")
+    spline.bezier_points.add(len(points) - 1)
+    for point, co, left, right in zip(spline.bezier_points, points, handles_left, handles_right):
+        point.handle_left_type = point.handle_right_type = "FREE"
+        point.co, point.handle_left, point.handle_right = co, left, right
+    obj = bpy.data.objects.new(name, curve)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def bezier_pair(bpy):
+    """Two Bezier splines of four points: a half circle and an S wave, joints G2 and G1."""
+    # Source: a half circle from four points; at each joint the handles are collinear with
+    # equal length (G2 on a circle: same curvature on both sides).
+    angles = np.linspace(np.pi, 0.0, 4)
+    k = 4.0 / 3.0 * np.tan((np.pi / 3) / 4)  # handle length of a 60 degree circular arc
+    co = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(4)])
+    tangent = np.column_stack([np.sin(angles), -np.cos(angles), np.zeros(4)])
+    source = _bezier_object(bpy, "Source", co, co - k * tangent, co + k * tangent)
+    # Target: an S wave; joint 1 has collinear handles of unequal length (G1 only),
+    # joint 2 equal ones (G2 by symmetry of the wave about it).
+    co1 = np.array([[-1.0, 0.0, 0.0], [-0.35, 0.6, 0.0], [0.35, -0.6, 0.0], [1.0, 0.0, 0.0]])
+    direction = np.array([[0.4, 0.8, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.4, 0.8, 0.0]])
+    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+    left_len = np.array([0.3, 0.2, 0.35, 0.3])
+    right_len = np.array([0.3, 0.4, 0.35, 0.3])
+    target = _bezier_object(bpy, "Target", co1, co1 - left_len[:, None] * direction,
+                            co1 + right_len[:, None] * direction)
+    target.location = (3.0, 0.0, 0.0)
+    return finish(bpy, source, target, """
+Bezier curve pair: a half circle (Source) and an S wave (Target), each one cubic Bezier
+spline of four points with free handles. The source's joints are G2 (collinear handles of
+equal length on a circle); the target's first inner joint is G1 only (unequal handle
+lengths), its second G2. Bake with continuity G1 or G2 to keep the in-betweens smooth at
+the joints (plain point blending breaks the collinearity of the handles).
+""")
+
+
+def _nurbs_surface_object(bpy, name, grid, order=3):
+    rows, cols, _ = grid.shape
+    curve = bpy.data.curves.new(name, "SURFACE")
+    curve.dimensions = "3D"
+    for i in range(rows):  # Blender builds surfaces from rows of points, then joins them
+        spline = curve.splines.new("NURBS")
+        spline.points.add(cols - 1)
+        for point, co in zip(spline.points, grid[i]):
+            point.co = (*co, 1.0)
+    obj = bpy.data.objects.new(name, curve)
+    bpy.context.scene.collection.objects.link(obj)
+    bpy.context.view_layer.objects.active = obj
+    for obj_ in bpy.context.view_layer.objects:
+        obj_.select_set(obj_ == obj)
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.curve.select_all(action="SELECT")
+    bpy.ops.curve.make_segment()  # join the rows into one surface patch
+    bpy.ops.object.mode_set(mode="OBJECT")
+    spline = curve.splines[0]
+    spline.order_u = spline.order_v = order
+    spline.use_endpoint_u = spline.use_endpoint_v = True
+    spline.resolution_u = spline.resolution_v = 6
+    return obj
+
+
+def nurbs_pair(bpy, count=5):
+    """Two NURBS surface patches on the same 5 x 5 control net: a flat sheet and a dome."""
+    s = np.linspace(-1.0, 1.0, count)
+    x, y = np.meshgrid(s, s, indexing="ij")
+    flat = np.stack([x, y, np.zeros_like(x)], axis=-1)
+    angle = x * (np.pi / 2)  # the target rolls the sheet into a half cylinder
+    rolled = np.stack([np.sin(angle) * 2 / np.pi * 1.2, y, (1 - np.cos(angle)) * 0.8], axis=-1)
+    source = _nurbs_surface_object(bpy, "Source", flat)
+    target = _nurbs_surface_object(bpy, "Target", rolled)
+    target.location = (3.0, 0.0, 0.0)
+    return finish(bpy, source, target, """
+NURBS surface pair: two patches with the same 5 x 5 control net (order 3, endpoint knots):
+a flat sheet (Source) and the sheet rolled into a half cylinder (Target). The control nets
+are quad grids: the intrinsic bake keeps the net's edge lengths while it rolls.
 """)
 
 
@@ -194,6 +284,8 @@ SCENES = {
     "plane_flip": plane_flip,
     "horse": horse,
     "gourd_tyre": gourd_tyre,
+    "bezier_pair": bezier_pair,
+    "nurbs_pair": nurbs_pair,
 }
 
 

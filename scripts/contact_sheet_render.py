@@ -27,6 +27,18 @@ def _render_objects(scene, options, source, target):
     return keep
 
 
+def _make_renderable(objects, size):
+    """Give faceless meshes a thin skin and curves a bevel, so Workbench draws them."""
+    for obj in objects:
+        if obj.type == "MESH" and len(obj.data.polygons) == 0 and len(obj.data.edges):
+            modifier = obj.modifiers.new("Contact sheet skin", "SKIN")
+            modifier.use_smooth_shade = True
+            radii = np.full(len(obj.data.vertices) * 2, 0.015 * size, dtype=np.float32)
+            obj.data.skin_vertices[0].data.foreach_set("radius", radii)
+        elif obj.type == "CURVE" and obj.data.bevel_depth == 0.0:
+            obj.data.bevel_depth = 0.01 * size
+
+
 def _world_bounds(objects):
     corners = []
     for obj in objects:
@@ -66,6 +78,7 @@ def render_contact_sheet(path, options, source_name, target_name, tile_size=(160
         points.append(_world_bounds([o.evaluated_get(bpy.context.evaluated_depsgraph_get())
                                      for o in shown if not o.hide_render]))
     points = np.vstack(points)
+    _make_renderable(shown, float(np.linalg.norm(np.ptp(points, axis=0))))
     centre = (points.min(0) + points.max(0)) / 2
     rotation = _look_at(np.array([0.35, -1.0, 0.45]))
     in_view = (points - centre) @ rotation

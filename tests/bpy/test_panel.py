@@ -1,0 +1,135 @@
+"""The Morph sidebar panel and live preview, without a window.
+
+Background Blender never draws panels, so the panel's ``draw`` is called with a recording
+layout: every ``prop`` must name a real property of the holder, every ``operator`` a
+registered operator, and the draw log (INTRINSIC_MORPH_DRAW_LOG) must get its line.
+"""
+
+import bpy
+import numpy as np
+import pytest
+
+from morph_helpers import build_scene, fingerprint, world_positions
+
+
+class RecordingLayout:
+    """Stands in for bpy.types.UILayout; records what the panel puts on it."""
+
+    def __init__(self, record):
+        self.record = record
+        self.use_property_split = self.use_property_decorate = False
+        self.active = self.enabled = True
+        self.scale_y = 1.0
+
+    def _child(self, *args, **kwargs):
+        return RecordingLayout(self.record)
+
+    row = column = box = split = _child
+
+    def prop(self, holder, name, **kwargs):
+        assert hasattr(holder, name) or name in holder.bl_rna.properties, name
+        self.record.setdefault("props", []).append(name)
+
+    def operator(self, idname, **kwargs):
+        namespace, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, namespace), name), idname
+        self.record.setdefault("operators", []).append(idname)
+        holder = type("Props", (), {})()
+        self.record.setdefault("operator_props", {})[idname] = holder.__dict__
+        return holder
+
+    def label(self, text="", **kwargs):
+        self.record.setdefault("labels", []).append(text)
+
+    def separator(self, **kwargs):
+        pass
+
+
+def _draw(panel_class):
+    record = {}
+    fake = type("FakePanel", (), {"layout": RecordingLayout(record),
+                                  "bl_idname": panel_class.bl_idname})()
+    panel_class.draw(fake, bpy.context)
+    return record
+
+
+def _panel_class():
+    return bpy.types.VIEW3D_PT_intrinsic_morph
+
+
+def test_panel_is_in_the_sidebar_morph_tab(extension):
+    cls = _panel_class()
+    assert (cls.bl_space_type, cls.bl_region_type, cls.bl_category) == ("VIEW_3D", "UI", "Morph")
+
+
+def test_panel_shows_every_option_and_the_pair(empty_scene, tmp_path, monkeypatch):
+    log = tmp_path / "draw.log"
+    monkeypatch.setenv("INTRINSIC_MORPH_DRAW_LOG", str(log))
+    build_scene("bending_bar")
+    record = _draw(_panel_class())
+    for name in ("method", "closure", "blend", "anchor", "anchor_vertex", "anchor_index",
+                 "frame_start", "frame_end", "count", "output", "use_evaluated", "preview_t"):
+        assert name in record["props"], name
+    assert "continuity" not in record["props"]  # only for Bezier curves
+    assert {"intrinsic_morph.bake", "intrinsic_morph.clear",
+            "intrinsic_morph.preview"} <= set(record["operators"])
+    assert "Source: Source" in record["labels"] and "Target: Target (active)" in record["labels"]
+    # The Bake button carries the scene's settings to the operator.
+    settings = empty_scene.intrinsic_morph
+    assert record["operator_props"]["intrinsic_morph.bake"]["count"] == settings.count
+    assert log.read_text().splitlines() == [
+        f"drawn VIEW3D_PT_intrinsic_morph {bpy.app.version_string}"]
+
+
+def test_panel_explains_a_bad_selection_and_shows_the_report(empty_scene):
+    source, target = build_scene("bending_bar")
+    source.select_set(False)
+    record = _draw(_panel_class())
+    assert any("exactly two objects" in text for text in record["labels"])
+    source.select_set(True)
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3)
+    record = _draw(_panel_class())
+    assert any(text.startswith("edge rms") for text in record["labels"])
+
+
+def test_cubic_bezier_parameters_shown_when_chosen(empty_scene):
+    build_scene("bending_bar")
+    empty_scene.intrinsic_morph.blend = "CUBIC_BEZIER"
+    assert "bezier" in _draw(_panel_class())["props"]
+
+
+def test_preview_follows_t_and_leaves_nothing(empty_scene):
+    source, target = build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    settings.method = "LINEAR"
+    before = fingerprint()
+    assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
+    preview = next(o for o in bpy.data.objects if "intrinsic_morph_preview" in o)
+    v0, v1 = world_positions(source), world_positions(target)
+    for t in (0.0, 0.3, 1.0):
+        settings.preview_t = t  # the slider's update callback moves the copy
+        np.testing.assert_allclose(world_positions(preview), v0 + t * (v1 - v0), atol=1e-5)
+    assert settings.preview_active
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    assert not settings.preview_active
+    settings.preview_t = 0.5  # restore the value fingerprint() does not look at anyway
+    assert fingerprint() == before
+
+
+def test_preview_refuses_a_bad_pair(empty_scene):
+    source, target = build_scene("bending_bar")
+    target.select_set(False)
+    assert not bpy.ops.intrinsic_morph.preview.poll()
+
+
+def test_preferences_defaults_reach_new_scene_settings(empty_scene, extension):
+    prefs = bpy.context.preferences.addons[extension.module_name].preferences
+    prefs.count = 11
+    prefs.method = "LINEAR"
+    try:
+        settings = empty_scene.intrinsic_morph
+        assert not settings.defaults_loaded
+        bpy.ops.intrinsic_morph.load_defaults()
+        assert (settings.count, settings.method, settings.defaults_loaded) == (11, "LINEAR", True)
+    finally:
+        prefs.count, prefs.method = 5, "MSI"
