@@ -206,13 +206,14 @@ def quat_slerp(q0, q1, t):
 
 
 def quat_prefix_product(q, block=None):
-    """Inclusive prefix products ``q[0] * q[1] * ... * q[k]`` of quaternions (n, 4).
+    """Inclusive prefix products ``q[0] * q[1] * ... * q[k]`` of quaternions (n, ..., 4).
 
-    A two-level blocked scan: the chain is cut into ~sqrt(n) blocks, each block is scanned
-    in parallel with the others (one vectorized step per position in a block), the block
-    totals are scanned the same way, and each block is finally multiplied by the product of
-    the blocks before it. About 3 sqrt(n) small numpy steps instead of n Python steps;
-    the partial products are re-normalized to keep rounding drift at ~1e-16 per factor.
+    The products run along axis 0 (extra axes are independent chains, e.g. times). A
+    two-level blocked scan: the chain is cut into ~sqrt(n) blocks, all blocks are scanned at
+    once (one vectorized step per position in a block), the block totals are scanned the
+    same way (recursively), and each block is multiplied by the product of the blocks before
+    it. About 3 sqrt(n) numpy steps instead of n Python steps; partial products are
+    re-normalized, so rounding drift stays at ~1e-16 per factor.
     """
     q = np.asarray(q, dtype=np.float64)
     n = q.shape[0]
@@ -222,18 +223,20 @@ def quat_prefix_product(q, block=None):
         block = max(1, int(np.ceil(np.sqrt(n))))
     if n <= block:
         return _sequential_scan(q)
+    rest = q.shape[1:]
     nblocks = -(-n // block)
-    padded = np.zeros((nblocks * block, 4))
-    padded[:, 0] = 1.0
+    padded = np.zeros((nblocks * block,) + rest)
+    padded[..., 0] = 1.0
     padded[:n] = q
-    blocks = padded.reshape(nblocks, block, 4)
-    inner = _sequential_scan(blocks.transpose(1, 0, 2)).transpose(1, 0, 2)
-    totals = inner[:, -1, :]
+    blocks = padded.reshape((nblocks, block) + rest)
+    inner = np.swapaxes(_sequential_scan(np.swapaxes(blocks, 0, 1)), 0, 1)
+    totals = inner[:, -1]
     before = np.empty_like(totals)
-    before[0] = (1.0, 0.0, 0.0, 0.0)
+    before[0] = 0.0
+    before[0, ..., 0] = 1.0
     if nblocks > 1:
         before[1:] = quat_prefix_product(totals[:-1])
-    out = quat_mul(before[:, None, :], inner).reshape(-1, 4)[:n]
+    out = quat_mul(before[:, None], inner).reshape((nblocks * block,) + rest)[:n]
     return out / np.linalg.norm(out, axis=-1, keepdims=True)
 
 

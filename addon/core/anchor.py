@@ -1,0 +1,134 @@
+"""The anchor frame (algorithm 19.3.2 step 3): where an in-between is placed.
+
+An intrinsic code fixes a shape only up to a rigid motion (theorems 19.2.1 and 19.3.1); the
+anchor - a start point P0 with its initial frame (X0, Z0) - fixes the placement. Engines
+reconstruct the in-between in a canonical placement and then call :func:`place` here.
+
+Modes (``ANCHOR_MODES``):
+
+``"interpolate"``  P0 on the straight line between the keys' anchor points, the frame by
+                   quaternion slerp between the keys' anchor frames (2-D: the frame angle by
+                   the shorter signed difference).
+``"source"``       P0 and the frame stay where they are in key 0.
+``"target"``       P0 and the frame stay where they are in key 1.
+``"fit"``          the least-squares proper rigid fit (Kabsch) of the in-between onto the
+                   straight-line blend ``(1 - f) k0 + f k1`` of the keys; the result does not
+                   depend on which vertex is the anchor.
+
+Frames are rotation matrices whose columns are the frame axes: (3, 3) in 3-D, (2, 2) in 2-D
+(columns X0 and its left normal).
+"""
+
+import numpy as np
+
+from . import frames as fr
+from .errors import MorphError
+
+ANCHOR_MODES = ("interpolate", "source", "target", "fit")
+
+
+def check_anchor_mode(mode):
+    """Return the normalized mode name; MorphError for an unknown mode."""
+    name = str(mode).strip().lower() if isinstance(mode, str) else mode
+    if name not in ANCHOR_MODES:
+        raise MorphError(f"anchor: unknown mode {mode!r}; use one of {', '.join(ANCHOR_MODES)}")
+    return name
+
+
+def rotation_2d(angle):
+    """2x2 rotation matrices (..., 2, 2) of angles (...)."""
+    angle = np.asarray(angle, dtype=np.float64)
+    c, s = np.cos(angle), np.sin(angle)
+    return np.stack([np.stack([c, -s], -1), np.stack([s, c], -1)], -2)
+
+
+def wrap_angle(a):
+    """Angles wrapped to (-pi, pi]."""
+    a = np.asarray(a, dtype=np.float64)
+    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
+    return np.where(w == -np.pi, np.pi, w)
+
+
+def interpolate_frames(r0, r1, f):
+    """Frames between r0 and r1 (d, d) at blend values f (T,) -> (T, d, d).
+
+    3-D: quaternion slerp along the shorter arc; 2-D: the angle by the shorter signed
+    difference. Exact at f = 0 and (up to rounding) f = 1.
+    """
+    r0 = np.asarray(r0, dtype=np.float64)
+    r1 = np.asarray(r1, dtype=np.float64)
+    f = np.asarray(f, dtype=np.float64).reshape(-1)
+    if r0.shape == (2, 2):
+        a0 = np.arctan2(r0[1, 0], r0[0, 0])
+        a1 = np.arctan2(r1[1, 0], r1[0, 0])
+        delta = wrap_angle(a1 - a0)
+        # symmetric form: exact at both ends
+        angle = np.where(f < 0.5, a0 + f * delta, a1 - (1.0 - f) * delta)
+        return rotation_2d(angle)
+    q0 = fr.quat_from_matrix(r0)
+    q1 = fr.quat_from_matrix(r1)
+    return fr.matrix_from_quat(fr.quat_slerp(q0, q1, f))
+
+
+def anchor_targets(mode, p0, r0, p1, r1, f):
+    """Anchor point (T, d) and frame (T, d, d) at blend values f (T,) for a non-fit mode."""
+    mode = check_anchor_mode(mode)
+    f = np.asarray(f, dtype=np.float64).reshape(-1)
+    p0 = np.asarray(p0, dtype=np.float64)
+    p1 = np.asarray(p1, dtype=np.float64)
+    if mode == "interpolate":
+        point = (1.0 - f)[:, None] * p0 + f[:, None] * p1
+        frame = interpolate_frames(r0, r1, f)
+    elif mode == "source":
+        point = np.broadcast_to(p0, (len(f),) + p0.shape)
+        frame = np.broadcast_to(r0, (len(f),) + np.shape(r0))
+    elif mode == "target":
+        point = np.broadcast_to(p1, (len(f),) + p1.shape)
+        frame = np.broadcast_to(r1, (len(f),) + np.shape(r1))
+    else:
+        raise MorphError("anchor: 'fit' has no anchor targets; use fit_to_linear_blend")
+    return point, frame
+
+
+def move_rigidly(points, from_point, from_frame, to_point, to_frame):
+    """Apply per time the rigid motion taking (from_point, from_frame) to (to_point, to_frame).
+
+    points (T, n, d); points (T, d); frames (T, d, d). Returns (T, n, d).
+    """
+    rot = to_frame @ np.swapaxes(from_frame, -1, -2)
+    return np.einsum("tij,tnj->tni", rot, points - from_point[:, None, :]) + to_point[:, None, :]
+
+
+def fit_to_linear_blend(points, k0, k1, f):
+    """Rigidly place each in-between (T, n, d) onto the straight-line blend of keys k0, k1."""
+    f = np.asarray(f, dtype=np.float64).reshape(-1)
+    target = (1.0 - f)[:, None, None] * k0[None] + f[:, None, None] * k1[None]
+    rot, trans = fr.rigid_fit(points, target)
+    return np.einsum("tij,tnj->tni", rot, points) + trans[:, None, :]
+
+
+def place(points, mode, f, *, canon_point, canon_frame, key0=None, key1=None):
+    """Place canonical in-betweens by an anchor mode.
+
+    Parameters
+    ----------
+    points : (T, n, d)
+        In-betweens in any placement.
+    mode : str
+        One of ``ANCHOR_MODES``.
+    f : (T,)
+        Blend values f(t).
+    canon_point, canon_frame : (T, d), (T, d, d)
+        Where the anchor point and anchor frame are in ``points``.
+    key0, key1 : tuple (anchor_point (d,), anchor_frame (d, d), all_points (n, d))
+        The keys' anchors in world space and their points (the points are used by "fit").
+
+    Returns
+    -------
+    (T, n, d) array.
+    """
+    mode = check_anchor_mode(mode)
+    if mode == "fit":
+        return fit_to_linear_blend(points, key0[2], key1[2], f)
+    to_point, to_frame = anchor_targets(mode, key0[0], key0[1], key1[0], key1[1], f)
+    return move_rigidly(points, canon_point, canon_frame, to_point, to_frame)

@@ -1,0 +1,650 @@
+"""Intrinsic blending of polylines: planar (section 19.2) and space polygons (19.3, MSI).
+
+A chain P_0 .. P_m has edges d_k (unit, k = 1..m) of lengths rho_k. Its intrinsic code:
+
+* 2-D (definition 19.2.1): rho_k and the signed turning angles theta_k (k = 2..m) from edge
+  k-1 to edge k, counter-clockwise positive (errata 5: the chapter's row-vector rotation).
+* 3-D (definition 19.3.1): rho_k and the spherical coordinates (theta_k, phi_k) of edge k in
+  the moving frame F_k = <P_{k-3}, P_{k-2}, P_{k-1}> (X = d_{k-1}, Z = unit(d_{k-2} x
+  d_{k-1})). The first frame F_2 = [X0, Z0 x X0, Z0] is the anchor frame: X0 = d_1, Z0 the
+  normal of P_0 P_1 P_2, so phi_2 = 0 up to rounding and theta_2 is the planar angle of
+  algorithm 19.3.1 step 1. With s_k = F_k^T d_k the frames obey F_{k+1} = F_k Q(s_k), Q
+  depending on (theta_k, phi_k) only, so a chain is rebuilt by a prefix product of
+  quaternions (``frames.quat_prefix_product``) and a cumulative sum, without a Python loop.
+
+Degenerate frames (collinear P_{k-2}, P_{k-1}, P_k: |e1 x s_k| <= ``FRAME_SIN``): the chapter
+reuses the previous frame. We keep its normal and turn it minimally onto the new edge (a
+half turn about Z for a reversal), then apply a ``twist`` about the edge (0 for a single
+key). When one key is collinear at a vertex and the other is not, ``blend_polyline`` gives
+the collinear key the twist the in-between approaches, so nothing jumps next to that key.
+Encode and decode decide degeneracy by the same function of (theta_k, phi_k), so the round
+trip is exact to rounding.
+
+Repeated vertices (edges shorter than ``tolerances.COINCIDENT_REL`` times the size): the
+epsilon rule of 19.3.1 spreads a run P_i = .. = P_{i+k} along the chord from the previous
+to the next edge. We use it for the *directions* of the repeated edges only and keep their
+true (zero) lengths, so the keys are still reproduced exactly and the angles stay defined.
+
+Public functions: :func:`blend_polyline` (the facade), :func:`encode_polyline`,
+:func:`decode_polyline`, :func:`reconstruct_chain`, :func:`closure_correction`.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import anchor as anc
+from . import frames as fr
+from . import tolerances
+from .blend_functions import blend_function
+from .errors import MorphError
+
+#: |sin| of the turn below which a frame counts as degenerate (see the module docstring).
+#: Larger than ``tolerances.COLLINEAR_SIN``: the normal of a turn by sin ~ s is known only to
+#: ~1e-16 / s, and the round trip of a chain passes that error on to every later vertex; at
+#: 1e-6 a key is reproduced to ~1e-10 of its size even along long nearly straight runs,
+#: while treating a smaller turn as collinear costs nothing (the rule is exact both ways).
+FRAME_SIN = max(tolerances.COLLINEAR_SIN, 1e-6)
+
+#: A closure remainder the pseudo-inverse cannot remove (gap along a direction in which the
+#: polygon is flat to this relative thickness) is spread over the edge vectors if it is
+#: below this fraction of the size; a larger one is an error.
+CLOSURE_SPREAD_REL = np.sqrt(tolerances.CLOSURE_RCOND)
+
+_QUAT_ONE = np.array([1.0, 0.0, 0.0, 0.0])
+_QUAT_HALF_TURN_Z = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class PolylineCode:
+    """The intrinsic code of one key polyline (see the module docstring).
+
+    Attributes
+    ----------
+    dim : 2 or 3.
+    closed : bool; a closed polygon's chain repeats its start point at the end.
+    order : (m + 1,) int, the original vertex index of each chain point.
+    rho : (m,) edge lengths.
+    theta : (m - 1,) turning angles (2-D) or spherical longitudes (3-D), in (-pi, pi].
+    phi : (m - 1,) spherical latitudes (3-D; None in 2-D).
+    twist : (m - 1,) twist at degenerate steps (3-D; None in 2-D).
+    degenerate : (m - 1,) bool, collinear steps (3-D; all False in 2-D).
+    start_point : (d,) P_0 of the chain in world space.
+    start_frame : (d, d) F_2 in world space (2-D: the rotation of X0).
+    anchor_vertex : chain index of the anchor point.
+    anchor_frame_index : index j of the anchor frame in the chain's frames F_{j+2}.
+    anchor_point, anchor_frame : the anchor in world space.
+    free : bool, 3-D chain without any non-degenerate turn (Z0 arbitrary).
+    size : bounding-box diagonal of the key.
+    """
+
+    dim: int
+    closed: bool
+    order: np.ndarray
+    rho: np.ndarray
+    theta: np.ndarray
+    phi: np.ndarray
+    twist: np.ndarray
+    degenerate: np.ndarray
+    start_point: np.ndarray
+    start_frame: np.ndarray
+    anchor_vertex: int
+    anchor_frame_index: int
+    anchor_point: np.ndarray
+    anchor_frame: np.ndarray
+    free: bool
+    size: float
+
+
+# --- input checks -------------------------------------------------------------------------
+
+
+def _as_points(points, name):
+    try:
+        arr = np.array(points, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise MorphError(f"{name}: points must be numbers ({err})") from None
+    if arr.ndim != 2 or arr.shape[1] not in (2, 3):
+        raise MorphError(f"{name}: points must have shape (n, 2) or (n, 3), got {arr.shape}")
+    bad = ~np.all(np.isfinite(arr), axis=1)
+    if bad.any():
+        raise MorphError(f"{name}: point {int(np.argmax(bad))} is not finite (NaN or inf)")
+    return arr
+
+
+def _chain_order(n, closed, anchor_index):
+    """Chain order (indices into the points) and the anchor's chain index."""
+    if isinstance(anchor_index, bool) or not isinstance(anchor_index, (int, np.integer)):
+        raise MorphError(f"anchor_index must be an integer, got {anchor_index!r}")
+    if not -n <= anchor_index < n:
+        raise MorphError(f"anchor_index {anchor_index} is out of range for {n} points")
+    a = int(anchor_index) % n
+    if closed:
+        # rotate the cyclic order so that the chain starts (and ends) at the anchor
+        order = np.concatenate([np.roll(np.arange(n), -a), [a]])
+        return order, 0
+    return np.arange(n), a
+
+
+def _check_counts(n, closed, name):
+    if closed and n < 3:
+        raise MorphError(f"{name}: a closed polygon needs at least 3 points, got {n}")
+    if n < 2:
+        raise MorphError(f"{name}: a polyline needs at least 2 points, got {n}")
+
+
+# --- edges and repeated vertices ----------------------------------------------------------
+
+
+def chain_edges(chain, closed, size, name="polyline"):
+    """Edge lengths (m,) and unit directions (m, d) of a chain, repeated vertices resolved.
+
+    A repeated edge (shorter than COINCIDENT_REL * size) takes the direction of the chord
+    P'_i -> P'_{i+k} of the 19.3.1 spreading rule, i.e. of (previous edge + next edge); its
+    length stays as it is. Raises MorphError if every edge is repeated (a zero-length key).
+    """
+    edges = np.diff(chain, axis=0)
+    rho = np.linalg.norm(edges, axis=1)
+    real = rho > tolerances.COINCIDENT_REL * size
+    if not real.any():
+        raise MorphError(f"{name}: zero-length key (all points coincide)")
+    m = len(edges)
+    dirs = fr.unit(edges)
+    if real.all():
+        return rho, dirs
+    reps = 3 if closed else 1  # a cyclic chain finds neighbours across its seam
+    idx = np.arange(m * reps)
+    ok = np.tile(real, reps)
+    prev = np.maximum.accumulate(np.where(ok, idx, -1))
+    nxt = np.minimum.accumulate(np.where(ok, idx, m * reps)[::-1])[::-1]
+    if closed:
+        prev, nxt = prev[m:2 * m], nxt[m:2 * m]
+    has_prev = prev >= 0
+    has_next = nxt < m * reps
+    a_prev = np.where(has_prev[:, None], edges[np.where(has_prev, prev, 0) % m], 0.0)
+    a_next = np.where(has_next[:, None], edges[np.where(has_next, nxt, 0) % m], 0.0)
+    chord = a_prev + a_next
+    fallback = fr.unit(np.where(has_prev[:, None], a_prev, a_next))
+    chord_len = np.linalg.norm(chord, axis=1)
+    scale = np.linalg.norm(a_prev, axis=1) + np.linalg.norm(a_next, axis=1)
+    chord_dir = np.where((chord_len > 1e-12 * scale)[:, None], fr.unit(chord), fallback)
+    dirs = np.where(real[:, None], dirs, chord_dir)
+    return rho, dirs
+
+
+# --- the step rotations Q(s) --------------------------------------------------------------
+
+
+def step_quaternions(theta, phi, twist=None):
+    """Quaternions of the relative rotations Q(s) with F_{k+1} = F_k Q(s_k), batched.
+
+    s = (cos phi cos theta, cos phi sin theta, sin phi). Regular steps: Q = R_x(beta) R_z(gamma)
+    with gamma the angle from e1 to s and beta = atan2(s_z, s_y), i.e. columns
+    [s, n x s, n], n = unit(e1 x s). Degenerate steps (|e1 x s| <= FRAME_SIN): the minimal
+    rotation taking e1 (or -e1 after a half turn about Z, for a reversal) onto s, then the
+    twist about X. Returns (q (..., 4), degenerate (...) bool).
+    """
+    theta = np.asarray(theta, dtype=np.float64)
+    phi = np.asarray(phi, dtype=np.float64)
+    twist = np.zeros_like(theta) if twist is None else np.asarray(twist, dtype=np.float64)
+    cp = np.cos(phi)
+    sx, sy, sz = cp * np.cos(theta), cp * np.sin(theta), np.sin(phi)
+    sin_turn = np.hypot(sy, sz)
+    degenerate = sin_turn <= FRAME_SIN
+    half_beta = 0.5 * np.arctan2(sz, sy)
+    half_gamma = 0.5 * np.arctan2(sin_turn, sx)
+    cb, sb = np.cos(half_beta), np.sin(half_beta)
+    cg, sg = np.cos(half_gamma), np.sin(half_gamma)
+    regular = np.stack([cb * cg, sb * cg, -sb * sg, cb * sg], axis=-1)
+    # degenerate: [R_z(pi) if reversal] * minimal(e1 -> u) * R_x(twist)
+    flip = sx < 0.0
+    ux = np.where(flip, -sx, sx)
+    uy = np.where(flip, -sy, sy)
+    minimal = fr.unit(np.stack([1.0 + ux, np.zeros_like(ux), -sz, uy], axis=-1))
+    twist_q = np.stack([np.cos(0.5 * twist), np.sin(0.5 * twist),
+                        np.zeros_like(twist), np.zeros_like(twist)], axis=-1)
+    deg_q = fr.quat_mul(minimal, twist_q)
+    deg_q = np.where(flip[..., None], fr.quat_mul(_QUAT_HALF_TURN_Z, deg_q), deg_q)
+    return np.where(degenerate[..., None], deg_q, regular), degenerate
+
+
+def _min_rotation_quat(a, b):
+    """Quaternion of the minimal rotation taking unit a onto unit b (a . b > -1)."""
+    w = 1.0 + np.sum(a * b, axis=-1, keepdims=True)
+    return fr.unit(np.concatenate([w, np.cross(a, b)], axis=-1))
+
+
+def _frame_matrix(x, z):
+    # z must be perpendicular to x to rounding: a normal of two nearly parallel edges is not
+    z = fr.unit(z - np.sum(z * x, axis=-1, keepdims=True) * x)
+    y = np.cross(z, x)
+    return np.stack([x, y, z], axis=-1)
+
+
+def _frames_3d(d, degenerate, twist, z0):
+    """World frames F_2 .. F_{m+1} (m, 3, 3) of a chain with unit directions d (m, 3).
+
+    Regular steps take the frame of definition 19.3.1 directly from the directions; a run
+    of degenerate steps continues from the last regular frame by the same rotations the
+    decoder applies, written in world coordinates: F_{k+1} = W_k F_k C_k with W_k the minimal
+    world rotation from +-d_{k-1} onto d_k and C_k = [R_z(pi)] R_x(twist_k). Both products are
+    evaluated as segmented prefix products (no loop over vertices).
+    """
+    m = len(d)
+    frames = np.empty((m, 3, 3))
+    frames[0] = _frame_matrix(d[0], z0)
+    if m == 1:
+        return frames
+    normals = fr.unit(np.cross(d[:-1], d[1:]))
+    frames[1:] = _frame_matrix(d[1:], normals)
+    if not degenerate.any():
+        return frames
+    # segmented products over the runs of degenerate steps (step i maps frame i to i + 1)
+    flip = np.sum(d[:-1] * d[1:], axis=1) < 0.0
+    sign = np.where(flip, -1.0, 1.0)[:, None]
+    w = _min_rotation_quat(sign * d[:-1], d[1:])
+    c = np.stack([np.cos(0.5 * twist), np.sin(0.5 * twist),
+                  np.zeros_like(twist), np.zeros_like(twist)], axis=-1)
+    c = np.where(flip[:, None], fr.quat_mul(_QUAT_HALF_TURN_Z, c), c)
+    w = np.where(degenerate[:, None], w, _QUAT_ONE)
+    c = np.where(degenerate[:, None], c, _QUAT_ONE)
+    # A_k = conj(w_0) .. conj(w_{k-1}), B_k = c_0 .. c_{k-1}  (A_0 = B_0 = 1)
+    a = np.vstack([_QUAT_ONE, fr.quat_prefix_product(fr.quat_conj(w))])
+    b = np.vstack([_QUAT_ONE, fr.quat_prefix_product(c)])
+    is_base = np.concatenate([[True], ~degenerate])
+    base = np.maximum.accumulate(np.where(is_base, np.arange(m), 0))
+    fill = np.flatnonzero(~is_base)
+    bi = base[fill]
+    q_base = fr.quat_from_matrix(frames[bi])
+    # F_k = conj(A_k) A_b F_b conj(B_b) B_k
+    q = fr.quat_mul(fr.quat_conj(a[fill]), fr.quat_mul(a[bi], q_base))
+    q = fr.quat_mul(q, fr.quat_mul(fr.quat_conj(b[bi]), b[fill]))
+    frames[fill] = fr.matrix_from_quat(q)
+    return frames
+
+
+def _start_normal(d, degenerate, z0_hint):
+    """Z0: the normal of the first regular turn (back-filled over a collinear start)."""
+    regular = np.flatnonzero(~degenerate)
+    if regular.size:
+        i = regular[0]
+        z = np.cross(d[i], d[i + 1])
+        free = False
+    else:
+        z = fr.any_perpendicular(d[0]) if z0_hint is None else np.asarray(z0_hint, float)
+        free = True
+    z = z - np.dot(z, d[0]) * d[0]
+    if np.linalg.norm(z) <= 1e-12:
+        z = fr.any_perpendicular(d[0])
+    return fr.unit(z), free
+
+
+def _encode_dirs_3d(d, twist=None, z0_hint=None):
+    """theta, phi, degenerate, world frames and free flag of unit directions d (m, 3)."""
+    m = len(d)
+    twist = np.zeros(m - 1) if twist is None else np.asarray(twist, dtype=np.float64)
+    sin_turn = np.linalg.norm(np.cross(d[:-1], d[1:]), axis=1)
+    degenerate = sin_turn <= FRAME_SIN
+    for _ in range(8):
+        z0, free = _start_normal(d, degenerate, z0_hint)
+        frames = _frames_3d(d, degenerate, twist, z0)
+        s = np.einsum("kji,kj->ki", frames[:-1], d[1:])  # F_k^T d_k
+        _, theta, phi = fr.to_spherical(s)
+        # the decoder's rule on the stored values decides; re-run until both agree
+        _, decided = step_quaternions(theta, phi, twist)
+        if np.array_equal(decided, degenerate):
+            break
+        degenerate = decided
+    return theta, phi, degenerate, frames, free
+
+
+# --- encode / decode ----------------------------------------------------------------------
+
+
+def encode_polyline(points, *, closed=False, anchor_index=0, twist=None, z0_hint=None,
+                    name="polyline"):
+    """Intrinsic code of one polyline (algorithm 19.3.2 step 1).
+
+    Parameters
+    ----------
+    points : (n, 2) or (n, 3) array
+        The vertices; a closed polygon without repeating its first point.
+    closed : bool
+        Closed polygon: the chain runs P_a, P_{a+1}, .., P_{a-1}, P_a (closing edge included).
+    anchor_index : int
+        The anchor vertex a. Closed: the cyclic order is rotated to start at a. Open: the
+        chain always starts at vertex 0 (the code does not depend on a); the anchor is P_a
+        with the frame at P_a (F_{a+1}; F_2 for a = 0).
+    twist : (m - 1,) array, optional
+        Twist at degenerate steps (3-D; default 0). ``blend_polyline`` sets it.
+    z0_hint : (3,) array, optional
+        Z0 for a chain without any non-degenerate turn (3-D; default: any perpendicular).
+
+    Returns
+    -------
+    PolylineCode
+
+    Raises
+    ------
+    MorphError
+        Bad shapes, NaN, too few points, zero-length key, bad anchor index.
+    """
+    pts = _as_points(points, name)
+    n, dim = pts.shape
+    _check_counts(n, closed, name)
+    order, anchor_vertex = _chain_order(n, closed, anchor_index)
+    chain = pts[order]
+    size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    if size == 0.0:
+        raise MorphError(f"{name}: zero-length key (all points coincide)")
+    rho, d = chain_edges(chain, closed, size, name)
+    m = len(rho)
+    frame_index = max(anchor_vertex - 1, 0)
+    if dim == 2:
+        alpha = np.arctan2(d[:, 1], d[:, 0])
+        theta = anc.wrap_angle(np.diff(alpha))
+        frames = anc.rotation_2d(alpha)
+        phi = twist_arr = None
+        degenerate = np.zeros(m - 1, dtype=bool)
+        free = False
+    else:
+        if twist is not None and np.shape(twist) != (m - 1,):
+            raise MorphError(f"{name}: twist must have shape ({m - 1},)")
+        theta, phi, degenerate, frames, free = _encode_dirs_3d(d, twist, z0_hint)
+        twist_arr = np.zeros(m - 1) if twist is None else np.asarray(twist, float)
+    return PolylineCode(
+        dim=dim, closed=bool(closed), order=order, rho=rho, theta=theta, phi=phi,
+        twist=twist_arr, degenerate=degenerate, start_point=chain[0].copy(),
+        start_frame=frames[0], anchor_vertex=anchor_vertex, anchor_frame_index=frame_index,
+        anchor_point=chain[anchor_vertex].copy(), anchor_frame=frames[frame_index],
+        free=free, size=size,
+    )
+
+
+def _rotate(q, v):
+    """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def reconstruct_chain(rho, theta, phi=None, twist=None):
+    """Chains from intrinsic variables in the canonical placement (algorithm 19.3.1).
+
+    P_0 = 0 and F_2 = identity (2-D: X0 = +x). Batched over times.
+
+    Parameters
+    ----------
+    rho : (T, m) or (m,)
+    theta, phi, twist : (T, m - 1) or (m - 1,); phi None selects the planar algorithm.
+
+    Returns
+    -------
+    points : (T, m + 1, d) (or (m + 1, d) for 1-D input)
+    frames : (T, m, d, d): F_2 .. F_{m+1} (2-D: the rotations of the edge directions)
+    """
+    rho = np.asarray(rho, dtype=np.float64)
+    single = rho.ndim == 1
+    rho = np.atleast_2d(rho)
+    theta = np.atleast_2d(np.asarray(theta, dtype=np.float64))
+    T, m = rho.shape
+    if phi is None:
+        alpha = np.concatenate([np.zeros((T, 1)), np.cumsum(theta, axis=1)], axis=1)
+        d = np.stack([np.cos(alpha), np.sin(alpha)], axis=-1)
+        frames = anc.rotation_2d(alpha)
+    else:
+        phi = np.atleast_2d(np.asarray(phi, dtype=np.float64))
+        tw = None if twist is None else np.atleast_2d(np.asarray(twist, dtype=np.float64))
+        q_steps, _ = step_quaternions(theta, phi, tw)  # (T, m - 1, 4)
+        q = np.empty((T, m, 4))
+        q[:, 0] = _QUAT_ONE
+        if m > 1:
+            # the prefix product runs along the chain (axis 0 of the scan)
+            q[:, 1:] = np.swapaxes(fr.quat_prefix_product(np.swapaxes(q_steps, 0, 1)), 0, 1)
+        s = fr.from_spherical(1.0, theta, phi)  # (T, m - 1, 3)
+        d = np.empty((T, m, 3))
+        d[:, 0] = (1.0, 0.0, 0.0)
+        d[:, 1:] = _rotate(q[:, :-1], s)
+        frames = fr.matrix_from_quat(q)
+    points = np.zeros((T, m + 1, d.shape[-1]))
+    np.cumsum(rho[..., None] * d, axis=1, out=points[:, 1:])
+    if single:
+        return points[0], frames[0]
+    return points, frames
+
+
+def decode_polyline(code):
+    """The key polyline (n, d) back from its code, in the original vertex order.
+
+    Round trip of :func:`encode_polyline` (exact to rounding).
+    """
+    chain, frames = reconstruct_chain(code.rho, code.theta, code.phi, code.twist)
+    # canonical -> world: P_0 and F_2 go to the key's start point and start frame
+    world = chain @ code.start_frame.T + code.start_point
+    n = len(code.order) - 1 if code.closed else len(code.order)
+    out = np.empty((n, code.dim))
+    out[code.order[:n]] = world[:n]
+    return out
+
+
+# --- closure ------------------------------------------------------------------------------
+
+
+def closure_correction(lengths, directions):
+    """Edge-length adjustments s (T, m) that close polygons (19.3.2)-(19.3.5), re-derived.
+
+    Minimises sum s_i^2 / l_i^2 subject to sum (l_i + s_i) d_i = 0. Lagrange: s_i =
+    -(l_i^2 / 2) lambda . d_i with M lambda = 2 sum l_i d_i, M = sum l_i^2 d_i d_i^T (errata
+    1, 2). M is solved by a pseudo-inverse (eigenvalues below CLOSURE_RCOND times the largest
+    are dropped), so planar and near-planar polygons work in 3-D; 2-D is the same in 2 dims.
+
+    Parameters
+    ----------
+    lengths : (T, m) edge lengths l_i >= 0
+    directions : (T, m, d) unit edge directions (zero rows for zero-length edges)
+
+    Returns
+    -------
+    s : (T, m)
+    remainder : (T, d), the part of the gap the adjustment cannot remove (~0 unless the
+        polygon is flat in a direction along which the gap points).
+    """
+    lengths = np.asarray(lengths, dtype=np.float64)
+    directions = np.asarray(directions, dtype=np.float64)
+    l2 = lengths * lengths
+    mat = np.einsum("tm,tmi,tmj->tij", l2, directions, directions)
+    gap = np.einsum("tm,tmi->ti", lengths, directions)
+    evals, evecs = np.linalg.eigh(mat)
+    cutoff = tolerances.CLOSURE_RCOND * np.max(evals, axis=-1, keepdims=True)
+    inv = np.where(evals > cutoff, 1.0 / np.where(evals > cutoff, evals, 1.0), 0.0)
+    lam = 2.0 * np.einsum("tij,tj,tkj,tk->ti", evecs, inv, evecs, gap)
+    s = -0.5 * l2 * np.einsum("tmi,ti->tm", directions, lam)
+    remainder = gap + np.einsum("tm,tmi->ti", s, directions)
+    return s, remainder
+
+
+def _close_chains(points, size, times):
+    """Apply closure correction to closed chains (T, m + 1, d) whose last point should be P_0."""
+    edges = np.diff(points, axis=1)
+    lengths = np.linalg.norm(edges, axis=-1)
+    dirs = fr.unit(edges)
+    s, remainder = closure_correction(lengths, dirs)
+    new_len = lengths + s
+    bad = new_len < 0.0
+    if bad.any():
+        ti, ei = np.argwhere(bad)[0]
+        raise MorphError(
+            f"closure correction failed at t = {times[ti]:.6g}: edge {ei} would get the "
+            f"negative length {new_len[ti, ei]:.6g} (the keys are too different to close "
+            "the polygon by changing edge lengths)"
+        )
+    rem_norm = np.linalg.norm(remainder, axis=-1)
+    too_big = rem_norm > CLOSURE_SPREAD_REL * size
+    if too_big.any():
+        ti = int(np.argmax(too_big))
+        raise MorphError(
+            f"closure correction failed at t = {times[ti]:.6g}: a gap of {rem_norm[ti]:.3g} "
+            "points out of the plane the polygon lies in; edge lengths cannot close it"
+        )
+    new_edges = new_len[..., None] * dirs
+    # the tiny remainder (flat polygon, gap off its plane by rounding) is spread by length
+    weight = new_len / np.maximum(np.sum(new_len, axis=1, keepdims=True), 1e-300)
+    new_edges -= weight[..., None] * remainder[:, None, :]
+    out = np.empty_like(points)
+    out[:, 0] = points[:, 0]
+    np.cumsum(new_edges, axis=1, out=out[:, 1:])
+    out[:, 1:] += points[:, :1]
+    return out
+
+
+# --- blending -----------------------------------------------------------------------------
+
+
+def _interpolate_angle(a0, a1, f):
+    """(1 - f) a0 + f a1 along the shorter signed difference, exact at both ends."""
+    delta = anc.wrap_angle(a1 - a0)
+    return np.where(f < 0.5, a0 + f * delta, a1 - (1.0 - f) * delta)
+
+
+def _pair_twists(c0, c1):
+    """Twists that make a key's degenerate steps continue the in-between's frames.
+
+    Near f = 0 the in-between step s(f) leaves the collinear key-0 step along the direction
+    (cos theta0 dtheta, dphi) in the (y, z) plane; its frame turns by beta = atan2 of that.
+    """
+    dth = anc.wrap_angle(c1.theta - c0.theta)
+    dph = c1.phi - c0.phi
+    only0 = c0.degenerate & ~c1.degenerate
+    only1 = c1.degenerate & ~c0.degenerate
+    cos0 = np.cos(c0.theta)
+    cos1 = np.cos(c1.theta)
+    beta0 = np.arctan2(dph, np.sign(cos0) * dth)
+    beta1 = np.arctan2(-dph, -np.sign(cos1) * dth)
+    # after a reversal the half turn about Z flips the sense of a twist about X
+    tw0 = np.where(only0, np.where(cos0 > 0, beta0, -beta0), 0.0)
+    tw1 = np.where(only1, np.where(cos1 > 0, beta1, -beta1), 0.0)
+    return tw0, tw1
+
+
+def _encode_pair(p0, p1, closed, anchor_index):
+    """Codes of both keys, made compatible where a frame is free (3-D)."""
+    enc = dict(closed=closed, anchor_index=anchor_index)
+    c0 = encode_polyline(p0, name="key 0", **enc)
+    c1 = encode_polyline(p1, name="key 1", **enc)
+    if c0.dim == 2:
+        return c0, c1
+    tw0, tw1 = _pair_twists(c0, c1)
+    if tw0.any():
+        c0 = encode_polyline(p0, twist=tw0, name="key 0", **enc)
+    if tw1.any():
+        c1 = encode_polyline(p1, twist=tw1, name="key 1", **enc)
+    # a straight key may turn freely about its axis: turn it like the other key's anchor
+    if c0.free and not c1.free:
+        c0 = encode_polyline(p0, twist=tw0, z0_hint=_start_hint(c0, c1.anchor_frame[:, 2]),
+                             name="key 0", **enc)
+    elif c1.free and not c0.free:
+        c1 = encode_polyline(p1, twist=tw1, z0_hint=_start_hint(c1, c0.anchor_frame[:, 2]),
+                             name="key 1", **enc)
+    return c0, c1
+
+
+def _start_hint(code, anchor_z):
+    """Z0 of a free chain such that its anchor frame's Z turns (about X) onto anchor_z.
+
+    All steps of a free chain are degenerate, and a turn of F_2 by psi about its X turns
+    every later frame by psi about its own X, so psi is read off at the anchor frame.
+    """
+    ya, za = code.anchor_frame[:, 1], code.anchor_frame[:, 2]
+    psi = np.arctan2(-np.dot(anchor_z, ya), np.dot(anchor_z, za))
+    y0, z0 = code.start_frame[:, 1], code.start_frame[:, 2]
+    return np.cos(psi) * z0 - np.sin(psi) * y0
+
+
+def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
+                   anchor="interpolate", anchor_index=0):
+    """In-between polylines by intrinsic blending (algorithm 19.3.2; 19.2 in 2-D).
+
+    Parameters
+    ----------
+    p0, p1 : (n, 2) or (n, 3) arrays
+        The key polylines, same shape. 2-D keys use the planar algorithm of 19.2 and return
+        2-D points; 3-D keys use MSI. A closed polygon is passed without repeating its first
+        point.
+    t : float or 1-D array of floats in [0, 1]
+        Time(s); f(t) of ``blend`` weights the keys.
+    closed : bool
+        The keys are closed polygons (the closing edge P_{n-1} -> P_0 is part of the code).
+    closure : bool
+        For closed polygons: adjust edge lengths so the in-between closes (19.3.2-19.3.6, by
+        least squares; errata 1, 2). False returns the open reconstruction, whose last
+        vertex's edge to P_0 leaves a gap. Open polylines are never closed.
+    blend : str or (x1, y1, x2, y2)
+        The blend function (``blend_functions.blend_function``): "linear", "smoothstep",
+        "ease_in", "ease_out", "ease_in_out" or a CSS cubic-Bezier timing curve.
+    anchor : str
+        Placement (``anchor.ANCHOR_MODES``): "interpolate" (anchor point on the straight line,
+        frame by slerp), "source", "target" (the anchor of key 0 / key 1), "fit" (least-squares
+        rigid fit onto the straight-line blend of the keys; independent of anchor_index).
+    anchor_index : int
+        The anchor vertex (default 0; negative counts from the end). For a closed polygon the
+        chain starts there (so the closure gap is spread from there).
+
+    Returns
+    -------
+    (n, d) array for a scalar t, (len(t), n, d) for an array.
+
+    Raises
+    ------
+    MorphError
+        Different point counts or dimensions, NaN, fewer than 3 points of a closed polygon (2
+        of an open one), a zero-length key, bad blend / anchor / anchor_index / t, or a
+        closure correction that fails (a negative edge length).
+
+    Angles: theta is interpolated by the shorter signed difference (170 and -170 degrees meet
+    at 180, not at 0); phi linearly; lengths linearly (open chains keep exactly
+    (1 - f) rho0 + f rho1).
+    """
+    a0 = _as_points(p0, "key 0")
+    a1 = _as_points(p1, "key 1")
+    if a0.shape != a1.shape:
+        raise MorphError(
+            f"blend_polyline: the keys differ in shape: key 0 has {a0.shape[0]} points of "
+            f"dimension {a0.shape[1]}, key 1 has {a1.shape[0]} of dimension {a1.shape[1]}"
+        )
+    if not isinstance(closed, (bool, np.bool_)):
+        raise MorphError(f"blend_polyline: closed must be True or False, got {closed!r}")
+    mode = anc.check_anchor_mode(anchor)
+    f_of_t = blend_function(blend)
+    t_arr = np.asarray(t, dtype=np.float64)
+    if t_arr.ndim > 1:
+        raise MorphError(f"blend_polyline: t must be a number or a 1-D array, got {t_arr.shape}")
+    times = np.atleast_1d(t_arr)
+    f = np.atleast_1d(np.asarray(f_of_t(times), dtype=np.float64))
+
+    c0, c1 = _encode_pair(a0, a1, bool(closed), anchor_index)
+    fc = f[:, None]
+    rho = (1.0 - fc) * c0.rho + fc * c1.rho
+    theta = _interpolate_angle(c0.theta, c1.theta, fc)
+    if c0.dim == 3:
+        phi = (1.0 - fc) * c0.phi + fc * c1.phi
+        twist = np.where(fc < 0.5, c0.twist, c1.twist)
+    else:
+        phi = twist = None
+    chains, frames = reconstruct_chain(rho, theta, phi, twist)
+
+    if closed and closure:
+        chains = _close_chains(chains, max(c0.size, c1.size), times)
+    n = a0.shape[0]
+    chains = chains[:, :n]  # a closed chain repeats its start point at the end
+    order = c0.order[:n]
+    canon_point = chains[:, c0.anchor_vertex]
+    canon_frame = frames[:, c0.anchor_frame_index]
+    placed = anc.place(
+        chains, mode, f, canon_point=canon_point, canon_frame=canon_frame,
+        key0=(c0.anchor_point, c0.anchor_frame, a0[order]),
+        key1=(c1.anchor_point, c1.anchor_frame, a1[order]),
+    )
+    out = np.empty((len(f), n, a0.shape[1]))
+    out[:, order] = placed
+    return out[0] if t_arr.ndim == 0 else out
