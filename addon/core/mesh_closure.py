@@ -32,7 +32,7 @@ from .errors import MorphError
 from .topology import connected_components, triangle_adjacency
 
 #: Relative residual at which the PCG solves stop (per right-hand side).
-DEFAULT_TOL = 1e-8
+DEFAULT_TOL = 1e-5
 #: Iteration caps of the frame and position solves.
 DEFAULT_MAXITER = 500
 
@@ -71,6 +71,37 @@ def local_edges_from_lengths(lengths):
     out[:, 1, 0] = x
     out[:, 1, 1] = y
     return out
+
+
+def bfs_tree(rows, cols, n, sources):
+    """Breadth-first spanning tree of the graph of directed entries rows[e] -> cols[e].
+
+    Returns a list, one item per level, of (child, parent, entry) arrays: each child is first
+    reached at that level from parent through entry e. Loops over levels only.
+    """
+    order = np.argsort(rows, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    visited = np.zeros(n, dtype=bool)
+    frontier = np.unique(sources)
+    visited[frontier] = True
+    levels = []
+    while frontier.size:  # loop over BFS levels
+        starts, counts = indptr[frontier], indptr[frontier + 1] - indptr[frontier]
+        total = int(counts.sum())
+        if total == 0:
+            break
+        pos = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total)
+        e = order[pos]
+        e = e[~visited[cols[e]]]
+        if e.size == 0:
+            break
+        child, first = np.unique(cols[e], return_index=True)
+        e = e[first]
+        visited[child] = True
+        levels.append((child, rows[e], e))
+        frontier = child
+    return levels
 
 
 def project_rotations(m, iterations=8):
@@ -117,6 +148,8 @@ class MeshClosure:
     v0, v1 : (n, 3) key positions.
     tris : (T, 3) int triangles (for example ``topology.triangulate(faces)[0]``).
     tol, maxiter : PCG stopping rule of both solves (relative residual per right-hand side).
+    frame_maxiter : iteration cap of the frame solve alone (default maxiter); the frames
+        chained along a spanning tree are its warm start, so a few iterations already help.
 
     ``solve(f, initial=None)`` returns (n, 3) positions. ``last_report`` holds the iteration
     counts and residuals of the latest solve.
@@ -124,7 +157,8 @@ class MeshClosure:
     Raises MorphError for mismatched or non-finite keys and out-of-range triangles.
     """
 
-    def __init__(self, v0, v1, tris, *, tol=DEFAULT_TOL, maxiter=DEFAULT_MAXITER):
+    def __init__(self, v0, v1, tris, *, tol=DEFAULT_TOL, maxiter=DEFAULT_MAXITER,
+                 frame_maxiter=None):
         v0 = np.asarray(v0, dtype=np.float64)
         v1 = np.asarray(v1, dtype=np.float64)
         tris = np.asarray(tris, dtype=np.int64)
@@ -141,6 +175,7 @@ class MeshClosure:
         self.v0, self.v1, self.tris = v0, v1, tris
         self.n_vertices, self.n_triangles = n, tris.shape[0]
         self.tol, self.maxiter = tol, maxiter
+        self.frame_maxiter = maxiter if frame_maxiter is None else frame_maxiter
         self.last_report = {}
         self._prev = None  # (G, x) of the latest solve, raw placement: warm start of a bake
         self._prepare_frames()
@@ -176,6 +211,45 @@ class MeshClosure:
         self._keep_entry = ~(self._fixed_tri[rows] | self._fixed_tri[cols])
         deg = np.bincount(rows, minlength=n_tri).astype(np.float64)
         self._deg = np.where(self._fixed_tri, 1.0, np.maximum(deg, 1.0))
+        self._tree_levels = self._spanning_tree(rows, cols, n_tri)
+        # the scalar Laplacian of the dual graph (anchors fixed): with the frames rotated by
+        # the warm start the connection Laplacian is close to it, so its multigrid
+        # preconditions the frame solve (topology only: built once)
+        ones = np.ones(rows.size)
+        dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
+                                         np.r_[-ones, ones], (n_tri, n_tri))
+        self.frame_precond_scalar = sparse.AggregationAMG(dual.with_fixed(self.anchor_tris)) \
+            if n_tri else None
+
+    def _spanning_tree(self, rows, cols, n_tri):
+        """Breadth-first spanning tree of the dual graph from the anchors (see bfs_tree).
+
+        Per level (child, parent, pair, transposed): pair is the adjacent-pair index of the
+        tree edge; transposed says the parent is the pair's second triangle (then
+        F_child = F_parent R^T, else F_child = F_parent R).
+        """
+        n_pairs = self.pairs.shape[0]
+        pair_of = np.r_[np.arange(n_pairs), np.arange(n_pairs)]
+        transposed = np.r_[np.zeros(n_pairs, bool), np.ones(n_pairs, bool)]
+        return [(child, parent, pair_of[e], transposed[e])
+                for child, parent, e in bfs_tree(rows, cols, n_tri, self.anchor_tris)]
+
+    def propagated_frames(self, f, anchor_frames, rel=None):
+        """Frames (T, 3, 3) by chaining the interpolated relative rotations along the tree.
+
+        Exact at the keys; in between, the small inconsistency of the interpolated relative
+        rotations accumulates along the tree (the least-squares solve spreads it evenly).
+        """
+        if rel is None:
+            rel = self.relative_rotations(f)
+        out = np.empty((self.n_triangles, 3, 3))
+        out[:] = np.eye(3)
+        out[self.anchor_tris] = anchor_frames
+        for child, parent, pair, transposed in self._tree_levels:  # loop over levels
+            r = rel[pair]
+            r = np.where(transposed[:, None, None], np.swapaxes(r, 1, 2), r)
+            out[child] = np.matmul(out[parent], r)
+        return out
 
     def _prepare_positions(self):
         n, tris = self.n_vertices, self.tris
@@ -193,6 +267,10 @@ class MeshClosure:
         self._fixed_vert = np.zeros(n, dtype=bool)
         self._fixed_vert[fixed] = True
         self.laplacian = lap
+        # vertex spanning tree over the triangle edges: entry e < 3T walks edge e forwards
+        n_dir = a.size
+        self._vertex_tree = [(child, parent, e % n_dir, np.where(e < n_dir, 1.0, -1.0))
+                             for child, parent, e in bfs_tree(np.r_[a, b], np.r_[b, a], n, fixed)]
         self.laplacian_fixed = lap.with_fixed(fixed)
         self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
 
@@ -207,8 +285,7 @@ class MeshClosure:
         lengths = np.maximum((1.0 - f) * self.lengths0 + f * self.lengths1, 0.0)
         return local_edges_from_lengths(lengths)
 
-    def _frame_matrix(self, f):
-        rel = self.relative_rotations(f)
+    def _frame_matrix(self, f, rel):
         n_tri = self.n_triangles
         off = np.concatenate([-rel, -np.swapaxes(rel, 1, 2)])
         full_blocks = np.zeros((self._nbr.shape[0], n_tri, 3, 3))
@@ -238,17 +315,27 @@ class MeshClosure:
             out[idx] = g[idx] @ rot.T
         return out
 
+    def _frame_precond(self, w):
+        """M^-1 r = W (L^-1 x I) W^T r: the dual-graph multigrid in the warm start's frames."""
+        amg = self.frame_precond_scalar
+        w_t = np.ascontiguousarray(np.swapaxes(w, 1, 2))
+        n_tri = self.n_triangles
+
+        def apply(r):
+            rh = np.matmul(w_t, r).reshape(n_tri, -1)
+            return np.matmul(w, amg(rh).reshape(r.shape))
+
+        return apply
+
     def solve_frames(self, f, initial=None):
         """Least-squares frames (T, 3, 3) (columns X, Y, Z) at blend value f."""
-        full, fixed_mat = self._frame_matrix(f)
+        rel = self.relative_rotations(f)
+        full, fixed_mat = self._frame_matrix(f, rel)
         anchor = self._anchor_frames(f, initial)
-        candidates = []
-        if initial is not None:
-            candidates.append(np.swapaxes(triangle_frames(initial, self.tris), 1, 2))
+        tree = np.swapaxes(self.propagated_frames(f, anchor, rel), 1, 2)
+        candidates = [tree]
         if self._prev is not None:
             candidates.append(self._prev[0])
-        if not candidates:
-            candidates.append(np.swapaxes(self._anchor_frames(f, None)[self.tri_comp], 1, 2))
         # warm start: the candidate with the smallest residual, anchors set exactly
         best, best_res, best_norm = None, None, np.inf
         for cand in candidates:
@@ -258,15 +345,27 @@ class MeshClosure:
             norm = float(np.sqrt(np.sum(res * res)))
             if norm < best_norm:
                 best, best_res, best_norm = cand, res, norm
-        # solve A' delta = r with delta = 0 on the anchors (residual form of the elimination)
-        scale = max(np.sqrt(self.n_triangles * 3.0), 1.0)  # ||A G|| scale of a unit residual
-        precond = sparse.jacobi(self._deg)
-        delta, info = sparse.pcg(fixed_mat.matvec, best_res, precond=precond,
-                                 tol=0.0, atol=self.tol * scale, maxiter=self.maxiter)
-        g = best + delta
-        self.last_report["frames"] = info.as_dict()
-        self.last_report["frames"]["initial_residual"] = best_norm / scale
-        return project_rotations(np.swapaxes(g, 1, 2)), g
+        # Solve A' delta = r with delta = 0 on the anchors (residual form of the elimination).
+        # The rows of F decouple (columns of G): solve for two, the third is their cross
+        # product, which the projection onto SO(3) needs anyway. Two thirds of the work.
+        scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
+        best_norm = float(np.sqrt(np.sum(best_res[..., :2] ** 2)))
+        precond = self._frame_precond(tree)
+        delta, info = sparse.pcg(fixed_mat.matvec, np.ascontiguousarray(best_res[..., :2]),
+                                 precond=precond, tol=0.0, atol=self.tol * scale,
+                                 maxiter=self.frame_maxiter)
+        rows01 = np.swapaxes(best[..., :2] + delta, 1, 2)  # (T, 2, 3): rows 0 and 1 of F
+        f_raw = np.concatenate([rows01, np.cross(rows01[:, 0], rows01[:, 1])[:, None]], axis=1)
+        self.last_report["frames"] = self._solve_report(info, best_norm, scale)
+        frames = project_rotations(f_raw)
+        return frames, np.swapaxes(frames, 1, 2)
+
+    @staticmethod
+    def _solve_report(info, start_norm, scale):
+        """Iterations and residuals (both relative to the same scale) of one PCG solve."""
+        final = float(np.max(info.residual, initial=0.0)) * start_norm
+        return {"iterations": info.iterations, "converged": info.converged,
+                "initial_residual": start_norm / scale, "residual": final / scale}
 
     def solve_positions(self, f, frames, initial=None):
         """Least-squares positions (n, 3) given triangle frames (T, 3, 3) at blend value f."""
@@ -282,13 +381,16 @@ class MeshClosure:
             x0 = np.array(initial, dtype=np.float64)
         else:
             x0 = (1.0 - f) * self.v0 + f * self.v1
+        # candidates (fixed vertices at x0's): x0 itself, the frames' edge vectors integrated
+        # along the vertex tree, and the previous solve of a bake
+        tree = x0.copy()
+        for child, parent, e, sign in self._vertex_tree:  # loop over levels
+            tree[child] = tree[parent] + sign[:, None] * d[e]
+        cands = [x0, tree]
         if self._prev is not None:
             prev = self._prev[1]
             shift = x0[self.fixed_vertices] - prev[self.fixed_vertices]
-            cand = prev + shift[self.vert_comp]
-            cands = [x0, cand]
-        else:
-            cands = [x0]
+            cands.append(prev + shift[self.vert_comp])
         best, best_res, best_norm = None, None, np.inf
         for cand in cands:
             res = rhs - self.laplacian.matvec(cand)
@@ -300,8 +402,7 @@ class MeshClosure:
         delta, info = sparse.pcg(self.laplacian_fixed.matvec, best_res,
                                  precond=self.position_precond, tol=0.0,
                                  atol=self.tol * scale, maxiter=self.maxiter)
-        self.last_report["positions"] = info.as_dict()
-        self.last_report["positions"]["initial_residual"] = best_norm / scale
+        self.last_report["positions"] = self._solve_report(info, best_norm, scale)
         return best + delta
 
     def solve(self, f, initial=None, *, fit_initial=True):

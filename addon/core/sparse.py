@@ -75,12 +75,45 @@ class CSRMatrix:
     def nnz(self):
         return int(self.data.size)
 
+    #: Rows with at most this many entries use the padded (ELL) product: a few gathers and
+    #: multiply-adds, 2-3x faster than np.add.reduceat on multi-column arrays.
+    ELL_MAX_ROW = 32
+
+    def _ell(self):
+        if not hasattr(self, "_ell_cache"):
+            counts = np.diff(self.indptr)
+            if counts.size == 0 or counts.max() > self.ELL_MAX_ROW:
+                self._ell_cache = None
+            else:
+                slot = np.arange(self.nnz) - np.repeat(self.indptr[:-1], counts)
+                n_slots = int(counts.max())
+                cols = np.zeros((n_slots, self.shape[0]), dtype=np.int64)
+                vals = np.zeros((n_slots, self.shape[0]), dtype=self.data.dtype)
+                cols[slot, self._row_of] = self.indices
+                vals[slot, self._row_of] = self.data
+                self._ell_cache = (cols, vals)
+        return self._ell_cache
+
+    def astype(self, dtype):
+        """A copy with data of another float type (float32 for cheap preconditioners)."""
+        out = CSRMatrix(self.indptr, self.indices, self.data, self.shape)
+        out.data = self.data.astype(dtype)
+        return out
+
     def matvec(self, x):
         """Return ``A @ x`` for x of shape (n_cols,) or (n_cols, m) (m right-hand sides)."""
-        x = np.asarray(x, dtype=np.float64)
+        x = np.asarray(x, dtype=self.data.dtype)
+        tail = (1,) * (x.ndim - 1)
+        ell = self._ell()
+        if ell is not None:
+            cols, vals = ell
+            out = vals[0].reshape((-1,) + tail) * np.take(x, cols[0], axis=0)
+            for s in range(1, cols.shape[0]):
+                out += vals[s].reshape((-1,) + tail) * np.take(x, cols[s], axis=0)
+            return out
         # np.take is several times faster than fancy indexing on multi-column arrays
-        prod = self.data.reshape((-1,) + (1,) * (x.ndim - 1)) * np.take(x, self.indices, axis=0)
-        out = np.zeros((self.shape[0],) + x.shape[1:])
+        prod = self.data.reshape((-1,) + tail) * np.take(x, self.indices, axis=0)
+        out = np.zeros((self.shape[0],) + x.shape[1:], dtype=prod.dtype)
         if self._nonempty.size:
             out[self._nonempty] = np.add.reduceat(prod, self.indptr[self._nonempty], axis=0)
         return out
@@ -184,8 +217,8 @@ class CGInfo:
 
 def _dot(a, b):
     """Per-right-hand-side dot products: sum over every axis but the last."""
-    axes = tuple(range(a.ndim - 1))
-    return np.sum(a * b, axis=axes)
+    m = a.shape[-1] if a.ndim > 1 else 1
+    return np.einsum("ij,ij->j", a.reshape(-1, m), b.reshape(-1, m)).reshape(a.shape[-1:] if a.ndim > 1 else ())
 
 
 def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0):
@@ -358,8 +391,9 @@ class AggregationAMG:
     about 4; the coarsest level (<= ``coarse_size`` nodes) is solved densely.
     """
 
-    def __init__(self, a, *, coarse_size=200, max_levels=20, smooth_steps=1):
+    def __init__(self, a, *, coarse_size=200, max_levels=20, smooth_steps=1, dtype=np.float32):
         self.levels = []  # (A, dinv, omega, P, R) per fine level
+        self.dtype = np.dtype(dtype)
         self.smooth_steps = smooth_steps
         current = a
         while current.shape[0] > coarse_size and len(self.levels) < max_levels:
@@ -382,9 +416,11 @@ class AggregationAMG:
             p = self._smoothed_prolongator(current, dinv, rho, agg, n_agg)
             r = transpose(p)
             coarse = spmatmul(r, spmatmul(current, p))
-            self.levels.append((current, dinv, 4.0 / (3.0 * rho), p, r))
+            dt = self.dtype
+            self.levels.append((current.astype(dt), dinv.astype(dt), dt.type(4.0 / (3.0 * rho)),
+                                p.astype(dt), r.astype(dt)))
             current = coarse
-        self.coarse_inverse = np.linalg.pinv(current.toarray())
+        self.coarse_inverse = np.linalg.pinv(current.toarray()).astype(self.dtype)
         self.coarse_n = current.shape[0]
 
     @staticmethod
@@ -417,4 +453,6 @@ class AggregationAMG:
         return x
 
     def __call__(self, r):
-        return self._cycle(0, np.asarray(r, dtype=np.float64))
+        # the cycle runs in self.dtype (float32 by default: half the memory traffic; PCG's
+        # own recurrences stay float64, so only the preconditioner is approximate)
+        return self._cycle(0, np.asarray(r, dtype=self.dtype)).astype(np.float64)
