@@ -39,15 +39,32 @@ def _make_renderable(objects, size):
             obj.data.bevel_depth = 0.01 * size
 
 
-def _world_bounds(objects):
-    corners = []
+def _world_points(objects, depsgraph):
+    """World-space vertices of the evaluated objects (curves included, via to_mesh)."""
+    points = []
     for obj in objects:
         if obj.hide_render:
             continue
+        evaluated = obj.evaluated_get(depsgraph)
+        mesh = evaluated.to_mesh()
+        flat = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+        mesh.vertices.foreach_get("co", flat)
+        evaluated.to_mesh_clear()
         m = np.array(obj.matrix_world)
-        local = np.array([tuple(c) for c in obj.bound_box])
-        corners.append(local @ m[:3, :3].T + m[:3, 3])
-    return np.vstack(corners) if corners else np.zeros((1, 3))
+        points.append(flat.reshape(-1, 3).astype(float) @ m[:3, :3].T + m[:3, 3])
+    return np.vstack(points) if points else np.zeros((1, 3))
+
+
+def _view_direction(points):
+    """Look at flat content face on (along its thin axis), else from the front, above."""
+    extent = np.ptp(points, axis=0)
+    thin = int(np.argmin(extent))
+    if extent[thin] < 0.35 * extent.max():
+        direction = {0: np.array([1.0, -0.25, 0.3]), 1: np.array([0.25, -1.0, 0.3]),
+                     2: np.array([0.2, -0.45, 1.0])}[thin]
+    else:
+        direction = np.array([0.35, -1.0, 0.45])
+    return direction
 
 
 def _look_at(direction):
@@ -75,12 +92,11 @@ def render_contact_sheet(path, options, source_name, target_name, tile_size=(160
     points = []
     for frame in frames:
         scene.frame_set(int(math.floor(frame)), subframe=float(frame - math.floor(frame)))
-        points.append(_world_bounds([o.evaluated_get(bpy.context.evaluated_depsgraph_get())
-                                     for o in shown if not o.hide_render]))
+        points.append(_world_points(shown, bpy.context.evaluated_depsgraph_get()))
     points = np.vstack(points)
     _make_renderable(shown, float(np.linalg.norm(np.ptp(points, axis=0))))
     centre = (points.min(0) + points.max(0)) / 2
-    rotation = _look_at(np.array([0.35, -1.0, 0.45]))
+    rotation = _look_at(_view_direction(points))
     in_view = (points - centre) @ rotation
     width, height = tile_size
     aspect = width / height

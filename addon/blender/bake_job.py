@@ -40,9 +40,9 @@ def selection_problem(context):
         return "Make one of the two selected objects active: the active one is the target"
     source = objects[0] if objects[1] == active else objects[1]
     kinds = {source.type, active.type}
-    if not kinds <= {"MESH", "CURVE"}:
-        return (f"Only meshes and curves can be morphed: '{source.name}' is a {source.type}, "
-                f"'{active.name}' is a {active.type}")
+    if not kinds <= {"MESH", "CURVE", "SURFACE"}:
+        return (f"Only meshes, curves and NURBS surfaces can be morphed: '{source.name}' is a "
+                f"{source.type}, '{active.name}' is a {active.type}")
     if len(kinds) != 1:
         return (f"Source '{source.name}' is a {source.type.lower()} and target "
                 f"'{active.name}' is a {active.type.lower()}: both must be meshes or both curves")
@@ -60,6 +60,8 @@ def source_and_target(context):
 
 class BakeJob:
     """Everything a bake needs, read from the scene and checked; computes without writing."""
+
+    kind = "MESH"
 
     def __init__(self, source, target, options, v0, v1, faces, times, frames, blender,
                  blend):
@@ -84,6 +86,79 @@ class BakeJob:
             if progress is not None:
                 progress(i, len(self.times))
         return self.positions
+
+
+class CurveBakeJob:
+    """A bake of two curve (or NURBS surface) objects: lists of ``core.curves.Spline``."""
+
+    kind = "CURVE"
+
+    def __init__(self, source, target, options, splines0, splines1, times, frames):
+        self.source, self.target, self.options = source, target, options
+        self.splines0, self.splines1 = splines0, splines1
+        self.times, self.frame_numbers = times, frames
+        self.positions = None  # list (per frame) of lists of Spline, world space
+        self.report = None
+        self.resampled = False
+
+    def blend_at(self, t):
+        from ..core import blend_splines
+
+        o = self.options
+        frames, report = blend_splines(
+            self.splines0, self.splines1, float(t), method=o["method"].lower(),
+            closure=o["closure"], blend=blend_spec(o),
+            continuity=None if o["continuity"] == "NONE" else o["continuity"],
+            resample={"count": o["resample"]} if o["resample"] > 0 else None)
+        return frames, report
+
+    def steps(self):
+        out = []
+        for i, t in enumerate(self.times):
+            splines, report = self.blend_at(t)
+            out.append(splines)
+            yield i
+        self.positions = out
+        self.report = dict(report, curve=True)
+        self.resampled = any(r.get("resampled") for r in report["splines"])
+
+    def compute(self, progress=None):
+        for i in self.steps():
+            if progress is not None:
+                progress(i, len(self.times))
+        return self.positions
+
+
+def prepare_curve_job(context, source, target, options):
+    """Read and check two curve/surface objects; no writes."""
+    from . import io_curve
+
+    reference = None
+    keys = source.data.shape_keys
+    if keys is not None:
+        reference = keys.reference_key
+    if options["use_evaluated"]:
+        raise MorphError("Use evaluated meshes applies to meshes; curves are baked from "
+                         "their own points (turn the option off)")
+    if options["output"] == "PC2":
+        raise MorphError("Point cache output is for meshes; bake curves to shape keys or frames")
+    splines0 = io_curve.read_splines(source, world=True, key_block=reference)
+    splines1 = io_curve.read_splines(target, world=True)
+    resample = {"count": options["resample"]} if options["resample"] > 0 else None
+    try:
+        io_curve.check_compatible(splines0, splines1, resample)
+    except MorphError as err:
+        raise MorphError(f"'{source.name}' and '{target.name}': {err}") from None
+    times, frames = bake_times(options)
+    job = CurveBakeJob(source, target, options, splines0, splines1, times, frames)
+    if options["output"] == "SHAPE_KEYS":
+        first, _ = job.blend_at(times[1] if len(times) > 2 else times[0])
+        structure = [(s.kind, s.count) for s in splines0]
+        if [(s.kind, s.count) for s in first] != structure:
+            raise MorphError("Resampled in-betweens have a different point count than the "
+                             f"source '{source.name}': shape keys cannot hold them; choose "
+                             "output Frames")
+    return job
 
 
 class LinearBlender:
@@ -257,13 +332,13 @@ def prepare_job(context, options):
         raise MorphError(problem)
     source, target = source_and_target(context)
     context.view_layer.update()  # world matrices of transforms a script just set
-    if source.type == "CURVE":
-        raise MorphError("Curve morphs need the curve engine (io_curve), not in this build yet")
     if options["output"] == "SHAPE_KEYS":
         keys = source.data.shape_keys
         if keys is not None and not keys.use_relative:
             raise MorphError(f"Source '{source.name}' uses absolute shape keys; Morph writes "
                              "relative keys: switch its keys to Relative or choose another output")
+    if source.type in {"CURVE", "SURFACE"}:
+        return prepare_curve_job(context, source, target, options)
     v0, v1, faces, edges = read_pair(context, source, target, options["use_evaluated"])
     if options["output"] == "SHAPE_KEYS" and len(v0) != len(source.data.vertices):
         raise MorphError(f"The evaluated source '{source.name}' has {len(v0)} vertices but its "
@@ -305,6 +380,10 @@ def worst_quality(positions, v0, v1, faces, blend, times):
 
 def format_report(report):
     """One line for the panel (parts separated by ", "): the worst frame's quality."""
+    if report is not None and report.get("curve"):
+        resampled = sum(bool(r.get("resampled")) for r in report["splines"])
+        return (f"Bezier joints G2 {report['G2']}, G1 {report['G1']}, broken {report['none']}, "
+                f"resampled splines {resampled} of {len(report['splines'])}")
     if report is None:
         return "no quality report (it measures meshes with faces)"
     volume = report.get("volume_change")

@@ -57,6 +57,9 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         except (MorphError, ValueError, OSError) as err:
             self.report({"ERROR"}, str(err))
             return {"CANCELLED"}
+        except ImportError as err:  # an engine part this build does not have yet
+            self.report({"ERROR"}, f"This build lacks a part of the engine: {err}")
+            return {"CANCELLED"}
         self.report({"INFO"}, summary)
         return {"FINISHED"}
 

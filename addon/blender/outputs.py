@@ -80,7 +80,7 @@ def our_key_names(obj):
 @contextlib.contextmanager
 def our_keys_muted(obj):
     """Mute our own keys while reading an evaluated mesh, so a re-bake ignores them."""
-    names = our_key_names(obj) if obj.type == "MESH" else []
+    names = our_key_names(obj) if obj.type in {"MESH", "CURVE", "SURFACE"} else []
     blocks = [obj.data.shape_keys.key_blocks[n] for n in names]
     before = [b.mute for b in blocks]
     for b in blocks:
@@ -110,23 +110,46 @@ def clear_shape_keys(obj):
     return 1 if names else 0
 
 
+def _key_names(count):
+    return ["Morph Target" if i == count else f"Morph {i:02d}" for i in range(1, count + 1)]
+
+
+def _add_mesh_keys(job, names):
+    local = _local(job.source, job.positions)
+    made = []
+    for i, name in enumerate(names, start=1):
+        block = job.source.shape_key_add(name=name, from_mix=False)
+        io_mesh.set_shape_key_positions(block, local[i])
+        made.append(block.name)
+    return made, ""
+
+
+def _add_curve_keys(job, names):
+    from . import io_curve
+
+    result = io_curve.write_curve_shape_keys(job.source, job.positions[1:], names, world=True)
+    notes = []
+    if result["free_handles"]:
+        notes.append(f"{result['free_handles']} handles set to Free")
+    if result["weights_not_keyed"]:
+        notes.append(f"{result['weights_not_keyed']} NURBS weights not keyable (bake Frames)")
+    return result["keys"], (" (" + ", ".join(notes) + ")") if notes else ""
+
+
 def write_shape_keys(job):
     """One key per in-between plus the target on the source, keyed to play over the range."""
     source = job.source
     clear_shape_keys(source)
-    local = _local(source, job.positions)
     created_basis = source.data.shape_keys is None
     if created_basis:
         source.shape_key_add(name="Basis", from_mix=False)
-    keys = source.data.shape_keys
-    names = []
     count = len(job.times) - 1
-    for i in range(1, count + 1):
-        name = "Morph Target" if i == count else f"Morph {i:02d}"
-        block = source.shape_key_add(name=name, from_mix=False)
-        io_mesh.set_shape_key_positions(block, local[i])
+    add = _add_curve_keys if job.kind == "CURVE" else _add_mesh_keys
+    names, note = add(job, _key_names(count))
+    keys = source.data.shape_keys
+    for name in names:
+        block = keys.key_blocks[name]
         block.slider_min, block.slider_max = 0.0, 1.0
-        names.append(block.name)
     keys[KEYS_TAG] = names
     keys["intrinsic_morph_basis"] = created_basis
     frames = job.frame_numbers
@@ -138,7 +161,7 @@ def write_shape_keys(job):
                 block.keyframe_insert("value", frame=float(frames[j]))
         block.value = 0.0
     set_linear(keys, {_key_path(n) for n in names})
-    return f"{len(names)} shape keys on '{source.name}'"
+    return f"{len(names)} shape keys on '{source.name}'{note}"
 
 
 # --------------------------------------------------------------------------- frames
@@ -188,6 +211,29 @@ def _copy_data(source, depsgraph=None):
     return data
 
 
+def _frame_data(job, i, local, depsgraph):
+    """The data of frame object ``i``: a mesh copy with moved vertices, or a new curve."""
+    name = f"{job.source.name} morph {i:03d}"
+    if job.kind == "CURVE":
+        from . import io_curve
+
+        splines = job.positions[i]
+        same = [(s.kind, s.count) for s in splines] == [(s.kind, s.count) for s in job.splines0]
+        template = job.source.data if same or job.source.type == "SURFACE" else None
+        data = io_curve.new_curve_data(name, splines, template=template,
+                                       world_matrix=job.source.matrix_world)
+        if template is None:  # a resampled curve keeps the look of the source
+            for attr in ("bevel_depth", "bevel_resolution", "extrude", "dimensions"):
+                setattr(data, attr, getattr(job.source.data, attr))
+            for material in job.source.data.materials:
+                data.materials.append(material)
+        return data
+    data = _copy_data(job.source, depsgraph)
+    data.name = name
+    io_mesh.set_positions(data, local[i])
+    return data
+
+
 def write_frames(context, job):
     """One object per frame in a new collection, each visible from its frame to the next."""
     source = job.source
@@ -195,15 +241,13 @@ def write_frames(context, job):
     collection = bpy.data.collections.new(f"Morph {source.name}")
     collection[SOURCE_TAG], collection[KIND_TAG] = source.name, "FRAMES"
     context.scene.collection.children.link(collection)
-    local = _local(source, job.positions)
+    local = _local(source, job.positions) if job.kind == "MESH" else None
     depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
     frames = job.frame_numbers
     last = len(frames) - 1
     current = context.scene.frame_current
     for i in range(len(frames)):
-        data = _copy_data(source, depsgraph)
-        data.name = f"{source.name} morph {i:03d}"
-        io_mesh.set_positions(data, local[i])
+        data = _frame_data(job, i, local, depsgraph)
         obj = bpy.data.objects.new(data.name, data)
         obj.matrix_world = source.matrix_world
         obj[SOURCE_TAG], obj[KIND_TAG] = source.name, "FRAME"
@@ -290,7 +334,7 @@ def clear(name):
     """Remove every Morph output made from the object with this name."""
     removed = 0
     source = bpy.data.objects.get(name)
-    if source is not None and source.type == "MESH":
+    if source is not None and source.type in {"MESH", "CURVE", "SURFACE"}:
         removed += clear_shape_keys(source)
     removed += clear_frames(name)
     removed += clear_cache(name)
