@@ -23,9 +23,10 @@ the straight line of (19.7.4) or by MSI (``polygon.blend_polyline``), then balan
   by the blended polygon), the ratios linearly, and every G2 joint is exactly G2.
 
 Balancing never moves a key: the adjustment d(t) = balanced(t) - plain(t) is replaced by
-``d(t) - (1-w) d_key0 - w d_key1`` where ``d_key`` is the adjustment the same construction
-makes to a key (zero up to rounding when the key is exactly G1/G2; at most the tolerance the
-joint was accepted with otherwise).
+``d(t) - (1-w) d(0) - w d(1)`` (w = f(t)), so at the keys the result is the plain blend, which
+reproduces them. d(0) and d(1) are zero up to rounding when the keys are exactly G1/G2 and
+at most the tolerance a joint was accepted with otherwise, so the in-betweens are G1/G2 to
+that accuracy.
 """
 
 from __future__ import annotations
@@ -445,16 +446,21 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
     s0 = as_bezier_spline(s0, "key 0")
     s1 = _check_pair(s0, s1)
     scalar = np.ndim(t) == 0
-    plain, w = plain_blend(s0, s1, t, cyclic=cyclic, method=method, closure=closure,
-                           blend=blend)
+    t_arr = np.atleast_1d(np.asarray(t, dtype=np.float64))
+    n = len(t_arr)
+    cls = None
     if continuity is not None:
         cls = classify_joints(s0, s1, cyclic, continuity, angle_tol=angle_tol,
                               curvature_tol=curvature_tol)
         if np.any(cls > FREE):
-            keys = np.stack([s0, s1])
-            # What the construction does to the keys themselves: faded out, so keys stay.
-            key_shift = _balanced((s0, s1), keys, np.array([0.0, 1.0]), cls, cyclic, method) - keys
-            adjusted = _balanced((s0, s1), plain, w, cls, cyclic, method)
-            wv = w[:, None, None, None]
-            plain = adjusted - (1.0 - wv) * key_shift[0] - wv * key_shift[1]
+            t_arr = np.concatenate([t_arr, [0.0, 1.0]])  # the path's ends, for d(0), d(1)
+        else:
+            cls = None
+    plain, w = plain_blend(s0, s1, t_arr, cyclic=cyclic, method=method, closure=closure,
+                           blend=blend)
+    if cls is not None:
+        # Balancing adds d(t) - (1 - w) d(0) - w d(1), d = balanced - plain: nothing at keys.
+        shift = _balanced((s0, s1), plain, w, cls, cyclic, method) - plain
+        wv = w[:n, None, None, None]
+        plain = plain[:n] + shift[:n] - (1.0 - wv) * shift[n] - wv * shift[n + 1]
     return plain[0] if scalar else plain
