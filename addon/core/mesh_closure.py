@@ -305,16 +305,6 @@ class MeshClosure:
         q = fr.quat_slerp(fr.quat_from_matrix(self.frames0[a]), fr.quat_from_matrix(self.frames1[a]), f)
         return fr.matrix_from_quat(q)
 
-    def _rotate_components(self, g, anchor_frames):
-        """Rotate each component of frames G = F^T so its anchor triangle gets anchor_frames."""
-        out = np.empty_like(g)
-        for c in range(self.n_tri_comp):  # loop over components, not triangles
-            idx = self.tri_comp == c
-            cur = g[self.anchor_tris[c]].T  # F of the anchor
-            rot = anchor_frames[c] @ cur.T   # F_new = rot F  =>  G_new = G rot^T
-            out[idx] = g[idx] @ rot.T
-        return out
-
     def _frame_precond(self, w):
         """M^-1 r = W (L^-1 x I) W^T r: the dual-graph multigrid in the warm start's frames."""
         amg = self.frame_precond_scalar
@@ -328,18 +318,24 @@ class MeshClosure:
         return apply
 
     def solve_frames(self, f, initial=None):
-        """Least-squares frames (T, 3, 3) (columns X, Y, Z) at blend value f."""
+        """Least-squares frames at blend value f.
+
+        Returns (frames (T, 3, 3) placed with the anchors' frames, raw G = F^T relative to
+        the anchors, kept as the warm start of the next solve).
+        """
         rel = self.relative_rotations(f)
         full, fixed_mat = self._frame_matrix(f, rel)
-        anchor = self._anchor_frames(f, initial)
+        # Solve with every anchor frame at the identity (an intrinsic, placement-free choice:
+        # the rows of F are then coordinates in the anchor's own frame), rotate at the end.
+        anchor_final = self._anchor_frames(f, initial)
+        anchor = np.broadcast_to(np.eye(3), anchor_final.shape)
         tree = np.swapaxes(self.propagated_frames(f, anchor, rel), 1, 2)
         candidates = [tree]
         if self._prev is not None:
             candidates.append(self._prev[0])
         # warm start: the candidate with the smallest residual, anchors set exactly
         best, best_res, best_norm = None, None, np.inf
-        for cand in candidates:
-            cand = self._rotate_components(cand, anchor)
+        for cand in candidates:  # both are anchored at the identity already
             res = -full.matvec(cand)
             res[self._fixed_tri] = 0.0
             norm = float(np.sqrt(np.sum(res * res)))
@@ -358,7 +354,8 @@ class MeshClosure:
         f_raw = np.concatenate([rows01, np.cross(rows01[:, 0], rows01[:, 1])[:, None]], axis=1)
         self.last_report["frames"] = self._solve_report(info, best_norm, scale)
         frames = project_rotations(f_raw)
-        return frames, np.swapaxes(frames, 1, 2)
+        placed = np.matmul(anchor_final[self.tri_comp], frames)
+        return placed, np.swapaxes(frames, 1, 2)
 
     @staticmethod
     def _solve_report(info, start_norm, scale):

@@ -1,0 +1,221 @@
+"""Mesh closure: exact keys, invariance, shapes whose in-between is known in closed form."""
+
+import numpy as np
+import pytest
+
+from addon.core import marching
+from addon.core.errors import MorphError
+from addon.core.frames import matrix_from_quat, rigid_fit
+from addon.core.mesh_closure import MeshClosure, local_edges_from_lengths, project_rotations, side_lengths
+from addon.core.quality import quality_report
+
+
+def strip(n_len=40, n_wid=5, length=2 * np.pi, width=0.6):
+    """Flat strip in the xy plane: (n_len * n_wid, 3) points, triangles, grid parameters."""
+    u = np.linspace(0.0, length, n_len)
+    w = np.linspace(0.0, width, n_wid)
+    uu, ww = np.meshgrid(u, w, indexing="ij")
+    pts = np.c_[uu.ravel(), ww.ravel(), np.zeros(uu.size)]
+    idx = np.arange(n_len * n_wid).reshape(n_len, n_wid)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    tris = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    return pts, tris, uu.ravel(), ww.ravel()
+
+
+def rolled(u, w, angle, length=2 * np.pi):
+    """The strip bent isometrically into an arc of ``angle`` radians (a full circle at 2 pi)."""
+    if abs(angle) < 1e-12:
+        return np.c_[u, w, np.zeros_like(u)]
+    r = length / angle
+    th = u / r
+    return np.c_[r * np.sin(th), w, r * (1.0 - np.cos(th))]
+
+
+def cylinder(nu=16, nv=24, r=0.3, h=3.0):
+    ang = np.arange(nu) * 2 * np.pi / nu
+    z = np.linspace(0, h, nv)
+    aa, zz = np.meshgrid(ang, z)
+    pts = np.c_[r * np.cos(aa).ravel(), r * np.sin(aa).ravel(), zz.ravel()]
+    idx = np.arange(nu * nv).reshape(nv, nu)
+    nxt = np.roll(idx, -1, axis=1)
+    a, b, c, d = idx[:-1], nxt[:-1], nxt[1:], idx[1:]
+    tris = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    return pts, tris
+
+
+def skin_bend(pts, angle, h=3.0, width=1.5):
+    """Two-bone skinning-like bend about the x axis at z = h / 2 (smooth weights)."""
+    w = 1.0 / (1.0 + np.exp(-(pts[:, 2] - h / 2) / (width / 6)))
+    c, s = np.cos(angle * w), np.sin(angle * w)
+    y, z = pts[:, 1], pts[:, 2] - h / 2
+    return np.c_[pts[:, 0], c * y - s * z, s * y + c * z + h / 2]
+
+
+def random_rigid(rng):
+    q = rng.standard_normal(4)
+    return matrix_from_quat(q / np.linalg.norm(q)), rng.standard_normal(3) * 5
+
+
+def shape_error(x, ref):
+    """RMS distance after the best rigid alignment, relative to the size of ref."""
+    rot, shift = rigid_fit(x, ref)
+    size = np.sqrt(np.mean(np.sum((ref - ref.mean(0)) ** 2, axis=1)))
+    return np.sqrt(np.mean(np.sum((x @ rot.T + shift - ref) ** 2, axis=1))) / size
+
+
+def march(v0, v1, tris, f):
+    plan = marching.plan_mesh(len(v0), tris, keys=(v0, v1))
+    i0, i1 = marching.encode(plan, v0), marching.encode(plan, v1)
+    return marching.decode(plan, marching.interpolate(i0, i1, f))
+
+
+def test_local_edges_rebuild_the_triangle():
+    rng = np.random.default_rng(0)
+    p = rng.standard_normal((30, 3))
+    tris = np.arange(30).reshape(10, 3)
+    local = local_edges_from_lengths(side_lengths(p, tris))
+    # same side lengths, and the rebuilt triangle is congruent (Gram matrices agree)
+    e1, e2 = p[tris[:, 1]] - p[tris[:, 0]], p[tris[:, 2]] - p[tris[:, 0]]
+    assert np.allclose(np.sum(local[:, 0] * local[:, 1], 1), np.sum(e1 * e2, 1))
+    assert np.allclose(np.linalg.norm(local[:, 1], axis=1), np.linalg.norm(e2, axis=1))
+    assert np.all(local[:, 1, 1] >= 0)
+
+
+def test_project_rotations_is_the_polar_factor():
+    rng = np.random.default_rng(1)
+    q = rng.standard_normal((50, 4))
+    rot = matrix_from_quat(q / np.linalg.norm(q, axis=1, keepdims=True))
+    m = rot + 0.2 * rng.standard_normal((50, 3, 3))
+    u, _, vt = np.linalg.svd(m)
+    assert np.all(np.linalg.det(u @ vt) > 0)  # no reflections at this noise level
+    assert np.allclose(project_rotations(m), u @ vt, atol=1e-10)
+
+
+@pytest.mark.parametrize("f", [0.0, 1.0])
+def test_keys_are_exact_when_warm_started_from_the_marching_result(f):
+    pts, tris = cylinder()
+    v0, v1 = pts, skin_bend(pts, np.radians(150))
+    guess = march(v0, v1, tris, f)
+    mc = MeshClosure(v0, v1, tris)
+    x = mc.solve(f, initial=guess)
+    key = v0 if f == 0.0 else v1
+    assert shape_error(x, key) < 1e-9
+    assert np.abs(x - guess).max() < 1e-9 * np.abs(key).max()
+    assert mc.last_report["frames"]["iterations"] == 0
+    assert mc.last_report["positions"]["iterations"] == 0
+
+
+def test_keys_without_initial_up_to_solver_tolerance():
+    pts, tris = cylinder()
+    v0, v1 = pts, skin_bend(pts, np.radians(90))
+    mc = MeshClosure(v0, v1, tris, tol=1e-12)
+    assert shape_error(mc.solve(0.0), v0) < 1e-8
+    assert shape_error(mc.solve(1.0), v1) < 1e-8
+
+
+def test_rigid_motion_and_scaling_between_keys_are_followed_exactly():
+    """Key 1 = s R key 0 + t: every in-between is key 0 scaled by (1 - f) + f s, no bending."""
+    rng = np.random.default_rng(2)
+    pts, tris = cylinder()
+    rot, shift = random_rigid(rng)
+    for scale in (1.0, 2.0):
+        v1 = scale * pts @ rot.T + shift
+        mc = MeshClosure(pts, v1, tris, tol=1e-12)
+        for f in (0.3, 0.5, 0.8):
+            expected = ((1 - f) + f * scale) * pts
+            assert shape_error(mc.solve(f), expected) < 1e-8
+
+
+def test_result_does_not_depend_on_key_placement():
+    rng = np.random.default_rng(3)
+    pts, tris = cylinder()
+    v0, v1 = pts, skin_bend(pts, np.radians(120))
+    a = MeshClosure(v0, v1, tris, tol=1e-11).solve(0.4)
+    r0, t0 = random_rigid(rng)
+    r1, t1 = random_rigid(rng)
+    b = MeshClosure(v0 @ r0.T + t0, v1 @ r1.T + t1, tris, tol=1e-11).solve(0.4)
+    assert shape_error(b, a) < 1e-7
+
+
+def test_strip_rolled_into_a_full_circle_unrolls_halfway():
+    """A 360 degree roll: at f = 0.5 the strip is an arc of 180 degrees (isometric bending).
+
+    Global rotations along the strip reach 360 degrees, relative ones stay small.
+    The ground truth is the arc itself; chords make it inexact at the 1e-3 level only.
+    """
+    pts, tris, u, w = strip()
+    v0, v1 = rolled(u, w, 0.0), rolled(u, w, 2 * np.pi)
+    mc = MeshClosure(v0, v1, tris, tol=1e-10)
+    for f in (0.25, 0.5, 0.75):
+        truth = rolled(u, w, 2 * np.pi * f)
+        x = mc.solve(f)
+        err = shape_error(x, truth)
+        assert err < 5e-3, (f, err)
+        assert shape_error((1 - f) * v0 + f * v1, truth) > 20 * err
+        q = quality_report(x, v0, v1, tris, f)
+        assert q["edge_rms"] < 1e-2 and q["flipped"] == 0
+
+
+def test_closure_beats_marching_and_linear_on_a_bent_cylinder():
+    pts, tris = cylinder(24, 48)
+    for degrees in (90, 150, 270):
+        angle = np.radians(degrees)
+        v0, v1 = pts, skin_bend(pts, angle)
+        truth = skin_bend(pts, angle / 2)
+        guess = march(v0, v1, tris, 0.5)
+        x = MeshClosure(v0, v1, tris).solve(0.5, initial=guess)
+        linear = 0.5 * (v0 + v1)
+        err = shape_error(x, truth)
+        assert err < shape_error(guess, truth), degrees
+        assert err < shape_error(linear, truth), degrees
+        q = quality_report(x, v0, v1, tris, 0.5)
+        assert q["edge_rms"] < 0.05 and q["edge_max"] < 0.5, (degrees, q)
+        assert q["edge_rms"] < quality_report(guess, v0, v1, tris, 0.5)["edge_rms"]
+
+
+def test_bake_warm_start_from_previous_frame():
+    pts, tris = cylinder(24, 48)
+    v0, v1 = pts, skin_bend(pts, np.radians(150))
+    mc = MeshClosure(v0, v1, tris, tol=1e-8)
+    mc.solve(0.50)
+    first = mc.last_report["frames"]["iterations"] + mc.last_report["positions"]["iterations"]
+    x = mc.solve(0.52)
+    again = mc.last_report["frames"]["iterations"] + mc.last_report["positions"]["iterations"]
+    cold = MeshClosure(v0, v1, tris, tol=1e-8).solve(0.52)
+    assert again < first
+    assert shape_error(x, cold) < 1e-5
+
+
+def test_several_components_each_solved():
+    pts, tris = cylinder()
+    n = len(pts)
+    rng = np.random.default_rng(4)
+    rot, shift = random_rigid(rng)
+    v0 = np.r_[pts, pts + [3.0, 0, 0]]
+    v1 = np.r_[skin_bend(pts, np.radians(100)), 2.0 * pts @ rot.T + shift]
+    both = np.r_[tris, tris + n]
+    guess = march(v0, v1, both, 0.5)
+    x = MeshClosure(v0, v1, both).solve(0.5, initial=guess)
+    # the scaled, rotated copy is exact; the bent one is closed (good edges)
+    assert shape_error(x[n:], 1.5 * pts) < 1e-6
+    assert quality_report(x[:n], v0[:n], v1[:n], tris, 0.5)["edge_rms"] < 0.02
+    # each component placed where the marching put it (rigid fit to the guess)
+    assert np.allclose(x[n:].mean(0), guess[n:].mean(0), atol=1e-6)
+
+
+def test_loose_vertices_and_bad_input():
+    pts, tris = cylinder(8, 6)
+    v0 = np.r_[pts, [[5.0, 5.0, 5.0]]]
+    v1 = np.r_[skin_bend(pts, 1.0), [[6.0, 5.0, 5.0]]]
+    x = MeshClosure(v0, v1, tris).solve(0.5)
+    assert np.allclose(x[-1], [5.5, 5.0, 5.0])
+    with pytest.raises(MorphError, match="keys must both be"):
+        MeshClosure(v0, v1[:-1], tris)
+    bad = v1.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(MorphError, match="vertex 3"):
+        MeshClosure(v0, bad, tris)
+    with pytest.raises(MorphError, match="triangle 2"):
+        MeshClosure(v0, v1, np.r_[tris[:2], [[0, 1, 999]]])
+    with pytest.raises(MorphError, match="initial"):
+        MeshClosure(v0, v1, tris).solve(0.5, initial=v0[:3])

@@ -1,0 +1,112 @@
+"""Quality report: against brute-force loops and shapes with known areas and volumes."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+from addon.core.errors import MorphError
+from addon.core.frames import matrix_from_quat
+from addon.core.quality import quality_report
+
+CUBE = np.array(list(itertools.product([0.0, 1.0], repeat=3)))
+CUBE_QUADS = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
+
+
+def grid(k=6):
+    x, y = np.meshgrid(np.arange(k, dtype=float), np.arange(k, dtype=float), indexing="ij")
+    pts = np.c_[x.ravel(), y.ravel(), np.zeros(k * k)]
+    idx = np.arange(k * k).reshape(k, k)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    tris = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    return pts, tris
+
+
+def brute_edges(points, v0, v1, faces, f):
+    edges = set()
+    for face in faces:
+        for i in range(len(face)):
+            a, b = face[i], face[(i + 1) % len(face)]
+            edges.add((min(a, b), max(a, b)))
+    devs = []
+    for a, b in sorted(edges):
+        target = (1 - f) * np.linalg.norm(v0[a] - v0[b]) + f * np.linalg.norm(v1[a] - v1[b])
+        devs.append(abs(np.linalg.norm(points[a] - points[b]) - target) / target)
+    devs = np.array(devs)
+    return np.sqrt(np.mean(devs ** 2)), devs.max(), len(edges)
+
+
+def brute_flipped(points, v0, v1, tris):
+    def normal(p, t):
+        return np.cross(p[t[1]] - p[t[0]], p[t[2]] - p[t[0]])
+
+    count = 0
+    for i, ti in enumerate(tris):
+        nbrs = [j for j, tj in enumerate(tris) if j != i and len(set(ti) & set(tj)) == 2]
+        folded = sum(1 for j in nbrs
+                     if normal(points, ti) @ normal(points, tris[j]) < 0
+                     and normal(v0, ti) @ normal(v0, tris[j]) > 0
+                     and normal(v1, ti) @ normal(v1, tris[j]) > 0)
+        count += 2 * folded > len(nbrs)
+    return count
+
+
+def test_edges_match_brute_force_on_mixed_faces():
+    rng = np.random.default_rng(0)
+    v0 = CUBE + 0.1 * rng.standard_normal(CUBE.shape)
+    v1 = 2.0 * CUBE + 0.1 * rng.standard_normal(CUBE.shape)
+    pts = 1.4 * CUBE + 0.1 * rng.standard_normal(CUBE.shape)
+    q = quality_report(pts, v0, v1, CUBE_QUADS, 0.3)
+    rms, mx, n_edges = brute_edges(pts, v0, v1, CUBE_QUADS, 0.3)
+    assert q["n_edges"] == n_edges == 12  # quad edges only, not the fan diagonals
+    assert q["edge_rms"] == pytest.approx(rms, rel=1e-12)
+    assert q["edge_max"] == pytest.approx(mx, rel=1e-12)
+
+
+def test_scaled_cube_area_and_volume():
+    """Keys: unit cube and 2x cube. The 1.5x cube at f = 0.5 has exact edges, area 13.5
+    against the blend 15 (-10%), volume 3.375 against 4.5 (-25%)."""
+    q = quality_report(1.5 * CUBE, CUBE, 2.0 * CUBE, CUBE_QUADS, 0.5)
+    assert q["closed"] and q["edge_rms"] == pytest.approx(0.0, abs=1e-15)
+    assert q["area_change"] == pytest.approx(-0.1, rel=1e-12)
+    assert q["volume_change"] == pytest.approx(-0.25, rel=1e-12)
+    assert q["flipped"] == 0
+
+
+def test_report_is_zero_at_the_keys_and_placement_free():
+    pts, tris = grid()
+    rng = np.random.default_rng(1)
+    v0 = pts + 0.05 * rng.standard_normal(pts.shape)
+    v1 = pts * [1.0, 2.0, 1.0] + 0.05 * rng.standard_normal(pts.shape)
+    q0 = quality_report(v0, v0, v1, tris, 0.0)
+    assert q0["edge_max"] < 1e-12 and abs(q0["area_change"]) < 1e-12 and q0["flipped"] == 0
+    assert q0["volume_change"] is None and not q0["closed"]
+    mid = 0.5 * (v0 + v1) + 0.02 * rng.standard_normal(pts.shape)
+    q = quality_report(mid, v0, v1, tris, 0.5)
+    rot = matrix_from_quat(np.array([0.3, -0.5, 0.7, 0.2]))
+    moved = quality_report(mid @ rot.T + [4.0, -2.0, 9.0], v0, v1, tris, 0.5)
+    for key in ("edge_rms", "edge_max", "area_change", "flipped"):
+        assert moved[key] == pytest.approx(q[key], rel=1e-9, abs=1e-15)
+
+
+def test_flipped_triangles_match_brute_force():
+    pts, tris = grid(5)
+    folded = pts.copy()
+    folded[12] = [3.6, 2.2, 0.0]  # interior vertex dragged across its neighbour: folds
+    rigid = matrix_from_quat(np.array([0.1, 0.9, -0.3, 0.2]))
+    q = quality_report(folded @ rigid.T, pts, pts, tris, 0.5)
+    expected = brute_flipped(folded, pts, pts, tris)
+    assert expected > 0
+    assert q["flipped"] == expected
+    # a mirror image of the whole mesh is not "flipped" against its neighbours
+    assert quality_report(pts * [1.0, -1.0, 1.0], pts, pts, tris, 0.5)["flipped"] == 0
+
+
+def test_bad_input_is_named():
+    pts, tris = grid(3)
+    with pytest.raises(MorphError, match="must all be"):
+        quality_report(pts[:-1], pts, pts, tris, 0.5)
+    bad = pts.copy()
+    bad[4, 2] = np.inf
+    with pytest.raises(MorphError, match="vertex 4"):
+        quality_report(bad, pts, pts, tris, 0.5)

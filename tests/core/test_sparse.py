@@ -1,0 +1,195 @@
+"""Sparse matrices and PCG, checked against dense numpy (np.linalg.solve, explicit products)."""
+
+import numpy as np
+import pytest
+
+from addon.core.sparse import (
+    AggregationAMG,
+    BlockELLMatrix,
+    CSRMatrix,
+    block_jacobi,
+    jacobi,
+    pcg,
+    spmatmul,
+    transpose,
+)
+
+
+def random_coo(rng, n_rows, n_cols, nnz):
+    rows = rng.integers(0, n_rows, nnz)
+    cols = rng.integers(0, n_cols, nnz)
+    return rows, cols, rng.standard_normal(nnz)
+
+
+def dense_of(rows, cols, vals, shape):
+    dense = np.zeros(shape)
+    np.add.at(dense, (rows, cols), vals)  # duplicates summed, independently of from_coo
+    return dense
+
+
+def grid_laplacian(k, fixed=(0,)):
+    """Graph Laplacian of a k x k triangulated grid with Dirichlet rows at ``fixed``."""
+    idx = np.arange(k * k).reshape(k, k)
+    e = np.r_[np.c_[idx[:, :-1].ravel(), idx[:, 1:].ravel()],
+              np.c_[idx[:-1].ravel(), idx[1:].ravel()],
+              np.c_[idx[:-1, :-1].ravel(), idx[1:, 1:].ravel()]]
+    ones = np.ones(len(e))
+    lap = CSRMatrix.from_coo(np.r_[e[:, 0], e[:, 1], e[:, 0], e[:, 1]],
+                             np.r_[e[:, 1], e[:, 0], e[:, 0], e[:, 1]],
+                             np.r_[-ones, -ones, ones, ones], (k * k, k * k))
+    return lap.with_fixed(list(fixed))
+
+
+def test_from_coo_sums_duplicates_and_matvec_matches_dense():
+    rng = np.random.default_rng(0)
+    rows, cols, vals = random_coo(rng, 40, 30, 300)  # many duplicates, some empty rows
+    rows[rows == 7] = 8  # make sure row 7 is empty
+    a = CSRMatrix.from_coo(rows, cols, vals, (40, 30))
+    dense = dense_of(rows, cols, vals, (40, 30))
+    assert np.allclose(a.toarray(), dense)
+    x = rng.standard_normal((30, 4))
+    assert np.allclose(a.matvec(x), dense @ x)
+    assert np.allclose(a.matvec(x[:, 0]), dense @ x[:, 0])
+    assert np.allclose(a.matvec(x[:, :1]), dense @ x[:, :1])
+
+
+def test_long_rows_take_the_reduceat_path():
+    rng = np.random.default_rng(1)
+    rows = np.r_[np.zeros(100, int), rng.integers(0, 5, 20)]  # row 0 has > ELL_MAX_ROW entries
+    cols = rng.integers(0, 50, rows.size)
+    vals = rng.standard_normal(rows.size)
+    a = CSRMatrix.from_coo(rows, cols, vals, (5, 50))
+    assert a._ell() is None
+    x = rng.standard_normal((50, 3))
+    assert np.allclose(a.matvec(x), dense_of(rows, cols, vals, (5, 50)) @ x)
+
+
+def test_from_coo_rejects_out_of_range():
+    with pytest.raises(ValueError, match="outside the shape"):
+        CSRMatrix.from_coo([0, 3], [0, 0], [1.0, 1.0], (3, 3))
+
+
+def test_diagonal_transpose_spmatmul():
+    rng = np.random.default_rng(2)
+    a = CSRMatrix.from_coo(*random_coo(rng, 20, 15, 80), (20, 15))
+    b = CSRMatrix.from_coo(*random_coo(rng, 15, 12, 60), (15, 12))
+    assert np.allclose(transpose(a).toarray(), a.toarray().T)
+    assert np.allclose(spmatmul(a, b).toarray(), a.toarray() @ b.toarray())
+    sq = CSRMatrix.from_coo(*random_coo(rng, 10, 10, 50), (10, 10))
+    assert np.allclose(sq.diagonal(), np.diag(sq.toarray()))
+
+
+def test_with_fixed_gives_the_constrained_solution():
+    lap = grid_laplacian(6, fixed=())
+    fixed = [0, 17]
+    constrained = lap.with_fixed(fixed)
+    dense = lap.toarray()
+    rng = np.random.default_rng(3)
+    b = rng.standard_normal(36)
+    value = np.zeros(36)
+    value[fixed] = [1.0, -2.0]
+    rhs = b - dense @ value
+    rhs[fixed] = value[fixed]
+    x, info = pcg(constrained.matvec, rhs[:, None], tol=1e-13, maxiter=500)
+    free = np.setdiff1d(np.arange(36), fixed)
+    # independent: solve the free block densely
+    ref = np.linalg.solve(dense[np.ix_(free, free)], (b - dense @ value)[free])
+    assert info.converged
+    assert np.allclose(x[free, 0], ref, atol=1e-9)
+    assert np.allclose(x[fixed, 0], value[fixed])
+
+
+def test_block_ell_matches_dense():
+    rng = np.random.default_rng(4)
+    n, b = 12, 3
+    rows = rng.integers(0, n, 30)
+    cols = (rows + rng.integers(1, n, 30)) % n  # off-diagonal
+    keep = np.unique(rows * n + cols, return_index=True)[1]
+    rows, cols = rows[keep], cols[keep]
+    nbr, slot, row = BlockELLMatrix.slots(rows, cols, n)
+    off = rng.standard_normal((rows.size, b, b))
+    blocks = np.zeros((nbr.shape[0], n, b, b))
+    blocks[slot, row] = off
+    diag = rng.standard_normal((n, b, b))
+    m = BlockELLMatrix(diag, nbr, blocks)
+    dense = np.zeros((n * b, n * b))
+    for i in range(n):
+        dense[i * b:(i + 1) * b, i * b:(i + 1) * b] = diag[i]
+    for k in range(rows.size):
+        dense[rows[k] * b:(rows[k] + 1) * b, cols[k] * b:(cols[k] + 1) * b] += off[k]
+    x = rng.standard_normal((n, b, 2))
+    assert np.allclose(m.matvec(x).reshape(n * b, 2), dense @ x.reshape(n * b, 2))
+    assert np.allclose(m.matvec(x[..., 0]).reshape(-1), dense @ x[..., 0].reshape(-1))
+
+
+def spd(rng, n):
+    q = rng.standard_normal((n, n))
+    return q @ q.T + n * np.eye(n)
+
+
+def test_pcg_several_rhs_against_dense_solve():
+    rng = np.random.default_rng(5)
+    dense = spd(rng, 30)
+    b = rng.standard_normal((30, 3))
+    b[:, 2] *= 1e-6  # columns of very different sizes converge independently
+    for precond in (None, jacobi(np.diag(dense))):
+        x, info = pcg(lambda v: dense @ v, b, precond=precond, tol=1e-12)
+        assert info.converged and info.iterations <= 60
+        assert np.allclose(x, np.linalg.solve(dense, b), rtol=1e-8, atol=1e-14)
+        assert np.all(info.residual <= 1e-12)
+
+
+def test_pcg_warm_start_exact_takes_no_iteration():
+    rng = np.random.default_rng(6)
+    dense = spd(rng, 20)
+    x_true = rng.standard_normal((20, 2))
+    x, info = pcg(lambda v: dense @ v, dense @ x_true, x0=x_true, tol=1e-10)
+    assert info.iterations == 0 and info.converged
+    assert np.array_equal(x, x_true)
+
+
+def test_pcg_reports_non_convergence():
+    rng = np.random.default_rng(7)
+    dense = spd(rng, 50)
+    _, info = pcg(lambda v: dense @ v, rng.standard_normal((50, 1)), tol=1e-14, maxiter=2)
+    assert info.iterations == 2 and not info.converged
+    with pytest.raises(ValueError, match="warm start shape"):
+        pcg(lambda v: dense @ v, np.ones((50, 1)), x0=np.ones((50, 2)))
+
+
+def test_block_jacobi_inverts_the_diagonal_blocks():
+    rng = np.random.default_rng(8)
+    blocks = np.stack([spd(rng, 3) for _ in range(5)])
+    r = rng.standard_normal((5, 3, 2))
+    z = block_jacobi(blocks)(r)
+    assert np.allclose(np.matmul(blocks, z), r)
+    with pytest.raises(ValueError, match="positive"):
+        jacobi(np.array([1.0, 0.0]))
+
+
+def test_amg_preconditioner_converges_fast_and_scales():
+    """PCG iterations with the multigrid barely grow with size; Jacobi's grow like the width."""
+    rng = np.random.default_rng(9)
+    iterations = {}
+    for k in (20, 60):
+        lap = grid_laplacian(k)
+        b = rng.standard_normal((k * k, 3))
+        b[0] = 0.0
+        amg = AggregationAMG(lap, coarse_size=50)
+        assert amg.n_levels >= 2
+        x, info = pcg(lap.matvec, b, precond=amg, tol=1e-10)
+        _, info_j = pcg(lap.matvec, b, precond=jacobi(lap.diagonal()), tol=1e-10, maxiter=5000)
+        assert info.converged and info_j.converged
+        assert np.allclose(lap.matvec(x), b, atol=1e-8 * np.abs(b).max() * k)
+        iterations[k] = (info.iterations, info_j.iterations)
+    assert iterations[60][0] <= 1.5 * iterations[20][0] + 3
+    assert iterations[60][0] * 4 < iterations[60][1]
+
+
+def test_amg_matches_dense_solution():
+    lap = grid_laplacian(15)
+    b = np.random.default_rng(10).standard_normal(225)
+    b[0] = 0.0
+    x, info = pcg(lap.matvec, b[:, None], precond=AggregationAMG(lap, coarse_size=20), tol=1e-12)
+    assert info.converged
+    assert np.allclose(x[:, 0], np.linalg.solve(lap.toarray(), b), atol=1e-8)
