@@ -158,6 +158,12 @@ def _check_structure(curve, splines, what):
                              f"the curve's {kind} spline with {k} points")
 
 
+def _free_value():
+    import bpy
+
+    return bpy.types.BezierSplinePoint.bl_rna.properties["handle_left_type"].enum_items["FREE"].value
+
+
 def set_free_handles(curve):
     """Set every Bezier handle of ``curve`` to FREE; returns how many handles changed."""
     changed = 0
@@ -168,7 +174,7 @@ def set_free_handles(curve):
         for attr in ("handle_left_type", "handle_right_type"):
             types = np.empty(k, dtype=np.int32)
             sp.bezier_points.foreach_get(attr, types)
-            free = sp.bezier_points[0].bl_rna.properties[attr].enum_items["FREE"].value
+            free = _free_value()
             changed += int(np.count_nonzero(types != free))
             sp.bezier_points.foreach_set(attr, np.full(k, free, dtype=np.int32))
     return changed
@@ -234,7 +240,7 @@ def _write_points(curve, splines, inv):
         pts = _apply(np.asarray(s.points, dtype=np.float64), inv)
         if sp.type == "BEZIER":
             bp = sp.bezier_points
-            free = np.zeros(len(bp), dtype=np.int32)  # FREE: our handles, not Blender's
+            free = np.full(len(bp), _free_value(), dtype=np.int32)  # our handles, not Blender's
             bp.foreach_set("handle_left_type", free)
             bp.foreach_set("handle_right_type", free)
             _set(bp, "handle_left", pts[:, 0])

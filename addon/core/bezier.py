@@ -291,11 +291,45 @@ def blend_points(p0, p1, t, *, closed=False, method="msi", closure=True, blend="
     return out.reshape(len(t), *p0.shape), f
 
 
-def plain_blend(s0, s1, t, *, cyclic=False, method="msi", closure=True, blend="linear"):
-    """The unbalanced blend of the control polygons: ((n, k, 3, 3), f (n,)) for times t (n,)."""
-    flat, f = blend_points(s0.reshape(-1, 3), s1.reshape(-1, 3), t, closed=cyclic,
+def snap_collinear(s, angle_tol=ANGLE_TOL):
+    """``s`` with co moved onto its handle line wherever the angle there is below angle_tol.
+
+    MSI measures each edge in the frame of the two edges before it; at a G1 point
+    (handle_left, co, handle_right collinear) that frame is undefined, and when the three
+    are collinear only to ~1e-7 (float32 data) the frame's normal is set by rounding noise,
+    which scrambles the in-betweens. Exactly collinear points take the polygon engine's
+    degenerate-frame rule instead.
+    """
+    hl, co, hr = s[:, HANDLE_LEFT], s[:, CO], s[:, HANDLE_RIGHT]
+    a, c = co - hl, hr - co
+    angle = np.arctan2(_norm(np.cross(a, c)), _dot(a, c))
+    size = _size(s)
+    close = (angle < angle_tol) & (_norm(a) > LENGTH_REL * size) & (_norm(c) > LENGTH_REL * size)
+    d = hr - hl
+    q = _dot(co - hl, d) / np.maximum(_dot(d, d), _TINY)
+    out = s.copy()
+    out[:, CO] = np.where(close[:, None], hl + q[:, None] * d, co)
+    return out
+
+
+def plain_blend(s0, s1, t, *, cyclic=False, method="msi", closure=True, blend="linear",
+                angle_tol=ANGLE_TOL):
+    """The unbalanced blend of the control polygons: ((n, k, 3, 3), f (n,)) for times t (n,).
+
+    For MSI the keys are first made exactly collinear at their (nearly) G1 points
+    (``snap_collinear``); the snap, at most the G1 tolerance, is faded back in linearly so
+    the keys are still reproduced.
+    """
+    if method != "msi":
+        flat, f = blend_points(s0.reshape(-1, 3), s1.reshape(-1, 3), t, closed=cyclic,
+                               method=method, closure=closure, blend=blend)
+        return flat.reshape(len(f), *s0.shape), f
+    k0, k1 = snap_collinear(s0, angle_tol), snap_collinear(s1, angle_tol)
+    flat, f = blend_points(k0.reshape(-1, 3), k1.reshape(-1, 3), t, closed=cyclic,
                            method=method, closure=closure, blend=blend)
-    return flat.reshape(len(f), *s0.shape), f
+    w = f[:, None, None, None]
+    out = flat.reshape(len(f), *s0.shape) + (1.0 - w) * (s0 - k0) + w * (s1 - k1)
+    return out, f
 
 
 def _local_frames(s, cyclic):
@@ -457,7 +491,7 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
         else:
             cls = None
     plain, w = plain_blend(s0, s1, t_arr, cyclic=cyclic, method=method, closure=closure,
-                           blend=blend)
+                           blend=blend, angle_tol=angle_tol)
     if cls is not None:
         # Balancing adds d(t) - (1 - w) d(0) - w d(1), d = balanced - plain: nothing at keys.
         shift = _balanced((s0, s1), plain, w, cls, cyclic, method) - plain

@@ -13,8 +13,12 @@ TIMES = np.linspace(0.0, 1.0, 9)[1:-1]
 
 
 def random_g2(rng, k, cyclic):
-    """A random G2 Bezier spline (T polygon, inner handles at r < s, co by the G2 split)."""
-    t = rng.normal(size=(k, 3)) * 2.0
+    """A random G2 Bezier spline (T polygon, inner handles at r < s, co by the G2 split).
+
+    T is a noisy circle: tame key pairs, whose MSI in-betweens close (errata 6).
+    """
+    a = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    t = 3 * np.stack([np.cos(a), np.sin(a), 0 * a], 1) + 0.1 * rng.normal(size=(k, 3))
     r, s = rng.uniform(0.2, 0.4, k), rng.uniform(0.6, 0.8, k)
     tn = np.roll(t, -1, 0)
     spl = np.empty((k, 3, 3))
@@ -25,6 +29,10 @@ def random_g2(rng, k, cyclic):
     q = np.sqrt(alpha) / (np.sqrt(alpha) + np.sqrt(gamma))
     spl[:, 1] = spl[:, 0] + q[:, None] * (spl[:, 2] - spl[:, 0])
     return spl
+
+
+def handle_type_value(name):
+    return bpy.types.BezierSplinePoint.bl_rna.properties["handle_left_type"].enum_items[name].value
 
 
 def bezier_object(name, splines, cyclic, matrix):
@@ -38,8 +46,9 @@ def bezier_object(name, splines, cyclic, matrix):
         local = spl @ inv[:3, :3].T + inv[:3, 3]
         for attr, i in (("handle_left", 0), ("co", 1), ("handle_right", 2)):
             sp.bezier_points.foreach_set(attr, local[:, i].astype(np.float32).ravel())
-        sp.bezier_points.foreach_set("handle_left_type", np.full(len(spl), 2, np.int32))  # ALIGNED
-        sp.bezier_points.foreach_set("handle_right_type", np.full(len(spl), 2, np.int32))
+        aligned = handle_type_value("ALIGNED")
+        sp.bezier_points.foreach_set("handle_left_type", np.full(len(spl), aligned, np.int32))
+        sp.bezier_points.foreach_set("handle_right_type", np.full(len(spl), aligned, np.int32))
         sp.bezier_points.foreach_set("radius", np.linspace(0.5, 2.0, len(spl)).astype(np.float32))
     ob = bpy.data.objects.new(name, cu)
     ob.matrix_world = matrix

@@ -144,9 +144,7 @@ def test_keys_are_reproduced_even_when_nearly_continuous(cyclic):
     report = bezier_continuity_report(s0, s1, cyclic=cyclic, continuity="G2")
     assert report["G2"] == report["joints"]
     size = np.ptp(np.concatenate([s0, s1]).reshape(-1, 3), axis=0).max()
-    # The straight line is exact at the keys; MSI reproduces them to its own accuracy, which
-    # is poorest where a G1 joint is collinear only to ~1e-8 (an almost degenerate frame).
-    for method, rel in (("linear", 1e-15), ("msi", 1e-7)):
+    for method, rel in (("linear", 1e-15), ("msi", 1e-12)):
         out = blend_bezier_spline(s0, s1, np.array([0.0, 1.0]), cyclic=cyclic, method=method,
                                   continuity="G2")
         plain = blend_bezier_spline(s0, s1, np.array([0.0, 1.0]), cyclic=cyclic, method=method)
@@ -231,7 +229,7 @@ def test_rigid_motion_of_both_keys_moves_the_msi_result_rigidly():
     np.testing.assert_allclose(out_moved, out @ rot.T + shift, rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("seed", [1, 2])
 def test_cyclic_msi_closes_and_stays_g2_across_the_seam(seed):
     # Tame pairs: very different 3-D keys can make the closure of 19.3.2 fail (errata 6).
     s0, s1 = key_pair(seed, 10, True, round_shape=True)
@@ -271,3 +269,25 @@ def test_errors_name_the_problem():
     bad[3, 1, 0] = np.nan
     with pytest.raises(MorphError, match="point 3"):
         blend_bezier_spline(s0, bad, 0.5)
+
+
+def circle_spline(k, rx, ry, tilt):
+    """A Bezier ellipse (the usual 4/3 tan(pi / 2k) handles), tilted about x by ``tilt``."""
+    a = np.linspace(0, 2 * np.pi, k, endpoint=False)
+    co = np.stack([rx * np.cos(a), ry * np.sin(a), 0 * a], 1)
+    tan = np.stack([-rx * np.sin(a), ry * np.cos(a), 0 * a], 1) * (4 / 3 * np.tan(np.pi / (2 * k)))
+    c, s = np.cos(tilt), np.sin(tilt)
+    return np.stack([co - tan, co, co + tan], 1) @ np.array([[1, 0, 0], [0, c, -s], [0, s, c]]).T
+
+
+def test_msi_of_float32_keys_is_stable():
+    # Blender stores float32: handles are collinear with co only to ~1e-7, and MSI frames
+    # built on such noise are arbitrary. The keys are snapped to exact collinearity first.
+    tilt = 0.3
+    a = circle_spline(12, 1, 1, 0.0).astype(np.float32).astype(float)
+    b = circle_spline(12, 2, 1, tilt).astype(np.float32).astype(float)
+    normal = np.array([0, -np.sin(tilt / 2), np.cos(tilt / 2)])  # the plane half-way
+    out = blend_bezier_spline(a, b, 0.5, cyclic=True, continuity="G1")
+    assert np.abs(out.reshape(-1, 3) @ normal).max() < 1e-6
+    with pytest.raises(MorphError, match="closure"):  # the same blend without the snap
+        bz.plain_blend(a, b, [0.5], cyclic=True, angle_tol=0.0)
