@@ -40,11 +40,9 @@ from .blend_functions import blend_function
 from .errors import MorphError
 
 #: |sin| of the turn below which a frame counts as degenerate (see the module docstring).
-#: Larger than ``tolerances.COLLINEAR_SIN``: the normal of a turn by sin ~ s is known only to
-#: ~1e-16 / s, and the round trip of a chain passes that error on to every later vertex; at
-#: 1e-6 a key is reproduced to ~1e-10 of its size even along long nearly straight runs,
-#: while treating a smaller turn as collinear costs nothing (the rule is exact both ways).
-FRAME_SIN = max(tolerances.COLLINEAR_SIN, 1e-6)
+#: Encode measures a step's small turn as F^T (d_k - X_k), against the exact previous edge,
+#: so even turns just above this stay exact in the round trip.
+FRAME_SIN = tolerances.COLLINEAR_SIN
 
 #: A closure remainder the pseudo-inverse cannot remove (gap along a direction in which the
 #: polygon is flat to this relative thickness) is spread over the edge vectors if it is
@@ -235,7 +233,8 @@ def _frames_3d(d, degenerate, twist, z0):
     frames[0] = _frame_matrix(d[0], z0)
     if m == 1:
         return frames
-    normals = fr.unit(np.cross(d[:-1], d[1:]))
+    # d_{k-1} x (d_k - d_{k-1}): relative accuracy also for nearly parallel edges
+    normals = fr.unit(np.cross(d[:-1], d[1:] - d[:-1]))
     frames[1:] = _frame_matrix(d[1:], normals)
     if not degenerate.any():
         return frames
@@ -259,7 +258,9 @@ def _frames_3d(d, degenerate, twist, z0):
     # F_k = conj(A_k) A_b F_b conj(B_b) B_k
     q = fr.quat_mul(fr.quat_conj(a[fill]), fr.quat_mul(a[bi], q_base))
     q = fr.quat_mul(q, fr.quat_mul(fr.quat_conj(b[bi]), b[fill]))
-    frames[fill] = fr.matrix_from_quat(q)
+    # X is d_k up to rounding: make it exact, so that the regular step after the run
+    # measures its (maybe tiny) turn against the same axis the decoder turns about
+    frames[fill] = _frame_matrix(d[fill], fr.matrix_from_quat(q)[:, :, 2])
     return frames
 
 
@@ -288,7 +289,10 @@ def _encode_dirs_3d(d, twist=None, z0_hint=None):
     for _ in range(8):
         z0, free = _start_normal(d, degenerate, z0_hint)
         frames = _frames_3d(d, degenerate, twist, z0)
-        s = np.einsum("kji,kj->ki", frames[:-1], d[1:])  # F_k^T d_k
+        # s_k = F_k^T d_k, taken as e1 + F_k^T (d_k - X_k): the small components of a
+        # nearly straight step then carry no rounding of the frame's orthogonality
+        s = np.einsum("kji,kj->ki", frames[:-1], d[1:] - frames[:-1, :, 0])
+        s[:, 0] += 1.0
         _, theta, phi = fr.to_spherical(s)
         # the decoder's rule on the stored values decides; re-run until both agree
         _, decided = step_quaternions(theta, phi, twist)

@@ -1,0 +1,391 @@
+"""Intrinsic polyline blending (19.2, 19.3): round trip, keys, invariance, lengths, angles."""
+
+import numpy as np
+import pytest
+
+from addon.core import blend_polyline
+from addon.core import frames as fr
+from addon.core import polygon as pg
+from addon.core.blend_functions import blend_function
+from addon.core.errors import MorphError
+
+RNG = np.random.default_rng(2024)
+T5 = np.linspace(0.0, 1.0, 5)
+
+
+def size_of(p):
+    return np.linalg.norm(np.ptp(p, axis=0))
+
+
+def random_rigid(dim, rng=RNG):
+    q = np.linalg.qr(rng.normal(size=(dim, dim)))[0]
+    if np.linalg.det(q) < 0:
+        q[:, 0] *= -1
+    return q, rng.normal(size=dim) * 3
+
+
+def smooth_curve(n, dim, rng=RNG, closed=False):
+    """A wiggly random curve (keys that MSI blends sensibly)."""
+    u = np.linspace(0, 2 * np.pi, n, endpoint=not closed)
+    coeff = rng.normal(size=(4, dim)) / np.arange(1, 5)[:, None]
+    pts = sum(np.outer(np.cos((k + 1) * u + k), coeff[k]) for k in range(4))
+    if closed:  # a wobbly ring: pairs of them close without negative lengths
+        pts = 0.3 * pts
+        pts[:, :2] += 3 * np.stack([np.cos(u), np.sin(u)], 1)
+    return pts
+
+
+def kabsch_residual(a, b):
+    """max distance after the best rigid alignment of a onto b (independent check)."""
+    r, t = fr.rigid_fit(a, b)
+    return np.max(np.linalg.norm(a @ r.T + t - b, axis=1))
+
+
+# --- round trip ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("closed", [False, True])
+@pytest.mark.parametrize("anchor_index", [0, 5, -1])
+def test_round_trip_exact(dim, closed, anchor_index):
+    p = RNG.normal(size=(60, dim))
+    code = pg.encode_polyline(p, closed=closed, anchor_index=anchor_index)
+    back = pg.decode_polyline(code)
+    assert np.max(np.abs(back - p)) < 1e-13 * size_of(p)
+    assert np.all(code.theta > -np.pi) and np.all(code.theta <= np.pi)
+    if dim == 3:
+        assert abs(code.phi[0]) < 1e-12  # the first step is planar (19.3.1 step 1)
+
+
+def test_round_trip_degenerate_runs_and_repeated_vertices():
+    p = RNG.normal(size=(300, 3))
+    # a nearly straight run with noise near the collinear threshold, exact collinear points,
+    # reversals and runs of repeated vertices
+    p[50:250] = p[50] + np.linspace(0, 1, 200)[:, None] * [1.0, 2.0, 0.5]
+    p[60:120] += 1e-11 * RNG.normal(size=(60, 3))
+    p[130:134] = p[130]
+    p[200] = p[198]  # reversal: 199 -> 200 goes back
+    p[0:3] = p[0]  # repeated at the start
+    code = pg.encode_polyline(p)
+    assert code.degenerate.any() and (~code.degenerate).any()
+    back = pg.decode_polyline(code)
+    assert np.all(np.isfinite(code.theta)) and np.all(np.isfinite(code.phi))
+    assert np.max(np.abs(back - p)) < 1e-12 * size_of(p)
+
+
+def test_round_trip_one_million_points():
+    n = 1_000_000
+    steps = RNG.normal(size=(n, 3))
+    p = np.cumsum(steps, axis=0) * 1e-3
+    back = pg.decode_polyline(pg.encode_polyline(p))
+    assert np.max(np.abs(back - p)) < 1e-9 * size_of(p)
+
+
+def test_repeated_edge_direction_is_the_spreading_chord():
+    p = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 0], [1, 0, 0], [1, 2, 0]], float)
+    rho, d = pg.chain_edges(p, False, size_of(p))
+    assert np.array_equal(rho, [1, 0, 0, 2])
+    # 19.3.1: P'_i = P_i + eps (P_{i-1} - P_i), P'_{i+k} = P_{i+k} + eps (P_{i+k+1} - P_{i+k})
+    eps = 1e-3
+    chord = (p[3] + eps * (p[4] - p[3])) - (p[1] + eps * (p[0] - p[1]))
+    assert np.allclose(d[1], chord / np.linalg.norm(chord))
+    assert np.allclose(d[2], d[1])
+
+
+# --- keys and invariance ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("closed", [False, True])
+@pytest.mark.parametrize("anchor", ["interpolate", "fit", "source", "target"])
+def test_keys_reproduced(dim, closed, anchor):
+    p0 = smooth_curve(40, dim, closed=closed)
+    r, t = random_rigid(dim)
+    p1 = smooth_curve(40, dim, closed=closed) @ r.T + t
+    out = blend_polyline(p0, p1, np.array([0.0, 1.0]), closed=closed, anchor=anchor,
+                         anchor_index=7, blend="ease_in_out")
+    if anchor != "target":
+        assert np.max(np.abs(out[0] - p0)) < 1e-9 * size_of(p0)
+    if anchor != "source":
+        assert np.max(np.abs(out[1] - p1)) < 1e-9 * size_of(p1)
+    if anchor == "source":  # key 1's shape at key 0's anchor
+        assert kabsch_residual(out[1], p1) < 1e-9 * size_of(p1)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("closed", [False, True])
+@pytest.mark.parametrize("anchor", ["interpolate", "fit"])
+def test_rigid_motion_of_a_key_moves_the_inbetween_rigidly(dim, closed, anchor):
+    p0 = smooth_curve(50, dim, closed=closed)
+    p1 = smooth_curve(50, dim, closed=closed)
+    t = np.array([0.3, 0.6])
+    base = blend_polyline(p0, p1, t, closed=closed, anchor=anchor)
+    for which in (0, 1):
+        r, tr = random_rigid(dim)
+        q0 = p0 @ r.T + tr if which == 0 else p0
+        q1 = p1 @ r.T + tr if which == 1 else p1
+        moved = blend_polyline(q0, q1, t, closed=closed, anchor=anchor)
+        for k in range(len(t)):
+            assert kabsch_residual(moved[k], base[k]) < 1e-9 * size_of(p0)
+
+
+def test_fit_anchor_does_not_depend_on_anchor_index():
+    p0 = smooth_curve(30, 3)
+    p1 = smooth_curve(30, 3)
+    outs = [blend_polyline(p0, p1, 0.4, anchor="fit", anchor_index=a) for a in (0, 11, 29)]
+    assert np.allclose(outs[0], outs[1], atol=1e-10) and np.allclose(outs[0], outs[2], atol=1e-10)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_interpolate_anchor_moves_anchor_vertex_on_a_line(dim):
+    p0 = smooth_curve(30, dim)
+    p1 = smooth_curve(30, dim) + 5.0
+    t = np.linspace(0, 1, 7)
+    f = blend_function("smoothstep")(t)
+    out = blend_polyline(p0, p1, t, anchor_index=12, blend="smoothstep")
+    expect = (1 - f)[:, None] * p0[12] + f[:, None] * p1[12]
+    assert np.allclose(out[:, 12], expect, atol=1e-12)
+
+
+# --- lengths, closure ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_open_chain_edge_lengths_are_interpolated_exactly(dim):
+    p0 = RNG.normal(size=(80, dim))
+    p1 = RNG.normal(size=(80, dim))
+    t = np.linspace(0, 1, 9)
+    f = blend_function((0.2, 0.7, 0.4, 1.0))(t)
+    out = blend_polyline(p0, p1, t, blend=(0.2, 0.7, 0.4, 1.0))
+    rho0 = np.linalg.norm(np.diff(p0, axis=0), axis=1)
+    rho1 = np.linalg.norm(np.diff(p1, axis=0), axis=1)
+    got = np.linalg.norm(np.diff(out, axis=1), axis=2)
+    expect = (1 - f)[:, None] * rho0 + f[:, None] * rho1
+    assert np.max(np.abs(got - expect)) < 1e-12
+
+
+def kkt_closure(lengths, dirs):
+    """Independent solve of min sum s^2/l^2 s.t. sum (l + s) d = 0: the bordered system."""
+    m, dim = dirs.shape
+    a = np.zeros((m + dim, m + dim))
+    a[:m, :m] = np.diag(2.0 / lengths**2)
+    a[:m, m:] = dirs
+    a[m:, :m] = dirs.T
+    rhs = np.concatenate([np.zeros(m), -(lengths[:, None] * dirs).sum(0)])
+    return np.linalg.lstsq(a, rhs, rcond=None)[0][:m]
+
+
+@pytest.mark.parametrize("dim,planar", [(3, False), (3, True), (2, True)])
+def test_closure_matches_independent_kkt_solve(dim, planar):
+    p0 = smooth_curve(24, dim, closed=True)
+    p1 = smooth_curve(24, dim, closed=True)
+    if planar and dim == 3:
+        p0[:, 2] = 0.0
+        p1[:, 2] = 0.0
+    t = np.array([0.25, 0.5, 0.8])
+    open_ = blend_polyline(p0, p1, t, closed=True, closure=False)
+    closed = blend_polyline(p0, p1, t, closed=True)
+    size = size_of(p0)
+    for k in range(len(t)):
+        # the raw reconstruction: chain P_0..P_{n-1} plus the edge that should return to P_0
+        chain, _ = pg.reconstruct_chain(*interp_code(p0, p1, blend_function("linear")(t[k])))
+        edges = np.diff(chain, axis=0)
+        lengths = np.linalg.norm(edges, axis=1)
+        dirs = edges / lengths[:, None]
+        gap = np.linalg.norm(edges.sum(0))
+        assert gap > 1e-6 * size  # there is something to close
+        s_ref = kkt_closure(lengths, dirs)
+        s, rem = pg.closure_correction(lengths[None], dirs[None])
+        assert np.max(np.abs(s[0] - s_ref)) < 1e-9 * size
+        assert np.linalg.norm(rem) < 1e-12 * size
+        # the returned polygon closes, and its edges are the corrected ones
+        ring = np.vstack([closed[k], closed[k][:1]])
+        e = np.diff(ring, axis=0)
+        assert np.linalg.norm(e.sum(0)) < 1e-9 * size
+        assert np.allclose(np.linalg.norm(e, axis=1), lengths + s_ref, atol=1e-9 * size)
+        # closure=False leaves the gap: its last point does not return to P_0
+        assert not np.allclose(open_[k], closed[k])
+        if planar and dim == 3:
+            assert np.max(np.abs(closed[k][:, 2])) < 1e-12
+
+
+def interp_code(p0, p1, f):
+    c0, c1 = pg._encode_pair(p0, p1, True, 0)
+    rho = (1 - f) * c0.rho + f * c1.rho
+    theta = pg._interpolate_angle(c0.theta, c1.theta, f)
+    if c0.dim == 2:
+        return rho, theta, None, None
+    return rho, theta, (1 - f) * c0.phi + f * c1.phi, c0.twist if f < 0.5 else c1.twist
+
+
+def test_negative_length_correction_is_an_error():
+    lengths = np.array([[1.0, 1.0, 0.1]])
+    dirs = np.array([[[1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0]]])  # cannot close forwards
+    s, _ = pg.closure_correction(lengths, dirs)
+    assert np.any(lengths + s < 0)
+    chain = np.concatenate([[[0.0, 0, 0]], np.cumsum(lengths[0][:, None] * dirs[0], 0)])
+    with pytest.raises(MorphError, match="negative length"):
+        pg._close_chains(chain[None], 2.0, np.array([0.5]))
+
+
+# --- Sederberg's failures of the straight-line blend --------------------------------------
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_bent_bar_keeps_its_length(dim):
+    n = 21
+    u = np.linspace(0, 1, n)
+    straight = np.zeros((n, dim))
+    straight[:, 0] = u * np.pi
+    bent = np.zeros((n, dim))
+    bent[:, 0] = np.sin(u * np.pi)
+    bent[:, 1] = 1 - np.cos(u * np.pi)  # a half circle of the same length (pi)
+    rho = np.linalg.norm(np.diff(straight, axis=0), axis=1)
+    t = np.linspace(0, 1, 11)
+    out = blend_polyline(straight, bent, t)
+    edge = np.linalg.norm(np.diff(out, axis=1), axis=2)
+    rho_bent = np.linalg.norm(np.diff(bent, axis=0), axis=1)
+    f = t[:, None]
+    assert np.allclose(edge, (1 - f) * rho + f * rho_bent, atol=1e-12)
+    # the turning is spread evenly: the end direction turns from 0 to 180 degrees linearly
+    end_dir = out[:, -1] - out[:, -2]
+    angle = np.arctan2(end_dir[:, 1], end_dir[:, 0])
+    start_dir = out[:, 1] - out[:, 0]
+    turn = np.unwrap(angle - np.arctan2(start_dir[:, 1], start_dir[:, 0]))
+    assert np.allclose(turn, t * np.pi * (n - 2) / (n - 1), atol=1e-9)
+    # the straight-line blend shrinks the bar (so the test can fail)
+    lin = (1 - f)[..., None] * straight + f[..., None] * bent
+    assert np.linalg.norm(np.diff(lin[5], axis=0), axis=1).sum() < 0.8 * np.pi
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_half_turn_does_not_pass_through_a_point(dim):
+    p0 = smooth_curve(30, dim, closed=True)
+    p0 -= p0.mean(0)
+    rot = -np.eye(dim)
+    if dim == 3:
+        rot[2, 2] = 1.0  # half turn about z
+    p1 = p0 @ rot.T
+    t = np.linspace(0, 1, 9)
+    out = blend_polyline(p0, p1, t, closed=True)
+    for k in range(len(t)):
+        assert kabsch_residual(out[k], p0) < 1e-9 * size_of(p0)  # same shape all the time
+    lin = 0.5 * (p0 + p1)
+    assert size_of(lin[:, :2]) < 1e-12  # the straight-line blend collapses (onto the z axis)
+
+
+def test_theta_uses_the_shorter_difference():
+    # turn of +170 degrees in key 0 and -170 in key 1 at vertex 2: they meet at 180
+    a = np.radians(170)
+    def chain(turn):
+        d0 = np.array([1.0, 0.0])
+        d1 = np.array([np.cos(turn), np.sin(turn)])
+        return np.array([[0, -1.0], [0, 0], d0, d0 + d1 * 0.7, d0 + d1 * 0.7 + [0, 0.3]])
+    p0, p1 = chain(a), chain(-a)
+    mid = blend_polyline(p0, p1, 0.5)
+    e1 = mid[3] - mid[2]
+    e0 = mid[2] - mid[1]
+    turn = np.arctan2(np.cross(e0, e1), np.dot(e0, e1))
+    assert abs(abs(turn) - np.pi) < 1e-9
+    # the same for a 3-D chain
+    p0_3 = np.c_[p0, np.zeros(len(p0))]
+    p1_3 = np.c_[p1, np.zeros(len(p1))]
+    mid3 = blend_polyline(p0_3, p1_3, 0.5, anchor="fit")
+    e1, e0 = mid3[3] - mid3[2], mid3[2] - mid3[1]
+    assert np.dot(e0, e1) / np.linalg.norm(e0) / np.linalg.norm(e1) < -0.999999
+
+
+# --- degenerate configurations: no NaN, no jump -------------------------------------------
+
+
+def continuity_ok(p0, p1, **kw):
+    ts = np.array([0.0, 1e-7, 0.5, 0.5 + 1e-7, 1 - 1e-7, 1.0])
+    out = blend_polyline(p0, p1, ts, **kw)
+    assert np.all(np.isfinite(out))
+    size = max(size_of(p0), size_of(p1))
+    for a, b in ((0, 1), (2, 3), (4, 5)):
+        assert np.max(np.abs(out[a] - out[b])) < 1e-4 * size, (a, b)
+    return out
+
+
+def test_collinear_points_in_one_key_no_jump_next_to_it():
+    p1 = smooth_curve(30, 3)
+    p0 = p1.copy()
+    p0[10:20] = p0[10] + np.linspace(0, 1, 10)[:, None] * (p0[19] - p0[10])  # straight run
+    assert pg.encode_polyline(p0).degenerate.any()
+    continuity_ok(p0, p1)
+    continuity_ok(p1, p0)
+
+
+def test_straight_bar_to_3d_curve_no_jump():
+    n = 25
+    p0 = np.c_[np.linspace(0, 3, n), np.zeros(n), np.zeros(n)]
+    p1 = smooth_curve(n, 3)
+    continuity_ok(p0, p1)
+    continuity_ok(p1, p0, anchor="fit")
+
+
+def test_pole_and_reversal_no_nan():
+    # edges perpendicular to the previous plane (phi = +-90 degrees) and reversals
+    p0 = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [1, 1, 1], [1, 1, 2], [1, 1, 1.5],
+                   [2, 1, 1.5], [2, 1, 0.5]], float)
+    p1 = p0 + 0.05 * RNG.normal(size=p0.shape)
+    code = pg.encode_polyline(p0)
+    assert np.isclose(np.abs(code.phi[1]), np.pi / 2)
+    out = continuity_ok(p0, p1)
+    assert np.allclose(out[0], p0, atol=1e-12)
+
+
+def convex_arc(n, rng=RNG):
+    """A planar chain turning left at every vertex, by random amounts."""
+    turns = rng.uniform(0.02, 0.2, n - 2)
+    alpha = np.concatenate([[0.0], np.cumsum(turns)]) + rng.uniform(-np.pi, np.pi)
+    steps = rng.uniform(0.5, 1.5, n - 1)[:, None] * np.stack([np.cos(alpha), np.sin(alpha)], 1)
+    return np.vstack([[0.0, 0.0], np.cumsum(steps, 0)])
+
+
+def test_planar_3d_keys_match_the_planar_algorithm():
+    # MSI frames of a planar chain without inflections all have Z = the plane normal, so
+    # theta is the signed turning angle of 19.2 and MSI reduces to the planar algorithm
+    p0 = convex_arc(30)
+    p1 = convex_arc(30)
+    t = np.array([0.3, 0.7])
+    flat = blend_polyline(p0, p1, t, anchor="fit")
+    space = blend_polyline(np.c_[p0, np.zeros(30)], np.c_[p1, np.zeros(30)], t, anchor="fit")
+    for k in range(2):
+        assert kabsch_residual(space[k], np.c_[flat[k], np.zeros(30)]) < 1e-9
+
+
+# --- shapes and errors --------------------------------------------------------------------
+
+
+def test_output_shapes():
+    p0 = RNG.normal(size=(10, 3))
+    p1 = RNG.normal(size=(10, 3))
+    assert blend_polyline(p0, p1, 0.5).shape == (10, 3)
+    assert blend_polyline(p0, p1, [0.5]).shape == (1, 10, 3)
+    assert blend_polyline(p0[:, :2], p1[:, :2], np.linspace(0, 1, 4)).shape == (4, 10, 2)
+    assert blend_polyline(p0[:2], p1[:2], 0.5).shape == (2, 3)
+
+
+@pytest.mark.parametrize("kwargs,match", [
+    (dict(p1=np.zeros((9, 3))), "differ"),
+    (dict(p1=np.ones((10, 2))), "differ"),
+    (dict(p0=np.full((10, 3), np.nan)), "not finite"),
+    (dict(p0=np.zeros((10, 3))), "zero-length"),
+    (dict(closed=True, p0=np.eye(3)[:2], p1=np.eye(3)[1:]), "at least 3"),
+    (dict(p0=np.ones((1, 3)), p1=np.ones((1, 3))), "at least 2"),
+    (dict(anchor="middle"), "anchor"),
+    (dict(anchor_index=10), "out of range"),
+    (dict(blend="bounce"), "blend"),
+    (dict(blend=(1.5, 0, 0, 1)), "x1"),
+    (dict(t=1.5), r"\[0, 1\]"),
+    (dict(t=[[0.5]]), "1-D"),
+    (dict(p0=np.zeros((10, 4))), "shape"),
+])
+def test_bad_input_raises_clear_errors(kwargs, match):
+    args = dict(p0=RNG.normal(size=(10, 3)), p1=RNG.normal(size=(10, 3)), t=0.5)
+    args.update(kwargs)
+    p0, p1, t = args.pop("p0"), args.pop("p1"), args.pop("t")
+    with pytest.raises(MorphError, match=match):
+        blend_polyline(p0, p1, t, **args)
