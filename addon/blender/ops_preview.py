@@ -43,7 +43,8 @@ def start_preview(context, options):
     context.scene.collection.objects.link(obj)
     _cache[context.scene.name] = {
         "object": obj.name,
-        "blender": job.blender,
+        "blender": job.blender if job.kind == "MESH" else None,
+        "job": job,
         "inverse": np.linalg.inv(np.array(source.matrix_world, dtype=np.float64)),
     }
     context.scene.intrinsic_morph.preview_active = True
@@ -58,9 +59,26 @@ def update_preview(context):
     obj = preview_object(scene)
     if entry is None or obj is None:
         return
-    world = entry["blender"].at(float(scene.intrinsic_morph.preview_t))
+    t = float(scene.intrinsic_morph.preview_t)
+    if entry["blender"] is None:  # curves: a new curve datablock per update (few points)
+        _update_curve_preview(obj, entry["job"], t)
+        return
+    world = entry["blender"].at(t)
     inverse = entry["inverse"]
     io_mesh.set_positions(obj.data, world @ inverse[:3, :3].T + inverse[:3, 3])
+
+
+def _update_curve_preview(obj, job, t):
+    from . import io_curve
+
+    splines, _ = job.blend_at(t)
+    same = [(s.kind, s.count) for s in splines] == [(s.kind, s.count) for s in job.splines0]
+    template = job.source.data if same or job.source.type == "SURFACE" else None
+    old = obj.data
+    obj.data = io_curve.new_curve_data(old.name, splines, template=template,
+                                       world_matrix=job.source.matrix_world)
+    if old.users == 0:
+        bpy.data.curves.remove(old)
 
 
 def stop_preview(context):
@@ -68,10 +86,10 @@ def stop_preview(context):
     scene = context.scene
     _cache.pop(scene.name, None)
     for obj in [o for o in bpy.data.objects if PREVIEW_TAG in o]:
-        mesh = obj.data
+        data = obj.data
         bpy.data.objects.remove(obj)
-        if mesh is not None and mesh.users == 0:
-            bpy.data.meshes.remove(mesh)
+        if data is not None and data.users == 0:
+            (bpy.data.meshes if isinstance(data, bpy.types.Mesh) else bpy.data.curves).remove(data)
     settings = getattr(scene, "intrinsic_morph", None)
     if settings is not None and settings.preview_active:
         settings.preview_active = False

@@ -118,4 +118,31 @@ class INTRINSIC_MORPH_OT_load_defaults(bpy.types.Operator):
         return {"FINISHED"}
 
 
-classes = (INTRINSIC_MORPH_OT_load_defaults, VIEW3D_PT_intrinsic_morph)
+class VIEW3D_MT_intrinsic_morph(bpy.types.Menu):
+    """Object > Intrinsic Morph: the operators, also found by F3 menu search"""
+
+    bl_idname = "VIEW3D_MT_intrinsic_morph"
+    bl_label = "Intrinsic Morph"
+
+    def draw(self, context):
+        layout = self.layout
+        layout.operator_context = "INVOKE_DEFAULT"
+        layout.operator("intrinsic_morph.bake", icon="RENDER_ANIMATION")
+        layout.operator("intrinsic_morph.clear", icon="TRASH")
+        layout.operator("intrinsic_morph.preview", icon="HIDE_OFF")
+
+
+def _object_menu(self, context):
+    self.layout.separator()
+    self.layout.menu(VIEW3D_MT_intrinsic_morph.bl_idname)
+
+
+classes = (INTRINSIC_MORPH_OT_load_defaults, VIEW3D_PT_intrinsic_morph, VIEW3D_MT_intrinsic_morph)
+
+
+def register():
+    bpy.types.VIEW3D_MT_object.append(_object_menu)
+
+
+def unregister():
+    bpy.types.VIEW3D_MT_object.remove(_object_menu)

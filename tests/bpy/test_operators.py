@@ -37,3 +37,57 @@ def test_one_object_selected_is_refused_and_scene_unchanged(empty_scene):
     with pytest.raises(RuntimeError, match="two objects"):
         bpy.ops.intrinsic_morph.bake(method="LINEAR")
     assert fingerprint() == before
+
+
+def test_active_vertex_of_edit_mode_is_the_anchor(empty_scene, extension):
+    import bmesh
+
+    source, target = build_scene("bending_bar")
+    bpy.context.view_layer.objects.active = source
+    bpy.ops.object.mode_set(mode="EDIT")
+    bm = bmesh.from_edit_mesh(source.data)
+    bm.verts.ensure_lookup_table()
+    bm.select_history.clear()
+    bm.verts[37].select = True
+    bm.select_history.add(bm.verts[37])
+    bmesh.update_edit_mesh(source.data)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    bake_job = extension.module.blender.bake_job
+    assert bake_job.anchor_vertex_index(source, {"anchor_vertex": "ACTIVE", "anchor_index": 3}) == 37
+    assert bake_job.anchor_vertex_index(source, {"anchor_vertex": "INDEX", "anchor_index": 3}) == 3
+
+
+def test_evaluated_meshes_bake_the_modified_shape(empty_scene):
+    source, target = build_scene("bending_bar")
+    modifier = source.modifiers.new("Cast", "CAST")  # keeps the vertex count
+    modifier.factor = 0.5
+    bpy.context.view_layer.update()
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = source.evaluated_get(depsgraph).to_mesh()
+    flat = np.empty(len(evaluated.vertices) * 3, dtype=np.float32)
+    evaluated.vertices.foreach_get("co", flat)
+    source.evaluated_get(depsgraph).to_mesh_clear()
+    modified = flat.reshape(-1, 3).astype(float)
+    assert np.abs(modified - world_positions(source)).max() > 0.01
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1, output="FRAMES", use_evaluated=True)
+    frames = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),
+                    key=lambda o: o.name)
+    np.testing.assert_allclose(world_positions(frames[0]), modified, atol=1e-5)
+    # Off (the default): the base mesh, modifiers not applied.
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1, output="FRAMES")
+    frames = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),
+                    key=lambda o: o.name)
+    np.testing.assert_allclose(world_positions(frames[0]), world_positions(source), atol=1e-5)
+    assert [m.name for m in source.modifiers] == ["Cast"]
+
+
+def test_evaluated_subdivision_cannot_go_to_shape_keys(empty_scene):
+    source, target = build_scene("bending_bar")
+    source.modifiers.new("Subdivision", "SUBSURF")
+    target.modifiers.new("Subdivision", "SUBSURF")
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match="shape keys cannot hold it"):
+        bpy.ops.intrinsic_morph.bake(method="LINEAR", use_evaluated=True)
+    assert fingerprint() == before
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", use_evaluated=True,
+                                        output="FRAMES") == {"FINISHED"}

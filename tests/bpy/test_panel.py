@@ -18,6 +18,7 @@ class RecordingLayout:
     def __init__(self, record):
         self.record = record
         self.use_property_split = self.use_property_decorate = False
+        self.operator_context = "EXEC_DEFAULT"
         self.active = self.enabled = True
         self.scale_y = 1.0
 
@@ -43,6 +44,9 @@ class RecordingLayout:
 
     def separator(self, **kwargs):
         pass
+
+    def menu(self, idname, **kwargs):
+        self.record.setdefault("menus", []).append(idname)
 
 
 def _draw(panel_class):
@@ -133,3 +137,38 @@ def test_preferences_defaults_reach_new_scene_settings(empty_scene, extension):
         assert (settings.count, settings.method, settings.defaults_loaded) == (11, "LINEAR", True)
     finally:
         prefs.count, prefs.method = 5, "MSI"
+
+
+def test_operators_are_in_the_object_menu_for_f3_search(extension):
+    record = {}
+    fake = type("FakeMenu", (), {"layout": RecordingLayout(record)})()
+    bpy.types.VIEW3D_MT_intrinsic_morph.draw(fake, bpy.context)
+    assert record["operators"] == ["intrinsic_morph.bake", "intrinsic_morph.clear",
+                                   "intrinsic_morph.preview"]
+    assert any(getattr(f, "__name__", "") == "_object_menu"
+               for f in bpy.types.VIEW3D_MT_object._dyn_ui_initialize())
+    for name in ("bake", "clear", "preview"):
+        options = getattr(bpy.types, f"INTRINSIC_MORPH_OT_{name}").bl_options
+        assert "REGISTER" in options and ("UNDO" in options or name == "preview")
+
+
+def test_curve_preview_shows_the_blend_and_leaves_nothing(empty_scene):
+    build_scene("bezier_pair")
+    settings = empty_scene.intrinsic_morph
+    settings.method = "LINEAR"
+    before = fingerprint()
+    assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
+    preview = next(o for o in bpy.data.objects if "intrinsic_morph_preview" in o)
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+
+    def world_co(obj):
+        m = np.array(obj.matrix_world)
+        co = np.array([p.co[:] for p in obj.data.splines[0].bezier_points])
+        return co @ m[:3, :3].T + m[:3, 3]
+
+    settings.preview_t = 0.25
+    np.testing.assert_allclose(world_co(preview),
+                               0.75 * world_co(source) + 0.25 * world_co(target), atol=1e-5)
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    settings.preview_t = 0.5
+    assert fingerprint() == before
