@@ -23,8 +23,8 @@ the straight line of (19.7.4) or by MSI (``polygon.blend_polyline``), then balan
   by the blended polygon), the ratios linearly, and every G2 joint is exactly G2.
 
 Balancing never moves a key: the adjustment d(t) = balanced(t) - plain(t) is replaced by
-``d(t) - (1-w) d(0) - w d(1)`` (w = f(t)), so at the keys the result is the plain blend, which
-reproduces them. d(0) and d(1) are zero up to rounding when the keys are exactly G1/G2 and
+``d(t) - (1-w) d(0) - w d(1)`` (w = f(t); d(0), d(1) measured on the keys), so at the keys
+the result is the plain blend, which reproduces them. d(0) and d(1) are zero up to rounding when the keys are exactly G1/G2 and
 at most the tolerance a joint was accepted with otherwise, so the in-betweens are G1/G2 to
 that accuracy.
 """
@@ -421,15 +421,26 @@ def _handle_lengths(s, cyclic):
     return _norm(p0 - pm1), _norm(p1 - p0)
 
 
-def _balanced(keys, plain, w, cls, cyclic, method):
+def _key_data(keys, cls, cyclic):
+    """What balancing needs from the keys, computed once: T points, segment ratios, handle lengths."""
+    data = {"keys": keys}
+    if np.any(cls == G2):
+        data["t_points"] = [_t_points(key, cyclic) for key in keys]
+        data["ratios"] = [_segment_ratios(key, tp, cls) for key, tp in zip(keys, data["t_points"])]
+    if np.any(cls == G1):
+        data["lengths"] = [_handle_lengths(key, cyclic) for key in keys]
+    return data
+
+
+def _balanced(data, plain, w, cls, cyclic, method):
     """The balanced splines for blended polygons ``plain`` (n, k, 3, 3) at weights w (n,)."""
-    key0, key1 = keys
+    key0, key1 = data["keys"]
     out = plain.copy()
     g2, g1 = cls == G2, cls == G1
     wv = w[:, None]
     if g2.any():
-        tps = [_t_points(key, cyclic) for key in keys]
-        (r0, s0), (r1, s1) = (_segment_ratios(key, tp, cls) for key, tp in zip(keys, tps))
+        tps = data["t_points"]
+        (r0, s0), (r1, s1) = data["ratios"]
         tp_t = _blend_t_points(tps[0], tps[1], key0, key1, plain, w, cyclic, method)
         r_t, s_t = (1.0 - wv) * r0 + wv * r1, (1.0 - wv) * s0 + wv * s1
         e_s, e_e, start_g2, end_g2 = _segment_ends(plain, tp_t, cls)
@@ -443,8 +454,7 @@ def _balanced(keys, plain, w, cls, cyclic, method):
         out[:, :, CO] = np.where(g2[:, None], hl + q[..., None] * (hr - hl), out[:, :, CO])
     if g1.any():
         # (19.7.9) with (19.7.12), m = m_bar = 3: beta1 = ratio of blended handle lengths.
-        a0, c0 = _handle_lengths(key0, cyclic)
-        a1, c1 = _handle_lengths(key1, cyclic)
+        (a0, c0), (a1, c1) = data["lengths"]
         beta = ((1.0 - wv) * c0 + wv * c1) / np.maximum((1.0 - wv) * a0 + wv * a1, _TINY)
         hl, hr = out[:, :, HANDLE_LEFT], out[:, :, HANDLE_RIGHT]
         p0 = (beta[..., None] * hl + hr) / (1.0 + beta[..., None])  # (19.7.11)
@@ -480,21 +490,18 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
     s0 = as_bezier_spline(s0, "key 0")
     s1 = _check_pair(s0, s1)
     scalar = np.ndim(t) == 0
-    t_arr = np.atleast_1d(np.asarray(t, dtype=np.float64))
-    n = len(t_arr)
-    cls = None
+    plain, w = plain_blend(s0, s1, t, cyclic=cyclic, method=method, closure=closure,
+                           blend=blend, angle_tol=angle_tol)
     if continuity is not None:
         cls = classify_joints(s0, s1, cyclic, continuity, angle_tol=angle_tol,
                               curvature_tol=curvature_tol)
         if np.any(cls > FREE):
-            t_arr = np.concatenate([t_arr, [0.0, 1.0]])  # the path's ends, for d(0), d(1)
-        else:
-            cls = None
-    plain, w = plain_blend(s0, s1, t_arr, cyclic=cyclic, method=method, closure=closure,
-                           blend=blend, angle_tol=angle_tol)
-    if cls is not None:
-        # Balancing adds d(t) - (1 - w) d(0) - w d(1), d = balanced - plain: nothing at keys.
-        shift = _balanced((s0, s1), plain, w, cls, cyclic, method) - plain
-        wv = w[:n, None, None, None]
-        plain = plain[:n] + shift[:n] - (1.0 - wv) * shift[n] - wv * shift[n + 1]
+            # Balancing adds d(t) - (1 - w) d(0) - w d(1), d = balanced - plain, with d(0),
+            # d(1) taken on the keys (the plain blend's ends): nothing is added at the keys.
+            data = _key_data((s0, s1), cls, cyclic)
+            keys = np.stack([s0, s1])
+            ends = _balanced(data, keys, np.array([0.0, 1.0]), cls, cyclic, method) - keys
+            wv = w[:, None, None, None]
+            plain = (_balanced(data, plain, w, cls, cyclic, method)
+                     - (1.0 - wv) * ends[0] - wv * ends[1])
     return plain[0] if scalar else plain
