@@ -176,12 +176,12 @@ def gourd_tyre(bpy, m=32, n=24):
     from addon.core.surfaces import gourd_profile, grid_mesh, sample_surface, tyre_profile
 
     # The gourd is open at its poles (a few profile points dropped) so that no quad
-    # collapses; the tyre's cross-section is closed. Both are welded around the axis only,
-    # so they share one topology: a tube of (m) x (n + 1) vertices.
+    # collapses; the tyre's cross-section is closed. Both stay open (m + 1) x (n + 1) quad
+    # grids with their seams duplicated, the form the quad-grid algorithm (19.4) takes.
     gourd = sample_surface("revolution", m, n, profile=gourd_profile()[3:-3])
     tyre = sample_surface("revolution", m, n, profile=tyre_profile(), closed=True)
-    v0, faces = grid_mesh(gourd, weld=(True, False))
-    v1, faces1 = grid_mesh(tyre, weld=(True, False))
+    v0, faces = grid_mesh(gourd, weld=(False, False))
+    v1, faces1 = grid_mesh(tyre, weld=(False, False))
     assert np.array_equal(faces, faces1)
     source = mesh_object(bpy, "Source", v0, faces)
     target = mesh_object(bpy, "Target", v1, faces)
@@ -190,9 +190,9 @@ def gourd_tyre(bpy, m=32, n=24):
         obj.data.shade_smooth() if hasattr(obj.data, "shade_smooth") else None
     return finish(bpy, source, target, f"""
 Gourd to tyre (the chapter's colour plate 19.6.1): a gourd, a surface of revolution of a
-two-bulb profile (open at the poles), and a grooved tyre, sampled on the same {m} x {n + 1}
-quad grid with core.sample_surface and welded around the axis, so both are tubes of the
-same topology. The intrinsic bake grows the gourd into the ring without tearing the grid.
+two-bulb profile (open at the poles), and a grooved tyre, sampled on the same
+{m + 1} x {n + 1} quad grid with core.sample_surface. Seams are duplicated vertex lines
+(open grids), so both meshes have the same topology.
 """)
 
 

@@ -18,7 +18,7 @@ USER_RESOURCES="$(mktemp -d)"
 trap 'rm -rf "$USER_RESOURCES"' EXIT
 export BLENDER_USER_RESOURCES="$USER_RESOURCES"
 
-ARGS=(--method "${MAIN_JOB_METHOD:-LINEAR}" --count 7 --frame-start 1 --frame-end 33
+ARGS=(--method "${MAIN_JOB_METHOD:-MSI}" --count 7 --frame-start 1 --frame-end 33
       --output "$OUT/bending_bar_baked.blend" --contact-sheet "$OUT/bending_bar_contact.png"
       "$@")
 
