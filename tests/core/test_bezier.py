@@ -291,3 +291,15 @@ def test_msi_of_float32_keys_is_stable():
     assert np.abs(out.reshape(-1, 3) @ normal).max() < 1e-6
     with pytest.raises(MorphError, match="closure"):  # the same blend without the snap
         bz.plain_blend(a, b, [0.5], cyclic=True, angle_tol=0.0)
+
+
+def test_planar_keys_stay_in_their_plane_and_g2_with_an_easing_blend():
+    s0, s1 = key_pair(6, 8, True, round_shape=True)
+    rng = np.random.default_rng(6)
+    rot, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    flat = [(s * [1, 1, 0]) @ rot.T for s in (s0, s1)]  # both keys in one tilted plane
+    out = blend_bezier_spline(*flat, TIMES, cyclic=True, continuity="G2", blend="ease_in_out")
+    assert np.abs(out.reshape(-1, 3) @ rot[:, 2]).max() < 1e-12
+    for spl in out:
+        angle, curv = continuity(spl, True)
+        assert angle.max() < 1e-9 and curv.max() < 1e-6
