@@ -57,6 +57,9 @@ def parser():
     p.add_argument("--target", default="Target", help="target object name (default Target)")
     p.add_argument("--output", metavar="BLEND", help="write the baked scene to this .blend")
     p.add_argument("--contact-sheet", metavar="PNG", help="render the baked frames into a PNG")
+    p.add_argument("--sheet-engine", choices=("AUTO", "WORKBENCH", "CYCLES"), default="AUTO",
+                   help="render engine of the contact sheet (AUTO: Workbench when an OpenGL "
+                        "context is possible, else Cycles on the CPU)")
     p.add_argument("--sheet-size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"),
                    help="size of one tile of the contact sheet (default 160 120)")
     g = p.add_argument_group("bake options (intrinsic_morph.bake)")
@@ -240,7 +243,8 @@ def main():
             import contact_sheet_render  # noqa: F401  (scripts/ is on sys.path, see below)
 
             contact_sheet_render.render_contact_sheet(
-                args.contact_sheet, options, args.source, args.target, tuple(args.sheet_size))
+                args.contact_sheet, options, args.source, args.target, tuple(args.sheet_size),
+                engine=args.sheet_engine)
             print(f"batch_bake: wrote {args.contact_sheet}", flush=True)
     finally:
         cleanup()

@@ -1,9 +1,11 @@
-"""A contact sheet of a bake: each baked frame rendered small with Workbench, tiled in a PNG.
+"""A contact sheet of a bake: each baked frame rendered small, tiled in one PNG.
 
 Used by ``batch_bake.py --contact-sheet`` after the baked .blend is written (the camera,
 render settings and visibility it changes are never saved). Works headless under
 ``blender -b`` and the bpy module; images are composed with numpy and written with Blender's
-image API.
+image API. The engine is Workbench when Blender can get an OpenGL context (a display, or
+EGL for headless GPU drawing), otherwise Cycles on the CPU (a background Blender without
+libEGL aborts in Workbench, it does not raise).
 """
 
 import math
@@ -11,6 +13,44 @@ import os
 import tempfile
 
 import numpy as np
+
+
+def choose_engine(requested="AUTO"):
+    """'BLENDER_WORKBENCH' or 'CYCLES' for this process (see the module docstring)."""
+    if requested != "AUTO":
+        return {"WORKBENCH": "BLENDER_WORKBENCH", "CYCLES": "CYCLES"}[requested]
+    import ctypes
+
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return "BLENDER_WORKBENCH"
+    try:
+        ctypes.CDLL("libEGL.so.1")
+    except OSError:
+        return "CYCLES"
+    return "BLENDER_WORKBENCH"
+
+
+def _setup_cycles(scene, camera_direction):
+    """Small, quick, lit: CPU, few samples, a sun along the view and a grey world."""
+    import bpy
+    import mathutils
+
+    scene.render.engine = "CYCLES"
+    scene.cycles.device = "CPU"
+    scene.cycles.samples = 16
+    if hasattr(scene.cycles, "use_denoising"):
+        scene.cycles.use_denoising = False
+    world = bpy.data.worlds.new("Contact sheet world")
+    world.color = (0.25, 0.25, 0.25)
+    scene.world = world
+    scene.view_settings.view_transform = "Standard"
+    sun_data = bpy.data.lights.new("Contact sheet sun", "SUN")
+    sun_data.energy = 4.0
+    sun = bpy.data.objects.new("Contact sheet sun", sun_data)
+    scene.collection.objects.link(sun)
+    direction = mathutils.Vector(camera_direction + np.array([0.3, 0.0, 0.6])).normalized()
+    sun.rotation_euler = direction.to_track_quat("Z", "Y").to_euler()
+    return [sun, sun_data, world]
 
 
 def baked_frames(options):
@@ -76,7 +116,8 @@ def _look_at(direction):
     return np.column_stack([right, up, back])
 
 
-def render_contact_sheet(path, options, source_name, target_name, tile_size=(160, 120)):
+def render_contact_sheet(path, options, source_name, target_name, tile_size=(160, 120),
+                         engine="AUTO"):
     """Render the baked frames of ``source_name`` and tile them into the PNG ``path``."""
     import bpy
     import mathutils
@@ -96,7 +137,8 @@ def render_contact_sheet(path, options, source_name, target_name, tile_size=(160
     points = np.vstack(points)
     _make_renderable(shown, float(np.linalg.norm(np.ptp(points, axis=0))))
     centre = (points.min(0) + points.max(0)) / 2
-    rotation = _look_at(_view_direction(points))
+    direction = _view_direction(points)
+    rotation = _look_at(direction)
     in_view = (points - centre) @ rotation
     width, height = tile_size
     aspect = width / height
@@ -115,7 +157,11 @@ def render_contact_sheet(path, options, source_name, target_name, tile_size=(160
     scene.camera = camera
 
     render = scene.render
-    render.engine = "BLENDER_WORKBENCH"
+    extra = []
+    if choose_engine(engine) == "CYCLES":
+        extra = _setup_cycles(scene, direction)
+    else:
+        render.engine = "BLENDER_WORKBENCH"
     render.resolution_x, render.resolution_y = width, height
     render.resolution_percentage = 100
     render.film_transparent = False
@@ -153,4 +199,11 @@ def render_contact_sheet(path, options, source_name, target_name, tile_size=(160
     bpy.data.images.remove(image)
     bpy.data.objects.remove(camera)
     bpy.data.cameras.remove(camera_data)
+    for block in extra:
+        if isinstance(block, bpy.types.Object):
+            bpy.data.objects.remove(block)
+        elif isinstance(block, bpy.types.Light):
+            bpy.data.lights.remove(block)
+        elif isinstance(block, bpy.types.World):
+            bpy.data.worlds.remove(block)
     return len(tiles)
