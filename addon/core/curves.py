@@ -208,8 +208,6 @@ def _blend_same(a, b, t, method, closure, blend, continuity):
 
 def _blend_surface(a, b, t, method, closure, blend):
     """NURBS surface control nets (count_v, count_u) by the grid engine."""
-    from .grid import blend_grid
-
     cu, cv = a.grid
     g0 = np.asarray(a.points, float).reshape(cv, cu, 3)
     g1 = np.asarray(b.points, float).reshape(cv, cu, 3)
@@ -219,6 +217,11 @@ def _blend_surface(a, b, t, method, closure, blend):
         w = f[:, None, None, None]
         out = (1.0 - w) * g0 + w * g1
     else:
+        try:
+            from .grid import blend_grid
+        except ImportError:
+            raise MorphError("NURBS surfaces need the grid engine (core.grid.blend_grid), "
+                             "which this build lacks; use method 'linear'") from None
         out = np.asarray(blend_grid(g0, g1, t_arr, closure=closure, blend=blend,
                                     cyclic=(a.cyclic_v, a.cyclic)), float)
     return out.reshape(len(t_arr), cu * cv, 3), f
