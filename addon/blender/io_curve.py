@@ -93,6 +93,9 @@ def read_splines(obj, world=True, key_block=None):
         n = int(offsets[-1])
         key = {"co": _get(key_block.data, "co", n, 3), "radius": _get(key_block.data, "radius", n, 1),
                "tilt": _get(key_block.data, "tilt", n, 1)}
+        if _all_bezier(curve):  # one foreach for all handles (mixed curves: per point)
+            key["handle_left"] = _get(key_block.data, "handle_left", n, 3)
+            key["handle_right"] = _get(key_block.data, "handle_right", n, 3)
     out = []
     for i, sp in enumerate(curve.splines):  # loop over splines, not points
         k, lo = counts[i], offsets[i]
@@ -103,7 +106,7 @@ def read_splines(obj, world=True, key_block=None):
             arrays = [_get(pts, name, k, 3) for name in ("handle_left", "co", "handle_right")]
             radius, tilt = _get(pts, "radius", k, 1), _get(pts, "tilt", k, 1)
             if key is not None:
-                arrays = _key_handles(key_block, curve, i, lo, k, key["co"][lo:lo + k])
+                arrays = _key_handles(key, key_block, lo, k)
                 radius, tilt = key["radius"][lo:lo + k], key["tilt"][lo:lo + k]
             points = _apply(np.stack(arrays, axis=1), m)
             out.append(Spline("BEZIER", points, radius=radius, tilt=tilt, flags={}, **common))
@@ -130,15 +133,14 @@ def _all_bezier(curve):
     return all(sp.type == "BEZIER" for sp in curve.splines)
 
 
-def _key_handles(key_block, curve, index, lo, k, co):
-    """(handle_left, co, handle_right) of spline ``index`` from a shape key."""
-    if _all_bezier(curve):
-        n = sum(len(sp.bezier_points) for sp in curve.splines)
-        hl = _get(key_block.data, "handle_left", n, 3)[lo:lo + k]
-        hr = _get(key_block.data, "handle_right", n, 3)[lo:lo + k]
-    else:  # mixed spline types: the flat collection has no common handle attribute
-        hl = np.array([key_block.data[lo + j].handle_left[:] for j in range(k)], dtype=np.float64)
-        hr = np.array([key_block.data[lo + j].handle_right[:] for j in range(k)], dtype=np.float64)
+def _key_handles(key, key_block, lo, k):
+    """(handle_left, co, handle_right) of the Bezier spline at ``lo:lo+k`` of a shape key."""
+    co = key["co"][lo:lo + k]
+    if "handle_left" in key:
+        return [key["handle_left"][lo:lo + k], co, key["handle_right"][lo:lo + k]]
+    # mixed spline types: the flat collection has no common handle attribute
+    hl = np.array([key_block.data[lo + j].handle_left[:] for j in range(k)], dtype=np.float64)
+    hr = np.array([key_block.data[lo + j].handle_right[:] for j in range(k)], dtype=np.float64)
     return [hl, co, hr]
 
 
