@@ -91,3 +91,28 @@ def test_evaluated_subdivision_cannot_go_to_shape_keys(empty_scene):
     assert fingerprint() == before
     assert bpy.ops.intrinsic_morph.bake(method="LINEAR", use_evaluated=True,
                                         output="FRAMES") == {"FINISHED"}
+
+
+def test_background_bake_prints_a_line_per_frame(empty_scene, capfd):
+    build_scene("bending_bar")
+    assert bpy.app.background
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3)
+    out = capfd.readouterr().out
+    assert [line for line in out.splitlines() if line.startswith("intrinsic_morph: frame")] == [
+        f"intrinsic_morph: frame {i}/5" for i in range(1, 6)]
+
+
+def test_a_cancelled_job_writes_nothing(empty_scene, extension):
+    # The modal path steps the same job between timer events and drops it on Esc: compute
+    # a few frames of a job, abandon it, and the scene is as it was.
+    build_scene("bending_bar")
+    bake_job = extension.module.blender.bake_job
+    settings = empty_scene.intrinsic_morph
+    settings.count = 9
+    before = fingerprint()
+    job = bake_job.prepare_job(bpy.context, bake_job.options_of(settings))
+    steps = job.steps()
+    assert [next(steps) for _ in range(3)] == [0, 1, 2]
+    steps.close()
+    assert job.positions is None
+    assert fingerprint() == before
