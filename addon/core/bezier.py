@@ -159,7 +159,7 @@ def _line_meet(p, d, q, e):
 
 
 def _key_joints(s, cyclic, angle_tol, curvature_tol):
-    """Per-point continuity of one key: (class (k,), T (k,3), handle lengths a, c)."""
+    """Continuity class (k,) of every point of one key: END, FREE, G1 or G2."""
     size = _size(s)
     pm2, pm1, p0, p1, p2 = joint_points(s, cyclic)
     a, c = _norm(p0 - pm1), _norm(p1 - p0)
@@ -167,14 +167,15 @@ def _key_joints(s, cyclic, angle_tol, curvature_tol):
     mask = joint_mask(len(s), cyclic)
     long = (a > LENGTH_REL * size) & (c > LENGTH_REL * size)
     is_g1 = mask & long & (angle < angle_tol)
-    # T: where the inner-handle lines P_-2 P_-1 and P2 P1 meet; P_-1 = T - ... needs
-    # x = 1/alpha > 0 and y = 1/gamma > 0 (T beyond P_-1 and beyond P1).
+    # The G2 construction needs the point T where the inner-handle lines P_-2 P_-1 and
+    # P2 P1 meet, beyond both handles: T = P_-1 + x (P_-1 - P_-2) = P1 + y (P1 - P2) with
+    # x = 1 / alpha > 0 and y = 1 / gamma > 0 (see _g2_split).
     d1, d2 = pm1 - pm2, p1 - p2
-    x, y, t_point, sin = _line_meet(pm1, d1, p1, d2)
+    x, y, _, sin = _line_meet(pm1, d1, p1, d2)
     inner = (_norm(d1) > LENGTH_REL * size) & (_norm(d2) > LENGTH_REL * size)
     is_g2 = is_g1 & inner & (curv < curvature_tol) & (sin > PARALLEL_SIN) & (x > 0) & (y > 0)
     cls = np.where(is_g2, G2, np.where(is_g1, G1, FREE))
-    return np.where(mask, cls, END), t_point, a, c
+    return np.where(mask, cls, END)
 
 
 def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=ANGLE_TOL,
@@ -186,8 +187,8 @@ def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=ANGLE_TO
     complementary-angle point T in both keys (curvature not zero, T beyond both handles);
     other G2 joints fall back to G1.
     """
-    c0, *_ = _key_joints(s0, cyclic, angle_tol, curvature_tol)
-    c1, *_ = _key_joints(s1, cyclic, angle_tol, curvature_tol)
+    c0 = _key_joints(s0, cyclic, angle_tol, curvature_tol)
+    c1 = _key_joints(s1, cyclic, angle_tol, curvature_tol)
     cls = np.minimum(c0, c1)
     if continuity == "G1":
         cls = np.where(cls == G2, G1, cls)
@@ -210,7 +211,7 @@ def bezier_continuity_report(s0, s1=None, *, cyclic=False, continuity="G2",
     s0 = as_bezier_spline(s0, "key 0")
     report = {}
     if s1 is None:
-        cls, *_ = _key_joints(s0, cyclic, angle_tol, curvature_tol)
+        cls = _key_joints(s0, cyclic, angle_tol, curvature_tol)
         angle, curv = joint_continuity(s0, cyclic)
         mask = joint_mask(len(s0), cyclic)
         report["max_angle"] = float(np.max(angle[mask], initial=0.0))

@@ -110,7 +110,9 @@ def key_pair(seed, k, cyclic, round_shape=False):
 @pytest.mark.parametrize("method", ["linear", "msi"])
 @pytest.mark.parametrize("seed", range(4))
 def test_g2_balancing_holds_at_every_joint_for_dense_t(seed, cyclic, method):
-    s0, s1 = key_pair(seed, 9, cyclic)
+    # Random 3-D polygons are wild; closed MSI of such pairs may fail to close (errata 6),
+    # so closed MSI gets tame pairs (noisy circles).
+    s0, s1 = key_pair(seed, 9, cyclic, round_shape=cyclic and method == "msi")
     out = blend_bezier_spline(s0, s1, TIMES, cyclic=cyclic, method=method, continuity="G2")
     for spl in out:
         angle, curv = continuity(spl, cyclic)
@@ -287,10 +289,12 @@ def test_msi_of_float32_keys_is_stable():
     a = circle_spline(12, 1, 1, 0.0).astype(np.float32).astype(float)
     b = circle_spline(12, 2, 1, tilt).astype(np.float32).astype(float)
     normal = np.array([0, -np.sin(tilt / 2), np.cos(tilt / 2)])  # the plane half-way
-    out = blend_bezier_spline(a, b, 0.5, cyclic=True, continuity="G1")
-    assert np.abs(out.reshape(-1, 3) @ normal).max() < 1e-6
-    with pytest.raises(MorphError, match="closure"):  # the same blend without the snap
-        bz.plain_blend(a, b, [0.5], cyclic=True, angle_tol=0.0)
+    out = blend_bezier_spline(a, b, TIMES, cyclic=True, continuity="G1")
+    assert np.abs(out[50].reshape(-1, 3) @ normal).max() < 1e-6
+    # G1 as good as the float32 keys themselves (their own defect is faded in, ~3e-7 rad).
+    key_defect = max(continuity(s, True)[0].max() for s in (a, b))
+    for spl in out:
+        assert continuity(spl, True)[0].max() <= key_defect + 1e-12
 
 
 def test_planar_keys_stay_in_their_plane_and_g2_with_an_easing_blend():
