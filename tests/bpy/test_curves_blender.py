@@ -7,6 +7,7 @@ from mathutils import Matrix
 
 from addon.core import MorphError, bezier_continuity_report, blend_splines
 from addon.core import bezier as bz
+from addon.core import resample
 from addon.blender import io_curve
 
 TIMES = np.linspace(0.0, 1.0, 9)[1:-1]
@@ -90,6 +91,21 @@ def test_bezier_round_trip_keeps_g2(empty_scene, method):
             assert rep["max_angle"] < 1e-4 and rep["max_curvature_rel"] < 1e-3
             angle, curv = bz.joint_continuity(bad.points, cyclic=True)
             assert np.nanmax(curv) > 1e-2  # the unbalanced blend is not G2
+    # Blender itself shows our in-between: its tessellation of the curve with one key at
+    # value 1 is the Bezier curve of that frame (handles kept, not recomputed).
+    src.data.resolution_u = 6
+    mid = len(frames) // 2
+    for i, kb in enumerate(blocks[1:]):
+        kb.value = 1.0 if i == mid else 0.0
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    evaluated = src.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    shown = np.array([v.co[:] for v in mesh.vertices]) @ np.array(src.matrix_world)[:3, :3].T \
+        + np.array(src.matrix_world)[:3, 3]
+    evaluated.to_mesh_clear()
+    want = np.concatenate([resample.sample_bezier(s.points, 6 * s.count, spacing="parameter",
+                                                  cyclic=True) for s in frames[mid]])
+    np.testing.assert_allclose(shown, want, atol=1e-4)
     # The basis key still holds the source shape.
     np.testing.assert_allclose(io_curve.read_splines(src, key_block=blocks[0])[0].points,
                                s0[0].points, atol=1e-5)
