@@ -307,3 +307,13 @@ def test_planar_keys_stay_in_their_plane_and_g2_with_an_easing_blend():
     for spl in out:
         angle, curv = continuity(spl, True)
         assert angle.max() < 1e-9 and curv.max() < 1e-6
+
+
+def test_plain_msi_keeps_g1_but_not_g2():
+    # MSI interpolates the turning angle at co, which is 0 in both keys at a G1 joint, so
+    # the plain MSI blend stays G1; the curvature still jumps without G2 balancing.
+    s0, s1 = key_pair(5, 9, False)
+    out = blend_bezier_spline(s0, s1, TIMES[1:-1], method="msi")
+    angles, curvs = zip(*(continuity(spl, False) for spl in out))
+    assert np.max(angles) < 1e-9
+    assert np.max(curvs) > 1e-2
