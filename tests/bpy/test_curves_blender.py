@@ -184,6 +184,11 @@ def test_errors_leave_the_object_untouched(empty_scene):
         io_curve.check_compatible(s0, s0 + s0)
     frames, report = blend_splines(s0, s1, [0.5], resample={"count": 40, "output": "BEZIER"})
     assert report["splines"][0]["resampled"] and frames[0][0].count == 40
+    # A resampled frame fits no key's structure: it becomes a new curve (per-frame output).
+    cu = io_curve.new_curve_data("Resampled", frames[0])
+    back = io_curve.read_splines(bpy.data.objects.new("Resampled", cu))
+    assert back[0].kind == "BEZIER" and back[0].count == 40 and back[0].cyclic
+    np.testing.assert_allclose(back[0].points, frames[0][0].points, atol=1e-5)
     with pytest.raises(MorphError, match="frame 0"):
         io_curve.write_curve_shape_keys(src, frames, ["x"])
     assert src.data.shape_keys is None
