@@ -20,6 +20,14 @@ the collinear key the twist the in-between approaches, so nothing jumps next to 
 Encode and decode decide degeneracy by the same function of (theta_k, phi_k), so the round
 trip is exact to rounding.
 
+Transport frames (``frame="transport"``, the default of :func:`blend_polyline`): the same
+code and algorithms, but F_{k+1} = F_k R_min(e1 -> s_k), the minimal rotation taking the
+last edge onto the next (a rotation-minimizing frame; Z0 as above). The osculating normal of
+a nearly straight step is decided by noise, and MSI interpolates in those frames, so
+densely sampled curves blend badly with definition 19.3.1; transported frames do not flip or
+twist, and a planar chain keeps Z = its normal (MSI then equals the planar algorithm).
+``frame="osculating"`` gives the chapter's definition verbatim.
+
 Repeated vertices (edges shorter than ``tolerances.COINCIDENT_REL`` times the size): the
 epsilon rule of 19.3.1 spreads a run P_i = .. = P_{i+k} along the chord from the previous
 to the next edge. We use it for the *directions* of the repeated edges only and keep their
@@ -49,6 +57,11 @@ FRAME_SIN = tolerances.COLLINEAR_SIN
 #: below this fraction of the size; a larger one is an error.
 CLOSURE_SPREAD_REL = np.sqrt(tolerances.CLOSURE_RCOND)
 
+#: Frame conventions of the 3-D code: "osculating" is definition 19.3.1 (Z = normal of the
+#: last two edges); "transport" carries the frame along by the minimal rotation from each
+#: edge to the next (a rotation-minimizing, Bishop frame: no twist, no flip at inflections).
+FRAME_KINDS = ("osculating", "transport")
+
 _QUAT_ONE = np.array([1.0, 0.0, 0.0, 0.0])
 _QUAT_HALF_TURN_Z = np.array([0.0, 0.0, 0.0, 1.0])
 
@@ -74,6 +87,7 @@ class PolylineCode:
     anchor_point, anchor_frame : the anchor in world space.
     free : bool, 3-D chain without any non-degenerate turn (Z0 arbitrary).
     size : bounding-box diagonal of the key.
+    frame : "osculating" (definition 19.3.1) or "transport" (see ``FRAME_KINDS``).
     """
 
     dim: int
@@ -92,6 +106,7 @@ class PolylineCode:
     anchor_frame: np.ndarray
     free: bool
     size: float
+    frame: str = "osculating"
 
 
 # --- input checks -------------------------------------------------------------------------
@@ -173,14 +188,15 @@ def chain_edges(chain, closed, size, name="polyline"):
 # --- the step rotations Q(s) --------------------------------------------------------------
 
 
-def step_quaternions(theta, phi, twist=None):
+def step_quaternions(theta, phi, twist=None, frame="osculating"):
     """Quaternions of the relative rotations Q(s) with F_{k+1} = F_k Q(s_k), batched.
 
     s = (cos phi cos theta, cos phi sin theta, sin phi). Regular steps: Q = R_x(beta) R_z(gamma)
     with gamma the angle from e1 to s and beta = atan2(s_z, s_y), i.e. columns
     [s, n x s, n], n = unit(e1 x s). Degenerate steps (|e1 x s| <= FRAME_SIN): the minimal
     rotation taking e1 (or -e1 after a half turn about Z, for a reversal) onto s, then the
-    twist about X. Returns (q (..., 4), degenerate (...) bool).
+    twist about X. With ``frame="transport"`` every step is the minimal rotation and only a
+    reversal (s ~ -e1) is degenerate. Returns (q (..., 4), degenerate (...) bool).
     """
     theta = np.asarray(theta, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
@@ -189,11 +205,16 @@ def step_quaternions(theta, phi, twist=None):
     sx, sy, sz = cp * np.cos(theta), cp * np.sin(theta), np.sin(phi)
     sin_turn = np.hypot(sy, sz)
     degenerate = sin_turn <= FRAME_SIN
+    if frame == "transport":
+        degenerate &= sx < 0.0
     half_beta = 0.5 * np.arctan2(sz, sy)
     half_gamma = 0.5 * np.arctan2(sin_turn, sx)
     cb, sb = np.cos(half_beta), np.sin(half_beta)
     cg, sg = np.cos(half_gamma), np.sin(half_gamma)
-    regular = np.stack([cb * cg, sb * cg, -sb * sg, cb * sg], axis=-1)
+    if frame == "transport":
+        regular = fr.unit(np.stack([1.0 + sx, np.zeros_like(sx), -sz, sy], axis=-1))
+    else:
+        regular = np.stack([cb * cg, sb * cg, -sb * sg, cb * sg], axis=-1)
     # degenerate: [R_z(pi) if reversal] * minimal(e1 -> u) * R_x(twist)
     flip = sx < 0.0
     ux = np.where(flip, -sx, sx)
@@ -219,14 +240,16 @@ def _frame_matrix(x, z):
     return np.stack([x, y, z], axis=-1)
 
 
-def _frames_3d(d, degenerate, twist, z0):
+def _frames_3d(d, degenerate, twist, z0, frame="osculating"):
     """World frames F_2 .. F_{m+1} (m, 3, 3) of a chain with unit directions d (m, 3).
 
     Regular steps take the frame of definition 19.3.1 directly from the directions; a run
     of degenerate steps continues from the last regular frame by the same rotations the
     decoder applies, written in world coordinates: F_{k+1} = W_k F_k C_k with W_k the minimal
     world rotation from +-d_{k-1} onto d_k and C_k = [R_z(pi)] R_x(twist_k). Both products are
-    evaluated as segmented prefix products (no loop over vertices).
+    evaluated as segmented prefix products (no loop over vertices). Transport frames are
+    one such run over the whole chain (W_k the minimal rotation d_{k-1} -> d_k, C_k = 1
+    except at reversals).
     """
     m = len(d)
     frames = np.empty((m, 3, 3))
@@ -234,12 +257,16 @@ def _frames_3d(d, degenerate, twist, z0):
     if m == 1:
         return frames
     # d_{k-1} x (d_k - d_{k-1}): relative accuracy also for nearly parallel edges
-    normals = fr.unit(np.cross(d[:-1], d[1:] - d[:-1]))
-    frames[1:] = _frame_matrix(d[1:], normals)
-    if not degenerate.any():
-        return frames
+    if frame == "transport":
+        flip = degenerate  # only reversals are degenerate
+        degenerate = np.ones(m - 1, dtype=bool)
+    else:
+        normals = fr.unit(np.cross(d[:-1], d[1:] - d[:-1]))
+        frames[1:] = _frame_matrix(d[1:], normals)
+        if not degenerate.any():
+            return frames
+        flip = np.sum(d[:-1] * d[1:], axis=1) < 0.0
     # segmented products over the runs of degenerate steps (step i maps frame i to i + 1)
-    flip = np.sum(d[:-1] * d[1:], axis=1) < 0.0
     sign = np.where(flip, -1.0, 1.0)[:, None]
     w = _min_rotation_quat(sign * d[:-1], d[1:])
     c = np.stack([np.cos(0.5 * twist), np.sin(0.5 * twist),
@@ -264,38 +291,45 @@ def _frames_3d(d, degenerate, twist, z0):
     return frames
 
 
-def _start_normal(d, degenerate, z0_hint):
-    """Z0: the normal of the first regular turn (back-filled over a collinear start)."""
-    regular = np.flatnonzero(~degenerate)
-    if regular.size:
+def _start_normal(d, degenerate, z0_hint, z0=None):
+    """Z0: the normal of the first regular turn (back-filled over a collinear start).
+
+    ``z0`` overrides the rule (projected perpendicular to X0); ``z0_hint`` is used only when
+    the chain has no regular turn.
+    """
+    regular = np.flatnonzero(np.linalg.norm(np.cross(d[:-1], d[1:]), axis=1) > FRAME_SIN)
+    free = not regular.size
+    if z0 is not None:
+        z = np.asarray(z0, dtype=np.float64)
+    elif regular.size:
         i = regular[0]
         z = np.cross(d[i], d[i + 1])
-        free = False
     else:
         z = fr.any_perpendicular(d[0]) if z0_hint is None else np.asarray(z0_hint, float)
-        free = True
     z = z - np.dot(z, d[0]) * d[0]
     if np.linalg.norm(z) <= 1e-12:
         z = fr.any_perpendicular(d[0])
     return fr.unit(z), free
 
 
-def _encode_dirs_3d(d, twist=None, z0_hint=None):
+def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating"):
     """theta, phi, degenerate, world frames and free flag of unit directions d (m, 3)."""
     m = len(d)
     twist = np.zeros(m - 1) if twist is None else np.asarray(twist, dtype=np.float64)
     sin_turn = np.linalg.norm(np.cross(d[:-1], d[1:]), axis=1)
     degenerate = sin_turn <= FRAME_SIN
+    if frame == "transport":
+        degenerate &= np.sum(d[:-1] * d[1:], axis=1) < 0.0
+    start, free = _start_normal(d, degenerate, z0_hint, z0)
     for _ in range(8):
-        z0, free = _start_normal(d, degenerate, z0_hint)
-        frames = _frames_3d(d, degenerate, twist, z0)
+        frames = _frames_3d(d, degenerate, twist, start, frame)
         # s_k = F_k^T d_k, taken as e1 + F_k^T (d_k - X_k): the small components of a
         # nearly straight step then carry no rounding of the frame's orthogonality
         s = np.einsum("kji,kj->ki", frames[:-1], d[1:] - frames[:-1, :, 0])
         s[:, 0] += 1.0
         _, theta, phi = fr.to_spherical(s)
         # the decoder's rule on the stored values decides; re-run until both agree
-        _, decided = step_quaternions(theta, phi, twist)
+        _, decided = step_quaternions(theta, phi, twist, frame)
         if np.array_equal(decided, degenerate):
             break
         degenerate = decided
@@ -305,8 +339,8 @@ def _encode_dirs_3d(d, twist=None, z0_hint=None):
 # --- encode / decode ----------------------------------------------------------------------
 
 
-def encode_polyline(points, *, closed=False, anchor_index=0, twist=None, z0_hint=None,
-                    name="polyline"):
+def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", twist=None,
+                    z0_hint=None, z0=None, name="polyline"):
     """Intrinsic code of one polyline (algorithm 19.3.2 step 1).
 
     Parameters
@@ -319,10 +353,16 @@ def encode_polyline(points, *, closed=False, anchor_index=0, twist=None, z0_hint
         The anchor vertex a. Closed: the cyclic order is rotated to start at a. Open: the
         chain always starts at vertex 0 (the code does not depend on a); the anchor is P_a
         with the frame at P_a (F_{a+1}; F_2 for a = 0).
+    frame : "transport" (default) or "osculating"
+        3-D frame convention (``FRAME_KINDS``): rotation-minimizing, or definition 19.3.1
+        (see :func:`blend_polyline`).
     twist : (m - 1,) array, optional
         Twist at degenerate steps (3-D; default 0). ``blend_polyline`` sets it.
     z0_hint : (3,) array, optional
         Z0 for a chain without any non-degenerate turn (3-D; default: any perpendicular).
+    z0 : (3,) array, optional
+        Z0 for any chain (3-D; projected perpendicular to X0). Default: the normal of the
+        first non-degenerate turn.
 
     Returns
     -------
@@ -333,6 +373,8 @@ def encode_polyline(points, *, closed=False, anchor_index=0, twist=None, z0_hint
     MorphError
         Bad shapes, NaN, too few points, zero-length key, bad anchor index.
     """
+    if frame not in FRAME_KINDS:
+        raise MorphError(f"{name}: unknown frame {frame!r}; use one of {', '.join(FRAME_KINDS)}")
     pts = _as_points(points, name)
     n, dim = pts.shape
     _check_counts(n, closed, name)
@@ -354,14 +396,14 @@ def encode_polyline(points, *, closed=False, anchor_index=0, twist=None, z0_hint
     else:
         if twist is not None and np.shape(twist) != (m - 1,):
             raise MorphError(f"{name}: twist must have shape ({m - 1},)")
-        theta, phi, degenerate, frames, free = _encode_dirs_3d(d, twist, z0_hint)
+        theta, phi, degenerate, frames, free = _encode_dirs_3d(d, twist, z0_hint, z0, frame)
         twist_arr = np.zeros(m - 1) if twist is None else np.asarray(twist, float)
     return PolylineCode(
         dim=dim, closed=bool(closed), order=order, rho=rho, theta=theta, phi=phi,
         twist=twist_arr, degenerate=degenerate, start_point=chain[0].copy(),
         start_frame=frames[0], anchor_vertex=anchor_vertex, anchor_frame_index=frame_index,
         anchor_point=chain[anchor_vertex].copy(), anchor_frame=frames[frame_index],
-        free=free, size=size,
+        free=free, size=size, frame=frame,
     )
 
 
@@ -373,7 +415,7 @@ def _rotate(q, v):
     return v + w * t + np.cross(u, t)
 
 
-def reconstruct_chain(rho, theta, phi=None, twist=None):
+def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport"):
     """Chains from intrinsic variables in the canonical placement (algorithm 19.3.1).
 
     P_0 = 0 and F_2 = identity (2-D: X0 = +x). Batched over times.
@@ -382,6 +424,7 @@ def reconstruct_chain(rho, theta, phi=None, twist=None):
     ----------
     rho : (T, m) or (m,)
     theta, phi, twist : (T, m - 1) or (m - 1,); phi None selects the planar algorithm.
+    frame : the 3-D frame convention the code was made with.
 
     Returns
     -------
@@ -400,7 +443,7 @@ def reconstruct_chain(rho, theta, phi=None, twist=None):
     else:
         phi = np.atleast_2d(np.asarray(phi, dtype=np.float64))
         tw = None if twist is None else np.atleast_2d(np.asarray(twist, dtype=np.float64))
-        q_steps, _ = step_quaternions(theta, phi, tw)  # (T, m - 1, 4)
+        q_steps, _ = step_quaternions(theta, phi, tw, frame)  # (T, m - 1, 4)
         q = np.empty((T, m, 4))
         q[:, 0] = _QUAT_ONE
         if m > 1:
@@ -423,7 +466,7 @@ def decode_polyline(code):
 
     Round trip of :func:`encode_polyline` (exact to rounding).
     """
-    chain, frames = reconstruct_chain(code.rho, code.theta, code.phi, code.twist)
+    chain, frames = reconstruct_chain(code.rho, code.theta, code.phi, code.twist, code.frame)
     # canonical -> world: P_0 and F_2 go to the key's start point and start frame
     world = chain @ code.start_frame.T + code.start_point
     n = len(code.order) - 1 if code.closed else len(code.order)
@@ -511,11 +554,14 @@ def _interpolate_angle(a0, a1, f):
     return np.where(f < 0.5, a0 + f * delta, a1 - (1.0 - f) * delta)
 
 
-def _pair_twists(c0, c1):
+def _pair_twists(c0, c1, frame="osculating"):
     """Twists that make a key's degenerate steps continue the in-between's frames.
 
-    Near f = 0 the in-between step s(f) leaves the collinear key-0 step along the direction
-    (cos theta0 dtheta, dphi) in the (y, z) plane; its frame turns by beta = atan2 of that.
+    Near f = 0 the in-between step s(f) leaves the degenerate key-0 step along the direction
+    b = atan2(dphi, cos(theta0) dtheta) in the (y, z) plane (near f = 1 key 1 likewise), and
+    the regular rotation Q(s(f)) tends to a limit that depends on b: R_x(b) for osculating
+    frames near +e1 (R_x(-b) after the half turn of a reversal), and the half turn about
+    (0, -sin b, cos b) = R_z(pi) R_x(-2 b) for transport frames at a reversal.
     """
     dth = anc.wrap_angle(c1.theta - c0.theta)
     dph = c1.phi - c0.phi
@@ -525,25 +571,45 @@ def _pair_twists(c0, c1):
     cos1 = np.cos(c1.theta)
     beta0 = np.arctan2(dph, np.sign(cos0) * dth)
     beta1 = np.arctan2(-dph, -np.sign(cos1) * dth)
-    # after a reversal the half turn about Z flips the sense of a twist about X
+    if frame == "transport":
+        return np.where(only0, -2.0 * beta0, 0.0), np.where(only1, -2.0 * beta1, 0.0)
     tw0 = np.where(only0, np.where(cos0 > 0, beta0, -beta0), 0.0)
     tw1 = np.where(only1, np.where(cos1 > 0, beta1, -beta1), 0.0)
     return tw0, tw1
 
 
-def _encode_pair(p0, p1, closed, anchor_index):
-    """Codes of both keys, made compatible where a frame is free (3-D)."""
-    enc = dict(closed=closed, anchor_index=anchor_index)
+def _encode_pair(p0, p1, closed, anchor_index, frame="transport"):
+    """Codes of both keys, made compatible where the code leaves a choice (3-D).
+
+    * At a step degenerate in one key only (collinear with osculating frames, a reversal
+      with transport frames) that key gets the twist the in-between approaches
+      (``_pair_twists``), so nothing jumps next to that key.
+    * Transport frames: Z0 of key 1 is turned about X0 so that its turn vectors best match
+      key 0's (a 2-D Procrustes fit of the (s_y, s_z) parts; it also settles the mirror
+      ambiguity of planar keys). Depends only on the two codes: rigid-motion invariant.
+    * A straight key (no turn at all) turns about its axis like the other key's anchor frame.
+    """
+    enc = dict(closed=closed, anchor_index=anchor_index, frame=frame)
     c0 = encode_polyline(p0, name="key 0", **enc)
     c1 = encode_polyline(p1, name="key 1", **enc)
     if c0.dim == 2:
         return c0, c1
-    tw0, tw1 = _pair_twists(c0, c1)
+    z0_1 = None
+    if frame == "transport" and not (c0.free or c1.free):
+        a = fr.from_spherical(1.0, c1.theta, c1.phi)[:, 1:]
+        b = fr.from_spherical(1.0, c0.theta, c0.phi)[:, 1:]
+        cross = np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
+        dot = np.sum(a * b)
+        if abs(cross) + abs(dot) > 0.0:
+            psi = -np.arctan2(cross, dot)
+            y0, z0 = c1.start_frame[:, 1], c1.start_frame[:, 2]
+            z0_1 = np.cos(psi) * z0 - np.sin(psi) * y0
+            c1 = encode_polyline(p1, z0=z0_1, name="key 1", **enc)
+    tw0, tw1 = _pair_twists(c0, c1, frame)
     if tw0.any():
         c0 = encode_polyline(p0, twist=tw0, name="key 0", **enc)
     if tw1.any():
-        c1 = encode_polyline(p1, twist=tw1, name="key 1", **enc)
-    # a straight key may turn freely about its axis: turn it like the other key's anchor
+        c1 = encode_polyline(p1, twist=tw1, z0=z0_1, name="key 1", **enc)
     if c0.free and not c1.free:
         c0 = encode_polyline(p0, twist=tw0, z0_hint=_start_hint(c0, c1.anchor_frame[:, 2]),
                              name="key 0", **enc)
@@ -566,7 +632,7 @@ def _start_hint(code, anchor_z):
 
 
 def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
-                   anchor="interpolate", anchor_index=0):
+                   anchor="interpolate", anchor_index=0, frame="transport"):
     """In-between polylines by intrinsic blending (algorithm 19.3.2; 19.2 in 2-D).
 
     Parameters
@@ -593,6 +659,16 @@ def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
     anchor_index : int
         The anchor vertex (default 0; negative counts from the end). For a closed polygon the
         chain starts there (so the closure gap is spread from there).
+    frame : "transport" (default) or "osculating"
+        3-D only. "osculating" is MSI exactly as in the chapter (definition 19.3.1: each
+        frame's Z is the normal of the last two edges). "transport" carries the frame along
+        the chain by minimal rotations (rotation-minimizing frames; X is still the last
+        edge): the same exactness and rigid invariance, but no frame flip where a turn
+        changes sense and no twist noise on nearly straight runs. The osculating normal of
+        a nearly straight step is decided by noise, so on densely sampled curves (a 10^4
+        point ring with 1e-6 relative noise) osculating in-betweens wander off and cannot
+        be closed, while transport ones stay put; planar keys given in 3-D blend exactly as
+        by the planar algorithm of 19.2 with "transport" only.
 
     Returns
     -------
@@ -626,7 +702,10 @@ def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
     times = np.atleast_1d(t_arr)
     f = np.atleast_1d(np.asarray(f_of_t(times), dtype=np.float64))
 
-    c0, c1 = _encode_pair(a0, a1, bool(closed), anchor_index)
+    if frame not in FRAME_KINDS:
+        raise MorphError(f"blend_polyline: unknown frame {frame!r}; use one of "
+                         f"{', '.join(FRAME_KINDS)}")
+    c0, c1 = _encode_pair(a0, a1, bool(closed), anchor_index, frame)
     fc = f[:, None]
     rho = (1.0 - fc) * c0.rho + fc * c1.rho
     theta = _interpolate_angle(c0.theta, c1.theta, fc)
@@ -635,7 +714,7 @@ def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
         twist = np.where(fc < 0.5, c0.twist, c1.twist)
     else:
         phi = twist = None
-    chains, frames = reconstruct_chain(rho, theta, phi, twist)
+    chains, frames = reconstruct_chain(rho, theta, phi, twist, frame)
 
     if closed and closure:
         chains = _close_chains(chains, max(c0.size, c1.size), times)

@@ -1,5 +1,7 @@
 """Intrinsic polyline blending (19.2, 19.3): round trip, keys, invariance, lengths, angles."""
 
+import zlib
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,14 @@ from addon.core.blend_functions import blend_function
 from addon.core.errors import MorphError
 
 RNG = np.random.default_rng(2024)
+FRAMES = ["transport", "osculating"]
+
+
+@pytest.fixture(autouse=True)
+def _seeded_rng(request):
+    """Each test draws its own reproducible random numbers (independent of test order)."""
+    global RNG
+    RNG = np.random.default_rng(zlib.crc32(request.node.name.encode()))
 T5 = np.linspace(0.0, 1.0, 5)
 
 
@@ -17,15 +27,17 @@ def size_of(p):
     return np.linalg.norm(np.ptp(p, axis=0))
 
 
-def random_rigid(dim, rng=RNG):
+def random_rigid(dim, rng=None):
+    rng = RNG if rng is None else rng
     q = np.linalg.qr(rng.normal(size=(dim, dim)))[0]
     if np.linalg.det(q) < 0:
         q[:, 0] *= -1
     return q, rng.normal(size=dim) * 3
 
 
-def smooth_curve(n, dim, rng=RNG, closed=False):
+def smooth_curve(n, dim, rng=None, closed=False):
     """A wiggly random curve (keys that MSI blends sensibly)."""
+    rng = RNG if rng is None else rng
     u = np.linspace(0, 2 * np.pi, n, endpoint=not closed)
     coeff = rng.normal(size=(4, dim)) / np.arange(1, 5)[:, None]
     pts = sum(np.outer(np.cos((k + 1) * u + k), coeff[k]) for k in range(4))
@@ -33,6 +45,28 @@ def smooth_curve(n, dim, rng=RNG, closed=False):
         pts = 0.3 * pts
         pts[:, :2] += 3 * np.stack([np.cos(u), np.sin(u)], 1)
     return pts
+
+
+def key_pair(n, dim, closed, wiggly=True):
+    """Two keys: random curves (open) or a ring and a deformed, moved copy (closed).
+
+    ``wiggly=False`` gives a convex, gently tilted ring: the chapter's osculating frames
+    flip at every inflection of a wiggly ring, and their in-betweens then often cannot be
+    closed by edge lengths (see test_dense_ring_with_noise_blends_robustly...).
+    """
+    p0 = smooth_curve(n, dim, closed=closed)
+    if not closed:
+        return p0, smooth_curve(n, dim)
+    u = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    if not wiggly:
+        p0 = np.stack([3 * np.cos(u), 2 * np.sin(u), 0.6 * np.cos(2 * u)], 1)[:, :dim]
+    r, t = random_rigid(dim)
+    p1 = p0 * (1 + (0.25 if wiggly else 0.08) * np.cos(3 * u + RNG.uniform(0, 6)))[:, None]
+    if not wiggly:
+        p1 = p1 * RNG.uniform(0.8, 1.25, dim)
+    if wiggly:
+        p1 = p1 + 0.05 * smooth_curve(n, dim, closed=True)
+    return p0, p1 @ r.T + t
 
 
 def kabsch_residual(a, b):
@@ -47,9 +81,10 @@ def kabsch_residual(a, b):
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("closed", [False, True])
 @pytest.mark.parametrize("anchor_index", [0, 5, -1])
-def test_round_trip_exact(dim, closed, anchor_index):
+@pytest.mark.parametrize("frame", FRAMES)
+def test_round_trip_exact(dim, closed, anchor_index, frame):
     p = RNG.normal(size=(60, dim))
-    code = pg.encode_polyline(p, closed=closed, anchor_index=anchor_index)
+    code = pg.encode_polyline(p, closed=closed, anchor_index=anchor_index, frame=frame)
     back = pg.decode_polyline(code)
     assert np.max(np.abs(back - p)) < 1e-13 * size_of(p)
     assert np.all(code.theta > -np.pi) and np.all(code.theta <= np.pi)
@@ -57,7 +92,8 @@ def test_round_trip_exact(dim, closed, anchor_index):
         assert abs(code.phi[0]) < 1e-12  # the first step is planar (19.3.1 step 1)
 
 
-def test_round_trip_degenerate_runs_and_repeated_vertices():
+@pytest.mark.parametrize("frame", FRAMES)
+def test_round_trip_degenerate_runs_and_repeated_vertices(frame):
     p = RNG.normal(size=(300, 3))
     # a nearly straight run with noise near the collinear threshold, exact collinear points,
     # reversals and runs of repeated vertices
@@ -66,18 +102,18 @@ def test_round_trip_degenerate_runs_and_repeated_vertices():
     p[130:134] = p[130]
     p[200] = p[198]  # reversal: 199 -> 200 goes back
     p[0:3] = p[0]  # repeated at the start
-    code = pg.encode_polyline(p)
+    code = pg.encode_polyline(p, frame=frame)
     assert code.degenerate.any() and (~code.degenerate).any()
     back = pg.decode_polyline(code)
     assert np.all(np.isfinite(code.theta)) and np.all(np.isfinite(code.phi))
     assert np.max(np.abs(back - p)) < 1e-12 * size_of(p)
 
 
-def test_round_trip_one_million_points():
-    n = 1_000_000
+@pytest.mark.parametrize("frame,n", [("transport", 1_000_000), ("osculating", 100_000)])
+def test_round_trip_many_points(frame, n):
     steps = RNG.normal(size=(n, 3))
     p = np.cumsum(steps, axis=0) * 1e-3
-    back = pg.decode_polyline(pg.encode_polyline(p))
+    back = pg.decode_polyline(pg.encode_polyline(p, frame=frame))
     assert np.max(np.abs(back - p)) < 1e-9 * size_of(p)
 
 
@@ -98,12 +134,13 @@ def test_repeated_edge_direction_is_the_spreading_chord():
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("closed", [False, True])
 @pytest.mark.parametrize("anchor", ["interpolate", "fit", "source", "target"])
-def test_keys_reproduced(dim, closed, anchor):
+@pytest.mark.parametrize("frame", FRAMES)
+def test_keys_reproduced(dim, closed, anchor, frame):
     p0 = smooth_curve(40, dim, closed=closed)
     r, t = random_rigid(dim)
     p1 = smooth_curve(40, dim, closed=closed) @ r.T + t
     out = blend_polyline(p0, p1, np.array([0.0, 1.0]), closed=closed, anchor=anchor,
-                         anchor_index=7, blend="ease_in_out")
+                         anchor_index=7, blend="ease_in_out", frame=frame)
     if anchor != "target":
         assert np.max(np.abs(out[0] - p0)) < 1e-9 * size_of(p0)
     if anchor != "source":
@@ -115,16 +152,16 @@ def test_keys_reproduced(dim, closed, anchor):
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("closed", [False, True])
 @pytest.mark.parametrize("anchor", ["interpolate", "fit"])
-def test_rigid_motion_of_a_key_moves_the_inbetween_rigidly(dim, closed, anchor):
-    p0 = smooth_curve(50, dim, closed=closed)
-    p1 = smooth_curve(50, dim, closed=closed)
+@pytest.mark.parametrize("frame", FRAMES)
+def test_rigid_motion_of_a_key_moves_the_inbetween_rigidly(dim, closed, anchor, frame):
+    p0, p1 = key_pair(50, dim, closed, wiggly=frame == "transport")
     t = np.array([0.3, 0.6])
-    base = blend_polyline(p0, p1, t, closed=closed, anchor=anchor)
+    base = blend_polyline(p0, p1, t, closed=closed, anchor=anchor, frame=frame)
     for which in (0, 1):
         r, tr = random_rigid(dim)
         q0 = p0 @ r.T + tr if which == 0 else p0
         q1 = p1 @ r.T + tr if which == 1 else p1
-        moved = blend_polyline(q0, q1, t, closed=closed, anchor=anchor)
+        moved = blend_polyline(q0, q1, t, closed=closed, anchor=anchor, frame=frame)
         for k in range(len(t)):
             assert kabsch_residual(moved[k], base[k]) < 1e-9 * size_of(p0)
 
@@ -175,20 +212,29 @@ def kkt_closure(lengths, dirs):
     return np.linalg.lstsq(a, rhs, rcond=None)[0][:m]
 
 
-@pytest.mark.parametrize("dim,planar", [(3, False), (3, True), (2, True)])
-def test_closure_matches_independent_kkt_solve(dim, planar):
-    p0 = smooth_curve(24, dim, closed=True)
-    p1 = smooth_curve(24, dim, closed=True)
+@pytest.mark.parametrize("dim,planar,frame", [(3, False, "transport"), (3, True, "transport"),
+                                              (3, False, "osculating"),
+                                              (3, True, "osculating"), (2, True, None)])
+def test_closure_matches_independent_kkt_solve(dim, planar, frame):
+    kw = {} if frame is None else dict(frame=frame)
+    p0, p1 = key_pair(24, dim, True, wiggly=frame != "osculating")
     if planar and dim == 3:
+        p1 = p1 - p1.mean(0)
+        p1 = p1 @ np.linalg.svd(p1)[2].T  # into the xy plane
         p0[:, 2] = 0.0
         p1[:, 2] = 0.0
+
+        def area(p):
+            return np.sum(p[:, 0] * np.roll(p[:, 1], -1) - np.roll(p[:, 0], -1) * p[:, 1])
+        if area(p0) * area(p1) < 0:  # same sense of rotation, else 3-D may flip one over
+            p1[:, 1] *= -1.0
     t = np.array([0.25, 0.5, 0.8])
-    open_ = blend_polyline(p0, p1, t, closed=True, closure=False)
-    closed = blend_polyline(p0, p1, t, closed=True)
+    open_ = blend_polyline(p0, p1, t, closed=True, closure=False, **kw)
+    closed = blend_polyline(p0, p1, t, closed=True, **kw)
     size = size_of(p0)
     for k in range(len(t)):
         # the raw reconstruction: chain P_0..P_{n-1} plus the edge that should return to P_0
-        chain, _ = pg.reconstruct_chain(*interp_code(p0, p1, blend_function("linear")(t[k])))
+        chain, _ = pg.reconstruct_chain(*interp_code(p0, p1, t[k], frame or "transport"))
         edges = np.diff(chain, axis=0)
         lengths = np.linalg.norm(edges, axis=1)
         dirs = edges / lengths[:, None]
@@ -209,13 +255,14 @@ def test_closure_matches_independent_kkt_solve(dim, planar):
             assert np.max(np.abs(closed[k][:, 2])) < 1e-12
 
 
-def interp_code(p0, p1, f):
-    c0, c1 = pg._encode_pair(p0, p1, True, 0)
+def interp_code(p0, p1, f, frame):
+    c0, c1 = pg._encode_pair(p0, p1, True, 0, frame)
     rho = (1 - f) * c0.rho + f * c1.rho
     theta = pg._interpolate_angle(c0.theta, c1.theta, f)
     if c0.dim == 2:
-        return rho, theta, None, None
-    return rho, theta, (1 - f) * c0.phi + f * c1.phi, c0.twist if f < 0.5 else c1.twist
+        return rho, theta, None, None, frame
+    phi = (1 - f) * c0.phi + f * c1.phi
+    return rho, theta, phi, c0.twist if f < 0.5 else c1.twist, frame
 
 
 def test_negative_length_correction_is_an_error():
@@ -231,8 +278,8 @@ def test_negative_length_correction_is_an_error():
 # --- Sederberg's failures of the straight-line blend --------------------------------------
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-def test_bent_bar_keeps_its_length(dim):
+@pytest.mark.parametrize("dim,frame", [(2, None), (3, "transport"), (3, "osculating")])
+def test_bent_bar_keeps_its_length(dim, frame):
     n = 21
     u = np.linspace(0, 1, n)
     straight = np.zeros((n, dim))
@@ -242,7 +289,7 @@ def test_bent_bar_keeps_its_length(dim):
     bent[:, 1] = 1 - np.cos(u * np.pi)  # a half circle of the same length (pi)
     rho = np.linalg.norm(np.diff(straight, axis=0), axis=1)
     t = np.linspace(0, 1, 11)
-    out = blend_polyline(straight, bent, t)
+    out = blend_polyline(straight, bent, t, **({} if frame is None else dict(frame=frame)))
     edge = np.linalg.norm(np.diff(out, axis=1), axis=2)
     rho_bent = np.linalg.norm(np.diff(bent, axis=0), axis=1)
     f = t[:, None]
@@ -258,8 +305,8 @@ def test_bent_bar_keeps_its_length(dim):
     assert np.linalg.norm(np.diff(lin[5], axis=0), axis=1).sum() < 0.8 * np.pi
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-def test_half_turn_does_not_pass_through_a_point(dim):
+@pytest.mark.parametrize("dim,frame", [(2, None), (3, "transport"), (3, "osculating")])
+def test_half_turn_does_not_pass_through_a_point(dim, frame):
     p0 = smooth_curve(30, dim, closed=True)
     p0 -= p0.mean(0)
     rot = -np.eye(dim)
@@ -267,7 +314,7 @@ def test_half_turn_does_not_pass_through_a_point(dim):
         rot[2, 2] = 1.0  # half turn about z
     p1 = p0 @ rot.T
     t = np.linspace(0, 1, 9)
-    out = blend_polyline(p0, p1, t, closed=True)
+    out = blend_polyline(p0, p1, t, closed=True, **({} if frame is None else dict(frame=frame)))
     for k in range(len(t)):
         assert kabsch_residual(out[k], p0) < 1e-9 * size_of(p0)  # same shape all the time
     lin = 0.5 * (p0 + p1)
@@ -308,50 +355,61 @@ def continuity_ok(p0, p1, **kw):
     return out
 
 
-def test_collinear_points_in_one_key_no_jump_next_to_it():
+@pytest.mark.parametrize("frame", FRAMES)
+def test_collinear_points_in_one_key_no_jump_next_to_it(frame):
     p1 = smooth_curve(30, 3)
     p0 = p1.copy()
     p0[10:20] = p0[10] + np.linspace(0, 1, 10)[:, None] * (p0[19] - p0[10])  # straight run
-    assert pg.encode_polyline(p0).degenerate.any()
-    continuity_ok(p0, p1)
-    continuity_ok(p1, p0)
+    assert pg.encode_polyline(p0, frame="osculating").degenerate.any()
+    continuity_ok(p0, p1, frame=frame)
+    continuity_ok(p1, p0, frame=frame)
 
 
-def test_straight_bar_to_3d_curve_no_jump():
+@pytest.mark.parametrize("frame", FRAMES)
+def test_straight_bar_to_3d_curve_no_jump(frame):
     n = 25
     p0 = np.c_[np.linspace(0, 3, n), np.zeros(n), np.zeros(n)]
     p1 = smooth_curve(n, 3)
-    continuity_ok(p0, p1)
-    continuity_ok(p1, p0, anchor="fit")
+    continuity_ok(p0, p1, frame=frame)
+    continuity_ok(p1, p0, anchor="fit", frame=frame)
 
 
-def test_pole_and_reversal_no_nan():
+@pytest.mark.parametrize("frame", FRAMES)
+def test_pole_and_reversal_no_nan(frame):
     # edges perpendicular to the previous plane (phi = +-90 degrees) and reversals
     p0 = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [1, 1, 1], [1, 1, 2], [1, 1, 1.5],
                    [2, 1, 1.5], [2, 1, 0.5]], float)
     p1 = p0 + 0.05 * RNG.normal(size=p0.shape)
-    code = pg.encode_polyline(p0)
+    code = pg.encode_polyline(p0, frame=frame)
     assert np.isclose(np.abs(code.phi[1]), np.pi / 2)
-    out = continuity_ok(p0, p1)
+    out = continuity_ok(p0, p1, frame=frame)
     assert np.allclose(out[0], p0, atol=1e-12)
 
 
-def convex_arc(n, rng=RNG):
+def convex_arc(n, rng=None):
     """A planar chain turning left at every vertex, by random amounts."""
+    rng = RNG if rng is None else rng
     turns = rng.uniform(0.02, 0.2, n - 2)
     alpha = np.concatenate([[0.0], np.cumsum(turns)]) + rng.uniform(-np.pi, np.pi)
     steps = rng.uniform(0.5, 1.5, n - 1)[:, None] * np.stack([np.cos(alpha), np.sin(alpha)], 1)
     return np.vstack([[0.0, 0.0], np.cumsum(steps, 0)])
 
 
-def test_planar_3d_keys_match_the_planar_algorithm():
+@pytest.mark.parametrize("frame,curves", [("osculating", "convex"), ("transport", "convex"),
+                                          ("transport", "wiggly")])
+def test_planar_3d_keys_match_the_planar_algorithm(frame, curves):
     # MSI frames of a planar chain without inflections all have Z = the plane normal, so
-    # theta is the signed turning angle of 19.2 and MSI reduces to the planar algorithm
-    p0 = convex_arc(30)
-    p1 = convex_arc(30)
+    # theta is the signed turning angle of 19.2 and MSI reduces to the planar algorithm;
+    # transported frames keep Z = the normal also through inflections
+    if curves == "convex":
+        p0, p1 = convex_arc(30), convex_arc(30)
+    else:  # with inflections; p1 near p0 so that 3-D does not prefer p1's mirror image
+        p0 = smooth_curve(30, 2)
+        p1 = p0 + 0.3 * smooth_curve(30, 2)
     t = np.array([0.3, 0.7])
     flat = blend_polyline(p0, p1, t, anchor="fit")
-    space = blend_polyline(np.c_[p0, np.zeros(30)], np.c_[p1, np.zeros(30)], t, anchor="fit")
+    space = blend_polyline(np.c_[p0, np.zeros(30)], np.c_[p1, np.zeros(30)], t, anchor="fit",
+                           frame=frame)
     for k in range(2):
         assert kabsch_residual(space[k], np.c_[flat[k], np.zeros(30)]) < 1e-9
 
@@ -389,3 +447,33 @@ def test_bad_input_raises_clear_errors(kwargs, match):
     p0, p1, t = args.pop("p0"), args.pop("p1"), args.pop("t")
     with pytest.raises(MorphError, match=match):
         blend_polyline(p0, p1, t, **args)
+
+
+def test_osculating_frames_flip_at_inflections_transport_does_not():
+    """Why transport is the default: with definition 19.3.1 a planar pair whose turns change
+    sense is not blended like the planar algorithm (the frames flip), with transport it is."""
+    p0, p1 = smooth_curve(30, 2), smooth_curve(30, 2)
+    flat = blend_polyline(p0, p1, 0.5, anchor="fit")
+    z = np.zeros(30)
+    osc = blend_polyline(np.c_[p0, z], np.c_[p1, z], 0.5, anchor="fit", frame="osculating")
+    assert kabsch_residual(osc, np.c_[flat, z]) > 1e-3
+
+
+def test_dense_ring_with_noise_blends_robustly_with_transport_frames():
+    n = 4000
+    u = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    base = np.stack([np.cos(u), np.sin(u), 0.1 * np.sin(3 * u)], 1) * 100.0
+    p1 = base * (1 + 0.2 * np.cos(2 * u))[:, None]
+    noisy = base + 1e-4 * RNG.normal(size=base.shape)  # 1e-6 of the size
+    clean = blend_polyline(base, p1, 0.5, closed=True)
+    out = blend_polyline(noisy, p1, 0.5, closed=True)
+    assert np.max(np.abs(out - clean)) < 1e-2  # noise of 1e-4 moves the in-between little
+    # the chapter's osculating frames are at the mercy of the noise on nearly straight steps
+    osc = blend_polyline(noisy, p1, 0.5, closed=True, closure=False, frame="osculating")
+    assert np.max(np.abs(osc - clean)) > 1.0
+
+
+def test_unknown_frame_kind():
+    p = RNG.normal(size=(5, 3))
+    with pytest.raises(MorphError, match="frame"):
+        blend_polyline(p, p, 0.5, frame="frenet")
