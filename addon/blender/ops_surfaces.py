@@ -168,15 +168,18 @@ def surface_spec(op, prefix, label):
 # ----------------------------------------------------------------------------- building meshes
 
 
-def compatible_grids(spec0, spec1, m, n, spacing, shift=(0, 0), flip=(False, False)):
+def compatible_grids(spec0, spec1, m, n, spacing, shift=(0, 0), flip=(False, False),
+                     pole_offset=0.0):
     """Both grids with duplicated seams, the target shifted and flipped, and the weld flags.
 
     A direction is welded where both surfaces close. Raises MorphError (nothing created yet).
     """
     closed0 = sf.closed_directions(spec0[0], **spec0[1])
     closed1 = sf.closed_directions(spec1[0], **spec1[1])
-    grid0 = sf.sample_surface(spec0[0], m, n, spacing=spacing, **spec0[1])
-    grid1 = sf.sample_surface(spec1[0], m, n, spacing=spacing, **spec1[1])
+    grid0 = sf.sample_surface(spec0[0], m, n, spacing=spacing, pole_offset=pole_offset,
+                              **spec0[1])
+    grid1 = sf.sample_surface(spec1[0], m, n, spacing=spacing, pole_offset=pole_offset,
+                              **spec1[1])
     for axis, name in ((0, "U"), (1, "V")):
         if flip[axis]:
             grid1 = sf.flip_grid(grid1, axis)
@@ -234,6 +237,11 @@ class INTRINSIC_MORPH_OT_make_compatible_pair(bpy.types.Operator):
                              description="Join seams closed in both surfaces into shared "
                                          "vertices; off keeps duplicated seam lines (open "
                                          "grids of (m+1) x (n+1) vertices)"),
+        "pole_offset": FloatProperty(
+            name="Pole Offset", default=0.01, min=0.0, max=0.49, precision=3,
+            description="Move grid lines that collapse to a pole this fraction of a step "
+                        "inwards (a tiny ring instead of coincident vertices, which the mesh "
+                        "blending cannot place); 0 keeps exact poles"),
         "gap": FloatProperty(name="Gap", default=3.0, unit="LENGTH",
                              description="Target placed this far along x from the source"),
     }
@@ -244,7 +252,8 @@ class INTRINSIC_MORPH_OT_make_compatible_pair(bpy.types.Operator):
             spec1 = surface_spec(self, "target", "Target")
             grid0, grid1, weld = compatible_grids(
                 spec0, spec1, self.m, self.n, self.spacing,
-                shift=(self.shift_u, self.shift_v), flip=(self.flip_u, self.flip_v))
+                shift=(self.shift_u, self.shift_v), flip=(self.flip_u, self.flip_v),
+                pole_offset=self.pole_offset)
             weld = weld if self.weld else (False, False)
             mesh0 = sf.grid_mesh(grid0, weld=weld)
             mesh1 = sf.grid_mesh(grid1, weld=weld)
@@ -278,6 +287,7 @@ class INTRINSIC_MORPH_OT_make_compatible_pair(bpy.types.Operator):
         col.prop(self, "n")
         layout.prop(self, "spacing")
         layout.prop(self, "weld")
+        layout.prop(self, "pole_offset")
         box = layout.box()
         box.label(text="Correspondence (target)")
         row = box.row(align=True)

@@ -532,7 +532,8 @@ def _parameters(surf, axis, count, spacing, cyclic):
     return np.interp(s * length[-1], length, dense)
 
 
-def sample_surface(kind, m, n, *, spacing="uniform", seam="duplicate", **params):
+def sample_surface(kind, m, n, *, spacing="uniform", seam="duplicate", pole_offset=0.0,
+                   **params):
     """Sample a parametric surface on an (m+1) x (n+1) grid: ``grid[i, j] = F(u_i, v_j)``.
 
     Parameters
@@ -545,6 +546,11 @@ def sample_surface(kind, m, n, *, spacing="uniform", seam="duplicate", **params)
         arc length along each direction, averaged over the iso-lines of the other one).
     seam : ``"duplicate"`` (closed directions repeat the first line as the last one: an
         open grid) or ``"cyclic"`` (m+1 distinct lines around a closed direction).
+    pole_offset : float in [0, 0.5)
+        A first or last line that is a single point (a pole: the ellipsoid's, the apex of a
+        cone, the ends of the gourd) is moved inwards by this fraction of its parameter step,
+        so the grid has a tiny ring there instead of coincident vertices (whose zero-area
+        faces give the marching frames nothing to stand on). 0 keeps exact poles.
     **params
         The kind's parameters (lengths in scene units):
 
@@ -603,17 +609,41 @@ def sample_surface(kind, m, n, *, spacing="uniform", seam="duplicate", **params)
         raise MorphError(f"spacing must be 'uniform' or 'arc_length', got {spacing!r}")
     if seam not in ("duplicate", "cyclic"):
         raise MorphError(f"seam must be 'duplicate' or 'cyclic', got {seam!r}")
+    try:
+        pole_offset = float(pole_offset)
+    except (TypeError, ValueError):
+        pole_offset = float("nan")
+    if not 0.0 <= pole_offset < 0.5:
+        raise MorphError(f"pole_offset must be in [0, 0.5), got {pole_offset!r}")
     surf = make_surface(kind, **params)
     cyclic = tuple(c and seam == "cyclic" for c in surf.closed)
     u = _parameters(surf, 0, m + 1, spacing, cyclic[0])
     v = _parameters(surf, 1, n + 1, spacing, cyclic[1])
     grid = surf.evaluate(u[:, None], v[None, :])
+    if pole_offset > 0.0:
+        u, v = _offset_poles(grid, surf.closed, (u, v), pole_offset)
+        grid = surf.evaluate(u[:, None], v[None, :])
     if seam == "duplicate":  # make duplicated seams exact copies, not merely close
         if surf.closed[0]:
             grid[-1] = grid[0]
         if surf.closed[1]:
             grid[:, -1] = grid[:, 0]
     return np.ascontiguousarray(grid, dtype=np.float64)
+
+
+def _offset_poles(grid, closed, params, fraction):
+    """Parameters with the end lines that are single points moved inwards by a fraction."""
+    size = max(float(np.ptp(grid.reshape(-1, 3), axis=0).max()), 1e-300)
+    params = [p.copy() for p in params]
+    for axis in (0, 1):
+        if closed[axis]:
+            continue
+        p = params[axis]
+        for end, inner in ((0, 1), (-1, -2)):
+            line = np.take(grid, end, axis=axis)
+            if float(np.ptp(line, axis=0).max()) <= SEAM_REL * size:
+                p[end] = p[end] + fraction * (p[inner] - p[end])
+    return params
 
 
 # --------------------------------------------------------------------------- correspondence
@@ -737,3 +767,46 @@ def grid_mesh(grid, *, weld=(False, False), cyclic=(False, False)):
             wrap[axis] = True
     rows, cols = arr.shape[:2]
     return arr.reshape(-1, 3).copy(), grid_faces(rows, cols, wrap=tuple(wrap))
+
+
+def common_seams(grid0, grid1, *, cyclic=(False, False)):
+    """Directions closed in both grids (cyclic storage or a duplicated seam in each)."""
+    cyclic = _cyclic_pair(cyclic)
+    return tuple(bool(cyclic[a] or (seam_duplicated(grid0, a) and seam_duplicated(grid1, a)))
+                 for a in (0, 1))
+
+
+def blend_surface_grids(grid0, grid1, t, *, cyclic=(False, False), **options):
+    """In-between grids of two matching grids, with seams that cannot crack.
+
+    Seams closed in both grids are blended as shared vertices: the grids become one welded
+    quad mesh (``grid_mesh``), ``mesh.blend_mesh`` blends it (marching plus closure over all
+    edges), and the duplicated seam lines are copied back, so in every in-between the first
+    and last lines along a common seam coincide exactly. A seam closed in one key only is an
+    open boundary and may open in between (the shapes differ in topology there).
+
+    ``options`` go to ``blend_mesh`` (method, closure, blend, anchor, anchor_index: the index
+    of a vertex of the welded mesh). Returns (m+1, n+1, 3) for a scalar t, else
+    (len(t), m+1, n+1, 3).
+    """
+    from .mesh import blend_mesh
+
+    g0, g1 = _as_grid(grid0), _as_grid(grid1)
+    if g0.shape != g1.shape:
+        raise MorphError(f"the grids must have the same shape, got {g0.shape} and {g1.shape}")
+    cyclic = _cyclic_pair(cyclic)
+    seams = common_seams(g0, g1, cyclic=cyclic)
+    weld = tuple(s and not c for s, c in zip(seams, cyclic))
+    v0, faces = grid_mesh(g0, weld=weld, cyclic=cyclic)
+    v1, _ = grid_mesh(g1, weld=weld, cyclic=cyclic)
+    out = np.asarray(blend_mesh(v0, v1, faces, t, **options))
+    rows = g0.shape[0] - (1 if weld[0] else 0)
+    cols = g0.shape[1] - (1 if weld[1] else 0)
+    out = out.reshape(out.shape[:-2] + (rows, cols, 3))
+    lead = out.ndim - 3
+    if weld[0]:
+        out = np.concatenate([out, out[(slice(None),) * lead + (slice(0, 1),)]], axis=lead)
+    if weld[1]:
+        out = np.concatenate([out, out[(slice(None),) * (lead + 1) + (slice(0, 1),)]],
+                             axis=lead + 1)
+    return out

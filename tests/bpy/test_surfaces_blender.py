@@ -115,7 +115,7 @@ def test_operator_reproduces_blenders_nurbs_sphere(empty_scene):
     nv = spline.point_count_v * 2   # cyclic v: nv distinct samples -> n = nv (seam repeated)
     result = getattr(bpy.ops.intrinsic_morph, OP)(
         source_kind="NURBS", source_object=sphere.name, target_kind="ELLIPSOID",
-        m=nu - 1, n=nv, gap=0.0)
+        m=nu - 1, n=nv, gap=0.0, pole_offset=0.0)
     assert result == {"FINISHED"}
     source = bpy.data.objects["Source"]
     verts, _, _ = mesh_arrays(source)
@@ -237,7 +237,8 @@ def test_default_pair_is_the_gourd_and_the_tyre(empty_scene):
     src, loops0, _ = mesh_arrays(bpy.data.objects["Source"])
     tgt, loops1, _ = mesh_arrays(bpy.data.objects["Target"])
     assert np.array_equal(loops0, loops1) and len(src) == 24 * 17  # u welded, v duplicated
-    expected0 = sf.sample_surface("revolution", 24, 16, profile=sf.gourd_profile())[:-1]
+    expected0 = sf.sample_surface("revolution", 24, 16, profile=sf.gourd_profile(),
+                                  pole_offset=0.01)[:-1]  # the operator's default
     expected1 = sf.sample_surface("revolution", 24, 16, profile=sf.tyre_profile(
         major_radius=1.0, minor_radius=0.35), closed=True)[:-1]
     assert np.abs(src - expected0.reshape(-1, 3)).max() < 1e-6

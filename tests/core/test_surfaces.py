@@ -9,7 +9,7 @@ tests/bpy/test_surfaces_blender.py.
 import numpy as np
 import pytest
 
-from addon.core import flip_grid, sample_surface, shift_grid
+from addon.core import flip_grid, quality_report, sample_surface, shift_grid
 from addon.core import surfaces as sf
 from addon.core.errors import MorphError
 from addon.core.topology import unique_edges
@@ -484,3 +484,50 @@ def test_revolution_of_a_3d_profile_rotates_the_points_about_z():
     assert np.abs(g[..., 2] - profile[:, 2]).max() < TOL
     angle = np.arctan2(g[2, :, 1], g[2, :, 0]) - np.arctan2(profile[:, 1], profile[:, 0])
     assert np.allclose(np.mod(angle, 2 * np.pi), np.pi / 2)  # i = 2 of 8: a quarter turn
+
+
+def test_pole_offset_replaces_poles_by_tiny_rings_on_the_surface():
+    exact = sample_surface("ellipsoid", 8, 6, a=1, b=2, c=3)
+    g = sample_surface("ellipsoid", 8, 6, a=1, b=2, c=3, pole_offset=0.01)
+    q = g / np.array([1.0, 2.0, 3.0])
+    assert np.abs((q ** 2).sum(-1) - 1).max() < 1e-12  # still on the surface
+    for end in (0, -1):
+        ring = np.linalg.norm(g[:, end, :2], axis=-1)
+        # 1 % of the latitude step pi/6, times the largest equatorial semi-axis (b = 2)
+        assert np.all(ring > 0) and ring.max() < 1.001 * 2 * np.sin(0.01 * np.pi / 6)
+    assert np.array_equal(g[:, 1:-1], exact[:, 1:-1])  # only the pole lines move
+    cone = sample_surface("cone", 8, 4, pole_offset=0.1)  # the apex only, not the base rim
+    assert np.array_equal(cone[:, 0], sample_surface("cone", 8, 4)[:, 0])
+    assert np.ptp(cone[:, -1], axis=0).max() > 0
+    torus = sample_surface("torus", 8, 4, pole_offset=0.2)  # nothing to move
+    assert np.array_equal(torus, sample_surface("torus", 8, 4))
+    with pytest.raises(MorphError, match="pole_offset"):
+        sample_surface("sphere", 4, 4, pole_offset=0.5)
+
+
+@pytest.mark.parametrize("kinds", [
+    (("torus", dict(major_radius=1.0, minor_radius=0.3)),
+     ("torus", dict(major_radius=1.6, minor_radius=0.5))),
+    (("cylinder", dict(radius=0.6, height=2.0)), ("cone", dict(radius=1.0, height=1.5))),
+])
+@pytest.mark.parametrize("seam", SEAMS)
+def test_blended_grids_have_no_crack_at_common_seams(kinds, seam):
+    (k0, p0), (k1, p1) = kinds
+    g0 = sample_surface(k0, 16, 8, seam=seam, pole_offset=0.05, **p0)
+    g1 = shift_grid(sample_surface(k1, 16, 8, seam=seam, pole_offset=0.05, **p1), 3, 0,
+                    cyclic=(seam == "cyclic", False))
+    cyclic = tuple(seam == "cyclic" and c for c in sf.closed_directions(k1, **p1))
+    out = sf.blend_surface_grids(g0, g1, [0.0, 0.3, 0.7, 1.0], cyclic=cyclic)
+    assert out.shape == (4,) + g0.shape
+    assert np.abs(out[0] - g0).max() < 1e-9 and np.abs(out[-1] - g1).max() < 1e-9
+    closed = sf.common_seams(g0, g1, cyclic=cyclic)
+    for axis in (0, 1):
+        if closed[axis] and not cyclic[axis]:  # duplicated seam: the two lines coincide
+            assert np.array_equal(np.take(out, 0, axis + 1), np.take(out, -1, axis + 1))
+    # the in-between is a sound surface: edge lengths follow the keys' blend, nothing folds
+    weld = tuple(c and not cy for c, cy in zip(closed, cyclic))
+    v0, faces = sf.grid_mesh(g0, weld=weld, cyclic=cyclic)
+    v1, _ = sf.grid_mesh(g1, weld=weld, cyclic=cyclic)
+    mid, _ = sf.grid_mesh(out[1], weld=weld, cyclic=cyclic)
+    report = quality_report(mid, v0, v1, faces, 0.3)
+    assert report["edge_rms"] < 0.05 and report["flipped"] == 0
