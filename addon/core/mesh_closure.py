@@ -32,7 +32,7 @@ from .errors import MorphError
 from .topology import connected_components, triangle_adjacency
 
 #: Relative residual at which the PCG solves stop (per right-hand side).
-DEFAULT_TOL = 1e-5
+DEFAULT_TOL = 1e-4
 #: Iteration caps of the frame and position solves.
 DEFAULT_MAXITER = 500
 
@@ -104,7 +104,40 @@ def bfs_tree(rows, cols, n, sources):
     return levels
 
 
-def project_rotations(m, iterations=8):
+def _cross(a, b):
+    """Cross products of (..., 3) arrays (np.cross is slow on many short vectors)."""
+    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
+
+
+def rotations_from_two_rows(rows):
+    """Nearest rotations (T, 3, 3) to first-two-rows estimates rows (T, 2, 3).
+
+    The two rows are replaced by their polar factor (the nearest orthonormal pair,
+    M (M^T M)^-1/2 with a closed-form 2 x 2 inverse square root), the third row is their
+    cross product. Degenerate estimates (rank < 2) fall back to the identity.
+    """
+    r0, r1 = rows[:, 0], rows[:, 1]
+    a = np.sum(r0 * r0, axis=1)
+    b = np.sum(r0 * r1, axis=1)
+    c = np.sum(r1 * r1, axis=1)
+    det = a * c - b * b
+    ok = det > 1e-24 * np.maximum(a * c, 1e-300)
+    sdet = np.sqrt(np.where(ok, det, 1.0))
+    # sqrt(S) = (S + sqrt(det) I) / sqrt(tr S + 2 sqrt(det)) for S = [[a, b], [b, c]]
+    tau = np.sqrt(np.where(ok, a + c + 2.0 * sdet, 1.0))
+    sa, sb, sc = (a + sdet) / tau, b / tau, (c + sdet) / tau
+    sdet_root = sa * sc - sb * sb  # det of sqrt(S)
+    ia, ib, ic = sc / sdet_root, -sb / sdet_root, sa / sdet_root  # S^-1/2
+    q0 = ia[:, None] * r0 + ib[:, None] * r1
+    q1 = ib[:, None] * r0 + ic[:, None] * r1
+    out = np.stack([q0, q1, _cross(q0, q1)], axis=1)
+    out[~ok] = np.eye(3)
+    return out
+
+
+def project_rotations(m, iterations=6):
     """Nearest rotations (polar factors) of matrices (T, 3, 3), batched.
 
     Scaled Newton iteration X <- (zeta X + X^-T / zeta) / 2 with the cofactor inverse: a few
@@ -126,7 +159,7 @@ def project_rotations(m, iterations=8):
         x_new = 0.5 * (zeta * x + inv_t / zeta)
         change = np.max(np.abs(x_new - x))
         x = x_new
-        if change < 1e-15:
+        if change < 1e-13:  # quadratic convergence: the next step is at rounding level
             break
     c0, c1, c2 = x[..., :, 0], x[..., :, 1], x[..., :, 2]
     det = np.sum(c0 * np.cross(c1, c2), axis=-1)
@@ -177,7 +210,7 @@ class MeshClosure:
         self.tol, self.maxiter = tol, maxiter
         self.frame_maxiter = maxiter if frame_maxiter is None else frame_maxiter
         self.last_report = {}
-        self._prev = None  # (G, x) of the latest solve, raw placement: warm start of a bake
+        self._prev = None  # corrections of the latest solve to its trees: a bake's warm start
         self._prepare_frames()
         self._prepare_positions()
 
@@ -196,6 +229,11 @@ class MeshClosure:
         rel1 = np.matmul(np.swapaxes(self.frames1[pairs[:, 0]], 1, 2), self.frames1[pairs[:, 1]])
         self.rel_q0 = fr.quat_from_matrix(rel0)
         self.rel_q1 = fr.quat_from_matrix(rel1)
+        # slerp constants, once per pair: the shorter arc and its angle
+        dot = np.sum(self.rel_q0 * self.rel_q1, axis=1)
+        self._q1_short = np.where(dot[:, None] < 0, -self.rel_q1, self.rel_q1)
+        self._omega = 2.0 * np.arctan2(np.linalg.norm(self._q1_short - self.rel_q0, axis=1),
+                                       np.linalg.norm(self._q1_short + self.rel_q0, axis=1))
         # components of the triangles' dual graph: one anchor triangle each (its lowest index)
         self.n_tri_comp, self.tri_comp = connected_components(n_tri, pairs)
         first = np.full(self.n_tri_comp, n_tri, dtype=np.int64)
@@ -207,10 +245,8 @@ class MeshClosure:
         self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
         self._fixed_tri = np.zeros(n_tri, dtype=bool)
         self._fixed_tri[self.anchor_tris] = True
-        # entries coupling to a fixed triangle are dropped (the residual form keeps them)
-        self._keep_entry = ~(self._fixed_tri[rows] | self._fixed_tri[cols])
         deg = np.bincount(rows, minlength=n_tri).astype(np.float64)
-        self._deg = np.where(self._fixed_tri, 1.0, np.maximum(deg, 1.0))
+        self._deg_full = deg
         self._tree_levels = self._spanning_tree(rows, cols, n_tri)
         # the scalar Laplacian of the dual graph (anchors fixed): with the frames rotated by
         # the warm start the connection Laplacian is close to it, so its multigrid
@@ -266,6 +302,8 @@ class MeshClosure:
         self.fixed_vertices = fixed
         self._fixed_vert = np.zeros(n, dtype=bool)
         self._fixed_vert[fixed] = True
+        self._vertex_tri_comp = np.zeros(n, dtype=np.int64)
+        self._vertex_tri_comp[tris.reshape(-1)] = np.repeat(self.tri_comp, 3)
         self.laplacian = lap
         # vertex spanning tree over the triangle edges: entry e < 3T walks edge e forwards
         n_dir = a.size
@@ -277,8 +315,16 @@ class MeshClosure:
     # -- per in-between -------------------------------------------------------------------
 
     def relative_rotations(self, f):
-        """Interpolated relative rotations R_kl(f) (P, 3, 3) of the adjacent pairs."""
-        return fr.matrix_from_quat(fr.quat_slerp(self.rel_q0, self.rel_q1, f))
+        """Interpolated relative rotations R_kl(f) (P, 3, 3) of the adjacent pairs.
+
+        Quaternion slerp along the shorter arc (as ``frames.quat_slerp``, with the arc
+        constants computed once per MeshClosure).
+        """
+        om = self._omega
+        s = np.sinc(om / np.pi)  # sin(a w) / sin(w) = a sinc(a w) / sinc(w), fine as w -> 0
+        w0 = (1.0 - f) * np.sinc((1.0 - f) * om / np.pi) / s
+        w1 = f * np.sinc(f * om / np.pi) / s
+        return fr.matrix_from_quat(w0[:, None] * self.rel_q0 + w1[:, None] * self._q1_short)
 
     def local_edges(self, f):
         """In-frame edge vectors (T, 2, 3) of p1 - p0, p2 - p0 at f (side lengths blended)."""
@@ -286,16 +332,11 @@ class MeshClosure:
         return local_edges_from_lengths(lengths)
 
     def _frame_matrix(self, f, rel):
-        n_tri = self.n_triangles
+        """The connection Laplacian at f (no anchors eliminated): BlockELLMatrix."""
         off = np.concatenate([-rel, -np.swapaxes(rel, 1, 2)])
-        full_blocks = np.zeros((self._nbr.shape[0], n_tri, 3, 3))
-        full_blocks[self._slot, self._row] = off
-        diag = self._deg[:, None, None] * np.eye(3)
-        deg_full = np.bincount(self._row, minlength=n_tri).astype(np.float64)
-        full = sparse.BlockELLMatrix(deg_full[:, None, None] * np.eye(3), self._nbr, full_blocks)
-        blocks = full_blocks.copy()
-        blocks[self._slot[~self._keep_entry], self._row[~self._keep_entry]] = 0.0
-        return full, sparse.BlockELLMatrix(diag, self._nbr, blocks)
+        blocks = np.zeros((self._nbr.shape[0], self.n_triangles, 3, 3))
+        blocks[self._slot, self._row] = off
+        return sparse.BlockELLMatrix(self._deg_full, self._nbr, blocks)
 
     def _anchor_frames(self, f, initial):
         """Frames the anchor triangles are held at: those of ``initial``, else key slerp."""
@@ -320,42 +361,56 @@ class MeshClosure:
     def solve_frames(self, f, initial=None):
         """Least-squares frames at blend value f.
 
-        Returns (frames (T, 3, 3) placed with the anchors' frames, raw G = F^T relative to
-        the anchors, kept as the warm start of the next solve).
+        Returns frames (T, 3, 3) placed with the anchors' frames (those of ``initial``).
         """
         rel = self.relative_rotations(f)
-        full, fixed_mat = self._frame_matrix(f, rel)
+        full = self._frame_matrix(f, rel)
+        free = ~self._fixed_tri[:, None, None]
+
+        def fixed_matvec(x):
+            # x is zero on the anchors (PCG keeps it so: residuals and preconditioned
+            # residuals vanish there), so the product restricted to the free rows is that of
+            # the matrix with the anchors eliminated
+            return full.matvec(x) * free
+
         # Solve with every anchor frame at the identity (an intrinsic, placement-free choice:
         # the rows of F are then coordinates in the anchor's own frame), rotate at the end.
+        # The rows of F decouple (columns of G = F^T): solve for two, the third is their
+        # cross product, which the projection onto SO(3) needs anyway. Two thirds of the work.
         anchor_final = self._anchor_frames(f, initial)
         anchor = np.broadcast_to(np.eye(3), anchor_final.shape)
-        tree = np.swapaxes(self.propagated_frames(f, anchor, rel), 1, 2)
+        tree_full = np.swapaxes(self.propagated_frames(f, anchor, rel), 1, 2)  # G = F^T
+        tree = np.ascontiguousarray(tree_full[..., :2])
         candidates = [tree]
-        if self._prev is not None:
-            candidates.append(self._prev[0])
-        # warm start: the candidate with the smallest residual, anchors set exactly
+        if self._prev is not None:  # a bake: the previous frame's correction of its tree
+            candidates.append(tree + self._prev[0])  # (placement-free: anchors at I)
         best, best_res, best_norm = None, None, np.inf
-        for cand in candidates:  # both are anchored at the identity already
-            res = -full.matvec(cand)
-            res[self._fixed_tri] = 0.0
+        for cand in candidates:  # anchored at the identity, like the solution
+            res = -full.matvec(cand) * free
             norm = float(np.sqrt(np.sum(res * res)))
             if norm < best_norm:
                 best, best_res, best_norm = cand, res, norm
-        # Solve A' delta = r with delta = 0 on the anchors (residual form of the elimination).
-        # The rows of F decouple (columns of G): solve for two, the third is their cross
-        # product, which the projection onto SO(3) needs anyway. Two thirds of the work.
+        # solve A' delta = r with delta = 0 on the anchors (residual form of the elimination)
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
-        best_norm = float(np.sqrt(np.sum(best_res[..., :2] ** 2)))
-        precond = self._frame_precond(tree)
-        delta, info = sparse.pcg(fixed_mat.matvec, np.ascontiguousarray(best_res[..., :2]),
-                                 precond=precond, tol=0.0, atol=self.tol * scale,
-                                 maxiter=self.frame_maxiter)
-        rows01 = np.swapaxes(best[..., :2] + delta, 1, 2)  # (T, 2, 3): rows 0 and 1 of F
-        f_raw = np.concatenate([rows01, np.cross(rows01[:, 0], rows01[:, 1])[:, None]], axis=1)
+        precond = self._frame_precond(tree_full)
+        delta, info = sparse.pcg(fixed_matvec, best_res, precond=precond, tol=0.0,
+                                 atol=self.tol * scale, maxiter=self.frame_maxiter)
+        solution = best + delta
+        self._frame_correction = solution - tree  # the next frame of a bake starts from it
+        self._anchor_final = anchor_final
+        rows01 = np.swapaxes(solution, 1, 2)  # (T, 2, 3): rows 0 and 1 of F
         self.last_report["frames"] = self._solve_report(info, best_norm, scale)
-        frames = project_rotations(f_raw)
+        frames = rotations_from_two_rows(rows01)
         placed = np.matmul(anchor_final[self.tri_comp], frames)
-        return placed, np.swapaxes(frames, 1, 2)
+        return placed
+
+    def _to_anchor(self, vectors, inverse=False):
+        """Vectors (n, 3) per vertex into (or back from) their component's anchor frame."""
+        rot = self._anchor_final
+        if rot.shape[0] == 1:
+            return vectors @ rot[0].T if inverse else vectors @ rot[0]
+        r = rot[self._vertex_tri_comp]
+        return np.einsum("nij,nj->ni" if inverse else "nji,nj->ni", r, vectors)
 
     @staticmethod
     def _solve_report(info, start_norm, scale):
@@ -379,15 +434,14 @@ class MeshClosure:
         else:
             x0 = (1.0 - f) * self.v0 + f * self.v1
         # candidates (fixed vertices at x0's): x0 itself, the frames' edge vectors integrated
-        # along the vertex tree, and the previous solve of a bake
+        # along the vertex tree, and in a bake that tree plus the previous frame's correction
+        # (kept in the anchors' frames, so it follows the placement)
         tree = x0.copy()
         for child, parent, e, sign in self._vertex_tree:  # loop over levels
             tree[child] = tree[parent] + sign[:, None] * d[e]
         cands = [x0, tree]
         if self._prev is not None:
-            prev = self._prev[1]
-            shift = x0[self.fixed_vertices] - prev[self.fixed_vertices]
-            cands.append(prev + shift[self.vert_comp])
+            cands.append(tree + self._to_anchor(self._prev[1], inverse=True))
         best, best_res, best_norm = None, None, np.inf
         for cand in cands:
             res = rhs - self.laplacian.matvec(cand)
@@ -400,7 +454,9 @@ class MeshClosure:
                                  precond=self.position_precond, tol=0.0,
                                  atol=self.tol * scale, maxiter=self.maxiter)
         self.last_report["positions"] = self._solve_report(info, best_norm, scale)
-        return best + delta
+        x = best + delta
+        self._position_correction = self._to_anchor(x - tree)
+        return x
 
     def solve(self, f, initial=None, *, fit_initial=True):
         """Closed in-between at blend value f (a float; f(t), not t).
@@ -423,9 +479,9 @@ class MeshClosure:
         self.last_report = {"f": f}
         if self.n_triangles == 0:
             return (1.0 - f) * self.v0 + f * self.v1 if initial is None else initial.copy()
-        frames, g = self.solve_frames(f, initial)
+        frames = self.solve_frames(f, initial)
         x = self.solve_positions(f, frames, initial)
-        self._prev = (g, x)
+        self._prev = (self._frame_correction, self._position_correction)
         in_tri = np.zeros(self.n_vertices, dtype=bool)
         in_tri[self.tris.reshape(-1)] = True
         if initial is not None:

@@ -157,8 +157,10 @@ class CSRMatrix:
 class BlockELLMatrix:
     """A square matrix of ``b x b`` blocks: one diagonal block per row plus off-diagonal slots.
 
-    ``diag`` (n, b, b); ``neighbours`` (S, n) column indices of the off-diagonal slots (padding
-    slots point at the row itself and hold zero blocks); ``blocks`` (S, n, b, b).
+    ``diag`` (n, b, b), or (n,) for diagonal blocks that are multiples of the identity (a
+    connection Laplacian's: then the product skips a batched matmul); ``neighbours`` (S, n)
+    column indices of the off-diagonal slots (padding slots point at the row itself and hold
+    zero blocks); ``blocks`` (S, n, b, b).
     """
 
     diag: np.ndarray
@@ -194,7 +196,10 @@ class BlockELLMatrix:
         vec = x.ndim == 2
         if vec:
             x = x[..., None]
-        out = np.matmul(self.diag, x)
+        if self.diag.ndim == 1:
+            out = self.diag[:, None, None] * x
+        else:
+            out = np.matmul(self.diag, x)
         for s in range(self.neighbours.shape[0]):
             out += np.matmul(self.blocks[s], np.take(x, self.neighbours[s], axis=0))
         return out[..., 0] if vec else out
@@ -243,7 +248,7 @@ def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0):
         precond = lambda r: r  # noqa: E731
     b_norm = np.sqrt(_dot(b, b))
     threshold = np.maximum(tol * b_norm, atol)
-    r = b - matvec(x)
+    r = b.copy() if x0 is None else b - matvec(x)  # no product for a zero start
     r_norm = np.sqrt(_dot(r, r))
     active = r_norm > threshold
     it = 0

@@ -157,11 +157,12 @@ def test_strip_rolled_into_a_full_circle_unrolls_halfway():
 
 
 def test_closure_beats_marching_and_linear_on_a_bent_cylinder():
-    pts, tris = cylinder(24, 48)
+    """A long elbow (bend radius >= 2 tube radii), so that the keys are close to isometric."""
+    pts, tris = cylinder(24, 64, h=6.0)
     for degrees in (90, 150, 270):
         angle = np.radians(degrees)
-        v0, v1 = pts, skin_bend(pts, angle)
-        truth = skin_bend(pts, angle / 2)
+        v0, v1 = pts, skin_bend(pts, angle, h=6.0, width=3.0)
+        truth = skin_bend(pts, angle / 2, h=6.0, width=3.0)
         guess = march(v0, v1, tris, 0.5)
         x = MeshClosure(v0, v1, tris).solve(0.5, initial=guess)
         linear = 0.5 * (v0 + v1)
