@@ -71,8 +71,6 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
         _log_draw(self)
         layout = self.layout
         settings = context.scene.intrinsic_morph
-        if not settings.defaults_loaded and preferences.addon_preferences(context) is not None:
-            layout.operator("intrinsic_morph.load_defaults", icon="PREFERENCES")
 
         problem = bake_job.selection_problem(context)
         box = layout.box()
@@ -101,9 +99,10 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
 
         if settings.report:
             box = layout.box()
-            box.label(text="Last bake (worst frame):")
+            box.label(text="Last bake (worst frame):", icon="INFO")
+            grid = box.grid_flow(columns=2, even_columns=True, align=True)
             for part in settings.report.split(", "):
-                box.label(text=part)
+                grid.label(text=part)
 
 
 class INTRINSIC_MORPH_OT_load_defaults(bpy.types.Operator):
@@ -130,6 +129,8 @@ class VIEW3D_MT_intrinsic_morph(bpy.types.Menu):
         layout.operator("intrinsic_morph.bake", icon="RENDER_ANIMATION")
         layout.operator("intrinsic_morph.clear", icon="TRASH")
         layout.operator("intrinsic_morph.preview", icon="HIDE_OFF")
+        layout.separator()
+        layout.operator("intrinsic_morph.load_defaults", icon="PREFERENCES")
 
 
 def _object_menu(self, context):

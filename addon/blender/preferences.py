@@ -46,4 +46,24 @@ class MorphPreferences(bpy.types.AddonPreferences):
             layout.prop(self, name)
 
 
+@bpy.app.handlers.persistent
+def _load_defaults_into_scenes(*_args):
+    """After a file loads, give scenes that never had them the preference defaults."""
+    if addon_preferences() is None:
+        return
+    for scene in bpy.data.scenes:
+        settings = getattr(scene, "intrinsic_morph", None)
+        if settings is not None and not settings.defaults_loaded:
+            load_defaults(settings)
+
+
 classes = (MorphPreferences,)
+
+
+def register():
+    bpy.app.handlers.load_post.append(_load_defaults_into_scenes)
+
+
+def unregister():
+    if _load_defaults_into_scenes in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_load_defaults_into_scenes)

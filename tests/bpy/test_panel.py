@@ -25,7 +25,7 @@ class RecordingLayout:
     def _child(self, *args, **kwargs):
         return RecordingLayout(self.record)
 
-    row = column = box = split = _child
+    row = column = box = split = grid_flow = _child
 
     def prop(self, holder, name, **kwargs):
         assert hasattr(holder, name) or name in holder.bl_rna.properties, name
@@ -128,15 +128,19 @@ def test_preview_refuses_a_bad_pair(empty_scene):
 
 def test_preferences_defaults_reach_new_scene_settings(empty_scene, extension):
     prefs = bpy.context.preferences.addons[extension.module_name].preferences
-    prefs.count = 11
-    prefs.method = "LINEAR"
+    prefs.count, prefs.method, prefs.frame_end = 11, "LINEAR", 40
     try:
-        settings = empty_scene.intrinsic_morph
-        assert not settings.defaults_loaded
+        # A file loaded after the preferences changed starts from them (load_post handler)...
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        settings = bpy.context.scene.intrinsic_morph
+        assert (settings.count, settings.method, settings.frame_end) == (11, "LINEAR", 40)
+        assert settings.defaults_loaded
+        # ...and keeps its own settings afterwards; Load Morph Defaults brings them back.
+        settings.count = 3
         bpy.ops.intrinsic_morph.load_defaults()
-        assert (settings.count, settings.method, settings.defaults_loaded) == (11, "LINEAR", True)
+        assert settings.count == 11
     finally:
-        prefs.count, prefs.method = 5, "MSI"
+        prefs.count, prefs.method, prefs.frame_end = 5, "MSI", 25
 
 
 def test_operators_are_in_the_object_menu_for_f3_search(extension):
@@ -144,7 +148,7 @@ def test_operators_are_in_the_object_menu_for_f3_search(extension):
     fake = type("FakeMenu", (), {"layout": RecordingLayout(record)})()
     bpy.types.VIEW3D_MT_intrinsic_morph.draw(fake, bpy.context)
     assert record["operators"] == ["intrinsic_morph.bake", "intrinsic_morph.clear",
-                                   "intrinsic_morph.preview"]
+                                   "intrinsic_morph.preview", "intrinsic_morph.load_defaults"]
     assert any(getattr(f, "__name__", "") == "_object_menu"
                for f in bpy.types.VIEW3D_MT_object._dyn_ui_initialize())
     for name in ("bake", "clear", "preview"):
