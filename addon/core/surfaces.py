@@ -169,11 +169,14 @@ def tyre_profile(count=96, major_radius=1.0, minor_radius=0.35, grooves=8, depth
     """Closed cross-section (r, z) of a tyre with circular grooves, for ``revolution``.
 
     A circle of radius ``minor_radius`` around (major_radius, 0) whose radius is modulated by
-    ``depth cos(grooves s)`` on the outer half (the tread), so revolving it gives a ring
+    ``depth cos(2 grooves s)`` on the outer half (the tread), so revolving it gives a ring
     surface with circular grooves (the target of colour plate 19.6.1). Use it with
-    ``closed=True``. The first point is on the outer equator, and the profile runs upwards
-    (counter-clockwise in the (r, z) plane), so the normals point outwards.
-    Returns (count, 2) float64 (the closing point is not repeated).
+    ``closed=True``. The first point is on the inner equator (nearest the axis) and the
+    profile runs down, out, up and back (counter-clockwise in the (r, z) plane, so the
+    normals point outwards). That start matches ``gourd_profile``: the gourd's axis, where
+    its meridians begin and end, opens into the tyre's hole, which blends far better than
+    any other start (try ``shift_grid`` along v to see). Returns (count, 2) float64 (the
+    closing point is not repeated).
     """
     count = _count("count", count, 3)
     major = _positive("tyre_profile", "major_radius", major_radius)
@@ -182,7 +185,7 @@ def tyre_profile(count=96, major_radius=1.0, minor_radius=0.35, grooves=8, depth
         _fail("tyre_profile", f"minor_radius {minor} must be smaller than major_radius {major}")
     grooves = _count("grooves", grooves, 0)
     depth = float(depth)
-    s = np.arange(count) * (TWO_PI / count)
+    s = np.pi + np.arange(count) * (TWO_PI / count)
     tread = np.clip(np.cos(s), 0.0, None) ** 2  # grooves only where the tyre meets the road
     radius = minor * (1.0 + depth * tread * np.cos(grooves * s * 2.0))
     return np.stack([major + radius * np.cos(s), radius * np.sin(s)], axis=1)

@@ -464,6 +464,25 @@ def test_profiles_are_documented_shapes():
     assert lower > upper > waist > 0
     tyre = sf.tyre_profile(count=64, major_radius=1.0, minor_radius=0.3)
     assert tyre.shape == (64, 2) and tyre[:, 0].min() > 0.6
+    assert np.isclose(tyre[0, 0], tyre[:, 0].min()) and tyre[1, 1] < 0  # inner equator, down
+    area = 0.5 * np.sum(tyre[:, 0] * np.roll(tyre[:, 1], -1) - np.roll(tyre[:, 0], -1) * tyre[:, 1])
+    assert area > 0  # counter-clockwise in (r, z): outward normals
+
+
+def test_gourd_to_tyre_blends_without_crack():
+    """The pair of colour plate 19.6.1 as the sample scene builds it (u welded, v open)."""
+    g0 = sample_surface("revolution", 24, 16, profile=sf.gourd_profile(), pole_offset=0.01)
+    g1 = sample_surface("revolution", 24, 16, profile=sf.tyre_profile(), closed=True,
+                        pole_offset=0.01)
+    assert sf.common_seams(g0, g1) == (True, False)
+    out = sf.blend_surface_grids(g0, g1, [0.0, 0.25, 0.5, 0.75, 1.0])
+    assert np.abs(out[0] - g0).max() < 1e-9 and np.abs(out[-1] - g1).max() < 1e-9
+    assert np.array_equal(out[:, 0], out[:, -1])  # the common u seam stays closed
+    faces = sf.grid_faces(25, 17)
+    for k, t in enumerate([0.25, 0.5, 0.75], start=1):
+        report = quality_report(out[k].reshape(-1, 3), g0.reshape(-1, 3), g1.reshape(-1, 3),
+                                faces, t)
+        assert report["edge_rms"] < 0.15 and report["flipped"] == 0, (t, report)
 
 
 def test_ruled_between_polylines_of_different_counts():
