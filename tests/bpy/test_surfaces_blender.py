@@ -245,3 +245,22 @@ def test_default_pair_is_the_gourd_and_the_tyre(empty_scene):
     assert np.abs(tgt - expected1.reshape(-1, 3)).max() < 1e-6
     assert op(m=24, n=16, weld=False, source_name="Open") == {"FINISHED"}
     assert len(bpy.data.objects["Open"].data.vertices) == 25 * 17
+
+
+def test_the_pair_bakes_into_a_crack_free_morph(empty_scene):
+    """End to end: Make Compatible Pair, then the add-on's MSI bake on the two meshes."""
+    assert getattr(bpy.ops.intrinsic_morph, OP)(m=16, n=12, gap=0.0) == {"FINISHED"}
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    result = bpy.ops.intrinsic_morph.bake(method="MSI", count=3, frame_start=1, frame_end=5,
+                                          output="SHAPE_KEYS")
+    assert result == {"FINISHED"}
+    keys = source.data.shape_keys.key_blocks
+    target_co, _, _ = mesh_arrays(target)
+    final = np.empty(len(target_co) * 3, dtype=np.float32)
+    keys["Morph Target"].points.foreach_get("co", final)
+    assert np.abs(final.reshape(-1, 3) - target_co).max() < 1e-4
+    for name in ("Morph 01", "Morph 02", "Morph 03"):
+        co = np.empty(len(target_co) * 3, dtype=np.float32)
+        keys[name].points.foreach_get("co", co)
+        grid = co.reshape(16, 13, 3)  # u welded: the seam is shared, v is open
+        assert np.isfinite(grid).all() and np.ptp(grid.reshape(-1, 3), axis=0).min() > 0.3
