@@ -18,6 +18,16 @@ import numpy as np
 from . import io_mesh, outputs, properties
 from ..core.errors import MorphError
 
+# What a bake can raise that is the input's fault or a missing engine part, not a bug.
+BAKE_ERRORS = (MorphError, ValueError, OSError, ImportError)
+
+
+def error_message(err):
+    if isinstance(err, ImportError):
+        return f"This build lacks a part of the engine: {err}"
+    return str(err)
+
+
 # Core names of the panel's enum items.
 BLEND_SPECS = {"LINEAR": "linear", "SMOOTHSTEP": "smoothstep", "EASE_IN": "ease_in",
                "EASE_OUT": "ease_out", "EASE_IN_OUT": "ease_in_out"}

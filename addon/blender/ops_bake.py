@@ -12,8 +12,8 @@ import bpy
 from bpy.props import BoolProperty
 
 from . import outputs, properties
-from .bake_job import bake, options_of, prepare_job, print_progress, selection_problem, write_job
-from ..core.errors import MorphError
+from .bake_job import (BAKE_ERRORS, bake, error_message, options_of, prepare_job,
+                       print_progress, selection_problem, write_job)
 
 
 # --------------------------------------------------------------------------- operators
@@ -54,11 +54,8 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         progress = None if not bpy.app.background else print_progress
         try:
             summary = bake(context, options_of(self), progress)
-        except (MorphError, ValueError, OSError) as err:
-            self.report({"ERROR"}, str(err))
-            return {"CANCELLED"}
-        except ImportError as err:  # an engine part this build does not have yet
-            self.report({"ERROR"}, f"This build lacks a part of the engine: {err}")
+        except BAKE_ERRORS as err:
+            self.report({"ERROR"}, error_message(err))
             return {"CANCELLED"}
         self.report({"INFO"}, summary)
         return {"FINISHED"}
@@ -73,8 +70,8 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             return self.execute(context)
         try:
             self._job = prepare_job(context, options_of(self))
-        except (MorphError, ValueError, OSError) as err:
-            self.report({"ERROR"}, str(err))
+        except BAKE_ERRORS as err:
+            self.report({"ERROR"}, error_message(err))
             return {"CANCELLED"}
         self._steps = self._job.steps()
         wm = context.window_manager
@@ -95,22 +92,27 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             while time.perf_counter() < deadline:
                 i = next(self._steps)
                 context.window_manager.progress_update(i + 1)
+            if context.workspace is not None:
+                context.workspace.status_text_set(
+                    f"Morph: frame {i + 1} of {len(self._job.times)} computed (Esc to cancel)")
         except StopIteration:
             self._finish(context)
             try:
                 summary = write_job(context, self._job)
-            except (MorphError, ValueError, OSError) as err:
-                self.report({"ERROR"}, str(err))
+            except BAKE_ERRORS as err:
+                self.report({"ERROR"}, error_message(err))
                 return {"CANCELLED"}
             self.report({"INFO"}, summary)
             return {"FINISHED"}
-        except (MorphError, ValueError, OSError) as err:
+        except BAKE_ERRORS as err:
             self._finish(context)
-            self.report({"ERROR"}, str(err))
+            self.report({"ERROR"}, error_message(err))
             return {"CANCELLED"}
         return {"RUNNING_MODAL"}
 
     def _finish(self, context):
+        if context.workspace is not None:
+            context.workspace.status_text_set(None)
         wm = context.window_manager
         if self._timer is not None:
             wm.event_timer_remove(self._timer)

@@ -11,7 +11,6 @@ import numpy as np
 from bpy.props import EnumProperty
 
 from . import bake_job, io_mesh
-from ..core.errors import MorphError
 
 PREVIEW_TAG = "intrinsic_morph_preview"
 
@@ -125,8 +124,8 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
             return {"FINISHED"}
         try:
             start_preview(context, bake_job.options_of(settings))
-        except (MorphError, ValueError) as err:
-            self.report({"ERROR"}, str(err))
+        except bake_job.BAKE_ERRORS as err:
+            self.report({"ERROR"}, bake_job.error_message(err))
             return {"CANCELLED"}
         return {"FINISHED"}
 
