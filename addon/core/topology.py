@@ -177,7 +177,10 @@ def unique_edges(faces, n_vertices=None, return_inverse=False):
         edges = np.zeros((0, 2), dtype=np.int64)
         inverse = np.zeros(0, dtype=np.int64)
     else:
-        edges, inverse = np.unique(pairs, axis=0, return_inverse=True)
+        # one int64 key per edge: much faster than np.unique(axis=0)
+        span = int(pairs.max()) + 1
+        keys, inverse = np.unique(pairs[:, 0] * span + pairs[:, 1], return_inverse=True)
+        edges = np.stack([keys // span, keys % span], axis=1)
         inverse = inverse.reshape(-1)
     return (edges, inverse) if return_inverse else edges
 

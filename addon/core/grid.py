@@ -1,0 +1,313 @@
+"""Quad grids (19.4) and Bezier triangle nets (19.5.1) by MSI.
+
+Both structures place every node from three earlier nodes, by its spherical coordinates in
+their local frame ``<A, B, C>`` (origin C, definition 19.3.1). With node (i, j):
+
+* interior nodes (i, j >= 1): ``<P_{i-1,j}, P_{i-1,j-1}, P_{i,j-1}>`` (notes, errata 3; for
+  a net P_{i,j,k} with k = n - i - j this is ``<P_{i-1,j,k+1}, P_{i-1,j-1,k+2},
+  P_{i,j-1,k+1}>``, errata 4);
+* boundary rows and columns are chains (definition 19.3.1): P_{i,0} in
+  ``<P_{i-3,0}, P_{i-2,0}, P_{i-1,0}>`` with P_{-1,0} = P_{0,1}, and P_{0,j} in
+  ``<P_{0,j-3}, P_{0,j-2}, P_{0,j-1}>`` with P_{0,-1} = P_{1,0};
+* the three initial nodes P_00, P_01, P_10 keep ``rho_01``, ``rho_10`` and the angle gamma at
+  P_00 (19.4.1 / 19.5.1); their frame (origin P_00, X towards P_01, Z the normal of the
+  three) is the anchor frame of the chapter.
+
+Each node depends only on nodes with a smaller i + j, so decoding is one vectorized step per
+anti-diagonal (m + n steps for a grid, n for a net). Collinear frames (a straight boundary
+row, a flat degenerate cell): the frame that placed C is reused, turned onto the new X axis
+(the chapter's T_i := T_{i-1}), in encoding and decoding alike.
+
+Point order: a grid is an array (m + 1, n + 1, 3), node (i, j) at ``[i, j]``. A Bezier net of
+degree n is an array ((n + 1)(n + 2) / 2, 3) of P_{i,j,k} in lexicographic order of (i, j)
+with k = n - i - j: P_{0,0,n}, P_{0,1,n-1}, ..., P_{0,n,0}, P_{1,0,n-1}, ..., P_{n,0,0}
+(see :func:`net_index`). Results come back in the same order.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import frames
+from .errors import MorphError
+from .marching import fallback_frames, lerp_spherical
+
+__all__ = [
+    "TriplePlan",
+    "grid_plan",
+    "net_plan",
+    "net_index",
+    "grid_triangles",
+    "net_triangles",
+    "encode_triples",
+    "decode_triples",
+    "blend_grid",
+    "blend_bezier_net",
+]
+
+
+@dataclass(frozen=True)
+class TriplePlan:
+    """Nodes placed from three earlier nodes: ``root`` (r0, r1, r2), then ``order`` with
+    ``parents`` (A, B, C) per node, level by level (``level_starts``)."""
+
+    n_vertices: int
+    root: np.ndarray  # (3,)
+    order: np.ndarray  # (M,)
+    parents: np.ndarray  # (M, 3)
+    level_starts: np.ndarray  # (L + 1,)
+
+    @property
+    def n_levels(self):
+        return self.level_starts.size - 1
+
+
+def _lattice_plan(nodes_ij, index):
+    """Plan for a set of (i, j) nodes containing (0, 0), (0, 1), (1, 0); ``index(i, j)``
+    maps node coordinates to flat indices."""
+    i, j = nodes_ij[:, 0], nodes_ij[:, 1]
+    root = np.array([index(0, 0), index(0, 1), index(1, 0)], dtype=np.int64)
+    rest = ~(((i == 0) & (j <= 1)) | ((i == 1) & (j == 0)))
+    i, j = i[rest], j[rest]
+    a = np.empty(i.size, dtype=np.int64)
+    b = np.empty_like(a)
+    c = np.empty_like(a)
+    inner = (i >= 1) & (j >= 1)
+    a[inner] = index(i[inner] - 1, j[inner])
+    b[inner] = index(i[inner] - 1, j[inner] - 1)
+    c[inner] = index(i[inner], j[inner] - 1)
+
+    def chain(k, at):  # node k - 3, k - 2, k - 1 of a boundary chain, with the -1 node mapped
+        def node(m):
+            return np.where(m >= 0, at(np.maximum(m, 0)), at_minus_one)
+        return node(k - 3), node(k - 2), node(k - 1)
+
+    col = (j == 0) & (i >= 2)
+    at_minus_one = index(0, 1)  # P_{-1,0} = P_{0,1}
+    a[col], b[col], c[col] = chain(i[col], lambda m: index(m, 0))
+    row = (i == 0) & (j >= 2)
+    at_minus_one = index(1, 0)  # P_{0,-1} = P_{1,0}
+    a[row], b[row], c[row] = chain(j[row], lambda m: index(0, m))
+    level = i + j
+    order_idx = np.argsort(level, kind="stable")
+    level = level[order_idx]
+    flat = index(i, j)[order_idx]
+    parents = np.stack([a, b, c], axis=1)[order_idx]
+    _, counts = np.unique(level, return_counts=True)
+    starts = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    return root, flat.astype(np.int64), parents, starts
+
+
+def grid_plan(m, n):
+    """Plan of a grid with nodes (i, j), i = 0..m, j = 0..n (m, n >= 1)."""
+    if m < 1 or n < 1:
+        raise MorphError(f"a quad grid needs at least 2 x 2 nodes, got {m + 1} x {n + 1}")
+    ii, jj = np.meshgrid(np.arange(m + 1), np.arange(n + 1), indexing="ij")
+    nodes = np.stack([ii.ravel(), jj.ravel()], axis=1)
+    root, order, parents, starts = _lattice_plan(nodes, lambda i, j: i * (n + 1) + j)
+    return TriplePlan((m + 1) * (n + 1), root, order, parents, starts)
+
+
+def net_index(degree, i, j):
+    """Flat index of P_{i,j,degree-i-j} in the lexicographic (i, j) order."""
+    i = np.asarray(i)
+    return i * (degree + 1) - (i * (i - 1)) // 2 + np.asarray(j)
+
+
+def net_plan(degree):
+    """Plan of a Bezier triangle net of the given degree (>= 1)."""
+    if degree < 1:
+        raise MorphError(f"a Bezier triangle net needs degree >= 1, got {degree}")
+    nodes = np.array([(i, j) for i in range(degree + 1) for j in range(degree + 1 - i)])
+    root, order, parents, starts = _lattice_plan(nodes, lambda i, j: net_index(degree, i, j))
+    return TriplePlan(len(nodes), root, order, parents, starts)
+
+
+def grid_triangles(m, n):
+    """Triangles of a grid's cells: (P_ij, P_i,j+1, P_i+1,j), (P_i+1,j+1, P_i+1,j, P_i,j+1)."""
+    ii, jj = np.meshgrid(np.arange(m), np.arange(n), indexing="ij")
+    a = (ii * (n + 1) + jj).ravel()
+    right, down = a + 1, a + n + 1
+    return np.concatenate([np.stack([a, right, down], 1), np.stack([down + 1, down, right], 1)])
+
+
+def net_triangles(degree):
+    """Triangles of a Bezier net: (i, j), (i, j+1), (i+1, j) and (i+1, j+1), (i+1, j), (i, j+1)."""
+    up = [(i, j) for i in range(degree) for j in range(degree - i)]
+    down = [(i, j) for i in range(degree - 1) for j in range(degree - 1 - i)]
+    up = np.array(up).reshape(-1, 2)
+    down = np.array(down).reshape(-1, 2)
+    ix = lambda i, j: net_index(degree, i, j)  # noqa: E731
+    t_up = np.stack([ix(up[:, 0], up[:, 1]), ix(up[:, 0], up[:, 1] + 1), ix(up[:, 0] + 1, up[:, 1])], 1)
+    if down.size == 0:
+        return t_up
+    t_down = np.stack([ix(down[:, 0] + 1, down[:, 1] + 1), ix(down[:, 0] + 1, down[:, 1]),
+                       ix(down[:, 0], down[:, 1] + 1)], 1)
+    return np.concatenate([t_up, t_down])
+
+
+# --- encoding and decoding ----------------------------------------------------------------
+
+
+def _root_frame(r0, r1, r2):
+    # frame_from_points(a, b, c): X = unit(c - b), Z = unit((b - a) x (c - b))
+    rot, _ = frames.frame_from_points(r2[None], r0[None], r1[None])
+    return rot[0]
+
+
+def encode_triples(plan, p):
+    """Intrinsic set of ``p`` (N, 3): (root shape (3,), spherical coordinates (M, 3))."""
+    p = np.asarray(p, dtype=np.float64)
+    r0, r1, r2 = p[plan.root]
+    e1, e2 = r1 - r0, r2 - r0
+    gamma = np.arctan2(np.linalg.norm(np.cross(e1, e2)), np.dot(e1, e2))
+    root_shape = np.array([np.linalg.norm(e1), np.linalg.norm(e2), gamma])
+    vf = np.broadcast_to(np.eye(3), (plan.n_vertices, 3, 3)).copy()
+    vf[plan.root] = _root_frame(r0, r1, r2)
+    A, B, C = (p[plan.parents[:, k]] for k in range(3))
+    rot, valid = frames.frame_from_points(A, B, C)
+    vf[plan.order] = rot
+    bad = np.flatnonzero(~valid)
+    if bad.size:  # degenerate frames need their predecessor's resolved frame: by levels
+        level_of = np.searchsorted(plan.level_starts, bad, side="right") - 1
+        for level in np.unique(level_of):
+            idx = bad[level_of == level]
+            rot[idx] = fallback_frames(rot[idx], valid[idx], C[idx] - B[idx],
+                                       vf[plan.parents[idx, 2]])
+            vf[plan.order[idx]] = rot[idx]
+    local = np.einsum("nji,nj->ni", rot, p[plan.order] - C)
+    return root_shape, np.stack(frames.to_spherical(local), axis=1)
+
+
+def decode_triples(plan, root_shape, sph):
+    """Positions (N, 3) from an intrinsic set, root at the origin with the world frame."""
+    p = np.zeros((plan.n_vertices, 3))
+    vf = np.broadcast_to(np.eye(3), (plan.n_vertices, 3, 3)).copy()
+    rho01, rho10, gamma = root_shape
+    p[plan.root[1]] = (rho01, 0.0, 0.0)
+    p[plan.root[2]] = (rho10 * np.cos(gamma), rho10 * np.sin(gamma), 0.0)
+    local = frames.from_spherical(sph[:, 0], sph[:, 1], sph[:, 2])
+    pa, pb, pc = plan.parents[:, 0], plan.parents[:, 1], plan.parents[:, 2]
+    for level in range(plan.n_levels):  # anti-diagonals
+        s, e = plan.level_starts[level], plan.level_starts[level + 1]
+        A, B, C = p[pa[s:e]], p[pb[s:e]], p[pc[s:e]]
+        rot, valid = frames.frame_from_points(A, B, C)
+        rot = fallback_frames(rot, valid, C - B, vf[pc[s:e]])
+        vf[plan.order[s:e]] = rot
+        p[plan.order[s:e]] = C + np.einsum("kij,kj->ki", rot, local[s:e])
+    return p
+
+
+# --- facades ----------------------------------------------------------------------------------
+
+
+def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor_index, name):
+    from . import anchor as anc
+    from .blend_functions import blend_function
+    from .mesh import METHODS, anchor_frame, anchor_triangle
+
+    if method not in METHODS:
+        raise MorphError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    mode = anc.check_anchor_mode(anchor)
+    f_of = blend_function(blend)
+    n = p0.shape[0]
+    if isinstance(anchor_index, bool) or not isinstance(anchor_index, (int, np.integer)) \
+            or not 0 <= anchor_index < n:
+        raise MorphError(f"{name}: anchor_index must be an integer in 0..{n - 1}, got {anchor_index!r}")
+    scalar = np.ndim(t) == 0
+    fs = np.atleast_1d(np.asarray(f_of(t), dtype=np.float64)).reshape(-1)
+    if method == "linear":
+        out = (1.0 - fs)[:, None, None] * p0 + fs[:, None, None] * p1
+        return out[0] if scalar else out
+    codes = [encode_triples(plan, p) for p in (p0, p1)]
+    solver = None
+    if closure:
+        try:
+            from .mesh_closure import MeshClosure
+        except ImportError as err:
+            raise MorphError(f"closure=True needs core.mesh_closure ({err}); pass closure=False") from None
+        solver = MeshClosure(p0, p1, tris)
+    shapes = []
+    for f in fs:  # loop over times
+        shape = decode_triples(plan, (1 - f) * codes[0][0] + f * codes[1][0],
+                               lerp_spherical(codes[0][1], codes[1][1], f))
+        if solver is not None:
+            shape = solver.solve(float(f), initial=shape)
+        shapes.append(shape)
+    shapes = np.stack(shapes)
+    tri = anchor_triangle(tris, int(anchor_index))
+    key_anchors = [tuple(anchor_frame(p, tri)) + (p,) for p in (p0, p1)]
+    point, frame = anchor_frame(shapes, tri)
+    out = anc.place(shapes, mode, fs, canon_point=point, canon_frame=frame,
+                    key0=key_anchors[0], key1=key_anchors[1])
+    return out[0] if scalar else out
+
+
+def _check_pair(a, b, name):
+    a = np.asarray(a, dtype=np.float64)
+    b = np.asarray(b, dtype=np.float64)
+    if a.shape != b.shape:
+        raise MorphError(f"{name}: the keys have different shapes {a.shape} and {b.shape}")
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise MorphError(f"{name}: the keys must be finite")
+    return a, b
+
+
+def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
+               anchor="interpolate", anchor_index=0):
+    """In-between(s) of two quad grids (19.4).
+
+    Parameters
+    ----------
+    g0, g1 : (m + 1, n + 1, 3) arrays, m, n >= 1
+    t : scalar or array of times in [0, 1]
+    method, closure, blend, anchor : as for ``mesh.blend_mesh`` (closure runs the mesh
+        closure on the grid's triangulated cells).
+    anchor_index : int
+        Flat node index i * (n + 1) + j; the default 0 is P_00 with the chapter's anchor
+        frame (P_00, P_01, P_10).
+
+    Returns
+    -------
+    (m + 1, n + 1, 3) for a scalar t, (len(t), m + 1, n + 1, 3) for an array.
+    """
+    g0, g1 = _check_pair(g0, g1, "blend_grid")
+    if g0.ndim != 3 or g0.shape[2] != 3:
+        raise MorphError(f"blend_grid: grids must have shape (m + 1, n + 1, 3), got {g0.shape}")
+    m, n = g0.shape[0] - 1, g0.shape[1] - 1
+    plan = grid_plan(m, n)
+    out = _blend_lattice(g0.reshape(-1, 3), g1.reshape(-1, 3), plan, grid_triangles(m, n), t,
+                         method, closure, blend, anchor, anchor_index, "blend_grid")
+    return out.reshape(out.shape[:-2] + (m + 1, n + 1, 3))
+
+
+def blend_bezier_net(p0, p1, degree, t, *, method="msi", closure=True, blend="linear",
+                     anchor="interpolate", anchor_index=0):
+    """In-between(s) of two Bezier triangle nets of degree n (19.5.1).
+
+    Parameters
+    ----------
+    p0, p1 : ((n + 1)(n + 2) / 2, 3) arrays of P_{i,j,k}, lexicographic in (i, j) with
+        k = n - i - j (see the module docstring and :func:`net_index`).
+    degree : int >= 1
+    t, method, closure, blend, anchor : as for :func:`blend_grid`.
+    anchor_index : int
+        Flat index; the default 0 is P_{0,0,n} with the frame (P_{0,0,n}, P_{0,1,n-1},
+        P_{1,0,n-1}).
+
+    Returns
+    -------
+    (N, 3) for a scalar t, (len(t), N, 3) for an array, in the same point order.
+    """
+    p0, p1 = _check_pair(p0, p1, "blend_bezier_net")
+    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)):
+        raise MorphError(f"blend_bezier_net: degree must be an integer, got {degree!r}")
+    count = (degree + 1) * (degree + 2) // 2
+    if p0.ndim != 2 or p0.shape != (count, 3):
+        raise MorphError(
+            f"blend_bezier_net: a net of degree {degree} has {count} points (shape ({count}, 3)), "
+            f"got {p0.shape}"
+        )
+    plan = net_plan(int(degree))
+    return _blend_lattice(p0, p1, plan, net_triangles(int(degree)), t, method, closure, blend,
+                          anchor, anchor_index, "blend_bezier_net")

@@ -1,0 +1,512 @@
+"""Triangle meshes by marching (19.5.2), vectorized by levels.
+
+Every vertex D except the roots is placed by its spherical coordinates ``(rho, theta, phi)``
+in the local frame ``<A, B, C>`` (origin C, definition 19.3.1) of a known triangle ABC of the
+mesh, with C a neighbour of D: the marching definition. The plan (which triangle places
+which vertex) is shared by both keys, so their intrinsic sets correspond; interpolating them
+and decoding gives the in-between.
+
+Traversal rule (the same for both keys, documented because it must be):
+
+* The vertex graph (edges of the triangulated faces) is split into connected components.
+  Each component with a triangle is rooted at a triangle (r0, r1, r2) at its approximate
+  graph centre (BFS sweeps, topology only: short dependency chains). Its shape is kept as
+  ``|r1 - r0|``, ``|r2 - r0|`` and the angle at r0; its frame is origin r0,
+  ``X = unit(r1 - r0)``, ``Z = unit((r1 - r0) x (r2 - r0))``.
+* Levels are BFS hop distances from the roots (topology only); all vertices of one level are
+  decoded in one vectorized step.
+* A vertex D of level L is placed from a neighbour C of level L - 1 in the frame of a
+  triangle (A, B, C) around C whose three vertices are known before level L. Among all such
+  (C, triangle) candidates the best-shaped triangle wins, its shape measured on both keys
+  jointly (the smaller of the two qualities), so swapping the keys or moving either rigidly
+  gives the same plan; ties go to the lowest triangle index, then the lowest C. The triangle's
+  corners keep their cyclic order (A, B, C) = (t[k+2], t[k+1], t[k]) with C = t[k], so Z is
+  the triangle's normal with one orientation everywhere.
+* The *main* root is that of the component containing the anchor vertex; other components
+  are rigidly linked to it (the offset of their r0 as spherical coordinates in the main root
+  frame, their relative rotation by slerp). Vertices in no triangle are loose: placed by
+  spherical coordinates in the main root frame.
+
+Degenerate frames (collinear A, B, C in a key or an in-between, or a zero-length edge): the
+frame of C's own triangle is used instead (or, if that is degenerate too, the first defined
+one up the chain; a root's frame at the top: the chapter's T_i := T_{i-1}), turned onto the
+new X axis where C != B. Encoding and decoding apply the same rule, so no NaN appears
+and the keys are reproduced.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import frames, tolerances
+from .errors import MorphError
+from .topology import connected_components, unique_edges
+
+__all__ = [
+    "MarchingPlan",
+    "MeshIntrinsics",
+    "plan_mesh",
+    "encode",
+    "interpolate",
+    "decode",
+    "shortest_angle",
+    "lerp_spherical",
+    "triangle_quality",
+    "fallback_frames",
+]
+
+#: BFS sweeps of the centre estimate (the first from the lowest vertex, then from the vertex
+#: farthest from all previous sources).
+CENTRE_SWEEPS = 4
+
+
+@dataclass(frozen=True)
+class MarchingPlan:
+    """The traversal shared by both keys (see the module docstring).
+
+    roots : (K, 3) root triangle (r0, r1, r2) of each component; row 0 is the main root.
+    order : (M,) the marched vertices (all but root and loose ones), level by level.
+    parents : (M, 3) the triangle (A, B, C) placing each; frame <A, B, C>, origin C.
+    level_starts : (L + 1,) offsets of the levels into ``order``.
+    loose : (J,) vertices in no triangle.
+    """
+
+    n_vertices: int
+    roots: np.ndarray
+    order: np.ndarray
+    parents: np.ndarray
+    level_starts: np.ndarray
+    loose: np.ndarray
+
+    @property
+    def n_levels(self):
+        """Number of decode steps (the longest dependency chain)."""
+        return self.level_starts.size - 1
+
+
+@dataclass
+class MeshIntrinsics:
+    """Intrinsic set of one key (or an in-between) under a plan."""
+
+    local: np.ndarray  # (M, 3) rho, theta, phi of each marched vertex in its frame
+    root_shape: np.ndarray  # (K, 3) |r1 - r0|, |r2 - r0|, angle at r0
+    root_offset: np.ndarray  # (K, 3) rho, theta, phi of each root r0 in the main root frame
+    root_rotation: np.ndarray  # (K, 4) quaternion of each root frame in the main root frame
+    loose: np.ndarray  # (J, 3) rho, theta, phi in the main root frame
+
+
+# --- small shared helpers ---------------------------------------------------------------------
+
+
+def triangle_quality(p, tris):
+    """Shape quality 4 sqrt(3) area / (sum of squared edge lengths): 1 for an equilateral
+    triangle, 0 for a degenerate one. p (n, 3), tris (T, 3) -> (T,)."""
+    a, b, c = p[tris[:, 0]], p[tris[:, 1]], p[tris[:, 2]]
+    area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)  # twice the area
+    s = np.sum((b - a) ** 2 + (c - b) ** 2 + (a - c) ** 2, axis=1)
+    return np.where(s > 0, 2.0 * np.sqrt(3.0) * area2 / np.where(s > 0, s, 1.0), 0.0)
+
+
+def shortest_angle(a0, a1):
+    """a1 - a0 wrapped to (-pi, pi]: the shorter signed turn from a0 to a1."""
+    d = np.mod(np.asarray(a1, dtype=np.float64) - np.asarray(a0, dtype=np.float64) + np.pi,
+               2.0 * np.pi) - np.pi
+    return np.where(d == -np.pi, np.pi, d)
+
+
+def lerp_spherical(s0, s1, f):
+    """Spherical coordinates (..., 3) at blend value f: rho and phi linearly, theta by the
+    shorter signed turn (so 170 and -170 degrees meet at 180, not at 0)."""
+    out = (1.0 - f) * s0 + f * s1
+    out[..., 1] = s0[..., 1] + f * shortest_angle(s0[..., 1], s1[..., 1])
+    return out
+
+
+def fallback_frames(rot, valid, x_new, ref):
+    """Replace undefined frames (``valid`` False) by the reference frame ``ref``, turned to
+    the new X axis where it is defined: X = unit(x_new) (ref's X if x_new = 0), Z = ref's Z
+    made perpendicular to X (ref's Y if Z is nearly along X), Y = Z x X.
+
+    rot (k, 3, 3), valid (k,), x_new (k, 3), ref (k, 3, 3) or (3, 3). Returns a new array.
+    """
+    bad = ~np.asarray(valid, dtype=bool)
+    if not bad.any():
+        return rot
+    rot = rot.copy()
+    ref_b = np.broadcast_to(ref, rot.shape)[bad]
+    xn = x_new[bad]
+    xl = np.linalg.norm(xn, axis=1)
+    x = np.where((xl > 0)[:, None], xn / np.where(xl > 0, xl, 1.0)[:, None], ref_b[:, :, 0])
+    z = ref_b[:, :, 2] - np.sum(ref_b[:, :, 2] * x, axis=1)[:, None] * x
+    y_alt = ref_b[:, :, 1] - np.sum(ref_b[:, :, 1] * x, axis=1)[:, None] * x
+    use_alt = np.linalg.norm(z, axis=1) < 0.5
+    z = frames.unit(np.where(use_alt[:, None], y_alt, z))
+    rot[bad] = np.stack([x, np.cross(z, x), z], axis=-1)
+    return rot
+
+
+# --- graph helpers (vectorized BFS over CSR) --------------------------------------------------
+
+
+def _csr(rows, cols, n):
+    """CSR (indptr, indices) of the relation rows -> cols."""
+    order = np.argsort(rows, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return indptr, cols[order]
+
+
+def _gather(indptr, indices, nodes):
+    """(source, neighbour) pairs of the CSR rows of ``nodes``, concatenated."""
+    starts = indptr[nodes]
+    counts = indptr[nodes + 1] - starts
+    total = int(counts.sum())
+    if total == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, empty
+    offsets = np.repeat(starts - np.cumsum(counts) + counts, counts)
+    return np.repeat(nodes, counts), indices[offsets + np.arange(total, dtype=np.int64)]
+
+
+def _bfs(indptr, indices, sources, n):
+    """Hop distances from the nearest source (-1 where unreachable); loop over levels."""
+    dist = np.full(n, -1, dtype=np.int64)
+    frontier = np.unique(sources)
+    dist[frontier] = 0
+    d = 0
+    while frontier.size:
+        _, nbr = _gather(indptr, indices, frontier)
+        nbr = np.unique(nbr[dist[nbr] < 0])
+        d += 1
+        dist[nbr] = d
+        frontier = nbr
+    return dist
+
+
+def _first_per_group(sorted_items, group_of_sorted):
+    """Mask of the first item of each run of equal groups in a sorted sequence."""
+    first = np.ones(sorted_items.size, dtype=bool)
+    first[1:] = group_of_sorted[1:] != group_of_sorted[:-1]
+    return first
+
+
+def _centres(v_ptr, v_idx, labels, members, n):
+    """Approximate graph centre of each component (the components of ``members``)."""
+    group = labels
+
+    def pick(score_keys):
+        c = members[np.lexsort((members,) + tuple(k[members] for k in score_keys) + (group[members],))]
+        return c[_first_per_group(c, group[c])]
+
+    source = pick(())  # lowest vertex of each component
+    nearest = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
+    ecc = np.zeros(n, dtype=np.int64)
+    spread = np.zeros(n, dtype=np.float64)
+    for _ in range(CENTRE_SWEEPS):
+        d = _bfs(v_ptr, v_idx, source, n)
+        nearest = np.minimum(nearest, d)
+        ecc = np.maximum(ecc, d)
+        spread += d.astype(np.float64) ** 2
+        source = pick((-nearest,))  # farthest from every source so far
+    # smallest estimated eccentricity; ties (common on grids) by the smaller spread
+    return pick((spread, ecc))
+
+
+# --- planning ---------------------------------------------------------------------------------
+
+
+def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
+    """Marching plan of a triangle mesh (see the module docstring for the rule).
+
+    Parameters
+    ----------
+    n_vertices : int
+    tris : (T, 3) int array
+        Triangles (the fan triangulation of the faces).
+    keys : sequence of (n, 3) arrays, optional
+        The keys, used only to choose well-shaped frame triangles (jointly, symmetric).
+    anchor_vertex : int
+        Its component's root becomes the main root.
+
+    Returns
+    -------
+    MarchingPlan
+
+    Raises
+    ------
+    MorphError
+        If there is no triangle, or the anchor vertex is in no triangle.
+    """
+    n = int(n_vertices)
+    tris = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+    if tris.shape[0] == 0:
+        raise MorphError("the mesh has no faces: marching needs at least one triangle")
+    if not 0 <= anchor_vertex < n:
+        raise MorphError(f"anchor vertex {anchor_vertex} is out of range 0..{n - 1}")
+    in_tri = np.zeros(n, dtype=bool)
+    in_tri[tris.reshape(-1)] = True
+    if not in_tri[anchor_vertex]:
+        raise MorphError(
+            f"anchor vertex {anchor_vertex} is in no face; choose a vertex of a face as anchor"
+        )
+    keys = None if keys is None else [np.asarray(k, dtype=np.float64) for k in keys]
+    if keys is not None:
+        quality = np.min([triangle_quality(k, tris) for k in keys], axis=0)
+    else:
+        quality = np.zeros(tris.shape[0])
+
+    edges = unique_edges(tris)
+    v_ptr, v_idx = _csr(
+        np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]), n
+    )
+    _, labels = connected_components(n, edges)
+    centre = _centres(v_ptr, v_idx, labels, np.flatnonzero(in_tri), n)
+    main_label = labels[anchor_vertex]
+    centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
+    roots = _root_triangles(tris, centre, keys)
+
+    edge_key = edges[:, 0] * n + edges[:, 1]
+
+    def is_edge(u, w):
+        key = np.minimum(u, w) * n + np.maximum(u, w)
+        at = np.minimum(np.searchsorted(edge_key, key), edge_key.size - 1)
+        return edge_key[at] == key
+
+    # vertex -> (triangle, corner) incidences, for "triangles around C"
+    t_ptr, t_inc = _csr(tris.reshape(-1), np.arange(tris.size, dtype=np.int64), n)
+    known = np.zeros(n, dtype=bool)
+    known[roots.reshape(-1)] = True
+    tri_known = np.all(known[tris], axis=1)
+    frontier = np.unique(roots.reshape(-1))
+    order_parts, parent_parts = [], []
+    while frontier.size:
+        src, dst = _gather(v_ptr, v_idx, frontier)
+        keep = ~known[dst]
+        src, dst = src[keep], dst[keep]
+        if dst.size == 0:
+            break
+        # candidate frames: known triangles around each source C
+        pair, inc = _gather_pairs(t_ptr, t_inc, src)
+        tri = inc // 3
+        ok = tri_known[tri]
+        pair, inc, tri = pair[ok], inc[ok], tri[ok]
+        d = dst[pair]
+        corner = inc % 3
+        # wings first: D also next to B, so D lies across the edge BC (the chapter's figure);
+        # B is whichever other corner is D's neighbour (then the corners' cyclic order flips)
+        nxt, prv = tris[tri, (corner + 1) % 3], tris[tri, (corner + 2) % 3]
+        wing_n, wing_p = is_edge(nxt, d), is_edge(prv, d)
+        wing = wing_n | wing_p
+        pick = np.lexsort((src[pair], tri, -quality[tri], ~wing, d))
+        pair, inc, d, wing_n, wing_p = pair[pick], inc[pick], d[pick], wing_n[pick], wing_p[pick]
+        first = _first_per_group(d, d)
+        inc, d, wing_n, wing_p = inc[first], d[first], wing_n[first], wing_p[first]
+        tri, corner = inc // 3, inc % 3
+        flip = wing_p & ~wing_n
+        a = tris[tri, np.where(flip, corner + 1, corner + 2) % 3]
+        b = tris[tri, np.where(flip, corner + 2, corner + 1) % 3]
+        c = tris[tri, corner]
+        known[d] = True
+        order_parts.append(d)
+        parent_parts.append(np.stack([a, b, c], axis=1))
+        # triangles completed by this level
+        touched = np.unique(_gather_pairs(t_ptr, t_inc, d)[1] // 3)
+        tri_known[touched] = np.all(known[tris[touched]], axis=1)
+        frontier = d
+    order = np.concatenate(order_parts) if order_parts else np.zeros(0, np.int64)
+    parents = np.concatenate(parent_parts) if parent_parts else np.zeros((0, 3), np.int64)
+    sizes = [part.size for part in order_parts]
+    level_starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    loose = np.flatnonzero(~known)
+    return MarchingPlan(n, roots, order, parents, level_starts, loose)
+
+
+def _gather_pairs(indptr, indices, nodes):
+    """(position in ``nodes``, entry) pairs of the CSR rows of ``nodes``."""
+    starts = indptr[nodes]
+    counts = indptr[nodes + 1] - starts
+    total = int(counts.sum())
+    pos = np.repeat(np.arange(nodes.size, dtype=np.int64), counts)
+    offsets = np.repeat(starts - np.cumsum(counts) + counts, counts)
+    return pos, indices[offsets + np.arange(total, dtype=np.int64)]
+
+
+def _root_triangles(tris, centre, keys):
+    """For each centre vertex, its best triangle (by the smaller quality over the keys,
+    lowest index on ties), rolled so that the centre comes first."""
+    n_c = centre.size
+    pos = np.full(int(tris.max()) + 1, -1, dtype=np.int64)
+    pos[centre] = np.arange(n_c)
+    t_idx, corner = np.nonzero(pos[tris] >= 0)
+    if keys is not None:
+        quality = np.min([triangle_quality(k, tris[t_idx]) for k in keys], axis=0)
+    else:
+        quality = np.zeros(t_idx.size)
+    which = pos[tris[t_idx, corner]]
+    pick = np.lexsort((t_idx, -quality, which))
+    t_idx, corner, which = t_idx[pick], corner[pick], which[pick]
+    first = _first_per_group(which, which)
+    t_idx, corner, which = t_idx[first], corner[first], which[first]
+    tri = tris[t_idx]
+    rows = np.arange(tri.shape[0])
+    rolled = np.stack([tri[rows, (corner + k) % 3] for k in range(3)], axis=1)
+    out = np.empty((n_c, 3), dtype=np.int64)
+    out[which] = rolled
+    return out
+
+
+# --- encoding ---------------------------------------------------------------------------------
+
+
+def root_frames(p, roots):
+    """Root frames (K, 3, 3): origin r0, X = unit(r1 - r0), Z = unit((r1 - r0) x (r2 - r0))."""
+    r0, r1, r2 = p[roots[:, 0]], p[roots[:, 1]], p[roots[:, 2]]
+    # frame_from_points(a, b, c): X = unit(c - b), Z = unit((b - a) x (c - b))
+    rot, _ = frames.frame_from_points(r2, r0, r1)
+    return rot
+
+
+def _check_key(plan, p):
+    p = np.asarray(p, dtype=np.float64)
+    if p.shape != (plan.n_vertices, 3):
+        raise MorphError(f"key has shape {p.shape}, the mesh has ({plan.n_vertices}, 3)")
+    finite = np.all(np.isfinite(p), axis=1)
+    if not finite.all():
+        raise MorphError(f"vertex {int(np.flatnonzero(~finite)[0])} has a non-finite coordinate")
+    return p
+
+
+def _placing_frames(plan, p, root_rot, rows, rot, valid):
+    """Resolve undefined frames of marched vertices ``rows`` (positions in ``order``): the
+    frame that placed C, recursively (a vectorized loop up the chains, a few steps)."""
+    n = plan.n_vertices
+    pos = np.full(n, -1, dtype=np.int64)
+    pos[plan.order] = np.arange(plan.order.size)
+    root_of = np.full(n, -1, dtype=np.int64)
+    for k in range(3):
+        root_of[plan.roots[:, k]] = np.arange(plan.roots.shape[0])
+    rot = rot.copy()
+    b, c = p[plan.parents[rows, 1]], p[plan.parents[rows, 2]]
+    ref = np.empty((rows.size, 3, 3))
+    todo = np.arange(rows.size)
+    vertex = plan.parents[rows, 2]  # whose placing frame we need: C's
+    while todo.size:
+        v = vertex[todo]
+        r = root_of[v]
+        at_root = r >= 0
+        ref[todo[at_root]] = root_rot[r[at_root]]
+        todo, v = todo[~at_root], v[~at_root]
+        if not todo.size:
+            break
+        prow = pos[v]
+        A, B, C = (p[plan.parents[prow, k]] for k in range(3))
+        fr, ok = frames.frame_from_points(A, B, C)
+        ref[todo[ok]] = fr[ok]
+        todo = todo[~ok]
+        vertex[todo] = plan.parents[prow[~ok], 2]
+        # (an undefined frame up the chain is itself turned onto its X; C's own placing frame
+        # is then the first defined one above it: the same in encode and decode)
+    return fallback_frames(rot, valid, c - b, ref)
+
+
+def encode(plan, p):
+    """Intrinsic set of key ``p`` (n, 3) under ``plan``, all vertices at once."""
+    p = _check_key(plan, p)
+    roots = plan.roots
+    rf = root_frames(p, roots)
+    A, B, C = (p[plan.parents[:, k]] for k in range(3))
+    rot, valid = frames.frame_from_points(A, B, C)
+    if not valid.all():
+        bad = np.flatnonzero(~valid)
+        rot[bad] = _placing_frames(plan, p, rf, bad, rot[bad], valid[bad])
+    local = np.einsum("nji,nj->ni", rot, p[plan.order] - C)
+    r0, r1, r2 = (p[roots[:, k]] for k in range(3))
+    e1, e2 = r1 - r0, r2 - r0
+    gamma = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.sum(e1 * e2, axis=1))
+    root_shape = np.stack([np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1), gamma], 1)
+    main_rot, main_org = rf[0], r0[0]
+    root_offset = (r0 - main_org) @ main_rot
+    root_rotation = frames.quat_from_matrix(np.einsum("ji,kjl->kil", main_rot, rf))
+    loose = (p[plan.loose] - main_org) @ main_rot
+
+    def sph(v):
+        return np.stack(frames.to_spherical(v), axis=1).reshape(-1, 3)
+
+    return MeshIntrinsics(sph(local), root_shape, sph(root_offset), root_rotation, sph(loose))
+
+
+def interpolate(i0, i1, f):
+    """Intrinsic set at blend value f (a scalar: f(t), not t)."""
+    return MeshIntrinsics(
+        lerp_spherical(i0.local, i1.local, f),
+        (1.0 - f) * i0.root_shape + f * i1.root_shape,
+        lerp_spherical(i0.root_offset, i1.root_offset, f),
+        frames.quat_slerp(i0.root_rotation, i1.root_rotation, f),
+        lerp_spherical(i0.loose, i1.loose, f),
+    )
+
+
+# --- decoding ---------------------------------------------------------------------------------
+
+
+def decode(plan, intr, workspace=None):
+    """Positions (n, 3) from an intrinsic set, in the main root frame (main r0 at the
+    origin, its frame the world axes).
+
+    One vectorized step per level. The frame is written out (not ``frames.frame_from_points``)
+    because this loop is the per-in-between hot spot: X = unit(C - B), Z = unit(e1 x e2) with
+    e1 = B - A, e2 = C - B, Y = Z x X; the degeneracy test is the same
+    (|e1 x e2| <= COLLINEAR_SIN |e1| |e2|), and degenerate frames go through the same rule as
+    in encoding. ``workspace`` (a dict) keeps buffers between calls.
+    """
+    ws = {} if workspace is None else workspace
+    n = plan.n_vertices
+    p = np.zeros((n, 3))
+    roots = plan.roots
+    rrot = frames.matrix_from_quat(intr.root_rotation)
+    org = frames.from_spherical(*intr.root_offset.T)
+    a1, a2, gamma = intr.root_shape.T
+    p[roots[:, 0]] = org
+    p[roots[:, 1]] = org + rrot[:, :, 0] * a1[:, None]
+    p[roots[:, 2]] = org + (rrot[:, :, 0] * (a2 * np.cos(gamma))[:, None]
+                            + rrot[:, :, 1] * (a2 * np.sin(gamma))[:, None])
+    if plan.loose.size:
+        p[plan.loose] = frames.from_spherical(*intr.loose.T)
+    local = frames.from_spherical(*intr.local.T)
+    lx, ly, lz = (np.ascontiguousarray(local[:, k]) for k in range(3))
+    pa, pb, pc = (np.ascontiguousarray(plan.parents[:, k]) for k in range(3))
+    order, starts = plan.order, plan.level_starts
+    tol2 = tolerances.COLLINEAR_SIN ** 2
+    for level in range(plan.n_levels):
+        s, e = starts[level], starts[level + 1]
+        A, B, C = p[pa[s:e]], p[pb[s:e]], p[pc[s:e]]
+        e1 = B - A
+        e2 = C - B
+        x = e2
+        z = np.empty_like(e1)
+        z[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
+        z[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
+        z[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        x2 = np.einsum("ij,ij->i", x, x)
+        z2 = np.einsum("ij,ij->i", z, z)
+        e12 = np.einsum("ij,ij->i", e1, e1)
+        ok = z2 > tol2 * e12 * x2
+        if ok.all():
+            ix = 1.0 / np.sqrt(x2)
+            iz = 1.0 / np.sqrt(z2)
+            # Y = Z x X = (z x e2) / (|z| |e2|)
+            y = np.empty_like(e1)
+            y[:, 0] = z[:, 1] * e2[:, 2] - z[:, 2] * e2[:, 1]
+            y[:, 1] = z[:, 2] * e2[:, 0] - z[:, 0] * e2[:, 2]
+            y[:, 2] = z[:, 0] * e2[:, 1] - z[:, 1] * e2[:, 0]
+            cx = lx[s:e] * ix
+            cy = ly[s:e] * ix * iz
+            cz = lz[s:e] * iz
+            p[order[s:e]] = C + x * cx[:, None] + y * cy[:, None] + z * cz[:, None]
+        else:
+            rows = np.arange(s, e)
+            rot, valid = frames.frame_from_points(A, B, C)
+            bad = np.flatnonzero(~valid)
+            rot[bad] = _placing_frames(plan, p, rrot, rows[bad], rot[bad], valid[bad])
+            p[order[s:e]] = C + np.einsum("kij,kj->ki", rot, local[s:e])
+    return p

@@ -1,0 +1,175 @@
+"""The mesh front door: ``blend_mesh`` and ``MeshBlender`` (prepare once, ``.at(t)`` often).
+
+Pipeline of one in-between at time t, with f = f(t) the blend function's value:
+
+1. ``method="msi"``: the marching intrinsic sets of both keys (``marching.py``; prepared
+   once) are interpolated at f and decoded, in the main root's frame.
+2. ``closure=True``: ``mesh_closure.MeshClosure(v0, v1, tris).solve(f, initial=...)`` makes
+   every edge, not only the marching tree's, follow the intrinsic interpolation (the hook of
+   issue 5; the closure module is imported only when asked for).
+3. The shape is placed by the anchor (``anchor.place``): the anchor frame is that of the first
+   triangle containing ``anchor_index`` (origin at that vertex, X along the triangle's next
+   corner, Z its normal), measured in the shape and in both keys.
+
+Quads and n-gons are fan-triangulated for the marching set only (``topology.triangulate``);
+the result has one position per original vertex and the faces are untouched.
+``method="linear"`` is the straight-line blend ``(1 - f) v0 + f v1`` (for comparison).
+"""
+
+import numpy as np
+
+from . import anchor as anc
+from . import frames
+from . import marching
+from .blend_functions import blend_function
+from .errors import MorphError
+from .topology import check_same_topology, triangulate
+
+__all__ = ["MeshBlender", "blend_mesh", "METHODS"]
+
+METHODS = ("msi", "linear")
+
+
+def _as_keys(v0, v1):
+    keys = []
+    for name, v in (("first", v0), ("second", v1)):
+        arr = np.asarray(v, dtype=np.float64)
+        if arr.ndim != 2 or arr.shape[1] != 3:
+            raise MorphError(f"the {name} key must have shape (n, 3), got {arr.shape}")
+        finite = np.all(np.isfinite(arr), axis=1)
+        if not finite.all():
+            raise MorphError(
+                f"vertex {int(np.flatnonzero(~finite)[0])} of the {name} key has a non-finite coordinate"
+            )
+        keys.append(arr)
+    if keys[0].shape[0] != keys[1].shape[0]:
+        raise MorphError(
+            f"the keys have different vertex counts: {keys[0].shape[0]} and {keys[1].shape[0]}"
+        )
+    return keys
+
+
+def anchor_triangle(tris, anchor_index):
+    """The first triangle containing ``anchor_index``, rolled so that it comes first."""
+    hit_t, hit_c = np.nonzero(tris == anchor_index)
+    if hit_t.size == 0:
+        raise MorphError(
+            f"anchor vertex {anchor_index} is in no face; choose a vertex of a face as anchor"
+        )
+    t, c = hit_t[0], hit_c[0]
+    return tris[t, [(c + k) % 3 for k in range(3)]]
+
+
+def anchor_frame(points, tri):
+    """Anchor point (..., 3) and frame (..., 3, 3) of ``points`` (..., n, 3): origin tri[0],
+    X = unit(p[tri[1]] - p[tri[0]]), Z = unit((p[tri[1]] - p[tri[0]]) x (p[tri[2]] - p[tri[0]]))."""
+    p = np.asarray(points, dtype=np.float64)
+    a, b, c = p[..., tri[0], :], p[..., tri[1], :], p[..., tri[2], :]
+    shape = a.shape
+    rot, _ = frames.frame_from_points(c.reshape(-1, 3), a.reshape(-1, 3), b.reshape(-1, 3))
+    return a, rot.reshape(shape[:-1] + (3, 3))
+
+
+class MeshBlender:
+    """Blend two keys of one mesh; prepare once, then ``.at(t)`` for any number of times.
+
+    Parameters
+    ----------
+    v0, v1 : (n, 3) array_like
+        The keys (same vertex order).
+    faces : faces in any spelling of ``topology.as_faces`` (triangles, quads, n-gons).
+    method : "msi" (marching intrinsic, 19.5.2) or "linear" (straight lines).
+    closure : bool
+        Least-squares closure over all edges (``core.mesh_closure``).
+    blend : blend function spec (``blend_functions.blend_function``).
+    anchor : "interpolate", "source", "target" or "fit" (``anchor.ANCHOR_MODES``).
+    anchor_index : int
+        The anchor vertex; it must belong to a face.
+    faces1 : optional
+        The second key's faces, when they come separately; they must equal ``faces``.
+
+    Raises
+    ------
+    MorphError
+        For keys of different vertex counts, different faces, bad indices, no faces (msi),
+        an unknown method/anchor/blend, or an anchor vertex in no face. Nothing is modified.
+    """
+
+    def __init__(self, v0, v1, faces, *, method="msi", closure=True, blend="linear",
+                 anchor="interpolate", anchor_index=0, faces1=None):
+        self.v0, self.v1 = _as_keys(v0, v1)
+        n = self.v0.shape[0]
+        if faces1 is not None:
+            check_same_topology(faces, faces1)
+        self.tris, self.tri_face = triangulate(faces, n)
+        if method not in METHODS:
+            raise MorphError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+        self.method = method
+        self.f = blend_function(blend)
+        self.anchor_mode = anc.check_anchor_mode(anchor)
+        if isinstance(anchor_index, bool) or not isinstance(anchor_index, (int, np.integer)):
+            raise MorphError(f"anchor_index must be an integer, got {anchor_index!r}")
+        if not 0 <= int(anchor_index) < n:
+            raise MorphError(f"anchor_index {anchor_index} is out of range 0..{n - 1}")
+        self.anchor_index = int(anchor_index)
+        self.closure = bool(closure)
+        self._workspace = {}
+        self._closure = None
+        if method == "linear":
+            return
+        self.plan = marching.plan_mesh(n, self.tris, keys=(self.v0, self.v1),
+                                       anchor_vertex=self.anchor_index)
+        self.codes = (marching.encode(self.plan, self.v0), marching.encode(self.plan, self.v1))
+        self.anchor_tri = anchor_triangle(self.tris, self.anchor_index)
+        self._key_anchors = [
+            tuple(x for x in anchor_frame(v, self.anchor_tri)) + (v,) for v in (self.v0, self.v1)
+        ]
+        if self.closure:
+            self._closure = self._make_closure()
+
+    def _make_closure(self):
+        try:
+            from .mesh_closure import MeshClosure
+        except ImportError as err:  # the closure module is issue 5
+            raise MorphError(
+                f"closure=True needs core.mesh_closure, which is not available ({err}); "
+                "pass closure=False"
+            ) from None
+        return MeshClosure(self.v0, self.v1, self.tris)
+
+    @property
+    def n_vertices(self):
+        return self.v0.shape[0]
+
+    def shape_at(self, f):
+        """The in-between at blend value ``f`` (a float, already f(t)) before placement:
+        marching, then closure when enabled. (n, 3)."""
+        code = marching.interpolate(self.codes[0], self.codes[1], float(f))
+        shape = marching.decode(self.plan, code, self._workspace)
+        if self._closure is not None:
+            shape = self._closure.solve(float(f), initial=shape)
+        return shape
+
+    def at(self, t):
+        """In-betweens at time(s) t in [0, 1]: (n, 3) for a scalar, (len(t), n, 3) for an array."""
+        scalar = np.ndim(t) == 0
+        fs = np.atleast_1d(np.asarray(self.f(t), dtype=np.float64)).reshape(-1)
+        if self.method == "linear":
+            out = (1.0 - fs)[:, None, None] * self.v0 + fs[:, None, None] * self.v1
+            return out[0] if scalar else out
+        shapes = np.stack([self.shape_at(f) for f in fs])  # loop over times
+        point, frame = anchor_frame(shapes, self.anchor_tri)
+        out = anc.place(shapes, self.anchor_mode, fs, canon_point=point, canon_frame=frame,
+                        key0=self._key_anchors[0], key1=self._key_anchors[1])
+        return out[0] if scalar else out
+
+
+def blend_mesh(v0, v1, faces, t, *, method="msi", closure=True, blend="linear",
+               anchor="interpolate", anchor_index=0, faces1=None):
+    """In-between(s) of two keys of a mesh: ``MeshBlender(...).at(t)``.
+
+    See :class:`MeshBlender` for the parameters; t is a scalar (-> (n, 3)) or an array of
+    times (-> (len(t), n, 3)).
+    """
+    return MeshBlender(v0, v1, faces, method=method, closure=closure, blend=blend,
+                       anchor=anchor, anchor_index=anchor_index, faces1=faces1).at(t)
