@@ -6,8 +6,8 @@ Splines are matched in order. Each kind keeps its own rules:
   lie in one plane; ``bezier.blend_points``), closure on cyclic splines.
 * NURBS curves: the control points the same way, weights linearly; order, resolution and the
   endpoint/bezier flags must match.
-* NURBS surfaces (``grid`` set): the control net is a quad grid, blended by ``grid.blend_grid``;
-  weights linearly.
+* NURBS surfaces (``grid`` set): the control net is a quad grid, blended by ``grid.blend_grid``
+  (a net cyclic in u or v: the closed quad mesh by ``mesh.blend_mesh``); weights linearly.
 * BEZIER: ``bezier.blend_bezier_spline`` with optional G1/G2 balancing.
 
 Radius and tilt are blended linearly with f(t). Splines whose point counts (or kinds) differ
@@ -206,25 +206,48 @@ def _blend_same(a, b, t, method, closure, blend, continuity):
     return out, report
 
 
+def surface_faces(count_u, count_v, cyclic_u=False, cyclic_v=False):
+    """Quads (F, 4) of a control net stored u-fastest (node v * count_u + u).
+
+    A cyclic direction adds the quads that wrap from the last row/column to the first.
+    """
+    iu = np.arange(count_u if cyclic_u else count_u - 1)
+    iv = np.arange(count_v if cyclic_v else count_v - 1)
+    u, v = np.meshgrid(iu, iv)
+    u1, v1 = (u + 1) % count_u, (v + 1) % count_v
+    quads = np.stack([v * count_u + u, v * count_u + u1, v1 * count_u + u1, v1 * count_u + u], -1)
+    return quads.reshape(-1, 4)
+
+
 def _blend_surface(a, b, t, method, closure, blend):
-    """NURBS surface control nets (count_v, count_u) by the grid engine."""
+    """NURBS surface control nets: a quad grid (19.4), or a closed quad mesh when cyclic.
+
+    Open nets go to ``grid.blend_grid`` as (count_v, count_u) grids. A net cyclic in u or v
+    has quads joining its last row/column to the first; ``mesh.blend_mesh`` then closes the
+    in-between over every edge, the wrapping ones included.
+    """
     cu, cv = a.grid
-    g0 = np.asarray(a.points, float).reshape(cv, cu, 3)
-    g1 = np.asarray(b.points, float).reshape(cv, cu, 3)
     t_arr = np.atleast_1d(np.asarray(t, float))
     f = np.atleast_1d(bz._blend_values(blend, t_arr))
+    p0, p1 = np.asarray(a.points, float), np.asarray(b.points, float)
     if method == "linear":
-        w = f[:, None, None, None]
-        out = (1.0 - w) * g0 + w * g1
+        w = f[:, None, None]
+        return (1.0 - w) * p0 + w * p1, f
+    if method != "msi":
+        raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
+    if cu < 2 or cv < 2:
+        raise MorphError(f"surface control net {cu} x {cv}: a quad grid needs 2 x 2 points")
+    if a.cyclic or a.cyclic_v:
+        from .mesh import blend_mesh
+
+        faces = surface_faces(cu, cv, a.cyclic, a.cyclic_v)
+        out = blend_mesh(p0, p1, faces, t_arr, method=method, closure=closure, blend=blend)
     else:
-        try:
-            from .grid import blend_grid
-        except ImportError:
-            raise MorphError("NURBS surfaces need the grid engine (core.grid.blend_grid), "
-                             "which this build lacks; use method 'linear'") from None
-        out = np.asarray(blend_grid(g0, g1, t_arr, closure=closure, blend=blend,
-                                    cyclic=(a.cyclic_v, a.cyclic)), float)
-    return out.reshape(len(t_arr), cu * cv, 3), f
+        from .grid import blend_grid
+
+        out = blend_grid(p0.reshape(cv, cu, 3), p1.reshape(cv, cu, 3), t_arr, method=method,
+                         closure=closure, blend=blend)
+    return np.asarray(out, float).reshape(len(t_arr), cu * cv, 3), f
 
 
 def _sample_key(sp, count, spacing):

@@ -165,3 +165,60 @@ def test_surface_nets_blend_and_weights_are_linear():
     with pytest.raises(MorphError, match=r"point counts differ \(grid"):
         blend_splines([a], [Spline("NURBS", b.points, grid=(cv, cu), order_u=3, order_v=3,
                                    flags=kw["flags"])], 0.5)
+
+
+def torus_net(cu, cv, major, minor):
+    """Control net of a torus, u around the axis, v around the tube, stored u-fastest."""
+    u = np.linspace(0, 2 * np.pi, cu, endpoint=False)
+    v = np.linspace(0, 2 * np.pi, cv, endpoint=False)
+    uu, vv = np.meshgrid(u, v)  # (cv, cu)
+    ring = major + minor * np.cos(vv)
+    return np.stack([ring * np.cos(uu), ring * np.sin(uu), minor * np.sin(vv)], -1).reshape(-1, 3)
+
+
+def test_open_surface_net_is_the_grid_blend_of_its_rows():
+    from addon.core import blend_grid
+
+    rng = np.random.default_rng(5)
+    cu, cv = 5, 4
+    kw = dict(grid=(cu, cv), order_u=3, order_v=3)
+    plane = np.stack([*np.meshgrid(np.arange(cu), np.arange(cv)), np.zeros((cv, cu))], -1)
+    p0 = plane + rng.normal(size=(cv, cu, 3)) * 0.2
+    p1 = p0 @ np.array([[0, -1, 0], [1, 0, 0], [0, 0, 1]]).T + rng.normal(size=(cv, cu, 3)) * 0.1
+    # Row v of the net holds points v * cu .. v * cu + cu - 1 (Blender's u-fastest order).
+    flat = [np.array([p[j, i] for j in range(cv) for i in range(cu)]) for p in (p0, p1)]
+    frames, _ = blend_splines([Spline("NURBS", flat[0], **kw)], [Spline("NURBS", flat[1], **kw)],
+                              [0.0, 0.4, 1.0])
+    want = blend_grid(p0, p1, np.array([0.0, 0.4, 1.0]))
+    for got, w in zip(frames, want):
+        np.testing.assert_allclose(got[0].points, np.array([w[j, i] for j in range(cv) for i in range(cu)]),
+                                   atol=1e-12)
+    np.testing.assert_allclose(frames[0][0].points, flat[0], atol=1e-9)
+
+
+def test_cyclic_surface_net_closes_across_its_seams():
+    from addon.core.curves import surface_faces
+
+    cu, cv = 8, 6
+    kw = dict(grid=(cu, cv), cyclic=True, cyclic_v=True, order_u=3, order_v=3)
+    p0 = torus_net(cu, cv, 3.0, 1.0)
+    c, s = np.cos, np.sin
+    rot = np.array([[1, 0, 0], [0, c(1.0), -s(1.0)], [0, s(1.0), c(1.0)]]) @ \
+        np.array([[c(1.9), -s(1.9), 0], [s(1.9), c(1.9), 0], [0, 0, 1]])
+    p1 = p0 @ rot.T + [1.0, 2.0, 3.0]  # the same torus turned: every edge keeps its length
+    quads = surface_faces(cu, cv, True, True)
+    assert len(quads) == cu * cv  # the wrapping quads are there
+    edges = np.concatenate([quads[:, [0, 1]], quads[:, [1, 2]]])
+
+    def lengths(p):
+        return np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1)
+
+    t = np.array([0.0, 0.5, 1.0])
+    frames, _ = blend_splines([Spline("NURBS", p0, **kw)], [Spline("NURBS", p1, **kw)], t)
+    np.testing.assert_allclose(frames[0][0].points, p0, atol=1e-9)
+    np.testing.assert_allclose(frames[2][0].points, p1, atol=1e-9)
+    # MSI with closure keeps every edge, the seam-crossing ones included; the line shrinks.
+    np.testing.assert_allclose(lengths(frames[1][0].points), lengths(p0), rtol=1e-9)
+    straight, _ = blend_splines([Spline("NURBS", p0, **kw)], [Spline("NURBS", p1, **kw)], 0.5,
+                                method="linear")
+    assert np.abs(lengths(straight[0].points) / lengths(p0) - 1).max() > 0.2
