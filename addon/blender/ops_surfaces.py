@@ -29,7 +29,8 @@ SURFACE_ITEMS = (
     ("HYPERBOLIC_PARABOLOID", "Hyperbolic Paraboloid", "z = (x/a)^2 - (y/b)^2 over size"),
     ("GOURD", "Gourd", "Surface of revolution of the gourd profile (colour plate 19.6.1)"),
     ("TYRE", "Tyre", "Grooved ring surface (colour plate 19.6.1): tyre profile revolved"),
-    ("REVOLUTION", "Revolve Curve", "Surface of revolution about z of a curve object's profile"),
+    ("REVOLUTION", "Revolve Curve", "Surface of revolution about world z of a 3-D curve, or "
+                                    "of a 2-D curve drawn as (r, z) in its x, y plane"),
     ("RULED", "Ruled (Two Curves)", "Ruled surface between two curve objects"),
     ("NURBS", "NURBS Surface Object", "A NURBS surface object, evaluated as Blender does"),
 )
@@ -66,11 +67,12 @@ def _side_properties(prefix, kind, label):
 # ----------------------------------------------------------------------------- reading objects
 
 
-def _curve_points(name, what):
+def _curve_points(name, what, *, profile=False):
     """Evaluated points of a one-spline curve object in world coordinates, and its cyclic flag.
 
     World coordinates, because where the curves are matters: the z axis of a revolution, the
-    relative placement of two rulings.
+    relative placement of two rulings. A 2-D curve read as a ``profile`` is a drawing of
+    (r, z) in its own x, y plane: it gives (k, 2) local points.
     """
     obj = bpy.data.objects.get(name) if name else None
     if obj is None or obj.type != "CURVE":
@@ -89,6 +91,8 @@ def _curve_points(name, what):
         mesh.vertices.foreach_get("co", co)
     finally:
         evaluated.to_mesh_clear()
+    if profile and obj.data.dimensions == "2D":
+        return co.reshape(-1, 3)[:, :2].copy(), bool(obj.data.splines[0].use_cyclic_u)
     matrix = np.array(obj.matrix_world)
     points = co.reshape(-1, 3) @ matrix[:3, :3].T + matrix[:3, 3]
     if len(points) < 2:
@@ -151,7 +155,7 @@ def surface_spec(op, prefix, label):
         return "revolution", dict(profile=sf.tyre_profile(
             major_radius=get("major_radius"), minor_radius=get("minor_radius")), closed=True)
     if kind == "REVOLUTION":
-        points, cyclic = _curve_points(get("object"), f"{label} profile")
+        points, cyclic = _curve_points(get("object"), f"{label} profile", profile=True)
         return "revolution", dict(profile=points, closed=cyclic)
     if kind == "RULED":
         c0, cyc0 = _curve_points(get("object"), f"{label} first ruling curve")

@@ -264,3 +264,21 @@ def test_the_pair_bakes_into_a_crack_free_morph(empty_scene):
         keys[name].points.foreach_get("co", co)
         grid = co.reshape(16, 13, 3)  # u welded: the seam is shared, v is open
         assert np.isfinite(grid).all() and np.ptp(grid.reshape(-1, 3), axis=0).min() > 0.3
+
+
+def test_a_2d_curve_is_read_as_an_r_z_profile(empty_scene):
+    rz = np.array([[0.0, -1.0], [0.8, -0.5], [0.6, 0.5], [0.0, 1.0]])
+    curve = bpy.data.curves.new("Drawn", "CURVE")
+    curve.dimensions = "2D"
+    spline = curve.splines.new("POLY")
+    spline.points.add(len(rz) - 1)
+    spline.points.foreach_set("co", np.c_[rz, np.zeros(len(rz)), np.ones(len(rz))].ravel())
+    obj = bpy.data.objects.new("Drawn", curve)
+    obj.location = (4.0, 0.0, 0.0)  # where it is drawn does not matter for a 2-D profile
+    empty_scene.collection.objects.link(obj)
+    op = getattr(bpy.ops.intrinsic_morph, OP)
+    assert op(source_kind="REVOLUTION", source_object="Drawn", m=8, n=6,
+              pole_offset=0.0) == {"FINISHED"}
+    verts, _, _ = mesh_arrays(bpy.data.objects["Source"])
+    expected = sf.sample_surface("revolution", 8, 6, profile=rz)[:-1].reshape(-1, 3)
+    assert np.abs(verts - expected).max() < 1e-6
