@@ -196,3 +196,26 @@ def test_errors_leave_the_object_untouched(empty_scene):
     bpy.ops.mesh.primitive_cube_add()
     with pytest.raises(MorphError, match="not a curve"):
         io_curve.read_splines(bpy.context.active_object)
+
+
+def test_surface_shape_keys_round_trip(empty_scene):
+    bpy.ops.surface.primitive_nurbs_surface_torus_add()
+    src = bpy.context.active_object
+    dst = src.copy()
+    dst.data = src.data.copy()
+    dst.matrix_world = Matrix.Translation((2, 0, 1)) @ Matrix.Rotation(1.0, 4, "X") @ \
+        Matrix.Rotation(0.3, 4, "Y")
+    bpy.context.scene.collection.objects.link(dst)
+    s0, s1 = io_curve.read_splines(src), io_curve.read_splines(dst)
+    frames, _ = blend_splines(s0, s1, [0.5])
+    io_curve.write_curve_shape_keys(src, frames, ["half"])
+    (back,) = io_curve.read_splines(src, key_block=src.data.shape_keys.key_blocks["half"])
+    np.testing.assert_allclose(back.points, frames[0][0].points, atol=1e-5)
+    assert back.grid == (8, 8)
+    # A turned copy: the MSI in-between keeps the control net's edges (seams included).
+    from addon.core.curves import surface_faces
+
+    quads = surface_faces(8, 8, True, True)
+    edges = np.concatenate([quads[:, [0, 1]], quads[:, [1, 2]]])
+    lengths = [np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=1) for p in (s0[0].points, back.points)]
+    np.testing.assert_allclose(lengths[1], lengths[0], rtol=1e-5)
