@@ -32,7 +32,7 @@ from .errors import MorphError
 from .topology import connected_components, triangle_adjacency
 
 #: Relative residual at which the PCG solves stop (per right-hand side).
-DEFAULT_TOL = 1e-4
+DEFAULT_TOL = 1e-3
 #: Iteration caps of the frame and position solves.
 DEFAULT_MAXITER = 500
 
