@@ -269,7 +269,7 @@ def _resampled_attribute(values, count, cyclic):
     return rs.resample_polyline(values[:, None], count, spacing="parameter", cyclic=cyclic)[:, 0]
 
 
-def _blend_resampled(a, b, t, method, closure, blend, continuity, opts):
+def _blend_resampled(a, b, t, method, closure, blend, opts):
     per = 1 if (a.kind == "POLY" and b.kind == "POLY") else opts.per_point
     count = opts.count or per * max(a.count, b.count)
     p0, p1 = _sample_key(a, count, opts.spacing), _sample_key(b, count, opts.spacing)
@@ -315,7 +315,7 @@ def blend_splines(splines0, splines1, t, *, method="msi", closure=True, blend="l
     per_spline, reports = [], []
     for a, b in zip(splines0, splines1):
         if opts is not None and a.grid is None and (a.count != b.count or a.kind != b.kind):
-            frames, rep = _blend_resampled(a, b, t_arr, method, closure, blend, continuity, opts)
+            frames, rep = _blend_resampled(a, b, t_arr, method, closure, blend, opts)
         else:
             frames, rep = _blend_same(a, b, t_arr, method, closure, blend, continuity)
         per_spline.append(frames)
