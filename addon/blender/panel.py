@@ -38,18 +38,20 @@ def draw_options(layout, holder, context):
     col.prop(holder, "blend")
     if holder.blend == "CUBIC_BEZIER":
         col.prop(holder, "bezier")
-    sub = col.column()
-    sub.active = holder.method == "MSI"
-    sub.prop(holder, "anchor")
-    sub.prop(holder, "anchor_vertex")
-    if holder.anchor_vertex == "INDEX":
-        sub.prop(holder, "anchor_index")
     obj = context.active_object
-    if obj is not None and obj.type == "CURVE":
+    if obj is not None and obj.type in {"CURVE", "SURFACE"}:
         if _is_bezier(obj):
             col.prop(holder, "continuity")
-        col.prop(holder, "resample")
-    col.prop(holder, "use_evaluated")
+        if obj.type == "CURVE":
+            col.prop(holder, "resample")
+    else:  # the anchor places mesh in-betweens; curves are placed by their engine
+        sub = col.column()
+        sub.active = holder.method == "MSI"
+        sub.prop(holder, "anchor")
+        sub.prop(holder, "anchor_vertex")
+        if holder.anchor_vertex == "INDEX":
+            sub.prop(holder, "anchor_index")
+        col.prop(holder, "use_evaluated")
     col.separator()
     frames = col.column(align=True)
     frames.prop(holder, "frame_start", text="Frame Start")

@@ -176,3 +176,10 @@ def test_curve_preview_shows_the_blend_and_leaves_nothing(empty_scene):
     bpy.ops.intrinsic_morph.preview(action="STOP")
     settings.preview_t = 0.5
     assert fingerprint() == before
+
+
+def test_curve_options_replace_the_mesh_ones_for_bezier_curves(empty_scene):
+    build_scene("bezier_pair")
+    props = _draw(_panel_class())["props"]
+    assert "continuity" in props and "resample" in props
+    assert "anchor" not in props and "use_evaluated" not in props
