@@ -235,7 +235,7 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
             shape = solver.solve(float(f), initial=shape)
         shapes.append(shape)
     shapes = np.stack(shapes)
-    tri = anchor_triangle(tris, int(anchor_index))
+    tri = anchor_triangle(tris, int(anchor_index), (p0, p1))
     key_anchors = [tuple(anchor_frame(p, tri)) + (p,) for p in (p0, p1)]
     point, frame = anchor_frame(shapes, tri)
     out = anc.place(shapes, mode, fs, canon_point=point, canon_frame=frame,

@@ -10,7 +10,9 @@ Traversal rule (the same for both keys, documented because it must be):
 
 * The vertex graph (edges of the triangulated faces) is split into connected components.
   Each component with a triangle is rooted at a triangle (r0, r1, r2) at its approximate
-  graph centre (BFS sweeps, topology only: short dependency chains). Its shape is kept as
+  graph centre (BFS sweeps, topology only; short dependency chains): the lowest-index one
+  that is not degenerate in either key. So levels and order depend on topology only, as
+  long as that triangle is the same (always, unless a key has degenerate triangles there). Its shape is kept as
   ``|r1 - r0|``, ``|r2 - r0|`` and the angle at r0; its frame is origin r0,
   ``X = unit(r1 - r0)``, ``Z = unit((r1 - r0) x (r2 - r0))``.
 * Levels are BFS hop distances from the roots (topology only); all vertices of one level are
@@ -58,6 +60,10 @@ __all__ = [
 #: BFS sweeps of the centre estimate (the first from the lowest vertex, then from the vertex
 #: farthest from all previous sources).
 CENTRE_SWEEPS = 4
+
+#: A root triangle must have at least this quality in both keys (if the centre has one):
+#: a degenerate root has no frame.
+ROOT_MIN = 0.05
 
 
 @dataclass(frozen=True)
@@ -332,8 +338,8 @@ def _gather_pairs(indptr, indices, nodes):
 
 
 def _root_triangles(tris, centre, keys):
-    """For each centre vertex, its best triangle (by the smaller quality over the keys,
-    lowest index on ties), rolled so that the centre comes first."""
+    """For each centre vertex, its lowest-index triangle that is not degenerate in either key
+    (quality > ROOT_MIN; the best one if none is), rolled so that the centre comes first."""
     n_c = centre.size
     pos = np.full(int(tris.max()) + 1, -1, dtype=np.int64)
     pos[centre] = np.arange(n_c)
@@ -343,7 +349,7 @@ def _root_triangles(tris, centre, keys):
     else:
         quality = np.zeros(t_idx.size)
     which = pos[tris[t_idx, corner]]
-    pick = np.lexsort((t_idx, -quality, which))
+    pick = np.lexsort((t_idx, np.where(quality > ROOT_MIN, 0.0, 2.0 - quality), which))
     t_idx, corner, which = t_idx[pick], corner[pick], which[pick]
     first = _first_per_group(which, which)
     t_idx, corner, which = t_idx[first], corner[first], which[first]

@@ -8,8 +8,8 @@ Pipeline of one in-between at time t, with f = f(t) the blend function's value:
    every edge, not only the marching tree's, follow the intrinsic interpolation (the hook of
    issue 5; the closure module is imported only when asked for).
 3. The shape is placed by the anchor (``anchor.place``): the anchor frame is that of the first
-   triangle containing ``anchor_index`` (origin at that vertex, X along the triangle's next
-   corner, Z its normal), measured in the shape and in both keys.
+   non-degenerate triangle containing ``anchor_index`` (origin at that vertex, X along the
+   triangle's next corner, Z its normal), measured in the shape and in both keys.
 
 Quads and n-gons are fan-triangulated for the marching set only (``topology.triangulate``);
 the result has one position per original vertex and the faces are untouched.
@@ -49,14 +49,22 @@ def _as_keys(v0, v1):
     return keys
 
 
-def anchor_triangle(tris, anchor_index):
-    """The first triangle containing ``anchor_index``, rolled so that it comes first."""
+def anchor_triangle(tris, anchor_index, keys=None):
+    """The first triangle containing ``anchor_index`` that is not degenerate in any key
+    (quality > ``marching.ROOT_MIN``; the best one if all are), rolled so that the anchor
+    vertex comes first. Without keys: the first triangle."""
     hit_t, hit_c = np.nonzero(tris == anchor_index)
     if hit_t.size == 0:
         raise MorphError(
             f"anchor vertex {anchor_index} is in no face; choose a vertex of a face as anchor"
         )
-    t, c = hit_t[0], hit_c[0]
+    if keys is not None:
+        quality = np.min([marching.triangle_quality(k, tris[hit_t]) for k in keys], axis=0)
+        good = np.flatnonzero(quality > marching.ROOT_MIN)
+        pick = good[0] if good.size else int(np.argmax(quality))
+    else:
+        pick = 0
+    t, c = hit_t[pick], hit_c[pick]
     return tris[t, [(c + k) % 3 for k in range(3)]]
 
 
@@ -120,7 +128,7 @@ class MeshBlender:
         self.plan = marching.plan_mesh(n, self.tris, keys=(self.v0, self.v1),
                                        anchor_vertex=self.anchor_index)
         self.codes = (marching.encode(self.plan, self.v0), marching.encode(self.plan, self.v1))
-        self.anchor_tri = anchor_triangle(self.tris, self.anchor_index)
+        self.anchor_tri = anchor_triangle(self.tris, self.anchor_index, (self.v0, self.v1))
         self._key_anchors = [
             tuple(x for x in anchor_frame(v, self.anchor_tri)) + (v,) for v in (self.v0, self.v1)
         ]

@@ -1,0 +1,181 @@
+"""blend_mesh / MeshBlender: keys, rigid invariance, a flipped plane, a bend, errors."""
+
+import numpy as np
+import pytest
+
+from addon.core import MeshBlender, blend_mesh
+from addon.core.errors import MorphError
+from addon.core.frames import rigid_fit
+
+
+def mixed_mesh(m=5, n=6):
+    """A grid of quads with one hexagon (two quads merged) and one quad split in triangles."""
+    i, j = np.meshgrid(np.arange(m + 1), np.arange(n + 1), indexing="ij")
+    v = np.stack([i.ravel(), j.ravel(), np.zeros(i.size)], axis=1).astype(float) * 0.5
+    faces = []
+    for a_i in range(m):
+        for a_j in range(n):
+            a = a_i * (n + 1) + a_j
+            faces.append([a, a + 1, a + n + 2, a + n + 1])
+    hexagon = [0, 1, 2, n + 3, n + 2, n + 1]  # cells (0, 0) and (0, 1) merged
+    faces = [f for f in faces if f[0] not in (0, 1)] + [hexagon]
+    split = faces.pop(5)
+    faces += [[split[0], split[1], split[2]], [split[0], split[2], split[3]]]
+    return v, faces
+
+
+def bent(v, angle, length):
+    """Bend the plane z = 0 along y into a circular arc of the given angle (isometric)."""
+    if angle == 0:
+        return v.copy()
+    radius = length / angle
+    th = v[:, 1] / radius
+    out = v.copy()
+    out[:, 1] = radius * np.sin(th)
+    out[:, 2] = radius * (1.0 - np.cos(th))
+    return out
+
+
+def random_rotation(seed):
+    q, r = np.linalg.qr(np.random.default_rng(seed).normal(size=(3, 3)))
+    q = q * np.sign(np.diag(r))
+    return q if np.linalg.det(q) > 0 else -q
+
+
+def shape_error(a, b):
+    rot, shift = rigid_fit(a, b)
+    return np.abs(a @ rot.T + shift - b).max()
+
+
+@pytest.fixture
+def keys():
+    v, faces = mixed_mesh()
+    k0 = v + np.random.default_rng(0).normal(0, 0.03, v.shape)
+    k1 = bent(k0, 2.0, 3.0) @ random_rotation(1).T + np.array([1.0, 2.0, 3.0])
+    return k0, k1, faces
+
+
+@pytest.mark.parametrize("anchor", ["interpolate", "source", "target", "fit"])
+def test_keys_exact_with_quads_and_ngons(keys, anchor):
+    k0, k1, faces = keys
+    out = blend_mesh(k0, k1, faces, np.array([0.0, 1.0]), closure=False, anchor=anchor)
+    assert out.shape == (2,) + k0.shape
+    scale = np.abs(k0).max()
+    if anchor in ("interpolate", "fit"):
+        assert np.abs(out[0] - k0).max() < 1e-9 * scale
+        assert np.abs(out[1] - k1).max() < 1e-9 * scale
+    # every mode reproduces the key shapes
+    assert shape_error(out[0], k0) < 1e-9 * scale
+    assert shape_error(out[1], k1) < 1e-9 * scale
+
+
+def test_keys_exact_triangles_only():
+    v, faces = mixed_mesh()
+    from addon.core.topology import triangulate
+    tris, _ = triangulate(faces)
+    k1 = bent(v, 1.0, 3.0)
+    out = blend_mesh(v, k1, tris, [0.0, 1.0], closure=False)
+    assert np.abs(out[0] - v).max() < 1e-12 and np.abs(out[1] - k1).max() < 1e-12
+
+
+def test_in_between_invariant_under_rigid_motions_of_either_key(keys):
+    k0, k1, faces = keys
+    base = blend_mesh(k0, k1, faces, 0.4, closure=False)
+    moved0 = k0 @ random_rotation(7).T - 5.0
+    moved1 = k1 @ random_rotation(8).T + np.array([0.0, 9.0, 0.0])
+    for a, b in ((moved0, k1), (k0, moved1), (moved0, moved1)):
+        assert shape_error(blend_mesh(a, b, faces, 0.4, closure=False), base) < 1e-9
+
+
+def test_flipped_plane_keeps_its_area():
+    v, faces = mixed_mesh()
+    flip = np.diag([1.0, -1.0, -1.0])  # 180 degrees about the x axis
+    v1 = v @ flip.T
+    from addon.core.topology import triangulate
+    tris, _ = triangulate(faces)
+
+    def area(p):
+        a, b, c = p[tris[:, 0]], p[tris[:, 1]], p[tris[:, 2]]
+        return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1).sum()
+
+    msi = blend_mesh(v, v1, faces, 0.5, closure=False)
+    lin = blend_mesh(v, v1, faces, 0.5, method="linear")
+    assert np.isclose(area(msi), area(v), rtol=1e-9)
+    assert area(lin) < 1e-12  # the straight-line blend collapses it onto the x axis
+    assert shape_error(msi, v) < 1e-9
+
+
+@pytest.mark.parametrize("degrees", [90, 180, 270, 360])
+def test_bend_in_between_is_the_half_bend(degrees):
+    # an independent ground truth: the analytic bend at half the angle
+    m, n, length = 10, 40, 4.0
+    i, j = np.meshgrid(np.arange(m + 1), np.arange(n + 1), indexing="ij")
+    v = np.stack([i.ravel() / m, j.ravel() * length / n, np.zeros(i.size)], axis=1)
+    a = (i[:-1, :-1] * (n + 1) + j[:-1, :-1]).ravel()
+    quads = np.stack([a, a + 1, a + n + 2, a + n + 1], axis=1)
+    angle = np.radians(degrees)
+    k1, half = bent(v, angle, length), bent(v, angle / 2, length)
+    msi = shape_error(blend_mesh(v, k1, quads, 0.5, closure=False), half) / length
+    lin = shape_error(blend_mesh(v, k1, quads, 0.5, method="linear"), half) / length
+    assert msi < 0.01
+    assert msi < 0.1 * lin
+
+
+def test_blender_reuses_its_preparation():
+    v, faces = mixed_mesh()
+    k1 = bent(v, 1.5, 3.0)
+    mb = MeshBlender(v, k1, faces, closure=False)
+    a = mb.at(0.25)
+    b = mb.at(np.array([0.25, 0.75]))
+    assert np.array_equal(a, b[0])
+    assert mb.plan.n_levels >= 1 and mb.at(0.25).shape == v.shape
+
+
+def test_t_scalar_and_array_and_blend_function():
+    v, faces = mixed_mesh()
+    k1 = bent(v, 1.5, 3.0)
+    lin_mid = blend_mesh(v, k1, faces, 0.5, method="linear")
+    assert np.allclose(lin_mid, 0.5 * (v + k1))
+    smooth = blend_mesh(v, k1, faces, 0.25, method="linear", blend="smoothstep")
+    f = 0.25 * 0.25 * (3 - 2 * 0.25)
+    assert np.allclose(smooth, (1 - f) * v + f * k1)
+
+
+def test_errors_for_mismatched_keys_and_faces():
+    v, faces = mixed_mesh()
+    with pytest.raises(MorphError, match="different vertex counts: 42 and 41"):
+        blend_mesh(v, v[:-1], faces, 0.5, closure=False)
+    other = [list(f) for f in faces]
+    other[3] = other[3][::-1]
+    with pytest.raises(MorphError, match="face 3 uses different vertices"):
+        blend_mesh(v, v, faces, 0.5, closure=False, faces1=other)
+    with pytest.raises(MorphError, match="face 0 uses vertex 99"):
+        blend_mesh(v, v, [[0, 1, 99]], 0.5, closure=False)
+    with pytest.raises(MorphError, match="unknown method"):
+        blend_mesh(v, v, faces, 0.5, method="spline")
+    with pytest.raises(MorphError, match="anchor_index 100 is out of range"):
+        blend_mesh(v, v, faces, 0.5, closure=False, anchor_index=100)
+    loose = np.vstack([v, [[9.0, 9.0, 9.0]]])
+    with pytest.raises(MorphError, match="anchor vertex 42 is in no face"):
+        blend_mesh(loose, loose, faces, 0.5, closure=False, anchor_index=42)
+    with pytest.raises(MorphError, match="shape"):
+        blend_mesh(v[:, :2], v[:, :2], faces, 0.5)
+
+
+def test_loose_vertex_and_second_component_follow_rigidly():
+    v, faces = mixed_mesh()
+    offset = len(v)
+    faces2 = faces + [[offset + a for a in f] for f in faces]
+    k0 = np.vstack([v, v + [0.0, 0.0, 2.0], [[5.0, 0.0, 0.0]]])
+    rot = random_rotation(3)
+    k1 = k0 @ rot.T  # a rigid motion of everything
+    out = blend_mesh(k0, k1, faces2, 0.5, closure=False)
+    assert shape_error(out, k0) < 1e-9  # nothing deforms
+
+
+def test_closure_hook_keeps_the_keys():
+    v, faces = mixed_mesh(3, 3)
+    v = v + np.random.default_rng(2).normal(0, 0.03, v.shape)  # no collinear n-gon corners
+    k1 = bent(v, 1.0, 1.5)
+    out = blend_mesh(v, k1, faces, [0.0, 1.0], closure=True)
+    assert np.abs(out[0] - v).max() < 1e-6 and np.abs(out[1] - k1).max() < 1e-6
