@@ -8,8 +8,11 @@
 #   --env NAME=VALUE  set a variable inside the chroot (repeatable); BLENDER_* and
 #                     INTRINSIC_MORPH_* variables of the caller are passed on as well
 #   --exec CMD        run CMD (a program inside the chroot) instead of blender
+# INTRINSIC_MORPH_CHROOT_BINDS (colon-separated directories) adds binds like --bind, for
+# callers that can only pass Blender arguments (e.g. build_extension.py --blender).
 #
-# Paths are the same inside and outside, so tests pass absolute paths through. Everything
+# Paths are the same inside and outside, so tests pass absolute paths through; the command
+# starts in the caller's working directory when that is inside a bound directory. Everything
 # runs in a private mount namespace (unshare): /proc, /dev, /dev/shm, /sys, a private /tmp
 # and the binds disappear when the command ends, even if it is killed. GUI runs also get a
 # private network namespace, so concurrent Xvfb servers never share an X socket.
@@ -40,6 +43,8 @@ while [[ $# -gt 0 ]]; do
 done
 
 if [[ "$INNER" == 0 ]]; then
+    IFS=':' read -r -a extra_binds <<<"${INTRINSIC_MORPH_CHROOT_BINDS:-}"
+    for dir in "${extra_binds[@]}"; do [[ -n "$dir" ]] && BINDS+=("$(realpath "$dir")"); done
     [[ "$(id -u)" == 0 ]] || die "the chroot needs root (chroot, mount); set BLENDER to a Blender executable instead"
     [[ -f "$ROOT/.intrinsic-morph-ready" && -x "$ROOT/usr/bin/blender" ]] \
         || die "no provisioned chroot at $ROOT; run: bash scripts/provision_blender.sh"
@@ -91,6 +96,7 @@ ENV_ARGS=(PATH=/usr/sbin:/usr/bin:/sbin:/bin HOME=/tmp/home LANG=C.UTF-8 "${ENVS
 INNER_SCRIPT='
 set -u
 mkdir -p "$HOME"
+cd "$IM_CWD" 2>/dev/null || cd /
 if [ "$IM_XVFB" = 1 ]; then
     Xvfb :99 -screen 0 1280x800x24 -nolisten tcp >/tmp/xvfb.log 2>&1 &
     xvfb_pid=$!
@@ -104,7 +110,7 @@ rc=$?
 exit $rc
 '
 set +e
-chroot "$ROOT" /usr/bin/env -i "${ENV_ARGS[@]}" IM_XVFB="$XVFB" \
+chroot "$ROOT" /usr/bin/env -i "${ENV_ARGS[@]}" IM_XVFB="$XVFB" IM_CWD="$PWD" \
     /bin/sh -c "$INNER_SCRIPT" sh "${CMD[@]}" "$@"
 rc=$?
 exit $rc

@@ -13,6 +13,7 @@ contents of ``addon/``), then runs Blender's own builder on it:
 enable the add-on from the source tree, so tests and the zip contain the same files.
 
 Usage: python scripts/build_extension.py [--validate-only] [--output-dir DIR] [--blender EXE]
+                                         [--stage-dir DIR]
 """
 
 from __future__ import annotations
@@ -100,9 +101,10 @@ def run(blender: str | None, action: str, *args: str) -> None:
         raise RuntimeError(f"extension {action} failed (exit {result.returncode})")
 
 
-def build(output_dir: Path, blender: str | None = None, validate_only: bool = False) -> Path:
+def build(output_dir: Path, blender: str | None = None, validate_only: bool = False,
+          stage_dir: Path | None = None) -> Path:
     """Stage, validate and (unless validate_only) build. Returns the zip path (or stage dir)."""
-    stage = stage_package(REPO_ROOT / "build" / PACKAGE_ID)
+    stage = stage_package(stage_dir or REPO_ROOT / "build" / PACKAGE_ID)
     run(blender, "validate", str(stage))
     if validate_only:
         return stage
@@ -120,10 +122,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--output-dir", type=Path, default=REPO_ROOT / "dist")
     parser.add_argument("--blender", help="a Blender executable (default: the bpy module's builder)")
+    parser.add_argument("--stage-dir", type=Path, help="staging folder (default build/intrinsic_morph)")
     parser.add_argument("--validate-only", action="store_true")
     args = parser.parse_args(argv)
     try:
-        result = build(args.output_dir.resolve(), args.blender, args.validate_only)
+        stage = args.stage_dir.resolve() if args.stage_dir else None
+        result = build(args.output_dir.resolve(), args.blender, args.validate_only, stage)
     except (RuntimeError, OSError) as err:
         print(f"build_extension: ERROR: {err}", file=sys.stderr)
         return 1
