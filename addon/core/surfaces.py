@@ -305,7 +305,13 @@ def _nurbs(points, weights=None, order_u=4, order_v=4, endpoint_u=False, endpoin
         homog = np.concatenate([homog, homog[:, : ov - 1]], axis=1)
 
     def evaluate(u, v):
-        u, v = np.broadcast_arrays(np.asarray(u, float), np.asarray(v, float))
+        u, v = np.asarray(u, float), np.asarray(v, float)
+        if u.ndim == 2 and v.ndim == 2 and u.shape[1] == 1 and v.shape[0] == 1:
+            # a tensor grid u (M, 1) x v (1, N): basis once per line, two contractions
+            h = np.einsum("mi,ijc->mjc", nurbs_basis(ku, ou, u[:, 0]), homog)
+            h = np.einsum("mjc,nj->mnc", h, nurbs_basis(kv, ov, v[0]))
+            return h[..., :3] / h[..., 3:]
+        u, v = np.broadcast_arrays(u, v)
         bu = nurbs_basis(ku, ou, u.reshape(-1))
         bv = nurbs_basis(kv, ov, v.reshape(-1))
         # sum_ij Nu_i Nv_j H_ij, pointwise over the flattened parameters

@@ -550,3 +550,15 @@ def test_blended_grids_have_no_crack_at_common_seams(kinds, seam):
     mid, _ = sf.grid_mesh(out[1], weld=weld, cyclic=cyclic)
     report = quality_report(mid, v0, v1, faces, 0.3)
     assert report["edge_rms"] < 0.05 and report["flipped"] == 0
+
+
+def test_nurbs_grid_and_pointwise_evaluation_agree():
+    rng = np.random.default_rng(5)
+    surf = sf.make_surface("nurbs", points=rng.normal(size=(6, 5, 3)),
+                           weights=rng.uniform(0.5, 2, (6, 5)), order_u=3, order_v=4,
+                           cyclic_u=True, endpoint_v=True)
+    u = np.linspace(*surf.u_range, 9)
+    v = np.linspace(*surf.v_range, 7)
+    grid = surf.evaluate(u[:, None], v[None, :])  # the tensor shortcut
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    assert np.abs(grid - surf.evaluate(uu, vv)).max() < 1e-12  # the pointwise path
