@@ -222,7 +222,8 @@ def quat_prefix_product(q, block=None):
     if block is None:
         block = max(1, int(np.ceil(np.sqrt(n))))
     if n <= block:
-        return _sequential_scan(q)
+        out = _sequential_scan(q)
+        return out / np.linalg.norm(out, axis=-1, keepdims=True)
     rest = q.shape[1:]
     nblocks = -(-n // block)
     padded = np.zeros((nblocks * block,) + rest)
@@ -230,7 +231,7 @@ def quat_prefix_product(q, block=None):
     padded[:n] = q
     blocks = padded.reshape((nblocks, block) + rest)
     inner = np.swapaxes(_sequential_scan(np.swapaxes(blocks, 0, 1)), 0, 1)
-    totals = inner[:, -1]
+    totals = inner[:, -1] / np.linalg.norm(inner[:, -1], axis=-1, keepdims=True)
     before = np.empty_like(totals)
     before[0] = 0.0
     before[0, ..., 0] = 1.0
@@ -241,12 +242,26 @@ def quat_prefix_product(q, block=None):
 
 
 def _sequential_scan(q):
-    """Prefix products along axis 0 of q (m, ..., 4): one vectorized step per position."""
-    out = np.empty_like(q)
-    out[0] = q[0]
-    for k in range(1, q.shape[0]):
-        p = quat_mul(out[k - 1], q[k])
-        out[k] = p / np.linalg.norm(p, axis=-1, keepdims=True)
+    """Prefix products along axis 0 of q (m, ..., 4): one vectorized step per position.
+
+    Works on the four components as separate contiguous arrays (no stacking per step) and
+    does not normalize (the caller does, once): a product of unit quaternions only drifts
+    in length, which does not change the rotation.
+    """
+    m = q.shape[0]
+    comp = [np.ascontiguousarray(q[..., i]) for i in range(4)]
+    w, x, y, z = (np.empty_like(c) for c in comp)
+    w[0], x[0], y[0], z[0] = comp[0][0], comp[1][0], comp[2][0], comp[3][0]
+    bw, bx, by, bz = comp
+    for k in range(1, m):
+        aw, ax, ay, az = w[k - 1], x[k - 1], y[k - 1], z[k - 1]
+        cw, cx, cy, cz = bw[k], bx[k], by[k], bz[k]
+        w[k] = aw * cw - ax * cx - ay * cy - az * cz
+        x[k] = aw * cx + ax * cw + ay * cz - az * cy
+        y[k] = aw * cy - ax * cz + ay * cw + az * cx
+        z[k] = aw * cz + ax * cy - ay * cx + az * cw
+    out = np.empty(q.shape)
+    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = w, x, y, z
     return out
 
 

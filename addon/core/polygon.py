@@ -37,7 +37,7 @@ Public functions: :func:`blend_polyline` (the facade), :func:`encode_polyline`,
 :func:`decode_polyline`, :func:`reconstruct_chain`, :func:`closure_correction`.
 """
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -198,58 +198,107 @@ def step_quaternions(theta, phi, twist=None, frame="osculating"):
     twist about X. With ``frame="transport"`` every step is the minimal rotation and only a
     reversal (s ~ -e1) is degenerate. Returns (q (..., 4), degenerate (...) bool).
     """
+    q, degenerate, _ = _steps(theta, phi, twist, frame)
+    return q, degenerate
+
+
+def _steps(theta, phi, twist=None, frame="osculating"):
+    """(q, degenerate, s): step_quaternions plus the unit step vectors s (..., 3)."""
     theta = np.asarray(theta, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
-    twist = np.zeros_like(theta) if twist is None else np.asarray(twist, dtype=np.float64)
     cp = np.cos(phi)
     sx, sy, sz = cp * np.cos(theta), cp * np.sin(theta), np.sin(phi)
     sin_turn = np.hypot(sy, sz)
     degenerate = sin_turn <= FRAME_SIN
+    q = np.empty(sx.shape + (4,))
     if frame == "transport":
         degenerate &= sx < 0.0
-    half_beta = 0.5 * np.arctan2(sz, sy)
-    half_gamma = 0.5 * np.arctan2(sin_turn, sx)
-    cb, sb = np.cos(half_beta), np.sin(half_beta)
-    cg, sg = np.cos(half_gamma), np.sin(half_gamma)
-    if frame == "transport":
-        regular = fr.unit(np.stack([1.0 + sx, np.zeros_like(sx), -sz, sy], axis=-1))
+        # minimal rotation e1 -> s: (1 + sx, 0, -sz, sy) / sqrt(2 (1 + sx)); 1 + sx taken as
+        # sin^2 / (1 - sx) for backward steps, where 1 + sx would cancel
+        with np.errstate(divide="ignore", invalid="ignore"):
+            one_plus = np.where(sx >= 0.0, 1.0 + sx, sin_turn * sin_turn / (1.0 - sx))
+            scale = 1.0 / np.sqrt(2.0 * one_plus)
+        q[..., 0] = one_plus * scale
+        q[..., 1] = 0.0
+        q[..., 2] = -sz * scale
+        q[..., 3] = sy * scale
     else:
-        regular = np.stack([cb * cg, sb * cg, -sb * sg, cb * sg], axis=-1)
-    # degenerate: [R_z(pi) if reversal] * minimal(e1 -> u) * R_x(twist)
-    flip = sx < 0.0
-    ux = np.where(flip, -sx, sx)
-    uy = np.where(flip, -sy, sy)
-    minimal = fr.unit(np.stack([1.0 + ux, np.zeros_like(ux), -sz, uy], axis=-1))
-    twist_q = np.stack([np.cos(0.5 * twist), np.sin(0.5 * twist),
-                        np.zeros_like(twist), np.zeros_like(twist)], axis=-1)
-    deg_q = fr.quat_mul(minimal, twist_q)
-    deg_q = np.where(flip[..., None], fr.quat_mul(_QUAT_HALF_TURN_Z, deg_q), deg_q)
-    return np.where(degenerate[..., None], deg_q, regular), degenerate
+        half_beta = 0.5 * np.arctan2(sz, sy)
+        half_gamma = 0.5 * np.arctan2(sin_turn, sx)
+        cb, sb = np.cos(half_beta), np.sin(half_beta)
+        cg, sg = np.cos(half_gamma), np.sin(half_gamma)
+        q[..., 0] = cb * cg
+        q[..., 1] = sb * cg
+        q[..., 2] = -sb * sg
+        q[..., 3] = cb * sg
+    if degenerate.any():
+        # [R_z(pi) if reversal] * minimal(e1 -> u) * R_x(twist), only where needed
+        tw = np.zeros(degenerate.sum()) if twist is None else np.broadcast_to(
+            np.asarray(twist, dtype=np.float64), sx.shape)[degenerate]
+        dx, dy, dz = sx[degenerate], sy[degenerate], sz[degenerate]
+        flip = dx < 0.0
+        ux = np.where(flip, -dx, dx)
+        uy = np.where(flip, -dy, dy)
+        minimal = fr.unit(np.stack([1.0 + ux, np.zeros_like(ux), -dz, uy], axis=-1))
+        twist_q = np.stack([np.cos(0.5 * tw), np.sin(0.5 * tw),
+                            np.zeros_like(tw), np.zeros_like(tw)], axis=-1)
+        deg_q = fr.quat_mul(minimal, twist_q)
+        q[degenerate] = np.where(flip[:, None], fr.quat_mul(_QUAT_HALF_TURN_Z, deg_q), deg_q)
+    s = np.empty(q.shape[:-1] + (3,))
+    s[..., 0], s[..., 1], s[..., 2] = sx, sy, sz
+    return q, degenerate, s
+
+
+def _cross(a, b):
+    """a x b along the last axis (np.cross is several times slower on (n, 3) arrays)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = ay * bz - az * by
+    out[..., 1] = az * bx - ax * bz
+    out[..., 2] = ax * by - ay * bx
+    return out
 
 
 def _min_rotation_quat(a, b):
-    """Quaternion of the minimal rotation taking unit a onto unit b (a . b > -1)."""
-    w = 1.0 + np.sum(a * b, axis=-1, keepdims=True)
-    return fr.unit(np.concatenate([w, np.cross(a, b)], axis=-1))
+    """Quaternion of the minimal rotation taking unit a onto unit b (a . b > -1).
+
+    (1 + a.b, a x b) / sqrt(2 (1 + a.b)); 1 + a.b is taken as |a x b|^2 / (1 - a.b) when
+    a.b < 0, so nearly opposite vectors lose no precision.
+    """
+    dot = np.einsum("...i,...i->...", a, b)
+    axis = _cross(a, b)
+    sin2 = np.einsum("...i,...i->...", axis, axis)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        w = np.where(dot >= 0.0, 1.0 + dot, sin2 / (1.0 - dot))
+        scale = 1.0 / np.sqrt(2.0 * w)
+    q = np.empty(dot.shape + (4,))
+    q[..., 0] = w * scale
+    q[..., 1:] = axis * scale[..., None]
+    return q
+
+
+def _z_axis_of_quat(q):
+    """Third column of the rotation matrix of unit quaternions (..., 4)."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)
 
 
 def _frame_matrix(x, z):
     # z must be perpendicular to x to rounding: a normal of two nearly parallel edges is not
     z = fr.unit(z - np.sum(z * x, axis=-1, keepdims=True) * x)
-    y = np.cross(z, x)
+    y = _cross(z, x)
     return np.stack([x, y, z], axis=-1)
 
 
-def _frames_3d(d, degenerate, twist, z0, frame="osculating"):
-    """World frames F_2 .. F_{m+1} (m, 3, 3) of a chain with unit directions d (m, 3).
+def _frames_3d(d, degenerate, twist, z0):
+    """Osculating world frames F_2 .. F_{m+1} (m, 3, 3) of unit directions d (m, 3).
 
     Regular steps take the frame of definition 19.3.1 directly from the directions; a run
     of degenerate steps continues from the last regular frame by the same rotations the
     decoder applies, written in world coordinates: F_{k+1} = W_k F_k C_k with W_k the minimal
     world rotation from +-d_{k-1} onto d_k and C_k = [R_z(pi)] R_x(twist_k). Both products are
-    evaluated as segmented prefix products (no loop over vertices). Transport frames are
-    one such run over the whole chain (W_k the minimal rotation d_{k-1} -> d_k, C_k = 1
-    except at reversals).
+    evaluated as segmented prefix products (no loop over vertices).
     """
     m = len(d)
     frames = np.empty((m, 3, 3))
@@ -257,15 +306,11 @@ def _frames_3d(d, degenerate, twist, z0, frame="osculating"):
     if m == 1:
         return frames
     # d_{k-1} x (d_k - d_{k-1}): relative accuracy also for nearly parallel edges
-    if frame == "transport":
-        flip = degenerate  # only reversals are degenerate
-        degenerate = np.ones(m - 1, dtype=bool)
-    else:
-        normals = fr.unit(np.cross(d[:-1], d[1:] - d[:-1]))
-        frames[1:] = _frame_matrix(d[1:], normals)
-        if not degenerate.any():
-            return frames
-        flip = np.sum(d[:-1] * d[1:], axis=1) < 0.0
+    normals = fr.unit(_cross(d[:-1], d[1:] - d[:-1]))
+    frames[1:] = _frame_matrix(d[1:], normals)
+    if not degenerate.any():
+        return frames
+    flip = np.sum(d[:-1] * d[1:], axis=1) < 0.0
     # segmented products over the runs of degenerate steps (step i maps frame i to i + 1)
     sign = np.where(flip, -1.0, 1.0)[:, None]
     w = _min_rotation_quat(sign * d[:-1], d[1:])
@@ -276,28 +321,30 @@ def _frames_3d(d, degenerate, twist, z0, frame="osculating"):
     c = np.where(degenerate[:, None], c, _QUAT_ONE)
     # A_k = conj(w_0) .. conj(w_{k-1}), B_k = c_0 .. c_{k-1}  (A_0 = B_0 = 1)
     a = np.vstack([_QUAT_ONE, fr.quat_prefix_product(fr.quat_conj(w))])
-    b = np.vstack([_QUAT_ONE, fr.quat_prefix_product(c)])
     is_base = np.concatenate([[True], ~degenerate])
     base = np.maximum.accumulate(np.where(is_base, np.arange(m), 0))
     fill = np.flatnonzero(~is_base)
     bi = base[fill]
-    q_base = fr.quat_from_matrix(frames[bi])
+    bases, which = np.unique(bi, return_inverse=True)  # few bases, many filled frames
+    q_base = fr.quat_from_matrix(frames[bases])[which]
     # F_k = conj(A_k) A_b F_b conj(B_b) B_k
     q = fr.quat_mul(fr.quat_conj(a[fill]), fr.quat_mul(a[bi], q_base))
-    q = fr.quat_mul(q, fr.quat_mul(fr.quat_conj(b[bi]), b[fill]))
+    if np.any(c != _QUAT_ONE):  # twists or half turns (else B = 1)
+        b = np.vstack([_QUAT_ONE, fr.quat_prefix_product(c)])
+        q = fr.quat_mul(q, fr.quat_mul(fr.quat_conj(b[bi]), b[fill]))
     # X is d_k up to rounding: make it exact, so that the regular step after the run
     # measures its (maybe tiny) turn against the same axis the decoder turns about
-    frames[fill] = _frame_matrix(d[fill], fr.matrix_from_quat(q)[:, :, 2])
+    frames[fill] = _frame_matrix(d[fill], _z_axis_of_quat(fr.unit(q)))
     return frames
 
 
-def _start_normal(d, degenerate, z0_hint, z0=None):
+def _start_normal(d, sin_turn, z0_hint, z0=None):
     """Z0: the normal of the first regular turn (back-filled over a collinear start).
 
     ``z0`` overrides the rule (projected perpendicular to X0); ``z0_hint`` is used only when
     the chain has no regular turn.
     """
-    regular = np.flatnonzero(np.linalg.norm(np.cross(d[:-1], d[1:]), axis=1) > FRAME_SIN)
+    regular = np.flatnonzero(sin_turn > FRAME_SIN)
     free = not regular.size
     if z0 is not None:
         z = np.asarray(z0, dtype=np.float64)
@@ -312,28 +359,58 @@ def _start_normal(d, degenerate, z0_hint, z0=None):
     return fr.unit(z), free
 
 
-def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating"):
-    """theta, phi, degenerate, world frames and free flag of unit directions d (m, 3)."""
+def _transport_frame_quats(d, reversal, twist, z0):
+    """Transported frames F_2 .. F_{m+1} as quaternions (m, 4): F_{k+1} = W_k F_k C_k.
+
+    W_k: minimal world rotation from d_{k-1} (-d_{k-1} at a reversal) onto d_k; C_k: the
+    half turn about Z and the twist at reversals, 1 elsewhere. One prefix product.
+    """
+    f0 = _frame_matrix(d[0], z0)
+    q0 = fr.quat_from_matrix(f0)
+    if len(d) == 1:
+        return q0[None]
+    sign = np.where(reversal, -1.0, 1.0)[:, None]
+    w = _min_rotation_quat(sign * d[:-1], d[1:])
+    q = fr.quat_mul(fr.quat_conj(fr.quat_prefix_product(fr.quat_conj(w))), q0)
+    if reversal.any():
+        tw = np.where(reversal, twist, 0.0)
+        c = np.stack([np.cos(0.5 * tw), np.sin(0.5 * tw), np.zeros_like(tw),
+                      np.zeros_like(tw)], axis=-1)
+        c = np.where(reversal[:, None], fr.quat_mul(_QUAT_HALF_TURN_Z, c), c)
+        q = fr.quat_mul(q, fr.quat_prefix_product(c))
+    return np.vstack([q0, q])
+
+
+def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", frame_index=0):
+    """Code of unit directions d (m, 3): theta, phi, degenerate, F_2 and the anchor frame
+    F_{frame_index + 2} (world matrices), and the free flag."""
     m = len(d)
     twist = np.zeros(m - 1) if twist is None else np.asarray(twist, dtype=np.float64)
-    sin_turn = np.linalg.norm(np.cross(d[:-1], d[1:]), axis=1)
+    sin_turn = np.linalg.norm(_cross(d[:-1], d[1:]), axis=1)
     degenerate = sin_turn <= FRAME_SIN
     if frame == "transport":
         degenerate &= np.sum(d[:-1] * d[1:], axis=1) < 0.0
-    start, free = _start_normal(d, degenerate, z0_hint, z0)
+    start, free = _start_normal(d, sin_turn, z0_hint, z0)
     for _ in range(8):
-        frames = _frames_3d(d, degenerate, twist, start, frame)
-        # s_k = F_k^T d_k, taken as e1 + F_k^T (d_k - X_k): the small components of a
-        # nearly straight step then carry no rounding of the frame's orthogonality
-        s = np.einsum("kji,kj->ki", frames[:-1], d[1:] - frames[:-1, :, 0])
-        s[:, 0] += 1.0
+        if frame == "transport":
+            # the minimal rotation is well conditioned: measure in the quaternion frames
+            q = _transport_frame_quats(d, degenerate, twist, start)
+            s = _rotate(fr.quat_conj(q[:-1]), d[1:])
+            first, anchor = _frame_matrix(d[0], start), fr.matrix_from_quat(q[frame_index])
+        else:
+            frames = _frames_3d(d, degenerate, twist, start)
+            # s_k = F_k^T d_k, taken as e1 + F_k^T (d_k - X_k): the small components of a
+            # nearly straight step then carry no rounding of the frame's orthogonality
+            s = np.einsum("kji,kj->ki", frames[:-1], d[1:] - frames[:-1, :, 0])
+            s[:, 0] += 1.0
+            first, anchor = frames[0], frames[frame_index]
         _, theta, phi = fr.to_spherical(s)
         # the decoder's rule on the stored values decides; re-run until both agree
         _, decided = step_quaternions(theta, phi, twist, frame)
         if np.array_equal(decided, degenerate):
             break
         degenerate = decided
-    return theta, phi, degenerate, frames, free
+    return theta, phi, degenerate, first, anchor, free
 
 
 # --- encode / decode ----------------------------------------------------------------------
@@ -389,20 +466,21 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
     if dim == 2:
         alpha = np.arctan2(d[:, 1], d[:, 0])
         theta = anc.wrap_angle(np.diff(alpha))
-        frames = anc.rotation_2d(alpha)
+        first, anchor = anc.rotation_2d(alpha[0]), anc.rotation_2d(alpha[frame_index])
         phi = twist_arr = None
         degenerate = np.zeros(m - 1, dtype=bool)
         free = False
     else:
         if twist is not None and np.shape(twist) != (m - 1,):
             raise MorphError(f"{name}: twist must have shape ({m - 1},)")
-        theta, phi, degenerate, frames, free = _encode_dirs_3d(d, twist, z0_hint, z0, frame)
+        theta, phi, degenerate, first, anchor, free = _encode_dirs_3d(
+            d, twist, z0_hint, z0, frame, frame_index)
         twist_arr = np.zeros(m - 1) if twist is None else np.asarray(twist, float)
     return PolylineCode(
         dim=dim, closed=bool(closed), order=order, rho=rho, theta=theta, phi=phi,
         twist=twist_arr, degenerate=degenerate, start_point=chain[0].copy(),
-        start_frame=frames[0], anchor_vertex=anchor_vertex, anchor_frame_index=frame_index,
-        anchor_point=chain[anchor_vertex].copy(), anchor_frame=frames[frame_index],
+        start_frame=first, anchor_vertex=anchor_vertex, anchor_frame_index=frame_index,
+        anchor_point=chain[anchor_vertex].copy(), anchor_frame=anchor,
         free=free, size=size, frame=frame,
     )
 
@@ -411,11 +489,11 @@ def _rotate(q, v):
     """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
     w = q[..., :1]
     u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * _cross(u, v)
+    return v + w * t + _cross(u, t)
 
 
-def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport"):
+def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport", frame_index=None):
     """Chains from intrinsic variables in the canonical placement (algorithm 19.3.1).
 
     P_0 = 0 and F_2 = identity (2-D: X0 = +x). Batched over times.
@@ -425,11 +503,14 @@ def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport"):
     rho : (T, m) or (m,)
     theta, phi, twist : (T, m - 1) or (m - 1,); phi None selects the planar algorithm.
     frame : the 3-D frame convention the code was made with.
+    frame_index : int, optional
+        Return only the frame F_{frame_index + 2} (saves building all m matrices).
 
     Returns
     -------
     points : (T, m + 1, d) (or (m + 1, d) for 1-D input)
-    frames : (T, m, d, d): F_2 .. F_{m+1} (2-D: the rotations of the edge directions)
+    frames : (T, m, d, d): F_2 .. F_{m+1} (2-D: the rotations of the edge directions);
+        (T, d, d) if ``frame_index`` is given
     """
     rho = np.asarray(rho, dtype=np.float64)
     single = rho.ndim == 1
@@ -439,21 +520,20 @@ def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport"):
     if phi is None:
         alpha = np.concatenate([np.zeros((T, 1)), np.cumsum(theta, axis=1)], axis=1)
         d = np.stack([np.cos(alpha), np.sin(alpha)], axis=-1)
-        frames = anc.rotation_2d(alpha)
+        frames = anc.rotation_2d(alpha if frame_index is None else alpha[:, frame_index])
     else:
         phi = np.atleast_2d(np.asarray(phi, dtype=np.float64))
         tw = None if twist is None else np.atleast_2d(np.asarray(twist, dtype=np.float64))
-        q_steps, _ = step_quaternions(theta, phi, tw, frame)  # (T, m - 1, 4)
+        q_steps, _, s = _steps(theta, phi, tw, frame)  # (T, m - 1, 4), (T, m - 1, 3)
         q = np.empty((T, m, 4))
         q[:, 0] = _QUAT_ONE
         if m > 1:
             # the prefix product runs along the chain (axis 0 of the scan)
             q[:, 1:] = np.swapaxes(fr.quat_prefix_product(np.swapaxes(q_steps, 0, 1)), 0, 1)
-        s = fr.from_spherical(1.0, theta, phi)  # (T, m - 1, 3)
         d = np.empty((T, m, 3))
         d[:, 0] = (1.0, 0.0, 0.0)
         d[:, 1:] = _rotate(q[:, :-1], s)
-        frames = fr.matrix_from_quat(q)
+        frames = fr.matrix_from_quat(q if frame_index is None else q[:, frame_index])
     points = np.zeros((T, m + 1, d.shape[-1]))
     np.cumsum(rho[..., None] * d, axis=1, out=points[:, 1:])
     if single:
@@ -604,7 +684,9 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport"):
             psi = -np.arctan2(cross, dot)
             y0, z0 = c1.start_frame[:, 1], c1.start_frame[:, 2]
             z0_1 = np.cos(psi) * z0 - np.sin(psi) * y0
-            c1 = encode_polyline(p1, z0=z0_1, name="key 1", **enc)
+            turned = _turn_transport_code(c1, psi)
+            c1 = turned if turned is not None else encode_polyline(p1, z0=z0_1, name="key 1",
+                                                                   **enc)
     tw0, tw1 = _pair_twists(c0, c1, frame)
     if tw0.any():
         c0 = encode_polyline(p0, twist=tw0, name="key 0", **enc)
@@ -617,6 +699,27 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport"):
         c1 = encode_polyline(p1, twist=tw1, z0_hint=_start_hint(c1, c0.anchor_frame[:, 2]),
                              name="key 1", **enc)
     return c0, c1
+
+
+def _turn_transport_code(code, psi):
+    """The transport code after turning F_2 by psi about X0, without encoding again.
+
+    Transported frames all turn by psi about their X, so every step vector s turns by -psi
+    about e1. Returns None where that is not exact (half turns at reversals flip the sense)
+    or where the turned values would fall on the other side of a degeneracy decision.
+    """
+    if code.degenerate.any():
+        return None
+    s = fr.from_spherical(1.0, code.theta, code.phi)
+    c, sn = np.cos(psi), np.sin(psi)
+    turned = np.stack([s[:, 0], c * s[:, 1] + sn * s[:, 2], -sn * s[:, 1] + c * s[:, 2]], -1)
+    _, theta, phi = fr.to_spherical(turned)
+    _, decided, _ = _steps(theta, phi, code.twist, "transport")
+    if decided.any():
+        return None
+    rot = np.array([[1.0, 0.0, 0.0], [0.0, c, -sn], [0.0, sn, c]])
+    return replace(code, theta=theta, phi=phi, start_frame=code.start_frame @ rot,
+                   anchor_frame=code.anchor_frame @ rot)
 
 
 def _start_hint(code, anchor_z):
@@ -714,7 +817,8 @@ def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
         twist = np.where(fc < 0.5, c0.twist, c1.twist)
     else:
         phi = twist = None
-    chains, frames = reconstruct_chain(rho, theta, phi, twist, frame)
+    chains, anchor_frame = reconstruct_chain(rho, theta, phi, twist, frame,
+                                             frame_index=c0.anchor_frame_index)
 
     if closed and closure:
         chains = _close_chains(chains, max(c0.size, c1.size), times)
@@ -722,7 +826,7 @@ def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
     chains = chains[:, :n]  # a closed chain repeats its start point at the end
     order = c0.order[:n]
     canon_point = chains[:, c0.anchor_vertex]
-    canon_frame = frames[:, c0.anchor_frame_index]
+    canon_frame = anchor_frame
     placed = anc.place(
         chains, mode, f, canon_point=canon_point, canon_frame=canon_frame,
         key0=(c0.anchor_point, c0.anchor_frame, a0[order]),
