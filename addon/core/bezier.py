@@ -103,6 +103,19 @@ def joint_mask(k, cyclic):
     return mask
 
 
+def _perp_curvature(d, dd):
+    """Curvature vector dd_perp / |d|^2 (= (d x dd) x d / |d|^4) and unit tangent."""
+    speed2 = np.maximum(_dot(d, d), _TINY)
+    kappa = (dd - (_dot(dd, d) / speed2)[..., None] * d) / speed2[..., None]
+    return kappa, d / np.sqrt(speed2)[..., None]
+
+
+def _side_curvatures(pm2, pm1, p0, p1, p2):
+    ku, tu = _perp_curvature(3.0 * (p0 - pm1), 6.0 * (p0 - 2.0 * pm1 + pm2))
+    kv, tv = _perp_curvature(3.0 * (p1 - p0), 6.0 * (p2 - 2.0 * p1 + p0))
+    return tu, tv, ku, kv
+
+
 def curvature_vectors(s, cyclic):
     """Tangents and curvature vectors on both sides of every joint.
 
@@ -112,17 +125,17 @@ def curvature_vectors(s, cyclic):
     its start, from the beta-constraint derivatives u'(1) = 3 (P0 - P_-1),
     u''(1) = 6 (P0 - 2 P_-1 + P_-2), v'(0) = 3 (P1 - P0), v''(0) = 6 (P2 - 2 P1 + P0).
     """
-    pm2, pm1, p0, p1, p2 = joint_points(s, cyclic)
-    du, ddu = 3.0 * (p0 - pm1), 6.0 * (p0 - 2.0 * pm1 + pm2)
-    dv, ddv = 3.0 * (p1 - p0), 6.0 * (p2 - 2.0 * p1 + p0)
+    return _side_curvatures(*joint_points(s, cyclic))
 
-    def kappa(d, dd):
-        speed = np.maximum(_norm(d), _TINY)[..., None]
-        return np.cross(np.cross(d, dd), d) / speed**4, d / speed
 
-    ku, tu = kappa(du, ddu)
-    kv, tv = kappa(dv, ddv)
-    return tu, tv, ku, kv
+def _continuity(pm2, pm1, p0, p1, p2):
+    """(angle, curvature_rel) from the joint points (see ``joint_continuity``)."""
+    a, c = p0 - pm1, p1 - p0
+    angle = np.arctan2(_norm(np.cross(a, c)), _dot(a, c))
+    _, _, ku, kv = _side_curvatures(pm2, pm1, p0, p1, p2)
+    scale = np.maximum(_norm(ku), _norm(kv))
+    rel = np.where(scale > 0, _norm(ku - kv) / np.maximum(scale, _TINY), 0.0)
+    return angle, rel
 
 
 def joint_continuity(s, cyclic=False):
@@ -134,13 +147,7 @@ def joint_continuity(s, cyclic=False):
     open splines are NaN.
     """
     s = np.asarray(s, dtype=np.float64)
-    pm2, pm1, p0, p1, p2 = joint_points(s, cyclic)
-    a, c = p0 - pm1, p1 - p0
-    angle = np.arctan2(_norm(np.cross(a, c)), _dot(a, c))
-    _, _, ku, kv = curvature_vectors(s, cyclic)
-    scale = np.maximum(_norm(ku), _norm(kv))
-    rel = _norm(ku - kv) / np.maximum(scale, _TINY)
-    rel = np.where(scale > 0, rel, 0.0)
+    angle, rel = _continuity(*joint_points(s, cyclic))
     mask = joint_mask(s.shape[-3], cyclic)
     return np.where(mask, angle, np.nan), np.where(mask, rel, np.nan)
 
@@ -159,23 +166,30 @@ def _line_meet(p, d, q, e):
 
 
 def _key_joints(s, cyclic, angle_tol, curvature_tol):
-    """Continuity class (k,) of every point of one key: END, FREE, G1 or G2."""
+    """Classes (k,) of the points of one key (END, FREE, G1, G2) and their T points (k, 3)."""
     size = _size(s)
     pm2, pm1, p0, p1, p2 = joint_points(s, cyclic)
-    a, c = _norm(p0 - pm1), _norm(p1 - p0)
-    angle, curv = joint_continuity(s, cyclic)
+    angle, curv = _continuity(pm2, pm1, p0, p1, p2)
     mask = joint_mask(len(s), cyclic)
-    long = (a > LENGTH_REL * size) & (c > LENGTH_REL * size)
+    long = (_norm(p0 - pm1) > LENGTH_REL * size) & (_norm(p1 - p0) > LENGTH_REL * size)
     is_g1 = mask & long & (angle < angle_tol)
     # The G2 construction needs the point T where the inner-handle lines P_-2 P_-1 and
     # P2 P1 meet, beyond both handles: T = P_-1 + x (P_-1 - P_-2) = P1 + y (P1 - P2) with
     # x = 1 / alpha > 0 and y = 1 / gamma > 0 (see _g2_split).
     d1, d2 = pm1 - pm2, p1 - p2
-    x, y, _, sin = _line_meet(pm1, d1, p1, d2)
+    x, y, t_point, sin = _line_meet(pm1, d1, p1, d2)
     inner = (_norm(d1) > LENGTH_REL * size) & (_norm(d2) > LENGTH_REL * size)
     is_g2 = is_g1 & inner & (curv < curvature_tol) & (sin > PARALLEL_SIN) & (x > 0) & (y > 0)
     cls = np.where(is_g2, G2, np.where(is_g1, G1, FREE))
-    return np.where(mask, cls, END)
+    return np.where(mask, cls, END), t_point
+
+
+def _classify(s0, s1, cyclic, continuity, angle_tol, curvature_tol):
+    (c0, t0), (c1, t1) = (_key_joints(s, cyclic, angle_tol, curvature_tol) for s in (s0, s1))
+    cls = np.minimum(c0, c1)
+    if continuity == "G1":
+        cls = np.where(cls == G2, G1, cls)
+    return cls, (t0, t1)
 
 
 def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=ANGLE_TOL,
@@ -187,12 +201,7 @@ def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=ANGLE_TO
     complementary-angle point T in both keys (curvature not zero, T beyond both handles);
     other G2 joints fall back to G1.
     """
-    c0 = _key_joints(s0, cyclic, angle_tol, curvature_tol)
-    c1 = _key_joints(s1, cyclic, angle_tol, curvature_tol)
-    cls = np.minimum(c0, c1)
-    if continuity == "G1":
-        cls = np.where(cls == G2, G1, cls)
-    return cls
+    return _classify(s0, s1, cyclic, continuity, angle_tol, curvature_tol)[0]
 
 
 def bezier_continuity_report(s0, s1=None, *, cyclic=False, continuity="G2",
@@ -211,7 +220,7 @@ def bezier_continuity_report(s0, s1=None, *, cyclic=False, continuity="G2",
     s0 = as_bezier_spline(s0, "key 0")
     report = {}
     if s1 is None:
-        cls = _key_joints(s0, cyclic, angle_tol, curvature_tol)
+        cls, _ = _key_joints(s0, cyclic, angle_tol, curvature_tol)
         angle, curv = joint_continuity(s0, cyclic)
         mask = joint_mask(len(s0), cyclic)
         report["max_angle"] = float(np.max(angle[mask], initial=0.0))
@@ -362,12 +371,6 @@ def _blend_t_points(t0, t1, key0, key1, plain, w, cyclic, method):
     return o + coords[..., 0:1] * x + coords[..., 1:2] * y + coords[..., 2:3] * z
 
 
-def _t_points(s, cyclic):
-    """The complementary-angle point T of every joint: where the lines P_-2 P_-1 and P2 P1 meet."""
-    pm2, pm1, p0, p1, p2 = joint_points(s, cyclic)
-    return _line_meet(pm1, pm1 - pm2, p1, p1 - p2)[2]
-
-
 def _segment_ends(s, t_point, cls):
     """Ends of each segment's handle line (segment j runs from point j to j+1, mod k).
 
@@ -422,11 +425,11 @@ def _handle_lengths(s, cyclic):
     return _norm(p0 - pm1), _norm(p1 - p0)
 
 
-def _key_data(keys, cls, cyclic):
+def _key_data(keys, cls, cyclic, t_points):
     """What balancing needs from the keys, computed once: T points, segment ratios, handle lengths."""
     data = {"keys": keys}
     if np.any(cls == G2):
-        data["t_points"] = [_t_points(key, cyclic) for key in keys]
+        data["t_points"] = t_points
         data["ratios"] = [_segment_ratios(key, tp, cls) for key, tp in zip(keys, data["t_points"])]
     if np.any(cls == G1):
         data["lengths"] = [_handle_lengths(key, cyclic) for key in keys]
@@ -494,15 +497,15 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
     plain, w = plain_blend(s0, s1, t, cyclic=cyclic, method=method, closure=closure,
                            blend=blend, angle_tol=angle_tol)
     if continuity is not None:
-        cls = classify_joints(s0, s1, cyclic, continuity, angle_tol=angle_tol,
-                              curvature_tol=curvature_tol)
+        cls, t_points = _classify(s0, s1, cyclic, continuity, angle_tol, curvature_tol)
         if np.any(cls > FREE):
             # Balancing adds d(t) - (1 - w) d(0) - w d(1), d = balanced - plain, with d(0),
             # d(1) taken on the keys (the plain blend's ends): nothing is added at the keys.
-            data = _key_data((s0, s1), cls, cyclic)
-            keys = np.stack([s0, s1])
-            ends = _balanced(data, keys, np.array([0.0, 1.0]), cls, cyclic, method) - keys
+            data = _key_data((s0, s1), cls, cyclic, t_points)
+            n = len(w)
+            both = np.concatenate([plain, np.stack([s0, s1])])  # the keys ride along
+            shift = _balanced(data, both, np.concatenate([w, [0.0, 1.0]]), cls, cyclic,
+                              method) - both
             wv = w[:, None, None, None]
-            plain = (_balanced(data, plain, w, cls, cyclic, method)
-                     - (1.0 - wv) * ends[0] - wv * ends[1])
+            plain = plain + shift[:n] - (1.0 - wv) * shift[n] - wv * shift[n + 1]
     return plain[0] if scalar else plain
