@@ -20,7 +20,13 @@ sampled in one of two ways, chosen by ``seam``:
 
 Functions on grids take ``cyclic=(bool, bool)`` to say which directions are stored the
 second way; a direction whose first and last lines coincide is closed with a duplicated
-seam. Poles (the ellipsoid's, the cone's apex) are lines of coincident points, not seams.
+seam. Poles (the ellipsoid's, the cone's apex) are lines of coincident points, not seams;
+``pole_offset`` replaces them by tiny rings for the mesh blending.
+
+``blend_surface_grids`` blends two matching grids with their common seams welded, so the
+in-betweens cannot crack there (the plain grid algorithm treats a duplicated seam as two
+free boundary lines). ``nurbs_knots`` / ``nurbs_basis`` are Blender's NURBS conventions,
+shared with ``resample.sample_nurbs``.
 """
 
 from __future__ import annotations
@@ -602,6 +608,10 @@ def sample_surface(kind, m, n, *, spacing="uniform", seam="duplicate", pole_offs
         callable must then satisfy C(0) = C(1)). ``nurbs`` follows Blender's SURFACE splines:
         ``points[i, j]`` is Blender's point ``j * point_count_u + i``, ``co.w`` the weight,
         knots as ``nurbs_knots`` (Blender's ``use_endpoint``, ``use_bezier``, ``use_cyclic``).
+        Blender's evaluated mesh samples ``point_count * resolution`` points per direction,
+        evenly over the knot domain: uniform spacing with ``m = point_count_u *
+        resolution_u - 1`` (open u) or ``m = point_count_u * resolution_u`` (cyclic u, seam
+        duplicated) gives exactly its vertices.
 
     Returns
     -------
