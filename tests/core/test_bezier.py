@@ -317,3 +317,24 @@ def test_plain_msi_keeps_g1_but_not_g2():
     angles, curvs = zip(*(continuity(spl, False) for spl in out))
     assert np.max(angles) < 1e-9
     assert np.max(curvs) > 1e-2
+
+
+def uniform_bspline(control):
+    """Bezier form of the closed uniform cubic B-spline with de Boor points ``control``."""
+    nxt = np.roll(control, -1, axis=0)
+    hr = (2 * control + nxt) / 3
+    hl = np.roll((control + 2 * nxt) / 3, 1, axis=0)
+    return np.stack([hl, 0.5 * (hl + hr), hr], axis=1)
+
+
+def test_g2_balancing_leaves_a_blend_of_b_splines_alone():
+    # Keys from another construction: uniform cubic B-splines (C2, hence G2). Their straight
+    # blend is the B-spline of the blended de Boor points, already G2, and the balancing
+    # (T = the de Boor points, ratios 1/3 and 2/3 in both keys) must give it back unchanged.
+    rng = np.random.default_rng(9)
+    d0, d1 = rng.normal(size=(2, 11, 3))
+    s0, s1 = uniform_bspline(d0), uniform_bspline(d1)
+    out = blend_bezier_spline(s0, s1, TIMES, cyclic=True, method="linear", continuity="G2")
+    assert bezier_continuity_report(s0, s1, cyclic=True)["G2"] == 11
+    np.testing.assert_allclose(out, [uniform_bspline((1 - w) * d0 + w * d1) for w in TIMES],
+                               rtol=0, atol=1e-12)
