@@ -176,12 +176,13 @@ def gourd_tyre(bpy, m=32, n=24):
     from addon.core.surfaces import gourd_profile, grid_mesh, sample_surface, tyre_profile
 
     # The gourd is open at its poles (a few profile points dropped) so that no quad
-    # collapses; the tyre's cross-section is closed. Both stay open (m + 1) x (n + 1) quad
-    # grids with their seams duplicated, the form the quad-grid algorithm (19.4) takes.
+    # collapses; the tyre's cross-section is closed. The seam around the axis is closed in
+    # both and welded (an unwelded seam cracks open in the in-betweens); the other seam
+    # stays a duplicated vertex line of the tyre, where the gourd's pole openings meet.
     gourd = sample_surface("revolution", m, n, profile=gourd_profile()[3:-3])
     tyre = sample_surface("revolution", m, n, profile=tyre_profile(), closed=True)
-    v0, faces = grid_mesh(gourd, weld=(False, False))
-    v1, faces1 = grid_mesh(tyre, weld=(False, False))
+    v0, faces = grid_mesh(gourd, weld=(True, False))
+    v1, faces1 = grid_mesh(tyre, weld=(True, False))
     assert np.array_equal(faces, faces1)
     source = mesh_object(bpy, "Source", v0, faces)
     target = mesh_object(bpy, "Target", v1, faces)
@@ -191,8 +192,8 @@ def gourd_tyre(bpy, m=32, n=24):
     return finish(bpy, source, target, f"""
 Gourd to tyre (the chapter's colour plate 19.6.1): a gourd, a surface of revolution of a
 two-bulb profile (open at the poles), and a grooved tyre, sampled on the same
-{m + 1} x {n + 1} quad grid with core.sample_surface. Seams are duplicated vertex lines
-(open grids), so both meshes have the same topology.
+{m} x {n + 1} quad grid with core.sample_surface, welded around the axis: both are tubes
+of the same topology. The gourd's pole openings become the tyre's inner seam.
 """)
 
 

@@ -98,79 +98,6 @@ class BakeJob:
         return self.positions
 
 
-class CurveBakeJob:
-    """A bake of two curve (or NURBS surface) objects: lists of ``core.curves.Spline``."""
-
-    kind = "CURVE"
-
-    def __init__(self, source, target, options, splines0, splines1, times, frames):
-        self.source, self.target, self.options = source, target, options
-        self.splines0, self.splines1 = splines0, splines1
-        self.times, self.frame_numbers = times, frames
-        self.positions = None  # list (per frame) of lists of Spline, world space
-        self.report = None
-        self.resampled = False
-
-    def blend_at(self, t):
-        from ..core import blend_splines
-
-        o = self.options
-        frames, report = blend_splines(
-            self.splines0, self.splines1, float(t), method=o["method"].lower(),
-            closure=o["closure"], blend=blend_spec(o),
-            continuity=None if o["continuity"] == "NONE" else o["continuity"],
-            resample={"count": o["resample"]} if o["resample"] > 0 else None)
-        return frames, report
-
-    def steps(self):
-        out = []
-        for i, t in enumerate(self.times):
-            splines, report = self.blend_at(t)
-            out.append(splines)
-            yield i
-        self.positions = out
-        self.report = dict(report, curve=True)
-        self.resampled = any(r.get("resampled") for r in report["splines"])
-
-    def compute(self, progress=None):
-        for i in self.steps():
-            if progress is not None:
-                progress(i, len(self.times))
-        return self.positions
-
-
-def prepare_curve_job(context, source, target, options):
-    """Read and check two curve/surface objects; no writes."""
-    from . import io_curve
-
-    reference = None
-    keys = source.data.shape_keys
-    if keys is not None:
-        reference = keys.reference_key
-    if options["use_evaluated"]:
-        raise MorphError("Use evaluated meshes applies to meshes; curves are baked from "
-                         "their own points (turn the option off)")
-    if options["output"] == "PC2":
-        raise MorphError("Point cache output is for meshes; bake curves to shape keys or frames")
-    splines0 = io_curve.read_splines(source, world=True, key_block=reference)
-    splines1 = io_curve.read_splines(target, world=True)
-    resample = {"count": options["resample"]} if options["resample"] > 0 else None
-    try:
-        io_curve.check_compatible(splines0, splines1, resample)
-    except MorphError as err:
-        raise MorphError(f"'{source.name}' and '{target.name}': {err}") from None
-    times, frames = bake_times(options)
-    job = CurveBakeJob(source, target, options, splines0, splines1, times, frames)
-    if options["output"] == "SHAPE_KEYS":
-        first, _ = job.blend_at(times[1] if len(times) > 2 else times[0])
-        structure = [(s.kind, s.count) for s in splines0]
-        if [(s.kind, s.count) for s in first] != structure:
-            raise MorphError("Resampled in-betweens have a different point count than the "
-                             f"source '{source.name}': shape keys cannot hold them; choose "
-                             "output Frames")
-    return job
-
-
 class LinearBlender:
     """Straight-line in-betweens v0 + f(t) (v1 - v0): Blender's shape keys, for comparison."""
 
@@ -348,6 +275,8 @@ def prepare_job(context, options):
             raise MorphError(f"Source '{source.name}' uses absolute shape keys; Morph writes "
                              "relative keys: switch its keys to Relative or choose another output")
     if source.type in {"CURVE", "SURFACE"}:
+        from .bake_curves import prepare_curve_job
+
         return prepare_curve_job(context, source, target, options)
     v0, v1, faces, edges = read_pair(context, source, target, options["use_evaluated"])
     if options["output"] == "SHAPE_KEYS" and len(v0) != len(source.data.vertices):
@@ -391,9 +320,13 @@ def worst_quality(positions, v0, v1, faces, blend, times):
 def format_report(report):
     """One line for the panel (parts separated by ", "): the worst frame's quality."""
     if report is not None and report.get("curve"):
-        resampled = sum(bool(r.get("resampled")) for r in report["splines"])
-        return (f"Bezier joints G2 {report['G2']}, G1 {report['G1']}, broken {report['none']}, "
-                f"resampled splines {resampled} of {len(report['splines'])}")
+        splines = report["splines"]
+        resampled = sum(bool(r.get("resampled")) for r in splines)
+        parts = [f"splines {len(splines)}", f"resampled {resampled}"]
+        if any(r.get("kind") == "BEZIER" for r in splines):
+            parts += [f"joints G2 {report['G2']}", f"joints G1 {report['G1']}",
+                      f"joints broken {report['none']}"]
+        return ", ".join(parts)
     if report is None:
         return "no quality report (it measures meshes with faces)"
     volume = report.get("volume_change")
