@@ -321,12 +321,63 @@ class INTRINSIC_MORPH_OT_make_compatible_pair(bpy.types.Operator):
             layout.prop_search(self, f"{prefix}_object2", bpy.data, "objects")
 
 
+class INTRINSIC_MORPH_OT_shift_grid_start(bpy.types.Operator):
+    """Renumber the active grid mesh made by Make Compatible Pair: shift its start vertex
+    along closed directions and flip directions (the correspondence with the other key)"""
+
+    bl_idname = "intrinsic_morph.shift_grid_start"
+    bl_label = "Shift Grid Start"
+    bl_options = {"REGISTER", "UNDO"}
+
+    __annotations__ = {
+        "shift_u": IntProperty(name="Shift U", default=0),
+        "shift_v": IntProperty(name="Shift V", default=0),
+        "flip_u": BoolProperty(name="Flip U", default=False),
+        "flip_v": BoolProperty(name="Flip V", default=False),
+    }
+
+    @classmethod
+    def poll(cls, context):
+        obj = context.active_object
+        if obj is None or obj.type != "MESH" or "intrinsic_morph_grid" not in obj:
+            cls.poll_message_set("The active object must be a grid made by Make Compatible Pair")
+            return False
+        return True
+
+    def execute(self, context):
+        obj = context.active_object
+        mesh = obj.data
+        try:
+            if mesh.shape_keys is not None:
+                raise MorphError(f"{obj.name!r} has shape keys (a baked morph); renumbering "
+                                 "its vertices would scramble them: clear the morph first")
+            m, n = (int(x) for x in obj["intrinsic_morph_grid"])
+            weld = tuple(bool(w) for w in obj.get("intrinsic_morph_weld", (0, 0)))
+            rows, cols = m + (0 if weld[0] else 1), n + (0 if weld[1] else 1)
+            if len(mesh.vertices) != rows * cols:
+                raise MorphError(f"{obj.name!r} has {len(mesh.vertices)} vertices, not the "
+                                 f"{rows} x {cols} of its grid: was it edited?")
+            co = np.empty(rows * cols * 3)
+            mesh.vertices.foreach_get("co", co)
+            grid = co.reshape(rows, cols, 3)
+            for axis, flip in enumerate((self.flip_u, self.flip_v)):
+                if flip:
+                    grid = sf.flip_grid(grid, axis, cyclic=weld)
+            grid = sf.shift_grid(grid, self.shift_u, self.shift_v, cyclic=weld)
+        except MorphError as err:
+            self.report({"ERROR"}, str(err))
+            return {"CANCELLED"}
+        mesh.vertices.foreach_set("co", grid.astype(np.float32).ravel())
+        mesh.update()
+        return {"FINISHED"}
+
+
 def _menu_entry(self, context):
     self.layout.operator(INTRINSIC_MORPH_OT_make_compatible_pair.bl_idname,
                          text="Compatible Surface Pair", icon="MOD_UVPROJECT")
 
 
-classes = (INTRINSIC_MORPH_OT_make_compatible_pair,)
+classes = (INTRINSIC_MORPH_OT_make_compatible_pair, INTRINSIC_MORPH_OT_shift_grid_start)
 
 
 def register():

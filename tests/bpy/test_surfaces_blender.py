@@ -282,3 +282,24 @@ def test_a_2d_curve_is_read_as_an_r_z_profile(empty_scene):
     verts, _, _ = mesh_arrays(bpy.data.objects["Source"])
     expected = sf.sample_surface("revolution", 8, 6, profile=rz)[:-1].reshape(-1, 3)
     assert np.abs(verts - expected).max() < 1e-6
+
+
+def test_shift_grid_start_renumbers_an_existing_grid(empty_scene):
+    op = getattr(bpy.ops.intrinsic_morph, OP)
+    op(source_kind="TORUS", target_kind="TORUS", m=10, n=8, target_name="Later", gap=0.0)
+    op(source_kind="TORUS", target_kind="TORUS", m=10, n=8, target_name="AtOnce", gap=0.0,
+       shift_u=3, shift_v=-2, flip_u=True)
+    later = bpy.data.objects["Later"]
+    bpy.context.view_layer.objects.active = later
+    result = bpy.ops.intrinsic_morph.shift_grid_start(shift_u=3, shift_v=-2, flip_u=True)
+    assert result == {"FINISHED"}
+    a, loops_a, _ = mesh_arrays(later)
+    b, loops_b, _ = mesh_arrays(bpy.data.objects["AtOnce"])
+    assert np.abs(a - b).max() < 1e-6 and np.array_equal(loops_a, loops_b)
+    # refused on open directions and on objects that are not our grids
+    op(source_kind="GOURD", target_kind="CYLINDER", m=10, n=8, target_name="Can", gap=0.0)
+    bpy.context.view_layer.objects.active = bpy.data.objects["Can"]
+    with pytest.raises(RuntimeError, match="dv=1 but direction v is open"):
+        bpy.ops.intrinsic_morph.shift_grid_start(shift_v=1)
+    bpy.ops.mesh.primitive_cube_add()
+    assert not bpy.ops.intrinsic_morph.shift_grid_start.poll()
