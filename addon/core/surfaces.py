@@ -41,7 +41,8 @@ from .errors import MorphError
 TWO_PI = 2.0 * np.pi
 
 #: Two grid lines closer than this (relative to the grid's size) are one duplicated seam.
-SEAM_REL = 1e-9
+#: Loose enough for grids that went through Blender's float32 coordinates.
+SEAM_REL = 1e-6
 
 
 @dataclass(frozen=True)

@@ -562,3 +562,11 @@ def test_nurbs_grid_and_pointwise_evaluation_agree():
     grid = surf.evaluate(u[:, None], v[None, :])  # the tensor shortcut
     uu, vv = np.meshgrid(u, v, indexing="ij")
     assert np.abs(grid - surf.evaluate(uu, vv)).max() < 1e-12  # the pointwise path
+
+
+def test_a_seam_survives_a_float32_round_trip():
+    g = sample_surface("torus", 12, 8, major_radius=3.0, minor_radius=1.0)
+    g32 = g.astype(np.float32).astype(np.float64)
+    g32[-1] += 2e-7  # last-bit noise, as from a mesh that was edited and snapped back
+    assert sf.seam_duplicated(g32, 0) and sf.seam_duplicated(g32, 1)
+    assert np.allclose(shift_grid(g32, 2, 1)[0, 0], g32[2, 1])
