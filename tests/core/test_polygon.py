@@ -477,3 +477,47 @@ def test_unknown_frame_kind():
     p = RNG.normal(size=(5, 3))
     with pytest.raises(MorphError, match="frame"):
         blend_polyline(p, p, 0.5, frame="frenet")
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_closed_anchor_index_rotates_the_chain_and_keeps_keys(dim):
+    p0, p1 = key_pair(30, dim, True)
+    for a in (0, 13, -2):
+        code = pg.encode_polyline(p0, closed=True, anchor_index=a)
+        assert code.order[0] == a % 30 and code.order[-1] == a % 30
+        out = blend_polyline(p0, p1, [0.0, 0.5, 1.0], closed=True, anchor_index=a)
+        assert np.allclose(out[0], p0, atol=1e-9) and np.allclose(out[2], p1, atol=1e-9)
+        f = 0.5
+        assert np.allclose(out[1][a], (1 - f) * p0[a] + f * p1[a], atol=1e-12)
+        ring = np.vstack([out[1], out[1][:1]])
+        assert np.linalg.norm(np.diff(ring, axis=0).sum(0)) < 1e-9 * size_of(p0)
+
+
+def test_source_and_target_anchors_hold_the_anchor_still():
+    p0, p1 = key_pair(25, 3, False)
+    t = np.linspace(0, 1, 4)
+    src = blend_polyline(p0, p1, t, anchor="source", anchor_index=4)
+    tgt = blend_polyline(p0, p1, t, anchor="target", anchor_index=4)
+    assert np.allclose(src[:, 4], p0[4], atol=1e-12)
+    assert np.allclose(tgt[:, 4], p1[4], atol=1e-12)
+    mid = blend_polyline(p0, p1, t, anchor="fit")
+    for k in range(len(t)):  # same shape, other placement
+        assert kabsch_residual(src[k], mid[k]) < 1e-9 and kabsch_residual(tgt[k], mid[k]) < 1e-9
+
+
+def test_repeated_vertices_in_one_key_2d_and_3d():
+    for dim in (2, 3):
+        p1 = smooth_curve(20, dim)
+        p0 = p1.copy()
+        p0[7:10] = p0[7]  # three coincident points in key 0 only
+        out = continuity_ok(p0, p1)
+        assert np.allclose(out[0], p0, atol=1e-12)
+        assert np.allclose(out[-1], p1, atol=1e-9)
+
+
+def test_lists_and_callable_blend_accepted():
+    p0 = [[0, 0], [1, 0], [2, 1]]
+    p1 = [[0, 0], [1, 1], [1, 2]]
+    a = blend_polyline(p0, p1, 0.5, blend=lambda t: t * t)
+    b = blend_polyline(p0, p1, 0.25)
+    assert np.allclose(a, b)
