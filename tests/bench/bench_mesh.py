@@ -1,0 +1,109 @@
+"""Benchmark of mesh marching (issue 4): encode and one in-between, beside the straight line.
+
+Run from the repository root (core venv):
+
+    ~/.cache/intrinsic-morph/venvs/core/bin/python tests/bench/bench_mesh.py [--sizes 1e4 1e5 1e6]
+
+Meshes: square grids of about 10^4, 10^5 and 10^6 vertices (fan-triangulated quads), the
+second key bent by 270 degrees into a cylinder-like roll. Columns (best of ``--repeat``):
+
+* ``plan``: the traversal (topology + parent choice from both keys);
+* ``encode``: ``MeshBlender`` construction (plan + both intrinsic sets), closure off;
+* ``at``: one in-between ``.at(0.5)`` (interpolate, decode by levels, anchor placement);
+* ``linear``: the straight-line in-between, the baseline; ``ratio`` = at / linear;
+* ``peak MB``: tracemalloc peak of encode and of one in-between.
+
+Writes ``out/bench/mesh.json``. Targets: encode of 10^6 vertices < 3 s; one in-between of
+10^5 vertices < 30 ms.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import tracemalloc
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from addon.core import MeshBlender, marching  # noqa: E402
+from addon.core.topology import triangulate  # noqa: E402
+
+
+def bent_grid(n_vertices, angle=np.radians(270.0)):
+    side = max(2, int(round(np.sqrt(n_vertices))))
+    i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
+    length = 4.0
+    v0 = np.stack([i.ravel() / (side - 1), j.ravel() * length / (side - 1), np.zeros(i.size)], 1)
+    a = (i[:-1, :-1] * side + j[:-1, :-1]).ravel()
+    quads = np.stack([a, a + 1, a + side + 1, a + side], 1)
+    radius = length / angle
+    th = v0[:, 1] / radius
+    v1 = v0.copy()
+    v1[:, 1] = radius * np.sin(th)
+    v1[:, 2] = radius * (1.0 - np.cos(th))
+    return v0, v1, quads
+
+
+def best_of(fn, repeat):
+    times, out = [], None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - start)
+    return min(times), out
+
+
+def peak_mb(fn):
+    tracemalloc.start()
+    fn()
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return peak / 2**20
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--sizes", type=float, nargs="+", default=[1e4, 1e5, 1e6])
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args(argv)
+    rows = []
+    for size in args.sizes:
+        v0, v1, quads = bent_grid(int(size))
+        n = len(v0)
+        repeat = max(1, args.repeat if n <= 2e5 else 1)
+        tris, _ = triangulate(quads, n)
+        t_plan, plan = best_of(lambda: marching.plan_mesh(n, tris, keys=(v0, v1)), repeat)
+        t_enc, mb = best_of(lambda: MeshBlender(v0, v1, quads, closure=False), repeat)
+        mb.at(0.5)  # warm the workspace buffers, as a preview does after its first frame
+        t_at, _ = best_of(lambda: mb.at(0.5), max(repeat, 5))
+        lin = MeshBlender(v0, v1, quads, method="linear", closure=False)
+        t_lin, _ = best_of(lambda: lin.at(0.5), max(repeat, 5))
+        mem_enc = peak_mb(lambda: MeshBlender(v0, v1, quads, closure=False))
+        mem_at = peak_mb(lambda: mb.at(0.5))
+        rows.append({
+            "vertices": n, "triangles": int(len(tris)), "levels": int(mb.plan.n_levels),
+            "plan_s": t_plan, "encode_s": t_enc, "at_s": t_at, "linear_s": t_lin,
+            "at_over_linear": t_at / t_lin, "peak_encode_mb": mem_enc, "peak_at_mb": mem_at,
+        })
+    header = (f"{'vertices':>9} {'levels':>6} {'plan s':>8} {'encode s':>9} {'at ms':>8} "
+              f"{'linear ms':>9} {'ratio':>7} {'peak enc MB':>11} {'peak at MB':>10}")
+    print(header)
+    for r in rows:
+        print(f"{r['vertices']:>9} {r['levels']:>6} {r['plan_s']:>8.3f} {r['encode_s']:>9.3f} "
+              f"{r['at_s'] * 1e3:>8.1f} {r['linear_s'] * 1e3:>9.2f} {r['at_over_linear']:>7.0f} "
+              f"{r['peak_encode_mb']:>11.0f} {r['peak_at_mb']:>10.0f}")
+    targets = {"encode_1e6_s": 3.0, "at_1e5_ms": 30.0}
+    out = ROOT / "out" / "bench"
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "mesh.json").write_text(json.dumps({"rows": rows, "targets": targets}, indent=2))
+    print(f"wrote {out / 'mesh.json'}")
+
+
+if __name__ == "__main__":
+    main()
