@@ -202,17 +202,25 @@ def step_quaternions(theta, phi, twist=None, frame="osculating"):
     return q, degenerate
 
 
-def _steps(theta, phi, twist=None, frame="osculating"):
-    """(q, degenerate, s): step_quaternions plus the unit step vectors s (..., 3)."""
+def _step_vectors(theta, phi, frame):
+    """s = (cos phi cos theta, cos phi sin theta, sin phi), |e1 x s| and the degeneracy
+    decision: the one function encode and decode both decide by."""
     theta = np.asarray(theta, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
     cp = np.cos(phi)
     sx, sy, sz = cp * np.cos(theta), cp * np.sin(theta), np.sin(phi)
     sin_turn = np.hypot(sy, sz)
     degenerate = sin_turn <= FRAME_SIN
-    q = np.empty(sx.shape + (4,))
     if frame == "transport":
         degenerate &= sx < 0.0
+    return sx, sy, sz, sin_turn, degenerate
+
+
+def _steps(theta, phi, twist=None, frame="osculating"):
+    """(q, degenerate, s): step_quaternions plus the unit step vectors s (..., 3)."""
+    sx, sy, sz, sin_turn, degenerate = _step_vectors(theta, phi, frame)
+    q = np.empty(sx.shape + (4,))
+    if frame == "transport":
         # minimal rotation e1 -> s: (1 + sx, 0, -sz, sy) / sqrt(2 (1 + sx)); 1 + sx taken as
         # sin^2 / (1 - sx) for backward steps, where 1 + sx would cancel
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -406,7 +414,7 @@ def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", fr
             first, anchor = frames[0], frames[frame_index]
         _, theta, phi = fr.to_spherical(s)
         # the decoder's rule on the stored values decides; re-run until both agree
-        _, decided = step_quaternions(theta, phi, twist, frame)
+        decided = _step_vectors(theta, phi, frame)[-1]
         if np.array_equal(decided, degenerate):
             break
         degenerate = decided
@@ -714,7 +722,7 @@ def _turn_transport_code(code, psi):
     c, sn = np.cos(psi), np.sin(psi)
     turned = np.stack([s[:, 0], c * s[:, 1] + sn * s[:, 2], -sn * s[:, 1] + c * s[:, 2]], -1)
     _, theta, phi = fr.to_spherical(turned)
-    _, decided, _ = _steps(theta, phi, code.twist, "transport")
+    decided = _step_vectors(theta, phi, "transport")[-1]
     if decided.any():
         return None
     rot = np.array([[1.0, 0.0, 0.0], [0.0, c, -sn], [0.0, sn, c]])
