@@ -26,7 +26,7 @@ def _coo_sum_duplicates(rows, cols, vals, n_cols):
     cols = np.asarray(cols, dtype=np.int64).ravel()
     vals = np.asarray(vals, dtype=np.float64)
     key = rows * n_cols + cols
-    order = np.argsort(key, kind="stable")
+    order = np.argsort(key)  # deterministic; duplicates' order only changes rounding
     key = key[order]
     vals = vals[order]
     if key.size == 0:
@@ -329,6 +329,20 @@ def spmatmul(a, b):
 # Algebraic multigrid by pairwise aggregation (smoothed aggregation, V-cycle)
 
 
+def _strongest(rows, cols, score, n):
+    """For each node, its neighbour of largest score (-1 if none); rows sorted ascending."""
+    choice = np.full(n, -1, dtype=np.int64)
+    if rows.size == 0:
+        return choice
+    start = np.flatnonzero(np.r_[True, rows[1:] != rows[:-1]])
+    best = np.maximum.reduceat(score, start)
+    hit = score == np.repeat(best, np.diff(np.r_[start, rows.size]))
+    idx = np.flatnonzero(hit)
+    first = np.r_[True, rows[idx[1:]] != rows[idx[:-1]]]
+    choice[rows[idx[first]]] = cols[idx[first]]
+    return choice
+
+
 def _pairwise_aggregates(a, rounds=3, seed=0):
     """Aggregate the nodes of a's graph into pairs (a few triples and singletons).
 
@@ -336,7 +350,7 @@ def _pairwise_aggregates(a, rounds=3, seed=0):
     unmatched nodes join the aggregate of their strongest neighbour. Returns (agg (n,), n_agg).
     """
     n = a.shape[0]
-    rows, cols, vals = a.to_coo()
+    rows, cols, vals = a.to_coo()  # CSR order: rows ascending
     off = rows != cols
     rows, cols = rows[off], cols[off]
     strength = np.abs(vals[off])
@@ -346,14 +360,9 @@ def _pairwise_aggregates(a, rounds=3, seed=0):
     partner = np.full(n, -1, dtype=np.int64)
     for _ in range(rounds):
         free = (partner[rows] < 0) & (partner[cols] < 0)
-        r, c, s = rows[free], cols[free], score[free]
-        if r.size == 0:
+        if not np.any(free):
             break
-        order = np.lexsort((-s, r))
-        r, c = r[order], c[order]
-        first = np.r_[True, r[1:] != r[:-1]]
-        choice = np.full(n, -1, dtype=np.int64)
-        choice[r[first]] = c[first]
+        choice = _strongest(rows[free], cols[free], score[free], n)
         nodes = np.flatnonzero(choice >= 0)
         mutual = nodes[choice[choice[nodes]] == nodes]
         partner[mutual] = choice[mutual]
@@ -363,14 +372,11 @@ def _pairwise_aggregates(a, rounds=3, seed=0):
     agg[partner[leaders]] = agg[leaders]
     n_agg = leaders.size
     # unmatched nodes join their strongest aggregated neighbour, else stay alone
-    lonely = agg[rows] < 0
-    join = lonely & (agg[cols] >= 0)
+    join = (agg[rows] < 0) & (agg[cols] >= 0)
     if np.any(join):
-        r, c, s = rows[join], cols[join], score[join]
-        order = np.lexsort((-s, r))
-        r, c = r[order], c[order]
-        first = np.r_[True, r[1:] != r[:-1]]
-        agg[r[first]] = agg[c[first]]
+        choice = _strongest(rows[join], cols[join], score[join], n)
+        lonely = np.flatnonzero(choice >= 0)
+        agg[lonely] = agg[choice[lonely]]
     alone = np.flatnonzero(agg < 0)
     agg[alone] = n_agg + np.arange(alone.size)
     return agg, n_agg + alone.size
@@ -408,11 +414,10 @@ class AggregationAMG:
             dinv = 1.0 / diag
             rho = _spectral_radius_dinv_a(current, dinv)
             agg, n_agg = _pairwise_aggregates(current)
-            coarse_a = CSRMatrix.from_coo(agg, agg, np.ones(agg.size), (n_agg, n_agg))
-            # second matching on the aggregated graph: about 4 nodes per aggregate
-            p0_graph = CSRMatrix.from_coo(np.arange(agg.size), agg, np.ones(agg.size),
-                                          (agg.size, n_agg))
-            coarse_a = spmatmul(transpose(p0_graph), spmatmul(current, p0_graph))
+            # second matching on the aggregated graph (P0^T A P0 for the indicator P0 is the
+            # matrix with indices relabelled): about 4 nodes per aggregate
+            rows, cols, vals = current.to_coo()
+            coarse_a = CSRMatrix.from_coo(agg[rows], agg[cols], vals, (n_agg, n_agg))
             agg2, n_agg2 = _pairwise_aggregates(coarse_a, seed=len(self.levels) + 1)
             agg = agg2[agg]
             n_agg = n_agg2
