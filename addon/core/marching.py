@@ -459,60 +459,60 @@ def decode(plan, intr, workspace=None):
     """Positions (n, 3) from an intrinsic set, in the main root frame (main r0 at the
     origin, its frame the world axes).
 
-    One vectorized step per level. The frame is written out (not ``frames.frame_from_points``)
-    because this loop is the per-in-between hot spot: X = unit(C - B), Z = unit(e1 x e2) with
-    e1 = B - A, e2 = C - B, Y = Z x X; the degeneracy test is the same
-    (|e1 x e2| <= COLLINEAR_SIN |e1| |e2|), and degenerate frames go through the same rule as
-    in encoding. ``workspace`` (a dict) keeps buffers between calls.
+    One vectorized step per level, on coordinate arrays x, y, z kept apart (1-D gathers and
+    arithmetic are the cheapest numpy calls, and this loop is the per-in-between hot spot).
+    The frame is written out rather than taken from ``frames.frame_from_points``:
+    X = unit(C - B), Z = unit(e1 x e2) with e1 = B - A, e2 = C - B, Y = Z x X; the degeneracy
+    test is the same (|e1 x e2| <= COLLINEAR_SIN |e1| |e2|) and a level with a degenerate
+    frame goes through the encoder's rule. ``workspace`` is accepted for callers that keep
+    buffers (unused for now).
     """
-    ws = {} if workspace is None else workspace
     n = plan.n_vertices
-    p = np.zeros((n, 3))
+    p = np.zeros((3, n))  # rows x, y, z
     roots = plan.roots
     rrot = frames.matrix_from_quat(intr.root_rotation)
     org = frames.from_spherical(*intr.root_offset.T)
     a1, a2, gamma = intr.root_shape.T
-    p[roots[:, 0]] = org
-    p[roots[:, 1]] = org + rrot[:, :, 0] * a1[:, None]
-    p[roots[:, 2]] = org + (rrot[:, :, 0] * (a2 * np.cos(gamma))[:, None]
-                            + rrot[:, :, 1] * (a2 * np.sin(gamma))[:, None])
+    p[:, roots[:, 0]] = org.T
+    p[:, roots[:, 1]] = (org + rrot[:, :, 0] * a1[:, None]).T
+    p[:, roots[:, 2]] = (org + rrot[:, :, 0] * (a2 * np.cos(gamma))[:, None]
+                         + rrot[:, :, 1] * (a2 * np.sin(gamma))[:, None]).T
     if plan.loose.size:
-        p[plan.loose] = frames.from_spherical(*intr.loose.T)
-    local = frames.from_spherical(*intr.local.T)
-    lx, ly, lz = (np.ascontiguousarray(local[:, k]) for k in range(3))
+        p[:, plan.loose] = frames.from_spherical(*intr.loose.T).T
+    rho, theta, phi = intr.local[:, 0], intr.local[:, 1], intr.local[:, 2]
+    rc = rho * np.cos(phi)  # the local vector of frames.from_spherical, as three rows
+    lx, ly, lz = rc * np.cos(theta), rc * np.sin(theta), rho * np.sin(phi)
     pa, pb, pc = (np.ascontiguousarray(plan.parents[:, k]) for k in range(3))
     order, starts = plan.order, plan.level_starts
     tol2 = tolerances.COLLINEAR_SIN ** 2
+    X, Y, Z = p
     for level in range(plan.n_levels):
         s, e = starts[level], starts[level + 1]
-        A, B, C = p[pa[s:e]], p[pb[s:e]], p[pc[s:e]]
-        e1 = B - A
-        e2 = C - B
-        x = e2
-        z = np.empty_like(e1)
-        z[:, 0] = e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1]
-        z[:, 1] = e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2]
-        z[:, 2] = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
-        x2 = np.einsum("ij,ij->i", x, x)
-        z2 = np.einsum("ij,ij->i", z, z)
-        e12 = np.einsum("ij,ij->i", e1, e1)
-        ok = z2 > tol2 * e12 * x2
+        ia, ib, ic = pa[s:e], pb[s:e], pc[s:e]
+        bx, by, bz = X[ib], Y[ib], Z[ib]
+        cx, cy, cz = X[ic], Y[ic], Z[ic]
+        ux, uy, uz = bx - X[ia], by - Y[ia], bz - Z[ia]  # e1 = B - A
+        vx, vy, vz = cx - bx, cy - by, cz - bz  # e2 = C - B
+        zx, zy, zz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        v2 = vx * vx + vy * vy + vz * vz
+        z2 = zx * zx + zy * zy + zz * zz
+        ok = z2 > tol2 * (ux * ux + uy * uy + uz * uz) * v2
+        w = order[s:e]
         if ok.all():
-            ix = 1.0 / np.sqrt(x2)
+            iv = 1.0 / np.sqrt(v2)
             iz = 1.0 / np.sqrt(z2)
-            # Y = Z x X = (z x e2) / (|z| |e2|)
-            y = np.empty_like(e1)
-            y[:, 0] = z[:, 1] * e2[:, 2] - z[:, 2] * e2[:, 1]
-            y[:, 1] = z[:, 2] * e2[:, 0] - z[:, 0] * e2[:, 2]
-            y[:, 2] = z[:, 0] * e2[:, 1] - z[:, 1] * e2[:, 0]
-            cx = lx[s:e] * ix
-            cy = ly[s:e] * ix * iz
-            cz = lz[s:e] * iz
-            p[order[s:e]] = C + x * cx[:, None] + y * cy[:, None] + z * cz[:, None]
+            ca, cb, cc = lx[s:e] * iv, ly[s:e] * (iv * iz), lz[s:e] * iz
+            # D = C + X lx + Y ly + Z lz with Y = (z x e2) / (|z| |e2|)
+            X[w] = cx + vx * ca + (zy * vz - zz * vy) * cb + zx * cc
+            Y[w] = cy + vy * ca + (zz * vx - zx * vz) * cb + zy * cc
+            Z[w] = cz + vz * ca + (zx * vy - zy * vx) * cb + zz * cc
         else:
+            pt = p.T
+            A, B, C = pt[ia], pt[ib], pt[ic]
             rows = np.arange(s, e)
             rot, valid = frames.frame_from_points(A, B, C)
             bad = np.flatnonzero(~valid)
-            rot[bad] = _placing_frames(plan, p, rrot, rows[bad], rot[bad], valid[bad])
-            p[order[s:e]] = C + np.einsum("kij,kj->ki", rot, local[s:e])
-    return p
+            rot[bad] = _placing_frames(plan, pt, rrot, rows[bad], rot[bad], valid[bad])
+            local = np.stack([lx[s:e], ly[s:e], lz[s:e]], axis=1)
+            p[:, w] = (C + np.einsum("kij,kj->ki", rot, local)).T
+    return p.T.copy()
