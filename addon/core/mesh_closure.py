@@ -37,16 +37,17 @@ DEFAULT_TOL = 1e-3
 DEFAULT_MAXITER = 500
 
 
-def triangle_frames(points, tris):
+def triangle_frames(points, tris, return_valid=False):
     """Frames of triangles (T, 3, 3), columns X = unit(p1 - p0), Y = Z x X, Z = unit normal.
 
     Degenerate triangles get a finite rotation (X along p1 - p0 or the world x axis, Z an
-    arbitrary perpendicular), so the solves stay defined; they carry no orientation then.
+    arbitrary perpendicular), so the solves stay defined; ``return_valid`` also returns the
+    (T,) mask of non-degenerate triangles.
     """
     p = np.asarray(points, dtype=np.float64)[tris]
     # frame_from_points(a, b, c): X = unit(c - b), Z = unit((b - a) x (c - b))
-    rot, _ = fr.frame_from_points(p[:, 2], p[:, 0], p[:, 1])
-    return rot
+    rot, valid = fr.frame_from_points(p[:, 2], p[:, 0], p[:, 1])
+    return (rot, valid) if return_valid else rot
 
 
 def side_lengths(points, tris):
@@ -220,8 +221,17 @@ class MeshClosure:
         tris, n_tri = self.tris, self.n_triangles
         self.lengths0 = side_lengths(self.v0, tris)
         self.lengths1 = side_lengths(self.v1, tris)
-        self.frames0 = triangle_frames(self.v0, tris)
-        self.frames1 = triangle_frames(self.v1, tris)
+        self.frames0, valid0 = triangle_frames(self.v0, tris, return_valid=True)
+        self.frames1, valid1 = triangle_frames(self.v1, tris, return_valid=True)
+        # Degenerate triangles (in either key): their fallback frame does not follow the
+        # edges, so their in-frame edge vectors are the keys' own, blended linearly (exact
+        # at the keys) instead of rebuilt from the side lengths.
+        self._degenerate = np.flatnonzero(~(valid0 & valid1))
+        self._deg_local = []
+        for key, rot in ((self.v0, self.frames0), (self.v1, self.frames1)):
+            p = key[tris[self._degenerate]]
+            e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
+            self._deg_local.append(np.einsum("tji,tkj->tki", rot[self._degenerate], e))
         adj = triangle_adjacency(tris)
         pairs = adj.pairs
         self.pairs = pairs
@@ -329,7 +339,10 @@ class MeshClosure:
     def local_edges(self, f):
         """In-frame edge vectors (T, 2, 3) of p1 - p0, p2 - p0 at f (side lengths blended)."""
         lengths = np.maximum((1.0 - f) * self.lengths0 + f * self.lengths1, 0.0)
-        return local_edges_from_lengths(lengths)
+        local = local_edges_from_lengths(lengths)
+        if self._degenerate.size:
+            local[self._degenerate] = (1.0 - f) * self._deg_local[0] + f * self._deg_local[1]
+        return local
 
     def _frame_matrix(self, f, rel):
         """The connection Laplacian at f (no anchors eliminated): BlockELLMatrix."""

@@ -220,3 +220,22 @@ def test_loose_vertices_and_bad_input():
         MeshClosure(v0, v1, np.r_[tris[:2], [[0, 1, 999]]])
     with pytest.raises(MorphError, match="initial"):
         MeshClosure(v0, v1, tris).solve(0.5, initial=v0[:3])
+
+
+def test_degenerate_triangles_stay_finite_and_keys_exact():
+    """A key with a collapsed triangle (two vertices merged) and a sliver: no NaN anywhere,
+    the keys still come back exactly from an exact warm start, the input is not modified."""
+    pts, tris, u, w = strip(12, 4)
+    v0 = rolled(u, w, 0.0)
+    v1 = rolled(u, w, np.pi)
+    v1[tris[5, 1]] = v1[tris[5, 0]]  # triangle 5 has zero area in key 1
+    v0[tris[9, 2]] = 0.5 * (v0[tris[9, 0]] + v0[tris[9, 1]])  # triangle 9 is a sliver in key 0
+    keep = v1.copy()
+    mc = MeshClosure(v0, v1, tris)
+    for f in (0.0, 0.5, 1.0):
+        guess = march(v0, v1, tris, f) if f in (0.0, 1.0) else None
+        x = mc.solve(f, initial=guess)
+        assert np.all(np.isfinite(x))
+        if guess is not None:
+            assert np.abs(x - guess).max() < 1e-9
+    assert np.array_equal(v1, keep)
