@@ -106,7 +106,7 @@ class PolylineCode:
     anchor_frame: np.ndarray
     free: bool
     size: float
-    frame: str = "osculating"
+    frame: str = "transport"
 
 
 # --- input checks -------------------------------------------------------------------------
