@@ -10,7 +10,7 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty
 
-from . import bake_job, io_mesh
+from . import bake_job, io_mesh, outputs
 
 PREVIEW_TAG = "intrinsic_morph_preview"
 
@@ -31,11 +31,9 @@ def start_preview(context, options):
     preview_options = dict(options, output="FRAMES")  # reading only; no output is written
     job = bake_job.prepare_job(context, preview_options)
     source = job.source
-    data = source.data.copy()
+    data = outputs.copy_without_keys(source.data)
     data.name = f"{source.name} morph preview"
     obj = bpy.data.objects.new(f"{source.name} Morph Preview", data)
-    if data.shape_keys is not None:
-        obj.shape_key_clear()
     obj[PREVIEW_TAG] = source.name
     obj.matrix_world = source.matrix_world
     obj.show_wire = True
@@ -68,14 +66,11 @@ def update_preview(context):
 
 
 def _update_curve_preview(obj, job, t):
-    from . import io_curve
-
     splines, _ = job.blend_at(t)
     same = [(s.kind, s.count) for s in splines] == [(s.kind, s.count) for s in job.splines0]
-    template = job.source.data if same or job.source.type == "SURFACE" else None
     old = obj.data
-    obj.data = io_curve.new_curve_data(old.name, splines, template=template,
-                                       world_matrix=job.source.matrix_world)
+    obj.data = outputs.new_curve_frame(old.name, splines, job.source,
+                                       same or job.source.type == "SURFACE")
     if old.users == 0:
         bpy.data.curves.remove(old)
 

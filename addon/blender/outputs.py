@@ -199,30 +199,48 @@ def clear_frames(source_name):
     return removed
 
 
+def copy_without_keys(data):
+    """A copy of a mesh or curve datablock without its shape keys (no orphan Key is left:
+    a copied Key would keep our keys' action alive after Clear)."""
+    copy = data.copy()
+    if getattr(copy, "shape_keys", None) is not None:
+        bpy.data.batch_remove([copy.shape_keys])
+    return copy
+
+
+def new_curve_frame(name, splines, source, use_template):
+    """A curve datablock for one frame, built by ``io_curve.new_curve_data``.
+
+    The template is a key-free copy of the source's curve: a copied Key would keep driving
+    the frame's points (and our action alive), so the frame must not inherit one.
+    """
+    from . import io_curve
+
+    template = copy_without_keys(source.data) if use_template else None
+    try:
+        return io_curve.new_curve_data(name, splines, template=template,
+                                       world_matrix=source.matrix_world)
+    finally:
+        if template is not None:
+            bpy.data.curves.remove(template)
+
+
 def _copy_data(source, depsgraph=None):
     """A copy of the source's data without shape keys (the evaluated mesh if asked)."""
     if depsgraph is not None:
         return bpy.data.meshes.new_from_object(source.evaluated_get(depsgraph))
-    data = source.data.copy()
-    if getattr(data, "shape_keys", None) is not None:
-        holder = bpy.data.objects.new("_im_tmp", data)
-        holder.shape_key_clear()
-        bpy.data.objects.remove(holder)
-    return data
+    return copy_without_keys(source.data)
 
 
 def _frame_data(job, i, local, depsgraph):
     """The data of frame object ``i``: a mesh copy with moved vertices, or a new curve."""
     name = f"{job.source.name} morph {i:03d}"
     if job.kind == "CURVE":
-        from . import io_curve
-
         splines = job.positions[i]
         same = [(s.kind, s.count) for s in splines] == [(s.kind, s.count) for s in job.splines0]
-        template = job.source.data if same or job.source.type == "SURFACE" else None
-        data = io_curve.new_curve_data(name, splines, template=template,
-                                       world_matrix=job.source.matrix_world)
-        if template is None:  # a resampled curve keeps the look of the source
+        template = same or job.source.type == "SURFACE"
+        data = new_curve_frame(name, splines, job.source, template)
+        if not template:  # a resampled curve keeps the look of the source
             for attr in ("bevel_depth", "bevel_resolution", "extrude", "dimensions"):
                 setattr(data, attr, getattr(job.source.data, attr))
             for material in job.source.data.materials:
@@ -280,9 +298,11 @@ def clear_cache(source_name):
 def write_cache(context, job):
     """A .pc2 file (one sample per frame) and a copy of the source reading it."""
     source = job.source
+    relative = job.options["cache_path"].startswith("//")
+    if not job.options["cache_path"] or (relative and not bpy.data.filepath):
+        raise ValueError("Save the .blend first or give an absolute cache file path "
+                         f"(cache file {job.options['cache_path']!r} is relative to the .blend)")
     path = bpy.path.abspath(job.options["cache_path"])
-    if not path or path.startswith("//"):
-        raise ValueError("Save the .blend first or give an absolute cache file path")
     local = _local(source, job.positions)
     frames = job.frame_numbers
     io_pc2.write_pc2(path, local, start=float(frames[0]), sampling=1.0)

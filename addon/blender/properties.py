@@ -59,6 +59,11 @@ DEFAULTS = {"method": "MSI", "closure": True, "blend": "LINEAR", "frame_start": 
 PREFERENCE_OPTIONS = tuple(DEFAULTS)
 
 
+# Blender 5 warns on "//" paths unless a path property declares it supports them; 4.2 and
+# 4.3 refuse that option at registration (checked on both), so it is used from 5.0 on.
+_RELATIVE_PATH_OPTIONS = {"PATH_SUPPORTS_BLEND_RELATIVE"} if bpy.app.version >= (5, 0, 0) else set()
+
+
 def bake_option_props():
     """Fresh bpy.props definitions of every bake option."""
     d = DEFAULTS
@@ -86,6 +91,7 @@ def bake_option_props():
         "output": EnumProperty(name="Output", items=OUTPUTS, default=d["output"]),
         "cache_path": StringProperty(
             name="Cache file", subtype="FILE_PATH", default="//morph.pc2",
+            options=_RELATIVE_PATH_OPTIONS,
             description="Where the point cache goes (output Point cache)"),
         "continuity": EnumProperty(name="Continuity", items=CONTINUITY, default="NONE",
                                    description="G1/G2 balancing of Bezier curve joints"),

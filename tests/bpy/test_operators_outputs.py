@@ -141,3 +141,28 @@ def test_unwritable_point_cache_fails_and_changes_nothing(empty_scene, tmp_path)
         bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2",
                                      cache_path=str(tmp_path / "missing" / "x.pc2"))
     assert fingerprint() == before
+
+
+def test_relative_cache_path_needs_a_saved_file(empty_scene, tmp_path):
+    build_scene("bending_bar")
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match="Save the .blend first"):
+        bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2", cache_path="//bar.pc2")
+    assert fingerprint() == before
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2",
+                                        cache_path="//bar.pc2") == {"FINISHED"}
+    assert (tmp_path / "bar.pc2").is_file()
+
+
+def test_outputs_of_different_kinds_coexist_and_clear_removes_all(empty_scene, tmp_path):
+    source, target = build_scene("bending_bar")
+    before = fingerprint()
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2)
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2",
+                                 cache_path=str(tmp_path / "c.pc2"))
+    kinds = {o.get("intrinsic_morph_kind") for o in bpy.data.objects} - {None}
+    assert kinds == {"FRAME", "CACHE"} and source.data.shape_keys is not None
+    bpy.ops.intrinsic_morph.clear()
+    assert fingerprint() == before

@@ -183,3 +183,16 @@ def test_curve_options_replace_the_mesh_ones_for_bezier_curves(empty_scene):
     props = _draw(_panel_class())["props"]
     assert "continuity" in props and "resample" in props
     assert "anchor" not in props and "use_evaluated" not in props
+
+
+def test_preview_of_a_source_with_shape_keys_leaves_no_orphan_key(empty_scene):
+    source, target = build_scene("bending_bar")
+    source.shape_key_add(name="Basis")
+    source.shape_key_add(name="Mine").value = 0.2
+    empty_scene.intrinsic_morph.method = "LINEAR"
+    before = fingerprint()
+    bpy.ops.intrinsic_morph.preview(action="START")
+    empty_scene.intrinsic_morph.preview_t = 0.7
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    empty_scene.intrinsic_morph.preview_t = 0.5
+    assert fingerprint() == before

@@ -138,3 +138,20 @@ def test_nurbs_pair_bakes_both_ways(empty_scene):
         wanted = np.array([p.co[:3] for p in target.data.splines[0].points])
         np.testing.assert_allclose(_local_to_world(source, final),
                                    _local_to_world(target, wanted), atol=1e-4)
+
+
+def test_curve_bakes_of_both_kinds_clear_to_the_original(empty_scene):
+    from morph_helpers import fingerprint
+
+    source, target = _open("bezier_pair")
+    before = fingerprint()
+    bpy.ops.intrinsic_morph.bake(method="MSI", count=2, continuity="G2")
+    bpy.ops.intrinsic_morph.bake(method="MSI", count=2, output="FRAMES")
+    frames = [o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"]
+    # The frames must not inherit the source's (now baked) keys: those would drive them.
+    assert len(frames) == 4 and all(o.data.shape_keys is None for o in frames)
+    bpy.ops.intrinsic_morph.clear()
+    after = fingerprint()
+    # Baking curve keys sets the source's Bezier handles to Free (so Blender keeps ours);
+    # everything else is as it was.
+    assert after == before
