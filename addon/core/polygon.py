@@ -33,8 +33,9 @@ epsilon rule of 19.3.1 spreads a run P_i = .. = P_{i+k} along the chord from the
 to the next edge. We use it for the *directions* of the repeated edges only and keep their
 true (zero) lengths, so the keys are still reproduced exactly and the angles stay defined.
 
-Public functions: :func:`blend_polyline` (the facade), :func:`encode_polyline`,
-:func:`decode_polyline`, :func:`reconstruct_chain`, :func:`closure_correction`.
+Public: :func:`blend_polyline` (the facade), :class:`PolylineBlender` (encode once, blend
+at many times), :func:`encode_polyline`, :func:`decode_polyline`, :func:`reconstruct_chain`,
+:func:`closure_correction`.
 """
 
 from dataclasses import dataclass, replace
@@ -796,50 +797,68 @@ def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
     at 180, not at 0); phi linearly; lengths linearly (open chains keep exactly
     (1 - f) rho0 + f rho1).
     """
-    a0 = _as_points(p0, "key 0")
-    a1 = _as_points(p1, "key 1")
-    if a0.shape != a1.shape:
-        raise MorphError(
-            f"blend_polyline: the keys differ in shape: key 0 has {a0.shape[0]} points of "
-            f"dimension {a0.shape[1]}, key 1 has {a1.shape[0]} of dimension {a1.shape[1]}"
+    return PolylineBlender(p0, p1, closed=closed, closure=closure, blend=blend, anchor=anchor,
+                           anchor_index=anchor_index, frame=frame).at(t)
+
+
+class PolylineBlender:
+    """Blend two key polylines at many times: encodes once, then ``.at(t)`` per frame.
+
+    Same parameters as :func:`blend_polyline` (which is ``PolylineBlender(...).at(t)``);
+    bad input raises MorphError here, before any time is asked for.
+    """
+
+    def __init__(self, p0, p1, *, closed=False, closure=True, blend="linear",
+                 anchor="interpolate", anchor_index=0, frame="transport"):
+        a0 = _as_points(p0, "key 0")
+        a1 = _as_points(p1, "key 1")
+        if a0.shape != a1.shape:
+            raise MorphError(
+                f"blend_polyline: the keys differ in shape: key 0 has {a0.shape[0]} points of "
+                f"dimension {a0.shape[1]}, key 1 has {a1.shape[0]} of dimension {a1.shape[1]}"
+            )
+        if not isinstance(closed, (bool, np.bool_)):
+            raise MorphError(f"blend_polyline: closed must be True or False, got {closed!r}")
+        if frame not in FRAME_KINDS:
+            raise MorphError(f"blend_polyline: unknown frame {frame!r}; use one of "
+                             f"{', '.join(FRAME_KINDS)}")
+        self.mode = anc.check_anchor_mode(anchor)
+        self.f_of_t = blend_function(blend)
+        self.closed, self.closure, self.frame = bool(closed), bool(closure), frame
+        self.keys = (a0, a1)
+        self.codes = _encode_pair(a0, a1, self.closed, anchor_index, frame)
+
+    def at(self, t):
+        """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""
+        t_arr = np.asarray(t, dtype=np.float64)
+        if t_arr.ndim > 1:
+            raise MorphError(
+                f"blend_polyline: t must be a number or a 1-D array, got shape {t_arr.shape}")
+        times = np.atleast_1d(t_arr)
+        f = np.atleast_1d(np.asarray(self.f_of_t(times), dtype=np.float64))
+        c0, c1 = self.codes
+        a0, a1 = self.keys
+        fc = f[:, None]
+        rho = (1.0 - fc) * c0.rho + fc * c1.rho
+        theta = _interpolate_angle(c0.theta, c1.theta, fc)
+        if c0.dim == 3:
+            phi = (1.0 - fc) * c0.phi + fc * c1.phi
+            twist = np.where(fc < 0.5, c0.twist, c1.twist)
+        else:
+            phi = twist = None
+        chains, anchor_frame = reconstruct_chain(rho, theta, phi, twist, self.frame,
+                                                 frame_index=c0.anchor_frame_index)
+        if self.closed and self.closure:
+            chains = _close_chains(chains, max(c0.size, c1.size), times)
+        n = a0.shape[0]
+        chains = chains[:, :n]  # a closed chain repeats its start point at the end
+        order = c0.order[:n]
+        placed = anc.place(
+            chains, self.mode, f, canon_point=chains[:, c0.anchor_vertex],
+            canon_frame=anchor_frame,
+            key0=(c0.anchor_point, c0.anchor_frame, a0[order]),
+            key1=(c1.anchor_point, c1.anchor_frame, a1[order]),
         )
-    if not isinstance(closed, (bool, np.bool_)):
-        raise MorphError(f"blend_polyline: closed must be True or False, got {closed!r}")
-    mode = anc.check_anchor_mode(anchor)
-    f_of_t = blend_function(blend)
-    t_arr = np.asarray(t, dtype=np.float64)
-    if t_arr.ndim > 1:
-        raise MorphError(f"blend_polyline: t must be a number or a 1-D array, got {t_arr.shape}")
-    times = np.atleast_1d(t_arr)
-    f = np.atleast_1d(np.asarray(f_of_t(times), dtype=np.float64))
-
-    if frame not in FRAME_KINDS:
-        raise MorphError(f"blend_polyline: unknown frame {frame!r}; use one of "
-                         f"{', '.join(FRAME_KINDS)}")
-    c0, c1 = _encode_pair(a0, a1, bool(closed), anchor_index, frame)
-    fc = f[:, None]
-    rho = (1.0 - fc) * c0.rho + fc * c1.rho
-    theta = _interpolate_angle(c0.theta, c1.theta, fc)
-    if c0.dim == 3:
-        phi = (1.0 - fc) * c0.phi + fc * c1.phi
-        twist = np.where(fc < 0.5, c0.twist, c1.twist)
-    else:
-        phi = twist = None
-    chains, anchor_frame = reconstruct_chain(rho, theta, phi, twist, frame,
-                                             frame_index=c0.anchor_frame_index)
-
-    if closed and closure:
-        chains = _close_chains(chains, max(c0.size, c1.size), times)
-    n = a0.shape[0]
-    chains = chains[:, :n]  # a closed chain repeats its start point at the end
-    order = c0.order[:n]
-    canon_point = chains[:, c0.anchor_vertex]
-    canon_frame = anchor_frame
-    placed = anc.place(
-        chains, mode, f, canon_point=canon_point, canon_frame=canon_frame,
-        key0=(c0.anchor_point, c0.anchor_frame, a0[order]),
-        key1=(c1.anchor_point, c1.anchor_frame, a1[order]),
-    )
-    out = np.empty((len(f), n, a0.shape[1]))
-    out[:, order] = placed
-    return out[0] if t_arr.ndim == 0 else out
+        out = np.empty((len(f), n, a0.shape[1]))
+        out[:, order] = placed
+        return out[0] if t_arr.ndim == 0 else out

@@ -521,3 +521,18 @@ def test_lists_and_callable_blend_accepted():
     a = blend_polyline(p0, p1, 0.5, blend=lambda t: t * t)
     b = blend_polyline(p0, p1, 0.25)
     assert np.allclose(a, b)
+
+
+def test_polyline_blender_encodes_once_and_matches_the_facade():
+    p0, p1 = key_pair(40, 3, True)
+    blender = pg.PolylineBlender(p0, p1, closed=True, blend="smoothstep", anchor_index=3)
+    t = np.linspace(0, 1, 6)
+    batch = blender.at(t)
+    for k, tk in enumerate(t):
+        one = blend_polyline(p0, p1, tk, closed=True, blend="smoothstep", anchor_index=3)
+        assert np.allclose(blender.at(tk), one, atol=1e-12)
+        assert np.allclose(batch[k], one, atol=1e-12)
+    with pytest.raises(MorphError):
+        blender.at(1.5)
+    with pytest.raises(MorphError, match="differ"):
+        pg.PolylineBlender(p0, p1[:-1])
