@@ -63,8 +63,11 @@ def tick():
     drawn = os.path.isfile(draw_log) and os.path.getsize(draw_log) > 0
     categories = [region.active_panel_category for _, _, region in sidebars()]
     if found and drawn and CATEGORY in categories:
+        window, _, region = next(sidebars())
+        top = window.y + window.height - (region.y + region.height)
         with open(ready_file, "w") as stream:
             json.dump({"categories": categories, "ticks": state["ticks"],
+                       "sidebar_xywh": [window.x + region.x, top, region.width, region.height],
                        "tab_steps": state["switched"],
                        "version": bpy.app.version_string}, stream)
         return None  # stop the timer

@@ -1,0 +1,62 @@
+"""`blender -b` batch bake of the bending bar with the installed extension; the written
+.blend is reopened in Blender and its shape keys are measured (inspect_baked.py)."""
+
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO_ROOT
+
+SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
+INSPECT = Path(__file__).with_name("inspect_baked.py")
+COUNT = 5
+
+
+def bake_and_inspect(blender, user, tmp_path, *options):
+    baked = tmp_path / "baked.blend"
+    env = {"BLENDER_USER_RESOURCES": str(user)}
+    blender.run(["-b", SCENE, "--python-exit-code", "1", "--python",
+                 REPO_ROOT / "scripts" / "batch_bake.py", "--", "--use-installed",
+                 "--output", baked, "--count", COUNT, *options], env=env)
+    assert baked.is_file(), f"batch_bake.py wrote no {baked}"
+    report = tmp_path / "baked.json"
+    blender.run(["-b", baked, "--python-exit-code", "1", "--python", INSPECT, "--", report],
+                env=env)
+    return json.loads(report.read_text())
+
+
+def in_betweens(result):
+    assert result["has_keys"], "the baked Source has no shape keys"
+    assert result["animated"], "the baked shape keys have no animation"
+    keys = sorted(result["keys"], key=lambda k: k["t_fit"])
+    inner = [k for k in keys if 1e-6 < k["t_fit"] < 1 - 1e-6]
+    assert len(inner) >= COUNT, f"expected {COUNT} in-betweens, got {[k['name'] for k in keys]}"
+    return inner
+
+
+def test_straight_line_bake_writes_the_linear_in_betweens(blender, installed_user, tmp_path):
+    result = bake_and_inspect(blender, installed_user, tmp_path, "--method", "LINEAR")
+    inner = in_betweens(result)
+    ts = [k["t_fit"] for k in inner]
+    assert ts == sorted(ts) and len(set(round(t, 6) for t in ts)) == len(ts)
+    for key in inner:
+        assert key["line_residual"] < 1e-5, key  # exactly on the straight line
+
+
+@pytest.mark.parametrize("closure", [True, False])
+def test_intrinsic_bake_keeps_edge_lengths(blender, installed_user, tmp_path, closure):
+    result = bake_and_inspect(blender, installed_user, tmp_path, "--method", "MSI",
+                              "--closure" if closure else "--no-closure")
+    inner = in_betweens(result)
+    # Bending 180 degrees: straight lines collapse the middle (all edges near zero length).
+    # MSI with closure interpolates every edge length, so no edge changes much more than
+    # between the keys; without closure the edges off the chain may drift, but far less.
+    assert result["linear_mid"] > 0.5, result
+    if closure:
+        bound = result["target_edge_change"] + 0.05
+    else:
+        bound = 0.5 * result["linear_mid"]
+    for key in inner:
+        assert key["edge_change"] < bound, (key, bound)
+        assert key["line_residual"] > 0.05, f"{key['name']} is a straight-line in-between"
