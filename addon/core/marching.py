@@ -42,7 +42,7 @@ import numpy as np
 
 from . import frames, tolerances
 from .errors import MorphError
-from .topology import connected_components, unique_edges
+from .topology import connected_components
 
 __all__ = [
     "MarchingPlan",
@@ -107,9 +107,14 @@ class MeshIntrinsics:
 def triangle_quality(p, tris):
     """Shape quality 4 sqrt(3) area / (sum of squared edge lengths): 1 for an equilateral
     triangle, 0 for a degenerate one. p (n, 3), tris (T, 3) -> (T,)."""
-    a, b, c = p[tris[:, 0]], p[tris[:, 1]], p[tris[:, 2]]
-    area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)  # twice the area
-    s = np.sum((b - a) ** 2 + (c - b) ** 2 + (a - c) ** 2, axis=1)
+    q = np.ascontiguousarray(np.asarray(p, dtype=np.float64).T)
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (q[:, tris[:, k]] for k in range(3))
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    vx, vy, vz = cx - ax, cy - ay, cz - az
+    area2 = np.sqrt((uy * vz - uz * vy) ** 2 + (uz * vx - ux * vz) ** 2 + (ux * vy - uy * vx) ** 2)
+    u2, v2 = ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz
+    w2 = (cx - bx) ** 2 + (cy - by) ** 2 + (cz - bz) ** 2
+    s = u2 + v2 + w2
     return np.where(s > 0, 2.0 * np.sqrt(3.0) * area2 / np.where(s > 0, s, 1.0), 0.0)
 
 
@@ -261,7 +266,7 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     else:
         quality = np.zeros(tris.shape[0])
 
-    edges = unique_edges(tris)
+    edges = _tri_edges(tris, n)
     v_ptr, v_idx = _csr(
         np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]), n
     )
@@ -270,13 +275,6 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     main_label = labels[anchor_vertex]
     centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
     roots = _root_triangles(tris, centre, keys)
-
-    edge_key = edges[:, 0] * n + edges[:, 1]
-
-    def is_edge(u, w):
-        key = np.minimum(u, w) * n + np.maximum(u, w)
-        at = np.minimum(np.searchsorted(edge_key, key), edge_key.size - 1)
-        return edge_key[at] == key
 
     # vertex -> (triangle, corner) incidences, for "triangles around C"
     t_ptr, t_inc = _csr(tris.reshape(-1), np.arange(tris.size, dtype=np.int64), n)
@@ -301,6 +299,15 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
         # wings first: D also next to B, so D lies across the edge BC (the chapter's figure);
         # B is whichever other corner is D's neighbour (then the corners' cyclic order flips)
         nxt, prv = tris[tri, (corner + 1) % 3], tris[tri, (corner + 2) % 3]
+        # a known neighbour of D is on the previous level, so it is one of this level's
+        # candidate pairs: test against those (a small sorted array) instead of all edges
+        pair_key = np.sort(src * n + dst)
+
+        def is_edge(u, w):
+            key = u * n + w
+            at = np.minimum(np.searchsorted(pair_key, key), pair_key.size - 1)
+            return pair_key[at] == key
+
         wing_n, wing_p = is_edge(nxt, d), is_edge(prv, d)
         wing = wing_n | wing_p
         pick = np.lexsort((src[pair], tri, -quality[tri], ~wing, d))
@@ -325,6 +332,14 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     level_starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
     loose = np.flatnonzero(~known)
     return MarchingPlan(n, roots, order, parents, level_starts, loose)
+
+
+def _tri_edges(tris, n):
+    """Distinct sorted edges (E, 2) of valid triangles (no re-validation: a hot path)."""
+    a = tris[:, [0, 1, 2]].reshape(-1)
+    b = tris[:, [1, 2, 0]].reshape(-1)
+    key = np.unique(np.minimum(a, b) * n + np.maximum(a, b))
+    return np.stack([key // n, key % n], axis=1)
 
 
 def _gather_pairs(indptr, indices, nodes):

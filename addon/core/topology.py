@@ -116,12 +116,22 @@ def _validate(flat, sizes, n_vertices):
                 f"face {int(face_of[c])} uses vertex {int(flat[c])}, but the mesh has only "
                 f"{n_vertices} vertices"
             )
-    # A vertex repeated inside one face: sort corners by (face, vertex), look at neighbours.
-    order = np.lexsort((flat, face_of))
-    same = (face_of[order][1:] == face_of[order][:-1]) & (flat[order][1:] == flat[order][:-1])
-    if same.any():
-        c = order[int(np.flatnonzero(same)[0])]
-        raise MorphError(f"face {int(face_of[c])} uses vertex {int(flat[c])} more than once")
+    # A vertex repeated inside one face: sort each face's corners, look at neighbours (one
+    # row sort when all faces have the same size, the common case; else one global sort).
+    if np.all(sizes == sizes[0]):
+        rows = np.sort(flat.reshape(-1, int(sizes[0])), axis=1)
+        dup = np.flatnonzero(np.any(rows[:, 1:] == rows[:, :-1], axis=1))
+        if dup.size:
+            f = int(dup[0])
+            v = int(rows[f][1:][rows[f][1:] == rows[f][:-1]][0])
+            raise MorphError(f"face {f} uses vertex {v} more than once")
+        return
+    span = int(flat.max()) + 1
+    key = np.sort(face_of * span + flat)
+    same = np.flatnonzero(key[1:] == key[:-1])
+    if same.size:
+        k = int(key[same[0]])
+        raise MorphError(f"face {k // span} uses vertex {k % span} more than once")
 
 
 def triangulate(faces, n_vertices=None):
