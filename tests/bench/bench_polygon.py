@@ -5,8 +5,8 @@ Run from the repository root:
     ~/.cache/intrinsic-morph/venvs/core/bin/python tests/bench/bench_polygon.py [--sizes ...]
 
 For each size n it times, best of ``--repeat`` runs: ``encode`` (both keys),
-``inbetween`` (interpolation + reconstruction of one in-between from the two codes: the
-per-frame cost once the keys are encoded), ``blend_polyline`` (the facade: encode both
+``inbetween`` (``PolylineBlender.at``: interpolation, reconstruction and placement of one
+in-between from the two codes, the per-frame cost once the keys are encoded), ``blend_polyline`` (the facade: encode both
 keys + one in-between), the same for a closed polygon (with closure correction) and in 2-D,
 and the straight-line blend ``(1 - t) p0 + t p1`` of the same arrays as the baseline. Prints
 a table and writes ``out/bench/polygon.json``. Target: 10^6 points under 1 s per in-between.
@@ -51,14 +51,6 @@ def best_of(fn, repeat):
     return min(times)
 
 
-def inbetween(c0, c1, f):
-    """One in-between from two codes (what a baked frame costs after encoding)."""
-    rho = (1 - f) * c0.rho + f * c1.rho
-    theta = pg._interpolate_angle(c0.theta, c1.theta, f)
-    phi = None if c0.phi is None else (1 - f) * c0.phi + f * c1.phi
-    return pg.reconstruct_chain(rho, theta, phi, c0.twist)
-
-
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", type=int, nargs="+", default=[10_000, 100_000, 1_000_000])
@@ -72,39 +64,40 @@ def main():
         q0, q1 = keys(n, 2, rng)
         r0, r1 = ring_keys(n, rng)
         linear = best_of(lambda: 0.7 * p0 + 0.3 * p1, args.repeat)
-        c0 = pg.encode_polyline(p0)
-        c1 = pg.encode_polyline(p1)
+        blender = pg.PolylineBlender(p0, p1)
         row = {
             "points": n,
             "linear_s": linear,
             "encode_both_s": best_of(lambda: (pg.encode_polyline(p0), pg.encode_polyline(p1)),
                                      args.repeat),
-            "inbetween_s": best_of(lambda: inbetween(c0, c1, 0.3), args.repeat),
+            "inbetween_s": best_of(lambda: blender.at(0.3), args.repeat),
             "blend_polyline_s": best_of(lambda: pg.blend_polyline(p0, p1, 0.3), args.repeat),
             "blend_closed_s": best_of(lambda: pg.blend_polyline(r0, r1, 0.3, closed=True,
                                                                 anchor="fit"), args.repeat),
             "blend_2d_s": best_of(lambda: pg.blend_polyline(q0, q1, 0.3), args.repeat),
         }
+        row["ratio_inbetween_vs_linear"] = row["inbetween_s"] / row["linear_s"]
         row["ratio_blend_vs_linear"] = row["blend_polyline_s"] / row["linear_s"]
         rows.append(row)
         print(f"n={n} done", file=sys.stderr)
 
     cols = ["points", "linear_s", "encode_both_s", "inbetween_s", "blend_polyline_s",
-            "blend_closed_s", "blend_2d_s", "ratio_blend_vs_linear"]
-    print(" | ".join(f"{c:>16}" for c in cols))
+            "blend_closed_s", "blend_2d_s", "ratio_inbetween_vs_linear", "ratio_blend_vs_linear"]
+    print(" | ".join(f"{c.replace('ratio_', ''):>16}" for c in cols))
     for row in rows:
         print(" | ".join(f"{row[c]:>16.4g}" if isinstance(row[c], float) else f"{row[c]:>16}"
                          for c in cols))
     target = [r for r in rows if r["points"] == 1_000_000]
     verdict = None
     if target:
-        verdict = target[0]["blend_polyline_s"] < 1.0
-        print(f"10^6 points, encode + one in-between: {target[0]['blend_polyline_s']:.3f} s "
-              f"(target < 1 s: {'met' if verdict else 'NOT met'})")
+        verdict = target[0]["inbetween_s"] < 1.0
+        print(f"10^6 points: one in-between {target[0]['inbetween_s']:.3f} s "
+              f"(target < 1 s: {'met' if verdict else 'NOT met'}); encode both keys + one "
+              f"in-between {target[0]['blend_polyline_s']:.3f} s")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"benchmark": "polygon", "rows": rows,
-                               "target_1e6_under_1s": verdict}, indent=2))
+                               "target_1e6_inbetween_under_1s": verdict}, indent=2))
     print(f"wrote {out}")
 
 
