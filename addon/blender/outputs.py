@@ -103,6 +103,10 @@ def clear_shape_keys(obj):
         obj.shape_key_remove(keys.key_blocks[name])
     basis_ours = bool(keys.get("intrinsic_morph_basis", False))
     del keys[KEYS_TAG]
+    if HANDLES_TAG in keys:
+        if len(keys[HANDLES_TAG]) == len(_handle_types(obj.data)):
+            _restore_handle_types(obj.data, keys[HANDLES_TAG])
+        del keys[HANDLES_TAG]
     if basis_ours and len(keys.key_blocks) == 1:
         obj.shape_key_clear()  # we created the Basis and nothing of the user's remains
     elif "intrinsic_morph_basis" in keys:
@@ -124,9 +128,39 @@ def _add_mesh_keys(job, names):
     return made, ""
 
 
+HANDLES_TAG = "intrinsic_morph_handle_types"
+
+
+def _handle_types(curve):
+    """Left and right handle types of every Bezier point, flat (per spline, in order)."""
+    values = []
+    for spline in curve.splines:  # a loop over splines; points go through foreach_get
+        if spline.type == "BEZIER":
+            k = len(spline.bezier_points)
+            for attr in ("handle_left_type", "handle_right_type"):
+                types = np.empty(k, dtype=np.int32)
+                spline.bezier_points.foreach_get(attr, types)
+                values.extend(types.tolist())
+    return values
+
+
+def _restore_handle_types(curve, values):
+    values = np.asarray(values, dtype=np.int32)
+    at = 0
+    for spline in curve.splines:
+        if spline.type == "BEZIER":
+            k = len(spline.bezier_points)
+            for attr in ("handle_left_type", "handle_right_type"):
+                spline.bezier_points.foreach_set(attr, values[at:at + k])
+                at += k
+
+
 def _add_curve_keys(job, names):
     from . import io_curve
 
+    keys = job.source.data.shape_keys
+    if HANDLES_TAG not in keys:  # the user's handle types, from before our first bake
+        keys[HANDLES_TAG] = _handle_types(job.source.data)
     result = io_curve.write_curve_shape_keys(job.source, job.positions[1:], names, world=True)
     notes = []
     if result["free_handles"]:

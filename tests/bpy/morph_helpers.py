@@ -64,6 +64,20 @@ def _mesh_state(mesh):
             tuple(m.name if m else None for m in mesh.materials))
 
 
+def _curve_state(curve):
+    splines = []
+    for spline in curve.splines:
+        if spline.type == "BEZIER":
+            points = [(*(round(x, 6) for v in (p.co, p.handle_left, p.handle_right) for x in v),
+                       p.handle_left_type, p.handle_right_type) for p in spline.bezier_points]
+        else:
+            points = [tuple(round(x, 6) for x in p.co) for p in spline.points]
+        splines.append((spline.type, hashlib.sha1(repr(points).encode()).hexdigest()))
+    keys = () if curve.shape_keys is None else tuple(
+        (b.name, round(b.value, 6)) for b in curve.shape_keys.key_blocks)
+    return (curve.name, tuple(splines), keys)
+
+
 def fingerprint():
     """Everything a bake could change, as a comparable value (objects, data, keys, anim)."""
     import bpy
@@ -80,7 +94,7 @@ def fingerprint():
     return {
         "objects": tuple(objects),
         "meshes": meshes,
-        "curves": tuple(sorted(c.name for c in bpy.data.curves)),
+        "curves": tuple(_curve_state(c) for c in sorted(bpy.data.curves, key=lambda c: c.name)),
         "collections": tuple(sorted(c.name for c in bpy.data.collections)),
         "actions": tuple(sorted(a.name for a in bpy.data.actions)),
         "keys": tuple(sorted(k.name for k in bpy.data.shape_keys)),

@@ -144,6 +144,8 @@ def test_curve_bakes_of_both_kinds_clear_to_the_original(empty_scene):
     from morph_helpers import fingerprint
 
     source, target = _open("bezier_pair")
+    for point in source.data.splines[0].bezier_points[1:3]:  # the user's own handle types
+        point.handle_left_type = point.handle_right_type = "ALIGNED"
     before = fingerprint()
     bpy.ops.intrinsic_morph.bake(method="MSI", count=2, continuity="G2")
     bpy.ops.intrinsic_morph.bake(method="MSI", count=2, output="FRAMES")
@@ -153,5 +155,5 @@ def test_curve_bakes_of_both_kinds_clear_to_the_original(empty_scene):
     bpy.ops.intrinsic_morph.clear()
     after = fingerprint()
     # Baking curve keys sets the source's Bezier handles to Free (so Blender keeps ours);
-    # everything else is as it was.
+    # Clear puts the user's handle types back: everything is as it was.
     assert after == before
