@@ -105,6 +105,31 @@ def bfs_tree(rows, cols, n, sources):
     return levels
 
 
+def _unit_quat_to_matrix(q):
+    """Rotation matrices (P, 3, 3) of quaternions (P, 4) (w, x, y, z), renormalized.
+
+    As ``frames.matrix_from_quat``, written into one preallocated array (it runs for every
+    pair of adjacent triangles at every in-between).
+    """
+    q = q / np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
+    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
+    m = np.empty((q.shape[0], 3, 3))
+    xx, yy, zz = x * x, y * y, z * z
+    m[:, 0, 0] = 1.0 - 2.0 * (yy + zz)
+    m[:, 1, 1] = 1.0 - 2.0 * (xx + zz)
+    m[:, 2, 2] = 1.0 - 2.0 * (xx + yy)
+    xy, wz = x * y, w * z
+    m[:, 0, 1] = 2.0 * (xy - wz)
+    m[:, 1, 0] = 2.0 * (xy + wz)
+    xz, wy = x * z, w * y
+    m[:, 0, 2] = 2.0 * (xz + wy)
+    m[:, 2, 0] = 2.0 * (xz - wy)
+    yz, wx = y * z, w * x
+    m[:, 1, 2] = 2.0 * (yz - wx)
+    m[:, 2, 1] = 2.0 * (yz + wx)
+    return m
+
+
 def _cross(a, b):
     """Cross products of (..., 3) arrays (np.cross is slow on many short vectors)."""
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
@@ -334,7 +359,7 @@ class MeshClosure:
         s = np.sinc(om / np.pi)  # sin(a w) / sin(w) = a sinc(a w) / sinc(w), fine as w -> 0
         w0 = (1.0 - f) * np.sinc((1.0 - f) * om / np.pi) / s
         w1 = f * np.sinc(f * om / np.pi) / s
-        return fr.matrix_from_quat(w0[:, None] * self.rel_q0 + w1[:, None] * self._q1_short)
+        return _unit_quat_to_matrix(w0[:, None] * self.rel_q0 + w1[:, None] * self._q1_short)
 
     def local_edges(self, f):
         """In-frame edge vectors (T, 2, 3) of p1 - p0, p2 - p0 at f (side lengths blended)."""
@@ -345,11 +370,20 @@ class MeshClosure:
         return local
 
     def _frame_matrix(self, f, rel):
-        """The connection Laplacian at f (no anchors eliminated): BlockELLMatrix."""
-        off = np.concatenate([-rel, -np.swapaxes(rel, 1, 2)])
-        blocks = np.zeros((self._nbr.shape[0], self.n_triangles, 3, 3))
-        blocks[self._slot, self._row] = off
-        return sparse.BlockELLMatrix(self._deg_full, self._nbr, blocks)
+        """The connection Laplacian at f (no anchors eliminated): BlockELLMatrix.
+
+        The block array is kept between solves (its padding slots stay zero), which saves
+        allocating and clearing 72 bytes x 3 per triangle each time.
+        """
+        if getattr(self, "_blocks", None) is None:
+            self._blocks = np.zeros((self._nbr.shape[0], self.n_triangles, 3, 3))
+        n_pairs = rel.shape[0]
+        slot, row = self._slot, self._row
+        np.negative(rel, out=rel)
+        self._blocks[slot[:n_pairs], row[:n_pairs]] = rel  # A_kl = -R_kl
+        self._blocks[slot[n_pairs:], row[n_pairs:]] = np.swapaxes(rel, 1, 2)  # A_lk = -R_kl^T
+        np.negative(rel, out=rel)
+        return sparse.BlockELLMatrix(self._deg_full, self._nbr, self._blocks)
 
     def _anchor_frames(self, f, initial):
         """Frames the anchor triangles are held at: those of ``initial``, else key slerp."""

@@ -14,6 +14,7 @@ in-between under 100 ms at 1e4 vertices and under 1 s at 1e5. Writes out/bench/m
 
 import argparse
 import json
+import os
 import sys
 import time
 import tracemalloc
@@ -162,11 +163,15 @@ def main():
         "targets": {"1e4_inbetween_ms": 100.0, "1e5_inbetween_ms": 1000.0},
         "memory_bytes_per_vertex_range": [min(per_vertex), max(per_vertex)],
         "numpy": np.__version__,
+        # the machine is shared: timings scale with the load (2 cores)
+        "load_average_1_5_15": list(os.getloadavg()),
+        "cpu_count": os.cpu_count(),
     }
     out = REPO / "out" / "bench" / "mesh_closure.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"rows": rows, "summary": summary}, indent=2))
-    print(f"memory per vertex {min(per_vertex):.0f}..{max(per_vertex):.0f} bytes; wrote {out}")
+    print(f"memory per vertex {min(per_vertex):.0f}..{max(per_vertex):.0f} bytes; "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; wrote {out}")
 
 
 if __name__ == "__main__":
