@@ -536,3 +536,23 @@ def test_polyline_blender_encodes_once_and_matches_the_facade():
         blender.at(1.5)
     with pytest.raises(MorphError, match="differ"):
         pg.PolylineBlender(p0, p1[:-1])
+
+
+def test_nearly_flat_polygon_closes_and_out_of_plane_remainder_is_reported(monkeypatch):
+    # a ring whose edges rise by 1e-7 each: M's out-of-plane eigenvalue is ~1e-14 of the
+    # largest, below CLOSURE_RCOND, so the pseudo-inverse cannot close the 1e-5 rise
+    n = 100
+    u = np.linspace(0, 2 * np.pi, n + 1)
+    chain = np.stack([np.cos(u), np.sin(u), 1e-7 * np.arange(n + 1)], 1)
+    chain[-1, :2] = chain[0, :2] + [0.01, -0.02]  # an in-plane gap as well
+    edges = np.diff(chain, axis=0)
+    lengths = np.linalg.norm(edges, axis=1)
+    s, rem = pg.closure_correction(lengths[None], (edges / lengths[:, None])[None])
+    assert np.linalg.norm(rem) > 1e-6  # the rise is left over ...
+    closed = pg._close_chains(chain[None], 2.0, np.array([0.5]))[0]
+    assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12  # ... and spread: it closes
+    assert np.allclose(np.linalg.norm(np.diff(closed, axis=0), axis=1), lengths + s[0],
+                       atol=1e-6)
+    monkeypatch.setattr(pg, "CLOSURE_SPREAD_REL", 1e-9)
+    with pytest.raises(MorphError, match="out of the plane"):
+        pg._close_chains(chain[None], 2.0, np.array([0.5]))
