@@ -153,3 +153,11 @@ def test_rigid_fit_batched_and_weighted():
         fr.rigid_fit(src1, dst1[:5])
     with pytest.raises(MorphError):
         fr.rigid_fit(src1, dst1, np.zeros(30))
+
+
+def test_prefix_product_runs_along_axis_0_with_extra_axes():
+    q = fr.quat_from_matrix(random_rotations(3000 * 3)).reshape(3000, 3, 4)
+    got = fr.quat_prefix_product(q)
+    for j in range(3):
+        ref = fr.quat_prefix_product(np.ascontiguousarray(q[:, j]))
+        assert np.allclose(np.abs(np.sum(got[:, j] * ref, axis=1)), 1.0, atol=1e-12)
