@@ -306,12 +306,36 @@ def main(argv):
     if unknown:
         print(f"make_scenes: unknown scene(s) {unknown}; known: {list(SCENES)}", file=sys.stderr)
         return 2
+    notes = {}
     for name in names:
         build(name)
+        notes[name] = bpy.data.texts["README"].as_string().strip()
         path = os.path.join(HERE, f"{name}.blend")
         bpy.ops.wm.save_as_mainfile(filepath=path, compress=True)
+        for backup in (path + "1",):
+            if os.path.exists(backup):
+                os.remove(backup)
         print(f"make_scenes: wrote {path}")
+    if set(names) == set(SCENES):
+        write_notes(notes)
     return 0
+
+
+def write_notes(notes):
+    """sample_scenes/README.md: the README text of every scene, and how to bake it."""
+    lines = ["# Sample scenes", "",
+             "Regenerate with `python sample_scenes/make_scenes.py` (the Blender 4.2 bpy module:",
+             "`~/.cache/intrinsic-morph/venvs/bpy-4.2.23/bin/python`, so 4.2 and 4.3 can open",
+             "the files). Each file has `Source` and `Target` (the target active, both selected)",
+             "and a text datablock `README` with the note below. Bake one without the GUI:",
+             "", "    python scripts/batch_bake.py sample_scenes/bending_bar.blend "
+             "--output out/baked.blend --contact-sheet out/sheet.png", ""]
+    for name, text in notes.items():
+        lines += [f"## {name}.blend", "", " ".join(text.split()), ""]
+    path = os.path.join(HERE, "README.md")
+    with open(path, "w", encoding="utf-8") as stream:
+        stream.write("\n".join(lines))
+    print(f"make_scenes: wrote {path}")
 
 
 if __name__ == "__main__":
