@@ -22,6 +22,13 @@ ARGS=(--method "${MAIN_JOB_METHOD:-MSI}" --count 7 --frame-start 1 --frame-end 3
       --output "$OUT/bending_bar_baked.blend" --contact-sheet "$OUT/bending_bar_contact.png"
       "$@")
 
+# Set up (cached after the first run): the core and bpy venvs, or check $BLENDER.
+if [[ -n "${BLENDER:-}" ]]; then
+    bash "$REPO/scripts/setup.sh" --tiers core,blender
+else
+    bash "$REPO/scripts/setup.sh" --tiers core,bpy
+fi
+
 if [[ -n "${BLENDER:-}" ]]; then
     "$BLENDER" -b --factory-startup "$SCENE" --python "$REPO/scripts/batch_bake.py" -- "${ARGS[@]}"
 else
