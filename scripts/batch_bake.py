@@ -126,6 +126,12 @@ def enable_extension(use_installed):
                 addon_utils.enable(module.__name__, default_set=True)
                 return lambda: None
         raise BatchError("--use-installed: no installed intrinsic_morph extension found")
+    for name in list(bpy.context.preferences.addons.keys()):
+        if name.startswith("bl_ext.") and name.endswith("." + PACKAGE_ID):
+            # An installed copy registers the same operators and scene settings: switch it
+            # off for this run (default_set=False: the user's preferences keep it enabled).
+            addon_utils.disable(name, default_set=False)
+            print(f"batch_bake: using the source tree, not the installed {name}", flush=True)
     repo_dir = tempfile.mkdtemp(prefix="intrinsic_morph_batch_")
     _stage_package(os.path.join(repo_dir, PACKAGE_ID))
     repos = bpy.context.preferences.extensions.repos
