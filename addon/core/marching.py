@@ -274,7 +274,7 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     centre = _centres(v_ptr, v_idx, labels, np.flatnonzero(in_tri), n)
     main_label = labels[anchor_vertex]
     centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
-    roots = _root_triangles(tris, centre, keys)
+    roots = _root_triangles(tris, centre, quality if keys is not None else None)
 
     # vertex -> (triangle, corner) incidences, for "triangles around C"
     t_ptr, t_inc = _csr(tris.reshape(-1), np.arange(tris.size, dtype=np.int64), n)
@@ -352,17 +352,15 @@ def _gather_pairs(indptr, indices, nodes):
     return pos, indices[offsets + np.arange(total, dtype=np.int64)]
 
 
-def _root_triangles(tris, centre, keys):
+def _root_triangles(tris, centre, quality):
     """For each centre vertex, its lowest-index triangle that is not degenerate in either key
-    (quality > ROOT_MIN; the best one if none is), rolled so that the centre comes first."""
+    (``quality`` (T,) > ROOT_MIN; the best one if none is), rolled so that the centre comes
+    first. ``quality`` None: the lowest-index triangle."""
     n_c = centre.size
     pos = np.full(int(tris.max()) + 1, -1, dtype=np.int64)
     pos[centre] = np.arange(n_c)
     t_idx, corner = np.nonzero(pos[tris] >= 0)
-    if keys is not None:
-        quality = np.min([triangle_quality(k, tris[t_idx]) for k in keys], axis=0)
-    else:
-        quality = np.zeros(t_idx.size)
+    quality = quality[t_idx] if quality is not None else np.ones(t_idx.size)
     which = pos[tris[t_idx, corner]]
     pick = np.lexsort((t_idx, np.where(quality > ROOT_MIN, 0.0, 2.0 - quality), which))
     t_idx, corner, which = t_idx[pick], corner[pick], which[pick]
