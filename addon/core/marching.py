@@ -428,17 +428,45 @@ def _placing_frames(plan, p, root_rot, rows, rot, valid):
     return fallback_frames(rot, valid, c - b, ref)
 
 
+def _local_coordinates(plan, p, rf):
+    """Coordinates (M, 3) of each marched vertex in its frame <A, B, C>.
+
+    The frame of ``frames.frame_from_points`` (X = unit(C - B), Z = unit(e1 x e2), the same
+    degeneracy test), written out on coordinate rows because it runs on every vertex;
+    degenerate frames go through ``_placing_frames`` as in decoding.
+    """
+    q = np.ascontiguousarray(p.T)
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (q[:, plan.parents[:, k]] for k in range(3))
+    d = q[:, plan.order]
+    dx, dy, dz = d[0] - cx, d[1] - cy, d[2] - cz
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    vx, vy, vz = cx - bx, cy - by, cz - bz
+    zx, zy, zz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    v2 = vx * vx + vy * vy + vz * vz
+    z2 = zx * zx + zy * zy + zz * zz
+    ok = z2 > tolerances.COLLINEAR_SIN ** 2 * (ux * ux + uy * uy + uz * uz) * v2
+    iv = 1.0 / np.sqrt(np.where(ok, v2, 1.0))
+    iz = 1.0 / np.sqrt(np.where(ok, z2, 1.0))
+    # Y = Z x X = (z x e2) / (|z| |e2|)
+    yx, yy, yz = zy * vz - zz * vy, zz * vx - zx * vz, zx * vy - zy * vx
+    local = np.stack([(vx * dx + vy * dy + vz * dz) * iv,
+                      (yx * dx + yy * dy + yz * dz) * (iv * iz),
+                      (zx * dx + zy * dy + zz * dz) * iz], axis=1)
+    if not ok.all():
+        bad = np.flatnonzero(~ok)
+        pts = [p[plan.parents[bad, k]] for k in range(3)]
+        rot, valid = frames.frame_from_points(*pts)
+        rot = _placing_frames(plan, p, rf, bad, rot, valid)
+        local[bad] = np.einsum("nji,nj->ni", rot, p[plan.order[bad]] - pts[2])
+    return local
+
+
 def encode(plan, p):
     """Intrinsic set of key ``p`` (n, 3) under ``plan``, all vertices at once."""
     p = _check_key(plan, p)
     roots = plan.roots
     rf = root_frames(p, roots)
-    A, B, C = (p[plan.parents[:, k]] for k in range(3))
-    rot, valid = frames.frame_from_points(A, B, C)
-    if not valid.all():
-        bad = np.flatnonzero(~valid)
-        rot[bad] = _placing_frames(plan, p, rf, bad, rot[bad], valid[bad])
-    local = np.einsum("nji,nj->ni", rot, p[plan.order] - C)
+    local = _local_coordinates(plan, p, rf)
     r0, r1, r2 = (p[roots[:, k]] for k in range(3))
     e1, e2 = r1 - r0, r2 - r0
     gamma = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.sum(e1 * e2, axis=1))
