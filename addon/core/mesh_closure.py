@@ -33,6 +33,8 @@ from .topology import connected_components, triangle_adjacency
 
 #: Relative residual at which the PCG solves stop (per right-hand side).
 DEFAULT_TOL = 1e-3
+#: Jacobi-preconditioned steps tried first in the frame solve (then the multigrid).
+FRAME_JACOBI_STEPS = 3
 #: Iteration caps of the frame and position solves.
 DEFAULT_MAXITER = 500
 
@@ -337,6 +339,13 @@ class MeshClosure:
         self.fixed_vertices = fixed
         self._fixed_vert = np.zeros(n, dtype=bool)
         self._fixed_vert[fixed] = True
+        # components with a triangle, largest first (their relative placement: see
+        # _arrange_components); lone vertices are left to ``initial`` or the key blend
+        sizes = np.bincount(self.vert_comp[tris.reshape(-1)], minlength=self.n_vert_comp)
+        order = np.argsort(-sizes, kind="stable")
+        members = np.argsort(self.vert_comp, kind="stable")
+        bounds = np.r_[0, np.cumsum(np.bincount(self.vert_comp, minlength=self.n_vert_comp))]
+        self._rigid_components = [members[bounds[c]:bounds[c + 1]] for c in order[sizes[order] > 0]]
         self._vertex_tri_comp = np.zeros(n, dtype=np.int64)
         self._vertex_tri_comp[tris.reshape(-1)] = np.repeat(self.tri_comp, 3)
         self.laplacian = lap
@@ -439,9 +448,22 @@ class MeshClosure:
                 best, best_res, best_norm = cand, res, norm
         # solve A' delta = r with delta = 0 on the anchors (residual form of the elimination)
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
-        precond = self._frame_precond(tree_full)
-        delta, info = sparse.pcg(fixed_matvec, best_res, precond=precond, tol=0.0,
-                                 atol=self.tol * scale, maxiter=self.frame_maxiter)
+        # The tree start is usually within a few times the tolerance: a few Jacobi-PCG steps
+        # (one product each) finish it; the multigrid (several times dearer per step) takes
+        # over, from where Jacobi stopped, only when they do not.
+        atol = self.tol * scale
+        jacobi = sparse.jacobi(np.where(self._fixed_tri, 1.0, np.maximum(self._deg_full, 1.0)))
+        cheap = min(FRAME_JACOBI_STEPS, self.frame_maxiter)
+        delta, info = sparse.pcg(fixed_matvec, best_res, precond=jacobi, tol=0.0, atol=atol,
+                                 maxiter=cheap)
+        info.preconditioner = "jacobi"
+        if not info.converged and self.frame_maxiter > cheap:
+            first = info.iterations
+            delta, info = sparse.pcg(fixed_matvec, best_res, x0=delta,
+                                     precond=self._frame_precond(tree_full), tol=0.0, atol=atol,
+                                     maxiter=self.frame_maxiter - first)
+            info.iterations += first
+            info.preconditioner = "jacobi+multigrid"
         solution = best + delta
         self._frame_correction = solution - tree  # the next frame of a bake starts from it
         self._anchor_final = anchor_final
@@ -464,6 +486,7 @@ class MeshClosure:
         """Iterations and residuals (both relative to the same scale) of one PCG solve."""
         final = float(np.max(info.residual, initial=0.0)) * start_norm
         return {"iterations": info.iterations, "converged": info.converged,
+                "preconditioner": getattr(info, "preconditioner", "multigrid"),
                 "initial_residual": start_norm / scale, "residual": final / scale}
 
     def solve_positions(self, f, frames, initial=None):
@@ -513,7 +536,9 @@ class MeshClosure:
         f : float, the blend value (0 gives key 0, 1 key 1; values outside extrapolate).
         initial : (n, 3) optional guess (the marching result): warm start, anchor frames and
             placement. Without it the previous solve (in a bake) or the key blend is used.
-        fit_initial : rigidly fit each connected component to ``initial`` (when given).
+        fit_initial : move the result rigidly onto ``initial`` (its largest component fitted),
+            when given. Other components are placed relative to the largest one from the keys
+            (see ``_arrange_components``), not from ``initial``.
 
         Returns (n, 3) positions.
         """
@@ -531,24 +556,41 @@ class MeshClosure:
         self._prev = (self._frame_correction, self._position_correction)
         in_tri = np.zeros(self.n_vertices, dtype=bool)
         in_tri[self.tris.reshape(-1)] = True
-        if initial is not None:
-            x[~in_tri] = initial[~in_tri]
-            if fit_initial:
-                x = self._fit_components(x, initial)
-        else:
-            x[~in_tri] = ((1.0 - f) * self.v0 + f * self.v1)[~in_tri]
+        x = self._arrange_components(x, f)
+        if initial is not None and fit_initial:
+            x = self._fit_to(x, initial)
+        x[~in_tri] = (((1.0 - f) * self.v0 + f * self.v1) if initial is None else initial)[~in_tri]
         return x
 
-    def _fit_components(self, x, target):
+    def _arrange_components(self, x, f):
+        """Place every component but the largest relative to the largest one, intrinsically.
+
+        The solves leave separate components (Suzanne's eyes) in arbitrary relative
+        placements. For key k, the key's largest component is fitted rigidly onto the
+        in-between's, and moving the key's component c along gives a placement c_k of c;
+        c is then placed by the rigid motions onto c_0 and c_1, blended at f (rotations by
+        slerp about its centroid, centroids linearly). Exact at the keys.
+        """
+        comps = self._rigid_components
+        if len(comps) < 2:
+            return x
+        main = comps[0]
         out = x.copy()
-        if self.n_vert_comp == 1:
-            rot, shift = fr.rigid_fit(x, target)
-            return x @ rot.T + shift
-        for c in range(self.n_vert_comp):  # loop over components
-            idx = np.flatnonzero(self.vert_comp == c)
-            if idx.size >= 3:
-                rot, shift = fr.rigid_fit(x[idx], target[idx])
-                out[idx] = x[idx] @ rot.T + shift
-            else:
-                out[idx] = target[idx]
+        fits = [fr.rigid_fit(key[main], x[main]) for key in (self.v0, self.v1)]
+        for idx in comps[1:]:  # loop over components
+            centre = x[idx].mean(axis=0)
+            rots, centres = [], []
+            for key, (rot_k, shift_k) in zip((self.v0, self.v1), fits):
+                placed = key[idx] @ rot_k.T + shift_k
+                rot, _ = fr.rigid_fit(x[idx], placed)
+                rots.append(fr.quat_from_matrix(rot))
+                centres.append(placed.mean(axis=0))
+            rot_f = fr.matrix_from_quat(fr.quat_slerp(rots[0], rots[1], f))
+            out[idx] = (x[idx] - centre) @ rot_f.T + (1.0 - f) * centres[0] + f * centres[1]
         return out
+
+    def _fit_to(self, x, target):
+        """Rigid motion of the whole shape fitting its largest component onto ``target``."""
+        main = self._rigid_components[0] if self._rigid_components else np.arange(x.shape[0])
+        rot, shift = fr.rigid_fit(x[main], target[main])
+        return x @ rot.T + shift

@@ -200,8 +200,30 @@ def test_several_components_each_solved():
     # the scaled, rotated copy is exact; the bent one is closed (good edges)
     assert shape_error(x[n:], 1.5 * pts) < 1e-6
     assert quality_report(x[:n], v0[:n], v1[:n], tris, 0.5)["edge_rms"] < 0.02
-    # each component placed where the marching put it (rigid fit to the guess)
-    assert np.allclose(x[n:].mean(0), guess[n:].mean(0), atol=1e-6)
+
+
+def test_components_keep_their_relative_placement():
+    """Two cylinders side by side. Moved rigidly together, every in-between is key 0 up to a
+    rigid motion; with the second one turned by 90 degrees about its own axis in key 1, at
+    f = 0.5 it is turned by 45 degrees relative to the first (the rotation slerped)."""
+    pts, tris = cylinder()
+    n = len(pts)
+    both = np.r_[tris, tris + n]
+    # equal sizes: the first component leads (stable order)
+    v0 = np.r_[pts, pts + [2.0, 0.0, 0.0]]
+    rot, shift = random_rigid(np.random.default_rng(5))
+    mc = MeshClosure(v0, v0 @ rot.T + shift, both, tol=1e-10)
+    for f in (0.3, 0.7):
+        assert shape_error(mc.solve(f), v0) < 1e-8
+    turn = matrix_from_quat(np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]))
+    v1 = np.r_[pts, pts @ turn.T + [2.0, 0.0, 0.0]]
+    x = MeshClosure(v0, v1, both, tol=1e-10).solve(0.5)
+    main_rot, main_shift = rigid_fit(x[:n], pts)  # back into key 0's frame of the first
+    second = x[n:] @ main_rot.T + main_shift
+    rel, _ = rigid_fit(pts + [2.0, 0.0, 0.0], second)
+    angle = np.degrees(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
+    assert angle == pytest.approx(45.0, abs=1e-6)
+    assert np.allclose(second.mean(0), [2.0, 0.0, 1.5], atol=1e-8)
 
 
 def test_loose_vertices_and_bad_input():
