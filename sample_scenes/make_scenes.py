@@ -219,15 +219,17 @@ def bezier_pair(bpy):
     co = np.column_stack([np.cos(angles), np.sin(angles), np.zeros(4)])
     tangent = np.column_stack([np.sin(angles), -np.cos(angles), np.zeros(4)])
     source = _bezier_object(bpy, "Source", co, co - k * tangent, co + k * tangent)
-    # Target: an S wave; joint 1 has collinear handles of unequal length (G1 only),
-    # joint 2 equal ones (G2 by symmetry of the wave about it).
-    co1 = np.array([[-1.0, 0.0, 0.0], [-0.35, 0.6, 0.0], [0.35, -0.6, 0.0], [1.0, 0.0, 0.0]])
-    direction = np.array([[0.4, 0.8, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.4, 0.8, 0.0]])
-    direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-    left_len = np.array([0.3, 0.2, 0.35, 0.3])
-    right_len = np.array([0.3, 0.4, 0.35, 0.3])
-    target = _bezier_object(bpy, "Target", co1, co1 - left_len[:, None] * direction,
-                            co1 + right_len[:, None] * direction)
+    # Target: an S wave from a uniform cubic B-spline (de Boor points d), whose Bezier form
+    # is C2 (so G2) at every joint; then joint 1's right handle is lengthened along its
+    # direction, which keeps it G1 but breaks its curvature match.
+    d = np.array([[-1.3, -0.3], [-0.8, 0.8], [-0.2, 0.5], [0.2, -0.5], [0.8, -0.8], [1.3, 0.3]])
+    d = np.column_stack([d, np.zeros(len(d))])
+    k = np.arange(4)
+    co1 = (d[k] + 4 * d[k + 1] + d[k + 2]) / 6
+    left = (d[k] + 2 * d[k + 1]) / 3
+    right = (2 * d[k + 1] + d[k + 2]) / 3
+    right[1] = co1[1] + 1.6 * (right[1] - co1[1])
+    target = _bezier_object(bpy, "Target", co1, left, right)
     target.location = (3.0, 0.0, 0.0)
     return finish(bpy, source, target, """
 Bezier curve pair: a half circle (Source) and an S wave (Target), each one cubic Bezier

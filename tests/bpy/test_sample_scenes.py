@@ -116,7 +116,34 @@ def test_bezier_pair_with_balancing_keeps_joints_smooth(empty_scene, continuity)
         right = mid[joint, 2] - mid[joint, 1]
         cosine = left @ right / (np.linalg.norm(left) * np.linalg.norm(right))
         assert cosine == pytest.approx(1.0, abs=1e-5), (continuity, joint)
-    assert "joints" in bpy.context.scene.intrinsic_morph.report
+    expected = "joints G2 1, joints G1 1" if continuity == "G2" else "joints G2 0, joints G1 2"
+    assert expected in bpy.context.scene.intrinsic_morph.report
+    if continuity == "G2":  # joint 2 is G2 in both keys: equal curvature vectors half way
+        left, right = _side_curvatures(mid, 2)
+        assert np.linalg.norm(left - right) < 1e-3 * np.linalg.norm(left), (left, right)
+
+
+def _side_curvatures(points, k):
+    """Curvature vectors at Bezier point k from the segment before and the one after it."""
+    pm2, pm1, p0, p1, p2 = points[k - 1, 2], points[k, 0], points[k, 1], points[k, 2], \
+        points[k + 1, 0]
+
+    def curvature(d1, d2):
+        t = d1 / np.linalg.norm(d1)
+        return (d2 - (d2 @ t) * t) / (d1 @ d1)
+
+    return (curvature(3 * (p0 - pm1), 6 * (p0 - 2 * pm1 + pm2)),
+            curvature(3 * (p1 - p0), 6 * (p2 - 2 * p1 + p0)))
+
+
+def test_bezier_pair_keys_have_the_joints_the_note_says(empty_scene):
+    source, target = _open("bezier_pair")
+    for obj, g2_joints in ((source, (1, 2)), (target, (2,))):
+        points = _curve_points(obj)
+        for joint in (1, 2):
+            left, right = _side_curvatures(points, joint)
+            matched = np.linalg.norm(left - right) < 1e-4 * np.linalg.norm(left)
+            assert matched == (joint in g2_joints), (obj.name, joint)
 
 
 def test_bezier_pair_frames_output(empty_scene):
