@@ -21,7 +21,7 @@ Traversal rule (the same for both keys, documented because it must be):
   triangle (A, B, C) around C whose three vertices are known before level L. Among all such
   (C, triangle) candidates the best-shaped triangle wins, its shape measured on both keys
   jointly (the smaller of the two qualities), so swapping the keys or moving either rigidly
-  gives the same plan; ties go to the lowest triangle index, then the lowest C. The triangle's
+  gives the same plan; ties go to the lowest C, then the lowest triangle index. The triangle's
   corners keep their cyclic order (A, B, C) = (t[k+2], t[k+1], t[k]) with C = t[k], so Z is
   the triangle's normal with one orientation everywhere.
 * The *main* root is that of the component containing the anchor vertex; other components
@@ -280,7 +280,8 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     t_ptr, t_inc = _csr(tris.reshape(-1), np.arange(tris.size, dtype=np.int64), n)
     known = np.zeros(n, dtype=bool)
     known[roots.reshape(-1)] = True
-    tri_known = np.all(known[tris], axis=1)
+    known_count = known[tris].sum(axis=1)
+    tri_known = known_count == 3
     frontier = np.unique(roots.reshape(-1))
     order_parts, parent_parts = [], []
     while frontier.size:
@@ -309,8 +310,10 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
             return pair_key[at] == key
 
         wing_n, wing_p = is_edge(nxt, d), is_edge(prv, d)
-        wing = wing_n | wing_p
-        pick = np.lexsort((src[pair], tri, -quality[tri], ~wing, d))
+        # best per D: wing first, then quality; ties keep the gather order (sources in
+        # index order, their triangles in index order): topology only
+        score = (wing_n | wing_p) * 2.0 + quality[tri]
+        pick = np.lexsort((-score, d))
         pair, inc, d, wing_n, wing_p = pair[pick], inc[pick], d[pick], wing_n[pick], wing_p[pick]
         first = _first_per_group(d, d)
         inc, d, wing_n, wing_p = inc[first], d[first], wing_n[first], wing_p[first]
@@ -323,8 +326,9 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
         order_parts.append(d)
         parent_parts.append(np.stack([a, b, c], axis=1))
         # triangles completed by this level
-        touched = np.unique(_gather_pairs(t_ptr, t_inc, d)[1] // 3)
-        tri_known[touched] = np.all(known[tris[touched]], axis=1)
+        touched, times = np.unique(_gather_pairs(t_ptr, t_inc, d)[1] // 3, return_counts=True)
+        known_count[touched] += times
+        tri_known[touched] = known_count[touched] == 3
         frontier = d
     order = np.concatenate(order_parts) if order_parts else np.zeros(0, np.int64)
     parents = np.concatenate(parent_parts) if parent_parts else np.zeros((0, 3), np.int64)
