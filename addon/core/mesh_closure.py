@@ -224,7 +224,8 @@ class MeshClosure:
         v1 = np.asarray(v1, dtype=np.float64)
         tris = np.asarray(tris, dtype=np.int64)
         if v0.ndim != 2 or v0.shape[1] != 3 or v0.shape != v1.shape:
-            raise MorphError(f"MeshClosure: keys must both be (n, 3), got {v0.shape} and {v1.shape}")
+            raise MorphError(f"MeshClosure: keys must both be (n, 3), got {v0.shape} and "
+                             f"{v1.shape}")
         if not (np.all(np.isfinite(v0)) and np.all(np.isfinite(v1))):
             bad = int(np.flatnonzero(~(np.isfinite(v0).all(1) & np.isfinite(v1).all(1)))[0])
             raise MorphError(f"MeshClosure: vertex {bad} has a non-finite coordinate")
@@ -399,7 +400,8 @@ class MeshClosure:
         a = self.anchor_tris
         if initial is not None:
             return triangle_frames(initial, self.tris[a])
-        q = fr.quat_slerp(fr.quat_from_matrix(self.frames0[a]), fr.quat_from_matrix(self.frames1[a]), f)
+        q = fr.quat_slerp(fr.quat_from_matrix(self.frames0[a]),
+                          fr.quat_from_matrix(self.frames1[a]), f)
         return fr.matrix_from_quat(q)
 
     def _frame_precond(self, w):

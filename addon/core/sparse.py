@@ -216,14 +216,17 @@ class CGInfo:
     converged: bool
 
     def as_dict(self):
-        return {"iterations": self.iterations, "residual": float(np.max(self.residual, initial=0.0)),
+        return {"iterations": self.iterations,
+                "residual": float(np.max(self.residual, initial=0.0)),
                 "converged": bool(self.converged)}
 
 
 def _dot(a, b):
     """Per-right-hand-side dot products: sum over every axis but the last."""
-    m = a.shape[-1] if a.ndim > 1 else 1
-    return np.einsum("ij,ij->j", a.reshape(-1, m), b.reshape(-1, m)).reshape(a.shape[-1:] if a.ndim > 1 else ())
+    if a.ndim == 1:
+        return np.dot(a, b)
+    m = a.shape[-1]
+    return np.einsum("ij,ij->j", a.reshape(-1, m), b.reshape(-1, m))
 
 
 def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0):

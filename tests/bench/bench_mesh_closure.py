@@ -42,7 +42,8 @@ def bent_cylinder(n_around, n_along, angle_deg=150.0, radius=0.3, height=4.0):
     w = 1.0 / (1.0 + np.exp(-(v0[:, 2] - height / 2) / (height / 12)))
     th = np.radians(angle_deg) * w
     y, zc = v0[:, 1], v0[:, 2] - height / 2
-    v1 = np.c_[v0[:, 0], np.cos(th) * y - np.sin(th) * zc, np.sin(th) * y + np.cos(th) * zc + height / 2]
+    v1 = np.c_[v0[:, 0], np.cos(th) * y - np.sin(th) * zc,
+               np.sin(th) * y + np.cos(th) * zc + height / 2]
     return v0, v1, tris
 
 

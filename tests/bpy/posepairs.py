@@ -6,13 +6,14 @@ Only bpy is needed, not the add-on. Call the builders on an empty scene (the ``e
 fixture); each leaves its objects in the scene.
 
 - ``elbow(angle)``: a subdivided cylinder (radius 0.3, 48 vertices around, 16 rows per unit
-  of length: 3k to 5k vertices) bent at the middle: rigid upper arm and forearm bones and a short chain of elbow bones sharing the
-  angle, explicit vertex groups with a smooth falloff and dual quaternion skinning (preserve
-  volume, so the elbow does not collapse).
+  of length: 3k to 5k vertices) bent at the middle: rigid upper arm and forearm bones and a
+  short chain of elbow bones sharing the angle, explicit vertex groups with a smooth falloff
+  and dual quaternion skinning (preserve volume, so the elbow does not collapse).
 - ``twisted_column(angle)``: a square column (open tube, 32 x 60 vertices) twisted about its
   axis by a chain of four bones rolling about their own axes.
 - ``suzanne(angle)``: Suzanne with a level-1 subdivision surface (3 components: head and
-  eyes) whose upper half a two-bone armature bends forwards.
+  eyes) bent forwards by a two-bone armature whose weights fade over most of the head (a
+  sharp falloff crushes the face so much that even the rig's half pose has 10 % edge RMS).
 """
 
 from dataclasses import dataclass

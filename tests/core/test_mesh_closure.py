@@ -6,7 +6,8 @@ import pytest
 from addon.core import marching
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit
-from addon.core.mesh_closure import MeshClosure, local_edges_from_lengths, project_rotations, side_lengths
+from addon.core.mesh_closure import (MeshClosure, local_edges_from_lengths, project_rotations,
+                                     side_lengths)
 from addon.core.quality import quality_report
 
 
