@@ -344,7 +344,18 @@ def write_cache(context, job):
     depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
     data = _copy_data(source, depsgraph)
     data.name = f"{source.name} morph cache"
-    obj = bpy.data.objects.new(f"{source.name} Morph Cache", data)
+    # A copy of the object keeps its materials, display settings and modifiers; the cache
+    # goes first in the stack so the user's modifiers act on the morph as on the source
+    # (with evaluated meshes the cache already holds their result, so they are dropped).
+    obj = source.copy()
+    obj.name = f"{source.name} Morph Cache"
+    obj.data = data
+    obj.animation_data_clear()
+    for key in list(obj.keys()):
+        del obj[key]
+    if job.options["use_evaluated"]:
+        obj.modifiers.clear()
+    obj.parent = None
     obj.matrix_world = source.matrix_world
     obj[SOURCE_TAG], obj[KIND_TAG] = source.name, "CACHE"
     for collection in source.users_collection:
@@ -353,6 +364,7 @@ def write_cache(context, job):
     modifier.cache_format = "PC2"
     modifier.filepath = job.options["cache_path"]
     modifier.frame_start = float(frames[0])
+    obj.modifiers.move(len(obj.modifiers) - 1, 0)
     return f"point cache {os.path.basename(path)} ({len(frames)} frames) on '{obj.name}'"
 
 

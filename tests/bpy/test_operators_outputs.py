@@ -166,3 +166,23 @@ def test_outputs_of_different_kinds_coexist_and_clear_removes_all(empty_scene, t
     assert kinds == {"FRAME", "CACHE"} and source.data.shape_keys is not None
     bpy.ops.intrinsic_morph.clear()
     assert fingerprint() == before
+
+
+def test_point_cache_copy_keeps_the_users_modifiers_after_the_cache(empty_scene, tmp_path):
+    source, target = build_scene("bending_bar")
+    source.modifiers.new("Bevel", "BEVEL").width = 0.02
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", frame_start=5, frame_end=15, output="PC2",
+                                 cache_path=str(tmp_path / "bar.pc2"))
+    copy = next(o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "CACHE")
+    assert [m.type for m in copy.modifiers] == ["MESH_CACHE", "BEVEL"]
+    assert [m.type for m in source.modifiers] == ["BEVEL"]
+    assert copy.data.materials[0] == source.data.materials[0]
+    # At the first frame of the range the copy is the source, bevel included: Blender's own
+    # evaluation of both must agree (and the frame offset of the cache must be right).
+    for frame in (5, 3):
+        empty_scene.frame_set(frame)
+        np.testing.assert_allclose(_evaluated_world(copy), _evaluated_world(source), atol=1e-5)
+    empty_scene.frame_set(15)
+    source.modifiers["Bevel"].show_viewport = False
+    copy.modifiers["Bevel"].show_viewport = False
+    np.testing.assert_allclose(_evaluated_world(copy), world_positions(target), atol=1e-5)
