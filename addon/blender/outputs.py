@@ -286,6 +286,26 @@ def _frame_data(job, i, local, depsgraph):
     return data
 
 
+def copy_object(source, data, name, modifiers_applied):
+    """A copy of the source object (materials, display, modifiers) showing ``data``.
+
+    No animation, custom properties or parent of the source come along; the copy sits at
+    the source's world transform. ``modifiers_applied``: ``data`` already holds the
+    modifiers' result (evaluated meshes), so the copy gets none.
+    """
+    obj = source.copy()
+    obj.name = name
+    obj.data = data
+    obj.animation_data_clear()
+    for key in list(obj.keys()):
+        del obj[key]
+    if modifiers_applied:
+        obj.modifiers.clear()
+    obj.parent = None
+    obj.matrix_world = source.matrix_world
+    return obj
+
+
 def write_frames(context, job):
     """One object per frame in a new collection, each visible from its frame to the next."""
     source = job.source
@@ -300,10 +320,10 @@ def write_frames(context, job):
     current = context.scene.frame_current
     for i in range(len(frames)):
         data = _frame_data(job, i, local, depsgraph)
-        obj = bpy.data.objects.new(data.name, data)
-        obj.matrix_world = source.matrix_world
+        obj = copy_object(source, data, data.name, job.options["use_evaluated"])
         obj[SOURCE_TAG], obj[KIND_TAG] = source.name, "FRAME"
         collection.objects.link(obj)
+        obj.select_set(False)  # the copy came with the source's selection state
         keys = [(frames[i], False)]
         if i > 0:
             keys.append((frames[i - 1], True))
@@ -347,19 +367,11 @@ def write_cache(context, job):
     # A copy of the object keeps its materials, display settings and modifiers; the cache
     # goes first in the stack so the user's modifiers act on the morph as on the source
     # (with evaluated meshes the cache already holds their result, so they are dropped).
-    obj = source.copy()
-    obj.name = f"{source.name} Morph Cache"
-    obj.data = data
-    obj.animation_data_clear()
-    for key in list(obj.keys()):
-        del obj[key]
-    if job.options["use_evaluated"]:
-        obj.modifiers.clear()
-    obj.parent = None
-    obj.matrix_world = source.matrix_world
+    obj = copy_object(source, data, f"{source.name} Morph Cache", job.options["use_evaluated"])
     obj[SOURCE_TAG], obj[KIND_TAG] = source.name, "CACHE"
     for collection in source.users_collection:
         collection.objects.link(obj)
+    obj.select_set(False)  # the copy came with the source's selection state
     modifier = obj.modifiers.new("Morph Cache", "MESH_CACHE")
     modifier.cache_format = "PC2"
     modifier.filepath = job.options["cache_path"]

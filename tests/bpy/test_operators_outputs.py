@@ -103,6 +103,7 @@ def test_frames_output_one_object_per_frame_with_keyed_visibility(empty_scene):
         np.testing.assert_allclose(world_positions(obj), _linear_world(source, target, i / 4),
                                    atol=1e-5)
         assert len(obj.data.materials) == 1  # the source's material came along
+        assert obj.modifiers[:] == [] and obj.parent is None
     for frame in (1, 3, 4, 9):
         empty_scene.frame_set(frame)
         visible = [o.name for o in frames if not o.hide_viewport]
