@@ -509,8 +509,8 @@ def decode(plan, intr, workspace=None):
     The frame is written out rather than taken from ``frames.frame_from_points``:
     X = unit(C - B), Z = unit(e1 x e2) with e1 = B - A, e2 = C - B, Y = Z x X; the degeneracy
     test is the same (|e1 x e2| <= COLLINEAR_SIN |e1| |e2|) and a level with a degenerate
-    frame goes through the encoder's rule. ``workspace`` is accepted for callers that keep
-    buffers (unused for now).
+    frame goes through the encoder's rule. ``workspace`` (a dict the caller keeps) caches
+    per-plan arrays between calls.
     """
     n = plan.n_vertices
     p = np.zeros((3, n))  # rows x, y, z
@@ -527,7 +527,10 @@ def decode(plan, intr, workspace=None):
     rho, theta, phi = intr.local[:, 0], intr.local[:, 1], intr.local[:, 2]
     rc = rho * np.cos(phi)  # the local vector of frames.from_spherical, as three rows
     lx, ly, lz = rc * np.cos(theta), rc * np.sin(theta), rho * np.sin(phi)
-    pa, pb, pc = (np.ascontiguousarray(plan.parents[:, k]) for k in range(3))
+    ws = {} if workspace is None else workspace
+    if "parents" not in ws:
+        ws["parents"] = tuple(np.ascontiguousarray(plan.parents[:, k]) for k in range(3))
+    pa, pb, pc = ws["parents"]
     order, starts = plan.order, plan.level_starts
     tol2 = tolerances.COLLINEAR_SIN ** 2
     X, Y, Z = p
