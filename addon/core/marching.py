@@ -10,20 +10,22 @@ Traversal rule (the same for both keys, documented because it must be):
 
 * The vertex graph (edges of the triangulated faces) is split into connected components.
   Each component with a triangle is rooted at a triangle (r0, r1, r2) at its approximate
-  graph centre (BFS sweeps, topology only; short dependency chains): the lowest-index one
-  that is not degenerate in either key. So levels and order depend on topology only, as
-  long as that triangle is the same (always, unless a key has degenerate triangles there). Its shape is kept as
+  graph centre (BFS sweeps, topology only: short dependency chains), the lowest-index one
+  there that is not degenerate in either key. Levels and order therefore depend on topology
+  only (unless a key has a degenerate triangle at the centre). The root's shape is kept as
   ``|r1 - r0|``, ``|r2 - r0|`` and the angle at r0; its frame is origin r0,
   ``X = unit(r1 - r0)``, ``Z = unit((r1 - r0) x (r2 - r0))``.
 * Levels are BFS hop distances from the roots (topology only); all vertices of one level are
   decoded in one vectorized step.
 * A vertex D of level L is placed from a neighbour C of level L - 1 in the frame of a
-  triangle (A, B, C) around C whose three vertices are known before level L. Among all such
-  (C, triangle) candidates the best-shaped triangle wins, its shape measured on both keys
-  jointly (the smaller of the two qualities), so swapping the keys or moving either rigidly
-  gives the same plan; ties go to the lowest C, then the lowest triangle index. The triangle's
-  corners keep their cyclic order (A, B, C) = (t[k+2], t[k+1], t[k]) with C = t[k], so Z is
-  the triangle's normal with one orientation everywhere.
+  triangle (A, B, C) around C whose three vertices are known before level L. Wings come
+  first: triangles with B also a neighbour of D, so that D lies across the edge BC as in the
+  chapter's figure 19.5.4 (in a test bend this halves the error against any triangle around
+  C). Then the best shape, measured on both keys jointly (the smaller of the two qualities),
+  so swapping the keys or moving either rigidly gives the same plan; ties go to the lowest
+  C, then the lowest triangle index. The corners keep the triangle's cyclic order (A, B, C) =
+  (t[k+2], t[k+1], t[k]) with C = t[k] (reversed when D is next to t[k+2]), so Z is the
+  triangle's normal with a fixed orientation.
 * The *main* root is that of the component containing the anchor vertex; other components
   are rigidly linked to it (the offset of their r0 as spherical coordinates in the main root
   frame, their relative rotation by slerp). Vertices in no triangle are loose: placed by
