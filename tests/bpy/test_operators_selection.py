@@ -121,3 +121,21 @@ def test_empty_frame_range(empty_scene):
 def test_anchor_out_of_range(empty_scene):
     build_scene("bending_bar")
     _refused("Anchor vertex 500 does not exist", anchor_index=500)
+
+
+def test_target_with_shape_keys_is_read_from_its_basis(empty_scene):
+    source, target = build_scene("bending_bar")
+    from morph_helpers import world_positions
+
+    base = world_positions(target)
+    target.shape_key_add(name="Basis")
+    pose = target.shape_key_add(name="Pose")
+    co = key_positions(pose)
+    co[:, 0] += 1.0
+    pose.points.foreach_set("co", co.astype(np.float32).ravel())
+    pose.value = 1.0
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1)
+    m = np.array(source.matrix_world)
+    final = key_positions(source.data.shape_keys.key_blocks["Morph Target"])
+    np.testing.assert_allclose(final @ m[:3, :3].T + m[:3, 3], base, atol=1e-5)
+    assert target.data.shape_keys.key_blocks["Pose"].value == 1.0
