@@ -33,8 +33,6 @@ from .topology import connected_components, triangle_adjacency
 
 #: Relative residual at which the PCG solves stop (per right-hand side).
 DEFAULT_TOL = 1e-3
-#: Jacobi-preconditioned steps tried first in the frame solve (then the multigrid).
-FRAME_JACOBI_STEPS = 3
 #: Iteration caps of the frame and position solves.
 DEFAULT_MAXITER = 500
 
@@ -76,11 +74,12 @@ def local_edges_from_lengths(lengths):
     return out
 
 
-def bfs_tree(rows, cols, n, sources):
+def bfs_tree(rows, cols, n, sources, all_parents=False):
     """Breadth-first spanning tree of the graph of directed entries rows[e] -> cols[e].
 
     Returns a list, one item per level, of (child, parent, entry) arrays: each child is first
-    reached at that level from parent through entry e. Loops over levels only.
+    reached at that level from parent through entry e. With ``all_parents`` every entry from
+    the previous level into a new child is listed (children repeat). Loops over levels only.
     """
     order = np.argsort(rows, kind="stable")
     indptr = np.zeros(n + 1, dtype=np.int64)
@@ -100,9 +99,10 @@ def bfs_tree(rows, cols, n, sources):
         if e.size == 0:
             break
         child, first = np.unique(cols[e], return_index=True)
-        e = e[first]
+        if not all_parents:
+            e = e[first]
         visited[child] = True
-        levels.append((child, rows[e], e))
+        levels.append((cols[e], rows[e], e))
         frontier = child
     return levels
 
@@ -351,9 +351,14 @@ class MeshClosure:
         self._vertex_tri_comp[tris.reshape(-1)] = np.repeat(self.tri_comp, 3)
         self.laplacian = lap
         # vertex spanning tree over the triangle edges: entry e < 3T walks edge e forwards
-        n_dir = a.size
-        self._vertex_tree = [(child, parent, e % n_dir, np.where(e < n_dir, 1.0, -1.0))
-                             for child, parent, e in bfs_tree(np.r_[a, b], np.r_[b, a], n, fixed)]
+        # every edge from the previous level counts: a vertex is placed at the mean of its
+        # parents' predictions, which smooths the seams where tree branches meet
+        self._vertex_tree = []
+        for child, parent, e in bfs_tree(np.r_[a, b], np.r_[b, a], n, fixed, all_parents=True):
+            uniq, inv = np.unique(child, return_inverse=True)
+            count = np.bincount(inv).astype(np.float64)
+            self._vertex_tree.append((uniq, inv.reshape(-1), 1.0 / count, parent, e % a.size,
+                                      np.where(e < a.size, 1.0, -1.0)))
         self.laplacian_fixed = lap.with_fixed(fixed)
         self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
 
@@ -450,22 +455,8 @@ class MeshClosure:
                 best, best_res, best_norm = cand, res, norm
         # solve A' delta = r with delta = 0 on the anchors (residual form of the elimination)
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
-        # The tree start is usually within a few times the tolerance: a few Jacobi-PCG steps
-        # (one product each) finish it; the multigrid (several times dearer per step) takes
-        # over, from where Jacobi stopped, only when they do not.
-        atol = self.tol * scale
-        jacobi = sparse.jacobi(np.where(self._fixed_tri, 1.0, np.maximum(self._deg_full, 1.0)))
-        cheap = min(FRAME_JACOBI_STEPS, self.frame_maxiter)
-        delta, info = sparse.pcg(fixed_matvec, best_res, precond=jacobi, tol=0.0, atol=atol,
-                                 maxiter=cheap)
-        info.preconditioner = "jacobi"
-        if not info.converged and self.frame_maxiter > cheap:
-            first = info.iterations
-            delta, info = sparse.pcg(fixed_matvec, best_res, x0=delta,
-                                     precond=self._frame_precond(tree_full), tol=0.0, atol=atol,
-                                     maxiter=self.frame_maxiter - first)
-            info.iterations += first
-            info.preconditioner = "jacobi+multigrid"
+        delta, info = sparse.pcg(fixed_matvec, best_res, precond=self._frame_precond(tree_full),
+                                 tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter)
         solution = best + delta
         self._frame_correction = solution - tree  # the next frame of a bake starts from it
         self._anchor_final = anchor_final
@@ -488,7 +479,6 @@ class MeshClosure:
         """Iterations and residuals (both relative to the same scale) of one PCG solve."""
         final = float(np.max(info.residual, initial=0.0)) * start_norm
         return {"iterations": info.iterations, "converged": info.converged,
-                "preconditioner": getattr(info, "preconditioner", "multigrid"),
                 "initial_residual": start_norm / scale, "residual": final / scale}
 
     def solve_positions(self, f, frames, initial=None):
@@ -509,8 +499,10 @@ class MeshClosure:
         # along the vertex tree, and in a bake that tree plus the previous frame's correction
         # (kept in the anchors' frames, so it follows the placement)
         tree = x0.copy()
-        for child, parent, e, sign in self._vertex_tree:  # loop over levels
-            tree[child] = tree[parent] + sign[:, None] * d[e]
+        for child, inv, weight, parent, e, sign in self._vertex_tree:  # loop over levels
+            pred = tree[parent] + sign[:, None] * d[e]
+            tree[child] = np.stack([np.bincount(inv, pred[:, j], child.size)
+                                    for j in range(3)], axis=1) * weight[:, None]
         cands = [x0, tree]
         if self._prev is not None:
             cands.append(tree + self._to_anchor(self._prev[1], inverse=True))

@@ -47,13 +47,20 @@ def bent_cylinder(n_around, n_along, angle_deg=150.0, radius=0.3, height=4.0):
     return v0, v1, tris
 
 
-def best_time(fn, repeat):
-    """Best wall time of ``repeat`` runs (seconds) and the last result."""
-    best, out = np.inf, None
+CPU = {}  # best process (CPU) time per label: the machine is shared, wall time varies
+
+
+def best_time(fn, repeat, label=None):
+    """Best wall time of ``repeat`` runs (seconds) and the last result; the best CPU time
+    goes to CPU[label] (less sensitive to other processes on a loaded machine)."""
+    best, best_cpu, out = np.inf, np.inf, None
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = fn()
         best = min(best, time.perf_counter() - t0)
+        best_cpu = min(best_cpu, time.process_time() - c0)
+    if label:
+        CPU[label] = best_cpu
     return best, out
 
 
@@ -88,23 +95,23 @@ def run(sizes, repeat):
             closure._prev = None  # no bake warm start: a single in-between
             return closure.solve(0.5, initial=marched)
 
-        t_solve, solved = best_time(cold_solve, repeat)
+        t_solve, solved = best_time(cold_solve, repeat, "closure")
         report = dict(closure.last_report)
 
         def one_inbetween():
             closure._prev = None
             return blender.at(0.5)
 
-        t_one, shape = best_time(one_inbetween, repeat)
+        t_one, shape = best_time(one_inbetween, repeat, "inbetween")
         closure._prev = None
         times = np.linspace(0.0, 1.0, 24)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         iters = []
         for t in times:  # a bake: frame after frame, each warm-started by the previous one
             blender.at(float(t))
             iters.append(closure.last_report["frames"]["iterations"]
                          + closure.last_report["positions"]["iterations"])
-        t_bake = time.perf_counter() - t0
+        t_bake, c_bake = time.perf_counter() - t0, time.process_time() - c0
         q = quality_report(shape, v0, v1, tris, 0.5)
         q_march = quality_report(marched, v0, v1, tris, 0.5)
         mem = peak_memory(lambda: MeshClosure(v0, v1, tris).solve(0.5, initial=marched))
@@ -113,6 +120,9 @@ def run(sizes, repeat):
             "linear_ms": 1e3 * t_linear,
             "marching_ms": 1e3 * t_march,
             "inbetween_ms": 1e3 * t_one,
+            "inbetween_cpu_ms": 1e3 * CPU["inbetween"],
+            "closure_solve_cpu_ms": 1e3 * CPU["closure"],
+            "bake24_cpu_ms_per_frame": 1e3 * c_bake / 24,
             "closure_solve_ms": 1e3 * t_solve,
             "ratio_vs_linear": t_one / t_linear,
             "prepare_marching_s": t_prep_march,
@@ -133,7 +143,8 @@ def peak_memory_mb(b):
     return b / 2 ** 20
 
 
-HEADER = ("size", "verts", "linear ms", "march ms", "in-betw ms", "closure ms", "x linear",
+HEADER = ("size", "verts", "linear ms", "march ms", "in-betw ms", "(cpu ms)", "closure ms",
+          "x linear",
           "CG f/p", "bake/frame ms", "edge rms", "edge max", "march max", "MB", "B/vert")
 
 
@@ -142,7 +153,8 @@ def print_row(r):
         print(" | ".join(f"{h:>10}" for h in HEADER))
         print_row.done = True
     cells = (r["size"], r["vertices"], f"{r['linear_ms']:.2f}", f"{r['marching_ms']:.0f}",
-             f"{r['inbetween_ms']:.0f}", f"{r['closure_solve_ms']:.0f}",
+             f"{r['inbetween_ms']:.0f}", f"{r['inbetween_cpu_ms']:.0f}",
+             f"{r['closure_solve_ms']:.0f}",
              f"{r['ratio_vs_linear']:.0f}",
              f"{r['frame_cg_iterations']}/{r['position_cg_iterations']}",
              f"{r['bake24_ms_per_frame']:.0f}", f"{r['edge_rms']:.4f}", f"{r['edge_max']:.3f}",
