@@ -49,6 +49,21 @@ def start_preview(context, options):
     return obj
 
 
+def restart_preview(context):
+    """Prepare the preview again after a shape option changed (no-op when it is off).
+
+    A selection or option the preview cannot show stops it; the reason goes to the report.
+    """
+    settings = context.scene.intrinsic_morph
+    if not settings.preview_active:
+        return
+    try:
+        start_preview(context, bake_job.options_of(settings))
+    except bake_job.BAKE_ERRORS as err:
+        stop_preview(context)
+        settings.report = f"Preview stopped: {bake_job.error_message(err)}"
+
+
 def update_preview(context):
     """Show the in-between at the scene's preview t on the preview copy (if any)."""
     scene = context.scene

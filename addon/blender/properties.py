@@ -120,11 +120,31 @@ def _preview_update(self, context):
     ops_preview.update_preview(context)
 
 
+def _shape_option_update(self, context):
+    from . import ops_preview
+
+    ops_preview.restart_preview(context)
+
+
+# Options that change the in-between's shape: a running preview restarts when they change.
+SHAPE_OPTIONS = ("method", "closure", "blend", "bezier", "anchor", "anchor_vertex",
+                 "anchor_index", "continuity", "resample", "use_evaluated")
+
+
+def _with_update(props, names, update):
+    """Copies of the deferred bpy.props definitions ``names`` with an update callback."""
+    out = dict(props)
+    for name in names:
+        deferred = props[name]
+        out[name] = deferred.function(**dict(deferred.keywords, update=update))
+    return out
+
+
 class MorphSettings(bpy.types.PropertyGroup):
     """The panel's state: the bake options plus preview and report (Scene.intrinsic_morph)."""
 
     __annotations__ = {
-        **bake_option_props(),
+        **_with_update(bake_option_props(), SHAPE_OPTIONS, _shape_option_update),
         "preview_t": FloatProperty(
             name="Preview t", min=0.0, max=1.0, default=0.5, subtype="FACTOR",
             update=_preview_update, description="Time of the in-between shown by the preview"),

@@ -196,3 +196,20 @@ def test_preview_of_a_source_with_shape_keys_leaves_no_orphan_key(empty_scene):
     bpy.ops.intrinsic_morph.preview(action="STOP")
     empty_scene.intrinsic_morph.preview_t = 0.5
     assert fingerprint() == before
+
+
+def test_preview_follows_option_changes(empty_scene):
+    source, target = build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    settings.method = "LINEAR"
+    settings.preview_t = 0.5
+    bpy.ops.intrinsic_morph.preview(action="START")
+    preview = lambda: next(o for o in bpy.data.objects if "intrinsic_morph_preview" in o)
+    straight = world_positions(preview())
+    settings.method = "MSI"  # the preview is prepared again with the new method
+    intrinsic = world_positions(preview())
+    assert np.abs(intrinsic - straight).max() > 0.1
+    settings.blend = "SMOOTHSTEP"  # f(0.5) = 0.5 for smoothstep: same shape half way
+    np.testing.assert_allclose(world_positions(preview()), intrinsic, atol=1e-4)
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    assert not any("intrinsic_morph_preview" in o for o in bpy.data.objects)
