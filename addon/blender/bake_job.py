@@ -220,7 +220,10 @@ def anchor_vertex_index(obj, options):
     try:
         bm.from_mesh(obj.data)  # restores the select history saved when edit mode was left
         active = bm.select_history.active
-        return active.index if isinstance(active, bmesh.types.BMVert) else 0
+        if not isinstance(active, bmesh.types.BMVert):
+            raise MorphError(f"Anchor vertex 'Active vertex': '{obj.name}' has no active "
+                             "vertex; click one in Edit Mode (vertex select), then Tab back")
+        return active.index
     finally:
         bm.free()
 

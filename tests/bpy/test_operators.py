@@ -116,3 +116,11 @@ def test_a_cancelled_job_writes_nothing(empty_scene, extension):
     steps.close()
     assert job.positions is None
     assert fingerprint() == before
+
+
+def test_active_vertex_anchor_without_an_active_vertex_is_refused(empty_scene):
+    build_scene("bending_bar")
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match="has no active vertex"):
+        bpy.ops.intrinsic_morph.bake(method="LINEAR", anchor_vertex="ACTIVE")
+    assert fingerprint() == before
