@@ -184,12 +184,16 @@ def _gather(indptr, indices, nodes):
 def _bfs(indptr, indices, sources, n):
     """Hop distances from the nearest source (-1 where unreachable); loop over levels."""
     dist = np.full(n, -1, dtype=np.int64)
+    stamp = np.empty(n, dtype=np.int64)  # dedupe without sorting: keep one copy of each
     frontier = np.unique(sources)
     dist[frontier] = 0
     d = 0
     while frontier.size:
-        _, nbr = _gather(indptr, indices, frontier)
-        nbr = np.unique(nbr[dist[nbr] < 0])
+        nbr = _gather(indptr, indices, frontier)[1]
+        nbr = nbr[dist[nbr] < 0]
+        slots = np.arange(nbr.size)
+        stamp[nbr] = slots
+        nbr = nbr[stamp[nbr] == slots]
         d += 1
         dist[nbr] = d
         frontier = nbr
@@ -264,7 +268,9 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
         )
     keys = None if keys is None else [np.asarray(k, dtype=np.float64) for k in keys]
     if keys is not None:
-        quality = np.min([triangle_quality(k, tris) for k in keys], axis=0)
+        quality = triangle_quality(keys[0], tris)
+        for k in keys[1:]:
+            np.minimum(quality, triangle_quality(k, tris), out=quality)
     else:
         quality = np.zeros(tris.shape[0])
 
