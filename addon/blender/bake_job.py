@@ -18,13 +18,17 @@ import numpy as np
 from . import io_mesh, outputs, properties
 from ..core.errors import MorphError
 
-# What a bake can raise that is the input's fault or a missing engine part, not a bug.
-BAKE_ERRORS = (MorphError, ValueError, OSError, ImportError)
+# What a bake can raise that is the input's fault or a missing engine part, not a bug
+# (ReferenceError: an object was deleted while a modal bake ran).
+BAKE_ERRORS = (MorphError, ValueError, OSError, ImportError, ReferenceError)
 
 
 def error_message(err):
+    """The one-line message the operators report for one of BAKE_ERRORS."""
     if isinstance(err, ImportError):
         return f"This build lacks a part of the engine: {err}"
+    if isinstance(err, ReferenceError):
+        return "The source or target was deleted while the bake ran; nothing was written"
     return str(err)
 
 
