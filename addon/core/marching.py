@@ -108,15 +108,20 @@ class MeshIntrinsics:
 
 def triangle_quality(p, tris):
     """Shape quality 4 sqrt(3) area / (sum of squared edge lengths): 1 for an equilateral
-    triangle, 0 for a degenerate one. p (n, 3), tris (T, 3) -> (T,)."""
+    triangle, 0 for a degenerate one. p (n, 3), tris (T, 3) -> (T,).
+
+    With u, v the edges from the first corner: |u x v|^2 = |u|^2 |v|^2 - (u.v)^2 and the
+    squared sides sum to 2 (|u|^2 + |v|^2 - u.v) (fewer passes over large arrays).
+    """
     q = np.ascontiguousarray(np.asarray(p, dtype=np.float64).T)
-    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (q[:, tris[:, k]] for k in range(3))
-    ux, uy, uz = bx - ax, by - ay, bz - az
-    vx, vy, vz = cx - ax, cy - ay, cz - az
-    area2 = np.sqrt((uy * vz - uz * vy) ** 2 + (uz * vx - ux * vz) ** 2 + (ux * vy - uy * vx) ** 2)
-    u2, v2 = ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz
-    w2 = (cx - bx) ** 2 + (cy - by) ** 2 + (cz - bz) ** 2
-    s = u2 + v2 + w2
+    a = q[:, tris[:, 0]]
+    u = q[:, tris[:, 1]] - a
+    v = q[:, tris[:, 2]] - a
+    uu = np.einsum("ij,ij->j", u, u)
+    vv = np.einsum("ij,ij->j", v, v)
+    uv = np.einsum("ij,ij->j", u, v)
+    area2 = np.sqrt(np.maximum(uu * vv - uv * uv, 0.0))  # twice the area
+    s = 2.0 * (uu + vv - uv)
     return np.where(s > 0, 2.0 * np.sqrt(3.0) * area2 / np.where(s > 0, s, 1.0), 0.0)
 
 
