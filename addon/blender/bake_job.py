@@ -234,8 +234,9 @@ def anchor_vertex_index(obj, options):
 
 def read_pair(context, source, target, use_evaluated):
     """World-space positions and topology of source and target, checked to match."""
-    depsgraph = context.evaluated_depsgraph_get() if use_evaluated else None
     with outputs.our_keys_muted(source):
+        # evaluated after muting, so an earlier bake of ours does not feed into this one
+        depsgraph = context.evaluated_depsgraph_get() if use_evaluated else None
         v0, faces0, edges0 = io_mesh.read_mesh_object(source, depsgraph=depsgraph)
         v1, faces1, edges1 = io_mesh.read_mesh_object(target, depsgraph=depsgraph)
     if not use_evaluated and source.data.shape_keys is not None:

@@ -124,3 +124,16 @@ def test_active_vertex_anchor_without_an_active_vertex_is_refused(empty_scene):
     with pytest.raises(RuntimeError, match="has no active vertex"):
         bpy.ops.intrinsic_morph.bake(method="LINEAR", anchor_vertex="ACTIVE")
     assert fingerprint() == before
+
+
+def test_evaluated_rebake_ignores_our_own_keys(empty_scene):
+    source, target = build_scene("bending_bar")
+    source.modifiers.new("Cast", "CAST").factor = 0.3
+    empty_scene.frame_set(13)  # half way: our keys would be on if they were not muted
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3, use_evaluated=True)
+    first = [key_positions(k) for k in source.data.shape_keys.key_blocks]
+    empty_scene.frame_set(13)
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3, use_evaluated=True)
+    second = [key_positions(k) for k in source.data.shape_keys.key_blocks]
+    for a, b in zip(first, second):
+        np.testing.assert_allclose(a, b, atol=1e-6)
