@@ -103,19 +103,18 @@ def _validate(flat, sizes, n_vertices):
         raise MorphError(f"face {f} has {int(sizes[f])} vertices; a face needs at least 3")
     if flat.size == 0:
         return
-    face_of = _face_ids(sizes)
-    negative = np.flatnonzero(flat < 0)
-    if negative.size:
-        c = int(negative[0])
-        raise MorphError(f"face {int(face_of[c])} uses negative vertex index {int(flat[c])}")
-    if n_vertices is not None:
-        high = np.flatnonzero(flat >= n_vertices)
-        if high.size:
-            c = int(high[0])
-            raise MorphError(
-                f"face {int(face_of[c])} uses vertex {int(flat[c])}, but the mesh has only "
-                f"{n_vertices} vertices"
-            )
+    def face_of_corner(c):
+        return int(np.searchsorted(np.cumsum(sizes), c, side="right"))
+
+    if flat.min() < 0:
+        c = int(np.flatnonzero(flat < 0)[0])
+        raise MorphError(f"face {face_of_corner(c)} uses negative vertex index {int(flat[c])}")
+    if n_vertices is not None and flat.max() >= n_vertices:
+        c = int(np.flatnonzero(flat >= n_vertices)[0])
+        raise MorphError(
+            f"face {face_of_corner(c)} uses vertex {int(flat[c])}, but the mesh has only "
+            f"{n_vertices} vertices"
+        )
     # A vertex repeated inside one face: sort each face's corners, look at neighbours (one
     # row sort when all faces have the same size, the common case; else one global sort).
     if np.all(sizes == sizes[0]):
@@ -127,7 +126,7 @@ def _validate(flat, sizes, n_vertices):
             raise MorphError(f"face {f} uses vertex {v} more than once")
         return
     span = int(flat.max()) + 1
-    key = np.sort(face_of * span + flat)
+    key = np.sort(_face_ids(sizes) * span + flat)
     same = np.flatnonzero(key[1:] == key[:-1])
     if same.size:
         k = int(key[same[0]])
