@@ -213,3 +213,24 @@ def test_preview_follows_option_changes(empty_scene):
     np.testing.assert_allclose(world_positions(preview()), intrinsic, atol=1e-4)
     bpy.ops.intrinsic_morph.preview(action="STOP")
     assert not any("intrinsic_morph_preview" in o for o in bpy.data.objects)
+
+
+@pytest.mark.parametrize("name", ["horse", "gourd_tyre", "nurbs_pair", "plane_flip"])
+def test_preview_on_sample_scenes_reaches_the_target_and_leaves_nothing(empty_scene, name):
+    source, target = build_scene(name)
+    settings = empty_scene.intrinsic_morph
+    before = fingerprint()
+    assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
+    preview = next(o for o in bpy.data.objects if "intrinsic_morph_preview" in o)
+    settings.preview_t = 1.0
+    if source.type == "MESH":  # at t = 1 the preview is the target (MSI reproduces keys)
+        np.testing.assert_allclose(world_positions(preview), world_positions(target), atol=1e-4)
+    else:
+        m0, m1 = np.array(preview.matrix_world), np.array(target.matrix_world)
+        co0 = np.array([p.co[:3] for p in preview.data.splines[0].points])
+        co1 = np.array([p.co[:3] for p in target.data.splines[0].points])
+        np.testing.assert_allclose(co0 @ m0[:3, :3].T + m0[:3, 3], co1 @ m1[:3, :3].T + m1[:3, 3],
+                                   atol=1e-4)
+    settings.preview_t = 0.5
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    assert fingerprint() == before
