@@ -412,15 +412,22 @@ def _check_key(plan, p):
     return p
 
 
-def _placing_frames(plan, p, root_rot, rows, rot, valid):
-    """Resolve undefined frames of marched vertices ``rows`` (positions in ``order``): the
-    frame that placed C, recursively (a vectorized loop up the chains, a few steps)."""
+def _position_maps(plan):
+    """(pos, root_of): each vertex's position in ``order`` and its root's row (-1 if none)."""
     n = plan.n_vertices
     pos = np.full(n, -1, dtype=np.int64)
     pos[plan.order] = np.arange(plan.order.size)
     root_of = np.full(n, -1, dtype=np.int64)
     for k in range(3):
         root_of[plan.roots[:, k]] = np.arange(plan.roots.shape[0])
+    return pos, root_of
+
+
+def _placing_frames(plan, p, root_rot, rows, rot, valid, maps=None):
+    """Resolve undefined frames of marched vertices ``rows`` (positions in ``order``): the
+    frame of C's own triangle, or the first defined one up the chain (a vectorized loop up
+    the chains, a few steps). ``maps``: ``_position_maps(plan)``, if already at hand."""
+    pos, root_of = _position_maps(plan) if maps is None else maps
     rot = rot.copy()
     b, c = p[plan.parents[rows, 1]], p[plan.parents[rows, 2]]
     ref = np.empty((rows.size, 3, 3))
@@ -573,7 +580,10 @@ def decode(plan, intr, workspace=None):
             rows = np.arange(s, e)
             rot, valid = frames.frame_from_points(A, B, C)
             bad = np.flatnonzero(~valid)
-            rot[bad] = _placing_frames(plan, pt, rrot, rows[bad], rot[bad], valid[bad])
+            if "maps" not in ws:
+                ws["maps"] = _position_maps(plan)
+            rot[bad] = _placing_frames(plan, pt, rrot, rows[bad], rot[bad], valid[bad],
+                                       ws["maps"])
             local = np.stack([lx[s:e], ly[s:e], lz[s:e]], axis=1)
             p[:, w] = (C + np.einsum("kij,kj->ki", rot, local)).T
     return p.T.copy()
