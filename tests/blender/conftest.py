@@ -43,6 +43,7 @@ class Blender:
     binds: list[Path] = field(default_factory=list)
     version: tuple = ()
     in_chroot: bool = False
+    gui_missing: list[str] = field(default_factory=list)  # host tools the GUI run lacks
 
     def env(self, extra: dict | None = None) -> dict:
         env = dict(os.environ)
@@ -58,6 +59,9 @@ class Blender:
     def run_under_x(self, program, *args, env=None, timeout=300, check=True):
         """Run ``program args`` (e.g. ``sh gui_session.sh``) where an X server runs."""
         args = [str(a) for a in args]
+        if self.gui_missing:
+            pytest.fail("the GUI check with BLENDER set needs on the host: "
+                        + ", ".join(self.gui_missing) + " (xvfb, imagemagick, xdotool)")
         if self.in_chroot:
             command = self.gui_prefix + ["--exec", program, "--", *args]
         else:
@@ -98,9 +102,10 @@ def blender(tmp_path_factory) -> Blender:
     base = tmp_path_factory.getbasetemp()
     if os.environ.get("BLENDER"):
         exe = os.environ["BLENDER"]
-        xvfb = shutil.which("xvfb-run")
-        gui = [xvfb, "-a", "-s", "-screen 0 1280x800x24"] if xvfb else ["false"]
-        runner = Blender([exe], gui, version=_version([exe], dict(os.environ)))
+        missing = [t for t in ("xvfb-run", "import", "convert", "xdotool") if not shutil.which(t)]
+        gui = [] if missing else ["xvfb-run", "-a", "-s", "-screen 0 1280x800x24"]
+        runner = Blender([exe], gui, version=_version([exe], dict(os.environ)),
+                         gui_missing=missing)
     else:
         if not CHROOT_WRAPPER.is_file():
             pytest.fail(f"missing {CHROOT_WRAPPER}")

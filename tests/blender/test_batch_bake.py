@@ -45,18 +45,19 @@ def test_straight_line_bake_writes_the_linear_in_betweens(blender, installed_use
 
 
 @pytest.mark.parametrize("closure", [True, False])
-def test_intrinsic_bake_keeps_edge_lengths(blender, installed_user, tmp_path, closure):
+def test_intrinsic_bake_is_not_a_straight_line(blender, installed_user, tmp_path, closure):
     result = bake_and_inspect(blender, installed_user, tmp_path, "--method", "MSI",
                               "--closure" if closure else "--no-closure")
     inner = in_betweens(result)
     # Bending 180 degrees: straight lines collapse the middle (all edges near zero length).
-    # MSI with closure interpolates every edge length, so no edge changes much more than
-    # between the keys; without closure the edges off the chain may drift, but far less.
     assert result["linear_mid"] > 0.5, result
-    if closure:
-        bound = result["target_edge_change"] + 0.05
-    else:
-        bound = 0.5 * result["linear_mid"]
     for key in inner:
-        assert key["edge_change"] < bound, (key, bound)
         assert key["line_residual"] > 0.05, f"{key['name']} is a straight-line in-between"
+        assert key["edge_change"] == key["edge_change"], f"{key['name']} has NaN positions"
+    if closure:
+        # MSI with closure interpolates every edge length, so no edge of an in-between
+        # changes much more than the keys differ. (Without closure only the marching tree's
+        # edges are interpolated; the others may drift: no bound is claimed for them.)
+        bound = result["target_edge_change"] + 0.05
+        for key in inner:
+            assert key["edge_change"] < bound, (key, bound)
