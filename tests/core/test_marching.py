@@ -172,3 +172,19 @@ def test_theta_takes_the_shorter_turn():
     s1 = np.array([[1.0, np.radians(-170), 0.0]])
     mid = marching.lerp_spherical(s0, s1, 0.5)
     assert np.isclose(np.cos(mid[0, 1]), -1.0)  # meets at 180 degrees, not at 0
+
+
+def test_all_frames_degenerate_in_one_key():
+    # key 0: every vertex on one line (all triangles collinear); key 1: a proper strip.
+    n = 12
+    tris = np.array([[i, i + 1, i + 2] if i % 2 == 0 else [i + 1, i, i + 2] for i in range(n - 2)])
+    k0 = np.stack([np.arange(n) * 0.5, np.zeros(n), np.zeros(n)], axis=1)
+    k1 = np.stack([np.arange(n) * 0.5, (np.arange(n) % 2) * 0.7, np.sin(np.arange(n))], axis=1)
+    plan = marching.plan_mesh(n, tris, keys=(k0, k1))
+    c0, c1 = marching.encode(plan, k0), marching.encode(plan, k1)
+    for f in np.linspace(0, 1, 5):
+        assert np.all(np.isfinite(marching.decode(plan, marching.interpolate(c0, c1, f))))
+    for code, key in ((c0, k0), (c1, k1)):
+        out = marching.decode(plan, code)
+        rot, shift = rigid_fit(out, key)
+        assert np.abs(out @ rot.T + shift - key).max() < 1e-10
