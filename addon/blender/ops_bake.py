@@ -51,12 +51,23 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         panel.draw_options(self.layout, self, context)
 
     def execute(self, context):
-        progress = None if not bpy.app.background else print_progress
+        wm = context.window_manager
+        gui = not bpy.app.background and wm is not None
+        if gui:  # a blocking run in the GUI (a script, Redo): the progress still shows
+            wm.progress_begin(0, 1)
+
+            def progress(i, total):
+                wm.progress_update((i + 1) / total)
+        else:
+            progress = print_progress
         try:
             summary = bake(context, options_of(self), progress)
         except BAKE_ERRORS as err:
             self.report({"ERROR"}, error_message(err))
             return {"CANCELLED"}
+        finally:
+            if gui:
+                wm.progress_end()
         self.report({"INFO"}, summary)
         return {"FINISHED"}
 
