@@ -12,9 +12,11 @@ CACHE="${INTRINSIC_MORPH_CACHE:-$HOME/.cache/intrinsic-morph}"
 ROOT="${1:-$CACHE/blender-chroot}"
 SUITE=trixie
 # python3-numpy: Debian's blender only recommends it, and the add-on needs it.
-PACKAGES=(blender python3-numpy xvfb xauth imagemagick xdotool libgl1-mesa-dri)
+# python3-pytest: the numpy2 tier runs tests/core with Debian's Python 3.13 and numpy 2.
+PACKAGES=(blender python3-numpy python3-pytest xvfb xauth imagemagick xdotool libgl1-mesa-dri)
 MARKER_NAME=.intrinsic-morph-ready
-# The marker records what was installed: changing the package list re-provisions.
+# The marker records what was installed: a changed package list installs what is missing
+# into the existing chroot (or rebuilds it if that fails).
 MARKER_TEXT="suite=$SUITE packages=${PACKAGES[*]}"
 
 log() { echo "[provision_blender] $*" >&2; }
@@ -38,6 +40,34 @@ if is_ready; then
 fi
 
 [[ "$(id -u)" == 0 ]] || die "building the Debian chroot needs root (debootstrap, chroot, mount); set BLENDER to an existing Blender >= 4.2 instead"
+
+# A chroot provisioned from an older package list: add the packages in place, in a private
+# mount namespace (its mounts vanish with it), instead of rebuilding everything.
+if [[ -f "$ROOT/$MARKER_NAME" && -x "$ROOT/usr/bin/blender" ]]; then
+    log "installing ${PACKAGES[*]} into the existing $ROOT"
+    if unshare --mount --propagation private --fork --kill-child bash -c '
+        set -e
+        root="$1"; shift
+        mount -t proc proc "$root/proc"
+        mount --bind /dev "$root/dev"
+        cp /etc/resolv.conf "$root/etc/resolv.conf" 2>/dev/null || true
+        printf "#!/bin/sh\nexit 101\n" >"$root/usr/sbin/policy-rc.d"
+        chmod +x "$root/usr/sbin/policy-rc.d"
+        trap "rm -f \"$root/usr/sbin/policy-rc.d\"" EXIT
+        run() { chroot "$root" /usr/bin/env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin \
+            DEBIAN_FRONTEND=noninteractive LANG=C.UTF-8 "$@"; }
+        run apt-get update -qq
+        run apt-get install -y -qq --no-install-recommends "$@"
+        run apt-get clean
+        run blender --version | head -n 1
+    ' bash "$ROOT" "${PACKAGES[@]}" >"$ROOT.apt.log" 2>&1; then
+        echo "$MARKER_TEXT" >"$ROOT/$MARKER_NAME"
+        log "ready (packages added): $ROOT"
+        exit 0
+    fi
+    tail -n 20 "$ROOT.apt.log" >&2
+    log "adding packages failed (log: $ROOT.apt.log); rebuilding the chroot"
+fi
 
 # Mirror: the host's Debian mirror (deb822 sources), else the public one.
 mirror_from_host() {

@@ -2,8 +2,9 @@
 # The README's test command: set everything up, then run every tier with its own Python.
 #
 # Usage: bash scripts/run_tests.sh [--tiers LIST] [-- extra pytest arguments]
-#   LIST: comma-separated from core, bpy, compat, blender (default: all four)
-#     core     tests/core    in venvs/core        (numpy only)
+#   LIST: comma-separated from core, numpy2, bpy, compat, blender (default: all five)
+#     core     tests/core    in venvs/core        (numpy 1.26 only)
+#     numpy2   tests/core    with the chroot's Python 3.13 + numpy 2 (what Blender 4.3 runs)
 #     bpy      tests/bpy     in venvs/bpy-5.0.1
 #     compat   tests/bpy     in venvs/bpy-4.2.23  (the 4.2 LTS compatibility run)
 #     blender  tests/blender in venvs/core, driving a real Blender ($BLENDER or the chroot)
@@ -14,14 +15,14 @@ set -uo pipefail
 SCRIPT_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 PROJECT_DIR="$(dirname "$SCRIPT_DIR")"
 CACHE="${INTRINSIC_MORPH_CACHE:-$HOME/.cache/intrinsic-morph}"
-TIERS="core,bpy,compat,blender"
+TIERS="core,numpy2,bpy,compat,blender"
 PYTEST_EXTRA=()
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --tiers) TIERS="$2"; shift 2 ;;
         --tiers=*) TIERS="${1#--tiers=}"; shift ;;
         --) shift; PYTEST_EXTRA=("$@"); break ;;
-        -h|--help) sed -n '2,12p' "${BASH_SOURCE[0]}"; exit 0 ;;
+        -h|--help) sed -n '2,11p' "${BASH_SOURCE[0]}"; exit 0 ;;
         *) echo "run_tests.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -35,16 +36,16 @@ TOTAL_FAILED=0
 TIER_LINES=()
 STARTED=$SECONDS
 
-tier_python() {
+tier_python() {  # the venv Python that runs (or, for numpy2, reports on) the tier
     case "$1" in
-        core|blender) echo "$CACHE/venvs/core/bin/python" ;;
+        core|blender|numpy2) echo "$CACHE/venvs/core/bin/python" ;;
         bpy) echo "$CACHE/venvs/bpy-5.0.1/bin/python" ;;
         compat) echo "$CACHE/venvs/bpy-4.2.23/bin/python" ;;
     esac
 }
 tier_tests() {
     case "$1" in
-        core) echo tests/core ;;
+        core|numpy2) echo tests/core ;;
         bpy|compat) echo tests/bpy ;;
         blender) echo tests/blender ;;
     esac
@@ -75,15 +76,21 @@ run_tier() {
     python="$(tier_python "$tier")"
     tests="$(tier_tests "$tier")"
     report="$REPORTS/$tier.xml"
+    local setup_tiers="$tier" runner=("$python")
+    case "$tier" in
+        blender) setup_tiers=core,blender ;;
+        numpy2) setup_tiers=core,numpy2
+                runner=(bash "$SCRIPT_DIR/blender_in_chroot.sh" --bind "$REPORTS" --exec python3 --) ;;
+    esac
     echo
-    echo "===== tier $tier: $tests with $python ====="
-    if ! bash "$SCRIPT_DIR/setup.sh" --tiers "$( [[ $tier == blender ]] && echo core,blender || echo "$tier")"; then
+    echo "===== tier $tier: $tests with ${runner[*]} ====="
+    if ! bash "$SCRIPT_DIR/setup.sh" --tiers "$setup_tiers"; then
         fail_tier "$tier" "cannot run: setup failed (see the [setup] messages above)"
         return
     fi
     [[ -x "$python" ]] || { fail_tier "$tier" "cannot run: $python is missing"; return; }
     started=$SECONDS
-    "$python" -m pytest "$tests" -q -p no:cacheprovider --junitxml="$report" "${PYTEST_EXTRA[@]}"
+    "${runner[@]}" -m pytest "$tests" -q -p no:cacheprovider --junitxml="$report" "${PYTEST_EXTRA[@]}"
     rc=$?
     if [[ $rc == 5 ]]; then
         fail_tier "$tier" "no tests were collected in $tests"
@@ -105,8 +112,8 @@ run_tier() {
 IFS=',' read -r -a tier_list <<<"$TIERS"
 for tier in "${tier_list[@]}"; do
     case "$tier" in
-        core|bpy|compat|blender) run_tier "$tier" ;;
-        *) fail_tier "$tier" "unknown tier (core, bpy, compat, blender)" ;;
+        core|numpy2|bpy|compat|blender) run_tier "$tier" ;;
+        *) fail_tier "$tier" "unknown tier (core, numpy2, bpy, compat, blender)" ;;
     esac
 done
 

@@ -7,7 +7,9 @@
 #                               bpy     venvs/bpy-5.0.1   bpy 5.0.1 + numpy<2 + pytest
 #                               compat  venvs/bpy-4.2.23  bpy 4.2.23 + numpy<2 + pytest
 #                               blender a Blender >= 4.2: $BLENDER, else the Debian 13 chroot
-#   default: core,bpy,compat,blender. The main job uses --tiers core,bpy.
+#                               numpy2  the Debian 13 chroot (its Python 3.13 + numpy 2 run
+#                                       tests/core), even when $BLENDER is set
+#   default: core,bpy,compat,blender,numpy2. The main job uses --tiers core,bpy.
 # Cache root: ${INTRINSIC_MORPH_CACHE:-$HOME/.cache/intrinsic-morph}. Each venv is pinned by
 # scripts/requirements-<venv>.txt; a venv is ready when its marker records that file's hash
 # (or, for a venv made elsewhere, when its installed versions match the pins).
@@ -15,17 +17,17 @@ set -euo pipefail
 
 SCRIPT_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 CACHE="${INTRINSIC_MORPH_CACHE:-$HOME/.cache/intrinsic-morph}"
-TIERS="core,bpy,compat,blender"
+TIERS="core,bpy,compat,blender,numpy2"
 
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --tiers) TIERS="$2"; shift 2 ;;
         --tiers=*) TIERS="${1#--tiers=}"; shift ;;
-        -h|--help) sed -n '2,14p' "${BASH_SOURCE[0]}"; exit 0 ;;
+        -h|--help) sed -n '2,15p' "${BASH_SOURCE[0]}"; exit 0 ;;
         *) echo "setup.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
-[[ "$TIERS" == all ]] && TIERS="core,bpy,compat,blender"
+[[ "$TIERS" == all ]] && TIERS="core,bpy,compat,blender,numpy2"
 
 log() { echo "[setup] $*" >&2; }
 die() { log "ERROR: $*"; exit 1; }
@@ -121,8 +123,9 @@ for tier in "${tier_list[@]}"; do
         bpy) ensure_venv bpy-5.0.1 3.11 ;;
         compat) ensure_venv bpy-4.2.23 3.11 ;;
         blender) ensure_blender ;;
+        numpy2) bash "$SCRIPT_DIR/provision_blender.sh" || die "could not provision the Debian chroot" ;;
         "") ;;
-        *) die "unknown tier '$tier' (core, bpy, compat, blender, all)" ;;
+        *) die "unknown tier '$tier' (core, bpy, compat, blender, numpy2, all)" ;;
     esac
 done
 log "done: $TIERS (cache $CACHE)"
