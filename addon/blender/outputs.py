@@ -352,11 +352,11 @@ def clear_cache(source_name):
 def write_cache(context, job):
     """A .pc2 file (one sample per frame) and a copy of the source reading it."""
     source = job.source
-    relative = job.options["cache_path"].startswith("//")
-    if not job.options["cache_path"] or (relative and not bpy.data.filepath):
+    cache_path = job.options["cache_path"] or f"//{bpy.path.clean_name(source.name)}_morph.pc2"
+    if cache_path.startswith("//") and not bpy.data.filepath:
         raise ValueError("Save the .blend first or give an absolute cache file path "
-                         f"(cache file {job.options['cache_path']!r} is relative to the .blend)")
-    path = bpy.path.abspath(job.options["cache_path"])
+                         f"(cache file {cache_path!r} is relative to the .blend)")
+    path = bpy.path.abspath(cache_path)
     local = _local(source, job.positions)
     frames = job.frame_numbers
     io_pc2.write_pc2(path, local, start=float(frames[0]), sampling=1.0)
@@ -374,7 +374,7 @@ def write_cache(context, job):
     obj.select_set(False)  # the copy came with the source's selection state
     modifier = obj.modifiers.new("Morph Cache", "MESH_CACHE")
     modifier.cache_format = "PC2"
-    modifier.filepath = job.options["cache_path"]
+    modifier.filepath = cache_path
     modifier.frame_start = float(frames[0])
     obj.modifiers.move(len(obj.modifiers) - 1, 0)
     return f"point cache {os.path.basename(path)} ({len(frames)} frames) on '{obj.name}'"

@@ -90,9 +90,10 @@ def bake_option_props():
                              description="Number of in-between shapes between source and target"),
         "output": EnumProperty(name="Output", items=OUTPUTS, default=d["output"]),
         "cache_path": StringProperty(
-            name="Cache file", subtype="FILE_PATH", default="//morph.pc2",
+            name="Cache file", subtype="FILE_PATH", default="",
             options=_RELATIVE_PATH_OPTIONS,
-            description="Where the point cache goes (output Point cache)"),
+            description="Where the point cache goes (output Point cache); empty: next to "
+                        "the .blend, named after the source (//<source>_morph.pc2)"),
         "continuity": EnumProperty(name="Continuity", items=CONTINUITY, default="NONE",
                                    description="G1/G2 balancing of Bezier curve joints"),
         "resample": IntProperty(

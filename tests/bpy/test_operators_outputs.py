@@ -150,10 +150,16 @@ def test_relative_cache_path_needs_a_saved_file(empty_scene, tmp_path):
     with pytest.raises(RuntimeError, match="Save the .blend first"):
         bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2", cache_path="//bar.pc2")
     assert fingerprint() == before
+    with pytest.raises(RuntimeError, match="Save the .blend first"):
+        bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2")  # the default: "//..."
+    assert fingerprint() == before
     bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "scene.blend"))
     assert bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2",
                                         cache_path="//bar.pc2") == {"FINISHED"}
     assert (tmp_path / "bar.pc2").is_file()
+    # Empty path (the default): next to the .blend, named after the source.
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2") == {"FINISHED"}
+    assert (tmp_path / "Source_morph.pc2").is_file()
 
 
 def test_outputs_of_different_kinds_coexist_and_clear_removes_all(empty_scene, tmp_path):
