@@ -107,29 +107,57 @@ def bfs_tree(rows, cols, n, sources, all_parents=False):
     return levels
 
 
+def _bfs_distances(rows, cols, n, sources):
+    """Hop distances (n,) from the nearest source (-1 where unreachable)."""
+    dist = np.full(n, -1, dtype=np.int64)
+    dist[np.asarray(sources)] = 0
+    for depth, (child, _, _) in enumerate(bfs_tree(rows, cols, n, sources), start=1):
+        dist[child] = depth
+    return dist
+
+
+def _farthest(dist, labels, n_comp):
+    """Per component, the node of largest distance (lowest index on ties)."""
+    order = np.lexsort((np.arange(dist.size), -dist, labels))
+    first = np.r_[True, labels[order][1:] != labels[order][:-1]]
+    out = np.zeros(n_comp, dtype=np.int64)
+    out[labels[order][first]] = order[first]
+    return out
+
+
+def graph_centres(rows, cols, n, labels, n_comp):
+    """An approximate centre of each connected component of a graph (one node each).
+
+    Two sweeps (lowest node -> farthest u -> farthest v), then the node minimizing
+    max(d(u, .), d(v, .)): about the middle of a longest path, so breadth-first trees from it
+    are about half as deep as from an end (less error accumulates along them).
+    Topology only; vectorized over components.
+    """
+    first = np.full(n_comp, n, dtype=np.int64)
+    np.minimum.at(first, labels, np.arange(n))
+    u = _farthest(_bfs_distances(rows, cols, n, first), labels, n_comp)
+    dist_u = _bfs_distances(rows, cols, n, u)
+    v = _farthest(dist_u, labels, n_comp)
+    dist_v = _bfs_distances(rows, cols, n, v)
+    return _farthest(-np.maximum(dist_u, dist_v), labels, n_comp)
+
+
 def _unit_quat_to_matrix(q):
     """Rotation matrices (P, 3, 3) of quaternions (P, 4) (w, x, y, z), renormalized.
 
-    As ``frames.matrix_from_quat``, written into one preallocated array (it runs for every
+    As ``frames.matrix_from_quat``, computed on contiguous component rows (it runs for every
     pair of adjacent triangles at every in-between).
     """
-    q = q / np.sqrt(np.einsum("ij,ij->i", q, q))[:, None]
-    w, x, y, z = q[:, 0], q[:, 1], q[:, 2], q[:, 3]
-    m = np.empty((q.shape[0], 3, 3))
+    q = np.asarray(q, dtype=np.float64)
+    w, x, y, z = np.ascontiguousarray(q.T) / np.sqrt(np.einsum("ij,ij->i", q, q))
     xx, yy, zz = x * x, y * y, z * z
-    m[:, 0, 0] = 1.0 - 2.0 * (yy + zz)
-    m[:, 1, 1] = 1.0 - 2.0 * (xx + zz)
-    m[:, 2, 2] = 1.0 - 2.0 * (xx + yy)
-    xy, wz = x * y, w * z
-    m[:, 0, 1] = 2.0 * (xy - wz)
-    m[:, 1, 0] = 2.0 * (xy + wz)
-    xz, wy = x * z, w * y
-    m[:, 0, 2] = 2.0 * (xz + wy)
-    m[:, 2, 0] = 2.0 * (xz - wy)
-    yz, wx = y * z, w * x
-    m[:, 1, 2] = 2.0 * (yz - wx)
-    m[:, 2, 1] = 2.0 * (yz + wx)
-    return m
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    m = np.empty((9, q.shape[0]))
+    m[0], m[1], m[2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+    m[3], m[4], m[5] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+    m[6], m[7], m[8] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+    return np.ascontiguousarray(m.T).reshape(-1, 3, 3)
 
 
 def _cross(a, b):
@@ -272,14 +300,13 @@ class MeshClosure:
         self._q1_short = np.where(dot[:, None] < 0, -self.rel_q1, self.rel_q1)
         self._omega = 2.0 * np.arctan2(np.linalg.norm(self._q1_short - self.rel_q0, axis=1),
                                        np.linalg.norm(self._q1_short + self.rel_q0, axis=1))
-        # components of the triangles' dual graph: one anchor triangle each (its lowest index)
+        # components of the triangles' dual graph: one anchor triangle each, at its centre
+        # (the spanning tree of the warm start is then shallow)
         self.n_tri_comp, self.tri_comp = connected_components(n_tri, pairs)
-        first = np.full(self.n_tri_comp, n_tri, dtype=np.int64)
-        np.minimum.at(first, self.tri_comp, np.arange(n_tri))
-        self.anchor_tris = first
-        # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -R_kl, A_lk = -R_kl^T
         rows = np.r_[pairs[:, 0], pairs[:, 1]]
         cols = np.r_[pairs[:, 1], pairs[:, 0]]
+        self.anchor_tris = graph_centres(rows, cols, n_tri, self.tri_comp, self.n_tri_comp)
+        # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -R_kl, A_lk = -R_kl^T
         self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
         self._fixed_tri = np.zeros(n_tri, dtype=bool)
         self._fixed_tri[self.anchor_tris] = True
@@ -308,22 +335,24 @@ class MeshClosure:
         return [(child, parent, pair_of[e], transposed[e])
                 for child, parent, e in bfs_tree(rows, cols, n_tri, self.anchor_tris)]
 
-    def propagated_frames(self, f, anchor_frames, rel=None):
+    def propagated_frames(self, f, anchor_frames, rel_q=None):
         """Frames (T, 3, 3) by chaining the interpolated relative rotations along the tree.
 
         Exact at the keys; in between, the small inconsistency of the interpolated relative
         rotations accumulates along the tree (the least-squares solve spreads it evenly).
+        Chained as quaternions (4 numbers a step instead of 9), converted once at the end.
         """
-        if rel is None:
-            rel = self.relative_rotations(f)
-        out = np.empty((self.n_triangles, 3, 3))
-        out[:] = np.eye(3)
-        out[self.anchor_tris] = anchor_frames
+        if rel_q is None:
+            rel_q = self.relative_quaternions(f)
+        q = np.zeros((self.n_triangles, 4))
+        q[:, 0] = 1.0
+        q[self.anchor_tris] = fr.quat_from_matrix(anchor_frames)
+        conj = np.array([1.0, -1.0, -1.0, -1.0])
         for child, parent, pair, transposed in self._tree_levels:  # loop over levels
-            r = rel[pair]
-            r = np.where(transposed[:, None, None], np.swapaxes(r, 1, 2), r)
-            out[child] = np.matmul(out[parent], r)
-        return out
+            r = rel_q[pair]
+            r = np.where(transposed[:, None], r * conj, r)  # R^T: the conjugate
+            q[child] = fr.quat_mul(q[parent], r)
+        return _unit_quat_to_matrix(q)
 
     def _prepare_positions(self):
         n, tris = self.n_vertices, self.tris
@@ -335,8 +364,7 @@ class MeshClosure:
         lap = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
                                         np.r_[-ones, -ones, ones, ones], (n, n))
         self.n_vert_comp, self.vert_comp = connected_components(n, tris)
-        fixed = np.full(self.n_vert_comp, n, dtype=np.int64)
-        np.minimum.at(fixed, self.vert_comp, np.arange(n))
+        fixed = graph_centres(np.r_[a, b], np.r_[b, a], n, self.vert_comp, self.n_vert_comp)
         self.fixed_vertices = fixed
         self._fixed_vert = np.zeros(n, dtype=bool)
         self._fixed_vert[fixed] = True
@@ -355,17 +383,19 @@ class MeshClosure:
         # parents' predictions, which smooths the seams where tree branches meet
         self._vertex_tree = []
         for child, parent, e in bfs_tree(np.r_[a, b], np.r_[b, a], n, fixed, all_parents=True):
-            uniq, inv = np.unique(child, return_inverse=True)
-            count = np.bincount(inv).astype(np.float64)
-            self._vertex_tree.append((uniq, inv.reshape(-1), 1.0 / count, parent, e % a.size,
+            order = np.argsort(child, kind="stable")  # entries grouped by child
+            child, parent, e = child[order], parent[order], e[order]
+            start = np.flatnonzero(np.r_[True, child[1:] != child[:-1]])
+            count = np.diff(np.r_[start, child.size]).astype(np.float64)
+            self._vertex_tree.append((child[start], start, 1.0 / count, parent, e % a.size,
                                       np.where(e < a.size, 1.0, -1.0)))
         self.laplacian_fixed = lap.with_fixed(fixed)
         self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
 
     # -- per in-between -------------------------------------------------------------------
 
-    def relative_rotations(self, f):
-        """Interpolated relative rotations R_kl(f) (P, 3, 3) of the adjacent pairs.
+    def relative_quaternions(self, f):
+        """Interpolated relative rotations of the adjacent pairs as quaternions (P, 4).
 
         Quaternion slerp along the shorter arc (as ``frames.quat_slerp``, with the arc
         constants computed once per MeshClosure).
@@ -374,7 +404,11 @@ class MeshClosure:
         s = np.sinc(om / np.pi)  # sin(a w) / sin(w) = a sinc(a w) / sinc(w), fine as w -> 0
         w0 = (1.0 - f) * np.sinc((1.0 - f) * om / np.pi) / s
         w1 = f * np.sinc(f * om / np.pi) / s
-        return _unit_quat_to_matrix(w0[:, None] * self.rel_q0 + w1[:, None] * self._q1_short)
+        return w0[:, None] * self.rel_q0 + w1[:, None] * self._q1_short
+
+    def relative_rotations(self, f):
+        """Interpolated relative rotations R_kl(f) (P, 3, 3) of the adjacent pairs."""
+        return _unit_quat_to_matrix(self.relative_quaternions(f))
 
     def local_edges(self, f):
         """In-frame edge vectors (T, 2, 3) of p1 - p0, p2 - p0 at f (side lengths blended)."""
@@ -426,8 +460,8 @@ class MeshClosure:
 
         Returns frames (T, 3, 3) placed with the anchors' frames (those of ``initial``).
         """
-        rel = self.relative_rotations(f)
-        full = self._frame_matrix(f, rel)
+        rel_q = self.relative_quaternions(f)
+        full = self._frame_matrix(f, _unit_quat_to_matrix(rel_q))
         free = ~self._fixed_tri[:, None, None]
 
         def fixed_matvec(x):
@@ -442,7 +476,7 @@ class MeshClosure:
         # cross product, which the projection onto SO(3) needs anyway. Two thirds of the work.
         anchor_final = self._anchor_frames(f, initial)
         anchor = np.broadcast_to(np.eye(3), anchor_final.shape)
-        tree_full = np.swapaxes(self.propagated_frames(f, anchor, rel), 1, 2)  # G = F^T
+        tree_full = np.swapaxes(self.propagated_frames(f, anchor, rel_q), 1, 2)  # G = F^T
         tree = np.ascontiguousarray(tree_full[..., :2])
         candidates = [tree]
         if self._prev is not None:  # a bake: the previous frame's correction of its tree
@@ -477,14 +511,17 @@ class MeshClosure:
     @staticmethod
     def _solve_report(info, start_norm, scale):
         """Iterations and residuals (both relative to the same scale) of one PCG solve."""
-        final = float(np.max(info.residual, initial=0.0)) * start_norm
+        final = float(np.sqrt(np.sum(np.square(info.residual_norm))))
         return {"iterations": info.iterations, "converged": info.converged,
                 "initial_residual": start_norm / scale, "residual": final / scale}
 
     def solve_positions(self, f, frames, initial=None):
         """Least-squares positions (n, 3) given triangle frames (T, 3, 3) at blend value f."""
         local = self.local_edges(f)
-        d = np.matmul(frames[:, None], local[..., None])[..., 0]  # (T, 2, 3) world edges
+        # world edges (T, 2, 3) = F @ local, as three broadcast products (a batched 3 x 3
+        # matmul is several times slower in numpy)
+        d = (local[:, :, 0:1] * frames[:, None, :, 0] + local[:, :, 1:2] * frames[:, None, :, 1]
+             + local[:, :, 2:3] * frames[:, None, :, 2])
         d = np.concatenate([d, d[:, 1:2] - d[:, 0:1]], axis=1).reshape(-1, 3)
         n = self.n_vertices
         rhs = np.zeros((n, 3))
@@ -499,10 +536,9 @@ class MeshClosure:
         # along the vertex tree, and in a bake that tree plus the previous frame's correction
         # (kept in the anchors' frames, so it follows the placement)
         tree = x0.copy()
-        for child, inv, weight, parent, e, sign in self._vertex_tree:  # loop over levels
+        for child, start, weight, parent, e, sign in self._vertex_tree:  # loop over levels
             pred = tree[parent] + sign[:, None] * d[e]
-            tree[child] = np.stack([np.bincount(inv, pred[:, j], child.size)
-                                    for j in range(3)], axis=1) * weight[:, None]
+            tree[child] = np.add.reduceat(pred, start, axis=0) * weight[:, None]
         cands = [x0, tree]
         if self._prev is not None:
             cands.append(tree + self._to_anchor(self._prev[1], inverse=True))

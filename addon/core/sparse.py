@@ -214,6 +214,7 @@ class CGInfo:
     iterations: int
     residual: np.ndarray
     converged: bool
+    residual_norm: np.ndarray = None  # absolute ||r_j|| per right-hand side
 
     def as_dict(self):
         return {"iterations": self.iterations,
@@ -276,7 +277,7 @@ def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0):
             p = z + beta * p
             rz = rz_new
     rel = r_norm / np.where(b_norm > 0, b_norm, 1.0)
-    return x, CGInfo(it, rel, bool(np.all(r_norm <= threshold)))
+    return x, CGInfo(it, rel, bool(np.all(r_norm <= threshold)), r_norm)
 
 
 def jacobi(diagonal):
