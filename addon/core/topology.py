@@ -146,6 +146,8 @@ def triangulate(faces, n_vertices=None):
         The original face of each triangle.
     """
     flat, sizes = as_faces(faces, n_vertices)
+    if sizes.size == 0:
+        return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
     n_tri = sizes - 2
     tri_face = np.repeat(np.arange(sizes.size, dtype=np.int64), n_tri)
     starts = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
@@ -161,6 +163,8 @@ def face_edges(faces, n_vertices=None):
     """Every edge of every face, in face order: ``(L, 2)`` int64 (one row per corner: the
     edge from that corner to the next one around its face)."""
     flat, sizes = as_faces(faces, n_vertices)
+    if sizes.size == 0:
+        return np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64)
     starts = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
     face_of = _face_ids(sizes)
     corner = np.arange(flat.size, dtype=np.int64)

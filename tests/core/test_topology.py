@@ -149,3 +149,12 @@ def test_check_same_topology():
         check_same_topology(MIXED, [[0, 1, 2], [1, 3, 4], [3, 5, 6, 7, 4]])
     with pytest.raises(MorphError, match="face 2 uses different vertices"):
         check_same_topology(MIXED, [[0, 1, 2], [1, 3, 4, 2], [3, 5, 6, 4, 7]])
+
+
+def test_no_faces_at_all():
+    tris, tri_face = triangulate([])
+    assert tris.shape == (0, 3) and tri_face.shape == (0,)
+    assert unique_edges([]).shape == (0, 2)
+    assert triangle_adjacency(tris).pairs.shape == (0, 2)
+    k, labels = connected_components(3, tris)
+    assert k == 3 and labels.tolist() == [0, 1, 2]
