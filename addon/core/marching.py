@@ -262,7 +262,8 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     n = int(n_vertices)
     tris = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
     if tris.shape[0] == 0:
-        raise MorphError("the mesh has no faces: marching needs at least one triangle")
+        raise MorphError("the mesh has no faces: MSI marching needs at least one triangle "
+                         "(use method=\"linear\", or blend_polyline for a chain of edges)")
     if not 0 <= anchor_vertex < n:
         raise MorphError(f"anchor vertex {anchor_vertex} is out of range 0..{n - 1}")
     in_tri = np.zeros(n, dtype=bool)
