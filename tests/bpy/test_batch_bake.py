@@ -118,3 +118,15 @@ def test_missing_scene_file(tmp_path):
     result = _run(tmp_path, tmp_path / "nope.blend")
     assert result.returncode == 1
     assert "scene file not found" in _error_line(result)
+
+
+def test_main_job_writes_the_baked_scene_and_contact_sheet(empty_scene, tmp_path):
+    env = dict(os.environ, MAIN_JOB_OUT=str(tmp_path), BLENDER_USER_RESOURCES=str(tmp_path / "u"))
+    env.pop("BLENDER", None)  # the bpy-module path of the script
+    result = subprocess.run(["bash", str(REPO_ROOT / "scripts" / "main_job.sh")], env=env,
+                            capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "bending_bar_baked.blend"))
+    keys = bpy.data.objects["Source"].data.shape_keys
+    assert len(keys["intrinsic_morph_keys"]) == 8  # 7 in-betweens + the target
+    assert (tmp_path / "bending_bar_contact.png").stat().st_size > 1000
