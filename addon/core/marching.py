@@ -215,8 +215,17 @@ def _first_per_group(sorted_items, group_of_sorted):
 def _centres(v_ptr, v_idx, labels, members, n):
     """Approximate graph centre of each component (the components of ``members``)."""
     group = labels
+    single = np.unique(group[members]).size == 1
 
     def pick(score_keys):
+        """Per component, the member with the smallest keys (last key first), lowest index
+        on ties. One component (the common case): a few argmin passes, no sort."""
+        if single:
+            cand = members
+            for key in reversed(score_keys):
+                vals = key[cand]
+                cand = cand[vals == vals.min()]
+            return cand[:1]
         c = members[np.lexsort((members,) + tuple(k[members] for k in score_keys) + (group[members],))]
         return c[_first_per_group(c, group[c])]
 
