@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 import tracemalloc
@@ -99,9 +100,11 @@ def main(argv=None):
               f"{r['at_s'] * 1e3:>8.1f} {r['linear_s'] * 1e3:>9.2f} {r['at_over_linear']:>7.0f} "
               f"{r['peak_encode_mb']:>11.0f} {r['peak_at_mb']:>10.0f}")
     targets = {"encode_1e6_s": 3.0, "at_1e5_ms": 30.0}
+    load = os.getloadavg() if hasattr(os, "getloadavg") else None
+    print(f"load average (1, 5, 15 min): {load}  (the machine is shared: compare ratios)")
     out = ROOT / "out" / "bench"
     out.mkdir(parents=True, exist_ok=True)
-    (out / "mesh.json").write_text(json.dumps({"rows": rows, "targets": targets}, indent=2))
+    (out / "mesh.json").write_text(json.dumps({"rows": rows, "targets": targets, "load_average": load}, indent=2))
     print(f"wrote {out / 'mesh.json'}")
 
 
