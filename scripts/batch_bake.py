@@ -79,7 +79,10 @@ def parser():
     g.add_argument("--cache-path", help="the .pc2 file (--bake-output PC2)")
     g.add_argument("--continuity", choices=CONTINUITY, default="NONE",
                    help="G1/G2 balancing of Bezier curves")
-    g.add_argument("--resample", type=int, default=0, help="curves: points per spline")
+    g.add_argument("--resample", type=int, default=0,
+                   help="curves: resample splines whose point counts differ to this many points")
+    g.add_argument("--resample-output", choices=("POLY", "BEZIER"), default="POLY",
+                   help="curves: spline type of resampled splines")
     g.add_argument("--use-evaluated", action="store_true", help="bake with modifiers applied")
     p.add_argument("--use-installed", action="store_true",
                    help="use the installed extension instead of this source tree")
@@ -93,6 +96,7 @@ def operator_options(args):
         "anchor_index": args.anchor_index, "frame_start": args.frame_start,
         "frame_end": args.frame_end, "count": args.count, "output": args.bake_output,
         "continuity": args.continuity, "resample": args.resample,
+        "resample_output": args.resample_output,
         "use_evaluated": args.use_evaluated,
     }
     if args.bezier:

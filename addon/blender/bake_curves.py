@@ -10,6 +10,13 @@ from ..core.errors import MorphError
 from .bake_job import bake_times, blend_spec
 
 
+def resample_options(options):
+    """``core.curves`` resample options: None (off) or the point count and output type."""
+    if options["resample"] <= 0:
+        return None
+    return {"count": int(options["resample"]), "output": options["resample_output"]}
+
+
 class CurveBakeJob:
     """A bake of two curve (or NURBS surface) objects: lists of ``core.curves.Spline``."""
 
@@ -31,7 +38,7 @@ class CurveBakeJob:
             self.splines0, self.splines1, float(t), method=o["method"].lower(),
             closure=o["closure"], blend=blend_spec(o),
             continuity=None if o["continuity"] == "NONE" else o["continuity"],
-            resample={"count": o["resample"]} if o["resample"] > 0 else None)
+            resample=resample_options(o))
         return frames, report
 
     def steps(self):
@@ -66,9 +73,8 @@ def prepare_curve_job(context, source, target, options):
         raise MorphError("Point cache output is for meshes; bake curves to shape keys or frames")
     splines0 = io_curve.read_splines(source, world=True, key_block=reference)
     splines1 = io_curve.read_splines(target, world=True)
-    resample = {"count": options["resample"]} if options["resample"] > 0 else None
     try:
-        io_curve.check_compatible(splines0, splines1, resample)
+        io_curve.check_compatible(splines0, splines1, resample_options(options))
     except MorphError as err:
         raise MorphError(f"'{source.name}' and '{target.name}': {err}") from None
     times, frames = bake_times(options)

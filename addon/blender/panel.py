@@ -44,6 +44,8 @@ def draw_options(layout, holder, context):
             col.prop(holder, "continuity")
         if obj.type == "CURVE":
             col.prop(holder, "resample")
+            if holder.resample > 0:
+                col.prop(holder, "resample_output")
     else:  # the anchor places mesh in-betweens; curves are placed by their engine
         sub = col.column()
         sub.active = holder.method == "MSI"

@@ -99,6 +99,12 @@ def bake_option_props():
         "resample": IntProperty(
             name="Resample", min=0, default=0,
             description="Curves: resample each spline to this many points (0 keeps the points)"),
+        "resample_output": EnumProperty(
+            name="Resampled as", default="POLY",
+            items=(("POLY", "Poly", "Resampled splines become poly splines"),
+                   ("BEZIER", "Bezier", "Resampled splines become Bezier splines fitted "
+                                        "through the blended points")),
+            description="Curves: the spline type of resampled splines"),
         "use_evaluated": BoolProperty(
             name="Use evaluated meshes", default=False,
             description="Bake the meshes with their modifiers applied (off: the base meshes)"),
@@ -129,7 +135,7 @@ def _shape_option_update(self, context):
 
 # Options that change the in-between's shape: a running preview restarts when they change.
 SHAPE_OPTIONS = ("method", "closure", "blend", "bezier", "anchor", "anchor_vertex",
-                 "anchor_index", "continuity", "resample", "use_evaluated")
+                 "anchor_index", "continuity", "resample", "resample_output", "use_evaluated")
 
 
 def _with_update(props, names, update):

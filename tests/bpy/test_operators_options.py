@@ -79,3 +79,60 @@ def test_frame_range_and_count_place_the_keyframes(empty_scene):
         assert sum(k.value for k in keys if k.name != "Basis") == pytest.approx(1.0)
     empty_scene.frame_set(5)  # before the range: the source shape
     assert all(k.value == pytest.approx(0.0) for k in keys if k.name != "Basis")
+
+
+def _poly_curve(name, points, location=(0.0, 0.0, 0.0)):
+    curve = bpy.data.curves.new(name, "CURVE")
+    curve.dimensions = "3D"
+    spline = curve.splines.new("POLY")
+    spline.points.add(len(points) - 1)
+    for point, co in zip(spline.points, points):
+        point.co = (*co, 1.0)
+    obj = bpy.data.objects.new(name, curve)
+    obj.location = location
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def _curve_pair_of_different_counts():
+    a = np.linspace(0, np.pi, 5)
+    b = np.linspace(0, np.pi, 8)
+    source = _poly_curve("Source", np.column_stack([np.cos(a), np.sin(a), 0 * a]))
+    target = _poly_curve("Target", np.column_stack([b - 1.5, 0.3 * np.sin(3 * b), 0 * b]),
+                         (3.0, 0.0, 0.0))
+    bpy.context.view_layer.update()
+    source.select_set(True)
+    target.select_set(True)
+    bpy.context.view_layer.objects.active = target
+    return source, target
+
+
+def test_curves_of_different_counts_need_resampling(empty_scene):
+    _curve_pair_of_different_counts()
+    with pytest.raises(RuntimeError, match="point counts differ"):
+        bpy.ops.intrinsic_morph.bake(method="MSI", output="FRAMES")
+
+
+@pytest.mark.parametrize("kind", ["POLY", "BEZIER"])
+def test_resampled_curves_bake_to_frames(empty_scene, kind):
+    source, target = _curve_pair_of_different_counts()
+    with pytest.raises(RuntimeError, match="shape keys cannot hold them"):
+        bpy.ops.intrinsic_morph.bake(method="MSI", resample=12, resample_output=kind)
+    assert bpy.ops.intrinsic_morph.bake(method="MSI", count=2, output="FRAMES", resample=12,
+                                        resample_output=kind) == {"FINISHED"}
+    frames = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),
+                    key=lambda o: o.name)
+    assert len(frames) == 4
+    for obj in frames:
+        spline = obj.data.splines[0]
+        assert spline.type == kind
+        points = spline.bezier_points if kind == "BEZIER" else spline.points
+        assert len(points) == 12
+    # The last frame lies on the target curve: its end points are the target's.
+    m = np.array(frames[-1].matrix_world)
+    last = frames[-1].data.splines[0]
+    ends = [(last.bezier_points if kind == "BEZIER" else last.points)[i].co[:3] for i in (0, -1)]
+    mt = np.array(target.matrix_world)
+    wanted = [target.data.splines[0].points[i].co[:3] for i in (0, -1)]
+    np.testing.assert_allclose(np.array(ends) @ m[:3, :3].T + m[:3, 3],
+                               np.array(wanted) @ mt[:3, :3].T + mt[:3, 3], atol=1e-4)
