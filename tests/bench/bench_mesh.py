@@ -8,7 +8,8 @@ Meshes: square grids of about 10^4, 10^5 and 10^6 vertices (fan-triangulated qua
 second key bent by 270 degrees into a cylinder-like roll. Columns (best of ``--repeat``):
 
 * ``plan``: the traversal (topology + parent choice from both keys);
-* ``encode``: ``MeshBlender`` construction (plan + both intrinsic sets), closure off;
+* ``codes``: the intrinsic sets of both keys under a given plan (``marching.encode`` x 2);
+* ``encode``: ``MeshBlender`` construction (triangulation, plan, both intrinsic sets), closure off;
 * ``at``: one in-between ``.at(0.5)`` (interpolate, decode by levels, anchor placement);
 * ``linear``: the straight-line in-between, the baseline; ``ratio`` = at / linear;
 * ``peak MB``: tracemalloc peak of encode and of one in-between.
@@ -80,6 +81,7 @@ def main(argv=None):
         repeat = max(1, args.repeat if n <= 2e5 else 1)
         tris, _ = triangulate(quads, n)
         t_plan, plan = best_of(lambda: marching.plan_mesh(n, tris, keys=(v0, v1)), repeat)
+        t_codes, _ = best_of(lambda: (marching.encode(plan, v0), marching.encode(plan, v1)), repeat)
         t_enc, mb = best_of(lambda: MeshBlender(v0, v1, quads, closure=False), repeat)
         mb.at(0.5)  # warm the workspace buffers, as a preview does after its first frame
         t_at, _ = best_of(lambda: mb.at(0.5), max(repeat, 5))
@@ -89,14 +91,14 @@ def main(argv=None):
         mem_at = peak_mb(lambda: mb.at(0.5))
         rows.append({
             "vertices": n, "triangles": int(len(tris)), "levels": int(mb.plan.n_levels),
-            "plan_s": t_plan, "encode_s": t_enc, "at_s": t_at, "linear_s": t_lin,
+            "plan_s": t_plan, "codes_s": t_codes, "encode_s": t_enc, "at_s": t_at, "linear_s": t_lin,
             "at_over_linear": t_at / t_lin, "peak_encode_mb": mem_enc, "peak_at_mb": mem_at,
         })
-    header = (f"{'vertices':>9} {'levels':>6} {'plan s':>8} {'encode s':>9} {'at ms':>8} "
+    header = (f"{'vertices':>9} {'levels':>6} {'plan s':>8} {'codes s':>8} {'encode s':>9} {'at ms':>8} "
               f"{'linear ms':>9} {'ratio':>7} {'peak enc MB':>11} {'peak at MB':>10}")
     print(header)
     for r in rows:
-        print(f"{r['vertices']:>9} {r['levels']:>6} {r['plan_s']:>8.3f} {r['encode_s']:>9.3f} "
+        print(f"{r['vertices']:>9} {r['levels']:>6} {r['plan_s']:>8.3f} {r['codes_s']:>8.3f} {r['encode_s']:>9.3f} "
               f"{r['at_s'] * 1e3:>8.1f} {r['linear_s'] * 1e3:>9.2f} {r['at_over_linear']:>7.0f} "
               f"{r['peak_encode_mb']:>11.0f} {r['peak_at_mb']:>10.0f}")
     targets = {"encode_1e6_s": 3.0, "at_1e5_ms": 30.0}
