@@ -52,6 +52,7 @@ __all__ = [
     "plan_mesh",
     "encode",
     "interpolate",
+    "Interpolator",
     "decode",
     "shortest_angle",
     "lerp_spherical",
@@ -525,6 +526,27 @@ def interpolate(i0, i1, f):
         frames.quat_slerp(i0.root_rotation, i1.root_rotation, f),
         lerp_spherical(i0.loose, i1.loose, f),
     )
+
+
+class Interpolator:
+    """``interpolate(i0, i1, f)`` for many f: the differences are taken once, so each call
+    is one multiply-add per quantity (the preview's per-frame path)."""
+
+    def __init__(self, i0, i1):
+        self.i0, self.i1 = i0, i1
+        self.d_local = i1.local - i0.local
+        self.d_local[:, 1] = shortest_angle(i0.local[:, 1], i1.local[:, 1])
+
+    def at(self, f):
+        """Intrinsic set at blend value f (a scalar); equal to ``interpolate(i0, i1, f)``."""
+        i0, i1 = self.i0, self.i1
+        return MeshIntrinsics(
+            i0.local + f * self.d_local,
+            (1.0 - f) * i0.root_shape + f * i1.root_shape,
+            lerp_spherical(i0.root_offset, i1.root_offset, f),
+            frames.quat_slerp(i0.root_rotation, i1.root_rotation, f),
+            lerp_spherical(i0.loose, i1.loose, f),
+        )
 
 
 # --- decoding ---------------------------------------------------------------------------------

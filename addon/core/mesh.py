@@ -128,6 +128,7 @@ class MeshBlender:
         self.plan = marching.plan_mesh(n, self.tris, keys=(self.v0, self.v1),
                                        anchor_vertex=self.anchor_index)
         self.codes = (marching.encode(self.plan, self.v0), marching.encode(self.plan, self.v1))
+        self._interpolator = marching.Interpolator(*self.codes)
         self.anchor_tri = anchor_triangle(self.tris, self.anchor_index, (self.v0, self.v1))
         self._key_anchors = [
             tuple(x for x in anchor_frame(v, self.anchor_tri)) + (v,) for v in (self.v0, self.v1)
@@ -152,7 +153,7 @@ class MeshBlender:
     def shape_at(self, f):
         """The in-between at blend value ``f`` (a float, already f(t)) before placement:
         marching, then closure when enabled. (n, 3)."""
-        code = marching.interpolate(self.codes[0], self.codes[1], float(f))
+        code = self._interpolator.at(float(f))
         shape = marching.decode(self.plan, code, self._workspace)
         if self._closure is not None:
             shape = self._closure.solve(float(f), initial=shape)
@@ -167,8 +168,16 @@ class MeshBlender:
             return out[0] if scalar else out
         shapes = np.stack([self.shape_at(f) for f in fs])  # loop over times
         point, frame = anchor_frame(shapes, self.anchor_tri)
-        out = anc.place(shapes, self.anchor_mode, fs, canon_point=point, canon_frame=frame,
-                        key0=self._key_anchors[0], key1=self._key_anchors[1])
+        k0, k1 = self._key_anchors
+        if self.anchor_mode == "fit":
+            out = anc.place(shapes, "fit", fs, canon_point=point, canon_frame=frame,
+                            key0=k0, key1=k1)
+        else:
+            # anchor.place's motion, with the rotation applied by matmul (BLAS) for speed
+            to_point, to_frame = anc.anchor_targets(self.anchor_mode, k0[0], k0[1], k1[0],
+                                                    k1[1], fs)
+            rot = to_frame @ np.swapaxes(frame, -1, -2)
+            out = (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
         return out[0] if scalar else out
 
 
