@@ -188,3 +188,15 @@ def test_all_frames_degenerate_in_one_key():
         out = marching.decode(plan, code)
         rot, shift = rigid_fit(out, key)
         assert np.abs(out @ rot.T + shift - key).max() < 1e-10
+
+
+def test_interpolator_equals_interpolate():
+    tris, k0, k1, plan = plan_and_keys()
+    c0, c1 = marching.encode(plan, k0), marching.encode(plan, k1)
+    fast = marching.Interpolator(c0, c1)
+    for f in (0.0, 0.37, 1.0):
+        a, b = fast.at(f), marching.interpolate(c0, c1, f)
+        assert np.allclose(a.local[:, [0, 2]], b.local[:, [0, 2]], atol=1e-14)
+        assert np.allclose(np.cos(a.local[:, 1]), np.cos(b.local[:, 1]), atol=1e-14)
+        assert np.allclose(np.sin(a.local[:, 1]), np.sin(b.local[:, 1]), atol=1e-14)
+        assert np.allclose(marching.decode(plan, a), marching.decode(plan, b), atol=1e-12)
