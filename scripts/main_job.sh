@@ -4,7 +4,7 @@
 #   out/main_job/bending_bar_contact.png   a contact sheet of the baked frames (Workbench)
 #
 # Runs with a real Blender when $BLENDER is set (blender -b ... --python), otherwise with the
-# bpy module venv that scripts/setup.sh creates. Extra arguments go to scripts/batch_bake.py
+# bpy module venv that scripts/setup.sh creates ($MAIN_JOB_PYTHON: another Python with bpy). Extra arguments go to scripts/batch_bake.py
 # (e.g. --method LINEAR, --count 9). Preferences go to a temporary user resource folder.
 set -euo pipefail
 
@@ -32,7 +32,7 @@ fi
 if [[ -n "${BLENDER:-}" ]]; then
     "$BLENDER" -b --factory-startup "$SCENE" --python "$REPO/scripts/batch_bake.py" -- "${ARGS[@]}"
 else
-    PYTHON="$CACHE/venvs/bpy-5.0.1/bin/python"
+    PYTHON="${MAIN_JOB_PYTHON:-$CACHE/venvs/bpy-5.0.1/bin/python}"
     if [[ ! -x "$PYTHON" ]]; then
         echo "main_job: $PYTHON not found: run scripts/setup.sh first (or set BLENDER)" >&2
         exit 1

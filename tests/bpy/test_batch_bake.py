@@ -121,7 +121,8 @@ def test_missing_scene_file(tmp_path):
 
 
 def test_main_job_writes_the_baked_scene_and_contact_sheet(empty_scene, tmp_path):
-    env = dict(os.environ, MAIN_JOB_OUT=str(tmp_path), BLENDER_USER_RESOURCES=str(tmp_path / "u"))
+    env = dict(os.environ, MAIN_JOB_OUT=str(tmp_path), BLENDER_USER_RESOURCES=str(tmp_path / "u"),
+               MAIN_JOB_PYTHON=sys.executable)  # this tier's bpy writes a file it can read
     env.pop("BLENDER", None)  # the bpy-module path of the script
     result = subprocess.run(["bash", str(REPO_ROOT / "scripts" / "main_job.sh")], env=env,
                             capture_output=True, text=True, timeout=300)
