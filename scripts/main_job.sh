@@ -4,8 +4,10 @@
 #   out/main_job/bending_bar_contact.png   a contact sheet of the baked frames (Workbench)
 #
 # Runs with a real Blender when $BLENDER is set (blender -b ... --python), otherwise with the
-# bpy module venv that scripts/setup.sh creates ($MAIN_JOB_PYTHON: another Python with bpy). Extra arguments go to scripts/batch_bake.py
-# (e.g. --method LINEAR, --count 9). Preferences go to a temporary user resource folder.
+# bpy module venv that scripts/setup.sh creates ($MAIN_JOB_PYTHON: another Python with bpy;
+# a .blend written by bpy 5.0 opens in Blender 5.0+ only, the 4.2 venv's in 4.2+). Extra
+# arguments go to scripts/batch_bake.py (e.g. --method LINEAR, --count 9). Preferences go
+# to a temporary user resource folder.
 set -euo pipefail
 
 REPO="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
