@@ -12,7 +12,6 @@ chains of edges to ``core.blend_polyline``, curves to ``core.blend_splines`` (th
 ``io_curve``). Everything is computed in world space.
 """
 
-import bpy
 import numpy as np
 
 from . import io_mesh, outputs, properties
@@ -120,6 +119,7 @@ def blend_callable(options):
 
 
 def blend_spec(options):
+    """The core's f(t) spec of the options: a name or the cubic-Bezier 4-tuple."""
     if options["blend"] == "CUBIC_BEZIER":
         return tuple(float(x) for x in options["bezier"])
     return BLEND_SPECS[options["blend"]]
@@ -367,4 +367,5 @@ def write_job(context, job):
 
 
 def print_progress(i, total):
+    """Background progress: one line per computed frame."""
     print(f"intrinsic_morph: frame {i + 1}/{total}", flush=True)

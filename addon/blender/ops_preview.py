@@ -19,6 +19,7 @@ _cache = {}
 
 
 def preview_object(scene):
+    """The scene's preview copy, or None when the preview is off."""
     entry = _cache.get(scene.name)
     if entry is None:
         return None
@@ -81,6 +82,7 @@ def update_preview(context):
 
 
 def _update_curve_preview(obj, job, t):
+    """Curves: swap in a new curve datablock for time t (curves have few points)."""
     splines, _ = job.blend_at(t)
     same = [(s.kind, s.count) for s in splines] == [(s.kind, s.count) for s in job.splines0]
     old = obj.data

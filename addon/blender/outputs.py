@@ -211,6 +211,7 @@ def _tagged_objects(source_name, kind):
 
 
 def _remove_object(obj):
+    """Remove an object of ours with its data and action when nothing else uses them."""
     data = obj.data
     action = obj.animation_data.action if obj.animation_data else None
     bpy.data.objects.remove(obj)
@@ -224,6 +225,7 @@ def _remove_object(obj):
 
 
 def clear_frames(source_name):
+    """Remove our frame objects (data, actions) and collections of a source; returns a count."""
     removed = 0
     for obj in _tagged_objects(source_name, "FRAME"):
         _remove_object(obj)
@@ -343,6 +345,7 @@ def write_frames(context, job):
 # --------------------------------------------------------------------------- point cache
 
 def clear_cache(source_name):
+    """Remove our Mesh Cache copies of a source (the .pc2 file stays); returns a count."""
     objects = _tagged_objects(source_name, "CACHE")
     for obj in objects:
         _remove_object(obj)
