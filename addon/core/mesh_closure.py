@@ -142,6 +142,30 @@ def graph_centres(rows, cols, n, labels, n_comp):
     return _farthest(-np.maximum(dist_u, dist_v), labels, n_comp)
 
 
+def _segment_rigid_fit(src, dst, label, m):
+    """Kabsch fits of many point sets at once: segment j = points with label j (0..m-1).
+
+    Returns (R (m, 3, 3) proper rotations with dst ~ R (src - c_src) + c_dst, c_src (m, 3),
+    c_dst (m, 3)). Covariances by bincount, one batched SVD.
+    """
+    count = np.maximum(np.bincount(label, minlength=m), 1).astype(np.float64)
+
+    def means(p):
+        return np.stack([np.bincount(label, p[:, j], m) for j in range(3)], axis=1) / count[:, None]
+
+    c_src, c_dst = means(src), means(dst)
+    a, b = src - c_src[label], dst - c_dst[label]
+    h = np.stack([np.bincount(label, a[:, i] * b[:, j], m) for i in range(3) for j in range(3)],
+                 axis=1).reshape(m, 3, 3)  # sum a b^T
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.swapaxes(vt, 1, 2) @ np.swapaxes(u, 1, 2)))
+    d = np.where(d == 0, 1.0, d)
+    corr = np.ones((m, 3))
+    corr[:, 2] = d
+    rot = np.swapaxes(vt, 1, 2) @ (corr[:, :, None] * np.swapaxes(u, 1, 2))
+    return rot, c_src, c_dst
+
+
 def _unit_quat_to_matrix(q):
     """Rotation matrices (P, 3, 3) of quaternions (P, 4) (w, x, y, z), renormalized.
 
@@ -372,9 +396,12 @@ class MeshClosure:
         # _arrange_components); lone vertices are left to ``initial`` or the key blend
         sizes = np.bincount(self.vert_comp[tris.reshape(-1)], minlength=self.n_vert_comp)
         order = np.argsort(-sizes, kind="stable")
-        members = np.argsort(self.vert_comp, kind="stable")
-        bounds = np.r_[0, np.cumsum(np.bincount(self.vert_comp, minlength=self.n_vert_comp))]
-        self._rigid_components = [members[bounds[c]:bounds[c + 1]] for c in order[sizes[order] > 0]]
+        rank = np.empty(self.n_vert_comp, dtype=np.int64)
+        rank[order] = np.arange(self.n_vert_comp)
+        self._n_rigid = int(np.count_nonzero(sizes))
+        # per vertex: 0 = the largest component, 1.. the others with triangles, -1 lone vertex
+        self._comp_rank = np.where(sizes[self.vert_comp] > 0, rank[self.vert_comp], -1)
+        self._main = np.flatnonzero(self._comp_rank == 0) if self._n_rigid else np.arange(n)
         self._vertex_tri_comp = np.zeros(n, dtype=np.int64)
         self._vertex_tri_comp[tris.reshape(-1)] = np.repeat(self.tri_comp, 3)
         self.laplacian = lap
@@ -599,28 +626,29 @@ class MeshClosure:
         placements. For key k, the key's largest component is fitted rigidly onto the
         in-between's, and moving the key's component c along gives a placement c_k of c;
         c is then placed by the rigid motions onto c_0 and c_1, blended at f (rotations by
-        slerp about its centroid, centroids linearly). Exact at the keys.
+        slerp about its centroid, centroids linearly). Exact at the keys. All components at
+        once (segment sums), so thousands of loose parts cost no Python loop.
         """
-        comps = self._rigid_components
-        if len(comps) < 2:
+        if self._n_rigid < 2:
             return x
-        main = comps[0]
+        others = np.flatnonzero(self._comp_rank > 0)
+        label = self._comp_rank[others] - 1
+        m = self._n_rigid - 1
+        pts = x[others]
+        rots, centres = [], []
+        for key in (self.v0, self.v1):
+            rot_k, shift_k = fr.rigid_fit(key[self._main], x[self._main])
+            placed = key[others] @ rot_k.T + shift_k
+            rot, centre, target = _segment_rigid_fit(pts, placed, label, m)
+            rots.append(fr.quat_from_matrix(rot))
+            centres.append(target)
+        rot_f = fr.matrix_from_quat(fr.quat_slerp(rots[0], rots[1], f))
+        moved = np.einsum("nij,nj->ni", rot_f[label], pts - centre[label])
         out = x.copy()
-        fits = [fr.rigid_fit(key[main], x[main]) for key in (self.v0, self.v1)]
-        for idx in comps[1:]:  # loop over components
-            centre = x[idx].mean(axis=0)
-            rots, centres = [], []
-            for key, (rot_k, shift_k) in zip((self.v0, self.v1), fits):
-                placed = key[idx] @ rot_k.T + shift_k
-                rot, _ = fr.rigid_fit(x[idx], placed)
-                rots.append(fr.quat_from_matrix(rot))
-                centres.append(placed.mean(axis=0))
-            rot_f = fr.matrix_from_quat(fr.quat_slerp(rots[0], rots[1], f))
-            out[idx] = (x[idx] - centre) @ rot_f.T + (1.0 - f) * centres[0] + f * centres[1]
+        out[others] = moved + ((1.0 - f) * centres[0] + f * centres[1])[label]
         return out
 
     def _fit_to(self, x, target):
         """Rigid motion of the whole shape fitting its largest component onto ``target``."""
-        main = self._rigid_components[0] if self._rigid_components else np.arange(x.shape[0])
-        rot, shift = fr.rigid_fit(x[main], target[main])
+        rot, shift = fr.rigid_fit(x[self._main], target[self._main])
         return x @ rot.T + shift

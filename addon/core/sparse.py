@@ -397,6 +397,10 @@ def _spectral_radius_dinv_a(a, dinv, iters=12, seed=1):
     return 1.05 * rho
 
 
+#: Damped Jacobi steps on a coarsest level too large for a dense inverse.
+COARSE_JACOBI_STEPS = 8
+
+
 class AggregationAMG:
     """Smoothed-aggregation algebraic multigrid for a scalar SPD CSRMatrix (a preconditioner).
 
@@ -434,7 +438,17 @@ class AggregationAMG:
             self.levels.append((current.astype(dt), dinv.astype(dt), dt.type(4.0 / (3.0 * rho)),
                                 p.astype(dt), r.astype(dt)))
             current = coarse
-        self.coarse_inverse = np.linalg.pinv(current.toarray()).astype(self.dtype)
+        # Coarsest level: dense pseudo-inverse when small. Coarsening stalls on graphs of
+        # many tiny components (one aggregate each, no edges left): then the level is
+        # (nearly) diagonal and a few Jacobi steps solve it, never an O(n^3) dense inverse.
+        if current.shape[0] <= max(4 * coarse_size, 1000):
+            self.coarse_inverse = np.linalg.pinv(current.toarray()).astype(self.dtype)
+        else:
+            self.coarse_inverse = None
+            self.coarse_matrix = current.astype(self.dtype)
+            diag = current.diagonal()
+            self.coarse_dinv = np.where(diag > 0, 1.0 / np.where(diag > 0, diag, 1.0),
+                                        0.0).astype(self.dtype)
         self.coarse_n = current.shape[0]
 
     @staticmethod
@@ -454,7 +468,13 @@ class AggregationAMG:
 
     def _cycle(self, level, b):
         if level == len(self.levels):
-            return self.coarse_inverse @ b
+            if self.coarse_inverse is not None:
+                return self.coarse_inverse @ b
+            dinv = self.coarse_dinv.reshape((-1,) + (1,) * (b.ndim - 1))
+            x = dinv * b
+            for _ in range(COARSE_JACOBI_STEPS):  # symmetric: same steps every application
+                x += 0.8 * dinv * (b - self.coarse_matrix.matvec(x))
+            return x
         a, dinv, omega, p, r = self.levels[level]
         dscale = dinv.reshape((-1,) + (1,) * (b.ndim - 1)) * omega
         x = dscale * b

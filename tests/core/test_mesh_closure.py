@@ -262,3 +262,23 @@ def test_degenerate_triangles_stay_finite_and_keys_exact():
         if guess is not None:
             assert np.abs(x - guess).max() < 1e-9
     assert np.array_equal(v1, keep)
+
+
+def test_thousands_of_loose_parts():
+    """1500 tetrahedra, each turned rigidly between the keys: every in-between part is its
+    key shape (intrinsic data unchanged). The multigrid stalls at one aggregate per part and
+    must not fall back to a dense solve of that level (it would take minutes)."""
+    rng = np.random.default_rng(6)
+    count = 1500
+    tet = 0.1 * np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1.0]])
+    faces = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    v0 = (tet[None] + 10 * rng.random((count, 1, 3))).reshape(-1, 3)
+    q = rng.standard_normal((count, 4))
+    rot = matrix_from_quat(q / np.linalg.norm(q, axis=1, keepdims=True))
+    v1 = np.einsum("cij,cnj->cni", rot, v0.reshape(count, 4, 3)).reshape(-1, 3)
+    tris = (faces[None] + 4 * np.arange(count)[:, None, None]).reshape(-1, 3)
+    mc = MeshClosure(v0, v1, tris)
+    assert mc.position_precond.coarse_inverse is None  # the Jacobi coarse solve
+    x = mc.solve(0.5).reshape(count, 4, 3)
+    sides = lambda p: np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1)  # noqa: E731
+    assert np.allclose(sides(x), sides(v0.reshape(count, 4, 3)), atol=1e-9)

@@ -193,3 +193,21 @@ def test_amg_matches_dense_solution():
     x, info = pcg(lap.matvec, b[:, None], precond=AggregationAMG(lap, coarse_size=20), tol=1e-12)
     assert info.converged
     assert np.allclose(x[:, 0], np.linalg.solve(lap.toarray(), b), atol=1e-8)
+
+
+def test_amg_on_many_components_uses_no_dense_coarse_solve():
+    """3000 separate 3 x 3 grids: coarsening stalls at one aggregate per grid."""
+    one = grid_laplacian(3, fixed=(0,)).toarray()
+    rows, cols = np.nonzero(one)
+    k = 3000
+    off = (9 * np.arange(k))[:, None]
+    lap = CSRMatrix.from_coo((rows[None] + off).ravel(), (cols[None] + off).ravel(),
+                             np.tile(one[rows, cols], k), (9 * k, 9 * k))
+    amg = AggregationAMG(lap)
+    assert amg.coarse_inverse is None
+    b = np.random.default_rng(11).standard_normal((9 * k, 2))
+    b[::9] = 0.0
+    x, info = pcg(lap.matvec, b, precond=amg, tol=1e-10)
+    assert info.converged and info.iterations < 40
+    ref = np.linalg.solve(one, b[:9])
+    assert np.allclose(x[:9], ref, atol=1e-8)
