@@ -35,6 +35,27 @@ def in_betweens(result):
     return inner
 
 
+def image_stats(blender, path, tmp_path):
+    """Size and pixel spread of an image, read by Blender itself (no PIL in the venv)."""
+    report = tmp_path / "image.json"
+    probe = ("import bpy, json, numpy as np\n"
+             f"img = bpy.data.images.load({str(path)!r})\n"
+             "px = np.empty(len(img.pixels), dtype=np.float32)\n"
+             "img.pixels.foreach_get(px)\n"
+             "rgb = px.reshape(-1, img.channels)[:, :3]\n"
+             f"json.dump({{'size': list(img.size), 'std': float(rgb.std())}}, open({str(report)!r}, 'w'))\n")
+    blender.run(["-b", "--factory-startup", "--python-exit-code", "1", "--python-expr", probe])
+    return json.loads(report.read_text())
+
+
+def test_contact_sheet_is_rendered_headless(blender, installed_user, tmp_path):
+    sheet = tmp_path / "sheet.png"
+    bake_and_inspect(blender, installed_user, tmp_path, "--contact-sheet", sheet)
+    assert sheet.is_file(), "batch_bake.py wrote no contact sheet"
+    stats = image_stats(blender, sheet, tmp_path)
+    assert min(stats["size"]) > 0 and stats["std"] > 0.02, stats  # not one flat colour
+
+
 def test_straight_line_bake_writes_the_linear_in_betweens(blender, installed_user, tmp_path):
     result = bake_and_inspect(blender, installed_user, tmp_path, "--method", "LINEAR")
     inner = in_betweens(result)
