@@ -6,7 +6,7 @@ It enables the add-on from the source tree, opens the 3D viewport's sidebar, cli
 Morph tab (Blender 4.3 cannot set the tab from Python; the position is that of the fourth
 tab at this window size and factory settings), bakes with ``INVOKE_DEFAULT`` (the modal
 path a click on Bake Morph runs), moves to the middle frame and saves a screenshot of the
-X screen to $PANEL_SCREENSHOT (default out/gui/panel.png), then quits.
+X screen to $PANEL_SCREENSHOT (default out/gui/morph_panel.png), then quits.
 """
 
 import os
@@ -20,7 +20,7 @@ import batch_bake  # noqa: E402
 import bpy  # noqa: E402
 
 OUT = os.environ.get("PANEL_SCREENSHOT", os.path.join(os.path.dirname(HERE), "out", "gui",
-                                                      "panel.png"))
+                                                      "morph_panel.png"))
 MORPH_TAB = (1043, 245)  # screen position of the sidebar's fourth tab at 1280 x 800
 batch_bake.enable_extension(False)
 bpy.context.preferences.view.show_splash = False
