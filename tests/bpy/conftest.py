@@ -20,7 +20,8 @@ so no test sees or changes the user's real preferences. Fixtures:
     Uses ``extension``; loads the factory startup file with no objects
     (``wm.read_homefile(use_empty=True, use_factory_startup=True)``: unlike
     ``wm.read_factory_settings`` it keeps the preferences, so the extension repo and the
-    add-on stay enabled), checks the add-on's operators are still registered, and returns
+    add-on stay enabled; if an earlier test did reset the preferences, the add-on is
+    enabled again), checks the add-on's operators are still registered, and returns
     ``bpy.context.scene``. Use it in every test that touches scene data.
 
 ``addon_operators`` (session)
@@ -146,6 +147,10 @@ def addon_operators(extension):
 def empty_scene(extension, addon_operators):
     """A factory startup scene with no objects; the add-on stays enabled."""
     bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+    if extension.module_name not in bpy.context.preferences.addons:
+        # An earlier test reset the preferences (wm.read_factory_settings drops the temp
+        # repo and disables the add-on): register and enable it again, the same way.
+        extension.module = enable_from_source_tree(extension.repo_dir).module
     missing = addon_operators - registered_operators()
     if missing or extension.module_name not in bpy.context.preferences.addons:
         pytest.fail(f"resetting the scene unregistered the add-on (missing operators: {missing})")
