@@ -114,10 +114,15 @@ def triangle_quality(p, tris):
     With u, v the edges from the first corner: |u x v|^2 = |u|^2 |v|^2 - (u.v)^2 and the
     squared sides sum to 2 (|u|^2 + |v|^2 - u.v) (fewer passes over large arrays).
     """
-    q = np.ascontiguousarray(np.asarray(p, dtype=np.float64).T)
-    a = q[:, tris[:, 0]]
-    u = q[:, tris[:, 1]] - a
-    v = q[:, tris[:, 2]] - a
+    p = np.asarray(p, dtype=np.float64)
+    if 3 * tris.shape[0] < p.shape[0]:  # a few triangles: gather rows, do not copy all of p
+        a, b, c = (p[tris[:, k]].T for k in range(3))
+        u, v = b - a, c - a
+    else:
+        q = np.ascontiguousarray(p.T)
+        a = q[:, tris[:, 0]]
+        u = q[:, tris[:, 1]] - a
+        v = q[:, tris[:, 2]] - a
     uu = np.einsum("ij,ij->j", u, u)
     vv = np.einsum("ij,ij->j", v, v)
     uv = np.einsum("ij,ij->j", u, v)
