@@ -158,3 +158,11 @@ def test_no_faces_at_all():
     assert triangle_adjacency(tris).pairs.shape == (0, 2)
     k, labels = connected_components(3, tris)
     assert k == 3 and labels.tolist() == [0, 1, 2]
+
+
+def test_blender_int32_loop_arrays():
+    # mesh.loops.foreach_get("vertex_index") / polygons "loop_total" into int32 buffers
+    flat = np.array([0, 1, 2, 1, 3, 4, 2], dtype=np.int32)
+    sizes = np.array([3, 4], dtype=np.int32)
+    tris, tri_face = triangulate((flat, sizes), 5)
+    assert tris.tolist() == [[0, 1, 2], [1, 3, 4], [1, 4, 2]] and tri_face.tolist() == [0, 1, 1]
