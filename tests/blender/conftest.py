@@ -28,10 +28,7 @@ from pathlib import Path
 
 import pytest
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-SCRIPTS = REPO_ROOT / "scripts"
-CHROOT_WRAPPER = SCRIPTS / "blender_in_chroot.sh"
-PACKAGE_MODULE = "bl_ext.user_default.intrinsic_morph"
+from tier3 import CHROOT_WRAPPER, REPO_ROOT, SCRIPTS
 
 
 @dataclass

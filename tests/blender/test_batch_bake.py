@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from conftest import REPO_ROOT
+from tier3 import REPO_ROOT
 
 SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
 INSPECT = Path(__file__).with_name("inspect_baked.py")

@@ -5,7 +5,7 @@ import json
 import tomllib
 import zipfile
 
-from conftest import PACKAGE_MODULE, REPO_ROOT, SCRIPTS
+from tier3 import PACKAGE_MODULE, REPO_ROOT, SCRIPTS
 
 
 def stage(dest):

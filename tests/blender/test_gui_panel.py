@@ -9,7 +9,7 @@ import shutil
 import numpy as np
 import pytest
 
-from conftest import REPO_ROOT
+from tier3 import REPO_ROOT
 
 SESSION = REPO_ROOT / "tests" / "blender" / "gui_session.sh"
 SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
