@@ -22,6 +22,29 @@ SOURCE_TAG = "intrinsic_morph_source"
 KIND_TAG = "intrinsic_morph_kind"
 
 
+# --------------------------------------------------------------------------- transactions
+
+_ID_COLLECTIONS = ("objects", "meshes", "curves", "collections", "actions", "shape_keys")
+
+
+@contextlib.contextmanager
+def new_ids_removed_on_error():
+    """If the block raises, remove every datablock it created, then re-raise.
+
+    The writers create the new output first and remove our previous one last, so a write
+    that fails half way leaves the scene as it was (the previous output included).
+    """
+    before = {name: set(getattr(bpy.data, name)) for name in _ID_COLLECTIONS}
+    try:
+        yield
+    except Exception:
+        new = [id_ for name in _ID_COLLECTIONS for id_ in getattr(bpy.data, name)
+               if id_ not in before[name]]
+        if new:
+            bpy.data.batch_remove(new)
+        raise
+
+
 # --------------------------------------------------------------------------- animation
 
 def fcurves_of(id_data):
@@ -171,21 +194,45 @@ def _add_curve_keys(job, names):
 
 
 def write_shape_keys(job):
-    """One key per in-between plus the target on the source, keyed to play over the range."""
+    """One key per in-between plus the target on the source, keyed to play over the range.
+
+    The new keys are added before our previous ones are removed: if adding fails, the new
+    keys (and a Basis we added) go again and the previous bake stays as it was.
+    """
     source = job.source
-    clear_shape_keys(source)
     created_basis = source.data.shape_keys is None
-    if created_basis:
-        source.shape_key_add(name="Basis", from_mix=False)
+    handles = _handle_types(source.data) if job.kind == "CURVE" else None
     count = len(job.times) - 1
+    wanted = _key_names(count)
     add = _add_curve_keys if job.kind == "CURVE" else _add_mesh_keys
-    names, note = add(job, _key_names(count))
+    before = set() if created_basis else {b.name for b in source.data.shape_keys.key_blocks}
+    try:
+        if created_basis:
+            source.shape_key_add(name="Basis", from_mix=False)
+        names, note = add(job, wanted)
+    except Exception:
+        keys = source.data.shape_keys
+        if created_basis:
+            source.shape_key_clear()
+        elif keys is not None:
+            for block in [b for b in keys.key_blocks if b.name not in before]:
+                source.shape_key_remove(block)
+        if handles is not None:
+            _restore_handle_types(source.data, handles)
+        raise
     keys = source.data.shape_keys
+    _drop_previous_keys(source, keep=set(names))
+    final_names = []
+    for name, final in zip(names, wanted):  # the previous keys are gone: take their names
+        block = keys.key_blocks[name]
+        block.name = final
+        final_names.append(block.name)  # unique: a key of the user's may hold the name
+    names = final_names
     for name in names:
         block = keys.key_blocks[name]
         block.slider_min, block.slider_max = 0.0, 1.0
     keys[KEYS_TAG] = names
-    keys["intrinsic_morph_basis"] = created_basis
+    keys["intrinsic_morph_basis"] = created_basis or bool(keys.get("intrinsic_morph_basis"))
     frames = job.frame_numbers
     for i, name in enumerate(names, start=1):  # a tent: 0 at the neighbours, 1 at its frame
         block = keys.key_blocks[name]
@@ -196,6 +243,16 @@ def write_shape_keys(job):
         block.value = 0.0
     set_linear(keys, {_key_path(n) for n in names})
     return f"{len(names)} shape keys on '{source.name}'{note}"
+
+
+def _drop_previous_keys(obj, keep):
+    """Remove the keys of our previous bake (and their F-curves), but not those in keep."""
+    keys = obj.data.shape_keys
+    names = [n for n in our_key_names(obj) if n not in keep]
+    if names:
+        remove_fcurves(keys, {_key_path(n) for n in names})
+        for name in names:
+            obj.shape_key_remove(keys.key_blocks[name])
 
 
 # --------------------------------------------------------------------------- frames
@@ -311,7 +368,8 @@ def copy_object(source, data, name, modifiers_applied):
 def write_frames(context, job):
     """One object per frame in a new collection, each visible from its frame to the next."""
     source = job.source
-    clear_frames(source.name)
+    previous_objects = _tagged_objects(source.name, "FRAME")
+    previous_collections = _tagged_collections(source.name)
     collection = bpy.data.collections.new(f"Morph {source.name}")
     collection[SOURCE_TAG], collection[KIND_TAG] = source.name, "FRAMES"
     context.scene.collection.children.link(collection)
@@ -339,7 +397,21 @@ def write_frames(context, job):
         if i == 0 and current < frames[0]:
             visible = True
         obj.hide_viewport = obj.hide_render = not visible
+    new_objects = list(collection.objects)
+    for obj in previous_objects:  # the new frames are complete: the previous ones go
+        _remove_object(obj)
+    for old in previous_collections:
+        bpy.data.collections.remove(old)
+    collection.name = f"Morph {source.name}"
+    for obj in new_objects:  # take the names the previous frames had
+        obj.name = obj.data.name = obj.name.rsplit(".", 1)[0] if _suffixed(obj.name) else obj.name
     return f"{len(frames)} frame objects in collection '{collection.name}'"
+
+
+def _suffixed(name):
+    """True for Blender's de-duplicated names, e.g. 'Source morph 003.001'."""
+    head, _, tail = name.rpartition(".")
+    return bool(head) and tail.isdigit() and len(tail) == 3
 
 
 # --------------------------------------------------------------------------- point cache
@@ -363,7 +435,7 @@ def write_cache(context, job):
     local = _local(source, job.positions)
     frames = job.frame_numbers
     io_pc2.write_pc2(path, local, start=float(frames[0]), sampling=1.0)
-    clear_cache(source.name)
+    previous = _tagged_objects(source.name, "CACHE")
     depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
     data = _copy_data(source, depsgraph)
     data.name = f"{source.name} morph cache"
@@ -380,6 +452,10 @@ def write_cache(context, job):
     modifier.filepath = cache_path
     modifier.frame_start = float(frames[0])
     obj.modifiers.move(len(obj.modifiers) - 1, 0)
+    for old in previous:  # the new copy is complete: the previous one goes
+        _remove_object(old)
+    obj.name = f"{source.name} Morph Cache"
+    data.name = f"{source.name} morph cache"
     return f"point cache {os.path.basename(path)} ({len(frames)} frames) on '{obj.name}'"
 
 
@@ -395,14 +471,13 @@ def _local(source, world_positions):
 def write(context, job):
     """Write a computed job's output (our earlier output of the same kind is replaced)."""
     kind = job.options["output"]
-    if kind == "SHAPE_KEYS":
-        summary = write_shape_keys(job)
-    elif kind == "FRAMES":
-        summary = write_frames(context, job)
-    elif kind == "PC2":
-        summary = write_cache(context, job)
-    else:
+    writers = {"SHAPE_KEYS": lambda: write_shape_keys(job),
+               "FRAMES": lambda: write_frames(context, job),
+               "PC2": lambda: write_cache(context, job)}
+    if kind not in writers:
         raise ValueError(f"Unknown output {kind!r}")
+    with new_ids_removed_on_error():
+        summary = writers[kind]()
     return f"Baked in world space: {summary}"
 
 

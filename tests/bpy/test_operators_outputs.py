@@ -193,3 +193,50 @@ def test_point_cache_copy_keeps_the_users_modifiers_after_the_cache(empty_scene,
     source.modifiers["Bevel"].show_viewport = False
     copy.modifiers["Bevel"].show_viewport = False
     np.testing.assert_allclose(_evaluated_world(copy), world_positions(target), atol=1e-5)
+
+
+def _fail_on_call(monkeypatch, owner, name, n):
+    """Make owner.name raise ValueError on its n-th call (a write that breaks half way)."""
+    original = getattr(owner, name)
+    calls = {"n": 0}
+
+    def failing(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == n:
+            raise ValueError("simulated failure while writing")
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(owner, name, failing)
+
+
+@pytest.mark.parametrize("output", ["SHAPE_KEYS", "FRAMES"])
+def test_a_write_failing_half_way_leaves_the_previous_bake(empty_scene, extension, monkeypatch,
+                                                           output):
+    source, target = build_scene("bending_bar")
+    _add_user_key(source)
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3, output=output)
+    before = fingerprint()
+    outputs = extension.module.blender.outputs
+    if output == "SHAPE_KEYS":
+        _fail_on_call(monkeypatch, outputs.io_mesh, "set_shape_key_positions", 3)
+    else:
+        _fail_on_call(monkeypatch, outputs, "_frame_data", 3)
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        bpy.ops.intrinsic_morph.bake(method="LINEAR", count=5, output=output)
+    assert fingerprint() == before
+    monkeypatch.undo()
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=5, output=output) == {"FINISHED"}
+
+
+def test_rebake_keeps_names_when_a_user_key_has_one_of_ours(empty_scene):
+    source, target = build_scene("bending_bar")
+    source.shape_key_add(name="Basis")
+    source.shape_key_add(name="Morph 02")  # the user's own, same name as one of ours
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3)
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3)
+    keys = source.data.shape_keys
+    ours = list(keys["intrinsic_morph_keys"])
+    assert "Morph 02" not in ours and len(ours) == 4
+    assert [k.name for k in keys.key_blocks][:2] == ["Basis", "Morph 02"]
+    assert key_positions(keys.key_blocks["Morph 02"]).tolist() == \
+        key_positions(keys.key_blocks["Basis"]).tolist()  # the user's key is untouched
