@@ -14,7 +14,8 @@
 # Paths are the same inside and outside, so tests pass absolute paths through; the command
 # starts in the caller's working directory when that is inside a bound directory. Everything
 # runs in a private mount namespace (unshare): /proc, /dev, /dev/shm, /sys, a private /tmp
-# and the binds disappear when the command ends, even if it is killed. GUI runs also get a
+# and the binds disappear when the command ends, and a killed wrapper takes every process
+# inside with it (a private PID namespace). GUI runs also get a
 # private network namespace, so concurrent Xvfb servers never share an X socket.
 set -euo pipefail
 
@@ -58,8 +59,9 @@ if [[ "$INNER" == 0 ]]; then
     args+=(--exec "${CMD[0]}" --)
     net=()
     [[ "$XVFB" == 1 ]] && net=(--net)
-    # --kill-child: if this wrapper is killed, the namespace (and its mounts) goes with it.
-    exec unshare --mount --propagation private "${net[@]}" --fork --kill-child \
+    # --pid + --kill-child: if this wrapper is killed, every process started inside (Blender,
+    # Xvfb) dies with the namespace, and so do its mounts.
+    exec unshare --mount --propagation private --pid "${net[@]}" --fork --kill-child \
         bash "${BASH_SOURCE[0]}" "${args[@]}" "$@"
 fi
 
