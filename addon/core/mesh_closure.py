@@ -217,42 +217,6 @@ def rotations_from_two_rows(rows):
     return out
 
 
-def project_rotations(m, iterations=6):
-    """Nearest rotations (polar factors) of matrices (T, 3, 3), batched.
-
-    Scaled Newton iteration X <- (zeta X + X^-T / zeta) / 2 with the cofactor inverse: a few
-    elementwise steps instead of a batched SVD. Matrices whose polar factor is a reflection
-    (det <= 0, far from any solution) fall back to the SVD with the sign fixed.
-    """
-    x = np.array(m, dtype=np.float64)
-    for _ in range(iterations):
-        c0, c1, c2 = x[..., :, 0], x[..., :, 1], x[..., :, 2]
-        cof = np.stack([np.cross(c1, c2), np.cross(c2, c0), np.cross(c0, c1)], axis=-1)
-        det = np.sum(c0 * cof[..., :, 0], axis=-1)
-        ok = det > 1e-300
-        if not np.all(ok):
-            break
-        inv_t = cof / det[..., None, None]
-        # Frobenius scaling (Higham) keeps the iteration quadratic from the first step
-        zeta = np.sqrt(np.sqrt(np.sum(inv_t * inv_t, axis=(-2, -1))
-                               / np.sum(x * x, axis=(-2, -1))))[..., None, None]
-        x_new = 0.5 * (zeta * x + inv_t / zeta)
-        change = np.max(np.abs(x_new - x))
-        x = x_new
-        if change < 1e-13:  # quadratic convergence: the next step is at rounding level
-            break
-    c0, c1, c2 = x[..., :, 0], x[..., :, 1], x[..., :, 2]
-    det = np.sum(c0 * np.cross(c1, c2), axis=-1)
-    bad = ~(np.abs(det - 1.0) < 1e-9)
-    if np.any(bad):
-        u, _, vt = np.linalg.svd(np.asarray(m, dtype=np.float64)[bad])
-        d = np.sign(np.linalg.det(u @ vt))
-        d = np.where(d == 0, 1.0, d)
-        u[..., :, 2] *= d[..., None]
-        x[bad] = u @ vt
-    return x
-
-
 class MeshClosure:
     """Least-squares closure of a triangle mesh between two keys (prepared once, solved per f).
 

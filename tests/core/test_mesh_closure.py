@@ -6,8 +6,8 @@ import pytest
 from addon.core import marching
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit
-from addon.core.mesh_closure import (MeshClosure, local_edges_from_lengths, project_rotations,
-                                     side_lengths)
+from addon.core.mesh_closure import (MeshClosure, graph_centres, local_edges_from_lengths,
+                                     rotations_from_two_rows, side_lengths)
 from addon.core.quality import quality_report
 
 
@@ -82,14 +82,34 @@ def test_local_edges_rebuild_the_triangle():
     assert np.all(local[:, 1, 1] >= 0)
 
 
-def test_project_rotations_is_the_polar_factor():
+def test_rotations_from_two_rows_is_the_polar_factor():
+    """The two rows become the nearest orthonormal pair (thin SVD U V^T), the third their
+    cross product: a proper rotation."""
     rng = np.random.default_rng(1)
     q = rng.standard_normal((50, 4))
     rot = matrix_from_quat(q / np.linalg.norm(q, axis=1, keepdims=True))
-    m = rot + 0.2 * rng.standard_normal((50, 3, 3))
-    u, _, vt = np.linalg.svd(m)
-    assert np.all(np.linalg.det(u @ vt) > 0)  # no reflections at this noise level
-    assert np.allclose(project_rotations(m), u @ vt, atol=1e-10)
+    rows = rot[:, :2] + 0.2 * rng.standard_normal((50, 2, 3))
+    out = rotations_from_two_rows(rows)
+    u, _, vt = np.linalg.svd(np.swapaxes(rows, 1, 2), full_matrices=False)  # (50, 3, 2)
+    nearest = np.swapaxes(u @ vt, 1, 2)
+    assert np.allclose(out[:, :2], nearest, atol=1e-10)
+    assert np.allclose(out @ np.swapaxes(out, 1, 2), np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(out), 1.0)
+    degenerate = rotations_from_two_rows(np.zeros((1, 2, 3)))
+    assert np.allclose(degenerate, np.eye(3))
+
+
+def test_graph_centres_halve_the_depth_of_a_path():
+    n = 11
+    rows = np.r_[np.arange(n - 1), np.arange(1, n)]
+    cols = np.r_[np.arange(1, n), np.arange(n - 1)]
+    # two components: a path of 11 nodes and one of 5 nodes (15 .. 19), 11 .. 14 alone
+    rows2, cols2 = rows[rows < 4] + 15, cols[rows < 4] + 15
+    rows2 = np.r_[rows2, np.arange(16, 20)]
+    cols2 = np.r_[cols2, np.arange(15, 19)]
+    labels = np.r_[np.zeros(n, int), 1, 2, 3, 4, np.full(5, 5)]
+    centres = graph_centres(np.r_[rows, rows2], np.r_[cols, cols2], 20, labels, 6)
+    assert centres.tolist() == [5, 11, 12, 13, 14, 17]
 
 
 @pytest.mark.parametrize("f", [0.0, 1.0])
