@@ -9,8 +9,11 @@ analogue of the polygon closure (19.3.2). Two sparse least-squares solves per in
    R_kl = F_k^T F_l of each key is interpolated by quaternion slerp (shortest arc). Relative
    rotations of neighbours are small even when a limb swings 270 degrees, which is why this
    beats per-triangle rotation interpolation. Solve ``min sum ||F_l - F_k R_kl(f)||^2`` with
-   one anchor triangle per component held fixed: a connection Laplacian, SPD, solved by PCG
-   for the three rows of F at once, then each F is projected onto SO(3) (polar factor).
+   one anchor triangle per edge-connected component held at the identity: a connection
+   Laplacian, SPD, solved by PCG for two rows of F (the rows decouple; the third is their
+   cross product), then the nearest rotation (closed-form polar factor). Warm start: the
+   relative rotations chained along a breadth-first tree; preconditioner: the multigrid of
+   the triangles' graph Laplacian, applied in the warm start's frames.
 2. Positions. Each triangle's edge vectors in its own frame are rebuilt from its three side
    lengths, interpolated linearly (so the triangle inequality holds at every f).
    Solve ``min sum_k sum_(a,b) ||x_b - x_a - F_k e_ab(f)||^2`` with one vertex per component
@@ -18,10 +21,11 @@ analogue of the polygon closure (19.3.2). Two sparse least-squares solves per in
    multigrid preconditioner, per ``MeshClosure``).
 
 At f = 0 and 1 every least-squares residual can be zero, so a solve warm-started from an exact
-guess (the marching result is exact at the keys) stops at once and returns the key; nothing
-special-cases f. Only intrinsic quantities enter, so the result does not depend on the keys'
-position or orientation; it comes back in the placement of ``initial`` when given (each
-component rigidly fitted to it), else in an arbitrary one, and ``mesh.py`` places it.
+guess (the marching result, or the trees: both exact at the keys) stops at once and returns
+the key; nothing special-cases f. Only intrinsic quantities enter, so the result does not
+depend on the keys' position or orientation. Separate components are placed relative to the
+largest one from the keys; the whole comes back fitted rigidly to ``initial`` when given
+(else in an arbitrary placement), and ``mesh.py`` places it by the anchor.
 """
 
 import numpy as np
