@@ -141,24 +141,25 @@ def mesh_blender(options, v0, v1, faces, anchor_index):
     return blender, blend
 
 
-class PolylineBlender:
-    """In-betweens of a faceless chain or ring of edges by the polygon engine (19.2, 19.3)."""
+class ChainBlender:
+    """In-betweens of a faceless chain or ring of edges by the polygon engine (19.2, 19.3).
+
+    The keys are encoded once (``core.polygon.PolylineBlender``); each frame only decodes.
+    """
 
     def __init__(self, v0, v1, order, closed, options, anchor_index):
-        from ..core import blend_polyline
+        from ..core.polygon import PolylineBlender
 
-        self.v0, self.v1, self.order, self.closed = v0, v1, order, closed
-        self.blend_polyline, self.options = blend_polyline, options
         # The anchor is a vertex index; the polygon engine counts along the chain.
-        self.anchor_index = int(np.flatnonzero(order == anchor_index)[0])
+        chain_anchor = int(np.flatnonzero(order == anchor_index)[0])
         self.inverse = np.argsort(order)
+        self.engine = PolylineBlender(
+            v0[order], v1[order], closed=closed, closure=options["closure"],
+            blend=blend_spec(options), anchor=ANCHOR_SPECS[options["anchor"]],
+            anchor_index=chain_anchor)
 
     def at(self, t):
-        o = self.options
-        points = self.blend_polyline(
-            self.v0[self.order], self.v1[self.order], float(t), closed=self.closed,
-            closure=o["closure"], blend=blend_spec(o), anchor=ANCHOR_SPECS[o["anchor"]],
-            anchor_index=self.anchor_index)
+        points = self.engine.at(float(t))
         return np.asarray(points, dtype=np.float64).reshape(-1, 3)[self.inverse]
 
 
@@ -302,7 +303,7 @@ def prepare_job(context, options):
         if options["method"] == "LINEAR":
             blender = LinearBlender(v0, v1, blend)
         else:
-            blender = PolylineBlender(v0, v1, order, closed, options, anchor)
+            blender = ChainBlender(v0, v1, order, closed, options, anchor)
     else:
         blender, blend = mesh_blender(options, v0, v1, faces, anchor)
     return BakeJob(source, target, options, v0, v1, faces, times, frames, blender, blend)
