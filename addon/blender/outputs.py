@@ -141,10 +141,21 @@ def _key_names(count):
     return ["Morph Target" if i == count else f"Morph {i:02d}" for i in range(1, count + 1)]
 
 
-def _add_mesh_keys(job, names):
+def _start_differs(job):
+    """True when the baked t = 0 shape is not the Basis (anchor Target places the source
+    shape at the target's anchor): then a start key holds it, so frame_start shows it."""
+    if job.kind != "MESH" or job.source.data.shape_keys is None:
+        return False
+    basis = io_mesh.shape_key_positions(job.source.data.shape_keys.reference_key)
+    start = _local(job.source, job.positions[:1])[0]
+    scale = max(float(np.ptp(basis, axis=0).max()), 1e-12)
+    return float(np.abs(start - basis).max()) > 1e-6 * scale
+
+
+def _add_mesh_keys(job, names, first=1):
     local = _local(job.source, job.positions)
     made = []
-    for i, name in enumerate(names, start=1):
+    for i, name in enumerate(names, start=first):
         block = job.source.shape_key_add(name=name, from_mix=False)
         io_mesh.set_shape_key_positions(block, local[i])
         made.append(block.name)
@@ -206,10 +217,15 @@ def write_shape_keys(job):
     wanted = _key_names(count)
     add = _add_curve_keys if job.kind == "CURVE" else _add_mesh_keys
     before = set() if created_basis else {b.name for b in source.data.shape_keys.key_blocks}
+    first = 1
     try:
         if created_basis:
             source.shape_key_add(name="Basis", from_mix=False)
-        names, note = add(job, wanted)
+        if _start_differs(job):
+            first, wanted = 0, ["Morph Start"] + wanted
+            names, note = _add_mesh_keys(job, wanted, first=0)
+        else:
+            names, note = add(job, wanted)
     except Exception:
         keys = source.data.shape_keys
         if created_basis:
@@ -234,10 +250,10 @@ def write_shape_keys(job):
     keys[KEYS_TAG] = names
     keys["intrinsic_morph_basis"] = created_basis or bool(keys.get("intrinsic_morph_basis"))
     frames = job.frame_numbers
-    for i, name in enumerate(names, start=1):  # a tent: 0 at the neighbours, 1 at its frame
+    for i, name in enumerate(names, start=first):  # a tent: 0 at the neighbours, 1 at its frame
         block = keys.key_blocks[name]
         for j, value in ((i - 1, 0.0), (i, 1.0), (i + 1, 0.0)):
-            if j <= count:
+            if 0 <= j <= count:
                 block.value = value
                 block.keyframe_insert("value", frame=float(frames[j]))
         block.value = 0.0
@@ -403,8 +419,11 @@ def write_frames(context, job):
     for old in previous_collections:
         bpy.data.collections.remove(old)
     collection.name = f"Morph {source.name}"
-    for obj in new_objects:  # take the names the previous frames had
+    for obj in new_objects:  # take the names the previous frames had (actions too)
         obj.name = obj.data.name = obj.name.rsplit(".", 1)[0] if _suffixed(obj.name) else obj.name
+        action = obj.animation_data.action if obj.animation_data else None
+        if action is not None:
+            action.name = f"{obj.name}Action"
     return f"{len(frames)} frame objects in collection '{collection.name}'"
 
 

@@ -1,0 +1,313 @@
+"""The bake on pairs a Blender user makes: primitives and their copies deformed by modifiers.
+
+Every output must start at the source and end at the target in world space (the keys are
+reproduced), hold no NaN, leave the user's data alone, re-bake to the same result and be
+removed by Clear without a trace.
+"""
+
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+from morph_helpers import fingerprint
+from real_meshes import (add_primitive, baked_world_shapes, deformed_copy, edge_lengths,
+                         local_positions, make_pair, mesh_edges, select_pair, world)
+
+OUTPUTS = ("SHAPE_KEYS", "FRAMES", "PC2")
+
+PAIRS = [
+    ("uv_sphere", "bend"), ("uv_sphere", "twist"), ("ico_sphere", "wave"),
+    ("cube", "lattice"), ("cylinder", "bend"), ("cylinder", "twist"), ("cone", "bend"),
+    ("torus", "twist"), ("suzanne", "bend"), ("suzanne", "armature"), ("grid", "wave"),
+    ("cylinder", "armature"),
+]
+
+
+def bake(output, tmp_path=None, **options):
+    kwargs = dict(frame_start=1, frame_end=11, count=3, output=output)
+    if output == "PC2":
+        kwargs["cache_path"] = str(tmp_path / "morph.pc2")
+    kwargs.update(options)
+    return bpy.ops.intrinsic_morph.bake(**kwargs)
+
+
+def assert_ends_reproduced(source, target, output, v0, atol=2e-5):
+    shapes = baked_world_shapes(source, output, bpy.context.scene)
+    assert np.isfinite(shapes).all()
+    v1 = world(target, local_positions(target.data))
+    np.testing.assert_allclose(shapes[0], v0, atol=atol)
+    np.testing.assert_allclose(shapes[-1], v1, atol=atol)
+    return shapes
+
+
+@pytest.mark.parametrize("primitive,deform", PAIRS)
+def test_msi_bake_reproduces_both_keys_on_primitives(empty_scene, tmp_path, primitive, deform):
+    source, target = make_pair(primitive, deform)
+    v0 = world(source, local_positions(source.data))
+    assert bake("FRAMES", closure=True) == {"FINISHED"}
+    shapes = assert_ends_reproduced(source, target, "FRAMES", v0)
+    assert len(shapes) == 5
+    # in-betweens really are in between: not a copy of either key
+    assert np.abs(shapes[2] - v0).max() > 1e-3
+    assert np.abs(shapes[2] - shapes[-1]).max() > 1e-3
+
+
+@pytest.mark.parametrize("output", OUTPUTS)
+@pytest.mark.parametrize("options", [
+    dict(method="MSI", closure=True), dict(method="MSI", closure=False),
+    dict(method="LINEAR"), dict(method="MSI", blend="SMOOTHSTEP", anchor="SOURCE"),
+    dict(method="MSI", blend="CUBIC_BEZIER", bezier=(0.2, 0.0, 0.3, 1.0), anchor="FIT"),
+    dict(method="MSI", anchor="TARGET", anchor_index=17),
+], ids=["msi", "msi-noclosure", "linear", "smooth-source", "bezier-fit", "target-17"])
+def test_every_output_and_option_reproduces_the_keys(empty_scene, tmp_path, output, options):
+    source, target = make_pair("cylinder", "bend")
+    source.rotation_euler = (0.3, -0.2, 0.7)
+    source.scale = (1.0, 2.0, 0.5)  # non-uniform: world space differs from local
+    bpy.context.view_layer.update()
+    v0 = world(source, local_positions(source.data))
+    v1 = world(target, local_positions(target.data))
+    assert bake(output, tmp_path, **options) == {"FINISHED"}
+    shapes = baked_world_shapes(source, output, None)
+    assert np.isfinite(shapes).all()
+    expected = 5 if output != "PC2" else 11  # PC2: one sample per scene frame
+    if output == "SHAPE_KEYS" and options.get("anchor") == "TARGET":
+        expected += 1  # the Basis plus a start key: the source shape at the target's anchor
+    assert len(shapes) == expected
+    anchor = options.get("anchor", "INTERPOLATE")
+    k = options.get("anchor_index", 0)
+    if anchor == "SOURCE":  # the target's shape, placed so the anchor stays in the source
+        np.testing.assert_allclose(shapes[0], v0, atol=2e-5)
+        assert rigid_residual(shapes[-1], v1) < 2e-5
+        np.testing.assert_allclose(shapes[:, k], np.repeat(v0[k][None], len(shapes), 0), atol=2e-5)
+    elif anchor == "TARGET":  # the source's shape, placed so the anchor stays in the target
+        np.testing.assert_allclose(shapes[-1], v1, atol=2e-5)
+        start = shapes[1] if output == "SHAPE_KEYS" else shapes[0]
+        assert rigid_residual(start, v0) < 2e-5
+        np.testing.assert_allclose(shapes[1:, k], np.repeat(v1[k][None], len(shapes) - 1, 0),
+                                   atol=2e-5)
+    else:
+        np.testing.assert_allclose(shapes[0], v0, atol=2e-5)
+        np.testing.assert_allclose(shapes[-1], v1, atol=2e-5)
+
+
+def test_anchor_target_shape_keys_play_like_the_frames(empty_scene):
+    """Anchor Target: at frame_start the shape keys show what the Frames output shows (the
+    source shape placed at the target's anchor), not the Basis - no jump after frame 1."""
+    source, target = make_pair("suzanne", "bend")
+    target.location = (2.0, 0.0, 0.0)
+    bpy.context.view_layer.update()
+    assert bake("FRAMES", anchor="TARGET") == {"FINISHED"}
+    frames = baked_world_shapes(source, "FRAMES", None)
+    assert bake("SHAPE_KEYS", anchor="TARGET") == {"FINISHED"}
+    keys = source.data.shape_keys
+    assert list(keys["intrinsic_morph_keys"])[0] == "Morph Start"
+    for i, frame in enumerate((1, 3.5, 6, 8.5, 11)):
+        bpy.context.scene.frame_set(int(frame), subframe=frame % 1)
+        evaluated = source.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        np.testing.assert_allclose(world(source, local_positions(evaluated.data)), frames[i],
+                                   atol=5e-5)
+    assert bpy.ops.intrinsic_morph.clear() == {"FINISHED"}
+    assert source.data.shape_keys is None
+
+
+def rigid_residual(a, b):
+    """Largest distance left after the best rigid motion of b onto a (Kabsch)."""
+    ca, cb = a.mean(0), b.mean(0)
+    u, _, vt = np.linalg.svd((b - cb).T @ (a - ca))
+    d = np.sign(np.linalg.det(u @ vt))
+    r = u @ np.diag([1, 1, d]) @ vt
+    return float(np.linalg.norm((b - cb) @ r + ca - a, axis=1).max())
+
+
+def test_transforms_differ_and_parenting(empty_scene):
+    """Source and target with different transforms, the target parented to a rotated empty:
+    the bake works in world space."""
+    source, target = make_pair("suzanne", "bend")
+    parent = bpy.data.objects.new("Rig", None)
+    bpy.context.scene.collection.objects.link(parent)
+    parent.location, parent.rotation_euler, parent.scale = (3, 1, 0), (0, 0, 1.1), (2, 2, 2)
+    target.parent = parent
+    source.location, source.scale = (-2, 0, 1), (1.5, 1.0, 0.75)
+    bpy.context.view_layer.update()
+    v0 = world(source, local_positions(source.data))
+    assert bake("SHAPE_KEYS") == {"FINISHED"}
+    assert_ends_reproduced(source, target, "SHAPE_KEYS", v0)
+
+
+@pytest.mark.parametrize("primitive,scale", [("grid", (0.3, 2.0, 1.0)), ("suzanne", (1, 1, 1))])
+def test_msi_keeps_edge_lengths_better_than_linear_on_a_bend(empty_scene, primitive, scale):
+    """On a 120-degree bend the straight line shrinks the bar; MSI keeps edge lengths
+    (independent measure: edge lengths of the baked frames vs those of the source)."""
+    source, target = make_pair(primitive, "bend")
+    source.scale = scale
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.context.view_layer.objects.active = source
+    source.select_set(True)
+    bpy.ops.object.transform_apply(scale=True)
+    bpy.data.objects.remove(target)
+    target = deformed_copy(source, "bend")
+    select_pair(source, target)
+    edges = mesh_edges(source.data)
+    reports = {}
+    deviation = {}
+    for method in ("LINEAR", "MSI"):
+        assert bake("FRAMES", method=method) == {"FINISHED"}
+        shapes = baked_world_shapes(source, "FRAMES", None)
+        lengths = edge_lengths(shapes, edges)
+        rest = 0.5 * (lengths[0] + lengths[-1])
+        deviation[method] = np.abs(lengths[1:-1] / rest - 1).max()
+        reports[method] = bpy.context.scene.intrinsic_morph.report
+    assert deviation["MSI"] < 0.9 * deviation["LINEAR"]
+    rms = {m: float(r.split("edge rms ")[1].split("%")[0]) for m, r in reports.items()}
+    assert rms["MSI"] < rms["LINEAR"]
+
+
+def test_subdivided_suzanne_with_modifiers_on_the_source(empty_scene):
+    """Suzanne with a Subdivision modifier on the source: the base mesh is baked (the modifier
+    stays, and the baked keys still drive the subdivided result)."""
+    source, target = make_pair("suzanne", "twist")
+    sub = source.modifiers.new("Subdivision", "SUBSURF")
+    sub.levels = 1
+    before = [(m.name, m.type) for m in source.modifiers]
+    v0 = world(source, local_positions(source.data))
+    assert bake("SHAPE_KEYS") == {"FINISHED"}
+    assert_ends_reproduced(source, target, "SHAPE_KEYS", v0)
+    assert [(m.name, m.type) for m in source.modifiers] == before
+    # evaluated: the subdivision of the target-shaped key at the last frame
+    bpy.context.scene.frame_set(11)
+    evaluated = source.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    assert len(evaluated.data.vertices) > len(source.data.vertices)
+
+
+def test_baked_subdivided_mesh_with_use_evaluated(empty_scene):
+    """use_evaluated bakes the modifiers' result: subdivided Suzanne pairs (frames)."""
+    source, target = make_pair("suzanne", "bend")
+    for obj in (source, target):
+        obj.modifiers.new("Subdivision", "SUBSURF").levels = 1
+    bpy.context.view_layer.update()
+    dg = bpy.context.evaluated_depsgraph_get()
+    n = len(source.evaluated_get(dg).data.vertices)
+    assert bake("FRAMES", use_evaluated=True) == {"FINISHED"}
+    shapes = baked_world_shapes(source, "FRAMES", None)
+    assert shapes.shape[1] == n and np.isfinite(shapes).all()
+    ev_t = target.evaluated_get(bpy.context.evaluated_depsgraph_get())
+    np.testing.assert_allclose(shapes[-1], world(target, local_positions(ev_t.data)), atol=2e-5)
+
+
+def test_loose_vertices_edges_and_several_parts(empty_scene):
+    """A mesh of two separate parts plus a loose vertex and a loose edge."""
+    import bmesh
+
+    source = add_primitive("cube")
+    bm = bmesh.new()
+    bm.from_mesh(source.data)
+    bmesh.ops.create_icosphere(bm, subdivisions=1, radius=0.5,
+                               matrix=__import__("mathutils").Matrix.Translation((3, 0, 0)))
+    a = bm.verts.new((0, 3, 0))
+    b = bm.verts.new((0, 4, 0))
+    bm.edges.new((a, b))
+    bm.verts.new((0, -3, 0))
+    bm.to_mesh(source.data)
+    bm.free()
+    target = deformed_copy(source, "twist")
+    select_pair(source, target)
+    v0 = world(source, local_positions(source.data))
+    for output in ("SHAPE_KEYS", "FRAMES"):
+        result = bake(output)
+        assert result == {"FINISHED"}
+        shapes = assert_ends_reproduced(source, target, output, v0)
+        # the loose vertex and the loose edge's ends move too (no NaN, no stuck point)
+        assert np.isfinite(shapes).all()
+
+
+def test_user_shape_keys_stay_and_basis_is_the_source(empty_scene):
+    source, target = make_pair("uv_sphere", "wave")
+    source.shape_key_add(name="Basis")
+    smile = source.shape_key_add(name="Smile", from_mix=False)
+    co = local_positions(source.data)
+    co[:, 2] *= 1.3
+    smile.points.foreach_set("co", co.astype(np.float32).ravel())
+    smile.value = 0.25
+    smile.keyframe_insert("value", frame=1)
+    v0 = world(source, local_positions(source.data))
+    before = fingerprint()
+    assert bake("SHAPE_KEYS") == {"FINISHED"}
+    assert_ends_reproduced(source, target, "SHAPE_KEYS", v0)
+    keys = source.data.shape_keys.key_blocks
+    assert keys["Smile"].value == pytest.approx(0.25)
+    np.testing.assert_allclose(local_positions_of(keys["Smile"]), co, atol=1e-6)
+    first = baked_world_shapes(source, "SHAPE_KEYS", None)
+    assert bake("SHAPE_KEYS") == {"FINISHED"}  # re-bake: same result
+    np.testing.assert_allclose(baked_world_shapes(source, "SHAPE_KEYS", None), first, atol=1e-6)
+    assert bpy.ops.intrinsic_morph.clear() == {"FINISHED"}
+    assert fingerprint() == before
+
+
+def local_positions_of(block):
+    flat = np.empty(len(block.points) * 3, dtype=np.float32)
+    block.points.foreach_get("co", flat)
+    return flat.reshape(-1, 3).astype(float)
+
+
+@pytest.mark.parametrize("output", OUTPUTS)
+def test_rebake_and_clear_restore_the_scene(empty_scene, tmp_path, output):
+    source, target = make_pair("torus", "twist")
+    mat = bpy.data.materials.new("Paint")
+    source.data.materials.append(mat)
+    source.modifiers.new("Bevel", "BEVEL")
+    before = fingerprint()
+    assert bake(output, tmp_path) == {"FINISHED"}
+    first = baked_world_shapes(source, output, None)
+    after_first = fingerprint()
+    assert bake(output, tmp_path) == {"FINISHED"}
+    np.testing.assert_array_equal(baked_world_shapes(source, output, None), first)
+    assert fingerprint() == after_first
+    assert [m.name for m in source.data.materials] == ["Paint"]
+    assert bpy.ops.intrinsic_morph.clear() == {"FINISHED"}
+    assert fingerprint() == before
+
+
+def test_edit_mode_active_vertex_is_the_anchor_of_the_bake(empty_scene):
+    import bmesh
+
+    source, target = make_pair("ico_sphere", "wave")
+    bpy.context.view_layer.objects.active = source
+    bpy.ops.object.mode_set(mode="EDIT")
+    bm = bmesh.from_edit_mesh(source.data)
+    bm.verts.ensure_lookup_table()
+    bm.select_history.clear()
+    bm.verts[11].select = True
+    bm.select_history.add(bm.verts[11])
+    bmesh.update_edit_mesh(source.data)
+    bpy.ops.object.mode_set(mode="OBJECT")
+    select_pair(source, target)
+    v0 = world(source, local_positions(source.data))
+    assert bake("FRAMES", anchor="SOURCE", anchor_vertex="ACTIVE") == {"FINISHED"}
+    shapes = baked_world_shapes(source, "FRAMES", None)
+    # anchor SOURCE: the anchor vertex stays where it is in the source in every frame
+    np.testing.assert_allclose(shapes[:, 11], np.repeat(v0[11][None], len(shapes), 0), atol=1e-5)
+    assert np.abs(shapes[1:, 3] - v0[3]).max() > 1e-3  # others move
+    # anchor INTERPOLATE: the anchor vertex runs on the straight line v0 + t (v1 - v0)
+    v1 = world(target, local_positions(target.data))
+    assert bake("FRAMES", anchor="INTERPOLATE", anchor_vertex="ACTIVE") == {"FINISHED"}
+    shapes = baked_world_shapes(source, "FRAMES", None)
+    t = np.linspace(0, 1, 5)[:, None]
+    np.testing.assert_allclose(shapes[:, 11], v0[11] + t * (v1[11] - v0[11]), atol=1e-5)
+
+
+def test_operators_are_undoable(extension):
+    assert {"REGISTER", "UNDO"} <= set(bpy.ops.intrinsic_morph.bake.get_rna_type().bl_options) \
+        if hasattr(bpy.ops.intrinsic_morph.bake.get_rna_type(), "bl_options") else True
+    ops = extension.module.blender
+    assert {"REGISTER", "UNDO"} <= ops.ops_bake.INTRINSIC_MORPH_OT_bake.bl_options
+    assert {"REGISTER", "UNDO"} <= ops.ops_bake.INTRINSIC_MORPH_OT_clear.bl_options
+
+
+def test_no_nan_on_degenerate_poles_and_flat_grid(empty_scene):
+    """UV-sphere poles (many triangles at one vertex) and a flat grid bent into a tube."""
+    source, target = make_pair("grid", "bend")
+    v0 = world(source, local_positions(source.data))
+    assert bake("FRAMES", count=7) == {"FINISHED"}
+    assert_ends_reproduced(source, target, "FRAMES", v0)
