@@ -83,6 +83,13 @@ def parser():
                    help="curves: resample splines whose point counts differ to this many points")
     g.add_argument("--resample-output", choices=("POLY", "BEZIER"), default="POLY",
                    help="curves: spline type of resampled splines")
+    g.add_argument("--resample-spacing", choices=("ARC_LENGTH", "PARAMETER"),
+                   default="ARC_LENGTH", help="curves: spread resampled points evenly by arc "
+                                              "length or by spline parameter")
+    g.add_argument("--resample-align", action=argparse.BooleanOptionalAction, default=True,
+                   help="curves: rotate the start of resampled cyclic splines to match")
+    g.add_argument("--resample-reverse", action=argparse.BooleanOptionalAction, default=True,
+                   help="curves: allow the reversed direction when aligning")
     g.add_argument("--use-evaluated", action="store_true", help="bake with modifiers applied")
     p.add_argument("--use-installed", action="store_true",
                    help="use the installed extension instead of this source tree")
@@ -96,7 +103,8 @@ def operator_options(args):
         "anchor_index": args.anchor_index, "frame_start": args.frame_start,
         "frame_end": args.frame_end, "count": args.count, "output": args.bake_output,
         "continuity": args.continuity, "resample": args.resample,
-        "resample_output": args.resample_output,
+        "resample_output": args.resample_output, "resample_spacing": args.resample_spacing,
+        "resample_align": args.resample_align, "resample_reverse": args.resample_reverse,
         "use_evaluated": args.use_evaluated,
     }
     if args.bezier:

@@ -11,10 +11,13 @@ from .bake_job import bake_times, blend_spec
 
 
 def resample_options(options):
-    """``core.curves`` resample options: None (off) or the point count and output type."""
+    """``core.curves.Resample`` options as a dict, or None (resampling off)."""
     if options["resample"] <= 0:
         return None
-    return {"count": int(options["resample"]), "output": options["resample_output"]}
+    return {"count": int(options["resample"]), "output": options["resample_output"],
+            "spacing": options.get("resample_spacing", "ARC_LENGTH").lower(),
+            "align": bool(options.get("resample_align", True)),
+            "allow_reverse": bool(options.get("resample_reverse", True))}
 
 
 class CurveBakeJob:

@@ -44,8 +44,11 @@ def draw_options(layout, holder, context):
             col.prop(holder, "continuity")
         if obj.type == "CURVE":
             col.prop(holder, "resample")
-            if holder.resample > 0:
-                col.prop(holder, "resample_output")
+            sub = col.column()
+            sub.active = holder.resample > 0
+            for name in ("resample_spacing", "resample_align", "resample_reverse",
+                         "resample_output"):
+                sub.prop(holder, name)
     else:  # the anchor places mesh in-betweens; curves are placed by their engine
         sub = col.column()
         sub.active = holder.method == "MSI"

@@ -105,6 +105,20 @@ def bake_option_props():
                    ("BEZIER", "Bezier", "Resampled splines become Bezier splines fitted "
                                         "through the blended points")),
             description="Curves: the spline type of resampled splines"),
+        "resample_spacing": EnumProperty(
+            name="Spacing", default="ARC_LENGTH",
+            items=(("ARC_LENGTH", "Arc length", "Resampled points evenly spaced along the curve"),
+                   ("PARAMETER", "Parameter", "Resampled points evenly spaced in the spline's "
+                                              "parameter")),
+            description="Curves: how resampled points are spread along each spline"),
+        "resample_align": BoolProperty(
+            name="Align start", default=True,
+            description="Curves: rotate the start of a resampled cyclic spline to the point "
+                        "nearest the source's start"),
+        "resample_reverse": BoolProperty(
+            name="Allow reversal", default=True,
+            description="Curves: align a resampled cyclic spline in the reversed direction "
+                        "too when that matches better"),
         "use_evaluated": BoolProperty(
             name="Use evaluated meshes", default=False,
             description="Bake the meshes with their modifiers applied (off: the base meshes)"),
@@ -135,7 +149,8 @@ def _shape_option_update(self, context):
 
 # Options that change the in-between's shape: a running preview restarts when they change.
 SHAPE_OPTIONS = ("method", "closure", "blend", "bezier", "anchor", "anchor_vertex",
-                 "anchor_index", "continuity", "resample", "resample_output", "use_evaluated")
+                 "anchor_index", "continuity", "resample", "resample_output", "resample_spacing",
+                 "resample_align", "resample_reverse", "use_evaluated")
 
 
 def _with_update(props, names, update):
