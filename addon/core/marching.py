@@ -68,6 +68,12 @@ CENTRE_SWEEPS = 4
 #: a degenerate root has no frame.
 ROOT_MIN = 0.05
 
+#: Frame edges shorter than this fraction of the shape's scale (the longest marching step
+#: or root side, an intrinsic length: the same in encoding and decoding) count as zero.
+#: Coincident vertices decode a few ulps apart, and a frame built on that rounding noise
+#: would differ between encoding and decoding.
+EDGE_FLOOR_REL = 1e-10
+
 
 @dataclass(frozen=True)
 class MarchingPlan:
@@ -146,9 +152,10 @@ def lerp_spherical(s0, s1, f):
     return out
 
 
-def fallback_frames(rot, valid, x_new, ref):
+def fallback_frames(rot, valid, x_new, ref, min_length=0.0):
     """Replace undefined frames (``valid`` False) by the reference frame ``ref``, turned to
-    the new X axis where it is defined: X = unit(x_new) (ref's X if x_new = 0), Z = ref's Z
+    the new X axis where it is defined: X = unit(x_new) (ref's X if |x_new| <= min_length),
+    Z = ref's Z
     made perpendicular to X (ref's Y if Z is nearly along X), Y = Z x X.
 
     rot (k, 3, 3), valid (k,), x_new (k, 3), ref (k, 3, 3) or (3, 3). Returns a new array.
@@ -160,7 +167,8 @@ def fallback_frames(rot, valid, x_new, ref):
     ref_b = np.broadcast_to(ref, rot.shape)[bad]
     xn = x_new[bad]
     xl = np.linalg.norm(xn, axis=1)
-    x = np.where((xl > 0)[:, None], xn / np.where(xl > 0, xl, 1.0)[:, None], ref_b[:, :, 0])
+    has_x = xl > min_length
+    x = np.where(has_x[:, None], xn / np.where(has_x, xl, 1.0)[:, None], ref_b[:, :, 0])
     z = ref_b[:, :, 2] - np.sum(ref_b[:, :, 2] * x, axis=1)[:, None] * x
     y_alt = ref_b[:, :, 1] - np.sum(ref_b[:, :, 1] * x, axis=1)[:, None] * x
     use_alt = np.linalg.norm(z, axis=1) < 0.5
@@ -439,10 +447,24 @@ def _position_maps(plan):
     return pos, root_of
 
 
-def _placing_frames(plan, p, root_rot, rows, rot, valid, maps=None):
+def _length_floor(rho, root_shape):
+    """Length below which a frame edge counts as zero (see ``EDGE_FLOOR_REL``)."""
+    scale = max(float(np.max(rho, initial=0.0)), float(np.max(root_shape[:, :2], initial=0.0)))
+    return EDGE_FLOOR_REL * scale
+
+
+def _frames_checked(a, b, c, floor):
+    """``frames.frame_from_points`` with edges of at most ``floor`` counting as degenerate."""
+    rot, valid = frames.frame_from_points(a, b, c)
+    valid &= (np.linalg.norm(b - a, axis=-1) > floor) & (np.linalg.norm(c - b, axis=-1) > floor)
+    return rot, valid
+
+
+def _placing_frames(plan, p, root_rot, rows, rot, valid, maps=None, floor=0.0):
     """Resolve undefined frames of marched vertices ``rows`` (positions in ``order``): the
     frame of C's own triangle, or the first defined one up the chain (a vectorized loop up
-    the chains, a few steps). ``maps``: ``_position_maps(plan)``, if already at hand."""
+    the chains, a few steps). ``maps``: ``_position_maps(plan)``, if already at hand.
+    ``floor``: edges this short count as zero (``_length_floor``)."""
     pos, root_of = _position_maps(plan) if maps is None else maps
     rot = rot.copy()
     b, c = p[plan.parents[rows, 1]], p[plan.parents[rows, 2]]
@@ -459,16 +481,16 @@ def _placing_frames(plan, p, root_rot, rows, rot, valid, maps=None):
             break
         prow = pos[v]
         A, B, C = (p[plan.parents[prow, k]] for k in range(3))
-        fr, ok = frames.frame_from_points(A, B, C)
+        fr, ok = _frames_checked(A, B, C, floor)
         ref[todo[ok]] = fr[ok]
         todo = todo[~ok]
         vertex[todo] = plan.parents[prow[~ok], 2]
         # (an undefined frame up the chain is itself turned onto its X; C's own placing frame
         # is then the first defined one above it: the same in encode and decode)
-    return fallback_frames(rot, valid, c - b, ref)
+    return fallback_frames(rot, valid, c - b, ref, floor)
 
 
-def _local_coordinates(plan, p, rf):
+def _local_coordinates(plan, p, rf, floor):
     """Coordinates (M, 3) of each marched vertex in its frame <A, B, C>.
 
     The frame of ``frames.frame_from_points`` (X = unit(C - B), Z = unit(e1 x e2), the same
@@ -484,7 +506,9 @@ def _local_coordinates(plan, p, rf):
     zx, zy, zz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
     v2 = vx * vx + vy * vy + vz * vz
     z2 = zx * zx + zy * zy + zz * zz
-    ok = z2 > tolerances.COLLINEAR_SIN ** 2 * (ux * ux + uy * uy + uz * uz) * v2
+    u2 = ux * ux + uy * uy + uz * uz
+    ok = (z2 > tolerances.COLLINEAR_SIN ** 2 * u2 * v2) & (u2 > floor * floor) \
+        & (v2 > floor * floor)
     iv = 1.0 / np.sqrt(np.where(ok, v2, 1.0))
     iz = 1.0 / np.sqrt(np.where(ok, z2, 1.0))
     # Y = Z x X = (z x e2) / (|z| |e2|)
@@ -495,8 +519,8 @@ def _local_coordinates(plan, p, rf):
     if not ok.all():
         bad = np.flatnonzero(~ok)
         pts = [p[plan.parents[bad, k]] for k in range(3)]
-        rot, valid = frames.frame_from_points(*pts)
-        rot = _placing_frames(plan, p, rf, bad, rot, valid)
+        rot, _ = frames.frame_from_points(*pts)
+        rot = _placing_frames(plan, p, rf, bad, rot, np.zeros(bad.size, bool), floor=floor)
         local[bad] = np.einsum("nji,nj->ni", rot, p[plan.order[bad]] - pts[2])
     return local
 
@@ -506,9 +530,11 @@ def encode(plan, p):
     p = _check_key(plan, p)
     roots = plan.roots
     rf = root_frames(p, roots)
-    local = _local_coordinates(plan, p, rf)
     r0, r1, r2 = (p[roots[:, k]] for k in range(3))
     e1, e2 = r1 - r0, r2 - r0
+    rho = np.linalg.norm(p[plan.order] - p[plan.parents[:, 2]], axis=1)
+    floor = _length_floor(rho, np.c_[np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1)])
+    local = _local_coordinates(plan, p, rf, floor)
     gamma = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.sum(e1 * e2, axis=1))
     root_shape = np.stack([np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1), gamma], 1)
     main_rot, main_org = rf[0], r0[0]
@@ -590,6 +616,8 @@ def decode(plan, intr, workspace=None):
     pa, pb, pc = ws["parents"]
     order, starts = plan.order, plan.level_starts
     tol2 = tolerances.COLLINEAR_SIN ** 2
+    floor = _length_floor(np.abs(rho), intr.root_shape)
+    floor2 = floor * floor
     X, Y, Z = p
     for level in range(plan.n_levels):
         s, e = starts[level], starts[level + 1]
@@ -601,7 +629,8 @@ def decode(plan, intr, workspace=None):
         zx, zy, zz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
         v2 = vx * vx + vy * vy + vz * vz
         z2 = zx * zx + zy * zy + zz * zz
-        ok = z2 > tol2 * (ux * ux + uy * uy + uz * uz) * v2
+        u2 = ux * ux + uy * uy + uz * uz
+        ok = (z2 > tol2 * u2 * v2) & (u2 > floor2) & (v2 > floor2)
         w = order[s:e]
         if ok.all():
             iv = 1.0 / np.sqrt(v2)
@@ -615,12 +644,12 @@ def decode(plan, intr, workspace=None):
             pt = p.T
             A, B, C = pt[ia], pt[ib], pt[ic]
             rows = np.arange(s, e)
-            rot, valid = frames.frame_from_points(A, B, C)
-            bad = np.flatnonzero(~valid)
+            rot, _ = frames.frame_from_points(A, B, C)
+            bad = np.flatnonzero(~ok)
             if "maps" not in ws:
                 ws["maps"] = _position_maps(plan)
-            rot[bad] = _placing_frames(plan, pt, rrot, rows[bad], rot[bad], valid[bad],
-                                       ws["maps"])
+            rot[bad] = _placing_frames(plan, pt, rrot, rows[bad], rot[bad],
+                                       np.zeros(bad.size, bool), ws["maps"], floor)
             local = np.stack([lx[s:e], ly[s:e], lz[s:e]], axis=1)
             p[:, w] = (C + np.einsum("kij,kj->ki", rot, local)).T
     return p.T.copy()

@@ -13,6 +13,14 @@ Pipeline of one in-between at time t, with f = f(t) the blend function's value:
 
 Quads and n-gons are fan-triangulated for the marching set only (``topology.triangulate``);
 the result has one position per original vertex and the faces are untouched.
+
+Coincident vertices (``weld=True``, the default): vertices that sit at one point in both keys
+(``topology.coincident_vertices``: the rows of vertices at a UV sphere's poles, the two
+columns of an unwelded seam) are blended as one vertex, so in-betweens keep them together
+(no crack along a seam, no pole spreading into a star) and their triangles of zero area drop
+out of the solve. Each vertex then gets its key offset from its group's first vertex back,
+blended linearly (at most ``weld`` times the size; zero for bit-equal copies), so the keys
+still come back exactly.
 ``method="linear"`` is the straight-line blend ``(1 - f) v0 + f v1`` (for comparison).
 """
 
@@ -23,7 +31,7 @@ from . import frames
 from . import marching
 from .blend_functions import blend_function
 from .errors import MorphError
-from .topology import check_same_topology, triangulate
+from .topology import WELD_REL, check_same_topology, coincident_vertices, triangulate
 
 __all__ = ["MeshBlender", "blend_mesh", "METHODS"]
 
@@ -95,6 +103,14 @@ class MeshBlender:
         The anchor vertex; it must belong to a face.
     faces1 : optional
         The second key's faces, when they come separately; they must equal ``faces``.
+    weld : bool or float
+        Blend vertices that coincide in both keys as one (see the module docstring): True
+        uses the relative tolerance ``topology.WELD_REL``, a float is that tolerance
+        (relative to each key's bounding-box diagonal), False blends every vertex apart.
+    closure_tol : float, optional
+        Relative residual at which the closure's solves stop (default
+        ``mesh_closure.DEFAULT_TOL``); smaller is slower and closer to the exact
+        least-squares in-between.
 
     Raises
     ------
@@ -104,12 +120,16 @@ class MeshBlender:
     """
 
     def __init__(self, v0, v1, faces, *, method="msi", closure=True, blend="linear",
-                 anchor="interpolate", anchor_index=0, faces1=None):
+                 anchor="interpolate", anchor_index=0, faces1=None, weld=True,
+                 closure_tol=None):
         self.v0, self.v1 = _as_keys(v0, v1)
         n = self.v0.shape[0]
         if faces1 is not None:
             check_same_topology(faces, faces1)
         self.tris, self.tri_face = triangulate(faces, n)
+        if closure_tol is not None and not (np.isfinite(closure_tol) and closure_tol > 0):
+            raise MorphError(f"closure_tol must be a positive number, got {closure_tol!r}")
+        self.closure_tol = closure_tol
         if method not in METHODS:
             raise MorphError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
         self.method = method
@@ -125,13 +145,15 @@ class MeshBlender:
         self._closure = None
         if method == "linear":
             return
-        self.plan = marching.plan_mesh(n, self.tris, keys=(self.v0, self.v1),
-                                       anchor_vertex=self.anchor_index)
-        self.codes = (marching.encode(self.plan, self.v0), marching.encode(self.plan, self.v1))
+        self._weld(weld)
+        k0, k1 = self._keys
+        self.plan = marching.plan_mesh(k0.shape[0], self._tris, keys=(k0, k1),
+                                       anchor_vertex=self._anchor)
+        self.codes = (marching.encode(self.plan, k0), marching.encode(self.plan, k1))
         self._interpolator = marching.Interpolator(*self.codes)
-        self.anchor_tri = anchor_triangle(self.tris, self.anchor_index, (self.v0, self.v1))
+        self.anchor_tri = anchor_triangle(self._tris, self._anchor, (k0, k1))
         self._key_anchors = [
-            tuple(x for x in anchor_frame(v, self.anchor_tri)) + (v,) for v in (self.v0, self.v1)
+            tuple(x for x in anchor_frame(v, self.anchor_tri)) + (v,) for v in (k0, k1)
         ]
         if self.closure:
             self._closure = self._make_closure()
@@ -144,20 +166,49 @@ class MeshBlender:
                 f"closure=True needs core.mesh_closure, which is not available ({err}); "
                 "pass closure=False"
             ) from None
-        return MeshClosure(self.v0, self.v1, self.tris)
+        kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
+        return MeshClosure(*self._keys, self._tris, **kwargs)
+
+    def _weld(self, weld):
+        """The solve's mesh: coincident vertices merged (``weld``), their offsets kept."""
+        n = self.n_vertices
+        tol = WELD_REL if weld is True else (0.0 if weld is False else float(weld))
+        if weld is False or tol < 0 or not np.isfinite(tol):
+            if weld is not False:
+                raise MorphError(f"weld must be True, False or a tolerance >= 0, got {weld!r}")
+            rep = np.arange(n)
+        else:
+            rep = coincident_vertices((self.v0, self.v1), tol)
+        uniq, inv = np.unique(rep, return_inverse=True)
+        tris = inv[self.tris]
+        tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2])
+                    & (tris[:, 0] != tris[:, 2])]
+        if tris.shape[0] == 0 or not np.any(tris == inv[self.anchor_index]):
+            uniq, inv, tris = np.arange(n), np.arange(n), self.tris  # nothing left to weld onto
+        self.welded = uniq.size < n
+        self._expand = inv  # vertex -> its group's row in the solve
+        self._keys = (self.v0[uniq], self.v1[uniq])
+        self._tris = tris
+        self._anchor = int(inv[self.anchor_index])
+        self._offsets = (self.v0 - self._keys[0][inv], self.v1 - self._keys[1][inv]) \
+            if self.welded else None
 
     @property
     def n_vertices(self):
         return self.v0.shape[0]
 
-    def shape_at(self, f):
-        """The in-between at blend value ``f`` (a float, already f(t)) before placement:
-        marching, then closure when enabled. (n, 3)."""
+    def _solve_shape(self, f):
         code = self._interpolator.at(float(f))
         shape = marching.decode(self.plan, code, self._workspace)
         if self._closure is not None:
             shape = self._closure.solve(float(f), initial=shape)
         return shape
+
+    def shape_at(self, f):
+        """The in-between at blend value ``f`` (a float, already f(t)) before placement:
+        marching, then closure when enabled. (n, 3); welded vertices share a position."""
+        shape = self._solve_shape(f)
+        return shape[self._expand] if self.welded else shape
 
     def at(self, t):
         """In-betweens at time(s) t in [0, 1]: (n, 3) for a scalar, (len(t), n, 3) for an array."""
@@ -166,7 +217,7 @@ class MeshBlender:
         if self.method == "linear":
             out = (1.0 - fs)[:, None, None] * self.v0 + fs[:, None, None] * self.v1
             return out[0] if scalar else out
-        shapes = np.stack([self.shape_at(f) for f in fs])  # loop over times
+        shapes = np.stack([self._solve_shape(f) for f in fs])  # loop over times
         point, frame = anchor_frame(shapes, self.anchor_tri)
         k0, k1 = self._key_anchors
         if self.anchor_mode == "fit":
@@ -178,15 +229,20 @@ class MeshBlender:
                                                     k1[1], fs)
             rot = to_frame @ np.swapaxes(frame, -1, -2)
             out = (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
+        if self.welded:  # back to every vertex, each with its own (tiny) key offset
+            off0, off1 = self._offsets
+            out = out[:, self._expand] + ((1.0 - fs)[:, None, None] * off0
+                                          + fs[:, None, None] * off1)
         return out[0] if scalar else out
 
 
 def blend_mesh(v0, v1, faces, t, *, method="msi", closure=True, blend="linear",
-               anchor="interpolate", anchor_index=0, faces1=None):
+               anchor="interpolate", anchor_index=0, faces1=None, weld=True, closure_tol=None):
     """In-between(s) of two keys of a mesh: ``MeshBlender(...).at(t)``.
 
     See :class:`MeshBlender` for the parameters; t is a scalar (-> (n, 3)) or an array of
     times (-> (len(t), n, 3)).
     """
     return MeshBlender(v0, v1, faces, method=method, closure=closure, blend=blend,
-                       anchor=anchor, anchor_index=anchor_index, faces1=faces1).at(t)
+                       anchor=anchor, anchor_index=anchor_index, faces1=faces1, weld=weld,
+                       closure_tol=closure_tol).at(t)

@@ -31,6 +31,7 @@ largest one from the keys; the whole comes back fitted rigidly to ``initial`` wh
 import numpy as np
 
 from . import frames as fr
+from . import marching
 from . import sparse
 from .errors import MorphError
 from .topology import connected_components, triangle_adjacency
@@ -39,6 +40,10 @@ from .topology import connected_components, triangle_adjacency
 DEFAULT_TOL = 1e-3
 #: Iteration caps of the frame and position solves.
 DEFAULT_MAXITER = 500
+#: Triangles of lower shape quality (``marching.triangle_quality``, about the smallest
+#: height over the longest side) in either key count as degenerate: their own frame is not
+#: trusted (coincident vertices, zero-area faces of poles and seams).
+DEGENERATE_QUALITY = 1e-6
 
 
 def triangle_frames(points, tris, return_valid=False):
@@ -144,6 +149,20 @@ def graph_centres(rows, cols, n, labels, n_comp):
     v = _farthest(dist_u, labels, n_comp)
     dist_v = _bfs_distances(rows, cols, n, v)
     return _farthest(-np.maximum(dist_u, dist_v), labels, n_comp)
+
+
+def _host_triangles(bad, pairs):
+    """Per triangle, the nearest triangle with ``bad`` False across adjacent pairs (itself
+    if good; itself too if its component has no good triangle). Topology and mask only."""
+    n_tri = bad.size
+    host = np.arange(n_tri)
+    if not bad.any() or bad.all():
+        return host
+    rows = np.r_[pairs[:, 0], pairs[:, 1]]
+    cols = np.r_[pairs[:, 1], pairs[:, 0]]
+    for child, parent, _ in bfs_tree(rows, cols, n_tri, np.flatnonzero(~bad)):
+        host[child] = host[parent]  # loop over BFS levels
+    return host
 
 
 def _segment_rigid_fit(src, dst, label, m):
@@ -271,15 +290,33 @@ class MeshClosure:
         self.lengths1 = side_lengths(self.v1, tris)
         self.frames0, valid0 = triangle_frames(self.v0, tris, return_valid=True)
         self.frames1, valid1 = triangle_frames(self.v1, tris, return_valid=True)
-        # Degenerate triangles (in either key): their fallback frame does not follow the
-        # edges, so their in-frame edge vectors are the keys' own, blended linearly (exact
-        # at the keys) instead of rebuilt from the side lengths.
-        self._degenerate = np.flatnonzero(~(valid0 & valid1))
+        adj = triangle_adjacency(tris)
+        pairs = adj.pairs
+        # Degenerate triangles (in either key; relative test, so near-coincident vertices
+        # count): their own frame would be rounding noise (X along a 1e-17 edge), so they
+        # take the frame of a non-degenerate neighbour (nearest across the dual graph, the
+        # same in both keys: 19.3.1's T_i := T_(i-1)); their in-frame edge vectors are the
+        # keys' own in that frame, blended linearly (exact at the keys).
+        quality = np.minimum(marching.triangle_quality(self.v0, tris),
+                             marching.triangle_quality(self.v1, tris))
+        bad = ~(valid0 & valid1) | (quality < DEGENERATE_QUALITY)
+        self._degenerate = np.flatnonzero(bad)
+        self.frame_host = _host_triangles(bad, pairs)
+        if self._degenerate.size:
+            host = self.frame_host[self._degenerate]
+            self.frames0[self._degenerate] = self.frames0[host]
+            self.frames1[self._degenerate] = self.frames1[host]
         self._deg_local = []
-        for key, rot in ((self.v0, self.frames0), (self.v1, self.frames1)):
-            p = key[tris[self._degenerate]]
+        self._length_fix = []
+        for key, rot, lengths in ((self.v0, self.frames0, self.lengths0),
+                                  (self.v1, self.frames1, self.lengths1)):
+            p = key[tris]
             e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
-            self._deg_local.append(np.einsum("tji,tkj->tki", rot[self._degenerate], e))
+            exact = np.einsum("tji,tkj->tki", rot, e)  # F^T e: the key's in-frame edges
+            self._deg_local.append(exact[self._degenerate])
+            # what the side-length formula misses at this key (rounding in slivers: the
+            # sqrt of a difference of squares); blended in, so both keys come back exactly
+            self._length_fix.append(exact - local_edges_from_lengths(lengths))
         adj = triangle_adjacency(tris)
         pairs = adj.pairs
         self.pairs = pairs
@@ -297,7 +334,9 @@ class MeshClosure:
         self.n_tri_comp, self.tri_comp = connected_components(n_tri, pairs)
         rows = np.r_[pairs[:, 0], pairs[:, 1]]
         cols = np.r_[pairs[:, 1], pairs[:, 0]]
-        self.anchor_tris = graph_centres(rows, cols, n_tri, self.tri_comp, self.n_tri_comp)
+        # a degenerate anchor would place the component by its noise frame: take its host
+        self.anchor_tris = self.frame_host[
+            graph_centres(rows, cols, n_tri, self.tri_comp, self.n_tri_comp)]
         # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -R_kl, A_lk = -R_kl^T
         self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
         self._fixed_tri = np.zeros(n_tri, dtype=bool)
@@ -409,6 +448,7 @@ class MeshClosure:
         """In-frame edge vectors (T, 2, 3) of p1 - p0, p2 - p0 at f (side lengths blended)."""
         lengths = np.maximum((1.0 - f) * self.lengths0 + f * self.lengths1, 0.0)
         local = local_edges_from_lengths(lengths)
+        local += (1.0 - f) * self._length_fix[0] + f * self._length_fix[1]
         if self._degenerate.size:
             local[self._degenerate] = (1.0 - f) * self._deg_local[0] + f * self._deg_local[1]
         return local

@@ -1,6 +1,7 @@
 """Mesh topology: faces to triangles, edges, triangle adjacency, connected components.
 
-Topology only: nothing here looks at vertex positions, so both keys of a morph (same
+Topology only (but ``coincident_vertices``, which finds the vertices both keys put at one
+point): nothing else here looks at vertex positions, so both keys of a morph (same
 faces, different shapes) get the same triangles, edges and adjacency. Everything is
 vectorized (sorting and grouping), with no Python loop over vertices or faces.
 
@@ -28,6 +29,7 @@ __all__ = [
     "triangle_adjacency",
     "connected_components",
     "check_same_topology",
+    "coincident_vertices",
 ]
 
 
@@ -360,3 +362,59 @@ def check_same_topology(faces0, faces1):
     if diff.size:
         f = int(_face_ids(sizes0)[diff[0]])
         raise MorphError(f"face {f} uses different vertices in the two keys")
+
+
+#: Vertices closer than this fraction of the key's size in every key count as one point
+#: (``coincident_vertices``): float32 noise of an unwelded seam stays far below it.
+WELD_REL = 1e-6
+
+
+def coincident_vertices(keys, tol_rel=WELD_REL):
+    """Groups of vertices that coincide in every key: poles stored as a row of vertices,
+    duplicated (unwelded) seams.
+
+    Two vertices coincide when in each key their distance (max-abs per coordinate) is at most
+    ``tol_rel`` times that key's size (bounding-box diagonal); groups are the transitive
+    closure. Candidates come from one sort along a fixed generic direction and a scan over
+    sorted neighbours (a loop over the largest group's size, not over vertices).
+
+    Parameters
+    ----------
+    keys : sequence of (n, 3) arrays
+    tol_rel : float >= 0 (0: only bit-equal positions)
+
+    Returns
+    -------
+    rep : (n,) int64, the lowest index of each vertex's group (rep[i] == i for lone vertices).
+    """
+    keys = [np.asarray(k, dtype=np.float64) for k in keys]
+    n = keys[0].shape[0]
+    if n < 2:
+        return np.arange(n, dtype=np.int64)
+    dirs = np.array([[0.5773, 0.6151, 0.5369], [0.3813, -0.7012, 0.6024]])  # generic
+    tols = [tol_rel * max(float(np.linalg.norm(np.ptp(k, axis=0))), 1e-300) for k in keys]
+    proj = sum((k @ dirs[i % 2]) / max(t, 1e-300) for i, (k, t) in enumerate(zip(keys, tols)))
+    order = np.argsort(proj, kind="stable")
+    ps = proj[order]
+    # |proj_i - proj_j| <= sum over keys of |d|_1 * tol / tol: the window of a coincident pair
+    window = sum(float(np.abs(dirs[i % 2]).sum()) for i in range(len(keys))) \
+        + 1e-12 * max(1.0, float(np.abs(ps).max()))
+    pairs = []
+    for k in range(1, n):  # loop over the offset in the sorted order (groups are small)
+        near = np.flatnonzero(ps[k:] - ps[:-k] <= window)
+        if near.size == 0:
+            break
+        i, j = order[near], order[near + k]
+        close = np.ones(near.size, dtype=bool)
+        for key, tol in zip(keys, tols):
+            close &= np.max(np.abs(key[i] - key[j]), axis=1) <= tol
+        if close.any():
+            pairs.append(np.c_[i[close], j[close]])
+    rep = np.arange(n, dtype=np.int64)
+    if not pairs:
+        return rep
+    pairs = np.concatenate(pairs)
+    _, labels = connected_components(n, pairs)
+    low = np.full(labels.max() + 1, n, dtype=np.int64)
+    np.minimum.at(low, labels, rep)
+    return low[labels]
