@@ -27,7 +27,7 @@ REPO_MODULE = "intrinsic_morph_batch"
 # Choices mirror addon/blender/properties.py (kept literal: parsing --help needs no bpy).
 METHODS = ("MSI", "LINEAR")
 BLENDS = ("LINEAR", "SMOOTHSTEP", "EASE_IN", "EASE_OUT", "EASE_IN_OUT", "CUBIC_BEZIER")
-ANCHORS = ("INTERPOLATE", "SOURCE", "TARGET")
+ANCHORS = ("INTERPOLATE", "SOURCE", "TARGET", "FIT")
 OUTPUTS = ("SHAPE_KEYS", "FRAMES", "PC2")
 CONTINUITY = ("NONE", "G1", "G2")
 

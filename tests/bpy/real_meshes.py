@@ -178,7 +178,11 @@ def baked_world_shapes(source, output, scene):
         objs = sorted((o for o in bpy.data.objects
                        if o.get("intrinsic_morph_source") == name
                        and o.get("intrinsic_morph_kind") == "FRAME"), key=lambda o: o.name)
-        return np.stack([world(o, local_positions(o.data)) for o in objs])
+        # Frames have no parent: their world matrix is their own transform (matrix_world of
+        # a hidden object is not evaluated after a file loads, so it is not used here).
+        assert all(o.parent is None for o in objs)
+        return np.stack([local_positions(o.data) @ np.array(o.matrix_basis)[:3, :3].T
+                         + np.array(o.matrix_basis)[:3, 3] for o in objs])
     if output == "PC2":
         cache = next(o for o in bpy.data.objects if o.get("intrinsic_morph_source") == name
                      and o.get("intrinsic_morph_kind") == "CACHE")

@@ -218,3 +218,27 @@ def test_preview_on_a_ten_thousand_vertex_mesh(empty_scene):
     bpy.ops.intrinsic_morph.preview(action="STOP")
     settings.preview_t = 0.5
     assert fingerprint() == before
+
+
+def test_batch_flags_offer_the_operator_choices_and_defaults(extension):
+    """Each enum flag of the batch script offers exactly the operator's items, and every flag's
+    default is the operator's default (the script keeps its lists literal for --help)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("batch_bake_under_test", SCRIPT)
+    batch = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(batch)
+    parser = batch.parser()
+    args = parser.parse_args(["scene.blend"]) if batch.in_blender_executable() is False else None
+    options = batch.operator_options(args)
+    rna = bpy.ops.intrinsic_morph.bake.get_rna_type().properties
+    actions = {a.dest: a for a in parser._actions}
+    dest_of = {"output": "bake_output"}
+    for name, value in options.items():
+        prop = rna[name]
+        action = actions[dest_of.get(name, name)]
+        if prop.type == "ENUM":
+            assert set(action.choices) == {i.identifier for i in prop.enum_items}, name
+        if name != "cache_path":
+            default = tuple(prop.default_array) if getattr(prop, "is_array", False) else prop.default
+            assert value == default, (name, value, default)
