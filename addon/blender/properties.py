@@ -54,8 +54,9 @@ CONTINUITY = (
 
 
 # Defaults of the options the add-on preferences can change (PREFERENCE_OPTIONS).
-DEFAULTS = {"method": "MSI", "closure": True, "blend": "LINEAR", "frame_start": 1,
-            "frame_end": 25, "count": 5, "output": "SHAPE_KEYS"}
+DEFAULTS = {"method": "MSI", "closure": True, "blend": "LINEAR", "anchor": "INTERPOLATE",
+            "frame_start": 1, "frame_end": 25, "count": 5, "output": "SHAPE_KEYS",
+            "continuity": "NONE", "resample_spacing": "ARC_LENGTH", "use_evaluated": False}
 PREFERENCE_OPTIONS = tuple(DEFAULTS)
 
 
@@ -77,7 +78,7 @@ def bake_option_props():
         "bezier": FloatVectorProperty(
             name="Bezier", size=4, default=(0.42, 0.0, 0.58, 1.0), soft_min=-1.0, soft_max=2.0,
             description="x1, y1, x2, y2 of the cubic-Bezier f(t) (x in [0, 1])"),
-        "anchor": EnumProperty(name="Anchor", items=ANCHORS, default="INTERPOLATE",
+        "anchor": EnumProperty(name="Anchor", items=ANCHORS, default=d["anchor"],
                                description="Where the anchor vertex and its frame go at time t"),
         "anchor_vertex": EnumProperty(name="Anchor vertex", items=ANCHOR_VERTEX, default="INDEX"),
         "anchor_index": IntProperty(name="Anchor index", min=0, default=0,
@@ -94,7 +95,7 @@ def bake_option_props():
             options=_RELATIVE_PATH_OPTIONS,
             description="Where the point cache goes (output Point cache); empty: next to "
                         "the .blend, named after the source (//<source>_morph.pc2)"),
-        "continuity": EnumProperty(name="Continuity", items=CONTINUITY, default="NONE",
+        "continuity": EnumProperty(name="Continuity", items=CONTINUITY, default=d["continuity"],
                                    description="G1/G2 balancing of Bezier curve joints"),
         "resample": IntProperty(
             name="Resample", min=0, default=0,
@@ -106,7 +107,7 @@ def bake_option_props():
                                         "through the blended points")),
             description="Curves: the spline type of resampled splines"),
         "resample_spacing": EnumProperty(
-            name="Spacing", default="ARC_LENGTH",
+            name="Spacing", default=d["resample_spacing"],
             items=(("ARC_LENGTH", "Arc length", "Resampled points evenly spaced along the curve"),
                    ("PARAMETER", "Parameter", "Resampled points evenly spaced in the spline's "
                                               "parameter")),
@@ -120,7 +121,7 @@ def bake_option_props():
             description="Curves: align a resampled cyclic spline in the reversed direction "
                         "too when that matches better"),
         "use_evaluated": BoolProperty(
-            name="Use evaluated meshes", default=False,
+            name="Use evaluated meshes", default=d["use_evaluated"],
             description="Bake the meshes with their modifiers applied (off: the base meshes)"),
     }
 

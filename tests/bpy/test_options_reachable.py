@@ -242,3 +242,27 @@ def test_batch_flags_offer_the_operator_choices_and_defaults(extension):
         if name != "cache_path":
             default = tuple(prop.default_array) if getattr(prop, "is_array", False) else prop.default
             assert value == default, (name, value, default)
+
+
+def test_every_preference_default_reaches_the_scene_and_the_bake(empty_scene, extension):
+    """Each add-on preference is a default of the bake option of the same name: changed in
+    the preferences, it is what a new scene's panel starts from (and so what Bake uses)."""
+    props = extension.module.blender.properties
+    prefs = bpy.context.preferences.addons[extension.module_name].preferences
+    changed = {"method": "LINEAR", "closure": False, "blend": "EASE_IN", "anchor": "FIT",
+               "frame_start": 3, "frame_end": 30, "count": 7, "output": "FRAMES",
+               "continuity": "G2", "resample_spacing": "PARAMETER", "use_evaluated": True}
+    assert set(changed) == set(props.PREFERENCE_OPTIONS)
+    rna = bpy.ops.intrinsic_morph.bake.get_rna_type().properties
+    original = {name: getattr(prefs, name) for name in changed}
+    for name in changed:
+        assert original[name] == rna[name].default, name  # preferences start at the defaults
+    try:
+        for name, value in changed.items():
+            setattr(prefs, name, value)
+        bpy.ops.wm.read_homefile(use_empty=True, use_factory_startup=True)
+        settings = bpy.context.scene.intrinsic_morph
+        assert {name: getattr(settings, name) for name in changed} == changed
+    finally:
+        for name, value in original.items():
+            setattr(prefs, name, value)
