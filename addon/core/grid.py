@@ -38,6 +38,8 @@ __all__ = [
     "net_plan",
     "net_index",
     "grid_triangles",
+    "grid_quads",
+    "duplicated_seams",
     "net_triangles",
     "encode_triples",
     "decode_triples",
@@ -253,8 +255,52 @@ def _check_pair(a, b, name):
     return a, b
 
 
+SEAM_MODES = ("auto", "open")
+
+
+def _cyclic_flags(cyclic):
+    try:
+        pair = tuple(bool(c) for c in cyclic)
+    except TypeError:
+        pair = ()
+    if len(pair) != 2:
+        raise MorphError(f"blend_grid: cyclic must be two booleans (u, v), got {cyclic!r}")
+    return pair
+
+
+def duplicated_seams(g0, g1, tol_rel=None):
+    """Directions (rows i, columns j) whose first and last lines coincide in both grids
+    (within ``tol_rel`` of each grid's size, default ``topology.WELD_REL``) and are not
+    single points (two poles are not a seam). (bool, bool)."""
+    from .topology import WELD_REL
+
+    tol_rel = WELD_REL if tol_rel is None else tol_rel
+    out = []
+    for axis in (0, 1):
+        closed = g0.shape[axis] >= 3  # a closed direction needs two distinct lines
+        for g in (g0, g1):
+            size = max(float(np.linalg.norm(np.ptp(g.reshape(-1, 3), axis=0))), 1e-300)
+            first, last = np.take(g, 0, axis=axis), np.take(g, -1, axis=axis)
+            closed &= (float(np.abs(first - last).max()) <= tol_rel * size
+                       and float(np.ptp(first, axis=0).max()) > tol_rel * size)
+        out.append(bool(closed))
+    return tuple(out)
+
+
+def grid_quads(m, n, cyclic=(False, False)):
+    """Quads (F, 4) of an (m + 1) x (n + 1) grid's cells, node (i, j) = i * (n + 1) + j,
+    corners (i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1); a cyclic direction adds the cells
+    that join its last line to its first."""
+    rows, cols = m + 1, n + 1
+    ii, jj = np.meshgrid(np.arange(m + 1 if cyclic[0] else m),
+                         np.arange(n + 1 if cyclic[1] else n), indexing="ij")
+    i1, j1 = (ii + 1) % rows, (jj + 1) % cols
+    return np.stack([ii * cols + jj, i1 * cols + jj, i1 * cols + j1, ii * cols + j1],
+                    -1).reshape(-1, 4)
+
+
 def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
-               anchor="interpolate", anchor_index=0):
+               anchor="interpolate", anchor_index=0, cyclic=(False, False), seams="auto"):
     """In-between(s) of two quad grids (19.4).
 
     Parameters
@@ -266,6 +312,19 @@ def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
     anchor_index : int
         Flat node index i * (n + 1) + j; the default 0 is P_00 with the chapter's anchor
         frame (P_00, P_01, P_10).
+    cyclic : (bool, bool)
+        Directions (along i, along j) stored cyclically: line m is followed by line 0 (no
+        duplicate line), so the cells joining them are blended too.
+    seams : "auto" or "open"
+        "auto": a direction whose first and last lines coincide in both keys
+        (:func:`duplicated_seams`, a surface of revolution sampled with its seam repeated) is
+        closed: the two lines are blended as one and coincide in every in-between (up to
+        the keys' own gap there, blended). "open": they are two boundary lines and the
+        in-between may crack along them (the chapter's grid as printed).
+
+    A closed direction (cyclic or seam) has no anti-diagonal order, so such grids are
+    blended as the welded quad mesh (``mesh.MeshBlender``: marching plus closure, which also
+    blends pole lines of coincident nodes as one point); otherwise by algorithm 19.4.1.
 
     Returns
     -------
@@ -274,8 +333,19 @@ def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
     g0, g1 = _check_pair(g0, g1, "blend_grid")
     if g0.ndim != 3 or g0.shape[2] != 3:
         raise MorphError(f"blend_grid: grids must have shape (m + 1, n + 1, 3), got {g0.shape}")
+    if seams not in SEAM_MODES:
+        raise MorphError(f"blend_grid: seams must be one of {', '.join(SEAM_MODES)}, got {seams!r}")
+    cyclic = _cyclic_flags(cyclic)
     m, n = g0.shape[0] - 1, g0.shape[1] - 1
-    plan = grid_plan(m, n)
+    plan = grid_plan(m, n)  # validates the size first
+    seam = duplicated_seams(g0, g1) if seams == "auto" else (False, False)
+    if method == "msi" and (any(cyclic) or any(seam)):
+        from .mesh import blend_mesh
+
+        out = blend_mesh(g0.reshape(-1, 3), g1.reshape(-1, 3), grid_quads(m, n, cyclic), t,
+                         method=method, closure=closure, blend=blend, anchor=anchor,
+                         anchor_index=anchor_index)
+        return np.asarray(out).reshape(np.shape(out)[:-2] + (m + 1, n + 1, 3))
     out = _blend_lattice(g0.reshape(-1, 3), g1.reshape(-1, 3), plan, grid_triangles(m, n), t,
                          method, closure, blend, anchor, anchor_index, "blend_grid")
     return out.reshape(out.shape[:-2] + (m + 1, n + 1, 3))

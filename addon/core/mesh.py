@@ -59,21 +59,43 @@ def _as_keys(v0, v1):
 
 def anchor_triangle(tris, anchor_index, keys=None):
     """The first triangle containing ``anchor_index`` that is not degenerate in any key
-    (quality > ``marching.ROOT_MIN``; the best one if all are), rolled so that the anchor
-    vertex comes first. Without keys: the first triangle."""
+    (quality > ``marching.ROOT_MIN``), rolled so that the anchor vertex comes first. If all
+    its triangles are degenerate (a pole of coincident vertices, a collapsed fan), the
+    search moves out ring by ring over the edges to the nearest vertex that has a good one
+    (its frame is then measured at that vertex); the best one if there is none at all.
+    Without keys: the first triangle."""
     hit_t, hit_c = np.nonzero(tris == anchor_index)
     if hit_t.size == 0:
         raise MorphError(
             f"anchor vertex {anchor_index} is in no face; choose a vertex of a face as anchor"
         )
-    if keys is not None:
-        quality = np.min([marching.triangle_quality(k, tris[hit_t]) for k in keys], axis=0)
-        good = np.flatnonzero(quality > marching.ROOT_MIN)
-        pick = good[0] if good.size else int(np.argmax(quality))
-    else:
-        pick = 0
-    t, c = hit_t[pick], hit_c[pick]
-    return tris[t, [(c + k) % 3 for k in range(3)]]
+    if keys is None:
+        t, c = hit_t[0], hit_c[0]
+        return tris[t, [(c + k) % 3 for k in range(3)]]
+    quality = np.min([marching.triangle_quality(k, tris) for k in keys], axis=0)
+    good = quality > marching.ROOT_MIN
+    best = int(np.argmax(quality[hit_t]))
+    fallback = tris[hit_t[best], [(hit_c[best] + k) % 3 for k in range(3)]]
+    if not good.any():
+        return fallback
+    n = int(tris.max()) + 1
+    ring = np.zeros(n, dtype=bool)
+    ring[anchor_index] = True
+    seen = ring.copy()
+    while True:  # loop over rings of the vertex graph (a few at most)
+        corner_in_ring = ring[tris] & good[:, None]
+        t_hit, c_hit = np.nonzero(corner_in_ring)
+        if t_hit.size:
+            # lowest ring vertex, then its lowest good triangle
+            pick = np.lexsort((t_hit, tris[t_hit, c_hit]))[0]
+            t, c = t_hit[pick], c_hit[pick]
+            return tris[t, [(c + k) % 3 for k in range(3)]]
+        nxt = np.zeros(n, dtype=bool)
+        nxt[tris[ring[tris].any(axis=1)].reshape(-1)] = True
+        ring = nxt & ~seen
+        if not ring.any():  # the anchor's part has no good triangle at all
+            return fallback
+        seen |= ring
 
 
 def anchor_frame(points, tri):

@@ -183,3 +183,16 @@ def test_coincident_vertices_against_brute_force():
     assert np.array_equal(rep, expect)
     assert coincident_vertices([v0, v1], 0.0)[0] == np.flatnonzero(
         (v0 == v0[0]).all(1) & (v1 == v1[0]).all(1))[0]
+
+
+def test_closure_tol_reaches_the_solver():
+    from addon.core.errors import MorphError
+
+    v0, v1, faces = collapsed_pair()
+    loose = MeshBlender(v0, v1, faces, closure_tol=1e-1)
+    tight = MeshBlender(v0, v1, faces, closure_tol=1e-10)
+    assert loose._closure.tol == 1e-1 and tight._closure.tol == 1e-10
+    tight.at(0.5)
+    assert tight._closure.last_report["positions"]["residual"] <= 1e-10
+    with pytest.raises(MorphError, match="closure_tol"):
+        MeshBlender(v0, v1, faces, closure_tol=-1.0)

@@ -1,0 +1,79 @@
+"""blend_grid across closed directions: duplicated seams, cyclic storage, poles."""
+
+import numpy as np
+import pytest
+
+from addon.core import blend_grid, sample_surface
+from addon.core import surfaces as sf
+from addon.core.errors import MorphError
+from addon.core.grid import duplicated_seams, grid_quads
+from addon.core.tolerances import KEY_EXACT_REL
+
+T = np.linspace(0.0, 1.0, 6)
+
+
+def size(g):
+    return float(np.linalg.norm(np.ptp(g.reshape(-1, 3), axis=0)))
+
+
+def pairs():
+    return {
+        "cylinder to cone": (sample_surface("cylinder", 16, 8), sample_surface("cone", 16, 8)),
+        "gourd to tyre": (
+            sample_surface("revolution", 32, 24, profile=sf.gourd_profile(), pole_offset=0.01),
+            sample_surface("revolution", 32, 24, profile=sf.tyre_profile(), closed=True,
+                           pole_offset=0.01)),
+        "gourd (exact poles) to tyre": (
+            sample_surface("revolution", 32, 24, profile=sf.gourd_profile()),
+            sample_surface("revolution", 32, 24, profile=sf.tyre_profile(), closed=True)),
+    }
+
+
+def seam_gap(out, axis):
+    return max(float(np.abs(np.take(o, 0, axis=axis) - np.take(o, -1, axis=axis)).max())
+               for o in out)
+
+
+@pytest.mark.parametrize("name", sorted(pairs()))
+@pytest.mark.parametrize("closure", [True, False])
+def test_duplicated_seam_does_not_crack(name, closure):
+    g0, g1 = pairs()[name]
+    seams = duplicated_seams(g0, g1)
+    assert seams == (True, False)  # u wraps (first and last rows coincide), v is open
+    out = blend_grid(g0, g1, T, closure=closure)
+    assert np.all(np.isfinite(out))
+    assert np.abs(out[0] - g0).max() < KEY_EXACT_REL * size(g0)
+    assert np.abs(out[-1] - g1).max() < KEY_EXACT_REL * size(g1)
+    assert seam_gap(out, 0) == 0.0  # bit-equal seams in the keys stay bit-equal
+    # the chapter's grid as printed treats them as two boundaries: it cracks (the check
+    # above could fail), but still reproduces the keys
+    open_ = blend_grid(g0, g1, T, closure=closure, seams="open")
+    assert seam_gap(open_, 0) > 1e-3 * size(g0)
+    assert np.abs(open_[0] - g0).max() < KEY_EXACT_REL * size(g0)
+    assert np.abs(open_[-1] - g1).max() < KEY_EXACT_REL * size(g1)
+
+
+@pytest.mark.parametrize("closure", [True, False])
+def test_cyclic_storage_equals_the_duplicated_seam(closure):
+    """The same surfaces stored cyclically (m distinct rows, cyclic=(True, False)) and with
+    the seam repeated blend to the same in-betweens (up to placement rounding)."""
+    d0, d1 = sample_surface("cylinder", 16, 8), sample_surface("cone", 16, 8, radius=0.5)
+    c0, c1 = d0[:-1], d1[:-1]  # 16 distinct rows around u
+    dup = blend_grid(d0, d1, T, closure=closure)
+    cyc = blend_grid(c0, c1, T, closure=closure, cyclic=(True, False))
+    assert np.abs(cyc - dup[:, :-1]).max() < 1e-9 * size(d0)
+
+
+def test_grid_quads_wrap():
+    q = grid_quads(2, 1, cyclic=(True, False))
+    assert q.shape == (3, 4)
+    assert q[-1].tolist() == [4, 0, 1, 5]  # row 2 joined to row 0
+    assert grid_quads(1, 1).tolist() == [[0, 2, 3, 1]]
+
+
+def test_bad_seam_options():
+    g = sample_surface("cylinder", 4, 4)
+    with pytest.raises(MorphError, match="cyclic"):
+        blend_grid(g, g, 0.5, cyclic=True)
+    with pytest.raises(MorphError, match="seams"):
+        blend_grid(g, g, 0.5, seams="weld")
