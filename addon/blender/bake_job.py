@@ -287,6 +287,13 @@ def prepare_job(context, options):
         from .bake_curves import prepare_curve_job
 
         return prepare_curve_job(context, source, target, options)
+    if options["use_evaluated"] and options["output"] == "SHAPE_KEYS":
+        active = [m.name for m in source.modifiers if m.show_viewport or m.show_render]
+        if active:  # keys holding the modified shape would be modified a second time
+            raise MorphError(
+                f"Use evaluated meshes with output Shape keys: the modifiers of source "
+                f"'{source.name}' ({', '.join(active)}) would act again on the baked keys; "
+                "choose output Frames or Point cache, or apply or disable them")
     v0, v1, faces, edges = read_pair(context, source, target, options["use_evaluated"])
     if options["output"] == "SHAPE_KEYS" and len(v0) != len(source.data.vertices):
         raise MorphError(f"The evaluated source '{source.name}' has {len(v0)} vertices but its "

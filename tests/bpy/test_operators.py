@@ -86,7 +86,7 @@ def test_evaluated_subdivision_cannot_go_to_shape_keys(empty_scene):
     source.modifiers.new("Subdivision", "SUBSURF")
     target.modifiers.new("Subdivision", "SUBSURF")
     before = fingerprint()
-    with pytest.raises(RuntimeError, match="shape keys cannot hold it"):
+    with pytest.raises(RuntimeError, match="would act again on the baked keys"):
         bpy.ops.intrinsic_morph.bake(method="LINEAR", use_evaluated=True)
     assert fingerprint() == before
     assert bpy.ops.intrinsic_morph.bake(method="LINEAR", use_evaluated=True,
@@ -128,7 +128,7 @@ def test_active_vertex_anchor_without_an_active_vertex_is_refused(empty_scene):
 
 def test_evaluated_rebake_ignores_our_own_keys(empty_scene):
     source, target = build_scene("bending_bar")
-    source.modifiers.new("Cast", "CAST").factor = 0.3
+    target.modifiers.new("Cast", "CAST").factor = 0.3  # (on the source: refused for keys)
     empty_scene.frame_set(13)  # half way: our keys would be on if they were not muted
     bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3, use_evaluated=True)
     first = [key_positions(k) for k in source.data.shape_keys.key_blocks]

@@ -311,3 +311,35 @@ def test_no_nan_on_degenerate_poles_and_flat_grid(empty_scene):
     v0 = world(source, local_positions(source.data))
     assert bake("FRAMES", count=7) == {"FINISHED"}
     assert_ends_reproduced(source, target, "FRAMES", v0)
+
+
+def test_evaluated_target_modifiers_bake_to_shape_keys_that_play_to_the_target(empty_scene):
+    """The target is a copy with an unapplied Simple Deform; use_evaluated bakes its modified
+    shape, and the played keys end exactly there (independent: Blender's evaluated target)."""
+    source = add_primitive("suzanne")
+    target = source.copy()
+    target.name = "Target"
+    target.data = source.data.copy()
+    bpy.context.scene.collection.objects.link(target)
+    from real_meshes import add_modifier
+
+    add_modifier(target, "twist")
+    select_pair(source, target)
+    assert bake("SHAPE_KEYS", use_evaluated=True) == {"FINISHED"}
+    bpy.context.scene.frame_set(11)
+    dg = bpy.context.evaluated_depsgraph_get()
+    played = world(source, local_positions(source.evaluated_get(dg).data))
+    wanted = world(target, local_positions(target.evaluated_get(dg).data))
+    np.testing.assert_allclose(played, wanted, atol=2e-5)
+
+
+def test_evaluated_source_modifiers_cannot_go_to_shape_keys(empty_scene):
+    """A deforming modifier on the source would act again on keys holding its result (the
+    played morph would end at cast(target), not at the target): refused, scene unchanged."""
+    source, target = make_pair("suzanne", "bend")
+    source.modifiers.new("Cast", "CAST").factor = 0.5
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match="would act again"):
+        bake("SHAPE_KEYS", use_evaluated=True)
+    assert fingerprint() == before
+    assert bake("FRAMES", use_evaluated=True) == {"FINISHED"}
