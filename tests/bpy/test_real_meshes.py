@@ -343,3 +343,35 @@ def test_evaluated_source_modifiers_cannot_go_to_shape_keys(empty_scene):
         bake("SHAPE_KEYS", use_evaluated=True)
     assert fingerprint() == before
     assert bake("FRAMES", use_evaluated=True) == {"FINISHED"}
+
+
+@pytest.mark.parametrize("output", OUTPUTS)
+def test_mirrored_source_and_no_in_betweens(empty_scene, tmp_path, output):
+    """A negative scale (mirrored object, both keys mirrored in world space) and count=0."""
+    source, target = make_pair("torus", "twist")
+    source.scale = target.scale = (-1.0, 1.0, 1.0)
+    target.location = (0.0, 3.0, 0.0)
+    bpy.context.view_layer.update()
+    v0 = world(source, local_positions(source.data))
+    assert bake(output, tmp_path, count=0) == {"FINISHED"}
+    shapes = assert_ends_reproduced(source, target, output, v0)
+    assert len(shapes) == (2 if output != "PC2" else 11)
+    assert bake(output, tmp_path, count=2) == {"FINISHED"}
+    shapes = assert_ends_reproduced(source, target, output, v0)
+    assert "flipped 0" in bpy.context.scene.intrinsic_morph.report
+
+
+def test_bake_while_the_preview_runs_then_stop_leaves_only_the_bake(empty_scene):
+    source, target = make_pair("cone", "bend")
+    settings = bpy.context.scene.intrinsic_morph
+    before = fingerprint()
+    assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
+    assert bake("FRAMES") == {"FINISHED"}
+    baked = baked_world_shapes(source, "FRAMES", None)
+    assert not any("intrinsic_morph_preview" in o and o.get("intrinsic_morph_kind")
+                   for o in bpy.data.objects)
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    np.testing.assert_array_equal(baked_world_shapes(source, "FRAMES", None), baked)
+    assert bpy.ops.intrinsic_morph.clear() == {"FINISHED"}
+    settings.preview_t = 0.5
+    assert fingerprint() == before
