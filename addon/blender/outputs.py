@@ -453,7 +453,6 @@ def write_cache(context, job):
     path = bpy.path.abspath(cache_path)
     local = _local(source, job.positions)
     frames = job.frame_numbers
-    io_pc2.write_pc2(path, local, start=float(frames[0]), sampling=1.0)
     previous = _tagged_objects(source.name, "CACHE")
     depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
     data = _copy_data(source, depsgraph)
@@ -471,6 +470,9 @@ def write_cache(context, job):
     modifier.filepath = cache_path
     modifier.frame_start = float(frames[0])
     obj.modifiers.move(len(obj.modifiers) - 1, 0)
+    # The file last (atomic: temp file + rename): a failure before this leaves the previous
+    # bake's cache file as it was; a failure here removes the new copy (write()).
+    io_pc2.write_pc2(path, local, start=float(frames[0]), sampling=1.0)
     for old in previous:  # the new copy is complete: the previous one goes
         _remove_object(old)
     obj.name = f"{source.name} Morph Cache"

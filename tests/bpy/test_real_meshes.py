@@ -375,3 +375,27 @@ def test_bake_while_the_preview_runs_then_stop_leaves_only_the_bake(empty_scene)
     assert bpy.ops.intrinsic_morph.clear() == {"FINISHED"}
     settings.preview_t = 0.5
     assert fingerprint() == before
+
+
+def test_point_cache_rebake_failing_half_way_keeps_the_previous_file(empty_scene, extension,
+                                                                     monkeypatch, tmp_path):
+    """The .pc2 file is written last: a re-bake that fails while making the cache copy
+    leaves the previous cache file (still read by the previous copy) byte for byte."""
+    make_pair("cylinder", "twist")
+    assert bake("PC2", tmp_path, method="LINEAR") == {"FINISHED"}
+    path = tmp_path / "morph.pc2"
+    first = path.read_bytes()
+    before = fingerprint()
+    outputs = extension.module.blender.outputs
+
+    def failing(*args, **kwargs):
+        raise ValueError("simulated failure")
+
+    monkeypatch.setattr(outputs, "copy_object", failing)
+    with pytest.raises(RuntimeError, match="simulated failure"):
+        bake("PC2", tmp_path, method="MSI")
+    assert path.read_bytes() == first
+    assert fingerprint() == before
+    monkeypatch.undo()
+    assert bake("PC2", tmp_path, method="MSI") == {"FINISHED"}
+    assert path.read_bytes() != first
