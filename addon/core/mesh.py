@@ -72,26 +72,31 @@ def anchor_triangle(tris, anchor_index, keys=None):
     if keys is None:
         t, c = hit_t[0], hit_c[0]
         return tris[t, [(c + k) % 3 for k in range(3)]]
-    quality = np.min([marching.triangle_quality(k, tris) for k in keys], axis=0)
-    good = quality > marching.ROOT_MIN
-    best = int(np.argmax(quality[hit_t]))
+    def quality(sel):
+        return np.min([marching.triangle_quality(k, tris[sel]) for k in keys], axis=0)
+
+    q_hit = quality(hit_t)
+    best = int(np.argmax(q_hit))
     fallback = tris[hit_t[best], [(hit_c[best] + k) % 3 for k in range(3)]]
-    if not good.any():
-        return fallback
+    good_hit = np.flatnonzero(q_hit > marching.ROOT_MIN)
+    if good_hit.size:  # the common case: only the anchor's own triangles are measured
+        t, c = hit_t[good_hit[0]], hit_c[good_hit[0]]
+        return tris[t, [(c + k) % 3 for k in range(3)]]
     n = int(tris.max()) + 1
     ring = np.zeros(n, dtype=bool)
     ring[anchor_index] = True
     seen = ring.copy()
     while True:  # loop over rings of the vertex graph (a few at most)
-        corner_in_ring = ring[tris] & good[:, None]
-        t_hit, c_hit = np.nonzero(corner_in_ring)
+        touch = np.flatnonzero(ring[tris].any(axis=1))
+        t_hit, c_hit = np.nonzero(ring[tris[touch]] & (quality(touch) > marching.ROOT_MIN)[:, None])
+        t_hit = touch[t_hit]
         if t_hit.size:
             # lowest ring vertex, then its lowest good triangle
             pick = np.lexsort((t_hit, tris[t_hit, c_hit]))[0]
             t, c = t_hit[pick], c_hit[pick]
             return tris[t, [(c + k) % 3 for k in range(3)]]
         nxt = np.zeros(n, dtype=bool)
-        nxt[tris[ring[tris].any(axis=1)].reshape(-1)] = True
+        nxt[tris[touch].reshape(-1)] = True
         ring = nxt & ~seen
         if not ring.any():  # the anchor's part has no good triangle at all
             return fallback
@@ -201,15 +206,19 @@ class MeshBlender:
             rep = np.arange(n)
         else:
             rep = coincident_vertices((self.v0, self.v1), tol)
-        uniq, inv = np.unique(rep, return_inverse=True)
-        tris = inv[self.tris]
-        tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2])
-                    & (tris[:, 0] != tris[:, 2])]
-        if tris.shape[0] == 0 or not np.any(tris == inv[self.anchor_index]):
+        if np.array_equal(rep, np.arange(n)):  # nothing coincides: the mesh as it is
+            rep = None
+        uniq, inv = (np.arange(n), np.arange(n)) if rep is None else \
+            np.unique(rep, return_inverse=True)
+        tris = self.tris if rep is None else inv[self.tris]
+        if rep is not None:
+            tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2])
+                        & (tris[:, 0] != tris[:, 2])]
+        if rep is None or tris.shape[0] == 0 or not np.any(tris == inv[self.anchor_index]):
             uniq, inv, tris = np.arange(n), np.arange(n), self.tris  # nothing left to weld onto
         self.welded = uniq.size < n
         self._expand = inv  # vertex -> its group's row in the solve
-        self._keys = (self.v0[uniq], self.v1[uniq])
+        self._keys = (self.v0[uniq], self.v1[uniq]) if self.welded else (self.v0, self.v1)
         self._tris = tris
         self._anchor = int(inv[self.anchor_index])
         self._offsets = (self.v0 - self._keys[0][inv], self.v1 - self._keys[1][inv]) \

@@ -391,21 +391,26 @@ def coincident_vertices(keys, tol_rel=WELD_REL):
     n = keys[0].shape[0]
     if n < 2:
         return np.arange(n, dtype=np.int64)
-    dirs = np.array([[0.5773, 0.6151, 0.5369], [0.3813, -0.7012, 0.6024]])  # generic
-    tols = [tol_rel * max(float(np.linalg.norm(np.ptp(k, axis=0))), 1e-300) for k in keys]
-    proj = sum((k @ dirs[i % 2]) / max(t, 1e-300) for i, (k, t) in enumerate(zip(keys, tols)))
-    order = np.argsort(proj, kind="stable")
-    ps = proj[order]
-    # |proj_i - proj_j| <= sum over keys of |d|_1 * tol / tol: the window of a coincident pair
-    window = sum(float(np.abs(dirs[i % 2]).sum()) for i in range(len(keys))) \
-        + 1e-12 * max(1.0, float(np.abs(ps).max()))
+    tols = [max(tol_rel * float(np.linalg.norm(k.max(axis=0) - k.min(axis=0))), 1e-300)
+            for k in keys]
+    # two generic fixed projections of all keys, each key in units of its tolerance: for a
+    # coincident pair each differs by at most its direction's 1-norm (times the key count)
+    dirs = np.array([[0.5773, 0.6151, 0.5369], [0.3813, -0.7012, 0.6024],
+                     [-0.6658, 0.2461, 0.7044], [0.7236, 0.5522, -0.4140]])
+    proj = [sum(k @ dirs[(2 * p + i) % 4] / t for i, (k, t) in enumerate(zip(keys, tols)))
+            for p in (0, 1)]
+    window = [sum(float(np.abs(dirs[(2 * p + i) % 4]).sum()) for i in range(len(keys)))
+              * (1.0 + 1e-9) + 1e-12 * float(np.abs(proj[p]).max()) for p in (0, 1)]
+    order = np.argsort(proj[0], kind="stable")
+    ps, qs = proj[0][order], proj[1][order]
     pairs = []
     for k in range(1, n):  # loop over the offset in the sorted order (groups are small)
-        near = np.flatnonzero(ps[k:] - ps[:-k] <= window)
-        if near.size == 0:
+        near = ps[k:] - ps[:-k] <= window[0]
+        if not near.any():
             break
-        i, j = order[near], order[near + k]
-        close = np.ones(near.size, dtype=bool)
+        cand = np.flatnonzero(near & (np.abs(qs[k:] - qs[:-k]) <= window[1]))
+        i, j = order[cand], order[cand + k]
+        close = np.ones(cand.size, dtype=bool)
         for key, tol in zip(keys, tols):
             close &= np.max(np.abs(key[i] - key[j]), axis=1) <= tol
         if close.any():
