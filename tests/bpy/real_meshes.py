@@ -17,7 +17,18 @@ PRIMITIVES = {
     "torus": lambda ops: ops.primitive_torus_add(major_segments=16, minor_segments=8),
     "suzanne": lambda ops: ops.primitive_monkey_add(),
     "grid": lambda ops: ops.primitive_grid_add(x_subdivisions=8, y_subdivisions=8),
+    "suzanne_subdivided": lambda ops: _subdivided_monkey(ops),
 }
+
+
+def _subdivided_monkey(ops):
+    """Suzanne with a level-1 Subdivision applied (about 2000 vertices, all quads)."""
+    import bpy
+
+    ops.primitive_monkey_add()
+    bpy.ops.object.modifier_add(type="SUBSURF")
+    bpy.context.active_object.modifiers[-1].levels = 1
+    bpy.ops.object.modifier_apply(modifier=bpy.context.active_object.modifiers[-1].name)
 
 
 def add_primitive(kind, name="Source", location=(0.0, 0.0, 0.0)):

@@ -21,7 +21,7 @@ PAIRS = [
     ("uv_sphere", "bend"), ("uv_sphere", "twist"), ("ico_sphere", "wave"),
     ("cube", "lattice"), ("cylinder", "bend"), ("cylinder", "twist"), ("cone", "bend"),
     ("torus", "twist"), ("suzanne", "bend"), ("suzanne", "armature"), ("grid", "wave"),
-    ("cylinder", "armature"),
+    ("cylinder", "armature"), ("suzanne_subdivided", "twist"), ("suzanne_subdivided", "cast"),
 ]
 
 
