@@ -68,6 +68,10 @@ CENTRE_SWEEPS = 4
 #: a degenerate root has no frame.
 ROOT_MIN = 0.05
 
+#: A wing triangle of lower quality (in either key) loses its precedence: a degenerate wing
+#: gives no frame (its fallback is the frame of C's own parent, far from D).
+WING_MIN = 1e-3
+
 #: Frame edges shorter than this fraction of the shape's scale (the longest marching step
 #: or root side, an intrinsic length: the same in encoding and decoding) count as zero.
 #: Coincident vertices decode a few ulps apart, and a frame built on that rounding noise
@@ -349,7 +353,8 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
         wing_n, wing_p = is_edge(nxt, d), is_edge(prv, d)
         # best per D: wing first, then quality; ties keep the gather order (sources in
         # index order, their triangles in index order): topology only
-        score = (wing_n | wing_p) * 2.0 + quality[tri]
+        q_tri = quality[tri]
+        score = ((wing_n | wing_p) & (q_tri > WING_MIN)) * 2.0 + q_tri
         pick = np.lexsort((-score, d))
         pair, inc, d, wing_n, wing_p = pair[pick], inc[pick], d[pick], wing_n[pick], wing_p[pick]
         first = _first_per_group(d, d)

@@ -11,6 +11,9 @@ import numpy as np
 from .errors import MorphError
 from .topology import triangle_adjacency, triangulate, unique_edges
 
+#: Expected edge lengths below this fraction of the mean count as zero-length edges.
+ZERO_EDGE_REL = 1e-9
+
 
 def _areas_normals(points, tris):
     p = points[tris]
@@ -49,6 +52,10 @@ def quality_report(points, v0, v1, faces, f):
       more than half of the triangles sharing an edge with it face the opposite way
       (normals at more than 90 degrees) in the in-between while facing the same way in both
       keys. Relative to its neighbours, so a rotated in-between does not count as flipped.
+    - ``zero_edges``, ``zero_edge_max``: edges whose blended length is below
+      ``ZERO_EDGE_REL`` of the mean (coincident vertices in the keys) are left out of the
+      relative measures above; their count, and their largest in-between length relative
+      to the mean edge length.
     - ``n_edges``, ``n_triangles``, ``closed``: the sizes measured.
 
     Raises MorphError for mismatched shapes or non-finite points.
@@ -72,10 +79,15 @@ def quality_report(points, v0, v1, faces, f):
 
     target = (1.0 - f) * lengths(v0) + f * lengths(v1)
     actual = lengths(points)
-    ok = target > 0
+    # edges of (near) zero length in both keys (poles, unwelded seams, collapsed faces)
+    # have no relative deviation: they are measured against the mean edge length instead
+    mean_len = float(target.mean()) if target.size else 0.0
+    ok = target > ZERO_EDGE_REL * mean_len
     rel = np.abs(actual[ok] - target[ok]) / target[ok]
     edge_rms = float(np.sqrt(np.mean(rel * rel))) if rel.size else 0.0
     edge_max = float(rel.max()) if rel.size else 0.0
+    zero = ~ok
+    zero_max = float(actual[zero].max()) / mean_len if zero.any() and mean_len > 0 else 0.0
 
     area, normal = _areas_normals(points, tris)
     area0, normal0 = _areas_normals(v0, tris)
@@ -106,6 +118,8 @@ def quality_report(points, v0, v1, faces, f):
         "area_change": area_change,
         "volume_change": volume_change,
         "flipped": flipped,
+        "zero_edges": int(np.count_nonzero(zero)),
+        "zero_edge_max": zero_max,
         "n_edges": int(edges.shape[0]),
         "n_triangles": int(tris.shape[0]),
         "closed": closed,

@@ -196,3 +196,20 @@ def test_closure_tol_reaches_the_solver():
     assert tight._closure.last_report["positions"]["residual"] <= 1e-10
     with pytest.raises(MorphError, match="closure_tol"):
         MeshBlender(v0, v1, faces, closure_tol=-1.0)
+
+
+def test_quality_report_leaves_zero_length_edges_out_of_the_relative_measure():
+    """The pole's zero-length edges have no relative deviation (it used to read 3e14): they
+    are counted apart, and measured against the mean edge length."""
+    from addon.core.quality import quality_report
+
+    v0, v1, faces = ellipsoid_pair()
+    for weld in (True, False):
+        out = blend_mesh(v0, v1, faces, 0.5, weld=weld)
+        rep = quality_report(out, v0, v1, faces, 0.5)
+        assert rep["zero_edges"] == 16  # 8 per pole line
+        assert rep["edge_max"] < 1.0 and rep["edge_rms"] < 0.1
+        if weld:
+            assert rep["zero_edge_max"] < 1e-12
+        else:  # the unwelded pole spreads into a star, a few percent of an edge
+            assert 1e-6 < rep["zero_edge_max"] < 0.2
