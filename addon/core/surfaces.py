@@ -799,34 +799,19 @@ def common_seams(grid0, grid1, *, cyclic=(False, False)):
 def blend_surface_grids(grid0, grid1, t, *, cyclic=(False, False), **options):
     """In-between grids of two matching grids, with seams that cannot crack.
 
-    Seams closed in both grids are blended as shared vertices: the grids become one welded
-    quad mesh (``grid_mesh``), ``mesh.blend_mesh`` blends it (marching plus closure over all
-    edges), and the duplicated seam lines are copied back, so in every in-between the first
-    and last lines along a common seam coincide exactly. A seam closed in one key only is an
-    open boundary and may open in between (the shapes differ in topology there).
+    ``grid.blend_grid`` with ``cyclic`` and its seam detection (``seams="auto"``): seams
+    closed in both grids are blended as shared vertices of one welded quad mesh (marching
+    plus closure over all edges), so in every in-between the first and last lines along a
+    common seam coincide (exactly, when they do in the keys). A seam closed in one key only
+    is an open boundary and may open in between (the shapes differ in topology there).
 
-    ``options`` go to ``blend_mesh`` (method, closure, blend, anchor, anchor_index: the index
-    of a vertex of the welded mesh). Returns (m+1, n+1, 3) for a scalar t, else
+    ``options`` go to ``blend_grid`` (method, closure, blend, anchor, anchor_index: a flat
+    grid index i * (n+1) + j). Returns (m+1, n+1, 3) for a scalar t, else
     (len(t), m+1, n+1, 3).
     """
-    from .mesh import blend_mesh
+    from .grid import blend_grid
 
     g0, g1 = _as_grid(grid0), _as_grid(grid1)
     if g0.shape != g1.shape:
         raise MorphError(f"the grids must have the same shape, got {g0.shape} and {g1.shape}")
-    cyclic = _cyclic_pair(cyclic)
-    seams = common_seams(g0, g1, cyclic=cyclic)
-    weld = tuple(s and not c for s, c in zip(seams, cyclic))
-    v0, faces = grid_mesh(g0, weld=weld, cyclic=cyclic)
-    v1, _ = grid_mesh(g1, weld=weld, cyclic=cyclic)
-    out = np.asarray(blend_mesh(v0, v1, faces, t, **options))
-    rows = g0.shape[0] - (1 if weld[0] else 0)
-    cols = g0.shape[1] - (1 if weld[1] else 0)
-    out = out.reshape(out.shape[:-2] + (rows, cols, 3))
-    lead = out.ndim - 3
-    if weld[0]:
-        out = np.concatenate([out, out[(slice(None),) * lead + (slice(0, 1),)]], axis=lead)
-    if weld[1]:
-        out = np.concatenate([out, out[(slice(None),) * (lead + 1) + (slice(0, 1),)]],
-                             axis=lead + 1)
-    return out
+    return blend_grid(g0, g1, t, cyclic=_cyclic_pair(cyclic), seams="auto", **options)
