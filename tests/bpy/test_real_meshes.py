@@ -399,3 +399,15 @@ def test_point_cache_rebake_failing_half_way_keeps_the_previous_file(empty_scene
     monkeypatch.undo()
     assert bake("PC2", tmp_path, method="MSI") == {"FINISHED"}
     assert path.read_bytes() != first
+
+
+def test_deleting_the_source_after_a_frames_bake_deletes_it(empty_scene):
+    """Our outputs must not keep a deleted source alive (they tag it by name, not by an ID
+    pointer, which would count as a user)."""
+    source, target = make_pair("cube", "lattice")
+    assert bake("FRAMES") == {"FINISHED"}
+    for o in bpy.context.view_layer.objects:
+        o.select_set(o == source)
+    bpy.context.view_layer.objects.active = source
+    assert bpy.ops.object.delete() == {"FINISHED"}
+    assert "Source" not in bpy.data.objects
