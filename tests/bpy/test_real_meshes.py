@@ -411,3 +411,24 @@ def test_deleting_the_source_after_a_frames_bake_deletes_it(empty_scene):
     bpy.context.view_layer.objects.active = source
     assert bpy.ops.object.delete() == {"FINISHED"}
     assert "Source" not in bpy.data.objects
+
+
+def test_panel_report_is_the_worst_baked_frame_measured_independently(empty_scene):
+    """The report's edge max is the largest |l - l_f| / l_f over the baked in-betweens
+    (l_f = (1 - f) l0 + f l1), recomputed here from the frame objects' edges."""
+    source, target = make_pair("suzanne", "armature")
+    assert bake("FRAMES", count=4, blend="SMOOTHSTEP") == {"FINISHED"}
+    shapes = baked_world_shapes(source, "FRAMES", None)
+    edges = mesh_edges(source.data)
+    lengths = edge_lengths(shapes, edges)
+    t = np.linspace(0, 1, len(shapes))
+    f = 3 * t ** 2 - 2 * t ** 3
+    rest = (1 - f)[:, None] * lengths[0] + f[:, None] * lengths[-1]
+    deviation = np.abs(lengths / rest - 1)[1:-1]
+    worst = int(np.argmax(deviation.max(axis=1)))
+    report = bpy.context.scene.intrinsic_morph.report
+    assert f"worst t={t[worst + 1]:.3f}" in report
+    edge_max = float(report.split("edge max ")[1].split("%")[0]) / 100
+    assert edge_max == pytest.approx(deviation[worst].max(), abs=1e-4)
+    edge_rms = float(report.split("edge rms ")[1].split("%")[0]) / 100
+    assert edge_rms == pytest.approx(np.sqrt(np.mean(deviation[worst] ** 2)), abs=1e-4)
