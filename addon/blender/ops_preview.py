@@ -36,14 +36,15 @@ def start_preview(context, options):
     data.name = f"{source.name} morph preview"
     obj = bpy.data.objects.new(f"{source.name} Morph Preview", data)
     obj[PREVIEW_TAG] = source.name
-    obj.matrix_world = source.matrix_world
+    placement = outputs.copy_placement(source)  # no shear: see copy_placement
+    obj.matrix_world = placement
     obj.show_wire = True
     context.scene.collection.objects.link(obj)
     _cache[context.scene.name] = {
         "object": obj.name,
         "blender": job.blender if job.kind == "MESH" else None,
         "job": job,
-        "inverse": np.linalg.inv(np.array(source.matrix_world, dtype=np.float64)),
+        "inverse": np.linalg.inv(np.array(placement, dtype=np.float64)),
     }
     context.scene.intrinsic_morph.preview_active = True
     update_preview(context)

@@ -328,7 +328,7 @@ def new_curve_frame(name, splines, source, use_template):
     template = copy_without_keys(source.data) if use_template else None
     try:
         return io_curve.new_curve_data(name, splines, template=template,
-                                       world_matrix=source.matrix_world)
+                                       world_matrix=copy_placement(source))
     finally:
         if template is not None:
             bpy.data.curves.remove(template)
@@ -377,7 +377,7 @@ def copy_object(source, data, name, modifiers_applied):
     if modifiers_applied:
         obj.modifiers.clear()
     obj.parent = None
-    obj.matrix_world = source.matrix_world
+    obj.matrix_world = copy_placement(source)
     return obj
 
 
@@ -389,7 +389,7 @@ def write_frames(context, job):
     collection = bpy.data.collections.new(f"Morph {source.name}")
     collection[SOURCE_TAG], collection[KIND_TAG] = source.name, "FRAMES"
     context.scene.collection.children.link(collection)
-    local = _local(source, job.positions) if job.kind == "MESH" else None
+    local = _local(source, job.positions, copy_placement(source)) if job.kind == "MESH" else None
     depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
     frames = job.frame_numbers
     last = len(frames) - 1
@@ -451,7 +451,7 @@ def write_cache(context, job):
         raise ValueError("Save the .blend first or give an absolute cache file path "
                          f"(cache file {cache_path!r} is relative to the .blend)")
     path = bpy.path.abspath(cache_path)
-    local = _local(source, job.positions)
+    local = _local(source, job.positions, copy_placement(source))
     frames = job.frame_numbers
     previous = _tagged_objects(source.name, "CACHE")
     depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
@@ -482,9 +482,21 @@ def write_cache(context, job):
 
 # --------------------------------------------------------------------------- front door
 
-def _local(source, world_positions):
-    """World-space (m, n, 3) positions in the source object's own coordinates."""
-    matrix = np.array(source.matrix_world, dtype=np.float64)
+def copy_placement(source):
+    """The world matrix a parentless copy of ``source`` really gets: location, rotation and
+    scale of the source's world matrix. A source rotated under a non-uniformly scaled parent
+    has shear, which an object's own transform cannot hold; copies (frames, cache, preview)
+    get this matrix and their points are written in its coordinates."""
+    location, rotation, scale = source.matrix_world.decompose()
+    from mathutils import Matrix
+
+    return Matrix.LocRotScale(location, rotation, scale)
+
+
+def _local(source, world_positions, matrix=None):
+    """World-space (m, n, 3) positions in the source object's own coordinates (or in those
+    of ``matrix``, the placement of a copy)."""
+    matrix = np.array(source.matrix_world if matrix is None else matrix, dtype=np.float64)
     m, n, _ = world_positions.shape
     return io_mesh.to_local(matrix, world_positions.reshape(-1, 3)).reshape(m, n, 3)
 

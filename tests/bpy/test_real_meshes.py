@@ -121,19 +121,32 @@ def rigid_residual(a, b):
     return float(np.linalg.norm((b - cb) @ r + ca - a, axis=1).max())
 
 
-def test_transforms_differ_and_parenting(empty_scene):
-    """Source and target with different transforms, the target parented to a rotated empty:
-    the bake works in world space."""
+@pytest.mark.parametrize("output", OUTPUTS)
+def test_transforms_differ_and_parenting(empty_scene, tmp_path, output):
+    """Source and target with different transforms, each parented to a rotated, scaled empty:
+    the bake works in world space (frames and cache copies sit where the source is)."""
     source, target = make_pair("suzanne", "bend")
-    parent = bpy.data.objects.new("Rig", None)
-    bpy.context.scene.collection.objects.link(parent)
-    parent.location, parent.rotation_euler, parent.scale = (3, 1, 0), (0, 0, 1.1), (2, 2, 2)
-    target.parent = parent
-    source.location, source.scale = (-2, 0, 1), (1.5, 1.0, 0.75)
+    for name, obj, transform in (("RigT", target, ((3, 1, 0), (0, 0, 1.1), (2, 2, 2))),
+                                 ("RigS", source, ((0, -2, 1), (0.4, 0, 0), (1, 0.5, 1)))):
+        parent = bpy.data.objects.new(name, None)
+        bpy.context.scene.collection.objects.link(parent)
+        parent.location, parent.rotation_euler, parent.scale = transform
+        obj.parent = parent
+    # rotated under a non-uniformly scaled parent: the source's world matrix has shear
+    source.location, source.rotation_euler = (-2, 0, 1), (0, 0, 0.6)
+    source.scale = (1.5, 1.0, 0.75)
     bpy.context.view_layer.update()
     v0 = world(source, local_positions(source.data))
-    assert bake("SHAPE_KEYS") == {"FINISHED"}
-    assert_ends_reproduced(source, target, "SHAPE_KEYS", v0)
+    assert bake(output, tmp_path) == {"FINISHED"}
+    assert_ends_reproduced(source, target, output, v0)
+    if output == "FRAMES":  # the live preview copy is placed the same way
+        settings = bpy.context.scene.intrinsic_morph
+        settings.method = "LINEAR"
+        settings.preview_t = 0.0
+        assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
+        preview = next(o for o in bpy.data.objects if "intrinsic_morph_preview" in o)
+        np.testing.assert_allclose(world(preview, local_positions(preview.data)), v0, atol=2e-5)
+        bpy.ops.intrinsic_morph.preview(action="STOP")
 
 
 @pytest.mark.parametrize("primitive,scale", [("grid", (0.3, 2.0, 1.0)), ("suzanne", (1, 1, 1))])
