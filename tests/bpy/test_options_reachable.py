@@ -266,3 +266,26 @@ def test_every_preference_default_reaches_the_scene_and_the_bake(empty_scene, ex
     finally:
         for name, value in original.items():
             setattr(prefs, name, value)
+
+
+def test_curve_frames_of_a_sheared_source_sit_on_the_source(empty_scene):
+    """A poly curve rotated under a non-uniformly scaled parent (shear in its world matrix):
+    frame 0 lies on the source and the last frame on the target, in world space."""
+    a = np.linspace(0, np.pi, 7)
+    source = poly_curve("Source", np.column_stack([np.cos(a), np.sin(a), 0 * a]))
+    target = poly_curve("Target", np.column_stack([a - 1.5, 0.3 * np.sin(a), 0 * a]),
+                        location=(0, 3, 0))
+    parent = bpy.data.objects.new("Rig", None)
+    bpy.context.scene.collection.objects.link(parent)
+    parent.scale, parent.rotation_euler = (1.0, 0.4, 1.0), (0.3, 0.0, 0.0)
+    source.parent, source.rotation_euler = parent, (0.0, 0.0, 0.7)
+    bpy.context.view_layer.update()
+    select(source, target)
+    assert bpy.ops.intrinsic_morph.bake(output="FRAMES", count=2) == {"FINISHED"}
+    points = lambda o: world(o, np.array([p.co[:3] for p in o.data.splines[0].points]))
+    frames = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),
+                    key=lambda o: o.name)
+    basis = lambda o: np.array([p.co[:3] for p in o.data.splines[0].points]) @ \
+        np.array(o.matrix_basis)[:3, :3].T + np.array(o.matrix_basis)[:3, 3]
+    np.testing.assert_allclose(basis(frames[0]), points(source), atol=2e-5)
+    np.testing.assert_allclose(basis(frames[-1]), points(target), atol=2e-5)
