@@ -278,6 +278,11 @@ def prepare_job(context, options):
         raise MorphError(problem)
     source, target = source_and_target(context)
     context.view_layer.update()  # world matrices of transforms a script just set
+    if options["output"] == "SHAPE_KEYS" and source.data == target.data:
+        raise MorphError(f"Source '{source.name}' and target '{target.name}' share the "
+                         f"{source.type.lower()} data '{source.data.name}' (a linked duplicate): "
+                         "shape keys on it would move the target too; make it single-user "
+                         "(Object > Relations > Make Single User) or bake Frames")
     if options["output"] == "SHAPE_KEYS":
         keys = source.data.shape_keys
         if keys is not None and not keys.use_relative:

@@ -445,3 +445,24 @@ def test_panel_report_is_the_worst_baked_frame_measured_independently(empty_scen
     assert edge_max == pytest.approx(deviation[worst].max(), abs=1e-4)
     edge_rms = float(report.split("edge rms ")[1].split("%")[0]) / 100
     assert edge_rms == pytest.approx(np.sqrt(np.mean(deviation[worst] ** 2)), abs=1e-4)
+
+
+def test_linked_duplicate_target_is_refused_for_shape_keys_only(empty_scene, tmp_path):
+    """Alt+D then rotate: source and target share one mesh. Keys on it would animate the
+    target too: refused with the reason; Frames bake the rigid move."""
+    source = add_primitive("cone")
+    target = source.copy()  # shares source.data, as Alt+D does
+    target.name = "Target"
+    bpy.context.scene.collection.objects.link(target)
+    target.location, target.rotation_euler = (2, 0, 0), (0.5, 0, 0)
+    select_pair(source, target)
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match="linked duplicate"):
+        bake("SHAPE_KEYS")
+    assert fingerprint() == before
+    v0 = world(source, local_positions(source.data))
+    assert bake("FRAMES") == {"FINISHED"}
+    shapes = assert_ends_reproduced(source, target, "FRAMES", v0)
+    mid = shapes[len(shapes) // 2]  # a rigid move: every in-between keeps the edge lengths
+    edges = mesh_edges(source.data)
+    np.testing.assert_allclose(edge_lengths(mid, edges), edge_lengths(v0, edges), rtol=1e-4)
