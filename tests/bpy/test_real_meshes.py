@@ -466,3 +466,39 @@ def test_linked_duplicate_target_is_refused_for_shape_keys_only(empty_scene, tmp
     mid = shapes[len(shapes) // 2]  # a rigid move: every in-between keeps the edge lengths
     edges = mesh_edges(source.data)
     np.testing.assert_allclose(edge_lengths(mid, edges), edge_lengths(v0, edges), rtol=1e-4)
+
+
+@pytest.mark.parametrize("count,end", [(4, 10), (7, 9), (2, 30)])
+def test_exactly_one_frame_object_shows_at_every_frame(empty_scene, count, end):
+    """Frames at fractional scene frames (linspace): at every scene frame of the range (and
+    before and after it) exactly one frame object is visible, in viewport and render, and it
+    is the latest baked frame not after the scene frame."""
+    source, target = make_pair("ico_sphere", "wave")
+    assert bake("FRAMES", count=count, frame_start=1, frame_end=end) == {"FINISHED"}
+    objs = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),
+                  key=lambda o: o.name)
+    baked_at = np.linspace(1, end, count + 2)
+    for frame in range(0, end + 3):
+        bpy.context.scene.frame_set(frame)
+        shown = [i for i, o in enumerate(objs) if not o.hide_render]
+        assert shown == [i for i, o in enumerate(objs) if not o.hide_viewport]
+        expected = max(0, int(np.searchsorted(baked_at, frame + 1e-9, side="right")) - 1)
+        assert shown == [expected], (frame, shown)
+
+
+def test_shape_keys_play_the_baked_shapes_in_between_frames(empty_scene):
+    """At every scene frame the evaluated source is the straight blend of the two baked
+    shapes around it (the keys' tent-shaped values), and exactly the baked shape on a baked
+    frame (independent: Blender's own evaluation of the keys)."""
+    source, target = make_pair("torus", "twist")
+    assert bake("SHAPE_KEYS", count=3, frame_start=2, frame_end=12) == {"FINISHED"}
+    shapes = baked_world_shapes(source, "SHAPE_KEYS", None)
+    baked_at = np.linspace(2, 12, 5)
+    for frame in range(0, 15):
+        bpy.context.scene.frame_set(frame)
+        ev = source.evaluated_get(bpy.context.evaluated_depsgraph_get())
+        played = world(source, local_positions(ev.data))
+        x = np.clip(frame, 2, 12)
+        i = min(int(np.searchsorted(baked_at, x, side="right")) - 1, len(baked_at) - 2)
+        s = (x - baked_at[i]) / (baked_at[i + 1] - baked_at[i])
+        np.testing.assert_allclose(played, (1 - s) * shapes[i] + s * shapes[i + 1], atol=5e-5)
