@@ -213,3 +213,16 @@ def test_quality_report_leaves_zero_length_edges_out_of_the_relative_measure():
             assert rep["zero_edge_max"] < 1e-12
         else:  # the unwelded pole spreads into a star, a few percent of an edge
             assert 1e-6 < rep["zero_edge_max"] < 0.2
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_in_between_does_not_depend_on_key_placement(case):
+    """Welding and the degenerate-frame rules look at intrinsic data only: moving either key
+    rigidly moves nothing in the in-between's shape."""
+    from addon.core.frames import rigid_fit
+
+    v0, v1, faces = CASES[case]()
+    base = blend_mesh(v0, v1, faces, 0.4)
+    moved = blend_mesh(rigid(v0, 5), rigid(v1, 6), faces, 0.4)
+    rot, shift = rigid_fit(moved, base)
+    assert np.abs(moved @ rot.T + shift - base).max() < 1e-8 * size(v0)
