@@ -229,8 +229,7 @@ def test_batch_flags_offer_the_operator_choices_and_defaults(extension):
     batch = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(batch)
     parser = batch.parser()
-    args = parser.parse_args(["scene.blend"]) if batch.in_blender_executable() is False else None
-    options = batch.operator_options(args)
+    options = batch.operator_options(parser.parse_args(["scene.blend"]))  # every flag default
     rna = bpy.ops.intrinsic_morph.bake.get_rna_type().properties
     actions = {a.dest: a for a in parser._actions}
     dest_of = {"output": "bake_output"}
