@@ -258,6 +258,10 @@ def write_shape_keys(job):
                 block.keyframe_insert("value", frame=float(frames[j]))
         block.value = 0.0
     set_linear(keys, {_key_path(n) for n in names})
+    others = [o.name for o in bpy.data.objects if o.data == source.data and o != source]
+    if others:  # shape keys live on the data: every object showing it morphs
+        note += (f" (its {source.type.lower()} data is shared: {', '.join(sorted(others))} "
+                 "morph too)")
     return f"{len(names)} shape keys on '{source.name}'{note}"
 
 

@@ -502,3 +502,13 @@ def test_shape_keys_play_the_baked_shapes_in_between_frames(empty_scene):
         i = min(int(np.searchsorted(baked_at, x, side="right")) - 1, len(baked_at) - 2)
         s = (x - baked_at[i]) / (baked_at[i + 1] - baked_at[i])
         np.testing.assert_allclose(played, (1 - s) * shapes[i] + s * shapes[i + 1], atol=5e-5)
+
+
+def test_shape_keys_on_shared_data_say_who_else_morphs(empty_scene, capfd):
+    source, target = make_pair("cube", "lattice")
+    twin = source.copy()  # a linked duplicate elsewhere in the scene (not the target)
+    twin.name = "Twin"
+    bpy.context.scene.collection.objects.link(twin)
+    select_pair(source, target)
+    assert bake("SHAPE_KEYS") == {"FINISHED"}
+    assert "shared: Twin morph too" in capfd.readouterr().out
