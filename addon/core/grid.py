@@ -40,6 +40,7 @@ __all__ = [
     "grid_triangles",
     "grid_quads",
     "duplicated_seams",
+    "has_pole_line",
     "net_triangles",
     "encode_triples",
     "decode_triples",
@@ -287,6 +288,23 @@ def duplicated_seams(g0, g1, tol_rel=None):
     return tuple(out)
 
 
+def has_pole_line(g0, g1, tol_rel=None):
+    """True when a first or last grid line (along i or j) is one point in both grids (a
+    pole, a cone's apex), within ``tol_rel`` of each grid's size (default
+    ``topology.WELD_REL``)."""
+    from .topology import WELD_REL
+
+    tol_rel = WELD_REL if tol_rel is None else tol_rel
+    sizes = [max(float(np.linalg.norm(np.ptp(g.reshape(-1, 3), axis=0))), 1e-300)
+             for g in (g0, g1)]
+    for axis in (0, 1):
+        for end in (0, -1):
+            if all(float(np.ptp(np.take(g, end, axis=axis), axis=0).max()) <= tol_rel * size
+                   for g, size in zip((g0, g1), sizes)):
+                return True
+    return False
+
+
 def grid_quads(m, n, cyclic=(False, False)):
     """Quads (F, 4) of an (m + 1) x (n + 1) grid's cells, node (i, j) = i * (n + 1) + j,
     corners (i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1); a cyclic direction adds the cells
@@ -319,12 +337,14 @@ def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
         "auto": a direction whose first and last lines coincide in both keys
         (:func:`duplicated_seams`, a surface of revolution sampled with its seam repeated) is
         closed: the two lines are blended as one and coincide in every in-between (up to
-        the keys' own gap there, blended). "open": they are two boundary lines and the
-        in-between may crack along them (the chapter's grid as printed).
+        the keys' own gap there, blended); with closure, a line that is one point in both
+        keys (:func:`has_pole_line`) stays one point. "open": the chapter's grid as printed:
+        seams are two boundary lines and may crack, pole nodes may spread apart.
 
-    A closed direction (cyclic or seam) has no anti-diagonal order, so such grids are
-    blended as the welded quad mesh (``mesh.MeshBlender``: marching plus closure, which also
-    blends pole lines of coincident nodes as one point); otherwise by algorithm 19.4.1.
+    A closed direction (cyclic or seam) has no anti-diagonal order, so such grids, and
+    grids with a pole line when closure is on, are blended as the welded quad mesh (``mesh.MeshBlender``:
+    marching plus closure, with coincident nodes blended as one); otherwise by algorithm
+    19.4.1.
 
     Returns
     -------
@@ -339,7 +359,10 @@ def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
     m, n = g0.shape[0] - 1, g0.shape[1] - 1
     plan = grid_plan(m, n)  # validates the size first
     seam = duplicated_seams(g0, g1) if seams == "auto" else (False, False)
-    if method == "msi" and (any(cyclic) or any(seam)):
+    # pole lines go to the welded mesh only with closure: plain marching from a pole's hub
+    # is worse than the lattice (half cone to a wider cone: edge RMS 0.71 against 0.13)
+    pole = seams == "auto" and bool(closure) and has_pole_line(g0, g1)
+    if method == "msi" and (any(cyclic) or any(seam) or pole):
         from .mesh import blend_mesh
 
         out = blend_mesh(g0.reshape(-1, 3), g1.reshape(-1, 3), grid_quads(m, n, cyclic), t,

@@ -77,3 +77,32 @@ def test_bad_seam_options():
         blend_grid(g, g, 0.5, cyclic=True)
     with pytest.raises(MorphError, match="seams"):
         blend_grid(g, g, 0.5, seams="weld")
+
+
+def half_cone(m, n, sweep, height, radius):
+    u = np.linspace(0, sweep, m + 1)
+    v = np.linspace(0, 1, n + 1)
+    uu, vv = np.meshgrid(u, v, indexing="ij")
+    rad = radius * (1 - vv)
+    return np.stack([rad * np.cos(uu), rad * np.sin(uu), height * vv], -1)  # apex: column n
+
+
+def test_apex_stays_a_point_with_closure():
+    """An open grid whose last column is one point (a cone's apex) in both keys: with closure
+    the apex nodes are blended as one; the lattice as printed spreads them apart."""
+    from addon.core.grid import has_pole_line
+    from addon.core.quality import quality_report
+
+    g0 = half_cone(12, 6, np.pi, 2.0, 1.0)
+    g1 = half_cone(12, 6, 1.5 * np.pi, 1.0, 1.5) @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.]]).T
+    assert has_pole_line(g0, g1) and duplicated_seams(g0, g1) == (False, False)
+    out = blend_grid(g0, g1, T)
+    assert np.abs(out[0] - g0).max() < KEY_EXACT_REL * size(g0)
+    assert np.abs(out[-1] - g1).max() < KEY_EXACT_REL * size(g1)
+    assert max(np.ptp(o[:, -1], axis=0).max() for o in out) < 1e-12 * size(g0)
+    printed = blend_grid(g0, g1, T, seams="open")
+    assert max(np.ptp(o[:, -1], axis=0).max() for o in printed) > 1e-2 * size(g0)
+    faces = grid_quads(12, 6)
+    report = quality_report(out[3].reshape(-1, 3), g0.reshape(-1, 3), g1.reshape(-1, 3), faces,
+                            T[3])
+    assert report["edge_rms"] < 0.05 and report["flipped"] == 0
