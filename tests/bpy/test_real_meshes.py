@@ -512,3 +512,56 @@ def test_shape_keys_on_shared_data_say_who_else_morphs(empty_scene, capfd):
     select_pair(source, target)
     assert bake("SHAPE_KEYS") == {"FINISHED"}
     assert "shared: Twin morph too" in capfd.readouterr().out
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_faceless_ring_or_chain_with_shuffled_vertex_numbers(empty_scene, extension, closed):
+    """A faceless edge ring (a circle primitive) or chain, its vertices renumbered at random:
+    the walk order follows the edges, and the bake equals the bake of the same polygon
+    numbered in order (the numbering does not matter)."""
+    import importlib
+
+    bake_job = importlib.import_module(extension.module_name + ".blender.bake_job")
+    rng = np.random.default_rng(7)
+    n = 40
+    for trial in range(5):
+        perm = rng.permutation(n)
+        path = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])[: n if closed else n - 1]
+        edges = perm[path][rng.permutation(len(path))]
+        edges = np.where(rng.random((len(edges), 1)) < 0.5, edges, edges[:, ::-1])
+        order, is_closed = bake_job.chain_order(n, edges, "shuffled")
+        assert is_closed == closed and sorted(order) == list(range(n))
+        walked = {frozenset(e) for e in zip(order[:-1], order[1:])}
+        if closed:
+            walked.add(frozenset((order[-1], order[0])))
+        assert walked == {frozenset(e) for e in edges.tolist()}
+    # two separate rings are refused
+    two = np.array([[0, 1], [1, 2], [2, 0], [3, 4], [4, 5], [5, 3]])
+    with pytest.raises(ValueError, match="more than one ring"):  # MorphError is a ValueError
+        bake_job.chain_order(6, two[[0, 3, 1, 4, 2, 5]][:, ::-1], "two")
+    # end to end: a shuffled ring bakes to the same shapes as the same ring numbered along
+    # the walk (the fast path for consecutive numbering); the march starts where the walk does
+    angle = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring0 = np.column_stack([np.cos(angle), np.sin(angle), 0 * angle])
+    ring1 = np.column_stack([np.cos(angle), 0.4 * np.sin(angle), 0.3 * np.sin(2 * angle)])
+    p = rng.permutation(n)
+    shuffled_edges = np.argsort(p)[path]
+    walk, _ = bake_job.chain_order(n, shuffled_edges, "shuffled")
+    anchor = int(walk[3])
+    cases = [(p, shuffled_edges, anchor), (p[walk], path, 3)]
+    shapes = []
+    for order, edge_list, anchor_index in cases:
+        bpy.ops.object.select_all(action="SELECT")
+        bpy.ops.object.delete()
+        objs = []
+        for name, ring in (("Source", ring0), ("Target", ring1)):
+            mesh = bpy.data.meshes.new(name)
+            mesh.from_pydata(ring[order].tolist(), np.asarray(edge_list).tolist(), [])
+            obj = bpy.data.objects.new(name, mesh)
+            bpy.context.scene.collection.objects.link(obj)
+            objs.append(obj)
+        select_pair(*objs)
+        # closure off: the polygon closure may refuse some starts (core; see QA report)
+        assert bake("FRAMES", anchor_index=anchor_index, closure=False) == {"FINISHED"}
+        shapes.append(baked_world_shapes(objs[0], "FRAMES", None))
+    np.testing.assert_allclose(shapes[0][:, walk], shapes[1], atol=1e-5)
