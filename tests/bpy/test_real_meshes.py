@@ -565,3 +565,16 @@ def test_faceless_ring_or_chain_with_shuffled_vertex_numbers(empty_scene, extens
         assert bake("FRAMES", anchor_index=anchor_index, closure=False) == {"FINISHED"}
         shapes.append(baked_world_shapes(objs[0], "FRAMES", None))
     np.testing.assert_allclose(shapes[0][:, walk], shapes[1], atol=1e-5)
+
+
+def test_rebake_from_anchor_target_to_interpolate_drops_the_start_key(empty_scene):
+    source, target = make_pair("suzanne", "bend")
+    target.location = (2.0, 0.0, 0.0)
+    source.shape_key_add(name="Basis")
+    source.shape_key_add(name="Mine").value = 0.4
+    assert bake("SHAPE_KEYS", anchor="TARGET") == {"FINISHED"}
+    assert "Morph Start" in source.data.shape_keys.key_blocks
+    assert bake("SHAPE_KEYS", anchor="INTERPOLATE") == {"FINISHED"}
+    names = [k.name for k in source.data.shape_keys.key_blocks]
+    assert names == ["Basis", "Mine", "Morph 01", "Morph 02", "Morph 03", "Morph Target"]
+    assert source.data.shape_keys.key_blocks["Mine"].value == pytest.approx(0.4)
