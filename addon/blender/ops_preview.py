@@ -93,15 +93,19 @@ def _update_curve_preview(obj, job, t):
         bpy.data.curves.remove(old)
 
 
-def stop_preview(context):
-    """Remove the preview copy and its mesh; forget the cached blender."""
-    scene = context.scene
-    _cache.pop(scene.name, None)
+def _remove_preview_objects():
     for obj in [o for o in bpy.data.objects if PREVIEW_TAG in o]:
         data = obj.data
         bpy.data.objects.remove(obj)
         if data is not None and data.users == 0:
             (bpy.data.meshes if isinstance(data, bpy.types.Mesh) else bpy.data.curves).remove(data)
+
+
+def stop_preview(context):
+    """Remove the preview copy and its mesh; forget the cached blender."""
+    scene = context.scene
+    _cache.pop(scene.name, None)
+    _remove_preview_objects()
     settings = getattr(scene, "intrinsic_morph", None)
     if settings is not None and settings.preview_active:
         settings.preview_active = False
@@ -146,5 +150,23 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
 classes = (INTRINSIC_MORPH_OT_preview,)
 
 
+@bpy.app.handlers.persistent
+def _drop_saved_previews(*_args):
+    """A file saved while a preview ran holds the preview copy; the preview itself (its
+    prepared engine) does not survive loading, so the stray copy goes."""
+    _cache.clear()
+    _remove_preview_objects()
+    for scene in bpy.data.scenes:  # (SKIP_SAVE does not keep a scene property out of files)
+        settings = getattr(scene, "intrinsic_morph", None)
+        if settings is not None and settings.preview_active:
+            settings.preview_active = False
+
+
+def register():
+    bpy.app.handlers.load_post.append(_drop_saved_previews)
+
+
 def unregister():
     _cache.clear()
+    if _drop_saved_previews in bpy.app.handlers.load_post:
+        bpy.app.handlers.load_post.remove(_drop_saved_previews)

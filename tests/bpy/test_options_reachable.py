@@ -288,3 +288,19 @@ def test_curve_frames_of_a_sheared_source_sit_on_the_source(empty_scene):
         np.array(o.matrix_basis)[:3, :3].T + np.array(o.matrix_basis)[:3, 3]
     np.testing.assert_allclose(basis(frames[0]), points(source), atol=2e-5)
     np.testing.assert_allclose(basis(frames[-1]), points(target), atol=2e-5)
+
+
+def test_a_file_saved_during_the_preview_reopens_without_the_preview_copy(empty_scene, tmp_path):
+    source, target = make_pair("cone", "bend")
+    bpy.ops.wm.save_as_mainfile(filepath=str(tmp_path / "before.blend"))
+    assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
+    path = tmp_path / "with_preview.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    bpy.ops.wm.open_mainfile(filepath=str(tmp_path / "before.blend"))
+    before = fingerprint()
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    assert not any("intrinsic_morph_preview" in o for o in bpy.data.objects)
+    assert not bpy.context.scene.intrinsic_morph.preview_active
+    after = fingerprint()
+    assert after["objects"] == before["objects"] and after["meshes"] == before["meshes"]
