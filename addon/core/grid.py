@@ -256,7 +256,7 @@ def _check_pair(a, b, name):
     return a, b
 
 
-SEAM_MODES = ("auto", "open")
+SEAM_MODES = ("auto", "weld", "open")
 
 
 def _cyclic_flags(cyclic):
@@ -333,18 +333,19 @@ def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
     cyclic : (bool, bool)
         Directions (along i, along j) stored cyclically: line m is followed by line 0 (no
         duplicate line), so the cells joining them are blended too.
-    seams : "auto" or "open"
-        "auto": a direction whose first and last lines coincide in both keys
-        (:func:`duplicated_seams`, a surface of revolution sampled with its seam repeated) is
-        closed: the two lines are blended as one and coincide in every in-between (up to
-        the keys' own gap there, blended); with closure, a line that is one point in both
-        keys (:func:`has_pole_line`) stays one point. "open": the chapter's grid as printed:
-        seams are two boundary lines and may crack, pole nodes may spread apart.
+    seams : "auto", "weld" or "open"
+        "weld", or "auto" with closure: a direction whose first and last lines coincide in both keys
+        (:func:`duplicated_seams`, a surface of revolution sampled with its seam repeated)
+        is closed: the two lines are blended as one and coincide in every in-between (up to
+        the keys' own gap there, blended), and a line that is one point in both keys
+        (:func:`has_pole_line`) stays one point. "open", or "auto" without closure: the
+        chapter's grid as printed: seams are two boundary lines and may crack, pole nodes may spread
+        apart. (Plain marching on the welded surface tears worse where its fronts meet
+        than the printed grid cracks: cylinder to cone edge RMS 0.15 against 0.014.)
 
-    A closed direction (cyclic or seam) has no anti-diagonal order, so such grids, and
-    grids with a pole line when closure is on, are blended as the welded quad mesh (``mesh.MeshBlender``:
-    marching plus closure, with coincident nodes blended as one); otherwise by algorithm
-    19.4.1.
+    Closed directions (cyclic, or seams with closure) have no anti-diagonal order, so such
+    grids are blended as the welded quad mesh (``mesh.MeshBlender``, coincident nodes as
+    one); otherwise by algorithm 19.4.1.
 
     Returns
     -------
@@ -358,16 +359,17 @@ def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
     cyclic = _cyclic_flags(cyclic)
     m, n = g0.shape[0] - 1, g0.shape[1] - 1
     plan = grid_plan(m, n)  # validates the size first
-    seam = duplicated_seams(g0, g1) if seams == "auto" else (False, False)
-    # pole lines go to the welded mesh only with closure: plain marching from a pole's hub
-    # is worse than the lattice (half cone to a wider cone: edge RMS 0.71 against 0.13)
-    pole = seams == "auto" and bool(closure) and has_pole_line(g0, g1)
+    # seams and poles go to the welded mesh only with closure: plain marching on a closed
+    # surface or from a pole's hub is worse than the lattice (see the docstring)
+    weld = seams == "weld" or (seams == "auto" and bool(closure))
+    seam = duplicated_seams(g0, g1) if weld else (False, False)
+    pole = weld and has_pole_line(g0, g1)
     if method == "msi" and (any(cyclic) or any(seam) or pole):
         from .mesh import blend_mesh
 
         out = blend_mesh(g0.reshape(-1, 3), g1.reshape(-1, 3), grid_quads(m, n, cyclic), t,
                          method=method, closure=closure, blend=blend, anchor=anchor,
-                         anchor_index=anchor_index)
+                         anchor_index=anchor_index, weld=True)
         return np.asarray(out).reshape(np.shape(out)[:-2] + (m + 1, n + 1, 3))
     out = _blend_lattice(g0.reshape(-1, 3), g1.reshape(-1, 3), plan, grid_triangles(m, n), t,
                          method, closure, blend, anchor, anchor_index, "blend_grid")

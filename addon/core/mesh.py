@@ -14,13 +14,16 @@ Pipeline of one in-between at time t, with f = f(t) the blend function's value:
 Quads and n-gons are fan-triangulated for the marching set only (``topology.triangulate``);
 the result has one position per original vertex and the faces are untouched.
 
-Coincident vertices (``weld=True``, the default): vertices that sit at one point in both keys
+Coincident vertices (``weld=True``; the default ``weld=None`` welds when closure is on):
+vertices that sit at one point in both keys
 (``topology.coincident_vertices``: the rows of vertices at a UV sphere's poles, the two
 columns of an unwelded seam) are blended as one vertex, so in-betweens keep them together
 (no crack along a seam, no pole spreading into a star) and their triangles of zero area drop
 out of the solve. Each vertex then gets its key offset from its group's first vertex back,
 blended linearly (at most ``weld`` times the size; zero for bit-equal copies), so the keys
-still come back exactly.
+still come back exactly. Plain marching (closure off) is not welded by default: a welded
+seam or pole hub makes the marching fronts meet on a closed surface, where it tears worse
+than the open seam cracks (cylinder to cone: edge RMS 0.15 against 0.014).
 ``method="linear"`` is the straight-line blend ``(1 - f) v0 + f v1`` (for comparison).
 """
 
@@ -130,10 +133,11 @@ class MeshBlender:
         The anchor vertex; it must belong to a face.
     faces1 : optional
         The second key's faces, when they come separately; they must equal ``faces``.
-    weld : bool or float
+    weld : None, bool or float
         Blend vertices that coincide in both keys as one (see the module docstring): True
         uses the relative tolerance ``topology.WELD_REL``, a float is that tolerance
-        (relative to each key's bounding-box diagonal), False blends every vertex apart.
+        (relative to each key's bounding-box diagonal), False blends every vertex apart;
+        None (default): True with closure, False without.
     closure_tol : float, optional
         Relative residual at which the closure's solves stop (default
         ``mesh_closure.DEFAULT_TOL``); smaller is slower and closer to the exact
@@ -147,7 +151,7 @@ class MeshBlender:
     """
 
     def __init__(self, v0, v1, faces, *, method="msi", closure=True, blend="linear",
-                 anchor="interpolate", anchor_index=0, faces1=None, weld=True,
+                 anchor="interpolate", anchor_index=0, faces1=None, weld=None,
                  closure_tol=None):
         self.v0, self.v1 = _as_keys(v0, v1)
         n = self.v0.shape[0]
@@ -172,7 +176,7 @@ class MeshBlender:
         self._closure = None
         if method == "linear":
             return
-        self._weld(weld)
+        self._weld(self.closure if weld is None else weld)
         k0, k1 = self._keys
         self.plan = marching.plan_mesh(k0.shape[0], self._tris, keys=(k0, k1),
                                        anchor_vertex=self._anchor)
@@ -268,7 +272,7 @@ class MeshBlender:
 
 
 def blend_mesh(v0, v1, faces, t, *, method="msi", closure=True, blend="linear",
-               anchor="interpolate", anchor_index=0, faces1=None, weld=True, closure_tol=None):
+               anchor="interpolate", anchor_index=0, faces1=None, weld=None, closure_tol=None):
     """In-between(s) of two keys of a mesh: ``MeshBlender(...).at(t)``.
 
     See :class:`MeshBlender` for the parameters; t is a scalar (-> (n, 3)) or an array of

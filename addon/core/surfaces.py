@@ -799,7 +799,7 @@ def common_seams(grid0, grid1, *, cyclic=(False, False)):
 def blend_surface_grids(grid0, grid1, t, *, cyclic=(False, False), **options):
     """In-between grids of two matching grids, with seams that cannot crack.
 
-    ``grid.blend_grid`` with ``cyclic`` and its seam detection (``seams="auto"``): seams
+    ``grid.blend_grid`` with ``cyclic`` and its seam detection (``seams="weld"``): seams
     closed in both grids are blended as shared vertices of one welded quad mesh (marching
     plus closure over all edges), so in every in-between the first and last lines along a
     common seam coincide (exactly, when they do in the keys). A seam closed in one key only
@@ -814,4 +814,4 @@ def blend_surface_grids(grid0, grid1, t, *, cyclic=(False, False), **options):
     g0, g1 = _as_grid(grid0), _as_grid(grid1)
     if g0.shape != g1.shape:
         raise MorphError(f"the grids must have the same shape, got {g0.shape} and {g1.shape}")
-    return blend_grid(g0, g1, t, cyclic=_cyclic_pair(cyclic), seams="auto", **options)
+    return blend_grid(g0, g1, t, cyclic=_cyclic_pair(cyclic), seams="weld", **options)

@@ -40,7 +40,8 @@ def test_duplicated_seam_does_not_crack(name, closure):
     g0, g1 = pairs()[name]
     seams = duplicated_seams(g0, g1)
     assert seams == (True, False)  # u wraps (first and last rows coincide), v is open
-    out = blend_grid(g0, g1, T, closure=closure)
+    # "auto" welds with closure; without it the printed grid stays unless "weld" is asked
+    out = blend_grid(g0, g1, T, closure=closure, seams="auto" if closure else "weld")
     assert np.all(np.isfinite(out))
     assert np.abs(out[0] - g0).max() < KEY_EXACT_REL * size(g0)
     assert np.abs(out[-1] - g1).max() < KEY_EXACT_REL * size(g1)
@@ -59,7 +60,7 @@ def test_cyclic_storage_equals_the_duplicated_seam(closure):
     the seam repeated blend to the same in-betweens (up to placement rounding)."""
     d0, d1 = sample_surface("cylinder", 16, 8), sample_surface("cone", 16, 8, radius=0.5)
     c0, c1 = d0[:-1], d1[:-1]  # 16 distinct rows around u
-    dup = blend_grid(d0, d1, T, closure=closure)
+    dup = blend_grid(d0, d1, T, closure=closure, seams="weld")
     cyc = blend_grid(c0, c1, T, closure=closure, cyclic=(True, False))
     assert np.abs(cyc - dup[:, :-1]).max() < 1e-9 * size(d0)
 
@@ -76,7 +77,7 @@ def test_bad_seam_options():
     with pytest.raises(MorphError, match="cyclic"):
         blend_grid(g, g, 0.5, cyclic=True)
     with pytest.raises(MorphError, match="seams"):
-        blend_grid(g, g, 0.5, seams="weld")
+        blend_grid(g, g, 0.5, seams="closed")
 
 
 def half_cone(m, n, sweep, height, radius):
@@ -106,3 +107,9 @@ def test_apex_stays_a_point_with_closure():
     report = quality_report(out[3].reshape(-1, 3), g0.reshape(-1, 3), g1.reshape(-1, 3), faces,
                             T[3])
     assert report["edge_rms"] < 0.05 and report["flipped"] == 0
+
+
+def test_auto_without_closure_is_the_printed_grid():
+    g0, g1 = pairs()["cylinder to cone"]
+    auto = blend_grid(g0, g1, T, closure=False)
+    assert np.array_equal(auto, blend_grid(g0, g1, T, closure=False, seams="open"))

@@ -137,7 +137,7 @@ def test_poles_and_seams_stay_together_in_between(closure):
     pole_cols = [j for j in (0, -1) if np.ptp(g0[:, j], axis=0).max() < 1e-12]
     pole_rows = [i for i in (0, -1) if np.ptp(g0[i], axis=0).max() < 1e-12]
     assert len(pole_cols) + len(pole_rows) == 2
-    out = blend_mesh(v0, v1, faces, np.linspace(0, 1, 5), closure=closure)
+    out = blend_mesh(v0, v1, faces, np.linspace(0, 1, 5), closure=closure, weld=True)
     for shape in out.reshape((5,) + g_shape):
         for j in pole_cols:
             assert np.ptp(shape[:, j], axis=0).max() < 1e-12 * size(v0)
