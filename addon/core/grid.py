@@ -30,7 +30,7 @@ import numpy as np
 
 from . import frames
 from .errors import MorphError
-from .marching import fallback_frames, lerp_spherical
+from .marching import EDGE_FLOOR_REL, fallback_frames, lerp_spherical
 
 __all__ = [
     "TriplePlan",
@@ -158,6 +158,20 @@ def _root_frame(r0, r1, r2):
     return rot[0]
 
 
+def _edge_floor(rho, root_shape):
+    """Frame edges this short count as zero (``marching.EDGE_FLOOR_REL`` of an intrinsic
+    scale, the same when encoding and decoding): coincident nodes (poles) decode a few ulps
+    apart, and a frame on that noise would differ from the encoder's."""
+    scale = max(float(np.max(rho, initial=0.0)), float(root_shape[0]), float(root_shape[1]))
+    return EDGE_FLOOR_REL * scale
+
+
+def _checked_frames(A, B, C, floor):
+    rot, valid = frames.frame_from_points(A, B, C)
+    valid &= (np.linalg.norm(B - A, axis=1) > floor) & (np.linalg.norm(C - B, axis=1) > floor)
+    return rot, valid
+
+
 def encode_triples(plan, p):
     """Intrinsic set of ``p`` (N, 3): (root shape (3,), spherical coordinates (M, 3))."""
     p = np.asarray(p, dtype=np.float64)
@@ -168,7 +182,8 @@ def encode_triples(plan, p):
     vf = np.broadcast_to(np.eye(3), (plan.n_vertices, 3, 3)).copy()
     vf[plan.root] = _root_frame(r0, r1, r2)
     A, B, C = (p[plan.parents[:, k]] for k in range(3))
-    rot, valid = frames.frame_from_points(A, B, C)
+    floor = _edge_floor(np.linalg.norm(p[plan.order] - C, axis=1), root_shape)
+    rot, valid = _checked_frames(A, B, C, floor)
     vf[plan.order] = rot
     bad = np.flatnonzero(~valid)
     if bad.size:  # degenerate frames need their predecessor's resolved frame: by levels
@@ -176,7 +191,7 @@ def encode_triples(plan, p):
         for level in np.unique(level_of):
             idx = bad[level_of == level]
             rot[idx] = fallback_frames(rot[idx], valid[idx], C[idx] - B[idx],
-                                       vf[plan.parents[idx, 2]])
+                                       vf[plan.parents[idx, 2]], floor)
             vf[plan.order[idx]] = rot[idx]
     local = np.einsum("nji,nj->ni", rot, p[plan.order] - C)
     return root_shape, np.stack(frames.to_spherical(local), axis=1)
@@ -191,11 +206,12 @@ def decode_triples(plan, root_shape, sph):
     p[plan.root[2]] = (rho10 * np.cos(gamma), rho10 * np.sin(gamma), 0.0)
     local = frames.from_spherical(sph[:, 0], sph[:, 1], sph[:, 2])
     pa, pb, pc = plan.parents[:, 0], plan.parents[:, 1], plan.parents[:, 2]
+    floor = _edge_floor(np.abs(sph[:, 0]), root_shape)
     for level in range(plan.n_levels):  # anti-diagonals
         s, e = plan.level_starts[level], plan.level_starts[level + 1]
         A, B, C = p[pa[s:e]], p[pb[s:e]], p[pc[s:e]]
-        rot, valid = frames.frame_from_points(A, B, C)
-        rot = fallback_frames(rot, valid, C - B, vf[pc[s:e]])
+        rot, valid = _checked_frames(A, B, C, floor)
+        rot = fallback_frames(rot, valid, C - B, vf[pc[s:e]], floor)
         vf[plan.order[s:e]] = rot
         p[plan.order[s:e]] = C + np.einsum("kij,kj->ki", rot, local[s:e])
     return p

@@ -113,3 +113,26 @@ def test_auto_without_closure_is_the_printed_grid():
     g0, g1 = pairs()["cylinder to cone"]
     auto = blend_grid(g0, g1, T, closure=False)
     assert np.array_equal(auto, blend_grid(g0, g1, T, closure=False, seams="open"))
+
+
+@pytest.mark.parametrize("closure", [True, False])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_printed_grid_with_collapsed_rows_reproduces_the_keys(closure, seed):
+    """The 19.4 lattice on a grid whose key 1 collapses a row onto the next (exact zero-length
+    frame edges), keys moved anywhere: the decoder's coincident nodes differ by ulps, and
+    a frame built on that noise differed from the encoder's (key 1 came back 0.29 off)."""
+    rng = np.random.default_rng(seed)
+    yy, xx = np.mgrid[0:6, 0:7].astype(float)
+    g0 = np.stack([xx, yy, 0.1 * np.sin(xx)], -1)
+    g1 = g0 * [1.0, 1.3, 1.0]
+    g1[2, :, 1] = g1[3, :, 1]  # row 2 onto row 3
+    g1[0, 2] = g1[0, 1]
+    q = rng.standard_normal((2, 4))
+    from addon.core.frames import matrix_from_quat
+    rot = matrix_from_quat(q / np.linalg.norm(q, axis=1, keepdims=True))
+    g0 = g0 @ rot[0].T + rng.standard_normal(3) * 3
+    g1 = g1 @ rot[1].T + rng.standard_normal(3) * 3
+    out = blend_grid(g0, g1, T, closure=closure, seams="open")
+    assert np.all(np.isfinite(out))
+    assert np.abs(out[0] - g0).max() < KEY_EXACT_REL * size(g0)
+    assert np.abs(out[-1] - g1).max() < KEY_EXACT_REL * size(g1)
