@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from addon.core import bezier as bz  # noqa: E402
+from tests.shapes import g2_bezier_spline  # noqa: E402
 
 
 def helix_g2(rng, k, turns=50.0):
@@ -30,17 +31,7 @@ def helix_g2(rng, k, turns=50.0):
     a = np.linspace(0, 2 * np.pi * turns, k)
     t = np.stack([3 * np.cos(a), 3 * np.sin(a), a / (2 * np.pi)], 1) + 0.05 * rng.normal(size=(k, 3))
     r, s = rng.uniform(0.2, 0.4, k), rng.uniform(0.6, 0.8, k)
-    tn = np.roll(t, -1, 0)
-    spl = np.empty((k, 3, 3))
-    spl[:, 2] = t + r[:, None] * (tn - t)
-    spl[:, 0] = np.roll(t + s[:, None] * (tn - t), 1, 0)
-    alpha = (np.roll(s, 1) - np.roll(r, 1)) / (1 - np.roll(s, 1))
-    gamma = (s - r) / r
-    q = np.sqrt(alpha) / (np.sqrt(alpha) + np.sqrt(gamma))
-    spl[:, 1] = spl[:, 0] + q[:, None] * (spl[:, 2] - spl[:, 0])
-    spl[0, 1], spl[-1, 1] = t[0], t[-1]
-    spl[0, 0], spl[-1, 2] = 2 * t[0] - spl[0, 2], 2 * t[-1] - spl[-1, 0]
-    return spl
+    return g2_bezier_spline(t, r, s, cyclic=False)
 
 
 def best_of(fn, repeat):

@@ -9,6 +9,7 @@ from addon.core import MorphError, bezier_continuity_report, blend_splines
 from addon.core import bezier as bz
 from addon.core import resample
 from addon.blender import io_curve
+from tests.shapes import g2_bezier_spline
 
 TIMES = np.linspace(0.0, 1.0, 9)[1:-1]
 
@@ -21,15 +22,8 @@ def random_g2(rng, k, cyclic):
     a = np.linspace(0, 2 * np.pi, k, endpoint=False)
     t = 3 * np.stack([np.cos(a), np.sin(a), 0 * a], 1) + 0.1 * rng.normal(size=(k, 3))
     r, s = rng.uniform(0.2, 0.4, k), rng.uniform(0.6, 0.8, k)
-    tn = np.roll(t, -1, 0)
-    spl = np.empty((k, 3, 3))
-    spl[:, 2] = t + r[:, None] * (tn - t)
-    spl[:, 0] = np.roll(t + s[:, None] * (tn - t), 1, 0)
-    alpha = (np.roll(s, 1) - np.roll(r, 1)) / (1 - np.roll(s, 1))
-    gamma = (s - r) / r
-    q = np.sqrt(alpha) / (np.sqrt(alpha) + np.sqrt(gamma))
-    spl[:, 1] = spl[:, 0] + q[:, None] * (spl[:, 2] - spl[:, 0])
-    return spl
+    # Built as a cyclic spline even for open use: the end handles are left as they fall.
+    return g2_bezier_spline(t, r, s, cyclic=True)
 
 
 def handle_type_value(name):

@@ -10,6 +10,7 @@ import pytest
 
 from addon.core import MorphError, bezier_continuity_report, blend_bezier_spline
 from addon.core import bezier as bz
+from tests.shapes import g2_bezier_spline
 
 # Power basis of a cubic Bezier segment: x(tau) = [1 tau tau^2 tau^3] M [b0 b1 b2 b3].
 POWER = np.array([[1, 0, 0, 0], [-3, 3, 0, 0], [3, -6, 3, 0], [-1, 3, -3, 1]], float)
@@ -66,18 +67,7 @@ def random_g2(rng, k, cyclic, round_shape=False):
         a = np.linspace(0, 2 * np.pi, k, endpoint=False)
         t = 3 * np.stack([np.cos(a), np.sin(a), 0 * a], 1) + 0.05 * t
     r, s = rng.uniform(0.15, 0.4, k), rng.uniform(0.6, 0.85, k)
-    tn = np.roll(t, -1, 0)
-    spl = np.empty((k, 3, 3))
-    spl[:, 2] = t + r[:, None] * (tn - t)
-    spl[:, 0] = np.roll(t + s[:, None] * (tn - t), 1, 0)
-    alpha = (np.roll(s, 1) - np.roll(r, 1)) / (1 - np.roll(s, 1))
-    gamma = (s - r) / r
-    q = np.sqrt(alpha) / (np.sqrt(alpha) + np.sqrt(gamma))
-    spl[:, 1] = spl[:, 0] + q[:, None] * (spl[:, 2] - spl[:, 0])
-    if not cyclic:
-        spl[0, 1], spl[-1, 1] = t[0], t[-1]
-        spl[0, 0] = 2 * t[0] - spl[0, 2]
-        spl[-1, 2] = 2 * t[-1] - spl[-1, 0]
+    spl = g2_bezier_spline(t, r, s, cyclic)
     angle, curv = continuity(spl, cyclic)
     assert angle.max() < 1e-12 and curv.max() < 1e-10
     return spl

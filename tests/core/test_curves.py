@@ -5,24 +5,14 @@ import pytest
 
 from addon.core import MorphError, Spline, blend_function, blend_splines
 from addon.core.curves import Resample, check_compatible
+from tests.shapes import g2_bezier_spline
 
 
 def random_g2(rng, k, cyclic):
     """A random G2 Bezier spline (as in test_bezier: T polygon, ratios, G2 split)."""
     t = rng.normal(size=(k, 3)) * 2.0
     r, s = rng.uniform(0.15, 0.4, k), rng.uniform(0.6, 0.85, k)
-    tn = np.roll(t, -1, 0)
-    spl = np.empty((k, 3, 3))
-    spl[:, 2] = t + r[:, None] * (tn - t)
-    spl[:, 0] = np.roll(t + s[:, None] * (tn - t), 1, 0)
-    alpha = (np.roll(s, 1) - np.roll(r, 1)) / (1 - np.roll(s, 1))
-    gamma = (s - r) / r
-    q = np.sqrt(alpha) / (np.sqrt(alpha) + np.sqrt(gamma))
-    spl[:, 1] = spl[:, 0] + q[:, None] * (spl[:, 2] - spl[:, 0])
-    if not cyclic:
-        spl[0, 1], spl[-1, 1] = t[0], t[-1]
-        spl[0, 0], spl[-1, 2] = 2 * t[0] - spl[0, 2], 2 * t[-1] - spl[-1, 0]
-    return spl
+    return g2_bezier_spline(t, r, s, cyclic)
 
 
 def key_pair(seed, k, cyclic):
