@@ -391,8 +391,16 @@ def coincident_vertices(keys, tol_rel=WELD_REL):
     n = keys[0].shape[0]
     if n < 2:
         return np.arange(n, dtype=np.int64)
-    tols = [max(tol_rel * float(np.linalg.norm(k.max(axis=0) - k.min(axis=0))), 1e-300)
-            for k in keys]
+    if not tol_rel > 0:  # bit-equal positions only: group equal rows of all keys
+        _, first, inverse = np.unique(np.concatenate(keys, axis=1), axis=0, return_index=True,
+                                      return_inverse=True)
+        return first[inverse.reshape(-1)].astype(np.int64)
+    tols = [tol_rel * float(np.linalg.norm(k.max(axis=0) - k.min(axis=0))) for k in keys]
+    if min(tols) <= 0.0:  # a key collapsed to one point: coincidence is decided by the others
+        live = [i for i, t in enumerate(tols) if t > 0.0]
+        if not live:
+            return np.zeros(n, dtype=np.int64)
+        keys, tols = [keys[i] for i in live], [tols[i] for i in live]
     # two generic fixed projections of all keys, each key in units of its tolerance: for a
     # coincident pair each differs by at most its direction's 1-norm (times the key count)
     dirs = np.array([[0.5773, 0.6151, 0.5369], [0.3813, -0.7012, 0.6024],

@@ -226,3 +226,19 @@ def test_in_between_does_not_depend_on_key_placement(case):
     moved = blend_mesh(rigid(v0, 5), rigid(v1, 6), faces, 0.4)
     rot, shift = rigid_fit(moved, base)
     assert np.abs(moved @ rot.T + shift - base).max() < 1e-8 * size(v0)
+
+
+def test_coincident_vertices_edge_cases():
+    rng = np.random.default_rng(0)
+    base = rng.random((50, 3))
+    v0 = base[rng.integers(0, 50, 200)]
+    v1 = v0 * 3.0 + 1e-3  # the same groups
+    assert np.array_equal(coincident_vertices([v0, v1], 0.0), coincident_vertices([v0, v1]))
+    line = np.arange(15.0).reshape(5, 3)
+    point = np.zeros((5, 3))
+    assert coincident_vertices([point, line]).tolist() == [0, 1, 2, 3, 4]  # key 1 decides
+    assert coincident_vertices([point, point]).tolist() == [0, 0, 0, 0, 0]
+    # a mesh whose keys are both one point: nothing to weld onto, blended as it is
+    faces = [[0, 1, 2], [0, 2, 3], [1, 2, 4]]
+    out = blend_mesh(point, point + 1.0, faces, np.array([0.0, 1.0]))
+    assert np.allclose(out[0], point) and np.allclose(out[1], point + 1.0)
