@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from addon.core import bezier as bz  # noqa: E402
+from tests.bench.timing import best_of_with_result  # noqa: E402
 from tests.shapes import g2_bezier_spline  # noqa: E402
 
 
@@ -32,15 +32,6 @@ def helix_g2(rng, k, turns=50.0):
     t = np.stack([3 * np.cos(a), 3 * np.sin(a), a / (2 * np.pi)], 1) + 0.05 * rng.normal(size=(k, 3))
     r, s = rng.uniform(0.2, 0.4, k), rng.uniform(0.6, 0.8, k)
     return g2_bezier_spline(t, r, s, cyclic=False)
-
-
-def best_of(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - start)
-    return min(times), out
 
 
 def main():
@@ -62,7 +53,7 @@ def main():
     ]
     rows = []
     for name, kw in cases:
-        seconds, out = best_of(lambda kw=kw: bz.blend_bezier_spline(s0, s1, t, **kw), args.repeat)
+        seconds, out = best_of_with_result(lambda kw=kw: bz.blend_bezier_spline(s0, s1, t, **kw), args.repeat)
         angle, curv = bz.joint_continuity(out)
         rows.append({"case": name, **kw, "seconds": seconds, "max_angle": float(np.nanmax(angle)),
                      "max_curvature_rel": float(np.nanmax(curv))})

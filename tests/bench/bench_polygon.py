@@ -15,7 +15,6 @@ a table and writes ``out/bench/polygon.json``. Target: 10^6 points under 1 s per
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from addon.core import polygon as pg  # noqa: E402
+from tests.bench.timing import best_of  # noqa: E402
 
 
 def keys(n, dim, rng):
@@ -41,14 +41,6 @@ def ring_keys(n, rng):
     p1 = base * (1 + 0.2 * np.cos(2 * u))[:, None] + [0.0, 0.0, 5.0]
     return base + 1e-4 * rng.normal(size=base.shape), p1
 
-
-def best_of(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def main():

@@ -28,21 +28,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="im_bench_"))
-sys.path.insert(0, str(ROOT / "scripts"))
+sys.path[:0] = [str(ROOT), str(ROOT / "scripts")]
 
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 import batch_bake  # noqa: E402
+from tests.bench.timing import best_of  # noqa: E402
 
-
-def best(fn, repeat):
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
 
 
 def build(cells):
@@ -81,7 +74,7 @@ def main():
 
     mesh = source.data
     positions = (0.5 * (flat + rolled)).astype(np.float32)
-    rows["write floor"] = best(lambda: (mesh.attributes["position"].data.foreach_set(
+    rows["write floor"] = best_of(lambda: (mesh.attributes["position"].data.foreach_set(
         "vector", positions.ravel()), mesh.update()), args.repeat)
 
     def per_vertex():
@@ -89,7 +82,7 @@ def main():
             v.co = co
         mesh.update()
 
-    rows["write per vertex"] = best(per_vertex, max(1, args.repeat // 2))
+    rows["write per vertex"] = best_of(per_vertex, max(1, args.repeat // 2))
 
     for method in ("LINEAR", "MSI"):
         settings.method = method
@@ -102,11 +95,11 @@ def main():
         def move():
             settings.preview_t = float(next(values))
 
-        rows[f"preview {'straight' if method == 'LINEAR' else 'MSI'}"] = best(move, args.repeat)
+        rows[f"preview {'straight' if method == 'LINEAR' else 'MSI'}"] = best_of(move, args.repeat)
         bpy.ops.intrinsic_morph.preview(action="STOP")
 
     print("baking 24 frames (one progress line per frame follows)", flush=True)
-    rows["bake MSI 24 frames"] = best(
+    rows["bake MSI 24 frames"] = best_of(
         lambda: bpy.ops.intrinsic_morph.bake(method="MSI", count=22, frame_start=1,
                                              frame_end=24), 1)
     cleanup()
