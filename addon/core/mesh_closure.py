@@ -317,8 +317,6 @@ class MeshClosure:
             # what the side-length formula misses at this key (rounding in slivers: the
             # sqrt of a difference of squares); blended in, so both keys come back exactly
             self._length_fix.append(exact - local_edges_from_lengths(lengths))
-        adj = triangle_adjacency(tris)
-        pairs = adj.pairs
         self.pairs = pairs
         rel0 = np.matmul(np.swapaxes(self.frames0[pairs[:, 0]], 1, 2), self.frames0[pairs[:, 1]])
         rel1 = np.matmul(np.swapaxes(self.frames1[pairs[:, 0]], 1, 2), self.frames1[pairs[:, 1]])
