@@ -11,8 +11,11 @@ Pipeline of one in-between at time t, with f = f(t) the blend function's value:
    non-degenerate triangle containing ``anchor_index`` (origin at that vertex, X along the
    triangle's next corner, Z its normal), measured in the shape and in both keys.
 
-Quads and n-gons are fan-triangulated for the marching set only (``topology.triangulate``);
-the result has one position per original vertex and the faces are untouched.
+Triangles and quads are fan-triangulated for the intrinsic set only; faces of five or more
+corners are triangulated around an extra centre vertex (the mean of their corners in each
+key: ``topology.triangulate_with_centres``), because a fan's slivers turn erratically when
+the n-gon deforms. The result has one position per original vertex and the faces are
+untouched.
 
 Coincident vertices (``weld=True``; the default ``weld=None`` welds when closure is on):
 vertices that sit at one point in both keys
@@ -34,7 +37,8 @@ from . import frames
 from . import marching
 from .blend_functions import blend_function
 from .errors import MorphError
-from .topology import WELD_REL, check_same_topology, coincident_vertices, triangulate
+from .topology import (WELD_REL, check_same_topology, coincident_vertices, face_centres,
+                       triangulate_with_centres)
 
 __all__ = ["MeshBlender", "blend_mesh", "METHODS"]
 
@@ -157,7 +161,13 @@ class MeshBlender:
         n = self.v0.shape[0]
         if faces1 is not None:
             check_same_topology(faces, faces1)
-        self.tris, self.tri_face = triangulate(faces, n)
+        # n-gons get a centre vertex for the intrinsic set (slivers of a fan blow up);
+        # the keys carry the centres after the original vertices, ``at`` drops them.
+        self.n_original = n
+        self.tris, centre_faces = triangulate_with_centres(faces, n)
+        if centre_faces.size:
+            self.v0, self.v1 = (np.concatenate([v, face_centres(v, faces, centre_faces)])
+                                for v in (self.v0, self.v1))
         if closure_tol is not None and not (np.isfinite(closure_tol) and closure_tol > 0):
             raise MorphError(f"closure_tol must be a positive number, got {closure_tol!r}")
         self.closure_tol = closure_tol
@@ -230,6 +240,7 @@ class MeshBlender:
 
     @property
     def n_vertices(self):
+        """Vertices of the solve's mesh: the original ones, then the n-gons' centres."""
         return self.v0.shape[0]
 
     def _solve_shape(self, f):
@@ -243,14 +254,16 @@ class MeshBlender:
         """The in-between at blend value ``f`` (a float, already f(t)) before placement:
         marching, then closure when enabled. (n, 3); welded vertices share a position."""
         shape = self._solve_shape(f)
-        return shape[self._expand] if self.welded else shape
+        shape = shape[self._expand] if self.welded else shape
+        return shape[:self.n_original]
 
     def at(self, t):
         """In-betweens at time(s) t in [0, 1]: (n, 3) for a scalar, (len(t), n, 3) for an array."""
         scalar = np.ndim(t) == 0
         fs = np.atleast_1d(np.asarray(self.f(t), dtype=np.float64)).reshape(-1)
         if self.method == "linear":
-            out = (1.0 - fs)[:, None, None] * self.v0 + fs[:, None, None] * self.v1
+            v0, v1 = self.v0[:self.n_original], self.v1[:self.n_original]
+            out = (1.0 - fs)[:, None, None] * v0 + fs[:, None, None] * v1
             return out[0] if scalar else out
         shapes = np.stack([self._solve_shape(f) for f in fs])  # loop over times
         point, frame = anchor_frame(shapes, self.anchor_tri)
@@ -268,6 +281,7 @@ class MeshBlender:
             off0, off1 = self._offsets
             out = out[:, self._expand] + ((1.0 - fs)[:, None, None] * off0
                                           + fs[:, None, None] * off1)
+        out = out[:, :self.n_original]  # the n-gons' centres served the solve only
         return out[0] if scalar else out
 
 

@@ -161,6 +161,60 @@ def triangulate(faces, n_vertices=None):
     return tris, tri_face
 
 
+#: Faces with more corners than this get a centre vertex for the intrinsic set (see
+#: ``triangulate_with_centres``). Quads split into two triangles are fine.
+CENTRE_MIN_CORNERS = 5
+
+
+def triangulate_with_centres(faces, n_vertices, min_corners=CENTRE_MIN_CORNERS):
+    """Triangulate for the intrinsic set: small faces by fan, n-gons around a centre vertex.
+
+    A fan from one corner of an n-gon is a spray of slivers (a 12-gon's first triangle has a
+    15-degree corner); when the key deforms the n-gon, a sliver's frame turns erratically and
+    the intrinsic blend explodes (a 12-sided cylinder bent by 120 degrees: edges 20x their
+    length). A centre vertex per n-gon (the mean of its corners in each key, as Blender's
+    "Triangle Fan" caps have) gives well-shaped triangles. The centres are extra vertices
+    ``n_vertices, n_vertices + 1, ...``, one per face with at least ``min_corners`` corners;
+    the caller places them with ``face_centres`` and drops them from the result.
+
+    Returns
+    -------
+    tris : (T, 3) int64
+        Fan triangles of the small faces, then the centre fans, face after face.
+    centre_faces : (C,) int64
+        The faces that got a centre vertex; centre ``n_vertices + j`` belongs to face
+        ``centre_faces[j]``.
+    """
+    flat, sizes = as_faces(faces, n_vertices)
+    big = sizes >= min_corners
+    if not big.any():
+        return triangulate((flat, sizes), n_vertices)[0], np.zeros(0, dtype=np.int64)
+    face_of = _face_ids(sizes)
+    small_corner = ~big[face_of]
+    small_tris = triangulate((flat[small_corner], sizes[~big]), n_vertices)[0]
+    centre_faces = np.flatnonzero(big)
+    # Corner c of a big face and the next corner around it, with the face's centre.
+    corner_edges, edge_face = face_edges((flat, sizes), n_vertices)
+    keep = big[edge_face]
+    centre_of_face = np.full(sizes.size, -1, dtype=np.int64)
+    centre_of_face[centre_faces] = n_vertices + np.arange(centre_faces.size)
+    ring = corner_edges[keep]
+    centre_tris = np.column_stack([ring, centre_of_face[edge_face[keep]]])
+    return np.concatenate([small_tris, centre_tris]), centre_faces
+
+
+def face_centres(points, faces, centre_faces):
+    """Mean of the corners of each face in ``centre_faces``: (C, 3) (see
+    ``triangulate_with_centres``)."""
+    flat, sizes = as_faces(faces, points.shape[0])
+    face_of = _face_ids(sizes)
+    picked = np.isin(face_of, centre_faces)
+    index = np.searchsorted(centre_faces, face_of[picked])
+    sums = np.zeros((centre_faces.size, points.shape[1]))
+    np.add.at(sums, index, points[flat[picked]])
+    return sums / sizes[centre_faces][:, None]
+
+
 def face_edges(faces, n_vertices=None):
     """Every edge of every face, in face order: ``(L, 2)`` int64 (one row per corner: the
     edge from that corner to the next one around its face)."""

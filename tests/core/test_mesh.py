@@ -179,3 +179,60 @@ def test_closure_hook_keeps_the_keys():
     k1 = bent(v, 1.0, 1.5)
     out = blend_mesh(v, k1, faces, [0.0, 1.0], closure=True)
     assert np.abs(out[0] - v).max() < 1e-6 and np.abs(out[1] - k1).max() < 1e-6
+
+
+def capped_cylinder(segments=12, radius=0.3, half_height=2.0):
+    """Blender's default cylinder: two rings, quads around, one n-gon cap at each end."""
+    a = 2 * np.pi * np.arange(segments) / segments
+    ring = np.c_[radius * np.cos(a), radius * np.sin(a)]
+    v = np.concatenate([np.c_[ring, np.full(segments, -half_height)],
+                        np.c_[ring, np.full(segments, half_height)]])
+    i = np.arange(segments)
+    j = (i + 1) % segments
+    sides = np.stack([i, j, j + segments, i + segments], 1).tolist()
+    caps = [list(range(segments))[::-1], list(range(segments, 2 * segments))]
+    return v, sides + caps
+
+
+def simple_deform_bend(v, degrees, extent):
+    """Blender's Simple Deform "Bend" about Z (its formula): x is rolled onto a circle in the
+    xy plane, by ``degrees`` over ``extent`` (the object's size along the deform axis)."""
+    factor = np.radians(degrees) / extent
+    theta = v[:, 0] * factor
+    y = v[:, 1] - 1.0 / factor
+    return np.c_[-y * np.sin(theta), y * np.cos(theta) + 1.0 / factor, v[:, 2]]
+
+
+def bent_capped_cylinder():
+    """The QA pair: Blender's default cylinder scaled (0.3, 0.3, 2), bent 120 degrees; the
+    bend curls and squashes the 12-gon caps."""
+    unit, faces = capped_cylinder(radius=1.0, half_height=1.0)
+    scale = np.array([0.3, 0.3, 2.0])
+    return unit * scale, simple_deform_bend(unit, 120, 2.0) * scale, faces
+
+
+@pytest.mark.parametrize("closure", [False, True])
+def test_ngon_caps_bend_without_exploding(closure):
+    # A 12-gon cap fan-triangulated from one corner is a spray of slivers that turn
+    # erratically when the bend squashes the cap: this pair had edges 19x their length
+    # (closure) and 58x (marching). With centre vertices it stays near the straight line's 10 %.
+    from addon.core import quality_report
+
+    v0, v1, faces = bent_capped_cylinder()
+    mid = blend_mesh(v0, v1, faces, 0.5, closure=closure)
+    report = quality_report(mid, v0, v1, faces, 0.5)
+    assert np.isfinite(mid).all()
+    assert report["edge_max"] < 0.5 and report["flipped"] == 0
+    for t, key in ((0.0, v0), (1.0, v1)):
+        np.testing.assert_allclose(blend_mesh(v0, v1, faces, t, closure=closure), key,
+                                   atol=1e-9 * 4.0)
+
+
+def test_ngon_result_does_not_depend_on_the_first_corner():
+    # The centre triangulation is the same whichever corner a face lists first, so the
+    # closure's least-squares in-between is too (plain marching's tree follows the order).
+    v0, v1, faces = bent_capped_cylinder()
+    turned = faces[:-2] + [face[5:] + face[:5] for face in faces[-2:]]
+    a = blend_mesh(v0, v1, faces, 0.5, closure_tol=1e-12)
+    b = blend_mesh(v0, v1, turned, 0.5, closure_tol=1e-12)
+    np.testing.assert_allclose(a, b, atol=1e-7)

@@ -10,8 +10,10 @@ from addon.core.topology import (
     as_faces,
     check_same_topology,
     connected_components,
+    face_centres,
     triangle_adjacency,
     triangulate,
+    triangulate_with_centres,
     unique_edges,
 )
 
@@ -166,3 +168,25 @@ def test_blender_int32_loop_arrays():
     sizes = np.array([3, 4], dtype=np.int32)
     tris, tri_face = triangulate((flat, sizes), 5)
     assert tris.tolist() == [[0, 1, 2], [1, 3, 4], [1, 4, 2]] and tri_face.tolist() == [0, 1, 1]
+
+
+def test_centre_triangulation_brute_force():
+    # a triangle, a quad, a pentagon and a hexagon, with Blender's flat loop spelling
+    faces = [[0, 1, 2], [2, 1, 3, 4], [4, 3, 5, 6, 7], [7, 6, 8, 9, 10, 11]]
+    tris, centre_faces = triangulate_with_centres(faces, 12)
+    assert centre_faces.tolist() == [2, 3]
+    expected = {(0, 1, 2), (2, 1, 3), (2, 3, 4)}  # small faces: the fan
+    for j, face in enumerate(faces[2:]):  # big faces: every edge with the face's centre
+        k = len(face)
+        expected |= {(face[i], face[(i + 1) % k], 12 + j) for i in range(k)}
+    assert {tuple(t) for t in tris.tolist()} == expected
+    assert len(tris) == len(expected)
+
+
+def test_face_centres_are_corner_means():
+    rng = np.random.default_rng(3)
+    points = rng.normal(size=(12, 3))
+    faces = [[0, 1, 2], [4, 3, 5, 6, 7], [7, 6, 8, 9, 10, 11]]
+    centres = face_centres(points, faces, np.array([1, 2]))
+    np.testing.assert_allclose(centres[0], points[[4, 3, 5, 6, 7]].mean(0), atol=1e-15)
+    np.testing.assert_allclose(centres[1], points[[7, 6, 8, 9, 10, 11]].mean(0), atol=1e-15)
