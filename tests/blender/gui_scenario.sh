@@ -1,0 +1,39 @@
+#!/bin/sh
+# One GUI scenario of tests/blender/gui_scenarios.py, run where an X server is (DISPLAY set).
+# Usage: gui_scenario.sh OUT_DIR SCENARIO [SCENE]   (BLENDER defaults to "blender")
+# Writes OUT_DIR/result.json and OUT_DIR/blender.log; scenario "report" also opens the Morph
+# tab (gui_startup.py) and writes OUT_DIR/screen.ppm and screen.png. Blender is ended here
+# whatever happens (60 s at most). Exit 0 when result.json says the scenario finished.
+set -u
+out="$1"
+scenario="$2"
+scene="${3:-}"
+here="$(cd "$(dirname "$0")" && pwd)"
+export INTRINSIC_MORPH_DRAW_LOG="$out/draw.log"
+export INTRINSIC_MORPH_GUI_READY="$out/ready.json"
+rm -f "$out/result.json" "$out/draw.log" "$out/ready.json" "$out/ready.json.failed"
+startup=""
+[ "$scenario" = report ] && startup="--python $here/gui_startup.py"
+# shellcheck disable=SC2086  # $scene and $startup are empty or words on purpose
+"${BLENDER:-blender}" --window-geometry 0 0 1280 800 $scene $startup \
+    --python "$here/gui_scenarios.py" -- "$scenario" "$out/result.json" >"$out/blender.log" 2>&1 &
+pid=$!
+finished() { grep -q '"finished": true' "$out/result.json" 2>/dev/null; }
+i=0
+while kill -0 "$pid" 2>/dev/null; do
+    i=$((i + 1))
+    [ "$i" -gt 600 ] && break  # 60 s
+    [ "$scenario" = report ] && finished && break
+    grep -q '"error"' "$out/result.json" 2>/dev/null && break
+    sleep 0.1
+done
+rc=0
+if [ "$scenario" = report ] && finished; then
+    xdotool mousemove 400 600  # no hover highlight on the tabs
+    sleep 1
+    import -window root -depth 8 "$out/screen.ppm" && convert "$out/screen.ppm" "$out/screen.png" || rc=3
+fi
+kill "$pid" 2>/dev/null
+wait "$pid" 2>/dev/null
+finished || { echo "gui_scenario: $scenario did not finish (see $out/result.json, $out/blender.log)" >&2; rc=4; }
+exit $rc

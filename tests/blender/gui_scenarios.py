@@ -1,0 +1,304 @@
+"""GUI scenarios of tier 3, run inside a real Blender window under X (not -b).
+
+``blender [scene.blend] --python gui_scenarios.py -- SCENARIO RESULT.json`` runs one scenario
+from timers once the window is up, as a user's clicks would (operators with the 3D view's
+context, undo pushed as a button push does), records what it sees in RESULT.json and quits.
+The test (tests/blender/test_gui_operators.py) reads the JSON and makes the assertions.
+
+Scenarios: ``undo`` (bake, undo, redo; clear, undo, redo), ``modal`` (an INVOKE bake cancelled
+with Esc sent by xdotool, then one run to the end), ``preview`` (toggle, set t, compare with
+core.blend_mesh, stop), ``report`` (bake, show the Morph tab, report the panel's position
+for a screenshot; the caller takes it and ends Blender).
+"""
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import time
+import traceback
+
+import bpy
+import numpy as np
+
+SCENARIO, RESULT = sys.argv[sys.argv.index("--") + 1:][:2]
+PACKAGE = "bl_ext.user_default.intrinsic_morph"
+result = {"scenario": SCENARIO, "version": bpy.app.version_string, "steps": []}
+
+
+def save():
+    with open(RESULT + ".tmp", "w") as stream:
+        json.dump(result, stream, indent=1)
+    os.replace(RESULT + ".tmp", RESULT)
+
+
+def view3d():
+    """(window, area, region) of the first 3D viewport."""
+    window = bpy.context.window_manager.windows[0]
+    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    return window, area, region
+
+
+def ui_context():
+    window, area, region = view3d()
+    return bpy.context.temp_override(window=window, area=area, region=region)
+
+
+def positions_digest(mesh):
+    flat = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+    mesh.vertices.foreach_get("co", flat)
+    return hashlib.sha1(flat.tobytes()).hexdigest()
+
+
+def scene_state():
+    """What undo must restore: objects, meshes, shape keys (names, values, positions),
+    their animation, modifiers, materials, custom properties."""
+    objects = {}
+    for obj in bpy.data.objects:
+        entry = {"type": obj.type, "data": obj.data.name if obj.data else None,
+                 "modifiers": [m.name for m in obj.modifiers],
+                 "materials": [s.material.name if s.material else None
+                               for s in obj.material_slots],
+                 "props": sorted(obj.keys())}
+        if obj.type == "MESH":
+            mesh = obj.data
+            entry["positions"] = positions_digest(mesh)
+            keys = mesh.shape_keys
+            entry["keys"] = None if keys is None else [
+                [k.name, round(k.value, 6), hashlib.sha1(
+                    np.array([p.co[:] for p in k.data], dtype=np.float32).tobytes()).hexdigest()]
+                for k in keys.key_blocks]
+            action = keys.animation_data.action if keys and keys.animation_data else None
+            entry["key_fcurves"] = None if action is None else sorted(
+                f.data_path for f in action.fcurves)
+            entry["key_props"] = None if keys is None else sorted(keys.keys())
+        objects[obj.name] = entry
+    return {"objects": objects, "meshes": sorted(m.name for m in bpy.data.meshes),
+            "collections": sorted(c.name for c in bpy.data.collections)}
+
+
+def record(name, **extra):
+    result["steps"].append(dict(extra, name=name, state=scene_state()))
+    save()
+
+
+def select_pair(source, target):
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj in (source, target))
+    bpy.context.view_layer.objects.active = target
+
+
+def push_undo(message):
+    with ui_context():
+        bpy.ops.ed.undo_push(message=message)
+
+
+def run_op(op, *args, **kwargs):
+    """An operator as a button runs it: the 3D view's context, undo pushed (undo=True)."""
+    with ui_context():
+        return sorted(op("EXEC_DEFAULT", True, *args, **kwargs))
+
+
+def scenario_undo():
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    # The user's own data, which undo and redo must keep: a material and a modifier.
+    material = bpy.data.materials.new("User material")
+    source.data.materials.append(material)
+    source.modifiers.new("User bevel", "BEVEL")
+    source["user_note"] = "mine"
+    select_pair(source, target)
+    push_undo("user edits")
+    yield 0.2
+    record("before")
+    record("bake", returned=run_op(bpy.ops.intrinsic_morph.bake, count=3,
+                                   frame_start=1, frame_end=9, output="SHAPE_KEYS"))
+    yield 0.2
+    with ui_context():
+        bpy.ops.ed.undo()
+    yield 0.2
+    record("bake undone")
+    with ui_context():
+        bpy.ops.ed.redo()
+    yield 0.2
+    record("bake redone")
+    select_pair(bpy.data.objects["Source"], bpy.data.objects["Target"])
+    record("clear", returned=run_op(bpy.ops.intrinsic_morph.clear))
+    yield 0.2
+    with ui_context():
+        bpy.ops.ed.undo()
+    yield 0.2
+    record("clear undone")
+    with ui_context():
+        bpy.ops.ed.redo()
+    yield 0.2
+    record("clear redone")
+
+
+def make_grid_pair(cells):
+    """A (cells+1)^2 grid and a copy rolled into a half cylinder: big enough to take seconds."""
+    bpy.ops.object.select_all(action="DESELECT")
+    with ui_context():
+        bpy.ops.mesh.primitive_grid_add(x_subdivisions=cells, y_subdivisions=cells, size=4)
+    source = bpy.context.active_object
+    source.name = "Source"
+    target = source.copy()
+    target.data = source.data.copy()
+    target.name = "Target"
+    bpy.context.scene.collection.objects.link(target)
+    flat = np.empty(len(source.data.vertices) * 3)
+    source.data.vertices.foreach_get("co", flat)
+    co = flat.reshape(-1, 3)
+    angle = (co[:, 0] + 2.0) / 4.0 * np.pi
+    radius = 4.0 / np.pi
+    rolled = np.column_stack((radius * np.sin(angle), co[:, 1], radius * (1 - np.cos(angle))))
+    target.data.vertices.foreach_set("co", rolled.ravel())
+    target.data.update()
+    target.location.x = 6.0
+    select_pair(source, target)
+    return source, target
+
+
+def modal_running():
+    window = bpy.context.window_manager.windows[0]
+    ops = getattr(window, "modal_operators", None)
+    return None if ops is None else [op.bl_idname for op in ops]
+
+
+def screenshot(path):
+    subprocess.run(["import", "-window", "root", "-depth", "8", path], check=True, timeout=30)
+
+
+def start_modal(count):
+    with ui_context():
+        return sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", count=count,
+                                                   frame_start=1, frame_end=count + 1,
+                                                   output="SHAPE_KEYS"))
+
+
+def scenario_modal():
+    out_dir = os.path.dirname(RESULT)
+    count = 60  # in-betweens: a few seconds of computing on a 61 x 61 grid
+    make_grid_pair(60)
+    push_undo("pair made")
+    yield 0.5
+    screenshot(os.path.join(out_dir, "before.ppm"))
+    record("before", vertices=len(bpy.data.objects["Source"].data.vertices))
+    started = time.perf_counter()
+    record("invoke", returned=start_modal(count))
+    yield 1.0
+    record("running", modal=modal_running())
+    screenshot(os.path.join(out_dir, "running.ppm"))
+    window, area, _ = view3d()
+    x = window.x + area.x + area.width // 2
+    y = window.y + window.height - (area.y + area.height // 2)
+    subprocess.run(["xdotool", "mousemove", str(x), str(y), "key", "Escape"],
+                   check=True, timeout=10)
+    esc_after = time.perf_counter() - started
+    yield 0.5
+    record("after esc", modal=modal_running(), esc_after=esc_after)
+    # Wait as long as a full bake would need, so a bake that ignored Esc would show by now.
+    started = time.perf_counter()
+    record("invoke again", returned=start_modal(count))
+    while bpy.data.objects["Source"].data.shape_keys is None:
+        if time.perf_counter() - started > 40:
+            break
+        yield 0.1
+    finished_after = time.perf_counter() - started
+    yield 0.3
+    record("completed", modal=modal_running(), finished_after=finished_after,
+           report=bpy.context.scene.intrinsic_morph.report)
+
+
+def preview_objects():
+    return sorted(o.name for o in bpy.data.objects if "intrinsic_morph_preview" in o)
+
+
+def scenario_preview():
+    import importlib
+
+    core = importlib.import_module(PACKAGE + ".core")
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    select_pair(source, target)
+    settings = bpy.context.scene.intrinsic_morph
+    options = {k: getattr(settings, k) for k in
+               ("method", "closure", "blend", "anchor", "anchor_vertex", "anchor_index",
+                "use_evaluated")}
+    yield 0.2
+    record("before", options=options, start_t=settings.preview_t)
+    record("toggle on", returned=run_op(bpy.ops.intrinsic_morph.preview, action="TOGGLE"),
+           preview=preview_objects(), active=settings.preview_active)
+    yield 0.2
+
+    def world(obj):
+        co = np.array([v.co[:] for v in obj.data.vertices], dtype=np.float64)
+        m = np.array(obj.matrix_world)
+        return co @ m[:3, :3].T + m[:3, 3]
+
+    faces = [list(p.vertices) for p in source.data.polygons]
+    v0, v1 = world(source), world(target)
+    # The closure solve warm-starts from the previous t (solver tolerance): an engine asked
+    # for the same t's in the same order as the slider must give the very same positions.
+    replay = core.MeshBlender(v0, v1, faces, method="msi", closure=True, blend="linear",
+                              anchor="interpolate", anchor_index=0)
+    replay.at(settings.preview_t)
+    checks = []
+    for t in (0.3, 0.75, 0.0, 1.0):
+        settings.preview_t = t  # as the slider sets it: the property's update runs
+        yield 0.1
+        shown = world(bpy.data.objects[preview_objects()[0]])
+        expected = core.blend_mesh(v0, v1, faces, t, method="msi", closure=True,
+                                   blend="linear", anchor="interpolate", anchor_index=0)
+        checks.append({"t": t, "max_error": float(np.abs(shown - expected).max()),
+                       "replay_error": float(np.abs(shown - replay.at(t)).max()),
+                       "scale": float(np.abs(expected).max()),
+                       "moved_from_source": float(np.abs(shown - v0).max())})
+    result["checks"] = checks
+    record("toggled t")
+    record("toggle off", returned=run_op(bpy.ops.intrinsic_morph.preview, action="TOGGLE"),
+           preview=preview_objects(), active=settings.preview_active)
+
+
+def scenario_report():
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    select_pair(source, target)
+    # gui_startup.py's timer opens the Morph tab and writes INTRINSIC_MORPH_GUI_READY.
+    ready = os.environ["INTRINSIC_MORPH_GUI_READY"]
+    while not os.path.isfile(ready) and not os.path.isfile(ready + ".failed"):
+        yield 0.2
+    result["ready"] = os.path.isfile(ready)
+    yield 1.0
+    screenshot(os.path.join(os.path.dirname(RESULT), "before.ppm"))  # the panel, no report
+    record("bake", returned=run_op(bpy.ops.intrinsic_morph.bake, output="SHAPE_KEYS"),
+           report=bpy.context.scene.intrinsic_morph.report)
+    yield 1.0  # a redraw with the report
+    result["finished"] = True
+    save()
+    return  # the caller takes the screenshot and ends Blender
+
+
+SCENARIOS = {"undo": scenario_undo, "modal": scenario_modal, "preview": scenario_preview,
+             "report": scenario_report}
+steps = None
+
+
+def tick():
+    global steps
+    try:
+        if steps is None:
+            if not bpy.context.window_manager.windows:
+                return 0.2
+            steps = SCENARIOS[SCENARIO]()
+        return next(steps)
+    except StopIteration:
+        result["finished"] = True
+    except Exception:
+        result["error"] = traceback.format_exc()
+    save()
+    if SCENARIO != "report" or "error" in result:
+        bpy.ops.wm.quit_blender()
+    return None
+
+
+bpy.app.timers.register(tick, first_interval=1.0)

@@ -1,0 +1,142 @@
+"""The operators in a real Blender window under Xvfb (not -b): undo and redo of Bake and
+Clear, the modal bake (progress, Esc cancels and writes nothing, a full run writes the keys),
+the live preview against core.blend_mesh, and a screenshot of the panel with the last report.
+
+Each test runs one scenario of gui_scenarios.py through gui_scenario.sh; Blender records
+what it saw in result.json and the assertions are made here.
+"""
+
+import json
+import os
+import shutil
+
+import numpy as np
+import pytest
+
+from test_gui_panel import read_ppm
+from tier3 import REPO_ROOT
+
+HERE = REPO_ROOT / "tests" / "blender"
+SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
+
+
+def run_scenario(blender, installed_user, out, scenario, scene=None, env=None):
+    args = [HERE / "gui_scenario.sh", out, scenario] + ([scene] if scene else [])
+    result = blender.run_under_x("sh", *args, timeout=120, check=False,
+                                 env=dict(env or {}, BLENDER_USER_RESOURCES=str(installed_user)))
+    path = out / "result.json"
+    log = out / "blender.log"
+    detail = (f"{result.stdout}{result.stderr}\n--- result.json ---\n"
+              f"{path.read_text() if path.exists() else '(none)'}\n--- blender.log ---\n"
+              f"{log.read_text()[-3000:] if log.exists() else '(none)'}")
+    assert result.returncode == 0, detail
+    data = json.loads(path.read_text())
+    assert "error" not in data and data.get("finished"), detail
+    return data, {step["name"]: step for step in data["steps"]}
+
+
+def ours(state, name="Source"):
+    keys = state["objects"][name]["keys"]
+    return [] if keys is None else [k[0] for k in keys]
+
+
+@pytest.mark.gui
+def test_undo_and_redo_of_bake_and_clear(blender, installed_user, tmp_path):
+    _, steps = run_scenario(blender, installed_user, tmp_path, "undo", SCENE)
+    before = steps["before"]["state"]
+    baked = steps["bake"]["state"]
+    cleared = steps["clear"]["state"]
+    assert steps["bake"]["returned"] == ["FINISHED"]
+    assert before["objects"]["Source"]["keys"] is None
+    assert ours(baked) == ["Basis", "Morph 01", "Morph 02", "Morph 03", "Morph Target"], baked
+    assert baked["objects"]["Source"]["key_fcurves"], "the baked keys are not animated"
+    # The user's own data survive the bake...
+    for field in ("modifiers", "materials", "positions", "data"):
+        assert baked["objects"]["Source"][field] == before["objects"]["Source"][field], field
+    assert baked["objects"]["Target"] == before["objects"]["Target"]
+    # ...undo gives back exactly the scene before the bake, redo exactly the bake.
+    assert steps["bake undone"]["state"] == before
+    assert steps["bake redone"]["state"] == baked
+    assert steps["clear"]["returned"] == ["FINISHED"]
+    assert cleared["objects"]["Source"]["keys"] is None
+    assert cleared["objects"]["Source"]["modifiers"] == ["User bevel"]
+    assert steps["clear undone"]["state"] == baked
+    assert steps["clear redone"]["state"] == cleared
+
+
+@pytest.mark.gui
+def test_modal_bake_shows_progress_esc_cancels_and_a_full_run_writes(
+        blender, installed_user, tmp_path):
+    data, steps = run_scenario(blender, installed_user, tmp_path, "modal")
+    before = steps["before"]["state"]
+    assert steps["before"]["vertices"] == 61 * 61
+    assert steps["invoke"]["returned"] == ["RUNNING_MODAL"]
+    running, after_esc = steps["running"], steps["after esc"]
+    if running["modal"] is not None:  # Window.modal_operators (newer Blenders)
+        assert "INTRINSIC_MORPH_OT_bake" in running["modal"], running["modal"]
+        assert "INTRINSIC_MORPH_OT_bake" not in after_esc["modal"], after_esc["modal"]
+    # Nothing written while it ran, nothing after Esc: the scene is as it was.
+    assert running["state"] == before
+    assert after_esc["state"] == before
+    # The status bar shows the progress text while it runs (it differs from before/after).
+    status = slice(-26, None)
+    shot_before = read_ppm(tmp_path / "before.ppm")[status]
+    shot_running = read_ppm(tmp_path / "running.ppm")[status]
+    assert np.abs(shot_running - shot_before).mean() > 1.0, "the status bar did not change"
+    # The same bake left alone runs to the end, takes longer than the Esc came after
+    # (so Esc did interrupt a running bake), and writes the keys with their report.
+    completed = steps["completed"]
+    assert completed["finished_after"] > after_esc["esc_after"], (completed, after_esc)
+    keys = ours(completed["state"])
+    assert len(keys) == 60 + 2 and keys[0] == "Basis" and keys[-1] == "Morph Target", keys
+    assert completed["state"]["objects"]["Source"]["key_fcurves"]
+    assert completed["report"], "no quality report on the panel after the bake"
+    if completed["modal"] is not None:
+        assert "INTRINSIC_MORPH_OT_bake" not in completed["modal"]
+
+
+@pytest.mark.gui
+def test_live_preview_matches_blend_mesh_and_leaves_nothing(blender, installed_user, tmp_path):
+    data, steps = run_scenario(blender, installed_user, tmp_path, "preview", SCENE)
+    options = steps["before"]["options"]
+    assert options["method"] == "MSI" and options["closure"] and options["blend"] == "LINEAR"
+    assert options["anchor"] == "INTERPOLATE" and not options["use_evaluated"], options
+    on = steps["toggle on"]
+    assert on["returned"] == ["FINISHED"] and on["active"] and len(on["preview"]) == 1, on
+    for check in data["checks"]:
+        # What the engine gives for the slider's sequence of t, written exactly (placement).
+        assert check["replay_error"] < 1e-6 * check["scale"], check
+        # The in-between at t; the closure is solved to a relative tolerance of 1e-3 from a
+        # warm start (the previous t), so a fresh solve differs by about that much.
+        assert check["max_error"] < 5e-3 * check["scale"], check
+    moved = {c["t"]: c["moved_from_source"] for c in data["checks"]}
+    assert moved[0.0] < 1e-5 and moved[0.75] > 0.1, moved  # the copy did follow t
+    off = steps["toggle off"]
+    assert off["returned"] == ["FINISHED"] and not off["active"] and off["preview"] == []
+    assert off["state"] == steps["before"]["state"], "the preview left something behind"
+
+
+@pytest.mark.gui
+def test_panel_screenshot_shows_the_last_report(blender, installed_user, tmp_path):
+    data, steps = run_scenario(blender, installed_user, tmp_path, "report", SCENE)
+    assert steps["bake"]["returned"] == ["FINISHED"]
+    assert steps["bake"]["report"], "the bake left no report for the panel"
+    assert data["ready"], "the Morph tab never opened"
+    ready = json.loads((tmp_path / "ready.json").read_text())
+    image = read_ppm(tmp_path / "screen.ppm")
+    x, y, w, h = ready["sidebar_xywh"]
+    sidebar = image[max(y, 0):y + h, max(x, 0):x + w]
+    assert sidebar.size and sidebar.std() > 5, "the sidebar region of the screenshot is uniform"
+    # Against the same panel before the bake: the options at the top are as they were and
+    # rows further down changed (the report box); the report sits below the options.
+    before = read_ppm(tmp_path / "before.ppm")[max(y, 0):y + h, max(x, 0):x + w]
+    changed = np.flatnonzero(np.abs(sidebar - before).mean(axis=(1, 2)) > 2.0)
+    assert changed.size > 40, "the panel did not change after the bake (no report drawn?)"
+    assert changed.min() > 0.3 * len(sidebar), ("the top of the panel changed", changed.min())
+    out = REPO_ROOT / "out" / "gui"
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copy(tmp_path / "screen.png", out / "panel_report.png")
+    if os.environ.get("INTRINSIC_MORPH_SAVE_SCREENSHOT") == "1":
+        docs = REPO_ROOT / "docs" / "screenshots"
+        docs.mkdir(parents=True, exist_ok=True)
+        shutil.copy(tmp_path / "screen.png", docs / "panel_report.png")
