@@ -72,9 +72,9 @@ def test_modal_bake_shows_progress_esc_cancels_and_a_full_run_writes(
     assert steps["before"]["vertices"] == 61 * 61
     assert steps["invoke"]["returned"] == ["RUNNING_MODAL"]
     running, after_esc = steps["running"], steps["after esc"]
-    if running["modal"] is not None:  # Window.modal_operators (newer Blenders)
-        assert "INTRINSIC_MORPH_OT_bake" in running["modal"], running["modal"]
-        assert "INTRINSIC_MORPH_OT_bake" not in after_esc["modal"], after_esc["modal"]
+    assert running["modal"] is not None, "this Blender has no Window.modal_operators"
+    assert "INTRINSIC_MORPH_OT_bake" in running["modal"], running["modal"]
+    assert "INTRINSIC_MORPH_OT_bake" not in after_esc["modal"], after_esc["modal"]
     # Nothing written while it ran, nothing after Esc: the scene is as it was.
     assert running["state"] == before
     assert after_esc["state"] == before
@@ -91,8 +91,7 @@ def test_modal_bake_shows_progress_esc_cancels_and_a_full_run_writes(
     assert len(keys) == 60 + 2 and keys[0] == "Basis" and keys[-1] == "Morph Target", keys
     assert completed["state"]["objects"]["Source"]["key_fcurves"]
     assert completed["report"], "no quality report on the panel after the bake"
-    if completed["modal"] is not None:
-        assert "INTRINSIC_MORPH_OT_bake" not in completed["modal"]
+    assert "INTRINSIC_MORPH_OT_bake" not in completed["modal"]
 
 
 @pytest.mark.gui
