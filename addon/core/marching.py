@@ -78,6 +78,10 @@ WING_MIN = 1e-3
 #: would differ between encoding and decoding.
 EDGE_FLOOR_REL = 1e-10
 
+#: Back neighbours of a vertex compared one by one in the wing test; vertices with more
+#: (hubs) look their pairs up in the sorted pair list instead.
+WING_SCAN = 4
+
 
 @dataclass(frozen=True)
 class MarchingPlan:
@@ -308,76 +312,98 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
         quality = np.zeros(tris.shape[0])
 
     edges = _tri_edges(tris, n)
+    # rows (max -> min) first, then (min -> max): each CSR row lists its neighbours ascending
     v_ptr, v_idx = _csr(
-        np.concatenate([edges[:, 0], edges[:, 1]]), np.concatenate([edges[:, 1], edges[:, 0]]), n
+        np.concatenate([edges[:, 1], edges[:, 0]]), np.concatenate([edges[:, 0], edges[:, 1]]), n
     )
     _, labels = connected_components(n, edges)
     centre = _centres(v_ptr, v_idx, labels, np.flatnonzero(in_tri), n)
     main_label = labels[anchor_vertex]
     centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
     roots = _root_triangles(tris, centre, quality if keys is not None else None)
-
-    # vertex -> (triangle, corner) incidences, for "triangles around C"
-    t_ptr, t_inc = _csr(tris.reshape(-1), np.arange(tris.size, dtype=np.int64), n)
+    order, parents, level_starts = _march(tris, quality, roots, v_ptr, v_idx, n)
     known = np.zeros(n, dtype=bool)
     known[roots.reshape(-1)] = True
-    known_count = known[tris].sum(axis=1)
-    tri_known = known_count == 3
-    frontier = np.unique(roots.reshape(-1))
-    order_parts, parent_parts = [], []
-    while frontier.size:
-        src, dst = _gather(v_ptr, v_idx, frontier)
-        keep = ~known[dst]
-        src, dst = src[keep], dst[keep]
-        if dst.size == 0:
-            break
-        # candidate frames: known triangles around each source C
-        pair, inc = _gather_pairs(t_ptr, t_inc, src)
-        tri = inc // 3
-        ok = tri_known[tri]
-        pair, inc, tri = pair[ok], inc[ok], tri[ok]
-        d = dst[pair]
-        corner = inc % 3
-        # wings first: D also next to B, so D lies across the edge BC (the chapter's figure);
-        # B is whichever other corner is D's neighbour (then the corners' cyclic order flips)
-        nxt, prv = tris[tri, (corner + 1) % 3], tris[tri, (corner + 2) % 3]
-        # a known neighbour of D is on the previous level, so it is one of this level's
-        # candidate pairs: test against those (a small sorted array) instead of all edges
-        pair_key = np.sort(src * n + dst)
+    known[order] = True
+    loose = np.flatnonzero(~known)
+    return MarchingPlan(n, roots, order, parents, level_starts, loose)
 
-        def is_edge(u, w):
-            key = u * n + w
+
+def _march(tris, quality, roots, v_ptr, v_idx, n):
+    """Levels and parent triangles of the march, all levels at once.
+
+    The level of a vertex is its hop distance from the roots (every vertex of a level has
+    a frame triangle, so the march adds exactly the next BFS ring). A vertex D of level L
+    takes its frame from a neighbour C of level L - 1 and a triangle around C whose
+    vertices all have levels < L (so its highest level is C's); the candidates of all
+    levels are ranked in one pass, grouped by D with C ascending, then the incidences of C
+    ascending (the tie order of the module's rule).
+    """
+    level = _bfs(v_ptr, v_idx, roots.reshape(-1), n)
+    flat = tris.reshape(-1)
+    # back pairs (D, C): C a neighbour of D one level lower; sorted by D, then C
+    row = np.repeat(np.arange(n, dtype=np.int64), np.diff(v_ptr))
+    lc = level[v_idx]
+    back = (lc >= 0) & (lc == level[row] - 1)
+    bd, bc = row[back], v_idx[back]
+    if bd.size == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return empty, np.zeros((0, 3), dtype=np.int64), np.zeros(1, dtype=np.int64)
+    # incidences (triangle, corner) of each C whose triangle's highest level is C's own
+    t_ptr, t_inc = _csr(flat, np.arange(flat.size, dtype=np.int64), n)
+    top = level[tris].max(axis=1)
+    q_inc = t_inc[top[t_inc // 3] == level[flat[t_inc]]]
+    q_ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(flat[q_inc], minlength=n), out=q_ptr[1:])
+    pair, inc = _gather_pairs(q_ptr, q_inc, bc)
+    d = bd[pair]
+    tri, corner = inc // 3, inc % 3
+    nxt = flat[tri * 3 + (corner + 1) % 3]
+    prv = flat[tri * 3 + (corner + 2) % 3]
+    # wings: B (nxt or prv) is also a back neighbour of D; D's back list is short
+    b_ptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(bd, minlength=n), out=b_ptr[1:])
+    base = b_ptr[d]
+    count = b_ptr[d + 1] - base
+    wing_n = np.zeros(d.size, dtype=bool)
+    wing_p = np.zeros(d.size, dtype=bool)
+    for k in range(min(int(count.max()), WING_SCAN)):
+        has = count > k
+        nb = bc[np.minimum(base + k, bc.size - 1)]
+        wing_n |= has & (nb == nxt)
+        wing_p |= has & (nb == prv)
+    long = np.flatnonzero(count > WING_SCAN)
+    if long.size:  # hubs with many back neighbours: look the pairs up
+        pair_key = bd * n + bc  # sorted
+
+        def is_back(u):
+            key = d[long] * n + u
             at = np.minimum(np.searchsorted(pair_key, key), pair_key.size - 1)
             return pair_key[at] == key
 
-        wing_n, wing_p = is_edge(nxt, d), is_edge(prv, d)
-        # best per D: wing first, then quality; ties keep the gather order (sources in
-        # index order, their triangles in index order): topology only
-        q_tri = quality[tri]
-        score = ((wing_n | wing_p) & (q_tri > WING_MIN)) * 2.0 + q_tri
-        pick = np.lexsort((-score, d))
-        pair, inc, d, wing_n, wing_p = pair[pick], inc[pick], d[pick], wing_n[pick], wing_p[pick]
-        first = _first_per_group(d, d)
-        inc, d, wing_n, wing_p = inc[first], d[first], wing_n[first], wing_p[first]
-        tri, corner = inc // 3, inc % 3
-        flip = wing_p & ~wing_n
-        a = tris[tri, np.where(flip, corner + 1, corner + 2) % 3]
-        b = tris[tri, np.where(flip, corner + 2, corner + 1) % 3]
-        c = tris[tri, corner]
-        known[d] = True
-        order_parts.append(d)
-        parent_parts.append(np.stack([a, b, c], axis=1))
-        # triangles completed by this level
-        touched, times = np.unique(_gather_pairs(t_ptr, t_inc, d)[1] // 3, return_counts=True)
-        known_count[touched] += times
-        tri_known[touched] = known_count[touched] == 3
-        frontier = d
-    order = np.concatenate(order_parts) if order_parts else np.zeros(0, np.int64)
-    parents = np.concatenate(parent_parts) if parent_parts else np.zeros((0, 3), np.int64)
-    sizes = [part.size for part in order_parts]
-    level_starts = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-    loose = np.flatnonzero(~known)
-    return MarchingPlan(n, roots, order, parents, level_starts, loose)
+        wing_n[long] = is_back(nxt[long])
+        wing_p[long] = is_back(prv[long])
+    q_tri = quality[tri]
+    score = ((wing_n | wing_p) & (q_tri > WING_MIN)) * 2.0 + q_tri
+    # best per D (candidates are grouped by D): the highest score, the first one on ties
+    starts = np.flatnonzero(_first_per_group(d, d))
+    sizes = np.diff(np.append(starts, d.size))
+    best = np.flatnonzero(score == np.repeat(np.maximum.reduceat(score, starts), sizes))
+    best = best[_first_per_group(best, d[best])]
+    d, tri, corner = d[best], tri[best], corner[best]
+    wing_n, wing_p = wing_n[best], wing_p[best]
+    flip = wing_p & ~wing_n
+    a = tris[tri, np.where(flip, corner + 1, corner + 2) % 3]
+    b = tris[tri, np.where(flip, corner + 2, corner + 1) % 3]
+    c = tris[tri, corner]
+    # level by level, vertex index ascending within a level (d is ascending already)
+    lev = level[d]
+    by_level = np.argsort(lev, kind="stable")
+    order = d[by_level]
+    parents = np.stack([a, b, c], axis=1)[by_level]
+    level_starts = np.zeros(int(lev.max()) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(lev - 1, minlength=int(lev.max())), out=level_starts[1:])
+    return order, parents, level_starts
 
 
 def _tri_edges(tris, n):
