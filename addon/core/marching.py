@@ -340,59 +340,76 @@ def _march(tris, quality, roots, v_ptr, v_idx, n):
     ascending (the tie order of the module's rule).
     """
     level = _bfs(v_ptr, v_idx, roots.reshape(-1), n)
-    flat = tris.reshape(-1)
+    idx = np.int32 if n < 2**31 - 1 and tris.size < 2**31 - 1 else np.int64  # half the traffic
+    flat = tris.reshape(-1).astype(idx)
     # back pairs (D, C): C a neighbour of D one level lower; sorted by D, then C
-    row = np.repeat(np.arange(n, dtype=np.int64), np.diff(v_ptr))
+    row = np.repeat(np.arange(n, dtype=idx), np.diff(v_ptr))
     lc = level[v_idx]
     back = (lc >= 0) & (lc == level[row] - 1)
-    bd, bc = row[back], v_idx[back]
+    bd, bc = row[back], v_idx[back].astype(idx)
+    del row, lc, back
     if bd.size == 0:
         empty = np.zeros(0, dtype=np.int64)
         return empty, np.zeros((0, 3), dtype=np.int64), np.zeros(1, dtype=np.int64)
     # incidences (triangle, corner) of each C whose triangle's highest level is C's own
-    t_ptr, t_inc = _csr(flat, np.arange(flat.size, dtype=np.int64), n)
+    t_ptr, t_inc = _csr(flat, np.arange(flat.size, dtype=idx), n)
     top = level[tris].max(axis=1)
     q_inc = t_inc[top[t_inc // 3] == level[flat[t_inc]]]
     q_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(flat[q_inc], minlength=n), out=q_ptr[1:])
     pair, inc = _gather_pairs(q_ptr, q_inc, bc)
     d = bd[pair]
-    tri, corner = inc // 3, inc % 3
-    nxt = flat[tri * 3 + (corner + 1) % 3]
-    prv = flat[tri * 3 + (corner + 2) % 3]
+    # the corners after and before each incidence's corner, as tables over incidences
+    nxt = tris[:, [1, 2, 0]].reshape(-1).astype(idx)[inc]
+    prv = tris[:, [2, 0, 1]].reshape(-1).astype(idx)[inc]
     # wings: B (nxt or prv) is also a back neighbour of D; D's back list is short
     b_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(bd, minlength=n), out=b_ptr[1:])
-    base = b_ptr[d]
-    count = b_ptr[d + 1] - base
-    wing_n = np.zeros(d.size, dtype=bool)
-    wing_p = np.zeros(d.size, dtype=bool)
-    for k in range(min(int(count.max()), WING_SCAN)):
-        has = count > k
-        nb = bc[np.minimum(base + k, bc.size - 1)]
-        wing_n |= has & (nb == nxt)
-        wing_p |= has & (nb == prv)
+    b_first = b_ptr[:-1].astype(idx)
+    b_count = np.diff(b_ptr).astype(idx)
+    count = b_count[bd][pair]
+    at = b_first[bd][pair]  # every D has a back neighbour: its candidates' own C
+    nb = bc[at]
+    wing = (nb == nxt) | (nb == prv)
+    sel = np.flatnonzero(count > 1)
+    at = at[sel]
+    for k in range(1, WING_SCAN):
+        at += 1
+        nb = bc[at]
+        wing[sel] |= (nb == nxt[sel]) | (nb == prv[sel])
+        keep = count[sel] > k + 1
+        sel, at = sel[keep], at[keep]
+        if not sel.size:
+            break
     long = np.flatnonzero(count > WING_SCAN)
     if long.size:  # hubs with many back neighbours: look the pairs up
-        pair_key = bd * n + bc  # sorted
+        pair_key = bd.astype(np.int64) * n + bc  # sorted
 
         def is_back(u):
-            key = d[long] * n + u
+            key = d[long].astype(np.int64) * n + u
             at = np.minimum(np.searchsorted(pair_key, key), pair_key.size - 1)
             return pair_key[at] == key
 
-        wing_n[long] = is_back(nxt[long])
-        wing_p[long] = is_back(prv[long])
+        wing[long] = is_back(nxt[long]) | is_back(prv[long])
+    tri = inc // 3
     q_tri = quality[tri]
-    score = ((wing_n | wing_p) & (q_tri > WING_MIN)) * 2.0 + q_tri
+    score = (wing & (q_tri > WING_MIN)) * 2.0 + q_tri
     # best per D (candidates are grouped by D): the highest score, the first one on ties
     starts = np.flatnonzero(_first_per_group(d, d))
     sizes = np.diff(np.append(starts, d.size))
     best = np.flatnonzero(score == np.repeat(np.maximum.reduceat(score, starts), sizes))
     best = best[_first_per_group(best, d[best])]
-    d, tri, corner = d[best], tri[best], corner[best]
-    wing_n, wing_p = wing_n[best], wing_p[best]
-    flip = wing_p & ~wing_n
+    d, inc = d[best].astype(np.int64), inc[best].astype(np.int64)
+    tri, corner = inc // 3, inc % 3
+    # which corner is D's neighbour (only a wing's B is): then the cyclic order flips
+    pk = bd.astype(np.int64) * n + bc
+
+    def is_back(u):
+        key = d * n + u
+        at = np.minimum(np.searchsorted(pk, key), pk.size - 1)
+        return pk[at] == key
+
+    flip = is_back(tris[tri, (corner + 2) % 3]) & ~is_back(tris[tri, (corner + 1) % 3])
     a = tris[tri, np.where(flip, corner + 1, corner + 2) % 3]
     b = tris[tri, np.where(flip, corner + 2, corner + 1) % 3]
     c = tris[tri, corner]
