@@ -126,17 +126,25 @@ def _as_points(points, name):
     return arr
 
 
-def _chain_order(n, closed, anchor_index):
-    """Chain order (indices into the points) and the anchor's chain index."""
-    if isinstance(anchor_index, bool) or not isinstance(anchor_index, (int, np.integer)):
-        raise MorphError(f"anchor_index must be an integer, got {anchor_index!r}")
-    if not -n <= anchor_index < n:
-        raise MorphError(f"anchor_index {anchor_index} is out of range for {n} points")
-    a = int(anchor_index) % n
+def _check_index(index, n, what):
+    if isinstance(index, bool) or not isinstance(index, (int, np.integer)):
+        raise MorphError(f"{what} must be an integer, got {index!r}")
+    if not -n <= index < n:
+        raise MorphError(f"{what} {index} is out of range for {n} points")
+    return int(index) % n
+
+
+def _chain_order(n, closed, anchor_index, start=None):
+    """Chain order (indices into the points) and the anchor's chain index.
+
+    A closed chain starts (and ends) at vertex ``start`` (default: the anchor); an open
+    chain always starts at vertex 0.
+    """
+    a = _check_index(anchor_index, n, "anchor_index")
     if closed:
-        # rotate the cyclic order so that the chain starts (and ends) at the anchor
-        order = np.concatenate([np.roll(np.arange(n), -a), [a]])
-        return order, 0
+        s = a if start is None else _check_index(start, n, "start")
+        order = np.concatenate([np.roll(np.arange(n), -s), [s]])
+        return order, (a - s) % n
     return np.arange(n), a
 
 
@@ -426,7 +434,7 @@ def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", fr
 
 
 def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", twist=None,
-                    z0_hint=None, z0=None, name="polyline"):
+                    z0_hint=None, z0=None, start=None, name="polyline"):
     """Intrinsic code of one polyline (algorithm 19.3.2 step 1).
 
     Parameters
@@ -436,9 +444,13 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
     closed : bool
         Closed polygon: the chain runs P_a, P_{a+1}, .., P_{a-1}, P_a (closing edge included).
     anchor_index : int
-        The anchor vertex a. Closed: the cyclic order is rotated to start at a. Open: the
-        chain always starts at vertex 0 (the code does not depend on a); the anchor is P_a
-        with the frame at P_a (F_{a+1}; F_2 for a = 0).
+        The anchor vertex a: the anchor is P_a with the frame at P_a, for chain index j of a:
+        open chains F_{j+1} (X = the edge arriving at P_a; F_2 for j = 0), closed polygons
+        F_{j+2} (X = the edge leaving P_a). The code does not depend on a, only the anchor
+        does.
+    start : int, optional
+        Closed polygons: the vertex the chain starts (and ends) at, i.e. the cyclic order is
+        rotated to start there (default: the anchor vertex). Open chains start at vertex 0.
     frame : "transport" (default) or "osculating"
         3-D frame convention (``FRAME_KINDS``): rotation-minimizing, or definition 19.3.1
         (see :func:`blend_polyline`).
@@ -464,14 +476,16 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
     pts = _as_points(points, name)
     n, dim = pts.shape
     _check_counts(n, closed, name)
-    order, anchor_vertex = _chain_order(n, closed, anchor_index)
+    order, anchor_vertex = _chain_order(n, closed, anchor_index, start)
     chain = pts[order]
     size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
     if size == 0.0:
         raise MorphError(f"{name}: zero-length key (all points coincide)")
     rho, d = chain_edges(chain, closed, size, name)
     m = len(rho)
-    frame_index = max(anchor_vertex - 1, 0)
+    # the anchor frame's X: a closed chain's edge leaving the anchor (any start gives the
+    # same edge); an open chain's edge arriving at it (leaving it at vertex 0)
+    frame_index = anchor_vertex if closed else max(anchor_vertex - 1, 0)
     if dim == 2:
         alpha = np.arctan2(d[:, 1], d[:, 0])
         theta = anc.wrap_angle(np.diff(alpha))
@@ -667,7 +681,7 @@ def _pair_twists(c0, c1, frame="osculating"):
     return tw0, tw1
 
 
-def _encode_pair(p0, p1, closed, anchor_index, frame="transport"):
+def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
     """Codes of both keys, made compatible where the code leaves a choice (3-D).
 
     * At a step degenerate in one key only (collinear with osculating frames, a reversal
@@ -678,7 +692,7 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport"):
       ambiguity of planar keys). Depends only on the two codes: rigid-motion invariant.
     * A straight key (no turn at all) turns about its axis like the other key's anchor frame.
     """
-    enc = dict(closed=closed, anchor_index=anchor_index, frame=frame)
+    enc = dict(closed=closed, anchor_index=anchor_index, frame=frame, start=start)
     c0 = encode_polyline(p0, name="key 0", **enc)
     c1 = encode_polyline(p1, name="key 1", **enc)
     if c0.dim == 2:
@@ -708,6 +722,69 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport"):
         c1 = encode_polyline(p1, twist=tw1, z0_hint=_start_hint(c1, c0.anchor_frame[:, 2]),
                              name="key 1", **enc)
     return c0, c1
+
+
+def _interpolate_codes(c0, c1, f):
+    """Intrinsic variables (rho, theta, phi, twist) of the in-betweens at blend values f (T,)."""
+    fc = np.asarray(f, dtype=np.float64)[:, None]
+    rho = (1.0 - fc) * c0.rho + fc * c1.rho
+    theta = _interpolate_angle(c0.theta, c1.theta, fc)
+    if c0.dim == 2:
+        return rho, theta, None, None
+    phi = (1.0 - fc) * c0.phi + fc * c1.phi
+    twist = np.where(fc < 0.5, c0.twist, c1.twist)
+    return rho, theta, phi, twist
+
+
+#: Closed polygons: how many evenly spaced chain starts ``closed_chain_start`` tries.
+START_CANDIDATES = 8
+
+#: ``closed_chain_start`` judges the starts of longer polygons on every k-th vertex, at most
+#: this many (the gap of a densely sampled curve's in-between barely depends on the density).
+START_SAMPLE = 2048
+
+#: Gaps within this fraction of the smallest count as equal (the first one wins), so that
+#: rounding or noise (a rigid motion, float32 keys) cannot flip the choice between near ties.
+START_GAP_TIE = 0.05
+
+
+def closed_chain_start(p0, p1, frame="transport", candidates=START_CANDIDATES,
+                       sample=START_SAMPLE):
+    """The vertex a closed pair's chain starts at: the one whose open in-between closes best.
+
+    A closed polygon is coded as an open chain from a start vertex around to itself, and
+    the in-between of the codes leaves a gap that closure removes by changing edge lengths.
+    That gap depends on the start: the step at the start vertex is not in the code, and
+    with transport frames a non-planar key's frames do not return to themselves around the
+    loop (holonomy), so the relative twist of the keys' frames is split at the start. A
+    large gap needs large corrections, which can make an edge negative. We try
+    ``candidates`` evenly spaced starts (vertices floor(i n / k)), reconstruct all their
+    in-betweens at f = 1/2 in one batch, and take the start of the smallest gap (ties within
+    ``START_GAP_TIE``: the first). Polygons of more than ``sample`` points are judged on
+    every k-th vertex (k = ceil(n / sample)), the candidates among those. The choice depends
+    only on the keys and the vertex numbering (rigid motions of the keys do not change it),
+    never on the anchor.
+    """
+    n = len(p0)
+    stride = -(-n // sample)
+    if stride > 1:
+        idx = np.arange(0, n, stride)
+        try:
+            return int(idx[closed_chain_start(p0[idx], p1[idx], frame, candidates, sample)])
+        except MorphError:  # the sample is degenerate (e.g. repeated points): judge all
+            pass
+    k = min(candidates, n)
+    starts = np.unique(np.arange(k) * n // k)
+    codes = [_encode_pair(p0, p1, True, 0, frame, start=int(s)) for s in starts]
+    if len(codes) == 1:
+        return int(starts[0])
+    half = np.array([0.5])
+    parts = [_interpolate_codes(c0, c1, half) for c0, c1 in codes]
+    rho, theta, phi, twist = (None if parts[0][i] is None else
+                              np.concatenate([p[i] for p in parts]) for i in range(4))
+    chains, _ = reconstruct_chain(rho, theta, phi, twist, frame, frame_index=0)
+    gaps = np.linalg.norm(chains[:, -1] - chains[:, 0], axis=1)
+    return int(starts[np.flatnonzero(gaps <= gaps.min() * (1.0 + START_GAP_TIE))[0]])
 
 
 def _turn_transport_code(code, psi):
@@ -769,8 +846,10 @@ def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
         frame by slerp), "source", "target" (the anchor of key 0 / key 1), "fit" (least-squares
         rigid fit onto the straight-line blend of the keys; independent of anchor_index).
     anchor_index : int
-        The anchor vertex (default 0; negative counts from the end). For a closed polygon the
-        chain starts there (so the closure gap is spread from there).
+        The anchor vertex (default 0; negative counts from the end). It only places the
+        result: a closed polygon's chain starts at the vertex ``closed_chain_start`` picks
+        from both keys (the smallest open gap), so its in-between's shape does not depend on
+        the anchor (with ``anchor="fit"`` neither does its placement).
     frame : "transport" (default) or "osculating"
         3-D only. "osculating" is MSI exactly as in the chapter (definition 19.3.1: each
         frame's Z is the normal of the last two edges). "transport" carries the frame along
@@ -826,7 +905,10 @@ class PolylineBlender:
         self.f_of_t = blend_function(blend)
         self.closed, self.closure, self.frame = bool(closed), bool(closure), frame
         self.keys = (a0, a1)
-        self.codes = _encode_pair(a0, a1, self.closed, anchor_index, frame)
+        # closed: the chain start is chosen from the keys, the anchor only places the result
+        _check_counts(a0.shape[0], self.closed, "key 0")
+        self.start = closed_chain_start(a0, a1, frame) if self.closed else 0
+        self.codes = _encode_pair(a0, a1, self.closed, anchor_index, frame, start=self.start)
 
     def at(self, t):
         """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""
@@ -838,14 +920,7 @@ class PolylineBlender:
         f = np.atleast_1d(np.asarray(self.f_of_t(times), dtype=np.float64))
         c0, c1 = self.codes
         a0, a1 = self.keys
-        fc = f[:, None]
-        rho = (1.0 - fc) * c0.rho + fc * c1.rho
-        theta = _interpolate_angle(c0.theta, c1.theta, fc)
-        if c0.dim == 3:
-            phi = (1.0 - fc) * c0.phi + fc * c1.phi
-            twist = np.where(fc < 0.5, c0.twist, c1.twist)
-        else:
-            phi = twist = None
+        rho, theta, phi, twist = _interpolate_codes(c0, c1, f)
         chains, anchor_frame = reconstruct_chain(rho, theta, phi, twist, self.frame,
                                                  frame_index=c0.anchor_frame_index)
         if self.closed and self.closure:

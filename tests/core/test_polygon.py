@@ -232,9 +232,11 @@ def test_closure_matches_independent_kkt_solve(dim, planar, frame):
     open_ = blend_polyline(p0, p1, t, closed=True, closure=False, **kw)
     closed = blend_polyline(p0, p1, t, closed=True, **kw)
     size = size_of(p0)
+    start = pg.closed_chain_start(p0, p1, frame or "transport")  # the chain's first vertex
     for k in range(len(t)):
-        # the raw reconstruction: chain P_0..P_{n-1} plus the edge that should return to P_0
-        chain, _ = pg.reconstruct_chain(*interp_code(p0, p1, t[k], frame or "transport"))
+        # the raw reconstruction: chain P_s..P_{s-1} plus the edge that should return to P_s
+        chain, _ = pg.reconstruct_chain(*interp_code(p0, p1, t[k], frame or "transport",
+                                                     start))
         edges = np.diff(chain, axis=0)
         lengths = np.linalg.norm(edges, axis=1)
         dirs = edges / lengths[:, None]
@@ -248,15 +250,16 @@ def test_closure_matches_independent_kkt_solve(dim, planar, frame):
         ring = np.vstack([closed[k], closed[k][:1]])
         e = np.diff(ring, axis=0)
         assert np.linalg.norm(e.sum(0)) < 1e-9 * size
-        assert np.allclose(np.linalg.norm(e, axis=1), lengths + s_ref, atol=1e-9 * size)
+        assert np.allclose(np.roll(np.linalg.norm(e, axis=1), -start), lengths + s_ref,
+                           atol=1e-9 * size)
         # closure=False leaves the gap: its last point does not return to P_0
         assert not np.allclose(open_[k], closed[k])
         if planar and dim == 3:
             assert np.max(np.abs(closed[k][:, 2])) < 1e-12
 
 
-def interp_code(p0, p1, f, frame):
-    c0, c1 = pg._encode_pair(p0, p1, True, 0, frame)
+def interp_code(p0, p1, f, frame, start=None):
+    c0, c1 = pg._encode_pair(p0, p1, True, 0, frame, start=start)
     rho = (1 - f) * c0.rho + f * c1.rho
     theta = pg._interpolate_angle(c0.theta, c1.theta, f)
     if c0.dim == 2:
