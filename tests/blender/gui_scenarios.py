@@ -170,6 +170,15 @@ def screenshot(path):
     subprocess.run(["import", "-window", "root", "-depth", "8", path], check=True, timeout=30)
 
 
+def status_bar(ppm):
+    """The bottom 26 rows of an 8-bit P6 screenshot (the status bar) as floats."""
+    data = open(ppm, "rb").read()
+    magic, width, height, _maxval, pixels = data.split(maxsplit=4)
+    assert magic == b"P6", ppm
+    image = np.frombuffer(pixels, np.uint8, int(width) * int(height) * 3)
+    return image.reshape(int(height), int(width), 3)[-26:].astype(np.float64)
+
+
 def start_modal(count):
     with ui_context():
         return sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", count=count,
@@ -187,9 +196,14 @@ def scenario_modal():
     record("before", vertices=len(bpy.data.objects["Source"].data.vertices))
     started = time.perf_counter()
     record("invoke", returned=start_modal(count))
-    yield 1.0
-    record("running", modal=modal_running())
-    screenshot(os.path.join(out_dir, "running.ppm"))
+    # Wait (a loaded machine may be slow to draw) until the status bar shows the progress.
+    status_before = status_bar(os.path.join(out_dir, "before.ppm"))
+    for tries in range(40):
+        yield 0.25
+        screenshot(os.path.join(out_dir, "running.ppm"))
+        if np.abs(status_bar(os.path.join(out_dir, "running.ppm")) - status_before).mean() > 1:
+            break
+    record("running", modal=modal_running(), tries=tries + 1)
     window, area, _ = view3d()
     x = window.x + area.x + area.width // 2
     y = window.y + window.height - (area.y + area.height // 2)
