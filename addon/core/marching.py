@@ -208,15 +208,38 @@ def _gather(indptr, indices, nodes):
     return np.repeat(nodes, counts), indices[offsets + np.arange(total, dtype=np.int64)]
 
 
-def _bfs(indptr, indices, sources, n):
-    """Hop distances from the nearest source (-1 where unreachable); loop over levels."""
-    dist = np.full(n, -1, dtype=np.int64)
-    stamp = np.empty(n, dtype=np.int64)  # dedupe without sorting: keep one copy of each
+#: Widest neighbour table for the BFS (vertices of higher degree: the CSR gather instead).
+TABLE_MAX_DEGREE = 12
+
+
+def _neighbour_table(indptr, indices, n):
+    """Neighbours as a padded (n + 1, W) int32 table (padding and row n: the sentinel n),
+    or None if the widest row is wider than ``TABLE_MAX_DEGREE``: one gather per BFS
+    level instead of the CSR expansion's half dozen calls."""
+    counts = np.diff(indptr)
+    width = int(counts.max(initial=0))
+    if width > TABLE_MAX_DEGREE or n >= 2**31 - 1:
+        return None
+    table = np.full((n + 1, max(width, 1)), n, dtype=np.int32)
+    rows = np.repeat(np.arange(n, dtype=np.int32), counts)
+    table[rows, np.arange(indices.size) - indptr[rows]] = indices
+    return table
+
+
+def _bfs(indptr, indices, sources, n, table=None):
+    """Hop distances from the nearest source (-1 where unreachable); loop over levels.
+    ``table``: ``_neighbour_table`` of the same graph, if at hand."""
+    dist = np.full(n + 1, -1, dtype=np.int64)
+    dist[n] = 0  # the table's sentinel counts as visited
+    stamp = np.empty(n + 1, dtype=np.int64)  # dedupe without sorting: keep one copy of each
     frontier = np.unique(sources)
     dist[frontier] = 0
     d = 0
     while frontier.size:
-        nbr = _gather(indptr, indices, frontier)[1]
+        if table is not None:
+            nbr = table[frontier].reshape(-1)
+        else:
+            nbr = _gather(indptr, indices, frontier)[1]
         nbr = nbr[dist[nbr] < 0]
         slots = np.arange(nbr.size)
         stamp[nbr] = slots
@@ -224,7 +247,7 @@ def _bfs(indptr, indices, sources, n):
         d += 1
         dist[nbr] = d
         frontier = nbr
-    return dist
+    return dist[:n]
 
 
 def _first_per_group(sorted_items, group_of_sorted):
@@ -234,7 +257,7 @@ def _first_per_group(sorted_items, group_of_sorted):
     return first
 
 
-def _centres(v_ptr, v_idx, labels, members, n):
+def _centres(v_ptr, v_idx, labels, members, n, table=None):
     """Approximate graph centre of each component (the components of ``members``)."""
     group = labels
     single = np.unique(group[members]).size == 1
@@ -256,7 +279,7 @@ def _centres(v_ptr, v_idx, labels, members, n):
     ecc = np.zeros(n, dtype=np.int64)
     spread = np.zeros(n, dtype=np.float64)
     for _ in range(CENTRE_SWEEPS):
-        d = _bfs(v_ptr, v_idx, source, n)
+        d = _bfs(v_ptr, v_idx, source, n, table)
         nearest = np.minimum(nearest, d)
         ecc = np.maximum(ecc, d)
         spread += d.astype(np.float64) ** 2
@@ -317,11 +340,14 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
         np.concatenate([edges[:, 1], edges[:, 0]]), np.concatenate([edges[:, 0], edges[:, 1]]), n
     )
     _, labels = connected_components(n, edges)
-    centre = _centres(v_ptr, v_idx, labels, np.flatnonzero(in_tri), n)
+    table = _neighbour_table(v_ptr, v_idx, n)
+    centre = _centres(v_ptr, v_idx, labels, np.flatnonzero(in_tri), n, table)
     main_label = labels[anchor_vertex]
     centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
     roots = _root_triangles(tris, centre, quality if keys is not None else None)
-    order, parents, level_starts = _march(tris, quality, roots, v_ptr, v_idx, n)
+    level = _bfs(v_ptr, v_idx, roots.reshape(-1), n, table)
+    del table
+    order, parents, level_starts = _march(tris, quality, roots, level, v_ptr, v_idx, n)
     known = np.zeros(n, dtype=bool)
     known[roots.reshape(-1)] = True
     known[order] = True
@@ -329,17 +355,17 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     return MarchingPlan(n, roots, order, parents, level_starts, loose)
 
 
-def _march(tris, quality, roots, v_ptr, v_idx, n):
+def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     """Levels and parent triangles of the march, all levels at once.
 
-    The level of a vertex is its hop distance from the roots (every vertex of a level has
-    a frame triangle, so the march adds exactly the next BFS ring). A vertex D of level L
+    ``level``: each vertex's hop distance from the roots (-1: unreached). Every vertex of a
+    level has a frame triangle, so the march adds exactly the next BFS ring. A vertex D of
+    level L
     takes its frame from a neighbour C of level L - 1 and a triangle around C whose
     vertices all have levels < L (so its highest level is C's); the candidates of all
     levels are ranked in one pass, grouped by D with C ascending, then the incidences of C
     ascending (the tie order of the module's rule).
     """
-    level = _bfs(v_ptr, v_idx, roots.reshape(-1), n)
     idx = np.int32 if n < 2**31 - 1 and tris.size < 2**31 - 1 else np.int64  # half the traffic
     flat = tris.reshape(-1).astype(idx)
     # back pairs (D, C): C a neighbour of D one level lower; sorted by D, then C
