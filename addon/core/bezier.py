@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import frames as fr
 from .errors import MorphError
 
 HANDLE_LEFT, CO, HANDLE_RIGHT = 0, 1, 2
@@ -82,7 +83,7 @@ def _dot(a, b):
 
 def _size(*splines):
     pts = np.concatenate([np.asarray(s).reshape(-1, 3) for s in splines])
-    return max(float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0))), _TINY)
+    return max(fr.bbox_diagonal(pts), _TINY)
 
 
 def joint_points(s, cyclic):
@@ -131,7 +132,7 @@ def curvature_vectors(s, cyclic):
 def _continuity(pm2, pm1, p0, p1, p2):
     """(angle, curvature_rel) from the joint points (see ``joint_continuity``)."""
     a, c = p0 - pm1, p1 - p0
-    angle = np.arctan2(_norm(np.cross(a, c)), _dot(a, c))
+    angle = np.arctan2(_norm(fr.cross3(a, c)), _dot(a, c))
     _, _, ku, kv = _side_curvatures(pm2, pm1, p0, p1, p2)
     scale = np.maximum(_norm(ku), _norm(kv))
     rel = np.where(scale > 0, _norm(ku - kv) / np.maximum(scale, _TINY), 0.0)
@@ -266,7 +267,14 @@ def common_plane(p0, p1):
     """(origin (3,), axes (2, 3)) of a plane holding both point sets (n, 3), or None."""
     pts = np.concatenate([p0, p1])
     origin = pts.mean(axis=0)
-    _, sv, vt = np.linalg.svd(pts - origin, full_matrices=False)
+    centred = pts - origin
+    # cheap early out for clearly non-planar keys: the eigenvalues of the 3 x 3 scatter
+    # matrix are the squared singular values up to ~1e-16 of the largest, so a ratio above
+    # 1e-8 means sv[2] / sv[0] > ~1e-4, far above PLANAR_REL (same decision, no SVD)
+    ev = np.linalg.eigvalsh(centred.T @ centred)
+    if ev[0] > 1e-8 * max(float(ev[2]), _TINY):
+        return None
+    _, sv, vt = np.linalg.svd(centred, full_matrices=False)
     size = max(float(sv[0]), _TINY)  # singular values: rms spread along each axis
     if sv[2] > PLANAR_REL * size or sv[1] <= PLANAR_REL * size:
         return None  # not planar, or collinear (no unique plane)
@@ -312,7 +320,7 @@ def snap_collinear(s, angle_tol=ANGLE_TOL):
     """
     hl, co, hr = s[:, HANDLE_LEFT], s[:, CO], s[:, HANDLE_RIGHT]
     a, c = co - hl, hr - co
-    angle = np.arctan2(_norm(np.cross(a, c)), _dot(a, c))
+    angle = np.arctan2(_norm(fr.cross3(a, c)), _dot(a, c))
     size = _size(s)
     close = (angle < angle_tol) & (_norm(a) > LENGTH_REL * size) & (_norm(c) > LENGTH_REL * size)
     d = hr - hl
@@ -351,7 +359,7 @@ def _local_frames(s, cyclic):
     m = 0.5 * (pm2 + p2) - p0
     m = m - _dot(m, x)[..., None] * x
     y = m / np.maximum(_norm(m), _TINY)[..., None]
-    return p0, x, y, np.cross(x, y), length
+    return p0, x, y, fr.cross3(x, y), length
 
 
 def _blend_t_points(t0, t1, key0, key1, plain, w, cyclic, method):

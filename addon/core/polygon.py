@@ -268,13 +268,7 @@ def _steps(theta, phi, twist=None, frame="osculating"):
 
 def _cross(a, b):
     """a x b along the last axis (np.cross is several times slower on (n, 3) arrays)."""
-    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
-    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = ay * bz - az * by
-    out[..., 1] = az * bx - ax * bz
-    out[..., 2] = ax * by - ay * bx
-    return out
+    return fr.cross3(a, b)
 
 
 def _min_rotation_quat(a, b):
@@ -478,7 +472,7 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
     _check_counts(n, closed, name)
     order, anchor_vertex = _chain_order(n, closed, anchor_index, start)
     chain = pts[order]
-    size = float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+    size = fr.bbox_diagonal(pts)
     if size == 0.0:
         raise MorphError(f"{name}: zero-length key (all points coincide)")
     rho, d = chain_edges(chain, closed, size, name)
@@ -699,7 +693,8 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
         return c0, c1
     z0_1 = None
     if frame == "transport" and not (c0.free or c1.free):
-        a = fr.from_spherical(1.0, c1.theta, c1.phi)[:, 1:]
+        s1 = fr.from_spherical(1.0, c1.theta, c1.phi)
+        a = s1[:, 1:]
         b = fr.from_spherical(1.0, c0.theta, c0.phi)[:, 1:]
         cross = np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
         dot = np.sum(a * b)
@@ -707,7 +702,7 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
             psi = -np.arctan2(cross, dot)
             y0, z0 = c1.start_frame[:, 1], c1.start_frame[:, 2]
             z0_1 = np.cos(psi) * z0 - np.sin(psi) * y0
-            turned = _turn_transport_code(c1, psi)
+            turned = _turn_transport_code(c1, psi, s1)
             c1 = turned if turned is not None else encode_polyline(p1, z0=z0_1, name="key 1",
                                                                    **enc)
     tw0, tw1 = _pair_twists(c0, c1, frame)
@@ -787,16 +782,17 @@ def closed_chain_start(p0, p1, frame="transport", candidates=START_CANDIDATES,
     return int(starts[np.flatnonzero(gaps <= gaps.min() * (1.0 + START_GAP_TIE))[0]])
 
 
-def _turn_transport_code(code, psi):
+def _turn_transport_code(code, psi, steps=None):
     """The transport code after turning F_2 by psi about X0, without encoding again.
 
     Transported frames all turn by psi about their X, so every step vector s turns by -psi
     about e1. Returns None where that is not exact (half turns at reversals flip the sense)
     or where the turned values would fall on the other side of a degeneracy decision.
+    ``steps``: the code's unit step vectors, if already computed.
     """
     if code.degenerate.any():
         return None
-    s = fr.from_spherical(1.0, code.theta, code.phi)
+    s = fr.from_spherical(1.0, code.theta, code.phi) if steps is None else steps
     c, sn = np.cos(psi), np.sin(psi)
     turned = np.stack([s[:, 0], c * s[:, 1] + sn * s[:, 2], -sn * s[:, 1] + c * s[:, 2]], -1)
     _, theta, phi = fr.to_spherical(turned)
