@@ -564,39 +564,52 @@ def _placing_frames(plan, p, root_rot, rows, rot, valid, maps=None, floor=0.0):
     return fallback_frames(rot, valid, c - b, ref, floor)
 
 
-def _local_coordinates(plan, p, rf, floor):
-    """Coordinates (M, 3) of each marched vertex in its frame <A, B, C>.
+def _local_spherical(plan, p, rf, root_shape):
+    """Spherical coordinates (M, 3) of each marched vertex in its frame <A, B, C>.
 
     The frame of ``frames.frame_from_points`` (X = unit(C - B), Z = unit(e1 x e2), the same
     degeneracy test), written out on coordinate rows because it runs on every vertex;
-    degenerate frames go through ``_placing_frames`` as in decoding.
+    degenerate frames go through ``_placing_frames`` as in decoding. ``root_shape``: the
+    root sides, for the length floor (``_length_floor``) with the marching steps.
     """
     q = np.ascontiguousarray(p.T)
-    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (q[:, plan.parents[:, k]] for k in range(3))
-    d = q[:, plan.order]
-    dx, dy, dz = d[0] - cx, d[1] - cy, d[2] - cz
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (
+        q[:, np.ascontiguousarray(plan.parents[:, k])] for k in range(3))
+    dx, dy, dz = q[:, plan.order]
+    dx -= cx
+    dy -= cy
+    dz -= cz
+    rho = np.sqrt(dx * dx + dy * dy + dz * dz)
+    floor = _length_floor(rho, root_shape)
     ux, uy, uz = bx - ax, by - ay, bz - az
     vx, vy, vz = cx - bx, cy - by, cz - bz
+    del ax, ay, az, bx, by, bz
     zx, zy, zz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
     v2 = vx * vx + vy * vy + vz * vz
     z2 = zx * zx + zy * zy + zz * zz
     u2 = ux * ux + uy * uy + uz * uz
     ok = (z2 > tolerances.COLLINEAR_SIN ** 2 * u2 * v2) & (u2 > floor * floor) \
         & (v2 > floor * floor)
+    del ux, uy, uz, u2
     iv = 1.0 / np.sqrt(np.where(ok, v2, 1.0))
     iz = 1.0 / np.sqrt(np.where(ok, z2, 1.0))
     # Y = Z x X = (z x e2) / (|z| |e2|)
     yx, yy, yz = zy * vz - zz * vy, zz * vx - zx * vz, zx * vy - zy * vx
-    local = np.stack([(vx * dx + vy * dy + vz * dz) * iv,
-                      (yx * dx + yy * dy + yz * dz) * (iv * iz),
-                      (zx * dx + zy * dy + zz * dz) * iz], axis=1)
+    lx = (vx * dx + vy * dy + vz * dz) * iv
+    ly = (yx * dx + yy * dy + yz * dz) * (iv * iz)
+    lz = (zx * dx + zy * dy + zz * dz) * iz
     if not ok.all():
         bad = np.flatnonzero(~ok)
         pts = [p[plan.parents[bad, k]] for k in range(3)]
         rot, _ = frames.frame_from_points(*pts)
         rot = _placing_frames(plan, p, rf, bad, rot, np.zeros(bad.size, bool), floor=floor)
-        local[bad] = np.einsum("nji,nj->ni", rot, p[plan.order[bad]] - pts[2])
-    return local
+        lx[bad], ly[bad], lz[bad] = np.einsum("nji,nj->ni", rot, p[plan.order[bad]] - pts[2]).T
+    out = np.empty((rho.size, 3))
+    out[:, 0] = rho  # |D - C|: the frame is orthonormal
+    theta = np.arctan2(ly, lx)
+    out[:, 1] = np.where(theta == -np.pi, np.pi, theta)  # as frames.to_spherical
+    out[:, 2] = np.arctan2(lz, np.hypot(lx, ly))
+    return out
 
 
 def encode(plan, p):
@@ -606,11 +619,9 @@ def encode(plan, p):
     rf = root_frames(p, roots)
     r0, r1, r2 = (p[roots[:, k]] for k in range(3))
     e1, e2 = r1 - r0, r2 - r0
-    rho = np.linalg.norm(p[plan.order] - p[plan.parents[:, 2]], axis=1)
-    floor = _length_floor(rho, np.c_[np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1)])
-    local = _local_coordinates(plan, p, rf, floor)
     gamma = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.sum(e1 * e2, axis=1))
     root_shape = np.stack([np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1), gamma], 1)
+    local = _local_spherical(plan, p, rf, root_shape)
     main_rot, main_org = rf[0], r0[0]
     root_offset = (r0 - main_org) @ main_rot
     root_rotation = frames.quat_from_matrix(np.einsum("ji,kjl->kil", main_rot, rf))
@@ -619,7 +630,7 @@ def encode(plan, p):
     def sph(v):
         return np.stack(frames.to_spherical(v), axis=1).reshape(-1, 3)
 
-    return MeshIntrinsics(sph(local), root_shape, sph(root_offset), root_rotation, sph(loose))
+    return MeshIntrinsics(local, root_shape, sph(root_offset), root_rotation, sph(loose))
 
 
 def interpolate(i0, i1, f):
