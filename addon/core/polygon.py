@@ -166,7 +166,7 @@ def chain_edges(chain, closed, size, name="polyline"):
     length stays as it is. Raises MorphError if every edge is repeated (a zero-length key).
     """
     edges = np.diff(chain, axis=0)
-    rho = np.linalg.norm(edges, axis=1)
+    rho = fr.row_norm(edges)
     real = rho > tolerances.COINCIDENT_REL * size
     if not real.any():
         raise MorphError(f"{name}: zero-length key (all points coincide)")
@@ -187,8 +187,8 @@ def chain_edges(chain, closed, size, name="polyline"):
     a_next = np.where(has_next[:, None], edges[np.where(has_next, nxt, 0) % m], 0.0)
     chord = a_prev + a_next
     fallback = fr.unit(np.where(has_prev[:, None], a_prev, a_next))
-    chord_len = np.linalg.norm(chord, axis=1)
-    scale = np.linalg.norm(a_prev, axis=1) + np.linalg.norm(a_next, axis=1)
+    chord_len = fr.row_norm(chord)
+    scale = fr.row_norm(a_prev) + fr.row_norm(a_next)
     chord_dir = np.where((chord_len > 1e-12 * scale)[:, None], fr.unit(chord), fallback)
     dirs = np.where(real[:, None], dirs, chord_dir)
     return rho, dirs
@@ -397,7 +397,7 @@ def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", fr
     F_{frame_index + 2} (world matrices), and the free flag."""
     m = len(d)
     twist = np.zeros(m - 1) if twist is None else np.asarray(twist, dtype=np.float64)
-    sin_turn = np.linalg.norm(_cross(d[:-1], d[1:]), axis=1)
+    sin_turn = fr.row_norm(_cross(d[:-1], d[1:]))
     degenerate = sin_turn <= FRAME_SIN
     if frame == "transport":
         degenerate &= np.sum(d[:-1] * d[1:], axis=1) < 0.0
@@ -611,7 +611,7 @@ def closure_correction(lengths, directions):
 def _close_chains(points, size, times):
     """Apply closure correction to closed chains (T, m + 1, d) whose last point should be P_0."""
     edges = np.diff(points, axis=1)
-    lengths = np.linalg.norm(edges, axis=-1)
+    lengths = fr.row_norm(edges)
     dirs = fr.unit(edges)
     s, remainder = closure_correction(lengths, dirs)
     new_len = lengths + s
@@ -623,7 +623,7 @@ def _close_chains(points, size, times):
             f"negative length {new_len[ti, ei]:.6g} (the keys are too different to close "
             "the polygon by changing edge lengths)"
         )
-    rem_norm = np.linalg.norm(remainder, axis=-1)
+    rem_norm = fr.row_norm(remainder)
     too_big = rem_norm > CLOSURE_SPREAD_REL * size
     if too_big.any():
         ti = int(np.argmax(too_big))
@@ -778,7 +778,7 @@ def closed_chain_start(p0, p1, frame="transport", candidates=START_CANDIDATES,
     rho, theta, phi, twist = (None if parts[0][i] is None else
                               np.concatenate([p[i] for p in parts]) for i in range(4))
     chains, _ = reconstruct_chain(rho, theta, phi, twist, frame, frame_index=0)
-    gaps = np.linalg.norm(chains[:, -1] - chains[:, 0], axis=1)
+    gaps = fr.row_norm(chains[:, -1] - chains[:, 0])
     return int(starts[np.flatnonzero(gaps <= gaps.min() * (1.0 + START_GAP_TIE))[0]])
 
 
