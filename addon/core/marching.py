@@ -257,8 +257,10 @@ def _first_per_group(sorted_items, group_of_sorted):
     return first
 
 
-def _centres(v_ptr, v_idx, labels, members, n, table=None):
-    """Approximate graph centre of each component (the components of ``members``)."""
+def _centres(v_ptr, v_idx, labels, members, n, table=None, first=None):
+    """Approximate graph centre of each component (the components of ``members``).
+    ``first``: the first sweep's distances (from the lowest member of each component), if
+    already at hand."""
     group = labels
     single = np.unique(group[members]).size == 1
 
@@ -278,8 +280,8 @@ def _centres(v_ptr, v_idx, labels, members, n, table=None):
     nearest = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
     ecc = np.zeros(n, dtype=np.int64)
     spread = np.zeros(n, dtype=np.float64)
-    for _ in range(CENTRE_SWEEPS):
-        d = _bfs(v_ptr, v_idx, source, n, table)
+    for sweep in range(CENTRE_SWEEPS):
+        d = first if sweep == 0 and first is not None else _bfs(v_ptr, v_idx, source, n, table)
         nearest = np.minimum(nearest, d)
         ecc = np.maximum(ecc, d)
         spread += d.astype(np.float64) ** 2
@@ -339,9 +341,15 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     v_ptr, v_idx = _csr(
         np.concatenate([edges[:, 1], edges[:, 0]]), np.concatenate([edges[:, 0], edges[:, 1]]), n
     )
-    _, labels = connected_components(n, edges)
     table = _neighbour_table(v_ptr, v_idx, n)
-    centre = _centres(v_ptr, v_idx, labels, np.flatnonzero(in_tri), n, table)
+    members = np.flatnonzero(in_tri)
+    first = _bfs(v_ptr, v_idx, members[:1], n, table)
+    if (first[members] >= 0).all():  # one component (the common case): no union-find
+        labels = np.zeros(n, dtype=np.int64)
+    else:
+        first = None
+        _, labels = connected_components(n, edges)
+    centre = _centres(v_ptr, v_idx, labels, members, n, table, first)
     main_label = labels[anchor_vertex]
     centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
     roots = _root_triangles(tris, centre, quality if keys is not None else None)

@@ -147,9 +147,18 @@ def triangulate(faces, n_vertices=None):
     tri_face : (T,) int64
         The original face of each triangle.
     """
-    flat, sizes = as_faces(faces, n_vertices)
+    return _fan(*as_faces(faces, n_vertices))
+
+
+def _fan(flat, sizes):
+    """``triangulate`` of validated ``(flat, sizes)`` faces."""
     if sizes.size == 0:
         return np.zeros((0, 3), dtype=np.int64), np.zeros(0, dtype=np.int64)
+    k = int(sizes[0])
+    if np.all(sizes == k):  # one face size (all triangles, all quads): columns of the rows
+        rows = flat.reshape(-1, k)
+        tris = np.stack([rows[:, [0, i, i + 1]] for i in range(1, k - 1)], axis=1).reshape(-1, 3)
+        return tris, np.repeat(np.arange(rows.shape[0], dtype=np.int64), k - 2)
     n_tri = sizes - 2
     tri_face = np.repeat(np.arange(sizes.size, dtype=np.int64), n_tri)
     starts = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
@@ -188,10 +197,10 @@ def triangulate_with_centres(faces, n_vertices, min_corners=CENTRE_MIN_CORNERS):
     flat, sizes = as_faces(faces, n_vertices)
     big = sizes >= min_corners
     if not big.any():
-        return triangulate((flat, sizes), n_vertices)[0], np.zeros(0, dtype=np.int64)
+        return _fan(flat, sizes)[0], np.zeros(0, dtype=np.int64)
     face_of = _face_ids(sizes)
     small_corner = ~big[face_of]
-    small_tris = triangulate((flat[small_corner], sizes[~big]), n_vertices)[0]
+    small_tris = _fan(flat[small_corner], sizes[~big])[0]
     centre_faces = np.flatnonzero(big)
     # Corner c of a big face and the next corner around it, with the face's centre.
     corner_edges, edge_face = face_edges((flat, sizes), n_vertices)
