@@ -140,6 +140,11 @@ def triangle_quality(p, tris):
     uu = np.einsum("ij,ij->j", u, u)
     vv = np.einsum("ij,ij->j", v, v)
     uv = np.einsum("ij,ij->j", u, v)
+    return _quality_from_products(uu, vv, uv)
+
+
+def _quality_from_products(uu, vv, uv):
+    """``triangle_quality`` from the edge products |u|^2, |v|^2, u.v."""
     area2 = np.sqrt(np.maximum(uu * vv - uv * uv, 0.0))  # twice the area
     s = 2.0 * (uu + vv - uv)
     return np.where(s > 0, 2.0 * np.sqrt(3.0) * area2 / np.where(s > 0, s, 1.0), 0.0)
@@ -375,6 +380,7 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     ascending (the tie order of the module's rule).
     """
     idx = np.int32 if n < 2**31 - 1 and tris.size < 2**31 - 1 else np.int64  # half the traffic
+    level = level.astype(idx)
     flat = tris.reshape(-1).astype(idx)
     # back pairs (D, C): C a neighbour of D one level lower; sorted by D, then C
     row = np.repeat(np.arange(n, dtype=idx), np.diff(v_ptr))
@@ -391,7 +397,7 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     q_inc = t_inc[top[t_inc // 3] == level[flat[t_inc]]]
     q_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(flat[q_inc], minlength=n), out=q_ptr[1:])
-    pair, inc = _gather_pairs(q_ptr, q_inc, bc)
+    pair, inc = _gather_pairs(q_ptr, q_inc, bc, idx)
     d = bd[pair]
     # the corners after and before each incidence's corner, as tables over incidences
     nxt = tris[:, [1, 2, 0]].reshape(-1).astype(idx)[inc]
@@ -465,14 +471,16 @@ def _tri_edges(tris, n):
     return np.stack([key // n, key % n], axis=1)
 
 
-def _gather_pairs(indptr, indices, nodes):
-    """(position in ``nodes``, entry) pairs of the CSR rows of ``nodes``."""
-    starts = indptr[nodes]
-    counts = indptr[nodes + 1] - starts
-    total = int(counts.sum())
-    pos = np.repeat(np.arange(nodes.size, dtype=np.int64), counts)
-    offsets = np.repeat(starts - np.cumsum(counts) + counts, counts)
-    return pos, indices[offsets + np.arange(total, dtype=np.int64)]
+def _gather_pairs(indptr, indices, nodes, dtype=np.int64):
+    """(position in ``nodes``, entry) pairs of the CSR rows of ``nodes``; positions and
+    offsets in ``dtype`` (int32 halves the traffic when the sizes allow)."""
+    starts = indptr[nodes].astype(dtype)
+    counts = (indptr[nodes + 1] - indptr[nodes]).astype(dtype)
+    total = int(counts.sum(dtype=np.int64))
+    pos = np.repeat(np.arange(nodes.size, dtype=dtype), counts)
+    offsets = np.repeat(starts - np.cumsum(counts, dtype=dtype) + counts, counts)
+    offsets += np.arange(total, dtype=dtype)
+    return pos, indices[offsets]
 
 
 def _root_triangles(tris, centre, quality):
