@@ -33,9 +33,13 @@ epsilon rule of 19.3.1 spreads a run P_i = .. = P_{i+k} along the chord from the
 to the next edge. We use it for the *directions* of the repeated edges only and keep their
 true (zero) lengths, so the keys are still reproduced exactly and the angles stay defined.
 
+Closed polygons: the chain starts at a vertex chosen from both keys (``closed_chain_start``:
+the smallest gap of the open in-between at f = 1/2 over a few candidate starts), not at the
+anchor; the anchor only places the result, so the in-between's shape does not depend on it.
+
 Public: :func:`blend_polyline` (the facade), :class:`PolylineBlender` (encode once, blend
 at many times), :func:`encode_polyline`, :func:`decode_polyline`, :func:`reconstruct_chain`,
-:func:`closure_correction`.
+:func:`closure_correction`, :func:`closed_chain_start`.
 """
 
 from dataclasses import dataclass, replace
@@ -436,7 +440,8 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
     points : (n, 2) or (n, 3) array
         The vertices; a closed polygon without repeating its first point.
     closed : bool
-        Closed polygon: the chain runs P_a, P_{a+1}, .., P_{a-1}, P_a (closing edge included).
+        Closed polygon: the chain runs P_s, P_{s+1}, .., P_{s-1}, P_s (closing edge included;
+        s = ``start``).
     anchor_index : int
         The anchor vertex a: the anchor is P_a with the frame at P_a, for chain index j of a:
         open chains F_{j+1} (X = the edge arriving at P_a; F_2 for j = 0), closed polygons
@@ -608,8 +613,11 @@ def closure_correction(lengths, directions):
     return s, remainder
 
 
-def _close_chains(points, size, times):
-    """Apply closure correction to closed chains (T, m + 1, d) whose last point should be P_0."""
+def _close_chains(points, size, times, order=None):
+    """Apply closure correction to closed chains (T, m + 1, d) whose last point should be P_0.
+
+    ``order`` (m + 1,): the original vertex index of each chain point, for the messages.
+    """
     edges = np.diff(points, axis=1)
     lengths = fr.row_norm(edges)
     dirs = fr.unit(edges)
@@ -618,8 +626,9 @@ def _close_chains(points, size, times):
     bad = new_len < 0.0
     if bad.any():
         ti, ei = np.argwhere(bad)[0]
+        edge = f"{ei}" if order is None else f"{ei} (vertex {order[ei]} -> {order[ei + 1]})"
         raise MorphError(
-            f"closure correction failed at t = {times[ti]:.6g}: edge {ei} would get the "
+            f"closure correction failed at t = {times[ti]:.6g}: edge {edge} would get the "
             f"negative length {new_len[ti, ei]:.6g} (the keys are too different to close "
             "the polygon by changing edge lengths)"
         )
@@ -920,7 +929,7 @@ class PolylineBlender:
         chains, anchor_frame = reconstruct_chain(rho, theta, phi, twist, self.frame,
                                                  frame_index=c0.anchor_frame_index)
         if self.closed and self.closure:
-            chains = _close_chains(chains, max(c0.size, c1.size), times)
+            chains = _close_chains(chains, max(c0.size, c1.size), times, c0.order)
         n = a0.shape[0]
         chains = chains[:, :n]  # a closed chain repeats its start point at the end
         order = c0.order[:n]

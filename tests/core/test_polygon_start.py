@@ -5,6 +5,8 @@ get the negative length") depending on anchor_index, because the chain started a
 and the open in-between's gap (what closure must remove) depends on the start.
 """
 
+import re
+
 import numpy as np
 import pytest
 
@@ -49,6 +51,12 @@ def test_the_open_gap_depends_on_the_start_and_a_bad_start_fails():
     chains, _ = pg.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.25])))
     with pytest.raises(MorphError, match="negative length"):
         pg._close_chains(chains, 2.0, np.array([0.25]))
+    # the message names the original vertices of the edge, not only its chain index
+    with pytest.raises(MorphError, match="negative length") as err:
+        pg._close_chains(chains, 2.0, np.array([0.25]), c0.order)
+    found = re.search(r"edge (\d+) \(vertex (\d+) -> (\d+)\)", str(err.value))
+    k, v_from, v_to = (int(g) for g in found.groups())
+    assert (v_from, v_to) == ((10 + k) % 40, (11 + k) % 40)
     # the chosen start is (within the tie margin) the best of its candidates, and far from
     # the worst start
     start = pg.closed_chain_start(p0, p1)
