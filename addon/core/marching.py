@@ -82,6 +82,9 @@ EDGE_FLOOR_REL = 1e-10
 #: (hubs) look their pairs up in the sorted pair list instead.
 WING_SCAN = 4
 
+#: Vertices per block of the parent choice (its arrays stay small).
+MARCH_BLOCK = 1 << 16
+
 
 @dataclass(frozen=True)
 class MarchingPlan:
@@ -397,18 +400,47 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     q_inc = t_inc[top[t_inc // 3] == level[flat[t_inc]]]
     q_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(flat[q_inc], minlength=n), out=q_ptr[1:])
-    pair, inc = _gather_pairs(q_ptr, q_inc, bc, idx)
-    d = bd[pair]
     # the corners after and before each incidence's corner, as tables over incidences
-    nxt = tris[:, [1, 2, 0]].reshape(-1).astype(idx)[inc]
-    prv = tris[:, [2, 0, 1]].reshape(-1).astype(idx)[inc]
-    # wings: B (nxt or prv) is also a back neighbour of D; D's back list is short
+    nxt_of = tris[:, [1, 2, 0]].reshape(-1).astype(idx)
+    prv_of = tris[:, [2, 0, 1]].reshape(-1).astype(idx)
     b_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(bd, minlength=n), out=b_ptr[1:])
     b_first = b_ptr[:-1].astype(idx)
     b_count = np.diff(b_ptr).astype(idx)
-    count = b_count[bd][pair]
-    at = b_first[bd][pair]  # every D has a back neighbour: its candidates' own C
+    # the candidates in blocks of D (small arrays: cached, and no fresh pages per call)
+    parts = []
+    for lo in range(0, n, MARCH_BLOCK):
+        j0, j1 = b_ptr[lo], b_ptr[min(lo + MARCH_BLOCK, n)]
+        if j1 > j0:
+            parts.append(_best_frames(bd[j0:j1], bc[j0:j1], bc, b_first, b_count, q_ptr, q_inc,
+                                      nxt_of, prv_of, quality, n, idx))
+    d = np.concatenate([part[0] for part in parts])
+    inc = np.concatenate([part[1] for part in parts])
+    flip = np.concatenate([part[2] for part in parts])
+    tri, corner = inc // 3, inc % 3
+    a = tris[tri, np.where(flip, corner + 1, corner + 2) % 3]
+    b = tris[tri, np.where(flip, corner + 2, corner + 1) % 3]
+    c = tris[tri, corner]
+    # level by level, vertex index ascending within a level (d is ascending already)
+    lev = level[d]
+    by_level = np.argsort(lev, kind="stable")
+    order = d[by_level]
+    parents = np.stack([a, b, c], axis=1)[by_level]
+    level_starts = np.zeros(int(lev.max()) + 1, dtype=np.int64)
+    np.cumsum(np.bincount(lev - 1, minlength=int(lev.max())), out=level_starts[1:])
+    return order, parents, level_starts
+
+
+def _best_frames(bd, bc_block, bc, b_first, b_count, q_ptr, q_inc, nxt_of, prv_of, quality, n,
+                 idx):
+    """The frame of each D of one block of back pairs (D, C) (sorted by D, then C):
+    (D, incidence of C's triangle, flip) per D. See ``_march``."""
+    pair, inc = _gather_pairs(q_ptr, q_inc, bc_block, idx)
+    d = bd[pair]
+    nxt, prv = nxt_of[inc], prv_of[inc]
+    # wings: B (nxt or prv) is also a back neighbour of D; D's back list is short
+    count = b_count[d]
+    at = b_first[d]  # every D has a back neighbour: its candidates' own C
     nb = bc[at]
     wing = (nb == nxt) | (nb == prv)
     sel = np.flatnonzero(count > 1)
@@ -421,46 +453,27 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
         sel, at = sel[keep], at[keep]
         if not sel.size:
             break
+    pair_key = bd.astype(np.int64) * n + bc_block  # sorted
+
+    def is_back(dd, u):
+        key = dd.astype(np.int64) * n + u
+        pos = np.minimum(np.searchsorted(pair_key, key), pair_key.size - 1)
+        return pair_key[pos] == key
+
     long = np.flatnonzero(count > WING_SCAN)
     if long.size:  # hubs with many back neighbours: look the pairs up
-        pair_key = bd.astype(np.int64) * n + bc  # sorted
-
-        def is_back(u):
-            key = d[long].astype(np.int64) * n + u
-            at = np.minimum(np.searchsorted(pair_key, key), pair_key.size - 1)
-            return pair_key[at] == key
-
-        wing[long] = is_back(nxt[long]) | is_back(prv[long])
-    tri = inc // 3
-    q_tri = quality[tri]
+        wing[long] = is_back(d[long], nxt[long]) | is_back(d[long], prv[long])
+    q_tri = quality[inc // 3]
     score = (wing & (q_tri > WING_MIN)) * 2.0 + q_tri
     # best per D (candidates are grouped by D): the highest score, the first one on ties
     starts = np.flatnonzero(_first_per_group(d, d))
     sizes = np.diff(np.append(starts, d.size))
     best = np.flatnonzero(score == np.repeat(np.maximum.reduceat(score, starts), sizes))
     best = best[_first_per_group(best, d[best])]
-    d, inc = d[best].astype(np.int64), inc[best].astype(np.int64)
-    tri, corner = inc // 3, inc % 3
+    d, inc = d[best], inc[best]
     # which corner is D's neighbour (only a wing's B is): then the cyclic order flips
-    pk = bd.astype(np.int64) * n + bc
-
-    def is_back(u):
-        key = d * n + u
-        at = np.minimum(np.searchsorted(pk, key), pk.size - 1)
-        return pk[at] == key
-
-    flip = is_back(tris[tri, (corner + 2) % 3]) & ~is_back(tris[tri, (corner + 1) % 3])
-    a = tris[tri, np.where(flip, corner + 1, corner + 2) % 3]
-    b = tris[tri, np.where(flip, corner + 2, corner + 1) % 3]
-    c = tris[tri, corner]
-    # level by level, vertex index ascending within a level (d is ascending already)
-    lev = level[d]
-    by_level = np.argsort(lev, kind="stable")
-    order = d[by_level]
-    parents = np.stack([a, b, c], axis=1)[by_level]
-    level_starts = np.zeros(int(lev.max()) + 1, dtype=np.int64)
-    np.cumsum(np.bincount(lev - 1, minlength=int(lev.max())), out=level_starts[1:])
-    return order, parents, level_starts
+    flip = is_back(d, prv[best]) & ~is_back(d, nxt[best])
+    return d.astype(np.int64), inc.astype(np.int64), flip
 
 
 def _tri_edges(tris, n):
