@@ -237,25 +237,26 @@ def _neighbour_table(indptr, indices, n):
 def _bfs(indptr, indices, sources, n, table=None):
     """Hop distances from the nearest source (-1 where unreachable); loop over levels.
     ``table``: ``_neighbour_table`` of the same graph, if at hand."""
-    dist = np.full(n + 1, -1, dtype=np.int64)
+    dist = np.full(n + 1, -1, dtype=np.int32)  # int32: half the cache lines per lookup
     dist[n] = 0  # the table's sentinel counts as visited
-    stamp = np.empty(n + 1, dtype=np.int64)  # dedupe without sorting: keep one copy of each
+    stamp = np.empty(n + 1, dtype=np.int32)  # dedupe without sorting: keep one copy of each
+    slots_all = np.arange(n + 1, dtype=np.int32)
     frontier = np.unique(sources)
     dist[frontier] = 0
     d = 0
     while frontier.size:
         if table is not None:
-            nbr = table[frontier].reshape(-1)
+            nbr = table[frontier].ravel()
         else:
             nbr = _gather(indptr, indices, frontier)[1]
         nbr = nbr[dist[nbr] < 0]
-        slots = np.arange(nbr.size)
+        slots = slots_all[:nbr.size]
         stamp[nbr] = slots
         nbr = nbr[stamp[nbr] == slots]
         d += 1
         dist[nbr] = d
         frontier = nbr
-    return dist[:n]
+    return dist[:n].astype(np.int64)
 
 
 def _first_per_group(sorted_items, group_of_sorted):
