@@ -82,6 +82,9 @@ EDGE_FLOOR_REL = 1e-10
 #: (hubs) look their pairs up in the sorted pair list instead.
 WING_SCAN = 4
 
+#: Triangles per block of ``triangle_quality`` on large meshes.
+QUALITY_BLOCK = 1 << 16
+
 #: Vertices per block of the parent choice (its arrays stay small).
 MARCH_BLOCK = 1 << 16
 
@@ -135,11 +138,18 @@ def triangle_quality(p, tris):
     if 3 * tris.shape[0] < p.shape[0]:  # a few triangles: gather rows, do not copy all of p
         a, b, c = (p[tris[:, k]].T for k in range(3))
         u, v = b - a, c - a
-    else:
+    else:  # coordinate rows, in blocks of triangles (small arrays: cached, no fresh pages)
         q = np.ascontiguousarray(p.T)
-        a = q[:, tris[:, 0]]
-        u = q[:, tris[:, 1]] - a
-        v = q[:, tris[:, 2]] - a
+        out = np.empty(tris.shape[0])
+        for k in range(0, tris.shape[0], QUALITY_BLOCK):
+            t = tris[k:k + QUALITY_BLOCK]
+            a = q[:, t[:, 0]]
+            u = q[:, t[:, 1]] - a
+            v = q[:, t[:, 2]] - a
+            out[k:k + t.shape[0]] = _quality_from_products(
+                np.einsum("ij,ij->j", u, u), np.einsum("ij,ij->j", v, v),
+                np.einsum("ij,ij->j", u, v))
+        return out
     uu = np.einsum("ij,ij->j", u, u)
     vv = np.einsum("ij,ij->j", v, v)
     uv = np.einsum("ij,ij->j", u, v)
