@@ -85,6 +85,9 @@ WING_SCAN = 4
 #: Triangles per block of ``triangle_quality`` on large meshes.
 QUALITY_BLOCK = 1 << 16
 
+#: Marched vertices per block of the encoding's local coordinates.
+ENCODE_BLOCK = 1 << 16
+
 #: Vertices per block of the parent choice (its arrays stay small).
 MARCH_BLOCK = 1 << 16
 
@@ -604,6 +607,30 @@ def _placing_frames(plan, p, root_rot, rows, rot, valid, maps=None, floor=0.0):
     return fallback_frames(rot, valid, c - b, ref, floor)
 
 
+def _local_block(q, ia, ib, ic, iw, floor):
+    """Local coordinates (x, y, z rows) of vertices ``iw`` in the frames <ia, ib, ic> of
+    coordinate rows ``q`` (3, n), and whether each frame is defined (see ``decode``)."""
+    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = q[:, ia], q[:, ib], q[:, ic]
+    dx, dy, dz = q[:, iw]
+    dx -= cx
+    dy -= cy
+    dz -= cz
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    vx, vy, vz = cx - bx, cy - by, cz - bz
+    zx, zy, zz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+    v2 = vx * vx + vy * vy + vz * vz
+    z2 = zx * zx + zy * zy + zz * zz
+    u2 = ux * ux + uy * uy + uz * uz
+    ok = (z2 > tolerances.COLLINEAR_SIN ** 2 * u2 * v2) & (u2 > floor * floor) \
+        & (v2 > floor * floor)
+    iv = 1.0 / np.sqrt(np.where(ok, v2, 1.0))
+    iz = 1.0 / np.sqrt(np.where(ok, z2, 1.0))
+    # Y = Z x X = (z x e2) / (|z| |e2|)
+    yx, yy, yz = zy * vz - zz * vy, zz * vx - zx * vz, zx * vy - zy * vx
+    return ((vx * dx + vy * dy + vz * dz) * iv, (yx * dx + yy * dy + yz * dz) * (iv * iz),
+            (zx * dx + zy * dy + zz * dz) * iz, ok)
+
+
 def _local_spherical(plan, p, rf, root_shape):
     """Spherical coordinates (M, 3) of each marched vertex in its frame <A, B, C>.
 
@@ -613,31 +640,19 @@ def _local_spherical(plan, p, rf, root_shape):
     root sides, for the length floor (``_length_floor``) with the marching steps.
     """
     q = np.ascontiguousarray(p.T)
-    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = (
-        q[:, np.ascontiguousarray(plan.parents[:, k])] for k in range(3))
-    dx, dy, dz = q[:, plan.order]
-    dx -= cx
-    dy -= cy
-    dz -= cz
-    rho = np.sqrt(dx * dx + dy * dy + dz * dz)
+    pa, pb, pc = (np.ascontiguousarray(plan.parents[:, k]) for k in range(3))
+    m = plan.order.size
+    rho = np.empty(m)
+    for k in range(0, m, ENCODE_BLOCK):  # blocks: small arrays stay cached, no fresh pages
+        step = q[:, plan.order[k:k + ENCODE_BLOCK]] - q[:, pc[k:k + ENCODE_BLOCK]]
+        rho[k:k + step.shape[1]] = np.sqrt(np.einsum("ij,ij->j", step, step))
     floor = _length_floor(rho, root_shape)
-    ux, uy, uz = bx - ax, by - ay, bz - az
-    vx, vy, vz = cx - bx, cy - by, cz - bz
-    del ax, ay, az, bx, by, bz
-    zx, zy, zz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-    v2 = vx * vx + vy * vy + vz * vz
-    z2 = zx * zx + zy * zy + zz * zz
-    u2 = ux * ux + uy * uy + uz * uz
-    ok = (z2 > tolerances.COLLINEAR_SIN ** 2 * u2 * v2) & (u2 > floor * floor) \
-        & (v2 > floor * floor)
-    del ux, uy, uz, u2
-    iv = 1.0 / np.sqrt(np.where(ok, v2, 1.0))
-    iz = 1.0 / np.sqrt(np.where(ok, z2, 1.0))
-    # Y = Z x X = (z x e2) / (|z| |e2|)
-    yx, yy, yz = zy * vz - zz * vy, zz * vx - zx * vz, zx * vy - zy * vx
-    lx = (vx * dx + vy * dy + vz * dz) * iv
-    ly = (yx * dx + yy * dy + yz * dz) * (iv * iz)
-    lz = (zx * dx + zy * dy + zz * dz) * iz
+    lx, ly, lz = np.empty(m), np.empty(m), np.empty(m)
+    ok = np.empty(m, dtype=bool)
+    for k in range(0, m, ENCODE_BLOCK):
+        blk = slice(k, k + ENCODE_BLOCK)
+        lx[blk], ly[blk], lz[blk], ok[blk] = _local_block(
+            q, pa[blk], pb[blk], pc[blk], plan.order[blk], floor)
     if not ok.all():
         bad = np.flatnonzero(~ok)
         pts = [p[plan.parents[bad, k]] for k in range(3)]
