@@ -492,9 +492,16 @@ def _best_frames(bd, bc_block, bc, b_first, b_count, q_ptr, q_inc, nxt_of, prv_o
 
 def _tri_edges(tris, n):
     """Distinct sorted edges (E, 2) of valid triangles (no re-validation: a hot path)."""
-    a = tris[:, [0, 1, 2]].reshape(-1)
+    a = tris.reshape(-1)
     b = tris[:, [1, 2, 0]].reshape(-1)
-    key = np.unique(np.minimum(a, b) * n + np.maximum(a, b))
+    key = np.minimum(a, b)
+    key *= n
+    key += np.maximum(a, b)
+    key.sort()  # in place; then keep the first of each run (np.unique's copies avoided)
+    keep = np.empty(key.size, dtype=bool)
+    keep[:1] = True
+    np.not_equal(key[1:], key[:-1], out=keep[1:])
+    key = key[keep]
     return np.stack([key // n, key % n], axis=1)
 
 
