@@ -409,9 +409,11 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
         empty = np.zeros(0, dtype=np.int64)
         return empty, np.zeros((0, 3), dtype=np.int64), np.zeros(1, dtype=np.int64)
     # incidences (triangle, corner) of each C whose triangle's highest level is C's own
-    t_ptr, t_inc = _csr(flat, np.arange(flat.size, dtype=idx), n)
+    # (filtered first, then grouped by C with a stable sort: ascending incidences per C)
     top = level[tris].max(axis=1)
-    q_inc = t_inc[top[t_inc // 3] == level[flat[t_inc]]]
+    own = np.flatnonzero(np.repeat(top, 3) == level[flat]).astype(idx)
+    q_inc = own[np.argsort(flat[own], kind="stable")]
+    del own
     q_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(flat[q_inc], minlength=n), out=q_ptr[1:])
     # the corners after and before each incidence's corner, as tables over incidences
