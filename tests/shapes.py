@@ -32,3 +32,25 @@ def g2_bezier_spline(t, r, s, cyclic):
         spl[0, 1], spl[-1, 1] = t[0], t[-1]
         spl[0, 0], spl[-1, 2] = 2 * t[0] - spl[0, 2], 2 * t[-1] - spl[-1, 0]
     return spl
+
+
+def cylinder_grid(n_around, n_along, radius, height):
+    """An open tube along z from 0 to ``height``: ``n_along`` rings of ``n_around`` vertices
+    (vertex ``ring * n_around + k`` at angle ``2 pi k / n_around``), quads around.
+
+    Returns (verts (n_around * n_along, 3), quads (n_around * (n_along - 1), 4)).
+    """
+    ang = np.arange(n_around) * 2.0 * np.pi / n_around
+    z = np.linspace(0.0, height, n_along)
+    aa, zz = np.meshgrid(ang, z)
+    verts = np.c_[radius * np.cos(aa).ravel(), radius * np.sin(aa).ravel(), zz.ravel()]
+    idx = np.arange(n_around * n_along).reshape(n_along, n_around)
+    nxt = np.roll(idx, -1, axis=1)
+    quads = np.stack([idx[:-1], nxt[:-1], nxt[1:], idx[1:]], axis=-1).reshape(-1, 4)
+    return verts, quads
+
+
+def quads_to_triangles(quads):
+    """Each quad (a, b, c, d) as triangles (a, b, c), then all (a, c, d): (2 Q, 3)."""
+    quads = np.asarray(quads)
+    return np.r_[quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]

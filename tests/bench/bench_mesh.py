@@ -24,7 +24,6 @@ import argparse
 import json
 import os
 import sys
-import time
 import tracemalloc
 from pathlib import Path
 
@@ -35,6 +34,7 @@ sys.path.insert(0, str(ROOT))
 
 from addon.core import MeshBlender, marching  # noqa: E402
 from addon.core.topology import triangulate  # noqa: E402
+from tests.bench.timing import best_of_with_result  # noqa: E402
 
 
 def bent_grid(n_vertices, angle=np.radians(270.0)):
@@ -50,15 +50,6 @@ def bent_grid(n_vertices, angle=np.radians(270.0)):
     v1[:, 1] = radius * np.sin(th)
     v1[:, 2] = radius * (1.0 - np.cos(th))
     return v0, v1, quads
-
-
-def best_of(fn, repeat):
-    times, out = [], None
-    for _ in range(repeat):
-        start = time.perf_counter()
-        out = fn()
-        times.append(time.perf_counter() - start)
-    return min(times), out
 
 
 def peak_mb(fn):
@@ -80,13 +71,13 @@ def main(argv=None):
         n = len(v0)
         repeat = max(1, args.repeat if n <= 2e5 else 1)
         tris, _ = triangulate(quads, n)
-        t_plan, plan = best_of(lambda: marching.plan_mesh(n, tris, keys=(v0, v1)), repeat)
-        t_codes, _ = best_of(lambda: (marching.encode(plan, v0), marching.encode(plan, v1)), repeat)
-        t_enc, mb = best_of(lambda: MeshBlender(v0, v1, quads, closure=False), repeat)
+        t_plan, plan = best_of_with_result(lambda: marching.plan_mesh(n, tris, keys=(v0, v1)), repeat)
+        t_codes, _ = best_of_with_result(lambda: (marching.encode(plan, v0), marching.encode(plan, v1)), repeat)
+        t_enc, mb = best_of_with_result(lambda: MeshBlender(v0, v1, quads, closure=False), repeat)
         mb.at(0.5)  # warm the workspace buffers, as a preview does after its first frame
-        t_at, _ = best_of(lambda: mb.at(0.5), max(repeat, 5))
+        t_at, _ = best_of_with_result(lambda: mb.at(0.5), max(repeat, 5))
         lin = MeshBlender(v0, v1, quads, method="linear", closure=False)
-        t_lin, _ = best_of(lambda: lin.at(0.5), max(repeat, 5))
+        t_lin, _ = best_of_with_result(lambda: lin.at(0.5), max(repeat, 5))
         mem_enc = peak_mb(lambda: MeshBlender(v0, v1, quads, closure=False))
         mem_at = peak_mb(lambda: mb.at(0.5))
         rows.append({

@@ -28,17 +28,12 @@ sys.path.insert(0, str(REPO))
 from addon.core.mesh import MeshBlender  # noqa: E402
 from addon.core.mesh_closure import MeshClosure  # noqa: E402
 from addon.core.quality import quality_report  # noqa: E402
+from tests.shapes import cylinder_grid, quads_to_triangles  # noqa: E402
 
 
 def bent_cylinder(n_around, n_along, angle_deg=150.0, radius=0.3, height=4.0):
-    ang = np.arange(n_around) * 2 * np.pi / n_around
-    z = np.linspace(0.0, height, n_along)
-    aa, zz = np.meshgrid(ang, z)
-    v0 = np.c_[radius * np.cos(aa).ravel(), radius * np.sin(aa).ravel(), zz.ravel()]
-    idx = np.arange(n_around * n_along).reshape(n_along, n_around)
-    nxt = np.roll(idx, -1, axis=1)
-    a, b, c, d = idx[:-1], nxt[:-1], nxt[1:], idx[1:]
-    tris = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    v0, quads = cylinder_grid(n_around, n_along, radius, height)
+    tris = quads_to_triangles(quads)
     w = 1.0 / (1.0 + np.exp(-(v0[:, 2] - height / 2) / (height / 12)))
     th = np.radians(angle_deg) * w
     y, zc = v0[:, 1], v0[:, 2] - height / 2

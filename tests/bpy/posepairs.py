@@ -22,6 +22,8 @@ import bmesh
 import bpy
 import numpy as np
 
+from tests.shapes import cylinder_grid
+
 
 @dataclass
 class PosePair:
@@ -111,17 +113,6 @@ def _pose_pair(name, mesh_obj, arm_obj, set_pose, angle):
     return PosePair(name, keys[0], keys[1], keys[2], faces, angle)
 
 
-def _cylinder_grid(n_around, n_along, radius, height):
-    ang = np.arange(n_around) * 2.0 * np.pi / n_around
-    z = np.linspace(0.0, height, n_along)
-    aa, zz = np.meshgrid(ang, z)
-    verts = np.c_[radius * np.cos(aa).ravel(), radius * np.sin(aa).ravel(), zz.ravel()]
-    idx = np.arange(n_around * n_along).reshape(n_along, n_around)
-    nxt = np.roll(idx, -1, axis=1)
-    quads = np.stack([idx[:-1], nxt[:-1], nxt[1:], idx[1:]], axis=-1).reshape(-1, 4)
-    return verts, quads
-
-
 def _bend_pose(bone_name, axis=0):
     def set_pose(arm_obj, radians):
         pb = arm_obj.pose.bones[bone_name]
@@ -155,7 +146,7 @@ def elbow(angle, n_around=48, radius=0.3, arm_length=1.5, rows_per_unit=16):
     """
     elbow_length = max(1.0, 3.0 * radius * np.radians(abs(angle)))
     height = 2.0 * arm_length + elbow_length
-    verts, quads = _cylinder_grid(n_around, int(rows_per_unit * height), radius, height)
+    verts, quads = cylinder_grid(n_around, int(rows_per_unit * height), radius, height)
     obj = _mesh_object(f"Elbow{angle:g}", verts, quads)
     n_bend = max(2, int(np.ceil(abs(angle) / 45.0)))
     start = height / 2.0 - elbow_length / 2.0

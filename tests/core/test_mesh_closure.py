@@ -9,6 +9,7 @@ from addon.core.frames import matrix_from_quat, rigid_fit
 from addon.core.mesh_closure import (MeshClosure, graph_centres, local_edges_from_lengths,
                                      rotations_from_two_rows, side_lengths)
 from addon.core.quality import quality_report
+from tests.shapes import cylinder_grid, quads_to_triangles
 
 
 def strip(n_len=40, n_wid=5, length=2 * np.pi, width=0.6):
@@ -33,15 +34,8 @@ def rolled(u, w, angle, length=2 * np.pi):
 
 
 def cylinder(nu=16, nv=24, r=0.3, h=3.0):
-    ang = np.arange(nu) * 2 * np.pi / nu
-    z = np.linspace(0, h, nv)
-    aa, zz = np.meshgrid(ang, z)
-    pts = np.c_[r * np.cos(aa).ravel(), r * np.sin(aa).ravel(), zz.ravel()]
-    idx = np.arange(nu * nv).reshape(nv, nu)
-    nxt = np.roll(idx, -1, axis=1)
-    a, b, c, d = idx[:-1], nxt[:-1], nxt[1:], idx[1:]
-    tris = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
-    return pts, tris
+    verts, quads = cylinder_grid(nu, nv, r, h)
+    return verts, quads_to_triangles(quads)
 
 
 def skin_bend(pts, angle, h=3.0, width=1.5):
