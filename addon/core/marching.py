@@ -338,7 +338,9 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
         If there is no triangle, or the anchor vertex is in no triangle.
     """
     n = int(n_vertices)
-    tris = np.asarray(tris, dtype=np.int64).reshape(-1, 3)
+    # C order: every pass below reads rows or the flat corner list (a fan of quads comes
+    # transposed from fancy indexing; a strided copy in each pass costs ~0.1 s at 10^6)
+    tris = np.ascontiguousarray(np.asarray(tris, dtype=np.int64).reshape(-1, 3))
     if tris.shape[0] == 0:
         raise MorphError("the mesh has no faces: MSI marching needs at least one triangle "
                          "(use method=\"linear\", or blend_polyline for a chain of edges)")
@@ -417,8 +419,8 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     q_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(flat[q_inc], minlength=n), out=q_ptr[1:])
     # the corners after and before each incidence's corner, as tables over incidences
-    nxt_of = tris[:, [1, 2, 0]].reshape(-1).astype(idx)
-    prv_of = tris[:, [2, 0, 1]].reshape(-1).astype(idx)
+    nxt_of = _next_corners(tris, 1, idx)
+    prv_of = _next_corners(tris, 2, idx)
     b_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(bd, minlength=n), out=b_ptr[1:])
     b_first = b_ptr[:-1].astype(idx)
@@ -492,10 +494,20 @@ def _best_frames(bd, bc_block, bc, b_first, b_count, q_ptr, q_inc, nxt_of, prv_o
     return d.astype(np.int64), inc.astype(np.int64), flip
 
 
+def _next_corners(tris, shift, dtype=np.int64):
+    """Flat (3T,) list of the corner ``shift`` places after each corner of each triangle,
+    written column by column: ``tris[:, [1, 2, 0]].reshape(-1)`` would copy twice (fancy
+    indexing on the last axis leaves the result transposed in memory)."""
+    out = np.empty(tris.shape, dtype=dtype)
+    for k in range(3):
+        out[:, k] = tris[:, (k + shift) % 3]
+    return out.reshape(-1)
+
+
 def _tri_edges(tris, n):
     """Distinct sorted edges (E, 2) of valid triangles (no re-validation: a hot path)."""
     a = tris.reshape(-1)
-    b = tris[:, [1, 2, 0]].reshape(-1)
+    b = _next_corners(tris, 1)
     key = np.minimum(a, b)
     key *= n
     key += np.maximum(a, b)

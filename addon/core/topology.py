@@ -158,6 +158,7 @@ def _fan(flat, sizes):
     if np.all(sizes == k):  # one face size (all triangles, all quads): columns of the rows
         rows = flat.reshape(-1, k)
         tris = np.stack([rows[:, [0, i, i + 1]] for i in range(1, k - 1)], axis=1).reshape(-1, 3)
+        tris = np.ascontiguousarray(tris)  # fancy indexing leaves it transposed in memory
         return tris, np.repeat(np.arange(rows.shape[0], dtype=np.int64), k - 2)
     n_tri = sizes - 2
     tri_face = np.repeat(np.arange(sizes.size, dtype=np.int64), n_tri)
