@@ -460,13 +460,15 @@ def _best_frames(bd, bc_block, bc, b_first, b_count, q_ptr, q_inc, nxt_of, prv_o
     count = b_count[d]
     at = b_first[d]  # every D has a back neighbour: its candidates' own C
     nb = bc[at]
-    wing = (nb == nxt) | (nb == prv)
+    # kept apart (B after C, B before C): the best one's flip is read off them, no lookup
+    wing_n, wing_p = nb == nxt, nb == prv
     sel = np.flatnonzero(count > 1)
     at = at[sel]
     for k in range(1, WING_SCAN):
         at += 1
         nb = bc[at]
-        wing[sel] |= (nb == nxt[sel]) | (nb == prv[sel])
+        wing_n[sel] |= nb == nxt[sel]
+        wing_p[sel] |= nb == prv[sel]
         keep = count[sel] > k + 1
         sel, at = sel[keep], at[keep]
         if not sel.size:
@@ -480,7 +482,9 @@ def _best_frames(bd, bc_block, bc, b_first, b_count, q_ptr, q_inc, nxt_of, prv_o
 
     long = np.flatnonzero(count > WING_SCAN)
     if long.size:  # hubs with many back neighbours: look the pairs up
-        wing[long] = is_back(d[long], nxt[long]) | is_back(d[long], prv[long])
+        wing_n[long] = is_back(d[long], nxt[long])
+        wing_p[long] = is_back(d[long], prv[long])
+    wing = wing_n | wing_p
     q_tri = quality[inc // 3]
     score = (wing & (q_tri > WING_MIN)) * 2.0 + q_tri
     # best per D (candidates are grouped by D): the highest score, the first one on ties
@@ -490,7 +494,7 @@ def _best_frames(bd, bc_block, bc, b_first, b_count, q_ptr, q_inc, nxt_of, prv_o
     best = best[_first_per_group(best, d[best])]
     d, inc = d[best], inc[best]
     # which corner is D's neighbour (only a wing's B is): then the cyclic order flips
-    flip = is_back(d, prv[best]) & ~is_back(d, nxt[best])
+    flip = wing_p[best] & ~wing_n[best]
     return d.astype(np.int64), inc.astype(np.int64), flip
 
 
