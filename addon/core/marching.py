@@ -412,8 +412,10 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
         return empty, np.zeros((0, 3), dtype=np.int64), np.zeros(1, dtype=np.int64)
     # incidences (triangle, corner) of each C whose triangle's highest level is C's own
     # (filtered first, then grouped by C with a stable sort: ascending incidences per C)
-    top = level[tris].max(axis=1)
-    own = np.flatnonzero(np.repeat(top, 3) == level[flat]).astype(idx)
+    lev_corner = level[flat].reshape(-1, 3)  # one gather; a max over axis 1 is slow in numpy
+    top = np.maximum(np.maximum(lev_corner[:, 0], lev_corner[:, 1]), lev_corner[:, 2])
+    own = np.flatnonzero(lev_corner == top[:, None]).astype(idx)
+    del lev_corner, top
     q_inc = own[np.argsort(flat[own], kind="stable")]
     del own
     q_ptr = np.zeros(n + 1, dtype=np.int64)
