@@ -253,7 +253,10 @@ def _bfs(indptr, indices, sources, n, table=None):
     dist = np.full(n + 1, -1, dtype=np.int32)  # int32: half the cache lines per lookup
     dist[n] = 0  # the table's sentinel counts as visited
     stamp = np.empty(n + 1, dtype=np.int32)  # dedupe without sorting: keep one copy of each
-    slots_all = np.arange(n + 1, dtype=np.int32)
+    # One slot per gathered neighbour: with repeats (a vertex reached from several frontier
+    # vertices) a level can gather more than n entries, but never more than all directed
+    # edges (padding of the table points at the visited sentinel and is dropped first).
+    slots_all = np.arange(max(n + 1, indices.size), dtype=np.int32)
     frontier = np.unique(sources)
     dist[frontier] = 0
     d = 0

@@ -236,3 +236,20 @@ def test_ngon_result_does_not_depend_on_the_first_corner():
     a = blend_mesh(v0, v1, faces, 0.5, closure_tol=1e-12)
     b = blend_mesh(v0, v1, turned, 0.5, closure_tol=1e-12)
     np.testing.assert_allclose(a, b, atol=1e-7)
+
+
+def test_cone_with_ngon_base_blends():
+    # Blender's default cone: an apex over a 32-vertex ring, one 32-gon base. The ring is one
+    # BFS level whose neighbour lists repeat vertices: more entries than the mesh has
+    # vertices (a BFS buffer sized by the vertex count once failed here).
+    k = 32
+    a = 2 * np.pi * np.arange(k) / k
+    v0 = np.r_[np.c_[np.cos(a), np.sin(a), np.full(k, -1.0)], [[0.0, 0.0, 1.0]]]
+    faces = [[i, (i + 1) % k, k] for i in range(k)] + [list(range(k))[::-1]]
+    v1 = v0.copy()
+    v1[:, 0] += 0.3 * (v0[:, 2] + 1.0) ** 2  # bend the tip over
+    for closure in (False, True):
+        out = blend_mesh(v0, v1, faces, np.array([0.0, 0.5, 1.0]), closure=closure)
+        assert np.isfinite(out).all()
+        np.testing.assert_allclose(out[0], v0, atol=1e-9)
+        np.testing.assert_allclose(out[2], v1, atol=1e-9)
