@@ -103,3 +103,20 @@ def fingerprint():
         "active": bpy.context.view_layer.objects.active.name
         if bpy.context.view_layer.objects.active else None,
     }
+
+
+def make_active_vertex(obj, index):
+    """Select vertex ``index`` of ``obj`` in Edit Mode as the active one (the last in the
+    selection history, as a click makes it), then go back to Object Mode."""
+    import bmesh
+    import bpy
+
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    bm = bmesh.from_edit_mesh(obj.data)
+    bm.verts.ensure_lookup_table()
+    bm.select_history.clear()
+    bm.verts[index].select = True
+    bm.select_history.add(bm.verts[index])
+    bmesh.update_edit_mesh(obj.data)
+    bpy.ops.object.mode_set(mode="OBJECT")

@@ -4,7 +4,7 @@ import bpy
 import numpy as np
 import pytest
 
-from morph_helpers import build_scene, fingerprint, key_positions, world_positions
+from morph_helpers import build_scene, fingerprint, key_positions, make_active_vertex, world_positions
 
 
 def test_linear_bake_writes_keyed_shape_keys(empty_scene):
@@ -40,18 +40,8 @@ def test_one_object_selected_is_refused_and_scene_unchanged(empty_scene):
 
 
 def test_active_vertex_of_edit_mode_is_the_anchor(empty_scene, extension):
-    import bmesh
-
     source, target = build_scene("bending_bar")
-    bpy.context.view_layer.objects.active = source
-    bpy.ops.object.mode_set(mode="EDIT")
-    bm = bmesh.from_edit_mesh(source.data)
-    bm.verts.ensure_lookup_table()
-    bm.select_history.clear()
-    bm.verts[37].select = True
-    bm.select_history.add(bm.verts[37])
-    bmesh.update_edit_mesh(source.data)
-    bpy.ops.object.mode_set(mode="OBJECT")
+    make_active_vertex(source, 37)
     bake_job = extension.module.blender.bake_job
     assert bake_job.anchor_vertex_index(source, {"anchor_vertex": "ACTIVE", "anchor_index": 3}) == 37
     assert bake_job.anchor_vertex_index(source, {"anchor_vertex": "INDEX", "anchor_index": 3}) == 3

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from morph_helpers import fingerprint
-from real_meshes import make_pair, world
+from real_meshes import make_pair, select_pair, world
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "batch_bake.py"
 
@@ -69,14 +69,6 @@ def poly_curve(name, points, cyclic=False, location=(0.0, 0.0, 0.0)):
     return obj
 
 
-def select(source, target):
-    for o in bpy.context.view_layer.objects:
-        o.select_set(False)
-    source.select_set(True)
-    target.select_set(True)
-    bpy.context.view_layer.objects.active = target
-
-
 def test_panel_draws_every_bake_option(empty_scene, extension):
     """Union over a mesh pair and a Bezier curve pair (with the conditional options on)."""
     props = extension.module.blender.properties
@@ -89,7 +81,7 @@ def test_panel_draws_every_bake_option(empty_scene, extension):
     bpy.ops.curve.primitive_bezier_curve_add()
     source = bpy.context.active_object
     bpy.ops.curve.primitive_bezier_curve_add(location=(0, 2, 0))
-    select(source, bpy.context.active_object)
+    select_pair(source, bpy.context.active_object)
     names |= drawn(extension, settings)
     missing = set(props.BAKE_OPTION_NAMES) - names
     assert not missing, f"options the panel never shows: {sorted(missing)}"
@@ -130,7 +122,7 @@ def _uneven_pair():
     source = poly_curve("Source", np.column_stack([np.cos(a), np.sin(a), 0 * a]))
     target = poly_curve("Target", np.column_stack([b - 1.5, 0.3 * np.sin(b), 0 * b]),
                         location=(3.0, 0.0, 0.0))
-    select(source, target)
+    select_pair(source, target)
     return source, target
 
 
@@ -164,7 +156,7 @@ def test_resample_align_of_cyclic_splines(empty_scene):
     ring = lambda t: np.column_stack([np.cos(t), np.sin(t), 0 * t])
     source = poly_curve("Source", ring(a), cyclic=True)
     target = poly_curve("Target", ring(b), cyclic=True)
-    select(source, target)
+    select_pair(source, target)
     start_angle = {}
     for align in (True, False):
         assert bpy.ops.intrinsic_morph.bake(output="FRAMES", count=1, resample=15,
@@ -201,7 +193,7 @@ def test_preview_on_a_ten_thousand_vertex_mesh(empty_scene):
     source.name = "Source"
     assert len(source.data.vertices) == 10_000
     target = deformed_copy(source, "bend")
-    select(source, target)
+    select_pair(source, target)
     settings = empty_scene.intrinsic_morph
     before = fingerprint()
     assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
@@ -279,7 +271,7 @@ def test_curve_frames_of_a_sheared_source_sit_on_the_source(empty_scene):
     parent.scale, parent.rotation_euler = (1.0, 0.4, 1.0), (0.3, 0.0, 0.0)
     source.parent, source.rotation_euler = parent, (0.0, 0.0, 0.7)
     bpy.context.view_layer.update()
-    select(source, target)
+    select_pair(source, target)
     assert bpy.ops.intrinsic_morph.bake(output="FRAMES", count=2) == {"FINISHED"}
     points = lambda o: world(o, np.array([p.co[:3] for p in o.data.splines[0].points]))
     frames = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),

@@ -11,7 +11,7 @@ import bpy
 import numpy as np
 import pytest
 
-from morph_helpers import fingerprint
+from morph_helpers import fingerprint, make_active_vertex
 from real_meshes import (add_primitive, baked_world_shapes, deformed_copy, edge_lengths,
                          local_positions, make_pair, mesh_edges, select_pair, world)
 
@@ -283,18 +283,8 @@ def test_rebake_and_clear_restore_the_scene(empty_scene, tmp_path, output):
 
 
 def test_edit_mode_active_vertex_is_the_anchor_of_the_bake(empty_scene):
-    import bmesh
-
     source, target = make_pair("ico_sphere", "wave")
-    bpy.context.view_layer.objects.active = source
-    bpy.ops.object.mode_set(mode="EDIT")
-    bm = bmesh.from_edit_mesh(source.data)
-    bm.verts.ensure_lookup_table()
-    bm.select_history.clear()
-    bm.verts[11].select = True
-    bm.select_history.add(bm.verts[11])
-    bmesh.update_edit_mesh(source.data)
-    bpy.ops.object.mode_set(mode="OBJECT")
+    make_active_vertex(source, 11)
     select_pair(source, target)
     v0 = world(source, local_positions(source.data))
     assert bake("FRAMES", anchor="SOURCE", anchor_vertex="ACTIVE") == {"FINISHED"}
