@@ -114,26 +114,20 @@ def scenario_undo():
     record("before")
     record("bake", returned=run_op(bpy.ops.intrinsic_morph.bake, count=3,
                                    frame_start=1, frame_end=9, output="SHAPE_KEYS"))
-    yield 0.2
-    with ui_context():
-        bpy.ops.ed.undo()
-    yield 0.2
-    record("bake undone")
-    with ui_context():
-        bpy.ops.ed.redo()
-    yield 0.2
-    record("bake redone")
+    yield from undo_then_redo("bake")
     select_pair(bpy.data.objects["Source"], bpy.data.objects["Target"])
     record("clear", returned=run_op(bpy.ops.intrinsic_morph.clear))
+    yield from undo_then_redo("clear")
+
+
+def undo_then_redo(label):
+    """Undo, record "<label> undone", redo, record "<label> redone" (a timer step apart)."""
     yield 0.2
-    with ui_context():
-        bpy.ops.ed.undo()
-    yield 0.2
-    record("clear undone")
-    with ui_context():
-        bpy.ops.ed.redo()
-    yield 0.2
-    record("clear redone")
+    for op, state in ((bpy.ops.ed.undo, "undone"), (bpy.ops.ed.redo, "redone")):
+        with ui_context():
+            op()
+        yield 0.2
+        record(f"{label} {state}")
 
 
 def make_grid_pair(cells):

@@ -7,14 +7,12 @@ what it saw in result.json and the assertions are made here.
 """
 
 import json
-import os
-import shutil
 
 import numpy as np
 import pytest
 
 from test_gui_panel import read_ppm
-from tier3 import REPO_ROOT
+from tier3 import REPO_ROOT, keep_screenshot
 
 HERE = REPO_ROOT / "tests" / "blender"
 SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
@@ -132,10 +130,4 @@ def test_panel_screenshot_shows_the_last_report(blender, installed_user, tmp_pat
     changed = np.flatnonzero(np.abs(sidebar - before).mean(axis=(1, 2)) > 2.0)
     assert changed.size > 40, "the panel did not change after the bake (no report drawn?)"
     assert changed.min() > 0.3 * len(sidebar), ("the top of the panel changed", changed.min())
-    out = REPO_ROOT / "out" / "gui"
-    out.mkdir(parents=True, exist_ok=True)
-    shutil.copy(tmp_path / "screen.png", out / "panel_report.png")
-    if os.environ.get("INTRINSIC_MORPH_SAVE_SCREENSHOT") == "1":
-        docs = REPO_ROOT / "docs" / "screenshots"
-        docs.mkdir(parents=True, exist_ok=True)
-        shutil.copy(tmp_path / "screen.png", docs / "panel_report.png")
+    keep_screenshot(tmp_path / "screen.png", "panel_report.png")

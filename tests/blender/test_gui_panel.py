@@ -3,13 +3,11 @@ X screenshot shows it (saved to out/gui/panel.png; docs/screenshots/panel.png wh
 INTRINSIC_MORPH_SAVE_SCREENSHOT=1)."""
 
 import json
-import os
-import shutil
 
 import numpy as np
 import pytest
 
-from tier3 import REPO_ROOT
+from tier3 import REPO_ROOT, keep_screenshot
 
 SESSION = REPO_ROOT / "tests" / "blender" / "gui_session.sh"
 SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
@@ -61,10 +59,4 @@ def test_sidebar_shows_the_morph_panel(blender, installed_user, tmp_path):
     sidebar = image[max(y, 0):y + h, max(x, 0):x + w]
     assert sidebar.size and sidebar.std() > 5, "the sidebar region of the screenshot is uniform"
 
-    out = REPO_ROOT / "out" / "gui"
-    out.mkdir(parents=True, exist_ok=True)
-    shutil.copy(tmp_path / "screen.png", out / "panel.png")
-    if os.environ.get("INTRINSIC_MORPH_SAVE_SCREENSHOT") == "1":
-        docs = REPO_ROOT / "docs" / "screenshots"
-        docs.mkdir(parents=True, exist_ok=True)
-        shutil.copy(tmp_path / "screen.png", docs / "panel.png")
+    keep_screenshot(tmp_path / "screen.png", "panel.png")
