@@ -348,13 +348,14 @@ def prepare_job(context, options):
 
 def worst_quality(positions, v0, v1, faces, blend, times):
     """The quality report of the worst in-between (largest edge deviation), or None."""
-    from ..core import quality_report
+    from ..core.quality import QualityMeter
 
     if len(faces[1]) == 0:
         return None  # a polygon: the report measures faces
+    meter = QualityMeter(v0, v1, faces)  # the keys' side measured once for every frame
     worst = None
     for i in range(1, len(times) - 1):
-        report = quality_report(positions[i], v0, v1, faces, float(blend(times[i])))
+        report = meter.report(positions[i], float(blend(times[i])))
         if worst is None or report["edge_max"] > worst[1]["edge_max"]:
             worst = (i, report)
     if worst is None:

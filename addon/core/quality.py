@@ -60,67 +60,86 @@ def quality_report(points, v0, v1, faces, f):
 
     Raises MorphError for mismatched shapes or non-finite points.
     """
-    points = np.asarray(points, dtype=np.float64)
-    v0 = np.asarray(v0, dtype=np.float64)
-    v1 = np.asarray(v1, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] != 3 or points.shape != v0.shape or v0.shape != v1.shape:
-        raise MorphError(f"quality_report: points and keys must all be (n, 3), got "
-                         f"{points.shape}, {v0.shape}, {v1.shape}")
-    if not np.all(np.isfinite(points)):
-        bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
-        raise MorphError(f"quality_report: vertex {bad} of the in-between is not finite")
-    f = float(f)
-    n = points.shape[0]
-    edges = unique_edges(faces, n)
-    tris, _ = triangulate(faces, n)
+    return QualityMeter(v0, v1, faces).report(points, f)
 
-    def lengths(p):
-        return np.linalg.norm(p[edges[:, 1]] - p[edges[:, 0]], axis=1)
 
-    target = (1.0 - f) * lengths(v0) + f * lengths(v1)
-    actual = lengths(points)
-    # edges of (near) zero length in both keys (poles, unwelded seams, collapsed faces)
-    # have no relative deviation: they are measured against the mean edge length instead
-    mean_len = float(target.mean()) if target.size else 0.0
-    ok = target > ZERO_EDGE_REL * mean_len
-    rel = np.abs(actual[ok] - target[ok]) / target[ok]
-    edge_rms = float(np.sqrt(np.mean(rel * rel))) if rel.size else 0.0
-    edge_max = float(rel.max()) if rel.size else 0.0
-    zero = ~ok
-    zero_max = float(actual[zero].max()) / mean_len if zero.any() and mean_len > 0 else 0.0
+class QualityMeter:
+    """``quality_report`` prepared for one key pair: the keys' edges, lengths, areas,
+    normals, adjacency and volumes are measured once, ``report(points, f)`` measures one
+    in-between (a bake reports every frame against the same keys)."""
 
-    area, normal = _areas_normals(points, tris)
-    area0, normal0 = _areas_normals(v0, tris)
-    area1, normal1 = _areas_normals(v1, tris)
-    area_change = _relative_change(area.sum(), (1.0 - f) * area0.sum() + f * area1.sum())
+    def __init__(self, v0, v1, faces):
+        self.v0 = np.asarray(v0, dtype=np.float64)
+        self.v1 = np.asarray(v1, dtype=np.float64)
+        if self.v0.ndim != 2 or self.v0.shape[1] != 3 or self.v0.shape != self.v1.shape:
+            raise MorphError(f"quality_report: the keys must both be (n, 3), got "
+                             f"{self.v0.shape}, {self.v1.shape}")
+        n = self.v0.shape[0]
+        self.edges = unique_edges(faces, n)
+        self.tris, _ = triangulate(faces, n)
+        self.lengths0, self.lengths1 = self._lengths(self.v0), self._lengths(self.v1)
+        (self.area0, normal0), (self.area1, normal1) = (
+            _areas_normals(v, self.tris) for v in (self.v0, self.v1))
+        adj = triangle_adjacency(self.tris)
+        self.closed = bool(adj.edges.shape[0] > 0 and np.all(adj.edge_triangle_count == 2))
+        self.volumes = ((_volume(self.v0, self.tris), _volume(self.v1, self.tris))
+                        if self.closed else None)
+        self.pairs = adj.pairs
+        if self.pairs.size:
+            # pairs of neighbours facing the same way in both keys (may fold in between)
+            self.same_in_keys = (self._facing(normal0) > 0) & (self._facing(normal1) > 0)
+            self.degree = np.bincount(self.pairs.reshape(-1), minlength=self.tris.shape[0])
 
-    adj = triangle_adjacency(tris)
-    closed = bool(adj.edges.shape[0] > 0 and np.all(adj.edge_triangle_count == 2))
-    volume_change = None
-    if closed:
-        vol_target = (1.0 - f) * _volume(v0, tris) + f * _volume(v1, tris)
-        volume_change = _relative_change(abs(_volume(points, tris)), abs(vol_target))
+    def _lengths(self, p):
+        return np.linalg.norm(p[self.edges[:, 1]] - p[self.edges[:, 0]], axis=1)
 
-    flipped = 0
-    pairs = adj.pairs
-    if pairs.size:
-        def facing(nrm):
-            return np.einsum("ij,ij->i", nrm[pairs[:, 0]], nrm[pairs[:, 1]])
+    def _facing(self, normals):
+        return np.einsum("ij,ij->i", normals[self.pairs[:, 0]], normals[self.pairs[:, 1]])
 
-        folded = (facing(normal) < 0) & (facing(normal0) > 0) & (facing(normal1) > 0)
-        n_tri = tris.shape[0]
-        deg = np.bincount(pairs.reshape(-1), minlength=n_tri)
-        bad = np.bincount(pairs[folded].reshape(-1), minlength=n_tri)
-        flipped = int(np.count_nonzero(2 * bad > deg))
-    return {
-        "edge_rms": edge_rms,
-        "edge_max": edge_max,
-        "area_change": area_change,
-        "volume_change": volume_change,
-        "flipped": flipped,
-        "zero_edges": int(np.count_nonzero(zero)),
-        "zero_edge_max": zero_max,
-        "n_edges": int(edges.shape[0]),
-        "n_triangles": int(tris.shape[0]),
-        "closed": closed,
-    }
+    def report(self, points, f):
+        """The dict of ``quality_report`` for the in-between ``points`` made at blend ``f``."""
+        points = np.asarray(points, dtype=np.float64)
+        if points.shape != self.v0.shape:
+            raise MorphError(f"quality_report: points and keys must all be (n, 3), got "
+                             f"{points.shape}, {self.v0.shape}, {self.v1.shape}")
+        if not np.all(np.isfinite(points)):
+            bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
+            raise MorphError(f"quality_report: vertex {bad} of the in-between is not finite")
+        f = float(f)
+        target = (1.0 - f) * self.lengths0 + f * self.lengths1
+        actual = self._lengths(points)
+        # edges of (near) zero length in both keys (poles, unwelded seams, collapsed faces)
+        # have no relative deviation: they are measured against the mean edge length instead
+        mean_len = float(target.mean()) if target.size else 0.0
+        ok = target > ZERO_EDGE_REL * mean_len
+        rel = np.abs(actual[ok] - target[ok]) / target[ok]
+        edge_rms = float(np.sqrt(np.mean(rel * rel))) if rel.size else 0.0
+        edge_max = float(rel.max()) if rel.size else 0.0
+        zero = ~ok
+        zero_max = float(actual[zero].max()) / mean_len if zero.any() and mean_len > 0 else 0.0
+
+        area, normal = _areas_normals(points, self.tris)
+        area_change = _relative_change(area.sum(),
+                                       (1.0 - f) * self.area0.sum() + f * self.area1.sum())
+        volume_change = None
+        if self.closed:
+            vol_target = (1.0 - f) * self.volumes[0] + f * self.volumes[1]
+            volume_change = _relative_change(abs(_volume(points, self.tris)), abs(vol_target))
+
+        flipped = 0
+        if self.pairs.size:
+            folded = (self._facing(normal) < 0) & self.same_in_keys
+            bad = np.bincount(self.pairs[folded].reshape(-1), minlength=self.tris.shape[0])
+            flipped = int(np.count_nonzero(2 * bad > self.degree))
+        return {
+            "edge_rms": edge_rms,
+            "edge_max": edge_max,
+            "area_change": area_change,
+            "volume_change": volume_change,
+            "flipped": flipped,
+            "zero_edges": int(np.count_nonzero(zero)),
+            "zero_edge_max": zero_max,
+            "n_edges": int(self.edges.shape[0]),
+            "n_triangles": int(self.tris.shape[0]),
+            "closed": self.closed,
+        }
