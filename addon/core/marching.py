@@ -261,14 +261,15 @@ def _bfs(indptr, indices, sources, n, table=None):
     dist[frontier] = 0
     d = 0
     while frontier.size:
+        # np.take: a third faster than fancy indexing for these gathers
         if table is not None:
-            nbr = table[frontier].ravel()
+            nbr = np.take(table, frontier, axis=0).ravel()
         else:
             nbr = _gather(indptr, indices, frontier)[1]
-        nbr = nbr[dist[nbr] < 0]
+        nbr = nbr[np.take(dist, nbr) < 0]
         slots = slots_all[:nbr.size]
         stamp[nbr] = slots
-        nbr = nbr[stamp[nbr] == slots]
+        nbr = nbr[np.take(stamp, nbr) == slots]
         d += 1
         dist[nbr] = d
         frontier = nbr
@@ -363,11 +364,8 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     else:
         quality = np.zeros(tris.shape[0])
 
-    edges = _tri_edges(tris, n)
-    # rows (max -> min) first, then (min -> max): each CSR row lists its neighbours ascending
-    v_ptr, v_idx = _csr(
-        np.concatenate([edges[:, 1], edges[:, 0]]), np.concatenate([edges[:, 0], edges[:, 1]]), n
-    )
+    lo, hi = _tri_edges(tris, n)
+    v_ptr, v_idx = _neighbour_csr(lo, hi, n)
     table = _neighbour_table(v_ptr, v_idx, n)
     members = np.flatnonzero(in_tri)
     first = _bfs(v_ptr, v_idx, members[:1], n, table)
@@ -375,7 +373,7 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
         labels = np.zeros(n, dtype=np.int64)
     else:
         first = None
-        _, labels = connected_components(n, edges)
+        _, labels = connected_components(n, np.stack([lo, hi], axis=1))
     centre = _centres(v_ptr, v_idx, labels, members, n, table, first)
     main_label = labels[anchor_vertex]
     centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
@@ -440,15 +438,17 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     d = np.concatenate([part[0] for part in parts])
     inc = np.concatenate([part[1] for part in parts])
     flip = np.concatenate([part[2] for part in parts])
-    tri, corner = inc // 3, inc % 3
-    a = tris[tri, np.where(flip, corner + 1, corner + 2) % 3]
-    b = tris[tri, np.where(flip, corner + 2, corner + 1) % 3]
-    c = tris[tri, corner]
     # level by level, vertex index ascending within a level (d is ascending already)
     lev = level[d]
     by_level = np.argsort(lev, kind="stable")
     order = d[by_level]
-    parents = np.stack([a, b, c], axis=1)[by_level]
+    inc, flip = inc[by_level], flip[by_level]
+    # (A, B, C) = (corner before C, corner after C, C), swapped when D is next to t[k+2]
+    nxt, prv = nxt_of[inc], prv_of[inc]
+    parents = np.empty((order.size, 3), dtype=np.int64)
+    parents[:, 0] = np.where(flip, nxt, prv)
+    parents[:, 1] = np.where(flip, prv, nxt)
+    parents[:, 2] = flat[inc]
     level_starts = np.zeros(int(lev.max()) + 1, dtype=np.int64)
     np.cumsum(np.bincount(lev - 1, minlength=int(lev.max())), out=level_starts[1:])
     return order, parents, level_starts
@@ -514,18 +514,45 @@ def _next_corners(tris, shift, dtype=np.int64):
 
 
 def _tri_edges(tris, n):
-    """Distinct sorted edges (E, 2) of valid triangles (no re-validation: a hot path)."""
-    a = tris.reshape(-1)
-    b = _next_corners(tris, 1)
-    key = np.minimum(a, b)
-    key *= n
-    key += np.maximum(a, b)
+    """Distinct edges of valid triangles as two arrays (lo, hi), lo < hi, sorted by lo then
+    hi (no re-validation: a hot path). The keys are written column by column into one
+    buffer (a fan of quads comes transposed; whole-array temporaries cost fresh pages)."""
+    t = tris.shape[0]
+    key = np.empty(3 * t, dtype=np.int64)
+    larger = np.empty(t, dtype=np.int64)
+    for k in range(3):
+        a, b = tris[:, k], tris[:, (k + 1) % 3]
+        part = key[k * t:(k + 1) * t]
+        np.minimum(a, b, out=part)
+        part *= n
+        np.maximum(a, b, out=larger)
+        part += larger
     key.sort()  # in place; then keep the first of each run (np.unique's copies avoided)
     keep = np.empty(key.size, dtype=bool)
     keep[:1] = True
     np.not_equal(key[1:], key[:-1], out=keep[1:])
-    key = key[keep]
-    return np.stack([key // n, key % n], axis=1)
+    return np.divmod(key[keep], n)
+
+
+def _neighbour_csr(lo, hi, n):
+    """CSR (indptr, indices) of the vertex graph of the edges ``(lo, hi)`` (sorted by lo,
+    then hi, as ``_tri_edges`` gives them): each row lists its neighbours ascending, the
+    smaller ones (edges ending at the row) before the larger ones (edges starting there).
+    Placed by counts rather than by sorting all 2E entries: only the edges are re-sorted by
+    their larger end."""
+    n_small = np.bincount(hi, minlength=n)
+    n_large = np.bincount(lo, minlength=n)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(n_small + n_large, out=indptr[1:])
+    indices = np.empty(2 * lo.size, dtype=np.int64)
+    run = np.arange(lo.size, dtype=np.int64)
+    # edge j is the (j - start of lo's run)-th larger neighbour of lo
+    larger_start = np.cumsum(n_large) - n_large
+    indices[run + (indptr[:-1] + n_small - larger_start)[lo]] = hi
+    by_hi = np.argsort(hi, kind="stable")  # lo ascending within each hi
+    smaller_start = np.cumsum(n_small) - n_small
+    indices[run + (indptr[:-1] - smaller_start)[hi[by_hi]]] = lo[by_hi]
+    return indptr, indices
 
 
 def _gather_pairs(indptr, indices, nodes, dtype=np.int64):

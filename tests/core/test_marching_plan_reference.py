@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from addon.core import marching as mc
-from addon.core.topology import triangulate
+from addon.core.topology import triangulate, unique_edges
 
 
 def reference_march(n, tris, quality, roots):
     """(order, parents, level_starts, loose) by an explicit loop over levels."""
-    edges = mc._tri_edges(tris, n)
+    edges = unique_edges(tris, n)  # topology's own edge list, not the plan's fast path
     v_ptr, v_idx = mc._csr(np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]], n)
     t_ptr, t_inc = mc._csr(tris.reshape(-1), np.arange(tris.size), n)
     known = np.zeros(n, dtype=bool)
