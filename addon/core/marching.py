@@ -261,15 +261,15 @@ def _bfs(indptr, indices, sources, n, table=None):
     dist[frontier] = 0
     d = 0
     while frontier.size:
-        # np.take: a third faster than fancy indexing for these gathers
+        # take(): a third faster than fancy indexing for these gathers
         if table is not None:
-            nbr = np.take(table, frontier, axis=0).ravel()
+            nbr = table.take(frontier, axis=0).ravel()
         else:
             nbr = _gather(indptr, indices, frontier)[1]
-        nbr = nbr[np.take(dist, nbr) < 0]
+        nbr = nbr[dist.take(nbr) < 0]
         slots = slots_all[:nbr.size]
         stamp[nbr] = slots
-        nbr = nbr[np.take(stamp, nbr) == slots]
+        nbr = nbr[stamp.take(nbr) == slots]
         d += 1
         dist[nbr] = d
         frontier = nbr
@@ -664,11 +664,15 @@ def _placing_frames(plan, p, root_rot, rows, rot, valid, maps=None, floor=0.0):
     return fallback_frames(rot, valid, c - b, ref, floor)
 
 
-def _local_block(q, ia, ib, ic, iw, floor):
-    """Local coordinates (x, y, z rows) of vertices ``iw`` in the frames <ia, ib, ic> of
-    coordinate rows ``q`` (3, n), and whether each frame is defined (see ``decode``)."""
-    (ax, ay, az), (bx, by, bz), (cx, cy, cz) = q[:, ia], q[:, ib], q[:, ic]
-    dx, dy, dz = q[:, iw]
+def _local_block(x, y, z, ia, ib, ic, iw):
+    """Local coordinates of vertices ``iw`` in the frames <ia, ib, ic> of the coordinate rows
+    x, y, z: (lx, ly, lz, rho, shaped, shortest), where ``shaped`` says the frame's edges are
+    not collinear and ``shortest`` is the smaller squared frame edge (for the length floor,
+    which needs every rho first; see ``_local_spherical``)."""
+    ax, ay, az = x.take(ia), y.take(ia), z.take(ia)  # take(): faster than fancy indexing
+    bx, by, bz = x.take(ib), y.take(ib), z.take(ib)
+    cx, cy, cz = x.take(ic), y.take(ic), z.take(ic)
+    dx, dy, dz = x.take(iw), y.take(iw), z.take(iw)
     dx -= cx
     dy -= cy
     dz -= cz
@@ -678,45 +682,43 @@ def _local_block(q, ia, ib, ic, iw, floor):
     v2 = vx * vx + vy * vy + vz * vz
     z2 = zx * zx + zy * zy + zz * zz
     u2 = ux * ux + uy * uy + uz * uz
-    ok = (z2 > tolerances.COLLINEAR_SIN ** 2 * u2 * v2) & (u2 > floor * floor) \
-        & (v2 > floor * floor)
-    iv = 1.0 / np.sqrt(np.where(ok, v2, 1.0))
-    iz = 1.0 / np.sqrt(np.where(ok, z2, 1.0))
+    shaped = z2 > tolerances.COLLINEAR_SIN ** 2 * u2 * v2  # False if an edge has length 0
+    iv = 1.0 / np.sqrt(np.where(shaped, v2, 1.0))
+    iz = 1.0 / np.sqrt(np.where(shaped, z2, 1.0))
     # Y = Z x X = (z x e2) / (|z| |e2|)
     yx, yy, yz = zy * vz - zz * vy, zz * vx - zx * vz, zx * vy - zy * vx
     return ((vx * dx + vy * dy + vz * dz) * iv, (yx * dx + yy * dy + yz * dz) * (iv * iz),
-            (zx * dx + zy * dy + zz * dz) * iz, ok)
+            (zx * dx + zy * dy + zz * dz) * iz, np.sqrt(dx * dx + dy * dy + dz * dz), shaped,
+            np.minimum(u2, v2))
 
 
 def _local_spherical(plan, p, rf, root_shape):
     """Spherical coordinates (M, 3) of each marched vertex in its frame <A, B, C>.
 
     The frame of ``frames.frame_from_points`` (X = unit(C - B), Z = unit(e1 x e2), the same
-    degeneracy test), written out on coordinate rows because it runs on every vertex;
-    degenerate frames go through ``_placing_frames`` as in decoding. ``root_shape``: the
-    root sides, for the length floor (``_length_floor``) with the marching steps.
+    degeneracy test), written out on coordinate rows because it runs on every vertex, in
+    one pass over blocks of vertices (small arrays stay cached). Frames with an edge at most
+    the length floor (``_length_floor`` of all steps rho and the root sides ``root_shape``)
+    are then degenerate as well; those go through ``_placing_frames`` as in decoding.
     """
-    q = np.ascontiguousarray(p.T)
+    x, y, z = np.ascontiguousarray(p.T)
     pa, pb, pc = (np.ascontiguousarray(plan.parents[:, k]) for k in range(3))
     m = plan.order.size
-    rho = np.empty(m)
-    for k in range(0, m, ENCODE_BLOCK):  # blocks: small arrays stay cached, no fresh pages
-        step = q[:, plan.order[k:k + ENCODE_BLOCK]] - q[:, pc[k:k + ENCODE_BLOCK]]
-        rho[k:k + step.shape[1]] = np.sqrt(np.einsum("ij,ij->j", step, step))
-    floor = _length_floor(rho, root_shape)
-    lx, ly, lz = np.empty(m), np.empty(m), np.empty(m)
+    lx, ly, lz, rho, shortest = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     ok = np.empty(m, dtype=bool)
     for k in range(0, m, ENCODE_BLOCK):
         blk = slice(k, k + ENCODE_BLOCK)
-        lx[blk], ly[blk], lz[blk], ok[blk] = _local_block(
-            q, pa[blk], pb[blk], pc[blk], plan.order[blk], floor)
+        lx[blk], ly[blk], lz[blk], rho[blk], ok[blk], shortest[blk] = _local_block(
+            x, y, z, pa[blk], pb[blk], pc[blk], plan.order[blk])
+    floor = _length_floor(rho, root_shape)
+    ok &= shortest > floor * floor
     if not ok.all():
         bad = np.flatnonzero(~ok)
         pts = [p[plan.parents[bad, k]] for k in range(3)]
         rot, _ = frames.frame_from_points(*pts)
         rot = _placing_frames(plan, p, rf, bad, rot, np.zeros(bad.size, bool), floor=floor)
         lx[bad], ly[bad], lz[bad] = np.einsum("nji,nj->ni", rot, p[plan.order[bad]] - pts[2]).T
-    out = np.empty((rho.size, 3))
+    out = np.empty((m, 3))
     out[:, 0] = rho  # |D - C|: the frame is orthonormal
     theta = np.arctan2(ly, lx)
     out[:, 1] = np.where(theta == -np.pi, np.pi, theta)  # as frames.to_spherical
