@@ -141,22 +141,20 @@ def triangle_quality(p, tris):
     if 3 * tris.shape[0] < p.shape[0]:  # a few triangles: gather rows, do not copy all of p
         a, b, c = (p[tris[:, k]].T for k in range(3))
         u, v = b - a, c - a
-    else:  # coordinate rows, in blocks of triangles (small arrays: cached, no fresh pages)
-        q = np.ascontiguousarray(p.T)
-        out = np.empty(tris.shape[0])
-        for k in range(0, tris.shape[0], QUALITY_BLOCK):
-            t = tris[k:k + QUALITY_BLOCK]
-            a = q[:, t[:, 0]]
-            u = q[:, t[:, 1]] - a
-            v = q[:, t[:, 2]] - a
-            out[k:k + t.shape[0]] = _quality_from_products(
-                np.einsum("ij,ij->j", u, u), np.einsum("ij,ij->j", v, v),
-                np.einsum("ij,ij->j", u, v))
-        return out
-    uu = np.einsum("ij,ij->j", u, u)
-    vv = np.einsum("ij,ij->j", v, v)
-    uv = np.einsum("ij,ij->j", u, v)
-    return _quality_from_products(uu, vv, uv)
+        return _quality_from_products(np.einsum("ij,ij->j", u, u), np.einsum("ij,ij->j", v, v),
+                                      np.einsum("ij,ij->j", u, v))
+    # coordinate rows, in blocks of triangles (small arrays: cached, no fresh pages)
+    x, y, z = np.ascontiguousarray(p.T)
+    out = np.empty(tris.shape[0])
+    for k in range(0, tris.shape[0], QUALITY_BLOCK):
+        t = tris[k:k + QUALITY_BLOCK]
+        i0, i1, i2 = t[:, 0], t[:, 1], t[:, 2]
+        ax, ay, az = x.take(i0), y.take(i0), z.take(i0)  # take(): faster than fancy indexing
+        ux, uy, uz = x.take(i1) - ax, y.take(i1) - ay, z.take(i1) - az
+        vx, vy, vz = x.take(i2) - ax, y.take(i2) - ay, z.take(i2) - az
+        out[k:k + t.shape[0]] = _quality_from_products(
+            ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz, ux * vx + uy * vy + uz * vz)
+    return out
 
 
 def _quality_from_products(uu, vv, uv):
@@ -241,9 +239,12 @@ def _neighbour_table(indptr, indices, n):
     width = int(counts.max(initial=0))
     if width > TABLE_MAX_DEGREE or n >= 2**31 - 1:
         return None
-    table = np.full((n + 1, max(width, 1)), n, dtype=np.int32)
-    rows = np.repeat(np.arange(n, dtype=np.int32), counts)
-    table[rows, np.arange(indices.size) - indptr[rows]] = indices
+    width = max(width, 1)
+    table = np.full((n + 1, width), n, dtype=np.int32)
+    # flat slot of CSR entry j of row r: r * width + (j - indptr[r]), one repeat + one add
+    slot = np.repeat(np.arange(n, dtype=np.int64) * width - indptr[:-1], counts)
+    slot += np.arange(indices.size, dtype=np.int64)
+    table.reshape(-1)[slot] = indices
     return table
 
 
@@ -440,7 +441,8 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     flip = np.concatenate([part[2] for part in parts])
     # level by level, vertex index ascending within a level (d is ascending already)
     lev = level[d]
-    by_level = np.argsort(lev, kind="stable")
+    # numpy's stable sort of 16-bit keys is a radix sort (5x faster on scrambled meshes)
+    by_level = np.argsort(lev.astype(np.uint16) if lev.max() < 2**16 else lev, kind="stable")
     order = d[by_level]
     inc, flip = inc[by_level], flip[by_level]
     # (A, B, C) = (corner before C, corner after C, C), swapped when D is next to t[k+2]
