@@ -120,12 +120,20 @@ def _validate(flat, sizes, n_vertices):
     # A vertex repeated inside one face: sort each face's corners, look at neighbours (one
     # row sort when all faces have the same size, the common case; else one global sort).
     if np.all(sizes == sizes[0]):
-        rows = np.sort(flat.reshape(-1, int(sizes[0])), axis=1)
-        dup = np.flatnonzero(np.any(rows[:, 1:] == rows[:, :-1], axis=1))
+        k = int(sizes[0])
+        rows = flat.reshape(-1, k)
+        if k <= 4:  # triangles, quads: compare the corner pairs (cheaper than a row sort)
+            dup = np.zeros(rows.shape[0], dtype=bool)
+            for i in range(k):
+                for j in range(i + 1, k):
+                    dup |= rows[:, i] == rows[:, j]
+            dup = np.flatnonzero(dup)
+        else:
+            dup = np.flatnonzero(np.any(np.diff(np.sort(rows, axis=1), axis=1) == 0, axis=1))
         if dup.size:
             f = int(dup[0])
-            v = int(rows[f][1:][rows[f][1:] == rows[f][:-1]][0])
-            raise MorphError(f"face {f} uses vertex {v} more than once")
+            corners, counts = np.unique(rows[f], return_counts=True)
+            raise MorphError(f"face {f} uses vertex {int(corners[counts > 1][0])} more than once")
         return
     span = int(flat.max()) + 1
     key = np.sort(_face_ids(sizes) * span + flat)
@@ -157,9 +165,12 @@ def _fan(flat, sizes):
     k = int(sizes[0])
     if np.all(sizes == k):  # one face size (all triangles, all quads): columns of the rows
         rows = flat.reshape(-1, k)
-        tris = np.stack([rows[:, [0, i, i + 1]] for i in range(1, k - 1)], axis=1).reshape(-1, 3)
-        tris = np.ascontiguousarray(tris)  # fancy indexing leaves it transposed in memory
-        return tris, np.repeat(np.arange(rows.shape[0], dtype=np.int64), k - 2)
+        tris = np.empty((rows.shape[0], k - 2, 3), dtype=np.int64)  # written column by column
+        for i in range(1, k - 1):
+            tris[:, i - 1, 0] = rows[:, 0]
+            tris[:, i - 1, 1] = rows[:, i]
+            tris[:, i - 1, 2] = rows[:, i + 1]
+        return tris.reshape(-1, 3), np.repeat(np.arange(rows.shape[0], dtype=np.int64), k - 2)
     n_tri = sizes - 2
     tri_face = np.repeat(np.arange(sizes.size, dtype=np.int64), n_tri)
     starts = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)

@@ -133,6 +133,9 @@ def test_connected_components_long_chain_is_one():
     [
         ([[0, 1]], 3, "face 0 has 2 vertices"),
         ([[0, 1, 2], [2, 1, 2]], 3, "face 1 uses vertex 2 more than once"),
+        ([[0, 1, 2, 3], [4, 5, 6, 4]], 7, "face 1 uses vertex 4 more than once"),
+        ([[0, 1, 2, 3, 4], [5, 6, 7, 6, 8]], 9, "face 1 uses vertex 6 more than once"),
+        ([[0, 1, 2, 3, 4, 5], [6, 7, 8, 6]], 9, "face 1 uses vertex 6 more than once"),
         ([[0, 1, 2], [2, 3, 9]], 4, "face 1 uses vertex 9, but the mesh has only 4 vertices"),
         ([[0, -1, 2]], 4, "face 0 uses negative vertex index -1"),
         (np.array([0, 1, 2]), 4, "shape (F, k)"),
