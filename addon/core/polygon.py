@@ -42,7 +42,7 @@ at many times), :func:`encode_polyline`, :func:`decode_polyline`, :func:`reconst
 :func:`closure_correction`, :func:`closed_chain_start`.
 """
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -93,6 +93,9 @@ class PolylineCode:
     free : bool, 3-D chain without any non-degenerate turn (Z0 arbitrary).
     size : bounding-box diagonal of the key.
     frame : "osculating" (definition 19.3.1) or "transport" (see ``FRAME_KINDS``).
+    steps : optional (sx, sy, sz) rows (m - 1,) of the step vectors s_k = F_k^T d_k the
+        angles were taken from (kept by the direct transport encode so that pairing the
+        keys need not rebuild them from the angles); None otherwise.
     """
 
     dim: int
@@ -112,6 +115,7 @@ class PolylineCode:
     free: bool
     size: float
     frame: str = "transport"
+    steps: tuple = field(default=None, compare=False, repr=False)
 
 
 # --- input checks -------------------------------------------------------------------------
@@ -124,8 +128,8 @@ def _as_points(points, name):
         raise MorphError(f"{name}: points must be numbers ({err})") from None
     if arr.ndim != 2 or arr.shape[1] not in (2, 3):
         raise MorphError(f"{name}: points must have shape (n, 2) or (n, 3), got {arr.shape}")
-    bad = ~np.all(np.isfinite(arr), axis=1)
-    if bad.any():
+    if not np.isfinite(arr).all():
+        bad = ~np.all(np.isfinite(arr), axis=1)
         raise MorphError(f"{name}: point {int(np.argmax(bad))} is not finite (NaN or inf)")
     return arr
 
@@ -175,9 +179,9 @@ def chain_edges(chain, closed, size, name="polyline"):
     if not real.any():
         raise MorphError(f"{name}: zero-length key (all points coincide)")
     m = len(edges)
+    if real.all():  # every rho > 0: unit(edges) is this quotient
+        return rho, edges / rho[:, None]
     dirs = fr.unit(edges)
-    if real.all():
-        return rho, dirs
     reps = 3 if closed else 1  # a cyclic chain finds neighbours across its seam
     idx = np.arange(m * reps)
     ok = np.tile(real, reps)
@@ -396,16 +400,130 @@ def _transport_frame_quats(d, reversal, twist, z0):
     return np.vstack([q0, q])
 
 
+def _angles_of_rows(x, y, z):
+    """(theta, phi) of vectors given as coordinate rows: ``frames.to_spherical`` without rho."""
+    theta = np.arctan2(y, x)
+    theta[theta == -np.pi] = np.pi
+    return theta, np.arctan2(z, np.hypot(x, y))
+
+
+def _decided_reversals(theta, phi, steps):
+    """The decoder's degeneracy rule for transport frames (``_step_vectors``: a reversal)
+    on stored angles, evaluated only where it can hold: backward steps (s_x < 0) whose
+    |e1 x s| is within twice FRAME_SIN (the angles reproduce the unit step to ~1e-16, far
+    inside that margin). The same decision as on all steps. ``steps``: (sx, sy, sz) rows."""
+    sx, sy, sz = steps
+    decided = np.zeros(theta.shape, dtype=bool)
+    back = np.flatnonzero(sx < 0.0)
+    near = back[np.hypot(sy[back], sz[back]) <= 2.0 * FRAME_SIN]
+    if near.size:
+        decided[near] = _step_vectors(theta[near], phi[near], "transport")[-1]
+    return decided
+
+
+def _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first, frame_index):
+    """Transport steps of unit directions without building the frames, or None.
+
+    ``rows`` (3, m): the directions d_k as coordinate rows; ``sin_turn``, ``cos_turn``,
+    ``cross_rows`` (m - 1,): |d_k x d_{k+1}|, d_k . d_{k+1}, d_k x d_{k+1}; ``first``: F_2.
+    The minimal rotation of step k turns about b_k = unit(d_k x d_{k+1}), so b_k has the
+    same coordinates (0, cos beta_k, sin beta_k) in F_k and in F_{k+1}, the step is
+    s_k = (cos gamma_k, sin gamma_k sin beta_k, -sin gamma_k cos beta_k), and
+    beta_{k+1} - beta_k is the angle from b_k to b_{k+1} about d_{k+1} (the discrete
+    torsion): the frames' whole history is a running product of unit complex numbers
+    e^{i beta}, not of quaternions.
+
+    The axis of a step turning by less than FRAME_SIN is rounding noise (not even
+    perpendicular to the edges), so such a step keeps the axis of the last step before it
+    (the first one's for leading steps; the rotation it skips moves that axis by far less
+    than rounding once projected), and its turn is measured as (Y_k, Z_k) . (d_{k+1} - d_k)
+    in the frame rebuilt from that axis. Returns ((sx, sy, sz) rows, anchor frame
+    F_{frame_index + 2}); None when no step turns (the caller's general path handles it).
+    """
+    turning = sin_turn > FRAME_SIN
+    if not turning.any():
+        return None
+    with np.errstate(divide="ignore", invalid="ignore"):
+        axis = cross_rows / sin_turn
+    small = None
+    if not turning.all():  # carry the last axis over the small steps (leading ones: the first)
+        small = np.flatnonzero(~turning)
+        src = np.where(turning, np.arange(len(sin_turn)), -1)
+        np.maximum.accumulate(src, out=src)
+        src[src < 0] = np.argmax(turning)
+        axis = axis[:, src]
+    ux, uy, uz = axis[:, :-1]
+    vx, vy, vz = axis[:, 1:]
+    xx, xy, xz = rows[:, 1:-1]
+    turn = np.empty(len(sin_turn), dtype=np.complex128)
+    # e^{i beta_0}: the first axis in F_2; then e^{i (beta_{k+1} - beta_k)}
+    turn[0] = complex(axis[:, 0] @ first[:, 1], axis[:, 0] @ first[:, 2])
+    turn.real[1:] = ux * vx + uy * vy + uz * vz
+    turn.imag[1:] = xx * (uy * vz - uz * vy) + xy * (uz * vx - ux * vz) + xz * (ux * vy - uy * vx)
+    turn /= np.abs(turn)
+    np.cumprod(turn, out=turn)
+    turn /= np.abs(turn)  # the product drifts in length only
+    cos_beta, sin_beta = turn.real, turn.imag
+    sy, sz = sin_turn * sin_beta, -sin_turn * cos_beta
+    if small is not None:
+        d_k = rows[:, small]
+        y_k, z_k = _frame_yz(d_k, axis[:, small], cos_beta[small], sin_beta[small])
+        step = rows[:, small + 1] - d_k
+        sy[small] = _dot_rows(y_k, step)
+        sz[small] = _dot_rows(z_k, step)
+    steps = (cos_turn, sy, sz)
+    if frame_index == 0:
+        return steps, first
+    # F_j from the axis of step j - 1, which F_j sees at the angle beta_{j-1}
+    j = frame_index
+    y_j, z_j = _frame_yz(rows[:, j:j + 1], axis[:, j - 1:j], cos_beta[j - 1:j],
+                         sin_beta[j - 1:j])
+    return steps, np.stack([rows[:, j], y_j[:, 0], z_j[:, 0]], axis=-1)
+
+
+def _dot_rows(a, b):
+    """Dot products of vectors given as coordinate rows (3, n)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _frame_yz(x, axis, cos_beta, sin_beta):
+    """Y and Z rows (3, n) of the frames with X = x (3, n) that see the turn axis ``axis``
+    (3, n) at the angle beta: axis = cos beta Y + sin beta Z (made perpendicular to x)."""
+    b = axis - _dot_rows(axis, x) * x
+    b /= np.sqrt(_dot_rows(b, b))
+    n = np.stack([x[1] * b[2] - x[2] * b[1], x[2] * b[0] - x[0] * b[2],
+                  x[0] * b[1] - x[1] * b[0]])
+    return cos_beta * b - sin_beta * n, sin_beta * b + cos_beta * n
+
+
 def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", frame_index=0):
     """Code of unit directions d (m, 3): theta, phi, degenerate, F_2 and the anchor frame
-    F_{frame_index + 2} (world matrices), and the free flag."""
+    F_{frame_index + 2} (world matrices), the free flag and the step rows (or None)."""
     m = len(d)
     twist = np.zeros(m - 1) if twist is None else np.asarray(twist, dtype=np.float64)
-    sin_turn = fr.row_norm(_cross(d[:-1], d[1:]))
+    rows = np.ascontiguousarray(d.T)
+    ax, ay, az = rows[:, :-1]
+    bx, by, bz = rows[:, 1:]
+    cross_rows = np.empty((3, m - 1))
+    cx, cy, cz = cross_rows
+    np.subtract(ay * bz, az * by, out=cx)
+    np.subtract(az * bx, ax * bz, out=cy)
+    np.subtract(ax * by, ay * bx, out=cz)
+    sin_turn = np.sqrt(cx * cx + cy * cy + cz * cz)
     degenerate = sin_turn <= FRAME_SIN
     if frame == "transport":
-        degenerate &= np.sum(d[:-1] * d[1:], axis=1) < 0.0
+        cos_turn = ax * bx + ay * by + az * bz
+        degenerate &= cos_turn < 0.0
     start, free = _start_normal(d, sin_turn, z0_hint, z0)
+    if frame == "transport" and not degenerate.any() and m > 1:
+        first = _frame_matrix(d[0], start)
+        direct = _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first,
+                                         frame_index)
+        if direct is not None:
+            steps, anchor = direct
+            theta, phi = _angles_of_rows(*steps)
+            if not _decided_reversals(theta, phi, steps).any():
+                return theta, phi, degenerate, first, anchor, free, steps
     for _ in range(8):
         if frame == "transport":
             # the minimal rotation is well conditioned: measure in the quaternion frames
@@ -425,7 +543,7 @@ def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", fr
         if np.array_equal(decided, degenerate):
             break
         degenerate = decided
-    return theta, phi, degenerate, first, anchor, free
+    return theta, phi, degenerate, first, anchor, free, None
 
 
 # --- encode / decode ----------------------------------------------------------------------
@@ -476,7 +594,7 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
     n, dim = pts.shape
     _check_counts(n, closed, name)
     order, anchor_vertex = _chain_order(n, closed, anchor_index, start)
-    chain = pts[order]
+    chain = pts[order] if closed else pts  # an open chain's order is 0 .. n - 1
     size = fr.bbox_diagonal(pts)
     if size == 0.0:
         raise MorphError(f"{name}: zero-length key (all points coincide)")
@@ -489,13 +607,13 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
         alpha = np.arctan2(d[:, 1], d[:, 0])
         theta = anc.wrap_angle(np.diff(alpha))
         first, anchor = anc.rotation_2d(alpha[0]), anc.rotation_2d(alpha[frame_index])
-        phi = twist_arr = None
+        phi = twist_arr = steps = None
         degenerate = np.zeros(m - 1, dtype=bool)
         free = False
     else:
         if twist is not None and np.shape(twist) != (m - 1,):
             raise MorphError(f"{name}: twist must have shape ({m - 1},)")
-        theta, phi, degenerate, first, anchor, free = _encode_dirs_3d(
+        theta, phi, degenerate, first, anchor, free, steps = _encode_dirs_3d(
             d, twist, z0_hint, z0, frame, frame_index)
         twist_arr = np.zeros(m - 1) if twist is None else np.asarray(twist, float)
     return PolylineCode(
@@ -503,7 +621,7 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
         twist=twist_arr, degenerate=degenerate, start_point=chain[0].copy(),
         start_frame=first, anchor_vertex=anchor_vertex, anchor_frame_index=frame_index,
         anchor_point=chain[anchor_vertex].copy(), anchor_frame=anchor,
-        free=free, size=size, frame=frame,
+        free=free, size=size, frame=frame, steps=steps,
     )
 
 
@@ -702,11 +820,11 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
         return c0, c1
     z0_1 = None
     if frame == "transport" and not (c0.free or c1.free):
-        s1 = fr.from_spherical(1.0, c1.theta, c1.phi)
-        a = s1[:, 1:]
-        b = fr.from_spherical(1.0, c0.theta, c0.phi)[:, 1:]
-        cross = np.sum(a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0])
-        dot = np.sum(a * b)
+        s1 = _step_rows(c1)
+        _, a_y, a_z = s1
+        _, b_y, b_z = _step_rows(c0)
+        cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
+        dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
         if abs(cross) + abs(dot) > 0.0:
             psi = -np.arctan2(cross, dot)
             y0, z0 = c1.start_frame[:, 1], c1.start_frame[:, 2]
@@ -714,7 +832,10 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
             turned = _turn_transport_code(c1, psi, s1)
             c1 = turned if turned is not None else encode_polyline(p1, z0=z0_1, name="key 1",
                                                                    **enc)
-    tw0, tw1 = _pair_twists(c0, c1, frame)
+    if c0.degenerate.any() or c1.degenerate.any():
+        tw0, tw1 = _pair_twists(c0, c1, frame)
+    else:  # no step is degenerate in only one key: no twists (what _pair_twists returns)
+        tw0 = tw1 = np.zeros(len(c0.degenerate))
     if tw0.any():
         c0 = encode_polyline(p0, twist=tw0, name="key 0", **enc)
     if tw1.any():
@@ -791,26 +912,33 @@ def closed_chain_start(p0, p1, frame="transport", candidates=START_CANDIDATES,
     return int(starts[np.flatnonzero(gaps <= gaps.min() * (1.0 + START_GAP_TIE))[0]])
 
 
+def _step_rows(code):
+    """The unit step vectors of a 3-D code as coordinate rows (sx, sy, sz), each (m - 1,)."""
+    if code.steps is not None:
+        return code.steps
+    cp = np.cos(code.phi)
+    return cp * np.cos(code.theta), cp * np.sin(code.theta), np.sin(code.phi)
+
+
 def _turn_transport_code(code, psi, steps=None):
     """The transport code after turning F_2 by psi about X0, without encoding again.
 
     Transported frames all turn by psi about their X, so every step vector s turns by -psi
     about e1. Returns None where that is not exact (half turns at reversals flip the sense)
     or where the turned values would fall on the other side of a degeneracy decision.
-    ``steps``: the code's unit step vectors, if already computed.
+    ``steps``: the code's step vectors as rows (``_step_rows``), if already at hand.
     """
     if code.degenerate.any():
         return None
-    s = fr.from_spherical(1.0, code.theta, code.phi) if steps is None else steps
+    sx, sy, sz = _step_rows(code) if steps is None else steps
     c, sn = np.cos(psi), np.sin(psi)
-    turned = np.stack([s[:, 0], c * s[:, 1] + sn * s[:, 2], -sn * s[:, 1] + c * s[:, 2]], -1)
-    _, theta, phi = fr.to_spherical(turned)
-    decided = _step_vectors(theta, phi, "transport")[-1]
-    if decided.any():
+    turned = (sx, c * sy + sn * sz, -sn * sy + c * sz)
+    theta, phi = _angles_of_rows(*turned)
+    if _decided_reversals(theta, phi, turned).any():
         return None
     rot = np.array([[1.0, 0.0, 0.0], [0.0, c, -sn], [0.0, sn, c]])
     return replace(code, theta=theta, phi=phi, start_frame=code.start_frame @ rot,
-                   anchor_frame=code.anchor_frame @ rot)
+                   anchor_frame=code.anchor_frame @ rot, steps=turned)
 
 
 def _start_hint(code, anchor_z):
