@@ -42,7 +42,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import frames, tolerances
+from . import frames, parallel, tolerances
 from .errors import MorphError
 from .topology import connected_components
 
@@ -358,24 +358,12 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
             f"anchor vertex {anchor_vertex} is in no face; choose a vertex of a face as anchor"
         )
     keys = None if keys is None else [np.asarray(k, dtype=np.float64) for k in keys]
-    if keys is not None:
-        quality = triangle_quality(keys[0], tris)
-        for k in keys[1:]:
-            np.minimum(quality, triangle_quality(k, tris), out=quality)
-    else:
-        quality = np.zeros(tris.shape[0])
-
-    lo, hi = _tri_edges(tris, n)
-    v_ptr, v_idx = _neighbour_csr(lo, hi, n)
-    table = _neighbour_table(v_ptr, v_idx, n)
-    members = np.flatnonzero(in_tri)
-    first = _bfs(v_ptr, v_idx, members[:1], n, table)
-    if (first[members] >= 0).all():  # one component (the common case): no union-find
-        labels = np.zeros(n, dtype=np.int64)
-    else:
-        first = None
-        _, labels = connected_components(n, np.stack([lo, hi], axis=1))
-    centre = _centres(v_ptr, v_idx, labels, members, n, table, first)
+    # the keys' triangle shapes on a second thread while this one builds the graph
+    with parallel.Background(tris.shape[0], _joint_quality, keys, tris) as joint_quality:
+        v_ptr, v_idx, table, labels, first = _vertex_graph(tris, n, in_tri)
+        members = np.flatnonzero(in_tri)
+        centre = _centres(v_ptr, v_idx, labels, members, n, table, first)
+        quality = joint_quality.result()
     main_label = labels[anchor_vertex]
     centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
     roots = _root_triangles(tris, centre, quality if keys is not None else None)
@@ -387,6 +375,31 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     known[order] = True
     loose = np.flatnonzero(~known)
     return MarchingPlan(n, roots, order, parents, level_starts, loose)
+
+
+def _joint_quality(keys, tris):
+    """The smaller of the keys' ``triangle_quality`` per triangle (zeros without keys)."""
+    if keys is None:
+        return np.zeros(tris.shape[0])
+    quality = triangle_quality(keys[0], tris)
+    for k in keys[1:]:
+        np.minimum(quality, triangle_quality(k, tris), out=quality)
+    return quality
+
+
+def _vertex_graph(tris, n, in_tri):
+    """The vertex graph of the triangles: CSR (v_ptr, v_idx), its neighbour table (or
+    None), component labels, and the BFS distances from the lowest vertex in a triangle
+    (None if the graph has several components: they were labelled by union-find)."""
+    lo, hi = _tri_edges(tris, n)
+    v_ptr, v_idx = _neighbour_csr(lo, hi, n)
+    table = _neighbour_table(v_ptr, v_idx, n)
+    members = np.flatnonzero(in_tri)
+    first = _bfs(v_ptr, v_idx, members[:1], n, table)
+    if (first[members] >= 0).all():  # one component (the common case): no union-find
+        return v_ptr, v_idx, table, np.zeros(n, dtype=np.int64), first
+    _, labels = connected_components(n, np.stack([lo, hi], axis=1))
+    return v_ptr, v_idx, table, labels, None
 
 
 def _march(tris, quality, roots, level, v_ptr, v_idx, n):

@@ -35,6 +35,7 @@ import numpy as np
 from . import anchor as anc
 from . import frames
 from . import marching
+from . import parallel
 from .blend_functions import blend_function
 from .errors import MorphError
 from .topology import (WELD_REL, check_same_topology, coincident_vertices, face_centres,
@@ -190,7 +191,9 @@ class MeshBlender:
         k0, k1 = self._keys
         self.plan = marching.plan_mesh(k0.shape[0], self._tris, keys=(k0, k1),
                                        anchor_vertex=self._anchor)
-        self.codes = (marching.encode(self.plan, k0), marching.encode(self.plan, k1))
+        # the two keys' intrinsic sets are independent: side by side on two threads
+        self.codes = tuple(parallel.map_tasks(lambda key: marching.encode(self.plan, key),
+                                              (k0, k1), size=k0.shape[0]))
         self._interpolator = marching.Interpolator(*self.codes)
         self.anchor_tri = anchor_triangle(self._tris, self._anchor, (k0, k1))
         self._key_anchors = [
