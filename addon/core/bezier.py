@@ -153,44 +153,149 @@ def joint_continuity(s, cyclic=False):
     return np.where(mask, angle, np.nan), np.where(mask, rel, np.nan)
 
 
-def _line_meet(p, d, q, e):
-    """Closest points of the lines p + x d and q + y e: returns (x, y, midpoint, |sin|)."""
-    dd, ee, de = _dot(d, d), _dot(e, e), _dot(d, e)
+# ----------------------------------------------------------------------------- rows
+# The classification and the balancing work on coordinate rows: a spline (..., k, 3, 3)
+# becomes (..., 3, 3, k) (handle_left / co / handle_right, coordinate, point), so that every
+# product runs over contiguous rows of k values and no reduction over a length-3 axis is
+# needed; a key's quantities are computed once and shared by the snap, the classes and the
+# balancing.
+
+
+def _to_rows(s):
+    """(..., k, 3, 3) -> (..., 3, 3, k) contiguous coordinate rows."""
+    return np.ascontiguousarray(np.moveaxis(s, -3, -1))
+
+
+def _from_rows(rows):
+    """(..., 3, 3, k) coordinate rows -> (..., k, 3, 3)."""
+    return np.ascontiguousarray(np.moveaxis(rows, -1, -3))
+
+
+def _vdot(a, b):
+    """Dot products of vectors as rows (..., 3, k) -> (..., k)."""
+    return a[..., 0, :] * b[..., 0, :] + a[..., 1, :] * b[..., 1, :] + a[..., 2, :] * b[..., 2, :]
+
+
+def _vnorm(a):
+    return np.sqrt(_vdot(a, a))
+
+
+def _vcross(a, b):
+    ax, ay, az = a[..., 0, :], a[..., 1, :], a[..., 2, :]
+    bx, by, bz = b[..., 0, :], b[..., 1, :], b[..., 2, :]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0, :] = ay * bz - az * by
+    out[..., 1, :] = az * bx - ax * bz
+    out[..., 2, :] = ax * by - ay * bx
+    return out
+
+
+def _scale(v, x):
+    """v (..., k) times vectors x (..., 3, k)."""
+    return v[..., None, :] * x
+
+
+def _rows_size(rows):
+    """``_size`` of one spline given as rows (3, 3, k): its bounding-box diagonal."""
+    extent = np.array([rows[:, i].max() - rows[:, i].min() for i in range(3)])  # 3 coordinates
+    return max(float(np.linalg.norm(extent)), _TINY)
+
+
+class _KeyJoints:
+    """What the blend needs from one key, computed once (coordinate rows, see ``_to_rows``).
+
+    ``rows`` (3, 3, k); ``prev_hr``, ``next_hl`` (3, k): P_-2 and P2 of every point;
+    ``close`` (k,): handles collinear with co within the G1 tolerance (``snap_collinear``);
+    ``classes`` (k,) END / FREE / G1 / G2 and ``t_point`` (3, k) (only with ``g2=True``);
+    ``left``, ``right`` (k,): the handle lengths |co - handle_left|, |handle_right - co|.
+    """
+
+    def __init__(self, s, cyclic, angle_tol=ANGLE_TOL, curvature_tol=CURVATURE_TOL, g2=True):
+        rows = _to_rows(s)
+        self.rows, self.cyclic = rows, cyclic
+        hl, co, hr = rows
+        k = rows.shape[-1]
+        length_min = LENGTH_REL * _rows_size(rows)
+        a, c = co - hl, hr - co
+        self.left, self.right = _vnorm(a), _vnorm(c)
+        angle = np.arctan2(_vnorm(_vcross(a, c)), _vdot(a, c))
+        self.close = (angle < angle_tol) & (self.left > length_min) & (self.right > length_min)
+        self.prev_hr, self.next_hl = np.roll(hr, 1, axis=-1), np.roll(hl, -1, axis=-1)
+        mask = joint_mask(k, cyclic)
+        is_g1 = mask & self.close
+        self.t_point = None
+        if g2:
+            pm2, p2 = self.prev_hr, self.next_hl
+            # curvature vectors of both sides (as _side_curvatures)
+            ku = _perp_curvature_rows(3.0 * a, 6.0 * (co - 2.0 * hl + pm2))
+            kv = _perp_curvature_rows(3.0 * c, 6.0 * (p2 - 2.0 * hr + co))
+            scale = np.maximum(_vnorm(ku), _vnorm(kv))
+            curv = np.where(scale > 0, _vnorm(ku - kv) / np.maximum(scale, _TINY), 0.0)
+            # T where the inner-handle lines meet, beyond both handles (see _key_joints)
+            d1, d2 = hl - pm2, hr - p2
+            x, y, self.t_point, sin = _line_meet_rows(hl, d1, hr, d2)
+            inner = (_vnorm(d1) > length_min) & (_vnorm(d2) > length_min)
+            is_g2 = (is_g1 & inner & (curv < curvature_tol) & (sin > PARALLEL_SIN) & (x > 0)
+                     & (y > 0))
+            cls = np.where(is_g2, G2, np.where(is_g1, G1, FREE))
+        else:
+            cls = np.where(is_g1, G1, FREE)
+        self.classes = np.where(mask, cls, END)
+
+    def snapped(self, s):
+        """``snap_collinear(s)`` from the shared data (s: the key, (k, 3, 3))."""
+        hl, co, hr = self.rows
+        d = hr - hl
+        q = _vdot(co - hl, d) / np.maximum(_vdot(d, d), _TINY)
+        out = s.copy()
+        close = np.flatnonzero(self.close)
+        out[close, CO] = (hl[:, close] + q[close] * d[:, close]).T
+        return out
+
+
+def _perp_curvature_rows(d, dd):
+    """``_perp_curvature``'s curvature vector dd_perp / |d|^2 for rows (3, k)."""
+    speed2 = np.maximum(_vdot(d, d), _TINY)
+    return (dd - _scale(_vdot(dd, d) / speed2, d)) / speed2
+
+
+def _line_meet_rows(p, d, q, e):
+    """``_line_meet`` for rows (3, k): (x, y, midpoint (3, k), |sin|)."""
+    dd, ee, de = _vdot(d, d), _vdot(e, e), _vdot(d, e)
     w = p - q
+    we, wd = _vdot(w, e), _vdot(w, d)
     det = dd * ee - de * de
     safe = np.where(np.abs(det) > _TINY, det, 1.0)
-    x = (de * _dot(w, e) - ee * _dot(w, d)) / safe
-    y = (dd * _dot(w, e) - de * _dot(w, d)) / safe
-    mid = 0.5 * ((p + x[..., None] * d) + (q + y[..., None] * e))
+    x = (de * we - ee * wd) / safe
+    y = (dd * we - de * wd) / safe
+    mid = 0.5 * ((p + x * d) + (q + y * e))
     sin = np.sqrt(np.maximum(det, 0.0) / np.maximum(dd * ee, _TINY))
     return x, y, mid, sin
 
 
 def _key_joints(s, cyclic, angle_tol, curvature_tol):
-    """Classes (k,) of the points of one key (END, FREE, G1, G2) and their T points (k, 3)."""
-    size = _size(s)
-    pm2, pm1, p0, p1, p2 = joint_points(s, cyclic)
-    angle, curv = _continuity(pm2, pm1, p0, p1, p2)
-    mask = joint_mask(len(s), cyclic)
-    long = (_norm(p0 - pm1) > LENGTH_REL * size) & (_norm(p1 - p0) > LENGTH_REL * size)
-    is_g1 = mask & long & (angle < angle_tol)
-    # The G2 construction needs the point T where the inner-handle lines P_-2 P_-1 and
-    # P2 P1 meet, beyond both handles: T = P_-1 + x (P_-1 - P_-2) = P1 + y (P1 - P2) with
-    # x = 1 / alpha > 0 and y = 1 / gamma > 0 (see _g2_split).
-    d1, d2 = pm1 - pm2, p1 - p2
-    x, y, t_point, sin = _line_meet(pm1, d1, p1, d2)
-    inner = (_norm(d1) > LENGTH_REL * size) & (_norm(d2) > LENGTH_REL * size)
-    is_g2 = is_g1 & inner & (curv < curvature_tol) & (sin > PARALLEL_SIN) & (x > 0) & (y > 0)
-    cls = np.where(is_g2, G2, np.where(is_g1, G1, FREE))
-    return np.where(mask, cls, END), t_point
+    """Classes (k,) of the points of one key (END, FREE, G1, G2) and their T points (k, 3).
+
+    A joint is G1 when its handles are collinear with co within angle_tol (and not too
+    short), G2 when in addition the curvature vectors agree within curvature_tol and the
+    complementary-angle point T exists: the inner-handle lines P_-2 P_-1 and P2 P1 meet in
+    T = P_-1 + x (P_-1 - P_-2) = P1 + y (P1 - P2) with x = 1 / alpha > 0 and y = 1 / gamma > 0
+    (see _g2_split).
+    """
+    joints = _KeyJoints(s, cyclic, angle_tol, curvature_tol)
+    return joints.classes, joints.t_point.T
+
+
+def _combine_classes(c0, c1, continuity):
+    cls = np.minimum(c0, c1)
+    if continuity == "G1":
+        cls = np.where(cls == G2, G1, cls)
+    return cls
 
 
 def _classify(s0, s1, cyclic, continuity, angle_tol, curvature_tol):
     (c0, t0), (c1, t1) = (_key_joints(s, cyclic, angle_tol, curvature_tol) for s in (s0, s1))
-    cls = np.minimum(c0, c1)
-    if continuity == "G1":
-        cls = np.where(cls == G2, G1, cls)
-    return cls, (t0, t1)
+    return _combine_classes(c0, c1, continuity), (t0, t1)
 
 
 def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=ANGLE_TOL,
@@ -318,96 +423,31 @@ def snap_collinear(s, angle_tol=ANGLE_TOL):
     which scrambles the in-betweens. Exactly collinear points take the polygon engine's
     degenerate-frame rule instead.
     """
-    hl, co, hr = s[:, HANDLE_LEFT], s[:, CO], s[:, HANDLE_RIGHT]
-    a, c = co - hl, hr - co
-    angle = np.arctan2(_norm(fr.cross3(a, c)), _dot(a, c))
-    size = _size(s)
-    close = (angle < angle_tol) & (_norm(a) > LENGTH_REL * size) & (_norm(c) > LENGTH_REL * size)
-    d = hr - hl
-    q = _dot(co - hl, d) / np.maximum(_dot(d, d), _TINY)
-    out = s.copy()
-    out[:, CO] = np.where(close[:, None], hl + q[:, None] * d, co)
-    return out
+    s = np.asarray(s, dtype=np.float64)
+    return _KeyJoints(s, False, angle_tol, g2=False).snapped(s)
 
 
 def plain_blend(s0, s1, t, *, cyclic=False, method="msi", closure=True, blend="linear",
-                angle_tol=ANGLE_TOL):
+                angle_tol=ANGLE_TOL, snapped=None):
     """The unbalanced blend of the control polygons: ((n, k, 3, 3), f (n,)) for times t (n,).
 
     For MSI the keys are first made exactly collinear at their (nearly) G1 points
-    (``snap_collinear``); the snap, at most the G1 tolerance, is faded back in linearly so
-    the keys are still reproduced.
+    (``snap_collinear``; ``snapped`` passes both snapped keys if already at hand); the snap,
+    at most the G1 tolerance, is faded back in linearly so the keys are still reproduced.
     """
     if method != "msi":
         flat, f = blend_points(s0.reshape(-1, 3), s1.reshape(-1, 3), t, closed=cyclic,
                                method=method, closure=closure, blend=blend)
         return flat.reshape(len(f), *s0.shape), f
-    k0, k1 = snap_collinear(s0, angle_tol), snap_collinear(s1, angle_tol)
+    if snapped is None:
+        snapped = snap_collinear(s0, angle_tol), snap_collinear(s1, angle_tol)
+    k0, k1 = snapped
     flat, f = blend_points(k0.reshape(-1, 3), k1.reshape(-1, 3), t, closed=cyclic,
                            method=method, closure=closure, blend=blend)
-    w = f[:, None, None, None]
-    out = flat.reshape(len(f), *s0.shape) + (1.0 - w) * (s0 - k0) + w * (s1 - k1)
+    out = flat.reshape(len(f), *s0.shape)
+    w = f[:, None, None]
+    out[:, :, CO] += (1.0 - w) * (s0[:, CO] - k0[:, CO]) + w * (s1[:, CO] - k1[:, CO])
     return out, f
-
-
-def _local_frames(s, cyclic):
-    """Per-joint frame (origin co, X along the handles, Y toward the neighbours' handles)."""
-    pm2, pm1, p0, p1, p2 = joint_points(s, cyclic)
-    span = p1 - pm1
-    length = np.maximum(_norm(span), _TINY)
-    x = span / length[..., None]
-    m = 0.5 * (pm2 + p2) - p0
-    m = m - _dot(m, x)[..., None] * x
-    y = m / np.maximum(_norm(m), _TINY)[..., None]
-    return p0, x, y, fr.cross3(x, y), length
-
-
-def _blend_t_points(t0, t1, key0, key1, plain, w, cyclic, method):
-    """The complementary-angle points T at the blend times: (n, k, 3)."""
-    wv = w[:, None, None]
-    if method == "linear":
-        return (1.0 - wv) * t0 + wv * t1
-    # MSI: T in a frame carried by the blended polygon, so T turns with the shape.
-    def local(tp, s):
-        o, x, y, z, length = _local_frames(s, cyclic)
-        d = tp - o
-        return np.stack([_dot(d, x), _dot(d, y), _dot(d, z)], axis=-1) / length[..., None]
-
-    coords = (1.0 - wv) * local(t0, key0) + wv * local(t1, key1)
-    o, x, y, z, length = _local_frames(plain, cyclic)
-    coords = coords * length[..., None]
-    return o + coords[..., 0:1] * x + coords[..., 1:2] * y + coords[..., 2:3] * z
-
-
-def _segment_ends(s, t_point, cls):
-    """Ends of each segment's handle line (segment j runs from point j to j+1, mod k).
-
-    E_s = T_j when joint j is G2, else handle_right[j]; E_e = T_{j+1} when joint j+1 is G2,
-    else handle_left[j+1]. ``s`` (..., k, 3, 3), ``t_point`` (..., k, 3).
-    """
-    start_g2 = cls == G2
-    end_g2 = np.roll(start_g2, -1)
-    hr = s[..., :, HANDLE_RIGHT, :]
-    hl_next = np.roll(s[..., :, HANDLE_LEFT, :], -1, axis=-2)
-    e_s = np.where(start_g2[:, None], t_point, hr)
-    e_e = np.where(end_g2[:, None], np.roll(t_point, -1, axis=-2), hl_next)
-    return e_s, e_e, start_g2, end_g2
-
-
-def _segment_ratios(s, t_point, cls):
-    """Positions of the inner handles on each segment's line, for one key: r, s (k,).
-
-    handle_right[j] = E_s + r (E_e - E_s), handle_left[j+1] = E_s + s (E_e - E_s); r = 0
-    and s = 1 at a non-G2 end (the handle is the end of the line).
-    """
-    e_s, e_e, start_g2, end_g2 = _segment_ends(s, t_point, cls)
-    hr = s[:, HANDLE_RIGHT]
-    hl_next = np.roll(s[:, HANDLE_LEFT], -1, axis=0)
-    d = e_e - e_s
-    dd = np.maximum(_dot(d, d), _TINY)
-    r = np.where(start_g2, _dot(hr - e_s, d) / dd, 0.0)
-    s_ratio = np.where(end_g2, _dot(hl_next - e_s, d) / dd, 1.0)
-    return r, s_ratio
 
 
 def _g2_split(r, s_ratio):
@@ -428,50 +468,117 @@ def _g2_split(r, s_ratio):
         return ra / (ra + rg)  # NaN only at joints that are not G2 (not used there)
 
 
-def _handle_lengths(s, cyclic):
-    pm2, pm1, p0, p1, p2 = joint_points(s, cyclic)
-    return _norm(p0 - pm1), _norm(p1 - p0)
+def _frames_rows(rows):
+    """Per-joint frame of splines as rows (..., 3, 3, k): origin co, X along the handles, Y
+    toward the neighbours' handles, Z; each (..., 3, k), and the handle span (..., k)."""
+    hl, co, hr = rows[..., 0, :, :], rows[..., 1, :, :], rows[..., 2, :, :]
+    span = hr - hl
+    length = np.maximum(_vnorm(span), _TINY)
+    x = span / length[..., None, :]
+    m = 0.5 * (np.roll(hr, 1, axis=-1) + np.roll(hl, -1, axis=-1)) - co
+    m = m - _scale(_vdot(m, x), x)
+    y = m / np.maximum(_vnorm(m), _TINY)[..., None, :]
+    return co, x, y, _vcross(x, y), length
 
 
-def _key_data(keys, cls, cyclic, t_points):
-    """What balancing needs from the keys, computed once: T points, segment ratios, handle lengths."""
-    data = {"keys": keys}
-    if np.any(cls == G2):
-        data["t_points"] = t_points
-        data["ratios"] = [_segment_ratios(key, tp, cls) for key, tp in zip(keys, data["t_points"])]
-    if np.any(cls == G1):
-        data["lengths"] = [_handle_lengths(key, cyclic) for key in keys]
-    return data
+class _Balancer:
+    """G1/G2 balancing of in-betweens of two keys (``_KeyJoints``) for joint classes ``cls``.
 
+    G2: segment j runs from point j to j + 1; its handle line ends at E_s = T_j when joint j
+    is G2 (else handle_right[j]) and at E_e = T_{j+1} when joint j+1 is G2 (else
+    handle_left[j+1]); the inner handles sit at the ratios r, s on it (r = 0, s = 1 at a
+    non-G2 end). The keys' ratios, handle lengths, T coordinates (MSI) and their own
+    balancing shifts d(0), d(1) are computed here, once.
+    """
 
-def _balanced(data, plain, w, cls, cyclic, method):
-    """The balanced splines for blended polygons ``plain`` (n, k, 3, 3) at weights w (n,)."""
-    key0, key1 = data["keys"]
-    out = plain.copy()
-    g2, g1 = cls == G2, cls == G1
-    wv = w[:, None]
-    if g2.any():
-        tps = data["t_points"]
-        (r0, s0), (r1, s1) = data["ratios"]
-        tp_t = _blend_t_points(tps[0], tps[1], key0, key1, plain, w, cyclic, method)
-        r_t, s_t = (1.0 - wv) * r0 + wv * r1, (1.0 - wv) * s0 + wv * s1
-        e_s, e_e, start_g2, end_g2 = _segment_ends(plain, tp_t, cls)
+    def __init__(self, joints0, joints1, cls, method):
+        self.method = method
+        self.g2, self.g1 = cls == G2, cls == G1
+        self.any_g2, self.any_g1 = bool(self.g2.any()), bool(self.g1.any())
+        self.end_g2 = np.roll(self.g2, -1)
+        touched = self.g2 | self.end_g2  # segments with a G2 end get new handles
+        self.touched, self.touched_left = touched, np.roll(touched, 1)
+        keys = (joints0, joints1)
+        self.keys = keys
+        if self.any_g2:
+            self.ratios = [self._ratios(j) for j in keys]
+            if method == "msi":  # T in the key's joint frames, in units of the handle span
+                self.coords = []
+                for j in keys:
+                    o, x, y, z, length = _frames_rows(j.rows)
+                    d = j.t_point - o
+                    self.coords.append(np.stack([_vdot(d, x), _vdot(d, y), _vdot(d, z)])
+                                       / length)
+        # the keys' own adjustments, subtracted again so that balancing never moves a key
+        self.shifts = []
+        for i, j in enumerate(keys):
+            r, s = self.ratios[i] if self.any_g2 else (None, None)
+            beta = j.right / np.maximum(j.left, _TINY) if self.any_g1 else None
+            self.shifts.append(self._balanced(j.rows, j.t_point, r, s, beta, j.next_hl)
+                               - j.rows)
+
+    def _ends(self, rows, t_point, next_hl):
+        e_s = np.where(self.g2, t_point, rows[..., 2, :, :])
+        e_e = np.where(self.end_g2, np.roll(t_point, -1, axis=-1), next_hl)
+        return e_s, e_e
+
+    def _ratios(self, joints):
+        """Positions r, s (k,) of one key's inner handles on its segments' handle lines."""
+        hr, hl_next = joints.rows[2], joints.next_hl
+        e_s, e_e = self._ends(joints.rows, joints.t_point, hl_next)
         d = e_e - e_s
-        touched = (start_g2 | end_g2)[:, None]  # segments with a G2 end get new handles
-        out[:, :, HANDLE_RIGHT] = np.where(touched, e_s + r_t[..., None] * d, plain[:, :, HANDLE_RIGHT])
-        hl_new = np.roll(e_s + s_t[..., None] * d, 1, axis=-2)
-        out[:, :, HANDLE_LEFT] = np.where(np.roll(touched, 1, axis=0), hl_new, plain[:, :, HANDLE_LEFT])
-        q = _g2_split(r_t, s_t)
-        hl, hr = out[:, :, HANDLE_LEFT], out[:, :, HANDLE_RIGHT]
-        out[:, :, CO] = np.where(g2[:, None], hl + q[..., None] * (hr - hl), out[:, :, CO])
-    if g1.any():
-        # (19.7.9) with (19.7.12), m = m_bar = 3: beta1 = ratio of blended handle lengths.
-        (a0, c0), (a1, c1) = data["lengths"]
-        beta = ((1.0 - wv) * c0 + wv * c1) / np.maximum((1.0 - wv) * a0 + wv * a1, _TINY)
-        hl, hr = out[:, :, HANDLE_LEFT], out[:, :, HANDLE_RIGHT]
-        p0 = (beta[..., None] * hl + hr) / (1.0 + beta[..., None])  # (19.7.11)
-        out[:, :, CO] = np.where(g1[:, None], p0, out[:, :, CO])
-    return out
+        dd = np.maximum(_vdot(d, d), _TINY)
+        r = np.where(self.g2, _vdot(hr - e_s, d) / dd, 0.0)
+        s = np.where(self.end_g2, _vdot(hl_next - e_s, d) / dd, 1.0)
+        return r, s
+
+    def _balanced(self, rows, t_point, r, s, beta, next_hl=None):
+        """Balanced splines (..., 3, 3, k) from plain ones, given T, the ratios and beta1."""
+        out = rows.copy()
+        if self.any_g2:
+            if next_hl is None:
+                next_hl = np.roll(rows[..., 0, :, :], -1, axis=-1)
+            e_s, e_e = self._ends(rows, t_point, next_hl)
+            d = e_e - e_s
+            out[..., 2, :, :] = np.where(self.touched, e_s + _scale(r, d), rows[..., 2, :, :])
+            hl_new = np.roll(e_s + _scale(s, d), 1, axis=-1)
+            out[..., 0, :, :] = np.where(self.touched_left, hl_new, rows[..., 0, :, :])
+            q = _g2_split(r, s)
+            hl, hr = out[..., 0, :, :], out[..., 2, :, :]
+            out[..., 1, :, :] = np.where(self.g2, hl + _scale(q, hr - hl), rows[..., 1, :, :])
+        if self.any_g1:
+            # (19.7.9) with (19.7.12), m = m_bar = 3: beta1 = ratio of blended handle lengths.
+            hl, hr = out[..., 0, :, :], out[..., 2, :, :]
+            p0 = (_scale(beta, hl) + hr) / (1.0 + beta)[..., None, :]  # (19.7.11)
+            out[..., 1, :, :] = np.where(self.g1, p0, out[..., 1, :, :])
+        return out
+
+    def at(self, plain_rows, w):
+        """Balanced in-betweens (n, 3, 3, k) of the plain blends (n, 3, 3, k) at weights w."""
+        wv = w[:, None]
+        (j0, j1) = self.keys
+        t_point = r = s = beta = None
+        if self.any_g2:
+            if self.method == "linear":
+                t_point = (1.0 - wv[..., None]) * j0.t_point + wv[..., None] * j1.t_point
+            else:  # MSI: T in a frame carried by the blended polygon, so T turns with the shape
+                coords = (1.0 - wv[..., None]) * self.coords[0] + wv[..., None] * self.coords[1]
+                o, x, y, z, length = _frames_rows(plain_rows)
+                coords = coords * length[:, None, :]
+                t_point = (o + _scale(coords[:, 0], x) + _scale(coords[:, 1], y)
+                           + _scale(coords[:, 2], z))
+            (r0, s0), (r1, s1) = self.ratios
+            r, s = (1.0 - wv) * r0 + wv * r1, (1.0 - wv) * s0 + wv * s1
+        if self.any_g1:
+            beta = (((1.0 - wv) * j0.right + wv * j1.right)
+                    / np.maximum((1.0 - wv) * j0.left + wv * j1.left, _TINY))
+        out = self._balanced(plain_rows, t_point, r, s, beta)
+        # Balancing adds d(t) - (1 - w) d(0) - w d(1), d = balanced - plain, with d(0), d(1)
+        # taken on the keys: nothing is added at the keys.
+        w4 = w[:, None, None, None]
+        out -= (1.0 - w4) * self.shifts[0]
+        out -= w4 * self.shifts[1]
+        return out
 
 
 def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=None,
@@ -502,18 +609,26 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
     s0 = as_bezier_spline(s0, "key 0")
     s1 = _check_pair(s0, s1)
     scalar = np.ndim(t) == 0
-    plain, w = plain_blend(s0, s1, t, cyclic=cyclic, method=method, closure=closure,
-                           blend=blend, angle_tol=angle_tol)
-    if continuity is not None:
-        cls, t_points = _classify(s0, s1, cyclic, continuity, angle_tol, curvature_tol)
-        if np.any(cls > FREE):
-            # Balancing adds d(t) - (1 - w) d(0) - w d(1), d = balanced - plain, with d(0),
-            # d(1) taken on the keys (the plain blend's ends): nothing is added at the keys.
-            data = _key_data((s0, s1), cls, cyclic, t_points)
-            n = len(w)
-            both = np.concatenate([plain, np.stack([s0, s1])])  # the keys ride along
-            shift = _balanced(data, both, np.concatenate([w, [0.0, 1.0]]), cls, cyclic,
-                              method) - both
-            wv = w[:, None, None, None]
-            plain = plain + shift[:n] - (1.0 - wv) * shift[n] - wv * shift[n + 1]
-    return plain[0] if scalar else plain
+    opts = dict(cyclic=cyclic, method=method, closure=closure, blend=blend,
+                angle_tol=angle_tol)
+    if continuity is None:
+        plain, _ = plain_blend(s0, s1, t, **opts)
+        return plain[0] if scalar else plain
+    # the keys' joints, measured once for the snap, the classes and the balancing
+    joints = [_KeyJoints(s, cyclic, angle_tol, curvature_tol, g2=continuity == "G2")
+              for s in (s0, s1)]
+    cls = _combine_classes(joints[0].classes, joints[1].classes, continuity)
+    snapped = tuple(j.snapped(s) for j, s in zip(joints, (s0, s1))) if method == "msi" else None
+    if not np.any(cls > FREE):
+        plain, _ = plain_blend(s0, s1, t, snapped=snapped, **opts)
+        return plain[0] if scalar else plain
+    if method == "linear":  # the straight line of (19.7.4), directly in rows
+        times = np.atleast_1d(np.asarray(t, dtype=np.float64))
+        w = np.atleast_1d(_blend_values(blend, times))
+        wv = w[:, None, None, None]
+        rows = (1.0 - wv) * joints[0].rows + wv * joints[1].rows
+    else:
+        plain, w = plain_blend(s0, s1, t, snapped=snapped, **opts)
+        rows = _to_rows(plain)
+    out = _from_rows(_Balancer(joints[0], joints[1], cls, method).at(rows, w))
+    return out[0] if scalar else out

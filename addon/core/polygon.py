@@ -215,8 +215,8 @@ def step_quaternions(theta, phi, twist=None, frame="osculating"):
     twist about X. With ``frame="transport"`` every step is the minimal rotation and only a
     reversal (s ~ -e1) is degenerate. Returns (q (..., 4), degenerate (...) bool).
     """
-    q, degenerate, _ = _steps(theta, phi, twist, frame)
-    return q, degenerate
+    q, degenerate = _step_rotations(theta, phi, twist, frame)
+    return np.moveaxis(q, 0, -1), degenerate
 
 
 def _step_vectors(theta, phi, frame):
@@ -233,29 +233,30 @@ def _step_vectors(theta, phi, frame):
     return sx, sy, sz, sin_turn, degenerate
 
 
-def _steps(theta, phi, twist=None, frame="osculating"):
-    """(q, degenerate, s): step_quaternions plus the unit step vectors s (..., 3)."""
+def _step_rotations(theta, phi, twist=None, frame="osculating"):
+    """(q, degenerate): step_quaternions with q as component rows (4, ...) (w, x, y, z)."""
     sx, sy, sz, sin_turn, degenerate = _step_vectors(theta, phi, frame)
-    q = np.empty(sx.shape + (4,))
+    q = np.empty((4,) + sx.shape)
     if frame == "transport":
         # minimal rotation e1 -> s: (1 + sx, 0, -sz, sy) / sqrt(2 (1 + sx)); 1 + sx taken as
         # sin^2 / (1 - sx) for backward steps, where 1 + sx would cancel
         with np.errstate(divide="ignore", invalid="ignore"):
             one_plus = np.where(sx >= 0.0, 1.0 + sx, sin_turn * sin_turn / (1.0 - sx))
             scale = 1.0 / np.sqrt(2.0 * one_plus)
-        q[..., 0] = one_plus * scale
-        q[..., 1] = 0.0
-        q[..., 2] = -sz * scale
-        q[..., 3] = sy * scale
+        np.multiply(one_plus, scale, out=q[0])
+        q[1] = 0.0
+        np.multiply(sz, scale, out=q[2])
+        np.negative(q[2], out=q[2])
+        np.multiply(sy, scale, out=q[3])
     else:
         half_beta = 0.5 * np.arctan2(sz, sy)
         half_gamma = 0.5 * np.arctan2(sin_turn, sx)
         cb, sb = np.cos(half_beta), np.sin(half_beta)
         cg, sg = np.cos(half_gamma), np.sin(half_gamma)
-        q[..., 0] = cb * cg
-        q[..., 1] = sb * cg
-        q[..., 2] = -sb * sg
-        q[..., 3] = cb * sg
+        q[0] = cb * cg
+        q[1] = sb * cg
+        q[2] = -sb * sg
+        q[3] = cb * sg
     if degenerate.any():
         # [R_z(pi) if reversal] * minimal(e1 -> u) * R_x(twist), only where needed
         tw = np.zeros(degenerate.sum()) if twist is None else np.broadcast_to(
@@ -268,10 +269,64 @@ def _steps(theta, phi, twist=None, frame="osculating"):
         twist_q = np.stack([np.cos(0.5 * tw), np.sin(0.5 * tw),
                             np.zeros_like(tw), np.zeros_like(tw)], axis=-1)
         deg_q = fr.quat_mul(minimal, twist_q)
-        q[degenerate] = np.where(flip[:, None], fr.quat_mul(_QUAT_HALF_TURN_Z, deg_q), deg_q)
-    s = np.empty(q.shape[:-1] + (3,))
-    s[..., 0], s[..., 1], s[..., 2] = sx, sy, sz
-    return q, degenerate, s
+        deg_q = np.where(flip[:, None], fr.quat_mul(_QUAT_HALF_TURN_Z, deg_q), deg_q)
+        q[:, degenerate] = deg_q.T
+    return q, degenerate
+
+
+#: Block length of ``_prefix_rotations``: long enough that the Python steps are few, short
+#: enough that the per-step rows of all blocks (n / block values) stay in cache.
+PREFIX_BLOCK = 64
+
+
+def _quat_mul_rows(a, b, out=None):
+    """Hamilton products of quaternions given as component rows (4, ...), broadcasting."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    if out is None:
+        out = np.empty((4,) + np.broadcast_shapes(aw.shape, bw.shape))
+    w = aw * bw - ax * bx - ay * by - az * bz
+    x = aw * bx + ax * bw + ay * bz - az * by
+    y = aw * by - ax * bz + ay * bw + az * bx
+    out[3] = aw * bz + ax * by - ay * bx + az * bw
+    out[0], out[1], out[2] = w, x, y
+    return out
+
+
+def _prefix_rotations(q, block=PREFIX_BLOCK):
+    """Inclusive prefix products along the last axis of quaternions as rows (4, T, n).
+
+    The same blocked scan as ``frames.quat_prefix_product``, on contiguous component rows:
+    the chains are cut into blocks of ``block`` steps laid out step-major (4, block, T,
+    blocks), all blocks are scanned at once, the block totals are scanned recursively and
+    each block is multiplied by the product of the blocks before it. Returns (4, T, n),
+    normalized.
+    """
+    _, T, n = q.shape
+    nb = -(-n // block)
+    if nb <= 1:
+        scan = np.moveaxis(q, 2, 1).copy()  # (4, n, T)
+    else:
+        padded = np.empty((4, T, nb * block))
+        padded[:, :, :n] = q
+        padded[:, :, n:] = 0.0
+        padded[0, :, n:] = 1.0
+        scan = np.ascontiguousarray(padded.reshape(4, T, nb, block).transpose(0, 3, 1, 2))
+    steps = scan.shape[1]
+    for k in range(1, steps):
+        _quat_mul_rows(scan[:, k - 1], scan[:, k], out=scan[:, k])
+    if nb <= 1:
+        out = np.moveaxis(scan, 1, 2)
+    else:
+        before = np.empty((4, T, nb))
+        before[:, :, 0] = 0.0
+        before[0, :, 0] = 1.0
+        before[:, :, 1:] = _prefix_rotations(scan[:, -1, :, :-1], block)
+        _quat_mul_rows(before[:, None], scan, out=scan)
+        out = scan.transpose(0, 2, 3, 1).reshape(4, T, nb * block)[:, :, :n]
+    w, x, y, z = out
+    norm = np.sqrt(w * w + x * x + y * y + z * z)
+    return out / norm
 
 
 def _cross(a, b):
@@ -664,16 +719,22 @@ def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport", frame
     else:
         phi = np.atleast_2d(np.asarray(phi, dtype=np.float64))
         tw = None if twist is None else np.atleast_2d(np.asarray(twist, dtype=np.float64))
-        q_steps, _, s = _steps(theta, phi, tw, frame)  # (T, m - 1, 4), (T, m - 1, 3)
-        q = np.empty((T, m, 4))
-        q[:, 0] = _QUAT_ONE
+        q_steps, _ = _step_rotations(theta, phi, tw, frame)  # (4, T, m - 1)
+        q = np.empty((4, T, m))  # F_2 .. F_{m+1} as component rows; F_2 = identity
+        q[:, :, 0] = _QUAT_ONE[:, None]
         if m > 1:
-            # the prefix product runs along the chain (axis 0 of the scan)
-            q[:, 1:] = np.swapaxes(fr.quat_prefix_product(np.swapaxes(q_steps, 0, 1)), 0, 1)
-        d = np.empty((T, m, 3))
-        d[:, 0] = (1.0, 0.0, 0.0)
-        d[:, 1:] = _rotate(q[:, :-1], s)
-        frames = fr.matrix_from_quat(q if frame_index is None else q[:, frame_index])
+            q[:, :, 1:] = _prefix_rotations(q_steps)
+        # d_k = F_k e1 (Q(s) e1 = s, so F_{k+1} e1 = F_k s_k): the frames' first columns
+        w, x, y, z = q
+        points = np.zeros((T, m + 1, 3))
+        np.cumsum(rho * (1.0 - 2.0 * (y * y + z * z)), axis=1, out=points[:, 1:, 0])
+        np.cumsum(rho * (2.0 * (x * y + w * z)), axis=1, out=points[:, 1:, 1])
+        np.cumsum(rho * (2.0 * (x * z - w * y)), axis=1, out=points[:, 1:, 2])
+        q_aos = np.moveaxis(q, 0, -1)
+        frames = fr.matrix_from_quat(q_aos if frame_index is None else q_aos[:, frame_index])
+        if single:
+            return points[0], frames[0]
+        return points, frames
     points = np.zeros((T, m + 1, d.shape[-1]))
     np.cumsum(rho[..., None] * d, axis=1, out=points[:, 1:])
     if single:
