@@ -443,12 +443,15 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     b_first = b_ptr[:-1].astype(idx)
     b_count = np.diff(b_ptr).astype(idx)
     # the candidates in blocks of D (small arrays: cached, and no fresh pages per call)
-    parts = []
-    for lo in range(0, n, MARCH_BLOCK):
-        j0, j1 = b_ptr[lo], b_ptr[min(lo + MARCH_BLOCK, n)]
-        if j1 > j0:
-            parts.append(_best_frames(bd[j0:j1], bc[j0:j1], bc, b_first, b_count, q_ptr, q_inc,
-                                      nxt_of, prv_of, quality, n, idx))
+    # (independent blocks: on two threads when large)
+    spans = [(b_ptr[lo], b_ptr[min(lo + MARCH_BLOCK, n)]) for lo in range(0, n, MARCH_BLOCK)]
+
+    def block(span):
+        j0, j1 = span
+        return _best_frames(bd[j0:j1], bc[j0:j1], bc, b_first, b_count, q_ptr, q_inc,
+                            nxt_of, prv_of, quality, n, idx)
+
+    parts = parallel.map_tasks(block, [s for s in spans if s[1] > s[0]], size=bd.size)
     d = np.concatenate([part[0] for part in parts])
     inc = np.concatenate([part[1] for part in parts])
     flip = np.concatenate([part[2] for part in parts])
