@@ -165,12 +165,9 @@ def _fan(flat, sizes):
     k = int(sizes[0])
     if np.all(sizes == k):  # one face size (all triangles, all quads): columns of the rows
         rows = flat.reshape(-1, k)
-        tris = np.empty((rows.shape[0], k - 2, 3), dtype=np.int64)  # written column by column
-        for i in range(1, k - 1):
-            tris[:, i - 1, 0] = rows[:, 0]
-            tris[:, i - 1, 1] = rows[:, i]
-            tris[:, i - 1, 2] = rows[:, i + 1]
-        return tris.reshape(-1, 3), np.repeat(np.arange(rows.shape[0], dtype=np.int64), k - 2)
+        corners = np.array([[0, i, i + 1] for i in range(1, k - 1)]).reshape(-1)
+        tris = rows.take(corners, axis=1).reshape(-1, 3)  # C order (fancy indexing is not)
+        return tris, np.repeat(np.arange(rows.shape[0], dtype=np.int64), k - 2)
     n_tri = sizes - 2
     tri_face = np.repeat(np.arange(sizes.size, dtype=np.int64), n_tri)
     starts = np.concatenate(([0], np.cumsum(sizes)[:-1])).astype(np.int64)
