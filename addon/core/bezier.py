@@ -371,7 +371,7 @@ PLANAR_REL = 1e-9
 def common_plane(p0, p1):
     """(origin (3,), axes (2, 3)) of a plane holding both point sets (n, 3), or None."""
     pts = np.concatenate([p0, p1])
-    origin = pts.mean(axis=0)
+    origin = np.ones(len(pts)) @ pts / len(pts)  # the mean (a matrix product: no slow axis-0 sum)
     centred = pts - origin
     # cheap early out for clearly non-planar keys: the eigenvalues of the 3 x 3 scatter
     # matrix are the squared singular values up to ~1e-16 of the largest, so a ratio above

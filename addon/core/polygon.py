@@ -489,11 +489,15 @@ def _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first, frame_i
     e^{i beta}, not of quaternions.
 
     The axis of a step turning by less than FRAME_SIN is rounding noise (not even
-    perpendicular to the edges), so such a step keeps the axis of the last step before it
+    perpendicular to the edges), so such a step keeps the axis b of the last step before it
     (the first one's for leading steps; the rotation it skips moves that axis by far less
-    than rounding once projected), and its turn is measured as (Y_k, Z_k) . (d_{k+1} - d_k)
-    in the frame rebuilt from that axis. Returns ((sx, sy, sz) rows, anchor frame
-    F_{frame_index + 2}); None when no step turns (the caller's general path handles it).
+    than rounding once projected), and its turn is measured in the frame that axis gives:
+    with Y = cos beta b - sin beta n, Z = sin beta b + cos beta n (n = d_k x b) and
+    n . (d_{k+1} - d_k) = -b . (d_k x d_{k+1}), s_y = cos beta (b . delta) + sin beta (b . c),
+    s_z = sin beta (b . delta) - cos beta (b . c) (delta = d_{k+1} - d_k, c = d_k x d_{k+1};
+    for a regular step these are the formulas above). Returns ((sx, sy, sz) rows, anchor
+    frame F_{frame_index + 2}); None when no step turns (the caller's general path handles
+    it).
     """
     turning = sin_turn > FRAME_SIN
     if not turning.any():
@@ -506,7 +510,7 @@ def _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first, frame_i
         src = np.where(turning, np.arange(len(sin_turn)), -1)
         np.maximum.accumulate(src, out=src)
         src[src < 0] = np.argmax(turning)
-        axis = axis[:, src]
+        axis[:, small] = axis[:, src[small]]
     ux, uy, uz = axis[:, :-1]
     vx, vy, vz = axis[:, 1:]
     xx, xy, xz = rows[:, 1:-1]
@@ -521,11 +525,12 @@ def _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first, frame_i
     cos_beta, sin_beta = turn.real, turn.imag
     sy, sz = sin_turn * sin_beta, -sin_turn * cos_beta
     if small is not None:
-        d_k = rows[:, small]
-        y_k, z_k = _frame_yz(d_k, axis[:, small], cos_beta[small], sin_beta[small])
-        step = rows[:, small + 1] - d_k
-        sy[small] = _dot_rows(y_k, step)
-        sz[small] = _dot_rows(z_k, step)
+        b = axis[:, small]
+        along = _dot_rows(b, rows[:, small + 1] - rows[:, small])
+        across = _dot_rows(b, cross_rows[:, small])
+        cb, sb = cos_beta[small], sin_beta[small]
+        sy[small] = cb * along + sb * across
+        sz[small] = sb * along - cb * across
     steps = (cos_turn, sy, sz)
     if frame_index == 0:
         return steps, first
@@ -1122,12 +1127,21 @@ class PolylineBlender:
         n = a0.shape[0]
         chains = chains[:, :n]  # a closed chain repeats its start point at the end
         order = c0.order[:n]
-        placed = anc.place(
-            chains, self.mode, f, canon_point=chains[:, c0.anchor_vertex],
-            canon_frame=anchor_frame,
-            key0=(c0.anchor_point, c0.anchor_frame, a0[order]),
-            key1=(c1.anchor_point, c1.anchor_frame, a1[order]),
-        )
+        canon_point = chains[:, c0.anchor_vertex]
+        if self.mode == "fit":
+            placed = anc.place(
+                chains, self.mode, f, canon_point=canon_point, canon_frame=anchor_frame,
+                key0=(c0.anchor_point, c0.anchor_frame, a0[order]),
+                key1=(c1.anchor_point, c1.anchor_frame, a1[order]),
+            )
+        else:  # anc.place's rigid motion, as one matrix product per time
+            to_point, to_frame = anc.anchor_targets(self.mode, c0.anchor_point, c0.anchor_frame,
+                                                    c1.anchor_point, c1.anchor_frame, f)
+            rot = to_frame @ np.swapaxes(anchor_frame, -1, -2)
+            shift = to_point - np.einsum("tij,tj->ti", rot, canon_point)
+            placed = chains @ np.swapaxes(rot, -1, -2) + shift[:, None, :]
+        if not self.closed:  # an open chain is in vertex order already
+            return placed[0] if t_arr.ndim == 0 else placed
         out = np.empty((len(f), n, a0.shape[1]))
         out[:, order] = placed
         return out[0] if t_arr.ndim == 0 else out
