@@ -10,6 +10,7 @@ second key bent by 270 degrees into a cylinder-like roll. Columns (best of ``--r
 * ``plan``: the traversal (topology + parent choice from both keys);
 * ``codes``: the intrinsic sets of both keys under a given plan (``marching.encode`` x 2);
 * ``encode``: ``MeshBlender`` construction (triangulation, plan, both intrinsic sets), closure off;
+  ``1 thread``: the same with ``core.parallel`` off (INTRINSIC_MORPH_THREADS=1);
 * ``at``: one in-between ``.at(0.5)`` (interpolate, decode by levels, anchor placement);
 * ``linear``: the straight-line in-between, the baseline; ``ratio`` = at / linear;
 * ``peak MB``: tracemalloc peak of encode and of one in-between.
@@ -21,6 +22,7 @@ Writes ``out/bench/mesh.json``. Targets: encode of 10^6 vertices < 3 s; one in-b
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -32,7 +34,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
-from addon.core import MeshBlender, marching  # noqa: E402
+from addon.core import MeshBlender, marching, parallel  # noqa: E402
 from addon.core.topology import triangulate  # noqa: E402
 from tests.bench.timing import best_of_with_result  # noqa: E402
 
@@ -52,6 +54,20 @@ def bent_grid(n_vertices, angle=np.radians(270.0)):
     return v0, v1, quads
 
 
+@contextlib.contextmanager
+def single_thread():
+    """``core.parallel`` off (INTRINSIC_MORPH_THREADS=1) inside the block."""
+    old = os.environ.get("INTRINSIC_MORPH_THREADS")
+    os.environ["INTRINSIC_MORPH_THREADS"] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["INTRINSIC_MORPH_THREADS"]
+        else:
+            os.environ["INTRINSIC_MORPH_THREADS"] = old
+
+
 def peak_mb(fn):
     tracemalloc.start()
     fn()
@@ -69,11 +85,13 @@ def main(argv=None):
     for size in args.sizes:
         v0, v1, quads = bent_grid(int(size))
         n = len(v0)
-        repeat = max(1, args.repeat if n <= 2e5 else 1)
+        repeat = max(1, args.repeat)
         tris, _ = triangulate(quads, n)
         t_plan, plan = best_of_with_result(lambda: marching.plan_mesh(n, tris, keys=(v0, v1)), repeat)
         t_codes, _ = best_of_with_result(lambda: (marching.encode(plan, v0), marching.encode(plan, v1)), repeat)
         t_enc, mb = best_of_with_result(lambda: MeshBlender(v0, v1, quads, closure=False), repeat)
+        with single_thread():
+            t_enc1, _ = best_of_with_result(lambda: MeshBlender(v0, v1, quads, closure=False), repeat)
         mb.at(0.5)  # warm the workspace buffers, as a preview does after its first frame
         t_at, _ = best_of_with_result(lambda: mb.at(0.5), max(repeat, 5))
         lin = MeshBlender(v0, v1, quads, method="linear", closure=False)
@@ -82,17 +100,22 @@ def main(argv=None):
         mem_at = peak_mb(lambda: mb.at(0.5))
         rows.append({
             "vertices": n, "triangles": int(len(tris)), "levels": int(mb.plan.n_levels),
-            "plan_s": t_plan, "codes_s": t_codes, "encode_s": t_enc, "at_s": t_at, "linear_s": t_lin,
+            "plan_s": t_plan, "codes_s": t_codes, "encode_s": t_enc, "encode_1_thread_s": t_enc1,
+            "threads": parallel.thread_count(), "at_s": t_at, "linear_s": t_lin,
             "at_over_linear": t_at / t_lin, "peak_encode_mb": mem_enc, "peak_at_mb": mem_at,
         })
-    header = (f"{'vertices':>9} {'levels':>6} {'plan s':>8} {'codes s':>8} {'encode s':>9} {'at ms':>8} "
-              f"{'linear ms':>9} {'ratio':>7} {'peak enc MB':>11} {'peak at MB':>10}")
+    header = (f"{'vertices':>9} {'levels':>6} {'plan s':>8} {'codes s':>8} {'encode s':>9} "
+              f"{'1 thread':>8} {'at ms':>8} {'linear ms':>9} {'ratio':>7} {'peak enc MB':>11} "
+              f"{'peak at MB':>10}")
     print(header)
     for r in rows:
-        print(f"{r['vertices']:>9} {r['levels']:>6} {r['plan_s']:>8.3f} {r['codes_s']:>8.3f} {r['encode_s']:>9.3f} "
-              f"{r['at_s'] * 1e3:>8.1f} {r['linear_s'] * 1e3:>9.2f} {r['at_over_linear']:>7.0f} "
+        print(f"{r['vertices']:>9} {r['levels']:>6} {r['plan_s']:>8.3f} {r['codes_s']:>8.3f} "
+              f"{r['encode_s']:>9.3f} {r['encode_1_thread_s']:>8.3f} {r['at_s'] * 1e3:>8.1f} "
+              f"{r['linear_s'] * 1e3:>9.2f} {r['at_over_linear']:>7.0f} "
               f"{r['peak_encode_mb']:>11.0f} {r['peak_at_mb']:>10.0f}")
     targets = {"encode_1e6_s": 3.0, "at_1e5_ms": 30.0}
+    print(f"threads: {parallel.thread_count()} (core.parallel; '1 thread' is the same build with "
+          "INTRINSIC_MORPH_THREADS=1)")
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     print(f"load average (1, 5, 15 min): {load}  (the machine is shared: compare ratios)")
     out = ROOT / "out" / "bench"
