@@ -368,17 +368,38 @@ def _blend_values(blend, t):
 PLANAR_REL = 1e-9
 
 
+#: Rows per block of the scatter matrix in ``common_plane`` (small temporaries stay cached).
+SCATTER_BLOCK = 8192
+
+
+def _scatter(point_sets):
+    """Mean (3,) and scatter matrix sum (p - mean)(p - mean)^T (3, 3) of point sets (n, 3).
+
+    Summed in blocks about the first point (so the mean's correction cancels nothing), no
+    copy of all points is made."""
+    ref = point_sets[0][0]
+    total, count = np.zeros(3), 0
+    scatter = np.zeros((3, 3))
+    for pts in point_sets:
+        for i in range(0, len(pts), SCATTER_BLOCK):  # blocks, not points
+            block = pts[i:i + SCATTER_BLOCK] - ref
+            total += block.sum(axis=0)
+            scatter += block.T @ block
+        count += len(pts)
+    offset = total / count
+    return ref + offset, scatter - count * np.outer(offset, offset)
+
+
 def common_plane(p0, p1):
     """(origin (3,), axes (2, 3)) of a plane holding both point sets (n, 3), or None."""
-    pts = np.concatenate([p0, p1])
-    origin = np.ones(len(pts)) @ pts / len(pts)  # the mean (a matrix product: no slow axis-0 sum)
-    centred = pts - origin
+    origin, scatter = _scatter((p0, p1))
     # cheap early out for clearly non-planar keys: the eigenvalues of the 3 x 3 scatter
     # matrix are the squared singular values up to ~1e-16 of the largest, so a ratio above
     # 1e-8 means sv[2] / sv[0] > ~1e-4, far above PLANAR_REL (same decision, no SVD)
-    ev = np.linalg.eigvalsh(centred.T @ centred)
+    ev = np.linalg.eigvalsh(scatter)
     if ev[0] > 1e-8 * max(float(ev[2]), _TINY):
         return None
+    centred = np.concatenate([p0, p1]) - origin
     _, sv, vt = np.linalg.svd(centred, full_matrices=False)
     size = max(float(sv[0]), _TINY)  # singular values: rms spread along each axis
     if sv[2] > PLANAR_REL * size or sv[1] <= PLANAR_REL * size:

@@ -510,7 +510,7 @@ def _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first, frame_i
         src = np.where(turning, np.arange(len(sin_turn)), -1)
         np.maximum.accumulate(src, out=src)
         src[src < 0] = np.argmax(turning)
-        axis[:, small] = axis[:, src[small]]
+        axis[:, small] = np.take(axis, src[small], axis=1)  # (np.take: fast fancy rows)
     ux, uy, uz = axis[:, :-1]
     vx, vy, vz = axis[:, 1:]
     xx, xy, xz = rows[:, 1:-1]
@@ -525,9 +525,9 @@ def _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first, frame_i
     cos_beta, sin_beta = turn.real, turn.imag
     sy, sz = sin_turn * sin_beta, -sin_turn * cos_beta
     if small is not None:
-        b = axis[:, small]
-        along = _dot_rows(b, rows[:, small + 1] - rows[:, small])
-        across = _dot_rows(b, cross_rows[:, small])
+        b = np.take(axis, small, axis=1)
+        along = _dot_rows(b, np.take(rows, small + 1, axis=1) - np.take(rows, small, axis=1))
+        across = _dot_rows(b, np.take(cross_rows, small, axis=1))
         cb, sb = cos_beta[small], sin_beta[small]
         sy[small] = cb * along + sb * across
         sz[small] = sb * along - cb * across
