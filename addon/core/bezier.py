@@ -248,8 +248,7 @@ class _KeyJoints:
         d = hr - hl
         q = _vdot(co - hl, d) / np.maximum(_vdot(d, d), _TINY)
         out = s.copy()
-        close = np.flatnonzero(self.close)
-        out[close, CO] = (hl[:, close] + q[close] * d[:, close]).T
+        out[:, CO] = np.where(self.close, hl + q * d, co).T
         return out
 
 

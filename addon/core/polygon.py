@@ -315,18 +315,20 @@ def _prefix_rotations(q, block=PREFIX_BLOCK):
     steps = scan.shape[1]
     for k in range(1, steps):
         _quat_mul_rows(scan[:, k - 1], scan[:, k], out=scan[:, k])
-    if nb <= 1:
-        out = np.moveaxis(scan, 1, 2)
-    else:
+    if nb > 1:
         before = np.empty((4, T, nb))
         before[:, :, 0] = 0.0
         before[0, :, 0] = 1.0
         before[:, :, 1:] = _prefix_rotations(scan[:, -1, :, :-1], block)
-        _quat_mul_rows(before[:, None], scan, out=scan)
-        out = scan.transpose(0, 2, 3, 1).reshape(4, T, nb * block)[:, :, :n]
-    w, x, y, z = out
-    norm = np.sqrt(w * w + x * x + y * y + z * z)
-    return out / norm
+    for k in range(steps):  # step by step: the rows stay in cache
+        row = scan[:, k]
+        if nb > 1:
+            _quat_mul_rows(before, row, out=row)
+        w, x, y, z = row
+        row /= np.sqrt(w * w + x * x + y * y + z * z)
+    if nb <= 1:
+        return np.moveaxis(scan, 1, 2)
+    return scan.transpose(0, 2, 3, 1).reshape(4, T, nb * block)[:, :, :n]
 
 
 def _cross(a, b):
@@ -841,6 +843,15 @@ def _close_chains(points, size, times, order=None):
 def _interpolate_angle(a0, a1, f):
     """(1 - f) a0 + f a1 along the shorter signed difference, exact at both ends."""
     delta = anc.wrap_angle(a1 - a0)
+    f = np.asarray(f, dtype=np.float64)
+    if f.ndim == 2 and f.shape[1] == 1:  # one blend value per row: one formula per row
+        out = np.empty(f.shape[:1] + delta.shape)
+        for row, fi in zip(out, f[:, 0]):  # times, not points
+            if fi < 0.5:
+                np.add(a0, fi * delta, out=row)
+            else:
+                np.subtract(a1, (1.0 - fi) * delta, out=row)
+        return out
     return np.where(f < 0.5, a0 + f * delta, a1 - (1.0 - f) * delta)
 
 
