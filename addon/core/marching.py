@@ -215,9 +215,10 @@ def _csr(rows, cols, n):
     return indptr, cols[order]
 
 
-def _gather(indptr, indices, nodes):
-    """(source, neighbour) pairs of the CSR rows of ``nodes``, concatenated."""
-    starts = indptr[nodes]
+def _gather(indptr, indices, nodes, skip=0):
+    """(source, neighbour) pairs of the CSR rows of ``nodes``, concatenated; ``skip``: leave
+    out the first entries of each row (those in the neighbour table)."""
+    starts = indptr[nodes] + skip
     counts = indptr[nodes + 1] - starts
     total = int(counts.sum())
     if total == 0:
@@ -227,25 +228,45 @@ def _gather(indptr, indices, nodes):
     return np.repeat(nodes, counts), indices[offsets + np.arange(total, dtype=np.int64)]
 
 
-#: Widest neighbour table for the BFS (vertices of higher degree: the CSR gather instead).
+#: Width of the neighbour table of the BFS: rows of higher degree keep the rest of their
+#: neighbours in the CSR (gathered for the few such vertices of a frontier).
 TABLE_MAX_DEGREE = 12
+
+#: Without a table when more than this fraction of the vertices has a higher degree.
+TABLE_MAX_WIDE_SHARE = 1.0 / 16.0
+
+
+@dataclass(frozen=True)
+class NeighbourTable:
+    """The vertex graph's first ``width`` neighbours per row, padded with the sentinel n
+    (row n: all sentinel); ``wide`` flags rows with more (None: there are none)."""
+
+    rows: np.ndarray  # (n + 1, width) int32
+    wide: object  # (n + 1,) bool or None
+
+    @property
+    def width(self):
+        return self.rows.shape[1]
 
 
 def _neighbour_table(indptr, indices, n):
-    """Neighbours as a padded (n + 1, W) int32 table (padding and row n: the sentinel n),
-    or None if the widest row is wider than ``TABLE_MAX_DEGREE``: one gather per BFS
-    level instead of the CSR expansion's half dozen calls."""
+    """``NeighbourTable`` of the CSR graph, or None (too many wide rows, or too many
+    vertices for int32): one gather per BFS level instead of the CSR expansion's half
+    dozen calls."""
     counts = np.diff(indptr)
-    width = int(counts.max(initial=0))
-    if width > TABLE_MAX_DEGREE or n >= 2**31 - 1:
+    width = max(1, min(int(counts.max(initial=0)), TABLE_MAX_DEGREE))
+    wide = counts > width
+    n_wide = int(np.count_nonzero(wide))
+    if n >= 2**31 - 1 or n_wide > TABLE_MAX_WIDE_SHARE * n:
         return None
-    width = max(width, 1)
     table = np.full((n + 1, width), n, dtype=np.int32)
-    # flat slot of CSR entry j of row r: r * width + (j - indptr[r]), one repeat + one add
-    slot = np.repeat(np.arange(n, dtype=np.int64) * width - indptr[:-1], counts)
-    slot += np.arange(indices.size, dtype=np.int64)
-    table.reshape(-1)[slot] = indices
-    return table
+    # flat slot of CSR entry j of row r: r * width + (j - indptr[r]), for the first `width`
+    in_table = np.minimum(counts, width)
+    first = np.repeat(indptr[:-1], in_table)  # CSR position of each row's first entry
+    rank = np.arange(first.size, dtype=np.int64) - np.repeat(np.cumsum(in_table) - in_table, in_table)
+    rows = np.repeat(np.arange(n, dtype=np.int64), in_table)
+    table.reshape(-1)[rows * width + rank] = indices[first + rank]
+    return NeighbourTable(table, np.append(wide, False) if n_wide else None)
 
 
 def _bfs(indptr, indices, sources, n, table=None):
@@ -264,7 +285,11 @@ def _bfs(indptr, indices, sources, n, table=None):
     while frontier.size:
         # take(): a third faster than fancy indexing for these gathers
         if table is not None:
-            nbr = table.take(frontier, axis=0).ravel()
+            nbr = table.rows.take(frontier, axis=0).ravel()
+            if table.wide is not None:  # the rest of the wide rows, from the CSR
+                wide = frontier[table.wide.take(frontier)]
+                if wide.size:
+                    nbr = np.concatenate([nbr, _gather(indptr, indices, wide, table.width)[1]])
         else:
             nbr = _gather(indptr, indices, frontier)[1]
         nbr = nbr[dist.take(nbr) < 0]
@@ -286,29 +311,37 @@ def _first_per_group(sorted_items, group_of_sorted):
 
 def _centres(v_ptr, v_idx, labels, members, n, table=None, first=None):
     """Approximate graph centre of each component (the components of ``members``).
-    ``first``: the first sweep's distances (from the lowest member of each component), if
-    already at hand."""
+    ``first``: the BFS distances from ``members[0]`` (the lowest member), if at hand."""
     group = labels
-    single = np.unique(group[members]).size == 1
+    member_group = group[members]
+    single = bool((member_group == member_group[0]).all())
+    # members grouped by component, ascending inside each (one sort, before the sweeps)
+    by_group = members if single else members[np.argsort(member_group, kind="stable")]
 
     def pick(score_keys):
         """Per component, the member with the smallest keys (last key first), lowest index
-        on ties. One component (the common case): a few argmin passes, no sort."""
-        if single:
-            cand = members
-            for key in reversed(score_keys):
-                vals = key[cand]
+        on ties: a few passes keeping each component's minima, no sort."""
+        cand = by_group
+        for key in reversed(score_keys):
+            vals = key[cand]
+            if single:
                 cand = cand[vals == vals.min()]
-            return cand[:1]
-        c = members[np.lexsort((members,) + tuple(k[members] for k in score_keys) + (group[members],))]
-        return c[_first_per_group(c, group[c])]
+                continue
+            starts = np.flatnonzero(_first_per_group(cand, group[cand]))
+            low = np.minimum.reduceat(vals, starts)
+            cand = cand[vals == np.repeat(low, np.diff(np.append(starts, cand.size)))]
+        return cand[:1] if single else cand[_first_per_group(cand, group[cand])]
 
     source = pick(())  # lowest vertex of each component
     nearest = np.full(n, np.iinfo(np.int64).max, dtype=np.int64)
     ecc = np.zeros(n, dtype=np.int64)
     spread = np.zeros(n, dtype=np.float64)
     for sweep in range(CENTRE_SWEEPS):
-        d = first if sweep == 0 and first is not None else _bfs(v_ptr, v_idx, source, n, table)
+        if sweep == 0 and first is not None:  # members[0]'s part is done: the others only
+            rest = source[source != members[0]]
+            d = first if not rest.size else np.maximum(first, _bfs(v_ptr, v_idx, rest, n, table))
+        else:
+            d = _bfs(v_ptr, v_idx, source, n, table)
         nearest = np.minimum(nearest, d)
         ecc = np.maximum(ecc, d)
         spread += d.astype(np.float64) ** 2
@@ -390,7 +423,7 @@ def _joint_quality(keys, tris):
 def _vertex_graph(tris, n, in_tri):
     """The vertex graph of the triangles: CSR (v_ptr, v_idx), its neighbour table (or
     None), component labels, and the BFS distances from the lowest vertex in a triangle
-    (None if the graph has several components: they were labelled by union-find)."""
+    (-1 outside its component)."""
     lo, hi = _tri_edges(tris, n)
     v_ptr, v_idx = _neighbour_csr(lo, hi, n)
     table = _neighbour_table(v_ptr, v_idx, n)
@@ -399,7 +432,7 @@ def _vertex_graph(tris, n, in_tri):
     if (first[members] >= 0).all():  # one component (the common case): no union-find
         return v_ptr, v_idx, table, np.zeros(n, dtype=np.int64), first
     _, labels = connected_components(n, np.stack([lo, hi], axis=1))
-    return v_ptr, v_idx, table, labels, None
+    return v_ptr, v_idx, table, labels, first
 
 
 def _march(tris, quality, roots, level, v_ptr, v_idx, n):
