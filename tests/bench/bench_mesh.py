@@ -11,6 +11,8 @@ second key bent by 270 degrees into a cylinder-like roll. Columns (best of ``--r
 * ``codes``: the intrinsic sets of both keys under a given plan (``marching.encode`` x 2);
 * ``encode``: ``MeshBlender`` construction (triangulation, plan, both intrinsic sets), closure off;
   ``1 thread``: the same with ``core.parallel`` off (INTRINSIC_MORPH_THREADS=1);
+  ``1st call``: the first construction at this size, timed once (fresh memory pages: what a
+  first bake in a new process pays; the other columns are best of ``--repeat``);
 * ``at``: one in-between ``.at(0.5)`` (interpolate, decode by levels, anchor placement);
 * ``linear``: the straight-line in-between, the baseline; ``ratio`` = at / linear;
 * ``peak MB``: tracemalloc peak of encode and of one in-between.
@@ -87,6 +89,7 @@ def main(argv=None):
         n = len(v0)
         repeat = max(1, args.repeat)
         tris, _ = triangulate(quads, n)
+        t_first, _ = best_of_with_result(lambda: MeshBlender(v0, v1, quads, closure=False), 1)
         t_plan, plan = best_of_with_result(lambda: marching.plan_mesh(n, tris, keys=(v0, v1)), repeat)
         t_codes, _ = best_of_with_result(lambda: (marching.encode(plan, v0), marching.encode(plan, v1)), repeat)
         t_enc, mb = best_of_with_result(lambda: MeshBlender(v0, v1, quads, closure=False), repeat)
@@ -101,16 +104,18 @@ def main(argv=None):
         rows.append({
             "vertices": n, "triangles": int(len(tris)), "levels": int(mb.plan.n_levels),
             "plan_s": t_plan, "codes_s": t_codes, "encode_s": t_enc, "encode_1_thread_s": t_enc1,
+            "encode_first_call_s": t_first,
             "threads": parallel.thread_count(), "at_s": t_at, "linear_s": t_lin,
             "at_over_linear": t_at / t_lin, "peak_encode_mb": mem_enc, "peak_at_mb": mem_at,
         })
     header = (f"{'vertices':>9} {'levels':>6} {'plan s':>8} {'codes s':>8} {'encode s':>9} "
-              f"{'1 thread':>8} {'at ms':>8} {'linear ms':>9} {'ratio':>7} {'peak enc MB':>11} "
+              f"{'1 thread':>8} {'1st call':>8} {'at ms':>8} {'linear ms':>9} {'ratio':>7} {'peak enc MB':>11} "
               f"{'peak at MB':>10}")
     print(header)
     for r in rows:
         print(f"{r['vertices']:>9} {r['levels']:>6} {r['plan_s']:>8.3f} {r['codes_s']:>8.3f} "
-              f"{r['encode_s']:>9.3f} {r['encode_1_thread_s']:>8.3f} {r['at_s'] * 1e3:>8.1f} "
+              f"{r['encode_s']:>9.3f} {r['encode_1_thread_s']:>8.3f} {r['encode_first_call_s']:>8.3f} "
+              f"{r['at_s'] * 1e3:>8.1f} "
               f"{r['linear_s'] * 1e3:>9.2f} {r['at_over_linear']:>7.0f} "
               f"{r['peak_encode_mb']:>11.0f} {r['peak_at_mb']:>10.0f}")
     targets = {"encode_1e6_s": 3.0, "at_1e5_ms": 30.0}
