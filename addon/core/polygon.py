@@ -478,13 +478,39 @@ def _decided_reversals(theta, phi, steps):
     return decided
 
 
-def _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first, frame_index):
-    """Transport steps of unit directions without building the frames, or None.
+#: Steps per block of the direct transport encode: rows of this length stay in cache.
+ENCODE_BLOCK = 16384
 
-    ``rows`` (3, m): the directions d_k as coordinate rows; ``sin_turn``, ``cos_turn``,
-    ``cross_rows`` (m - 1,): |d_k x d_{k+1}|, d_k . d_{k+1}, d_k x d_{k+1}; ``first``: F_2.
-    The minimal rotation of step k turns about b_k = unit(d_k x d_{k+1}), so b_k has the
-    same coordinates (0, cos beta_k, sin beta_k) in F_k and in F_{k+1}, the step is
+
+def _edge_rows(chain, size):
+    """(rho (m,), unit directions as coordinate rows (3, m)) of a 3-D chain (m + 1, 3), or
+    None if an edge is a repeated vertex (``chain_edges`` then resolves it). The same values
+    as ``chain_edges``, computed block by block."""
+    m = len(chain) - 1
+    rho, rows = np.empty(m), np.empty((3, m))
+    edges = np.empty((3, min(m, ENCODE_BLOCK)))
+    for i in range(0, m, ENCODE_BLOCK):  # blocks, not points
+        e = min(i + ENCODE_BLOCK, m)
+        pts = chain[i:e + 1].T
+        ed = edges[:, :e - i]
+        np.subtract(pts[:, 1:], pts[:, :-1], out=ed)
+        ex, ey, ez = ed
+        r = rho[i:e]
+        np.sqrt(ex * ex + ey * ey + ez * ez, out=r)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            np.divide(ed, r, out=rows[:, i:e])
+    if not (rho > tolerances.COINCIDENT_REL * size).all():
+        return None
+    return rho, rows
+
+
+def _encode_transport_rows(rows, z0_hint=None, z0=None, frame_index=0):
+    """Transport code of unit directions as rows (3, m) without building the frames.
+
+    Returns (theta, phi, degenerate, first, anchor, free, steps) like ``_encode_dirs_3d``, or
+    None where the general path is needed (a reversal, a chain without any turn, a single
+    edge). The minimal rotation of step k turns about b_k = unit(d_k x d_{k+1}), so b_k has
+    the same coordinates (0, cos beta_k, sin beta_k) in F_k and in F_{k+1}, the step is
     s_k = (cos gamma_k, sin gamma_k sin beta_k, -sin gamma_k cos beta_k), and
     beta_{k+1} - beta_k is the angle from b_k to b_{k+1} about d_{k+1} (the discrete
     torsion): the frames' whole history is a running product of unit complex numbers
@@ -497,50 +523,94 @@ def _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first, frame_i
     with Y = cos beta b - sin beta n, Z = sin beta b + cos beta n (n = d_k x b) and
     n . (d_{k+1} - d_k) = -b . (d_k x d_{k+1}), s_y = cos beta (b . delta) + sin beta (b . c),
     s_z = sin beta (b . delta) - cos beta (b . c) (delta = d_{k+1} - d_k, c = d_k x d_{k+1};
-    for a regular step these are the formulas above). Returns ((sx, sy, sz) rows, anchor
-    frame F_{frame_index + 2}); None when no step turns (the caller's general path handles
-    it).
+    for a regular step these are the formulas above). Everything runs in blocks of
+    ENCODE_BLOCK steps, the carried axis and the running product passed from block to block.
     """
-    turning = sin_turn > FRAME_SIN
-    if not turning.any():
+    steps_count = rows.shape[1] - 1
+    if steps_count < 1:
         return None
-    with np.errstate(divide="ignore", invalid="ignore"):
-        axis = cross_rows / sin_turn
-    small = None
-    if not turning.all():  # carry the last axis over the small steps (leading ones: the first)
-        small = np.flatnonzero(~turning)
-        src = np.where(turning, np.arange(len(sin_turn)), -1)
-        np.maximum.accumulate(src, out=src)
-        src[src < 0] = np.argmax(turning)
-        axis[:, small] = np.take(axis, src[small], axis=1)  # (np.take: fast fancy rows)
-    ux, uy, uz = axis[:, :-1]
-    vx, vy, vz = axis[:, 1:]
-    xx, xy, xz = rows[:, 1:-1]
-    turn = np.empty(len(sin_turn), dtype=np.complex128)
-    # e^{i beta_0}: the first axis in F_2; then e^{i (beta_{k+1} - beta_k)}
-    turn[0] = complex(axis[:, 0] @ first[:, 1], axis[:, 0] @ first[:, 2])
-    turn.real[1:] = ux * vx + uy * vy + uz * vz
-    turn.imag[1:] = xx * (uy * vz - uz * vy) + xy * (uz * vx - ux * vz) + xz * (ux * vy - uy * vx)
-    turn /= np.abs(turn)
-    np.cumprod(turn, out=turn)
-    turn /= np.abs(turn)  # the product drifts in length only
-    cos_beta, sin_beta = turn.real, turn.imag
-    sy, sz = sin_turn * sin_beta, -sin_turn * cos_beta
-    if small is not None:
-        b = np.take(axis, small, axis=1)
-        along = _dot_rows(b, np.take(rows, small + 1, axis=1) - np.take(rows, small, axis=1))
-        across = _dot_rows(b, np.take(cross_rows, small, axis=1))
-        cb, sb = cos_beta[small], sin_beta[small]
-        sy[small] = cb * along + sb * across
-        sz[small] = sb * along - cb * across
+    block = ENCODE_BLOCK
+    cross_rows = np.empty((3, steps_count))
+    sin_turn, cos_turn = np.empty(steps_count), np.empty(steps_count)
+    for i in range(0, steps_count, block):  # d_k x d_{k+1}, |.|, d_k . d_{k+1}
+        e = min(i + block, steps_count)
+        ax, ay, az = rows[:, i:e]
+        bx, by, bz = rows[:, i + 1:e + 1]
+        cx, cy, cz = cross_rows[:, i:e]
+        np.subtract(ay * bz, az * by, out=cx)
+        np.subtract(az * bx, ax * bz, out=cy)
+        np.subtract(ax * by, ay * bx, out=cz)
+        np.sqrt(cx * cx + cy * cy + cz * cz, out=sin_turn[i:e])
+        np.add(ax * bx + ay * by, az * bz, out=cos_turn[i:e])
+    turning = sin_turn > FRAME_SIN
+    if not turning.any() or (~turning & (cos_turn < 0.0)).any():
+        return None
+    d = rows.T
+    start, free = _start_normal(d, sin_turn, z0_hint, z0)
+    first = _frame_matrix(d[0], start)
+    theta, phi = np.empty(steps_count), np.empty(steps_count)
+    sy, sz = np.empty(steps_count), np.empty(steps_count)
+    j = int(np.argmax(turning))
+    prev = cross_rows[:, j] / sin_turn[j]  # the axis before the block (leading: the first one)
+    ext = np.empty((3, min(block, steps_count) + 1))  # [previous axis, the block's axes]
+    carry = 1.0 + 0.0j  # e^{i beta} at the end of the previous block
+    anchor_axis = anchor_turn = None
+    for i in range(0, steps_count, block):
+        e = min(i + block, steps_count)
+        n = e - i
+        ext[:, 0] = prev
+        axis = ext[:, 1:n + 1]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            np.divide(cross_rows[:, i:e], sin_turn[i:e], out=axis)
+        small = np.flatnonzero(~turning[i:e])
+        if small.size:  # carry the last axis over the small steps
+            src = np.where(turning[i:e], np.arange(n), -1)
+            np.maximum.accumulate(src, out=src)
+            src = src[small]
+            carried = np.take(axis, np.maximum(src, 0), axis=1)
+            carried[:, src < 0] = prev[:, None]
+            axis[:, small] = carried
+        ux, uy, uz = ext[:, :n]
+        vx, vy, vz = axis
+        xx, xy, xz = rows[:, i:e]
+        turn = np.empty(n, dtype=np.complex128)  # e^{i (beta_k - beta_{k-1})}
+        turn.real = ux * vx + uy * vy + uz * vz
+        turn.imag = (xx * (uy * vz - uz * vy) + xy * (uz * vx - ux * vz)
+                     + xz * (ux * vy - uy * vx))
+        if i == 0:  # e^{i beta_0}: the first axis in F_2
+            turn[0] = complex(axis[:, 0] @ first[:, 1], axis[:, 0] @ first[:, 2])
+        turn /= np.abs(turn)
+        np.cumprod(turn, out=turn)
+        turn *= carry
+        turn /= np.abs(turn)  # the product drifts in length only
+        carry = turn[-1]
+        cos_beta, sin_beta = turn.real, turn.imag
+        st = sin_turn[i:e]
+        by_, bz_ = sy[i:e], sz[i:e]
+        np.multiply(st, sin_beta, out=by_)
+        np.multiply(st, cos_beta, out=bz_)
+        np.negative(bz_, out=bz_)
+        if small.size:
+            b = np.take(axis, small, axis=1)
+            pts = rows[:, i:e + 1]
+            along = _dot_rows(b, np.take(pts, small + 1, axis=1) - np.take(pts, small, axis=1))
+            across = _dot_rows(b, np.take(cross_rows[:, i:e], small, axis=1))
+            cb, sb = cos_beta[small], sin_beta[small]
+            by_[small] = cb * along + sb * across
+            bz_[small] = sb * along - cb * across
+        theta[i:e], phi[i:e] = _angles_of_rows(cos_turn[i:e], by_, bz_)
+        if i < frame_index <= e:  # the anchor frame F_j is built from the axis of step j - 1
+            anchor_axis, anchor_turn = axis[:, frame_index - 1 - i].copy(), turn[frame_index - 1 - i]
+        prev = axis[:, n - 1].copy()
     steps = (cos_turn, sy, sz)
-    if frame_index == 0:
-        return steps, first
-    # F_j from the axis of step j - 1, which F_j sees at the angle beta_{j-1}
-    j = frame_index
-    y_j, z_j = _frame_yz(rows[:, j:j + 1], axis[:, j - 1:j], cos_beta[j - 1:j],
-                         sin_beta[j - 1:j])
-    return steps, np.stack([rows[:, j], y_j[:, 0], z_j[:, 0]], axis=-1)
+    if _decided_reversals(theta, phi, steps).any():
+        return None
+    anchor = first
+    if frame_index > 0:
+        y_j, z_j = _frame_yz(rows[:, frame_index:frame_index + 1], anchor_axis[:, None],
+                             np.array([anchor_turn.real]), np.array([anchor_turn.imag]))
+        anchor = np.stack([rows[:, frame_index], y_j[:, 0], z_j[:, 0]], axis=-1)
+    return theta, phi, np.zeros(steps_count, dtype=bool), first, anchor, free, steps
 
 
 def _dot_rows(a, b):
@@ -560,32 +630,15 @@ def _frame_yz(x, axis, cos_beta, sin_beta):
 
 def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", frame_index=0):
     """Code of unit directions d (m, 3): theta, phi, degenerate, F_2 and the anchor frame
-    F_{frame_index + 2} (world matrices), the free flag and the step rows (or None)."""
+    F_{frame_index + 2} (world matrices), the free flag and None (no step rows kept).
+    Transport chains go through ``_encode_transport_rows`` first (see ``encode_polyline``)."""
     m = len(d)
     twist = np.zeros(m - 1) if twist is None else np.asarray(twist, dtype=np.float64)
-    rows = np.ascontiguousarray(d.T)
-    ax, ay, az = rows[:, :-1]
-    bx, by, bz = rows[:, 1:]
-    cross_rows = np.empty((3, m - 1))
-    cx, cy, cz = cross_rows
-    np.subtract(ay * bz, az * by, out=cx)
-    np.subtract(az * bx, ax * bz, out=cy)
-    np.subtract(ax * by, ay * bx, out=cz)
-    sin_turn = np.sqrt(cx * cx + cy * cy + cz * cz)
+    sin_turn = fr.row_norm(_cross(d[:-1], d[1:]))
     degenerate = sin_turn <= FRAME_SIN
     if frame == "transport":
-        cos_turn = ax * bx + ay * by + az * bz
-        degenerate &= cos_turn < 0.0
+        degenerate &= np.sum(d[:-1] * d[1:], axis=1) < 0.0
     start, free = _start_normal(d, sin_turn, z0_hint, z0)
-    if frame == "transport" and not degenerate.any() and m > 1:
-        first = _frame_matrix(d[0], start)
-        direct = _transport_steps_direct(rows, sin_turn, cos_turn, cross_rows, first,
-                                         frame_index)
-        if direct is not None:
-            steps, anchor = direct
-            theta, phi = _angles_of_rows(*steps)
-            if not _decided_reversals(theta, phi, steps).any():
-                return theta, phi, degenerate, first, anchor, free, steps
     for _ in range(8):
         if frame == "transport":
             # the minimal rotation is well conditioned: measure in the quaternion frames
@@ -660,12 +713,25 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
     size = fr.bbox_diagonal(pts)
     if size == 0.0:
         raise MorphError(f"{name}: zero-length key (all points coincide)")
-    rho, d = chain_edges(chain, closed, size, name)
-    m = len(rho)
     # the anchor frame's X: a closed chain's edge leaving the anchor (any start gives the
     # same edge); an open chain's edge arriving at it (leaving it at vertex 0)
     frame_index = anchor_vertex if closed else max(anchor_vertex - 1, 0)
-    if dim == 2:
+    direct = None
+    if dim == 3 and frame == "transport":
+        edge_rows = _edge_rows(chain, size)
+        if edge_rows is not None:
+            rho, d_rows = edge_rows
+            direct = _encode_transport_rows(d_rows, z0_hint, z0, frame_index)
+            d = d_rows.T
+    if direct is None:
+        rho, d = chain_edges(chain, closed, size, name)
+    m = len(rho)
+    if twist is not None and dim == 3 and np.shape(twist) != (m - 1,):
+        raise MorphError(f"{name}: twist must have shape ({m - 1},)")
+    if direct is not None:
+        theta, phi, degenerate, first, anchor, free, steps = direct
+        twist_arr = np.zeros(m - 1) if twist is None else np.asarray(twist, float)
+    elif dim == 2:
         alpha = np.arctan2(d[:, 1], d[:, 0])
         theta = anc.wrap_angle(np.diff(alpha))
         first, anchor = anc.rotation_2d(alpha[0]), anc.rotation_2d(alpha[frame_index])
@@ -673,8 +739,6 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
         degenerate = np.zeros(m - 1, dtype=bool)
         free = False
     else:
-        if twist is not None and np.shape(twist) != (m - 1,):
-            raise MorphError(f"{name}: twist must have shape ({m - 1},)")
         theta, phi, degenerate, first, anchor, free, steps = _encode_dirs_3d(
             d, twist, z0_hint, z0, frame, frame_index)
         twist_arr = np.zeros(m - 1) if twist is None else np.asarray(twist, float)
