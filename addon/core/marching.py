@@ -260,12 +260,17 @@ def _neighbour_table(indptr, indices, n):
     if n >= 2**31 - 1 or n_wide > TABLE_MAX_WIDE_SHARE * n:
         return None
     table = np.full((n + 1, width), n, dtype=np.int32)
-    # flat slot of CSR entry j of row r: r * width + (j - indptr[r]), for the first `width`
-    in_table = np.minimum(counts, width)
-    first = np.repeat(indptr[:-1], in_table)  # CSR position of each row's first entry
-    rank = np.arange(first.size, dtype=np.int64) - np.repeat(np.cumsum(in_table) - in_table, in_table)
-    rows = np.repeat(np.arange(n, dtype=np.int64), in_table)
-    table.reshape(-1)[rows * width + rank] = indices[first + rank]
+    # flat slot of CSR entry j of row r: r * width + (j - indptr[r]); a wide row's entries
+    # from the width-th on stay in the CSR
+    kind = np.int32 if (n + 1) * width < 2**31 and indices.size < 2**31 else np.int64
+    row_start = np.arange(n, dtype=kind) * kind(width)
+    slot = np.repeat(row_start - indptr[:-1].astype(kind), counts)
+    slot += np.arange(indices.size, dtype=kind)
+    if n_wide:
+        keep = slot < np.repeat(row_start + kind(width), counts)
+        table.reshape(-1)[slot[keep]] = indices[keep]
+    else:
+        table.reshape(-1)[slot] = indices
     return NeighbourTable(table, np.append(wide, False) if n_wide else None)
 
 
@@ -599,10 +604,14 @@ def _neighbour_csr(lo, hi, n):
     run = np.arange(lo.size, dtype=np.int64)
     # edge j is the (j - start of lo's run)-th larger neighbour of lo
     larger_start = np.cumsum(n_large) - n_large
-    indices[run + (indptr[:-1] + n_small - larger_start)[lo]] = hi
+    pos = (indptr[:-1] + n_small - larger_start)[lo]
+    pos += run
+    indices[pos] = hi
     by_hi = np.argsort(hi, kind="stable")  # lo ascending within each hi
     smaller_start = np.cumsum(n_small) - n_small
-    indices[run + (indptr[:-1] - smaller_start)[hi[by_hi]]] = lo[by_hi]
+    pos = (indptr[:-1] - smaller_start)[hi[by_hi]]
+    pos += run
+    indices[pos] = lo[by_hi]
     return indptr, indices
 
 
