@@ -161,9 +161,19 @@ def joint_continuity(s, cyclic=False):
 # balancing.
 
 
+#: Points per block of the row-wise passes: rows of this length stay in cache.
+BLOCK = 8192
+
+
 def _to_rows(s):
-    """(..., k, 3, 3) -> (..., 3, 3, k) contiguous coordinate rows."""
-    return np.ascontiguousarray(np.moveaxis(s, -3, -1))
+    """(..., k, 3, 3) -> (..., 3, 3, k) contiguous coordinate rows (transposed block by block:
+    several times faster than one strided copy)."""
+    k = s.shape[-3]
+    flat = s.reshape(-1, k, 9)
+    out = np.empty((flat.shape[0], 9, k))
+    for i in range(0, k, BLOCK):  # blocks, not points
+        out[:, :, i:i + BLOCK] = flat[:, i:i + BLOCK].transpose(0, 2, 1)
+    return out.reshape(s.shape[:-3] + (3, 3, k))
 
 
 def _from_rows(rows):
@@ -215,40 +225,55 @@ class _KeyJoints:
         self.rows, self.cyclic = rows, cyclic
         hl, co, hr = rows
         k = rows.shape[-1]
-        length_min = LENGTH_REL * _rows_size(rows)
-        a, c = co - hl, hr - co
-        self.left, self.right = _vnorm(a), _vnorm(c)
-        angle = np.arctan2(_vnorm(_vcross(a, c)), _vdot(a, c))
-        self.close = (angle < angle_tol) & (self.left > length_min) & (self.right > length_min)
         self.prev_hr, self.next_hl = np.roll(hr, 1, axis=-1), np.roll(hl, -1, axis=-1)
-        mask = joint_mask(k, cyclic)
-        is_g1 = mask & self.close
-        self.t_point = None
-        if g2:
-            pm2, p2 = self.prev_hr, self.next_hl
-            # curvature vectors of both sides (as _side_curvatures)
-            ku = _perp_curvature_rows(3.0 * a, 6.0 * (co - 2.0 * hl + pm2))
-            kv = _perp_curvature_rows(3.0 * c, 6.0 * (p2 - 2.0 * hr + co))
-            scale = np.maximum(_vnorm(ku), _vnorm(kv))
-            curv = np.where(scale > 0, _vnorm(ku - kv) / np.maximum(scale, _TINY), 0.0)
-            # T where the inner-handle lines meet, beyond both handles (see _key_joints)
-            d1, d2 = hl - pm2, hr - p2
-            x, y, self.t_point, sin = _line_meet_rows(hl, d1, hr, d2)
-            inner = (_vnorm(d1) > length_min) & (_vnorm(d2) > length_min)
-            is_g2 = (is_g1 & inner & (curv < curvature_tol) & (sin > PARALLEL_SIN) & (x > 0)
-                     & (y > 0))
-            cls = np.where(is_g2, G2, np.where(is_g1, G1, FREE))
-        else:
-            cls = np.where(is_g1, G1, FREE)
-        self.classes = np.where(mask, cls, END)
+        self.left, self.right = np.empty(k), np.empty(k)
+        self.close = np.empty(k, dtype=bool)
+        self.classes = np.empty(k, dtype=np.int64)
+        self.t_point = np.empty((3, k)) if g2 else None
+        tol = (angle_tol, curvature_tol, LENGTH_REL * _rows_size(rows))
+        for i in range(0, k, BLOCK):  # blocks, not points: every quantity is per point
+            self._measure(slice(i, i + BLOCK), tol, g2)
+        self.classes[~joint_mask(k, cyclic)] = END
+        self.snap_rows = self.snap_delta = None
+
+    def _measure(self, cols, tol, g2):
+        """Lengths, the snap mask, classes and T of the points ``cols`` (a slice)."""
+        angle_tol, curvature_tol, length_min = tol
+        hl, co, hr = self.rows[:, :, cols]
+        a, c = co - hl, hr - co
+        left, right = _vnorm(a), _vnorm(c)
+        self.left[cols], self.right[cols] = left, right
+        angle = np.arctan2(_vnorm(_vcross(a, c)), _vdot(a, c))
+        close = (angle < angle_tol) & (left > length_min) & (right > length_min)
+        self.close[cols] = close
+        if not g2:
+            self.classes[cols] = np.where(close, G1, FREE)
+            return
+        pm2, p2 = self.prev_hr[:, cols], self.next_hl[:, cols]
+        # curvature vectors of both sides (as _side_curvatures)
+        ku = _perp_curvature_rows(3.0 * a, 6.0 * (co - 2.0 * hl + pm2))
+        kv = _perp_curvature_rows(3.0 * c, 6.0 * (p2 - 2.0 * hr + co))
+        scale = np.maximum(_vnorm(ku), _vnorm(kv))
+        curv = np.where(scale > 0, _vnorm(ku - kv) / np.maximum(scale, _TINY), 0.0)
+        # T where the inner-handle lines meet, beyond both handles (see _key_joints)
+        d1, d2 = hl - pm2, hr - p2
+        x, y, self.t_point[:, cols], sin = _line_meet_rows(hl, d1, hr, d2)
+        inner = (_vnorm(d1) > length_min) & (_vnorm(d2) > length_min)
+        is_g2 = close & inner & (curv < curvature_tol) & (sin > PARALLEL_SIN) & (x > 0) & (y > 0)
+        self.classes[cols] = np.where(is_g2, G2, np.where(close, G1, FREE))
 
     def snapped(self, s):
-        """``snap_collinear(s)`` from the shared data (s: the key, (k, 3, 3))."""
+        """``snap_collinear(s)`` from the shared data (s: the key, (k, 3, 3)); also keeps
+        the snapped key as rows (``snap_rows``) and co - snapped co (``snap_delta``)."""
         hl, co, hr = self.rows
         d = hr - hl
         q = _vdot(co - hl, d) / np.maximum(_vdot(d, d), _TINY)
+        snapped_co = np.where(self.close, hl + q * d, co)
+        self.snap_rows = self.rows.copy()
+        self.snap_rows[1] = snapped_co
+        self.snap_delta = co - snapped_co
         out = s.copy()
-        out[:, CO] = np.where(self.close, hl + q * d, co).T
+        out[:, CO] = snapped_co.T
         return out
 
 
@@ -389,16 +414,36 @@ def _scatter(point_sets):
     return ref + offset, scatter - count * np.outer(offset, offset)
 
 
+def _scatter_rows(row_sets):
+    """``_scatter`` of point sets given as coordinate rows (..., 3, k) (axis -2: x, y, z)."""
+    ref = row_sets[0].reshape(-1, 3, row_sets[0].shape[-1])[0, :, 0].copy()
+    total, count = np.zeros(3), 0
+    scatter = np.zeros((3, 3))
+    for rows in row_sets:
+        for block in rows.reshape(-1, 3, rows.shape[-1]):  # point slots, not points
+            centred = block - ref[:, None]
+            total += centred.sum(axis=1)
+            scatter += centred @ centred.T
+            count += block.shape[-1]
+    offset = total / count
+    return ref + offset, scatter - count * np.outer(offset, offset)
+
+
 def common_plane(p0, p1):
     """(origin (3,), axes (2, 3)) of a plane holding both point sets (n, 3), or None."""
-    origin, scatter = _scatter((p0, p1))
+    return _plane_of(*_scatter((p0, p1)), lambda: np.concatenate([p0, p1]))
+
+
+def _plane_of(origin, scatter, points):
+    """``common_plane`` from the points' mean and scatter matrix; ``points()`` gives all of
+    them (called only for nearly planar keys)."""
     # cheap early out for clearly non-planar keys: the eigenvalues of the 3 x 3 scatter
     # matrix are the squared singular values up to ~1e-16 of the largest, so a ratio above
     # 1e-8 means sv[2] / sv[0] > ~1e-4, far above PLANAR_REL (same decision, no SVD)
     ev = np.linalg.eigvalsh(scatter)
     if ev[0] > 1e-8 * max(float(ev[2]), _TINY):
         return None
-    centred = np.concatenate([p0, p1]) - origin
+    centred = points() - origin
     _, sv, vt = np.linalg.svd(centred, full_matrices=False)
     size = max(float(sv[0]), _TINY)  # singular values: rms spread along each axis
     if sv[2] > PLANAR_REL * size or sv[1] <= PLANAR_REL * size:
@@ -406,12 +451,17 @@ def common_plane(p0, p1):
     return origin, vt[:2]
 
 
-def blend_points(p0, p1, t, *, closed=False, method="msi", closure=True, blend="linear"):
+_DETECT = object()
+
+
+def blend_points(p0, p1, t, *, closed=False, method="msi", closure=True, blend="linear",
+                 plane=_DETECT):
     """Blend two polylines (n, 3): ((len(t), n, 3), f (len(t),)) for times t.
 
     ``method="linear"``: the straight line (1 - f) p0 + f p1. ``"msi"``: the polygon engine
     (``polygon.blend_polyline``), in 2-D (the planar algorithm of 19.2) when both keys lie in
-    one plane, mapped back to that plane, else MSI in 3-D.
+    one plane, mapped back to that plane, else MSI in 3-D. ``plane``: ``common_plane(p0, p1)``
+    if already known (default: found here).
     """
     t = np.atleast_1d(np.asarray(t, dtype=np.float64))
     f = np.atleast_1d(_blend_values(blend, t))
@@ -422,7 +472,8 @@ def blend_points(p0, p1, t, *, closed=False, method="msi", closure=True, blend="
         raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
     from .polygon import blend_polyline
 
-    plane = common_plane(p0, p1)
+    if plane is _DETECT:
+        plane = common_plane(p0, p1)
     if plane is not None:
         origin, axes = plane
         flat = blend_polyline((p0 - origin) @ axes.T, (p1 - origin) @ axes.T, t, closed=closed,
@@ -648,7 +699,14 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
         wv = w[:, None, None, None]
         rows = (1.0 - wv) * joints[0].rows + wv * joints[1].rows
     else:
-        plain, w = plain_blend(s0, s1, t, snapped=snapped, **opts)
-        rows = _to_rows(plain)
+        flat = [k.reshape(-1, 3) for k in snapped]
+        plane = _plane_of(*_scatter_rows([j.snap_rows for j in joints]),
+                          lambda: np.concatenate(flat))
+        plain, w = blend_points(*flat, t, closed=cyclic, method=method, closure=closure,
+                                blend=blend, plane=plane)
+        rows = _to_rows(plain.reshape(len(w), *s0.shape))
+        # the snap faded back in (see plain_blend), on the co rows
+        wv = w[:, None, None]
+        rows[:, 1] += (1.0 - wv) * joints[0].snap_delta + wv * joints[1].snap_delta
     out = _from_rows(_Balancer(joints[0], joints[1], cls, method).at(rows, w))
     return out[0] if scalar else out
