@@ -571,44 +571,54 @@ class _Balancer:
         self.touched, self.touched_left = touched, np.roll(touched, 1)
         keys = (joints0, joints1)
         self.keys = keys
-        if self.any_g2:
-            self.ratios = [self._ratios(j) for j in keys]
-            if method == "msi":  # T in the key's joint frames, in units of the handle span
-                self.coords = []
-                for j in keys:
-                    o, x, y, z, length = _frames_rows(j.rows)
-                    d = j.t_point - o
-                    self.coords.append(np.stack([_vdot(d, x), _vdot(d, y), _vdot(d, z)])
-                                       / length)
-        # the keys' own adjustments, subtracted again so that balancing never moves a key
-        self.shifts = []
-        for i, j in enumerate(keys):
-            r, s = self.ratios[i] if self.any_g2 else (None, None)
-            beta = j.right / np.maximum(j.left, _TINY) if self.any_g1 else None
-            self.shifts.append(self._balanced(j.rows, j.t_point, r, s, beta, j.next_hl)
-                               - j.rows)
+        # the keys' ratios and own adjustments d(0), d(1) (subtracted again at every time,
+        # so that balancing never moves a key)
+        self.ratios, self.shifts = zip(*(self._key_terms(j) for j in keys))
+        if self.any_g2 and method == "msi":  # T in the key's joint frames, in handle spans
+            self.coords = []
+            for j in keys:
+                o, x, y, z, length = _frames_rows(j.rows)
+                d = j.t_point - o
+                self.coords.append(np.stack([_vdot(d, x), _vdot(d, y), _vdot(d, z)]) / length)
 
     def _ends(self, rows, t_point, next_hl):
         e_s = np.where(self.g2, t_point, rows[..., 2, :, :])
         e_e = np.where(self.end_g2, np.roll(t_point, -1, axis=-1), next_hl)
         return e_s, e_e
 
-    def _ratios(self, joints):
-        """Positions r, s (k,) of one key's inner handles on its segments' handle lines."""
-        hr, hl_next = joints.rows[2], joints.next_hl
-        e_s, e_e = self._ends(joints.rows, joints.t_point, hl_next)
-        d = e_e - e_s
-        dd = np.maximum(_vdot(d, d), _TINY)
-        r = np.where(self.g2, _vdot(hr - e_s, d) / dd, 0.0)
-        s = np.where(self.end_g2, _vdot(hl_next - e_s, d) / dd, 1.0)
-        return r, s
+    def _key_terms(self, joints):
+        """((r, s), shift) of one key: the positions r, s (k,) of its inner handles on its
+        segments' handle lines and what ``_balanced`` would move (3, 3, k): the handles onto
+        those lines (their offsets from them), then co by the G2 split or (19.7.11)."""
+        hl, co, hr = joints.rows
+        shift = np.zeros(joints.rows.shape)
+        ratios = (None, None)
+        hl_new, hr_new = hl, hr
+        if self.any_g2:
+            hl_next = joints.next_hl
+            e_s, e_e = self._ends(joints.rows, joints.t_point, hl_next)
+            d = e_e - e_s
+            dd = np.maximum(_vdot(d, d), _TINY)
+            off_r, off_s = hr - e_s, hl_next - e_s
+            r = np.where(self.g2, _vdot(off_r, d) / dd, 0.0)
+            s = np.where(self.end_g2, _vdot(off_s, d) / dd, 1.0)
+            ratios = (r, s)
+            shift[2] = np.where(self.touched, _scale(r, d) - off_r, 0.0)
+            shift[0] = np.roll(np.where(self.touched, _scale(s, d) - off_s, 0.0), 1, axis=-1)
+            hl_new, hr_new = hl + shift[0], hr + shift[2]
+            q = _g2_split(r, s)
+            shift[1] = np.where(self.g2, hl_new + _scale(q, hr_new - hl_new) - co, 0.0)
+        if self.any_g1:
+            beta = joints.right / np.maximum(joints.left, _TINY)
+            p0 = (_scale(beta, hl_new) + hr_new) / (1.0 + beta)  # (19.7.11)
+            shift[1] = np.where(self.g1, p0 - co, shift[1])
+        return ratios, shift
 
-    def _balanced(self, rows, t_point, r, s, beta, next_hl=None):
+    def _balanced(self, rows, t_point, r, s, beta):
         """Balanced splines (..., 3, 3, k) from plain ones, given T, the ratios and beta1."""
         out = rows.copy()
         if self.any_g2:
-            if next_hl is None:
-                next_hl = np.roll(rows[..., 0, :, :], -1, axis=-1)
+            next_hl = np.roll(rows[..., 0, :, :], -1, axis=-1)
             e_s, e_e = self._ends(rows, t_point, next_hl)
             d = e_e - e_s
             out[..., 2, :, :] = np.where(self.touched, e_s + _scale(r, d), rows[..., 2, :, :])
