@@ -66,20 +66,13 @@ if [[ "$INNER" == 0 ]]; then
 fi
 
 # ---- inside the private mount namespace ----
-MOUNTS=()
-unmount_all() {
-    local i
-    for ((i = ${#MOUNTS[@]} - 1; i >= 0; i--)); do
-        umount "${MOUNTS[i]}" 2>/dev/null || umount -l "${MOUNTS[i]}" 2>/dev/null || true
-    done
-}
+# shellcheck source=scripts/mounts.sh
+source "$SCRIPT_DIR/mounts.sh"
 trap unmount_all EXIT
 
 mount_into() {  # mount_into <path inside ROOT> <mount args...>
     local target="$ROOT$1"; shift
-    mkdir -p "$target"
-    mount "$@" "$target"
-    MOUNTS+=("$target")
+    mount_at "$target" "$@"
 }
 
 mount_into /proc -t proc proc

@@ -93,24 +93,10 @@ if ! command -v debootstrap >/dev/null 2>&1; then
 fi
 
 STAGE="$ROOT.partial"
-MOUNTS=()
-
-unmount_all() {
-    local i
-    for ((i = ${#MOUNTS[@]} - 1; i >= 0; i--)); do
-        umount "${MOUNTS[i]}" 2>/dev/null || umount -l "${MOUNTS[i]}" 2>/dev/null || true
-    done
-    MOUNTS=()
-}
+# shellcheck source=scripts/mounts.sh
+source "$(dirname "${BASH_SOURCE[0]}")/mounts.sh"
 trap unmount_all EXIT
 trap 'exit 130' INT TERM
-
-mount_into() {  # mount_into <target> <mount args...>
-    local target="$1"; shift
-    mkdir -p "$target"
-    mount "$@" "$target"
-    MOUNTS+=("$target")
-}
 
 # Delete a chroot tree only when nothing is mounted inside it: a bind mount of the project
 # (same device) would otherwise be deleted through it. Stale mounts of a killed run are
@@ -147,10 +133,10 @@ printf '#!/bin/sh\nexit 101\n' >"$STAGE/usr/sbin/policy-rc.d"
 chmod +x "$STAGE/usr/sbin/policy-rc.d"
 cp /etc/resolv.conf "$STAGE/etc/resolv.conf" 2>/dev/null || true
 
-mount_into "$STAGE/proc" -t proc proc
-mount_into "$STAGE/dev" --bind /dev
-mount_into "$STAGE/dev/pts" --bind /dev/pts
-mount_into "$STAGE/sys" --bind /sys -o ro 2>/dev/null || true
+mount_at "$STAGE/proc" -t proc proc
+mount_at "$STAGE/dev" --bind /dev
+mount_at "$STAGE/dev/pts" --bind /dev/pts
+mount_at "$STAGE/sys" --bind /sys -o ro 2>/dev/null || true
 
 in_chroot() { chroot "$STAGE" /usr/bin/env -i PATH=/usr/sbin:/usr/bin:/sbin:/bin \
     DEBIAN_FRONTEND=noninteractive LANG=C.UTF-8 "$@"; }
