@@ -473,9 +473,13 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     del own
     q_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(flat[q_inc], minlength=n), out=q_ptr[1:])
-    # the corners after and before each incidence's corner, as tables over incidences
-    nxt_of = _next_corners(tris, 1, idx)
-    prv_of = _next_corners(tris, 2, idx)
+    # what the ranking reads of each incidence, in q_inc order: the corners after and before
+    # C and the triangle's quality (the candidates of one C are then a contiguous run)
+    corner = q_inc % 3
+    q_nxt = flat[q_inc + np.where(corner == 2, -2, 1).astype(idx)]
+    q_prv = flat[q_inc + np.where(corner == 0, 2, -1).astype(idx)]
+    q_quality = quality[q_inc // 3]
+    del corner
     b_ptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(bd, minlength=n), out=b_ptr[1:])
     b_first = b_ptr[:-1].astype(idx)
@@ -486,40 +490,43 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
 
     def block(span):
         j0, j1 = span
-        return _best_frames(bd[j0:j1], bc[j0:j1], bc, b_first, b_count, q_ptr, q_inc,
-                            nxt_of, prv_of, quality, n, idx)
+        return _best_frames(bd[j0:j1], bc[j0:j1], bc, b_first, b_count, q_ptr, q_nxt, q_prv,
+                            q_quality, n, idx)
 
     parts = parallel.map_tasks(block, [s for s in spans if s[1] > s[0]], size=bd.size)
     d = np.concatenate([part[0] for part in parts])
-    inc = np.concatenate([part[1] for part in parts])
+    at = np.concatenate([part[1] for part in parts])  # positions in q_inc
     flip = np.concatenate([part[2] for part in parts])
     # level by level, vertex index ascending within a level (d is ascending already)
     lev = level[d]
     # numpy's stable sort of 16-bit keys is a radix sort (5x faster on scrambled meshes)
     by_level = np.argsort(lev.astype(np.uint16) if lev.max() < 2**16 else lev, kind="stable")
     order = d[by_level]
-    inc, flip = inc[by_level], flip[by_level]
+    at, flip = at[by_level], flip[by_level]
     # (A, B, C) = (corner before C, corner after C, C), swapped when D is next to t[k+2]
-    nxt, prv = nxt_of[inc], prv_of[inc]
+    nxt, prv = q_nxt[at], q_prv[at]
     parents = np.empty((order.size, 3), dtype=np.int64)
     parents[:, 0] = np.where(flip, nxt, prv)
     parents[:, 1] = np.where(flip, prv, nxt)
-    parents[:, 2] = flat[inc]
+    parents[:, 2] = flat[q_inc[at]]
     level_starts = np.zeros(int(lev.max()) + 1, dtype=np.int64)
     np.cumsum(np.bincount(lev - 1, minlength=int(lev.max())), out=level_starts[1:])
     return order, parents, level_starts
 
 
-def _best_frames(bd, bc_block, bc, b_first, b_count, q_ptr, q_inc, nxt_of, prv_of, quality, n,
-                 idx):
+def _best_frames(bd, bc_block, bc, b_first, b_count, q_ptr, q_nxt, q_prv, q_quality, n, idx):
     """The frame of each D of one block of back pairs (D, C) (sorted by D, then C):
-    (D, incidence of C's triangle, flip) per D. See ``_march``."""
-    pair, inc = _gather_pairs(q_ptr, q_inc, bc_block, idx)
-    d = bd[pair]
-    nxt, prv = nxt_of[inc], prv_of[inc]
+    (D, position in q_inc of C's chosen incidence, flip) per D. See ``_march``."""
+    # the candidates: each pair's run of C's incidences (positions `off` into the q arrays)
+    starts = q_ptr[bc_block].astype(idx)
+    runs = (q_ptr[bc_block + 1] - q_ptr[bc_block]).astype(idx)
+    off = np.repeat(starts - np.cumsum(runs, dtype=idx) + runs, runs)
+    off += np.arange(off.size, dtype=idx)
+    d = np.repeat(bd, runs)
+    nxt, prv = q_nxt[off], q_prv[off]
     # wings: B (nxt or prv) is also a back neighbour of D; D's back list is short
-    count = b_count[d]
-    at = b_first[d]  # every D has a back neighbour: its candidates' own C
+    count = np.repeat(b_count[bd], runs)
+    at = np.repeat(b_first[bd], runs)  # every D has a back neighbour: its candidates' own C
     nb = bc[at]
     # kept apart (B after C, B before C): the best one's flip is read off them, no lookup
     wing_n, wing_p = nb == nxt, nb == prv
@@ -546,27 +553,16 @@ def _best_frames(bd, bc_block, bc, b_first, b_count, q_ptr, q_inc, nxt_of, prv_o
         wing_n[long] = is_back(d[long], nxt[long])
         wing_p[long] = is_back(d[long], prv[long])
     wing = wing_n | wing_p
-    q_tri = quality[inc // 3]
+    q_tri = q_quality[off]
     score = (wing & (q_tri > WING_MIN)) * 2.0 + q_tri
     # best per D (candidates are grouped by D): the highest score, the first one on ties
     starts = np.flatnonzero(_first_per_group(d, d))
     sizes = np.diff(np.append(starts, d.size))
     best = np.flatnonzero(score == np.repeat(np.maximum.reduceat(score, starts), sizes))
     best = best[_first_per_group(best, d[best])]
-    d, inc = d[best], inc[best]
     # which corner is D's neighbour (only a wing's B is): then the cyclic order flips
     flip = wing_p[best] & ~wing_n[best]
-    return d.astype(np.int64), inc.astype(np.int64), flip
-
-
-def _next_corners(tris, shift, dtype=np.int64):
-    """Flat (3T,) list of the corner ``shift`` places after each corner of each triangle,
-    written column by column: ``tris[:, [1, 2, 0]].reshape(-1)`` would copy twice (fancy
-    indexing on the last axis leaves the result transposed in memory)."""
-    out = np.empty(tris.shape, dtype=dtype)
-    for k in range(3):
-        out[:, k] = tris[:, (k + shift) % 3]
-    return out.reshape(-1)
+    return d[best].astype(np.int64), off[best].astype(np.int64), flip
 
 
 def _tri_edges(tris, n):
@@ -613,18 +609,6 @@ def _neighbour_csr(lo, hi, n):
     pos += run
     indices[pos] = lo[by_hi]
     return indptr, indices
-
-
-def _gather_pairs(indptr, indices, nodes, dtype=np.int64):
-    """(position in ``nodes``, entry) pairs of the CSR rows of ``nodes``; positions and
-    offsets in ``dtype`` (int32 halves the traffic when the sizes allow)."""
-    starts = indptr[nodes].astype(dtype)
-    counts = (indptr[nodes + 1] - indptr[nodes]).astype(dtype)
-    total = int(counts.sum(dtype=np.int64))
-    pos = np.repeat(np.arange(nodes.size, dtype=dtype), counts)
-    offsets = np.repeat(starts - np.cumsum(counts, dtype=dtype) + counts, counts)
-    offsets += np.arange(total, dtype=dtype)
-    return pos, indices[offsets]
 
 
 def _root_triangles(tris, centre, quality):
