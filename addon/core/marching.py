@@ -455,11 +455,12 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     level = level.astype(idx)
     flat = tris.reshape(-1).astype(idx)
     # back pairs (D, C): C a neighbour of D one level lower; sorted by D, then C
-    row = np.repeat(np.arange(n, dtype=idx), np.diff(v_ptr))
-    lc = level[v_idx]
-    back = (lc >= 0) & (lc == level[row] - 1)
-    bd, bc = row[back], v_idx[back].astype(idx)
-    del row, lc, back
+    degree = np.diff(v_ptr)
+    # (a neighbour of a reached vertex is reached: lc = -1 never meets a row of level 0)
+    back = level.take(v_idx) == np.repeat(level - 1, degree)
+    bd = np.repeat(np.arange(n, dtype=idx), degree)[back]
+    bc = v_idx[back].astype(idx)
+    del back, degree
     if bd.size == 0:
         empty = np.zeros(0, dtype=np.int64)
         return empty, np.zeros((0, 3), dtype=np.int64), np.zeros(1, dtype=np.int64)
