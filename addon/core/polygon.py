@@ -216,7 +216,7 @@ def step_quaternions(theta, phi, twist=None, frame="osculating"):
     reversal (s ~ -e1) is degenerate. Returns (q (..., 4), degenerate (...) bool).
     """
     q, degenerate = _step_rotations(theta, phi, twist, frame)
-    return np.moveaxis(q, 0, -1), degenerate
+    return _quat_of_pairs(q), degenerate
 
 
 def _step_vectors(theta, phi, frame):
@@ -233,30 +233,37 @@ def _step_vectors(theta, phi, frame):
     return sx, sy, sz, sin_turn, degenerate
 
 
+def _quat_of_pairs(q):
+    """Quaternions (..., 4) (w, x, y, z) from complex pairs (2, ...) (w + x i, y + z i)."""
+    return np.stack([q[0].real, q[0].imag, q[1].real, q[1].imag], axis=-1)
+
+
 def _step_rotations(theta, phi, twist=None, frame="osculating"):
-    """(q, degenerate): step_quaternions with q as component rows (4, ...) (w, x, y, z)."""
+    """(q, degenerate): step_quaternions with q as complex pairs (2, ...): the quaternion
+    w + x i + y j + z k is (w + x i) + (y + z i) j, so products need four complex products
+    (``_quat_mul_pairs``)."""
     sx, sy, sz, sin_turn, degenerate = _step_vectors(theta, phi, frame)
-    q = np.empty((4,) + sx.shape)
+    q = np.empty((2,) + sx.shape, dtype=np.complex128)
     if frame == "transport":
         # minimal rotation e1 -> s: (1 + sx, 0, -sz, sy) / sqrt(2 (1 + sx)); 1 + sx taken as
         # sin^2 / (1 - sx) for backward steps, where 1 + sx would cancel
         with np.errstate(divide="ignore", invalid="ignore"):
             one_plus = np.where(sx >= 0.0, 1.0 + sx, sin_turn * sin_turn / (1.0 - sx))
             scale = 1.0 / np.sqrt(2.0 * one_plus)
-        np.multiply(one_plus, scale, out=q[0])
-        q[1] = 0.0
-        np.multiply(sz, scale, out=q[2])
-        np.negative(q[2], out=q[2])
-        np.multiply(sy, scale, out=q[3])
+        q[0].real = one_plus * scale
+        q[0].imag = 0.0
+        np.multiply(sz, scale, out=q[1].real)
+        np.negative(q[1].real, out=q[1].real)
+        np.multiply(sy, scale, out=q[1].imag)
     else:
         half_beta = 0.5 * np.arctan2(sz, sy)
         half_gamma = 0.5 * np.arctan2(sin_turn, sx)
         cb, sb = np.cos(half_beta), np.sin(half_beta)
         cg, sg = np.cos(half_gamma), np.sin(half_gamma)
-        q[0] = cb * cg
-        q[1] = sb * cg
-        q[2] = -sb * sg
-        q[3] = cb * sg
+        q[0].real = cb * cg
+        q[0].imag = sb * cg
+        q[1].real = -sb * sg
+        q[1].imag = cb * sg
     if degenerate.any():
         # [R_z(pi) if reversal] * minimal(e1 -> u) * R_x(twist), only where needed
         tw = np.zeros(degenerate.sum()) if twist is None else np.broadcast_to(
@@ -270,65 +277,78 @@ def _step_rotations(theta, phi, twist=None, frame="osculating"):
                             np.zeros_like(tw), np.zeros_like(tw)], axis=-1)
         deg_q = fr.quat_mul(minimal, twist_q)
         deg_q = np.where(flip[:, None], fr.quat_mul(_QUAT_HALF_TURN_Z, deg_q), deg_q)
-        q[:, degenerate] = deg_q.T
+        q[0][degenerate] = deg_q[:, 0] + 1j * deg_q[:, 1]
+        q[1][degenerate] = deg_q[:, 2] + 1j * deg_q[:, 3]
     return q, degenerate
 
 
-#: Block length of ``_prefix_rotations``: long enough that the Python steps are few, short
-#: enough that the per-step rows of all blocks (n / block values) stay in cache.
+#: Longest block of ``_prefix_rotations`` (it uses about the cube root of the chain length):
+#: long enough that the Python steps are few, short enough that the per-step rows of all
+#: blocks stay in cache.
 PREFIX_BLOCK = 64
 
+#: Blocks per tile when ``_prefix_rotations`` transposes to and from its step-major layout.
+_TILE = 256
 
-def _quat_mul_rows(a, b, out=None):
-    """Hamilton products of quaternions given as component rows (4, ...), broadcasting."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    if out is None:
-        out = np.empty((4,) + np.broadcast_shapes(aw.shape, bw.shape))
-    w = aw * bw - ax * bx - ay * by - az * bz
-    x = aw * bx + ax * bw + ay * bz - az * by
-    y = aw * by - ax * bz + ay * bw + az * bx
-    out[3] = aw * bz + ax * by - ay * bx + az * bw
-    out[0], out[1], out[2] = w, x, y
+
+def _quat_mul_pairs(a, c, out):
+    """Quaternion products a * c of complex pairs (2, ...) into ``out`` (may be c):
+    (a1 + a2 j)(c1 + c2 j) = (a1 c1 - a2 conj(c2)) + (a1 c2 + a2 conj(c1)) j."""
+    a1, a2 = a
+    c1, c2 = c
+    first = a1 * c1 - a2 * np.conj(c2)
+    out[1] = a1 * c2 + a2 * np.conj(c1)
+    out[0] = first
     return out
 
 
-def _prefix_rotations(q, block=PREFIX_BLOCK):
-    """Inclusive prefix products along the last axis of quaternions as rows (4, T, n).
+def _normalize_pairs(q):
+    """Scale quaternion pairs (2, ...) to unit length, in place."""
+    w, x, y, z = q[0].real, q[0].imag, q[1].real, q[1].imag
+    q /= np.sqrt(w * w + x * x + y * y + z * z)
 
-    The same blocked scan as ``frames.quat_prefix_product``, on contiguous component rows:
-    the chains are cut into blocks of ``block`` steps laid out step-major (4, block, T,
-    blocks), all blocks are scanned at once, the block totals are scanned recursively and
-    each block is multiplied by the product of the blocks before it. Returns (4, T, n),
-    normalized.
+
+def _prefix_rotations(q, block=None):
+    """Inclusive prefix products along the last axis of quaternion pairs (2, T, n).
+
+    The blocked scan of ``frames.quat_prefix_product`` on complex pairs (``_step_rotations``):
+    the chains are cut into blocks of ``block`` steps (default: about the cube root of n, at
+    most PREFIX_BLOCK) laid out step-major (2, block, T, blocks), all blocks are scanned at
+    once, the block totals are scanned recursively, and each block row is multiplied by the
+    product of the blocks before it and normalized while it is cached. Returns (2, T, n).
     """
     _, T, n = q.shape
+    if block is None:
+        block = int(min(PREFIX_BLOCK, max(2, round(n ** (1.0 / 3.0)))))
     nb = -(-n // block)
     if nb <= 1:
-        scan = np.moveaxis(q, 2, 1).copy()  # (4, n, T)
+        scan = np.moveaxis(q, 2, 1).copy()  # (2, n, T)
     else:
-        padded = np.empty((4, T, nb * block))
+        padded = np.empty((2, T, nb * block), dtype=np.complex128)
         padded[:, :, :n] = q
-        padded[:, :, n:] = 0.0
         padded[0, :, n:] = 1.0
-        scan = np.ascontiguousarray(padded.reshape(4, T, nb, block).transpose(0, 3, 1, 2))
+        padded[1, :, n:] = 0.0
+        blocks = padded.reshape(2, T, nb, block)
+        scan = np.empty((2, block, T, nb), dtype=np.complex128)
+        for j in range(0, nb, _TILE):  # tiles of blocks: a cache-friendly transpose
+            scan[..., j:j + _TILE] = blocks[:, :, j:j + _TILE].transpose(0, 3, 1, 2)
     steps = scan.shape[1]
     for k in range(1, steps):
-        _quat_mul_rows(scan[:, k - 1], scan[:, k], out=scan[:, k])
+        _quat_mul_pairs(scan[:, k - 1], scan[:, k], out=scan[:, k])
     if nb > 1:
-        before = np.empty((4, T, nb))
-        before[:, :, 0] = 0.0
-        before[0, :, 0] = 1.0
-        before[:, :, 1:] = _prefix_rotations(scan[:, -1, :, :-1], block)
+        before = np.empty((2, T, nb), dtype=np.complex128)
+        before[0, :, 0], before[1, :, 0] = 1.0, 0.0
+        before[:, :, 1:] = _prefix_rotations(scan[:, -1, :, :-1])
     for k in range(steps):  # step by step: the rows stay in cache
         row = scan[:, k]
         if nb > 1:
-            _quat_mul_rows(before, row, out=row)
-        w, x, y, z = row
-        row /= np.sqrt(w * w + x * x + y * y + z * z)
+            _quat_mul_pairs(before, row, out=row)
+        _normalize_pairs(row)
     if nb <= 1:
         return np.moveaxis(scan, 1, 2)
-    return scan.transpose(0, 2, 3, 1).reshape(4, T, nb * block)[:, :, :n]
+    for j in range(0, nb, _TILE):
+        blocks[:, :, j:j + _TILE] = scan[..., j:j + _TILE].transpose(0, 2, 3, 1)
+    return padded[:, :, :n]
 
 
 def _cross(a, b):
@@ -790,19 +810,19 @@ def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport", frame
     else:
         phi = np.atleast_2d(np.asarray(phi, dtype=np.float64))
         tw = None if twist is None else np.atleast_2d(np.asarray(twist, dtype=np.float64))
-        q_steps, _ = _step_rotations(theta, phi, tw, frame)  # (4, T, m - 1)
-        q = np.empty((4, T, m))  # F_2 .. F_{m+1} as component rows; F_2 = identity
-        q[:, :, 0] = _QUAT_ONE[:, None]
+        q_steps, _ = _step_rotations(theta, phi, tw, frame)  # (2, T, m - 1) complex pairs
+        q = np.empty((2, T, m), dtype=np.complex128)  # F_2 .. F_{m+1}; F_2 = identity
+        q[0, :, 0], q[1, :, 0] = 1.0, 0.0
         if m > 1:
             q[:, :, 1:] = _prefix_rotations(q_steps)
         # d_k = F_k e1 (Q(s) e1 = s, so F_{k+1} e1 = F_k s_k): the frames' first columns
-        w, x, y, z = q
+        w, x, y, z = q[0].real, q[0].imag, q[1].real, q[1].imag
         points = np.zeros((T, m + 1, 3))
         np.cumsum(rho * (1.0 - 2.0 * (y * y + z * z)), axis=1, out=points[:, 1:, 0])
         np.cumsum(rho * (2.0 * (x * y + w * z)), axis=1, out=points[:, 1:, 1])
         np.cumsum(rho * (2.0 * (x * z - w * y)), axis=1, out=points[:, 1:, 2])
-        q_aos = np.moveaxis(q, 0, -1)
-        frames = fr.matrix_from_quat(q_aos if frame_index is None else q_aos[:, frame_index])
+        frames = fr.matrix_from_quat(_quat_of_pairs(q if frame_index is None
+                                                    else q[:, :, frame_index]))
         if single:
             return points[0], frames[0]
         return points, frames
