@@ -280,10 +280,9 @@ def _bfs(indptr, indices, sources, n, table=None):
     dist = np.full(n + 1, -1, dtype=np.int32)  # int32: half the cache lines per lookup
     dist[n] = 0  # the table's sentinel counts as visited
     stamp = np.empty(n + 1, dtype=np.int32)  # dedupe without sorting: keep one copy of each
-    # One slot per gathered neighbour: with repeats (a vertex reached from several frontier
-    # vertices) a level can gather more than n entries, but never more than all directed
-    # edges (padding of the table points at the visited sentinel and is dropped first).
-    slots_all = np.arange(max(n + 1, indices.size), dtype=np.int32)
+    # One slot per gathered neighbour (with repeats: a vertex reached from several frontier
+    # vertices), grown when a level needs more.
+    slots_all = np.arange(1 << 16, dtype=np.int32)
     frontier = np.unique(sources)
     dist[frontier] = 0
     d = 0
@@ -298,6 +297,8 @@ def _bfs(indptr, indices, sources, n, table=None):
         else:
             nbr = _gather(indptr, indices, frontier)[1]
         nbr = nbr[dist.take(nbr) < 0]
+        if nbr.size > slots_all.size:
+            slots_all = np.arange(2 * nbr.size, dtype=np.int32)
         slots = slots_all[:nbr.size]
         stamp[nbr] = slots
         nbr = nbr[stamp.take(nbr) == slots]
@@ -597,7 +598,8 @@ def _neighbour_csr(lo, hi, n):
     n_large = np.bincount(lo, minlength=n)
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(n_small + n_large, out=indptr[1:])
-    indices = np.empty(2 * lo.size, dtype=np.int64)
+    # int32 neighbours when they fit: half the traffic of every pass over the graph
+    indices = np.empty(2 * lo.size, dtype=np.int32 if n < 2**31 - 1 else np.int64)
     run = np.arange(lo.size, dtype=np.int64)
     # edge j is the (j - start of lo's run)-th larger neighbour of lo
     larger_start = np.cumsum(n_large) - n_large
