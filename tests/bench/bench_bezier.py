@@ -6,7 +6,9 @@ Run from the repository root:
 
 Prints a table (best of ``--repeat`` runs, one time value per call) and writes
 ``out/bench/bezier.json``; ratios are against the plain straight-line blend measured in the
-same run. The target is blend + balance under 0.5 s for 10^5 points.
+same run. The target is blend + balance under 0.5 s for 10^5 points with the default
+method, MSI: ``blend_bezier_spline(s0, s1, t, continuity="G2")`` (the straight line + G2
+is printed beside it).
 """
 
 from __future__ import annotations
@@ -64,13 +66,15 @@ def main():
         row["ratio_to_straight_line"] = row["seconds"] / base
         print(f"{row['case']:24s} {row['seconds']:9.4f} {row['ratio_to_straight_line']:8.1f} "
               f"{row['max_angle']:10.2e} {row['max_curvature_rel']:10.2e}")
-    target = next(r for r in rows if r["case"] == "straight line + G2")["seconds"]
+    target = next(r for r in rows if r["case"] == "MSI + G2")["seconds"]
+    line = next(r for r in rows if r["case"] == "straight line + G2")["seconds"]
     print(f"target: blend + balance < 0.5 s -> {'met' if target < 0.5 else 'MISSED'} "
-          f"({target:.3f} s straight line + G2)")
+          f"({target:.3f} s MSI + G2, the default method; straight line + G2 {line:.3f} s)")
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps({"points": args.points, "t": t, "repeat": args.repeat,
-                               "baseline": "straight line, plain", "rows": rows}, indent=2))
+                               "baseline": "straight line, plain", "target_case": "MSI + G2",
+                               "target_met": target < 0.5, "rows": rows}, indent=2))
     print(f"wrote {out}")
 
 
