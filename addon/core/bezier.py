@@ -22,6 +22,10 @@ the straight line of (19.7.4) or by MSI (``polygon.blend_polyline``), then balan
   handles, agree by construction: ``T`` is blended (linearly, or for MSI in a frame carried
   by the blended polygon), the ratios linearly, and every G2 joint is exactly G2.
 
+Each key's joints are measured once (``_KeyJoints``: the G1 snap, the classes, T and the
+handle lengths share one pass over coordinate rows, block by block), and so are the keys'
+ratios and their own balancing shifts (``_Balancer``); an in-between then costs one pass.
+
 Balancing never moves a key: the adjustment d(t) = balanced(t) - plain(t) is replaced by
 ``d(t) - (1-w) d(0) - w d(1)`` (w = f(t); d(0), d(1) measured on the keys), so at the keys
 the result is the plain blend, which reproduces them. d(0) and d(1) are zero up to rounding when the keys are exactly G1/G2 and
@@ -79,11 +83,6 @@ def _norm(v):
 
 def _dot(a, b):
     return np.einsum("...i,...i->...", a, b)
-
-
-def _size(*splines):
-    pts = np.concatenate([np.asarray(s).reshape(-1, 3) for s in splines])
-    return max(fr.bbox_diagonal(pts), _TINY)
 
 
 def joint_points(s, cyclic):
@@ -206,7 +205,8 @@ def _scale(v, x):
 
 
 def _rows_size(rows):
-    """``_size`` of one spline given as rows (3, 3, k): its bounding-box diagonal."""
+    """Size of one spline given as rows (3, 3, k): the bounding-box diagonal of all its
+    points (at least _TINY)."""
     extent = np.array([rows[:, i].max() - rows[:, i].min() for i in range(3)])  # 3 coordinates
     return max(float(np.linalg.norm(extent)), _TINY)
 
@@ -284,7 +284,8 @@ def _perp_curvature_rows(d, dd):
 
 
 def _line_meet_rows(p, d, q, e):
-    """``_line_meet`` for rows (3, k): (x, y, midpoint (3, k), |sin|)."""
+    """Closest points of the lines p + x d and q + y e (rows (3, k)): returns (x, y,
+    their midpoint (3, k), |sin| of the angle between the lines)."""
     dd, ee, de = _vdot(d, d), _vdot(e, e), _vdot(d, e)
     w = p - q
     we, wd = _vdot(w, e), _vdot(w, d)

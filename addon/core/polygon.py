@@ -28,6 +28,19 @@ densely sampled curves blend badly with definition 19.3.1; transported frames do
 twist, and a planar chain keeps Z = its normal (MSI then equals the planar algorithm).
 ``frame="osculating"`` gives the chapter's definition verbatim.
 
+Encoding transport frames needs no frames at all (``_encode_transport_rows``): the minimal
+rotation of a step turns about b_k = unit(d_k x d_{k+1}), which therefore has the same
+coordinates (0, cos beta_k, sin beta_k) in the frames before and after it, so
+s_k = (cos gamma_k, sin gamma_k sin beta_k, -sin gamma_k cos beta_k) with beta_{k+1} - beta_k
+the angle from b_k to b_{k+1} about d_{k+1} (the discrete torsion): a running product of unit
+complex numbers instead of a prefix product of quaternions. Steps turning by less than
+FRAME_SIN (whose axis is rounding noise) keep the last axis and are measured against it. The
+result is the same code to rounding, more exact than the quaternion frames (a 3 * 10^5 point
+key decodes to ~1e-13 of its size instead of ~1e-11); chains with a reversal or without any
+turn take the general path. Decoding composes the step rotations as complex pairs
+(w + x i) + (y + z i) j (``_prefix_rotations``) and reads each edge off its frame's first
+column. Long arrays are processed in blocks that stay in cache.
+
 Repeated vertices (edges shorter than ``tolerances.COINCIDENT_REL`` times the size): the
 epsilon rule of 19.3.1 spreads a run P_i = .. = P_{i+k} along the chord from the previous
 to the next edge. We use it for the *directions* of the repeated edges only and keep their
