@@ -232,6 +232,14 @@ def step_quaternions(theta, phi, twist=None, frame="osculating"):
     return _quat_of_pairs(q), degenerate
 
 
+def _hypot(x, y):
+    """sqrt(x^2 + y^2) for components of unit vectors (nothing to overflow): several times
+    faster than np.hypot, to rounding the same."""
+    total = x * x
+    total += y * y
+    return np.sqrt(total, out=total)
+
+
 def _step_vectors(theta, phi, frame):
     """s = (cos phi cos theta, cos phi sin theta, sin phi), |e1 x s| and the degeneracy
     decision: the one function encode and decode both decide by."""
@@ -239,7 +247,7 @@ def _step_vectors(theta, phi, frame):
     phi = np.asarray(phi, dtype=np.float64)
     cp = np.cos(phi)
     sx, sy, sz = cp * np.cos(theta), cp * np.sin(theta), np.sin(phi)
-    sin_turn = np.hypot(sy, sz)
+    sin_turn = _hypot(sy, sz)
     degenerate = sin_turn <= FRAME_SIN
     if frame == "transport":
         degenerate &= sx < 0.0
@@ -494,7 +502,7 @@ def _angles_of_rows(x, y, z):
     """(theta, phi) of vectors given as coordinate rows: ``frames.to_spherical`` without rho."""
     theta = np.arctan2(y, x)
     theta[theta == -np.pi] = np.pi
-    return theta, np.arctan2(z, np.hypot(x, y))
+    return theta, np.arctan2(z, _hypot(x, y))
 
 
 def _decided_reversals(theta, phi, steps):
@@ -505,7 +513,7 @@ def _decided_reversals(theta, phi, steps):
     sx, sy, sz = steps
     decided = np.zeros(theta.shape, dtype=bool)
     back = np.flatnonzero(sx < 0.0)
-    near = back[np.hypot(sy[back], sz[back]) <= 2.0 * FRAME_SIN]
+    near = back[_hypot(sy[back], sz[back]) <= 2.0 * FRAME_SIN]
     if near.size:
         decided[near] = _step_vectors(theta[near], phi[near], "transport")[-1]
     return decided
