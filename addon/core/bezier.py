@@ -264,13 +264,13 @@ class _KeyJoints:
 
     def snapped(self, s):
         """``snap_collinear(s)`` from the shared data (s: the key, (k, 3, 3)); also keeps
-        the snapped key as rows (``snap_rows``) and co - snapped co (``snap_delta``)."""
+        the snapped key's rows (``snap_rows``: handle_left, co, handle_right, each (3, k))
+        and co - snapped co (``snap_delta``)."""
         hl, co, hr = self.rows
         d = hr - hl
         q = _vdot(co - hl, d) / np.maximum(_vdot(d, d), _TINY)
         snapped_co = np.where(self.close, hl + q * d, co)
-        self.snap_rows = self.rows.copy()
-        self.snap_rows[1] = snapped_co
+        self.snap_rows = (hl, snapped_co, hr)
         self.snap_delta = co - snapped_co
         out = s.copy()
         out[:, CO] = snapped_co.T
@@ -711,7 +711,7 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
         rows = (1.0 - wv) * joints[0].rows + wv * joints[1].rows
     else:
         flat = [k.reshape(-1, 3) for k in snapped]
-        plane = _plane_of(*_scatter_rows([j.snap_rows for j in joints]),
+        plane = _plane_of(*_scatter_rows([r for j in joints for r in j.snap_rows]),
                           lambda: np.concatenate(flat))
         plain, w = blend_points(*flat, t, closed=cyclic, method=method, closure=closure,
                                 blend=blend, plane=plane)

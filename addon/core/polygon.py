@@ -134,9 +134,11 @@ class PolylineCode:
 # --- input checks -------------------------------------------------------------------------
 
 
-def _as_points(points, name):
+def _as_points(points, name, copy=True):
+    """The points as a float64 (n, 2) or (n, 3) array (a copy unless ``copy=False``)."""
     try:
-        arr = np.array(points, dtype=np.float64)
+        # (np.asarray, not copy=False: numpy 2 reads that as "never copy")
+        arr = np.array(points, dtype=np.float64) if copy else np.asarray(points, np.float64)
     except (TypeError, ValueError) as err:
         raise MorphError(f"{name}: points must be numbers ({err})") from None
     if arr.ndim != 2 or arr.shape[1] not in (2, 3):
@@ -746,7 +748,7 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
     """
     if frame not in FRAME_KINDS:
         raise MorphError(f"{name}: unknown frame {frame!r}; use one of {', '.join(FRAME_KINDS)}")
-    pts = _as_points(points, name)
+    pts = _as_points(points, name, copy=False)  # read only here
     n, dim = pts.shape
     _check_counts(n, closed, name)
     order, anchor_vertex = _chain_order(n, closed, anchor_index, start)
