@@ -261,12 +261,12 @@ def _quat_of_pairs(q):
     return np.stack([q[0].real, q[0].imag, q[1].real, q[1].imag], axis=-1)
 
 
-def _step_rotations(theta, phi, twist=None, frame="osculating"):
+def _step_rotations(theta, phi, twist=None, frame="osculating", out=None):
     """(q, degenerate): step_quaternions with q as complex pairs (2, ...): the quaternion
     w + x i + y j + z k is (w + x i) + (y + z i) j, so products need four complex products
-    (``_quat_mul_pairs``)."""
+    (``_quat_mul_pairs``). ``out``: a complex (2, ...) array to write q into."""
     sx, sy, sz, sin_turn, degenerate = _step_vectors(theta, phi, frame)
-    q = np.empty((2,) + sx.shape, dtype=np.complex128)
+    q = np.empty((2,) + sx.shape, dtype=np.complex128) if out is None else out
     if frame == "transport":
         # minimal rotation e1 -> s: (1 + sx, 0, -sz, sy) / sqrt(2 (1 + sx)); 1 + sx taken as
         # sin^2 / (1 - sx) for backward steps, where 1 + sx would cancel
@@ -833,10 +833,14 @@ def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport", frame
     else:
         phi = np.atleast_2d(np.asarray(phi, dtype=np.float64))
         tw = None if twist is None else np.atleast_2d(np.asarray(twist, dtype=np.float64))
-        q_steps, _ = _step_rotations(theta, phi, tw, frame)  # (2, T, m - 1) complex pairs
         q = np.empty((2, T, m), dtype=np.complex128)  # F_2 .. F_{m+1}; F_2 = identity
         q[0, :, 0], q[1, :, 0] = 1.0, 0.0
         if m > 1:
+            q_steps = q[:, :, 1:]  # (2, T, m - 1) complex pairs, written block by block
+            for i in range(0, m - 1, ENCODE_BLOCK):  # blocks, not points
+                cols = slice(i, i + ENCODE_BLOCK)
+                _step_rotations(theta[:, cols], phi[:, cols], None if tw is None else
+                                tw[:, cols], frame, out=q_steps[:, :, cols])
             q[:, :, 1:] = _prefix_rotations(q_steps)
         # d_k = F_k e1 (Q(s) e1 = s, so F_{k+1} e1 = F_k s_k): the frames' first columns
         w, x, y, z = q[0].real, q[0].imag, q[1].real, q[1].imag
@@ -1194,20 +1198,22 @@ def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
     (1 - f) rho0 + f rho1).
     """
     return PolylineBlender(p0, p1, closed=closed, closure=closure, blend=blend, anchor=anchor,
-                           anchor_index=anchor_index, frame=frame).at(t)
+                           anchor_index=anchor_index, frame=frame, _copy=False).at(t)
 
 
 class PolylineBlender:
     """Blend two key polylines at many times: encodes once, then ``.at(t)`` per frame.
 
     Same parameters as :func:`blend_polyline` (which is ``PolylineBlender(...).at(t)``);
-    bad input raises MorphError here, before any time is asked for.
+    bad input raises MorphError here, before any time is asked for. The blender keeps copies
+    of the keys (``_copy=False`` is for ``blend_polyline``, whose keys cannot change before
+    its one ``.at``).
     """
 
     def __init__(self, p0, p1, *, closed=False, closure=True, blend="linear",
-                 anchor="interpolate", anchor_index=0, frame="transport"):
-        a0 = _as_points(p0, "key 0")
-        a1 = _as_points(p1, "key 1")
+                 anchor="interpolate", anchor_index=0, frame="transport", _copy=True):
+        a0 = _as_points(p0, "key 0", copy=_copy)
+        a1 = _as_points(p1, "key 1", copy=_copy)
         if a0.shape != a1.shape:
             raise MorphError(
                 f"blend_polyline: the keys differ in shape: key 0 has {a0.shape[0]} points of "
