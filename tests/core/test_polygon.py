@@ -335,7 +335,7 @@ def test_theta_uses_the_shorter_difference():
     mid = blend_polyline(p0, p1, 0.5)
     e1 = mid[3] - mid[2]
     e0 = mid[2] - mid[1]
-    turn = np.arctan2(np.cross(e0, e1), np.dot(e0, e1))
+    turn = np.arctan2(e0[0] * e1[1] - e0[1] * e1[0], np.dot(e0, e1))  # 2-D cross
     assert abs(abs(turn) - np.pi) < 1e-9
     # the same for a 3-D chain
     p0_3 = np.c_[p0, np.zeros(len(p0))]
