@@ -149,9 +149,9 @@ def triangle_quality(p, tris):
     for k in range(0, tris.shape[0], QUALITY_BLOCK):
         t = tris[k:k + QUALITY_BLOCK]
         i0, i1, i2 = t[:, 0], t[:, 1], t[:, 2]
-        ax, ay, az = x.take(i0), y.take(i0), z.take(i0)  # take(): faster than fancy indexing
-        ux, uy, uz = x.take(i1) - ax, y.take(i1) - ay, z.take(i1) - az
-        vx, vy, vz = x.take(i2) - ax, y.take(i2) - ay, z.take(i2) - az
+        ax, ay, az = x[i0], y[i0], z[i0]  # 1-D gathers by intp indices (see ``_bfs``)
+        ux, uy, uz = x[i1] - ax, y[i1] - ay, z[i1] - az
+        vx, vy, vz = x[i2] - ax, y[i2] - ay, z[i2] - az
         out[k:k + t.shape[0]] = _quality_from_products(
             ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz, ux * vx + uy * vy + uz * vz)
     return out
@@ -287,21 +287,24 @@ def _bfs(indptr, indices, sources, n, table=None):
     dist[frontier] = 0
     d = 0
     while frontier.size:
-        # take(): a third faster than fancy indexing for these gathers
+        # Rows of the table by take() (3-4x faster than fancy indexing), then the 1-D lookups
+        # by fancy indexing with intp indices: numpy's fastest gather in 1.26 and in 2.x
+        # (int32 indices are converted on every call; 1-D take() is slow in numpy 2).
         if table is not None:
             nbr = table.rows.take(frontier, axis=0).ravel()
             if table.wide is not None:  # the rest of the wide rows, from the CSR
-                wide = frontier[table.wide.take(frontier)]
+                wide = frontier[table.wide[frontier]]
                 if wide.size:
                     nbr = np.concatenate([nbr, _gather(indptr, indices, wide, table.width)[1]])
         else:
             nbr = _gather(indptr, indices, frontier)[1]
-        nbr = nbr[dist.take(nbr) < 0]
+        nbr = nbr.astype(np.intp)
+        nbr = nbr[dist[nbr] < 0]
         if nbr.size > slots_all.size:
             slots_all = np.arange(2 * nbr.size, dtype=np.int32)
         slots = slots_all[:nbr.size]
         stamp[nbr] = slots
-        nbr = nbr[stamp.take(nbr) == slots]
+        nbr = nbr[stamp[nbr] == slots]
         d += 1
         dist[nbr] = d
         frontier = nbr
@@ -458,7 +461,7 @@ def _march(tris, quality, roots, level, v_ptr, v_idx, n):
     # back pairs (D, C): C a neighbour of D one level lower; sorted by D, then C
     degree = np.diff(v_ptr)
     # (a neighbour of a reached vertex is reached: lc = -1 never meets a row of level 0)
-    back = level.take(v_idx) == np.repeat(level - 1, degree)
+    back = level[v_idx] == np.repeat(level - 1, degree)
     bd = np.repeat(np.arange(n, dtype=idx), degree)[back]
     bc = v_idx[back].astype(idx)
     del back, degree
@@ -716,10 +719,10 @@ def _local_block(x, y, z, ia, ib, ic, iw):
     x, y, z: (lx, ly, lz, rho, shaped, shortest), where ``shaped`` says the frame's edges are
     not collinear and ``shortest`` is the smaller squared frame edge (for the length floor,
     which needs every rho first; see ``_local_spherical``)."""
-    ax, ay, az = x.take(ia), y.take(ia), z.take(ia)  # take(): faster than fancy indexing
-    bx, by, bz = x.take(ib), y.take(ib), z.take(ib)
-    cx, cy, cz = x.take(ic), y.take(ic), z.take(ic)
-    dx, dy, dz = x.take(iw), y.take(iw), z.take(iw)
+    ax, ay, az = x[ia], y[ia], z[ia]  # 1-D gathers by intp indices (see ``_bfs``)
+    bx, by, bz = x[ib], y[ib], z[ib]
+    cx, cy, cz = x[ic], y[ic], z[ic]
+    dx, dy, dz = x[iw], y[iw], z[iw]
     dx -= cx
     dy -= cy
     dz -= cz
