@@ -5,12 +5,17 @@ What a bake makes is tagged so a re-bake replaces only ours and Clear removes on
 - shape keys: the Key datablock's custom property ``intrinsic_morph_keys`` lists our key
   names (and our F-curves are the ones whose data path names those keys);
 - frames: the collection and each frame object carry ``intrinsic_morph_source`` (the source
-  object's name);
-- point cache: the copy carrying the Mesh Cache modifier carries the same tag.
+  object's name at bake time) and ``intrinsic_morph_source_id``, a random id the source
+  keeps in its own ``intrinsic_morph_id`` while it has frames or a cache, so that renaming
+  the source does not orphan them (an ID pointer would count as a user and keep a deleted
+  source alive). Duplicates of a source share its id: the outputs then belong to the one
+  holding the recorded name, and a duplicate takes a fresh id when it is baked;
+- point cache: the copy carrying the Mesh Cache modifier carries the same tags.
 """
 
 import contextlib
 import os
+import uuid
 
 import bpy
 import numpy as np
@@ -19,6 +24,8 @@ from . import io_mesh, io_pc2
 
 KEYS_TAG = "intrinsic_morph_keys"
 SOURCE_TAG = "intrinsic_morph_source"
+SOURCE_ID_TAG = "intrinsic_morph_source_id"
+ID_TAG = "intrinsic_morph_id"
 KIND_TAG = "intrinsic_morph_kind"
 
 
@@ -277,14 +284,67 @@ def _drop_previous_keys(obj, keep):
 
 # --------------------------------------------------------------------------- frames
 
+def _id_holders():
+    """{id: [objects carrying it]} of the sources' ``ID_TAG``."""
+    holders = {}
+    for obj in bpy.data.objects:
+        sid = obj.get(ID_TAG)
+        if sid:
+            holders.setdefault(sid, []).append(obj)
+    return holders
+
+
+def _source_of(id_data, holders=None):
+    """The name of the object an output was made from: the one carrying the output's source
+    id (the one with the recorded name if duplicates share it), else the recorded name
+    (older bakes, a deleted source); None for anything that is not ours."""
+    name = id_data.get(SOURCE_TAG)
+    found = (_id_holders() if holders is None else holders).get(id_data.get(SOURCE_ID_TAG), [])
+    if len(found) == 1:
+        return found[0].name
+    return name
+
+
+def _claim_id(source):
+    """(id, fresh) for tagging new outputs of ``source``: its own id, unless another object
+    shares it and the outputs of that id were not recorded under this source's name (a
+    duplicate: it takes a fresh id, the original keeps its outputs). A fresh id is stored
+    on the source by ``_keep_id`` once the outputs are complete (a failed bake leaves the
+    source as it was)."""
+    sid = source.get(ID_TAG)
+    shared = [o for o in _id_holders().get(sid, []) if o != source] if sid else []
+    if shared:
+        recorded = {d.get(SOURCE_TAG) for d in (*bpy.data.objects, *bpy.data.collections)
+                    if d.get(SOURCE_ID_TAG) == sid}
+        if source.name not in recorded or any(o.name in recorded for o in shared):
+            sid = None
+    return (sid, False) if sid else (uuid.uuid4().hex, True)
+
+
+def _keep_id(source, claimed):
+    sid, fresh = claimed
+    if fresh:
+        source[ID_TAG] = sid
+
+
+def _tag(id_data, source, sid, kind):
+    """Mark an output of ours: made from ``source`` (name and id, see the module docstring),
+    of ``kind``."""
+    id_data[SOURCE_TAG] = source.name
+    id_data[SOURCE_ID_TAG] = sid
+    id_data[KIND_TAG] = kind
+
+
 def _tagged_collections(source_name):
+    holders = _id_holders()
     return [c for c in bpy.data.collections
-            if c.get(SOURCE_TAG) == source_name and c.get(KIND_TAG) == "FRAMES"]
+            if c.get(KIND_TAG) == "FRAMES" and _source_of(c, holders) == source_name]
 
 
 def _tagged_objects(source_name, kind):
+    holders = _id_holders()
     return [o for o in bpy.data.objects
-            if o.get(SOURCE_TAG) == source_name and o.get(KIND_TAG) == kind]
+            if o.get(KIND_TAG) == kind and _source_of(o, holders) == source_name]
 
 
 def _remove_object(obj):
@@ -388,10 +448,12 @@ def copy_object(source, data, name, modifiers_applied):
 def write_frames(context, job):
     """One object per frame in a new collection, each visible from its frame to the next."""
     source = job.source
+    claimed = _claim_id(source)
+    sid = claimed[0]
     previous_objects = _tagged_objects(source.name, "FRAME")
     previous_collections = _tagged_collections(source.name)
     collection = bpy.data.collections.new(f"Morph {source.name}")
-    collection[SOURCE_TAG], collection[KIND_TAG] = source.name, "FRAMES"
+    _tag(collection, source, sid, "FRAMES")
     context.scene.collection.children.link(collection)
     local = _local(source, job.positions, copy_placement(source)) if job.kind == "MESH" else None
     depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
@@ -401,7 +463,7 @@ def write_frames(context, job):
     for i in range(len(frames)):
         data = _frame_data(job, i, local, depsgraph)
         obj = copy_object(source, data, data.name, job.options["use_evaluated"])
-        obj[SOURCE_TAG], obj[KIND_TAG] = source.name, "FRAME"
+        _tag(obj, source, sid, "FRAME")
         collection.objects.link(obj)
         obj.select_set(False)  # the copy came with the source's selection state
         keys = [(frames[i], False)]
@@ -428,6 +490,7 @@ def write_frames(context, job):
         action = obj.animation_data.action if obj.animation_data else None
         if action is not None:
             action.name = f"{obj.name}Action"
+    _keep_id(source, claimed)
     return f"{len(frames)} frame objects in collection '{collection.name}'"
 
 
@@ -457,6 +520,8 @@ def write_cache(context, job):
     path = bpy.path.abspath(cache_path)
     local = _local(source, job.positions, copy_placement(source))
     frames = job.frame_numbers
+    claimed = _claim_id(source)
+    sid = claimed[0]
     previous = _tagged_objects(source.name, "CACHE")
     depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
     data = _copy_data(source, depsgraph)
@@ -465,7 +530,7 @@ def write_cache(context, job):
     # goes first in the stack so the user's modifiers act on the morph as on the source
     # (with evaluated meshes the cache already holds their result, so they are dropped).
     obj = copy_object(source, data, f"{source.name} Morph Cache", job.options["use_evaluated"])
-    obj[SOURCE_TAG], obj[KIND_TAG] = source.name, "CACHE"
+    _tag(obj, source, sid, "CACHE")
     for collection in source.users_collection:
         collection.objects.link(obj)
     obj.select_set(False)  # the copy came with the source's selection state
@@ -481,6 +546,7 @@ def write_cache(context, job):
         _remove_object(old)
     obj.name = f"{source.name} Morph Cache"
     data.name = f"{source.name} morph cache"
+    _keep_id(source, claimed)
     return f"point cache {os.path.basename(path)} ({len(frames)} frames) on '{obj.name}'"
 
 
@@ -520,7 +586,7 @@ def write(context, job):
 
 def source_name_of(obj):
     """The source object's name for an object: itself, or the source of a Morph output."""
-    return obj.get(SOURCE_TAG) or obj.name
+    return _source_of(obj) or obj.name
 
 
 def clear(name):
@@ -531,4 +597,7 @@ def clear(name):
         removed += clear_shape_keys(source)
     removed += clear_frames(name)
     removed += clear_cache(name)
+    if source is not None and ID_TAG in source and not _tagged_objects(name, "FRAME") \
+            and not _tagged_objects(name, "CACHE"):
+        del source[ID_TAG]  # nothing left to find: the source is as it was before the bakes
     return removed

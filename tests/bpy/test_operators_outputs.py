@@ -240,3 +240,97 @@ def test_rebake_keeps_names_when_a_user_key_has_one_of_ours(empty_scene):
     assert [k.name for k in keys.key_blocks][:2] == ["Basis", "Morph 02"]
     assert key_positions(keys.key_blocks["Morph 02"]).tolist() == \
         key_positions(keys.key_blocks["Basis"]).tolist()  # the user's key is untouched
+
+
+def _ours():
+    """Objects and collections a bake made (tagged with a kind)."""
+    return ([o for o in bpy.data.objects if o.get("intrinsic_morph_kind")]
+            + [c for c in bpy.data.collections if c.get("intrinsic_morph_kind")])
+
+
+def _clear_from(source, only=False):
+    """Clear with ``source`` active and selected (``only``: the only selected object)."""
+    for obj in bpy.context.selected_objects if only else ():
+        obj.select_set(False)
+    source.select_set(True)
+    bpy.context.view_layer.objects.active = source
+    bpy.ops.intrinsic_morph.clear()
+
+
+@pytest.mark.parametrize("output, made", [("FRAMES", 4 + 1), ("PC2", 1)])
+def test_outputs_follow_a_renamed_source(empty_scene, tmp_path, output, made):
+    """Renaming the source after a bake must not orphan the outputs: a re-bake replaces
+    them (not a second set) and Clear removes them; the scene is then as before the bake
+    (the source's id tag is gone too)."""
+    source, target = build_scene("bending_bar")
+    start = fingerprint()
+    options = dict(method="LINEAR", count=2, output=output, cache_path=str(tmp_path / "bar.pc2"))
+    bpy.ops.intrinsic_morph.bake(**options)
+    assert len(_ours()) == made
+    original = source.name
+    source.name = "Renamed bar"
+    bpy.ops.intrinsic_morph.bake(**options)
+    ours = _ours()
+    assert len(ours) == made  # the first bake's outputs were replaced
+    assert all(o["intrinsic_morph_source_id"] == source["intrinsic_morph_id"] for o in ours)
+    assert all(o["intrinsic_morph_source"] == "Renamed bar" for o in ours)
+    _clear_from(source)
+    assert _ours() == []
+    source.name = original
+    bpy.context.view_layer.objects.active = target
+    assert fingerprint() == start
+
+
+def test_a_duplicated_source_does_not_take_the_originals_outputs(empty_scene):
+    """Shift+D copies the source's id: baking or clearing the copy must leave the original's
+    frames alone, and the original keeps replacing its own."""
+    source, target = build_scene("bending_bar")
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    first = {o.name for o in _ours()}
+    copy = source.copy()
+    empty_scene.collection.objects.link(copy)
+    assert copy["intrinsic_morph_id"] == source["intrinsic_morph_id"]
+    _clear_from(copy, only=True)  # the copy has no outputs of its own
+    assert {o.name for o in _ours()} == first
+    for obj in bpy.data.objects:
+        obj.select_set(obj in (copy, target))
+    bpy.context.view_layer.objects.active = target  # source, then the target (active)
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES") == {"FINISHED"}
+    assert copy["intrinsic_morph_id"] != source["intrinsic_morph_id"]
+    mine = [o for o in _ours() if o.get("intrinsic_morph_source_id") == copy["intrinsic_morph_id"]]
+    assert len(mine) == 5 and len(_ours()) == 10  # the original's frames are still there
+    for obj in bpy.data.objects:
+        obj.select_set(obj in (source, target))
+    bpy.context.view_layer.objects.active = target
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES") == {"FINISHED"}
+    assert len(_ours()) == 10  # the original replaced its own set only
+    _clear_from(source, only=True)
+    assert {o.name for o in _ours()} == {o.name for o in mine}
+
+
+def test_outputs_of_older_bakes_are_found_by_name(empty_scene):
+    """Bakes made before the source id existed carry only the source's name."""
+    source, target = build_scene("bending_bar")
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    for id_data in _ours():
+        del id_data["intrinsic_morph_source_id"]
+    del source["intrinsic_morph_id"]
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    assert len(_ours()) == 5  # replaced, found by name
+    for id_data in _ours():
+        del id_data["intrinsic_morph_source_id"]
+    _clear_from(source)
+    assert _ours() == []
+
+
+def test_source_id_survives_save_and_reload(empty_scene, tmp_path):
+    source, target = build_scene("bending_bar")
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    path, name = tmp_path / "baked.blend", source.name
+    bpy.ops.wm.save_as_mainfile(filepath=str(path))
+    bpy.ops.wm.open_mainfile(filepath=str(path))
+    source = bpy.data.objects[name]
+    source.name = "Renamed after reload"
+    _clear_from(source)
+    assert _ours() == []
+    assert "intrinsic_morph_id" not in source

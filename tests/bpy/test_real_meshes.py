@@ -405,8 +405,8 @@ def test_point_cache_rebake_failing_half_way_keeps_the_previous_file(empty_scene
 
 
 def test_deleting_the_source_after_a_frames_bake_deletes_it(empty_scene):
-    """Our outputs must not keep a deleted source alive (they tag it by name, not by an ID
-    pointer, which would count as a user)."""
+    """Our outputs must not keep a deleted source alive (they tag it by name and an id
+    string, not by an ID pointer, which would count as a user)."""
     source, target = make_pair("cube", "lattice")
     assert bake("FRAMES") == {"FINISHED"}
     for o in bpy.context.view_layer.objects:
