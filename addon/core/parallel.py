@@ -5,8 +5,12 @@ independent tasks, such as the intrinsic sets of the two keys of a mesh, run sid
 on two cores. Small tasks run inline: a thread costs more than they do. The results do
 not depend on the number of threads (each task is computed exactly as it would be alone).
 
-``INTRINSIC_MORPH_THREADS=1`` in the environment turns threads off (for profiling, or a
-host that wants the core single-threaded).
+Threads are used on machines with at least ``MIN_CPUS`` CPUs: on a 2-CPU machine the
+second thread competes with everything else (Blender's own threads, other jobs) for the
+same memory bandwidth, and measured no faster (the 10^6-vertex mesh encode: 1.9-2.4 s with
+two threads, 1.9-2.1 s with one, on this project's 2-CPU CI machine).
+``INTRINSIC_MORPH_THREADS`` in the environment overrides: 1 turns threads off, 2 turns them
+on whatever the CPU count.
 """
 
 import os
@@ -20,16 +24,20 @@ MIN_PARALLEL_SIZE = 100_000
 #: At most this many threads (the tasks here come in twos: two keys).
 MAX_THREADS = 2
 
+#: Threads by default only with this many CPUs (see the module docstring).
+MIN_CPUS = 4
+
 
 def thread_count():
-    """Threads to use: ``INTRINSIC_MORPH_THREADS`` if set, else min(MAX_THREADS, CPUs)."""
+    """Threads to use: ``INTRINSIC_MORPH_THREADS`` if set, else MAX_THREADS on machines with
+    at least MIN_CPUS CPUs, else 1."""
     env = os.environ.get("INTRINSIC_MORPH_THREADS", "").strip()
     if env:
         try:
             return max(1, int(env))
         except ValueError:
             return 1
-    return max(1, min(MAX_THREADS, os.cpu_count() or 1))
+    return MAX_THREADS if (os.cpu_count() or 1) >= MIN_CPUS else 1
 
 
 def map_tasks(fn, items, size):

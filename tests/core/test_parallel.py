@@ -14,13 +14,24 @@ def threaded(monkeypatch):
     """Threads for any size (the real threshold keeps small test meshes inline)."""
     monkeypatch.setattr(parallel, "MIN_PARALLEL_SIZE", 0)
     monkeypatch.delenv("INTRINSIC_MORPH_THREADS", raising=False)
-    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 2)
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: 8)
 
 
 def test_map_tasks_runs_on_threads_and_keeps_order(threaded):
     names = parallel.map_tasks(lambda k: (k, threading.current_thread().name), range(2), size=1)
     assert [k for k, _ in names] == [0, 1]
     assert all(name != threading.main_thread().name for _, name in names)
+
+
+def test_thread_count_by_cpus_and_environment(monkeypatch):
+    monkeypatch.delenv("INTRINSIC_MORPH_THREADS", raising=False)
+    for cpus, threads in ((1, 1), (2, 1), (3, 1), (4, 2), (64, 2)):
+        monkeypatch.setattr(parallel.os, "cpu_count", lambda: cpus)
+        assert parallel.thread_count() == threads
+    monkeypatch.setattr(parallel.os, "cpu_count", lambda: None)  # unknown
+    assert parallel.thread_count() == 1
+    monkeypatch.setenv("INTRINSIC_MORPH_THREADS", "2")
+    assert parallel.thread_count() == 2
 
 
 def test_small_tasks_and_single_thread_run_inline(monkeypatch):
