@@ -207,14 +207,6 @@ def fallback_frames(rot, valid, x_new, ref, min_length=0.0):
 # --- graph helpers (vectorized BFS over CSR) --------------------------------------------------
 
 
-def _csr(rows, cols, n):
-    """CSR (indptr, indices) of the relation rows -> cols."""
-    order = np.argsort(rows, kind="stable")
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    return indptr, cols[order]
-
-
 def _gather(indptr, indices, nodes, skip=0):
     """(source, neighbour) pairs of the CSR rows of ``nodes``, concatenated; ``skip``: leave
     out the first entries of each row (those in the neighbour table)."""

@@ -14,11 +14,19 @@ from addon.core import marching as mc
 from addon.core.topology import triangulate, unique_edges
 
 
+def csr(rows, cols, n):
+    """CSR (indptr, indices) of the relation rows -> cols (by a stable sort of the rows)."""
+    order = np.argsort(rows, kind="stable")
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
+    return indptr, cols[order]
+
+
 def reference_march(n, tris, quality, roots):
     """(order, parents, level_starts, loose) by an explicit loop over levels."""
     edges = unique_edges(tris, n)  # topology's own edge list, not the plan's fast path
-    v_ptr, v_idx = mc._csr(np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]], n)
-    t_ptr, t_inc = mc._csr(tris.reshape(-1), np.arange(tris.size), n)
+    v_ptr, v_idx = csr(np.r_[edges[:, 0], edges[:, 1]], np.r_[edges[:, 1], edges[:, 0]], n)
+    t_ptr, t_inc = csr(tris.reshape(-1), np.arange(tris.size), n)
     known = np.zeros(n, dtype=bool)
     known[roots.reshape(-1)] = True
     frontier = np.unique(roots)
