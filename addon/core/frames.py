@@ -31,6 +31,12 @@ def cross3(a, b):
     return out
 
 
+def dot_rows(a, b):
+    """Dot products of 3-vectors given as coordinate rows (3, ...): (x x' + y y') + z z'
+    (one rounding order, whatever the memory layout; einsum's depends on it)."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 def row_norm(v):
     """|v| along the last axis, the same values as np.linalg.norm(v, axis=-1) bit for bit.
 

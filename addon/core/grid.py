@@ -275,13 +275,16 @@ def _check_pair(a, b, name):
 SEAM_MODES = ("auto", "weld", "open")
 
 
-def _cyclic_flags(cyclic):
+def cyclic_pair(cyclic, caller=None):
+    """``cyclic`` (or any flag pair) as two booleans (u, v); MorphError otherwise, its
+    message prefixed by ``caller`` when given."""
     try:
         pair = tuple(bool(c) for c in cyclic)
     except TypeError:
         pair = ()
     if len(pair) != 2:
-        raise MorphError(f"blend_grid: cyclic must be two booleans (u, v), got {cyclic!r}")
+        prefix = f"{caller}: " if caller else ""
+        raise MorphError(f"{prefix}cyclic must be two booleans (u, v), got {cyclic!r}")
     return pair
 
 
@@ -372,7 +375,7 @@ def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
         raise MorphError(f"blend_grid: grids must have shape (m + 1, n + 1, 3), got {g0.shape}")
     if seams not in SEAM_MODES:
         raise MorphError(f"blend_grid: seams must be one of {', '.join(SEAM_MODES)}, got {seams!r}")
-    cyclic = _cyclic_flags(cyclic)
+    cyclic = cyclic_pair(cyclic, "blend_grid")
     m, n = g0.shape[0] - 1, g0.shape[1] - 1
     plan = grid_plan(m, n)  # validates the size first
     # seams and poles go to the welded mesh only with closure: plain marching on a closed

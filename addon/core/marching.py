@@ -141,8 +141,8 @@ def triangle_quality(p, tris):
     if 3 * tris.shape[0] < p.shape[0]:  # a few triangles: gather rows, do not copy all of p
         a, b, c = (p[tris[:, k]].T for k in range(3))
         u, v = b - a, c - a
-        return _quality_from_products(np.einsum("ij,ij->j", u, u), np.einsum("ij,ij->j", v, v),
-                                      np.einsum("ij,ij->j", u, v))
+        return _quality_from_products(frames.dot_rows(u, u), frames.dot_rows(v, v),
+                                      frames.dot_rows(u, v))
     # coordinate rows, in blocks of triangles (small arrays: cached, no fresh pages)
     x, y, z = np.ascontiguousarray(p.T)
     out = np.empty(tris.shape[0])
@@ -150,10 +150,10 @@ def triangle_quality(p, tris):
         t = tris[k:k + QUALITY_BLOCK]
         i0, i1, i2 = t[:, 0], t[:, 1], t[:, 2]
         ax, ay, az = x[i0], y[i0], z[i0]  # 1-D gathers by intp indices (see ``_bfs``)
-        ux, uy, uz = x[i1] - ax, y[i1] - ay, z[i1] - az
-        vx, vy, vz = x[i2] - ax, y[i2] - ay, z[i2] - az
+        u = (x[i1] - ax, y[i1] - ay, z[i1] - az)
+        v = (x[i2] - ax, y[i2] - ay, z[i2] - az)
         out[k:k + t.shape[0]] = _quality_from_products(
-            ux * ux + uy * uy + uz * uz, vx * vx + vy * vy + vz * vz, ux * vx + uy * vy + uz * vz)
+            frames.dot_rows(u, u), frames.dot_rows(v, v), frames.dot_rows(u, v))
     return out
 
 

@@ -636,8 +636,8 @@ def _encode_transport_rows(rows, z0_hint=None, z0=None, frame_index=0):
         if small.size:
             b = np.take(axis, small, axis=1)
             pts = rows[:, i:e + 1]
-            along = _dot_rows(b, np.take(pts, small + 1, axis=1) - np.take(pts, small, axis=1))
-            across = _dot_rows(b, np.take(cross_rows[:, i:e], small, axis=1))
+            along = fr.dot_rows(b, np.take(pts, small + 1, axis=1) - np.take(pts, small, axis=1))
+            across = fr.dot_rows(b, np.take(cross_rows[:, i:e], small, axis=1))
             cb, sb = cos_beta[small], sin_beta[small]
             by_[small] = cb * along + sb * across
             bz_[small] = sb * along - cb * across
@@ -656,16 +656,11 @@ def _encode_transport_rows(rows, z0_hint=None, z0=None, frame_index=0):
     return theta, phi, np.zeros(steps_count, dtype=bool), first, anchor, free, steps
 
 
-def _dot_rows(a, b):
-    """Dot products of vectors given as coordinate rows (3, n)."""
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
 def _frame_yz(x, axis, cos_beta, sin_beta):
     """Y and Z rows (3, n) of the frames with X = x (3, n) that see the turn axis ``axis``
     (3, n) at the angle beta: axis = cos beta Y + sin beta Z (made perpendicular to x)."""
-    b = axis - _dot_rows(axis, x) * x
-    b /= np.sqrt(_dot_rows(b, b))
+    b = axis - fr.dot_rows(axis, x) * x
+    b /= np.sqrt(fr.dot_rows(b, b))
     n = np.stack([x[1] * b[2] - x[2] * b[1], x[2] * b[0] - x[0] * b[2],
                   x[0] * b[1] - x[1] * b[0]])
     return cos_beta * b - sin_beta * n, sin_beta * b + cos_beta * n

@@ -37,6 +37,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import MorphError
+from .grid import cyclic_pair
 
 TWO_PI = 2.0 * np.pi
 
@@ -676,16 +677,6 @@ def _as_grid(grid):
     return arr
 
 
-def _cyclic_pair(cyclic):
-    try:
-        pair = tuple(bool(c) for c in cyclic)
-    except TypeError:
-        pair = ()
-    if len(pair) != 2:
-        raise MorphError(f"cyclic must be two booleans (u, v), got {cyclic!r}")
-    return pair
-
-
 def _ends_coincide(arr, axis):
     """(first and last lines along axis coincide, the first line is more than one point)."""
     first, last = np.take(arr, 0, axis=axis), np.take(arr, -1, axis=axis)
@@ -714,7 +705,7 @@ def shift_grid(grid, du=0, dv=0, *, cyclic=(False, False)):
     the result keeps). Raises ``MorphError`` for a nonzero shift along an open direction.
     """
     arr = _as_grid(grid)
-    cyclic = _cyclic_pair(cyclic)
+    cyclic = cyclic_pair(cyclic)
     out = arr.copy()
     for axis, (name, step) in enumerate((("du", du), ("dv", dv))):
         step = int(step)
@@ -740,7 +731,7 @@ def flip_grid(grid, axis, *, cyclic=(False, False)):
     independent controls. Only the numbering changes: same points, same neighbours.
     """
     arr = _as_grid(grid)
-    cyclic = _cyclic_pair(cyclic)
+    cyclic = cyclic_pair(cyclic)
     axis = {"u": 0, "v": 1}.get(axis, axis)
     if axis not in (0, 1):
         raise MorphError(f"flip_grid: axis must be 0, 1, 'u' or 'v', got {axis!r}")
@@ -758,7 +749,7 @@ def grid_faces(rows, cols, *, wrap=(False, False)):
     ``wrap`` adds the quads between the last and first line of a cyclic direction. Quad
     ``(i, j), (i+1, j), (i+1, j+1), (i, j+1)``: normal dF/du x dF/dv.
     """
-    wrap = _cyclic_pair(wrap)
+    wrap = cyclic_pair(wrap)
     i = np.arange(rows if wrap[0] else rows - 1)
     j = np.arange(cols if wrap[1] else cols - 1)
     ii, jj = np.meshgrid(i, j, indexing="ij")
@@ -776,7 +767,7 @@ def grid_mesh(grid, *, weld=(False, False), cyclic=(False, False)):
     ``MorphError``. Without weld, a duplicated seam stays two coincident vertex lines.
     """
     arr = _as_grid(grid)
-    weld, cyclic = _cyclic_pair(weld), _cyclic_pair(cyclic)
+    weld, cyclic = cyclic_pair(weld), cyclic_pair(cyclic)
     wrap = list(cyclic)
     for axis in (0, 1):
         if weld[axis] and not cyclic[axis]:
@@ -791,7 +782,7 @@ def grid_mesh(grid, *, weld=(False, False), cyclic=(False, False)):
 
 def common_seams(grid0, grid1, *, cyclic=(False, False)):
     """Directions closed in both grids (cyclic storage or a duplicated seam in each)."""
-    cyclic = _cyclic_pair(cyclic)
+    cyclic = cyclic_pair(cyclic)
     return tuple(bool(cyclic[a] or (seam_duplicated(grid0, a) and seam_duplicated(grid1, a)))
                  for a in (0, 1))
 
@@ -814,4 +805,4 @@ def blend_surface_grids(grid0, grid1, t, *, cyclic=(False, False), **options):
     g0, g1 = _as_grid(grid0), _as_grid(grid1)
     if g0.shape != g1.shape:
         raise MorphError(f"the grids must have the same shape, got {g0.shape} and {g1.shape}")
-    return blend_grid(g0, g1, t, cyclic=_cyclic_pair(cyclic), seams="weld", **options)
+    return blend_grid(g0, g1, t, cyclic=cyclic_pair(cyclic), seams="weld", **options)
