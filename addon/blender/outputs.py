@@ -308,9 +308,9 @@ def _source_of(id_data, holders=None):
 def _claim_id(source):
     """(id, fresh) for tagging new outputs of ``source``: its own id, unless another object
     shares it and the outputs of that id were not recorded under this source's name (a
-    duplicate: it takes a fresh id, the original keeps its outputs). A fresh id is stored
-    on the source by ``_keep_id`` once the outputs are complete (a failed bake leaves the
-    source as it was)."""
+    duplicate: it takes a fresh id, the original keeps its outputs). The caller stores a
+    fresh id on the source once the outputs are complete (a failed bake leaves the source
+    as it was)."""
     sid = source.get(ID_TAG)
     shared = [o for o in _id_holders().get(sid, []) if o != source] if sid else []
     if shared:
@@ -319,12 +319,6 @@ def _claim_id(source):
         if source.name not in recorded or any(o.name in recorded for o in shared):
             sid = None
     return (sid, False) if sid else (uuid.uuid4().hex, True)
-
-
-def _keep_id(source, claimed):
-    sid, fresh = claimed
-    if fresh:
-        source[ID_TAG] = sid
 
 
 def _tag(id_data, source, sid, kind):
@@ -448,8 +442,7 @@ def copy_object(source, data, name, modifiers_applied):
 def write_frames(context, job):
     """One object per frame in a new collection, each visible from its frame to the next."""
     source = job.source
-    claimed = _claim_id(source)
-    sid = claimed[0]
+    sid, fresh_id = _claim_id(source)
     previous_objects = _tagged_objects(source.name, "FRAME")
     previous_collections = _tagged_collections(source.name)
     collection = bpy.data.collections.new(f"Morph {source.name}")
@@ -490,7 +483,8 @@ def write_frames(context, job):
         action = obj.animation_data.action if obj.animation_data else None
         if action is not None:
             action.name = f"{obj.name}Action"
-    _keep_id(source, claimed)
+    if fresh_id:
+        source[ID_TAG] = sid
     return f"{len(frames)} frame objects in collection '{collection.name}'"
 
 
@@ -520,8 +514,7 @@ def write_cache(context, job):
     path = bpy.path.abspath(cache_path)
     local = _local(source, job.positions, copy_placement(source))
     frames = job.frame_numbers
-    claimed = _claim_id(source)
-    sid = claimed[0]
+    sid, fresh_id = _claim_id(source)
     previous = _tagged_objects(source.name, "CACHE")
     depsgraph = context.evaluated_depsgraph_get() if job.options["use_evaluated"] else None
     data = _copy_data(source, depsgraph)
@@ -546,7 +539,8 @@ def write_cache(context, job):
         _remove_object(old)
     obj.name = f"{source.name} Morph Cache"
     data.name = f"{source.name} morph cache"
-    _keep_id(source, claimed)
+    if fresh_id:
+        source[ID_TAG] = sid
     return f"point cache {os.path.basename(path)} ({len(frames)} frames) on '{obj.name}'"
 
 
@@ -597,7 +591,6 @@ def clear(name):
         removed += clear_shape_keys(source)
     removed += clear_frames(name)
     removed += clear_cache(name)
-    if source is not None and ID_TAG in source and not _tagged_objects(name, "FRAME") \
-            and not _tagged_objects(name, "CACHE"):
-        del source[ID_TAG]  # nothing left to find: the source is as it was before the bakes
+    if source is not None and ID_TAG in source:
+        del source[ID_TAG]  # its frames and cache are gone: the source is as before the bakes
     return removed
