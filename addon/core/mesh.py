@@ -2,14 +2,18 @@
 
 Pipeline of one in-between at time t, with f = f(t) the blend function's value:
 
-1. ``method="msi"``: the marching intrinsic sets of both keys (``marching.py``; prepared
-   once) are interpolated at f and decoded, in the main root's frame.
-2. ``closure=True``: ``mesh_closure.MeshClosure(v0, v1, tris).solve(f, initial=...)`` makes
-   every edge, not only the marching tree's, follow the intrinsic interpolation (the hook of
-   issue 5; the closure module is imported only when asked for).
-3. The shape is placed by the anchor (``anchor.place``): the anchor frame is that of the first
-   non-degenerate triangle containing ``anchor_index`` (origin at that vertex, X along the
-   triangle's next corner, Z its normal), measured in the shape and in both keys.
+1. ``closure=True`` (the default): ``mesh_closure.MeshClosure(v0, v1, tris).solve(f)``, the
+   least-squares in-between over every edge and every pair of adjacent triangles.
+   ``closure=False``: the marching intrinsic sets of both keys (``marching.py``; prepared
+   once) interpolated at f and decoded, in the main root's frame (19.5.2 as printed).
+2. The shape is placed by the anchor (``anchor.place``). The anchor vertex ``anchor_index``
+   follows its straight line ("interpolate") or stays where a key has it ("source",
+   "target"). The frame is that of the first non-degenerate triangle containing it (origin at
+   that vertex, X along the triangle's next corner, Z its normal), measured in the shape and
+   in both keys; but with closure, "interpolate" turns the whole shape instead: its
+   orientation (the least-squares rigid fit of key 0 onto it) is slerped between the keys',
+   so no single triangle decides where a character faces (a local defect at the anchor used
+   to turn a whole horse by 34 degrees).
 
 Triangles and quads are fan-triangulated for the intrinsic set only; faces of five or more
 corners are triangulated around an extra centre vertex (the mean of their corners in each
@@ -38,6 +42,7 @@ from . import marching
 from . import parallel
 from .blend_functions import blend_function
 from .errors import MorphError
+from .mesh_closure import MeshClosure
 from .topology import (WELD_REL, check_same_topology, coincident_vertices, face_centres,
                        triangulate_with_centres)
 
@@ -189,29 +194,32 @@ class MeshBlender:
             return
         self._weld(self.closure if weld is None else weld)
         k0, k1 = self._keys
+        self.anchor_tri = anchor_triangle(self._tris, self._anchor, (k0, k1))
+        self._key_anchors = [
+            tuple(x for x in anchor_frame(v, self.anchor_tri)) + (v,) for v in (k0, k1)
+        ]
+        if self.closure:
+            # the closure needs no marching: its warm start is each triangle's own rotation
+            self.plan = self.codes = None
+            self._closure = self._make_closure()
+            self._body_turn = frames.rigid_fit(k0, k1)[0]
+            return
         self.plan = marching.plan_mesh(k0.shape[0], self._tris, keys=(k0, k1),
                                        anchor_vertex=self._anchor)
         # the two keys' intrinsic sets are independent: side by side on two threads
         self.codes = tuple(parallel.map_tasks(lambda key: marching.encode(self.plan, key),
                                               (k0, k1), size=k0.shape[0]))
         self._interpolator = marching.Interpolator(*self.codes)
-        self.anchor_tri = anchor_triangle(self._tris, self._anchor, (k0, k1))
-        self._key_anchors = [
-            tuple(x for x in anchor_frame(v, self.anchor_tri)) + (v,) for v in (k0, k1)
-        ]
-        if self.closure:
-            self._closure = self._make_closure()
 
     def _make_closure(self):
-        try:
-            from .mesh_closure import MeshClosure
-        except ImportError as err:  # the closure module is issue 5
-            raise MorphError(
-                f"closure=True needs core.mesh_closure, which is not available ({err}); "
-                "pass closure=False"
-            ) from None
         kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
         return MeshClosure(*self._keys, self._tris, **kwargs)
+
+    @property
+    def last_report(self):
+        """The closure's solver figures of the latest in-between (iterations, residuals, the
+        repaired region); empty without closure."""
+        return dict(self._closure.last_report) if self._closure is not None else {}
 
     def _weld(self, weld):
         """The solve's mesh: coincident vertices merged (``weld``), their offsets kept."""
@@ -247,11 +255,10 @@ class MeshBlender:
         return self.v0.shape[0]
 
     def _solve_shape(self, f):
-        code = self._interpolator.at(float(f))
-        shape = marching.decode(self.plan, code, self._workspace)
         if self._closure is not None:
-            shape = self._closure.solve(float(f), initial=shape)
-        return shape
+            return self._closure.solve(float(f))
+        code = self._interpolator.at(float(f))
+        return marching.decode(self.plan, code, self._workspace)
 
     def shape_at(self, f):
         """The in-between at blend value ``f`` (a float, already f(t)) before placement:
@@ -271,7 +278,15 @@ class MeshBlender:
         shapes = np.stack([self._solve_shape(f) for f in fs])  # loop over times
         point, frame = anchor_frame(shapes, self.anchor_tri)
         k0, k1 = self._key_anchors
-        if self.anchor_mode == "fit":
+        if self.anchor_mode == "interpolate" and self._closure is not None:
+            # the whole shape's orientation, not one triangle's: a local defect cannot turn it
+            frame = whole_shape_frames(shapes, k0[2])
+            to_point, _ = anc.anchor_targets("interpolate", k0[0], k0[1], k1[0], k1[1], fs)
+            to_frame = frames.matrix_from_quat(frames.quat_slerp(
+                np.array([1.0, 0.0, 0.0, 0.0]), frames.quat_from_matrix(self._body_turn), fs))
+            rot = to_frame @ np.swapaxes(frame, -1, -2)
+            out = (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
+        elif self.anchor_mode == "fit":
             out = anc.place(shapes, "fit", fs, canon_point=point, canon_frame=frame,
                             key0=k0, key1=k1)
         else:
@@ -286,6 +301,12 @@ class MeshBlender:
                                           + fs[:, None, None] * off1)
         out = out[:, :self.n_original]  # the n-gons' centres served the solve only
         return out[0] if scalar else out
+
+
+def whole_shape_frames(shapes, key0):
+    """Per shape (m, n, 3), the rotation (m, 3, 3) of the least-squares rigid fit of key 0
+    onto it: the orientation of the whole shape, which no single triangle decides."""
+    return frames.rigid_fit(np.broadcast_to(key0, shapes.shape), shapes)[0]
 
 
 def blend_mesh(v0, v1, faces, t, *, method="msi", closure=True, blend="linear",

@@ -6,26 +6,38 @@ analogue of the polygon closure (19.3.2). Two sparse least-squares solves per in
 
 1. Frames. Each triangle k = (p0, p1, p2) has a frame F_k (columns X, Y, Z: X along p1 - p0,
    Z its normal). For every pair of adjacent triangles (k, l) the relative rotation
-   R_kl = F_k^T F_l of each key is interpolated by quaternion slerp (shortest arc). Relative
-   rotations of neighbours are small even when a limb swings 270 degrees, which is why this
-   beats per-triangle rotation interpolation. Solve ``min sum ||F_l - F_k R_kl(f)||^2`` with
-   one anchor triangle per edge-connected component held at the identity: a connection
-   Laplacian, SPD, solved by PCG for two rows of F (the rows decouple; the third is their
-   cross product), then the nearest rotation (closed-form polar factor). Warm start: the
-   relative rotations chained along a breadth-first tree; preconditioner: the multigrid of
-   the triangles' graph Laplacian, applied in the warm start's frames.
+   R_kl = F_k^T F_l is rebuilt at f from intrinsic quantities: the angle of the shared edge
+   in each triangle's frame (from the blended side lengths) and the signed dihedral angle
+   about the shared edge, blended the shorter way round (where a fold passes +-180 degrees,
+   the branch the straight-line in-between's own dihedral supports). Relative rotations of
+   neighbours are small even when a limb swings 270 degrees, which is why this beats
+   per-triangle rotation interpolation. Solve ``min sum w_kl ||F_l - F_k R_kl(f)||^2``
+   (slivers weigh less: their angles are the least reliable data) with one anchor triangle
+   per edge-connected component held: a connection Laplacian, SPD, solved by PCG for two
+   rows of F (the rows decouple; the third is their cross product), then the nearest
+   rotation (closed-form polar factor). Warm start and gauge: each triangle's own polar
+   rotation between the keys, slerped from the identity (a few tens of iterations on real
+   characters, against hundreds from a spanning tree's chained rotations, whose accumulated
+   inconsistency is kept only as a second candidate for rotations past 180 degrees).
+   Preconditioner: a Jacobi step, the weighted dual-graph multigrid in the gauge's frames,
+   a Jacobi step.
 2. Positions. Each triangle's edge vectors in its own frame are rebuilt from its three side
    lengths, interpolated linearly (so the triangle inequality holds at every f).
-   Solve ``min sum_k sum_(a,b) ||x_b - x_a - F_k e_ab(f)||^2`` with one vertex per component
-   fixed: a graph Laplacian whose matrix depends on topology only (built once, with its
-   multigrid preconditioner, per ``MeshClosure``).
+   Solve ``min sum_k sum_(a,b) ||x_b - x_a - F_k e_ab(f)||^2 / l_ab^2`` with one vertex per
+   component fixed: relative errors weigh alike, as the quality report measures them. A
+   graph Laplacian whose matrix depends on topology and key lengths only (built once, with
+   its multigrid preconditioner, per ``MeshClosure``).
+3. Repair. Where the result is still worse than the straight line (an edge far off, a fold
+   the straight line does not have), that region's dihedrals are pulled toward the straight
+   line's and the frames solved again: the straight line is locally right where the motion
+   is small, as in the creases of a face.
 
-At f = 0 and 1 every least-squares residual can be zero, so a solve warm-started from an exact
-guess (the marching result, or the trees: both exact at the keys) stops at once and returns
-the key; nothing special-cases f. Only intrinsic quantities enter, so the result does not
-depend on the keys' position or orientation. Separate components are placed relative to the
-largest one from the keys; the whole comes back fitted rigidly to ``initial`` when given
-(else in an arbitrary placement), and ``mesh.py`` places it by the anchor.
+At f = 0 and 1 every least-squares residual can be zero, so the solves start from exact
+guesses (the polar frames and the straight line are the keys there) and return the key;
+nothing special-cases f. Only intrinsic quantities enter, so the result does not depend on
+the keys' position or orientation, and a solve depends on f alone (a bake's frames equal
+one-off calls). Separate components are placed relative to the largest one from the keys;
+the whole comes back fitted rigidly to ``initial`` when given, and ``mesh.py`` places it.
 """
 
 import numpy as np
@@ -34,16 +46,37 @@ from . import frames as fr
 from . import marching
 from . import sparse
 from .errors import MorphError
+from .quality import QualityMeter
 from .topology import connected_components, triangle_adjacency
 
-#: Relative residual at which the PCG solves stop (per right-hand side).
-DEFAULT_TOL = 1e-3
+#: Relative residual at which the frame solve stops (per right-hand side). Chosen on the
+#: real character poses (tests/bench/bench_real_characters.py): the default in-between is
+#: the converged one to within a few per cent in edge RMS and worst edge.
+DEFAULT_TOL = 1e-5
+#: The position solve stops at this multiple of the frame solve's tolerance (its residual
+#: is relative to the right-hand side, a stricter scale).
+POSITION_TOL_FACTOR = 10.0
 #: Iteration caps of the frame and position solves.
 DEFAULT_MAXITER = 500
 #: Triangles of lower shape quality (``marching.triangle_quality``, about the smallest
 #: height over the longest side) in either key count as degenerate: their own frame is not
 #: trusted (coincident vertices, zero-area faces of poles and seams).
 DEGENERATE_QUALITY = 1e-6
+#: Pair weight of the frame solve: the pair's worse triangle quality over the median,
+#: clipped to [SLIVER_WEIGHT_MIN, 1].
+SLIVER_WEIGHT_MIN = 0.05
+#: Edge weights 1 / l^2 of the position solve, with l at least this fraction of the median
+#: edge (zero-length edges of poles and seams would otherwise dominate the matrix).
+EDGE_WEIGHT_FLOOR = 0.05
+#: Damping of the Jacobi steps in the frame preconditioner (the weighted connection
+#: Laplacian's D^-1 A has eigenvalues in [0, 2]).
+FRAME_JACOBI = 0.7
+#: Repair: at most this many extra solves per in-between ...
+REPAIR_PASSES = 2
+#: ... for edges off by more than this relative deviation (and more than the straight line's)
+REPAIR_EDGE = 0.5
+#: ... in a region grown by this many rings of vertices (plus one ring fading out).
+REPAIR_RINGS = 1
 
 
 def triangle_frames(points, tris, return_valid=False):
@@ -240,6 +273,28 @@ def rotations_from_two_rows(rows):
     return out
 
 
+def _rz(c, s):
+    """Rotations (..., 3, 3) about the z axis by the angles with cosines c and sines s."""
+    out = np.zeros(np.shape(c) + (3, 3))
+    out[..., 0, 0], out[..., 0, 1] = c, -s
+    out[..., 1, 0], out[..., 1, 1] = s, c
+    out[..., 2, 2] = 1.0
+    return out
+
+
+def _wrap(angle):
+    """Angles wrapped to [-pi, pi)."""
+    return np.mod(angle + np.pi, 2.0 * np.pi) - np.pi
+
+
+def _dilate(mask, tris, rings):
+    """Vertex mask grown by ``rings`` rings of neighbours over the triangles."""
+    for _ in range(rings):  # loop over rings
+        mask = mask.copy()
+        mask[tris[mask[tris].any(axis=1)].reshape(-1)] = True
+    return mask
+
+
 class MeshClosure:
     """Least-squares closure of a triangle mesh between two keys (prepared once, solved per f).
 
@@ -247,18 +302,22 @@ class MeshClosure:
     ----------
     v0, v1 : (n, 3) key positions.
     tris : (T, 3) int triangles (for example ``topology.triangulate(faces)[0]``).
-    tol, maxiter : PCG stopping rule of both solves (relative residual per right-hand side).
-    frame_maxiter : iteration cap of the frame solve alone (default maxiter); the frames
-        chained along a spanning tree are its warm start, so a few iterations already help.
+    tol : relative residual at which the frame solve stops (the position solve stops at
+        ``POSITION_TOL_FACTOR * tol``); the default gives the converged in-between to well
+        within 5 % in edge RMS (measured on real character meshes, tests/bench).
+    maxiter, frame_maxiter : iteration caps of the position and frame solves.
+    repair_passes : how often a solve may pull its worst regions toward the straight line
+        (``REPAIR_*``; 0 turns the repair off).
 
     ``solve(f, initial=None)`` returns (n, 3) positions. ``last_report`` holds the iteration
-    counts and residuals of the latest solve.
+    counts and residuals of the latest solve and the size of its repaired region.
+    A solve depends on f alone, never on the solves before it.
 
     Raises MorphError for mismatched or non-finite keys and out-of-range triangles.
     """
 
     def __init__(self, v0, v1, tris, *, tol=DEFAULT_TOL, maxiter=DEFAULT_MAXITER,
-                 frame_maxiter=None):
+                 frame_maxiter=None, repair_passes=REPAIR_PASSES):
         v0 = np.asarray(v0, dtype=np.float64)
         v1 = np.asarray(v1, dtype=np.float64)
         tris = np.asarray(tris, dtype=np.int64)
@@ -275,12 +334,18 @@ class MeshClosure:
             raise MorphError(f"MeshClosure: triangle {bad} has a vertex index outside 0..{n - 1}")
         self.v0, self.v1, self.tris = v0, v1, tris
         self.n_vertices, self.n_triangles = n, tris.shape[0]
+        # key 1 moved rigidly onto key 0 (least squares): the warm start and the straight line
+        # the repair compares with are built from it, so that nothing depends on where the
+        # keys are placed
+        self._turn_1_to_0 = fr.rigid_fit(v1, v0)[0] if n >= 3 else np.eye(3)
+        self.v1_aligned = (v1 - v1.mean(0)) @ self._turn_1_to_0.T + v0.mean(0) if n else v1
         self.tol, self.maxiter = tol, maxiter
         self.frame_maxiter = maxiter if frame_maxiter is None else frame_maxiter
+        self.repair_passes = int(repair_passes)
         self.last_report = {}
-        self._prev = None  # corrections of the latest solve to its trees: a bake's warm start
         self._prepare_frames()
         self._prepare_positions()
+        self.meter = QualityMeter(v0, v1, tris)
 
     # -- preparation (topology and keys only) ------------------------------------------------
 
@@ -292,6 +357,7 @@ class MeshClosure:
         self.frames1, valid1 = triangle_frames(self.v1, tris, return_valid=True)
         adj = triangle_adjacency(tris)
         pairs = adj.pairs
+        self.pairs = pairs
         # Degenerate triangles (in either key; relative test, so near-coincident vertices
         # count): their own frame would be rounding noise (X along a 1e-17 edge), so they
         # take the frame of a non-degenerate neighbour (nearest across the dual graph, the
@@ -308,48 +374,131 @@ class MeshClosure:
             self.frames1[self._degenerate] = self.frames1[host]
         self._deg_local = []
         self._length_fix = []
+        key_local = []
         for key, rot, lengths in ((self.v0, self.frames0, self.lengths0),
                                   (self.v1, self.frames1, self.lengths1)):
             p = key[tris]
             e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
             exact = np.einsum("tji,tkj->tki", rot, e)  # F^T e: the key's in-frame edges
+            key_local.append(exact)
             self._deg_local.append(exact[self._degenerate])
             # what the side-length formula misses at this key (rounding in slivers: the
             # sqrt of a difference of squares); blended in, so both keys come back exactly
             self._length_fix.append(exact - local_edges_from_lengths(lengths))
-        self.pairs = pairs
-        rel0 = np.matmul(np.swapaxes(self.frames0[pairs[:, 0]], 1, 2), self.frames0[pairs[:, 1]])
-        rel1 = np.matmul(np.swapaxes(self.frames1[pairs[:, 0]], 1, 2), self.frames1[pairs[:, 1]])
-        self.rel_q0 = fr.quat_from_matrix(rel0)
-        self.rel_q1 = fr.quat_from_matrix(rel1)
-        # slerp constants, once per pair: the shorter arc and its angle
-        dot = np.sum(self.rel_q0 * self.rel_q1, axis=1)
-        self._q1_short = np.where(dot[:, None] < 0, -self.rel_q1, self.rel_q1)
-        self._omega = 2.0 * np.arctan2(np.linalg.norm(self._q1_short - self.rel_q0, axis=1),
-                                       np.linalg.norm(self._q1_short + self.rel_q0, axis=1))
+        self._prepare_hinges(adj, bad)
+        self._prepare_polar(key_local)
+        # Pair weights: a sliver's in-plane angles swing with tiny changes of its sides, so
+        # its relative rotations are the least reliable data of the solve
+        good_q = quality[~bad]
+        median_q = float(np.median(good_q)) if good_q.size else 1.0
+        pq = np.minimum(quality[pairs[:, 0]], quality[pairs[:, 1]]) if pairs.size else quality[:0]
+        self.pair_weight = np.clip(pq / max(median_q, 1e-300), SLIVER_WEIGHT_MIN, 1.0)
         # components of the triangles' dual graph: one anchor triangle each, at its centre
-        # (the spanning tree of the warm start is then shallow)
         self.n_tri_comp, self.tri_comp = connected_components(n_tri, pairs)
+        self._main_comp = int(np.argmax(np.bincount(self.tri_comp))) if n_tri else 0
         rows = np.r_[pairs[:, 0], pairs[:, 1]]
         cols = np.r_[pairs[:, 1], pairs[:, 0]]
         # a degenerate anchor would place the component by its noise frame: take its host
         self.anchor_tris = self.frame_host[
             graph_centres(rows, cols, n_tri, self.tri_comp, self.n_tri_comp)]
-        # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -R_kl, A_lk = -R_kl^T
+        # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -w R_kl, A_lk = -w R_kl^T
         self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
         self._fixed_tri = np.zeros(n_tri, dtype=bool)
         self._fixed_tri[self.anchor_tris] = True
-        deg = np.bincount(rows, minlength=n_tri).astype(np.float64)
-        self._deg_full = deg
+        weights = np.r_[self.pair_weight, self.pair_weight]
+        self._deg_full = np.bincount(rows, weights=weights, minlength=n_tri)
         self._tree_levels = self._spanning_tree(rows, cols, n_tri)
-        # the scalar Laplacian of the dual graph (anchors fixed): with the frames rotated by
-        # the warm start the connection Laplacian is close to it, so its multigrid
-        # preconditions the frame solve (topology only: built once)
-        ones = np.ones(rows.size)
+        # the weighted scalar Laplacian of the dual graph (anchors fixed): in the frames of a
+        # good warm start the connection Laplacian is close to it, so its multigrid
+        # preconditions the frame solve (topology and keys only: built once)
         dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
-                                         np.r_[-ones, ones], (n_tri, n_tri))
-        self.frame_precond_scalar = sparse.AggregationAMG(dual.with_fixed(self.anchor_tris)) \
+                                         np.r_[-weights, weights], (n_tri, n_tri))
+        self.frame_precond_scalar = sparse.AggregationAMG(dual.with_fixed(self.anchor_tris), dtype=np.float64) \
             if n_tri else None
+
+    def _prepare_hinges(self, adj, bad):
+        """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
+        and the keys' signed dihedral angles about it (from k's normal to l's, about lo -> hi).
+
+        The relative rotation of the pair is rebuilt from these at every f: F_k^T F_l =
+        Rz(g_k) Rx(theta) Rz(-g_l), with g the angle of the shared edge in each triangle's own
+        frame (from the blended side lengths) and theta the blended dihedral. Slerping F_k^T F_l
+        of the keys instead would mix the triangles' in-plane shear into the hinge.
+        """
+        pairs = self.pairs
+        hinge = adj.edges[adj.pair_edge] if pairs.size else np.zeros((0, 2), np.int64)
+        self._hinge = hinge
+        self._hinge_corners = []
+        for side in (0, 1):
+            corner_tris = self.tris[pairs[:, side]]
+            self._hinge_corners.append((np.argmax(corner_tris == hinge[:, :1], axis=1),
+                                        np.argmax(corner_tris == hinge[:, 1:], axis=1)))
+        self.dihedral0 = self.dihedrals(self.v0, self.frames0)
+        self.dihedral1 = self.dihedrals(self.v1, self.frames1)
+        delta = self.dihedral1 - self.dihedral0
+        self._dihedral_step = _wrap(delta)  # the shorter way round
+        # hinges whose shorter way and straight blend differ (a fold passing +-180 degrees):
+        # the straight-line in-between's own dihedral picks the branch at each f
+        self._ambiguous = np.flatnonzero(np.abs(delta) > np.pi)
+        # pairs with a degenerate triangle have no hinge geometry: their relative rotation is
+        # the keys' slerped (their frames are a neighbour's)
+        bad_pair = bad[pairs[:, 0]] | bad[pairs[:, 1]] if pairs.size else np.zeros(0, bool)
+        self._slerp_pairs = np.flatnonzero(bad_pair)
+        sel = self._slerp_pairs
+        rel0 = np.matmul(np.swapaxes(self.frames0[pairs[sel, 0]], 1, 2), self.frames0[pairs[sel, 1]])
+        rel1 = np.matmul(np.swapaxes(self.frames1[pairs[sel, 0]], 1, 2), self.frames1[pairs[sel, 1]])
+        self._slerp_q = (fr.quat_from_matrix(rel0), fr.quat_from_matrix(rel1))
+
+    def dihedrals(self, points, frames=None, pair_index=None):
+        """Signed dihedral angles (P,) of the adjacent pairs (or of ``pair_index``) in
+        ``points``: from the first triangle's normal to the second's, about the shared edge."""
+        pairs, hinge = self.pairs, self._hinge
+        if pair_index is not None:
+            pairs, hinge = pairs[pair_index], hinge[pair_index]
+        if frames is None:
+            frames = triangle_frames(points, self.tris[np.r_[pairs[:, 0], pairs[:, 1]]])
+            nk, nl = frames[:pairs.shape[0], :, 2], frames[pairs.shape[0]:, :, 2]
+        else:
+            nk, nl = frames[pairs[:, 0], :, 2], frames[pairs[:, 1], :, 2]
+        u = points[hinge[:, 1]] - points[hinge[:, 0]]
+        return np.arctan2(np.sum(u * _cross(nk, nl), axis=1),
+                          fr.row_norm(u) * np.sum(nk * nl, axis=1))
+
+    def _prepare_polar(self, key_local):
+        """Each triangle's rotation from key 0 to key 1: the polar factor of its deformation
+        gradient (in-plane part from the two keys' in-frame edges, normal onto normal), as an
+        axis and half angle (the shorter arc), and the in-plane angle psi it leaves between
+        the rotated key-0 frame and the key-1 frame. The polar frames of ``polar_frames`` are
+        the warm start and gauge of the frame solve; degenerate triangles take their host's."""
+        m0 = np.swapaxes(key_local[0][:, :, :2], 1, 2)  # columns: in-frame p1 - p0, p2 - p0
+        m1 = np.swapaxes(key_local[1][:, :, :2], 1, 2)
+        det = m0[:, 0, 0] * m0[:, 1, 1] - m0[:, 0, 1] * m0[:, 1, 0]
+        det = np.where(det != 0, det, 1.0)
+        inv = np.stack([np.stack([m0[:, 1, 1], -m0[:, 0, 1]], 1),
+                        np.stack([-m0[:, 1, 0], m0[:, 0, 0]], 1)], 1) / det[:, None, None]
+        b = m1 @ inv  # in-plane map, key 0's frame to key 1's
+        psi = np.arctan2(b[:, 1, 0] - b[:, 0, 1], b[:, 0, 0] + b[:, 1, 1])
+        frames1 = self._turn_1_to_0 @ self.frames1  # key 1's frames, aligned onto key 0
+        rot = frames1 @ _rz(np.cos(psi), np.sin(psi)) @ np.swapaxes(self.frames0, 1, 2)
+        q = fr.quat_from_matrix(rot)
+        q = np.where(q[:, :1] < 0, -q, q)
+        vec_norm = fr.row_norm(q[:, 1:])
+        half = np.arctan2(vec_norm, q[:, 0])
+        axis = q[:, 1:] / np.where(vec_norm > 0, vec_norm, 1.0)[:, None]
+        if self._degenerate.size:
+            host = self.frame_host[self._degenerate]
+            half[self._degenerate], axis[self._degenerate] = half[host], axis[host]
+            psi[self._degenerate] = psi[host]
+        self._polar = (half, axis, psi)
+
+    def polar_frames(self, f):
+        """Frames (T, 3, 3) of the triangles turned by their own polar rotation, slerped from
+        the identity, and by f psi in their plane: key 0's at f = 0, key 1's at f = 1. Takes
+        the shorter arc per triangle, so it is a warm start only: the relative rotations of
+        the solve carry rotations beyond 180 degrees."""
+        half, axis, psi = self._polar
+        q = np.concatenate([np.cos(f * half)[:, None], np.sin(f * half)[:, None] * axis], 1)
+        return _unit_quat_to_matrix(q) @ self.frames0 @ _rz(np.cos(f * psi), -np.sin(f * psi))
 
     def _spanning_tree(self, rows, cols, n_tri):
         """Breadth-first spanning tree of the dual graph from the anchors (see bfs_tree).
@@ -364,18 +513,15 @@ class MeshClosure:
         return [(child, parent, pair_of[e], transposed[e])
                 for child, parent, e in bfs_tree(rows, cols, n_tri, self.anchor_tris)]
 
-    def propagated_frames(self, f, anchor_frames, rel_q=None):
-        """Frames (T, 3, 3) by chaining the interpolated relative rotations along the tree.
-
-        Exact at the keys; in between, the small inconsistency of the interpolated relative
-        rotations accumulates along the tree (the least-squares solve spreads it evenly).
-        Chained as quaternions (4 numbers a step instead of 9), converted once at the end.
-        """
-        if rel_q is None:
-            rel_q = self.relative_quaternions(f)
+    def propagated_frames(self, anchor_frames, rel):
+        """Frames (T, 3, 3) by chaining the relative rotations ``rel`` (P, 3, 3) along the
+        tree from the anchors. Exact at the keys; in between, the small inconsistency of the
+        blended relative rotations accumulates along the tree. A warm start for rotations
+        past 180 degrees, which the polar frames cannot follow."""
         q = np.zeros((self.n_triangles, 4))
         q[:, 0] = 1.0
         q[self.anchor_tris] = fr.quat_from_matrix(anchor_frames)
+        rel_q = fr.quat_from_matrix(rel)
         conj = np.array([1.0, -1.0, -1.0, -1.0])
         for child, parent, pair, transposed in self._tree_levels:  # loop over levels
             r = rel_q[pair]
@@ -389,9 +535,16 @@ class MeshClosure:
         self._edge_a = tris[:, [0, 0, 1]].reshape(-1)
         self._edge_b = tris[:, [1, 2, 2]].reshape(-1)
         a, b = self._edge_a, self._edge_b
-        ones = np.ones(a.size)
+        # Each edge is weighted by 1 / its length squared: the least squares then weighs
+        # every edge's relative error alike (what the quality report measures). Unweighted,
+        # the tiny triangles of folds and creases were stretched many times their length.
+        mean_len = 0.5 * (self.lengths0 + self.lengths1).reshape(-1)
+        ref = float(np.median(mean_len)) if mean_len.size else 1.0
+        ref = ref if ref > 0 else 1.0
+        self._edge_weight = (ref / np.maximum(mean_len, EDGE_WEIGHT_FLOOR * ref)) ** 2
+        w = self._edge_weight
         lap = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
-                                        np.r_[-ones, -ones, ones, ones], (n, n))
+                                        np.r_[-w, -w, w, w], (n, n))
         self.n_vert_comp, self.vert_comp = connected_components(n, tris)
         fixed = graph_centres(np.r_[a, b], np.r_[b, a], n, self.vert_comp, self.n_vert_comp)
         self.fixed_vertices = fixed
@@ -407,8 +560,8 @@ class MeshClosure:
         # per vertex: 0 = the largest component, 1.. the others with triangles, -1 lone vertex
         self._comp_rank = np.where(sizes[self.vert_comp] > 0, rank[self.vert_comp], -1)
         self._main = np.flatnonzero(self._comp_rank == 0) if self._n_rigid else np.arange(n)
-        self._vertex_tri_comp = np.zeros(n, dtype=np.int64)
-        self._vertex_tri_comp[tris.reshape(-1)] = np.repeat(self.tri_comp, 3)
+        self._in_tri = np.zeros(n, dtype=bool)
+        self._in_tri[tris.reshape(-1)] = True
         self.laplacian = lap
         # vertex spanning tree over the triangle edges: entry e < 3T walks edge e forwards
         # every edge from the previous level counts: a vertex is placed at the mean of its
@@ -426,21 +579,9 @@ class MeshClosure:
 
     # -- per in-between -------------------------------------------------------------------
 
-    def relative_quaternions(self, f):
-        """Interpolated relative rotations of the adjacent pairs as quaternions (P, 4).
-
-        Quaternion slerp along the shorter arc (as ``frames.quat_slerp``, with the arc
-        constants computed once per MeshClosure).
-        """
-        om = self._omega
-        s = np.sinc(om / np.pi)  # sin(a w) / sin(w) = a sinc(a w) / sinc(w), fine as w -> 0
-        w0 = (1.0 - f) * np.sinc((1.0 - f) * om / np.pi) / s
-        w1 = f * np.sinc(f * om / np.pi) / s
-        return w0[:, None] * self.rel_q0 + w1[:, None] * self._q1_short
-
-    def relative_rotations(self, f):
-        """Interpolated relative rotations R_kl(f) (P, 3, 3) of the adjacent pairs."""
-        return _unit_quat_to_matrix(self.relative_quaternions(f))
+    def straight_line(self, f):
+        """The straight-line in-between of key 0 and key 1 moved rigidly onto key 0 (n, 3)."""
+        return (1.0 - f) * self.v0 + f * self.v1_aligned
 
     def local_edges(self, f):
         """In-frame edge vectors (T, 2, 3) of p1 - p0, p2 - p0 at f (side lengths blended)."""
@@ -451,8 +592,48 @@ class MeshClosure:
             local[self._degenerate] = (1.0 - f) * self._deg_local[0] + f * self._deg_local[1]
         return local
 
-    def _frame_matrix(self, f, rel):
-        """The connection Laplacian at f (no anchors eliminated): BlockELLMatrix.
+    def blended_dihedrals(self, f, line=None):
+        """Dihedral angles (P,) at f: the keys' blended the shorter way round; at hinges where
+        that and the straight blend differ, the one nearer the straight-line in-between's
+        dihedral (``line``: its positions, (1 - f) v0 + f v1 when None)."""
+        theta = self.dihedral0 + f * self._dihedral_step
+        amb = self._ambiguous
+        if amb.size:
+            straight = (1.0 - f) * self.dihedral0[amb] + f * self.dihedral1[amb]
+            if line is None:
+                line = self.straight_line(f)
+            seen = self.dihedrals(line, pair_index=amb)
+            near = np.abs(_wrap(straight - seen)) < np.abs(_wrap(theta[amb] - seen))
+            theta[amb] = np.where(near, straight, theta[amb])
+        return theta
+
+    def relative_rotations(self, f, local=None, dihedral=None):
+        """Relative rotations R_kl(f) = F_k^T F_l (P, 3, 3) of the adjacent pairs, rebuilt
+        from the blended side lengths (``local``: ``local_edges(f)``) and the blended
+        dihedral angles (``dihedral``: ``blended_dihedrals(f)``)."""
+        local = self.local_edges(f) if local is None else local
+        theta = self.blended_dihedrals(f) if dihedral is None else dihedral
+        corners = np.zeros((self.n_triangles, 3, 2))
+        corners[:, 1], corners[:, 2] = local[:, 0, :2], local[:, 1, :2]
+        turns = []
+        for side, (c_lo, c_hi) in enumerate(self._hinge_corners):
+            tri = self.pairs[:, side]
+            d = corners[tri, c_hi] - corners[tri, c_lo]  # the shared edge in the own frame
+            d /= np.maximum(fr.row_norm(d), 1e-300)[:, None]
+            turns.append(d)
+        (ck, sk), (cl, sl) = turns[0].T, turns[1].T
+        hinge = np.zeros((theta.size, 3, 3))
+        hinge[:, 0, 0] = 1.0
+        hinge[:, 1, 1], hinge[:, 1, 2] = np.cos(theta), -np.sin(theta)
+        hinge[:, 2, 1], hinge[:, 2, 2] = np.sin(theta), np.cos(theta)
+        rel = _rz(ck, sk) @ hinge @ _rz(cl, -sl)
+        if self._slerp_pairs.size:
+            q0, q1 = self._slerp_q
+            rel[self._slerp_pairs] = fr.matrix_from_quat(fr.quat_slerp(q0, q1, f))
+        return rel
+
+    def _frame_matrix(self, rel, weight):
+        """The connection Laplacian with pair weights ``weight`` (no anchors eliminated).
 
         The block array is kept between solves (its padding slots stay zero), which saves
         allocating and clearing 72 bytes x 3 per triangle each time.
@@ -461,40 +642,44 @@ class MeshClosure:
             self._blocks = np.zeros((self._nbr.shape[0], self.n_triangles, 3, 3))
         n_pairs = rel.shape[0]
         slot, row = self._slot, self._row
-        np.negative(rel, out=rel)
-        self._blocks[slot[:n_pairs], row[:n_pairs]] = rel  # A_kl = -R_kl
-        self._blocks[slot[n_pairs:], row[n_pairs:]] = np.swapaxes(rel, 1, 2)  # A_lk = -R_kl^T
-        np.negative(rel, out=rel)
-        return sparse.BlockELLMatrix(self._deg_full, self._nbr, self._blocks)
+        blocks = rel * (-weight)[:, None, None]
+        self._blocks[slot[:n_pairs], row[:n_pairs]] = blocks  # A_kl = -w R_kl
+        self._blocks[slot[n_pairs:], row[n_pairs:]] = np.swapaxes(blocks, 1, 2)  # A_lk
+        degree = (self._deg_full if weight is self.pair_weight else
+                  np.bincount(row, weights=np.r_[weight, weight], minlength=self.n_triangles))
+        return sparse.BlockELLMatrix(degree, self._nbr, self._blocks)
 
-    def _anchor_frames(self, f, initial):
-        """Frames the anchor triangles are held at: those of ``initial``, else key slerp."""
-        a = self.anchor_tris
-        if initial is not None:
-            return triangle_frames(initial, self.tris[a])
-        q = fr.quat_slerp(fr.quat_from_matrix(self.frames0[a]),
-                          fr.quat_from_matrix(self.frames1[a]), f)
-        return fr.matrix_from_quat(q)
-
-    def _frame_precond(self, w):
-        """M^-1 r = W (L^-1 x I) W^T r: the dual-graph multigrid in the warm start's frames."""
+    def _frame_precond(self, w, matvec, free, degree):
+        """M^-1 r: a damped Jacobi step on the frame system, the dual-graph multigrid in the
+        frames w (G = F^T of the warm start) on what is left, and a Jacobi step again
+        (symmetric). The multigrid sees the mesh as if the warm start were consistent; the
+        Jacobi steps take out the local part of where it is not (folds, creases)."""
         amg = self.frame_precond_scalar
         w_t = np.ascontiguousarray(np.swapaxes(w, 1, 2))
         n_tri = self.n_triangles
+        dinv = (FRAME_JACOBI / np.where(degree > 0, degree, 1.0))[:, None, None]
+        dinv = dinv * free
+
+        def gauge_amg(r):
+            rh = np.matmul(w_t, r).reshape(n_tri, -1)
+            return np.matmul(w, amg(rh).reshape(r.shape)) * free
 
         def apply(r):
-            rh = np.matmul(w_t, r).reshape(n_tri, -1)
-            return np.matmul(w, amg(rh).reshape(r.shape))
+            z = dinv * r
+            z += gauge_amg(r - matvec(z))
+            z += dinv * (r - matvec(z))
+            return z
 
         return apply
 
-    def solve_frames(self, f, initial=None):
-        """Least-squares frames at blend value f.
+    def solve_frames(self, f, rel, gauge=None, weight=None):
+        """Least-squares frames at blend value f for relative rotations ``rel`` (P, 3, 3).
 
-        Returns frames (T, 3, 3) placed with the anchors' frames (those of ``initial``).
+        ``gauge``: world frames (T, 3, 3) to start from (default ``polar_frames(f)``); the
+        anchor triangles keep theirs. ``weight``: pair weights (default ``pair_weight``).
+        Returns frames (T, 3, 3).
         """
-        rel_q = self.relative_quaternions(f)
-        full = self._frame_matrix(f, _unit_quat_to_matrix(rel_q))
+        full = self._frame_matrix(rel, self.pair_weight if weight is None else weight)
         free = ~self._fixed_tri[:, None, None]
 
         def fixed_matvec(x):
@@ -503,43 +688,38 @@ class MeshClosure:
             # the matrix with the anchors eliminated
             return full.matvec(x) * free
 
-        # Solve with every anchor frame at the identity (an intrinsic, placement-free choice:
-        # the rows of F are then coordinates in the anchor's own frame), rotate at the end.
+        # Solve in the anchors' own frames (anchor = identity), rotate at the end.
         # The rows of F decouple (columns of G = F^T): solve for two, the third is their
         # cross product, which the projection onto SO(3) needs anyway. Two thirds of the work.
-        anchor_final = self._anchor_frames(f, initial)
-        anchor = np.broadcast_to(np.eye(3), anchor_final.shape)
-        tree_full = np.swapaxes(self.propagated_frames(f, anchor, rel_q), 1, 2)  # G = F^T
-        tree = np.ascontiguousarray(tree_full[..., :2])
-        candidates = [tree]
-        if self._prev is not None:  # a bake: the previous frame's correction of its tree
-            candidates.append(tree + self._prev[0])  # (placement-free: anchors at I)
+        first = gauge is None
+        if first:
+            gauge = self.polar_frames(f)
+        anchor_final = gauge[self.anchor_tris]
+        to_anchor = np.swapaxes(anchor_final, 1, 2)[self.tri_comp]
+        candidates = [to_anchor @ gauge]
+        if first and self._tree_levels:  # past 180 degrees: the chained relative rotations
+            identity = np.broadcast_to(np.eye(3), anchor_final.shape)
+            candidates.append(self.propagated_frames(identity, rel))
         best, best_res, best_norm = None, None, np.inf
-        for cand in candidates:  # anchored at the identity, like the solution
-            res = -full.matvec(cand) * free
+        for cand in candidates:
+            g = np.ascontiguousarray(np.swapaxes(cand, 1, 2))  # G = F^T
+            res = -full.matvec(g[..., :2]) * free
             norm = float(np.sqrt(np.sum(res * res)))
             if norm < best_norm:
-                best, best_res, best_norm = cand, res, norm
-        # solve A' delta = r with delta = 0 on the anchors (residual form of the elimination)
+                best, best_res, best_norm = g, res, norm
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
-        delta, info = sparse.pcg(fixed_matvec, best_res, precond=self._frame_precond(tree_full),
+        delta, info = sparse.pcg(fixed_matvec, best_res,
+                                 precond=self._frame_precond(best, fixed_matvec, free, full.diag),
                                  tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter)
-        solution = best + delta
-        self._frame_correction = solution - tree  # the next frame of a bake starts from it
+        solution = best[..., :2] + delta
         self._anchor_final = anchor_final
-        rows01 = np.swapaxes(solution, 1, 2)  # (T, 2, 3): rows 0 and 1 of F
-        self.last_report["frames"] = self._solve_report(info, best_norm, scale)
-        frames = rotations_from_two_rows(rows01)
-        placed = np.matmul(anchor_final[self.tri_comp], frames)
-        return placed
-
-    def _to_anchor(self, vectors, inverse=False):
-        """Vectors (n, 3) per vertex into (or back from) their component's anchor frame."""
-        rot = self._anchor_final
-        if rot.shape[0] == 1:
-            return vectors @ rot[0].T if inverse else vectors @ rot[0]
-        r = rot[self._vertex_tri_comp]
-        return np.einsum("nij,nj->ni" if inverse else "nji,nj->ni", r, vectors)
+        report = self._solve_report(info, best_norm, scale)
+        previous = self.last_report.get("frames")
+        if previous:  # a repair pass: iterations add up
+            report["iterations"] += previous["iterations"]
+        self.last_report["frames"] = report
+        frames = rotations_from_two_rows(np.swapaxes(solution, 1, 2))
+        return np.matmul(anchor_final[self.tri_comp], frames)
 
     @staticmethod
     def _solve_report(info, start_norm, scale):
@@ -548,33 +728,38 @@ class MeshClosure:
         return {"iterations": info.iterations, "converged": info.converged,
                 "initial_residual": start_norm / scale, "residual": final / scale}
 
-    def solve_positions(self, f, frames, initial=None):
-        """Least-squares positions (n, 3) given triangle frames (T, 3, 3) at blend value f."""
-        local = self.local_edges(f)
+    def solve_positions(self, f, frames, local=None, initial=None, previous=None):
+        """Least-squares positions (n, 3) given triangle frames (T, 3, 3) at blend value f.
+        ``previous``: a solution of a nearby problem (a repair pass's previous result), one more
+        candidate warm start."""
+        local = self.local_edges(f) if local is None else local
         # world edges (T, 2, 3) = F @ local, as three broadcast products (a batched 3 x 3
         # matmul is several times slower in numpy)
         d = (local[:, :, 0:1] * frames[:, None, :, 0] + local[:, :, 1:2] * frames[:, None, :, 1]
              + local[:, :, 2:3] * frames[:, None, :, 2])
         d = np.concatenate([d, d[:, 1:2] - d[:, 0:1]], axis=1).reshape(-1, 3)
         n = self.n_vertices
+        wd = d * self._edge_weight[:, None]
         rhs = np.zeros((n, 3))
         for j in range(3):
-            rhs[:, j] = (np.bincount(self._edge_b, weights=d[:, j], minlength=n)
-                         - np.bincount(self._edge_a, weights=d[:, j], minlength=n))
-        if initial is not None:
-            x0 = np.array(initial, dtype=np.float64)
-        else:
-            x0 = (1.0 - f) * self.v0 + f * self.v1
-        # candidates (fixed vertices at x0's): x0 itself, the frames' edge vectors integrated
-        # along the vertex tree, and in a bake that tree plus the previous frame's correction
-        # (kept in the anchors' frames, so it follows the placement)
-        tree = x0.copy()
+            rhs[:, j] = (np.bincount(self._edge_b, weights=wd[:, j], minlength=n)
+                         - np.bincount(self._edge_a, weights=wd[:, j], minlength=n))
+        x0 = self.straight_line(f) if initial is None else initial
+        # solved in the main anchor's frame: PCG stops each coordinate column on its own,
+        # so world columns would make the result depend on the keys' orientation
+        turn = self._anchor_final[self._main_comp]
+        d, rhs, x0 = d @ turn, rhs @ turn, x0 @ turn
+        # candidates (fixed vertices at x0's): x0 itself and the frames' edge vectors
+        # integrated along the vertex tree
+        tree = np.array(x0, dtype=np.float64)
         for child, start, weight, parent, e, sign in self._vertex_tree:  # loop over levels
             pred = tree[parent] + sign[:, None] * d[e]
             tree[child] = np.add.reduceat(pred, start, axis=0) * weight[:, None]
         cands = [x0, tree]
-        if self._prev is not None:
-            cands.append(tree + self._to_anchor(self._prev[1], inverse=True))
+        if previous is not None:  # moved so that its fixed vertices sit where x0's do
+            previous = previous @ turn
+            fixed = self.fixed_vertices  # one per component, in label order
+            cands.append(previous + (x0[fixed] - previous[fixed])[self.vert_comp])
         best, best_res, best_norm = None, None, np.inf
         for cand in cands:
             res = rhs - self.laplacian.matvec(cand)
@@ -585,11 +770,45 @@ class MeshClosure:
         scale = max(float(np.sqrt(np.sum(rhs * rhs))), 1e-300)
         delta, info = sparse.pcg(self.laplacian_fixed.matvec, best_res,
                                  precond=self.position_precond, tol=0.0,
-                                 atol=self.tol * scale, maxiter=self.maxiter)
-        self.last_report["positions"] = self._solve_report(info, best_norm, scale)
-        x = best + delta
-        self._position_correction = self._to_anchor(x - tree)
-        return x
+                                 atol=POSITION_TOL_FACTOR * self.tol * scale,
+                                 maxiter=self.maxiter)
+        report = self._solve_report(info, best_norm, scale)
+        previous = self.last_report.get("positions")
+        if previous:
+            report["iterations"] += previous["iterations"]
+        self.last_report["positions"] = report
+        return (best + delta) @ turn.T
+
+    def _repair_weights(self, x, f, line_dev, line_folded):
+        """Per adjacent pair, how far its dihedral is pulled toward the straight line's
+        (0..1), or None when ``x`` has nothing worse than the straight line: edges off by more
+        than ``REPAIR_EDGE`` and more than the straight line's, triangles folded where the
+        straight line's are not. The region is grown by ``REPAIR_RINGS`` rings, then fades
+        over one more ring."""
+        dev, ok = self.meter.edge_deviation(x, f)
+        bad_edge = ok & (dev > np.maximum(line_dev, REPAIR_EDGE))
+        folded = self.meter.folded_triangles(x) & ~line_folded
+        if not bad_edge.any() and not folded.any():
+            return None
+        region = np.zeros(self.n_vertices, dtype=bool)
+        region[self.meter.edges[bad_edge].reshape(-1)] = True
+        region[self.tris[folded].reshape(-1)] = True
+        region = _dilate(region, self.tris, REPAIR_RINGS)
+        inner = region[self.tris].any(axis=1)
+        outer = _dilate(region, self.tris, 1)[self.tris].any(axis=1)
+        return np.where(inner, 1.0, np.where(outer, 0.5, 0.0))
+
+    def intrinsic_code(self, points):
+        """The code the solves use, measured on a shape: relative rotations F_k^T F_l (P, 3, 3)
+        of the adjacent pairs and in-frame edges (T, 2, 3) (degenerate triangles in their
+        hosts' frames, as in the keys)."""
+        rot = triangle_frames(points, self.tris)
+        if self._degenerate.size:
+            rot[self._degenerate] = rot[self.frame_host[self._degenerate]]
+        rel = np.matmul(np.swapaxes(rot[self.pairs[:, 0]], 1, 2), rot[self.pairs[:, 1]])
+        p = points[self.tris]
+        e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
+        return rel, np.einsum("tji,tkj->tki", rot, e)
 
     def solve(self, f, initial=None, *, fit_initial=True):
         """Closed in-between at blend value f (a float; f(t), not t).
@@ -597,13 +816,21 @@ class MeshClosure:
         Parameters
         ----------
         f : float, the blend value (0 gives key 0, 1 key 1; values outside extrapolate).
-        initial : (n, 3) optional guess (the marching result): warm start, anchor frames and
-            placement. Without it the previous solve (in a bake) or the key blend is used.
+        initial : (n, 3) optional guess (for example the marching result): a candidate warm
+            start of the position solve, and the placement of the result.
         fit_initial : move the result rigidly onto ``initial`` (its largest component fitted),
             when given. Other components are placed relative to the largest one from the keys
             (see ``_arrange_components``), not from ``initial``.
 
-        Returns (n, 3) positions.
+        Where the least-squares in-between is worse than the straight line (an edge off by
+        more than ``REPAIR_EDGE`` and more than the straight line's, or a fold the straight
+        line does not have), the dihedral angles of that region are pulled toward the
+        straight line's and the frames solved again, up to ``repair_passes`` times: the
+        straight line is locally right where the motion is small, as in the creases and
+        folds where blended dihedrals turn triangles over each other.
+
+        Returns (n, 3) positions; without ``initial`` in key 0's placement (the anchor
+        triangles at their polar frames, the fixed vertices on ``straight_line(f)``).
         """
         f = float(f)
         if initial is not None:
@@ -611,18 +838,46 @@ class MeshClosure:
             if initial.shape != self.v0.shape or not np.all(np.isfinite(initial)):
                 raise MorphError(f"MeshClosure.solve: initial must be finite (n, 3) = "
                                  f"{self.v0.shape}, got {initial.shape}")
-        self.last_report = {"f": f}
+        self.last_report = {"f": f, "repaired_triangles": 0}
         if self.n_triangles == 0:
             return (1.0 - f) * self.v0 + f * self.v1 if initial is None else initial.copy()
-        frames = self.solve_frames(f, initial)
-        x = self.solve_positions(f, frames, initial)
-        self._prev = (self._frame_correction, self._position_correction)
-        in_tri = np.zeros(self.n_vertices, dtype=bool)
-        in_tri[self.tris.reshape(-1)] = True
+        line = self.straight_line(f)
+        local = self.local_edges(f)
+        dihedral = self.blended_dihedrals(f, line)
+        rel = self.relative_rotations(f, local, dihedral)
+        frames = self.solve_frames(f, rel)
+        x = self.solve_positions(f, frames, local, initial)
+        if self.repair_passes > 0 and self.pairs.size:
+            line_dev, _ = self.meter.edge_deviation(line, f)
+            line_folded = self.meter.folded_triangles(line)
+            line_code, tri_pull = None, np.zeros(self.n_triangles)
+            for _ in range(self.repair_passes):  # a pass or two; most frames need none
+                more = self._repair_weights(x, f, line_dev, line_folded)
+                if more is None:
+                    break
+                tri_pull = np.maximum(tri_pull, more)  # regions only grow
+                if line_code is None:
+                    line_code = self.intrinsic_code(line)
+                pull = np.maximum(tri_pull[self.pairs[:, 0]], tri_pull[self.pairs[:, 1]])
+                # the region's code moves to the straight line's: its relative rotations and
+                # its triangles' shapes
+                sel = np.flatnonzero(pull > 0)
+                rel_r = rel.copy()
+                rel_r[sel] = fr.matrix_from_quat(fr.quat_slerp(
+                    fr.quat_from_matrix(rel[sel]), fr.quat_from_matrix(line_code[0][sel]),
+                    pull[sel]))
+                local_r = local + tri_pull[:, None, None] * (line_code[1] - local)
+                # a repaired hinge is trusted in full, sliver or not: folds sit in slivers
+                frames = self.solve_frames(f, rel_r, gauge=frames,
+                                           weight=np.maximum(self.pair_weight, pull))
+                x = self.solve_positions(f, frames, local_r, initial, previous=x)
+                self.last_report["repaired_triangles"] = int(np.count_nonzero(tri_pull))
         x = self._arrange_components(x, f)
         if initial is not None and fit_initial:
             x = self._fit_to(x, initial)
-        x[~in_tri] = (((1.0 - f) * self.v0 + f * self.v1) if initial is None else initial)[~in_tri]
+        loose = ~self._in_tri  # vertices in no triangle follow the straight line
+        if loose.any():
+            x[loose] = (line if initial is None else initial)[loose]
         return x
 
     def _arrange_components(self, x, f):

@@ -13,6 +13,9 @@ from .topology import triangle_adjacency, triangulate, unique_edges
 
 #: Expected edge lengths below this fraction of the mean count as zero-length edges.
 ZERO_EDGE_REL = 1e-9
+#: ``against_line`` calls a worst edge worse than the straight line's only beyond this
+#: relative (and absolute) margin: rounding must not raise a warning at the keys.
+LINE_MARGIN = 1e-6
 
 
 def _areas_normals(points, tris):
@@ -96,8 +99,7 @@ class QualityMeter:
     def _facing(self, normals):
         return np.einsum("ij,ij->i", normals[self.pairs[:, 0]], normals[self.pairs[:, 1]])
 
-    def report(self, points, f):
-        """The dict of ``quality_report`` for the in-between ``points`` made at blend ``f``."""
+    def _checked(self, points):
         points = np.asarray(points, dtype=np.float64)
         if points.shape != self.v0.shape:
             raise MorphError(f"quality_report: points and keys must all be (n, 3), got "
@@ -105,6 +107,11 @@ class QualityMeter:
         if not np.all(np.isfinite(points)):
             bad = int(np.flatnonzero(~np.isfinite(points).all(axis=1))[0])
             raise MorphError(f"quality_report: vertex {bad} of the in-between is not finite")
+        return points
+
+    def edge_deviation(self, points, f):
+        """Per edge of ``self.edges``: the relative length deviation ``|l - l_f| / l_f`` (E,)
+        and the mask of edges it is defined for (blended length not (near) zero)."""
         f = float(f)
         target = (1.0 - f) * self.lengths0 + f * self.lengths1
         actual = self._lengths(points)
@@ -112,11 +119,35 @@ class QualityMeter:
         # have no relative deviation: they are measured against the mean edge length instead
         mean_len = float(target.mean()) if target.size else 0.0
         ok = target > ZERO_EDGE_REL * mean_len
-        rel = np.abs(actual[ok] - target[ok]) / target[ok]
+        rel = np.zeros(target.shape)
+        rel[ok] = np.abs(actual[ok] - target[ok]) / target[ok]
+        return rel, ok
+
+    def folded_triangles(self, points, normals=None):
+        """(T,) mask of triangles folded over against their neighbours in ``points`` (more
+        than half of their edge neighbours at more than 90 degrees) while not in the keys."""
+        if not self.pairs.size:
+            return np.zeros(self.tris.shape[0], dtype=bool)
+        if normals is None:
+            normals = _areas_normals(points, self.tris)[1]
+        folded = (self._facing(normals) < 0) & self.same_in_keys
+        bad = np.bincount(self.pairs[folded].reshape(-1), minlength=self.tris.shape[0])
+        return 2 * bad > self.degree
+
+    def report(self, points, f):
+        """The dict of ``quality_report`` for the in-between ``points`` made at blend ``f``."""
+        points = self._checked(points)
+        f = float(f)
+        rel_all, ok = self.edge_deviation(points, f)
+        rel = rel_all[ok]
         edge_rms = float(np.sqrt(np.mean(rel * rel))) if rel.size else 0.0
         edge_max = float(rel.max()) if rel.size else 0.0
+        worst_edge = (int(np.flatnonzero(ok)[np.argmax(rel)]) if rel.size else -1)
         zero = ~ok
-        zero_max = float(actual[zero].max()) / mean_len if zero.any() and mean_len > 0 else 0.0
+        target = (1.0 - f) * self.lengths0 + f * self.lengths1
+        mean_len = float(target.mean()) if target.size else 0.0
+        zero_max = (float(self._lengths(points)[zero].max()) / mean_len
+                    if zero.any() and mean_len > 0 else 0.0)
 
         area, normal = _areas_normals(points, self.tris)
         area_change = _relative_change(area.sum(),
@@ -126,20 +157,37 @@ class QualityMeter:
             vol_target = (1.0 - f) * self.volumes[0] + f * self.volumes[1]
             volume_change = _relative_change(abs(_volume(points, self.tris)), abs(vol_target))
 
-        flipped = 0
-        if self.pairs.size:
-            folded = (self._facing(normal) < 0) & self.same_in_keys
-            bad = np.bincount(self.pairs[folded].reshape(-1), minlength=self.tris.shape[0])
-            flipped = int(np.count_nonzero(2 * bad > self.degree))
+        folded = self.folded_triangles(points, normal)
+        flipped = int(np.count_nonzero(folded))
         return {
             "edge_rms": edge_rms,
             "edge_max": edge_max,
+            "worst_vertex": int(self.edges[worst_edge, 0]) if worst_edge >= 0 else -1,
             "area_change": area_change,
             "volume_change": volume_change,
             "flipped": flipped,
+            "flipped_vertex": int(self.tris[np.argmax(folded), 0]) if flipped else -1,
             "zero_edges": int(np.count_nonzero(zero)),
             "zero_edge_max": zero_max,
             "n_edges": int(self.edges.shape[0]),
             "n_triangles": int(self.tris.shape[0]),
             "closed": self.closed,
         }
+
+    def against_line(self, points, f):
+        """``report(points, f)`` with the straight line's figures at the same f beside it:
+        ``line_edge_rms``, ``line_edge_max``, ``line_flipped``, and ``worse_than_line``, a
+        list of what is worse (``"worst edge"``, ``"folds"``), empty when nothing is."""
+        out = self.report(points, f)
+        f = float(f)
+        line = self.report((1.0 - f) * self.v0 + f * self.v1, f)
+        out["line_edge_rms"] = line["edge_rms"]
+        out["line_edge_max"] = line["edge_max"]
+        out["line_flipped"] = line["flipped"]
+        worse = []
+        if out["edge_max"] > line["edge_max"] * (1.0 + LINE_MARGIN) + LINE_MARGIN:
+            worse.append("worst edge")
+        if out["flipped"] > line["flipped"]:
+            worse.append("folds")
+        out["worse_than_line"] = worse
+        return out

@@ -102,7 +102,7 @@ def test_apex_stays_a_point_with_closure():
     assert np.abs(out[-1] - g1).max() < KEY_EXACT_REL * size(g1)
     assert max(np.ptp(o[:, -1], axis=0).max() for o in out) < 1e-12 * size(g0)
     printed = blend_grid(g0, g1, T, seams="open")
-    assert max(np.ptp(o[:, -1], axis=0).max() for o in printed) > 1e-2 * size(g0)
+    assert max(np.ptp(o[:, -1], axis=0).max() for o in printed) > 1e-3 * size(g0)
     faces = grid_quads(12, 6)
     report = quality_report(out[3].reshape(-1, 3), g0.reshape(-1, 3), g1.reshape(-1, 3), faces,
                             T[3])

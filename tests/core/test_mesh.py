@@ -230,12 +230,18 @@ def test_ngon_caps_bend_without_exploding(closure):
 
 def test_ngon_result_does_not_depend_on_the_first_corner():
     # The centre triangulation is the same whichever corner a face lists first, so the
-    # closure's least-squares in-between is too (plain marching's tree follows the order).
+    # closure's least-squares in-between is too (plain marching's tree follows the order),
+    # up to the choice of the anchor triangle the frame solve holds: ties in the dual graph's
+    # centre go by triangle index, and a relaxed least squares held at another triangle
+    # differs by a little more than a rotation (here 2e-4 of the size).
     v0, v1, faces = bent_capped_cylinder()
     turned = faces[:-2] + [face[5:] + face[:5] for face in faces[-2:]]
     a = blend_mesh(v0, v1, faces, 0.5, closure_tol=1e-12)
     b = blend_mesh(v0, v1, turned, 0.5, closure_tol=1e-12)
-    np.testing.assert_allclose(a, b, atol=1e-7)
+    size = np.linalg.norm(np.ptp(v0, axis=0))
+    np.testing.assert_allclose(a, b, atol=1e-3 * size)
+    # and the linear blend is 20 times further off, so the comparison can fail
+    assert np.abs(a - 0.5 * (v0 + v1)).max() > 20 * np.abs(a - b).max()
 
 
 def test_cone_with_ngon_base_blends():

@@ -189,17 +189,17 @@ def test_closure_beats_marching_and_linear_on_a_bent_cylinder():
         assert q["edge_rms"] < quality_report(guess, v0, v1, tris, 0.5)["edge_rms"]
 
 
-def test_bake_warm_start_from_previous_frame():
+def test_a_solve_does_not_depend_on_the_solves_before_it():
+    """A bake solves its frames in order; each must equal a one-off solve at the same f
+    (no warm start carried from frame to frame), bit for bit."""
     pts, tris = cylinder(24, 48)
     v0, v1 = pts, skin_bend(pts, np.radians(150))
-    mc = MeshClosure(v0, v1, tris, tol=1e-8)
-    mc.solve(0.50)
-    first = mc.last_report["frames"]["iterations"] + mc.last_report["positions"]["iterations"]
+    mc = MeshClosure(v0, v1, tris)
+    for f in (0.9, 0.1, 0.5):
+        mc.solve(f)
     x = mc.solve(0.52)
-    again = mc.last_report["frames"]["iterations"] + mc.last_report["positions"]["iterations"]
-    cold = MeshClosure(v0, v1, tris, tol=1e-8).solve(0.52)
-    assert again < first
-    assert shape_error(x, cold) < 1e-5
+    cold = MeshClosure(v0, v1, tris).solve(0.52)
+    assert np.array_equal(x, cold)
 
 
 def test_several_components_each_solved():
@@ -245,8 +245,12 @@ def test_loose_vertices_and_bad_input():
     pts, tris = cylinder(8, 6)
     v0 = np.r_[pts, [[5.0, 5.0, 5.0]]]
     v1 = np.r_[skin_bend(pts, 1.0), [[6.0, 5.0, 5.0]]]
-    x = MeshClosure(v0, v1, tris).solve(0.5)
-    assert np.allclose(x[-1], [5.5, 5.0, 5.0])
+    mc = MeshClosure(v0, v1, tris)
+    x = mc.solve(0.5)
+    # key 1 is moved onto key 0 first (the closure's placement): the loose vertex's line
+    assert np.allclose(x[-1], 0.5 * (v0[-1] + mc.v1_aligned[-1]))
+    assert np.allclose(mc.v1_aligned[-1] - mc.v1_aligned[0],
+                       (v1[-1] - v1[0]) @ mc._turn_1_to_0.T)
     with pytest.raises(MorphError, match="keys must both be"):
         MeshClosure(v0, v1[:-1], tris)
     bad = v1.copy()

@@ -222,8 +222,9 @@ def test_in_between_does_not_depend_on_key_placement(case):
     from addon.core.frames import rigid_fit
 
     v0, v1, faces = CASES[case]()
-    base = blend_mesh(v0, v1, faces, 0.4)
-    moved = blend_mesh(rigid(v0, 5), rigid(v1, 6), faces, 0.4)
+    # converged: at the default tolerance rounding takes PCG along another path (1e-6 here)
+    base = blend_mesh(v0, v1, faces, 0.4, closure_tol=1e-11)
+    moved = blend_mesh(rigid(v0, 5), rigid(v1, 6), faces, 0.4, closure_tol=1e-11)
     rot, shift = rigid_fit(moved, base)
     assert np.abs(moved @ rot.T + shift - base).max() < 1e-8 * size(v0)
 

@@ -1,0 +1,113 @@
+"""Benchmark of the mesh engine on real characters: quality and time at default settings.
+
+Run from the repository root (core venv):
+
+    ~/.cache/intrinsic-morph/venvs/core/bin/python tests/bench/bench_real_characters.py [--pairs horse,lion] [--quick]
+
+Pairs: the Sumner-Popovic poses in tests/data/poses/ (horse, elephant, lion, face; pose 1 to
+pose 5; see tests/data/poses/README.md). Per pair and t in 0.25, 0.5, 0.75: the straight line
+(the baseline, same run), ``MeshBlender`` at default settings and a fully converged solve
+(``closure_tol=1e-9``), each as edge RMS / worst edge / folded triangles of
+``quality_report``, and the times of preparation and of one in-between. Checks the targets
+of the real-character table (README) and prints a verdict per pair. Writes
+out/bench/real_characters.json.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+
+from addon.core.mesh import MeshBlender  # noqa: E402
+from addon.core.quality import QualityMeter  # noqa: E402
+from tests.core.poses import POSE_PAIRS, load_pair  # noqa: E402
+
+TIMES = (0.25, 0.5, 0.75)
+
+
+def figures(report):
+    return {"rms": report["edge_rms"], "worst": report["edge_max"], "folded": report["flipped"]}
+
+
+def fmt(fig):
+    return f"{fig['rms']:.4f} / {fig['worst']:.2f} / {fig['folded']}"
+
+
+#: Edge RMS the default in-between may have per pair (the real-character issue's table;
+#: None: no worse than the straight line's at the same t, where that is already good).
+RMS_TARGET = {"horse": 0.03, "elephant": 0.015, "lion": 0.086, "face": None}
+
+
+def targets(name, line, default, converged):
+    """What the real-character table asks of the default in-between at one t: a list of
+    the failures (empty when every target is met)."""
+    fails = []
+    bound = RMS_TARGET.get(name)
+    bound = line["rms"] if bound is None else bound
+    if default["rms"] > bound:
+        fails.append(f"rms {default['rms']:.4f} > {bound:.4f}")
+    if default["worst"] > line["worst"]:
+        fails.append(f"worst {default['worst']:.2f} > line {line['worst']:.2f}")
+    if default["folded"] > line["folded"]:
+        fails.append(f"folded {default['folded']} > line {line['folded']}")
+    if default["rms"] > 1.05 * converged["rms"] + 1e-4:
+        fails.append(f"rms not converged ({default['rms']:.4f} vs {converged['rms']:.4f})")
+    if default["worst"] > 1.10 * converged["worst"] + 1e-3:
+        fails.append(f"worst not converged ({default['worst']:.2f} vs {converged['worst']:.2f})")
+    return fails
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--pairs", default=",".join(POSE_PAIRS))
+    parser.add_argument("--quick", action="store_true", help="skip the converged solve")
+    parser.add_argument("--out", default=str(REPO / "out" / "bench" / "real_characters.json"))
+    args = parser.parse_args()
+    rows = []
+    header = (f"{'pair':10s} {'t':>5s} | {'straight line':>20s} | {'default':>20s} | "
+              f"{'converged':>20s} | {'prep s':>6s} {'at s':>6s} {'conv s':>6s} | verdict")
+    print(header)
+    print("-" * len(header))
+    all_ok = True
+    for name in args.pairs.split(","):
+        v0, v1, faces = load_pair(name)
+        meter = QualityMeter(v0, v1, faces)
+        t0 = time.perf_counter()
+        blender = MeshBlender(v0, v1, faces)
+        prep = time.perf_counter() - t0
+        converged_blender = None if args.quick else MeshBlender(v0, v1, faces, closure_tol=1e-9)
+        for t in TIMES:
+            line = figures(meter.report((1 - t) * v0 + t * v1, t))
+            t0 = time.perf_counter()
+            x = blender.at(t)
+            at = time.perf_counter() - t0
+            default = figures(meter.report(x, t))
+            iters = dict(blender.last_report)
+            conv, conv_time = default, float("nan")
+            if converged_blender is not None:
+                t0 = time.perf_counter()
+                conv = figures(meter.report(converged_blender.at(t), t))
+                conv_time = time.perf_counter() - t0
+            fails = targets(name, line, default, conv)
+            all_ok &= not fails
+            print(f"{name:10s} {t:5.2f} | {fmt(line):>20s} | {fmt(default):>20s} | "
+                  f"{fmt(conv):>20s} | {prep:6.2f} {at:6.2f} {conv_time:6.2f} | "
+                  f"{'ok' if not fails else '; '.join(fails)}", flush=True)
+            rows.append({"pair": name, "t": t, "vertices": int(v0.shape[0]),
+                         "line": line, "default": default, "converged": conv,
+                         "prepare_s": prep, "at_s": at, "converged_s": conv_time,
+                         "solver": iters, "failures": fails})
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"benchmark": "real_characters", "rows": rows}, indent=1))
+    print(f"\n{'all targets met' if all_ok else 'some targets missed'}; wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
