@@ -92,7 +92,8 @@ class BakeJob:
             out[i] = self.blender.at(float(t))
             yield i
         self.positions = out
-        self.report = worst_quality(out, self.v0, self.v1, self.faces, self.blend, self.times)
+        self.report = worst_quality(out, self.v0, self.v1, self.faces, self.blend, self.times,
+                                    self.frame_numbers)
 
     def compute(self, progress=None):
         for i in self.steps():
@@ -346,22 +347,47 @@ def prepare_job(context, options):
     return BakeJob(source, target, options, v0, v1, faces, times, frames, blender, blend)
 
 
-def worst_quality(positions, v0, v1, faces, blend, times):
-    """The quality report of the worst in-between (largest edge deviation), or None."""
+def worst_quality(positions, v0, v1, faces, blend, times, frame_numbers=None):
+    """The quality report of the worst in-between (largest edge deviation), or None.
+
+    Every in-between is also measured against the straight line at the same t: where one is
+    worse (worst edge, folds), ``warning`` says so, with the frame and a vertex to look at.
+    """
     from ..core.quality import QualityMeter
 
     if len(faces[1]) == 0:
         return None  # a polygon: the report measures faces
     meter = QualityMeter(v0, v1, faces)  # the keys' side measured once for every frame
-    worst = None
+    worst, worse = None, []
     for i in range(1, len(times) - 1):
-        report = meter.report(positions[i], float(blend(times[i])))
+        report = meter.against_line(positions[i], float(blend(times[i])))
         if worst is None or report["edge_max"] > worst[1]["edge_max"]:
             worst = (i, report)
+        if report["worse_than_line"]:
+            worse.append((i, report))
     if worst is None:
         return None
     i, report = worst
-    return dict(report, frame=float(times[i]))
+    out = dict(report, frame=float(times[i]))
+    if worse:
+        out["warning"] = line_warning(worse, frame_numbers)
+    return out
+
+
+def line_warning(worse, frame_numbers=None):
+    """One sentence on the in-betweens that are worse than the straight line: how many, and
+    the first one's frame, what is worse and a vertex where (``worse``: (index, report))."""
+    i, report = worse[0]
+    frame = f"frame {frame_numbers[i]:g}" if frame_numbers is not None else f"in-between {i}"
+    what = []
+    if "worst edge" in report["worse_than_line"]:
+        what.append(f"an edge {report['edge_max']:.0%} off its length (straight line "
+                    f"{report['line_edge_max']:.0%}) at vertex {report['worst_vertex']}")
+    if "folds" in report["worse_than_line"]:
+        what.append(f"{report['flipped']} folded triangles (straight line "
+                    f"{report['line_flipped']}) near vertex {report['flipped_vertex']}")
+    more = f" ({len(worse)} in-betweens in all)" if len(worse) > 1 else ""
+    return f"worse than the straight line at {frame}: {' and '.join(what)}{more}"
 
 
 def format_report(report):
@@ -378,9 +404,12 @@ def format_report(report):
         return "no quality report (it measures meshes with faces)"
     volume = report.get("volume_change")
     volume = "open mesh" if volume is None else f"{volume:+.2%}"
-    return (f"worst t={report['frame']:.3f}, edge rms {report['edge_rms']:.2%}, "
+    line = (f"worst t={report['frame']:.3f}, edge rms {report['edge_rms']:.2%}, "
             f"edge max {report['edge_max']:.2%}, area {report['area_change']:+.2%}, "
             f"volume {volume}, flipped {int(report['flipped'])}")
+    if report.get("warning"):
+        line += f", {report['warning']}"
+    return line
 
 
 def options_of(holder):
@@ -390,19 +419,23 @@ def options_of(holder):
 
 
 def bake(context, options, progress=None):
-    """Prepare, compute and write a bake. Returns a summary line; raises MorphError."""
+    """Prepare, compute and write a bake. Returns (summary line, warning or None); raises
+    MorphError."""
     job = prepare_job(context, options)
     job.compute(progress)
     return write_job(context, job)
 
 
 def write_job(context, job):
-    """Write a computed job (replacing our earlier output) and store the report."""
+    """Write a computed job (replacing our earlier output) and store the report. Returns
+    (summary line, warning or None): the warning when an in-between is worse than the
+    straight line somewhere."""
     summary = outputs.write(context, job)
     settings = getattr(context.scene, "intrinsic_morph", None)
     if settings is not None:
         settings.report = format_report(job.report)
-    return summary
+    warning = (job.report or {}).get("warning")
+    return summary, (f"Morph: {warning}" if warning else None)
 
 
 def print_progress(i, total):

@@ -61,15 +61,20 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         else:
             progress = print_progress
         try:
-            summary = bake(context, options_of(self), progress)
+            summary, warning = bake(context, options_of(self), progress)
         except BAKE_ERRORS as err:
             self.report({"ERROR"}, error_message(err))
             return {"CANCELLED"}
         finally:
             if gui:
                 wm.progress_end()
-        self.report({"INFO"}, summary)
+        self._report_done(summary, warning)
         return {"FINISHED"}
+
+    def _report_done(self, summary, warning):
+        self.report({"INFO"}, summary)
+        if warning:
+            self.report({"WARNING"}, warning)
 
     def invoke(self, context, event):
         settings = context.scene.intrinsic_morph
@@ -109,11 +114,11 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         except StopIteration:
             self._finish(context)
             try:
-                summary = write_job(context, self._job)
+                summary, warning = write_job(context, self._job)
             except BAKE_ERRORS as err:
                 self.report({"ERROR"}, error_message(err))
                 return {"CANCELLED"}
-            self.report({"INFO"}, summary)
+            self._report_done(summary, warning)
             return {"FINISHED"}
         except BAKE_ERRORS as err:
             self._finish(context)

@@ -47,7 +47,8 @@ def quality_report(points, v0, v1, faces, f):
     Returns a dict:
 
     - ``edge_rms``, ``edge_max``: RMS and maximum over the faces' edges of the relative
-      length deviation ``|l - l_f| / l_f`` with ``l_f = (1 - f) l0 + f l1``.
+      length deviation ``|l - l_f| / l_f`` with ``l_f = (1 - f) l0 + f l1``;
+      ``worst_vertex``: a vertex of the edge of ``edge_max`` (-1 without edges).
     - ``area_change``: relative change of the total area against the keys' linear blend.
     - ``volume_change``: the same for the enclosed volume, for closed meshes (every edge in
       exactly two triangles); ``None`` otherwise.
@@ -55,6 +56,7 @@ def quality_report(points, v0, v1, faces, f):
       more than half of the triangles sharing an edge with it face the opposite way
       (normals at more than 90 degrees) in the in-between while facing the same way in both
       keys. Relative to its neighbours, so a rotated in-between does not count as flipped.
+      ``flipped_vertex``: a vertex of the first such triangle (-1 if none).
     - ``zero_edges``, ``zero_edge_max``: edges whose blended length is below
       ``ZERO_EDGE_REL`` of the mean (coincident vertices in the keys) are left out of the
       relative measures above; their count, and their largest in-between length relative

@@ -110,3 +110,26 @@ def test_bad_input_is_named():
     bad[4, 2] = np.inf
     with pytest.raises(MorphError, match="vertex 4"):
         quality_report(bad, pts, pts, tris, 0.5)
+
+
+def test_against_line_names_what_is_worse_and_where():
+    """The straight line against itself is never worse; a shape with one edge stretched is
+    worse in its worst edge, and the report points at that edge's vertex."""
+    from addon.core.quality import QualityMeter
+
+    u, w = np.meshgrid(np.linspace(0, 1, 6), np.linspace(0, 1, 6), indexing="ij")
+    v0 = np.c_[u.ravel(), w.ravel(), np.zeros(u.size)]
+    v1 = v0 * [1.5, 1.0, 1.0]
+    idx = np.arange(36).reshape(6, 6)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    tris = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    meter = QualityMeter(v0, v1, tris)
+    line = 0.5 * (v0 + v1)
+    same = meter.against_line(line, 0.5)
+    assert same["worse_than_line"] == [] and same["edge_max"] == same["line_edge_max"]
+    bent = line.copy()
+    bent[14, 2] += 0.3  # one vertex lifted: its edges stretch
+    out = meter.against_line(bent, 0.5)
+    assert out["worse_than_line"] == ["worst edge"]
+    worst = meter.edges[np.argmax(meter.edge_deviation(bent, 0.5)[0])]
+    assert 14 in worst and out["worst_vertex"] == worst[0]

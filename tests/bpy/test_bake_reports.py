@@ -1,0 +1,79 @@
+"""The bake says so when an in-between is worse than the straight line, and where."""
+
+import bpy
+import numpy as np
+
+from real_meshes import baked_world_shapes, select_pair
+
+
+def crumpled_sheet_pair():
+    """A noisy sheet creased by 100 degrees: its slivers fold in the least squares at some t
+    where the straight line's do not (a case the repair cannot fully mend)."""
+    n = 12
+    u, w = np.meshgrid(np.linspace(-1, 1, 2 * n + 1), np.linspace(0, 1, n + 1), indexing="ij")
+    pts = np.c_[u.ravel(), w.ravel(), np.zeros(u.size)]
+    idx = np.arange(u.size).reshape(u.shape)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    tris = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    x = np.maximum(pts[:, 0], 0.0)
+    angle = np.radians(100)
+    creased = pts.copy()
+    creased[:, 0] = np.where(pts[:, 0] > 0, x * np.cos(angle), pts[:, 0])
+    creased[:, 2] = np.where(pts[:, 0] > 0, x * np.sin(angle), 0.0)
+    rng = np.random.default_rng(0)
+    v0 = pts + 0.04 * rng.standard_normal(pts.shape)
+    v1 = creased + 0.08 * rng.standard_normal(pts.shape)
+    return v0, v1, tris
+
+
+def mesh_object(name, verts, tris):
+    mesh = bpy.data.meshes.new(name)
+    mesh.from_pydata([tuple(v) for v in verts], [], [tuple(int(i) for i in t) for t in tris])
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def folds(points, v0, v1, tris):
+    """Triangles folded against their neighbours in ``points`` but in neither key (the
+    quality report's rule, written out here: normals of edge neighbours at > 90 degrees)."""
+    def normals(p):
+        return np.cross(p[tris[:, 1]] - p[tris[:, 0]], p[tris[:, 2]] - p[tris[:, 0]])
+    edge_owner = {}
+    for t, tri in enumerate(tris):
+        for k in range(3):
+            edge_owner.setdefault(tuple(sorted((tri[k], tri[(k + 1) % 3]))), []).append(t)
+    pairs = np.array([o for o in edge_owner.values() if len(o) == 2])
+    n, n0, n1 = normals(points), normals(v0), normals(v1)
+    facing = lambda m: np.sum(m[pairs[:, 0]] * m[pairs[:, 1]], axis=1)  # noqa: E731
+    bad = (facing(n) < 0) & (facing(n0) > 0) & (facing(n1) > 0)
+    count = np.bincount(pairs[bad].ravel(), minlength=len(tris))
+    degree = np.bincount(pairs.ravel(), minlength=len(tris))
+    return int(np.count_nonzero(2 * count > degree))
+
+
+def test_a_bake_worse_than_the_straight_line_says_so(empty_scene):
+    v0, v1, tris = crumpled_sheet_pair()
+    source, target = mesh_object("Source", v0, tris), mesh_object("Target", v1, tris)
+    select_pair(source, target)
+    assert bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3,
+                                        output="FRAMES") == {"FINISHED"}
+    report = bpy.context.scene.intrinsic_morph.report
+    assert "worse than the straight line at frame 2" in report, report
+    # the frame it names (t = 0.25, the second baked shape) folds more triangles than the
+    # straight line at the same t
+    x = baked_world_shapes(source, "FRAMES", None)[1]
+    t = 0.25
+    assert folds(x, v0, v1, tris) > folds((1 - t) * v0 + t * v1, v0, v1, tris)
+    vertex = int(report.split("near vertex ")[1].split()[0].rstrip(")"))
+    assert 0 <= vertex < len(v0)
+
+
+def test_a_bake_no_worse_than_the_straight_line_has_no_warning(empty_scene):
+    v0, v1, tris = crumpled_sheet_pair()
+    v1 = v0 + np.array([0.5, 0.0, 0.0])  # a plain move: the in-between is exact
+    source, target = mesh_object("Source", v0, tris), mesh_object("Target", v1, tris)
+    select_pair(source, target)
+    assert bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3,
+                                        output="FRAMES") == {"FINISHED"}
+    assert "worse than the straight line" not in bpy.context.scene.intrinsic_morph.report
