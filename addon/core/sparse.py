@@ -36,6 +36,11 @@ def _coo_sum_duplicates(rows, cols, vals, n_cols):
     return key[start] // n_cols, key[start] % n_cols, summed
 
 
+#: The padded (ELL) product is used while the padded slots are at most this multiple of the
+#: stored entries.
+ELL_MAX_PADDING = 2.0
+
+
 class CSRMatrix:
     """A scalar sparse matrix in compressed sparse row form.
 
@@ -82,7 +87,10 @@ class CSRMatrix:
     def _ell(self):
         if not hasattr(self, "_ell_cache"):
             counts = np.diff(self.indptr)
-            if counts.size == 0 or counts.max() > self.ELL_MAX_ROW:
+            # padded slots cost as much as real ones: rows of very different lengths (the
+            # coarse levels of a multigrid) go through reduceat instead
+            if (counts.size == 0 or counts.max() > self.ELL_MAX_ROW
+                    or counts.max() * counts.size > ELL_MAX_PADDING * max(self.nnz, 1)):
                 self._ell_cache = None
             else:
                 slot = np.arange(self.nnz) - np.repeat(self.indptr[:-1], counts)
