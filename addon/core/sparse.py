@@ -36,6 +36,9 @@ def _coo_sum_duplicates(rows, cols, vals, n_cols):
     return key[start] // n_cols, key[start] % n_cols, summed
 
 
+#: A multigrid level that coarsens by less than this factor is aggregated again by the
+#: graph's shape alone.
+MIN_COARSENING = 3.0
 #: The padded (ELL) product is used while the padded slots are at most this multiple of the
 #: stored entries.
 ELL_MAX_PADDING = 2.0
@@ -355,17 +358,19 @@ def _strongest(rows, cols, score, n):
     return choice
 
 
-def _pairwise_aggregates(a, rounds=3, seed=0):
+def _pairwise_aggregates(a, rounds=3, seed=0, by_pattern=False):
     """Aggregate the nodes of a's graph into pairs (a few triples and singletons).
 
     Rounds of mutual strongest-neighbour matching (vectorized, like Luby's algorithm), then
-    unmatched nodes join the aggregate of their strongest neighbour. Returns (agg (n,), n_agg).
+    unmatched nodes join the aggregate of their strongest neighbour. ``by_pattern``: every
+    connection counts as equally strong (the graph's shape decides, not the values).
+    Returns (agg (n,), n_agg).
     """
     n = a.shape[0]
     rows, cols, vals = a.to_coo()  # CSR order: rows ascending
     off = rows != cols
     rows, cols = rows[off], cols[off]
-    strength = np.abs(vals[off])
+    strength = np.ones(rows.size) if by_pattern else np.abs(vals[off])
     # a fixed random tie-break keeps the matching deterministic and well spread
     jitter = np.random.default_rng(seed).random(n)
     score = strength * (1.0 + 1e-3 * (jitter[rows] + jitter[cols]))
@@ -429,14 +434,11 @@ class AggregationAMG:
                 raise ValueError("AggregationAMG: the matrix must have a positive diagonal")
             dinv = 1.0 / diag
             rho = _spectral_radius_dinv_a(current, dinv)
-            agg, n_agg = _pairwise_aggregates(current)
-            # second matching on the aggregated graph (P0^T A P0 for the indicator P0 is the
-            # matrix with indices relabelled): about 4 nodes per aggregate
-            rows, cols, vals = current.to_coo()
-            coarse_a = CSRMatrix.from_coo(agg[rows], agg[cols], vals, (n_agg, n_agg))
-            agg2, n_agg2 = _pairwise_aggregates(coarse_a, seed=len(self.levels) + 1)
-            agg = agg2[agg]
-            n_agg = n_agg2
+            agg, n_agg = self._aggregates(current, len(self.levels), by_pattern=False)
+            if n_agg > current.shape[0] / MIN_COARSENING:
+                # strong connections all along one direction (an anisotropic mesh) pair up
+                # nodes in lines, and the levels densify: let the graph's shape decide
+                agg, n_agg = self._aggregates(current, len(self.levels), by_pattern=True)
             if n_agg >= 0.9 * current.shape[0]:
                 break  # coarsening stalled (graph without edges)
             p = self._smoothed_prolongator(current, dinv, rho, agg, n_agg)
@@ -458,6 +460,17 @@ class AggregationAMG:
             self.coarse_dinv = np.where(diag > 0, 1.0 / np.where(diag > 0, diag, 1.0),
                                         0.0).astype(self.dtype)
         self.coarse_n = current.shape[0]
+
+    @staticmethod
+    def _aggregates(a, level, by_pattern):
+        """Two pairwise matchings: about 4 nodes per aggregate. The second matches on the
+        aggregated graph (P0^T A P0 for the indicator P0 is the matrix with indices
+        relabelled)."""
+        agg, n_agg = _pairwise_aggregates(a, by_pattern=by_pattern)
+        rows, cols, vals = a.to_coo()
+        coarse_a = CSRMatrix.from_coo(agg[rows], agg[cols], vals, (n_agg, n_agg))
+        agg2, n_agg2 = _pairwise_aggregates(coarse_a, seed=level + 1, by_pattern=by_pattern)
+        return agg2[agg], n_agg2
 
     @staticmethod
     def _smoothed_prolongator(a, dinv, rho, agg, n_agg):
