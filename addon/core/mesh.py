@@ -42,7 +42,7 @@ from . import marching
 from . import parallel
 from .blend_functions import blend_function
 from .errors import MorphError
-from .mesh_closure import MeshClosure
+from .mesh_closure import MeshClosure, graph_distances
 from .topology import (WELD_REL, check_same_topology, coincident_vertices, face_centres,
                        triangulate_with_centres)
 
@@ -95,25 +95,25 @@ def anchor_triangle(tris, anchor_index, keys=None):
     if good_hit.size:  # the common case: only the anchor's own triangles are measured
         t, c = hit_t[good_hit[0]], hit_c[good_hit[0]]
         return tris[t, [(c + k) % 3 for k in range(3)]]
+    # the nearest vertex (in rings over the edges) with a good triangle: every triangle
+    # measured once and one breadth-first sweep, so a mesh of slivers stays linear
+    good = np.flatnonzero(quality(np.arange(tris.shape[0])) > marching.ROOT_MIN)
+    if good.size == 0:  # no good triangle at all
+        return fallback
     n = int(tris.max()) + 1
-    ring = np.zeros(n, dtype=bool)
-    ring[anchor_index] = True
-    seen = ring.copy()
-    while True:  # loop over rings of the vertex graph (a few at most)
-        touch = np.flatnonzero(ring[tris].any(axis=1))
-        t_hit, c_hit = np.nonzero(ring[tris[touch]] & (quality(touch) > marching.ROOT_MIN)[:, None])
-        t_hit = touch[t_hit]
-        if t_hit.size:
-            # lowest ring vertex, then its lowest good triangle
-            pick = np.lexsort((t_hit, tris[t_hit, c_hit]))[0]
-            t, c = t_hit[pick], c_hit[pick]
-            return tris[t, [(c + k) % 3 for k in range(3)]]
-        nxt = np.zeros(n, dtype=bool)
-        nxt[tris[touch].reshape(-1)] = True
-        ring = nxt & ~seen
-        if not ring.any():  # the anchor's part has no good triangle at all
-            return fallback
-        seen |= ring
+    a, b = tris[:, [0, 1, 2]].reshape(-1), tris[:, [1, 2, 0]].reshape(-1)
+    dist = graph_distances(np.r_[a, b], np.r_[b, a], n, [anchor_index])
+    t_hit = np.repeat(good, 3)
+    c_hit = np.tile(np.arange(3), good.size)
+    v_hit = tris[good].reshape(-1)
+    reach = dist[v_hit] >= 0
+    if not reach.any():  # the anchor's part has no good triangle
+        return fallback
+    t_hit, c_hit, v_hit = t_hit[reach], c_hit[reach], v_hit[reach]
+    # nearest ring, then its lowest vertex, then that vertex's lowest good triangle
+    pick = np.lexsort((t_hit, v_hit, dist[v_hit]))[0]
+    t, c = t_hit[pick], c_hit[pick]
+    return tris[t, [(c + k) % 3 for k in range(3)]]
 
 
 def anchor_frame(points, tri):

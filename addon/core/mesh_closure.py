@@ -149,7 +149,7 @@ def bfs_tree(rows, cols, n, sources, all_parents=False):
     return levels
 
 
-def _bfs_distances(rows, cols, n, sources):
+def graph_distances(rows, cols, n, sources):
     """Hop distances (n,) from the nearest source (-1 where unreachable)."""
     dist = np.full(n, -1, dtype=np.int64)
     dist[np.asarray(sources)] = 0
@@ -177,10 +177,10 @@ def graph_centres(rows, cols, n, labels, n_comp):
     """
     first = np.full(n_comp, n, dtype=np.int64)
     np.minimum.at(first, labels, np.arange(n))
-    u = _farthest(_bfs_distances(rows, cols, n, first), labels, n_comp)
-    dist_u = _bfs_distances(rows, cols, n, u)
+    u = _farthest(graph_distances(rows, cols, n, first), labels, n_comp)
+    dist_u = graph_distances(rows, cols, n, u)
     v = _farthest(dist_u, labels, n_comp)
-    dist_v = _bfs_distances(rows, cols, n, v)
+    dist_v = graph_distances(rows, cols, n, v)
     return _farthest(-np.maximum(dist_u, dist_v), labels, n_comp)
 
 

@@ -259,3 +259,45 @@ def test_cone_with_ngon_base_blends():
         assert np.isfinite(out).all()
         np.testing.assert_allclose(out[0], v0, atol=1e-9)
         np.testing.assert_allclose(out[2], v1, atol=1e-9)
+
+
+def _anchor_triangle_by_rings(tris, anchor, good):
+    """Reference: walk rings of vertices outward from the anchor; in the first ring with a
+    good triangle take its lowest vertex, then that vertex's lowest good triangle."""
+    ring, seen = {anchor}, {anchor}
+    while ring:
+        hits = sorted((v, t) for t in np.flatnonzero(good) for v in tris[t] if v in ring)
+        if hits:
+            v, t = hits[0]
+            c = list(tris[t]).index(v)
+            return tris[t, [(c + k) % 3 for k in range(3)]]
+        nxt = {int(w) for t in tris for v in t if v in ring for w in t} - seen
+        seen |= nxt
+        ring = nxt
+    return None
+
+
+def test_anchor_triangle_moves_out_to_the_nearest_good_triangle():
+    """A strip whose triangles near the anchor are collapsed in key 1: the anchor frame comes
+    from the nearest good triangle, as a ring-by-ring walk finds it (one sweep, not a scan of
+    every triangle per ring: a 25000 x 3 strip of slivers took 82 s)."""
+    from addon.core import marching
+    from addon.core.mesh import anchor_triangle
+
+    rng = np.random.default_rng(4)
+    n_len, n_wid = 30, 3
+    u, w = np.meshgrid(np.arange(n_len, dtype=float), np.arange(n_wid, dtype=float), indexing="ij")
+    v0 = np.c_[u.ravel(), w.ravel(), np.zeros(u.size)]
+    idx = np.arange(u.size).reshape(u.shape)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    tris = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    for trial in range(5):
+        v1 = v0.copy()
+        cut = 8 + 3 * trial
+        v1[: cut * n_wid, 1] = 0.0  # the first columns collapse onto a line in key 1
+        anchor = int(rng.integers(0, cut * n_wid))
+        good = np.minimum(marching.triangle_quality(v0, tris),
+                          marching.triangle_quality(v1, tris)) > marching.ROOT_MIN
+        expected = _anchor_triangle_by_rings(tris, anchor, good)
+        got = anchor_triangle(tris, anchor, (v0, v1))
+        assert expected is not None and np.array_equal(got, expected), (trial, got, expected)
