@@ -30,6 +30,18 @@ def _volume(points, tris):
     return float(np.sum(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2]))) / 6.0)
 
 
+def _blend_value(f):
+    """f as a finite float; MorphError naming it otherwise (NaN edges would vanish into the
+    zero-length bucket and report a perfect in-between)."""
+    try:
+        value = float(f)
+    except (TypeError, ValueError):
+        raise MorphError(f"quality_report: f must be a number, got {f!r}") from None
+    if not np.isfinite(value):
+        raise MorphError(f"quality_report: f must be finite, got {value}")
+    return value
+
+
 def _relative_change(value, target):
     return float((value - target) / target) if target > 0 else float(value - target)
 
@@ -79,6 +91,10 @@ class QualityMeter:
         if self.v0.ndim != 2 or self.v0.shape[1] != 3 or self.v0.shape != self.v1.shape:
             raise MorphError(f"quality_report: the keys must both be (n, 3), got "
                              f"{self.v0.shape}, {self.v1.shape}")
+        for name, key in (("v0", self.v0), ("v1", self.v1)):
+            if not np.all(np.isfinite(key)):
+                bad = int(np.flatnonzero(~np.isfinite(key).all(axis=1))[0])
+                raise MorphError(f"quality_report: vertex {bad} of the key {name} is not finite")
         n = self.v0.shape[0]
         self.edges = unique_edges(faces, n)
         self.tris, _ = triangulate(faces, n)
@@ -139,7 +155,7 @@ class QualityMeter:
     def report(self, points, f):
         """The dict of ``quality_report`` for the in-between ``points`` made at blend ``f``."""
         points = self._checked(points)
-        f = float(f)
+        f = _blend_value(f)
         rel_all, ok = self.edge_deviation(points, f)
         rel = rel_all[ok]
         edge_rms = float(np.sqrt(np.mean(rel * rel))) if rel.size else 0.0

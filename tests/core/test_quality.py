@@ -133,3 +133,22 @@ def test_against_line_names_what_is_worse_and_where():
     assert out["worse_than_line"] == ["worst edge"]
     worst = meter.edges[np.argmax(meter.edge_deviation(bent, 0.5)[0])]
     assert 14 in worst and out["worst_vertex"] == worst[0]
+
+
+def test_nan_keys_or_f_are_refused_by_name():
+    """NaN edges used to fall into the zero-length bucket and read as a perfect in-between."""
+    import pytest
+
+    from addon.core.errors import MorphError
+    from addon.core.quality import quality_report
+
+    v0 = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0]])
+    tris = np.array([[0, 1, 2]])
+    bad = v0.copy()
+    bad[2, 1] = np.nan
+    with pytest.raises(MorphError, match="vertex 2 of the key v1"):
+        quality_report(v0, v0, bad, tris, 0.5)
+    with pytest.raises(MorphError, match="f must be finite"):
+        quality_report(v0, v0, v0 * 2, tris, float("nan"))
+    with pytest.raises(MorphError, match="f must be a number"):
+        quality_report(v0, v0, v0 * 2, tris, "half")
