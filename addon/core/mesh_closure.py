@@ -413,8 +413,9 @@ class MeshClosure:
         # preconditions the frame solve (topology and keys only: built once)
         dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
                                          np.r_[-weights, weights], (n_tri, n_tri))
-        self.frame_precond_scalar = sparse.AggregationAMG(dual.with_fixed(self.anchor_tris), dtype=np.float64) \
-            if n_tri else None
+        # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
+        self.frame_precond_scalar = sparse.AggregationAMG(
+            dual.with_fixed(self.anchor_tris), dtype=np.float64) if n_tri else None
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
