@@ -781,11 +781,11 @@ class MeshClosure:
         return (best + delta) @ turn.T
 
     def _repair_weights(self, x, f, line_dev, line_folded):
-        """Per adjacent pair, how far its dihedral is pulled toward the straight line's
-        (0..1), or None when ``x`` has nothing worse than the straight line: edges off by more
-        than ``REPAIR_EDGE`` and more than the straight line's, triangles folded where the
-        straight line's are not. The region is grown by ``REPAIR_RINGS`` rings, then fades
-        over one more ring."""
+        """Per triangle, how far its code moves to the straight line's (0..1), or None when
+        ``x`` has nothing worse than the straight line: edges off by more than
+        ``REPAIR_EDGE`` and more than the straight line's, triangles folded where the
+        straight line's are not. The region is grown by ``REPAIR_RINGS`` rings (weight 1),
+        then fades over one more ring (weight 0.5)."""
         dev, ok = self.meter.edge_deviation(x, f)
         bad_edge = ok & (dev > np.maximum(line_dev, REPAIR_EDGE))
         folded = self.meter.folded_triangles(x) & ~line_folded
@@ -825,10 +825,11 @@ class MeshClosure:
 
         Where the least-squares in-between is worse than the straight line (an edge off by
         more than ``REPAIR_EDGE`` and more than the straight line's, or a fold the straight
-        line does not have), the dihedral angles of that region are pulled toward the
-        straight line's and the frames solved again, up to ``repair_passes`` times: the
-        straight line is locally right where the motion is small, as in the creases and
-        folds where blended dihedrals turn triangles over each other.
+        line does not have), that region takes the straight line's code (its relative
+        rotations and triangle shapes, ``intrinsic_code``) and is solved again, up to
+        ``repair_passes`` times: the straight line is locally right where the motion is
+        small, as in the creases and folds where blended dihedrals turn triangles over each
+        other.
 
         Returns (n, 3) positions; without ``initial`` in key 0's placement (the anchor
         triangles at their polar frames, the fixed vertices on ``straight_line(f)``).
