@@ -324,20 +324,40 @@ def transpose(a):
     return CSRMatrix.from_coo(cols, rows, vals, (a.shape[1], a.shape[0]))
 
 
+#: spmatmul expands at most about this many products at once (a multigrid's coarse
+#: Galerkin products expand to many times their result: 1.3 GB at 2e5 triangles in one go).
+SPMATMUL_CHUNK = 1 << 22
+
+
 def spmatmul(a, b):
-    """Sparse product ``a @ b`` of two CSRMatrix (vectorized row expansion, then COO sum)."""
+    """Sparse product ``a @ b`` of two CSRMatrix (vectorized row expansion, then COO sum),
+    in blocks of a's rows so that the expansion's memory stays bounded."""
     if a.shape[1] != b.shape[0]:
         raise ValueError(f"spmatmul: shapes {a.shape} and {b.shape} do not chain")
-    a_rows, a_cols, a_vals = a.to_coo()
     b_counts = np.diff(b.indptr)
-    reps = b_counts[a_cols]  # each a entry (i, k) meets every entry of b's row k
-    total = int(reps.sum())
-    out_rows = np.repeat(a_rows, reps)
-    # position inside b's row k for every expanded entry, then the global b index
-    first = np.repeat(np.cumsum(reps) - reps, reps)
-    b_index = np.repeat(b.indptr[a_cols], reps) + (np.arange(total) - first)
-    out_vals = np.repeat(a_vals, reps) * b.data[b_index]
-    return CSRMatrix.from_coo(out_rows, b.indices[b_index], out_vals, (a.shape[0], b.shape[1]))
+    # expanded entries per row of a, and row blocks of about SPMATMUL_CHUNK of them
+    per_row = np.bincount(a._row_of, weights=b_counts[a.indices],
+                          minlength=a.shape[0]).astype(np.int64)
+    bounds = np.searchsorted(np.cumsum(per_row), np.arange(1, 1 + int(per_row.sum())
+                                                          // SPMATMUL_CHUNK) * SPMATMUL_CHUNK)
+    starts = np.unique(np.r_[0, bounds, a.shape[0]])
+    parts = []
+    for lo, hi in zip(starts[:-1], starts[1:]):  # loop over row blocks (one for small products)
+        e0, e1 = a.indptr[lo], a.indptr[hi]
+        a_cols, a_vals = a.indices[e0:e1], a.data[e0:e1]
+        a_rows = a._row_of[e0:e1]
+        reps = b_counts[a_cols]  # each a entry (i, k) meets every entry of b's row k
+        total = int(reps.sum())
+        out_rows = np.repeat(a_rows, reps)
+        # position inside b's row k for every expanded entry, then the global b index
+        first = np.repeat(np.cumsum(reps) - reps, reps)
+        b_index = np.repeat(b.indptr[a_cols], reps) + (np.arange(total) - first)
+        out_vals = np.repeat(a_vals, reps) * b.data[b_index]
+        parts.append(_coo_sum_duplicates(out_rows, b.indices[b_index], out_vals, b.shape[1]))
+    rows = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
+    cols = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0, np.int64)
+    vals = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
+    return CSRMatrix.from_coo(rows, cols, vals, (a.shape[0], b.shape[1]))
 
 
 # --------------------------------------------------------------------------------------------

@@ -211,3 +211,18 @@ def test_amg_on_many_components_uses_no_dense_coarse_solve():
     assert info.converged and info.iterations < 40
     ref = np.linalg.solve(one, b[:9])
     assert np.allclose(x[:9], ref, atol=1e-8)
+
+
+def test_spmatmul_in_row_blocks_equals_one_block(monkeypatch):
+    from addon.core import sparse as sp
+
+    rng = np.random.default_rng(5)
+    def random_csr(n, m, density):
+        mask = rng.random((n, m)) < density
+        r, c = np.nonzero(mask)
+        return CSRMatrix.from_coo(r, c, rng.standard_normal(r.size), (n, m))
+    a, b = random_csr(60, 40, 0.2), random_csr(40, 50, 0.2)
+    whole = spmatmul(a, b).toarray()
+    monkeypatch.setattr(sp, "SPMATMUL_CHUNK", 37)  # many small blocks
+    assert np.allclose(spmatmul(a, b).toarray(), whole)
+    assert np.allclose(whole, a.toarray() @ b.toarray())
