@@ -10,10 +10,10 @@ Pipeline of one in-between at time t, with f = f(t) the blend function's value:
    follows its straight line ("interpolate") or stays where a key has it ("source",
    "target"). The frame is that of the first non-degenerate triangle containing it (origin at
    that vertex, X along the triangle's next corner, Z its normal), measured in the shape and
-   in both keys; but with closure, "interpolate" turns the whole shape instead: its
-   orientation (the least-squares rigid fit of key 0 onto it) is slerped between the keys',
-   so no single triangle decides where a character faces (a local defect at the anchor used
-   to turn a whole horse by 34 degrees).
+   in both keys; but with closure, "interpolate" turns the whole shape instead, by the
+   slerp of its least-squares rigid fits onto key 0 and onto key 1, so no single triangle
+   decides where a character faces (a local defect at the anchor used to turn a whole horse
+   by 34 degrees).
 
 Triangles and quads are fan-triangulated for the intrinsic set only; faces of five or more
 corners are triangulated around an extra centre vertex (the mean of their corners in each
@@ -202,7 +202,6 @@ class MeshBlender:
             # the closure needs no marching: its warm start is each triangle's own rotation
             self.plan = self.codes = None
             self._closure = self._make_closure()
-            self._body_turn = frames.rigid_fit(k0, k1)[0]
             return
         self.plan = marching.plan_mesh(k0.shape[0], self._tris, keys=(k0, k1),
                                        anchor_vertex=self._anchor)
@@ -280,11 +279,9 @@ class MeshBlender:
         k0, k1 = self._key_anchors
         if self.anchor_mode == "interpolate" and self._closure is not None:
             # the whole shape's orientation, not one triangle's: a local defect cannot turn it
-            frame = whole_shape_frames(shapes, k0[2])
+            rot = whole_shape_turns(shapes, k0[2], k1[2], fs)
+            point = shapes[:, self.anchor_tri[0]]
             to_point, _ = anc.anchor_targets("interpolate", k0[0], k0[1], k1[0], k1[1], fs)
-            to_frame = frames.matrix_from_quat(frames.quat_slerp(
-                np.array([1.0, 0.0, 0.0, 0.0]), frames.quat_from_matrix(self._body_turn), fs))
-            rot = to_frame @ np.swapaxes(frame, -1, -2)
             out = (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
         elif self.anchor_mode == "fit":
             out = anc.place(shapes, "fit", fs, canon_point=point, canon_frame=frame,
@@ -303,10 +300,15 @@ class MeshBlender:
         return out[0] if scalar else out
 
 
-def whole_shape_frames(shapes, key0):
-    """Per shape (m, n, 3), the rotation (m, 3, 3) of the least-squares rigid fit of key 0
-    onto it: the orientation of the whole shape, which no single triangle decides."""
-    return frames.rigid_fit(np.broadcast_to(key0, shapes.shape), shapes)[0]
+def whole_shape_turns(shapes, key0, key1, fs):
+    """Per shape (m, n, 3) at blend value fs (m,), the rotation (m, 3, 3) that turns it
+    between the keys' orientations: the slerp of the least-squares rigid fits of the shape
+    onto key 0 and onto key 1. No single triangle decides it; at f = 0 and 1 it is the fit
+    onto that key (exact for a congruent shape, even when the other key is flat)."""
+    to0 = frames.rigid_fit(shapes, np.broadcast_to(key0, shapes.shape))[0]
+    to1 = frames.rigid_fit(shapes, np.broadcast_to(key1, shapes.shape))[0]
+    return frames.matrix_from_quat(frames.quat_slerp(frames.quat_from_matrix(to0),
+                                                     frames.quat_from_matrix(to1), fs))
 
 
 def blend_mesh(v0, v1, faces, t, *, method="msi", closure=True, blend="linear",

@@ -115,3 +115,16 @@ def test_errors():
         blend_grid(g[:1], g[:1], 0.5)
     with pytest.raises(MorphError, match=r"\(m \+ 1, n \+ 1, 3\)"):
         blend_grid(g[..., :2], g[..., :2], 0.5)
+
+
+def test_flat_key_comes_back_with_closure():
+    """A 2 x 2 sample of an ellipsoid is flat (every node in one plane, the poles doubled):
+    blended from a torus with closure, key 1 used to come back turned (off by its size),
+    as the whole-shape placement fitted key 0 onto a flat shape."""
+    from addon.core.surfaces import sample_surface
+
+    g0, g1 = sample_surface("torus", 2, 2), sample_surface("ellipsoid", 2, 2)
+    out = blend_grid(g0, g1, [0.0, 0.5, 1.0])
+    assert np.abs(out[0] - g0).max() < 1e-9 * np.ptp(g0.reshape(-1, 3), 0).max()
+    assert np.abs(out[2] - g1).max() < 1e-9 * np.ptp(g1.reshape(-1, 3), 0).max()
+    assert np.isfinite(out).all()
