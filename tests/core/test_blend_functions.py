@@ -86,3 +86,22 @@ def test_bad_times_rejected():
     with pytest.raises(MorphError, match="finite"):
         f(np.array([0.2, np.nan]))
     assert f(1.0 + 1e-12) == 1.0  # rounding slack is clipped
+
+
+@pytest.mark.parametrize("name, css", [("ease_in", (0.42, 0.0, 1.0, 1.0)),
+                                       ("ease_out", (0.0, 0.0, 0.58, 1.0)),
+                                       ("ease_in_out", (0.42, 0.0, 0.58, 1.0))])
+def test_named_curves_are_the_css_standard_ones(name, css):
+    """Against the CSS Easing Functions' control points written out here (not the module's
+    table), by dense sampling of the Bezier curve."""
+    t = np.linspace(0, 1, 101)
+    assert np.max(np.abs(blend_function(name)(t) - brute_force_bezier(t, *css))) < 1e-6
+
+
+def test_rounding_slack_is_clipped_for_every_curve():
+    """t a hair outside [0, 1] (frame / fps rounding) gives exactly f(0) or f(1); linear,
+    unlike smoothstep, would show it unclipped."""
+    for spec in ("linear", "smoothstep", "ease_in", (0.3, 0.1, 0.7, 0.9)):
+        f = blend_function(spec)
+        assert f(1.0 + 1e-12) == 1.0 and f(-1e-12) == 0.0, spec
+        assert np.array_equal(f(np.array([-1e-12, 1.0 + 1e-12])), [0.0, 1.0])

@@ -300,3 +300,27 @@ def test_thousands_of_loose_parts():
     x = mc.solve(0.5).reshape(count, 4, 3)
     sides = lambda p: np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1)  # noqa: E731
     assert np.allclose(sides(x), sides(v0.reshape(count, 4, 3)), atol=1e-9)
+
+
+def test_components_moving_apart_follow_f_not_one_minus_f():
+    """The second cylinder turns by 90 degrees about its own axis and moves by (0, 1, 0)
+    relative to the first between the keys: at f = 0.3 it is turned by 27 degrees and moved by
+    0.3 of the way (a swap of f and 1 - f in either blend gives 63 degrees or 0.7), and the keys
+    come back whole at f = 0 and 1."""
+    pts, tris = cylinder()
+    n = len(pts)
+    both = np.r_[tris, tris + n]
+    v0 = np.r_[pts, pts + [2.0, 0.0, 0.0]]
+    turn = matrix_from_quat(np.array([np.cos(np.pi / 4), 0.0, 0.0, np.sin(np.pi / 4)]))
+    v1 = np.r_[pts, (pts - pts.mean(0)) @ turn.T + pts.mean(0) + [2.0, 1.0, 0.0]]
+    mc = MeshClosure(v0, v1, both, tol=1e-10)
+    for f, key in ((0.0, v0), (1.0, v1)):
+        assert shape_error(mc.solve(f), key) < 1e-8, f
+    f = 0.3
+    x = mc.solve(f)
+    main_rot, main_shift = rigid_fit(x[:n], pts)  # back into key 0's frame of the first
+    second = x[n:] @ main_rot.T + main_shift
+    rel, _ = rigid_fit(pts + [2.0, 0.0, 0.0], second)
+    angle = np.degrees(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
+    assert angle == pytest.approx(90.0 * f, abs=1e-6)
+    assert np.allclose(second.mean(0), pts.mean(0) + [2.0, f, 0.0], atol=1e-8)

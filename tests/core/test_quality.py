@@ -152,3 +152,31 @@ def test_nan_keys_or_f_are_refused_by_name():
         quality_report(v0, v0, v0 * 2, tris, float("nan"))
     with pytest.raises(MorphError, match="f must be a number"):
         quality_report(v0, v0, v0 * 2, tris, "half")
+
+
+def test_volume_and_zero_edges_at_an_asymmetric_f_against_brute_force():
+    """A closed tetrahedron and a copy twice as large: at f = 0.3 the target volume is
+    0.7 V0 + 0.3 V1 (f and 1 - f swapped would give 0.3 V0 + 0.7 V1); a duplicated vertex
+    (a zero-length edge in both keys) opened to length L in the in-between reads L over the
+    mean blended edge length."""
+    from addon.core.quality import quality_report
+
+    tet = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+    faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]]
+    v0, v1 = tet, 2.0 * tet
+    vol = lambda p: abs(np.linalg.det(p[1:] - p[0])) / 6  # noqa: E731
+    f = 0.3
+    points = 1.1 * tet
+    rep = quality_report(points, v0, v1, faces, f)
+    target = 0.7 * vol(v0) + 0.3 * vol(v1)
+    assert rep["volume_change"] == pytest.approx(vol(points) / target - 1, rel=1e-12)
+    # a fifth vertex on vertex 3 in both keys, joined by a thin face, opened in the in-between
+    v0z, v1z = np.r_[v0, v0[3:4]], np.r_[v1, v1[3:4]]
+    faces_z = faces + [[1, 3, 4]]
+    opened = np.r_[points, points[3:4] + [0.05, 0, 0]]
+    rep = quality_report(opened, v0z, v1z, faces_z, f)
+    edges = {tuple(sorted((a, b))) for fc in faces_z for a, b in zip(fc, fc[1:] + fc[:1])}
+    blended = [np.linalg.norm((1 - f) * (v0z[a] - v0z[b]) + f * (v1z[a] - v1z[b]))
+               for a, b in edges]
+    assert rep["zero_edges"] == 1
+    assert rep["zero_edge_max"] == pytest.approx(0.05 / np.mean(blended), rel=1e-12)
