@@ -246,3 +246,21 @@ def test_bfs_with_wide_rows_equals_a_queue_bfs(hub_degree):
         expected = _bfs_by_queue(n, np.c_[lo, hi], sources)
         np.testing.assert_array_equal(marching._bfs(v_ptr, v_idx, sources, n, table), expected)
         np.testing.assert_array_equal(marching._bfs(v_ptr, v_idx, sources, n), expected)
+
+
+def test_interpolator_takes_the_short_way_across_the_cut():
+    """Local angles that pass +-pi between the keys (3.0 -> -3.0 radians) meet at pi, the
+    short way (0.28 radians of turn), not at 0 (the long way, 6 radians): written out here
+    as the shorter signed difference, independently of the module's helper."""
+    tris, k0, k1, plan = plan_and_keys()
+    c0, c1 = marching.encode(plan, k0), marching.encode(plan, k1)
+    pick = np.arange(0, c0.local.shape[0] - 1, 3)
+    c0.local[pick, 1], c1.local[pick, 1] = 3.0, -3.0
+    c0.local[pick + 1, 1], c1.local[pick + 1, 1] = -2.9, 3.1
+    for f in (0.25, 0.5, 0.8):
+        theta = marching.Interpolator(c0, c1).at(f).local[:, 1]
+        for rows, a, b in ((pick, 3.0, -3.0), (pick + 1, -2.9, 3.1)):
+            step = (b - a + np.pi) % (2 * np.pi) - np.pi  # shorter signed difference
+            expected = a + f * step
+            assert np.allclose(np.cos(theta[rows]), np.cos(expected), atol=1e-12)
+            assert np.allclose(np.sin(theta[rows]), np.sin(expected), atol=1e-12)
