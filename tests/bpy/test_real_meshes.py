@@ -11,6 +11,8 @@ import bpy
 import numpy as np
 import pytest
 
+from addon.core.mesh import MeshBlender
+
 from morph_helpers import fingerprint, make_active_vertex
 from real_meshes import (add_primitive, baked_world_shapes, deformed_copy, edge_lengths,
                          local_positions, make_pair, mesh_edges, select_pair, world)
@@ -49,9 +51,13 @@ def test_msi_bake_reproduces_both_keys_on_primitives(empty_scene, tmp_path, prim
     assert bake("FRAMES", closure=True) == {"FINISHED"}
     shapes = assert_ends_reproduced(source, target, "FRAMES", v0)
     assert len(shapes) == 5
-    # in-betweens really are in between: not a copy of either key
-    assert np.abs(shapes[2] - v0).max() > 1e-3
-    assert np.abs(shapes[2] - shapes[-1]).max() > 1e-3
+    # the in-betweens are the engine's on the same world-space keys (read here by the
+    # test's own helpers), not merely away from both keys
+    v1 = world(target, local_positions(target.data))
+    faces = [list(p.vertices) for p in source.data.polygons]
+    expected = MeshBlender(v0, v1, faces).at(np.linspace(0.0, 1.0, 5))
+    size = float(np.linalg.norm(np.ptp(v0, axis=0)))
+    assert np.abs(shapes - expected).max() < 1e-5 * size + 2e-6
 
 
 @pytest.mark.parametrize("output", OUTPUTS)
