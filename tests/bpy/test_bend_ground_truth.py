@@ -4,7 +4,7 @@ A subdivided bar and a subdivided plane are bent by Blender's Simple Deform modi
 evaluated through the depsgraph) from 0 to 90, 180, 270 and 360 degrees. The MSI in-between
 at t = 0.5 (marching, closure off) must match the modifier at half the angle after a rigid
 alignment: within 1% of the bar length, and far better than the straight-line blend. The
-errors of both (and of MSI with the mesh closure, for information) are printed (run with -s)
+errors of both (and of MSI with the mesh closure, held to the same bounds) are printed (run with -s)
 and recorded as test properties.
 """
 
@@ -97,7 +97,7 @@ def test_msi_in_between_matches_half_angle_bend(empty_scene, shape, record_prope
         k0, k1, half = series[0], series[a], series[a / 2]
         msi = blend_mesh(k0, k1, faces, 0.5, closure=False)
         lin = blend_mesh(k0, k1, faces, 0.5, method="linear")
-        closed = blend_mesh(k0, k1, faces, 0.5, closure=True)  # reported, not asserted here
+        closed = blend_mesh(k0, k1, faces, 0.5, closure=True)  # the default
         e_msi = aligned_error(msi, half) / LENGTH
         e_lin = aligned_error(lin, half) / LENGTH
         e_clo = aligned_error(closed, half) / LENGTH
@@ -109,9 +109,11 @@ def test_msi_in_between_matches_half_angle_bend(empty_scene, shape, record_prope
     print(" angle      MSI        linear     MSI+closure")
     for a, e_msi, e_lin, e_clo in rows:
         print(f" {a:5d}   {e_msi:.2e}   {e_lin:.2e}   {e_clo:.2e}")
-    for a, e_msi, e_lin, _ in rows:
+    for a, e_msi, e_lin, e_clo in rows:
         assert e_msi < 0.01, f"{shape} bent {a} deg: MSI error {e_msi:.2%} of the length"
         assert e_msi < 0.1 * e_lin, f"{shape} bent {a} deg: MSI {e_msi:.2e} vs linear {e_lin:.2e}"
+        assert e_clo < 0.01, f"{shape} bent {a} deg: closure error {e_clo:.2%} of the length"
+        assert e_clo < 0.1 * e_lin, f"{shape} bent {a} deg: closure {e_clo:.2e} vs linear {e_lin:.2e}"
     # clean up what we made (the fixture reloads an empty scene for the next test anyway)
     me = ob.data
     bpy.data.objects.remove(ob)
