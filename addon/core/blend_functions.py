@@ -39,8 +39,12 @@ _T_SLACK = 1e-9
 
 
 def _check_t(t):
-    """t as a float64 array in [0, 1]; raises MorphError on NaN or out-of-range times."""
-    arr = np.asarray(t, dtype=np.float64)
+    """t as a float64 array in [0, 1]; raises MorphError naming t for anything but real
+    numbers (None, strings, complex), and for NaN or out-of-range times."""
+    raw = None if t is None else np.asarray(t)
+    if raw is None or raw.dtype.kind not in "iufb":
+        raise MorphError(f"time t must be a real number or an array of them, got {t!r}")
+    arr = raw.astype(np.float64)
     if not np.all(np.isfinite(arr)):
         raise MorphError("blend function: time t must be finite (got NaN or inf)")
     if arr.size and (arr.min() < -_T_SLACK or arr.max() > 1.0 + _T_SLACK):
@@ -183,6 +187,9 @@ def blend_function(spec="linear"):
     def f(t):
         arr = _check_t(t)
         out = np.asarray(base(arr), dtype=np.float64)
+        if out.shape != arr.shape:
+            raise MorphError(f"blend function returned shape {out.shape} for times of shape "
+                             f"{arr.shape}; it must return one value per time")
         if not np.all(np.isfinite(out)):
             raise MorphError("blend function returned a non-finite value")
         if np.ndim(t) == 0:

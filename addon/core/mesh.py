@@ -34,6 +34,8 @@ than the open seam cracks (cylinder to cone: edge RMS 0.15 against 0.014).
 ``method="linear"`` is the straight-line blend ``(1 - f) v0 + f v1`` (for comparison).
 """
 
+import numbers
+
 import numpy as np
 
 from . import anchor as anc
@@ -54,7 +56,10 @@ METHODS = ("msi", "linear")
 def _as_keys(v0, v1):
     keys = []
     for name, v in (("first", v0), ("second", v1)):
-        arr = np.asarray(v, dtype=np.float64)
+        raw = np.asarray(v)
+        if raw.dtype.kind not in "iuf":  # complex parts would be dropped, strings garbled
+            raise MorphError(f"the {name} key must hold real numbers, got dtype {raw.dtype}")
+        arr = raw.astype(np.float64)
         if arr.ndim != 2 or arr.shape[1] != 3:
             raise MorphError(f"the {name} key must have shape (n, 3), got {arr.shape}")
         finite = np.all(np.isfinite(arr), axis=1)
@@ -174,8 +179,13 @@ class MeshBlender:
         if centre_faces.size:
             self.v0, self.v1 = (np.concatenate([v, face_centres(v, faces, centre_faces)])
                                 for v in (self.v0, self.v1))
-        if closure_tol is not None and not (np.isfinite(closure_tol) and closure_tol > 0):
+        if closure_tol is not None and not (isinstance(closure_tol, numbers.Real)
+                                            and np.isfinite(closure_tol) and closure_tol > 0):
             raise MorphError(f"closure_tol must be a positive number, got {closure_tol!r}")
+        if not isinstance(closure, (bool, np.bool_)):
+            raise MorphError(f"closure must be True or False, got {closure!r}")
+        if not (weld is None or isinstance(weld, (bool, np.bool_, numbers.Real))):
+            raise MorphError(f"weld must be None, True, False or a tolerance, got {weld!r}")
         self.closure_tol = closure_tol
         if method not in METHODS:
             raise MorphError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
@@ -269,6 +279,8 @@ class MeshBlender:
     def at(self, t):
         """In-betweens at time(s) t in [0, 1]: (n, 3) for a scalar, (len(t), n, 3) for an array."""
         scalar = np.ndim(t) == 0
+        if np.ndim(t) > 1:
+            raise MorphError(f"t must be a number or a 1-D array of times, got shape {np.shape(t)}")
         fs = np.atleast_1d(np.asarray(self.f(t), dtype=np.float64)).reshape(-1)
         if self.method == "linear":
             v0, v1 = self.v0[:self.n_original], self.v1[:self.n_original]

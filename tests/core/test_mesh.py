@@ -301,3 +301,28 @@ def test_anchor_triangle_moves_out_to_the_nearest_good_triangle():
         expected = _anchor_triangle_by_rings(tris, anchor, good)
         got = anchor_triangle(tris, anchor, (v0, v1))
         assert expected is not None and np.array_equal(got, expected), (trial, got, expected)
+
+
+@pytest.mark.parametrize("kwargs, t, message", [
+    ({"closure": "no"}, 0.5, "closure must be True or False"),
+    ({"weld": "yes"}, 0.5, "weld must be"),
+    ({"closure_tol": "x"}, 0.5, "closure_tol must be a positive number"),
+    ({}, "abc", "time t must be a real number"),
+    ({}, None, "time t must be a real number"),
+    ({}, 0.5 + 0.1j, "time t must be a real number"),
+    ({}, np.zeros((2, 2)), "1-D array of times"),
+    ({"blend": lambda t: np.r_[t, t]}, np.array([0.2, 0.4]), "one value per time"),
+])
+def test_bad_options_and_times_are_named(kwargs, t, message):
+    """Each used to pass silently or end in a raw numpy error (closure='no' read as True)."""
+    v, faces = mixed_mesh()
+    with pytest.raises(MorphError, match=message):
+        blend_mesh(v, bent(v, 1.0, 3.0), faces, t, **kwargs)
+
+
+@pytest.mark.parametrize("bad", ["complex", "strings"])
+def test_keys_that_are_not_real_numbers_are_named(bad):
+    v, faces = mixed_mesh()
+    key = v.astype(complex) + 1e-3j if bad == "complex" else v.astype(str)
+    with pytest.raises(MorphError, match="the second key must hold real numbers"):
+        blend_mesh(v, key, faces, 0.5)
