@@ -235,7 +235,7 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
         raise MorphError(f"{name}: anchor_index must be an integer in 0..{n - 1}, got {anchor_index!r}")
     scalar = np.ndim(t) == 0
     fs = np.atleast_1d(np.asarray(f_of(t), dtype=np.float64)).reshape(-1)
-    if method == "linear":
+    if method == "linear" or fs.size == 0:
         out = (1.0 - fs)[:, None, None] * p0 + fs[:, None, None] * p1
         return out[0] if scalar else out
     codes = [encode_triples(plan, p) for p in (p0, p1)]

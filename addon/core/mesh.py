@@ -282,7 +282,7 @@ class MeshBlender:
         if np.ndim(t) > 1:
             raise MorphError(f"t must be a number or a 1-D array of times, got shape {np.shape(t)}")
         fs = np.atleast_1d(np.asarray(self.f(t), dtype=np.float64)).reshape(-1)
-        if self.method == "linear":
+        if self.method == "linear" or fs.size == 0:
             v0, v1 = self.v0[:self.n_original], self.v1[:self.n_original]
             out = (1.0 - fs)[:, None, None] * v0 + fs[:, None, None] * v1
             return out[0] if scalar else out

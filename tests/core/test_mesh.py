@@ -326,3 +326,14 @@ def test_keys_that_are_not_real_numbers_are_named(bad):
     key = v.astype(complex) + 1e-3j if bad == "complex" else v.astype(str)
     with pytest.raises(MorphError, match="the second key must hold real numbers"):
         blend_mesh(v, key, faces, 0.5)
+
+
+def test_no_times_give_no_in_betweens():
+    """t = [] gives an empty stack of the right shape, as the other engines do."""
+    from addon.core.grid import blend_grid
+
+    v, faces = mixed_mesh()
+    assert MeshBlender(v, bent(v, 1.0, 3.0), faces).at(np.array([])).shape == (0,) + v.shape
+    g = np.random.default_rng(0).random((4, 5, 3))
+    assert blend_grid(g, 1.1 * g, np.array([])).shape == (0, 4, 5, 3)
+    assert blend_grid(g, 1.1 * g, np.array([]), closure=False).shape == (0, 4, 5, 3)
