@@ -74,6 +74,14 @@ def as_faces(faces, n_vertices=None):
     if _is_flat_sizes(faces):
         flat = np.asarray(faces[0], dtype=np.int64).copy()
         sizes = np.asarray(faces[1], dtype=np.int64).copy()
+        try:
+            _validate(flat, sizes, n_vertices)
+        except MorphError as err:  # a tuple of two faces reads like (flat, sizes)
+            raise MorphError(
+                f"faces were read as (flat vertex indices, face sizes), Blender's loop "
+                f"spelling: {err}. For a list of faces pass a list, not a tuple of two "
+                f"arrays") from None
+        return flat, sizes
     elif isinstance(faces, np.ndarray):
         if faces.ndim != 2:
             raise MorphError(f"faces array must have shape (F, k), got {faces.shape}")

@@ -193,3 +193,15 @@ def test_face_centres_are_corner_means():
     centres = face_centres(points, faces, np.array([1, 2]))
     np.testing.assert_allclose(centres[0], points[[4, 3, 5, 6, 7]].mean(0), atol=1e-15)
     np.testing.assert_allclose(centres[1], points[[7, 6, 8, 9, 10, 11]].mean(0), atol=1e-15)
+
+
+def test_a_tuple_of_two_faces_read_as_flat_and_sizes_says_so():
+    """(array([0, 1, 2]), array([2, 1, 0])) is two triangles to a reader, but its sizes add
+    up to the flat length, so it reads as (flat, sizes): the error names that spelling."""
+    from addon.core.topology import as_faces
+
+    two = (np.array([0, 1, 2]), np.array([2, 1, 0]))
+    with pytest.raises(MorphError, match=r"read as \(flat vertex indices, face sizes\)"):
+        as_faces(two, 3)
+    flat, sizes = as_faces([two[0], np.array([0, 2, 3])], 4)  # a list means faces
+    assert sizes.tolist() == [3, 3]
