@@ -137,6 +137,9 @@ def check_compatible(splines0, splines1, resample=None):
     (surfaces are never resampled).
     """
     opts = _resample_options(resample)
+    for name, keys in (("splines0", splines0), ("splines1", splines1)):
+        if not isinstance(keys, (list, tuple)) or not all(isinstance(s, Spline) for s in keys):
+            raise MorphError(f"{name} must be a list of Spline, got {type(keys).__name__}")
     if len(splines0) != len(splines1):
         raise MorphError(f"the keys have different numbers of splines ({len(splines0)} vs "
                          f"{len(splines1)}); splines are matched in order")

@@ -1221,6 +1221,9 @@ class PolylineBlender:
                              f"{', '.join(FRAME_KINDS)}")
         self.mode = anc.check_anchor_mode(anchor)
         self.f_of_t = blend_function(blend)
+        for name, flag in (("closed", closed), ("closure", closure)):
+            if not isinstance(flag, (bool, np.bool_)):  # 'no' would read as True
+                raise MorphError(f"blend_polyline: {name} must be True or False, got {flag!r}")
         self.closed, self.closure, self.frame = bool(closed), bool(closure), frame
         self.keys = (a0, a1)
         # closed: the chain start is chosen from the keys, the anchor only places the result

@@ -12,6 +12,8 @@ point at the end.
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 
 from .errors import MorphError
@@ -29,7 +31,8 @@ def _check_spacing(spacing):
 
 def _check_count(count, cyclic):
     minimum = 3 if cyclic else 2
-    if int(count) != count or count < minimum:
+    if (isinstance(count, bool) or not isinstance(count, numbers.Real)
+            or not np.isfinite(count) or int(count) != count or count < minimum):
         raise MorphError(f"resample count must be an integer >= {minimum}, got {count!r}")
     return int(count)
 

@@ -212,3 +212,11 @@ def test_cyclic_surface_net_closes_across_its_seams():
     straight, _ = blend_splines([Spline("NURBS", p0, **kw)], [Spline("NURBS", p1, **kw)], 0.5,
                                 method="linear")
     assert np.abs(lengths(straight[0].points) / lengths(p0) - 1).max() > 0.2
+
+
+def test_keys_that_are_not_lists_of_splines_are_named():
+    from addon.core.curves import blend_splines
+    from addon.core.errors import MorphError
+
+    with pytest.raises(MorphError, match="splines0 must be a list of Spline"):
+        blend_splines(None, None, 0.5)

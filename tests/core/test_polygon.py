@@ -559,3 +559,14 @@ def test_nearly_flat_polygon_closes_and_out_of_plane_remainder_is_reported(monke
     monkeypatch.setattr(pg, "CLOSURE_SPREAD_REL", 1e-9)
     with pytest.raises(MorphError, match="out of the plane"):
         pg._close_chains(chain[None], 2.0, np.array([0.5]))
+
+
+@pytest.mark.parametrize("kwargs", [{"closure": "no"}, {"closed": "yes"}])
+def test_flags_that_are_not_booleans_are_named(kwargs):
+    """closure='no' used to read as True."""
+    from addon.core.errors import MorphError
+
+    p = np.random.default_rng(1).random((6, 3))
+    name = next(iter(kwargs))
+    with pytest.raises(MorphError, match=f"{name} must be True or False"):
+        blend_polyline(p, 1.1 * p, 0.5, **kwargs)

@@ -119,3 +119,13 @@ def test_errors():
         resample_polyline(np.zeros((4, 3)), 5)
     with pytest.raises(MorphError, match="shapes differ"):
         rs.align_cyclic(np.zeros((4, 3)), np.zeros((5, 3)))
+
+
+@pytest.mark.parametrize("count", [float("inf"), None, "5", True, 2.5])
+def test_bad_counts_are_named(count):
+    """inf used to raise OverflowError and None a TypeError from int()."""
+    from addon.core.errors import MorphError
+    from addon.core.resample import resample_polyline
+
+    with pytest.raises(MorphError, match="resample count must be an integer"):
+        resample_polyline(np.random.default_rng(0).random((10, 3)), count)
