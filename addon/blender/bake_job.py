@@ -176,7 +176,7 @@ def chain_order(n_vertices, edges, name):
     ends = np.flatnonzero(degree == 1)
     simple = (np.all(degree == 2) if closed else
               len(edges) == n_vertices - 1 and len(ends) == 2 and np.all(degree[degree != 1] == 2))
-    if n_vertices < 3 or not simple:
+    if n_vertices < 2 or (closed and n_vertices < 3) or not simple:  # one edge is a chain
         raise MorphError(f"'{name}' has no faces, and its edges are not one chain or ring "
                          f"through all {n_vertices} vertices (a faceless mesh is morphed as a "
                          "polygon: give it one ring or chain of edges)")

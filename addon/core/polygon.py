@@ -62,6 +62,7 @@ import numpy as np
 from . import anchor as anc
 from . import frames as fr
 from . import tolerances
+from .bezier import common_plane
 from .blend_functions import blend_function
 from .errors import MorphError
 
@@ -1001,8 +1002,17 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
     c1 = encode_polyline(p1, name="key 1", **enc)
     if c0.dim == 2:
         return c0, c1
-    z0_1 = None
-    if frame == "transport" and not (c0.free or c1.free):
+    plane = (common_plane(np.asarray(p0, dtype=np.float64), np.asarray(p1, dtype=np.float64))
+             if frame == "transport" else None)
+    z0_0 = z0_1 = None
+    if plane is not None:
+        # Both keys in one plane: Z0 is its normal in both, so turns keep their sense (a
+        # left turn blending into a right one stays in the plane, as in 19.2) and straight
+        # keys turn within it
+        z0_0 = z0_1 = np.cross(plane[1][0], plane[1][1])
+        c0 = encode_polyline(p0, z0=z0_0, name="key 0", **enc)
+        c1 = encode_polyline(p1, z0=z0_1, name="key 1", **enc)
+    elif frame == "transport" and not (c0.free or c1.free):
         s1 = _step_rows(c1)
         _, a_y, a_z = s1
         _, b_y, b_z = _step_rows(c0)
@@ -1020,9 +1030,11 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
     else:  # no step is degenerate in only one key: no twists (what _pair_twists returns)
         tw0 = tw1 = np.zeros(len(c0.degenerate))
     if tw0.any():
-        c0 = encode_polyline(p0, twist=tw0, name="key 0", **enc)
+        c0 = encode_polyline(p0, twist=tw0, z0=z0_0, name="key 0", **enc)
     if tw1.any():
         c1 = encode_polyline(p1, twist=tw1, z0=z0_1, name="key 1", **enc)
+    if plane is not None:
+        return c0, c1
     if c0.free and not c1.free:
         c0 = encode_polyline(p0, twist=tw0, z0_hint=_start_hint(c0, c1.anchor_frame[:, 2]),
                              name="key 0", **enc)

@@ -77,3 +77,38 @@ def test_a_bake_no_worse_than_the_straight_line_has_no_warning(empty_scene):
     assert bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3,
                                         output="FRAMES") == {"FINISHED"}
     assert "worse than the straight line" not in bpy.context.scene.intrinsic_morph.report
+
+
+def chain_object(name, points):
+    mesh = bpy.data.meshes.new(name)
+    edges = [(i, i + 1) for i in range(len(points) - 1)]
+    mesh.from_pydata([tuple(p) for p in points], edges, [])
+    obj = bpy.data.objects.new(name, mesh)
+    bpy.context.scene.collection.objects.link(obj)
+    return obj
+
+
+def test_a_planar_three_vertex_chain_stays_in_its_plane(empty_scene):
+    """A faceless chain turning left blended into one turning right (all in z = 0): every
+    baked shape key stays in the plane, as the planar algorithm of 19.2 has it."""
+    source = chain_object("Source", [(0, 0, 0), (1, 0, 0), (1.5, 0.8, 0)])
+    target = chain_object("Target", [(0, 0, 0), (1, 0, 0), (1.9, -0.2, 0)])
+    select_pair(source, target)
+    assert bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3,
+                                        output="SHAPE_KEYS") == {"FINISHED"}
+    shapes = baked_world_shapes(source, "SHAPE_KEYS", None)
+    assert len(shapes) == 5
+    assert np.abs(shapes[:, :, 2]).max() < 1e-6
+    # and the middle one turns between the two: its last point between the keys' last
+    assert 1.5 < shapes[2][2, 0] < 1.9 and -0.2 < shapes[2][2, 1] < 0.8
+
+
+def test_a_two_vertex_chain_bakes(empty_scene):
+    """One edge is one chain (it used to be refused as 'not one chain')."""
+    source = chain_object("Source", [(0, 0, 0), (1, 0, 0)])
+    target = chain_object("Target", [(0, 0, 0), (0, 1, 0)])
+    select_pair(source, target)
+    assert bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3,
+                                        output="SHAPE_KEYS") == {"FINISHED"}
+    shapes = baked_world_shapes(source, "SHAPE_KEYS", None)
+    assert np.allclose(shapes[2][1], [np.sqrt(0.5), np.sqrt(0.5), 0.0], atol=1e-5)

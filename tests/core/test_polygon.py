@@ -570,3 +570,37 @@ def test_flags_that_are_not_booleans_are_named(kwargs):
     name = next(iter(kwargs))
     with pytest.raises(MorphError, match=f"{name} must be True or False"):
         blend_polyline(p, 1.1 * p, 0.5, **kwargs)
+
+
+def _random_rigid(rng):
+    q, _ = np.linalg.qr(rng.standard_normal((3, 3)))
+    return q * np.sign(np.linalg.det(q)), rng.standard_normal(3)
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_coplanar_keys_in_3d_blend_as_the_planar_algorithm(closed):
+    """Keys in one plane, given as 3-D points (and then moved together rigidly), blend exactly
+    as the 2-D algorithm of 19.2 on their plane coordinates: a left turn blending into a right
+    one stays in the plane (it used to leave it by half the size for half of random pairs)."""
+    rng = np.random.default_rng(11)
+    for _ in range(20):
+        k = int(rng.integers(3, 9))
+        a, b = rng.random((k, 2)) * 2, rng.random((k, 2)) * 2
+        rot, shift = _random_rigid(rng)
+        lift = lambda p: np.c_[p, np.zeros(len(p))] @ rot.T + shift  # noqa: E731
+        try:
+            flat = blend_polyline(a, b, np.array([0.3, 0.5]), closed=closed)
+        except MorphError:  # the closure refuses some random closed pairs: so must 3-D
+            with pytest.raises(MorphError, match="closure correction failed"):
+                blend_polyline(lift(a), lift(b), np.array([0.3, 0.5]), closed=closed)
+            continue
+        got = blend_polyline(lift(a), lift(b), np.array([0.3, 0.5]), closed=closed)
+        expected = np.stack([lift(s) for s in flat])
+        assert np.abs(got - expected).max() < 1e-9, k
+
+
+def test_two_straight_keys_turn_in_their_plane():
+    """A segment along x blending into one along y: halfway it points along (1, 1) / sqrt 2
+    in their plane (a free chain's frame used to be arbitrary: (0.5, 0.5, -0.707))."""
+    out = blend_polyline([[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [0, 1, 0]], 0.5)
+    assert np.allclose(out[1], [np.sqrt(0.5), np.sqrt(0.5), 0.0], atol=1e-12)
