@@ -34,6 +34,10 @@ CSS_CURVES = {
 
 NAMES = ("linear", "smoothstep") + tuple(CSS_CURVES)
 
+#: Largest |y1|, |y2| of a timing curve: CSS allows overshoot, but f far outside [0, 1]
+#: extrapolates the keys into overflow (1e308 ended in an internal IndexError).
+MAX_OVERSHOOT = 100.0
+
 # t may exceed [0, 1] by this much (rounding of frame/fps); it is clipped.
 _T_SLACK = 1e-9
 
@@ -114,6 +118,11 @@ def _validate_bezier(spec):
             raise MorphError(f"blend: timing curve {name} must be finite, got {v}")
         values.append(v)
     x1, y1, x2, y2 = values
+    for name, v in (("y1", y1), ("y2", y2)):
+        if abs(v) > MAX_OVERSHOOT:
+            raise MorphError(f"blend: timing curve {name} = {v:g} must lie in "
+                             f"[-{MAX_OVERSHOOT:g}, {MAX_OVERSHOOT:g}] (an overshoot of that "
+                             f"much extrapolates the keys beyond any shape)")
     for name, v in (("x1", x1), ("x2", x2)):
         if not 0.0 <= v <= 1.0:
             raise MorphError(

@@ -64,6 +64,22 @@ def bbox_diagonal(points):
     return float(np.linalg.norm(extent))
 
 
+#: Keys whose largest coordinate lies outside [2^-UNIT_RANGE, 2^UNIT_RANGE] are scaled into
+#: range: squares of coordinates of 1e200 overflow, of 1e-200 underflow.
+UNIT_RANGE = 60
+
+
+def power_of_two_unit(*arrays):
+    """1.0, or the power of two near the largest |coordinate| of ``arrays`` when that lies
+    outside [2^-UNIT_RANGE, 2^UNIT_RANGE]. Dividing by a power of two and multiplying back
+    is exact, and the engines' arithmetic commutes with it, so results do not change."""
+    largest = max((float(np.max(np.abs(a))) if np.size(a) else 0.0) for a in arrays)
+    if largest == 0.0 or not np.isfinite(largest):
+        return 1.0
+    exponent = int(np.frexp(largest)[1])
+    return float(np.ldexp(1.0, exponent)) if abs(exponent) > UNIT_RANGE else 1.0
+
+
 def unit(v):
     """v / |v| along the last axis; zero vectors stay zero (never NaN)."""
     v = np.asarray(v, dtype=np.float64)

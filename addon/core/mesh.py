@@ -169,6 +169,10 @@ class MeshBlender:
                  anchor="interpolate", anchor_index=0, faces1=None, weld=None,
                  closure_tol=None):
         self.v0, self.v1 = _as_keys(v0, v1)
+        # keys of extreme size (1e150) are scaled by a power of two (exact) into range
+        self._unit = frames.power_of_two_unit(self.v0, self.v1)
+        if self._unit != 1.0:
+            self.v0, self.v1 = self.v0 / self._unit, self.v1 / self._unit
         n = self.v0.shape[0]
         if faces1 is not None:
             check_same_topology(faces, faces1)
@@ -274,10 +278,14 @@ class MeshBlender:
         marching, then closure when enabled. (n, 3); welded vertices share a position."""
         shape = self._solve_shape(f)
         shape = shape[self._expand] if self.welded else shape
-        return shape[:self.n_original]
+        return shape[:self.n_original] * self._unit
 
     def at(self, t):
         """In-betweens at time(s) t in [0, 1]: (n, 3) for a scalar, (len(t), n, 3) for an array."""
+        out = self._at(t)
+        return out * self._unit if self._unit != 1.0 else out
+
+    def _at(self, t):
         scalar = np.ndim(t) == 0
         if np.ndim(t) > 1:
             raise MorphError(f"t must be a number or a 1-D array of times, got shape {np.shape(t)}")

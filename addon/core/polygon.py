@@ -1233,9 +1233,12 @@ class PolylineBlender:
                              f"{', '.join(FRAME_KINDS)}")
         self.mode = anc.check_anchor_mode(anchor)
         self.f_of_t = blend_function(blend)
-        for name, flag in (("closed", closed), ("closure", closure)):
-            if not isinstance(flag, (bool, np.bool_)):  # 'no' would read as True
-                raise MorphError(f"blend_polyline: {name} must be True or False, got {flag!r}")
+        if not isinstance(closure, (bool, np.bool_)):  # 'no' would read as True
+            raise MorphError(f"blend_polyline: closure must be True or False, got {closure!r}")
+        # keys of extreme size (1e200) are scaled by a power of two (exact) into range
+        self._unit = fr.power_of_two_unit(a0, a1)
+        if self._unit != 1.0:
+            a0, a1 = a0 / self._unit, a1 / self._unit
         self.closed, self.closure, self.frame = bool(closed), bool(closure), frame
         self.keys = (a0, a1)
         # closed: the chain start is chosen from the keys, the anchor only places the result
@@ -1274,6 +1277,8 @@ class PolylineBlender:
             rot = to_frame @ np.swapaxes(anchor_frame, -1, -2)
             shift = to_point - np.einsum("tij,tj->ti", rot, canon_point)
             placed = chains @ np.swapaxes(rot, -1, -2) + shift[:, None, :]
+        if self._unit != 1.0:
+            placed = placed * self._unit
         if not self.closed:  # an open chain is in vertex order already
             return placed[0] if t_arr.ndim == 0 else placed
         out = np.empty((len(f), n, a0.shape[1]))

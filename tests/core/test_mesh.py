@@ -337,3 +337,21 @@ def test_no_times_give_no_in_betweens():
     g = np.random.default_rng(0).random((4, 5, 3))
     assert blend_grid(g, 1.1 * g, np.array([])).shape == (0, 4, 5, 3)
     assert blend_grid(g, 1.1 * g, np.array([]), closure=False).shape == (0, 4, 5, 3)
+
+
+@pytest.mark.parametrize("scale", [1e150, 1e-150])
+def test_keys_of_extreme_size_blend_like_unit_ones(scale):
+    """Squared coordinates of 1e150 overflow ('SVD did not converge' at 1e150): the keys are
+    scaled by a power of two into range and the in-between scaled back."""
+    v, faces = mixed_mesh()
+    k1 = bent(v, 1.0, 3.0)
+    ref = blend_mesh(v, k1, faces, np.array([0.0, 0.5, 1.0]))
+    out = blend_mesh(v * scale, k1 * scale, faces, np.array([0.0, 0.5, 1.0])) / scale
+    assert np.isfinite(out).all()
+    assert np.abs(out - ref).max() < 1e-8 * np.ptp(v, axis=0).max()
+
+
+def test_extreme_overshoot_of_the_timing_curve_is_named():
+    v, faces = mixed_mesh()
+    with pytest.raises(MorphError, match="timing curve y1 = 1e"):
+        blend_mesh(v, bent(v, 1.0, 3.0), faces, 0.5, blend=(0.1, 1e308, 0.5, 1e308))

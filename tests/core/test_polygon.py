@@ -604,3 +604,11 @@ def test_two_straight_keys_turn_in_their_plane():
     in their plane (a free chain's frame used to be arbitrary: (0.5, 0.5, -0.707))."""
     out = blend_polyline([[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [0, 1, 0]], 0.5)
     assert np.allclose(out[1], [np.sqrt(0.5), np.sqrt(0.5), 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("scale", [1e200, 1e-200])
+def test_polylines_of_extreme_size_blend_like_unit_ones(scale):
+    """They were refused as 'all points coincide' (squared lengths over- or underflowed)."""
+    p = np.random.default_rng(0).random((6, 3))
+    ref = blend_polyline(p, 1.1 * p, 0.5)
+    assert np.abs(blend_polyline(p * scale, 1.1 * p * scale, 0.5) / scale - ref).max() < 1e-12
