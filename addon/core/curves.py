@@ -125,8 +125,19 @@ def _check_spline(sp, where):
         raise MorphError(f"{where}: surface grid {sp.grid} does not match {sp.count} points")
     for name in ("weights", "radius", "tilt"):
         value = getattr(sp, name)
-        if value is not None and np.shape(value) != (sp.count,):
+        if value is None:
+            continue
+        if np.shape(value) != (sp.count,):
             raise MorphError(f"{where}: {name} must have shape ({sp.count},), got {np.shape(value)}")
+        arr = np.asarray(value)
+        if arr.dtype.kind not in "iuf":
+            raise MorphError(f"{where}: {name} must hold real numbers, got dtype {arr.dtype}")
+        bad = np.flatnonzero(~np.isfinite(arr.astype(np.float64)))
+        if bad.size:
+            raise MorphError(f"{where}: {name} of point {int(bad[0])} is not finite")
+        if name == "weights" and np.any(arr <= 0):
+            raise MorphError(f"{where}: weight of point {int(np.flatnonzero(arr <= 0)[0])} "
+                             "must be positive")
 
 
 def check_compatible(splines0, splines1, resample=None):

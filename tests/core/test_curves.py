@@ -220,3 +220,20 @@ def test_keys_that_are_not_lists_of_splines_are_named():
 
     with pytest.raises(MorphError, match="splines0 must be a list of Spline"):
         blend_splines(None, None, 0.5)
+
+
+@pytest.mark.parametrize("name, value, message", [
+    ("radius", np.nan, "radius of point 1 is not finite"),
+    ("tilt", np.inf, "tilt of point 1 is not finite"),
+    ("weights", np.nan, "weights of point 1 is not finite"),
+    ("weights", -1.0, "weight of point 1 must be positive"),
+])
+def test_non_finite_radius_tilt_or_weights_are_named(name, value, message):
+    """They used to be accepted and blended into NaN radii and tilts."""
+    pts = np.random.default_rng(0).random((4, 3))
+    values = np.ones(4)
+    values[1] = value
+    bad = Spline(kind="NURBS", points=pts, **{name: values})
+    good = Spline(kind="NURBS", points=pts)
+    with pytest.raises(MorphError, match=message):
+        blend_splines([bad], [good], 0.5)
