@@ -270,6 +270,11 @@ def read_pair(context, source, target, use_evaluated):
         reference = source.data.shape_keys.reference_key
         v0 = io_mesh.to_world(np.array(source.matrix_world), io_mesh.shape_key_positions(reference))
     check_topology(source.name, target.name, v0, v1, faces0, faces1)
+    for obj, positions in ((source, v0), (target, v1)):
+        bad = np.flatnonzero(~np.isfinite(positions).all(axis=1))
+        if bad.size:  # named here, before any engine blames "the in-between"
+            raise MorphError(f"'{obj.name}': vertex {int(bad[0])} has a non-finite coordinate "
+                             f"(NaN or inf); fix or delete it before baking")
     if len(faces0[1]) == 0 and not np.array_equal(np.unique(np.sort(edges0, axis=1), axis=0),
                                                   np.unique(np.sort(edges1, axis=1), axis=0)):
         raise MorphError(f"Same vertex count but different edges: the faceless meshes "

@@ -112,3 +112,21 @@ def test_a_two_vertex_chain_bakes(empty_scene):
                                         output="SHAPE_KEYS") == {"FINISHED"}
     shapes = baked_world_shapes(source, "SHAPE_KEYS", None)
     assert np.allclose(shapes[2][1], [np.sqrt(0.5), np.sqrt(0.5), 0.0], atol=1e-5)
+
+
+def test_a_nan_target_vertex_is_named_and_nothing_changes(empty_scene):
+    """A straight-line bake used to blame 'the in-between'; every method now names the
+    object and the vertex, and the scene is left as it was."""
+    import pytest
+
+    v0, v1, tris = crumpled_sheet_pair()
+    v1 = v1.copy()
+    v1[7, 2] = np.nan
+    source, target = mesh_object("Source", v0, tris), mesh_object("Target", v1, tris)
+    select_pair(source, target)
+    before = (len(bpy.data.objects), len(bpy.data.meshes), source.data.shape_keys)
+    for method in ("LINEAR", "MSI"):
+        with pytest.raises(RuntimeError, match="'Target': vertex 7 has a non-finite coordinate"):
+            bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3, method=method,
+                                         output="SHAPE_KEYS")
+        assert (len(bpy.data.objects), len(bpy.data.meshes), source.data.shape_keys) == before
