@@ -7,6 +7,8 @@ For every key block after the basis it records, measured in the Source's local s
 ``line_residual``, the distance of the key from that straight-line shape (relative to the
 size of the motion), and ``edge_change``, the largest relative change of an edge length
 from the basis. The same edge measure of the straight-line midpoint is in ``linear_mid``.
+``world`` holds the positions themselves in world space (``basis``, ``target``, one list per
+key in ``keys`` order) and the faces, for a comparison with the engine outside Blender.
 """
 
 import json
@@ -57,6 +59,12 @@ if keys is not None:
             "line_residual": float(np.linalg.norm(points - line) / size),
             "edge_change": float(np.max(np.abs(edge_lengths(points, edges) / base_len - 1))),
         })
+    to_world = np.array(source.matrix_world)
+    world = lambda p: (p @ to_world[:3, :3].T + to_world[:3, 3]).tolist()  # noqa: E731
+    result["world"] = {
+        "basis": world(basis), "target": world(goal),
+        "keys": [world(coords(b.data)) for b in keys.key_blocks if b != keys.reference_key],
+        "faces": [list(p.vertices) for p in mesh.polygons]}
     mid = basis + 0.5 * motion
     result["linear_mid"] = float(np.max(np.abs(edge_lengths(mid, edges) / base_len - 1)))
     result["target_edge_change"] = float(np.max(np.abs(edge_lengths(goal, edges) / base_len - 1)))

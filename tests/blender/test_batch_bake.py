@@ -4,8 +4,10 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from addon.core.mesh import MeshBlender
 from tier3 import REPO_ROOT
 
 SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
@@ -74,7 +76,17 @@ def test_intrinsic_bake_is_not_a_straight_line(blender, installed_user, tmp_path
     assert result["linear_mid"] > 0.5, result
     for key in inner:
         assert key["line_residual"] > 0.05, f"{key['name']} is a straight-line in-between"
-        assert key["edge_change"] == key["edge_change"], f"{key['name']} has NaN positions"
+    # the baked keys are the engine's in-betweens on the same world-space keys, computed
+    # here outside Blender (another Python and numpy; float32 storage: 3e-8 of the size)
+    world = result["world"]
+    v0, v1 = np.array(world["basis"]), np.array(world["target"])
+    baked = {k["name"]: np.array(p) for k, p in zip(result["keys"], world["keys"])}
+    times = np.linspace(0.0, 1.0, COUNT + 2)[1:-1]
+    expected = MeshBlender(v0, v1, world["faces"], closure=closure).at(times)
+    size = float(np.linalg.norm(np.ptp(v0, axis=0)))
+    for key, shape in zip(inner, expected):
+        error = np.abs(baked[key["name"]] - shape).max() / size
+        assert error < 1e-6, f"{key['name']} differs from the engine by {error:.1e} of the size"
     if closure:
         # MSI with closure interpolates every edge length, so no edge of an in-between
         # changes much more than the keys differ. (Without closure only the marching tree's
