@@ -28,9 +28,9 @@ analogue of the polygon closure (19.3.2). Two sparse least-squares solves per in
    graph Laplacian whose matrix depends on topology and key lengths only (built once, with
    its multigrid preconditioner, per ``MeshClosure``).
 3. Repair. Where the result is still worse than the straight line (an edge far off, a fold
-   the straight line does not have), that region's dihedrals are pulled toward the straight
-   line's and the frames solved again: the straight line is locally right where the motion
-   is small, as in the creases of a face.
+   the straight line does not have), that region takes the straight line's code (relative
+   rotations and triangle shapes) and is solved again: the straight line is locally right
+   where the motion is small, as in the creases of a face.
 
 At f = 0 and 1 every least-squares residual can be zero, so the solves start from exact
 guesses (the polar frames and the straight line are the keys there) and return the key;
@@ -287,6 +287,18 @@ def _wrap(angle):
     return np.mod(angle + np.pi, 2.0 * np.pi) - np.pi
 
 
+def _in_frame_edges(points, tris, rot):
+    """Edge vectors p1 - p0, p2 - p0 of triangles (T, 2, 3) in their frames rot (F^T e)."""
+    p = points[tris]
+    e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
+    return np.einsum("tji,tkj->tki", rot, e)
+
+
+def _pair_rotations(rot, pairs):
+    """Relative rotations F_k^T F_l (P, 3, 3) of triangle pairs (k, l) with frames rot."""
+    return np.matmul(np.swapaxes(rot[pairs[:, 0]], 1, 2), rot[pairs[:, 1]])
+
+
 def _dilate(mask, tris, rings):
     """Vertex mask grown by ``rings`` rings of neighbours over the triangles."""
     for _ in range(rings):  # loop over rings
@@ -377,9 +389,7 @@ class MeshClosure:
         key_local = []
         for key, rot, lengths in ((self.v0, self.frames0, self.lengths0),
                                   (self.v1, self.frames1, self.lengths1)):
-            p = key[tris]
-            e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
-            exact = np.einsum("tji,tkj->tki", rot, e)  # F^T e: the key's in-frame edges
+            exact = _in_frame_edges(key, tris, rot)  # the key's in-frame edges
             key_local.append(exact)
             self._deg_local.append(exact[self._degenerate])
             # what the side-length formula misses at this key (rounding in slivers: the
@@ -445,10 +455,8 @@ class MeshClosure:
         # the keys' slerped (their frames are a neighbour's)
         bad_pair = bad[pairs[:, 0]] | bad[pairs[:, 1]] if pairs.size else np.zeros(0, bool)
         self._slerp_pairs = np.flatnonzero(bad_pair)
-        sel = self._slerp_pairs
-        rel0 = np.matmul(np.swapaxes(self.frames0[pairs[sel, 0]], 1, 2), self.frames0[pairs[sel, 1]])
-        rel1 = np.matmul(np.swapaxes(self.frames1[pairs[sel, 0]], 1, 2), self.frames1[pairs[sel, 1]])
-        self._slerp_q = (fr.quat_from_matrix(rel0), fr.quat_from_matrix(rel1))
+        self._slerp_q = tuple(fr.quat_from_matrix(_pair_rotations(rot, pairs[self._slerp_pairs]))
+                              for rot in (self.frames0, self.frames1))
 
     def dihedrals(self, points, frames=None, pair_index=None):
         """Signed dihedral angles (P,) of the adjacent pairs (or of ``pair_index``) in
@@ -596,7 +604,7 @@ class MeshClosure:
     def blended_dihedrals(self, f, line=None):
         """Dihedral angles (P,) at f: the keys' blended the shorter way round; at hinges where
         that and the straight blend differ, the one nearer the straight-line in-between's
-        dihedral (``line``: its positions, (1 - f) v0 + f v1 when None)."""
+        dihedral (``line``: its positions, ``straight_line(f)`` when None)."""
         theta = self.dihedral0 + f * self._dihedral_step
         amb = self._ambiguous
         if amb.size:
@@ -714,20 +722,19 @@ class MeshClosure:
                                  tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter)
         solution = best[..., :2] + delta
         self._anchor_final = anchor_final
-        report = self._solve_report(info, best_norm, scale)
-        previous = self.last_report.get("frames")
-        if previous:  # a repair pass: iterations add up
-            report["iterations"] += previous["iterations"]
-        self.last_report["frames"] = report
+        self._record("frames", info, best_norm, scale)
         frames = rotations_from_two_rows(np.swapaxes(solution, 1, 2))
         return np.matmul(anchor_final[self.tri_comp], frames)
 
-    @staticmethod
-    def _solve_report(info, start_norm, scale):
-        """Iterations and residuals (both relative to the same scale) of one PCG solve."""
+    def _record(self, solve, info, start_norm, scale):
+        """Iterations and residuals (both relative to the same scale) of one PCG solve into
+        ``last_report[solve]``; a repair pass's iterations add to the first pass's."""
         final = float(np.sqrt(np.sum(np.square(info.residual_norm))))
-        return {"iterations": info.iterations, "converged": info.converged,
-                "initial_residual": start_norm / scale, "residual": final / scale}
+        previous = self.last_report.get(solve)
+        self.last_report[solve] = {
+            "iterations": info.iterations + (previous["iterations"] if previous else 0),
+            "converged": info.converged, "initial_residual": start_norm / scale,
+            "residual": final / scale}
 
     def solve_positions(self, f, frames, local=None, initial=None, previous=None):
         """Least-squares positions (n, 3) given triangle frames (T, 3, 3) at blend value f.
@@ -773,11 +780,7 @@ class MeshClosure:
                                  precond=self.position_precond, tol=0.0,
                                  atol=POSITION_TOL_FACTOR * self.tol * scale,
                                  maxiter=self.maxiter)
-        report = self._solve_report(info, best_norm, scale)
-        previous = self.last_report.get("positions")
-        if previous:
-            report["iterations"] += previous["iterations"]
-        self.last_report["positions"] = report
+        self._record("positions", info, best_norm, scale)
         return (best + delta) @ turn.T
 
     def _repair_weights(self, x, f, line_dev, line_folded):
@@ -806,10 +809,7 @@ class MeshClosure:
         rot = triangle_frames(points, self.tris)
         if self._degenerate.size:
             rot[self._degenerate] = rot[self.frame_host[self._degenerate]]
-        rel = np.matmul(np.swapaxes(rot[self.pairs[:, 0]], 1, 2), rot[self.pairs[:, 1]])
-        p = points[self.tris]
-        e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
-        return rel, np.einsum("tji,tkj->tki", rot, e)
+        return _pair_rotations(rot, self.pairs), _in_frame_edges(points, self.tris, rot)
 
     def solve(self, f, initial=None, *, fit_initial=True):
         """Closed in-between at blend value f (a float; f(t), not t).
