@@ -75,6 +75,11 @@ def _as_keys(v0, v1):
     return keys
 
 
+def _rolled(tris, t, c):
+    """Triangle t's corners starting from its corner c."""
+    return tris[t, [(c + k) % 3 for k in range(3)]]
+
+
 def anchor_triangle(tris, anchor_index, keys=None):
     """The first triangle containing ``anchor_index`` that is not degenerate in any key
     (quality > ``marching.ROOT_MIN``), rolled so that the anchor vertex comes first. If all
@@ -89,24 +94,24 @@ def anchor_triangle(tris, anchor_index, keys=None):
         )
     if keys is None:
         t, c = hit_t[0], hit_c[0]
-        return tris[t, [(c + k) % 3 for k in range(3)]]
+        return _rolled(tris, t, c)
     def quality(sel):
         return np.min([marching.triangle_quality(k, tris[sel]) for k in keys], axis=0)
 
     q_hit = quality(hit_t)
     best = int(np.argmax(q_hit))
-    fallback = tris[hit_t[best], [(hit_c[best] + k) % 3 for k in range(3)]]
+    fallback = _rolled(tris, hit_t[best], hit_c[best])
     good_hit = np.flatnonzero(q_hit > marching.ROOT_MIN)
     if good_hit.size:  # the common case: only the anchor's own triangles are measured
         t, c = hit_t[good_hit[0]], hit_c[good_hit[0]]
-        return tris[t, [(c + k) % 3 for k in range(3)]]
+        return _rolled(tris, t, c)
     # the nearest vertex (in rings over the edges) with a good triangle: every triangle
     # measured once and one breadth-first sweep, so a mesh of slivers stays linear
     good = np.flatnonzero(quality(np.arange(tris.shape[0])) > marching.ROOT_MIN)
     if good.size == 0:  # no good triangle at all
         return fallback
     n = int(tris.max()) + 1
-    a, b = tris[:, [0, 1, 2]].reshape(-1), tris[:, [1, 2, 0]].reshape(-1)
+    a, b = tris.reshape(-1), tris[:, [1, 2, 0]].reshape(-1)
     dist = graph_distances(np.r_[a, b], np.r_[b, a], n, [anchor_index])
     t_hit = np.repeat(good, 3)
     c_hit = np.tile(np.arange(3), good.size)
@@ -118,7 +123,7 @@ def anchor_triangle(tris, anchor_index, keys=None):
     # nearest ring, then its lowest vertex, then that vertex's lowest good triangle
     pick = np.lexsort((t_hit, v_hit, dist[v_hit]))[0]
     t, c = t_hit[pick], c_hit[pick]
-    return tris[t, [(c + k) % 3 for k in range(3)]]
+    return _rolled(tris, t, c)
 
 
 def anchor_frame(points, tri):
@@ -275,7 +280,8 @@ class MeshBlender:
 
     def shape_at(self, f):
         """The in-between at blend value ``f`` (a float, already f(t)) before placement:
-        marching, then closure when enabled. (n, 3); welded vertices share a position."""
+        the closure's solve, or plain marching without closure. (n, 3); welded vertices
+        share a position."""
         shape = self._solve_shape(f)
         shape = shape[self._expand] if self.welded else shape
         return shape[:self.n_original] * self._unit
@@ -295,7 +301,6 @@ class MeshBlender:
             out = (1.0 - fs)[:, None, None] * v0 + fs[:, None, None] * v1
             return out[0] if scalar else out
         shapes = np.stack([self._solve_shape(f) for f in fs])  # loop over times
-        point, frame = anchor_frame(shapes, self.anchor_tri)
         k0, k1 = self._key_anchors
         if self.anchor_mode == "interpolate" and self._closure is not None:
             # the whole shape's orientation, not one triangle's: a local defect cannot turn it
@@ -304,10 +309,12 @@ class MeshBlender:
             to_point, _ = anc.anchor_targets("interpolate", k0[0], k0[1], k1[0], k1[1], fs)
             out = (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
         elif self.anchor_mode == "fit":
+            point, frame = anchor_frame(shapes, self.anchor_tri)
             out = anc.place(shapes, "fit", fs, canon_point=point, canon_frame=frame,
                             key0=k0, key1=k1)
         else:
             # anchor.place's motion, with the rotation applied by matmul (BLAS) for speed
+            point, frame = anchor_frame(shapes, self.anchor_tri)
             to_point, to_frame = anc.anchor_targets(self.anchor_mode, k0[0], k0[1], k1[0],
                                                     k1[1], fs)
             rot = to_frame @ np.swapaxes(frame, -1, -2)

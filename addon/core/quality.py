@@ -114,6 +114,11 @@ class QualityMeter:
     def _lengths(self, p):
         return np.linalg.norm(p[self.edges[:, 1]] - p[self.edges[:, 0]], axis=1)
 
+    def _blended_lengths(self, f):
+        """The edges' lengths the in-between at blend value f should have."""
+        f = float(f)
+        return (1.0 - f) * self.lengths0 + f * self.lengths1
+
     def _facing(self, normals):
         return np.einsum("ij,ij->i", normals[self.pairs[:, 0]], normals[self.pairs[:, 1]])
 
@@ -130,8 +135,7 @@ class QualityMeter:
     def edge_deviation(self, points, f):
         """Per edge of ``self.edges``: the relative length deviation ``|l - l_f| / l_f`` (E,)
         and the mask of edges it is defined for (blended length not (near) zero)."""
-        f = float(f)
-        target = (1.0 - f) * self.lengths0 + f * self.lengths1
+        target = self._blended_lengths(f)
         actual = self._lengths(points)
         # edges of (near) zero length in both keys (poles, unwelded seams, collapsed faces)
         # have no relative deviation: they are measured against the mean edge length instead
@@ -162,7 +166,7 @@ class QualityMeter:
         edge_max = float(rel.max()) if rel.size else 0.0
         worst_edge = (int(np.flatnonzero(ok)[np.argmax(rel)]) if rel.size else -1)
         zero = ~ok
-        target = (1.0 - f) * self.lengths0 + f * self.lengths1
+        target = self._blended_lengths(f)
         mean_len = float(target.mean()) if target.size else 0.0
         zero_max = (float(self._lengths(points)[zero].max()) / mean_len
                     if zero.any() and mean_len > 0 else 0.0)
