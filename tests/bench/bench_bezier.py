@@ -1,4 +1,4 @@
-"""Benchmark: blend + balance a 10^5-point Bezier spline (issue 6), beside the straight line.
+"""Benchmark: blend + balance a 10^5-point Bezier spline, beside the straight line.
 
 Run from the repository root:
 
@@ -14,7 +14,6 @@ is printed beside it).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -24,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from addon.core import bezier as bz  # noqa: E402
+from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of_with_result  # noqa: E402
 from tests.shapes import g2_bezier_spline  # noqa: E402
 
@@ -70,12 +70,16 @@ def main():
     line = next(r for r in rows if r["case"] == "straight line + G2")["seconds"]
     print(f"target: blend + balance < 0.5 s -> {'met' if target < 0.5 else 'MISSED'} "
           f"({target:.3f} s MSI + G2, the default method; straight line + G2 {line:.3f} s)")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"points": args.points, "t": t, "repeat": args.repeat,
-                               "baseline": "straight line, plain", "target_case": "MSI + G2",
-                               "target_met": target < 0.5, "rows": rows}, indent=2))
-    print(f"wrote {out}")
+    publish("bezier", f"Bezier splines: blend and balance {args.points} points",
+            {"points": args.points, "t": t, "repeat": args.repeat,
+             "baseline": "straight line, plain", "target_case": "MSI + G2",
+             "target_met": target < 0.5, "rows": rows},
+            [("case", "case", ""), ("seconds", "seconds", ".4f"),
+             ("x straight line", "ratio_to_straight_line", ".1f"),
+             ("max joint angle (rad)", "max_angle", ".1e"),
+             ("max curvature difference", "max_curvature_rel", ".1e")],
+            notes=f"Best of {args.repeat}, one call of `blend_bezier_spline` at t = {t}. Target: "
+                  "MSI + G2 (the default) under 0.5 s.", json_path=args.out)
 
 
 if __name__ == "__main__":

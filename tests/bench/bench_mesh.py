@@ -1,4 +1,4 @@
-"""Benchmark of mesh marching (issue 4): encode and one in-between, beside the straight line.
+"""Benchmark of mesh marching: encode and one in-between, beside the straight line.
 
 Run from the repository root (core venv):
 
@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import os
 import sys
 import tracemalloc
@@ -40,6 +39,7 @@ sys.path.insert(0, str(ROOT))
 
 from addon.core import MeshBlender, marching, parallel  # noqa: E402
 from addon.core.topology import triangulate  # noqa: E402
+from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of_with_result  # noqa: E402
 
 
@@ -129,10 +129,16 @@ def main(argv=None):
           f"'{other_threads} thr': INTRINSIC_MORPH_THREADS={other_threads}")
     load = os.getloadavg() if hasattr(os, "getloadavg") else None
     print(f"load average (1, 5, 15 min): {load}  (the machine is shared: compare ratios)")
-    out = ROOT / "out" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "mesh.json").write_text(json.dumps({"rows": rows, "targets": targets, "load_average": load}, indent=2))
-    print(f"wrote {out / 'mesh.json'}")
+    publish("mesh", "Meshes by marching (closure off): encode and one in-between of a bent grid",
+            {"rows": rows, "targets": targets},
+            [("vertices", "vertices", ""), ("levels", "levels", ""), ("plan s", "plan_s", ".3f"),
+             ("encode s", "encode_s", ".3f"), ("first call s", "encode_first_call_s", ".3f"),
+             ("one in-between ms", lambda r: r["at_s"] * 1e3, ".1f"),
+             ("straight line ms", lambda r: r["linear_s"] * 1e3, ".2f"),
+             ("x straight line", "at_over_linear", ".0f"),
+             ("peak MB encode", "peak_encode_mb", ".0f"), ("peak MB in-between", "peak_at_mb", ".0f")],
+            notes=f"Best of {args.repeat} (in-betweens: of more calls). Targets: encode of 10^6 "
+                  "vertices under 3 s, one in-between of 10^5 under 30 ms.")
 
 
 if __name__ == "__main__":

@@ -1,4 +1,4 @@
-"""Benchmark: encode + one in-between of MSI polylines (issue 3), beside the straight line.
+"""Benchmark: encode + one in-between of MSI polylines, beside the straight line.
 
 Run from the repository root:
 
@@ -13,7 +13,6 @@ a table and writes ``out/bench/polygon.json``. Target: 10^6 points under 1 s per
 """
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -23,6 +22,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from addon.core import polygon as pg  # noqa: E402
+from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of  # noqa: E402
 
 
@@ -86,11 +86,15 @@ def main():
         print(f"10^6 points: one in-between {target[0]['inbetween_s']:.3f} s "
               f"(target < 1 s: {'met' if verdict else 'NOT met'}); encode both keys + one "
               f"in-between {target[0]['blend_polyline_s']:.3f} s")
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"benchmark": "polygon", "rows": rows,
-                               "target_1e6_inbetween_under_1s": verdict}, indent=2))
-    print(f"wrote {out}")
+    publish("polygon", "Polylines (MSI): encode and one in-between",
+            {"rows": rows, "target_1e6_inbetween_under_1s": verdict},
+            [("points", "points", ""), ("straight line s", "linear_s", ".2g"),
+             ("encode both keys s", "encode_both_s", ".3f"), ("one in-between s", "inbetween_s", ".3f"),
+             ("x straight line", "ratio_inbetween_vs_linear", ".0f"),
+             ("blend_polyline s", "blend_polyline_s", ".3f"), ("closed + closure s", "blend_closed_s", ".3f"),
+             ("planar s", "blend_2d_s", ".3f")],
+            notes=f"Best of {args.repeat}. Target: one in-between of 10^6 points under 1 s.",
+            json_path=args.out)
 
 
 if __name__ == "__main__":

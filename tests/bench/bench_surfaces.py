@@ -1,4 +1,4 @@
-"""Benchmark: sampling surfaces on grids (issue 8), beside a hand-written numpy torus.
+"""Benchmark: sampling surfaces on grids, beside a hand-written numpy torus.
 
 Run from the repository root:
 
@@ -12,7 +12,6 @@ numpy on the same N x N grid (the least any sampler can cost).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 
@@ -22,6 +21,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from addon.core import surfaces as sf  # noqa: E402
+from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of  # noqa: E402
 
 
@@ -68,11 +68,11 @@ def main():
     print(f"{'case':28s} {'seconds':>10s} {'x baseline':>11s}")
     for name, seconds in rows:
         print(f"{name:28s} {seconds:10.5f} {seconds / base:11.1f}")
-    out = ROOT / "out" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
     result = {"size": args.size, "repeat": args.repeat, "baseline": "numpy torus",
-              "cases": [{"case": n, "seconds": s, "ratio": s / base} for n, s in rows]}
-    (out / "surfaces.json").write_text(json.dumps(result, indent=2))
+              "rows": [{"case": n, "seconds": s, "ratio": s / base} for n, s in rows]}
+    publish("surfaces", f"Surfaces sampled on a {args.size + 1} x {args.size + 1} grid", result,
+            [("case", "case", ""), ("seconds", "seconds", ".5f"), ("x baseline", "ratio", ".1f")],
+            notes="Best of %d; the baseline is a hand-written numpy torus." % args.repeat)
 
 
 if __name__ == "__main__":
