@@ -29,21 +29,21 @@ _EXPORTS = {
     "MorphError": "errors",
     # blend functions
     "blend_function": "blend_functions",
-    # polygons (issue 3)
+    # polygons
     "blend_polyline": "polygon",
-    # meshes (issues 4, 5)
+    # meshes
     "blend_mesh": "mesh",
     "MeshBlender": "mesh",
     "blend_grid": "grid",
     "blend_bezier_net": "grid",
     "quality_report": "quality",
-    # curves (issue 6)
+    # curves
     "blend_bezier_spline": "bezier",
     "bezier_continuity_report": "bezier",
     "resample_polyline": "resample",
     "Spline": "curves",
     "blend_splines": "curves",
-    # surfaces (issue 8)
+    # surfaces
     "sample_surface": "surfaces",
     "shift_grid": "surfaces",
     "flip_grid": "surfaces",

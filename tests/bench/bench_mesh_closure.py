@@ -8,7 +8,7 @@ Meshes: cylinders bent by 150 degrees with smooth skinning-like weights, from 2.
 vertices. Per size: the straight-line blend (the baseline, same run), plain marching
 (closure=False), marching + closure (closure=True, the default), the closure solve alone and
 its CG iterations, a 24-frame bake reusing the prepared system, the quality of the
-in-between, and the tracemalloc peak of preparing and solving. Targets (issue 5): one
+in-between, and the tracemalloc peak of preparing and solving. Targets: one
 in-between under 100 ms at 1e4 vertices and under 1 s at 1e5. Writes out/bench/mesh_closure.json.
 """
 
