@@ -15,17 +15,21 @@ chains of edges to ``core.blend_polyline``, curves to ``core.blend_splines`` (th
 import numpy as np
 
 from . import io_mesh, outputs, properties
+from ..core.blend_functions import blend_function
 from ..core.errors import MorphError
+from ..core.mesh import MeshBlender
+from ..core.polygon import PolylineBlender
+from ..core.quality import QualityMeter
+from ..core.straight_line import LinearBlender
+from ..core.topology import chain_order
 
-# What a bake can raise that is the input's fault or a missing engine part, not a bug
-# (ReferenceError: an object was deleted while a modal bake ran).
-BAKE_ERRORS = (MorphError, ValueError, OSError, ImportError, ReferenceError)
+# What a bake can raise that is the input's fault, not a bug (ReferenceError: an object was
+# deleted while a modal bake ran). A broken build (ImportError) is a bug and fails loudly.
+BAKE_ERRORS = (MorphError, ValueError, OSError, ReferenceError)
 
 
 def error_message(err):
     """The one-line message the operators report for one of BAKE_ERRORS."""
-    if isinstance(err, ImportError):
-        return f"This build lacks a part of the engine: {err}"
     if isinstance(err, ReferenceError):
         return "The source or target was deleted while the bake ran; nothing was written"
     return str(err)
@@ -102,20 +106,8 @@ class BakeJob:
         return self.positions
 
 
-class LinearBlender:
-    """Straight-line in-betweens v0 + f(t) (v1 - v0): Blender's shape keys, for comparison."""
-
-    def __init__(self, v0, v1, blend):
-        self.v0, self.delta, self.blend = v0, v1 - v0, blend
-
-    def at(self, t):
-        return self.v0 + float(self.blend(t)) * self.delta
-
-
 def blend_callable(options):
     """The f(t) of the options (``core.blend_function``)."""
-    from ..core import blend_function
-
     return blend_function(blend_spec(options))
 
 
@@ -131,11 +123,6 @@ def mesh_blender(options, v0, v1, faces, anchor_index):
     blend = blend_callable(options)
     if options["method"] == "LINEAR":
         return LinearBlender(v0, v1, blend), blend
-    try:
-        from ..core import MeshBlender
-    except (ImportError, AttributeError):
-        raise MorphError("The intrinsic (MSI) mesh engine is not available in this build; "
-                         "use method 'Straight line'") from None
     blender = MeshBlender(v0, v1, faces, method="msi", closure=options["closure"],
                           blend=blend_spec(options), anchor=ANCHOR_SPECS[options["anchor"]],
                           anchor_index=anchor_index)
@@ -149,8 +136,6 @@ class ChainBlender:
     """
 
     def __init__(self, v0, v1, order, closed, options, anchor_index):
-        from ..core.polygon import PolylineBlender
-
         # The anchor is a vertex index; the polygon engine counts along the chain.
         chain_anchor = int(np.flatnonzero(order == anchor_index)[0])
         self.inverse = np.argsort(order)
@@ -162,71 +147,6 @@ class ChainBlender:
     def at(self, t):
         points = self.engine.at(float(t))
         return np.asarray(points, dtype=np.float64).reshape(-1, 3)[self.inverse]
-
-
-def chain_order(n_vertices, edges, name):
-    """Vertex order of a single chain or ring of edges: (order (n,), closed).
-
-    Raises MorphError when the edges do not form one simple chain or ring through every
-    vertex (branches, several pieces, loose vertices).
-    """
-    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
-    degree = np.bincount(edges.ravel(), minlength=n_vertices)
-    closed = len(edges) == n_vertices
-    ends = np.flatnonzero(degree == 1)
-    simple = (np.all(degree == 2) if closed else
-              len(edges) == n_vertices - 1 and len(ends) == 2 and np.all(degree[degree != 1] == 2))
-    if n_vertices < 2 or (closed and n_vertices < 3) or not simple:  # one edge is a chain
-        raise MorphError(f"'{name}' has no faces, and its edges are not one chain or ring "
-                         f"through all {n_vertices} vertices (a faceless mesh is morphed as a "
-                         "polygon: give it one ring or chain of edges)")
-    consecutive = np.sort(edges, axis=1)
-    ring = np.column_stack([np.arange(n_vertices), (np.arange(n_vertices) + 1) % n_vertices])
-    ring = np.sort(ring if closed else ring[:-1], axis=1)
-    if np.array_equal(np.unique(consecutive, axis=0), np.unique(ring, axis=0)):
-        return np.arange(n_vertices), closed  # vertices already numbered along the chain
-    order = _walk_order(n_vertices, edges, degree, 0 if closed else int(ends[0]))
-    if order is None:
-        raise MorphError(f"'{name}': the edges form more than one ring")
-    return order, closed
-
-
-def _walk_order(n_vertices, edges, degree, start_vertex):
-    """Vertex order of a walk along a simple chain or ring from ``start_vertex``, or None
-    when the walk does not reach every vertex (several rings).
-
-    Vectorized list ranking: each directed edge u->v points to its successor v->w (w the
-    other neighbour of v); pointer jumping (log2 n rounds) gives every edge its distance
-    from the start edge, i.e. its place along the walk.
-    """
-    src = np.concatenate([edges[:, 0], edges[:, 1]])
-    dst = np.concatenate([edges[:, 1], edges[:, 0]])
-    key = src * n_vertices + dst
-    sort = np.argsort(key, kind="stable")
-    # the (up to two) neighbours of every vertex, from the directed edges grouped by source
-    first = np.searchsorted(key[sort], np.arange(n_vertices) * n_vertices)
-    nb0 = dst[sort][np.minimum(first, len(src) - 1)]
-    nb1 = dst[sort][np.minimum(first + 1, len(src) - 1)]
-    nb1 = np.where(degree == 2, nb1, nb0)
-    after = np.where(nb0[dst] == src, nb1[dst], nb0[dst])  # w: the next vertex after u->v
-    successor = sort[np.searchsorted(key[sort], dst * n_vertices + after)]
-    start = sort[np.searchsorted(key[sort], start_vertex * n_vertices + nb0[start_vertex])]
-    # stop the walk: at an end of a chain, or on the edge that closes the ring
-    stop = (degree[dst] == 1) | (dst == start_vertex)
-    successor = np.where(stop, np.arange(len(src)), successor)
-    remaining = (~stop).astype(np.int64)  # edges left to walk after this one
-    for _ in range(int(np.ceil(np.log2(max(n_vertices, 2)))) + 1):  # loop over levels
-        remaining = remaining + remaining[successor]
-        successor = successor[successor]
-    same_walk = successor == successor[start]
-    place = remaining[start] - remaining[same_walk] + 1  # index in the order of dst
-    order = np.full(n_vertices, -1, dtype=np.int64)
-    order[0] = start_vertex
-    keep = place < n_vertices
-    order[place[keep]] = dst[same_walk][keep]
-    if np.any(order < 0) or len(np.unique(order)) != n_vertices:
-        return None
-    return order
 
 
 def bake_times(options):
@@ -358,8 +278,6 @@ def worst_quality(positions, v0, v1, faces, blend, times, frame_numbers=None):
     Every in-between is also measured against the straight line at the same t: where one is
     worse (worst edge, folds), ``warning`` says so, with the frame and a vertex to look at.
     """
-    from ..core.quality import QualityMeter
-
     if len(faces[1]) == 0:
         return None  # a polygon: the report measures faces
     meter = QualityMeter(v0, v1, faces)  # the keys' side measured once for every frame

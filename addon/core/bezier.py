@@ -44,7 +44,6 @@ HANDLE_LEFT, CO, HANDLE_RIGHT = 0, 1, 2
 
 #: Joint classes in reports: an end point of an open spline is not a joint.
 END, FREE, G1, G2 = -1, 0, 1, 2
-CLASS_NAMES = {END: "end", FREE: "none", G1: "G1", G2: "G2"}
 
 #: Default acceptance of a key joint as G1 (tangent angle, radians) and G2 (relative
 #: difference of the curvature vectors). Loose enough for Blender's float32 data; the
@@ -114,18 +113,6 @@ def _side_curvatures(pm2, pm1, p0, p1, p2):
     ku, tu = _perp_curvature(3.0 * (p0 - pm1), 6.0 * (p0 - 2.0 * pm1 + pm2))
     kv, tv = _perp_curvature(3.0 * (p1 - p0), 6.0 * (p2 - 2.0 * p1 + p0))
     return tu, tv, ku, kv
-
-
-def curvature_vectors(s, cyclic):
-    """Tangents and curvature vectors on both sides of every joint.
-
-    Returns ``(tangent_left, tangent_right, kappa_left, kappa_right)``, each (..., k, 3):
-    unit tangents u'(1)/|u'(1)|, v'(0)/|v'(0)| and curvature vectors
-    ``(x' x x'') x x' / |x'|^4`` of the left segment u at its end and the right segment v at
-    its start, from the beta-constraint derivatives u'(1) = 3 (P0 - P_-1),
-    u''(1) = 6 (P0 - 2 P_-1 + P_-2), v'(0) = 3 (P1 - P0), v''(0) = 6 (P2 - 2 P1 + P0).
-    """
-    return _side_curvatures(*joint_points(s, cyclic))
 
 
 def _continuity(pm2, pm1, p0, p1, p2):

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import frames
+from .arguments import cyclic_pair
 from .errors import MorphError
 from .marching import EDGE_FLOOR_REL, fallback_frames, lerp_spherical
 
@@ -273,19 +274,6 @@ def _check_pair(a, b, name):
 
 
 SEAM_MODES = ("auto", "weld", "open")
-
-
-def cyclic_pair(cyclic, caller=None):
-    """``cyclic`` (or any flag pair) as two booleans (u, v); MorphError otherwise, its
-    message prefixed by ``caller`` when given."""
-    try:
-        pair = tuple(bool(c) for c in cyclic)
-    except TypeError:
-        pair = ()
-    if len(pair) != 2:
-        prefix = f"{caller}: " if caller else ""
-        raise MorphError(f"{prefix}cyclic must be two booleans (u, v), got {cyclic!r}")
-    return pair
 
 
 def duplicated_seams(g0, g1, tol_rel=None):

@@ -17,6 +17,7 @@ import numbers
 import numpy as np
 
 from .errors import MorphError
+from .nurbs import nurbs_basis, nurbs_knots
 
 SPACINGS = ("arc_length", "parameter")
 
@@ -131,10 +132,8 @@ def sample_nurbs(points, count, *, weights=None, order=4, cyclic=False, endpoint
     """Sample a NURBS curve with Blender's knot vector at ``count`` points.
 
     ``points`` (n, 3) control points, ``weights`` (n,) (default 1), ``order`` = degree + 1 and
-    the spline flags. Uses ``surfaces.nurbs_knots`` (Blender's convention). Returns (count, 3).
+    the spline flags. Uses ``nurbs.nurbs_knots`` (Blender's convention). Returns (count, 3).
     """
-    from .surfaces import nurbs_basis, nurbs_knots
-
     _check_spacing(spacing)
     count = _check_count(count, cyclic)
     pts = np.asarray(points, dtype=np.float64)

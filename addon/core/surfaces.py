@@ -25,8 +25,8 @@ seam. Poles (the ellipsoid's, the cone's apex) are lines of coincident points, n
 
 ``blend_surface_grids`` blends two matching grids with their common seams welded, so the
 in-betweens cannot crack there (the plain grid algorithm treats a duplicated seam as two
-free boundary lines). ``nurbs_knots`` / ``nurbs_basis`` are Blender's NURBS conventions,
-shared with ``resample.sample_nurbs``.
+free boundary lines). Blender's NURBS conventions (knots, basis) are in ``nurbs``, shared with
+``resample.sample_nurbs``.
 """
 
 from __future__ import annotations
@@ -36,8 +36,9 @@ from typing import Callable
 
 import numpy as np
 
+from .arguments import cyclic_pair
 from .errors import MorphError
-from .grid import cyclic_pair
+from .nurbs import nurbs_basis, nurbs_knots
 
 TWO_PI = 2.0 * np.pi
 
@@ -70,16 +71,6 @@ def _positive(kind, name, value):
         _fail(kind, f"{name} must be a number, got {value!r}")
     if not np.isfinite(value) or value <= 0.0:
         _fail(kind, f"{name} must be positive, got {value!r}")
-    return value
-
-
-def _finite(kind, name, value):
-    try:
-        value = float(value)
-    except (TypeError, ValueError):
-        _fail(kind, f"{name} must be a number, got {value!r}")
-    if not np.isfinite(value):
-        _fail(kind, f"{name} must be finite, got {value!r}")
     return value
 
 
@@ -200,71 +191,6 @@ def tyre_profile(count=96, major_radius=1.0, minor_radius=0.35, grooves=8, depth
 
 
 # --------------------------------------------------------------------------- NURBS
-
-
-def nurbs_knots(count, order, *, endpoint=False, bezier=False, cyclic=False):
-    """Knot vector Blender uses for a NURBS direction (``curves::nurbs::calculate_knots``).
-
-    ``count`` control points, ``order`` = degree + 1, and the spline flags ``use_endpoint``,
-    ``use_bezier``, ``use_cyclic``. Inner knots repeat once (``order - 1`` times with bezier);
-    endpoint repeats the end knots ``order`` times; cyclic knots continue the spacing of the
-    first ones. Returns ``count + order`` knots (``count + 2 order - 1`` when cyclic).
-    """
-    total = count + order + (order - 1 if cyclic else 0)
-    repeat_inner = order - 1 if bezier else 1
-    if endpoint:
-        head = order - (1 if cyclic else 0)
-    else:
-        head = min(2, repeat_inner) if bezier else 1
-    tail = 2 * order - 1 if cyclic else (order if endpoint else 0)
-    knots = np.zeros(total)
-    offset = 1 if (endpoint and cyclic) else 0
-    current = 0.0
-    if offset:
-        knots[0] = current
-        current += 1.0
-    remaining = head
-    for i in range(offset, total - tail):  # loop over knots, not vertices
-        knots[i] = current
-        remaining -= 1
-        if remaining == 0:
-            current += 1.0
-            remaining = repeat_inner
-    for i in range(tail):  # sequential: with a long tail it reads knots it has just written
-        knots[total - tail + i] = current + (knots[i] - knots[0])
-    return knots
-
-
-def nurbs_basis(knots, order, t):
-    """B-spline basis functions (Cox-de Boor) at parameters ``t``: (len(t), len(knots) - order).
-
-    A parameter on the last knot of the domain uses the last non-empty span (so the end of an
-    endpoint spline is its last control point).
-    """
-    knots = np.asarray(knots, dtype=float)
-    t = np.asarray(t, dtype=float).reshape(-1)
-    count = len(knots) - order
-    lo, hi = knots[order - 1], knots[count]
-    span = np.searchsorted(knots, t, side="right") - 1
-    last = np.nonzero(knots[:count] < hi)[0][-1]  # last span with positive length in the domain
-    span = np.clip(span, order - 1, last)
-    basis = np.zeros((len(t), len(knots) - 1))
-    basis[np.arange(len(t)), span] = 1.0
-    tt = np.clip(t, lo, hi)[:, None]
-    for degree in range(1, order):  # loop over degrees
-        k0 = knots[: len(knots) - degree - 1]
-        k1 = knots[degree: len(knots) - 1]
-        k2 = knots[1: len(knots) - degree]
-        k3 = knots[degree + 1:]
-        left = _safe_ratio(tt - k0, k1 - k0) * basis[:, :-1]
-        right = _safe_ratio(k3 - tt, k3 - k2) * basis[:, 1:]
-        basis = left + right
-    return basis
-
-
-def _safe_ratio(num, den):
-    safe = np.where(den > 0, den, 1.0)
-    return np.where(den > 0, num / safe, 0.0)
 
 
 def _nurbs_direction(kind, axis, count, order, endpoint, bezier, cyclic):

@@ -12,9 +12,6 @@ COLLINEAR_SIN = 1e-9
 #: (the epsilon rule of 19.3.1 spreads them apart before encoding).
 COINCIDENT_REL = 1e-12
 
-#: The epsilon of 19.3.1's spreading rule, P'_i = P_i + EPS_SPREAD (P_{i-1} - P_i).
-EPS_SPREAD = 1e-3
-
 #: Keys are reproduced at t = 0 and 1 to this relative error (the tests' bar).
 KEY_EXACT_REL = 1e-9
 

@@ -511,3 +511,70 @@ def coincident_vertices(keys, tol_rel=WELD_REL):
     low = np.full(labels.max() + 1, n, dtype=np.int64)
     np.minimum.at(low, labels, rep)
     return low[labels]
+
+
+def chain_order(n_vertices, edges, name):
+    """Vertex order of a single chain or ring of edges: (order (n,), closed).
+
+    ``name`` names the object in the error (a faceless mesh is morphed as a polygon).
+
+    Raises MorphError when the edges do not form one simple chain or ring through every
+    vertex (branches, several pieces, loose vertices).
+    """
+    edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+    degree = np.bincount(edges.ravel(), minlength=n_vertices)
+    closed = len(edges) == n_vertices
+    ends = np.flatnonzero(degree == 1)
+    simple = (np.all(degree == 2) if closed else
+              len(edges) == n_vertices - 1 and len(ends) == 2 and np.all(degree[degree != 1] == 2))
+    if n_vertices < 2 or (closed and n_vertices < 3) or not simple:  # one edge is a chain
+        raise MorphError(f"'{name}' has no faces, and its edges are not one chain or ring "
+                         f"through all {n_vertices} vertices (a faceless mesh is morphed as a "
+                         "polygon: give it one ring or chain of edges)")
+    consecutive = np.sort(edges, axis=1)
+    ring = np.column_stack([np.arange(n_vertices), (np.arange(n_vertices) + 1) % n_vertices])
+    ring = np.sort(ring if closed else ring[:-1], axis=1)
+    if np.array_equal(np.unique(consecutive, axis=0), np.unique(ring, axis=0)):
+        return np.arange(n_vertices), closed  # vertices already numbered along the chain
+    order = walk_order(n_vertices, edges, degree, 0 if closed else int(ends[0]))
+    if order is None:
+        raise MorphError(f"'{name}': the edges form more than one ring")
+    return order, closed
+
+
+def walk_order(n_vertices, edges, degree, start_vertex):
+    """Vertex order of a walk along a simple chain or ring from ``start_vertex``, or None
+    when the walk does not reach every vertex (several rings).
+
+    Vectorized list ranking: each directed edge u->v points to its successor v->w (w the
+    other neighbour of v); pointer jumping (log2 n rounds) gives every edge its distance
+    from the start edge, i.e. its place along the walk.
+    """
+    src = np.concatenate([edges[:, 0], edges[:, 1]])
+    dst = np.concatenate([edges[:, 1], edges[:, 0]])
+    key = src * n_vertices + dst
+    sort = np.argsort(key, kind="stable")
+    # the (up to two) neighbours of every vertex, from the directed edges grouped by source
+    first = np.searchsorted(key[sort], np.arange(n_vertices) * n_vertices)
+    nb0 = dst[sort][np.minimum(first, len(src) - 1)]
+    nb1 = dst[sort][np.minimum(first + 1, len(src) - 1)]
+    nb1 = np.where(degree == 2, nb1, nb0)
+    after = np.where(nb0[dst] == src, nb1[dst], nb0[dst])  # w: the next vertex after u->v
+    successor = sort[np.searchsorted(key[sort], dst * n_vertices + after)]
+    start = sort[np.searchsorted(key[sort], start_vertex * n_vertices + nb0[start_vertex])]
+    # stop the walk: at an end of a chain, or on the edge that closes the ring
+    stop = (degree[dst] == 1) | (dst == start_vertex)
+    successor = np.where(stop, np.arange(len(src)), successor)
+    remaining = (~stop).astype(np.int64)  # edges left to walk after this one
+    for _ in range(int(np.ceil(np.log2(max(n_vertices, 2)))) + 1):  # loop over levels
+        remaining = remaining + remaining[successor]
+        successor = successor[successor]
+    same_walk = successor == successor[start]
+    place = remaining[start] - remaining[same_walk] + 1  # index in the order of dst
+    order = np.full(n_vertices, -1, dtype=np.int64)
+    order[0] = start_vertex
+    keep = place < n_vertices
+    order[place[keep]] = dst[same_walk][keep]
+    if np.any(order < 0) or len(np.unique(order)) != n_vertices:
+        return None
+    return order

@@ -201,25 +201,6 @@ def test_bezier_matches_de_casteljau():
     assert np.abs(g - curves[:, :, 0]).max() < TOL
 
 
-def test_nurbs_knots_follow_blender_rules():
-    assert sf.nurbs_knots(4, 4).tolist() == list(range(8))  # uniform
-    assert sf.nurbs_knots(4, 4, endpoint=True).tolist() == [0, 0, 0, 0, 1, 1, 1, 1]
-    assert sf.nurbs_knots(5, 3, endpoint=True, bezier=True).tolist() == [0, 0, 0, 1, 1, 2, 2, 2]
-    cyc = sf.nurbs_knots(6, 3, cyclic=True)
-    assert len(cyc) == 6 + 2 * 3 - 1 and np.all(np.diff(cyc) == 1)
-    # a tail longer than the head: later tail knots copy earlier tail knots
-    assert sf.nurbs_knots(4, 4, cyclic=True).tolist() == list(range(11))
-
-
-def test_nurbs_basis_is_a_partition_of_unity():
-    knots = sf.nurbs_knots(7, 4, endpoint=True)
-    t = np.linspace(knots[3], knots[7], 50)
-    basis = sf.nurbs_basis(knots, 4, t)
-    assert basis.shape == (50, 7) and np.all(basis >= -1e-15)
-    assert np.allclose(basis.sum(1), 1.0)
-    assert np.allclose(basis[0], np.eye(7)[0]) and np.allclose(basis[-1], np.eye(7)[-1])
-
-
 # ----------------------------------------------------------------------------- closed directions
 
 

@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 from addon.core.errors import MorphError
+from addon.core.straight_line import LinearBlender
 from addon.core.topology import (
     as_faces,
+    chain_order,
     check_same_topology,
     connected_components,
     face_centres,
@@ -205,3 +207,43 @@ def test_a_tuple_of_two_faces_read_as_flat_and_sizes_says_so():
         as_faces(two, 3)
     flat, sizes = as_faces([two[0], np.array([0, 2, 3])], 4)  # a list means faces
     assert sizes.tolist() == [3, 3]
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_chain_order_walks_a_shuffled_ring_or_chain(closed):
+    """A ring or chain of edges numbered at random and listed in random directions: the order
+    walks along the edges (consecutive vertices share an edge) through every vertex once."""
+    rng = np.random.default_rng(7)
+    n = 40
+    for _ in range(5):
+        perm = rng.permutation(n)
+        path = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])[: n if closed else n - 1]
+        edges = perm[path][rng.permutation(len(path))]
+        edges = np.where(rng.random((len(edges), 1)) < 0.5, edges, edges[:, ::-1])
+        order, is_closed = chain_order(n, edges, "shuffled")
+        assert is_closed == closed and sorted(order.tolist()) == list(range(n))
+        walked = {frozenset(e) for e in zip(order[:-1].tolist(), order[1:].tolist())}
+        if closed:
+            walked.add(frozenset((int(order[-1]), int(order[0]))))
+        assert walked == {frozenset(e) for e in edges.tolist()}
+        if not closed:  # a chain starts at one of its two ends
+            assert np.sum(edges == order[0]) == 1
+
+
+def test_chain_order_refuses_what_is_not_one_chain_and_names_the_object():
+    two_rings = np.array([[0, 1], [1, 2], [2, 0], [3, 4], [4, 5], [5, 3]])
+    with pytest.raises(MorphError, match="'two'.*more than one ring"):
+        chain_order(6, two_rings[[0, 3, 1, 4, 2, 5]][:, ::-1], "two")
+    branch = np.array([[0, 1], [1, 2], [1, 3]])
+    with pytest.raises(MorphError, match="'star'.*not one chain or ring"):
+        chain_order(4, branch, "star")
+    # one edge is a chain (two vertices), numbered either way
+    assert chain_order(2, [[1, 0]], "edge")[1] is False
+
+
+def test_linear_blender_is_the_straight_line_with_the_timing():
+    v0, v1 = np.zeros((3, 3)), np.arange(9.0).reshape(3, 3)
+    blender = LinearBlender(v0, v1, lambda t: t * t)
+    np.testing.assert_allclose(blender.at(0.5), 0.25 * v1)
+    np.testing.assert_array_equal(blender.at(0.0), v0)
+    np.testing.assert_array_equal(blender.at(1.0), v1)
