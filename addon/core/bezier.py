@@ -38,7 +38,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import frames as fr
+from .blend_functions import blend_function
 from .errors import MorphError
+from .polygon import blend_polyline
 
 HANDLE_LEFT, CO, HANDLE_RIGHT = 0, 1, 2
 
@@ -371,72 +373,7 @@ def _check_pair(s0, s1):
 
 # ----------------------------------------------------------------------------- blending
 def _blend_values(blend, t):
-    from .blend_functions import blend_function
-
     return np.asarray(blend_function(blend)(t), dtype=np.float64)
-
-
-#: Both keys within this distance (relative to their size) of one plane count as coplanar.
-PLANAR_REL = 1e-9
-
-
-#: Rows per block of the scatter matrix in ``common_plane`` (small temporaries stay cached).
-SCATTER_BLOCK = 8192
-
-
-def _scatter(point_sets):
-    """Mean (3,) and scatter matrix sum (p - mean)(p - mean)^T (3, 3) of point sets (n, 3).
-
-    Summed in blocks about the first point (so the mean's correction cancels nothing), no
-    copy of all points is made."""
-    ref = point_sets[0][0]
-    total, count = np.zeros(3), 0
-    scatter = np.zeros((3, 3))
-    for pts in point_sets:
-        for i in range(0, len(pts), SCATTER_BLOCK):  # blocks, not points
-            block = pts[i:i + SCATTER_BLOCK] - ref
-            total += block.sum(axis=0)
-            scatter += block.T @ block
-        count += len(pts)
-    offset = total / count
-    return ref + offset, scatter - count * np.outer(offset, offset)
-
-
-def _scatter_rows(row_sets):
-    """``_scatter`` of point sets given as coordinate rows (..., 3, k) (axis -2: x, y, z)."""
-    ref = row_sets[0].reshape(-1, 3, row_sets[0].shape[-1])[0, :, 0].copy()
-    total, count = np.zeros(3), 0
-    scatter = np.zeros((3, 3))
-    for rows in row_sets:
-        for block in rows.reshape(-1, 3, rows.shape[-1]):  # point slots, not points
-            centred = block - ref[:, None]
-            total += centred.sum(axis=1)
-            scatter += centred @ centred.T
-            count += block.shape[-1]
-    offset = total / count
-    return ref + offset, scatter - count * np.outer(offset, offset)
-
-
-def common_plane(p0, p1):
-    """(origin (3,), axes (2, 3)) of a plane holding both point sets (n, 3), or None."""
-    return _plane_of(*_scatter((p0, p1)), lambda: np.concatenate([p0, p1]))
-
-
-def _plane_of(origin, scatter, points):
-    """``common_plane`` from the points' mean and scatter matrix; ``points()`` gives all of
-    them (called only for nearly planar keys)."""
-    # cheap early out for clearly non-planar keys: the eigenvalues of the 3 x 3 scatter
-    # matrix are the squared singular values up to ~1e-16 of the largest, so a ratio above
-    # 1e-8 means sv[2] / sv[0] > ~1e-4, far above PLANAR_REL (same decision, no SVD)
-    ev = np.linalg.eigvalsh(scatter)
-    if ev[0] > 1e-8 * max(float(ev[2]), _TINY):
-        return None
-    centred = points() - origin
-    _, sv, vt = np.linalg.svd(centred, full_matrices=False)
-    size = max(float(sv[0]), _TINY)  # singular values: rms spread along each axis
-    if sv[2] > PLANAR_REL * size or sv[1] <= PLANAR_REL * size:
-        return None  # not planar, or collinear (no unique plane)
-    return origin, vt[:2]
 
 
 _DETECT = object()
@@ -458,10 +395,8 @@ def blend_points(p0, p1, t, *, closed=False, method="msi", closure=True, blend="
         return (1.0 - w) * p0 + w * p1, f
     if method != "msi":
         raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
-    from .polygon import blend_polyline
-
     if plane is _DETECT:
-        plane = common_plane(p0, p1)
+        plane = fr.common_plane(p0, p1)
     if plane is not None:
         origin, axes = plane
         flat = blend_polyline((p0 - origin) @ axes.T, (p1 - origin) @ axes.T, t, closed=closed,
@@ -698,7 +633,7 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
         rows = (1.0 - wv) * joints[0].rows + wv * joints[1].rows
     else:
         flat = [k.reshape(-1, 3) for k in snapped]
-        plane = _plane_of(*_scatter_rows([r for j in joints for r in j.snap_rows]),
+        plane = fr.plane_of(*fr.scatter_rows([r for j in joints for r in j.snap_rows]),
                           lambda: np.concatenate(flat))
         plain, w = blend_points(*flat, t, closed=cyclic, method=method, closure=closure,
                                 blend=blend, plane=plane)

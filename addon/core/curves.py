@@ -23,8 +23,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import bezier as bz
+from . import frames as fr
 from . import resample as rs
 from .errors import MorphError
+from .grid import blend_grid
+from .mesh import blend_mesh
 
 KINDS = ("POLY", "NURBS", "BEZIER")
 
@@ -209,7 +212,7 @@ def _blend_same(a, b, t, method, closure, blend, continuity):
         p0, p1 = np.asarray(a.points, float), np.asarray(b.points, float)
         pts, f = bz.blend_points(p0, p1, t, closed=a.cyclic, method=method, closure=closure,
                                  blend=blend)
-        report["planar"] = method == "msi" and bz.common_plane(p0, p1) is not None
+        report["planar"] = method == "msi" and fr.common_plane(p0, p1) is not None
     radius = _linear(a.radius_or_default(), b.radius_or_default(), f)
     tilt = _linear(a.tilt_or_default(), b.tilt_or_default(), f)
     weights = None
@@ -252,13 +255,9 @@ def _blend_surface(a, b, t, method, closure, blend):
     if cu < 2 or cv < 2:
         raise MorphError(f"surface control net {cu} x {cv}: a quad grid needs 2 x 2 points")
     if a.cyclic or a.cyclic_v:
-        from .mesh import blend_mesh
-
         faces = surface_faces(cu, cv, a.cyclic, a.cyclic_v)
         out = blend_mesh(p0, p1, faces, t_arr, method=method, closure=closure, blend=blend)
     else:
-        from .grid import blend_grid
-
         out = blend_grid(p0.reshape(cv, cu, 3), p1.reshape(cv, cu, 3), t_arr, method=method,
                          closure=closure, blend=blend)
     return np.asarray(out, float).reshape(len(t_arr), cu * cv, 3), f

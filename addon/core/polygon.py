@@ -62,7 +62,6 @@ import numpy as np
 from . import anchor as anc
 from . import frames as fr
 from . import tolerances
-from .bezier import common_plane
 from .blend_functions import blend_function
 from .errors import MorphError
 
@@ -1002,7 +1001,7 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
     c1 = encode_polyline(p1, name="key 1", **enc)
     if c0.dim == 2:
         return c0, c1
-    plane = (common_plane(np.asarray(p0, dtype=np.float64), np.asarray(p1, dtype=np.float64))
+    plane = (fr.common_plane(np.asarray(p0, dtype=np.float64), np.asarray(p1, dtype=np.float64))
              if frame == "transport" else None)
     z0_0 = z0_1 = None
     if plane is not None:

@@ -31,6 +31,7 @@ free boundary lines). Blender's NURBS conventions (knots, basis) are in ``nurbs`
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import dataclass
 from typing import Callable
 
@@ -38,6 +39,7 @@ import numpy as np
 
 from .arguments import cyclic_pair
 from .errors import MorphError
+from .grid import blend_grid
 from .nurbs import nurbs_basis, nurbs_knots
 
 TWO_PI = 2.0 * np.pi
@@ -434,8 +436,6 @@ def make_surface(kind, **params):
     builder = _KINDS.get(kind)
     if builder is None:
         raise MorphError(f"unknown surface kind {kind!r}; known kinds: {', '.join(SURFACE_KINDS)}")
-    import inspect
-
     accepted = [p for p in inspect.signature(builder).parameters if p != "kind"]
     unknown = sorted(set(params) - set(accepted))
     if unknown:
@@ -726,8 +726,6 @@ def blend_surface_grids(grid0, grid1, t, *, cyclic=(False, False), **options):
     grid index i * (n+1) + j). Returns (m+1, n+1, 3) for a scalar t, else
     (len(t), m+1, n+1, 3).
     """
-    from .grid import blend_grid
-
     g0, g1 = _as_grid(grid0), _as_grid(grid1)
     if g0.shape != g1.shape:
         raise MorphError(f"the grids must have the same shape, got {g0.shape} and {g1.shape}")

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from addon.core import bezier as bz
+from addon.core import frames as fr
 from addon.core import blend_bezier_spline
 from tests.core.test_bezier import kink, random_g2, slide_co
 
@@ -56,8 +57,8 @@ def test_plane_from_rows_is_the_plane_of_the_points(planar):
         s0 -= ((s0 - 1.0) @ normal)[..., None] * normal
         s1 -= ((s1 - 1.0) @ normal)[..., None] * normal
     p0, p1 = s0.reshape(-1, 3), s1.reshape(-1, 3)
-    ref = bz.common_plane(p0, p1)
-    got = bz._plane_of(*bz._scatter_rows([bz._to_rows(s0), bz._to_rows(s1)]),
+    ref = fr.common_plane(p0, p1)
+    got = fr.plane_of(*fr.scatter_rows([bz._to_rows(s0), bz._to_rows(s1)]),
                        lambda: np.concatenate([p0, p1]))
     assert (ref is None) == (got is None) == (not planar)
     if planar:
