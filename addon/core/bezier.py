@@ -78,14 +78,6 @@ def as_bezier_spline(s, name="spline"):
     return arr
 
 
-def _norm(v):
-    return np.sqrt(np.einsum("...i,...i->...", v, v))
-
-
-def _dot(a, b):
-    return np.einsum("...i,...i->...", a, b)
-
-
 def joint_points(s, cyclic):
     """(P_-2, P_-1, P0, P1, P2) of every point of ``s`` (..., k, 3, 3), each (..., k, 3).
 
@@ -106,8 +98,8 @@ def joint_mask(k, cyclic):
 
 def _perp_curvature(d, dd):
     """Curvature vector dd_perp / |d|^2 (= (d x dd) x d / |d|^4) and unit tangent."""
-    speed2 = np.maximum(_dot(d, d), _TINY)
-    kappa = (dd - (_dot(dd, d) / speed2)[..., None] * d) / speed2[..., None]
+    speed2 = np.maximum(fr.dot3(d, d), _TINY)
+    kappa = (dd - (fr.dot3(dd, d) / speed2)[..., None] * d) / speed2[..., None]
     return kappa, d / np.sqrt(speed2)[..., None]
 
 
@@ -120,10 +112,10 @@ def _side_curvatures(pm2, pm1, p0, p1, p2):
 def _continuity(pm2, pm1, p0, p1, p2):
     """(angle, curvature_rel) from the joint points (see ``joint_continuity``)."""
     a, c = p0 - pm1, p1 - p0
-    angle = np.arctan2(_norm(fr.cross3(a, c)), _dot(a, c))
+    angle = np.arctan2(fr.row_norm(fr.cross3(a, c)), fr.dot3(a, c))
     _, _, ku, kv = _side_curvatures(pm2, pm1, p0, p1, p2)
-    scale = np.maximum(_norm(ku), _norm(kv))
-    rel = np.where(scale > 0, _norm(ku - kv) / np.maximum(scale, _TINY), 0.0)
+    scale = np.maximum(fr.row_norm(ku), fr.row_norm(kv))
+    rel = np.where(scale > 0, fr.row_norm(ku - kv) / np.maximum(scale, _TINY), 0.0)
     return angle, rel
 
 

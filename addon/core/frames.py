@@ -37,6 +37,15 @@ def dot_rows(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
+def dot3(a, b):
+    """Dot products along the last axis of (..., d) arrays (component by component, as
+    ``row_norm``; einsum over a length-3 axis is slower)."""
+    total = a[..., 0] * b[..., 0]
+    for i in range(1, a.shape[-1]):  # d components, not points
+        total = total + a[..., i] * b[..., i]
+    return total
+
+
 def row_norm(v):
     """|v| along the last axis, the same values as np.linalg.norm(v, axis=-1) bit for bit.
 

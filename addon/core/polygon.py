@@ -374,11 +374,6 @@ def _prefix_rotations(q, block=None):
     return padded[:, :, :n]
 
 
-def _cross(a, b):
-    """a x b along the last axis (np.cross is several times slower on (n, 3) arrays)."""
-    return fr.cross3(a, b)
-
-
 def _min_rotation_quat(a, b):
     """Quaternion of the minimal rotation taking unit a onto unit b (a . b > -1).
 
@@ -386,7 +381,7 @@ def _min_rotation_quat(a, b):
     a.b < 0, so nearly opposite vectors lose no precision.
     """
     dot = np.einsum("...i,...i->...", a, b)
-    axis = _cross(a, b)
+    axis = fr.cross3(a, b)
     sin2 = np.einsum("...i,...i->...", axis, axis)
     with np.errstate(divide="ignore", invalid="ignore"):
         w = np.where(dot >= 0.0, 1.0 + dot, sin2 / (1.0 - dot))
@@ -406,7 +401,7 @@ def _z_axis_of_quat(q):
 def _frame_matrix(x, z):
     # z must be perpendicular to x to rounding: a normal of two nearly parallel edges is not
     z = fr.unit(z - np.sum(z * x, axis=-1, keepdims=True) * x)
-    y = _cross(z, x)
+    y = fr.cross3(z, x)
     return np.stack([x, y, z], axis=-1)
 
 
@@ -425,7 +420,7 @@ def _frames_3d(d, degenerate, twist, z0):
     if m == 1:
         return frames
     # d_{k-1} x (d_k - d_{k-1}): relative accuracy also for nearly parallel edges
-    normals = fr.unit(_cross(d[:-1], d[1:] - d[:-1]))
+    normals = fr.unit(fr.cross3(d[:-1], d[1:] - d[:-1]))
     frames[1:] = _frame_matrix(d[1:], normals)
     if not degenerate.any():
         return frames
@@ -672,7 +667,7 @@ def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", fr
     Transport chains go through ``_encode_transport_rows`` first (see ``encode_polyline``)."""
     m = len(d)
     twist = np.zeros(m - 1) if twist is None else np.asarray(twist, dtype=np.float64)
-    sin_turn = fr.row_norm(_cross(d[:-1], d[1:]))
+    sin_turn = fr.row_norm(fr.cross3(d[:-1], d[1:]))
     degenerate = sin_turn <= FRAME_SIN
     if frame == "transport":
         degenerate &= np.sum(d[:-1] * d[1:], axis=1) < 0.0
@@ -793,8 +788,8 @@ def _rotate(q, v):
     """Rotate vectors v (..., 3) by unit quaternions q (..., 4)."""
     w = q[..., :1]
     u = q[..., 1:]
-    t = 2.0 * _cross(u, v)
-    return v + w * t + _cross(u, t)
+    t = 2.0 * fr.cross3(u, v)
+    return v + w * t + fr.cross3(u, t)
 
 
 def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport", frame_index=None):
