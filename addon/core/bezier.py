@@ -63,7 +63,7 @@ _TINY = 1e-300
 # ----------------------------------------------------------------------------- helpers
 def as_bezier_spline(s, name="spline"):
     """Validate a Bezier spline array: float64 (k, 3, 3), k >= 2, finite."""
-    arr = np.asarray(s, dtype=np.float64)
+    arr = fr.real_array(s, name)
     if arr.ndim != 3 or arr.shape[1:] != (3, 3):
         raise MorphError(
             f"{name}: a Bezier spline is an array of shape (k, 3, 3) "
@@ -690,7 +690,9 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
         raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
     s0 = as_bezier_spline(s0, "key 0")
     s1 = _check_pair(s0, s1)
-    scalar = np.ndim(t) == 0
+    from .blend_functions import check_times
+
+    t, scalar = check_times(t, "blend_bezier_spline")
     opts = dict(cyclic=cyclic, method=method, closure=closure, blend=blend,
                 angle_tol=angle_tol)
     if continuity is None:

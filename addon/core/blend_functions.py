@@ -59,6 +59,21 @@ def _check_t(t):
     return np.clip(arr, 0.0, 1.0)
 
 
+def check_times(t, caller):
+    """(times, scalar): t as a 1-D float64 array and whether it was a number. MorphError
+    naming ``caller`` and t for non-real values (None, strings, complex) or more than one
+    dimension (a 2-D t would be flattened silently); range and NaN are checked by the blend
+    function itself."""
+    raw = None if t is None else np.asarray(t)
+    if raw is None or raw.dtype.kind not in "iufb":
+        raise MorphError(f"{caller}: time t must be a real number or a 1-D array of them, "
+                         f"got {t!r}")
+    if raw.ndim > 1:
+        raise MorphError(f"{caller}: time t must be a number or a 1-D array, got shape "
+                         f"{raw.shape}")
+    return np.atleast_1d(raw.astype(np.float64)), raw.ndim == 0
+
+
 def _linear(t):
     return t
 

@@ -23,6 +23,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import bezier as bz
+from . import frames as fr
 from . import resample as rs
 from .errors import MorphError
 
@@ -115,7 +116,7 @@ def _check_spline(sp, where):
         raise MorphError(f"{where}: expected a Spline, got {type(sp).__name__}")
     if sp.kind not in KINDS:
         raise MorphError(f"{where}: kind must be one of {KINDS}, got {sp.kind!r}")
-    pts = np.asarray(sp.points, dtype=np.float64)
+    pts = fr.real_array(sp.points, f"{where}: points")
     if pts.shape != _shape_of(sp) or sp.count < (1 if sp.grid else 2):
         raise MorphError(f"{where}: {sp.kind} points must have shape {_shape_of(sp)[1:]} per "
                          f"point and at least 2 points, got {pts.shape}")
@@ -324,8 +325,9 @@ def blend_splines(splines0, splines1, t, *, method="msi", closure=True, blend="l
     opts = check_compatible(splines0, splines1, resample)
     if continuity not in (None, "G1", "G2"):
         raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
-    scalar = np.ndim(t) == 0
-    t_arr = np.atleast_1d(np.asarray(t, dtype=np.float64))
+    from .blend_functions import check_times
+
+    t_arr, scalar = check_times(t, "blend_splines")
     per_spline, reports = [], []
     for a, b in zip(splines0, splines1):
         if opts is not None and a.grid is None and (a.count != b.count or a.kind != b.kind):

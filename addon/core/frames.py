@@ -80,6 +80,19 @@ def power_of_two_unit(*arrays):
     return float(np.ldexp(1.0, exponent)) if abs(exponent) > UNIT_RANGE else 1.0
 
 
+def real_array(x, name):
+    """``x`` as a float64 array; MorphError naming ``name`` for anything that is not real
+    numbers (complex values would lose their imaginary part silently, strings and ragged
+    lists raise numpy's own errors)."""
+    try:
+        raw = np.asarray(x)
+    except (TypeError, ValueError) as err:
+        raise MorphError(f"{name} must be an array of real numbers ({err})") from None
+    if raw.dtype.kind not in "iuf":
+        raise MorphError(f"{name} must hold real numbers, got {raw.dtype} values")
+    return raw.astype(np.float64, copy=False)
+
+
 def unit(v):
     """v / |v| along the last axis; zero vectors stay zero (never NaN)."""
     v = np.asarray(v, dtype=np.float64)
