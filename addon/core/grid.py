@@ -28,9 +28,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import frames
+from . import frames, tolerances
 from .errors import MorphError
-from .marching import EDGE_FLOOR_REL, fallback_frames, lerp_spherical
+from .marching import EDGE_FLOOR_REL, fallback_frames, lerp_spherical, share_polar_angles
 
 __all__ = [
     "TriplePlan",
@@ -158,6 +158,41 @@ def _root_frame(r0, r1, r2):
     return rot[0]
 
 
+def _root_frame_checked(p, plan, floor, gamma):
+    """(frame, gamma) of the root (P_00, P_01, P_10): the chapter's frame, or where the
+    root triangle is degenerate (a grid whose first row is a pole: P_00 = P_01) a frame
+    built from the geometry instead of from rounding noise, so that a rigid motion of the
+    key turns it along: X towards the first of P_01, P_10 and the nodes in plan order that
+    is farther than ``floor`` from P_00, Z the normal of X and the next node off that line.
+    ``decode_triples`` places P_01 and P_10 on X and in the XY plane at angle gamma, which
+    stays true: gamma is 0 where X comes from P_10 or P_10 is at P_00, and P_10 is on the
+    X line where Z comes from a later node."""
+    r0, r1, r2 = p[plan.root]
+    rot = _root_frame(r0, r1, r2)
+    e1, e2 = r1 - r0, r2 - r0
+    l1, l2 = np.linalg.norm(e1), np.linalg.norm(e2)
+    sin_tol = tolerances.COLLINEAR_SIN
+    if l1 > floor and l2 > floor and np.linalg.norm(np.cross(e1, e2)) > sin_tol * l1 * l2:
+        return rot, gamma
+    cand = np.concatenate([[plan.root[1], plan.root[2]], plan.order])
+    d = p[cand] - r0
+    length = np.linalg.norm(d, axis=1)
+    far = np.flatnonzero(length > floor)
+    if far.size == 0:  # every node at P_00: any frame reproduces the key
+        return np.eye(3), 0.0
+    x = d[far[0]] / length[far[0]]
+    if far[0] != 0 or l2 <= floor:
+        gamma = 0.0  # P_01 or P_10 at P_00 (within the floor): its angle is noise
+    off = np.cross(x, d)
+    off_len = np.linalg.norm(off, axis=1)
+    side = np.flatnonzero(off_len > np.maximum(sin_tol * length, floor))
+    if side.size == 0:  # all nodes on one line: its turn about X is arbitrary
+        z = frames.any_perpendicular(x[None])[0]
+    else:
+        z = off[side[0]] / off_len[side[0]]
+    return np.stack([x, np.cross(z, x), z], axis=-1), gamma
+
+
 def _edge_floor(rho, root_shape):
     """Frame edges this short count as zero (``marching.EDGE_FLOOR_REL`` of an intrinsic
     scale, the same when encoding and decoding): coincident nodes (poles) decode a few ulps
@@ -179,10 +214,10 @@ def encode_triples(plan, p):
     e1, e2 = r1 - r0, r2 - r0
     gamma = np.arctan2(np.linalg.norm(np.cross(e1, e2)), np.dot(e1, e2))
     root_shape = np.array([np.linalg.norm(e1), np.linalg.norm(e2), gamma])
-    vf = np.broadcast_to(np.eye(3), (plan.n_vertices, 3, 3)).copy()
-    vf[plan.root] = _root_frame(r0, r1, r2)
     A, B, C = (p[plan.parents[:, k]] for k in range(3))
     floor = _edge_floor(np.linalg.norm(p[plan.order] - C, axis=1), root_shape)
+    vf = np.broadcast_to(np.eye(3), (plan.n_vertices, 3, 3)).copy()
+    vf[plan.root], root_shape[2] = _root_frame_checked(p, plan, floor, gamma)
     rot, valid = _checked_frames(A, B, C, floor)
     vf[plan.order] = rot
     bad = np.flatnonzero(~valid)
@@ -222,7 +257,7 @@ def decode_triples(plan, root_shape, sph):
 
 def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor_index, name):
     from . import anchor as anc
-    from .blend_functions import blend_function
+    from .blend_functions import blend_function, check_times
     from .mesh import METHODS, anchor_frame, anchor_triangle
 
     if method not in METHODS:
@@ -233,12 +268,15 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
     if isinstance(anchor_index, bool) or not isinstance(anchor_index, (int, np.integer)) \
             or not 0 <= anchor_index < n:
         raise MorphError(f"{name}: anchor_index must be an integer in 0..{n - 1}, got {anchor_index!r}")
-    scalar = np.ndim(t) == 0
-    fs = np.atleast_1d(np.asarray(f_of(t), dtype=np.float64)).reshape(-1)
+    times, scalar = check_times(t, name)
+    fs = np.atleast_1d(np.asarray(f_of(times), dtype=np.float64))
     if method == "linear" or fs.size == 0:
         out = (1.0 - fs)[:, None, None] * p0 + fs[:, None, None] * p1
         return out[0] if scalar else out
     codes = [encode_triples(plan, p) for p in (p0, p1)]
+    sph = share_polar_angles(codes[0][1], codes[1][1],
+                             *(_edge_floor(c[1][:, 0], c[0]) for c in codes))
+    codes = [(codes[0][0], sph[0]), (codes[1][0], sph[1])]
     solver = None
     if closure:
         try:
@@ -263,12 +301,15 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
 
 
 def _check_pair(a, b, name):
-    a = np.asarray(a, dtype=np.float64)
-    b = np.asarray(b, dtype=np.float64)
+    a = frames.real_array(a, f"{name}: key 0")
+    b = frames.real_array(b, f"{name}: key 1")
     if a.shape != b.shape:
         raise MorphError(f"{name}: the keys have different shapes {a.shape} and {b.shape}")
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        raise MorphError(f"{name}: the keys must be finite")
+    for k, key in enumerate((a, b)):
+        if not np.all(np.isfinite(key)):
+            bad = np.flatnonzero(~np.isfinite(key).reshape(-1))[0] // max(key.shape[-1], 1)
+            raise MorphError(f"{name}: key {k} has a NaN or inf coordinate at point {bad} "
+                             "(flat index)")
     return a, b
 
 

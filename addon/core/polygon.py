@@ -63,7 +63,7 @@ from . import anchor as anc
 from . import frames as fr
 from . import tolerances
 from .bezier import common_plane
-from .blend_functions import blend_function
+from .blend_functions import blend_function, check_times
 from .errors import MorphError
 
 #: |sin| of the turn below which a frame counts as degenerate (see the module docstring).
@@ -137,11 +137,9 @@ class PolylineCode:
 
 def _as_points(points, name, copy=True):
     """The points as a float64 (n, 2) or (n, 3) array (a copy unless ``copy=False``)."""
-    try:
-        # (np.asarray, not copy=False: numpy 2 reads that as "never copy")
-        arr = np.array(points, dtype=np.float64) if copy else np.asarray(points, np.float64)
-    except (TypeError, ValueError) as err:
-        raise MorphError(f"{name}: points must be numbers ({err})") from None
+    arr = fr.real_array(points, f"{name}: points")
+    if copy and arr is points:
+        arr = arr.copy()
     if arr.ndim != 2 or arr.shape[1] not in (2, 3):
         raise MorphError(f"{name}: points must have shape (n, 2) or (n, 3), got {arr.shape}")
     if not np.isfinite(arr).all():
@@ -1035,7 +1033,14 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
         c1 = encode_polyline(p1, twist=tw1, z0=z0_1, name="key 1", **enc)
     if plane is not None:
         return c0, c1
-    if c0.free and not c1.free:
+    if c0.free and c1.free:
+        # two straight keys off one plane: the normal of their directions is the one axis
+        # both define (any_perpendicular would depend on the world axes)
+        z = np.cross(c0.start_frame[:, 0], c1.start_frame[:, 0])
+        if np.linalg.norm(z) > FRAME_SIN:
+            c0 = encode_polyline(p0, twist=tw0, z0_hint=z, name="key 0", **enc)
+            c1 = encode_polyline(p1, twist=tw1, z0_hint=z, name="key 1", **enc)
+    elif c0.free and not c1.free:
         c0 = encode_polyline(p0, twist=tw0, z0_hint=_start_hint(c0, c1.anchor_frame[:, 2]),
                              name="key 0", **enc)
     elif c1.free and not c0.free:
@@ -1248,11 +1253,7 @@ class PolylineBlender:
 
     def at(self, t):
         """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""
-        t_arr = np.asarray(t, dtype=np.float64)
-        if t_arr.ndim > 1:
-            raise MorphError(
-                f"blend_polyline: t must be a number or a 1-D array, got shape {t_arr.shape}")
-        times = np.atleast_1d(t_arr)
+        times, scalar = check_times(t, "blend_polyline")
         f = np.atleast_1d(np.asarray(self.f_of_t(times), dtype=np.float64))
         c0, c1 = self.codes
         a0, a1 = self.keys
@@ -1280,7 +1281,7 @@ class PolylineBlender:
         if self._unit != 1.0:
             placed = placed * self._unit
         if not self.closed:  # an open chain is in vertex order already
-            return placed[0] if t_arr.ndim == 0 else placed
+            return placed[0] if scalar else placed
         out = np.empty((len(f), n, a0.shape[1]))
         out[:, order] = placed
-        return out[0] if t_arr.ndim == 0 else out
+        return out[0] if scalar else out
