@@ -58,6 +58,8 @@ __all__ = [
     "lerp_spherical",
     "triangle_quality",
     "fallback_frames",
+    "share_polar_angles",
+    "share_polar_codes",
 ]
 
 #: BFS sweeps of the centre estimate (the first from the lowest vertex, then from the vertex
@@ -77,6 +79,11 @@ WING_MIN = 1e-3
 #: Coincident vertices decode a few ulps apart, and a frame built on that rounding noise
 #: would differ between encoding and decoding.
 EDGE_FLOOR_REL = 1e-10
+
+#: Triangle qualities closer than this are equal for the plan (``_topological_ties``): far
+#: above the rounding of a quality (~1e-15) and far below any difference of shape that
+#: matters to the choice of a frame.
+QUALITY_STEP = 2.0 ** -24
 
 #: Back neighbours of a vertex compared one by one in the wing test; vertices with more
 #: (hubs) look their pairs up in the sorted pair list instead.
@@ -177,6 +184,36 @@ def lerp_spherical(s0, s1, f):
     out = (1.0 - f) * s0 + f * s1
     out[..., 1] = s0[..., 1] + f * shortest_angle(s0[..., 1], s1[..., 1])
     return out
+
+
+#: Below this |cos phi| a direction counts as along the frame's Z axis: its theta is
+#: rounding noise (arctan2 of two ulps), and moving theta moves the point by at most
+#: 2 rho |cos phi|, far inside the keys' bar.
+POLAR_COS = 1e-10
+
+
+def share_polar_angles(s0, s1, floor0=0.0, floor1=0.0):
+    """Spherical coordinates (..., 3) of two keys with their angles made well defined.
+
+    Where one key's direction is along Z (|cos phi| < ``POLAR_COS``: theta undefined) it
+    takes the other key's theta; where one key's rho is at most its ``floor`` (coincident
+    points: both angles undefined) it takes both of the other key's angles (0 where both
+    keys are undefined). The in-between then turns the way the defined key says, instead of
+    by rounding noise that a rigid motion of the keys changes. Returns new arrays; each key
+    is still reproduced (to 2 rho POLAR_COS, or 2 floor).
+    """
+    s0, s1 = np.array(s0, dtype=np.float64), np.array(s1, dtype=np.float64)
+    if s0.size == 0:
+        return s0, s1
+    z0, z1 = s0[..., 0] <= floor0, s1[..., 0] <= floor1
+    p0 = z0 | (np.abs(np.cos(s0[..., 2])) < POLAR_COS)
+    p1 = z1 | (np.abs(np.cos(s1[..., 2])) < POLAR_COS)
+    for k, u0, u1 in ((1, p0, p1), (2, z0, z1)):  # theta, then phi
+        a0, a1 = s0[..., k].copy(), s1[..., k]
+        both = u0 & u1
+        s0[..., k] = np.where(both, 0.0, np.where(u0, a1, a0))
+        s1[..., k] = np.where(both, 0.0, np.where(u1, a0, a1))
+    return s0, s1
 
 
 def fallback_frames(rot, valid, x_new, ref, min_length=0.0):
@@ -397,7 +434,7 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
         v_ptr, v_idx, table, labels, first = _vertex_graph(tris, n, in_tri)
         members = np.flatnonzero(in_tri)
         centre = _centres(v_ptr, v_idx, labels, members, n, table, first)
-        quality = joint_quality.result()
+        quality = _topological_ties(joint_quality.result())
     main_label = labels[anchor_vertex]
     centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
     roots = _root_triangles(tris, centre, quality if keys is not None else None)
@@ -409,6 +446,14 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     known[order] = True
     loose = np.flatnonzero(~known)
     return MarchingPlan(n, roots, order, parents, level_starts, loose)
+
+
+def _topological_ties(quality):
+    """Qualities rounded to multiples of ``QUALITY_STEP``: triangles equal in exact
+    arithmetic (a regular grid, slivers of coincident vertices at 0 or 1e-17) then tie
+    exactly, and the ranking's tie rule (lowest index) decides instead of rounding noise,
+    which a rigid motion of the keys changes."""
+    return np.round(quality / QUALITY_STEP) * QUALITY_STEP
 
 
 def _joint_quality(keys, tris):
@@ -787,6 +832,18 @@ def encode(plan, p):
         return np.stack(frames.to_spherical(v), axis=1).reshape(-1, 3)
 
     return MeshIntrinsics(local, root_shape, sph(root_offset), root_rotation, sph(loose))
+
+
+def share_polar_codes(i0, i1):
+    """Two keys' intrinsic sets with ``share_polar_angles`` applied to every direction."""
+    out = [dict(vars(i0)), dict(vars(i1))]
+    # the floors of decoding (``_length_floor``), and the same fraction of the root sides
+    # for the offsets of roots and loose vertices
+    floors = [_length_floor(i.local[:, 0], i.root_shape) for i in (i0, i1)]
+    for name in ("local", "root_offset", "loose"):
+        out[0][name], out[1][name] = share_polar_angles(getattr(i0, name), getattr(i1, name),
+                                                        *floors)
+    return MeshIntrinsics(**out[0]), MeshIntrinsics(**out[1])
 
 
 def interpolate(i0, i1, f):

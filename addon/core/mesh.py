@@ -225,8 +225,8 @@ class MeshBlender:
         self.plan = marching.plan_mesh(k0.shape[0], self._tris, keys=(k0, k1),
                                        anchor_vertex=self._anchor)
         # the two keys' intrinsic sets are independent: side by side on two threads
-        self.codes = tuple(parallel.map_tasks(lambda key: marching.encode(self.plan, key),
-                                              (k0, k1), size=k0.shape[0]))
+        self.codes = marching.share_polar_codes(*parallel.map_tasks(
+            lambda key: marching.encode(self.plan, key), (k0, k1), size=k0.shape[0]))
         self._interpolator = marching.Interpolator(*self.codes)
 
     def _make_closure(self):

@@ -121,6 +121,8 @@ def test_plan_equals_the_level_by_level_march(case):
     n = len(v0)
     plan = mc.plan_mesh(n, tris, keys=(v0, v1), anchor_vertex=anchor)
     quality = np.minimum(mc.triangle_quality(v0, tris), mc.triangle_quality(v1, tris))
+    # the rule compares qualities on a grid of QUALITY_STEP (ties by topology, not noise)
+    quality = np.round(quality / mc.QUALITY_STEP) * mc.QUALITY_STEP
     order, parents, starts, loose = reference_march(n, tris, quality, plan.roots)
     assert plan.n_levels > 2
     np.testing.assert_array_equal(plan.order, order)
