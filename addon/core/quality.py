@@ -24,6 +24,19 @@ def _areas_normals(points, tris):
     return 0.5 * np.linalg.norm(cross, axis=1), cross
 
 
+#: Triangles with |e1 x e2| at most this fraction of |e1|^2 + |e2|^2 (a sliver, or coincident
+#: corners at a pole) have no normal: its direction is rounding noise, which a rigid motion
+#: changes, so they take no part in the fold test.
+NORMAL_REL = 1e-9
+
+
+def _has_normal(points, tris, cross):
+    p = points[tris]
+    u, v = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    scale = np.einsum("ij,ij->i", u, u) + np.einsum("ij,ij->i", v, v)
+    return np.linalg.norm(cross, axis=1) > NORMAL_REL * scale
+
+
 def _volume(points, tris):
     """Signed volume of a closed triangle mesh (divergence theorem, origin-independent)."""
     p = points[tris] - points.mean(axis=0)
@@ -109,6 +122,9 @@ class QualityMeter:
         if self.pairs.size:
             # pairs of neighbours facing the same way in both keys (may fold in between)
             self.same_in_keys = (self._facing(normal0) > 0) & (self._facing(normal1) > 0)
+            shaped = _has_normal(self.v0, self.tris, normal0) & \
+                _has_normal(self.v1, self.tris, normal1)
+            self.same_in_keys &= shaped[self.pairs[:, 0]] & shaped[self.pairs[:, 1]]
             self.degree = np.bincount(self.pairs.reshape(-1), minlength=self.tris.shape[0])
 
     def _lengths(self, p):
@@ -152,7 +168,9 @@ class QualityMeter:
             return np.zeros(self.tris.shape[0], dtype=bool)
         if normals is None:
             normals = _areas_normals(points, self.tris)[1]
-        folded = (self._facing(normals) < 0) & self.same_in_keys
+        shaped = _has_normal(points, self.tris, normals)
+        folded = (self._facing(normals) < 0) & self.same_in_keys & \
+            shaped[self.pairs[:, 0]] & shaped[self.pairs[:, 1]]
         bad = np.bincount(self.pairs[folded].reshape(-1), minlength=self.tris.shape[0])
         return 2 * bad > self.degree
 
