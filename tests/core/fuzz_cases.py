@@ -1,0 +1,511 @@
+"""Seeded random cases for the fuzz suite (``test_fuzz.py``, ``scripts/fuzz_core.py``).
+
+Plain numpy (``np.random.default_rng(seed)``), no Hypothesis: the same cases in every tier
+(the numpy2 tier runs Debian's Python, which has no Hypothesis package installed) and a
+failing case is named by its engine and seed alone.
+
+Each generator takes a seed and returns a ``Case``: the two keys, a function that blends
+them at times t, and what else goes in (faces, options), so that the checks of
+``check_case`` can be written once for every engine:
+
+* the keys come back at t = 0 and 1 to ``KEY_REL`` of the size;
+* the output is finite and has the keys' shape (with a leading time axis for an array t);
+* a rigid motion of both keys moves the in-between by the same motion (``RIGID_REL``);
+* no input array is modified;
+* a case either gives a result or raises ``MorphError`` (never another exception), and a
+  broken input (``broken_cases``) raises ``MorphError`` whose message names the argument.
+"""
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from addon import core
+from addon.core import surfaces
+from addon.core.errors import MorphError
+
+#: Keys reproduced at t = 0 and 1 to this fraction of the size (tolerances.KEY_EXACT_REL).
+KEY_REL = 1e-9
+
+#: A rigid motion of both keys moves an in-between by the same motion to this fraction of
+#: the size. Not rounding level: an in-between is a nonlinear function of the keys, whose
+#: rounding the decode amplifies by its conditioning; 1e-7 lets that through but not a
+#: change of plan or chain start, which moves points by a visible fraction of the size.
+RIGID_REL = 1e-7
+
+#: The same with the mesh closure on (meshes and grids): its solves stop at a relative
+#: residual of 1e-5 (``mesh_closure.DEFAULT_TOL``) from a start that depends on the
+#: placement, so two placements agree only to about that.
+RIGID_REL_CLOSURE = 1e-4
+
+BLENDS = ("linear", "smoothstep", "ease_in", "ease_out", "ease_in_out", (0.3, 0.1, 0.6, 1.0))
+
+
+@dataclass
+class Case:
+    """One fuzz case: ``run(keys, t)`` blends ``keys`` (a tuple of arrays whose last axis
+    holds coordinates) at times t and returns an array of points (..., d)."""
+
+    engine: str
+    seed: int
+    keys: tuple
+    run: object
+    dim: int = 3
+    extra: tuple = ()  # other input arrays (faces): checked for mutation too
+    info: dict = field(default_factory=dict)
+    key_check: bool = True  # False where the placement does not end on the keys
+    rigid_rel: float = RIGID_REL
+
+
+def size_of(*arrays):
+    """The bounding-box diagonal of all points together (the 'size' of the bars)."""
+    pts = np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1, a.shape[-1])
+                          for a in arrays])
+    return float(np.linalg.norm(pts.max(axis=0) - pts.min(axis=0)))
+
+
+def random_rotation(rng, dim=3):
+    """A uniformly random proper rotation (dim x dim)."""
+    if dim == 2:
+        a = rng.uniform(-np.pi, np.pi)
+        return np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]])
+    q = rng.normal(size=4)
+    w, x, y, z = q / np.linalg.norm(q)
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def _options(rng, closure_choices=(True, False)):
+    return dict(closure=bool(rng.choice(closure_choices)),
+                blend=BLENDS[rng.integers(len(BLENDS))],
+                anchor=str(rng.choice(["interpolate", "fit", "source", "target"])))
+
+
+def _key_check(opts):
+    # "source" / "target" place every in-between on one key's anchor: the other key's
+    # placement is not reproduced (by design)
+    return opts.get("anchor", "interpolate") in ("interpolate", "fit")
+
+
+def _rigid_bar(opts):
+    return RIGID_REL_CLOSURE if opts.get("closure") else RIGID_REL
+
+
+def _walk(rng, n, dim, turn):
+    """A random chain of n points: unit-ish steps whose direction drifts by ``turn``."""
+    d = rng.normal(size=dim)
+    d /= np.linalg.norm(d)
+    pts = [np.zeros(dim)]
+    for _ in range(n - 1):
+        d = d + turn * rng.normal(size=dim)
+        d /= np.linalg.norm(d)
+        pts.append(pts[-1] + rng.uniform(0.3, 1.5) * d)
+    return np.array(pts)
+
+
+def _loop(rng, n, dim):
+    """A random closed polygon of n points (a star-shaped wobbly ring, bent out of plane)."""
+    a = np.sort(rng.uniform(0, 2 * np.pi, n)) if rng.random() < 0.5 else \
+        np.arange(n) * 2 * np.pi / n
+    r = 1.0 + 0.3 * rng.uniform(-1, 1, n)
+    pts = np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
+    if dim == 3:
+        pts = np.c_[pts, 0.4 * rng.uniform(-1, 1) * np.sin(2 * a + rng.uniform(0, 6))]
+    return pts
+
+
+def _deform(rng, p, amount):
+    """p moved smoothly (a random bend) plus a little noise, then turned rigidly."""
+    dim = p.shape[1]
+    c = p.mean(axis=0)
+    q = p - c
+    scale = size_of(p) or 1.0
+    k = rng.normal(size=(dim, dim)) * amount / scale
+    q = q + np.sin(q @ k) * scale * amount * 0.3 + amount * 0.05 * scale * rng.normal(size=q.shape)
+    return q @ random_rotation(rng, dim).T + rng.normal(size=dim)
+
+
+# --- generators -------------------------------------------------------------------------------
+
+
+def polyline_case(seed):
+    rng = np.random.default_rng(seed)
+    dim = int(rng.choice([2, 3]))
+    closed = bool(rng.random() < 0.4)
+    n = int(rng.integers(3 if closed else 2, 30)) if rng.random() < 0.8 else (3 if closed else 2)
+    # turn 0: a straight key (its frame about the line comes from the other key)
+    turn = 0.0 if rng.random() < 0.1 else rng.uniform(0.05, 1.0)
+    p0 = _loop(rng, n, dim) if closed else _walk(rng, n, dim, turn)
+    p1 = _deform(rng, p0, rng.uniform(0.0, 1.0)) if rng.random() < 0.7 else \
+        (_loop(rng, n, dim) if closed else _walk(rng, n, dim, rng.uniform(0.0, 1.0)))
+    opts = _options(rng)
+    opts.update(closed=closed, frame=str(rng.choice(["transport", "osculating"])),
+                anchor_index=int(rng.integers(-n, n)))
+
+    def run(keys, t):
+        return core.blend_polyline(keys[0], keys[1], t, **opts)
+
+    return Case("polyline", seed, (p0, p1), run, dim=dim, info=opts, key_check=_key_check(opts))
+
+
+def _sheet(rng, m, n):
+    """An (m+1) x (n+1) grid of a wavy sheet, nodes jittered."""
+    u, v = np.meshgrid(np.linspace(0, rng.uniform(1, 3), m + 1),
+                       np.linspace(0, rng.uniform(1, 3), n + 1), indexing="ij")
+    h = 0.3 * np.sin(rng.uniform(0, 3) * u + rng.uniform(0, 6)) * np.cos(rng.uniform(0, 3) * v)
+    g = np.stack([u, v, h], axis=-1)
+    return g + 0.02 * rng.normal(size=g.shape)
+
+
+def _twist_bend(rng, p, degrees):
+    """p twisted about its z axis by up to ``degrees`` along z, then bent in x-z."""
+    z = p[:, 2]
+    zn = (z - z.min()) / max(np.ptp(z), 1e-12)
+    a = np.radians(degrees) * zn * rng.uniform(-1, 1)
+    c, s = np.cos(a), np.sin(a)
+    return np.c_[c * p[:, 0] - s * p[:, 1], s * p[:, 0] + c * p[:, 1], z]
+
+
+def mesh_case(seed):
+    rng = np.random.default_rng(seed)
+    kind = str(rng.choice(["sheet", "tube", "sphere", "strip"]))
+    if kind == "sheet":
+        g = _sheet(rng, int(rng.integers(1, 8)), int(rng.integers(1, 8)))
+        v0, faces = surfaces.grid_mesh(g)
+    elif kind == "tube":
+        from tests.shapes import cylinder_grid
+
+        v0, faces = cylinder_grid(int(rng.integers(3, 10)), int(rng.integers(2, 8)),
+                                  rng.uniform(0.2, 1.0), rng.uniform(0.5, 3.0))
+    elif kind == "sphere":
+        g = core.sample_surface("sphere", int(rng.integers(3, 8)), int(rng.integers(3, 8)))
+        v0, faces = surfaces.grid_mesh(g)
+    else:
+        g = _sheet(rng, int(rng.integers(6, 20)), 1)
+        v0, faces = surfaces.grid_mesh(g)
+    if rng.random() < 0.5:  # triangles instead of quads
+        faces = np.r_[faces[:, [0, 1, 2]], faces[:, [0, 2, 3]]]
+    v0 = np.asarray(v0, dtype=np.float64)
+    v1 = _twist_bend(rng, v0, rng.uniform(0, 360)) if rng.random() < 0.5 else v0
+    v1 = _deform(rng, v1, rng.uniform(0.0, 0.5))
+    opts = _options(rng)
+    opts["anchor_index"] = int(rng.integers(v0.shape[0]))
+    faces = np.ascontiguousarray(faces, dtype=np.int64)
+
+    def run(keys, t):
+        return core.blend_mesh(keys[0], keys[1], faces, t, **opts)
+
+    return Case("mesh", seed, (v0, v1), run, extra=(faces,), info=dict(opts, kind=kind),
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+
+
+def grid_case(seed):
+    rng = np.random.default_rng(seed)
+    if rng.random() < 0.5:
+        m, n = int(rng.integers(1, 7)), int(rng.integers(1, 7))
+        g0 = _sheet(rng, m, n)
+        g1 = _deform(rng, g0.reshape(-1, 3), rng.uniform(0, 0.6)).reshape(g0.shape)
+        kinds = ("sheet", "sheet")
+    else:
+        m, n = int(rng.integers(2, 7)), int(rng.integers(2, 7))
+        kinds = tuple(str(k) for k in rng.choice(["sphere", "box", "cylinder", "cone",
+                                                  "ellipsoid", "torus"], 2))
+        g0, g1 = (core.sample_surface(k, m, n) for k in kinds)
+        g1 = (g1.reshape(-1, 3) @ random_rotation(rng).T).reshape(g1.shape)
+    opts = _options(rng)
+    opts.update(anchor_index=int(rng.integers(g0.shape[0] * g0.shape[1])),
+                seams=str(rng.choice(["auto", "weld", "open"])))
+
+    def run(keys, t):
+        return core.blend_grid(keys[0], keys[1], t, **opts)
+
+    return Case("grid", seed, (g0, g1), run, info=dict(opts, kinds=kinds),
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+
+
+def bezier_net_case(seed):
+    rng = np.random.default_rng(seed)
+    degree = int(rng.integers(1, 6))
+    pts = []
+    for i in range(degree + 1):
+        for j in range(degree + 1 - i):
+            pts.append([i / degree, j / degree, 0.0])
+    p0 = np.array(pts) * rng.uniform(0.5, 3)
+    p0[:, 2] = 0.3 * rng.normal(size=len(pts))
+    p0 += 0.03 * rng.normal(size=p0.shape)
+    p1 = _deform(rng, p0, rng.uniform(0, 0.6))
+    opts = _options(rng)
+    opts["anchor_index"] = int(rng.integers(len(pts)))
+
+    def run(keys, t):
+        return core.blend_bezier_net(keys[0], keys[1], degree, t, **opts)
+
+    return Case("bezier_net", seed, (p0, p1), run, info=dict(opts, degree=degree),
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+
+
+def _bezier(rng, k, cyclic):
+    from tests.shapes import g2_bezier_spline
+
+    poly = _loop(rng, k, 3) if cyclic else _walk(rng, k, 3, rng.uniform(0.1, 0.8))
+    if rng.random() < 0.5:  # G2 at every joint
+        r = rng.uniform(0.15, 0.4, k)
+        s = rng.uniform(0.6, 0.85, k)
+        return g2_bezier_spline(poly, r, s, cyclic)
+    co = poly
+    h = 0.3 * rng.normal(size=(k, 3))
+    if rng.random() < 0.5:  # aligned handles (G1)
+        return np.stack([co - h, co, co + h * rng.uniform(0.5, 2, (k, 1))], axis=1)
+    return np.stack([co - h, co, co + 0.3 * rng.normal(size=(k, 3))], axis=1)
+
+
+def bezier_spline_case(seed):
+    rng = np.random.default_rng(seed)
+    cyclic = bool(rng.random() < 0.4)
+    k = int(rng.integers(3 if cyclic else 2, 10))
+    s0 = _bezier(rng, k, cyclic)
+    s1 = _bezier(rng, k, cyclic) if rng.random() < 0.4 else \
+        _deform(rng, s0.reshape(-1, 3), rng.uniform(0, 0.6)).reshape(s0.shape)
+    opts = dict(cyclic=cyclic, method=str(rng.choice(["msi", "msi", "linear"])),
+                continuity=[None, "G1", "G2"][rng.integers(3)],
+                closure=bool(rng.random() < 0.7), blend=BLENDS[rng.integers(len(BLENDS))])
+
+    def run(keys, t):
+        return core.blend_bezier_spline(keys[0], keys[1], t, **opts)
+
+    return Case("bezier_spline", seed, (s0, s1), run, info=opts)
+
+
+def splines_case(seed):
+    rng = np.random.default_rng(seed)
+    kinds = [str(k) for k in rng.choice(["POLY", "NURBS", "BEZIER"], int(rng.integers(1, 3)))]
+    key0, key1, sizes = [], [], []
+    for kind in kinds:
+        cyclic = bool(rng.random() < 0.4)
+        k = int(rng.integers(3 if cyclic or kind == "NURBS" else 2, 9))
+        if kind == "BEZIER":
+            a = _bezier(rng, k, cyclic)
+            b = _deform(rng, a.reshape(-1, 3), rng.uniform(0, 0.6)).reshape(a.shape)
+        else:
+            a = _loop(rng, k, 3) if cyclic else _walk(rng, k, 3, 0.5)
+            b = _deform(rng, a, rng.uniform(0, 0.6))
+        key0.append((kind, cyclic, a))
+        key1.append((kind, cyclic, b))
+        sizes.append(a.size)
+    opts = dict(method=str(rng.choice(["msi", "msi", "linear"])), closure=bool(rng.random() < 0.7),
+                blend=BLENDS[rng.integers(len(BLENDS))],
+                continuity=[None, "G1", "G2"][rng.integers(3)])
+    offsets = np.cumsum([0] + sizes)
+
+    def splines(flat, spec):
+        out = []
+        for (kind, cyclic, a), lo in zip(spec, offsets):
+            pts = flat[lo // 3:(lo + a.size) // 3].reshape(a.shape)
+            w = np.linspace(0.5, 2.0, len(a)) if kind == "NURBS" else None
+            out.append(core.Spline(kind=kind, points=pts, cyclic=cyclic, weights=w))
+        return out
+
+    def run(keys, t):
+        frames, _ = core.blend_splines(splines(keys[0], key0), splines(keys[1], key1), t, **opts)
+        rows = [np.concatenate([s.points.reshape(-1, 3) for s in fr])
+                for fr in (frames if np.ndim(t) else [frames])]
+        return rows[0] if np.ndim(t) == 0 else np.stack(rows)
+
+    flat0 = np.concatenate([a.reshape(-1, 3) for _, _, a in key0])
+    flat1 = np.concatenate([a.reshape(-1, 3) for _, _, a in key1])
+    return Case("splines", seed, (flat0, flat1), run, info=dict(opts, kinds=kinds))
+
+
+GENERATORS = {
+    "polyline": polyline_case,
+    "mesh": mesh_case,
+    "grid": grid_case,
+    "bezier_net": bezier_net_case,
+    "bezier_spline": bezier_spline_case,
+    "splines": splines_case,
+}
+
+
+# --- checks -----------------------------------------------------------------------------------
+
+
+def _run(case, keys, t):
+    """The case's result at t as an array, or the MorphError it raised (other exceptions
+    propagate: they are bugs)."""
+    try:
+        return np.asarray(case.run(keys, t), dtype=np.float64)
+    except MorphError as err:
+        return err
+
+
+def check_case(case, *, rigid=True):
+    """Failures of one case, as a list of strings (empty: it passed). A valid case that
+    raises MorphError is reported as a failure too (valid keys must blend)."""
+    fails = []
+    keys = tuple(np.asarray(k, dtype=np.float64) for k in case.keys)
+    copies = [k.copy() for k in keys] + [np.array(e, copy=True) for e in case.extra]
+    size = size_of(*keys) or 1.0
+    times = np.array([0.0, 0.3, 0.5, 1.0])
+    out = _run(case, keys, times)
+    if isinstance(out, MorphError):
+        return [f"refused valid keys: {out}"]
+    if out.shape != (times.size,) + keys[0].shape:
+        fails.append(f"shape {out.shape}, expected {(times.size,) + keys[0].shape}")
+        return fails
+    if not np.isfinite(out).all():
+        fails.append("non-finite output")
+        return fails
+    one = _run(case, keys, 0.5)
+    if isinstance(one, MorphError) or one.shape != keys[0].shape:
+        fails.append(f"scalar t: {one if isinstance(one, MorphError) else one.shape}")
+    elif np.max(np.abs(one - out[2])) > KEY_REL * size:
+        fails.append("scalar t differs from the same t in an array")
+    if case.key_check:
+        for i, k in ((0, keys[0]), (3, keys[1])):
+            err = np.max(np.abs(out[i] - k)) / size
+            if err > KEY_REL:
+                fails.append(f"key at t={times[i]:g} off by {err:.2e} of the size")
+    for c, k in zip(copies, list(keys) + [np.asarray(e) for e in case.extra]):
+        if not np.array_equal(c, k):
+            fails.append("an input was modified")
+    if rigid:
+        rng = np.random.default_rng(case.seed + 7919)
+        rot = random_rotation(rng, case.dim)
+        shift = rng.normal(size=case.dim) * size
+        moved = tuple(k @ rot.T + shift for k in keys)
+        out_m = _run(case, moved, times[1:3])
+        if isinstance(out_m, MorphError):
+            fails.append(f"refused the keys after a rigid motion: {out_m}")
+        else:
+            err = np.max(np.abs(out_m - (out[1:3] @ rot.T + shift))) / size
+            if not err <= case.rigid_rel:
+                fails.append(f"not rigid-equivariant: {err:.2e} of the size")
+    return fails
+
+
+#: What a broken input's error must mention (any of these words, case-insensitive).
+BROKEN = {
+    "nan_key0": ("key 0", "source", "vertex", "point", "nan", "finite"),
+    "nan_key1": ("key 1", "target", "vertex", "point", "nan", "finite"),
+    "t_nan": ("t ", "t=", "time"),
+    "t_str": ("t ", "t=", "time"),
+    "t_2d": ("t ", "t=", "time", "shape"),
+    "short_key1": ("key", "shape", "count", "points", "differ", "vertices"),
+    "complex_key0": ("key 0", "complex", "real", "source"),
+}
+
+
+def broken_keys(case, what, rng):
+    """The case's keys and time with one thing broken (``BROKEN``)."""
+    keys = [np.array(k, dtype=np.float64, copy=True) for k in case.keys]
+    t = 0.5
+    if what in ("nan_key0", "nan_key1"):
+        k = keys[0 if what == "nan_key0" else 1]
+        k.reshape(-1)[rng.integers(k.size)] = rng.choice([np.nan, np.inf, -np.inf])
+    elif what == "t_nan":
+        t = np.nan
+    elif what == "t_str":
+        t = "abc"
+    elif what == "t_2d":
+        t = np.full((2, 2), 0.5)
+    elif what == "short_key1":
+        keys[1] = keys[1][:-1]
+    elif what == "complex_key0":
+        keys[0] = keys[0] + 1j
+    return tuple(keys), t
+
+
+def check_broken(case, what, rng):
+    """Failures (list of str) of one broken input: it must raise MorphError naming it."""
+    keys, t = broken_keys(case, what, rng)
+    try:
+        case.run(keys, t)
+    except MorphError as err:
+        msg = str(err).lower()
+        if not any(w in msg for w in BROKEN[what]):
+            return [f"{what}: MorphError does not name the argument: {err}"]
+        return []
+    except Exception as err:  # noqa: BLE001 - any other exception is the finding
+        return [f"{what}: {type(err).__name__}: {err}"]
+    return [f"{what}: accepted"]
+
+
+# --- quality_report ---------------------------------------------------------------------------
+
+QUALITY_FIGURES = ("edge_rms", "edge_max", "area_change", "volume_change", "flipped",
+                   "zero_edge_max")
+
+
+def check_quality(seed):
+    """Failures of ``quality_report`` on a fuzzed mesh (``mesh_case``'s keys, an in-between
+    off the straight line): finite figures, the same figures after a rigid motion of all
+    three shapes, inputs unchanged, and NaN keys or f named."""
+    case = mesh_case(seed)
+    rng = np.random.default_rng(seed + 104729)
+    v0, v1 = case.keys
+    faces = case.extra[0]
+    f = float(rng.uniform(0, 1))
+    size = size_of(v0, v1) or 1.0
+    pts = (1 - f) * v0 + f * v1 + 0.05 * size * rng.normal(size=v0.shape)
+    copies = [a.copy() for a in (pts, v0, v1, faces)]
+    fails = []
+    rep = core.quality_report(pts, v0, v1, faces, f)
+    for name in QUALITY_FIGURES:
+        value = rep[name]
+        if value is not None and not np.isfinite(value):
+            fails.append(f"quality {name} is not finite: {value}")
+    if any(not np.array_equal(c, a) for c, a in zip(copies, (pts, v0, v1, faces))):
+        fails.append("quality_report modified an input")
+    rot, shift = random_rotation(rng), rng.normal(size=3) * size
+    moved = core.quality_report(*(a @ rot.T + shift for a in (pts, v0, v1)), faces, f)
+    for name in QUALITY_FIGURES:
+        a, b = rep[name], moved[name]
+        if (a is None) != (b is None) or (a is not None and not np.isclose(a, b, rtol=1e-6,
+                                                                             atol=1e-9)):
+            fails.append(f"quality {name} changes under a rigid motion: {a} vs {b}")
+    for what, args, words in (
+            ("f = nan", (pts, v0, v1, faces, np.nan), ("f",)),
+            ("NaN in the in-between", (np.where(np.arange(pts.size).reshape(pts.shape) == 0,
+                                                np.nan, pts), v0, v1, faces, f),
+             ("point", "vertex", "finite", "nan")),
+            ("NaN in key 1", (pts, v0, np.where(np.arange(v1.size).reshape(v1.shape) == 1,
+                                                np.nan, v1), faces, f),
+             ("key", "vertex", "finite", "nan"))):
+        try:
+            core.quality_report(*args)
+        except MorphError as err:
+            if not any(w in str(err).lower() for w in words):
+                fails.append(f"quality, {what}: MorphError does not name it: {err}")
+        except Exception as err:  # noqa: BLE001 - any other exception is the finding
+            fails.append(f"quality, {what}: {type(err).__name__}: {err}")
+        else:
+            fails.append(f"quality, {what}: accepted")
+    return fails
+
+
+def run_all(n_cases, first_seed=0, engines=None, broken=True):
+    """{engine: {seed: failures}} over ``n_cases`` seeds per engine (the long run)."""
+    out = {}
+    for engine in engines or list(GENERATORS) + ["quality"]:
+        found = {}
+        for seed in range(first_seed, first_seed + n_cases):
+            if engine == "quality":
+                fails = check_quality(seed)
+            else:
+                case = GENERATORS[engine](seed)
+                fails = check_case(case)
+                if broken:
+                    rng = np.random.default_rng(seed)
+                    for what in broken_inputs(engine):
+                        fails += check_broken(case, what, rng)
+            if fails:
+                found[seed] = fails
+        out[engine] = found
+    return out
+
+
+def broken_inputs(engine):
+    """The ``BROKEN`` inputs that apply to an engine (the splines' keys are cut into
+    splines by the case itself, so a short key is the case's error, not the engine's)."""
+    return [w for w in BROKEN if not (engine == "splines" and w == "short_key1")]

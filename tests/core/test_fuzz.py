@@ -1,0 +1,67 @@
+"""Seeded fuzz of every engine: keys, shapes, finiteness, rigid motions, unchanged inputs,
+named errors (the checks are in ``fuzz_cases``).
+
+A fast subset runs with the core tier: ``FUZZ_CASES`` seeds per engine. A longer run:
+``INTRINSIC_MORPH_FUZZ_CASES=2000 pytest tests/core/test_fuzz.py`` (and
+``INTRINSIC_MORPH_FUZZ_SEED`` for another range), or ``scripts/fuzz_core.py``, which prints
+a table of what failed per engine and seed.
+"""
+
+import os
+
+import numpy as np
+import pytest
+
+from tests.core import fuzz_cases as fc
+
+FUZZ_CASES = int(os.environ.get("INTRINSIC_MORPH_FUZZ_CASES", "25"))
+FIRST_SEED = int(os.environ.get("INTRINSIC_MORPH_FUZZ_SEED", "0"))
+SEEDS = range(FIRST_SEED, FIRST_SEED + FUZZ_CASES)
+
+
+@pytest.mark.parametrize("engine", sorted(fc.GENERATORS))
+@pytest.mark.parametrize("seed", SEEDS)
+def test_valid_case(engine, seed):
+    case = fc.GENERATORS[engine](seed)
+    fails = fc.check_case(case)
+    assert not fails, f"{engine} seed {seed} {case.info}: {fails}"
+
+
+@pytest.mark.parametrize("engine", sorted(fc.GENERATORS))
+def test_broken_inputs_are_named(engine):
+    fails = []
+    for seed in SEEDS:
+        case = fc.GENERATORS[engine](seed)
+        rng = np.random.default_rng(seed)
+        for what in fc.broken_inputs(engine):
+            fails += [f"seed {seed}: {f}" for f in fc.check_broken(case, what, rng)]
+    assert not fails, fails[:10]
+
+
+@pytest.mark.parametrize("seed", SEEDS)
+def test_quality_report(seed):
+    fails = fc.check_quality(seed)
+    assert not fails, fails
+
+
+def test_the_checks_catch_a_broken_engine():
+    """The harness itself: an engine that returns the straight line turned by a fixed world
+    rotation (not rigid-equivariant), drops key 1 at t = 1, and modifies its input must fail
+    all three checks."""
+    case = fc.GENERATORS["mesh"](3)
+    turn = fc.random_rotation(np.random.default_rng(0))
+
+    def bad(keys, t):
+        t = np.asarray(t, dtype=float)
+        w = np.minimum(t, 0.9)[..., None, None]
+        keys[0][0, 0] += 0.0  # touch, no change
+        out = ((1 - w) * keys[0] + w * keys[1]) @ turn.T
+        keys[1][0] *= 1.0 + 1e-3  # changes the caller's array
+        return out
+
+    case.run = bad
+    case.key_check = True
+    fails = " ".join(fc.check_case(case))
+    assert "key at t=0 " in fails and "key at t=1 " in fails
+    assert "modified" in fails
+    assert "rigid" in fails

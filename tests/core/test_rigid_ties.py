@@ -1,0 +1,106 @@
+"""Results that rounding must not decide: equal-quality ties in the marching plan, pole
+rows of grids, directions along a frame's Z axis or between coincident vertices, straight
+3-D keys. Each in-between must move with a rigid motion of both keys."""
+
+import numpy as np
+import pytest
+
+from addon import core
+from addon.core import marching, surfaces
+from tests.core.fuzz_cases import random_rotation, size_of
+
+
+def _motions(count, seed=0):
+    rng = np.random.default_rng(seed)
+    return [(random_rotation(rng), rng.normal(size=3) * 3.0) for _ in range(count)]
+
+
+def _twisted_grid(k, degrees):
+    u, v = np.meshgrid(np.arange(k + 1.0), np.arange(k + 1.0), indexing="ij")
+    g0 = np.stack([u, v, np.zeros_like(u)], axis=-1)
+    a = np.radians(degrees) * u / k  # turned about the centre line along u: symmetric,
+    c = k / 2.0  # so mirror-image triangles tie in quality
+    g1 = np.stack([u, (v - c) * np.cos(a) + c, (v - c) * np.sin(a)], axis=-1)
+    return g0, g1
+
+
+def test_regular_grid_has_one_plan_under_rigid_motions():
+    g0, g1 = _twisted_grid(3, 90.0)
+    v0, v1 = g0.reshape(-1, 3), g1.reshape(-1, 3)
+    tris = surfaces.grid_faces(4, 4)  # quads (fan triangles)
+    plans, worst = set(), 0.0
+    ref = core.blend_mesh(v0, v1, tris, 0.5, closure=False)
+    for rot, shift in _motions(20):
+        b = core.MeshBlender(v0 @ rot.T + shift, v1 @ rot.T + shift, tris, closure=False)
+        plans.add(b.plan.parents.tobytes() + b.plan.roots.tobytes())
+        worst = max(worst, np.abs(b.at(0.5) - (ref @ rot.T + shift)).max())
+    assert len(plans) == 1
+    assert worst < 1e-9 * size_of(v0, v1)
+
+
+def test_equal_qualities_tie_exactly():
+    q = marching.triangle_quality(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0.0]]),
+                                  np.array([[0, 1, 2]]))
+    noisy = q * (1 + np.array([-3e-16, 0.0, 2e-16]))
+    tied = marching._topological_ties(noisy)
+    assert tied[0] == tied[1] == tied[2]
+    assert abs(tied[0] - q[0]) <= marching.QUALITY_STEP
+    assert marching._topological_ties(np.array([0.0, 1e-17]))[1] == 0.0
+
+
+@pytest.mark.parametrize("kinds", [("sphere", "box"), ("sphere", "cone"), ("ellipsoid", "cylinder")])
+def test_grid_with_a_pole_row_moves_rigidly(kinds):
+    g0, g1 = (core.sample_surface(k, 6, 5) for k in kinds)
+    assert np.ptp(g0[:, 0], axis=0).max() < 1e-12  # the first column is one point (a pole)
+    size = size_of(g0, g1)
+    ref = core.blend_grid(g0, g1, 0.4, closure=False, seams="open")
+    for rot, shift in _motions(6, seed=1):
+        out = core.blend_grid(g0 @ rot.T + shift, g1 @ rot.T + shift, 0.4, closure=False,
+                              seams="open")
+        assert np.abs(out - (ref @ rot.T + shift)).max() < 1e-9 * size
+    for key, t in ((g0, 0.0), (g1, 1.0)):
+        assert np.abs(core.blend_grid(g0, g1, t, closure=False, seams="open") - key).max() \
+            < 1e-9 * size
+
+
+def test_share_polar_angles_takes_the_defined_key():
+    s0 = np.array([[1.0, 2.5, np.pi / 2], [1e-20, 1.0, 0.3], [1.0, 0.1, 0.2]])
+    s1 = np.array([[1.0, -0.7, 0.4], [2.0, -1.2, -0.6], [1.0, 0.4, np.pi / 2]])
+    a, b = marching.share_polar_angles(s0, s1, floor0=1e-12, floor1=1e-12)
+    assert a[0, 1] == -0.7 and a[0, 2] == s0[0, 2]  # along Z: theta from key 1
+    assert a[1, 1] == -1.2 and a[1, 2] == -0.6  # coincident: both angles from key 1
+    assert b[2, 1] == 0.1  # key 1 along Z: theta from key 0
+    np.testing.assert_array_equal(a[:, 0], s0[:, 0])
+    for k, s in ((a, s0), (b, s1)):  # the points themselves do not move (beyond the floor)
+        np.testing.assert_allclose(surfaces_points(k), surfaces_points(s), atol=1e-12)
+
+
+def surfaces_points(s):
+    from addon.core import frames
+
+    return frames.from_spherical(s[:, 0], s[:, 1], s[:, 2])
+
+
+def test_mesh_with_coincident_vertices_moves_rigidly():
+    g = core.sample_surface("sphere", 5, 6)  # poles and a seam: coincident vertices
+    v0, faces = surfaces.grid_mesh(g)
+    a = np.radians(200.0) * (v0[:, 2] - v0[:, 2].min()) / np.ptp(v0[:, 2])
+    v1 = np.c_[np.cos(a) * v0[:, 0] - np.sin(a) * v0[:, 1],
+               np.sin(a) * v0[:, 0] + np.cos(a) * v0[:, 1], 1.5 * v0[:, 2]]
+    ref = core.blend_mesh(v0, v1, faces, 0.3, closure=False)
+    for rot, shift in _motions(6, seed=2):
+        out = core.blend_mesh(v0 @ rot.T + shift, v1 @ rot.T + shift, faces, 0.3,
+                              closure=False)
+        assert np.abs(out - (ref @ rot.T + shift)).max() < 1e-9 * size_of(v0, v1)
+
+
+def test_straight_keys_off_one_plane_turn_in_their_common_normal():
+    p0 = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    p1 = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 1.0], [0.0, 2.0, 1.0]])  # another plane
+    mid = core.blend_polyline(p0, p1, 0.5)
+    d = mid[-1] - mid[0]
+    np.testing.assert_allclose(d / np.linalg.norm(d), [np.sqrt(0.5), np.sqrt(0.5), 0.0],
+                               atol=1e-12)
+    for rot, shift in _motions(5, seed=3):
+        out = core.blend_polyline(p0 @ rot.T + shift, p1 @ rot.T + shift, 0.5)
+        np.testing.assert_allclose(out, mid @ rot.T + shift, atol=1e-12)
