@@ -54,3 +54,28 @@ def quads_to_triangles(quads):
     """Each quad (a, b, c, d) as triangles (a, b, c), then all (a, c, d): (2 Q, 3)."""
     quads = np.asarray(quads)
     return np.r_[quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]]
+
+
+def icosphere(level):
+    """The unit icosphere: an icosahedron whose triangles are split in four ``level`` times,
+    new vertices pushed onto the sphere. Returns (verts (V, 3), tris (T, 3)), outward
+    normals; level 4: 2562 vertices."""
+    g = (1.0 + 5.0 ** 0.5) / 2.0
+    v = np.array([[-1, g, 0], [1, g, 0], [-1, -g, 0], [1, -g, 0], [0, -1, g], [0, 1, g],
+                  [0, -1, -g], [0, 1, -g], [g, 0, -1], [g, 0, 1], [-g, 0, -1], [-g, 0, 1]],
+                 dtype=np.float64)
+    f = np.array([[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9],
+                  [5, 11, 4], [11, 10, 2], [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2],
+                  [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11], [6, 2, 10],
+                  [8, 6, 7], [9, 8, 1]])
+    v /= np.linalg.norm(v, axis=1)[:, None]
+    for _ in range(level):
+        edges = np.sort(np.r_[f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1)
+        uniq, inv = np.unique(edges, axis=0, return_inverse=True)
+        inv = inv.reshape(-1) + len(v)
+        mid = v[uniq[:, 0]] + v[uniq[:, 1]]
+        v = np.r_[v, mid / np.linalg.norm(mid, axis=1)[:, None]]
+        a, b, c = inv.reshape(3, -1)  # midpoints of edges (0, 1), (1, 2), (2, 0)
+        f = np.r_[np.c_[f[:, 0], a, c], np.c_[a, f[:, 1], b], np.c_[c, b, f[:, 2]],
+                  np.c_[a, b, c]]
+    return v, f

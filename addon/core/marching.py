@@ -31,11 +31,20 @@ Traversal rule (the same for both keys, documented because it must be):
   frame, their relative rotation by slerp). Vertices in no triangle are loose: placed by
   spherical coordinates in the main root frame.
 
-Degenerate frames (collinear A, B, C in a key or an in-between, or a zero-length edge): the
-frame of C's own triangle is used instead (or, if that is degenerate too, the first defined
-one up the chain; a root's frame at the top: the chapter's T_i := T_{i-1}), turned onto the
-new X axis where C != B. Encoding and decoding apply the same rule, so no NaN appears
-and the keys are reproduced.
+Degenerate frames (collinear A, B, C in a key, or a zero-length edge): the frame of C's own
+triangle is used instead (or, if that is degenerate too, the first defined one up the
+chain; a root's frame at the top: the chapter's T_i := T_{i-1}), turned onto the new X axis
+where C != B.
+
+Decoding is a chain of relative rigid transforms. Besides D's spherical coordinates, the
+intrinsic set keeps each placing frame relative to the frame that placed C (``turn``, a
+quaternion; interpolated by slerp). Decoding composes these turns from the roots down and
+never rebuilds a frame from decoded positions: rounding then adds up along a chain instead
+of being multiplied by every level (frames built on decoded corners turn by the corners'
+errors over the edge lengths, and the next level multiplies that again: a tube twisted by
+720 degrees came back from its own code off by its size). In a key the composed frames are
+the key's own, so keys come back to rounding; in an in-between each frame turns between
+the two keys' frames, so degenerate in-between triangles need no rule of their own.
 """
 
 from dataclasses import dataclass
@@ -132,6 +141,7 @@ class MeshIntrinsics:
     root_offset: np.ndarray  # (K, 3) rho, theta, phi of each root r0 in the main root frame
     root_rotation: np.ndarray  # (K, 4) quaternion of each root frame in the main root frame
     loose: np.ndarray  # (J, 3) rho, theta, phi in the main root frame
+    turn: np.ndarray  # (M, 4) quaternion of each placing frame in the frame that placed C
 
 
 # --- small shared helpers ---------------------------------------------------------------------
@@ -753,9 +763,10 @@ def _placing_frames(plan, p, root_rot, rows, rot, valid, maps=None, floor=0.0):
 
 def _local_block(x, y, z, ia, ib, ic, iw):
     """Local coordinates of vertices ``iw`` in the frames <ia, ib, ic> of the coordinate rows
-    x, y, z: (lx, ly, lz, rho, shaped, shortest), where ``shaped`` says the frame's edges are
-    not collinear and ``shortest`` is the smaller squared frame edge (for the length floor,
-    which needs every rho first; see ``_local_spherical``)."""
+    x, y, z: (lx, ly, lz, rho, shaped, shortest, quat), where ``shaped`` says the frame's
+    edges are not collinear, ``shortest`` is the smaller squared frame edge (for the length
+    floor, which needs every rho first; see ``_local_spherical``) and ``quat`` (k, 4) the
+    frames as quaternions."""
     ax, ay, az = x[ia], y[ia], z[ia]  # 1-D gathers by intp indices (see ``_bfs``)
     bx, by, bz = x[ib], y[ib], z[ib]
     cx, cy, cz = x[ic], y[ic], z[ic]
@@ -773,14 +784,48 @@ def _local_block(x, y, z, ia, ib, ic, iw):
     iv = 1.0 / np.sqrt(np.where(shaped, v2, 1.0))
     iz = 1.0 / np.sqrt(np.where(shaped, z2, 1.0))
     # Y = Z x X = (z x e2) / (|z| |e2|)
-    yx, yy, yz = zy * vz - zz * vy, zz * vx - zx * vz, zx * vy - zy * vx
-    return ((vx * dx + vy * dy + vz * dz) * iv, (yx * dx + yy * dy + yz * dz) * (iv * iz),
-            (zx * dx + zy * dy + zz * dz) * iz, np.sqrt(dx * dx + dy * dy + dz * dz), shaped,
-            np.minimum(u2, v2))
+    iy = iv * iz
+    yx, yy, yz = (zy * vz - zz * vy) * iy, (zz * vx - zx * vz) * iy, (zx * vy - zy * vx) * iy
+    vx, vy, vz, zx, zy, zz = vx * iv, vy * iv, vz * iv, zx * iz, zy * iz, zz * iz
+    return ((vx * dx + vy * dy + vz * dz), (yx * dx + yy * dy + yz * dz),
+            (zx * dx + zy * dy + zz * dz), np.sqrt(dx * dx + dy * dy + dz * dz), shaped,
+            np.minimum(u2, v2), _quat_of_axes(vx, vy, vz, yx, yy, yz, zx, zy, zz))
+
+
+def _quat_of_axes(xx, xy, xz, yx, yy, yz, zx, zy, zz):
+    """Unit quaternions (k, 4) of the frames with columns X = (xx, xy, xz), Y, Z: the rule
+    of ``frames.quat_from_matrix`` (Shepperd's largest pivot) on coordinate rows."""
+    # matrix m[i, j] = axis j's component i: m00 = xx, m01 = yx, m02 = zx, m10 = xy, ...
+    tr = xx + yy + zz
+    piv = np.argmax(np.stack([tr, xx, yy, zz]), axis=0)
+    out = np.empty((tr.size, 4))
+    w = piv == 0
+    x = piv == 1
+    y = piv == 2
+    z = piv == 3
+    if w.any():
+        r = np.sqrt(1.0 + tr[w]) * 2.0
+        out[w] = np.stack([0.25 * r, (yz[w] - zy[w]) / r, (zx[w] - xz[w]) / r,
+                           (xy[w] - yx[w]) / r], axis=1)
+    if x.any():
+        r = np.sqrt(1.0 + xx[x] - yy[x] - zz[x]) * 2.0
+        out[x] = np.stack([(yz[x] - zy[x]) / r, 0.25 * r, (yx[x] + xy[x]) / r,
+                           (zx[x] + xz[x]) / r], axis=1)
+    if y.any():
+        r = np.sqrt(1.0 + yy[y] - xx[y] - zz[y]) * 2.0
+        out[y] = np.stack([(zx[y] - xz[y]) / r, (yx[y] + xy[y]) / r, 0.25 * r,
+                           (zy[y] + yz[y]) / r], axis=1)
+    if z.any():
+        r = np.sqrt(1.0 + zz[z] - xx[z] - yy[z]) * 2.0
+        out[z] = np.stack([(xy[z] - yx[z]) / r, (zx[z] + xz[z]) / r, (zy[z] + yz[z]) / r,
+                           0.25 * r], axis=1)
+    out /= np.linalg.norm(out, axis=1)[:, None]
+    return out
 
 
 def _local_spherical(plan, p, rf, root_shape):
-    """Spherical coordinates (M, 3) of each marched vertex in its frame <A, B, C>.
+    """Spherical coordinates (M, 3) of each marched vertex in its frame <A, B, C>, and
+    those frames as quaternions (M, 4).
 
     The frame of ``frames.frame_from_points`` (X = unit(C - B), Z = unit(e1 x e2), the same
     degeneracy test), written out on coordinate rows because it runs on every vertex, in
@@ -793,9 +838,10 @@ def _local_spherical(plan, p, rf, root_shape):
     m = plan.order.size
     lx, ly, lz, rho, shortest = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     ok = np.empty(m, dtype=bool)
+    quat = np.empty((m, 4))
     for k in range(0, m, ENCODE_BLOCK):
         blk = slice(k, k + ENCODE_BLOCK)
-        lx[blk], ly[blk], lz[blk], rho[blk], ok[blk], shortest[blk] = _local_block(
+        lx[blk], ly[blk], lz[blk], rho[blk], ok[blk], shortest[blk], quat[blk] = _local_block(
             x, y, z, pa[blk], pb[blk], pc[blk], plan.order[blk])
     floor = _length_floor(rho, root_shape)
     ok &= shortest > floor * floor
@@ -804,13 +850,29 @@ def _local_spherical(plan, p, rf, root_shape):
         pts = [p[plan.parents[bad, k]] for k in range(3)]
         rot, _ = frames.frame_from_points(*pts)
         rot = _placing_frames(plan, p, rf, bad, rot, np.zeros(bad.size, bool), floor=floor)
+        quat[bad] = frames.quat_from_matrix(rot)
         lx[bad], ly[bad], lz[bad] = np.einsum("nji,nj->ni", rot, p[plan.order[bad]] - pts[2]).T
     out = np.empty((m, 3))
     out[:, 0] = rho  # |D - C|: the frame is orthonormal
     theta = np.arctan2(ly, lx)
     out[:, 1] = np.where(theta == -np.pi, np.pi, theta)  # as frames.to_spherical
     out[:, 2] = np.arctan2(lz, np.hypot(lx, ly))
-    return out
+    return out, quat
+
+
+def _frame_turns(plan, rf, quat):
+    """(M, 4) quaternions: each placing frame (``quat``) relative to the frame that placed
+    its C (the root frame for a root's vertex): the chain of relative rigid transforms
+    ``decode`` composes."""
+    pos, root_of = _position_maps(plan)
+    c = plan.parents[:, 2]
+    r = root_of[c]
+    at_root = r >= 0
+    base = quat[np.where(at_root, 0, pos[c])]
+    base[at_root] = frames.quat_from_matrix(rf)[r[at_root]]
+    turn = frames.quat_mul(frames.quat_conj(base), quat)
+    turn /= np.linalg.norm(turn, axis=1)[:, None]  # unit to rounding: no drift down chains
+    return turn
 
 
 def encode(plan, p):
@@ -822,7 +884,9 @@ def encode(plan, p):
     e1, e2 = r1 - r0, r2 - r0
     gamma = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.sum(e1 * e2, axis=1))
     root_shape = np.stack([np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1), gamma], 1)
-    local = _local_spherical(plan, p, rf, root_shape)
+    local, quat = _local_spherical(plan, p, rf, root_shape)
+    turn = _frame_turns(plan, rf, quat)
+    del quat
     main_rot, main_org = rf[0], r0[0]
     root_offset = (r0 - main_org) @ main_rot
     root_rotation = frames.quat_from_matrix(np.einsum("ji,kjl->kil", main_rot, rf))
@@ -831,7 +895,7 @@ def encode(plan, p):
     def sph(v):
         return np.stack(frames.to_spherical(v), axis=1).reshape(-1, 3)
 
-    return MeshIntrinsics(local, root_shape, sph(root_offset), root_rotation, sph(loose))
+    return MeshIntrinsics(local, root_shape, sph(root_offset), root_rotation, sph(loose), turn)
 
 
 def share_polar_codes(i0, i1):
@@ -854,6 +918,7 @@ def interpolate(i0, i1, f):
         lerp_spherical(i0.root_offset, i1.root_offset, f),
         frames.quat_slerp(i0.root_rotation, i1.root_rotation, f),
         lerp_spherical(i0.loose, i1.loose, f),
+        frames.quat_slerp(i0.turn, i1.turn, f),
     )
 
 
@@ -865,6 +930,13 @@ class Interpolator:
         self.i0, self.i1 = i0, i1
         self.d_local = i1.local - i0.local
         self.d_local[:, 1] = shortest_angle(i0.local[:, 1], i1.local[:, 1])
+        # the turns' slerp as q0 * (cos(f a / 2), sin(f a / 2) u), with q0^-1 q1 the turn
+        # by a about u (the shorter way): one product per call
+        rel = frames.quat_mul(frames.quat_conj(i0.turn), i1.turn)
+        rel[rel[:, 0] < 0.0] *= -1.0
+        vec = np.linalg.norm(rel[:, 1:], axis=1)
+        self.half_angle = np.arctan2(vec, rel[:, 0])
+        self.axis = rel[:, 1:] / np.where(vec > 0.0, vec, 1.0)[:, None]
 
     def at(self, f):
         """Intrinsic set at blend value f (a scalar); equal to ``interpolate(i0, i1, f)``."""
@@ -875,7 +947,17 @@ class Interpolator:
             lerp_spherical(i0.root_offset, i1.root_offset, f),
             frames.quat_slerp(i0.root_rotation, i1.root_rotation, f),
             lerp_spherical(i0.loose, i1.loose, f),
+            self._turn(f),
         )
+
+    def _turn(self, f):
+        if f == 0.0:
+            return self.i0.turn
+        a = f * self.half_angle
+        step = np.empty((a.size, 4))
+        step[:, 0] = np.cos(a)
+        step[:, 1:] = self.axis * np.sin(a)[:, None]
+        return frames.quat_mul(self.i0.turn, step)
 
 
 # --- decoding ---------------------------------------------------------------------------------
@@ -885,16 +967,18 @@ def decode(plan, intr, workspace=None):
     """Positions (n, 3) from an intrinsic set, in the main root frame (main r0 at the
     origin, its frame the world axes).
 
-    One vectorized step per level, on coordinate arrays x, y, z kept apart (1-D gathers and
-    arithmetic are the cheapest numpy calls, and this loop is the per-in-between hot spot).
-    The frame is written out rather than taken from ``frames.frame_from_points``:
-    X = unit(C - B), Z = unit(e1 x e2) with e1 = B - A, e2 = C - B, Y = Z x X; the degeneracy
-    test is the same (|e1 x e2| <= COLLINEAR_SIN |e1| |e2|) and a level with a degenerate
-    frame goes through the encoder's rule. ``workspace`` (a dict the caller keeps) caches
-    per-plan arrays between calls.
+    A chain of relative rigid transforms: the frame placing a vertex D is the frame that
+    placed its C turned by D's ``turn`` (the roots' frames at the top), and D = C + frame
+    (rho, theta, phi). No frame is rebuilt from decoded positions, so rounding adds up
+    along the chain instead of being multiplied at every level (a frame built on its
+    triangle's decoded corners turns by their errors over its edge lengths, which the next
+    level multiplies again: a 720-degree twisted tube's key came back off by its size).
+    One vectorized step per level; ``workspace`` (a dict the caller keeps) caches per-plan
+    arrays between calls.
     """
     n = plan.n_vertices
-    p = np.zeros((3, n))  # rows x, y, z
+    p = np.zeros((3, n))  # rows x, y, z (1-D gathers and arithmetic: the cheapest calls)
+    quat = np.zeros((4, n))  # the frame that placed each vertex (roots: their root frame)
     roots = plan.roots
     rrot = frames.matrix_from_quat(intr.root_rotation)
     org = frames.from_spherical(*intr.root_offset.T)
@@ -903,51 +987,37 @@ def decode(plan, intr, workspace=None):
     p[:, roots[:, 1]] = (org + rrot[:, :, 0] * a1[:, None]).T
     p[:, roots[:, 2]] = (org + rrot[:, :, 0] * (a2 * np.cos(gamma))[:, None]
                          + rrot[:, :, 1] * (a2 * np.sin(gamma))[:, None]).T
+    for k in range(3):
+        quat[:, roots[:, k]] = frames.unit(intr.root_rotation).T
     if plan.loose.size:
         p[:, plan.loose] = frames.from_spherical(*intr.loose.T).T
     rho, theta, phi = intr.local[:, 0], intr.local[:, 1], intr.local[:, 2]
     rc = rho * np.cos(phi)  # the local vector of frames.from_spherical, as three rows
     lx, ly, lz = rc * np.cos(theta), rc * np.sin(theta), rho * np.sin(phi)
+    tw, tx, ty, tz = np.ascontiguousarray(intr.turn.T)
     ws = {} if workspace is None else workspace
-    if "parents" not in ws:
-        ws["parents"] = tuple(np.ascontiguousarray(plan.parents[:, k]) for k in range(3))
-    pa, pb, pc = ws["parents"]
+    if "c" not in ws:
+        ws["c"] = np.ascontiguousarray(plan.parents[:, 2])
+    pc = ws["c"]
     order, starts = plan.order, plan.level_starts
-    tol2 = tolerances.COLLINEAR_SIN ** 2
-    floor = _length_floor(np.abs(rho), intr.root_shape)
-    floor2 = floor * floor
     X, Y, Z = p
+    QW, QX, QY, QZ = quat
     for level in range(plan.n_levels):
         s, e = starts[level], starts[level + 1]
-        ia, ib, ic = pa[s:e], pb[s:e], pc[s:e]
-        bx, by, bz = X[ib], Y[ib], Z[ib]
-        cx, cy, cz = X[ic], Y[ic], Z[ic]
-        ux, uy, uz = bx - X[ia], by - Y[ia], bz - Z[ia]  # e1 = B - A
-        vx, vy, vz = cx - bx, cy - by, cz - bz  # e2 = C - B
-        zx, zy, zz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
-        v2 = vx * vx + vy * vy + vz * vz
-        z2 = zx * zx + zy * zy + zz * zz
-        u2 = ux * ux + uy * uy + uz * uz
-        ok = (z2 > tol2 * u2 * v2) & (u2 > floor2) & (v2 > floor2)
-        w = order[s:e]
-        if ok.all():
-            iv = 1.0 / np.sqrt(v2)
-            iz = 1.0 / np.sqrt(z2)
-            ca, cb, cc = lx[s:e] * iv, ly[s:e] * (iv * iz), lz[s:e] * iz
-            # D = C + X lx + Y ly + Z lz with Y = (z x e2) / (|z| |e2|)
-            X[w] = cx + vx * ca + (zy * vz - zz * vy) * cb + zx * cc
-            Y[w] = cy + vy * ca + (zz * vx - zx * vz) * cb + zy * cc
-            Z[w] = cz + vz * ca + (zx * vy - zy * vx) * cb + zz * cc
-        else:
-            pt = p.T
-            A, B, C = pt[ia], pt[ib], pt[ic]
-            rows = np.arange(s, e)
-            rot, _ = frames.frame_from_points(A, B, C)
-            bad = np.flatnonzero(~ok)
-            if "maps" not in ws:
-                ws["maps"] = _position_maps(plan)
-            rot[bad] = _placing_frames(plan, pt, rrot, rows[bad], rot[bad],
-                                       np.zeros(bad.size, bool), ws["maps"], floor)
-            local = np.stack([lx[s:e], ly[s:e], lz[s:e]], axis=1)
-            p[:, w] = (C + np.einsum("kij,kj->ki", rot, local)).T
+        c, w = pc[s:e], order[s:e]
+        aw, ax, ay, az = QW[c], QX[c], QY[c], QZ[c]
+        bw, bx, by, bz = tw[s:e], tx[s:e], ty[s:e], tz[s:e]
+        qw = aw * bw - ax * bx - ay * by - az * bz  # q = (C's frame) * (D's turn)
+        qx = aw * bx + ax * bw + ay * bz - az * by
+        qy = aw * by - ax * bz + ay * bw + az * bx
+        qz = aw * bz + ax * by - ay * bx + az * bw
+        QW[w], QX[w], QY[w], QZ[w] = qw, qx, qy, qz
+        # D = C + q l q*, as l + 2 w (u x l) + 2 u x (u x l) with u = (qx, qy, qz)
+        vx, vy, vz = lx[s:e], ly[s:e], lz[s:e]
+        cx = qy * vz - qz * vy
+        cy = qz * vx - qx * vz
+        cz = qx * vy - qy * vx
+        X[w] = X[c] + vx + 2.0 * (qw * cx + qy * cz - qz * cy)
+        Y[w] = Y[c] + vy + 2.0 * (qw * cy + qz * cx - qx * cz)
+        Z[w] = Z[c] + vz + 2.0 * (qw * cz + qx * cy - qy * cx)
     return p.T.copy()
