@@ -1,0 +1,306 @@
+"""Polylines through K >= 2 keys: :func:`blend_polyline_keys` and :class:`PolylineKeysBlender`.
+
+Each key is encoded once (``polygon.encode_polyline``: edge lengths rho, turning angles
+theta, 3-D latitudes phi) in one gauge for the whole sequence, the codes are combined with
+the weights of ``keyframes.KeyTimeline`` for time t, and the result is decoded (and closed,
+for closed polygons) as by the two-key engine.
+
+One gauge along the sequence (3-D, transport frames): a code depends on the start normal Z0
+of its chain; each key's Z0 is turned about X0 to best match the previous (non-straight)
+key's turn vectors, the two-key rule of ``polygon._encode_pair`` applied along the
+sequence, so consecutive codes are as close as their shapes allow and the pair rule of two
+keys is reproduced exactly. Keys in one common plane all take its normal. A step that is
+degenerate in a key but not in its neighbour gets the twist the in-between approaches
+towards the next key (towards the previous one for the last key); a straight key (no turn
+at all) turns like its nearest non-straight neighbour. Angles theta are unwrapped along the
+sequence (each within pi of the previous key's: the shorter way between consecutive keys).
+
+Placement (``anchor``): "interpolate" puts the anchor point on the weighted combination of
+the keys' anchor points and turns the anchor frame by ``keyframes.blend_rotations`` (C1 for
+"smooth"; the slerp of the segment's keys for "linear"); "source" and "target" keep the
+first and the last key's anchor; "fit" fits each in-between onto the same weighted
+combination of the keys' points. ``interpolation="linear"`` blends each segment exactly as
+``polygon.PolylineBlender`` blends its two keys (in the sequence's gauge), so two keys give
+``blend_polyline`` to the last bit.
+"""
+
+import numpy as np
+
+from . import anchor as anc
+from . import frames as fr
+from . import keyframes as kf
+from . import polygon as pg
+from .bezier import _plane_of, _scatter
+from .errors import MorphError
+
+
+def _encode_sequence(keys, closed, anchor_index, frame, start):
+    """Codes of all keys in one gauge (see the module docstring); two keys give exactly
+    ``polygon._encode_pair``'s codes."""
+    enc = dict(closed=closed, anchor_index=anchor_index, frame=frame, start=start)
+    names = [f"key {k}" for k in range(len(keys))]
+    codes = [pg.encode_polyline(p, name=nm, **enc) for p, nm in zip(keys, names)]
+    if codes[0].dim == 2:
+        return codes
+    count = len(keys)
+    z0s = [None] * count
+    plane = (_plane_of(*_scatter(tuple(keys)), lambda: np.concatenate(keys))
+             if frame == "transport" else None)
+    if plane is not None:
+        normal = np.cross(plane[1][0], plane[1][1])
+        z0s = [normal] * count
+        codes = [pg.encode_polyline(p, z0=normal, name=nm, **enc) for p, nm in zip(keys, names)]
+    elif frame == "transport":
+        ref = None  # the last non-straight key, already in the sequence's gauge
+        for k in range(count):  # loop over keys
+            c = codes[k]
+            if c.free:
+                continue
+            if ref is not None:
+                s1 = pg._step_rows(c)
+                _, a_y, a_z = s1
+                _, b_y, b_z = pg._step_rows(ref)
+                cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
+                dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
+                if abs(cross) + abs(dot) > 0.0:
+                    psi = -np.arctan2(cross, dot)
+                    y0, z0 = c.start_frame[:, 1], c.start_frame[:, 2]
+                    z0s[k] = np.cos(psi) * z0 - np.sin(psi) * y0
+                    turned = pg._turn_transport_code(c, psi, s1)
+                    codes[k] = turned if turned is not None else pg.encode_polyline(
+                        keys[k], z0=z0s[k], name=names[k], **enc)
+            ref = codes[k]
+    # twists at steps degenerate in one key of a consecutive pair: towards the next key
+    # where that pair asks for one, else towards the previous key
+    twists = [np.zeros(len(c.degenerate)) for c in codes]
+    if any(c.degenerate.any() for c in codes):
+        pairs = [(k, k + 1) for k in range(count - 1)]
+        for a, b in pairs:  # loop over keys
+            ca, cb = codes[a], codes[b]
+            if not (ca.degenerate.any() or cb.degenerate.any()):
+                continue
+            ta, tb = pg._pair_twists(ca, cb, frame)
+            twists[a] = np.where(ta != 0.0, ta, twists[a])
+            twists[b] = tb
+    for k in range(count):
+        if twists[k].any():
+            codes[k] = pg.encode_polyline(keys[k], twist=twists[k], z0=z0s[k],
+                                          name=names[k], **enc)
+    if plane is not None:
+        return codes
+    solid = [k for k in range(count) if not codes[k].free]
+    if solid:
+        for k in range(count):
+            if codes[k].free:
+                near = min(solid, key=lambda j: (abs(j - k), j < k))
+                hint = pg._start_hint(codes[k], codes[near].anchor_frame[:, 2])
+                codes[k] = pg.encode_polyline(keys[k], twist=twists[k], z0_hint=hint,
+                                              name=names[k], **enc)
+    return codes
+
+
+def _closed_start(keys, frame):
+    """The chain start of closed keys: ``polygon.closed_chain_start`` for two keys; for
+    more, among the starts it picks for the consecutive pairs, the one whose worst pair
+    leaves the smallest open gap at the middle of its segment."""
+    if len(keys) == 2:
+        return pg.closed_chain_start(keys[0], keys[1], frame)
+    pairs = list(zip(keys[:-1], keys[1:]))
+    starts = sorted({pg.closed_chain_start(a, b, frame) for a, b in pairs})
+    if len(starts) == 1:
+        return starts[0]
+    half = np.array([0.5])
+    worst = []
+    for s in starts:  # a few candidate starts
+        gaps = []
+        for a, b in pairs:  # loop over keys
+            c0, c1 = pg._encode_pair(a, b, True, 0, frame, start=s)
+            rho, theta, phi, twist = pg._interpolate_codes(c0, c1, half)
+            chain, _ = pg.reconstruct_chain(rho, theta, phi, twist, frame, frame_index=0)
+            gaps.append(float(fr.row_norm(chain[:, -1] - chain[:, 0])[0]))
+        worst.append(max(gaps))
+    worst = np.asarray(worst)
+    return int(starts[np.flatnonzero(worst <= worst.min() * (1.0 + pg.START_GAP_TIE))[0]])
+
+
+class PolylineKeysBlender:
+    """Polylines through K >= 2 keys: encodes every key once, then ``.at(t)`` per frame.
+
+    Parameters
+    ----------
+    keys : sequence of K (n, 2) or (n, 3) arrays, one shape (a closed polygon without
+        repeating its first point).
+    times : (K,) increasing key times in [0, 1] (``keyframes.KeyTimeline``); evenly spaced
+        when None (k / (K - 1); cyclic k / K).
+    interpolation : "linear", "smooth" (default; C1 Catmull-Rom through the keys) or
+        "bspline" (C2, approximating).
+    closed : bool, the keys are closed polygons (closure as in ``blend_polyline``).
+    cyclic : bool, the last key runs back into the first.
+    closure, blend, anchor, anchor_index, frame : as in ``polygon.blend_polyline``; "source"
+        and "target" anchors mean the first and the last key; ``blend`` reshapes time within
+        each segment.
+
+    ``.at(t)``: (n, d) for a number, (len(t), n, d) for a 1-D array. ``.report``: the figures
+    of the latest ``.at`` (segment and weights of each time). ``.codes``: the keys' codes.
+
+    Raises
+    ------
+    MorphError
+        Fewer than 2 keys, keys of different shapes, times not increasing or outside
+        [0, 1], an unknown interpolation, and whatever ``blend_polyline`` rejects.
+    """
+
+    def __init__(self, keys, *, times=None, interpolation="smooth", closed=False,
+                 cyclic=False, closure=True, blend="linear", anchor="interpolate",
+                 anchor_index=0, frame="transport"):
+        arrays = kf.check_keys_sequence(keys, "keys")
+        arrays = [pg._as_points(a, f"key {k}") for k, a in enumerate(arrays)]
+        self.timeline = kf.KeyTimeline(len(arrays), times, interpolation, cyclic, blend)
+        if not isinstance(closed, (bool, np.bool_)):
+            raise MorphError(f"closed must be True or False, got {closed!r}")
+        if not isinstance(closure, (bool, np.bool_)):
+            raise MorphError(f"closure must be True or False, got {closure!r}")
+        if frame not in pg.FRAME_KINDS:
+            raise MorphError(f"frame: unknown value {frame!r}; use one of "
+                             f"{', '.join(pg.FRAME_KINDS)}")
+        self.mode = anc.check_anchor_mode(anchor)
+        self._unit = fr.power_of_two_unit(*arrays)
+        if self._unit != 1.0:
+            arrays = [a / self._unit for a in arrays]
+        self.closed, self.closure, self.frame = bool(closed), bool(closure), frame
+        self.keys = arrays
+        pg._check_counts(arrays[0].shape[0], self.closed, "key 0")
+        self.start = _closed_start(arrays, frame) if self.closed else 0
+        self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start)
+        c0 = self.codes[0]
+        cyc = self.timeline.cyclic
+        self._rho = np.stack([c.rho for c in self.codes])
+        self._theta, self._theta_period = kf.unwrap_sequence(
+            np.stack([c.theta for c in self.codes]), cyc)
+        self._phi = None if c0.dim == 2 else np.stack([c.phi for c in self.codes])
+        self._anchor_points = np.stack([c.anchor_point for c in self.codes])
+        if c0.dim == 2:
+            alpha = np.array([np.arctan2(c.anchor_frame[1, 0], c.anchor_frame[0, 0])
+                              for c in self.codes])
+            self._anchor_angles = kf.unwrap_sequence(alpha, cyc)
+        else:
+            self._anchor_quats = fr.quat_from_matrix(np.stack([c.anchor_frame
+                                                               for c in self.codes]))
+        self._size = max(c.size for c in self.codes)
+        n = arrays[0].shape[0]
+        self._order = c0.order[:n]
+        self._ordered_keys = np.stack([a[self._order] for a in arrays])
+        self.report = {}
+
+    @property
+    def count(self):
+        return len(self.codes)
+
+    def _pair(self, seg):
+        k = self.count
+        return self.codes[seg], self.codes[(seg + 1) % k]
+
+    def _codes_at(self, W, omega, seg, f):
+        """Intrinsic variables (T, ...) at the times: per segment the two-key formulas for
+        "linear", else the weighted keys."""
+        T = W.shape[0]
+        if self.timeline.interpolation == "linear":
+            parts = [None] * 4
+            for s in np.unique(seg):  # loop over segments
+                sel = np.flatnonzero(seg == s)
+                vals = pg._interpolate_codes(*self._pair(s), f[sel])
+                for i, v in enumerate(vals):
+                    if v is None:
+                        continue
+                    if parts[i] is None:
+                        parts[i] = np.empty((T,) + v.shape[1:])
+                    parts[i][sel] = v
+            return tuple(parts)
+        rho = np.maximum(W @ self._rho, 0.0)
+        theta = W @ self._theta + omega[:, None] * self._theta_period
+        if self._phi is None:
+            return rho, theta, None, None
+        phi = W @ self._phi
+        # a twist belongs to a degenerate step of one key: the nearer key's of the segment
+        near = np.where(f < 0.5, seg, (seg + 1) % self.count)
+        twist = np.stack([self.codes[j].twist for j in near])
+        return rho, theta, phi, twist
+
+    def _anchor_targets(self, W, omega, seg, u, f):
+        """Anchor point (T, d) and frame (T, d, d) for the non-fit modes."""
+        T = W.shape[0]
+        first, last = self.codes[0], self.codes[-1]
+        if self.mode == "source":
+            return (np.broadcast_to(first.anchor_point, (T,) + first.anchor_point.shape),
+                    np.broadcast_to(first.anchor_frame, (T,) + first.anchor_frame.shape))
+        if self.mode == "target":
+            return (np.broadcast_to(last.anchor_point, (T,) + last.anchor_point.shape),
+                    np.broadcast_to(last.anchor_frame, (T,) + last.anchor_frame.shape))
+        if self.timeline.interpolation == "linear":
+            point = np.empty((T, first.dim))
+            frame = np.empty((T, first.dim, first.dim))
+            for s in np.unique(seg):  # loop over segments
+                sel = np.flatnonzero(seg == s)
+                a, b = self._pair(s)
+                point[sel], frame[sel] = anc.anchor_targets(
+                    "interpolate", a.anchor_point, a.anchor_frame, b.anchor_point,
+                    b.anchor_frame, f[sel])
+            return point, frame
+        point = W @ self._anchor_points
+        if first.dim == 2:
+            angles, period = self._anchor_angles
+            return point, anc.rotation_2d(W @ angles + omega * period)
+        q = kf.blend_rotations(self._anchor_quats, W, seg, u, self.count,
+                               self.timeline.cyclic)
+        return point, fr.matrix_from_quat(q)
+
+    def at(self, t):
+        """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""
+        times, scalar = kf.as_times_array(t)
+        W, omega, seg, u, f = self.timeline.weights(times)
+        c0 = self.codes[0]
+        rho, theta, phi, twist = self._codes_at(W, omega, seg, f)
+        chains, anchor_frame = pg.reconstruct_chain(rho, theta, phi, twist, self.frame,
+                                                    frame_index=c0.anchor_frame_index)
+        if self.closed and self.closure:
+            chains = pg._close_chains(chains, self._size, times, c0.order)
+        n = self.keys[0].shape[0]
+        chains = chains[:, :n]
+        canon_point = chains[:, c0.anchor_vertex]
+        if self.mode == "fit":
+            if self.timeline.interpolation == "linear":
+                placed = np.empty_like(chains)
+                for s in np.unique(seg):  # loop over segments
+                    sel = np.flatnonzero(seg == s)
+                    a, b = s, (s + 1) % self.count
+                    placed[sel] = anc.fit_to_linear_blend(
+                        chains[sel], self._ordered_keys[a], self._ordered_keys[b], f[sel])
+            else:
+                target = np.einsum("tk,kni->tni", W, self._ordered_keys)
+                rot, shift = fr.rigid_fit(chains, target)
+                placed = np.einsum("tij,tnj->tni", rot, chains) + shift[:, None, :]
+        else:
+            to_point, to_frame = self._anchor_targets(W, omega, seg, u, f)
+            rot = to_frame @ np.swapaxes(anchor_frame, -1, -2)
+            shift = to_point - np.einsum("tij,tj->ti", rot, canon_point)
+            placed = chains @ np.swapaxes(rot, -1, -2) + shift[:, None, :]
+        if self._unit != 1.0:
+            placed = placed * self._unit
+        self.report = {"segment": seg.copy(), "u": u.copy(), "weights": W.copy()}
+        if self.closed:
+            out = np.empty((len(times), n, c0.dim))
+            out[:, self._order] = placed
+        else:
+            out = placed
+        return out[0] if scalar else out
+
+
+def blend_polyline_keys(keys, t, *, times=None, interpolation="smooth", closed=False,
+                        cyclic=False, **options):
+    """Polylines through K >= 2 keys at time(s) t: ``PolylineKeysBlender(keys, ...).at(t)``.
+
+    ``options``: ``closure``, ``blend``, ``anchor``, ``anchor_index``, ``frame`` (as in
+    ``polygon.blend_polyline``). See :class:`PolylineKeysBlender`.
+    """
+    return PolylineKeysBlender(keys, times=times, interpolation=interpolation, closed=closed,
+                               cyclic=cyclic, **options).at(t)
