@@ -592,9 +592,12 @@ class MeshClosure:
         """The straight-line in-between of key 0 and key 1 moved rigidly onto key 0 (n, 3)."""
         return (1.0 - f) * self.v0 + f * self.v1_aligned
 
-    def local_edges(self, f):
-        """In-frame edge vectors (T, 2, 3) of p1 - p0, p2 - p0 at f (side lengths blended)."""
-        lengths = np.maximum((1.0 - f) * self.lengths0 + f * self.lengths1, 0.0)
+    def local_edges(self, f, lengths=None):
+        """In-frame edge vectors (T, 2, 3) of p1 - p0, p2 - p0 at f (side lengths blended, or
+        the given side lengths (T, 3) of a target code)."""
+        if lengths is None:
+            lengths = (1.0 - f) * self.lengths0 + f * self.lengths1
+        lengths = np.maximum(lengths, 0.0)
         local = local_edges_from_lengths(lengths)
         local += (1.0 - f) * self._length_fix[0] + f * self._length_fix[1]
         if self._degenerate.size:
@@ -811,7 +814,7 @@ class MeshClosure:
             rot[self._degenerate] = rot[self.frame_host[self._degenerate]]
         return _pair_rotations(rot, self.pairs), _in_frame_edges(points, self.tris, rot)
 
-    def solve(self, f, initial=None, *, fit_initial=True):
+    def solve(self, f, initial=None, *, fit_initial=True, target=None):
         """Closed in-between at blend value f (a float; f(t), not t).
 
         Parameters
@@ -822,6 +825,10 @@ class MeshClosure:
         fit_initial : move the result rigidly onto ``initial`` (its largest component fitted),
             when given. Other components are placed relative to the largest one from the keys
             (see ``_arrange_components``), not from ``initial``.
+        target : optional (side lengths (T, 3), dihedral angles (P,)): the code to close
+            instead of the keys' blend at f (an in-between of more keys, combined elsewhere).
+            The two keys then only give the warm start, gauge, straight line and repair
+            reference at f, so f should say where the target lies between them.
 
         Where the least-squares in-between is worse than the straight line (an edge off by
         more than ``REPAIR_EDGE`` and more than the straight line's, or a fold the straight
@@ -844,8 +851,12 @@ class MeshClosure:
         if self.n_triangles == 0:
             return (1.0 - f) * self.v0 + f * self.v1 if initial is None else initial.copy()
         line = self.straight_line(f)
-        local = self.local_edges(f)
-        dihedral = self.blended_dihedrals(f, line)
+        if target is None:
+            local = self.local_edges(f)
+            dihedral = self.blended_dihedrals(f, line)
+        else:
+            local = self.local_edges(f, target[0])
+            dihedral = np.asarray(target[1], dtype=np.float64)
         rel = self.relative_rotations(f, local, dihedral)
         frames = self.solve_frames(f, rel)
         x = self.solve_positions(f, frames, local, initial)
