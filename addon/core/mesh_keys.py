@@ -1,0 +1,254 @@
+"""Meshes through K >= 2 keys: :func:`blend_mesh_keys` and :class:`MeshKeysBlender`.
+
+The mesh closure (``mesh_closure.MeshClosure``) rebuilds an in-between from two intrinsic
+variables: each triangle's three side lengths and each interior edge's signed dihedral
+angle. Here every key is encoded once into those variables, the dihedrals unwrapped along
+the key sequence (each within pi of the previous key's: the shorter arc between consecutive
+keys), and the codes are combined with the weights of ``keyframes.KeyTimeline``. The
+combined code is closed by the ``MeshClosure`` of the segment's two keys, which supplies
+what only a pair of keys has: the warm start and gauge (each triangle's polar rotation
+between them), the straight line and the repair's reference, at the segment's local blend
+value f. With ``interpolation="linear"`` the closure's own two-key blend is used, so two
+keys give ``mesh.blend_mesh`` exactly.
+
+Placement with ``anchor="interpolate"`` turns the whole shape, as ``mesh.MeshBlender``
+does, but by ``keyframes.blend_rotations`` of its least-squares rigid fits onto the keys
+(the slerp of the segment's two fits for "linear", a C1 spline otherwise); the anchor
+vertex goes to the weighted combination of its key positions. "source" and "target" keep
+the first and the last key's anchor frame; "fit" fits the in-between onto the weighted
+combination of the keys' positions.
+
+``method="linear"`` combines the vertex positions with the same weights: straight lines
+between keys, or per-vertex Catmull-Rom / B-splines, what DCC tools do (for comparison:
+limbs shrink between the keys).
+
+Memory: a segment's closure is built when a time in it is asked for; the ``closure_cache``
+latest ones are kept (a bake in time order builds each once).
+"""
+
+import numbers
+from collections import OrderedDict
+
+import numpy as np
+
+from . import anchor as anc
+from . import frames as fr
+from . import keyframes as kf
+from .errors import MorphError
+from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
+from .mesh_closure import MeshClosure, side_lengths
+from .topology import WELD_REL, coincident_vertices, face_centres, triangulate_with_centres
+
+__all__ = ["MeshKeysBlender", "blend_mesh_keys"]
+
+
+class MeshKeysBlender:
+    """A mesh through K >= 2 keys: encodes every key once, then ``.at(t)`` per frame.
+
+    Parameters
+    ----------
+    keys : sequence of K (n, 3) arrays (one vertex order), or a (K, n, 3) array.
+    faces : faces in any spelling of ``topology.as_faces``.
+    times : (K,) increasing key times in [0, 1]; evenly spaced when None.
+    interpolation : "linear", "smooth" (default) or "bspline" (``keyframes``).
+    cyclic : bool, the last key runs back into the first.
+    method : "msi" (closure; default) or "linear" (per-vertex, for comparison).
+    closure : must be True for "msi" (plain marching has no K-key form).
+    blend, anchor, anchor_index, weld, closure_tol : as in ``mesh.MeshBlender``; "source"
+        and "target" mean the first and the last key.
+    closure_cache : how many segments' closures to keep (default 2).
+
+    ``.at(t)``: (n, 3) for a number, (len(t), n, 3) for a 1-D array. ``.report``: per time
+    of the latest ``.at`` the segment, u, f and the closure's solver figures.
+
+    Raises
+    ------
+    MorphError
+        Fewer than 2 keys, keys of different shapes, times not increasing, an unknown
+        interpolation, method or anchor, closure=False with "msi", and what ``MeshBlender``
+        rejects.
+    """
+
+    def __init__(self, keys, faces, *, times=None, interpolation="smooth", cyclic=False,
+                 method="msi", closure=True, blend="linear", anchor="interpolate",
+                 anchor_index=0, weld=None, closure_tol=None, closure_cache=2):
+        arrays = kf.check_keys_sequence(keys, "keys")
+        if arrays[0].ndim != 2 or arrays[0].shape[1] != 3:
+            raise MorphError(f"keys: each key must have shape (n, 3), got {arrays[0].shape}")
+        self.timeline = kf.KeyTimeline(len(arrays), times, interpolation, cyclic, blend)
+        if method not in METHODS:
+            raise MorphError(f"method: unknown value {method!r}; use one of {', '.join(METHODS)}")
+        if not isinstance(closure, (bool, np.bool_)):
+            raise MorphError(f"closure must be True or False, got {closure!r}")
+        if method == "msi" and not closure:
+            raise MorphError("closure=False (plain marching) is only available for two keys "
+                             "(mesh.MeshBlender); K keys are blended with closure")
+        if closure_tol is not None and not (isinstance(closure_tol, numbers.Real)
+                                            and np.isfinite(closure_tol) and closure_tol > 0):
+            raise MorphError(f"closure_tol must be a positive number, got {closure_tol!r}")
+        if not (weld is None or isinstance(weld, (bool, np.bool_, numbers.Real))):
+            raise MorphError(f"weld must be None, True, False or a tolerance, got {weld!r}")
+        self.method, self.closure_tol = method, closure_tol
+        self.anchor_mode = anc.check_anchor_mode(anchor)
+        self._unit = fr.power_of_two_unit(*arrays)
+        if self._unit != 1.0:
+            arrays = [a / self._unit for a in arrays]
+        n = arrays[0].shape[0]
+        if isinstance(anchor_index, bool) or not isinstance(anchor_index, (int, np.integer)):
+            raise MorphError(f"anchor_index must be an integer, got {anchor_index!r}")
+        if not 0 <= int(anchor_index) < n:
+            raise MorphError(f"anchor_index {anchor_index} is out of range 0..{n - 1}")
+        self.anchor_index = int(anchor_index)
+        self.n_original = n
+        self.tris, centre_faces = triangulate_with_centres(faces, n)
+        if centre_faces.size:
+            arrays = [np.concatenate([v, face_centres(v, faces, centre_faces)]) for v in arrays]
+        self.keys = arrays
+        self.report = {}
+        if method == "linear":
+            self._stack = np.stack([a[:n] for a in arrays])
+            return
+        self._weld(True if weld is None else weld)
+        self.anchor_tri = anchor_triangle(self._tris, self._anchor, self._keys)
+        self._key_anchors = [tuple(anchor_frame(v, self.anchor_tri)) + (v,) for v in self._keys]
+        self._closures = OrderedDict()
+        self._cache_size = max(1, int(closure_cache))
+        # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
+        first = self.closure_for(0)
+        self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
+        dihedrals = np.stack([first.dihedrals(v) for v in self._keys])
+        self._dihedrals, self._dihedral_period = kf.unwrap_sequence(dihedrals,
+                                                                    self.timeline.cyclic)
+        self._anchor_points = np.stack([a[0] for a in self._key_anchors])
+        self._key_stack = np.stack(self._keys)
+
+    @property
+    def count(self):
+        return len(self.keys)
+
+    def _weld(self, weld):
+        """The solve's mesh: vertices coinciding in every key merged, their offsets kept
+        (``mesh.MeshBlender._weld`` over all keys)."""
+        n = self.keys[0].shape[0]
+        tol = WELD_REL if weld is True else (0.0 if weld is False else float(weld))
+        if weld is False:
+            rep = np.arange(n)
+        else:
+            if tol < 0 or not np.isfinite(tol):
+                raise MorphError(f"weld must be True, False or a tolerance >= 0, got {weld!r}")
+            rep = coincident_vertices(self.keys, tol)
+        if np.array_equal(rep, np.arange(n)):
+            rep = None
+        uniq, inv = (np.arange(n), np.arange(n)) if rep is None else \
+            np.unique(rep, return_inverse=True)
+        tris = self.tris if rep is None else inv[self.tris]
+        if rep is not None:
+            tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2])
+                        & (tris[:, 0] != tris[:, 2])]
+        if rep is None or tris.shape[0] == 0 or not np.any(tris == inv[self.anchor_index]):
+            uniq, inv, tris = np.arange(n), np.arange(n), self.tris
+        self.welded = uniq.size < n
+        self._expand = inv
+        self._keys = [k[uniq] for k in self.keys] if self.welded else list(self.keys)
+        self._tris = tris
+        self._anchor = int(inv[self.anchor_index])
+        self._offsets = (np.stack([k - w[inv] for k, w in zip(self.keys, self._keys)])
+                         if self.welded else None)
+
+    def _segment_keys(self, seg):
+        return int(seg), int((seg + 1) % self.count)
+
+    def closure_for(self, seg):
+        """The ``MeshClosure`` of segment ``seg``'s two keys (built on first use)."""
+        seg = int(seg)
+        if seg in self._closures:
+            self._closures.move_to_end(seg)
+            return self._closures[seg]
+        a, b = self._segment_keys(seg)
+        kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
+        closure = MeshClosure(self._keys[a], self._keys[b], self._tris, **kwargs)
+        self._closures[seg] = closure
+        while len(self._closures) > self._cache_size:
+            self._closures.popitem(last=False)
+        return closure
+
+    def code_at(self, w, omega):
+        """Target code (side lengths (T_tri, 3), dihedrals (P,)) of key weights w (K,)."""
+        used = np.flatnonzero(w != 0.0)
+        lengths = w[used] @ self._lengths[used]
+        dihedral = w[used] @ self._dihedrals[used] + omega * self._dihedral_period
+        return lengths.reshape(-1, 3), dihedral
+
+    def at(self, t):
+        """In-betweens at time(s) t: (n, 3) for a number, (len(t), n, 3) for a 1-D array."""
+        times, scalar = kf.as_times_array(t)
+        W, omega, seg, u, f = self.timeline.weights(times)
+        if self.method == "linear":
+            out = np.einsum("tk,kni->tni", W, self._stack)
+            out = out * self._unit if self._unit != 1.0 else out
+            return out[0] if scalar else out
+        linear = self.timeline.interpolation == "linear"
+        out = np.empty((times.size, self.n_original, 3))
+        reports = []
+        for i in range(times.size):  # loop over times
+            closure = self.closure_for(seg[i])
+            if linear:
+                shape = closure.solve(float(f[i]))
+            else:
+                shape = closure.solve(float(f[i]), target=self.code_at(W[i], omega[i]))
+            reports.append(dict(closure.last_report, segment=int(seg[i]), u=float(u[i])))
+            placed = self._place(shape[None], W[i:i + 1], omega[i:i + 1], seg[i:i + 1],
+                                 u[i:i + 1], f[i:i + 1])
+            if self.welded:
+                off = self._offsets
+                a, b = self._segment_keys(seg[i])
+                offset = ((1.0 - f[i]) * off[a] + f[i] * off[b]) if linear else \
+                    np.einsum("k,kni->ni", W[i], off)
+                placed = placed[:, self._expand] + offset
+            out[i] = placed[0, :self.n_original]
+        self.report = {"times": reports}
+        if self._unit != 1.0:
+            out = out * self._unit
+        return out[0] if scalar else out
+
+    def _place(self, shapes, W, omega, seg, u, f):
+        """Shapes (1, m, 3) in the segment's closure placement moved by the anchor mode."""
+        a, b = self._segment_keys(seg[0])
+        ka, kb = self._key_anchors[a], self._key_anchors[b]
+        linear = self.timeline.interpolation == "linear"
+        if self.anchor_mode == "interpolate":
+            if linear:
+                rot = whole_shape_turns(shapes, ka[2], kb[2], f)
+                to_point, _ = anc.anchor_targets("interpolate", ka[0], ka[1], kb[0], kb[1], f)
+            else:
+                used = np.flatnonzero(W[0] != 0.0)
+                quats = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (self.count, 1))
+                for j in set(used.tolist()) | {a, b}:  # the keys in play (at most 4 + 2)
+                    rot_j = fr.rigid_fit(shapes[0], self._keys[j])[0]
+                    quats[j] = fr.quat_from_matrix(rot_j)
+                rot = fr.matrix_from_quat(kf.blend_rotations(quats, W, seg, u, self.count,
+                                                             self.timeline.cyclic))
+                to_point = W @ self._anchor_points
+            point = shapes[:, self.anchor_tri[0]]
+            return (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
+        if self.anchor_mode == "fit":
+            if linear:
+                return anc.fit_to_linear_blend(shapes, ka[2], kb[2], f)
+            target = np.einsum("tk,kni->tni", W, self._key_stack)
+            rot, shift = fr.rigid_fit(shapes, target)
+            return np.einsum("tij,tnj->tni", rot, shapes) + shift[:, None, :]
+        point, frame = anchor_frame(shapes, self.anchor_tri)
+        key = self._key_anchors[0 if self.anchor_mode == "source" else -1]
+        rot = key[1] @ np.swapaxes(frame, -1, -2)
+        return (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + key[0]
+
+
+def blend_mesh_keys(keys, faces, t, *, times=None, interpolation="smooth", cyclic=False,
+                    **options):
+    """A mesh through K >= 2 keys at time(s) t: ``MeshKeysBlender(keys, faces, ...).at(t)``.
+
+    ``options``: ``method``, ``closure``, ``blend``, ``anchor``, ``anchor_index``, ``weld``,
+    ``closure_tol`` (as in ``mesh.MeshBlender``). See :class:`MeshKeysBlender`.
+    """
+    return MeshKeysBlender(keys, faces, times=times, interpolation=interpolation,
+                           cyclic=cyclic, **options).at(t)
