@@ -20,6 +20,9 @@ Module map:
 ``bezier``             Bezier spline blending with G1/G2 balancing (19.7)
 ``resample``           free-form curves resampled to matching point counts (19.6)
 ``surfaces``           parametric surfaces sampled on matching grids (19.1)
+``keyframes``          K-key time lines: linear / Catmull-Rom / B-spline weights, cyclic
+``polyline_keys``      polylines through K keys
+``mesh_keys``          meshes through K keys (with closure)
 =====================  ==========================================================
 """
 
@@ -47,6 +50,12 @@ _EXPORTS = {
     "sample_surface": "surfaces",
     "shift_grid": "surfaces",
     "flip_grid": "surfaces",
+    # more than two keys
+    "KeyTimeline": "keyframes",
+    "blend_polyline_keys": "polyline_keys",
+    "PolylineKeysBlender": "polyline_keys",
+    "blend_mesh_keys": "mesh_keys",
+    "MeshKeysBlender": "mesh_keys",
 }
 
 __all__ = sorted(_EXPORTS)
