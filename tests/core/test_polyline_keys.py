@@ -1,0 +1,226 @@
+"""Polylines through K keys: exact keys, C1 intrinsic variables, rigid invariance, a limb
+curled through 360 degrees (against per-vertex Catmull-Rom), cyclic sequences, two keys."""
+
+import numpy as np
+import pytest
+
+from addon.core import blend_polyline, blend_polyline_keys, PolylineKeysBlender
+from addon.core.errors import MorphError
+from addon.core.frames import matrix_from_quat, rigid_fit, unit
+from addon.core.keyframes import KeyTimeline
+
+UNEVEN = [0.0, 0.2, 0.55, 0.7, 1.0]
+
+
+def wiggly(a, b, c, n=30):
+    """A generic space curve (no straight steps, torsion everywhere)."""
+    s = np.linspace(0.0, 1.0, n)
+    return np.c_[np.cos(a * s), np.sin(a * s) + 0.1 * np.sin(7 * s + c), b * s + 0.05 * s * s]
+
+
+KEYS3 = [wiggly(2.0, 0.5, 0.0), wiggly(3.0, 0.2, 0.5), wiggly(1.5, 0.8, 1.0),
+         wiggly(2.5, 0.4, 2.0), wiggly(3.5, 0.1, 0.3)]
+
+
+def rigid(points, seed):
+    rng = np.random.default_rng(seed)
+    return points @ matrix_from_quat(unit(rng.normal(size=4))).T + rng.normal(size=3)
+
+
+def intrinsic(points):
+    """Edge lengths, bend angles and torsion angles of polylines (..., n, 3), from the
+    points (independent of the engine's code)."""
+    e = np.diff(points, axis=-2)
+    length = np.linalg.norm(e, axis=-1)
+    d = e / length[..., None]
+    bend = np.arctan2(np.linalg.norm(np.cross(d[..., :-1, :], d[..., 1:, :]), axis=-1),
+                      np.sum(d[..., :-1, :] * d[..., 1:, :], axis=-1))
+    b = np.cross(d[..., :-1, :], d[..., 1:, :])
+    torsion = np.arctan2(np.sum(np.cross(b[..., :-1, :], b[..., 1:, :]) * d[..., 1:-1, :], -1),
+                         np.sum(b[..., :-1, :] * b[..., 1:, :], axis=-1))
+    return np.concatenate([length, bend, torsion], axis=-1)
+
+
+def size_of(points):
+    return float(np.linalg.norm(np.ptp(points, axis=0)))
+
+
+def derivative_jumps(blender, tk, h=1e-4):
+    """Per intrinsic variable, |left - right| of second-order one-sided derivatives at tk,
+    and the scale of the derivative there."""
+    x = intrinsic(blender.at(tk + h * np.arange(-2, 3)))
+    left = (3 * x[2] - 4 * x[1] + x[0]) / (2 * h)
+    right = (-3 * x[2] + 4 * x[3] - x[4]) / (2 * h)
+    return np.abs(left - right), np.abs(left).max()
+
+
+# --- two keys ----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("closed", [False, True])
+@pytest.mark.parametrize("anchor", ["interpolate", "source", "target", "fit"])
+def test_two_keys_linear_is_blend_polyline_exactly(dim, closed, anchor):
+    rng = np.random.default_rng(dim * 10 + closed)
+    p0 = rng.normal(size=(14, dim))
+    p1 = p0 + 0.3 * rng.normal(size=(14, dim))
+    t = np.linspace(0.0, 1.0, 9)
+    want = blend_polyline(p0, p1, t, closed=closed, anchor=anchor, blend="smoothstep")
+    got = blend_polyline_keys([p0, p1], t, interpolation="linear", closed=closed,
+                              anchor=anchor, blend="smoothstep")
+    assert np.array_equal(got, want)
+
+
+def test_two_keys_with_a_reversal_and_a_straight_key_match_the_pair_rules():
+    """Degenerate steps (a reversal in one key) and a straight key take the pair's twist and
+    start normal: still exactly the two-key blend."""
+    p0 = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [3, 0, 0.0], [4, 0, 0]])
+    p1 = np.array([[0, 0, 0], [1, 0, 0], [0.5, 0, 0], [1, 1, 1.0], [2, 1, 0.5]])
+    t = np.linspace(0.0, 1.0, 7)
+    for a, b in ((p0, p1), (p1, p0)):
+        assert np.array_equal(blend_polyline_keys([a, b], t, interpolation="linear"),
+                              blend_polyline(a, b, t))
+
+
+# --- exact keys, smoothness ----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "smooth"])
+@pytest.mark.parametrize("closed", [False, True])
+def test_keys_are_exact_at_their_times(interpolation, closed):
+    keys = [k[:-1] for k in KEYS3] if closed else KEYS3
+    blender = PolylineKeysBlender(keys, times=UNEVEN, interpolation=interpolation,
+                                  closed=closed)
+    out = blender.at(np.array(UNEVEN))
+    for k, key in enumerate(keys):
+        assert np.abs(out[k] - key).max() < 1e-9 * size_of(key), k
+
+
+def test_smooth_intrinsic_variables_are_c1_at_interior_keys():
+    smooth = PolylineKeysBlender(KEYS3, times=UNEVEN, interpolation="smooth")
+    linear = PolylineKeysBlender(KEYS3, times=UNEVEN, interpolation="linear")
+    for tk in UNEVEN[1:-1]:
+        jump, scale = derivative_jumps(smooth, tk)
+        assert jump.max() < 1e-5 * scale, (tk, jump.max(), scale)
+        kink, _ = derivative_jumps(linear, tk)
+        assert kink.max() > 0.1 * scale, tk  # the control: linear has a corner there
+
+
+def test_bspline_is_c1_and_starts_and_ends_at_the_end_keys():
+    blender = PolylineKeysBlender(KEYS3, times=UNEVEN, interpolation="bspline")
+    for tk in UNEVEN[1:-1]:
+        jump, scale = derivative_jumps(blender, tk)
+        assert jump.max() < 1e-5 * scale, tk
+    ends = blender.at(np.array([0.0, 1.0]))
+    assert np.abs(ends[0] - KEYS3[0]).max() < 1e-9 * size_of(KEYS3[0])
+    assert np.abs(ends[1] - KEYS3[-1]).max() < 1e-9 * size_of(KEYS3[-1])
+
+
+def test_rigid_motion_of_each_key_moves_nothing_but_the_placement():
+    t = np.linspace(0.0, 1.0, 13)
+    plain = PolylineKeysBlender(KEYS3, interpolation="smooth").at(t)
+    moved_keys = [rigid(k, seed) for seed, k in enumerate(KEYS3)]
+    moved = PolylineKeysBlender(moved_keys, interpolation="smooth").at(t)
+    size = size_of(KEYS3[0])
+    for a, b in zip(plain, moved):
+        rot, shift = rigid_fit(a, b)
+        assert np.abs(a @ rot.T + shift - b).max() < 1e-9 * size
+    # the keys stay exact where they were moved to
+    for k, tk in enumerate(np.linspace(0, 1, len(KEYS3))):
+        assert np.abs(PolylineKeysBlender(moved_keys).at(tk) - moved_keys[k]).max() < 1e-9 * size
+
+
+# --- a limb curled through a full turn -----------------------------------------------------
+
+
+def curl(angle_deg, joints=24, length=1.0, plane_3d=True):
+    """A limb of ``joints`` equal segments turning by angle / joints at every joint."""
+    step = np.radians(angle_deg) / joints
+    a = np.arange(joints) * step
+    d = np.c_[np.cos(a), np.sin(a)] * (length / joints)
+    pts = np.vstack([np.zeros(2), np.cumsum(d, axis=0)])
+    return np.c_[pts, np.zeros(len(pts))] if plane_3d else pts
+
+
+def per_vertex_catmull_rom(keys, t):
+    tl = KeyTimeline(len(keys), None, "smooth")
+    return np.einsum("tk,kni->tni", tl.weights(t)[0], np.stack(keys))
+
+
+@pytest.mark.parametrize("plane_3d", [False, True])
+def test_a_limb_curls_through_360_degrees_keeping_its_length(plane_3d):
+    """0 -> 120 -> 240 -> 360 degrees through four keys: every in-between is the curl by
+    360 t (equal turns at every joint, the same length); per-vertex Catmull-Rom of the same
+    keys cuts across and shrinks the limb."""
+    keys = [rigid(curl(a, plane_3d=plane_3d), i) if plane_3d else curl(a, plane_3d=False)
+            for i, a in enumerate((0, 120, 240, 360))]
+    t = np.linspace(0.0, 1.0, 61)
+    ours = PolylineKeysBlender(keys, interpolation="smooth").at(t)
+    pts = ours if plane_3d else np.pad(ours, ((0, 0), (0, 0), (0, 1)))
+    code = intrinsic(pts)
+    assert np.abs(code[:, :24] - 1.0 / 24).max() < 1e-12  # every segment keeps its length
+    want = np.radians(360.0 * t / 24)
+    assert np.abs(code[:, 24:47] - want[:, None]).max() < 1e-9  # equal turns, 360 t in all
+    theirs = per_vertex_catmull_rom(keys, t)
+    their_length = np.linalg.norm(np.diff(theirs, axis=1), axis=2).sum(axis=1)
+    assert their_length.min() < 0.9  # shrinks by more than 10 % between the keys
+    assert np.abs(their_length[[0, 20, 40, 60]] - 1.0).max() < 1e-12  # but not at the keys
+
+
+def test_a_planar_curl_turns_past_180_degrees_per_joint_the_short_way():
+    """Turning angles unwrapped along the sequence: a joint going 150 -> 170 -> -170 (190)
+    degrees keeps turning the same way instead of swinging back through 0."""
+    joints = 3
+    keys = [curl(a * joints, joints=joints, plane_3d=False) for a in (150, 170, 190)]
+    mid = PolylineKeysBlender(keys, interpolation="smooth").at(0.75)
+    d = np.diff(mid, axis=0)
+    turn = np.degrees(np.mod(np.diff(np.arctan2(d[:, 1], d[:, 0])), 2 * np.pi))
+    assert np.all((turn > 170) & (turn < 190)), turn
+
+
+# --- cyclic ---------------------------------------------------------------------------------
+
+
+def test_cyclic_sequence_returns_to_the_first_key_smoothly():
+    keys = KEYS3[:4]
+    blender = PolylineKeysBlender(keys, interpolation="smooth", cyclic=True)
+    size = size_of(keys[0])
+    for k, tk in enumerate([0.0, 0.25, 0.5, 0.75]):
+        assert np.abs(blender.at(tk) - keys[k]).max() < 1e-9 * size
+    assert np.abs(blender.at(1.0) - keys[0]).max() < 1e-9 * size
+    # across the seam (t -> 1 and t -> 0); torsion changes fast there: a finer step
+    jump, scale = derivative_jumps(blender, 0.0, h=1e-5)
+    assert jump.max() < 1e-5 * scale
+    # the closing segment is an in-between of the last key and the first, not a jump
+    near = intrinsic(blender.at(np.array([0.99, 0.999999])))
+    assert np.abs(near[1] - intrinsic(keys[0])).max() < 1e-3  # 1e-6 before the seam
+    open_seq = PolylineKeysBlender(keys, interpolation="smooth")
+    assert np.abs(open_seq.at(0.99) - keys[-1]).max() > 1e-3  # not the cyclic one's
+
+
+def test_cyclic_closed_polygons_through_four_keys():
+    rng = np.random.default_rng(11)
+    ang = np.linspace(0, 2 * np.pi, 20, endpoint=False)
+    keys = [np.c_[np.cos(ang) * (1 + 0.2 * np.sin(k * ang)), np.sin(ang),
+                  0.1 * rng.normal(size=20)] for k in range(1, 5)]
+    blender = PolylineKeysBlender(keys, interpolation="smooth", closed=True, cyclic=True,
+                                  times=[0.0, 0.3, 0.5, 0.8])
+    for k, tk in enumerate([0.0, 0.3, 0.5, 0.8]):
+        assert np.abs(blender.at(tk) - keys[k]).max() < 1e-9
+    out = blender.at(np.linspace(0, 1, 17))
+    assert np.all(np.isfinite(out))
+
+
+# --- bad input ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(keys=[KEYS3[0]]), "at least 2 keys"),
+    (dict(keys=[KEYS3[0], KEYS3[1][:-1]]), "key 1 has shape"),
+    (dict(keys=KEYS3[:3], times=[0.0, 0.6, 0.4]), "times must be increasing"),
+    (dict(keys=KEYS3[:3], interpolation="spline"), "interpolation: unknown value"),
+    (dict(keys=[KEYS3[0], np.full_like(KEYS3[0], np.nan)]), "key 1"),
+])
+def test_bad_input_names_the_argument(kwargs, match):
+    with pytest.raises(MorphError, match=match):
+        blend_polyline_keys(t=0.5, **kwargs)
