@@ -1,0 +1,226 @@
+"""Meshes through K keys with closure: two keys, exact keys, C1 side lengths and dihedrals,
+rigid invariance, a tube curled through 360 degrees (against per-vertex Catmull-Rom),
+cyclic sequences, the horse through several poses."""
+
+import numpy as np
+import pytest
+
+from addon.core import MeshKeysBlender, blend_mesh, blend_mesh_keys
+from addon.core.errors import MorphError
+from addon.core.frames import matrix_from_quat, rigid_fit, unit
+from addon.core.quality import QualityMeter
+from addon.core.topology import triangle_adjacency
+from tests.core.poses import load_poses
+from tests.shapes import cylinder_grid, quads_to_triangles
+
+AROUND, ALONG, HEIGHT, RADIUS = 10, 31, 4.0, 0.15
+TUBE, QUADS = cylinder_grid(AROUND, ALONG, RADIUS, HEIGHT)
+TRIS = quads_to_triangles(QUADS)
+TIGHT = 1e-10  # closure_tol for derivative checks: the solver's error well below them
+UNEVEN = [0.0, 0.3, 0.55, 1.0]
+
+
+def curl(angle_deg, twist_deg=0.0):
+    """The tube curled by ``angle_deg`` along its length (a full circle at 360), its
+    cross-sections turned by up to ``twist_deg`` about the axis."""
+    x, y, s = TUBE[:, 0], TUBE[:, 1], TUBE[:, 2]
+    tw = np.radians(twist_deg) * s / HEIGHT
+    x, y = np.cos(tw) * x - np.sin(tw) * y, np.sin(tw) * x + np.cos(tw) * y
+    a = np.radians(angle_deg)
+    if a == 0.0:
+        return np.c_[x, y, s]
+    k = a / HEIGHT
+    th = k * s
+    centre = np.c_[(1 - np.cos(th)) / k, np.zeros_like(s), np.sin(th) / k]
+    return centre + x[:, None] * np.c_[np.cos(th), np.zeros_like(s), -np.sin(th)] \
+        + y[:, None] * np.array([0.0, 1.0, 0.0])
+
+
+def rigid(points, seed):
+    rng = np.random.default_rng(seed)
+    return points @ matrix_from_quat(unit(rng.normal(size=4))).T + rng.normal(size=3)
+
+
+GENERIC = [curl(0, 0), curl(70, 40), curl(150, -30), curl(200, 60)]
+
+_ADJ = triangle_adjacency(TRIS)
+
+
+def intrinsic(points):
+    """Side lengths of every triangle and signed dihedral angles of every interior edge of
+    tube shapes (..., n, 3), straight from the points."""
+    p = points[..., TRIS, :]
+    sides = np.concatenate([np.linalg.norm(p[..., 1, :] - p[..., 0, :], axis=-1),
+                            np.linalg.norm(p[..., 2, :] - p[..., 1, :], axis=-1),
+                            np.linalg.norm(p[..., 0, :] - p[..., 2, :], axis=-1)], axis=-1)
+    normal = np.cross(p[..., 1, :] - p[..., 0, :], p[..., 2, :] - p[..., 0, :])
+    normal /= np.linalg.norm(normal, axis=-1, keepdims=True)
+    n0, n1 = normal[..., _ADJ.pairs[:, 0], :], normal[..., _ADJ.pairs[:, 1], :]
+    edge = _ADJ.edges[_ADJ.pair_edge]
+    e = points[..., edge[:, 1], :] - points[..., edge[:, 0], :]
+    e /= np.linalg.norm(e, axis=-1, keepdims=True)
+    dihedral = np.arctan2(np.sum(np.cross(n0, n1) * e, axis=-1), np.sum(n0 * n1, axis=-1))
+    return np.concatenate([sides, dihedral], axis=-1)
+
+
+def derivative_jumps(blender, tk, h=1e-4):
+    x = intrinsic(blender.at(tk + h * np.arange(-2, 3)))
+    left = (3 * x[2] - 4 * x[1] + x[0]) / (2 * h)
+    right = (-3 * x[2] + 4 * x[3] - x[4]) / (2 * h)
+    return np.abs(left - right), np.abs(left).max()
+
+
+def size_of(points):
+    return float(np.linalg.norm(np.ptp(points, axis=0)))
+
+
+# --- two keys -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("anchor", ["interpolate", "source", "target", "fit"])
+def test_two_keys_linear_is_blend_mesh_exactly(anchor):
+    t = np.linspace(0.0, 1.0, 5)
+    want = blend_mesh(GENERIC[0], GENERIC[2], QUADS, t, anchor=anchor, blend="smoothstep")
+    got = blend_mesh_keys(GENERIC[::2], QUADS, t, interpolation="linear", anchor=anchor,
+                          blend="smoothstep")
+    assert np.array_equal(got, want)
+
+
+def test_two_keys_linear_welded_seam_is_blend_mesh_exactly():
+    """A tube with an unwelded seam column (coincident in every key): welded alike."""
+    n = AROUND + 1
+    ang = np.arange(n) * 2 * np.pi / AROUND
+    z = np.linspace(0, HEIGHT, 9)
+    aa, zz = np.meshgrid(ang, z)
+    v = np.c_[RADIUS * np.cos(aa).ravel(), RADIUS * np.sin(aa).ravel(), zz.ravel()]
+    idx = np.arange(v.shape[0]).reshape(9, n)
+    quads = np.stack([idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]], -1).reshape(-1, 4)
+    bent = v.copy()
+    bent[:, 0] += 0.3 * (v[:, 2] / HEIGHT) ** 2
+    t = np.array([0.3, 0.8])
+    assert np.array_equal(blend_mesh_keys([v, bent], quads, t, interpolation="linear"),
+                          blend_mesh(v, bent, quads, t))
+
+
+# --- exact keys, smoothness, rigid invariance -----------------------------------------------
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "smooth"])
+def test_keys_are_exact_at_their_times(interpolation):
+    blender = MeshKeysBlender(GENERIC, QUADS, times=UNEVEN, interpolation=interpolation)
+    out = blender.at(np.array(UNEVEN))
+    for k, key in enumerate(GENERIC):
+        assert np.abs(out[k] - key).max() < 1e-9 * size_of(key), k
+
+
+def test_smooth_side_lengths_and_dihedrals_are_c1_at_interior_keys():
+    smooth = MeshKeysBlender(GENERIC, QUADS, times=UNEVEN, closure_tol=TIGHT)
+    linear = MeshKeysBlender(GENERIC, QUADS, times=UNEVEN, interpolation="linear",
+                             closure_tol=TIGHT)
+    for tk in UNEVEN[1:-1]:
+        jump, scale = derivative_jumps(smooth, tk)
+        kink, _ = derivative_jumps(linear, tk)
+        assert jump.max() < 1e-3 * scale, (tk, jump.max(), scale)
+        assert kink.max() > 0.1 * scale, tk  # the control: linear has a corner there
+
+
+def test_rigid_motion_of_each_key_moves_nothing_but_the_placement():
+    t = np.array([0.15, 0.45, 0.8])
+    plain = MeshKeysBlender(GENERIC, QUADS, closure_tol=TIGHT).at(t)
+    moved_keys = [rigid(k, seed) for seed, k in enumerate(GENERIC)]
+    moved = MeshKeysBlender(moved_keys, QUADS, closure_tol=TIGHT).at(t)
+    size = size_of(GENERIC[0])
+    for a, b in zip(plain, moved):
+        rot, shift = rigid_fit(a, b)
+        assert np.abs(a @ rot.T + shift - b).max() < 1e-7 * size
+
+
+# --- a limb curled through a full turn -----------------------------------------------------
+
+
+def centreline(points):
+    return points.reshape(points.shape[:-2] + (ALONG, AROUND, 3)).mean(axis=-2)
+
+
+def test_a_tube_curls_through_360_degrees_keeping_its_length():
+    """0 -> 120 -> 240 -> 360 degrees through four keys: the tip's direction turns steadily
+    the whole way and the centre line keeps the keys' length; per-vertex Catmull-Rom of the
+    same keys cuts the corners and shrinks the limb by more than 10 %."""
+    keys = [rigid(curl(a), i) for i, a in enumerate((0, 120, 240, 360))]
+    t = np.linspace(0.0, 1.0, 25)
+    ours = MeshKeysBlender(keys, QUADS).at(t)
+    theirs = MeshKeysBlender(keys, QUADS, method="linear").at(t)
+
+    def length(x):
+        return np.linalg.norm(np.diff(centreline(x), axis=-2), axis=-1).sum(axis=-1)
+
+    key_length = length(np.stack(keys))
+    assert np.abs(length(ours) - key_length[0]).max() < 2e-3 * key_length[0]
+    assert length(theirs).min() < 0.9 * key_length[0]
+    # the tip's direction relative to the base's, turning by 360 t (independent of placement)
+    c = centreline(ours)
+    base, tip = c[:, 1] - c[:, 0], c[:, -1] - c[:, -2]
+    normal = np.cross(c[:, ALONG // 3] - c[:, 0], c[:, 2 * ALONG // 3] - c[:, 0])
+    normal = np.where((np.linalg.norm(normal, axis=1) > 1e-9)[:, None], normal,
+                      np.cross(base, c[:, -1] - c[:, 0]))
+    angle = np.unwrap(np.arctan2(np.sum(np.cross(base, tip) * unit(normal), axis=1),
+                                 np.sum(base * tip, axis=1)))
+    # the curl's bend runs over the rings (ALONG - 1 steps); its tip turns by that share
+    share = (ALONG - 2) / (ALONG - 1)
+    assert np.abs(np.degrees(angle[1:]) - 360 * t[1:] * share).max() < 3.0
+    assert np.all(np.diff(angle) > 0)
+
+
+# --- cyclic ---------------------------------------------------------------------------------
+
+
+def test_cyclic_sequence_returns_to_the_first_key_smoothly():
+    blender = MeshKeysBlender(GENERIC, QUADS, cyclic=True, closure_tol=TIGHT)
+    size = size_of(GENERIC[0])
+    for k, tk in enumerate([0.0, 0.25, 0.5, 0.75, 1.0]):
+        assert np.abs(blender.at(tk) - GENERIC[k % 4]).max() < 1e-9 * size, k
+    jump, scale = derivative_jumps(blender, 0.0)
+    assert jump.max() < 1e-3 * scale
+    near_end = intrinsic(blender.at(0.999))
+    assert np.abs(near_end - intrinsic(GENERIC[0])).max() < 2e-3  # the closing segment
+
+
+# --- real characters ------------------------------------------------------------------------
+
+
+def test_horse_through_four_poses():
+    """Poses 1, 4, 7, 10 of the horse, smooth: the keys come back exactly, and in-betweens
+    fold no more triangles than the straight line between their segment's keys and keep the
+    edges far closer to the keys' lengths than per-vertex Catmull-Rom does."""
+    poses, faces, ids = load_poses("horse")
+    keys = [poses[ids.index(i)] for i in (1, 4, 7, 10)]
+    blender = MeshKeysBlender(keys, faces)
+    size = size_of(keys[0])
+    for k, tk in enumerate(np.linspace(0.0, 1.0, 4)):
+        assert np.abs(blender.at(tk) - keys[k]).max() < 1e-9 * size, k
+    per_vertex = MeshKeysBlender(keys, faces, method="linear")
+    for t in (0.5, 5.0 / 6.0):
+        x = blender.at(t)
+        seg, u = blender.report["times"][0]["segment"], blender.report["times"][0]["u"]
+        meter = QualityMeter(keys[seg], keys[seg + 1], faces)
+        got = meter.report(x, u)
+        line = meter.report((1 - u) * keys[seg] + u * keys[seg + 1], u)
+        theirs = meter.report(per_vertex.at(t), u)
+        assert got["flipped"] <= line["flipped"], (t, got["flipped"], line["flipped"])
+        assert got["edge_rms"] < 0.5 * theirs["edge_rms"], (t, got, theirs)
+
+
+# --- bad input ------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(keys=[TUBE]), "at least 2 keys"),
+    (dict(keys=[TUBE, TUBE[:-1]]), "key 1 has shape"),
+    (dict(keys=[TUBE, TUBE, TUBE], times=[0.0, 0.7, 0.6]), "times must be increasing"),
+    (dict(keys=[TUBE, TUBE], interpolation="hermite"), "interpolation: unknown value"),
+    (dict(keys=[TUBE, TUBE], closure=False), "closure=False"),
+    (dict(keys=[TUBE[:, :2], TUBE[:, :2]]), r"shape \(n, 3\)"),
+])
+def test_bad_input_names_the_argument(kwargs, match):
+    with pytest.raises(MorphError, match=match):
+        blend_mesh_keys(faces=QUADS, t=0.5, **kwargs)
