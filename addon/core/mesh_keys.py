@@ -56,7 +56,8 @@ class MeshKeysBlender:
     closure : must be True for "msi" (plain marching has no K-key form).
     blend, anchor, anchor_index, weld, closure_tol : as in ``mesh.MeshBlender``; "source"
         and "target" mean the first and the last key.
-    closure_cache : how many segments' closures to keep (default 2).
+    closure_cache : how many segments' closures to keep (default 1: a closure holds several
+        kB per vertex, and a bake in time order needs each segment's once).
 
     ``.at(t)``: (n, 3) for a number, (len(t), n, 3) for a 1-D array. ``.report``: per time
     of the latest ``.at`` the segment, u, f and the closure's solver figures.
@@ -71,7 +72,7 @@ class MeshKeysBlender:
 
     def __init__(self, keys, faces, *, times=None, interpolation="smooth", cyclic=False,
                  method="msi", closure=True, blend="linear", anchor="interpolate",
-                 anchor_index=0, weld=None, closure_tol=None, closure_cache=2):
+                 anchor_index=0, weld=None, closure_tol=None, closure_cache=1):
         arrays = kf.check_keys_sequence(keys, "keys")
         if arrays[0].ndim != 2 or arrays[0].shape[1] != 3:
             raise MorphError(f"keys: each key must have shape (n, 3), got {arrays[0].shape}")

@@ -1,0 +1,144 @@
+"""Benchmark of K-key mesh bakes: a 10-key bake against today's two-key bake, same run.
+
+Run from the repository root (core venv):
+
+    ~/.cache/intrinsic-morph/venvs/core/bin/python tests/bench/bench_keys.py [--quick]
+
+Mesh: a cylinder of 1e5 vertices (2.5e3 with --quick) bent by up to 270 degrees with
+smooth skinning-like weights; ten keys bend it by 0, 30, .., 270 degrees. Bakes of the same
+frame count: the two-key bake (``MeshBlender`` of the first and the last key, the baseline)
+and of the first two keys (30 degrees, the motion of one segment), and the ten-key bakes
+(``MeshKeysBlender``, "smooth" and "linear"). Per bake: preparation (encoding every key
+once, the first closure), the time per frame including the closures later segments build,
+the steady time per frame (frames that built no closure), what a closure build adds, and
+the quality of the middle frame against the straight line of its segment's keys (the
+two-key bakes: of their keys). Writes out/bench/keys.json.
+"""
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO))
+
+from addon.core.mesh import MeshBlender  # noqa: E402
+from addon.core.mesh_keys import MeshKeysBlender  # noqa: E402
+from addon.core.quality import QualityMeter  # noqa: E402
+from tests.shapes import cylinder_grid, quads_to_triangles  # noqa: E402
+
+
+def bent_cylinder_keys(n_around, n_along, angles_deg, radius=0.3, height=4.0):
+    v0, quads = cylinder_grid(n_around, n_along, radius, height)
+    tris = quads_to_triangles(quads)
+    w = 1.0 / (1.0 + np.exp(-(v0[:, 2] - height / 2) / (height / 12)))
+    y, zc = v0[:, 1], v0[:, 2] - height / 2
+    keys = []
+    for angle in angles_deg:
+        th = np.radians(angle) * w
+        keys.append(np.c_[v0[:, 0], np.cos(th) * y - np.sin(th) * zc,
+                          np.sin(th) * y + np.cos(th) * zc + height / 2])
+    return keys, tris
+
+
+def timed(fn):
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - t0, time.process_time() - c0, out
+
+
+def bake(label, make, frames, meter_for):
+    prep_wall, prep_cpu, blender = timed(make)
+    walls, cpus, shapes, built = [], [], [], []
+    for t in frames:  # one frame at a time, as the bake operator calls it
+        before = set(getattr(blender, "_closures", {}))
+        wall, cpu, x = timed(lambda: blender.at(float(t)))
+        built.append(bool(set(getattr(blender, "_closures", {})) - before))
+        walls.append(wall)
+        cpus.append(cpu)
+        shapes.append(x)
+    walls, built = np.array(walls), np.array(built)
+    steady = walls[~built] if (~built).any() else walls
+    mid = len(frames) // 2
+    meter, f = meter_for(blender, frames[mid])
+    q = meter.against_line(shapes[mid], f)
+    return {
+        "bake": label, "prepare_s": prep_wall, "prepare_cpu_s": prep_cpu,
+        "per_frame_s": float(np.mean(walls)), "per_frame_cpu_s": float(np.mean(cpus)),
+        "best_frame_s": float(np.min(walls)), "frames": len(frames),
+        "frames_building_a_closure": int(built.sum()),
+        "steady_frame_s": float(np.mean(steady)),
+        "closure_build_s": float(np.mean(walls[built]) - np.mean(steady)) if built.any() else 0.0,
+        "middle_edge_rms": q["edge_rms"], "middle_line_edge_rms": q["line_edge_rms"],
+        "middle_flipped": q["flipped"], "middle_line_flipped": q["line_flipped"],
+    }
+
+
+def run(n_around, n_along, n_frames):
+    angles = np.linspace(0.0, 270.0, 10)
+    keys, tris = bent_cylinder_keys(n_around, n_along, angles)
+    n = keys[0].shape[0]
+    frames = np.linspace(0.0, 1.0, n_frames)
+    rows = []
+
+    def pair_meter(blender, t):
+        return QualityMeter(keys[0], keys[-1], tris), t
+
+    rows.append(bake("two keys, 270 deg (MeshBlender, first, last)",
+                     lambda: MeshBlender(keys[0], keys[-1], tris), frames, pair_meter))
+
+    def first_pair_meter(blender, t):
+        return QualityMeter(keys[0], keys[1], tris), t
+
+    rows.append(bake("two keys, 30 deg (MeshBlender, keys 0, 1)",
+                     lambda: MeshBlender(keys[0], keys[1], tris), frames, first_pair_meter))
+
+    def segment_meter(blender, t):
+        seg, u = blender.timeline.locate(np.array([t]))
+        a, b = int(seg[0]), int(seg[0]) + 1
+        f = float(blender.timeline.f_of_u(u)[0])
+        return QualityMeter(keys[a], keys[b], tris), f
+
+    for interp in ("smooth", "linear"):
+        rows.append(bake(f"ten keys, {interp} (MeshKeysBlender)",
+                         lambda: MeshKeysBlender(keys, tris, interpolation=interp), frames,
+                         segment_meter))
+    for r in rows:
+        r["per_frame_vs_two_keys_270"] = r["per_frame_s"] / rows[0]["per_frame_s"]
+        r["per_frame_vs_two_keys_30"] = r["per_frame_s"] / rows[1]["per_frame_s"]
+        r["steady_vs_two_keys_30"] = r["steady_frame_s"] / rows[1]["steady_frame_s"]
+        r["vertices"] = n
+    return rows
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="2.5e3 vertices")
+    parser.add_argument("--frames", type=int, default=28)
+    args = parser.parse_args()
+    around, along = (50, 50) if args.quick else (250, 400)
+    rows = run(around, along, args.frames)
+    head = (f"{'bake':46s} {'verts':>7s} {'prep s':>7s} {'frame s':>8s} {'cpu s':>7s} "
+            f"{'steady':>7s} {'build':>6s} {'x270':>5s} {'x30':>5s} {'st x30':>6s} "
+            f"{'rms':>7s} {'line':>7s} {'folds':>5s}")
+    print(head)
+    for r in rows:
+        print(f"{r['bake']:46s} {r['vertices']:7d} {r['prepare_s']:7.2f} "
+              f"{r['per_frame_s']:8.3f} {r['per_frame_cpu_s']:7.3f} "
+              f"{r['steady_frame_s']:7.3f} {r['closure_build_s']:6.2f} "
+              f"{r['per_frame_vs_two_keys_270']:5.2f} {r['per_frame_vs_two_keys_30']:5.2f} "
+              f"{r['steady_vs_two_keys_30']:6.2f} {r['middle_edge_rms']:7.4f} "
+              f"{r['middle_line_edge_rms']:7.4f} {r['middle_flipped']:5d}")
+    out = REPO / "out" / "bench" / "keys.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps({"rows": rows, "frames": args.frames,
+                               "quick": bool(args.quick)}, indent=2))
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
