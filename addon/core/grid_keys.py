@@ -7,9 +7,10 @@ welded as ``grid.blend_grid`` welds them with closure (``seams="auto"`` or ``"we
 nodes that coincide in every key are blended as one; ``"open"`` keeps them apart).
 
 Two keys with ``interpolation="linear"`` give ``grid.blend_grid`` exactly where that takes
-its mesh path (a closed direction, a duplicated seam or a pole line with closure). For an
-open grid ``blend_grid`` closes the lattice of 19.4 and places it by the anchor triangle's
-frame, so the two can differ by a rigid motion and within the closure's tolerance.
+its mesh path (a closed direction, a duplicated seam or a pole line with closure). An open
+grid is cut into the same triangles as ``blend_grid``'s lattice and closes to the same shape
+(to rounding), but ``blend_grid`` places it by the anchor triangle's frame and this by the
+whole shape's turn (``mesh.MeshBlender``'s placement), so the two differ by a rigid motion.
 
 Naming as for the other K-key front doors: ``closed`` is the shape's own closedness (here
 the grid directions (along i, along j), ``blend_grid``'s ``cyclic``), ``cyclic`` the key
@@ -20,7 +21,8 @@ import numpy as np
 
 from . import keyframes as kf
 from .errors import MorphError
-from .grid import SEAM_MODES, cyclic_pair, grid_plan, grid_quads, net_plan, net_triangles
+from .grid import (SEAM_MODES, cyclic_pair, grid_plan, grid_quads, grid_triangles, net_plan,
+                   net_triangles)
 from .mesh_keys import MeshKeysBlender
 
 __all__ = ["GridKeysBlender", "blend_grid_keys", "blend_bezier_net_keys"]
@@ -57,7 +59,10 @@ class GridKeysBlender:
         weld = None if seams != "open" else False
         if seams == "weld":
             weld = True
-        self.mesh = MeshKeysBlender([a.reshape(-1, 3) for a in arrays], grid_quads(m, n, closed),
+        # an open grid is cut into the triangles of 19.4's lattice (as blend_grid does), a
+        # closed one into the welded quad mesh's
+        faces = grid_quads(m, n, closed) if any(closed) else grid_triangles(m, n)
+        self.mesh = MeshKeysBlender([a.reshape(-1, 3) for a in arrays], faces,
                                     times=times, interpolation=interpolation, cyclic=cyclic,
                                     weld=weld, **options)
 

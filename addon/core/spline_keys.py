@@ -1,0 +1,313 @@
+"""Curves through K >= 2 keys: Bezier splines with G1/G2 balancing, and curve objects.
+
+Bezier splines (:class:`BezierKeysBlender`): as ``bezier.blend_bezier_spline`` with the
+two-key weights (1 - f, f) replaced by the key weights of ``keyframes.KeyTimeline``. The
+flattened control polygon (3k points) goes through ``polyline_keys.PolylineKeysBlender``
+(in the keys' common plane when they have one, as the two-key engine does); then every
+in-between is balanced: the joints G1 (G2) in every key are made exactly G1 (G2) from the
+weighted combination of the keys' handle lengths, handle ratios and complementary-angle
+points T, and the keys' own balancing shifts, weighted alike, are taken off again, so the
+keys are reproduced wherever the interpolation meets them.
+
+Curve objects (:class:`SplineKeysBlender`): K keys, each a list of ``curves.Spline`` matched
+in order (same kinds, counts, cyclic flags; no resampling). Bezier splines as above; poly
+and NURBS curves through ``PolylineKeysBlender`` of their points; NURBS surfaces through
+``grid_keys`` (open nets) or ``mesh_keys`` (cyclic ones); radius, tilt and NURBS weights by
+the same key weights (weights kept positive).
+
+Naming as for every K-key front door: ``closed`` is the spline's own closedness (the
+two-key functions' ``cyclic``), ``cyclic`` the key sequence's.
+"""
+
+from dataclasses import replace
+
+import numpy as np
+
+from . import bezier as bz
+from . import keyframes as kf
+from .curves import _check_spline, surface_faces
+from .errors import MorphError
+from .polyline_keys import PolylineKeysBlender
+
+__all__ = ["BezierKeysBlender", "blend_bezier_keys", "SplineKeysBlender", "blend_spline_keys"]
+
+
+class _KeysBalancer:
+    """``bezier._Balancer`` for K keys: the keys' ratios, T coordinates, handle lengths and
+    own shifts measured once, combined with key weights W (T, K) per in-between."""
+
+    def __init__(self, joints, cls, method):
+        self.pair = bz._Balancer(joints[0], joints[1], cls, method)  # flags, key 0 and 1
+        terms = [self.pair._key_terms(j) for j in joints]
+        self.method = method
+        self.shifts = np.stack([s for _, s in terms])  # (K, 3, 3, k)
+        if self.pair.any_g2:
+            self.r = np.stack([r for (r, _), _ in terms])
+            self.s = np.stack([s for (_, s), _ in terms])
+            self.t_points = np.stack([j.t_point for j in joints])
+            if method == "msi":
+                coords = []
+                for j in joints:  # loop over keys
+                    o, x, y, z, length = bz._frames_rows(j.rows)
+                    d = j.t_point - o
+                    coords.append(np.stack([bz._vdot(d, x), bz._vdot(d, y), bz._vdot(d, z)])
+                                  / length)
+                self.coords = np.stack(coords)
+        self.left = np.stack([j.left for j in joints])
+        self.right = np.stack([j.right for j in joints])
+
+    def at(self, plain_rows, W):
+        p = self.pair
+        t_point = r = s = beta = None
+        if p.any_g2:
+            if self.method == "linear":
+                t_point = np.einsum("tk,kij->tij", W, self.t_points)
+            else:  # T in a frame carried by the blended polygon, as for two keys
+                coords = np.einsum("tk,kij->tij", W, self.coords)
+                o, x, y, z, length = bz._frames_rows(plain_rows)
+                coords = coords * length[:, None, :]
+                t_point = (o + bz._scale(coords[:, 0], x) + bz._scale(coords[:, 1], y)
+                           + bz._scale(coords[:, 2], z))
+            r, s = W @ self.r, W @ self.s
+        if p.any_g1:
+            beta = (W @ self.right) / np.maximum(W @ self.left, bz._TINY)
+        out = p._balanced(plain_rows, t_point, r, s, beta)
+        out -= np.einsum("tk,kabc->tabc", W, self.shifts)
+        return out
+
+
+class BezierKeysBlender:
+    """A cubic Bezier spline through K >= 2 keys; ``.at(t)`` per frame, ``.report``.
+
+    Parameters
+    ----------
+    keys : K arrays (k, 3, 3) of (handle_left, co, handle_right) per point, one k.
+    times, interpolation, cyclic : the key sequence (``keyframes.KeyTimeline``).
+    closed : the spline is cyclic (its last point joins its first).
+    method : "msi" or "linear" (the straight lines of the control points).
+    continuity : None, "G1" or "G2" (balancing at joints G1 / G2 in every key).
+    closure, blend, angle_tol, curvature_tol : as in ``bezier.blend_bezier_spline``.
+
+    ``.at(t)``: (k, 3, 3) for a number, (len(t), k, 3, 3) for an array. ``.report``: the
+    joint classes balanced (``classes``, counts ``G2``, ``G1``, ``none``) and, measured on
+    the latest result, ``max_angle`` (tangent angle, radians) and ``max_curvature_rel`` at
+    the G2 joints.
+    """
+
+    def __init__(self, keys, *, times=None, interpolation="smooth", closed=False,
+                 cyclic=False, method="msi", continuity=None, closure=True, blend="linear",
+                 angle_tol=bz.ANGLE_TOL, curvature_tol=bz.CURVATURE_TOL):
+        if continuity not in (None, "G1", "G2"):
+            raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
+        if method not in ("msi", "linear"):
+            raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
+        arrays = kf.check_keys_sequence(keys, "keys")
+        arrays = [bz.as_bezier_spline(a, f"key {i}") for i, a in enumerate(arrays)]
+        if not isinstance(closed, (bool, np.bool_)):
+            raise MorphError(f"closed must be True or False, got {closed!r}")
+        self.timeline = kf.KeyTimeline(len(arrays), times, interpolation, cyclic, blend)
+        self.keys, self.closed, self.method = arrays, bool(closed), method
+        self.continuity = continuity
+        shape = arrays[0].shape
+        self._shape = shape
+        joints = None
+        if continuity is not None:
+            joints = [bz._KeyJoints(s, self.closed, angle_tol, curvature_tol,
+                                    g2=continuity == "G2") for s in arrays]
+            cls = joints[0].classes
+            for j in joints[1:]:
+                cls = bz._combine_classes(cls, j.classes, continuity)
+            snapped = [j.snapped(s) for j, s in zip(joints, arrays)]
+        else:
+            k = shape[0]
+            cls = np.where(bz.joint_mask(k, self.closed), bz.FREE, bz.END)
+            snapped = [bz.snap_collinear(s, angle_tol) for s in arrays]
+        self.classes = cls
+        self._balance = (_KeysBalancer(joints, cls, method)
+                         if joints is not None and np.any(cls > bz.FREE) else None)
+        # the snap (at most the G1 tolerance) is faded back in by the key weights
+        self._snap_delta = np.stack([s[:, bz.CO] - q[:, bz.CO] for s, q in zip(arrays, snapped)])
+        self._plane = None
+        self._polygon = None
+        if method == "msi":
+            flat = [q.reshape(-1, 3) for q in snapped]
+            self._plane = bz._plane_of(*bz._scatter(tuple(flat)), lambda: np.concatenate(flat))
+            pts = flat if self._plane is None else [(p - self._plane[0]) @ self._plane[1].T
+                                                    for p in flat]
+            self._polygon = PolylineKeysBlender(pts, times=times, interpolation=interpolation,
+                                                closed=self.closed, cyclic=cyclic,
+                                                closure=closure, blend=blend)
+        self._stack = np.stack(arrays)
+        self.report = self._class_counts()
+
+    def _class_counts(self):
+        cls = self.classes
+        return {"classes": cls, "joints": int(np.count_nonzero(cls != bz.END)),
+                "G2": int(np.count_nonzero(cls == bz.G2)),
+                "G1": int(np.count_nonzero(cls == bz.G1)),
+                "none": int(np.count_nonzero(cls == bz.FREE))}
+
+    def at(self, t):
+        times, scalar = kf.as_times_array(t)
+        W = self.timeline.weights(times)[0]
+        if self.method == "linear":
+            out = np.einsum("tk,kpij->tpij", W, self._stack)
+        else:
+            flat = np.asarray(self._polygon.at(times), dtype=np.float64)
+            if self._plane is not None:
+                flat = self._plane[0] + flat @ self._plane[1]
+            out = flat.reshape((len(times),) + self._shape)
+            out[:, :, bz.CO] += np.einsum("tk,kpi->tpi", W, self._snap_delta)
+        if self._balance is not None:
+            out = bz._from_rows(self._balance.at(bz._to_rows(out), W))
+        report = self._class_counts()
+        angle, curv = bz.joint_continuity(out, self.closed)
+        joint = self.classes != bz.END
+        report["max_angle"] = float(np.max(np.nan_to_num(angle[:, joint]), initial=0.0))
+        g2 = self.classes == bz.G2
+        report["max_curvature_rel"] = float(np.max(np.nan_to_num(curv[:, g2]), initial=0.0))
+        self.report = report
+        return out[0] if scalar else out
+
+
+def blend_bezier_keys(keys, t, *, times=None, interpolation="smooth", closed=False,
+                      cyclic=False, **options):
+    """A Bezier spline through K >= 2 keys at time(s) t: ``BezierKeysBlender(...).at(t)``."""
+    return BezierKeysBlender(keys, times=times, interpolation=interpolation, closed=closed,
+                             cyclic=cyclic, **options).at(t)
+
+
+class SplineKeysBlender:
+    """A curve object (a list of ``curves.Spline``) through K >= 2 keys.
+
+    Parameters
+    ----------
+    keys : K lists of Spline, matched in order: per spline the same kind, point count (or
+        surface grid), cyclic flags and NURBS settings in every key.
+    times, interpolation, cyclic : the key sequence (``keyframes.KeyTimeline``).
+    method, closure, blend, continuity : as in ``curves.blend_splines``.
+
+    ``.at(t)``: a list of Spline for a number, a list of such lists for an array.
+    ``.report``: ``splines`` (per spline: kind, and for Bezier the balancing report of the
+    latest result) and the totals ``G2``, ``G1``, ``none``.
+    """
+
+    def __init__(self, keys, *, times=None, interpolation="smooth", cyclic=False,
+                 method="msi", closure=True, blend="linear", continuity=None):
+        if continuity not in (None, "G1", "G2"):
+            raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
+        try:
+            key_lists = [list(k) for k in keys]
+        except TypeError:
+            raise MorphError("keys must be a sequence of lists of Spline") from None
+        kf.check_key_count(len(key_lists))
+        self.timeline = kf.KeyTimeline(len(key_lists), times, interpolation, cyclic, blend)
+        first = key_lists[0]
+        if not first:
+            raise MorphError("keys: key 0 has no splines")
+        for k, splines in enumerate(key_lists):
+            if len(splines) != len(first):
+                raise MorphError(f"keys: key {k} has {len(splines)} splines, key 0 has "
+                                 f"{len(first)}; splines are matched in order")
+            for i, (a, b) in enumerate(zip(first, splines)):
+                _check_spline(b, f"spline {i} of key {k}")
+                where = f"spline {i} of key {k}"
+                if b.kind != a.kind:
+                    raise MorphError(f"{where}: kind {b.kind} differs from key 0's {a.kind}")
+                if b.count != a.count or b.grid != a.grid:
+                    raise MorphError(f"{where}: {b.count} points differ from key 0's "
+                                     f"{a.count}")
+                if b.cyclic != a.cyclic or b.cyclic_v != a.cyclic_v:
+                    raise MorphError(f"{where}: cyclic differs from key 0's")
+                if a.kind == "NURBS" and (b.order_u, b.order_v, b.flags) != (
+                        a.order_u, a.order_v, a.flags):
+                    raise MorphError(f"{where}: NURBS order or flags differ from key 0's")
+        self.keys = key_lists
+        opts = dict(times=times, interpolation=interpolation, cyclic=cyclic)
+        self._engines = []
+        for i, a in enumerate(first):  # loop over splines
+            pts = [np.asarray(keys_i[i].points, dtype=np.float64) for keys_i in key_lists]
+            if a.kind == "BEZIER":
+                eng = BezierKeysBlender(pts, closed=a.cyclic, method=method,
+                                        continuity=continuity, closure=closure, blend=blend,
+                                        **opts)
+            elif a.grid is not None:
+                eng = self._surface_engine(a, pts, method, closure, blend, opts)
+            elif method == "linear":
+                eng = None
+            else:
+                eng = PolylineKeysBlender(pts, closed=a.cyclic, closure=closure, blend=blend,
+                                          **opts)
+            self._engines.append(eng)
+        self._attrs = [tuple(np.stack([getattr(keys_i[i], name)() for keys_i in key_lists])
+                             for name in ("radius_or_default", "tilt_or_default",
+                                          "weights_or_default"))
+                       for i in range(len(first))]
+        self._points = [np.stack([np.asarray(keys_i[i].points, float) for keys_i in key_lists])
+                        for i in range(len(first))]
+        self.report = {}
+
+    @staticmethod
+    def _surface_engine(a, pts, method, closure, blend, opts):
+        if method == "linear":
+            return None
+        cu, cv = a.grid
+        if cu < 2 or cv < 2:
+            raise MorphError(f"surface control net {cu} x {cv}: a quad grid needs 2 x 2 points")
+        if a.cyclic or a.cyclic_v:
+            from .mesh_keys import MeshKeysBlender
+
+            return MeshKeysBlender(pts, surface_faces(cu, cv, a.cyclic, a.cyclic_v),
+                                   closure=closure, blend=blend, **opts)
+        from .grid_keys import GridKeysBlender
+
+        return _FlatGrid(GridKeysBlender([p.reshape(cv, cu, 3) for p in pts], closure=closure,
+                                         blend=blend, **opts))
+
+    def at(self, t):
+        times, scalar = kf.as_times_array(t)
+        W = self.timeline.weights(times)[0]
+        per_spline, reports = [], []
+        for i, a in enumerate(self.keys[0]):  # loop over splines
+            eng = self._engines[i]
+            if eng is None:
+                pts = np.einsum("tk,k...->t...", W, self._points[i])
+            else:
+                pts = np.asarray(eng.at(times), dtype=np.float64)
+            radius, tilt, weights = (W @ v for v in self._attrs[i])
+            rep = {"kind": a.kind}
+            if a.kind == "BEZIER" and eng is not None:
+                rep.update({k: v for k, v in eng.report.items() if k != "classes"})
+            reports.append(rep)
+            weights = np.maximum(weights, 1e-12) if a.kind == "NURBS" else None
+            per_spline.append([replace(a, points=pts[j], radius=radius[j], tilt=tilt[j],
+                                       weights=None if weights is None else weights[j])
+                               for j in range(len(times))])
+        self.report = {"splines": reports}
+        for key in ("G2", "G1", "none"):
+            self.report[key] = sum(r.get(key, 0) for r in reports)
+        frames = [list(row) for row in zip(*per_spline)]
+        return frames[0] if scalar else frames
+
+
+class _FlatGrid:
+    """A grid engine answering in flattened points (a surface's u-fastest net)."""
+
+    def __init__(self, grid):
+        self.grid = grid
+
+    def at(self, t):
+        out = np.asarray(self.grid.at(t))
+        return out.reshape(out.shape[:-3] + (-1, 3))
+
+
+def blend_spline_keys(keys, t, *, times=None, interpolation="smooth", cyclic=False,
+                      **options):
+    """A curve object through K >= 2 keys at time(s) t: ``SplineKeysBlender(...).at(t)``.
+
+    ``keys``: K lists of ``curves.Spline``; ``options``: ``method``, ``closure``, ``blend``,
+    ``continuity``. Returns a list of Spline (a number t) or a list of lists.
+    """
+    return SplineKeysBlender(keys, times=times, interpolation=interpolation, cyclic=cyclic,
+                             **options).at(t)
+
