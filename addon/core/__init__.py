@@ -23,6 +23,8 @@ Module map:
 ``keyframes``          K-key time lines: linear / Catmull-Rom / B-spline weights, cyclic
 ``polyline_keys``      polylines through K keys
 ``mesh_keys``          meshes through K keys (with closure)
+``grid_keys``          quad grids and Bezier triangle nets through K keys
+``spline_keys``        Bezier splines (G1/G2) and curve objects through K keys
 =====================  ==========================================================
 """
 
@@ -56,6 +58,13 @@ _EXPORTS = {
     "PolylineKeysBlender": "polyline_keys",
     "blend_mesh_keys": "mesh_keys",
     "MeshKeysBlender": "mesh_keys",
+    "blend_grid_keys": "grid_keys",
+    "GridKeysBlender": "grid_keys",
+    "blend_bezier_net_keys": "grid_keys",
+    "blend_bezier_keys": "spline_keys",
+    "BezierKeysBlender": "spline_keys",
+    "blend_spline_keys": "spline_keys",
+    "SplineKeysBlender": "spline_keys",
 }
 
 __all__ = sorted(_EXPORTS)
