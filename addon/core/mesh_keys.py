@@ -37,6 +37,7 @@ from . import keyframes as kf
 from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
 from .mesh_closure import MeshClosure, side_lengths
+from .quality import QualityMeter
 from .topology import WELD_REL, coincident_vertices, face_centres, triangulate_with_centres
 
 __all__ = ["MeshKeysBlender", "blend_mesh_keys"]
@@ -60,7 +61,10 @@ class MeshKeysBlender:
         kB per vertex, and a bake in time order needs each segment's once).
 
     ``.at(t)``: (n, 3) for a number, (len(t), n, 3) for a 1-D array. ``.report``: per time
-    of the latest ``.at`` the segment, u, f and the closure's solver figures.
+    of the latest ``.at`` (``times``, a list) the segment, u, f, the closure's solver figures
+    and the quality figures of the result (``quality.QualityMeter.against_line`` between the
+    segment's two keys at f: edge RMS and worst edge against the keys' blended lengths,
+    folds, and the straight line's figures beside them), measured when first read.
 
     Raises
     ------
@@ -105,7 +109,8 @@ class MeshKeysBlender:
         if centre_faces.size:
             arrays = [np.concatenate([v, face_centres(v, faces, centre_faces)]) for v in arrays]
         self.keys = arrays
-        self.report = {}
+        self.faces = faces
+        self._report, self._last = {}, None
         if method == "linear":
             self._stack = np.stack([a[:n] for a in arrays])
             return
@@ -197,7 +202,8 @@ class MeshKeysBlender:
                 shape = closure.solve(float(f[i]))
             else:
                 shape = closure.solve(float(f[i]), target=self.code_at(W[i], omega[i]))
-            reports.append(dict(closure.last_report, segment=int(seg[i]), u=float(u[i])))
+            reports.append(dict(closure.last_report, segment=int(seg[i]), u=float(u[i]),
+                                f=float(f[i])))
             placed = self._place(shape[None], W[i:i + 1], omega[i:i + 1], seg[i:i + 1],
                                  u[i:i + 1], f[i:i + 1])
             if self.welded:
@@ -207,10 +213,27 @@ class MeshKeysBlender:
                     np.einsum("k,kni->ni", W[i], off)
                 placed = placed[:, self._expand] + offset
             out[i] = placed[0, :self.n_original]
-        self.report = {"times": reports}
+        self._report, self._last = {"times": reports}, out.copy()
         if self._unit != 1.0:
             out = out * self._unit
         return out[0] if scalar else out
+
+    @property
+    def report(self):
+        """Figures of the latest ``.at`` (see the class docstring); quality added on first
+        read, so a bake that does not look pays nothing for it."""
+        if self._last is not None:
+            meters = {}
+            n = self.n_original
+            for entry, shape in zip(self._report["times"], self._last):  # loop over times
+                a, b = self._segment_keys(entry["segment"])
+                if (a, b) not in meters:
+                    meters[(a, b)] = QualityMeter(self.keys[a][:n], self.keys[b][:n], self.faces)
+                quality = meters[(a, b)].against_line(shape, entry["f"])
+                entry["quality"] = {k: v for k, v in quality.items()
+                                    if k not in ("n_edges", "n_triangles", "closed")}
+            self._last = None
+        return self._report
 
     def _place(self, shapes, W, omega, seg, u, f):
         """Shapes (1, m, 3) in the segment's closure placement moved by the anchor mode."""

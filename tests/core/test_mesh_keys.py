@@ -224,3 +224,16 @@ def test_horse_through_four_poses():
 def test_bad_input_names_the_argument(kwargs, match):
     with pytest.raises(MorphError, match=match):
         blend_mesh_keys(faces=QUADS, t=0.5, **kwargs)
+
+
+def test_report_gives_each_times_segment_and_quality_against_the_line():
+    blender = MeshKeysBlender(GENERIC, QUADS, times=UNEVEN)
+    x = blender.at(np.array([0.15, 0.4]))
+    report = blender.report["times"]
+    assert [r["segment"] for r in report] == [0, 1]
+    assert np.allclose([r["u"] for r in report], [0.5, 0.4])
+    # independent: the meter of the segment's keys on the returned shapes
+    for r, shape, (a, b) in zip(report, x, ((0, 1), (1, 2))):
+        want = QualityMeter(GENERIC[a], GENERIC[b], QUADS).report(shape, r["f"])
+        assert r["quality"]["edge_rms"] == pytest.approx(want["edge_rms"], rel=1e-9)
+        assert r["quality"]["edge_rms"] < r["quality"]["line_edge_rms"]
