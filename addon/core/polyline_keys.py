@@ -141,7 +141,10 @@ class PolylineKeysBlender:
         each segment.
 
     ``.at(t)``: (n, d) for a number, (len(t), n, d) for a 1-D array. ``.report``: the figures
-    of the latest ``.at`` (segment and weights of each time). ``.codes``: the keys' codes.
+    of the latest ``.at``, one entry per time: ``segment``, ``u``, ``f``, ``weights`` (T, K),
+    and ``edge_rms`` / ``edge_max``, the relative deviation of the result's edge lengths from
+    the combined code's (zero but for the closure of closed polygons). ``.codes``: the keys'
+    codes.
 
     Raises
     ------
@@ -264,6 +267,9 @@ class PolylineKeysBlender:
                                                     frame_index=c0.anchor_frame_index)
         if self.closed and self.closure:
             chains = pg._close_chains(chains, self._size, times, c0.order)
+        # how far the result's edges are from the combined code's (closure moves them)
+        scale = np.maximum(np.mean(rho, axis=1, keepdims=True), 1e-300)
+        deviation = np.abs(fr.row_norm(np.diff(chains, axis=1)) - rho) / scale
         n = self.keys[0].shape[0]
         chains = chains[:, :n]
         canon_point = chains[:, c0.anchor_vertex]
@@ -286,7 +292,9 @@ class PolylineKeysBlender:
             placed = chains @ np.swapaxes(rot, -1, -2) + shift[:, None, :]
         if self._unit != 1.0:
             placed = placed * self._unit
-        self.report = {"segment": seg.copy(), "u": u.copy(), "weights": W.copy()}
+        self.report = {"segment": seg.copy(), "u": u.copy(), "f": f.copy(), "weights": W.copy(),
+                       "edge_rms": np.sqrt(np.mean(deviation * deviation, axis=1)),
+                       "edge_max": deviation.max(axis=1)}
         if self.closed:
             out = np.empty((len(times), n, c0.dim))
             out[:, self._order] = placed

@@ -224,3 +224,20 @@ def test_cyclic_closed_polygons_through_four_keys():
 def test_bad_input_names_the_argument(kwargs, match):
     with pytest.raises(MorphError, match=match):
         blend_polyline_keys(t=0.5, **kwargs)
+
+
+def test_report_says_where_each_time_falls_and_what_closure_changed():
+    blender = PolylineKeysBlender(KEYS3, times=UNEVEN)
+    out = blender.at(np.array([0.1, 0.6]))
+    rep = blender.report
+    assert list(rep["segment"]) == [0, 2]
+    assert np.allclose(rep["u"], [0.5, 1 / 3])
+    assert np.allclose(rep["weights"].sum(axis=1), 1.0)
+    assert rep["edge_max"].max() < 1e-12  # open: the lengths are the combined code's
+    lengths = intrinsic(out)[:, :len(KEYS3[0]) - 1]
+    want = rep["weights"] @ np.stack([intrinsic(k)[:len(k) - 1] for k in KEYS3])
+    assert np.abs(lengths - want).max() < 1e-12
+    ring = [k[:-1] for k in KEYS3]
+    closed = PolylineKeysBlender(ring, closed=True)
+    closed.at(0.4)
+    assert 0 < closed.report["edge_max"][0] < 0.5  # closure moved the edges, a little
