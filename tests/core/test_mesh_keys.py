@@ -237,3 +237,23 @@ def test_report_gives_each_times_segment_and_quality_against_the_line():
         want = QualityMeter(GENERIC[a], GENERIC[b], QUADS).report(shape, r["f"])
         assert r["quality"]["edge_rms"] == pytest.approx(want["edge_rms"], rel=1e-9)
         assert r["quality"]["edge_rms"] < r["quality"]["line_edge_rms"]
+
+
+@pytest.mark.parametrize("anchor", ["interpolate", "fit"])
+def test_smooth_placement_is_c1_at_interior_keys(anchor):
+    """Positions, not only the shape: the whole-shape turn (a C1 spline of the fits onto
+    the keys) or the fit onto the weighted keys add no corner at the keys."""
+    keys = [rigid(k, i) for i, k in enumerate(GENERIC)]
+    h = 1e-4
+    for interpolation, bound in (("smooth", 1e-4), ("linear", None)):
+        blender = MeshKeysBlender(keys, QUADS, times=UNEVEN, anchor=anchor,
+                                  interpolation=interpolation, closure_tol=TIGHT)
+        for tk in UNEVEN[1:-1]:
+            x = blender.at(tk + h * np.arange(-2, 3))
+            left = (3 * x[2] - 4 * x[1] + x[0]) / (2 * h)
+            right = (-3 * x[2] + 4 * x[3] - x[4]) / (2 * h)
+            jump = np.abs(left - right).max()
+            if bound is None:
+                assert jump > 0.1 * np.abs(left).max()  # the control
+            else:
+                assert jump < bound * np.abs(left).max(), (anchor, tk, jump)

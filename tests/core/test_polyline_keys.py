@@ -241,3 +241,23 @@ def test_report_says_where_each_time_falls_and_what_closure_changed():
     closed = PolylineKeysBlender(ring, closed=True)
     closed.at(0.4)
     assert 0 < closed.report["edge_max"][0] < 0.5  # closure moved the edges, a little
+
+
+@pytest.mark.parametrize("anchor", ["interpolate", "fit"])
+def test_smooth_placement_is_c1_at_interior_keys(anchor):
+    """Positions, not only the shape: the anchor's point and frame (a C1 rotation spline)
+    or the fit onto the weighted keys carry no corner into the motion."""
+    keys = [rigid(k, i) for i, k in enumerate(KEYS3)]
+    h = 1e-4
+    for interpolation, bound in (("smooth", 1e-5), ("linear", None)):
+        blender = PolylineKeysBlender(keys, times=UNEVEN, anchor=anchor,
+                                      interpolation=interpolation)
+        for tk in UNEVEN[1:-1]:
+            x = blender.at(tk + h * np.arange(-2, 3))
+            left = (3 * x[2] - 4 * x[1] + x[0]) / (2 * h)
+            right = (-3 * x[2] + 4 * x[3] - x[4]) / (2 * h)
+            jump = np.abs(left - right).max()
+            if bound is None:
+                assert jump > 0.1 * np.abs(left).max()  # the control
+            else:
+                assert jump < bound * np.abs(left).max(), (anchor, tk, jump)
