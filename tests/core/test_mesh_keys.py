@@ -257,3 +257,28 @@ def test_smooth_placement_is_c1_at_interior_keys(anchor):
                 assert jump > 0.1 * np.abs(left).max()  # the control
             else:
                 assert jump < bound * np.abs(left).max(), (anchor, tk, jump)
+
+
+def test_n_gons_get_their_centres_for_the_solve_only():
+    """Pentagon caps (a centre vertex each inside) as in MeshBlender: two keys linear are
+    blend_mesh exactly; through four keys the keys come back with the original vertices."""
+    a = np.linspace(0, 2 * np.pi, 6)[:-1]
+    ring = np.c_[np.cos(a), np.sin(a), np.zeros(5)]
+    v = np.vstack([ring, ring + [0, 0, 1], ring + [0, 0, 2]])
+    faces = ([list(range(5))[::-1]]
+             + [[r + i, r + (i + 1) % 5, r + 5 + (i + 1) % 5, r + 5 + i] for r in (0, 5)
+                for i in range(5)]
+             + [list(range(10, 15))])
+
+    def bend(deg):
+        th = np.radians(deg) * v[:, 2] / 2
+        return np.c_[v[:, 0] * np.cos(th) + v[:, 2] * np.sin(th), v[:, 1],
+                     -v[:, 0] * np.sin(th) + v[:, 2] * np.cos(th)]
+
+    keys = [bend(d) for d in (0, 30, 70, 90)]
+    t = np.linspace(0, 1, 5)
+    assert np.array_equal(blend_mesh_keys(keys[:2], faces, t, interpolation="linear"),
+                          blend_mesh(keys[0], keys[1], faces, t))
+    out = MeshKeysBlender(keys, faces).at(np.linspace(0, 1, 4))
+    assert out.shape == (4, 15, 3)
+    assert max(np.abs(out[k] - keys[k]).max() for k in range(4)) < 1e-9
