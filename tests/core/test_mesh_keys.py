@@ -282,3 +282,13 @@ def test_n_gons_get_their_centres_for_the_solve_only():
     out = MeshKeysBlender(keys, faces).at(np.linspace(0, 1, 4))
     assert out.shape == (4, 15, 3)
     assert max(np.abs(out[k] - keys[k]).max() for k in range(4)) < 1e-9
+
+
+def test_bspline_starts_and_ends_at_the_end_keys_and_smooths_the_middle():
+    blender = MeshKeysBlender(GENERIC, QUADS, times=UNEVEN, interpolation="bspline")
+    out = blender.at(np.array(UNEVEN))
+    size = size_of(GENERIC[0])
+    assert np.abs(out[0] - GENERIC[0]).max() < 1e-9 * size
+    assert np.abs(out[-1] - GENERIC[-1]).max() < 1e-9 * size
+    # approximating: an interior key is passed near, not through
+    assert 1e-6 * size < np.abs(out[1] - GENERIC[1]).max() < 0.2 * size
