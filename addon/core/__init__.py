@@ -20,6 +20,11 @@ Module map:
 ``bezier``             Bezier spline blending with G1/G2 balancing (19.7)
 ``resample``           free-form curves resampled to matching point counts (19.6)
 ``surfaces``           parametric surfaces sampled on matching grids (19.1)
+``keyframes``          K-key time lines: linear / Catmull-Rom / B-spline weights, cyclic
+``polyline_keys``      polylines through K keys
+``mesh_keys``          meshes through K keys (with closure)
+``grid_keys``          quad grids and Bezier triangle nets through K keys
+``spline_keys``        Bezier splines (G1/G2) and curve objects through K keys
 =====================  ==========================================================
 """
 
@@ -47,6 +52,19 @@ _EXPORTS = {
     "sample_surface": "surfaces",
     "shift_grid": "surfaces",
     "flip_grid": "surfaces",
+    # more than two keys
+    "KeyTimeline": "keyframes",
+    "blend_polyline_keys": "polyline_keys",
+    "PolylineKeysBlender": "polyline_keys",
+    "blend_mesh_keys": "mesh_keys",
+    "MeshKeysBlender": "mesh_keys",
+    "blend_grid_keys": "grid_keys",
+    "GridKeysBlender": "grid_keys",
+    "blend_bezier_net_keys": "grid_keys",
+    "blend_bezier_keys": "spline_keys",
+    "BezierKeysBlender": "spline_keys",
+    "blend_spline_keys": "spline_keys",
+    "SplineKeysBlender": "spline_keys",
 }
 
 __all__ = sorted(_EXPORTS)
