@@ -30,7 +30,6 @@ from . import anchor as anc
 from . import frames as fr
 from . import keyframes as kf
 from . import polygon as pg
-from .bezier import _plane_of, _scatter
 from .errors import MorphError
 
 
@@ -44,7 +43,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start):
         return codes
     count = len(keys)
     z0s = [None] * count
-    plane = (_plane_of(*_scatter(tuple(keys)), lambda: np.concatenate(keys))
+    plane = (fr.plane_of(*fr.scatter(tuple(keys)), lambda: np.concatenate(keys))
              if frame == "transport" else None)
     if plane is not None:
         normal = np.cross(plane[1][0], plane[1][1])

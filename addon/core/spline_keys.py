@@ -24,6 +24,7 @@ from dataclasses import replace
 import numpy as np
 
 from . import bezier as bz
+from . import frames as fr
 from . import keyframes as kf
 from .curves import _check_spline, surface_faces
 from .errors import MorphError
@@ -131,7 +132,7 @@ class BezierKeysBlender:
         self._polygon = None
         if method == "msi":
             flat = [q.reshape(-1, 3) for q in snapped]
-            self._plane = bz._plane_of(*bz._scatter(tuple(flat)), lambda: np.concatenate(flat))
+            self._plane = fr.plane_of(*fr.scatter(tuple(flat)), lambda: np.concatenate(flat))
             pts = flat if self._plane is None else [(p - self._plane[0]) @ self._plane[1].T
                                                     for p in flat]
             self._polygon = PolylineKeysBlender(pts, times=times, interpolation=interpolation,
