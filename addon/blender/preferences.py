@@ -33,6 +33,16 @@ def _option_subset():
     return {name: props[name] for name in properties.PREFERENCE_OPTIONS}
 
 
+# The add-on ships without the repository's README, so the essentials are said here.
+_HELP = (
+    "3D Viewport > Sidebar (N) > Morph tab.",
+    "Source and Target: pick them, or select the source, then shift-click the target.",
+    "Bake Morph writes Shape keys, Frames or a Point cache; Clear removes them.",
+    "Live Preview shows the in-between at Preview t; Esc cancels a running bake.",
+    "Hover over any option for what it does.",
+)
+
+
 class MorphPreferences(bpy.types.AddonPreferences):
     bl_idname = ADDON_ID
 
@@ -40,6 +50,10 @@ class MorphPreferences(bpy.types.AddonPreferences):
 
     def draw(self, context):
         layout = self.layout
+        box = layout.box()
+        box.label(text="How to use", icon="HELP")
+        for line in _HELP:
+            box.label(text=line)
         layout.use_property_split = True
         layout.label(text="Defaults for the Morph panel of new scenes")
         for name in properties.PREFERENCE_OPTIONS:

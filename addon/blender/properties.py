@@ -19,8 +19,10 @@ from bpy.props import (
 )
 
 METHODS = (
-    ("MSI", "Intrinsic (MSI)", "Moving spherical coordinates: keeps edge lengths and angles"),
-    ("LINEAR", "Straight line", "Every vertex on a straight line (Blender's shape keys), for comparison"),
+    ("MSI", "Intrinsic (MSI)", "Moves each vertex by its edge lengths and angles, so limbs "
+     "bend instead of shrinking through each other"),
+    ("LINEAR", "Straight line", "Every vertex on a straight line (what Blender's shape keys "
+     "do), for comparison"),
 )
 BLENDS = (
     ("LINEAR", "Linear", "f(t) = t"),
@@ -38,13 +40,18 @@ ANCHORS = (
      "straight-line blend (independent of the anchor vertex)"),
 )
 ANCHOR_VERTEX = (
-    ("INDEX", "Index", "The vertex with the given index"),
-    ("ACTIVE", "Active vertex", "The active vertex of the source in edit mode (index 0 if none)"),
+    ("INDEX", "Index", "The vertex whose index is given below (Pick: click it in the "
+     "viewport); the morph is built outward from it and it moves the least"),
+    ("ACTIVE", "Active vertex", "The vertex last clicked on the source in Edit Mode (the "
+     "morph is built outward from it)"),
 )
 OUTPUTS = (
-    ("SHAPE_KEYS", "Shape keys", "Keyframed shape keys on the source object"),
-    ("FRAMES", "Frames", "One object per frame in a new collection, with keyed visibility"),
-    ("PC2", "Point cache", "A .pc2 file and a Mesh Cache modifier on a copy of the source"),
+    ("SHAPE_KEYS", "Shape keys", "Keyframed shape keys on the source object (editable, "
+     "light; one key per in-between)"),
+    ("FRAMES", "Frames", "One object per in-between in a new collection, each shown on its "
+     "own frames (works for any topology the modifiers make)"),
+    ("PC2", "Point cache", "A .pc2 file with one shape per scene frame, played by a Mesh "
+     "Cache modifier on a copy of the source"),
 )
 CONTINUITY = (
     ("NONE", "None", "Blend Bezier points as they are"),
@@ -56,7 +63,7 @@ CONTINUITY = (
 # Defaults of the options the add-on preferences can change (PREFERENCE_OPTIONS).
 DEFAULTS = {"method": "MSI", "closure": True, "blend": "LINEAR", "anchor": "INTERPOLATE",
             "frame_start": 1, "frame_end": 25, "count": 5, "output": "SHAPE_KEYS",
-            "continuity": "NONE", "resample_spacing": "ARC_LENGTH", "use_evaluated": False}
+            "continuity": "G1", "resample_spacing": "ARC_LENGTH", "use_evaluated": False}
 PREFERENCE_OPTIONS = tuple(DEFAULTS)
 
 
@@ -69,10 +76,12 @@ def bake_option_props():
     """Fresh bpy.props definitions of every bake option."""
     d = DEFAULTS
     return {
-        "method": EnumProperty(name="Method", items=METHODS, default=d["method"]),
+        "method": EnumProperty(name="Method", items=METHODS, default=d["method"],
+                               description="How the in-betweens are computed"),
         "closure": BoolProperty(
             name="Closure", default=d["closure"],
-            description="Correct the intrinsic in-betweens so every edge length agrees"),
+            description="Make the in-betweens hold together: without it small errors add "
+                        "up along the mesh and it can open at seams (off: faster, rougher)"),
         "blend": EnumProperty(name="f(t)", items=BLENDS, default=d["blend"],
                               description="Blend function: how fast the morph runs"),
         "bezier": FloatVectorProperty(
@@ -80,16 +89,22 @@ def bake_option_props():
             description="x1, y1, x2, y2 of the cubic-Bezier f(t) (x in [0, 1])"),
         "anchor": EnumProperty(name="Anchor", items=ANCHORS, default=d["anchor"],
                                description="Where the anchor vertex and its frame go at time t"),
-        "anchor_vertex": EnumProperty(name="Anchor vertex", items=ANCHOR_VERTEX, default="INDEX"),
-        "anchor_index": IntProperty(name="Anchor index", min=0, default=0,
-                                    description="Index of the anchor vertex (start of the march)"),
+        "anchor_vertex": EnumProperty(
+            name="Anchor vertex", items=ANCHOR_VERTEX, default="INDEX",
+            description="Which vertex the morph is built outward from"),
+        "anchor_index": IntProperty(
+            name="Anchor index", min=0, default=0,
+            description="Index of the anchor vertex: the morph is built outward from it "
+                        "(Pick: click the vertex in the viewport)"),
         "frame_start": IntProperty(name="Start", default=d["frame_start"],
                                    description="Frame of the source shape"),
         "frame_end": IntProperty(name="End", default=d["frame_end"],
                                  description="Frame of the target shape"),
         "count": IntProperty(name="In-betweens", min=0, max=1000, default=d["count"],
-                             description="Number of in-between shapes between source and target"),
-        "output": EnumProperty(name="Output", items=OUTPUTS, default=d["output"]),
+                             description="Number of in-between shapes between source and target (Point "
+                        "cache: one shape per frame instead)"),
+        "output": EnumProperty(name="Output", items=OUTPUTS, default=d["output"],
+                               description="What the bake makes for the animation"),
         "cache_path": StringProperty(
             name="Cache file", subtype="FILE_PATH", default="",
             options=_RELATIVE_PATH_OPTIONS,
@@ -123,6 +138,14 @@ def bake_option_props():
         "use_evaluated": BoolProperty(
             name="Use evaluated meshes", default=d["use_evaluated"],
             description="Bake the meshes with their modifiers applied (off: the base meshes)"),
+        "keep_outputs": BoolProperty(
+            name="Keep earlier outputs", default=False,
+            description="Keep the earlier Morph outputs of this source (off: a new bake "
+                        "replaces them, of any kind, so they do not play at once)"),
+        "hide_keys": BoolProperty(
+            name="Hide source and target", default=True,
+            description="Frames and Point cache: hide the source and target objects so "
+                        "only the morph plays (Clear shows them again)"),
     }
 
 
@@ -142,10 +165,27 @@ def _preview_update(self, context):
     ops_preview.update_preview(context)
 
 
+def clear_report(settings):
+    """Forget the last bake's report (it no longer describes what a bake would make)."""
+    settings.report = ""
+    settings.report_title = ""
+    settings.report_frame = 0.0
+
+
 def _shape_option_update(self, context):
     from . import ops_preview
 
+    if self.report:
+        clear_report(self)
     ops_preview.restart_preview(context)
+
+
+def _pair_update(self, context):
+    _shape_option_update(self, context)
+
+
+def _morphable(self, obj):
+    return obj.type in {"MESH", "CURVE", "SURFACE"}
 
 
 # Options that change the in-between's shape: a running preview restarts when they change.
@@ -175,6 +215,18 @@ class MorphSettings(bpy.types.PropertyGroup):
         "defaults_loaded": BoolProperty(default=False, options={"HIDDEN"}),
         "report": StringProperty(name="Last report", default="",
                                  description="Quality of the worst frame of the last bake"),
+        "report_title": StringProperty(
+            name="Report of", default="",
+            description="What the last report measured: source, method and frame range"),
+        "report_frame": FloatProperty(name="Worst frame", default=0.0,
+                                      description="Frame of the worst in-between"),
+        "source": PointerProperty(
+            type=bpy.types.Object, name="Source", poll=_morphable, update=_pair_update,
+            description="The shape the morph starts from (empty: the selected object that "
+                        "is not active)"),
+        "target": PointerProperty(
+            type=bpy.types.Object, name="Target", poll=_morphable, update=_pair_update,
+            description="The shape the morph ends at (empty: the active object)"),
     }
 
 
