@@ -14,6 +14,7 @@ _MODULES = (
     "ops_bake",
     "ops_preview",
     "ops_surfaces",
+    "ops_pair",
     "panel",
 )
 

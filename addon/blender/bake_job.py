@@ -12,6 +12,7 @@ chains of edges to ``core.blend_polyline``, curves to ``core.blend_splines`` (th
 ``io_curve``). Everything is computed in world space.
 """
 
+import bpy
 import numpy as np
 
 from . import io_mesh, outputs, properties
@@ -40,18 +41,56 @@ ANCHOR_SPECS = {"INTERPOLATE": "interpolate", "SOURCE": "source", "TARGET": "tar
 
 # --------------------------------------------------------------------------- selection
 
-def selection_problem(context):
-    """Why the selection cannot be baked (a sentence), or None when it can."""
+def _settings(context):
+    return getattr(context.scene, "intrinsic_morph", None) if context.scene else None
+
+
+def pair_of(context, names=None):
+    """(source, target, problem): the pair a bake would use, or the reason there is none.
+
+    In order: the operator's object names (``names``, scripts and the redo panel), the
+    panel's Source and Target fields, the selection (the active object is the target).
+    """
+    if names and any(names):
+        found = [bpy.data.objects.get(n) for n in names]
+        for role, name, obj in zip(("Source", "Target"), names, found):
+            if not name:
+                return None, None, f"{role}: give the name of an object (the other is given)"
+            if obj is None:
+                return None, None, f"{role}: there is no object named '{name}'"
+        return found[0], found[1], None
+    settings = _settings(context)
+    if settings is not None and (settings.source or settings.target):
+        if not (settings.source and settings.target):
+            missing = "Target" if settings.source else "Source"
+            return None, None, (f"Set the {missing} field too (or clear both to bake the "
+                                "selection)")
+        return settings.source, settings.target, None
     objects = list(context.selected_objects)
     active = context.active_object
+    if len(objects) != 2:
+        return None, None, (f"Select exactly two objects, the source and then the target "
+                            f"(active); {len(objects)} selected")
+    if active is None or active not in objects:
+        return None, None, ("Make one of the two selected objects active: the active one is "
+                            "the target")
+    source = objects[0] if objects[1] == active else objects[1]
+    return source, active, None
+
+
+def selection_problem(context, names=None, use_evaluated=None):
+    """Why the pair cannot be baked (a sentence), or None when it can.
+
+    Cheap enough for a poll: only object types and vertex counts are looked at (with
+    ``use_evaluated`` the modifiers may change the counts, so they are not compared here).
+    """
     if context.mode not in {"OBJECT"}:
         return "Leave edit mode to bake (Tab)"
-    if len(objects) != 2:
-        return (f"Select exactly two objects, the source and then the target (active); "
-                f"{len(objects)} selected")
-    if active is None or active not in objects:
-        return "Make one of the two selected objects active: the active one is the target"
-    source = objects[0] if objects[1] == active else objects[1]
+    source, active, problem = pair_of(context, names)
+    if problem:
+        return problem
+    if source == active:
+        return f"Source and target are the same object '{source.name}': pick two objects"
     kinds = {source.type, active.type}
     if not kinds <= {"MESH", "CURVE", "SURFACE"}:
         return (f"Only meshes, curves and NURBS surfaces can be morphed: '{source.name}' is a "
@@ -59,14 +98,65 @@ def selection_problem(context):
     if len(kinds) != 1:
         return (f"Source '{source.name}' is a {source.type.lower()} and target "
                 f"'{active.name}' is a {active.type.lower()}: both must be meshes or both curves")
+    if use_evaluated is None:
+        settings = _settings(context)
+        use_evaluated = bool(settings and settings.use_evaluated)
+    if kinds == {"MESH"} and not use_evaluated:
+        n0, n1 = len(source.data.vertices), len(active.data.vertices)
+        if n0 != n1:
+            return (f"Different vertex counts: source '{source.name}' has {n0}, target "
+                    f"'{active.name}' has {n1} (the two must be copies of one mesh)")
     return None
 
 
-def source_and_target(context):
-    """(source, target) of the selection: the active object is the target."""
-    active = context.active_object
-    others = [o for o in context.selected_objects if o != active]
-    return others[0], active
+def source_and_target(context, names=None):
+    """(source, target) of a pair that ``selection_problem`` accepted."""
+    source, target, _ = pair_of(context, names)
+    return source, target
+
+
+def _live_modifiers(obj):
+    return [m.name for m in obj.modifiers if m.show_viewport]
+
+
+def pair_warnings(context, source, target, options):
+    """Sentences the panel shows before a bake and the bake reports after it: what the
+    bake would silently do differently from what the viewport shows."""
+    from . import outputs
+
+    out = []
+    if source.type == "MESH" and not options["use_evaluated"]:
+        mods = _live_modifiers(target)
+        if mods:
+            out.append(f"Target '{target.name}' has modifiers ({', '.join(mods)}) that the "
+                       "bake ignores: turn on Use evaluated meshes to morph to what you see")
+    kinds = outputs.output_kinds(source)
+    if kinds:
+        listed = ", ".join(outputs.KIND_LABELS[k] for k in kinds)
+        if options.get("keep_outputs"):
+            out.append(f"'{source.name}' already has Morph output ({listed}); it is kept and "
+                       "will play together with the new one")
+        else:
+            out.append(f"'{source.name}' already has Morph output ({listed}); the bake "
+                       "replaces it")
+    fractional = fractional_frames_warning(options)
+    if fractional:
+        out.append(fractional)
+    return out
+
+
+def fractional_frames_warning(options):
+    """A sentence when the in-betweens fall between whole frames, with counts that do not."""
+    if options["output"] == "PC2":
+        return None
+    span = options["frame_end"] - options["frame_start"]
+    steps = options["count"] + 1
+    if span <= 0 or span % steps == 0:
+        return None
+    fits = [d - 1 for d in range(1, span + 1) if span % d == 0 and d > 1]
+    near = min(fits, key=lambda c: abs(c - options["count"])) if fits else 0
+    return (f"{options['count']} in-betweens over {span} frames put keys between whole frames; "
+            f"In-betweens {near} puts each on a frame")
 
 
 # --------------------------------------------------------------------------- the job
@@ -261,7 +351,7 @@ def anchor_vertex_index(obj, options):
 
 def read_pair(context, source, target, use_evaluated):
     """World-space positions and topology of source and target, checked to match."""
-    with outputs.our_keys_muted(source):
+    with outputs.our_keys_muted(source), outputs.hidden_shown(source.name):
         # evaluated after muting, so an earlier bake of ours does not feed into this one
         depsgraph = context.evaluated_depsgraph_get() if use_evaluated else None
         v0, faces0, edges0 = io_mesh.read_mesh_object(source, depsgraph=depsgraph)
@@ -304,10 +394,11 @@ def check_topology(name0, name1, v0, v1, faces0, faces1):
 
 def prepare_job(context, options):
     """Read and check the selection; no writes. Raises MorphError with the reason."""
-    problem = selection_problem(context)
+    names = (options.get("source", ""), options.get("target", ""))
+    problem = selection_problem(context, names, options["use_evaluated"])
     if problem:
         raise MorphError(problem)
-    source, target = source_and_target(context)
+    source, target = source_and_target(context, names)
     context.view_layer.update()  # world matrices of transforms a script just set
     if options["output"] == "SHAPE_KEYS" and source.data == target.data:
         raise MorphError(f"Source '{source.name}' and target '{target.name}' share the "
@@ -374,6 +465,8 @@ def worst_quality(positions, v0, v1, faces, blend, times, frame_numbers=None):
         return None
     i, report = worst
     out = dict(report, frame=float(times[i]))
+    if frame_numbers is not None:
+        out["frame_number"] = float(frame_numbers[i])
     if worse:
         out["warning"] = line_warning(worse, frame_numbers)
     return out
@@ -408,7 +501,7 @@ def format_report(report):
     if report is None:
         return "no quality report (it measures meshes with faces)"
     volume = report.get("volume_change")
-    volume = "open mesh" if volume is None else f"{volume:+.2%}"
+    volume = "n/a (open surface)" if volume is None else f"{volume:+.2%}"
     line = (f"worst t={report['frame']:.3f}, edge rms {report['edge_rms']:.2%}, "
             f"edge max {report['edge_max']:.2%}, area {report['area_change']:+.2%}, "
             f"volume {volume}, flipped {int(report['flipped'])}")
@@ -418,9 +511,15 @@ def format_report(report):
 
 
 def options_of(holder):
-    """The bake options of an operator or settings as a plain dict."""
-    return {name: (tuple(getattr(holder, name)) if name == "bezier" else getattr(holder, name))
-            for name in properties.BAKE_OPTION_NAMES}
+    """The bake options of an operator or settings as a plain dict; ``source`` and
+    ``target`` are the operator's object names ("" for the settings, whose fields
+    ``selection_problem`` reads itself)."""
+    out = {name: (tuple(getattr(holder, name)) if name == "bezier" else getattr(holder, name))
+           for name in properties.BAKE_OPTION_NAMES}
+    for role in ("source", "target"):
+        value = getattr(holder, role, "")
+        out[role] = value if isinstance(value, str) else ""
+    return out
 
 
 def bake(context, options, progress=None):
@@ -431,16 +530,32 @@ def bake(context, options, progress=None):
     return write_job(context, job)
 
 
+def report_title(job):
+    """What a report is about, in one line: source, method, frame range, worst frame."""
+    o = job.options
+    method = dict((k, n) for k, n, _ in properties.METHODS)[o["method"]]
+    worst = (job.report or {}).get("frame_number")
+    where = f", worst at frame {worst:g}" if worst is not None else ""
+    return f"'{job.source.name}', {method}, frames {o['frame_start']}-{o['frame_end']}{where}"
+
+
 def write_job(context, job):
     """Write a computed job (replacing our earlier output) and store the report. Returns
-    (summary line, warning or None): the warning when an in-between is worse than the
-    straight line somewhere."""
+    (summary line, warning or None): the warning says where an in-between is worse than the
+    straight line and what the bake did that the viewport does not show (``pair_warnings``,
+    measured before the write)."""
+    notes = [w for w in pair_warnings(context, job.source, job.target, job.options)
+             if "already has Morph output" not in w or job.options.get("keep_outputs")]
     summary = outputs.write(context, job)
     settings = getattr(context.scene, "intrinsic_morph", None)
     if settings is not None:
         settings.report = format_report(job.report)
+        settings.report_title = report_title(job)
+        settings.report_frame = float((job.report or {}).get("frame_number",
+                                                            job.frame_numbers[0]))
     warning = (job.report or {}).get("warning")
-    return summary, (f"Morph: {warning}" if warning else None)
+    notes = ([warning] if warning else []) + notes
+    return summary, ("Morph: " + "; ".join(notes) if notes else None)
 
 
 def print_progress(i, total):

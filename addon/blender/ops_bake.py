@@ -4,6 +4,9 @@
 prepare, compute, write, with a printed line per frame in the background. ``invoke()`` in
 the GUI runs the same job's steps from a timer as a modal operator, with the window
 manager's progress and Esc to cancel; nothing is written until every frame is computed.
+
+The options an operator ran with go back to the panel's settings, so the sidebar, the redo
+panel (F9) and the next Bake agree.
 """
 
 import time
@@ -15,6 +18,14 @@ from . import outputs, properties
 from .bake_job import (BAKE_ERRORS, bake, error_message, options_of, prepare_job,
                        print_progress, selection_problem, write_job)
 
+# Seconds of computing per timer tick of the modal bake: long enough that the per-tick
+# overhead (event loop, redraw) stays small beside the work, short enough that the window
+# redraws several times a second and Esc is read promptly.
+TICK_BUDGET = 0.15
+
+# Progress of the running modal bake, for the panel: {"done", "total", "left", "phase"}.
+progress_state = {}
+
 
 # --------------------------------------------------------------------------- operators
 
@@ -22,6 +33,27 @@ def _bake_properties():
     props = properties.bake_option_props()
     props["use_modal"] = BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
     return props
+
+
+def remember_options(op, context):
+    """Copy an operator's options to the scene's settings (only those that differ: each
+    set runs the settings' update, which restarts a running preview)."""
+    settings = getattr(context.scene, "intrinsic_morph", None)
+    if settings is None:
+        return
+    for name in properties.BAKE_OPTION_NAMES:
+        value = getattr(op, name)
+        value = tuple(value) if name == "bezier" else value
+        current = getattr(settings, name)
+        if (tuple(current) if name == "bezier" else current) != value:
+            setattr(settings, name, value)
+
+
+def _redraw_panels(context):
+    for window in context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                area.tag_redraw()
 
 
 class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
@@ -51,6 +83,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         panel.draw_options(self.layout, self, context)
 
     def execute(self, context):
+        remember_options(self, context)
         wm = context.window_manager
         gui = not bpy.app.background and wm is not None
         if gui:  # a blocking run in the GUI (a script, Redo): the progress still shows
@@ -63,7 +96,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         try:
             summary, warning = bake(context, options_of(self), progress)
         except BAKE_ERRORS as err:
-            self.report({"ERROR"}, error_message(err))
+            self._failed(context, err)
             return {"CANCELLED"}
         finally:
             if gui:
@@ -76,6 +109,13 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         if warning:
             self.report({"WARNING"}, warning)
 
+    def _failed(self, context, err):
+        """Report a failed bake; the panel's report no longer describes the scene."""
+        settings = getattr(context.scene, "intrinsic_morph", None)
+        if settings is not None and settings.report:
+            properties.clear_report(settings)
+        self.report({"ERROR"}, error_message(err))
+
     def invoke(self, context, event):
         settings = context.scene.intrinsic_morph
         for name in properties.BAKE_OPTION_NAMES:
@@ -84,17 +124,35 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
                         else getattr(settings, name))
         if not self.use_modal or context.window_manager is None or context.window is None:
             return self.execute(context)
-        try:
-            self._job = prepare_job(context, options_of(self))
-        except BAKE_ERRORS as err:
-            self.report({"ERROR"}, error_message(err))
+        problem = selection_problem(context, None, self.use_evaluated)
+        if problem:
+            self._failed(context, ValueError(problem))
             return {"CANCELLED"}
-        self._steps = self._job.steps()
+        remember_options(self, context)
+        # Reading and preparing can take seconds on a big mesh: the first ticks only show
+        # that it started (the status bar and the panel redraw before the work begins).
+        self._job = self._steps = None
+        self._ticks = 0
+        self._started = time.perf_counter()
+        progress_state.clear()
+        progress_state.update(done=0, total=0, left=None, phase="Preparing")
+        self._status(context, "Morph: reading and preparing the meshes...")
         wm = context.window_manager
-        wm.progress_begin(0, len(self._job.times))
+        wm.progress_begin(0, 1)
         self._timer = wm.event_timer_add(0.001, window=context.window)
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
+
+    def _status(self, context, text):
+        if context.workspace is not None:
+            context.workspace.status_text_set(text)
+        _redraw_panels(context)
+
+    def _prepare(self, context):
+        self._job = prepare_job(context, options_of(self))
+        self._steps = self._job.steps()
+        self._computing = time.perf_counter()
+        progress_state.update(total=len(self._job.times), phase="Computing")
 
     def modal(self, context, event):
         if event.type in {"ESC", "RIGHTMOUSE"}:
@@ -103,30 +161,41 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             return {"CANCELLED"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        deadline = time.perf_counter() + 0.05  # stay responsive: ~20 updates a second
+        self._ticks += 1
         try:
+            if self._job is None:
+                if self._ticks >= 3:  # after the "preparing" text reached the screen
+                    self._prepare(context)
+                return {"RUNNING_MODAL"}
+            total = len(self._job.times)
+            deadline = time.perf_counter() + TICK_BUDGET
             while time.perf_counter() < deadline:
                 i = next(self._steps)
-                context.window_manager.progress_update(i + 1)
-            if context.workspace is not None:
-                context.workspace.status_text_set(
-                    f"Morph: frame {i + 1} of {len(self._job.times)} computed (Esc to cancel)")
+                progress_state["done"] = i + 1
+            done = progress_state["done"]
+            context.window_manager.progress_update(done / total)
+            spent = time.perf_counter() - self._computing
+            left = spent / max(done, 1) * (total - done)
+            progress_state["left"] = left
+            self._status(context, f"Morph: frame {done} of {total} computed, about "
+                                  f"{left:.0f} s left (Esc to cancel)")
         except StopIteration:
             self._finish(context)
             try:
                 summary, warning = write_job(context, self._job)
             except BAKE_ERRORS as err:
-                self.report({"ERROR"}, error_message(err))
+                self._failed(context, err)
                 return {"CANCELLED"}
             self._report_done(summary, warning)
             return {"FINISHED"}
         except BAKE_ERRORS as err:
             self._finish(context)
-            self.report({"ERROR"}, error_message(err))
+            self._failed(context, err)
             return {"CANCELLED"}
         return {"RUNNING_MODAL"}
 
     def _finish(self, context):
+        progress_state.clear()
         if context.workspace is not None:
             context.workspace.status_text_set(None)
         wm = context.window_manager
@@ -134,6 +203,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             wm.event_timer_remove(self._timer)
             self._timer = None
         wm.progress_end()
+        _redraw_panels(context)
 
 
 class INTRINSIC_MORPH_OT_clear(bpy.types.Operator):
@@ -146,17 +216,23 @@ class INTRINSIC_MORPH_OT_clear(bpy.types.Operator):
     @classmethod
     def poll(cls, context):
         obj = context.active_object
+        settings = getattr(context.scene, "intrinsic_morph", None)
         if context.mode != "OBJECT":
             cls.poll_message_set("Leave edit mode to clear (Tab)")
             return False
-        if obj is None:
+        if obj is None and not (settings and settings.source):
             cls.poll_message_set("Select the source object of a bake")
             return False
         return True
 
     def execute(self, context):
-        names = {outputs.source_name_of(o)
-                 for o in (context.active_object, *context.selected_objects)}
+        settings = getattr(context.scene, "intrinsic_morph", None)
+        picked = [o for o in (context.active_object, *context.selected_objects) if o]
+        if settings is not None and settings.source:
+            picked.append(settings.source)
+        names = {outputs.source_name_of(o) for o in picked}
+        if settings is not None and settings.report:
+            properties.clear_report(settings)
         removed = sum(outputs.clear(name) for name in sorted(names))
         if not removed:
             self.report({"INFO"}, "Nothing to clear: no Morph output on the selection")

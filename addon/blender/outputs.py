@@ -27,6 +27,10 @@ SOURCE_TAG = "intrinsic_morph_source"
 SOURCE_ID_TAG = "intrinsic_morph_source_id"
 ID_TAG = "intrinsic_morph_id"
 KIND_TAG = "intrinsic_morph_kind"
+# On a source or target the bake hid (Frames, Point cache): the source's name, so Clear or
+# a Shape keys bake shows it again, and only what a bake hid.
+HIDDEN_TAG = "intrinsic_morph_hidden_by"
+KIND_LABELS = {"SHAPE_KEYS": "shape keys", "FRAMES": "frames", "PC2": "point cache"}
 
 
 # --------------------------------------------------------------------------- transactions
@@ -565,16 +569,98 @@ def _local(source, world_positions, matrix=None):
     return io_mesh.to_local(matrix, world_positions.reshape(-1, 3)).reshape(m, n, 3)
 
 
+def output_kinds(source):
+    """The kinds of Morph output (``KIND_LABELS`` keys) that exist for ``source``."""
+    kinds = []
+    if source.type in {"MESH", "CURVE", "SURFACE"} and our_key_names(source):
+        kinds.append("SHAPE_KEYS")
+    if _tagged_collections(source.name) or _tagged_objects(source.name, "FRAME"):
+        kinds.append("FRAMES")
+    if _tagged_objects(source.name, "CACHE"):
+        kinds.append("PC2")
+    return kinds
+
+
+_CLEARERS = {"SHAPE_KEYS": lambda source: clear_shape_keys(source),
+             "FRAMES": lambda source: clear_frames(source.name),
+             "PC2": lambda source: clear_cache(source.name)}
+
+
+def hide_pair(source, target):
+    """Hide source and target (viewport and render) where they show; tag what was hidden."""
+    for obj in (source, target):
+        if hasattr(obj.get(HIDDEN_TAG), "get"):  # hidden by an earlier bake (of a renamed source)
+            obj[HIDDEN_TAG]["source"] = source.name
+        elif obj.name in bpy.context.view_layer.objects and not obj.hide_get():
+            obj[HIDDEN_TAG] = {"source": source.name, "selected": obj.select_get(),
+                               "render": obj.hide_render}
+            obj.hide_set(True)
+            obj.hide_render = True
+
+
+def show_hidden(source_name):
+    """Show again what a bake of ``source_name`` hid; returns how many objects."""
+    shown = 0
+    for obj in _hidden_by(source_name):
+        state = dict(obj[HIDDEN_TAG])
+        del obj[HIDDEN_TAG]
+        if obj.name in bpy.context.view_layer.objects:
+            obj.hide_set(False)
+            obj.select_set(bool(state.get("selected", False)))
+        obj.hide_render = bool(state.get("render", False))
+        shown += 1
+    return shown
+
+
+def _hidden_by(source_name):
+    return [o for o in bpy.data.objects
+            if hasattr(o.get(HIDDEN_TAG), "get") and o[HIDDEN_TAG].get("source") == source_name]
+
+
+@contextlib.contextmanager
+def hidden_shown(source_name):
+    """Show what our bake hid while the block reads it (hidden objects are not evaluated
+    with their modifiers), then hide it again."""
+    hidden = [o for o in _hidden_by(source_name) if o.name in bpy.context.view_layer.objects]
+    for obj in hidden:
+        obj.hide_set(False)
+    if hidden:
+        bpy.context.view_layer.update()
+    try:
+        yield
+    finally:
+        for obj in hidden:
+            obj.hide_set(True)
+
+
 def write(context, job):
-    """Write a computed job's output (our earlier output of the same kind is replaced)."""
+    """Write a computed job's output. Our earlier output of the same kind is replaced; so
+    is output of the other kinds unless ``keep_outputs`` (they would play at once). Frames
+    and a point cache hide the source and target with ``hide_keys``."""
     kind = job.options["output"]
     writers = {"SHAPE_KEYS": lambda: write_shape_keys(job),
                "FRAMES": lambda: write_frames(context, job),
                "PC2": lambda: write_cache(context, job)}
     if kind not in writers:
         raise ValueError(f"Unknown output {kind!r}")
+    source = job.source
     with new_ids_removed_on_error():
         summary = writers[kind]()
+        if not job.options.get("keep_outputs", False):
+            replaced = [k for k in output_kinds(source) if k != kind]
+            for other in replaced:
+                _CLEARERS[other](source)
+            if replaced:
+                summary += " (replaced the earlier " + ", ".join(
+                    KIND_LABELS[k] for k in replaced) + ")"
+    if kind == "SHAPE_KEYS" or not job.options.get("hide_keys", False):
+        show_hidden(source.name)
+    else:
+        hide_pair(source, job.target)
+        settings = getattr(context.scene, "intrinsic_morph", None)
+        if settings is not None and not (settings.source or settings.target):
+            # hidden objects cannot stay selected: the fields keep the pair for a re-bake
+            settings.source, settings.target = source, job.target
     return f"Baked in world space: {summary}"
 
 
@@ -591,6 +677,7 @@ def clear(name):
         removed += clear_shape_keys(source)
     removed += clear_frames(name)
     removed += clear_cache(name)
+    show_hidden(name)
     if source is not None and ID_TAG in source:
         del source[ID_TAG]  # its frames and cache are gone: the source is as before the bakes
     return removed

@@ -1,24 +1,37 @@
 """View3D > Sidebar > Morph: the panel an animator bakes from.
 
-When the environment variable ``INTRINSIC_MORPH_DRAW_LOG`` names a file, every draw appends
-``drawn <panel idname> <blender version>`` to it (the GUI check of the test suite reads it).
+Everything the bake would refuse or do silently is said in the panel before the click
+(wrapped to the sidebar's width), and the report says what it measured.
 """
 
-import os
+import textwrap
 
 import bpy
 
-from . import bake_job, preferences, properties
+from . import bake_job, ops_bake, preferences, properties
+
+# Width of an average character of the UI font at UI scale 1, in pixels (a little wide, so
+# a wrapped line never runs under the sidebar's edge), and the panel's margins + icon.
+_CHAR_PX = 6.5
+_MARGIN_PX = 48
 
 
-def _log_draw(panel):
-    path = os.environ.get("INTRINSIC_MORPH_DRAW_LOG")
-    if path:
-        try:
-            with open(path, "a", encoding="utf-8") as stream:
-                stream.write(f"drawn {panel.bl_idname} {bpy.app.version_string}\n")
-        except OSError:
-            pass  # the log is a test aid; never break drawing
+def wrap(text, width_px, ui_scale=1.0):
+    """``text`` cut into lines that fit ``width_px`` pixels of the sidebar (at least 16
+    characters a line)."""
+    ui_scale = ui_scale or 1.0  # 0 without a window (background)
+    chars = max(int((width_px - _MARGIN_PX * ui_scale) / (_CHAR_PX * ui_scale)), 16)
+    return textwrap.wrap(text, chars) or [""]
+
+
+def draw_wrapped(layout, context, text, icon="NONE"):
+    """Labels for ``text``, wrapped to the width of the region being drawn."""
+    region = getattr(context, "region", None)
+    width = region.width if region is not None and region.width > 1 else 300
+    col = layout.column(align=True)
+    for i, line in enumerate(wrap(text, width, context.preferences.system.ui_scale)):
+        col.label(text=line, icon=icon if i == 0 else ("BLANK1" if icon != "NONE" else "NONE"))
+    return col
 
 
 def _is_bezier(obj):
@@ -26,7 +39,12 @@ def _is_bezier(obj):
             and any(s.type == "BEZIER" for s in obj.data.splines))
 
 
-def draw_options(layout, holder, context):
+def _source_of_panel(context):
+    source, _, problem = bake_job.pair_of(context)
+    return None if problem else source
+
+
+def draw_options(layout, holder, context, in_panel=False):
     """The bake options of ``holder`` (scene settings or the operator's redo panel)."""
     layout.use_property_split = True
     layout.use_property_decorate = False
@@ -38,33 +56,66 @@ def draw_options(layout, holder, context):
     col.prop(holder, "blend")
     if holder.blend == "CUBIC_BEZIER":
         col.prop(holder, "bezier")
-    obj = context.active_object
+    obj = _source_of_panel(context) or context.active_object
     if obj is not None and obj.type in {"CURVE", "SURFACE"}:
         if _is_bezier(obj):
             col.prop(holder, "continuity")
         if obj.type == "CURVE":
             col.prop(holder, "resample")
-            sub = col.column()
-            sub.active = holder.resample > 0
-            for name in ("resample_spacing", "resample_align", "resample_reverse",
-                         "resample_output"):
-                sub.prop(holder, name)
+            if holder.resample > 0:  # the four rows mean nothing without resampling
+                for name in ("resample_spacing", "resample_align", "resample_reverse",
+                             "resample_output"):
+                    col.prop(holder, name)
     else:  # the anchor places mesh in-betweens; curves are placed by their engine
         sub = col.column()
         sub.active = holder.method == "MSI"
         sub.prop(holder, "anchor")
         sub.prop(holder, "anchor_vertex")
         if holder.anchor_vertex == "INDEX":
-            sub.prop(holder, "anchor_index")
+            row = sub.row(align=True)
+            row.prop(holder, "anchor_index")
+            if in_panel:
+                row.operator("intrinsic_morph.pick_anchor", text="", icon="EYEDROPPER")
         col.prop(holder, "use_evaluated")
     col.separator()
     frames = col.column(align=True)
     frames.prop(holder, "frame_start", text="Frame Start")
     frames.prop(holder, "frame_end", text="End")
-    col.prop(holder, "count")
+    if in_panel:
+        frames.operator("intrinsic_morph.set_scene_range", icon="PREVIEW_RANGE")
+    row = col.row()
+    row.active = holder.output != "PC2"  # a point cache has one shape per scene frame
+    row.prop(holder, "count")
     col.prop(holder, "output")
     if holder.output == "PC2":
         col.prop(holder, "cache_path")
+    if holder.output in {"FRAMES", "PC2"}:
+        col.prop(holder, "hide_keys")
+    col.prop(holder, "keep_outputs")
+
+
+def _draw_pair(layout, context, settings):
+    box = layout.box()
+    col = box.column(align=True)
+    col.use_property_split = True
+    col.use_property_decorate = False
+    col.prop(settings, "source")
+    col.prop(settings, "target")
+    row = box.row(align=True)
+    row.operator("intrinsic_morph.pair", text="Swap", icon="ARROW_LEFTRIGHT").action = "SWAP"
+    row.operator("intrinsic_morph.pair", text="Use Selection",
+                 icon="RESTRICT_SELECT_OFF").action = "SELECTION"
+    if settings.source or settings.target:
+        row.operator("intrinsic_morph.pair", text="", icon="X").action = "CLEAR"
+    problem = bake_job.selection_problem(context)
+    if problem:
+        draw_wrapped(box, context, problem, icon="INFO")
+        return None
+    source, target = bake_job.source_and_target(context)
+    if not (settings.source or settings.target):
+        draw_wrapped(box, context, f"From the selection: '{source.name}' to "
+                                   f"'{target.name}' (active)", icon="RESTRICT_SELECT_OFF")
+    return source, target
 
 
 class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
@@ -75,21 +126,22 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
     bl_category = "Morph"
 
     def draw(self, context):
-        _log_draw(self)
         layout = self.layout
         settings = context.scene.intrinsic_morph
 
-        problem = bake_job.selection_problem(context)
-        box = layout.box()
-        if problem:
-            box.label(text=problem, icon="INFO")
-        else:
-            source, target = bake_job.source_and_target(context)
-            box.label(text=f"Source: {source.name}", icon="OBJECT_DATA")
-            box.label(text=f"Target: {target.name} (active)", icon="PIVOT_ACTIVE")
+        pair = _draw_pair(layout, context, settings)
+        if pair is not None:
+            warnings = bake_job.pair_warnings(context, *pair, bake_job.options_of(settings))
+            if warnings:
+                box = layout.box()
+                for text in warnings:
+                    draw_wrapped(box, context, text, icon="ERROR")
 
-        draw_options(layout, settings, context)
+        draw_options(layout, settings, context, in_panel=True)
 
+        running = ops_bake.progress_state
+        if running:
+            self._draw_progress(layout, running)
         row = layout.row(align=True)
         row.scale_y = 1.4
         op = row.operator("intrinsic_morph.bake", icon="RENDER_ANIMATION")
@@ -106,10 +158,32 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
 
         if settings.report:
             box = layout.box()
-            box.label(text="Last bake (worst frame):", icon="INFO")
-            grid = box.grid_flow(columns=2, even_columns=True, align=True)
+            if settings.report_title:
+                draw_wrapped(box, context, f"Last bake: {settings.report_title}", icon="INFO")
+            else:
+                box.label(text="Last bake (worst frame):", icon="INFO")
+            col = box.column(align=True)
             for part in settings.report.split(", "):
-                grid.label(text=part)
+                draw_wrapped(col, context, part)
+            if settings.report_title:
+                box.operator("intrinsic_morph.jump_to_worst", icon="FRAME_NEXT")
+
+    @staticmethod
+    def _draw_progress(layout, running):
+        box = layout.box()
+        total, done = running.get("total") or 0, running.get("done", 0)
+        if not total:
+            text = f"{running.get('phase', 'Preparing')}... (Esc cancels)"
+            factor = 0.0
+        else:
+            left = running.get("left")
+            text = f"Frame {done} of {total}" + (f", about {left:.0f} s left"
+                                                 if left is not None else "")
+            factor = done / total
+        if hasattr(box, "progress"):
+            box.progress(factor=factor, type="BAR", text=text)
+        else:
+            box.label(text=text, icon="TIME")
 
 
 class INTRINSIC_MORPH_OT_load_defaults(bpy.types.Operator):
