@@ -4,6 +4,11 @@ The blender (``MeshBlender`` or the straight line) is prepared once when the pre
 and cached; moving the slider only evaluates ``.at(t)`` and writes positions with one
 ``foreach_set`` on the ``position`` attribute, fast enough for ~10^4 vertices while dragging.
 Turning the preview off removes the copy, its mesh and nothing else.
+
+While it runs the source is hidden (the copy would sit exactly on it) and the pair is kept
+in the panel's Source and Target fields (a hidden object cannot stay selected). The prepared
+engine lives in this module, not in the file: after an undo or redo that brings back a
+preview copy or a "preview on" state the engine no longer matches, so the copy goes.
 """
 
 import bpy
@@ -13,6 +18,8 @@ from bpy.props import EnumProperty
 from . import bake_job, io_mesh, outputs
 
 PREVIEW_TAG = "intrinsic_morph_preview"
+# On the source while the preview hides it (the preview shows it again when it stops).
+HIDDEN_TAG = "intrinsic_morph_preview_hid"
 
 # scene name -> {"object": name, "blender": ..., "inverse": (4, 4)}
 _cache = {}
@@ -28,20 +35,28 @@ def preview_object(scene):
 
 def start_preview(context, options):
     """Prepare the blender once and create the preview copy. Raises MorphError."""
+    entry = _cache.get(context.scene.name)
     stop_preview(context)
     preview_options = dict(options, output="FRAMES")  # reading only; no output is written
+    if entry is not None and not (options.get("source") or options.get("target")):
+        preview_options.update(source=entry["source"], target=entry["target"])
     job = bake_job.prepare_job(context, preview_options)
     source = job.source
+    settings = context.scene.intrinsic_morph
+    if not (settings.source or settings.target):  # the source is hidden below: keep the pair
+        settings.source, settings.target = job.source, job.target
     data = outputs.copy_without_keys(source.data)
     data.name = f"{source.name} morph preview"
     obj = bpy.data.objects.new(f"{source.name} Morph Preview", data)
     obj[PREVIEW_TAG] = source.name
     placement = outputs.copy_placement(source)  # no shear: see copy_placement
     obj.matrix_world = placement
-    obj.show_wire = True
     context.scene.collection.objects.link(obj)
+    if source.name in context.view_layer.objects and not source.hide_get():
+        source[HIDDEN_TAG] = {"selected": source.select_get()}
+        source.hide_set(True)
     _cache[context.scene.name] = {
-        "object": obj.name,
+        "object": obj.name, "source": source.name, "target": job.target.name,
         "blender": job.blender if job.kind == "MESH" else None,
         "job": job,
         "inverse": np.linalg.inv(np.array(placement, dtype=np.float64)),
@@ -99,6 +114,13 @@ def _remove_preview_objects():
         bpy.data.objects.remove(obj)
         if data is not None and data.users == 0:
             (bpy.data.meshes if isinstance(data, bpy.types.Mesh) else bpy.data.curves).remove(data)
+    for obj in [o for o in bpy.data.objects if HIDDEN_TAG in o]:
+        selected = bool(obj[HIDDEN_TAG].get("selected", False))
+        del obj[HIDDEN_TAG]
+        for layer in (v for scene in bpy.data.scenes for v in scene.view_layers):
+            if obj.name in layer.objects:
+                obj.hide_set(False, view_layer=layer)
+                obj.select_set(selected, view_layer=layer)
 
 
 def stop_preview(context):
@@ -162,11 +184,43 @@ def _drop_saved_previews(*_args):
             settings.preview_active = False
 
 
+@bpy.app.handlers.persistent
+def _sync_after_undo(*_args):
+    """Undo and redo restore the file's state, preview copy and "preview on" included, but
+    not this module's prepared engine: keep a preview only if it still runs and its copy
+    exists (the slider then shows t again); otherwise remove what came back."""
+    for scene in bpy.data.scenes:
+        settings = getattr(scene, "intrinsic_morph", None)
+        entry = _cache.get(scene.name)
+        if entry is not None and bpy.data.objects.get(entry["object"]) is not None:
+            if settings is not None and not settings.preview_active:
+                settings.preview_active = True
+            continue
+        _cache.pop(scene.name, None)
+        if settings is not None and settings.preview_active:
+            settings.preview_active = False
+    if not _cache:
+        _remove_preview_objects()
+    else:
+        live = {e["object"] for e in _cache.values()}
+        for obj in [o for o in bpy.data.objects if PREVIEW_TAG in o and o.name not in live]:
+            bpy.data.objects.remove(obj)
+
+
+_UNDO_HANDLERS = ("undo_post", "redo_post")
+
+
 def register():
     bpy.app.handlers.load_post.append(_drop_saved_previews)
+    for name in _UNDO_HANDLERS:
+        getattr(bpy.app.handlers, name).append(_sync_after_undo)
 
 
 def unregister():
     _cache.clear()
     if _drop_saved_previews in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(_drop_saved_previews)
+    for name in _UNDO_HANDLERS:
+        handlers = getattr(bpy.app.handlers, name)
+        if _sync_after_undo in handlers:
+            handlers.remove(_sync_after_undo)
