@@ -77,7 +77,7 @@ def parser():
     g.add_argument("--bake-output", choices=OUTPUTS, default="SHAPE_KEYS",
                    help="what the bake writes (the operator's 'output')")
     g.add_argument("--cache-path", help="the .pc2 file (--bake-output PC2)")
-    g.add_argument("--continuity", choices=CONTINUITY, default="NONE",
+    g.add_argument("--continuity", choices=CONTINUITY, default="G1",
                    help="G1/G2 balancing of Bezier curves")
     g.add_argument("--resample", type=int, default=0,
                    help="curves: resample splines whose point counts differ to this many points")
@@ -91,6 +91,10 @@ def parser():
     g.add_argument("--resample-reverse", action=argparse.BooleanOptionalAction, default=True,
                    help="curves: allow the reversed direction when aligning")
     g.add_argument("--use-evaluated", action="store_true", help="bake with modifiers applied")
+    g.add_argument("--keep-outputs", action="store_true",
+                   help="keep earlier Morph outputs of the source (default: replace them)")
+    g.add_argument("--hide-keys", action=argparse.BooleanOptionalAction, default=True,
+                   help="Frames / Point cache: hide source and target (default on)")
     p.add_argument("--use-installed", action="store_true",
                    help="use the installed extension instead of this source tree")
     return p
@@ -105,7 +109,8 @@ def operator_options(args):
         "continuity": args.continuity, "resample": args.resample,
         "resample_output": args.resample_output, "resample_spacing": args.resample_spacing,
         "resample_align": args.resample_align, "resample_reverse": args.resample_reverse,
-        "use_evaluated": args.use_evaluated,
+        "use_evaluated": args.use_evaluated, "keep_outputs": args.keep_outputs,
+        "hide_keys": args.hide_keys,
     }
     if args.bezier:
         options["blend"], options["bezier"] = "CUBIC_BEZIER", tuple(args.bezier)

@@ -162,12 +162,12 @@ def test_relative_cache_path_needs_a_saved_file(empty_scene, tmp_path):
     assert (tmp_path / "Source_morph.pc2").is_file()
 
 
-def test_outputs_of_different_kinds_coexist_and_clear_removes_all(empty_scene, tmp_path):
+def test_kept_outputs_of_different_kinds_coexist_and_clear_removes_all(empty_scene, tmp_path):
     source, target = build_scene("bending_bar")
     before = fingerprint()
     bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2)
-    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
-    bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2",
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES", keep_outputs=True)
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2", keep_outputs=True,
                                  cache_path=str(tmp_path / "c.pc2"))
     kinds = {o.get("intrinsic_morph_kind") for o in bpy.data.objects} - {None}
     assert kinds == {"FRAME", "CACHE"} and source.data.shape_keys is not None
@@ -285,7 +285,9 @@ def test_a_duplicated_source_does_not_take_the_originals_outputs(empty_scene):
     """Shift+D copies the source's id: baking or clearing the copy must leave the original's
     frames alone, and the original keeps replacing its own."""
     source, target = build_scene("bending_bar")
-    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    # hide_keys off: the pair stays visible, so the selection below can name it
+    bake = dict(method="LINEAR", count=2, output="FRAMES", hide_keys=False)
+    bpy.ops.intrinsic_morph.bake(**bake)
     first = {o.name for o in _ours()}
     copy = source.copy()
     empty_scene.collection.objects.link(copy)
@@ -295,14 +297,14 @@ def test_a_duplicated_source_does_not_take_the_originals_outputs(empty_scene):
     for obj in bpy.data.objects:
         obj.select_set(obj in (copy, target))
     bpy.context.view_layer.objects.active = target  # source, then the target (active)
-    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES") == {"FINISHED"}
+    assert bpy.ops.intrinsic_morph.bake(**bake) == {"FINISHED"}
     assert copy["intrinsic_morph_id"] != source["intrinsic_morph_id"]
     mine = [o for o in _ours() if o.get("intrinsic_morph_source_id") == copy["intrinsic_morph_id"]]
     assert len(mine) == 5 and len(_ours()) == 10  # the original's frames are still there
     for obj in bpy.data.objects:
         obj.select_set(obj in (source, target))
     bpy.context.view_layer.objects.active = target
-    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES") == {"FINISHED"}
+    assert bpy.ops.intrinsic_morph.bake(**bake) == {"FINISHED"}
     assert len(_ours()) == 10  # the original replaced its own set only
     _clear_from(source, only=True)
     assert {o.name for o in _ours()} == {o.name for o in mine}

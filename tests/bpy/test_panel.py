@@ -2,7 +2,7 @@
 
 Background Blender never draws panels, so the panel's ``draw`` is called with a recording
 layout: every ``prop`` must name a real property of the holder, every ``operator`` a
-registered operator, and the draw log (INTRINSIC_MORPH_DRAW_LOG) must get its line.
+registered operator.
 """
 
 import bpy
@@ -66,23 +66,20 @@ def test_panel_is_in_the_sidebar_morph_tab(extension):
     assert (cls.bl_space_type, cls.bl_region_type, cls.bl_category) == ("VIEW_3D", "UI", "Morph")
 
 
-def test_panel_shows_every_option_and_the_pair(empty_scene, tmp_path, monkeypatch):
-    log = tmp_path / "draw.log"
-    monkeypatch.setenv("INTRINSIC_MORPH_DRAW_LOG", str(log))
+def test_panel_shows_every_option_and_the_pair(empty_scene):
     build_scene("bending_bar")
     record = _draw(_panel_class())
     for name in ("method", "closure", "blend", "anchor", "anchor_vertex", "anchor_index",
-                 "frame_start", "frame_end", "count", "output", "use_evaluated", "preview_t"):
+                 "frame_start", "frame_end", "count", "output", "use_evaluated", "preview_t",
+                 "source", "target", "keep_outputs"):
         assert name in record["props"], name
     assert "continuity" not in record["props"]  # only for Bezier curves
     assert {"intrinsic_morph.bake", "intrinsic_morph.clear",
             "intrinsic_morph.preview"} <= set(record["operators"])
-    assert "Source: Source" in record["labels"] and "Target: Target (active)" in record["labels"]
+    assert "From the selection: 'Source' to 'Target' (active)" in " ".join(record["labels"])
     # The Bake button carries the scene's settings to the operator.
     settings = empty_scene.intrinsic_morph
     assert record["operator_props"]["intrinsic_morph.bake"]["count"] == settings.count
-    assert log.read_text().splitlines() == [
-        f"drawn VIEW3D_PT_intrinsic_morph {bpy.app.version_string}"]
 
 
 def test_panel_explains_a_bad_selection_and_shows_the_report(empty_scene):
@@ -160,6 +157,7 @@ def test_curve_preview_shows_the_blend_and_leaves_nothing(empty_scene):
     build_scene("bezier_pair")
     settings = empty_scene.intrinsic_morph
     settings.method = "LINEAR"
+    settings.continuity = "NONE"  # the points as they are: the straight line between them
     before = fingerprint()
     assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
     preview = next(o for o in bpy.data.objects if "intrinsic_morph_preview" in o)

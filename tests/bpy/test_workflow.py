@@ -1,0 +1,406 @@
+"""The artist's workflow in the panel: the Source/Target fields, warnings before the bake,
+outputs that replace each other, hiding, the scene range, the report, tooltips.
+
+(Undo, the pickers and the modal bake need a window: tests/blender/test_gui_operators.py.)
+"""
+
+import importlib
+import re
+
+import bpy
+import numpy as np
+import pytest
+
+from morph_helpers import build_scene, fingerprint, world_positions
+
+
+def _module(extension, name):
+    return importlib.import_module(f"{extension.module_name}.blender.{name}")
+
+
+class Layout:
+    """Stands in for bpy.types.UILayout; records props (with the row's active state),
+    labels and operators."""
+
+    def __init__(self, record, active=True):
+        self.record, self.active, self.enabled = record, active, True
+        self.use_property_split = self.use_property_decorate = False
+        self.operator_context = "EXEC_DEFAULT"
+        self.scale_y = 1.0
+        self.alignment = "EXPAND"
+
+    def __setattr__(self, name, value):
+        object.__setattr__(self, name, value)
+
+    def _child(self, *args, **kwargs):
+        child = Layout(self.record, self.active)
+        object.__setattr__(child, "_parent", self)
+        return child
+
+    row = column = box = split = grid_flow = _child
+
+    def _active(self):
+        layout, active = self, True
+        while layout is not None:
+            active = active and layout.active
+            layout = getattr(layout, "_parent", None)
+        return active
+
+    def prop(self, holder, name, **kwargs):
+        assert name in holder.bl_rna.properties, name
+        self.record.setdefault("props", {})[name] = self._active()
+
+    def operator(self, idname, **kwargs):
+        namespace, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, namespace), name), idname
+        self.record.setdefault("operators", []).append(idname)
+        return type("Props", (), {})()
+
+    def label(self, text="", **kwargs):
+        self.record.setdefault("labels", []).append(text)
+
+    def separator(self, **kwargs):
+        pass
+
+
+class Context:
+    """bpy.context with a sidebar region of a given width."""
+
+    def __init__(self, width):
+        object.__setattr__(self, "region", type("Region", (), {"width": width})())
+
+    def __getattr__(self, name):
+        return getattr(bpy.context, name)
+
+
+def draw_panel(width=300):
+    record = {}
+    fake = type("Panel", (), {"layout": Layout(record), "bl_idname": "x"})()
+    bpy.types.VIEW3D_PT_intrinsic_morph.draw(fake, Context(width))
+    return record
+
+
+def select(objects, active):
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj in objects)
+    bpy.context.view_layer.objects.active = active
+
+
+def our_outputs(source):
+    kinds = sorted({o.get("intrinsic_morph_kind") for o in bpy.data.objects} - {None})
+    keys = source.data.shape_keys
+    if keys is not None and keys.get("intrinsic_morph_keys"):
+        kinds.append("KEYS")
+    return kinds
+
+
+# --------------------------------------------------------------------------- the pair
+
+def test_fields_win_over_the_selection_and_swap_turns_the_morph_around(empty_scene):
+    source, target = build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    select([source, target], source)  # the selection says Target -> Source
+    settings.source, settings.target = source, target
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1) == {"FINISHED"}
+    assert source.data.shape_keys is not None and target.data.shape_keys is None
+    bpy.ops.intrinsic_morph.clear()
+    assert bpy.ops.intrinsic_morph.pair(action="SWAP") == {"FINISHED"}
+    assert (settings.source, settings.target) == (target, source)
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1) == {"FINISHED"}
+    assert target.data.shape_keys is not None
+
+
+def test_use_selection_fills_the_fields_and_one_field_alone_is_refused(empty_scene):
+    source, target = build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    select([source, target], target)
+    assert bpy.ops.intrinsic_morph.pair(action="SELECTION") == {"FINISHED"}
+    assert (settings.source, settings.target) == (source, target)
+    settings.target = None
+    before = fingerprint()
+    assert not bpy.ops.intrinsic_morph.bake.poll()
+    with pytest.raises(RuntimeError, match="Set the Target field"):
+        bpy.ops.intrinsic_morph.bake(method="LINEAR")
+    assert fingerprint() == before
+
+
+def test_edit_mode_on_the_source_does_not_swap_the_pair(empty_scene):
+    """Select source, shift-select target, Tab, click a vertex of the source (it becomes
+    active), Tab back: the pair is still source -> target."""
+    source, target = build_scene("bending_bar")
+    select([source, target], target)
+    bpy.context.view_layer.update()  # the handler sees the pair in Object Mode
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.context.view_layer.objects.active = source
+    bpy.context.view_layer.update()
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert bpy.context.active_object == source
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1) == {"FINISHED"}
+    assert source.data.shape_keys is not None and target.data.shape_keys is None
+
+
+def test_pick_anchor_finds_the_vertex_drawn_nearest_the_click(extension):
+    ops_pair = _module(extension, "ops_pair")
+    rng = np.random.default_rng(3)
+    world = rng.uniform(-1, 1, (50, 3))
+    # A camera at z = 5 looking down -z: x, y scaled by 1 / depth (a perspective matrix).
+    perspective = np.array([[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, -1.0, 4.0],
+                            [0, 0, -1.0, 5.0]])
+    size, k = (400, 300), 17
+    clip = np.c_[world, np.ones(50)] @ perspective.T
+    pixel = (clip[:, :2] / clip[:, 3:] * 0.5 + 0.5) * size
+    mouse = pixel[k] + (2.0, -1.0)
+    assert ops_pair.nearest_vertex(world, perspective, size, mouse, 30) == int(
+        np.argmin(np.linalg.norm(pixel - mouse, axis=1)))
+    assert ops_pair.nearest_vertex(world, perspective, size, (-500, -500), 30) is None
+    behind = world.copy()
+    behind[:, 2] = 6.0  # all behind the camera
+    assert ops_pair.nearest_vertex(behind, perspective, size, mouse, 1e9) is None
+
+
+# --------------------------------------------------------------------------- warnings
+
+def test_target_modifiers_are_named_before_and_after_the_bake(empty_scene, extension):
+    source, target = build_scene("bending_bar")
+    target.modifiers.new("Twist", "SIMPLE_DEFORM")
+    text = " ".join(draw_panel()["labels"])
+    assert "Twist" in text and "Use evaluated meshes" in text
+    bake_job = _module(extension, "bake_job")
+    options = bake_job.options_of(empty_scene.intrinsic_morph)
+    options.update(method="LINEAR", count=1)
+    _, warning = bake_job.bake(bpy.context, options)
+    assert warning and "Target 'Target' has modifiers (Twist)" in warning
+    empty_scene.intrinsic_morph.use_evaluated = True
+    assert "Twist" not in " ".join(draw_panel()["labels"])
+
+
+def test_messages_wrap_to_the_sidebar_width(empty_scene, extension):
+    source, target = build_scene("bending_bar")
+    select([target], target)
+    problem = _module(extension, "bake_job").selection_problem(bpy.context)
+    for width in (200, 300, 600):
+        labels = draw_panel(width)["labels"]
+        lines = [line for line in labels if line and line in problem]
+        assert " ".join(lines) == problem, (width, labels)
+        # at the width the panel assumes per character, no line runs past the edge
+        assert max(len(line) for line in lines) * 6.5 + 48 <= max(width, 16 * 6.5 + 48)
+        if width == 200:
+            assert len(lines) >= 4
+
+
+def test_vertex_count_mismatch_greys_out_bake_and_preview(empty_scene):
+    source, target = build_scene("bending_bar")
+    import bmesh
+
+    bm = bmesh.new()
+    bm.from_mesh(target.data)
+    bm.verts.ensure_lookup_table()
+    bmesh.ops.delete(bm, geom=[bm.verts[0]], context="VERTS")
+    bm.to_mesh(target.data)
+    bm.free()
+    n0, n1 = len(source.data.vertices), len(target.data.vertices)
+    assert not bpy.ops.intrinsic_morph.bake.poll()
+    assert not bpy.ops.intrinsic_morph.preview.poll()
+    text = " ".join(draw_panel()["labels"])
+    assert f"source 'Source' has {n0}, target 'Target' has {n1}" in text
+    empty_scene.intrinsic_morph.use_evaluated = True  # modifiers may make the counts agree
+    assert bpy.ops.intrinsic_morph.bake.poll()
+
+
+def test_other_outputs_and_fractional_frames_are_announced(empty_scene):
+    build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    settings.frame_start, settings.frame_end, settings.count = 1, 10, 100
+    text = " ".join(draw_panel()["labels"])
+    assert "100 in-betweens over 9 frames put keys between whole frames" in text
+    assert "In-betweens 8 puts each on a frame" in text
+    settings.count = 2  # 3 steps over 9 frames: whole frames
+    assert "between whole frames" not in " ".join(draw_panel()["labels"])
+    bpy.ops.intrinsic_morph.bake(method="LINEAR")
+    text = " ".join(draw_panel()["labels"])
+    assert "already has Morph output (shape keys)" in text and "replaces it" in text
+
+
+# --------------------------------------------------------------------------- outputs
+
+def test_a_new_bake_replaces_outputs_of_every_kind(empty_scene, tmp_path):
+    source, target = build_scene("bending_bar")
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2)
+    assert our_outputs(source) == ["KEYS"]
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    assert our_outputs(source) == ["FRAME"]
+    assert source.data.shape_keys is None  # the Basis we made went with our keys
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", output="PC2",
+                                 cache_path=str(tmp_path / "c.pc2"))
+    assert our_outputs(source) == ["CACHE"]
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES", keep_outputs=True)
+    assert our_outputs(source) == ["CACHE", "FRAME"]
+
+
+def test_frames_hide_source_and_target_until_clear_or_a_shape_key_bake(empty_scene):
+    source, target = build_scene("bending_bar")
+    before = fingerprint()
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2,
+                                        output="FRAMES") == {"FINISHED"}
+    assert source.hide_get() and target.hide_get() and source.hide_render
+    # hidden objects cannot stay selected: the fields keep the pair, so a re-bake works
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1) == {"FINISHED"}
+    assert not source.hide_get() and not target.hide_get() and not source.hide_render
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    bpy.ops.intrinsic_morph.clear()
+    assert fingerprint() == before
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES", hide_keys=False)
+    assert not source.hide_get() and not target.hide_get()
+
+
+def test_set_scene_range_and_point_cache_greys_out_in_betweens(empty_scene):
+    build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    settings.frame_start, settings.frame_end = 7, 31
+    assert bpy.ops.intrinsic_morph.set_scene_range() == {"FINISHED"}
+    assert (empty_scene.frame_start, empty_scene.frame_end) == (7, 31)
+    assert draw_panel()["props"]["count"] is True
+    settings.output = "PC2"
+    assert draw_panel()["props"]["count"] is False
+
+
+def test_redo_options_reach_the_sidebar(empty_scene):
+    build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    assert settings.count != 11
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=11, frame_end=37)
+    assert (settings.count, settings.method, settings.frame_end) == (11, "LINEAR", 37)
+
+
+# --------------------------------------------------------------------------- report
+
+def test_report_names_method_range_and_worst_frame_and_jumps_there(empty_scene):
+    build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    bpy.ops.intrinsic_morph.bake(method="MSI", count=3, frame_start=1, frame_end=9)
+    assert settings.report_title.startswith("'Source', Intrinsic (MSI), frames 1-9, worst at "
+                                            "frame ")
+    worst = float(settings.report_title.rsplit(" ", 1)[1])
+    assert worst in (3.0, 5.0, 7.0) and settings.report_frame == worst
+    assert "intrinsic_morph.jump_to_worst" in draw_panel()["operators"]
+    assert bpy.ops.intrinsic_morph.jump_to_worst() == {"FINISHED"}
+    assert empty_scene.frame_current == int(worst)
+
+
+@pytest.mark.parametrize("name", ["plane_flip", "gourd_tyre"])
+def test_volume_reads_as_not_applicable_on_an_open_mesh(empty_scene, name):
+    source, _ = build_scene(name)
+    bpy.ops.intrinsic_morph.bake(method="MSI", count=1)
+    volume = re.search(r"volume ([^,]*)", empty_scene.intrinsic_morph.report).group(1)
+    edges = np.array([e.vertices[:] for e in source.data.edges])
+    faces_per_edge = {}
+    for p in source.data.polygons:
+        for key in p.edge_keys:
+            faces_per_edge[key] = faces_per_edge.get(key, 0) + 1
+    is_open = any(n == 1 for n in faces_per_edge.values()) and len(edges)
+    if is_open:
+        assert volume == "n/a (open surface)"
+    else:
+        assert re.fullmatch(r"[+-]\d+\.\d\d%", volume), volume
+
+
+@pytest.mark.parametrize("stale_by", ["clear", "method", "failed bake"])
+def test_report_goes_when_it_no_longer_describes_the_scene(empty_scene, stale_by):
+    source, target = build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1)
+    assert settings.report and settings.report_title
+    if stale_by == "clear":
+        bpy.ops.intrinsic_morph.clear()
+    elif stale_by == "method":
+        settings.method = "MSI"
+    else:
+        with pytest.raises(RuntimeError):
+            bpy.ops.intrinsic_morph.bake(frame_start=5, frame_end=5)
+    assert not settings.report and not settings.report_title
+    assert not bpy.ops.intrinsic_morph.jump_to_worst.poll()
+
+
+# --------------------------------------------------------------------------- preview
+
+def test_preview_hides_the_source_draws_no_wire_and_gives_it_back(empty_scene):
+    source, target = build_scene("bending_bar")
+    empty_scene.intrinsic_morph.method = "LINEAR"
+    before = fingerprint()
+    bpy.ops.intrinsic_morph.preview(action="START")
+    preview = next(o for o in bpy.data.objects if "intrinsic_morph_preview" in o)
+    assert not preview.show_wire
+    assert source.hide_get() and not target.hide_get()
+    empty_scene.intrinsic_morph.preview_t = 0.25  # the pair is kept although unselected
+    np.testing.assert_allclose(world_positions(preview), 0.75 * world_positions(source)
+                               + 0.25 * world_positions(target), atol=1e-5)
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    assert not source.hide_get() and source.select_get()
+    empty_scene.intrinsic_morph.preview_t = 0.5
+    assert fingerprint() == before
+
+
+def test_undo_that_brings_back_a_stopped_preview_drops_it(empty_scene, extension):
+    """What an undo restores after Stop Preview: the copy and "preview on", but no engine."""
+    ops_preview = _module(extension, "ops_preview")
+    source, target = build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    settings.method = "LINEAR"
+    before = fingerprint()
+    bpy.ops.intrinsic_morph.preview(action="START")
+    ops_preview._sync_after_undo()  # a running preview survives an undo
+    assert settings.preview_active and ops_preview.preview_object(empty_scene) is not None
+    copy = ops_preview.preview_object(empty_scene)
+    data, name = copy.data.copy(), copy.name
+    source_hidden = dict(source["intrinsic_morph_preview_hid"])
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    # the undo step's state comes back (as memfile undo does)
+    ghost = bpy.data.objects.new(name, data)
+    ghost["intrinsic_morph_preview"] = "Source"
+    empty_scene.collection.objects.link(ghost)
+    settings.preview_active = True
+    source["intrinsic_morph_preview_hid"] = source_hidden
+    source.hide_set(True)
+    ops_preview._sync_after_undo()
+    assert not settings.preview_active
+    assert not any("intrinsic_morph_preview" in o for o in bpy.data.objects)
+    settings.preview_t = 0.5
+    assert fingerprint() == before
+
+
+# --------------------------------------------------------------------------- options
+
+def test_every_option_and_choice_explains_itself(extension):
+    properties = _module(extension, "properties")
+    props = properties.bake_option_props()
+    for name, deferred in props.items():
+        keywords = deferred.keywords
+        assert keywords.get("description"), name
+        for item in keywords.get("items", ()):
+            assert item[2] and item[2] != item[1], (name, item)
+    anchor = dict((k, d) for k, _, d in properties.ANCHOR_VERTEX)["INDEX"]
+    assert anchor != "The vertex with the given index"
+
+
+def test_bezier_curves_default_to_g1_and_resample_rows_need_resample(empty_scene):
+    build_scene("bezier_pair")
+    settings = empty_scene.intrinsic_morph
+    assert settings.continuity == "G1"
+    props = draw_panel()["props"]
+    assert "resample" in props and "resample_spacing" not in props
+    settings.resample = 8
+    props = draw_panel()["props"]
+    assert {"resample_spacing", "resample_align", "resample_reverse", "resample_output"} <= set(
+        props)
+
+
+def test_preferences_say_how_to_use_it(extension):
+    record = {}
+    prefs = bpy.context.preferences.addons[extension.module_name].preferences
+    fake = type("Prefs", (), {"layout": Layout(record)})()
+    for name in prefs.bl_rna.properties.keys():
+        if name != "rna_type" and name != "bl_idname":
+            setattr(fake, name, getattr(prefs, name))
+    fake.bl_rna = prefs.bl_rna
+    type(prefs).draw(fake, bpy.context)
+    assert any("Sidebar" in text for text in record["labels"])
