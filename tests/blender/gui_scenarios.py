@@ -8,7 +8,9 @@ The test (tests/blender/test_gui_operators.py) reads the JSON and makes the asse
 Scenarios: ``undo`` (bake, undo, redo; clear, undo, redo), ``modal`` (an INVOKE bake cancelled
 with Esc sent by xdotool, then one run to the end), ``preview`` (toggle, set t, compare with
 core.blend_mesh, stop), ``report`` (bake, show the Morph tab, report the panel's position
-for a screenshot; the caller takes it and ends Blender).
+for a screenshot; the caller takes it and ends Blender), ``undo_preview`` (preview, t, stop,
+bake, undo), ``edit_pair`` (Tab on the pair, the source made active as a click does, Tab back,
+bake), ``pick`` (the anchor picker: a real click by xdotool on a vertex of the source).
 """
 
 import hashlib
@@ -286,8 +288,93 @@ def scenario_report():
     return  # the caller takes the screenshot and ends Blender
 
 
+def scenario_undo_preview():
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    select_pair(source, target)
+    settings = bpy.context.scene.intrinsic_morph
+    settings.method = "LINEAR"
+    push_undo("user setup")
+    yield 0.2
+    record("before", preview=preview_objects(), active=settings.preview_active)
+    record("preview on", returned=run_op(bpy.ops.intrinsic_morph.preview, action="START"),
+           preview=preview_objects(), active=settings.preview_active)
+    yield 0.2
+    settings.preview_t = 0.3
+    push_undo("Preview t")  # what dragging the slider pushes
+    yield 0.2
+    record("preview off", returned=run_op(bpy.ops.intrinsic_morph.preview, action="STOP"),
+           preview=preview_objects(), active=settings.preview_active)
+    yield 0.2
+    record("bake", returned=run_op(bpy.ops.intrinsic_morph.bake, count=2, output="SHAPE_KEYS"))
+    yield 0.2
+    with ui_context():
+        bpy.ops.ed.undo()
+    yield 0.3
+    settings = bpy.context.scene.intrinsic_morph
+    record("bake undone", preview=preview_objects(), active=settings.preview_active,
+           hidden={o.name: o.hide_get() for o in bpy.context.view_layer.objects})
+
+
+def baked_on():
+    return sorted(o.name for o in bpy.data.objects
+                  if o.type == "MESH" and o.data.shape_keys is not None)
+
+
+def scenario_edit_pair():
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    select_pair(source, target)
+    push_undo("selected")
+    yield 0.3
+    with ui_context():
+        bpy.ops.object.editmode_toggle()
+    yield 0.3
+    bpy.context.view_layer.objects.active = bpy.data.objects["Source"]  # as a click on it
+    yield 0.3
+    with ui_context():
+        bpy.ops.object.editmode_toggle()
+    yield 0.3
+    record("back in object mode", active=bpy.context.view_layer.objects.active.name,
+           mode=bpy.context.mode)
+    record("bake", returned=run_op(bpy.ops.intrinsic_morph.bake, count=1, method="LINEAR",
+                                   output="SHAPE_KEYS"), baked_on=baked_on())
+
+
+def scenario_pick():
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    select_pair(source, target)
+    window, area, region = view3d()
+    with ui_context():
+        bpy.ops.view3d.view_all()
+    yield 0.5
+    rv3d = area.spaces.active.region_3d
+    m = np.array(source.matrix_world)
+    co = np.array([v.co[:] for v in source.data.vertices]) @ m[:3, :3].T + m[:3, 3]
+    clip = np.c_[co, np.ones(len(co))] @ np.array(rv3d.perspective_matrix).T
+    pixel = (clip[:, :2] / clip[:, 3:] * 0.5 + 0.5) * (region.width, region.height)
+    # a vertex well apart from the others on screen, away from the region's edges
+    gaps = np.linalg.norm(pixel[:, None] - pixel[None], axis=2) + np.eye(len(pixel)) * 1e9
+    inside = ((pixel > 40) & (pixel < np.array([region.width, region.height]) - 40)).all(1)
+    score = np.where(inside, gaps.min(axis=1), -1)
+    k = int(np.argmax(score))
+    x = window.x + region.x + int(pixel[k, 0])
+    y = window.y + window.height - (region.y + int(pixel[k, 1]))
+    with ui_context():
+        returned = sorted(bpy.ops.intrinsic_morph.pick_anchor("INVOKE_DEFAULT"))
+    yield 0.3
+    subprocess.run(["xdotool", "mousemove", str(x), str(y)], check=True, timeout=10)
+    yield 0.3
+    subprocess.run(["xdotool", "click", "1"], check=True, timeout=10)
+    yield 0.5
+    settings = bpy.context.scene.intrinsic_morph
+    record("picked", returned=returned, vertex=k, gap=float(score[k]),
+           anchor_vertex=settings.anchor_vertex, anchor_index=settings.anchor_index,
+           active=bpy.context.view_layer.objects.active.name, mode=bpy.context.mode,
+           selected=sorted(o.name for o in bpy.context.selected_objects))
+
+
 SCENARIOS = {"undo": scenario_undo, "modal": scenario_modal, "preview": scenario_preview,
-             "report": scenario_report}
+             "report": scenario_report, "undo_preview": scenario_undo_preview,
+             "edit_pair": scenario_edit_pair, "pick": scenario_pick}
 steps = None
 
 

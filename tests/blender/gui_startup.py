@@ -4,9 +4,11 @@ Run as ``blender scene.blend --python gui_startup.py`` under X. A timer opens th
 the 3D viewport and switches it to the Morph tab. ``Region.active_panel_category`` is
 read-only before Blender 4.4, so the tab is changed the way a user does it: xdotool clicks
 down the sidebar's tab strip (its right edge), one click per tick, until the region
-reports "Morph". Once the panel has logged a draw (the file named by
-INTRINSIC_MORPH_DRAW_LOG) it writes the file named by INTRINSIC_MORPH_GUI_READY with the
-state it saw. The caller then takes the screenshot and ends Blender.
+reports "Morph". The Morph panel's draw is wrapped here (the product has no test hook):
+each draw appends ``drawn <panel idname> <blender version>`` to the file named by
+INTRINSIC_MORPH_DRAW_LOG. Once the panel has drawn, the script writes the file named by
+INTRINSIC_MORPH_GUI_READY with the state it saw. The caller then takes the screenshot and
+ends Blender.
 """
 
 import json
@@ -19,6 +21,32 @@ CATEGORY = "Morph"
 draw_log = os.environ["INTRINSIC_MORPH_DRAW_LOG"]
 ready_file = os.environ["INTRINSIC_MORPH_GUI_READY"]
 state = {"ticks": 0, "switched": 0}
+PANEL = "VIEW3D_PT_intrinsic_morph"
+
+
+def observe_panel_draws():
+    """Wrap the registered panel's draw so every draw is logged; False if not registered.
+
+    Blender looks the method up on the class at each draw, so the wrapper takes effect
+    without registering the panel again."""
+    cls = getattr(bpy.types, PANEL, None)
+    if cls is None:
+        return False
+    original = cls.draw
+    if getattr(original, "logs_draws", False):
+        return True
+
+    def draw(self, context):
+        original(self, context)
+        try:
+            with open(draw_log, "a", encoding="utf-8") as stream:
+                stream.write(f"drawn {self.bl_idname} {bpy.app.version_string}\n")
+        except OSError:
+            pass
+
+    draw.logs_draws = True
+    cls.draw = draw
+    return True
 
 
 def sidebars():
@@ -49,6 +77,7 @@ def frame_scene(window, area):
 
 def tick():
     state["ticks"] += 1
+    state["observed"] = observe_panel_draws()
     found = False
     for window, area, region in sidebars():
         found = True
@@ -75,7 +104,8 @@ def tick():
         with open(ready_file + ".failed", "w") as stream:
             json.dump({"found_sidebar": found, "drawn": drawn, "categories": categories,
                        "tab_steps": state["switched"],
-                       "panel_registered": hasattr(bpy.types, "VIEW3D_PT_intrinsic_morph"),
+                       "panel_registered": hasattr(bpy.types, PANEL),
+                       "draw_wrapped": state.get("observed", False),
                        "addons": list(bpy.context.preferences.addons.keys())}, stream)
         return None
     return 0.2

@@ -124,10 +124,46 @@ def test_panel_screenshot_shows_the_last_report(blender, installed_user, tmp_pat
     x, y, w, h = ready["sidebar_xywh"]
     sidebar = image[max(y, 0):y + h, max(x, 0):x + w]
     assert sidebar.size and sidebar.std() > 5, "the sidebar region of the screenshot is uniform"
-    # Against the same panel before the bake: the options at the top are as they were and
-    # rows further down changed (the report box); the report sits below the options.
+    # Against the same panel before the bake: rows in the lower part changed (the report
+    # box sits below the options; the top may gain the note that a re-bake replaces it).
     before = read_ppm(tmp_path / "before.ppm")[max(y, 0):y + h, max(x, 0):x + w]
     changed = np.flatnonzero(np.abs(sidebar - before).mean(axis=(1, 2)) > 2.0)
     assert changed.size > 40, "the panel did not change after the bake (no report drawn?)"
-    assert changed.min() > 0.3 * len(sidebar), ("the top of the panel changed", changed.min())
+    assert changed.max() > 0.5 * len(sidebar), ("no change in the lower panel", changed.max())
     keep_screenshot(tmp_path / "screen.png", "panel_report.png")
+
+
+@pytest.mark.gui
+def test_undo_after_stop_preview_does_not_bring_the_preview_back(blender, installed_user,
+                                                                  tmp_path):
+    _, steps = run_scenario(blender, installed_user, tmp_path, "undo_preview", SCENE)
+    assert steps["preview on"]["preview"] and steps["preview on"]["active"]
+    assert steps["preview off"]["preview"] == [] and not steps["preview off"]["active"]
+    assert steps["bake"]["returned"] == ["FINISHED"]
+    undone = steps["bake undone"]
+    assert undone["preview"] == [] and not undone["active"], undone
+    assert not any(undone["hidden"].values()), undone["hidden"]  # the source shows again
+    assert ours(undone["state"]) == [], "the undo did not undo the bake"
+
+
+@pytest.mark.gui
+def test_edit_mode_on_the_source_keeps_the_direction_of_the_morph(blender, installed_user,
+                                                                  tmp_path):
+    _, steps = run_scenario(blender, installed_user, tmp_path, "edit_pair", SCENE)
+    back = steps["back in object mode"]
+    assert back["mode"] == "OBJECT" and back["active"] == "Source", back
+    assert steps["bake"]["returned"] == ["FINISHED"]
+    assert steps["bake"]["baked_on"] == ["Source"], steps["bake"]
+
+
+@pytest.mark.gui
+def test_anchor_picker_takes_the_clicked_vertex_and_keeps_the_selection(blender,
+                                                                        installed_user,
+                                                                        tmp_path):
+    _, steps = run_scenario(blender, installed_user, tmp_path, "pick", SCENE)
+    picked = steps["picked"]
+    assert picked["returned"] == ["RUNNING_MODAL"], picked
+    assert picked["gap"] > 4, "no vertex stands apart on screen"
+    assert (picked["anchor_vertex"], picked["anchor_index"]) == ("INDEX", picked["vertex"])
+    assert picked["active"] == "Target" and picked["mode"] == "OBJECT"
+    assert picked["selected"] == ["Source", "Target"]
