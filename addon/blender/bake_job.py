@@ -78,6 +78,16 @@ def pair_of(context, names=None):
     return source, active, None
 
 
+def selection_pair(context):
+    """(source, target) of the selection alone (two objects, the active one is the target),
+    or None."""
+    objects = list(context.selected_objects)
+    active = context.active_object
+    if len(objects) != 2 or active not in objects:
+        return None
+    return (objects[0] if objects[1] == active else objects[1]), active
+
+
 def selection_problem(context, names=None, use_evaluated=None):
     """Why the pair cannot be baked (a sentence), or None when it can.
 

@@ -115,6 +115,12 @@ def _draw_pair(layout, context, settings):
     if not (settings.source or settings.target):
         draw_wrapped(box, context, f"From the selection: '{source.name}' to "
                                    f"'{target.name}' (active)", icon="RESTRICT_SELECT_OFF")
+    elif context.mode == "OBJECT":
+        selected = bake_job.selection_pair(context)
+        if selected is not None and set(selected) != {source, target}:
+            draw_wrapped(box, context, f"Selected: '{selected[0].name}' to "
+                                       f"'{selected[1].name}'; Use Selection to morph them",
+                         icon="INFO")
     return source, target
 
 

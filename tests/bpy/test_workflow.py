@@ -74,7 +74,7 @@ class Context:
 
 
 def draw_panel(width=300):
-    record = {}
+    record = {"labels": [], "props": {}, "operators": []}
     fake = type("Panel", (), {"layout": Layout(record), "bl_idname": "x"})()
     bpy.types.VIEW3D_PT_intrinsic_morph.draw(fake, Context(width))
     return record
@@ -404,3 +404,17 @@ def test_preferences_say_how_to_use_it(extension):
     fake.bl_rna = prefs.bl_rna
     type(prefs).draw(fake, bpy.context)
     assert any("Sidebar" in text for text in record["labels"])
+
+
+def test_panel_points_at_a_selection_that_differs_from_the_fields(empty_scene):
+    source, target = build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    settings.source, settings.target = source, target
+    assert not any("Use Selection to morph" in t for t in draw_panel()["labels"])
+    other = source.copy()
+    other.name = "Other"
+    empty_scene.collection.objects.link(other)
+    select([other, target], target)
+    assert any("Use Selection to morph" in t for t in draw_panel(600)["labels"])
+    bpy.ops.intrinsic_morph.pair(action="SELECTION")
+    assert settings.source == other
