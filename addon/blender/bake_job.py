@@ -177,16 +177,25 @@ class BakeJob:
     kind = "MESH"
 
     def __init__(self, source, target, options, v0, v1, faces, times, frames, blender,
-                 blend):
+                 blend, engine=None):
         self.source, self.target, self.options = source, target, options
         self.v0, self.v1, self.faces = v0, v1, faces
         self.times, self.frame_numbers = times, frames
         self.blender, self.blend = blender, blend
+        self._engine = engine  # () -> (blender, blend) when the engine is built later
         self.positions = None  # (m, n, 3) world space once computed
         self.report = None
 
+    def build_engine(self):
+        """Prepare the engine if ``prepare_job(..., defer_engine=True)`` left it for later.
+        Touches no Blender data, so it may run on a worker thread."""
+        if self.blender is None:
+            self.blender, self.blend = self._engine()
+
     def steps(self):
-        """Compute the in-betweens one frame at a time; yields the frame index after each."""
+        """Compute the in-betweens one frame at a time; yields the frame index after each.
+        Touches no Blender data (see ``build_engine``)."""
+        self.build_engine()
         out = np.empty((len(self.times), len(self.v0), 3))
         for i, t in enumerate(self.times):
             out[i] = self.blender.at(float(t))
@@ -402,8 +411,11 @@ def check_topology(name0, name1, v0, v1, faces0, faces1):
                          "their topology, e.g. one is an edited copy of the other)")
 
 
-def prepare_job(context, options):
-    """Read and check the selection; no writes. Raises MorphError with the reason."""
+def prepare_job(context, options, defer_engine=False):
+    """Read and check the selection; no writes. Raises MorphError with the reason.
+
+    ``defer_engine``: leave the engine's preparation (seconds on a big mesh, no Blender
+    data) to the job's first step, so the modal bake can run it on a worker thread."""
     names = (options.get("source", ""), options.get("target", ""))
     problem = selection_problem(context, names, options["use_evaluated"])
     if problem:
@@ -443,14 +455,19 @@ def prepare_job(context, options):
     times, frames = bake_times(options)
     if len(faces[1]) == 0:  # a ring or chain of edges: the polygon engine
         order, closed = chain_order(len(v0), edges, source.name)
-        blend = blend_callable(options)
-        if options["method"] == "LINEAR":
-            blender = LinearBlender(v0, v1, blend)
-        else:
-            blender = ChainBlender(v0, v1, order, closed, options, anchor)
+
+        def engine():
+            blend = blend_callable(options)
+            if options["method"] == "LINEAR":
+                return LinearBlender(v0, v1, blend), blend
+            return ChainBlender(v0, v1, order, closed, options, anchor), blend
     else:
-        blender, blend = mesh_blender(options, v0, v1, faces, anchor)
-    return BakeJob(source, target, options, v0, v1, faces, times, frames, blender, blend)
+        def engine():
+            return mesh_blender(options, v0, v1, faces, anchor)
+    job = BakeJob(source, target, options, v0, v1, faces, times, frames, None, None, engine)
+    if not defer_engine:
+        job.build_engine()
+    return job
 
 
 def worst_quality(positions, v0, v1, faces, blend, times, frame_numbers=None):

@@ -2,13 +2,16 @@
 
 ``execute()`` (scripts, ``blender -b``, F3 with Redo) runs the plain ``bake_job.bake()``:
 prepare, compute, write, with a printed line per frame in the background. ``invoke()`` in
-the GUI runs the same job's steps from a timer as a modal operator, with the window
-manager's progress and Esc to cancel; nothing is written until every frame is computed.
+the GUI is a modal operator: it reads and checks the scene on the main thread, then
+prepares the engine and computes the frames on a worker thread (the core touches no
+Blender data), while a timer shows the progress and Esc cancels; the main thread writes
+once every frame is computed, so a cancelled or failed bake writes nothing.
 
 The options an operator ran with go back to the panel's settings, so the sidebar, the redo
 panel (F9) and the next Bake agree.
 """
 
+import threading
 import time
 
 import bpy
@@ -18,10 +21,14 @@ from . import outputs, properties
 from .bake_job import (BAKE_ERRORS, bake, error_message, options_of, prepare_job,
                        print_progress, selection_problem, write_job)
 
-# Seconds of computing per timer tick of the modal bake: long enough that the per-tick
-# overhead (event loop, redraw) stays small beside the work, short enough that the window
-# redraws several times a second and Esc is read promptly.
+# The modal bake computes on a worker thread (the window stays live, the bake runs at the
+# blocking bake's speed); off, it computes on the main thread in timer ticks of
+# TICK_BUDGET seconds each (at least one frame a tick). The benchmark compares both.
+USE_WORKER = True
 TICK_BUDGET = 0.15
+# Seconds between the progress updates of the worker mode (each redraws the status bar
+# and the sidebar; the window answers the user between them in any case).
+PROGRESS_INTERVAL = 0.25
 
 # Progress of the running modal bake, for the panel: {"done", "total", "left", "phase"}.
 progress_state = {}
@@ -50,10 +57,31 @@ def remember_options(op, context):
 
 
 def _redraw_panels(context):
+    """Redraw the sidebars only (a whole 3D view redraw per tick costs more than it shows)."""
     for window in context.window_manager.windows:
         for area in window.screen.areas:
             if area.type == "VIEW_3D":
-                area.tag_redraw()
+                for region in area.regions:
+                    if region.type == "UI":
+                        region.tag_redraw()
+
+
+class _Worker(threading.Thread):
+    """Runs a job's steps (engine preparation included) off the main thread."""
+
+    def __init__(self, job):
+        super().__init__(daemon=True, name="intrinsic_morph bake")
+        self.job, self.done, self.error = job, 0, None
+        self.cancel = threading.Event()
+
+    def run(self):
+        try:
+            for i in self.job.steps():
+                self.done = i + 1
+                if self.cancel.is_set():
+                    return
+        except Exception as err:  # handed to the main thread, which reports or re-raises
+            self.error = err
 
 
 class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
@@ -68,6 +96,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
     _timer = None
     _job = None
     _steps = None
+    _worker = None
 
     @classmethod
     def poll(cls, context):
@@ -128,18 +157,17 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         if problem:
             self._failed(context, ValueError(problem))
             return {"CANCELLED"}
-        remember_options(self, context)
         # Reading and preparing can take seconds on a big mesh: the first ticks only show
         # that it started (the status bar and the panel redraw before the work begins).
-        self._job = self._steps = None
+        self._job = self._steps = self._worker = None
         self._ticks = 0
-        self._started = time.perf_counter()
         progress_state.clear()
-        progress_state.update(done=0, total=0, left=None, phase="Preparing")
-        self._status(context, "Morph: reading and preparing the meshes...")
+        progress_state.update(done=0, total=0, left=None, phase="Reading")
+        self._status(context, "Morph: reading the meshes...")
         wm = context.window_manager
         wm.progress_begin(0, 1)
-        self._timer = wm.event_timer_add(0.001, window=context.window)
+        self._timer = wm.event_timer_add(PROGRESS_INTERVAL if USE_WORKER else 0.001,
+                                         window=context.window)
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
@@ -149,13 +177,41 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         _redraw_panels(context)
 
     def _prepare(self, context):
-        self._job = prepare_job(context, options_of(self))
-        self._steps = self._job.steps()
+        """Read and check on the main thread; the engine is prepared by the first step."""
+        self._job = prepare_job(context, options_of(self), defer_engine=True)
         self._computing = time.perf_counter()
-        progress_state.update(total=len(self._job.times), phase="Computing")
+        progress_state.update(total=len(self._job.times), phase="Preparing the engine")
+        if USE_WORKER:
+            self._worker = _Worker(self._job)
+            self._worker.start()
+        else:
+            self._steps = self._job.steps()
+
+    def _show_progress(self, context, done):
+        total = len(self._job.times)
+        progress_state["done"] = done
+        context.window_manager.progress_update(done / total)
+        if done == 0:
+            self._status(context, "Morph: preparing the engine... (Esc to cancel)")
+            return
+        spent = time.perf_counter() - self._computing
+        left = spent / done * (total - done)
+        progress_state.update(left=left, phase="Computing")
+        self._status(context, f"Morph: frame {done} of {total} computed, about "
+                              f"{left:.0f} s left (Esc to cancel)")
+
+    def _compute_in_tick(self):
+        """Main-thread mode: frames for up to TICK_BUDGET seconds (at least one)."""
+        deadline = time.perf_counter() + TICK_BUDGET
+        while True:
+            done = next(self._steps) + 1
+            if time.perf_counter() >= deadline:
+                return done
 
     def modal(self, context, event):
         if event.type in {"ESC", "RIGHTMOUSE"}:
+            if self._worker is not None:
+                self._worker.cancel.set()  # it stops after the frame it is computing
             self._finish(context)
             self.report({"WARNING"}, "Morph bake cancelled: nothing was changed")
             return {"CANCELLED"}
@@ -164,35 +220,37 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         self._ticks += 1
         try:
             if self._job is None:
-                if self._ticks >= 3:  # after the "preparing" text reached the screen
+                if self._ticks >= 2:  # after the "reading" text reached the screen
                     self._prepare(context)
                 return {"RUNNING_MODAL"}
-            total = len(self._job.times)
-            deadline = time.perf_counter() + TICK_BUDGET
-            while time.perf_counter() < deadline:
-                i = next(self._steps)
-                progress_state["done"] = i + 1
-            done = progress_state["done"]
-            context.window_manager.progress_update(done / total)
-            spent = time.perf_counter() - self._computing
-            left = spent / max(done, 1) * (total - done)
-            progress_state["left"] = left
-            self._status(context, f"Morph: frame {done} of {total} computed, about "
-                                  f"{left:.0f} s left (Esc to cancel)")
+            if self._worker is not None:
+                if self._worker.is_alive():
+                    self._show_progress(context, self._worker.done)
+                    return {"RUNNING_MODAL"}
+                if self._worker.error is not None:
+                    raise self._worker.error
+            else:
+                self._show_progress(context, self._compute_in_tick())
+                return {"RUNNING_MODAL"}
         except StopIteration:
-            self._finish(context)
-            try:
-                summary, warning = write_job(context, self._job)
-            except BAKE_ERRORS as err:
-                self._failed(context, err)
-                return {"CANCELLED"}
-            self._report_done(summary, warning)
-            return {"FINISHED"}
+            pass
         except BAKE_ERRORS as err:
             self._finish(context)
             self._failed(context, err)
             return {"CANCELLED"}
-        return {"RUNNING_MODAL"}
+        except Exception:
+            self._finish(context)  # a bug: leave the window usable, then show the traceback
+            raise
+        self._finish(context)
+        # (not at the start: changed settings redraw every view, seconds under a software GL)
+        remember_options(self, context)
+        try:
+            summary, warning = write_job(context, self._job)
+        except BAKE_ERRORS as err:
+            self._failed(context, err)
+            return {"CANCELLED"}
+        self._report_done(summary, warning)
+        return {"FINISHED"}
 
     def _finish(self, context):
         progress_state.clear()

@@ -199,7 +199,9 @@ def scenario_modal():
         screenshot(os.path.join(out_dir, "running.ppm"))
         if np.abs(status_bar(os.path.join(out_dir, "running.ppm")) - status_before).mean() > 1:
             break
-    record("running", modal=modal_running(), tries=tries + 1)
+    ops_bake = sys.modules[PACKAGE + ".blender.ops_bake"]
+    record("running", modal=modal_running(), tries=tries + 1,
+           progress=dict(ops_bake.progress_state))
     window, area, _ = view3d()
     x = window.x + area.x + area.width // 2
     y = window.y + window.height - (area.y + area.height // 2)

@@ -73,6 +73,13 @@ def test_modal_bake_shows_progress_esc_cancels_and_a_full_run_writes(
     assert running["modal"] is not None, "this Blender has no Window.modal_operators"
     assert "INTRINSIC_MORPH_OT_bake" in running["modal"], running["modal"]
     assert "INTRINSIC_MORPH_OT_bake" not in after_esc["modal"], after_esc["modal"]
+    # The panel's progress: the phase, and once computing, frame n of N.
+    progress = running["progress"]
+    assert progress.get("phase") in {"Reading", "Preparing the engine", "Computing"}, progress
+    frames = 60 + 2
+    assert progress["total"] in (0, frames), progress
+    if progress["phase"] == "Computing":
+        assert 0 < progress["done"] <= frames and progress["left"] is not None, progress
     # Nothing written while it ran, nothing after Esc: the scene is as it was.
     assert running["state"] == before
     assert after_esc["state"] == before

@@ -1,0 +1,107 @@
+"""Benchmark of the Bake button in a real Blender window: the modal bake beside the blocking
+bake of the same mesh, measured in the same run.
+
+Run from the repository root (Blender 4.3 of the chroot under Xvfb, or $BLENDER with a
+DISPLAY):
+
+    ~/.cache/intrinsic-morph/venvs/core/bin/python tests/bench/bench_gui_bake.py \
+        [--case CELLS,COUNT ...]
+
+Scene: a (CELLS + 1)^2 grid and a copy rolled into a half cylinder, MSI with closure, shape
+keys output, COUNT in-betweens (COUNT + 2 shapes). Rows per case:
+
+- ``blocking``: the operator's execute (what scripts and F3 > Redo run); the baseline;
+- ``modal worker``: the Bake button (INVOKE, modal) as shipped: read on the main thread,
+  engine and frames on a worker thread, progress from a 0.1 s timer;
+- ``modal tick <b>``: the same on the main thread, frames for up to b seconds a timer tick
+  (``tick 0``: one frame a tick, the first modal bake); ``ratio`` = time / blocking;
+- ``max gap``: the longest time a 20 ms timer of the session waited to run while the modal
+  bake ran (how long the window did not answer).
+Times are the best of ``INTRINSIC_MORPH_BENCH_REPEAT`` (2) interleaved rounds; max gap is the
+worst of them.
+
+Prints a table and writes out/bench/gui_bake.json.
+"""
+
+import argparse
+import json
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+OUT = ROOT / "out" / "bench"
+MODES = ("worker", "tick 0", "tick 0.15")
+
+
+def blender_command(result, cases):
+    session = ROOT / "tests" / "bench" / "gui_bake_session.py"
+    args = ["--window-geometry", "0", "0", "1280", "800", "--python", str(session), "--",
+            str(result), *cases]
+    if os.environ.get("BLENDER"):
+        return [os.environ["BLENDER"], *args]
+    return ["bash", str(ROOT / "scripts" / "blender_in_chroot.sh"), "--xvfb", "--bind",
+            str(OUT), "--", *args]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--case", action="append", metavar="CELLS,COUNT",
+                        help="grid cells and in-betweens (default: 44,23 and 150,23)")
+    parser.add_argument("--timeout", type=float, default=1800)
+    args = parser.parse_args()
+    cases = args.case or ["44,23", "150,23"]
+    OUT.mkdir(parents=True, exist_ok=True)
+    raw = OUT / "gui_bake_session.json"
+    raw.unlink(missing_ok=True)
+    user = OUT / "gui_bake_user"  # fresh: a GUI session may save preferences on quit
+    shutil.rmtree(user, ignore_errors=True)
+    user.mkdir()
+    env = dict(os.environ, BLENDER_USER_RESOURCES=str(user))
+    command = blender_command(raw, cases)
+    started = time.perf_counter()
+    run = subprocess.run(command, env=env, cwd=ROOT, capture_output=True, text=True,
+                         timeout=args.timeout, stdin=subprocess.DEVNULL)
+    wall = time.perf_counter() - started
+    if not raw.is_file():
+        sys.exit(f"bench_gui_bake: no result from {shlex.join(command)}\n"
+                 f"{run.stdout[-3000:]}\n{run.stderr[-3000:]}")
+    data = json.loads(raw.read_text())
+    if "error" in data or not data.get("finished"):
+        sys.exit(f"bench_gui_bake: the session failed:\n{data.get('error')}\n"
+                 f"{run.stdout[-3000:]}")
+    rows = []
+    print(f"Blender {data['version']} under X; modal bake vs blocking bake, same run "
+          f"({wall:.0f} s in all)")
+    print(f"{'vertices':>9} {'frames':>6} {'bake':<18} {'time s':>8} {'ratio':>6} "
+          f"{'max gap s':>9}")
+    for row in data["rows"]:
+        base = min(row["times_s"]["blocking"])
+        print(f"{row['vertices']:>9} {row['frames']:>6} {'blocking':<18} {base:>8.2f} "
+              f"{1.0:>6.2f} {'':>9}")
+        print(f"{'':>9} {'':>6} {'(one window redraw)':<18} {row['window_redraw_s']:>8.3f}")
+        entry = {"vertices": row["vertices"], "frames": row["frames"], "blocking_s": base,
+                 "window_redraw_s": row["window_redraw_s"],
+                 "repeat": row["repeat"], "all_times_s": row["times_s"], "modal": []}
+        for mode in [m for m in MODES if m in row["times_s"]] + sorted(
+                m for m in row["times_s"] if m not in MODES and m != "blocking"):
+            t = min(row["times_s"][mode])
+            gap = max(row["max_gap_s"][mode])
+            print(f"{'':>9} {'':>6} {'modal ' + mode:<18} {t:>8.2f} {t / base:>6.2f} "
+                  f"{gap:>9.2f}")
+            entry["modal"].append({"mode": mode, "time_s": t, "ratio_to_blocking": t / base,
+                                   "max_gap_s": gap})
+        rows.append(entry)
+    out = OUT / "gui_bake.json"
+    out.write_text(json.dumps({"benchmark": "gui_bake", "blender": data["version"],
+                               "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+                               "cpus": os.cpu_count(), "rows": rows}, indent=1))
+    print(f"wrote {out.relative_to(ROOT)}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,159 @@
+"""Blender side of bench_gui_bake.py: run inside a real Blender window (not -b).
+
+``blender --python tests/bench/gui_bake_session.py -- RESULT.json CELLS,COUNT [...]``
+enables the add-on from the source tree, then from timers, for each grid size: the blocking
+bake (EXEC), and the modal bake (INVOKE, as the Bake button runs it) in each mode (worker
+thread; main thread in ticks of a time budget), REPEAT rounds interleaved, while a 20 ms
+timer of this script records when it gets to run (the longest gap is the longest time the
+window did not answer). Writes RESULT.json and quits.
+"""
+
+import json
+import os
+import sys
+import time
+import traceback
+
+import bpy
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(HERE)), "scripts"))
+import batch_bake  # noqa: E402
+
+ARGS = sys.argv[sys.argv.index("--") + 1:]
+RESULT = ARGS[0]
+CASES = [tuple(int(x) for x in a.split(",")) for a in ARGS[1:]]
+# (name, USE_WORKER, TICK_BUDGET); "tick 0" is one frame a tick (the first modal bake)
+MODES = (("worker", True, 0.15), ("tick 0", False, 0.0), ("tick 0.15", False, 0.15))
+if os.environ.get("INTRINSIC_MORPH_BENCH_QUIET"):  # diagnosis: no status text, no redraws
+    MODES = MODES + (("worker quiet", True, 0.15), ("tick 0.15 quiet", False, 0.15))
+REPEAT = int(os.environ.get("INTRINSIC_MORPH_BENCH_REPEAT", "2"))
+result = {"version": bpy.app.version_string, "rows": []}
+
+
+def ui_context():
+    window = bpy.context.window_manager.windows[0]
+    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    return bpy.context.temp_override(window=window, area=area, region=region)
+
+
+def grid_pair(cells):
+    """A (cells+1)^2 grid and a copy rolled into a half cylinder (as the GUI tier's)."""
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    s = np.linspace(-2.0, 2.0, cells + 1)
+    x, y = np.meshgrid(s, s, indexing="ij")
+    flat = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    angle = (flat[:, 0] + 2.0) / 4.0 * np.pi
+    radius = 4.0 / np.pi
+    rolled = np.column_stack((radius * np.sin(angle), flat[:, 1], radius * (1 - np.cos(angle))))
+    i, j = np.meshgrid(np.arange(cells), np.arange(cells), indexing="ij")
+    a = (i * (cells + 1) + j).ravel()
+    quads = np.stack([a, a + cells + 1, a + cells + 2, a + 1], axis=1)
+    objects = []
+    for name, v in (("Source", flat), ("Target", rolled + (6.0, 0, 0))):
+        mesh = bpy.data.meshes.new(name)
+        mesh.from_pydata(v.tolist(), [], quads.tolist())
+        obj = bpy.data.objects.new(name, mesh)
+        bpy.context.scene.collection.objects.link(obj)
+        obj.select_set(True)
+        objects.append(obj)
+    bpy.context.view_layer.objects.active = objects[1]
+    return objects
+
+
+def options(count):
+    return dict(count=count, frame_start=1, frame_end=count + 2, output="SHAPE_KEYS",
+                method="MSI")
+
+
+def clear():
+    with ui_context():
+        bpy.ops.intrinsic_morph.clear()
+
+
+def session():
+    ops_bake = sys.modules[f"bl_ext.{batch_bake.REPO_MODULE}.intrinsic_morph.blender.ops_bake"]
+    for cells, count in CASES:
+        source, target = grid_pair(cells)
+        yield 0.5
+        row = {"vertices": len(source.data.vertices), "frames": count + 2, "repeat": REPEAT}
+        with ui_context():  # what one full redraw of the window costs here
+            started = time.perf_counter()
+            bpy.ops.wm.redraw_timer(type="DRAW_WIN_SWAP", iterations=3)
+            row["window_redraw_s"] = (time.perf_counter() - started) / 3
+        times = {"blocking": []}
+        gaps_of = {}
+        for _ in range(REPEAT):
+            with ui_context():
+                started = time.perf_counter()
+                bpy.ops.intrinsic_morph.bake("EXEC_DEFAULT", **options(count))
+                times["blocking"].append(time.perf_counter() - started)
+            clear()
+            yield 0.5
+            for name, worker, budget in MODES:
+                ops_bake.USE_WORKER, ops_bake.TICK_BUDGET = worker, budget
+                op_class = ops_bake.INTRINSIC_MORPH_OT_bake
+                if name.endswith("quiet"):
+                    op_class._status = lambda self, context, text: None
+                elif "_status" in vars(op_class) and not hasattr(op_class, "_loud"):
+                    op_class._loud = op_class._status
+                if not name.endswith("quiet") and hasattr(op_class, "_loud"):
+                    op_class._status = op_class._loud
+                ticks = []
+                with ui_context():
+                    started = time.perf_counter()
+                    bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", **options(count))
+                trace, last = [], None
+                while source.data.shape_keys is None and time.perf_counter() - started < 900:
+                    ticks.append(time.perf_counter())
+                    state = (ops_bake.progress_state.get("phase"),
+                             ops_bake.progress_state.get("done"))
+                    if state != last:
+                        trace.append((round(ticks[-1] - started, 3), *state))
+                        last = state
+                    yield 0.02
+                row.setdefault("trace", {}).setdefault(name, trace)
+                done = time.perf_counter()
+                times.setdefault(name, []).append(done - started)
+                gaps_of.setdefault(name, []).append(
+                    float(np.diff([started] + ticks + [done]).max()))
+                clear()
+                yield 0.5
+        row["times_s"] = times
+        row["max_gap_s"] = gaps_of
+        result["rows"].append(row)
+        save()
+
+
+def save():
+    with open(RESULT + ".tmp", "w") as stream:
+        json.dump(result, stream, indent=1)
+    os.replace(RESULT + ".tmp", RESULT)
+
+
+steps = None
+
+
+def tick():
+    global steps
+    try:
+        if steps is None:
+            if not bpy.context.window_manager.windows:
+                return 0.2
+            bpy.context.preferences.use_preferences_save = False  # the temp repo must not stay
+            batch_bake.enable_extension(False)
+            steps = session()
+        return next(steps)
+    except StopIteration:
+        result["finished"] = True
+    except Exception:
+        result["error"] = traceback.format_exc()
+    save()
+    bpy.ops.wm.quit_blender()
+    return None
+
+
+bpy.app.timers.register(tick, first_interval=1.0)
