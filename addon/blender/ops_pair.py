@@ -1,10 +1,10 @@
 """The pair and the report's helpers: Source/Target fields, Swap, the anchor-vertex picker,
 "jump to the worst frame" and "set the scene range to the morph".
 
-The Source and Target fields, once set, win over the selection, so that what a user does
-in the viewport between bakes (entering Edit Mode on the source to look at a vertex makes
-the source active) does not turn the morph around. While they are empty the selection
-gives the pair; entering Edit Mode with a valid pair selected fills them with that pair.
+The Source and Target fields, once set, win over the selection. While they are empty the
+selection gives the pair; entering Edit Mode with a valid pair selected fills them with that
+pair until the selection changes in Object Mode afterwards, so that a click in Edit Mode
+(which makes the clicked object active) does not turn the morph around.
 """
 
 import bpy
@@ -15,6 +15,10 @@ from . import bake_job
 
 # scene name -> (source name, target name) of the last valid pair selected in Object Mode
 _last_pair = {}
+# scene name -> {"seen": selection names or None}: the fields were filled on entering Edit
+# Mode (not by a user) with what the selection was when Object Mode came back
+_auto = {}
+_writing = False
 
 
 def nearest_vertex(world, perspective, size, mouse, radius):
@@ -199,26 +203,62 @@ class INTRINSIC_MORPH_OT_set_scene_range(bpy.types.Operator):
         return {"FINISHED"}
 
 
+def make_explicit(scene):
+    """The fields now hold a pair on purpose (a user, a bake that hid the pair): the Edit
+    Mode handler no longer releases them."""
+    _auto.pop(scene.name, None)
+
+
+def _fill(settings, names):
+    global _writing
+    _writing = True  # (the fields' update callback would take this for a user's choice)
+    try:
+        settings.source, settings.target = (bpy.data.objects.get(n) if n else None
+                                            for n in names)
+    finally:
+        _writing = False
+
+
+def fields_set_by_user(scene):
+    """Called by the fields' update: a choice made by hand is kept."""
+    if not _writing:
+        make_explicit(scene)
+
+
 @bpy.app.handlers.persistent
 def _keep_pair_in_edit_mode(scene, *_args):
-    """Remember the valid pair selected in Object Mode; when Edit Mode starts with the
-    fields empty, put that pair in them (a click in Edit Mode may make the source active)."""
+    """Remember the valid pair selected in Object Mode. When Edit Mode starts with the
+    fields empty, put that pair in them (a click in Edit Mode may make the source active),
+    and take it out again once the selection changes in Object Mode after Edit Mode: then
+    the selection names the pair again."""
     context = bpy.context
     settings = getattr(scene, "intrinsic_morph", None)
-    if settings is None or settings.source or settings.target or context.scene != scene:
+    if settings is None or context.scene != scene:
         return
-    if context.mode == "OBJECT":
-        source, target, problem = bake_job.pair_of(context)
-        if problem is None:
-            _last_pair[scene.name] = (source.name, target.name)
-        else:
+    auto = _auto.get(scene.name)
+    if auto is None and (settings.source or settings.target):
+        return  # chosen by hand
+    pair = bake_job.selection_pair(context)
+    names = None if pair is None else (pair[0].name, pair[1].name)
+    if context.mode != "OBJECT":
+        if auto is not None:
+            auto["seen"] = None  # in Edit Mode again: look afresh when it ends
+        elif scene.name in _last_pair:
+            _auto[scene.name] = {"seen": None}
+            _fill(settings, _last_pair[scene.name])
+        return
+    if auto is None:
+        if names is None:
             _last_pair.pop(scene.name, None)
-        return
-    names = _last_pair.pop(scene.name, None)
-    if names is not None:
-        source, target = (bpy.data.objects.get(n) for n in names)
-        if source is not None and target is not None:
-            settings.source, settings.target = source, target
+        else:
+            _last_pair[scene.name] = names
+    elif auto["seen"] is None:
+        auto["seen"] = names  # the selection as Edit Mode left it
+    elif names != auto["seen"]:
+        _auto.pop(scene.name)
+        _fill(settings, (None, None))
+        if names is not None:
+            _last_pair[scene.name] = names
 
 
 classes = (INTRINSIC_MORPH_OT_pair, INTRINSIC_MORPH_OT_pick_anchor,
@@ -231,5 +271,6 @@ def register():
 
 def unregister():
     _last_pair.clear()
+    _auto.clear()
     if _keep_pair_in_edit_mode in bpy.app.handlers.depsgraph_update_post:
         bpy.app.handlers.depsgraph_update_post.remove(_keep_pair_in_edit_mode)

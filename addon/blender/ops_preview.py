@@ -45,6 +45,9 @@ def start_preview(context, options):
     settings = context.scene.intrinsic_morph
     if not (settings.source or settings.target):  # the source is hidden below: keep the pair
         settings.source, settings.target = job.source, job.target
+    from . import ops_pair
+
+    ops_pair.make_explicit(context.scene)
     data = outputs.copy_without_keys(source.data)
     data.name = f"{source.name} morph preview"
     obj = bpy.data.objects.new(f"{source.name} Morph Preview", data)

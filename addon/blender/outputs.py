@@ -438,6 +438,9 @@ def copy_object(source, data, name, modifiers_applied):
         del obj[key]
     if modifiers_applied:
         obj.modifiers.clear()
+    hidden = source.get(HIDDEN_TAG)
+    if hasattr(hidden, "get"):  # a source an earlier bake hid: the copy renders as it did
+        obj.hide_render = bool(hidden.get("render", False))
     obj.parent = None
     obj.matrix_world = copy_placement(source)
     return obj
@@ -658,9 +661,13 @@ def write(context, job):
     else:
         hide_pair(source, job.target)
         settings = getattr(context.scene, "intrinsic_morph", None)
-        if settings is not None and not (settings.source or settings.target):
+        if settings is not None:
             # hidden objects cannot stay selected: the fields keep the pair for a re-bake
-            settings.source, settings.target = source, job.target
+            from . import ops_pair
+
+            if (settings.source, settings.target) != (source, job.target):
+                settings.source, settings.target = source, job.target
+            ops_pair.make_explicit(context.scene)
     return f"Baked in world space: {summary}"
 
 

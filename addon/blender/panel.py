@@ -34,6 +34,15 @@ def draw_wrapped(layout, context, text, icon="NONE"):
     return col
 
 
+def _full_width(layout, holder, name):
+    """A checkbox over the panel's whole width: in the split layout's right half a long
+    label ("Use evaluated meshes") is cut at the default sidebar width."""
+    row = layout.row()
+    row.use_property_split = False
+    row.prop(holder, name)
+    return row
+
+
 def _is_bezier(obj):
     return (obj is not None and obj.type == "CURVE"
             and any(s.type == "BEZIER" for s in obj.data.splines))
@@ -76,7 +85,7 @@ def draw_options(layout, holder, context, in_panel=False):
             row.prop(holder, "anchor_index")
             if in_panel:
                 row.operator("intrinsic_morph.pick_anchor", text="", icon="EYEDROPPER")
-        col.prop(holder, "use_evaluated")
+        _full_width(col, holder, "use_evaluated")
     col.separator()
     frames = col.column(align=True)
     frames.prop(holder, "frame_start", text="Frame Start")
@@ -90,8 +99,8 @@ def draw_options(layout, holder, context, in_panel=False):
     if holder.output == "PC2":
         col.prop(holder, "cache_path")
     if holder.output in {"FRAMES", "PC2"}:
-        col.prop(holder, "hide_keys")
-    col.prop(holder, "keep_outputs")
+        _full_width(col, holder, "hide_keys")
+    _full_width(col, holder, "keep_outputs")
 
 
 def _draw_pair(layout, context, settings):

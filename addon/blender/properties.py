@@ -181,6 +181,9 @@ def _shape_option_update(self, context):
 
 
 def _pair_update(self, context):
+    from . import ops_pair
+
+    ops_pair.fields_set_by_user(context.scene)
     _shape_option_update(self, context)
 
 

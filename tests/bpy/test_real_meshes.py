@@ -414,7 +414,7 @@ def test_deleting_the_source_after_a_frames_bake_deletes_it(empty_scene):
     """Our outputs must not keep a deleted source alive (they tag it by name and an id
     string, not by an ID pointer, which would count as a user)."""
     source, target = make_pair("cube", "lattice")
-    assert bake("FRAMES") == {"FINISHED"}
+    assert bake("FRAMES", hide_keys=False) == {"FINISHED"}  # (hidden, it could not be selected)
     for o in bpy.context.view_layer.objects:
         o.select_set(o == source)
     bpy.context.view_layer.objects.active = source
@@ -558,7 +558,9 @@ def test_faceless_ring_or_chain_with_shuffled_vertex_numbers(empty_scene, extens
             objs.append(obj)
         select_pair(*objs)
         # closure off: the polygon closure may refuse some starts (core; see QA report)
-        assert bake("FRAMES", anchor_index=anchor_index, closure=False) == {"FINISHED"}
+        # hide_keys off: select_all + delete above must reach the pair of the previous case
+        assert bake("FRAMES", anchor_index=anchor_index, closure=False,
+                    hide_keys=False) == {"FINISHED"}
         shapes.append(baked_world_shapes(objs[0], "FRAMES", None))
     np.testing.assert_allclose(shapes[0][:, walk], shapes[1], atol=1e-5)
 

@@ -34,6 +34,7 @@ class Layout:
 
     def _child(self, *args, **kwargs):
         child = Layout(self.record, self.active)
+        child.use_property_split = self.use_property_split  # inherited, as in Blender
         object.__setattr__(child, "_parent", self)
         return child
 
@@ -49,6 +50,7 @@ class Layout:
     def prop(self, holder, name, **kwargs):
         assert name in holder.bl_rna.properties, name
         self.record.setdefault("props", {})[name] = self._active()
+        self.record.setdefault("split", {})[name] = self.use_property_split
 
     def operator(self, idname, **kwargs):
         namespace, name = idname.split(".")
@@ -139,6 +141,21 @@ def test_edit_mode_on_the_source_does_not_swap_the_pair(empty_scene):
     assert source.data.shape_keys is not None and target.data.shape_keys is None
 
 
+def test_the_pair_kept_through_edit_mode_goes_when_the_selection_changes(empty_scene):
+    source, target = build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    select([source, target], target)
+    bpy.context.view_layer.update()
+    bpy.ops.object.mode_set(mode="EDIT")
+    bpy.ops.object.mode_set(mode="OBJECT")
+    assert (settings.source, settings.target) == (source, target)
+    select([source, target], source)  # in Object Mode: the user turns the pair around
+    bpy.context.view_layer.update()
+    assert settings.source is None and settings.target is None
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1) == {"FINISHED"}
+    assert target.data.shape_keys is not None
+
+
 def test_pick_anchor_finds_the_vertex_drawn_nearest_the_click(extension):
     ops_pair = _module(extension, "ops_pair")
     rng = np.random.default_rng(3)
@@ -172,6 +189,17 @@ def test_target_modifiers_are_named_before_and_after_the_bake(empty_scene, exten
     assert warning and "Target 'Target' has modifiers (Twist)" in warning
     empty_scene.intrinsic_morph.use_evaluated = True
     assert "Twist" not in " ".join(draw_panel()["labels"])
+
+
+def test_long_checkbox_labels_span_the_panel(empty_scene):
+    """In the split layout's right half "Use evaluated meshes" was cut to "Use evaluated
+    mes..." at the default sidebar width."""
+    build_scene("bending_bar")
+    empty_scene.intrinsic_morph.output = "FRAMES"
+    record = draw_panel()
+    assert record["split"]["method"] is True
+    for name in ("use_evaluated", "keep_outputs", "hide_keys"):
+        assert record["split"][name] is False, name
 
 
 def test_messages_wrap_to_the_sidebar_width(empty_scene, extension):
