@@ -2,10 +2,10 @@
 
 ``execute()`` (scripts, ``blender -b``, F3 with Redo) runs the plain ``bake_job.bake()``:
 prepare, compute, write, with a printed line per frame in the background. ``invoke()`` in
-the GUI is a modal operator: it reads and checks the scene on the main thread, then
-prepares the engine and computes the frames on a worker thread (the core touches no
-Blender data), while a timer shows the progress and Esc cancels; the main thread writes
-once every frame is computed, so a cancelled or failed bake writes nothing.
+the GUI is a modal operator: it shows that it started, reads and checks the scene, then
+prepares the engine and computes the frames in timer ticks of a fraction of a second, with
+the progress in the status bar and the panel and Esc to cancel between ticks; it writes once
+every frame is computed, so a cancelled or failed bake writes nothing.
 
 The options an operator ran with go back to the panel's settings, so the sidebar, the redo
 panel (F9) and the next Bake agree.
@@ -21,13 +21,17 @@ from . import outputs, properties
 from .bake_job import (BAKE_ERRORS, bake, error_message, options_of, prepare_job,
                        print_progress, selection_problem, write_job)
 
-# The modal bake computes on a worker thread (the window stays live, the bake runs at the
-# blocking bake's speed); off, it computes on the main thread in timer ticks of
-# TICK_BUDGET seconds each (at least one frame a tick). The benchmark compares both.
-USE_WORKER = True
+# The modal bake computes on the main thread in timer ticks of TICK_BUDGET seconds (at
+# least one frame a tick) and shows its progress every STATUS_INTERVAL seconds: a tick that
+# tags nothing for redrawing costs the event loop almost nothing, while each progress update
+# redraws the status bar and the sidebar (about a second under a software GL). With
+# USE_WORKER the frames are computed on a worker thread instead; Blender's main loop keeps
+# the GIL much of the time, so the worker gets a fraction of a core (bench_gui_bake.py
+# measures both).
+USE_WORKER = False
 TICK_BUDGET = 0.15
-# Seconds between the progress updates of the worker mode (each redraws the status bar
-# and the sidebar; the window answers the user between them in any case).
+STATUS_INTERVAL = 0.5
+# Seconds between the progress updates of the worker mode.
 PROGRESS_INTERVAL = 0.25
 
 # Progress of the running modal bake, for the panel: {"done", "total", "left", "phase"}.
@@ -179,7 +183,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
     def _prepare(self, context):
         """Read and check on the main thread; the engine is prepared by the first step."""
         self._job = prepare_job(context, options_of(self), defer_engine=True)
-        self._computing = time.perf_counter()
+        self._computing = self._shown = time.perf_counter()
         progress_state.update(total=len(self._job.times), phase="Preparing the engine")
         if USE_WORKER:
             self._worker = _Worker(self._job)
@@ -230,7 +234,11 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
                 if self._worker.error is not None:
                     raise self._worker.error
             else:
-                self._show_progress(context, self._compute_in_tick())
+                done = self._compute_in_tick()
+                now = time.perf_counter()
+                if now - self._shown >= STATUS_INTERVAL:
+                    self._show_progress(context, done)
+                    self._shown = now
                 return {"RUNNING_MODAL"}
         except StopIteration:
             pass

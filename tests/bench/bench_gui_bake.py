@@ -11,10 +11,10 @@ Scene: a (CELLS + 1)^2 grid and a copy rolled into a half cylinder, MSI with clo
 keys output, COUNT in-betweens (COUNT + 2 shapes). Rows per case:
 
 - ``blocking``: the operator's execute (what scripts and F3 > Redo run); the baseline;
-- ``modal worker``: the Bake button (INVOKE, modal) as shipped: read on the main thread,
-  engine and frames on a worker thread, progress from a 0.1 s timer;
-- ``modal tick <b>``: the same on the main thread, frames for up to b seconds a timer tick
-  (``tick 0``: one frame a tick, the first modal bake); ``ratio`` = time / blocking;
+- ``modal tick 0.15``: the Bake button (INVOKE, modal) as shipped: frames for up to 0.15 s a
+  timer tick, the progress shown every 0.5 s; ``ratio`` = time / blocking;
+- ``modal worker``: engine and frames on a worker thread, progress every 0.25 s;
+- ``modal tick 0``: one frame a tick (the first modal bake; progress every 0.5 s too);
 - ``max gap``: the longest time a 20 ms timer of the session waited to run while the modal
   bake ran (how long the window did not answer).
 Times are the best of ``INTRINSIC_MORPH_BENCH_REPEAT`` (2) interleaved rounds; max gap is the
@@ -35,7 +35,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "out" / "bench"
-MODES = ("worker", "tick 0", "tick 0.15")
+MODES = ("tick 0.15", "worker", "tick 0")
 
 
 def blender_command(result, cases):

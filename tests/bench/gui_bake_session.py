@@ -25,7 +25,7 @@ ARGS = sys.argv[sys.argv.index("--") + 1:]
 RESULT = ARGS[0]
 CASES = [tuple(int(x) for x in a.split(",")) for a in ARGS[1:]]
 # (name, USE_WORKER, TICK_BUDGET); "tick 0" is one frame a tick (the first modal bake)
-MODES = (("worker", True, 0.15), ("tick 0", False, 0.0), ("tick 0.15", False, 0.15))
+MODES = (("tick 0.15", False, 0.15), ("worker", True, 0.15), ("tick 0", False, 0.0))
 if os.environ.get("INTRINSIC_MORPH_BENCH_QUIET"):  # diagnosis: no status text, no redraws
     MODES = MODES + (("worker quiet", True, 0.15), ("tick 0.15 quiet", False, 0.15))
 REPEAT = int(os.environ.get("INTRINSIC_MORPH_BENCH_REPEAT", "2"))
