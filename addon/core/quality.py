@@ -74,7 +74,8 @@ def quality_report(points, v0, v1, faces, f):
     - ``edge_rms``, ``edge_max``: RMS and maximum over the faces' edges of the relative
       length deviation ``|l - l_f| / l_f`` with ``l_f = (1 - f) l0 + f l1``;
       ``worst_vertex``: a vertex of the edge of ``edge_max`` (-1 without edges).
-    - ``area_change``: relative change of the total area against the keys' linear blend.
+    - ``area_change``: relative change of the total area against the keys' linear blend
+      (``None`` for edges without faces, ``QualityMeter(..., edges=)``).
     - ``volume_change``: the same for the enclosed volume, for closed meshes (every edge in
       exactly two triangles); ``None`` otherwise.
     - ``flipped``: triangles folded over against their neighbours: a triangle counts when
@@ -96,9 +97,13 @@ def quality_report(points, v0, v1, faces, f):
 class QualityMeter:
     """``quality_report`` prepared for one key pair: the keys' edges, lengths, areas,
     normals, adjacency and volumes are measured once, ``report(points, f)`` measures one
-    in-between (a bake reports every frame against the same keys)."""
+    in-between (a bake reports every frame against the same keys).
 
-    def __init__(self, v0, v1, faces):
+    ``edges`` (E, 2), for shapes without faces (a ring or chain of edges morphed as a
+    polygon): the edges measured instead of the faces' (no area, volume or folds then).
+    """
+
+    def __init__(self, v0, v1, faces, edges=None):
         self.v0 = np.asarray(v0, dtype=np.float64)
         self.v1 = np.asarray(v1, dtype=np.float64)
         if self.v0.ndim != 2 or self.v0.shape[1] != 3 or self.v0.shape != self.v1.shape:
@@ -109,8 +114,15 @@ class QualityMeter:
                 bad = int(np.flatnonzero(~np.isfinite(key).all(axis=1))[0])
                 raise MorphError(f"quality_report: vertex {bad} of the key {name} is not finite")
         n = self.v0.shape[0]
-        self.edges = unique_edges(faces, n)
-        self.tris, _ = triangulate(faces, n)
+        if edges is not None:
+            edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
+            if edges.size and (edges.min() < 0 or edges.max() >= n):
+                raise MorphError(f"quality_report: edges must index the {n} vertices")
+            self.edges = np.unique(np.sort(edges, axis=1), axis=0)
+            self.tris = np.zeros((0, 3), dtype=np.int64)
+        else:
+            self.edges = unique_edges(faces, n)
+            self.tris, _ = triangulate(faces, n)
         self.lengths0, self.lengths1 = self._lengths(self.v0), self._lengths(self.v1)
         (self.area0, normal0), (self.area1, normal1) = (
             _areas_normals(v, self.tris) for v in (self.v0, self.v1))
@@ -190,8 +202,9 @@ class QualityMeter:
                     if zero.any() and mean_len > 0 else 0.0)
 
         area, normal = _areas_normals(points, self.tris)
-        area_change = _relative_change(area.sum(),
-                                       (1.0 - f) * self.area0.sum() + f * self.area1.sum())
+        area_change = (_relative_change(area.sum(),
+                                        (1.0 - f) * self.area0.sum() + f * self.area1.sum())
+                       if self.tris.shape[0] else None)
         volume_change = None
         if self.closed:
             vol_target = (1.0 - f) * self.volumes[0] + f * self.volumes[1]

@@ -7,7 +7,7 @@ import pytest
 
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat
-from addon.core.quality import quality_report
+from addon.core.quality import QualityMeter, quality_report
 
 CUBE = np.array(list(itertools.product([0.0, 1.0], repeat=3)))
 CUBE_QUADS = [[0, 1, 3, 2], [4, 6, 7, 5], [0, 4, 5, 1], [2, 3, 7, 6], [0, 2, 6, 4], [1, 5, 7, 3]]
@@ -180,3 +180,35 @@ def test_volume_and_zero_edges_at_an_asymmetric_f_against_brute_force():
                for a, b in edges]
     assert rep["zero_edges"] == 1
     assert rep["zero_edge_max"] == pytest.approx(0.05 / np.mean(blended), rel=1e-12)
+
+
+def test_edges_without_faces_are_measured_as_a_polygon():
+    """A ring of edges (a faceless mesh, morphed as a polygon): the meter measures the ring's
+    edges against their blended lengths, with no area, volume or folds to report."""
+    n = 24
+    u = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    ring0 = np.c_[np.cos(u), np.sin(u), 0 * u]
+    ring1 = np.c_[2 * np.cos(u), 0.5 * np.sin(u), 0.3 * np.sin(2 * u)]
+    edges = np.c_[np.arange(n), (np.arange(n) + 1) % n][::-1]  # any order and direction
+    f = 0.3
+    points = (1 - f) * ring0 + f * ring1
+    points[5] += [0.2, 0.0, 0.0]  # one vertex off: its two edges deviate
+    meter = QualityMeter(ring0, ring1, [], edges=edges)
+    report = meter.report(points, f)
+    # the same figures computed directly from the ring
+    e = np.c_[np.arange(n), (np.arange(n) + 1) % n]
+    length = lambda p: np.linalg.norm(p[e[:, 1]] - p[e[:, 0]], axis=1)  # noqa: E731
+    target = (1 - f) * length(ring0) + f * length(ring1)
+    rel = np.abs(length(points) - target) / target
+    assert report["n_edges"] == n and report["n_triangles"] == 0
+    assert np.isclose(report["edge_rms"], np.sqrt(np.mean(rel ** 2)))
+    assert np.isclose(report["edge_max"], rel.max())
+    assert report["worst_vertex"] in (4, 5, 6)
+    assert report["area_change"] is None and report["volume_change"] is None
+    assert report["flipped"] == 0
+    line = meter.against_line(points, f)
+    straight = np.abs(length((1 - f) * ring0 + f * ring1) - target) / target
+    assert np.isclose(line["line_edge_max"], straight.max())
+    assert line["worse_than_line"] == (["worst edge"] if rel.max() > straight.max() else [])
+    with pytest.raises(MorphError, match="edges must index"):
+        QualityMeter(ring0, ring1, [], edges=[[0, n]])
