@@ -64,6 +64,8 @@ def bake(label, make, frames, meter_for):
     walls, built = np.array(walls), np.array(built)
     steady = walls[~built] if (~built).any() else walls
     mid = len(frames) // 2
+    print(f"  {label}: prepared in {prep_wall:.2f} s, {np.mean(walls):.3f} s per frame",
+          flush=True)
     meter, f = meter_for(blender, frames[mid])
     q = meter.against_line(shapes[mid], f)
     return {
@@ -118,9 +120,12 @@ def run(n_around, n_along, n_frames):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="2.5e3 vertices")
+    parser.add_argument("--around", type=int, default=None, help="vertices around the tube")
+    parser.add_argument("--along", type=int, default=None, help="rings along the tube")
     parser.add_argument("--frames", type=int, default=28)
     args = parser.parse_args()
     around, along = (50, 50) if args.quick else (250, 400)
+    around, along = args.around or around, args.along or along
     rows = run(around, along, args.frames)
     head = (f"{'bake':46s} {'verts':>7s} {'prep s':>7s} {'frame s':>8s} {'cpu s':>7s} "
             f"{'steady':>7s} {'build':>6s} {'x270':>5s} {'x30':>5s} {'st x30':>6s} "
