@@ -35,6 +35,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "out" / "bench"
+sys.path.insert(0, str(ROOT))
+
+from tests.bench.publish import publish  # noqa: E402
 MODES = ("tick 0.15", "worker", "tick 0")
 
 
@@ -96,11 +99,17 @@ def main():
             entry["modal"].append({"mode": mode, "time_s": t, "ratio_to_blocking": t / base,
                                    "max_gap_s": gap})
         rows.append(entry)
-    out = OUT / "gui_bake.json"
-    out.write_text(json.dumps({"benchmark": "gui_bake", "blender": data["version"],
-                               "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-                               "cpus": os.cpu_count(), "rows": rows}, indent=1))
-    print(f"wrote {out.relative_to(ROOT)}")
+    table = [dict(vertices=r["vertices"], frames=r["frames"], mode=m["mode"], time_s=m["time_s"],
+                  ratio=m["ratio_to_blocking"], gap=m["max_gap_s"], blocking_s=r["blocking_s"],
+                  redraw=r["window_redraw_s"]) for r in rows for m in r["modal"]]
+    publish("gui_bake", "The Bake button in a real Blender (modal) beside the blocking bake",
+            {"blender": data["version"], "rows": table, "cases": rows},
+            [("vertices", "vertices", ""), ("frames", "frames", ""), ("modal mode", "mode", ""),
+             ("modal s", "time_s", ".2f"), ("blocking s", "blocking_s", ".2f"),
+             ("x blocking", "ratio", ".2f"), ("longest gap s", "gap", ".2f"),
+             ("one window redraw s", "redraw", ".2f")],
+            notes=f"Blender {data['version']} under Xvfb with software OpenGL (a window redraw costs "
+                  "much more than on a GPU); best of the interleaved rounds.")
 
 
 if __name__ == "__main__":

@@ -16,7 +16,6 @@ two-key bakes: of their keys). Writes out/bench/keys.json.
 """
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -29,6 +28,7 @@ sys.path.insert(0, str(REPO))
 from addon.core.mesh import MeshBlender  # noqa: E402
 from addon.core.mesh_keys import MeshKeysBlender  # noqa: E402
 from addon.core.quality import QualityMeter  # noqa: E402
+from tests.bench.publish import publish  # noqa: E402
 from tests.shapes import cylinder_grid, quads_to_triangles  # noqa: E402
 
 
@@ -138,11 +138,16 @@ def main():
               f"{r['per_frame_vs_two_keys_270']:5.2f} {r['per_frame_vs_two_keys_30']:5.2f} "
               f"{r['steady_vs_two_keys_30']:6.2f} {r['middle_edge_rms']:7.4f} "
               f"{r['middle_line_edge_rms']:7.4f} {r['middle_flipped']:5d}")
-    out = REPO / "out" / "bench" / "keys.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"rows": rows, "frames": args.frames,
-                               "quick": bool(args.quick)}, indent=2))
-    print(f"wrote {out}")
+    publish("keys", f"Meshes through ten keys against two-key bakes ({rows[0]['vertices']} vertices, "
+            f"{args.frames} frames)", {"rows": rows, "frames": args.frames, "quick": bool(args.quick)},
+            [("bake", "bake", ""), ("prepare s", "prepare_s", ".2f"), ("s per frame", "per_frame_s", ".3f"),
+             ("steady s per frame", "steady_frame_s", ".3f"), ("closure build s", "closure_build_s", ".2f"),
+             ("x two keys 270 deg", "per_frame_vs_two_keys_270", ".2f"),
+             ("x two keys 30 deg", "per_frame_vs_two_keys_30", ".2f"),
+             ("middle edge rms", "middle_edge_rms", ".4f"), ("straight line", "middle_line_edge_rms", ".4f"),
+             ("folds", "middle_flipped", "")],
+            notes="A bent tube, ten keys from 0 to 270 degrees. Baselines of the same run: the two-key "
+                  "bake of the whole motion (first and last key) and of one segment (keys 0 and 1).")
 
 
 if __name__ == "__main__":

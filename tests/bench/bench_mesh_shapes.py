@@ -14,7 +14,6 @@ out/bench/mesh_shapes.json.
 """
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -25,6 +24,7 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from addon.core.mesh import MeshBlender  # noqa: E402
+from tests.bench.publish import publish  # noqa: E402
 
 
 def grid_mesh(nu, nv, sx=1.0, sy=1.0):
@@ -79,10 +79,14 @@ def main():
         print(f"{name:14s} {len(pts):8d} | {row['prepare_closure_False_s']:13.2f} "
               f"{ratios[0]:7.2f} | {row['prepare_closure_True_s']:12.2f} {ratios[1]:7.2f}",
               flush=True)
-    out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"benchmark": "mesh_shapes", "rows": rows}, indent=1))
-    print(f"wrote {out}")
+    publish("mesh_shapes", "Mesh preparation on awkward shapes beside a square grid", {"rows": rows},
+            [("shape", "shape", ""), ("vertices", "vertices", ""),
+             ("closure off s", "prepare_closure_False_s", ".2f"),
+             ("x grid", lambda r: r["ratio_to_grid"][0], ".2f"),
+             ("closure on s", "prepare_closure_True_s", ".2f"),
+             ("x grid ", lambda r: r["ratio_to_grid"][1], ".2f")],
+            notes="One preparation of `MeshBlender` each; the baseline is the square grid of the "
+                  "same run. Preparation must stay near linear for every shape.", json_path=args.out)
 
 
 if __name__ == "__main__":

@@ -9,17 +9,17 @@ Scene: a grid plane of (N + 1)^2 vertices (N = 100: 10 201) and a copy rolled in
 cylinder. Rows (best of ``--repeat``; one slider move each unless noted):
 
 - ``write floor``: one foreach_set of the positions + mesh.update (the fast path alone);
-- ``write per vertex``: the same positions written vertex by vertex (the baseline, same run:
-  what a naive preview would pay before computing anything);
-- ``preview straight`` / ``preview MSI``: ``update_preview`` (evaluate .at(t) + write);
+- ``preview straight`` (the baseline, same run: the straight line evaluated and written with
+  foreach_set, what a shape-key slider costs) / ``preview MSI``: ``update_preview``
+  (evaluate .at(t) + write);
 - ``preview start MSI``: starting the preview (reading, preparing the MeshBlender once);
 - ``bake MSI 24 frames``: the bake operator, shape keys output.
 
-Prints a table and writes out/bench/preview.json with the ratios against the per-vertex write.
+Prints a table and writes out/bench/preview.json (and its docs/benchmarks.md section) with the
+ratios against the straight-line preview.
 """
 
 import argparse
-import json
 import os
 import sys
 import tempfile
@@ -34,6 +34,7 @@ import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
 import batch_bake  # noqa: E402
+from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of  # noqa: E402
 
 
@@ -66,7 +67,6 @@ def main():
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args()
     cleanup = batch_bake.enable_extension(False)
-    preview = sys.modules[f"bl_ext.{batch_bake.REPO_MODULE}.intrinsic_morph.blender.ops_preview"]
     (source, target), flat, rolled = build(args.cells)
     n = len(source.data.vertices)
     settings = bpy.context.scene.intrinsic_morph
@@ -76,13 +76,6 @@ def main():
     positions = (0.5 * (flat + rolled)).astype(np.float32)
     rows["write floor"] = best_of(lambda: (mesh.attributes["position"].data.foreach_set(
         "vector", positions.ravel()), mesh.update()), args.repeat)
-
-    def per_vertex():
-        for v, co in zip(mesh.vertices, positions.tolist()):
-            v.co = co
-        mesh.update()
-
-    rows["write per vertex"] = best_of(per_vertex, max(1, args.repeat // 2))
 
     for method in ("LINEAR", "MSI"):
         settings.method = method
@@ -104,17 +97,17 @@ def main():
                                              frame_end=24), 1)
     cleanup()
 
-    base = rows["write per vertex"]
+    base = rows["preview straight"]
     print(f"live preview, {n} vertices (best of {args.repeat})")
-    print(f"{'row':24s} {'seconds':>10s} {'x per-vertex write':>20s}")
+    print(f"{'row':24s} {'seconds':>10s} {'x straight line':>16s}")
     for name, seconds in rows.items():
-        print(f"{name:24s} {seconds:10.4f} {seconds / base:20.3f}")
-    out = ROOT / "out" / "bench"
-    out.mkdir(parents=True, exist_ok=True)
-    result = {"vertices": n, "bpy": bpy.app.version_string,
-              "seconds": rows, "ratio_to_per_vertex_write": {k: v / base for k, v in rows.items()}}
-    (out / "preview.json").write_text(json.dumps(result, indent=2))
-    print(f"wrote {out / 'preview.json'}")
+        print(f"{name:24s} {seconds:10.4f} {seconds / base:16.1f}")
+    table = [{"row": k, "seconds": v, "ratio": v / base} for k, v in rows.items()]
+    publish("preview", f"Live preview and bake in the bpy module, {n} vertices",
+            {"vertices": n, "bpy": bpy.app.version_string, "rows": table},
+            [("row", "row", ""), ("seconds", "seconds", ".4f"), ("x straight-line preview", "ratio", ".1f")],
+            notes=f"bpy {bpy.app.version_string}, best of {args.repeat}; the baseline is the "
+                  "straight-line preview of the same mesh (evaluate and write with foreach_set).")
 
 
 if __name__ == "__main__":
