@@ -141,7 +141,9 @@ class MeshIntrinsics:
     root_offset: np.ndarray  # (K, 3) rho, theta, phi of each root r0 in the main root frame
     root_rotation: np.ndarray  # (K, 4) quaternion of each root frame in the main root frame
     loose: np.ndarray  # (J, 3) rho, theta, phi in the main root frame
-    turn: np.ndarray  # (M, 4) quaternion of each placing frame in the frame that placed C
+    # (4, M) rows w, x, y, z: the quaternion of each placing frame in the frame that placed
+    # its C (rows: decoding reads them level by level)
+    turn: np.ndarray
 
 
 # --- small shared helpers ---------------------------------------------------------------------
@@ -793,39 +795,29 @@ def _local_block(x, y, z, ia, ib, ic, iw):
 
 
 def _quat_of_axes(xx, xy, xz, yx, yy, yz, zx, zy, zz):
-    """Unit quaternions (k, 4) of the frames with columns X = (xx, xy, xz), Y, Z: the rule
-    of ``frames.quat_from_matrix`` (Shepperd's largest pivot) on coordinate rows."""
-    # matrix m[i, j] = axis j's component i: m00 = xx, m01 = yx, m02 = zx, m10 = xy, ...
-    tr = xx + yy + zz
-    piv = np.argmax(np.stack([tr, xx, yy, zz]), axis=0)
-    out = np.empty((tr.size, 4))
-    w = piv == 0
-    x = piv == 1
-    y = piv == 2
-    z = piv == 3
-    if w.any():
-        r = np.sqrt(1.0 + tr[w]) * 2.0
-        out[w] = np.stack([0.25 * r, (yz[w] - zy[w]) / r, (zx[w] - xz[w]) / r,
-                           (xy[w] - yx[w]) / r], axis=1)
-    if x.any():
-        r = np.sqrt(1.0 + xx[x] - yy[x] - zz[x]) * 2.0
-        out[x] = np.stack([(yz[x] - zy[x]) / r, 0.25 * r, (yx[x] + xy[x]) / r,
-                           (zx[x] + xz[x]) / r], axis=1)
-    if y.any():
-        r = np.sqrt(1.0 + yy[y] - xx[y] - zz[y]) * 2.0
-        out[y] = np.stack([(zx[y] - xz[y]) / r, (yx[y] + xy[y]) / r, 0.25 * r,
-                           (zy[y] + yz[y]) / r], axis=1)
-    if z.any():
-        r = np.sqrt(1.0 + zz[z] - xx[z] - yy[z]) * 2.0
-        out[z] = np.stack([(xy[z] - yx[z]) / r, (zx[z] + xz[z]) / r, (zy[z] + yz[z]) / r,
-                           0.25 * r], axis=1)
-    out /= np.linalg.norm(out, axis=1)[:, None]
-    return out
+    """Unit quaternions as rows (w, x, y, z) of the frames with columns X = (xx, xy, xz),
+    Y, Z: the rule of ``frames.quat_from_matrix`` (Shepperd's largest pivot, accurate at
+    every angle) on coordinate rows, the pivot's formulas picked by ``np.choose``."""
+    # matrix m[i, j] = component i of axis j: m00 = xx, m01 = yx, m02 = zx, m10 = xy, ...
+    t = (1.0 + xx + yy + zz, 1.0 + xx - yy - zz, 1.0 - xx + yy - zz, 1.0 - xx - yy + zz)
+    k = np.argmax(np.stack(t), axis=0)
+    r = 2.0 * np.sqrt(np.choose(k, t))  # 4 |q_k| for the largest |q_k|
+    quarter = 0.25 * r
+    d1, d2, d3 = yz - zy, zx - xz, xy - yx  # m21 - m12, m02 - m20, m10 - m01
+    s1, s2, s3 = yx + xy, zx + xz, zy + yz  # m01 + m10, m02 + m20, m12 + m21
+    q = np.empty((4, r.size))
+    inv = 1.0 / r
+    q[0] = np.choose(k, (quarter, d1 * inv, d2 * inv, d3 * inv))
+    q[1] = np.choose(k, (d1 * inv, quarter, s1 * inv, s2 * inv))
+    q[2] = np.choose(k, (d2 * inv, s1 * inv, quarter, s3 * inv))
+    q[3] = np.choose(k, (d3 * inv, s2 * inv, s3 * inv, quarter))
+    q /= np.sqrt(np.einsum("ij,ij->j", q, q))
+    return q
 
 
 def _local_spherical(plan, p, rf, root_shape):
     """Spherical coordinates (M, 3) of each marched vertex in its frame <A, B, C>, and
-    those frames as quaternions (M, 4).
+    those frames as quaternions, rows (4, M).
 
     The frame of ``frames.frame_from_points`` (X = unit(C - B), Z = unit(e1 x e2), the same
     degeneracy test), written out on coordinate rows because it runs on every vertex, in
@@ -838,10 +830,10 @@ def _local_spherical(plan, p, rf, root_shape):
     m = plan.order.size
     lx, ly, lz, rho, shortest = np.empty(m), np.empty(m), np.empty(m), np.empty(m), np.empty(m)
     ok = np.empty(m, dtype=bool)
-    quat = np.empty((m, 4))
+    quat = np.empty((4, m))  # rows w, x, y, z
     for k in range(0, m, ENCODE_BLOCK):
         blk = slice(k, k + ENCODE_BLOCK)
-        lx[blk], ly[blk], lz[blk], rho[blk], ok[blk], shortest[blk], quat[blk] = _local_block(
+        lx[blk], ly[blk], lz[blk], rho[blk], ok[blk], shortest[blk], quat[:, blk] = _local_block(
             x, y, z, pa[blk], pb[blk], pc[blk], plan.order[blk])
     floor = _length_floor(rho, root_shape)
     ok &= shortest > floor * floor
@@ -850,7 +842,7 @@ def _local_spherical(plan, p, rf, root_shape):
         pts = [p[plan.parents[bad, k]] for k in range(3)]
         rot, _ = frames.frame_from_points(*pts)
         rot = _placing_frames(plan, p, rf, bad, rot, np.zeros(bad.size, bool), floor=floor)
-        quat[bad] = frames.quat_from_matrix(rot)
+        quat[:, bad] = frames.quat_from_matrix(rot).T
         lx[bad], ly[bad], lz[bad] = np.einsum("nji,nj->ni", rot, p[plan.order[bad]] - pts[2]).T
     out = np.empty((m, 3))
     out[:, 0] = rho  # |D - C|: the frame is orthonormal
@@ -861,17 +853,26 @@ def _local_spherical(plan, p, rf, root_shape):
 
 
 def _frame_turns(plan, rf, quat):
-    """(M, 4) quaternions: each placing frame (``quat``) relative to the frame that placed
-    its C (the root frame for a root's vertex): the chain of relative rigid transforms
-    ``decode`` composes."""
+    """Quaternions as rows (4, M): each placing frame (``quat``, rows too) relative to the
+    frame that placed its C (the root frame for a root's vertex): the chain of relative rigid
+    transforms ``decode`` composes."""
     pos, root_of = _position_maps(plan)
     c = plan.parents[:, 2]
     r = root_of[c]
     at_root = r >= 0
-    base = quat[np.where(at_root, 0, pos[c])]
-    base[at_root] = frames.quat_from_matrix(rf)[r[at_root]]
-    turn = frames.quat_mul(frames.quat_conj(base), quat)
-    turn /= np.linalg.norm(turn, axis=1)[:, None]  # unit to rounding: no drift down chains
+    src = np.where(at_root, 0, pos[c])
+    aw, ax, ay, az = (quat[k][src] for k in range(4))  # the frame of C (conjugated below)
+    if at_root.any():
+        rq = frames.quat_from_matrix(rf)[r[at_root]]
+        for row, k in zip((aw, ax, ay, az), range(4)):
+            row[at_root] = rq[:, k]
+    bw, bx, by, bz = quat
+    turn = np.empty((4, c.size))
+    turn[0] = aw * bw + ax * bx + ay * by + az * bz  # conj(a) * b
+    turn[1] = aw * bx - ax * bw - ay * bz + az * by
+    turn[2] = aw * by + ax * bz - ay * bw - az * bx
+    turn[3] = aw * bz - ax * by + ay * bx - az * bw
+    turn /= np.sqrt(np.einsum("ij,ij->j", turn, turn))  # unit: no drift down long chains
     return turn
 
 
@@ -918,7 +919,7 @@ def interpolate(i0, i1, f):
         lerp_spherical(i0.root_offset, i1.root_offset, f),
         frames.quat_slerp(i0.root_rotation, i1.root_rotation, f),
         lerp_spherical(i0.loose, i1.loose, f),
-        frames.quat_slerp(i0.turn, i1.turn, f),
+        frames.quat_slerp(i0.turn.T, i1.turn.T, f).T,
     )
 
 
@@ -932,11 +933,11 @@ class Interpolator:
         self.d_local[:, 1] = shortest_angle(i0.local[:, 1], i1.local[:, 1])
         # the turns' slerp as q0 * (cos(f a / 2), sin(f a / 2) u), with q0^-1 q1 the turn
         # by a about u (the shorter way): one product per call
-        rel = frames.quat_mul(frames.quat_conj(i0.turn), i1.turn)
-        rel[rel[:, 0] < 0.0] *= -1.0
-        vec = np.linalg.norm(rel[:, 1:], axis=1)
-        self.half_angle = np.arctan2(vec, rel[:, 0])
-        self.axis = rel[:, 1:] / np.where(vec > 0.0, vec, 1.0)[:, None]
+        rel = frames.quat_mul(frames.quat_conj(i0.turn.T), i1.turn.T).T
+        rel[:, rel[0] < 0.0] *= -1.0
+        vec = np.sqrt(np.einsum("ij,ij->j", rel[1:], rel[1:]))
+        self.half_angle = np.arctan2(vec, rel[0])
+        self.axis = rel[1:] / np.where(vec > 0.0, vec, 1.0)  # rows (3, M)
 
     def at(self, f):
         """Intrinsic set at blend value f (a scalar); equal to ``interpolate(i0, i1, f)``."""
@@ -954,10 +955,15 @@ class Interpolator:
         if f == 0.0:
             return self.i0.turn
         a = f * self.half_angle
-        step = np.empty((a.size, 4))
-        step[:, 0] = np.cos(a)
-        step[:, 1:] = self.axis * np.sin(a)[:, None]
-        return frames.quat_mul(self.i0.turn, step)
+        bw, sa = np.cos(a), np.sin(a)
+        bx, by, bz = self.axis[0] * sa, self.axis[1] * sa, self.axis[2] * sa
+        aw, ax, ay, az = self.i0.turn
+        out = np.empty((4, a.size))
+        out[0] = aw * bw - ax * bx - ay * by - az * bz
+        out[1] = aw * bx + ax * bw + ay * bz - az * by
+        out[2] = aw * by - ax * bz + ay * bw + az * bx
+        out[3] = aw * bz + ax * by - ay * bx + az * bw
+        return out
 
 
 # --- decoding ---------------------------------------------------------------------------------
@@ -977,47 +983,56 @@ def decode(plan, intr, workspace=None):
     arrays between calls.
     """
     n = plan.n_vertices
-    p = np.zeros((3, n))  # rows x, y, z (1-D gathers and arithmetic: the cheapest calls)
-    quat = np.zeros((4, n))  # the frame that placed each vertex (roots: their root frame)
+    m = plan.order.size
     roots = plan.roots
+    k_roots = roots.shape[0]
     rrot = frames.matrix_from_quat(intr.root_rotation)
     org = frames.from_spherical(*intr.root_offset.T)
     a1, a2, gamma = intr.root_shape.T
-    p[:, roots[:, 0]] = org.T
-    p[:, roots[:, 1]] = (org + rrot[:, :, 0] * a1[:, None]).T
-    p[:, roots[:, 2]] = (org + rrot[:, :, 0] * (a2 * np.cos(gamma))[:, None]
-                         + rrot[:, :, 1] * (a2 * np.sin(gamma))[:, None]).T
-    for k in range(3):
-        quat[:, roots[:, k]] = frames.unit(intr.root_rotation).T
-    if plan.loose.size:
-        p[:, plan.loose] = frames.from_spherical(*intr.loose.T).T
+    corners = np.stack([org, org + rrot[:, :, 0] * a1[:, None],
+                        org + rrot[:, :, 0] * (a2 * np.cos(gamma))[:, None]
+                        + rrot[:, :, 1] * (a2 * np.sin(gamma))[:, None]], axis=1)  # (K, 3, 3)
+    # Positions and frames are kept by row of ``order`` (then the roots' corners, 3 per
+    # root): a level reads the rows of the levels just before it and writes one slice, so
+    # the loop stays in cache instead of scattering over all n vertices.
+    state = np.empty((7, m + 3 * k_roots))  # rows x, y, z, qw, qx, qy, qz
+    state[:3, m:] = corners.reshape(-1, 3).T
+    state[3:, m:] = np.repeat(frames.unit(intr.root_rotation), 3, axis=0).T
     rho, theta, phi = intr.local[:, 0], intr.local[:, 1], intr.local[:, 2]
     rc = rho * np.cos(phi)  # the local vector of frames.from_spherical, as three rows
     lx, ly, lz = rc * np.cos(theta), rc * np.sin(theta), rho * np.sin(phi)
-    tw, tx, ty, tz = np.ascontiguousarray(intr.turn.T)
+    tw, tx, ty, tz = (np.ascontiguousarray(row) for row in intr.turn)
     ws = {} if workspace is None else workspace
-    if "c" not in ws:
-        ws["c"] = np.ascontiguousarray(plan.parents[:, 2])
-    pc = ws["c"]
-    order, starts = plan.order, plan.level_starts
-    X, Y, Z = p
-    QW, QX, QY, QZ = quat
+    if "c_row" not in ws:
+        pos, root_of = _position_maps(plan)
+        corner_of = np.zeros(n, dtype=np.int64)
+        for k in range(3):
+            corner_of[roots[:, k]] = k
+        c = plan.parents[:, 2]
+        ws["c_row"] = np.where(pos[c] >= 0, pos[c], m + 3 * root_of[c] + corner_of[c])
+    c_row, starts = ws["c_row"], plan.level_starts
+    X, Y, Z, QW, QX, QY, QZ = state
     for level in range(plan.n_levels):
         s, e = starts[level], starts[level + 1]
-        c, w = pc[s:e], order[s:e]
+        c = c_row[s:e]
         aw, ax, ay, az = QW[c], QX[c], QY[c], QZ[c]
         bw, bx, by, bz = tw[s:e], tx[s:e], ty[s:e], tz[s:e]
         qw = aw * bw - ax * bx - ay * by - az * bz  # q = (C's frame) * (D's turn)
         qx = aw * bx + ax * bw + ay * bz - az * by
         qy = aw * by - ax * bz + ay * bw + az * bx
         qz = aw * bz + ax * by - ay * bx + az * bw
-        QW[w], QX[w], QY[w], QZ[w] = qw, qx, qy, qz
+        QW[s:e], QX[s:e], QY[s:e], QZ[s:e] = qw, qx, qy, qz
         # D = C + q l q*, as l + 2 w (u x l) + 2 u x (u x l) with u = (qx, qy, qz)
         vx, vy, vz = lx[s:e], ly[s:e], lz[s:e]
         cx = qy * vz - qz * vy
         cy = qz * vx - qx * vz
         cz = qx * vy - qy * vx
-        X[w] = X[c] + vx + 2.0 * (qw * cx + qy * cz - qz * cy)
-        Y[w] = Y[c] + vy + 2.0 * (qw * cy + qz * cx - qx * cz)
-        Z[w] = Z[c] + vz + 2.0 * (qw * cz + qx * cy - qy * cx)
-    return p.T.copy()
+        X[s:e] = X[c] + vx + 2.0 * (qw * cx + qy * cz - qz * cy)
+        Y[s:e] = Y[c] + vy + 2.0 * (qw * cy + qz * cx - qx * cz)
+        Z[s:e] = Z[c] + vz + 2.0 * (qw * cz + qx * cy - qy * cx)
+    p = np.zeros((n, 3))
+    p[plan.order] = state[:3, :m].T
+    p[roots.reshape(-1)] = corners.reshape(-1, 3)
+    if plan.loose.size:
+        p[plan.loose] = frames.from_spherical(*intr.loose.T)
+    return p
