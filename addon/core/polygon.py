@@ -71,10 +71,21 @@ from .errors import MorphError
 #: so even turns just above this stay exact in the round trip.
 FRAME_SIN = tolerances.COLLINEAR_SIN
 
-#: A closure remainder the pseudo-inverse cannot remove (gap along a direction in which the
-#: polygon is flat to this relative thickness) is spread over the edge vectors if it is
-#: below this fraction of the size; a larger one is an error.
-CLOSURE_SPREAD_REL = np.sqrt(tolerances.CLOSURE_RCOND)
+#: The bounded closure keeps each edge length within [CLOSURE_SHRINK min(l0, l1),
+#: CLOSURE_GROW max(l0, l1)] of the keys' lengths of that edge.
+CLOSURE_SHRINK = 0.5
+CLOSURE_GROW = 2.0
+
+#: Rounds of turning the edges where lengths within the bounds cannot close a chain (each
+#: removes the gap to about its square relative to the chain's length).
+CLOSURE_TURN_ROUNDS = 8
+
+#: Weight of the edges held at a bound in the Newton matrix of the bounded closure.
+CLOSURE_HELD_WEIGHT = 1e-3
+
+#: Newton steps of the bounded closure's dual (the active set settles in a few; a pair
+#: whose lengths cannot close within the bounds stops here and closes by its directions).
+CLOSURE_MAX_ITER = 60
 
 #: Frame conventions of the 3-D code: "osculating" is definition 19.3.1 (Z = normal of the
 #: last two edges); "transport" carries the frame along by the minimal rotation from each
@@ -904,35 +915,132 @@ def closure_correction(lengths, directions):
     return s, remainder
 
 
-def _close_chains(points, size, times, order=None):
-    """Apply closure correction to closed chains (T, m + 1, d) whose last point should be P_0.
+def bounded_closure(lengths, directions, lower, upper, max_iter=None):
+    """New edge lengths x (T, m) that close polygons as ``closure_correction`` does, with
+    every length kept within [lower, upper] (m,) or (T, m).
 
-    ``order`` (m + 1,): the original vertex index of each chain point, for the messages.
+    Minimises sum (x_i - l_i)^2 / l_i^2 subject to sum x_i d_i = 0 and lower <= x <= upper.
+    Its dual has one multiplier per coordinate (2 or 3): x_i(lam) = clip(l_i - l_i^2
+    lam . d_i, lower_i, upper_i), and lam solves sum x_i(lam) d_i = 0, a piecewise linear
+    equation. Semi-smooth Newton on lam (the Jacobian sums l_i^2 d_i d_i^T over the edges
+    off their bounds; pseudo-inverse as in ``closure_correction``), with a backtracking
+    line search on the gap: O(m) per step, a few steps. The first step is the unbounded
+    solution, so where no bound is active the result is ``closure_correction``'s.
+
+    Returns (x (T, m), remainder (T, d)): the gap sum x_i d_i left where the lengths alone
+    cannot close within the bounds (or along a direction the polygon is flat in); the
+    caller spreads it over the edges, i.e. turns them.
+    """
+    lengths = np.asarray(lengths, dtype=np.float64)
+    directions = np.asarray(directions, dtype=np.float64)
+    lower = np.broadcast_to(lower, lengths.shape)
+    upper = np.broadcast_to(upper, lengths.shape)
+    max_iter = CLOSURE_MAX_ITER if max_iter is None else max_iter
+    l2 = lengths * lengths
+    x = np.empty_like(lengths)
+    remainder = np.empty(lengths.shape[:1] + directions.shape[2:])
+    for t in range(lengths.shape[0]):  # times; each step below is O(m)
+        d, l, w, lo, hi = directions[t], lengths[t], l2[t], lower[t], upper[t]
+        tol = 1e-14 * max(float(l.sum()), 1e-300)
+        inv_w = np.where(w > 0.0, 1.0 / np.where(w > 0.0, w, 1.0), 0.0)
+
+        def at(lam):
+            """(x, free, g, dual value) at multipliers lam."""
+            raw = l - w * (d @ lam)
+            x_l = np.clip(raw, lo, hi)
+            g_l = d.T @ x_l
+            dual = 0.5 * np.sum((x_l - l) ** 2 * inv_w) + lam @ g_l
+            return x_l, (raw > lo) & (raw < hi), g_l, dual
+
+        full = np.einsum("m,mi,mj->ij", w, d, d)
+        full_top = float(np.linalg.eigvalsh(full).max(initial=0.0))
+        full_rank = _rank(full, full_top)
+        # the blended lengths lie within the keys' (the bounds are wider): lam = 0 is the
+        # open chain, every edge free, and the first step is the unbounded closure
+        lam = np.zeros(d.shape[1])
+        xt, free, g, dual = at(lam)
+        for it in range(max_iter):
+            if np.linalg.norm(g) <= tol:
+                break
+            # the Jacobian of g (free edges); where the free ones span fewer directions than
+            # all edges (none free, one in 2-D) the held ones join at a small weight, so
+            # the step still moves toward releasing some
+            jac = np.einsum("m,mi,mj->ij", w * free, d, d)
+            if _rank(jac, full_top) < full_rank:
+                jac += CLOSURE_HELD_WEIGHT * np.einsum("m,mi,mj->ij", w * ~free, d, d)
+            # (by pseudo-inverse, as closure_correction: a direction no edge spans, off the
+            # plane of a flat polygon, moves no length and is left to the caller's turning)
+            step = _pinv_solve(jac, g)
+            slope = float(step @ g)  # the dual is concave and g its gradient: ascend it
+            if not slope > 0.0:
+                break
+            alpha = 1.0
+            while True:
+                x_new, free_new, g_new, dual_new = at(lam + alpha * step)
+                # ascent of the dual (Armijo), or near the solution, where the dual's change
+                # drowns in its rounding, a smaller gap
+                if (dual_new >= dual + 1e-4 * alpha * slope or alpha < 1e-10
+                        or np.linalg.norm(g_new) < 0.5 * np.linalg.norm(g)):
+                    break
+                alpha *= 0.5
+            moved = np.max(np.abs(x_new - xt))
+            lam, xt, free, g, dual = lam + alpha * step, x_new, free_new, g_new, dual_new
+            if moved <= tol and it > 0:
+                break  # lengths settled: what is left of g, lengths cannot close
+        x[t] = xt
+        remainder[t] = g
+    return x, remainder
+
+
+def _rank(mat, top):
+    """Eigenvalues of the symmetric ``mat`` above CLOSURE_RCOND times ``top``."""
+    return int(np.count_nonzero(np.linalg.eigvalsh(mat) > tolerances.CLOSURE_RCOND * top))
+
+
+def _pinv_solve(mat, rhs):
+    """mat^+ rhs for a small symmetric positive semi-definite mat (eigenvalues below
+    CLOSURE_RCOND of the largest dropped: planar polygons in 3-D)."""
+    evals, evecs = np.linalg.eigh(mat)
+    top = float(evals.max(initial=0.0))
+    if top <= 0.0:
+        return np.zeros_like(rhs)
+    keep = evals > tolerances.CLOSURE_RCOND * top
+    return evecs[:, keep] @ ((evecs[:, keep].T @ rhs) / evals[keep])
+
+
+def _close_chains(points, size, times, order=None, bounds=None):
+    """Close chains (T, m + 1, d) whose last point should be P_0; never refuses.
+
+    ``bounds`` (lower, upper), each (m,): the edge lengths allowed (``bounded_closure``;
+    default: non-negative). Where lengths within the bounds cannot close a chain the
+    remaining gap is spread over the edge vectors by length, which turns them a little: the
+    result closes to rounding. ``size``, ``times`` and ``order`` are kept for callers.
     """
     edges = np.diff(points, axis=1)
     lengths = fr.row_norm(edges)
     dirs = fr.unit(edges)
-    s, remainder = closure_correction(lengths, dirs)
-    new_len = lengths + s
-    bad = new_len < 0.0
-    if bad.any():
-        ti, ei = np.argwhere(bad)[0]
-        edge = f"{ei}" if order is None else f"{ei} (vertex {order[ei]} -> {order[ei + 1]})"
-        raise MorphError(
-            f"closure correction failed at t = {times[ti]:.6g}: edge {edge} would get the "
-            f"negative length {new_len[ti, ei]:.6g} (the keys are too different to close "
-            "the polygon by changing edge lengths)"
-        )
-    rem_norm = fr.row_norm(remainder)
-    too_big = rem_norm > CLOSURE_SPREAD_REL * size
-    if too_big.any():
-        ti = int(np.argmax(too_big))
-        raise MorphError(
-            f"closure correction failed at t = {times[ti]:.6g}: a gap of {rem_norm[ti]:.3g} "
-            "points out of the plane the polygon lies in; edge lengths cannot close it"
-        )
+    lower, upper = (0.0, np.inf) if bounds is None else bounds
+    new_len, remainder = bounded_closure(lengths, dirs, lower, upper)
+    for _ in range(CLOSURE_TURN_ROUNDS):
+        # lengths within the bounds cannot close: turn the edges too. Each edge moves
+        # perpendicular to itself by new_len_i P_i v (P_i = I - d_i d_i^T) with
+        # sum new_len_i P_i v = remainder, which keeps lengths to first order; then the
+        # lengths are fitted again to the turned directions
+        open_t = np.flatnonzero(fr.row_norm(remainder) > 1e-12 * np.sum(lengths, axis=1))
+        if not open_t.size:
+            break
+        d, x, r = dirs[open_t], new_len[open_t], remainder[open_t]
+        proj = np.eye(d.shape[-1]) - d[..., :, None] * d[..., None, :]
+        mat = np.einsum("tm,tmij->tij", x, proj)
+        v = np.stack([_pinv_solve(a, b) for a, b in zip(mat, r)])
+        turned = x[..., None] * (d - np.einsum("tmij,tj->tmi", proj, v))
+        dirs[open_t] = fr.unit(turned)
+        x_new, r_new = bounded_closure(lengths[open_t], dirs[open_t],
+                                       *(np.broadcast_to(b, lengths.shape)[open_t]
+                                         for b in (lower, upper)))
+        new_len[open_t], remainder[open_t] = x_new, r_new
     new_edges = new_len[..., None] * dirs
-    # the tiny remainder (flat polygon, gap off its plane by rounding) is spread by length
+    # the remainder (bounds, or a flat polygon with its gap off its plane) spread by length
     weight = new_len / np.maximum(np.sum(new_len, axis=1, keepdims=True), 1e-300)
     new_edges -= weight[..., None] * remainder[:, None, :]
     out = np.empty_like(points)
@@ -1261,7 +1369,9 @@ class PolylineBlender:
         chains, anchor_frame = reconstruct_chain(rho, theta, phi, twist, self.frame,
                                                  frame_index=c0.anchor_frame_index)
         if self.closed and self.closure:
-            chains = _close_chains(chains, max(c0.size, c1.size), times, c0.order)
+            lo = CLOSURE_SHRINK * np.minimum(c0.rho, c1.rho)
+            hi = CLOSURE_GROW * np.maximum(c0.rho, c1.rho)
+            chains = _close_chains(chains, max(c0.size, c1.size), times, c0.order, (lo, hi))
         n = a0.shape[0]
         chains = chains[:, :n]  # a closed chain repeats its start point at the end
         order = c0.order[:n]

@@ -268,14 +268,22 @@ def interp_code(p0, p1, f, frame, start=None):
     return rho, theta, phi, c0.twist if f < 0.5 else c1.twist, frame
 
 
-def test_negative_length_correction_is_an_error():
+def test_a_chain_lengths_cannot_close_is_closed_by_turning_its_edges():
+    # three edges along +x cannot close by lengths: the unbounded least squares makes one
+    # negative, the bounded one stops at the bounds and the edges turn until it closes
     lengths = np.array([[1.0, 1.0, 0.1]])
-    dirs = np.array([[[1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0]]])  # cannot close forwards
+    dirs = np.array([[[1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0]]])
     s, _ = pg.closure_correction(lengths, dirs)
     assert np.any(lengths + s < 0)
+    lo, hi = 0.5 * lengths[0], 2.0 * lengths[0]
+    x, rem = pg.bounded_closure(lengths, dirs, lo, hi)
+    assert np.all((x >= lo) & (x <= hi)) and np.linalg.norm(rem) > 0.1
     chain = np.concatenate([[[0.0, 0, 0]], np.cumsum(lengths[0][:, None] * dirs[0], 0)])
-    with pytest.raises(MorphError, match="negative length"):
-        pg._close_chains(chain[None], 2.0, np.array([0.5]))
+    chain[1:, 1] += [0.1, 0.15, 0.1]  # a little off the line, so it has a plane to turn in
+    closed = pg._close_chains(chain[None], 2.0, np.array([0.5]), bounds=(lo, hi))[0]
+    assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12
+    new = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    assert np.all(new >= lo * (1 - 1e-9)) and np.all(new <= hi * (1 + 1e-9))
 
 
 # --- Sederberg's failures of the straight-line blend --------------------------------------
@@ -541,7 +549,7 @@ def test_polyline_blender_encodes_once_and_matches_the_facade():
         pg.PolylineBlender(p0, p1[:-1])
 
 
-def test_nearly_flat_polygon_closes_and_out_of_plane_remainder_is_reported(monkeypatch):
+def test_nearly_flat_polygon_closes_and_out_of_plane_remainder_is_spread():
     # a ring whose edges rise by 1e-7 each: M's out-of-plane eigenvalue is ~1e-14 of the
     # largest, below CLOSURE_RCOND, so the pseudo-inverse cannot close the 1e-5 rise
     n = 100
@@ -556,9 +564,6 @@ def test_nearly_flat_polygon_closes_and_out_of_plane_remainder_is_reported(monke
     assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12  # ... and spread: it closes
     assert np.allclose(np.linalg.norm(np.diff(closed, axis=0), axis=1), lengths + s[0],
                        atol=1e-6)
-    monkeypatch.setattr(pg, "CLOSURE_SPREAD_REL", 1e-9)
-    with pytest.raises(MorphError, match="out of the plane"):
-        pg._close_chains(chain[None], 2.0, np.array([0.5]))
 
 
 @pytest.mark.parametrize("kwargs", [{"closure": "no"}, {"closed": "yes"}])

@@ -5,7 +5,6 @@ get the negative length") depending on anchor_index, because the chain started a
 and the open in-between's gap (what closure must remove) depends on the start.
 """
 
-import re
 
 import numpy as np
 import pytest
@@ -41,22 +40,25 @@ def closing_gap(ring):
     return np.linalg.norm(np.diff(np.vstack([ring, ring[:1]]), axis=0).sum(0))
 
 
-def test_the_open_gap_depends_on_the_start_and_a_bad_start_fails():
+def test_the_open_gap_depends_on_the_start_and_a_bad_start_still_closes():
     # why the start matters: the gap of the open in-between doubles between starts, and
-    # with the chain started at vertex 10 closure would make an edge negative
+    # with the chain started at vertex 10 the unbounded least-squares closure makes an edge
+    # negative; the bounded one keeps every edge within [0.5 min, 2 max] of the keys' and
+    # closes
     p0, p1 = circle_to_saddle()
     gaps = np.array([open_gap(p0, p1, s) for s in range(40)])
     assert gaps.max() > 2 * gaps.min()
     c0, c1 = pg._encode_pair(p0, p1, True, 0, "transport", start=10)
     chains, _ = pg.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.25])))
-    with pytest.raises(MorphError, match="negative length"):
-        pg._close_chains(chains, 2.0, np.array([0.25]))
-    # the message names the original vertices of the edge, not only its chain index
-    with pytest.raises(MorphError, match="negative length") as err:
-        pg._close_chains(chains, 2.0, np.array([0.25]), c0.order)
-    found = re.search(r"edge (\d+) \(vertex (\d+) -> (\d+)\)", str(err.value))
-    k, v_from, v_to = (int(g) for g in found.groups())
-    assert (v_from, v_to) == ((10 + k) % 40, (11 + k) % 40)
+    edges = np.diff(chains, axis=1)
+    lengths = np.linalg.norm(edges, axis=-1)
+    s, _ = pg.closure_correction(lengths, edges / lengths[..., None])
+    assert np.any(lengths + s < 0)
+    lo, hi = 0.5 * np.minimum(c0.rho, c1.rho), 2.0 * np.maximum(c0.rho, c1.rho)
+    closed = pg._close_chains(chains, 2.0, np.array([0.25]), c0.order, (lo, hi))[0]
+    assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12
+    new = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    assert np.all(new >= lo * (1 - 1e-9)) and np.all(new <= hi * (1 + 1e-9))
     # the chosen start is (within the tie margin) the best of its candidates, and far from
     # the worst start
     start = pg.closed_chain_start(p0, p1)
