@@ -930,6 +930,12 @@ def bounded_closure(lengths, directions, lower, upper, max_iter=None):
     Returns (x (T, m), remainder (T, d)): the gap sum x_i d_i left where the lengths alone
     cannot close within the bounds (or along a direction the polygon is flat in); the
     caller spreads it over the edges, i.e. turns them.
+
+    Limitation: where no lengths within the bounds close the chain (the dual is unbounded)
+    the lengths returned are where the iteration stopped, which can differ between nearby
+    blend values (a random closed pair jumped by 0.13 of its size between f = 0.5 - 1e-9
+    and 0.5). A penalty form (sum (x - l)^2 / l^2 + rho |sum x_i d_i|^2 on the box) would
+    make that case continuous.
     """
     lengths = np.asarray(lengths, dtype=np.float64)
     directions = np.asarray(directions, dtype=np.float64)
@@ -1125,10 +1131,19 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
         cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
         dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
         if abs(cross) + abs(dot) > 0.0:
+            # half the turn on each key, so that swapping the keys (psi -> -psi) gives the
+            # same pair of codes: blend(p1, p0, 1 - t) = blend(p0, p1, t)
             psi = -np.arctan2(cross, dot)
-            y0, z0 = c1.start_frame[:, 1], c1.start_frame[:, 2]
-            z0_1 = np.cos(psi) * z0 - np.sin(psi) * y0
-            turned = _turn_transport_code(c1, psi, s1)
+            s0 = _step_rows(c0)
+            z0s = []
+            for code, half in ((c0, -0.5 * psi), (c1, 0.5 * psi)):
+                y0, z0 = code.start_frame[:, 1], code.start_frame[:, 2]
+                z0s.append(np.cos(half) * z0 - np.sin(half) * y0)
+            z0_0, z0_1 = z0s
+            turned = _turn_transport_code(c0, -0.5 * psi, s0)
+            c0 = turned if turned is not None else encode_polyline(p0, z0=z0_0, name="key 0",
+                                                                   **enc)
+            turned = _turn_transport_code(c1, 0.5 * psi, s1)
             c1 = turned if turned is not None else encode_polyline(p1, z0=z0_1, name="key 1",
                                                                    **enc)
     if c0.degenerate.any() or c1.degenerate.any():
@@ -1165,7 +1180,10 @@ def _interpolate_codes(c0, c1, f):
     if c0.dim == 2:
         return rho, theta, None, None
     phi = (1.0 - fc) * c0.phi + fc * c1.phi
-    twist = np.where(fc < 0.5, c0.twist, c1.twist)
+    # a degenerate step's twist jumps from key 0's to key 1's at f = 0.5; exactly there the
+    # mean of the two, so that swapping the keys (f -> 1 - f) gives the same in-between
+    twist = np.where(fc < 0.5, c0.twist,
+                     np.where(fc > 0.5, c1.twist, 0.5 * (c0.twist + c1.twist)))
     return rho, theta, phi, twist
 
 
