@@ -80,6 +80,14 @@ CLOSURE_GROW = 2.0
 #: removes the gap to about its square relative to the chain's length).
 CLOSURE_TURN_ROUNDS = 8
 
+#: A bounded closure whose gap is above this fraction of the chain's length did not close
+#: by lengths: it is solved again in penalised form (``bounded_closure``).
+CLOSURE_CLOSED_REL = 1e-10
+
+#: The penalised form's weight of the gap: its multiplier term is this times the largest
+#: eigenvalue of sum l_i^2 d_i d_i^T (condition number at most 1 / CLOSURE_PENALTY).
+CLOSURE_PENALTY = 1e-6
+
 #: Weight of the edges held at a bound in the Newton matrix of the bounded closure.
 CLOSURE_HELD_WEIGHT = 1e-3
 
@@ -931,11 +939,11 @@ def bounded_closure(lengths, directions, lower, upper, max_iter=None):
     cannot close within the bounds (or along a direction the polygon is flat in); the
     caller spreads it over the edges, i.e. turns them.
 
-    Limitation: where no lengths within the bounds close the chain (the dual is unbounded)
-    the lengths returned are where the iteration stopped, which can differ between nearby
-    blend values (a random closed pair jumped by 0.13 of its size between f = 0.5 - 1e-9
-    and 0.5). A penalty form (sum (x - l)^2 / l^2 + rho |sum x_i d_i|^2 on the box) would
-    make that case continuous.
+    Where no lengths within the bounds close the chain (the dual is unbounded, and where
+    its iteration stops would depend on the blend value: a random closed pair jumped by
+    0.13 of its size between f = 0.5 - 1e-9 and 0.5) the penalised problem is solved
+    instead: the gap is weighed against the lengths, a strongly concave dual with one
+    solution that moves continuously with the input.
     """
     lengths = np.asarray(lengths, dtype=np.float64)
     directions = np.asarray(directions, dtype=np.float64)
@@ -959,40 +967,61 @@ def bounded_closure(lengths, directions, lower, upper, max_iter=None):
             return x_l, (raw > lo) & (raw < hi), g_l, dual
 
         full = np.einsum("m,mi,mj->ij", w, d, d)
-        full_top = float(np.linalg.eigvalsh(full).max(initial=0.0))
-        full_rank = _rank(full, full_top)
-        # the blended lengths lie within the keys' (the bounds are wider): lam = 0 is the
-        # open chain, every edge free, and the first step is the unbounded closure
-        lam = np.zeros(d.shape[1])
-        xt, free, g, dual = at(lam)
-        for it in range(max_iter):
-            if np.linalg.norm(g) <= tol:
-                break
-            # the Jacobian of g (free edges); where the free ones span fewer directions than
-            # all edges (none free, one in 2-D) the held ones join at a small weight, so
-            # the step still moves toward releasing some
-            jac = np.einsum("m,mi,mj->ij", w * free, d, d)
-            if _rank(jac, full_top) < full_rank:
-                jac += CLOSURE_HELD_WEIGHT * np.einsum("m,mi,mj->ij", w * ~free, d, d)
-            # (by pseudo-inverse, as closure_correction: a direction no edge spans, off the
-            # plane of a flat polygon, moves no length and is left to the caller's turning)
-            step = _pinv_solve(jac, g)
-            slope = float(step @ g)  # the dual is concave and g its gradient: ascend it
-            if not slope > 0.0:
-                break
-            alpha = 1.0
-            while True:
-                x_new, free_new, g_new, dual_new = at(lam + alpha * step)
-                # ascent of the dual (Armijo), or near the solution, where the dual's change
-                # drowns in its rounding, a smaller gap
-                if (dual_new >= dual + 1e-4 * alpha * slope or alpha < 1e-10
-                        or np.linalg.norm(g_new) < 0.5 * np.linalg.norm(g)):
+        evals, evecs = np.linalg.eigh(full)
+        full_top = float(evals.max(initial=0.0))
+        span = evecs[:, evals > tolerances.CLOSURE_RCOND * full_top]
+        full_rank = span.shape[1]
+
+        def solve(penalty):
+            """Newton on the dual; ``penalty`` p > 0 solves the penalised problem instead
+            (sum (x - l)^2 / l^2 + |sum x_i d_i|^2 / p on the box, its dual strongly
+            concave on the span of the edges: one solution, continuous in the input)."""
+            # the blended lengths lie within the keys' (the bounds are wider): lam = 0 is
+            # the open chain, every edge free, and the first exact step is the unbounded
+            # closure
+            lam = np.zeros(d.shape[1])
+            xt, free, g, dual = at(lam)
+            for it in range(max_iter):
+                grad = g - penalty * lam
+                if np.linalg.norm(grad) <= tol:
                     break
-                alpha *= 0.5
-            moved = np.max(np.abs(x_new - xt))
-            lam, xt, free, g, dual = lam + alpha * step, x_new, free_new, g_new, dual_new
-            if moved <= tol and it > 0:
-                break  # lengths settled: what is left of g, lengths cannot close
+                # the Jacobian of g (free edges); where the free ones span fewer directions
+                # than all edges (none free, one in 2-D) the held ones join at a small
+                # weight, so the step still moves toward releasing some
+                jac = np.einsum("m,mi,mj->ij", w * free, d, d)
+                if _rank(jac, full_top) < full_rank:
+                    jac += CLOSURE_HELD_WEIGHT * np.einsum("m,mi,mj->ij", w * ~free, d, d)
+                jac += penalty * (span @ span.T)
+                # (by pseudo-inverse, as closure_correction: a direction no edge spans, off
+                # the plane of a flat polygon, moves no length: left to the caller's turning)
+                step = _pinv_solve(jac, grad)
+                slope = float(step @ grad)  # the dual is concave, grad its gradient: ascend
+                if not slope > 0.0:
+                    break
+                alpha = 1.0
+                while True:
+                    x_new, free_new, g_new, dual_new = at(lam + alpha * step)
+                    lam_new = lam + alpha * step
+                    value = dual - 0.5 * penalty * (lam @ lam)
+                    value_new = dual_new - 0.5 * penalty * (lam_new @ lam_new)
+                    # ascent (Armijo), or near the solution, where the dual's change drowns
+                    # in its rounding, a smaller gradient
+                    if (value_new >= value + 1e-4 * alpha * slope or alpha < 1e-10
+                            or np.linalg.norm(g_new - penalty * lam_new)
+                            < 0.5 * np.linalg.norm(grad)):
+                        break
+                    alpha *= 0.5
+                moved = np.max(np.abs(x_new - xt))
+                lam, xt, free, g, dual = lam_new, x_new, free_new, g_new, dual_new
+                if moved <= tol and it > 0:
+                    break  # lengths settled
+            return xt, g
+
+        xt, g = solve(0.0)
+        if np.linalg.norm(g) > CLOSURE_CLOSED_REL * float(l.sum()):
+            # no lengths within the bounds close it (or not found): the penalised problem,
+            # whose lengths do not jump between nearby blend values; its gap is turned away
+            xt, g = solve(CLOSURE_PENALTY * full_top)
         x[t] = xt
         remainder[t] = g
     return x, remainder

@@ -118,3 +118,16 @@ def test_a_pair_the_closure_refused_blends_as_a_cyclic_spline():
     length = ring_lengths(out)
     assert np.all(length >= 0.5 * np.minimum(ring_lengths(p0), ring_lengths(p1)) * (1 - 1e-9))
     assert refused_before or np.all(length > 0)
+
+
+def test_in_betweens_move_continuously_also_where_lengths_cannot_close():
+    """Where no lengths within the bounds close the chain the penalised form decides the
+    lengths, so a small step in t is a small step of the shape (the dual iteration's
+    stopping point jumped by 0.13 of the size between t = 0.5 - 1e-9 and 0.5)."""
+    worst = 0.0
+    for p0, p1 in random_pairs(120, seed=5):
+        size = np.ptp(np.concatenate([p0, p1]), axis=0).max()
+        for t in (0.25, 0.5, 0.75):
+            a, b = core.blend_polyline(p0, p1, np.array([t - 1e-7, t]), closed=True)
+            worst = max(worst, np.abs(a - b).max() / size)
+    assert worst < 1e-4

@@ -25,7 +25,7 @@ def test_swapped_keys_give_the_same_in_between(frame, closed):
         p0 = _loop(rng, n, 3) if closed else _walk(rng, n, 3, rng.uniform(0.05, 1.0))
         p1 = _deform(rng, p0, rng.uniform(0, 1)) if rng.random() < 0.6 else \
             (_loop(rng, n, 3) if closed else _walk(rng, n, 3, rng.uniform(0.05, 1.0)))
-        t = np.array([0.2, 0.45, 0.7])
+        t = np.array([0.2, 0.5, 0.7])
         a = core.blend_polyline(p0, p1, t, closed=closed, frame=frame)
         b = core.blend_polyline(p1, p0, 1.0 - t, closed=closed, frame=frame)
         worst = max(worst, np.abs(a - b).max() / size_of(p0, p1))
