@@ -125,9 +125,15 @@ def test_in_betweens_move_continuously_also_where_lengths_cannot_close():
     lengths, so a small step in t is a small step of the shape (the dual iteration's
     stopping point jumped by 0.13 of the size between t = 0.5 - 1e-9 and 0.5)."""
     worst = 0.0
-    for p0, p1 in random_pairs(120, seed=5):
+    rng = np.random.default_rng(17)  # the pairs of test_polygon_swap: one jumped there
+    for _ in range(20):
+        n = int(rng.integers(3, 25))
+        p0 = _loop(rng, n, 3)
+        p1 = _deform(rng, p0, rng.uniform(0, 1)) if rng.random() < 0.6 else _loop(rng, n, 3)
         size = np.ptp(np.concatenate([p0, p1]), axis=0).max()
-        for t in (0.25, 0.5, 0.75):
-            a, b = core.blend_polyline(p0, p1, np.array([t - 1e-7, t]), closed=True)
-            worst = max(worst, np.abs(a - b).max() / size)
-    assert worst < 1e-4
+        for frame in ("transport", "osculating"):
+            for t in (0.25, 0.5, 0.75):
+                a, b = core.blend_polyline(p0, p1, np.array([t - 1e-9, t]), closed=True,
+                                           frame=frame)
+                worst = max(worst, np.abs(a - b).max() / size)
+    assert worst < 1e-6
