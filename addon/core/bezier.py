@@ -688,6 +688,11 @@ def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=Non
     """
     if continuity not in (None, "G1", "G2"):
         raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
+    if method not in ("msi", "linear"):  # before the balancing reads it
+        raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
+    for name, flag in (("cyclic", cyclic), ("closure", closure)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise MorphError(f"blend_bezier_spline: {name} must be True or False, got {flag!r}")
     s0 = as_bezier_spline(s0, "key 0")
     s1 = _check_pair(s0, s1)
     from .blend_functions import check_times

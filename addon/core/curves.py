@@ -122,6 +122,10 @@ def _check_spline(sp, where):
                          f"point and at least 2 points, got {pts.shape}")
     if not np.isfinite(pts).all():
         raise MorphError(f"{where}: point {int(np.argwhere(~np.isfinite(pts))[0, 0])} is not finite")
+    for name in ("order_u", "order_v", "resolution", "resolution_v"):
+        value = getattr(sp, name)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+            raise MorphError(f"{where}: {name} must be a positive integer, got {value!r}")
     if sp.grid is not None and int(np.prod(sp.grid)) != sp.count:
         raise MorphError(f"{where}: surface grid {sp.grid} does not match {sp.count} points")
     for name in ("weights", "radius", "tilt"):

@@ -262,6 +262,8 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
 
     if method not in METHODS:
         raise MorphError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    if not isinstance(closure, (bool, np.bool_)):  # 'no' would read as True
+        raise MorphError(f"{name}: closure must be True or False, got {closure!r}")
     mode = anc.check_anchor_mode(anchor)
     f_of = blend_function(blend)
     n = p0.shape[0]
@@ -273,6 +275,10 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
     if method == "linear" or fs.size == 0:
         out = (1.0 - fs)[:, None, None] * p0 + fs[:, None, None] * p1
         return out[0] if scalar else out
+    # keys of extreme size (1e150) by a power of two (exact) into range, as for meshes
+    unit = frames.power_of_two_unit(p0, p1)
+    if unit != 1.0:
+        p0, p1 = p0 / unit, p1 / unit
     codes = [encode_triples(plan, p) for p in (p0, p1)]
     sph = share_polar_angles(codes[0][1], codes[1][1],
                              *(_edge_floor(c[1][:, 0], c[0]) for c in codes))
@@ -297,6 +303,8 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
     point, frame = anchor_frame(shapes, tri)
     out = anc.place(shapes, mode, fs, canon_point=point, canon_frame=frame,
                     key0=key_anchors[0], key1=key_anchors[1])
+    if unit != 1.0:
+        out = out * unit
     return out[0] if scalar else out
 
 
