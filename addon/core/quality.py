@@ -136,7 +136,13 @@ class QualityMeter:
         return (1.0 - f) * self.lengths0 + f * self.lengths1
 
     def _facing(self, normals):
-        return np.einsum("ij,ij->i", normals[self.pairs[:, 0]], normals[self.pairs[:, 1]])
+        """Cosine of the angle between neighbours' normals, snapped to 0 within
+        ``NORMAL_REL``: neighbours at right angles (a box's edge) are then neither facing
+        the same way nor folded, instead of either by rounding (a rigid motion flipped it)."""
+        a, b = normals[self.pairs[:, 0]], normals[self.pairs[:, 1]]
+        dot = np.einsum("ij,ij->i", a, b)
+        scale = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+        return np.where(np.abs(dot) > NORMAL_REL * scale, dot, 0.0)
 
     def _checked(self, points):
         points = np.asarray(points, dtype=np.float64)

@@ -38,7 +38,20 @@ def test_broken_inputs_are_named(engine):
     assert not fails, fails[:10]
 
 
-@pytest.mark.parametrize("seed", SEEDS)
+#: Seeds past the fast range where a long run found a failure, kept in the fast run.
+FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
+         "bezier_spline": (173, 250, 331)}
+
+
+@pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()
+                                          for s in seeds if e != "quality"])
+def test_valid_case_found_by_a_long_run(engine, seed):
+    case = fc.GENERATORS[engine](seed)
+    fails = fc.check_case(case)
+    assert not fails, f"{engine} seed {seed} {case.info}: {fails}"
+
+
+@pytest.mark.parametrize("seed", list(SEEDS) + list(FOUND["quality"]))
 def test_quality_report(seed):
     fails = fc.check_quality(seed)
     assert not fails, fails
