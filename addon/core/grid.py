@@ -31,7 +31,8 @@ import numpy as np
 from . import frames, tolerances
 from .arguments import cyclic_pair
 from .errors import MorphError
-from .marching import EDGE_FLOOR_REL, fallback_frames, lerp_spherical, share_polar_angles
+from .marching import (EDGE_FLOOR_REL, fallback_frames, lerp_spherical, share_polar_angles,
+                       triangle_quality)
 
 __all__ = [
     "TriplePlan",
@@ -263,6 +264,8 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
 
     if method not in METHODS:
         raise MorphError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+    if not isinstance(closure, (bool, np.bool_)):  # 'no' would read as True
+        raise MorphError(f"{name}: closure must be True or False, got {closure!r}")
     mode = anc.check_anchor_mode(anchor)
     f_of = blend_function(blend)
     n = p0.shape[0]
@@ -274,6 +277,10 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
     if method == "linear" or fs.size == 0:
         out = (1.0 - fs)[:, None, None] * p0 + fs[:, None, None] * p1
         return out[0] if scalar else out
+    # keys of extreme size (1e150) by a power of two (exact) into range, as for meshes
+    unit = frames.power_of_two_unit(p0, p1)
+    if unit != 1.0:
+        p0, p1 = p0 / unit, p1 / unit
     codes = [encode_triples(plan, p) for p in (p0, p1)]
     sph = share_polar_angles(codes[0][1], codes[1][1],
                              *(_edge_floor(c[1][:, 0], c[0]) for c in codes))
@@ -295,9 +302,21 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
     shapes = np.stack(shapes)
     tri = anchor_triangle(tris, int(anchor_index), (p0, p1))
     key_anchors = [tuple(anchor_frame(p, tri)) + (p,) for p in (p0, p1)]
+    if mode != "fit" and min(float(triangle_quality(p, tri[None])[0]) for p in (p0, p1)) \
+            <= ANCHOR_FRAMELESS:
+        # every triangle near the anchor is degenerate in a key: its frame is rounding
+        # noise, so the shape is placed by the rigid fit instead (onto the straight line,
+        # or onto the key the mode names)
+        if mode == "source":
+            key_anchors[1] = key_anchors[0]
+        elif mode == "target":
+            key_anchors[0] = key_anchors[1]
+        mode = "fit"
     point, frame = anchor_frame(shapes, tri)
     out = anc.place(shapes, mode, fs, canon_point=point, canon_frame=frame,
                     key0=key_anchors[0], key1=key_anchors[1])
+    if unit != 1.0:
+        out = out * unit
     return out[0] if scalar else out
 
 
@@ -315,6 +334,10 @@ def _check_pair(a, b, name):
 
 
 SEAM_MODES = ("auto", "weld", "open")
+
+#: An anchor triangle of at most this quality in a key has no frame (its corners coincide
+#: or are collinear to rounding): the placement falls back to the rigid fit.
+ANCHOR_FRAMELESS = 1e-9
 
 
 def duplicated_seams(g0, g1, tol_rel=None):
