@@ -114,6 +114,9 @@ class CSRMatrix:
     def matvec(self, x):
         """Return ``A @ x`` for x of shape (n_cols,) or (n_cols, m) (m right-hand sides)."""
         x = np.asarray(x, dtype=self.data.dtype)
+        if x.ndim == 2:
+            out = self.matvec_columns(np.ascontiguousarray(x.T))
+            return np.ascontiguousarray(out.T)
         tail = (1,) * (x.ndim - 1)
         ell = self._ell()
         if ell is not None:
@@ -130,6 +133,27 @@ class CSRMatrix:
         return out
 
     __matmul__ = matvec
+
+    def matvec_columns(self, xt):
+        """Return ``(A @ xt.T).T`` for xt of shape (m, n_cols): the right-hand sides as
+        contiguous rows. Each is gathered and summed on its own (1-D gathers and bincount are
+        two to three times faster than the same work on (n, m) rows); a multigrid cycle keeps
+        its vectors in this layout throughout."""
+        xt = np.asarray(xt, dtype=self.data.dtype)
+        out = np.empty((xt.shape[0], self.shape[0]), dtype=xt.dtype)
+        ell = self._ell()
+        for j in range(xt.shape[0]):  # loop over right-hand sides
+            xj = xt[j]
+            if ell is not None:
+                cols, vals = ell
+                o = vals[0] * xj[cols[0]]
+                for s in range(1, cols.shape[0]):
+                    o += vals[s] * xj[cols[s]]
+                out[j] = o
+            else:
+                out[j] = np.bincount(self._row_of, weights=self.data * xj[self.indices],
+                                     minlength=self.shape[0])
+        return out
 
     def diagonal(self):
         """The main diagonal, shape (min(shape),)."""
@@ -508,26 +532,32 @@ class AggregationAMG:
         return len(self.levels) + 1
 
     def _cycle(self, level, b):
+        # b: (m, n) right-hand sides as rows (see CSRMatrix.matvec_columns)
         if level == len(self.levels):
             if self.coarse_inverse is not None:
-                return self.coarse_inverse @ b
-            dinv = self.coarse_dinv.reshape((-1,) + (1,) * (b.ndim - 1))
+                return b @ self.coarse_inverse.T
+            dinv = self.coarse_dinv
             x = dinv * b
             for _ in range(COARSE_JACOBI_STEPS):  # symmetric: same steps every application
-                x += 0.8 * dinv * (b - self.coarse_matrix.matvec(x))
+                x += 0.8 * dinv * (b - self.coarse_matrix.matvec_columns(x))
             return x
         a, dinv, omega, p, r = self.levels[level]
-        dscale = dinv.reshape((-1,) + (1,) * (b.ndim - 1)) * omega
+        dscale = dinv * omega
         x = dscale * b
         for _ in range(self.smooth_steps - 1):
-            x += dscale * (b - a.matvec(x))
-        coarse_rhs = r.matvec(b - a.matvec(x))
-        x += p.matvec(self._cycle(level + 1, coarse_rhs))
+            x += dscale * (b - a.matvec_columns(x))
+        coarse_rhs = r.matvec_columns(b - a.matvec_columns(x))
+        x += p.matvec_columns(self._cycle(level + 1, coarse_rhs))
         for _ in range(self.smooth_steps):
-            x += dscale * (b - a.matvec(x))
+            x += dscale * (b - a.matvec_columns(x))
         return x
 
     def __call__(self, r):
         # the cycle runs in self.dtype (float32 by default: half the memory traffic; PCG's
         # own recurrences stay float64, so only the preconditioner is approximate)
-        return self._cycle(0, np.asarray(r, dtype=self.dtype)).astype(np.float64)
+        r = np.asarray(r)
+        if r.ndim == 1:
+            return self._cycle(0, r[None].astype(self.dtype))[0].astype(np.float64)
+        flat = r.reshape(r.shape[0], -1)
+        xt = self._cycle(0, np.ascontiguousarray(flat.T, dtype=self.dtype))
+        return np.ascontiguousarray(xt.T, dtype=np.float64).reshape(r.shape)
