@@ -71,6 +71,12 @@ EDGE_WEIGHT_FLOOR = 0.05
 #: Damping of the Jacobi steps in the frame preconditioner (the weighted connection
 #: Laplacian's D^-1 A has eigenvalues in [0, 2]).
 FRAME_JACOBI = 0.7
+#: The linearized rotation-averaging step that improves the frame solve's warm start
+#: (``MeshClosure._lie_step``): clip of a pair's disagreement (radians), relative tolerance
+#: and iteration cap of its scalar solve.
+LIE_STEP_CLIP = 1.5
+LIE_STEP_TOL = 1e-2
+LIE_STEP_MAXITER = 20
 #: Repair: at most this many extra solves per in-between ...
 REPAIR_PASSES = 2
 #: ... for edges off by more than this relative deviation (and more than the straight line's)
@@ -299,6 +305,23 @@ def _pair_rotations(rot, pairs):
     return np.matmul(np.swapaxes(rot[pairs[:, 0]], 1, 2), rot[pairs[:, 1]])
 
 
+def _rotation_log(m):
+    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3)."""
+    q = fr.quat_from_matrix(m)
+    q = np.where(q[:, :1] < 0, -q, q)
+    vec_norm = fr.row_norm(q[:, 1:])
+    angle = 2.0 * np.arctan2(vec_norm, q[:, 0])
+    return q[:, 1:] * (angle / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
+
+
+def _rotation_exp(u):
+    """Rotations (T, 3, 3) of rotation vectors u (T, 3)."""
+    angle = fr.row_norm(u)
+    s = np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0)
+    return _unit_quat_to_matrix(np.concatenate([np.cos(0.5 * angle)[:, None],
+                                                u * s[:, None]], axis=1))
+
+
 def _dilate(mask, tris, rings):
     """Vertex mask grown by ``rings`` rings of neighbours over the triangles."""
     for _ in range(rings):  # loop over rings
@@ -424,8 +447,9 @@ class MeshClosure:
         dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
                                          np.r_[-weights, weights], (n_tri, n_tri))
         # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
+        self._dual_fixed = dual.with_fixed(self.anchor_tris)
         self.frame_precond_scalar = sparse.AggregationAMG(
-            dual.with_fixed(self.anchor_tris), dtype=np.float64) if n_tri else None
+            self._dual_fixed, dtype=np.float64) if n_tri else None
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
@@ -710,12 +734,19 @@ class MeshClosure:
             identity = np.broadcast_to(np.eye(3), anchor_final.shape)
             candidates.append(self.propagated_frames(identity, rel))
         best, best_res, best_norm = None, None, np.inf
-        for cand in candidates:
+
+        def consider(cand):
+            nonlocal best, best_res, best_norm
             g = np.ascontiguousarray(np.swapaxes(cand, 1, 2))  # G = F^T
             res = -full.matvec(g[..., :2]) * free
             norm = float(np.sqrt(np.sum(res * res)))
             if norm < best_norm:
                 best, best_res, best_norm = g, res, norm
+            return norm
+
+        norms = [consider(cand) for cand in candidates]
+        if self.pairs.size:
+            consider(self._lie_step(candidates[int(np.argmin(norms))], rel))
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
         delta, info = sparse.pcg(fixed_matvec, best_res,
                                  precond=self._frame_precond(best, fixed_matvec, free, full.diag),
@@ -725,6 +756,29 @@ class MeshClosure:
         self._record("frames", info, best_norm, scale)
         frames = rotations_from_two_rows(np.swapaxes(solution, 1, 2))
         return np.matmul(anchor_final[self.tri_comp], frames)
+
+    def _lie_step(self, frames, rel):
+        """One linearized step of rotation averaging from ``frames`` (T, 3, 3, anchors at the
+        identity): each pair's disagreement C_kl = F_k R_kl F_l^T as a rotation vector c_kl,
+        then world-frame turns u minimizing sum w_kl |u_l - u_k - c_kl|^2 (anchors fixed),
+        F <- exp(u) F. That is the scalar weighted dual Laplacian, fixed per MeshClosure with
+        its multigrid, for three right-hand sides, solved loosely: a warm start only (the
+        frame solve takes it when its residual is lower). It removes the smooth part of the
+        warm start's inconsistency, which the gauge multigrid of the frame solve converges on
+        slowest. Disagreements are clipped to ``LIE_STEP_CLIP`` radians so that a fold's
+        pair (up to 180 degrees) does not turn its neighbourhood."""
+        k, l = self.pairs[:, 0], self.pairs[:, 1]
+        c = _rotation_log(np.matmul(frames[k] @ rel, np.swapaxes(frames[l], 1, 2)))
+        angle = fr.row_norm(c)
+        c *= (self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle,
+                                                                         1.0)))[:, None]
+        n_tri = self.n_triangles
+        rhs = np.stack([np.bincount(l, c[:, j], n_tri) - np.bincount(k, c[:, j], n_tri)
+                        for j in range(3)], axis=1)
+        rhs[self._fixed_tri] = 0.0
+        u, _ = sparse.pcg(self._dual_fixed.matvec, rhs, precond=self.frame_precond_scalar,
+                          tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER)
+        return _rotation_exp(u) @ frames
 
     def _record(self, solve, info, start_norm, scale):
         """Iterations and residuals (both relative to the same scale) of one PCG solve into
