@@ -26,7 +26,9 @@ def _coo_sum_duplicates(rows, cols, vals, n_cols):
     cols = np.asarray(cols, dtype=np.int64).ravel()
     vals = np.asarray(vals, dtype=np.float64)
     key = rows * n_cols + cols
-    order = np.argsort(key)  # deterministic; duplicates' order only changes rounding
+    # stable (timsort): the keys come in runs (rows of a product, blocks of triplets), which
+    # it merges instead of sorting afresh; duplicates keep their order, so rounding is fixed
+    order = np.argsort(key, kind="stable")
     key = key[order]
     vals = vals[order]
     if key.size == 0:
@@ -74,10 +76,14 @@ class CSRMatrix:
         if rows.size and (rows.min() < 0 or rows.max() >= n_rows
                           or cols.min() < 0 or cols.max() >= n_cols):
             raise ValueError(f"CSRMatrix.from_coo: index outside the shape {shape}")
-        r, c, v = _coo_sum_duplicates(rows, cols, vals, n_cols)
-        indptr = np.zeros(n_rows + 1, dtype=np.int64)
-        np.cumsum(np.bincount(r, minlength=n_rows), out=indptr[1:])
-        return cls(indptr, c, v, (n_rows, n_cols))
+        return cls._from_sorted(*_coo_sum_duplicates(rows, cols, vals, n_cols), (n_rows, n_cols))
+
+    @classmethod
+    def _from_sorted(cls, rows, cols, vals, shape):
+        """Build from triplets already sorted by (row, col) without duplicates."""
+        indptr = np.zeros(int(shape[0]) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=int(shape[0])), out=indptr[1:])
+        return cls(indptr, cols, vals, shape)
 
     @property
     def nnz(self):
@@ -381,7 +387,8 @@ def spmatmul(a, b):
     rows = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
     cols = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0, np.int64)
     vals = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
-    return CSRMatrix.from_coo(rows, cols, vals, (a.shape[0], b.shape[1]))
+    # the blocks are consecutive row ranges, each sorted and summed: so is their concatenation
+    return CSRMatrix._from_sorted(rows, cols, vals, (a.shape[0], b.shape[1]))
 
 
 # --------------------------------------------------------------------------------------------
