@@ -776,8 +776,10 @@ class MeshClosure:
         rhs = np.stack([np.bincount(l, c[:, j], n_tri) - np.bincount(k, c[:, j], n_tri)
                         for j in range(3)], axis=1)
         rhs[self._fixed_tri] = 0.0
-        u, _ = sparse.pcg(self._dual_fixed.matvec, rhs, precond=self.frame_precond_scalar,
-                          tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER)
+        u, info = sparse.pcg(self._dual_fixed.matvec, rhs, precond=self.frame_precond_scalar,
+                             tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER)
+        previous = self.last_report.get("lie_step_iterations", 0)
+        self.last_report["lie_step_iterations"] = previous + info.iterations
         return _rotation_exp(u) @ frames
 
     def _record(self, solve, info, start_norm, scale):
