@@ -77,6 +77,9 @@ FRAME_JACOBI = 0.7
 LIE_STEP_CLIP = 1.5
 LIE_STEP_TOL = 1e-2
 LIE_STEP_MAXITER = 20
+#: Per-pair 3 x 3 products are formed in blocks of this many pairs (their temporaries would
+#: otherwise set the memory peak of a solve).
+PAIR_CHUNK = 1 << 15
 #: Repair: at most this many extra solves per in-between ...
 REPAIR_PASSES = 2
 #: ... for edges off by more than this relative deviation (and more than the straight line's)
@@ -379,6 +382,7 @@ class MeshClosure:
         self.repair_passes = int(repair_passes)
         self.last_report = {}
         self._prepare_frames()
+        self.frames1 = None  # key 1's frames serve the preparation only (memory)
         self._prepare_positions()
         self.meter = QualityMeter(v0, v1, tris)
 
@@ -745,8 +749,11 @@ class MeshClosure:
             return norm
 
         norms = [consider(cand) for cand in candidates]
+        start = candidates[int(np.argmin(norms))]
+        del candidates, gauge, to_anchor  # not needed during the PCG (memory peak)
         if self.pairs.size:
-            consider(self._lie_step(candidates[int(np.argmin(norms))], rel))
+            consider(self._lie_step(start, rel))
+        del start
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
         delta, info = sparse.pcg(fixed_matvec, best_res,
                                  precond=self._frame_precond(best, fixed_matvec, free, full.diag),
@@ -768,7 +775,11 @@ class MeshClosure:
         slowest. Disagreements are clipped to ``LIE_STEP_CLIP`` radians so that a fold's
         pair (up to 180 degrees) does not turn its neighbourhood."""
         k, l = self.pairs[:, 0], self.pairs[:, 1]
-        c = _rotation_log(np.matmul(frames[k] @ rel, np.swapaxes(frames[l], 1, 2)))
+        c = np.empty((k.size, 3))
+        for lo in range(0, k.size, PAIR_CHUNK):  # loop over blocks: bounded temporaries
+            hi = lo + PAIR_CHUNK
+            c[lo:hi] = _rotation_log(np.matmul(frames[k[lo:hi]] @ rel[lo:hi],
+                                               np.swapaxes(frames[l[lo:hi]], 1, 2)))
         angle = fr.row_norm(c)
         c *= (self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle,
                                                                          1.0)))[:, None]

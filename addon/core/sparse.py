@@ -59,9 +59,13 @@ class CSRMatrix:
         self.shape = (int(shape[0]), int(shape[1]))
         if self.indptr.shape != (self.shape[0] + 1,) or self.indices.shape != self.data.shape:
             raise ValueError("CSRMatrix: inconsistent indptr / indices / data sizes")
-        counts = np.diff(self.indptr)
-        self._row_of = np.repeat(np.arange(self.shape[0]), counts)
-        self._nonempty = np.flatnonzero(counts > 0)
+        self._nonempty = np.flatnonzero(np.diff(self.indptr) > 0)
+
+    @property
+    def _row_of(self):
+        """Row index of every stored entry (nnz,). Computed on demand, not kept: the
+        products need only indptr, and 8 bytes per entry of every multigrid level add up."""
+        return np.repeat(np.arange(self.shape[0]), np.diff(self.indptr))
 
     @classmethod
     def from_coo(cls, rows, cols, vals, shape):
@@ -106,13 +110,18 @@ class CSRMatrix:
                 n_slots = int(counts.max())
                 cols = np.zeros((n_slots, self.shape[0]), dtype=np.int64)
                 vals = np.zeros((n_slots, self.shape[0]), dtype=self.data.dtype)
-                cols[slot, self._row_of] = self.indices
-                vals[slot, self._row_of] = self.data
+                row_of = self._row_of
+                cols[slot, row_of] = self.indices
+                vals[slot, row_of] = self.data
                 self._ell_cache = (cols, vals)
         return self._ell_cache
 
     def astype(self, dtype):
-        """A copy with data of another float type (float32 for cheap preconditioners)."""
+        """A copy with data of another float type (float32 for cheap preconditioners); the
+        matrix itself when it already has that type (a multigrid's finest level then shares
+        the caller's matrix and its caches)."""
+        if np.dtype(dtype) == self.data.dtype:
+            return self
         out = CSRMatrix(self.indptr, self.indices, self.data, self.shape)
         out.data = self.data.astype(dtype)
         return out
@@ -157,15 +166,18 @@ class CSRMatrix:
                     o += vals[s] * xj[cols[s]]
                 out[j] = o
             else:
-                out[j] = np.bincount(self._row_of, weights=self.data * xj[self.indices],
-                                     minlength=self.shape[0])
+                prod = self.data * xj[self.indices]
+                out[j] = 0.0
+                if self._nonempty.size:
+                    out[j, self._nonempty] = np.add.reduceat(prod, self.indptr[self._nonempty])
         return out
 
     def diagonal(self):
         """The main diagonal, shape (min(shape),)."""
         diag = np.zeros(min(self.shape))
-        on_diag = self.indices == self._row_of
-        diag[self._row_of[on_diag]] = self.data[on_diag]
+        row_of = self._row_of
+        on_diag = self.indices == row_of
+        diag[row_of[on_diag]] = self.data[on_diag]
         return diag
 
     def to_coo(self):
@@ -186,9 +198,10 @@ class CSRMatrix:
         """
         fixed_mask = np.zeros(self.shape[0], dtype=bool)
         fixed_mask[np.asarray(fixed, dtype=np.int64)] = True
-        keep = ~(fixed_mask[self._row_of] | fixed_mask[self.indices])
+        row_of = self._row_of
+        keep = ~(fixed_mask[row_of] | fixed_mask[self.indices])
         fixed_idx = np.flatnonzero(fixed_mask)
-        rows = np.r_[self._row_of[keep], fixed_idx]
+        rows = np.r_[row_of[keep], fixed_idx]
         cols = np.r_[self.indices[keep], fixed_idx]
         vals = np.r_[self.data[keep], np.ones(fixed_idx.size)]
         return CSRMatrix.from_coo(rows, cols, vals, self.shape)
@@ -366,7 +379,8 @@ def spmatmul(a, b):
         raise ValueError(f"spmatmul: shapes {a.shape} and {b.shape} do not chain")
     b_counts = np.diff(b.indptr)
     # expanded entries per row of a, and row blocks of about SPMATMUL_CHUNK of them
-    per_row = np.bincount(a._row_of, weights=b_counts[a.indices],
+    a_row_of = a._row_of
+    per_row = np.bincount(a_row_of, weights=b_counts[a.indices],
                           minlength=a.shape[0]).astype(np.int64)
     bounds = np.searchsorted(np.cumsum(per_row), np.arange(1, 1 + int(per_row.sum())
                                                           // SPMATMUL_CHUNK) * SPMATMUL_CHUNK)
@@ -375,7 +389,7 @@ def spmatmul(a, b):
     for lo, hi in zip(starts[:-1], starts[1:]):  # loop over row blocks (one for small products)
         e0, e1 = a.indptr[lo], a.indptr[hi]
         a_cols, a_vals = a.indices[e0:e1], a.data[e0:e1]
-        a_rows = a._row_of[e0:e1]
+        a_rows = a_row_of[e0:e1]
         reps = b_counts[a_cols]  # each a entry (i, k) meets every entry of b's row k
         total = int(reps.sum())
         out_rows = np.repeat(a_rows, reps)
