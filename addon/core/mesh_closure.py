@@ -902,6 +902,33 @@ class MeshClosure:
         triangles at their polar frames, the fixed vertices on ``straight_line(f)``).
         """
         f = float(f)
+        if self.n_triangles == 0:
+            return self.solve_code(f, None, None, initial, fit_initial=fit_initial)
+        return self.solve_code(f, *self.target_code(f), initial, fit_initial=fit_initial)
+
+    def target_code(self, f):
+        """The intrinsic code the closure aims at for blend value f: in-frame edge vectors
+        (T, 2, 3) from the blended side lengths (``local_edges``) and signed dihedral angles
+        (P,) of the adjacent pairs (``blended_dihedrals``). ``solve(f)`` is
+        ``solve_code(f, *target_code(f))``."""
+        f = float(f)
+        return self.local_edges(f), self.blended_dihedrals(f, self.straight_line(f))
+
+    def solve_code(self, f, local, dihedral, initial=None, *, fit_initial=True):
+        """Closed shape (n, 3) for a given target code: in-frame edges ``local`` (T, 2, 3),
+        p1 - p0 and p2 - p0 of each triangle in its own frame (x along p1 - p0, z its normal:
+        ``local_edges_from_lengths`` of side lengths (T, 3) gives them), and signed dihedral
+        angles ``dihedral`` (P,) of the adjacent pairs ``pairs`` (about the shared edge
+        ``_hinge``, from the first triangle's normal to the second's, as ``dihedrals``).
+
+        ``f`` is the blend value between this closure's two keys that the code is nearest
+        to: it gives the warm starts (each triangle's polar rotation, the straight line), the
+        straight line the repair compares with and falls back to, the relative rotations of
+        pairs with a degenerate triangle (the keys' slerped) and the placement of separate
+        components. ``initial`` and ``fit_initial`` as in ``solve``. Raises MorphError for a
+        bad ``initial`` or code shapes other than (T, 2, 3) and (P,).
+        """
+        f = float(f)
         if initial is not None:
             initial = np.asarray(initial, dtype=np.float64)
             if initial.shape != self.v0.shape or not np.all(np.isfinite(initial)):
@@ -910,9 +937,13 @@ class MeshClosure:
         self.last_report = {"f": f, "repaired_triangles": 0}
         if self.n_triangles == 0:
             return (1.0 - f) * self.v0 + f * self.v1 if initial is None else initial.copy()
+        local = np.asarray(local, dtype=np.float64)
+        dihedral = np.asarray(dihedral, dtype=np.float64)
+        if local.shape != (self.n_triangles, 2, 3) or dihedral.shape != (self.pairs.shape[0],):
+            raise MorphError(f"MeshClosure.solve_code: the code must be local "
+                             f"{(self.n_triangles, 2, 3)} and dihedral {(self.pairs.shape[0],)}, "
+                             f"got {local.shape} and {dihedral.shape}")
         line = self.straight_line(f)
-        local = self.local_edges(f)
-        dihedral = self.blended_dihedrals(f, line)
         rel = self.relative_rotations(f, local, dihedral)
         frames = self.solve_frames(f, rel)
         x = self.solve_positions(f, frames, local, initial)

@@ -324,3 +324,19 @@ def test_components_moving_apart_follow_f_not_one_minus_f():
     angle = np.degrees(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1.0, 1.0)))
     assert angle == pytest.approx(90.0 * f, abs=1e-6)
     assert np.allclose(second.mean(0), pts.mean(0) + [2.0, f, 0.0], atol=1e-8)
+
+
+def test_solve_is_solve_code_of_target_code_and_a_given_code_is_reached():
+    pts, tris = cylinder()
+    v0, v1 = pts, skin_bend(pts, np.radians(90))
+    v2 = skin_bend(pts, np.radians(60))  # a third pose: its code is not a blend of the keys'
+    mc = MeshClosure(v0, v1, tris, tol=1e-12)
+    assert np.array_equal(mc.solve(0.4), mc.solve_code(0.4, *mc.target_code(0.4)))
+    # the code of another shape, measured independently: side lengths -> in-frame edges,
+    # dihedral angles from the shape's own normals
+    other = MeshClosure(v2, v2, tris)
+    local = local_edges_from_lengths(side_lengths(v2, tris))
+    x = mc.solve_code(0.7, local, other.dihedrals(v2))
+    assert shape_error(x, v2) < 1e-7
+    with pytest.raises(MorphError, match="code"):
+        mc.solve_code(0.5, local[:-1], other.dihedrals(v2))
