@@ -18,7 +18,10 @@ analogue of the polygon closure (19.3.2). Two sparse least-squares solves per in
    rotation (closed-form polar factor). Warm start and gauge: each triangle's own polar
    rotation between the keys, slerped from the identity (a few tens of iterations on real
    characters, against hundreds from a spanning tree's chained rotations, whose accumulated
-   inconsistency is kept only as a second candidate for rotations past 180 degrees).
+   inconsistency is kept only as a second candidate for rotations past 180 degrees), then
+   one linearized rotation-averaging step on the better of the two (``_lie_step``: a loose
+   solve of the fixed scalar dual Laplacian for the pairs' disagreement rotation vectors),
+   which takes out the smooth part of the inconsistency that the PCG converges on slowest.
    Preconditioner: a Jacobi step, the weighted dual-graph multigrid in the gauge's frames,
    a Jacobi step.
 2. Positions. Each triangle's edge vectors in its own frame are rebuilt from its three side
