@@ -54,8 +54,10 @@ from .topology import connected_components, triangle_adjacency
 
 #: Relative residual at which the frame solve stops (per right-hand side). Chosen on the
 #: real character poses (tests/bench/bench_real_characters.py): the default in-between is
-#: the converged one to within a few per cent in edge RMS and worst edge.
-DEFAULT_TOL = 1e-5
+#: the converged one to within a few per cent in edge RMS and worst edge, and folds the same
+#: slivers (at 1e-5, after the Lie step's warm start, the face at t = 0.5 kept one fold more
+#: than the converged solve; at 3e-6 the repair took another region of the elephant).
+DEFAULT_TOL = 5e-6
 #: The position solve stops at this multiple of the frame solve's tolerance (its residual
 #: is relative to the right-hand side, a stricter scale).
 POSITION_TOL_FACTOR = 10.0
