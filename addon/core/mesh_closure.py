@@ -18,7 +18,10 @@ analogue of the polygon closure (19.3.2). Two sparse least-squares solves per in
    rotation (closed-form polar factor). Warm start and gauge: each triangle's own polar
    rotation between the keys, slerped from the identity (a few tens of iterations on real
    characters, against hundreds from a spanning tree's chained rotations, whose accumulated
-   inconsistency is kept only as a second candidate for rotations past 180 degrees).
+   inconsistency is kept only as a second candidate for rotations past 180 degrees), then
+   one linearized rotation-averaging step on the better of the two (``_lie_step``: a loose
+   solve of the fixed scalar dual Laplacian for the pairs' disagreement rotation vectors),
+   which takes out the smooth part of the inconsistency that the PCG converges on slowest.
    Preconditioner: a Jacobi step, the weighted dual-graph multigrid in the gauge's frames,
    a Jacobi step.
 2. Positions. Each triangle's edge vectors in its own frame are rebuilt from its three side
@@ -51,8 +54,10 @@ from .topology import connected_components, triangle_adjacency
 
 #: Relative residual at which the frame solve stops (per right-hand side). Chosen on the
 #: real character poses (tests/bench/bench_real_characters.py): the default in-between is
-#: the converged one to within a few per cent in edge RMS and worst edge.
-DEFAULT_TOL = 1e-5
+#: the converged one to within a few per cent in edge RMS and worst edge, and folds the same
+#: slivers (at 1e-5, after the Lie step's warm start, the face at t = 0.5 kept one fold more
+#: than the converged solve; at 3e-6 the repair took another region of the elephant).
+DEFAULT_TOL = 5e-6
 #: The position solve stops at this multiple of the frame solve's tolerance (its residual
 #: is relative to the right-hand side, a stricter scale).
 POSITION_TOL_FACTOR = 10.0
@@ -71,6 +76,15 @@ EDGE_WEIGHT_FLOOR = 0.05
 #: Damping of the Jacobi steps in the frame preconditioner (the weighted connection
 #: Laplacian's D^-1 A has eigenvalues in [0, 2]).
 FRAME_JACOBI = 0.7
+#: The linearized rotation-averaging step that improves the frame solve's warm start
+#: (``MeshClosure._lie_step``): clip of a pair's disagreement (radians), relative tolerance
+#: and iteration cap of its scalar solve.
+LIE_STEP_CLIP = 1.5
+LIE_STEP_TOL = 1e-2
+LIE_STEP_MAXITER = 20
+#: Per-pair 3 x 3 products are formed in blocks of this many pairs (their temporaries would
+#: otherwise set the memory peak of a solve).
+PAIR_CHUNK = 1 << 15
 #: Repair: at most this many extra solves per in-between ...
 REPAIR_PASSES = 2
 #: ... for edges off by more than this relative deviation (and more than the straight line's)
@@ -299,6 +313,23 @@ def _pair_rotations(rot, pairs):
     return np.matmul(np.swapaxes(rot[pairs[:, 0]], 1, 2), rot[pairs[:, 1]])
 
 
+def _rotation_log(m):
+    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3)."""
+    q = fr.quat_from_matrix(m)
+    q = np.where(q[:, :1] < 0, -q, q)
+    vec_norm = fr.row_norm(q[:, 1:])
+    angle = 2.0 * np.arctan2(vec_norm, q[:, 0])
+    return q[:, 1:] * (angle / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
+
+
+def _rotation_exp(u):
+    """Rotations (T, 3, 3) of rotation vectors u (T, 3)."""
+    angle = fr.row_norm(u)
+    s = np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0)
+    return _unit_quat_to_matrix(np.concatenate([np.cos(0.5 * angle)[:, None],
+                                                u * s[:, None]], axis=1))
+
+
 def _dilate(mask, tris, rings):
     """Vertex mask grown by ``rings`` rings of neighbours over the triangles."""
     for _ in range(rings):  # loop over rings
@@ -356,6 +387,7 @@ class MeshClosure:
         self.repair_passes = int(repair_passes)
         self.last_report = {}
         self._prepare_frames()
+        self.frames1 = None  # key 1's frames serve the preparation only (memory)
         self._prepare_positions()
         self.meter = QualityMeter(v0, v1, tris)
 
@@ -424,8 +456,9 @@ class MeshClosure:
         dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
                                          np.r_[-weights, weights], (n_tri, n_tri))
         # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
+        self._dual_fixed = dual.with_fixed(self.anchor_tris)
         self.frame_precond_scalar = sparse.AggregationAMG(
-            dual.with_fixed(self.anchor_tris), dtype=np.float64) if n_tri else None
+            self._dual_fixed, dtype=np.float64) if n_tri else None
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
@@ -713,12 +746,22 @@ class MeshClosure:
             identity = np.broadcast_to(np.eye(3), anchor_final.shape)
             candidates.append(self.propagated_frames(identity, rel))
         best, best_res, best_norm = None, None, np.inf
-        for cand in candidates:
+
+        def consider(cand):
+            nonlocal best, best_res, best_norm
             g = np.ascontiguousarray(np.swapaxes(cand, 1, 2))  # G = F^T
             res = -full.matvec(g[..., :2]) * free
             norm = float(np.sqrt(np.sum(res * res)))
             if norm < best_norm:
                 best, best_res, best_norm = g, res, norm
+            return norm
+
+        norms = [consider(cand) for cand in candidates]
+        start = candidates[int(np.argmin(norms))]
+        del candidates, gauge, to_anchor  # not needed during the PCG (memory peak)
+        if self.pairs.size:
+            consider(self._lie_step(start, rel))
+        del start
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
         delta, info = sparse.pcg(fixed_matvec, best_res,
                                  precond=self._frame_precond(best, fixed_matvec, free, full.diag),
@@ -728,6 +771,35 @@ class MeshClosure:
         self._record("frames", info, best_norm, scale)
         frames = rotations_from_two_rows(np.swapaxes(solution, 1, 2))
         return np.matmul(anchor_final[self.tri_comp], frames)
+
+    def _lie_step(self, frames, rel):
+        """One linearized step of rotation averaging from ``frames`` (T, 3, 3, anchors at the
+        identity): each pair's disagreement C_kl = F_k R_kl F_l^T as a rotation vector c_kl,
+        then world-frame turns u minimizing sum w_kl |u_l - u_k - c_kl|^2 (anchors fixed),
+        F <- exp(u) F. That is the scalar weighted dual Laplacian, fixed per MeshClosure with
+        its multigrid, for three right-hand sides, solved loosely: a warm start only (the
+        frame solve takes it when its residual is lower). It removes the smooth part of the
+        warm start's inconsistency, which the gauge multigrid of the frame solve converges on
+        slowest. Disagreements are clipped to ``LIE_STEP_CLIP`` radians so that a fold's
+        pair (up to 180 degrees) does not turn its neighbourhood."""
+        k, l = self.pairs[:, 0], self.pairs[:, 1]
+        c = np.empty((k.size, 3))
+        for lo in range(0, k.size, PAIR_CHUNK):  # loop over blocks: bounded temporaries
+            hi = lo + PAIR_CHUNK
+            c[lo:hi] = _rotation_log(np.matmul(frames[k[lo:hi]] @ rel[lo:hi],
+                                               np.swapaxes(frames[l[lo:hi]], 1, 2)))
+        angle = fr.row_norm(c)
+        c *= (self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle,
+                                                                         1.0)))[:, None]
+        n_tri = self.n_triangles
+        rhs = np.stack([np.bincount(l, c[:, j], n_tri) - np.bincount(k, c[:, j], n_tri)
+                        for j in range(3)], axis=1)
+        rhs[self._fixed_tri] = 0.0
+        u, info = sparse.pcg(self._dual_fixed.matvec, rhs, precond=self.frame_precond_scalar,
+                             tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER)
+        previous = self.last_report.get("lie_step_iterations", 0)
+        self.last_report["lie_step_iterations"] = previous + info.iterations
+        return _rotation_exp(u) @ frames
 
     def _record(self, solve, info, start_norm, scale):
         """Iterations and residuals (both relative to the same scale) of one PCG solve into
@@ -842,6 +914,38 @@ class MeshClosure:
         triangles at their polar frames, the fixed vertices on ``straight_line(f)``).
         """
         f = float(f)
+        if self.n_triangles == 0:
+            return self.solve_code(f, None, None, initial, fit_initial=fit_initial)
+        if target is not None:
+            code = (self.local_edges(f, np.asarray(target[0], dtype=np.float64)),
+                    np.asarray(target[1], dtype=np.float64))
+        else:
+            code = self.target_code(f)
+        return self.solve_code(f, *code, initial, fit_initial=fit_initial)
+
+    def target_code(self, f):
+        """The intrinsic code the closure aims at for blend value f: in-frame edge vectors
+        (T, 2, 3) from the blended side lengths (``local_edges``) and signed dihedral angles
+        (P,) of the adjacent pairs (``blended_dihedrals``). ``solve(f)`` is
+        ``solve_code(f, *target_code(f))``."""
+        f = float(f)
+        return self.local_edges(f), self.blended_dihedrals(f, self.straight_line(f))
+
+    def solve_code(self, f, local, dihedral, initial=None, *, fit_initial=True):
+        """Closed shape (n, 3) for a given target code: in-frame edges ``local`` (T, 2, 3),
+        p1 - p0 and p2 - p0 of each triangle in its own frame (x along p1 - p0, z its normal:
+        ``local_edges_from_lengths`` of side lengths (T, 3) gives them), and signed dihedral
+        angles ``dihedral`` (P,) of the adjacent pairs ``pairs`` (about the shared edge
+        ``_hinge``, from the first triangle's normal to the second's, as ``dihedrals``).
+
+        ``f`` is the blend value between this closure's two keys that the code is nearest
+        to: it gives the warm starts (each triangle's polar rotation, the straight line), the
+        straight line the repair compares with and falls back to, the relative rotations of
+        pairs with a degenerate triangle (the keys' slerped) and the placement of separate
+        components. ``initial`` and ``fit_initial`` as in ``solve``. Raises MorphError for a
+        bad ``initial`` or code shapes other than (T, 2, 3) and (P,).
+        """
+        f = float(f)
         if initial is not None:
             initial = np.asarray(initial, dtype=np.float64)
             if initial.shape != self.v0.shape or not np.all(np.isfinite(initial)):
@@ -850,13 +954,13 @@ class MeshClosure:
         self.last_report = {"f": f, "repaired_triangles": 0}
         if self.n_triangles == 0:
             return (1.0 - f) * self.v0 + f * self.v1 if initial is None else initial.copy()
+        local = np.asarray(local, dtype=np.float64)
+        dihedral = np.asarray(dihedral, dtype=np.float64)
+        if local.shape != (self.n_triangles, 2, 3) or dihedral.shape != (self.pairs.shape[0],):
+            raise MorphError(f"MeshClosure.solve_code: the code must be local "
+                             f"{(self.n_triangles, 2, 3)} and dihedral {(self.pairs.shape[0],)}, "
+                             f"got {local.shape} and {dihedral.shape}")
         line = self.straight_line(f)
-        if target is None:
-            local = self.local_edges(f)
-            dihedral = self.blended_dihedrals(f, line)
-        else:
-            local = self.local_edges(f, target[0])
-            dihedral = np.asarray(target[1], dtype=np.float64)
         rel = self.relative_rotations(f, local, dihedral)
         frames = self.solve_frames(f, rel)
         x = self.solve_positions(f, frames, local, initial)

@@ -26,7 +26,9 @@ def _coo_sum_duplicates(rows, cols, vals, n_cols):
     cols = np.asarray(cols, dtype=np.int64).ravel()
     vals = np.asarray(vals, dtype=np.float64)
     key = rows * n_cols + cols
-    order = np.argsort(key)  # deterministic; duplicates' order only changes rounding
+    # stable (timsort): the keys come in runs (rows of a product, blocks of triplets), which
+    # it merges instead of sorting afresh; duplicates keep their order, so rounding is fixed
+    order = np.argsort(key, kind="stable")
     key = key[order]
     vals = vals[order]
     if key.size == 0:
@@ -57,9 +59,13 @@ class CSRMatrix:
         self.shape = (int(shape[0]), int(shape[1]))
         if self.indptr.shape != (self.shape[0] + 1,) or self.indices.shape != self.data.shape:
             raise ValueError("CSRMatrix: inconsistent indptr / indices / data sizes")
-        counts = np.diff(self.indptr)
-        self._row_of = np.repeat(np.arange(self.shape[0]), counts)
-        self._nonempty = np.flatnonzero(counts > 0)
+        self._nonempty = np.flatnonzero(np.diff(self.indptr) > 0)
+
+    @property
+    def _row_of(self):
+        """Row index of every stored entry (nnz,). Computed on demand, not kept: the
+        products need only indptr, and 8 bytes per entry of every multigrid level add up."""
+        return np.repeat(np.arange(self.shape[0]), np.diff(self.indptr))
 
     @classmethod
     def from_coo(cls, rows, cols, vals, shape):
@@ -74,10 +80,14 @@ class CSRMatrix:
         if rows.size and (rows.min() < 0 or rows.max() >= n_rows
                           or cols.min() < 0 or cols.max() >= n_cols):
             raise ValueError(f"CSRMatrix.from_coo: index outside the shape {shape}")
-        r, c, v = _coo_sum_duplicates(rows, cols, vals, n_cols)
-        indptr = np.zeros(n_rows + 1, dtype=np.int64)
-        np.cumsum(np.bincount(r, minlength=n_rows), out=indptr[1:])
-        return cls(indptr, c, v, (n_rows, n_cols))
+        return cls._from_sorted(*_coo_sum_duplicates(rows, cols, vals, n_cols), (n_rows, n_cols))
+
+    @classmethod
+    def _from_sorted(cls, rows, cols, vals, shape):
+        """Build from triplets already sorted by (row, col) without duplicates."""
+        indptr = np.zeros(int(shape[0]) + 1, dtype=np.int64)
+        np.cumsum(np.bincount(rows, minlength=int(shape[0])), out=indptr[1:])
+        return cls(indptr, cols, vals, shape)
 
     @property
     def nnz(self):
@@ -100,13 +110,18 @@ class CSRMatrix:
                 n_slots = int(counts.max())
                 cols = np.zeros((n_slots, self.shape[0]), dtype=np.int64)
                 vals = np.zeros((n_slots, self.shape[0]), dtype=self.data.dtype)
-                cols[slot, self._row_of] = self.indices
-                vals[slot, self._row_of] = self.data
+                row_of = self._row_of
+                cols[slot, row_of] = self.indices
+                vals[slot, row_of] = self.data
                 self._ell_cache = (cols, vals)
         return self._ell_cache
 
     def astype(self, dtype):
-        """A copy with data of another float type (float32 for cheap preconditioners)."""
+        """A copy with data of another float type (float32 for cheap preconditioners); the
+        matrix itself when it already has that type (a multigrid's finest level then shares
+        the caller's matrix and its caches)."""
+        if np.dtype(dtype) == self.data.dtype:
+            return self
         out = CSRMatrix(self.indptr, self.indices, self.data, self.shape)
         out.data = self.data.astype(dtype)
         return out
@@ -114,6 +129,9 @@ class CSRMatrix:
     def matvec(self, x):
         """Return ``A @ x`` for x of shape (n_cols,) or (n_cols, m) (m right-hand sides)."""
         x = np.asarray(x, dtype=self.data.dtype)
+        if x.ndim == 2:
+            out = self.matvec_columns(np.ascontiguousarray(x.T))
+            return np.ascontiguousarray(out.T)
         tail = (1,) * (x.ndim - 1)
         ell = self._ell()
         if ell is not None:
@@ -131,11 +149,35 @@ class CSRMatrix:
 
     __matmul__ = matvec
 
+    def matvec_columns(self, xt):
+        """Return ``(A @ xt.T).T`` for xt of shape (m, n_cols): the right-hand sides as
+        contiguous rows. Each is gathered and summed on its own (1-D gathers and bincount are
+        two to three times faster than the same work on (n, m) rows); a multigrid cycle keeps
+        its vectors in this layout throughout."""
+        xt = np.asarray(xt, dtype=self.data.dtype)
+        out = np.empty((xt.shape[0], self.shape[0]), dtype=xt.dtype)
+        ell = self._ell()
+        for j in range(xt.shape[0]):  # loop over right-hand sides
+            xj = xt[j]
+            if ell is not None:
+                cols, vals = ell
+                o = vals[0] * xj[cols[0]]
+                for s in range(1, cols.shape[0]):
+                    o += vals[s] * xj[cols[s]]
+                out[j] = o
+            else:
+                prod = self.data * xj[self.indices]
+                out[j] = 0.0
+                if self._nonempty.size:
+                    out[j, self._nonempty] = np.add.reduceat(prod, self.indptr[self._nonempty])
+        return out
+
     def diagonal(self):
         """The main diagonal, shape (min(shape),)."""
         diag = np.zeros(min(self.shape))
-        on_diag = self.indices == self._row_of
-        diag[self._row_of[on_diag]] = self.data[on_diag]
+        row_of = self._row_of
+        on_diag = self.indices == row_of
+        diag[row_of[on_diag]] = self.data[on_diag]
         return diag
 
     def to_coo(self):
@@ -156,9 +198,10 @@ class CSRMatrix:
         """
         fixed_mask = np.zeros(self.shape[0], dtype=bool)
         fixed_mask[np.asarray(fixed, dtype=np.int64)] = True
-        keep = ~(fixed_mask[self._row_of] | fixed_mask[self.indices])
+        row_of = self._row_of
+        keep = ~(fixed_mask[row_of] | fixed_mask[self.indices])
         fixed_idx = np.flatnonzero(fixed_mask)
-        rows = np.r_[self._row_of[keep], fixed_idx]
+        rows = np.r_[row_of[keep], fixed_idx]
         cols = np.r_[self.indices[keep], fixed_idx]
         vals = np.r_[self.data[keep], np.ones(fixed_idx.size)]
         return CSRMatrix.from_coo(rows, cols, vals, self.shape)
@@ -336,7 +379,8 @@ def spmatmul(a, b):
         raise ValueError(f"spmatmul: shapes {a.shape} and {b.shape} do not chain")
     b_counts = np.diff(b.indptr)
     # expanded entries per row of a, and row blocks of about SPMATMUL_CHUNK of them
-    per_row = np.bincount(a._row_of, weights=b_counts[a.indices],
+    a_row_of = a._row_of
+    per_row = np.bincount(a_row_of, weights=b_counts[a.indices],
                           minlength=a.shape[0]).astype(np.int64)
     bounds = np.searchsorted(np.cumsum(per_row), np.arange(1, 1 + int(per_row.sum())
                                                           // SPMATMUL_CHUNK) * SPMATMUL_CHUNK)
@@ -345,7 +389,7 @@ def spmatmul(a, b):
     for lo, hi in zip(starts[:-1], starts[1:]):  # loop over row blocks (one for small products)
         e0, e1 = a.indptr[lo], a.indptr[hi]
         a_cols, a_vals = a.indices[e0:e1], a.data[e0:e1]
-        a_rows = a._row_of[e0:e1]
+        a_rows = a_row_of[e0:e1]
         reps = b_counts[a_cols]  # each a entry (i, k) meets every entry of b's row k
         total = int(reps.sum())
         out_rows = np.repeat(a_rows, reps)
@@ -357,7 +401,8 @@ def spmatmul(a, b):
     rows = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
     cols = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0, np.int64)
     vals = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
-    return CSRMatrix.from_coo(rows, cols, vals, (a.shape[0], b.shape[1]))
+    # the blocks are consecutive row ranges, each sorted and summed: so is their concatenation
+    return CSRMatrix._from_sorted(rows, cols, vals, (a.shape[0], b.shape[1]))
 
 
 # --------------------------------------------------------------------------------------------
@@ -508,26 +553,32 @@ class AggregationAMG:
         return len(self.levels) + 1
 
     def _cycle(self, level, b):
+        # b: (m, n) right-hand sides as rows (see CSRMatrix.matvec_columns)
         if level == len(self.levels):
             if self.coarse_inverse is not None:
-                return self.coarse_inverse @ b
-            dinv = self.coarse_dinv.reshape((-1,) + (1,) * (b.ndim - 1))
+                return b @ self.coarse_inverse.T
+            dinv = self.coarse_dinv
             x = dinv * b
             for _ in range(COARSE_JACOBI_STEPS):  # symmetric: same steps every application
-                x += 0.8 * dinv * (b - self.coarse_matrix.matvec(x))
+                x += 0.8 * dinv * (b - self.coarse_matrix.matvec_columns(x))
             return x
         a, dinv, omega, p, r = self.levels[level]
-        dscale = dinv.reshape((-1,) + (1,) * (b.ndim - 1)) * omega
+        dscale = dinv * omega
         x = dscale * b
         for _ in range(self.smooth_steps - 1):
-            x += dscale * (b - a.matvec(x))
-        coarse_rhs = r.matvec(b - a.matvec(x))
-        x += p.matvec(self._cycle(level + 1, coarse_rhs))
+            x += dscale * (b - a.matvec_columns(x))
+        coarse_rhs = r.matvec_columns(b - a.matvec_columns(x))
+        x += p.matvec_columns(self._cycle(level + 1, coarse_rhs))
         for _ in range(self.smooth_steps):
-            x += dscale * (b - a.matvec(x))
+            x += dscale * (b - a.matvec_columns(x))
         return x
 
     def __call__(self, r):
         # the cycle runs in self.dtype (float32 by default: half the memory traffic; PCG's
         # own recurrences stay float64, so only the preconditioner is approximate)
-        return self._cycle(0, np.asarray(r, dtype=self.dtype)).astype(np.float64)
+        r = np.asarray(r)
+        if r.ndim == 1:
+            return self._cycle(0, r[None].astype(self.dtype))[0].astype(np.float64)
+        flat = r.reshape(r.shape[0], -1)
+        xt = self._cycle(0, np.ascontiguousarray(flat.T, dtype=self.dtype))
+        return np.ascontiguousarray(xt.T, dtype=np.float64).reshape(r.shape)
