@@ -41,22 +41,12 @@ from . import frames as fr
 from .blend_functions import blend_function
 from .errors import MorphError
 from .polygon import blend_polyline
+from .tolerances import tol
 
 HANDLE_LEFT, CO, HANDLE_RIGHT = 0, 1, 2
 
 #: Joint classes in reports: an end point of an open spline is not a joint.
 END, FREE, G1, G2 = -1, 0, 1, 2
-
-#: Default acceptance of a key joint as G1 (tangent angle, radians) and G2 (relative
-#: difference of the curvature vectors). Loose enough for Blender's float32 data; the
-#: balanced in-betweens are exact whatever the tolerance (see the module docstring).
-ANGLE_TOL = 1e-5
-CURVATURE_TOL = 1e-4
-#: Handles shorter than this fraction of the spline size count as zero (no tangent).
-LENGTH_REL = 1e-9
-#: Below this |sin| the two inner-handle lines of a G2 joint are parallel (zero curvature):
-#: T is at infinity and the joint falls back to G1.
-PARALLEL_SIN = 1e-6
 
 _TINY = 1e-300
 
@@ -201,7 +191,7 @@ class _KeyJoints:
     ``left``, ``right`` (k,): the handle lengths |co - handle_left|, |handle_right - co|.
     """
 
-    def __init__(self, s, cyclic, angle_tol=ANGLE_TOL, curvature_tol=CURVATURE_TOL, g2=True):
+    def __init__(self, s, cyclic, angle_tol=tol.g1_angle, curvature_tol=tol.g2_curvature, g2=True):
         rows = _to_rows(s)
         self.rows, self.cyclic = rows, cyclic
         hl, co, hr = rows
@@ -211,15 +201,15 @@ class _KeyJoints:
         self.close = np.empty(k, dtype=bool)
         self.classes = np.empty(k, dtype=np.int64)
         self.t_point = np.empty((3, k)) if g2 else None
-        tol = (angle_tol, curvature_tol, LENGTH_REL * _rows_size(rows))
+        limits = (angle_tol, curvature_tol, tol.handle_length * _rows_size(rows))
         for i in range(0, k, BLOCK):  # blocks, not points: every quantity is per point
-            self._measure(slice(i, i + BLOCK), tol, g2)
+            self._measure(slice(i, i + BLOCK), limits, g2)
         self.classes[~joint_mask(k, cyclic)] = END
         self.snap_rows = self.snap_delta = None
 
-    def _measure(self, cols, tol, g2):
+    def _measure(self, cols, limits, g2):
         """Lengths, the snap mask, classes and T of the points ``cols`` (a slice)."""
-        angle_tol, curvature_tol, length_min = tol
+        angle_tol, curvature_tol, length_min = limits
         hl, co, hr = self.rows[:, :, cols]
         a, c = co - hl, hr - co
         left, right = _vnorm(a), _vnorm(c)
@@ -240,7 +230,7 @@ class _KeyJoints:
         d1, d2 = hl - pm2, hr - p2
         x, y, self.t_point[:, cols], sin = _line_meet_rows(hl, d1, hr, d2)
         inner = (_vnorm(d1) > length_min) & (_vnorm(d2) > length_min)
-        is_g2 = close & inner & (curv < curvature_tol) & (sin > PARALLEL_SIN) & (x > 0) & (y > 0)
+        is_g2 = close & inner & (curv < curvature_tol) & (sin > tol.parallel_sin) & (x > 0) & (y > 0)
         self.classes[cols] = np.where(is_g2, G2, np.where(close, G1, FREE))
 
     def snapped(self, s):
@@ -304,8 +294,8 @@ def _classify(s0, s1, cyclic, continuity, angle_tol, curvature_tol):
     return _combine_classes(c0, c1, continuity), (t0, t1)
 
 
-def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=ANGLE_TOL,
-                    curvature_tol=CURVATURE_TOL):
+def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=tol.g1_angle,
+                    curvature_tol=tol.g2_curvature):
     """Joint classes for balancing two keys: (k,) ints END, FREE, G1 or G2.
 
     A joint gets G2 when it is G2 in both keys (and ``continuity == "G2"``), G1 when it is
@@ -317,7 +307,7 @@ def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=ANGLE_TO
 
 
 def bezier_continuity_report(s0, s1=None, *, cyclic=False, continuity="G2",
-                             angle_tol=ANGLE_TOL, curvature_tol=CURVATURE_TOL):
+                             angle_tol=tol.g1_angle, curvature_tol=tol.g2_curvature):
     """Per-joint continuity report.
 
     With two keys ``s0, s1`` ((k, 3, 3) each): what balancing with ``continuity`` does at
@@ -400,7 +390,7 @@ def blend_points(p0, p1, t, *, closed=False, method="msi", closure=True, blend="
     return out.reshape(len(t), *p0.shape), f
 
 
-def snap_collinear(s, angle_tol=ANGLE_TOL):
+def snap_collinear(s, angle_tol=tol.g1_angle):
     """``s`` with co moved onto its handle line wherever the angle there is below angle_tol.
 
     MSI measures each edge in the frame of the two edges before it; at a G1 point
@@ -414,7 +404,7 @@ def snap_collinear(s, angle_tol=ANGLE_TOL):
 
 
 def plain_blend(s0, s1, t, *, cyclic=False, method="msi", closure=True, blend="linear",
-                angle_tol=ANGLE_TOL, snapped=None):
+                angle_tol=tol.g1_angle, snapped=None):
     """The unbalanced blend of the control polygons: ((n, k, 3, 3), f (n,)) for times t (n,).
 
     For MSI the keys are first made exactly collinear at their (nearly) G1 points
@@ -578,8 +568,8 @@ class _Balancer:
 
 
 def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=None,
-                        closure=True, blend="linear", angle_tol=ANGLE_TOL,
-                        curvature_tol=CURVATURE_TOL):
+                        closure=True, blend="linear", angle_tol=tol.g1_angle,
+                        curvature_tol=tol.g2_curvature):
     """Blend two Bezier splines with optional G1/G2 balancing (section 19.7).
 
     Parameters

@@ -24,6 +24,7 @@ import numbers
 import numpy as np
 
 from .errors import MorphError
+from .tolerances import tol
 
 #: Named curves that are cubic-Bezier timing curves (CSS Easing Functions Level 1).
 CSS_CURVES = {
@@ -38,9 +39,6 @@ NAMES = ("linear", "smoothstep") + tuple(CSS_CURVES)
 #: extrapolates the keys into overflow (1e308 ended in an internal IndexError).
 MAX_OVERSHOOT = 100.0
 
-# t may exceed [0, 1] by this much (rounding of frame/fps); it is clipped.
-_T_SLACK = 1e-9
-
 
 def _check_t(t):
     """t as a float64 array in [0, 1]; raises MorphError naming t for anything but real
@@ -51,7 +49,7 @@ def _check_t(t):
     arr = raw.astype(np.float64)
     if not np.all(np.isfinite(arr)):
         raise MorphError("blend function: time t must be finite (got NaN or inf)")
-    if arr.size and (arr.min() < -_T_SLACK or arr.max() > 1.0 + _T_SLACK):
+    if arr.size and (arr.min() < -tol.t_slack or arr.max() > 1.0 + tol.t_slack):
         raise MorphError(
             f"blend function: time t must lie in [0, 1], got values in "
             f"[{arr.min():.6g}, {arr.max():.6g}]"

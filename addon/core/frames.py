@@ -16,8 +16,8 @@ leading batch dimensions broadcast where noted.
 
 import numpy as np
 
-from . import tolerances
 from .errors import MorphError
+from .tolerances import tol
 
 
 def cross3(a, b):
@@ -129,7 +129,7 @@ def frame_from_points(a, b, c, sin_tol=None):
         The three points of each frame; the origin is c (not returned).
     sin_tol : float, optional
         Below this |sin| of the angle between B - A and C - B the frame is undefined
-        (default ``tolerances.COLLINEAR_SIN``).
+        (default ``tol.collinear_sin``).
 
     Returns
     -------
@@ -142,7 +142,7 @@ def frame_from_points(a, b, c, sin_tol=None):
         False where A, B, C are collinear or an edge has zero length.
     """
     if sin_tol is None:
-        sin_tol = tolerances.COLLINEAR_SIN
+        sin_tol = tol.collinear_sin
     a, b, c = (np.asarray(p, dtype=np.float64) for p in (a, b, c))
     e_prev = b - a
     e_next = c - b
@@ -405,9 +405,6 @@ def rigid_fit(src, dst, weights=None):
 
 # --------------------------------------------------------------------------- planes
 
-#: Both keys within this distance (relative to their size) of one plane count as coplanar.
-PLANAR_REL = 1e-9
-
 
 #: Rows per block of the scatter matrix in ``common_plane`` (small temporaries stay cached).
 SCATTER_BLOCK = 8192
@@ -456,13 +453,13 @@ def plane_of(origin, scatter, points):
     them (called only for nearly planar keys)."""
     # cheap early out for clearly non-planar keys: the eigenvalues of the 3 x 3 scatter
     # matrix are the squared singular values up to ~1e-16 of the largest, so a ratio above
-    # 1e-8 means sv[2] / sv[0] > ~1e-4, far above PLANAR_REL (same decision, no SVD)
+    # 1e-8 means sv[2] / sv[0] > ~1e-4, far above tol.planar (same decision, no SVD)
     ev = np.linalg.eigvalsh(scatter)
     if ev[0] > 1e-8 * max(float(ev[2]), 1e-300):
         return None
     centred = points() - origin
     _, sv, vt = np.linalg.svd(centred, full_matrices=False)
     size = max(float(sv[0]), 1e-300)  # singular values: rms spread along each axis
-    if sv[2] > PLANAR_REL * size or sv[1] <= PLANAR_REL * size:
+    if sv[2] > tol.planar * size or sv[1] <= tol.planar * size:
         return None  # not planar, or collinear (no unique plane)
     return origin, vt[:2]

@@ -28,11 +28,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import frames, tolerances
+from . import frames
 from .arguments import cyclic_pair
 from .errors import MorphError
-from .marching import (EDGE_FLOOR_REL, fallback_frames, lerp_spherical, share_polar_angles,
-                       triangle_quality)
+from .marching import (
+    fallback_frames,
+    lerp_spherical,
+    share_polar_angles,
+    triangle_quality,
+)
+from .tolerances import tol
 
 __all__ = [
     "TriplePlan",
@@ -173,7 +178,7 @@ def _root_frame_checked(p, plan, floor, gamma):
     rot = _root_frame(r0, r1, r2)
     e1, e2 = r1 - r0, r2 - r0
     l1, l2 = np.linalg.norm(e1), np.linalg.norm(e2)
-    sin_tol = tolerances.COLLINEAR_SIN
+    sin_tol = tol.collinear_sin
     if l1 > floor and l2 > floor and np.linalg.norm(np.cross(e1, e2)) > sin_tol * l1 * l2:
         return rot, gamma
     cand = np.concatenate([[plan.root[1], plan.root[2]], plan.order])
@@ -196,11 +201,11 @@ def _root_frame_checked(p, plan, floor, gamma):
 
 
 def _edge_floor(rho, root_shape):
-    """Frame edges this short count as zero (``marching.EDGE_FLOOR_REL`` of an intrinsic
+    """Frame edges this short count as zero (``tol.edge_floor`` of an intrinsic
     scale, the same when encoding and decoding): coincident nodes (poles) decode a few ulps
     apart, and a frame on that noise would differ from the encoder's."""
     scale = max(float(np.max(rho, initial=0.0)), float(root_shape[0]), float(root_shape[1]))
-    return EDGE_FLOOR_REL * scale
+    return tol.edge_floor * scale
 
 
 def _checked_frames(A, B, C, floor):
@@ -342,11 +347,9 @@ ANCHOR_FRAMELESS = 1e-9
 
 def duplicated_seams(g0, g1, tol_rel=None):
     """Directions (rows i, columns j) whose first and last lines coincide in both grids
-    (within ``tol_rel`` of each grid's size, default ``topology.WELD_REL``) and are not
+    (within ``tol_rel`` of each grid's size, default ``tol.weld``) and are not
     single points (two poles are not a seam). (bool, bool)."""
-    from .topology import WELD_REL
-
-    tol_rel = WELD_REL if tol_rel is None else tol_rel
+    tol_rel = tol.weld if tol_rel is None else tol_rel
     out = []
     for axis in (0, 1):
         closed = g0.shape[axis] >= 3  # a closed direction needs two distinct lines
@@ -362,10 +365,8 @@ def duplicated_seams(g0, g1, tol_rel=None):
 def has_pole_line(g0, g1, tol_rel=None):
     """True when a first or last grid line (along i or j) is one point in both grids (a
     pole, a cone's apex), within ``tol_rel`` of each grid's size (default
-    ``topology.WELD_REL``)."""
-    from .topology import WELD_REL
-
-    tol_rel = WELD_REL if tol_rel is None else tol_rel
+    ``tol.weld``)."""
+    tol_rel = tol.weld if tol_rel is None else tol_rel
     sizes = [max(float(np.linalg.norm(np.ptp(g.reshape(-1, 3), axis=0))), 1e-300)
              for g in (g0, g1)]
     for axis in (0, 1):

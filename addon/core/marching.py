@@ -51,8 +51,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import frames, parallel, tolerances
+from . import frames, parallel
 from .errors import MorphError
+from .tolerances import tol
 from .topology import connected_components
 
 __all__ = [
@@ -82,12 +83,6 @@ ROOT_MIN = 0.05
 #: A wing triangle of lower quality (in either key) loses its precedence: a degenerate wing
 #: gives no frame (its fallback is the frame of C's own parent, far from D).
 WING_MIN = 1e-3
-
-#: Frame edges shorter than this fraction of the shape's scale (the longest marching step
-#: or root side, an intrinsic length: the same in encoding and decoding) count as zero.
-#: Coincident vertices decode a few ulps apart, and a frame built on that rounding noise
-#: would differ between encoding and decoding.
-EDGE_FLOOR_REL = 1e-10
 
 #: Triangle qualities closer than this are equal for the plan (``_topological_ties``): far
 #: above the rounding of a quality (~1e-15) and far below any difference of shape that
@@ -721,9 +716,9 @@ def _position_maps(plan):
 
 
 def _length_floor(rho, root_shape):
-    """Length below which a frame edge counts as zero (see ``EDGE_FLOOR_REL``)."""
+    """Length below which a frame edge counts as zero (see ``tol.edge_floor``)."""
     scale = max(float(np.max(rho, initial=0.0)), float(np.max(root_shape[:, :2], initial=0.0)))
-    return EDGE_FLOOR_REL * scale
+    return tol.edge_floor * scale
 
 
 def _frames_checked(a, b, c, floor):
@@ -782,7 +777,7 @@ def _local_block(x, y, z, ia, ib, ic, iw):
     v2 = vx * vx + vy * vy + vz * vz
     z2 = zx * zx + zy * zy + zz * zz
     u2 = ux * ux + uy * uy + uz * uz
-    shaped = z2 > tolerances.COLLINEAR_SIN ** 2 * u2 * v2  # False if an edge has length 0
+    shaped = z2 > tol.collinear_sin ** 2 * u2 * v2  # False if an edge has length 0
     iv = 1.0 / np.sqrt(np.where(shaped, v2, 1.0))
     iz = 1.0 / np.sqrt(np.where(shaped, z2, 1.0))
     # Y = Z x X = (z x e2) / (|z| |e2|)

@@ -39,14 +39,17 @@ import numbers
 import numpy as np
 
 from . import anchor as anc
-from . import frames
-from . import marching
-from . import parallel
+from . import frames, marching, parallel
 from .blend_functions import blend_function
 from .errors import MorphError
 from .mesh_closure import MeshClosure, graph_distances
-from .topology import (WELD_REL, check_same_topology, coincident_vertices, face_centres,
-                       triangulate_with_centres)
+from .tolerances import tol
+from .topology import (
+    check_same_topology,
+    coincident_vertices,
+    face_centres,
+    triangulate_with_centres,
+)
 
 __all__ = ["MeshBlender", "blend_mesh", "METHODS"]
 
@@ -155,7 +158,7 @@ class MeshBlender:
         The second key's faces, when they come separately; they must equal ``faces``.
     weld : None, bool or float
         Blend vertices that coincide in both keys as one (see the module docstring): True
-        uses the relative tolerance ``topology.WELD_REL``, a float is that tolerance
+        uses the relative tolerance ``tol.weld``, a float is that tolerance
         (relative to each key's bounding-box diagonal), False blends every vertex apart;
         None (default): True with closure, False without.
     closure_tol : float, optional
@@ -242,13 +245,13 @@ class MeshBlender:
     def _weld(self, weld):
         """The solve's mesh: coincident vertices merged (``weld``), their offsets kept."""
         n = self.n_vertices
-        tol = WELD_REL if weld is True else (0.0 if weld is False else float(weld))
-        if weld is False or tol < 0 or not np.isfinite(tol):
+        weld_tol = tol.weld if weld is True else (0.0 if weld is False else float(weld))
+        if weld is False or weld_tol < 0 or not np.isfinite(weld_tol):
             if weld is not False:
                 raise MorphError(f"weld must be True, False or a tolerance >= 0, got {weld!r}")
             rep = np.arange(n)
         else:
-            rep = coincident_vertices((self.v0, self.v1), tol)
+            rep = coincident_vertices((self.v0, self.v1), weld_tol)
         if np.array_equal(rep, np.arange(n)):  # nothing coincides: the mesh as it is
             rep = None
         uniq, inv = (np.arange(n), np.arange(n)) if rep is None else \

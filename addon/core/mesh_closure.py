@@ -46,10 +46,10 @@ the whole comes back fitted rigidly to ``initial`` when given, and ``mesh.py`` p
 import numpy as np
 
 from . import frames as fr
-from . import marching
-from . import sparse
+from . import marching, sparse
 from .errors import MorphError
 from .quality import QualityMeter
+from .tolerances import tol
 from .topology import connected_components, triangle_adjacency
 
 #: Relative residual at which the frame solve stops (per right-hand side). Chosen on the
@@ -63,10 +63,6 @@ DEFAULT_TOL = 5e-6
 POSITION_TOL_FACTOR = 10.0
 #: Iteration caps of the frame and position solves.
 DEFAULT_MAXITER = 500
-#: Triangles of lower shape quality (``marching.triangle_quality``, about the smallest
-#: height over the longest side) in either key count as degenerate: their own frame is not
-#: trusted (coincident vertices, zero-area faces of poles and seams).
-DEGENERATE_QUALITY = 1e-6
 #: Pair weight of the frame solve: the pair's worse triangle quality over the median,
 #: clipped to [SLIVER_WEIGHT_MIN, 1].
 SLIVER_WEIGHT_MIN = 0.05
@@ -409,7 +405,7 @@ class MeshClosure:
         # keys' own in that frame, blended linearly (exact at the keys).
         quality = np.minimum(marching.triangle_quality(self.v0, tris),
                              marching.triangle_quality(self.v1, tris))
-        bad = ~(valid0 & valid1) | (quality < DEGENERATE_QUALITY)
+        bad = ~(valid0 & valid1) | (quality < tol.degenerate_quality)
         self._degenerate = np.flatnonzero(bad)
         self.frame_host = _host_triangles(bad, pairs)
         if self._degenerate.size:

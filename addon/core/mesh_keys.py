@@ -38,7 +38,8 @@ from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
 from .mesh_closure import MeshClosure, side_lengths
 from .quality import QualityMeter
-from .topology import WELD_REL, coincident_vertices, face_centres, triangulate_with_centres
+from .tolerances import tol
+from .topology import coincident_vertices, face_centres, triangulate_with_centres
 
 __all__ = ["MeshKeysBlender", "blend_mesh_keys"]
 
@@ -136,13 +137,13 @@ class MeshKeysBlender:
         """The solve's mesh: vertices coinciding in every key merged, their offsets kept
         (``mesh.MeshBlender._weld`` over all keys)."""
         n = self.keys[0].shape[0]
-        tol = WELD_REL if weld is True else (0.0 if weld is False else float(weld))
+        weld_tol = tol.weld if weld is True else (0.0 if weld is False else float(weld))
         if weld is False:
             rep = np.arange(n)
         else:
-            if tol < 0 or not np.isfinite(tol):
+            if weld_tol < 0 or not np.isfinite(weld_tol):
                 raise MorphError(f"weld must be True, False or a tolerance >= 0, got {weld!r}")
-            rep = coincident_vertices(self.keys, tol)
+            rep = coincident_vertices(self.keys, weld_tol)
         if np.array_equal(rep, np.arange(n)):
             rep = None
         uniq, inv = (np.arange(n), np.arange(n)) if rep is None else \

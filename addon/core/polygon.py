@@ -41,7 +41,7 @@ turn take the general path. Decoding composes the step rotations as complex pair
 (w + x i) + (y + z i) j (``_prefix_rotations``) and reads each edge off its frame's first
 column. Long arrays are processed in blocks that stay in cache.
 
-Repeated vertices (edges shorter than ``tolerances.COINCIDENT_REL`` times the size): the
+Repeated vertices (edges shorter than ``tol.coincident`` times the size): the
 epsilon rule of 19.3.1 spreads a run P_i = .. = P_{i+k} along the chord from the previous
 to the next edge. We use it for the *directions* of the repeated edges only and keep their
 true (zero) lengths, so the keys are still reproduced exactly and the angles stay defined.
@@ -61,14 +61,14 @@ import numpy as np
 
 from . import anchor as anc
 from . import frames as fr
-from . import tolerances
 from .blend_functions import blend_function, check_times
 from .errors import MorphError
+from .tolerances import tol
 
 #: |sin| of the turn below which a frame counts as degenerate (see the module docstring).
 #: Encode measures a step's small turn as F^T (d_k - X_k), against the exact previous edge,
 #: so even turns just above this stay exact in the round trip.
-FRAME_SIN = tolerances.COLLINEAR_SIN
+FRAME_SIN = tol.collinear_sin
 
 #: The bounded closure keeps each edge length within [CLOSURE_SHRINK min(l0, l1),
 #: CLOSURE_GROW max(l0, l1)] of the keys' lengths of that edge.
@@ -201,13 +201,13 @@ def _check_counts(n, closed, name):
 def chain_edges(chain, closed, size, name="polyline"):
     """Edge lengths (m,) and unit directions (m, d) of a chain, repeated vertices resolved.
 
-    A repeated edge (shorter than COINCIDENT_REL * size) takes the direction of the chord
+    A repeated edge (shorter than tol.coincident * size) takes the direction of the chord
     P'_i -> P'_{i+k} of the 19.3.1 spreading rule, i.e. of (previous edge + next edge); its
     length stays as it is. Raises MorphError if every edge is repeated (a zero-length key).
     """
     edges = np.diff(chain, axis=0)
     rho = fr.row_norm(edges)
-    real = rho > tolerances.COINCIDENT_REL * size
+    real = rho > tol.coincident * size
     if not real.any():
         raise MorphError(f"{name}: zero-length key (all points coincide)")
     m = len(edges)
@@ -554,7 +554,7 @@ def _edge_rows(chain, size):
         np.sqrt(ex * ex + ey * ey + ez * ez, out=r)
         with np.errstate(divide="ignore", invalid="ignore"):
             np.divide(ed, r, out=rows[:, i:e])
-    if not (rho > tolerances.COINCIDENT_REL * size).all():
+    if not (rho > tol.coincident * size).all():
         return None
     return rho, rows
 
@@ -889,7 +889,7 @@ def closure_correction(lengths, directions):
 
     Minimises sum s_i^2 / l_i^2 subject to sum (l_i + s_i) d_i = 0. Lagrange: s_i =
     -(l_i^2 / 2) lambda . d_i with M lambda = 2 sum l_i d_i, M = sum l_i^2 d_i d_i^T (errata
-    1, 2). M is solved by a pseudo-inverse (eigenvalues below CLOSURE_RCOND times the largest
+    1, 2). M is solved by a pseudo-inverse (eigenvalues below tol.closure_rcond times the largest
     are dropped), so planar and near-planar polygons work in 3-D; 2-D is the same in 2 dims.
 
     Parameters
@@ -909,7 +909,7 @@ def closure_correction(lengths, directions):
     mat = np.einsum("tm,tmi,tmj->tij", l2, directions, directions)
     gap = np.einsum("tm,tmi->ti", lengths, directions)
     evals, evecs = np.linalg.eigh(mat)
-    cutoff = tolerances.CLOSURE_RCOND * np.max(evals, axis=-1, keepdims=True)
+    cutoff = tol.closure_rcond * np.max(evals, axis=-1, keepdims=True)
     inv = np.where(evals > cutoff, 1.0 / np.where(evals > cutoff, evals, 1.0), 0.0)
     lam = 2.0 * np.einsum("tij,tj,tkj,tk->ti", evecs, inv, evecs, gap)
     s = -0.5 * l2 * np.einsum("tmi,ti->tm", directions, lam)
@@ -949,7 +949,7 @@ def bounded_closure(lengths, directions, lower, upper, max_iter=None):
     remainder = np.empty(lengths.shape[:1] + directions.shape[2:])
     for t in range(lengths.shape[0]):  # times; each step below is O(m)
         d, l, w, lo, hi = directions[t], lengths[t], l2[t], lower[t], upper[t]
-        tol = 1e-14 * max(float(l.sum()), 1e-300)
+        gap_tol = 1e-14 * max(float(l.sum()), 1e-300)
         inv_w = np.where(w > 0.0, 1.0 / np.where(w > 0.0, w, 1.0), 0.0)
 
         def at(lam):
@@ -963,7 +963,7 @@ def bounded_closure(lengths, directions, lower, upper, max_iter=None):
         full = np.einsum("m,mi,mj->ij", w, d, d)
         evals, evecs = np.linalg.eigh(full)
         full_top = float(evals.max(initial=0.0))
-        span = evecs[:, evals > tolerances.CLOSURE_RCOND * full_top]
+        span = evecs[:, evals > tol.closure_rcond * full_top]
         full_rank = span.shape[1]
 
         def solve(penalty):
@@ -977,7 +977,7 @@ def bounded_closure(lengths, directions, lower, upper, max_iter=None):
             xt, free, g, dual = at(lam)
             for it in range(max_iter):
                 grad = g - penalty * lam
-                if np.linalg.norm(grad) <= tol:
+                if np.linalg.norm(grad) <= gap_tol:
                     break
                 # the Jacobian of g (free edges); where the free ones span fewer directions
                 # than all edges (none free, one in 2-D) the held ones join at a small
@@ -1007,7 +1007,7 @@ def bounded_closure(lengths, directions, lower, upper, max_iter=None):
                     alpha *= 0.5
                 moved = np.max(np.abs(x_new - xt))
                 lam, xt, free, g, dual = lam_new, x_new, free_new, g_new, dual_new
-                if moved <= tol and it > 0:
+                if moved <= gap_tol and it > 0:
                     break  # lengths settled
             return xt, g
 
@@ -1022,18 +1022,18 @@ def bounded_closure(lengths, directions, lower, upper, max_iter=None):
 
 
 def _rank(mat, top):
-    """Eigenvalues of the symmetric ``mat`` above CLOSURE_RCOND times ``top``."""
-    return int(np.count_nonzero(np.linalg.eigvalsh(mat) > tolerances.CLOSURE_RCOND * top))
+    """Eigenvalues of the symmetric ``mat`` above tol.closure_rcond times ``top``."""
+    return int(np.count_nonzero(np.linalg.eigvalsh(mat) > tol.closure_rcond * top))
 
 
 def _pinv_solve(mat, rhs):
     """mat^+ rhs for a small symmetric positive semi-definite mat (eigenvalues below
-    CLOSURE_RCOND of the largest dropped: planar polygons in 3-D)."""
+    tol.closure_rcond of the largest dropped: planar polygons in 3-D)."""
     evals, evecs = np.linalg.eigh(mat)
     top = float(evals.max(initial=0.0))
     if top <= 0.0:
         return np.zeros_like(rhs)
-    keep = evals > tolerances.CLOSURE_RCOND * top
+    keep = evals > tol.closure_rcond * top
     return evecs[:, keep] @ ((evecs[:, keep].T @ rhs) / evals[keep])
 
 

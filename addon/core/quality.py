@@ -9,13 +9,8 @@ not depend on where the in-between is placed or how it is rotated.
 import numpy as np
 
 from .errors import MorphError
+from .tolerances import tol
 from .topology import triangle_adjacency, triangulate, unique_edges
-
-#: Expected edge lengths below this fraction of the mean count as zero-length edges.
-ZERO_EDGE_REL = 1e-9
-#: ``against_line`` calls a worst edge worse than the straight line's only beyond this
-#: relative (and absolute) margin: rounding must not raise a warning at the keys.
-LINE_MARGIN = 1e-6
 
 
 def _areas_normals(points, tris):
@@ -24,17 +19,11 @@ def _areas_normals(points, tris):
     return 0.5 * np.linalg.norm(cross, axis=1), cross
 
 
-#: Triangles with |e1 x e2| at most this fraction of |e1|^2 + |e2|^2 (a sliver, or coincident
-#: corners at a pole) have no normal: its direction is rounding noise, which a rigid motion
-#: changes, so they take no part in the fold test.
-NORMAL_REL = 1e-9
-
-
 def _has_normal(points, tris, cross):
     p = points[tris]
     u, v = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
     scale = np.einsum("ij,ij->i", u, u) + np.einsum("ij,ij->i", v, v)
-    return np.linalg.norm(cross, axis=1) > NORMAL_REL * scale
+    return np.linalg.norm(cross, axis=1) > tol.normal * scale
 
 
 def _volume(points, tris):
@@ -84,7 +73,7 @@ def quality_report(points, v0, v1, faces, f):
       keys. Relative to its neighbours, so a rotated in-between does not count as flipped.
       ``flipped_vertex``: a vertex of the first such triangle (-1 if none).
     - ``zero_edges``, ``zero_edge_max``: edges whose blended length is below
-      ``ZERO_EDGE_REL`` of the mean (coincident vertices in the keys) are left out of the
+      ``tol.zero_edge`` of the mean (coincident vertices in the keys) are left out of the
       relative measures above; their count, and their largest in-between length relative
       to the mean edge length.
     - ``n_edges``, ``n_triangles``, ``closed``: the sizes measured.
@@ -149,12 +138,12 @@ class QualityMeter:
 
     def _facing(self, normals):
         """Cosine of the angle between neighbours' normals, snapped to 0 within
-        ``NORMAL_REL``: neighbours at right angles (a box's edge) are then neither facing
+        ``tol.normal``: neighbours at right angles (a box's edge) are then neither facing
         the same way nor folded, instead of either by rounding (a rigid motion flipped it)."""
         a, b = normals[self.pairs[:, 0]], normals[self.pairs[:, 1]]
         dot = np.einsum("ij,ij->i", a, b)
         scale = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
-        return np.where(np.abs(dot) > NORMAL_REL * scale, dot, 0.0)
+        return np.where(np.abs(dot) > tol.normal * scale, dot, 0.0)
 
     def _checked(self, points):
         points = np.asarray(points, dtype=np.float64)
@@ -174,7 +163,7 @@ class QualityMeter:
         # edges of (near) zero length in both keys (poles, unwelded seams, collapsed faces)
         # have no relative deviation: they are measured against the mean edge length instead
         mean_len = float(target.mean()) if target.size else 0.0
-        ok = target > ZERO_EDGE_REL * mean_len
+        ok = target > tol.zero_edge * mean_len
         rel = np.zeros(target.shape)
         rel[ok] = np.abs(actual[ok] - target[ok]) / target[ok]
         return rel, ok
@@ -244,7 +233,7 @@ class QualityMeter:
         out["line_edge_max"] = line["edge_max"]
         out["line_flipped"] = line["flipped"]
         worse = []
-        if out["edge_max"] > line["edge_max"] * (1.0 + LINE_MARGIN) + LINE_MARGIN:
+        if out["edge_max"] > line["edge_max"] * (1.0 + tol.line_margin) + tol.line_margin:
             worse.append("worst edge")
         if out["flipped"] > line["flipped"]:
             worse.append("folds")

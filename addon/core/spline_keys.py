@@ -29,6 +29,7 @@ from . import keyframes as kf
 from .curves import _check_spline, surface_faces
 from .errors import MorphError
 from .polyline_keys import PolylineKeysBlender
+from .tolerances import tol
 
 __all__ = ["BezierKeysBlender", "blend_bezier_keys", "SplineKeysBlender", "blend_spline_keys"]
 
@@ -97,7 +98,7 @@ class BezierKeysBlender:
 
     def __init__(self, keys, *, times=None, interpolation="smooth", closed=False,
                  cyclic=False, method="msi", continuity=None, closure=True, blend="linear",
-                 angle_tol=bz.ANGLE_TOL, curvature_tol=bz.CURVATURE_TOL):
+                 angle_tol=tol.g1_angle, curvature_tol=tol.g2_curvature):
         if continuity not in (None, "G1", "G2"):
             raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
         if method not in ("msi", "linear"):

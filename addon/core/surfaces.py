@@ -41,12 +41,9 @@ from .arguments import cyclic_pair
 from .errors import MorphError
 from .grid import blend_grid
 from .nurbs import nurbs_basis, nurbs_knots
+from .tolerances import tol
 
 TWO_PI = 2.0 * np.pi
-
-#: Two grid lines closer than this (relative to the grid's size) are one duplicated seam.
-#: Loose enough for grids that went through Blender's float32 coordinates.
-SEAM_REL = 1e-6
 
 
 @dataclass(frozen=True)
@@ -588,7 +585,7 @@ def _offset_poles(grid, closed, params, fraction):
         p = params[axis]
         for end, inner in ((0, 1), (-1, -2)):
             line = np.take(grid, end, axis=axis)
-            if float(np.ptp(line, axis=0).max()) <= SEAM_REL * size:
+            if float(np.ptp(line, axis=0).max()) <= tol.seam * size:
                 p[end] = p[end] + fraction * (p[inner] - p[end])
     return params
 
@@ -609,7 +606,7 @@ def _ends_coincide(arr, axis):
     size = max(float(np.ptp(arr.reshape(-1, 3), axis=0).max()), 1e-300)
     gap = float(np.abs(first - last).max())
     spread = float(np.ptp(first, axis=0).max())
-    return gap <= SEAM_REL * size, spread > SEAM_REL * size
+    return gap <= tol.seam * size, spread > tol.seam * size
 
 
 def seam_duplicated(grid, axis):

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import MorphError
+from .tolerances import tol
 
 __all__ = [
     "as_faces",
@@ -444,12 +445,8 @@ def check_same_topology(faces0, faces1):
         raise MorphError(f"face {f} uses different vertices in the two keys")
 
 
-#: Vertices closer than this fraction of the key's size in every key count as one point
-#: (``coincident_vertices``): float32 noise of an unwelded seam stays far below it.
-WELD_REL = 1e-6
 
-
-def coincident_vertices(keys, tol_rel=WELD_REL):
+def coincident_vertices(keys, tol_rel=tol.weld):
     """Groups of vertices that coincide in every key: poles stored as a row of vertices,
     duplicated (unwelded) seams.
 
@@ -499,8 +496,8 @@ def coincident_vertices(keys, tol_rel=WELD_REL):
         cand = np.flatnonzero(near & (np.abs(qs[k:] - qs[:-k]) <= window[1]))
         i, j = order[cand], order[cand + k]
         close = np.ones(cand.size, dtype=bool)
-        for key, tol in zip(keys, tols):
-            close &= np.max(np.abs(key[i] - key[j]), axis=1) <= tol
+        for key, key_tol in zip(keys, tols):
+            close &= np.max(np.abs(key[i] - key[j]), axis=1) <= key_tol
         if close.any():
             pairs.append(np.c_[i[close], j[close]])
     rep = np.arange(n, dtype=np.int64)

@@ -24,7 +24,7 @@ from addon import core
 from addon.core import surfaces
 from addon.core.errors import MorphError
 
-#: Keys reproduced at t = 0 and 1 to this fraction of the size (tolerances.KEY_EXACT_REL).
+#: Keys reproduced at t = 0 and 1 to this fraction of the size (tol.key_exact).
 KEY_REL = 1e-9
 
 #: A rigid motion of both keys moves an in-between by the same motion to this fraction of

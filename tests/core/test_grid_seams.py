@@ -7,7 +7,7 @@ from addon.core import blend_grid, sample_surface
 from addon.core import surfaces as sf
 from addon.core.errors import MorphError
 from addon.core.grid import duplicated_seams, grid_quads
-from addon.core.tolerances import KEY_EXACT_REL
+from addon.core.tolerances import tol
 
 T = np.linspace(0.0, 1.0, 6)
 
@@ -43,15 +43,15 @@ def test_duplicated_seam_does_not_crack(name, closure):
     # "auto" welds with closure; without it the printed grid stays unless "weld" is asked
     out = blend_grid(g0, g1, T, closure=closure, seams="auto" if closure else "weld")
     assert np.all(np.isfinite(out))
-    assert np.abs(out[0] - g0).max() < KEY_EXACT_REL * size(g0)
-    assert np.abs(out[-1] - g1).max() < KEY_EXACT_REL * size(g1)
+    assert np.abs(out[0] - g0).max() < tol.key_exact * size(g0)
+    assert np.abs(out[-1] - g1).max() < tol.key_exact * size(g1)
     assert seam_gap(out, 0) == 0.0  # bit-equal seams in the keys stay bit-equal
     # the chapter's grid as printed treats them as two boundaries: it cracks (the check
     # above could fail), but still reproduces the keys
     open_ = blend_grid(g0, g1, T, closure=closure, seams="open")
     assert seam_gap(open_, 0) > 1e-3 * size(g0)
-    assert np.abs(open_[0] - g0).max() < KEY_EXACT_REL * size(g0)
-    assert np.abs(open_[-1] - g1).max() < KEY_EXACT_REL * size(g1)
+    assert np.abs(open_[0] - g0).max() < tol.key_exact * size(g0)
+    assert np.abs(open_[-1] - g1).max() < tol.key_exact * size(g1)
 
 
 @pytest.mark.parametrize("closure", [True, False])
@@ -98,8 +98,8 @@ def test_apex_stays_a_point_with_closure():
     g1 = half_cone(12, 6, 1.5 * np.pi, 1.0, 1.5) @ np.array([[1, 0, 0], [0, 0, -1], [0, 1, 0.]]).T
     assert has_pole_line(g0, g1) and duplicated_seams(g0, g1) == (False, False)
     out = blend_grid(g0, g1, T)
-    assert np.abs(out[0] - g0).max() < KEY_EXACT_REL * size(g0)
-    assert np.abs(out[-1] - g1).max() < KEY_EXACT_REL * size(g1)
+    assert np.abs(out[0] - g0).max() < tol.key_exact * size(g0)
+    assert np.abs(out[-1] - g1).max() < tol.key_exact * size(g1)
     assert max(np.ptp(o[:, -1], axis=0).max() for o in out) < 1e-12 * size(g0)
     printed = blend_grid(g0, g1, T, seams="open")
     assert max(np.ptp(o[:, -1], axis=0).max() for o in printed) > 1e-3 * size(g0)
@@ -134,5 +134,5 @@ def test_printed_grid_with_collapsed_rows_reproduces_the_keys(closure, seed):
     g1 = g1 @ rot[1].T + rng.standard_normal(3) * 3
     out = blend_grid(g0, g1, T, closure=closure, seams="open")
     assert np.all(np.isfinite(out))
-    assert np.abs(out[0] - g0).max() < KEY_EXACT_REL * size(g0)
-    assert np.abs(out[-1] - g1).max() < KEY_EXACT_REL * size(g1)
+    assert np.abs(out[0] - g0).max() < tol.key_exact * size(g0)
+    assert np.abs(out[-1] - g1).max() < tol.key_exact * size(g1)

@@ -14,8 +14,8 @@ import pytest
 from addon.core import MeshBlender, blend_mesh, sample_surface
 from addon.core.frames import matrix_from_quat
 from addon.core.mesh_closure import MeshClosure
-from addon.core.tolerances import KEY_EXACT_REL
-from addon.core.topology import WELD_REL, coincident_vertices
+from addon.core.tolerances import tol
+from addon.core.topology import coincident_vertices
 
 
 def grid_quads(rows, cols):
@@ -97,8 +97,8 @@ def test_keys_exact_and_in_betweens_finite(case, closure, moved, weld):
     t = np.linspace(0.0, 1.0, 9)
     out = blend_mesh(v0, v1, faces, t, closure=closure, weld=weld)
     assert np.all(np.isfinite(out))
-    assert np.abs(out[0] - v0).max() < KEY_EXACT_REL * size(v0)
-    assert np.abs(out[-1] - v1).max() < KEY_EXACT_REL * size(v1)
+    assert np.abs(out[0] - v0).max() < tol.key_exact * size(v0)
+    assert np.abs(out[-1] - v1).max() < tol.key_exact * size(v1)
     # in-betweens stay between the keys' sizes (no blow-up from a noise frame)
     for shape in out[1:-1]:
         assert size(shape) < 1.5 * max(size(v0), size(v1))
@@ -114,7 +114,7 @@ def test_closure_keys_from_any_warm_start(case):
     mc = MeshClosure(v0, v1, tris, tol=1e-12)
     for f, key in ((0.0, v0), (1.0, v1)):
         x = mc.solve(f, initial=key)
-        assert np.abs(x - key).max() < KEY_EXACT_REL * size(key)
+        assert np.abs(x - key).max() < tol.key_exact * size(key)
         x = mc.solve(f)  # no guess: the trees alone
         err = np.abs(x - x.mean(0) - (key - key.mean(0)))
         assert np.all(np.isfinite(x))
@@ -158,8 +158,8 @@ def test_welding_keeps_float32_noise_offsets_exact():
     mb = MeshBlender(v0, v1, faces)
     assert mb.welded
     out = mb.at(np.array([0.0, 0.5, 1.0]))
-    assert np.abs(out[0] - v0).max() < KEY_EXACT_REL * size(v0)
-    assert np.abs(out[2] - v1).max() < KEY_EXACT_REL * size(v1)
+    assert np.abs(out[0] - v0).max() < tol.key_exact * size(v0)
+    assert np.abs(out[2] - v1).max() < tol.key_exact * size(v1)
     gap = np.abs(out[1][seam] - out[1][seam - 12]).max()
     assert gap < 1e-6 * size(v0)  # only the blended offset remains
 
@@ -173,8 +173,8 @@ def test_coincident_vertices_against_brute_force():
     v0[::5] += 1e-9  # within tolerance
     rep = coincident_vertices([v0, v1])
     s0, s1 = np.linalg.norm(np.ptp(v0, 0)), np.linalg.norm(np.ptp(v1, 0))
-    d0 = np.abs(v0[:, None] - v0[None]).max(-1) <= WELD_REL * s0
-    d1 = np.abs(v1[:, None] - v1[None]).max(-1) <= WELD_REL * s1
+    d0 = np.abs(v0[:, None] - v0[None]).max(-1) <= tol.weld * s0
+    d1 = np.abs(v1[:, None] - v1[None]).max(-1) <= tol.weld * s1
     # the groups are the components of the pair graph d0 & d1 (brute force, transitive)
     reach = d0 & d1
     for _ in range(6):

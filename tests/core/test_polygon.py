@@ -551,7 +551,7 @@ def test_polyline_blender_encodes_once_and_matches_the_facade():
 
 def test_nearly_flat_polygon_closes_and_out_of_plane_remainder_is_spread():
     # a ring whose edges rise by 1e-7 each: M's out-of-plane eigenvalue is ~1e-14 of the
-    # largest, below CLOSURE_RCOND, so the pseudo-inverse cannot close the 1e-5 rise
+    # largest, below tol.closure_rcond, so the pseudo-inverse cannot close the 1e-5 rise
     n = 100
     u = np.linspace(0, 2 * np.pi, n + 1)
     chain = np.stack([np.cos(u), np.sin(u), 1e-7 * np.arange(n + 1)], 1)
