@@ -18,7 +18,13 @@ if [[ $# -gt 0 ]]; then
     benches=()
     for topic in "$@"; do benches+=("tests/bench/bench_${topic#bench_}.py"); done
 else
-    benches=(tests/bench/bench_*.py)
+    benches=()
+    for bench in tests/bench/bench_*.py; do
+        # the scipy comparison needs a Python with scipy, which no venv of ours has
+        [[ "$bench" == tests/bench/bench_closure_scipy.py ]] && continue
+        benches+=("$bench")
+    done
+    echo "run_benchmarks: not run: tests/bench/bench_closure_scipy.py (needs scipy; see its docstring)"
 fi
 
 bash "$SCRIPT_DIR/setup.sh" --tiers core,bpy || exit 1

@@ -35,7 +35,6 @@ import scipy.sparse as sps  # noqa: E402
 import scipy.sparse.linalg as spla  # noqa: E402
 
 from addon.core import mesh_closure as mc  # noqa: E402
-from addon.core import sparse  # noqa: E402
 from addon.core.topology import triangulate  # noqa: E402
 from tests.bench.bench_mesh_closure import bent_cylinder  # noqa: E402
 from tests.core.poses import load_pair  # noqa: E402

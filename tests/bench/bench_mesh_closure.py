@@ -13,7 +13,6 @@ in-between under 100 ms at 1e4 vertices and under 1 s at 1e5. Writes out/bench/m
 """
 
 import argparse
-import json
 import os
 import sys
 import time
@@ -28,6 +27,7 @@ sys.path.insert(0, str(REPO))
 from addon.core.mesh import MeshBlender  # noqa: E402
 from addon.core.mesh_closure import MeshClosure  # noqa: E402
 from addon.core.quality import quality_report  # noqa: E402
+from tests.bench.publish import publish  # noqa: E402
 from tests.shapes import cylinder_grid, quads_to_triangles  # noqa: E402
 
 
@@ -175,11 +175,23 @@ def main():
         "load_average_1_5_15": list(os.getloadavg()),
         "cpu_count": os.cpu_count(),
     }
-    out = REPO / "out" / "bench" / "mesh_closure.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"rows": rows, "summary": summary}, indent=2))
+    publish("mesh_closure", "Meshes with closure: a bent cylinder, one in-between at t = 0.5",
+            {"rows": rows, "summary": summary},
+            [("vertices", "vertices", ""), ("straight line ms", "linear_ms", ".2f"),
+             ("marching ms", "marching_ms", ".0f"), ("one in-between ms", "inbetween_ms", ".0f"),
+             ("x straight line", "ratio_vs_linear", ".0f"),
+             ("CG its frames / positions",
+              lambda r: f"{r['frame_cg_iterations']} / {r['position_cg_iterations']}", ""),
+             ("24-frame bake ms per frame", "bake24_ms_per_frame", ".0f"),
+             ("edge rms", "edge_rms", ".4f"), ("edge max", "edge_max", ".3f"),
+             ("marching edge max", "marching_edge_max", ".2f"),
+             ("peak MB", "peak_memory_mb", ".0f"), ("bytes per vertex", "bytes_per_vertex", ".0f")],
+            notes="Best of the repeats; the baseline is the straight line of the same run. "
+                  "Targets: one in-between under 100 ms at 1e4 vertices and under 1 s at 1e5; "
+                  "memory linear in size, at most 5 kB per vertex (tracemalloc peak of preparing "
+                  "and solving).")
     print(f"memory per vertex {min(per_vertex):.0f}..{max(per_vertex):.0f} bytes; "
-          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; wrote {out}")
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
 
 
 if __name__ == "__main__":

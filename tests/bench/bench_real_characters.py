@@ -9,23 +9,22 @@ pose 5; see tests/data/poses/README.md). Per pair and t in 0.25, 0.5, 0.75: the 
 (the baseline, same run), ``MeshBlender`` at default settings and a fully converged solve
 (``closure_tol=1e-9``), each as edge RMS / worst edge / folded triangles of
 ``quality_report``, and the times of preparation and of one in-between. Checks the targets
-of the real-character table (README) and prints a verdict per pair. Writes
-out/bench/real_characters.json.
+(tests/core/test_real_characters.py holds them too) and prints a verdict per pair. Writes
+out/bench/real_characters.json and its section of docs/benchmarks.md.
 """
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from addon.core.mesh import MeshBlender  # noqa: E402
 from addon.core.quality import QualityMeter  # noqa: E402
+from tests.bench.publish import publish  # noqa: E402
 from tests.core.poses import POSE_PAIRS, load_pair  # noqa: E402
 
 TIMES = (0.25, 0.5, 0.75)
@@ -39,7 +38,7 @@ def fmt(fig):
     return f"{fig['rms']:.4f} / {fig['worst']:.2f} / {fig['folded']}"
 
 
-#: Edge RMS the default in-between may have per pair (the real-character issue's table;
+#: Edge RMS the default in-between may have per pair (0.4 x the straight line's, at most 0.03;
 #: None: no worse than the straight line's at the same t, where that is already good).
 RMS_TARGET = {"horse": 0.03, "elephant": 0.015, "lion": 0.086, "face": None}
 
@@ -104,8 +103,19 @@ def main():
                          "prepare_s": prep, "at_s": at, "converged_s": conv_time,
                          "solver": iters, "failures": fails})
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps({"benchmark": "real_characters", "rows": rows}, indent=1))
+    fig = lambda key: lambda r: fmt(r[key])  # noqa: E731
+    publish("real_characters", "Meshes: real characters at default settings beside the straight line",
+            {"rows": rows},
+            [("pair", "pair", ""), ("vertices", "vertices", ""), ("t", "t", ".2f"),
+             ("straight line", fig("line"), ""), ("default", fig("default"), ""),
+             ("converged (closure_tol=1e-9)", fig("converged"), ""),
+             ("prepare s", "prepare_s", ".2f"), ("in-between s", "at_s", ".2f"),
+             ("verdict", lambda r: "; ".join(r["failures"]) or "ok", "")],
+            notes="Edge RMS / worst edge / folded triangles of `quality_report`. The Sumner-Popovic "
+                  "poses 1 to 5 (tests/data/poses). Targets: RMS at most 0.4 x the straight "
+                  "line's (0.03 where that is above 0.05), worst edge and folds no worse than "
+                  "the straight line's, default within 5 % (RMS) and 10 % (worst) of converged. "
+                  "Time targets: elephant in-between 0.5 s, preparation 2 s.", json_path=out)
     print(f"\n{'all targets met' if all_ok else 'some targets missed'}; wrote {out}")
 
 
