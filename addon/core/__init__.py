@@ -7,9 +7,13 @@ script pays only for the shape types it blends.
 Module map:
 
 =====================  ==========================================================
-``tolerances``         shared epsilons (one place, as in trimesh)
+``tolerances``         the one tolerance object ``tol`` (as trimesh's)
+``types``              type aliases of the public API (annotations)
+``arguments``          argument checks shared by several engines
 ``blend_functions``    f(t): linear, smoothstep, ease-*, cubic-Bezier timing curve
-``frames``             local frames <A, B, C>, spherical coordinates, rotations
+``frames``             local frames <A, B, C>, spherical coordinates, rotations, planes
+``straight_line``      the straight-line in-between (Blender's shape keys), for comparison
+``topology``           faces, triangles, edges, adjacency, components, edge chains
 ``polygon``            planar (19.2) and space (19.3, MSI) polylines, closure
 ``anchor``             where P0 and the initial frame go at time t
 ``grid``               quad grids (19.4) and Bezier triangle nets (19.5.1)
@@ -18,6 +22,7 @@ Module map:
 ``mesh_closure``       least-squares closure over all edges of a mesh
 ``quality``            edge-length, area, volume and flip report of an in-between
 ``bezier``             Bezier spline blending with G1/G2 balancing (19.7)
+``nurbs``              Blender's NURBS knots and basis functions
 ``resample``           free-form curves resampled to matching point counts (19.6)
 ``surfaces``           parametric surfaces sampled on matching grids (19.1)
 ``keyframes``          K-key time lines: linear / Catmull-Rom / B-spline weights, cyclic

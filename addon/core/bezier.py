@@ -42,6 +42,7 @@ from .blend_functions import blend_function
 from .errors import MorphError
 from .polygon import blend_polyline
 from .tolerances import tol
+from .types import BlendSpec, Points, Report, Shapes, Times
 
 HANDLE_LEFT, CO, HANDLE_RIGHT = 0, 1, 2
 
@@ -306,8 +307,9 @@ def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=tol.g1_a
     return _classify(s0, s1, cyclic, continuity, angle_tol, curvature_tol)[0]
 
 
-def bezier_continuity_report(s0, s1=None, *, cyclic=False, continuity="G2",
-                             angle_tol=tol.g1_angle, curvature_tol=tol.g2_curvature):
+def bezier_continuity_report(s0: Points, s1: Points | None = None, *, cyclic: bool = False,
+                             continuity: str = "G2", angle_tol: float = tol.g1_angle,
+                             curvature_tol: float = tol.g2_curvature) -> Report:
     """Per-joint continuity report.
 
     With two keys ``s0, s1`` ((k, 3, 3) each): what balancing with ``continuity`` does at
@@ -567,9 +569,10 @@ class _Balancer:
         return out
 
 
-def blend_bezier_spline(s0, s1, t, *, cyclic=False, method="msi", continuity=None,
-                        closure=True, blend="linear", angle_tol=tol.g1_angle,
-                        curvature_tol=tol.g2_curvature):
+def blend_bezier_spline(s0: Points, s1: Points, t: Times, *, cyclic: bool = False,
+                        method: str = "msi", continuity: str | None = None, closure: bool = True,
+                        blend: BlendSpec = "linear", angle_tol: float = tol.g1_angle,
+                        curvature_tol: float = tol.g2_curvature) -> Shapes:
     """Blend two Bezier splines with optional G1/G2 balancing (section 19.7).
 
     Parameters

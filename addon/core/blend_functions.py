@@ -19,12 +19,17 @@ x2 must lie in [0, 1] so that x(s) is monotone and f is a function; y1 and y2 ar
 (values outside [0, 1] overshoot).
 """
 
+from __future__ import annotations
+
 import numbers
+
+from typing import Callable
 
 import numpy as np
 
 from .errors import MorphError
 from .tolerances import tol
+from .types import BlendSpec, Times
 
 #: Named curves that are cubic-Bezier timing curves (CSS Easing Functions Level 1).
 CSS_CURVES = {
@@ -159,7 +164,7 @@ def cubic_bezier(x1, y1, x2, y2):
     return f
 
 
-def blend_function(spec="linear"):
+def blend_function(spec: BlendSpec = "linear") -> Callable[[Times], np.ndarray | float]:
     """Return the blend function f(t) named by ``spec``.
 
     Parameters

@@ -18,6 +18,7 @@ Bezier spline fitted through the blended points.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -28,6 +29,7 @@ from . import resample as rs
 from .errors import MorphError
 from .grid import blend_grid
 from .mesh import blend_mesh
+from .types import BlendSpec, Report, Times
 
 KINDS = ("POLY", "NURBS", "BEZIER")
 
@@ -309,8 +311,10 @@ def _blend_resampled(a, b, t, method, closure, blend, opts):
     return out, report
 
 
-def blend_splines(splines0, splines1, t, *, method="msi", closure=True, blend="linear",
-                  continuity=None, resample=None):
+def blend_splines(splines0: Sequence[Spline], splines1: Sequence[Spline], t: Times, *,
+                  method: str = "msi", closure: bool = True, blend: BlendSpec = "linear",
+                  continuity: str | None = None, resample: Resample | dict | bool | None = None,
+                  ) -> tuple[list[list[Spline]], Report]:
     """Blend two curve keys, each a list of ``Spline``, matched in order.
 
     Parameters: ``t`` a float or (n,) times; ``method`` "msi" or "linear" (straight line);

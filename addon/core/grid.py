@@ -24,6 +24,8 @@ with k = n - i - j: P_{0,0,n}, P_{0,1,n-1}, ..., P_{0,n,0}, P_{1,0,n-1}, ..., P_
 (see :func:`net_index`). Results come back in the same order.
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +40,7 @@ from .marching import (
     triangle_quality,
 )
 from .tolerances import tol
+from .types import BlendSpec, Points, Shapes, Times
 
 __all__ = [
     "TriplePlan",
@@ -389,8 +392,9 @@ def grid_quads(m, n, cyclic=(False, False)):
                     -1).reshape(-1, 4)
 
 
-def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
-               anchor="interpolate", anchor_index=0, cyclic=(False, False), seams="auto"):
+def blend_grid(g0: Points, g1: Points, t: Times, *, method: str = "msi", closure: bool = True,
+               blend: BlendSpec = "linear", anchor: str = "interpolate", anchor_index: int = 0,
+               cyclic: tuple[bool, bool] = (False, False), seams: str = "auto") -> Shapes:
     """In-between(s) of two quad grids (19.4).
 
     Parameters
@@ -448,8 +452,9 @@ def blend_grid(g0, g1, t, *, method="msi", closure=True, blend="linear",
     return out.reshape(out.shape[:-2] + (m + 1, n + 1, 3))
 
 
-def blend_bezier_net(p0, p1, degree, t, *, method="msi", closure=True, blend="linear",
-                     anchor="interpolate", anchor_index=0):
+def blend_bezier_net(p0: Points, p1: Points, degree: int, t: Times, *, method: str = "msi",
+                     closure: bool = True, blend: BlendSpec = "linear",
+                     anchor: str = "interpolate", anchor_index: int = 0) -> Shapes:
     """In-between(s) of two Bezier triangle nets of degree n (19.5.1).
 
     Parameters

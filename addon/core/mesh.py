@@ -34,6 +34,8 @@ than the open seam cracks (cylinder to cone: edge RMS 0.15 against 0.014).
 ``method="linear"`` is the straight-line blend ``(1 - f) v0 + f v1`` (for comparison).
 """
 
+from __future__ import annotations
+
 import numbers
 
 import numpy as np
@@ -50,6 +52,7 @@ from .topology import (
     face_centres,
     triangulate_with_centres,
 )
+from .types import BlendSpec, Faces, Points, Shapes, Times
 
 __all__ = ["MeshBlender", "blend_mesh", "METHODS"]
 
@@ -173,9 +176,10 @@ class MeshBlender:
         an unknown method/anchor/blend, or an anchor vertex in no face. Nothing is modified.
     """
 
-    def __init__(self, v0, v1, faces, *, method="msi", closure=True, blend="linear",
-                 anchor="interpolate", anchor_index=0, faces1=None, weld=None,
-                 closure_tol=None):
+    def __init__(self, v0: Points, v1: Points, faces: Faces, *, method: str = "msi",
+                 closure: bool = True, blend: BlendSpec = "linear", anchor: str = "interpolate",
+                 anchor_index: int = 0, faces1: Faces | None = None,
+                 weld: bool | float | None = None, closure_tol: float | None = None) -> None:
         self.v0, self.v1 = _as_keys(v0, v1)
         # keys of extreme size (1e150) are scaled by a power of two (exact) into range
         self._unit = frames.power_of_two_unit(self.v0, self.v1)
@@ -289,7 +293,7 @@ class MeshBlender:
         shape = shape[self._expand] if self.welded else shape
         return shape[:self.n_original] * self._unit
 
-    def at(self, t):
+    def at(self, t: Times) -> Shapes:
         """In-betweens at time(s) t in [0, 1]: (n, 3) for a scalar, (len(t), n, 3) for an array."""
         out = self._at(t)
         return out * self._unit if self._unit != 1.0 else out
@@ -341,8 +345,10 @@ def whole_shape_turns(shapes, key0, key1, fs):
                                                      frames.quat_from_matrix(to1), fs))
 
 
-def blend_mesh(v0, v1, faces, t, *, method="msi", closure=True, blend="linear",
-               anchor="interpolate", anchor_index=0, faces1=None, weld=None, closure_tol=None):
+def blend_mesh(v0: Points, v1: Points, faces: Faces, t: Times, *, method: str = "msi",
+               closure: bool = True, blend: BlendSpec = "linear", anchor: str = "interpolate",
+               anchor_index: int = 0, faces1: Faces | None = None,
+               weld: bool | float | None = None, closure_tol: float | None = None) -> Shapes:
     """In-between(s) of two keys of a mesh: ``MeshBlender(...).at(t)``.
 
     See :class:`MeshBlender` for the parameters; t is a scalar (-> (n, 3)) or an array of

@@ -55,6 +55,8 @@ at many times), :func:`encode_polyline`, :func:`decode_polyline`, :func:`reconst
 :func:`closure_correction`, :func:`closed_chain_start`.
 """
 
+from __future__ import annotations
+
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -64,6 +66,7 @@ from . import frames as fr
 from .blend_functions import blend_function, check_times
 from .errors import MorphError
 from .tolerances import tol
+from .types import BlendSpec, Points, Shapes, Times
 
 #: |sin| of the turn below which a frame counts as degenerate (see the module docstring).
 #: Encode measures a step's small turn as F^T (d_k - X_k), against the exact previous edge,
@@ -1302,8 +1305,9 @@ def _start_hint(code, anchor_z):
     return np.cos(psi) * z0 - np.sin(psi) * y0
 
 
-def blend_polyline(p0, p1, t, *, closed=False, closure=True, blend="linear",
-                   anchor="interpolate", anchor_index=0, frame="transport"):
+def blend_polyline(p0: Points, p1: Points, t: Times, *, closed: bool = False,
+                   closure: bool = True, blend: BlendSpec = "linear", anchor: str = "interpolate",
+                   anchor_index: int = 0, frame: str = "transport") -> Shapes:
     """In-between polylines by intrinsic blending (algorithm 19.3.2; 19.2 in 2-D).
 
     Parameters
@@ -1371,8 +1375,9 @@ class PolylineBlender:
     its one ``.at``).
     """
 
-    def __init__(self, p0, p1, *, closed=False, closure=True, blend="linear",
-                 anchor="interpolate", anchor_index=0, frame="transport", _copy=True):
+    def __init__(self, p0: Points, p1: Points, *, closed: bool = False, closure: bool = True,
+                 blend: BlendSpec = "linear", anchor: str = "interpolate", anchor_index: int = 0,
+                 frame: str = "transport", _copy: bool = True) -> None:
         a0 = _as_points(p0, "key 0", copy=_copy)
         a1 = _as_points(p1, "key 1", copy=_copy)
         if a0.shape != a1.shape:
@@ -1400,7 +1405,7 @@ class PolylineBlender:
         self.start = closed_chain_start(a0, a1, frame) if self.closed else 0
         self.codes = _encode_pair(a0, a1, self.closed, anchor_index, frame, start=self.start)
 
-    def at(self, t):
+    def at(self, t: Times) -> Shapes:
         """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""
         times, scalar = check_times(t, "blend_polyline")
         f = np.atleast_1d(np.asarray(self.f_of_t(times), dtype=np.float64))

@@ -6,11 +6,14 @@ triangle turned inside out. ``quality_report`` measures exactly that, vectorized
 not depend on where the in-between is placed or how it is rotated.
 """
 
+from __future__ import annotations
+
 import numpy as np
 
 from .errors import MorphError
 from .tolerances import tol
 from .topology import triangle_adjacency, triangulate, unique_edges
+from .types import Faces, Points, Report
 
 
 def _areas_normals(points, tris):
@@ -48,7 +51,7 @@ def _relative_change(value, target):
     return float((value - target) / target) if target > 0 else float(value - target)
 
 
-def quality_report(points, v0, v1, faces, f):
+def quality_report(points: Points, v0: Points, v1: Points, faces: Faces, f: float) -> Report:
     """Edge-length, area, volume and flip measures of an in-between.
 
     Parameters

@@ -18,6 +18,7 @@ import numpy as np
 
 from .errors import MorphError
 from .nurbs import nurbs_basis, nurbs_knots
+from .types import Points
 
 SPACINGS = ("arc_length", "parameter")
 
@@ -50,7 +51,8 @@ def _invert_table(u_table, s_table, s):
     return np.interp(s, s_table, u_table)
 
 
-def resample_polyline(points, count, *, spacing="arc_length", cyclic=False):
+def resample_polyline(points: Points, count: int, *, spacing: str = "arc_length",
+                      cyclic: bool = False) -> np.ndarray:
     """Resample a polyline to ``count`` points.
 
     Parameters: ``points`` (n, d) vertices (d = 2 or 3); ``count`` the new number of points;

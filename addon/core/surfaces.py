@@ -42,6 +42,7 @@ from .errors import MorphError
 from .grid import blend_grid
 from .nurbs import nurbs_basis, nurbs_knots
 from .tolerances import tol
+from .types import Points
 
 TWO_PI = 2.0 * np.pi
 
@@ -472,8 +473,8 @@ def _parameters(surf, axis, count, spacing, cyclic):
     return np.interp(s * length[-1], length, dense)
 
 
-def sample_surface(kind, m, n, *, spacing="uniform", seam="duplicate", pole_offset=0.0,
-                   **params):
+def sample_surface(kind: str, m: int, n: int, *, spacing: str = "uniform",
+                   seam: str = "duplicate", pole_offset: float = 0.0, **params) -> np.ndarray:
     """Sample a parametric surface on an (m+1) x (n+1) grid: ``grid[i, j] = F(u_i, v_j)``.
 
     Parameters
@@ -618,7 +619,8 @@ def seam_duplicated(grid, axis):
     return coincide and spread
 
 
-def shift_grid(grid, du=0, dv=0, *, cyclic=(False, False)):
+def shift_grid(grid: Points, du: int = 0, dv: int = 0, *,
+               cyclic: tuple[bool, bool] = (False, False)) -> np.ndarray:
     """Move the start vertex by (du, dv) steps along closed directions.
 
     The result's line ``i`` is the input's line ``i + du`` (modulo the number of distinct
@@ -646,7 +648,8 @@ def shift_grid(grid, du=0, dv=0, *, cyclic=(False, False)):
     return out
 
 
-def flip_grid(grid, axis, *, cyclic=(False, False)):
+def flip_grid(grid: Points, axis: str | int, *,
+              cyclic: tuple[bool, bool] = (False, False)) -> np.ndarray:
     """Reverse direction ``axis`` (0 = u, 1 = v, or "u" / "v") of a grid.
 
     Open directions are reversed end to end. Closed directions (cyclic or with a duplicated
