@@ -92,14 +92,25 @@ def selection_pair(context):
     return (objects[0] if objects[1] == active else objects[1]), active
 
 
-def selection_problem(context, names=None, use_evaluated=None):
+def selection_problem(context, names=None, use_evaluated=None, key_source=None):
     """Why the pair cannot be baked (a sentence), or None when it can.
 
     Cheap enough for a poll: only object types and vertex counts are looked at (with
     ``use_evaluated`` the modifiers may change the counts, so they are not compared here).
+    ``key_source`` (default: the panel's): with "SHAPE_KEYS" or "OBJECTS" the keys are
+    looked at instead of a pair (``bake_keys.keys_problem``).
     """
     if context.mode not in {"OBJECT"}:
         return "Leave edit mode to bake (Tab)"
+    settings = _settings(context)
+    if key_source is None:
+        key_source = settings.key_source if settings is not None else "PAIR"
+    if key_source != "PAIR":
+        if settings is None:
+            return None
+        from .bake_keys import keys_problem
+
+        return keys_problem(context, settings, key_source)
     source, active, problem = pair_of(context, names)
     if problem:
         return problem
@@ -336,8 +347,13 @@ def prepare_job(context, options, defer_engine=False):
 
     ``defer_engine``: leave the engine's preparation (seconds on a big mesh, no Blender
     data) to the job's first step, so the modal bake can run it on a worker thread."""
+    key_source = options.get("key_source", "PAIR")
+    if key_source != "PAIR":
+        from .bake_keys import prepare_keys_job
+
+        return prepare_keys_job(context, options, defer_engine)
     names = (options.get("source", ""), options.get("target", ""))
-    problem = selection_problem(context, names, options["use_evaluated"])
+    problem = selection_problem(context, names, options["use_evaluated"], "PAIR")
     if problem:
         raise MorphError(problem)
     source, target = source_and_target(context, names)
@@ -381,6 +397,11 @@ def prepare_job(context, options, defer_engine=False):
             if options["method"] == "LINEAR":
                 return LinearBlender(v0, v1, blend), blend
             return ChainBlender(v0, v1, order, closed, options, anchor), blend
+    elif options.get("cyclic"):  # source -> target -> source: the K-key engine's case
+        from .bake_keys import pair_keys_job
+
+        return pair_keys_job(context, options, source, target, v0, v1, faces, anchor,
+                             defer_engine)
     else:
         def engine():
             return mesh_blender(options, v0, v1, faces, anchor)

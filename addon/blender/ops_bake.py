@@ -89,7 +89,8 @@ class _Worker(threading.Thread):
 
 
 class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
-    """Bake in-betweens of the two selected objects (the active one is the target)"""
+    """Bake in-betweens of the two selected objects (the active one is the target), or
+    through the keys of the panel's Keys source"""
 
     bl_idname = "intrinsic_morph.bake"
     bl_label = "Bake Morph"
@@ -157,7 +158,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
                         else getattr(settings, name))
         if not self.use_modal or context.window_manager is None or context.window is None:
             return self.execute(context)
-        problem = selection_problem(context, None, self.use_evaluated)
+        problem = selection_problem(context, None, self.use_evaluated, self.key_source)
         if problem:
             self._failed(context, ValueError(problem))
             return {"CANCELLED"}

@@ -152,7 +152,7 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
     def poll(cls, context):
         if context.scene.intrinsic_morph.preview_active:
             return True
-        problem = bake_job.selection_problem(context)
+        problem = bake_job.selection_problem(context, key_source="PAIR")
         if problem:
             cls.poll_message_set(problem)
             return False

@@ -135,6 +135,7 @@ def clear_shape_keys(obj):
     remove_fcurves(keys, {_key_path(n) for n in names})
     for name in names:
         obj.shape_key_remove(keys.key_blocks[name])
+    unmute_user_keys(obj)
     basis_ours = bool(keys.get("intrinsic_morph_basis", False))
     del keys[KEYS_TAG]
     if HANDLES_TAG in keys:
@@ -269,11 +270,41 @@ def write_shape_keys(job):
                 block.keyframe_insert("value", frame=float(frames[j]))
         block.value = 0.0
     set_linear(keys, {_key_path(n) for n in names})
+    if getattr(job, "key_objects", None) and all(o == source for o in job.key_objects):
+        mute_user_keys(source, job.key_names[1:])  # the morph plays instead of them
     others = [o.name for o in bpy.data.objects if o.data == source.data and o != source]
     if others:  # shape keys live on the data: every object showing it morphs
         note += (f" (its {source.type.lower()} data is shared: {', '.join(sorted(others))} "
                  "morph too)")
     return f"{len(names)} shape keys on '{source.name}'{note}"
+
+
+MUTED_TAG = "intrinsic_morph_muted"
+
+
+def mute_user_keys(obj, names):
+    """Mute the user's keys a Shape keys bake of them replaced (their own values would add
+    to ours); the Key records which, so Clear unmutes exactly those."""
+    keys = obj.data.shape_keys
+    muted = list(keys.get(MUTED_TAG, []))
+    for name in names:
+        block = keys.key_blocks.get(name)
+        if block is not None and not block.mute:
+            block.mute = True
+            muted.append(name)
+    if muted:
+        keys[MUTED_TAG] = muted
+
+
+def unmute_user_keys(obj):
+    keys = obj.data.shape_keys
+    if keys is None or MUTED_TAG not in keys:
+        return
+    for name in keys[MUTED_TAG]:
+        block = keys.key_blocks.get(name)
+        if block is not None:
+            block.mute = False
+    del keys[MUTED_TAG]
 
 
 def _drop_previous_keys(obj, keep):
@@ -658,6 +689,9 @@ def write(context, job):
                     KIND_LABELS[k] for k in replaced) + ")"
     if kind == "SHAPE_KEYS" or not job.options.get("hide_keys", False):
         show_hidden(source.name)
+    elif getattr(job, "key_objects", None):
+        for obj in dict.fromkeys(job.key_objects):
+            hide_pair(source, obj)
     else:
         hide_pair(source, job.target)
         settings = getattr(context.scene, "intrinsic_morph", None)

@@ -10,6 +10,7 @@ options plus the panel's state (preview, last report).
 import bpy
 from bpy.props import (
     BoolProperty,
+    CollectionProperty,
     EnumProperty,
     FloatProperty,
     FloatVectorProperty,
@@ -53,6 +54,22 @@ OUTPUTS = (
     ("PC2", "Point cache", "A .pc2 file with one shape per scene frame, played by a Mesh "
      "Cache modifier on a copy of the source"),
 )
+KEY_SOURCES = (
+    ("PAIR", "Pair", "Two objects: Source and Target (or the selection, the active one is "
+     "the target), at Frame Start and End"),
+    ("SHAPE_KEYS", "Shape keys", "The shape keys of one object (Basis and its relative keys, "
+     "in order), each at the frame of its keyframes or spread over Frame Start..End"),
+    ("OBJECTS", "Object list", "Several objects of one mesh, in the order and at the frames "
+     "of the panel's list"),
+)
+INTERPOLATIONS = (
+    ("LINEAR", "Linear", "Piecewise: each segment between two keys blended on its own "
+     "(corners at the keys)"),
+    ("SMOOTH", "Smooth", "A C1 curve through every key (Catmull-Rom of the intrinsic "
+     "variables): no stop at the keys"),
+    ("BSPLINE", "B-spline", "A C2 curve near the keys (approximating: interior keys are "
+     "smoothed, not met)"),
+)
 CONTINUITY = (
     ("NONE", "None", "Blend Bezier points as they are"),
     ("G1", "G1", "Balance the joints so tangent directions stay continuous"),
@@ -63,7 +80,8 @@ CONTINUITY = (
 # Defaults of the options the add-on preferences can change (PREFERENCE_OPTIONS).
 DEFAULTS = {"method": "MSI", "closure": True, "blend": "LINEAR", "anchor": "INTERPOLATE",
             "frame_start": 1, "frame_end": 25, "count": 5, "output": "SHAPE_KEYS",
-            "continuity": "G1", "resample_spacing": "ARC_LENGTH", "use_evaluated": False}
+            "continuity": "G1", "resample_spacing": "ARC_LENGTH", "use_evaluated": False,
+            "interpolation": "SMOOTH"}
 PREFERENCE_OPTIONS = tuple(DEFAULTS)
 
 
@@ -78,6 +96,17 @@ def bake_option_props():
     return {
         "method": EnumProperty(name="Method", items=METHODS, default=d["method"],
                                description="How the in-betweens are computed"),
+        "key_source": EnumProperty(
+            name="Keys", items=KEY_SOURCES, default="PAIR",
+            description="Where the keys of the morph come from"),
+        "interpolation": EnumProperty(
+            name="Interpolation", items=INTERPOLATIONS, default=d["interpolation"],
+            description="How the morph runs through more than two keys (two keys: a "
+                        "straight blend either way)"),
+        "cyclic": BoolProperty(
+            name="Cyclic", default=False,
+            description="The last key runs back into the first, which comes back at Frame "
+                        "End (a walk cycle)"),
         "closure": BoolProperty(
             name="Closure", default=d["closure"],
             description="Make the in-betweens hold together: without it small errors add "
@@ -192,7 +221,7 @@ def _morphable(self, obj):
 
 
 # Options that change the in-between's shape: a running preview restarts when they change.
-SHAPE_OPTIONS = ("method", "closure", "blend", "bezier", "anchor", "anchor_vertex",
+SHAPE_OPTIONS = ("key_source", "interpolation", "cyclic", "method", "closure", "blend", "bezier", "anchor", "anchor_vertex",
                  "anchor_index", "continuity", "resample", "resample_output", "resample_spacing",
                  "resample_align", "resample_reverse", "use_evaluated")
 
@@ -204,6 +233,17 @@ def _with_update(props, names, update):
         deferred = props[name]
         out[name] = deferred.function(**dict(deferred.keywords, update=update))
     return out
+
+
+class MorphKey(bpy.types.PropertyGroup):
+    """One key of the Object list source: an object and its frame."""
+
+    __annotations__ = {
+        "object": PointerProperty(type=bpy.types.Object, name="Object", poll=_morphable,
+                                  description="The object holding this key's shape"),
+        "frame": IntProperty(name="Frame", default=1,
+                             description="The frame at which the morph shows this key"),
+    }
 
 
 class MorphSettings(bpy.types.PropertyGroup):
@@ -223,6 +263,9 @@ class MorphSettings(bpy.types.PropertyGroup):
             description="What the last report measured: source, method and frame range"),
         "report_frame": FloatProperty(name="Worst frame", default=0.0,
                                       description="Frame of the worst in-between"),
+        "keys": CollectionProperty(type=MorphKey, name="Keys",
+                                   description="The Object list source: keys in order"),
+        "keys_index": IntProperty(name="Active key", default=0, min=0),
         "source": PointerProperty(
             type=bpy.types.Object, name="Source", poll=_morphable, update=_pair_update,
             description="The shape the morph starts from (empty: the selected object that "
@@ -233,7 +276,7 @@ class MorphSettings(bpy.types.PropertyGroup):
     }
 
 
-classes = (MorphSettings,)
+classes = (MorphKey, MorphSettings)
 
 
 def register():

@@ -1,0 +1,346 @@
+"""Bakes through K >= 2 keys: the shape keys of one object, or a list of objects.
+
+This module reads the keys (their world-space positions, in order) and their frames, and
+checks them; the in-betweens are the core's (``core.MeshKeysBlender``). The job it builds
+is a ``bake_job.BakeJob``, so the modal bake, the outputs and the report work as for a pair.
+
+Frames: key i is shown exactly at its frame. An open sequence runs from the first key's
+frame to the last key's; a cyclic one from the first key's frame to Frame End, where the
+first key comes back. Between two keys ``count`` in-betweens are spread evenly (a point
+cache: one shape per scene frame).
+"""
+
+import numpy as np
+
+from . import io_mesh, outputs
+from .bake_job import ANCHOR_SPECS, BakeJob, anchor_vertex_index, blend_spec, check_topology
+from ..core.errors import MorphError
+from ..core.mesh_keys import MeshKeysBlender
+from ..core.quality import QualityMeter
+
+INTERPOLATION_SPECS = {"LINEAR": "linear", "SMOOTH": "smooth", "BSPLINE": "bspline"}
+
+
+def _settings(context):
+    return getattr(context.scene, "intrinsic_morph", None) if context.scene else None
+
+
+def even_frames(count, start, end, cyclic):
+    """Frames of ``count`` keys spread over start..end (cyclic: the first comes back at end)."""
+    return start + (end - start) * np.arange(count) / (count if cyclic else count - 1)
+
+
+# --------------------------------------------------------------------------- shape keys
+
+def shape_key_object(context, options):
+    """The object whose shape keys are the keys: the operator's ``source`` name, else the
+    panel's Source field, else the active object."""
+    import bpy
+
+    name = options.get("source", "")
+    if name:
+        obj = bpy.data.objects.get(name)
+        if obj is None:
+            raise MorphError(f"Source: there is no object named '{name}'")
+        return obj
+    settings = _settings(context)
+    obj = (settings.source if settings is not None and settings.source else None) \
+        or context.active_object
+    if obj is None:
+        raise MorphError("Keys 'Shape keys': make the object with the shape keys active")
+    return obj
+
+
+def user_key_blocks(obj):
+    """The Basis and the user's relative keys of ``obj`` in order (our Morph keys left out),
+    checked: MorphError naming the object or key otherwise."""
+    if obj.type != "MESH":
+        raise MorphError(f"Keys 'Shape keys': '{obj.name}' is a {obj.type.lower()}; only "
+                         "mesh shape keys are morphed")
+    keys = obj.data.shape_keys
+    if keys is None:
+        raise MorphError(f"'{obj.name}' has no shape keys: add a Basis and at least one key "
+                         "(Object Data > Shape Keys)")
+    if not keys.use_relative:
+        raise MorphError(f"'{obj.name}' uses absolute shape keys: Morph reads relative keys "
+                         "(switch its keys to Relative)")
+    ours = set(outputs.our_key_names(obj))
+    reference = keys.reference_key
+    blocks = [reference] + [b for b in keys.key_blocks if b != reference and b.name not in ours]
+    for block in blocks[1:]:
+        if block.relative_key != reference:
+            raise MorphError(f"Shape key '{block.name}' of '{obj.name}' is relative to "
+                             f"'{block.relative_key.name}', not to '{reference.name}': the "
+                             "keys must all be relative to the Basis")
+    if len(blocks) < 2:
+        raise MorphError(f"'{obj.name}' has only its Basis: at least 2 keys are needed "
+                         "(add a shape key)")
+    return blocks
+
+
+def keyed_frame(keys, block):
+    """The frame where ``block``'s keyframed value peaks (the first such), or None."""
+    fcurves = outputs.fcurves_of(keys)
+    if fcurves is None:
+        return None
+    path = f'key_blocks["{block.name}"].value'
+    for fcurve in fcurves:
+        if fcurve.data_path == path and len(fcurve.keyframe_points):
+            points = np.empty(len(fcurve.keyframe_points) * 2, dtype=np.float64)
+            fcurve.keyframe_points.foreach_get("co", points)
+            points = points.reshape(-1, 2)
+            return float(points[int(np.argmax(points[:, 1])), 0])
+    return None
+
+
+def read_shape_keys(context, options):
+    """(object, names, world positions (K, n, 3), frames (K,), faces) of a shape-key source."""
+    obj = shape_key_object(context, options)
+    if options["use_evaluated"]:
+        raise MorphError(f"Use evaluated meshes: the shape keys of '{obj.name}' are read as "
+                         "they are (the modifiers would act on every key); turn it off")
+    blocks = user_key_blocks(obj)
+    matrix = np.array(obj.matrix_world, dtype=np.float64)
+    positions = [io_mesh.to_world(matrix, io_mesh.shape_key_positions(b)) for b in blocks]
+    frames = even_frames(len(blocks), options["frame_start"], options["frame_end"],
+                         options["cyclic"])
+    frames[0] = options["frame_start"]
+    for i, block in enumerate(blocks[1:], start=1):
+        keyed = keyed_frame(obj.data.shape_keys, block)
+        if keyed is not None:
+            frames[i] = keyed
+    faces = io_mesh.face_arrays(obj.data)
+    return obj, [b.name for b in blocks], positions, frames, faces, [obj] * len(blocks)
+
+
+# --------------------------------------------------------------------------- object list
+
+def read_object_list(context, options):
+    """(first object, names, world positions, frames, faces, objects) of the Object list."""
+    settings = _settings(context)
+    items = list(settings.keys) if settings is not None else []
+    if len(items) < 2:
+        raise MorphError(f"Keys 'Object list': at least 2 keys are needed, the list has "
+                         f"{len(items)} (select objects and press Add)")
+    objects = []
+    for i, item in enumerate(items):
+        obj = item.object
+        if obj is None:
+            raise MorphError(f"Keys 'Object list': key {i + 1} has no object (pick one or "
+                             "remove the row)")
+        if obj.type != "MESH":
+            raise MorphError(f"Keys 'Object list': '{obj.name}' is a {obj.type.lower()}; "
+                             "the list morphs meshes")
+        if obj in objects:
+            raise MorphError(f"Keys 'Object list': '{obj.name}' is in the list twice "
+                             f"(keys {objects.index(obj) + 1} and {i + 1})")
+        objects.append(obj)
+    first = objects[0]
+    counts = [len(o.data.vertices) for o in objects]
+    if not options["use_evaluated"]:
+        for obj, n in zip(objects, counts):
+            if n != counts[0]:
+                raise MorphError(f"Different vertex counts: '{obj.name}' has {n}, "
+                                 f"'{first.name}' has {counts[0]} (the keys must be copies "
+                                 "of one mesh)")
+    with outputs.our_keys_muted(first), outputs.hidden_shown(first.name):
+        depsgraph = context.evaluated_depsgraph_get() if options["use_evaluated"] else None
+        read = [io_mesh.read_mesh_object(o, depsgraph=depsgraph) for o in objects]
+    positions, faces = [], read[0][1]
+    for obj, (v, f, _) in zip(objects, read):
+        if not options["use_evaluated"] and obj.data.shape_keys is not None:
+            v = io_mesh.to_world(np.array(obj.matrix_world),
+                                 io_mesh.shape_key_positions(obj.data.shape_keys.reference_key))
+        check_topology(first.name, obj.name, read[0][0], v, faces, f)
+        positions.append(v)
+    frames = np.array([float(item.frame) for item in items])
+    return first, [o.name for o in objects], positions, frames, faces, objects
+
+
+# --------------------------------------------------------------------------- the job
+
+def key_times(frames, options, names):
+    """(key times (K,) in [0, 1], first frame, span) of the keys' frames; MorphError naming
+    the key whose frame is out of order."""
+    steps = np.diff(frames)
+    if np.any(steps <= 0):
+        i = int(np.flatnonzero(steps <= 0)[0]) + 1
+        raise MorphError(f"Key '{names[i]}' at frame {frames[i]:g} is not after key "
+                         f"'{names[i - 1]}' at frame {frames[i - 1]:g}: the keys' frames must "
+                         "increase")
+    start = frames[0]
+    end = float(options["frame_end"]) if options["cyclic"] else frames[-1]
+    if options["cyclic"] and end <= frames[-1]:
+        raise MorphError(f"Cyclic: Frame End {end:g} must come after the last key "
+                         f"'{names[-1]}' at frame {frames[-1]:g} (the first key comes back "
+                         "at Frame End)")
+    return (frames - start) / (end - start), start, end - start
+
+
+def bake_frames(frames, start, span, options):
+    """Frame numbers the bake writes: every key's frame and ``count`` in-betweens between
+    consecutive keys (a point cache: every scene frame of the range)."""
+    if options["output"] == "PC2":
+        return np.arange(np.ceil(start), np.floor(start + span) + 1, dtype=np.float64)
+    ends = np.append(frames, start + span) if options["cyclic"] else frames
+    parts = [np.linspace(a, b, options["count"] + 2)[:-1] for a, b in zip(ends[:-1], ends[1:])]
+    return np.concatenate(parts + [ends[-1:]])
+
+
+class KeysJob(BakeJob):
+    """A bake through K keys; ``keys`` world-space (K, n, 3), ``key_frames`` (K,)."""
+
+    def __init__(self, source, objects, names, keys, key_frames, options, faces, times, frames,
+                 engine):
+        super().__init__(source, objects[-1], options, keys[0], keys[-1], faces, times, frames,
+                         None, None, engine)
+        self.key_objects, self.key_names = objects, names
+        self.keys, self.key_frames = keys, key_frames
+
+    def steps(self):
+        self.build_engine()
+        out = np.empty((len(self.times), len(self.v0), 3))
+        for i, t in enumerate(self.times):
+            out[i] = self.blender.at(float(t))
+            yield i
+        self.positions = out
+        self.report = self._quality(out)
+
+    def _quality(self, positions):
+        """The worst in-between's quality against its segment's two keys (the core's
+        ``QualityMeter``, at the segment's f), as ``bake_job.worst_quality`` reports it."""
+        from .bake_job import line_warning
+
+        _, _, seg, u, f = self.blender.timeline.weights(np.asarray(self.times, dtype=float))
+        meters, worst, worse = {}, None, []
+        count = len(self.keys)
+        for i in range(len(self.times)):
+            if u[i] <= 0.0 or u[i] >= 1.0:
+                continue  # a key
+            a, b = int(seg[i]), int(seg[i] + 1) % count
+            if (a, b) not in meters:
+                meters[(a, b)] = QualityMeter(self.keys[a], self.keys[b], self.faces)
+            report = meters[(a, b)].against_line(positions[i], float(f[i]))
+            if worst is None or report["edge_max"] > worst[1]["edge_max"]:
+                worst = (i, report)
+            if report["worse_than_line"]:
+                worse.append((i, report))
+        if worst is None:
+            return None
+        i, report = worst
+        out = dict(report, frame=float(self.times[i]), frame_number=float(self.frame_numbers[i]))
+        if worse:
+            out["warning"] = line_warning(worse, self.frame_numbers)
+        return out
+
+
+def prepare_keys_job(context, options, defer_engine=False):
+    """Read and check the keys of a Shape keys or Object list source; no writes."""
+    if context.mode != "OBJECT":
+        raise MorphError("Leave edit mode to bake (Tab)")
+    context.view_layer.update()  # world matrices of transforms a script just set
+    reader = read_shape_keys if options["key_source"] == "SHAPE_KEYS" else read_object_list
+    source, names, keys, frames, faces, objects = reader(context, options)
+    if len(faces[1]) == 0:
+        raise MorphError(f"'{source.name}' has no faces: keys beyond a pair are morphed for "
+                         "meshes with faces")
+    for name, positions in zip(names, keys):
+        bad = np.flatnonzero(~np.isfinite(positions).all(axis=1))
+        if bad.size:
+            raise MorphError(f"Key '{name}': vertex {int(bad[0])} has a non-finite coordinate "
+                             "(NaN or inf); fix it before baking")
+    if options["output"] == "SHAPE_KEYS":
+        data_keys = source.data.shape_keys
+        if data_keys is not None and not data_keys.use_relative:
+            raise MorphError(f"'{source.name}' uses absolute shape keys; Morph writes relative "
+                             "keys: switch its keys to Relative or choose another output")
+        if options["use_evaluated"]:
+            active = [m.name for m in source.modifiers if m.show_viewport or m.show_render]
+            if active:
+                raise MorphError(
+                    f"Use evaluated meshes with output Shape keys: the modifiers of "
+                    f"'{source.name}' ({', '.join(active)}) would act again on the baked keys; "
+                    "choose output Frames or Point cache, or apply or disable them")
+    times_of_keys, start, span = key_times(frames, options, names)
+    frame_numbers = bake_frames(frames, start, span, options)
+    times = (frame_numbers - start) / span
+    anchor = anchor_vertex_index(source, options)
+    if not 0 <= anchor < len(keys[0]):
+        raise MorphError(f"Anchor vertex {anchor} does not exist: '{source.name}' has "
+                         f"{len(keys[0])} vertices")
+
+    def engine():
+        method = "linear" if options["method"] == "LINEAR" else "msi"
+        blender = MeshKeysBlender(
+            keys, faces, times=times_of_keys,
+            interpolation=INTERPOLATION_SPECS[options["interpolation"]],
+            cyclic=bool(options["cyclic"]), method=method, closure=options["closure"],
+            blend=blend_spec(options), anchor=ANCHOR_SPECS[options["anchor"]],
+            anchor_index=anchor)
+        return blender, None
+
+    job = KeysJob(source, objects, names, keys, frames, options, faces, times, frame_numbers,
+                  engine)
+    if not defer_engine:
+        # built now so that bad options (closure off with K keys) fail before any write
+        job.build_engine()
+    return job
+
+
+def pair_keys_job(context, options, source, target, v0, v1, faces, anchor, defer_engine):
+    """A cyclic pair: source and target as two keys running back to the source."""
+    names = [source.name, target.name]
+    frames = even_frames(2, options["frame_start"], options["frame_end"], True)
+    times_of_keys, start, span = key_times(frames, options, names)
+    frame_numbers = bake_frames(frames, start, span, options)
+
+    def engine():
+        method = "linear" if options["method"] == "LINEAR" else "msi"
+        return MeshKeysBlender(
+            [v0, v1], faces, times=times_of_keys,
+            interpolation=INTERPOLATION_SPECS[options["interpolation"]], cyclic=True,
+            method=method, closure=options["closure"], blend=blend_spec(options),
+            anchor=ANCHOR_SPECS[options["anchor"]], anchor_index=anchor), None
+
+    job = KeysJob(source, [source, target], names, [v0, v1], frames, options, faces,
+                  (frame_numbers - start) / span, frame_numbers, engine)
+    if not defer_engine:
+        job.build_engine()
+    return job
+
+
+def keys_problem(context, settings, key_source):
+    """Why a Shape keys or Object list bake cannot start (cheap, for the poll), or None."""
+    if context.mode != "OBJECT":
+        return "Leave edit mode to bake (Tab)"
+    if key_source == "OBJECTS":
+        if len(settings.keys) < 2:
+            return (f"Object list: at least 2 keys are needed, the list has "
+                    f"{len(settings.keys)} (select objects and press Add)")
+        return None
+    obj = settings.source or context.active_object
+    if obj is None:
+        return "Shape keys: make the object with the shape keys active"
+    if obj.type != "MESH" or obj.data.shape_keys is None:
+        return f"Shape keys: '{obj.name}' has no shape keys"
+    return None
+
+
+def key_rows(context, settings):
+    """(name, frame) of each key a bake would use, for the panel; or a problem sentence."""
+    options = {"source": "", "use_evaluated": False, "frame_start": settings.frame_start,
+               "frame_end": settings.frame_end, "cyclic": settings.cyclic}
+    try:
+        if settings.key_source != "SHAPE_KEYS":
+            return None
+        obj = shape_key_object(context, options)
+        blocks = user_key_blocks(obj)
+    except MorphError as err:
+        return str(err)
+    frames = even_frames(len(blocks), settings.frame_start, settings.frame_end, settings.cyclic)
+    frames[0] = settings.frame_start
+    rows = []
+    for i, block in enumerate(blocks):
+        keyed = keyed_frame(obj.data.shape_keys, block) if i else None
+        rows.append((block.name, frames[i] if keyed is None else keyed, keyed is not None))
+    return obj, rows
