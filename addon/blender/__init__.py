@@ -15,6 +15,7 @@ _MODULES = (
     "ops_preview",
     "ops_surfaces",
     "ops_pair",
+    "ops_keys",
     "panel",
 )
 

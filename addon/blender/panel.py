@@ -8,7 +8,7 @@ import textwrap
 
 import bpy
 
-from . import bake_job, ops_bake, preferences, properties
+from . import bake_job, bake_keys, ops_bake, preferences, properties
 
 # Width of an average character of the UI font at UI scale 1, in pixels (a little wide, so
 # a wrapped line never runs under the sidebar's edge), and the panel's margins + icon.
@@ -58,6 +58,8 @@ def draw_options(layout, holder, context, in_panel=False):
     layout.use_property_split = True
     layout.use_property_decorate = False
     col = layout.column()
+    if not in_panel:  # the panel draws it above the keys
+        col.prop(holder, "key_source")
     col.prop(holder, "method")
     row = col.row()
     row.active = holder.method == "MSI"
@@ -76,6 +78,8 @@ def draw_options(layout, holder, context, in_panel=False):
                              "resample_output"):
                     col.prop(holder, name)
     else:  # the anchor places mesh in-betweens; curves are placed by their engine
+        col.prop(holder, "interpolation")
+        col.prop(holder, "cyclic")
         sub = col.column()
         sub.active = holder.method == "MSI"
         sub.prop(holder, "anchor")
@@ -90,6 +94,9 @@ def draw_options(layout, holder, context, in_panel=False):
     frames = col.column(align=True)
     frames.prop(holder, "frame_start", text="Frame Start")
     frames.prop(holder, "frame_end", text="End")
+    if holder.key_source == "OBJECTS":
+        frames.active = holder.cyclic  # the list's own frames time the keys
+
     if in_panel:
         frames.operator("intrinsic_morph.set_scene_range", icon="PREVIEW_RANGE")
     row = col.row()
@@ -116,7 +123,7 @@ def _draw_pair(layout, context, settings):
                  icon="RESTRICT_SELECT_OFF").action = "SELECTION"
     if settings.source or settings.target:
         row.operator("intrinsic_morph.pair", text="", icon="X").action = "CLEAR"
-    problem = bake_job.selection_problem(context)
+    problem = bake_job.selection_problem(context, key_source="PAIR")
     if problem:
         draw_wrapped(box, context, problem, icon="INFO")
         return None
@@ -133,6 +140,41 @@ def _draw_pair(layout, context, settings):
     return source, target
 
 
+def _draw_keys(layout, context, settings):
+    """The keys of a Shape keys or Object list source, in order, with their frames."""
+    box = layout.box()
+    if settings.key_source == "OBJECTS":
+        row = box.row()
+        row.template_list("INTRINSIC_MORPH_UL_keys", "", settings, "keys", settings,
+                          "keys_index", rows=4)
+        col = row.column(align=True)
+        col.operator("intrinsic_morph.keys", text="", icon="ADD").action = "ADD"
+        col.operator("intrinsic_morph.keys", text="", icon="REMOVE").action = "REMOVE"
+        col.separator()
+        col.operator("intrinsic_morph.keys", text="", icon="TRIA_UP").action = "UP"
+        col.operator("intrinsic_morph.keys", text="", icon="TRIA_DOWN").action = "DOWN"
+        col.separator()
+        col.operator("intrinsic_morph.keys", text="", icon="PREVIEW_RANGE").action = "SPREAD"
+    else:
+        col = box.column(align=True)
+        col.use_property_split = True
+        col.use_property_decorate = False
+        col.prop(settings, "source", text="Object")
+        found = bake_keys.key_rows(context, settings)
+        if isinstance(found, str):
+            draw_wrapped(box, context, found, icon="INFO")
+        elif found is not None:
+            _, rows = found
+            col = box.column(align=True)
+            for i, (name, frame, keyed) in enumerate(rows):
+                row = col.row()
+                row.label(text=f"{i + 1}  {name}")
+                row.label(text=f"frame {frame:g}" + (" (keyed)" if keyed else ""))
+    problem = bake_job.selection_problem(context, key_source=settings.key_source)
+    if problem:
+        draw_wrapped(box, context, problem, icon="INFO")
+
+
 class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
     bl_idname = "VIEW3D_PT_intrinsic_morph"
     bl_label = "Intrinsic Morph"
@@ -144,7 +186,13 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
         layout = self.layout
         settings = context.scene.intrinsic_morph
 
-        pair = _draw_pair(layout, context, settings)
+        row = layout.row()
+        row.prop(settings, "key_source", expand=True)
+        pair = None
+        if settings.key_source == "PAIR":
+            pair = _draw_pair(layout, context, settings)
+        else:
+            _draw_keys(layout, context, settings)
         if pair is not None:
             warnings = bake_job.pair_warnings(context, *pair, bake_job.options_of(settings))
             if warnings:
