@@ -30,6 +30,8 @@ BLENDS = ("LINEAR", "SMOOTHSTEP", "EASE_IN", "EASE_OUT", "EASE_IN_OUT", "CUBIC_B
 ANCHORS = ("INTERPOLATE", "SOURCE", "TARGET", "FIT")
 OUTPUTS = ("SHAPE_KEYS", "FRAMES", "PC2")
 CONTINUITY = ("NONE", "G1", "G2")
+KEY_SOURCES = ("PAIR", "SHAPE_KEYS", "OBJECTS")
+INTERPOLATIONS = ("LINEAR", "SMOOTH", "BSPLINE")
 
 
 class BatchError(Exception):
@@ -63,6 +65,20 @@ def parser():
     p.add_argument("--sheet-size", type=int, nargs=2, default=(160, 120), metavar=("W", "H"),
                    help="size of one tile of the contact sheet (default 160 120)")
     g = p.add_argument_group("bake options (intrinsic_morph.bake)")
+    g.add_argument("--key-source", choices=KEY_SOURCES, default="PAIR",
+                   help="where the keys come from: PAIR (--source, --target), SHAPE_KEYS "
+                        "(the shape keys of --source) or OBJECTS (--keys)")
+    g.add_argument("--keys", nargs="+", metavar="OBJECT",
+                   help="--key-source OBJECTS: the key objects in order")
+    g.add_argument("--key-frames", type=int, nargs="+", metavar="FRAME",
+                   help="--key-source OBJECTS: the frame of each key (default: spread over "
+                        "--frame-start..--frame-end)")
+    g.add_argument("--interpolation", choices=INTERPOLATIONS, default="SMOOTH",
+                   help="through more than two keys: piecewise LINEAR, SMOOTH (C1, through "
+                        "the keys) or BSPLINE (C2, near the keys)")
+    g.add_argument("--cyclic", action=argparse.BooleanOptionalAction, default=False,
+                   help="the last key runs back into the first (which returns at "
+                        "--frame-end)")
     g.add_argument("--method", choices=METHODS, default="MSI")
     g.add_argument("--closure", action=argparse.BooleanOptionalAction, default=True)
     g.add_argument("--blend", choices=BLENDS, default="LINEAR", help="blend function f(t)")
@@ -102,7 +118,8 @@ def parser():
 
 def operator_options(args):
     options = {
-        "method": args.method, "closure": args.closure, "blend": args.blend,
+        "key_source": args.key_source, "interpolation": args.interpolation,
+        "cyclic": args.cyclic, "method": args.method, "closure": args.closure, "blend": args.blend,
         "anchor": args.anchor, "anchor_vertex": args.anchor_vertex,
         "anchor_index": args.anchor_index, "frame_start": args.frame_start,
         "frame_end": args.frame_end, "count": args.count, "output": args.bake_output,
@@ -220,6 +237,48 @@ def select_pair(source_name, target_name):
     return source, target
 
 
+def set_key_list(names, frames, args):
+    """Fill the scene's Object list of keys (what the panel's list holds)."""
+    import bpy
+
+    if not names or len(names) < 2:
+        raise BatchError("--key-source OBJECTS: give at least two objects with --keys")
+    missing = [n for n in names if n not in bpy.data.objects]
+    if missing:
+        raise BatchError(f"--keys: object(s) not found: {', '.join(repr(n) for n in missing)}")
+    if frames is not None and len(frames) != len(names):
+        raise BatchError(f"--key-frames: give one frame per key ({len(names)}), got "
+                         f"{len(frames)}")
+    if frames is None:
+        count = len(names)
+        span = args.frame_end - args.frame_start
+        frames = [round(args.frame_start + span * i / (count if args.cyclic else count - 1))
+                  for i in range(count)]
+    settings = bpy.context.scene.intrinsic_morph
+    settings.keys.clear()
+    for name, frame in zip(names, frames):
+        item = settings.keys.add()
+        item.object = bpy.data.objects[name]
+        item.frame = frame
+
+
+def select_keys_object(name):
+    """Make the object with the shape keys active and the only one selected."""
+    import bpy
+
+    if name not in bpy.data.objects:
+        raise BatchError(f"object not found in {bpy.data.filepath or 'the scene'}: {name!r}")
+    obj = bpy.data.objects[name]
+    view_layer = bpy.context.view_layer
+    if bpy.context.object is not None and bpy.context.object.mode != "OBJECT":
+        bpy.ops.object.mode_set(mode="OBJECT")
+    for other in view_layer.objects:
+        other.select_set(False)
+    obj.select_set(True)
+    view_layer.objects.active = obj
+    return obj
+
+
 def run_bake(options):
     import bpy
 
@@ -247,13 +306,24 @@ def main():
     open_scene(args.scene)
     cleanup = enable_extension(args.use_installed)
     try:
-        select_pair(args.source, args.target)
         options = operator_options(args)
+        bpy.context.scene.intrinsic_morph.key_source = args.key_source
+        if args.key_source == "PAIR":
+            select_pair(args.source, args.target)
+        elif args.key_source == "SHAPE_KEYS":
+            select_keys_object(args.source)
+            args.target = args.source
+        else:
+            set_key_list(args.keys, args.key_frames, args)
+            args.source, args.target = args.keys[0], args.keys[-1]
         if options["output"] == "PC2" and "cache_path" not in options:
             base = args.output or bpy.data.filepath
             options["cache_path"] = os.path.splitext(os.path.abspath(base))[0] + ".pc2"
         run_bake(options)
-        print(f"batch_bake: baked {args.source} -> {args.target}: "
+        what = (f"the shape keys of {args.source}" if args.key_source == "SHAPE_KEYS" else
+                f"{args.source} -> {args.target}" if args.key_source == "PAIR" else
+                " -> ".join(args.keys))
+        print(f"batch_bake: baked {what}: "
               f"{bpy.context.scene.intrinsic_morph.report or 'done'}", flush=True)
         if args.output:
             try:

@@ -53,9 +53,47 @@ def _setup_cycles(scene, camera_direction):
     return [sun, sun_data, world]
 
 
-def baked_frames(options):
-    """Frame numbers of the shapes the bake wrote: source, in-betweens, target."""
+def baked_frames(options, source=None):
+    """Frame numbers of the shapes the bake wrote: source, in-betweens, target.
+
+    Read from the output where it says (the keyframes of our shape keys or of our frame
+    objects' visibility: through several keys the frames are not evenly spread), else
+    spread over the options' range."""
+    import bpy
+
+    keyed = set()
+    if source is not None and options["output"] == "SHAPE_KEYS":
+        keys = getattr(source.data, "shape_keys", None)
+        action = keys.animation_data.action if keys and keys.animation_data else None
+        names = list(keys.get("intrinsic_morph_keys", [])) if keys else []
+        for fcurve in _fcurves(keys, action):
+            if any(fcurve.data_path == f'key_blocks["{n}"].value' for n in names):
+                keyed.update(round(p.co[0], 4) for p in fcurve.keyframe_points)
+    elif source is not None and options["output"] == "FRAMES":
+        for obj in bpy.data.objects:
+            if obj.get("intrinsic_morph_kind") == "FRAME" and \
+                    obj.get("intrinsic_morph_source") == source.name:
+                action = obj.animation_data.action if obj.animation_data else None
+                for fcurve in _fcurves(obj, action):
+                    if fcurve.data_path == "hide_viewport":
+                        keyed.update(round(p.co[0], 4) for p in fcurve.keyframe_points
+                                     if p.co[1] == 0.0)
+    if keyed:
+        return np.array(sorted(keyed))
     return np.linspace(options["frame_start"], options["frame_end"], options["count"] + 2)
+
+
+def _fcurves(id_data, action):
+    """The F-curves of an ID's action (Blender 4.2 actions and 4.4+ layered ones)."""
+    if action is None:
+        return []
+    anim = id_data.animation_data
+    if hasattr(action, "layers") and getattr(anim, "action_slot", None) is not None:
+        from bpy_extras import anim_utils
+
+        bag = anim_utils.action_get_channelbag_for_slot(action, anim.action_slot)
+        return list(bag.fcurves) if bag is not None else []
+    return list(getattr(action, "fcurves", []))
 
 
 def _render_objects(scene, options, source, target):
@@ -128,7 +166,7 @@ def render_contact_sheet(path, options, source_name, target_name, tile_size=(160
     for obj in scene.objects:
         if obj not in shown:
             obj.hide_render = True
-    frames = baked_frames(options)
+    frames = baked_frames(options, source)
 
     points = []
     for frame in frames:
