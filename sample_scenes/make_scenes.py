@@ -282,6 +282,49 @@ are quad grids: the intrinsic bake keeps the net's edge lengths while it rolls.
 """)
 
 
+def bending_arm_keys(bpy, segments=32):
+    """An arm with four shape keys, bent 0, 120, 240 and 360 degrees, keyed at frames 1, 9,
+    17 and 25: a morph through more than two keys."""
+    v = bar_vertices(segments=segments)
+    faces = bar_faces(segments)
+    source = mesh_object(bpy, "Source", v, faces)
+    mat = _material(bpy, "Arm", (0.3, 0.55, 0.8))
+    source.data.materials.append(mat)
+    basis = source.shape_key_add(name="Basis", from_mix=False)
+    frames = (1, 9, 17, 25)
+    names = []
+    for degrees in (120, 240, 360):
+        block = source.shape_key_add(name=f"Bend {degrees}", from_mix=False)
+        block.data.foreach_set("co", bend(v, math.radians(degrees)).astype(np.float32).ravel())
+        block.relative_key = basis
+        names.append(block.name)
+    keys = source.data.shape_keys
+    for i, name in enumerate(names, start=1):  # Blender's own playback: per-vertex tents
+        block = keys.key_blocks[name]
+        for j, value in ((i - 1, 0.0), (i, 1.0), (i + 1, 0.0)):
+            if j < len(frames):
+                block.value = value
+                block.keyframe_insert("value", frame=frames[j])
+        block.value = 0.0
+    target = mesh_object(bpy, "Target", bend(v, 2 * math.pi), faces)
+    target.location = (0.0, 3.0, 0.0)
+    target.data.materials.append(mat)
+    finish(bpy, source, target, """
+Bending arm through four keys: Source is a subdivided square bar with shape keys Basis
+(straight), Bend 120, Bend 240 and Bend 360 (a closed ring), keyed at frames 1, 9, 17
+and 25. Played as they are, Blender's shape keys move every vertex on a straight line
+and the arm shrinks between the keys. In the Morph panel choose Keys: Shape keys with
+Source active (it is) and Bake: the intrinsic in-betweens run smoothly through all four
+keys (Smooth interpolation) and keep the arm's length; a Shape keys bake mutes the three
+Bend keys while its own play (Clear unmutes them).
+Target is a copy of the last key for a two-key comparison.
+""")
+    for obj in bpy.context.view_layer.objects:
+        obj.select_set(obj == source)
+    bpy.context.view_layer.objects.active = source
+    return source, target
+
+
 SCENES = {
     "bending_bar": bending_bar,
     "plane_flip": plane_flip,
@@ -289,6 +332,7 @@ SCENES = {
     "gourd_tyre": gourd_tyre,
     "bezier_pair": bezier_pair,
     "nurbs_pair": nurbs_pair,
+    "bending_arm_keys": bending_arm_keys,
 }
 
 
