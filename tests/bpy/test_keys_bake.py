@@ -1,0 +1,315 @@
+"""Bakes through K keys: the shape keys of one object and the panel's Object list.
+
+Every bake is compared with ``core.MeshKeysBlender`` run here on the same world-space keys
+(read from the scene by this test, not by the add-on), at the frames' times computed here.
+"""
+
+import math
+
+import bpy
+import numpy as np
+import pytest
+
+from addon.core import MeshKeysBlender
+from morph_helpers import build_scene, fingerprint, key_positions, world_positions
+from real_meshes import baked_world_shapes
+
+KEY_FRAMES = (1, 9, 17, 25)
+
+
+def _world(obj, local):
+    m = np.array(obj.matrix_world)
+    return local @ m[:3, :3].T + m[:3, 3]
+
+
+def _bake(**options):
+    """The operator with the panel's key source (an operator call's own defaults to PAIR)."""
+    options.setdefault("key_source", bpy.context.scene.intrinsic_morph.key_source)
+    return bpy.ops.intrinsic_morph.bake(**options)
+
+
+def _fcurves(id_data):
+    anim = id_data.animation_data
+    action = anim.action
+    if hasattr(action, "layers") and getattr(anim, "action_slot", None) is not None:
+        from bpy_extras import anim_utils
+
+        return anim_utils.action_get_channelbag_for_slot(action, anim.action_slot).fcurves
+    return action.fcurves
+
+
+def _faces(obj):
+    return [list(p.vertices) for p in obj.data.polygons]
+
+
+def _shape_key_scene(scene):
+    source, _ = build_scene("bending_arm_keys")
+    scene.intrinsic_morph.key_source = "SHAPE_KEYS"  # the poll reads the panel's source
+    blocks = source.data.shape_keys.key_blocks
+    keys = [_world(source, key_positions(b)) for b in blocks]
+    return source, keys
+
+
+def _frames(key_frames, count, end=None):
+    """Baked frames: every key's and ``count`` in-betweens between consecutive keys."""
+    ends = list(key_frames) + ([end] if end is not None else [])
+    out = [f for a, b in zip(ends[:-1], ends[1:]) for f in np.linspace(a, b, count + 2)[:-1]]
+    return np.array(out + [ends[-1]], dtype=float)
+
+
+def _core(keys, faces, key_frames, frames, end=None, **options):
+    start, stop = key_frames[0], (end if end is not None else key_frames[-1])
+    times = (np.asarray(key_frames, float) - start) / (stop - start)
+    blender = MeshKeysBlender(keys, faces, times=times, **options)
+    return blender.at((np.asarray(frames) - start) / (stop - start))
+
+
+def _bent_objects(scene, angles, frames, spacing=3.0):
+    """Copies of the arm bent by ``angles`` (degrees), each moved along y, in the list."""
+    source, _ = build_scene("bending_bar")
+    flat = np.empty(len(source.data.vertices) * 3, dtype=np.float32)
+    source.data.vertices.foreach_get("co", flat)
+    straight = flat.reshape(-1, 3).astype(float)
+    from intrinsic_morph_make_scenes import bend  # registered by build_scene
+
+    objects = []
+    for i, degrees in enumerate(angles):
+        obj = source.copy()
+        obj.data = source.data.copy()
+        obj.name = f"Key {i}"
+        co = straight if degrees == 0 else bend(straight, math.radians(degrees))
+        obj.data.vertices.foreach_set("co", co.astype(np.float32).ravel())
+        obj.data.update()
+        obj.location = (0.0, spacing * i, 0.0)
+        scene.collection.objects.link(obj)
+        objects.append(obj)
+    for name in ("Source", "Target"):
+        bpy.data.objects.remove(bpy.data.objects[name])
+    bpy.context.view_layer.update()
+    settings = scene.intrinsic_morph
+    settings.key_source = "OBJECTS"
+    settings.keys.clear()
+    for obj, frame in zip(objects, frames):
+        item = settings.keys.add()
+        item.object, item.frame = obj, frame
+    return objects
+
+
+# --------------------------------------------------------------------------- shape keys
+
+def test_shape_key_source_bakes_what_the_core_makes_keys_exact_at_their_frames(empty_scene):
+    source, keys = _shape_key_scene(empty_scene)
+    assert _bake(count=1, output="FRAMES", hide_keys=False) == \
+        {"FINISHED"}
+    baked = baked_world_shapes(source, "FRAMES", empty_scene)
+    frames = _frames(KEY_FRAMES, 1)
+    expected = _core(keys, _faces(source), KEY_FRAMES, frames, interpolation="smooth")
+    assert baked.shape == expected.shape
+    np.testing.assert_allclose(baked, expected, atol=2e-5)
+    for i, frame in enumerate(KEY_FRAMES):  # key i exactly at its frame
+        k = int(np.flatnonzero(frames == frame)[0])
+        np.testing.assert_allclose(baked[k], keys[i], atol=2e-5)
+    # the intrinsic bake keeps the arm's length where the per-vertex straight line does not
+    line = _core(keys, _faces(source), KEY_FRAMES, frames, interpolation="smooth",
+                 method="linear")
+    assert np.abs(line - baked).max() > 0.1
+
+
+def test_shape_keys_output_plays_the_morph_with_the_users_keys_muted(empty_scene):
+    source, keys = _shape_key_scene(empty_scene)
+    assert _bake(count=1, output="SHAPE_KEYS") == {"FINISHED"}
+    blocks = source.data.shape_keys.key_blocks
+    assert all(blocks[n].mute for n in ("Bend 120", "Bend 240", "Bend 360"))
+    frames = _frames(KEY_FRAMES, 1)
+    expected = _core(keys, _faces(source), KEY_FRAMES, frames)
+    depsgraph = bpy.context.evaluated_depsgraph_get()
+    for k in (1, 2, 3, 6):  # frames 5, 9, 13, 25
+        empty_scene.frame_set(int(frames[k]))
+        mesh = source.evaluated_get(depsgraph).to_mesh()
+        flat = np.empty(len(mesh.vertices) * 3, dtype=np.float32)
+        mesh.vertices.foreach_get("co", flat)
+        source.evaluated_get(depsgraph).to_mesh_clear()
+        np.testing.assert_allclose(_world(source, flat.reshape(-1, 3)), expected[k], atol=2e-5)
+    # a re-bake reads the user's keys again (not ours), and Clear unmutes them
+    assert _bake(count=1, output="SHAPE_KEYS") == {"FINISHED"}
+    assert len(source.data.shape_keys["intrinsic_morph_keys"]) == 6
+    bpy.context.view_layer.objects.active = source
+    assert bpy.ops.intrinsic_morph.clear() == {"FINISHED"}
+    assert [b.name for b in source.data.shape_keys.key_blocks] == \
+        ["Basis", "Bend 120", "Bend 240", "Bend 360"]
+    assert not any(b.mute for b in source.data.shape_keys.key_blocks)
+
+
+def test_unkeyed_shape_keys_spread_over_the_range_and_cyclic_returns_at_frame_end(
+        empty_scene):
+    source, keys = _shape_key_scene(empty_scene)
+    source.data.shape_keys.animation_data_clear()
+    assert _bake(count=2, output="FRAMES", hide_keys=False, cyclic=True,
+                                        frame_start=1, frame_end=41) == {"FINISHED"}
+    key_frames = (1, 11, 21, 31)  # four keys evenly over 1..41, the first again at 41
+    frames = _frames(key_frames, 2, end=41)
+    baked = baked_world_shapes(source, "FRAMES", empty_scene)
+    expected = _core(keys, _faces(source), key_frames, frames, end=41, cyclic=True)
+    np.testing.assert_allclose(baked, expected, atol=2e-5)
+    np.testing.assert_allclose(baked[-1], keys[0], atol=2e-5)
+    open_ = _core(keys, _faces(source), key_frames, frames[frames <= 31])
+    assert np.abs(open_[1] - baked[1]).max() > 1e-3  # cyclic reached the engine
+
+
+@pytest.mark.parametrize("interpolation", ["LINEAR", "BSPLINE"])
+def test_interpolation_reaches_the_engine(empty_scene, interpolation):
+    source, keys = _shape_key_scene(empty_scene)
+    # uneven steps (0, 120, 150, 360 degrees): evenly bent keys make every interpolation
+    # of the bend angle the same line
+    from intrinsic_morph_make_scenes import bend
+
+    block = source.data.shape_keys.key_blocks["Bend 240"]
+    straight = key_positions(source.data.shape_keys.reference_key)
+    block.points.foreach_set("co", bend(straight, math.radians(150)).astype(np.float32).ravel())
+    keys[2] = _world(source, key_positions(block))
+    assert _bake(count=1, output="FRAMES", hide_keys=False,
+                                        interpolation=interpolation) == {"FINISHED"}
+    frames = _frames(KEY_FRAMES, 1)
+    baked = baked_world_shapes(source, "FRAMES", empty_scene)
+    expected = _core(keys, _faces(source), KEY_FRAMES, frames,
+                     interpolation=interpolation.lower())
+    np.testing.assert_allclose(baked, expected, atol=2e-5)
+    smooth = _core(keys, _faces(source), KEY_FRAMES, frames, interpolation="smooth")
+    assert np.abs(smooth[1] - baked[1]).max() > 1e-3
+
+
+# --------------------------------------------------------------------------- object list
+
+def test_object_list_bakes_what_the_core_makes_at_uneven_frames(empty_scene):
+    frames_of_keys = (1, 5, 15, 25)
+    objects = _bent_objects(empty_scene, (0, 90, 200, 300), frames_of_keys)
+    keys = [world_positions(o) for o in objects]
+    assert _bake(count=2, output="FRAMES", hide_keys=True) == \
+        {"FINISHED"}
+    baked = baked_world_shapes(objects[0], "FRAMES", empty_scene)
+    frames = _frames(frames_of_keys, 2)
+    expected = _core(keys, _faces(objects[0]), frames_of_keys, frames)
+    np.testing.assert_allclose(baked, expected, atol=2e-5)
+    for i, frame in enumerate(frames_of_keys):
+        np.testing.assert_allclose(baked[int(np.flatnonzero(frames == frame)[0])], keys[i],
+                                   atol=2e-5)
+    assert all(o.hide_get() for o in objects)  # every key hidden, only the morph plays
+
+
+def test_straight_line_method_is_per_vertex_piecewise_linear(empty_scene):
+    objects = _bent_objects(empty_scene, (0, 90, 180), (1, 5, 13))
+    keys = [world_positions(o) for o in objects]
+    assert _bake(count=1, output="FRAMES", method="LINEAR",
+                                        interpolation="LINEAR", hide_keys=False) == {"FINISHED"}
+    baked = baked_world_shapes(objects[0], "FRAMES", empty_scene)
+    # frames 1, 3, 5, 9, 13: the middles of the segments are the keys' averages
+    np.testing.assert_allclose(baked[1], (keys[0] + keys[1]) / 2, atol=2e-5)
+    np.testing.assert_allclose(baked[3], (keys[1] + keys[2]) / 2, atol=2e-5)
+
+
+def test_two_objects_in_the_list_bake_as_the_pair(empty_scene):
+    objects = _bent_objects(empty_scene, (0, 180), (1, 25))
+    assert _bake(count=3, output="FRAMES", hide_keys=False) == \
+        {"FINISHED"}
+    listed = baked_world_shapes(objects[0], "FRAMES", empty_scene)
+    bpy.context.view_layer.objects.active = objects[0]
+    bpy.ops.intrinsic_morph.clear()
+    settings = empty_scene.intrinsic_morph
+    settings.key_source = "PAIR"
+    settings.source, settings.target = objects
+    assert _bake(count=3, output="FRAMES", hide_keys=False,
+                                        key_source="PAIR") == {"FINISHED"}
+    pair = baked_world_shapes(objects[0], "FRAMES", empty_scene)
+    np.testing.assert_allclose(listed, pair, atol=1e-5)
+
+
+def test_list_operators_add_move_remove(empty_scene):
+    objects = _bent_objects(empty_scene, (0, 60, 120), (1, 13, 25))
+    settings = empty_scene.intrinsic_morph
+    settings.keys.clear()
+    for obj in objects:
+        obj.select_set(False)
+    objects[1].select_set(True)
+    objects[0].select_set(True)
+    bpy.context.view_layer.objects.active = objects[0]
+    assert bpy.ops.intrinsic_morph.keys(action="ADD") == {"FINISHED"}
+    assert [k.object for k in settings.keys] == [objects[1], objects[0]]  # active last
+    assert [k.frame for k in settings.keys] == [1, 25]  # a new list spreads over the range
+    objects[2].select_set(True)
+    bpy.context.view_layer.objects.active = objects[2]
+    assert bpy.ops.intrinsic_morph.keys(action="ADD") == {"FINISHED"}
+    assert [k.object for k in settings.keys] == [objects[1], objects[0], objects[2]]
+    settings.keys_index = 0
+    assert bpy.ops.intrinsic_morph.keys(action="DOWN") == {"FINISHED"}
+    assert [k.object for k in settings.keys] == [objects[0], objects[1], objects[2]]
+    assert settings.keys[0].frame == 1 and settings.keys_index == 1  # frames stay in place
+    assert bpy.ops.intrinsic_morph.keys(action="UP") == {"FINISHED"}
+    assert [k.object for k in settings.keys] == [objects[1], objects[0], objects[2]]
+    assert bpy.ops.intrinsic_morph.keys(action="SPREAD") == {"FINISHED"}
+    assert [k.frame for k in settings.keys] == [1, 13, 25]
+    settings.keys_index = 1
+    assert bpy.ops.intrinsic_morph.keys(action="REMOVE") == {"FINISHED"}
+    assert [k.object for k in settings.keys] == [objects[1], objects[2]]
+
+
+# --------------------------------------------------------------------------- bad input
+
+def _refused(match, **options):
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match=match):
+        _bake(**options)
+    assert fingerprint() == before
+
+
+def test_different_vertex_counts_in_the_list_are_refused_by_name(empty_scene):
+    objects = _bent_objects(empty_scene, (0, 90, 180), (1, 13, 25))
+    bpy.ops.object.select_all(action="DESELECT")
+    bpy.ops.mesh.primitive_cube_add()
+    cube = bpy.context.active_object
+    empty_scene.intrinsic_morph.keys[1].object = cube
+    _refused(f"'{cube.name}' has 8", output="FRAMES")
+    empty_scene.intrinsic_morph.keys[1].object = objects[0]
+    _refused("in the list twice", output="FRAMES")
+
+
+def test_frames_out_of_order_and_short_lists_are_refused(empty_scene):
+    objects = _bent_objects(empty_scene, (0, 90, 180), (1, 13, 10))
+    _refused("Key 'Key 2' at frame 10 is not after key 'Key 1'", output="FRAMES")
+    empty_scene.intrinsic_morph.keys.remove(2)
+    empty_scene.intrinsic_morph.keys.remove(1)
+    _refused("at least 2 keys", output="FRAMES")
+    assert objects
+
+
+def test_shape_key_problems_are_refused_by_name(empty_scene):
+    source, _ = _shape_key_scene(empty_scene)
+    blocks = source.data.shape_keys.key_blocks
+    blocks["Bend 240"].relative_key = blocks["Bend 120"]
+    _refused("'Bend 240' of 'Source' is relative to 'Bend 120'", output="FRAMES")
+    blocks["Bend 240"].relative_key = blocks["Basis"]
+    blocks["Bend 360"].keyframe_insert("value", frame=3)  # now peaks before Bend 240
+    source.data.shape_keys.key_blocks["Bend 360"].value = 0.0
+    for name in ("Bend 120", "Bend 240", "Bend 360"):
+        source.shape_key_remove(blocks[name])
+    _refused("'Source' has only its Basis", output="FRAMES")
+    bpy.ops.mesh.primitive_cube_add()
+    _refused("has no shape keys", output="FRAMES")
+
+
+def test_keyed_frames_out_of_order_are_refused_by_key_name(empty_scene):
+    source, _ = _shape_key_scene(empty_scene)
+    fcurve = next(fc for fc in _fcurves(source.data.shape_keys)
+                  if fc.data_path == 'key_blocks["Bend 360"].value')
+    for point in fcurve.keyframe_points:  # move its peak from frame 25 to 12
+        if point.co[1] == 1.0:
+            point.co[0] = 12.0
+    _refused("Key 'Bend 360' at frame 12 is not after key 'Bend 240' at frame 17",
+             output="FRAMES")
+
+
+def test_bake_and_list_edits_are_undo_steps(extension):
+    """(The bpy module has no window for ed.undo: the real-Blender GUI scenarios undo a
+    bake; here the operators must at least register undo steps.)"""
+    blender = extension.module.blender
+    assert {"REGISTER", "UNDO"} <= blender.ops_bake.INTRINSIC_MORPH_OT_bake.bl_options
+    assert {"REGISTER", "UNDO"} <= blender.ops_keys.INTRINSIC_MORPH_OT_keys.bl_options
