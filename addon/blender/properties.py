@@ -80,8 +80,7 @@ CONTINUITY = (
 # Defaults of the options the add-on preferences can change (PREFERENCE_OPTIONS).
 DEFAULTS = {"method": "MSI", "closure": True, "blend": "LINEAR", "anchor": "INTERPOLATE",
             "frame_start": 1, "frame_end": 25, "count": 5, "output": "SHAPE_KEYS",
-            "continuity": "G1", "resample_spacing": "ARC_LENGTH", "use_evaluated": False,
-            "interpolation": "SMOOTH"}
+            "continuity": "G1", "resample_spacing": "ARC_LENGTH", "use_evaluated": False}
 PREFERENCE_OPTIONS = tuple(DEFAULTS)
 
 
@@ -100,7 +99,7 @@ def bake_option_props():
             name="Keys", items=KEY_SOURCES, default="PAIR",
             description="Where the keys of the morph come from"),
         "interpolation": EnumProperty(
-            name="Interpolation", items=INTERPOLATIONS, default=d["interpolation"],
+            name="Interpolation", items=INTERPOLATIONS, default="SMOOTH",
             description="How the morph runs through more than two keys (two keys: a "
                         "straight blend either way)"),
         "cyclic": BoolProperty(
