@@ -309,20 +309,16 @@ def bending_arm_keys(bpy, segments=32):
     target = mesh_object(bpy, "Target", bend(v, 2 * math.pi), faces)
     target.location = (0.0, 3.0, 0.0)
     target.data.materials.append(mat)
-    finish(bpy, source, target, """
+    return finish(bpy, source, target, """
 Bending arm through four keys: Source is a subdivided square bar with shape keys Basis
 (straight), Bend 120, Bend 240 and Bend 360 (a closed ring), keyed at frames 1, 9, 17
 and 25. Played as they are, Blender's shape keys move every vertex on a straight line
-and the arm shrinks between the keys. In the Morph panel choose Keys: Shape keys with
-Source active (it is) and Bake: the intrinsic in-betweens run smoothly through all four
-keys (Smooth interpolation) and keep the arm's length; a Shape keys bake mutes the three
-Bend keys while its own play (Clear unmutes them).
-Target is a copy of the last key for a two-key comparison.
+and the arm shrinks between the keys. In the Morph panel choose Keys: Shape keys (Source
+is the selected object with shape keys) and Bake: the intrinsic in-betweens run smoothly
+through all four keys (Smooth interpolation) and keep the arm's length; a Shape keys
+bake mutes the three Bend keys while its own play (Clear unmutes them). Target is a copy
+of the last key for a two-key comparison.
 """)
-    for obj in bpy.context.view_layer.objects:
-        obj.select_set(obj == source)
-    bpy.context.view_layer.objects.active = source
-    return source, target
 
 
 SCENES = {

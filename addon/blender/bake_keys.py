@@ -32,9 +32,14 @@ def even_frames(count, start, end, cyclic):
 
 # --------------------------------------------------------------------------- shape keys
 
+def _has_keys(obj):
+    return obj is not None and obj.type == "MESH" and obj.data.shape_keys is not None
+
+
 def shape_key_object(context, options):
     """The object whose shape keys are the keys: the operator's ``source`` name, else the
-    panel's Source field, else the active object."""
+    panel's Source field, else the active object, else (the active one has no shape keys)
+    the one selected mesh with shape keys, as in a scene where a pair is selected too."""
     import bpy
 
     name = options.get("source", "")
@@ -46,6 +51,10 @@ def shape_key_object(context, options):
     settings = _settings(context)
     obj = (settings.source if settings is not None and settings.source else None) \
         or context.active_object
+    if not _has_keys(obj):
+        keyed = [o for o in context.selected_objects if _has_keys(o)]
+        if len(keyed) == 1:
+            obj = keyed[0]
     if obj is None:
         raise MorphError("Keys 'Shape keys': make the object with the shape keys active")
     return obj
@@ -318,10 +327,11 @@ def keys_problem(context, settings, key_source):
             return (f"Object list: at least 2 keys are needed, the list has "
                     f"{len(settings.keys)} (select objects and press Add)")
         return None
-    obj = settings.source or context.active_object
-    if obj is None:
-        return "Shape keys: make the object with the shape keys active"
-    if obj.type != "MESH" or obj.data.shape_keys is None:
+    try:
+        obj = shape_key_object(context, {})
+    except MorphError as err:
+        return str(err)
+    if not _has_keys(obj):
         return f"Shape keys: '{obj.name}' has no shape keys"
     return None
 

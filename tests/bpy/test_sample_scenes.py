@@ -11,7 +11,8 @@ import pytest
 
 from morph_helpers import REPO_ROOT, build_scene, key_positions, world_positions
 
-SCENES = ("bending_bar", "plane_flip", "horse", "gourd_tyre", "bezier_pair", "nurbs_pair")
+SCENES = ("bending_bar", "plane_flip", "horse", "gourd_tyre", "bezier_pair", "nurbs_pair",
+          "bending_arm_keys")
 MESH_SCENES = ("bending_bar", "plane_flip", "horse", "gourd_tyre")
 
 
