@@ -313,3 +313,104 @@ def test_bake_and_list_edits_are_undo_steps(extension):
     blender = extension.module.blender
     assert {"REGISTER", "UNDO"} <= blender.ops_bake.INTRINSIC_MORPH_OT_bake.bl_options
     assert {"REGISTER", "UNDO"} <= blender.ops_keys.INTRINSIC_MORPH_OT_keys.bl_options
+
+
+# --------------------------------------------------------------------------- the sample scene
+
+def test_sample_scene_bakes_its_shape_keys_with_the_pair_selected(empty_scene):
+    """The committed file as saved: Source and Target selected, Target (no shape keys)
+    active: the Shape keys source is the one selected mesh with shape keys."""
+    from morph_helpers import REPO_ROOT
+
+    bpy.ops.wm.open_mainfile(filepath=str(REPO_ROOT / "sample_scenes" / "bending_arm_keys.blend"))
+    source = bpy.data.objects["Source"]
+    assert bpy.context.view_layer.objects.active.name == "Target"
+    bpy.context.scene.intrinsic_morph.key_source = "SHAPE_KEYS"
+    keys = [_world(source, key_positions(b)) for b in source.data.shape_keys.key_blocks]
+    assert len(keys) == 4
+    assert bpy.ops.intrinsic_morph.bake(key_source="SHAPE_KEYS", count=2) == {"FINISHED"}
+    baked = baked_world_shapes(source, "SHAPE_KEYS", bpy.context.scene)
+    frames = _frames(KEY_FRAMES, 2)
+    np.testing.assert_allclose(baked, _core(keys, _faces(source), KEY_FRAMES, frames),
+                               atol=2e-5)
+    # the arm keeps its length (its centre line: the rings' centres), per-vertex Catmull-Rom
+    # does not
+    line = _core(keys, _faces(source), KEY_FRAMES, frames, method="linear")
+
+    def length(points):
+        centres = points.reshape(-1, 4, 3).mean(axis=1)
+        return np.linalg.norm(np.diff(centres, axis=0), axis=1).sum()
+
+    full = length(keys[0])
+    assert max(abs(length(s) / full - 1) for s in baked) < 0.01
+    assert min(length(s) / full for s in line) < 0.99
+    assert "worst" in bpy.context.scene.intrinsic_morph.report
+
+
+# --------------------------------------------------------------------------- panel
+
+class _Layout:
+    """Records the props, operators and lists the panel draws (no window in the bpy tier)."""
+
+    def __init__(self, record):
+        self.record = record
+        self.use_property_split = self.use_property_decorate = False
+        self.active = self.enabled = True
+        self.scale_y = 1.0
+        self.operator_context = "EXEC_DEFAULT"
+
+    def _child(self, *args, **kwargs):
+        return _Layout(self.record)
+
+    row = column = box = split = grid_flow = _child
+
+    def prop(self, holder, name, **kwargs):
+        assert name in holder.bl_rna.properties, name
+        self.record.setdefault("props", []).append(name)
+
+    def operator(self, idname, **kwargs):
+        namespace, name = idname.split(".")
+        assert hasattr(getattr(bpy.ops, namespace), name), idname
+        self.record.setdefault("operators", []).append(idname)
+        return type("Props", (), {})()
+
+    def label(self, text="", **kwargs):
+        self.record.setdefault("labels", []).append(text)
+
+    def template_list(self, list_id, *args, **kwargs):
+        assert hasattr(bpy.types, list_id), list_id
+        self.record.setdefault("lists", []).append((list_id, args[2], args[4]))
+
+    def separator(self, **kwargs):
+        pass
+
+
+def _draw(extension):
+    record = {}
+    panel = extension.module.blender.panel.VIEW3D_PT_intrinsic_morph
+    fake = type("FakePanel", (), {"layout": _Layout(record), "bl_idname": panel.bl_idname})()
+    panel.draw(fake, bpy.context)
+    return record
+
+
+def test_panel_lists_the_shape_keys_in_order_with_their_frames(empty_scene, extension):
+    _shape_key_scene(empty_scene)
+    record = _draw(extension)
+    labels = record["labels"]
+    for i, (name, frame) in enumerate(zip(("Basis", "Bend 120", "Bend 240", "Bend 360"),
+                                          KEY_FRAMES)):
+        at = labels.index(f"{i + 1}  {name}")
+        assert labels[at + 1].startswith(f"frame {frame}")
+    assert {"key_source", "interpolation", "cyclic"} <= set(record["props"])
+    assert "source" in record["props"]  # the object field, not the pair box
+    assert "target" not in record["props"]
+
+
+def test_panel_shows_the_object_list_and_its_buttons(empty_scene, extension):
+    _bent_objects(empty_scene, (0, 90), (1, 25))
+    record = _draw(extension)
+    assert ("INTRINSIC_MORPH_UL_keys", "keys", "keys_index") in record["lists"]
+    assert record["operators"].count("intrinsic_morph.keys") == 5
+    empty_scene.intrinsic_morph.keys.remove(1)
+    record = _draw(extension)
+    assert any("at least 2 keys" in text for text in record["labels"])
