@@ -502,7 +502,10 @@ def report_title(job):
     method = dict((k, n) for k, n, _ in properties.METHODS)[o["method"]]
     worst = (job.report or {}).get("frame_number")
     where = f", worst at frame {worst:g}" if worst is not None else ""
-    return f"'{job.source.name}', {method}, frames {o['frame_start']}-{o['frame_end']}{where}"
+    keys = getattr(job, "key_names", None)
+    through = f", {len(keys)} keys" if keys else ""
+    first, last = float(job.frame_numbers[0]), float(job.frame_numbers[-1])
+    return f"'{job.source.name}', {method}{through}, frames {first:g}-{last:g}{where}"
 
 
 def write_job(context, job):

@@ -414,3 +414,18 @@ def test_panel_shows_the_object_list_and_its_buttons(empty_scene, extension):
     empty_scene.intrinsic_morph.keys.remove(1)
     record = _draw(extension)
     assert any("at least 2 keys" in text for text in record["labels"])
+
+
+def test_point_cache_has_every_frame_and_the_keys_on_theirs(empty_scene, tmp_path):
+    source, keys = _shape_key_scene(empty_scene)
+    path = tmp_path / "arm.pc2"
+    assert _bake(output="PC2", cache_path=str(path)) == {"FINISHED"}
+    baked = baked_world_shapes(source, "PC2", empty_scene)
+    frames = np.arange(1, 26, dtype=float)
+    assert baked.shape[0] == 25
+    expected = _core(keys, _faces(source), KEY_FRAMES, frames)
+    np.testing.assert_allclose(baked, expected, atol=2e-5)
+    for i, frame in enumerate(KEY_FRAMES):
+        np.testing.assert_allclose(baked[frame - 1], keys[i], atol=2e-5)
+    title = empty_scene.intrinsic_morph.report_title
+    assert title.startswith("'Source', Intrinsic (MSI), 4 keys, frames 1-25"), title
