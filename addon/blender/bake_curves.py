@@ -80,6 +80,12 @@ def prepare_curve_job(context, source, target, options):
         io_curve.check_compatible(splines0, splines1, resample_options(options))
     except MorphError as err:
         raise MorphError(f"'{source.name}' and '{target.name}': {err}") from None
+    if options.get("cyclic"):  # source -> target -> source: the K-key engine's case
+        from .bake_keys import _prepare_curve_keys, even_frames
+
+        frames = even_frames(2, options["frame_start"], options["frame_end"], True)
+        return _prepare_curve_keys(source, [source.name, target.name], [splines0, splines1],
+                                   frames, [source, target], options)
     times, frames = bake_times(options)
     job = CurveBakeJob(source, target, options, splines0, splines1, times, frames)
     if options["output"] == "SHAPE_KEYS":

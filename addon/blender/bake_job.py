@@ -391,6 +391,9 @@ def prepare_job(context, options, defer_engine=False):
     times, frames = bake_times(options)
     if len(faces[1]) == 0:  # a ring or chain of edges: the polygon engine
         order, closed = chain_order(len(v0), edges, source.name)
+        if options.get("cyclic"):
+            raise MorphError(f"Cyclic: '{source.name}' has no faces; a cyclic bake needs a "
+                             "mesh with faces or a curve (turn Cyclic off)")
 
         def engine():
             blend = blend_callable(options)

@@ -32,8 +32,11 @@ def even_frames(count, start, end, cyclic):
 
 # --------------------------------------------------------------------------- shape keys
 
+MORPHABLE = ("MESH", "CURVE", "SURFACE")
+
+
 def _has_keys(obj):
-    return obj is not None and obj.type == "MESH" and obj.data.shape_keys is not None
+    return obj is not None and obj.type in MORPHABLE and obj.data.shape_keys is not None
 
 
 def shape_key_object(context, options):
@@ -63,9 +66,9 @@ def shape_key_object(context, options):
 def user_key_blocks(obj):
     """The Basis and the user's relative keys of ``obj`` in order (our Morph keys left out),
     checked: MorphError naming the object or key otherwise."""
-    if obj.type != "MESH":
-        raise MorphError(f"Keys 'Shape keys': '{obj.name}' is a {obj.type.lower()}; only "
-                         "mesh shape keys are morphed")
+    if obj.type not in MORPHABLE:
+        raise MorphError(f"Keys 'Shape keys': '{obj.name}' is a {obj.type.lower()}; the "
+                         "shape keys of meshes, curves and surfaces are morphed")
     keys = obj.data.shape_keys
     if keys is None:
         raise MorphError(f"'{obj.name}' has no shape keys: add a Basis and at least one key "
@@ -109,8 +112,22 @@ def read_shape_keys(context, options):
         raise MorphError(f"Use evaluated meshes: the shape keys of '{obj.name}' are read as "
                          "they are (the modifiers would act on every key); turn it off")
     blocks = user_key_blocks(obj)
+    frames = shape_key_frames(obj, blocks, options)
+    names = [b.name for b in blocks]
+    if obj.type != "MESH":
+        from . import io_curve
+
+        splines = [io_curve.read_splines(obj, world=True, key_block=b) for b in blocks]
+        return obj, names, splines, frames, None, [obj] * len(blocks)
     matrix = np.array(obj.matrix_world, dtype=np.float64)
     positions = [io_mesh.to_world(matrix, io_mesh.shape_key_positions(b)) for b in blocks]
+    faces = io_mesh.face_arrays(obj.data)
+    return obj, names, positions, frames, faces, [obj] * len(blocks)
+
+
+def shape_key_frames(obj, blocks, options):
+    """Each key's frame: where its keyframed value peaks, else spread over the range (the
+    Basis at Frame Start)."""
     frames = even_frames(len(blocks), options["frame_start"], options["frame_end"],
                          options["cyclic"])
     frames[0] = options["frame_start"]
@@ -118,8 +135,7 @@ def read_shape_keys(context, options):
         keyed = keyed_frame(obj.data.shape_keys, block)
         if keyed is not None:
             frames[i] = keyed
-    faces = io_mesh.face_arrays(obj.data)
-    return obj, [b.name for b in blocks], positions, frames, faces, [obj] * len(blocks)
+    return frames
 
 
 # --------------------------------------------------------------------------- object list
@@ -137,14 +153,28 @@ def read_object_list(context, options):
         if obj is None:
             raise MorphError(f"Keys 'Object list': key {i + 1} has no object (pick one or "
                              "remove the row)")
-        if obj.type != "MESH":
+        if obj.type not in MORPHABLE:
             raise MorphError(f"Keys 'Object list': '{obj.name}' is a {obj.type.lower()}; "
-                             "the list morphs meshes")
+                             "the list morphs meshes, curves and surfaces")
+        if objects and obj.type != objects[0].type:
+            raise MorphError(f"Keys 'Object list': '{obj.name}' is a {obj.type.lower()} and "
+                             f"'{objects[0].name}' a {objects[0].type.lower()}: the keys must "
+                             "all be of one kind")
         if obj in objects:
             raise MorphError(f"Keys 'Object list': '{obj.name}' is in the list twice "
                              f"(keys {objects.index(obj) + 1} and {i + 1})")
         objects.append(obj)
     first = objects[0]
+    frames = np.array([float(item.frame) for item in items])
+    if first.type != "MESH":
+        from . import io_curve
+
+        splines = []
+        for obj in objects:
+            keys = obj.data.shape_keys
+            splines.append(io_curve.read_splines(
+                obj, world=True, key_block=keys.reference_key if keys is not None else None))
+        return first, [o.name for o in objects], splines, frames, None, objects
     counts = [len(o.data.vertices) for o in objects]
     if not options["use_evaluated"]:
         for obj, n in zip(objects, counts):
@@ -162,7 +192,6 @@ def read_object_list(context, options):
                                  io_mesh.shape_key_positions(obj.data.shape_keys.reference_key))
         check_topology(first.name, obj.name, read[0][0], v, faces, f)
         positions.append(v)
-    frames = np.array([float(item.frame) for item in items])
     return first, [o.name for o in objects], positions, frames, faces, objects
 
 
@@ -250,6 +279,8 @@ def prepare_keys_job(context, options, defer_engine=False):
     context.view_layer.update()  # world matrices of transforms a script just set
     reader = read_shape_keys if options["key_source"] == "SHAPE_KEYS" else read_object_list
     source, names, keys, frames, faces, objects = reader(context, options)
+    if faces is None:
+        return _prepare_curve_keys(source, names, keys, frames, objects, options)
     if len(faces[1]) == 0:
         raise MorphError(f"'{source.name}' has no faces: keys beyond a pair are morphed for "
                          "meshes with faces")
@@ -293,6 +324,77 @@ def prepare_keys_job(context, options, defer_engine=False):
     if not defer_engine:
         # built now so that bad options (closure off with K keys) fail before any write
         job.build_engine()
+    return job
+
+
+class CurveKeysJob:
+    """A bake of curve or surface keys (lists of ``core.curves.Spline``) through K keys:
+    ``bake_curves.CurveBakeJob``'s fields, so the outputs write it as a curve bake."""
+
+    kind = "CURVE"
+
+    def __init__(self, source, objects, names, keys, key_frames, options, times, frames):
+        self.source, self.target, self.options = source, objects[-1], options
+        self.key_objects, self.key_names = objects, names
+        self.keys, self.key_frames = keys, key_frames
+        self.splines0 = keys[0]
+        self.times, self.frame_numbers = times, frames
+        self.blender = None
+        self.positions = None
+        self.report = None
+        self.resampled = False
+
+    def build_engine(self):
+        from ..core.spline_keys import SplineKeysBlender
+
+        if self.blender is None:
+            o = self.options
+            self.blender = SplineKeysBlender(
+                self.keys, times=self.key_times,
+                interpolation=INTERPOLATION_SPECS[o["interpolation"]], cyclic=bool(o["cyclic"]),
+                method="linear" if o["method"] == "LINEAR" else "msi", closure=o["closure"],
+                blend=blend_spec(o), continuity=None if o["continuity"] == "NONE"
+                else o["continuity"])
+
+    def steps(self):
+        self.build_engine()
+        out = []
+        for i, t in enumerate(self.times):
+            out.append(self.blender.at(float(t)))
+            yield i
+        self.positions = out
+        self.report = dict(self.blender.report, curve=True)
+
+    def compute(self, progress=None):
+        for i in self.steps():
+            if progress is not None:
+                progress(i, len(self.times))
+        return self.positions
+
+
+def _prepare_curve_keys(source, names, keys, frames, objects, options):
+    from . import io_curve
+
+    if options["use_evaluated"]:
+        raise MorphError("Use evaluated meshes applies to meshes; curves are baked from their "
+                         "own points (turn the option off)")
+    if options["output"] == "PC2":
+        raise MorphError("Point cache output is for meshes; bake curves to shape keys or "
+                         "frames")
+    if options["resample"] > 0:
+        raise MorphError("Resample: keys beyond a pair are blended as they are; set Resample "
+                         "to 0 (the keys must have matching splines)")
+    for name, splines in zip(names[1:], keys[1:]):
+        try:
+            io_curve.check_compatible(keys[0], splines)
+        except MorphError as err:
+            raise MorphError(f"Keys '{names[0]}' and '{name}': {err}") from None
+    times_of_keys, start, span = key_times(frames, options, names)
+    frame_numbers = bake_frames(frames, start, span, options)
+    job = CurveKeysJob(source, objects, names, keys, frames, options,
+                       (frame_numbers - start) / span, frame_numbers)
+    job.key_times = times_of_keys
+    job.build_engine()  # bad options fail before any write
     return job
 
 

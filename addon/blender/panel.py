@@ -67,6 +67,8 @@ def draw_options(layout, holder, context, in_panel=False):
     col.prop(holder, "blend")
     if holder.blend == "CUBIC_BEZIER":
         col.prop(holder, "bezier")
+    col.prop(holder, "interpolation")
+    col.prop(holder, "cyclic")
     obj = _source_of_panel(context) or context.active_object
     if obj is not None and obj.type in {"CURVE", "SURFACE"}:
         if _is_bezier(obj):
@@ -78,8 +80,6 @@ def draw_options(layout, holder, context, in_panel=False):
                              "resample_output"):
                     col.prop(holder, name)
     else:  # the anchor places mesh in-betweens; curves are placed by their engine
-        col.prop(holder, "interpolation")
-        col.prop(holder, "cyclic")
         sub = col.column()
         sub.active = holder.method == "MSI"
         sub.prop(holder, "anchor")
