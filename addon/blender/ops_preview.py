@@ -77,6 +77,10 @@ def restart_preview(context):
     settings = context.scene.intrinsic_morph
     if not settings.preview_active:
         return
+    if settings.key_source != "PAIR":
+        stop_preview(context)
+        settings.report = "Preview stopped: the live preview shows a pair (Keys: Pair)"
+        return
     try:
         start_preview(context, bake_job.options_of(settings))
     except bake_job.BAKE_ERRORS as err:
@@ -150,8 +154,12 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        if context.scene.intrinsic_morph.preview_active:
+        settings = context.scene.intrinsic_morph
+        if settings.preview_active:
             return True
+        if settings.key_source != "PAIR":  # the preview shows one pair's in-between
+            cls.poll_message_set("The live preview shows a pair: set Keys to Pair")
+            return False
         problem = bake_job.selection_problem(context, key_source="PAIR")
         if problem:
             cls.poll_message_set(problem)

@@ -429,3 +429,9 @@ def test_point_cache_has_every_frame_and_the_keys_on_theirs(empty_scene, tmp_pat
         np.testing.assert_allclose(baked[frame - 1], keys[i], atol=2e-5)
     title = empty_scene.intrinsic_morph.report_title
     assert title.startswith("'Source', Intrinsic (MSI), 4 keys, frames 1-25"), title
+
+
+def test_live_preview_is_for_a_pair(empty_scene):
+    _shape_key_scene(empty_scene)
+    with pytest.raises(RuntimeError, match="live preview shows a pair"):
+        bpy.ops.intrinsic_morph.preview()
