@@ -144,9 +144,11 @@ def _live_modifiers(obj):
     return [m.name for m in obj.modifiers if m.show_viewport]
 
 
-def pair_warnings(context, source, target, options):
+def pair_warnings(context, source, target, options, frames=None):
     """Sentences the panel shows before a bake and the bake reports after it: what the
-    bake would silently do differently from what the viewport shows."""
+    bake would silently do differently from what the viewport shows. ``frames``: the frame
+    numbers a bake through several keys writes (their spacing is the keys', not the
+    range's)."""
     from . import outputs
 
     out = []
@@ -164,7 +166,14 @@ def pair_warnings(context, source, target, options):
         else:
             out.append(f"'{source.name}' already has Morph output ({listed}); the bake "
                        "replaces it")
-    fractional = fractional_frames_warning(options)
+    if frames is None:
+        fractional = fractional_frames_warning(options)
+    else:
+        between = [f for f in np.asarray(frames, dtype=float) if f != round(f)]
+        fractional = (f"{len(between)} in-betweens fall between whole frames (the first at "
+                      f"{between[0]:.4g}); with In-betweens + 1 dividing every span between "
+                      "keys they fall on frames") if between and \
+            options["output"] != "PC2" else None
     if fractional:
         out.append(fractional)
     return out
@@ -516,7 +525,8 @@ def write_job(context, job):
     (summary line, warning or None): the warning says where an in-between is worse than the
     straight line and what the bake did that the viewport does not show (``pair_warnings``,
     measured before the write)."""
-    notes = [w for w in pair_warnings(context, job.source, job.target, job.options)
+    frames = job.frame_numbers if getattr(job, "key_names", None) else None
+    notes = [w for w in pair_warnings(context, job.source, job.target, job.options, frames)
              if "already has Morph output" not in w or job.options.get("keep_outputs")]
     summary = outputs.write(context, job)
     settings = getattr(context.scene, "intrinsic_morph", None)

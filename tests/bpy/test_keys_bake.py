@@ -435,3 +435,15 @@ def test_live_preview_is_for_a_pair(empty_scene):
     _shape_key_scene(empty_scene)
     with pytest.raises(RuntimeError, match="live preview shows a pair"):
         bpy.ops.intrinsic_morph.preview()
+
+
+def test_in_betweens_between_whole_frames_are_reported_for_the_keys_spans(empty_scene,
+                                                                          extension):
+    _shape_key_scene(empty_scene)
+    bake_job = extension.module.blender.bake_job
+    settings = empty_scene.intrinsic_morph
+    options = dict(bake_job.options_of(settings), output="FRAMES", hide_keys=False)
+    _, warning = bake_job.bake(bpy.context, dict(options, count=1))  # spans of 8: steps of 4
+    assert warning is None or "whole frames" not in warning
+    _, warning = bake_job.bake(bpy.context, dict(options, count=2))  # steps of 8/3
+    assert "6 in-betweens fall between whole frames (the first at 3.667)" in warning
