@@ -307,11 +307,40 @@ def test_keyed_frames_out_of_order_are_refused_by_key_name(empty_scene):
              output="FRAMES")
 
 
-def test_bake_and_list_edits_are_undo_steps(extension):
-    """(The bpy module has no window for ed.undo: the real-Blender GUI scenarios undo a
-    bake; here the operators must at least register undo steps.)"""
+@pytest.mark.parametrize("source_kind", ["SHAPE_KEYS", "OBJECTS"])
+def test_undo_takes_a_keys_bake_back(empty_scene, source_kind):
+    """Undo in the bpy module: ed.undo_push / undo / redo with the background window in the
+    context, around a bake (run outside the override: an operator call with a window there
+    crashes the bpy module, and the step the GUI pushes after it is pushed here)."""
+    if source_kind == "SHAPE_KEYS":
+        _shape_key_scene(empty_scene)
+        output = "SHAPE_KEYS"
+    else:
+        _bent_objects(empty_scene, (0, 90, 180), (1, 13, 25))
+        output = "FRAMES"
+    window = bpy.context.window_manager.windows[0]
+
+    def in_window(op, **kwargs):
+        with bpy.context.temp_override(window=window, screen=window.screen):
+            return op(**kwargs)
+
+    in_window(bpy.ops.ed.undo_push, message="before the bake")
+    before = fingerprint()
+    assert _bake(count=1, output=output) == {"FINISHED"}
+    after = fingerprint()
+    assert after != before
+    in_window(bpy.ops.ed.undo_push, message="Bake Morph")
+    assert in_window(bpy.ops.ed.undo) == {"FINISHED"}
+    assert fingerprint() == before
+    if source_kind == "OBJECTS":  # the list (scene data) came back with the scene
+        assert [k.object.name for k in bpy.context.scene.intrinsic_morph.keys] == \
+            ["Key 0", "Key 1", "Key 2"]
+    assert in_window(bpy.ops.ed.redo) == {"FINISHED"}
+    assert fingerprint() == after
+
+
+def test_list_edits_are_undo_steps(extension):
     blender = extension.module.blender
-    assert {"REGISTER", "UNDO"} <= blender.ops_bake.INTRINSIC_MORPH_OT_bake.bl_options
     assert {"REGISTER", "UNDO"} <= blender.ops_keys.INTRINSIC_MORPH_OT_keys.bl_options
 
 
