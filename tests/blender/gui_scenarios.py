@@ -10,7 +10,9 @@ with Esc sent by xdotool, then one run to the end), ``preview`` (toggle, set t, 
 core.blend_mesh, stop), ``report`` (bake, show the Morph tab, report the panel's position
 for a screenshot; the caller takes it and ends Blender), ``undo_preview`` (preview, t, stop,
 bake, undo), ``edit_pair`` (Tab on the pair, the source made active as a click does, Tab back,
-bake), ``pick`` (the anchor picker: a real click by xdotool on a vertex of the source).
+bake), ``pick`` (the anchor picker: a real click by xdotool on a vertex of the source), ``keys``
+(the panel drawn with the Shape keys and Object list sources; a bake through shape keys,
+undone and redone).
 """
 
 import hashlib
@@ -374,9 +376,60 @@ def scenario_pick():
            selected=sorted(o.name for o in bpy.context.selected_objects))
 
 
+def scenario_keys():
+    """The panel with the Shape keys and Object list sources drawn in the sidebar (draw
+    errors recorded), then a bake through the arm's shape keys as a button runs it, undone
+    and redone."""
+    ready = os.environ["INTRINSIC_MORPH_GUI_READY"]
+    while not os.path.isfile(ready) and not os.path.isfile(ready + ".failed"):
+        yield 0.2
+    result["ready"] = os.path.isfile(ready)
+    cls = bpy.types.VIEW3D_PT_intrinsic_morph
+    original = cls.draw
+    result["draws"], result["draw_errors"] = {}, []
+
+    def draw(self, context):
+        source = context.scene.intrinsic_morph.key_source
+        try:
+            original(self, context)
+        except Exception:
+            result["draw_errors"].append(traceback.format_exc())
+            raise
+        result["draws"][source] = result["draws"].get(source, 0) + 1
+
+    cls.draw = draw
+    settings = bpy.context.scene.intrinsic_morph
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    for kind in ("OBJECTS", "SHAPE_KEYS"):
+        settings.key_source = kind
+        if kind == "OBJECTS":
+            select_pair(source, target)
+            with ui_context():
+                bpy.ops.intrinsic_morph.keys(action="ADD")
+        for window in bpy.context.window_manager.windows:
+            for area in window.screen.areas:
+                area.tag_redraw()
+        yield 1.0
+    result["list"] = [[k.object.name, k.frame] for k in settings.keys]
+    rows = []
+    for window in bpy.context.window_manager.windows:
+        for area in window.screen.areas:
+            for region in area.regions:
+                if region.type == "UI" and area.type == "VIEW_3D":
+                    rows.append(region.active_panel_category)
+    result["categories"] = rows
+    push_undo("before the keys bake")
+    yield 0.2
+    record("before")
+    record("bake", returned=run_op(bpy.ops.intrinsic_morph.bake, key_source="SHAPE_KEYS",
+                                   count=1, output="SHAPE_KEYS"),
+           report=bpy.context.scene.intrinsic_morph.report)
+    yield from undo_then_redo("bake")
+
+
 SCENARIOS = {"undo": scenario_undo, "modal": scenario_modal, "preview": scenario_preview,
              "report": scenario_report, "undo_preview": scenario_undo_preview,
-             "edit_pair": scenario_edit_pair, "pick": scenario_pick}
+             "edit_pair": scenario_edit_pair, "pick": scenario_pick, "keys": scenario_keys}
 steps = None
 
 

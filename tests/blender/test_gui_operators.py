@@ -174,3 +174,21 @@ def test_anchor_picker_takes_the_clicked_vertex_and_keeps_the_selection(blender,
     assert (picked["anchor_vertex"], picked["anchor_index"]) == ("INDEX", picked["vertex"])
     assert picked["active"] == "Target" and picked["mode"] == "OBJECT"
     assert picked["selected"] == ["Source", "Target"]
+
+
+@pytest.mark.gui
+def test_keys_panel_draws_and_a_keys_bake_undoes(blender, installed_user, tmp_path):
+    data, steps = run_scenario(blender, installed_user, tmp_path, "keys",
+                               REPO_ROOT / "sample_scenes" / "bending_arm_keys.blend")
+    assert data["ready"], "the Morph tab did not open"
+    assert not data["draw_errors"], data["draw_errors"][0]
+    assert data["draws"].get("OBJECTS") and data["draws"].get("SHAPE_KEYS"), data["draws"]
+    # Add Selected: the selected Source, then the active Target, spread over 1..25
+    assert data["list"] == [["Source", 1], ["Target", 25]], data["list"]
+    before, baked = steps["before"]["state"], steps["bake"]["state"]
+    assert steps["bake"]["returned"] == ["FINISHED"]
+    assert "worst" in steps["bake"]["report"]
+    assert ours(baked) == ["Basis", "Bend 120", "Bend 240", "Bend 360", "Morph 01",
+                           "Morph 02", "Morph 03", "Morph 04", "Morph 05", "Morph Target"]
+    assert steps["bake undone"]["state"] == before
+    assert steps["bake redone"]["state"] == baked
