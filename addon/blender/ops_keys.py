@@ -36,8 +36,8 @@ class INTRINSIC_MORPH_OT_keys(bpy.types.Operator):
 
     action: EnumProperty(
         name="Action",
-        items=(("ADD", "Add Selected", "Append the selected meshes that are not in the list "
-                "(the active one last), after the last key's frame"),
+        items=(("ADD", "Add Selected", "Append the selected objects that are not in the list "
+                "(by name, the active one last), after the last key's frame"),
                ("REMOVE", "Remove", "Remove the highlighted key"),
                ("UP", "Move Up", "Move the highlighted key one place earlier"),
                ("DOWN", "Move Down", "Move the highlighted key one place later"),
@@ -57,17 +57,20 @@ class INTRINSIC_MORPH_OT_keys(bpy.types.Operator):
         if self.action == "ADD":
             present = {item.object for item in keys}
             active = context.active_object
-            picked = [o for o in context.selected_objects if o != active] + \
-                ([active] if active in context.selected_objects else [])
-            new = [o for o in picked if o.type == "MESH" and o not in present]
+            # selected_objects has no click order: by name, the active object last
+            picked = sorted((o for o in context.selected_objects if o != active),
+                            key=lambda o: o.name)
+            picked += [active] if active in context.selected_objects else []
+            new = [o for o in picked
+                   if o.type in {"MESH", "CURVE", "SURFACE"} and o not in present]
             if not new:
-                self.report({"WARNING"}, "Select meshes that are not in the list yet")
+                self.report({"WARNING"}, "Select meshes or curves that are not in the list yet")
                 return {"CANCELLED"}
             was_empty = len(keys) == 0
             step = max(1, (settings.frame_end - settings.frame_start)
                        // max(1, len(keys) + len(new) - 1))
             last = keys[-1].frame if len(keys) else settings.frame_start - step
-            for obj in sorted(new[:-1], key=lambda o: o.name) + new[-1:]:
+            for obj in new:
                 item = keys.add()
                 item.object = obj
                 last += step
