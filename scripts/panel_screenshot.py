@@ -6,7 +6,8 @@ It enables the add-on from the source tree, opens the 3D viewport's sidebar, cli
 Morph tab (Blender 4.3 cannot set the tab from Python; the position is that of the fourth
 tab at this window size and factory settings), bakes with ``INVOKE_DEFAULT`` (the modal
 path a click on Bake Morph runs), moves to the middle frame and saves a screenshot of the
-X screen to $PANEL_SCREENSHOT (default out/gui/morph_panel.png), then quits.
+X screen to $PANEL_SCREENSHOT (default out/gui/morph_panel.png), then quits. $PANEL_KEYS sets
+the panel's Keys source first (PAIR by default; OBJECTS fills the list with the selection).
 """
 
 import os
@@ -21,6 +22,7 @@ import bpy  # noqa: E402
 
 OUT = os.environ.get("PANEL_SCREENSHOT", os.path.join(os.path.dirname(HERE), "out", "gui",
                                                       "morph_panel.png"))
+KEYS = os.environ.get("PANEL_KEYS", "PAIR")  # the panel's Keys source
 MORPH_TAB = (1043, 245)  # screen position of the sidebar's fourth tab at 1280 x 800
 batch_bake.enable_extension(False)
 bpy.context.preferences.view.show_splash = False
@@ -44,6 +46,10 @@ def _tick():
     scene = bpy.context.scene
     if tick == 2:
         scene.intrinsic_morph.count = 7
+        scene.intrinsic_morph.key_source = KEYS
+        if KEYS == "OBJECTS":  # the selection, in the list
+            with bpy.context.temp_override(window=window, area=area):
+                bpy.ops.intrinsic_morph.keys(action="ADD")
     elif tick == 3:
         subprocess.run(["xdotool", "mousemove", *map(str, MORPH_TAB), "click", "1"], check=False)
     elif tick == 5:

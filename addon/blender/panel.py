@@ -164,8 +164,9 @@ def _draw_keys(layout, context, settings):
         if isinstance(found, str):
             draw_wrapped(box, context, found, icon="INFO")
         elif found is not None:
-            _, rows = found
+            obj, rows = found
             col = box.column(align=True)
+            col.label(text=f"Shape keys of '{obj.name}', in order:", icon="SHAPEKEY_DATA")
             for i, (name, frame, keyed) in enumerate(rows):
                 row = col.row()
                 row.label(text=f"{i + 1}  {name}")

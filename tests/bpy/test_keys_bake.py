@@ -426,6 +426,7 @@ def test_panel_lists_the_shape_keys_in_order_with_their_frames(empty_scene, exte
     _shape_key_scene(empty_scene)
     record = _draw(extension)
     labels = record["labels"]
+    assert "Shape keys of 'Source', in order:" in labels
     for i, (name, frame) in enumerate(zip(("Basis", "Bend 120", "Bend 240", "Bend 360"),
                                           KEY_FRAMES)):
         at = labels.index(f"{i + 1}  {name}")
