@@ -287,8 +287,6 @@ def test_shape_key_problems_are_refused_by_name(empty_scene):
     blocks["Bend 240"].relative_key = blocks["Bend 120"]
     _refused("'Bend 240' of 'Source' is relative to 'Bend 120'", output="FRAMES")
     blocks["Bend 240"].relative_key = blocks["Basis"]
-    blocks["Bend 360"].keyframe_insert("value", frame=3)  # now peaks before Bend 240
-    source.data.shape_keys.key_blocks["Bend 360"].value = 0.0
     for name in ("Bend 120", "Bend 240", "Bend 360"):
         source.shape_key_remove(blocks[name])
     _refused("'Source' has only its Basis", output="FRAMES")
