@@ -92,14 +92,25 @@ def selection_pair(context):
     return (objects[0] if objects[1] == active else objects[1]), active
 
 
-def selection_problem(context, names=None, use_evaluated=None):
+def selection_problem(context, names=None, use_evaluated=None, key_source=None):
     """Why the pair cannot be baked (a sentence), or None when it can.
 
     Cheap enough for a poll: only object types and vertex counts are looked at (with
     ``use_evaluated`` the modifiers may change the counts, so they are not compared here).
+    ``key_source`` (default: the panel's): with "SHAPE_KEYS" or "OBJECTS" the keys are
+    looked at instead of a pair (``bake_keys.keys_problem``).
     """
     if context.mode not in {"OBJECT"}:
         return "Leave edit mode to bake (Tab)"
+    settings = _settings(context)
+    if key_source is None:
+        key_source = settings.key_source if settings is not None else "PAIR"
+    if key_source != "PAIR":
+        if settings is None:
+            return None
+        from .bake_keys import keys_problem
+
+        return keys_problem(context, settings, key_source)
     source, active, problem = pair_of(context, names)
     if problem:
         return problem
@@ -133,9 +144,11 @@ def _live_modifiers(obj):
     return [m.name for m in obj.modifiers if m.show_viewport]
 
 
-def pair_warnings(context, source, target, options):
+def pair_warnings(context, source, target, options, frames=None):
     """Sentences the panel shows before a bake and the bake reports after it: what the
-    bake would silently do differently from what the viewport shows."""
+    bake would silently do differently from what the viewport shows. ``frames``: the frame
+    numbers a bake through several keys writes (their spacing is the keys', not the
+    range's)."""
     from . import outputs
 
     out = []
@@ -153,7 +166,14 @@ def pair_warnings(context, source, target, options):
         else:
             out.append(f"'{source.name}' already has Morph output ({listed}); the bake "
                        "replaces it")
-    fractional = fractional_frames_warning(options)
+    if frames is None:
+        fractional = fractional_frames_warning(options)
+    else:
+        between = [f for f in np.asarray(frames, dtype=float) if f != round(f)]
+        fractional = (f"{len(between)} in-betweens fall between whole frames (the first at "
+                      f"{between[0]:.4g}); with In-betweens + 1 dividing every span between "
+                      "keys they fall on frames") if between and \
+            options["output"] != "PC2" else None
     if fractional:
         out.append(fractional)
     return out
@@ -336,8 +356,13 @@ def prepare_job(context, options, defer_engine=False):
 
     ``defer_engine``: leave the engine's preparation (seconds on a big mesh, no Blender
     data) to the job's first step, so the modal bake can run it on a worker thread."""
+    key_source = options.get("key_source", "PAIR")
+    if key_source != "PAIR":
+        from .bake_keys import prepare_keys_job
+
+        return prepare_keys_job(context, options, defer_engine)
     names = (options.get("source", ""), options.get("target", ""))
-    problem = selection_problem(context, names, options["use_evaluated"])
+    problem = selection_problem(context, names, options["use_evaluated"], "PAIR")
     if problem:
         raise MorphError(problem)
     source, target = source_and_target(context, names)
@@ -375,12 +400,20 @@ def prepare_job(context, options, defer_engine=False):
     times, frames = bake_times(options)
     if len(faces[1]) == 0:  # a ring or chain of edges: the polygon engine
         order, closed = chain_order(len(v0), edges, source.name)
+        if options.get("cyclic"):
+            raise MorphError(f"Cyclic: '{source.name}' has no faces; a cyclic bake needs a "
+                             "mesh with faces or a curve (turn Cyclic off)")
 
         def engine():
             blend = blend_callable(options)
             if options["method"] == "LINEAR":
                 return LinearBlender(v0, v1, blend), blend
             return ChainBlender(v0, v1, order, closed, options, anchor), blend
+    elif options.get("cyclic"):  # source -> target -> source: the K-key engine's case
+        from .bake_keys import pair_keys_job
+
+        return pair_keys_job(context, options, source, target, v0, v1, faces, anchor,
+                             defer_engine)
     else:
         def engine():
             return mesh_blender(options, v0, v1, faces, anchor)
@@ -481,7 +514,10 @@ def report_title(job):
     method = dict((k, n) for k, n, _ in properties.METHODS)[o["method"]]
     worst = (job.report or {}).get("frame_number")
     where = f", worst at frame {worst:g}" if worst is not None else ""
-    return f"'{job.source.name}', {method}, frames {o['frame_start']}-{o['frame_end']}{where}"
+    keys = getattr(job, "key_names", None)
+    through = f", {len(keys)} keys" if keys else ""
+    first, last = float(job.frame_numbers[0]), float(job.frame_numbers[-1])
+    return f"'{job.source.name}', {method}{through}, frames {first:g}-{last:g}{where}"
 
 
 def write_job(context, job):
@@ -489,7 +525,8 @@ def write_job(context, job):
     (summary line, warning or None): the warning says where an in-between is worse than the
     straight line and what the bake did that the viewport does not show (``pair_warnings``,
     measured before the write)."""
-    notes = [w for w in pair_warnings(context, job.source, job.target, job.options)
+    frames = job.frame_numbers if getattr(job, "key_names", None) else None
+    notes = [w for w in pair_warnings(context, job.source, job.target, job.options, frames)
              if "already has Morph output" not in w or job.options.get("keep_outputs")]
     summary = outputs.write(context, job)
     settings = getattr(context.scene, "intrinsic_morph", None)
