@@ -201,9 +201,10 @@ class BakeJob:
     kind = "MESH"
 
     def __init__(self, source, target, options, v0, v1, faces, times, frames, blender,
-                 blend, engine=None):
+                 blend, engine=None, edges=None):
         self.source, self.target, self.options = source, target, options
         self.v0, self.v1, self.faces = v0, v1, faces
+        self.edges = edges  # a faceless ring or chain: the edges its report measures
         self.times, self.frame_numbers = times, frames
         self.blender, self.blend = blender, blend
         self._engine = engine  # () -> (blender, blend) when the engine is built later
@@ -226,7 +227,7 @@ class BakeJob:
             yield i
         self.positions = out
         self.report = worst_quality(out, self.v0, self.v1, self.faces, self.blend, self.times,
-                                    self.frame_numbers)
+                                    self.frame_numbers, self.edges)
 
     def compute(self, progress=None):
         for i in self.steps():
@@ -417,21 +418,24 @@ def prepare_job(context, options, defer_engine=False):
     else:
         def engine():
             return mesh_blender(options, v0, v1, faces, anchor)
-    job = BakeJob(source, target, options, v0, v1, faces, times, frames, None, None, engine)
+    job = BakeJob(source, target, options, v0, v1, faces, times, frames, None, None, engine,
+                  edges if len(faces[1]) == 0 else None)
     if not defer_engine:
         job.build_engine()
     return job
 
 
-def worst_quality(positions, v0, v1, faces, blend, times, frame_numbers=None):
+def worst_quality(positions, v0, v1, faces, blend, times, frame_numbers=None, edges=None):
     """The quality report of the worst in-between (largest edge deviation), or None.
 
     Every in-between is also measured against the straight line at the same t: where one is
     worse (worst edge, folds), ``warning`` says so, with the frame and a vertex to look at.
+    A mesh without faces (a ring or chain morphed as a polygon) is measured on ``edges``.
     """
-    if len(faces[1]) == 0:
-        return None  # a polygon: the report measures faces
-    meter = QualityMeter(v0, v1, faces)  # the keys' side measured once for every frame
+    if len(faces[1]) == 0 and edges is None:
+        return None
+    # the keys' side measured once for every frame
+    meter = QualityMeter(v0, v1, faces, edges=edges if len(faces[1]) == 0 else None)
     worst, worse = None, []
     for i in range(1, len(times) - 1):
         report = meter.against_line(positions[i], float(blend(times[i])))
@@ -478,6 +482,10 @@ def format_report(report):
         return ", ".join(parts)
     if report is None:
         return "no quality report (it measures meshes with faces)"
+    if report.get("n_triangles") == 0:  # a polygon: edges are all it has
+        line = (f"worst t={report['frame']:.3f}, edge rms {report['edge_rms']:.2%}, "
+                f"edge max {report['edge_max']:.2%}")
+        return line + (f", {report['warning']}" if report.get("warning") else "")
     volume = report.get("volume_change")
     volume = "n/a (open surface)" if volume is None else f"{volume:+.2%}"
     line = (f"worst t={report['frame']:.3f}, edge rms {report['edge_rms']:.2%}, "

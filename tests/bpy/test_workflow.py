@@ -446,3 +446,36 @@ def test_panel_points_at_a_selection_that_differs_from_the_fields(empty_scene):
     assert any("Use Selection to morph" in t for t in draw_panel(600)["labels"])
     bpy.ops.intrinsic_morph.pair(action="SELECTION")
     assert settings.source == other
+
+
+def test_a_polygon_bake_reports_its_edges(empty_scene):
+    """The horse (a faceless ring of edges, morphed as a polygon) gets edge figures in the
+    report too: the worst in-between's edge deviations, measured here on the baked keys."""
+    source, target = build_scene("horse")
+    settings = empty_scene.intrinsic_morph
+    count = 3
+    assert bpy.ops.intrinsic_morph.bake(method="MSI", count=count, frame_start=1, frame_end=9,
+                                        output="SHAPE_KEYS") == {"FINISHED"}
+    match = re.search(r"edge rms ([\d.]+)%, edge max ([\d.]+)%", settings.report)
+    assert match, settings.report
+    assert "area" not in settings.report and "flipped" not in settings.report
+    edges = np.array([e.vertices[:] for e in source.data.edges])
+    key = source.data.shape_keys
+    names = list(key["intrinsic_morph_keys"])
+    m = np.array(source.matrix_world)
+
+    def lengths(p):
+        return np.linalg.norm(p[edges[:, 1]] - p[edges[:, 0]], axis=1)
+
+    def world(block):
+        flat = np.empty(len(block.data) * 3, dtype=np.float32)
+        block.data.foreach_get("co", flat)
+        return flat.reshape(-1, 3).astype(float) @ m[:3, :3].T + m[:3, 3]
+
+    l0, l1 = lengths(world_positions(source)), lengths(world_positions(target))
+    worst = []
+    for i, name in enumerate(names[:count], start=1):  # the in-betweens, then the target
+        f = i / (count + 1)
+        target_len = (1 - f) * l0 + f * l1
+        worst.append(np.max(np.abs(lengths(world(key.key_blocks[name])) - target_len) / target_len))
+    assert abs(float(match.group(2)) - 100 * max(worst)) < 0.01 + 1e-4 * 100 * max(worst)
