@@ -126,7 +126,9 @@ def _check_spline(sp, where):
                          f"point and at least 2 points, got {pts.shape}")
     if not np.isfinite(pts).all():
         raise MorphError(f"{where}: point {int(np.argwhere(~np.isfinite(pts))[0, 0])} is not finite")
-    for name in ("order_u", "order_v", "resolution", "resolution_v"):
+    # the order means something for NURBS only (Blender keeps 0 on some Bezier splines)
+    checked = ("order_u", "order_v") if sp.kind == "NURBS" else ()
+    for name in checked + ("resolution", "resolution_v"):
         value = getattr(sp, name)
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
             raise MorphError(f"{where}: {name} must be a positive integer, got {value!r}")

@@ -44,6 +44,20 @@ def test_spline_settings_must_be_positive_integers(name):
         core.blend_splines([bad], [bad], 0.5)
 
 
+def test_the_order_of_a_bezier_or_poly_spline_is_not_checked():
+    """Blender keeps order_u = 0 on some Bezier splines; the order means something for NURBS
+    only, so such splines blend and a NURBS spline of order 0 is refused."""
+    rng = np.random.default_rng(2)
+    bez = rng.normal(size=(4, 3, 3))
+    s0 = core.Spline("BEZIER", bez, order_u=0, order_v=0)
+    s1 = core.Spline("BEZIER", bez + 0.1 * rng.normal(size=bez.shape), order_u=0, order_v=0)
+    frames, _ = core.blend_splines([s0], [s1], [0.0, 1.0])
+    np.testing.assert_allclose(frames[0][0].points, bez, atol=1e-9)
+    nurbs = core.Spline("NURBS", rng.normal(size=(5, 3)), order_u=0)
+    with pytest.raises(core.MorphError, match="order_u"):
+        core.blend_splines([nurbs], [nurbs], 0.5)
+
+
 @pytest.mark.parametrize("scale", [1e150, 1e-200])
 @pytest.mark.parametrize("engine", ["grid", "bezier_net"])
 def test_lattices_of_extreme_size_blend_like_unit_ones(engine, scale):
