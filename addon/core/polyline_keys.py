@@ -6,14 +6,20 @@ the weights of ``keyframes.KeyTimeline`` for time t, and the result is decoded (
 for closed polygons) as by the two-key engine.
 
 One gauge along the sequence (3-D, transport frames): a code depends on the start normal Z0
-of its chain; each key's Z0 is turned about X0 to best match the previous (non-straight)
-key's turn vectors, the two-key rule of ``polygon._encode_pair`` applied along the
-sequence, so consecutive codes are as close as their shapes allow and the pair rule of two
-keys is reproduced exactly. Keys in one common plane all take its normal. A step that is
-degenerate in a key but not in its neighbour gets the twist the in-between approaches
-towards the next key (towards the previous one for the last key); a straight key (no turn
-at all) turns like its nearest non-straight neighbour. Angles theta are unwrapped along the
-sequence (each within pi of the previous key's: the shorter way between consecutive keys).
+of its chain; the keys' Z0 are turned about X0 so that each key's turn vectors best match
+the previous (non-straight) key's, and the common turn left is centred on the keys (each
+key turned by its fitted angle less the mean of all: ``_gauge_turns``), the K-key form of
+``polygon._encode_pair``'s "each key takes half the fit". Keys in one common plane all
+take its normal. A step that is degenerate in a key but not in its neighbour gets the twist
+the in-between approaches towards the next key (towards the previous one for the last
+key); a straight key (no turn at all) turns like its nearest non-straight neighbour. Angles
+theta are unwrapped along the sequence (each within pi of the previous key's: the shorter
+way between consecutive keys).
+
+Closure (closed polygons): ``polygon._close_chains`` with every edge kept within
+[CLOSURE_SHRINK min_k rho_k, CLOSURE_GROW max_k rho_k] over all keys (the two-key bounds of
+two keys; bounds that changed from segment to segment would jump where a key's weight
+leaves them).
 
 Placement (``anchor``): "interpolate" puts the anchor point on the weighted combination of
 the keys' anchor points and turns the anchor frame by ``keyframes.blend_rotations`` (C1 for
@@ -34,8 +40,8 @@ from .errors import MorphError
 
 
 def _encode_sequence(keys, closed, anchor_index, frame, start):
-    """Codes of all keys in one gauge (see the module docstring); two keys give exactly
-    ``polygon._encode_pair``'s codes."""
+    """Codes of all keys in one gauge (see the module docstring and ``_gauge_turns``); two
+    keys give ``polygon._encode_pair``'s codes (to rounding)."""
     enc = dict(closed=closed, anchor_index=anchor_index, frame=frame, start=start)
     names = [f"key {k}" for k in range(len(keys))]
     codes = [pg.encode_polyline(p, name=nm, **enc) for p, nm in zip(keys, names)]
@@ -50,25 +56,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start):
         z0s = [normal] * count
         codes = [pg.encode_polyline(p, z0=normal, name=nm, **enc) for p, nm in zip(keys, names)]
     elif frame == "transport":
-        ref = None  # the last non-straight key, already in the sequence's gauge
-        for k in range(count):  # loop over keys
-            c = codes[k]
-            if c.free:
-                continue
-            if ref is not None:
-                s1 = pg._step_rows(c)
-                _, a_y, a_z = s1
-                _, b_y, b_z = pg._step_rows(ref)
-                cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
-                dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
-                if abs(cross) + abs(dot) > 0.0:
-                    psi = -np.arctan2(cross, dot)
-                    y0, z0 = c.start_frame[:, 1], c.start_frame[:, 2]
-                    z0s[k] = np.cos(psi) * z0 - np.sin(psi) * y0
-                    turned = pg._turn_transport_code(c, psi, s1)
-                    codes[k] = turned if turned is not None else pg.encode_polyline(
-                        keys[k], z0=z0s[k], name=names[k], **enc)
-            ref = codes[k]
+        z0s = _gauge_turns(keys, codes, names, enc)
     # twists at steps degenerate in one key of a consecutive pair: towards the next key
     # where that pair asks for one, else towards the previous key
     twists = [np.zeros(len(c.degenerate)) for c in codes]
@@ -96,6 +84,66 @@ def _encode_sequence(keys, closed, anchor_index, frame, start):
                 codes[k] = pg.encode_polyline(keys[k], twist=twists[k], z0_hint=hint,
                                               name=names[k], **enc)
     return codes
+
+
+def _fit_angle(code, ref):
+    """The turn about X0 that best fits ``code``'s turn vectors onto ``ref``'s (the 2-D
+    Procrustes fit of their (s_y, s_z) parts, as in ``polygon._encode_pair``); None where
+    it is undefined (no turn vector of one is off X in the other's sense)."""
+    _, a_y, a_z = pg._step_rows(code)
+    _, b_y, b_z = pg._step_rows(ref)
+    cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
+    dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
+    if not abs(cross) + abs(dot) > 0.0:
+        return None
+    return -np.arctan2(cross, dot)
+
+
+def _gauge_turns(keys, codes, names, enc):
+    """Turn every non-straight key's code about X0 into the sequence's gauge, in place;
+    returns the keys' start normals Z0 (None where a code was left as encoded).
+
+    Consecutive non-straight keys are fitted pairwise (``_fit_angle``, each key's own code
+    onto the previous one's), which fixes the keys' gauges relative to each other: the
+    angles a_k, summed along the sequence, so that every consecutive pair is as close as
+    its shapes allow. That leaves one common turn c of all codes, and it is not free: the
+    code (theta, phi) is a chart of the step directions about Z, so turning all keys alike
+    changes their in-betweens. c is the mean of the a_k, every key turned by a_k - c:
+
+    * for two keys it is ``polygon._encode_pair``'s rule (each key takes half the fit), and
+      like it depends only on differences of fitted angles, so a rigid motion of any key
+      changes nothing, and reversing the key sequence gives the same codes;
+    * it is one constant per key: the codes are combined with the timeline's weights
+      unchanged, so keys stay exact and "smooth" stays C1. A gauge that moved with t (the
+      weighted a_k at t, or the mean of the current segment's keys) would re-chart the keys
+      at every t: a step near the chart's pole turns its theta fast, the unwrapping between
+      consecutive keys can flip (a jump), and the derivative of a code means a different
+      shape change on either side of a key (a corner in "smooth").
+    """
+    count = len(codes)
+    z0s = [None] * count
+    solid = [k for k in range(count) if not codes[k].free]
+    angle = {}
+    defined = False
+    for i, k in enumerate(solid):  # loop over keys
+        if i == 0:
+            angle[k] = 0.0
+            continue
+        psi = _fit_angle(codes[k], codes[solid[i - 1]])
+        defined = defined or psi is not None
+        angle[k] = angle[solid[i - 1]] + (0.0 if psi is None else psi)
+    if not defined:
+        return z0s
+    centre = float(np.mean([angle[k] for k in solid]))
+    for k in solid:  # loop over keys
+        c = codes[k]
+        turn = angle[k] - centre
+        y0, z0 = c.start_frame[:, 1], c.start_frame[:, 2]
+        z0s[k] = np.cos(turn) * z0 - np.sin(turn) * y0
+        turned = pg._turn_transport_code(c, turn)
+        codes[k] = turned if turned is not None else pg.encode_polyline(
+            keys[k], z0=z0s[k], name=names[k], **enc)
+    return z0s
 
 
 def _closed_start(keys, frame):
@@ -202,6 +250,13 @@ class PolylineKeysBlender:
         k = self.count
         return self.codes[seg], self.codes[(seg + 1) % k]
 
+    def _closure_bounds(self, seg):
+        """Edge-length bounds (T, m) for the closure at times in segments ``seg``."""
+        lo = pg.CLOSURE_SHRINK * self._rho.min(axis=0)
+        hi = pg.CLOSURE_GROW * self._rho.max(axis=0)
+        return (np.broadcast_to(lo, (len(seg),) + lo.shape),
+                np.broadcast_to(hi, (len(seg),) + hi.shape))
+
     def _codes_at(self, W, omega, seg, f):
         """Intrinsic variables (T, ...) at the times: per segment the two-key formulas for
         "linear", else the weighted keys."""
@@ -265,7 +320,8 @@ class PolylineKeysBlender:
         chains, anchor_frame = pg.reconstruct_chain(rho, theta, phi, twist, self.frame,
                                                     frame_index=c0.anchor_frame_index)
         if self.closed and self.closure:
-            chains = pg._close_chains(chains, self._size, times, c0.order)
+            chains = pg._close_chains(chains, self._size, times, c0.order,
+                                      self._closure_bounds(seg))
         # how far the result's edges are from the combined code's (closure moves them)
         scale = np.maximum(np.mean(rho, axis=1, keepdims=True), 1e-300)
         deviation = np.abs(fr.row_norm(np.diff(chains, axis=1)) - rho) / scale

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from addon.core import blend_polyline, blend_polyline_keys, PolylineKeysBlender
+from addon.core import polygon as pg
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit, unit
 from addon.core.keyframes import KeyTimeline
@@ -239,8 +240,49 @@ def test_report_says_where_each_time_falls_and_what_closure_changed():
     assert np.abs(lengths - want).max() < 1e-12
     ring = [k[:-1] for k in KEYS3]
     closed = PolylineKeysBlender(ring, closed=True)
-    closed.at(0.4)
-    assert 0 < closed.report["edge_max"][0] < 0.5  # closure moved the edges, a little
+    out = closed.at(0.4)
+    rep = closed.report
+
+    def ring_lengths(points):
+        return np.linalg.norm(np.roll(points, -1, axis=-2) - points, axis=-1)
+
+    # edge_max as measured on the result against the weighted keys' lengths of each edge
+    # (the combined code's lengths, whatever the chain start and gauge)
+    combined = rep["weights"][0] @ np.stack([ring_lengths(k) for k in ring])
+    got = ring_lengths(out)
+    want = np.abs(got - combined).max() / combined.mean()
+    # closure moved the edges (by 0.84 of the mean length here: this in-between's own gap,
+    # see the next test)
+    assert rep["edge_max"][0] > 0.1
+    assert abs(rep["edge_max"][0] - want) < 1e-12
+    lengths = np.stack([ring_lengths(k) for k in ring])
+    assert np.all(got >= 0.5 * lengths.min(axis=0)) and np.all(got <= 2 * lengths.max(axis=0))
+
+
+def test_closure_of_a_far_in_between_is_the_least_squares_one_within_the_bounds(monkeypatch):
+    """Five arcs closed by chords of different lengths: 0.4 of the way their combined code
+    leaves a wide gap, and the closure changes an edge by 0.84 of the mean length. That is
+    the least-squares closure's own figure, not the bounds': with the bounds removed (the
+    unbounded closure) the in-between is the same to the last bit."""
+    ring = [k[:-1] for k in KEYS3]
+    blender = PolylineKeysBlender(ring, closed=True)
+    t = np.array([0.4])
+    bounded = blender.at(t)
+    edge_max = blender.report["edge_max"][0]
+    monkeypatch.setattr(pg, "CLOSURE_SHRINK", 0.0)
+    monkeypatch.setattr(pg, "CLOSURE_GROW", np.inf)
+    assert np.array_equal(blender.at(t), bounded)
+    assert blender.report["edge_max"][0] == edge_max > 0.5
+    # and the bounds are what the closure keeps where they are active: tightened to the
+    # keys' own range they bind, and every edge stays inside them
+    monkeypatch.setattr(pg, "CLOSURE_SHRINK", 1.0)
+    monkeypatch.setattr(pg, "CLOSURE_GROW", 1.0)
+    tight = blender.at(t)[0]
+    lengths = np.stack([np.linalg.norm(np.roll(k, -1, axis=0) - k, axis=1) for k in ring])
+    got = np.linalg.norm(np.roll(tight, -1, axis=0) - tight, axis=1)
+    assert np.abs(tight - bounded[0]).max() > 1e-3
+    assert np.all(got >= lengths.min(axis=0) * (1 - 1e-9))
+    assert np.all(got <= lengths.max(axis=0) * (1 + 1e-9))
 
 
 @pytest.mark.parametrize("anchor", ["interpolate", "fit"])
