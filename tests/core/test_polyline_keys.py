@@ -303,3 +303,36 @@ def test_smooth_placement_is_c1_at_interior_keys(anchor):
                 assert jump > 0.1 * np.abs(left).max()  # the control
             else:
                 assert jump < bound * np.abs(left).max(), (anchor, tk, jump)
+
+
+# --- reversed sequences ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "smooth", "bspline"])
+@pytest.mark.parametrize("closed", [False, True])
+def test_reversed_sequence_gives_the_same_in_betweens(interpolation, closed):
+    """Keys in reverse order at times 1 - t_k, asked at 1 - t: the same in-between (the
+    K-key form of the two-key engine's swap symmetry). The gauge depends on fitted angle
+    differences only, centred on all keys; the weights and the chain start do not depend
+    on the direction of the sequence. Random walks turn sharply, where the gauge matters
+    most (with every key fitted onto key 0's gauge these cases moved by 0.36 to 0.67 of
+    the size)."""
+    from tests.core.fuzz_cases import _deform, _loop, _walk
+    rng = np.random.default_rng(23)
+    t = np.array([0.1, 0.3, 0.5, 0.62, 0.9])
+    worst = 0.0
+    for trial in range(5 if closed else 8):  # closed: each blender tries chain starts
+        if trial == 0:
+            keys = [rigid(k[:-1] if closed else k, i) for i, k in enumerate(KEYS3)]
+        else:
+            n = int(rng.integers(5, 20))
+            base = _loop(rng, n, 3) if closed else _walk(rng, n, 3, rng.uniform(0.05, 1.0))
+            keys = [_deform(rng, base, rng.uniform(0, 1)) for _ in range(rng.integers(3, 6))]
+        times = np.sort(np.r_[0.0, rng.uniform(0.05, 0.95, len(keys) - 2), 1.0])
+        for anchor in ("interpolate", "fit"):
+            opts = dict(interpolation=interpolation, closed=closed, anchor=anchor)
+            a = PolylineKeysBlender(keys, times=times, **opts).at(t)
+            b = PolylineKeysBlender(keys[::-1], times=1.0 - times[::-1], **opts).at(1.0 - t)
+            scale = max(size_of(k) for k in keys)
+            worst = max(worst, np.abs(a - b).max() / scale)
+    assert worst < 1e-9
