@@ -16,18 +16,24 @@ key); a straight key (no turn at all) turns like its nearest non-straight neighb
 theta are unwrapped along the sequence (each within pi of the previous key's: the shorter
 way between consecutive keys).
 
+"linear" blends each segment's own two-key codes instead (``polygon._encode_pair`` of its
+two keys, with the sequence's closed chain start) and closes with those two keys' bounds:
+every segment is the two-key blend of its keys, so two keys give ``blend_polyline`` to the
+last bit and a reversed sequence gives the same in-betweens. Linear is only C0 at a key,
+where both segments' codes decode to the key itself.
+
 Closure (closed polygons): ``polygon._close_chains`` with every edge kept within
-[CLOSURE_SHRINK min_k rho_k, CLOSURE_GROW max_k rho_k] over all keys (the two-key bounds of
-two keys; bounds that changed from segment to segment would jump where a key's weight
+[CLOSURE_SHRINK min_k rho_k, CLOSURE_GROW max_k rho_k] over the keys the in-between combines:
+a linear segment's two; all keys for "smooth" and "bspline", whose weights reach past the
+segment (bounds that changed from segment to segment would jump where a key's weight
 leaves them).
 
 Placement (``anchor``): "interpolate" puts the anchor point on the weighted combination of
 the keys' anchor points and turns the anchor frame by ``keyframes.blend_rotations`` (C1 for
 "smooth"; the slerp of the segment's keys for "linear"); "source" and "target" keep the
-first and the last key's anchor; "fit" fits each in-between onto the same weighted
-combination of the keys' points. ``interpolation="linear"`` blends each segment exactly as
-``polygon.PolylineBlender`` blends its two keys (in the sequence's gauge), so two keys give
-``blend_polyline`` to the last bit.
+first and the last key's anchor (for "linear" its frame carried into each segment's gauge:
+``PolylineKeysBlender._carried_anchor``); "fit" fits each in-between onto the same weighted
+combination of the keys' points.
 """
 
 import numpy as np
@@ -86,6 +92,11 @@ def _encode_sequence(keys, closed, anchor_index, frame, start):
     return codes
 
 
+#: "linear" with "source" / "target" anchors: two end keys' changes of gauge within this
+#: (in matrix entries) are one rotation, rounding apart (``_carried_anchor``).
+CARRY_SAME = 1e-12
+
+
 def _fit_angle(code, ref):
     """The turn about X0 that best fits ``code``'s turn vectors onto ``ref``'s (the 2-D
     Procrustes fit of their (s_y, s_z) parts, as in ``polygon._encode_pair``); None where
@@ -119,6 +130,9 @@ def _gauge_turns(keys, codes, names, enc):
       at every t: a step near the chart's pole turns its theta fast, the unwrapping between
       consecutive keys can flip (a jump), and the derivative of a code means a different
       shape change on either side of a key (a corner in "smooth").
+
+    "linear" does not blend these codes but each segment's two-key codes (the module
+    docstring).
     """
     count = len(codes)
     z0s = [None] * count
@@ -149,7 +163,8 @@ def _gauge_turns(keys, codes, names, enc):
 def _closed_start(keys, frame):
     """The chain start of closed keys: ``polygon.closed_chain_start`` for two keys; for
     more, among the starts it picks for the consecutive pairs, the one whose worst pair
-    leaves the smallest open gap at the middle of its segment."""
+    leaves the smallest open gap at the middle of its segment (the gap of the "linear"
+    in-between there, whose segments are these pairs' two-key blends)."""
     if len(keys) == 2:
         return pg.closed_chain_start(keys[0], keys[1], frame)
     pairs = list(zip(keys[:-1], keys[1:]))
@@ -222,6 +237,13 @@ class PolylineKeysBlender:
         pg._check_counts(arrays[0].shape[0], self.closed, "key 0")
         self.start = _closed_start(arrays, frame) if self.closed else 0
         self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start)
+        self._segments = None
+        if self.timeline.interpolation == "linear":
+            # each segment blended by the two-key rules of its own keys (module docstring)
+            ends = range(len(arrays) if self.timeline.cyclic else len(arrays) - 1)
+            self._segments = [pg._encode_pair(arrays[s], arrays[(s + 1) % len(arrays)],
+                                              self.closed, anchor_index, frame,
+                                              start=self.start) for s in ends]
         c0 = self.codes[0]
         cyc = self.timeline.cyclic
         self._rho = np.stack([c.rho for c in self.codes])
@@ -247,15 +269,19 @@ class PolylineKeysBlender:
         return len(self.codes)
 
     def _pair(self, seg):
-        k = self.count
-        return self.codes[seg], self.codes[(seg + 1) % k]
+        """The two-key codes of segment ``seg`` ("linear")."""
+        return self._segments[seg]
 
     def _closure_bounds(self, seg):
         """Edge-length bounds (T, m) for the closure at times in segments ``seg``."""
-        lo = pg.CLOSURE_SHRINK * self._rho.min(axis=0)
-        hi = pg.CLOSURE_GROW * self._rho.max(axis=0)
-        return (np.broadcast_to(lo, (len(seg),) + lo.shape),
-                np.broadcast_to(hi, (len(seg),) + hi.shape))
+        if self._segments is None:
+            lo = pg.CLOSURE_SHRINK * self._rho.min(axis=0)
+            hi = pg.CLOSURE_GROW * self._rho.max(axis=0)
+            return (np.broadcast_to(lo, (len(seg),) + lo.shape),
+                    np.broadcast_to(hi, (len(seg),) + hi.shape))
+        lo = np.stack([pg.CLOSURE_SHRINK * np.minimum(a.rho, b.rho) for a, b in self._segments])
+        hi = np.stack([pg.CLOSURE_GROW * np.maximum(a.rho, b.rho) for a, b in self._segments])
+        return lo[seg], hi[seg]
 
     def _codes_at(self, W, omega, seg, f):
         """Intrinsic variables (T, ...) at the times: per segment the two-key formulas for
@@ -287,6 +313,9 @@ class PolylineKeysBlender:
         """Anchor point (T, d) and frame (T, d, d) for the non-fit modes."""
         T = W.shape[0]
         first, last = self.codes[0], self.codes[-1]
+        if self.mode in ("source", "target") and self._segments is not None:
+            return self._carried_anchor(0 if self.mode == "source" else self.count - 1,
+                                        seg, f)
         if self.mode == "source":
             return (np.broadcast_to(first.anchor_point, (T,) + first.anchor_point.shape),
                     np.broadcast_to(first.anchor_frame, (T,) + first.anchor_frame.shape))
@@ -310,6 +339,37 @@ class PolylineKeysBlender:
         q = kf.blend_rotations(self._anchor_quats, W, seg, u, self.count,
                                self.timeline.cyclic)
         return point, fr.matrix_from_quat(q)
+
+    def _carried_anchor(self, r, seg, f):
+        """Key r's anchor point and frame as "source" / "target" targets for "linear".
+
+        A segment's two-key codes are the sequence's codes of its keys in another gauge
+        (turned about X0), and the anchor frame an in-between is put on must be in the
+        gauge of its code, or the placement turns about the anchor edge by the difference
+        from one segment to the next (a jump at every interior key). So key r's frame is
+        carried into the segment's gauge by each end key's change of gauge, D_k =
+        A_k^T A'_k (sequence frame A_k, segment frame A'_k). Both keys of a segment change
+        alike (one turn about X0) unless a straight key or a degenerate step's twist gauges
+        one differently; then the carried frames of the two ends are slerped across the
+        segment, which keeps the placement continuous at the keys. A segment holding key r
+        uses its own frame of key r: the two-key rule."""
+        T = len(seg)
+        key = self.codes[r]
+        point = np.broadcast_to(key.anchor_point, (T,) + key.anchor_point.shape)
+        frame = np.empty((T, key.dim, key.dim))
+        for s in np.unique(seg):  # loop over segments
+            sel = np.flatnonzero(seg == s)
+            ends = (s, (s + 1) % self.count)
+            pair = self._pair(s)
+            changes = [self.codes[j].anchor_frame.T @ c.anchor_frame
+                       for j, c in zip(ends, pair)]
+            carried = [c.anchor_frame if j == r else key.anchor_frame @ d
+                       for j, c, d in zip(ends, pair, changes)]
+            if np.abs(changes[0] - changes[1]).max() <= CARRY_SAME:
+                frame[sel] = carried[1] if ends[1] == r else carried[0]
+            else:
+                frame[sel] = anc.interpolate_frames(carried[0], carried[1], f[sel])
+        return point, frame
 
     def at(self, t):
         """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""

@@ -305,6 +305,51 @@ def test_smooth_placement_is_c1_at_interior_keys(anchor):
                 assert jump < bound * np.abs(left).max(), (anchor, tk, jump)
 
 
+# --- linear segments -------------------------------------------------------------------------
+
+
+def test_linear_segments_are_the_two_key_blends_of_their_keys():
+    """Every "linear" segment is blend_polyline of its two keys (the pair's gauge, twists
+    and closure bounds), whatever the other keys are. Sharply turning random walks: with
+    one gauge for the whole sequence these segments moved with the other keys, by up to
+    0.85 of a key's size (smooth curves barely: 4e-5 for the wiggly ones)."""
+    from tests.core.fuzz_cases import _deform, _walk
+    rng = np.random.default_rng(7)
+    sets = [[rigid(k, i) for i, k in enumerate(KEYS3)]]
+    for _ in range(6):
+        base = _walk(rng, int(rng.integers(5, 20)), 3, rng.uniform(0.05, 1.0))
+        sets.append([_deform(rng, base, rng.uniform(0, 1)) for _ in range(5)])
+    t = np.linspace(0.0, 1.0, 23)[1:-1]
+    for keys in sets:
+        blender = PolylineKeysBlender(keys, times=UNEVEN, interpolation="linear")
+        out = blender.at(t)
+        seg, f = blender.report["segment"], blender.report["f"]
+        for s in np.unique(seg):
+            sel = seg == s
+            want = blend_polyline(keys[s], keys[s + 1], f[sel])
+            assert np.abs(out[sel] - want).max() < 1e-12 * size_of(keys[s]), s
+
+
+@pytest.mark.parametrize("anchor", ["source", "target"])
+def test_linear_source_and_target_placements_are_continuous_at_the_keys(anchor):
+    """Each segment's codes have their own gauge; the anchor key's frame is carried into
+    it, so nothing turns about the anchor edge at an interior key (0.35 of the size if it
+    were put on the sequence's frame), also next to a straight key, which the pair and the
+    sequence gauge differently."""
+    straight = np.c_[np.linspace(0.0, 2.0, 30), np.zeros(30), np.zeros(30)]
+    keys = [rigid(k, i) for i, k in enumerate(KEYS3[:2] + [straight] + KEYS3[3:])]
+    blender = PolylineKeysBlender(keys, times=UNEVEN, interpolation="linear", anchor=anchor)
+    size = size_of(keys[0])
+    for tk in UNEVEN[1:-1]:
+        before, after = blender.at(np.array([tk - 1e-12, tk + 1e-12]))
+        assert np.abs(before - after).max() < 1e-9 * size, tk
+        moved = blender.at(tk + 1e-3) - after
+        assert np.abs(moved).max() > 1e-5 * size  # the control: it does move there
+    r = 0 if anchor == "source" else -1
+    out = blender.at(np.linspace(0.0, 1.0, 11))
+    assert np.abs(out[:, 0] - keys[r][0]).max() < 1e-12 * size  # the anchor point stays
+
+
 # --- reversed sequences ---------------------------------------------------------------------
 
 
