@@ -12,9 +12,12 @@ key turned by its fitted angle less the mean of all: ``_gauge_turns``), the K-ke
 ``polygon._encode_pair``'s "each key takes half the fit". Keys in one common plane all
 take its normal. A step that is degenerate in a key but not in its neighbour gets the twist
 the in-between approaches towards the next key (towards the previous one for the last
-key); a straight key (no turn at all) turns like its nearest non-straight neighbour. Angles
-theta are unwrapped along the sequence (each within pi of the previous key's: the shorter
-way between consecutive keys).
+key). That is right for a two-key blend only: "smooth" passes the key along its tangent,
+whose twist it is not, so next to such a key its in-betweens turn the chain after that
+step (5-6 % of the size on random walks) and a reversed sequence differs there ("linear"
+takes each pair's twists: continuous and reversible). A straight key (no turn at all)
+turns like its nearest non-straight neighbour. Angles theta are unwrapped along the
+sequence (each within pi of the previous key's: the shorter way between consecutive keys).
 
 "linear" blends each segment's own two-key codes instead (``polygon._encode_pair`` of its
 two keys, with the sequence's closed chain start) and closes with those two keys' bounds:

@@ -359,7 +359,8 @@ def test_reversed_sequence_gives_the_same_in_betweens(interpolation, closed):
     """Keys in reverse order at times 1 - t_k, asked at 1 - t: the same in-between (the
     K-key form of the two-key engine's swap symmetry). The gauge depends on fitted angle
     differences only, centred on all keys; the weights and the chain start do not depend
-    on the direction of the sequence. Random walks turn sharply, where the gauge matters
+    on the direction of the sequence. (Not where a step is degenerate in one key only, for
+    "smooth" and "bspline": see test_smooth_through_a_key_with_a_reversal_is_continuous.) Random walks turn sharply, where the gauge matters
     most (with every key fitted onto key 0's gauge these cases moved by 0.36 to 0.67 of
     the size)."""
     from tests.core.fuzz_cases import _deform, _loop, _walk
@@ -381,3 +382,49 @@ def test_reversed_sequence_gives_the_same_in_betweens(interpolation, closed):
             scale = max(size_of(k) for k in keys)
             worst = max(worst, np.abs(a - b).max() / scale)
     assert worst < 1e-9
+
+
+def _keys_with_a_reversal(seed):
+    """Four sharply turning keys; key 1 steps back along its previous edge at one vertex
+    (a step degenerate in that key only: its twist there is a choice of the encoding)."""
+    from tests.core.fuzz_cases import _deform, _walk
+    rng = np.random.default_rng(seed)
+    base = _walk(rng, 12, 3, 0.6)
+    keys = [_deform(rng, base, rng.uniform(0, 1)) for _ in range(4)]
+    keys[1][6] = keys[1][5] - 0.7 * (keys[1][5] - keys[1][4])
+    assert PolylineKeysBlender(keys).codes[1].degenerate.any()
+    return keys
+
+
+def test_linear_through_a_key_with_a_reversal_is_continuous_and_reversible():
+    """Each segment takes its pair's twists, so nothing jumps next to the key with the
+    reversal, and the reversed sequence gives the same in-betweens."""
+    for seed in range(4):
+        keys = _keys_with_a_reversal(seed)
+        blender = PolylineKeysBlender(keys, interpolation="linear", anchor="fit")
+        size = max(size_of(k) for k in keys)
+        x = blender.at(np.array([1 / 3 - 1e-9, 1 / 3, 1 / 3 + 1e-9]))
+        assert np.abs(x[1] - keys[1]).max() < 1e-9 * size
+        assert np.abs(x[[0, 2]] - x[1]).max() < 1e-6 * size
+        t = np.array([0.2, 0.3, 0.4, 0.5])
+        back = PolylineKeysBlender(keys[::-1], interpolation="linear", anchor="fit")
+        assert np.abs(blender.at(t) - back.at(1.0 - t)).max() < 1e-12 * size
+
+
+@pytest.mark.xfail(strict=True, reason="known: 'smooth' gives a key's degenerate step the "
+                   "twist its pair with the next key asks for, not the one its tangent does")
+def test_smooth_through_a_key_with_a_reversal_is_continuous():
+    """The limitation, pinned: a smooth in-between approaches the key along the curve's
+    tangent from both sides, and the reversal's twist that continues it is the tangent's,
+    not either neighbour pair's; with the next pair's twist the chain's tail after the
+    reversal turns just before and after the key (by 6 % and 5 % of the size on two of
+    these four walks), and reversing the sequence changes the in-betweens near it. Transport
+    frames could take the tangent's twist (the approach from either side gives the same
+    half turn); osculating frames flip there whatever the twist."""
+    for seed in range(4):
+        keys = _keys_with_a_reversal(seed)
+        blender = PolylineKeysBlender(keys, interpolation="smooth", anchor="fit")
+        size = max(size_of(k) for k in keys)
+        x = blender.at(np.array([1 / 3 - 1e-9, 1 / 3, 1 / 3 + 1e-9]))
+        assert np.abs(x[1] - keys[1]).max() < 1e-9 * size
+        assert np.abs(x[[0, 2]] - x[1]).max() < 1e-6 * size, seed
