@@ -11,13 +11,15 @@ the previous (non-straight) key's, and the common turn left is centred on the ke
 key turned by its fitted angle less the mean of all: ``_gauge_turns``), the K-key form of
 ``polygon._encode_pair``'s "each key takes half the fit". Keys in one common plane all
 take its normal. A step that is degenerate in a key but not in its neighbour gets the twist
-the in-between approaches towards the next key (towards the previous one for the last
-key). That is right for a two-key blend only: "smooth" passes the key along its tangent,
-whose twist it is not, so next to such a key its in-betweens turn the chain after that
-step (5-6 % of the size on random walks) and a reversed sequence differs there ("linear"
-takes each pair's twists: continuous and reversible). A straight key (no turn at all)
-turns like its nearest non-straight neighbour. Angles theta are unwrapped along the
-sequence (each within pi of the previous key's: the shorter way between consecutive keys).
+the in-between approaches. With transport frames that is the twist for the curve's tangent
+at the key (``_tangent_twists``): the twist towards the next key turned the chain after
+such a step by 5-6 % of the size just before and after the key, and made a reversed
+sequence differ. Osculating frames keep the twist towards the next key (towards the
+previous one for the last key): their limits on the two sides of the key differ (R_x(b)
+against R_x(b + pi), ``polygon._pair_twists``), so no one twist continues both. A
+straight key (no turn at all) turns like its nearest non-straight neighbour. Angles theta
+are unwrapped along the sequence (each within pi of the previous key's: the shorter way
+between consecutive keys).
 
 "linear" blends each segment's own two-key codes instead (``polygon._encode_pair`` of its
 two keys, with the sequence's closed chain start) and closes with those two keys' bounds:
@@ -48,7 +50,7 @@ from . import polygon as pg
 from .errors import MorphError
 
 
-def _encode_sequence(keys, closed, anchor_index, frame, start):
+def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
     """Codes of all keys in one gauge (see the module docstring and ``_gauge_turns``); two
     keys give ``polygon._encode_pair``'s codes (to rounding)."""
     enc = dict(closed=closed, anchor_index=anchor_index, frame=frame, start=start)
@@ -78,6 +80,11 @@ def _encode_sequence(keys, closed, anchor_index, frame, start):
             ta, tb = pg._pair_twists(ca, cb, frame)
             twists[a] = np.where(ta != 0.0, ta, twists[a])
             twists[b] = tb
+        if (frame == "transport" and timeline is not None
+                and timeline.interpolation != "linear"):
+            for k in range(count):  # loop over keys
+                if codes[k].degenerate.any():
+                    twists[k] = _tangent_twists(codes, k, timeline)
     for k in range(count):
         if twists[k].any():
             codes[k] = pg.encode_polyline(keys[k], twist=twists[k], z0=z0s[k],
@@ -163,6 +170,36 @@ def _gauge_turns(keys, codes, names, enc):
     return z0s
 
 
+def _tangent_twists(codes, k, timeline):
+    """Twists of key k's degenerate steps for "smooth" with transport frames.
+
+    Near its key the smooth curve of codes runs along its tangent there (the Catmull-Rom
+    stencil on keys k - 1, k, k + 1), from both sides, so the twist that continues the
+    in-between's frames through a reversal is ``polygon._pair_twists``' formula for that
+    direction (b = atan2(dphi, sign(cos theta) dtheta)), not for the direction to either
+    neighbour. Coming from the other side reverses the direction, b + pi, which gives the
+    same half turn (-2 b mod 2 pi): one twist serves both sides. At an end key the tangent
+    is the chord to its neighbour, the pair's own rule. "bspline" takes the same stencil:
+    its curve does not meet interior keys but passes them along nearly that direction, and
+    the stencil, unlike "towards the next key", does not depend on the direction of the
+    sequence (a reversed sequence gets the same twists).
+    """
+    count = len(codes)
+    c = codes[k]
+    stencil = timeline._tangent_stencil(np.array([k]))[0]
+    dth = np.zeros_like(c.theta)
+    dph = np.zeros_like(c.phi)
+    for d, w in zip((-1, 1), (stencil[0], stencil[2])):
+        j = k + d
+        if w == 0.0 or not (timeline.cyclic or 0 <= j < count):
+            continue
+        other = codes[j % count]
+        dth = dth + w * kf.wrap(other.theta - c.theta)
+        dph = dph + w * (other.phi - c.phi)
+    beta = np.arctan2(dph, np.sign(np.cos(c.theta)) * dth)
+    return np.where(c.degenerate & ((dth != 0.0) | (dph != 0.0)), -2.0 * beta, 0.0)
+
+
 def _closed_start(keys, frame):
     """The chain start of closed keys: ``polygon.closed_chain_start`` for two keys; for
     more, among the starts it picks for the consecutive pairs, the one whose worst pair
@@ -239,7 +276,8 @@ class PolylineKeysBlender:
         self.keys = arrays
         pg._check_counts(arrays[0].shape[0], self.closed, "key 0")
         self.start = _closed_start(arrays, frame) if self.closed else 0
-        self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start)
+        self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start,
+                                      self.timeline)
         self._segments = None
         if self.timeline.interpolation == "linear":
             # each segment blended by the two-key rules of its own keys (module docstring)

@@ -359,10 +359,9 @@ def test_reversed_sequence_gives_the_same_in_betweens(interpolation, closed):
     """Keys in reverse order at times 1 - t_k, asked at 1 - t: the same in-between (the
     K-key form of the two-key engine's swap symmetry). The gauge depends on fitted angle
     differences only, centred on all keys; the weights and the chain start do not depend
-    on the direction of the sequence. (Not where a step is degenerate in one key only, for
-    "smooth" and "bspline": see test_smooth_through_a_key_with_a_reversal_is_continuous.) Random walks turn sharply, where the gauge matters
-    most (with every key fitted onto key 0's gauge these cases moved by 0.36 to 0.67 of
-    the size)."""
+    on the direction of the sequence (steps degenerate in one key only: the tests below).
+    Random walks turn sharply, where the gauge matters most (with every key fitted onto
+    key 0's gauge these cases moved by 0.36 to 0.67 of the size)."""
     from tests.core.fuzz_cases import _deform, _loop, _walk
     rng = np.random.default_rng(23)
     t = np.array([0.1, 0.3, 0.5, 0.62, 0.9])
@@ -411,20 +410,21 @@ def test_linear_through_a_key_with_a_reversal_is_continuous_and_reversible():
         assert np.abs(blender.at(t) - back.at(1.0 - t)).max() < 1e-12 * size
 
 
-@pytest.mark.xfail(strict=True, reason="known: 'smooth' gives a key's degenerate step the "
-                   "twist its pair with the next key asks for, not the one its tangent does")
-def test_smooth_through_a_key_with_a_reversal_is_continuous():
-    """The limitation, pinned: a smooth in-between approaches the key along the curve's
-    tangent from both sides, and the reversal's twist that continues it is the tangent's,
-    not either neighbour pair's; with the next pair's twist the chain's tail after the
-    reversal turns just before and after the key (by 6 % and 5 % of the size on two of
-    these four walks), and reversing the sequence changes the in-betweens near it. Transport
-    frames could take the tangent's twist (the approach from either side gives the same
-    half turn); osculating frames flip there whatever the twist."""
+@pytest.mark.parametrize("interpolation", ["smooth", "bspline"])
+def test_smooth_through_a_key_with_a_reversal_is_continuous_and_reversible(interpolation):
+    """A smooth in-between approaches the key along the curve's tangent, from both sides;
+    the reversal's twist that continues it is the tangent's (one half turn serves both
+    sides), not either neighbour pair's: with the next pair's twist the chain's tail after
+    the reversal turned just before and after the key (by 6 % and 5 % of the size on two
+    of these walks), and the reversed sequence differed near it."""
     for seed in range(4):
         keys = _keys_with_a_reversal(seed)
-        blender = PolylineKeysBlender(keys, interpolation="smooth", anchor="fit")
+        blender = PolylineKeysBlender(keys, interpolation=interpolation, anchor="fit")
         size = max(size_of(k) for k in keys)
-        x = blender.at(np.array([1 / 3 - 1e-9, 1 / 3, 1 / 3 + 1e-9]))
-        assert np.abs(x[1] - keys[1]).max() < 1e-9 * size
-        assert np.abs(x[[0, 2]] - x[1]).max() < 1e-6 * size, seed
+        if interpolation == "smooth":
+            x = blender.at(np.array([1 / 3 - 1e-9, 1 / 3, 1 / 3 + 1e-9]))
+            assert np.abs(x[1] - keys[1]).max() < 1e-9 * size
+            assert np.abs(x[[0, 2]] - x[1]).max() < 1e-6 * size, seed
+        t = np.array([0.2, 0.3, 0.4, 0.5])
+        back = PolylineKeysBlender(keys[::-1], interpolation=interpolation, anchor="fit")
+        assert np.abs(blender.at(t) - back.at(1.0 - t)).max() < 1e-12 * size, seed
