@@ -6,22 +6,39 @@ the weights of ``keyframes.KeyTimeline`` for time t, and the result is decoded (
 for closed polygons) as by the two-key engine.
 
 One gauge along the sequence (3-D, transport frames): a code depends on the start normal Z0
-of its chain; each key's Z0 is turned about X0 to best match the previous (non-straight)
-key's turn vectors, the two-key rule of ``polygon._encode_pair`` applied along the
-sequence, so consecutive codes are as close as their shapes allow and the pair rule of two
-keys is reproduced exactly. Keys in one common plane all take its normal. A step that is
-degenerate in a key but not in its neighbour gets the twist the in-between approaches
-towards the next key (towards the previous one for the last key); a straight key (no turn
-at all) turns like its nearest non-straight neighbour. Angles theta are unwrapped along the
-sequence (each within pi of the previous key's: the shorter way between consecutive keys).
+of its chain; the keys' Z0 are turned about X0 so that each key's turn vectors best match
+the previous (non-straight) key's, and the common turn left is centred on the keys (each
+key turned by its fitted angle less the mean of all: ``_gauge_turns``), the K-key form of
+``polygon._encode_pair``'s "each key takes half the fit". Keys in one common plane all
+take its normal. A step that is degenerate in a key but not in its neighbour gets the twist
+the in-between approaches. With transport frames that is the twist for the curve's tangent
+at the key (``_tangent_twists``): the twist towards the next key turned the chain after
+such a step by 5-6 % of the size just before and after the key, and made a reversed
+sequence differ. Osculating frames keep the twist towards the next key (towards the
+previous one for the last key): their limits on the two sides of the key differ (R_x(b)
+against R_x(b + pi), ``polygon._pair_twists``), so no one twist continues both. A
+straight key (no turn at all) turns like its nearest non-straight neighbour. Angles theta
+are unwrapped along the sequence (each within pi of the previous key's: the shorter way
+between consecutive keys).
+
+"linear" blends each segment's own two-key codes instead (``polygon._encode_pair`` of its
+two keys, with the sequence's closed chain start) and closes with those two keys' bounds:
+every segment is the two-key blend of its keys, so two keys give ``blend_polyline`` to the
+last bit and a reversed sequence gives the same in-betweens. Linear is only C0 at a key,
+where both segments' codes decode to the key itself.
+
+Closure (closed polygons): ``polygon._close_chains`` with every edge kept within
+[CLOSURE_SHRINK min_k rho_k, CLOSURE_GROW max_k rho_k] over the keys the in-between combines:
+a linear segment's two; all keys for "smooth" and "bspline", whose weights reach past the
+segment (bounds that changed from segment to segment would jump where a key's weight
+leaves them).
 
 Placement (``anchor``): "interpolate" puts the anchor point on the weighted combination of
 the keys' anchor points and turns the anchor frame by ``keyframes.blend_rotations`` (C1 for
 "smooth"; the slerp of the segment's keys for "linear"); "source" and "target" keep the
-first and the last key's anchor; "fit" fits each in-between onto the same weighted
-combination of the keys' points. ``interpolation="linear"`` blends each segment exactly as
-``polygon.PolylineBlender`` blends its two keys (in the sequence's gauge), so two keys give
-``blend_polyline`` to the last bit.
+first and the last key's anchor (for "linear" its frame carried into each segment's gauge:
+``PolylineKeysBlender._carried_anchor``); "fit" fits each in-between onto the same weighted
+combination of the keys' points.
 """
 
 import numpy as np
@@ -33,9 +50,9 @@ from . import polygon as pg
 from .errors import MorphError
 
 
-def _encode_sequence(keys, closed, anchor_index, frame, start):
-    """Codes of all keys in one gauge (see the module docstring); two keys give exactly
-    ``polygon._encode_pair``'s codes."""
+def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
+    """Codes of all keys in one gauge (see the module docstring and ``_gauge_turns``); two
+    keys give ``polygon._encode_pair``'s codes (to rounding)."""
     enc = dict(closed=closed, anchor_index=anchor_index, frame=frame, start=start)
     names = [f"key {k}" for k in range(len(keys))]
     codes = [pg.encode_polyline(p, name=nm, **enc) for p, nm in zip(keys, names)]
@@ -50,25 +67,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start):
         z0s = [normal] * count
         codes = [pg.encode_polyline(p, z0=normal, name=nm, **enc) for p, nm in zip(keys, names)]
     elif frame == "transport":
-        ref = None  # the last non-straight key, already in the sequence's gauge
-        for k in range(count):  # loop over keys
-            c = codes[k]
-            if c.free:
-                continue
-            if ref is not None:
-                s1 = pg._step_rows(c)
-                _, a_y, a_z = s1
-                _, b_y, b_z = pg._step_rows(ref)
-                cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
-                dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
-                if abs(cross) + abs(dot) > 0.0:
-                    psi = -np.arctan2(cross, dot)
-                    y0, z0 = c.start_frame[:, 1], c.start_frame[:, 2]
-                    z0s[k] = np.cos(psi) * z0 - np.sin(psi) * y0
-                    turned = pg._turn_transport_code(c, psi, s1)
-                    codes[k] = turned if turned is not None else pg.encode_polyline(
-                        keys[k], z0=z0s[k], name=names[k], **enc)
-            ref = codes[k]
+        z0s = _gauge_turns(keys, codes, names, enc)
     # twists at steps degenerate in one key of a consecutive pair: towards the next key
     # where that pair asks for one, else towards the previous key
     twists = [np.zeros(len(c.degenerate)) for c in codes]
@@ -81,6 +80,11 @@ def _encode_sequence(keys, closed, anchor_index, frame, start):
             ta, tb = pg._pair_twists(ca, cb, frame)
             twists[a] = np.where(ta != 0.0, ta, twists[a])
             twists[b] = tb
+        if (frame == "transport" and timeline is not None
+                and timeline.interpolation != "linear"):
+            for k in range(count):  # loop over keys
+                if codes[k].degenerate.any():
+                    twists[k] = _tangent_twists(codes, k, timeline)
     for k in range(count):
         if twists[k].any():
             codes[k] = pg.encode_polyline(keys[k], twist=twists[k], z0=z0s[k],
@@ -98,10 +102,109 @@ def _encode_sequence(keys, closed, anchor_index, frame, start):
     return codes
 
 
+#: "linear" with "source" / "target" anchors: two end keys' changes of gauge within this
+#: (in matrix entries) are one rotation, rounding apart (``_carried_anchor``).
+CARRY_SAME = 1e-12
+
+
+def _fit_angle(code, ref):
+    """The turn about X0 that best fits ``code``'s turn vectors onto ``ref``'s (the 2-D
+    Procrustes fit of their (s_y, s_z) parts, as in ``polygon._encode_pair``); None where
+    it is undefined (no turn vector of one is off X in the other's sense)."""
+    _, a_y, a_z = pg._step_rows(code)
+    _, b_y, b_z = pg._step_rows(ref)
+    cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
+    dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
+    if not abs(cross) + abs(dot) > 0.0:
+        return None
+    return -np.arctan2(cross, dot)
+
+
+def _gauge_turns(keys, codes, names, enc):
+    """Turn every non-straight key's code about X0 into the sequence's gauge, in place;
+    returns the keys' start normals Z0 (None where a code was left as encoded).
+
+    Consecutive non-straight keys are fitted pairwise (``_fit_angle``, each key's own code
+    onto the previous one's), which fixes the keys' gauges relative to each other: the
+    angles a_k, summed along the sequence, so that every consecutive pair is as close as
+    its shapes allow. That leaves one common turn c of all codes, and it is not free: the
+    code (theta, phi) is a chart of the step directions about Z, so turning all keys alike
+    changes their in-betweens. c is the mean of the a_k, every key turned by a_k - c:
+
+    * for two keys it is ``polygon._encode_pair``'s rule (each key takes half the fit), and
+      like it depends only on differences of fitted angles, so a rigid motion of any key
+      changes nothing, and reversing the key sequence gives the same codes;
+    * it is one constant per key: the codes are combined with the timeline's weights
+      unchanged, so keys stay exact and "smooth" stays C1. A gauge that moved with t (the
+      weighted a_k at t, or the mean of the current segment's keys) would re-chart the keys
+      at every t: a step near the chart's pole turns its theta fast, the unwrapping between
+      consecutive keys can flip (a jump), and the derivative of a code means a different
+      shape change on either side of a key (a corner in "smooth").
+
+    "linear" does not blend these codes but each segment's two-key codes (the module
+    docstring).
+    """
+    count = len(codes)
+    z0s = [None] * count
+    solid = [k for k in range(count) if not codes[k].free]
+    angle = {}
+    defined = False
+    for i, k in enumerate(solid):  # loop over keys
+        if i == 0:
+            angle[k] = 0.0
+            continue
+        psi = _fit_angle(codes[k], codes[solid[i - 1]])
+        defined = defined or psi is not None
+        angle[k] = angle[solid[i - 1]] + (0.0 if psi is None else psi)
+    if not defined:
+        return z0s
+    centre = float(np.mean([angle[k] for k in solid]))
+    for k in solid:  # loop over keys
+        c = codes[k]
+        turn = angle[k] - centre
+        y0, z0 = c.start_frame[:, 1], c.start_frame[:, 2]
+        z0s[k] = np.cos(turn) * z0 - np.sin(turn) * y0
+        turned = pg._turn_transport_code(c, turn)
+        codes[k] = turned if turned is not None else pg.encode_polyline(
+            keys[k], z0=z0s[k], name=names[k], **enc)
+    return z0s
+
+
+def _tangent_twists(codes, k, timeline):
+    """Twists of key k's degenerate steps for "smooth" with transport frames.
+
+    Near its key the smooth curve of codes runs along its tangent there (the Catmull-Rom
+    stencil on keys k - 1, k, k + 1), from both sides, so the twist that continues the
+    in-between's frames through a reversal is ``polygon._pair_twists``' formula for that
+    direction (b = atan2(dphi, sign(cos theta) dtheta)), not for the direction to either
+    neighbour. Coming from the other side reverses the direction, b + pi, which gives the
+    same half turn (-2 b mod 2 pi): one twist serves both sides. At an end key the tangent
+    is the chord to its neighbour, the pair's own rule. "bspline" takes the same stencil:
+    its curve does not meet interior keys but passes them along nearly that direction, and
+    the stencil, unlike "towards the next key", does not depend on the direction of the
+    sequence (a reversed sequence gets the same twists).
+    """
+    count = len(codes)
+    c = codes[k]
+    stencil = timeline._tangent_stencil(np.array([k]))[0]
+    dth = np.zeros_like(c.theta)
+    dph = np.zeros_like(c.phi)
+    for d, w in zip((-1, 1), (stencil[0], stencil[2])):
+        j = k + d
+        if w == 0.0 or not (timeline.cyclic or 0 <= j < count):
+            continue
+        other = codes[j % count]
+        dth = dth + w * kf.wrap(other.theta - c.theta)
+        dph = dph + w * (other.phi - c.phi)
+    beta = np.arctan2(dph, np.sign(np.cos(c.theta)) * dth)
+    return np.where(c.degenerate & ((dth != 0.0) | (dph != 0.0)), -2.0 * beta, 0.0)
+
+
 def _closed_start(keys, frame):
     """The chain start of closed keys: ``polygon.closed_chain_start`` for two keys; for
     more, among the starts it picks for the consecutive pairs, the one whose worst pair
-    leaves the smallest open gap at the middle of its segment."""
+    leaves the smallest open gap at the middle of its segment (the gap of the "linear"
+    in-between there, whose segments are these pairs' two-key blends)."""
     if len(keys) == 2:
         return pg.closed_chain_start(keys[0], keys[1], frame)
     pairs = list(zip(keys[:-1], keys[1:]))
@@ -173,7 +276,15 @@ class PolylineKeysBlender:
         self.keys = arrays
         pg._check_counts(arrays[0].shape[0], self.closed, "key 0")
         self.start = _closed_start(arrays, frame) if self.closed else 0
-        self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start)
+        self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start,
+                                      self.timeline)
+        self._segments = None
+        if self.timeline.interpolation == "linear":
+            # each segment blended by the two-key rules of its own keys (module docstring)
+            ends = range(len(arrays) if self.timeline.cyclic else len(arrays) - 1)
+            self._segments = [pg._encode_pair(arrays[s], arrays[(s + 1) % len(arrays)],
+                                              self.closed, anchor_index, frame,
+                                              start=self.start) for s in ends]
         c0 = self.codes[0]
         cyc = self.timeline.cyclic
         self._rho = np.stack([c.rho for c in self.codes])
@@ -199,8 +310,19 @@ class PolylineKeysBlender:
         return len(self.codes)
 
     def _pair(self, seg):
-        k = self.count
-        return self.codes[seg], self.codes[(seg + 1) % k]
+        """The two-key codes of segment ``seg`` ("linear")."""
+        return self._segments[seg]
+
+    def _closure_bounds(self, seg):
+        """Edge-length bounds (T, m) for the closure at times in segments ``seg``."""
+        if self._segments is None:
+            lo = pg.CLOSURE_SHRINK * self._rho.min(axis=0)
+            hi = pg.CLOSURE_GROW * self._rho.max(axis=0)
+            return (np.broadcast_to(lo, (len(seg),) + lo.shape),
+                    np.broadcast_to(hi, (len(seg),) + hi.shape))
+        lo = np.stack([pg.CLOSURE_SHRINK * np.minimum(a.rho, b.rho) for a, b in self._segments])
+        hi = np.stack([pg.CLOSURE_GROW * np.maximum(a.rho, b.rho) for a, b in self._segments])
+        return lo[seg], hi[seg]
 
     def _codes_at(self, W, omega, seg, f):
         """Intrinsic variables (T, ...) at the times: per segment the two-key formulas for
@@ -232,6 +354,9 @@ class PolylineKeysBlender:
         """Anchor point (T, d) and frame (T, d, d) for the non-fit modes."""
         T = W.shape[0]
         first, last = self.codes[0], self.codes[-1]
+        if self.mode in ("source", "target") and self._segments is not None:
+            return self._carried_anchor(0 if self.mode == "source" else self.count - 1,
+                                        seg, f)
         if self.mode == "source":
             return (np.broadcast_to(first.anchor_point, (T,) + first.anchor_point.shape),
                     np.broadcast_to(first.anchor_frame, (T,) + first.anchor_frame.shape))
@@ -256,6 +381,37 @@ class PolylineKeysBlender:
                                self.timeline.cyclic)
         return point, fr.matrix_from_quat(q)
 
+    def _carried_anchor(self, r, seg, f):
+        """Key r's anchor point and frame as "source" / "target" targets for "linear".
+
+        A segment's two-key codes are the sequence's codes of its keys in another gauge
+        (turned about X0), and the anchor frame an in-between is put on must be in the
+        gauge of its code, or the placement turns about the anchor edge by the difference
+        from one segment to the next (a jump at every interior key). So key r's frame is
+        carried into the segment's gauge by each end key's change of gauge, D_k =
+        A_k^T A'_k (sequence frame A_k, segment frame A'_k). Both keys of a segment change
+        alike (one turn about X0) unless a straight key or a degenerate step's twist gauges
+        one differently; then the carried frames of the two ends are slerped across the
+        segment, which keeps the placement continuous at the keys. A segment holding key r
+        uses its own frame of key r: the two-key rule."""
+        T = len(seg)
+        key = self.codes[r]
+        point = np.broadcast_to(key.anchor_point, (T,) + key.anchor_point.shape)
+        frame = np.empty((T, key.dim, key.dim))
+        for s in np.unique(seg):  # loop over segments
+            sel = np.flatnonzero(seg == s)
+            ends = (s, (s + 1) % self.count)
+            pair = self._pair(s)
+            changes = [self.codes[j].anchor_frame.T @ c.anchor_frame
+                       for j, c in zip(ends, pair)]
+            carried = [c.anchor_frame if j == r else key.anchor_frame @ d
+                       for j, c, d in zip(ends, pair, changes)]
+            if np.abs(changes[0] - changes[1]).max() <= CARRY_SAME:
+                frame[sel] = carried[1] if ends[1] == r else carried[0]
+            else:
+                frame[sel] = anc.interpolate_frames(carried[0], carried[1], f[sel])
+        return point, frame
+
     def at(self, t):
         """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""
         times, scalar = kf.as_times_array(t)
@@ -265,7 +421,8 @@ class PolylineKeysBlender:
         chains, anchor_frame = pg.reconstruct_chain(rho, theta, phi, twist, self.frame,
                                                     frame_index=c0.anchor_frame_index)
         if self.closed and self.closure:
-            chains = pg._close_chains(chains, self._size, times, c0.order)
+            chains = pg._close_chains(chains, self._size, times, c0.order,
+                                      self._closure_bounds(seg))
         # how far the result's edges are from the combined code's (closure moves them)
         scale = np.maximum(np.mean(rho, axis=1, keepdims=True), 1e-300)
         deviation = np.abs(fr.row_norm(np.diff(chains, axis=1)) - rho) / scale

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from addon.core import blend_polyline, blend_polyline_keys, PolylineKeysBlender
+from addon.core import polygon as pg
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit, unit
 from addon.core.keyframes import KeyTimeline
@@ -239,8 +240,49 @@ def test_report_says_where_each_time_falls_and_what_closure_changed():
     assert np.abs(lengths - want).max() < 1e-12
     ring = [k[:-1] for k in KEYS3]
     closed = PolylineKeysBlender(ring, closed=True)
-    closed.at(0.4)
-    assert 0 < closed.report["edge_max"][0] < 0.5  # closure moved the edges, a little
+    out = closed.at(0.4)
+    rep = closed.report
+
+    def ring_lengths(points):
+        return np.linalg.norm(np.roll(points, -1, axis=-2) - points, axis=-1)
+
+    # edge_max as measured on the result against the weighted keys' lengths of each edge
+    # (the combined code's lengths, whatever the chain start and gauge)
+    combined = rep["weights"][0] @ np.stack([ring_lengths(k) for k in ring])
+    got = ring_lengths(out)
+    want = np.abs(got - combined).max() / combined.mean()
+    # closure moved the edges (by 0.84 of the mean length here: this in-between's own gap,
+    # see the next test)
+    assert rep["edge_max"][0] > 0.1
+    assert abs(rep["edge_max"][0] - want) < 1e-12
+    lengths = np.stack([ring_lengths(k) for k in ring])
+    assert np.all(got >= 0.5 * lengths.min(axis=0)) and np.all(got <= 2 * lengths.max(axis=0))
+
+
+def test_closure_of_a_far_in_between_is_the_least_squares_one_within_the_bounds(monkeypatch):
+    """Five arcs closed by chords of different lengths: 0.4 of the way their combined code
+    leaves a wide gap, and the closure changes an edge by 0.84 of the mean length. That is
+    the least-squares closure's own figure, not the bounds': with the bounds removed (the
+    unbounded closure) the in-between is the same to the last bit."""
+    ring = [k[:-1] for k in KEYS3]
+    blender = PolylineKeysBlender(ring, closed=True)
+    t = np.array([0.4])
+    bounded = blender.at(t)
+    edge_max = blender.report["edge_max"][0]
+    monkeypatch.setattr(pg, "CLOSURE_SHRINK", 0.0)
+    monkeypatch.setattr(pg, "CLOSURE_GROW", np.inf)
+    assert np.array_equal(blender.at(t), bounded)
+    assert blender.report["edge_max"][0] == edge_max > 0.5
+    # and the bounds are what the closure keeps where they are active: tightened to the
+    # keys' own range they bind, and every edge stays inside them
+    monkeypatch.setattr(pg, "CLOSURE_SHRINK", 1.0)
+    monkeypatch.setattr(pg, "CLOSURE_GROW", 1.0)
+    tight = blender.at(t)[0]
+    lengths = np.stack([np.linalg.norm(np.roll(k, -1, axis=0) - k, axis=1) for k in ring])
+    got = np.linalg.norm(np.roll(tight, -1, axis=0) - tight, axis=1)
+    assert np.abs(tight - bounded[0]).max() > 1e-3
+    assert np.all(got >= lengths.min(axis=0) * (1 - 1e-9))
+    assert np.all(got <= lengths.max(axis=0) * (1 + 1e-9))
 
 
 @pytest.mark.parametrize("anchor", ["interpolate", "fit"])
@@ -261,3 +303,128 @@ def test_smooth_placement_is_c1_at_interior_keys(anchor):
                 assert jump > 0.1 * np.abs(left).max()  # the control
             else:
                 assert jump < bound * np.abs(left).max(), (anchor, tk, jump)
+
+
+# --- linear segments -------------------------------------------------------------------------
+
+
+def test_linear_segments_are_the_two_key_blends_of_their_keys():
+    """Every "linear" segment is blend_polyline of its two keys (the pair's gauge, twists
+    and closure bounds), whatever the other keys are. Sharply turning random walks: with
+    one gauge for the whole sequence these segments moved with the other keys, by up to
+    0.85 of a key's size (smooth curves barely: 4e-5 for the wiggly ones)."""
+    from tests.core.fuzz_cases import _deform, _walk
+    rng = np.random.default_rng(7)
+    sets = [[rigid(k, i) for i, k in enumerate(KEYS3)]]
+    for _ in range(6):
+        base = _walk(rng, int(rng.integers(5, 20)), 3, rng.uniform(0.05, 1.0))
+        sets.append([_deform(rng, base, rng.uniform(0, 1)) for _ in range(5)])
+    t = np.linspace(0.0, 1.0, 23)[1:-1]
+    for keys in sets:
+        blender = PolylineKeysBlender(keys, times=UNEVEN, interpolation="linear")
+        out = blender.at(t)
+        seg, f = blender.report["segment"], blender.report["f"]
+        for s in np.unique(seg):
+            sel = seg == s
+            want = blend_polyline(keys[s], keys[s + 1], f[sel])
+            assert np.abs(out[sel] - want).max() < 1e-12 * size_of(keys[s]), s
+
+
+@pytest.mark.parametrize("anchor", ["source", "target"])
+def test_linear_source_and_target_placements_are_continuous_at_the_keys(anchor):
+    """Each segment's codes have their own gauge; the anchor key's frame is carried into
+    it, so nothing turns about the anchor edge at an interior key (0.35 of the size if it
+    were put on the sequence's frame), also next to a straight key, which the pair and the
+    sequence gauge differently."""
+    straight = np.c_[np.linspace(0.0, 2.0, 30), np.zeros(30), np.zeros(30)]
+    keys = [rigid(k, i) for i, k in enumerate(KEYS3[:2] + [straight] + KEYS3[3:])]
+    blender = PolylineKeysBlender(keys, times=UNEVEN, interpolation="linear", anchor=anchor)
+    size = size_of(keys[0])
+    for tk in UNEVEN[1:-1]:
+        before, after = blender.at(np.array([tk - 1e-12, tk + 1e-12]))
+        assert np.abs(before - after).max() < 1e-9 * size, tk
+        moved = blender.at(tk + 1e-3) - after
+        assert np.abs(moved).max() > 1e-5 * size  # the control: it does move there
+    r = 0 if anchor == "source" else -1
+    out = blender.at(np.linspace(0.0, 1.0, 11))
+    assert np.abs(out[:, 0] - keys[r][0]).max() < 1e-12 * size  # the anchor point stays
+
+
+# --- reversed sequences ---------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("interpolation", ["linear", "smooth", "bspline"])
+@pytest.mark.parametrize("closed", [False, True])
+def test_reversed_sequence_gives_the_same_in_betweens(interpolation, closed):
+    """Keys in reverse order at times 1 - t_k, asked at 1 - t: the same in-between (the
+    K-key form of the two-key engine's swap symmetry). The gauge depends on fitted angle
+    differences only, centred on all keys; the weights and the chain start do not depend
+    on the direction of the sequence (steps degenerate in one key only: the tests below).
+    Random walks turn sharply, where the gauge matters most (with every key fitted onto
+    key 0's gauge these cases moved by 0.36 to 0.67 of the size)."""
+    from tests.core.fuzz_cases import _deform, _loop, _walk
+    rng = np.random.default_rng(23)
+    t = np.array([0.1, 0.3, 0.5, 0.62, 0.9])
+    worst = 0.0
+    for trial in range(5 if closed else 8):  # closed: each blender tries chain starts
+        if trial == 0:
+            keys = [rigid(k[:-1] if closed else k, i) for i, k in enumerate(KEYS3)]
+        else:
+            n = int(rng.integers(5, 20))
+            base = _loop(rng, n, 3) if closed else _walk(rng, n, 3, rng.uniform(0.05, 1.0))
+            keys = [_deform(rng, base, rng.uniform(0, 1)) for _ in range(rng.integers(3, 6))]
+        times = np.sort(np.r_[0.0, rng.uniform(0.05, 0.95, len(keys) - 2), 1.0])
+        for anchor in ("interpolate", "fit"):
+            opts = dict(interpolation=interpolation, closed=closed, anchor=anchor)
+            a = PolylineKeysBlender(keys, times=times, **opts).at(t)
+            b = PolylineKeysBlender(keys[::-1], times=1.0 - times[::-1], **opts).at(1.0 - t)
+            scale = max(size_of(k) for k in keys)
+            worst = max(worst, np.abs(a - b).max() / scale)
+    assert worst < 1e-9
+
+
+def _keys_with_a_reversal(seed):
+    """Four sharply turning keys; key 1 steps back along its previous edge at one vertex
+    (a step degenerate in that key only: its twist there is a choice of the encoding)."""
+    from tests.core.fuzz_cases import _deform, _walk
+    rng = np.random.default_rng(seed)
+    base = _walk(rng, 12, 3, 0.6)
+    keys = [_deform(rng, base, rng.uniform(0, 1)) for _ in range(4)]
+    keys[1][6] = keys[1][5] - 0.7 * (keys[1][5] - keys[1][4])
+    assert PolylineKeysBlender(keys).codes[1].degenerate.any()
+    return keys
+
+
+def test_linear_through_a_key_with_a_reversal_is_continuous_and_reversible():
+    """Each segment takes its pair's twists, so nothing jumps next to the key with the
+    reversal, and the reversed sequence gives the same in-betweens."""
+    for seed in range(4):
+        keys = _keys_with_a_reversal(seed)
+        blender = PolylineKeysBlender(keys, interpolation="linear", anchor="fit")
+        size = max(size_of(k) for k in keys)
+        x = blender.at(np.array([1 / 3 - 1e-9, 1 / 3, 1 / 3 + 1e-9]))
+        assert np.abs(x[1] - keys[1]).max() < 1e-9 * size
+        assert np.abs(x[[0, 2]] - x[1]).max() < 1e-6 * size
+        t = np.array([0.2, 0.3, 0.4, 0.5])
+        back = PolylineKeysBlender(keys[::-1], interpolation="linear", anchor="fit")
+        assert np.abs(blender.at(t) - back.at(1.0 - t)).max() < 1e-12 * size
+
+
+@pytest.mark.parametrize("interpolation", ["smooth", "bspline"])
+def test_smooth_through_a_key_with_a_reversal_is_continuous_and_reversible(interpolation):
+    """A smooth in-between approaches the key along the curve's tangent, from both sides;
+    the reversal's twist that continues it is the tangent's (one half turn serves both
+    sides), not either neighbour pair's: with the next pair's twist the chain's tail after
+    the reversal turned just before and after the key (by 6 % and 5 % of the size on two
+    of these walks), and the reversed sequence differed near it."""
+    for seed in range(4):
+        keys = _keys_with_a_reversal(seed)
+        blender = PolylineKeysBlender(keys, interpolation=interpolation, anchor="fit")
+        size = max(size_of(k) for k in keys)
+        if interpolation == "smooth":
+            x = blender.at(np.array([1 / 3 - 1e-9, 1 / 3, 1 / 3 + 1e-9]))
+            assert np.abs(x[1] - keys[1]).max() < 1e-9 * size
+            assert np.abs(x[[0, 2]] - x[1]).max() < 1e-6 * size, seed
+        t = np.array([0.2, 0.3, 0.4, 0.5])
+        back = PolylineKeysBlender(keys[::-1], interpolation=interpolation, anchor="fit")
+        assert np.abs(blender.at(t) - back.at(1.0 - t)).max() < 1e-12 * size, seed
