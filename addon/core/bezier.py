@@ -28,7 +28,8 @@ ratios and their own balancing shifts (``_Balancer``); an in-between then costs 
 
 Balancing never moves a key: the adjustment d(t) = balanced(t) - plain(t) is replaced by
 ``d(t) - (1-w) d(0) - w d(1)`` (w = f(t); d(0), d(1) measured on the keys), so at the keys
-the result is the plain blend, which reproduces them. d(0) and d(1) are zero up to rounding when the keys are exactly G1/G2 and
+the result is the plain blend, which reproduces them. d(0) and d(1) are zero up to rounding
+when the keys are exactly G1/G2 and
 at most the tolerance a joint was accepted with otherwise, so the in-betweens are G1/G2 to
 that accuracy.
 """

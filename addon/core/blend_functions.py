@@ -22,7 +22,6 @@ x2 must lie in [0, 1] so that x(s) is monotone and f is a function; y1 and y2 ar
 from __future__ import annotations
 
 import numbers
-
 from typing import Callable
 
 import numpy as np

@@ -21,8 +21,7 @@ import numpy as np
 
 from . import keyframes as kf
 from .errors import MorphError
-from .grid import (SEAM_MODES, cyclic_pair, grid_plan, grid_quads, grid_triangles, net_plan,
-                   net_triangles)
+from .grid import SEAM_MODES, cyclic_pair, grid_plan, grid_quads, grid_triangles, net_plan, net_triangles
 from .mesh_keys import MeshKeysBlender
 
 __all__ = ["GridKeysBlender", "blend_grid_keys", "blend_bezier_net_keys"]

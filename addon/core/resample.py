@@ -68,7 +68,8 @@ def resample_polyline(points: Points, count: int, *, spacing: str = "arc_length"
     if pts.ndim != 2 or len(pts) < 2:
         raise MorphError(f"resample_polyline needs an (n, d) array with n >= 2, got {pts.shape}")
     if not np.isfinite(pts).all():
-        raise MorphError(f"resample_polyline: point {int(np.argwhere(~np.isfinite(pts))[0, 0])} is not finite")
+        bad = int(np.argwhere(~np.isfinite(pts))[0, 0])
+        raise MorphError(f"resample_polyline: point {bad} is not finite")
     chain = np.concatenate([pts, pts[:1]]) if cyclic else pts
     u_table = np.arange(len(chain), dtype=np.float64)
     if spacing == "parameter":

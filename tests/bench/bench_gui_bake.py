@@ -38,6 +38,7 @@ OUT = ROOT / "out" / "bench"
 sys.path.insert(0, str(ROOT))
 
 from tests.bench.publish import publish  # noqa: E402
+
 MODES = ("tick 0.15", "worker", "tick 0")
 
 

@@ -43,7 +43,7 @@ from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of_with_result  # noqa: E402
 
 
-def bent_grid(n_vertices, angle=np.radians(270.0)):
+def bent_grid(n_vertices, angle=1.5 * np.pi):
     side = max(2, int(round(np.sqrt(n_vertices))))
     i, j = np.meshgrid(np.arange(side), np.arange(side), indexing="ij")
     length = 4.0
@@ -94,7 +94,8 @@ def main(argv=None):
         tris, _ = triangulate(quads, n)
         t_first, _ = best_of_with_result(lambda: MeshBlender(v0, v1, quads, closure=False), 1)
         t_plan, plan = best_of_with_result(lambda: marching.plan_mesh(n, tris, keys=(v0, v1)), repeat)
-        t_codes, _ = best_of_with_result(lambda: (marching.encode(plan, v0), marching.encode(plan, v1)), repeat)
+        t_codes, _ = best_of_with_result(
+            lambda: (marching.encode(plan, v0), marching.encode(plan, v1)), repeat)
         t_enc, mb = best_of_with_result(lambda: MeshBlender(v0, v1, quads, closure=False), repeat)
         with threads_set(other_threads):
             t_enc1, _ = best_of_with_result(lambda: MeshBlender(v0, v1, quads, closure=False), repeat)
@@ -115,7 +116,8 @@ def main(argv=None):
             "at_over_linear": t_at / t_lin, "peak_encode_mb": mem_enc, "peak_at_mb": mem_at,
         })
     header = (f"{'vertices':>9} {'levels':>6} {'plan s':>8} {'codes s':>8} {'encode s':>9} "
-              f"{f'{other_threads} thr':>8} {'1st call':>8} {'at ms':>8} {'linear ms':>9} {'ratio':>7} {'peak enc MB':>11} "
+              f"{f'{other_threads} thr':>8} {'1st call':>8} {'at ms':>8} {'linear ms':>9} "
+              f"{'ratio':>7} {'peak enc MB':>11} "
               f"{'peak at MB':>10}")
     print(header)
     for r in rows:

@@ -6,7 +6,8 @@ Run from the repository root:
 
 For each size n it times, best of ``--repeat`` runs: ``encode`` (both keys),
 ``inbetween`` (``PolylineBlender.at``: interpolation, reconstruction and placement of one
-in-between from the two codes, the per-frame cost once the keys are encoded), ``blend_polyline`` (the facade: encode both
+in-between from the two codes, the per-frame cost once the keys are encoded),
+``blend_polyline`` (the facade: encode both
 keys + one in-between), the same for a closed polygon (with closure correction) and in 2-D,
 and the straight-line blend ``(1 - t) p0 + t p1`` of the same arrays as the baseline. Prints
 a table and writes ``out/bench/polygon.json``. Target: 10^6 points under 1 s per in-between.

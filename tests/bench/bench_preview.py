@@ -30,13 +30,12 @@ ROOT = Path(__file__).resolve().parents[2]
 os.environ.setdefault("BLENDER_USER_RESOURCES", tempfile.mkdtemp(prefix="im_bench_"))
 sys.path[:0] = [str(ROOT), str(ROOT / "scripts")]
 
+import batch_bake  # noqa: E402
 import bpy  # noqa: E402
 import numpy as np  # noqa: E402
 
-import batch_bake  # noqa: E402
 from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of  # noqa: E402
-
 
 
 def build(cells):

@@ -2,7 +2,8 @@
 
 Run from the repository root (core venv):
 
-    ~/.cache/intrinsic-morph/venvs/core/bin/python tests/bench/bench_real_characters.py [--pairs horse,lion] [--quick]
+    ~/.cache/intrinsic-morph/venvs/core/bin/python tests/bench/bench_real_characters.py \
+        [--pairs horse,lion] [--quick]
 
 Pairs: the Sumner-Popovic poses in tests/data/poses/ (horse, elephant, lion, face; pose 1 to
 pose 5; see tests/data/poses/README.md). Per pair and t in 0.25, 0.5, 0.75: the straight line
@@ -17,7 +18,6 @@ import argparse
 import sys
 import time
 from pathlib import Path
-
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))

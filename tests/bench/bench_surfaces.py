@@ -25,7 +25,6 @@ from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of  # noqa: E402
 
 
-
 def baseline_torus(size):
     u = np.linspace(0, 2 * np.pi, size + 1)[:, None]
     v = np.linspace(0, 2 * np.pi, size + 1)[None, :]

@@ -101,5 +101,6 @@ def publish(topic: str, title: str, payload: dict, columns, *, notes: str = "",
     else:
         text = text.rstrip() + "\n\n" + section + "\n"
     doc.write_text(text)
-    print(f"wrote {path} and the '{topic}' section of {doc.relative_to(REPO) if doc.is_relative_to(REPO) else doc}")
+    shown = doc.relative_to(REPO) if doc.is_relative_to(REPO) else doc
+    print(f"wrote {path} and the '{topic}' section of {shown}")
     return path

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from addon.core import bezier as bz
-from addon.core import frames as fr
 from addon.core import blend_bezier_spline
+from addon.core import frames as fr
 from tests.core.test_bezier import kink, random_g2, slide_co
 
 T = np.array([0.0, 0.3, 0.8, 1.0])

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from addon.core import (GridKeysBlender, blend_bezier_net, blend_bezier_net_keys, blend_grid,
-                        blend_grid_keys)
+from addon.core import GridKeysBlender, blend_bezier_net, blend_bezier_net_keys, blend_grid, blend_grid_keys
 from addon.core.errors import MorphError
 from addon.core.frames import rigid_fit
 

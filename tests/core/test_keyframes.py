@@ -5,8 +5,7 @@ import pytest
 
 from addon.core import frames as fr
 from addon.core.errors import MorphError
-from addon.core.keyframes import (KeyTimeline, blend_rotations, quat_exp, quat_log,
-                                  unwrap_sequence)
+from addon.core.keyframes import KeyTimeline, blend_rotations, quat_exp, quat_log, unwrap_sequence
 
 UNEVEN = [0.0, 0.1, 0.45, 0.6, 1.0]
 VALUES = np.array([0.3, -1.0, 2.0, 0.5, 4.0])

@@ -6,8 +6,13 @@ import pytest
 from addon.core import marching
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit
-from addon.core.mesh_closure import (MeshClosure, graph_centres, local_edges_from_lengths,
-                                     rotations_from_two_rows, side_lengths)
+from addon.core.mesh_closure import (
+    MeshClosure,
+    graph_centres,
+    local_edges_from_lengths,
+    rotations_from_two_rows,
+    side_lengths,
+)
 from addon.core.quality import quality_report
 from tests.shapes import cylinder_grid, quads_to_triangles
 

@@ -3,8 +3,8 @@ small and procedural, with the isometric fold as the ground truth."""
 
 import numpy as np
 
-from addon.core.mesh import blend_mesh
 from addon.core.frames import rigid_fit
+from addon.core.mesh import blend_mesh
 from addon.core.quality import quality_report
 
 

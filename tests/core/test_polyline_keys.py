@@ -4,7 +4,7 @@ curled through 360 degrees (against per-vertex Catmull-Rom), cyclic sequences, t
 import numpy as np
 import pytest
 
-from addon.core import blend_polyline, blend_polyline_keys, PolylineKeysBlender
+from addon.core import PolylineKeysBlender, blend_polyline, blend_polyline_keys
 from addon.core import polygon as pg
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit, unit

@@ -3,8 +3,15 @@
 import numpy as np
 import pytest
 
-from addon.core import (BezierKeysBlender, Spline, SplineKeysBlender, blend_bezier_keys,
-                        blend_bezier_spline, blend_splines, blend_spline_keys)
+from addon.core import (
+    BezierKeysBlender,
+    Spline,
+    SplineKeysBlender,
+    blend_bezier_keys,
+    blend_bezier_spline,
+    blend_spline_keys,
+    blend_splines,
+)
 from addon.core.bezier import joint_continuity
 from addon.core.errors import MorphError
 from addon.core.frames import rigid_fit
