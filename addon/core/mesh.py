@@ -45,12 +45,11 @@ from . import frames, marching, parallel
 from .blend_functions import blend_function
 from .errors import MorphError
 from .mesh_closure import MeshClosure, graph_distances
-from .tolerances import tol
 from .topology import (
     check_same_topology,
-    coincident_vertices,
     face_centres,
     triangulate_with_centres,
+    weld_groups,
 )
 from .types import BlendSpec, Faces, Points, Shapes, Times
 
@@ -249,23 +248,7 @@ class MeshBlender:
     def _weld(self, weld):
         """The solve's mesh: coincident vertices merged (``weld``), their offsets kept."""
         n = self.n_vertices
-        weld_tol = tol.weld if weld is True else (0.0 if weld is False else float(weld))
-        if weld is False or weld_tol < 0 or not np.isfinite(weld_tol):
-            if weld is not False:
-                raise MorphError(f"weld must be True, False or a tolerance >= 0, got {weld!r}")
-            rep = np.arange(n)
-        else:
-            rep = coincident_vertices((self.v0, self.v1), weld_tol)
-        if np.array_equal(rep, np.arange(n)):  # nothing coincides: the mesh as it is
-            rep = None
-        uniq, inv = (np.arange(n), np.arange(n)) if rep is None else \
-            np.unique(rep, return_inverse=True)
-        tris = self.tris if rep is None else inv[self.tris]
-        if rep is not None:
-            tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2])
-                        & (tris[:, 0] != tris[:, 2])]
-        if rep is None or tris.shape[0] == 0 or not np.any(tris == inv[self.anchor_index]):
-            uniq, inv, tris = np.arange(n), np.arange(n), self.tris  # nothing left to weld onto
+        uniq, inv, tris = weld_groups((self.v0, self.v1), self.tris, self.anchor_index, weld)
         self.welded = uniq.size < n
         self._expand = inv  # vertex -> its group's row in the solve
         self._keys = (self.v0[uniq], self.v1[uniq]) if self.welded else (self.v0, self.v1)

@@ -38,8 +38,7 @@ from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
 from .mesh_closure import MeshClosure, side_lengths
 from .quality import QualityMeter
-from .tolerances import tol
-from .topology import coincident_vertices, face_centres, triangulate_with_centres
+from .topology import face_centres, triangulate_with_centres, weld_groups
 
 __all__ = ["MeshKeysBlender", "blend_mesh_keys"]
 
@@ -137,23 +136,7 @@ class MeshKeysBlender:
         """The solve's mesh: vertices coinciding in every key merged, their offsets kept
         (``mesh.MeshBlender._weld`` over all keys)."""
         n = self.keys[0].shape[0]
-        weld_tol = tol.weld if weld is True else (0.0 if weld is False else float(weld))
-        if weld is False:
-            rep = np.arange(n)
-        else:
-            if weld_tol < 0 or not np.isfinite(weld_tol):
-                raise MorphError(f"weld must be True, False or a tolerance >= 0, got {weld!r}")
-            rep = coincident_vertices(self.keys, weld_tol)
-        if np.array_equal(rep, np.arange(n)):
-            rep = None
-        uniq, inv = (np.arange(n), np.arange(n)) if rep is None else \
-            np.unique(rep, return_inverse=True)
-        tris = self.tris if rep is None else inv[self.tris]
-        if rep is not None:
-            tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2])
-                        & (tris[:, 0] != tris[:, 2])]
-        if rep is None or tris.shape[0] == 0 or not np.any(tris == inv[self.anchor_index]):
-            uniq, inv, tris = np.arange(n), np.arange(n), self.tris
+        uniq, inv, tris = weld_groups(self.keys, self.tris, self.anchor_index, weld)
         self.welded = uniq.size < n
         self._expand = inv
         self._keys = [k[uniq] for k in self.keys] if self.welded else list(self.keys)

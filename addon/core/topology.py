@@ -575,3 +575,33 @@ def walk_order(n_vertices, edges, degree, start_vertex):
     if np.any(order < 0) or len(np.unique(order)) != n_vertices:
         return None
     return order
+
+
+def weld_groups(keys, tris, anchor_index, weld):
+    """The mesh a solve runs on when vertices coinciding in every key are blended as one.
+
+    ``weld``: True (within ``tol.weld`` of each key's size), False, or a tolerance >= 0.
+    Returns (uniq (m,), inv (n,), tris): the kept vertex of each group, every vertex's
+    group and the triangles on the groups with collapsed ones dropped. Without anything to
+    weld, or when welding would leave no triangle at the anchor, the mesh as it is
+    (``uniq = inv = arange(n)``).
+    """
+    n = keys[0].shape[0]
+    if weld is False:
+        rep = None
+    else:
+        weld_tol = tol.weld if weld is True else float(weld)
+        if weld_tol < 0 or not np.isfinite(weld_tol):
+            raise MorphError(f"weld must be True, False or a tolerance >= 0, got {weld!r}")
+        rep = coincident_vertices(keys, weld_tol)
+        if np.array_equal(rep, np.arange(n)):
+            rep = None
+    if rep is None:
+        return np.arange(n), np.arange(n), tris
+    uniq, inv = np.unique(rep, return_inverse=True)
+    welded = inv[tris]
+    welded = welded[(welded[:, 0] != welded[:, 1]) & (welded[:, 1] != welded[:, 2])
+                    & (welded[:, 0] != welded[:, 2])]
+    if welded.shape[0] == 0 or not np.any(welded == inv[anchor_index]):
+        return np.arange(n), np.arange(n), tris  # nothing left to weld onto
+    return uniq, inv, welded
