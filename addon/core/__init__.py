@@ -14,7 +14,10 @@ Module map:
 ``frames``             local frames <A, B, C>, spherical coordinates, rotations, planes
 ``straight_line``      the straight-line in-between (Blender's shape keys), for comparison
 ``topology``           faces, triangles, edges, adjacency, components, edge chains
-``polygon``            planar (19.2) and space (19.3, MSI) polylines, closure
+``polygon``            planar (19.2) and space (19.3, MSI) polylines: blending, the front door
+``polyline_code``      polyline codes: encode, decode, rebuild chains in batches
+``polyline_rotations`` the step rotations of a code and their prefix products
+``polyline_closure``   closing polygons: the bounded least-squares length correction
 ``anchor``             where P0 and the initial frame go at time t
 ``grid``               quad grids (19.4) and Bezier triangle nets (19.5.1)
 ``marching``           general triangle meshes by marching (19.5.2)

@@ -1,6 +1,6 @@
 """Polylines through K >= 2 keys: :func:`blend_polyline_keys` and :class:`PolylineKeysBlender`.
 
-Each key is encoded once (``polygon.encode_polyline``: edge lengths rho, turning angles
+Each key is encoded once (``plc.encode_polyline``: edge lengths rho, turning angles
 theta, 3-D latitudes phi) in one gauge for the whole sequence, the codes are combined with
 the weights of ``keyframes.KeyTimeline`` for time t, and the result is decoded (and closed,
 for closed polygons) as by the two-key engine.
@@ -27,7 +27,7 @@ every segment is the two-key blend of its keys, so two keys give ``blend_polylin
 last bit and a reversed sequence gives the same in-betweens. Linear is only C0 at a key,
 where both segments' codes decode to the key itself.
 
-Closure (closed polygons): ``polygon._close_chains`` with every edge kept within
+Closure (closed polygons): ``plz._close_chains`` with every edge kept within
 [CLOSURE_SHRINK min_k rho_k, CLOSURE_GROW max_k rho_k] over the keys the in-between combines:
 a linear segment's two; all keys for "smooth" and "bspline", whose weights reach past the
 segment (bounds that changed from segment to segment would jump where a key's weight
@@ -47,6 +47,9 @@ from . import anchor as anc
 from . import frames as fr
 from . import keyframes as kf
 from . import polygon as pg
+from . import polyline_closure as plz
+from . import polyline_code as plc
+from . import polyline_rotations as plr
 from .errors import MorphError
 
 
@@ -55,7 +58,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
     keys give ``polygon._encode_pair``'s codes (to rounding)."""
     enc = dict(closed=closed, anchor_index=anchor_index, frame=frame, start=start)
     names = [f"key {k}" for k in range(len(keys))]
-    codes = [pg.encode_polyline(p, name=nm, **enc) for p, nm in zip(keys, names)]
+    codes = [plc.encode_polyline(p, name=nm, **enc) for p, nm in zip(keys, names)]
     if codes[0].dim == 2:
         return codes
     count = len(keys)
@@ -65,7 +68,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
     if plane is not None:
         normal = np.cross(plane[1][0], plane[1][1])
         z0s = [normal] * count
-        codes = [pg.encode_polyline(p, z0=normal, name=nm, **enc) for p, nm in zip(keys, names)]
+        codes = [plc.encode_polyline(p, z0=normal, name=nm, **enc) for p, nm in zip(keys, names)]
     elif frame == "transport":
         z0s = _gauge_turns(keys, codes, names, enc)
     # twists at steps degenerate in one key of a consecutive pair: towards the next key
@@ -87,7 +90,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
                     twists[k] = _tangent_twists(codes, k, timeline)
     for k in range(count):
         if twists[k].any():
-            codes[k] = pg.encode_polyline(keys[k], twist=twists[k], z0=z0s[k],
+            codes[k] = plc.encode_polyline(keys[k], twist=twists[k], z0=z0s[k],
                                           name=names[k], **enc)
     if plane is not None:
         return codes
@@ -97,7 +100,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
             if codes[k].free:
                 near = min(solid, key=lambda j: (abs(j - k), j < k))
                 hint = pg._start_hint(codes[k], codes[near].anchor_frame[:, 2])
-                codes[k] = pg.encode_polyline(keys[k], twist=twists[k], z0_hint=hint,
+                codes[k] = plc.encode_polyline(keys[k], twist=twists[k], z0_hint=hint,
                                               name=names[k], **enc)
     return codes
 
@@ -165,7 +168,7 @@ def _gauge_turns(keys, codes, names, enc):
         y0, z0 = c.start_frame[:, 1], c.start_frame[:, 2]
         z0s[k] = np.cos(turn) * z0 - np.sin(turn) * y0
         turned = pg._turn_transport_code(c, turn)
-        codes[k] = turned if turned is not None else pg.encode_polyline(
+        codes[k] = turned if turned is not None else plc.encode_polyline(
             keys[k], z0=z0s[k], name=names[k], **enc)
     return z0s
 
@@ -218,7 +221,7 @@ def _closed_start(keys, frame):
         for a, b in pairs:  # loop over keys
             c0, c1 = pg._encode_pair(a, b, True, 0, frame, start=s)
             rho, theta, phi, twist = pg._interpolate_codes(c0, c1, half)
-            chain, _ = pg.reconstruct_chain(rho, theta, phi, twist, frame, frame_index=0)
+            chain, _ = plc.reconstruct_chain(rho, theta, phi, twist, frame, frame_index=0)
             gaps.append(float(fr.row_norm(chain[:, -1] - chain[:, 0])[0]))
         worst.append(max(gaps))
     worst = np.asarray(worst)
@@ -259,22 +262,22 @@ class PolylineKeysBlender:
                  cyclic=False, closure=True, blend="linear", anchor="interpolate",
                  anchor_index=0, frame="transport"):
         arrays = kf.check_keys_sequence(keys, "keys")
-        arrays = [pg._as_points(a, f"key {k}") for k, a in enumerate(arrays)]
+        arrays = [plc._as_points(a, f"key {k}") for k, a in enumerate(arrays)]
         self.timeline = kf.KeyTimeline(len(arrays), times, interpolation, cyclic, blend)
         if not isinstance(closed, (bool, np.bool_)):
             raise MorphError(f"closed must be True or False, got {closed!r}")
         if not isinstance(closure, (bool, np.bool_)):
             raise MorphError(f"closure must be True or False, got {closure!r}")
-        if frame not in pg.FRAME_KINDS:
+        if frame not in plr.FRAME_KINDS:
             raise MorphError(f"frame: unknown value {frame!r}; use one of "
-                             f"{', '.join(pg.FRAME_KINDS)}")
+                             f"{', '.join(plr.FRAME_KINDS)}")
         self.mode = anc.check_anchor_mode(anchor)
         self._unit = fr.power_of_two_unit(*arrays)
         if self._unit != 1.0:
             arrays = [a / self._unit for a in arrays]
         self.closed, self.closure, self.frame = bool(closed), bool(closure), frame
         self.keys = arrays
-        pg._check_counts(arrays[0].shape[0], self.closed, "key 0")
+        plc._check_counts(arrays[0].shape[0], self.closed, "key 0")
         self.start = _closed_start(arrays, frame) if self.closed else 0
         self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start,
                                       self.timeline)
@@ -418,10 +421,10 @@ class PolylineKeysBlender:
         W, omega, seg, u, f = self.timeline.weights(times)
         c0 = self.codes[0]
         rho, theta, phi, twist = self._codes_at(W, omega, seg, f)
-        chains, anchor_frame = pg.reconstruct_chain(rho, theta, phi, twist, self.frame,
+        chains, anchor_frame = plc.reconstruct_chain(rho, theta, phi, twist, self.frame,
                                                     frame_index=c0.anchor_frame_index)
         if self.closed and self.closure:
-            chains = pg._close_chains(chains, self._size, times, c0.order,
+            chains = plz._close_chains(chains, self._size, times, c0.order,
                                       self._closure_bounds(seg))
         # how far the result's edges are from the combined code's (closure moves them)
         scale = np.maximum(np.mean(rho, axis=1, keepdims=True), 1e-300)

@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from addon.core import polygon as pg  # noqa: E402
+from addon.core import polyline_code as plc  # noqa: E402
 from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of  # noqa: E402
 
@@ -61,7 +62,7 @@ def main():
         row = {
             "points": n,
             "linear_s": linear,
-            "encode_both_s": best_of(lambda: (pg.encode_polyline(p0), pg.encode_polyline(p1)),
+            "encode_both_s": best_of(lambda: (plc.encode_polyline(p0), plc.encode_polyline(p1)),
                                      args.repeat),
             "inbetween_s": best_of(lambda: blender.at(0.3), args.repeat),
             "blend_polyline_s": best_of(lambda: pg.blend_polyline(p0, p1, 0.3), args.repeat),

@@ -5,7 +5,6 @@ reproduced), hold no NaN, leave the user's data alone, re-bake to the same resul
 removed by Clear without a trace.
 """
 
-import math
 
 import bpy
 import numpy as np

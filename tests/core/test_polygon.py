@@ -8,6 +8,8 @@ import pytest
 from addon.core import blend_polyline
 from addon.core import frames as fr
 from addon.core import polygon as pg
+from addon.core import polyline_closure as plz
+from addon.core import polyline_code as plc
 from addon.core.blend_functions import blend_function
 from addon.core.errors import MorphError
 
@@ -84,8 +86,8 @@ def kabsch_residual(a, b):
 @pytest.mark.parametrize("frame", FRAMES)
 def test_round_trip_exact(dim, closed, anchor_index, frame):
     p = RNG.normal(size=(60, dim))
-    code = pg.encode_polyline(p, closed=closed, anchor_index=anchor_index, frame=frame)
-    back = pg.decode_polyline(code)
+    code = plc.encode_polyline(p, closed=closed, anchor_index=anchor_index, frame=frame)
+    back = plc.decode_polyline(code)
     assert np.max(np.abs(back - p)) < 1e-13 * size_of(p)
     assert np.all(code.theta > -np.pi) and np.all(code.theta <= np.pi)
     if dim == 3:
@@ -102,9 +104,9 @@ def test_round_trip_degenerate_runs_and_repeated_vertices(frame):
     p[130:134] = p[130]
     p[200] = p[198]  # reversal: 199 -> 200 goes back
     p[0:3] = p[0]  # repeated at the start
-    code = pg.encode_polyline(p, frame=frame)
+    code = plc.encode_polyline(p, frame=frame)
     assert code.degenerate.any() and (~code.degenerate).any()
-    back = pg.decode_polyline(code)
+    back = plc.decode_polyline(code)
     assert np.all(np.isfinite(code.theta)) and np.all(np.isfinite(code.phi))
     assert np.max(np.abs(back - p)) < 1e-12 * size_of(p)
 
@@ -113,13 +115,13 @@ def test_round_trip_degenerate_runs_and_repeated_vertices(frame):
 def test_round_trip_many_points(frame, n):
     steps = RNG.normal(size=(n, 3))
     p = np.cumsum(steps, axis=0) * 1e-3
-    back = pg.decode_polyline(pg.encode_polyline(p, frame=frame))
+    back = plc.decode_polyline(plc.encode_polyline(p, frame=frame))
     assert np.max(np.abs(back - p)) < 1e-9 * size_of(p)
 
 
 def test_repeated_edge_direction_is_the_spreading_chord():
     p = np.array([[0, 0, 0], [1, 0, 0], [1, 0, 0], [1, 0, 0], [1, 2, 0]], float)
-    rho, d = pg.chain_edges(p, False, size_of(p))
+    rho, d = plc.chain_edges(p, False, size_of(p))
     assert np.array_equal(rho, [1, 0, 0, 2])
     # 19.3.1: P'_i = P_i + eps (P_{i-1} - P_i), P'_{i+k} = P_{i+k} + eps (P_{i+k+1} - P_{i+k})
     eps = 1e-3
@@ -235,7 +237,7 @@ def test_closure_matches_independent_kkt_solve(dim, planar, frame):
     start = pg.closed_chain_start(p0, p1, frame or "transport")  # the chain's first vertex
     for k in range(len(t)):
         # the raw reconstruction: chain P_s..P_{s-1} plus the edge that should return to P_s
-        chain, _ = pg.reconstruct_chain(*interp_code(p0, p1, t[k], frame or "transport",
+        chain, _ = plc.reconstruct_chain(*interp_code(p0, p1, t[k], frame or "transport",
                                                      start))
         edges = np.diff(chain, axis=0)
         lengths = np.linalg.norm(edges, axis=1)
@@ -243,7 +245,7 @@ def test_closure_matches_independent_kkt_solve(dim, planar, frame):
         gap = np.linalg.norm(edges.sum(0))
         assert gap > 1e-6 * size  # there is something to close
         s_ref = kkt_closure(lengths, dirs)
-        s, rem = pg.closure_correction(lengths[None], dirs[None])
+        s, rem = plz.closure_correction(lengths[None], dirs[None])
         assert np.max(np.abs(s[0] - s_ref)) < 1e-9 * size
         assert np.linalg.norm(rem) < 1e-12 * size
         # the returned polygon closes, and its edges are the corrected ones
@@ -273,14 +275,14 @@ def test_a_chain_lengths_cannot_close_is_closed_by_turning_its_edges():
     # negative, the bounded one stops at the bounds and the edges turn until it closes
     lengths = np.array([[1.0, 1.0, 0.1]])
     dirs = np.array([[[1.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0]]])
-    s, _ = pg.closure_correction(lengths, dirs)
+    s, _ = plz.closure_correction(lengths, dirs)
     assert np.any(lengths + s < 0)
     lo, hi = 0.5 * lengths[0], 2.0 * lengths[0]
-    x, rem = pg.bounded_closure(lengths, dirs, lo, hi)
+    x, rem = plz.bounded_closure(lengths, dirs, lo, hi)
     assert np.all((x >= lo) & (x <= hi)) and np.linalg.norm(rem) > 0.1
     chain = np.concatenate([[[0.0, 0, 0]], np.cumsum(lengths[0][:, None] * dirs[0], 0)])
     chain[1:, 1] += [0.1, 0.15, 0.1]  # a little off the line, so it has a plane to turn in
-    closed = pg._close_chains(chain[None], 2.0, np.array([0.5]), bounds=(lo, hi))[0]
+    closed = plz._close_chains(chain[None], 2.0, np.array([0.5]), bounds=(lo, hi))[0]
     assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12
     new = np.linalg.norm(np.diff(closed, axis=0), axis=1)
     assert np.all(new >= lo * (1 - 1e-9)) and np.all(new <= hi * (1 + 1e-9))
@@ -371,7 +373,7 @@ def test_collinear_points_in_one_key_no_jump_next_to_it(frame):
     p1 = smooth_curve(30, 3)
     p0 = p1.copy()
     p0[10:20] = p0[10] + np.linspace(0, 1, 10)[:, None] * (p0[19] - p0[10])  # straight run
-    assert pg.encode_polyline(p0, frame="osculating").degenerate.any()
+    assert plc.encode_polyline(p0, frame="osculating").degenerate.any()
     continuity_ok(p0, p1, frame=frame)
     continuity_ok(p1, p0, frame=frame)
 
@@ -391,7 +393,7 @@ def test_pole_and_reversal_no_nan(frame):
     p0 = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [1, 1, 1], [1, 1, 2], [1, 1, 1.5],
                    [2, 1, 1.5], [2, 1, 0.5]], float)
     p1 = p0 + 0.05 * RNG.normal(size=p0.shape)
-    code = pg.encode_polyline(p0, frame=frame)
+    code = plc.encode_polyline(p0, frame=frame)
     assert np.isclose(np.abs(code.phi[1]), np.pi / 2)
     out = continuity_ok(p0, p1, frame=frame)
     assert np.allclose(out[0], p0, atol=1e-12)
@@ -494,7 +496,7 @@ def test_unknown_frame_kind():
 def test_closed_anchor_index_rotates_the_chain_and_keeps_keys(dim):
     p0, p1 = key_pair(30, dim, True)
     for a in (0, 13, -2):
-        code = pg.encode_polyline(p0, closed=True, anchor_index=a)
+        code = plc.encode_polyline(p0, closed=True, anchor_index=a)
         assert code.order[0] == a % 30 and code.order[-1] == a % 30
         out = blend_polyline(p0, p1, [0.0, 0.5, 1.0], closed=True, anchor_index=a)
         assert np.allclose(out[0], p0, atol=1e-9) and np.allclose(out[2], p1, atol=1e-9)
@@ -558,9 +560,9 @@ def test_nearly_flat_polygon_closes_and_out_of_plane_remainder_is_spread():
     chain[-1, :2] = chain[0, :2] + [0.01, -0.02]  # an in-plane gap as well
     edges = np.diff(chain, axis=0)
     lengths = np.linalg.norm(edges, axis=1)
-    s, rem = pg.closure_correction(lengths[None], (edges / lengths[:, None])[None])
+    s, rem = plz.closure_correction(lengths[None], (edges / lengths[:, None])[None])
     assert np.linalg.norm(rem) > 1e-6  # the rise is left over ...
-    closed = pg._close_chains(chain[None], 2.0, np.array([0.5]))[0]
+    closed = plz._close_chains(chain[None], 2.0, np.array([0.5]))[0]
     assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12  # ... and spread: it closes
     assert np.allclose(np.linalg.norm(np.diff(closed, axis=0), axis=1), lengths + s[0],
                        atol=1e-6)

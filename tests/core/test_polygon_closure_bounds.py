@@ -7,6 +7,8 @@ import pytest
 
 from addon import core
 from addon.core import polygon as pg
+from addon.core import polyline_closure as plz
+from addon.core import polyline_code as plc
 from tests.core.fuzz_cases import _deform, _loop
 
 
@@ -39,9 +41,9 @@ def test_random_closed_pairs_blend_within_the_bounds():
 def test_the_closed_chain_closes():
     p0, p1 = next(iter(random_pairs(1, seed=11)))
     c0, c1 = pg._encode_pair(p0, p1, True, 0, "transport")
-    chains, _ = pg.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.3, 0.6])))
+    chains, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.3, 0.6])))
     bounds = (0.5 * np.minimum(c0.rho, c1.rho), 2.0 * np.maximum(c0.rho, c1.rho))
-    closed = pg._close_chains(chains, 1.0, np.array([0.3, 0.6]), c0.order, bounds)
+    closed = plz._close_chains(chains, 1.0, np.array([0.3, 0.6]), c0.order, bounds)
     size = np.ptp(np.concatenate([p0, p1]), axis=0).max()
     assert np.abs(closed[:, -1] - closed[:, 0]).max() < 1e-9 * size
     assert np.abs(chains[:, -1] - chains[:, 0]).max() > 1e-3 * size  # there was a gap
@@ -53,15 +55,15 @@ def test_without_active_bounds_it_is_the_unbounded_closure():
     for p0, _ in random_pairs(60, seed=7):
         p1 = _deform(rng, p0, 0.2)
         c0, c1 = pg._encode_pair(p0, p1, True, 0, "transport")
-        chains, _ = pg.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.5])))
+        chains, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.5])))
         edges = np.diff(chains, axis=1)
         lengths = np.linalg.norm(edges, axis=-1)
         dirs = edges / lengths[..., None]
-        s, _ = pg.closure_correction(lengths, dirs)
+        s, _ = plz.closure_correction(lengths, dirs)
         lo, hi = 0.5 * np.minimum(c0.rho, c1.rho), 2.0 * np.maximum(c0.rho, c1.rho)
         if not np.all((lengths + s > lo) & (lengths + s < hi)):
             continue
-        x, _ = pg.bounded_closure(lengths, dirs, lo, hi)
+        x, _ = plz.bounded_closure(lengths, dirs, lo, hi)
         assert np.abs(x - (lengths + s)).max() < 1e-12 * lengths.sum()
         checked += 1
     assert checked > 30
@@ -85,7 +87,7 @@ def test_active_bounds_satisfy_the_optimality_conditions(seed):
         x_star -= np.linalg.lstsq(dirs.T, dirs.T @ x_star, rcond=None)[0]
     lengths = x_star * rng.uniform(0.6, 1.4, m)
     lo, hi = 0.95 * np.minimum(lengths, x_star), 1.05 * np.maximum(lengths, x_star)
-    x, rem = pg.bounded_closure(lengths[None], dirs[None], lo, hi)
+    x, rem = plz.bounded_closure(lengths[None], dirs[None], lo, hi)
     x = x[0]
     assert np.linalg.norm(rem) < 1e-12 * lengths.sum() and np.linalg.norm(dirs.T @ x) < 1e-12
     at_lo, at_hi = np.isclose(x, lo, atol=1e-12), np.isclose(x, hi, atol=1e-12)
@@ -106,10 +108,10 @@ def test_a_pair_the_closure_refused_blends_as_a_cyclic_spline():
     p0 = np.array([[1.0, 0.0, 0.0], [-0.5, 0.9, 0.1], [-0.4, -0.8, -0.2]])
     p1 = np.array([[0.2, 0.1, 0.0], [1.3, 0.2, 0.4], [1.0, -0.3, 0.0]])
     c0, c1 = pg._encode_pair(p0, p1, True, 0, "transport", start=pg.closed_chain_start(p0, p1))
-    chains, _ = pg.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.5])))
+    chains, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.5])))
     edges = np.diff(chains, axis=1)
     lengths = np.linalg.norm(edges, axis=-1)
-    s, _ = pg.closure_correction(lengths, edges / lengths[..., None])
+    s, _ = plz.closure_correction(lengths, edges / lengths[..., None])
     refused_before = bool(np.any(lengths + s < 0))
     frames, _ = core.blend_splines([core.Spline("POLY", p0, cyclic=True)],
                                    [core.Spline("POLY", p1, cyclic=True)], 0.5)

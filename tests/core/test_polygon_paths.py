@@ -1,10 +1,10 @@
 """The fast paths of the polygon engine agree with the general ones they shortcut.
 
-* The direct transport encode (``polygon._encode_transport_rows``: the step axes' angles as
+* The direct transport encode (``plc._encode_transport_rows``: the step axes' angles as
   a running product of unit complex numbers, in blocks) against the general encode that
   builds the transported frames as quaternions (the path taken when the direct one
   declines).
-* The prefix product of quaternions as complex pairs (``polygon._prefix_rotations``)
+* The prefix product of quaternions as complex pairs (``plr._prefix_rotations``)
   against ``frames.quat_prefix_product``.
 """
 
@@ -16,6 +16,8 @@ import pytest
 from addon.core import blend_polyline
 from addon.core import frames as fr
 from addon.core import polygon as pg
+from addon.core import polyline_code as plc
+from addon.core import polyline_rotations as plr
 
 
 @pytest.fixture
@@ -26,8 +28,8 @@ def rng(request):
 def general_encode(monkeypatch, points, **kw):
     """The code by the general path (the direct transport encode switched off)."""
     with monkeypatch.context() as m:
-        m.setattr(pg, "_encode_transport_rows", lambda *args, **kwargs: None)
-        return pg.encode_polyline(points, **kw)
+        m.setattr(plc, "_encode_transport_rows", lambda *args, **kwargs: None)
+        return plc.encode_polyline(points, **kw)
 
 
 def wiggly_chain(rng, n):
@@ -54,26 +56,26 @@ def assert_codes_close(a, b, tol):
     assert np.array_equal(a.degenerate, b.degenerate) and a.free == b.free
 
 
-@pytest.mark.parametrize("block", [pg.ENCODE_BLOCK, 7])
+@pytest.mark.parametrize("block", [plc.ENCODE_BLOCK, 7])
 @pytest.mark.parametrize("kw", [{}, {"anchor_index": -1}, {"anchor_index": 23},
                                 {"closed": True, "anchor_index": 5}])
 def test_direct_transport_encode_equals_the_frame_encode(monkeypatch, rng, block, kw):
-    monkeypatch.setattr(pg, "ENCODE_BLOCK", block)
+    monkeypatch.setattr(plc, "ENCODE_BLOCK", block)
     # straight runs at the start, inside, and across block ends (block 7)
     p = with_straight_runs(wiggly_chain(rng, 60), [1, 13, 33])
     p[:3] = p[0] + np.outer(np.arange(3), [1.0, 0.1, 0.2])
-    direct = pg.encode_polyline(p, **kw)
+    direct = plc.encode_polyline(p, **kw)
     assert_codes_close(direct, general_encode(monkeypatch, p, **kw), 1e-13)
-    np.testing.assert_allclose(pg.decode_polyline(direct), p, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(plc.decode_polyline(direct), p, rtol=0, atol=1e-12)
 
 
 def test_direct_encode_declines_reversals_and_straight_chains(monkeypatch):
     line = np.outer(np.arange(5.0), [1.0, 2.0, 0.5])
     reversal = np.array([[0, 0, 0], [1, 0, 0], [2, 0.5, 0], [1, 0, 0], [1, 2, 1.0]])  # back along itself
     for p in (line, reversal):
-        code = pg.encode_polyline(p)
+        code = plc.encode_polyline(p)
         assert code.steps is None
-        np.testing.assert_allclose(pg.decode_polyline(code), p, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(plc.decode_polyline(code), p, rtol=0, atol=1e-12)
 
 
 def test_long_chain_of_collinear_triples_round_trips_to_rounding(rng):
@@ -88,10 +90,10 @@ def test_long_chain_of_collinear_triples_round_trips_to_rounding(rng):
     hl = co - lengths[:, :1] * tangent
     hr = co + lengths[:, 1:] * tangent
     chain = np.stack([hl, co, hr], 1).reshape(-1, 3)
-    code = pg.encode_polyline(chain)
+    code = plc.encode_polyline(chain)
     assert code.steps is not None
     size = np.linalg.norm(np.ptp(chain, axis=0))
-    np.testing.assert_allclose(pg.decode_polyline(code), chain, rtol=0, atol=1e-12 * size)
+    np.testing.assert_allclose(plc.decode_polyline(code), chain, rtol=0, atol=1e-12 * size)
     other = chain + 0.1 * np.sin(np.arange(len(chain)) / 50.0)[:, None]
     out = blend_polyline(chain, other, [0.0, 1.0])
     np.testing.assert_allclose(out[0], chain, rtol=0, atol=1e-12 * size)
@@ -102,7 +104,7 @@ def test_long_chain_of_collinear_triples_round_trips_to_rounding(rng):
 def test_prefix_of_complex_pairs_equals_quat_prefix_product(rng, n, times):
     q = fr.unit(rng.normal(size=(times, n, 4)) + [2.0, 0.0, 0.0, 0.0])
     pairs = np.stack([q[..., 0] + 1j * q[..., 1], q[..., 2] + 1j * q[..., 3]])
-    got = pg._quat_of_pairs(pg._prefix_rotations(pairs))
+    got = plr._quat_of_pairs(plr._prefix_rotations(pairs))
     ref = np.swapaxes(fr.quat_prefix_product(np.swapaxes(q, 0, 1)), 0, 1)
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
 
@@ -110,8 +112,8 @@ def test_prefix_of_complex_pairs_equals_quat_prefix_product(rng, n, times):
 def test_step_quaternions_keep_their_layout():
     theta = np.array([[0.3, -2.0, np.pi], [1e-12, 0.5, -0.1]])
     phi = np.array([[0.1, 0.2, -0.3], [0.0, 1.2, 1e-13]])
-    for frame in pg.FRAME_KINDS:
-        q, degenerate = pg.step_quaternions(theta, phi, frame=frame)
+    for frame in plr.FRAME_KINDS:
+        q, degenerate = plr.step_quaternions(theta, phi, frame=frame)
         assert q.shape == (2, 3, 4) and degenerate.shape == (2, 3)
         # Q(s) e1 = s: the rotations take e1 onto the step vectors
         s = fr.from_spherical(1.0, theta, phi)

@@ -12,6 +12,8 @@ import pytest
 from addon.core import blend_polyline
 from addon.core import frames as fr
 from addon.core import polygon as pg
+from addon.core import polyline_closure as plz
+from addon.core import polyline_code as plc
 from addon.core.errors import MorphError
 
 TIMES = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
@@ -27,7 +29,7 @@ def circle_to_saddle(n=40):
 def open_gap(p0, p1, start, f=0.5, frame="transport"):
     """|P_m - P_0| of the unclosed in-between whose chain starts at ``start``."""
     c0, c1 = pg._encode_pair(p0, p1, True, 0, frame, start=start)
-    chain, _ = pg.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([f])), frame)
+    chain, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([f])), frame)
     return np.linalg.norm(chain[0, -1] - chain[0, 0])
 
 
@@ -49,13 +51,13 @@ def test_the_open_gap_depends_on_the_start_and_a_bad_start_still_closes():
     gaps = np.array([open_gap(p0, p1, s) for s in range(40)])
     assert gaps.max() > 2 * gaps.min()
     c0, c1 = pg._encode_pair(p0, p1, True, 0, "transport", start=10)
-    chains, _ = pg.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.25])))
+    chains, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.25])))
     edges = np.diff(chains, axis=1)
     lengths = np.linalg.norm(edges, axis=-1)
-    s, _ = pg.closure_correction(lengths, edges / lengths[..., None])
+    s, _ = plz.closure_correction(lengths, edges / lengths[..., None])
     assert np.any(lengths + s < 0)
     lo, hi = 0.5 * np.minimum(c0.rho, c1.rho), 2.0 * np.maximum(c0.rho, c1.rho)
-    closed = pg._close_chains(chains, 2.0, np.array([0.25]), c0.order, (lo, hi))[0]
+    closed = plz._close_chains(chains, 2.0, np.array([0.25]), c0.order, (lo, hi))[0]
     assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12
     new = np.linalg.norm(np.diff(closed, axis=0), axis=1)
     assert np.all(new >= lo * (1 - 1e-9)) and np.all(new <= hi * (1 + 1e-9))
@@ -115,10 +117,10 @@ def test_encode_start_round_trip_and_anchor_frame_leaves_the_anchor():
     rng = np.random.default_rng(3)
     p = rng.normal(size=(25, 3))
     for start, a in ((0, 0), (7, 0), (7, 12), (24, 3)):
-        code = pg.encode_polyline(p, closed=True, anchor_index=a, start=start)
-        assert np.max(np.abs(pg.decode_polyline(code) - p)) < 1e-12
+        code = plc.encode_polyline(p, closed=True, anchor_index=a, start=start)
+        assert np.max(np.abs(plc.decode_polyline(code) - p)) < 1e-12
         assert np.array_equal(code.anchor_point, p[a])
         edge = p[(a + 1) % 25] - p[a]
         assert np.allclose(code.anchor_frame[:, 0], edge / np.linalg.norm(edge), atol=1e-12)
     with pytest.raises(MorphError, match="start"):
-        pg.encode_polyline(p, closed=True, start=25)
+        plc.encode_polyline(p, closed=True, start=25)

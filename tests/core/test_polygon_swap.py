@@ -4,7 +4,7 @@ be fitted one onto the other (key 1 turned to match key 0), which moved the swap
 in-between by up to the size; each key now takes half the turn.
 
 Without closure the swap is exact to rounding at every f. With closure it is too, except
-where lengths within the bounds cannot close the chain (see ``polygon.bounded_closure``):
+where lengths within the bounds cannot close the chain (see ``plz.bounded_closure``):
 there the lengths depend on where the dual iteration stops, and one closed osculating pair
 of this test set moves by 4.5 % of its size at f = 0.5 (not at the times tested here)."""
 
