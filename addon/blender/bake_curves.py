@@ -7,17 +7,7 @@ resampling options.
 """
 
 from ..core.errors import MorphError
-from .bake_job import bake_times, blend_spec
-
-
-def resample_options(options):
-    """``core.curves.Resample`` options as a dict, or None (resampling off)."""
-    if options["resample"] <= 0:
-        return None
-    return {"count": int(options["resample"]), "output": options["resample_output"],
-            "spacing": options.get("resample_spacing", "ARC_LENGTH").lower(),
-            "align": bool(options.get("resample_align", True)),
-            "allow_reverse": bool(options.get("resample_reverse", True))}
+from .options import bake_times, blend_spec, resample_options
 
 
 class CurveBakeJob:

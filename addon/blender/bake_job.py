@@ -15,14 +15,14 @@ chains of edges to ``core.blend_polyline``, curves to ``core.blend_splines`` (th
 import bpy
 import numpy as np
 
-from . import io_mesh, outputs, properties
-from ..core.blend_functions import blend_function
+from . import io_mesh, outputs
 from ..core.errors import MorphError
 from ..core.mesh import MeshBlender
 from ..core.polygon import PolylineBlender
 from ..core.quality import QualityMeter
 from ..core.straight_line import LinearBlender
 from ..core.topology import chain_order
+from .options import ANCHOR_SPECS, METHODS, bake_times, blend_callable, blend_spec
 
 # What a bake can raise that is the input's fault, not a bug (ReferenceError: an object was
 # deleted while a modal bake ran). A broken build (ImportError) is a bug and fails loudly.
@@ -34,13 +34,6 @@ def error_message(err):
     if isinstance(err, ReferenceError):
         return "The source or target was deleted while the bake ran; nothing was written"
     return str(err)
-
-
-# Core names of the panel's enum items.
-BLEND_SPECS = {"LINEAR": "linear", "SMOOTHSTEP": "smoothstep", "EASE_IN": "ease_in",
-               "EASE_OUT": "ease_out", "EASE_IN_OUT": "ease_in_out"}
-ANCHOR_SPECS = {"INTERPOLATE": "interpolate", "SOURCE": "source", "TARGET": "target",
-                "FIT": "fit"}
 
 
 # --------------------------------------------------------------------------- selection
@@ -236,18 +229,6 @@ class BakeJob:
         return self.positions
 
 
-def blend_callable(options):
-    """The f(t) of the options (``core.blend_function``)."""
-    return blend_function(blend_spec(options))
-
-
-def blend_spec(options):
-    """The core's f(t) spec of the options: a name or the cubic-Bezier 4-tuple."""
-    if options["blend"] == "CUBIC_BEZIER":
-        return tuple(float(x) for x in options["bezier"])
-    return BLEND_SPECS[options["blend"]]
-
-
 def mesh_blender(options, v0, v1, faces, anchor_index):
     """The object that computes in-betweens of a mesh with faces: ``.at(t) -> (n, 3)``."""
     blend = blend_callable(options)
@@ -277,18 +258,6 @@ class ChainBlender:
     def at(self, t):
         points = self.engine.at(float(t))
         return np.asarray(points, dtype=np.float64).reshape(-1, 3)[self.inverse]
-
-
-def bake_times(options):
-    """(t values, frame numbers) of the shapes a bake writes: source, in-betweens, target."""
-    start, end, count = options["frame_start"], options["frame_end"], options["count"]
-    if end <= start:
-        raise MorphError(f"Frame range is empty: end {end} must be after start {start}")
-    if options["output"] == "PC2":  # a point cache has one sample per scene frame
-        frames = np.arange(start, end + 1, dtype=np.float64)
-    else:
-        frames = np.linspace(start, end, count + 2)
-    return (frames - start) / (end - start), frames
 
 
 def anchor_vertex_index(obj, options):
@@ -496,18 +465,6 @@ def format_report(report):
     return line
 
 
-def options_of(holder):
-    """The bake options of an operator or settings as a plain dict; ``source`` and
-    ``target`` are the operator's object names ("" for the settings, whose fields
-    ``selection_problem`` reads itself)."""
-    out = {name: (tuple(getattr(holder, name)) if name == "bezier" else getattr(holder, name))
-           for name in properties.BAKE_OPTION_NAMES}
-    for role in ("source", "target"):
-        value = getattr(holder, role, "")
-        out[role] = value if isinstance(value, str) else ""
-    return out
-
-
 def bake(context, options, progress=None):
     """Prepare, compute and write a bake. Returns (summary line, warning or None); raises
     MorphError."""
@@ -519,7 +476,7 @@ def bake(context, options, progress=None):
 def report_title(job):
     """What a report is about, in one line: source, method, frame range, worst frame."""
     o = job.options
-    method = dict((k, n) for k, n, _ in properties.METHODS)[o["method"]]
+    method = dict((k, n) for k, n, _ in METHODS)[o["method"]]
     worst = (job.report or {}).get("frame_number")
     where = f", worst at frame {worst:g}" if worst is not None else ""
     keys = getattr(job, "key_names", None)

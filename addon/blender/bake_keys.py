@@ -13,13 +13,11 @@ cache: one shape per scene frame).
 import numpy as np
 
 from . import io_mesh, outputs
-from .bake_job import ANCHOR_SPECS, BakeJob, anchor_vertex_index, blend_spec, check_topology
+from .bake_job import BakeJob, anchor_vertex_index, check_topology
+from .options import ANCHOR_SPECS, INTERPOLATION_SPECS, blend_spec
 from ..core.errors import MorphError
 from ..core.mesh_keys import MeshKeysBlender
 from ..core.quality import QualityMeter
-
-INTERPOLATION_SPECS = {"LINEAR": "linear", "SMOOTH": "smooth", "BSPLINE": "bspline"}
-
 
 def _settings(context):
     return getattr(context.scene, "intrinsic_morph", None) if context.scene else None

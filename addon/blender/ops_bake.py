@@ -17,9 +17,10 @@ import time
 import bpy
 from bpy.props import BoolProperty
 
-from . import outputs, properties
-from .bake_job import (BAKE_ERRORS, bake, error_message, options_of, prepare_job,
-                       print_progress, selection_problem, write_job)
+from . import options, outputs, properties
+from .bake_job import (BAKE_ERRORS, bake, error_message, prepare_job, print_progress,
+                       selection_problem, write_job)
+from .options import options_of
 
 # The modal bake computes on the main thread in timer ticks of TICK_BUDGET seconds (at
 # least one frame a tick) and shows its progress every STATUS_INTERVAL seconds: a tick that
@@ -41,7 +42,7 @@ progress_state = {}
 # --------------------------------------------------------------------------- operators
 
 def _bake_properties():
-    props = properties.bake_option_props()
+    props = options.bake_option_props()
     props["use_modal"] = BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
     return props
 
@@ -52,7 +53,7 @@ def remember_options(op, context):
     settings = getattr(context.scene, "intrinsic_morph", None)
     if settings is None:
         return
-    for name in properties.BAKE_OPTION_NAMES:
+    for name in options.BAKE_OPTION_NAMES:
         value = getattr(op, name)
         value = tuple(value) if name == "bezier" else value
         current = getattr(settings, name)
@@ -152,7 +153,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
 
     def invoke(self, context, event):
         settings = context.scene.intrinsic_morph
-        for name in properties.BAKE_OPTION_NAMES:
+        for name in options.BAKE_OPTION_NAMES:
             if not self.properties.is_property_set(name):
                 setattr(self, name, tuple(getattr(settings, name)) if name == "bezier"
                         else getattr(settings, name))

@@ -16,6 +16,7 @@ import numpy as np
 from bpy.props import EnumProperty
 
 from . import bake_job, io_mesh, outputs
+from .options import options_of
 
 PREVIEW_TAG = "intrinsic_morph_preview"
 # On the source while the preview hides it (the preview shows it again when it stops).
@@ -82,7 +83,7 @@ def restart_preview(context):
         settings.report = "Preview stopped: the live preview shows a pair (Keys: Pair)"
         return
     try:
-        start_preview(context, bake_job.options_of(settings))
+        start_preview(context, options_of(settings))
     except bake_job.BAKE_ERRORS as err:
         stop_preview(context)
         settings.report = f"Preview stopped: {bake_job.error_message(err)}"
@@ -173,7 +174,7 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
             stop_preview(context)
             return {"FINISHED"}
         try:
-            start_preview(context, bake_job.options_of(settings))
+            start_preview(context, options_of(settings))
         except bake_job.BAKE_ERRORS as err:
             self.report({"ERROR"}, bake_job.error_message(err))
             return {"CANCELLED"}

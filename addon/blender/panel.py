@@ -8,7 +8,7 @@ import textwrap
 
 import bpy
 
-from . import bake_job, bake_keys, ops_bake, preferences, properties
+from . import bake_job, bake_keys, ops_bake, options, preferences
 
 # Width of an average character of the UI font at UI scale 1, in pixels (a little wide, so
 # a wrapped line never runs under the sidebar's edge), and the panel's margins + icon.
@@ -195,7 +195,7 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
         else:
             _draw_keys(layout, context, settings)
         if pair is not None:
-            warnings = bake_job.pair_warnings(context, *pair, bake_job.options_of(settings))
+            warnings = bake_job.pair_warnings(context, *pair, options.options_of(settings))
             if warnings:
                 box = layout.box()
                 for text in warnings:
@@ -209,7 +209,7 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
         row = layout.row(align=True)
         row.scale_y = 1.4
         op = row.operator("intrinsic_morph.bake", icon="RENDER_ANIMATION")
-        properties.copy_options(settings, op)
+        options.copy_options(settings, op)
         row.operator("intrinsic_morph.clear", icon="TRASH", text="Clear")
 
         col = layout.column(align=True)

@@ -7,7 +7,7 @@ The preferences class is looked up by the add-on's module name, which for an ext
 
 import bpy
 
-from . import properties
+from . import options
 
 ADDON_ID = __package__.rpartition(".")[0] or __package__
 
@@ -23,14 +23,14 @@ def load_defaults(settings, context=None):
     """Copy the preference defaults into a scene's Morph settings (once per scene)."""
     prefs = addon_preferences(context)
     if prefs is not None:
-        for name in properties.PREFERENCE_OPTIONS:
+        for name in options.PREFERENCE_OPTIONS:
             setattr(settings, name, getattr(prefs, name))
     settings.defaults_loaded = True
 
 
 def _option_subset():
-    props = properties.bake_option_props()
-    return {name: props[name] for name in properties.PREFERENCE_OPTIONS}
+    props = options.bake_option_props()
+    return {name: props[name] for name in options.PREFERENCE_OPTIONS}
 
 
 # The add-on ships without the repository's README, so the essentials are said here.
@@ -56,7 +56,7 @@ class MorphPreferences(bpy.types.AddonPreferences):
             box.label(text=line)
         layout.use_property_split = True
         layout.label(text="Defaults for the Morph panel of new scenes")
-        for name in properties.PREFERENCE_OPTIONS:
+        for name in options.PREFERENCE_OPTIONS:
             layout.prop(self, name)
 
 

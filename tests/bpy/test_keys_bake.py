@@ -469,8 +469,9 @@ def test_in_betweens_between_whole_frames_are_reported_for_the_keys_spans(empty_
                                                                           extension):
     _shape_key_scene(empty_scene)
     bake_job = extension.module.blender.bake_job
+    options_of = extension.module.blender.options.options_of
     settings = empty_scene.intrinsic_morph
-    options = dict(bake_job.options_of(settings), output="FRAMES", hide_keys=False)
+    options = dict(options_of(settings), output="FRAMES", hide_keys=False)
     _, warning = bake_job.bake(bpy.context, dict(options, count=1))  # spans of 8: steps of 4
     assert warning is None or "whole frames" not in warning
     _, warning = bake_job.bake(bpy.context, dict(options, count=2))  # steps of 8/3

@@ -100,7 +100,8 @@ def test_a_cancelled_job_writes_nothing(empty_scene, extension):
     settings = empty_scene.intrinsic_morph
     settings.count = 9
     before = fingerprint()
-    job = bake_job.prepare_job(bpy.context, bake_job.options_of(settings))
+    options = extension.module.blender.options.options_of(settings)
+    job = bake_job.prepare_job(bpy.context, options)
     steps = job.steps()
     assert [next(steps) for _ in range(3)] == [0, 1, 2]
     steps.close()

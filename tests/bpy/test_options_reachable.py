@@ -71,7 +71,7 @@ def poly_curve(name, points, cyclic=False, location=(0.0, 0.0, 0.0)):
 
 def test_panel_draws_every_bake_option(empty_scene, extension):
     """Union over a mesh pair and a Bezier curve pair (with the conditional options on)."""
-    props = extension.module.blender.properties
+    props = extension.module.blender.options
     settings = empty_scene.intrinsic_morph
     settings.blend, settings.output, settings.resample = "CUBIC_BEZIER", "PC2", 8
     make_pair("suzanne", "bend")
@@ -91,7 +91,7 @@ def test_panel_draws_every_bake_option(empty_scene, extension):
 
 
 def test_batch_script_has_a_flag_for_every_bake_option(extension, tmp_path):
-    props = extension.module.blender.properties
+    props = extension.module.blender.options
     env = dict(os.environ, BLENDER_USER_RESOURCES=str(tmp_path / "user"))
     result = subprocess.run([sys.executable, str(SCRIPT), "--help"], capture_output=True,
                             text=True, env=env, timeout=120)
@@ -107,13 +107,13 @@ def test_batch_script_has_a_flag_for_every_bake_option(extension, tmp_path):
 def test_resample_options_reach_the_core(extension):
     import importlib
 
-    bake_curves = importlib.import_module(extension.module_name + ".blender.bake_curves")
+    options_module = importlib.import_module(extension.module_name + ".blender.options")
     options = {"resample": 9, "resample_output": "BEZIER", "resample_spacing": "PARAMETER",
                "resample_align": False, "resample_reverse": False}
-    assert bake_curves.resample_options(options) == {
+    assert options_module.resample_options(options) == {
         "count": 9, "output": "BEZIER", "spacing": "parameter", "align": False,
         "allow_reverse": False}
-    assert bake_curves.resample_options(dict(options, resample=0)) is None
+    assert options_module.resample_options(dict(options, resample=0)) is None
 
 
 def _uneven_pair():
@@ -238,7 +238,7 @@ def test_batch_flags_offer_the_operator_choices_and_defaults(extension):
 def test_every_preference_default_reaches_the_scene_and_the_bake(empty_scene, extension):
     """Each add-on preference is a default of the bake option of the same name: changed in
     the preferences, it is what a new scene's panel starts from (and so what Bake uses)."""
-    props = extension.module.blender.properties
+    props = extension.module.blender.options
     prefs = bpy.context.preferences.addons[extension.module_name].preferences
     changed = {"method": "LINEAR", "closure": False, "blend": "EASE_IN", "anchor": "FIT",
                "frame_start": 3, "frame_end": 30, "count": 7, "output": "FRAMES",

@@ -183,7 +183,7 @@ def test_target_modifiers_are_named_before_and_after_the_bake(empty_scene, exten
     text = " ".join(draw_panel()["labels"])
     assert "Twist" in text and "Use evaluated meshes" in text
     bake_job = _module(extension, "bake_job")
-    options = bake_job.options_of(empty_scene.intrinsic_morph)
+    options = _module(extension, "options").options_of(empty_scene.intrinsic_morph)
     options.update(method="LINEAR", count=1)
     _, warning = bake_job.bake(bpy.context, options)
     assert warning and "Target 'Target' has modifiers (Twist)" in warning
@@ -399,14 +399,14 @@ def test_undo_that_brings_back_a_stopped_preview_drops_it(empty_scene, extension
 # --------------------------------------------------------------------------- options
 
 def test_every_option_and_choice_explains_itself(extension):
-    properties = _module(extension, "properties")
-    props = properties.bake_option_props()
+    options = _module(extension, "options")
+    props = options.bake_option_props()
     for name, deferred in props.items():
         keywords = deferred.keywords
         assert keywords.get("description"), name
         for item in keywords.get("items", ()):
             assert item[2] and item[2] != item[1], (name, item)
-    anchor = dict((k, d) for k, _, d in properties.ANCHOR_VERTEX)["INDEX"]
+    anchor = dict((k, d) for k, _, d in options.ANCHOR_VERTEX)["INDEX"]
     assert anchor != "The vertex with the given index"
 
 
