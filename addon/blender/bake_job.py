@@ -12,10 +12,10 @@ chains of edges to ``core.blend_polyline``, curves to ``core.blend_splines`` (th
 ``io_curve``). Everything is computed in world space.
 """
 
-import bpy
 import numpy as np
 
 from . import io_mesh, outputs
+from .pair import pair_of
 from ..core.errors import MorphError
 from ..core.mesh import MeshBlender
 from ..core.polygon import PolylineBlender
@@ -40,49 +40,6 @@ def error_message(err):
 
 def _settings(context):
     return getattr(context.scene, "intrinsic_morph", None) if context.scene else None
-
-
-def pair_of(context, names=None):
-    """(source, target, problem): the pair a bake would use, or the reason there is none.
-
-    In order: the operator's object names (``names``, scripts and the redo panel), the
-    panel's Source and Target fields, the selection (the active object is the target).
-    """
-    if names and any(names):
-        found = [bpy.data.objects.get(n) for n in names]
-        for role, name, obj in zip(("Source", "Target"), names, found):
-            if not name:
-                return None, None, f"{role}: give the name of an object (the other is given)"
-            if obj is None:
-                return None, None, f"{role}: there is no object named '{name}'"
-        return found[0], found[1], None
-    settings = _settings(context)
-    if settings is not None and (settings.source or settings.target):
-        if not (settings.source and settings.target):
-            missing = "Target" if settings.source else "Source"
-            return None, None, (f"Set the {missing} field too (or clear both to bake the "
-                                "selection)")
-        return settings.source, settings.target, None
-    objects = list(context.selected_objects)
-    active = context.active_object
-    if len(objects) != 2:
-        return None, None, (f"Select exactly two objects, the source and then the target "
-                            f"(active); {len(objects)} selected")
-    if active is None or active not in objects:
-        return None, None, ("Make one of the two selected objects active: the active one is "
-                            "the target")
-    source = objects[0] if objects[1] == active else objects[1]
-    return source, active, None
-
-
-def selection_pair(context):
-    """(source, target) of the selection alone (two objects, the active one is the target),
-    or None."""
-    objects = list(context.selected_objects)
-    active = context.active_object
-    if len(objects) != 2 or active not in objects:
-        return None
-    return (objects[0] if objects[1] == active else objects[1]), active
 
 
 def selection_problem(context, names=None, use_evaluated=None, key_source=None):

@@ -21,6 +21,7 @@ from . import options, outputs, properties
 from .bake_job import (BAKE_ERRORS, bake, error_message, prepare_job, print_progress,
                        selection_problem, write_job)
 from .options import options_of
+from .options_ui import draw_options
 
 # The modal bake computes on the main thread in timer ticks of TICK_BUDGET seconds (at
 # least one frame a tick) and shows its progress every STATUS_INTERVAL seconds: a tick that
@@ -113,9 +114,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         return True
 
     def draw(self, context):
-        from . import panel
-
-        panel.draw_options(self.layout, self, context)
+        draw_options(self.layout, self, context)
 
     def execute(self, context):
         remember_options(self, context)

@@ -1,24 +1,15 @@
 """The pair and the report's helpers: Source/Target fields, Swap, the anchor-vertex picker,
 "jump to the worst frame" and "set the scene range to the morph".
 
-The Source and Target fields, once set, win over the selection. While they are empty the
-selection gives the pair; entering Edit Mode with a valid pair selected fills them with that
-pair until the selection changes in Object Mode afterwards, so that a click in Edit Mode
-(which makes the clicked object active) does not turn the morph around.
+Which objects are the pair, and how the fields follow the selection, is ``pair``'s; its
+depsgraph handler is registered here, with the operators that set the fields.
 """
 
 import bpy
 import numpy as np
 from bpy.props import EnumProperty
 
-from . import bake_job
-
-# scene name -> (source name, target name) of the last valid pair selected in Object Mode
-_last_pair = {}
-# scene name -> {"seen": selection names or None}: the fields were filled on entering Edit
-# Mode (not by a user) with what the selection was when Object Mode came back
-_auto = {}
-_writing = False
+from . import pair
 
 
 def nearest_vertex(world, perspective, size, mouse, radius):
@@ -74,7 +65,7 @@ class INTRINSIC_MORPH_OT_pair(bpy.types.Operator):
             return {"FINISHED"}
         settings_pair = settings.source, settings.target
         settings.source = settings.target = None  # read the selection's pair
-        source, target, problem = bake_job.pair_of(context)
+        source, target, problem = pair.pair_of(context)
         if problem:
             settings.source, settings.target = settings_pair
             self.report({"ERROR"}, problem)
@@ -100,14 +91,14 @@ class INTRINSIC_MORPH_OT_pick_anchor(bpy.types.Operator):
         if context.area is None or context.area.type != "VIEW_3D":
             cls.poll_message_set("Use the picker from the 3D viewport's sidebar")
             return False
-        source, _, problem = bake_job.pair_of(context)
+        source, _, problem = pair.pair_of(context)
         if problem or source.type != "MESH":
             cls.poll_message_set(problem or "The anchor vertex is for meshes")
             return False
         return True
 
     def invoke(self, context, event):
-        source, _, _ = bake_job.pair_of(context)
+        source, _, _ = pair.pair_of(context)
         self._source = source.name
         context.window.cursor_modal_set("EYEDROPPER")
         context.workspace.status_text_set(
@@ -203,74 +194,13 @@ class INTRINSIC_MORPH_OT_set_scene_range(bpy.types.Operator):
         return {"FINISHED"}
 
 
-def make_explicit(scene):
-    """The fields now hold a pair on purpose (a user, a bake that hid the pair): the Edit
-    Mode handler no longer releases them."""
-    _auto.pop(scene.name, None)
-
-
-def _fill(settings, names):
-    global _writing
-    _writing = True  # (the fields' update callback would take this for a user's choice)
-    try:
-        settings.source, settings.target = (bpy.data.objects.get(n) if n else None
-                                            for n in names)
-    finally:
-        _writing = False
-
-
-def fields_set_by_user(scene):
-    """Called by the fields' update: a choice made by hand is kept."""
-    if not _writing:
-        make_explicit(scene)
-
-
-@bpy.app.handlers.persistent
-def _keep_pair_in_edit_mode(scene, *_args):
-    """Remember the valid pair selected in Object Mode. When Edit Mode starts with the
-    fields empty, put that pair in them (a click in Edit Mode may make the source active),
-    and take it out again once the selection changes in Object Mode after Edit Mode: then
-    the selection names the pair again."""
-    context = bpy.context
-    settings = getattr(scene, "intrinsic_morph", None)
-    if settings is None or context.scene != scene:
-        return
-    auto = _auto.get(scene.name)
-    if auto is None and (settings.source or settings.target):
-        return  # chosen by hand
-    pair = bake_job.selection_pair(context)
-    names = None if pair is None else (pair[0].name, pair[1].name)
-    if context.mode != "OBJECT":
-        if auto is not None:
-            auto["seen"] = None  # in Edit Mode again: look afresh when it ends
-        elif scene.name in _last_pair:
-            _auto[scene.name] = {"seen": None}
-            _fill(settings, _last_pair[scene.name])
-        return
-    if auto is None:
-        if names is None:
-            _last_pair.pop(scene.name, None)
-        else:
-            _last_pair[scene.name] = names
-    elif auto["seen"] is None:
-        auto["seen"] = names  # the selection as Edit Mode left it
-    elif names != auto["seen"]:
-        _auto.pop(scene.name)
-        _fill(settings, (None, None))
-        if names is not None:
-            _last_pair[scene.name] = names
-
-
 classes = (INTRINSIC_MORPH_OT_pair, INTRINSIC_MORPH_OT_pick_anchor,
            INTRINSIC_MORPH_OT_jump_to_worst, INTRINSIC_MORPH_OT_set_scene_range)
 
 
 def register():
-    bpy.app.handlers.depsgraph_update_post.append(_keep_pair_in_edit_mode)
+    pair.register()
 
 
 def unregister():
-    _last_pair.clear()
-    _auto.clear()
-    if _keep_pair_in_edit_mode in bpy.app.handlers.depsgraph_update_post:
-        bpy.app.handlers.depsgraph_update_post.remove(_keep_pair_in_edit_mode)
+    pair.unregister()

@@ -15,7 +15,7 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty
 
-from . import bake_job, io_mesh, outputs
+from . import bake_job, io_mesh, outputs, pair, properties
 from .options import options_of
 
 PREVIEW_TAG = "intrinsic_morph_preview"
@@ -46,9 +46,7 @@ def start_preview(context, options):
     settings = context.scene.intrinsic_morph
     if not (settings.source or settings.target):  # the source is hidden below: keep the pair
         settings.source, settings.target = job.source, job.target
-    from . import ops_pair
-
-    ops_pair.make_explicit(context.scene)
+    pair.make_explicit(context.scene)
     data = outputs.copy_without_keys(source.data)
     data.name = f"{source.name} morph preview"
     obj = bpy.data.objects.new(f"{source.name} Morph Preview", data)
@@ -223,12 +221,14 @@ _UNDO_HANDLERS = ("undo_post", "redo_post")
 
 
 def register():
+    properties.preview_hooks.update(update=update_preview, restart=restart_preview)
     bpy.app.handlers.load_post.append(_drop_saved_previews)
     for name in _UNDO_HANDLERS:
         getattr(bpy.app.handlers, name).append(_sync_after_undo)
 
 
 def unregister():
+    properties.preview_hooks.clear()
     _cache.clear()
     if _drop_saved_previews in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(_drop_saved_previews)

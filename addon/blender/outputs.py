@@ -20,7 +20,7 @@ import uuid
 import bpy
 import numpy as np
 
-from . import io_mesh, io_pc2
+from . import io_mesh, io_pc2, pair
 
 KEYS_TAG = "intrinsic_morph_keys"
 SOURCE_TAG = "intrinsic_morph_source"
@@ -697,11 +697,9 @@ def write(context, job):
         settings = getattr(context.scene, "intrinsic_morph", None)
         if settings is not None:
             # hidden objects cannot stay selected: the fields keep the pair for a re-bake
-            from . import ops_pair
-
             if (settings.source, settings.target) != (source, job.target):
                 settings.source, settings.target = source, job.target
-            ops_pair.make_explicit(context.scene)
+            pair.make_explicit(context.scene)
     return f"Baked in world space: {summary}"
 
 

@@ -14,13 +14,19 @@ from bpy.props import (
     StringProperty,
 )
 
+from . import pair
 from .options import bake_option_props
 
 
-def _preview_update(self, context):
-    from . import ops_preview
+# The preview follows the settings: ops_preview puts its update and restart here at its
+# register() (it stands above this module, which the operators import).
+preview_hooks = {}
 
-    ops_preview.update_preview(context)
+
+def _preview_update(self, context):
+    update = preview_hooks.get("update")
+    if update is not None:
+        update(context)
 
 
 def clear_report(settings):
@@ -31,17 +37,15 @@ def clear_report(settings):
 
 
 def _shape_option_update(self, context):
-    from . import ops_preview
-
     if self.report:
         clear_report(self)
-    ops_preview.restart_preview(context)
+    restart = preview_hooks.get("restart")
+    if restart is not None:
+        restart(context)
 
 
 def _pair_update(self, context):
-    from . import ops_pair
-
-    ops_pair.fields_set_by_user(context.scene)
+    pair.fields_set_by_user(context.scene)
     _shape_option_update(self, context)
 
 
