@@ -7,6 +7,8 @@ handlers). Geometry lives in ``..core``; these modules only read, write and pres
 
 from importlib import import_module
 
+import bpy
+
 # Order matters: property groups before the operators and panels that use them.
 _MODULES = (
     "preferences",
@@ -26,8 +28,6 @@ def _modules():
 
 
 def register():
-    import bpy
-
     for module in _modules():
         for cls in getattr(module, "classes", ()):
             bpy.utils.register_class(cls)
@@ -36,8 +36,6 @@ def register():
 
 
 def unregister():
-    import bpy
-
     for module in reversed(list(_modules())):
         if hasattr(module, "unregister"):
             module.unregister()

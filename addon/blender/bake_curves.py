@@ -6,8 +6,11 @@ shape keys) and blended by ``core.blend_splines`` with the continuity (G1/G2) an
 resampling options.
 """
 
-from ..core.errors import MorphError
+from . import io_curve
+from .bake_keys import _prepare_curve_keys, even_frames
 from .options import bake_times, blend_spec, resample_options
+from ..core import blend_splines
+from ..core.errors import MorphError
 
 
 class CurveBakeJob:
@@ -24,8 +27,6 @@ class CurveBakeJob:
         self.resampled = False
 
     def blend_at(self, t):
-        from ..core import blend_splines
-
         o = self.options
         frames, report = blend_splines(
             self.splines0, self.splines1, float(t), method=o["method"].lower(),
@@ -53,8 +54,6 @@ class CurveBakeJob:
 
 def prepare_curve_job(context, source, target, options):
     """Read and check two curve/surface objects; no writes."""
-    from . import io_curve
-
     reference = None
     keys = source.data.shape_keys
     if keys is not None:
@@ -71,8 +70,6 @@ def prepare_curve_job(context, source, target, options):
     except MorphError as err:
         raise MorphError(f"'{source.name}' and '{target.name}': {err}") from None
     if options.get("cyclic"):  # source -> target -> source: the K-key engine's case
-        from .bake_keys import _prepare_curve_keys, even_frames
-
         frames = even_frames(2, options["frame_start"], options["frame_end"], True)
         return _prepare_curve_keys(source, [source.name, target.name], [splines0, splines1],
                                    frames, [source, target], options)

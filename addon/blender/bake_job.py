@@ -7,22 +7,23 @@ A bake runs in three phases so that a failed or cancelled bake leaves the scene 
    can show progress and cancel between frames),
 3. ``write_job``    replaces our previous output and writes the new one (``outputs``).
 
-The geometry is the core's: meshes with faces go to ``core.MeshBlender``, faceless rings and
-chains of edges to ``core.blend_polyline``, curves to ``core.blend_splines`` (through
-``io_curve``). Everything is computed in world space.
+``prepare_job`` chooses the job by what the keys are: a mesh pair (``bake_mesh``), a curve
+or surface pair (``bake_curves``), several keys or a cyclic pair (``bake_keys``). The
+geometry is the core's; everything is computed in world space.
 """
 
 import numpy as np
 
-from . import io_mesh, outputs
+from . import outputs
+from .bake_curves import prepare_curve_job
+from .bake_keys import keys_problem, pair_keys_job, prepare_keys_job
+from .bake_mesh import (BakeJob, ChainBlender, anchor_vertex_index, mesh_blender,
+                        read_pair)
+from .options import METHODS, bake_times, blend_callable
 from .pair import pair_of
 from ..core.errors import MorphError
-from ..core.mesh import MeshBlender
-from ..core.polygon import PolylineBlender
-from ..core.quality import QualityMeter
 from ..core.straight_line import LinearBlender
 from ..core.topology import chain_order
-from .options import ANCHOR_SPECS, METHODS, bake_times, blend_callable, blend_spec
 
 # What a bake can raise that is the input's fault, not a bug (ReferenceError: an object was
 # deleted while a modal bake ran). A broken build (ImportError) is a bug and fails loudly.
@@ -58,8 +59,6 @@ def selection_problem(context, names=None, use_evaluated=None, key_source=None):
     if key_source != "PAIR":
         if settings is None:
             return None
-        from .bake_keys import keys_problem
-
         return keys_problem(context, settings, key_source)
     source, active, problem = pair_of(context, names)
     if problem:
@@ -99,8 +98,6 @@ def pair_warnings(context, source, target, options, frames=None):
     bake would silently do differently from what the viewport shows. ``frames``: the frame
     numbers a bake through several keys writes (their spacing is the keys', not the
     range's)."""
-    from . import outputs
-
     out = []
     if source.type == "MESH" and not options["use_evaluated"]:
         mods = _live_modifiers(target)
@@ -145,139 +142,6 @@ def fractional_frames_warning(options):
 
 # --------------------------------------------------------------------------- the job
 
-class BakeJob:
-    """Everything a bake needs, read from the scene and checked; computes without writing."""
-
-    kind = "MESH"
-
-    def __init__(self, source, target, options, v0, v1, faces, times, frames, blender,
-                 blend, engine=None, edges=None):
-        self.source, self.target, self.options = source, target, options
-        self.v0, self.v1, self.faces = v0, v1, faces
-        self.edges = edges  # a faceless ring or chain: the edges its report measures
-        self.times, self.frame_numbers = times, frames
-        self.blender, self.blend = blender, blend
-        self._engine = engine  # () -> (blender, blend) when the engine is built later
-        self.positions = None  # (m, n, 3) world space once computed
-        self.report = None
-
-    def build_engine(self):
-        """Prepare the engine if ``prepare_job(..., defer_engine=True)`` left it for later.
-        Touches no Blender data, so it may run on a worker thread."""
-        if self.blender is None:
-            self.blender, self.blend = self._engine()
-
-    def steps(self):
-        """Compute the in-betweens one frame at a time; yields the frame index after each.
-        Touches no Blender data (see ``build_engine``)."""
-        self.build_engine()
-        out = np.empty((len(self.times), len(self.v0), 3))
-        for i, t in enumerate(self.times):
-            out[i] = self.blender.at(float(t))
-            yield i
-        self.positions = out
-        self.report = worst_quality(out, self.v0, self.v1, self.faces, self.blend, self.times,
-                                    self.frame_numbers, self.edges)
-
-    def compute(self, progress=None):
-        for i in self.steps():
-            if progress is not None:
-                progress(i, len(self.times))
-        return self.positions
-
-
-def mesh_blender(options, v0, v1, faces, anchor_index):
-    """The object that computes in-betweens of a mesh with faces: ``.at(t) -> (n, 3)``."""
-    blend = blend_callable(options)
-    if options["method"] == "LINEAR":
-        return LinearBlender(v0, v1, blend), blend
-    blender = MeshBlender(v0, v1, faces, method="msi", closure=options["closure"],
-                          blend=blend_spec(options), anchor=ANCHOR_SPECS[options["anchor"]],
-                          anchor_index=anchor_index)
-    return blender, blend
-
-
-class ChainBlender:
-    """In-betweens of a faceless chain or ring of edges by the polygon engine (19.2, 19.3).
-
-    The keys are encoded once (``core.polygon.PolylineBlender``); each frame only decodes.
-    """
-
-    def __init__(self, v0, v1, order, closed, options, anchor_index):
-        # The anchor is a vertex index; the polygon engine counts along the chain.
-        chain_anchor = int(np.flatnonzero(order == anchor_index)[0])
-        self.inverse = np.argsort(order)
-        self.engine = PolylineBlender(
-            v0[order], v1[order], closed=closed, closure=options["closure"],
-            blend=blend_spec(options), anchor=ANCHOR_SPECS[options["anchor"]],
-            anchor_index=chain_anchor)
-
-    def at(self, t):
-        points = self.engine.at(float(t))
-        return np.asarray(points, dtype=np.float64).reshape(-1, 3)[self.inverse]
-
-
-def anchor_vertex_index(obj, options):
-    """The anchor vertex: the given index, or the source's active vertex (edit mode history)."""
-    if options["anchor_vertex"] != "ACTIVE" or obj.type != "MESH":
-        return int(options["anchor_index"])
-    import bmesh
-
-    bm = bmesh.new()
-    try:
-        bm.from_mesh(obj.data)  # restores the select history saved when edit mode was left
-        active = bm.select_history.active
-        if not isinstance(active, bmesh.types.BMVert):
-            raise MorphError(f"Anchor vertex 'Active vertex': '{obj.name}' has no active "
-                             "vertex; click one in Edit Mode (vertex select), then Tab back")
-        return active.index
-    finally:
-        bm.free()
-
-
-def read_pair(context, source, target, use_evaluated):
-    """World-space positions and topology of source and target, checked to match."""
-    with outputs.our_keys_muted(source), outputs.hidden_shown(source.name):
-        # evaluated after muting, so an earlier bake of ours does not feed into this one
-        depsgraph = context.evaluated_depsgraph_get() if use_evaluated else None
-        v0, faces0, edges0 = io_mesh.read_mesh_object(source, depsgraph=depsgraph)
-        v1, faces1, edges1 = io_mesh.read_mesh_object(target, depsgraph=depsgraph)
-    if not use_evaluated and source.data.shape_keys is not None:
-        reference = source.data.shape_keys.reference_key
-        v0 = io_mesh.to_world(np.array(source.matrix_world), io_mesh.shape_key_positions(reference))
-    check_topology(source.name, target.name, v0, v1, faces0, faces1)
-    for obj, positions in ((source, v0), (target, v1)):
-        bad = np.flatnonzero(~np.isfinite(positions).all(axis=1))
-        if bad.size:  # named here, before any engine blames "the in-between"
-            raise MorphError(f"'{obj.name}': vertex {int(bad[0])} has a non-finite coordinate "
-                             f"(NaN or inf); fix or delete it before baking")
-    if len(faces0[1]) == 0 and not np.array_equal(np.unique(np.sort(edges0, axis=1), axis=0),
-                                                  np.unique(np.sort(edges1, axis=1), axis=0)):
-        raise MorphError(f"Same vertex count but different edges: the faceless meshes "
-                         f"'{source.name}' and '{target.name}' must share their edges")
-    return v0, v1, faces0, edges0
-
-
-def check_topology(name0, name1, v0, v1, faces0, faces1):
-    """Raise MorphError unless the two meshes have the same vertices and faces."""
-    if len(v0) != len(v1):
-        raise MorphError(f"Different vertex counts: source '{name0}' has {len(v0)}, "
-                         f"target '{name1}' has {len(v1)}")
-    (flat0, sizes0), (flat1, sizes1) = faces0, faces1
-    if len(sizes0) != len(sizes1):
-        raise MorphError(f"Different face counts: source '{name0}' has {len(sizes0)}, "
-                         f"target '{name1}' has {len(sizes1)}")
-    if not np.array_equal(sizes0, sizes1) or not np.array_equal(flat0, flat1):
-        face_of_loop = np.repeat(np.arange(len(sizes0)), sizes0)
-        if np.array_equal(sizes0, sizes1):
-            bad = int(face_of_loop[np.flatnonzero(flat0 != flat1)[0]])
-        else:
-            bad = int(np.flatnonzero(sizes0 != sizes1)[0])
-        raise MorphError(f"Same counts but different faces: face {bad} of source '{name0}' and "
-                         f"of target '{name1}' use different vertices (the meshes must share "
-                         "their topology, e.g. one is an edited copy of the other)")
-
-
 def prepare_job(context, options, defer_engine=False):
     """Read and check the selection; no writes. Raises MorphError with the reason.
 
@@ -285,8 +149,6 @@ def prepare_job(context, options, defer_engine=False):
     data) to the job's first step, so the modal bake can run it on a worker thread."""
     key_source = options.get("key_source", "PAIR")
     if key_source != "PAIR":
-        from .bake_keys import prepare_keys_job
-
         return prepare_keys_job(context, options, defer_engine)
     names = (options.get("source", ""), options.get("target", ""))
     problem = selection_problem(context, names, options["use_evaluated"], "PAIR")
@@ -305,8 +167,6 @@ def prepare_job(context, options, defer_engine=False):
             raise MorphError(f"Source '{source.name}' uses absolute shape keys; Morph writes "
                              "relative keys: switch its keys to Relative or choose another output")
     if source.type in {"CURVE", "SURFACE"}:
-        from .bake_curves import prepare_curve_job
-
         return prepare_curve_job(context, source, target, options)
     if options["use_evaluated"] and options["output"] == "SHAPE_KEYS":
         active = [m.name for m in source.modifiers if m.show_viewport or m.show_render]
@@ -337,8 +197,6 @@ def prepare_job(context, options, defer_engine=False):
                 return LinearBlender(v0, v1, blend), blend
             return ChainBlender(v0, v1, order, closed, options, anchor), blend
     elif options.get("cyclic"):  # source -> target -> source: the K-key engine's case
-        from .bake_keys import pair_keys_job
-
         return pair_keys_job(context, options, source, target, v0, v1, faces, anchor,
                              defer_engine)
     else:
@@ -349,51 +207,6 @@ def prepare_job(context, options, defer_engine=False):
     if not defer_engine:
         job.build_engine()
     return job
-
-
-def worst_quality(positions, v0, v1, faces, blend, times, frame_numbers=None, edges=None):
-    """The quality report of the worst in-between (largest edge deviation), or None.
-
-    Every in-between is also measured against the straight line at the same t: where one is
-    worse (worst edge, folds), ``warning`` says so, with the frame and a vertex to look at.
-    A mesh without faces (a ring or chain morphed as a polygon) is measured on ``edges``.
-    """
-    if len(faces[1]) == 0 and edges is None:
-        return None
-    # the keys' side measured once for every frame
-    meter = QualityMeter(v0, v1, faces, edges=edges if len(faces[1]) == 0 else None)
-    worst, worse = None, []
-    for i in range(1, len(times) - 1):
-        report = meter.against_line(positions[i], float(blend(times[i])))
-        if worst is None or report["edge_max"] > worst[1]["edge_max"]:
-            worst = (i, report)
-        if report["worse_than_line"]:
-            worse.append((i, report))
-    if worst is None:
-        return None
-    i, report = worst
-    out = dict(report, frame=float(times[i]))
-    if frame_numbers is not None:
-        out["frame_number"] = float(frame_numbers[i])
-    if worse:
-        out["warning"] = line_warning(worse, frame_numbers)
-    return out
-
-
-def line_warning(worse, frame_numbers=None):
-    """One sentence on the in-betweens that are worse than the straight line: how many, and
-    the first one's frame, what is worse and a vertex where (``worse``: (index, report))."""
-    i, report = worse[0]
-    frame = f"frame {frame_numbers[i]:g}" if frame_numbers is not None else f"in-between {i}"
-    what = []
-    if "worst edge" in report["worse_than_line"]:
-        what.append(f"an edge {report['edge_max']:.0%} off its length (straight line "
-                    f"{report['line_edge_max']:.0%}) at vertex {report['worst_vertex']}")
-    if "folds" in report["worse_than_line"]:
-        what.append(f"{report['flipped']} folded triangles (straight line "
-                    f"{report['line_flipped']}) near vertex {report['flipped_vertex']}")
-    more = f" ({len(worse)} in-betweens in all)" if len(worse) > 1 else ""
-    return f"worse than the straight line at {frame}: {' and '.join(what)}{more}"
 
 
 def format_report(report):

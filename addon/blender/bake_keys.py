@@ -2,7 +2,7 @@
 
 This module reads the keys (their world-space positions, in order) and their frames, and
 checks them; the in-betweens are the core's (``core.MeshKeysBlender``). The job it builds
-is a ``bake_job.BakeJob``, so the modal bake, the outputs and the report work as for a pair.
+is a ``bake_mesh.BakeJob``, so the modal bake, the outputs and the report work as for a pair.
 
 Frames: key i is shown exactly at its frame. An open sequence runs from the first key's
 frame to the last key's; a cyclic one from the first key's frame to Frame End, where the
@@ -10,14 +10,17 @@ first key comes back. Between two keys ``count`` in-betweens are spread evenly (
 cache: one shape per scene frame).
 """
 
+import bpy
 import numpy as np
 
-from . import io_mesh, outputs
-from .bake_job import BakeJob, anchor_vertex_index, check_topology
+from . import io_curve, io_mesh, outputs
+from .bake_mesh import BakeJob, anchor_vertex_index, check_topology, line_warning
 from .options import ANCHOR_SPECS, INTERPOLATION_SPECS, blend_spec
 from ..core.errors import MorphError
 from ..core.mesh_keys import MeshKeysBlender
 from ..core.quality import QualityMeter
+from ..core.spline_keys import SplineKeysBlender
+
 
 def _settings(context):
     return getattr(context.scene, "intrinsic_morph", None) if context.scene else None
@@ -41,8 +44,6 @@ def shape_key_object(context, options):
     """The object whose shape keys are the keys: the operator's ``source`` name, else the
     panel's Source field, else the active object, else (the active one has no shape keys)
     the one selected mesh with shape keys, as in a scene where a pair is selected too."""
-    import bpy
-
     name = options.get("source", "")
     if name:
         obj = bpy.data.objects.get(name)
@@ -113,8 +114,6 @@ def read_shape_keys(context, options):
     frames = shape_key_frames(obj, blocks, options)
     names = [b.name for b in blocks]
     if obj.type != "MESH":
-        from . import io_curve
-
         splines = [io_curve.read_splines(obj, world=True, key_block=b) for b in blocks]
         return obj, names, splines, frames, None, [obj] * len(blocks)
     matrix = np.array(obj.matrix_world, dtype=np.float64)
@@ -165,8 +164,6 @@ def read_object_list(context, options):
     first = objects[0]
     frames = np.array([float(item.frame) for item in items])
     if first.type != "MESH":
-        from . import io_curve
-
         splines = []
         for obj in objects:
             keys = obj.data.shape_keys
@@ -244,9 +241,7 @@ class KeysJob(BakeJob):
 
     def _quality(self, positions):
         """The worst in-between's quality against its segment's two keys (the core's
-        ``QualityMeter``, at the segment's f), as ``bake_job.worst_quality`` reports it."""
-        from .bake_job import line_warning
-
+        ``QualityMeter``, at the segment's f), as ``bake_mesh.worst_quality`` reports it."""
         _, _, seg, u, f = self.blender.timeline.weights(np.asarray(self.times, dtype=float))
         meters, worst, worse = {}, None, []
         count = len(self.keys)
@@ -343,8 +338,6 @@ class CurveKeysJob:
         self.resampled = False
 
     def build_engine(self):
-        from ..core.spline_keys import SplineKeysBlender
-
         if self.blender is None:
             o = self.options
             self.blender = SplineKeysBlender(
@@ -371,8 +364,6 @@ class CurveKeysJob:
 
 
 def _prepare_curve_keys(source, names, keys, frames, objects, options):
-    from . import io_curve
-
     if options["use_evaluated"]:
         raise MorphError("Use evaluated meshes applies to meshes; curves are baked from their "
                          "own points (turn the option off)")

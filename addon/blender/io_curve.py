@@ -25,6 +25,7 @@ and tilt; handles only when every spline is Bezier (mixed curves write handles p
 
 from __future__ import annotations
 
+import bpy
 import numpy as np
 
 from ..core.curves import Spline
@@ -161,8 +162,6 @@ def _check_structure(curve, splines, what):
 
 
 def _free_value():
-    import bpy
-
     return bpy.types.BezierSplinePoint.bl_rna.properties["handle_left_type"].enum_items["FREE"].value
 
 
@@ -266,8 +265,6 @@ def new_curve_data(name, splines, template=None, world_matrix=None):
     Raises MorphError for a structure mismatch or a surface without template.
     """
     inv = np.eye(4) if world_matrix is None else np.linalg.inv(np.array(world_matrix, dtype=np.float64))
-    import bpy
-
     if template is not None:
         _check_structure(template, splines, f"curve {name!r}")
         curve = template.copy()

@@ -9,7 +9,7 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty
 
-from . import pair
+from . import io_mesh, pair
 
 
 def nearest_vertex(world, perspective, size, mouse, radius):
@@ -120,8 +120,6 @@ class INTRINSIC_MORPH_OT_pick_anchor(bpy.types.Operator):
         source = bpy.data.objects.get(self._source)
         if region is None or source is None:
             return {"RUNNING_MODAL"}  # a click outside the viewports: keep waiting
-        from . import io_mesh
-
         world = io_mesh.to_world(np.array(source.matrix_world), io_mesh.vertex_positions(
             source.data))
         mouse = (event.mouse_x - region.x, event.mouse_y - region.y)

@@ -19,8 +19,10 @@ import uuid
 
 import bpy
 import numpy as np
+from bpy_extras import anim_utils
+from mathutils import Matrix
 
-from . import io_mesh, io_pc2, pair
+from . import io_curve, io_mesh, io_pc2, pair
 
 KEYS_TAG = "intrinsic_morph_keys"
 SOURCE_TAG = "intrinsic_morph_source"
@@ -65,8 +67,6 @@ def fcurves_of(id_data):
         return None
     action = anim.action
     if hasattr(action, "layers") and getattr(anim, "action_slot", None) is not None:
-        from bpy_extras import anim_utils
-
         channelbag = anim_utils.action_get_channelbag_for_slot(action, anim.action_slot)
         return channelbag.fcurves if channelbag is not None else None
     return getattr(action, "fcurves", None)
@@ -202,8 +202,6 @@ def _restore_handle_types(curve, values):
 
 
 def _add_curve_keys(job, names):
-    from . import io_curve
-
     keys = job.source.data.shape_keys
     if HANDLES_TAG not in keys:  # the user's handle types, from before our first bake
         keys[HANDLES_TAG] = _handle_types(job.source.data)
@@ -416,8 +414,6 @@ def new_curve_frame(name, splines, source, use_template):
     The template is a key-free copy of the source's curve: a copied Key would keep driving
     the frame's points (and our action alive), so the frame must not inherit one.
     """
-    from . import io_curve
-
     template = copy_without_keys(source.data) if use_template else None
     try:
         return io_curve.new_curve_data(name, splines, template=template,
@@ -590,8 +586,6 @@ def copy_placement(source):
     has shear, which an object's own transform cannot hold; copies (frames, cache, preview)
     get this matrix and their points are written in its coordinates."""
     location, rotation, scale = source.matrix_world.decompose()
-    from mathutils import Matrix
-
     return Matrix.LocRotScale(location, rotation, scale)
 
 

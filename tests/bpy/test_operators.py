@@ -42,9 +42,9 @@ def test_one_object_selected_is_refused_and_scene_unchanged(empty_scene):
 def test_active_vertex_of_edit_mode_is_the_anchor(empty_scene, extension):
     source, target = build_scene("bending_bar")
     make_active_vertex(source, 37)
-    bake_job = extension.module.blender.bake_job
-    assert bake_job.anchor_vertex_index(source, {"anchor_vertex": "ACTIVE", "anchor_index": 3}) == 37
-    assert bake_job.anchor_vertex_index(source, {"anchor_vertex": "INDEX", "anchor_index": 3}) == 3
+    bake_mesh = extension.module.blender.bake_mesh
+    assert bake_mesh.anchor_vertex_index(source, {"anchor_vertex": "ACTIVE", "anchor_index": 3}) == 37
+    assert bake_mesh.anchor_vertex_index(source, {"anchor_vertex": "INDEX", "anchor_index": 3}) == 3
 
 
 def test_evaluated_meshes_bake_the_modified_shape(empty_scene):
