@@ -13,9 +13,11 @@ cache: one shape per scene frame).
 import bpy
 import numpy as np
 
-from . import io_curve, io_mesh, outputs
+from . import io_curve, io_mesh
 from .bake_mesh import BakeJob, anchor_vertex_index, check_topology, line_warning
 from .options import ANCHOR_SPECS, INTERPOLATION_SPECS, blend_spec
+from .outputs.shape_keys import fcurves_of, our_key_names, our_keys_muted
+from .outputs.tagging import hidden_shown
 from ..core.errors import MorphError
 from ..core.mesh_keys import MeshKeysBlender
 from ..core.quality import QualityMeter
@@ -75,7 +77,7 @@ def user_key_blocks(obj):
     if not keys.use_relative:
         raise MorphError(f"'{obj.name}' uses absolute shape keys: Morph reads relative keys "
                          "(switch its keys to Relative)")
-    ours = set(outputs.our_key_names(obj))
+    ours = set(our_key_names(obj))
     reference = keys.reference_key
     blocks = [reference] + [b for b in keys.key_blocks if b != reference and b.name not in ours]
     for block in blocks[1:]:
@@ -91,7 +93,7 @@ def user_key_blocks(obj):
 
 def keyed_frame(keys, block):
     """The frame where ``block``'s keyframed value peaks (the first such), or None."""
-    fcurves = outputs.fcurves_of(keys)
+    fcurves = fcurves_of(keys)
     if fcurves is None:
         return None
     path = f'key_blocks["{block.name}"].value'
@@ -177,7 +179,7 @@ def read_object_list(context, options):
                 raise MorphError(f"Different vertex counts: '{obj.name}' has {n}, "
                                  f"'{first.name}' has {counts[0]} (the keys must be copies "
                                  "of one mesh)")
-    with outputs.our_keys_muted(first), outputs.hidden_shown(first.name):
+    with our_keys_muted(first), hidden_shown(first.name):
         depsgraph = context.evaluated_depsgraph_get() if options["use_evaluated"] else None
         read = [io_mesh.read_mesh_object(o, depsgraph=depsgraph) for o in objects]
     positions, faces = [], read[0][1]

@@ -9,8 +9,10 @@ Everything is computed in world space.
 import bmesh
 import numpy as np
 
-from . import io_mesh, outputs
+from . import io_mesh
 from .options import ANCHOR_SPECS, blend_callable, blend_spec
+from .outputs.shape_keys import our_keys_muted
+from .outputs.tagging import hidden_shown
 from ..core.errors import MorphError
 from ..core.mesh import MeshBlender
 from ..core.polygon import PolylineBlender
@@ -108,7 +110,7 @@ def anchor_vertex_index(obj, options):
 
 def read_pair(context, source, target, use_evaluated):
     """World-space positions and topology of source and target, checked to match."""
-    with outputs.our_keys_muted(source), outputs.hidden_shown(source.name):
+    with our_keys_muted(source), hidden_shown(source.name):
         # evaluated after muting, so an earlier bake of ours does not feed into this one
         depsgraph = context.evaluated_depsgraph_get() if use_evaluated else None
         v0, faces0, edges0 = io_mesh.read_mesh_object(source, depsgraph=depsgraph)

@@ -22,6 +22,7 @@ from .bake_job import (BAKE_ERRORS, bake, error_message, prepare_job, print_prog
                        selection_problem, write_job)
 from .options import options_of
 from .options_ui import draw_options
+from .outputs.tagging import source_name_of
 
 # The modal bake computes on the main thread in timer ticks of TICK_BUDGET seconds (at
 # least one frame a tick) and shows its progress every STATUS_INTERVAL seconds: a tick that
@@ -297,7 +298,7 @@ class INTRINSIC_MORPH_OT_clear(bpy.types.Operator):
         picked = [o for o in (context.active_object, *context.selected_objects) if o]
         if settings is not None and settings.source:
             picked.append(settings.source)
-        names = {outputs.source_name_of(o) for o in picked}
+        names = {source_name_of(o) for o in picked}
         if settings is not None and settings.report:
             properties.clear_report(settings)
         removed = sum(outputs.clear(name) for name in sorted(names))

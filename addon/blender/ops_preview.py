@@ -15,8 +15,9 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty
 
-from . import bake_job, io_mesh, outputs, pair, properties
+from . import bake_job, io_mesh, pair, properties
 from .options import options_of
+from .outputs import copies
 
 PREVIEW_TAG = "intrinsic_morph_preview"
 # On the source while the preview hides it (the preview shows it again when it stops).
@@ -47,11 +48,11 @@ def start_preview(context, options):
     if not (settings.source or settings.target):  # the source is hidden below: keep the pair
         settings.source, settings.target = job.source, job.target
     pair.make_explicit(context.scene)
-    data = outputs.copy_without_keys(source.data)
+    data = copies.copy_without_keys(source.data)
     data.name = f"{source.name} morph preview"
     obj = bpy.data.objects.new(f"{source.name} Morph Preview", data)
     obj[PREVIEW_TAG] = source.name
-    placement = outputs.copy_placement(source)  # no shear: see copy_placement
+    placement = copies.copy_placement(source)  # no shear: see copy_placement
     obj.matrix_world = placement
     context.scene.collection.objects.link(obj)
     if source.name in context.view_layer.objects and not source.hide_get():
@@ -108,7 +109,7 @@ def _update_curve_preview(obj, job, t):
     splines, _ = job.blend_at(t)
     same = [(s.kind, s.count) for s in splines] == [(s.kind, s.count) for s in job.splines0]
     old = obj.data
-    obj.data = outputs.new_curve_frame(old.name, splines, job.source,
+    obj.data = copies.new_curve_frame(old.name, splines, job.source,
                                        same or job.source.type == "SURFACE")
     if old.users == 0:
         bpy.data.curves.remove(old)

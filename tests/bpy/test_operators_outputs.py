@@ -216,11 +216,11 @@ def test_a_write_failing_half_way_leaves_the_previous_bake(empty_scene, extensio
     _add_user_key(source)
     bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3, output=output)
     before = fingerprint()
-    outputs = extension.module.blender.outputs
+    blender = extension.module.blender
     if output == "SHAPE_KEYS":
-        _fail_on_call(monkeypatch, outputs.io_mesh, "set_shape_key_positions", 3)
+        _fail_on_call(monkeypatch, blender.io_mesh, "set_shape_key_positions", 3)
     else:
-        _fail_on_call(monkeypatch, outputs, "_frame_data", 3)
+        _fail_on_call(monkeypatch, blender.outputs.frames, "_frame_data", 3)
     with pytest.raises(RuntimeError, match="simulated failure"):
         bpy.ops.intrinsic_morph.bake(method="LINEAR", count=5, output=output)
     assert fingerprint() == before

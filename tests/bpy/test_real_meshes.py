@@ -395,12 +395,12 @@ def test_point_cache_rebake_failing_half_way_keeps_the_previous_file(empty_scene
     path = tmp_path / "morph.pc2"
     first = path.read_bytes()
     before = fingerprint()
-    outputs = extension.module.blender.outputs
+    point_cache = extension.module.blender.outputs.point_cache
 
     def failing(*args, **kwargs):
         raise ValueError("simulated failure")
 
-    monkeypatch.setattr(outputs, "copy_object", failing)
+    monkeypatch.setattr(point_cache, "copy_object", failing)
     with pytest.raises(RuntimeError, match="simulated failure"):
         bake("PC2", tmp_path, method="MSI")
     assert path.read_bytes() == first
