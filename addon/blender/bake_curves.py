@@ -6,11 +6,11 @@ shape keys) and blended by ``core.blend_splines`` with the continuity (G1/G2) an
 resampling options.
 """
 
+from ..core import blend_splines
+from ..core.errors import MorphError
 from . import io_curve
 from .bake_keys import _prepare_curve_keys, even_frames
 from .options import bake_times, blend_spec, resample_options
-from ..core import blend_splines
-from ..core.errors import MorphError
 
 
 class CurveBakeJob:

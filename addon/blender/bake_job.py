@@ -14,16 +14,15 @@ geometry is the core's; everything is computed in world space.
 
 import numpy as np
 
-from . import outputs
-from .bake_curves import prepare_curve_job
-from .bake_keys import keys_problem, pair_keys_job, prepare_keys_job
-from .bake_mesh import (BakeJob, ChainBlender, anchor_vertex_index, mesh_blender,
-                        read_pair)
-from .options import METHODS, bake_times, blend_callable
-from .pair import pair_of
 from ..core.errors import MorphError
 from ..core.straight_line import LinearBlender
 from ..core.topology import chain_order
+from . import outputs
+from .bake_curves import prepare_curve_job
+from .bake_keys import keys_problem, pair_keys_job, prepare_keys_job
+from .bake_mesh import BakeJob, ChainBlender, anchor_vertex_index, mesh_blender, read_pair
+from .options import METHODS, bake_times, blend_callable
+from .pair import pair_of
 
 # What a bake can raise that is the input's fault, not a bug (ReferenceError: an object was
 # deleted while a modal bake ran). A broken build (ImportError) is a bug and fails loudly.

@@ -13,15 +13,15 @@ cache: one shape per scene frame).
 import bpy
 import numpy as np
 
+from ..core.errors import MorphError
+from ..core.mesh_keys import MeshKeysBlender
+from ..core.quality import QualityMeter
+from ..core.spline_keys import SplineKeysBlender
 from . import io_curve, io_mesh
 from .bake_mesh import BakeJob, anchor_vertex_index, check_topology, line_warning
 from .options import ANCHOR_SPECS, INTERPOLATION_SPECS, blend_spec
 from .outputs.shape_keys import fcurves_of, our_key_names, our_keys_muted
 from .outputs.tagging import hidden_shown
-from ..core.errors import MorphError
-from ..core.mesh_keys import MeshKeysBlender
-from ..core.quality import QualityMeter
-from ..core.spline_keys import SplineKeysBlender
 
 
 def _settings(context):

@@ -9,15 +9,15 @@ Everything is computed in world space.
 import bmesh
 import numpy as np
 
-from . import io_mesh
-from .options import ANCHOR_SPECS, blend_callable, blend_spec
-from .outputs.shape_keys import our_keys_muted
-from .outputs.tagging import hidden_shown
 from ..core.errors import MorphError
 from ..core.mesh import MeshBlender
 from ..core.polygon import PolylineBlender
 from ..core.quality import QualityMeter
 from ..core.straight_line import LinearBlender
+from . import io_mesh
+from .options import ANCHOR_SPECS, blend_callable, blend_spec
+from .outputs.shape_keys import our_keys_muted
+from .outputs.tagging import hidden_shown
 
 
 class BakeJob:

@@ -18,8 +18,15 @@ import bpy
 from bpy.props import BoolProperty
 
 from . import options, outputs, properties
-from .bake_job import (BAKE_ERRORS, bake, error_message, prepare_job, print_progress,
-                       selection_problem, write_job)
+from .bake_job import (
+    BAKE_ERRORS,
+    bake,
+    error_message,
+    prepare_job,
+    print_progress,
+    selection_problem,
+    write_job,
+)
 from .options import options_of
 from .options_ui import draw_options
 from .outputs.tagging import source_name_of

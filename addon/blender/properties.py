@@ -17,7 +17,6 @@ from bpy.props import (
 from . import pair
 from .options import bake_option_props
 
-
 # The preview follows the settings: ops_preview puts its update and restart here at its
 # register() (it stands above this module, which the operators import).
 preview_hooks = {}

@@ -11,8 +11,15 @@ from .. import pair
 from .frames import clear_frames, write_frames
 from .point_cache import clear_cache, write_cache
 from .shape_keys import clear_shape_keys, our_key_names, write_shape_keys
-from .tagging import (ID_TAG, KIND_LABELS, hide_pair, new_ids_removed_on_error, show_hidden,
-                      tagged_collections, tagged_objects)
+from .tagging import (
+    ID_TAG,
+    KIND_LABELS,
+    hide_pair,
+    new_ids_removed_on_error,
+    show_hidden,
+    tagged_collections,
+    tagged_objects,
+)
 
 
 def output_kinds(source):

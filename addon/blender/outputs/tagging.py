@@ -19,7 +19,6 @@ import uuid
 
 import bpy
 
-
 KEYS_TAG = "intrinsic_morph_keys"
 
 
