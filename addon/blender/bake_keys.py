@@ -2,7 +2,7 @@
 
 This module reads the keys (their world-space positions, in order) and their frames, and
 checks them; the in-betweens are the core's (``core.MeshKeysBlender``). The job it builds
-is a ``bake_job.BakeJob``, so the modal bake, the outputs and the report work as for a pair.
+is a ``bake_mesh.BakeJob``, so the modal bake, the outputs and the report work as for a pair.
 
 Frames: key i is shown exactly at its frame. An open sequence runs from the first key's
 frame to the last key's; a cyclic one from the first key's frame to Frame End, where the
@@ -10,15 +10,18 @@ first key comes back. Between two keys ``count`` in-betweens are spread evenly (
 cache: one shape per scene frame).
 """
 
+import bpy
 import numpy as np
 
-from . import io_mesh, outputs
-from .bake_job import ANCHOR_SPECS, BakeJob, anchor_vertex_index, blend_spec, check_topology
 from ..core.errors import MorphError
 from ..core.mesh_keys import MeshKeysBlender
 from ..core.quality import QualityMeter
-
-INTERPOLATION_SPECS = {"LINEAR": "linear", "SMOOTH": "smooth", "BSPLINE": "bspline"}
+from ..core.spline_keys import SplineKeysBlender
+from . import io_curve, io_mesh
+from .bake_mesh import BakeJob, anchor_vertex_index, check_topology, line_warning
+from .options import ANCHOR_SPECS, INTERPOLATION_SPECS, blend_spec
+from .outputs.shape_keys import fcurves_of, our_key_names, our_keys_muted
+from .outputs.tagging import hidden_shown
 
 
 def _settings(context):
@@ -43,8 +46,6 @@ def shape_key_object(context, options):
     """The object whose shape keys are the keys: the operator's ``source`` name, else the
     panel's Source field, else the active object, else (the active one has no shape keys)
     the one selected mesh with shape keys, as in a scene where a pair is selected too."""
-    import bpy
-
     name = options.get("source", "")
     if name:
         obj = bpy.data.objects.get(name)
@@ -76,7 +77,7 @@ def user_key_blocks(obj):
     if not keys.use_relative:
         raise MorphError(f"'{obj.name}' uses absolute shape keys: Morph reads relative keys "
                          "(switch its keys to Relative)")
-    ours = set(outputs.our_key_names(obj))
+    ours = set(our_key_names(obj))
     reference = keys.reference_key
     blocks = [reference] + [b for b in keys.key_blocks if b != reference and b.name not in ours]
     for block in blocks[1:]:
@@ -92,7 +93,7 @@ def user_key_blocks(obj):
 
 def keyed_frame(keys, block):
     """The frame where ``block``'s keyframed value peaks (the first such), or None."""
-    fcurves = outputs.fcurves_of(keys)
+    fcurves = fcurves_of(keys)
     if fcurves is None:
         return None
     path = f'key_blocks["{block.name}"].value'
@@ -115,8 +116,6 @@ def read_shape_keys(context, options):
     frames = shape_key_frames(obj, blocks, options)
     names = [b.name for b in blocks]
     if obj.type != "MESH":
-        from . import io_curve
-
         splines = [io_curve.read_splines(obj, world=True, key_block=b) for b in blocks]
         return obj, names, splines, frames, None, [obj] * len(blocks)
     matrix = np.array(obj.matrix_world, dtype=np.float64)
@@ -167,8 +166,6 @@ def read_object_list(context, options):
     first = objects[0]
     frames = np.array([float(item.frame) for item in items])
     if first.type != "MESH":
-        from . import io_curve
-
         splines = []
         for obj in objects:
             keys = obj.data.shape_keys
@@ -182,7 +179,7 @@ def read_object_list(context, options):
                 raise MorphError(f"Different vertex counts: '{obj.name}' has {n}, "
                                  f"'{first.name}' has {counts[0]} (the keys must be copies "
                                  "of one mesh)")
-    with outputs.our_keys_muted(first), outputs.hidden_shown(first.name):
+    with our_keys_muted(first), hidden_shown(first.name):
         depsgraph = context.evaluated_depsgraph_get() if options["use_evaluated"] else None
         read = [io_mesh.read_mesh_object(o, depsgraph=depsgraph) for o in objects]
     positions, faces = [], read[0][1]
@@ -246,9 +243,7 @@ class KeysJob(BakeJob):
 
     def _quality(self, positions):
         """The worst in-between's quality against its segment's two keys (the core's
-        ``QualityMeter``, at the segment's f), as ``bake_job.worst_quality`` reports it."""
-        from .bake_job import line_warning
-
+        ``QualityMeter``, at the segment's f), as ``bake_mesh.worst_quality`` reports it."""
         _, _, seg, u, f = self.blender.timeline.weights(np.asarray(self.times, dtype=float))
         meters, worst, worse = {}, None, []
         count = len(self.keys)
@@ -345,8 +340,6 @@ class CurveKeysJob:
         self.resampled = False
 
     def build_engine(self):
-        from ..core.spline_keys import SplineKeysBlender
-
         if self.blender is None:
             o = self.options
             self.blender = SplineKeysBlender(
@@ -373,8 +366,6 @@ class CurveKeysJob:
 
 
 def _prepare_curve_keys(source, names, keys, frames, objects, options):
-    from . import io_curve
-
     if options["use_evaluated"]:
         raise MorphError("Use evaluated meshes applies to meshes; curves are baked from their "
                          "own points (turn the option off)")

@@ -17,9 +17,19 @@ import time
 import bpy
 from bpy.props import BoolProperty
 
-from . import outputs, properties
-from .bake_job import (BAKE_ERRORS, bake, error_message, options_of, prepare_job,
-                       print_progress, selection_problem, write_job)
+from . import options, outputs, properties
+from .bake_job import (
+    BAKE_ERRORS,
+    bake,
+    error_message,
+    prepare_job,
+    print_progress,
+    selection_problem,
+    write_job,
+)
+from .options import options_of
+from .options_ui import draw_options
+from .outputs.tagging import source_name_of
 
 # The modal bake computes on the main thread in timer ticks of TICK_BUDGET seconds (at
 # least one frame a tick) and shows its progress every STATUS_INTERVAL seconds: a tick that
@@ -41,7 +51,7 @@ progress_state = {}
 # --------------------------------------------------------------------------- operators
 
 def _bake_properties():
-    props = properties.bake_option_props()
+    props = options.bake_option_props()
     props["use_modal"] = BoolProperty(default=True, options={"HIDDEN", "SKIP_SAVE"})
     return props
 
@@ -52,7 +62,7 @@ def remember_options(op, context):
     settings = getattr(context.scene, "intrinsic_morph", None)
     if settings is None:
         return
-    for name in properties.BAKE_OPTION_NAMES:
+    for name in options.BAKE_OPTION_NAMES:
         value = getattr(op, name)
         value = tuple(value) if name == "bezier" else value
         current = getattr(settings, name)
@@ -112,9 +122,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         return True
 
     def draw(self, context):
-        from . import panel
-
-        panel.draw_options(self.layout, self, context)
+        draw_options(self.layout, self, context)
 
     def execute(self, context):
         remember_options(self, context)
@@ -152,7 +160,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
 
     def invoke(self, context, event):
         settings = context.scene.intrinsic_morph
-        for name in properties.BAKE_OPTION_NAMES:
+        for name in options.BAKE_OPTION_NAMES:
             if not self.properties.is_property_set(name):
                 setattr(self, name, tuple(getattr(settings, name)) if name == "bezier"
                         else getattr(settings, name))
@@ -297,7 +305,7 @@ class INTRINSIC_MORPH_OT_clear(bpy.types.Operator):
         picked = [o for o in (context.active_object, *context.selected_objects) if o]
         if settings is not None and settings.source:
             picked.append(settings.source)
-        names = {outputs.source_name_of(o) for o in picked}
+        names = {source_name_of(o) for o in picked}
         if settings is not None and settings.report:
             properties.clear_report(settings)
         removed = sum(outputs.clear(name) for name in sorted(names))

@@ -15,7 +15,9 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty
 
-from . import bake_job, io_mesh, outputs
+from . import bake_job, io_mesh, pair, properties
+from .options import options_of
+from .outputs import copies
 
 PREVIEW_TAG = "intrinsic_morph_preview"
 # On the source while the preview hides it (the preview shows it again when it stops).
@@ -45,14 +47,12 @@ def start_preview(context, options):
     settings = context.scene.intrinsic_morph
     if not (settings.source or settings.target):  # the source is hidden below: keep the pair
         settings.source, settings.target = job.source, job.target
-    from . import ops_pair
-
-    ops_pair.make_explicit(context.scene)
-    data = outputs.copy_without_keys(source.data)
+    pair.make_explicit(context.scene)
+    data = copies.copy_without_keys(source.data)
     data.name = f"{source.name} morph preview"
     obj = bpy.data.objects.new(f"{source.name} Morph Preview", data)
     obj[PREVIEW_TAG] = source.name
-    placement = outputs.copy_placement(source)  # no shear: see copy_placement
+    placement = copies.copy_placement(source)  # no shear: see copy_placement
     obj.matrix_world = placement
     context.scene.collection.objects.link(obj)
     if source.name in context.view_layer.objects and not source.hide_get():
@@ -82,7 +82,7 @@ def restart_preview(context):
         settings.report = "Preview stopped: the live preview shows a pair (Keys: Pair)"
         return
     try:
-        start_preview(context, bake_job.options_of(settings))
+        start_preview(context, options_of(settings))
     except bake_job.BAKE_ERRORS as err:
         stop_preview(context)
         settings.report = f"Preview stopped: {bake_job.error_message(err)}"
@@ -109,7 +109,7 @@ def _update_curve_preview(obj, job, t):
     splines, _ = job.blend_at(t)
     same = [(s.kind, s.count) for s in splines] == [(s.kind, s.count) for s in job.splines0]
     old = obj.data
-    obj.data = outputs.new_curve_frame(old.name, splines, job.source,
+    obj.data = copies.new_curve_frame(old.name, splines, job.source,
                                        same or job.source.type == "SURFACE")
     if old.users == 0:
         bpy.data.curves.remove(old)
@@ -173,7 +173,7 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
             stop_preview(context)
             return {"FINISHED"}
         try:
-            start_preview(context, bake_job.options_of(settings))
+            start_preview(context, options_of(settings))
         except bake_job.BAKE_ERRORS as err:
             self.report({"ERROR"}, bake_job.error_message(err))
             return {"CANCELLED"}
@@ -222,12 +222,14 @@ _UNDO_HANDLERS = ("undo_post", "redo_post")
 
 
 def register():
+    properties.preview_hooks.update(update=update_preview, restart=restart_preview)
     bpy.app.handlers.load_post.append(_drop_saved_previews)
     for name in _UNDO_HANDLERS:
         getattr(bpy.app.handlers, name).append(_sync_after_undo)
 
 
 def unregister():
+    properties.preview_hooks.clear()
     _cache.clear()
     if _drop_saved_previews in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(_drop_saved_previews)
