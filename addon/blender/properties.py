@@ -53,9 +53,10 @@ def _morphable(self, obj):
 
 
 # Options that change the in-between's shape: a running preview restarts when they change.
-SHAPE_OPTIONS = ("key_source", "interpolation", "cyclic", "method", "closure", "blend", "bezier", "anchor", "anchor_vertex",
-                 "anchor_index", "continuity", "resample", "resample_output", "resample_spacing",
-                 "resample_align", "resample_reverse", "use_evaluated")
+SHAPE_OPTIONS = ("key_source", "interpolation", "cyclic", "method", "closure", "blend", "bezier",
+                 "anchor", "anchor_vertex", "anchor_index", "continuity", "resample",
+                 "resample_output", "resample_spacing", "resample_align", "resample_reverse",
+                 "use_evaluated")
 
 
 def _with_update(props, names, update):

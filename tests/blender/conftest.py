@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import pytest
-
 from tier3 import CHROOT_WRAPPER, REPO_ROOT, SCRIPTS
 
 

@@ -196,7 +196,7 @@ def scenario_modal():
     record("invoke", returned=start_modal(count))
     # Wait (a loaded machine may be slow to draw) until the status bar shows the progress.
     status_before = status_bar(os.path.join(out_dir, "before.ppm"))
-    for tries in range(40):
+    for tries in range(40):  # noqa: B007 (read after the loop)
         yield 0.25
         screenshot(os.path.join(out_dir, "running.ppm"))
         if np.abs(status_bar(os.path.join(out_dir, "running.ppm")) - status_before).mean() > 1:

@@ -6,9 +6,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from tier3 import REPO_ROOT
 
 from addon.core.mesh import MeshBlender
-from tier3 import REPO_ROOT
 
 SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
 INSPECT = Path(__file__).with_name("inspect_baked.py")

@@ -10,7 +10,6 @@ import json
 
 import numpy as np
 import pytest
-
 from test_gui_panel import read_ppm
 from tier3 import REPO_ROOT, keep_screenshot
 

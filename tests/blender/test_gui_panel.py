@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-
 from tier3 import REPO_ROOT, keep_screenshot
 
 SESSION = REPO_ROOT / "tests" / "blender" / "gui_session.sh"

@@ -6,9 +6,9 @@ and numpy) on the keys Blender read."""
 import json
 
 import numpy as np
+from tier3 import REPO_ROOT
 
 from addon.core import MeshKeysBlender
-from tier3 import REPO_ROOT
 
 SCENE = REPO_ROOT / "sample_scenes" / "bending_arm_keys.blend"
 KEY_FRAMES = np.array([1.0, 9.0, 17.0, 25.0])

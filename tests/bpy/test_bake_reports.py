@@ -2,7 +2,6 @@
 
 import bpy
 import numpy as np
-
 from real_meshes import baked_world_shapes, select_pair
 
 

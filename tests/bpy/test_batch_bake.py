@@ -13,7 +13,6 @@ import sys
 import bpy
 import numpy as np
 import pytest
-
 from morph_helpers import REPO_ROOT, build_scene, key_positions, world_positions
 
 SCRIPT = REPO_ROOT / "scripts" / "batch_bake.py"

@@ -7,9 +7,9 @@ no edge off by more than 50% (``quality_report``).
 """
 
 import numpy as np
+import posepairs
 import pytest
 
-import posepairs
 from addon.core.frames import rigid_fit
 from addon.core.mesh import MeshBlender
 from addon.core.quality import quality_report

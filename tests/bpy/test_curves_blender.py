@@ -5,10 +5,9 @@ import numpy as np
 import pytest
 from mathutils import Matrix
 
-from addon.core import MorphError, bezier_continuity_report, blend_splines
-from addon.core import bezier as bz
-from addon.core import resample
 from addon.blender import io_curve
+from addon.core import MorphError, bezier_continuity_report, blend_splines, resample
+from addon.core import bezier as bz
 from tests.shapes import g2_bezier_spline
 
 TIMES = np.linspace(0.0, 1.0, 9)[1:-1]
@@ -163,8 +162,9 @@ def test_surface_read_and_template_copy(empty_scene):
     cu = io_curve.new_curve_data("Half", [moved], template=ob.data, world_matrix=ob.matrix_world)
     assert cu.splines[0].point_count_u == 8
     back = io_curve.read_splines(bpy.data.objects.new("Half", cu), world=False)
-    np.testing.assert_allclose(back[0].points, np.asarray(moved.points) @ np.linalg.inv(np.array(ob.matrix_world))[:3, :3].T
-                               + np.linalg.inv(np.array(ob.matrix_world))[:3, 3], atol=1e-5)
+    inverse = np.linalg.inv(np.array(ob.matrix_world))
+    np.testing.assert_allclose(back[0].points, np.asarray(moved.points) @ inverse[:3, :3].T
+                               + inverse[:3, 3], atol=1e-5)
 
 
 def test_errors_leave_the_object_untouched(empty_scene):

@@ -9,10 +9,10 @@ import math
 import bpy
 import numpy as np
 import pytest
-
-from addon.core import MeshKeysBlender
 from morph_helpers import build_scene, fingerprint, key_positions, world_positions
 from real_meshes import baked_world_shapes
+
+from addon.core import MeshKeysBlender
 
 KEY_FRAMES = (1, 9, 17, 25)
 

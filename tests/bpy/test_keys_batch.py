@@ -9,10 +9,10 @@ import sys
 import bpy
 import numpy as np
 import pytest
-
-from addon.core import MeshKeysBlender
 from morph_helpers import REPO_ROOT, build_scene, key_positions, world_positions
 from real_meshes import baked_world_shapes
+
+from addon.core import MeshKeysBlender
 
 SCRIPT = REPO_ROOT / "scripts" / "batch_bake.py"
 ARM = REPO_ROOT / "sample_scenes" / "bending_arm_keys.blend"

@@ -4,10 +4,10 @@ equal ``core.SplineKeysBlender`` on the same world-space points (read here)."""
 import bpy
 import numpy as np
 import pytest
+from morph_helpers import fingerprint
 
 from addon.core import SplineKeysBlender
 from addon.core.curves import Spline
-from morph_helpers import fingerprint
 
 
 def _world(obj, points):

@@ -3,7 +3,6 @@
 import bpy
 import numpy as np
 import pytest
-
 from morph_helpers import build_scene, fingerprint, key_positions
 
 

@@ -10,7 +10,6 @@ from pathlib import Path
 import bpy
 import numpy as np
 import pytest
-
 from morph_helpers import fingerprint
 from real_meshes import make_pair, select_pair, world
 
@@ -153,7 +152,8 @@ def test_resample_align_of_cyclic_splines(empty_scene):
     at its own first point (angle 120 degrees)."""
     a = np.linspace(0, 2 * np.pi, 12, endpoint=False)
     b = np.linspace(0, 2 * np.pi, 15, endpoint=False) + 2 * np.pi / 3
-    ring = lambda t: np.column_stack([np.cos(t), np.sin(t), 0 * t])
+    def ring(t):
+        return np.column_stack([np.cos(t), np.sin(t), 0 * t])
     source = poly_curve("Source", ring(a), cyclic=True)
     target = poly_curve("Target", ring(b), cyclic=True)
     select_pair(source, target)
@@ -273,11 +273,13 @@ def test_curve_frames_of_a_sheared_source_sit_on_the_source(empty_scene):
     bpy.context.view_layer.update()
     select_pair(source, target)
     assert bpy.ops.intrinsic_morph.bake(output="FRAMES", count=2) == {"FINISHED"}
-    points = lambda o: world(o, np.array([p.co[:3] for p in o.data.splines[0].points]))
+    def points(o):
+        return world(o, np.array([p.co[:3] for p in o.data.splines[0].points]))
     frames = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),
                     key=lambda o: o.name)
-    basis = lambda o: np.array([p.co[:3] for p in o.data.splines[0].points]) @ \
-        np.array(o.matrix_basis)[:3, :3].T + np.array(o.matrix_basis)[:3, 3]
+    def basis(o):
+        return np.array([p.co[:3] for p in o.data.splines[0].points]) @ \
+            np.array(o.matrix_basis)[:3, :3].T + np.array(o.matrix_basis)[:3, 3]
     np.testing.assert_allclose(basis(frames[0]), points(source), atol=2e-5)
     np.testing.assert_allclose(basis(frames[-1]), points(target), atol=2e-5)
 

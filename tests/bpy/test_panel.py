@@ -8,7 +8,6 @@ registered operator.
 import bpy
 import numpy as np
 import pytest
-
 from morph_helpers import build_scene, fingerprint, world_positions
 
 
@@ -202,7 +201,8 @@ def test_preview_follows_option_changes(empty_scene):
     settings.method = "LINEAR"
     settings.preview_t = 0.5
     bpy.ops.intrinsic_morph.preview(action="START")
-    preview = lambda: next(o for o in bpy.data.objects if "intrinsic_morph_preview" in o)
+    def preview():
+        return next(o for o in bpy.data.objects if "intrinsic_morph_preview" in o)
     straight = world_positions(preview())
     settings.method = "MSI"  # the preview is prepared again with the new method
     intrinsic = world_positions(preview())

@@ -9,12 +9,20 @@ removed by Clear without a trace.
 import bpy
 import numpy as np
 import pytest
+from morph_helpers import fingerprint, make_active_vertex
+from real_meshes import (
+    add_primitive,
+    baked_world_shapes,
+    deformed_copy,
+    edge_lengths,
+    local_positions,
+    make_pair,
+    mesh_edges,
+    select_pair,
+    world,
+)
 
 from addon.core.mesh import MeshBlender
-
-from morph_helpers import fingerprint, make_active_vertex
-from real_meshes import (add_primitive, baked_world_shapes, deformed_copy, edge_lengths,
-                         local_positions, make_pair, mesh_edges, select_pair, world)
 
 OUTPUTS = ("SHAPE_KEYS", "FRAMES", "PC2")
 
@@ -517,23 +525,10 @@ def test_faceless_ring_or_chain_with_shuffled_vertex_numbers(empty_scene, extens
     import importlib
 
     bake_job = importlib.import_module(extension.module_name + ".blender.bake_job")
+    # the walk itself is tested on the core (tests/core/test_topology.py); here the bake
     rng = np.random.default_rng(7)
     n = 40
-    for trial in range(5):
-        perm = rng.permutation(n)
-        path = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])[: n if closed else n - 1]
-        edges = perm[path][rng.permutation(len(path))]
-        edges = np.where(rng.random((len(edges), 1)) < 0.5, edges, edges[:, ::-1])
-        order, is_closed = bake_job.chain_order(n, edges, "shuffled")
-        assert is_closed == closed and sorted(order) == list(range(n))
-        walked = {frozenset(e) for e in zip(order[:-1], order[1:])}
-        if closed:
-            walked.add(frozenset((order[-1], order[0])))
-        assert walked == {frozenset(e) for e in edges.tolist()}
-    # two separate rings are refused
-    two = np.array([[0, 1], [1, 2], [2, 0], [3, 4], [4, 5], [5, 3]])
-    with pytest.raises(ValueError, match="more than one ring"):  # MorphError is a ValueError
-        bake_job.chain_order(6, two[[0, 3, 1, 4, 2, 5]][:, ::-1], "two")
+    path = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])[: n if closed else n - 1]
     # end to end: a shuffled ring bakes to the same shapes as the same ring numbered along
     # the walk (the fast path for consecutive numbering); the march starts where the walk does
     angle = np.linspace(0, 2 * np.pi, n, endpoint=False)

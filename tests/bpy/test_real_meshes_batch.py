@@ -11,7 +11,6 @@ from pathlib import Path
 import bpy
 import numpy as np
 import pytest
-
 from real_meshes import baked_world_shapes, local_positions, make_pair, world
 
 SCRIPT = Path(__file__).resolve().parents[2] / "scripts" / "batch_bake.py"

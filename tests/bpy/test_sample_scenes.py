@@ -8,7 +8,6 @@ here with the operator's message, it is not skipped.
 import bpy
 import numpy as np
 import pytest
-
 from morph_helpers import REPO_ROOT, build_scene, key_positions, world_positions
 
 SCENES = ("bending_bar", "plane_flip", "horse", "gourd_tyre", "bezier_pair", "nurbs_pair",

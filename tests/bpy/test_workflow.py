@@ -10,7 +10,6 @@ import re
 import bpy
 import numpy as np
 import pytest
-
 from morph_helpers import build_scene, fingerprint, world_positions
 
 
