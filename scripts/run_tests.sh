@@ -2,7 +2,8 @@
 # The README's test command: set everything up, then run every tier with its own Python.
 #
 # Usage: bash scripts/run_tests.sh [--tiers LIST] [-- extra pytest arguments]
-#   LIST: comma-separated from core, numpy2, bpy, compat, blender (default: all five)
+#   LIST: comma-separated from lint, core, numpy2, bpy, compat, blender (default: all six)
+#     lint     ruff check . (pyproject.toml) in venvs/core: style, import order, likely bugs
 #     core     tests/core    in venvs/core        (numpy 1.26 only)
 #     numpy2   tests/core    with the chroot's Python 3.13 + numpy 2 (what Blender 4.3 runs)
 #     bpy      tests/bpy     in venvs/bpy-5.0.1
@@ -15,14 +16,14 @@ set -uo pipefail
 SCRIPT_DIR="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 PROJECT_DIR="$(dirname "$SCRIPT_DIR")"
 CACHE="${INTRINSIC_MORPH_CACHE:-$HOME/.cache/intrinsic-morph}"
-TIERS="core,numpy2,bpy,compat,blender"
+TIERS="lint,core,numpy2,bpy,compat,blender"
 PYTEST_EXTRA=()
 while [[ $# -gt 0 ]]; do
     case "$1" in
         --tiers) TIERS="$2"; shift 2 ;;
         --tiers=*) TIERS="${1#--tiers=}"; shift ;;
         --) shift; PYTEST_EXTRA=("$@"); break ;;
-        -h|--help) sed -n '2,11p' "${BASH_SOURCE[0]}"; exit 0 ;;
+        -h|--help) sed -n '2,12p' "${BASH_SOURCE[0]}"; exit 0 ;;
         *) echo "run_tests.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -109,11 +110,32 @@ run_tier() {
     TIER_LINES+=("$tier: $passed passed, $failed failed, $skipped skipped ($((SECONDS - started)) s)")
 }
 
+run_lint() {  # one check: every finding of ruff counts as one failure
+    echo
+    echo "===== tier lint: ruff check . ====="
+    if ! bash "$SCRIPT_DIR/setup.sh" --tiers core; then
+        fail_tier lint "cannot run: setup failed (see the [setup] messages above)"
+        return
+    fi
+    local ruff="$CACHE/venvs/core/bin/ruff" started=$SECONDS findings
+    [[ -x "$ruff" ]] || { fail_tier lint "cannot run: $ruff is missing"; return; }
+    if "$ruff" check . ; then
+        TOTAL_PASSED=$((TOTAL_PASSED + 1))
+        TIER_LINES+=("lint: ruff check passed ($((SECONDS - started)) s)")
+    else
+        findings="$("$ruff" check . --output-format concise -q 2>/dev/null | grep -c ':' || true)"
+        [[ "$findings" -gt 0 ]] || findings=1
+        TOTAL_FAILED=$((TOTAL_FAILED + findings))
+        TIER_LINES+=("lint: $findings ruff findings ($((SECONDS - started)) s)")
+    fi
+}
+
 IFS=',' read -r -a tier_list <<<"$TIERS"
 for tier in "${tier_list[@]}"; do
     case "$tier" in
+        lint) run_lint ;;
         core|numpy2|bpy|compat|blender) run_tier "$tier" ;;
-        *) fail_tier "$tier" "unknown tier (core, numpy2, bpy, compat, blender)" ;;
+        *) fail_tier "$tier" "unknown tier (lint, core, numpy2, bpy, compat, blender)" ;;
     esac
 done
 
