@@ -18,7 +18,7 @@ from ..core.mesh_keys import MeshKeysBlender
 from ..core.quality import QualityMeter
 from ..core.spline_keys import SplineKeysBlender
 from . import io_curve, io_mesh
-from .bake_mesh import BakeJob, anchor_vertex_index, check_topology, line_warning
+from .bake_mesh import BakeJob, anchor_vertex_index, check_topology, worst_of
 from .options import ANCHOR_SPECS, INTERPOLATION_SPECS, blend_spec
 from .outputs.shape_keys import fcurves_of, our_key_names, our_keys_muted
 from .outputs.tagging import hidden_shown
@@ -245,26 +245,19 @@ class KeysJob(BakeJob):
         """The worst in-between's quality against its segment's two keys (the core's
         ``QualityMeter``, at the segment's f), as ``bake_mesh.worst_quality`` reports it."""
         _, _, seg, u, f = self.blender.timeline.weights(np.asarray(self.times, dtype=float))
-        meters, worst, worse = {}, None, []
+        meters = {}
         count = len(self.keys)
-        for i in range(len(self.times)):
-            if u[i] <= 0.0 or u[i] >= 1.0:
-                continue  # a key
-            a, b = int(seg[i]), int(seg[i] + 1) % count
-            if (a, b) not in meters:
-                meters[(a, b)] = QualityMeter(self.keys[a], self.keys[b], self.faces)
-            report = meters[(a, b)].against_line(positions[i], float(f[i]))
-            if worst is None or report["edge_max"] > worst[1]["edge_max"]:
-                worst = (i, report)
-            if report["worse_than_line"]:
-                worse.append((i, report))
-        if worst is None:
-            return None
-        i, report = worst
-        out = dict(report, frame=float(self.times[i]), frame_number=float(self.frame_numbers[i]))
-        if worse:
-            out["warning"] = line_warning(worse, self.frame_numbers)
-        return out
+
+        def reports():
+            for i in range(len(self.times)):
+                if u[i] <= 0.0 or u[i] >= 1.0:
+                    continue  # a key
+                a, b = int(seg[i]), int(seg[i] + 1) % count
+                if (a, b) not in meters:
+                    meters[(a, b)] = QualityMeter(self.keys[a], self.keys[b], self.faces)
+                yield i, meters[(a, b)].against_line(positions[i], float(f[i]))
+
+        return worst_of(reports(), self.times, self.frame_numbers)
 
 
 def prepare_keys_job(context, options, defer_engine=False):

@@ -162,9 +162,17 @@ def worst_quality(positions, v0, v1, faces, blend, times, frame_numbers=None, ed
         return None
     # the keys' side measured once for every frame
     meter = QualityMeter(v0, v1, faces, edges=edges if len(faces[1]) == 0 else None)
+    reports = ((i, meter.against_line(positions[i], float(blend(times[i]))))
+               for i in range(1, len(times) - 1))
+    return worst_of(reports, times, frame_numbers)
+
+
+def worst_of(reports, times, frame_numbers=None):
+    """The report of the worst in-between among ``reports`` ((frame index, report against
+    the straight line) pairs), with its time and frame, and a warning naming the
+    in-betweens worse than the straight line; None without reports."""
     worst, worse = None, []
-    for i in range(1, len(times) - 1):
-        report = meter.against_line(positions[i], float(blend(times[i])))
+    for i, report in reports:
         if worst is None or report["edge_max"] > worst[1]["edge_max"]:
             worst = (i, report)
         if report["worse_than_line"]:
