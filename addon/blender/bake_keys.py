@@ -232,15 +232,6 @@ class KeysJob(BakeJob):
         self.key_objects, self.key_names = objects, names
         self.keys, self.key_frames = keys, key_frames
 
-    def steps(self):
-        self.build_engine()
-        out = np.empty((len(self.times), len(self.v0), 3))
-        for i, t in enumerate(self.times):
-            out[i] = self.blender.at(float(t))
-            yield i
-        self.positions = out
-        self.report = self._quality(out)
-
     def _quality(self, positions):
         """The worst in-between's quality against its segment's two keys (the core's
         ``QualityMeter``, at the segment's f), as ``bake_mesh.worst_quality`` reports it."""

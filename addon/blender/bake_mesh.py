@@ -51,8 +51,13 @@ class BakeJob:
             out[i] = self.blender.at(float(t))
             yield i
         self.positions = out
-        self.report = worst_quality(out, self.v0, self.v1, self.faces, self.blend, self.times,
-                                    self.frame_numbers, self.edges)
+        self.report = self._quality(out)
+
+    def _quality(self, positions):
+        """The worst in-between's report (``worst_quality``); a job through several keys
+        measures each in-between against its own segment instead."""
+        return worst_quality(positions, self.v0, self.v1, self.faces, self.blend, self.times,
+                             self.frame_numbers, self.edges)
 
     def compute(self, progress=None):
         for i in self.steps():
