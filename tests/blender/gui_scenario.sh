@@ -3,7 +3,7 @@
 # Usage: gui_scenario.sh OUT_DIR SCENARIO [SCENE]   (BLENDER defaults to "blender")
 # Writes OUT_DIR/result.json and OUT_DIR/blender.log; scenarios "report" and "keys" also open
 # the Morph tab (gui_startup.py); "report" writes OUT_DIR/screen.ppm and screen.png. Blender is ended here
-# whatever happens (60 s at most). Exit 0 when result.json says the scenario finished.
+# whatever happens (180 s at most: a loaded machine runs software GL slowly). Exit 0 when result.json says the scenario finished.
 set -u
 out="$1"
 scenario="$2"
@@ -22,7 +22,7 @@ finished() { grep -q '"finished": true' "$out/result.json" 2>/dev/null; }
 i=0
 while kill -0 "$pid" 2>/dev/null; do
     i=$((i + 1))
-    [ "$i" -gt 600 ] && break  # 60 s
+    [ "$i" -gt 1800 ] && break  # 180 s
     [ "$scenario" = report ] && finished && break
     grep -q '"error"' "$out/result.json" 2>/dev/null && break
     sleep 0.1

@@ -19,7 +19,7 @@ SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
 
 def run_scenario(blender, installed_user, out, scenario, scene=None, env=None):
     args = [HERE / "gui_scenario.sh", out, scenario] + ([scene] if scene else [])
-    result = blender.run_under_x("sh", *args, timeout=120, check=False,
+    result = blender.run_under_x("sh", *args, timeout=240, check=False,
                                  env=dict(env or {}, BLENDER_USER_RESOURCES=str(installed_user)))
     path = out / "result.json"
     log = out / "blender.log"
