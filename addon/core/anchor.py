@@ -49,11 +49,54 @@ def wrap_angle(a):
     return np.where(w == -np.pi, np.pi, w)
 
 
+#: Two rotations whose relative rotation has |cos(angle / 2)| at most this are half a turn
+#: apart: both ways round are as short, and the quaternions' signs - rounding, which a rigid
+#: motion of the keys changes - would choose. Far above rounding, far below a visible angle.
+HALF_TURN_COS = 1e-9
+
+
+def shorter_turn(rel):
+    """Relative rotations (..., 4) as the quaternion of the shorter way (w >= 0).
+
+    Half a turn (``|w| <= HALF_TURN_COS``) either way is as short; the way is then the
+    turn about the axis whose first clearly nonzero coordinate (x, then y, then z, in the
+    frame the rotation is relative to) is positive: a property of the rotation itself, so
+    rigid motions of the keys (which leave relative rotations unchanged) keep the way.
+    """
+    rel = np.array(rel, dtype=np.float64)
+    w, vec = rel[..., 0], rel[..., 1:]
+    flip = w < 0.0
+    tie = np.abs(w) <= HALF_TURN_COS
+    if np.any(tie):
+        first = np.argmax(np.abs(vec) > HALF_TURN_COS, axis=-1)
+        lead = np.take_along_axis(vec, first[..., None], axis=-1)[..., 0]
+        flip = np.where(tie, lead < 0.0, flip)
+    return np.where(flip[..., None], -rel, rel)
+
+
+def slerp_rotations(q0, q1, f):
+    """Quaternion slerp from q0 to q1 (..., 4) at f (scalar, or (T,) against q of shape
+    (4,)) the shorter way, half-turn ties by ``shorter_turn``. Exact at f = 0, q1 (up to
+    sign and rounding) at f = 1."""
+    q0 = fr.unit(q0)
+    rel = shorter_turn(fr.quat_mul(fr.quat_conj(q0), fr.unit(q1)))
+    vec_len = fr.row_norm(rel[..., 1:])
+    half = np.arctan2(vec_len, rel[..., 0])
+    axis = rel[..., 1:] / np.where(vec_len > 0.0, vec_len, 1.0)[..., None]
+    f = np.asarray(f, dtype=np.float64)
+    if f.ndim and half.ndim:  # one f per rotation pair
+        f = f.reshape(half.shape)
+    a = f * half  # (T,) for one pair and many f
+    step = np.concatenate([np.cos(a)[..., None], np.sin(a)[..., None] * axis], axis=-1)
+    return fr.unit(fr.quat_mul(q0, step))
+
+
 def interpolate_frames(r0, r1, f):
     """Frames between r0 and r1 (d, d) at blend values f (T,) -> (T, d, d).
 
     3-D: quaternion slerp along the shorter arc; 2-D: the angle by the shorter signed
-    difference. Exact at f = 0 and (up to rounding) f = 1.
+    difference (half-turn ties: ``slerp_rotations``, counterclockwise in 2-D). Exact at
+    f = 0 and (up to rounding) f = 1.
     """
     r0 = np.asarray(r0, dtype=np.float64)
     r1 = np.asarray(r1, dtype=np.float64)
@@ -62,12 +105,15 @@ def interpolate_frames(r0, r1, f):
         a0 = np.arctan2(r0[1, 0], r0[0, 0])
         a1 = np.arctan2(r1[1, 0], r1[0, 0])
         delta = wrap_angle(a1 - a0)
+        # half a turn: always counterclockwise (rounding of the angles, which a rotation of
+        # the keys changes, would choose otherwise)
+        delta = np.where(np.abs(delta) > np.pi - HALF_TURN_COS, np.pi, delta)
         # symmetric form: exact at both ends
         angle = np.where(f < 0.5, a0 + f * delta, a1 - (1.0 - f) * delta)
         return rotation_2d(angle)
     q0 = fr.quat_from_matrix(r0)
     q1 = fr.quat_from_matrix(r1)
-    return fr.matrix_from_quat(fr.quat_slerp(q0, q1, f))
+    return fr.matrix_from_quat(slerp_rotations(q0, q1, f))
 
 
 def anchor_targets(mode, p0, r0, p1, r1, f):

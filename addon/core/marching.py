@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import frames, parallel
+from .anchor import shorter_turn, slerp_rotations
 from .errors import MorphError
 from .tolerances import tol
 from .topology import connected_components
@@ -178,11 +179,33 @@ def _quality_from_products(uu, vv, uv):
     return np.where(s > 0, 2.0 * np.sqrt(3.0) * area2 / np.where(s > 0, s, 1.0), 0.0)
 
 
+#: Two angles closer than this to half a turn apart are a tie for the shorter turn: both
+#: ways are as short, and rounding (which a rigid motion of the keys changes) would pick
+#: one. Far above the rounding of an angle, far below any angle a user could see.
+HALF_TURN_TIE = 1e-9
+
+
 def shortest_angle(a0, a1):
-    """a1 - a0 wrapped to (-pi, pi]: the shorter signed turn from a0 to a1."""
-    d = np.mod(np.asarray(a1, dtype=np.float64) - np.asarray(a0, dtype=np.float64) + np.pi,
-               2.0 * np.pi) - np.pi
-    return np.where(d == -np.pi, np.pi, d)
+    """a1 - a0 wrapped to [-pi, pi]: the shorter signed turn from a0 to a1.
+
+    Half a turn apart (within ``HALF_TURN_TIE``: a direction that folds back in one key and
+    goes straight on in the other, as on a flat box) either way is as short, so the way is
+    chosen by where it passes, not by the rounding of a0 and a1: the way whose midway
+    direction is nearer the frame's X axis, or, where both are as near, the one on the +Y
+    side. Both midway directions belong to the pair, not to its order, so the swapped pair
+    turns back along the same way (``shortest_angle(a1, a0) == -shortest_angle(a0, a1)``).
+    """
+    a0 = np.asarray(a0, dtype=np.float64)
+    d = np.mod(np.asarray(a1, dtype=np.float64) - a0 + np.pi, 2.0 * np.pi) - np.pi
+    d = np.where(d == -np.pi, np.pi, d)
+    tie = np.abs(d) > np.pi - HALF_TURN_TIE
+    if not np.any(tie):
+        return d
+    up = np.where(d > 0.0, d, d + 2.0 * np.pi)  # the way up, about +pi
+    mid = a0 + 0.5 * up
+    cos_mid, sin_mid = np.cos(mid), np.sin(mid)
+    go_up = np.where(np.abs(cos_mid) > HALF_TURN_TIE, cos_mid > 0.0, sin_mid > 0.0)
+    return np.where(tie, np.where(go_up, up, up - 2.0 * np.pi), d)
 
 
 def lerp_spherical(s0, s1, f):
@@ -912,9 +935,9 @@ def interpolate(i0, i1, f):
         lerp_spherical(i0.local, i1.local, f),
         (1.0 - f) * i0.root_shape + f * i1.root_shape,
         lerp_spherical(i0.root_offset, i1.root_offset, f),
-        frames.quat_slerp(i0.root_rotation, i1.root_rotation, f),
+        slerp_rotations(i0.root_rotation, i1.root_rotation, f),
         lerp_spherical(i0.loose, i1.loose, f),
-        frames.quat_slerp(i0.turn.T, i1.turn.T, f).T,
+        slerp_rotations(i0.turn.T, i1.turn.T, f).T,
     )
 
 
@@ -928,8 +951,7 @@ class Interpolator:
         self.d_local[:, 1] = shortest_angle(i0.local[:, 1], i1.local[:, 1])
         # the turns' slerp as q0 * (cos(f a / 2), sin(f a / 2) u), with q0^-1 q1 the turn
         # by a about u (the shorter way): one product per call
-        rel = frames.quat_mul(frames.quat_conj(i0.turn.T), i1.turn.T).T
-        rel[:, rel[0] < 0.0] *= -1.0
+        rel = shorter_turn(frames.quat_mul(frames.quat_conj(i0.turn.T), i1.turn.T)).T
         vec = np.sqrt(np.einsum("ij,ij->j", rel[1:], rel[1:]))
         self.half_angle = np.arctan2(vec, rel[0])
         self.axis = rel[1:] / np.where(vec > 0.0, vec, 1.0)  # rows (3, M)
@@ -941,7 +963,7 @@ class Interpolator:
             i0.local + f * self.d_local,
             (1.0 - f) * i0.root_shape + f * i1.root_shape,
             lerp_spherical(i0.root_offset, i1.root_offset, f),
-            frames.quat_slerp(i0.root_rotation, i1.root_rotation, f),
+            slerp_rotations(i0.root_rotation, i1.root_rotation, f),
             lerp_spherical(i0.loose, i1.loose, f),
             self._turn(f),
         )

@@ -104,3 +104,55 @@ def test_straight_keys_off_one_plane_turn_in_their_common_normal():
     for rot, shift in _motions(5, seed=3):
         out = core.blend_polyline(p0 @ rot.T + shift, p1 @ rot.T + shift, 0.5)
         np.testing.assert_allclose(out, mid @ rot.T + shift, atol=1e-12)
+
+
+def test_half_turn_theta_ties_go_one_way_whatever_the_rounding():
+    # a direction folding back (theta = pi) against a straight continuation (theta = 0):
+    # rounding gives pi or -pi, and a rigid motion of the keys changes the rounding
+    ulp = 4e-16
+    turns = [marching.shortest_angle(a0, a1) for a0, a1 in
+             ((np.pi, 0.0), (-np.pi, 0.0), (np.pi - ulp, 0.0), (-np.pi + ulp, 0.0),
+              (np.pi, ulp), (np.pi, -ulp))]
+    np.testing.assert_allclose(turns, turns[0], atol=1e-14)
+    assert abs(abs(turns[0]) - np.pi) < 1e-14
+    # the swapped pair turns back along the same way (its midpoint is the same direction)
+    rng = np.random.default_rng(5)
+    a0 = np.r_[rng.uniform(-np.pi, np.pi, 50), 0.0, np.pi / 2, -np.pi / 2, np.pi]
+    for a1 in (a0 + np.pi, a0 - np.pi, a0 + np.pi + ulp, a0 + rng.uniform(-3, 3, a0.size)):
+        forward = marching.shortest_angle(a0, a1)
+        np.testing.assert_allclose(marching.shortest_angle(a1, a0), -forward, atol=1e-12)
+        np.testing.assert_allclose(np.cos(a0 + forward), np.cos(a1), atol=1e-12)
+        np.testing.assert_allclose(np.sin(a0 + forward), np.sin(a1), atol=1e-12)
+
+
+@pytest.mark.parametrize("kinds, shape, seams", [
+    (("box", "torus"), (2, 6), "open"),  # lattice: directions half a turn apart
+    (("sphere", "torus"), (6, 3), "open"),
+    (("torus", "box"), (2, 4), "open"),  # and the anchor frames half a turn apart
+    (("sphere", "torus"), (6, 3), "weld"),  # welded mesh: marching frames half a turn apart
+])
+def test_grid_with_half_turn_ties_moves_rigidly(kinds, shape, seams):
+    # a 3-row box is flat and folds back on itself; a 3-row torus is two flat rings: between
+    # the keys, directions and frames turn by exactly half a turn, either way as short
+    g0, g1 = (core.sample_surface(k, *shape) for k in kinds)
+    size = size_of(g0, g1)
+    ref = core.blend_grid(g0, g1, 0.3, closure=False, seams=seams)
+    for rot, shift in _motions(8, seed=4):
+        out = core.blend_grid(g0 @ rot.T + shift, g1 @ rot.T + shift, 0.3, closure=False,
+                              seams=seams)
+        assert np.abs(out - (ref @ rot.T + shift)).max() < 1e-9 * size
+
+
+def test_frames_half_a_turn_apart_interpolate_the_same_way_after_a_rigid_motion():
+    from addon.core import anchor
+
+    r0 = np.eye(3)
+    r1 = np.diag([-1.0, -1.0, 1.0])  # half a turn about Z: either way round is as short
+    ref = anchor.interpolate_frames(r0, r1, [0.0, 0.25, 1.0])
+    np.testing.assert_allclose(ref[0], r0, atol=1e-15)
+    np.testing.assert_allclose(ref[2], r1, atol=1e-12)
+    c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)  # a quarter of the way: 45 degrees about Z
+    assert np.isclose(abs(ref[1][0, 0]), c) and np.isclose(abs(ref[1][1, 0]), s)
+    for rot, _ in _motions(20, seed=6):
+        out = anchor.interpolate_frames(rot @ r0, rot @ r1, [0.0, 0.25, 1.0])
+        np.testing.assert_allclose(out, rot @ ref, atol=1e-9)
