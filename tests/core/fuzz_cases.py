@@ -200,6 +200,51 @@ def mesh_case(seed):
                 key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
 
 
+def mesh_parts_case(seed):
+    """``mesh_case``'s mesh with more parts: a second component (a small sheet beside it,
+    moving on its own), loose vertices (in no face; a faceless edge's ends are such
+    vertices too) and, sometimes, a lone face."""
+    base = mesh_case(seed)
+    rng = np.random.default_rng(seed + 15485863)
+    v0, v1 = base.keys
+    faces = base.extra[0]
+    size = size_of(v0, v1) or 1.0
+    n = v0.shape[0]
+    parts0, parts1, more = [v0], [v1], []
+    if rng.random() < 0.8:  # a second component
+        g = _sheet(rng, int(rng.integers(1, 4)), int(rng.integers(1, 4)))
+        w0, f2 = surfaces.grid_mesh(g)
+        w0 = np.asarray(w0, dtype=np.float64) * 0.3 * size + rng.normal(size=3) * size
+        w1 = _deform(rng, w0, rng.uniform(0, 0.5)) + rng.normal(size=3) * 0.5 * size
+        if faces.shape[1] == 3:
+            f2 = np.r_[f2[:, [0, 1, 2]], f2[:, [0, 2, 3]]]
+        more.append(np.asarray(f2, dtype=np.int64) + sum(len(p) for p in parts0))
+        parts0.append(w0)
+        parts1.append(w1)
+    if rng.random() < 0.3:  # a lone face (a triangle or a quad, as the mesh's faces)
+        k = faces.shape[1]
+        w0 = rng.normal(size=(k, 3)) * 0.3 * size + rng.normal(size=3) * size
+        w1 = _deform(rng, w0, 0.3)
+        more.append(np.arange(k)[None] + sum(len(p) for p in parts0))
+        parts0.append(w0)
+        parts1.append(w1)
+    k = int(rng.integers(1, 6))  # loose vertices
+    w0 = rng.normal(size=(k, 3)) * size
+    parts0.append(w0)
+    parts1.append(w0 + rng.normal(size=(k, 3)) * 0.5 * size if rng.random() < 0.7 else w0)
+    v0, v1 = np.concatenate(parts0), np.concatenate(parts1)
+    faces = np.ascontiguousarray(np.concatenate([faces] + more), dtype=np.int64)
+    opts = dict(base.info)
+    kind = opts.pop("kind")
+    opts["anchor_index"] = int(rng.integers(n))  # a vertex of a face
+
+    def run(keys, t):
+        return core.blend_mesh(keys[0], keys[1], faces, t, **opts)
+
+    return Case("mesh_parts", seed, (v0, v1), run, extra=(faces,), info=dict(opts, kind=kind),
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+
+
 def grid_case(seed):
     rng = np.random.default_rng(seed)
     if rng.random() < 0.5:
@@ -320,6 +365,7 @@ def splines_case(seed):
 GENERATORS = {
     "polyline": polyline_case,
     "mesh": mesh_case,
+    "mesh_parts": mesh_parts_case,
     "grid": grid_case,
     "bezier_net": bezier_net_case,
     "bezier_spline": bezier_spline_case,
