@@ -28,8 +28,12 @@ ANCHOR_MODES = ("interpolate", "source", "target", "fit")
 
 
 def check_anchor_mode(mode):
-    """Return the normalized mode name; MorphError for an unknown mode."""
-    name = str(mode).strip().lower() if isinstance(mode, str) else mode
+    """Return the normalized mode name; MorphError for an unknown mode or one that is not a
+    string (an array would compare element by element)."""
+    if not isinstance(mode, str):
+        raise MorphError(f"anchor: the mode must be one of {', '.join(ANCHOR_MODES)}, "
+                         f"got {type(mode).__name__} {mode!r}")
+    name = mode.strip().lower()
     if name not in ANCHOR_MODES:
         raise MorphError(f"anchor: unknown mode {mode!r}; use one of {', '.join(ANCHOR_MODES)}")
     return name

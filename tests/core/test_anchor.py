@@ -78,3 +78,19 @@ def test_fit_to_linear_blend_is_the_kabsch_fit():
 def test_unknown_mode():
     with pytest.raises(MorphError, match="interpolate"):
         anc.check_anchor_mode("centroid")
+
+
+@pytest.mark.parametrize("engine", ["mesh", "polyline", "grid"])
+@pytest.mark.parametrize("mode", [np.array([1, 2]), np.array("fit"), None, 3, ["fit"]])
+def test_anchor_that_is_not_a_name_is_named(engine, mode):
+    from addon import core
+
+    grid = core.sample_surface("sphere", 3, 3)
+    pts = grid.reshape(-1, 3)[:6]
+    calls = {
+        "mesh": lambda: core.blend_mesh(pts[:4], pts[:4] * 1.1, [[0, 1, 2, 3]], 0.5, anchor=mode),
+        "polyline": lambda: core.blend_polyline(pts, pts * 1.1, 0.5, anchor=mode),
+        "grid": lambda: core.blend_grid(grid, grid * 1.1, 0.5, anchor=mode),
+    }
+    with pytest.raises(MorphError, match="anchor"):
+        calls[engine]()
