@@ -23,6 +23,7 @@ import numpy as np
 
 from . import frames as fr
 from .errors import MorphError
+from .tolerances import tol
 
 ANCHOR_MODES = ("interpolate", "source", "target", "fit")
 
@@ -149,15 +150,90 @@ def move_rigidly(points, from_point, from_frame, to_point, to_frame):
     return np.einsum("tij,tnj->tni", rot, points - from_point[:, None, :]) + to_point[:, None, :]
 
 
-def fit_to_linear_blend(points, k0, k1, f):
-    """Rigidly place each in-between (T, n, d) onto the straight-line blend of keys k0, k1."""
+def turn_fits_about_a_line(rot, target, reference):
+    """Rigid fits ``rot`` (m, 3, 3) of shapes onto ``target`` (n, 3), made unique where the
+    target is one line: any turn about that line fits as well, and the fit's own choice is
+    rounding (a rigid motion of the keys changes it). There each fit is turned about the
+    line to the rotation nearest ``reference`` (m, 3, 3), the fit onto the other key;
+    unchanged otherwise.
+
+    Nearest in the Frobenius norm: with R(phi) the turn by phi about the line's direction b,
+    trace(R(phi)^T M), M = reference rot^T, is b.M.b + cos(phi) (tr M - b.M.b) + sin(phi) s
+    with s the pairing of M's antisymmetric part with b: phi = atan2(s, tr M - b.M.b).
+    """
+    centred = np.asarray(target, dtype=np.float64)
+    centred = centred - centred.mean(axis=0)
+    if centred.shape[0] < 2:
+        return rot
+    _, sing, vt = np.linalg.svd(centred, full_matrices=False)
+    if sing[0] == 0.0 or (sing.size > 1 and sing[1] > tol.collinear_sin * sing[0]):
+        return rot
+    b = vt[0]
+    m = reference @ np.swapaxes(rot, -1, -2)
+    bmb = np.einsum("i,...ij,j->...", b, m, b)
+    cos_part = np.trace(m, axis1=-2, axis2=-1) - bmb
+    sin_part = (b[0] * (m[..., 2, 1] - m[..., 1, 2]) + b[1] * (m[..., 0, 2] - m[..., 2, 0])
+                + b[2] * (m[..., 1, 0] - m[..., 0, 1]))
+    phi = np.arctan2(sin_part, cos_part)
+    cross = np.array([[0.0, -b[2], b[1]], [b[2], 0.0, -b[0]], [-b[1], b[0], 0.0]])
+    c, s = np.cos(phi)[..., None, None], np.sin(phi)[..., None, None]
+    bb = np.outer(b, b)
+    turn = bb + c * (np.eye(3) - bb) + s * cross
+    return turn @ rot
+
+
+#: An anchor triangle of at most this quality (``anchor_quality``) in a key has
+#: no frame (its corners coincide or are collinear to rounding): placements fall back to
+#: the rigid fit.
+ANCHOR_FRAMELESS = 1e-9
+
+
+def anchor_quality(points, tri):
+    """Shape quality (as ``marching.triangle_quality``: 1 equilateral, 0 degenerate) of the
+    triangle ``tri`` (3,) of ``points`` (n, 3), its area from the cross product: accurate to
+    rounding of the edges' product, where the product form's cancellation leaves ~1e-8 on a
+    collinear triangle, above ``ANCHOR_FRAMELESS``."""
+    a, b, c = (np.asarray(points, dtype=np.float64)[k] for k in tri)
+    u, v = b - a, c - a
+    squares = 2.0 * (u @ u + v @ v - u @ v)
+    if squares <= 0.0:
+        return 0.0
+    return float(2.0 * np.sqrt(3.0) * np.linalg.norm(np.cross(u, v)) / squares)
+
+
+def frameless_fallback(mode, key0, key1, qualities):
+    """The placement for an anchor triangle of ``qualities`` (one per key): unchanged
+    (mode, key0, key1, None) while it has a frame in both keys; otherwise the rigid fit,
+    whose frame is the whole shape's: onto the straight line ("interpolate"), or onto the
+    key the mode names ("source", "target"; that key's anchor in both slots, and the other
+    key's points as ``line_reference`` for ``place``). key0, key1: ``place``'s tuples."""
+    if mode == "fit" or min(qualities) > ANCHOR_FRAMELESS:
+        return mode, key0, key1, None
+    if mode == "source":
+        return "fit", key0, key0, key1[2]
+    if mode == "target":
+        return "fit", key1, key1, key0[2]
+    return "fit", key0, key1, None
+
+
+def fit_to_linear_blend(points, k0, k1, f, line_reference=None):
+    """Rigidly place each in-between (T, n, d) onto the straight-line blend of keys k0, k1.
+
+    ``line_reference`` (n, d), with k0 and k1 the same key: where that key is one line
+    (its fit is free about the line), the turn about it is the one nearest the fit onto
+    ``line_reference`` (``turn_fits_about_a_line``), not rounding."""
     f = np.asarray(f, dtype=np.float64).reshape(-1)
     target = (1.0 - f)[:, None, None] * k0[None] + f[:, None, None] * k1[None]
     rot, trans = fr.rigid_fit(points, target)
+    if line_reference is not None and points.shape[-1] == 3:
+        reference = fr.rigid_fit(points, np.broadcast_to(line_reference, points.shape))[0]
+        rot = turn_fits_about_a_line(rot, k0, reference)
+        trans = target.mean(axis=1) - np.einsum("tij,tj->ti", rot, points.mean(axis=1))
     return np.einsum("tij,tnj->tni", rot, points) + trans[:, None, :]
 
 
-def place(points, mode, f, *, canon_point, canon_frame, key0=None, key1=None):
+def place(points, mode, f, *, canon_point, canon_frame, key0=None, key1=None,
+          line_reference=None):
     """Place canonical in-betweens by an anchor mode.
 
     Parameters
@@ -172,6 +248,9 @@ def place(points, mode, f, *, canon_point, canon_frame, key0=None, key1=None):
         Where the anchor point and anchor frame are in ``points``.
     key0, key1 : tuple (anchor_point (d,), anchor_frame (d, d), all_points (n, d))
         The keys' anchors in world space and their points (the points are used by "fit").
+    line_reference : (n, d), optional
+        "fit" onto one key (key0 and key1 the same): the other key's points, which decide
+        the turn about the key where it is one line (``fit_to_linear_blend``).
 
     Returns
     -------
@@ -179,6 +258,6 @@ def place(points, mode, f, *, canon_point, canon_frame, key0=None, key1=None):
     """
     mode = check_anchor_mode(mode)
     if mode == "fit":
-        return fit_to_linear_blend(points, key0[2], key1[2], f)
+        return fit_to_linear_blend(points, key0[2], key1[2], f, line_reference)
     to_point, to_frame = anchor_targets(mode, key0[0], key0[1], key1[0], key1[1], f)
     return move_rigidly(points, canon_point, canon_frame, to_point, to_frame)

@@ -37,7 +37,6 @@ from .marching import (
     fallback_frames,
     lerp_spherical,
     share_polar_angles,
-    triangle_quality,
 )
 from .tolerances import tol
 from .types import BlendSpec, Points, Shapes, Times
@@ -310,19 +309,13 @@ def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor
     shapes = np.stack(shapes)
     tri = anchor_triangle(tris, int(anchor_index), (p0, p1))
     key_anchors = [tuple(anchor_frame(p, tri)) + (p,) for p in (p0, p1)]
-    if mode != "fit" and min(float(triangle_quality(p, tri[None])[0]) for p in (p0, p1)) \
-            <= ANCHOR_FRAMELESS:
-        # every triangle near the anchor is degenerate in a key: its frame is rounding
-        # noise, so the shape is placed by the rigid fit instead (onto the straight line,
-        # or onto the key the mode names)
-        if mode == "source":
-            key_anchors[1] = key_anchors[0]
-        elif mode == "target":
-            key_anchors[0] = key_anchors[1]
-        mode = "fit"
+    # every triangle near the anchor degenerate in a key: its frame is rounding noise, so
+    # the shape is placed by the rigid fit instead
+    mode, key0, key1, line_reference = anc.frameless_fallback(
+        mode, *key_anchors, [anc.anchor_quality(p, tri) for p in (p0, p1)])
     point, frame = anchor_frame(shapes, tri)
-    out = anc.place(shapes, mode, fs, canon_point=point, canon_frame=frame,
-                    key0=key_anchors[0], key1=key_anchors[1])
+    out = anc.place(shapes, mode, fs, canon_point=point, canon_frame=frame, key0=key0,
+                    key1=key1, line_reference=line_reference)
     if unit != 1.0:
         out = out * unit
     return out[0] if scalar else out
@@ -342,10 +335,6 @@ def _check_pair(a, b, name):
 
 
 SEAM_MODES = ("auto", "weld", "open")
-
-#: An anchor triangle of at most this quality in a key has no frame (its corners coincide
-#: or are collinear to rounding): the placement falls back to the rigid fit.
-ANCHOR_FRAMELESS = 1e-9
 
 
 def duplicated_seams(g0, g1, tol_rel=None):

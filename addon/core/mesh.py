@@ -103,7 +103,9 @@ def anchor_triangle(tris, anchor_index, keys=None):
     def quality(sel):
         return np.min([marching.triangle_quality(k, tris[sel]) for k in keys], axis=0)
 
-    q_hit = quality(hit_t)
+    # qualities equal to rounding are equal (all zero in a key that is one line): the
+    # fallback is then the first such triangle, by topology, not by rounding noise
+    q_hit = marching._topological_ties(quality(hit_t))
     best = int(np.argmax(q_hit))
     fallback = _rolled(tris, hit_t[best], hit_c[best])
     good_hit = np.flatnonzero(q_hit > marching.ROOT_MIN)
@@ -223,6 +225,7 @@ class MeshBlender:
         self._key_anchors = [
             tuple(x for x in anchor_frame(v, self.anchor_tri)) + (v,) for v in (k0, k1)
         ]
+        self._anchor_qualities = [anc.anchor_quality(v, self.anchor_tri) for v in (k0, k1)]
         if self.closure:
             # the closure needs no marching: its warm start is each triangle's own rotation
             self.plan = self.codes = None
@@ -292,21 +295,23 @@ class MeshBlender:
             return out[0] if scalar else out
         shapes = np.stack([self._solve_shape(f) for f in fs])  # loop over times
         k0, k1 = self._key_anchors
-        if self.anchor_mode == "interpolate" and self._closure is not None:
+        mode, line_reference = self.anchor_mode, None
+        if not (mode == "interpolate" and self._closure is not None):
+            # an anchor triangle without a frame in a key: placed by the rigid fit
+            mode, k0, k1, line_reference = anc.frameless_fallback(mode, k0, k1,
+                                                                  self._anchor_qualities)
+        if mode == "interpolate" and self._closure is not None:
             # the whole shape's orientation, not one triangle's: a local defect cannot turn it
             rot = whole_shape_turns(shapes, k0[2], k1[2], fs)
             point = shapes[:, self.anchor_tri[0]]
             to_point, _ = anc.anchor_targets("interpolate", k0[0], k0[1], k1[0], k1[1], fs)
             out = (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
-        elif self.anchor_mode == "fit":
-            point, frame = anchor_frame(shapes, self.anchor_tri)
-            out = anc.place(shapes, "fit", fs, canon_point=point, canon_frame=frame,
-                            key0=k0, key1=k1)
+        elif mode == "fit":
+            out = anc.fit_to_linear_blend(shapes, k0[2], k1[2], fs, line_reference)
         else:
             # anchor.place's motion, with the rotation applied by matmul (BLAS) for speed
             point, frame = anchor_frame(shapes, self.anchor_tri)
-            to_point, to_frame = anc.anchor_targets(self.anchor_mode, k0[0], k0[1], k1[0],
-                                                    k1[1], fs)
+            to_point, to_frame = anc.anchor_targets(mode, k0[0], k0[1], k1[0], k1[1], fs)
             rot = to_frame @ np.swapaxes(frame, -1, -2)
             out = (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
         if self.welded:  # back to every vertex, each with its own (tiny) key offset
@@ -324,6 +329,9 @@ def whole_shape_turns(shapes, key0, key1, fs):
     onto that key (exact for a congruent shape, even when the other key is flat)."""
     to0 = frames.rigid_fit(shapes, np.broadcast_to(key0, shapes.shape))[0]
     to1 = frames.rigid_fit(shapes, np.broadcast_to(key1, shapes.shape))[0]
+    # a key that is one line leaves its fit free about that line: the other key's decides
+    to0, to1 = (anc.turn_fits_about_a_line(to0, key0, to1),
+                anc.turn_fits_about_a_line(to1, key1, to0))
     return frames.matrix_from_quat(frames.quat_slerp(frames.quat_from_matrix(to0),
                                                      frames.quat_from_matrix(to1), fs))
 

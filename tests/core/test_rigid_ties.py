@@ -156,3 +156,48 @@ def test_frames_half_a_turn_apart_interpolate_the_same_way_after_a_rigid_motion(
     for rot, _ in _motions(20, seed=6):
         out = anchor.interpolate_frames(rot @ r0, rot @ r1, [0.0, 0.25, 1.0])
         np.testing.assert_allclose(out, rot @ ref, atol=1e-9)
+
+
+@pytest.mark.parametrize("kinds", [("torus", "cylinder"), ("cylinder", "torus")])
+@pytest.mark.parametrize("anchor", ["interpolate", "source", "target", "fit"])
+@pytest.mark.parametrize("closure", [True, False])
+def test_key_that_is_one_line_is_placed_by_the_other_key(kinds, anchor, closure):
+    """A 3 x 3 torus grid is four points on one line: its triangles have no frames and a
+    rigid fit onto it is free to turn about the line. The placement must still move with
+    a rigid motion of both keys (the turn about the line comes from the other key)."""
+    g0, g1 = (core.sample_surface(k, 2, 2) for k in kinds)
+    line = g0 if kinds[0] == "torus" else g1
+    centred = line.reshape(-1, 3) - line.reshape(-1, 3).mean(axis=0)
+    assert np.linalg.svd(centred, compute_uv=False)[1] < 1e-12  # one line indeed
+    size = size_of(g0, g1)
+    kw = dict(closure=closure, anchor=anchor, anchor_index=3)
+    ref = core.blend_grid(g0, g1, [0.3, 0.6], **kw)
+    assert np.isfinite(ref).all()
+    bar = 1e-4 if closure else 1e-9
+    for rot, shift in _motions(6, seed=7):
+        out = core.blend_grid(g0 @ rot.T + shift, g1 @ rot.T + shift, [0.3, 0.6], **kw)
+        assert np.abs(out - (ref @ rot.T + shift)).max() < bar * size
+
+
+def test_turn_fits_about_a_line_picks_the_fit_nearest_the_reference():
+    from addon.core import anchor
+
+    rng = np.random.default_rng(8)
+    line = np.outer(np.linspace(-1, 2, 5), [0.0, 0.6, 0.8])  # a key that is one line
+    fits = np.stack([random_rotation(rng) for _ in range(4)])
+    reference = np.stack([random_rotation(rng) for _ in range(4)])
+    out = anchor.turn_fits_about_a_line(fits, line, reference)
+    b = np.array([0.0, 0.6, 0.8])
+    # still fits the line as well (each turn is about the line), and by brute force over
+    # the turns about the line it is the one nearest the reference
+    np.testing.assert_allclose(np.einsum("i,kij->kj", b, out), np.einsum("i,kij->kj", b, fits),
+                               atol=1e-12)
+    cross = np.array([[0, -b[2], b[1]], [b[2], 0, -b[0]], [-b[1], b[0], 0]])
+    for k in range(4):
+        phis = np.linspace(-np.pi, np.pi, 3601)
+        turns = [np.outer(b, b) + np.cos(p) * (np.eye(3) - np.outer(b, b)) + np.sin(p) * cross
+                 for p in phis]
+        best = min(np.linalg.norm(t @ fits[k] - reference[k]) for t in turns)
+        assert np.linalg.norm(out[k] - reference[k]) <= best + 1e-6
+    plane = np.c_[rng.normal(size=(6, 2)), np.zeros(6)]  # not one line: unchanged
+    np.testing.assert_array_equal(anchor.turn_fits_about_a_line(fits, plane, reference), fits)
