@@ -150,36 +150,45 @@ def move_rigidly(points, from_point, from_frame, to_point, to_frame):
     return np.einsum("tij,tnj->tni", rot, points - from_point[:, None, :]) + to_point[:, None, :]
 
 
-def turn_fits_about_a_line(rot, target, reference):
-    """Rigid fits ``rot`` (m, 3, 3) of shapes onto ``target`` (n, 3), made unique where the
-    target is one line: any turn about that line fits as well, and the fit's own choice is
-    rounding (a rigid motion of the keys changes it). There each fit is turned about the
-    line to the rotation nearest ``reference`` (m, 3, 3), the fit onto the other key;
-    unchanged otherwise.
+def settle_free_fits(rot, shapes, target, reference):
+    """Rigid fits ``rot`` (m, 3, 3) of ``shapes`` (m, n, 3) onto ``target`` ((n, 3) or
+    (m, n, 3)), made unique where the fit is free to turn about one axis: where the
+    cross-covariance of shape and target has rank one (the target is one line - a 3 x 3
+    torus grid is four collinear points - or the shape's second direction is square to the
+    target's), any turn about the target's matched direction b fits as well, and the fit's
+    own choice is rounding that a rigid motion of the keys changes. There each fit is
+    turned about b to the rotation nearest ``reference`` (m, 3, 3), the fit onto the other
+    key; unchanged elsewhere.
 
-    Nearest in the Frobenius norm: with R(phi) the turn by phi about the line's direction b,
-    trace(R(phi)^T M), M = reference rot^T, is b.M.b + cos(phi) (tr M - b.M.b) + sin(phi) s
-    with s the pairing of M's antisymmetric part with b: phi = atan2(s, tr M - b.M.b).
+    Nearest in the Frobenius norm: with R(phi) the turn by phi about b, trace(R(phi)^T M),
+    M = reference rot^T, is b.M.b + cos(phi) (tr M - b.M.b) + sin(phi) s with s the pairing
+    of M's antisymmetric part with b: phi = atan2(s, tr M - b.M.b).
     """
-    centred = np.asarray(target, dtype=np.float64)
-    centred = centred - centred.mean(axis=0)
-    if centred.shape[0] < 2:
+    shapes = np.asarray(shapes, dtype=np.float64)
+    target = np.broadcast_to(np.asarray(target, dtype=np.float64), shapes.shape)
+    src = shapes - shapes.mean(axis=-2, keepdims=True)
+    dst = target - target.mean(axis=-2, keepdims=True)
+    cov = np.einsum("mni,mnj->mij", src, dst)  # fits maximise trace(R cov): R u = v
+    _, sing, vt = np.linalg.svd(cov)
+    free = (sing[:, 0] > 0.0) & (sing[:, 1] <= tol.collinear_sin * sing[:, 0])
+    if not free.any():
         return rot
-    _, sing, vt = np.linalg.svd(centred, full_matrices=False)
-    if sing[0] == 0.0 or (sing.size > 1 and sing[1] > tol.collinear_sin * sing[0]):
-        return rot
-    b = vt[0]
-    m = reference @ np.swapaxes(rot, -1, -2)
-    bmb = np.einsum("i,...ij,j->...", b, m, b)
+    rot = np.array(rot, dtype=np.float64, copy=True)
+    b = vt[free, 0]  # (k, 3) the target side of the one matched direction
+    m = reference[free] @ np.swapaxes(rot[free], -1, -2)
+    bmb = np.einsum("ki,kij,kj->k", b, m, b)
     cos_part = np.trace(m, axis1=-2, axis2=-1) - bmb
-    sin_part = (b[0] * (m[..., 2, 1] - m[..., 1, 2]) + b[1] * (m[..., 0, 2] - m[..., 2, 0])
-                + b[2] * (m[..., 1, 0] - m[..., 0, 1]))
+    sin_part = (b[:, 0] * (m[:, 2, 1] - m[:, 1, 2]) + b[:, 1] * (m[:, 0, 2] - m[:, 2, 0])
+                + b[:, 2] * (m[:, 1, 0] - m[:, 0, 1]))
     phi = np.arctan2(sin_part, cos_part)
-    cross = np.array([[0.0, -b[2], b[1]], [b[2], 0.0, -b[0]], [-b[1], b[0], 0.0]])
-    c, s = np.cos(phi)[..., None, None], np.sin(phi)[..., None, None]
-    bb = np.outer(b, b)
-    turn = bb + c * (np.eye(3) - bb) + s * cross
-    return turn @ rot
+    zero = np.zeros(b.shape[0])
+    cross = np.stack([np.stack([zero, -b[:, 2], b[:, 1]], -1),
+                      np.stack([b[:, 2], zero, -b[:, 0]], -1),
+                      np.stack([-b[:, 1], b[:, 0], zero], -1)], -2)
+    bb = np.einsum("ki,kj->kij", b, b)
+    c, s = np.cos(phi)[:, None, None], np.sin(phi)[:, None, None]
+    rot[free] = (bb + c * (np.eye(3) - bb) + s * cross) @ rot[free]
+    return rot
 
 
 #: An anchor triangle of at most this quality (``anchor_quality``) in a key has
@@ -205,29 +214,31 @@ def frameless_fallback(mode, key0, key1, qualities):
     """The placement for an anchor triangle of ``qualities`` (one per key): unchanged
     (mode, key0, key1, None) while it has a frame in both keys; otherwise the rigid fit,
     whose frame is the whole shape's: onto the straight line ("interpolate"), or onto the
-    key the mode names ("source", "target"; that key's anchor in both slots, and the other
-    key's points as ``line_reference`` for ``place``). key0, key1: ``place``'s tuples."""
+    key the mode names ("source", "target"; that key's anchor in both slots, and both
+    keys' points as ``line_reference`` for ``place``). key0, key1: ``place``'s tuples."""
     if mode == "fit" or min(qualities) > ANCHOR_FRAMELESS:
         return mode, key0, key1, None
     if mode == "source":
-        return "fit", key0, key0, key1[2]
+        return "fit", key0, key0, (key0[2], key1[2])
     if mode == "target":
-        return "fit", key1, key1, key0[2]
+        return "fit", key1, key1, (key0[2], key1[2])
     return "fit", key0, key1, None
 
 
 def fit_to_linear_blend(points, k0, k1, f, line_reference=None):
     """Rigidly place each in-between (T, n, d) onto the straight-line blend of keys k0, k1.
 
-    ``line_reference`` (n, d), with k0 and k1 the same key: where that key is one line
-    (its fit is free about the line), the turn about it is the one nearest the fit onto
-    ``line_reference`` (``turn_fits_about_a_line``), not rounding."""
+    ``line_reference`` (both keys' points (n, d), in order), with k0 and k1 the same key:
+    where the fit onto that key is free to turn about an axis (``settle_free_fits``: the key
+    is one line, say), the turn is the one nearest the fit onto the straight line of the
+    two keys, not rounding."""
     f = np.asarray(f, dtype=np.float64).reshape(-1)
     target = (1.0 - f)[:, None, None] * k0[None] + f[:, None, None] * k1[None]
     rot, trans = fr.rigid_fit(points, target)
     if line_reference is not None and points.shape[-1] == 3:
-        reference = fr.rigid_fit(points, np.broadcast_to(line_reference, points.shape))[0]
-        rot = turn_fits_about_a_line(rot, k0, reference)
+        a, b = line_reference
+        straight = (1.0 - f)[:, None, None] * a[None] + f[:, None, None] * b[None]
+        rot = settle_free_fits(rot, points, target, fr.rigid_fit(points, straight)[0])
         trans = target.mean(axis=1) - np.einsum("tij,tj->ti", rot, points.mean(axis=1))
     return np.einsum("tij,tnj->tni", rot, points) + trans[:, None, :]
 
@@ -248,9 +259,9 @@ def place(points, mode, f, *, canon_point, canon_frame, key0=None, key1=None,
         Where the anchor point and anchor frame are in ``points``.
     key0, key1 : tuple (anchor_point (d,), anchor_frame (d, d), all_points (n, d))
         The keys' anchors in world space and their points (the points are used by "fit").
-    line_reference : (n, d), optional
-        "fit" onto one key (key0 and key1 the same): the other key's points, which decide
-        the turn about the key where it is one line (``fit_to_linear_blend``).
+    line_reference : ((n, d), (n, d)), optional
+        "fit" onto one key (key0 and key1 the same): both keys' points, whose straight line
+        decides the turn where that fit is free about an axis (``fit_to_linear_blend``).
 
     Returns
     -------

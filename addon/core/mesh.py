@@ -329,9 +329,9 @@ def whole_shape_turns(shapes, key0, key1, fs):
     onto that key (exact for a congruent shape, even when the other key is flat)."""
     to0 = frames.rigid_fit(shapes, np.broadcast_to(key0, shapes.shape))[0]
     to1 = frames.rigid_fit(shapes, np.broadcast_to(key1, shapes.shape))[0]
-    # a key that is one line leaves its fit free about that line: the other key's decides
-    to0, to1 = (anc.turn_fits_about_a_line(to0, key0, to1),
-                anc.turn_fits_about_a_line(to1, key1, to0))
+    # a fit free to turn about an axis (a key that is one line): the other key's decides
+    to0, to1 = (anc.settle_free_fits(to0, shapes, key0, to1),
+                anc.settle_free_fits(to1, shapes, key1, to0))
     return frames.matrix_from_quat(frames.quat_slerp(frames.quat_from_matrix(to0),
                                                      frames.quat_from_matrix(to1), fs))
 

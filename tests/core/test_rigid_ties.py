@@ -161,16 +161,19 @@ def test_frames_half_a_turn_apart_interpolate_the_same_way_after_a_rigid_motion(
 @pytest.mark.parametrize("kinds", [("torus", "cylinder"), ("cylinder", "torus")])
 @pytest.mark.parametrize("anchor", ["interpolate", "source", "target", "fit"])
 @pytest.mark.parametrize("closure", [True, False])
-def test_key_that_is_one_line_is_placed_by_the_other_key(kinds, anchor, closure):
+@pytest.mark.parametrize("anchor_index", [3, 6])
+def test_key_that_is_one_line_is_placed_by_the_other_key(kinds, anchor, closure, anchor_index):
     """A 3 x 3 torus grid is four points on one line: its triangles have no frames and a
-    rigid fit onto it is free to turn about the line. The placement must still move with
-    a rigid motion of both keys (the turn about the line comes from the other key)."""
+    rigid fit onto it is free to turn about the line; so is a fit of an in-between onto the
+    flat 3 x 3 cylinder where their second directions are square to each other. The
+    placement must still move with a rigid motion of both keys (the free turn comes from
+    the fit onto the other key)."""
     g0, g1 = (core.sample_surface(k, 2, 2) for k in kinds)
     line = g0 if kinds[0] == "torus" else g1
     centred = line.reshape(-1, 3) - line.reshape(-1, 3).mean(axis=0)
     assert np.linalg.svd(centred, compute_uv=False)[1] < 1e-12  # one line indeed
     size = size_of(g0, g1)
-    kw = dict(closure=closure, anchor=anchor, anchor_index=3)
+    kw = dict(closure=closure, anchor=anchor, anchor_index=anchor_index)
     ref = core.blend_grid(g0, g1, [0.3, 0.6], **kw)
     assert np.isfinite(ref).all()
     bar = 1e-4 if closure else 1e-9
@@ -179,25 +182,28 @@ def test_key_that_is_one_line_is_placed_by_the_other_key(kinds, anchor, closure)
         assert np.abs(out - (ref @ rot.T + shift)).max() < bar * size
 
 
-def test_turn_fits_about_a_line_picks_the_fit_nearest_the_reference():
+def test_free_fits_turn_to_the_fit_nearest_the_reference():
     from addon.core import anchor
 
     rng = np.random.default_rng(8)
-    line = np.outer(np.linspace(-1, 2, 5), [0.0, 0.6, 0.8])  # a key that is one line
+    b = np.array([0.0, 0.6, 0.8])
+    line = np.outer(np.linspace(-1, 2, 5), b)  # a key that is one line
+    shapes = rng.normal(size=(4, 5, 3))
     fits = np.stack([random_rotation(rng) for _ in range(4)])
     reference = np.stack([random_rotation(rng) for _ in range(4)])
-    out = anchor.turn_fits_about_a_line(fits, line, reference)
-    b = np.array([0.0, 0.6, 0.8])
-    # still fits the line as well (each turn is about the line), and by brute force over
-    # the turns about the line it is the one nearest the reference
+    out = anchor.settle_free_fits(fits, shapes, line, reference)
+    # each is a turn about the line of the original fit (so it fits as well), and by brute
+    # force over the turns about the line the one nearest the reference
     np.testing.assert_allclose(np.einsum("i,kij->kj", b, out), np.einsum("i,kij->kj", b, fits),
                                atol=1e-12)
     cross = np.array([[0, -b[2], b[1]], [b[2], 0, -b[0]], [-b[1], b[0], 0]])
+    phis = np.linspace(-np.pi, np.pi, 3601)
+    turns = [np.outer(b, b) + np.cos(p) * (np.eye(3) - np.outer(b, b)) + np.sin(p) * cross
+             for p in phis]
     for k in range(4):
-        phis = np.linspace(-np.pi, np.pi, 3601)
-        turns = [np.outer(b, b) + np.cos(p) * (np.eye(3) - np.outer(b, b)) + np.sin(p) * cross
-                 for p in phis]
         best = min(np.linalg.norm(t @ fits[k] - reference[k]) for t in turns)
         assert np.linalg.norm(out[k] - reference[k]) <= best + 1e-6
-    plane = np.c_[rng.normal(size=(6, 2)), np.zeros(6)]  # not one line: unchanged
-    np.testing.assert_array_equal(anchor.turn_fits_about_a_line(fits, plane, reference), fits)
+    plane = np.c_[rng.normal(size=(6, 2)), np.zeros(6)]  # a generic plane: unchanged
+    np.testing.assert_array_equal(
+        anchor.settle_free_fits(fits[:1], plane[None] + 0.0, plane @ random_rotation(rng).T,
+                                reference[:1]), fits[:1])
