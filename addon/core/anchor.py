@@ -165,10 +165,10 @@ def settle_free_fits(rot, shapes, target, reference):
     of M's antisymmetric part with b: phi = atan2(s, tr M - b.M.b).
     """
     shapes = np.asarray(shapes, dtype=np.float64)
-    target = np.broadcast_to(np.asarray(target, dtype=np.float64), shapes.shape)
+    target = np.asarray(target, dtype=np.float64)
     src = shapes - shapes.mean(axis=-2, keepdims=True)
-    dst = target - target.mean(axis=-2, keepdims=True)
-    cov = np.einsum("mni,mnj->mij", src, dst)  # fits maximise trace(R cov): R u = v
+    dst = target - target.mean(axis=-2, keepdims=True)  # once for one target
+    cov = np.swapaxes(src, -1, -2) @ dst  # (m, 3, 3); fits maximise trace(R cov): R u = v
     _, sing, vt = np.linalg.svd(cov)
     free = (sing[:, 0] > 0.0) & (sing[:, 1] <= tol.collinear_sin * sing[:, 0])
     if not free.any():

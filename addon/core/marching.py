@@ -951,7 +951,9 @@ class Interpolator:
         self.d_local[:, 1] = shortest_angle(i0.local[:, 1], i1.local[:, 1])
         # the turns' slerp as q0 * (cos(f a / 2), sin(f a / 2) u), with q0^-1 q1 the turn
         # by a about u (the shorter way): one product per call
-        rel = shorter_turn(frames.quat_mul(frames.quat_conj(i0.turn.T), i1.turn.T)).T
+        # rows (4, M) contiguous: each call reads them row by row
+        rel = np.ascontiguousarray(
+            shorter_turn(frames.quat_mul(frames.quat_conj(i0.turn.T), i1.turn.T)).T)
         vec = np.sqrt(np.einsum("ij,ij->j", rel[1:], rel[1:]))
         self.half_angle = np.arctan2(vec, rel[0])
         self.axis = rel[1:] / np.where(vec > 0.0, vec, 1.0)  # rows (3, M)
