@@ -104,3 +104,106 @@ def test_straight_keys_off_one_plane_turn_in_their_common_normal():
     for rot, shift in _motions(5, seed=3):
         out = core.blend_polyline(p0 @ rot.T + shift, p1 @ rot.T + shift, 0.5)
         np.testing.assert_allclose(out, mid @ rot.T + shift, atol=1e-12)
+
+
+def test_half_turn_theta_ties_go_one_way_whatever_the_rounding():
+    # a direction folding back (theta = pi) against a straight continuation (theta = 0):
+    # rounding gives pi or -pi, and a rigid motion of the keys changes the rounding
+    ulp = 4e-16
+    turns = [marching.shortest_angle(a0, a1) for a0, a1 in
+             ((np.pi, 0.0), (-np.pi, 0.0), (np.pi - ulp, 0.0), (-np.pi + ulp, 0.0),
+              (np.pi, ulp), (np.pi, -ulp))]
+    np.testing.assert_allclose(turns, turns[0], atol=1e-14)
+    assert abs(abs(turns[0]) - np.pi) < 1e-14
+    # the swapped pair turns back along the same way (its midpoint is the same direction)
+    rng = np.random.default_rng(5)
+    a0 = np.r_[rng.uniform(-np.pi, np.pi, 50), 0.0, np.pi / 2, -np.pi / 2, np.pi]
+    for a1 in (a0 + np.pi, a0 - np.pi, a0 + np.pi + ulp, a0 + rng.uniform(-3, 3, a0.size)):
+        forward = marching.shortest_angle(a0, a1)
+        np.testing.assert_allclose(marching.shortest_angle(a1, a0), -forward, atol=1e-12)
+        np.testing.assert_allclose(np.cos(a0 + forward), np.cos(a1), atol=1e-12)
+        np.testing.assert_allclose(np.sin(a0 + forward), np.sin(a1), atol=1e-12)
+
+
+@pytest.mark.parametrize("kinds, shape, seams", [
+    (("box", "torus"), (2, 6), "open"),  # lattice: directions half a turn apart
+    (("sphere", "torus"), (6, 3), "open"),
+    (("torus", "box"), (2, 4), "open"),  # and the anchor frames half a turn apart
+    (("sphere", "torus"), (6, 3), "weld"),  # welded mesh: marching frames half a turn apart
+])
+def test_grid_with_half_turn_ties_moves_rigidly(kinds, shape, seams):
+    # a 3-row box is flat and folds back on itself; a 3-row torus is two flat rings: between
+    # the keys, directions and frames turn by exactly half a turn, either way as short
+    g0, g1 = (core.sample_surface(k, *shape) for k in kinds)
+    size = size_of(g0, g1)
+    ref = core.blend_grid(g0, g1, 0.3, closure=False, seams=seams)
+    for rot, shift in _motions(8, seed=4):
+        out = core.blend_grid(g0 @ rot.T + shift, g1 @ rot.T + shift, 0.3, closure=False,
+                              seams=seams)
+        assert np.abs(out - (ref @ rot.T + shift)).max() < 1e-9 * size
+
+
+def test_frames_half_a_turn_apart_interpolate_the_same_way_after_a_rigid_motion():
+    from addon.core import anchor
+
+    r0 = np.eye(3)
+    r1 = np.diag([-1.0, -1.0, 1.0])  # half a turn about Z: either way round is as short
+    ref = anchor.interpolate_frames(r0, r1, [0.0, 0.25, 1.0])
+    np.testing.assert_allclose(ref[0], r0, atol=1e-15)
+    np.testing.assert_allclose(ref[2], r1, atol=1e-12)
+    c, s = np.cos(np.pi / 4), np.sin(np.pi / 4)  # a quarter of the way: 45 degrees about Z
+    assert np.isclose(abs(ref[1][0, 0]), c) and np.isclose(abs(ref[1][1, 0]), s)
+    for rot, _ in _motions(20, seed=6):
+        out = anchor.interpolate_frames(rot @ r0, rot @ r1, [0.0, 0.25, 1.0])
+        np.testing.assert_allclose(out, rot @ ref, atol=1e-9)
+
+
+@pytest.mark.parametrize("kinds", [("torus", "cylinder"), ("cylinder", "torus")])
+@pytest.mark.parametrize("anchor", ["interpolate", "source", "target", "fit"])
+@pytest.mark.parametrize("closure", [True, False])
+@pytest.mark.parametrize("anchor_index", [3, 6])
+def test_key_that_is_one_line_is_placed_by_the_other_key(kinds, anchor, closure, anchor_index):
+    """A 3 x 3 torus grid is four points on one line: its triangles have no frames and a
+    rigid fit onto it is free to turn about the line; so is a fit of an in-between onto the
+    flat 3 x 3 cylinder where their second directions are square to each other. The
+    placement must still move with a rigid motion of both keys (the free turn comes from
+    the fit onto the other key)."""
+    g0, g1 = (core.sample_surface(k, 2, 2) for k in kinds)
+    line = g0 if kinds[0] == "torus" else g1
+    centred = line.reshape(-1, 3) - line.reshape(-1, 3).mean(axis=0)
+    assert np.linalg.svd(centred, compute_uv=False)[1] < 1e-12  # one line indeed
+    size = size_of(g0, g1)
+    kw = dict(closure=closure, anchor=anchor, anchor_index=anchor_index)
+    ref = core.blend_grid(g0, g1, [0.3, 0.6], **kw)
+    assert np.isfinite(ref).all()
+    bar = 1e-4 if closure else 1e-9
+    for rot, shift in _motions(6, seed=7):
+        out = core.blend_grid(g0 @ rot.T + shift, g1 @ rot.T + shift, [0.3, 0.6], **kw)
+        assert np.abs(out - (ref @ rot.T + shift)).max() < bar * size
+
+
+def test_free_fits_turn_to_the_fit_nearest_the_reference():
+    from addon.core import anchor
+
+    rng = np.random.default_rng(8)
+    b = np.array([0.0, 0.6, 0.8])
+    line = np.outer(np.linspace(-1, 2, 5), b)  # a key that is one line
+    shapes = rng.normal(size=(4, 5, 3))
+    fits = np.stack([random_rotation(rng) for _ in range(4)])
+    reference = np.stack([random_rotation(rng) for _ in range(4)])
+    out = anchor.settle_free_fits(fits, shapes, line, reference)
+    # each is a turn about the line of the original fit (so it fits as well), and by brute
+    # force over the turns about the line the one nearest the reference
+    np.testing.assert_allclose(np.einsum("i,kij->kj", b, out), np.einsum("i,kij->kj", b, fits),
+                               atol=1e-12)
+    cross = np.array([[0, -b[2], b[1]], [b[2], 0, -b[0]], [-b[1], b[0], 0]])
+    phis = np.linspace(-np.pi, np.pi, 3601)
+    turns = [np.outer(b, b) + np.cos(p) * (np.eye(3) - np.outer(b, b)) + np.sin(p) * cross
+             for p in phis]
+    for k in range(4):
+        best = min(np.linalg.norm(t @ fits[k] - reference[k]) for t in turns)
+        assert np.linalg.norm(out[k] - reference[k]) <= best + 1e-6
+    plane = np.c_[rng.normal(size=(6, 2)), np.zeros(6)]  # a generic plane: unchanged
+    np.testing.assert_array_equal(
+        anchor.settle_free_fits(fits[:1], plane[None] + 0.0, plane @ random_rotation(rng).T,
+                                reference[:1]), fits[:1])
