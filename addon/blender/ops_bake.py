@@ -2,10 +2,12 @@
 
 ``execute()`` (scripts, ``blender -b``, F3 with Redo) runs the plain ``bake_job.bake()``:
 prepare, compute, write, with a printed line per frame in the background. ``invoke()`` in
-the GUI is a modal operator: it shows that it started, reads and checks the scene, then
-prepares the engine and computes the frames in timer ticks of a fraction of a second, with
-the progress in the status bar and the panel and Esc to cancel between ticks; it writes once
-every frame is computed, so a cancelled or failed bake writes nothing.
+the GUI is a modal operator: it reads and checks the scene at once (milliseconds), then a
+worker thread prepares the engine and computes the frames (the core touches no Blender data
+and numpy releases the GIL in its array operations) while the modal loop on the main thread
+only shows the progress, throttled by time, and answers Esc at any moment, preparation
+included (the worker's result is then dropped). It writes once every frame is computed, so a
+cancelled or failed bake writes nothing.
 
 The options an operator ran with go back to the panel's settings, so the sidebar, the redo
 panel (F9) and the next Bake agree.
@@ -31,18 +33,17 @@ from .options import options_of
 from .options_ui import draw_options
 from .outputs.tagging import source_name_of
 
-# The modal bake computes on the main thread in timer ticks of TICK_BUDGET seconds (at
-# least one frame a tick) and shows its progress every STATUS_INTERVAL seconds: a tick that
-# tags nothing for redrawing costs the event loop almost nothing, while each progress update
-# redraws the status bar and the sidebar (about a second under a software GL). With
-# USE_WORKER the frames are computed on a worker thread instead; Blender's main loop keeps
-# the GIL much of the time, so the worker gets a fraction of a core (bench_gui_bake.py
-# measures both).
-USE_WORKER = False
+# The modal bake computes on a worker thread (USE_WORKER) and looks at it every
+# POLL_INTERVAL seconds: a look that shows nothing costs the event loop almost nothing. The
+# progress (status bar and sidebar) is shown every PROGRESS_INTERVAL seconds: each update
+# redraws both, which under a software GL costs as much CPU as the bake gets in that time.
+# With USE_WORKER off the frames are computed on the main thread instead, in timer ticks of
+# TICK_BUDGET seconds (at least one frame a tick); bench_gui_bake.py measures both.
+USE_WORKER = True
 TICK_BUDGET = 0.15
-STATUS_INTERVAL = 0.5
-# Seconds between the progress updates of the worker mode.
-PROGRESS_INTERVAL = 0.25
+POLL_INTERVAL = 0.05
+PROGRESS_INTERVAL = 1.0
+STATUS_INTERVAL = PROGRESS_INTERVAL  # the main-thread mode's progress interval
 
 # Progress of the running modal bake, for the panel: {"done", "total", "left", "phase"}.
 progress_state = {}
@@ -86,10 +87,17 @@ class _Worker(threading.Thread):
     def __init__(self, job):
         super().__init__(daemon=True, name="intrinsic_morph bake")
         self.job, self.done, self.error = job, 0, None
+        self.computing_since = None  # when the engine was ready (for the time left)
         self.cancel = threading.Event()
 
     def run(self):
         try:
+            build = getattr(self.job, "build_engine", None)  # curve jobs have none
+            if build is not None:
+                build()
+            self.computing_since = time.perf_counter()
+            if self.cancel.is_set():  # Esc while the engine was being prepared
+                return
             for i in self.job.steps():
                 self.done = i + 1
                 if self.cancel.is_set():
@@ -170,16 +178,18 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         if problem:
             self._failed(context, ValueError(problem))
             return {"CANCELLED"}
-        # Reading and preparing can take seconds on a big mesh: the first ticks only show
-        # that it started (the status bar and the panel redraw before the work begins).
         self._job = self._steps = self._worker = None
-        self._ticks = 0
         progress_state.clear()
-        progress_state.update(done=0, total=0, left=None, phase="Reading")
-        self._status(context, "Morph: reading the meshes...")
         wm = context.window_manager
+        try:  # reading and checking on the main thread: bpy data, milliseconds
+            self._prepare(context)
+        except BAKE_ERRORS as err:
+            progress_state.clear()
+            self._failed(context, err)
+            return {"CANCELLED"}
+        self._status(context, "Morph: preparing the engine... (Esc to cancel)")
         wm.progress_begin(0, 1)
-        self._timer = wm.event_timer_add(PROGRESS_INTERVAL if USE_WORKER else 0.001,
+        self._timer = wm.event_timer_add(POLL_INTERVAL if USE_WORKER else 0.001,
                                          window=context.window)
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
@@ -190,10 +200,12 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         _redraw_panels(context)
 
     def _prepare(self, context):
-        """Read and check on the main thread; the engine is prepared by the first step."""
+        """Read and check on the main thread; the engine is prepared by the first step (on
+        the worker thread)."""
         self._job = prepare_job(context, options_of(self), defer_engine=True)
         self._computing = self._shown = time.perf_counter()
-        progress_state.update(total=len(self._job.times), phase="Preparing the engine")
+        progress_state.update(done=0, total=len(self._job.times), left=None,
+                              phase="Preparing the engine")
         if USE_WORKER:
             self._worker = _Worker(self._job)
             self._worker.start()
@@ -204,10 +216,10 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         total = len(self._job.times)
         progress_state["done"] = done
         context.window_manager.progress_update(done / total)
-        if done == 0:
-            self._status(context, "Morph: preparing the engine... (Esc to cancel)")
+        if done == 0:  # the status bar says so since the start: nothing to redraw
             return
-        spent = time.perf_counter() - self._computing
+        since = self._worker.computing_since if self._worker is not None else None
+        spent = time.perf_counter() - (since or self._computing)
         left = spent / done * (total - done)
         progress_state.update(left=left, phase="Computing")
         self._status(context, f"Morph: frame {done} of {total} computed, about "
@@ -224,21 +236,21 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
     def modal(self, context, event):
         if event.type in {"ESC", "RIGHTMOUSE"}:
             if self._worker is not None:
-                self._worker.cancel.set()  # it stops after the frame it is computing
+                # it stops after the frame (or the preparation) it is computing; nothing
+                # it computed is written
+                self._worker.cancel.set()
             self._finish(context)
             self.report({"WARNING"}, "Morph bake cancelled: nothing was changed")
             return {"CANCELLED"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
-        self._ticks += 1
         try:
-            if self._job is None:
-                if self._ticks >= 2:  # after the "reading" text reached the screen
-                    self._prepare(context)
-                return {"RUNNING_MODAL"}
+            now = time.perf_counter()
             if self._worker is not None:
                 if self._worker.is_alive():
-                    self._show_progress(context, self._worker.done)
+                    if now - self._shown >= PROGRESS_INTERVAL:
+                        self._show_progress(context, self._worker.done)
+                        self._shown = now
                     return {"RUNNING_MODAL"}
                 if self._worker.error is not None:
                     raise self._worker.error

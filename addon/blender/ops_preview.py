@@ -1,8 +1,12 @@
 """Live preview: a copy of the source that shows the in-between at the panel's t.
 
-The blender (``MeshBlender`` or the straight line) is prepared once when the preview starts
-and cached; moving the slider only evaluates ``.at(t)`` and writes positions with one
-``foreach_set`` on the ``position`` attribute, fast enough for ~10^4 vertices while dragging.
+A mesh preview never waits for the engine: starting it only reads the keys and makes the
+copy; the engine (``MeshBlender``, or the K-key engine for a Shape keys or Object list
+source) is prepared and solved on a worker thread (``preview_worker.PreviewWorker``). A
+slider step writes at once, with one ``foreach_set`` on the ``position`` attribute, the exact
+in-between if it is known, else the interpolation between the nearest exact ones (at first
+the keys), and asks the worker for the exact one; a timer writes that when it is ready. The
+straight line (method Straight line) and curves (few points) are evaluated at once.
 Turning the preview off removes the copy, its mesh and nothing else.
 
 While it runs the source is hidden (the copy would sit exactly on it) and the pair is kept
@@ -18,12 +22,18 @@ from bpy.props import EnumProperty
 from . import bake_job, io_mesh, pair, properties
 from .options import options_of
 from .outputs import copies
+from .preview_worker import PreviewWorker
 
 PREVIEW_TAG = "intrinsic_morph_preview"
 # On the source while the preview hides it (the preview shows it again when it stops).
 HIDDEN_TAG = "intrinsic_morph_preview_hid"
 
-# scene name -> {"object": name, "blender": ..., "inverse": (4, 4)}
+# Seconds between the timer's looks for a finished exact in-between (a look that finds
+# nothing new costs a dictionary lookup; nothing is redrawn).
+POLL_INTERVAL = 0.1
+
+# scene name -> {"object": name, "blender": ... or None, "worker": PreviewWorker or None,
+# "shown": (t, exact) last written, "inverse": (4, 4)}
 _cache = {}
 
 
@@ -35,19 +45,44 @@ def preview_object(scene):
     return bpy.data.objects.get(entry["object"])
 
 
+def _known_shapes(job):
+    """{t: world positions} a job knows without solving: its keys at their times."""
+    keys = getattr(job, "keys", None)
+    if keys is None:  # a pair
+        return {0.0: job.v0, 1.0: job.v1}
+    frames = np.asarray(job.frame_numbers, dtype=np.float64)
+    start, span = frames[0], frames[-1] - frames[0]
+    known = {float((f - start) / span): np.asarray(k) for f, k in zip(job.key_frames, keys)}
+    if job.options.get("cyclic"):
+        known[1.0] = np.asarray(keys[0])  # the first key comes back at the end
+    return known
+
+
 def start_preview(context, options):
-    """Prepare the blender once and create the preview copy. Raises MorphError."""
+    """Create the preview copy; a mesh's engine is prepared on a worker thread (a straight
+    line's at once). Raises MorphError."""
     entry = _cache.get(context.scene.name)
     stop_preview(context)
     preview_options = dict(options, output="FRAMES")  # reading only; no output is written
-    if entry is not None and not (options.get("source") or options.get("target")):
+    is_pair = options.get("key_source", "PAIR") == "PAIR"
+    if is_pair and entry is not None and not (options.get("source") or options.get("target")):
         preview_options.update(source=entry["source"], target=entry["target"])
-    job = bake_job.prepare_job(context, preview_options)
+    job = bake_job.prepare_job(context, preview_options, defer_engine=True)
     source = job.source
     settings = context.scene.intrinsic_morph
-    if not (settings.source or settings.target):  # the source is hidden below: keep the pair
-        settings.source, settings.target = job.source, job.target
-    pair.make_explicit(context.scene)
+    if is_pair:
+        if not (settings.source or settings.target):  # the source is hidden below
+            settings.source, settings.target = job.source, job.target
+        pair.make_explicit(context.scene)
+    worker = None
+    if job.kind == "MESH":
+        if options["method"] == "LINEAR":
+            job.build_engine()
+        else:
+            def build():
+                job.build_engine()
+                return job.blender
+            worker = PreviewWorker(build, _known_shapes(job))
     data = copies.copy_without_keys(source.data)
     data.name = f"{source.name} morph preview"
     obj = bpy.data.objects.new(f"{source.name} Morph Preview", data)
@@ -60,13 +95,41 @@ def start_preview(context, options):
         source.hide_set(True)
     _cache[context.scene.name] = {
         "object": obj.name, "source": source.name, "target": job.target.name,
-        "blender": job.blender if job.kind == "MESH" else None,
+        "blender": job.blender if job.kind == "MESH" and worker is None else None,
+        "worker": worker, "shown": None,
         "job": job,
         "inverse": np.linalg.inv(np.array(placement, dtype=np.float64)),
     }
     context.scene.intrinsic_morph.preview_active = True
     update_preview(context)
+    if worker is not None and not bpy.app.timers.is_registered(_poll_workers):
+        bpy.app.timers.register(_poll_workers, first_interval=POLL_INTERVAL)
     return obj
+
+
+def preview_status(scene):
+    """What the preview shows: None (off), "exact", "approximate" (the exact in-between is
+    being solved) or "preparing" (the engine is being built; the keys' interpolation shows)."""
+    entry = _cache.get(scene.name)
+    if entry is None:
+        return None
+    worker = entry.get("worker")
+    if worker is None or (entry["shown"] and entry["shown"][1]):
+        return "exact"
+    return "approximate" if worker.ready else "preparing"
+
+
+def wait_preview(scene, timeout=None):
+    """Block until the preview shows the exact in-between at the scene's t (scripts and
+    background mode, where no timer runs). Returns whether it does."""
+    entry = _cache.get(scene.name)
+    if entry is None:
+        return False
+    worker = entry.get("worker")
+    if worker is not None:
+        worker.wait_exact(scene.intrinsic_morph.preview_t, timeout)
+        _show_ready(scene, entry)
+    return preview_status(scene) == "exact"
 
 
 def restart_preview(context):
@@ -77,10 +140,6 @@ def restart_preview(context):
     settings = context.scene.intrinsic_morph
     if not settings.preview_active:
         return
-    if settings.key_source != "PAIR":
-        stop_preview(context)
-        settings.report = "Preview stopped: the live preview shows a pair (Keys: Pair)"
-        return
     try:
         start_preview(context, options_of(settings))
     except bake_job.BAKE_ERRORS as err:
@@ -89,24 +148,83 @@ def restart_preview(context):
 
 
 def update_preview(context):
-    """Show the in-between at the scene's preview t on the preview copy (if any)."""
+    """Show the in-between at the scene's preview t on the preview copy (if any): at once,
+    exact or interpolated (see the module's docstring)."""
     scene = context.scene
     entry = _cache.get(scene.name)
     obj = preview_object(scene)
     if entry is None or obj is None:
         return
     t = float(scene.intrinsic_morph.preview_t)
-    if entry["blender"] is None:  # curves: a new curve datablock per update (few points)
+    if entry["job"].kind != "MESH":  # curves: a new curve datablock per update (few points)
         _update_curve_preview(obj, entry["job"], t)
         return
-    world = entry["blender"].at(t)
+    worker = entry["worker"]
+    if worker is None:
+        world, exact = entry["blender"].at(t), True
+    else:
+        world, exact = worker.shape(t)
+        if not exact:
+            worker.request(t)
+    _write(obj, entry, world)
+    entry["shown"] = (t, exact)
+
+
+def _write(obj, entry, world):
     inverse = entry["inverse"]
     io_mesh.set_positions(obj.data, world @ inverse[:3, :3].T + inverse[:3, 3])
 
 
+def _show_ready(scene, entry):
+    """Write the exact in-between at the scene's t if the worker has it and it is not shown
+    yet; stop the preview with the reason if the worker failed."""
+    worker = entry["worker"]
+    if worker.error is not None:
+        err = worker.error
+        _stop_scene_preview(scene)
+        message = (bake_job.error_message(err) if isinstance(err, bake_job.BAKE_ERRORS)
+                   else f"{type(err).__name__}: {err}")
+        scene.intrinsic_morph.report = f"Preview stopped: {message}"
+        _redraw_sidebars()
+        return
+    t = float(scene.intrinsic_morph.preview_t)
+    if entry["shown"] == (t, True) or not worker.exact_ready(t):
+        return
+    obj = bpy.data.objects.get(entry["object"])
+    if obj is None:
+        return
+    world, exact = worker.shape(t)
+    _write(obj, entry, world)
+    entry["shown"] = (t, exact)
+    _redraw_sidebars()  # the panel's "approximate" note goes
+
+
+def _redraw_sidebars():
+    wm = bpy.context.window_manager
+    for window in (wm.windows if wm is not None else ()):
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                for region in area.regions:
+                    if region.type == "UI":
+                        region.tag_redraw()
+
+
+def _poll_workers():
+    """Timer: write the exact in-betweens the workers finished; ends with the previews."""
+    running = False
+    for name, entry in list(_cache.items()):
+        scene = bpy.data.scenes.get(name)
+        if scene is None or entry.get("worker") is None:
+            continue
+        running = True
+        _show_ready(scene, entry)
+    return POLL_INTERVAL if running else None
+
+
 def _update_curve_preview(obj, job, t):
     """Curves: swap in a new curve datablock for time t (curves have few points)."""
-    splines, _ = job.blend_at(t)
+    # a pair's job blends two keys; a K-key job's engine runs through all of them
+    splines = job.blend_at(t)[0] if hasattr(job, "blend_at") else job.blender.at(t)
     same = [(s.kind, s.count) for s in splines] == [(s.kind, s.count) for s in job.splines0]
     old = obj.data
     obj.data = copies.new_curve_frame(old.name, splines, job.source,
@@ -132,8 +250,13 @@ def _remove_preview_objects():
 
 def stop_preview(context):
     """Remove the preview copy and its mesh; forget the cached blender."""
-    scene = context.scene
-    _cache.pop(scene.name, None)
+    _stop_scene_preview(context.scene)
+
+
+def _stop_scene_preview(scene):
+    entry = _cache.pop(scene.name, None)
+    if entry is not None and entry.get("worker") is not None:
+        entry["worker"].stop()  # its running solve finishes on the thread and is dropped
     _remove_preview_objects()
     settings = getattr(scene, "intrinsic_morph", None)
     if settings is not None and settings.preview_active:
@@ -157,10 +280,7 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
         settings = context.scene.intrinsic_morph
         if settings.preview_active:
             return True
-        if settings.key_source != "PAIR":  # the preview shows one pair's in-between
-            cls.poll_message_set("The live preview shows a pair: set Keys to Pair")
-            return False
-        problem = bake_job.selection_problem(context, key_source="PAIR")
+        problem = bake_job.selection_problem(context)
         if problem:
             cls.poll_message_set(problem)
             return False
@@ -187,6 +307,7 @@ classes = (INTRINSIC_MORPH_OT_preview,)
 def _drop_saved_previews(*_args):
     """A file saved while a preview ran holds the preview copy; the preview itself (its
     prepared engine) does not survive loading, so the stray copy goes."""
+    _stop_workers()
     _cache.clear()
     _remove_preview_objects()
     for scene in bpy.data.scenes:  # (SKIP_SAVE does not keep a scene property out of files)
@@ -207,7 +328,9 @@ def _sync_after_undo(*_args):
             if settings is not None and not settings.preview_active:
                 settings.preview_active = True
             continue
-        _cache.pop(scene.name, None)
+        entry = _cache.pop(scene.name, None)
+        if entry is not None and entry.get("worker") is not None:
+            entry["worker"].stop()
         if settings is not None and settings.preview_active:
             settings.preview_active = False
     if not _cache:
@@ -228,9 +351,18 @@ def register():
         getattr(bpy.app.handlers, name).append(_sync_after_undo)
 
 
+def _stop_workers():
+    for entry in _cache.values():
+        if entry.get("worker") is not None:
+            entry["worker"].stop()
+
+
 def unregister():
     properties.preview_hooks.clear()
+    _stop_workers()
     _cache.clear()
+    if bpy.app.timers.is_registered(_poll_workers):
+        bpy.app.timers.unregister(_poll_workers)
     if _drop_saved_previews in bpy.app.handlers.load_post:
         bpy.app.handlers.load_post.remove(_drop_saved_previews)
     for name in _UNDO_HANDLERS:

@@ -8,7 +8,7 @@ import textwrap
 
 import bpy
 
-from . import bake_job, bake_keys, ops_bake, options, preferences
+from . import bake_job, bake_keys, ops_bake, ops_preview, options, preferences
 from .options_ui import draw_options
 from .pair import selection_pair
 
@@ -102,6 +102,13 @@ def _draw_keys(layout, context, settings):
         draw_wrapped(box, context, problem, icon="INFO")
 
 
+# What the preview shows while its worker solves (ops_preview.preview_status).
+_PREVIEW_NOTES = {
+    "preparing": "Preparing the engine; meanwhile the preview blends the keys straight",
+    "approximate": "Shown: a blend of nearby in-betweens; the exact one follows",
+}
+
+
 class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
     bl_idname = "VIEW3D_PT_intrinsic_morph"
     bl_label = "Intrinsic Morph"
@@ -145,6 +152,9 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
         sub = col.row()
         sub.active = settings.preview_active
         sub.prop(settings, "preview_t", slider=True)
+        status = ops_preview.preview_status(context.scene) if settings.preview_active else None
+        if status in _PREVIEW_NOTES:
+            draw_wrapped(col, context, _PREVIEW_NOTES[status], icon="TIME")
 
         if settings.report:
             box = layout.box()

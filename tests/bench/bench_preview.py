@@ -1,18 +1,24 @@
-"""Benchmark of the live preview: one slider move on a ~10^4-vertex mesh, and a bake.
+"""Benchmark of the live preview: start, slider steps and the exact in-between, and a bake.
 
 Run from the repository root with a bpy venv:
 
     ~/.cache/intrinsic-morph/venvs/bpy-5.0.1/bin/python tests/bench/bench_preview.py [--cells N]
 
 The add-on is enabled from the source tree as an extension (as scripts/batch_bake.py does).
-Scene: a grid plane of (N + 1)^2 vertices (N = 100: 10 201) and a copy rolled into a half
-cylinder. Rows (best of ``--repeat``; one slider move each unless noted):
+Scene: a grid plane of (N + 1)^2 vertices (N = 100: 10 201; N = 316: 100 489) and a copy
+rolled into a half cylinder. Rows (best of ``--repeat`` unless noted):
 
 - ``write floor``: one foreach_set of the positions + mesh.update (the fast path alone);
 - ``preview straight`` (the baseline, same run: the straight line evaluated and written with
-  foreach_set, what a shape-key slider costs) / ``preview MSI``: ``update_preview``
-  (evaluate .at(t) + write);
-- ``preview start MSI``: starting the preview (reading, preparing the MeshBlender once);
+  foreach_set, what a shape-key slider costs);
+- ``preview start MSI``: Live Preview's start (reading and the copy; the engine is prepared
+  on the preview's worker thread), and ``engine ready``: until that worker has it (once);
+- ``slider step MSI``: one slider move while the worker solves (the interpolated shape is
+  written at once; worst of the drag's steps, not best);
+- ``exact after rest``: from the slider's last move to the exact in-between shown (waited
+  for as the GUI timer would; once per t of the drag's end, best of the repeats);
+- ``main-thread start`` and ``main-thread step``: the same engine prepared and solved on
+  the caller's thread, what Live Preview cost when it waited for the engine (same run);
 - ``bake MSI 24 frames``: the bake operator, shape keys output.
 
 Prints a table and writes out/bench/preview.json (and its docs/benchmarks.md section) with the
@@ -64,11 +70,17 @@ def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--cells", type=int, default=100)
     parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--no-bake", action="store_true", help="skip the 24-frame bake row")
     args = parser.parse_args()
     cleanup = batch_bake.enable_extension(False)
     (source, target), flat, rolled = build(args.cells)
     n = len(source.data.vertices)
     settings = bpy.context.scene.intrinsic_morph
+    package = f"bl_ext.{batch_bake.REPO_MODULE}.intrinsic_morph.blender"
+    ops_preview = sys.modules[f"{package}.ops_preview"]
+    bake_job = sys.modules[f"{package}.bake_job"]
+    io_mesh = sys.modules[f"{package}.io_mesh"]
+    options_of = sys.modules[f"{package}.options"].options_of
     rows = {}
 
     mesh = source.data
@@ -76,37 +88,70 @@ def main():
     rows["write floor"] = best_of(lambda: (mesh.attributes["position"].data.foreach_set(
         "vector", positions.ravel()), mesh.update()), args.repeat)
 
-    for method in ("LINEAR", "MSI"):
-        settings.method = method
-        start = time.perf_counter()
+    settings.method = "LINEAR"
+    bpy.ops.intrinsic_morph.preview(action="START")
+    values = iter(np.linspace(0.05, 0.95, 64))
+
+    def move():
+        settings.preview_t = float(next(values))
+
+    rows["preview straight"] = best_of(move, args.repeat)
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+
+    settings.method = "MSI"
+    starts, steps, exact, ready = [], [], [], None
+    for round_ in range(args.repeat):
+        settings.preview_t = 0.5
+        started = time.perf_counter()
         bpy.ops.intrinsic_morph.preview(action="START")
-        if method == "MSI":
-            rows["preview start MSI"] = time.perf_counter() - start
-        values = iter(np.linspace(0.05, 0.95, 64))
-
-        def move():
-            settings.preview_t = float(next(values))
-
-        rows[f"preview {'straight' if method == 'LINEAR' else 'MSI'}"] = best_of(move, args.repeat)
+        starts.append(time.perf_counter() - started)
+        worker = ops_preview._cache[bpy.context.scene.name]["worker"]
+        for t in np.linspace(0.1, 0.9, 9) + 0.01 * round_:  # a drag while the worker works
+            begun = time.perf_counter()
+            settings.preview_t = float(t)
+            steps.append(time.perf_counter() - begun)
+            time.sleep(0.05)
+        rested = time.perf_counter()
+        ops_preview.wait_preview(bpy.context.scene, timeout=600)
+        exact.append(time.perf_counter() - rested)
+        if ready is None:
+            while not worker.ready:
+                time.sleep(0.01)
+            ready = time.perf_counter() - started
         bpy.ops.intrinsic_morph.preview(action="STOP")
+    rows["preview start MSI"] = min(starts)
+    rows["engine ready (once)"] = ready
+    rows["slider step MSI (worst)"] = max(steps)
+    rows["exact after rest"] = min(exact)
 
-    print("baking 24 frames (one progress line per frame follows)", flush=True)
-    rows["bake MSI 24 frames"] = best_of(
-        lambda: bpy.ops.intrinsic_morph.bake(method="MSI", count=22, frame_start=1,
-                                             frame_end=24), 1)
+    # The same engine on the caller's thread: what a preview that waits for it costs.
+    started = time.perf_counter()
+    job = bake_job.prepare_job(bpy.context, dict(options_of(settings), output="FRAMES"))
+    rows["main-thread start"] = time.perf_counter() - started
+    ts = iter(np.linspace(0.12, 0.88, 64))
+    rows["main-thread step"] = best_of(
+        lambda: io_mesh.set_positions(mesh, job.blender.at(float(next(ts)))),
+        min(args.repeat, 3))
+
+    if not args.no_bake:
+        print("baking 24 frames (one progress line per frame follows)", flush=True)
+        rows["bake MSI 24 frames"] = best_of(
+            lambda: bpy.ops.intrinsic_morph.bake(method="MSI", count=22, frame_start=1,
+                                                 frame_end=24), 1)
     cleanup()
 
     base = rows["preview straight"]
     print(f"live preview, {n} vertices (best of {args.repeat})")
-    print(f"{'row':24s} {'seconds':>10s} {'x straight line':>16s}")
+    print(f"{'row':26s} {'seconds':>10s} {'x straight line':>16s}")
     for name, seconds in rows.items():
-        print(f"{name:24s} {seconds:10.4f} {seconds / base:16.1f}")
+        print(f"{name:26s} {seconds:10.4f} {seconds / base:16.1f}")
     table = [{"row": k, "seconds": v, "ratio": v / base} for k, v in rows.items()]
     publish("preview", f"Live preview and bake in the bpy module, {n} vertices",
             {"vertices": n, "bpy": bpy.app.version_string, "rows": table},
             [("row", "row", ""), ("seconds", "seconds", ".4f"), ("x straight-line preview", "ratio", ".1f")],
-            notes=f"bpy {bpy.app.version_string}, best of {args.repeat}; the baseline is the "
-                  "straight-line preview of the same mesh (evaluate and write with foreach_set).")
+            notes=f"bpy {bpy.app.version_string}, best of {args.repeat} (slider step: the worst "
+                  "step of the drags); the baseline is the straight-line preview of the same "
+                  "mesh (evaluate and write with foreach_set).")
 
 
 if __name__ == "__main__":

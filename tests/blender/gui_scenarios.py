@@ -261,6 +261,11 @@ def scenario_preview():
     for t in (0.3, 0.75, 0.0, 1.0):
         settings.preview_t = t  # as the slider sets it: the property's update runs
         yield 0.1
+        ops_preview = sys.modules[PACKAGE + ".blender.ops_preview"]
+        waited = time.perf_counter()  # the exact in-between comes from the preview's worker
+        while ops_preview.preview_status(bpy.context.scene) != "exact" and \
+                time.perf_counter() - waited < 30:
+            yield 0.1
         shown = world(bpy.data.objects[preview_objects()[0]])
         expected = core.blend_mesh(v0, v1, faces, t, method="msi", closure=True,
                                    blend="linear", anchor="interpolate", anchor_index=0)

@@ -6,11 +6,16 @@ outputs that replace each other, hiding, the scene range, the report, tooltips.
 
 import importlib
 import re
+import threading
+import time
 
 import bpy
 import numpy as np
 import pytest
 from morph_helpers import build_scene, fingerprint, world_positions
+
+from addon.core import MeshBlender, MeshKeysBlender
+from addon.core.errors import MorphError
 
 
 def _module(extension, name):
@@ -391,6 +396,120 @@ def test_undo_that_brings_back_a_stopped_preview_drops_it(empty_scene, extension
     ops_preview._sync_after_undo()
     assert not settings.preview_active
     assert not any("intrinsic_morph_preview" in o for o in bpy.data.objects)
+    settings.preview_t = 0.5
+    assert fingerprint() == before
+
+
+def _gated_worker(extension, engine, known):
+    """A PreviewWorker whose engine build waits for the returned gate (so the test sees the
+    time before the engine exists)."""
+    preview_worker = _module(extension, "preview_worker")
+    gate = threading.Event()
+
+    def build():
+        assert gate.wait(60)
+        return engine
+
+    return preview_worker.PreviewWorker(build, known), gate, preview_worker
+
+
+def test_preview_worker_answers_at_once_then_exactly_then_between_exact_shapes(empty_scene,
+                                                                                extension):
+    source, target = build_scene("bending_bar")
+    v0, v1 = world_positions(source), world_positions(target)
+    faces = [list(p.vertices) for p in source.data.polygons]
+    engine = MeshBlender(v0, v1, faces)
+    reference = MeshBlender(v0, v1, faces)  # an independent engine for the expected shapes
+    worker, gate, module = _gated_worker(extension, engine, {0.0: v0, 1.0: v1})
+    try:
+        shown, exact = worker.shape(0.3)  # before the engine exists: the keys' straight blend
+        assert not exact and not worker.ready
+        np.testing.assert_allclose(shown, 0.7 * v0 + 0.3 * v1, atol=1e-12)
+        worker.request(0.3)
+        gate.set()
+        assert worker.wait_exact(0.3, timeout=60)
+        shown, exact = worker.shape(0.3)
+        assert exact
+        np.testing.assert_allclose(shown, reference.at(0.3), atol=1e-9)
+        deadline = time.monotonic() + 120  # the resting slider: the fill times get solved
+        while not set(module.FILL_TIMES) <= set(worker.known_times()):
+            assert time.monotonic() < deadline and worker.error is None, worker.known_times()
+            time.sleep(0.05)
+        shown, exact = worker.shape(0.33)  # between the exact 0.3 and 0.375
+        u = (0.33 - 0.3) / (0.375 - 0.3)
+        assert not exact
+        np.testing.assert_allclose(shown, (1 - u) * reference.at(0.3) + u * reference.at(0.375),
+                                   atol=1e-9)
+    finally:
+        gate.set()
+        worker.stop()
+    worker.join(60)
+    assert not worker.alive
+
+
+def test_preview_worker_hands_a_failed_engine_to_the_main_thread(extension):
+    preview_worker = _module(extension, "preview_worker")
+
+    def build():
+        raise MorphError("the engine cannot be built")
+
+    worker = preview_worker.PreviewWorker(build, {0.0: np.zeros((3, 3)), 1.0: np.ones((3, 3))})
+    assert not worker.wait_exact(0.5, timeout=60)
+    assert isinstance(worker.error, MorphError)
+    worker.join(60)
+    assert not worker.alive
+
+
+def test_msi_preview_starts_without_the_engine_and_shows_the_exact_in_between(empty_scene,
+                                                                             extension):
+    ops_preview = _module(extension, "ops_preview")
+    source, target = build_scene("bending_bar")
+    v0, v1 = world_positions(source), world_positions(target)
+    faces = [list(p.vertices) for p in source.data.polygons]
+    settings = empty_scene.intrinsic_morph
+    assert settings.method == "MSI"
+    before = fingerprint()
+    assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
+    worker = ops_preview._cache[empty_scene.name]["worker"]
+    assert worker is not None  # the engine is prepared off the main thread
+    settings.preview_t = 0.3
+    assert ops_preview.wait_preview(empty_scene, timeout=60)
+    assert ops_preview.preview_status(empty_scene) == "exact"
+    expected = MeshBlender(v0, v1, faces).at(float(settings.preview_t))
+    shown = world_positions(ops_preview.preview_object(empty_scene))
+    np.testing.assert_allclose(shown, expected, atol=1e-5 * np.abs(expected).max())
+    bpy.ops.intrinsic_morph.preview(action="STOP")
+    worker.join(60)
+    assert not worker.alive
+    settings.preview_t = 0.5
+    assert fingerprint() == before
+
+
+def test_preview_of_shape_keys_follows_the_k_key_engine(empty_scene, extension):
+    ops_preview = _module(extension, "ops_preview")
+    source, _ = build_scene("bending_arm_keys")
+    settings = empty_scene.intrinsic_morph
+    settings.key_source = "SHAPE_KEYS"
+    blocks = source.data.shape_keys.key_blocks
+    m = np.array(source.matrix_world)
+    keys = []
+    for block in blocks:
+        local = np.array([p.co[:] for p in block.data], dtype=np.float64)
+        keys.append(local @ m[:3, :3].T + m[:3, 3])
+    faces = [list(p.vertices) for p in source.data.polygons]
+    before = fingerprint()
+    assert bpy.ops.intrinsic_morph.preview.poll()
+    assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
+    assert source.hide_get()
+    frames = np.array([1.0, 9.0, 17.0, 25.0])  # where the scene keys them
+    engine = MeshKeysBlender(keys, faces, times=(frames - 1) / 24, interpolation="smooth")
+    for t in (0.2, 0.6):
+        settings.preview_t = t
+        assert ops_preview.wait_preview(empty_scene, timeout=120)
+        expected = engine.at(float(settings.preview_t))
+        shown = world_positions(ops_preview.preview_object(empty_scene))
+        np.testing.assert_allclose(shown, expected, atol=1e-5 * np.abs(expected).max())
+    bpy.ops.intrinsic_morph.preview(action="STOP")
     settings.preview_t = 0.5
     assert fingerprint() == before
 

@@ -1,0 +1,153 @@
+"""The live preview's background engine: exact in-betweens computed off the main thread.
+
+Preparing the engine of a big mesh and each of its closure solves take seconds, far too long
+for a slider. ``PreviewWorker`` prepares the engine and solves on a worker thread (the core
+touches no Blender data and numpy releases the GIL in its array operations), while the
+slider reads ``shape(t)`` at once: the exact in-between when it has been computed, otherwise
+a per-vertex linear interpolation between the two nearest exact in-betweens known (at the
+start only the keys, so the first drag shows the straight line). The last requested t is
+solved first; when nothing is asked for, a few evenly spaced times are filled in, so later
+drags interpolate between close exact shapes.
+
+No bpy here: the preview operator writes what ``shape`` returns and polls ``exact_ready``
+from a timer.
+"""
+
+import bisect
+import threading
+
+import numpy as np
+
+# Times solved in the background while the slider rests, in this order (coarse to fine),
+# so that an interpolated drag is never far from exact shapes on both sides.
+FILL_TIMES = (0.5, 0.25, 0.75, 0.125, 0.375, 0.625, 0.875)
+# Exact in-betweens kept besides the keys and FILL_TIMES (the slider's last requests).
+KEEP_REQUESTED = 16
+
+
+class PreviewWorker:
+    """Exact in-betweens of one engine, computed on a daemon thread.
+
+    ``build(): () -> engine`` (called on the thread) returns an object with ``.at(t) ->
+    (n, 3)``; ``known``: {t: (n, 3)} exact shapes given up front (the keys at their times).
+    An exception of ``build`` or ``.at`` is kept in ``error`` and ends the thread.
+    """
+
+    def __init__(self, build, known, fill_times=FILL_TIMES):
+        self._build = build
+        self._lock = threading.Condition()
+        self._exact = {float(t): np.asarray(p, dtype=np.float64) for t, p in known.items()}
+        self._fixed = set(self._exact)  # never evicted
+        self._requested = []  # order of requested times, for eviction
+        self._fill = [float(t) for t in fill_times if float(t) not in self._exact]
+        self._wanted = None
+        self._stopped = False
+        self.ready = False  # the engine is built
+        self.error = None
+        self._thread = threading.Thread(target=self._run, daemon=True,
+                                        name="intrinsic_morph preview")
+        self._thread.start()
+
+    # ----------------------------------------------------------------- main thread
+
+    def request(self, t):
+        """Ask for the exact in-between at t (the newest request replaces an older one)."""
+        t = float(t)
+        with self._lock:
+            if t not in self._exact:
+                self._wanted = t
+                self._lock.notify()
+
+    def shape(self, t):
+        """(positions (n, 3), exact) at t: the exact in-between if computed, else the
+        per-vertex interpolation between the nearest exact ones below and above t."""
+        t = float(t)
+        with self._lock:
+            exact = self._exact.get(t)
+            if exact is not None:
+                return exact, True
+            times = sorted(self._exact)
+            i = bisect.bisect_left(times, t)
+            below, above = times[max(i - 1, 0)], times[min(i, len(times) - 1)]
+            a, b = self._exact[below], self._exact[above]
+        if above == below:
+            return a, False
+        u = (t - below) / (above - below)
+        return a + u * (b - a), False
+
+    def exact_ready(self, t):
+        """Whether the exact in-between at t has been computed."""
+        with self._lock:
+            return float(t) in self._exact
+
+    def known_times(self):
+        with self._lock:
+            return sorted(self._exact)
+
+    def stop(self):
+        """End the thread after the solve it is running (whose result is dropped)."""
+        with self._lock:
+            self._stopped = True
+            self._lock.notify()
+
+    def join(self, timeout=None):
+        self._thread.join(timeout)
+
+    @property
+    def alive(self):
+        return self._thread.is_alive()
+
+    def wait_exact(self, t, timeout=None):
+        """Block until t is solved (or the thread failed or stopped); returns exact_ready(t).
+        For scripts and tests in background mode, where no timer polls."""
+        self.request(t)
+        with self._lock:
+            self._lock.wait_for(lambda: float(t) in self._exact or self.error is not None
+                                or self._stopped, timeout)
+            return float(t) in self._exact
+
+    # ----------------------------------------------------------------- worker thread
+
+    def _next_time(self):
+        """The time to solve next (the newest request, else a fill time), or None to stop."""
+        with self._lock:
+            while True:
+                if self._stopped:
+                    return None
+                if self._wanted is not None:
+                    t, self._wanted = self._wanted, None
+                    if t not in self._exact:
+                        self._requested.append(t)
+                        return t
+                    continue
+                while self._fill and self._fill[0] in self._exact:
+                    self._fill.pop(0)
+                if self._fill:
+                    return self._fill.pop(0)
+                self._lock.wait()
+
+    def _store(self, t, positions):
+        with self._lock:
+            if self._stopped:
+                return
+            self._exact[t] = positions
+            self._fixed.update(x for x in FILL_TIMES if x == t)
+            evictable = [x for x in self._requested if x not in self._fixed]
+            for old in evictable[:-KEEP_REQUESTED]:
+                self._exact.pop(old, None)
+                self._requested.remove(old)
+            self._lock.notify_all()
+
+    def _run(self):
+        try:
+            engine = self._build()
+            self.ready = True
+            while True:
+                t = self._next_time()
+                if t is None:
+                    return
+                self._store(t, np.asarray(engine.at(t), dtype=np.float64).reshape(-1, 3))
+        except Exception as err:  # handed to the main thread, which reports it
+            with self._lock:
+                self.error = err
+                self._lock.notify_all()

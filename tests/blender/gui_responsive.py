@@ -1,0 +1,240 @@
+"""GUI scenarios of tier 3 about responsiveness, run inside a real Blender window under X.
+
+``blender --python gui_responsive.py -- SCENARIO RESULT.json CELLS`` (gui_responsive.sh)
+builds a (CELLS + 1)^2 grid and a copy rolled into a half cylinder, runs one scenario from
+timers, records what it sees in RESULT.json and quits; the assertions are made in
+tests/blender/test_gui_responsive.py. A 20 ms timer of this script records when it gets to
+run: the longest wait is the longest time the window did not answer (reported, not
+asserted: timing belongs to the benchmarks).
+
+Scenarios: ``esc_prepare`` (the Bake button, then Esc sent by xdotool while the worker still
+prepares the engine), ``preview`` (Live Preview on the big mesh: start, a drag of slider
+steps, the exact in-between once the slider rests, compared with core.MeshBlender).
+"""
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import threading
+import time
+import traceback
+
+import bpy
+import numpy as np
+
+SCENARIO, RESULT, CELLS = sys.argv[sys.argv.index("--") + 1:][:3]
+CELLS = int(CELLS)
+PACKAGE = "bl_ext.user_default.intrinsic_morph"
+result = {"scenario": SCENARIO, "version": bpy.app.version_string, "steps": []}
+beats = []  # times the 20 ms heartbeat timer ran
+
+
+def save():
+    with open(RESULT + ".tmp", "w") as stream:
+        json.dump(result, stream, indent=1)
+    os.replace(RESULT + ".tmp", RESULT)
+
+
+def view3d():
+    window = bpy.context.window_manager.windows[0]
+    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    return window, area, region
+
+
+def ui_context():
+    window, area, region = view3d()
+    return bpy.context.temp_override(window=window, area=area, region=region)
+
+
+def world(obj):
+    flat = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
+    obj.data.vertices.foreach_get("co", flat)
+    m = np.array(obj.matrix_world)
+    return flat.reshape(-1, 3).astype(np.float64) @ m[:3, :3].T + m[:3, 3]
+
+
+def scene_state():
+    """Objects, their data, shape keys, visibility and positions: what a bake may change."""
+    out = {}
+    for obj in bpy.data.objects:
+        entry = {"data": obj.data.name if obj.data else None, "hidden": obj.hide_get(),
+                 "props": sorted(obj.keys())}
+        if obj.type == "MESH":
+            flat = np.empty(len(obj.data.vertices) * 3, dtype=np.float32)
+            obj.data.vertices.foreach_get("co", flat)
+            entry["positions"] = hashlib.sha1(flat.tobytes()).hexdigest()
+            entry["keys"] = (None if obj.data.shape_keys is None
+                             else [k.name for k in obj.data.shape_keys.key_blocks])
+        out[obj.name] = entry
+    return {"objects": out, "meshes": sorted(m.name for m in bpy.data.meshes)}
+
+
+def record(name, **extra):
+    result["steps"].append(dict(extra, name=name, state=scene_state()))
+    save()
+
+
+def grid_pair(cells):
+    """A (cells+1)^2 grid and a copy rolled into a half cylinder (as the GUI bench's)."""
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    s = np.linspace(-2.0, 2.0, cells + 1)
+    x, y = np.meshgrid(s, s, indexing="ij")
+    flat = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    angle = (flat[:, 0] + 2.0) / 4.0 * np.pi
+    radius = 4.0 / np.pi
+    rolled = np.column_stack((radius * np.sin(angle), flat[:, 1], radius * (1 - np.cos(angle))))
+    i, j = np.meshgrid(np.arange(cells), np.arange(cells), indexing="ij")
+    a = (i * (cells + 1) + j).ravel()
+    quads = np.stack([a, a + cells + 1, a + cells + 2, a + 1], axis=1)
+    objects = []
+    for name, v in (("Source", flat), ("Target", rolled + (6.0, 0, 0))):
+        mesh = bpy.data.meshes.new(name)
+        mesh.from_pydata(v.tolist(), [], quads.tolist())
+        obj = bpy.data.objects.new(name, mesh)
+        bpy.context.scene.collection.objects.link(obj)
+        obj.select_set(True)
+        objects.append(obj)
+    bpy.context.view_layer.objects.active = objects[1]
+    return objects, quads
+
+
+def modal_running():
+    ops = getattr(bpy.context.window_manager.windows[0], "modal_operators", None)
+    return None if ops is None else [op.bl_idname for op in ops]
+
+
+def bake_workers():
+    return [t for t in threading.enumerate() if t.name == "intrinsic_morph bake"]
+
+
+def press_escape():
+    window, area, _ = view3d()
+    x = window.x + area.x + area.width // 2
+    y = window.y + window.height - (area.y + area.height // 2)
+    subprocess.run(["xdotool", "mousemove", str(x), str(y), "key", "Escape"],
+                   check=True, timeout=10)
+
+
+def longest_wait(since, until):
+    times = [since] + [b for b in beats if since <= b <= until] + [until]
+    return float(np.diff(times).max())
+
+
+def scenario_esc_prepare():
+    (source, _), _ = grid_pair(CELLS)
+    yield 0.5
+    with ui_context():  # what one full redraw of this window costs (Esc waits for a redraw)
+        begun = time.perf_counter()
+        bpy.ops.wm.redraw_timer(type="DRAW_WIN_SWAP", iterations=1)
+        redraw_s = time.perf_counter() - begun
+    record("before", vertices=len(source.data.vertices), window_redraw_s=redraw_s)
+    ops_bake = sys.modules[PACKAGE + ".blender.ops_bake"]
+    started = time.perf_counter()
+    with ui_context():
+        returned = sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", count=10,
+                                                       output="SHAPE_KEYS"))
+    invoked = time.perf_counter()
+    workers = bake_workers()
+    record("invoke", returned=returned, invoke_s=invoked - started,
+           progress=dict(ops_bake.progress_state), workers=len(workers))
+    yield 0.3
+    worker = workers[0] if workers else None
+    preparing = worker is not None and worker.is_alive() and worker.job.blender is None
+    press_escape()
+    pressed = time.perf_counter()
+    while "INTRINSIC_MORPH_OT_bake" in (modal_running() or []) and \
+            time.perf_counter() - pressed < 60:
+        yield 0.02
+    ended = time.perf_counter()
+    # Whether the worker was still preparing when the modal bake had already ended.
+    still_preparing = worker is not None and worker.is_alive() and worker.job.blender is None
+    record("after esc", modal=modal_running(), preparing_at_esc=preparing,
+           still_preparing_after=still_preparing, esc_to_end_s=ended - pressed,
+           progress=dict(ops_bake.progress_state))
+    while worker is not None and worker.is_alive() and time.perf_counter() - ended < 120:
+        yield 0.2
+    yield 0.5  # a write after the worker ended would show now
+    record("worker ended", alive=worker is not None and worker.is_alive(),
+           modal=modal_running(), longest_wait_s=longest_wait(started, time.perf_counter()))
+
+
+def scenario_preview():
+    (source, target), quads = grid_pair(CELLS)
+    yield 0.5
+    settings = bpy.context.scene.intrinsic_morph
+    ops_preview = sys.modules[PACKAGE + ".blender.ops_preview"]
+    core = sys.modules.get(PACKAGE + ".core") or __import__(PACKAGE + ".core",
+                                                              fromlist=["MeshBlender"])
+    v0, v1 = world(source), world(target)
+    settings.preview_t = 0.5
+    record("before", vertices=len(v0), method=settings.method)
+    started = time.perf_counter()
+    with ui_context():
+        returned = sorted(bpy.ops.intrinsic_morph.preview("EXEC_DEFAULT", True, action="START"))
+    start_s = time.perf_counter() - started
+    record("started", returned=returned, start_s=start_s,
+           status=ops_preview.preview_status(bpy.context.scene))
+    steps = []
+    drag_started = time.perf_counter()
+    for t in np.linspace(0.1, 0.9, 17):
+        begun = time.perf_counter()
+        settings.preview_t = float(t)  # as the slider sets it: the property's update runs
+        took = time.perf_counter() - begun
+        shown = world(ops_preview.preview_object(bpy.context.scene))
+        steps.append({"t": float(settings.preview_t), "step_s": took,
+                      "status": ops_preview.preview_status(bpy.context.scene),
+                      "from_source": float(np.abs(shown - v0).max()),
+                      "from_target": float(np.abs(shown - v1).max())})
+        yield 0.05
+    rested = time.perf_counter()
+    while ops_preview.preview_status(bpy.context.scene) != "exact" and \
+            time.perf_counter() - rested < 300:
+        yield 0.05
+    exact_after_s = time.perf_counter() - rested
+    shown = world(ops_preview.preview_object(bpy.context.scene))
+    faces = quads.tolist()
+    expected = core.MeshBlender(v0, v1, faces).at(float(settings.preview_t))
+    result["drag"] = steps
+    record("rested", status=ops_preview.preview_status(bpy.context.scene),
+           exact_after_s=exact_after_s, t=float(settings.preview_t),
+           max_error=float(np.abs(shown - expected).max()),
+           scale=float(np.abs(expected).max()),
+           longest_wait_s=longest_wait(drag_started, rested))
+    with ui_context():
+        returned = sorted(bpy.ops.intrinsic_morph.preview("EXEC_DEFAULT", True, action="STOP"))
+    yield 0.3
+    record("stopped", returned=returned)
+
+
+SCENARIOS = {"esc_prepare": scenario_esc_prepare, "preview": scenario_preview}
+steps = None
+
+
+def heartbeat():
+    beats.append(time.perf_counter())
+    return 0.02
+
+
+def tick():
+    global steps
+    try:
+        if steps is None:
+            if not bpy.context.window_manager.windows:
+                return 0.2
+            bpy.app.timers.register(heartbeat)
+            steps = SCENARIOS[SCENARIO]()
+        return next(steps)
+    except StopIteration:
+        result["finished"] = True
+    except Exception:
+        result["error"] = traceback.format_exc()
+    save()
+    bpy.ops.wm.quit_blender()
+    return None
+
+
+bpy.app.timers.register(tick, first_interval=1.0)

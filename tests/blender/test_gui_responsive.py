@@ -1,0 +1,84 @@
+"""The Bake button and Live Preview stay responsive on a 10^5-vertex mesh, in a real Blender
+window under Xvfb: Esc while the worker prepares the engine ends the bake at once and leaves
+the scene as it was; the preview starts without the engine, answers every slider step and
+shows the exact in-between once the slider rests.
+
+Each test runs one scenario of gui_responsive.py through gui_responsive.sh; the timings it
+records (start, slider step, time to the exact shape, the longest wait of a 20 ms timer) are
+printed for the report, not asserted (speed belongs to tests/bench/).
+"""
+
+import json
+
+import pytest
+from tier3 import REPO_ROOT
+
+HERE = REPO_ROOT / "tests" / "blender"
+CELLS = 316  # a (CELLS + 1)^2 grid: 100 489 vertices
+
+
+def run_scenario(blender, installed_user, out, scenario):
+    result = blender.run_under_x("sh", HERE / "gui_responsive.sh", out, scenario, CELLS,
+                                 timeout=400, check=False,
+                                 env={"BLENDER_USER_RESOURCES": str(installed_user)})
+    path, log = out / "result.json", out / "blender.log"
+    detail = (f"{result.stdout}{result.stderr}\n--- result.json ---\n"
+              f"{path.read_text() if path.exists() else '(none)'}\n--- blender.log ---\n"
+              f"{log.read_text()[-3000:] if log.exists() else '(none)'}")
+    assert result.returncode == 0, detail
+    data = json.loads(path.read_text())
+    assert "error" not in data and data.get("finished"), detail
+    return data, {step["name"]: step for step in data["steps"]}
+
+
+@pytest.mark.gui
+def test_esc_while_the_engine_is_prepared_cancels_at_once_and_writes_nothing(
+        blender, installed_user, tmp_path):
+    _, steps = run_scenario(blender, installed_user, tmp_path, "esc_prepare")
+    before = steps["before"]["state"]
+    assert steps["before"]["vertices"] == (CELLS + 1) ** 2
+    invoke = steps["invoke"]
+    assert invoke["returned"] == ["RUNNING_MODAL"] and invoke["workers"] == 1, invoke
+    assert invoke["progress"]["phase"] == "Preparing the engine", invoke["progress"]
+    esc = steps["after esc"]
+    print(f"invoke {invoke['invoke_s']:.2f} s; Esc to the end of the modal bake "
+          f"{esc['esc_to_end_s']:.2f} s (one window redraw "
+          f"{steps['before']['window_redraw_s']:.2f} s); longest wait of the window "
+          f"{steps['worker ended']['longest_wait_s']:.2f} s")
+    # Esc came while the engine was being prepared, and the bake had ended before the
+    # preparation did: Esc does not wait for it.
+    assert esc["preparing_at_esc"] and esc["still_preparing_after"], esc
+    assert "INTRINSIC_MORPH_OT_bake" not in esc["modal"] and esc["progress"] == {}, esc
+    assert esc["state"] == before
+    # The worker's result is dropped: nothing is written when it ends.
+    ended = steps["worker ended"]
+    assert not ended["alive"], "the worker thread did not end"
+    assert ended["state"] == before
+
+
+@pytest.mark.gui
+def test_live_preview_answers_each_slider_step_and_then_shows_the_exact_in_between(
+        blender, installed_user, tmp_path):
+    data, steps = run_scenario(blender, installed_user, tmp_path, "preview")
+    before = steps["before"]["state"]
+    assert steps["before"]["method"] == "MSI"
+    started = steps["started"]
+    assert started["returned"] == ["FINISHED"]
+    # Started without waiting for the engine (seconds at this size).
+    assert started["status"] in {"preparing", "approximate"}, started
+    drag = data["drag"]
+    rested = steps["rested"]
+    print(f"start {started['start_s']:.2f} s; slider step max "
+          f"{max(s['step_s'] for s in drag):.3f} s, median "
+          f"{sorted(s['step_s'] for s in drag)[len(drag) // 2]:.3f} s; exact "
+          f"{rested['exact_after_s']:.2f} s after the slider rested; longest wait of the "
+          f"window during the drag {rested['longest_wait_s']:.2f} s")
+    for step in drag:  # every step moved the copy off both keys
+        assert step["status"] is not None, step
+        assert step["from_source"] > 1e-3 and step["from_target"] > 1e-3, step
+    # After the slider rests: the exact in-between, as an independent engine solves it.
+    assert rested["status"] == "exact", rested
+    assert rested["max_error"] < 1e-4 * rested["scale"], rested
+    stopped = steps["stopped"]
+    assert stopped["returned"] == ["FINISHED"]
+    assert stopped["state"] == before, "the preview left something behind"
