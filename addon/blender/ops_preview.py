@@ -32,6 +32,11 @@ HIDDEN_TAG = "intrinsic_morph_preview_hid"
 # nothing new costs a dictionary lookup; nothing is redrawn).
 POLL_INTERVAL = 0.1
 
+# In background mode (``blender -b``, the bpy module) no timer runs to write the exact
+# in-between later, so a script setting Preview t gets it at once (the slider's waits are
+# the GUI's); the preview benchmark turns this off to measure what the GUI does.
+WAIT_IN_BACKGROUND = True
+
 # scene name -> {"object": name, "blender": ... or None, "worker": PreviewWorker or None,
 # "shown": (t, exact) last written, "inverse": (4, 4)}
 _cache = {}
@@ -168,6 +173,8 @@ def update_preview(context):
             worker.request(t)
     _write(obj, entry, world)
     entry["shown"] = (t, exact)
+    if not exact and bpy.app.background and WAIT_IN_BACKGROUND:
+        wait_preview(scene)
 
 
 def _write(obj, entry, world):

@@ -122,6 +122,7 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
 
         row = layout.row()
         row.prop(settings, "key_source", expand=True)
+        row.operator("intrinsic_morph.open_guide", text="", icon="HELP")
         pair = None
         if settings.key_source == "PAIR":
             pair = _draw_pair(layout, context, settings)

@@ -5,11 +5,21 @@ The preferences class is looked up by the add-on's module name, which for an ext
 (``...intrinsic_morph.blender.preferences``).
 """
 
+from pathlib import Path
+
 import bpy
 
 from . import options
 
 ADDON_ID = __package__.rpartition(".")[0] or __package__
+# The user guide ships inside the extension (there is no website to link to): the
+# package's guide.html, opened in the system's browser.
+GUIDE = Path(__file__).resolve().parent.parent / "guide.html"
+
+
+def guide_url():
+    """The file:// URL of the shipped user guide."""
+    return GUIDE.as_uri()
 
 
 def addon_preferences(context=None):
@@ -33,7 +43,7 @@ def _option_subset():
     return {name: props[name] for name in options.PREFERENCE_OPTIONS}
 
 
-# The add-on ships without the repository's README, so the essentials are said here.
+# The essentials, in Preferences itself; the shipped guide says more.
 _HELP = (
     "3D Viewport > Sidebar (N) > Morph tab.",
     "Source and Target: pick them, or select the source, then shift-click the target.",
@@ -41,6 +51,21 @@ _HELP = (
     "Live Preview shows the in-between at Preview t; Esc cancels a running bake.",
     "Hover over any option for what it does.",
 )
+
+
+class INTRINSIC_MORPH_OT_open_guide(bpy.types.Operator):
+    """Open the Intrinsic Morph user guide (shipped with the add-on) in your web browser"""
+
+    bl_idname = "intrinsic_morph.open_guide"
+    bl_label = "Open User Guide"
+    bl_options = {"INTERNAL"}
+
+    def execute(self, context):
+        if not GUIDE.is_file():
+            self.report({"ERROR"}, f"The user guide is missing from the add-on: {GUIDE}")
+            return {"CANCELLED"}
+        bpy.ops.wm.url_open(url=guide_url())
+        return {"FINISHED"}
 
 
 class MorphPreferences(bpy.types.AddonPreferences):
@@ -54,6 +79,7 @@ class MorphPreferences(bpy.types.AddonPreferences):
         box.label(text="How to use", icon="HELP")
         for line in _HELP:
             box.label(text=line)
+        box.operator(INTRINSIC_MORPH_OT_open_guide.bl_idname, icon="URL")
         layout.use_property_split = True
         layout.label(text="Defaults for the Morph panel of new scenes")
         for name in options.PREFERENCE_OPTIONS:
@@ -71,7 +97,7 @@ def _load_defaults_into_scenes(*_args):
             load_defaults(settings)
 
 
-classes = (MorphPreferences,)
+classes = (INTRINSIC_MORPH_OT_open_guide, MorphPreferences)
 
 
 def register():

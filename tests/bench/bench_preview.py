@@ -81,6 +81,7 @@ def main():
     bake_job = sys.modules[f"{package}.bake_job"]
     io_mesh = sys.modules[f"{package}.io_mesh"]
     options_of = sys.modules[f"{package}.options"].options_of
+    ops_preview.WAIT_IN_BACKGROUND = False  # what the GUI's slider does (no waiting)
     rows = {}
 
     mesh = source.data

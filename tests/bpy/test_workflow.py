@@ -460,8 +460,8 @@ def test_preview_worker_hands_a_failed_engine_to_the_main_thread(extension):
     assert not worker.alive
 
 
-def test_msi_preview_starts_without_the_engine_and_shows_the_exact_in_between(empty_scene,
-                                                                             extension):
+def test_msi_preview_starts_without_the_engine_and_shows_the_exact_in_between(
+        empty_scene, extension, monkeypatch):
     ops_preview = _module(extension, "ops_preview")
     source, target = build_scene("bending_bar")
     v0, v1 = world_positions(source), world_positions(target)
@@ -469,14 +469,24 @@ def test_msi_preview_starts_without_the_engine_and_shows_the_exact_in_between(em
     settings = empty_scene.intrinsic_morph
     assert settings.method == "MSI"
     before = fingerprint()
+    monkeypatch.setattr(ops_preview, "WAIT_IN_BACKGROUND", False)  # as the GUI's slider
     assert bpy.ops.intrinsic_morph.preview(action="START") == {"FINISHED"}
     worker = ops_preview._cache[empty_scene.name]["worker"]
     assert worker is not None  # the engine is prepared off the main thread
     settings.preview_t = 0.3
-    assert ops_preview.wait_preview(empty_scene, timeout=60)
+    assert ops_preview.preview_status(empty_scene) in {"preparing", "approximate", "exact"}
+    assert ops_preview.wait_preview(empty_scene, timeout=60)  # what the GUI's timer writes
     assert ops_preview.preview_status(empty_scene) == "exact"
-    expected = MeshBlender(v0, v1, faces).at(float(settings.preview_t))
+    engine = MeshBlender(v0, v1, faces)
     shown = world_positions(ops_preview.preview_object(empty_scene))
+    expected = engine.at(float(settings.preview_t))
+    np.testing.assert_allclose(shown, expected, atol=1e-5 * np.abs(expected).max())
+    # A script in background mode (no timer) gets the exact in-between at once.
+    monkeypatch.setattr(ops_preview, "WAIT_IN_BACKGROUND", True)
+    settings.preview_t = 0.65
+    assert ops_preview.preview_status(empty_scene) == "exact"
+    shown = world_positions(ops_preview.preview_object(empty_scene))
+    expected = engine.at(float(settings.preview_t))
     np.testing.assert_allclose(shown, expected, atol=1e-5 * np.abs(expected).max())
     bpy.ops.intrinsic_morph.preview(action="STOP")
     worker.join(60)
@@ -550,6 +560,21 @@ def test_preferences_say_how_to_use_it(extension):
     fake.bl_rna = prefs.bl_rna
     type(prefs).draw(fake, bpy.context)
     assert any("Sidebar" in text for text in record["labels"])
+    assert "intrinsic_morph.open_guide" in record["operators"]
+
+
+def test_the_user_guide_ships_in_the_package_and_the_panel_opens_it(empty_scene, extension):
+    """No website: the guide is a file of the installed package, opened by a file:// URL."""
+    preferences = _module(extension, "preferences")
+    guide = extension.package_dir / "guide.html"
+    assert guide.is_file()
+    assert preferences.GUIDE.resolve() == guide.resolve()
+    assert preferences.guide_url() == guide.resolve().as_uri()
+    text = guide.read_text(encoding="utf-8")
+    for words in ("Bake Morph", "Live Preview", "Esc", "Use Selection", "Point cache"):
+        assert words in text, words
+    record = draw_panel()
+    assert "intrinsic_morph.open_guide" in record["operators"]
 
 
 def test_panel_points_at_a_selection_that_differs_from_the_fields(empty_scene):
