@@ -72,12 +72,14 @@ def remember_options(op, context):
 
 
 def _redraw_panels(context):
-    """Redraw the sidebars only (a whole 3D view redraw per tick costs more than it shows)."""
+    """Redraw the sidebars that are open (the panel shows the progress). A sidebar overlaps
+    the viewport, so its redraw redraws the 3D view under it too: a hidden one is left
+    alone."""
     for window in context.window_manager.windows:
         for area in window.screen.areas:
             if area.type == "VIEW_3D":
                 for region in area.regions:
-                    if region.type == "UI":
+                    if region.type == "UI" and region.width > 1:
                         region.tag_redraw()
 
 

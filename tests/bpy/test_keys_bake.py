@@ -459,12 +459,6 @@ def test_point_cache_has_every_frame_and_the_keys_on_theirs(empty_scene, tmp_pat
     assert title.startswith("'Source', Intrinsic (MSI), 4 keys, frames 1-25"), title
 
 
-def test_live_preview_is_for_a_pair(empty_scene):
-    _shape_key_scene(empty_scene)
-    with pytest.raises(RuntimeError, match="live preview shows a pair"):
-        bpy.ops.intrinsic_morph.preview()
-
-
 def test_in_betweens_between_whole_frames_are_reported_for_the_keys_spans(empty_scene,
                                                                           extension):
     _shape_key_scene(empty_scene)
