@@ -35,14 +35,20 @@ from .outputs.tagging import source_name_of
 
 # The modal bake computes on a worker thread (USE_WORKER) and looks at it every
 # POLL_INTERVAL seconds: a look that shows nothing costs the event loop almost nothing. The
-# progress (status bar and sidebar) is shown every PROGRESS_INTERVAL seconds: each update
-# redraws both, which under a software GL costs as much CPU as the bake gets in that time.
+# progress (status bar and an open sidebar) is shown at most every PROGRESS_INTERVAL
+# seconds, and less often where a redraw is dear: each update redraws the window, which
+# costs milliseconds on a GPU but up to a second of CPU under a software GL, CPU the worker
+# then lacks. The cost of the last update is measured (how late the next poll came) and the
+# updates are spaced so that they take at most PROGRESS_SHARE of the time (but come at least
+# every PROGRESS_MAX_INTERVAL seconds).
 # With USE_WORKER off the frames are computed on the main thread instead, in timer ticks of
 # TICK_BUDGET seconds (at least one frame a tick); bench_gui_bake.py measures both.
 USE_WORKER = True
 TICK_BUDGET = 0.15
 POLL_INTERVAL = 0.05
 PROGRESS_INTERVAL = 1.0
+PROGRESS_SHARE = 0.1
+PROGRESS_MAX_INTERVAL = 5.0
 STATUS_INTERVAL = PROGRESS_INTERVAL  # the main-thread mode's progress interval
 
 # Progress of the running modal bake, for the panel: {"done", "total", "left", "phase"}.
@@ -205,7 +211,9 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         """Read and check on the main thread; the engine is prepared by the first step (on
         the worker thread)."""
         self._job = prepare_job(context, options_of(self), defer_engine=True)
-        self._computing = self._shown = time.perf_counter()
+        self._computing = self._shown = self._polled = time.perf_counter()
+        self._redraw_cost = 0.0  # seconds the last progress update held the event loop
+        self._just_shown = True  # the status text of invoke() is drawn before the next poll
         progress_state.update(done=0, total=len(self._job.times), left=None,
                               phase="Preparing the engine")
         if USE_WORKER:
@@ -249,10 +257,16 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         try:
             now = time.perf_counter()
             if self._worker is not None:
+                late = max(now - self._polled - POLL_INTERVAL, 0.0)
+                self._polled = now
+                if self._just_shown:  # the redraw it caused delayed this poll
+                    self._redraw_cost, self._just_shown = late, False
                 if self._worker.is_alive():
-                    if now - self._shown >= PROGRESS_INTERVAL:
+                    interval = min(max(PROGRESS_INTERVAL, self._redraw_cost / PROGRESS_SHARE),
+                                   PROGRESS_MAX_INTERVAL)
+                    if now - self._shown >= interval:
                         self._show_progress(context, self._worker.done)
-                        self._shown = now
+                        self._shown, self._just_shown = now, True
                     return {"RUNNING_MODAL"}
                 if self._worker.error is not None:
                     raise self._worker.error
