@@ -262,6 +262,43 @@ class BlockELLMatrix:
 
 
 @dataclass
+class ComponentBlockMatrix:
+    """A ``BlockELLMatrix`` in component-major layout: the same matrix, its vectors stored
+    (m, b, n) (right-hand side, block component, row) instead of (n, b, m).
+
+    ``diag`` (n,) (diagonal blocks that are multiples of the identity) or (b, b, n);
+    ``neighbours`` (S, n) as in ``BlockELLMatrix``; ``blocks`` (b, b, S, n): entry (i, j) of
+    slot s of row r at ``blocks[i, j, s, r]``. Each slot's product is one 1-D gather of the
+    m * b component rows and a multiply-add over them (einsum), about twice as fast in
+    numpy as the batched b x b matmuls of the row-major layout. Use ``pcg(...,
+    rhs_first=True)`` with it.
+    """
+
+    diag: np.ndarray
+    neighbours: np.ndarray
+    blocks: np.ndarray = field(repr=False)
+
+    @property
+    def n(self):
+        return self.neighbours.shape[1]
+
+    def matvec(self, x):
+        """Return ``A @ x`` for x of shape (m, b, n)."""
+        m, b, n = x.shape
+        flat = x.reshape(m * b, n)
+        if self.diag.ndim == 1:
+            out = self.diag * x
+        else:
+            out = np.einsum("ijt,mjt->mit", self.diag, x)
+        for s in range(self.neighbours.shape[0]):  # loop over slots
+            gathered = np.take(flat, self.neighbours[s], axis=1).reshape(m, b, n)
+            out += np.einsum("ijt,mjt->mit", self.blocks[:, :, s], gathered)
+        return out
+
+    __matmul__ = matvec
+
+
+@dataclass
 class CGInfo:
     """What ``pcg`` did: iterations, relative residual per right-hand side, convergence."""
 
@@ -284,13 +321,21 @@ def _dot(a, b):
     return np.einsum("ij,ij->j", a.reshape(-1, m), b.reshape(-1, m))
 
 
-def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0):
+def _dot_first(a, b):
+    """Per-right-hand-side dot products: sum over every axis but the first."""
+    m = a.shape[0]
+    return np.einsum("ij,ij->i", a.reshape(m, -1), b.reshape(m, -1))
+
+
+def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0,
+        rhs_first=False):
     """Preconditioned conjugate gradients for SPD ``A x = b``, several right-hand sides at once.
 
     Parameters
     ----------
     matvec : callable x -> A x (x shaped like b).
-    b : array (..., m); the last axis indexes the m right-hand sides (m = 1: add the axis).
+    b : array (..., m); the last axis indexes the m right-hand sides (m = 1: add the axis);
+        with ``rhs_first`` the first axis does, (m, ...) (``ComponentBlockMatrix`` vectors).
     x0 : warm start, shaped like b (zeros if None).
     precond : callable r -> M^-1 r (an SPD approximation of A^-1), or None.
     tol, atol : stop when ``||r_j|| <= max(tol * ||b_j||, atol)`` for every column j.
@@ -304,31 +349,34 @@ def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0):
         raise ValueError(f"pcg: warm start shape {x.shape} differs from right-hand side {b.shape}")
     if precond is None:
         precond = lambda r: r  # noqa: E731
-    b_norm = np.sqrt(_dot(b, b))
+    # alpha and beta broadcast against the vectors: (m,) on the last axis or the first
+    dot, tail = (_dot_first, (1,) * (b.ndim - 1)) if rhs_first else (_dot, ())
+    b_norm = np.sqrt(dot(b, b))
     threshold = np.maximum(tol * b_norm, atol)
     r = b.copy() if x0 is None else b - matvec(x)  # no product for a zero start
-    r_norm = np.sqrt(_dot(r, r))
+    r_norm = np.sqrt(dot(r, r))
     active = r_norm > threshold
     it = 0
     if np.any(active):
         z = precond(r)
         p = z.copy()
-        rz = _dot(r, z)
+        rz = dot(r, z)
         while it < maxiter:
             it += 1
             ap = matvec(p)
-            pap = _dot(p, ap)
+            pap = dot(p, ap)
             alpha = np.where(active & (pap > 0), rz / np.where(pap > 0, pap, 1.0), 0.0)
+            alpha = alpha.reshape(alpha.shape + tail)
             x += alpha * p
             r -= alpha * ap
-            r_norm = np.sqrt(_dot(r, r))
+            r_norm = np.sqrt(dot(r, r))
             active &= r_norm > threshold
             if not np.any(active):
                 break
             z = precond(r)
-            rz_new = _dot(r, z)
+            rz_new = dot(r, z)
             beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
-            p = z + beta * p
+            p = z + beta.reshape(beta.shape + tail) * p
             rz = rz_new
     rel = r_norm / np.where(b_norm > 0, b_norm, 1.0)
     return x, CGInfo(it, rel, bool(np.all(r_norm <= threshold)), r_norm)
@@ -572,6 +620,10 @@ class AggregationAMG:
         for _ in range(self.smooth_steps):
             x += dscale * (b - a.matvec_columns(x))
         return x
+
+    def apply_rows(self, b):
+        """``A^-1`` approximated for right-hand sides stored as rows, b (m, n) -> (m, n)."""
+        return self._cycle(0, np.asarray(b, dtype=self.dtype)).astype(np.float64, copy=False)
 
     def __call__(self, r):
         # the cycle runs in self.dtype (float32 by default: half the memory traffic; PCG's

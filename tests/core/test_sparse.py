@@ -6,6 +6,7 @@ import pytest
 from addon.core.sparse import (
     AggregationAMG,
     BlockELLMatrix,
+    ComponentBlockMatrix,
     CSRMatrix,
     block_jacobi,
     jacobi,
@@ -120,6 +121,48 @@ def test_block_ell_matches_dense():
     x = rng.standard_normal((n, b, 2))
     assert np.allclose(m.matvec(x).reshape(n * b, 2), dense @ x.reshape(n * b, 2))
     assert np.allclose(m.matvec(x[..., 0]).reshape(-1), dense @ x[..., 0].reshape(-1))
+
+
+def test_component_block_matrix_matches_dense():
+    """The component-major layout: vectors (m, b, n), blocks (b, b, S, n); diagonal blocks
+    given as multiples of the identity (n,) or in full (b, b, n)."""
+    rng = np.random.default_rng(14)
+    n, b = 15, 3
+    rows = rng.integers(0, n, 40)
+    cols = (rows + rng.integers(1, n, 40)) % n
+    keep = np.unique(rows * n + cols, return_index=True)[1]
+    rows, cols = rows[keep], cols[keep]
+    nbr, slot, row = BlockELLMatrix.slots(rows, cols, n)
+    off = rng.standard_normal((rows.size, b, b))
+    blocks = np.zeros((b, b, nbr.shape[0], n))
+    blocks[:, :, slot, row] = np.transpose(off, (1, 2, 0))
+    dense_off = np.zeros((n * b, n * b))
+    for k in range(rows.size):
+        dense_off[rows[k] * b:(rows[k] + 1) * b, cols[k] * b:(cols[k] + 1) * b] += off[k]
+    x = rng.standard_normal((2, b, n))
+    flat = np.transpose(x, (2, 1, 0)).reshape(n * b, 2)  # row-major (n b, m)
+    scalar = rng.random(n) + 1.0
+    full = rng.standard_normal((n, b, b))
+    for diag, dense_diag in ((scalar, np.kron(np.diag(scalar), np.eye(b))),
+                             (np.transpose(full, (1, 2, 0)),
+                              np.block([[full[i] if i == j else np.zeros((b, b))
+                                         for j in range(n)] for i in range(n)]))):
+        got = ComponentBlockMatrix(diag, nbr, blocks).matvec(x)
+        want = (dense_diag + dense_off) @ flat
+        assert np.allclose(np.transpose(got, (2, 1, 0)).reshape(n * b, 2), want)
+
+
+def test_pcg_right_hand_sides_first_axis():
+    """rhs_first: the same solves with the right-hand sides on the first axis."""
+    rng = np.random.default_rng(15)
+    dense = spd(rng, 24)
+    b = rng.standard_normal((3, 24))
+    b[1] *= 1e-6
+    diag = np.diag(dense)
+    x, info = pcg(lambda v: v @ dense.T, b, precond=lambda r: r / diag, tol=1e-12,
+                  rhs_first=True)
+    assert info.converged and np.all(info.residual <= 1e-12)
+    assert np.allclose(x, np.linalg.solve(dense, b.T).T, rtol=1e-8, atol=1e-14)
 
 
 def spd(rng, n):
