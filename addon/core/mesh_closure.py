@@ -87,6 +87,11 @@ REPAIR_PASSES = 2
 REPAIR_EDGE = 0.5
 #: ... in a region grown by this many rings of vertices (plus one ring fading out).
 REPAIR_RINGS = 1
+#: A repair pass solves the frames again on its region grown by this many rings of vertices,
+#: the rest held at the previous pass's (``MeshClosure._repair_domain``). Measured on the
+#: lion at t = 0.5 (rms / worst / folded): 2 rings 0.071 / 0.79 / 1, 4 0.079 / 0.85 / 7,
+#: 8 0.081 / 0.90 / 4, 16 0.064 / 0.92 / 2, the whole mesh 0.064 / 0.92 / 2.
+REPAIR_HALO = 16
 
 
 def triangle_frames(points, tris, return_valid=False):
@@ -674,36 +679,40 @@ class MeshClosure:
         return rel
 
     def _frame_matrix(self, rel, weight):
-        """The connection Laplacian with pair weights ``weight`` (no anchors eliminated).
+        """The connection Laplacian with pair weights ``weight`` (no anchors eliminated), in
+        component-major layout (``sparse.ComponentBlockMatrix``: vectors (2, 3, T), row m of
+        every triangle's frame).
 
         The block array is kept between solves (its padding slots stay zero), which saves
         allocating and clearing 72 bytes x 3 per triangle each time.
         """
         if getattr(self, "_blocks", None) is None:
-            self._blocks = np.zeros((self._nbr.shape[0], self.n_triangles, 3, 3))
+            self._blocks = np.zeros((3, 3, self._nbr.shape[0], self.n_triangles))
         n_pairs = rel.shape[0]
         slot, row = self._slot, self._row
-        blocks = rel * (-weight)[:, None, None]
-        self._blocks[slot[:n_pairs], row[:n_pairs]] = blocks  # A_kl = -w R_kl
-        self._blocks[slot[n_pairs:], row[n_pairs:]] = np.swapaxes(blocks, 1, 2)  # A_lk
+        blocks = np.transpose(rel, (1, 2, 0)) * (-weight)  # A_kl = -w R_kl, (3, 3, P)
+        self._blocks[:, :, slot[:n_pairs], row[:n_pairs]] = blocks
+        self._blocks[:, :, slot[n_pairs:], row[n_pairs:]] = np.swapaxes(blocks, 0, 1)  # A_lk
         degree = (self._deg_full if weight is self.pair_weight else
                   np.bincount(row, weights=np.r_[weight, weight], minlength=self.n_triangles))
-        return sparse.BlockELLMatrix(degree, self._nbr, self._blocks)
+        return sparse.ComponentBlockMatrix(degree, self._nbr, self._blocks)
 
-    def _frame_precond(self, w, matvec, free, degree):
+    def _frame_precond(self, w, matvec, free, degree, amg=None):
         """M^-1 r: a damped Jacobi step on the frame system, the dual-graph multigrid in the
-        frames w (G = F^T of the warm start) on what is left, and a Jacobi step again
-        (symmetric). The multigrid sees the mesh as if the warm start were consistent; the
-        Jacobi steps take out the local part of where it is not (folds, creases)."""
-        amg = self.frame_precond_scalar
-        w_t = np.ascontiguousarray(np.swapaxes(w, 1, 2))
-        n_tri = self.n_triangles
-        dinv = (FRAME_JACOBI / np.where(degree > 0, degree, 1.0))[:, None, None]
-        dinv = dinv * free
+        frames w (G = F^T of the warm start, component-major (3, 3, T): w[i, a, t] = F_t[a, i])
+        on what is left, and a Jacobi step again (symmetric). The multigrid sees the mesh as
+        if the warm start were consistent; the Jacobi steps take out the local part of where
+        it is not (folds, creases). Vectors (2, 3, T) as ``_frame_matrix``'s. ``amg``: the
+        scalar multigrid of the system's dual Laplacian (default the whole mesh's; a repair's
+        local system brings its own)."""
+        amg = self.frame_precond_scalar if amg is None else amg
+        n_tri = w.shape[2]
+        dinv = FRAME_JACOBI / np.where(degree > 0, degree, 1.0) * free
 
         def gauge_amg(r):
-            rh = np.matmul(w_t, r).reshape(n_tri, -1)
-            return np.matmul(w, amg(rh).reshape(r.shape)) * free
+            rh = np.einsum("iat,mit->mat", w, r)  # G^T r per triangle
+            u = amg.apply_rows(rh.reshape(-1, n_tri)).reshape(r.shape)
+            return np.einsum("iat,mat->mit", w, u) * free
 
         def apply(r):
             z = dinv * r
@@ -721,7 +730,7 @@ class MeshClosure:
         Returns frames (T, 3, 3).
         """
         full = self._frame_matrix(rel, self.pair_weight if weight is None else weight)
-        free = ~self._fixed_tri[:, None, None]
+        free = (~self._fixed_tri).astype(np.float64)
 
         def fixed_matvec(x):
             # x is zero on the anchors (PCG keeps it so: residuals and preconditioned
@@ -745,8 +754,8 @@ class MeshClosure:
 
         def consider(cand):
             nonlocal best, best_res, best_norm
-            g = np.ascontiguousarray(np.swapaxes(cand, 1, 2))  # G = F^T
-            res = -full.matvec(g[..., :2]) * free
+            g = np.ascontiguousarray(np.transpose(cand, (2, 1, 0)))  # g[i, a, t] = F_t[a, i]
+            res = -full.matvec(np.swapaxes(g[:, :2], 0, 1)) * free
             norm = float(np.sqrt(np.sum(res * res)))
             if norm < best_norm:
                 best, best_res, best_norm = g, res, norm
@@ -761,11 +770,12 @@ class MeshClosure:
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
         delta, info = sparse.pcg(fixed_matvec, best_res,
                                  precond=self._frame_precond(best, fixed_matvec, free, full.diag),
-                                 tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter)
-        solution = best[..., :2] + delta
+                                 tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter,
+                                 rhs_first=True)
+        solution = np.swapaxes(best[:, :2], 0, 1) + delta  # rows m of F: (2, 3, T)
         self._anchor_final = anchor_final
         self._record("frames", info, best_norm, scale)
-        frames = rotations_from_two_rows(np.swapaxes(solution, 1, 2))
+        frames = rotations_from_two_rows(np.ascontiguousarray(np.transpose(solution, (2, 0, 1))))
         return np.matmul(anchor_final[self.tri_comp], frames)
 
     def _lie_step(self, frames, rel):
@@ -872,6 +882,76 @@ class MeshClosure:
         inner = region[self.tris].any(axis=1)
         outer = _dilate(region, self.tris, 1)[self.tris].any(axis=1)
         return np.where(inner, 1.0, np.where(outer, 0.5, 0.0))
+
+    def _repair_domain(self, tri_pull):
+        """The triangles a repair pass solves the frames of again: those touching the
+        vertices of the pulled triangles grown by ``REPAIR_HALO`` rings, anchors excluded.
+        The others keep the previous pass's frames: the code changes only in the region and
+        the halo takes up nearly all of the frames' response, at a fraction of a global
+        solve's cost."""
+        region = np.zeros(self.n_vertices, dtype=bool)
+        region[self.tris[tri_pull > 0].reshape(-1)] = True
+        region = _dilate(region, self.tris, REPAIR_HALO)
+        return np.flatnonzero(region[self.tris].any(axis=1) & ~self._fixed_tri)
+
+    def _solve_frames_local(self, rel, weight, frames, free):
+        """Frames (T, 3, 3) after re-solving the frame system with relative rotations ``rel``
+        and pair weights ``weight`` (both (P, ...)) on the triangles ``free`` only, the others
+        held at ``frames`` (their Dirichlet data). The same solve as ``solve_frames`` (anchor
+        gauge, two columns of G = F^T, Jacobi-multigrid-Jacobi) on the extracted subsystem,
+        whose dual-Laplacian multigrid is built here (it is small)."""
+        m = free.size
+        if m == 0:
+            return frames
+        n_tri = self.n_triangles
+        loc = np.full(n_tri, -1, dtype=np.int64)
+        loc[free] = np.arange(m)
+        k, l = self.pairs[:, 0], self.pairs[:, 1]
+        touch = np.flatnonzero((loc[k] >= 0) | (loc[l] >= 0))
+        k, l, w = k[touch], l[touch], weight[touch]
+        blocks = rel[touch] * (-w)[:, None, None]  # A_kl = -w R_kl, A_lk its transpose
+        lk, ll = loc[k], loc[l]
+        degree = (np.bincount(lk[lk >= 0], w[lk >= 0], m)
+                  + np.bincount(ll[ll >= 0], w[ll >= 0], m))
+        # in the anchors' gauge, as the global solve (G = F^T, first two columns)
+        anchor_final = frames[self.anchor_tris]
+        g = np.swapaxes(frames, 1, 2) @ anchor_final[self.tri_comp]
+        g2 = np.ascontiguousarray(g[..., :2])
+        # residual of the free rows: -(deg G_k + sum_l A_kl G_l) over every incident pair
+        res = -degree[:, None, None] * g2[free]
+        from_l = np.matmul(blocks, g2[l])  # row k's term from l
+        from_k = np.matmul(np.swapaxes(blocks, 1, 2), g2[k])  # row l's term from k
+        for rows, term in ((lk, from_l), (ll, from_k)):
+            sel = rows >= 0
+            flat = term[sel].reshape(-1, 6)
+            for j in range(6):  # loop over the six entries of a 3 x 2 block
+                res.reshape(m, 6)[:, j] -= np.bincount(rows[sel], flat[:, j], m)
+        inner = np.flatnonzero((lk >= 0) & (ll >= 0))
+        rows = np.r_[lk[inner], ll[inner]]
+        cols = np.r_[ll[inner], lk[inner]]
+        nbr, slot, row = sparse.BlockELLMatrix.slots(rows, cols, m)
+        local_blocks = np.zeros((3, 3, nbr.shape[0], m))
+        inner_blocks = np.transpose(blocks[inner], (1, 2, 0))
+        local_blocks[:, :, slot, row] = np.concatenate(
+            [inner_blocks, np.swapaxes(inner_blocks, 0, 1)], axis=2)
+        matrix = sparse.ComponentBlockMatrix(degree, nbr, local_blocks)
+        w_in = np.r_[w[inner], w[inner]]
+        dual = sparse.CSRMatrix.from_coo(np.r_[rows, np.arange(m)], np.r_[cols, np.arange(m)],
+                                         np.r_[-w_in, degree], (m, m))
+        amg = sparse.AggregationAMG(dual, dtype=np.float64)
+        gauge = np.ascontiguousarray(np.transpose(g[free], (1, 2, 0)))  # (3, 3, m)
+        precond = self._frame_precond(gauge, matrix.matvec, 1.0, degree, amg=amg)
+        scale = max(np.sqrt(m * 2.0), 1.0)
+        start_norm = float(np.sqrt(np.sum(res * res)))
+        delta, info = sparse.pcg(matrix.matvec, np.ascontiguousarray(np.transpose(res, (2, 1, 0))),
+                                 precond=precond, tol=0.0, atol=self.tol * scale,
+                                 maxiter=self.frame_maxiter, rhs_first=True)
+        self._record("frames", info, start_norm, scale)
+        out = frames.copy()
+        solved = rotations_from_two_rows(np.swapaxes(g2[free] + np.transpose(delta, (2, 1, 0)),
+                                                     1, 2))
+        out[free] = np.matmul(anchor_final[self.tri_comp[free]], solved)
+        return out
 
     def intrinsic_code(self, points):
         """The code the solves use, measured on a shape: relative rotations F_k^T F_l (P, 3, 3)
@@ -981,8 +1061,12 @@ class MeshClosure:
                     pull[sel]))
                 local_r = local + tri_pull[:, None, None] * (line_code[1] - local)
                 # a repaired hinge is trusted in full, sliver or not: folds sit in slivers
-                frames = self.solve_frames(f, rel_r, gauge=frames,
-                                           weight=np.maximum(self.pair_weight, pull))
+                weight_r = np.maximum(self.pair_weight, pull)
+                # the frames again on the region and its halo only; the positions integrate
+                # them over the whole mesh (cheap, and held positions cost quality: the
+                # elephant's rms at t = 0.5 went from 0.0116 to 0.0131 with 8 rings)
+                frames = self._solve_frames_local(rel_r, weight_r, frames,
+                                                  self._repair_domain(tri_pull))
                 x = self.solve_positions(f, frames, local_r, initial, previous=x)
                 self.last_report["repaired_triangles"] = int(np.count_nonzero(tri_pull))
         x = self._arrange_components(x, f)
