@@ -361,7 +361,7 @@ class MeshClosure:
     """
 
     def __init__(self, v0, v1, tris, *, tol=DEFAULT_TOL, maxiter=DEFAULT_MAXITER,
-                 frame_maxiter=None, repair_passes=REPAIR_PASSES):
+                 frame_maxiter=None, repair_passes=REPAIR_PASSES, like=None):
         v0 = np.asarray(v0, dtype=np.float64)
         v1 = np.asarray(v1, dtype=np.float64)
         tris = np.asarray(tris, dtype=np.int64)
@@ -387,10 +387,30 @@ class MeshClosure:
         self.frame_maxiter = maxiter if frame_maxiter is None else frame_maxiter
         self.repair_passes = int(repair_passes)
         self.last_report = {}
+        if like is not None and not np.array_equal(like.tris, tris):
+            raise MorphError("MeshClosure: like= must be a closure of the same triangles")
+        # ``like``: a closure of the same triangles between other keys; what depends on the
+        # topology only is taken from it, and what depends on the keys wherever it is equal
+        # (not kept: a closure must not hold another alive)
+        self._like = like
         self._prepare_frames()
         self.frames1 = None  # key 1's frames serve the preparation only (memory)
         self._prepare_positions()
+        self._like = None
         self.meter = QualityMeter(v0, v1, tris)
+
+    def rekeyed(self, v0, v1):
+        """A closure between other keys (n, 3) of the same triangles, with this one's options.
+
+        It solves exactly as ``MeshClosure(v0, v1, tris)`` would, but reuses what depends on
+        the triangles only (adjacent pairs, hinges, components, centres and anchors,
+        spanning trees, block layout) and what depends on the keys where it comes out equal
+        (the frame multigrid when the pair weights are, the position Laplacian and its
+        multigrid when the edge weights are): the segments of a K-key bake share a topology.
+        """
+        return MeshClosure(v0, v1, self.tris, tol=self.tol, maxiter=self.maxiter,
+                           frame_maxiter=self.frame_maxiter, repair_passes=self.repair_passes,
+                           like=self)
 
     # -- preparation (topology and keys only) ------------------------------------------------
 
@@ -400,7 +420,9 @@ class MeshClosure:
         self.lengths1 = side_lengths(self.v1, tris)
         self.frames0, valid0 = triangle_frames(self.v0, tris, return_valid=True)
         self.frames1, valid1 = triangle_frames(self.v1, tris, return_valid=True)
-        adj = triangle_adjacency(tris)
+        like = self._like
+        adj = triangle_adjacency(tris) if like is None else like._adjacency
+        self._adjacency = adj
         pairs = adj.pairs
         self.pairs = pairs
         # Degenerate triangles (in either key; relative test, so near-coincident vertices
@@ -436,30 +458,43 @@ class MeshClosure:
         median_q = float(np.median(good_q)) if good_q.size else 1.0
         pq = np.minimum(quality[pairs[:, 0]], quality[pairs[:, 1]]) if pairs.size else quality[:0]
         self.pair_weight = np.clip(pq / max(median_q, 1e-300), SLIVER_WEIGHT_MIN, 1.0)
-        # components of the triangles' dual graph: one anchor triangle each, at its centre
-        self.n_tri_comp, self.tri_comp = connected_components(n_tri, pairs)
-        self._main_comp = int(np.argmax(np.bincount(self.tri_comp))) if n_tri else 0
         rows = np.r_[pairs[:, 0], pairs[:, 1]]
         cols = np.r_[pairs[:, 1], pairs[:, 0]]
+        if like is None:
+            # components of the triangles' dual graph: one anchor triangle each, at its centre
+            self.n_tri_comp, self.tri_comp = connected_components(n_tri, pairs)
+            self._dual_centres = graph_centres(rows, cols, n_tri, self.tri_comp,
+                                               self.n_tri_comp)
+            # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -w R_kl,
+            # A_lk = -w R_kl^T
+            self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
+        else:
+            self.n_tri_comp, self.tri_comp = like.n_tri_comp, like.tri_comp
+            self._dual_centres = like._dual_centres
+            self._nbr, self._slot, self._row = like._nbr, like._slot, like._row
+        self._main_comp = int(np.argmax(np.bincount(self.tri_comp))) if n_tri else 0
         # a degenerate anchor would place the component by its noise frame: take its host
-        self.anchor_tris = self.frame_host[
-            graph_centres(rows, cols, n_tri, self.tri_comp, self.n_tri_comp)]
-        # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -w R_kl, A_lk = -w R_kl^T
-        self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
+        self.anchor_tris = self.frame_host[self._dual_centres]
+        same_anchors = like is not None and np.array_equal(self.anchor_tris, like.anchor_tris)
         self._fixed_tri = np.zeros(n_tri, dtype=bool)
         self._fixed_tri[self.anchor_tris] = True
         weights = np.r_[self.pair_weight, self.pair_weight]
         self._deg_full = np.bincount(rows, weights=weights, minlength=n_tri)
-        self._tree_levels = self._spanning_tree(rows, cols, n_tri)
-        # the weighted scalar Laplacian of the dual graph (anchors fixed): in the frames of a
-        # good warm start the connection Laplacian is close to it, so its multigrid
-        # preconditions the frame solve (topology and keys only: built once)
-        dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
-                                         np.r_[-weights, weights], (n_tri, n_tri))
-        # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
-        self._dual_fixed = dual.with_fixed(self.anchor_tris)
-        self.frame_precond_scalar = sparse.AggregationAMG(
-            self._dual_fixed, dtype=np.float64) if n_tri else None
+        self._tree_levels = (like._tree_levels if same_anchors
+                             else self._spanning_tree(rows, cols, n_tri))
+        if same_anchors and np.array_equal(self.pair_weight, like.pair_weight):
+            self._dual_fixed = like._dual_fixed
+            self.frame_precond_scalar = like.frame_precond_scalar
+        else:
+            # the weighted scalar Laplacian of the dual graph (anchors fixed): in the frames
+            # of a good warm start the connection Laplacian is close to it, so its multigrid
+            # preconditions the frame solve (topology and keys only: built once)
+            dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
+                                             np.r_[-weights, weights], (n_tri, n_tri))
+            # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
+            self._dual_fixed = dual.with_fixed(self.anchor_tris)
+            self.frame_precond_scalar = sparse.AggregationAMG(
+                self._dual_fixed, dtype=np.float64) if n_tri else None
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
@@ -471,13 +506,16 @@ class MeshClosure:
         of the keys instead would mix the triangles' in-plane shear into the hinge.
         """
         pairs = self.pairs
-        hinge = adj.edges[adj.pair_edge] if pairs.size else np.zeros((0, 2), np.int64)
-        self._hinge = hinge
-        self._hinge_corners = []
-        for side in (0, 1):
-            corner_tris = self.tris[pairs[:, side]]
-            self._hinge_corners.append((np.argmax(corner_tris == hinge[:, :1], axis=1),
-                                        np.argmax(corner_tris == hinge[:, 1:], axis=1)))
+        if self._like is not None:
+            self._hinge, self._hinge_corners = self._like._hinge, self._like._hinge_corners
+        else:
+            hinge = adj.edges[adj.pair_edge] if pairs.size else np.zeros((0, 2), np.int64)
+            self._hinge = hinge
+            self._hinge_corners = []
+            for side in (0, 1):
+                corner_tris = self.tris[pairs[:, side]]
+                self._hinge_corners.append((np.argmax(corner_tris == hinge[:, :1], axis=1),
+                                            np.argmax(corner_tris == hinge[:, 1:], axis=1)))
         self.dihedral0 = self.dihedrals(self.v0, self.frames0)
         self.dihedral1 = self.dihedrals(self.v1, self.frames1)
         delta = self.dihedral1 - self.dihedral0
@@ -574,10 +612,7 @@ class MeshClosure:
 
     def _prepare_positions(self):
         n, tris = self.n_vertices, self.tris
-        # directed triangle edges (a, b): p1 - p0, p2 - p0, p2 - p1 per triangle
-        self._edge_a = tris[:, [0, 0, 1]].reshape(-1)
-        self._edge_b = tris[:, [1, 2, 2]].reshape(-1)
-        a, b = self._edge_a, self._edge_b
+        like = self._like
         # Each edge is weighted by 1 / its length squared: the least squares then weighs
         # every edge's relative error alike (what the quality report measures). Unweighted,
         # the tiny triangles of folds and creases were stretched many times their length.
@@ -585,9 +620,21 @@ class MeshClosure:
         ref = float(np.median(mean_len)) if mean_len.size else 1.0
         ref = ref if ref > 0 else 1.0
         self._edge_weight = (ref / np.maximum(mean_len, EDGE_WEIGHT_FLOOR * ref)) ** 2
-        w = self._edge_weight
-        lap = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
-                                        np.r_[-w, -w, w, w], (n, n))
+        if like is not None:
+            for name in ("_edge_a", "_edge_b", "n_vert_comp", "vert_comp", "fixed_vertices",
+                         "_fixed_vert", "_n_rigid", "_comp_rank", "_main", "_in_tri",
+                         "_vertex_tree"):  # the triangles' alone
+                setattr(self, name, getattr(like, name))
+            if np.array_equal(self._edge_weight, like._edge_weight):
+                self.laplacian, self.laplacian_fixed = like.laplacian, like.laplacian_fixed
+                self.position_precond = like.position_precond
+            else:
+                self._prepare_position_matrix()
+            return
+        # directed triangle edges (a, b): p1 - p0, p2 - p0, p2 - p1 per triangle
+        self._edge_a = tris[:, [0, 0, 1]].reshape(-1)
+        self._edge_b = tris[:, [1, 2, 2]].reshape(-1)
+        a, b = self._edge_a, self._edge_b
         self.n_vert_comp, self.vert_comp = connected_components(n, tris)
         fixed = graph_centres(np.r_[a, b], np.r_[b, a], n, self.vert_comp, self.n_vert_comp)
         self.fixed_vertices = fixed
@@ -605,7 +652,6 @@ class MeshClosure:
         self._main = np.flatnonzero(self._comp_rank == 0) if self._n_rigid else np.arange(n)
         self._in_tri = np.zeros(n, dtype=bool)
         self._in_tri[tris.reshape(-1)] = True
-        self.laplacian = lap
         # vertex spanning tree over the triangle edges: entry e < 3T walks edge e forwards
         # every edge from the previous level counts: a vertex is placed at the mean of its
         # parents' predictions, which smooths the seams where tree branches meet
@@ -617,7 +663,16 @@ class MeshClosure:
             count = np.diff(np.r_[start, child.size]).astype(np.float64)
             self._vertex_tree.append((child[start], start, 1.0 / count, parent, e % a.size,
                                       np.where(e < a.size, 1.0, -1.0)))
-        self.laplacian_fixed = lap.with_fixed(fixed)
+        self._prepare_position_matrix()
+
+    def _prepare_position_matrix(self):
+        """The position solve's Laplacian of the edge weights, its anchored form and its
+        multigrid (keys' lengths and topology)."""
+        a, b, w = self._edge_a, self._edge_b, self._edge_weight
+        n = self.n_vertices
+        self.laplacian = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
+                                                   np.r_[-w, -w, w, w], (n, n))
+        self.laplacian_fixed = self.laplacian.with_fixed(self.fixed_vertices)
         self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
 
     # -- per in-between -------------------------------------------------------------------

@@ -23,7 +23,8 @@ between keys, or per-vertex Catmull-Rom / B-splines, what DCC tools do (for comp
 limbs shrink between the keys).
 
 Memory: a segment's closure is built when a time in it is asked for; the ``closure_cache``
-latest ones are kept (a bake in time order builds each once).
+latest ones are kept (a bake in time order builds each once). A new segment's closure is the
+latest one re-keyed (``MeshClosure.rekeyed``): what depends on the topology only is shared.
 """
 
 import numbers
@@ -155,8 +156,12 @@ class MeshKeysBlender:
             self._closures.move_to_end(seg)
             return self._closures[seg]
         a, b = self._segment_keys(seg)
-        kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
-        closure = MeshClosure(self._keys[a], self._keys[b], self._tris, **kwargs)
+        if self._closures:  # the segments share the topology: re-key the latest closure
+            closure = next(reversed(self._closures.values())).rekeyed(self._keys[a],
+                                                                       self._keys[b])
+        else:
+            kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
+            closure = MeshClosure(self._keys[a], self._keys[b], self._tris, **kwargs)
         self._closures[seg] = closure
         while len(self._closures) > self._cache_size:
             self._closures.popitem(last=False)

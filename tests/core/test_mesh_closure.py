@@ -348,3 +348,32 @@ def test_solve_is_solve_code_of_target_code_and_a_given_code_is_reached():
     assert shape_error(x, v2) < 1e-7
     with pytest.raises(MorphError, match="code"):
         mc.solve_code(0.5, local[:-1], other.dihedrals(v2))
+
+
+def test_a_rekeyed_closure_solves_as_a_fresh_one():
+    """rekeyed(v0, v1) reuses the topology (and the multigrids where the weights come out
+    equal: swapped keys) and gives a fresh closure's in-betweens to rounding."""
+    v0, quads = cylinder_grid(12, 10, 0.3, 2.0)
+    tris = quads_to_triangles(quads)
+
+    def bent(angle):
+        th = np.radians(angle) * np.clip(v0[:, 2] / 2.0, 0.0, 1.0) ** 2
+        y, z = v0[:, 1], v0[:, 2]
+        return np.c_[v0[:, 0], np.cos(th) * y - np.sin(th) * z, np.sin(th) * y + np.cos(th) * z]
+
+    keys = [v0, bent(100.0), bent(230.0)]
+    base = MeshClosure(keys[0], keys[1], tris)
+    size = np.ptp(v0, axis=0).max()
+    for a, b, shared in ((1, 0, True), (1, 2, False), (0, 2, False)):
+        again = base.rekeyed(keys[a], keys[b])
+        fresh = MeshClosure(keys[a], keys[b], tris)
+        assert (again.frame_precond_scalar is base.frame_precond_scalar) == shared
+        assert (again.position_precond is base.position_precond) == shared
+        assert again._hinge is base._hinge
+        for f in (0.0, 0.35, 0.5, 1.0):
+            x_again, x_fresh = again.solve(f), fresh.solve(f)
+            assert np.allclose(x_again, x_fresh, rtol=0.0, atol=1e-12 * size)
+            assert again.last_report == fresh.last_report
+    other = quads_to_triangles(quads)[::-1]
+    with pytest.raises(MorphError, match="same triangles"):
+        MeshClosure(keys[0], keys[2], other, like=base)
