@@ -27,6 +27,18 @@ def test_valid_case(engine, seed):
     assert not fails, f"{engine} seed {seed} {case.info}: {fails}"
 
 
+#: Seeds a longer fuzz run found off under rigid motion (the mesh closure's repair decision
+#: flipped with rounding), kept in the fast subset.
+RIGID_REGRESSIONS = (("mesh", 43),)
+
+
+@pytest.mark.parametrize("engine,seed", RIGID_REGRESSIONS)
+def test_rigid_regression_case(engine, seed):
+    case = fc.GENERATORS[engine](seed)
+    fails = fc.check_case(case)
+    assert not fails, f"{engine} seed {seed} {case.info}: {fails}"
+
+
 @pytest.mark.parametrize("engine", sorted(fc.GENERATORS))
 def test_broken_inputs_are_named(engine):
     fails = []
