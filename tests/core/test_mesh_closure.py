@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from addon.core import marching
+from addon.core import marching, mesh_closure
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit
 from addon.core.mesh_closure import (
@@ -377,3 +377,52 @@ def test_a_rekeyed_closure_solves_as_a_fresh_one():
     other = quads_to_triangles(quads)[::-1]
     with pytest.raises(MorphError, match="same triangles"):
         MeshClosure(keys[0], keys[2], other, like=base)
+
+
+def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(monkeypatch):
+    """The repair's local frame solve (the region plus halo free, every other frame held)
+    against a direct dense solve of the same rows of the connection Laplacian, assembled
+    here from the pairs: A_kk += w I, A_ll += w I, A_kl = -w R_kl, A_lk = -w R_kl^T. A
+    halo of 2 rings, so that the small mesh keeps held triangles."""
+    monkeypatch.setattr(mesh_closure, "REPAIR_HALO", 2)
+    v0, quads = cylinder_grid(12, 10, 0.3, 2.0)
+    tris = quads_to_triangles(quads)
+    th = np.radians(120.0) * np.clip(v0[:, 2] / 2.0, 0.0, 1.0) ** 2
+    v1 = np.c_[v0[:, 0], np.cos(th) * v0[:, 1] - np.sin(th) * v0[:, 2],
+               np.sin(th) * v0[:, 1] + np.cos(th) * v0[:, 2]]
+    mc = MeshClosure(v0, v1, tris, tol=1e-13, frame_maxiter=2000)
+    f = 0.5
+    rel = mc.relative_rotations(f)
+    frames = mc.solve_frames(f, rel)
+    # a changed code in a patch of triangles (its hinges turned by 0.4 rad), other weights
+    rng = np.random.default_rng(3)
+    pull = np.zeros(mc.n_triangles)
+    pull[rng.choice(mc.n_triangles, 3, replace=False)] = 1.0
+    changed = np.flatnonzero(pull[mc.pairs[:, 0]] + pull[mc.pairs[:, 1]] > 0)
+    turn = matrix_from_quat(np.array([[np.cos(0.2), np.sin(0.2), 0.0, 0.0]]))[0]
+    rel_r = rel.copy()
+    rel_r[changed] = rel[changed] @ turn
+    weight = mc.pair_weight * rng.uniform(0.5, 1.5, mc.pair_weight.size)
+    free = mc._repair_domain(pull)
+    assert 0 < free.size < mc.n_triangles - 20  # a real subsystem, with held triangles
+    out = mc._solve_frames_local(rel_r, weight, frames, free)
+    held = np.setdiff1d(np.arange(mc.n_triangles), free)
+    assert np.array_equal(out[held], frames[held])
+    # dense reference in the anchors' gauge (G = F^T A_anchor, first two columns)
+    n_tri = mc.n_triangles
+    dense = np.zeros((3 * n_tri, 3 * n_tri))
+    for (k, l), w, r in zip(mc.pairs, weight, rel_r):
+        dense[3 * k:3 * k + 3, 3 * k:3 * k + 3] += w * np.eye(3)
+        dense[3 * l:3 * l + 3, 3 * l:3 * l + 3] += w * np.eye(3)
+        dense[3 * k:3 * k + 3, 3 * l:3 * l + 3] -= w * r
+        dense[3 * l:3 * l + 3, 3 * k:3 * k + 3] -= w * r.T
+    anchor = frames[mc.anchor_tris][mc.tri_comp]
+    g = (np.swapaxes(frames, 1, 2) @ anchor)[..., :2].reshape(3 * n_tri, 2)
+    rows_f = (3 * free[:, None] + np.arange(3)).reshape(-1)
+    rows_h = (3 * held[:, None] + np.arange(3)).reshape(-1)
+    g_free = np.linalg.solve(dense[np.ix_(rows_f, rows_f)],
+                             -dense[np.ix_(rows_f, rows_h)] @ g[rows_h])
+    want = anchor[free] @ rotations_from_two_rows(
+        np.swapaxes(g_free.reshape(free.size, 3, 2), 1, 2))
+    assert np.abs(out[free] - want).max() < 1e-9
+    assert np.abs(out[free] - frames[free]).max() > 1e-3  # the changed code moved them
