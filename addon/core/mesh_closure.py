@@ -352,6 +352,8 @@ class MeshClosure:
     maxiter, frame_maxiter : iteration caps of the position and frame solves.
     repair_passes : how often a solve may pull its worst regions toward the straight line
         (``REPAIR_*``; 0 turns the repair off).
+    like : another MeshClosure of the same triangles whose topology-only structures (and
+        multigrids, where the weights are equal) are reused; ``rekeyed`` passes it.
 
     ``solve(f, initial=None)`` returns (n, 3) positions. ``last_report`` holds the iteration
     counts and residuals of the latest solve and the size of its repaired region.
