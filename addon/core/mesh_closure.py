@@ -87,6 +87,11 @@ REPAIR_PASSES = 2
 REPAIR_EDGE = 0.5
 #: ... in a region grown by this many rings of vertices (plus one ring fading out).
 REPAIR_RINGS = 1
+#: A repair pass solves the frames again on its region grown by this many rings of vertices,
+#: the rest held at the previous pass's (``MeshClosure._repair_domain``). Measured on the
+#: lion at t = 0.5 (rms / worst / folded): 2 rings 0.071 / 0.79 / 1, 4 0.079 / 0.85 / 7,
+#: 8 0.081 / 0.90 / 4, 16 0.064 / 0.92 / 2, the whole mesh 0.064 / 0.92 / 2.
+REPAIR_HALO = 16
 
 
 def triangle_frames(points, tris, return_valid=False):
@@ -347,6 +352,8 @@ class MeshClosure:
     maxiter, frame_maxiter : iteration caps of the position and frame solves.
     repair_passes : how often a solve may pull its worst regions toward the straight line
         (``REPAIR_*``; 0 turns the repair off).
+    like : another MeshClosure of the same triangles whose topology-only structures (and
+        multigrids, where the weights are equal) are reused; ``rekeyed`` passes it.
 
     ``solve(f, initial=None)`` returns (n, 3) positions. ``last_report`` holds the iteration
     counts and residuals of the latest solve and the size of its repaired region.
@@ -356,7 +363,7 @@ class MeshClosure:
     """
 
     def __init__(self, v0, v1, tris, *, tol=DEFAULT_TOL, maxiter=DEFAULT_MAXITER,
-                 frame_maxiter=None, repair_passes=REPAIR_PASSES):
+                 frame_maxiter=None, repair_passes=REPAIR_PASSES, like=None):
         v0 = np.asarray(v0, dtype=np.float64)
         v1 = np.asarray(v1, dtype=np.float64)
         tris = np.asarray(tris, dtype=np.int64)
@@ -382,10 +389,30 @@ class MeshClosure:
         self.frame_maxiter = maxiter if frame_maxiter is None else frame_maxiter
         self.repair_passes = int(repair_passes)
         self.last_report = {}
+        if like is not None and not np.array_equal(like.tris, tris):
+            raise MorphError("MeshClosure: like= must be a closure of the same triangles")
+        # ``like``: a closure of the same triangles between other keys; what depends on the
+        # topology only is taken from it, and what depends on the keys wherever it is equal
+        # (not kept: a closure must not hold another alive)
+        self._like = like
         self._prepare_frames()
         self.frames1 = None  # key 1's frames serve the preparation only (memory)
         self._prepare_positions()
+        self._like = None
         self.meter = QualityMeter(v0, v1, tris)
+
+    def rekeyed(self, v0, v1):
+        """A closure between other keys (n, 3) of the same triangles, with this one's options.
+
+        It solves exactly as ``MeshClosure(v0, v1, tris)`` would, but reuses what depends on
+        the triangles only (adjacent pairs, hinges, components, centres and anchors,
+        spanning trees, block layout) and what depends on the keys where it comes out equal
+        (the frame multigrid when the pair weights are, the position Laplacian and its
+        multigrid when the edge weights are): the segments of a K-key bake share a topology.
+        """
+        return MeshClosure(v0, v1, self.tris, tol=self.tol, maxiter=self.maxiter,
+                           frame_maxiter=self.frame_maxiter, repair_passes=self.repair_passes,
+                           like=self)
 
     # -- preparation (topology and keys only) ------------------------------------------------
 
@@ -395,7 +422,9 @@ class MeshClosure:
         self.lengths1 = side_lengths(self.v1, tris)
         self.frames0, valid0 = triangle_frames(self.v0, tris, return_valid=True)
         self.frames1, valid1 = triangle_frames(self.v1, tris, return_valid=True)
-        adj = triangle_adjacency(tris)
+        like = self._like
+        adj = triangle_adjacency(tris) if like is None else like._adjacency
+        self._adjacency = adj
         pairs = adj.pairs
         self.pairs = pairs
         # Degenerate triangles (in either key; relative test, so near-coincident vertices
@@ -431,30 +460,43 @@ class MeshClosure:
         median_q = float(np.median(good_q)) if good_q.size else 1.0
         pq = np.minimum(quality[pairs[:, 0]], quality[pairs[:, 1]]) if pairs.size else quality[:0]
         self.pair_weight = np.clip(pq / max(median_q, 1e-300), SLIVER_WEIGHT_MIN, 1.0)
-        # components of the triangles' dual graph: one anchor triangle each, at its centre
-        self.n_tri_comp, self.tri_comp = connected_components(n_tri, pairs)
-        self._main_comp = int(np.argmax(np.bincount(self.tri_comp))) if n_tri else 0
         rows = np.r_[pairs[:, 0], pairs[:, 1]]
         cols = np.r_[pairs[:, 1], pairs[:, 0]]
+        if like is None:
+            # components of the triangles' dual graph: one anchor triangle each, at its centre
+            self.n_tri_comp, self.tri_comp = connected_components(n_tri, pairs)
+            self._dual_centres = graph_centres(rows, cols, n_tri, self.tri_comp,
+                                               self.n_tri_comp)
+            # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -w R_kl,
+            # A_lk = -w R_kl^T
+            self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
+        else:
+            self.n_tri_comp, self.tri_comp = like.n_tri_comp, like.tri_comp
+            self._dual_centres = like._dual_centres
+            self._nbr, self._slot, self._row = like._nbr, like._slot, like._row
+        self._main_comp = int(np.argmax(np.bincount(self.tri_comp))) if n_tri else 0
         # a degenerate anchor would place the component by its noise frame: take its host
-        self.anchor_tris = self.frame_host[
-            graph_centres(rows, cols, n_tri, self.tri_comp, self.n_tri_comp)]
-        # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -w R_kl, A_lk = -w R_kl^T
-        self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
+        self.anchor_tris = self.frame_host[self._dual_centres]
+        same_anchors = like is not None and np.array_equal(self.anchor_tris, like.anchor_tris)
         self._fixed_tri = np.zeros(n_tri, dtype=bool)
         self._fixed_tri[self.anchor_tris] = True
         weights = np.r_[self.pair_weight, self.pair_weight]
         self._deg_full = np.bincount(rows, weights=weights, minlength=n_tri)
-        self._tree_levels = self._spanning_tree(rows, cols, n_tri)
-        # the weighted scalar Laplacian of the dual graph (anchors fixed): in the frames of a
-        # good warm start the connection Laplacian is close to it, so its multigrid
-        # preconditions the frame solve (topology and keys only: built once)
-        dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
-                                         np.r_[-weights, weights], (n_tri, n_tri))
-        # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
-        self._dual_fixed = dual.with_fixed(self.anchor_tris)
-        self.frame_precond_scalar = sparse.AggregationAMG(
-            self._dual_fixed, dtype=np.float64) if n_tri else None
+        self._tree_levels = (like._tree_levels if same_anchors
+                             else self._spanning_tree(rows, cols, n_tri))
+        if same_anchors and np.array_equal(self.pair_weight, like.pair_weight):
+            self._dual_fixed = like._dual_fixed
+            self.frame_precond_scalar = like.frame_precond_scalar
+        else:
+            # the weighted scalar Laplacian of the dual graph (anchors fixed): in the frames
+            # of a good warm start the connection Laplacian is close to it, so its multigrid
+            # preconditions the frame solve (topology and keys only: built once)
+            dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
+                                             np.r_[-weights, weights], (n_tri, n_tri))
+            # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
+            self._dual_fixed = dual.with_fixed(self.anchor_tris)
+            self.frame_precond_scalar = sparse.AggregationAMG(
+                self._dual_fixed, dtype=np.float64) if n_tri else None
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
@@ -466,13 +508,16 @@ class MeshClosure:
         of the keys instead would mix the triangles' in-plane shear into the hinge.
         """
         pairs = self.pairs
-        hinge = adj.edges[adj.pair_edge] if pairs.size else np.zeros((0, 2), np.int64)
-        self._hinge = hinge
-        self._hinge_corners = []
-        for side in (0, 1):
-            corner_tris = self.tris[pairs[:, side]]
-            self._hinge_corners.append((np.argmax(corner_tris == hinge[:, :1], axis=1),
-                                        np.argmax(corner_tris == hinge[:, 1:], axis=1)))
+        if self._like is not None:
+            self._hinge, self._hinge_corners = self._like._hinge, self._like._hinge_corners
+        else:
+            hinge = adj.edges[adj.pair_edge] if pairs.size else np.zeros((0, 2), np.int64)
+            self._hinge = hinge
+            self._hinge_corners = []
+            for side in (0, 1):
+                corner_tris = self.tris[pairs[:, side]]
+                self._hinge_corners.append((np.argmax(corner_tris == hinge[:, :1], axis=1),
+                                            np.argmax(corner_tris == hinge[:, 1:], axis=1)))
         self.dihedral0 = self.dihedrals(self.v0, self.frames0)
         self.dihedral1 = self.dihedrals(self.v1, self.frames1)
         delta = self.dihedral1 - self.dihedral0
@@ -569,10 +614,7 @@ class MeshClosure:
 
     def _prepare_positions(self):
         n, tris = self.n_vertices, self.tris
-        # directed triangle edges (a, b): p1 - p0, p2 - p0, p2 - p1 per triangle
-        self._edge_a = tris[:, [0, 0, 1]].reshape(-1)
-        self._edge_b = tris[:, [1, 2, 2]].reshape(-1)
-        a, b = self._edge_a, self._edge_b
+        like = self._like
         # Each edge is weighted by 1 / its length squared: the least squares then weighs
         # every edge's relative error alike (what the quality report measures). Unweighted,
         # the tiny triangles of folds and creases were stretched many times their length.
@@ -580,9 +622,21 @@ class MeshClosure:
         ref = float(np.median(mean_len)) if mean_len.size else 1.0
         ref = ref if ref > 0 else 1.0
         self._edge_weight = (ref / np.maximum(mean_len, EDGE_WEIGHT_FLOOR * ref)) ** 2
-        w = self._edge_weight
-        lap = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
-                                        np.r_[-w, -w, w, w], (n, n))
+        if like is not None:
+            for name in ("_edge_a", "_edge_b", "n_vert_comp", "vert_comp", "fixed_vertices",
+                         "_fixed_vert", "_n_rigid", "_comp_rank", "_main", "_in_tri",
+                         "_vertex_tree"):  # the triangles' alone
+                setattr(self, name, getattr(like, name))
+            if np.array_equal(self._edge_weight, like._edge_weight):
+                self.laplacian, self.laplacian_fixed = like.laplacian, like.laplacian_fixed
+                self.position_precond = like.position_precond
+            else:
+                self._prepare_position_matrix()
+            return
+        # directed triangle edges (a, b): p1 - p0, p2 - p0, p2 - p1 per triangle
+        self._edge_a = tris[:, [0, 0, 1]].reshape(-1)
+        self._edge_b = tris[:, [1, 2, 2]].reshape(-1)
+        a, b = self._edge_a, self._edge_b
         self.n_vert_comp, self.vert_comp = connected_components(n, tris)
         fixed = graph_centres(np.r_[a, b], np.r_[b, a], n, self.vert_comp, self.n_vert_comp)
         self.fixed_vertices = fixed
@@ -600,7 +654,6 @@ class MeshClosure:
         self._main = np.flatnonzero(self._comp_rank == 0) if self._n_rigid else np.arange(n)
         self._in_tri = np.zeros(n, dtype=bool)
         self._in_tri[tris.reshape(-1)] = True
-        self.laplacian = lap
         # vertex spanning tree over the triangle edges: entry e < 3T walks edge e forwards
         # every edge from the previous level counts: a vertex is placed at the mean of its
         # parents' predictions, which smooths the seams where tree branches meet
@@ -612,7 +665,16 @@ class MeshClosure:
             count = np.diff(np.r_[start, child.size]).astype(np.float64)
             self._vertex_tree.append((child[start], start, 1.0 / count, parent, e % a.size,
                                       np.where(e < a.size, 1.0, -1.0)))
-        self.laplacian_fixed = lap.with_fixed(fixed)
+        self._prepare_position_matrix()
+
+    def _prepare_position_matrix(self):
+        """The position solve's Laplacian of the edge weights, its anchored form and its
+        multigrid (keys' lengths and topology)."""
+        a, b, w = self._edge_a, self._edge_b, self._edge_weight
+        n = self.n_vertices
+        self.laplacian = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
+                                                   np.r_[-w, -w, w, w], (n, n))
+        self.laplacian_fixed = self.laplacian.with_fixed(self.fixed_vertices)
         self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
 
     # -- per in-between -------------------------------------------------------------------
@@ -674,36 +736,40 @@ class MeshClosure:
         return rel
 
     def _frame_matrix(self, rel, weight):
-        """The connection Laplacian with pair weights ``weight`` (no anchors eliminated).
+        """The connection Laplacian with pair weights ``weight`` (no anchors eliminated), in
+        component-major layout (``sparse.ComponentBlockMatrix``: vectors (2, 3, T), row m of
+        every triangle's frame).
 
         The block array is kept between solves (its padding slots stay zero), which saves
         allocating and clearing 72 bytes x 3 per triangle each time.
         """
         if getattr(self, "_blocks", None) is None:
-            self._blocks = np.zeros((self._nbr.shape[0], self.n_triangles, 3, 3))
+            self._blocks = np.zeros((3, 3, self._nbr.shape[0], self.n_triangles))
         n_pairs = rel.shape[0]
         slot, row = self._slot, self._row
-        blocks = rel * (-weight)[:, None, None]
-        self._blocks[slot[:n_pairs], row[:n_pairs]] = blocks  # A_kl = -w R_kl
-        self._blocks[slot[n_pairs:], row[n_pairs:]] = np.swapaxes(blocks, 1, 2)  # A_lk
+        blocks = np.transpose(rel, (1, 2, 0)) * (-weight)  # A_kl = -w R_kl, (3, 3, P)
+        self._blocks[:, :, slot[:n_pairs], row[:n_pairs]] = blocks
+        self._blocks[:, :, slot[n_pairs:], row[n_pairs:]] = np.swapaxes(blocks, 0, 1)  # A_lk
         degree = (self._deg_full if weight is self.pair_weight else
                   np.bincount(row, weights=np.r_[weight, weight], minlength=self.n_triangles))
-        return sparse.BlockELLMatrix(degree, self._nbr, self._blocks)
+        return sparse.ComponentBlockMatrix(degree, self._nbr, self._blocks)
 
-    def _frame_precond(self, w, matvec, free, degree):
+    def _frame_precond(self, w, matvec, free, degree, amg=None):
         """M^-1 r: a damped Jacobi step on the frame system, the dual-graph multigrid in the
-        frames w (G = F^T of the warm start) on what is left, and a Jacobi step again
-        (symmetric). The multigrid sees the mesh as if the warm start were consistent; the
-        Jacobi steps take out the local part of where it is not (folds, creases)."""
-        amg = self.frame_precond_scalar
-        w_t = np.ascontiguousarray(np.swapaxes(w, 1, 2))
-        n_tri = self.n_triangles
-        dinv = (FRAME_JACOBI / np.where(degree > 0, degree, 1.0))[:, None, None]
-        dinv = dinv * free
+        frames w (G = F^T of the warm start, component-major (3, 3, T): w[i, a, t] = F_t[a, i])
+        on what is left, and a Jacobi step again (symmetric). The multigrid sees the mesh as
+        if the warm start were consistent; the Jacobi steps take out the local part of where
+        it is not (folds, creases). Vectors (2, 3, T) as ``_frame_matrix``'s. ``amg``: the
+        scalar multigrid of the system's dual Laplacian (default the whole mesh's; a repair's
+        local system brings its own)."""
+        amg = self.frame_precond_scalar if amg is None else amg
+        n_tri = w.shape[2]
+        dinv = FRAME_JACOBI / np.where(degree > 0, degree, 1.0) * free
 
         def gauge_amg(r):
-            rh = np.matmul(w_t, r).reshape(n_tri, -1)
-            return np.matmul(w, amg(rh).reshape(r.shape)) * free
+            rh = np.einsum("iat,mit->mat", w, r)  # G^T r per triangle
+            u = amg.apply_rows(rh.reshape(-1, n_tri)).reshape(r.shape)
+            return np.einsum("iat,mat->mit", w, u) * free
 
         def apply(r):
             z = dinv * r
@@ -721,7 +787,7 @@ class MeshClosure:
         Returns frames (T, 3, 3).
         """
         full = self._frame_matrix(rel, self.pair_weight if weight is None else weight)
-        free = ~self._fixed_tri[:, None, None]
+        free = (~self._fixed_tri).astype(np.float64)
 
         def fixed_matvec(x):
             # x is zero on the anchors (PCG keeps it so: residuals and preconditioned
@@ -745,8 +811,8 @@ class MeshClosure:
 
         def consider(cand):
             nonlocal best, best_res, best_norm
-            g = np.ascontiguousarray(np.swapaxes(cand, 1, 2))  # G = F^T
-            res = -full.matvec(g[..., :2]) * free
+            g = np.ascontiguousarray(np.transpose(cand, (2, 1, 0)))  # g[i, a, t] = F_t[a, i]
+            res = -full.matvec(np.swapaxes(g[:, :2], 0, 1)) * free
             norm = float(np.sqrt(np.sum(res * res)))
             if norm < best_norm:
                 best, best_res, best_norm = g, res, norm
@@ -761,11 +827,12 @@ class MeshClosure:
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
         delta, info = sparse.pcg(fixed_matvec, best_res,
                                  precond=self._frame_precond(best, fixed_matvec, free, full.diag),
-                                 tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter)
-        solution = best[..., :2] + delta
+                                 tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter,
+                                 rhs_first=True)
+        solution = np.swapaxes(best[:, :2], 0, 1) + delta  # rows m of F: (2, 3, T)
         self._anchor_final = anchor_final
         self._record("frames", info, best_norm, scale)
-        frames = rotations_from_two_rows(np.swapaxes(solution, 1, 2))
+        frames = rotations_from_two_rows(np.ascontiguousarray(np.transpose(solution, (2, 0, 1))))
         return np.matmul(anchor_final[self.tri_comp], frames)
 
     def _lie_step(self, frames, rel):
@@ -872,6 +939,76 @@ class MeshClosure:
         inner = region[self.tris].any(axis=1)
         outer = _dilate(region, self.tris, 1)[self.tris].any(axis=1)
         return np.where(inner, 1.0, np.where(outer, 0.5, 0.0))
+
+    def _repair_domain(self, tri_pull):
+        """The triangles a repair pass solves the frames of again: those touching the
+        vertices of the pulled triangles grown by ``REPAIR_HALO`` rings, anchors excluded.
+        The others keep the previous pass's frames: the code changes only in the region and
+        the halo takes up nearly all of the frames' response, at a fraction of a global
+        solve's cost."""
+        region = np.zeros(self.n_vertices, dtype=bool)
+        region[self.tris[tri_pull > 0].reshape(-1)] = True
+        region = _dilate(region, self.tris, REPAIR_HALO)
+        return np.flatnonzero(region[self.tris].any(axis=1) & ~self._fixed_tri)
+
+    def _solve_frames_local(self, rel, weight, frames, free):
+        """Frames (T, 3, 3) after re-solving the frame system with relative rotations ``rel``
+        and pair weights ``weight`` (both (P, ...)) on the triangles ``free`` only, the others
+        held at ``frames`` (their Dirichlet data). The same solve as ``solve_frames`` (anchor
+        gauge, two columns of G = F^T, Jacobi-multigrid-Jacobi) on the extracted subsystem,
+        whose dual-Laplacian multigrid is built here (it is small)."""
+        m = free.size
+        if m == 0:
+            return frames
+        n_tri = self.n_triangles
+        loc = np.full(n_tri, -1, dtype=np.int64)
+        loc[free] = np.arange(m)
+        k, l = self.pairs[:, 0], self.pairs[:, 1]
+        touch = np.flatnonzero((loc[k] >= 0) | (loc[l] >= 0))
+        k, l, w = k[touch], l[touch], weight[touch]
+        blocks = rel[touch] * (-w)[:, None, None]  # A_kl = -w R_kl, A_lk its transpose
+        lk, ll = loc[k], loc[l]
+        degree = (np.bincount(lk[lk >= 0], w[lk >= 0], m)
+                  + np.bincount(ll[ll >= 0], w[ll >= 0], m))
+        # in the anchors' gauge, as the global solve (G = F^T, first two columns)
+        anchor_final = frames[self.anchor_tris]
+        g = np.swapaxes(frames, 1, 2) @ anchor_final[self.tri_comp]
+        g2 = np.ascontiguousarray(g[..., :2])
+        # residual of the free rows: -(deg G_k + sum_l A_kl G_l) over every incident pair
+        res = -degree[:, None, None] * g2[free]
+        from_l = np.matmul(blocks, g2[l])  # row k's term from l
+        from_k = np.matmul(np.swapaxes(blocks, 1, 2), g2[k])  # row l's term from k
+        for rows, term in ((lk, from_l), (ll, from_k)):
+            sel = rows >= 0
+            flat = term[sel].reshape(-1, 6)
+            for j in range(6):  # loop over the six entries of a 3 x 2 block
+                res.reshape(m, 6)[:, j] -= np.bincount(rows[sel], flat[:, j], m)
+        inner = np.flatnonzero((lk >= 0) & (ll >= 0))
+        rows = np.r_[lk[inner], ll[inner]]
+        cols = np.r_[ll[inner], lk[inner]]
+        nbr, slot, row = sparse.BlockELLMatrix.slots(rows, cols, m)
+        local_blocks = np.zeros((3, 3, nbr.shape[0], m))
+        inner_blocks = np.transpose(blocks[inner], (1, 2, 0))
+        local_blocks[:, :, slot, row] = np.concatenate(
+            [inner_blocks, np.swapaxes(inner_blocks, 0, 1)], axis=2)
+        matrix = sparse.ComponentBlockMatrix(degree, nbr, local_blocks)
+        w_in = np.r_[w[inner], w[inner]]
+        dual = sparse.CSRMatrix.from_coo(np.r_[rows, np.arange(m)], np.r_[cols, np.arange(m)],
+                                         np.r_[-w_in, degree], (m, m))
+        amg = sparse.AggregationAMG(dual, dtype=np.float64)
+        gauge = np.ascontiguousarray(np.transpose(g[free], (1, 2, 0)))  # (3, 3, m)
+        precond = self._frame_precond(gauge, matrix.matvec, 1.0, degree, amg=amg)
+        scale = max(np.sqrt(m * 2.0), 1.0)
+        start_norm = float(np.sqrt(np.sum(res * res)))
+        delta, info = sparse.pcg(matrix.matvec, np.ascontiguousarray(np.transpose(res, (2, 1, 0))),
+                                 precond=precond, tol=0.0, atol=self.tol * scale,
+                                 maxiter=self.frame_maxiter, rhs_first=True)
+        self._record("frames", info, start_norm, scale)
+        out = frames.copy()
+        solved = rotations_from_two_rows(np.swapaxes(g2[free] + np.transpose(delta, (2, 1, 0)),
+                                                     1, 2))
+        out[free] = np.matmul(anchor_final[self.tri_comp[free]], solved)
+        return out
 
     def intrinsic_code(self, points):
         """The code the solves use, measured on a shape: relative rotations F_k^T F_l (P, 3, 3)
@@ -981,8 +1118,12 @@ class MeshClosure:
                     pull[sel]))
                 local_r = local + tri_pull[:, None, None] * (line_code[1] - local)
                 # a repaired hinge is trusted in full, sliver or not: folds sit in slivers
-                frames = self.solve_frames(f, rel_r, gauge=frames,
-                                           weight=np.maximum(self.pair_weight, pull))
+                weight_r = np.maximum(self.pair_weight, pull)
+                # the frames again on the region and its halo only; the positions integrate
+                # them over the whole mesh (cheap, and held positions cost quality: the
+                # elephant's rms at t = 0.5 went from 0.0116 to 0.0131 with 8 rings)
+                frames = self._solve_frames_local(rel_r, weight_r, frames,
+                                                  self._repair_domain(tri_pull))
                 x = self.solve_positions(f, frames, local_r, initial, previous=x)
                 self.last_report["repaired_triangles"] = int(np.count_nonzero(tri_pull))
         x = self._arrange_components(x, f)
