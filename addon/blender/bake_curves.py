@@ -9,7 +9,7 @@ resampling options.
 from ..core import blend_splines
 from ..core.errors import MorphError
 from . import io_curve
-from .bake_keys import _prepare_curve_keys, even_frames
+from .bake_keys import even_frames, prepare_curve_keys
 from .options import bake_times, blend_spec, resample_options
 
 
@@ -71,7 +71,7 @@ def prepare_curve_job(context, source, target, options):
         raise MorphError(f"'{source.name}' and '{target.name}': {err}") from None
     if options.get("cyclic"):  # source -> target -> source: the K-key engine's case
         frames = even_frames(2, options["frame_start"], options["frame_end"], True)
-        return _prepare_curve_keys(source, [source.name, target.name], [splines0, splines1],
+        return prepare_curve_keys(source, [source.name, target.name], [splines0, splines1],
                                    frames, [source, target], options)
     times, frames = bake_times(options)
     job = CurveBakeJob(source, target, options, splines0, splines1, times, frames)

@@ -259,7 +259,7 @@ def prepare_keys_job(context, options, defer_engine=False):
     reader = read_shape_keys if options["key_source"] == "SHAPE_KEYS" else read_object_list
     source, names, keys, frames, faces, objects = reader(context, options)
     if faces is None:
-        return _prepare_curve_keys(source, names, keys, frames, objects, options)
+        return prepare_curve_keys(source, names, keys, frames, objects, options)
     if len(faces[1]) == 0:
         raise MorphError(f"'{source.name}' has no faces: keys beyond a pair are morphed for "
                          "meshes with faces")
@@ -349,7 +349,7 @@ class CurveKeysJob:
         return self.positions
 
 
-def _prepare_curve_keys(source, names, keys, frames, objects, options):
+def prepare_curve_keys(source, names, keys, frames, objects, options):
     if options["use_evaluated"]:
         raise MorphError("Use evaluated meshes applies to meshes; curves are baked from their "
                          "own points (turn the option off)")

@@ -22,12 +22,13 @@ the straight line of (19.7.4) or by MSI (``polygon.blend_polyline``), then balan
   handles, agree by construction: ``T`` is blended (linearly, or for MSI in a frame carried
   by the blended polygon), the ratios linearly, and every G2 joint is exactly G2.
 
-Each key's joints are measured once (``_KeyJoints``: the G1 snap, the classes, T and the
+Each key's joints are measured once (``KeyJoints``: the G1 snap, the classes, T and the
 handle lengths share one pass over coordinate rows, block by block), and so are the keys'
-ratios and their own balancing shifts (``_Balancer``); an in-between then costs one pass.
+ratios and their own balancing shifts (``JointBalancer``); an in-between then costs one pass.
 
 Balancing never moves a key: the adjustment d(t) = balanced(t) - plain(t) is replaced by
-``d(t) - (1-w) d(0) - w d(1)`` (w = f(t); d(0), d(1) measured on the keys), so at the keys
+``d(t) - (1-w) d(0) - w d(1)`` (w = f(t); d(0), d(1) measured on the keys; through K keys
+the key weights of t take the place of (1 - w, w)), so at the keys
 the result is the plain blend, which reproduces them. d(0) and d(1) are zero up to rounding
 when the keys are exactly G1/G2 and
 at most the tolerance a joint was accepted with otherwise, so the in-betweens are G1/G2 to
@@ -39,7 +40,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import frames as fr
-from .blend_functions import blend_function
+from .blend_functions import blend_values, check_times
 from .errors import MorphError
 from .polygon import blend_polyline
 from .tolerances import tol
@@ -137,7 +138,7 @@ def joint_continuity(s, cyclic=False):
 BLOCK = 8192
 
 
-def _to_rows(s):
+def to_rows(s):
     """(..., k, 3, 3) -> (..., 3, 3, k) contiguous coordinate rows (transposed block by block:
     several times faster than one strided copy)."""
     k = s.shape[-3]
@@ -148,7 +149,7 @@ def _to_rows(s):
     return out.reshape(s.shape[:-3] + (3, 3, k))
 
 
-def _from_rows(rows):
+def from_rows(rows):
     """(..., 3, 3, k) coordinate rows -> (..., k, 3, 3)."""
     return np.ascontiguousarray(np.moveaxis(rows, -1, -3))
 
@@ -184,8 +185,8 @@ def _rows_size(rows):
     return max(float(np.linalg.norm(extent)), _TINY)
 
 
-class _KeyJoints:
-    """What the blend needs from one key, computed once (coordinate rows, see ``_to_rows``).
+class KeyJoints:
+    """What the blend needs from one key, computed once (coordinate rows, see ``to_rows``).
 
     ``rows`` (3, 3, k); ``prev_hr``, ``next_hl`` (3, k): P_-2 and P2 of every point;
     ``close`` (k,): handles collinear with co within the G1 tolerance (``snap_collinear``);
@@ -194,7 +195,7 @@ class _KeyJoints:
     """
 
     def __init__(self, s, cyclic, angle_tol=tol.g1_angle, curvature_tol=tol.g2_curvature, g2=True):
-        rows = _to_rows(s)
+        rows = to_rows(s)
         self.rows, self.cyclic = rows, cyclic
         hl, co, hr = rows
         k = rows.shape[-1]
@@ -280,11 +281,11 @@ def _key_joints(s, cyclic, angle_tol, curvature_tol):
     T = P_-1 + x (P_-1 - P_-2) = P1 + y (P1 - P2) with x = 1 / alpha > 0 and y = 1 / gamma > 0
     (see _g2_split).
     """
-    joints = _KeyJoints(s, cyclic, angle_tol, curvature_tol)
+    joints = KeyJoints(s, cyclic, angle_tol, curvature_tol)
     return joints.classes, joints.t_point.T
 
 
-def _combine_classes(c0, c1, continuity):
+def combine_classes(c0, c1, continuity):
     cls = np.minimum(c0, c1)
     if continuity == "G1":
         cls = np.where(cls == G2, G1, cls)
@@ -293,7 +294,7 @@ def _combine_classes(c0, c1, continuity):
 
 def _classify(s0, s1, cyclic, continuity, angle_tol, curvature_tol):
     (c0, t0), (c1, t1) = (_key_joints(s, cyclic, angle_tol, curvature_tol) for s in (s0, s1))
-    return _combine_classes(c0, c1, continuity), (t0, t1)
+    return combine_classes(c0, c1, continuity), (t0, t1)
 
 
 def classify_joints(s0, s1, cyclic=False, continuity="G2", *, angle_tol=tol.g1_angle,
@@ -357,10 +358,6 @@ def _check_pair(s0, s1):
 
 
 # ----------------------------------------------------------------------------- blending
-def _blend_values(blend, t):
-    return np.asarray(blend_function(blend)(t), dtype=np.float64)
-
-
 _DETECT = object()
 
 
@@ -374,7 +371,7 @@ def blend_points(p0, p1, t, *, closed=False, method="msi", closure=True, blend="
     if already known (default: found here).
     """
     t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-    f = np.atleast_1d(_blend_values(blend, t))
+    f = np.atleast_1d(blend_values(blend, t))
     if method == "linear":
         w = f[:, None, None]
         return (1.0 - w) * p0 + w * p1, f
@@ -403,7 +400,7 @@ def snap_collinear(s, angle_tol=tol.g1_angle):
     degenerate-frame rule instead.
     """
     s = np.asarray(s, dtype=np.float64)
-    return _KeyJoints(s, False, angle_tol, g2=False).snapped(s)
+    return KeyJoints(s, False, angle_tol, g2=False).snapped(s)
 
 
 def plain_blend(s0, s1, t, *, cyclic=False, method="msi", closure=True, blend="linear",
@@ -460,34 +457,42 @@ def _frames_rows(rows):
     return co, x, y, _vcross(x, y), length
 
 
-class _Balancer:
-    """G1/G2 balancing of in-betweens of two keys (``_KeyJoints``) for joint classes ``cls``.
+class JointBalancer:
+    """G1/G2 balancing of in-betweens of K >= 2 keys (``KeyJoints`` each) for the joint
+    classes ``cls``, the in-betweens given by their key weights (two keys: (1 - f, f)).
 
     G2: segment j runs from point j to j + 1; its handle line ends at E_s = T_j when joint j
     is G2 (else handle_right[j]) and at E_e = T_{j+1} when joint j+1 is G2 (else
     handle_left[j+1]); the inner handles sit at the ratios r, s on it (r = 0, s = 1 at a
     non-G2 end). The keys' ratios, handle lengths, T coordinates (MSI) and their own
-    balancing shifts d(0), d(1) are computed here, once.
+    balancing shifts d(k) are computed here, once; an in-between combines them with its
+    weights.
     """
 
-    def __init__(self, joints0, joints1, cls, method):
+    def __init__(self, joints, cls, method):
         self.method = method
         self.g2, self.g1 = cls == G2, cls == G1
         self.any_g2, self.any_g1 = bool(self.g2.any()), bool(self.g1.any())
         self.end_g2 = np.roll(self.g2, -1)
         touched = self.g2 | self.end_g2  # segments with a G2 end get new handles
         self.touched, self.touched_left = touched, np.roll(touched, 1)
-        keys = (joints0, joints1)
-        self.keys = keys
-        # the keys' ratios and own adjustments d(0), d(1) (subtracted again at every time,
-        # so that balancing never moves a key)
-        self.ratios, self.shifts = zip(*(self._key_terms(j) for j in keys))
-        if self.any_g2 and method == "msi":  # T in the key's joint frames, in handle spans
-            self.coords = []
-            for j in keys:
-                o, x, y, z, length = _frames_rows(j.rows)
-                d = j.t_point - o
-                self.coords.append(np.stack([_vdot(d, x), _vdot(d, y), _vdot(d, z)]) / length)
+        # the keys' ratios and own adjustments d(k) (subtracted again at every time, so
+        # that balancing never moves a key)
+        terms = [self._key_terms(j) for j in joints]
+        self.shifts = np.stack([shift for _, shift in terms])  # (K, 3, 3, k)
+        if self.any_g2:
+            self.r = np.stack([r for (r, _), _ in terms])  # (K, k)
+            self.s = np.stack([s for (_, s), _ in terms])
+            self.t_points = np.stack([j.t_point for j in joints])  # (K, 3, k)
+            if method == "msi":  # T in the key's joint frames, in handle spans
+                coords = []
+                for j in joints:  # loop over keys
+                    o, x, y, z, length = _frames_rows(j.rows)
+                    d = j.t_point - o
+                    coords.append(np.stack([_vdot(d, x), _vdot(d, y), _vdot(d, z)]) / length)
+                self.coords = np.stack(coords)  # (K, 3, 3, k)
+        self.left = np.stack([j.left for j in joints])  # (K, k)
+        self.right = np.stack([j.right for j in joints])
 
     def _ends(self, rows, t_point, next_hl):
         e_s = np.where(self.g2, t_point, rows[..., 2, :, :])
@@ -542,31 +547,27 @@ class _Balancer:
             out[..., 1, :, :] = np.where(self.g1, p0, out[..., 1, :, :])
         return out
 
-    def at(self, plain_rows, w):
-        """Balanced in-betweens (n, 3, 3, k) of the plain blends (n, 3, 3, k) at weights w."""
-        wv = w[:, None]
-        (j0, j1) = self.keys
+    def at(self, plain_rows, weights):
+        """Balanced in-betweens (n, 3, 3, k) of the plain blends (n, 3, 3, k) whose key
+        weights are ``weights`` (n, K)."""
+        W = np.asarray(weights, dtype=np.float64)
         t_point = r = s = beta = None
         if self.any_g2:
             if self.method == "linear":
-                t_point = (1.0 - wv[..., None]) * j0.t_point + wv[..., None] * j1.t_point
+                t_point = np.einsum("tk,kij->tij", W, self.t_points)
             else:  # MSI: T in a frame carried by the blended polygon, so T turns with the shape
-                coords = (1.0 - wv[..., None]) * self.coords[0] + wv[..., None] * self.coords[1]
+                coords = np.einsum("tk,kij->tij", W, self.coords)
                 o, x, y, z, length = _frames_rows(plain_rows)
                 coords = coords * length[:, None, :]
                 t_point = (o + _scale(coords[:, 0], x) + _scale(coords[:, 1], y)
                            + _scale(coords[:, 2], z))
-            (r0, s0), (r1, s1) = self.ratios
-            r, s = (1.0 - wv) * r0 + wv * r1, (1.0 - wv) * s0 + wv * s1
+            r, s = W @ self.r, W @ self.s
         if self.any_g1:
-            beta = (((1.0 - wv) * j0.right + wv * j1.right)
-                    / np.maximum((1.0 - wv) * j0.left + wv * j1.left, _TINY))
+            beta = (W @ self.right) / np.maximum(W @ self.left, _TINY)
         out = self._balanced(plain_rows, t_point, r, s, beta)
-        # Balancing adds d(t) - (1 - w) d(0) - w d(1), d = balanced - plain, with d(0), d(1)
-        # taken on the keys: nothing is added at the keys.
-        w4 = w[:, None, None, None]
-        out -= (1.0 - w4) * self.shifts[0]
-        out -= w4 * self.shifts[1]
+        # Balancing adds d(t) - sum_k W_k d(k), d = balanced - plain, with the d(k) taken on
+        # the keys: nothing is added at the keys.
+        out -= np.einsum("tk,kabc->tabc", W, self.shifts)
         return out
 
 
@@ -603,8 +604,6 @@ def blend_bezier_spline(s0: Points, s1: Points, t: Times, *, cyclic: bool = Fals
             raise MorphError(f"blend_bezier_spline: {name} must be True or False, got {flag!r}")
     s0 = as_bezier_spline(s0, "key 0")
     s1 = _check_pair(s0, s1)
-    from .blend_functions import check_times
-
     t, scalar = check_times(t, "blend_bezier_spline")
     opts = dict(cyclic=cyclic, method=method, closure=closure, blend=blend,
                 angle_tol=angle_tol)
@@ -612,16 +611,16 @@ def blend_bezier_spline(s0: Points, s1: Points, t: Times, *, cyclic: bool = Fals
         plain, _ = plain_blend(s0, s1, t, **opts)
         return plain[0] if scalar else plain
     # the keys' joints, measured once for the snap, the classes and the balancing
-    joints = [_KeyJoints(s, cyclic, angle_tol, curvature_tol, g2=continuity == "G2")
+    joints = [KeyJoints(s, cyclic, angle_tol, curvature_tol, g2=continuity == "G2")
               for s in (s0, s1)]
-    cls = _combine_classes(joints[0].classes, joints[1].classes, continuity)
+    cls = combine_classes(joints[0].classes, joints[1].classes, continuity)
     snapped = tuple(j.snapped(s) for j, s in zip(joints, (s0, s1))) if method == "msi" else None
     if not np.any(cls > FREE):
         plain, _ = plain_blend(s0, s1, t, snapped=snapped, **opts)
         return plain[0] if scalar else plain
     if method == "linear":  # the straight line of (19.7.4), directly in rows
         times = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        w = np.atleast_1d(_blend_values(blend, times))
+        w = np.atleast_1d(blend_values(blend, times))
         wv = w[:, None, None, None]
         rows = (1.0 - wv) * joints[0].rows + wv * joints[1].rows
     else:
@@ -630,9 +629,10 @@ def blend_bezier_spline(s0: Points, s1: Points, t: Times, *, cyclic: bool = Fals
                           lambda: np.concatenate(flat))
         plain, w = blend_points(*flat, t, closed=cyclic, method=method, closure=closure,
                                 blend=blend, plane=plane)
-        rows = _to_rows(plain.reshape(len(w), *s0.shape))
+        rows = to_rows(plain.reshape(len(w), *s0.shape))
         # the snap faded back in (see plain_blend), on the co rows
         wv = w[:, None, None]
         rows[:, 1] += (1.0 - wv) * joints[0].snap_delta + wv * joints[1].snap_delta
-    out = _from_rows(_Balancer(joints[0], joints[1], cls, method).at(rows, w))
+    balancer = JointBalancer(joints, cls, method)
+    out = from_rows(balancer.at(rows, np.stack([1.0 - w, w], axis=1)))
     return out[0] if scalar else out

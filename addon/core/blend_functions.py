@@ -224,3 +224,8 @@ def blend_function(spec: BlendSpec = "linear") -> Callable[[Times], np.ndarray |
 
     f.spec = spec
     return f
+
+
+def blend_values(spec, t):
+    """f(t) of the blend function ``spec`` (``blend_function``) as a float64 array."""
+    return np.asarray(blend_function(spec)(t), dtype=np.float64)

@@ -26,6 +26,7 @@ import numpy as np
 from . import bezier as bz
 from . import frames as fr
 from . import resample as rs
+from .blend_functions import blend_values, check_times
 from .errors import MorphError
 from .grid import blend_grid
 from .mesh import blend_mesh
@@ -115,7 +116,7 @@ def _shape_of(sp):
     return (sp.count, 3, 3) if sp.kind == "BEZIER" else (sp.count, 3)
 
 
-def _check_spline(sp, where):
+def check_spline(sp, where):
     if not isinstance(sp, Spline):
         raise MorphError(f"{where}: expected a Spline, got {type(sp).__name__}")
     if sp.kind not in KINDS:
@@ -168,8 +169,8 @@ def check_compatible(splines0, splines1, resample=None):
     if not splines0:
         raise MorphError("the keys have no splines")
     for i, (a, b) in enumerate(zip(splines0, splines1)):
-        _check_spline(a, f"spline {i} of key 0")
-        _check_spline(b, f"spline {i} of key 1")
+        check_spline(a, f"spline {i} of key 0")
+        check_spline(b, f"spline {i} of key 1")
         where = f"spline {i}"
         if a.cyclic != b.cyclic or a.cyclic_v != b.cyclic_v:
             raise MorphError(f"{where}: cyclic in one key only")
@@ -207,7 +208,7 @@ def _blend_same(a, b, t, method, closure, blend, continuity):
     """Blend two splines of equal kind and count: (list of Spline per time, report)."""
     report = {"kind": a.kind, "resampled": False}
     if a.kind == "BEZIER":
-        f = np.atleast_1d(bz._blend_values(blend, np.atleast_1d(t)))
+        f = np.atleast_1d(blend_values(blend, np.atleast_1d(t)))
         pts = bz.blend_bezier_spline(a.points, b.points, np.atleast_1d(t), cyclic=a.cyclic,
                                      method=method, continuity=continuity, closure=closure,
                                      blend=blend)
@@ -253,7 +254,7 @@ def _blend_surface(a, b, t, method, closure, blend):
     """
     cu, cv = a.grid
     t_arr = np.atleast_1d(np.asarray(t, float))
-    f = np.atleast_1d(bz._blend_values(blend, t_arr))
+    f = np.atleast_1d(blend_values(blend, t_arr))
     p0, p1 = np.asarray(a.points, float), np.asarray(b.points, float)
     if method == "linear":
         w = f[:, None, None]
@@ -333,8 +334,6 @@ def blend_splines(splines0: Sequence[Spline], splines1: Sequence[Spline], t: Tim
     opts = check_compatible(splines0, splines1, resample)
     if continuity not in (None, "G1", "G2"):
         raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
-    from .blend_functions import check_times
-
     t_arr, scalar = check_times(t, "blend_splines")
     per_spline, reports = [], []
     for a, b in zip(splines0, splines1):

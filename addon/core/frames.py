@@ -46,6 +46,14 @@ def dot3(a, b):
     return total
 
 
+def hypot_unit(x, y):
+    """sqrt(x^2 + y^2) for components of unit vectors (nothing to overflow): several times
+    faster than np.hypot, to rounding the same."""
+    total = x * x
+    total += y * y
+    return np.sqrt(total, out=total)
+
+
 def row_norm(v):
     """|v| along the last axis, the same values as np.linalg.norm(v, axis=-1) bit for bit.
 
@@ -284,64 +292,106 @@ def quat_slerp(q0, q1, t):
     return unit(w0 * q0 + w1 * q1)
 
 
-def quat_prefix_product(q, block=None):
-    """Inclusive prefix products ``q[0] * q[1] * ... * q[k]`` of quaternions (n, ..., 4).
+# --- the prefix scan of quaternions ------------------------------------------------------
+#
+# Chains of rotations (a polyline's frames, runs of degenerate steps) are multiplied as
+# complex pairs: w + x i + y j + z k is (w + x i) + (y + z i) j, so a product is four complex
+# products, and numpy works on two complex arrays instead of four float ones.
 
-    The products run along axis 0 (extra axes are independent chains, e.g. times). A
-    two-level blocked scan: the chain is cut into ~sqrt(n) blocks, all blocks are scanned at
-    once (one vectorized step per position in a block), the block totals are scanned the
-    same way (recursively), and each block is multiplied by the product of the blocks before
-    it. About 3 sqrt(n) numpy steps instead of n Python steps; partial products are
-    re-normalized, so rounding drift stays at ~1e-16 per factor.
+#: Longest block of ``prefix_product_pairs`` (it uses about the cube root of the chain
+#: length): long enough that the Python steps are few, short enough that the per-step rows
+#: of all blocks stay in cache.
+PREFIX_BLOCK = 64
+
+#: Blocks per tile when ``prefix_product_pairs`` transposes to and from its step-major layout.
+_TILE = 256
+
+
+def quat_to_pairs(q):
+    """Complex pairs (2, ...) (w + x i, y + z i) of quaternions (..., 4) (w, x, y, z)."""
+    q = np.asarray(q, dtype=np.float64)
+    return np.stack([q[..., 0] + 1j * q[..., 1], q[..., 2] + 1j * q[..., 3]])
+
+
+def quat_from_pairs(pairs):
+    """Quaternions (..., 4) (w, x, y, z) from complex pairs (2, ...) (w + x i, y + z i)."""
+    return np.stack([pairs[0].real, pairs[0].imag, pairs[1].real, pairs[1].imag], axis=-1)
+
+
+def quat_mul_pairs(a, c, out):
+    """Quaternion products a * c of complex pairs (2, ...) into ``out`` (may be c):
+    (a1 + a2 j)(c1 + c2 j) = (a1 c1 - a2 conj(c2)) + (a1 c2 + a2 conj(c1)) j."""
+    a1, a2 = a
+    c1, c2 = c
+    first = a1 * c1 - a2 * np.conj(c2)
+    out[1] = a1 * c2 + a2 * np.conj(c1)
+    out[0] = first
+    return out
+
+
+def normalize_pairs(q):
+    """Scale quaternion pairs (2, ...) to unit length, in place."""
+    w, x, y, z = q[0].real, q[0].imag, q[1].real, q[1].imag
+    q /= np.sqrt(w * w + x * x + y * y + z * z)
+
+
+def prefix_product_pairs(q, block=None):
+    """Inclusive prefix products along the last axis of quaternion pairs (2, T, n): T
+    independent chains of n rotations. Returns unit pairs (2, T, n).
+
+    A blocked scan: the chains are cut into blocks of ``block`` steps (default: about the
+    cube root of n, at most PREFIX_BLOCK) laid out step-major (2, block, T, blocks), all
+    blocks are scanned at once (one vectorized step per position in a block), the block
+    totals are scanned the same way (recursively), and each block row is multiplied by the
+    product of the blocks before it and normalized while it is in cache. A few cube roots of
+    n numpy steps instead of n Python steps; rounding drift stays at ~1e-16 per factor.
+    """
+    _, T, n = q.shape
+    if block is None:
+        block = int(min(PREFIX_BLOCK, max(2, round(n ** (1.0 / 3.0)))))
+    nb = -(-n // block)
+    if nb <= 1:
+        scan = np.moveaxis(q, 2, 1).astype(np.complex128)  # (2, n, T), a copy
+    else:
+        padded = np.empty((2, T, nb * block), dtype=np.complex128)
+        padded[:, :, :n] = q
+        padded[0, :, n:] = 1.0
+        padded[1, :, n:] = 0.0
+        blocks = padded.reshape(2, T, nb, block)
+        scan = np.empty((2, block, T, nb), dtype=np.complex128)
+        for j in range(0, nb, _TILE):  # tiles of blocks: a cache-friendly transpose
+            scan[..., j:j + _TILE] = blocks[:, :, j:j + _TILE].transpose(0, 3, 1, 2)
+    steps = scan.shape[1]
+    for k in range(1, steps):
+        quat_mul_pairs(scan[:, k - 1], scan[:, k], out=scan[:, k])
+    if nb > 1:
+        before = np.empty((2, T, nb), dtype=np.complex128)
+        before[0, :, 0], before[1, :, 0] = 1.0, 0.0
+        before[:, :, 1:] = prefix_product_pairs(scan[:, -1, :, :-1])
+    for k in range(steps):  # step by step: the rows stay in cache
+        row = scan[:, k]
+        if nb > 1:
+            quat_mul_pairs(before, row, out=row)
+        normalize_pairs(row)
+    if nb <= 1:
+        return np.moveaxis(scan, 1, 2)
+    for j in range(0, nb, _TILE):
+        blocks[:, :, j:j + _TILE] = scan[..., j:j + _TILE].transpose(0, 2, 3, 1)
+    return padded[:, :, :n]
+
+
+def quat_prefix_product(q, block=None):
+    """Inclusive prefix products ``q[0] * q[1] * ... * q[k]`` of quaternions (n, ..., 4),
+    normalized.
+
+    The products run along axis 0 (extra axes are independent chains, e.g. times); the scan
+    is ``prefix_product_pairs`` (``block`` as there).
     """
     q = np.asarray(q, dtype=np.float64)
-    n = q.shape[0]
-    if n <= 1:
-        return q.copy()
-    if block is None:
-        block = max(1, int(np.ceil(np.sqrt(n))))
-    if n <= block:
-        out = _sequential_scan(q)
-        return out / row_norm(out)[..., None]
-    rest = q.shape[1:]
-    nblocks = -(-n // block)
-    padded = np.zeros((nblocks * block,) + rest)
-    padded[..., 0] = 1.0
-    padded[:n] = q
-    blocks = padded.reshape((nblocks, block) + rest)
-    inner = np.swapaxes(_sequential_scan(np.swapaxes(blocks, 0, 1)), 0, 1)
-    totals = inner[:, -1] / row_norm(inner[:, -1])[..., None]
-    before = np.empty_like(totals)
-    before[0] = 0.0
-    before[0, ..., 0] = 1.0
-    if nblocks > 1:
-        before[1:] = quat_prefix_product(totals[:-1])
-    out = quat_mul(before[:, None], inner).reshape((nblocks * block,) + rest)[:n]
-    return out / row_norm(out)[..., None]
-
-
-def _sequential_scan(q):
-    """Prefix products along axis 0 of q (m, ..., 4): one vectorized step per position.
-
-    Works on the four components as separate contiguous arrays (no stacking per step) and
-    does not normalize (the caller does, once): a product of unit quaternions only drifts
-    in length, which does not change the rotation.
-    """
-    m = q.shape[0]
-    comp = [np.ascontiguousarray(q[..., i]) for i in range(4)]
-    w, x, y, z = (np.empty_like(c) for c in comp)
-    w[0], x[0], y[0], z[0] = comp[0][0], comp[1][0], comp[2][0], comp[3][0]
-    bw, bx, by, bz = comp
-    for k in range(1, m):
-        aw, ax, ay, az = w[k - 1], x[k - 1], y[k - 1], z[k - 1]
-        cw, cx, cy, cz = bw[k], bx[k], by[k], bz[k]
-        w[k] = aw * cw - ax * cx - ay * cy - az * cz
-        x[k] = aw * cx + ax * cw + ay * cz - az * cy
-        y[k] = aw * cy - ax * cz + ay * cw + az * cx
-        z[k] = aw * cz + ax * cy - ay * cx + az * cw
-    out = np.empty(q.shape)
-    out[..., 0], out[..., 1], out[..., 2], out[..., 3] = w, x, y, z
-    return out
+    n, rest = q.shape[0], q.shape[1:-1]
+    chains = np.moveaxis(q, 0, -2).reshape((-1, n, 4))  # (T, n, 4)
+    scanned = quat_from_pairs(prefix_product_pairs(quat_to_pairs(chains), block))
+    return np.moveaxis(scanned.reshape(rest + (n, 4)), -2, 0)
 
 
 # --- rigid fit ----------------------------------------------------------------------------

@@ -38,7 +38,7 @@ FRAME_SIN (whose axis is rounding noise) keep the last axis and are measured aga
 result is the same code to rounding, more exact than the quaternion frames (a 3 * 10^5 point
 key decodes to ~1e-13 of its size instead of ~1e-11); chains with a reversal or without any
 turn take the general path. Decoding composes the step rotations as complex pairs
-(w + x i) + (y + z i) j (``_prefix_rotations``) and reads each edge off its frame's first
+(w + x i) + (y + z i) j (``frames.prefix_product_pairs``) and reads each edge off its frame's first
 column. Long arrays are processed in blocks that stay in cache.
 
 Repeated vertices (edges shorter than ``tol.coincident`` times the size): the
@@ -67,12 +67,12 @@ from . import anchor as anc
 from . import frames as fr
 from .blend_functions import blend_function, check_times
 from .errors import MorphError
-from .polyline_closure import _close_chains
+from .polyline_closure import close_chains
 from .polyline_code import (
-    _angles_of_rows,
-    _as_points,
-    _check_counts,
-    _decided_reversals,
+    angles_of_rows,
+    as_points,
+    check_counts,
+    decided_reversals,
     encode_polyline,
     reconstruct_chain,
 )
@@ -102,7 +102,7 @@ def _interpolate_angle(a0, a1, f):
     return np.where(f < 0.5, a0 + f * delta, a1 - (1.0 - f) * delta)
 
 
-def _pair_twists(c0, c1, frame="osculating"):
+def pair_twists(c0, c1, frame="osculating"):
     """Twists that make a key's degenerate steps continue the in-between's frames.
 
     Near f = 0 the in-between step s(f) leaves the degenerate key-0 step along the direction
@@ -126,12 +126,12 @@ def _pair_twists(c0, c1, frame="osculating"):
     return tw0, tw1
 
 
-def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
+def encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
     """Codes of both keys, made compatible where the code leaves a choice (3-D).
 
     * At a step degenerate in one key only (collinear with osculating frames, a reversal
       with transport frames) that key gets the twist the in-between approaches
-      (``_pair_twists``), so nothing jumps next to that key.
+      (``pair_twists``), so nothing jumps next to that key.
     * Transport frames: Z0 of key 1 is turned about X0 so that its turn vectors best match
       key 0's (a 2-D Procrustes fit of the (s_y, s_z) parts; it also settles the mirror
       ambiguity of planar keys). Depends only on the two codes: rigid-motion invariant.
@@ -153,30 +153,30 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
         c0 = encode_polyline(p0, z0=z0_0, name="key 0", **enc)
         c1 = encode_polyline(p1, z0=z0_1, name="key 1", **enc)
     elif frame == "transport" and not (c0.free or c1.free):
-        s1 = _step_rows(c1)
+        s1 = step_rows(c1)
         _, a_y, a_z = s1
-        _, b_y, b_z = _step_rows(c0)
+        _, b_y, b_z = step_rows(c0)
         cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
         dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
         if abs(cross) + abs(dot) > 0.0:
             # half the turn on each key, so that swapping the keys (psi -> -psi) gives the
             # same pair of codes: blend(p1, p0, 1 - t) = blend(p0, p1, t)
             psi = -np.arctan2(cross, dot)
-            s0 = _step_rows(c0)
+            s0 = step_rows(c0)
             z0s = []
             for code, half in ((c0, -0.5 * psi), (c1, 0.5 * psi)):
                 y0, z0 = code.start_frame[:, 1], code.start_frame[:, 2]
                 z0s.append(np.cos(half) * z0 - np.sin(half) * y0)
             z0_0, z0_1 = z0s
-            turned = _turn_transport_code(c0, -0.5 * psi, s0)
+            turned = turn_transport_code(c0, -0.5 * psi, s0)
             c0 = turned if turned is not None else encode_polyline(p0, z0=z0_0, name="key 0",
                                                                    **enc)
-            turned = _turn_transport_code(c1, 0.5 * psi, s1)
+            turned = turn_transport_code(c1, 0.5 * psi, s1)
             c1 = turned if turned is not None else encode_polyline(p1, z0=z0_1, name="key 1",
                                                                    **enc)
     if c0.degenerate.any() or c1.degenerate.any():
-        tw0, tw1 = _pair_twists(c0, c1, frame)
-    else:  # no step is degenerate in only one key: no twists (what _pair_twists returns)
+        tw0, tw1 = pair_twists(c0, c1, frame)
+    else:  # no step is degenerate in only one key: no twists (what pair_twists returns)
         tw0 = tw1 = np.zeros(len(c0.degenerate))
     if tw0.any():
         c0 = encode_polyline(p0, twist=tw0, z0=z0_0, name="key 0", **enc)
@@ -192,15 +192,15 @@ def _encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
             c0 = encode_polyline(p0, twist=tw0, z0_hint=z, name="key 0", **enc)
             c1 = encode_polyline(p1, twist=tw1, z0_hint=z, name="key 1", **enc)
     elif c0.free and not c1.free:
-        c0 = encode_polyline(p0, twist=tw0, z0_hint=_start_hint(c0, c1.anchor_frame[:, 2]),
+        c0 = encode_polyline(p0, twist=tw0, z0_hint=start_hint(c0, c1.anchor_frame[:, 2]),
                              name="key 0", **enc)
     elif c1.free and not c0.free:
-        c1 = encode_polyline(p1, twist=tw1, z0_hint=_start_hint(c1, c0.anchor_frame[:, 2]),
+        c1 = encode_polyline(p1, twist=tw1, z0_hint=start_hint(c1, c0.anchor_frame[:, 2]),
                              name="key 1", **enc)
     return c0, c1
 
 
-def _interpolate_codes(c0, c1, f):
+def interpolate_codes(c0, c1, f):
     """Intrinsic variables (rho, theta, phi, twist) of the in-betweens at blend values f (T,)."""
     fc = np.asarray(f, dtype=np.float64)[:, None]
     rho = (1.0 - fc) * c0.rho + fc * c1.rho
@@ -254,11 +254,11 @@ def closed_chain_start(p0, p1, frame="transport", candidates=START_CANDIDATES,
             pass
     k = min(candidates, n)
     starts = np.unique(np.arange(k) * n // k)
-    codes = [_encode_pair(p0, p1, True, 0, frame, start=int(s)) for s in starts]
+    codes = [encode_pair(p0, p1, True, 0, frame, start=int(s)) for s in starts]
     if len(codes) == 1:
         return int(starts[0])
     half = np.array([0.5])
-    parts = [_interpolate_codes(c0, c1, half) for c0, c1 in codes]
+    parts = [interpolate_codes(c0, c1, half) for c0, c1 in codes]
     rho, theta, phi, twist = (None if parts[0][i] is None else
                               np.concatenate([p[i] for p in parts]) for i in range(4))
     chains, _ = reconstruct_chain(rho, theta, phi, twist, frame, frame_index=0)
@@ -266,7 +266,7 @@ def closed_chain_start(p0, p1, frame="transport", candidates=START_CANDIDATES,
     return int(starts[np.flatnonzero(gaps <= gaps.min() * (1.0 + START_GAP_TIE))[0]])
 
 
-def _step_rows(code):
+def step_rows(code):
     """The unit step vectors of a 3-D code as coordinate rows (sx, sy, sz), each (m - 1,)."""
     if code.steps is not None:
         return code.steps
@@ -274,28 +274,28 @@ def _step_rows(code):
     return cp * np.cos(code.theta), cp * np.sin(code.theta), np.sin(code.phi)
 
 
-def _turn_transport_code(code, psi, steps=None):
+def turn_transport_code(code, psi, steps=None):
     """The transport code after turning F_2 by psi about X0, without encoding again.
 
     Transported frames all turn by psi about their X, so every step vector s turns by -psi
     about e1. Returns None where that is not exact (half turns at reversals flip the sense)
     or where the turned values would fall on the other side of a degeneracy decision.
-    ``steps``: the code's step vectors as rows (``_step_rows``), if already at hand.
+    ``steps``: the code's step vectors as rows (``step_rows``), if already at hand.
     """
     if code.degenerate.any():
         return None
-    sx, sy, sz = _step_rows(code) if steps is None else steps
+    sx, sy, sz = step_rows(code) if steps is None else steps
     c, sn = np.cos(psi), np.sin(psi)
     turned = (sx, c * sy + sn * sz, -sn * sy + c * sz)
-    theta, phi = _angles_of_rows(*turned)
-    if _decided_reversals(theta, phi, turned).any():
+    theta, phi = angles_of_rows(*turned)
+    if decided_reversals(theta, phi, turned).any():
         return None
     rot = np.array([[1.0, 0.0, 0.0], [0.0, c, -sn], [0.0, sn, c]])
     return replace(code, theta=theta, phi=phi, start_frame=code.start_frame @ rot,
                    anchor_frame=code.anchor_frame @ rot, steps=turned)
 
 
-def _start_hint(code, anchor_z):
+def start_hint(code, anchor_z):
     """Z0 of a free chain such that its anchor frame's Z turns (about X) onto anchor_z.
 
     All steps of a free chain are degenerate, and a turn of F_2 by psi about its X turns
@@ -380,8 +380,8 @@ class PolylineBlender:
     def __init__(self, p0: Points, p1: Points, *, closed: bool = False, closure: bool = True,
                  blend: BlendSpec = "linear", anchor: str = "interpolate", anchor_index: int = 0,
                  frame: str = "transport", _copy: bool = True) -> None:
-        a0 = _as_points(p0, "key 0", copy=_copy)
-        a1 = _as_points(p1, "key 1", copy=_copy)
+        a0 = as_points(p0, "key 0", copy=_copy)
+        a1 = as_points(p1, "key 1", copy=_copy)
         if a0.shape != a1.shape:
             raise MorphError(
                 f"blend_polyline: the keys differ in shape: key 0 has {a0.shape[0]} points of "
@@ -403,9 +403,9 @@ class PolylineBlender:
         self.closed, self.closure, self.frame = bool(closed), bool(closure), frame
         self.keys = (a0, a1)
         # closed: the chain start is chosen from the keys, the anchor only places the result
-        _check_counts(a0.shape[0], self.closed, "key 0")
+        check_counts(a0.shape[0], self.closed, "key 0")
         self.start = closed_chain_start(a0, a1, frame) if self.closed else 0
-        self.codes = _encode_pair(a0, a1, self.closed, anchor_index, frame, start=self.start)
+        self.codes = encode_pair(a0, a1, self.closed, anchor_index, frame, start=self.start)
 
     def at(self, t: Times) -> Shapes:
         """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""
@@ -413,13 +413,13 @@ class PolylineBlender:
         f = np.atleast_1d(np.asarray(self.f_of_t(times), dtype=np.float64))
         c0, c1 = self.codes
         a0, a1 = self.keys
-        rho, theta, phi, twist = _interpolate_codes(c0, c1, f)
+        rho, theta, phi, twist = interpolate_codes(c0, c1, f)
         chains, anchor_frame = reconstruct_chain(rho, theta, phi, twist, self.frame,
                                                  frame_index=c0.anchor_frame_index)
         if self.closed and self.closure:
             lo = CLOSURE_SHRINK * np.minimum(c0.rho, c1.rho)
             hi = CLOSURE_GROW * np.maximum(c0.rho, c1.rho)
-            chains = _close_chains(chains, max(c0.size, c1.size), times, c0.order, (lo, hi))
+            chains = close_chains(chains, max(c0.size, c1.size), times, c0.order, (lo, hi))
         n = a0.shape[0]
         chains = chains[:, :n]  # a closed chain repeats its start point at the end
         order = c0.order[:n]

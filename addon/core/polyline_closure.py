@@ -1,7 +1,7 @@
 """Closing polygons: the least-squares length correction of (19.3.2)-(19.3.6), bounded.
 
 ``closure_correction`` is the chapter's correction derived again (errata 1, 2); the bounded
-form keeps every length within bounds and never refuses; ``_close_chains`` applies either
+form keeps every length within bounds and never refuses; ``close_chains`` applies either
 to rebuilt chains.
 """
 
@@ -187,7 +187,7 @@ def _pinv_solve(mat, rhs):
     return evecs[:, keep] @ ((evecs[:, keep].T @ rhs) / evals[keep])
 
 
-def _close_chains(points, size, times, order=None, bounds=None):
+def close_chains(points, size, times, order=None, bounds=None):
     """Close chains (T, m + 1, d) whose last point should be P_0; never refuses.
 
     ``bounds`` (lower, upper), each (m,): the edge lengths allowed (``bounded_closure``;

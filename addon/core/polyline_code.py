@@ -18,15 +18,12 @@ from .errors import MorphError
 from .polyline_rotations import (
     FRAME_KINDS,
     FRAME_SIN,
-    _frame_matrix,
-    _frames_3d,
-    _hypot,
-    _prefix_rotations,
-    _quat_of_pairs,
-    _start_normal,
-    _step_rotations,
-    _step_vectors,
-    _transport_frame_quats,
+    frame_matrix,
+    frames_3d,
+    start_normal,
+    step_rotation_pairs,
+    step_vectors,
+    transport_frame_quats,
 )
 from .tolerances import tol
 
@@ -81,7 +78,7 @@ class PolylineCode:
 # --- input checks -------------------------------------------------------------------------
 
 
-def _as_points(points, name, copy=True):
+def as_points(points, name, copy=True):
     """The points as a float64 (n, 2) or (n, 3) array (a copy unless ``copy=False``)."""
     arr = fr.real_array(points, f"{name}: points")
     if copy and arr is points:
@@ -116,7 +113,7 @@ def _chain_order(n, closed, anchor_index, start=None):
     return np.arange(n), a
 
 
-def _check_counts(n, closed, name):
+def check_counts(n, closed, name):
     if closed and n < 3:
         raise MorphError(f"{name}: a closed polygon needs at least 3 points, got {n}")
     if n < 2:
@@ -162,24 +159,24 @@ def chain_edges(chain, closed, size, name="polyline"):
     return rho, dirs
 
 
-def _angles_of_rows(x, y, z):
+def angles_of_rows(x, y, z):
     """(theta, phi) of vectors given as coordinate rows: ``frames.to_spherical`` without rho."""
     theta = np.arctan2(y, x)
     theta[theta == -np.pi] = np.pi
-    return theta, np.arctan2(z, _hypot(x, y))
+    return theta, np.arctan2(z, fr.hypot_unit(x, y))
 
 
-def _decided_reversals(theta, phi, steps):
-    """The decoder's degeneracy rule for transport frames (``_step_vectors``: a reversal)
+def decided_reversals(theta, phi, steps):
+    """The decoder's degeneracy rule for transport frames (``step_vectors``: a reversal)
     on stored angles, evaluated only where it can hold: backward steps (s_x < 0) whose
     |e1 x s| is within twice FRAME_SIN (the angles reproduce the unit step to ~1e-16, far
     inside that margin). The same decision as on all steps. ``steps``: (sx, sy, sz) rows."""
     sx, sy, sz = steps
     decided = np.zeros(theta.shape, dtype=bool)
     back = np.flatnonzero(sx < 0.0)
-    near = back[_hypot(sy[back], sz[back]) <= 2.0 * FRAME_SIN]
+    near = back[fr.hypot_unit(sy[back], sz[back]) <= 2.0 * FRAME_SIN]
     if near.size:
-        decided[near] = _step_vectors(theta[near], phi[near], "transport")[-1]
+        decided[near] = step_vectors(theta[near], phi[near], "transport")[-1]
     return decided
 
 
@@ -251,8 +248,8 @@ def _encode_transport_rows(rows, z0_hint=None, z0=None, frame_index=0):
     if not turning.any() or (~turning & (cos_turn < 0.0)).any():
         return None
     d = rows.T
-    start, free = _start_normal(d, sin_turn, z0_hint, z0)
-    first = _frame_matrix(d[0], start)
+    start, free = start_normal(d, sin_turn, z0_hint, z0)
+    first = frame_matrix(d[0], start)
     theta, phi = np.empty(steps_count), np.empty(steps_count)
     sy, sz = np.empty(steps_count), np.empty(steps_count)
     j = int(np.argmax(turning))
@@ -303,12 +300,12 @@ def _encode_transport_rows(rows, z0_hint=None, z0=None, frame_index=0):
             cb, sb = cos_beta[small], sin_beta[small]
             by_[small] = cb * along + sb * across
             bz_[small] = sb * along - cb * across
-        theta[i:e], phi[i:e] = _angles_of_rows(cos_turn[i:e], by_, bz_)
+        theta[i:e], phi[i:e] = angles_of_rows(cos_turn[i:e], by_, bz_)
         if i < frame_index <= e:  # the anchor frame F_j is built from the axis of step j - 1
             anchor_axis, anchor_turn = axis[:, frame_index - 1 - i].copy(), turn[frame_index - 1 - i]
         prev = axis[:, n - 1].copy()
     steps = (cos_turn, sy, sz)
-    if _decided_reversals(theta, phi, steps).any():
+    if decided_reversals(theta, phi, steps).any():
         return None
     anchor = first
     if frame_index > 0:
@@ -338,15 +335,15 @@ def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", fr
     degenerate = sin_turn <= FRAME_SIN
     if frame == "transport":
         degenerate &= np.sum(d[:-1] * d[1:], axis=1) < 0.0
-    start, free = _start_normal(d, sin_turn, z0_hint, z0)
+    start, free = start_normal(d, sin_turn, z0_hint, z0)
     for _ in range(8):
         if frame == "transport":
             # the minimal rotation is well conditioned: measure in the quaternion frames
-            q = _transport_frame_quats(d, degenerate, twist, start)
+            q = transport_frame_quats(d, degenerate, twist, start)
             s = _rotate(fr.quat_conj(q[:-1]), d[1:])
-            first, anchor = _frame_matrix(d[0], start), fr.matrix_from_quat(q[frame_index])
+            first, anchor = frame_matrix(d[0], start), fr.matrix_from_quat(q[frame_index])
         else:
-            frames = _frames_3d(d, degenerate, twist, start)
+            frames = frames_3d(d, degenerate, twist, start)
             # s_k = F_k^T d_k, taken as e1 + F_k^T (d_k - X_k): the small components of a
             # nearly straight step then carry no rounding of the frame's orthogonality
             s = np.einsum("kji,kj->ki", frames[:-1], d[1:] - frames[:-1, :, 0])
@@ -354,7 +351,7 @@ def _encode_dirs_3d(d, twist=None, z0_hint=None, z0=None, frame="osculating", fr
             first, anchor = frames[0], frames[frame_index]
         _, theta, phi = fr.to_spherical(s)
         # the decoder's rule on the stored values decides; re-run until both agree
-        decided = _step_vectors(theta, phi, frame)[-1]
+        decided = step_vectors(theta, phi, frame)[-1]
         if np.array_equal(decided, degenerate):
             break
         degenerate = decided
@@ -405,9 +402,9 @@ def encode_polyline(points, *, closed=False, anchor_index=0, frame="transport", 
     """
     if frame not in FRAME_KINDS:
         raise MorphError(f"{name}: unknown frame {frame!r}; use one of {', '.join(FRAME_KINDS)}")
-    pts = _as_points(points, name, copy=False)  # read only here
+    pts = as_points(points, name, copy=False)  # read only here
     n, dim = pts.shape
-    _check_counts(n, closed, name)
+    check_counts(n, closed, name)
     order, anchor_vertex = _chain_order(n, closed, anchor_index, start)
     chain = pts[order] if closed else pts  # an open chain's order is 0 .. n - 1
     size = fr.bbox_diagonal(pts)
@@ -496,16 +493,16 @@ def reconstruct_chain(rho, theta, phi=None, twist=None, frame="transport", frame
             q_steps = q[:, :, 1:]  # (2, T, m - 1) complex pairs, written block by block
             for i in range(0, m - 1, ENCODE_BLOCK):  # blocks, not points
                 cols = slice(i, i + ENCODE_BLOCK)
-                _step_rotations(theta[:, cols], phi[:, cols], None if tw is None else
+                step_rotation_pairs(theta[:, cols], phi[:, cols], None if tw is None else
                                 tw[:, cols], frame, out=q_steps[:, :, cols])
-            q[:, :, 1:] = _prefix_rotations(q_steps)
+            q[:, :, 1:] = fr.prefix_product_pairs(q_steps)
         # d_k = F_k e1 (Q(s) e1 = s, so F_{k+1} e1 = F_k s_k): the frames' first columns
         w, x, y, z = q[0].real, q[0].imag, q[1].real, q[1].imag
         points = np.zeros((T, m + 1, 3))
         np.cumsum(rho * (1.0 - 2.0 * (y * y + z * z)), axis=1, out=points[:, 1:, 0])
         np.cumsum(rho * (2.0 * (x * y + w * z)), axis=1, out=points[:, 1:, 1])
         np.cumsum(rho * (2.0 * (x * z - w * y)), axis=1, out=points[:, 1:, 2])
-        frames = fr.matrix_from_quat(_quat_of_pairs(q if frame_index is None
+        frames = fr.matrix_from_quat(fr.quat_from_pairs(q if frame_index is None
                                                     else q[:, :, frame_index]))
         if single:
             return points[0], frames[0]

@@ -9,25 +9,25 @@ One gauge along the sequence (3-D, transport frames): a code depends on the star
 of its chain; the keys' Z0 are turned about X0 so that each key's turn vectors best match
 the previous (non-straight) key's, and the common turn left is centred on the keys (each
 key turned by its fitted angle less the mean of all: ``_gauge_turns``), the K-key form of
-``polygon._encode_pair``'s "each key takes half the fit". Keys in one common plane all
+``polygon.encode_pair``'s "each key takes half the fit". Keys in one common plane all
 take its normal. A step that is degenerate in a key but not in its neighbour gets the twist
 the in-between approaches. With transport frames that is the twist for the curve's tangent
 at the key (``_tangent_twists``): the twist towards the next key turned the chain after
 such a step by 5-6 % of the size just before and after the key, and made a reversed
 sequence differ. Osculating frames keep the twist towards the next key (towards the
 previous one for the last key): their limits on the two sides of the key differ (R_x(b)
-against R_x(b + pi), ``polygon._pair_twists``), so no one twist continues both. A
+against R_x(b + pi), ``polygon.pair_twists``), so no one twist continues both. A
 straight key (no turn at all) turns like its nearest non-straight neighbour. Angles theta
 are unwrapped along the sequence (each within pi of the previous key's: the shorter way
 between consecutive keys).
 
-"linear" blends each segment's own two-key codes instead (``polygon._encode_pair`` of its
+"linear" blends each segment's own two-key codes instead (``polygon.encode_pair`` of its
 two keys, with the sequence's closed chain start) and closes with those two keys' bounds:
 every segment is the two-key blend of its keys, so two keys give ``blend_polyline`` to the
 last bit and a reversed sequence gives the same in-betweens. Linear is only C0 at a key,
 where both segments' codes decode to the key itself.
 
-Closure (closed polygons): ``plz._close_chains`` with every edge kept within
+Closure (closed polygons): ``plz.close_chains`` with every edge kept within
 [CLOSURE_SHRINK min_k rho_k, CLOSURE_GROW max_k rho_k] over the keys the in-between combines:
 a linear segment's two; all keys for "smooth" and "bspline", whose weights reach past the
 segment (bounds that changed from segment to segment would jump where a key's weight
@@ -55,7 +55,7 @@ from .errors import MorphError
 
 def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
     """Codes of all keys in one gauge (see the module docstring and ``_gauge_turns``); two
-    keys give ``polygon._encode_pair``'s codes (to rounding)."""
+    keys give ``polygon.encode_pair``'s codes (to rounding)."""
     enc = dict(closed=closed, anchor_index=anchor_index, frame=frame, start=start)
     names = [f"key {k}" for k in range(len(keys))]
     codes = [plc.encode_polyline(p, name=nm, **enc) for p, nm in zip(keys, names)]
@@ -80,7 +80,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
             ca, cb = codes[a], codes[b]
             if not (ca.degenerate.any() or cb.degenerate.any()):
                 continue
-            ta, tb = pg._pair_twists(ca, cb, frame)
+            ta, tb = pg.pair_twists(ca, cb, frame)
             twists[a] = np.where(ta != 0.0, ta, twists[a])
             twists[b] = tb
         if (frame == "transport" and timeline is not None
@@ -99,7 +99,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
         for k in range(count):
             if codes[k].free:
                 near = min(solid, key=lambda j: (abs(j - k), j < k))
-                hint = pg._start_hint(codes[k], codes[near].anchor_frame[:, 2])
+                hint = pg.start_hint(codes[k], codes[near].anchor_frame[:, 2])
                 codes[k] = plc.encode_polyline(keys[k], twist=twists[k], z0_hint=hint,
                                               name=names[k], **enc)
     return codes
@@ -112,10 +112,10 @@ CARRY_SAME = 1e-12
 
 def _fit_angle(code, ref):
     """The turn about X0 that best fits ``code``'s turn vectors onto ``ref``'s (the 2-D
-    Procrustes fit of their (s_y, s_z) parts, as in ``polygon._encode_pair``); None where
+    Procrustes fit of their (s_y, s_z) parts, as in ``polygon.encode_pair``); None where
     it is undefined (no turn vector of one is off X in the other's sense)."""
-    _, a_y, a_z = pg._step_rows(code)
-    _, b_y, b_z = pg._step_rows(ref)
+    _, a_y, a_z = pg.step_rows(code)
+    _, b_y, b_z = pg.step_rows(ref)
     cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
     dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
     if not abs(cross) + abs(dot) > 0.0:
@@ -134,7 +134,7 @@ def _gauge_turns(keys, codes, names, enc):
     code (theta, phi) is a chart of the step directions about Z, so turning all keys alike
     changes their in-betweens. c is the mean of the a_k, every key turned by a_k - c:
 
-    * for two keys it is ``polygon._encode_pair``'s rule (each key takes half the fit), and
+    * for two keys it is ``polygon.encode_pair``'s rule (each key takes half the fit), and
       like it depends only on differences of fitted angles, so a rigid motion of any key
       changes nothing, and reversing the key sequence gives the same codes;
     * it is one constant per key: the codes are combined with the timeline's weights
@@ -167,7 +167,7 @@ def _gauge_turns(keys, codes, names, enc):
         turn = angle[k] - centre
         y0, z0 = c.start_frame[:, 1], c.start_frame[:, 2]
         z0s[k] = np.cos(turn) * z0 - np.sin(turn) * y0
-        turned = pg._turn_transport_code(c, turn)
+        turned = pg.turn_transport_code(c, turn)
         codes[k] = turned if turned is not None else plc.encode_polyline(
             keys[k], z0=z0s[k], name=names[k], **enc)
     return z0s
@@ -178,7 +178,7 @@ def _tangent_twists(codes, k, timeline):
 
     Near its key the smooth curve of codes runs along its tangent there (the Catmull-Rom
     stencil on keys k - 1, k, k + 1), from both sides, so the twist that continues the
-    in-between's frames through a reversal is ``polygon._pair_twists``' formula for that
+    in-between's frames through a reversal is ``polygon.pair_twists``' formula for that
     direction (b = atan2(dphi, sign(cos theta) dtheta)), not for the direction to either
     neighbour. Coming from the other side reverses the direction, b + pi, which gives the
     same half turn (-2 b mod 2 pi): one twist serves both sides. At an end key the tangent
@@ -219,8 +219,8 @@ def _closed_start(keys, frame):
     for s in starts:  # a few candidate starts
         gaps = []
         for a, b in pairs:  # loop over keys
-            c0, c1 = pg._encode_pair(a, b, True, 0, frame, start=s)
-            rho, theta, phi, twist = pg._interpolate_codes(c0, c1, half)
+            c0, c1 = pg.encode_pair(a, b, True, 0, frame, start=s)
+            rho, theta, phi, twist = pg.interpolate_codes(c0, c1, half)
             chain, _ = plc.reconstruct_chain(rho, theta, phi, twist, frame, frame_index=0)
             gaps.append(float(fr.row_norm(chain[:, -1] - chain[:, 0])[0]))
         worst.append(max(gaps))
@@ -262,7 +262,7 @@ class PolylineKeysBlender:
                  cyclic=False, closure=True, blend="linear", anchor="interpolate",
                  anchor_index=0, frame="transport"):
         arrays = kf.check_keys_sequence(keys, "keys")
-        arrays = [plc._as_points(a, f"key {k}") for k, a in enumerate(arrays)]
+        arrays = [plc.as_points(a, f"key {k}") for k, a in enumerate(arrays)]
         self.timeline = kf.KeyTimeline(len(arrays), times, interpolation, cyclic, blend)
         if not isinstance(closed, (bool, np.bool_)):
             raise MorphError(f"closed must be True or False, got {closed!r}")
@@ -277,7 +277,7 @@ class PolylineKeysBlender:
             arrays = [a / self._unit for a in arrays]
         self.closed, self.closure, self.frame = bool(closed), bool(closure), frame
         self.keys = arrays
-        plc._check_counts(arrays[0].shape[0], self.closed, "key 0")
+        plc.check_counts(arrays[0].shape[0], self.closed, "key 0")
         self.start = _closed_start(arrays, frame) if self.closed else 0
         self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start,
                                       self.timeline)
@@ -285,7 +285,7 @@ class PolylineKeysBlender:
         if self.timeline.interpolation == "linear":
             # each segment blended by the two-key rules of its own keys (module docstring)
             ends = range(len(arrays) if self.timeline.cyclic else len(arrays) - 1)
-            self._segments = [pg._encode_pair(arrays[s], arrays[(s + 1) % len(arrays)],
+            self._segments = [pg.encode_pair(arrays[s], arrays[(s + 1) % len(arrays)],
                                               self.closed, anchor_index, frame,
                                               start=self.start) for s in ends]
         c0 = self.codes[0]
@@ -335,7 +335,7 @@ class PolylineKeysBlender:
             parts = [None] * 4
             for s in np.unique(seg):  # loop over segments
                 sel = np.flatnonzero(seg == s)
-                vals = pg._interpolate_codes(*self._pair(s), f[sel])
+                vals = pg.interpolate_codes(*self._pair(s), f[sel])
                 for i, v in enumerate(vals):
                     if v is None:
                         continue
@@ -424,7 +424,7 @@ class PolylineKeysBlender:
         chains, anchor_frame = plc.reconstruct_chain(rho, theta, phi, twist, self.frame,
                                                     frame_index=c0.anchor_frame_index)
         if self.closed and self.closure:
-            chains = plz._close_chains(chains, self._size, times, c0.order,
+            chains = plz.close_chains(chains, self._size, times, c0.order,
                                       self._closure_bounds(seg))
         # how far the result's edges are from the combined code's (closure moves them)
         scale = np.maximum(np.mean(rho, axis=1, keepdims=True), 1e-300)

@@ -2,8 +2,8 @@
 
 A chain's frames obey F_{k+1} = F_k Q(s_k) (``polygon``'s module docstring has the whole
 story); this module builds the Q(s_k) (osculating or transported frames, degenerate steps,
-reversals) and multiplies them along a chain as complex quaternion pairs in blocks, with no
-Python loop over points.
+reversals) and the world frames of a chain, with no Python loop over points; the products
+along a chain are ``frames``' prefix scan.
 """
 
 from __future__ import annotations
@@ -40,42 +40,29 @@ def step_quaternions(theta, phi, twist=None, frame="osculating"):
     twist about X. With ``frame="transport"`` every step is the minimal rotation and only a
     reversal (s ~ -e1) is degenerate. Returns (q (..., 4), degenerate (...) bool).
     """
-    q, degenerate = _step_rotations(theta, phi, twist, frame)
-    return _quat_of_pairs(q), degenerate
+    q, degenerate = step_rotation_pairs(theta, phi, twist, frame)
+    return fr.quat_from_pairs(q), degenerate
 
 
-def _hypot(x, y):
-    """sqrt(x^2 + y^2) for components of unit vectors (nothing to overflow): several times
-    faster than np.hypot, to rounding the same."""
-    total = x * x
-    total += y * y
-    return np.sqrt(total, out=total)
-
-
-def _step_vectors(theta, phi, frame):
+def step_vectors(theta, phi, frame):
     """s = (cos phi cos theta, cos phi sin theta, sin phi), |e1 x s| and the degeneracy
     decision: the one function encode and decode both decide by."""
     theta = np.asarray(theta, dtype=np.float64)
     phi = np.asarray(phi, dtype=np.float64)
     cp = np.cos(phi)
     sx, sy, sz = cp * np.cos(theta), cp * np.sin(theta), np.sin(phi)
-    sin_turn = _hypot(sy, sz)
+    sin_turn = fr.hypot_unit(sy, sz)
     degenerate = sin_turn <= FRAME_SIN
     if frame == "transport":
         degenerate &= sx < 0.0
     return sx, sy, sz, sin_turn, degenerate
 
 
-def _quat_of_pairs(q):
-    """Quaternions (..., 4) (w, x, y, z) from complex pairs (2, ...) (w + x i, y + z i)."""
-    return np.stack([q[0].real, q[0].imag, q[1].real, q[1].imag], axis=-1)
-
-
-def _step_rotations(theta, phi, twist=None, frame="osculating", out=None):
+def step_rotation_pairs(theta, phi, twist=None, frame="osculating", out=None):
     """(q, degenerate): step_quaternions with q as complex pairs (2, ...): the quaternion
     w + x i + y j + z k is (w + x i) + (y + z i) j, so products need four complex products
-    (``_quat_mul_pairs``). ``out``: a complex (2, ...) array to write q into."""
-    sx, sy, sz, sin_turn, degenerate = _step_vectors(theta, phi, frame)
+    (``frames.quat_mul_pairs``). ``out``: a complex (2, ...) array to write q into."""
+    sx, sy, sz, sin_turn, degenerate = step_vectors(theta, phi, frame)
     q = np.empty((2,) + sx.shape, dtype=np.complex128) if out is None else out
     if frame == "transport":
         # minimal rotation e1 -> s: (1 + sx, 0, -sz, sy) / sqrt(2 (1 + sx)); 1 + sx taken as
@@ -115,75 +102,6 @@ def _step_rotations(theta, phi, twist=None, frame="osculating", out=None):
     return q, degenerate
 
 
-#: Longest block of ``_prefix_rotations`` (it uses about the cube root of the chain length):
-#: long enough that the Python steps are few, short enough that the per-step rows of all
-#: blocks stay in cache.
-PREFIX_BLOCK = 64
-
-#: Blocks per tile when ``_prefix_rotations`` transposes to and from its step-major layout.
-_TILE = 256
-
-
-def _quat_mul_pairs(a, c, out):
-    """Quaternion products a * c of complex pairs (2, ...) into ``out`` (may be c):
-    (a1 + a2 j)(c1 + c2 j) = (a1 c1 - a2 conj(c2)) + (a1 c2 + a2 conj(c1)) j."""
-    a1, a2 = a
-    c1, c2 = c
-    first = a1 * c1 - a2 * np.conj(c2)
-    out[1] = a1 * c2 + a2 * np.conj(c1)
-    out[0] = first
-    return out
-
-
-def _normalize_pairs(q):
-    """Scale quaternion pairs (2, ...) to unit length, in place."""
-    w, x, y, z = q[0].real, q[0].imag, q[1].real, q[1].imag
-    q /= np.sqrt(w * w + x * x + y * y + z * z)
-
-
-def _prefix_rotations(q, block=None):
-    """Inclusive prefix products along the last axis of quaternion pairs (2, T, n).
-
-    The blocked scan of ``frames.quat_prefix_product`` on complex pairs (``_step_rotations``):
-    the chains are cut into blocks of ``block`` steps (default: about the cube root of n, at
-    most PREFIX_BLOCK) laid out step-major (2, block, T, blocks), all blocks are scanned at
-    once, the block totals are scanned recursively, and each block row is multiplied by the
-    product of the blocks before it and normalized while it is cached. Returns (2, T, n).
-    """
-    _, T, n = q.shape
-    if block is None:
-        block = int(min(PREFIX_BLOCK, max(2, round(n ** (1.0 / 3.0)))))
-    nb = -(-n // block)
-    if nb <= 1:
-        scan = np.moveaxis(q, 2, 1).copy()  # (2, n, T)
-    else:
-        padded = np.empty((2, T, nb * block), dtype=np.complex128)
-        padded[:, :, :n] = q
-        padded[0, :, n:] = 1.0
-        padded[1, :, n:] = 0.0
-        blocks = padded.reshape(2, T, nb, block)
-        scan = np.empty((2, block, T, nb), dtype=np.complex128)
-        for j in range(0, nb, _TILE):  # tiles of blocks: a cache-friendly transpose
-            scan[..., j:j + _TILE] = blocks[:, :, j:j + _TILE].transpose(0, 3, 1, 2)
-    steps = scan.shape[1]
-    for k in range(1, steps):
-        _quat_mul_pairs(scan[:, k - 1], scan[:, k], out=scan[:, k])
-    if nb > 1:
-        before = np.empty((2, T, nb), dtype=np.complex128)
-        before[0, :, 0], before[1, :, 0] = 1.0, 0.0
-        before[:, :, 1:] = _prefix_rotations(scan[:, -1, :, :-1])
-    for k in range(steps):  # step by step: the rows stay in cache
-        row = scan[:, k]
-        if nb > 1:
-            _quat_mul_pairs(before, row, out=row)
-        _normalize_pairs(row)
-    if nb <= 1:
-        return np.moveaxis(scan, 1, 2)
-    for j in range(0, nb, _TILE):
-        blocks[:, :, j:j + _TILE] = scan[..., j:j + _TILE].transpose(0, 2, 3, 1)
-    return padded[:, :, :n]
-
-
 def _min_rotation_quat(a, b):
     """Quaternion of the minimal rotation taking unit a onto unit b (a . b > -1).
 
@@ -208,14 +126,14 @@ def _z_axis_of_quat(q):
     return np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)
 
 
-def _frame_matrix(x, z):
+def frame_matrix(x, z):
     # z must be perpendicular to x to rounding: a normal of two nearly parallel edges is not
     z = fr.unit(z - np.sum(z * x, axis=-1, keepdims=True) * x)
     y = fr.cross3(z, x)
     return np.stack([x, y, z], axis=-1)
 
 
-def _frames_3d(d, degenerate, twist, z0):
+def frames_3d(d, degenerate, twist, z0):
     """Osculating world frames F_2 .. F_{m+1} (m, 3, 3) of unit directions d (m, 3).
 
     Regular steps take the frame of definition 19.3.1 directly from the directions; a run
@@ -226,12 +144,12 @@ def _frames_3d(d, degenerate, twist, z0):
     """
     m = len(d)
     frames = np.empty((m, 3, 3))
-    frames[0] = _frame_matrix(d[0], z0)
+    frames[0] = frame_matrix(d[0], z0)
     if m == 1:
         return frames
     # d_{k-1} x (d_k - d_{k-1}): relative accuracy also for nearly parallel edges
     normals = fr.unit(fr.cross3(d[:-1], d[1:] - d[:-1]))
-    frames[1:] = _frame_matrix(d[1:], normals)
+    frames[1:] = frame_matrix(d[1:], normals)
     if not degenerate.any():
         return frames
     flip = np.sum(d[:-1] * d[1:], axis=1) < 0.0
@@ -258,11 +176,11 @@ def _frames_3d(d, degenerate, twist, z0):
         q = fr.quat_mul(q, fr.quat_mul(fr.quat_conj(b[bi]), b[fill]))
     # X is d_k up to rounding: make it exact, so that the regular step after the run
     # measures its (maybe tiny) turn against the same axis the decoder turns about
-    frames[fill] = _frame_matrix(d[fill], _z_axis_of_quat(fr.unit(q)))
+    frames[fill] = frame_matrix(d[fill], _z_axis_of_quat(fr.unit(q)))
     return frames
 
 
-def _start_normal(d, sin_turn, z0_hint, z0=None):
+def start_normal(d, sin_turn, z0_hint, z0=None):
     """Z0: the normal of the first regular turn (back-filled over a collinear start).
 
     ``z0`` overrides the rule (projected perpendicular to X0); ``z0_hint`` is used only when
@@ -283,13 +201,13 @@ def _start_normal(d, sin_turn, z0_hint, z0=None):
     return fr.unit(z), free
 
 
-def _transport_frame_quats(d, reversal, twist, z0):
+def transport_frame_quats(d, reversal, twist, z0):
     """Transported frames F_2 .. F_{m+1} as quaternions (m, 4): F_{k+1} = W_k F_k C_k.
 
     W_k: minimal world rotation from d_{k-1} (-d_{k-1} at a reversal) onto d_k; C_k: the
     half turn about Z and the twist at reversals, 1 elsewhere. One prefix product.
     """
-    f0 = _frame_matrix(d[0], z0)
+    f0 = frame_matrix(d[0], z0)
     q0 = fr.quat_from_matrix(f0)
     if len(d) == 1:
         return q0[None]

@@ -26,56 +26,12 @@ import numpy as np
 from . import bezier as bz
 from . import frames as fr
 from . import keyframes as kf
-from .curves import _check_spline, surface_faces
+from .curves import check_spline, surface_faces
 from .errors import MorphError
 from .polyline_keys import PolylineKeysBlender
 from .tolerances import tol
 
 __all__ = ["BezierKeysBlender", "blend_bezier_keys", "SplineKeysBlender", "blend_spline_keys"]
-
-
-class _KeysBalancer:
-    """``bezier._Balancer`` for K keys: the keys' ratios, T coordinates, handle lengths and
-    own shifts measured once, combined with key weights W (T, K) per in-between."""
-
-    def __init__(self, joints, cls, method):
-        self.pair = bz._Balancer(joints[0], joints[1], cls, method)  # flags, key 0 and 1
-        terms = [self.pair._key_terms(j) for j in joints]
-        self.method = method
-        self.shifts = np.stack([s for _, s in terms])  # (K, 3, 3, k)
-        if self.pair.any_g2:
-            self.r = np.stack([r for (r, _), _ in terms])
-            self.s = np.stack([s for (_, s), _ in terms])
-            self.t_points = np.stack([j.t_point for j in joints])
-            if method == "msi":
-                coords = []
-                for j in joints:  # loop over keys
-                    o, x, y, z, length = bz._frames_rows(j.rows)
-                    d = j.t_point - o
-                    coords.append(np.stack([bz._vdot(d, x), bz._vdot(d, y), bz._vdot(d, z)])
-                                  / length)
-                self.coords = np.stack(coords)
-        self.left = np.stack([j.left for j in joints])
-        self.right = np.stack([j.right for j in joints])
-
-    def at(self, plain_rows, W):
-        p = self.pair
-        t_point = r = s = beta = None
-        if p.any_g2:
-            if self.method == "linear":
-                t_point = np.einsum("tk,kij->tij", W, self.t_points)
-            else:  # T in a frame carried by the blended polygon, as for two keys
-                coords = np.einsum("tk,kij->tij", W, self.coords)
-                o, x, y, z, length = bz._frames_rows(plain_rows)
-                coords = coords * length[:, None, :]
-                t_point = (o + bz._scale(coords[:, 0], x) + bz._scale(coords[:, 1], y)
-                           + bz._scale(coords[:, 2], z))
-            r, s = W @ self.r, W @ self.s
-        if p.any_g1:
-            beta = (W @ self.right) / np.maximum(W @ self.left, bz._TINY)
-        out = p._balanced(plain_rows, t_point, r, s, beta)
-        out -= np.einsum("tk,kabc->tabc", W, self.shifts)
-        return out
 
 
 class BezierKeysBlender:
@@ -114,18 +70,18 @@ class BezierKeysBlender:
         self._shape = shape
         joints = None
         if continuity is not None:
-            joints = [bz._KeyJoints(s, self.closed, angle_tol, curvature_tol,
+            joints = [bz.KeyJoints(s, self.closed, angle_tol, curvature_tol,
                                     g2=continuity == "G2") for s in arrays]
             cls = joints[0].classes
             for j in joints[1:]:
-                cls = bz._combine_classes(cls, j.classes, continuity)
+                cls = bz.combine_classes(cls, j.classes, continuity)
             snapped = [j.snapped(s) for j, s in zip(joints, arrays)]
         else:
             k = shape[0]
             cls = np.where(bz.joint_mask(k, self.closed), bz.FREE, bz.END)
             snapped = [bz.snap_collinear(s, angle_tol) for s in arrays]
         self.classes = cls
-        self._balance = (_KeysBalancer(joints, cls, method)
+        self._balance = (bz.JointBalancer(joints, cls, method)
                          if joints is not None and np.any(cls > bz.FREE) else None)
         # the snap (at most the G1 tolerance) is faded back in by the key weights
         self._snap_delta = np.stack([s[:, bz.CO] - q[:, bz.CO] for s, q in zip(arrays, snapped)])
@@ -161,7 +117,7 @@ class BezierKeysBlender:
             out = flat.reshape((len(times),) + self._shape)
             out[:, :, bz.CO] += np.einsum("tk,kpi->tpi", W, self._snap_delta)
         if self._balance is not None:
-            out = bz._from_rows(self._balance.at(bz._to_rows(out), W))
+            out = bz.from_rows(self._balance.at(bz.to_rows(out), W))
         report = self._class_counts()
         angle, curv = bz.joint_continuity(out, self.closed)
         joint = self.classes != bz.END
@@ -212,7 +168,7 @@ class SplineKeysBlender:
                 raise MorphError(f"keys: key {k} has {len(splines)} splines, key 0 has "
                                  f"{len(first)}; splines are matched in order")
             for i, (a, b) in enumerate(zip(first, splines)):
-                _check_spline(b, f"spline {i} of key {k}")
+                check_spline(b, f"spline {i} of key {k}")
                 where = f"spline {i} of key {k}"
                 if b.kind != a.kind:
                     raise MorphError(f"{where}: kind {b.kind} differs from key 0's {a.kind}")

@@ -53,7 +53,7 @@ def timed(fn):
 def frame_matrix_scipy(closure, rel):
     """The connection Laplacian (3T x 3T) at relative rotations rel, anchors eliminated
     (identity rows), as a scipy CSC matrix."""
-    full = closure._frame_matrix(rel, closure.pair_weight)
+    full = closure.frame_matrix(rel, closure.pair_weight)
     n = closure.n_triangles
     nbr, blocks = full.neighbours, full.blocks
     rows, cols, vals = [], [], []
@@ -138,7 +138,7 @@ def compare(name, v0, v1, tris, f=0.5, frame_lu_max=25000):
     at = closure.anchor_tris
     g_fixed[3 * at + 0, 0] = 1.0
     g_fixed[3 * at + 1, 1] = 1.0
-    full = closure._frame_matrix(rel, closure.pair_weight)
+    full = closure.frame_matrix(rel, closure.pair_weight)
     g3 = g_fixed.reshape(-1, 3, 2)
     b3 = -full.matvec(g3).reshape(-1, 2)
     b3[fixed3] = g_fixed[fixed3]

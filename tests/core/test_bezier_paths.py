@@ -42,10 +42,10 @@ def test_small_blocks_change_nothing(monkeypatch, cyclic, method, continuity):
 
 def test_rows_round_trip():
     s = np.random.default_rng(1).normal(size=(2, 37, 3, 3))
-    rows = bz._to_rows(s)
+    rows = bz.to_rows(s)
     assert rows.shape == (2, 3, 3, 37) and rows.flags.c_contiguous
     np.testing.assert_array_equal(rows[1, 2, 0], s[1, :, 2, 0])
-    np.testing.assert_array_equal(bz._from_rows(rows), s)
+    np.testing.assert_array_equal(bz.from_rows(rows), s)
 
 
 @pytest.mark.parametrize("planar", [False, True])
@@ -58,7 +58,7 @@ def test_plane_from_rows_is_the_plane_of_the_points(planar):
         s1 -= ((s1 - 1.0) @ normal)[..., None] * normal
     p0, p1 = s0.reshape(-1, 3), s1.reshape(-1, 3)
     ref = fr.common_plane(p0, p1)
-    got = fr.plane_of(*fr.scatter_rows([bz._to_rows(s0), bz._to_rows(s1)]),
+    got = fr.plane_of(*fr.scatter_rows([bz.to_rows(s0), bz.to_rows(s1)]),
                        lambda: np.concatenate([p0, p1]))
     assert (ref is None) == (got is None) == (not planar)
     if planar:

@@ -261,7 +261,7 @@ def test_closure_matches_independent_kkt_solve(dim, planar, frame):
 
 
 def interp_code(p0, p1, f, frame, start=None):
-    c0, c1 = pg._encode_pair(p0, p1, True, 0, frame, start=start)
+    c0, c1 = pg.encode_pair(p0, p1, True, 0, frame, start=start)
     rho = (1 - f) * c0.rho + f * c1.rho
     theta = pg._interpolate_angle(c0.theta, c1.theta, f)
     if c0.dim == 2:
@@ -282,7 +282,7 @@ def test_a_chain_lengths_cannot_close_is_closed_by_turning_its_edges():
     assert np.all((x >= lo) & (x <= hi)) and np.linalg.norm(rem) > 0.1
     chain = np.concatenate([[[0.0, 0, 0]], np.cumsum(lengths[0][:, None] * dirs[0], 0)])
     chain[1:, 1] += [0.1, 0.15, 0.1]  # a little off the line, so it has a plane to turn in
-    closed = plz._close_chains(chain[None], 2.0, np.array([0.5]), bounds=(lo, hi))[0]
+    closed = plz.close_chains(chain[None], 2.0, np.array([0.5]), bounds=(lo, hi))[0]
     assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12
     new = np.linalg.norm(np.diff(closed, axis=0), axis=1)
     assert np.all(new >= lo * (1 - 1e-9)) and np.all(new <= hi * (1 + 1e-9))
@@ -562,7 +562,7 @@ def test_nearly_flat_polygon_closes_and_out_of_plane_remainder_is_spread():
     lengths = np.linalg.norm(edges, axis=1)
     s, rem = plz.closure_correction(lengths[None], (edges / lengths[:, None])[None])
     assert np.linalg.norm(rem) > 1e-6  # the rise is left over ...
-    closed = plz._close_chains(chain[None], 2.0, np.array([0.5]))[0]
+    closed = plz.close_chains(chain[None], 2.0, np.array([0.5]))[0]
     assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12  # ... and spread: it closes
     assert np.allclose(np.linalg.norm(np.diff(closed, axis=0), axis=1), lengths + s[0],
                        atol=1e-6)

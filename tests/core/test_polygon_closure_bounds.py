@@ -40,10 +40,10 @@ def test_random_closed_pairs_blend_within_the_bounds():
 
 def test_the_closed_chain_closes():
     p0, p1 = next(iter(random_pairs(1, seed=11)))
-    c0, c1 = pg._encode_pair(p0, p1, True, 0, "transport")
-    chains, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.3, 0.6])))
+    c0, c1 = pg.encode_pair(p0, p1, True, 0, "transport")
+    chains, _ = plc.reconstruct_chain(*pg.interpolate_codes(c0, c1, np.array([0.3, 0.6])))
     bounds = (0.5 * np.minimum(c0.rho, c1.rho), 2.0 * np.maximum(c0.rho, c1.rho))
-    closed = plz._close_chains(chains, 1.0, np.array([0.3, 0.6]), c0.order, bounds)
+    closed = plz.close_chains(chains, 1.0, np.array([0.3, 0.6]), c0.order, bounds)
     size = np.ptp(np.concatenate([p0, p1]), axis=0).max()
     assert np.abs(closed[:, -1] - closed[:, 0]).max() < 1e-9 * size
     assert np.abs(chains[:, -1] - chains[:, 0]).max() > 1e-3 * size  # there was a gap
@@ -54,8 +54,8 @@ def test_without_active_bounds_it_is_the_unbounded_closure():
     checked = 0
     for p0, _ in random_pairs(60, seed=7):
         p1 = _deform(rng, p0, 0.2)
-        c0, c1 = pg._encode_pair(p0, p1, True, 0, "transport")
-        chains, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.5])))
+        c0, c1 = pg.encode_pair(p0, p1, True, 0, "transport")
+        chains, _ = plc.reconstruct_chain(*pg.interpolate_codes(c0, c1, np.array([0.5])))
         edges = np.diff(chains, axis=1)
         lengths = np.linalg.norm(edges, axis=-1)
         dirs = edges / lengths[..., None]
@@ -107,8 +107,8 @@ def test_a_pair_the_closure_refused_blends_as_a_cyclic_spline():
     # closed triangles the unbounded closure refused ("edge would get the negative length")
     p0 = np.array([[1.0, 0.0, 0.0], [-0.5, 0.9, 0.1], [-0.4, -0.8, -0.2]])
     p1 = np.array([[0.2, 0.1, 0.0], [1.3, 0.2, 0.4], [1.0, -0.3, 0.0]])
-    c0, c1 = pg._encode_pair(p0, p1, True, 0, "transport", start=pg.closed_chain_start(p0, p1))
-    chains, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.5])))
+    c0, c1 = pg.encode_pair(p0, p1, True, 0, "transport", start=pg.closed_chain_start(p0, p1))
+    chains, _ = plc.reconstruct_chain(*pg.interpolate_codes(c0, c1, np.array([0.5])))
     edges = np.diff(chains, axis=1)
     lengths = np.linalg.norm(edges, axis=-1)
     s, _ = plz.closure_correction(lengths, edges / lengths[..., None])

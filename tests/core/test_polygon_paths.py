@@ -4,8 +4,8 @@
   a running product of unit complex numbers, in blocks) against the general encode that
   builds the transported frames as quaternions (the path taken when the direct one
   declines).
-* The prefix product of quaternions as complex pairs (``plr._prefix_rotations``)
-  against ``frames.quat_prefix_product``.
+* The prefix product of quaternions as complex pairs (``frames.prefix_product_pairs``)
+  against a running product of float quaternions.
 """
 
 import zlib
@@ -47,7 +47,7 @@ def with_straight_runs(p, starts, length=6):
 def assert_codes_close(a, b, tol):
     assert a.steps is not None and b.steps is None  # a: direct path, b: general path
     # angles of nearly straight steps are ill-conditioned: compare the unit step vectors
-    sa = np.stack(pg._step_rows(a), -1)
+    sa = np.stack(pg.step_rows(a), -1)
     sb = fr.from_spherical(1.0, b.theta, b.phi)
     np.testing.assert_allclose(sa, sb, rtol=0, atol=tol)
     np.testing.assert_allclose(a.rho, b.rho, rtol=0, atol=0)
@@ -101,12 +101,17 @@ def test_long_chain_of_collinear_triples_round_trips_to_rounding(rng):
 
 
 @pytest.mark.parametrize("n,times", [(1, 1), (2, 3), (63, 1), (64, 2), (1000, 5), (70_001, 2)])
-def test_prefix_of_complex_pairs_equals_quat_prefix_product(rng, n, times):
+def test_prefix_of_complex_pairs_equals_a_running_product(rng, n, times):
     q = fr.unit(rng.normal(size=(times, n, 4)) + [2.0, 0.0, 0.0, 0.0])
-    pairs = np.stack([q[..., 0] + 1j * q[..., 1], q[..., 2] + 1j * q[..., 3]])
-    got = plr._quat_of_pairs(plr._prefix_rotations(pairs))
-    ref = np.swapaxes(fr.quat_prefix_product(np.swapaxes(q, 0, 1)), 0, 1)
+    got = fr.quat_from_pairs(fr.prefix_product_pairs(fr.quat_to_pairs(q)))
+    ref = np.empty_like(q)
+    running = np.tile([1.0, 0.0, 0.0, 0.0], (times, 1))
+    for k in range(n):  # reference: one float quaternion product per step
+        running = fr.unit(fr.quat_mul(running, q[:, k]))
+        ref[:, k] = running
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-13)
+    along_axis_0 = fr.quat_prefix_product(np.swapaxes(q, 0, 1))
+    np.testing.assert_allclose(np.swapaxes(along_axis_0, 0, 1), ref, rtol=0, atol=1e-13)
 
 
 def test_step_quaternions_keep_their_layout():

@@ -28,8 +28,8 @@ def circle_to_saddle(n=40):
 
 def open_gap(p0, p1, start, f=0.5, frame="transport"):
     """|P_m - P_0| of the unclosed in-between whose chain starts at ``start``."""
-    c0, c1 = pg._encode_pair(p0, p1, True, 0, frame, start=start)
-    chain, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([f])), frame)
+    c0, c1 = pg.encode_pair(p0, p1, True, 0, frame, start=start)
+    chain, _ = plc.reconstruct_chain(*pg.interpolate_codes(c0, c1, np.array([f])), frame)
     return np.linalg.norm(chain[0, -1] - chain[0, 0])
 
 
@@ -50,14 +50,14 @@ def test_the_open_gap_depends_on_the_start_and_a_bad_start_still_closes():
     p0, p1 = circle_to_saddle()
     gaps = np.array([open_gap(p0, p1, s) for s in range(40)])
     assert gaps.max() > 2 * gaps.min()
-    c0, c1 = pg._encode_pair(p0, p1, True, 0, "transport", start=10)
-    chains, _ = plc.reconstruct_chain(*pg._interpolate_codes(c0, c1, np.array([0.25])))
+    c0, c1 = pg.encode_pair(p0, p1, True, 0, "transport", start=10)
+    chains, _ = plc.reconstruct_chain(*pg.interpolate_codes(c0, c1, np.array([0.25])))
     edges = np.diff(chains, axis=1)
     lengths = np.linalg.norm(edges, axis=-1)
     s, _ = plz.closure_correction(lengths, edges / lengths[..., None])
     assert np.any(lengths + s < 0)
     lo, hi = 0.5 * np.minimum(c0.rho, c1.rho), 2.0 * np.maximum(c0.rho, c1.rho)
-    closed = plz._close_chains(chains, 2.0, np.array([0.25]), c0.order, (lo, hi))[0]
+    closed = plz.close_chains(chains, 2.0, np.array([0.25]), c0.order, (lo, hi))[0]
     assert np.linalg.norm(closed[-1] - closed[0]) < 1e-12
     new = np.linalg.norm(np.diff(closed, axis=0), axis=1)
     assert np.all(new >= lo * (1 - 1e-9)) and np.all(new <= hi * (1 + 1e-9))
