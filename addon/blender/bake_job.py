@@ -42,6 +42,25 @@ def _settings(context):
     return getattr(context.scene, "intrinsic_morph", None) if context.scene else None
 
 
+def poll_problem(context):
+    """Why no bake can start, for the bake operator's poll (which cannot see the
+    operator's properties), or None. The panel's settings decide the sentence; a call may
+    still name another Keys source, or ask for the evaluated meshes where modifiers could
+    make the vertex counts agree, so only what none of those could bake is refused here.
+    The operator checks the options it runs with."""
+    problem = selection_problem(context)
+    if problem is None or context.mode != "OBJECT":
+        return problem
+    settings = _settings(context)
+    pair = (settings.source, settings.target) if settings is not None else ()
+    modified = any(o is not None and len(o.modifiers)
+                   for o in (*context.selected_objects, *pair))
+    if any(selection_problem(context, None, True if modified else None, source) is None
+           for source in ("PAIR", "SHAPE_KEYS", "OBJECTS")):
+        return None
+    return problem
+
+
 def selection_problem(context, names=None, use_evaluated=None, key_source=None):
     """Why the pair cannot be baked (a sentence), or None when it can.
 

@@ -22,6 +22,7 @@ from .bake_job import (
     BAKE_ERRORS,
     bake,
     error_message,
+    poll_problem,
     prepare_job,
     print_progress,
     selection_problem,
@@ -115,7 +116,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
 
     @classmethod
     def poll(cls, context):
-        problem = selection_problem(context)
+        problem = poll_problem(context)
         if problem:
             cls.poll_message_set(problem)
             return False
@@ -125,6 +126,10 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         draw_options(self.layout, self, context)
 
     def execute(self, context):
+        settings = getattr(context.scene, "intrinsic_morph", None)
+        if settings is not None and not self.properties.is_property_set("key_source"):
+            # the keys are the scene's (its Object list, its Source), as the poll read them
+            self.key_source = settings.key_source
         remember_options(self, context)
         wm = context.window_manager
         gui = not bpy.app.background and wm is not None

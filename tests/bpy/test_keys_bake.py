@@ -23,8 +23,7 @@ def _world(obj, local):
 
 
 def _bake(**options):
-    """The operator with the panel's key source (an operator call's own defaults to PAIR)."""
-    options.setdefault("key_source", bpy.context.scene.intrinsic_morph.key_source)
+    """The operator as a script calls it: the Keys source is the panel's unless given."""
     return bpy.ops.intrinsic_morph.bake(**options)
 
 
@@ -44,7 +43,7 @@ def _faces(obj):
 
 def _shape_key_scene(scene):
     source, _ = build_scene("bending_arm_keys")
-    scene.intrinsic_morph.key_source = "SHAPE_KEYS"  # the poll reads the panel's source
+    scene.intrinsic_morph.key_source = "SHAPE_KEYS"
     blocks = source.data.shape_keys.key_blocks
     keys = [_world(source, key_positions(b)) for b in blocks]
     return source, keys
@@ -113,6 +112,46 @@ def test_shape_key_source_bakes_what_the_core_makes_keys_exact_at_their_frames(e
     line = _core(keys, _faces(source), KEY_FRAMES, frames, interpolation="smooth",
                  method="linear")
     assert np.abs(line - baked).max() > 0.1
+
+
+def test_a_call_naming_another_source_than_the_panels_passes_the_poll_and_bakes_it(empty_scene):
+    """The poll cannot see the operator's properties: a script that names the Keys source
+    bakes that source, whatever the panel shows, and one that does not bakes the panel's."""
+    source, keys = _shape_key_scene(empty_scene)
+    settings = empty_scene.intrinsic_morph
+    for obj in bpy.context.scene.objects:  # no pair: only the keyed object is selected
+        obj.select_set(obj == source)
+    bpy.context.view_layer.objects.active = source
+    settings.key_source = "PAIR"
+    assert bpy.ops.intrinsic_morph.bake.poll()
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match="two objects"):  # the panel's source, refused
+        bpy.ops.intrinsic_morph.bake(count=1, output="FRAMES")
+    assert fingerprint() == before
+    assert bpy.ops.intrinsic_morph.bake(key_source="SHAPE_KEYS", count=1, output="FRAMES",
+                                        hide_keys=False) == {"FINISHED"}
+    frames = _frames(KEY_FRAMES, 1)
+    expected = _core(keys, _faces(source), KEY_FRAMES, frames)
+    np.testing.assert_allclose(baked_world_shapes(source, "FRAMES", empty_scene), expected,
+                               atol=2e-5)
+    assert settings.key_source == "SHAPE_KEYS"  # the panel shows what was baked
+    # no key source given: the panel's (not the operator's default, PAIR)
+    bpy.ops.intrinsic_morph.clear()
+    assert bpy.ops.intrinsic_morph.bake(count=1, output="FRAMES", hide_keys=False) == \
+        {"FINISHED"}
+    np.testing.assert_allclose(baked_world_shapes(source, "FRAMES", empty_scene), expected,
+                               atol=2e-5)
+
+
+def test_the_poll_refuses_what_no_source_can_bake_with_the_panels_reason(empty_scene):
+    source, _ = _shape_key_scene(empty_scene)
+    source.shape_key_clear()
+    empty_scene.intrinsic_morph.source = None
+    for obj in bpy.context.scene.objects:
+        obj.select_set(obj == source)
+    assert not bpy.ops.intrinsic_morph.bake.poll()
+    with pytest.raises(RuntimeError, match="no shape keys"):
+        bpy.ops.intrinsic_morph.bake()
 
 
 def test_shape_keys_output_plays_the_morph_with_the_users_keys_muted(empty_scene):

@@ -234,6 +234,26 @@ def test_vertex_count_mismatch_greys_out_bake_and_preview(empty_scene):
     assert bpy.ops.intrinsic_morph.bake.poll()
 
 
+def test_a_call_for_evaluated_meshes_is_not_refused_by_the_poll_for_the_base_counts(
+        empty_scene):
+    """The poll reads the panel's Use evaluated; a call that asks for the evaluated meshes
+    of a target whose Weld modifier makes the counts agree is the operator's to judge."""
+    source, target = build_scene("bending_bar")
+    n = len(target.data.vertices)
+    target.data.vertices.add(1)  # a loose duplicate of vertex 0, welded away again
+    target.data.vertices[n].co = target.data.vertices[0].co
+    target.data.update()
+    target.modifiers.new("Weld", "WELD")
+    assert not empty_scene.intrinsic_morph.use_evaluated
+    assert bpy.ops.intrinsic_morph.bake.poll()
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match="Different vertex counts"):
+        bpy.ops.intrinsic_morph.bake(method="LINEAR")
+    assert fingerprint() == before
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1, output="FRAMES",
+                                        use_evaluated=True, hide_keys=False) == {"FINISHED"}
+
+
 def test_other_outputs_and_fractional_frames_are_announced(empty_scene):
     build_scene("bending_bar")
     settings = empty_scene.intrinsic_morph
