@@ -234,6 +234,10 @@ def select_pair(source_name, target_name):
     source.select_set(True)
     target.select_set(True)
     view_layer.objects.active = target
+    # the panel's Source and Target fields, when the .blend has them set, win over the
+    # selection: they name the pair too
+    settings = bpy.context.scene.intrinsic_morph
+    settings.source, settings.target = source, target
     return source, target
 
 
@@ -276,6 +280,8 @@ def select_keys_object(name):
         other.select_set(False)
     obj.select_set(True)
     view_layer.objects.active = obj
+    if obj.type in {"MESH", "CURVE", "SURFACE"}:  # the panel's Object field wins otherwise
+        bpy.context.scene.intrinsic_morph.source = obj
     return obj
 
 

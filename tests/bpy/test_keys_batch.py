@@ -96,3 +96,45 @@ def test_key_flags_fail_with_one_line(tmp_path, args, reason):
     assert result.returncode != 0
     lines = [line for line in result.stderr.splitlines() if line.startswith("batch_bake:")]
     assert len(lines) == 1 and reason in lines[0], result.stderr
+
+
+def test_named_objects_win_over_the_panel_fields_saved_in_the_scene(empty_scene, tmp_path):
+    """--source / --target name what is baked even when the .blend's panel fields point
+    elsewhere (the fields would otherwise win over the selection the script makes)."""
+    source, target = build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    settings.source, settings.target = target, source  # the reverse pair, saved
+    scene = tmp_path / "fields.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene), copy=True)
+    out = tmp_path / "baked.blend"
+    result = _run(tmp_path, scene, "--source", "Source", "--target", "Target", "--count", "1",
+                  "--method", "LINEAR", "--bake-output", "FRAMES", "--no-hide-keys",
+                  "--output", out)
+    assert result.returncode == 0, result.stderr
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    baked = baked_world_shapes(source, "FRAMES", bpy.context.scene)
+    ends = (world_positions(source), world_positions(target))
+    np.testing.assert_allclose(baked[1], (ends[0] + ends[1]) / 2, atol=2e-5)
+    np.testing.assert_allclose(baked[0], ends[0], atol=2e-5)
+    settings = bpy.context.scene.intrinsic_morph
+    assert (settings.source, settings.target) == (source, target)
+
+
+def test_shape_key_object_named_wins_over_the_panel_field(empty_scene, tmp_path):
+    build_scene("bending_arm_keys")
+    empty_scene.intrinsic_morph.source = bpy.data.objects["Target"]  # no shape keys
+    scene = tmp_path / "field.blend"
+    bpy.ops.wm.save_as_mainfile(filepath=str(scene), copy=True)
+    out = tmp_path / "baked.blend"
+    result = _run(tmp_path, scene, "--key-source", "SHAPE_KEYS", "--source", "Source",
+                  "--count", "1", "--bake-output", "FRAMES", "--no-hide-keys", "--output", out)
+    assert result.returncode == 0, result.stderr
+    assert "baked the shape keys of Source" in result.stdout
+    bpy.ops.wm.open_mainfile(filepath=str(out))
+    source = bpy.data.objects["Source"]
+    keys = [_world(source, key_positions(b)) for b in source.data.shape_keys.key_blocks]
+    baked = baked_world_shapes(source, "FRAMES", bpy.context.scene)
+    np.testing.assert_allclose(baked[0], keys[0], atol=2e-5)
+    np.testing.assert_allclose(baked[-1], keys[-1], atol=2e-5)
+
