@@ -7,8 +7,9 @@ for closed polygons) as by the two-key engine.
 
 One gauge along the sequence (3-D, transport frames): a code depends on the start normal Z0
 of its chain; the keys' Z0 are turned about X0 so that each key's turn vectors best match
-the previous (non-straight) key's, and the common turn left is centred on the keys (each
-key turned by its fitted angle less the mean of all: ``_gauge_turns``), the K-key form of
+the previous (non-straight) key's (in a cyclic sequence the first key's the last's too, the
+misfit round the cycle shared by all pairs), and the common turn left is centred on the keys
+(each key turned by its fitted angle less the mean of all: ``_gauge_turns``), the K-key form of
 ``polygon.encode_pair``'s "each key takes half the fit". Keys in one common plane all
 take its normal. A step that is degenerate in a key but not in its neighbour gets the twist
 the in-between approaches. With transport frames that is the twist for the curve's tangent
@@ -57,6 +58,7 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
     """Codes of all keys in one gauge (see the module docstring and ``_gauge_turns``); two
     keys give ``polygon.encode_pair``'s codes (to rounding)."""
     enc = dict(closed=closed, anchor_index=anchor_index, frame=frame, start=start)
+    cyclic = timeline is not None and timeline.cyclic
     names = [f"key {k}" for k in range(len(keys))]
     codes = [plc.encode_polyline(p, name=nm, **enc) for p, nm in zip(keys, names)]
     if codes[0].dim == 2:
@@ -70,19 +72,21 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
         z0s = [normal] * count
         codes = [plc.encode_polyline(p, z0=normal, name=nm, **enc) for p, nm in zip(keys, names)]
     elif frame == "transport":
-        z0s = _gauge_turns(keys, codes, names, enc)
+        z0s = _gauge_turns(keys, codes, names, enc, cyclic)
     # twists at steps degenerate in one key of a consecutive pair: towards the next key
-    # where that pair asks for one, else towards the previous key
+    # where that pair asks for one, else towards the previous key (in a cyclic sequence the
+    # first key follows the last)
     twists = [np.zeros(len(c.degenerate)) for c in codes]
     if any(c.degenerate.any() for c in codes):
-        pairs = [(k, k + 1) for k in range(count - 1)]
+        pairs = [(k, k + 1) for k in range(count - 1)] + ([(count - 1, 0)] if cyclic else [])
         for a, b in pairs:  # loop over keys
             ca, cb = codes[a], codes[b]
             if not (ca.degenerate.any() or cb.degenerate.any()):
                 continue
             ta, tb = pg.pair_twists(ca, cb, frame)
             twists[a] = np.where(ta != 0.0, ta, twists[a])
-            twists[b] = tb
+            # the first key already holds its twists towards key 1
+            twists[b] = tb if b else np.where(twists[b] != 0.0, twists[b], tb)
         if (frame == "transport" and timeline is not None
                 and timeline.interpolation != "linear"):
             for k in range(count):  # loop over keys
@@ -98,11 +102,17 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
     if solid:
         for k in range(count):
             if codes[k].free:
-                near = min(solid, key=lambda j: (abs(j - k), j < k))
+                near = min(solid, key=lambda j: (_key_distance(j, k, count, cyclic), j < k))
                 hint = pg.start_hint(codes[k], codes[near].anchor_frame[:, 2])
                 codes[k] = plc.encode_polyline(keys[k], twist=twists[k], z0_hint=hint,
                                               name=names[k], **enc)
     return codes
+
+
+def _key_distance(j, k, count, cyclic):
+    """How many keys apart j and k are along the sequence (round the cycle if cyclic)."""
+    d = abs(j - k)
+    return min(d, count - d) if cyclic else d
 
 
 #: "linear" with "source" / "target" anchors: two end keys' changes of gauge within this
@@ -123,7 +133,7 @@ def _fit_angle(code, ref):
     return -np.arctan2(cross, dot)
 
 
-def _gauge_turns(keys, codes, names, enc):
+def _gauge_turns(keys, codes, names, enc, cyclic=False):
     """Turn every non-straight key's code about X0 into the sequence's gauge, in place;
     returns the keys' start normals Z0 (None where a code was left as encoded).
 
@@ -144,24 +154,33 @@ def _gauge_turns(keys, codes, names, enc):
       consecutive keys can flip (a jump), and the derivative of a code means a different
       shape change on either side of a key (a corner in "smooth").
 
+    A cyclic sequence fits its closing pair too (the first key onto the last). Round the
+    cycle the fits add up to a turn h (wrapped to (-pi, pi]: turns that differ by 2 pi are
+    one gauge) that the keys cannot all honour; every pair gives up h / N of its fit (N
+    pairs), and c is the circular mean (the a_k are then angles on the circle, defined up
+    to 2 pi). So no pair is favoured: the same cycle started at another key, or run
+    backwards, gets the same codes.
+
     "linear" does not blend these codes but each segment's two-key codes (the module
     docstring).
     """
     count = len(codes)
     z0s = [None] * count
     solid = [k for k in range(count) if not codes[k].free]
-    angle = {}
-    defined = False
-    for i, k in enumerate(solid):  # loop over keys
-        if i == 0:
-            angle[k] = 0.0
-            continue
-        psi = _fit_angle(codes[k], codes[solid[i - 1]])
-        defined = defined or psi is not None
-        angle[k] = angle[solid[i - 1]] + (0.0 if psi is None else psi)
-    if not defined:
+    fits = [_fit_angle(codes[k], codes[j]) for j, k in zip(solid[:-1], solid[1:])]
+    closing = None
+    if cyclic and len(solid) > 1:
+        closing = _fit_angle(codes[solid[0]], codes[solid[-1]])
+        fits.append(closing)
+    if all(psi is None for psi in fits):
         return z0s
-    centre = float(np.mean([angle[k] for k in solid]))
+    fits = [0.0 if psi is None else psi for psi in fits]
+    share = float(kf.wrap(sum(fits))) / len(fits) if closing is not None else 0.0
+    angle = dict(zip(solid, np.concatenate([[0.0], np.cumsum(np.subtract(fits, share))])))
+    if closing is not None:
+        centre = float(np.angle(np.mean(np.exp(1j * np.array([angle[k] for k in solid])))))
+    else:
+        centre = float(np.mean([angle[k] for k in solid]))
     for k in solid:  # loop over keys
         c = codes[k]
         turn = angle[k] - centre
@@ -203,14 +222,15 @@ def _tangent_twists(codes, k, timeline):
     return np.where(c.degenerate & ((dth != 0.0) | (dph != 0.0)), -2.0 * beta, 0.0)
 
 
-def _closed_start(keys, frame):
+def _closed_start(keys, frame, cyclic=False):
     """The chain start of closed keys: ``polygon.closed_chain_start`` for two keys; for
-    more, among the starts it picks for the consecutive pairs, the one whose worst pair
-    leaves the smallest open gap at the middle of its segment (the gap of the "linear"
-    in-between there, whose segments are these pairs' two-key blends)."""
+    more, among the starts it picks for the consecutive pairs (a cyclic sequence's closing
+    pair too), the one whose worst pair leaves the smallest open gap at the middle of its
+    segment (the gap of the "linear" in-between there, whose segments are these pairs'
+    two-key blends)."""
     if len(keys) == 2:
         return pg.closed_chain_start(keys[0], keys[1], frame)
-    pairs = list(zip(keys[:-1], keys[1:]))
+    pairs = list(zip(keys, keys[1:] + (keys[:1] if cyclic else [])))
     starts = sorted({pg.closed_chain_start(a, b, frame) for a, b in pairs})
     if len(starts) == 1:
         return starts[0]
@@ -278,7 +298,7 @@ class PolylineKeysBlender:
         self.closed, self.closure, self.frame = bool(closed), bool(closure), frame
         self.keys = arrays
         plc.check_counts(arrays[0].shape[0], self.closed, "key 0")
-        self.start = _closed_start(arrays, frame) if self.closed else 0
+        self.start = _closed_start(arrays, frame, self.timeline.cyclic) if self.closed else 0
         self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start,
                                       self.timeline)
         self._segments = None

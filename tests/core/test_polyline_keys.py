@@ -199,6 +199,30 @@ def test_cyclic_sequence_returns_to_the_first_key_smoothly():
     assert np.abs(open_seq.at(0.99) - keys[-1]).max() > 1e-3  # not the cyclic one's
 
 
+@pytest.mark.parametrize("interpolation", ["linear", "smooth", "bspline"])
+@pytest.mark.parametrize("closed", [False, True])
+def test_a_cycle_moves_the_same_from_any_first_key_and_backwards(interpolation, closed):
+    """A cycle has no first key: the closing pair is fitted into the gauge like every other
+    pair (with one pair left out, the in-betweens of these walks moved by 30-40 % of their
+    size when the cycle started at key 1 or ran backwards)."""
+    from tests.core.fuzz_cases import _deform, _walk
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        base = _walk(rng, 12, 3, 0.6)
+        keys = [_deform(rng, base, rng.uniform(0, 1)) for _ in range(4)]
+        if seed % 2:  # a reversal in the last key: a step degenerate in it only
+            keys[3][6] = keys[3][5] - 0.7 * (keys[3][5] - keys[3][4])
+        opts = dict(interpolation=interpolation, closed=closed, cyclic=True, anchor="fit")
+        blender = PolylineKeysBlender(keys, **opts)
+        later = PolylineKeysBlender(keys[1:] + keys[:1], **opts)
+        backwards = PolylineKeysBlender(keys[:1] + keys[:0:-1], **opts)
+        t = np.array([0.1, 0.3, 0.6, 0.8, 0.9])
+        size = max(size_of(k) for k in keys)
+        out = blender.at(t)
+        assert np.abs(out - later.at((t - 0.25) % 1.0)).max() < 1e-9 * size, seed
+        assert np.abs(out - backwards.at((1.0 - t) % 1.0)).max() < 1e-9 * size, seed
+
+
 def test_cyclic_closed_polygons_through_four_keys():
     rng = np.random.default_rng(11)
     ang = np.linspace(0, 2 * np.pi, 20, endpoint=False)
