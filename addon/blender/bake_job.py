@@ -19,7 +19,7 @@ from ..core.straight_line import LinearBlender
 from ..core.topology import chain_order
 from . import outputs
 from .bake_curves import prepare_curve_job
-from .bake_keys import keys_problem, pair_keys_job, prepare_keys_job
+from .bake_keys import check_shape_key_output, keys_problem, pair_keys_job, prepare_keys_job
 from .bake_mesh import BakeJob, ChainBlender, anchor_vertex_index, mesh_blender, read_pair
 from .options import METHODS, bake_times, blend_callable
 from .pair import pair_of
@@ -179,20 +179,9 @@ def prepare_job(context, options, defer_engine=False):
                          f"{source.type.lower()} data '{source.data.name}' (a linked duplicate): "
                          "shape keys on it would move the target too; make it single-user "
                          "(Object > Relations > Make Single User) or bake Frames")
-    if options["output"] == "SHAPE_KEYS":
-        keys = source.data.shape_keys
-        if keys is not None and not keys.use_relative:
-            raise MorphError(f"Source '{source.name}' uses absolute shape keys; Morph writes "
-                             "relative keys: switch its keys to Relative or choose another output")
+    check_shape_key_output(source, options)
     if source.type in {"CURVE", "SURFACE"}:
         return prepare_curve_job(context, source, target, options)
-    if options["use_evaluated"] and options["output"] == "SHAPE_KEYS":
-        active = [m.name for m in source.modifiers if m.show_viewport or m.show_render]
-        if active:  # keys holding the modified shape would be modified a second time
-            raise MorphError(
-                f"Use evaluated meshes with output Shape keys: the modifiers of source "
-                f"'{source.name}' ({', '.join(active)}) would act again on the baked keys; "
-                "choose output Frames or Point cache, or apply or disable them")
     v0, v1, faces, edges = read_pair(context, source, target, options["use_evaluated"])
     if options["output"] == "SHAPE_KEYS" and len(v0) != len(source.data.vertices):
         raise MorphError(f"The evaluated source '{source.name}' has {len(v0)} vertices but its "
@@ -203,20 +192,17 @@ def prepare_job(context, options, defer_engine=False):
         raise MorphError(f"Anchor vertex {anchor} does not exist: '{source.name}' has "
                          f"{len(v0)} vertices")
     times, frames = bake_times(options)
+    if options.get("cyclic"):  # source -> target -> source: the K-key engine's case
+        return pair_keys_job(context, options, source, target, v0, v1, faces, anchor,
+                             defer_engine, edges)
     if len(faces[1]) == 0:  # a ring or chain of edges: the polygon engine
         order, closed = chain_order(len(v0), edges, source.name)
-        if options.get("cyclic"):
-            raise MorphError(f"Cyclic: '{source.name}' has no faces; a cyclic bake needs a "
-                             "mesh with faces or a curve (turn Cyclic off)")
 
         def engine():
             blend = blend_callable(options)
             if options["method"] == "LINEAR":
                 return LinearBlender(v0, v1, blend), blend
             return ChainBlender(v0, v1, order, closed, options, anchor), blend
-    elif options.get("cyclic"):  # source -> target -> source: the K-key engine's case
-        return pair_keys_job(context, options, source, target, v0, v1, faces, anchor,
-                             defer_engine)
     else:
         def engine():
             return mesh_blender(options, v0, v1, faces, anchor)

@@ -15,8 +15,10 @@ import numpy as np
 
 from ..core.errors import MorphError
 from ..core.mesh_keys import MeshKeysBlender
+from ..core.polyline_keys import PolylineKeysBlender
 from ..core.quality import QualityMeter
 from ..core.spline_keys import SplineKeysBlender
+from ..core.topology import chain_order
 from . import io_curve, io_mesh
 from .bake_mesh import BakeJob, anchor_vertex_index, check_topology, worst_of
 from .options import ANCHOR_SPECS, INTERPOLATION_SPECS, blend_spec
@@ -64,6 +66,25 @@ def shape_key_object(context, options):
     return obj
 
 
+def check_shape_key_output(source, options):
+    """MorphError unless output Shape keys can go on ``source`` (a pair's or a keys bake's):
+    its keys must be relative (the baked keys are), and with Use evaluated meshes its
+    modifiers must be off, or they would act again on keys holding their result."""
+    if options["output"] != "SHAPE_KEYS":
+        return
+    keys = source.data.shape_keys
+    if keys is not None and not keys.use_relative:
+        raise MorphError(f"Source '{source.name}' uses absolute shape keys; Morph writes "
+                         "relative keys: switch its keys to Relative or choose another output")
+    if options["use_evaluated"] and source.type == "MESH":
+        active = [m.name for m in source.modifiers if m.show_viewport or m.show_render]
+        if active:
+            raise MorphError(
+                f"Use evaluated meshes with output Shape keys: the modifiers of source "
+                f"'{source.name}' ({', '.join(active)}) would act again on the baked keys; "
+                "choose output Frames or Point cache, or apply or disable them")
+
+
 def user_key_blocks(obj):
     """The Basis and the user's relative keys of ``obj`` in order (our Morph keys left out),
     checked: MorphError naming the object or key otherwise."""
@@ -107,7 +128,8 @@ def keyed_frame(keys, block):
 
 
 def read_shape_keys(context, options):
-    """(object, names, world positions (K, n, 3), frames (K,), faces) of a shape-key source."""
+    """(object, names, world positions (K, n, 3), frames (K,), (faces, edges) or None for
+    curves, objects) of a shape-key source."""
     obj = shape_key_object(context, options)
     if options["use_evaluated"]:
         raise MorphError(f"Use evaluated meshes: the shape keys of '{obj.name}' are read as "
@@ -121,7 +143,8 @@ def read_shape_keys(context, options):
     matrix = np.array(obj.matrix_world, dtype=np.float64)
     positions = [io_mesh.to_world(matrix, io_mesh.shape_key_positions(b)) for b in blocks]
     faces = io_mesh.face_arrays(obj.data)
-    return obj, names, positions, frames, faces, [obj] * len(blocks)
+    return obj, names, positions, frames, (faces, io_mesh.edge_array(obj.data)), \
+        [obj] * len(blocks)
 
 
 def shape_key_frames(obj, blocks, options):
@@ -140,7 +163,8 @@ def shape_key_frames(obj, blocks, options):
 # --------------------------------------------------------------------------- object list
 
 def read_object_list(context, options):
-    """(first object, names, world positions, frames, faces, objects) of the Object list."""
+    """(first object, names, world positions, frames, (faces, edges) or None for curves,
+    objects) of the Object list."""
     settings = _settings(context)
     items = list(settings.keys) if settings is not None else []
     if len(items) < 2:
@@ -183,13 +207,16 @@ def read_object_list(context, options):
         depsgraph = context.evaluated_depsgraph_get() if options["use_evaluated"] else None
         read = [io_mesh.read_mesh_object(o, depsgraph=depsgraph) for o in objects]
     positions, faces = [], read[0][1]
-    for obj, (v, f, _) in zip(objects, read):
+    for obj, (v, f, e) in zip(objects, read):
         if not options["use_evaluated"] and obj.data.shape_keys is not None:
             v = io_mesh.to_world(np.array(obj.matrix_world),
                                  io_mesh.shape_key_positions(obj.data.shape_keys.reference_key))
         check_topology(first.name, obj.name, read[0][0], v, faces, f)
+        if len(faces[1]) == 0 and not io_mesh.same_edges(read[0][2], e):
+            raise MorphError(f"Same vertex count but different edges: the faceless meshes "
+                             f"'{first.name}' and '{obj.name}' must share their edges")
         positions.append(v)
-    return first, [o.name for o in objects], positions, frames, faces, objects
+    return first, [o.name for o in objects], positions, frames, (faces, read[0][2]), objects
 
 
 # --------------------------------------------------------------------------- the job
@@ -222,13 +249,46 @@ def bake_frames(frames, start, span, options):
     return np.concatenate(parts + [ends[-1:]])
 
 
+def keys_engine(keys, faces, chain, times, options, anchor):
+    """The core engine through the keys: ``MeshKeysBlender`` for a mesh with faces (or the
+    Straight line method), ``ChainKeysBlender`` for a faceless chain or ring ((order,
+    closed) of ``topology.chain_order``, else None)."""
+    interpolation = INTERPOLATION_SPECS[options["interpolation"]]
+    common = dict(times=times, interpolation=interpolation, cyclic=bool(options["cyclic"]),
+                  blend=blend_spec(options), anchor=ANCHOR_SPECS[options["anchor"]])
+    if chain is not None and options["method"] != "LINEAR":
+        order, closed = chain
+        return ChainKeysBlender(keys, order, closed, anchor, closure=options["closure"],
+                                **common)
+    method = "linear" if options["method"] == "LINEAR" else "msi"
+    return MeshKeysBlender(keys, faces, method=method, closure=options["closure"],
+                           anchor_index=anchor, **common)
+
+
+class ChainKeysBlender:
+    """A faceless chain or ring of edges through K keys by ``core.PolylineKeysBlender``:
+    the keys' vertices taken in chain ``order``, the in-betweens handed back in vertex order
+    (``bake_mesh.ChainBlender`` for K keys)."""
+
+    def __init__(self, keys, order, closed, anchor_index, **options):
+        # the anchor is a vertex index; the polyline engine counts along the chain
+        chain_anchor = int(np.flatnonzero(order == anchor_index)[0])
+        self.inverse = np.argsort(order)
+        self.engine = PolylineKeysBlender([np.asarray(k)[order] for k in keys], closed=closed,
+                                          anchor_index=chain_anchor, **options)
+        self.timeline = self.engine.timeline
+
+    def at(self, t):
+        return np.asarray(self.engine.at(float(t)), dtype=np.float64)[self.inverse]
+
+
 class KeysJob(BakeJob):
     """A bake through K keys; ``keys`` world-space (K, n, 3), ``key_frames`` (K,)."""
 
     def __init__(self, source, objects, names, keys, key_frames, options, faces, times, frames,
-                 engine):
+                 engine, edges=None):
         super().__init__(source, objects[-1], options, keys[0], keys[-1], faces, times, frames,
-                         None, None, engine)
+                         None, None, engine, edges)
         self.key_objects, self.key_names = objects, names
         self.keys, self.key_frames = keys, key_frames
 
@@ -245,7 +305,8 @@ class KeysJob(BakeJob):
                     continue  # a key
                 a, b = int(seg[i]), int(seg[i] + 1) % count
                 if (a, b) not in meters:
-                    meters[(a, b)] = QualityMeter(self.keys[a], self.keys[b], self.faces)
+                    meters[(a, b)] = QualityMeter(self.keys[a], self.keys[b], self.faces,
+                                                  edges=self.edges)
                 yield i, meters[(a, b)].against_line(positions[i], float(f[i]))
 
         return worst_of(reports(), self.times, self.frame_numbers)
@@ -257,29 +318,18 @@ def prepare_keys_job(context, options, defer_engine=False):
         raise MorphError("Leave edit mode to bake (Tab)")
     context.view_layer.update()  # world matrices of transforms a script just set
     reader = read_shape_keys if options["key_source"] == "SHAPE_KEYS" else read_object_list
-    source, names, keys, frames, faces, objects = reader(context, options)
-    if faces is None:
+    source, names, keys, frames, topology, objects = reader(context, options)
+    check_shape_key_output(source, options)
+    if topology is None:
         return prepare_curve_keys(source, names, keys, frames, objects, options)
-    if len(faces[1]) == 0:
-        raise MorphError(f"'{source.name}' has no faces: keys beyond a pair are morphed for "
-                         "meshes with faces")
+    faces, edges = topology
+    # a faceless mesh: one chain or ring of edges, morphed as a polyline
+    chain = chain_order(len(keys[0]), edges, source.name) if len(faces[1]) == 0 else None
     for name, positions in zip(names, keys):
         bad = np.flatnonzero(~np.isfinite(positions).all(axis=1))
         if bad.size:
             raise MorphError(f"Key '{name}': vertex {int(bad[0])} has a non-finite coordinate "
                              "(NaN or inf); fix it before baking")
-    if options["output"] == "SHAPE_KEYS":
-        data_keys = source.data.shape_keys
-        if data_keys is not None and not data_keys.use_relative:
-            raise MorphError(f"'{source.name}' uses absolute shape keys; Morph writes relative "
-                             "keys: switch its keys to Relative or choose another output")
-        if options["use_evaluated"]:
-            active = [m.name for m in source.modifiers if m.show_viewport or m.show_render]
-            if active:
-                raise MorphError(
-                    f"Use evaluated meshes with output Shape keys: the modifiers of "
-                    f"'{source.name}' ({', '.join(active)}) would act again on the baked keys; "
-                    "choose output Frames or Point cache, or apply or disable them")
     times_of_keys, start, span = key_times(frames, options, names)
     frame_numbers = bake_frames(frames, start, span, options)
     times = (frame_numbers - start) / span
@@ -289,17 +339,10 @@ def prepare_keys_job(context, options, defer_engine=False):
                          f"{len(keys[0])} vertices")
 
     def engine():
-        method = "linear" if options["method"] == "LINEAR" else "msi"
-        blender = MeshKeysBlender(
-            keys, faces, times=times_of_keys,
-            interpolation=INTERPOLATION_SPECS[options["interpolation"]],
-            cyclic=bool(options["cyclic"]), method=method, closure=options["closure"],
-            blend=blend_spec(options), anchor=ANCHOR_SPECS[options["anchor"]],
-            anchor_index=anchor)
-        return blender, None
+        return keys_engine(keys, faces, chain, times_of_keys, options, anchor), None
 
     job = KeysJob(source, objects, names, keys, frames, options, faces, times, frame_numbers,
-                  engine)
+                  engine, edges if chain is not None else None)
     if not defer_engine:
         # built now so that bad options (closure off with K keys) fail before any write
         job.build_engine()
@@ -373,23 +416,22 @@ def prepare_curve_keys(source, names, keys, frames, objects, options):
     return job
 
 
-def pair_keys_job(context, options, source, target, v0, v1, faces, anchor, defer_engine):
-    """A cyclic pair: source and target as two keys running back to the source."""
+def pair_keys_job(context, options, source, target, v0, v1, faces, anchor, defer_engine,
+                  edges=None):
+    """A cyclic pair: source and target as two keys running back to the source (a faceless
+    pair: its ``edges``, one chain or ring)."""
     names = [source.name, target.name]
     frames = even_frames(2, options["frame_start"], options["frame_end"], True)
     times_of_keys, start, span = key_times(frames, options, names)
     frame_numbers = bake_frames(frames, start, span, options)
+    chain = chain_order(len(v0), edges, source.name) if len(faces[1]) == 0 else None
 
     def engine():
-        method = "linear" if options["method"] == "LINEAR" else "msi"
-        return MeshKeysBlender(
-            [v0, v1], faces, times=times_of_keys,
-            interpolation=INTERPOLATION_SPECS[options["interpolation"]], cyclic=True,
-            method=method, closure=options["closure"], blend=blend_spec(options),
-            anchor=ANCHOR_SPECS[options["anchor"]], anchor_index=anchor), None
+        return keys_engine([v0, v1], faces, chain, times_of_keys, options, anchor), None
 
     job = KeysJob(source, [source, target], names, [v0, v1], frames, options, faces,
-                  (frame_numbers - start) / span, frame_numbers, engine)
+                  (frame_numbers - start) / span, frame_numbers, engine,
+                  edges if chain is not None else None)
     if not defer_engine:
         job.build_engine()
     return job

@@ -129,8 +129,7 @@ def read_pair(context, source, target, use_evaluated):
         if bad.size:  # named here, before any engine blames "the in-between"
             raise MorphError(f"'{obj.name}': vertex {int(bad[0])} has a non-finite coordinate "
                              f"(NaN or inf); fix or delete it before baking")
-    if len(faces0[1]) == 0 and not np.array_equal(np.unique(np.sort(edges0, axis=1), axis=0),
-                                                  np.unique(np.sort(edges1, axis=1), axis=0)):
+    if len(faces0[1]) == 0 and not io_mesh.same_edges(edges0, edges1):
         raise MorphError(f"Same vertex count but different edges: the faceless meshes "
                          f"'{source.name}' and '{target.name}' must share their edges")
     return v0, v1, faces0, edges0

@@ -93,3 +93,9 @@ def read_mesh_object(obj, *, depsgraph=None):
                 edge_array(mesh))
     finally:
         evaluated.to_mesh_clear()
+
+
+def same_edges(edges0, edges1):
+    """True when two edge arrays (E, 2) hold the same edges (in any order and direction)."""
+    return np.array_equal(np.unique(np.sort(edges0, axis=1), axis=0),
+                          np.unique(np.sort(edges1, axis=1), axis=0))

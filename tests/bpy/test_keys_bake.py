@@ -262,6 +262,82 @@ def test_two_objects_in_the_list_bake_as_the_pair(empty_scene):
     np.testing.assert_allclose(listed, pair, atol=1e-5)
 
 
+def _faceless_keys(scene, shapes, closed, seed=7):
+    """Objects holding the chain or ring ``shapes`` (each (n, 3), in order along it), their
+    vertices numbered at random; returns the objects and the walk order of their edges."""
+    from addon.core.topology import chain_order
+
+    n = len(shapes[0])
+    p = np.random.default_rng(seed).permutation(n)
+    path = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])[: n if closed else n - 1]
+    edges = np.argsort(p)[path]
+    objects = []
+    for i, shape in enumerate(shapes):
+        mesh = bpy.data.meshes.new(f"Ring {i}")
+        mesh.from_pydata(shape[p].tolist(), edges.tolist(), [])
+        obj = bpy.data.objects.new(f"Ring {i}", mesh)
+        obj.location = (0.0, 3.0 * i, 0.0)
+        scene.collection.objects.link(obj)
+        objects.append(obj)
+    bpy.context.view_layer.update()
+    order, found_closed = chain_order(n, edges, "ring")
+    assert found_closed == closed
+    return objects, order
+
+
+def _chain_core(keys, order, key_frames, frames, end, closed, **options):
+    """``core.PolylineKeysBlender`` on the keys taken along the chain, back in vertex order."""
+    from addon.core import PolylineKeysBlender
+
+    start = key_frames[0]
+    times = (np.asarray(key_frames, float) - start) / (end - start)
+    blender = PolylineKeysBlender([k[order] for k in keys], times=times, closed=closed,
+                                  anchor_index=int(np.flatnonzero(order == 0)[0]), **options)
+    return blender.at((np.asarray(frames) - start) / (end - start))[:, np.argsort(order)]
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_faceless_rings_and_chains_bake_through_the_keys_as_polylines(empty_scene, closed):
+    """A faceless mesh through K keys is its chain or ring of edges through them (the
+    vertex numbering does not matter): what ``core.PolylineKeysBlender`` makes of the keys
+    taken along the edges, keys exact at their frames, a cycle back to the first key."""
+    angle = np.linspace(0, 2 * np.pi, 24, endpoint=False) * (1.0 if closed else 0.8)
+    shapes = [np.column_stack([np.cos(angle), a * np.sin(angle), b * np.sin(2 * angle)])
+              for a, b in ((1.0, 0.0), (0.5, 0.3), (0.8, -0.2))]
+    objects, order = _faceless_keys(empty_scene, shapes, closed)
+    settings = empty_scene.intrinsic_morph
+    settings.key_source = "OBJECTS"
+    for obj, frame in zip(objects, (1, 9, 17)):
+        item = settings.keys.add()
+        item.object, item.frame = obj, frame
+    settings.frame_end = 25
+    assert _bake(count=1, output="FRAMES", cyclic=True, hide_keys=False) == {"FINISHED"}
+    keys = [world_positions(o) for o in objects]
+    frames = _frames((1, 9, 17), 1, end=25)
+    expected = _chain_core(keys, order, (1, 9, 17), frames, 25, closed, cyclic=True)
+    baked = baked_world_shapes(objects[0], "FRAMES", empty_scene)
+    np.testing.assert_allclose(baked, expected, atol=2e-5)
+    for i, frame in enumerate((1, 9, 17, 25)):
+        k = int(np.flatnonzero(frames == frame)[0])
+        np.testing.assert_allclose(baked[k], keys[i % 3], atol=2e-5)
+
+
+def test_a_cyclic_faceless_pair_runs_back_through_the_keys_engine(empty_scene):
+    angle = np.linspace(0, 2 * np.pi, 20, endpoint=False)
+    shapes = [np.column_stack([np.cos(angle), np.sin(angle), 0 * angle]),
+              np.column_stack([np.cos(angle), 0.4 * np.sin(angle), 0.3 * np.sin(2 * angle)])]
+    objects, order = _faceless_keys(empty_scene, shapes, True)
+    for obj in bpy.context.scene.objects:
+        obj.select_set(obj in objects)
+    bpy.context.view_layer.objects.active = objects[1]
+    assert _bake(count=1, output="FRAMES", cyclic=True, hide_keys=False) == {"FINISHED"}
+    keys = [world_positions(o) for o in objects]
+    frames = _frames((1, 13), 1, end=25)
+    expected = _chain_core(keys, order, (1, 13), frames, 25, True, cyclic=True)
+    np.testing.assert_allclose(baked_world_shapes(objects[0], "FRAMES", empty_scene),
+                               expected, atol=2e-5)
+
+
 def test_list_operators_add_move_remove(empty_scene):
     objects = _bent_objects(empty_scene, (0, 60, 120), (1, 13, 25))
     settings = empty_scene.intrinsic_morph
