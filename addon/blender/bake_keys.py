@@ -21,7 +21,7 @@ from ..core.spline_keys import SplineKeysBlender
 from ..core.topology import chain_order
 from . import io_curve, io_mesh
 from .bake_mesh import BakeJob, anchor_vertex_index, check_topology, worst_of
-from .options import ANCHOR_SPECS, INTERPOLATION_SPECS, blend_spec
+from .options import ANCHOR_SPECS, INTERPOLATION_SPECS, blend_spec, resample_options
 from .outputs.shape_keys import fcurves_of, our_key_names, our_keys_muted
 from .outputs.tagging import hidden_shown
 
@@ -374,7 +374,7 @@ class CurveKeysJob:
                 interpolation=INTERPOLATION_SPECS[o["interpolation"]], cyclic=bool(o["cyclic"]),
                 method="linear" if o["method"] == "LINEAR" else "msi", closure=o["closure"],
                 blend=blend_spec(o), continuity=None if o["continuity"] == "NONE"
-                else o["continuity"])
+                else o["continuity"], resample=resample_options(o))
 
     def steps(self):
         self.build_engine()
@@ -384,6 +384,7 @@ class CurveKeysJob:
             yield i
         self.positions = out
         self.report = dict(self.blender.report, curve=True)
+        self.resampled = any(r.get("resampled") for r in self.report["splines"])
 
     def compute(self, progress=None):
         for i in self.steps():
@@ -399,12 +400,9 @@ def prepare_curve_keys(source, names, keys, frames, objects, options):
     if options["output"] == "PC2":
         raise MorphError("Point cache output is for meshes; bake curves to shape keys or "
                          "frames")
-    if options["resample"] > 0:
-        raise MorphError("Resample: keys beyond a pair are blended as they are; set Resample "
-                         "to 0 (the keys must have matching splines)")
     for name, splines in zip(names[1:], keys[1:]):
         try:
-            io_curve.check_compatible(keys[0], splines)
+            io_curve.check_compatible(keys[0], splines, resample_options(options))
         except MorphError as err:
             raise MorphError(f"Keys '{names[0]}' and '{name}': {err}") from None
     times_of_keys, start, span = key_times(frames, options, names)
@@ -413,6 +411,12 @@ def prepare_curve_keys(source, names, keys, frames, objects, options):
                        (frame_numbers - start) / span, frame_numbers)
     job.key_times = times_of_keys
     job.build_engine()  # bad options fail before any write
+    if options["output"] == "SHAPE_KEYS":
+        first = job.blender.at(float(job.times[0]))
+        if [(s.kind, s.count) for s in first] != [(s.kind, s.count) for s in keys[0]]:
+            raise MorphError("Resampled in-betweens have a different point count than the "
+                             f"source '{source.name}': shape keys cannot hold them; choose "
+                             "output Frames")
     return job
 
 

@@ -94,7 +94,7 @@ class Resample:
     per_point: int = 4
 
 
-def _resample_options(resample):
+def resample_options(resample):
     if resample is None or resample is False:
         return None
     if resample is True:
@@ -159,7 +159,7 @@ def check_compatible(splines0, splines1, resample=None):
     resolution, flags and surface shape; the same point count unless ``resample`` is on
     (surfaces are never resampled).
     """
-    opts = _resample_options(resample)
+    opts = resample_options(resample)
     for name, keys in (("splines0", splines0), ("splines1", splines1)):
         if not isinstance(keys, (list, tuple)) or not all(isinstance(s, Spline) for s in keys):
             raise MorphError(f"{name} must be a list of Spline, got {type(keys).__name__}")
@@ -272,7 +272,7 @@ def _blend_surface(a, b, t, method, closure, blend):
     return np.asarray(out, float).reshape(len(t_arr), cu * cv, 3), f
 
 
-def _sample_key(sp, count, spacing):
+def sample_key(sp, count, spacing):
     """A resampled key: (points (count, 3), parameter position in [0, 1] of each sample)."""
     if sp.kind == "BEZIER":
         pts = rs.sample_bezier(sp.points, count, spacing=spacing, cyclic=sp.cyclic)
@@ -285,7 +285,7 @@ def _sample_key(sp, count, spacing):
     return pts
 
 
-def _resampled_attribute(values, count, cyclic):
+def resampled_attribute(values, count, cyclic):
     """Radius or tilt carried to ``count`` samples, evenly over the point order."""
     values = np.asarray(values, float)
     return rs.resample_polyline(values[:, None], count, spacing="parameter", cyclic=cyclic)[:, 0]
@@ -294,8 +294,8 @@ def _resampled_attribute(values, count, cyclic):
 def _blend_resampled(a, b, t, method, closure, blend, opts):
     per = 1 if (a.kind == "POLY" and b.kind == "POLY") else opts.per_point
     count = opts.count or per * max(a.count, b.count)
-    p0, p1 = _sample_key(a, count, opts.spacing), _sample_key(b, count, opts.spacing)
-    attrs1 = [_resampled_attribute(v, count, b.cyclic)
+    p0, p1 = sample_key(a, count, opts.spacing), sample_key(b, count, opts.spacing)
+    attrs1 = [resampled_attribute(v, count, b.cyclic)
               for v in (b.radius_or_default(), b.tilt_or_default())]
     report = {"kind": a.kind, "resampled": True, "count": count, "shift": 0, "reversed": False}
     if a.cyclic and opts.align:
@@ -304,8 +304,8 @@ def _blend_resampled(a, b, t, method, closure, blend, opts):
         report.update(shift=shift, reversed=reverse)
     pts, f = bz.blend_points(p0, p1, t, closed=a.cyclic, method=method, closure=closure,
                              blend=blend)
-    radius = _linear(_resampled_attribute(a.radius_or_default(), count, a.cyclic), attrs1[0], f)
-    tilt = _linear(_resampled_attribute(a.tilt_or_default(), count, a.cyclic), attrs1[1], f)
+    radius = _linear(resampled_attribute(a.radius_or_default(), count, a.cyclic), attrs1[0], f)
+    tilt = _linear(resampled_attribute(a.tilt_or_default(), count, a.cyclic), attrs1[1], f)
     out = []
     for i in range(len(f)):
         points = rs.fit_bezier(pts[i], cyclic=a.cyclic) if opts.output == "BEZIER" else pts[i]

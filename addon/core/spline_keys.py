@@ -10,10 +10,13 @@ points T, and the keys' own balancing shifts, weighted alike, are taken off agai
 keys are reproduced wherever the interpolation meets them.
 
 Curve objects (:class:`SplineKeysBlender`): K keys, each a list of ``curves.Spline`` matched
-in order (same kinds, counts, cyclic flags; no resampling). Bezier splines as above; poly
-and NURBS curves through ``PolylineKeysBlender`` of their points; NURBS surfaces through
-``grid_keys`` (open nets) or ``mesh_keys`` (cyclic ones); radius, tilt and NURBS weights by
-the same key weights (weights kept positive).
+in order (same kinds, counts, cyclic flags). Bezier splines as above; poly and NURBS curves
+through ``PolylineKeysBlender`` of their points; NURBS surfaces through ``grid_keys`` (open
+nets) or ``mesh_keys`` (cyclic ones); radius, tilt and NURBS weights by the same key weights
+(weights kept positive). With ``resample`` (as in ``curves.blend_splines``) a spline whose
+point count or kind differs between keys is sampled to one count in every key (19.6), each
+cyclic key's start aligned to the previous key's (``resample.align_cyclic``), and blended as
+a polygon; it comes out as a POLY spline or a Bezier spline fitted through the points.
 
 Naming as for every K-key front door: ``closed`` is the spline's own closedness (the
 two-key functions' ``cyclic``), ``cyclic`` the key sequence's.
@@ -26,7 +29,15 @@ import numpy as np
 from . import bezier as bz
 from . import frames as fr
 from . import keyframes as kf
-from .curves import check_spline, surface_faces
+from . import resample as rs
+from .curves import (
+    Spline,
+    check_spline,
+    resample_options,
+    resampled_attribute,
+    sample_key,
+    surface_faces,
+)
 from .errors import MorphError
 from .polyline_keys import PolylineKeysBlender
 from .tolerances import tol
@@ -143,15 +154,17 @@ class SplineKeysBlender:
     keys : K lists of Spline, matched in order: per spline the same kind, point count (or
         surface grid), cyclic flags and NURBS settings in every key.
     times, interpolation, cyclic : the key sequence (``keyframes.KeyTimeline``).
-    method, closure, blend, continuity : as in ``curves.blend_splines``.
+    method, closure, blend, continuity, resample : as in ``curves.blend_splines``
+        (``resample`` for splines whose point counts or kinds differ between keys).
 
     ``.at(t)``: a list of Spline for a number, a list of such lists for an array.
-    ``.report``: ``splines`` (per spline: kind, and for Bezier the balancing report of the
-    latest result) and the totals ``G2``, ``G1``, ``none``.
+    ``.report``: ``splines`` (per spline: kind, resampled (with ``count``, and per key the
+    ``shifts`` and ``reversed`` of its alignment), and for Bezier the balancing report of
+    the latest result) and the totals ``G2``, ``G1``, ``none``.
     """
 
     def __init__(self, keys, *, times=None, interpolation="smooth", cyclic=False,
-                 method="msi", closure=True, blend="linear", continuity=None):
+                 method="msi", closure=True, blend="linear", continuity=None, resample=None):
         if continuity not in (None, "G1", "G2"):
             raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
         try:
@@ -163,18 +176,30 @@ class SplineKeysBlender:
         first = key_lists[0]
         if not first:
             raise MorphError("keys: key 0 has no splines")
+        resampling = resample_options(resample)
+        self._resampled = {}
         for k, splines in enumerate(key_lists):
             if len(splines) != len(first):
                 raise MorphError(f"keys: key {k} has {len(splines)} splines, key 0 has "
                                  f"{len(first)}; splines are matched in order")
-            for i, (a, b) in enumerate(zip(first, splines)):
+            for i, b in enumerate(splines):
                 check_spline(b, f"spline {i} of key {k}")
+        for i in range(len(first)):  # loop over splines
+            column = [splines[i] for splines in key_lists]
+            if resampling is not None and _differ(column):
+                self._resampled[i] = _resampled_column(column, resampling, i)
+        key_lists = [[self._resampled[i][k] if i in self._resampled else sp
+                      for i, sp in enumerate(splines)] for k, splines in enumerate(key_lists)]
+        first = key_lists[0]
+        for k, splines in enumerate(key_lists):
+            for i, (a, b) in enumerate(zip(first, splines)):
                 where = f"spline {i} of key {k}"
                 if b.kind != a.kind:
                     raise MorphError(f"{where}: kind {b.kind} differs from key 0's {a.kind}")
                 if b.count != a.count or b.grid != a.grid:
+                    hint = "" if a.grid else "; turn resampling on to blend them anyway"
                     raise MorphError(f"{where}: {b.count} points differ from key 0's "
-                                     f"{a.count}")
+                                     f"{a.count}{hint}")
                 if b.cyclic != a.cyclic or b.cyclic_v != a.cyclic_v:
                     raise MorphError(f"{where}: cyclic differs from key 0's")
                 if a.kind == "NURBS" and (b.order_u, b.order_v, b.flags) != (
@@ -233,11 +258,17 @@ class SplineKeysBlender:
             else:
                 pts = np.asarray(eng.at(times), dtype=np.float64)
             radius, tilt, weights = (W @ v for v in self._attrs[i])
-            rep = {"kind": a.kind}
+            rep = {"kind": a.kind, "resampled": i in self._resampled}
+            if i in self._resampled:  # the kind key 0 had
+                rep.update(self._resampled[i].report, kind=self._resampled[i].template.kind)
             if a.kind == "BEZIER" and eng is not None:
                 rep.update({k: v for k, v in eng.report.items() if k != "classes"})
             reports.append(rep)
             weights = np.maximum(weights, 1e-12) if a.kind == "NURBS" else None
+            if i in self._resampled:
+                per_spline.append([self._resampled[i].spline(pts[j], radius[j], tilt[j])
+                                   for j in range(len(times))])
+                continue
             per_spline.append([replace(a, points=pts[j], radius=radius[j], tilt=tilt[j],
                                        weights=None if weights is None else weights[j])
                                for j in range(len(times))])
@@ -246,6 +277,59 @@ class SplineKeysBlender:
             self.report[key] = sum(r.get(key, 0) for r in reports)
         frames = [list(row) for row in zip(*per_spline)]
         return frames[0] if scalar else frames
+
+
+def _differ(column):
+    """True when the splines of one index (one per key) differ in point count or kind (and
+    are curves: surfaces are never resampled)."""
+    a = column[0]
+    return a.grid is None and all(sp.grid is None for sp in column) and any(
+        sp.count != a.count or sp.kind != a.kind for sp in column)
+
+
+class _ResampledColumn(list):
+    """The splines of one index sampled to one count in every key (POLY splines of the
+    samples), with what the in-betweens are written as (``spline``) and the ``report``."""
+
+    def __init__(self, splines, output, template, report):
+        super().__init__(splines)
+        self.output, self.template, self.report = output, template, report
+
+    def spline(self, points, radius, tilt):
+        a = self.template
+        if self.output == "BEZIER":
+            points = rs.fit_bezier(points, cyclic=a.cyclic)
+        return Spline(self.output, points, radius=radius, tilt=tilt, cyclic=a.cyclic,
+                      resolution=a.resolution,
+                      flags=dict(a.flags) if a.kind == self.output else {})
+
+
+def _resampled_column(column, opts, index):
+    """Every key's spline ``index`` sampled to one count, as ``curves.blend_splines`` does
+    for two keys: each cyclic key aligned to the previous (already aligned) key."""
+    a = column[0]
+    if any(sp.cyclic != a.cyclic for sp in column):
+        raise MorphError(f"spline {index}: cyclic in some keys only")
+    per = 1 if all(sp.kind == "POLY" for sp in column) else opts.per_point
+    count = opts.count or per * max(sp.count for sp in column)
+    out, shifts, flips = [], [0], [False]
+    for k, sp in enumerate(column):  # loop over keys
+        pts = sample_key(sp, count, opts.spacing)
+        attrs = [resampled_attribute(v, count, sp.cyclic)
+                 for v in (sp.radius_or_default(), sp.tilt_or_default())]
+        if k and a.cyclic and opts.align:
+            pts, shift, reverse = rs.align_cyclic(out[-1].points, pts,
+                                                  allow_reverse=opts.allow_reverse)
+            attrs = [np.roll(v[::-1] if reverse else v, -shift) for v in attrs]
+            shifts.append(int(shift))
+            flips.append(bool(reverse))
+        elif k:
+            shifts.append(0)
+            flips.append(False)
+        out.append(Spline("POLY", pts, radius=attrs[0], tilt=attrs[1], cyclic=a.cyclic,
+                          resolution=a.resolution))
+    report = {"count": count, "shifts": shifts, "reversed": flips}
+    return _ResampledColumn(out, opts.output, a, report)
 
 
 class _FlatGrid:
@@ -264,7 +348,7 @@ def blend_spline_keys(keys, t, *, times=None, interpolation="smooth", cyclic=Fal
     """A curve object through K >= 2 keys at time(s) t: ``SplineKeysBlender(...).at(t)``.
 
     ``keys``: K lists of ``curves.Spline``; ``options``: ``method``, ``closure``, ``blend``,
-    ``continuity``. Returns a list of Spline (a number t) or a list of lists.
+    ``continuity``, ``resample``. Returns a list of Spline (a number t) or a list of lists.
     """
     return SplineKeysBlender(keys, times=times, interpolation=interpolation, cyclic=cyclic,
                              **options).at(t)

@@ -111,6 +111,55 @@ def test_curve_objects_through_four_keys_are_exact_at_the_keys():
     assert blender.report["G2"] == 5
 
 
+def _ring(count, phase=0.0, squash=1.0, lift=0.0):
+    """A closed poly ring of ``count`` points (start turned by ``phase``)."""
+    a = phase + np.linspace(0, 2 * np.pi, count, endpoint=False)
+    return Spline("POLY", np.c_[2 * np.cos(a), 2 * squash * np.sin(a), lift * np.sin(2 * a)],
+                  cyclic=True, radius=np.linspace(1.0, 2.0, count))
+
+
+def _distance_to_polygon(points, polygon):
+    """Distance of each point to the closed polygon (its nearest edge)."""
+    a, b = polygon, np.roll(polygon, -1, axis=0)
+    d = b - a
+    u = np.clip(np.einsum("pke,ke->pk", points[:, None] - a, d) / np.sum(d * d, axis=1), 0, 1)
+    near = a + u[..., None] * d
+    return np.linalg.norm(points[:, None] - near, axis=2).min(axis=1)
+
+
+def test_two_keys_of_different_point_counts_resample_as_blend_splines_does():
+    keys = [[_ring(12)], [_ring(19, phase=0.7, squash=0.5, lift=0.4)]]
+    t = np.linspace(0, 1, 5)
+    for output in ("POLY", "BEZIER"):
+        resample = {"count": 30, "output": output}
+        want, want_report = blend_splines(keys[0], keys[1], t, resample=resample)
+        blender = SplineKeysBlender(keys, interpolation="linear", resample=resample)
+        got = blender.at(t)
+        for a, b in zip(got, want):
+            assert a[0].kind == b[0].kind == output
+            assert np.abs(np.asarray(a[0].points) - np.asarray(b[0].points)).max() < 1e-9
+            assert np.allclose(a[0].radius_or_default(), b[0].radius_or_default(), atol=1e-12)
+        report = blender.report["splines"][0]
+        assert report["resampled"] and report["count"] == 30
+        assert report["shifts"][1] == want_report["splines"][0]["shift"]
+
+
+def test_keys_of_different_point_counts_through_a_cycle_stay_on_their_keys():
+    """Three rings of 12, 19 and 27 points (starts turned): resampled to one count, each
+    key's start aligned to the previous key's; at its time an in-between lies on its key's
+    polygon, and the cycle comes back to the first."""
+    rings = [_ring(12), _ring(19, phase=2.0, squash=0.6, lift=0.3), _ring(27, phase=4.0)]
+    blender = SplineKeysBlender([[r] for r in rings], cyclic=True, resample={"count": 24})
+    for k, tk in enumerate([0.0, 1 / 3, 2 / 3, 1.0]):
+        points = np.asarray(blender.at(tk)[0].points)
+        assert points.shape == (24, 3)
+        assert _distance_to_polygon(points, rings[k % 3].points).max() < 1e-9, k
+    shifts = blender.report["splines"][0]["shifts"]
+    assert len(shifts) == 3 and shifts[0] == 0
+    with pytest.raises(MorphError, match="turn resampling on"):
+        SplineKeysBlender([[r] for r in rings])
+
+
 @pytest.mark.parametrize("mutate, match", [
     (lambda k: k[:3], "key 1 has 3 splines"),
     (lambda k: [Spline("POLY", k[0].points[:-1])] + k[1:], "spline 0 of key 1: 8 points"),
