@@ -2,9 +2,9 @@
 remove, move up and down, spread the frames evenly)."""
 
 import bpy
-from bpy.props import EnumProperty
 
 from .bake_keys import even_frames
+from .options import action_description, action_property
 
 
 class INTRINSIC_MORPH_UL_keys(bpy.types.UIList):
@@ -34,22 +34,18 @@ class INTRINSIC_MORPH_OT_keys(bpy.types.Operator):
     bl_label = "Morph Keys"
     bl_options = {"REGISTER", "UNDO"}
 
-    action: EnumProperty(
-        name="Action",
-        items=(("ADD", "Add Selected", "Append the selected objects that are not in the list "
-                "(by name, the active one last), after the last key's frame"),
-               ("REMOVE", "Remove", "Remove the highlighted key"),
-               ("UP", "Move Up", "Move the highlighted key one place earlier"),
-               ("DOWN", "Move Down", "Move the highlighted key one place later"),
-               ("SPREAD", "Spread Frames", "Spread the keys' frames evenly over Frame "
-                "Start..End (cyclic: the first key comes back at End)"),
-               ("CLEAR", "Clear", "Empty the list")),
+    action: action_property(
+        (("ADD", "Add Selected", "Append the selected objects that are not in the list "
+          "(by name, the active one last), after the last key's frame"),
+         ("REMOVE", "Remove", "Remove the highlighted key"),
+         ("UP", "Move Up", "Move the highlighted key one place earlier"),
+         ("DOWN", "Move Down", "Move the highlighted key one place later"),
+         ("SPREAD", "Spread Frames", "Spread the keys' frames evenly over Frame "
+          "Start..End (cyclic: the first key comes back at End)"),
+         ("CLEAR", "Clear", "Empty the list")),
         default="ADD")
 
-    @classmethod
-    def description(cls, context, properties):
-        return dict((k, d) for k, _, d in cls.__annotations__["action"].keywords["items"]
-                    )[properties.action]
+    description = classmethod(action_description)
 
     def execute(self, context):
         settings = context.scene.intrinsic_morph

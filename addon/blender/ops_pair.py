@@ -7,9 +7,9 @@ depsgraph handler is registered here, with the operators that set the fields.
 
 import bpy
 import numpy as np
-from bpy.props import EnumProperty
 
 from . import io_mesh, pair
+from .options import action_description, action_property
 
 
 def nearest_vertex(world, perspective, size, mouse, radius):
@@ -39,21 +39,15 @@ class INTRINSIC_MORPH_OT_pair(bpy.types.Operator):
     bl_label = "Morph Pair"
     bl_options = {"REGISTER", "UNDO"}
 
-    action: EnumProperty(
-        name="Action",
-        items=(("SELECTION", "Use Selection", "Source: the selected object that is not "
-                "active; Target: the active object"),
-               ("SWAP", "Swap", "Exchange Source and Target"),
-               ("CLEAR", "Clear", "Empty both fields: the selection gives the pair")),
+    action: action_property(
+        (("SELECTION", "Use Selection", "Fill Source and Target from the selection (the "
+          "active object is the target)"),
+         ("SWAP", "Swap", "Exchange Source and Target: the morph runs the other way"),
+         ("CLEAR", "Clear", "Empty the Source and Target fields: the selection gives the "
+          "pair")),
         default="SWAP")
 
-    @classmethod
-    def description(cls, context, properties):
-        return {"SELECTION": "Fill Source and Target from the selection (the active object "
-                             "is the target)",
-                "SWAP": "Exchange Source and Target: the morph runs the other way",
-                "CLEAR": "Empty the Source and Target fields: the selection gives the pair"
-                }[properties.action]
+    description = classmethod(action_description)
 
     def execute(self, context):
         settings = context.scene.intrinsic_morph

@@ -176,6 +176,20 @@ def bake_option_props():
 BAKE_OPTION_NAMES = tuple(bake_option_props())
 
 
+def action_property(items, default):
+    """The ``action`` property of an operator that does one of several things (a list's
+    Add / Remove / ..., the pair fields' Swap / ...): ``items`` (identifier, name, tooltip).
+    The operator's ``description`` is ``action_description``: the chosen item's tooltip."""
+    return EnumProperty(name="Action", items=items, default=default)
+
+
+def action_description(operator, context, properties):
+    """The tooltip of the action ``properties.action`` of ``operator`` (a class whose
+    ``action`` is an ``action_property``); for ``Operator.description``."""
+    items = operator.__annotations__["action"].keywords["items"]
+    return {key: tooltip for key, _, tooltip in items}[properties.action]
+
+
 def copy_options(source, target):
     """Copy every bake option from one property holder (settings, operator) to another."""
     for name in BAKE_OPTION_NAMES:

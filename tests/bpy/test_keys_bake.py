@@ -4,6 +4,7 @@ Every bake is compared with ``core.MeshKeysBlender`` run here on the same world-
 (read from the scene by this test, not by the add-on), at the frames' times computed here.
 """
 
+import importlib
 import math
 
 import bpy
@@ -591,3 +592,16 @@ def test_in_betweens_between_whole_frames_are_reported_for_the_keys_spans(empty_
     assert warning is None or "whole frames" not in warning
     _, warning = bake_job.bake(bpy.context, dict(options, count=2))  # steps of 8/3
     assert "6 in-betweens fall between whole frames (the first at 3.667)" in warning
+
+
+def test_list_and_pair_buttons_tell_what_their_action_does(extension):
+    """Each button of the Object list and the pair fields has its action's own tooltip."""
+    from types import SimpleNamespace
+
+    module = importlib.import_module(extension.module_name + ".blender")
+    for name, actions in (("ops_keys", ("ADD", "REMOVE", "UP", "DOWN", "SPREAD", "CLEAR")),
+                          ("ops_pair", ("SELECTION", "SWAP", "CLEAR"))):
+        ops = importlib.import_module(f"{module.__name__}.{name}")
+        op = next(c for c in ops.classes if issubclass(c, bpy.types.Operator))
+        tips = [op.description(bpy.context, SimpleNamespace(action=a)) for a in actions]
+        assert len(set(tips)) == len(actions) and all(len(t) > 10 for t in tips), tips
