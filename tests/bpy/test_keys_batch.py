@@ -29,17 +29,23 @@ def _world(obj, local):
     return local @ m[:3, :3].T + m[:3, 3]
 
 
-def test_shape_keys_cyclic_linear_from_the_batch_script(empty_scene, tmp_path):
-    out = tmp_path / "arm.blend"
-    result = _run(tmp_path, ARM, "--key-source", "SHAPE_KEYS", "--interpolation", "LINEAR",
-                  "--cyclic", "--frame-end", "33", "--count", "1", "--bake-output", "FRAMES",
-                  "--output", out)
+def _baked_shape_keys(result, out):
+    """(Source, its keys in world space, its baked frames) of a shape-key batch run that
+    wrote ``out``."""
     assert result.returncode == 0, result.stderr
     assert "baked the shape keys of Source" in result.stdout
     bpy.ops.wm.open_mainfile(filepath=str(out))
     source = bpy.data.objects["Source"]
     keys = [_world(source, key_positions(b)) for b in source.data.shape_keys.key_blocks]
-    baked = baked_world_shapes(source, "FRAMES", bpy.context.scene)
+    return source, keys, baked_world_shapes(source, "FRAMES", bpy.context.scene)
+
+
+def test_shape_keys_cyclic_linear_from_the_batch_script(empty_scene, tmp_path):
+    out = tmp_path / "arm.blend"
+    result = _run(tmp_path, ARM, "--key-source", "SHAPE_KEYS", "--interpolation", "LINEAR",
+                  "--cyclic", "--frame-end", "33", "--count", "1", "--bake-output", "FRAMES",
+                  "--output", out)
+    source, keys, baked = _baked_shape_keys(result, out)
     # keyed at 1, 9, 17, 25 and back to the first at 33; one in-between a segment
     frames = np.arange(1, 34, 4, dtype=float)
     expected = MeshKeysBlender(keys, [list(p.vertices) for p in source.data.polygons],
@@ -129,12 +135,7 @@ def test_shape_key_object_named_wins_over_the_panel_field(empty_scene, tmp_path)
     out = tmp_path / "baked.blend"
     result = _run(tmp_path, scene, "--key-source", "SHAPE_KEYS", "--source", "Source",
                   "--count", "1", "--bake-output", "FRAMES", "--no-hide-keys", "--output", out)
-    assert result.returncode == 0, result.stderr
-    assert "baked the shape keys of Source" in result.stdout
-    bpy.ops.wm.open_mainfile(filepath=str(out))
-    source = bpy.data.objects["Source"]
-    keys = [_world(source, key_positions(b)) for b in source.data.shape_keys.key_blocks]
-    baked = baked_world_shapes(source, "FRAMES", bpy.context.scene)
+    source, keys, baked = _baked_shape_keys(result, out)
     np.testing.assert_allclose(baked[0], keys[0], atol=2e-5)
     np.testing.assert_allclose(baked[-1], keys[-1], atol=2e-5)
 

@@ -58,50 +58,15 @@ def test_bezier_shape_keys_bake_to_shape_keys_as_the_core_blends(empty_scene):
     assert "splines 1" in empty_scene.intrinsic_morph.report
 
 
-def test_poly_curve_list_bakes_frames_as_the_core_blends(empty_scene):
+def _poly_waves(scene, counts, bows):
+    """Poly curves of ``counts`` points bowed by ``bows``, in the Object list at 1, 4, 10."""
     objects = []
-    for i, bow in enumerate((0.0, 0.8, -0.5)):
-        curve = bpy.data.curves.new(f"Wave {i}", "CURVE")
-        curve.dimensions = "3D"
-        spline = curve.splines.new("POLY")
-        x = np.linspace(0, 3, 8)
-        pts = np.column_stack([x, np.zeros(8), bow * np.sin(x), np.ones(8)])
-        spline.points.add(7)
-        spline.points.foreach_set("co", pts.ravel())
-        obj = bpy.data.objects.new(f"Wave {i}", curve)
-        obj.location = (0.0, 2.0 * i, 0.0)
-        empty_scene.collection.objects.link(obj)
-        objects.append(obj)
-    bpy.context.view_layer.update()
-    settings = empty_scene.intrinsic_morph
-    settings.key_source = "OBJECTS"
-    for obj, frame in zip(objects, (1, 4, 10)):
-        item = settings.keys.add()
-        item.object, item.frame = obj, frame
-    keys = [[Spline(kind="POLY", points=_world(o, np.array([p.co[:3] for p in
-                                                            o.data.splines[0].points])))]
-            for o in objects]
-    assert bpy.ops.intrinsic_morph.bake(key_source="OBJECTS", count=2, output="FRAMES",
-                                        hide_keys=False, interpolation="LINEAR") == {"FINISHED"}
-    frames = np.array([1, 2, 3, 4, 6, 8, 10], dtype=float)
-    expected = SplineKeysBlender(keys, times=np.array([0, 3, 9]) / 9,
-                                 interpolation="linear").at((frames - 1) / 9)
-    baked = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),
-                   key=lambda o: o.name)
-    assert len(baked) == len(frames)
-    for obj, frame in zip(baked, expected):
-        points = np.array([p.co[:3] for p in obj.data.splines[0].points])
-        np.testing.assert_allclose(_world(obj, points), frame[0].points, atol=1e-5)
-
-
-def _poly_waves(scene, counts):
-    objects = []
-    for i, count in enumerate(counts):
+    for i, (count, bow) in enumerate(zip(counts, bows)):
         curve = bpy.data.curves.new(f"Wave {i}", "CURVE")
         curve.dimensions = "3D"
         spline = curve.splines.new("POLY")
         x = np.linspace(0, 3, count)
-        pts = np.column_stack([x, np.zeros(count), (0.8 - 0.6 * i) * np.sin(x), np.ones(count)])
+        pts = np.column_stack([x, np.zeros(count), bow * np.sin(x), np.ones(count)])
         spline.points.add(count - 1)
         spline.points.foreach_set("co", pts.ravel())
         obj = bpy.data.objects.new(f"Wave {i}", curve)
@@ -114,26 +79,44 @@ def _poly_waves(scene, counts):
     for obj, frame in zip(objects, (1, 4, 10)):
         item = settings.keys.add()
         item.object, item.frame = obj, frame
-    return objects
-
-
-def test_curve_keys_of_different_point_counts_resample_as_the_core_does(empty_scene):
-    objects = _poly_waves(empty_scene, (8, 13, 5))
     keys = [[Spline(kind="POLY", points=_world(o, np.array([p.co[:3] for p in
                                                             o.data.splines[0].points])))]
             for o in objects]
+    return objects, keys
+
+
+def _baked_poly_points():
+    """World points of the first spline of every baked frame object, in frame order."""
+    baked = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),
+                   key=lambda o: o.name)
+    return [_world(o, np.array([p.co[:3] for p in o.data.splines[0].points])) for o in baked]
+
+
+def test_poly_curve_list_bakes_frames_as_the_core_blends(empty_scene):
+    _, keys = _poly_waves(empty_scene, (8, 8, 8), (0.0, 0.8, -0.5))
+    assert bpy.ops.intrinsic_morph.bake(key_source="OBJECTS", count=2, output="FRAMES",
+                                        hide_keys=False, interpolation="LINEAR") == {"FINISHED"}
+    frames = np.array([1, 2, 3, 4, 6, 8, 10], dtype=float)
+    expected = SplineKeysBlender(keys, times=np.array([0, 3, 9]) / 9,
+                                 interpolation="linear").at((frames - 1) / 9)
+    baked = _baked_poly_points()
+    assert len(baked) == len(frames)
+    for points, frame in zip(baked, expected):
+        np.testing.assert_allclose(points, frame[0].points, atol=1e-5)
+
+
+def test_curve_keys_of_different_point_counts_resample_as_the_core_does(empty_scene):
+    _, keys = _poly_waves(empty_scene, (8, 13, 5), (0.8, 0.2, -0.4))
     assert bpy.ops.intrinsic_morph.bake(key_source="OBJECTS", count=2, output="FRAMES",
                                         hide_keys=False, resample=11) == {"FINISHED"}
     frames = np.array([1, 2, 3, 4, 6, 8, 10], dtype=float)
     expected = SplineKeysBlender(keys, times=np.array([0, 3, 9]) / 9,
                                  resample={"count": 11}).at((frames - 1) / 9)
-    baked = sorted((o for o in bpy.data.objects if o.get("intrinsic_morph_kind") == "FRAME"),
-                   key=lambda o: o.name)
+    baked = _baked_poly_points()
     assert len(baked) == len(frames)
-    for obj, frame in zip(baked, expected):
-        points = np.array([p.co[:3] for p in obj.data.splines[0].points])
+    for points, frame in zip(baked, expected):
         assert len(points) == 11
-        np.testing.assert_allclose(_world(obj, points), frame[0].points, atol=1e-5)
+        np.testing.assert_allclose(points, frame[0].points, atol=1e-5)
     # shape keys cannot hold 11 points on an 8-point source: refused, nothing written
     before = fingerprint()
     with pytest.raises(RuntimeError, match="shape keys cannot hold them"):
