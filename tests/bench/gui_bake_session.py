@@ -8,18 +8,18 @@ timer of this script records when it gets to run (the longest gap is the longest
 window did not answer). Writes RESULT.json and quits.
 """
 
-import json
 import os
 import sys
 import time
-import traceback
 
 import bpy
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(HERE)), "scripts"))
+ROOT = os.path.dirname(os.path.dirname(HERE))
+sys.path[:0] = [os.path.join(ROOT, "scripts"), os.path.join(ROOT, "tests", "blender")]
 import batch_bake  # noqa: E402
+from gui_timers import run_steps, save_json, ui_context  # noqa: E402
 
 ARGS = sys.argv[sys.argv.index("--") + 1:]
 RESULT = ARGS[0]
@@ -30,13 +30,6 @@ if os.environ.get("INTRINSIC_MORPH_BENCH_QUIET"):  # diagnosis: no status text, 
     MODES = MODES + (("worker quiet", True, 0.15), ("tick 0.15 quiet", False, 0.15))
 REPEAT = int(os.environ.get("INTRINSIC_MORPH_BENCH_REPEAT", "2"))
 result = {"version": bpy.app.version_string, "rows": []}
-
-
-def ui_context():
-    window = bpy.context.window_manager.windows[0]
-    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
-    region = next(r for r in area.regions if r.type == "WINDOW")
-    return bpy.context.temp_override(window=window, area=area, region=region)
 
 
 def grid_pair(cells):
@@ -129,31 +122,13 @@ def session():
 
 
 def save():
-    with open(RESULT + ".tmp", "w") as stream:
-        json.dump(result, stream, indent=1)
-    os.replace(RESULT + ".tmp", RESULT)
+    save_json(result, RESULT)
 
 
-steps = None
+def start():
+    bpy.context.preferences.use_preferences_save = False  # the temp repo must not stay
+    batch_bake.enable_extension(False)
+    return session()
 
 
-def tick():
-    global steps
-    try:
-        if steps is None:
-            if not bpy.context.window_manager.windows:
-                return 0.2
-            bpy.context.preferences.use_preferences_save = False  # the temp repo must not stay
-            batch_bake.enable_extension(False)
-            steps = session()
-        return next(steps)
-    except StopIteration:
-        result["finished"] = True
-    except Exception:
-        result["error"] = traceback.format_exc()
-    save()
-    bpy.ops.wm.quit_blender()
-    return None
-
-
-bpy.app.timers.register(tick, first_interval=1.0)
+run_steps(start, result, RESULT)

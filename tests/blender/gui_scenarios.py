@@ -16,7 +16,6 @@ undone and redone).
 """
 
 import hashlib
-import json
 import os
 import subprocess
 import sys
@@ -26,28 +25,16 @@ import traceback
 import bpy
 import numpy as np
 
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from gui_timers import run_steps, save_json, ui_context, view3d  # noqa: E402
+
 SCENARIO, RESULT = sys.argv[sys.argv.index("--") + 1:][:2]
 PACKAGE = "bl_ext.user_default.intrinsic_morph"
 result = {"scenario": SCENARIO, "version": bpy.app.version_string, "steps": []}
 
 
 def save():
-    with open(RESULT + ".tmp", "w") as stream:
-        json.dump(result, stream, indent=1)
-    os.replace(RESULT + ".tmp", RESULT)
-
-
-def view3d():
-    """(window, area, region) of the first 3D viewport."""
-    window = bpy.context.window_manager.windows[0]
-    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
-    region = next(r for r in area.regions if r.type == "WINDOW")
-    return window, area, region
-
-
-def ui_context():
-    window, area, region = view3d()
-    return bpy.context.temp_override(window=window, area=area, region=region)
+    save_json(result, RESULT)
 
 
 def positions_digest(mesh):
@@ -430,25 +417,6 @@ def scenario_keys():
 SCENARIOS = {"undo": scenario_undo, "modal": scenario_modal, "preview": scenario_preview,
              "report": scenario_report, "undo_preview": scenario_undo_preview,
              "edit_pair": scenario_edit_pair, "pick": scenario_pick, "keys": scenario_keys}
-steps = None
-
-
-def tick():
-    global steps
-    try:
-        if steps is None:
-            if not bpy.context.window_manager.windows:
-                return 0.2
-            steps = SCENARIOS[SCENARIO]()
-        return next(steps)
-    except StopIteration:
-        result["finished"] = True
-    except Exception:
-        result["error"] = traceback.format_exc()
-    save()
-    if SCENARIO != "report" or "error" in result:
-        bpy.ops.wm.quit_blender()
-    return None
-
-
-bpy.app.timers.register(tick, first_interval=1.0)
+# "report" stays open: the caller takes a screenshot of the panel and ends Blender
+run_steps(SCENARIOS[SCENARIO], result, RESULT,
+          quit_after=lambda result: SCENARIO != "report" or "error" in result)
