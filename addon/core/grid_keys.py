@@ -17,12 +17,17 @@ the grid directions (along i, along j), ``blend_grid``'s ``cyclic``), ``cyclic``
 sequence's.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
+
 import numpy as np
 
 from . import keyframes as kf
 from .errors import MorphError
 from .grid import SEAM_MODES, cyclic_pair, grid_plan, grid_quads, grid_triangles, net_plan, net_triangles
 from .mesh_keys import MeshKeysBlender
+from .types import Points, Shapes, Times
 
 __all__ = ["GridKeysBlender", "blend_grid_keys", "blend_bezier_net_keys"]
 
@@ -78,15 +83,18 @@ class GridKeysBlender:
         return out.reshape(out.shape[:-2] + self.grid_shape)
 
 
-def blend_grid_keys(keys, t, *, times=None, interpolation="smooth", cyclic=False,
-                    closed=(False, False), seams="auto", **options):
+def blend_grid_keys(keys: Sequence[Points], t: Times, *, times: Points | None = None,
+                    interpolation: str = "smooth", cyclic: bool = False,
+                    closed: tuple[bool, bool] = (False, False), seams: str = "auto",
+                    **options) -> Shapes:
     """A quad grid through K >= 2 keys at time(s) t: ``GridKeysBlender(keys, ...).at(t)``."""
     return GridKeysBlender(keys, times=times, interpolation=interpolation, cyclic=cyclic,
                            closed=closed, seams=seams, **options).at(t)
 
 
-def blend_bezier_net_keys(keys, degree, t, *, times=None, interpolation="smooth",
-                          cyclic=False, **options):
+def blend_bezier_net_keys(keys: Sequence[Points], degree: int, t: Times, *,
+                          times: Points | None = None, interpolation: str = "smooth",
+                          cyclic: bool = False, **options) -> Shapes:
     """A Bezier triangle net of ``degree`` through K >= 2 keys at time(s) t.
 
     ``keys``: K arrays ((degree + 1)(degree + 2) / 2, 3) in ``grid.net_index`` order; the net

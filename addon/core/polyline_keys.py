@@ -42,6 +42,10 @@ first and the last key's anchor (for "linear" its frame carried into each segmen
 combination of the keys' points.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
+
 import numpy as np
 
 from . import anchor as anc
@@ -52,6 +56,7 @@ from . import polyline_closure as plz
 from . import polyline_code as plc
 from . import polyline_rotations as plr
 from .errors import MorphError
+from .types import Points, Shapes, Times
 
 
 def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
@@ -482,8 +487,9 @@ class PolylineKeysBlender:
         return out[0] if scalar else out
 
 
-def blend_polyline_keys(keys, t, *, times=None, interpolation="smooth", closed=False,
-                        cyclic=False, **options):
+def blend_polyline_keys(keys: Sequence[Points], t: Times, *, times: Points | None = None,
+                        interpolation: str = "smooth", closed: bool = False,
+                        cyclic: bool = False, **options) -> Shapes:
     """Polylines through K >= 2 keys at time(s) t: ``PolylineKeysBlender(keys, ...).at(t)``.
 
     ``options``: ``closure``, ``blend``, ``anchor``, ``anchor_index``, ``frame`` (as in

@@ -22,6 +22,9 @@ Naming as for every K-key front door: ``closed`` is the spline's own closedness 
 two-key functions' ``cyclic``), ``cyclic`` the key sequence's.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -39,8 +42,11 @@ from .curves import (
     surface_faces,
 )
 from .errors import MorphError
+from .grid_keys import GridKeysBlender
+from .mesh_keys import MeshKeysBlender
 from .polyline_keys import PolylineKeysBlender
 from .tolerances import tol
+from .types import Points, Shapes, Times
 
 __all__ = ["BezierKeysBlender", "blend_bezier_keys", "SplineKeysBlender", "blend_spline_keys"]
 
@@ -139,8 +145,9 @@ class BezierKeysBlender:
         return out[0] if scalar else out
 
 
-def blend_bezier_keys(keys, t, *, times=None, interpolation="smooth", closed=False,
-                      cyclic=False, **options):
+def blend_bezier_keys(keys: Sequence[Points], t: Times, *, times: Points | None = None,
+                      interpolation: str = "smooth", closed: bool = False, cyclic: bool = False,
+                      **options) -> Shapes:
     """A Bezier spline through K >= 2 keys at time(s) t: ``BezierKeysBlender(...).at(t)``."""
     return BezierKeysBlender(keys, times=times, interpolation=interpolation, closed=closed,
                              cyclic=cyclic, **options).at(t)
@@ -238,12 +245,8 @@ class SplineKeysBlender:
         if cu < 2 or cv < 2:
             raise MorphError(f"surface control net {cu} x {cv}: a quad grid needs 2 x 2 points")
         if a.cyclic or a.cyclic_v:
-            from .mesh_keys import MeshKeysBlender
-
             return MeshKeysBlender(pts, surface_faces(cu, cv, a.cyclic, a.cyclic_v),
                                    closure=closure, blend=blend, **opts)
-        from .grid_keys import GridKeysBlender
-
         return _FlatGrid(GridKeysBlender([p.reshape(cv, cu, 3) for p in pts], closure=closure,
                                          blend=blend, **opts))
 
@@ -343,8 +346,9 @@ class _FlatGrid:
         return out.reshape(out.shape[:-3] + (-1, 3))
 
 
-def blend_spline_keys(keys, t, *, times=None, interpolation="smooth", cyclic=False,
-                      **options):
+def blend_spline_keys(keys: Sequence[Sequence[Spline]], t: Times, *,
+                      times: Points | None = None, interpolation: str = "smooth",
+                      cyclic: bool = False, **options) -> list:
     """A curve object through K >= 2 keys at time(s) t: ``SplineKeysBlender(...).at(t)``.
 
     ``keys``: K lists of ``curves.Spline``; ``options``: ``method``, ``closure``, ``blend``,
