@@ -19,7 +19,7 @@ from ..core.straight_line import LinearBlender
 from ..core.topology import chain_order
 from . import outputs
 from .bake_curves import prepare_curve_job
-from .bake_keys import keys_problem, pair_keys_job, prepare_keys_job
+from .bake_keys import check_shape_key_output, keys_problem, pair_keys_job, prepare_keys_job
 from .bake_mesh import BakeJob, ChainBlender, anchor_vertex_index, mesh_blender, read_pair
 from .options import METHODS, bake_times, blend_callable
 from .pair import pair_of
@@ -40,6 +40,25 @@ def error_message(err):
 
 def _settings(context):
     return getattr(context.scene, "intrinsic_morph", None) if context.scene else None
+
+
+def poll_problem(context):
+    """Why no bake can start, for the bake operator's poll (which cannot see the
+    operator's properties), or None. The panel's settings decide the sentence; a call may
+    still name another Keys source, or ask for the evaluated meshes where modifiers could
+    make the vertex counts agree, so only what none of those could bake is refused here.
+    The operator checks the options it runs with."""
+    problem = selection_problem(context)
+    if problem is None or context.mode != "OBJECT":
+        return problem
+    settings = _settings(context)
+    pair = (settings.source, settings.target) if settings is not None else ()
+    modified = any(o is not None and len(o.modifiers)
+                   for o in (*context.selected_objects, *pair))
+    if any(selection_problem(context, None, True if modified else None, source) is None
+           for source in ("PAIR", "SHAPE_KEYS", "OBJECTS")):
+        return None
+    return problem
 
 
 def selection_problem(context, names=None, use_evaluated=None, key_source=None):
@@ -160,20 +179,9 @@ def prepare_job(context, options, defer_engine=False):
                          f"{source.type.lower()} data '{source.data.name}' (a linked duplicate): "
                          "shape keys on it would move the target too; make it single-user "
                          "(Object > Relations > Make Single User) or bake Frames")
-    if options["output"] == "SHAPE_KEYS":
-        keys = source.data.shape_keys
-        if keys is not None and not keys.use_relative:
-            raise MorphError(f"Source '{source.name}' uses absolute shape keys; Morph writes "
-                             "relative keys: switch its keys to Relative or choose another output")
+    check_shape_key_output(source, options)
     if source.type in {"CURVE", "SURFACE"}:
         return prepare_curve_job(context, source, target, options)
-    if options["use_evaluated"] and options["output"] == "SHAPE_KEYS":
-        active = [m.name for m in source.modifiers if m.show_viewport or m.show_render]
-        if active:  # keys holding the modified shape would be modified a second time
-            raise MorphError(
-                f"Use evaluated meshes with output Shape keys: the modifiers of source "
-                f"'{source.name}' ({', '.join(active)}) would act again on the baked keys; "
-                "choose output Frames or Point cache, or apply or disable them")
     v0, v1, faces, edges = read_pair(context, source, target, options["use_evaluated"])
     if options["output"] == "SHAPE_KEYS" and len(v0) != len(source.data.vertices):
         raise MorphError(f"The evaluated source '{source.name}' has {len(v0)} vertices but its "
@@ -184,20 +192,17 @@ def prepare_job(context, options, defer_engine=False):
         raise MorphError(f"Anchor vertex {anchor} does not exist: '{source.name}' has "
                          f"{len(v0)} vertices")
     times, frames = bake_times(options)
+    if options.get("cyclic"):  # source -> target -> source: the K-key engine's case
+        return pair_keys_job(context, options, source, target, v0, v1, faces, anchor,
+                             defer_engine, edges)
     if len(faces[1]) == 0:  # a ring or chain of edges: the polygon engine
         order, closed = chain_order(len(v0), edges, source.name)
-        if options.get("cyclic"):
-            raise MorphError(f"Cyclic: '{source.name}' has no faces; a cyclic bake needs a "
-                             "mesh with faces or a curve (turn Cyclic off)")
 
         def engine():
             blend = blend_callable(options)
             if options["method"] == "LINEAR":
                 return LinearBlender(v0, v1, blend), blend
             return ChainBlender(v0, v1, order, closed, options, anchor), blend
-    elif options.get("cyclic"):  # source -> target -> source: the K-key engine's case
-        return pair_keys_job(context, options, source, target, v0, v1, faces, anchor,
-                             defer_engine)
     else:
         def engine():
             return mesh_blender(options, v0, v1, faces, anchor)

@@ -26,6 +26,7 @@ import numpy as np
 from . import bezier as bz
 from . import frames as fr
 from . import resample as rs
+from .blend_functions import blend_values, check_times
 from .errors import MorphError
 from .grid import blend_grid
 from .mesh import blend_mesh
@@ -93,7 +94,7 @@ class Resample:
     per_point: int = 4
 
 
-def _resample_options(resample):
+def resample_options(resample):
     if resample is None or resample is False:
         return None
     if resample is True:
@@ -115,7 +116,7 @@ def _shape_of(sp):
     return (sp.count, 3, 3) if sp.kind == "BEZIER" else (sp.count, 3)
 
 
-def _check_spline(sp, where):
+def check_spline(sp, where):
     if not isinstance(sp, Spline):
         raise MorphError(f"{where}: expected a Spline, got {type(sp).__name__}")
     if sp.kind not in KINDS:
@@ -158,7 +159,7 @@ def check_compatible(splines0, splines1, resample=None):
     resolution, flags and surface shape; the same point count unless ``resample`` is on
     (surfaces are never resampled).
     """
-    opts = _resample_options(resample)
+    opts = resample_options(resample)
     for name, keys in (("splines0", splines0), ("splines1", splines1)):
         if not isinstance(keys, (list, tuple)) or not all(isinstance(s, Spline) for s in keys):
             raise MorphError(f"{name} must be a list of Spline, got {type(keys).__name__}")
@@ -168,8 +169,8 @@ def check_compatible(splines0, splines1, resample=None):
     if not splines0:
         raise MorphError("the keys have no splines")
     for i, (a, b) in enumerate(zip(splines0, splines1)):
-        _check_spline(a, f"spline {i} of key 0")
-        _check_spline(b, f"spline {i} of key 1")
+        check_spline(a, f"spline {i} of key 0")
+        check_spline(b, f"spline {i} of key 1")
         where = f"spline {i}"
         if a.cyclic != b.cyclic or a.cyclic_v != b.cyclic_v:
             raise MorphError(f"{where}: cyclic in one key only")
@@ -207,7 +208,7 @@ def _blend_same(a, b, t, method, closure, blend, continuity):
     """Blend two splines of equal kind and count: (list of Spline per time, report)."""
     report = {"kind": a.kind, "resampled": False}
     if a.kind == "BEZIER":
-        f = np.atleast_1d(bz._blend_values(blend, np.atleast_1d(t)))
+        f = np.atleast_1d(blend_values(blend, np.atleast_1d(t)))
         pts = bz.blend_bezier_spline(a.points, b.points, np.atleast_1d(t), cyclic=a.cyclic,
                                      method=method, continuity=continuity, closure=closure,
                                      blend=blend)
@@ -253,7 +254,7 @@ def _blend_surface(a, b, t, method, closure, blend):
     """
     cu, cv = a.grid
     t_arr = np.atleast_1d(np.asarray(t, float))
-    f = np.atleast_1d(bz._blend_values(blend, t_arr))
+    f = np.atleast_1d(blend_values(blend, t_arr))
     p0, p1 = np.asarray(a.points, float), np.asarray(b.points, float)
     if method == "linear":
         w = f[:, None, None]
@@ -271,7 +272,7 @@ def _blend_surface(a, b, t, method, closure, blend):
     return np.asarray(out, float).reshape(len(t_arr), cu * cv, 3), f
 
 
-def _sample_key(sp, count, spacing):
+def sample_key(sp, count, spacing):
     """A resampled key: (points (count, 3), parameter position in [0, 1] of each sample)."""
     if sp.kind == "BEZIER":
         pts = rs.sample_bezier(sp.points, count, spacing=spacing, cyclic=sp.cyclic)
@@ -284,7 +285,7 @@ def _sample_key(sp, count, spacing):
     return pts
 
 
-def _resampled_attribute(values, count, cyclic):
+def resampled_attribute(values, count, cyclic):
     """Radius or tilt carried to ``count`` samples, evenly over the point order."""
     values = np.asarray(values, float)
     return rs.resample_polyline(values[:, None], count, spacing="parameter", cyclic=cyclic)[:, 0]
@@ -293,8 +294,8 @@ def _resampled_attribute(values, count, cyclic):
 def _blend_resampled(a, b, t, method, closure, blend, opts):
     per = 1 if (a.kind == "POLY" and b.kind == "POLY") else opts.per_point
     count = opts.count or per * max(a.count, b.count)
-    p0, p1 = _sample_key(a, count, opts.spacing), _sample_key(b, count, opts.spacing)
-    attrs1 = [_resampled_attribute(v, count, b.cyclic)
+    p0, p1 = sample_key(a, count, opts.spacing), sample_key(b, count, opts.spacing)
+    attrs1 = [resampled_attribute(v, count, b.cyclic)
               for v in (b.radius_or_default(), b.tilt_or_default())]
     report = {"kind": a.kind, "resampled": True, "count": count, "shift": 0, "reversed": False}
     if a.cyclic and opts.align:
@@ -303,8 +304,8 @@ def _blend_resampled(a, b, t, method, closure, blend, opts):
         report.update(shift=shift, reversed=reverse)
     pts, f = bz.blend_points(p0, p1, t, closed=a.cyclic, method=method, closure=closure,
                              blend=blend)
-    radius = _linear(_resampled_attribute(a.radius_or_default(), count, a.cyclic), attrs1[0], f)
-    tilt = _linear(_resampled_attribute(a.tilt_or_default(), count, a.cyclic), attrs1[1], f)
+    radius = _linear(resampled_attribute(a.radius_or_default(), count, a.cyclic), attrs1[0], f)
+    tilt = _linear(resampled_attribute(a.tilt_or_default(), count, a.cyclic), attrs1[1], f)
     out = []
     for i in range(len(f)):
         points = rs.fit_bezier(pts[i], cyclic=a.cyclic) if opts.output == "BEZIER" else pts[i]
@@ -333,8 +334,6 @@ def blend_splines(splines0: Sequence[Spline], splines1: Sequence[Spline], t: Tim
     opts = check_compatible(splines0, splines1, resample)
     if continuity not in (None, "G1", "G2"):
         raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
-    from .blend_functions import check_times
-
     t_arr, scalar = check_times(t, "blend_splines")
     per_spline, reports = [], []
     for a, b in zip(splines0, splines1):

@@ -10,15 +10,21 @@ points T, and the keys' own balancing shifts, weighted alike, are taken off agai
 keys are reproduced wherever the interpolation meets them.
 
 Curve objects (:class:`SplineKeysBlender`): K keys, each a list of ``curves.Spline`` matched
-in order (same kinds, counts, cyclic flags; no resampling). Bezier splines as above; poly
-and NURBS curves through ``PolylineKeysBlender`` of their points; NURBS surfaces through
-``grid_keys`` (open nets) or ``mesh_keys`` (cyclic ones); radius, tilt and NURBS weights by
-the same key weights (weights kept positive).
+in order (same kinds, counts, cyclic flags). Bezier splines as above; poly and NURBS curves
+through ``PolylineKeysBlender`` of their points; NURBS surfaces through ``grid_keys`` (open
+nets) or ``mesh_keys`` (cyclic ones); radius, tilt and NURBS weights by the same key weights
+(weights kept positive). With ``resample`` (as in ``curves.blend_splines``) a spline whose
+point count or kind differs between keys is sampled to one count in every key (19.6), each
+cyclic key's start aligned to the previous key's (``resample.align_cyclic``), and blended as
+a polygon; it comes out as a POLY spline or a Bezier spline fitted through the points.
 
 Naming as for every K-key front door: ``closed`` is the spline's own closedness (the
 two-key functions' ``cyclic``), ``cyclic`` the key sequence's.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -26,56 +32,23 @@ import numpy as np
 from . import bezier as bz
 from . import frames as fr
 from . import keyframes as kf
-from .curves import _check_spline, surface_faces
+from . import resample as rs
+from .curves import (
+    Spline,
+    check_spline,
+    resample_options,
+    resampled_attribute,
+    sample_key,
+    surface_faces,
+)
 from .errors import MorphError
+from .grid_keys import GridKeysBlender
+from .mesh_keys import MeshKeysBlender
 from .polyline_keys import PolylineKeysBlender
 from .tolerances import tol
+from .types import Points, Shapes, Times
 
 __all__ = ["BezierKeysBlender", "blend_bezier_keys", "SplineKeysBlender", "blend_spline_keys"]
-
-
-class _KeysBalancer:
-    """``bezier._Balancer`` for K keys: the keys' ratios, T coordinates, handle lengths and
-    own shifts measured once, combined with key weights W (T, K) per in-between."""
-
-    def __init__(self, joints, cls, method):
-        self.pair = bz._Balancer(joints[0], joints[1], cls, method)  # flags, key 0 and 1
-        terms = [self.pair._key_terms(j) for j in joints]
-        self.method = method
-        self.shifts = np.stack([s for _, s in terms])  # (K, 3, 3, k)
-        if self.pair.any_g2:
-            self.r = np.stack([r for (r, _), _ in terms])
-            self.s = np.stack([s for (_, s), _ in terms])
-            self.t_points = np.stack([j.t_point for j in joints])
-            if method == "msi":
-                coords = []
-                for j in joints:  # loop over keys
-                    o, x, y, z, length = bz._frames_rows(j.rows)
-                    d = j.t_point - o
-                    coords.append(np.stack([bz._vdot(d, x), bz._vdot(d, y), bz._vdot(d, z)])
-                                  / length)
-                self.coords = np.stack(coords)
-        self.left = np.stack([j.left for j in joints])
-        self.right = np.stack([j.right for j in joints])
-
-    def at(self, plain_rows, W):
-        p = self.pair
-        t_point = r = s = beta = None
-        if p.any_g2:
-            if self.method == "linear":
-                t_point = np.einsum("tk,kij->tij", W, self.t_points)
-            else:  # T in a frame carried by the blended polygon, as for two keys
-                coords = np.einsum("tk,kij->tij", W, self.coords)
-                o, x, y, z, length = bz._frames_rows(plain_rows)
-                coords = coords * length[:, None, :]
-                t_point = (o + bz._scale(coords[:, 0], x) + bz._scale(coords[:, 1], y)
-                           + bz._scale(coords[:, 2], z))
-            r, s = W @ self.r, W @ self.s
-        if p.any_g1:
-            beta = (W @ self.right) / np.maximum(W @ self.left, bz._TINY)
-        out = p._balanced(plain_rows, t_point, r, s, beta)
-        out -= np.einsum("tk,kabc->tabc", W, self.shifts)
-        return out
 
 
 class BezierKeysBlender:
@@ -114,18 +87,18 @@ class BezierKeysBlender:
         self._shape = shape
         joints = None
         if continuity is not None:
-            joints = [bz._KeyJoints(s, self.closed, angle_tol, curvature_tol,
+            joints = [bz.KeyJoints(s, self.closed, angle_tol, curvature_tol,
                                     g2=continuity == "G2") for s in arrays]
             cls = joints[0].classes
             for j in joints[1:]:
-                cls = bz._combine_classes(cls, j.classes, continuity)
+                cls = bz.combine_classes(cls, j.classes, continuity)
             snapped = [j.snapped(s) for j, s in zip(joints, arrays)]
         else:
             k = shape[0]
             cls = np.where(bz.joint_mask(k, self.closed), bz.FREE, bz.END)
             snapped = [bz.snap_collinear(s, angle_tol) for s in arrays]
         self.classes = cls
-        self._balance = (_KeysBalancer(joints, cls, method)
+        self._balance = (bz.JointBalancer(joints, cls, method)
                          if joints is not None and np.any(cls > bz.FREE) else None)
         # the snap (at most the G1 tolerance) is faded back in by the key weights
         self._snap_delta = np.stack([s[:, bz.CO] - q[:, bz.CO] for s, q in zip(arrays, snapped)])
@@ -161,7 +134,7 @@ class BezierKeysBlender:
             out = flat.reshape((len(times),) + self._shape)
             out[:, :, bz.CO] += np.einsum("tk,kpi->tpi", W, self._snap_delta)
         if self._balance is not None:
-            out = bz._from_rows(self._balance.at(bz._to_rows(out), W))
+            out = bz.from_rows(self._balance.at(bz.to_rows(out), W))
         report = self._class_counts()
         angle, curv = bz.joint_continuity(out, self.closed)
         joint = self.classes != bz.END
@@ -172,8 +145,9 @@ class BezierKeysBlender:
         return out[0] if scalar else out
 
 
-def blend_bezier_keys(keys, t, *, times=None, interpolation="smooth", closed=False,
-                      cyclic=False, **options):
+def blend_bezier_keys(keys: Sequence[Points], t: Times, *, times: Points | None = None,
+                      interpolation: str = "smooth", closed: bool = False, cyclic: bool = False,
+                      **options) -> Shapes:
     """A Bezier spline through K >= 2 keys at time(s) t: ``BezierKeysBlender(...).at(t)``."""
     return BezierKeysBlender(keys, times=times, interpolation=interpolation, closed=closed,
                              cyclic=cyclic, **options).at(t)
@@ -187,15 +161,17 @@ class SplineKeysBlender:
     keys : K lists of Spline, matched in order: per spline the same kind, point count (or
         surface grid), cyclic flags and NURBS settings in every key.
     times, interpolation, cyclic : the key sequence (``keyframes.KeyTimeline``).
-    method, closure, blend, continuity : as in ``curves.blend_splines``.
+    method, closure, blend, continuity, resample : as in ``curves.blend_splines``
+        (``resample`` for splines whose point counts or kinds differ between keys).
 
     ``.at(t)``: a list of Spline for a number, a list of such lists for an array.
-    ``.report``: ``splines`` (per spline: kind, and for Bezier the balancing report of the
-    latest result) and the totals ``G2``, ``G1``, ``none``.
+    ``.report``: ``splines`` (per spline: kind, resampled (with ``count``, and per key the
+    ``shifts`` and ``reversed`` of its alignment), and for Bezier the balancing report of
+    the latest result) and the totals ``G2``, ``G1``, ``none``.
     """
 
     def __init__(self, keys, *, times=None, interpolation="smooth", cyclic=False,
-                 method="msi", closure=True, blend="linear", continuity=None):
+                 method="msi", closure=True, blend="linear", continuity=None, resample=None):
         if continuity not in (None, "G1", "G2"):
             raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
         try:
@@ -207,18 +183,30 @@ class SplineKeysBlender:
         first = key_lists[0]
         if not first:
             raise MorphError("keys: key 0 has no splines")
+        resampling = resample_options(resample)
+        self._resampled = {}
         for k, splines in enumerate(key_lists):
             if len(splines) != len(first):
                 raise MorphError(f"keys: key {k} has {len(splines)} splines, key 0 has "
                                  f"{len(first)}; splines are matched in order")
+            for i, b in enumerate(splines):
+                check_spline(b, f"spline {i} of key {k}")
+        for i in range(len(first)):  # loop over splines
+            column = [splines[i] for splines in key_lists]
+            if resampling is not None and _differ(column):
+                self._resampled[i] = _resampled_column(column, resampling, i)
+        key_lists = [[self._resampled[i][k] if i in self._resampled else sp
+                      for i, sp in enumerate(splines)] for k, splines in enumerate(key_lists)]
+        first = key_lists[0]
+        for k, splines in enumerate(key_lists):
             for i, (a, b) in enumerate(zip(first, splines)):
-                _check_spline(b, f"spline {i} of key {k}")
                 where = f"spline {i} of key {k}"
                 if b.kind != a.kind:
                     raise MorphError(f"{where}: kind {b.kind} differs from key 0's {a.kind}")
                 if b.count != a.count or b.grid != a.grid:
+                    hint = "" if a.grid else "; turn resampling on to blend them anyway"
                     raise MorphError(f"{where}: {b.count} points differ from key 0's "
-                                     f"{a.count}")
+                                     f"{a.count}{hint}")
                 if b.cyclic != a.cyclic or b.cyclic_v != a.cyclic_v:
                     raise MorphError(f"{where}: cyclic differs from key 0's")
                 if a.kind == "NURBS" and (b.order_u, b.order_v, b.flags) != (
@@ -257,12 +245,8 @@ class SplineKeysBlender:
         if cu < 2 or cv < 2:
             raise MorphError(f"surface control net {cu} x {cv}: a quad grid needs 2 x 2 points")
         if a.cyclic or a.cyclic_v:
-            from .mesh_keys import MeshKeysBlender
-
             return MeshKeysBlender(pts, surface_faces(cu, cv, a.cyclic, a.cyclic_v),
                                    closure=closure, blend=blend, **opts)
-        from .grid_keys import GridKeysBlender
-
         return _FlatGrid(GridKeysBlender([p.reshape(cv, cu, 3) for p in pts], closure=closure,
                                          blend=blend, **opts))
 
@@ -277,11 +261,17 @@ class SplineKeysBlender:
             else:
                 pts = np.asarray(eng.at(times), dtype=np.float64)
             radius, tilt, weights = (W @ v for v in self._attrs[i])
-            rep = {"kind": a.kind}
+            rep = {"kind": a.kind, "resampled": i in self._resampled}
+            if i in self._resampled:  # the kind key 0 had
+                rep.update(self._resampled[i].report, kind=self._resampled[i].template.kind)
             if a.kind == "BEZIER" and eng is not None:
                 rep.update({k: v for k, v in eng.report.items() if k != "classes"})
             reports.append(rep)
             weights = np.maximum(weights, 1e-12) if a.kind == "NURBS" else None
+            if i in self._resampled:
+                per_spline.append([self._resampled[i].spline(pts[j], radius[j], tilt[j])
+                                   for j in range(len(times))])
+                continue
             per_spline.append([replace(a, points=pts[j], radius=radius[j], tilt=tilt[j],
                                        weights=None if weights is None else weights[j])
                                for j in range(len(times))])
@@ -290,6 +280,59 @@ class SplineKeysBlender:
             self.report[key] = sum(r.get(key, 0) for r in reports)
         frames = [list(row) for row in zip(*per_spline)]
         return frames[0] if scalar else frames
+
+
+def _differ(column):
+    """True when the splines of one index (one per key) differ in point count or kind (and
+    are curves: surfaces are never resampled)."""
+    a = column[0]
+    return a.grid is None and all(sp.grid is None for sp in column) and any(
+        sp.count != a.count or sp.kind != a.kind for sp in column)
+
+
+class _ResampledColumn(list):
+    """The splines of one index sampled to one count in every key (POLY splines of the
+    samples), with what the in-betweens are written as (``spline``) and the ``report``."""
+
+    def __init__(self, splines, output, template, report):
+        super().__init__(splines)
+        self.output, self.template, self.report = output, template, report
+
+    def spline(self, points, radius, tilt):
+        a = self.template
+        if self.output == "BEZIER":
+            points = rs.fit_bezier(points, cyclic=a.cyclic)
+        return Spline(self.output, points, radius=radius, tilt=tilt, cyclic=a.cyclic,
+                      resolution=a.resolution,
+                      flags=dict(a.flags) if a.kind == self.output else {})
+
+
+def _resampled_column(column, opts, index):
+    """Every key's spline ``index`` sampled to one count, as ``curves.blend_splines`` does
+    for two keys: each cyclic key aligned to the previous (already aligned) key."""
+    a = column[0]
+    if any(sp.cyclic != a.cyclic for sp in column):
+        raise MorphError(f"spline {index}: cyclic in some keys only")
+    per = 1 if all(sp.kind == "POLY" for sp in column) else opts.per_point
+    count = opts.count or per * max(sp.count for sp in column)
+    out, shifts, flips = [], [0], [False]
+    for k, sp in enumerate(column):  # loop over keys
+        pts = sample_key(sp, count, opts.spacing)
+        attrs = [resampled_attribute(v, count, sp.cyclic)
+                 for v in (sp.radius_or_default(), sp.tilt_or_default())]
+        if k and a.cyclic and opts.align:
+            pts, shift, reverse = rs.align_cyclic(out[-1].points, pts,
+                                                  allow_reverse=opts.allow_reverse)
+            attrs = [np.roll(v[::-1] if reverse else v, -shift) for v in attrs]
+            shifts.append(int(shift))
+            flips.append(bool(reverse))
+        elif k:
+            shifts.append(0)
+            flips.append(False)
+        out.append(Spline("POLY", pts, radius=attrs[0], tilt=attrs[1], cyclic=a.cyclic,
+                          resolution=a.resolution))
+    report = {"count": count, "shifts": shifts, "reversed": flips}
+    return _ResampledColumn(out, opts.output, a, report)
 
 
 class _FlatGrid:
@@ -303,12 +346,13 @@ class _FlatGrid:
         return out.reshape(out.shape[:-3] + (-1, 3))
 
 
-def blend_spline_keys(keys, t, *, times=None, interpolation="smooth", cyclic=False,
-                      **options):
+def blend_spline_keys(keys: Sequence[Sequence[Spline]], t: Times, *,
+                      times: Points | None = None, interpolation: str = "smooth",
+                      cyclic: bool = False, **options) -> list:
     """A curve object through K >= 2 keys at time(s) t: ``SplineKeysBlender(...).at(t)``.
 
     ``keys``: K lists of ``curves.Spline``; ``options``: ``method``, ``closure``, ``blend``,
-    ``continuity``. Returns a list of Spline (a number t) or a list of lists.
+    ``continuity``, ``resample``. Returns a list of Spline (a number t) or a list of lists.
     """
     return SplineKeysBlender(keys, times=times, interpolation=interpolation, cyclic=cyclic,
                              **options).at(t)

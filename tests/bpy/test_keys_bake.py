@@ -4,6 +4,7 @@ Every bake is compared with ``core.MeshKeysBlender`` run here on the same world-
 (read from the scene by this test, not by the add-on), at the frames' times computed here.
 """
 
+import importlib
 import math
 
 import bpy
@@ -23,8 +24,7 @@ def _world(obj, local):
 
 
 def _bake(**options):
-    """The operator with the panel's key source (an operator call's own defaults to PAIR)."""
-    options.setdefault("key_source", bpy.context.scene.intrinsic_morph.key_source)
+    """The operator as a script calls it: the Keys source is the panel's unless given."""
     return bpy.ops.intrinsic_morph.bake(**options)
 
 
@@ -44,7 +44,7 @@ def _faces(obj):
 
 def _shape_key_scene(scene):
     source, _ = build_scene("bending_arm_keys")
-    scene.intrinsic_morph.key_source = "SHAPE_KEYS"  # the poll reads the panel's source
+    scene.intrinsic_morph.key_source = "SHAPE_KEYS"
     blocks = source.data.shape_keys.key_blocks
     keys = [_world(source, key_positions(b)) for b in blocks]
     return source, keys
@@ -113,6 +113,46 @@ def test_shape_key_source_bakes_what_the_core_makes_keys_exact_at_their_frames(e
     line = _core(keys, _faces(source), KEY_FRAMES, frames, interpolation="smooth",
                  method="linear")
     assert np.abs(line - baked).max() > 0.1
+
+
+def test_a_call_naming_another_source_than_the_panels_passes_the_poll_and_bakes_it(empty_scene):
+    """The poll cannot see the operator's properties: a script that names the Keys source
+    bakes that source, whatever the panel shows, and one that does not bakes the panel's."""
+    source, keys = _shape_key_scene(empty_scene)
+    settings = empty_scene.intrinsic_morph
+    for obj in bpy.context.scene.objects:  # no pair: only the keyed object is selected
+        obj.select_set(obj == source)
+    bpy.context.view_layer.objects.active = source
+    settings.key_source = "PAIR"
+    assert bpy.ops.intrinsic_morph.bake.poll()
+    before = fingerprint()
+    with pytest.raises(RuntimeError, match="two objects"):  # the panel's source, refused
+        bpy.ops.intrinsic_morph.bake(count=1, output="FRAMES")
+    assert fingerprint() == before
+    assert bpy.ops.intrinsic_morph.bake(key_source="SHAPE_KEYS", count=1, output="FRAMES",
+                                        hide_keys=False) == {"FINISHED"}
+    frames = _frames(KEY_FRAMES, 1)
+    expected = _core(keys, _faces(source), KEY_FRAMES, frames)
+    np.testing.assert_allclose(baked_world_shapes(source, "FRAMES", empty_scene), expected,
+                               atol=2e-5)
+    assert settings.key_source == "SHAPE_KEYS"  # the panel shows what was baked
+    # no key source given: the panel's (not the operator's default, PAIR)
+    bpy.ops.intrinsic_morph.clear()
+    assert bpy.ops.intrinsic_morph.bake(count=1, output="FRAMES", hide_keys=False) == \
+        {"FINISHED"}
+    np.testing.assert_allclose(baked_world_shapes(source, "FRAMES", empty_scene), expected,
+                               atol=2e-5)
+
+
+def test_the_poll_refuses_what_no_source_can_bake_with_the_panels_reason(empty_scene):
+    source, _ = _shape_key_scene(empty_scene)
+    source.shape_key_clear()
+    empty_scene.intrinsic_morph.source = None
+    for obj in bpy.context.scene.objects:
+        obj.select_set(obj == source)
+    assert not bpy.ops.intrinsic_morph.bake.poll()
+    with pytest.raises(RuntimeError, match="no shape keys"):
+        bpy.ops.intrinsic_morph.bake()
 
 
 def test_shape_keys_output_plays_the_morph_with_the_users_keys_muted(empty_scene):
@@ -221,6 +261,82 @@ def test_two_objects_in_the_list_bake_as_the_pair(empty_scene):
                                         key_source="PAIR") == {"FINISHED"}
     pair = baked_world_shapes(objects[0], "FRAMES", empty_scene)
     np.testing.assert_allclose(listed, pair, atol=1e-5)
+
+
+def _faceless_keys(scene, shapes, closed, seed=7):
+    """Objects holding the chain or ring ``shapes`` (each (n, 3), in order along it), their
+    vertices numbered at random; returns the objects and the walk order of their edges."""
+    from addon.core.topology import chain_order
+
+    n = len(shapes[0])
+    p = np.random.default_rng(seed).permutation(n)
+    path = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])[: n if closed else n - 1]
+    edges = np.argsort(p)[path]
+    objects = []
+    for i, shape in enumerate(shapes):
+        mesh = bpy.data.meshes.new(f"Ring {i}")
+        mesh.from_pydata(shape[p].tolist(), edges.tolist(), [])
+        obj = bpy.data.objects.new(f"Ring {i}", mesh)
+        obj.location = (0.0, 3.0 * i, 0.0)
+        scene.collection.objects.link(obj)
+        objects.append(obj)
+    bpy.context.view_layer.update()
+    order, found_closed = chain_order(n, edges, "ring")
+    assert found_closed == closed
+    return objects, order
+
+
+def _chain_core(keys, order, key_frames, frames, end, closed, **options):
+    """``core.PolylineKeysBlender`` on the keys taken along the chain, back in vertex order."""
+    from addon.core import PolylineKeysBlender
+
+    start = key_frames[0]
+    times = (np.asarray(key_frames, float) - start) / (end - start)
+    blender = PolylineKeysBlender([k[order] for k in keys], times=times, closed=closed,
+                                  anchor_index=int(np.flatnonzero(order == 0)[0]), **options)
+    return blender.at((np.asarray(frames) - start) / (end - start))[:, np.argsort(order)]
+
+
+@pytest.mark.parametrize("closed", [True, False])
+def test_faceless_rings_and_chains_bake_through_the_keys_as_polylines(empty_scene, closed):
+    """A faceless mesh through K keys is its chain or ring of edges through them (the
+    vertex numbering does not matter): what ``core.PolylineKeysBlender`` makes of the keys
+    taken along the edges, keys exact at their frames, a cycle back to the first key."""
+    angle = np.linspace(0, 2 * np.pi, 24, endpoint=False) * (1.0 if closed else 0.8)
+    shapes = [np.column_stack([np.cos(angle), a * np.sin(angle), b * np.sin(2 * angle)])
+              for a, b in ((1.0, 0.0), (0.5, 0.3), (0.8, -0.2))]
+    objects, order = _faceless_keys(empty_scene, shapes, closed)
+    settings = empty_scene.intrinsic_morph
+    settings.key_source = "OBJECTS"
+    for obj, frame in zip(objects, (1, 9, 17)):
+        item = settings.keys.add()
+        item.object, item.frame = obj, frame
+    settings.frame_end = 25
+    assert _bake(count=1, output="FRAMES", cyclic=True, hide_keys=False) == {"FINISHED"}
+    keys = [world_positions(o) for o in objects]
+    frames = _frames((1, 9, 17), 1, end=25)
+    expected = _chain_core(keys, order, (1, 9, 17), frames, 25, closed, cyclic=True)
+    baked = baked_world_shapes(objects[0], "FRAMES", empty_scene)
+    np.testing.assert_allclose(baked, expected, atol=2e-5)
+    for i, frame in enumerate((1, 9, 17, 25)):
+        k = int(np.flatnonzero(frames == frame)[0])
+        np.testing.assert_allclose(baked[k], keys[i % 3], atol=2e-5)
+
+
+def test_a_cyclic_faceless_pair_runs_back_through_the_keys_engine(empty_scene):
+    angle = np.linspace(0, 2 * np.pi, 20, endpoint=False)
+    shapes = [np.column_stack([np.cos(angle), np.sin(angle), 0 * angle]),
+              np.column_stack([np.cos(angle), 0.4 * np.sin(angle), 0.3 * np.sin(2 * angle)])]
+    objects, order = _faceless_keys(empty_scene, shapes, True)
+    for obj in bpy.context.scene.objects:
+        obj.select_set(obj in objects)
+    bpy.context.view_layer.objects.active = objects[1]
+    assert _bake(count=1, output="FRAMES", cyclic=True, hide_keys=False) == {"FINISHED"}
+    keys = [world_positions(o) for o in objects]
+    frames = _frames((1, 13), 1, end=25)
+    expected = _chain_core(keys, order, (1, 13), frames, 25, True, cyclic=True)
+    np.testing.assert_allclose(baked_world_shapes(objects[0], "FRAMES", empty_scene),
+                               expected, atol=2e-5)
 
 
 def test_list_operators_add_move_remove(empty_scene):
@@ -470,3 +586,16 @@ def test_in_betweens_between_whole_frames_are_reported_for_the_keys_spans(empty_
     assert warning is None or "whole frames" not in warning
     _, warning = bake_job.bake(bpy.context, dict(options, count=2))  # steps of 8/3
     assert "6 in-betweens fall between whole frames (the first at 3.667)" in warning
+
+
+def test_list_and_pair_buttons_tell_what_their_action_does(extension):
+    """Each button of the Object list and the pair fields has its action's own tooltip."""
+    from types import SimpleNamespace
+
+    module = importlib.import_module(extension.module_name + ".blender")
+    for name, actions in (("ops_keys", ("ADD", "REMOVE", "UP", "DOWN", "SPREAD", "CLEAR")),
+                          ("ops_pair", ("SELECTION", "SWAP", "CLEAR"))):
+        ops = importlib.import_module(f"{module.__name__}.{name}")
+        op = next(c for c in ops.classes if issubclass(c, bpy.types.Operator))
+        tips = [op.description(bpy.context, SimpleNamespace(action=a)) for a in actions]
+        assert len(set(tips)) == len(actions) and all(len(t) > 10 for t in tips), tips
