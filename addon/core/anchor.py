@@ -191,6 +191,36 @@ def settle_free_fits(rot, shapes, target, reference):
     return rot
 
 
+def frame_from_nodes(origin, nodes, floor):
+    """A frame (3, 3) at ``origin`` (3,) built from the geometry of ``nodes`` (k, 3), for a
+    root triangle that has none (its corners coincide or are collinear): X towards the first
+    node farther than ``floor`` from the origin, Z the normal of X and the first node after
+    it that is off that line (by more than ``tol.collinear_sin`` of its distance and the
+    floor). Taken in a fixed (topological) order of the nodes, it turns along with any rigid
+    motion of them, where the degenerate triangle's own frame would be rounding noise.
+
+    Returns (frame, first): ``first`` the index of the X node, -1 (and the world axes) if
+    every node is within the floor of the origin. Nodes all on one line: Z is any
+    perpendicular (``frames.any_perpendicular``); such a key is the same under every turn
+    about X, so the choice changes no distance or angle measured in it.
+    """
+    d = np.asarray(nodes, dtype=np.float64) - origin
+    length = np.linalg.norm(d, axis=1)
+    far = np.flatnonzero(length > floor)
+    if far.size == 0:
+        return np.eye(3), -1
+    first = int(far[0])
+    x = d[first] / length[first]
+    off = np.cross(x, d)
+    off_len = np.linalg.norm(off, axis=1)
+    side = np.flatnonzero(off_len > np.maximum(tol.collinear_sin * length, floor))
+    if side.size == 0:
+        z = fr.any_perpendicular(x[None])[0]
+    else:
+        z = off[side[0]] / off_len[side[0]]
+    return np.stack([x, np.cross(z, x), z], axis=-1), first
+
+
 #: An anchor triangle of at most this quality (``anchor_quality``) in a key has
 #: no frame (its corners coincide or are collinear to rounding): placements fall back to
 #: the rigid fit.

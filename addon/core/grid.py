@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import frames
+from .anchor import frame_from_nodes
 from .arguments import cyclic_pair
 from .errors import MorphError
 from .marching import (
@@ -171,8 +172,9 @@ def _root_frame_checked(p, plan, floor, gamma):
     """(frame, gamma) of the root (P_00, P_01, P_10): the chapter's frame, or where the
     root triangle is degenerate (a grid whose first row is a pole: P_00 = P_01) a frame
     built from the geometry instead of from rounding noise, so that a rigid motion of the
-    key turns it along: X towards the first of P_01, P_10 and the nodes in plan order that
-    is farther than ``floor`` from P_00, Z the normal of X and the next node off that line.
+    key turns it along (``anchor.frame_from_nodes`` of P_01, P_10 and the nodes in plan
+    order): X towards the first farther than ``floor`` from P_00, Z the normal of X and the
+    next node off that line.
     ``decode_triples`` places P_01 and P_10 on X and in the XY plane at angle gamma, which
     stays true: gamma is 0 where X comes from P_10 or P_10 is at P_00, and P_10 is on the
     X line where Z comes from a later node."""
@@ -184,22 +186,10 @@ def _root_frame_checked(p, plan, floor, gamma):
     if l1 > floor and l2 > floor and np.linalg.norm(np.cross(e1, e2)) > sin_tol * l1 * l2:
         return rot, gamma
     cand = np.concatenate([[plan.root[1], plan.root[2]], plan.order])
-    d = p[cand] - r0
-    length = np.linalg.norm(d, axis=1)
-    far = np.flatnonzero(length > floor)
-    if far.size == 0:  # every node at P_00: any frame reproduces the key
-        return np.eye(3), 0.0
-    x = d[far[0]] / length[far[0]]
-    if far[0] != 0 or l2 <= floor:
+    frame, first = frame_from_nodes(r0, p[cand], floor)
+    if first != 0 or l2 <= floor:
         gamma = 0.0  # P_01 or P_10 at P_00 (within the floor): its angle is noise
-    off = np.cross(x, d)
-    off_len = np.linalg.norm(off, axis=1)
-    side = np.flatnonzero(off_len > np.maximum(sin_tol * length, floor))
-    if side.size == 0:  # all nodes on one line: its turn about X is arbitrary
-        z = frames.any_perpendicular(x[None])[0]
-    else:
-        z = off[side[0]] / off_len[side[0]]
-    return np.stack([x, np.cross(z, x), z], axis=-1), gamma
+    return frame, gamma
 
 
 def _edge_floor(rho, root_shape):

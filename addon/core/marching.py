@@ -34,7 +34,10 @@ Traversal rule (the same for both keys, documented because it must be):
 Degenerate frames (collinear A, B, C in a key, or a zero-length edge): the frame of C's own
 triangle is used instead (or, if that is degenerate too, the first defined one up the
 chain; a root's frame at the top: the chapter's T_i := T_{i-1}), turned onto the new X axis
-where C != B.
+where C != B. A degenerate root triangle (where every triangle at the centre is degenerate
+in a key) gets its frame from its component's geometry (``anchor.frame_from_nodes``), so
+the frames that fall back on it move with the key. Qualities of near-degenerate triangles
+are measured by the cross product, so their ties are exact and no plan depends on rounding.
 
 Decoding is a chain of relative rigid transforms. Besides D's spherical coordinates, the
 intrinsic set keeps each placing frame relative to the frame that placed C (``turn``, a
@@ -52,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import frames, parallel
-from .anchor import shorter_turn, slerp_rotations
+from .anchor import frame_from_nodes, shorter_turn, slerp_rotations
 from .errors import MorphError
 from .tolerances import tol
 from .topology import connected_components
@@ -89,6 +92,10 @@ WING_MIN = 1e-3
 #: above the rounding of a quality (~1e-15) and far below any difference of shape that
 #: matters to the choice of a frame.
 QUALITY_STEP = 2.0 ** -24
+
+#: Triangle qualities below this (far above the ~1e-8 the edge products' cancellation
+#: leaves on a collinear triangle) are measured again by the cross product.
+QUALITY_RECHECK = 1e-6
 
 #: Back neighbours of a vertex compared one by one in the wing test; vertices with more
 #: (hubs) look their pairs up in the sorted pair list instead.
@@ -150,9 +157,26 @@ def triangle_quality(p, tris):
     triangle, 0 for a degenerate one. p (n, 3), tris (T, 3) -> (T,).
 
     With u, v the edges from the first corner: |u x v|^2 = |u|^2 |v|^2 - (u.v)^2 and the
-    squared sides sum to 2 (|u|^2 + |v|^2 - u.v) (fewer passes over large arrays).
+    squared sides sum to 2 (|u|^2 + |v|^2 - u.v) (fewer passes over large arrays). That
+    difference cancels to about 1e-8 on a collinear triangle, in a way a rigid motion of
+    the points changes, so qualities below ``QUALITY_RECHECK`` are measured again with the
+    cross product (exact to rounding): ties between degenerate triangles are then exact.
     """
     p = np.asarray(p, dtype=np.float64)
+    out = _product_quality(p, tris)
+    near = np.flatnonzero(out < QUALITY_RECHECK)
+    if near.size:
+        a, b, c = (p[tris[near, k]] for k in range(3))
+        u, v = b - a, c - a
+        s = 2.0 * (np.einsum("ij,ij->i", u, u) + np.einsum("ij,ij->i", v, v)
+                   - np.einsum("ij,ij->i", u, v))
+        area2 = np.linalg.norm(np.cross(u, v), axis=1)  # twice the area
+        out[near] = np.where(s > 0, 2.0 * np.sqrt(3.0) * area2 / np.where(s > 0, s, 1.0), 0.0)
+    return out
+
+
+def _product_quality(p, tris):
+    """``triangle_quality`` by the edge products alone (accurate to about 1e-8)."""
     if 3 * tris.shape[0] < p.shape[0]:  # a few triangles: gather rows, do not copy all of p
         a, b, c = (p[tris[:, k]].T for k in range(3))
         u, v = b - a, c - a
@@ -834,8 +858,9 @@ def _quat_of_axes(xx, xy, xz, yx, yy, yz, zx, zy, zz):
 
 
 def _local_spherical(plan, p, rf, root_shape):
-    """Spherical coordinates (M, 3) of each marched vertex in its frame <A, B, C>, and
-    those frames as quaternions, rows (4, M).
+    """Spherical coordinates (M, 3) of each marched vertex in its frame <A, B, C>, those
+    frames as quaternions, rows (4, M), and the root frames and shapes
+    (``_root_frames_checked``: degenerate roots get a frame from the geometry).
 
     The frame of ``frames.frame_from_points`` (X = unit(C - B), Z = unit(e1 x e2), the same
     degeneracy test), written out on coordinate rows because it runs on every vertex, in
@@ -854,6 +879,7 @@ def _local_spherical(plan, p, rf, root_shape):
         lx[blk], ly[blk], lz[blk], rho[blk], ok[blk], shortest[blk], quat[:, blk] = _local_block(
             x, y, z, pa[blk], pb[blk], pc[blk], plan.order[blk])
     floor = _length_floor(rho, root_shape)
+    rf, root_shape = _root_frames_checked(plan, p, rf, root_shape, floor)
     ok &= shortest > floor * floor
     if not ok.all():
         bad = np.flatnonzero(~ok)
@@ -867,7 +893,38 @@ def _local_spherical(plan, p, rf, root_shape):
     theta = np.arctan2(ly, lx)
     out[:, 1] = np.where(theta == -np.pi, np.pi, theta)  # as frames.to_spherical
     out[:, 2] = np.arctan2(lz, np.hypot(lx, ly))
-    return out, quat
+    return out, quat, rf, root_shape
+
+
+def _root_frames_checked(plan, p, rf, root_shape, floor):
+    """Root frames ``rf`` (K, 3, 3) and ``root_shape`` (K, 3) with every degenerate root
+    triangle (an edge within ``floor``, or collinear to ``tol.collinear_sin``) given a frame
+    built from its component's geometry (``anchor.frame_from_nodes`` of r1, r2 and the
+    component's vertices in plan order) instead of rounding noise: every frame that falls
+    back on it, and so every turn of the code, then moves with a rigid motion of the key.
+    ``decode`` puts r1 on X and r2 in the XY plane at the root angle, which stays true: the
+    angle becomes 0 where X does not come from r1 or r2 is at r0, and r2 is on the X line
+    where Z comes from a later vertex. Returns new arrays where a root changes."""
+    roots = plan.roots
+    r0, r1, r2 = (p[roots[:, k]] for k in range(3))
+    l1, l2 = root_shape[:, 0], root_shape[:, 1]
+    shaped = (l1 > floor) & (l2 > floor) & (
+        np.linalg.norm(np.cross(r1 - r0, r2 - r0), axis=1) > tol.collinear_sin * l1 * l2)
+    if shaped.all():
+        return rf, root_shape
+    rf, root_shape = rf.copy(), root_shape.copy()
+    # each marched vertex's component: linked to its C, the roots' corners to their r0
+    links = np.concatenate([np.stack([plan.order, plan.parents[:, 2]], axis=1),
+                            roots[:, [0, 1]], roots[:, [0, 2]]])
+    _, labels = connected_components(plan.n_vertices, links)
+    marched_label = labels[plan.order]
+    for k in np.flatnonzero(~shaped):
+        members = plan.order[marched_label == labels[roots[k, 0]]]
+        nodes = np.concatenate([roots[k, 1:], members])
+        rf[k], first = frame_from_nodes(r0[k], p[nodes], floor)
+        if first != 0 or l2[k] <= floor:
+            root_shape[k, 2] = 0.0  # r1 or r2 at r0 (within the floor): the angle is noise
+    return rf, root_shape
 
 
 def _frame_turns(plan, rf, quat):
@@ -903,7 +960,7 @@ def encode(plan, p):
     e1, e2 = r1 - r0, r2 - r0
     gamma = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.sum(e1 * e2, axis=1))
     root_shape = np.stack([np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1), gamma], 1)
-    local, quat = _local_spherical(plan, p, rf, root_shape)
+    local, quat, rf, root_shape = _local_spherical(plan, p, rf, root_shape)
     turn = _frame_turns(plan, rf, quat)
     del quat
     main_rot, main_org = rf[0], r0[0]

@@ -40,7 +40,7 @@ def test_broken_inputs_are_named(engine):
 
 #: Seeds past the fast range where a long run found a failure, kept in the fast run.
 FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
-         "grid": (174, 190, 336, 795, 838, 2116), "bezier_spline": (173, 250, 331)}
+         "grid": (174, 190, 336, 795, 838, 2116, 4535), "bezier_spline": (173, 250, 331)}
 
 
 @pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()

@@ -207,3 +207,59 @@ def test_free_fits_turn_to_the_fit_nearest_the_reference():
     np.testing.assert_array_equal(
         anchor.settle_free_fits(fits[:1], plane[None] + 0.0, plane @ random_rotation(rng).T,
                                 reference[:1]), fits[:1])
+
+
+def test_collinear_triangles_have_quality_zero_after_a_rigid_motion():
+    """Three points on one line have quality 0 exactly (area 0); the edge products'
+    |u|^2 |v|^2 - (u.v)^2 leaves ~1e-8 after a rigid motion, about the tie step
+    ``QUALITY_STEP``, so the plan's ties went by rounding (fuzz grid seed 4535: a torus
+    key that is one line). Non-degenerate triangles keep the formula's value, checked
+    against the cross product directly."""
+    rng = np.random.default_rng(5)
+    line = np.outer([0.0, 0.5, 2.0, -1.25, 0.75], [1.0, 0.0, 0.0])
+    tris = np.array([[0, 1, 2], [1, 3, 4], [0, 3, 2], [4, 2, 1]])
+    for rot, shift in _motions(20):
+        q = marching.triangle_quality(line @ rot.T + shift, tris)
+        assert np.all(q <= 1e-15), q
+    pts = rng.normal(size=(30, 3))
+    tris = rng.integers(0, 30, size=(200, 3))
+    tris = tris[(tris[:, 0] != tris[:, 1]) & (tris[:, 1] != tris[:, 2]) & (tris[:, 0] != tris[:, 2])]
+    direct = [core.anchor.anchor_quality(pts, t) for t in tris]
+    np.testing.assert_allclose(marching.triangle_quality(pts, tris), direct, rtol=1e-9, atol=1e-15)
+
+
+def _code_numbers(code):
+    """A code's numbers with angles as unit complex numbers and quaternions up to sign
+    (theta = pi and -pi, q and -q are the same turn)."""
+    def sign_free(q):  # (k, 4) rows: the sign making the largest component positive
+        q = np.asarray(q)
+        return q * np.sign(q[np.arange(q.shape[0]), np.argmax(np.abs(q), axis=1)])[:, None]
+
+    spherical = [code.local, code.root_offset]
+    return np.concatenate([x for s in spherical for x in
+                           (s[:, 0], np.cos(s[:, 1]), np.sin(s[:, 1]), s[:, 2])]
+                          + [code.root_shape.ravel(), sign_free(code.turn.T).ravel(),
+                             sign_free(code.root_rotation).ravel()])
+
+
+def test_degenerate_root_gets_a_frame_that_moves_with_the_key():
+    """A plan rooted at a triangle that is collinear in the key (here from topology alone:
+    no keys to choose by) roots a frame on the geometry, not on a world axis: the key's
+    intrinsic code, relative by definition, is then the same after a rigid motion of the
+    key, and it still decodes back to the key."""
+    u, v = np.meshgrid(np.arange(5.0), np.arange(5.0), indexing="ij")
+    g = np.stack([u, v, 0.4 * np.sin(u) * np.cos(0.7 * v)], axis=-1).reshape(-1, 3)
+    tris = surfaces.grid_faces(5, 5)
+    tris = np.concatenate([tris[:, [0, 1, 2]], tris[:, [0, 2, 3]]])
+    plan = marching.plan_mesh(g.shape[0], tris)
+    r0, r1, r2 = plan.roots[0]
+    key = g.copy()
+    key[r2] = key[r0] + 0.7 * (key[r1] - key[r0])  # the root triangle on one line
+    assert core.anchor.anchor_quality(key, plan.roots[0]) < 1e-12
+    ref = marching.encode(plan, key)
+    back = marching.decode(plan, ref)
+    assert np.allclose(np.linalg.norm(back[:, None] - back[None], axis=-1),
+                       np.linalg.norm(key[:, None] - key[None], axis=-1), atol=1e-12)
+    for rot, shift in _motions(10, seed=3):
+        moved = marching.encode(plan, key @ rot.T + shift)
+        np.testing.assert_allclose(_code_numbers(moved), _code_numbers(ref), atol=1e-9)
