@@ -166,12 +166,20 @@ def triangle_quality(p, tris):
     out = _product_quality(p, tris)
     near = np.flatnonzero(out < QUALITY_RECHECK)
     if near.size:
-        a, b, c = (p[tris[near, k]] for k in range(3))
-        u, v = b - a, c - a
-        s = 2.0 * (np.einsum("ij,ij->i", u, u) + np.einsum("ij,ij->i", v, v)
-                   - np.einsum("ij,ij->i", u, v))
-        area2 = np.linalg.norm(np.cross(u, v), axis=1)  # twice the area
-        out[near] = np.where(s > 0, 2.0 * np.sqrt(3.0) * area2 / np.where(s > 0, s, 1.0), 0.0)
+        # coordinate rows (strided views for a few triangles: no copy of all of p)
+        x, y, z = np.ascontiguousarray(p.T) if 3 * near.size >= p.shape[0] else p.T
+        for k in range(0, near.size, QUALITY_BLOCK):  # blocks: small arrays stay cached
+            rows = near[k:k + QUALITY_BLOCK]
+            t = tris[rows]
+            i0, i1, i2 = t[:, 0], t[:, 1], t[:, 2]
+            ax, ay, az = x[i0], y[i0], z[i0]
+            ux, uy, uz = x[i1] - ax, y[i1] - ay, z[i1] - az
+            vx, vy, vz = x[i2] - ax, y[i2] - ay, z[i2] - az
+            cx, cy, cz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+            area2 = np.sqrt(cx * cx + cy * cy + cz * cz)  # twice the area
+            s = 2.0 * (ux * ux + uy * uy + uz * uz + vx * vx + vy * vy + vz * vz
+                       - ux * vx - uy * vy - uz * vz)
+            out[rows] = np.where(s > 0, 2.0 * np.sqrt(3.0) * area2 / np.where(s > 0, s, 1.0), 0.0)
     return out
 
 
