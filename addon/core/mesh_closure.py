@@ -43,6 +43,8 @@ one-off calls). Separate components are placed relative to the largest one from 
 the whole comes back fitted rigidly to ``initial`` when given, and ``mesh.py`` places it.
 """
 
+from typing import NamedTuple
+
 import numpy as np
 
 from . import frames as fr
@@ -339,6 +341,15 @@ def _dilate(mask, tris, rings):
     return mask
 
 
+class SharedPreconditioners(NamedTuple):
+    """A closure's multigrids lent to other closures of the same triangles: the frame
+    solve's (dual graph, ``anchor_tris`` fixed) and the position solve's."""
+    n_vertices: int
+    anchor_tris: np.ndarray
+    frame: object
+    position: object
+
+
 class MeshClosure:
     """Least-squares closure of a triangle mesh between two keys (prepared once, solved per f).
 
@@ -354,6 +365,12 @@ class MeshClosure:
         (``REPAIR_*``; 0 turns the repair off).
     like : another MeshClosure of the same triangles whose topology-only structures (and
         multigrids, where the weights are equal) are reused; ``rekeyed`` passes it.
+    preconditioners : ``SharedPreconditioners`` of another closure of the same triangles
+        (its ``shared_preconditioners()``): its frame and position multigrids precondition
+        this closure's solves instead of multigrids of its own weights (the frame one only
+        where the anchor triangles agree). The preconditioner changes the rounding of a
+        converged solve only, so the closures of a K-key bake can all share those of one
+        fixed reference and skip the larger half of their preparation.
 
     ``solve(f, initial=None)`` returns (n, 3) positions. ``last_report`` holds the iteration
     counts and residuals of the latest solve and the size of its repaired region.
@@ -363,7 +380,8 @@ class MeshClosure:
     """
 
     def __init__(self, v0, v1, tris, *, tol=DEFAULT_TOL, maxiter=DEFAULT_MAXITER,
-                 frame_maxiter=None, repair_passes=REPAIR_PASSES, like=None):
+                 frame_maxiter=None, repair_passes=REPAIR_PASSES, like=None,
+                 preconditioners=None):
         v0 = np.asarray(v0, dtype=np.float64)
         v1 = np.asarray(v1, dtype=np.float64)
         tris = np.asarray(tris, dtype=np.int64)
@@ -395,13 +413,21 @@ class MeshClosure:
         # topology only is taken from it, and what depends on the keys wherever it is equal
         # (not kept: a closure must not hold another alive)
         self._like = like
+        if preconditioners is not None and not isinstance(preconditioners,
+                                                          SharedPreconditioners):
+            raise MorphError("MeshClosure: preconditioners= must come from another closure's "
+                             f"shared_preconditioners(), got {type(preconditioners).__name__}")
+        if preconditioners is not None and preconditioners.n_vertices != n:
+            raise MorphError("MeshClosure: preconditioners= must be of a closure of the same "
+                             "triangles")
+        self._shared = preconditioners
         self._prepare_frames()
         self.frames1 = None  # key 1's frames serve the preparation only (memory)
         self._prepare_positions()
-        self._like = None
+        self._like = self._shared = None
         self.meter = QualityMeter(v0, v1, tris)
 
-    def rekeyed(self, v0, v1):
+    def rekeyed(self, v0, v1, preconditioners=None):
         """A closure between other keys (n, 3) of the same triangles, with this one's options.
 
         It solves exactly as ``MeshClosure(v0, v1, tris)`` would, but reuses what depends on
@@ -409,10 +435,19 @@ class MeshClosure:
         spanning trees, block layout) and what depends on the keys where it comes out equal
         (the frame multigrid when the pair weights are, the position Laplacian and its
         multigrid when the edge weights are): the segments of a K-key bake share a topology.
+        With ``preconditioners`` (``shared_preconditioners()`` of a reference closure) it
+        builds no multigrid: it solves as ``MeshClosure(v0, v1, tris,
+        preconditioners=preconditioners)`` would, to the solve tolerance of a fresh closure.
         """
         return MeshClosure(v0, v1, self.tris, tol=self.tol, maxiter=self.maxiter,
                            frame_maxiter=self.frame_maxiter, repair_passes=self.repair_passes,
-                           like=self)
+                           like=self, preconditioners=preconditioners)
+
+    def shared_preconditioners(self):
+        """This closure's frame and position multigrids, for other closures of the same
+        triangles (``preconditioners=``): they hold no reference to the closure."""
+        return SharedPreconditioners(self.n_vertices, self.anchor_tris,
+                                     self.frame_precond_scalar, self.position_precond)
 
     # -- preparation (topology and keys only) ------------------------------------------------
 
@@ -484,9 +519,13 @@ class MeshClosure:
         self._deg_full = np.bincount(rows, weights=weights, minlength=n_tri)
         self._tree_levels = (like._tree_levels if same_anchors
                              else self._spanning_tree(rows, cols, n_tri))
+        shared = self._shared
+        if shared is not None and not np.array_equal(self.anchor_tris, shared.anchor_tris):
+            shared = None  # its multigrid fixes other triangles: this closure builds its own
         if same_anchors and np.array_equal(self.pair_weight, like.pair_weight):
             self._dual_fixed = like._dual_fixed
-            self.frame_precond_scalar = like.frame_precond_scalar
+            self.frame_precond_scalar = (like.frame_precond_scalar if shared is None
+                                         else shared.frame)
         else:
             # the weighted scalar Laplacian of the dual graph (anchors fixed): in the frames
             # of a good warm start the connection Laplacian is close to it, so its multigrid
@@ -495,8 +534,11 @@ class MeshClosure:
                                              np.r_[-weights, weights], (n_tri, n_tri))
             # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
             self._dual_fixed = dual.with_fixed(self.anchor_tris)
-            self.frame_precond_scalar = sparse.AggregationAMG(
-                self._dual_fixed, dtype=np.float64) if n_tri else None
+            if shared is not None:
+                self.frame_precond_scalar = shared.frame
+            else:
+                self.frame_precond_scalar = sparse.AggregationAMG(
+                    self._dual_fixed, dtype=np.float64) if n_tri else None
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
@@ -629,7 +671,8 @@ class MeshClosure:
                 setattr(self, name, getattr(like, name))
             if np.array_equal(self._edge_weight, like._edge_weight):
                 self.laplacian, self.laplacian_fixed = like.laplacian, like.laplacian_fixed
-                self.position_precond = like.position_precond
+                self.position_precond = (like.position_precond if self._shared is None
+                                         else self._shared.position)
             else:
                 self._prepare_position_matrix()
             return
@@ -675,6 +718,9 @@ class MeshClosure:
         self.laplacian = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
                                                    np.r_[-w, -w, w, w], (n, n))
         self.laplacian_fixed = self.laplacian.with_fixed(self.fixed_vertices)
+        if self._shared is not None:  # its fixed vertices are these: the topology's
+            self.position_precond = self._shared.position
+            return
         self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
 
     # -- per in-between -------------------------------------------------------------------

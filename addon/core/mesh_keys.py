@@ -24,7 +24,12 @@ limbs shrink between the keys).
 
 Memory: a segment's closure is built when a time in it is asked for; the ``closure_cache``
 latest ones are kept (a bake in time order builds each once). A new segment's closure is the
-latest one re-keyed (``MeshClosure.rekeyed``): what depends on the topology only is shared.
+latest one re-keyed (``MeshClosure.rekeyed``): what depends on the topology only is shared,
+and so are the frame and position multigrids of the first segment's closure (built with
+the blender, kept for its life): they precondition every segment's solves, which then need
+a few more iterations but no multigrid build of their own. The preconditioner only changes
+the rounding of a converged solve, and as it always comes from the first segment, a frame
+comes out the same whichever segments were solved before it.
 """
 
 import numbers
@@ -120,8 +125,10 @@ class MeshKeysBlender:
         self._key_anchors = [tuple(anchor_frame(v, self.anchor_tri)) + (v,) for v in self._keys]
         self._closures = OrderedDict()
         self._cache_size = max(1, int(closure_cache))
+        self._preconditioners = None  # the first segment's multigrids, for every segment
         # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
         first = self.closure_for(0)
+        self._preconditioners = first.shared_preconditioners()
         self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
         dihedrals = np.stack([first.dihedrals(v) for v in self._keys])
         self._dihedrals, self._dihedral_period = kf.unwrap_sequence(dihedrals,
@@ -157,8 +164,8 @@ class MeshKeysBlender:
             return self._closures[seg]
         a, b = self._segment_keys(seg)
         if self._closures:  # the segments share the topology: re-key the latest closure
-            closure = next(reversed(self._closures.values())).rekeyed(self._keys[a],
-                                                                       self._keys[b])
+            closure = next(reversed(self._closures.values())).rekeyed(
+                self._keys[a], self._keys[b], preconditioners=self._preconditioners)
         else:
             kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
             closure = MeshClosure(self._keys[a], self._keys[b], self._tris, **kwargs)

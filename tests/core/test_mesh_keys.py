@@ -8,6 +8,7 @@ import pytest
 from addon.core import MeshKeysBlender, blend_mesh, blend_mesh_keys
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit, unit
+from addon.core.mesh_closure import MeshClosure
 from addon.core.quality import QualityMeter
 from addon.core.topology import triangle_adjacency
 from tests.core.poses import load_poses
@@ -292,3 +293,56 @@ def test_bspline_starts_and_ends_at_the_end_keys_and_smooths_the_middle():
     assert np.abs(out[-1] - GENERIC[-1]).max() < 1e-9 * size
     # approximating: an interior key is passed near, not through
     assert 1e-6 * size < np.abs(out[1] - GENERIC[1]).max() < 0.2 * size
+
+
+# --- segments share the first segment's preconditioners -------------------------------------
+
+
+@pytest.mark.parametrize("interpolation", ["smooth", "linear"])
+def test_frames_do_not_depend_on_the_order_segments_are_solved_in(interpolation):
+    # mid-segment times of all three segments; one closure kept, so closures are rebuilt
+    t = np.array([0.1, 0.25, 0.45, 0.6, 0.8, 0.95])
+    forward = MeshKeysBlender(GENERIC, QUADS, interpolation=interpolation)
+    in_order = np.stack([forward.at(float(x)) for x in t])
+    rng = np.random.default_rng(3)
+    for order in (np.arange(t.size)[::-1], rng.permutation(t.size), np.array([4, 0, 5, 1, 3, 2])):
+        other = MeshKeysBlender(GENERIC, QUADS, interpolation=interpolation)
+        shuffled = np.empty_like(in_order)
+        for i in order:
+            shuffled[i] = other.at(float(t[i]))
+        assert np.array_equal(shuffled, in_order), order
+    # the same frames asked for in one call (one pass over the segments in time order)
+    assert np.array_equal(MeshKeysBlender(GENERIC, QUADS, interpolation=interpolation).at(t),
+                          in_order)
+
+
+def test_segment_closures_solve_to_the_tolerance_of_fresh_closures():
+    blender = MeshKeysBlender(GENERIC, QUADS, interpolation="linear")
+    tight_blender = MeshKeysBlender(GENERIC, QUADS, interpolation="linear", closure_tol=TIGHT)
+    shared = blender.closure_for(0).shared_preconditioners()
+    size = size_of(GENERIC[0])
+    for seg in (2, 1, 0):
+        closure = blender.closure_for(seg)
+        # the first segment's multigrids, not ones of its own keys
+        assert closure.shared_preconditioners().frame is shared.frame
+        assert closure.shared_preconditioners().position is shared.position
+        fresh = MeshClosure(closure.v0, closure.v1, closure.tris)
+        exact = MeshClosure(closure.v0, closure.v1, closure.tris, tol=1e-12)
+        tight = tight_blender.closure_for(seg)
+        for f in (0.3, 0.7):
+            reference = exact.solve(f)
+            fresh_error = np.abs(fresh.solve(f) - reference).max()
+            error = np.abs(closure.solve(f) - reference).max()
+            assert error <= 5.0 * max(fresh_error, fresh.tol * size), (seg, f)
+            # converged tightly, the preconditioner leaves no trace
+            assert np.abs(tight.solve(f) - reference).max() < 1e-8 * size, (seg, f)
+
+
+def test_shared_preconditioners_must_come_from_a_closure_of_the_same_mesh():
+    closure = MeshClosure(GENERIC[0], GENERIC[1], TRIS)
+    with pytest.raises(MorphError, match="preconditioners"):
+        MeshClosure(GENERIC[0], GENERIC[1], TRIS, preconditioners=(1, 2))
+    other = MeshClosure(GENERIC[0][:-AROUND], GENERIC[1][:-AROUND],
+                        TRIS[~(TRIS >= TUBE.shape[0] - AROUND).any(1)])
+    with pytest.raises(MorphError, match="preconditioners"):
+        closure.rekeyed(GENERIC[1], GENERIC[2], preconditioners=other.shared_preconditioners())
