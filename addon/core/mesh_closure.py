@@ -45,12 +45,21 @@ the whole comes back fitted rigidly to ``initial`` when given, and ``mesh.py`` p
 
 import numpy as np
 
+from . import anchor, marching, sparse
 from . import frames as fr
-from . import marching, sparse
 from .errors import MorphError
 from .quality import QualityMeter
 from .tolerances import tol
 from .topology import connected_components, triangle_adjacency
+
+#: Angles within this of half a turn are a tie (both ways as short; rounding, which a rigid
+#: motion of the keys changes, would choose): the marching code's bar.
+HALF_TURN_TIE = marching.HALF_TURN_TIE
+
+#: A later warm start of the frame solve replaces an earlier one only when its residual is
+#: lower by this fraction (of the earlier's, plus this of a unit residual's scale): far above
+#: the rounding of a residual, far below a difference the solve would notice.
+WARM_START_MARGIN = 1e-6
 
 #: Relative residual at which the frame solve stops (per right-hand side). Chosen on the
 #: real character poses (tests/bench/bench_real_characters.py): the default in-between is
@@ -518,13 +527,20 @@ class MeshClosure:
                 corner_tris = self.tris[pairs[:, side]]
                 self._hinge_corners.append((np.argmax(corner_tris == hinge[:, :1], axis=1),
                                             np.argmax(corner_tris == hinge[:, 1:], axis=1)))
-        self.dihedral0 = self.dihedrals(self.v0, self.frames0)
-        self.dihedral1 = self.dihedrals(self.v1, self.frames1)
+        # a hinge folded flat (+-180 degrees, as in a flat key's folded rows) has its sign by
+        # rounding, which a rigid motion of the keys changes: both signs are the same fold,
+        # taken as +180 degrees
+        self.dihedral0, self.dihedral1 = (
+            np.where(d < HALF_TURN_TIE - np.pi, d + 2.0 * np.pi, d)
+            for d in (self.dihedrals(self.v0, self.frames0), self.dihedrals(self.v1, self.frames1)))
         delta = self.dihedral1 - self.dihedral0
-        self._dihedral_step = _wrap(delta)  # the shorter way round
+        # the shorter way round; half a turn either way is as short, and then the way through
+        # the flatter hinge is taken (the rule of the marching code's angles)
+        self._dihedral_step = marching.shortest_angle(self.dihedral0, self.dihedral1)
         # hinges whose shorter way and straight blend differ (a fold passing +-180 degrees):
-        # the straight-line in-between's own dihedral picks the branch at each f
-        self._ambiguous = np.flatnonzero(np.abs(delta) > np.pi)
+        # the straight-line in-between's own dihedral picks the branch at each f (at a tie
+        # the straight blend is one of the two ways: the rule above has chosen)
+        self._ambiguous = np.flatnonzero(np.abs(delta) > np.pi + HALF_TURN_TIE)
         # pairs with a degenerate triangle have no hinge geometry: their relative rotation is
         # the keys' slerped (their frames are a neighbour's)
         bad_pair = bad[pairs[:, 0]] | bad[pairs[:, 1]] if pairs.size else np.zeros(0, bool)
@@ -563,11 +579,15 @@ class MeshClosure:
         psi = np.arctan2(b[:, 1, 0] - b[:, 0, 1], b[:, 0, 0] + b[:, 1, 1])
         frames1 = self._turn_1_to_0 @ self.frames1  # key 1's frames, aligned onto key 0
         rot = frames1 @ _rz(np.cos(psi), np.sin(psi)) @ np.swapaxes(self.frames0, 1, 2)
+        # in the triangle's key-0 frame: a half turn's way (its axis sign, by rounding of the
+        # quaternion) is then chosen by the shape (anchor.shorter_turn), not by the placement
         q = fr.quat_from_matrix(rot)
-        q = np.where(q[:, :1] < 0, -q, q)
-        vec_norm = fr.row_norm(q[:, 1:])
-        half = np.arctan2(vec_norm, q[:, 0])
-        axis = q[:, 1:] / np.where(vec_norm > 0, vec_norm, 1.0)[:, None]
+        q_local = np.concatenate([q[:, :1], np.einsum("tji,tj->ti", self.frames0, q[:, 1:])], 1)
+        q_local = anchor.shorter_turn(q_local)
+        vec_norm = fr.row_norm(q_local[:, 1:])
+        half = np.arctan2(vec_norm, q_local[:, 0])
+        axis = np.einsum("tij,tj->ti", self.frames0,
+                         q_local[:, 1:] / np.where(vec_norm > 0, vec_norm, 1.0)[:, None])
         if self._degenerate.size:
             host = self.frame_host[self._degenerate]
             half[self._degenerate], axis[self._degenerate] = half[host], axis[host]
@@ -732,7 +752,7 @@ class MeshClosure:
         rel = _rz(ck, sk) @ hinge @ _rz(cl, -sl)
         if self._slerp_pairs.size:
             q0, q1 = self._slerp_q
-            rel[self._slerp_pairs] = fr.matrix_from_quat(fr.quat_slerp(q0, q1, f))
+            rel[self._slerp_pairs] = fr.matrix_from_quat(anchor.slerp_rotations(q0, q1, f))
         return rel
 
     def _frame_matrix(self, rel, weight):
@@ -808,23 +828,28 @@ class MeshClosure:
             identity = np.broadcast_to(np.eye(3), anchor_final.shape)
             candidates.append(self.propagated_frames(identity, rel))
         best, best_res, best_norm = None, None, np.inf
+        scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
 
         def consider(cand):
             nonlocal best, best_res, best_norm
             g = np.ascontiguousarray(np.transpose(cand, (2, 1, 0)))  # g[i, a, t] = F_t[a, i]
             res = -full.matvec(np.swapaxes(g[:, :2], 0, 1)) * free
             norm = float(np.sqrt(np.sum(res * res)))
-            if norm < best_norm:
+            if best is None or norm < best_norm - WARM_START_MARGIN * (best_norm + scale):
                 best, best_res, best_norm = g, res, norm
             return norm
 
+        # the chain replaces the polar start only when clearly better: two candidates as good
+        # within rounding (a rigid motion of the keys changes which is lower) keep the first
         norms = [consider(cand) for cand in candidates]
-        start = candidates[int(np.argmin(norms))]
+        start = candidates[0]
+        for cand, norm in zip(candidates[1:], norms[1:]):
+            if norm < norms[0] - WARM_START_MARGIN * (norms[0] + scale):
+                start = cand
         del candidates, gauge, to_anchor  # not needed during the PCG (memory peak)
         if self.pairs.size:
             consider(self._lie_step(start, rel))
         del start
-        scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
         delta, info = sparse.pcg(fixed_matvec, best_res,
                                  precond=self._frame_precond(best, fixed_matvec, free, full.diag),
                                  tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter,
@@ -1113,7 +1138,7 @@ class MeshClosure:
                 # its triangles' shapes
                 sel = np.flatnonzero(pull > 0)
                 rel_r = rel.copy()
-                rel_r[sel] = fr.matrix_from_quat(fr.quat_slerp(
+                rel_r[sel] = fr.matrix_from_quat(anchor.slerp_rotations(
                     fr.quat_from_matrix(rel[sel]), fr.quat_from_matrix(line_code[0][sel]),
                     pull[sel]))
                 local_r = local + tri_pull[:, None, None] * (line_code[1] - local)

@@ -207,3 +207,64 @@ def test_free_fits_turn_to_the_fit_nearest_the_reference():
     np.testing.assert_array_equal(
         anchor.settle_free_fits(fits[:1], plane[None] + 0.0, plane @ random_rotation(rng).T,
                                 reference[:1]), fits[:1])
+
+
+def _hinge(wing):
+    """Two triangles on the hinge 0 -> 1 along X: triangle 0 below it (y < 0), triangle 1
+    reaching to ``wing``."""
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.3, -1.2, 0.0], wing])
+    return v, np.array([[0, 1, 2], [1, 0, 3]])
+
+
+def test_a_hinge_folded_flat_has_one_dihedral_whatever_the_rounding():
+    # folded flat (the wing lies on the other triangle's side: 180 degrees): the sign of the
+    # dihedral is rounding, which a rigid motion of the keys changes; against a key opened
+    # a quarter turn the sign decides whether the hinge counts as passing the fold
+    from addon.core.mesh_closure import MeshClosure
+
+    v0, tris = _hinge([0.5, -1.0, 0.0])
+    v1, _ = _hinge([0.5, 0.0, -1.0])
+    for rot, shift in _motions(30, seed=9):
+        c = MeshClosure(v0 @ rot.T + shift, v1 @ rot.T + shift, tris)
+        assert c.dihedral0[0] == pytest.approx(np.pi, abs=1e-12)
+        assert c._ambiguous.tolist() == MeshClosure(v0, v1, tris)._ambiguous.tolist()
+
+
+def test_a_hinge_half_a_turn_apart_opens_one_way_whatever_the_rounding():
+    # flat (0 degrees) to folded flat (180): either way round is as short; the in-between
+    # opens the hinge to 90 degrees, on one side for every placement of the keys and for
+    # the swapped keys alike
+    from addon.core.mesh_closure import MeshClosure
+
+    v0, tris = _hinge([0.5, 1.0, 0.0])
+    v1, _ = _hinge([0.5, -1.0, 0.0])
+    sides = set()
+    for rot, shift in (_motions(30, seed=10) + [(np.eye(3), np.zeros(3))]):
+        for a, b, f in ((v0, v1, 0.5), (v1, v0, 0.5)):
+            out = MeshClosure(a @ rot.T + shift, b @ rot.T + shift, tris).solve(f)
+            # back onto key 0's fixed triangle (its three vertices) to read the wing
+            fit_rot, fit_shift = core.frames.rigid_fit(out[:3], v0[:3])
+            wing = out[3] @ fit_rot.T + fit_shift
+            # the isometric in-between: the wing turned a quarter turn about the hinge
+            assert abs(wing[0] - 0.5) < 1e-6 and abs(wing[1]) < 1e-6
+            assert abs(abs(wing[2]) - 1.0) < 1e-6
+            sides.add(bool(wing[2] > 0))
+    assert len(sides) == 1
+
+
+def test_polar_half_turns_are_chosen_by_the_shape():
+    # a 3-row torus is two flat rings folded onto each other: some triangles turn by exactly
+    # half a turn from it to a cone, and their polar warm start must turn one way however
+    # the keys are placed
+    from addon.core.grid import grid_triangles
+    from addon.core.mesh_closure import MeshClosure
+
+    g0, g1 = core.sample_surface("torus", 2, 5), core.sample_surface("cone", 2, 5)
+    v0, v1, tris = g0.reshape(-1, 3), g1.reshape(-1, 3), grid_triangles(2, 5)
+    ref = MeshClosure(v0, v1, tris)
+    half = ref._polar[0]
+    assert np.any(np.abs(half - np.pi / 2) < 1e-9)  # the ties are there
+    frames = ref.polar_frames(0.3)
+    for rot, shift in _motions(20, seed=11):
+        moved = MeshClosure(v0 @ rot.T + shift, v1 @ rot.T + shift, tris)
+        np.testing.assert_allclose(moved.polar_frames(0.3), rot @ frames, atol=1e-9)
