@@ -268,3 +268,47 @@ def test_polar_half_turns_are_chosen_by_the_shape():
     for rot, shift in _motions(20, seed=11):
         moved = MeshClosure(v0 @ rot.T + shift, v1 @ rot.T + shift, tris)
         np.testing.assert_allclose(moved.polar_frames(0.3), rot @ frames, atol=1e-9)
+
+
+def test_degenerate_pairs_slerp_a_half_turn_one_way():
+    # a pair with a degenerate triangle slerps the keys' relative rotations; half a turn
+    # apart, the quaternion's sign (rounding of w = +-0) must not pick the way
+    from addon.core.mesh_closure import MeshClosure
+
+    v, tris = _hinge([0.5, 0.0, 0.0])  # the wing triangle is a segment: degenerate
+    closure = MeshClosure(v, v + [0.0, 0.0, 0.1], tris)
+    assert closure._slerp_pairs.tolist() == [0]
+    identity = np.array([[1.0, 0.0, 0.0, 0.0]])
+    turns = []
+    for w in (1e-17, -1e-17):
+        closure._slerp_q = (identity, np.array([[w, 0.0, 0.6, 0.8]]))  # half a turn
+        turns.append(closure.relative_rotations(0.5)[0])
+    np.testing.assert_allclose(turns[0], turns[1], atol=1e-12)
+    # a quarter turn about the axis (0, 0.6, 0.8) or its opposite: the rule's way
+    axis = np.array([0.0, 0.6, 0.8])
+    np.testing.assert_allclose(turns[0] @ axis, axis, atol=1e-12)
+    assert abs(np.trace(turns[0]) - 1.0) < 1e-12
+
+
+def test_a_warm_start_as_good_within_rounding_does_not_replace_the_first(monkeypatch):
+    # the frame solve starts from the polar frames or the chained relative rotations,
+    # whichever has the lower residual; one lower by rounding alone must not win
+    from addon.core.grid import grid_triangles
+    from addon.core.mesh_closure import MeshClosure
+
+    g0, g1 = core.sample_surface("cylinder", 4, 5), core.sample_surface("torus", 4, 5)
+    closure = MeshClosure(g0.reshape(-1, 3), g1.reshape(-1, 3), grid_triangles(4, 5))
+    f = 0.4
+    polar = closure.polar_frames(f)
+    to_anchor = np.swapaxes(polar[closure.anchor_tris], 1, 2)[closure.tri_comp]
+    first = to_anchor @ polar
+    # the same frames, lower in residual by a rounding-sized factor
+    monkeypatch.setattr(MeshClosure, "propagated_frames",
+                        lambda self, anchor_frames, rel: first * (1.0 - 1e-13))
+    started = []
+    real_step = MeshClosure._lie_step
+    monkeypatch.setattr(MeshClosure, "_lie_step",
+                        lambda self, frames, rel: started.append(frames) or real_step(
+                            self, frames, rel))
+    closure.solve_frames(f, closure.relative_rotations(f))
+    np.testing.assert_array_equal(started[0], first)
