@@ -52,7 +52,10 @@ def test_broken_inputs_are_named(engine):
 
 #: Seeds past the fast range where a long run found a failure, kept in the fast run.
 FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
-         "grid": (174, 190, 336, 795, 838, 2116), "bezier_spline": (173, 250, 331)}
+         "grid": (174, 190, 336, 795, 838, 2116,
+                  # closure on, a flat 3-row torus key: half-turn ties in the mesh closure
+                  40, 268, 1416, 1459, 1779, 2095, 3415, 3560, 3618, 3769, 4050),
+         "bezier_spline": (173, 250, 331)}
 
 
 @pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()
