@@ -263,3 +263,108 @@ def test_degenerate_root_gets_a_frame_that_moves_with_the_key():
     for rot, shift in _motions(10, seed=3):
         moved = marching.encode(plan, key @ rot.T + shift)
         np.testing.assert_allclose(_code_numbers(moved), _code_numbers(ref), atol=1e-9)
+
+
+def _hinge(wing):
+    """Two triangles on the hinge 0 -> 1 along X: triangle 0 below it (y < 0), triangle 1
+    reaching to ``wing``."""
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.3, -1.2, 0.0], wing])
+    return v, np.array([[0, 1, 2], [1, 0, 3]])
+
+
+def test_a_hinge_folded_flat_has_one_dihedral_whatever_the_rounding():
+    # folded flat (the wing lies on the other triangle's side: 180 degrees): the sign of the
+    # dihedral is rounding, which a rigid motion of the keys changes; against a key opened
+    # a quarter turn the sign decides whether the hinge counts as passing the fold
+    from addon.core.mesh_closure import MeshClosure
+
+    v0, tris = _hinge([0.5, -1.0, 0.0])
+    v1, _ = _hinge([0.5, 0.0, -1.0])
+    for rot, shift in _motions(30, seed=9):
+        c = MeshClosure(v0 @ rot.T + shift, v1 @ rot.T + shift, tris)
+        assert c.dihedral0[0] == pytest.approx(np.pi, abs=1e-12)
+        assert c._ambiguous.tolist() == MeshClosure(v0, v1, tris)._ambiguous.tolist()
+
+
+def test_a_hinge_half_a_turn_apart_opens_one_way_whatever_the_rounding():
+    # flat (0 degrees) to folded flat (180): either way round is as short; the in-between
+    # opens the hinge to 90 degrees, on one side for every placement of the keys and for
+    # the swapped keys alike
+    from addon.core.mesh_closure import MeshClosure
+
+    v0, tris = _hinge([0.5, 1.0, 0.0])
+    v1, _ = _hinge([0.5, -1.0, 0.0])
+    sides = set()
+    for rot, shift in (_motions(30, seed=10) + [(np.eye(3), np.zeros(3))]):
+        for a, b, f in ((v0, v1, 0.5), (v1, v0, 0.5)):
+            out = MeshClosure(a @ rot.T + shift, b @ rot.T + shift, tris).solve(f)
+            # back onto key 0's fixed triangle (its three vertices) to read the wing
+            fit_rot, fit_shift = core.frames.rigid_fit(out[:3], v0[:3])
+            wing = out[3] @ fit_rot.T + fit_shift
+            # the isometric in-between: the wing turned a quarter turn about the hinge
+            assert abs(wing[0] - 0.5) < 1e-6 and abs(wing[1]) < 1e-6
+            assert abs(abs(wing[2]) - 1.0) < 1e-6
+            sides.add(bool(wing[2] > 0))
+    assert len(sides) == 1
+
+
+def test_polar_half_turns_are_chosen_by_the_shape():
+    # a 3-row torus is two flat rings folded onto each other: some triangles turn by exactly
+    # half a turn from it to a cone, and their polar warm start must turn one way however
+    # the keys are placed
+    from addon.core.grid import grid_triangles
+    from addon.core.mesh_closure import MeshClosure
+
+    g0, g1 = core.sample_surface("torus", 2, 5), core.sample_surface("cone", 2, 5)
+    v0, v1, tris = g0.reshape(-1, 3), g1.reshape(-1, 3), grid_triangles(2, 5)
+    ref = MeshClosure(v0, v1, tris)
+    half = ref._polar[0]
+    assert np.any(np.abs(half - np.pi / 2) < 1e-9)  # the ties are there
+    frames = ref.polar_frames(0.3)
+    for rot, shift in _motions(20, seed=11):
+        moved = MeshClosure(v0 @ rot.T + shift, v1 @ rot.T + shift, tris)
+        np.testing.assert_allclose(moved.polar_frames(0.3), rot @ frames, atol=1e-9)
+
+
+def test_degenerate_pairs_slerp_a_half_turn_one_way():
+    # a pair with a degenerate triangle slerps the keys' relative rotations; half a turn
+    # apart, the quaternion's sign (rounding of w = +-0) must not pick the way
+    from addon.core.mesh_closure import MeshClosure
+
+    v, tris = _hinge([0.5, 0.0, 0.0])  # the wing triangle is a segment: degenerate
+    closure = MeshClosure(v, v + [0.0, 0.0, 0.1], tris)
+    assert closure._slerp_pairs.tolist() == [0]
+    identity = np.array([[1.0, 0.0, 0.0, 0.0]])
+    turns = []
+    for w in (1e-17, -1e-17):
+        closure._slerp_q = (identity, np.array([[w, 0.0, 0.6, 0.8]]))  # half a turn
+        turns.append(closure.relative_rotations(0.5)[0])
+    np.testing.assert_allclose(turns[0], turns[1], atol=1e-12)
+    # a quarter turn about the axis (0, 0.6, 0.8) or its opposite: the rule's way
+    axis = np.array([0.0, 0.6, 0.8])
+    np.testing.assert_allclose(turns[0] @ axis, axis, atol=1e-12)
+    assert abs(np.trace(turns[0]) - 1.0) < 1e-12
+
+
+def test_a_warm_start_as_good_within_rounding_does_not_replace_the_first(monkeypatch):
+    # the frame solve starts from the polar frames or the chained relative rotations,
+    # whichever has the lower residual; one lower by rounding alone must not win
+    from addon.core.grid import grid_triangles
+    from addon.core.mesh_closure import MeshClosure
+
+    g0, g1 = core.sample_surface("cylinder", 4, 5), core.sample_surface("torus", 4, 5)
+    closure = MeshClosure(g0.reshape(-1, 3), g1.reshape(-1, 3), grid_triangles(4, 5))
+    f = 0.4
+    polar = closure.polar_frames(f)
+    to_anchor = np.swapaxes(polar[closure.anchor_tris], 1, 2)[closure.tri_comp]
+    first = to_anchor @ polar
+    # the same frames, lower in residual by a rounding-sized factor
+    monkeypatch.setattr(MeshClosure, "propagated_frames",
+                        lambda self, anchor_frames, rel: first * (1.0 - 1e-13))
+    started = []
+    real_step = MeshClosure._lie_step
+    monkeypatch.setattr(MeshClosure, "_lie_step",
+                        lambda self, frames, rel: started.append(frames) or real_step(
+                            self, frames, rel))
+    closure.solve_frames(f, closure.relative_rotations(f))
+    np.testing.assert_array_equal(started[0], first)
