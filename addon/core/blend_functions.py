@@ -76,6 +76,14 @@ def check_times(t, caller):
     return np.atleast_1d(raw.astype(np.float64)), raw.ndim == 0
 
 
+def check_unit_times(t, caller):
+    """``check_times`` and the blend functions' own checks (finite, in [0, 1]): what a
+    two-key front door accepts before it hands t to an engine, whose key timeline would
+    clip an out-of-range time instead of refusing it."""
+    times, scalar = check_times(t, caller)
+    return _check_t(times), scalar
+
+
 def _linear(t):
     return t
 

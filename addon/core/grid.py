@@ -32,6 +32,7 @@ import numpy as np
 
 from . import frames
 from .arguments import cyclic_pair
+from .blend_functions import check_unit_times
 from .errors import MorphError
 from .marching import (
     fallback_frames,
@@ -264,61 +265,83 @@ def decode_triples(plan, root_shape, sph):
 # --- facades ----------------------------------------------------------------------------------
 
 
-def _blend_lattice(p0, p1, plan, tris, t, method, closure, blend, anchor, anchor_index, name):
-    from . import anchor as anc
-    from .blend_functions import blend_function, check_times
-    from .mesh import METHODS, anchor_frame, anchor_triangle
+class LatticeBlender:
+    """Two keys of a quad grid or Bezier net by the lattice algorithm (19.4, 19.5.1),
+    prepared once: both keys encoded, the closure set up, the anchor frames measured;
+    ``at_f(f)`` then decodes (and closes, and places) one in-between per blend value.
 
-    if method not in METHODS:
-        raise MorphError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
-    if not isinstance(closure, (bool, np.bool_)):  # 'no' would read as True
-        raise MorphError(f"{name}: closure must be True or False, got {closure!r}")
-    mode = anc.check_anchor_mode(anchor)
-    f_of = blend_function(blend)
-    n = p0.shape[0]
-    if isinstance(anchor_index, bool) or not isinstance(anchor_index, (int, np.integer)) \
-            or not 0 <= anchor_index < n:
-        raise MorphError(f"{name}: anchor_index must be an integer in 0..{n - 1}, got {anchor_index!r}")
-    times, scalar = check_times(t, name)
-    fs = np.atleast_1d(np.asarray(f_of(times), dtype=np.float64))
-    if method == "linear" or fs.size == 0:
-        out = (1.0 - fs)[:, None, None] * p0 + fs[:, None, None] * p1
-        return out[0] if scalar else out
-    # keys of extreme size (1e150) by a power of two (exact) into range, as for meshes
-    unit = frames.power_of_two_unit(p0, p1)
-    if unit != 1.0:
-        p0, p1 = p0 / unit, p1 / unit
-    codes = [encode_triples(plan, p) for p in (p0, p1)]
-    sph = share_polar_angles(codes[0][1], codes[1][1],
-                             *(_edge_floor(c[1][:, 0], c[0]) for c in codes))
-    codes = [(codes[0][0], sph[0]), (codes[1][0], sph[1])]
-    solver = None
-    if closure:
-        try:
-            from .mesh_closure import MeshClosure
-        except ImportError as err:
-            raise MorphError(f"closure=True needs core.mesh_closure ({err}); pass closure=False") from None
-        solver = MeshClosure(p0, p1, tris)
-    shapes = []
-    for f in fs:  # loop over times
-        shape = decode_triples(plan, (1 - f) * codes[0][0] + f * codes[1][0],
-                               lerp_spherical(codes[0][1], codes[1][1], f))
-        if solver is not None:
-            shape = solver.solve(float(f), initial=shape)
-        shapes.append(shape)
-    shapes = np.stack(shapes)
-    tri = anchor_triangle(tris, int(anchor_index), (p0, p1))
-    key_anchors = [tuple(anchor_frame(p, tri)) + (p,) for p in (p0, p1)]
-    # every triangle near the anchor degenerate in a key: its frame is rounding noise, so
-    # the shape is placed by the rigid fit instead
-    mode, key0, key1, line_reference = anc.frameless_fallback(
-        mode, *key_anchors, [anc.anchor_quality(p, tri) for p in (p0, p1)])
-    point, frame = anchor_frame(shapes, tri)
-    out = anc.place(shapes, mode, fs, canon_point=point, canon_frame=frame, key0=key0,
-                    key1=key1, line_reference=line_reference)
-    if unit != 1.0:
-        out = out * unit
-    return out[0] if scalar else out
+    ``grid_keys.GridKeysBlender`` and ``grid_keys.BezierNetKeysBlender`` use it for each
+    segment of a "linear" key sequence on an open lattice. ``p0``, ``p1`` (N, 3) checked;
+    ``plan`` and ``tris`` from ``grid_plan``/``net_plan`` and ``grid_triangles``/
+    ``net_triangles``; ``anchor_index`` a flat node index.
+    """
+
+    def __init__(self, p0, p1, plan, tris, *, method="msi", closure=True,
+                 anchor="interpolate", anchor_index=0, closure_tol=None):
+        from . import anchor as anc
+        from .mesh import METHODS, anchor_frame, anchor_triangle
+
+        if method not in METHODS:
+            raise MorphError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
+        if not isinstance(closure, (bool, np.bool_)):  # 'no' would read as True
+            raise MorphError(f"closure must be True or False, got {closure!r}")
+        self.mode = anc.check_anchor_mode(anchor)
+        n = p0.shape[0]
+        if isinstance(anchor_index, bool) or not isinstance(anchor_index, (int, np.integer)) \
+                or not 0 <= anchor_index < n:
+            raise MorphError(f"anchor_index must be an integer in 0..{n - 1}, got {anchor_index!r}")
+        self.method, self.keys, self.report = method, (p0, p1), {}
+        if method == "linear":
+            return
+        # keys of extreme size (1e150) by a power of two (exact) into range, as for meshes
+        self.unit = unit = frames.power_of_two_unit(p0, p1)
+        if unit != 1.0:
+            p0, p1 = p0 / unit, p1 / unit
+        self.plan = plan
+        codes = [encode_triples(plan, p) for p in (p0, p1)]
+        sph = share_polar_angles(codes[0][1], codes[1][1],
+                                 *(_edge_floor(c[1][:, 0], c[0]) for c in codes))
+        self.codes = [(codes[0][0], sph[0]), (codes[1][0], sph[1])]
+        self.solver = None
+        if closure:
+            try:
+                from .mesh_closure import MeshClosure
+            except ImportError as err:
+                raise MorphError(f"closure=True needs core.mesh_closure ({err}); "
+                                 "pass closure=False") from None
+            opts = {} if closure_tol is None else {"tol": closure_tol}
+            self.solver = MeshClosure(p0, p1, tris, **opts)
+        self.tri = anchor_triangle(tris, int(anchor_index), (p0, p1))
+        key_anchors = [tuple(anchor_frame(p, self.tri)) + (p,) for p in (p0, p1)]
+        # every triangle near the anchor degenerate in a key: its frame is rounding noise,
+        # so the shape is placed by the rigid fit instead
+        self.mode, self.key0, self.key1, self.line_reference = anc.frameless_fallback(
+            self.mode, *key_anchors, [anc.anchor_quality(p, self.tri) for p in (p0, p1)])
+
+    def at_f(self, fs):
+        """In-betweens (len(fs), N, 3) at blend values fs (1-D)."""
+        from . import anchor as anc
+        from .mesh import anchor_frame
+
+        fs = np.atleast_1d(np.asarray(fs, dtype=np.float64))
+        p0, p1 = self.keys
+        if self.method == "linear" or fs.size == 0:
+            return (1.0 - fs)[:, None, None] * p0 + fs[:, None, None] * p1
+        (root0, sph0), (root1, sph1) = self.codes
+        shapes = []
+        for f in fs:  # loop over times
+            shape = decode_triples(self.plan, (1 - f) * root0 + f * root1,
+                                   lerp_spherical(sph0, sph1, f))
+            if self.solver is not None:
+                shape = self.solver.solve(float(f), initial=shape)
+            shapes.append(shape)
+        shapes = np.stack(shapes)
+        if self.solver is not None:
+            self.report = dict(getattr(self.solver, "last_report", None) or {})
+        point, frame = anchor_frame(shapes, self.tri)
+        out = anc.place(shapes, self.mode, fs, canon_point=point, canon_frame=frame,
+                        key0=self.key0, key1=self.key1, line_reference=self.line_reference)
+        return out * self.unit if self.unit != 1.0 else out
 
 
 def _check_pair(a, b, name):
@@ -416,29 +439,19 @@ def blend_grid(g0: Points, g1: Points, t: Times, *, method: str = "msi", closure
     -------
     (m + 1, n + 1, 3) for a scalar t, (len(t), m + 1, n + 1, 3) for an array.
     """
+    from .grid_keys import GridKeysBlender
+
     g0, g1 = _check_pair(g0, g1, "blend_grid")
     if g0.ndim != 3 or g0.shape[2] != 3:
         raise MorphError(f"blend_grid: grids must have shape (m + 1, n + 1, 3), got {g0.shape}")
     if seams not in SEAM_MODES:
         raise MorphError(f"blend_grid: seams must be one of {', '.join(SEAM_MODES)}, got {seams!r}")
     cyclic = cyclic_pair(cyclic, "blend_grid")
-    m, n = g0.shape[0] - 1, g0.shape[1] - 1
-    plan = grid_plan(m, n)  # validates the size first
-    # seams and poles go to the welded mesh only with closure: plain marching on a closed
-    # surface or from a pole's hub is worse than the lattice (see the docstring)
-    weld = seams == "weld" or (seams == "auto" and bool(closure))
-    seam = duplicated_seams(g0, g1) if weld else (False, False)
-    pole = weld and has_pole_line(g0, g1)
-    if method == "msi" and (any(cyclic) or any(seam) or pole):
-        from .mesh import blend_mesh
-
-        out = blend_mesh(g0.reshape(-1, 3), g1.reshape(-1, 3), grid_quads(m, n, cyclic), t,
-                         method=method, closure=closure, blend=blend, anchor=anchor,
-                         anchor_index=anchor_index, weld=True)
-        return np.asarray(out).reshape(np.shape(out)[:-2] + (m + 1, n + 1, 3))
-    out = _blend_lattice(g0.reshape(-1, 3), g1.reshape(-1, 3), plan, grid_triangles(m, n), t,
-                         method, closure, blend, anchor, anchor_index, "blend_grid")
-    return out.reshape(out.shape[:-2] + (m + 1, n + 1, 3))
+    times, scalar = check_unit_times(t, "blend_grid")
+    out = GridKeysBlender([g0, g1], interpolation="linear", closed=cyclic, seams=seams,
+                          method=method, closure=closure, blend=blend, anchor=anchor,
+                          anchor_index=anchor_index).at(times)
+    return out[0] if scalar else out
 
 
 def blend_bezier_net(p0: Points, p1: Points, degree: int, t: Times, *, method: str = "msi",
@@ -460,6 +473,8 @@ def blend_bezier_net(p0: Points, p1: Points, degree: int, t: Times, *, method: s
     -------
     (N, 3) for a scalar t, (len(t), N, 3) for an array, in the same point order.
     """
+    from .grid_keys import BezierNetKeysBlender
+
     p0, p1 = _check_pair(p0, p1, "blend_bezier_net")
     if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)):
         raise MorphError(f"blend_bezier_net: degree must be an integer, got {degree!r}")
@@ -469,6 +484,8 @@ def blend_bezier_net(p0: Points, p1: Points, degree: int, t: Times, *, method: s
             f"blend_bezier_net: a net of degree {degree} has {count} points (shape ({count}, 3)), "
             f"got {p0.shape}"
         )
-    plan = net_plan(int(degree))
-    return _blend_lattice(p0, p1, plan, net_triangles(int(degree)), t, method, closure, blend,
-                          anchor, anchor_index, "blend_bezier_net")
+    times, scalar = check_unit_times(t, "blend_bezier_net")
+    out = BezierNetKeysBlender([p0, p1], int(degree), interpolation="linear", method=method,
+                               closure=closure, blend=blend, anchor=anchor,
+                               anchor_index=anchor_index).at(times)
+    return out[0] if scalar else out

@@ -1,16 +1,16 @@
-"""Quad grids and Bezier triangle nets through K >= 2 keys.
+"""Quad grids and Bezier triangle nets through K >= 2 keys: the engines behind
+``grid.blend_grid`` and ``grid.blend_bezier_net`` (their two-key front doors).
 
-A grid (or net) through K keys is blended as its quad (triangle) mesh by
-``mesh_keys.MeshKeysBlender``: every key encoded once into side lengths and dihedrals, the
-codes combined for time t, the combination closed over every edge. Seams and poles are
-welded as ``grid.blend_grid`` welds them with closure (``seams="auto"`` or ``"weld"``:
-nodes that coincide in every key are blended as one; ``"open"`` keeps them apart).
-
-Two keys with ``interpolation="linear"`` give ``grid.blend_grid`` exactly where that takes
-its mesh path (a closed direction, a duplicated seam or a pole line with closure). An open
-grid is cut into the same triangles as ``blend_grid``'s lattice and closes to the same shape
-(to rounding), but ``blend_grid`` places it by the anchor triangle's frame and this by the
-whole shape's turn (``mesh.MeshBlender``'s placement), so the two differ by a rigid motion.
+``interpolation="linear"``: each segment is the two-key blend of its keys, prepared once
+per segment: the lattice algorithm of 19.4 / 19.5.1 (``grid.LatticeBlender``), or for a grid
+with a closed direction (cyclic, or with closure a duplicated seam or a pole line in every
+key) the welded quad mesh (``mesh.MeshBlender``). "smooth" and "bspline": the grid (net) is
+blended as its quad (triangle) mesh by ``mesh_keys.MeshKeysBlender``: every key encoded
+once into side lengths and dihedrals, the codes combined for time t, the combination closed
+over every edge. Seams and poles are welded as ``blend_grid`` welds them with closure
+(``seams="auto"`` or ``"weld"``: nodes that coincide in every key are blended as one;
+``"open"`` keeps them apart); an open grid is then placed by the whole shape's turn
+(``MeshKeysBlender``'s placement), not by the anchor triangle's frame.
 
 Naming as for the other K-key front doors: ``closed`` is the shape's own closedness (here
 the grid directions (along i, along j), ``blend_grid``'s ``cyclic``), ``cyclic`` the key
@@ -25,15 +25,108 @@ import numpy as np
 
 from . import keyframes as kf
 from .errors import MorphError
-from .grid import SEAM_MODES, cyclic_pair, grid_plan, grid_quads, grid_triangles, net_plan, net_triangles
+from .grid import (
+    SEAM_MODES,
+    LatticeBlender,
+    cyclic_pair,
+    duplicated_seams,
+    grid_plan,
+    grid_quads,
+    grid_triangles,
+    has_pole_line,
+    net_plan,
+    net_triangles,
+)
+from .mesh import MeshBlender
 from .mesh_keys import MeshKeysBlender
 from .types import Points, Shapes, Times
 
-__all__ = ["GridKeysBlender", "blend_grid_keys", "blend_bezier_net_keys"]
+__all__ = ["GridKeysBlender", "BezierNetKeysBlender", "blend_grid_keys", "blend_bezier_net_keys"]
 
 
-class GridKeysBlender:
-    """A quad grid through K >= 2 keys; ``.at(t)`` and ``.report`` as ``MeshKeysBlender``.
+class _LatticeKeys:
+    """What grids and nets share: the key timeline and, per segment of a "linear" sequence,
+    the two-key engine of its keys (built when first asked for); otherwise (and for "source"
+    / "target" anchors through more than two keys, which mean the first and the last key)
+    the mesh through all keys (``MeshKeysBlender``)."""
+
+    def _setup(self, arrays, times, interpolation, cyclic, options, mesh_faces, mesh_weld,
+               pair_engine):
+        self.timeline = kf.KeyTimeline(len(arrays), times, interpolation, cyclic,
+                                       options.get("blend", "linear"))
+        end_anchor = options.get("anchor", "interpolate") in ("source", "target")
+        self.keys = [a.reshape(-1, 3) for a in arrays]
+        self._pair_engine, self._pairs, self.mesh = pair_engine, {}, None
+        self._report = {}
+        if self.timeline.interpolation == "linear" and not (len(arrays) > 2 and end_anchor):
+            self._pair(0)  # the options are checked now, not at the first frame
+            return
+        self.mesh = MeshKeysBlender(self.keys, mesh_faces, times=times,
+                                    interpolation=interpolation, cyclic=cyclic,
+                                    weld=mesh_weld, **options)
+
+    def _pair(self, seg):
+        seg = int(seg)
+        if seg not in self._pairs:
+            k = len(self.keys)
+            self._pairs[seg] = self._pair_engine(self.keys[seg], self.keys[(seg + 1) % k])
+        return self._pairs[seg]
+
+    @property
+    def report(self):
+        return self.mesh.report if self.mesh is not None else self._report
+
+    def _at_flat(self, t):
+        """In-betweens (T, N, 3) (or (N, 3) for a number t)."""
+        if self.mesh is not None:
+            return np.asarray(self.mesh.at(t))
+        times, scalar = kf.as_times_array(t)
+        _, _, seg, _, f = self.timeline.weights(times)
+        out = np.empty((len(times),) + self.keys[0].shape)
+        for s in np.unique(seg):  # loop over segments
+            sel = seg == s
+            pair = self._pair(s)
+            out[sel] = pair.at_f(f[sel])
+            self._report = pair.report
+        return out[0] if scalar else out
+
+
+class _MeshPair:
+    """Two keys of a closed or welded grid as its quad mesh (``mesh.MeshBlender``), asked
+    for blend values (the key timeline applies the blend function)."""
+
+    def __init__(self, blender):
+        self.blender = blender
+
+    @property
+    def report(self):
+        return dict(getattr(self.blender, "last_report", None) or {})
+
+    def at_f(self, fs):
+        return np.asarray(self.blender.at(np.asarray(fs, dtype=np.float64)))
+
+
+class SegmentedMeshKeys(_LatticeKeys):
+    """A mesh through K >= 2 keys whose "linear" segments are two-key blends of
+    ``mesh.MeshBlender`` (so two keys give ``mesh.blend_mesh``, ``closure=False`` included);
+    "smooth" and "bspline" as ``MeshKeysBlender``. ``.at(t)``: (n, 3) or (len(t), n, 3).
+    (A cyclic NURBS surface's control net: ``spline_keys``.)"""
+
+    def __init__(self, keys, faces, *, times=None, interpolation="smooth", cyclic=False,
+                 weld=None, **options):
+        arrays = kf.check_keys_sequence(keys, "keys")
+        pair_options = {k: v for k, v in options.items() if k != "blend"}
+
+        def pair_engine(a, b):
+            return _MeshPair(MeshBlender(a, b, faces, weld=weld, **pair_options))
+        self._setup(arrays, times, interpolation, cyclic, options, faces, weld, pair_engine)
+
+    def at(self, t):
+        return self._at_flat(t)
+
+
+class GridKeysBlender(_LatticeKeys):
+    """A quad grid through K >= 2 keys; ``.at(t)`` per frame, ``.report``.
 
     Parameters
     ----------
@@ -43,6 +136,14 @@ class GridKeysBlender:
     seams : "auto", "weld" or "open" (``blend_grid``).
     options : ``method``, ``closure``, ``blend``, ``anchor``, ``anchor_index`` (flat node
         index i * (n + 1) + j), ``closure_tol`` (``MeshKeysBlender``).
+
+    ``interpolation="linear"``: each segment is the two-key blend of its keys, by algorithm
+    19.4.1 on the lattice (``grid.LatticeBlender``: marching along anti-diagonals, the mesh
+    closure on the triangulated cells, placed by the anchor triangle's frame), or, where a
+    direction is closed (``closed``, or with closure / ``seams="weld"`` a duplicated seam or
+    a pole line in every key), as the welded quad mesh (``mesh.MeshBlender``); two keys
+    give ``blend_grid``, which is this. "smooth" and "bspline" blend the grid as its mesh
+    through all keys (``MeshKeysBlender``, with closure).
 
     ``.at(t)``: (m + 1, n + 1, 3) for a number, (len(t), m + 1, n + 1, 3) for an array.
     Raises MorphError naming the argument (keys of different shapes, bad times, ...).
@@ -58,29 +159,71 @@ class GridKeysBlender:
             raise MorphError(f"seams must be one of {', '.join(SEAM_MODES)}, got {seams!r}")
         closed = cyclic_pair(closed, "closed")
         m, n = shape[0] - 1, shape[1] - 1
-        grid_plan(m, n)  # the size checks of the two-key engine
+        plan = grid_plan(m, n)  # the size checks first
         self.grid_shape = shape
-        weld = None if seams != "open" else False
+        closure = options.get("closure", True)
+        method = options.get("method", "msi")
+        # seams and poles go to the welded mesh only with closure: plain marching on a
+        # closed surface or from a pole's hub is worse than the lattice (``blend_grid``)
+        weld = seams == "weld" or (seams == "auto" and bool(closure))
+        pairs = list(zip(arrays, arrays[1:]))
+        seam = tuple(all(duplicated_seams(a, b)[axis] for a, b in pairs) for axis in (0, 1)) \
+            if weld else (False, False)
+        pole = weld and all(has_pole_line(a, b) for a, b in pairs)
+        pair_options = {k: v for k, v in options.items() if k != "blend"}
+        if method == "msi" and (any(closed) or any(seam) or pole):
+            quads = grid_quads(m, n, closed)
+
+            def pair_engine(a, b):
+                return _MeshPair(MeshBlender(a, b, quads, weld=True, **pair_options))
+        else:
+            tris = grid_triangles(m, n)
+
+            def pair_engine(a, b):
+                return LatticeBlender(a, b, plan, tris, **pair_options)
+        mesh_weld = None if seams != "open" else False
         if seams == "weld":
-            weld = True
-        # an open grid is cut into the triangles of 19.4's lattice (as blend_grid does), a
-        # closed one into the welded quad mesh's
+            mesh_weld = True
+        # for the mesh through all keys an open grid is cut into the triangles of 19.4's
+        # lattice, a closed one into the welded quad mesh's
         faces = grid_quads(m, n, closed) if any(closed) else grid_triangles(m, n)
-        self.mesh = MeshKeysBlender([a.reshape(-1, 3) for a in arrays], faces,
-                                    times=times, interpolation=interpolation, cyclic=cyclic,
-                                    weld=weld, **options)
-
-    @property
-    def timeline(self):
-        return self.mesh.timeline
-
-    @property
-    def report(self):
-        return self.mesh.report
+        self._setup(arrays, times, interpolation, cyclic, options, faces, mesh_weld,
+                    pair_engine)
 
     def at(self, t):
-        out = np.asarray(self.mesh.at(t))
+        out = self._at_flat(t)
         return out.reshape(out.shape[:-2] + self.grid_shape)
+
+
+class BezierNetKeysBlender(_LatticeKeys):
+    """A Bezier triangle net of ``degree`` through K >= 2 keys; ``.at(t)``, ``.report``.
+
+    ``keys``: K arrays ((degree + 1)(degree + 2) / 2, 3) in ``grid.net_index`` order.
+    ``interpolation="linear"``: each segment by the lattice algorithm of 19.5.1
+    (``grid.LatticeBlender``; two keys give ``blend_bezier_net``, which is this); "smooth"
+    and "bspline": the net's triangle mesh through all keys (``MeshKeysBlender``; options
+    as there). ``.at(t)``: (N, 3) for a number t, (len(t), N, 3) for an array.
+    """
+
+    def __init__(self, keys, degree, *, times=None, interpolation="smooth", cyclic=False,
+                 **options):
+        if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
+            raise MorphError(f"degree must be an integer >= 1, got {degree!r}")
+        arrays = kf.check_keys_sequence(keys, "keys")
+        count = (degree + 1) * (degree + 2) // 2
+        if arrays[0].shape != (count, 3):
+            raise MorphError(f"keys: a net of degree {degree} has {count} points (shape "
+                             f"({count}, 3)), got {arrays[0].shape}")
+        plan = net_plan(int(degree))
+        tris = net_triangles(int(degree))
+        pair_options = {k: v for k, v in options.items() if k != "blend"}
+
+        def pair_engine(a, b):
+            return LatticeBlender(a, b, plan, tris, **pair_options)
+        self._setup(arrays, times, interpolation, cyclic, options, tris, None, pair_engine)
+
+    def at(self, t):
+        return self._at_flat(t)
 
 
 def blend_grid_keys(keys: Sequence[Points], t: Times, *, times: Points | None = None,
@@ -95,19 +238,7 @@ def blend_grid_keys(keys: Sequence[Points], t: Times, *, times: Points | None = 
 def blend_bezier_net_keys(keys: Sequence[Points], degree: int, t: Times, *,
                           times: Points | None = None, interpolation: str = "smooth",
                           cyclic: bool = False, **options) -> Shapes:
-    """A Bezier triangle net of ``degree`` through K >= 2 keys at time(s) t.
-
-    ``keys``: K arrays ((degree + 1)(degree + 2) / 2, 3) in ``grid.net_index`` order; the net
-    is blended as its triangle mesh (``MeshKeysBlender``; ``options`` as there). Returns
-    (N, 3) for a number t, (len(t), N, 3) for an array.
-    """
-    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 1:
-        raise MorphError(f"degree must be an integer >= 1, got {degree!r}")
-    arrays = kf.check_keys_sequence(keys, "keys")
-    count = (degree + 1) * (degree + 2) // 2
-    if arrays[0].shape != (count, 3):
-        raise MorphError(f"keys: a net of degree {degree} has {count} points (shape "
-                         f"({count}, 3)), got {arrays[0].shape}")
-    net_plan(int(degree))
-    return MeshKeysBlender(arrays, net_triangles(int(degree)), times=times,
-                           interpolation=interpolation, cyclic=cyclic, **options).at(t)
+    """A Bezier triangle net of ``degree`` through K >= 2 keys at time(s) t:
+    ``BezierNetKeysBlender(keys, degree, ...).at(t)``."""
+    return BezierNetKeysBlender(keys, degree, times=times, interpolation=interpolation,
+                                cyclic=cyclic, **options).at(t)
