@@ -40,9 +40,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import frames as fr
-from .blend_functions import blend_values, check_times
+from .blend_functions import check_unit_times
 from .errors import MorphError
-from .polygon import blend_polyline
 from .tolerances import tol
 from .types import BlendSpec, Points, Report, Shapes, Times
 
@@ -358,38 +357,6 @@ def _check_pair(s0, s1):
 
 
 # ----------------------------------------------------------------------------- blending
-_DETECT = object()
-
-
-def blend_points(p0, p1, t, *, closed=False, method="msi", closure=True, blend="linear",
-                 plane=_DETECT):
-    """Blend two polylines (n, 3): ((len(t), n, 3), f (len(t),)) for times t.
-
-    ``method="linear"``: the straight line (1 - f) p0 + f p1. ``"msi"``: the polygon engine
-    (``polygon.blend_polyline``), in 2-D (the planar algorithm of 19.2) when both keys lie in
-    one plane, mapped back to that plane, else MSI in 3-D. ``plane``: ``common_plane(p0, p1)``
-    if already known (default: found here).
-    """
-    t = np.atleast_1d(np.asarray(t, dtype=np.float64))
-    f = np.atleast_1d(blend_values(blend, t))
-    if method == "linear":
-        w = f[:, None, None]
-        return (1.0 - w) * p0 + w * p1, f
-    if method != "msi":
-        raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
-    if plane is _DETECT:
-        plane = fr.common_plane(p0, p1)
-    if plane is not None:
-        origin, axes = plane
-        flat = blend_polyline((p0 - origin) @ axes.T, (p1 - origin) @ axes.T, t, closed=closed,
-                              closure=closure, blend=blend)
-        out = origin + np.asarray(flat, dtype=np.float64) @ axes
-    else:
-        out = np.asarray(blend_polyline(p0, p1, t, closed=closed, closure=closure, blend=blend),
-                         dtype=np.float64)
-    return out.reshape(len(t), *p0.shape), f
-
-
 def snap_collinear(s, angle_tol=tol.g1_angle):
     """``s`` with co moved onto its handle line wherever the angle there is below angle_tol.
 
@@ -401,29 +368,6 @@ def snap_collinear(s, angle_tol=tol.g1_angle):
     """
     s = np.asarray(s, dtype=np.float64)
     return KeyJoints(s, False, angle_tol, g2=False).snapped(s)
-
-
-def plain_blend(s0, s1, t, *, cyclic=False, method="msi", closure=True, blend="linear",
-                angle_tol=tol.g1_angle, snapped=None):
-    """The unbalanced blend of the control polygons: ((n, k, 3, 3), f (n,)) for times t (n,).
-
-    For MSI the keys are first made exactly collinear at their (nearly) G1 points
-    (``snap_collinear``; ``snapped`` passes both snapped keys if already at hand); the snap,
-    at most the G1 tolerance, is faded back in linearly so the keys are still reproduced.
-    """
-    if method != "msi":
-        flat, f = blend_points(s0.reshape(-1, 3), s1.reshape(-1, 3), t, closed=cyclic,
-                               method=method, closure=closure, blend=blend)
-        return flat.reshape(len(f), *s0.shape), f
-    if snapped is None:
-        snapped = snap_collinear(s0, angle_tol), snap_collinear(s1, angle_tol)
-    k0, k1 = snapped
-    flat, f = blend_points(k0.reshape(-1, 3), k1.reshape(-1, 3), t, closed=cyclic,
-                           method=method, closure=closure, blend=blend)
-    out = flat.reshape(len(f), *s0.shape)
-    w = f[:, None, None]
-    out[:, :, CO] += (1.0 - w) * (s0[:, CO] - k0[:, CO]) + w * (s1[:, CO] - k1[:, CO])
-    return out, f
 
 
 def _g2_split(r, s_ratio):
@@ -595,44 +539,18 @@ def blend_bezier_spline(s0: Points, s1: Points, t: Times, *, cyclic: bool = Fals
     and 1 (balancing adds nothing there). Raises MorphError for malformed or mismatched keys
     or unknown options.
     """
-    if continuity not in (None, "G1", "G2"):
-        raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
-    if method not in ("msi", "linear"):  # before the balancing reads it
-        raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
+    from .spline_keys import BezierKeysBlender
+
+    # the arguments this function names differently from the engine are checked here, so
+    # the messages name them as the caller wrote them
     for name, flag in (("cyclic", cyclic), ("closure", closure)):
         if not isinstance(flag, (bool, np.bool_)):
             raise MorphError(f"blend_bezier_spline: {name} must be True or False, got {flag!r}")
     s0 = as_bezier_spline(s0, "key 0")
     s1 = _check_pair(s0, s1)
-    t, scalar = check_times(t, "blend_bezier_spline")
-    opts = dict(cyclic=cyclic, method=method, closure=closure, blend=blend,
-                angle_tol=angle_tol)
-    if continuity is None:
-        plain, _ = plain_blend(s0, s1, t, **opts)
-        return plain[0] if scalar else plain
-    # the keys' joints, measured once for the snap, the classes and the balancing
-    joints = [KeyJoints(s, cyclic, angle_tol, curvature_tol, g2=continuity == "G2")
-              for s in (s0, s1)]
-    cls = combine_classes(joints[0].classes, joints[1].classes, continuity)
-    snapped = tuple(j.snapped(s) for j, s in zip(joints, (s0, s1))) if method == "msi" else None
-    if not np.any(cls > FREE):
-        plain, _ = plain_blend(s0, s1, t, snapped=snapped, **opts)
-        return plain[0] if scalar else plain
-    if method == "linear":  # the straight line of (19.7.4), directly in rows
-        times = np.atleast_1d(np.asarray(t, dtype=np.float64))
-        w = np.atleast_1d(blend_values(blend, times))
-        wv = w[:, None, None, None]
-        rows = (1.0 - wv) * joints[0].rows + wv * joints[1].rows
-    else:
-        flat = [k.reshape(-1, 3) for k in snapped]
-        plane = fr.plane_of(*fr.scatter_rows([r for j in joints for r in j.snap_rows]),
-                          lambda: np.concatenate(flat))
-        plain, w = blend_points(*flat, t, closed=cyclic, method=method, closure=closure,
-                                blend=blend, plane=plane)
-        rows = to_rows(plain.reshape(len(w), *s0.shape))
-        # the snap faded back in (see plain_blend), on the co rows
-        wv = w[:, None, None]
-        rows[:, 1] += (1.0 - wv) * joints[0].snap_delta + wv * joints[1].snap_delta
-    balancer = JointBalancer(joints, cls, method)
-    out = from_rows(balancer.at(rows, np.stack([1.0 - w, w], axis=1)))
+    t, scalar = check_unit_times(t, "blend_bezier_spline")
+    out = BezierKeysBlender([s0, s1], interpolation="linear", closed=bool(cyclic),
+                            method=method, continuity=continuity, closure=bool(closure),
+                            blend=blend, angle_tol=angle_tol,
+                            curvature_tol=curvature_tol).at(t)
     return out[0] if scalar else out

@@ -1,14 +1,16 @@
 """Whole curve objects: lists of splines blended spline by spline.
 
-Splines are matched in order. Each kind keeps its own rules:
+Splines are matched in order. ``blend_splines`` is the two-key front door of
+``spline_keys.SplineKeysBlender`` (``interpolation="linear"``), which keeps each kind's rules:
 
-* POLY: the points, by the polygon engine (MSI in 3-D, the planar algorithm when both keys
-  lie in one plane; ``bezier.blend_points``), closure on cyclic splines.
+* POLY: the points, by the polygon engine (MSI in 3-D, the planar algorithm when the keys
+  lie in one plane), closure on cyclic splines.
 * NURBS curves: the control points the same way, weights linearly; order, resolution and the
   endpoint/bezier flags must match.
-* NURBS surfaces (``grid`` set): the control net is a quad grid, blended by ``grid.blend_grid``
-  (a net cyclic in u or v: the closed quad mesh by ``mesh.blend_mesh``); weights linearly.
-* BEZIER: ``bezier.blend_bezier_spline`` with optional G1/G2 balancing.
+* NURBS surfaces (``grid`` set): the control net is a quad grid (``grid_keys.GridKeysBlender``,
+  as ``grid.blend_grid``; a net cyclic in u or v: the closed quad mesh); weights linearly.
+* BEZIER: ``spline_keys.BezierKeysBlender`` (``bezier.blend_bezier_spline``) with optional
+  G1/G2 balancing.
 
 Radius and tilt are blended linearly with f(t). Splines whose point counts (or kinds) differ
 are an error unless ``resample`` is given: both keys are then sampled to a common count
@@ -19,17 +21,14 @@ Bezier spline fitted through the blended points.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import bezier as bz
 from . import frames as fr
 from . import resample as rs
-from .blend_functions import blend_values, check_times
+from .blend_functions import check_unit_times
 from .errors import MorphError
-from .grid import blend_grid
-from .mesh import blend_mesh
 from .types import BlendSpec, Report, Times
 
 KINDS = ("POLY", "NURBS", "BEZIER")
@@ -199,39 +198,6 @@ def check_compatible(splines0, splines1, resample=None):
     return opts
 
 
-def _linear(v0, v1, f):
-    w = f[:, None]
-    return (1.0 - w) * v0 + w * v1
-
-
-def _blend_same(a, b, t, method, closure, blend, continuity):
-    """Blend two splines of equal kind and count: (list of Spline per time, report)."""
-    report = {"kind": a.kind, "resampled": False}
-    if a.kind == "BEZIER":
-        f = np.atleast_1d(blend_values(blend, np.atleast_1d(t)))
-        pts = bz.blend_bezier_spline(a.points, b.points, np.atleast_1d(t), cyclic=a.cyclic,
-                                     method=method, continuity=continuity, closure=closure,
-                                     blend=blend)
-        rep = bz.bezier_continuity_report(a.points, b.points, cyclic=a.cyclic,
-                                          continuity=continuity)
-        report.update({key: rep[key] for key in ("joints", "G2", "G1", "none")})
-    elif a.grid is not None:
-        pts, f = _blend_surface(a, b, t, method, closure, blend)
-    else:
-        p0, p1 = np.asarray(a.points, float), np.asarray(b.points, float)
-        pts, f = bz.blend_points(p0, p1, t, closed=a.cyclic, method=method, closure=closure,
-                                 blend=blend)
-        report["planar"] = method == "msi" and fr.common_plane(p0, p1) is not None
-    radius = _linear(a.radius_or_default(), b.radius_or_default(), f)
-    tilt = _linear(a.tilt_or_default(), b.tilt_or_default(), f)
-    weights = None
-    if a.kind == "NURBS":
-        weights = _linear(a.weights_or_default(), b.weights_or_default(), f)
-    out = [replace(a, points=pts[i], radius=radius[i], tilt=tilt[i],
-                   weights=None if weights is None else weights[i]) for i in range(len(f))]
-    return out, report
-
-
 def surface_faces(count_u, count_v, cyclic_u=False, cyclic_v=False):
     """Quads (F, 4) of a control net stored u-fastest (node v * count_u + u).
 
@@ -243,33 +209,6 @@ def surface_faces(count_u, count_v, cyclic_u=False, cyclic_v=False):
     u1, v1 = (u + 1) % count_u, (v + 1) % count_v
     quads = np.stack([v * count_u + u, v * count_u + u1, v1 * count_u + u1, v1 * count_u + u], -1)
     return quads.reshape(-1, 4)
-
-
-def _blend_surface(a, b, t, method, closure, blend):
-    """NURBS surface control nets: a quad grid (19.4), or a closed quad mesh when cyclic.
-
-    Open nets go to ``grid.blend_grid`` as (count_v, count_u) grids. A net cyclic in u or v
-    has quads joining its last row/column to the first; ``mesh.blend_mesh`` then closes the
-    in-between over every edge, the wrapping ones included.
-    """
-    cu, cv = a.grid
-    t_arr = np.atleast_1d(np.asarray(t, float))
-    f = np.atleast_1d(blend_values(blend, t_arr))
-    p0, p1 = np.asarray(a.points, float), np.asarray(b.points, float)
-    if method == "linear":
-        w = f[:, None, None]
-        return (1.0 - w) * p0 + w * p1, f
-    if method != "msi":
-        raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
-    if cu < 2 or cv < 2:
-        raise MorphError(f"surface control net {cu} x {cv}: a quad grid needs 2 x 2 points")
-    if a.cyclic or a.cyclic_v:
-        faces = surface_faces(cu, cv, a.cyclic, a.cyclic_v)
-        out = blend_mesh(p0, p1, faces, t_arr, method=method, closure=closure, blend=blend)
-    else:
-        out = blend_grid(p0.reshape(cv, cu, 3), p1.reshape(cv, cu, 3), t_arr, method=method,
-                         closure=closure, blend=blend)
-    return np.asarray(out, float).reshape(len(t_arr), cu * cv, 3), f
 
 
 def sample_key(sp, count, spacing):
@@ -291,29 +230,6 @@ def resampled_attribute(values, count, cyclic):
     return rs.resample_polyline(values[:, None], count, spacing="parameter", cyclic=cyclic)[:, 0]
 
 
-def _blend_resampled(a, b, t, method, closure, blend, opts):
-    per = 1 if (a.kind == "POLY" and b.kind == "POLY") else opts.per_point
-    count = opts.count or per * max(a.count, b.count)
-    p0, p1 = sample_key(a, count, opts.spacing), sample_key(b, count, opts.spacing)
-    attrs1 = [resampled_attribute(v, count, b.cyclic)
-              for v in (b.radius_or_default(), b.tilt_or_default())]
-    report = {"kind": a.kind, "resampled": True, "count": count, "shift": 0, "reversed": False}
-    if a.cyclic and opts.align:
-        p1, shift, reverse = rs.align_cyclic(p0, p1, allow_reverse=opts.allow_reverse)
-        attrs1 = [np.roll(v[::-1] if reverse else v, -shift) for v in attrs1]
-        report.update(shift=shift, reversed=reverse)
-    pts, f = bz.blend_points(p0, p1, t, closed=a.cyclic, method=method, closure=closure,
-                             blend=blend)
-    radius = _linear(resampled_attribute(a.radius_or_default(), count, a.cyclic), attrs1[0], f)
-    tilt = _linear(resampled_attribute(a.tilt_or_default(), count, a.cyclic), attrs1[1], f)
-    out = []
-    for i in range(len(f)):
-        points = rs.fit_bezier(pts[i], cyclic=a.cyclic) if opts.output == "BEZIER" else pts[i]
-        out.append(Spline(opts.output, points, radius=radius[i], tilt=tilt[i], cyclic=a.cyclic,
-                          resolution=a.resolution, flags=dict(a.flags) if a.kind == opts.output else {}))
-    return out, report
-
-
 def blend_splines(splines0: Sequence[Spline], splines1: Sequence[Spline], t: Times, *,
                   method: str = "msi", closure: bool = True, blend: BlendSpec = "linear",
                   continuity: str | None = None, resample: Resample | dict | bool | None = None,
@@ -326,25 +242,20 @@ def blend_splines(splines0: Sequence[Spline], splines1: Sequence[Spline], t: Tim
     or a ``Resample`` (for splines whose point counts or kinds differ).
 
     Returns ``(frames, report)``: ``frames[i]`` is the list of Splines at ``t[i]`` (one list
-    when t is a float), ``report`` a dict with ``splines`` (a dict per spline: kind,
-    resampled, and for Bezier the joint counts ``joints``, ``G2``, ``G1``, ``none``) and the
-    totals ``G2``, ``G1``, ``none``. Raises MorphError naming the spline when the keys do not
-    match (see ``check_compatible``); nothing is returned half-done.
+    when t is a float), ``report`` the engine's (``SplineKeysBlender.report``): ``splines``
+    (a dict per spline: kind, resampled (then ``count`` and per key ``shifts`` and
+    ``reversed`` of the cyclic alignment), ``planar`` for POLY and NURBS curves, for Bezier
+    the joint counts ``joints``, ``G2``, ``G1``, ``none`` and the measured ``max_angle``,
+    ``max_curvature_rel``) and the totals ``G2``, ``G1``, ``none``. Raises MorphError naming
+    the spline when the keys do not match (see ``check_compatible``); nothing is returned
+    half-done.
     """
-    opts = check_compatible(splines0, splines1, resample)
-    if continuity not in (None, "G1", "G2"):
-        raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
-    t_arr, scalar = check_times(t, "blend_splines")
-    per_spline, reports = [], []
-    for a, b in zip(splines0, splines1):
-        if opts is not None and a.grid is None and (a.count != b.count or a.kind != b.kind):
-            frames, rep = _blend_resampled(a, b, t_arr, method, closure, blend, opts)
-        else:
-            frames, rep = _blend_same(a, b, t_arr, method, closure, blend, continuity)
-        per_spline.append(frames)
-        reports.append(rep)
-    frames = [list(row) for row in zip(*per_spline)]
-    report = {"splines": reports}
-    for key in ("G2", "G1", "none"):
-        report[key] = sum(r.get(key, 0) for r in reports)
-    return (frames[0] if scalar else frames), report
+    from .spline_keys import SplineKeysBlender
+
+    check_compatible(splines0, splines1, resample)  # the messages name the pair's splines
+    t_arr, scalar = check_unit_times(t, "blend_splines")
+    engine = SplineKeysBlender([splines0, splines1], interpolation="linear", method=method,
+                               closure=closure, blend=blend, continuity=continuity,
+                               resample=resample)
+    frames = engine.at(t_arr)
+    return (frames[0] if scalar else frames), engine.report

@@ -42,8 +42,7 @@ from .curves import (
     surface_faces,
 )
 from .errors import MorphError
-from .grid_keys import GridKeysBlender
-from .mesh_keys import MeshKeysBlender
+from .grid_keys import GridKeysBlender, SegmentedMeshKeys
 from .polyline_keys import PolylineKeysBlender
 from .tolerances import tol
 from .types import Points, Shapes, Times
@@ -174,6 +173,10 @@ class SplineKeysBlender:
                  method="msi", closure=True, blend="linear", continuity=None, resample=None):
         if continuity not in (None, "G1", "G2"):
             raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
+        if method not in ("msi", "linear"):
+            raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
+        if not isinstance(closure, (bool, np.bool_)):
+            raise MorphError(f"closure must be True or False, got {closure!r}")
         try:
             key_lists = [list(k) for k in keys]
         except TypeError:
@@ -214,7 +217,7 @@ class SplineKeysBlender:
                     raise MorphError(f"{where}: NURBS order or flags differ from key 0's")
         self.keys = key_lists
         opts = dict(times=times, interpolation=interpolation, cyclic=cyclic)
-        self._engines = []
+        self._engines, self._planar = [], {}
         for i, a in enumerate(first):  # loop over splines
             pts = [np.asarray(keys_i[i].points, dtype=np.float64) for keys_i in key_lists]
             if a.kind == "BEZIER":
@@ -228,6 +231,10 @@ class SplineKeysBlender:
             else:
                 eng = PolylineKeysBlender(pts, closed=a.cyclic, closure=closure, blend=blend,
                                           **opts)
+            if a.kind != "BEZIER" and a.grid is None and i not in self._resampled:
+                # the polygon engine blends keys in one plane by the planar algorithm
+                self._planar[i] = method == "msi" and fr.plane_of(
+                    *fr.scatter(tuple(pts)), lambda pts=pts: np.concatenate(pts)) is not None
             self._engines.append(eng)
         self._attrs = [tuple(np.stack([getattr(keys_i[i], name)() for keys_i in key_lists])
                              for name in ("radius_or_default", "tilt_or_default",
@@ -244,9 +251,9 @@ class SplineKeysBlender:
         cu, cv = a.grid
         if cu < 2 or cv < 2:
             raise MorphError(f"surface control net {cu} x {cv}: a quad grid needs 2 x 2 points")
-        if a.cyclic or a.cyclic_v:
-            return MeshKeysBlender(pts, surface_faces(cu, cv, a.cyclic, a.cyclic_v),
-                                   closure=closure, blend=blend, **opts)
+        if a.cyclic or a.cyclic_v:  # the closed quad mesh, its wrapping quads included
+            return SegmentedMeshKeys(pts, surface_faces(cu, cv, a.cyclic, a.cyclic_v),
+                                     closure=closure, blend=blend, **opts)
         return _FlatGrid(GridKeysBlender([p.reshape(cv, cu, 3) for p in pts], closure=closure,
                                          blend=blend, **opts))
 
@@ -262,6 +269,8 @@ class SplineKeysBlender:
                 pts = np.asarray(eng.at(times), dtype=np.float64)
             radius, tilt, weights = (W @ v for v in self._attrs[i])
             rep = {"kind": a.kind, "resampled": i in self._resampled}
+            if i in self._planar:
+                rep["planar"] = self._planar[i]
             if i in self._resampled:  # the kind key 0 had
                 rep.update(self._resampled[i].report, kind=self._resampled[i].template.kind)
             if a.kind == "BEZIER" and eng is not None:

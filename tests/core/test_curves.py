@@ -115,7 +115,7 @@ def test_resampling_aligns_cyclic_starts_and_directions(method):
     opts = Resample(count=90, spacing="arc_length")
     frames, report = blend_splines([a], [b], 0.5, method=method, resample=opts)
     rep = report["splines"][0]
-    assert rep["resampled"] and rep["reversed"] and rep["count"] == 90
+    assert rep["resampled"] and rep["reversed"] == [False, True] and rep["count"] == 90
     radius = np.linalg.norm(frames[0].points[:, :2], axis=1)
     np.testing.assert_allclose(radius, 1.5, atol=0.02)  # a circle (of chords) in between
     # Without alignment the start points fight: the in-between is far from a circle.

@@ -14,7 +14,6 @@ from addon.core import (
 )
 from addon.core.bezier import joint_continuity
 from addon.core.errors import MorphError
-from addon.core.frames import rigid_fit
 from tests.shapes import g2_bezier_spline
 
 UNEVEN = [0.0, 0.3, 0.65, 1.0]
@@ -90,11 +89,7 @@ def test_two_keys_linear_curve_objects_match_blend_splines():
         for i, (x, y) in enumerate(zip(a, b)):
             assert x.kind == y.kind
             p, q = np.asarray(x.points), np.asarray(y.points)
-            if i == 3:  # the open surface net: the lattice's shape, placed by the whole shape
-                rot, shift = rigid_fit(p, q)
-                assert np.abs(p @ rot.T + shift - q).max() < 1e-9
-            else:
-                assert np.abs(p - q).max() < 1e-12, i
+            assert np.abs(p - q).max() < 1e-12, i
             assert np.allclose(x.radius_or_default(), y.radius_or_default(), atol=1e-14)
             assert np.allclose(x.tilt_or_default(), y.tilt_or_default(), atol=1e-14)
             assert np.allclose(x.weights_or_default(), y.weights_or_default(), atol=1e-14)
@@ -128,20 +123,32 @@ def _distance_to_polygon(points, polygon):
 
 
 def test_two_keys_of_different_point_counts_resample_as_blend_splines_does():
+    """blend_splines is the engine's two-key front door; both are checked against the
+    resampling built from its parts: each key sampled to the count, key 1's start aligned
+    to key 0's, the polygons blended, a Bezier spline fitted for BEZIER output."""
+    from addon import core
+    from addon.core import resample as rs
+    from addon.core.curves import sample_key
+
     keys = [[_ring(12)], [_ring(19, phase=0.7, squash=0.5, lift=0.4)]]
     t = np.linspace(0, 1, 5)
+    p0, p1 = (sample_key(k[0], 30, "arc_length") for k in keys)
+    p1, shift, reverse = rs.align_cyclic(p0, p1)
+    polygons = core.blend_polyline(p0, p1, t, closed=True)
     for output in ("POLY", "BEZIER"):
         resample = {"count": 30, "output": output}
-        want, want_report = blend_splines(keys[0], keys[1], t, resample=resample)
+        via_front_door, front_report = blend_splines(keys[0], keys[1], t, resample=resample)
         blender = SplineKeysBlender(keys, interpolation="linear", resample=resample)
         got = blender.at(t)
-        for a, b in zip(got, want):
+        for a, b, polygon in zip(got, via_front_door, polygons):
+            want = rs.fit_bezier(polygon, cyclic=True) if output == "BEZIER" else polygon
             assert a[0].kind == b[0].kind == output
-            assert np.abs(np.asarray(a[0].points) - np.asarray(b[0].points)).max() < 1e-9
+            assert np.abs(np.asarray(a[0].points) - want).max() < 1e-9
+            assert np.abs(np.asarray(b[0].points) - want).max() < 1e-9
             assert np.allclose(a[0].radius_or_default(), b[0].radius_or_default(), atol=1e-12)
-        report = blender.report["splines"][0]
-        assert report["resampled"] and report["count"] == 30
-        assert report["shifts"][1] == want_report["splines"][0]["shift"]
+        for report in (blender.report["splines"][0], front_report["splines"][0]):
+            assert report["resampled"] and report["count"] == 30
+            assert report["shifts"] == [0, shift] and report["reversed"] == [False, reverse]
 
 
 def test_keys_of_different_point_counts_through_a_cycle_stay_on_their_keys():
