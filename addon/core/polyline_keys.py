@@ -304,8 +304,6 @@ class PolylineKeysBlender:
         self.keys = arrays
         plc.check_counts(arrays[0].shape[0], self.closed, "key 0")
         self.start = _closed_start(arrays, frame, self.timeline.cyclic) if self.closed else 0
-        self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start,
-                                      self.timeline)
         self._segments = None
         if self.timeline.interpolation == "linear":
             # each segment blended by the two-key rules of its own keys (module docstring)
@@ -313,6 +311,13 @@ class PolylineKeysBlender:
             self._segments = [pg.encode_pair(arrays[s], arrays[(s + 1) % len(arrays)],
                                               self.closed, anchor_index, frame,
                                               start=self.start) for s in ends]
+        if self._segments is not None and len(self._segments) == 1:
+            # one segment: its pair is the whole sequence, in its own gauge (what the
+            # two-key front doors ask for, encoded once)
+            self.codes = list(self._segments[0])
+        else:
+            self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame,
+                                          self.start, self.timeline)
         c0 = self.codes[0]
         cyc = self.timeline.cyclic
         self._rho = np.stack([c.rho for c in self.codes])

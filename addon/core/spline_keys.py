@@ -112,7 +112,7 @@ class BezierKeysBlender:
                                                 closed=self.closed, cyclic=cyclic,
                                                 closure=closure, blend=blend)
         self._stack = np.stack(arrays)
-        self.report = self._class_counts()
+        self._latest, self._report = None, None
 
     def _class_counts(self):
         cls = self.classes
@@ -134,14 +134,24 @@ class BezierKeysBlender:
             out[:, :, bz.CO] += np.einsum("tk,kpi->tpi", W, self._snap_delta)
         if self._balance is not None:
             out = bz.from_rows(self._balance.at(bz.to_rows(out), W))
-        report = self._class_counts()
-        angle, curv = bz.joint_continuity(out, self.closed)
-        joint = self.classes != bz.END
-        report["max_angle"] = float(np.max(np.nan_to_num(angle[:, joint]), initial=0.0))
-        g2 = self.classes == bz.G2
-        report["max_curvature_rel"] = float(np.max(np.nan_to_num(curv[:, g2]), initial=0.0))
-        self.report = report
+        self._latest, self._report = out, None
         return out[0] if scalar else out
+
+    @property
+    def report(self):
+        """Measured when read (a front door that only wants the spline does not pay for
+        the measurement)."""
+        if self._report is None:
+            report = self._class_counts()
+            if self._latest is not None:
+                angle, curv = bz.joint_continuity(self._latest, self.closed)
+                joint = self.classes != bz.END
+                report["max_angle"] = float(np.max(np.nan_to_num(angle[:, joint]), initial=0.0))
+                g2 = self.classes == bz.G2
+                report["max_curvature_rel"] = float(np.max(np.nan_to_num(curv[:, g2]),
+                                                           initial=0.0))
+            self._report = report
+        return self._report
 
 
 def blend_bezier_keys(keys: Sequence[Points], t: Times, *, times: Points | None = None,
@@ -242,7 +252,7 @@ class SplineKeysBlender:
                        for i in range(len(first))]
         self._points = [np.stack([np.asarray(keys_i[i].points, float) for keys_i in key_lists])
                         for i in range(len(first))]
-        self.report = {}
+        self._reports, self._report = None, {}
 
     @staticmethod
     def _surface_engine(a, pts, method, closure, blend, opts):
@@ -273,8 +283,6 @@ class SplineKeysBlender:
                 rep["planar"] = self._planar[i]
             if i in self._resampled:  # the kind key 0 had
                 rep.update(self._resampled[i].report, kind=self._resampled[i].template.kind)
-            if a.kind == "BEZIER" and eng is not None:
-                rep.update({k: v for k, v in eng.report.items() if k != "classes"})
             reports.append(rep)
             weights = np.maximum(weights, 1e-12) if a.kind == "NURBS" else None
             if i in self._resampled:
@@ -284,11 +292,23 @@ class SplineKeysBlender:
             per_spline.append([replace(a, points=pts[j], radius=radius[j], tilt=tilt[j],
                                        weights=None if weights is None else weights[j])
                                for j in range(len(times))])
-        self.report = {"splines": reports}
-        for key in ("G2", "G1", "none"):
-            self.report[key] = sum(r.get(key, 0) for r in reports)
+        self._reports, self._report = reports, None
         frames = [list(row) for row in zip(*per_spline)]
         return frames[0] if scalar else frames
+
+    @property
+    def report(self):
+        """Of the latest result; Bezier splines' continuity is measured when this is read."""
+        if self._report is None:
+            reports = [dict(r) for r in self._reports]
+            for i, rep in enumerate(reports):
+                eng = self._engines[i]
+                if self.keys[0][i].kind == "BEZIER" and eng is not None:
+                    rep.update({k: v for k, v in eng.report.items() if k != "classes"})
+            self._report = {"splines": reports}
+            for key in ("G2", "G1", "none"):
+                self._report[key] = sum(r.get(key, 0) for r in reports)
+        return self._report
 
 
 def _differ(column):
