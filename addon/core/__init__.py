@@ -69,6 +69,7 @@ _EXPORTS = {
     "blend_grid_keys": "grid_keys",
     "GridKeysBlender": "grid_keys",
     "blend_bezier_net_keys": "grid_keys",
+    "BezierNetKeysBlender": "grid_keys",
     "blend_bezier_keys": "spline_keys",
     "BezierKeysBlender": "spline_keys",
     "blend_spline_keys": "spline_keys",

@@ -105,7 +105,10 @@ class BezierKeysBlender:
         self._polygon = None
         if method == "msi":
             flat = [q.reshape(-1, 3) for q in snapped]
-            self._plane = fr.plane_of(*fr.scatter(tuple(flat)), lambda: np.concatenate(flat))
+            # the joints' coordinate rows, at hand when balancing, are the cheaper read
+            moments = (fr.scatter_rows([r for j in joints for r in j.snap_rows])
+                       if joints is not None else fr.scatter(tuple(flat)))
+            self._plane = fr.plane_of(*moments, lambda: np.concatenate(flat))
             pts = flat if self._plane is None else [(p - self._plane[0]) @ self._plane[1].T
                                                     for p in flat]
             self._polygon = PolylineKeysBlender(pts, times=times, interpolation=interpolation,
