@@ -76,3 +76,25 @@ def test_lattices_of_extreme_size_blend_like_unit_ones(engine, scale):
         warnings.simplefilter("error")  # no overflow or underflow on the way
         out = run(k0 * scale, k1 * scale)
     np.testing.assert_allclose(out / scale, ref, atol=1e-12 * fc.size_of(k0, k1))
+
+
+def _front_doors():
+    g0, g1 = fc.grid_case(1).keys
+    net = fc.bezier_net_case(2)
+    s0, s1 = _bezier_pair()
+    poly = [core.Spline("POLY", np.random.default_rng(3).normal(size=(6, 3)))]
+    return [
+        ("blend_grid", lambda t: core.blend_grid(g0, g1, t)),
+        ("blend_bezier_net", lambda t: core.blend_bezier_net(*net.keys, net.info["degree"], t)),
+        ("blend_bezier_spline", lambda t: core.blend_bezier_spline(s0, s1, t)),
+        ("blend_splines", lambda t: core.blend_splines(poly, poly, t)),
+    ]
+
+
+@pytest.mark.parametrize("t", [1.5, -0.2, [0.5, 2.0], np.nan])
+def test_front_doors_refuse_times_the_engines_would_clip(t):
+    """The K-key engines' timeline clips a time outside the keys' range; the two-key front
+    doors refused such times before they were front doors, and still do, naming t."""
+    for name, call in _front_doors():
+        with pytest.raises(core.MorphError, match="time t must"):
+            call(t)
