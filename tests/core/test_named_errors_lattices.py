@@ -91,10 +91,12 @@ def _front_doors():
     ]
 
 
+@pytest.mark.parametrize("name", ["blend_grid", "blend_bezier_net", "blend_bezier_spline",
+                                  "blend_splines"])
 @pytest.mark.parametrize("t", [1.5, -0.2, [0.5, 2.0], np.nan])
-def test_front_doors_refuse_times_the_engines_would_clip(t):
+def test_front_doors_refuse_times_the_engines_would_clip(name, t):
     """The K-key engines' timeline clips a time outside the keys' range; the two-key front
     doors refused such times before they were front doors, and still do, naming t."""
-    for name, call in _front_doors():
-        with pytest.raises(core.MorphError, match="time t must"):
-            call(t)
+    call = dict(_front_doors())[name]
+    with pytest.raises(core.MorphError, match="time t must"):
+        call(t)
