@@ -23,6 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from . import anchor as anc
 from . import keyframes as kf
 from .errors import MorphError
 from .grid import (
@@ -54,7 +55,8 @@ class _LatticeKeys:
                pair_engine):
         self.timeline = kf.KeyTimeline(len(arrays), times, interpolation, cyclic,
                                        options.get("blend", "linear"))
-        end_anchor = options.get("anchor", "interpolate") in ("source", "target")
+        end_anchor = anc.check_anchor_mode(options.get("anchor", "interpolate")) in (
+            "source", "target")
         self.keys = [a.reshape(-1, 3) for a in arrays]
         self._pair_engine, self._pairs, self.mesh = pair_engine, {}, None
         self._report = {}
