@@ -519,14 +519,16 @@ def blend_bezier_spline(s0: Points, s1: Points, t: Times, *, cyclic: bool = Fals
                         method: str = "msi", continuity: str | None = None, closure: bool = True,
                         blend: BlendSpec = "linear", angle_tol: float = tol.g1_angle,
                         curvature_tol: float = tol.g2_curvature) -> Shapes:
-    """Blend two Bezier splines with optional G1/G2 balancing (section 19.7).
+    """Blend two Bezier splines with optional G1/G2 balancing (section 19.7): the two-key
+    front door of ``spline_keys.BezierKeysBlender`` (``interpolation="linear"``, ``closed``
+    = ``cyclic``).
 
     Parameters
     ----------
     s0, s1 : (k, 3, 3) arrays of (handle_left, co, handle_right) per point, same k.
     t : float or (n,) array of times in [0, 1].
     cyclic : the spline is closed (its last point joins its first).
-    method : "msi" (the flattened control polygon blended by ``polygon.blend_polyline``) or
+    method : "msi" (the flattened control polygon blended by the polygon engine) or
         "linear" (the straight line of (19.7.4), as in the chapter).
     continuity : None (plain blend), "G1" (algorithm 19.7.1 at every joint G1 in both keys)
         or "G2" (19.7.2 at every joint G2 in both keys, G1 where only G1 holds).

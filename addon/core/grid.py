@@ -407,7 +407,8 @@ def grid_quads(m, n, cyclic=(False, False)):
 def blend_grid(g0: Points, g1: Points, t: Times, *, method: str = "msi", closure: bool = True,
                blend: BlendSpec = "linear", anchor: str = "interpolate", anchor_index: int = 0,
                cyclic: tuple[bool, bool] = (False, False), seams: str = "auto") -> Shapes:
-    """In-between(s) of two quad grids (19.4).
+    """In-between(s) of two quad grids (19.4): the two-key front door of
+    ``grid_keys.GridKeysBlender`` (``interpolation="linear"``, ``closed`` = ``cyclic``).
 
     Parameters
     ----------
@@ -457,7 +458,8 @@ def blend_grid(g0: Points, g1: Points, t: Times, *, method: str = "msi", closure
 def blend_bezier_net(p0: Points, p1: Points, degree: int, t: Times, *, method: str = "msi",
                      closure: bool = True, blend: BlendSpec = "linear",
                      anchor: str = "interpolate", anchor_index: int = 0) -> Shapes:
-    """In-between(s) of two Bezier triangle nets of degree n (19.5.1).
+    """In-between(s) of two Bezier triangle nets of degree n (19.5.1): the two-key front
+    door of ``grid_keys.BezierNetKeysBlender`` (``interpolation="linear"``).
 
     Parameters
     ----------
