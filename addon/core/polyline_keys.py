@@ -336,11 +336,24 @@ class PolylineKeysBlender:
         n = arrays[0].shape[0]
         self._order = c0.order[:n]
         self._ordered_keys = np.stack([a[self._order] for a in arrays])
-        self.report = {}
+        self._report, self._latest = {}, None
 
     @property
     def count(self):
         return len(self.codes)
+
+    @property
+    def report(self):
+        """Of the latest result: segment, u, f, weights per time and how far its edges are
+        from the combined code's (closure moves them), measured when read."""
+        if self._report is None:
+            seg, u, f, W, rho, chains = self._latest
+            scale = np.maximum(np.mean(rho, axis=1, keepdims=True), 1e-300)
+            deviation = np.abs(fr.row_norm(np.diff(chains, axis=1)) - rho) / scale
+            self._report = {"segment": seg, "u": u, "f": f, "weights": W,
+                            "edge_rms": np.sqrt(np.mean(deviation * deviation, axis=1)),
+                            "edge_max": deviation.max(axis=1)}
+        return self._report
 
     def _pair(self, seg):
         """The two-key codes of segment ``seg`` ("linear")."""
@@ -456,9 +469,7 @@ class PolylineKeysBlender:
         if self.closed and self.closure:
             chains = plz.close_chains(chains, self._size, times, c0.order,
                                       self._closure_bounds(seg))
-        # how far the result's edges are from the combined code's (closure moves them)
-        scale = np.maximum(np.mean(rho, axis=1, keepdims=True), 1e-300)
-        deviation = np.abs(fr.row_norm(np.diff(chains, axis=1)) - rho) / scale
+        closed_chains = chains
         n = self.keys[0].shape[0]
         chains = chains[:, :n]
         canon_point = chains[:, c0.anchor_vertex]
@@ -481,9 +492,8 @@ class PolylineKeysBlender:
             placed = chains @ np.swapaxes(rot, -1, -2) + shift[:, None, :]
         if self._unit != 1.0:
             placed = placed * self._unit
-        self.report = {"segment": seg.copy(), "u": u.copy(), "f": f.copy(), "weights": W.copy(),
-                       "edge_rms": np.sqrt(np.mean(deviation * deviation, axis=1)),
-                       "edge_max": deviation.max(axis=1)}
+        self._report = None
+        self._latest = (seg.copy(), u.copy(), f.copy(), W.copy(), rho, closed_chains)
         if self.closed:
             out = np.empty((len(times), n, c0.dim))
             out[:, self._order] = placed
