@@ -304,8 +304,6 @@ class PolylineKeysBlender:
         self.keys = arrays
         plc.check_counts(arrays[0].shape[0], self.closed, "key 0")
         self.start = _closed_start(arrays, frame, self.timeline.cyclic) if self.closed else 0
-        self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame, self.start,
-                                      self.timeline)
         self._segments = None
         if self.timeline.interpolation == "linear":
             # each segment blended by the two-key rules of its own keys (module docstring)
@@ -313,6 +311,13 @@ class PolylineKeysBlender:
             self._segments = [pg.encode_pair(arrays[s], arrays[(s + 1) % len(arrays)],
                                               self.closed, anchor_index, frame,
                                               start=self.start) for s in ends]
+        if self._segments is not None and len(self._segments) == 1:
+            # one segment: its pair is the whole sequence, in its own gauge (what the
+            # two-key front doors ask for, encoded once)
+            self.codes = list(self._segments[0])
+        else:
+            self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame,
+                                          self.start, self.timeline)
         c0 = self.codes[0]
         cyc = self.timeline.cyclic
         self._rho = np.stack([c.rho for c in self.codes])
@@ -331,11 +336,24 @@ class PolylineKeysBlender:
         n = arrays[0].shape[0]
         self._order = c0.order[:n]
         self._ordered_keys = np.stack([a[self._order] for a in arrays])
-        self.report = {}
+        self._report, self._latest = {}, None
 
     @property
     def count(self):
         return len(self.codes)
+
+    @property
+    def report(self):
+        """Of the latest result: segment, u, f, weights per time and how far its edges are
+        from the combined code's (closure moves them), measured when read."""
+        if self._report is None:
+            seg, u, f, W, rho, chains = self._latest
+            scale = np.maximum(np.mean(rho, axis=1, keepdims=True), 1e-300)
+            deviation = np.abs(fr.row_norm(np.diff(chains, axis=1)) - rho) / scale
+            self._report = {"segment": seg, "u": u, "f": f, "weights": W,
+                            "edge_rms": np.sqrt(np.mean(deviation * deviation, axis=1)),
+                            "edge_max": deviation.max(axis=1)}
+        return self._report
 
     def _pair(self, seg):
         """The two-key codes of segment ``seg`` ("linear")."""
@@ -451,9 +469,7 @@ class PolylineKeysBlender:
         if self.closed and self.closure:
             chains = plz.close_chains(chains, self._size, times, c0.order,
                                       self._closure_bounds(seg))
-        # how far the result's edges are from the combined code's (closure moves them)
-        scale = np.maximum(np.mean(rho, axis=1, keepdims=True), 1e-300)
-        deviation = np.abs(fr.row_norm(np.diff(chains, axis=1)) - rho) / scale
+        closed_chains = chains
         n = self.keys[0].shape[0]
         chains = chains[:, :n]
         canon_point = chains[:, c0.anchor_vertex]
@@ -476,9 +492,8 @@ class PolylineKeysBlender:
             placed = chains @ np.swapaxes(rot, -1, -2) + shift[:, None, :]
         if self._unit != 1.0:
             placed = placed * self._unit
-        self.report = {"segment": seg.copy(), "u": u.copy(), "f": f.copy(), "weights": W.copy(),
-                       "edge_rms": np.sqrt(np.mean(deviation * deviation, axis=1)),
-                       "edge_max": deviation.max(axis=1)}
+        self._report = None
+        self._latest = (seg.copy(), u.copy(), f.copy(), W.copy(), rho, closed_chains)
         if self.closed:
             out = np.empty((len(times), n, c0.dim))
             out[:, self._order] = placed

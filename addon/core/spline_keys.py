@@ -42,8 +42,7 @@ from .curves import (
     surface_faces,
 )
 from .errors import MorphError
-from .grid_keys import GridKeysBlender
-from .mesh_keys import MeshKeysBlender
+from .grid_keys import GridKeysBlender, SegmentedMeshKeys
 from .polyline_keys import PolylineKeysBlender
 from .tolerances import tol
 from .types import Points, Shapes, Times
@@ -106,14 +105,17 @@ class BezierKeysBlender:
         self._polygon = None
         if method == "msi":
             flat = [q.reshape(-1, 3) for q in snapped]
-            self._plane = fr.plane_of(*fr.scatter(tuple(flat)), lambda: np.concatenate(flat))
+            # the joints' coordinate rows, at hand when balancing, are the cheaper read
+            moments = (fr.scatter_rows([r for j in joints for r in j.snap_rows])
+                       if joints is not None else fr.scatter(tuple(flat)))
+            self._plane = fr.plane_of(*moments, lambda: np.concatenate(flat))
             pts = flat if self._plane is None else [(p - self._plane[0]) @ self._plane[1].T
                                                     for p in flat]
             self._polygon = PolylineKeysBlender(pts, times=times, interpolation=interpolation,
                                                 closed=self.closed, cyclic=cyclic,
                                                 closure=closure, blend=blend)
         self._stack = np.stack(arrays)
-        self.report = self._class_counts()
+        self._latest, self._report = None, None
 
     def _class_counts(self):
         cls = self.classes
@@ -135,14 +137,24 @@ class BezierKeysBlender:
             out[:, :, bz.CO] += np.einsum("tk,kpi->tpi", W, self._snap_delta)
         if self._balance is not None:
             out = bz.from_rows(self._balance.at(bz.to_rows(out), W))
-        report = self._class_counts()
-        angle, curv = bz.joint_continuity(out, self.closed)
-        joint = self.classes != bz.END
-        report["max_angle"] = float(np.max(np.nan_to_num(angle[:, joint]), initial=0.0))
-        g2 = self.classes == bz.G2
-        report["max_curvature_rel"] = float(np.max(np.nan_to_num(curv[:, g2]), initial=0.0))
-        self.report = report
+        self._latest, self._report = out, None
         return out[0] if scalar else out
+
+    @property
+    def report(self):
+        """Measured when read (a front door that only wants the spline does not pay for
+        the measurement)."""
+        if self._report is None:
+            report = self._class_counts()
+            if self._latest is not None:
+                angle, curv = bz.joint_continuity(self._latest, self.closed)
+                joint = self.classes != bz.END
+                report["max_angle"] = float(np.max(np.nan_to_num(angle[:, joint]), initial=0.0))
+                g2 = self.classes == bz.G2
+                report["max_curvature_rel"] = float(np.max(np.nan_to_num(curv[:, g2]),
+                                                           initial=0.0))
+            self._report = report
+        return self._report
 
 
 def blend_bezier_keys(keys: Sequence[Points], t: Times, *, times: Points | None = None,
@@ -174,6 +186,10 @@ class SplineKeysBlender:
                  method="msi", closure=True, blend="linear", continuity=None, resample=None):
         if continuity not in (None, "G1", "G2"):
             raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
+        if method not in ("msi", "linear"):
+            raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
+        if not isinstance(closure, (bool, np.bool_)):
+            raise MorphError(f"closure must be True or False, got {closure!r}")
         try:
             key_lists = [list(k) for k in keys]
         except TypeError:
@@ -214,7 +230,7 @@ class SplineKeysBlender:
                     raise MorphError(f"{where}: NURBS order or flags differ from key 0's")
         self.keys = key_lists
         opts = dict(times=times, interpolation=interpolation, cyclic=cyclic)
-        self._engines = []
+        self._engines, self._planar = [], {}
         for i, a in enumerate(first):  # loop over splines
             pts = [np.asarray(keys_i[i].points, dtype=np.float64) for keys_i in key_lists]
             if a.kind == "BEZIER":
@@ -228,6 +244,10 @@ class SplineKeysBlender:
             else:
                 eng = PolylineKeysBlender(pts, closed=a.cyclic, closure=closure, blend=blend,
                                           **opts)
+            if a.kind != "BEZIER" and a.grid is None and i not in self._resampled:
+                # the polygon engine blends keys in one plane by the planar algorithm
+                self._planar[i] = method == "msi" and fr.plane_of(
+                    *fr.scatter(tuple(pts)), lambda pts=pts: np.concatenate(pts)) is not None
             self._engines.append(eng)
         self._attrs = [tuple(np.stack([getattr(keys_i[i], name)() for keys_i in key_lists])
                              for name in ("radius_or_default", "tilt_or_default",
@@ -235,7 +255,7 @@ class SplineKeysBlender:
                        for i in range(len(first))]
         self._points = [np.stack([np.asarray(keys_i[i].points, float) for keys_i in key_lists])
                         for i in range(len(first))]
-        self.report = {}
+        self._reports, self._report = None, {}
 
     @staticmethod
     def _surface_engine(a, pts, method, closure, blend, opts):
@@ -244,9 +264,9 @@ class SplineKeysBlender:
         cu, cv = a.grid
         if cu < 2 or cv < 2:
             raise MorphError(f"surface control net {cu} x {cv}: a quad grid needs 2 x 2 points")
-        if a.cyclic or a.cyclic_v:
-            return MeshKeysBlender(pts, surface_faces(cu, cv, a.cyclic, a.cyclic_v),
-                                   closure=closure, blend=blend, **opts)
+        if a.cyclic or a.cyclic_v:  # the closed quad mesh, its wrapping quads included
+            return SegmentedMeshKeys(pts, surface_faces(cu, cv, a.cyclic, a.cyclic_v),
+                                     closure=closure, blend=blend, **opts)
         return _FlatGrid(GridKeysBlender([p.reshape(cv, cu, 3) for p in pts], closure=closure,
                                          blend=blend, **opts))
 
@@ -262,10 +282,10 @@ class SplineKeysBlender:
                 pts = np.asarray(eng.at(times), dtype=np.float64)
             radius, tilt, weights = (W @ v for v in self._attrs[i])
             rep = {"kind": a.kind, "resampled": i in self._resampled}
+            if i in self._planar:
+                rep["planar"] = self._planar[i]
             if i in self._resampled:  # the kind key 0 had
                 rep.update(self._resampled[i].report, kind=self._resampled[i].template.kind)
-            if a.kind == "BEZIER" and eng is not None:
-                rep.update({k: v for k, v in eng.report.items() if k != "classes"})
             reports.append(rep)
             weights = np.maximum(weights, 1e-12) if a.kind == "NURBS" else None
             if i in self._resampled:
@@ -275,11 +295,23 @@ class SplineKeysBlender:
             per_spline.append([replace(a, points=pts[j], radius=radius[j], tilt=tilt[j],
                                        weights=None if weights is None else weights[j])
                                for j in range(len(times))])
-        self.report = {"splines": reports}
-        for key in ("G2", "G1", "none"):
-            self.report[key] = sum(r.get(key, 0) for r in reports)
+        self._reports, self._report = reports, None
         frames = [list(row) for row in zip(*per_spline)]
         return frames[0] if scalar else frames
+
+    @property
+    def report(self):
+        """Of the latest result; Bezier splines' continuity is measured when this is read."""
+        if self._report is None:
+            reports = [dict(r) for r in self._reports]
+            for i, rep in enumerate(reports):
+                eng = self._engines[i]
+                if self.keys[0][i].kind == "BEZIER" and eng is not None:
+                    rep.update({k: v for k, v in eng.report.items() if k != "classes"})
+            self._report = {"splines": reports}
+            for key in ("G2", "G1", "none"):
+                self._report[key] = sum(r.get(key, 0) for r in reports)
+        return self._report
 
 
 def _differ(column):
