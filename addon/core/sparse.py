@@ -525,6 +525,32 @@ def _spectral_radius_dinv_a(a, dinv, iters=12, seed=1):
 
 #: Damped Jacobi steps on a coarsest level too large for a dense inverse.
 COARSE_JACOBI_STEPS = 8
+#: The prolongator is smoothed with the level's matrix less its off-diagonal entries weaker
+#: than this fraction of sqrt(a_ii a_jj) (see ``filter_weak``): smoothing with the full
+#: matrix densifies the Galerkin products level by level (up to 140 entries a row on a bent
+#: cylinder's dual graph), and the weak entries add width without helping interpolation.
+#: The coarse operators stay the exact Galerkin products R A P, so they stay SPD. 0.15
+#: already costs PCG iterations.
+PROLONGATOR_FILTER = 0.05
+
+
+def filter_weak(a, theta):
+    """``a`` without its weak off-diagonal entries, ``|a_ij| < theta sqrt(a_ii a_jj)``, each
+    added to its row's diagonal instead: row sums are kept (the smoothed prolongator then
+    still interpolates constants exactly) and so is symmetry, as the test is symmetric in
+    i and j. Not necessarily definite. Returns ``a`` itself when nothing is dropped."""
+    rows, cols, vals = a._row_of, a.indices, a.data
+    diag = a.diagonal()
+    scale = np.sqrt(np.abs(diag[rows] * diag[cols]))
+    weak = (rows != cols) & (np.abs(vals) < theta * scale)
+    if not np.any(weak):
+        return a
+    lumped = np.bincount(rows[weak], weights=vals[weak], minlength=a.shape[0])
+    keep = ~weak
+    rows, cols, vals = rows[keep], cols[keep], vals[keep].copy()
+    on_diag = rows == cols  # every row with a weak entry has a (positive) diagonal entry
+    vals[on_diag] += lumped[rows[on_diag]]
+    return CSRMatrix._from_sorted(rows, cols, vals, a.shape)
 
 
 class AggregationAMG:
@@ -536,7 +562,8 @@ class AggregationAMG:
     about 4; the coarsest level (<= ``coarse_size`` nodes) is solved densely.
     """
 
-    def __init__(self, a, *, coarse_size=200, max_levels=20, smooth_steps=1, dtype=np.float32):
+    def __init__(self, a, *, coarse_size=200, max_levels=20, smooth_steps=1, dtype=np.float32,
+                 prolongator_filter=PROLONGATOR_FILTER):
         self.levels = []  # (A, dinv, omega, P, R) per fine level
         self.dtype = np.dtype(dtype)
         self.smooth_steps = smooth_steps
@@ -554,7 +581,10 @@ class AggregationAMG:
                 agg, n_agg = self._aggregates(current, len(self.levels), by_pattern=True)
             if n_agg >= 0.9 * current.shape[0]:
                 break  # coarsening stalled (graph without edges)
-            p = self._smoothed_prolongator(current, dinv, rho, agg, n_agg)
+            # damping (dinv, rho) from the full matrix: the filtered one is no more than an
+            # interpolation device (its diagonal may even vanish where all entries are weak)
+            smoother = filter_weak(current, prolongator_filter) if prolongator_filter > 0 else current
+            p = self._smoothed_prolongator(smoother, dinv, rho, agg, n_agg)
             r = transpose(p)
             coarse = spmatmul(r, spmatmul(current, p))
             dt = self.dtype

@@ -9,6 +9,7 @@ from addon.core.sparse import (
     ComponentBlockMatrix,
     CSRMatrix,
     block_jacobi,
+    filter_weak,
     jacobi,
     pcg,
     spmatmul,
@@ -269,3 +270,67 @@ def test_spmatmul_in_row_blocks_equals_one_block(monkeypatch):
     monkeypatch.setattr(sp, "SPMATMUL_CHUNK", 37)  # many small blocks
     assert np.allclose(spmatmul(a, b).toarray(), whole)
     assert np.allclose(whole, a.toarray() @ b.toarray())
+
+
+def test_filter_weak_moves_weak_entries_onto_the_diagonal():
+    """Against a dense computation: entries below theta sqrt(a_ii a_jj) leave their place and
+    join the diagonal, so row sums and symmetry are kept."""
+    rng = np.random.default_rng(21)
+    n = 40
+    rows, cols, vals = random_coo(rng, n, n, 300)
+    dense = dense_of(rows, cols, vals, (n, n))
+    dense = dense + dense.T
+    np.fill_diagonal(dense, np.abs(dense).sum(axis=1) + 1.0)
+    a = CSRMatrix.from_coo(*np.nonzero(dense), dense[np.nonzero(dense)], (n, n))
+    theta = 0.1
+    d = np.diag(dense)
+    weak = (np.abs(dense) < theta * np.sqrt(np.outer(d, d))) & ~np.eye(n, dtype=bool) & (dense != 0)
+    assert weak.sum() > 10 and (~weak & (dense != 0) & ~np.eye(n, dtype=bool)).sum() > 10
+    expected = np.where(weak, 0.0, dense)
+    expected[np.diag_indices(n)] += np.where(weak, dense, 0.0).sum(axis=1)
+    filtered = filter_weak(a, theta)
+    assert np.allclose(filtered.toarray(), expected)
+    assert np.allclose(filtered.toarray().sum(axis=1), dense.sum(axis=1))
+    assert filtered.nnz == np.count_nonzero(dense) - weak.sum()
+    assert filter_weak(a, 1e-12) is a
+
+
+def test_amg_filtered_prolongator_keeps_galerkin_coarse_operators():
+    """The first level's prolongator is (I - omega D^-1 A_F) P0 with A_F the filtered matrix
+    (dense check), every coarse operator is R A P of the full matrix (so SPD), the
+    prolongator is sparser than the unfiltered one, and PCG still solves to the dense
+    solution."""
+    k = 30
+    idx = np.arange(k * k).reshape(k, k)
+    e = np.r_[np.c_[idx[:, :-1].ravel(), idx[:, 1:].ravel()],
+              np.c_[idx[:-1].ravel(), idx[1:].ravel()],
+              np.c_[idx[:-1, :-1].ravel(), idx[1:, 1:].ravel()]]
+    w = np.random.default_rng(22).uniform(0.01, 5.0, len(e))  # uneven: some edges are weak
+    lap = CSRMatrix.from_coo(np.r_[e[:, 0], e[:, 1], e[:, 0], e[:, 1]],
+                             np.r_[e[:, 1], e[:, 0], e[:, 0], e[:, 1]],
+                             np.r_[-w, -w, w, w], (k * k, k * k)).with_fixed([0])
+    dense = lap.toarray()
+    amg = AggregationAMG(lap, coarse_size=20, dtype=np.float64, prolongator_filter=0.2)
+    plain = AggregationAMG(lap, coarse_size=20, dtype=np.float64, prolongator_filter=0.0)
+    a0, dinv, omega, p, r = amg.levels[0]
+    p_dense = p.toarray()
+    agg, n_agg = AggregationAMG._aggregates(lap, 0, by_pattern=False)
+    assert n_agg == p.shape[1]  # the first matching coarsened enough: no fallback by pattern
+    p0 = np.zeros_like(p_dense)
+    p0[np.arange(dense.shape[0]), agg] = 1.0
+    filtered = filter_weak(lap, 0.2).toarray()
+    assert not np.allclose(filtered, dense)
+    assert np.allclose(p_dense, p0 - omega * dinv[:, None] * (filtered @ p0))
+    fine = dense
+    for level in range(len(amg.levels)):
+        a_l, _, _, p_l, r_l = amg.levels[level]
+        assert np.allclose(a_l.toarray(), fine)
+        assert np.allclose(r_l.toarray(), p_l.toarray().T)
+        fine = p_l.toarray().T @ fine @ p_l.toarray()
+        assert np.linalg.eigvalsh(fine).min() > 0
+    assert amg.levels[0][3].nnz < plain.levels[0][3].nnz
+    b = np.random.default_rng(23).standard_normal(dense.shape[0])
+    b[0] = 0.0
+    x, info = pcg(lap.matvec, b[:, None], precond=amg, tol=1e-12)
+    assert info.converged
+    assert np.allclose(x[:, 0], np.linalg.solve(dense, b), atol=1e-8)
