@@ -559,7 +559,9 @@ class AggregationAMG:
     Built once (topology only, for graph Laplacians), applied as a symmetric V-cycle with
     damped-Jacobi smoothing: ``amg(r)`` approximates ``A^-1 r`` for r of shape (n,) or (n, m),
     so it can be passed to ``pcg`` as ``precond``. Two pairwise matchings per level coarsen by
-    about 4; the coarsest level (<= ``coarse_size`` nodes) is solved densely.
+    about 4; the coarsest level (<= ``coarse_size`` nodes) is solved densely. The prolongator
+    is smoothed with the weak entries filtered out (``prolongator_filter``, see
+    ``PROLONGATOR_FILTER``; 0 smooths with the full matrix).
     """
 
     def __init__(self, a, *, coarse_size=200, max_levels=20, smooth_steps=1, dtype=np.float32,
