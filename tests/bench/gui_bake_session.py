@@ -19,7 +19,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path[:0] = [os.path.join(ROOT, "scripts"), os.path.join(ROOT, "tests", "blender")]
 import batch_bake  # noqa: E402
-from gui_timers import run_steps, save_json, ui_context  # noqa: E402
+from gui_timers import rolled_grid_pair, run_steps, save_json, ui_context  # noqa: E402
 
 ARGS = sys.argv[sys.argv.index("--") + 1:]
 RESULT = ARGS[0]
@@ -30,31 +30,6 @@ if os.environ.get("INTRINSIC_MORPH_BENCH_QUIET"):  # diagnosis: no status text, 
     MODES = MODES + (("worker quiet", True, 0.15), ("tick 0.15 quiet", False, 0.15))
 REPEAT = int(os.environ.get("INTRINSIC_MORPH_BENCH_REPEAT", "2"))
 result = {"version": bpy.app.version_string, "rows": []}
-
-
-def grid_pair(cells):
-    """A (cells+1)^2 grid and a copy rolled into a half cylinder (as the GUI tier's)."""
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
-    s = np.linspace(-2.0, 2.0, cells + 1)
-    x, y = np.meshgrid(s, s, indexing="ij")
-    flat = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
-    angle = (flat[:, 0] + 2.0) / 4.0 * np.pi
-    radius = 4.0 / np.pi
-    rolled = np.column_stack((radius * np.sin(angle), flat[:, 1], radius * (1 - np.cos(angle))))
-    i, j = np.meshgrid(np.arange(cells), np.arange(cells), indexing="ij")
-    a = (i * (cells + 1) + j).ravel()
-    quads = np.stack([a, a + cells + 1, a + cells + 2, a + 1], axis=1)
-    objects = []
-    for name, v in (("Source", flat), ("Target", rolled + (6.0, 0, 0))):
-        mesh = bpy.data.meshes.new(name)
-        mesh.from_pydata(v.tolist(), [], quads.tolist())
-        obj = bpy.data.objects.new(name, mesh)
-        bpy.context.scene.collection.objects.link(obj)
-        obj.select_set(True)
-        objects.append(obj)
-    bpy.context.view_layer.objects.active = objects[1]
-    return objects
 
 
 def options(count):
@@ -70,7 +45,7 @@ def clear():
 def session():
     ops_bake = sys.modules[f"bl_ext.{batch_bake.REPO_MODULE}.intrinsic_morph.blender.ops_bake"]
     for cells, count in CASES:
-        source, target = grid_pair(cells)
+        (source, target), _ = rolled_grid_pair(cells)
         yield 0.5
         row = {"vertices": len(source.data.vertices), "frames": count + 2, "repeat": REPEAT}
         with ui_context():  # what one full redraw of the window costs here

@@ -13,40 +13,23 @@ steps, the exact in-between once the slider rests, compared with core.MeshBlende
 """
 
 import hashlib
-import json
 import os
 import subprocess
 import sys
 import threading
 import time
-import traceback
 
 import bpy
 import numpy as np
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from gui_timers import rolled_grid_pair, run_steps, save_json, ui_context, view3d  # noqa: E402
 
 SCENARIO, RESULT, CELLS = sys.argv[sys.argv.index("--") + 1:][:3]
 CELLS = int(CELLS)
 PACKAGE = "bl_ext.user_default.intrinsic_morph"
 result = {"scenario": SCENARIO, "version": bpy.app.version_string, "steps": []}
 beats = []  # times the 20 ms heartbeat timer ran
-
-
-def save():
-    with open(RESULT + ".tmp", "w") as stream:
-        json.dump(result, stream, indent=1)
-    os.replace(RESULT + ".tmp", RESULT)
-
-
-def view3d():
-    window = bpy.context.window_manager.windows[0]
-    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
-    region = next(r for r in area.regions if r.type == "WINDOW")
-    return window, area, region
-
-
-def ui_context():
-    window, area, region = view3d()
-    return bpy.context.temp_override(window=window, area=area, region=region)
 
 
 def world(obj):
@@ -74,32 +57,8 @@ def scene_state():
 
 def record(name, **extra):
     result["steps"].append(dict(extra, name=name, state=scene_state()))
-    save()
+    save_json(result, RESULT)
 
-
-def grid_pair(cells):
-    """A (cells+1)^2 grid and a copy rolled into a half cylinder (as the GUI bench's)."""
-    for obj in list(bpy.data.objects):
-        bpy.data.objects.remove(obj)
-    s = np.linspace(-2.0, 2.0, cells + 1)
-    x, y = np.meshgrid(s, s, indexing="ij")
-    flat = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
-    angle = (flat[:, 0] + 2.0) / 4.0 * np.pi
-    radius = 4.0 / np.pi
-    rolled = np.column_stack((radius * np.sin(angle), flat[:, 1], radius * (1 - np.cos(angle))))
-    i, j = np.meshgrid(np.arange(cells), np.arange(cells), indexing="ij")
-    a = (i * (cells + 1) + j).ravel()
-    quads = np.stack([a, a + cells + 1, a + cells + 2, a + 1], axis=1)
-    objects = []
-    for name, v in (("Source", flat), ("Target", rolled + (6.0, 0, 0))):
-        mesh = bpy.data.meshes.new(name)
-        mesh.from_pydata(v.tolist(), [], quads.tolist())
-        obj = bpy.data.objects.new(name, mesh)
-        bpy.context.scene.collection.objects.link(obj)
-        obj.select_set(True)
-        objects.append(obj)
-    bpy.context.view_layer.objects.active = objects[1]
-    return objects, quads
 
 
 def modal_running():
@@ -125,7 +84,7 @@ def longest_wait(since, until):
 
 
 def scenario_esc_prepare():
-    (source, _), _ = grid_pair(CELLS)
+    (source, _), _ = rolled_grid_pair(CELLS)
     yield 0.5
     with ui_context():  # what one full redraw of this window costs (Esc waits for a redraw)
         begun = time.perf_counter()
@@ -163,7 +122,7 @@ def scenario_esc_prepare():
 
 
 def scenario_preview():
-    (source, target), quads = grid_pair(CELLS)
+    (source, target), quads = rolled_grid_pair(CELLS)
     yield 0.5
     settings = bpy.context.scene.intrinsic_morph
     ops_preview = sys.modules[PACKAGE + ".blender.ops_preview"]
@@ -211,7 +170,6 @@ def scenario_preview():
 
 
 SCENARIOS = {"esc_prepare": scenario_esc_prepare, "preview": scenario_preview}
-steps = None
 
 
 def heartbeat():
@@ -219,22 +177,9 @@ def heartbeat():
     return 0.02
 
 
-def tick():
-    global steps
-    try:
-        if steps is None:
-            if not bpy.context.window_manager.windows:
-                return 0.2
-            bpy.app.timers.register(heartbeat)
-            steps = SCENARIOS[SCENARIO]()
-        return next(steps)
-    except StopIteration:
-        result["finished"] = True
-    except Exception:
-        result["error"] = traceback.format_exc()
-    save()
-    bpy.ops.wm.quit_blender()
-    return None
+def start():
+    bpy.app.timers.register(heartbeat)
+    return SCENARIOS[SCENARIO]()
 
 
-bpy.app.timers.register(tick, first_interval=1.0)
+run_steps(start, result, RESULT)

@@ -1,6 +1,6 @@
 """What the scripts that run inside a Blender window share (the GUI scenarios of tier 3 and
-the GUI bake benchmark's session): the 3D view's context, the result file, and the timer
-that runs a scenario's steps once the window is up.
+the GUI bake benchmark's session): the 3D view's context, the result file, the timer that
+runs a scenario's steps once the window is up, and the big mesh pair they bake.
 
 A scenario is a generator: each ``yield`` gives the seconds until its next step, so
 Blender draws and handles events in between, as between a user's clicks.
@@ -11,6 +11,7 @@ import os
 import traceback
 
 import bpy
+import numpy as np
 
 
 def view3d():
@@ -57,3 +58,30 @@ def run_steps(start, result, path, quit_after=lambda result: True):
         return None
 
     bpy.app.timers.register(tick, first_interval=1.0)
+
+
+def rolled_grid_pair(cells):
+    """Empty the scene, then add Source, a flat (cells+1)^2 grid of quads, and Target, a copy
+    rolled into a half cylinder beside it; both selected, Target active. Returns
+    ((source, target), quads)."""
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    s = np.linspace(-2.0, 2.0, cells + 1)
+    x, y = np.meshgrid(s, s, indexing="ij")
+    flat = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    angle = (flat[:, 0] + 2.0) / 4.0 * np.pi
+    radius = 4.0 / np.pi
+    rolled = np.column_stack((radius * np.sin(angle), flat[:, 1], radius * (1 - np.cos(angle))))
+    i, j = np.meshgrid(np.arange(cells), np.arange(cells), indexing="ij")
+    a = (i * (cells + 1) + j).ravel()
+    quads = np.stack([a, a + cells + 1, a + cells + 2, a + 1], axis=1)
+    objects = []
+    for name, v in (("Source", flat), ("Target", rolled + (6.0, 0, 0))):
+        mesh = bpy.data.meshes.new(name)
+        mesh.from_pydata(v.tolist(), [], quads.tolist())
+        obj = bpy.data.objects.new(name, mesh)
+        bpy.context.scene.collection.objects.link(obj)
+        obj.select_set(True)
+        objects.append(obj)
+    bpy.context.view_layer.objects.active = objects[1]
+    return tuple(objects), quads

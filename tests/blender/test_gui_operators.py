@@ -11,7 +11,7 @@ import json
 import numpy as np
 import pytest
 from test_gui_panel import read_ppm
-from tier3 import REPO_ROOT, keep_screenshot
+from tier3 import REPO_ROOT, keep_screenshot, scenario_result
 
 HERE = REPO_ROOT / "tests" / "blender"
 SCENE = REPO_ROOT / "sample_scenes" / "bending_bar.blend"
@@ -21,15 +21,7 @@ def run_scenario(blender, installed_user, out, scenario, scene=None, env=None):
     args = [HERE / "gui_scenario.sh", out, scenario] + ([scene] if scene else [])
     result = blender.run_under_x("sh", *args, timeout=240, check=False,
                                  env=dict(env or {}, BLENDER_USER_RESOURCES=str(installed_user)))
-    path = out / "result.json"
-    log = out / "blender.log"
-    detail = (f"{result.stdout}{result.stderr}\n--- result.json ---\n"
-              f"{path.read_text() if path.exists() else '(none)'}\n--- blender.log ---\n"
-              f"{log.read_text()[-3000:] if log.exists() else '(none)'}")
-    assert result.returncode == 0, detail
-    data = json.loads(path.read_text())
-    assert "error" not in data and data.get("finished"), detail
-    return data, {step["name"]: step for step in data["steps"]}
+    return scenario_result(result, out)
 
 
 def ours(state, name="Source"):

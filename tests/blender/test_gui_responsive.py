@@ -8,10 +8,9 @@ records (start, slider step, time to the exact shape, the longest wait of a 20 m
 printed for the report, not asserted (speed belongs to tests/bench/).
 """
 
-import json
 
 import pytest
-from tier3 import REPO_ROOT
+from tier3 import REPO_ROOT, scenario_result
 
 HERE = REPO_ROOT / "tests" / "blender"
 CELLS = 316  # a (CELLS + 1)^2 grid: 100 489 vertices
@@ -21,14 +20,7 @@ def run_scenario(blender, installed_user, out, scenario):
     result = blender.run_under_x("sh", HERE / "gui_responsive.sh", out, scenario, CELLS,
                                  timeout=400, check=False,
                                  env={"BLENDER_USER_RESOURCES": str(installed_user)})
-    path, log = out / "result.json", out / "blender.log"
-    detail = (f"{result.stdout}{result.stderr}\n--- result.json ---\n"
-              f"{path.read_text() if path.exists() else '(none)'}\n--- blender.log ---\n"
-              f"{log.read_text()[-3000:] if log.exists() else '(none)'}")
-    assert result.returncode == 0, detail
-    data = json.loads(path.read_text())
-    assert "error" not in data and data.get("finished"), detail
-    return data, {step["name"]: step for step in data["steps"]}
+    return scenario_result(result, out)
 
 
 @pytest.mark.gui
