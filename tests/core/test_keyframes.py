@@ -6,6 +6,7 @@ import pytest
 from addon.core import frames as fr
 from addon.core.errors import MorphError
 from addon.core.keyframes import KeyTimeline, blend_rotations, quat_exp, quat_log, unwrap_sequence
+from tests.core.keys_checks import one_sided
 
 UNEVEN = [0.0, 0.1, 0.45, 0.6, 1.0]
 VALUES = np.array([0.3, -1.0, 2.0, 0.5, 4.0])
@@ -14,11 +15,6 @@ VALUES = np.array([0.3, -1.0, 2.0, 0.5, 4.0])
 def curve(timeline, t, values=VALUES):
     W, omega, _, _, _ = timeline.weights(np.atleast_1d(t))
     return W @ values
-
-
-def one_sided(a, h):
-    """Second-order one-sided derivatives at the middle of samples at -2h .. 2h."""
-    return (3 * a[2] - 4 * a[1] + a[0]) / (2 * h), (-3 * a[2] + 4 * a[3] - a[4]) / (2 * h)
 
 
 def one_sided_slopes(timeline, tk, h=1e-5, values=VALUES):

@@ -7,10 +7,11 @@ import pytest
 
 from addon.core import MeshKeysBlender, blend_mesh, blend_mesh_keys
 from addon.core.errors import MorphError
-from addon.core.frames import matrix_from_quat, rigid_fit, unit
+from addon.core.frames import rigid_fit, unit
 from addon.core.mesh_closure import MeshClosure
 from addon.core.quality import QualityMeter
 from addon.core.topology import triangle_adjacency
+from tests.core.keys_checks import derivative_jumps, rigid
 from tests.core.poses import load_poses
 from tests.shapes import cylinder_grid, quads_to_triangles
 
@@ -37,11 +38,6 @@ def curl(angle_deg, twist_deg=0.0):
         + y[:, None] * np.array([0.0, 1.0, 0.0])
 
 
-def rigid(points, seed):
-    rng = np.random.default_rng(seed)
-    return points @ matrix_from_quat(unit(rng.normal(size=4))).T + rng.normal(size=3)
-
-
 GENERIC = [curl(0, 0), curl(70, 40), curl(150, -30), curl(200, 60)]
 
 _ADJ = triangle_adjacency(TRIS)
@@ -64,11 +60,10 @@ def intrinsic(points):
     return np.concatenate([sides, dihedral], axis=-1)
 
 
-def derivative_jumps(blender, tk, h=1e-4):
-    x = intrinsic(blender.at(tk + h * np.arange(-2, 3)))
-    left = (3 * x[2] - 4 * x[1] + x[0]) / (2 * h)
-    right = (-3 * x[2] + 4 * x[3] - x[4]) / (2 * h)
-    return np.abs(left - right), np.abs(left).max()
+def intrinsic_jumps(blender, tk, h=1e-4):
+    """Per intrinsic variable, |left - right| of one-sided derivatives at tk, and the
+    derivative's scale there."""
+    return derivative_jumps(lambda t: intrinsic(blender.at(t)), tk, h)
 
 
 def size_of(points):
@@ -119,8 +114,8 @@ def test_smooth_side_lengths_and_dihedrals_are_c1_at_interior_keys():
     linear = MeshKeysBlender(GENERIC, QUADS, times=UNEVEN, interpolation="linear",
                              closure_tol=TIGHT)
     for tk in UNEVEN[1:-1]:
-        jump, scale = derivative_jumps(smooth, tk)
-        kink, _ = derivative_jumps(linear, tk)
+        jump, scale = intrinsic_jumps(smooth, tk)
+        kink, _ = intrinsic_jumps(linear, tk)
         assert jump.max() < 1e-3 * scale, (tk, jump.max(), scale)
         assert kink.max() > 0.1 * scale, tk  # the control: linear has a corner there
 
@@ -180,7 +175,7 @@ def test_cyclic_sequence_returns_to_the_first_key_smoothly():
     size = size_of(GENERIC[0])
     for k, tk in enumerate([0.0, 0.25, 0.5, 0.75, 1.0]):
         assert np.abs(blender.at(tk) - GENERIC[k % 4]).max() < 1e-9 * size, k
-    jump, scale = derivative_jumps(blender, 0.0)
+    jump, scale = intrinsic_jumps(blender, 0.0)
     assert jump.max() < 1e-3 * scale
     near_end = intrinsic(blender.at(0.999))
     assert np.abs(near_end - intrinsic(GENERIC[0])).max() < 2e-3  # the closing segment
@@ -250,14 +245,12 @@ def test_smooth_placement_is_c1_at_interior_keys(anchor):
         blender = MeshKeysBlender(keys, QUADS, times=UNEVEN, anchor=anchor,
                                   interpolation=interpolation, closure_tol=TIGHT)
         for tk in UNEVEN[1:-1]:
-            x = blender.at(tk + h * np.arange(-2, 3))
-            left = (3 * x[2] - 4 * x[1] + x[0]) / (2 * h)
-            right = (-3 * x[2] + 4 * x[3] - x[4]) / (2 * h)
-            jump = np.abs(left - right).max()
+            jumps, scale = derivative_jumps(blender.at, tk, h)
+            jump = jumps.max()
             if bound is None:
-                assert jump > 0.1 * np.abs(left).max()  # the control
+                assert jump > 0.1 * scale  # the control
             else:
-                assert jump < bound * np.abs(left).max(), (anchor, tk, jump)
+                assert jump < bound * scale, (anchor, tk, jump)
 
 
 def test_n_gons_get_their_centres_for_the_solve_only():

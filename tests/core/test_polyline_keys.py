@@ -7,8 +7,9 @@ import pytest
 from addon.core import PolylineKeysBlender, blend_polyline, blend_polyline_keys
 from addon.core import polygon as pg
 from addon.core.errors import MorphError
-from addon.core.frames import matrix_from_quat, rigid_fit, unit
+from addon.core.frames import rigid_fit
 from addon.core.keyframes import KeyTimeline
+from tests.core.keys_checks import derivative_jumps, rigid
 
 UNEVEN = [0.0, 0.2, 0.55, 0.7, 1.0]
 
@@ -22,10 +23,6 @@ def wiggly(a, b, c, n=30):
 KEYS3 = [wiggly(2.0, 0.5, 0.0), wiggly(3.0, 0.2, 0.5), wiggly(1.5, 0.8, 1.0),
          wiggly(2.5, 0.4, 2.0), wiggly(3.5, 0.1, 0.3)]
 
-
-def rigid(points, seed):
-    rng = np.random.default_rng(seed)
-    return points @ matrix_from_quat(unit(rng.normal(size=4))).T + rng.normal(size=3)
 
 
 def intrinsic(points):
@@ -46,13 +43,10 @@ def size_of(points):
     return float(np.linalg.norm(np.ptp(points, axis=0)))
 
 
-def derivative_jumps(blender, tk, h=1e-4):
+def intrinsic_jumps(blender, tk, h=1e-4):
     """Per intrinsic variable, |left - right| of second-order one-sided derivatives at tk,
     and the scale of the derivative there."""
-    x = intrinsic(blender.at(tk + h * np.arange(-2, 3)))
-    left = (3 * x[2] - 4 * x[1] + x[0]) / (2 * h)
-    right = (-3 * x[2] + 4 * x[3] - x[4]) / (2 * h)
-    return np.abs(left - right), np.abs(left).max()
+    return derivative_jumps(lambda t: intrinsic(blender.at(t)), tk, h)
 
 
 # --- two keys ----------------------------------------------------------------------------
@@ -101,16 +95,16 @@ def test_smooth_intrinsic_variables_are_c1_at_interior_keys():
     smooth = PolylineKeysBlender(KEYS3, times=UNEVEN, interpolation="smooth")
     linear = PolylineKeysBlender(KEYS3, times=UNEVEN, interpolation="linear")
     for tk in UNEVEN[1:-1]:
-        jump, scale = derivative_jumps(smooth, tk)
+        jump, scale = intrinsic_jumps(smooth, tk)
         assert jump.max() < 1e-5 * scale, (tk, jump.max(), scale)
-        kink, _ = derivative_jumps(linear, tk)
+        kink, _ = intrinsic_jumps(linear, tk)
         assert kink.max() > 0.1 * scale, tk  # the control: linear has a corner there
 
 
 def test_bspline_is_c1_and_starts_and_ends_at_the_end_keys():
     blender = PolylineKeysBlender(KEYS3, times=UNEVEN, interpolation="bspline")
     for tk in UNEVEN[1:-1]:
-        jump, scale = derivative_jumps(blender, tk)
+        jump, scale = intrinsic_jumps(blender, tk)
         assert jump.max() < 1e-5 * scale, tk
     ends = blender.at(np.array([0.0, 1.0]))
     assert np.abs(ends[0] - KEYS3[0]).max() < 1e-9 * size_of(KEYS3[0])
@@ -190,7 +184,7 @@ def test_cyclic_sequence_returns_to_the_first_key_smoothly():
         assert np.abs(blender.at(tk) - keys[k]).max() < 1e-9 * size
     assert np.abs(blender.at(1.0) - keys[0]).max() < 1e-9 * size
     # across the seam (t -> 1 and t -> 0); torsion changes fast there: a finer step
-    jump, scale = derivative_jumps(blender, 0.0, h=1e-5)
+    jump, scale = intrinsic_jumps(blender, 0.0, h=1e-5)
     assert jump.max() < 1e-5 * scale
     # the closing segment is an in-between of the last key and the first, not a jump
     near = intrinsic(blender.at(np.array([0.99, 0.999999])))
@@ -319,14 +313,12 @@ def test_smooth_placement_is_c1_at_interior_keys(anchor):
         blender = PolylineKeysBlender(keys, times=UNEVEN, anchor=anchor,
                                       interpolation=interpolation)
         for tk in UNEVEN[1:-1]:
-            x = blender.at(tk + h * np.arange(-2, 3))
-            left = (3 * x[2] - 4 * x[1] + x[0]) / (2 * h)
-            right = (-3 * x[2] + 4 * x[3] - x[4]) / (2 * h)
-            jump = np.abs(left - right).max()
+            jumps, scale = derivative_jumps(blender.at, tk, h)
+            jump = jumps.max()
             if bound is None:
-                assert jump > 0.1 * np.abs(left).max()  # the control
+                assert jump > 0.1 * scale  # the control
             else:
-                assert jump < bound * np.abs(left).max(), (anchor, tk, jump)
+                assert jump < bound * scale, (anchor, tk, jump)
 
 
 # --- linear segments -------------------------------------------------------------------------
