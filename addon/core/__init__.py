@@ -47,15 +47,15 @@ _EXPORTS = {
     # meshes
     "blend_mesh": "mesh",
     "MeshBlender": "mesh",
-    "blend_grid": "grid",
-    "blend_bezier_net": "grid",
+    "blend_grid": "grid_keys",
+    "blend_bezier_net": "grid_keys",
     "quality_report": "quality",
     # curves
-    "blend_bezier_spline": "bezier",
+    "blend_bezier_spline": "spline_keys",
     "bezier_continuity_report": "bezier",
     "resample_polyline": "resample",
     "Spline": "curves",
-    "blend_splines": "curves",
+    "blend_splines": "spline_keys",
     # surfaces
     "sample_surface": "surfaces",
     "shift_grid": "surfaces",

@@ -40,10 +40,9 @@ from __future__ import annotations
 import numpy as np
 
 from . import frames as fr
-from .blend_functions import check_unit_times
 from .errors import MorphError
 from .tolerances import tol
-from .types import BlendSpec, Points, Report, Shapes, Times
+from .types import Points, Report
 
 HANDLE_LEFT, CO, HANDLE_RIGHT = 0, 1, 2
 
@@ -331,7 +330,7 @@ def bezier_continuity_report(s0: Points, s1: Points | None = None, *, cyclic: bo
         report["max_angle"] = float(np.max(angle[mask], initial=0.0))
         report["max_curvature_rel"] = float(np.max(np.where(cls == G2, curv, 0.0), initial=0.0))
     else:
-        s1 = _check_pair(s0, s1)
+        s1 = check_second_key(s0, s1)
         cls = classify_joints(s0, s1, cyclic, continuity or "G2", angle_tol=angle_tol,
                               curvature_tol=curvature_tol)
         if continuity is None:
@@ -346,7 +345,8 @@ def bezier_continuity_report(s0: Points, s1: Points | None = None, *, cyclic: bo
     return report
 
 
-def _check_pair(s0, s1):
+def check_second_key(s0, s1):
+    """Key 1 as a Bezier spline with as many points as key 0 (``s0``, already checked)."""
     s1 = as_bezier_spline(s1, "key 1")
     if len(s0) != len(s1):
         raise MorphError(
@@ -513,46 +513,3 @@ class JointBalancer:
         # the keys: nothing is added at the keys.
         out -= np.einsum("tk,kabc->tabc", W, self.shifts)
         return out
-
-
-def blend_bezier_spline(s0: Points, s1: Points, t: Times, *, cyclic: bool = False,
-                        method: str = "msi", continuity: str | None = None, closure: bool = True,
-                        blend: BlendSpec = "linear", angle_tol: float = tol.g1_angle,
-                        curvature_tol: float = tol.g2_curvature) -> Shapes:
-    """Blend two Bezier splines with optional G1/G2 balancing (section 19.7): the two-key
-    front door of ``spline_keys.BezierKeysBlender`` (``interpolation="linear"``, ``closed``
-    = ``cyclic``).
-
-    Parameters
-    ----------
-    s0, s1 : (k, 3, 3) arrays of (handle_left, co, handle_right) per point, same k.
-    t : float or (n,) array of times in [0, 1].
-    cyclic : the spline is closed (its last point joins its first).
-    method : "msi" (the flattened control polygon blended by the polygon engine) or
-        "linear" (the straight line of (19.7.4), as in the chapter).
-    continuity : None (plain blend), "G1" (algorithm 19.7.1 at every joint G1 in both keys)
-        or "G2" (19.7.2 at every joint G2 in both keys, G1 where only G1 holds).
-    closure : closure correction of the MSI polygon of a cyclic spline.
-    blend : the blend function f(t) (``blend_functions.blend_function`` spec).
-    angle_tol, curvature_tol : when a key joint counts as G1 / G2 (see
-        ``bezier_continuity_report``, which reports the classes).
-
-    Returns (k, 3, 3) for a scalar t, else (n, k, 3, 3). The keys are reproduced at f = 0
-    and 1 (balancing adds nothing there). Raises MorphError for malformed or mismatched keys
-    or unknown options.
-    """
-    from .spline_keys import BezierKeysBlender
-
-    # the arguments this function names differently from the engine are checked here, so
-    # the messages name them as the caller wrote them
-    for name, flag in (("cyclic", cyclic), ("closure", closure)):
-        if not isinstance(flag, (bool, np.bool_)):
-            raise MorphError(f"blend_bezier_spline: {name} must be True or False, got {flag!r}")
-    s0 = as_bezier_spline(s0, "key 0")
-    s1 = _check_pair(s0, s1)
-    t, scalar = check_unit_times(t, "blend_bezier_spline")
-    out = BezierKeysBlender([s0, s1], interpolation="linear", closed=bool(cyclic),
-                            method=method, continuity=continuity, closure=bool(closure),
-                            blend=blend, angle_tol=angle_tol,
-                            curvature_tol=curvature_tol).at(t)
-    return out[0] if scalar else out

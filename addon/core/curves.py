@@ -8,8 +8,8 @@ Splines are matched in order. ``blend_splines`` is the two-key front door of
 * NURBS curves: the control points the same way, weights linearly; order, resolution and the
   endpoint/bezier flags must match.
 * NURBS surfaces (``grid`` set): the control net is a quad grid (``grid_keys.GridKeysBlender``,
-  as ``grid.blend_grid``; a net cyclic in u or v: the closed quad mesh); weights linearly.
-* BEZIER: ``spline_keys.BezierKeysBlender`` (``bezier.blend_bezier_spline``) with optional
+  as ``grid_keys.blend_grid``; a net cyclic in u or v: the closed quad mesh); weights linearly.
+* BEZIER: ``spline_keys.BezierKeysBlender`` (``spline_keys.blend_bezier_spline``) with optional
   G1/G2 balancing.
 
 Radius and tilt are blended linearly with f(t). Splines whose point counts (or kinds) differ
@@ -20,16 +20,13 @@ Bezier spline fitted through the blended points.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from . import frames as fr
 from . import resample as rs
-from .blend_functions import check_unit_times
 from .errors import MorphError
-from .types import BlendSpec, Report, Times
 
 KINDS = ("POLY", "NURBS", "BEZIER")
 
@@ -228,34 +225,3 @@ def resampled_attribute(values, count, cyclic):
     """Radius or tilt carried to ``count`` samples, evenly over the point order."""
     values = np.asarray(values, float)
     return rs.resample_polyline(values[:, None], count, spacing="parameter", cyclic=cyclic)[:, 0]
-
-
-def blend_splines(splines0: Sequence[Spline], splines1: Sequence[Spline], t: Times, *,
-                  method: str = "msi", closure: bool = True, blend: BlendSpec = "linear",
-                  continuity: str | None = None, resample: Resample | dict | bool | None = None,
-                  ) -> tuple[list[list[Spline]], Report]:
-    """Blend two curve keys, each a list of ``Spline``, matched in order.
-
-    Parameters: ``t`` a float or (n,) times; ``method`` "msi" or "linear" (straight line);
-    ``closure`` closure correction of cyclic splines; ``blend`` the f(t) spec;
-    ``continuity`` None, "G1" or "G2" (Bezier splines, 19.7); ``resample`` None, True, a dict
-    or a ``Resample`` (for splines whose point counts or kinds differ).
-
-    Returns ``(frames, report)``: ``frames[i]`` is the list of Splines at ``t[i]`` (one list
-    when t is a float), ``report`` the engine's (``SplineKeysBlender.report``): ``splines``
-    (a dict per spline: kind, resampled (then ``count`` and per key ``shifts`` and
-    ``reversed`` of the cyclic alignment), ``planar`` for POLY and NURBS curves, for Bezier
-    the joint counts ``joints``, ``G2``, ``G1``, ``none`` and the measured ``max_angle``,
-    ``max_curvature_rel``) and the totals ``G2``, ``G1``, ``none``. Raises MorphError naming
-    the spline when the keys do not match (see ``check_compatible``); nothing is returned
-    half-done.
-    """
-    from .spline_keys import SplineKeysBlender
-
-    check_compatible(splines0, splines1, resample)  # the messages name the pair's splines
-    t_arr, scalar = check_unit_times(t, "blend_splines")
-    engine = SplineKeysBlender([splines0, splines1], interpolation="linear", method=method,
-                               closure=closure, blend=blend, continuity=continuity,
-                               resample=resample)
-    frames = engine.at(t_arr)
-    return (frames[0] if scalar else frames), engine.report

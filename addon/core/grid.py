@@ -30,18 +30,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import anchor as anc
 from . import frames
 from .anchor import frame_from_nodes
-from .arguments import cyclic_pair
-from .blend_functions import check_unit_times
 from .errors import MorphError
 from .marching import (
     fallback_frames,
     lerp_spherical,
     share_polar_angles,
 )
+from .mesh import METHODS, anchor_frame, anchor_triangle
+from .mesh_closure import MeshClosure
 from .tolerances import tol
-from .types import BlendSpec, Points, Shapes, Times
 
 __all__ = [
     "TriplePlan",
@@ -55,8 +55,6 @@ __all__ = [
     "net_triangles",
     "encode_triples",
     "decode_triples",
-    "blend_grid",
-    "blend_bezier_net",
 ]
 
 
@@ -268,8 +266,6 @@ class LatticeBlender:
 
     def __init__(self, p0, p1, plan, tris, *, method="msi", closure=True,
                  anchor="interpolate", anchor_index=0, closure_tol=None):
-        from . import anchor as anc
-        from .mesh import METHODS, anchor_frame, anchor_triangle
 
         if method not in METHODS:
             raise MorphError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
@@ -294,11 +290,6 @@ class LatticeBlender:
         self.codes = [(codes[0][0], sph[0]), (codes[1][0], sph[1])]
         self.solver = None
         if closure:
-            try:
-                from .mesh_closure import MeshClosure
-            except ImportError as err:
-                raise MorphError(f"closure=True needs core.mesh_closure ({err}); "
-                                 "pass closure=False") from None
             opts = {} if closure_tol is None else {"tol": closure_tol}
             self.solver = MeshClosure(p0, p1, tris, **opts)
         self.tri = anchor_triangle(tris, int(anchor_index), (p0, p1))
@@ -310,8 +301,6 @@ class LatticeBlender:
 
     def at_f(self, fs):
         """In-betweens (len(fs), N, 3) at blend values fs (1-D)."""
-        from . import anchor as anc
-        from .mesh import anchor_frame
 
         fs = np.atleast_1d(np.asarray(fs, dtype=np.float64))
         p0, p1 = self.keys
@@ -334,7 +323,9 @@ class LatticeBlender:
         return out * self.unit if self.unit != 1.0 else out
 
 
-def _check_pair(a, b, name):
+def check_key_pair(a, b, name):
+    """Two keys as real float arrays of one shape with finite coordinates; a MorphError
+    prefixed by ``name`` otherwise."""
     a = frames.real_array(a, f"{name}: key 0")
     b = frames.real_array(b, f"{name}: key 1")
     if a.shape != b.shape:
@@ -392,92 +383,3 @@ def grid_quads(m, n, cyclic=(False, False)):
     i1, j1 = (ii + 1) % rows, (jj + 1) % cols
     return np.stack([ii * cols + jj, i1 * cols + jj, i1 * cols + j1, ii * cols + j1],
                     -1).reshape(-1, 4)
-
-
-def blend_grid(g0: Points, g1: Points, t: Times, *, method: str = "msi", closure: bool = True,
-               blend: BlendSpec = "linear", anchor: str = "interpolate", anchor_index: int = 0,
-               cyclic: tuple[bool, bool] = (False, False), seams: str = "auto") -> Shapes:
-    """In-between(s) of two quad grids (19.4): the two-key front door of
-    ``grid_keys.GridKeysBlender`` (``interpolation="linear"``, ``closed`` = ``cyclic``).
-
-    Parameters
-    ----------
-    g0, g1 : (m + 1, n + 1, 3) arrays, m, n >= 1
-    t : scalar or array of times in [0, 1]
-    method, closure, blend, anchor : as for ``mesh.blend_mesh`` (closure runs the mesh
-        closure on the grid's triangulated cells).
-    anchor_index : int
-        Flat node index i * (n + 1) + j; the default 0 is P_00 with the chapter's anchor
-        frame (P_00, P_01, P_10).
-    cyclic : (bool, bool)
-        Directions (along i, along j) stored cyclically: line m is followed by line 0 (no
-        duplicate line), so the cells joining them are blended too.
-    seams : "auto", "weld" or "open"
-        "weld", or "auto" with closure: a direction whose first and last lines coincide in both keys
-        (:func:`duplicated_seams`, a surface of revolution sampled with its seam repeated)
-        is closed: the two lines are blended as one and coincide in every in-between (up to
-        the keys' own gap there, blended), and a line that is one point in both keys
-        (:func:`has_pole_line`) stays one point. "open", or "auto" without closure: the
-        chapter's grid as printed: seams are two boundary lines and may crack, pole nodes may spread
-        apart. (Plain marching on the welded surface tears worse where its fronts meet
-        than the printed grid cracks: cylinder to cone edge RMS 0.15 against 0.014.)
-
-    Closed directions (cyclic, or seams with closure) have no anti-diagonal order, so such
-    grids are blended as the welded quad mesh (``mesh.MeshBlender``, coincident nodes as
-    one); otherwise by algorithm 19.4.1.
-
-    Returns
-    -------
-    (m + 1, n + 1, 3) for a scalar t, (len(t), m + 1, n + 1, 3) for an array.
-    """
-    from .grid_keys import GridKeysBlender
-
-    g0, g1 = _check_pair(g0, g1, "blend_grid")
-    if g0.ndim != 3 or g0.shape[2] != 3:
-        raise MorphError(f"blend_grid: grids must have shape (m + 1, n + 1, 3), got {g0.shape}")
-    if seams not in SEAM_MODES:
-        raise MorphError(f"blend_grid: seams must be one of {', '.join(SEAM_MODES)}, got {seams!r}")
-    cyclic = cyclic_pair(cyclic, "blend_grid")
-    times, scalar = check_unit_times(t, "blend_grid")
-    out = GridKeysBlender([g0, g1], interpolation="linear", closed=cyclic, seams=seams,
-                          method=method, closure=closure, blend=blend, anchor=anchor,
-                          anchor_index=anchor_index).at(times)
-    return out[0] if scalar else out
-
-
-def blend_bezier_net(p0: Points, p1: Points, degree: int, t: Times, *, method: str = "msi",
-                     closure: bool = True, blend: BlendSpec = "linear",
-                     anchor: str = "interpolate", anchor_index: int = 0) -> Shapes:
-    """In-between(s) of two Bezier triangle nets of degree n (19.5.1): the two-key front
-    door of ``grid_keys.BezierNetKeysBlender`` (``interpolation="linear"``).
-
-    Parameters
-    ----------
-    p0, p1 : ((n + 1)(n + 2) / 2, 3) arrays of P_{i,j,k}, lexicographic in (i, j) with
-        k = n - i - j (see the module docstring and :func:`net_index`).
-    degree : int >= 1
-    t, method, closure, blend, anchor : as for :func:`blend_grid`.
-    anchor_index : int
-        Flat index; the default 0 is P_{0,0,n} with the frame (P_{0,0,n}, P_{0,1,n-1},
-        P_{1,0,n-1}).
-
-    Returns
-    -------
-    (N, 3) for a scalar t, (len(t), N, 3) for an array, in the same point order.
-    """
-    from .grid_keys import BezierNetKeysBlender
-
-    p0, p1 = _check_pair(p0, p1, "blend_bezier_net")
-    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)):
-        raise MorphError(f"blend_bezier_net: degree must be an integer, got {degree!r}")
-    count = (degree + 1) * (degree + 2) // 2
-    if p0.ndim != 2 or p0.shape != (count, 3):
-        raise MorphError(
-            f"blend_bezier_net: a net of degree {degree} has {count} points (shape ({count}, 3)), "
-            f"got {p0.shape}"
-        )
-    times, scalar = check_unit_times(t, "blend_bezier_net")
-    out = BezierNetKeysBlender([p0, p1], int(degree), interpolation="linear", method=method,
-                               closure=closure, blend=blend, anchor=anchor,
-                               anchor_index=anchor_index).at(times)
-    return out[0] if scalar else out

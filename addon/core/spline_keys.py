@@ -1,6 +1,6 @@
 """Curves through K >= 2 keys: Bezier splines with G1/G2 balancing, and curve objects.
 
-Bezier splines (:class:`BezierKeysBlender`): as ``bezier.blend_bezier_spline`` with the
+Bezier splines (:class:`BezierKeysBlender`): as ``blend_bezier_spline`` with the
 two-key weights (1 - f, f) replaced by the key weights of ``keyframes.KeyTimeline``. The
 flattened control polygon (3k points) goes through ``polyline_keys.PolylineKeysBlender``
 (in the keys' common plane when they have one, as the two-key engine does); then every
@@ -13,7 +13,7 @@ Curve objects (:class:`SplineKeysBlender`): K keys, each a list of ``curves.Spli
 in order (same kinds, counts, cyclic flags). Bezier splines as above; poly and NURBS curves
 through ``PolylineKeysBlender`` of their points; NURBS surfaces through ``grid_keys`` (open
 nets) or ``mesh_keys`` (cyclic ones); radius, tilt and NURBS weights by the same key weights
-(weights kept positive). With ``resample`` (as in ``curves.blend_splines``) a spline whose
+(weights kept positive). With ``resample`` (as in ``blend_splines``) a spline whose
 point count or kind differs between keys is sampled to one count in every key (19.6), each
 cyclic key's start aligned to the previous key's (``resample.align_cyclic``), and blended as
 a polygon; it comes out as a POLY spline or a Bezier spline fitted through the points.
@@ -33,8 +33,11 @@ from . import bezier as bz
 from . import frames as fr
 from . import keyframes as kf
 from . import resample as rs
+from .blend_functions import check_unit_times
 from .curves import (
+    Resample,
     Spline,
+    check_compatible,
     check_spline,
     resample_options,
     resampled_attribute,
@@ -45,9 +48,10 @@ from .errors import MorphError
 from .grid_keys import GridKeysBlender, SegmentedMeshKeys
 from .polyline_keys import PolylineKeysBlender
 from .tolerances import tol
-from .types import Points, Shapes, Times
+from .types import BlendSpec, Points, Report, Shapes, Times
 
-__all__ = ["BezierKeysBlender", "blend_bezier_keys", "SplineKeysBlender", "blend_spline_keys"]
+__all__ = ["BezierKeysBlender", "blend_bezier_keys", "SplineKeysBlender", "blend_spline_keys",
+           "blend_bezier_spline", "blend_splines"]
 
 
 class BezierKeysBlender:
@@ -60,7 +64,7 @@ class BezierKeysBlender:
     closed : the spline is cyclic (its last point joins its first).
     method : "msi" or "linear" (the straight lines of the control points).
     continuity : None, "G1" or "G2" (balancing at joints G1 / G2 in every key).
-    closure, blend, angle_tol, curvature_tol : as in ``bezier.blend_bezier_spline``.
+    closure, blend, angle_tol, curvature_tol : as in ``blend_bezier_spline``.
 
     ``.at(t)``: (k, 3, 3) for a number, (len(t), k, 3, 3) for an array. ``.report``: the
     joint classes balanced (``classes``, counts ``G2``, ``G1``, ``none``) and, measured on
@@ -173,7 +177,7 @@ class SplineKeysBlender:
     keys : K lists of Spline, matched in order: per spline the same kind, point count (or
         surface grid), cyclic flags and NURBS settings in every key.
     times, interpolation, cyclic : the key sequence (``keyframes.KeyTimeline``).
-    method, closure, blend, continuity, resample : as in ``curves.blend_splines``
+    method, closure, blend, continuity, resample : as in ``blend_splines``
         (``resample`` for splines whose point counts or kinds differ between keys).
 
     ``.at(t)``: a list of Spline for a number, a list of such lists for an array.
@@ -340,7 +344,7 @@ class _ResampledColumn(list):
 
 
 def _resampled_column(column, opts, index):
-    """Every key's spline ``index`` sampled to one count, as ``curves.blend_splines`` does
+    """Every key's spline ``index`` sampled to one count, as ``blend_splines`` does
     for two keys: each cyclic key aligned to the previous (already aligned) key."""
     a = column[0]
     if any(sp.cyclic != a.cyclic for sp in column):
@@ -389,3 +393,75 @@ def blend_spline_keys(keys: Sequence[Sequence[Spline]], t: Times, *,
     return SplineKeysBlender(keys, times=times, interpolation=interpolation, cyclic=cyclic,
                              **options).at(t)
 
+
+# --- the two-key front doors ---------------------------------------------------------
+
+
+def blend_bezier_spline(s0: Points, s1: Points, t: Times, *, cyclic: bool = False,
+                        method: str = "msi", continuity: str | None = None, closure: bool = True,
+                        blend: BlendSpec = "linear", angle_tol: float = tol.g1_angle,
+                        curvature_tol: float = tol.g2_curvature) -> Shapes:
+    """Blend two Bezier splines with optional G1/G2 balancing (section 19.7): the two-key
+    front door of ``BezierKeysBlender`` (``interpolation="linear"``, ``closed``
+    = ``cyclic``).
+
+    Parameters
+    ----------
+    s0, s1 : (k, 3, 3) arrays of (handle_left, co, handle_right) per point, same k.
+    t : float or (n,) array of times in [0, 1].
+    cyclic : the spline is closed (its last point joins its first).
+    method : "msi" (the flattened control polygon blended by the polygon engine) or
+        "linear" (the straight line of (19.7.4), as in the chapter).
+    continuity : None (plain blend), "G1" (algorithm 19.7.1 at every joint G1 in both keys)
+        or "G2" (19.7.2 at every joint G2 in both keys, G1 where only G1 holds).
+    closure : closure correction of the MSI polygon of a cyclic spline.
+    blend : the blend function f(t) (``blend_functions.blend_function`` spec).
+    angle_tol, curvature_tol : when a key joint counts as G1 / G2 (see
+        ``bezier_continuity_report``, which reports the classes).
+
+    Returns (k, 3, 3) for a scalar t, else (n, k, 3, 3). The keys are reproduced at f = 0
+    and 1 (balancing adds nothing there). Raises MorphError for malformed or mismatched keys
+    or unknown options.
+    """
+    # the arguments this function names differently from the engine are checked here, so
+    # the messages name them as the caller wrote them
+    for name, flag in (("cyclic", cyclic), ("closure", closure)):
+        if not isinstance(flag, (bool, np.bool_)):
+            raise MorphError(f"blend_bezier_spline: {name} must be True or False, got {flag!r}")
+    s0 = bz.as_bezier_spline(s0, "key 0")
+    s1 = bz.check_second_key(s0, s1)
+    t, scalar = check_unit_times(t, "blend_bezier_spline")
+    out = BezierKeysBlender([s0, s1], interpolation="linear", closed=bool(cyclic),
+                            method=method, continuity=continuity, closure=bool(closure),
+                            blend=blend, angle_tol=angle_tol,
+                            curvature_tol=curvature_tol).at(t)
+    return out[0] if scalar else out
+
+
+def blend_splines(splines0: Sequence[Spline], splines1: Sequence[Spline], t: Times, *,
+                  method: str = "msi", closure: bool = True, blend: BlendSpec = "linear",
+                  continuity: str | None = None, resample: Resample | dict | bool | None = None,
+                  ) -> tuple[list[list[Spline]], Report]:
+    """Blend two curve keys, each a list of ``Spline``, matched in order.
+
+    Parameters: ``t`` a float or (n,) times; ``method`` "msi" or "linear" (straight line);
+    ``closure`` closure correction of cyclic splines; ``blend`` the f(t) spec;
+    ``continuity`` None, "G1" or "G2" (Bezier splines, 19.7); ``resample`` None, True, a dict
+    or a ``Resample`` (for splines whose point counts or kinds differ).
+
+    Returns ``(frames, report)``: ``frames[i]`` is the list of Splines at ``t[i]`` (one list
+    when t is a float), ``report`` the engine's (``SplineKeysBlender.report``): ``splines``
+    (a dict per spline: kind, resampled (then ``count`` and per key ``shifts`` and
+    ``reversed`` of the cyclic alignment), ``planar`` for POLY and NURBS curves, for Bezier
+    the joint counts ``joints``, ``G2``, ``G1``, ``none`` and the measured ``max_angle``,
+    ``max_curvature_rel``) and the totals ``G2``, ``G1``, ``none``. Raises MorphError naming
+    the spline when the keys do not match (see ``check_compatible``); nothing is returned
+    half-done.
+    """
+    check_compatible(splines0, splines1, resample)  # the messages name the pair's splines
+    t_arr, scalar = check_unit_times(t, "blend_splines")
+    engine = SplineKeysBlender([splines0, splines1], interpolation="linear", method=method,
+                               closure=closure, blend=blend, continuity=continuity,
+                               resample=resample)
+    frames = engine.at(t_arr)
+    return (frames[0] if scalar else frames), engine.report

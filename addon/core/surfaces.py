@@ -39,7 +39,7 @@ import numpy as np
 
 from .arguments import cyclic_pair
 from .errors import MorphError
-from .grid import blend_grid
+from .grid_keys import blend_grid
 from .nurbs import nurbs_basis, nurbs_knots
 from .tolerances import tol
 from .types import Points
@@ -716,7 +716,7 @@ def common_seams(grid0, grid1, *, cyclic=(False, False)):
 def blend_surface_grids(grid0, grid1, t, *, cyclic=(False, False), **options):
     """In-between grids of two matching grids, with seams that cannot crack.
 
-    ``grid.blend_grid`` with ``cyclic`` and its seam detection (``seams="weld"``): seams
+    ``grid_keys.blend_grid`` with ``cyclic`` and its seam detection (``seams="weld"``): seams
     closed in both grids are blended as shared vertices of one welded quad mesh (marching
     plus closure over all edges), so in every in-between the first and last lines along a
     common seam coincide (exactly, when they do in the keys). A seam closed in one key only

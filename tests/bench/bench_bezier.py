@@ -23,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from addon.core import bezier as bz  # noqa: E402
+from addon.core import spline_keys  # noqa: E402
 from tests.bench.publish import publish  # noqa: E402
 from tests.bench.timing import best_of_with_result  # noqa: E402
 from tests.shapes import g2_bezier_spline  # noqa: E402
@@ -55,7 +56,8 @@ def main():
     ]
     rows = []
     for name, kw in cases:
-        seconds, out = best_of_with_result(lambda kw=kw: bz.blend_bezier_spline(s0, s1, t, **kw), args.repeat)
+        seconds, out = best_of_with_result(
+            lambda kw=kw: spline_keys.blend_bezier_spline(s0, s1, t, **kw), args.repeat)
         angle, curv = bz.joint_continuity(out)
         rows.append({"case": name, **kw, "seconds": seconds, "max_angle": float(np.nanmax(angle)),
                      "max_curvature_rel": float(np.nanmax(curv))})

@@ -215,8 +215,8 @@ def test_cyclic_surface_net_closes_across_its_seams():
 
 
 def test_keys_that_are_not_lists_of_splines_are_named():
-    from addon.core.curves import blend_splines
     from addon.core.errors import MorphError
+    from addon.core.spline_keys import blend_splines
 
     with pytest.raises(MorphError, match="splines0 must be a list of Spline"):
         blend_splines(None, None, 0.5)

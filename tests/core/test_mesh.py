@@ -330,7 +330,7 @@ def test_keys_that_are_not_real_numbers_are_named(bad):
 
 def test_no_times_give_no_in_betweens():
     """t = [] gives an empty stack of the right shape, as the other engines do."""
-    from addon.core.grid import blend_grid
+    from addon.core.grid_keys import blend_grid
 
     v, faces = mixed_mesh()
     assert MeshBlender(v, bent(v, 1.0, 3.0), faces).at(np.array([])).shape == (0,) + v.shape
