@@ -32,8 +32,11 @@ the rounding of a converged solve, and as it always comes from the first segment
 comes out the same whichever segments were solved before it.
 """
 
+from __future__ import annotations
+
 import numbers
 from collections import OrderedDict
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -45,6 +48,7 @@ from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
 from .mesh_closure import MeshClosure, side_lengths
 from .quality import QualityMeter
 from .topology import face_centres, triangulate_with_centres, weld_groups
+from .types import Faces, Points, Shapes, Times
 
 __all__ = ["MeshKeysBlender", "blend_mesh_keys"]
 
@@ -263,8 +267,9 @@ class MeshKeysBlender:
         return (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + key[0]
 
 
-def blend_mesh_keys(keys, faces, t, *, times=None, interpolation="smooth", cyclic=False,
-                    **options):
+def blend_mesh_keys(keys: Sequence[Points], faces: Faces, t: Times, *,
+                    times: Points | None = None, interpolation: str = "smooth",
+                    cyclic: bool = False, **options) -> Shapes:
     """A mesh through K >= 2 keys at time(s) t: ``MeshKeysBlender(keys, faces, ...).at(t)``.
 
     ``options``: ``method``, ``closure``, ``blend``, ``anchor``, ``anchor_index``, ``weld``,
