@@ -11,14 +11,24 @@ Scene: a (CELLS + 1)^2 grid and a copy rolled into a half cylinder, MSI with clo
 keys output, COUNT in-betweens (COUNT + 2 shapes). Rows per case:
 
 - ``blocking``: the operator's execute (what scripts and F3 > Redo run); the baseline;
-- ``modal tick 0.15``: the Bake button (INVOKE, modal) as shipped: frames for up to 0.15 s a
-  timer tick, the progress shown every 0.5 s; ``ratio`` = time / blocking;
-- ``modal worker``: engine and frames on a worker thread, progress every 0.25 s;
-- ``modal tick 0``: one frame a tick (the first modal bake; progress every 0.5 s too);
-- ``max gap``: the longest time a 20 ms timer of the session waited to run while the modal
-  bake ran (how long the window did not answer).
-Times are the best of ``INTRINSIC_MORPH_BENCH_REPEAT`` (2) interleaved rounds; max gap is the
-worst of them.
+- ``modal worker``: the Bake button as shipped (INVOKE, modal): engine and frames on a
+  worker thread, the progress paced by what its redraws cost;
+- ``modal tick 0.15`` / ``modal tick 0``: frames on the main thread for up to 0.15 s a
+  timer tick / one frame a tick (the earlier modal bakes);
+- ``modal worker poll X`` (``INTRINSIC_MORPH_BENCH_POLLS=X,...``): the worker looked at
+  every X seconds (the shipped bake adapts it).
+
+Columns: ``time s`` from the click to the output written (both bakes redraw the result
+after that), ``ratio`` = time / blocking; ``CPU s`` the Blender process's CPU over the same
+span (all threads: the worker, the main thread, a software GL's render threads),
+``CPU ratio`` against the blocking bake's, ``worker CPU s`` the worker thread's own; ``max
+gap`` the longest time the session's 0.1 s timer waited to run while the modal bake ran
+(how long the window did not answer). On a loaded machine the wall times stretch with the
+load and the CPU figures say what the modal bake itself adds. Each bake starts once the
+window has stopped redrawing (the viewport's anti-aliasing draws several full samples
+after every change). Times are the best of ``INTRINSIC_MORPH_BENCH_REPEAT`` (2)
+interleaved rounds; max gap is the worst of them. ``INTRINSIC_MORPH_BENCH_MODES=a,b``
+measures only those modes.
 
 Prints a table and writes out/bench/gui_bake.json.
 """
@@ -80,37 +90,48 @@ def main():
                  f"{run.stdout[-3000:]}")
     rows = []
     print(f"Blender {data['version']} under X; modal bake vs blocking bake, same run "
-          f"({wall:.0f} s in all)")
-    print(f"{'vertices':>9} {'frames':>6} {'bake':<18} {'time s':>8} {'ratio':>6} "
-          f"{'max gap s':>9}")
+          f"({wall:.0f} s in all; load average {os.getloadavg()[0]:.1f})")
+    print(f"{'vertices':>9} {'frames':>6} {'bake':<22} {'time s':>8} {'ratio':>6} "
+          f"{'CPU s':>7} {'CPU ratio':>9} {'worker CPU s':>12} {'max gap s':>9}")
     for row in data["rows"]:
         base = min(row["times_s"]["blocking"])
-        print(f"{row['vertices']:>9} {row['frames']:>6} {'blocking':<18} {base:>8.2f} "
-              f"{1.0:>6.2f} {'':>9}")
-        print(f"{'':>9} {'':>6} {'(one window redraw)':<18} {row['window_redraw_s']:>8.3f}")
+        base_cpu = min(row["cpu_s"]["blocking"])
+        print(f"{row['vertices']:>9} {row['frames']:>6} {'blocking':<22} {base:>8.2f} "
+              f"{1.0:>6.2f} {base_cpu:>7.2f} {1.0:>9.2f}")
+        print(f"{'':>9} {'':>6} {'(one window redraw)':<22} {row['window_redraw_s']:>8.3f}")
         entry = {"vertices": row["vertices"], "frames": row["frames"], "blocking_s": base,
-                 "window_redraw_s": row["window_redraw_s"],
-                 "repeat": row["repeat"], "all_times_s": row["times_s"], "modal": []}
+                 "blocking_cpu_s": base_cpu, "window_redraw_s": row["window_redraw_s"],
+                 "repeat": row["repeat"], "all_times_s": row["times_s"],
+                 "all_cpu_s": row["cpu_s"], "main_cpu_s": row["main_cpu_s"],
+                 "thread_cpu_s": row["thread_cpu_s"], "worker": row["worker"],
+                 "draws": row["draws"], "modal": []}
         for mode in [m for m in MODES if m in row["times_s"]] + sorted(
                 m for m in row["times_s"] if m not in MODES and m != "blocking"):
             t = min(row["times_s"][mode])
+            cpu = min(row["cpu_s"][mode])
             gap = max(row["max_gap_s"][mode])
-            print(f"{'':>9} {'':>6} {'modal ' + mode:<18} {t:>8.2f} {t / base:>6.2f} "
-                  f"{gap:>9.2f}")
+            workers = [w["cpu_s"] for w in row["worker"].get(mode, []) if w]
+            worker_cpu = min(workers) if workers else float("nan")
+            print(f"{'':>9} {'':>6} {'modal ' + mode:<22} {t:>8.2f} {t / base:>6.2f} "
+                  f"{cpu:>7.2f} {cpu / base_cpu:>9.2f} {worker_cpu:>12.2f} {gap:>9.2f}")
             entry["modal"].append({"mode": mode, "time_s": t, "ratio_to_blocking": t / base,
-                                   "max_gap_s": gap})
+                                   "cpu_s": cpu, "cpu_ratio_to_blocking": cpu / base_cpu,
+                                   "worker_cpu_s": worker_cpu, "max_gap_s": gap})
         rows.append(entry)
     table = [dict(vertices=r["vertices"], frames=r["frames"], mode=m["mode"], time_s=m["time_s"],
-                  ratio=m["ratio_to_blocking"], gap=m["max_gap_s"], blocking_s=r["blocking_s"],
+                  ratio=m["ratio_to_blocking"], cpu_ratio=m["cpu_ratio_to_blocking"],
+                  gap=m["max_gap_s"], blocking_s=r["blocking_s"],
                   redraw=r["window_redraw_s"]) for r in rows for m in r["modal"]]
     publish("gui_bake", "The Bake button in a real Blender (modal) beside the blocking bake",
             {"blender": data["version"], "rows": table, "cases": rows},
             [("vertices", "vertices", ""), ("frames", "frames", ""), ("modal mode", "mode", ""),
              ("modal s", "time_s", ".2f"), ("blocking s", "blocking_s", ".2f"),
-             ("x blocking", "ratio", ".2f"), ("longest gap s", "gap", ".2f"),
+             ("x blocking", "ratio", ".2f"), ("CPU x blocking", "cpu_ratio", ".2f"),
+             ("longest gap s", "gap", ".2f"),
              ("one window redraw s", "redraw", ".2f")],
             notes=f"Blender {data['version']} under Xvfb with software OpenGL (a window redraw costs "
-                  "much more than on a GPU); best of the interleaved rounds.")
+                  "much more than on a GPU); best of the interleaved rounds; load average "
+                  f"{os.getloadavg()[0]:.1f} at the end.")
 
 
 if __name__ == "__main__":

@@ -3,13 +3,16 @@
 ``blender --python tests/bench/gui_bake_session.py -- RESULT.json CELLS,COUNT [...]``
 enables the add-on from the source tree, then from timers, for each grid size: the blocking
 bake (EXEC), and the modal bake (INVOKE, as the Bake button runs it) in each mode (worker
-thread; main thread in ticks of a time budget), REPEAT rounds interleaved, while a 20 ms
-timer of this script records when it gets to run (the longest gap is the longest time the
-window did not answer). Writes RESULT.json and quits.
+thread; main thread in ticks of a time budget), REPEAT rounds interleaved, each started once
+the window has stopped redrawing, while a 0.1 s timer of this script records when it gets
+to run (the longest gap is the longest time the window did not answer). Per bake: the time
+to the output written, the process's CPU (and per thread, by name), the worker's own CPU and
+the redraws of each editor. Writes RESULT.json and quits.
 """
 
 import os
 import sys
+import threading
 import time
 
 import bpy
@@ -24,10 +27,21 @@ from gui_timers import rolled_grid_pair, run_steps, save_json, ui_context  # noq
 ARGS = sys.argv[sys.argv.index("--") + 1:]
 RESULT = ARGS[0]
 CASES = [tuple(int(x) for x in a.split(",")) for a in ARGS[1:]]
-# (name, USE_WORKER, TICK_BUDGET); "tick 0" is one frame a tick (the first modal bake)
-MODES = (("tick 0.15", False, 0.15), ("worker", True, 0.15), ("tick 0", False, 0.0))
+# (name, USE_WORKER, TICK_BUDGET, POLL_INTERVAL or None for the shipped one); "tick 0" is
+# one frame a tick (the first modal bake)
+MODES = (("tick 0.15", False, 0.15, None), ("worker", True, 0.15, None),
+         ("tick 0", False, 0.0, None))
 if os.environ.get("INTRINSIC_MORPH_BENCH_QUIET"):  # diagnosis: no status text, no redraws
-    MODES = MODES + (("worker quiet", True, 0.15), ("tick 0.15 quiet", False, 0.15))
+    MODES = MODES + (("worker quiet", True, 0.15, None), ("tick 0.15 quiet", False, 0.15, None))
+for _poll in os.environ.get("INTRINSIC_MORPH_BENCH_POLLS", "").split(","):
+    if _poll:  # diagnosis: the worker polled at another interval
+        MODES = MODES + ((f"worker poll {_poll}", True, 0.15, float(_poll)),)
+# The session's own timer (the longest gap's clock) runs Python on the main thread, which
+# takes the GIL from the worker: as rarely as the gaps need measuring.
+HEARTBEAT_S = float(os.environ.get("INTRINSIC_MORPH_BENCH_HEARTBEAT", "0.1"))
+if os.environ.get("INTRINSIC_MORPH_BENCH_MODES"):  # e.g. "worker" to measure only that one
+    _wanted = os.environ["INTRINSIC_MORPH_BENCH_MODES"].split(",")
+    MODES = tuple(m for m in MODES if m[0] in _wanted)
 REPEAT = int(os.environ.get("INTRINSIC_MORPH_BENCH_REPEAT", "2"))
 result = {"version": bpy.app.version_string, "rows": []}
 
@@ -42,8 +56,112 @@ def clear():
         bpy.ops.intrinsic_morph.clear()
 
 
+def timed_worker_runs(ops_bake):
+    """Wrap the bake worker's run() to record its own CPU (``time.thread_time``) and wall
+    time, and when its engine was ready, on the worker object (``.timing``)."""
+    worker_class = ops_bake._Worker
+    if hasattr(worker_class, "_untimed_run"):
+        return
+    worker_class._untimed_run = worker_class.run
+
+    def run(self):
+        cpu, wall = time.thread_time(), time.perf_counter()
+        try:
+            worker_class._untimed_run(self)
+        finally:
+            ready = self.computing_since
+            self.timing = {"cpu_s": time.thread_time() - cpu, "ended_at": time.perf_counter(),
+                           "wall_s": time.perf_counter() - wall,
+                           "prepare_wall_s": None if ready is None else ready - wall}
+
+    worker_class.run = run
+
+
+def thread_cpu():
+    """CPU seconds of each thread of this process by name (Linux /proc; {} elsewhere):
+    which threads besides the main one and the bake's worker spend CPU during a bake."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for tid in tasks:
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as stream:
+                stat = stream.read()
+        except OSError:
+            continue
+        name = stat[stat.index("(") + 1:stat.rindex(")")]
+        fields = stat[stat.rindex(")") + 2:].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def thread_cpu_since(before):
+    after = thread_cpu()
+    spent = {name: round(after[name] - before.get(name, 0.0), 3) for name in after}
+    return {name: s for name, s in spent.items() if s > 0}
+
+
+draws = []  # (time, space) of every redraw of a space of the window
+
+
+def count_draws():
+    """Record when each editor of the window redraws (a POST_PIXEL draw handler per space
+    type): which redraws a bake causes, and when."""
+    for space in (bpy.types.SpaceView3D, bpy.types.SpaceProperties, bpy.types.SpaceOutliner,
+                  bpy.types.SpaceDopeSheetEditor):
+        space.draw_handler_add(lambda name=space.__name__: draws.append(
+            (time.perf_counter(), name)), (), "WINDOW", "POST_PIXEL")
+
+
+def draws_between(start, end):
+    return [(round(t - start, 3), name) for t, name in draws if start <= t <= end]
+
+
+SETTLE_S = 2.0  # no redraw for this long: the viewport has finished redrawing
+
+
+def settled():
+    """Wait (a generator of the session) until the window has stopped redrawing. The
+    viewport's anti-aliasing draws several samples after any change, each a full redraw
+    (about a second under a software GL): a bake started before they end shares the CPU
+    with them in the modal case, and a blocking bake only postpones them."""
+    begun = time.perf_counter()
+    while time.perf_counter() - begun < 60:
+        last = max((t for t, _ in draws), default=begun)
+        if time.perf_counter() - max(last, begun) >= SETTLE_S:
+            return
+        yield 0.1
+
+
+written = []  # when each modal bake's write ended
+
+
+def timed_writes(ops_bake):
+    """Record when the modal bake's write ends: the bake's time is from the click to its
+    output written, as the blocking bake's (the redraw of the result comes after both)."""
+    write_job = ops_bake.write_job
+
+    def timed(*args, **kwargs):
+        try:
+            return write_job(*args, **kwargs)
+        finally:
+            written.append(time.perf_counter())
+
+    ops_bake.write_job = timed
+
+
+def bake_workers():
+    return [t for t in threading.enumerate() if t.name == "intrinsic_morph bake"]
+
+
 def session():
     ops_bake = sys.modules[f"bl_ext.{batch_bake.REPO_MODULE}.intrinsic_morph.blender.ops_bake"]
+    timed_worker_runs(ops_bake)
+    shipped_poll = ops_bake.POLL_INTERVAL, ops_bake.POLL_INTERVAL_MAX
+    timed_writes(ops_bake)
     for cells, count in CASES:
         (source, target), _ = rolled_grid_pair(cells)
         yield 0.5
@@ -54,15 +172,31 @@ def session():
             row["window_redraw_s"] = (time.perf_counter() - started) / 3
         times = {"blocking": []}
         gaps_of = {}
+        cpu_of = {"blocking": []}  # CPU seconds of the whole process and of its main thread
+        main_cpu_of = {"blocking": []}
+        workers_of = {}
+        threads_of = {}
+        draws_of = {}
         for _ in range(REPEAT):
+            yield from settled()
             with ui_context():
-                started = time.perf_counter()
+                threads = thread_cpu()
+                started, cpu, main_cpu = time.perf_counter(), time.process_time(), \
+                    time.thread_time()
                 bpy.ops.intrinsic_morph.bake("EXEC_DEFAULT", **options(count))
+                threads_of.setdefault("blocking", []).append(thread_cpu_since(threads))
                 times["blocking"].append(time.perf_counter() - started)
+                cpu_of["blocking"].append(time.process_time() - cpu)
+                main_cpu_of["blocking"].append(time.thread_time() - main_cpu)
+            yield 0.5  # the redraws the blocking bake causes come after it returned
+            draws_of.setdefault("blocking", []).append(draws_between(started, time.perf_counter()))
             clear()
             yield 0.5
-            for name, worker, budget in MODES:
+            for name, worker, budget, poll in MODES:
                 ops_bake.USE_WORKER, ops_bake.TICK_BUDGET = worker, budget
+                # a fixed interval (the shipped bake's before it adapted) or the shipped range
+                ops_bake.POLL_INTERVAL, ops_bake.POLL_INTERVAL_MAX = \
+                    shipped_poll if poll is None else (poll, poll)
                 op_class = ops_bake.INTRINSIC_MORPH_OT_bake
                 if name.endswith("quiet"):
                     op_class._status = lambda self, context, text: None
@@ -71,9 +205,13 @@ def session():
                 if not name.endswith("quiet") and hasattr(op_class, "_loud"):
                     op_class._status = op_class._loud
                 ticks = []
+                yield from settled()
+                threads = thread_cpu()
                 with ui_context():
-                    started = time.perf_counter()
+                    started, cpu, main_cpu = time.perf_counter(), time.process_time(), \
+                        time.thread_time()
                     bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", **options(count))
+                workers = bake_workers()
                 trace, last = [], None
                 while source.data.shape_keys is None and time.perf_counter() - started < 900:
                     ticks.append(time.perf_counter())
@@ -82,16 +220,29 @@ def session():
                     if state != last:
                         trace.append((round(ticks[-1] - started, 3), *state))
                         last = state
-                    yield 0.02
+                    yield HEARTBEAT_S
                 row.setdefault("trace", {}).setdefault(name, trace)
                 done = time.perf_counter()
-                times.setdefault(name, []).append(done - started)
+                times.setdefault(name, []).append(written[-1] - started)
+                cpu_of.setdefault(name, []).append(time.process_time() - cpu)
+                main_cpu_of.setdefault(name, []).append(time.thread_time() - main_cpu)
+                threads_of.setdefault(name, []).append(thread_cpu_since(threads))
+                yield 0.5
+                draws_of.setdefault(name, []).append(draws_between(started, time.perf_counter()))
+                if workers:
+                    workers[0].join(5)
+                    timing = dict(getattr(workers[0], "timing", {}))
+                    if "ended_at" in timing:
+                        timing["ended_after_s"] = timing.pop("ended_at") - started
+                    workers_of.setdefault(name, []).append(timing)
                 gaps_of.setdefault(name, []).append(
                     float(np.diff([started] + ticks + [done]).max()))
                 clear()
                 yield 0.5
         row["times_s"] = times
         row["max_gap_s"] = gaps_of
+        row["cpu_s"], row["main_cpu_s"], row["worker"] = cpu_of, main_cpu_of, workers_of
+        row["thread_cpu_s"], row["draws"] = threads_of, draws_of
         result["rows"].append(row)
         save()
 
@@ -103,6 +254,7 @@ def save():
 def start():
     bpy.context.preferences.use_preferences_save = False  # the temp repo must not stay
     batch_bake.enable_extension(False)
+    count_draws()
     return session()
 
 
