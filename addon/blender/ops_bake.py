@@ -35,18 +35,25 @@ from .options_ui import draw_options
 from .outputs.tagging import source_name_of
 
 # The modal bake computes on a worker thread (USE_WORKER) and looks at it every
-# POLL_INTERVAL seconds: a look that shows nothing costs the event loop almost nothing. The
+# POLL_INTERVAL to POLL_INTERVAL_MAX seconds: often near the expected end (so the result is
+# written soon after the last frame) and while a bake is young, seldom otherwise, because
+# each look runs Python on the main thread and so takes the GIL from the worker: under a
+# loaded CPU every handoff can cost the worker a time slice. Esc does not wait for a look
+# (the modal handler gets the key at once). The
 # progress (status bar and an open sidebar) is shown at most every PROGRESS_INTERVAL
 # seconds, and less often where a redraw is dear: each update redraws the window, which
-# costs milliseconds on a GPU but up to a second of CPU under a software GL, CPU the worker
-# then lacks. The cost of the last update is measured (how late the next poll came) and the
-# updates are spaced so that they take at most PROGRESS_SHARE of the time (but come at least
-# every PROGRESS_MAX_INTERVAL seconds).
+# costs milliseconds on a GPU but a tenth of a second or more of CPU under a software GL
+# (on its own render threads), CPU the worker then lacks. The cost of the last update is
+# measured (``_ProgressPacing``) and the updates are spaced so that they cost at most
+# PROGRESS_SHARE of what the worker computes meanwhile (but come at least every
+# PROGRESS_MAX_INTERVAL seconds).
 # With USE_WORKER off the frames are computed on the main thread instead, in timer ticks of
 # TICK_BUDGET seconds (at least one frame a tick); bench_gui_bake.py measures both.
 USE_WORKER = True
 TICK_BUDGET = 0.15
 POLL_INTERVAL = 0.05
+POLL_INTERVAL_MAX = 0.25
+POLL_SHARE = 0.25  # the next look comes after at most this share of the expected time left
 PROGRESS_INTERVAL = 1.0
 PROGRESS_SHARE = 0.1
 PROGRESS_MAX_INTERVAL = 5.0
@@ -88,6 +95,69 @@ def _redraw_panels(context):
                 for region in area.regions:
                     if region.type == "UI" and region.width > 1:
                         region.tag_redraw()
+
+
+def _thread_cpu_clock(thread):
+    """A clock of a running thread's CPU time (``time.clock_gettime``), or None where the
+    platform has none (Windows, macOS)."""
+    try:
+        return time.pthread_getcpuclockid(thread.ident)
+    except (AttributeError, OSError):
+        return None
+
+
+class _ProgressPacing:
+    """When the modal bake may show its progress again, from what the last update cost.
+
+    With a CPU clock of the worker, an update's cost is the CPU the process spent besides
+    the worker from the update to the next poll (the main thread's redraw and a software
+    GL's render threads), and the next update waits until the worker has computed
+    cost / PROGRESS_SHARE CPU seconds: on a loaded machine the wall clock stretches, the
+    CPU an update takes does not. Without such a clock the cost is how late the poll after
+    an update came, and the spacing is in wall time."""
+
+    def __init__(self, worker, now):
+        self._clock = _thread_cpu_clock(worker)
+        self._last_cpu = 0.0
+        self.shown_at = now
+        self._cost = 0.0
+        self._mark = self._measure()  # the status text of invoke() is drawn before a poll
+        self._measuring = True
+
+    def _worker_cpu(self):
+        if self._clock is not None:
+            try:
+                self._last_cpu = time.clock_gettime(self._clock)
+            except OSError:  # the worker has just ended: its clock went with it
+                pass
+        return self._last_cpu
+
+    def _measure(self):
+        return time.process_time(), self._worker_cpu()
+
+    def polled(self, late):
+        """Called at each poll (``late``: seconds after its due time) before ``due``."""
+        if not self._measuring:
+            return
+        self._measuring = False
+        if self._clock is None:
+            self._cost = late
+            return
+        process, worker = self._measure()
+        self._cost = max((process - self._mark[0]) - (worker - self._mark[1]), 0.0)
+
+    def due(self, now):
+        waited = now - self.shown_at
+        if waited < PROGRESS_INTERVAL:
+            return False
+        if waited >= PROGRESS_MAX_INTERVAL:
+            return True
+        if self._clock is None:
+            return waited >= self._cost / PROGRESS_SHARE
+        return self._worker_cpu() - self._mark[1] >= self._cost / PROGRESS_SHARE
+
+    def shown(self, now):
+        self.shown_at, self._mark, self._measuring = now, self._measure(), True
 
 
 class _Worker(threading.Thread):
@@ -202,10 +272,31 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             return {"CANCELLED"}
         self._status(context, "Morph: preparing the engine... (Esc to cancel)")
         wm.progress_begin(0, 1)
-        self._timer = wm.event_timer_add(POLL_INTERVAL if USE_WORKER else 0.001,
-                                         window=context.window)
+        self._timer_interval = POLL_INTERVAL if USE_WORKER else 0.001
+        self._timer = wm.event_timer_add(self._timer_interval, window=context.window)
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
+
+    def _poll_interval(self, now):
+        """Seconds until the next look at the worker: a share of the time it is expected
+        to need still (from the frames done so far; while it prepares, from the time it has
+        taken so far), within POLL_INTERVAL..POLL_INTERVAL_MAX."""
+        worker = self._worker
+        since, done = worker.computing_since, worker.done
+        if since is None or done == 0:
+            left = now - self._computing
+        else:
+            left = (now - since) / done * (len(self._job.times) - done)
+        return min(max(POLL_SHARE * left, POLL_INTERVAL), POLL_INTERVAL_MAX)
+
+    def _retime(self, context, interval):
+        """Replace the poll timer when the wanted interval differs enough from its own."""
+        if abs(interval - self._timer_interval) < 0.5 * POLL_INTERVAL:
+            return
+        wm = context.window_manager
+        wm.event_timer_remove(self._timer)
+        self._timer_interval = interval
+        self._timer = wm.event_timer_add(interval, window=context.window)
 
     def _status(self, context, text):
         if context.workspace is not None:
@@ -217,13 +308,12 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         the worker thread)."""
         self._job = prepare_job(context, options_of(self), defer_engine=True)
         self._computing = self._shown = self._polled = time.perf_counter()
-        self._redraw_cost = 0.0  # seconds the last progress update held the event loop
-        self._just_shown = True  # the status text of invoke() is drawn before the next poll
         progress_state.update(done=0, total=len(self._job.times), left=None,
                               phase="Preparing the engine")
         if USE_WORKER:
             self._worker = _Worker(self._job)
             self._worker.start()
+            self._pacing = _ProgressPacing(self._worker, self._computing)
         else:
             self._steps = self._job.steps()
 
@@ -262,16 +352,13 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         try:
             now = time.perf_counter()
             if self._worker is not None:
-                late = max(now - self._polled - POLL_INTERVAL, 0.0)
+                self._pacing.polled(max(now - self._polled - self._timer_interval, 0.0))
                 self._polled = now
-                if self._just_shown:  # the redraw it caused delayed this poll
-                    self._redraw_cost, self._just_shown = late, False
                 if self._worker.is_alive():
-                    interval = min(max(PROGRESS_INTERVAL, self._redraw_cost / PROGRESS_SHARE),
-                                   PROGRESS_MAX_INTERVAL)
-                    if now - self._shown >= interval:
+                    if self._pacing.due(now):
                         self._show_progress(context, self._worker.done)
-                        self._shown, self._just_shown = now, True
+                        self._pacing.shown(now)
+                    self._retime(context, self._poll_interval(now))
                     return {"RUNNING_MODAL"}
                 if self._worker.error is not None:
                     raise self._worker.error
