@@ -83,15 +83,51 @@ def longest_wait(since, until):
     return float(np.diff(times).max())
 
 
+view_draws = []  # when the 3D viewport redrew
+
+
+def settled(quiet_s=2.0, at_most_s=90.0):
+    """Wait (a scenario's generator) until the viewport has stopped redrawing, as it has when
+    a user clicks: after a change it draws several anti-aliasing samples, each a full redraw
+    (seconds at 10^5 vertices under a software GL), and events wait for a redraw in flight."""
+    begun = time.perf_counter()
+    while time.perf_counter() - begun < at_most_s:
+        last = max(view_draws[-1] if view_draws else begun, begun)
+        if time.perf_counter() - last >= quiet_s:
+            return time.perf_counter() - begun
+        yield 0.1
+    return time.perf_counter() - begun
+
+
+def bake_endings(ops_bake):
+    """Record when the modal bake ends (its ``_finish``): the end itself, not when this
+    script's next timer gets to see it (that waits for the redraws the end causes)."""
+    ended = []
+    operator = ops_bake.INTRINSIC_MORPH_OT_bake
+    finish = operator._finish
+
+    def recorded(self, context):
+        ended.append(time.perf_counter())
+        return finish(self, context)
+
+    operator._finish = recorded
+    return ended
+
+
 def scenario_esc_prepare():
     (source, _), _ = rolled_grid_pair(CELLS)
+    bpy.types.SpaceView3D.draw_handler_add(lambda: view_draws.append(time.perf_counter()), (),
+                                           "WINDOW", "POST_PIXEL")
     yield 0.5
     with ui_context():  # what one full redraw of this window costs (Esc waits for a redraw)
         begun = time.perf_counter()
         bpy.ops.wm.redraw_timer(type="DRAW_WIN_SWAP", iterations=1)
         redraw_s = time.perf_counter() - begun
-    record("before", vertices=len(source.data.vertices), window_redraw_s=redraw_s)
+    settle_s = yield from settled()
+    record("before", vertices=len(source.data.vertices), window_redraw_s=redraw_s,
+           settle_s=settle_s)
     ops_bake = sys.modules[PACKAGE + ".blender.ops_bake"]
+    endings = bake_endings(ops_bake)
     started = time.perf_counter()
     with ui_context():
         returned = sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", count=10,
@@ -112,7 +148,10 @@ def scenario_esc_prepare():
     # Whether the worker was still preparing when the modal bake had already ended.
     still_preparing = worker is not None and worker.is_alive() and worker.job.blender is None
     record("after esc", modal=modal_running(), preparing_at_esc=preparing,
-           still_preparing_after=still_preparing, esc_to_end_s=ended - pressed,
+           still_preparing_after=still_preparing,
+           esc_to_end_s=(endings[0] - pressed) if endings else None,
+           esc_to_seen_s=ended - pressed,
+           draws_after_esc=sum(pressed <= t <= ended for t in view_draws),
            progress=dict(ops_bake.progress_state))
     while worker is not None and worker.is_alive() and time.perf_counter() - ended < 120:
         yield 0.2

@@ -34,9 +34,11 @@ def test_esc_while_the_engine_is_prepared_cancels_at_once_and_writes_nothing(
     assert invoke["progress"]["phase"] == "Preparing the engine", invoke["progress"]
     esc = steps["after esc"]
     print(f"invoke {invoke['invoke_s']:.2f} s; Esc to the end of the modal bake "
-          f"{esc['esc_to_end_s']:.2f} s (one window redraw "
+          f"{esc['esc_to_end_s']:.2f} s, to the scenario seeing it {esc['esc_to_seen_s']:.2f} s "
+          f"({esc['draws_after_esc']} viewport redraws in between; one window redraw "
           f"{steps['before']['window_redraw_s']:.2f} s); longest wait of the window "
           f"{steps['worker ended']['longest_wait_s']:.2f} s")
+    assert esc["esc_to_end_s"] is not None, "the modal bake did not end through _finish"
     # Esc came while the engine was being prepared, and the bake had ended before the
     # preparation did: Esc does not wait for it.
     assert esc["preparing_at_esc"] and esc["still_preparing_after"], esc
