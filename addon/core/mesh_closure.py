@@ -103,6 +103,18 @@ REPAIR_RINGS = 1
 #: lion at t = 0.5 (rms / worst / folded): 2 rings 0.071 / 0.79 / 1, 4 0.079 / 0.85 / 7,
 #: 8 0.081 / 0.90 / 4, 16 0.064 / 0.92 / 2, the whole mesh 0.064 / 0.92 / 2.
 REPAIR_HALO = 16
+#: Folds the repair leaves (slivers of closed eyelids and lips: the frames follow the
+#: straight line's code there, but a sliver's apex crosses its long edge for a position
+#: error of a fraction of its small height) are unfolded on the positions: each such patch,
+#: grown by these many rings of vertices in turn (the folds of one try join the next's), is
+#: moved as rigidly as possible toward the straight line's shape with the vertices around it
+#: held (``MeshClosure._unfold_patch``, this many rotation fits per try). A try is kept when
+#: it folds fewer triangles and its worst edge is no worse than the straight line's (or the
+#: previous result's, if larger).
+UNFOLD_RINGS = (2, 3, 4, 5)
+UNFOLD_ITERATIONS = 10
+#: ... on at most this many vertices (the patch's system is solved densely).
+UNFOLD_MAX_VERTICES = 1500
 
 
 def triangle_frames(points, tris, return_valid=False):
@@ -340,6 +352,17 @@ def _rotation_exp(u):
     s = np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0)
     return _unit_quat_to_matrix(np.concatenate([np.cos(0.5 * angle)[:, None],
                                                 u * s[:, None]], axis=1))
+
+
+def _proper_polar(cov):
+    """Rotations (m, 3, 3) R maximizing tr(R^T sum dst src^T) for covariances
+    cov = sum src dst^T (m, 3, 3): the Kabsch solution, reflections excluded."""
+    u, _, vt = np.linalg.svd(cov)
+    v, ut = np.swapaxes(vt, 1, 2), np.swapaxes(u, 1, 2)
+    d = np.sign(np.linalg.det(v @ ut))
+    corr = np.ones((cov.shape[0], 3))
+    corr[:, 2] = np.where(d == 0, 1.0, d)
+    return v @ (corr[:, :, None] * ut)
 
 
 def _dilate(mask, tris, rings):
@@ -1011,6 +1034,113 @@ class MeshClosure:
         outer = _dilate(region, self.tris, 1)[self.tris].any(axis=1)
         return np.where(inner, 1.0, np.where(outer, 0.5, 0.0))
 
+    def _unfold(self, x, f, line, line_folded, line_worst):
+        """``x`` with the folds the straight line does not have unfolded where that can be
+        done without a worse edge (``UNFOLD_*``); the count of vertices moved goes into
+        ``last_report["unfolded_vertices"]``."""
+        folded = self.meter.folded_triangles(x) & ~line_folded
+        if not folded.any():
+            return x
+        best, best_count = x, int(np.count_nonzero(folded))
+        best_worst = self._worst_edge(x, f)
+        seen = folded
+        moved = np.zeros(self.n_vertices, dtype=bool)
+        for rings in UNFOLD_RINGS:  # a few growing patches; most frames need none
+            tried, patch = self._unfold_patch(best, line, seen, rings)
+            if tried is None:
+                break
+            now = self.meter.folded_triangles(tried) & ~line_folded
+            worst = self._worst_edge(tried, f)
+            if (np.count_nonzero(now) < best_count
+                    and worst <= max(line_worst, best_worst) * (1.0 + tol.line_margin)):
+                best, best_count, best_worst = tried, int(np.count_nonzero(now)), worst
+                moved[patch] = True
+            if best_count == 0:
+                break
+            seen = seen | now
+        self.last_report["unfolded_vertices"] = int(np.count_nonzero(moved))
+        return best
+
+    def _shape_weight(self):
+        """Per triangle (T,) the square of its quality in the worse key over the median,
+        clipped to [SLIVER_WEIGHT_MIN, 1] (as the pair weights of the frame solve): how much
+        its edges count in the unfolding's rotation fits. Measured once."""
+        if getattr(self, "_shape_weights", None) is None:
+            quality = np.minimum(marching.triangle_quality(self.v0, self.tris),
+                                 marching.triangle_quality(self.v1, self.tris))
+            median = float(np.median(quality)) if quality.size else 1.0
+            self._shape_weights = np.clip(quality / max(median, 1e-300), SLIVER_WEIGHT_MIN,
+                                          1.0) ** 2
+        return self._shape_weights
+
+    def _worst_edge(self, x, f):
+        """The largest relative edge deviation of ``x`` at blend value f."""
+        dev, ok = self.meter.edge_deviation(x, f)
+        return float(dev[ok].max()) if ok.any() else 0.0
+
+    def _unfold_patch(self, x, line, folded, rings):
+        """``x`` with the vertices of the ``folded`` triangles, grown by ``rings`` rings, moved
+        as rigidly as possible toward the straight line's shape there (``line``, (n, 3)), the
+        vertices around the patch (and the components' fixed vertices) held: per vertex a
+        rotation fitted from the straight line's edges at it onto the current ones, then the
+        least squares of the position solve's edge weights with each edge the straight
+        line's, turned by the mean rotation of its two ends (``UNFOLD_ITERATIONS`` times).
+        Per-vertex rotations fitted mostly from well-shaped triangles (``_shape_weight``),
+        not per-triangle ones: a sliver then cannot turn on its own, its edges follow the
+        rotations of the fatter triangles around its corners.
+        Returns (positions, patch vertex indices), or (None, None) when the patch has more
+        than ``UNFOLD_MAX_VERTICES`` vertices."""
+        mask = np.zeros(self.n_vertices, dtype=bool)
+        mask[self.tris[folded].reshape(-1)] = True
+        mask = _dilate(mask, self.tris, rings) & ~self._fixed_vert
+        patch = np.flatnonzero(mask)
+        m = patch.size
+        if m == 0 or m > UNFOLD_MAX_VERTICES:
+            return None, None
+        a, b = self._edge_a, self._edge_b
+        touch = mask[a] | mask[b]
+        a, b, w = a[touch], b[touch], self._edge_weight[touch]
+        loc = np.full(self.n_vertices, -1, dtype=np.int64)
+        loc[patch] = np.arange(m)
+        la, lb = loc[a], loc[b]
+        # normal equations of sum w |x_b - x_a - d|^2 over the patch's vertices
+        lap = np.zeros((m, m))
+        for lo, hi in ((la, lb), (lb, la)):
+            free = lo >= 0
+            np.add.at(lap, (lo[free], lo[free]), w[free])
+            both = free & (hi >= 0)
+            np.add.at(lap, (lo[both], hi[both]), -w[both])
+        held_rhs = np.zeros((m, 3))
+        for lo, hi, other in ((la, lb, b), (lb, la, a)):
+            held = (lo >= 0) & (hi < 0)
+            np.add.at(held_rhs, lo[held], w[held, None] * x[other[held]])
+        ends = np.unique(np.r_[a, b])
+        end_of = np.full(self.n_vertices, -1, dtype=np.int64)
+        end_of[ends] = np.arange(ends.size)
+        ea, eb = end_of[a], end_of[b]
+        src = line[b] - line[a]
+        # the rotation at a vertex is fitted mostly from the well-shaped triangles at it: a
+        # sliver's edges say little about how the surface there turns
+        fit_w = w * self._shape_weight()[np.flatnonzero(touch) // 3]
+        # start: the straight line's patch turned rigidly onto x's
+        rot, _ = fr.rigid_fit(line[ends], x[ends])
+        turns = np.broadcast_to(rot, (ends.size, 3, 3))
+        out = x.copy()
+        for step in range(UNFOLD_ITERATIONS + 1):  # loop over rotation fits
+            d = 0.5 * np.einsum("eij,ej->ei", turns[ea] + turns[eb], src)
+            rhs = held_rhs.copy()
+            np.add.at(rhs, la[la >= 0], -w[la >= 0, None] * d[la >= 0])
+            np.add.at(rhs, lb[lb >= 0], w[lb >= 0, None] * d[lb >= 0])
+            out[patch] = np.linalg.solve(lap, rhs)
+            if step == UNFOLD_ITERATIONS:
+                break
+            cov = fit_w[:, None, None] * src[:, :, None] * (out[b] - out[a])[:, None, :]
+            h = np.zeros((ends.size, 3, 3))
+            np.add.at(h, ea, cov)
+            np.add.at(h, eb, cov)
+            turns = _proper_polar(h)
+        return out, patch
+
     def _repair_domain(self, tri_pull):
         """The triangles a repair pass solves the frames of again: those touching the
         vertices of the pulled triangles grown by ``REPAIR_HALO`` rings, anchors excluded.
@@ -1155,7 +1285,7 @@ class MeshClosure:
             if initial.shape != self.v0.shape or not np.all(np.isfinite(initial)):
                 raise MorphError(f"MeshClosure.solve: initial must be finite (n, 3) = "
                                  f"{self.v0.shape}, got {initial.shape}")
-        self.last_report = {"f": f, "repaired_triangles": 0}
+        self.last_report = {"f": f, "repaired_triangles": 0, "unfolded_vertices": 0}
         if self.n_triangles == 0:
             return (1.0 - f) * self.v0 + f * self.v1 if initial is None else initial.copy()
         local = np.asarray(local, dtype=np.float64)
@@ -1197,6 +1327,7 @@ class MeshClosure:
                                                   self._repair_domain(tri_pull))
                 x = self.solve_positions(f, frames, local_r, initial, previous=x)
                 self.last_report["repaired_triangles"] = int(np.count_nonzero(tri_pull))
+            x = self._unfold(x, f, line, line_folded, float(line_dev.max(initial=0.0)))
         x = self._arrange_components(x, f)
         if initial is not None and fit_initial:
             x = self._fit_to(x, initial)

@@ -228,13 +228,22 @@ class QualityMeter:
     def against_line(self, points, f):
         """``report(points, f)`` with the straight line's figures at the same f beside it:
         ``line_edge_rms``, ``line_edge_max``, ``line_flipped``, and ``worse_than_line``, a
-        list of what is worse (``"worst edge"``, ``"folds"``), empty when nothing is."""
+        list of what is worse (``"worst edge"``, ``"folds"``), empty when nothing is.
+
+        ``new_folds`` counts the triangles folded here but not in the straight line, and
+        ``flipped_vertex`` is then a vertex of the first of those (the place to look at),
+        not of a fold the straight line has as well."""
         out = self.report(points, f)
         f = float(f)
-        line = self.report((1.0 - f) * self.v0 + f * self.v1, f)
+        straight = (1.0 - f) * self.v0 + f * self.v1
+        line = self.report(straight, f)
         out["line_edge_rms"] = line["edge_rms"]
         out["line_edge_max"] = line["edge_max"]
         out["line_flipped"] = line["flipped"]
+        new = self.folded_triangles(self._checked(points)) & ~self.folded_triangles(straight)
+        out["new_folds"] = int(np.count_nonzero(new))
+        if out["new_folds"]:
+            out["flipped_vertex"] = int(self.tris[np.argmax(new), 0])
         worse = []
         if out["edge_max"] > line["edge_max"] * (1.0 + tol.line_margin) + tol.line_margin:
             worse.append("worst edge")

@@ -79,3 +79,68 @@ def test_repair_pulls_a_crumpled_sheet_toward_the_straight_line():
     assert q["flipped"] <= line["flipped"]
     assert q["edge_max"] <= line["edge_max"]
     assert mc.last_report["repaired_triangles"] > 0
+
+
+def test_folds_left_after_the_repair_are_unfolded_toward_the_straight_line():
+    """A fold on the positions alone (one vertex pushed through its neighbourhood of an
+    otherwise exact in-between, as slivers of eyelids flip): the unfolding moves the patch
+    back onto the straight line's shape (exact in the limit of its rotation fits, which start
+    from the rigid fit of the pushed patch: 1e-6 of the size after its ten), and says how
+    many vertices it moved."""
+    from addon.core.mesh_closure import MeshClosure
+
+    pts, tris = hinged_sheet()
+    v0, v1 = pts, folded(pts, np.radians(60))
+    mc = MeshClosure(v0, v1, tris)
+    f = 0.5
+    line = mc.straight_line(f)
+    pushed = line.copy()
+    vertex = 2 * 10 + 4  # an interior vertex of the flat half, not a fixed one
+    assert vertex not in mc.fixed_vertices
+    pushed[vertex, 1] += 0.3  # across its neighbours: their normals turn over
+    line_folded = mc.meter.folded_triangles(line)
+    assert not line_folded.any()
+    assert mc.meter.folded_triangles(pushed).any()
+    mc.last_report = {}
+    line_worst = float(mc.meter.edge_deviation(line, f)[0].max())
+    out = mc._unfold(pushed, f, line, line_folded, line_worst)
+    assert not mc.meter.folded_triangles(out).any()
+    assert np.abs(out - line).max() < 1e-5
+    assert np.abs(pushed - line).max() > 0.29  # the fold was far from it
+    assert mc.last_report["unfolded_vertices"] > 0
+
+
+def test_against_line_names_folds_the_straight_line_does_not_have():
+    """The plain least squares (no repair) of the crumpled sheet folds more than the straight
+    line: ``against_line`` says so and points at a triangle folded there but not in the
+    straight line (measured here from the normals directly)."""
+    from addon.core.mesh_closure import MeshClosure
+    from addon.core.quality import QualityMeter
+
+    pts, tris = hinged_sheet(12)
+    rng = np.random.default_rng(0)
+    v0 = pts + 0.025 * rng.standard_normal(pts.shape)
+    v1 = folded(pts, np.radians(100)) + 0.05 * rng.standard_normal(pts.shape)
+    plain = MeshClosure(v0, v1, tris, repair_passes=0).solve(0.5)
+    out = QualityMeter(v0, v1, tris).against_line(plain, 0.5)
+    assert "folds" in out["worse_than_line"] and out["new_folds"] > 0
+
+    def folded_by_normals(x):
+        n = np.cross(x[tris[:, 1]] - x[tris[:, 0]], x[tris[:, 2]] - x[tris[:, 0]])
+        n0 = np.cross(v0[tris[:, 1]] - v0[tris[:, 0]], v0[tris[:, 2]] - v0[tris[:, 0]])
+        n1 = np.cross(v1[tris[:, 1]] - v1[tris[:, 0]], v1[tris[:, 2]] - v1[tris[:, 0]])
+        bad = np.zeros(len(tris), int)
+        deg = np.zeros(len(tris), int)
+        edge_tris = {}
+        for t, tri in enumerate(tris):  # a small sheet: a loop is fine in a test
+            for i in range(3):
+                edge_tris.setdefault(tuple(sorted((tri[i], tri[(i + 1) % 3]))), []).append(t)
+        for k, l in (e for e in edge_tris.values() if len(e) == 2):
+            deg[[k, l]] += 1
+            if n0[k] @ n0[l] > 0 and n1[k] @ n1[l] > 0 and n[k] @ n[l] < 0:
+                bad[[k, l]] += 1
+        return 2 * bad > deg
+
+    new = folded_by_normals(plain) & ~folded_by_normals(0.5 * (v0 + v1))
+    assert out["new_folds"] == int(new.sum())
+    assert out["flipped_vertex"] in tris[new]

@@ -16,9 +16,6 @@ TIMES = (0.25, 0.5, 0.75)
 #: Edge RMS the default in-between must stay under (the straight line's: horse 0.065-0.088,
 #: elephant 0.053-0.074, lion 0.12-0.17); the face's bound is the straight line's own.
 RMS_BOUND = {"horse": 0.03, "elephant": 0.015, "lion": 0.086}
-#: Folds left on the face (slivers of the eyelids and lips that flip in the least squares
-#: even with the straight line's code there): at most this many, the straight line has 2, 0, 0.
-FACE_FOLDS_MAX = 3
 
 
 @pytest.fixture(scope="module", params=POSE_PAIRS)
@@ -36,10 +33,7 @@ def test_default_in_betweens_beat_the_straight_line(pair):
         assert got["edge_rms"] <= RMS_BOUND.get(name, line["edge_rms"]), (name, t, got)
         assert got["edge_rms"] < 0.5 * line["edge_rms"], (name, t)
         assert got["edge_max"] <= line["edge_max"], (name, t, got["edge_max"], line["edge_max"])
-        if name == "face":
-            assert got["flipped"] <= FACE_FOLDS_MAX, (t, got["flipped"])
-        else:
-            assert got["flipped"] <= line["flipped"], (name, t, got["flipped"], line["flipped"])
+        assert got["flipped"] <= line["flipped"], (name, t, got["flipped"], line["flipped"])
 
 
 def test_keys_are_exact(pair):
@@ -59,7 +53,7 @@ def test_a_bake_equals_one_off_calls(name):
     assert np.array_equal(several[1], fresh)
 
 
-@pytest.mark.parametrize("name", ["horse", "lion"])
+@pytest.mark.parametrize("name", ["horse", "lion", "face"])
 def test_default_is_the_converged_in_between(name):
     v0, v1, faces = load_pair(name)
     meter = QualityMeter(v0, v1, faces)
