@@ -113,8 +113,9 @@ REPAIR_HALO = 16
 #: previous result's, if larger).
 UNFOLD_RINGS = (2, 3, 4, 5)
 UNFOLD_ITERATIONS = 10
-#: ... on at most this many vertices (the patch's system is solved densely).
-UNFOLD_MAX_VERTICES = 1500
+#: ... on at most this many vertices (the patch's system is solved densely; the folds of
+#: the real characters take patches of 30 to 250).
+UNFOLD_MAX_VERTICES = 1000
 
 
 def triangle_frames(points, tris, return_valid=False):
@@ -1110,6 +1111,7 @@ class MeshClosure:
             np.add.at(lap, (lo[free], lo[free]), w[free])
             both = free & (hi >= 0)
             np.add.at(lap, (lo[both], hi[both]), -w[both])
+        lap_inv = np.linalg.inv(lap)  # SPD (the held vertices pin it); one inverse, many solves
         held_rhs = np.zeros((m, 3))
         for lo, hi, other in ((la, lb, b), (lb, la, a)):
             held = (lo >= 0) & (hi < 0)
@@ -1131,7 +1133,7 @@ class MeshClosure:
             rhs = held_rhs.copy()
             np.add.at(rhs, la[la >= 0], -w[la >= 0, None] * d[la >= 0])
             np.add.at(rhs, lb[lb >= 0], w[lb >= 0, None] * d[lb >= 0])
-            out[patch] = np.linalg.solve(lap, rhs)
+            out[patch] = lap_inv @ rhs
             if step == UNFOLD_ITERATIONS:
                 break
             cov = fit_w[:, None, None] * src[:, :, None] * (out[b] - out[a])[:, None, :]
