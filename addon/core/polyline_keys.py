@@ -319,23 +319,27 @@ class PolylineKeysBlender:
             self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame,
                                           self.start, self.timeline)
         c0 = self.codes[0]
-        cyc = self.timeline.cyclic
-        self._rho = np.stack([c.rho for c in self.codes])
-        self._theta, self._theta_period = kf.unwrap_sequence(
-            np.stack([c.theta for c in self.codes]), cyc)
-        self._phi = None if c0.dim == 2 else np.stack([c.phi for c in self.codes])
-        self._anchor_points = np.stack([c.anchor_point for c in self.codes])
-        if c0.dim == 2:
-            alpha = np.array([np.arctan2(c.anchor_frame[1, 0], c.anchor_frame[0, 0])
-                              for c in self.codes])
-            self._anchor_angles = kf.unwrap_sequence(alpha, cyc)
-        else:
-            self._anchor_quats = fr.quat_from_matrix(np.stack([c.anchor_frame
-                                                               for c in self.codes]))
+        if self._segments is None:
+            # the weighted keys' codes ("linear" blends each segment's own pair instead)
+            cyc = self.timeline.cyclic
+            self._rho = np.stack([c.rho for c in self.codes])
+            self._theta, self._theta_period = kf.unwrap_sequence(
+                np.stack([c.theta for c in self.codes]), cyc)
+            self._phi = None if c0.dim == 2 else np.stack([c.phi for c in self.codes])
+            self._anchor_points = np.stack([c.anchor_point for c in self.codes])
+            if c0.dim == 2:
+                alpha = np.array([np.arctan2(c.anchor_frame[1, 0], c.anchor_frame[0, 0])
+                                  for c in self.codes])
+                self._anchor_angles = kf.unwrap_sequence(alpha, cyc)
+            else:
+                self._anchor_quats = fr.quat_from_matrix(np.stack([c.anchor_frame
+                                                                   for c in self.codes]))
         self._size = max(c.size for c in self.codes)
         n = arrays[0].shape[0]
         self._order = c0.order[:n]
-        self._ordered_keys = np.stack([a[self._order] for a in arrays])
+        # the keys in chain order, which only "fit" reads
+        self._ordered_keys = (np.stack([a[self._order] for a in arrays])
+                              if self.mode == "fit" else None)
         self._report, self._latest = {}, None
 
     @property
@@ -461,7 +465,15 @@ class PolylineKeysBlender:
     def at(self, t):
         """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""
         times, scalar = kf.as_times_array(t)
-        W, omega, seg, u, f = self.timeline.weights(times)
+        out = self.at_weights(times, self.timeline.weights(times))
+        return out[0] if scalar else out
+
+    def at_weights(self, times, weights):
+        """In-betweens (len(times), n, d) at the 1-D array ``times``, whose key weights
+        ``weights`` = ``self.timeline.weights(times)`` the caller has at hand (an engine
+        that combines more of its own key data with the same weights computes them once).
+        """
+        W, omega, seg, u, f = weights
         c0 = self.codes[0]
         rho, theta, phi, twist = self._codes_at(W, omega, seg, f)
         chains, anchor_frame = plc.reconstruct_chain(rho, theta, phi, twist, self.frame,
@@ -497,9 +509,8 @@ class PolylineKeysBlender:
         if self.closed:
             out = np.empty((len(times), n, c0.dim))
             out[:, self._order] = placed
-        else:
-            out = placed
-        return out[0] if scalar else out
+            return out
+        return placed
 
 
 def blend_polyline_keys(keys: Sequence[Points], t: Times, *, times: Points | None = None,

@@ -75,16 +75,26 @@ class BezierKeysBlender:
     def __init__(self, keys, *, times=None, interpolation="smooth", closed=False,
                  cyclic=False, method="msi", continuity=None, closure=True, blend="linear",
                  angle_tol=tol.g1_angle, curvature_tol=tol.g2_curvature):
-        if continuity not in (None, "G1", "G2"):
-            raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
-        if method not in ("msi", "linear"):
-            raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
+        _check_bezier_options(method, continuity)
         arrays = kf.check_keys_sequence(keys, "keys")
         arrays = [bz.as_bezier_spline(a, f"key {i}") for i, a in enumerate(arrays)]
         if not isinstance(closed, (bool, np.bool_)):
             raise MorphError(f"closed must be True or False, got {closed!r}")
+        self._prepare(arrays, times, interpolation, bool(closed), cyclic, method, continuity,
+                      closure, blend, angle_tol, curvature_tol)
+
+    @classmethod
+    def _of_checked_keys(cls, arrays, **options):
+        """The engine of keys and options its caller has checked already (the two-key
+        front door, whose messages name its own arguments): nothing is checked twice."""
+        engine = cls.__new__(cls)
+        engine._prepare(arrays, **options)
+        return engine
+
+    def _prepare(self, arrays, times, interpolation, closed, cyclic, method, continuity,
+                 closure, blend, angle_tol, curvature_tol):
         self.timeline = kf.KeyTimeline(len(arrays), times, interpolation, cyclic, blend)
-        self.keys, self.closed, self.method = arrays, bool(closed), method
+        self.keys, self.closed, self.method = arrays, closed, method
         self.continuity = continuity
         shape = arrays[0].shape
         self._shape = shape
@@ -95,19 +105,25 @@ class BezierKeysBlender:
             cls = joints[0].classes
             for j in joints[1:]:
                 cls = bz.combine_classes(cls, j.classes, continuity)
-            snapped = [j.snapped(s) for j, s in zip(joints, arrays)]
         else:
             k = shape[0]
             cls = np.where(bz.joint_mask(k, self.closed), bz.FREE, bz.END)
-            snapped = [bz.snap_collinear(s, angle_tol) for s in arrays]
         self.classes = cls
         self._balance = (bz.JointBalancer(joints, cls, method)
                          if joints is not None and np.any(cls > bz.FREE) else None)
-        # the snap (at most the G1 tolerance) is faded back in by the key weights
-        self._snap_delta = np.stack([s[:, bz.CO] - q[:, bz.CO] for s, q in zip(arrays, snapped)])
         self._plane = None
         self._polygon = None
+        self._snap_delta = None
         if method == "msi":
+            # only MSI needs the snap (its frames at nearly collinear handles); the straight
+            # line blends the keys as they are
+            if joints is not None:
+                snapped = [j.snapped(s) for j, s in zip(joints, arrays)]
+            else:
+                snapped = [bz.snap_collinear(s, angle_tol) for s in arrays]
+            # the snap (at most the G1 tolerance) is faded back in by the key weights
+            self._snap_delta = np.stack([s[:, bz.CO] - q[:, bz.CO]
+                                         for s, q in zip(arrays, snapped)])
             flat = [q.reshape(-1, 3) for q in snapped]
             # the joints' coordinate rows, at hand when balancing, are the cheaper read
             moments = (fr.scatter_rows([r for j in joints for r in j.snap_rows])
@@ -118,7 +134,12 @@ class BezierKeysBlender:
             self._polygon = PolylineKeysBlender(pts, times=times, interpolation=interpolation,
                                                 closed=self.closed, cyclic=cyclic,
                                                 closure=closure, blend=blend)
-        self._stack = np.stack(arrays)
+            self._stack = None
+        elif self._balance is not None:
+            # the straight line balanced: blended directly in the joints' coordinate rows
+            self._stack = np.stack([j.rows for j in joints])
+        else:
+            self._stack = np.stack(arrays)
         self._latest, self._report = None, None
 
     def _class_counts(self):
@@ -130,17 +151,21 @@ class BezierKeysBlender:
 
     def at(self, t):
         times, scalar = kf.as_times_array(t)
-        W = self.timeline.weights(times)[0]
+        weights = self.timeline.weights(times)
+        W = weights[0]
         if self.method == "linear":
-            out = np.einsum("tk,kpij->tpij", W, self._stack)
+            # (K, k, 3, 3) keys, or their coordinate rows (K, 3, 3, k) when balanced
+            out = np.einsum("tk,k...->t...", W, self._stack)
+            if self._balance is not None:
+                out = bz.from_rows(self._balance.at(out, W))
         else:
-            flat = np.asarray(self._polygon.at(times), dtype=np.float64)
+            flat = self._polygon.at_weights(times, weights)
             if self._plane is not None:
                 flat = self._plane[0] + flat @ self._plane[1]
             out = flat.reshape((len(times),) + self._shape)
             out[:, :, bz.CO] += np.einsum("tk,kpi->tpi", W, self._snap_delta)
-        if self._balance is not None:
-            out = bz.from_rows(self._balance.at(bz.to_rows(out), W))
+            if self._balance is not None:
+                out = bz.from_rows(self._balance.at(bz.to_rows(out), W))
         self._latest, self._report = out, None
         return out[0] if scalar else out
 
@@ -159,6 +184,13 @@ class BezierKeysBlender:
                                                            initial=0.0))
             self._report = report
         return self._report
+
+
+def _check_bezier_options(method, continuity):
+    if continuity not in (None, "G1", "G2"):
+        raise MorphError(f"continuity must be None, 'G1' or 'G2', got {continuity!r}")
+    if method not in ("msi", "linear"):
+        raise MorphError(f"method must be 'msi' or 'linear', got {method!r}")
 
 
 def blend_bezier_keys(keys: Sequence[Points], t: Times, *, times: Points | None = None,
@@ -425,16 +457,17 @@ def blend_bezier_spline(s0: Points, s1: Points, t: Times, *, cyclic: bool = Fals
     """
     # the arguments this function names differently from the engine are checked here, so
     # the messages name them as the caller wrote them
+    _check_bezier_options(method, continuity)
     for name, flag in (("cyclic", cyclic), ("closure", closure)):
         if not isinstance(flag, (bool, np.bool_)):
             raise MorphError(f"blend_bezier_spline: {name} must be True or False, got {flag!r}")
     s0 = bz.as_bezier_spline(s0, "key 0")
     s1 = bz.check_second_key(s0, s1)
     t, scalar = check_unit_times(t, "blend_bezier_spline")
-    out = BezierKeysBlender([s0, s1], interpolation="linear", closed=bool(cyclic),
-                            method=method, continuity=continuity, closure=bool(closure),
-                            blend=blend, angle_tol=angle_tol,
-                            curvature_tol=curvature_tol).at(t)
+    out = BezierKeysBlender._of_checked_keys(
+        [s0, s1], times=None, interpolation="linear", closed=bool(cyclic), cyclic=False,
+        method=method, continuity=continuity, closure=bool(closure), blend=blend,
+        angle_tol=angle_tol, curvature_tol=curvature_tol).at(t)
     return out[0] if scalar else out
 
 
