@@ -9,8 +9,10 @@ blended as its quad (triangle) mesh by ``mesh_keys.MeshKeysBlender``: every key 
 once into side lengths and dihedrals, the codes combined for time t, the combination closed
 over every edge. Seams and poles are welded as ``blend_grid`` welds them with closure
 (``seams="auto"`` or ``"weld"``: nodes that coincide in every key are blended as one;
-``"open"`` keeps them apart); an open grid is then placed by the whole shape's turn
-(``MeshKeysBlender``'s placement), not by the anchor triangle's frame.
+``"open"`` keeps them apart). An open grid or net is then placed as its "linear" segments
+place it (``_LatticePlacement``: by the anchor triangle's frame, not by the whole shape's
+turn that ``MeshKeysBlender`` uses), so switching the interpolation changes how the shape
+moves between the keys, not where it stands.
 
 Naming as for the other K-key front doors: ``closed`` is the shape's own closedness (here
 the grid directions (along i, along j), ``blend_grid``'s ``cyclic``), ``cyclic`` the key
@@ -24,6 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import anchor as anc
+from . import frames as fr
 from . import keyframes as kf
 from .arguments import cyclic_pair
 from .blend_functions import check_unit_times
@@ -40,7 +43,7 @@ from .grid import (
     net_plan,
     net_triangles,
 )
-from .mesh import MeshBlender
+from .mesh import MeshBlender, anchor_frame, anchor_triangle
 from .mesh_keys import MeshKeysBlender
 from .types import BlendSpec, Points, Shapes, Times
 
@@ -55,20 +58,24 @@ class _LatticeKeys:
     the mesh through all keys (``MeshKeysBlender``)."""
 
     def _setup(self, arrays, times, interpolation, cyclic, options, mesh_faces, mesh_weld,
-               pair_engine):
+               pair_engine, lattice_tris=None):
         self.timeline = kf.KeyTimeline(len(arrays), times, interpolation, cyclic,
                                        options.get("blend", "linear"))
-        end_anchor = anc.check_anchor_mode(options.get("anchor", "interpolate")) in (
-            "source", "target")
+        mode = anc.check_anchor_mode(options.get("anchor", "interpolate"))
+        end_anchor = mode in ("source", "target")
         self.keys = [a.reshape(-1, 3) for a in arrays]
         self._pair_engine, self._pairs, self.mesh = pair_engine, {}, None
         self._report = {}
+        self._placement = None
         if self.timeline.interpolation == "linear" and not (len(arrays) > 2 and end_anchor):
             self._pair(0)  # the options are checked now, not at the first frame
             return
         self.mesh = MeshKeysBlender(self.keys, mesh_faces, times=times,
                                     interpolation=interpolation, cyclic=cyclic,
                                     weld=mesh_weld, **options)
+        if lattice_tris is not None and options.get("method", "msi") == "msi":
+            self._placement = _LatticePlacement(self.keys, lattice_tris, mode,
+                                                self.mesh.anchor_index, self.timeline)
 
     def _pair(self, seg):
         seg = int(seg)
@@ -84,7 +91,12 @@ class _LatticeKeys:
     def _at_flat(self, t):
         """In-betweens (T, N, 3) (or (N, 3) for a number t)."""
         if self.mesh is not None:
-            return np.asarray(self.mesh.at(t))
+            out = np.asarray(self.mesh.at(t))
+            if self._placement is None:
+                return out
+            times, scalar = kf.as_times_array(t)
+            out = self._placement.place(out.reshape((len(times),) + out.shape[-2:]), times)
+            return out[0] if scalar else out
         times, scalar = kf.as_times_array(t)
         _, _, seg, _, f = self.timeline.weights(times)
         out = np.empty((len(times),) + self.keys[0].shape)
@@ -94,6 +106,53 @@ class _LatticeKeys:
             out[sel] = pair.at_f(f[sel])
             self._report = pair.report
         return out[0] if scalar else out
+
+
+class _LatticePlacement:
+    """Where an open lattice's in-betweens through all keys go: by the rule of its "linear"
+    segments (``grid.LatticeBlender``), so that switching the interpolation changes the
+    motion between the keys, not where the shape stands.
+
+    The anchor frame is that of the anchor triangle (``mesh.anchor_triangle``: the first
+    triangle of ``anchor_index`` with a frame in every key; P_00, P_01, P_10 by default).
+    "interpolate": the anchor node on the weighted combination of the keys' anchor nodes,
+    the frame by ``keyframes.blend_rotations`` of the keys' anchor frames (the slerp of a
+    segment's keys for linear weights, C1 for "smooth"); "source" / "target": the first /
+    the last key's anchor; "fit": the rigid fit onto the weighted combination of the keys
+    (the straight line for linear weights). An anchor triangle without a frame in some key
+    places by the fit, as the lattice does (``anchor.frameless_fallback``).
+    """
+
+    def __init__(self, keys, tris, mode, anchor_index, timeline):
+        self.keys, self.timeline = np.stack(keys), timeline
+        self.tri = anchor_triangle(tris, anchor_index, keys)
+        frameless = min(anc.anchor_quality(k, self.tri) for k in keys) <= anc.ANCHOR_FRAMELESS
+        self.mode = "fit" if frameless else mode
+        # "source" / "target" without a frame: the fit onto that key alone
+        self.fit_key = {"source": 0, "target": len(keys) - 1}.get(mode) if frameless else None
+        points, frames = anchor_frame(self.keys, self.tri)
+        self.points, self.frames = points, frames
+        self.quats = fr.quat_from_matrix(frames)
+
+    def place(self, shapes, times):
+        """The in-betweens ``shapes`` (T, N, 3) in any placement, placed at ``times``."""
+        W, _, seg, u, _ = self.timeline.weights(times)
+        if self.mode == "fit":
+            target = (self.keys[self.fit_key][None] if self.fit_key is not None
+                      else np.einsum("tk,kni->tni", W, self.keys))
+            rot, shift = fr.rigid_fit(shapes, target)
+            return np.einsum("tij,tnj->tni", rot, shapes) + shift[:, None, :]
+        T = len(times)
+        if self.mode == "interpolate":
+            to_point = W @ self.points
+            to_frame = fr.matrix_from_quat(kf.blend_rotations(
+                self.quats, W, seg, u, self.timeline.count, self.timeline.cyclic))
+        else:
+            k = 0 if self.mode == "source" else -1
+            to_point = np.broadcast_to(self.points[k], (T, 3))
+            to_frame = np.broadcast_to(self.frames[k], (T, 3, 3))
+        point, frame = anchor_frame(shapes, self.tri)
+        return anc.move_rigidly(shapes, point, frame, to_point, to_frame)
 
 
 class _MeshPair:
@@ -148,7 +207,8 @@ class GridKeysBlender(_LatticeKeys):
     direction is closed (``closed``, or with closure / ``seams="weld"`` a duplicated seam or
     a pole line in every key), as the welded quad mesh (``mesh.MeshBlender``); two keys
     give ``blend_grid``, which is this. "smooth" and "bspline" blend the grid as its mesh
-    through all keys (``MeshKeysBlender``, with closure).
+    through all keys (``MeshKeysBlender``, with closure); an open grid placed by the anchor
+    triangle as the lattice places it (two keys: "smooth" gives the "linear" in-betweens).
 
     ``.at(t)``: (m + 1, n + 1, 3) for a number, (len(t), m + 1, n + 1, 3) for an array.
     Raises MorphError naming the argument (keys of different shapes, bad times, ...).
@@ -181,8 +241,9 @@ class GridKeysBlender(_LatticeKeys):
 
             def pair_engine(a, b):
                 return _MeshPair(MeshBlender(a, b, quads, weld=True, **pair_options))
+            lattice = None
         else:
-            tris = grid_triangles(m, n)
+            tris = lattice = grid_triangles(m, n)
 
             def pair_engine(a, b):
                 return LatticeBlender(a, b, plan, tris, **pair_options)
@@ -193,7 +254,7 @@ class GridKeysBlender(_LatticeKeys):
         # lattice, a closed one into the welded quad mesh's
         faces = grid_quads(m, n, closed) if any(closed) else grid_triangles(m, n)
         self._setup(arrays, times, interpolation, cyclic, options, faces, mesh_weld,
-                    pair_engine)
+                    pair_engine, lattice)
 
     def at(self, t):
         out = self._at_flat(t)
@@ -225,7 +286,8 @@ class BezierNetKeysBlender(_LatticeKeys):
 
         def pair_engine(a, b):
             return LatticeBlender(a, b, plan, tris, **pair_options)
-        self._setup(arrays, times, interpolation, cyclic, options, tris, None, pair_engine)
+        self._setup(arrays, times, interpolation, cyclic, options, tris, None, pair_engine,
+                    tris)
 
     def at(self, t):
         return self._at_flat(t)

@@ -3,9 +3,17 @@
 import numpy as np
 import pytest
 
-from addon.core import GridKeysBlender, blend_bezier_net, blend_bezier_net_keys, blend_grid, blend_grid_keys
+from addon.core import GridKeysBlender, blend_bezier_net_keys, blend_grid_keys
 from addon.core.errors import MorphError
-from addon.core.frames import rigid_fit
+from addon.core.grid import (
+    LatticeBlender,
+    grid_plan,
+    grid_quads,
+    grid_triangles,
+    net_plan,
+    net_triangles,
+)
+from addon.core.mesh import MeshBlender
 
 UNEVEN = [0.0, 0.35, 0.6, 1.0]
 
@@ -30,29 +38,80 @@ TUBES = [tube_grid(b) for b in (0, 40, 90, 130)]
 SHEETS = [sheet(c) for c in (0.0, 0.3, -0.2, 0.5)]
 
 
-def congruent(a, b):
-    """Largest distance of a (.., 3) from b after the best rigid motion."""
-    a, b = a.reshape(-1, 3), b.reshape(-1, 3)
-    rot, shift = rigid_fit(a, b)
-    return float(np.abs(a @ rot.T + shift - b).max())
-
-
-def test_two_keys_linear_closed_grid_is_blend_grid_exactly():
+def test_two_keys_linear_closed_grid_is_the_welded_quad_mesh():
+    """A grid closed along j is its welded quad mesh blended by the mesh algorithm."""
     t = np.linspace(0, 1, 5)
-    want = blend_grid(TUBES[0], TUBES[2], t, cyclic=(False, True))
-    got = blend_grid_keys([TUBES[0], TUBES[2]], t, interpolation="linear", closed=(False, True))
-    assert np.array_equal(got, want)
+    a, b = TUBES[0], TUBES[2]
+    m, n = a.shape[0] - 1, a.shape[1] - 1
+    want = MeshBlender(a.reshape(-1, 3), b.reshape(-1, 3), grid_quads(m, n, (False, True)),
+                       weld=True).at(t)
+    got = blend_grid_keys([a, b], t, interpolation="linear", closed=(False, True))
+    assert np.abs(got.reshape(want.shape) - want).max() < 1e-12
 
 
-def test_two_keys_linear_open_grid_has_blend_grids_shape():
-    """The same triangles closed alike; only the placement rule differs (whole shape here,
-    the anchor triangle there)."""
+def test_two_keys_linear_open_grid_is_the_lattice_algorithm():
     t = np.array([0.25, 0.5, 0.75])
-    want = blend_grid(SHEETS[0], SHEETS[3], t)
-    got = blend_grid_keys([SHEETS[0], SHEETS[3]], t, interpolation="linear")
-    assert got.shape == want.shape
-    for a, b in zip(got, want):
-        assert congruent(a, b) < 1e-9
+    a, b = SHEETS[0], SHEETS[3]
+    m, n = a.shape[0] - 1, a.shape[1] - 1
+    lattice = LatticeBlender(a.reshape(-1, 3), b.reshape(-1, 3), grid_plan(m, n),
+                             grid_triangles(m, n))
+    got = blend_grid_keys([a, b], t, interpolation="linear")
+    assert np.abs(got.reshape(len(t), -1, 3) - lattice.at_f(t)).max() < 1e-12
+
+
+def rotation(axis, angle):
+    """Rodrigues' rotation matrix about ``axis`` by ``angle``."""
+    k = np.asarray(axis, float) / np.linalg.norm(axis)
+    cross = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(angle) * cross + (1 - np.cos(angle)) * cross @ cross
+
+
+@pytest.mark.parametrize("closure, interpolation",
+                         [(True, "linear"), (False, "linear"), (True, "smooth")])
+def test_a_rigidly_moved_grid_turns_about_its_anchor_frame(closure, interpolation):
+    """Key 1 is key 0 turned by 100 degrees and moved: every in-between is key 0 itself,
+    its node P_00 on the straight line and its anchor frame (P_00, P_01, P_10) turned by
+    f times the turn about the same axis (derived here by Rodrigues' formula, not by the
+    engine's slerp)."""
+    g0 = SHEETS[1]
+    axis, angle, shift = np.array([0.3, -0.5, 0.8]), np.radians(100.0), np.array([1.0, 2.0, -0.5])
+    turn = rotation(axis, angle)
+    g1 = g0 @ turn.T + shift
+    t = np.array([0.2, 0.5, 0.9])
+    got = blend_grid_keys([g0, g1], t, interpolation=interpolation, closure=closure)
+    a0, a1 = g0[0, 0], g1[0, 0]
+    for f, out in zip(t, got):
+        want = (g0 - a0) @ rotation(axis, f * angle).T + (1 - f) * a0 + f * a1
+        assert np.abs(out - want).max() < 1e-9
+
+
+@pytest.mark.parametrize("anchor", ["interpolate", "source", "target", "fit"])
+def test_open_lattices_are_placed_alike_by_linear_and_smooth(anchor):
+    """Two keys: "smooth" has the linear weights, so switching the interpolation must not
+    move the shape (the lattice's segments place by the anchor triangle, the mesh through
+    all keys placed by the whole shape's turn before: 1.9e-2 of the size on the grid, 5.6e-2
+    on the net at t = 0.5)."""
+    t = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    grids = SHEETS[0], SHEETS[3]
+    size = np.linalg.norm(np.ptp(grids[0].reshape(-1, 3), axis=0))
+    linear = blend_grid_keys(grids, t, interpolation="linear", anchor=anchor)
+    smooth = blend_grid_keys(grids, t, interpolation="smooth", anchor=anchor)
+    assert np.abs(linear - smooth).max() < 1e-9 * size
+    nets = net(0), net(3)
+    linear = blend_bezier_net_keys(nets, 3, t, interpolation="linear", anchor=anchor)
+    smooth = blend_bezier_net_keys(nets, 3, t, interpolation="smooth", anchor=anchor)
+    assert np.abs(linear - smooth).max() < 1e-9
+
+
+def test_smooth_lattices_follow_the_anchor_triangle_through_four_keys():
+    """Through four keys the smooth in-between's anchor node is the weighted combination
+    of the keys' anchor nodes (the key weights at t), as the linear segments' is."""
+    blender = GridKeysBlender(SHEETS, times=UNEVEN, interpolation="smooth", anchor_index=9)
+    t = np.array([0.1, 0.47, 0.8])
+    out = blender.at(t).reshape(len(t), -1, 3)
+    weights = blender.timeline.weights(t)[0]
+    nodes = np.stack([g.reshape(-1, 3)[9] for g in SHEETS])
+    assert np.abs(out[:, 9] - weights @ nodes).max() < 1e-12
 
 
 @pytest.mark.parametrize("closed, keys", [((False, True), TUBES), ((False, False), SHEETS)])
@@ -78,15 +137,15 @@ def net(seed, degree=3):
     return base + 0.15 * rng.normal(size=base.shape)
 
 
-def test_bezier_nets_through_four_keys_and_the_two_key_shape():
+def test_bezier_nets_through_four_keys_and_two_keys_by_the_lattice():
     keys = [net(s) for s in range(4)]
     out = blend_bezier_net_keys(keys, 3, np.array(UNEVEN), times=UNEVEN)
     for k, key in enumerate(keys):
         assert np.abs(out[k] - key).max() < 1e-9
     t = np.array([0.3, 0.7])
     two = blend_bezier_net_keys(keys[:2], 3, t, interpolation="linear")
-    for a, b in zip(two, blend_bezier_net(keys[0], keys[1], 3, t)):
-        assert congruent(a, b) < 1e-9
+    lattice = LatticeBlender(keys[0], keys[1], net_plan(3), net_triangles(3))
+    assert np.abs(two - lattice.at_f(t)).max() < 1e-12
 
 
 @pytest.mark.parametrize("call, match", [
