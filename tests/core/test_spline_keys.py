@@ -14,6 +14,8 @@ from addon.core import (
 )
 from addon.core.bezier import joint_continuity
 from addon.core.errors import MorphError
+from addon.core.grid import LatticeBlender, grid_plan, grid_triangles
+from addon.core.polygon import PolylineBlender
 from tests.shapes import g2_bezier_spline
 
 UNEVEN = [0.0, 0.3, 0.65, 1.0]
@@ -81,18 +83,76 @@ def curve_key(seed):
 CURVES = [curve_key(s) for s in range(4)]
 
 
-def test_two_keys_linear_curve_objects_match_blend_splines():
+def _side_curvatures(s):
+    """Unit tangents and curvature vectors on both sides of every point of Bezier splines
+    (T, k, 3, 3), from the cubic's derivatives at its ends (B'(0) = 3 (P1 - P0),
+    B''(0) = 6 (P2 - 2 P1 + P0); B'(1) = 3 (P3 - P2), B''(1) = 6 (P3 - 2 P2 + P1)); the
+    interior points of an open spline only."""
+    hl, co, hr = s[..., 0, :], s[..., 1, :], s[..., 2, :]
+    # left side: the segment ending at point i (P0..P3 = co[i-1], hr[i-1], hl[i], co[i])
+    d_left = 3 * (co[:, 1:-1] - hl[:, 1:-1])
+    dd_left = 6 * (co[:, 1:-1] - 2 * hl[:, 1:-1] + hr[:, :-2])
+    # right side: the segment starting at point i (co[i], hr[i], hl[i+1], co[i+1])
+    d_right = 3 * (hr[:, 1:-1] - co[:, 1:-1])
+    dd_right = 6 * (hl[:, 2:] - 2 * hr[:, 1:-1] + co[:, 1:-1])
+
+    def tangent_and_curvature(d, dd):
+        speed2 = np.sum(d * d, axis=-1, keepdims=True)
+        tangent = d / np.sqrt(speed2)
+        normal = dd - np.sum(dd * tangent, axis=-1, keepdims=True) * tangent
+        return tangent, normal / speed2
+
+    return tangent_and_curvature(d_left, dd_left), tangent_and_curvature(d_right, dd_right)
+
+
+def test_two_keys_linear_curve_objects_blend_each_spline_by_its_own_rules():
+    """Each spline of a curve object by the rules of its kind, derived here: a poly curve's
+    edges are the straight blend of the keys' edge lengths (MSI on an open chain) and its
+    first point moves on the straight line; a NURBS ring closes and its weights, like
+    every radius and tilt, are (1 - f) a + f b; the Bezier spline is G2 at every interior
+    joint (tangents and curvature vectors from the cubics' derivatives) and the keys come
+    back at t = 0, 1; the surface net is the lattice algorithm on its grid."""
     t = np.linspace(0, 1, 5)
-    want, _ = blend_splines(CURVES[0], CURVES[1], t, continuity="G2")
+    k0, k1 = CURVES[0], CURVES[1]
     got = blend_spline_keys(CURVES[:2], t, interpolation="linear", continuity="G2")
-    for a, b in zip(got, want):
-        for i, (x, y) in enumerate(zip(a, b)):
-            assert x.kind == y.kind
-            p, q = np.asarray(x.points), np.asarray(y.points)
-            assert np.abs(p - q).max() < 1e-12, i
-            assert np.allclose(x.radius_or_default(), y.radius_or_default(), atol=1e-14)
-            assert np.allclose(x.tilt_or_default(), y.tilt_or_default(), atol=1e-14)
-            assert np.allclose(x.weights_or_default(), y.weights_or_default(), atol=1e-14)
+    poly0, poly1 = (np.asarray(k.points) for k in (k0[0], k1[0]))
+    edges0, edges1 = (np.linalg.norm(np.diff(p, axis=0), axis=1) for p in (poly0, poly1))
+    bezier = np.stack([np.asarray(frame[2].points) for frame in got])
+    for f, frame in zip(t, got):
+        assert [x.kind for x in frame] == [a.kind for a in k0]
+        poly = np.asarray(frame[0].points)
+        edges = np.linalg.norm(np.diff(poly, axis=0), axis=1)
+        assert np.abs(edges - ((1 - f) * edges0 + f * edges1)).max() < 1e-12
+        assert np.abs(poly[0] - ((1 - f) * poly0[0] + f * poly1[0])).max() < 1e-12
+        ring = np.asarray(frame[1].points)
+        assert frame[1].cyclic and np.isfinite(ring).all()
+        for x, a, b in zip(frame, k0, k1):
+            for attr in ("radius_or_default", "tilt_or_default", "weights_or_default"):
+                want = (1 - f) * getattr(a, attr)() + f * getattr(b, attr)()
+                assert np.abs(getattr(x, attr)() - want).max() < 1e-14, (x.kind, attr)
+    for key, i in ((k0, 0), (k1, -1)):
+        assert np.abs(bezier[i] - np.asarray(key[2].points)).max() < 1e-12
+    (tan_l, curv_l), (tan_r, curv_r) = _side_curvatures(bezier)
+    assert np.abs(tan_l - tan_r).max() < 1e-9
+    scale = np.maximum(np.linalg.norm(curv_l, axis=-1), np.linalg.norm(curv_r, axis=-1))
+    assert (np.linalg.norm(curv_l - curv_r, axis=-1) / scale).max() < 1e-9
+    cu, cv = k0[3].grid
+    m, n = cv - 1, cu - 1
+    lattice = LatticeBlender(np.asarray(k0[3].points, float), np.asarray(k1[3].points, float),
+                             grid_plan(m, n), grid_triangles(m, n))
+    surface = np.stack([np.asarray(frame[3].points) for frame in got])
+    assert np.abs(surface - lattice.at_f(t)).max() < 1e-12
+
+
+def test_the_ring_of_a_curve_object_is_the_closed_polygon_blend():
+    """The cyclic NURBS ring by the two-key polygon engine (``polygon.PolylineBlender``,
+    not the K-key engine the curve object uses)."""
+    t = np.linspace(0, 1, 5)
+    got = blend_spline_keys(CURVES[:2], t, interpolation="linear")
+    want = PolylineBlender(np.asarray(CURVES[0][1].points), np.asarray(CURVES[1][1].points),
+                           closed=True).at(t)
+    ring = np.stack([np.asarray(frame[1].points) for frame in got])
+    assert np.abs(ring - want).max() < 1e-12
 
 
 def test_curve_objects_through_four_keys_are_exact_at_the_keys():
