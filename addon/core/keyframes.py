@@ -182,9 +182,14 @@ class KeyTimeline:
         f = np.asarray(self.f_of_u(u), dtype=np.float64).reshape(-1)
         T, k = seg.size, self.count
         if self.interpolation == "linear":
-            ext = np.stack([seg, seg + 1], axis=1)
-            w = np.stack([1.0 - f, f], axis=1)
-        elif self.interpolation == "smooth":
+            # a segment's two keys are distinct columns (never mirrored): set, not summed
+            rows, nxt = np.arange(T), seg + 1
+            W = np.zeros((T, k))
+            W[rows, seg] = 1.0 - f
+            W[rows, nxt % k] = f
+            omega = f * (nxt // k) if self.cyclic else np.zeros(T)
+            return W, omega, seg, u, f
+        if self.interpolation == "smooth":
             ext, w = self._hermite(seg, f)
         else:
             ext, w = self._bspline(seg, f)
