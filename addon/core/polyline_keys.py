@@ -16,8 +16,9 @@ the in-between approaches. With transport frames that is the twist for the curve
 at the key (``_tangent_twists``): the twist towards the next key turned the chain after
 such a step by 5-6 % of the size just before and after the key, and made a reversed
 sequence differ. Osculating frames keep the twist towards the next key (towards the
-previous one for the last key): their limits on the two sides of the key differ (R_x(b)
-against R_x(b + pi), ``polygon.pair_twists``), so no one twist continues both. A
+previous one for the last key), except with "smooth": their limits on the two sides of the
+key differ (R_x(b) against R_x(b + pi), ``polygon.pair_twists``), so no one twist continues
+both, and such a key has two codes, one per side of its time (``_osculating_sides``). A
 straight key (no turn at all) turns like its nearest non-straight neighbour. Angles theta
 are unwrapped along the sequence (each within pi of the previous key's: the shorter way
 between consecutive keys).
@@ -211,6 +212,15 @@ def _tangent_twists(codes, k, timeline):
     the stencil, unlike "towards the next key", does not depend on the direction of the
     sequence (a reversed sequence gets the same twists).
     """
+    c = codes[k]
+    dth, dph = _tangent_direction(codes, k, timeline)
+    beta = np.arctan2(dph, np.sign(np.cos(c.theta)) * dth)
+    return np.where(c.degenerate & ((dth != 0.0) | (dph != 0.0)), -2.0 * beta, 0.0)
+
+
+def _tangent_direction(codes, k, timeline):
+    """The curve of codes' tangent (dtheta, dphi) per step at key k (``_tangent_twists``'
+    stencil: keys k - 1, k, k + 1, the chord at an open end)."""
     count = len(codes)
     c = codes[k]
     stencil = timeline._tangent_stencil(np.array([k]))[0]
@@ -223,8 +233,46 @@ def _tangent_twists(codes, k, timeline):
         other = codes[j % count]
         dth = dth + w * kf.wrap(other.theta - c.theta)
         dph = dph + w * (other.phi - c.phi)
-    beta = np.arctan2(dph, np.sign(np.cos(c.theta)) * dth)
-    return np.where(c.degenerate & ((dth != 0.0) | (dph != 0.0)), -2.0 * beta, 0.0)
+    return dth, dph
+
+
+def _osculating_twist(code, dth, dph):
+    """``polygon.pair_twists``' osculating twist at code's degenerate steps for an
+    in-between that lies off the key in the direction (dth, dph) of the codes."""
+    cos = np.cos(code.theta)
+    beta = np.arctan2(dph, np.sign(cos) * dth)
+    moving = code.degenerate & ((dth != 0.0) | (dph != 0.0))
+    return np.where(moving, np.where(cos > 0, beta, -beta), 0.0)
+
+
+def _osculating_sides(keys, codes, timeline, enc):
+    """Codes of keys with a degenerate step for the two sides of their time ("smooth" with
+    osculating frames), in place: ``codes[k]`` continues the in-between
+    after key k; the returned {k: code} continues it before.
+
+    The smooth curve of codes passes a key along its tangent, leaving it in the tangent's
+    direction after the key and in the opposite one before it. The osculating frame of an
+    in-between step near a step degenerate in the key tends to R_x(b) on one side and
+    R_x(b + pi) on the other (``polygon.pair_twists``), so no one twist of the key's code
+    continues both sides: with the twist towards the next key the chain after a straight
+    run jumped by a quarter to two thirds of the size just before and after the key. A
+    key's code at its own time decodes to the key with any twist, so each side takes its
+    own: segments before the key combine the "before" code, segments from the key on the
+    "after" code (``PolylineKeysBlender._side_stacks``).
+    """
+    before = {}
+    for k, c in enumerate(codes):  # loop over keys
+        if c.free or not c.degenerate.any():
+            continue
+        dth, dph = _tangent_direction(codes, k, timeline)
+        after_twist = _osculating_twist(c, dth, dph)
+        before_twist = _osculating_twist(c, -dth, -dph)
+        if not (after_twist.any() or before_twist.any()):
+            continue
+        name = f"key {k}"
+        codes[k] = plc.encode_polyline(keys[k], twist=after_twist, name=name, **enc)
+        before[k] = plc.encode_polyline(keys[k], twist=before_twist, name=name, **enc)
+    return before
 
 
 def _closed_start(keys, frame, cyclic=False):
@@ -319,9 +367,19 @@ class PolylineKeysBlender:
             self.codes = _encode_sequence(arrays, self.closed, anchor_index, frame,
                                           self.start, self.timeline)
         c0 = self.codes[0]
+        self._sides = None
         if self._segments is None:
             # the weighted keys' codes ("linear" blends each segment's own pair instead)
             cyc = self.timeline.cyclic
+            if (frame == "osculating" and c0.dim == 3 and self.timeline.interpolation == "smooth"
+                    and (not cyc or self.count >= 4)):
+                # only where the curve meets its keys: "bspline" passes them at a distance,
+                # where a change of code would be a jump (and a cycle of fewer than four
+                # keys has a key twice in one segment's stencil, on both sides)
+                enc = dict(closed=self.closed, anchor_index=anchor_index, frame=frame,
+                           start=self.start)
+                before = _osculating_sides(arrays, self.codes, self.timeline, enc)
+                self._sides = self._side_stacks(before) if before else None
             self._rho = np.stack([c.rho for c in self.codes])
             self._theta, self._theta_period = kf.unwrap_sequence(
                 np.stack([c.theta for c in self.codes]), cyc)
@@ -359,6 +417,31 @@ class PolylineKeysBlender:
                             "edge_max": deviation.max(axis=1)}
         return self._report
 
+    def _side_stacks(self, before):
+        """Per segment s the keys' theta (unwrapped, with its period), phi, twist and anchor
+        rotation, key k taking its "before" code (``before[k]``) in the segments that run
+        towards it and its own in those from it on (``_osculating_sides``): arrays
+        (S, K, ...), (S, m) for the period."""
+        count, timeline = self.count, self.timeline
+        parts = {"theta": [], "period": [], "phi": [], "twist": [], "quats": []}
+        for s in range(timeline.segments):  # loop over segments
+            if timeline.cyclic:
+                # key k at the stencil position seg - 1 .. seg + 2 it has (unique: K >= 4)
+                ahead = [(k - s) % count in (1, 2) for k in range(count)]
+            else:
+                ahead = [k > s for k in range(count)]
+            codes = [before[k] if ahead[k] and k in before else c
+                     for k, c in enumerate(self.codes)]
+            theta, period = kf.unwrap_sequence(np.stack([c.theta for c in codes]),
+                                               timeline.cyclic)
+            parts["theta"].append(theta)
+            parts["period"].append(period)
+            parts["phi"].append(np.stack([c.phi for c in codes]))
+            parts["twist"].append(np.stack([c.twist for c in codes]))
+            parts["quats"].append(fr.quat_from_matrix(np.stack([c.anchor_frame
+                                                                for c in codes])))
+        return {name: np.stack(v) for name, v in parts.items()}
+
     def _pair(self, seg):
         """The two-key codes of segment ``seg`` ("linear")."""
         return self._segments[seg]
@@ -391,12 +474,18 @@ class PolylineKeysBlender:
                     parts[i][sel] = v
             return tuple(parts)
         rho = np.maximum(W @ self._rho, 0.0)
+        # a twist belongs to a degenerate step of one key: the nearer key's of the segment
+        near = np.where(f < 0.5, seg, (seg + 1) % self.count)
+        if self._sides is not None:  # each segment its own codes of the keys
+            sides = self._sides
+            theta = (np.einsum("tk,tkm->tm", W, sides["theta"][seg])
+                     + omega[:, None] * sides["period"][seg])
+            phi = np.einsum("tk,tkm->tm", W, sides["phi"][seg])
+            return rho, theta, phi, sides["twist"][seg, near]
         theta = W @ self._theta + omega[:, None] * self._theta_period
         if self._phi is None:
             return rho, theta, None, None
         phi = W @ self._phi
-        # a twist belongs to a degenerate step of one key: the nearer key's of the segment
-        near = np.where(f < 0.5, seg, (seg + 1) % self.count)
         twist = np.stack([self.codes[j].twist for j in near])
         return rho, theta, phi, twist
 
@@ -427,8 +516,8 @@ class PolylineKeysBlender:
         if first.dim == 2:
             angles, period = self._anchor_angles
             return point, anc.rotation_2d(W @ angles + omega * period)
-        q = kf.blend_rotations(self._anchor_quats, W, seg, u, self.count,
-                               self.timeline.cyclic)
+        quats = self._anchor_quats if self._sides is None else self._sides["quats"][seg]
+        q = kf.blend_rotations(quats, W, seg, u, self.count, self.timeline.cyclic)
         return point, fr.matrix_from_quat(q)
 
     def _carried_anchor(self, r, seg, f):

@@ -444,3 +444,41 @@ def test_smooth_through_a_key_with_a_reversal_is_continuous_and_reversible(inter
         t = np.array([0.2, 0.3, 0.4, 0.5])
         back = PolylineKeysBlender(keys[::-1], interpolation=interpolation, anchor="fit")
         assert np.abs(blender.at(t) - back.at(1.0 - t)).max() < 1e-12 * size, seed
+
+
+def _keys_with_a_straight_run():
+    """Four wiggly keys; in key 1 three points in a row are collinear (a step degenerate in
+    that key only: its osculating frame is undefined there)."""
+    keys = [wiggly(2.0, 0.5, 0.0), wiggly(3.0, 0.2, 0.5), wiggly(1.5, 0.8, 1.0),
+            wiggly(2.5, 0.4, 2.0)]
+    keys[1][13] = 2 * keys[1][12] - keys[1][11]
+    return keys
+
+
+@pytest.mark.parametrize("cyclic", [False, True])
+@pytest.mark.parametrize("anchor", ["interpolate", "fit"])
+def test_smooth_osculating_frames_are_continuous_through_a_straight_run(cyclic, anchor):
+    """The osculating frame of an in-between step near the key's straight step tends to
+    R_x(b) before the key and R_x(b + pi) after it (the curve of codes passes the key along
+    its tangent), so the key's code takes a twist per side: with one twist (towards the
+    next key) the chain after the run jumped by 0.26 and 0.68 of the size just before and
+    after the key. The sequence backwards gives the same in-betweens."""
+    keys = _keys_with_a_straight_run()
+    opts = dict(interpolation="smooth", frame="osculating", anchor=anchor, cyclic=cyclic)
+    blender = PolylineKeysBlender(keys, **opts)
+    assert blender.codes[1].degenerate.any()
+    size = max(size_of(k) for k in keys)
+    tk = blender.timeline.times[1]
+    # 1e-6 from the key (nearer, the in-between's step is itself degenerate): the shape
+    # moves at most ~5 sizes per unit of t here
+    x = blender.at(np.array([tk - 1e-6, tk, tk + 1e-6]))
+    assert np.abs(x[1] - keys[1]).max() < 1e-9 * size
+    assert np.abs(x[[0, 2]] - x[1]).max() < 1e-5 * size
+    times = blender.timeline.times
+    if cyclic:  # the same cycle backwards from key 0
+        back_keys, back_times = [keys[0]] + keys[:0:-1], np.r_[0.0, 1.0 - times[:0:-1]]
+    else:
+        back_keys, back_times = keys[::-1], 1.0 - times[::-1]
+    back = PolylineKeysBlender(back_keys, times=back_times, **opts)
+    t = np.array([0.1, tk - 0.05, tk + 0.05, 0.6])
+    assert np.abs(blender.at(t) - back.at((1.0 - t) % 1.0)).max() < 1e-9 * size
