@@ -46,6 +46,7 @@ from .blend_functions import blend_function
 from .errors import MorphError
 from .mesh_closure import MeshClosure, graph_distances
 from .topology import (
+    check_has_faces,
     check_same_topology,
     face_centres,
     triangulate_with_centres,
@@ -193,6 +194,8 @@ class MeshBlender:
         # the keys carry the centres after the original vertices, ``at`` drops them.
         self.n_original = n
         self.tris, centre_faces = triangulate_with_centres(faces, n)
+        if method == "msi":
+            check_has_faces(self.tris)
         if centre_faces.size:
             self.v0, self.v1 = (np.concatenate([v, face_centres(v, faces, centre_faces)])
                                 for v in (self.v0, self.v1))

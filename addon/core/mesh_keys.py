@@ -47,7 +47,7 @@ from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
 from .mesh_closure import MeshClosure, side_lengths
 from .quality import QualityMeter
-from .topology import face_centres, triangulate_with_centres, weld_groups
+from .topology import check_has_faces, face_centres, triangulate_with_centres, weld_groups
 from .types import Faces, Points, Shapes, Times
 
 __all__ = ["MeshKeysBlender", "blend_mesh_keys"]
@@ -116,6 +116,8 @@ class MeshKeysBlender:
         self.anchor_index = int(anchor_index)
         self.n_original = n
         self.tris, centre_faces = triangulate_with_centres(faces, n)
+        if method == "msi":
+            check_has_faces(self.tris)
         if centre_faces.size:
             arrays = [np.concatenate([v, face_centres(v, faces, centre_faces)]) for v in arrays]
         self.keys = arrays

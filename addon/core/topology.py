@@ -510,6 +510,36 @@ def coincident_vertices(keys, tol_rel=tol.weld):
     return low[labels]
 
 
+#: What a mesh without faces may be, for the messages that refuse one.
+FACELESS_RULE = ("a mesh without faces is morphed as one polyline along its edges, so its "
+                 "edges must make one chain or one ring through every vertex; join the pieces "
+                 "into one, give the mesh faces, or morph each piece as an object of its own")
+
+
+def _not_one_chain(n_vertices, edges, degree):
+    """What keeps the edges from being one chain or ring (for the message)."""
+    if len(edges) == 0:
+        return f"it has no edges either ({n_vertices} loose vertices)"
+    branch = np.flatnonzero(degree > 2)
+    if branch.size:
+        return (f"its edges branch: vertex {int(branch[0])} joins {int(degree[branch[0]])} "
+                "edges")
+    count, _ = connected_components(n_vertices, edges)
+    loose = np.flatnonzero(degree == 0)
+    if count > 1:
+        extra = (f", {loose.size} of them loose vertices" if loose.size > 1 else
+                 ", one of them a loose vertex" if loose.size else "")
+        return f"its edges and vertices make {count} separate pieces{extra}"
+    return f"its edges are not one chain or ring through all {n_vertices} vertices"
+
+
+def check_has_faces(tris, what="faces"):
+    """MorphError when a mesh has no triangles (a mesh of edges only, or none at all)."""
+    if len(tris) == 0:
+        raise MorphError(f"{what}: the mesh has no faces; {FACELESS_RULE} "
+                         "(polyline_keys.PolylineKeysBlender, polygon.blend_polyline)")
+
+
 def chain_order(n_vertices, edges, name):
     """Vertex order of a single chain or ring of edges: (order (n,), closed).
 
@@ -525,9 +555,8 @@ def chain_order(n_vertices, edges, name):
     simple = (np.all(degree == 2) if closed else
               len(edges) == n_vertices - 1 and len(ends) == 2 and np.all(degree[degree != 1] == 2))
     if n_vertices < 2 or (closed and n_vertices < 3) or not simple:  # one edge is a chain
-        raise MorphError(f"'{name}' has no faces, and its edges are not one chain or ring "
-                         f"through all {n_vertices} vertices (a faceless mesh is morphed as a "
-                         "polygon: give it one ring or chain of edges)")
+        raise MorphError(f"'{name}' has no faces, and {_not_one_chain(n_vertices, edges, degree)}"
+                         f": {FACELESS_RULE}")
     consecutive = np.sort(edges, axis=1)
     ring = np.column_stack([np.arange(n_vertices), (np.arange(n_vertices) + 1) % n_vertices])
     ring = np.sort(ring if closed else ring[:-1], axis=1)
@@ -535,7 +564,8 @@ def chain_order(n_vertices, edges, name):
         return np.arange(n_vertices), closed  # vertices already numbered along the chain
     order = walk_order(n_vertices, edges, degree, 0 if closed else int(ends[0]))
     if order is None:
-        raise MorphError(f"'{name}': the edges form more than one ring")
+        raise MorphError(f"'{name}' has no faces, and its edges form more than one ring: "
+                         f"{FACELESS_RULE}")
     return order, closed
 
 

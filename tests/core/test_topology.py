@@ -5,6 +5,7 @@ import itertools
 import numpy as np
 import pytest
 
+from addon.core import MeshKeysBlender, blend_mesh
 from addon.core.errors import MorphError
 from addon.core.straight_line import LinearBlender
 from addon.core.topology import (
@@ -235,8 +236,15 @@ def test_chain_order_refuses_what_is_not_one_chain_and_names_the_object():
     with pytest.raises(MorphError, match="'two'.*more than one ring"):
         chain_order(6, two_rings[[0, 3, 1, 4, 2, 5]][:, ::-1], "two")
     branch = np.array([[0, 1], [1, 2], [1, 3]])
-    with pytest.raises(MorphError, match="'star'.*not one chain or ring"):
+    with pytest.raises(MorphError, match="'star'.*branch: vertex 1 joins 3 edges"):
         chain_order(4, branch, "star")
+    # several chains, a loose vertex, no edges at all: each named, with what is supported
+    for edges, n, what in (([[0, 1], [1, 2], [3, 4], [4, 5]], 6, "2 separate pieces"),
+                           ([[0, 1], [1, 2], [2, 3]], 5, "one of them a loose vertex"),
+                           (np.zeros((0, 2), int), 3, "no edges either")):
+        with pytest.raises(MorphError, match=f"'wires' has no faces, and .*{what}.*one chain "
+                                             "or one ring through every vertex"):
+            chain_order(n, edges, "wires")
     # one edge is a chain (two vertices), numbered either way
     assert chain_order(2, [[1, 0]], "edge")[1] is False
 
@@ -247,3 +255,18 @@ def test_linear_blender_is_the_straight_line_with_the_timing():
     np.testing.assert_allclose(blender.at(0.5), 0.25 * v1)
     np.testing.assert_array_equal(blender.at(0.0), v0)
     np.testing.assert_array_equal(blender.at(1.0), v1)
+
+
+@pytest.mark.parametrize("faces", [[], np.zeros((0, 3), int)])
+def test_a_mesh_without_faces_is_refused_naming_faces_and_what_is_supported(faces):
+    """Through K keys and as a pair (it used to blame the anchor vertex for being in no
+    face); the straight line needs no faces."""
+    rng = np.random.default_rng(3)
+    keys = [rng.normal(size=(6, 3)) for _ in range(3)]
+    match = "faces: the mesh has no faces; .*one chain or one ring"
+    with pytest.raises(MorphError, match=match):
+        MeshKeysBlender(keys, faces)
+    with pytest.raises(MorphError, match=match):
+        blend_mesh(keys[0], keys[1], faces, 0.5)
+    line = blend_mesh(keys[0], keys[1], faces, 0.25, method="linear")
+    assert np.abs(line - (0.75 * keys[0] + 0.25 * keys[1])).max() < 1e-15
