@@ -113,6 +113,28 @@ def test_a_two_vertex_chain_bakes(empty_scene):
     assert np.allclose(shapes[2][1], [np.sqrt(0.5), np.sqrt(0.5), 0.0], atol=1e-5)
 
 
+def test_a_faceless_mesh_of_two_chains_is_refused_saying_what_is_supported(empty_scene):
+    """Two separate chains of edges in one object are not one polyline: the bake names the
+    object, says what is wrong and what it can morph, and changes nothing."""
+    import pytest
+
+    def two_chains(name, lift):
+        mesh = bpy.data.meshes.new(name)
+        points = [(0, 0, 0), (1, 0, lift), (2, 0, 0), (0, 2, 0), (1, 2, lift), (2, 2, 0)]
+        mesh.from_pydata(points, [(0, 1), (1, 2), (3, 4), (4, 5)], [])
+        obj = bpy.data.objects.new(name, mesh)
+        bpy.context.scene.collection.objects.link(obj)
+        return obj
+
+    source, target = two_chains("Source", 0.0), two_chains("Target", 0.5)
+    select_pair(source, target)
+    before = (len(bpy.data.objects), len(bpy.data.meshes), source.data.shape_keys)
+    with pytest.raises(RuntimeError, match="'Source' has no faces, and its edges and vertices "
+                                           "make 2 separate pieces: .*one chain or one ring"):
+        bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3, output="SHAPE_KEYS")
+    assert (len(bpy.data.objects), len(bpy.data.meshes), source.data.shape_keys) == before
+
+
 def test_a_nan_target_vertex_is_named_and_nothing_changes(empty_scene):
     """A straight-line bake used to blame 'the in-between'; every method now names the
     object and the vertex, and the scene is left as it was."""
