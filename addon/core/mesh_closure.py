@@ -541,13 +541,14 @@ class MeshClosure:
             # preconditions the frame solve (topology and keys only: built once)
             dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
                                              np.r_[-weights, weights], (n_tri, n_tri))
-            # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
+            # float32, as the whole frame preconditioner: half the memory traffic of its
+            # products for a few more PCG iterations (elephant t = 0.5: 67 against 63)
             self._dual_fixed = dual.with_fixed(self.anchor_tris)
             if shared is not None:
                 self.frame_precond_scalar = shared.frame
             else:
                 self.frame_precond_scalar = sparse.AggregationAMG(
-                    self._dual_fixed, dtype=np.float64) if n_tri else None
+                    self._dual_fixed, dtype=np.float32) if n_tri else None
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
@@ -820,28 +821,33 @@ class MeshClosure:
                   np.bincount(row, weights=np.r_[weight, weight], minlength=self.n_triangles))
         return sparse.ComponentBlockMatrix(degree, self._nbr, self._blocks)
 
-    def _frame_precond(self, w, matvec, free, degree, amg=None):
+    def _frame_precond(self, w, matvec, free, degree, amg=None, dtype=np.float64):
         """M^-1 r: a damped Jacobi step on the frame system, the dual-graph multigrid in the
         frames w (G = F^T of the warm start, component-major (3, 3, T): w[i, a, t] = F_t[a, i])
         on what is left, and a Jacobi step again (symmetric). The multigrid sees the mesh as
         if the warm start were consistent; the Jacobi steps take out the local part of where
         it is not (folds, creases). Vectors (2, 3, T) as ``_frame_matrix``'s. ``amg``: the
         scalar multigrid of the system's dual Laplacian (default the whole mesh's; a repair's
-        local system brings its own)."""
+        local system brings its own). ``dtype``: the float type the preconditioner computes
+        in (``matvec`` must take and return it); PCG's own recurrences stay float64."""
         amg = self.frame_precond_scalar if amg is None else amg
         n_tri = w.shape[2]
-        dinv = FRAME_JACOBI / np.where(degree > 0, degree, 1.0) * free
+        dtype = np.dtype(dtype)
+        free = np.asarray(free, dtype=dtype)
+        w = np.asarray(w, dtype=dtype)
+        dinv = (FRAME_JACOBI / np.where(degree > 0, degree, 1.0) * free).astype(dtype)
 
         def gauge_amg(r):
             rh = np.einsum("iat,mit->mat", w, r)  # G^T r per triangle
-            u = amg.apply_rows(rh.reshape(-1, n_tri)).reshape(r.shape)
+            u = amg.apply_rows(rh.reshape(-1, n_tri), dtype=dtype).reshape(r.shape)
             return np.einsum("iat,mat->mit", w, u) * free
 
         def apply(r):
+            r = np.asarray(r, dtype=dtype)
             z = dinv * r
             z += gauge_amg(r - matvec(z))
             z += dinv * (r - matvec(z))
-            return z
+            return z.astype(np.float64, copy=False)
 
         return apply
 
@@ -896,8 +902,13 @@ class MeshClosure:
         if self.pairs.size:
             consider(self._lie_step(start, rel))
         del start
-        delta, info = sparse.pcg(fixed_matvec, best_res,
-                                 precond=self._frame_precond(best, fixed_matvec, free, full.diag),
+        # the preconditioner computes in float32 (its products are the solve's bulk; PCG's
+        # residuals and steps stay float64, so only M^-1 is approximate)
+        low = full.astype(np.float32)
+        free_low = free.astype(np.float32)
+        precond = self._frame_precond(best, lambda x: low.matvec(x) * free_low, free, full.diag,
+                                      dtype=np.float32)
+        delta, info = sparse.pcg(fixed_matvec, best_res, precond=precond,
                                  tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter,
                                  rhs_first=True)
         solution = np.swapaxes(best[:, :2], 0, 1) + delta  # rows m of F: (2, 3, T)

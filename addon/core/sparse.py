@@ -282,6 +282,12 @@ class ComponentBlockMatrix:
     def n(self):
         return self.neighbours.shape[1]
 
+    def astype(self, dtype):
+        """The same matrix with entries of another float type (float32 for a cheap
+        preconditioner); vectors must then have that type too."""
+        return ComponentBlockMatrix(self.diag.astype(dtype), self.neighbours,
+                                    self.blocks.astype(dtype))
+
     def matvec(self, x):
         """Return ``A @ x`` for x of shape (m, b, n)."""
         m, b, n = x.shape
@@ -653,9 +659,10 @@ class AggregationAMG:
             x += dscale * (b - a.matvec_columns(x))
         return x
 
-    def apply_rows(self, b):
-        """``A^-1`` approximated for right-hand sides stored as rows, b (m, n) -> (m, n)."""
-        return self._cycle(0, np.asarray(b, dtype=self.dtype)).astype(np.float64, copy=False)
+    def apply_rows(self, b, dtype=np.float64):
+        """``A^-1`` approximated for right-hand sides stored as rows, b (m, n) -> (m, n) of
+        ``dtype`` (a caller computing in the multigrid's own float type skips two casts)."""
+        return self._cycle(0, np.asarray(b, dtype=self.dtype)).astype(dtype, copy=False)
 
     def __call__(self, r):
         # the cycle runs in self.dtype (float32 by default: half the memory traffic; PCG's
