@@ -481,15 +481,26 @@ def _pairwise_aggregates(a, rounds=3, seed=0, by_pattern=False):
     """Aggregate the nodes of a's graph into pairs (a few triples and singletons).
 
     Rounds of mutual strongest-neighbour matching (vectorized, like Luby's algorithm), then
-    unmatched nodes join the aggregate of their strongest neighbour. ``by_pattern``: every
-    connection counts as equally strong (the graph's shape decides, not the values).
-    Returns (agg (n,), n_agg).
+    unmatched nodes join the aggregate of their strongest neighbour. A connection's strength
+    is ``|a_ij| / sqrt(a_ii a_jj)``: relative to both nodes' own scale, so that on a graded
+    mesh (edge weights 1 / l^2 spanning five decades on a face) small and large elements
+    pair up alike; raw ``|a_ij|`` let the small ones' strong edges take every matching and
+    left the coarse levels poor (face positions: 74 PCG iterations against 27).
+    ``by_pattern``: every connection counts as equally strong (the graph's shape decides,
+    not the values). Returns (agg (n,), n_agg).
     """
     n = a.shape[0]
     rows, cols, vals = a.to_coo()  # CSR order: rows ascending
-    off = rows != cols
+    on_diag = rows == cols
+    diag = np.zeros(n)
+    diag[rows[on_diag]] = np.abs(vals[on_diag])
+    off = ~on_diag
     rows, cols = rows[off], cols[off]
-    strength = np.ones(rows.size) if by_pattern else np.abs(vals[off])
+    if by_pattern:
+        strength = np.ones(rows.size)
+    else:
+        scale = np.sqrt(diag[rows] * diag[cols])
+        strength = np.abs(vals[off]) / np.where(scale > 0, scale, 1.0)
     # a fixed random tie-break keeps the matching deterministic and well spread
     jitter = np.random.default_rng(seed).random(n)
     score = strength * (1.0 + 1e-3 * (jitter[rows] + jitter[cols]))

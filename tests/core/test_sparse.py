@@ -334,3 +334,34 @@ def test_amg_filtered_prolongator_keeps_galerkin_coarse_operators():
     x, info = pcg(lap.matvec, b[:, None], precond=amg, tol=1e-12)
     assert info.converged
     assert np.allclose(x[:, 0], np.linalg.solve(dense, b), atol=1e-8)
+
+
+def test_multigrid_on_a_graded_mesh_aggregates_by_relative_strength():
+    """A disc meshed in rings whose size grows geometrically (isotropic triangles over three
+    decades of size, edge weights 1 / l^2 over six): strength relative to both nodes' scale
+    pairs small and large elements alike, so the V-cycle keeps its convergence rate (raw
+    |a_ij| let the small rings' edges take every matching: 27 PCG iterations here)."""
+    n_around, rings = 48, 60
+    ratio = 1.0 + 2.0 * np.pi / n_around  # ring spacing ~ arc length: isotropic triangles
+    radius = ratio ** np.arange(rings)
+    angle = 2.0 * np.pi * np.arange(n_around) / n_around
+    pts = np.stack([np.outer(radius, np.cos(angle)), np.outer(radius, np.sin(angle))], -1)
+    pts = pts.reshape(-1, 2)
+    idx = np.arange(rings * n_around).reshape(rings, n_around)
+    nxt = np.roll(idx, -1, axis=1)
+    e = np.r_[np.c_[idx.ravel(), nxt.ravel()], np.c_[idx[:-1].ravel(), idx[1:].ravel()],
+              np.c_[idx[:-1].ravel(), nxt[1:].ravel()]]
+    length = np.linalg.norm(pts[e[:, 0]] - pts[e[:, 1]], axis=1)
+    w = (np.median(length) / length) ** 2
+    assert w.max() / w.min() > 1e6
+    n = rings * n_around
+    lap = CSRMatrix.from_coo(np.r_[e[:, 0], e[:, 1], e[:, 0], e[:, 1]],
+                             np.r_[e[:, 1], e[:, 0], e[:, 0], e[:, 1]],
+                             np.r_[-w, -w, w, w], (n, n)).with_fixed([0])
+    b = np.random.default_rng(31).standard_normal(n)
+    b[0] = 0.0
+    amg = AggregationAMG(lap, coarse_size=20, dtype=np.float64)
+    x, info = pcg(lap.matvec, b[:, None], precond=amg, tol=1e-8, maxiter=200)
+    dense = np.linalg.solve(lap.toarray(), b)
+    assert np.abs(x[:, 0] - dense).max() < 1e-5 * np.abs(dense).max()
+    assert info.iterations <= 18, info.iterations
