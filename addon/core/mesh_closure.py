@@ -691,7 +691,8 @@ class MeshClosure:
                          "_vertex_tree"):  # the triangles' alone
                 setattr(self, name, getattr(like, name))
             if np.array_equal(self._edge_weight, like._edge_weight):
-                self.laplacian, self.laplacian_fixed = like.laplacian, like.laplacian_fixed
+                self.laplacian_fixed, self._fixed_columns = (like.laplacian_fixed,
+                                                             like._fixed_columns)
                 self.position_precond = (like.position_precond if self._shared is None
                                          else self._shared.position)
             else:
@@ -734,15 +735,27 @@ class MeshClosure:
     def _prepare_position_matrix(self):
         """The position solve's Laplacian of the edge weights, its anchored form and its
         multigrid (keys' lengths and topology)."""
-        a, b, w = self._edge_a, self._edge_b, self._edge_weight
-        n = self.n_vertices
-        self.laplacian = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
-                                                   np.r_[-w, -w, w, w], (n, n))
-        self.laplacian_fixed = self.laplacian.with_fixed(self.fixed_vertices)
+        laplacian = self.laplacian
+        self.laplacian_fixed = laplacian.with_fixed(self.fixed_vertices)
+        # only the anchored form is kept (a Laplacian is 230 bytes per vertex): the free rows'
+        # entries in the fixed vertices' columns, which the elimination took out, are what
+        # the residual of a candidate needs besides it
+        rows, cols, vals = laplacian.to_coo()
+        cut = self._fixed_vert[cols] & ~self._fixed_vert[rows]
+        self._fixed_columns = (rows[cut], cols[cut], vals[cut])
         if self._shared is not None:  # its fixed vertices are these: the topology's
             self.position_precond = self._shared.position
             return
         self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
+
+    @property
+    def laplacian(self):
+        """The position solve's Laplacian of the edge weights (n, n), without the fixed
+        vertices eliminated: built on demand (the solves use ``laplacian_fixed``)."""
+        a, b, w = self._edge_a, self._edge_b, self._edge_weight
+        n = self.n_vertices
+        return sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
+                                         np.r_[-w, -w, w, w], (n, n))
 
     # -- per in-between -------------------------------------------------------------------
 
@@ -865,7 +878,9 @@ class MeshClosure:
             # x is zero on the anchors (PCG keeps it so: residuals and preconditioned
             # residuals vanish there), so the product restricted to the free rows is that of
             # the matrix with the anchors eliminated
-            return full.matvec(x) * free
+            out = full.matvec(x)
+            out *= free
+            return out
 
         # Solve in the anchors' own frames (anchor = identity), rotate at the end.
         # The rows of F decouple (columns of G = F^T): solve for two, the third is their
@@ -906,12 +921,20 @@ class MeshClosure:
         # residuals and steps stay float64, so only M^-1 is approximate)
         low = full.astype(np.float32)
         free_low = free.astype(np.float32)
-        precond = self._frame_precond(best, lambda x: low.matvec(x) * free_low, free, full.diag,
-                                      dtype=np.float32)
+
+        def low_matvec(x):
+            out = low.matvec(x)
+            out *= free_low
+            return out
+
+        precond = self._frame_precond(best, low_matvec, free, full.diag, dtype=np.float32)
         delta, info = sparse.pcg(fixed_matvec, best_res, precond=precond,
                                  tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter,
-                                 rhs_first=True)
-        solution = np.swapaxes(best[:, :2], 0, 1) + delta  # rows m of F: (2, 3, T)
+                                 rhs_first=True, overwrite_b=True)
+        del best_res, precond
+        delta += np.swapaxes(best[:, :2], 0, 1)  # the solution: rows m of F, (2, 3, T)
+        solution = delta
+        del best
         self._anchor_final = anchor_final
         self._record("frames", info, best_norm, scale)
         frames = rotations_from_two_rows(np.ascontiguousarray(np.transpose(solution, (2, 0, 1))))
@@ -989,8 +1012,11 @@ class MeshClosure:
             fixed = self.fixed_vertices  # one per component, in label order
             cands.append(previous + (x0[fixed] - previous[fixed])[self.vert_comp])
         best, best_res, best_norm = None, None, np.inf
+        fixed_rows, fixed_cols, fixed_vals = self._fixed_columns
         for cand in cands:
-            res = rhs - self.laplacian.matvec(cand)
+            # rhs - L cand on the free rows: the anchored matrix and the fixed columns
+            res = rhs - self.laplacian_fixed.matvec(cand)
+            np.subtract.at(res, fixed_rows, fixed_vals[:, None] * cand[fixed_cols])
             res[self._fixed_vert] = 0.0
             norm = float(np.sqrt(np.sum(res * res)))
             if norm < best_norm:
@@ -999,7 +1025,7 @@ class MeshClosure:
         delta, info = sparse.pcg(self.laplacian_fixed.matvec, best_res,
                                  precond=self.position_precond, tol=0.0,
                                  atol=POSITION_TOL_FACTOR * self.tol * scale,
-                                 maxiter=self.maxiter)
+                                 maxiter=self.maxiter, overwrite_b=True)
         self._record("positions", info, best_norm, scale)
         return (best + delta) @ turn.T
 

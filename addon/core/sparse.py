@@ -334,7 +334,7 @@ def _dot_first(a, b):
 
 
 def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0,
-        rhs_first=False):
+        rhs_first=False, overwrite_b=False):
     """Preconditioned conjugate gradients for SPD ``A x = b``, several right-hand sides at once.
 
     Parameters
@@ -346,8 +346,12 @@ def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0,
     precond : callable r -> M^-1 r (an SPD approximation of A^-1), or None.
     tol, atol : stop when ``||r_j|| <= max(tol * ||b_j||, atol)`` for every column j.
     maxiter : iteration cap (the returned info says whether it converged).
+    overwrite_b : with a zero start, b (float64) becomes the residual's storage (one vector
+        less at the memory peak of a large solve); b is then overwritten.
 
     Returns ``(x, CGInfo)``. Columns that converge stop updating (their step is zeroed).
+    The updates run in place (no temporaries per step): the vectors of a frame solve are 48
+    bytes per triangle each.
     """
     b = np.asarray(b, dtype=np.float64)
     x = np.zeros_like(b) if x0 is None else np.array(x0, dtype=np.float64)
@@ -359,22 +363,29 @@ def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0,
     dot, tail = (_dot_first, (1,) * (b.ndim - 1)) if rhs_first else (_dot, ())
     b_norm = np.sqrt(dot(b, b))
     threshold = np.maximum(tol * b_norm, atol)
-    r = b.copy() if x0 is None else b - matvec(x)  # no product for a zero start
+    if x0 is None:  # no product for a zero start
+        r = b if overwrite_b else b.copy()
+    else:
+        r = b - matvec(x)
     r_norm = np.sqrt(dot(r, r))
     active = r_norm > threshold
     it = 0
     if np.any(active):
         z = precond(r)
-        p = z.copy()
+        p = z.copy()  # z may be r itself (no preconditioner), which changes below
         rz = dot(r, z)
         while it < maxiter:
             it += 1
             ap = matvec(p)
+            if np.may_share_memory(ap, p):  # a matvec that hands back its argument
+                ap = ap.copy()
             pap = dot(p, ap)
             alpha = np.where(active & (pap > 0), rz / np.where(pap > 0, pap, 1.0), 0.0)
             alpha = alpha.reshape(alpha.shape + tail)
-            x += alpha * p
-            r -= alpha * ap
+            ap *= alpha
+            r -= ap
+            x += np.multiply(alpha, p, out=ap)  # ap's storage is the scratch vector
+            del ap
             r_norm = np.sqrt(dot(r, r))
             active &= r_norm > threshold
             if not np.any(active):
@@ -382,7 +393,9 @@ def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0,
             z = precond(r)
             rz_new = dot(r, z)
             beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
-            p = z + beta.reshape(beta.shape + tail) * p
+            p *= beta.reshape(beta.shape + tail)  # p = z + beta p, the same roundings
+            p += z
+            del z
             rz = rz_new
     rel = r_norm / np.where(b_norm > 0, b_norm, 1.0)
     return x, CGInfo(it, rel, bool(np.all(r_norm <= threshold)), r_norm)
