@@ -467,9 +467,10 @@ class MeshClosure:
         self.frames0, valid0 = triangle_frames(self.v0, tris, return_valid=True)
         self.frames1, valid1 = triangle_frames(self.v1, tris, return_valid=True)
         like = self._like
-        adj = triangle_adjacency(tris) if like is None else like._adjacency
-        self._adjacency = adj
-        pairs = adj.pairs
+        # the adjacency is not kept (150 bytes per vertex): a re-keyed closure needs only the
+        # pairs and the hinges, which it takes from ``like``
+        adj = triangle_adjacency(tris) if like is None else None
+        pairs = adj.pairs if like is None else like.pairs
         self.pairs = pairs
         # Degenerate triangles (in either key; relative test, so near-coincident vertices
         # count): their own frame would be rounding noise (X along a 1e-17 edge), so they
@@ -494,8 +495,11 @@ class MeshClosure:
             key_local.append(exact)
             self._deg_local.append(exact[self._degenerate])
             # what the side-length formula misses at this key (rounding in slivers: the
-            # sqrt of a difference of squares); blended in, so both keys come back exactly
-            self._length_fix.append(exact - local_edges_from_lengths(lengths))
+            # sqrt of a difference of squares); blended in, so both keys come back exactly.
+            # Stored in float32: the correction is tiny, so its own rounding (1e-7 of it)
+            # lies far below the keys' float64 rounding, at half the memory
+            self._length_fix.append((exact - local_edges_from_lengths(lengths))
+                                    .astype(np.float32))
         self._prepare_hinges(adj, bad)
         self._prepare_polar(key_local)
         # Pair weights: a sliver's in-plane angles swing with tiny changes of its sides, so
@@ -928,13 +932,17 @@ class MeshClosure:
             return out
 
         precond = self._frame_precond(best, low_matvec, free, full.diag, dtype=np.float32)
+        # the start's two solved rows only (the preconditioner holds its own copy of the
+        # gauge): a third less of the warm start alive during the PCG
+        start_rows = np.ascontiguousarray(np.swapaxes(best[:, :2], 0, 1))
+        del best
         delta, info = sparse.pcg(fixed_matvec, best_res, precond=precond,
                                  tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter,
                                  rhs_first=True, overwrite_b=True)
         del best_res, precond
-        delta += np.swapaxes(best[:, :2], 0, 1)  # the solution: rows m of F, (2, 3, T)
+        delta += start_rows  # the solution: rows m of F, (2, 3, T)
         solution = delta
-        del best
+        del start_rows
         self._anchor_final = anchor_final
         self._record("frames", info, best_norm, scale)
         frames = rotations_from_two_rows(np.ascontiguousarray(np.transpose(solution, (2, 0, 1))))
