@@ -9,7 +9,8 @@ Pairs: the Sumner-Popovic poses in tests/data/poses/ (horse, elephant, lion, fac
 pose 5; see tests/data/poses/README.md). Per pair and t in 0.25, 0.5, 0.75: the straight line
 (the baseline, same run), ``MeshBlender`` at default settings and a fully converged solve
 (``closure_tol=1e-9``), each as edge RMS / worst edge / folded triangles of
-``quality_report``, and the times of preparation and of one in-between. Checks the targets
+``quality_report``, and the CPU times (``time.process_time``: the machine is shared, wall time
+varies with its load) of preparation and of one in-between. Checks the targets
 (tests/core/test_real_characters.py holds them too) and prints a verdict per pair. Writes
 out/bench/real_characters.json and its section of docs/benchmarks.md.
 """
@@ -70,33 +71,33 @@ def main():
     args = parser.parse_args()
     rows = []
     header = (f"{'pair':10s} {'t':>5s} | {'straight line':>20s} | {'default':>20s} | "
-              f"{'converged':>20s} | {'prep s':>6s} {'at s':>6s} {'conv s':>6s} | verdict")
+              f"{'converged':>20s} | {'prep s':>6s} {'at s':>6s} {'conv s':>6s} (CPU) | verdict")
     print(header)
     print("-" * len(header))
     all_ok = True
     for name in args.pairs.split(","):
         v0, v1, faces = load_pair(name)
         meter = QualityMeter(v0, v1, faces)
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         blender = MeshBlender(v0, v1, faces)
-        prep = time.perf_counter() - t0
+        prep = time.process_time() - t0
         converged_blender = None if args.quick else MeshBlender(v0, v1, faces, closure_tol=1e-9)
         for t in TIMES:
             line = figures(meter.report((1 - t) * v0 + t * v1, t))
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             x = blender.at(t)
-            at = time.perf_counter() - t0
+            at = time.process_time() - t0
             default = figures(meter.report(x, t))
             iters = dict(blender.last_report)
             conv, conv_time = default, float("nan")
             if converged_blender is not None:
-                t0 = time.perf_counter()
+                t0 = time.process_time()
                 conv = figures(meter.report(converged_blender.at(t), t))
-                conv_time = time.perf_counter() - t0
+                conv_time = time.process_time() - t0
             fails = targets(name, line, default, conv)
             all_ok &= not fails
             print(f"{name:10s} {t:5.2f} | {fmt(line):>20s} | {fmt(default):>20s} | "
-                  f"{fmt(conv):>20s} | {prep:6.2f} {at:6.2f} {conv_time:6.2f} | "
+                  f"{fmt(conv):>20s} | {prep:6.2f} {at:6.2f} {conv_time:6.2f}       | "
                   f"{'ok' if not fails else '; '.join(fails)}", flush=True)
             rows.append({"pair": name, "t": t, "vertices": int(v0.shape[0]),
                          "line": line, "default": default, "converged": conv,
@@ -109,7 +110,7 @@ def main():
             [("pair", "pair", ""), ("vertices", "vertices", ""), ("t", "t", ".2f"),
              ("straight line", fig("line"), ""), ("default", fig("default"), ""),
              ("converged (closure_tol=1e-9)", fig("converged"), ""),
-             ("prepare s", "prepare_s", ".2f"), ("in-between s", "at_s", ".2f"),
+             ("prepare s (CPU)", "prepare_s", ".2f"), ("in-between s (CPU)", "at_s", ".2f"),
              ("verdict", lambda r: "; ".join(r["failures"]) or "ok", "")],
             notes="Edge RMS / worst edge / folded triangles of `quality_report`. The Sumner-Popovic "
                   "poses 1 to 5 (tests/data/poses). Targets: RMS at most 0.4 x the straight "
