@@ -491,9 +491,10 @@ class MeshClosure:
         self.frames0, valid0 = triangle_frames(self.v0, tris, return_valid=True)
         self.frames1, valid1 = triangle_frames(self.v1, tris, return_valid=True)
         like = self._like
-        adj = triangle_adjacency(tris) if like is None else like._adjacency
-        self._adjacency = adj
-        pairs = adj.pairs
+        # the adjacency is not kept (150 bytes per vertex): a re-keyed closure needs only the
+        # pairs and the hinges, which it takes from ``like``
+        adj = triangle_adjacency(tris) if like is None else None
+        pairs = adj.pairs if like is None else like.pairs
         self.pairs = pairs
         # Degenerate triangles (in either key; relative test, so near-coincident vertices
         # count): their own frame would be rounding noise (X along a 1e-17 edge), so they
@@ -518,8 +519,11 @@ class MeshClosure:
             key_local.append(exact)
             self._deg_local.append(exact[self._degenerate])
             # what the side-length formula misses at this key (rounding in slivers: the
-            # sqrt of a difference of squares); blended in, so both keys come back exactly
-            self._length_fix.append(exact - local_edges_from_lengths(lengths))
+            # sqrt of a difference of squares); blended in, so both keys come back exactly.
+            # Stored in float32: the correction is tiny, so its own rounding (1e-7 of it)
+            # lies far below the keys' float64 rounding, at half the memory
+            self._length_fix.append((exact - local_edges_from_lengths(lengths))
+                                    .astype(np.float32))
         self._prepare_hinges(adj, bad)
         self._prepare_polar(key_local)
         # Pair weights: a sliver's in-plane angles swing with tiny changes of its sides, so
@@ -565,13 +569,14 @@ class MeshClosure:
             # preconditions the frame solve (topology and keys only: built once)
             dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
                                              np.r_[-weights, weights], (n_tri, n_tri))
-            # float64: with float32 rounding in the V-cycle PCG needed a fifth more iterations
+            # float32, as the whole frame preconditioner: half the memory traffic of its
+            # products for a few more PCG iterations (elephant t = 0.5: 67 against 63)
             self._dual_fixed = dual.with_fixed(self.anchor_tris)
             if shared is not None:
                 self.frame_precond_scalar = shared.frame
             else:
                 self.frame_precond_scalar = sparse.AggregationAMG(
-                    self._dual_fixed, dtype=np.float64) if n_tri else None
+                    self._dual_fixed, dtype=np.float32) if n_tri else None
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
@@ -714,7 +719,8 @@ class MeshClosure:
                          "_vertex_tree"):  # the triangles' alone
                 setattr(self, name, getattr(like, name))
             if np.array_equal(self._edge_weight, like._edge_weight):
-                self.laplacian, self.laplacian_fixed = like.laplacian, like.laplacian_fixed
+                self.laplacian_fixed, self._fixed_columns = (like.laplacian_fixed,
+                                                             like._fixed_columns)
                 self.position_precond = (like.position_precond if self._shared is None
                                          else self._shared.position)
             else:
@@ -757,15 +763,27 @@ class MeshClosure:
     def _prepare_position_matrix(self):
         """The position solve's Laplacian of the edge weights, its anchored form and its
         multigrid (keys' lengths and topology)."""
-        a, b, w = self._edge_a, self._edge_b, self._edge_weight
-        n = self.n_vertices
-        self.laplacian = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
-                                                   np.r_[-w, -w, w, w], (n, n))
-        self.laplacian_fixed = self.laplacian.with_fixed(self.fixed_vertices)
+        laplacian = self.laplacian
+        self.laplacian_fixed = laplacian.with_fixed(self.fixed_vertices)
+        # only the anchored form is kept (a Laplacian is 230 bytes per vertex): the free rows'
+        # entries in the fixed vertices' columns, which the elimination took out, are what
+        # the residual of a candidate needs besides it
+        rows, cols, vals = laplacian.to_coo()
+        cut = self._fixed_vert[cols] & ~self._fixed_vert[rows]
+        self._fixed_columns = (rows[cut], cols[cut], vals[cut])
         if self._shared is not None:  # its fixed vertices are these: the topology's
             self.position_precond = self._shared.position
             return
         self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
+
+    @property
+    def laplacian(self):
+        """The position solve's Laplacian of the edge weights (n, n), without the fixed
+        vertices eliminated: built on demand (the solves use ``laplacian_fixed``)."""
+        a, b, w = self._edge_a, self._edge_b, self._edge_weight
+        n = self.n_vertices
+        return sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
+                                         np.r_[-w, -w, w, w], (n, n))
 
     # -- per in-between -------------------------------------------------------------------
 
@@ -844,28 +862,33 @@ class MeshClosure:
                   np.bincount(row, weights=np.r_[weight, weight], minlength=self.n_triangles))
         return sparse.ComponentBlockMatrix(degree, self._nbr, self._blocks)
 
-    def _frame_precond(self, w, matvec, free, degree, amg=None):
+    def _frame_precond(self, w, matvec, free, degree, amg=None, dtype=np.float64):
         """M^-1 r: a damped Jacobi step on the frame system, the dual-graph multigrid in the
         frames w (G = F^T of the warm start, component-major (3, 3, T): w[i, a, t] = F_t[a, i])
         on what is left, and a Jacobi step again (symmetric). The multigrid sees the mesh as
         if the warm start were consistent; the Jacobi steps take out the local part of where
         it is not (folds, creases). Vectors (2, 3, T) as ``_frame_matrix``'s. ``amg``: the
         scalar multigrid of the system's dual Laplacian (default the whole mesh's; a repair's
-        local system brings its own)."""
+        local system brings its own). ``dtype``: the float type the preconditioner computes
+        in (``matvec`` must take and return it); PCG's own recurrences stay float64."""
         amg = self.frame_precond_scalar if amg is None else amg
         n_tri = w.shape[2]
-        dinv = FRAME_JACOBI / np.where(degree > 0, degree, 1.0) * free
+        dtype = np.dtype(dtype)
+        free = np.asarray(free, dtype=dtype)
+        w = np.asarray(w, dtype=dtype)
+        dinv = (FRAME_JACOBI / np.where(degree > 0, degree, 1.0) * free).astype(dtype)
 
         def gauge_amg(r):
             rh = np.einsum("iat,mit->mat", w, r)  # G^T r per triangle
-            u = amg.apply_rows(rh.reshape(-1, n_tri)).reshape(r.shape)
+            u = amg.apply_rows(rh.reshape(-1, n_tri), dtype=dtype).reshape(r.shape)
             return np.einsum("iat,mat->mit", w, u) * free
 
         def apply(r):
+            r = np.asarray(r, dtype=dtype)
             z = dinv * r
             z += gauge_amg(r - matvec(z))
             z += dinv * (r - matvec(z))
-            return z
+            return z.astype(np.float64, copy=False)
 
         return apply
 
@@ -883,7 +906,9 @@ class MeshClosure:
             # x is zero on the anchors (PCG keeps it so: residuals and preconditioned
             # residuals vanish there), so the product restricted to the free rows is that of
             # the matrix with the anchors eliminated
-            return full.matvec(x) * free
+            out = full.matvec(x)
+            out *= free
+            return out
 
         # Solve in the anchors' own frames (anchor = identity), rotate at the end.
         # The rows of F decouple (columns of G = F^T): solve for two, the third is their
@@ -920,11 +945,28 @@ class MeshClosure:
         if self.pairs.size:
             consider(self._lie_step(start, rel))
         del start
-        delta, info = sparse.pcg(fixed_matvec, best_res,
-                                 precond=self._frame_precond(best, fixed_matvec, free, full.diag),
+        # the preconditioner computes in float32 (its products are the solve's bulk; PCG's
+        # residuals and steps stay float64, so only M^-1 is approximate)
+        low = full.astype(np.float32)
+        free_low = free.astype(np.float32)
+
+        def low_matvec(x):
+            out = low.matvec(x)
+            out *= free_low
+            return out
+
+        precond = self._frame_precond(best, low_matvec, free, full.diag, dtype=np.float32)
+        # the start's two solved rows only (the preconditioner holds its own copy of the
+        # gauge): a third less of the warm start alive during the PCG
+        start_rows = np.ascontiguousarray(np.swapaxes(best[:, :2], 0, 1))
+        del best
+        delta, info = sparse.pcg(fixed_matvec, best_res, precond=precond,
                                  tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter,
-                                 rhs_first=True)
-        solution = np.swapaxes(best[:, :2], 0, 1) + delta  # rows m of F: (2, 3, T)
+                                 rhs_first=True, overwrite_b=True)
+        del best_res, precond
+        delta += start_rows  # the solution: rows m of F, (2, 3, T)
+        solution = delta
+        del start_rows
         self._anchor_final = anchor_final
         self._record("frames", info, best_norm, scale)
         frames = rotations_from_two_rows(np.ascontiguousarray(np.transpose(solution, (2, 0, 1))))
@@ -1002,8 +1044,11 @@ class MeshClosure:
             fixed = self.fixed_vertices  # one per component, in label order
             cands.append(previous + (x0[fixed] - previous[fixed])[self.vert_comp])
         best, best_res, best_norm = None, None, np.inf
+        fixed_rows, fixed_cols, fixed_vals = self._fixed_columns
         for cand in cands:
-            res = rhs - self.laplacian.matvec(cand)
+            # rhs - L cand on the free rows: the anchored matrix and the fixed columns
+            res = rhs - self.laplacian_fixed.matvec(cand)
+            np.subtract.at(res, fixed_rows, fixed_vals[:, None] * cand[fixed_cols])
             res[self._fixed_vert] = 0.0
             norm = float(np.sqrt(np.sum(res * res)))
             if norm < best_norm:
@@ -1012,7 +1057,7 @@ class MeshClosure:
         delta, info = sparse.pcg(self.laplacian_fixed.matvec, best_res,
                                  precond=self.position_precond, tol=0.0,
                                  atol=POSITION_TOL_FACTOR * self.tol * scale,
-                                 maxiter=self.maxiter)
+                                 maxiter=self.maxiter, overwrite_b=True)
         self._record("positions", info, best_norm, scale)
         return (best + delta) @ turn.T
 

@@ -282,6 +282,12 @@ class ComponentBlockMatrix:
     def n(self):
         return self.neighbours.shape[1]
 
+    def astype(self, dtype):
+        """The same matrix with entries of another float type (float32 for a cheap
+        preconditioner); vectors must then have that type too."""
+        return ComponentBlockMatrix(self.diag.astype(dtype), self.neighbours,
+                                    self.blocks.astype(dtype))
+
     def matvec(self, x):
         """Return ``A @ x`` for x of shape (m, b, n)."""
         m, b, n = x.shape
@@ -328,7 +334,7 @@ def _dot_first(a, b):
 
 
 def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0,
-        rhs_first=False):
+        rhs_first=False, overwrite_b=False):
     """Preconditioned conjugate gradients for SPD ``A x = b``, several right-hand sides at once.
 
     Parameters
@@ -340,8 +346,12 @@ def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0,
     precond : callable r -> M^-1 r (an SPD approximation of A^-1), or None.
     tol, atol : stop when ``||r_j|| <= max(tol * ||b_j||, atol)`` for every column j.
     maxiter : iteration cap (the returned info says whether it converged).
+    overwrite_b : with a zero start, b (float64) becomes the residual's storage (one vector
+        less at the memory peak of a large solve); b is then overwritten.
 
     Returns ``(x, CGInfo)``. Columns that converge stop updating (their step is zeroed).
+    The updates run in place (no temporaries per step): the vectors of a frame solve are 48
+    bytes per triangle each.
     """
     b = np.asarray(b, dtype=np.float64)
     x = np.zeros_like(b) if x0 is None else np.array(x0, dtype=np.float64)
@@ -353,22 +363,29 @@ def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0,
     dot, tail = (_dot_first, (1,) * (b.ndim - 1)) if rhs_first else (_dot, ())
     b_norm = np.sqrt(dot(b, b))
     threshold = np.maximum(tol * b_norm, atol)
-    r = b.copy() if x0 is None else b - matvec(x)  # no product for a zero start
+    if x0 is None:  # no product for a zero start
+        r = b if overwrite_b else b.copy()
+    else:
+        r = b - matvec(x)
     r_norm = np.sqrt(dot(r, r))
     active = r_norm > threshold
     it = 0
     if np.any(active):
         z = precond(r)
-        p = z.copy()
+        p = z.copy()  # z may be r itself (no preconditioner), which changes below
         rz = dot(r, z)
         while it < maxiter:
             it += 1
             ap = matvec(p)
+            if np.may_share_memory(ap, p):  # a matvec that hands back its argument
+                ap = ap.copy()
             pap = dot(p, ap)
             alpha = np.where(active & (pap > 0), rz / np.where(pap > 0, pap, 1.0), 0.0)
             alpha = alpha.reshape(alpha.shape + tail)
-            x += alpha * p
-            r -= alpha * ap
+            ap *= alpha
+            r -= ap
+            x += np.multiply(alpha, p, out=ap)  # ap's storage is the scratch vector
+            del ap
             r_norm = np.sqrt(dot(r, r))
             active &= r_norm > threshold
             if not np.any(active):
@@ -376,7 +393,9 @@ def pcg(matvec, b, x0=None, precond=None, *, tol=1e-10, maxiter=1000, atol=0.0,
             z = precond(r)
             rz_new = dot(r, z)
             beta = np.where(active, rz_new / np.where(rz != 0, rz, 1.0), 0.0)
-            p = z + beta.reshape(beta.shape + tail) * p
+            p *= beta.reshape(beta.shape + tail)  # p = z + beta p, the same roundings
+            p += z
+            del z
             rz = rz_new
     rel = r_norm / np.where(b_norm > 0, b_norm, 1.0)
     return x, CGInfo(it, rel, bool(np.all(r_norm <= threshold)), r_norm)
@@ -475,15 +494,26 @@ def _pairwise_aggregates(a, rounds=3, seed=0, by_pattern=False):
     """Aggregate the nodes of a's graph into pairs (a few triples and singletons).
 
     Rounds of mutual strongest-neighbour matching (vectorized, like Luby's algorithm), then
-    unmatched nodes join the aggregate of their strongest neighbour. ``by_pattern``: every
-    connection counts as equally strong (the graph's shape decides, not the values).
-    Returns (agg (n,), n_agg).
+    unmatched nodes join the aggregate of their strongest neighbour. A connection's strength
+    is ``|a_ij| / sqrt(a_ii a_jj)``: relative to both nodes' own scale, so that on a graded
+    mesh (edge weights 1 / l^2 spanning five decades on a face) small and large elements
+    pair up alike; raw ``|a_ij|`` let the small ones' strong edges take every matching and
+    left the coarse levels poor (face positions: 74 PCG iterations against 27).
+    ``by_pattern``: every connection counts as equally strong (the graph's shape decides,
+    not the values). Returns (agg (n,), n_agg).
     """
     n = a.shape[0]
     rows, cols, vals = a.to_coo()  # CSR order: rows ascending
-    off = rows != cols
+    on_diag = rows == cols
+    diag = np.zeros(n)
+    diag[rows[on_diag]] = np.abs(vals[on_diag])
+    off = ~on_diag
     rows, cols = rows[off], cols[off]
-    strength = np.ones(rows.size) if by_pattern else np.abs(vals[off])
+    if by_pattern:
+        strength = np.ones(rows.size)
+    else:
+        scale = np.sqrt(diag[rows] * diag[cols])
+        strength = np.abs(vals[off]) / np.where(scale > 0, scale, 1.0)
     # a fixed random tie-break keeps the matching deterministic and well spread
     jitter = np.random.default_rng(seed).random(n)
     score = strength * (1.0 + 1e-3 * (jitter[rows] + jitter[cols]))
@@ -653,9 +683,10 @@ class AggregationAMG:
             x += dscale * (b - a.matvec_columns(x))
         return x
 
-    def apply_rows(self, b):
-        """``A^-1`` approximated for right-hand sides stored as rows, b (m, n) -> (m, n)."""
-        return self._cycle(0, np.asarray(b, dtype=self.dtype)).astype(np.float64, copy=False)
+    def apply_rows(self, b, dtype=np.float64):
+        """``A^-1`` approximated for right-hand sides stored as rows, b (m, n) -> (m, n) of
+        ``dtype`` (a caller computing in the multigrid's own float type skips two casts)."""
+        return self._cycle(0, np.asarray(b, dtype=self.dtype)).astype(dtype, copy=False)
 
     def __call__(self, r):
         # the cycle runs in self.dtype (float32 by default: half the memory traffic; PCG's
