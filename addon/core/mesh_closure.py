@@ -351,12 +351,66 @@ def _dilate(mask, tris, rings):
 
 
 class SharedPreconditioners(NamedTuple):
-    """A closure's multigrids lent to other closures of the same triangles: the frame
-    solve's (dual graph, ``anchor_tris`` fixed) and the position solve's."""
+    """Multigrids lent to the closures of one set of triangles: the frame solve's (dual
+    graph, ``anchor_tris`` fixed) and the position solve's, with the weights they were built
+    from (pair weights (P,) and edge weights (3T,)): a closure whose own weights stray from
+    those by more than ``OWN_MULTIGRID_SPREAD`` builds its own multigrid instead."""
     n_vertices: int
     anchor_tris: np.ndarray
     frame: object
     position: object
+    frame_weight: np.ndarray = None
+    position_weight: np.ndarray = None
+
+
+#: A closure lent a multigrid (``preconditioners=``) builds its own instead when the ratio of
+#: its weights to the multigrid's spreads by more than this factor (largest over smallest):
+#: PCG's iterations grow about as the square root of that spread (on a tube bent through
+#: 270 degrees in ten keys, position iterations 7 at a spread of 8, 22 at 45, 92 at 1000,
+#: against 8 to 11 with a multigrid of its own, which costs as much as about 16 of them).
+OWN_MULTIGRID_SPREAD = 10.0
+
+
+def weights_stray(weight, reference):
+    """Whether ``weight`` / ``reference`` (positive arrays of one shape) spread by more than
+    ``OWN_MULTIGRID_SPREAD``."""
+    if reference is None:
+        return False
+    if weight.shape != reference.shape:
+        return True
+    if weight.size == 0:
+        return False
+    ratio = weight / reference
+    return bool(ratio.max() > OWN_MULTIGRID_SPREAD * ratio.min())
+
+
+def _multigrid_weight(multigrid, own_weight, lenders):
+    """The weights ``multigrid`` was built from: a lender's (pairs (multigrid, weights)) when
+    it is that lender's, else ``own_weight``."""
+    for lent, weight in lenders:
+        if multigrid is lent:
+            return weight
+    return own_weight
+
+
+def edge_weights_of_lengths(mean_lengths):
+    """Position-solve edge weights (3T,) of side lengths (T, 3): 1 / l^2 relative to the
+    median, each l at least ``EDGE_WEIGHT_FLOOR`` of the median (``MeshClosure``'s rule)."""
+    mean_len = np.asarray(mean_lengths, dtype=np.float64).reshape(-1)
+    ref = float(np.median(mean_len)) if mean_len.size else 1.0
+    ref = ref if ref > 0 else 1.0
+    return (ref / np.maximum(mean_len, EDGE_WEIGHT_FLOOR * ref)) ** 2
+
+
+def key_pair_weights(points, tris, pairs):
+    """Frame-solve pair weights (P,) of one shape: the worse triangle quality of each pair
+    over the median of the non-degenerate triangles', clipped to [SLIVER_WEIGHT_MIN, 1]
+    (``MeshClosure``'s rule, which takes each triangle's worse quality of its two keys)."""
+    quality = marching.triangle_quality(points, tris)
+    good = quality[quality >= tol.degenerate_quality]
+    median_q = float(np.median(good)) if good.size else 1.0
+    pq = np.minimum(quality[pairs[:, 0]], quality[pairs[:, 1]])
+    return np.clip(pq / max(median_q, 1e-300), SLIVER_WEIGHT_MIN, 1.0)
 
 
 class MeshClosure:
@@ -374,12 +428,14 @@ class MeshClosure:
         (``REPAIR_*``; 0 turns the repair off).
     like : another MeshClosure of the same triangles whose topology-only structures (and
         multigrids, where the weights are equal) are reused; ``rekeyed`` passes it.
-    preconditioners : ``SharedPreconditioners`` of another closure of the same triangles
-        (its ``shared_preconditioners()``): its frame and position multigrids precondition
-        this closure's solves instead of multigrids of its own weights (the frame one only
-        where the anchor triangles agree). The preconditioner changes the rounding of a
-        converged solve only, so the closures of a K-key bake can all share those of one
-        fixed reference and skip the larger half of their preparation.
+    preconditioners : ``SharedPreconditioners`` of the same triangles (another closure's
+        ``shared_preconditioners()``, or ``shared_preconditioners(keys)`` of all keys of a
+        bake): their frame and position multigrids precondition this closure's solves
+        instead of multigrids of its own weights (the frame one only where the anchor
+        triangles agree, each only while this closure's weights stay within
+        ``OWN_MULTIGRID_SPREAD`` of the multigrid's). The preconditioner changes the rounding
+        of a converged solve only, so the closures of a K-key bake can all share those of
+        one fixed reference and skip the larger half of their preparation.
 
     ``solve(f, initial=None)`` returns (n, 3) positions. ``last_report`` holds the iteration
     counts and residuals of the latest solve and the size of its repaired region.
@@ -432,7 +488,29 @@ class MeshClosure:
         self._shared = preconditioners
         self._prepare_frames()
         self.frames1 = None  # key 1's frames serve the preparation only (memory)
+        shared = preconditioners
+        if (shared is not None and self.frame_precond_scalar is shared.frame
+                and weights_stray(self.pair_weight, shared.frame_weight)):
+            # keys far from the lent multigrid's weights: PCG would need many more iterations
+            self.frame_precond_scalar = sparse.AggregationAMG(self._dual_fixed, dtype=np.float64)
         self._prepare_positions()
+        if (shared is not None and self.position_precond is shared.position
+                and weights_stray(self._edge_weight, shared.position_weight)):
+            like = self._like
+            own = (like is not None and like.position_precond is not shared.position
+                   and np.array_equal(self._edge_weight, like._edge_weight))
+            # a multigrid of the same matrix is the same multigrid: reuse like's
+            self.position_precond = (like.position_precond if own
+                                     else sparse.AggregationAMG(self.laplacian_fixed))
+        # the weights each multigrid was built from (lent ones: the lender's), which
+        # ``shared_preconditioners()`` passes on with it
+        lenders = [] if like is None else [like.shared_preconditioners()]
+        lenders += [] if shared is None else [shared]
+        self._multigrid_weights = (
+            _multigrid_weight(self.frame_precond_scalar, self.pair_weight,
+                              [(lent.frame, lent.frame_weight) for lent in lenders]),
+            _multigrid_weight(self.position_precond, self._edge_weight,
+                              [(lent.position, lent.position_weight) for lent in lenders]))
         self._like = self._shared = None
         self.meter = QualityMeter(v0, v1, tris)
 
@@ -444,19 +522,51 @@ class MeshClosure:
         spanning trees, block layout) and what depends on the keys where it comes out equal
         (the frame multigrid when the pair weights are, the position Laplacian and its
         multigrid when the edge weights are): the segments of a K-key bake share a topology.
-        With ``preconditioners`` (``shared_preconditioners()`` of a reference closure) it
-        builds no multigrid: it solves as ``MeshClosure(v0, v1, tris,
-        preconditioners=preconditioners)`` would, to the solve tolerance of a fresh closure.
+        With ``preconditioners`` (``shared_preconditioners()`` of a reference closure, or of
+        all keys) it builds no multigrid unless its weights stray from theirs: it solves as
+        ``MeshClosure(v0, v1, tris, preconditioners=preconditioners)`` would, to the solve
+        tolerance of a fresh closure.
         """
         return MeshClosure(v0, v1, self.tris, tol=self.tol, maxiter=self.maxiter,
                            frame_maxiter=self.frame_maxiter, repair_passes=self.repair_passes,
                            like=self, preconditioners=preconditioners)
 
-    def shared_preconditioners(self):
-        """This closure's frame and position multigrids, for other closures of the same
-        triangles (``preconditioners=``): they hold no reference to the closure."""
-        return SharedPreconditioners(self.n_vertices, self.anchor_tris,
-                                     self.frame_precond_scalar, self.position_precond)
+    def shared_preconditioners(self, keys=None):
+        """Frame and position multigrids for other closures of the same triangles
+        (``preconditioners=``); they hold no reference to the closure.
+
+        Without ``keys``, this closure's own. With ``keys`` (a sequence of (n, 3) shapes of
+        these triangles, for example all keys of a K-key bake) new ones whose weights favour
+        no pair of keys: the position solve's edge weights of the keys' mean side lengths,
+        the frame solve's pair weights the geometric mean of each key's (this closure's
+        anchor triangles fixed). Raises MorphError for keys of another shape.
+        """
+        if keys is None:
+            return SharedPreconditioners(self.n_vertices, self.anchor_tris,
+                                         self.frame_precond_scalar, self.position_precond,
+                                         *self._multigrid_weights)
+        keys = [np.asarray(k, dtype=np.float64) for k in keys]
+        if not keys or any(k.shape != self.v0.shape for k in keys):
+            raise MorphError(f"shared_preconditioners: keys must be shapes {self.v0.shape}")
+        n, n_tri, pairs = self.n_vertices, self.n_triangles, self.pairs
+        lengths = np.mean([side_lengths(k, self.tris) for k in keys], axis=0)
+        edge_weight = edge_weights_of_lengths(lengths)
+        a, b = self._edge_a, self._edge_b
+        laplacian = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
+                                              np.r_[-edge_weight, -edge_weight, edge_weight,
+                                                    edge_weight], (n, n))
+        position = sparse.AggregationAMG(laplacian.with_fixed(self.fixed_vertices))
+        pair_weight = np.exp(np.mean([np.log(key_pair_weights(k, self.tris, pairs))
+                                      for k in keys], axis=0)) if pairs.size else self.pair_weight
+        frame = None
+        if n_tri:
+            rows, cols = np.r_[pairs[:, 0], pairs[:, 1]], np.r_[pairs[:, 1], pairs[:, 0]]
+            weights = np.r_[pair_weight, pair_weight]
+            dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
+                                             np.r_[-weights, weights], (n_tri, n_tri))
+            frame = sparse.AggregationAMG(dual.with_fixed(self.anchor_tris), dtype=np.float64)
+        return SharedPreconditioners(n, self.anchor_tris, frame, position, pair_weight,
+                                     edge_weight)
 
     # -- preparation (topology and keys only) ------------------------------------------------
 

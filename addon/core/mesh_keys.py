@@ -25,11 +25,15 @@ limbs shrink between the keys).
 Memory: a segment's closure is built when a time in it is asked for; the ``closure_cache``
 latest ones are kept (a bake in time order builds each once). A new segment's closure is the
 latest one re-keyed (``MeshClosure.rekeyed``): what depends on the topology only is shared,
-and so are the frame and position multigrids of the first segment's closure (built with
-the blender, kept for its life): they precondition every segment's solves, which then need
-a few more iterations but no multigrid build of their own. The preconditioner only changes
-the rounding of a converged solve, and as it always comes from the first segment, a frame
-comes out the same whichever segments were solved before it.
+and so are a frame and a position multigrid built with the blender from all keys
+(``MeshClosure.shared_preconditioners(keys)``: edge weights of the keys' mean side lengths,
+pair weights the geometric mean of each key's; kept for the blender's life), so no segment
+is favoured. They precondition every segment's solves, which then need no multigrid build
+of their own; a segment whose weights stray far from them (``mesh_closure.
+OWN_MULTIGRID_SPREAD``: a strongly bent limb's) builds its own instead, as its PCG would
+otherwise need many times the iterations. The preconditioner only changes the rounding of a
+converged solve, and which one a segment takes depends on its keys and all keys alone, so a
+frame comes out the same whichever segments were solved before it.
 """
 
 from __future__ import annotations
@@ -129,12 +133,20 @@ class MeshKeysBlender:
         self._key_anchors = [tuple(anchor_frame(v, self.anchor_tri)) + (v,) for v in self._keys]
         self._closures = OrderedDict()
         self._cache_size = max(1, int(closure_cache))
-        self._preconditioners = None  # the first segment's multigrids, for every segment
+        kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
+        template = MeshClosure(self._keys[0], self._keys[1], self._tris, **kwargs)
+        # multigrids of weights from all keys, shared by every segment's closure (one whose
+        # keys stray far from them builds its own): no segment is favoured, and a frame does
+        # not depend on which segments were solved before it
+        self._preconditioners = (template.shared_preconditioners(self._keys) if self.count > 2
+                                 else template.shared_preconditioners())
+        self._closures[0] = (template.rekeyed(self._keys[0], self._keys[1],
+                                              preconditioners=self._preconditioners)
+                             if self.count > 2 else template)
         # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
-        first = self.closure_for(0)
-        self._preconditioners = first.shared_preconditioners()
         self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
-        dihedrals = np.stack([first.dihedrals(v) for v in self._keys])
+        dihedrals = np.stack([template.dihedrals(v) for v in self._keys])
+        del template
         self._dihedrals, self._dihedral_period = kf.unwrap_sequence(dihedrals,
                                                                     self.timeline.cyclic)
         self._anchor_points = np.stack([a[0] for a in self._key_anchors])
@@ -167,12 +179,9 @@ class MeshKeysBlender:
             self._closures.move_to_end(seg)
             return self._closures[seg]
         a, b = self._segment_keys(seg)
-        if self._closures:  # the segments share the topology: re-key the latest closure
-            closure = next(reversed(self._closures.values())).rekeyed(
-                self._keys[a], self._keys[b], preconditioners=self._preconditioners)
-        else:
-            kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
-            closure = MeshClosure(self._keys[a], self._keys[b], self._tris, **kwargs)
+        # the segments share the topology: re-key the latest closure (one is always kept)
+        closure = next(reversed(self._closures.values())).rekeyed(
+            self._keys[a], self._keys[b], preconditioners=self._preconditioners)
         self._closures[seg] = closure
         while len(self._closures) > self._cache_size:
             self._closures.popitem(last=False)

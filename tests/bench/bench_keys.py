@@ -12,7 +12,10 @@ and of the first two keys (30 degrees, the motion of one segment), and the ten-k
 once, the first closure), the time per frame including the closures later segments build,
 the steady time per frame (frames that built no closure), what a closure build adds, and
 the quality of the middle frame against the straight line of its segment's keys (the
-two-key bakes: of their keys). Writes out/bench/keys.json.
+two-key bakes: of their keys). Ratios are of CPU time (``time.process_time``), which the
+other processes of a shared machine do not inflate as much as wall time.
+``--no-whole-motion`` skips the two-key bake of all 270 degrees (the slowest, at 1e5
+vertices). Writes out/bench/keys.json.
 """
 
 import argparse
@@ -61,8 +64,9 @@ def bake(label, make, frames, meter_for):
         walls.append(wall)
         cpus.append(cpu)
         shapes.append(x)
-    walls, built = np.array(walls), np.array(built)
+    walls, cpus, built = np.array(walls), np.array(cpus), np.array(built)
     steady = walls[~built] if (~built).any() else walls
+    steady_cpu = cpus[~built] if (~built).any() else cpus
     mid = len(frames) // 2
     print(f"  {label}: prepared in {prep_wall:.2f} s, {np.mean(walls):.3f} s per frame",
           flush=True)
@@ -73,14 +77,15 @@ def bake(label, make, frames, meter_for):
         "per_frame_s": float(np.mean(walls)), "per_frame_cpu_s": float(np.mean(cpus)),
         "best_frame_s": float(np.min(walls)), "frames": len(frames),
         "frames_building_a_closure": int(built.sum()),
-        "steady_frame_s": float(np.mean(steady)),
-        "closure_build_s": float(np.mean(walls[built]) - np.mean(steady)) if built.any() else 0.0,
+        "steady_frame_s": float(np.mean(steady)), "steady_frame_cpu_s": float(np.mean(steady_cpu)),
+        "closure_build_s": (float(np.mean(cpus[built]) - np.mean(steady_cpu)) if built.any()
+                            else 0.0),
         "middle_edge_rms": q["edge_rms"], "middle_line_edge_rms": q["line_edge_rms"],
         "middle_flipped": q["flipped"], "middle_line_flipped": q["line_flipped"],
     }
 
 
-def run(n_around, n_along, n_frames):
+def run(n_around, n_along, n_frames, whole_motion=True):
     angles = np.linspace(0.0, 270.0, 10)
     keys, tris = bent_cylinder_keys(n_around, n_along, angles)
     n = keys[0].shape[0]
@@ -90,8 +95,9 @@ def run(n_around, n_along, n_frames):
     def pair_meter(blender, t):
         return QualityMeter(keys[0], keys[-1], tris), t
 
-    rows.append(bake("two keys, 270 deg (MeshBlender, first, last)",
-                     lambda: MeshBlender(keys[0], keys[-1], tris), frames, pair_meter))
+    if whole_motion:
+        rows.append(bake("two keys, 270 deg (MeshBlender, first, last)",
+                         lambda: MeshBlender(keys[0], keys[-1], tris), frames, pair_meter))
 
     def first_pair_meter(blender, t):
         return QualityMeter(keys[0], keys[1], tris), t
@@ -109,10 +115,14 @@ def run(n_around, n_along, n_frames):
         rows.append(bake(f"ten keys, {interp} (MeshKeysBlender)",
                          lambda: MeshKeysBlender(keys, tris, interpolation=interp), frames,
                          segment_meter))
+    # CPU time is the measure: wall time on a shared machine measures the other processes
+    whole = rows[0] if whole_motion else None
+    segment = rows[1] if whole_motion else rows[0]
     for r in rows:
-        r["per_frame_vs_two_keys_270"] = r["per_frame_s"] / rows[0]["per_frame_s"]
-        r["per_frame_vs_two_keys_30"] = r["per_frame_s"] / rows[1]["per_frame_s"]
-        r["steady_vs_two_keys_30"] = r["steady_frame_s"] / rows[1]["steady_frame_s"]
+        r["per_frame_vs_two_keys_270"] = (r["per_frame_cpu_s"] / whole["per_frame_cpu_s"]
+                                          if whole else float("nan"))
+        r["per_frame_vs_two_keys_30"] = r["per_frame_cpu_s"] / segment["per_frame_cpu_s"]
+        r["steady_vs_two_keys_30"] = r["steady_frame_cpu_s"] / segment["steady_frame_cpu_s"]
         r["vertices"] = n
     return rows
 
@@ -123,27 +133,32 @@ def main():
     parser.add_argument("--around", type=int, default=None, help="vertices around the tube")
     parser.add_argument("--along", type=int, default=None, help="rings along the tube")
     parser.add_argument("--frames", type=int, default=28)
+    parser.add_argument("--no-whole-motion", action="store_true",
+                        help="skip the two-key bake of the whole 270 degrees (the slowest)")
     args = parser.parse_args()
     around, along = (50, 50) if args.quick else (250, 400)
     around, along = args.around or around, args.along or along
-    rows = run(around, along, args.frames)
+    rows = run(around, along, args.frames, whole_motion=not args.no_whole_motion)
     head = (f"{'bake':46s} {'verts':>7s} {'prep s':>7s} {'frame s':>8s} {'cpu s':>7s} "
-            f"{'steady':>7s} {'build':>6s} {'x270':>5s} {'x30':>5s} {'st x30':>6s} "
+            f"{'st cpu':>7s} {'build':>6s} {'x270':>5s} {'x30':>5s} {'st x30':>6s} "
             f"{'rms':>7s} {'line':>7s} {'folds':>5s}")
     print(head)
+    print("(ratios x270, x30, st x30: CPU time per frame against the two-key bakes)")
     for r in rows:
-        print(f"{r['bake']:46s} {r['vertices']:7d} {r['prepare_s']:7.2f} "
+        print(f"{r['bake']:46s} {r['vertices']:7d} {r['prepare_cpu_s']:7.2f} "
               f"{r['per_frame_s']:8.3f} {r['per_frame_cpu_s']:7.3f} "
-              f"{r['steady_frame_s']:7.3f} {r['closure_build_s']:6.2f} "
+              f"{r['steady_frame_cpu_s']:7.3f} {r['closure_build_s']:6.2f} "
               f"{r['per_frame_vs_two_keys_270']:5.2f} {r['per_frame_vs_two_keys_30']:5.2f} "
               f"{r['steady_vs_two_keys_30']:6.2f} {r['middle_edge_rms']:7.4f} "
               f"{r['middle_line_edge_rms']:7.4f} {r['middle_flipped']:5d}")
     publish("keys", f"Meshes through ten keys against two-key bakes ({rows[0]['vertices']} vertices, "
             f"{args.frames} frames)", {"rows": rows, "frames": args.frames, "quick": bool(args.quick)},
-            [("bake", "bake", ""), ("prepare s", "prepare_s", ".2f"), ("s per frame", "per_frame_s", ".3f"),
-             ("steady s per frame", "steady_frame_s", ".3f"), ("closure build s", "closure_build_s", ".2f"),
-             ("x two keys 270 deg", "per_frame_vs_two_keys_270", ".2f"),
-             ("x two keys 30 deg", "per_frame_vs_two_keys_30", ".2f"),
+            [("bake", "bake", ""), ("prepare cpu s", "prepare_cpu_s", ".2f"),
+             ("cpu s per frame", "per_frame_cpu_s", ".3f"),
+             ("steady cpu s per frame", "steady_frame_cpu_s", ".3f"),
+             ("closure build cpu s", "closure_build_s", ".2f"),
+             ("cpu x two keys 270 deg", "per_frame_vs_two_keys_270", ".2f"),
+             ("cpu x two keys 30 deg", "per_frame_vs_two_keys_30", ".2f"),
              ("middle edge rms", "middle_edge_rms", ".4f"), ("straight line", "middle_line_edge_rms", ".4f"),
              ("folds", "middle_flipped", "")],
             notes="A bent tube, ten keys from 0 to 270 degrees. Baselines of the same run: the two-key "

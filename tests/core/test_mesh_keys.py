@@ -8,7 +8,7 @@ import pytest
 from addon.core import MeshKeysBlender, blend_mesh, blend_mesh_keys
 from addon.core.errors import MorphError
 from addon.core.frames import rigid_fit, unit
-from addon.core.mesh_closure import MeshClosure
+from addon.core.mesh_closure import EDGE_WEIGHT_FLOOR, OWN_MULTIGRID_SPREAD, MeshClosure
 from addon.core.quality import QualityMeter
 from addon.core.topology import triangle_adjacency
 from tests.core.keys_checks import derivative_jumps, rigid
@@ -288,35 +288,107 @@ def test_bspline_starts_and_ends_at_the_end_keys_and_smooths_the_middle():
     assert 1e-6 * size < np.abs(out[1] - GENERIC[1]).max() < 0.2 * size
 
 
-# --- segments share the first segment's preconditioners -------------------------------------
+# --- segments share multigrids built from all keys -----------------------------------------
 
 
+def sharp_bend(angles_deg, around=16, along=60, height=4.0, radius=0.3):
+    """A tube bent by each angle within a short region of its middle (smooth skinning
+    weights): the inner side of a strong bend shortens many times, so the position solve's
+    edge weights of a strongly bent segment are far from a straight one's."""
+    tube, quads = cylinder_grid(around, along, radius, height)
+    w = 1.0 / (1.0 + np.exp(-(tube[:, 2] - height / 2) / (height / 12)))
+    y, z = tube[:, 1], tube[:, 2] - height / 2
+    keys = []
+    for angle in angles_deg:
+        th = np.radians(angle) * w
+        keys.append(np.c_[tube[:, 0], np.cos(th) * y - np.sin(th) * z,
+                          np.sin(th) * y + np.cos(th) * z + height / 2])
+    return keys, quads_to_triangles(quads)
+
+
+BENT, BENT_TRIS = sharp_bend([0, 90, 180, 270])
+
+
+@pytest.mark.parametrize("keys, faces", [(GENERIC, QUADS), (BENT, BENT_TRIS)],
+                         ids=["curls", "sharp bend"])
 @pytest.mark.parametrize("interpolation", ["smooth", "linear"])
-def test_frames_do_not_depend_on_the_order_segments_are_solved_in(interpolation):
+def test_frames_do_not_depend_on_the_order_segments_are_solved_in(interpolation, keys, faces):
     # mid-segment times of all three segments; one closure kept, so closures are rebuilt
+    # (the sharp bend's last segment builds multigrids of its own, the others share)
     t = np.array([0.1, 0.25, 0.45, 0.6, 0.8, 0.95])
-    forward = MeshKeysBlender(GENERIC, QUADS, interpolation=interpolation)
+    forward = MeshKeysBlender(keys, faces, interpolation=interpolation)
     in_order = np.stack([forward.at(float(x)) for x in t])
     rng = np.random.default_rng(3)
     for order in (np.arange(t.size)[::-1], rng.permutation(t.size), np.array([4, 0, 5, 1, 3, 2])):
-        other = MeshKeysBlender(GENERIC, QUADS, interpolation=interpolation)
+        other = MeshKeysBlender(keys, faces, interpolation=interpolation)
         shuffled = np.empty_like(in_order)
         for i in order:
             shuffled[i] = other.at(float(t[i]))
         assert np.array_equal(shuffled, in_order), order
     # the same frames asked for in one call (one pass over the segments in time order)
-    assert np.array_equal(MeshKeysBlender(GENERIC, QUADS, interpolation=interpolation).at(t),
+    assert np.array_equal(MeshKeysBlender(keys, faces, interpolation=interpolation).at(t),
                           in_order)
+
+
+def test_multigrids_of_all_keys_favour_no_segment():
+    """``shared_preconditioners(keys)``: the position weights are 1 / l^2 of the keys' mean
+    side lengths (relative to the median, floored), the pair weights the geometric mean of
+    each key's own (a closure from the key to itself measures them); whichever segment's
+    closure builds them, in either key order."""
+    sides = np.stack([np.linalg.norm(k[BENT_TRIS[:, [1, 2, 2]]] - k[BENT_TRIS[:, [0, 0, 1]]],
+                                     axis=-1) for k in BENT]).mean(axis=0).reshape(-1)
+    median = np.median(sides)
+    want_edges = (median / np.maximum(sides, EDGE_WEIGHT_FLOOR * median)) ** 2
+    own = np.stack([MeshClosure(k, k, BENT_TRIS).pair_weight for k in BENT])
+    want_pairs = np.exp(np.log(own).mean(axis=0))
+    first = MeshClosure(BENT[0], BENT[1], BENT_TRIS).shared_preconditioners(BENT)
+    last = MeshClosure(BENT[2], BENT[3], BENT_TRIS).shared_preconditioners(BENT[::-1])
+    for shared in (first, last):
+        assert np.allclose(shared.position_weight, want_edges, rtol=1e-12, atol=0)
+        assert np.allclose(shared.frame_weight, want_pairs, rtol=1e-12, atol=0)
+    # the straight key's weights are not the reference: no segment's are
+    assert not np.allclose(first.position_weight,
+                           MeshClosure(BENT[0], BENT[1], BENT_TRIS).shared_preconditioners()
+                           .position_weight, rtol=0.1)
+    with pytest.raises(MorphError, match="keys"):
+        MeshClosure(BENT[0], BENT[1], BENT_TRIS).shared_preconditioners([BENT[0][:-1]])
+
+
+def test_a_segment_whose_weights_stray_builds_its_own_multigrid():
+    blender = MeshKeysBlender(BENT, BENT_TRIS, interpolation="linear")
+    shared = blender.closure_for(0).shared_preconditioners()
+    size = size_of(BENT[0])
+    owns = []
+    for seg in (2, 0, 1):
+        closure = blender.closure_for(seg)
+        ratio = closure.shared_preconditioners().position_weight / shared.position_weight
+        strays = ratio.max() > OWN_MULTIGRID_SPREAD * ratio.min()
+        own = closure.shared_preconditioners().position is not shared.position
+        assert own == strays, seg
+        owns.append(own)
+        fresh = MeshClosure(closure.v0, closure.v1, closure.tris)
+        exact = MeshClosure(closure.v0, closure.v1, closure.tris, tol=1e-12)
+        for f in (0.3, 0.7):
+            reference = exact.solve(f)
+            fresh_error = np.abs(fresh.solve(f) - reference).max()
+            error = np.abs(closure.solve(f) - reference).max()
+            assert error <= 5.0 * max(fresh_error, fresh.tol * size), (seg, f)
+    assert owns == [True, False, False]  # the control: the strongest bend strays, the rest not
 
 
 def test_segment_closures_solve_to_the_tolerance_of_fresh_closures():
     blender = MeshKeysBlender(GENERIC, QUADS, interpolation="linear")
     tight_blender = MeshKeysBlender(GENERIC, QUADS, interpolation="linear", closure_tol=TIGHT)
     shared = blender.closure_for(0).shared_preconditioners()
+    # the blender's multigrids are of all keys' weights, not of the first segment's
+    tris = blender.closure_for(0).tris  # the blender's own triangulation of the quads
+    all_keys = MeshClosure(GENERIC[0], GENERIC[1], tris).shared_preconditioners(GENERIC)
+    assert np.allclose(shared.position_weight, all_keys.position_weight, rtol=1e-12, atol=0)
+    assert np.allclose(shared.frame_weight, all_keys.frame_weight, rtol=1e-12, atol=0)
     size = size_of(GENERIC[0])
     for seg in (2, 1, 0):
         closure = blender.closure_for(seg)
-        # the first segment's multigrids, not ones of its own keys
+        # the blender's multigrids, not ones of its own keys (these keys stray little)
         assert closure.shared_preconditioners().frame is shared.frame
         assert closure.shared_preconditioners().position is shared.position
         fresh = MeshClosure(closure.v0, closure.v1, closure.tris)
