@@ -363,6 +363,23 @@ class SharedPreconditioners(NamedTuple):
     position_weight: np.ndarray = None
 
 
+class KeyMeasures(NamedTuple):
+    """What a closure measures on each of its keys alone (``measure_key``): side lengths
+    (T, 3), triangle frames (T, 3, 3) and whether each is valid (T,), triangle qualities
+    (T,). A K-key bake measures a key once for the segments it ends and starts."""
+    lengths: np.ndarray
+    frames: np.ndarray
+    valid: np.ndarray
+    quality: np.ndarray
+
+
+def measure_key(points, tris):
+    """``KeyMeasures`` of one key (n, 3) of the triangles (T, 3)."""
+    frames, valid = triangle_frames(points, tris, return_valid=True)
+    return KeyMeasures(side_lengths(points, tris), frames, valid,
+                       marching.triangle_quality(points, tris))
+
+
 #: A closure lent a multigrid (``preconditioners=``) builds its own instead when the ratio of
 #: its weights to the multigrid's spreads by more than this factor (largest over smallest):
 #: PCG's iterations grow about as the square root of that spread (on a tube bent through
@@ -436,6 +453,9 @@ class MeshClosure:
         ``OWN_MULTIGRID_SPREAD`` of the multigrid's). The preconditioner changes the rounding
         of a converged solve only, so the closures of a K-key bake can all share those of
         one fixed reference and skip the larger half of their preparation.
+    key_measures : optional (``measure_key(v0, tris)``, ``measure_key(v1, tris)``), when the
+        keys were measured before (a K-key bake measures each key once); the closure is the
+        same as without them.
 
     ``solve(f, initial=None)`` returns (n, 3) positions. ``last_report`` holds the iteration
     counts and residuals of the latest solve and the size of its repaired region.
@@ -446,7 +466,7 @@ class MeshClosure:
 
     def __init__(self, v0, v1, tris, *, tol=DEFAULT_TOL, maxiter=DEFAULT_MAXITER,
                  frame_maxiter=None, repair_passes=REPAIR_PASSES, like=None,
-                 preconditioners=None):
+                 preconditioners=None, key_measures=None):
         v0 = np.asarray(v0, dtype=np.float64)
         v1 = np.asarray(v1, dtype=np.float64)
         tris = np.asarray(tris, dtype=np.int64)
@@ -486,6 +506,13 @@ class MeshClosure:
             raise MorphError("MeshClosure: preconditioners= must be of a closure of the same "
                              "triangles")
         self._shared = preconditioners
+        if key_measures is not None:
+            if len(key_measures) != 2 or any(
+                    not isinstance(m, KeyMeasures) or m.lengths.shape != tris.shape
+                    or m.frames.shape != (tris.shape[0], 3, 3) for m in key_measures):
+                raise MorphError("MeshClosure: key_measures= must be measure_key() of v0 and "
+                                 "of v1 with these triangles")
+        self._key_measures = key_measures
         self._prepare_frames()
         self.frames1 = None  # key 1's frames serve the preparation only (memory)
         shared = preconditioners
@@ -511,10 +538,10 @@ class MeshClosure:
                               [(lent.frame, lent.frame_weight) for lent in lenders]),
             _multigrid_weight(self.position_precond, self._edge_weight,
                               [(lent.position, lent.position_weight) for lent in lenders]))
-        self._like = self._shared = None
+        self._like = self._shared = self._key_measures = None
         self.meter = QualityMeter(v0, v1, tris)
 
-    def rekeyed(self, v0, v1, preconditioners=None):
+    def rekeyed(self, v0, v1, preconditioners=None, key_measures=None):
         """A closure between other keys (n, 3) of the same triangles, with this one's options.
 
         It solves exactly as ``MeshClosure(v0, v1, tris)`` would, but reuses what depends on
@@ -525,11 +552,12 @@ class MeshClosure:
         With ``preconditioners`` (``shared_preconditioners()`` of a reference closure, or of
         all keys) it builds no multigrid unless its weights stray from theirs: it solves as
         ``MeshClosure(v0, v1, tris, preconditioners=preconditioners)`` would, to the solve
-        tolerance of a fresh closure.
+        tolerance of a fresh closure. ``key_measures``: as in ``MeshClosure``.
         """
         return MeshClosure(v0, v1, self.tris, tol=self.tol, maxiter=self.maxiter,
                            frame_maxiter=self.frame_maxiter, repair_passes=self.repair_passes,
-                           like=self, preconditioners=preconditioners)
+                           like=self, preconditioners=preconditioners,
+                           key_measures=key_measures)
 
     def shared_preconditioners(self, keys=None):
         """Frame and position multigrids for other closures of the same triangles
@@ -572,10 +600,11 @@ class MeshClosure:
 
     def _prepare_frames(self):
         tris, n_tri = self.tris, self.n_triangles
-        self.lengths0 = side_lengths(self.v0, tris)
-        self.lengths1 = side_lengths(self.v1, tris)
-        self.frames0, valid0 = triangle_frames(self.v0, tris, return_valid=True)
-        self.frames1, valid1 = triangle_frames(self.v1, tris, return_valid=True)
+        m0, m1 = self._key_measures or (measure_key(self.v0, tris), measure_key(self.v1, tris))
+        self.lengths0, self.lengths1 = m0.lengths, m1.lengths
+        # copies: degenerate triangles take their hosts' frames below
+        self.frames0, valid0 = m0.frames.copy(), m0.valid
+        self.frames1, valid1 = m1.frames.copy(), m1.valid
         like = self._like
         adj = triangle_adjacency(tris) if like is None else like._adjacency
         self._adjacency = adj
@@ -586,8 +615,7 @@ class MeshClosure:
         # take the frame of a non-degenerate neighbour (nearest across the dual graph, the
         # same in both keys: 19.3.1's T_i := T_(i-1)); their in-frame edge vectors are the
         # keys' own in that frame, blended linearly (exact at the keys).
-        quality = np.minimum(marching.triangle_quality(self.v0, tris),
-                             marching.triangle_quality(self.v1, tris))
+        quality = np.minimum(m0.quality, m1.quality)
         bad = ~(valid0 & valid1) | (quality < tol.degenerate_quality)
         self._degenerate = np.flatnonzero(bad)
         self.frame_host = _host_triangles(bad, pairs)

@@ -33,7 +33,9 @@ of their own; a segment whose weights stray far from them (``mesh_closure.
 OWN_MULTIGRID_SPREAD``: a strongly bent limb's) builds its own instead, as its PCG would
 otherwise need many times the iterations. The preconditioner only changes the rounding of a
 converged solve, and which one a segment takes depends on its keys and all keys alone, so a
-frame comes out the same whichever segments were solved before it.
+frame comes out the same whichever segments were solved before it. What a closure measures
+on one key alone (``mesh_closure.measure_key``) is kept for the latest keys, so a key that
+ends one segment and starts the next is measured once.
 """
 
 from __future__ import annotations
@@ -49,7 +51,7 @@ from . import frames as fr
 from . import keyframes as kf
 from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
-from .mesh_closure import MeshClosure, side_lengths
+from .mesh_closure import MeshClosure, measure_key, side_lengths
 from .quality import QualityMeter
 from .topology import face_centres, triangulate_with_centres, weld_groups
 from .types import Faces, Points, Shapes, Times
@@ -133,15 +135,20 @@ class MeshKeysBlender:
         self._key_anchors = [tuple(anchor_frame(v, self.anchor_tri)) + (v,) for v in self._keys]
         self._closures = OrderedDict()
         self._cache_size = max(1, int(closure_cache))
+        # what a closure measures on one key alone, for the latest keys: a segment's first
+        # key is the previous segment's last, measured once for both
+        self._measures = OrderedDict()
         kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
-        template = MeshClosure(self._keys[0], self._keys[1], self._tris, **kwargs)
+        template = MeshClosure(self._keys[0], self._keys[1], self._tris, **kwargs,
+                               key_measures=(self._measure(0), self._measure(1)))
         # multigrids of weights from all keys, shared by every segment's closure (one whose
         # keys stray far from them builds its own): no segment is favoured, and a frame does
         # not depend on which segments were solved before it
         self._preconditioners = (template.shared_preconditioners(self._keys) if self.count > 2
                                  else template.shared_preconditioners())
         self._closures[0] = (template.rekeyed(self._keys[0], self._keys[1],
-                                              preconditioners=self._preconditioners)
+                                              preconditioners=self._preconditioners,
+                                              key_measures=(self._measure(0), self._measure(1)))
                              if self.count > 2 else template)
         # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
         self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
@@ -172,6 +179,18 @@ class MeshKeysBlender:
     def _segment_keys(self, seg):
         return int(seg), int((seg + 1) % self.count)
 
+    def _measure(self, key):
+        """``mesh_closure.measure_key`` of key ``key``, kept for the keys of the latest
+        segments (those of the cached closures and the next one's)."""
+        if key in self._measures:
+            self._measures.move_to_end(key)
+            return self._measures[key]
+        measures = measure_key(self._keys[key], self._tris)
+        self._measures[key] = measures
+        while len(self._measures) > 2 * self._cache_size + 1:
+            self._measures.popitem(last=False)
+        return measures
+
     def closure_for(self, seg):
         """The ``MeshClosure`` of segment ``seg``'s two keys (built on first use)."""
         seg = int(seg)
@@ -181,7 +200,8 @@ class MeshKeysBlender:
         a, b = self._segment_keys(seg)
         # the segments share the topology: re-key the latest closure (one is always kept)
         closure = next(reversed(self._closures.values())).rekeyed(
-            self._keys[a], self._keys[b], preconditioners=self._preconditioners)
+            self._keys[a], self._keys[b], preconditioners=self._preconditioners,
+            key_measures=(self._measure(a), self._measure(b)))
         self._closures[seg] = closure
         while len(self._closures) > self._cache_size:
             self._closures.popitem(last=False)

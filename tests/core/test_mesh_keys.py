@@ -8,7 +8,7 @@ import pytest
 from addon.core import MeshKeysBlender, blend_mesh, blend_mesh_keys
 from addon.core.errors import MorphError
 from addon.core.frames import rigid_fit, unit
-from addon.core.mesh_closure import EDGE_WEIGHT_FLOOR, OWN_MULTIGRID_SPREAD, MeshClosure
+from addon.core.mesh_closure import EDGE_WEIGHT_FLOOR, OWN_MULTIGRID_SPREAD, MeshClosure, measure_key
 from addon.core.quality import QualityMeter
 from addon.core.topology import triangle_adjacency
 from tests.core.keys_checks import derivative_jumps, rigid
@@ -411,3 +411,28 @@ def test_shared_preconditioners_must_come_from_a_closure_of_the_same_mesh():
                         TRIS[~(TRIS >= TUBE.shape[0] - AROUND).any(1)])
     with pytest.raises(MorphError, match="preconditioners"):
         closure.rekeyed(GENERIC[1], GENERIC[2], preconditioners=other.shared_preconditioners())
+
+
+def test_a_key_measured_once_gives_the_closure_a_fresh_measure_gives():
+    """Segments share their keys' measures (``measure_key``): a closure built on measures
+    taken before, by another segment, is the closure measured afresh, bit for bit; and the
+    blender measures a key shared by two segments once."""
+    first, second = BENT[1], BENT[2]
+    measured = (measure_key(first, BENT_TRIS), measure_key(second, BENT_TRIS))
+    earlier = MeshClosure(BENT[0], first, BENT_TRIS, key_measures=(
+        measure_key(BENT[0], BENT_TRIS), measured[0]))
+    fresh = MeshClosure(first, second, BENT_TRIS)
+    for closure in (MeshClosure(first, second, BENT_TRIS, key_measures=measured),
+                    earlier.rekeyed(first, second, key_measures=measured)):
+        for name in ("lengths0", "lengths1", "frames0", "pair_weight", "dihedral0", "dihedral1",
+                     "_edge_weight"):
+            assert np.array_equal(getattr(closure, name), getattr(fresh, name)), name
+        for f in (0.3, 0.8):
+            assert np.array_equal(closure.solve(f), fresh.solve(f)), f
+    # the measures are not changed by the closures that used them
+    assert np.array_equal(measured[0].frames, measure_key(first, BENT_TRIS).frames)
+    blender = MeshKeysBlender(BENT, BENT_TRIS)
+    blender.closure_for(1)
+    assert blender.closure_for(2).lengths0 is blender._measure(2).lengths  # key 2, measured once
+    with pytest.raises(MorphError, match="key_measures"):
+        MeshClosure(first, second, BENT_TRIS, key_measures=measured[:1])
