@@ -543,7 +543,7 @@ class MeshClosure:
         if (shared is not None and self.frame_precond_scalar is shared.frame
                 and weights_stray(self.pair_weight, shared.frame_weight)):
             # keys far from the lent multigrid's weights: PCG would need many more iterations
-            self.frame_precond_scalar = sparse.AggregationAMG(self._dual_fixed, dtype=np.float64)
+            self.frame_precond_scalar = sparse.AggregationAMG(self._dual_fixed, dtype=np.float32)
         self._prepare_positions()
         if (shared is not None and self.position_precond is shared.position
                 and weights_stray(self._edge_weight, shared.position_weight)):
@@ -616,7 +616,7 @@ class MeshClosure:
             weights = np.r_[pair_weight, pair_weight]
             dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
                                              np.r_[-weights, weights], (n_tri, n_tri))
-            frame = sparse.AggregationAMG(dual.with_fixed(self.anchor_tris), dtype=np.float64)
+            frame = sparse.AggregationAMG(dual.with_fixed(self.anchor_tris), dtype=np.float32)
         return SharedPreconditioners(n, self.anchor_tris, frame, position, pair_weight,
                                      edge_weight)
 
