@@ -224,6 +224,68 @@ def _host_triangles(bad, pairs):
     return host
 
 
+def _frames_without_host(points, tris, pairs, orphan, good, frames):
+    """One key's frames (T, 3, 3) with those of the triangles ``orphan`` replaced: triangles
+    whose edge-connected component has no triangle good in both keys, so that
+    ``_host_triangles`` leaves them their own frame (rounding noise where their corners are
+    collinear or coincide, which a rigid motion of the keys changes). Each takes the frame
+    of the nearest triangle good in this key (``good``), or, in a component with none (the
+    key is one line there, or every triangle has coincident corners), one frame of the
+    whole component built from its geometry (``_component_frames``). Other triangles keep
+    ``frames``. Topology, masks and the key's points only."""
+    out = np.array(frames, copy=True)
+    host = _host_triangles(~(orphan & good), pairs)
+    reached = orphan & good[host]
+    out[reached] = frames[host[reached]]
+    rest = np.flatnonzero(orphan & ~good[host])
+    if rest.size:
+        out[rest] = _component_frames(points, tris, pairs, rest)
+    return out
+
+
+def _component_frames(points, tris, pairs, sel):
+    """Per triangle of ``sel`` (sorted indices), a frame (k, 3, 3) shared by all triangles
+    of ``sel`` in its edge-connected component: ``anchor.frame_from_nodes`` at the
+    component's first corner (triangles in index order, corners in order) on its other
+    corners in that order, vectorized over components. Where every corner is on one line
+    the turn about X is free (any perpendicular): in that key each such triangle's edges
+    lie along X and the relative rotations of the component are the identity, whatever
+    the turn."""
+    n_tri = tris.shape[0]
+    comp = connected_components(n_tri, pairs.reshape(-1, 2))[1][sel]
+    _, comp = np.unique(comp, return_inverse=True)
+    m = int(comp.max()) + 1
+    nodes = tris[sel].reshape(-1)
+    node_comp = np.repeat(comp, 3)
+    position = np.arange(nodes.size)
+    first = np.full(m, nodes.size, dtype=np.int64)
+    np.minimum.at(first, node_comp, position)
+    d = np.asarray(points, dtype=np.float64)[nodes]
+    d = d - d[first][node_comp]
+    length = fr.row_norm(d)
+    reach = np.zeros(m)
+    np.maximum.at(reach, node_comp, length)
+    floor = (tol.coincident * reach)[node_comp]
+
+    def first_where(mask):
+        pick = np.full(m, nodes.size, dtype=np.int64)
+        np.minimum.at(pick, node_comp[mask], position[mask])
+        return pick
+
+    far = first_where(length > floor)
+    has_far = far < nodes.size
+    x = np.tile([1.0, 0.0, 0.0], (m, 1))
+    x[has_far] = d[far[has_far]] / length[far[has_far], None]
+    off = _cross(x[node_comp], d)
+    off_len = fr.row_norm(off)
+    side = first_where(has_far[node_comp]
+                       & (off_len > np.maximum(tol.collinear_sin * length, floor)))
+    has_side = side < nodes.size
+    z = fr.any_perpendicular(x)
+    z[has_side] = off[side[has_side]] / off_len[side[has_side], None]
+    return np.stack([x, _cross(z, x), z], axis=-1)[comp]
+
+
 def _segment_rigid_fit(src, dst, label, m):
     """Kabsch fits of many point sets at once: segment j = points with label j (0..m-1).
 
@@ -476,15 +538,26 @@ class MeshClosure:
         # take the frame of a non-degenerate neighbour (nearest across the dual graph, the
         # same in both keys: 19.3.1's T_i := T_(i-1)); their in-frame edge vectors are the
         # keys' own in that frame, blended linearly (exact at the keys).
-        quality = np.minimum(marching.triangle_quality(self.v0, tris),
-                             marching.triangle_quality(self.v1, tris))
-        bad = ~(valid0 & valid1) | (quality < tol.degenerate_quality)
+        quality0 = marching.triangle_quality(self.v0, tris)
+        quality1 = marching.triangle_quality(self.v1, tris)
+        good0 = valid0 & (quality0 >= tol.degenerate_quality)
+        good1 = valid1 & (quality1 >= tol.degenerate_quality)
+        quality = np.minimum(quality0, quality1)
+        bad = ~(good0 & good1)
         self._degenerate = np.flatnonzero(bad)
         self.frame_host = _host_triangles(bad, pairs)
         if self._degenerate.size:
             host = self.frame_host[self._degenerate]
             self.frames0[self._degenerate] = self.frames0[host]
             self.frames1[self._degenerate] = self.frames1[host]
+            # no triangle good in both keys in the component (a key that is one line):
+            # frames from each key's own geometry instead of rounding noise
+            orphan = bad & (self.frame_host == np.arange(n_tri))
+            if orphan.any():
+                self.frames0 = _frames_without_host(self.v0, tris, pairs, orphan, good0,
+                                                    self.frames0)
+                self.frames1 = _frames_without_host(self.v1, tris, pairs, orphan, good1,
+                                                    self.frames1)
         self._deg_local = []
         self._length_fix = []
         key_local = []

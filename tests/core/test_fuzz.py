@@ -54,7 +54,9 @@ def test_broken_inputs_are_named(engine):
 FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
          "grid": (174, 190, 336, 795, 838, 2116, 4535,
                   # closure on, a flat 3-row torus key: half-turn ties in the mesh closure
-                  40, 268, 1416, 1459, 1779, 2095, 3415, 3560, 3618, 3769, 4050),
+                  40, 268, 1416, 1459, 1779, 2095, 3415, 3560, 3618, 3769, 4050,
+                  # closure on, a torus key that is one line: no triangle has a frame there
+                  562, 2381, 2407, 4416, 4574, 4635),
          "bezier_spline": (173, 250, 331)}
 
 

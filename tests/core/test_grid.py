@@ -128,3 +128,29 @@ def test_flat_key_comes_back_with_closure():
     assert np.abs(out[0] - g0).max() < 1e-9 * np.ptp(g0.reshape(-1, 3), 0).max()
     assert np.abs(out[2] - g1).max() < 1e-9 * np.ptp(g1.reshape(-1, 3), 0).max()
     assert np.isfinite(out).all()
+
+
+@pytest.mark.parametrize("other", ["sphere", "cone"])
+@pytest.mark.parametrize("seams", ["auto", "open"])
+@pytest.mark.parametrize("anchor", ["interpolate", "fit", "source", "target"])
+def test_a_key_that_is_one_line_follows_rigid_motions_with_closure(other, seams, anchor):
+    """A 2 x 2 sample of a torus is four points on one line: with closure no triangle of the
+    grid has a frame in that key, and their rounding-noise frames, which a rigid motion of
+    both keys changes, moved the in-between by up to a third of the size (the fuzz's grid
+    seeds 562, 4635). The in-betweens of the moved keys are the in-betweens moved."""
+    from addon.core.surfaces import sample_surface
+
+    g0 = sample_surface("torus", 2, 2)
+    g1 = sample_surface(other, 2, 2) @ random_rotation(3).T
+    size = np.linalg.norm(np.ptp(np.r_[g0.reshape(-1, 3), g1.reshape(-1, 3)], 0))
+    t = [0.0, 0.3, 0.5, 1.0]
+    out = blend_grid(g0, g1, t, seams=seams, anchor=anchor)
+    assert np.isfinite(out).all()
+    if anchor in ("interpolate", "fit"):
+        assert np.abs(out[0] - g0).max() < 1e-9 * size
+        assert np.abs(out[3] - g1).max() < 1e-9 * size
+    for seed in range(4):
+        rot, shift = random_rotation(10 + seed), np.random.default_rng(seed).normal(size=3)
+        moved = blend_grid(g0 @ rot.T + shift, g1 @ rot.T + shift, t, seams=seams,
+                           anchor=anchor)
+        assert np.abs(moved - (out @ rot.T + shift)).max() < 1e-7 * size, seed

@@ -290,6 +290,41 @@ def test_degenerate_triangles_stay_finite_and_keys_exact():
     assert np.array_equal(v1, keep)
 
 
+def _collapsed_keys(kind):
+    """A rolled strip and a key of the same strip in which no triangle has a frame: its
+    rows collapsed onto one curve ("curve": every triangle has two coincident corners) or
+    its columns each collapsed to a point of one line ("line")."""
+    pts, tris, u, w = strip(5, 3)
+    v0 = rolled(u, w, 2.0)
+    zero = np.zeros_like(u)
+    v1 = np.c_[u, np.sin(u), zero] if kind == "curve" else np.c_[zero, w, zero]
+    return v0, v1, tris
+
+
+@pytest.mark.parametrize("kind", ["curve", "line"])
+@pytest.mark.parametrize("swap", [False, True])
+def test_a_key_without_a_single_good_triangle_follows_rigid_motions(kind, swap):
+    """Every triangle degenerate in one key: no triangle can lend its frame to the others,
+    and the triangles' own frames there are rounding noise (Z of collinear corners), which
+    a rigid motion of the keys changed: the in-between's shape moved by a quarter of its
+    size. Frames from the key's geometry follow the motion, so the shape of a solve of the
+    moved keys is the shape of the solve, at the keys exactly."""
+    v0, v1, tris = _collapsed_keys(kind)
+    keys = (v1, v0) if swap else (v0, v1)
+    mc = MeshClosure(*keys, tris)
+    assert mc._degenerate.size == len(tris)
+    assert shape_error(mc.solve(0.0), keys[0]) < 1e-9
+    assert shape_error(mc.solve(1.0), keys[1]) < 1e-9
+    shapes = {f: mc.solve(f) for f in (0.3, 0.5)}
+    assert all(np.isfinite(x).all() for x in shapes.values())
+    rng = np.random.default_rng(1)
+    for _ in range(5):
+        rot, shift = random_rigid(rng)
+        moved = MeshClosure(*(k @ rot.T + shift for k in keys), tris)
+        for f, x in shapes.items():
+            assert shape_error(moved.solve(f), x) < 1e-7, f
+
+
 def test_thousands_of_loose_parts():
     """1500 tetrahedra, each turned rigidly between the keys: every in-between part is its
     key shape (intrinsic data unchanged). The multigrid stalls at one aggregate per part and
