@@ -245,45 +245,53 @@ def _frames_without_host(points, tris, pairs, orphan, good, frames):
 
 def _component_frames(points, tris, pairs, sel):
     """Per triangle of ``sel`` (sorted indices), a frame (k, 3, 3) shared by all triangles
-    of ``sel`` in its edge-connected component: ``anchor.frame_from_nodes`` at the
-    component's first corner (triangles in index order, corners in order) on its other
-    corners in that order, vectorized over components. Where every corner is on one line
+    of ``sel`` in its edge-connected component: ``_labelled_frames`` of the component's
+    corners (triangles in index order, corners in order). Where every corner is on one line
     the turn about X is free (any perpendicular): in that key each such triangle's edges
     lie along X and the relative rotations of the component are the identity, whatever
     the turn."""
-    n_tri = tris.shape[0]
-    comp = connected_components(n_tri, pairs.reshape(-1, 2))[1][sel]
+    comp = connected_components(tris.shape[0], pairs.reshape(-1, 2))[1][sel]
     _, comp = np.unique(comp, return_inverse=True)
     m = int(comp.max()) + 1
     nodes = tris[sel].reshape(-1)
-    node_comp = np.repeat(comp, 3)
-    position = np.arange(nodes.size)
-    first = np.full(m, nodes.size, dtype=np.int64)
-    np.minimum.at(first, node_comp, position)
-    d = np.asarray(points, dtype=np.float64)[nodes]
-    d = d - d[first][node_comp]
-    length = fr.row_norm(d)
-    reach = np.zeros(m)
-    np.maximum.at(reach, node_comp, length)
-    floor = (tol.coincident * reach)[node_comp]
+    frames = _labelled_frames(np.asarray(points, dtype=np.float64)[nodes],
+                              np.repeat(comp, 3), m)
+    return frames[comp]
+
+
+def _labelled_frames(points, label, m):
+    """Per label j (0..m-1), a frame (m, 3, 3) built from the geometry of the points with
+    that label, taken in their order (``anchor.frame_from_nodes`` at the first point, all
+    sets at once): X towards the first point farther than ``tol.coincident`` of the set's
+    reach, Z the normal of X and the first point after it off that line. It turns along
+    with any rigid motion of the points, so quantities measured in it do not depend on the
+    placement. A set on one line gets any perpendicular Z, a set at one point the world
+    axes."""
+    n = label.size
+    position = np.arange(n)
 
     def first_where(mask):
-        pick = np.full(m, nodes.size, dtype=np.int64)
-        np.minimum.at(pick, node_comp[mask], position[mask])
+        pick = np.full(m, n, dtype=np.int64)
+        np.minimum.at(pick, label[mask], position[mask])
         return pick
 
+    first = first_where(np.ones(n, dtype=bool))
+    d = points - points[np.minimum(first, n - 1)][label]
+    length = fr.row_norm(d)
+    reach = np.zeros(m)
+    np.maximum.at(reach, label, length)
+    floor = (tol.coincident * reach)[label]
     far = first_where(length > floor)
-    has_far = far < nodes.size
+    has_far = far < n
     x = np.tile([1.0, 0.0, 0.0], (m, 1))
     x[has_far] = d[far[has_far]] / length[far[has_far], None]
-    off = _cross(x[node_comp], d)
+    off = _cross(x[label], d)
     off_len = fr.row_norm(off)
-    side = first_where(has_far[node_comp]
-                       & (off_len > np.maximum(tol.collinear_sin * length, floor)))
-    has_side = side < nodes.size
+    side = first_where(has_far[label] & (off_len > np.maximum(tol.collinear_sin * length, floor)))
+    has_side = side < n
     z = fr.any_perpendicular(x)
     z[has_side] = off[side[has_side]] / off_len[side[has_side], None]
-    return np.stack([x, _cross(z, x), z], axis=-1)[comp]
+    return np.stack([x, _cross(z, x), z], axis=-1)
 
 
 def _segment_rigid_fit(src, dst, label, m):
@@ -1294,14 +1302,27 @@ class MeshClosure:
         label = self._comp_rank[others] - 1
         m = self._n_rigid - 1
         pts = x[others]
+        main = x[self._main]
+        keys = (self.v0, self.v1)
+        fits = [fr.rigid_fit(key[self._main], main)[0] for key in keys]
+        # a key whose largest component is one line fits it free to turn about the line:
+        # the turn nearest the other key's fit, not rounding
+        fits = [anchor.settle_free_fits(fits[k][None], key[self._main][None], main,
+                                        fits[1 - k][None])[0] for k, key in enumerate(keys)]
         rots, centres = [], []
-        for key in (self.v0, self.v1):
-            rot_k, shift_k = fr.rigid_fit(key[self._main], x[self._main])
+        for key, rot_k in zip(keys, fits):
+            shift_k = main.mean(0) - rot_k @ key[self._main].mean(0)
             placed = key[others] @ rot_k.T + shift_k
             rot, centre, target = _segment_rigid_fit(pts, placed, label, m)
-            rots.append(fr.quat_from_matrix(rot))
+            rots.append(rot)
             centres.append(target)
-        rot_f = fr.matrix_from_quat(fr.quat_slerp(rots[0], rots[1], f))
+        # slerped in a frame of each component's own geometry: the way of a half turn
+        # (both as short; the quaternions' signs, rounding, would choose) is then decided
+        # by the shape (``anchor.shorter_turn``), the same for every placement of the keys
+        own = _labelled_frames(pts, label, m)
+        own_t = np.swapaxes(own, 1, 2)
+        turn = anchor.slerp_rotations(*(fr.quat_from_matrix(own_t @ r @ own) for r in rots), f)
+        rot_f = own @ fr.matrix_from_quat(turn) @ own_t
         moved = np.einsum("nij,nj->ni", rot_f[label], pts - centre[label])
         out = x.copy()
         out[others] = moved + ((1.0 - f) * centres[0] + f * centres[1])[label]

@@ -369,6 +369,71 @@ def test_components_moving_apart_follow_f_not_one_minus_f():
     assert np.allclose(second.mean(0), pts.mean(0) + [2.0, f, 0.0], atol=1e-8)
 
 
+def _sheet_part(offset):
+    """A small bent quad of two triangles (no symmetry), moved by ``offset``."""
+    quad = 0.5 * np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.6, 0.0], [1.2, 0.7, 0.3]])
+    return quad + offset, np.array([[0, 1, 2], [1, 3, 2]])
+
+
+def _follows_rigid_motions(v0, v1, tris, fs=(0.3, 0.5), motions=6):
+    """The largest shape difference (``shape_error``) between the solve of rigidly moved keys
+    and the solve, over a few seeded motions."""
+    mc = MeshClosure(v0, v1, tris)
+    shapes = {f: mc.solve(f) for f in fs}
+    worst = 0.0
+    for seed in range(motions):
+        rot, shift = random_rigid(np.random.default_rng(seed))
+        moved = MeshClosure(v0 @ rot.T + shift, v1 @ rot.T + shift, tris)
+        worst = max(worst, max(shape_error(moved.solve(f), x) for f, x in shapes.items()))
+    return worst
+
+
+def test_a_part_turned_half_a_turn_turns_a_quarter_at_half_the_same_way_for_every_placement():
+    """The second part turns by exactly 180 degrees about z relative to the first between
+    the keys: both ways round are as short, and slerping the world-frame quaternions let
+    rounding (the quaternions' signs) choose, so a rigid motion of both keys changed the
+    in-between by a quarter of its size. At f = 0.5 the part is turned by 90 degrees about
+    its own z axis (either way; the same way for every placement), its centre half-way."""
+    pts, tris = cylinder(8, 6)
+    n = len(pts)
+    part, part_tris = _sheet_part([2.0, 0.0, 0.5])
+    centre = part.mean(0)
+    half_turn = np.diag([-1.0, -1.0, 1.0])
+    v0 = np.r_[pts, part]
+    v1 = np.r_[pts, (part - centre) @ half_turn.T + centre + [0.0, 0.5, 0.0]]
+    both = np.r_[tris, part_tris + n]
+    x = MeshClosure(v0, v1, both, tol=1e-10).solve(0.5)
+    main_rot, main_shift = rigid_fit(x[:n], pts)  # back into the keys' frame of the first
+    second = x[n:] @ main_rot.T + main_shift
+    rel, _ = rigid_fit(part, second)
+    assert np.degrees(np.arccos(np.clip((np.trace(rel) - 1.0) / 2.0, -1, 1))) == \
+        pytest.approx(90.0, abs=1e-6)
+    assert abs(rel[2, 2] - 1.0) < 1e-8  # about z
+    assert np.allclose(second.mean(0), centre + [0.0, 0.25, 0.0], atol=1e-8)
+    assert _follows_rigid_motions(v0, v1, both) < 1e-7
+
+
+@pytest.mark.parametrize("swap", [False, True])
+def test_a_second_part_follows_rigid_motions_when_the_first_is_one_line_in_a_key(swap):
+    """The largest part is a strip whose columns collapse onto one line in a key: fitted onto
+    the in-between it is free to turn about that line, and the turn (rounding) placed the
+    second part, moving the in-between by a third of its size under a rigid motion of both
+    keys. The keys still come back (a turn about the line is a rigid motion of the whole)."""
+    pts, tris, u, w = strip(6, 3)
+    n = len(pts)
+    zero = np.zeros_like(u)
+    part, part_tris = _sheet_part([2.0, 0.0, 0.5])
+    turn = matrix_from_quat(np.array([0.9, 0.3, 0.2, 0.1]) / np.linalg.norm([0.9, 0.3, 0.2, 0.1]))
+    v0 = np.r_[rolled(u, w, 2.0), part]
+    v1 = np.r_[np.c_[zero, 3.0 * w, zero], part @ turn.T + [-1.0, 0.5, 0.0]]
+    v0, v1 = (v1, v0) if swap else (v0, v1)
+    both = np.r_[tris, part_tris + n]
+    mc = MeshClosure(v0, v1, both)
+    assert shape_error(mc.solve(0.0), v0) < 1e-9
+    assert shape_error(mc.solve(1.0), v1) < 1e-9
+    assert _follows_rigid_motions(v0, v1, both) < 1e-7
+
+
 def test_solve_is_solve_code_of_target_code_and_a_given_code_is_reached():
     pts, tris = cylinder()
     v0, v1 = pts, skin_bend(pts, np.radians(90))
