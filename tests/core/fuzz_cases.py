@@ -530,12 +530,14 @@ def check_quality(seed):
     return fails
 
 
-def run_all(n_cases, first_seed=0, engines=None, broken=True):
-    """{engine: {seed: failures}} over ``n_cases`` seeds per engine (the long run)."""
+def run_all(n_cases, first_seed=0, engines=None, broken=True, seeds=None):
+    """{engine: {seed: failures}} over ``n_cases`` seeds per engine from ``first_seed`` (the
+    long run), or over the given ``seeds`` (a failure found before)."""
     out = {}
+    seeds = range(first_seed, first_seed + n_cases) if seeds is None else list(seeds)
     for engine in engines or list(GENERATORS) + ["quality"]:
         found = {}
-        for seed in range(first_seed, first_seed + n_cases):
+        for seed in seeds:
             if engine == "quality":
                 fails = check_quality(seed)
             else:
