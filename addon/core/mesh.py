@@ -329,9 +329,11 @@ def whole_shape_turns(shapes, key0, key1, fs):
     onto that key (exact for a congruent shape, even when the other key is flat)."""
     to0 = frames.rigid_fit(shapes, np.broadcast_to(key0, shapes.shape))[0]
     to1 = frames.rigid_fit(shapes, np.broadcast_to(key1, shapes.shape))[0]
-    # a fit free to turn about an axis (a key that is one line): the other key's decides
-    to0, to1 = (anc.settle_free_fits(to0, shapes, key0, to1),
-                anc.settle_free_fits(to1, shapes, key1, to0))
+    # a fit free to turn about an axis (a key that is one line): the other key's decides;
+    # both free (both keys lines), the second turns nearest the first as settled, so that
+    # the turn between them is the smallest taking one key's line onto the other's
+    to0 = anc.settle_free_fits(to0, shapes, key0, to1)
+    to1 = anc.settle_free_fits(to1, shapes, key1, to0)
     return frames.matrix_from_quat(frames.quat_slerp(frames.quat_from_matrix(to0),
                                                      frames.quat_from_matrix(to1), fs))
 

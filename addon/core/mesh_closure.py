@@ -1306,9 +1306,11 @@ class MeshClosure:
         keys = (self.v0, self.v1)
         fits = [fr.rigid_fit(key[self._main], main)[0] for key in keys]
         # a key whose largest component is one line fits it free to turn about the line:
-        # the turn nearest the other key's fit, not rounding
-        fits = [anchor.settle_free_fits(fits[k][None], key[self._main][None], main,
-                                        fits[1 - k][None])[0] for k, key in enumerate(keys)]
+        # the turn nearest the other key's fit (as settled, where both are free), not
+        # rounding
+        for k, key in enumerate(keys):
+            fits[k] = anchor.settle_free_fits(fits[k][None], key[self._main][None], main,
+                                              fits[1 - k][None])[0]
         rots, centres = [], []
         for key, rot_k in zip(keys, fits):
             shift_k = main.mean(0) - rot_k @ key[self._main].mean(0)

@@ -154,3 +154,36 @@ def test_a_key_that_is_one_line_follows_rigid_motions_with_closure(other, seams,
         moved = blend_grid(g0 @ rot.T + shift, g1 @ rot.T + shift, t, seams=seams,
                            anchor=anchor)
         assert np.abs(moved - (out @ rot.T + shift)).max() < 1e-7 * size, seed
+
+
+def test_two_keys_that_are_lines_turn_the_shortest_way_for_every_placement():
+    """Both keys 2 x 2 torus samples (four points on one line), the second turned, stretched
+    and moved: with closure the in-between is a line again, and turning it ("interpolate",
+    the whole-shape fits slerped) is free about each key's line. Settled each towards the
+    other's unsettled fit, the turns were rounding (the in-between moved by its size under a
+    rigid motion); the in-between's line must take the shortest way between the keys'
+    lines: its direction at f is the great-circle slerp of theirs (derived here), for every
+    placement of the keys."""
+    from addon.core.surfaces import sample_surface
+
+    g0 = sample_surface("torus", 2, 2)
+    g1 = 1.3 * g0 @ random_rotation(0).T + 0.2
+    size = np.linalg.norm(np.ptp(np.r_[g0.reshape(-1, 3), g1.reshape(-1, 3)], 0))
+    t = np.array([0.3, 0.5, 0.8])
+    out = blend_grid(g0, g1, t)
+
+    def direction(g):  # node (0, 0) to node (1, 0): the line's orientation in point order
+        d = g[1, 0] - g[0, 0]
+        return d / np.linalg.norm(d)
+
+    d0, d1 = direction(g0), direction(g1)
+    angle = np.arccos(np.clip(d0 @ d1, -1.0, 1.0))
+    for f, shape in zip(t, out):
+        expected = (np.sin((1 - f) * angle) * d0 + np.sin(f * angle) * d1) / np.sin(angle)
+        assert np.abs(direction(shape) - expected).max() < 1e-9
+        off_line = np.cross(shape.reshape(-1, 3) - shape[0, 0], expected)
+        assert np.abs(off_line).max() < 1e-9 * size
+    for seed in range(4):
+        rot, shift = random_rotation(20 + seed), np.random.default_rng(seed).normal(size=3)
+        moved = blend_grid(g0 @ rot.T + shift, g1 @ rot.T + shift, t)
+        assert np.abs(moved - (out @ rot.T + shift)).max() < 1e-7 * size, seed
