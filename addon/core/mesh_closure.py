@@ -1281,27 +1281,27 @@ class MeshClosure:
         x = self._arrange_components(x, f)
         if initial is not None and fit_initial:
             x = self._fit_to(x, initial)
-        loose = ~self._in_tri  # vertices in no triangle follow the straight line
-        if loose.any():
-            x[loose] = (line if initial is None else initial)[loose]
+        loose = ~self._in_tri  # vertices in no triangle: placed by _arrange_components,
+        if loose.any() and initial is not None:  # or where the guess has them
+            x[loose] = initial[loose]
         return x
 
     def _arrange_components(self, x, f):
-        """Place every component but the largest relative to the largest one, intrinsically.
+        """Place every component but the largest relative to the largest one, intrinsically,
+        and the loose vertices (in no triangle) with them.
 
         The solves leave separate components (Suzanne's eyes) in arbitrary relative
         placements. For key k, the key's largest component is fitted rigidly onto the
         in-between's, and moving the key's component c along gives a placement c_k of c;
         c is then placed by the rigid motions onto c_0 and c_1, blended at f (rotations by
-        slerp about its centroid, centroids linearly). Exact at the keys. All components at
-        once (segment sums), so thousands of loose parts cost no Python loop.
+        slerp about its centroid, centroids linearly). Loose vertices are moved along with
+        each key's fit and blended linearly: they hang on the largest component as the
+        keys hold them, wherever the solves have put it. Exact at the keys. All components
+        at once (segment sums), so thousands of loose parts cost no Python loop.
         """
-        if self._n_rigid < 2:
+        loose = np.flatnonzero(~self._in_tri)
+        if self._n_rigid < 2 and loose.size == 0:
             return x
-        others = np.flatnonzero(self._comp_rank > 0)
-        label = self._comp_rank[others] - 1
-        m = self._n_rigid - 1
-        pts = x[others]
         main = x[self._main]
         keys = (self.v0, self.v1)
         fits = [fr.rigid_fit(key[self._main], main)[0] for key in keys]
@@ -1311,9 +1311,20 @@ class MeshClosure:
         for k, key in enumerate(keys):
             fits[k] = anchor.settle_free_fits(fits[k][None], key[self._main][None], main,
                                               fits[1 - k][None])[0]
+        shifts = [main.mean(0) - rot_k @ key[self._main].mean(0)
+                  for key, rot_k in zip(keys, fits)]
+        out = x.copy()
+        if loose.size:
+            out[loose] = ((1.0 - f) * (self.v0[loose] @ fits[0].T + shifts[0])
+                          + f * (self.v1[loose] @ fits[1].T + shifts[1]))
+        if self._n_rigid < 2:
+            return out
+        others = np.flatnonzero(self._comp_rank > 0)
+        label = self._comp_rank[others] - 1
+        m = self._n_rigid - 1
+        pts = x[others]
         rots, centres = [], []
-        for key, rot_k in zip(keys, fits):
-            shift_k = main.mean(0) - rot_k @ key[self._main].mean(0)
+        for key, rot_k, shift_k in zip(keys, fits, shifts):
             placed = key[others] @ rot_k.T + shift_k
             rot, centre, target = _segment_rigid_fit(pts, placed, label, m)
             rots.append(rot)
@@ -1326,7 +1337,6 @@ class MeshClosure:
         turn = anchor.slerp_rotations(*(fr.quat_from_matrix(own_t @ r @ own) for r in rots), f)
         rot_f = own @ fr.matrix_from_quat(turn) @ own_t
         moved = np.einsum("nij,nj->ni", rot_f[label], pts - centre[label])
-        out = x.copy()
         out[others] = moved + ((1.0 - f) * centres[0] + f * centres[1])[label]
         return out
 

@@ -92,3 +92,33 @@ def test_loose_copy_of_a_face_vertex_stays_on_it_when_welded(closure):
     unwelded = core.blend_mesh(v0, v1, faces, 0.0, closure=closure, weld=False)
     assert np.abs(unwelded - v0).max() < 1e-9 * size_of(v0, v1)
 
+
+
+@pytest.mark.parametrize("closure", [True, False])
+@pytest.mark.parametrize("line_key", [0, 1])
+def test_pieces_follow_rigid_motions_when_the_main_piece_is_one_line_in_a_key(closure,
+                                                                               line_key):
+    """The cylinder of ``_pieces`` squashed onto one line in a key (each ring to a point):
+    the main piece's frame in that key is free to turn about the line, and the turn (world
+    axes, rounding) placed the sheet, the lone triangle and the loose vertices, so a rigid
+    motion of both keys moved the in-between by a quarter of its size. The keys still come
+    back, and the in-betweens of the moved keys are the in-betweens moved."""
+    rng = np.random.default_rng(5)
+    v0, faces, _ = _pieces()
+    v1 = _bent(v0, rng)
+    n_cyl = core.sample_surface("cylinder", 6, 4).reshape(-1, 3).shape[0]  # they come first
+    squashed = v0.copy()
+    squashed[:n_cyl] = np.c_[np.zeros(n_cyl), np.zeros(n_cyl), v0[:n_cyl, 2]]
+    keys = (squashed, v1) if line_key == 0 else (v1, squashed)
+    size = size_of(*keys)
+    times = np.array([0.0, 0.3, 0.7, 1.0])
+    out = core.blend_mesh(*keys, faces, times, closure=closure)
+    assert np.isfinite(out).all()
+    assert np.abs(out[0] - keys[0]).max() < 1e-9 * size
+    assert np.abs(out[-1] - keys[1]).max() < 1e-9 * size
+    bar = 1e-4 if closure else 1e-9
+    for _ in range(3):
+        rot, shift = random_rotation(rng), rng.normal(size=3) * size
+        moved = core.blend_mesh(*(k @ rot.T + shift for k in keys), faces, times[1:3],
+                                closure=closure)
+        assert np.abs(moved - (out[1:3] @ rot.T + shift)).max() < bar * size

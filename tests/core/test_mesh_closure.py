@@ -254,11 +254,17 @@ def test_loose_vertices_and_bad_input():
     v0 = np.r_[pts, [[5.0, 5.0, 5.0]]]
     v1 = np.r_[skin_bend(pts, 1.0), [[6.0, 5.0, 5.0]]]
     mc = MeshClosure(v0, v1, tris)
-    x = mc.solve(0.5)
-    # key 1 is moved onto key 0 first (the closure's placement): the loose vertex's line
-    assert np.allclose(x[-1], 0.5 * (v0[-1] + mc.v1_aligned[-1]))
-    assert np.allclose(mc.v1_aligned[-1] - mc.v1_aligned[0],
-                       (v1[-1] - v1[0]) @ mc._turn_1_to_0.T)
+    f = 0.3
+    x = mc.solve(f)
+    # the loose vertex hangs on the mesh as each key holds it (the key's mesh fitted onto the
+    # in-between's), the two placements blended at f: wherever the solve put the mesh
+    n = len(pts)
+    hung = []
+    for key in (v0, v1):
+        rot, shift = rigid_fit(key[:n], x[:n])
+        hung.append(key[-1] @ rot.T + shift)
+    assert np.allclose(x[-1], (1 - f) * hung[0] + f * hung[1], atol=1e-12)
+    assert np.allclose(mc.solve(0.0)[-1], v0[-1], atol=1e-9)
     with pytest.raises(MorphError, match="keys must both be"):
         MeshClosure(v0, v1[:-1], tris)
     bad = v1.copy()
