@@ -362,6 +362,70 @@ def splines_case(seed):
     return Case("splines", seed, (flat0, flat1), run, info=dict(opts, kinds=kinds))
 
 
+def _unit_vector(v):
+    return v / np.linalg.norm(v)
+
+
+def _collapsed(rng, g):
+    """A grid like g (m + 1, n + 1, 3) in which no triangle has a frame: each row collapsed
+    to a point of one curve, or each column to a point of one line."""
+    if rng.random() < 0.5:
+        curve = np.broadcast_to(g[:, :1], g.shape)
+        return curve + 0.3 * np.sin(np.arange(g.shape[0]))[:, None, None] * [0.0, 0.0, 1.0]
+    steps = np.cumsum(rng.uniform(0.2, 1.0, g.shape[1]))
+    line = steps[None, :, None] * _unit_vector(rng.normal(size=3))
+    return np.broadcast_to(line, g.shape).copy()
+
+
+def degenerate_case(seed):
+    """Keys in which few or no triangles have a frame, which ordinary keys never give: a
+    surface sampled 2 x n or m x 2 (a 2 x 2 torus is four points on one line, a 2 x 2
+    sphere is flat with doubled poles) or a grid whose rows or columns collapse in one key,
+    as a grid (``blend_grid``) or as a mesh with a second part that turns by exactly half a
+    turn relative to the first (``blend_mesh``)."""
+    rng = np.random.default_rng(seed)
+    opts = _options(rng, closure_choices=(True, True, False))
+    kinds = ("sphere", "box", "cylinder", "cone", "ellipsoid", "torus")
+    m, n = (2, int(rng.integers(2, 5))) if rng.random() < 0.5 else (int(rng.integers(2, 5)), 2)
+    if rng.random() < 0.6:
+        g0, g1 = (core.sample_surface(str(k), m, n) for k in rng.choice(kinds, 2))
+    else:
+        g0 = _sheet(rng, m, n)
+        g1 = _collapsed(rng, g0)
+        if rng.random() < 0.5:
+            g0, g1 = g1, g0
+    g1 = (g1.reshape(-1, 3) @ random_rotation(rng).T).reshape(g1.shape) * rng.uniform(0.5, 2)
+    if rng.random() < 0.5:
+        opts.update(anchor_index=int(rng.integers(g0.shape[0] * g0.shape[1])),
+                    seams=str(rng.choice(["auto", "weld", "open"])))
+
+        def run(keys, t):
+            return core.blend_grid(keys[0], keys[1], t, **opts)
+
+        return Case("degenerate", seed, (g0, g1), run, info=dict(opts, kind="grid"),
+                    key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+    v0, faces = surfaces.grid_mesh(g0)
+    v1 = np.asarray(g1, dtype=np.float64).reshape(-1, 3)
+    v0 = np.asarray(v0, dtype=np.float64)
+    faces = np.asarray(faces, dtype=np.int64)
+    size = size_of(v0, v1) or 1.0
+    w0, f2 = surfaces.grid_mesh(_sheet(rng, 1, 2))
+    w0 = np.asarray(w0, dtype=np.float64) * 0.3 * size + rng.normal(size=3) * size
+    centre = w0.mean(axis=0)
+    axis = _unit_vector(rng.normal(size=3))
+    half_turn = 2.0 * np.outer(axis, axis) - np.eye(3)
+    w1 = (w0 - centre) @ half_turn.T + centre + rng.normal(size=3) * 0.3 * size
+    v0, v1 = np.r_[v0, w0], np.r_[v1, w1]
+    faces = np.ascontiguousarray(np.r_[faces, np.asarray(f2, dtype=np.int64) + len(g0.reshape(-1, 3))])
+    opts["anchor_index"] = int(rng.integers(g0.shape[0] * g0.shape[1]))
+
+    def run(keys, t):
+        return core.blend_mesh(keys[0], keys[1], faces, t, **opts)
+
+    return Case("degenerate", seed, (v0, v1), run, extra=(faces,), info=dict(opts, kind="mesh"),
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+
+
 GENERATORS = {
     "polyline": polyline_case,
     "mesh": mesh_case,
@@ -370,6 +434,7 @@ GENERATORS = {
     "bezier_net": bezier_net_case,
     "bezier_spline": bezier_spline_case,
     "splines": splines_case,
+    "degenerate": degenerate_case,
 }
 
 
