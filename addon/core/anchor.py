@@ -191,7 +191,7 @@ def settle_free_fits(rot, shapes, target, reference):
     return rot
 
 
-def frame_from_nodes(origin, nodes, floor, reference=None, return_free=False):
+def frame_from_nodes(origin, nodes, floor):
     """A frame (3, 3) at ``origin`` (3,) built from the geometry of ``nodes`` (k, 3), for a
     root triangle that has none (its corners coincide or are collinear): X towards the first
     node farther than ``floor`` from the origin, Z the normal of X and the first node after
@@ -200,50 +200,25 @@ def frame_from_nodes(origin, nodes, floor, reference=None, return_free=False):
     motion of them, where the degenerate triangle's own frame would be rounding noise.
 
     Returns (frame, first): ``first`` the index of the X node, -1 (and the world axes) if
-    every node is within the floor of the origin. Nodes all on one line: such a key is the
-    same under every turn about X, so the turn changes no distance or angle measured in it,
-    but it does place what hangs on the frame (other parts of a mesh): it is the turn nearest
-    the frame ``reference`` (3, 3) where one is given (``turn_nearest``; the other key's
-    frame, so that a rigid motion of both keys turns it along), else any perpendicular Z
-    (``frames.any_perpendicular``). ``return_free``: (frame, first, free) with free True
-    where the turn about X was so chosen.
+    every node is within the floor of the origin. Nodes all on one line: Z is any
+    perpendicular (``frames.any_perpendicular``); such a key is the same under every turn
+    about X, so the choice changes no distance or angle measured in it.
     """
     d = np.asarray(nodes, dtype=np.float64) - origin
     length = np.linalg.norm(d, axis=1)
     far = np.flatnonzero(length > floor)
     if far.size == 0:
-        return (np.eye(3), -1, False) if return_free else (np.eye(3), -1)
+        return np.eye(3), -1
     first = int(far[0])
     x = d[first] / length[first]
     off = np.cross(x, d)
     off_len = np.linalg.norm(off, axis=1)
     side = np.flatnonzero(off_len > np.maximum(tol.collinear_sin * length, floor))
-    free = side.size == 0
-    if free:
+    if side.size == 0:
         z = fr.any_perpendicular(x[None])[0]
-        if reference is not None:
-            z = turn_nearest(x, z, reference)
     else:
         z = off[side[0]] / off_len[side[0]]
-    frame = np.stack([x, np.cross(z, x), z], axis=-1)
-    return (frame, first, free) if return_free else (frame, first)
-
-
-def turn_nearest(x, z, reference):
-    """The Z axis (3,) of the frame with X axis ``x`` (3,) nearest the frame ``reference``
-    (3, 3, columns X, Y, Z) in the Frobenius norm, among its turns about X; ``z`` (a unit
-    vector perpendicular to x) where every turn is as near (the reference's Y and Z both
-    along x, which no rotation allows: only rounding)."""
-    reference = np.asarray(reference, dtype=np.float64)
-    y = np.cross(z, x)
-    # Y = cos(a) y + sin(a) z, Z = cos(a) z - sin(a) y: trace(F^T reference) in Y and Z is
-    # cos(a) (y.Ry + z.Rz) + sin(a) (z.Ry - y.Rz)
-    ry, rz = reference[:, 1], reference[:, 2]
-    c, s = y @ ry + z @ rz, z @ ry - y @ rz
-    norm = np.hypot(c, s)
-    if norm <= tol.collinear_sin:
-        return z
-    return (c * z - s * y) / norm
+    return np.stack([x, np.cross(z, x), z], axis=-1), first
 
 
 #: An anchor triangle of at most this quality (``anchor_quality``) in a key has

@@ -865,12 +865,10 @@ def _quat_of_axes(xx, xy, xz, yx, yy, yz, zx, zy, zz):
     return q
 
 
-def _local_spherical(plan, p, rf, root_shape, main_reference=None):
+def _local_spherical(plan, p, rf, root_shape):
     """Spherical coordinates (M, 3) of each marched vertex in its frame <A, B, C>, those
-    frames as quaternions, rows (4, M), the root frames and shapes
-    (``_root_frames_checked``: degenerate roots get a frame from the geometry, the main one
-    turned nearest ``main_reference`` where it is free) and whether the main root frame's
-    turn was free.
+    frames as quaternions, rows (4, M), and the root frames and shapes
+    (``_root_frames_checked``: degenerate roots get a frame from the geometry).
 
     The frame of ``frames.frame_from_points`` (X = unit(C - B), Z = unit(e1 x e2), the same
     degeneracy test), written out on coordinate rows because it runs on every vertex, in
@@ -889,8 +887,7 @@ def _local_spherical(plan, p, rf, root_shape, main_reference=None):
         lx[blk], ly[blk], lz[blk], rho[blk], ok[blk], shortest[blk], quat[:, blk] = _local_block(
             x, y, z, pa[blk], pb[blk], pc[blk], plan.order[blk])
     floor = _length_floor(rho, root_shape)
-    rf, root_shape, main_free = _root_frames_checked(plan, p, rf, root_shape, floor,
-                                                     main_reference)
+    rf, root_shape = _root_frames_checked(plan, p, rf, root_shape, floor)
     ok &= shortest > floor * floor
     if not ok.all():
         bad = np.flatnonzero(~ok)
@@ -904,10 +901,10 @@ def _local_spherical(plan, p, rf, root_shape, main_reference=None):
     theta = np.arctan2(ly, lx)
     out[:, 1] = np.where(theta == -np.pi, np.pi, theta)  # as frames.to_spherical
     out[:, 2] = np.arctan2(lz, np.hypot(lx, ly))
-    return out, quat, rf, root_shape, main_free
+    return out, quat, rf, root_shape
 
 
-def _root_frames_checked(plan, p, rf, root_shape, floor, main_reference=None):
+def _root_frames_checked(plan, p, rf, root_shape, floor):
     """Root frames ``rf`` (K, 3, 3) and ``root_shape`` (K, 3) with every degenerate root
     triangle (an edge within ``floor``, or collinear to ``tol.collinear_sin``) given a frame
     built from its component's geometry (``anchor.frame_from_nodes`` of r1, r2 and the
@@ -915,20 +912,16 @@ def _root_frames_checked(plan, p, rf, root_shape, floor, main_reference=None):
     back on it, and so every turn of the code, then moves with a rigid motion of the key.
     ``decode`` puts r1 on X and r2 in the XY plane at the root angle, which stays true: the
     angle becomes 0 where X does not come from r1 or r2 is at r0, and r2 is on the X line
-    where Z comes from a later vertex. A main root whose component is one line has a free
-    turn about X, which places the other components and loose vertices: it is the turn
-    nearest ``main_reference`` (the other key's main root frame) when given.
-    Returns (rf, root_shape, main_free): new arrays where a root changes, and whether the
-    main root frame's turn was free."""
+    where Z comes from a later vertex. The main root's nodes go on with the other roots' r0
+    and the loose vertices (placed in its frame). Returns new arrays where a root changes."""
     roots = plan.roots
     r0, r1, r2 = (p[roots[:, k]] for k in range(3))
     l1, l2 = root_shape[:, 0], root_shape[:, 1]
     shaped = (l1 > floor) & (l2 > floor) & (
         np.linalg.norm(np.cross(r1 - r0, r2 - r0), axis=1) > tol.collinear_sin * l1 * l2)
     if shaped.all():
-        return rf, root_shape, False
+        return rf, root_shape
     rf, root_shape = rf.copy(), root_shape.copy()
-    main_free = False
     # each marched vertex's component: linked to its C, the roots' corners to their r0
     links = np.concatenate([np.stack([plan.order, plan.parents[:, 2]], axis=1),
                             roots[:, [0, 1]], roots[:, [0, 2]]])
@@ -937,12 +930,15 @@ def _root_frames_checked(plan, p, rf, root_shape, floor, main_reference=None):
     for k in np.flatnonzero(~shaped):
         members = plan.order[marched_label == labels[roots[k, 0]]]
         nodes = np.concatenate([roots[k, 1:], members])
-        rf[k], first, free = frame_from_nodes(r0[k], p[nodes], floor, return_free=True,
-                                              reference=main_reference if k == 0 else None)
-        main_free |= free and k == 0
+        if k == 0:
+            # what hangs on the main root frame comes after its own component: where that
+            # is one line, its frame's turn about the line places the other components and
+            # the loose vertices, so it comes from them, not from the world axes
+            nodes = np.concatenate([nodes, roots[1:, 0], plan.loose])
+        rf[k], first = frame_from_nodes(r0[k], p[nodes], floor)
         if first != 0 or l2[k] <= floor:
             root_shape[k, 2] = 0.0  # r1 or r2 at r0 (within the floor): the angle is noise
-    return rf, root_shape, main_free
+    return rf, root_shape
 
 
 def _frame_turns(plan, rf, quat):
@@ -969,30 +965,8 @@ def _frame_turns(plan, rf, quat):
     return turn
 
 
-def encode(plan, p, main_reference=None):
-    """Intrinsic set of key ``p`` (n, 3) under ``plan``, all vertices at once.
-    ``main_reference``: a frame (3, 3) that a main root frame free to turn about its X axis
-    (the main component is one line) turns nearest to (``encode_pair``)."""
-    return _encode(plan, p, main_reference)[0]
-
-
-def encode_pair(plan, k0, k1):
-    """Intrinsic sets of both keys, (i0, i1), as ``encode`` each; where a key's main
-    component is one line its main root frame is free to turn about the line, and that
-    turn places every other component and loose vertex in the main frame: it is then the
-    turn nearest the other key's main root frame (where both are lines, key 1's nearest key
-    0's as chosen), so that a rigid motion of both keys turns it along, not rounding."""
-    (i0, f0, free0), (i1, f1, free1) = parallel.map_tasks(
-        lambda key: _encode(plan, key), (k0, k1), size=plan.n_vertices)
-    if free0:
-        i0, f0, _ = _encode(plan, k0, f1)
-    if free1:
-        i1, _, _ = _encode(plan, k1, f0)
-    return i0, i1
-
-
-def _encode(plan, p, main_reference=None):
-    """(intrinsic set, main root frame (3, 3), whether its turn about X was free)."""
+def encode(plan, p):
+    """Intrinsic set of key ``p`` (n, 3) under ``plan``, all vertices at once."""
     p = _check_key(plan, p)
     roots = plan.roots
     rf = root_frames(p, roots)
@@ -1000,8 +974,7 @@ def _encode(plan, p, main_reference=None):
     e1, e2 = r1 - r0, r2 - r0
     gamma = np.arctan2(np.linalg.norm(np.cross(e1, e2), axis=1), np.sum(e1 * e2, axis=1))
     root_shape = np.stack([np.linalg.norm(e1, axis=1), np.linalg.norm(e2, axis=1), gamma], 1)
-    local, quat, rf, root_shape, main_free = _local_spherical(plan, p, rf, root_shape,
-                                                              main_reference)
+    local, quat, rf, root_shape = _local_spherical(plan, p, rf, root_shape)
     turn = _frame_turns(plan, rf, quat)
     del quat
     main_rot, main_org = rf[0], r0[0]
@@ -1012,8 +985,7 @@ def _encode(plan, p, main_reference=None):
     def sph(v):
         return np.stack(frames.to_spherical(v), axis=1).reshape(-1, 3)
 
-    return (MeshIntrinsics(local, root_shape, sph(root_offset), root_rotation, sph(loose), turn),
-            main_rot, main_free)
+    return MeshIntrinsics(local, root_shape, sph(root_offset), root_rotation, sph(loose), turn)
 
 
 def share_polar_codes(i0, i1):

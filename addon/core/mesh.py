@@ -41,7 +41,7 @@ import numbers
 import numpy as np
 
 from . import anchor as anc
-from . import frames, marching
+from . import frames, marching, parallel
 from .blend_functions import blend_function
 from .errors import MorphError
 from .mesh_closure import MeshClosure, graph_distances
@@ -233,8 +233,9 @@ class MeshBlender:
             return
         self.plan = marching.plan_mesh(k0.shape[0], self._tris, keys=(k0, k1),
                                        anchor_vertex=self._anchor)
-        # the two keys' intrinsic sets (side by side on two threads)
-        self.codes = marching.share_polar_codes(*marching.encode_pair(self.plan, k0, k1))
+        # the two keys' intrinsic sets are independent: side by side on two threads
+        self.codes = marching.share_polar_codes(*parallel.map_tasks(
+            lambda key: marching.encode(self.plan, key), (k0, k1), size=k0.shape[0]))
         self._interpolator = marching.Interpolator(*self.codes)
 
     def _make_closure(self):

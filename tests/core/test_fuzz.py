@@ -58,9 +58,9 @@ FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
                   # closure on, a torus key that is one line: no triangle has a frame there
                   562, 2381, 2407, 4416, 4574, 4635),
          "bezier_spline": (173, 250, 331),
-         # without closure, a main part that is one line in a key beside a part turned half
-         # a turn: the main root frame's free turn placed the part by rounding
-         "degenerate": (26, 53, 66, 99, 124, 132, 136, 169)}
+         # without closure, a main part that is one line in a key (in both: 239) beside a
+         # part turned half a turn: the main root frame's free turn placed the part
+         "degenerate": (26, 53, 66, 99, 124, 132, 136, 169, 239)}
 
 
 @pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()
