@@ -912,7 +912,8 @@ def _root_frames_checked(plan, p, rf, root_shape, floor):
     back on it, and so every turn of the code, then moves with a rigid motion of the key.
     ``decode`` puts r1 on X and r2 in the XY plane at the root angle, which stays true: the
     angle becomes 0 where X does not come from r1 or r2 is at r0, and r2 is on the X line
-    where Z comes from a later vertex. Returns new arrays where a root changes."""
+    where Z comes from a later vertex. The main root's nodes go on with the other roots' r0
+    and the loose vertices (placed in its frame). Returns new arrays where a root changes."""
     roots = plan.roots
     r0, r1, r2 = (p[roots[:, k]] for k in range(3))
     l1, l2 = root_shape[:, 0], root_shape[:, 1]
@@ -929,6 +930,11 @@ def _root_frames_checked(plan, p, rf, root_shape, floor):
     for k in np.flatnonzero(~shaped):
         members = plan.order[marched_label == labels[roots[k, 0]]]
         nodes = np.concatenate([roots[k, 1:], members])
+        if k == 0:
+            # what hangs on the main root frame comes after its own component: where that
+            # is one line, its frame's turn about the line places the other components and
+            # the loose vertices, so it comes from them, not from the world axes
+            nodes = np.concatenate([nodes, roots[1:, 0], plan.loose])
         rf[k], first = frame_from_nodes(r0[k], p[nodes], floor)
         if first != 0 or l2[k] <= floor:
             root_shape[k, 2] = 0.0  # r1 or r2 at r0 (within the floor): the angle is noise

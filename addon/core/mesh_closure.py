@@ -237,6 +237,76 @@ def _host_triangles(bad, pairs):
     return host
 
 
+def _frames_without_host(points, tris, pairs, orphan, good, frames):
+    """One key's frames (T, 3, 3) with those of the triangles ``orphan`` replaced: triangles
+    whose edge-connected component has no triangle good in both keys, so that
+    ``_host_triangles`` leaves them their own frame (rounding noise where their corners are
+    collinear or coincide, which a rigid motion of the keys changes). Each takes the frame
+    of the nearest triangle good in this key (``good``), or, in a component with none (the
+    key is one line there, or every triangle has coincident corners), one frame of the
+    whole component built from its geometry (``_component_frames``). Other triangles keep
+    ``frames``. Topology, masks and the key's points only."""
+    out = np.array(frames, copy=True)
+    host = _host_triangles(~(orphan & good), pairs)
+    reached = orphan & good[host]
+    out[reached] = frames[host[reached]]
+    rest = np.flatnonzero(orphan & ~good[host])
+    if rest.size:
+        out[rest] = _component_frames(points, tris, pairs, rest)
+    return out
+
+
+def _component_frames(points, tris, pairs, sel):
+    """Per triangle of ``sel`` (sorted indices), a frame (k, 3, 3) shared by all triangles
+    of ``sel`` in its edge-connected component: ``_labelled_frames`` of the component's
+    corners (triangles in index order, corners in order). Where every corner is on one line
+    the turn about X is free (any perpendicular): in that key each such triangle's edges
+    lie along X and the relative rotations of the component are the identity, whatever
+    the turn."""
+    comp = connected_components(tris.shape[0], pairs.reshape(-1, 2))[1][sel]
+    _, comp = np.unique(comp, return_inverse=True)
+    m = int(comp.max()) + 1
+    nodes = tris[sel].reshape(-1)
+    frames = _labelled_frames(np.asarray(points, dtype=np.float64)[nodes],
+                              np.repeat(comp, 3), m)
+    return frames[comp]
+
+
+def _labelled_frames(points, label, m):
+    """Per label j (0..m-1), a frame (m, 3, 3) built from the geometry of the points with
+    that label, taken in their order (``anchor.frame_from_nodes`` at the first point, all
+    sets at once): X towards the first point farther than ``tol.coincident`` of the set's
+    reach, Z the normal of X and the first point after it off that line. It turns along
+    with any rigid motion of the points, so quantities measured in it do not depend on the
+    placement. A set on one line gets any perpendicular Z, a set at one point the world
+    axes."""
+    n = label.size
+    position = np.arange(n)
+
+    def first_where(mask):
+        pick = np.full(m, n, dtype=np.int64)
+        np.minimum.at(pick, label[mask], position[mask])
+        return pick
+
+    first = first_where(np.ones(n, dtype=bool))
+    d = points - points[np.minimum(first, n - 1)][label]
+    length = fr.row_norm(d)
+    reach = np.zeros(m)
+    np.maximum.at(reach, label, length)
+    floor = (tol.coincident * reach)[label]
+    far = first_where(length > floor)
+    has_far = far < n
+    x = np.tile([1.0, 0.0, 0.0], (m, 1))
+    x[has_far] = d[far[has_far]] / length[far[has_far], None]
+    off = _cross(x[label], d)
+    off_len = fr.row_norm(off)
+    side = first_where(has_far[label] & (off_len > np.maximum(tol.collinear_sin * length, floor)))
+    has_side = side < n
+    z = fr.any_perpendicular(x)
+    z[has_side] = off[side[has_side]] / off_len[side[has_side], None]
+    return np.stack([x, _cross(z, x), z], axis=-1)
+
+
 def _segment_rigid_fit(src, dst, label, m):
     """Kabsch fits of many point sets at once: segment j = points with label j (0..m-1).
 
@@ -640,14 +710,24 @@ class MeshClosure:
         # take the frame of a non-degenerate neighbour (nearest across the dual graph, the
         # same in both keys: 19.3.1's T_i := T_(i-1)); their in-frame edge vectors are the
         # keys' own in that frame, blended linearly (exact at the keys).
+        good0 = valid0 & (m0.quality >= tol.degenerate_quality)
+        good1 = valid1 & (m1.quality >= tol.degenerate_quality)
         quality = np.minimum(m0.quality, m1.quality)
-        bad = ~(valid0 & valid1) | (quality < tol.degenerate_quality)
+        bad = ~(good0 & good1)
         self._degenerate = np.flatnonzero(bad)
         self.frame_host = _host_triangles(bad, pairs)
         if self._degenerate.size:
             host = self.frame_host[self._degenerate]
             self.frames0[self._degenerate] = self.frames0[host]
             self.frames1[self._degenerate] = self.frames1[host]
+            # no triangle good in both keys in the component (a key that is one line):
+            # frames from each key's own geometry instead of rounding noise
+            orphan = bad & (self.frame_host == np.arange(n_tri))
+            if orphan.any():
+                self.frames0 = _frames_without_host(self.v0, tris, pairs, orphan, good0,
+                                                    self.frames0)
+                self.frames1 = _frames_without_host(self.v1, tris, pairs, orphan, good1,
+                                                    self.frames1)
         self._deg_local = []
         self._length_fix = []
         key_local = []
@@ -1516,37 +1596,62 @@ class MeshClosure:
         x = self._arrange_components(x, f)
         if initial is not None and fit_initial:
             x = self._fit_to(x, initial)
-        loose = ~self._in_tri  # vertices in no triangle follow the straight line
-        if loose.any():
-            x[loose] = (line if initial is None else initial)[loose]
+        loose = ~self._in_tri  # vertices in no triangle: placed by _arrange_components,
+        if loose.any() and initial is not None:  # or where the guess has them
+            x[loose] = initial[loose]
         return x
 
     def _arrange_components(self, x, f):
-        """Place every component but the largest relative to the largest one, intrinsically.
+        """Place every component but the largest relative to the largest one, intrinsically,
+        and the loose vertices (in no triangle) with them.
 
         The solves leave separate components (Suzanne's eyes) in arbitrary relative
         placements. For key k, the key's largest component is fitted rigidly onto the
         in-between's, and moving the key's component c along gives a placement c_k of c;
         c is then placed by the rigid motions onto c_0 and c_1, blended at f (rotations by
-        slerp about its centroid, centroids linearly). Exact at the keys. All components at
-        once (segment sums), so thousands of loose parts cost no Python loop.
+        slerp about its centroid, centroids linearly). Loose vertices are moved along with
+        each key's fit and blended linearly: they hang on the largest component as the
+        keys hold them, wherever the solves have put it. Exact at the keys. All components
+        at once (segment sums), so thousands of loose parts cost no Python loop.
         """
-        if self._n_rigid < 2:
+        loose = np.flatnonzero(~self._in_tri)
+        if self._n_rigid < 2 and loose.size == 0:
             return x
+        main = x[self._main]
+        keys = (self.v0, self.v1)
+        fits = [fr.rigid_fit(key[self._main], main)[0] for key in keys]
+        # a key whose largest component is one line fits it free to turn about the line:
+        # the turn nearest the other key's fit (as settled, where both are free), not
+        # rounding
+        for k, key in enumerate(keys):
+            fits[k] = anchor.settle_free_fits(fits[k][None], key[self._main][None], main,
+                                              fits[1 - k][None])[0]
+        shifts = [main.mean(0) - rot_k @ key[self._main].mean(0)
+                  for key, rot_k in zip(keys, fits)]
+        out = x.copy()
+        if loose.size:
+            out[loose] = ((1.0 - f) * (self.v0[loose] @ fits[0].T + shifts[0])
+                          + f * (self.v1[loose] @ fits[1].T + shifts[1]))
+        if self._n_rigid < 2:
+            return out
         others = np.flatnonzero(self._comp_rank > 0)
         label = self._comp_rank[others] - 1
         m = self._n_rigid - 1
         pts = x[others]
         rots, centres = [], []
-        for key in (self.v0, self.v1):
-            rot_k, shift_k = fr.rigid_fit(key[self._main], x[self._main])
+        for key, rot_k, shift_k in zip(keys, fits, shifts):
             placed = key[others] @ rot_k.T + shift_k
             rot, centre, target = _segment_rigid_fit(pts, placed, label, m)
-            rots.append(fr.quat_from_matrix(rot))
+            rots.append(rot)
             centres.append(target)
-        rot_f = fr.matrix_from_quat(fr.quat_slerp(rots[0], rots[1], f))
+        # slerped in a frame of each component's own geometry: the way of a half turn
+        # (both as short; the quaternions' signs, rounding, would choose) is then decided
+        # by the shape (``anchor.shorter_turn``), the same for every placement of the keys
+        own = _labelled_frames(pts, label, m)
+        own_t = np.swapaxes(own, 1, 2)
+        turn = anchor.slerp_rotations(*(fr.quat_from_matrix(own_t @ r @ own) for r in rots), f)
+        rot_f = own @ fr.matrix_from_quat(turn) @ own_t
         moved = np.einsum("nij,nj->ni", rot_f[label], pts - centre[label])
-        out = x.copy()
         out[others] = moved + ((1.0 - f) * centres[0] + f * centres[1])[label]
         return out
 
