@@ -513,15 +513,22 @@ def edge_weights_of_lengths(mean_lengths):
     return (ref / np.maximum(mean_len, EDGE_WEIGHT_FLOOR * ref)) ** 2
 
 
-def key_pair_weights(points, tris, pairs):
-    """Frame-solve pair weights (P,) of one shape: the worse triangle quality of each pair
-    over the median of the non-degenerate triangles', clipped to [SLIVER_WEIGHT_MIN, 1]
-    (``MeshClosure``'s rule, which takes each triangle's worse quality of its two keys)."""
-    quality = marching.triangle_quality(points, tris)
-    good = quality[quality >= tol.degenerate_quality]
-    median_q = float(np.median(good)) if good.size else 1.0
-    pq = np.minimum(quality[pairs[:, 0]], quality[pairs[:, 1]])
+def pair_weights_of_quality(quality, good, pairs):
+    """Frame-solve pair weights (P,): the worse triangle quality (T,) of each pair over the
+    median quality of the ``good`` triangles, clipped to [SLIVER_WEIGHT_MIN, 1]. A sliver's
+    in-plane angles swing with tiny changes of its sides, so its relative rotations are the
+    least reliable data of the solve."""
+    good_q = quality[good]
+    median_q = float(np.median(good_q)) if good_q.size else 1.0
+    pq = np.minimum(quality[pairs[:, 0]], quality[pairs[:, 1]]) if pairs.size else quality[:0]
     return np.clip(pq / max(median_q, 1e-300), SLIVER_WEIGHT_MIN, 1.0)
+
+
+def key_pair_weights(points, tris, pairs):
+    """Frame-solve pair weights (P,) of one shape (``pair_weights_of_quality`` of its own
+    triangle qualities; ``MeshClosure`` takes each triangle's worse quality of its two keys)."""
+    quality = marching.triangle_quality(points, tris)
+    return pair_weights_of_quality(quality, quality >= tol.degenerate_quality, pairs)
 
 
 class MeshClosure:
@@ -744,12 +751,7 @@ class MeshClosure:
                                     .astype(np.float32))
         self._prepare_hinges(adj, bad)
         self._prepare_polar(key_local)
-        # Pair weights: a sliver's in-plane angles swing with tiny changes of its sides, so
-        # its relative rotations are the least reliable data of the solve
-        good_q = quality[~bad]
-        median_q = float(np.median(good_q)) if good_q.size else 1.0
-        pq = np.minimum(quality[pairs[:, 0]], quality[pairs[:, 1]]) if pairs.size else quality[:0]
-        self.pair_weight = np.clip(pq / max(median_q, 1e-300), SLIVER_WEIGHT_MIN, 1.0)
+        self.pair_weight = pair_weights_of_quality(quality, ~bad, pairs)
         rows = np.r_[pairs[:, 0], pairs[:, 1]]
         cols = np.r_[pairs[:, 1], pairs[:, 0]]
         if like is None:
@@ -927,10 +929,7 @@ class MeshClosure:
         # Each edge is weighted by 1 / its length squared: the least squares then weighs
         # every edge's relative error alike (what the quality report measures). Unweighted,
         # the tiny triangles of folds and creases were stretched many times their length.
-        mean_len = 0.5 * (self.lengths0 + self.lengths1).reshape(-1)
-        ref = float(np.median(mean_len)) if mean_len.size else 1.0
-        ref = ref if ref > 0 else 1.0
-        self._edge_weight = (ref / np.maximum(mean_len, EDGE_WEIGHT_FLOOR * ref)) ** 2
+        self._edge_weight = edge_weights_of_lengths(0.5 * (self.lengths0 + self.lengths1))
         if like is not None:
             for name in ("_edge_a", "_edge_b", "n_vert_comp", "vert_comp", "fixed_vertices",
                          "_fixed_vert", "_n_rigid", "_comp_rank", "_main", "_in_tri",
