@@ -6,8 +6,8 @@ from real_meshes import baked_world_shapes, select_pair
 
 
 def crumpled_sheet_pair():
-    """A noisy sheet creased by 100 degrees: its slivers fold in the least squares at some t
-    where the straight line's do not (a case the repair cannot fully mend)."""
+    """A noisy sheet creased by 100 degrees: at some t its in-between is worse than the
+    straight line's (an edge further off its length; slivers that fold)."""
     n = 12
     u, w = np.meshgrid(np.linspace(-1, 1, 2 * n + 1), np.linspace(0, 1, n + 1), indexing="ij")
     pts = np.c_[u.ravel(), w.ravel(), np.zeros(u.size)]
@@ -51,6 +51,18 @@ def folds(points, v0, v1, tris):
     return int(np.count_nonzero(2 * count > degree))
 
 
+def worst_edge(points, v0, v1, tris, t):
+    """The largest relative deviation of an edge's length from its blended length
+    (1 - t) l0 + t l1 (the quality report's rule, written out here) and that edge's ends."""
+    edges = np.unique(np.sort(np.r_[tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]], axis=1),
+                      axis=0)
+    length = lambda p: np.linalg.norm(p[edges[:, 1]] - p[edges[:, 0]], axis=1)  # noqa: E731
+    target = (1 - t) * length(v0) + t * length(v1)
+    deviation = np.abs(length(points) - target) / target
+    worst = int(np.argmax(deviation))
+    return float(deviation[worst]), set(edges[worst].tolist())
+
+
 def test_a_bake_worse_than_the_straight_line_says_so(empty_scene):
     v0, v1, tris = crumpled_sheet_pair()
     source, target = mesh_object("Source", v0, tris), mesh_object("Target", v1, tris)
@@ -59,13 +71,29 @@ def test_a_bake_worse_than_the_straight_line_says_so(empty_scene):
                                         output="FRAMES") == {"FINISHED"}
     report = bpy.context.scene.intrinsic_morph.report
     assert "worse than the straight line at frame 2" in report, report
-    # the frame it names (t = 0.25, the second baked shape) folds more triangles than the
-    # straight line at the same t
+    # the frame it names (t = 0.25, the second baked shape) is worse than the straight line
+    # at the same t in what the message says, measured here from the baked shape
     x = baked_world_shapes(source, "FRAMES", None)[1]
     t = 0.25
-    assert folds(x, v0, v1, tris) > folds((1 - t) * v0 + t * v1, v0, v1, tris)
-    vertex = int(report.split("near vertex ")[1].split()[0].rstrip(")"))
-    assert 0 <= vertex < len(v0)
+    line = (1 - t) * v0 + t * v1
+    said = 0
+    if "folded triangles" in report:
+        said += 1
+        assert folds(x, v0, v1, tris) > folds(line, v0, v1, tris)
+        vertex = int(report.split("near vertex ")[1].split()[0].rstrip(")"))
+        assert 0 <= vertex < len(v0)
+    if "off its length" in report:
+        said += 1
+        got, ends = worst_edge(x, v0, v1, tris, t)
+        line_worst, _ = worst_edge(line, v0, v1, tris, t)
+        assert got > line_worst
+        percent = int(report.split("an edge ")[1].split("%")[0])
+        assert abs(percent - 100 * got) <= 1, (percent, got)
+        line_percent = int(report.split("(straight line ")[1].split("%")[0])
+        assert abs(line_percent - 100 * line_worst) <= 1, (line_percent, line_worst)
+        vertex = int(report.split("at vertex ")[1].split()[0].rstrip(")"))
+        assert vertex in ends, (vertex, ends)
+    assert said, report
 
 
 def test_a_bake_no_worse_than_the_straight_line_has_no_warning(empty_scene):
