@@ -16,17 +16,17 @@ from .topology import triangle_adjacency, triangulate, unique_edges
 from .types import Faces, Points, Report
 
 
-def _areas_normals(points, tris):
-    p = points[tris]
-    cross = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
-    return 0.5 * np.linalg.norm(cross, axis=1), cross
-
-
-def _has_normal(points, tris, cross):
+def _triangle_geometry(points, tris):
+    """Per triangle: the cross product of two sides (its normal, twice its area long), that
+    length, and whether the triangle has a normal at all (not collinear within
+    ``tol.normal`` of its sides' squared lengths). One gather of the corners serves all
+    three: a report measures them on every frame."""
     p = points[tris]
     u, v = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    cross = np.cross(u, v)
+    length = np.linalg.norm(cross, axis=1)
     scale = np.einsum("ij,ij->i", u, u) + np.einsum("ij,ij->i", v, v)
-    return np.linalg.norm(cross, axis=1) > tol.normal * scale
+    return cross, length, length > tol.normal * scale
 
 
 def _volume(points, tris):
@@ -116,8 +116,9 @@ class QualityMeter:
             self.edges = unique_edges(faces, n)
             self.tris, _ = triangulate(faces, n)
         self.lengths0, self.lengths1 = self._lengths(self.v0), self._lengths(self.v1)
-        (self.area0, normal0), (self.area1, normal1) = (
-            _areas_normals(v, self.tris) for v in (self.v0, self.v1))
+        (normal0, length0, shaped0), (normal1, length1, shaped1) = (
+            _triangle_geometry(v, self.tris) for v in (self.v0, self.v1))
+        self.area0, self.area1 = 0.5 * length0, 0.5 * length1
         adj = triangle_adjacency(self.tris)
         self.closed = bool(adj.edges.shape[0] > 0 and np.all(adj.edge_triangle_count == 2))
         self.volumes = ((_volume(self.v0, self.tris), _volume(self.v1, self.tris))
@@ -125,9 +126,9 @@ class QualityMeter:
         self.pairs = adj.pairs
         if self.pairs.size:
             # pairs of neighbours facing the same way in both keys (may fold in between)
-            self.same_in_keys = (self._facing(normal0) > 0) & (self._facing(normal1) > 0)
-            shaped = _has_normal(self.v0, self.tris, normal0) & \
-                _has_normal(self.v1, self.tris, normal1)
+            self.same_in_keys = ((self._facing(normal0, length0) > 0)
+                                 & (self._facing(normal1, length1) > 0))
+            shaped = shaped0 & shaped1
             self.same_in_keys &= shaped[self.pairs[:, 0]] & shaped[self.pairs[:, 1]]
             self.degree = np.bincount(self.pairs.reshape(-1), minlength=self.tris.shape[0])
 
@@ -139,13 +140,14 @@ class QualityMeter:
         f = float(f)
         return (1.0 - f) * self.lengths0 + f * self.lengths1
 
-    def _facing(self, normals):
-        """Cosine of the angle between neighbours' normals, snapped to 0 within
-        ``tol.normal``: neighbours at right angles (a box's edge) are then neither facing
-        the same way nor folded, instead of either by rounding (a rigid motion flipped it)."""
-        a, b = normals[self.pairs[:, 0]], normals[self.pairs[:, 1]]
-        dot = np.einsum("ij,ij->i", a, b)
-        scale = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1)
+    def _facing(self, normals, lengths):
+        """Cosine of the angle between neighbours' normals (``lengths``: the normals' own),
+        snapped to 0 within ``tol.normal``: neighbours at right angles (a box's edge) are
+        then neither facing the same way nor folded, instead of either by rounding (a rigid
+        motion flipped it)."""
+        first, second = self.pairs[:, 0], self.pairs[:, 1]
+        dot = np.einsum("ij,ij->i", normals[first], normals[second])
+        scale = lengths[first] * lengths[second]
         return np.where(np.abs(dot) > tol.normal * scale, dot, 0.0)
 
     def _checked(self, points):
@@ -171,35 +173,47 @@ class QualityMeter:
         rel[ok] = np.abs(actual[ok] - target[ok]) / target[ok]
         return rel, ok
 
-    def folded_triangles(self, points, normals=None):
+    def folded_triangles(self, points):
         """(T,) mask of triangles folded over against their neighbours in ``points`` (more
         than half of their edge neighbours at more than 90 degrees) while not in the keys."""
+        return self._folded(_triangle_geometry(points, self.tris))
+
+    def _folded(self, geometry):
+        """``folded_triangles`` of the ``_triangle_geometry`` of an in-between."""
         if not self.pairs.size:
             return np.zeros(self.tris.shape[0], dtype=bool)
-        if normals is None:
-            normals = _areas_normals(points, self.tris)[1]
-        shaped = _has_normal(points, self.tris, normals)
-        folded = (self._facing(normals) < 0) & self.same_in_keys & \
+        normals, lengths, shaped = geometry
+        folded = (self._facing(normals, lengths) < 0) & self.same_in_keys & \
             shaped[self.pairs[:, 0]] & shaped[self.pairs[:, 1]]
         bad = np.bincount(self.pairs[folded].reshape(-1), minlength=self.tris.shape[0])
         return 2 * bad > self.degree
 
-    def report(self, points, f):
-        """The dict of ``quality_report`` for the in-between ``points`` made at blend ``f``."""
-        points = self._checked(points)
-        f = _blend_value(f)
+    def _edge_figures(self, points, f):
+        """RMS and maximum of the relative edge deviations, the index of the worst edge (-1
+        without edges), and the mask of the edges measured (``edge_deviation``)."""
         rel_all, ok = self.edge_deviation(points, f)
         rel = rel_all[ok]
-        edge_rms = float(np.sqrt(np.mean(rel * rel))) if rel.size else 0.0
-        edge_max = float(rel.max()) if rel.size else 0.0
-        worst_edge = (int(np.flatnonzero(ok)[np.argmax(rel)]) if rel.size else -1)
-        zero = ~ok
-        target = self._blended_lengths(f)
-        mean_len = float(target.mean()) if target.size else 0.0
-        zero_max = (float(self._lengths(points)[zero].max()) / mean_len
-                    if zero.any() and mean_len > 0 else 0.0)
+        if not rel.size:
+            return 0.0, 0.0, -1, ok
+        worst_edge = int(np.flatnonzero(ok)[np.argmax(rel)])
+        return float(np.sqrt(np.mean(rel * rel))), float(rel.max()), worst_edge, ok
 
-        area, normal = _areas_normals(points, self.tris)
+    def report(self, points, f):
+        """The dict of ``quality_report`` for the in-between ``points`` made at blend ``f``."""
+        return self._measure(self._checked(points), _blend_value(f))[0]
+
+    def _measure(self, points, f):
+        """``report`` of checked points, and the (T,) mask of its folded triangles."""
+        edge_rms, edge_max, worst_edge, ok = self._edge_figures(points, f)
+        zero = ~ok
+        zero_max = 0.0
+        if zero.any():
+            mean_len = float(self._blended_lengths(f).mean())
+            if mean_len > 0:
+                zero_max = float(self._lengths(points)[zero].max()) / mean_len
+
+        geometry = _triangle_geometry(points, self.tris)
+        area = 0.5 * geometry[1]
         area_change = (_relative_change(area.sum(),
                                         (1.0 - f) * self.area0.sum() + f * self.area1.sum())
                        if self.tris.shape[0] else None)
@@ -208,7 +222,7 @@ class QualityMeter:
             vol_target = (1.0 - f) * self.volumes[0] + f * self.volumes[1]
             volume_change = _relative_change(abs(_volume(points, self.tris)), abs(vol_target))
 
-        folded = self.folded_triangles(points, normal)
+        folded = self._folded(geometry)
         flipped = int(np.count_nonzero(folded))
         return {
             "edge_rms": edge_rms,
@@ -223,31 +237,47 @@ class QualityMeter:
             "n_edges": int(self.edges.shape[0]),
             "n_triangles": int(self.tris.shape[0]),
             "closed": self.closed,
-        }
+        }, folded
 
     def against_line(self, points, f):
         """``report(points, f)`` with the straight line's figures at the same f beside it:
         ``line_edge_rms``, ``line_edge_max``, ``line_flipped``, and ``worse_than_line``, a
-        list of what is worse (``"worst edge"``, ``"folds"``), empty when nothing is.
+        list of what is worse, empty when nothing is: ``"worst edge"`` (the largest edge
+        deviation above the straight line's), ``"edge rms"`` (the RMS above the straight
+        line's), ``"folds"`` (triangles folded where the straight line has none folded).
 
         ``new_folds`` counts the triangles folded here but not in the straight line, and
         ``flipped_vertex`` is then a vertex of the first of those (the place to look at),
-        not of a fold the straight line has as well."""
-        out = self.report(points, f)
-        f = float(f)
+        not of a fold the straight line has as well: a fold the straight line lacks is
+        worse even when the straight line folds as many triangles elsewhere.
+
+        Of the straight line only what these need is measured (its edges and folds, not
+        its area or volume): a bake asks this of every frame."""
+        points = self._checked(points)
+        f = _blend_value(f)
+        out, folded = self._measure(points, f)
         straight = (1.0 - f) * self.v0 + f * self.v1
-        line = self.report(straight, f)
-        out["line_edge_rms"] = line["edge_rms"]
-        out["line_edge_max"] = line["edge_max"]
-        out["line_flipped"] = line["flipped"]
-        new = self.folded_triangles(self._checked(points)) & ~self.folded_triangles(straight)
+        line_rms, line_max, _, _ = self._edge_figures(straight, f)
+        line_folded = self.folded_triangles(straight)
+        out["line_edge_rms"] = line_rms
+        out["line_edge_max"] = line_max
+        out["line_flipped"] = int(np.count_nonzero(line_folded))
+        new = folded & ~line_folded
         out["new_folds"] = int(np.count_nonzero(new))
         if out["new_folds"]:
             out["flipped_vertex"] = int(self.tris[np.argmax(new), 0])
         worse = []
-        if out["edge_max"] > line["edge_max"] * (1.0 + tol.line_margin) + tol.line_margin:
+        if _beyond(out["edge_max"], line_max):
             worse.append("worst edge")
-        if out["flipped"] > line["flipped"]:
+        if _beyond(out["edge_rms"], line_rms):
+            worse.append("edge rms")
+        if out["new_folds"]:
             worse.append("folds")
         out["worse_than_line"] = worse
         return out
+
+
+def _beyond(value, line_value):
+    """Whether a deviation is worse than the straight line's beyond ``tol.line_margin``
+    (relative and absolute: rounding of an exact in-between is not worse)."""
+    return value > line_value * (1.0 + tol.line_margin) + tol.line_margin

@@ -36,19 +36,25 @@ def brute_edges(points, v0, v1, faces, f):
     return np.sqrt(np.mean(devs ** 2)), devs.max(), len(edges)
 
 
-def brute_flipped(points, v0, v1, tris):
+def brute_folded(points, v0, v1, tris):
+    """(T,) mask of the triangles folded against more than half of their edge neighbours in
+    ``points`` while facing the same way as them in both keys, by a loop over triangles."""
     def normal(p, t):
         return np.cross(p[t[1]] - p[t[0]], p[t[2]] - p[t[0]])
 
-    count = 0
+    mask = np.zeros(len(tris), dtype=bool)
     for i, ti in enumerate(tris):
         nbrs = [j for j, tj in enumerate(tris) if j != i and len(set(ti) & set(tj)) == 2]
         folded = sum(1 for j in nbrs
                      if normal(points, ti) @ normal(points, tris[j]) < 0
                      and normal(v0, ti) @ normal(v0, tris[j]) > 0
                      and normal(v1, ti) @ normal(v1, tris[j]) > 0)
-        count += 2 * folded > len(nbrs)
-    return count
+        mask[i] = 2 * folded > len(nbrs)
+    return mask
+
+
+def brute_flipped(points, v0, v1, tris):
+    return int(brute_folded(points, v0, v1, tris).sum())
 
 
 def test_edges_match_brute_force_on_mixed_faces():
@@ -130,9 +136,79 @@ def test_against_line_names_what_is_worse_and_where():
     bent = line.copy()
     bent[14, 2] += 0.3  # one vertex lifted: its edges stretch
     out = meter.against_line(bent, 0.5)
-    assert out["worse_than_line"] == ["worst edge"]
+    rms, worst, _ = brute_edges(bent, v0, v1, tris, 0.5)
+    line_rms, line_worst, _ = brute_edges(line, v0, v1, tris, 0.5)
+    assert rms > line_rms and worst > line_worst  # the lifted vertex: both are worse
+    assert out["worse_than_line"] == ["worst edge", "edge rms"]
+    assert out["line_edge_rms"] == pytest.approx(line_rms, rel=1e-12)
+    assert out["line_edge_max"] == pytest.approx(line_worst, rel=1e-12)
     worst = meter.edges[np.argmax(meter.edge_deviation(bent, 0.5)[0])]
     assert 14 in worst and out["worst_vertex"] == worst[0]
+
+
+def test_against_line_says_edge_rms_when_only_the_average_is_worse():
+    """The straight line stretched by 0.9 of its worst deviation: no edge is off by more than
+    the straight line's worst (only its diagonals were off), but on average they are off by
+    more (the others now are)."""
+    pts, tris = grid(6)
+    v0, v1 = pts, pts * [1.5, 1.0, 1.0]  # the straight line's diagonals come out short
+    line = 0.5 * (v0 + v1)
+    line_rms, line_worst, _ = brute_edges(line, v0, v1, tris, 0.5)
+    stretched = line * (1.0 + 0.9 * line_worst)
+    rms, worst, _ = brute_edges(stretched, v0, v1, tris, 0.5)
+    assert rms > line_rms and worst <= line_worst  # the case this test is about
+    out = QualityMeter(v0, v1, tris).against_line(stretched, 0.5)
+    assert out["worse_than_line"] == ["edge rms"]
+    assert out["edge_rms"] == pytest.approx(rms, rel=1e-12)
+    assert out["line_edge_rms"] == pytest.approx(line_rms, rel=1e-12)
+
+
+def test_against_line_says_folds_where_the_straight_line_does_not_fold():
+    """A noisy sheet bent by 170 degrees: the straight line folds a few triangles at the bend.
+    An in-between folding fewer triangles, but elsewhere (the flat key with one vertex pushed
+    across its neighbours), is worse: the folds are new, whatever their count."""
+    pts, tris = grid(8)
+    rng = np.random.default_rng(0)
+    x = pts[:, 0] - 3.5
+    angle = np.radians(170)
+    bent = pts.copy()
+    bent[:, 0] = np.where(x > 0, 3.5 + x * np.cos(angle), pts[:, 0])
+    bent[:, 2] = np.where(x > 0, x * np.sin(angle), 0.0)
+    v0 = pts + 0.1 * rng.standard_normal(pts.shape)
+    v1 = bent + 0.1 * rng.standard_normal(pts.shape)
+    line = 0.5 * (v0 + v1)
+    pushed = v0.copy()
+    pushed[8 * 2 + 2, 1] += 1.5  # a vertex of the flat half, across its ring
+    line_folds = brute_folded(line, v0, v1, tris)
+    folds = brute_folded(pushed, v0, v1, tris)
+    new = folds & ~line_folds
+    assert 0 < folds.sum() <= line_folds.sum() and new.any()  # the case this test is about
+    out = QualityMeter(v0, v1, tris).against_line(pushed, 0.5)
+    assert "folds" in out["worse_than_line"]
+    assert out["flipped"] == folds.sum() and out["line_flipped"] == line_folds.sum()
+    assert out["new_folds"] == new.sum()
+    assert out["flipped_vertex"] in tris[new]
+    # and the straight line against itself has no new folds, however many it has
+    same = QualityMeter(v0, v1, tris).against_line(line, 0.5)
+    assert same["worse_than_line"] == [] and same["new_folds"] == 0
+
+
+def test_against_line_measures_the_straight_line_as_a_full_report_does():
+    """The straight line's figures beside the in-between's are those of its own report."""
+    pts, tris = grid(6)
+    rng = np.random.default_rng(3)
+    v0 = pts + 0.1 * rng.standard_normal(pts.shape)
+    v1 = pts * [1.0, 1.7, 1.0] + 0.1 * rng.standard_normal(pts.shape)
+    meter = QualityMeter(v0, v1, tris)
+    for f in (0.2, 0.5, 0.9):
+        points = (1 - f) * v0 + f * v1 + 0.05 * rng.standard_normal(pts.shape)
+        out = meter.against_line(points, f)
+        line = quality_report((1 - f) * v0 + f * v1, v0, v1, tris, f)
+        assert out["line_edge_rms"] == line["edge_rms"]
+        assert out["line_edge_max"] == line["edge_max"]
+        assert out["line_flipped"] == line["flipped"]
+        assert {k: out[k] for k in line} == quality_report(points, v0, v1, tris, f) | {
+            "flipped_vertex": out["flipped_vertex"]}
 
 
 def test_nan_keys_or_f_are_refused_by_name():
@@ -209,6 +285,9 @@ def test_edges_without_faces_are_measured_as_a_polygon():
     line = meter.against_line(points, f)
     straight = np.abs(length((1 - f) * ring0 + f * ring1) - target) / target
     assert np.isclose(line["line_edge_max"], straight.max())
-    assert line["worse_than_line"] == (["worst edge"] if rel.max() > straight.max() else [])
+    assert np.isclose(line["line_edge_rms"], np.sqrt(np.mean(straight ** 2)))
+    assert line["worse_than_line"] == (
+        (["worst edge"] if rel.max() > straight.max() else [])
+        + (["edge rms"] if np.mean(rel ** 2) > np.mean(straight ** 2) else []))
     with pytest.raises(MorphError, match="edges must index"):
         QualityMeter(ring0, ring1, [], edges=[[0, n]])
