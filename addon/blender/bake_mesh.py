@@ -159,7 +159,8 @@ def worst_quality(positions, v0, v1, faces, blend, times, frame_numbers=None, ed
     """The quality report of the worst in-between (largest edge deviation), or None.
 
     Every in-between is also measured against the straight line at the same t: where one is
-    worse (worst edge, folds), ``warning`` says so, with the frame and a vertex to look at.
+    worse (its worst edge, its edges on average, folds the straight line does not have),
+    ``warning`` says so, with the frame and a vertex to look at for each.
     A mesh without faces (a ring or chain morphed as a polygon) is measured on ``edges``.
     """
     if len(faces[1]) == 0 and edges is None:
@@ -192,17 +193,37 @@ def worst_of(reports, times, frame_numbers=None):
     return out
 
 
+#: What ``against_line`` calls worse than the straight line, in the order the warning names
+#: it: how to pick the in-between to show (the one where it is worst) and how to say it.
+LINE_PROBLEMS = (
+    ("worst edge", lambda report: report["edge_max"],
+     lambda r: (f"an edge {r['edge_max']:.0%} longer or shorter than it should be at vertex "
+                f"{r['worst_vertex']} (the straight line's worst {r['line_edge_max']:.0%})")),
+    ("edge rms", lambda report: report["edge_rms"],
+     lambda r: (f"edges {r['edge_rms']:.1%} off their length on average (the straight "
+                f"line's {r['line_edge_rms']:.1%}), most at vertex {r['worst_vertex']}")),
+    ("folds", lambda report: report["new_folds"],
+     lambda r: (f"{r['new_folds']} {'triangle' if r['new_folds'] == 1 else 'triangles'} "
+                f"folded over where the straight line has none, near vertex "
+                f"{r['flipped_vertex']}")),
+)
+
+
 def line_warning(worse, frame_numbers=None):
-    """One sentence on the in-betweens that are worse than the straight line: how many, and
-    the first one's frame, what is worse and a vertex where (``worse``: (index, report))."""
-    i, report = worse[0]
-    frame = f"frame {frame_numbers[i]:g}" if frame_numbers is not None else f"in-between {i}"
-    what = []
-    if "worst edge" in report["worse_than_line"]:
-        what.append(f"an edge {report['edge_max']:.0%} off its length (straight line "
-                    f"{report['line_edge_max']:.0%}) at vertex {report['worst_vertex']}")
-    if "folds" in report["worse_than_line"]:
-        what.append(f"{report['flipped']} folded triangles (straight line "
-                    f"{report['line_flipped']}) near vertex {report['flipped_vertex']}")
+    """One sentence on the in-betweens that are worse than the straight line (``worse``:
+    (index, report) pairs): for each thing that is worse (an edge's length, the edges'
+    lengths on average, folds), the frame where it is worst and a vertex to look at there,
+    and how many in-betweens are worse in all."""
+    said = {}  # in-between index -> what is worse there, in the order of LINE_PROBLEMS
+    for name, size, say in LINE_PROBLEMS:
+        having = [(i, report) for i, report in worse if name in report["worse_than_line"]]
+        if having:
+            i, report = max(having, key=lambda entry: size(entry[1]))
+            said.setdefault(i, []).append(say(report))
+    parts = []
+    for i in sorted(said):
+        frame = (f"frame {frame_numbers[i]:g}" if frame_numbers is not None
+                 else f"in-between {i}")
+        parts.append(f"at {frame}: {' and '.join(said[i])}")
     more = f" ({len(worse)} in-betweens in all)" if len(worse) > 1 else ""
-    return f"worse than the straight line at {frame}: {' and '.join(what)}{more}"
+    return f"worse than the straight line {'; '.join(parts)}{more}"

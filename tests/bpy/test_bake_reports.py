@@ -1,7 +1,10 @@
 """The bake says so when an in-between is worse than the straight line, and where."""
 
+import re
+
 import bpy
 import numpy as np
+import pytest
 from real_meshes import baked_world_shapes, select_pair
 
 
@@ -34,8 +37,9 @@ def mesh_object(name, verts, tris):
 
 
 def folds(points, v0, v1, tris):
-    """Triangles folded against their neighbours in ``points`` but in neither key (the
-    quality report's rule, written out here: normals of edge neighbours at > 90 degrees)."""
+    """(T,) mask of the triangles folded against their neighbours in ``points`` but in neither
+    key (the quality report's rule, written out here: normals of edge neighbours at > 90
+    degrees, against more than half of a triangle's neighbours)."""
     def normals(p):
         return np.cross(p[tris[:, 1]] - p[tris[:, 0]], p[tris[:, 2]] - p[tris[:, 0]])
     edge_owner = {}
@@ -48,24 +52,121 @@ def folds(points, v0, v1, tris):
     bad = (facing(n) < 0) & (facing(n0) > 0) & (facing(n1) > 0)
     count = np.bincount(pairs[bad].ravel(), minlength=len(tris))
     degree = np.bincount(pairs.ravel(), minlength=len(tris))
-    return int(np.count_nonzero(2 * count > degree))
+    return 2 * count > degree
 
 
-def test_a_bake_worse_than_the_straight_line_says_so(empty_scene):
+def edge_deviations(points, v0, v1, tris, t):
+    """The edges (E, 2) of the triangles and their relative length deviations from the
+    blend of the keys' lengths, computed here from the positions."""
+    edges = np.unique(np.sort(np.r_[tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]],
+                              axis=1), axis=0)
+    length = lambda p: np.linalg.norm(p[edges[:, 1]] - p[edges[:, 0]], axis=1)  # noqa: E731
+    target = (1 - t) * length(v0) + t * length(v1)
+    return edges, np.abs(length(points) - target) / target
+
+
+EDGE_SAID = re.compile(r"an edge (\d+)% longer or shorter than it should be at vertex (\d+) "
+                       r"\(the straight line's worst (\d+)%\)")
+RMS_SAID = re.compile(r"edges ([\d.]+)% off their length on average \(the straight "
+                      r"line's ([\d.]+)%\), most at vertex (\d+)")
+FOLDS_SAID = re.compile(r"(\d+) triangles? folded over where the straight line has none, "
+                        r"near vertex (\d+)")
+
+
+def said_by_frame(warning):
+    """{frame number: text said of it} of a bake's 'worse than the straight line' warning,
+    and the count of in-betweens it says are worse."""
+    text = warning.split("worse than the straight line ", 1)[1]
+    total = re.search(r" \((\d+) in-betweens in all\)$", text)
+    text = text[:total.start()] if total else text
+    said = {}
+    for clause in text.split("; "):
+        frame, what = re.fullmatch(r"at frame (\d+): (.*)", clause).groups()
+        said[int(frame)] = what
+    return said, int(total.group(1)) if total else 1
+
+
+def test_a_bake_worse_than_the_straight_line_says_what_where_and_when(empty_scene):
+    """The bake's warning names, for each thing worse than the straight line, the frame where
+    it is worst and a vertex there; every figure, vertex and count in it is checked against
+    the baked shapes measured here, and every in-between worse than the straight line (by
+    this direct measure) is counted."""
     v0, v1, tris = crumpled_sheet_pair()
     source, target = mesh_object("Source", v0, tris), mesh_object("Target", v1, tris)
     select_pair(source, target)
     assert bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3,
                                         output="FRAMES") == {"FINISHED"}
     report = bpy.context.scene.intrinsic_morph.report
-    assert "worse than the straight line at frame 2" in report, report
-    # the frame it names (t = 0.25, the second baked shape) folds more triangles than the
-    # straight line at the same t
-    x = baked_world_shapes(source, "FRAMES", None)[1]
-    t = 0.25
-    assert folds(x, v0, v1, tris) > folds((1 - t) * v0 + t * v1, v0, v1, tris)
-    vertex = int(report.split("near vertex ")[1].split()[0].rstrip(")"))
-    assert 0 <= vertex < len(v0)
+    assert "worse than the straight line at frame " in report, report
+    said, total = said_by_frame(report)
+    shapes = baked_world_shapes(source, "FRAMES", None)
+    measured = {}  # frame -> what this test measures of the in-between there
+    for frame in (2, 3, 4):
+        t = (frame - 1) / 4
+        x, line = shapes[frame - 1], (1 - t) * v0 + t * v1
+        edges, dev = edge_deviations(x, v0, v1, tris, t)
+        _, line_dev = edge_deviations(line, v0, v1, tris, t)
+        new = folds(x, v0, v1, tris) & ~folds(line, v0, v1, tris)
+        measured[frame] = dict(edges=edges, dev=dev, line_dev=line_dev, new=new)
+    worse = [m for m in measured.values()
+             if m["dev"].max() > m["line_dev"].max() or m["new"].any()
+             or np.mean(m["dev"] ** 2) > np.mean(m["line_dev"] ** 2)]
+    assert total == len(worse), report
+    # this pair was made for folds the straight line does not have (the repair leaves some)
+    assert any(FOLDS_SAID.search(what) for what in said.values()), report
+    for frame, what in said.items():
+        m = measured[frame]
+        if hit := EDGE_SAID.search(what):
+            percent, vertex, line_percent = (int(g) for g in hit.groups())
+            assert abs(percent - 100 * m["dev"].max()) <= 0.6, report
+            assert abs(line_percent - 100 * m["line_dev"].max()) <= 0.6, report
+            assert vertex in m["edges"][m["dev"] > m["dev"].max() - 1e-4], report
+            # named where it is worst among the in-betweens worse in it
+            assert m["dev"].max() >= max(o["dev"].max() for o in measured.values()
+                                         if o["dev"].max() > o["line_dev"].max()) - 1e-4
+        if hit := RMS_SAID.search(what):
+            percent, line_percent = float(hit.group(1)), float(hit.group(2))
+            assert abs(percent - 100 * np.sqrt(np.mean(m["dev"] ** 2))) <= 0.06, report
+            assert abs(line_percent - 100 * np.sqrt(np.mean(m["line_dev"] ** 2))) <= 0.06
+        if hit := FOLDS_SAID.search(what):
+            count, vertex = int(hit.group(1)), int(hit.group(2))
+            assert count == int(m["new"].sum()) > 0, report
+            assert vertex in tris[m["new"]], report
+            assert count == max(int(o["new"].sum()) for o in measured.values())
+
+
+def test_the_warning_says_edges_are_off_on_average_and_where(extension):
+    """An in-between whose edges are each within the straight line's worst but off by more on
+    average: the warning says so in those words, with the frame, both averages and a
+    vertex of its worst edge (figures computed here from the shapes)."""
+    import importlib
+
+    bake_mesh = importlib.import_module(extension.module_name + ".blender.bake_mesh")
+    n = 6
+    u, w = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float), indexing="ij")
+    v0 = np.c_[u.ravel(), w.ravel(), np.zeros(u.size)]
+    v1 = v0 * [1.5, 1.0, 1.0]  # the straight line's diagonals come out short, the rest exact
+    idx = np.arange(u.size).reshape(u.shape)
+    a, b, c, d = idx[:-1, :-1], idx[1:, :-1], idx[1:, 1:], idx[:-1, 1:]
+    tris = np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+    times = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    lines = [(1 - t) * v0 + t * v1 for t in times]
+    middle_line = edge_deviations(lines[2], v0, v1, tris, 0.5)[1]
+    positions = np.stack(lines)
+    positions[2] = lines[2] * (1.0 + 0.9 * middle_line.max())  # every edge 0.9 x that off
+    faces = (tris.ravel(), np.full(len(tris), 3))
+    out = bake_mesh.worst_quality(positions, v0, v1, faces, lambda t: t, times,
+                                  frame_numbers=np.array([10.0, 11.0, 12.0, 13.0, 14.0]))
+    edges, dev = edge_deviations(positions[2], v0, v1, tris, 0.5)
+    assert dev.max() <= middle_line.max()  # no edge worse than the straight line's worst
+    said, total = said_by_frame(out["warning"])
+    assert total == 1 and list(said) == [12], out["warning"]
+    hit = RMS_SAID.search(said[12])
+    assert hit and not EDGE_SAID.search(said[12]) and not FOLDS_SAID.search(said[12])
+    assert float(hit.group(1)) == pytest.approx(100 * np.sqrt(np.mean(dev ** 2)), abs=0.06)
+    assert float(hit.group(2)) == pytest.approx(100 * np.sqrt(np.mean(middle_line ** 2)),
+                                                abs=0.06)
+    assert int(hit.group(3)) in edges[dev > dev.max() - 1e-9]
 
 
 def test_a_bake_no_worse_than_the_straight_line_has_no_warning(empty_scene):
