@@ -188,13 +188,63 @@ def bfs_tree(rows, cols, n, sources, all_parents=False):
     return levels
 
 
+#: The padded neighbour table of a breadth-first sweep is used while its slots are at most
+#: this multiple of the graph's distinct entries (one node of very high degree would pad
+#: every row).
+NEIGHBOUR_TABLE_MAX_PADDING = 8
+
+
+def _neighbour_table(rows, cols, n):
+    """The graph's distinct neighbours as an (n, degree) table, padded with n (a sentinel
+    node), or None when one node's degree would pad the table beyond
+    NEIGHBOUR_TABLE_MAX_PADDING. Repeated entries are dropped: they change no distance."""
+    # one plain sort of the entries' keys: sorted by row, repeats adjacent
+    key = np.unique(np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64))
+    rows, cols = key // n, key % n
+    counts = np.bincount(rows, minlength=n)
+    width = int(counts.max()) if counts.size else 0
+    if width * n > NEIGHBOUR_TABLE_MAX_PADDING * max(key.size, 1):
+        return None
+    start = np.zeros(n, dtype=np.int64)
+    np.cumsum(counts[:-1], out=start[1:])
+    table = np.full((n, max(width, 1)), n, dtype=np.int64)
+    table[rows, np.arange(key.size) - start[rows]] = cols
+    return table
+
+
+def _sweep_distances(table, rows, cols, n, sources):
+    """Hop distances as graph_distances, from a prepared ``_neighbour_table`` (or None)."""
+    if table is None:
+        dist = np.full(n, -1, dtype=np.int64)
+        dist[np.asarray(sources)] = 0
+        for depth, (child, _, _) in enumerate(bfs_tree(rows, cols, n, sources), start=1):
+            dist[child] = depth
+        return dist
+    # one slot more: the sentinel n counts as reached, so padding never enters a frontier
+    dist = np.full(n + 1, -1, dtype=np.int64)
+    dist[n] = 0
+    frontier = np.unique(np.asarray(sources, dtype=np.int64))
+    dist[frontier] = 0
+    slot = np.zeros(n + 1, dtype=np.int64)
+    depth = 0
+    while frontier.size:  # loop over BFS levels
+        depth += 1
+        reached = table[frontier].reshape(-1)
+        reached = reached[dist[reached] < 0]
+        if reached.size == 0:
+            break
+        dist[reached] = depth
+        # each newly reached node once (which of its copies stays does not matter: a
+        # distance does not depend on the order of the frontier)
+        index = np.arange(reached.size)
+        slot[reached] = index
+        frontier = reached[slot[reached] == index]
+    return dist[:n]
+
+
 def graph_distances(rows, cols, n, sources):
     """Hop distances (n,) from the nearest source (-1 where unreachable)."""
-    dist = np.full(n, -1, dtype=np.int64)
-    dist[np.asarray(sources)] = 0
-    for depth, (child, _, _) in enumerate(bfs_tree(rows, cols, n, sources), start=1):
-        dist[child] = depth
-    return dist
+    return _sweep_distances(_neighbour_table(rows, cols, n), rows, cols, n, sources)
 
 
 def _farthest(dist, labels, n_comp):
@@ -216,10 +266,11 @@ def graph_centres(rows, cols, n, labels, n_comp):
     """
     first = np.full(n_comp, n, dtype=np.int64)
     np.minimum.at(first, labels, np.arange(n))
-    u = _farthest(graph_distances(rows, cols, n, first), labels, n_comp)
-    dist_u = graph_distances(rows, cols, n, u)
+    table = _neighbour_table(rows, cols, n)  # the three sweeps share it
+    u = _farthest(_sweep_distances(table, rows, cols, n, first), labels, n_comp)
+    dist_u = _sweep_distances(table, rows, cols, n, u)
     v = _farthest(dist_u, labels, n_comp)
-    dist_v = graph_distances(rows, cols, n, v)
+    dist_v = _sweep_distances(table, rows, cols, n, v)
     return _farthest(-np.maximum(dist_u, dist_v), labels, n_comp)
 
 
