@@ -341,7 +341,10 @@ def triangle_adjacency(tris):
     if n_tri == 0:
         empty = np.zeros((0, 2), dtype=np.int64)
         return TriangleAdjacency(empty, np.zeros(0, np.int64), empty, np.zeros(0, np.int64), empty)
-    order = np.lexsort((tri_of, hi, lo))
+    # one int64 key per half-edge, sorted stably: the order of lexsort((tri_of, hi, lo)),
+    # as the half-edges come in triangle order, at a fraction of its cost
+    span = int(hi.max()) + 1
+    order = np.argsort(lo * span + hi, kind="stable")
     lo_s, hi_s, tri_s, apex_s = lo[order], hi[order], tri_of[order], apex[order]
     new_group = np.ones(order.size, dtype=bool)
     new_group[1:] = (lo_s[1:] != lo_s[:-1]) | (hi_s[1:] != hi_s[:-1])
@@ -364,7 +367,7 @@ def triangle_adjacency(tris):
         pairs = np.stack([tri_s[idx[:, 0]], tri_s[idx[:, 1]]], axis=1)
         pair_apex = np.stack([apex_s[idx[:, 0]], apex_s[idx[:, 1]]], axis=1)
         # Half-edges were sorted by triangle inside each group, so s < t already.
-        order_p = np.lexsort((pairs[:, 1], pairs[:, 0]))
+        order_p = np.argsort(pairs[:, 0] * n_tri + pairs[:, 1], kind="stable")
         pairs, pair_edge, pair_apex = pairs[order_p], pair_edge[order_p], pair_apex[order_p]
     else:
         pairs = np.zeros((0, 2), dtype=np.int64)
