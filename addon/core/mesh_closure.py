@@ -667,6 +667,11 @@ class MeshClosure:
         self._key_measures = key_measures
         self._prepare_frames()
         self.frames1 = None  # key 1's frames serve the preparation only (memory)
+        # the meter measures the same triangles: it takes their adjacency (dropped then,
+        # before the position multigrid's peak of memory), or like's meter's topology
+        self.meter = (QualityMeter(v0, v1, tris, adjacency=self._adjacency) if like is None
+                      else QualityMeter(v0, v1, tris, like=like.meter))
+        self._adjacency = None
         shared = preconditioners
         if (shared is not None and self.frame_precond_scalar is shared.frame
                 and weights_stray(self.pair_weight, shared.frame_weight)):
@@ -691,7 +696,6 @@ class MeshClosure:
             _multigrid_weight(self.position_precond, self._edge_weight,
                               [(lent.position, lent.position_weight) for lent in lenders]))
         self._like = self._shared = self._key_measures = None
-        self.meter = QualityMeter(v0, v1, tris)
 
     def rekeyed(self, v0, v1, preconditioners=None, key_measures=None):
         """A closure between other keys (n, 3) of the same triangles, with this one's options.
@@ -761,6 +765,7 @@ class MeshClosure:
         # the adjacency is not kept (150 bytes per vertex): a re-keyed closure needs only the
         # pairs and the hinges, which it takes from ``like``
         adj = triangle_adjacency(tris) if like is None else None
+        self._adjacency = adj  # until the quality meter has taken it
         pairs = adj.pairs if like is None else like.pairs
         self.pairs = pairs
         # Degenerate triangles (in either key; relative test, so near-coincident vertices

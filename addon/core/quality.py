@@ -93,9 +93,13 @@ class QualityMeter:
 
     ``edges`` (E, 2), for shapes without faces (a ring or chain of edges morphed as a
     polygon): the edges measured instead of the faces' (no area, volume or folds then).
+    What depends on the faces alone can be handed in instead of measured again (the same
+    figures): ``adjacency``, ``topology.triangle_adjacency`` of the faces' triangles; or
+    ``like``, a meter of the same faces between other keys, whose edges, triangles and
+    adjacency are taken.
     """
 
-    def __init__(self, v0, v1, faces, edges=None):
+    def __init__(self, v0, v1, faces, edges=None, *, adjacency=None, like=None):
         self.v0 = np.asarray(v0, dtype=np.float64)
         self.v1 = np.asarray(v1, dtype=np.float64)
         if self.v0.ndim != 2 or self.v0.shape[1] != 3 or self.v0.shape != self.v1.shape:
@@ -106,7 +110,12 @@ class QualityMeter:
                 bad = int(np.flatnonzero(~np.isfinite(key).all(axis=1))[0])
                 raise MorphError(f"quality_report: vertex {bad} of the key {name} is not finite")
         n = self.v0.shape[0]
-        if edges is not None:
+        if like is not None:
+            if not isinstance(like, QualityMeter) or like.v0.shape != self.v0.shape:
+                raise MorphError(f"quality_report: like= must be a QualityMeter of keys "
+                                 f"{self.v0.shape}, got {type(like).__name__}")
+            self.edges, self.tris = like.edges, like.tris
+        elif edges is not None:
             edges = np.asarray(edges, dtype=np.int64).reshape(-1, 2)
             if edges.size and (edges.min() < 0 or edges.max() >= n):
                 raise MorphError(f"quality_report: edges must index the {n} vertices")
@@ -119,11 +128,14 @@ class QualityMeter:
         (normal0, length0, shaped0), (normal1, length1, shaped1) = (
             _triangle_geometry(v, self.tris) for v in (self.v0, self.v1))
         self.area0, self.area1 = 0.5 * length0, 0.5 * length1
-        adj = triangle_adjacency(self.tris)
-        self.closed = bool(adj.edges.shape[0] > 0 and np.all(adj.edge_triangle_count == 2))
+        if like is not None:
+            self.closed, self.pairs = like.closed, like.pairs
+        else:
+            adj = triangle_adjacency(self.tris) if adjacency is None else adjacency
+            self.closed = bool(adj.edges.shape[0] > 0 and np.all(adj.edge_triangle_count == 2))
+            self.pairs = adj.pairs
         self.volumes = ((_volume(self.v0, self.tris), _volume(self.v1, self.tris))
                         if self.closed else None)
-        self.pairs = adj.pairs
         if self.pairs.size:
             # pairs of neighbours facing the same way in both keys (may fold in between)
             self.same_in_keys = ((self._facing(normal0, length0) > 0)

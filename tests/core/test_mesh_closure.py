@@ -1,5 +1,7 @@
 """Mesh closure: exact keys, invariance, shapes whose in-between is known in closed form."""
 
+from collections import deque
+
 import numpy as np
 import pytest
 
@@ -13,7 +15,7 @@ from addon.core.mesh_closure import (
     rotations_from_two_rows,
     side_lengths,
 )
-from addon.core.quality import quality_report
+from addon.core.quality import QualityMeter, quality_report
 from tests.shapes import cylinder_grid, quads_to_triangles
 
 
@@ -109,6 +111,64 @@ def test_graph_centres_halve_the_depth_of_a_path():
     labels = np.r_[np.zeros(n, int), 1, 2, 3, 4, np.full(5, 5)]
     centres = graph_centres(np.r_[rows, rows2], np.r_[cols, cols2], 20, labels, 6)
     assert centres.tolist() == [5, 11, 12, 13, 14, 17]
+
+
+def _hop_distances_one_at_a_time(rows, cols, n, sources):
+    """Hop distances by a textbook queue BFS, one node at a time (the reference)."""
+    neighbours = [[] for _ in range(n)]
+    for r, c in zip(rows.tolist(), cols.tolist()):
+        neighbours[r].append(c)
+    dist = [-1] * n
+    queue = deque()
+    for s in sources:
+        dist[s] = 0
+        queue.append(s)
+    while queue:
+        node = queue.popleft()
+        for other in neighbours[node]:
+            if dist[other] < 0:
+                dist[other] = dist[node] + 1
+                queue.append(other)
+    return np.array(dist)
+
+
+@pytest.mark.parametrize("hub", [False, True])
+def test_graph_distances_match_a_queue_bfs(hub):
+    """On a mesh's vertex graph with repeated entries, an unreachable part and (``hub``) one
+    node joined to every other, which makes the padded neighbour table too wide."""
+    pts, tris = cylinder(10, 12)
+    n = pts.shape[0] + 3  # three lone nodes, never reached
+    a, b = tris[:, [0, 0, 1]].reshape(-1), tris[:, [1, 2, 2]].reshape(-1)
+    rows, cols = np.r_[a, b], np.r_[b, a]
+    if hub:
+        others = np.arange(1, pts.shape[0])
+        rows, cols = np.r_[rows, np.zeros_like(others), others], np.r_[cols, others,
+                                                                       np.zeros_like(others)]
+    assert (mesh_closure._neighbour_table(rows, cols, n) is None) == hub
+    for sources in ([0], [7, 7, 50], [pts.shape[0] - 1]):
+        expected = _hop_distances_one_at_a_time(rows, cols, n, sources)
+        assert np.array_equal(mesh_closure.graph_distances(rows, cols, n, sources), expected)
+
+
+def test_the_closures_quality_meter_measures_as_a_fresh_one():
+    """A closure's meter takes the triangles' adjacency from the closure, a re-keyed one
+    its topology from the first's meter: their reports equal a fresh meter's, folds too."""
+    v0, tris = cylinder(12, 10)
+    v1 = skin_bend(v0, 2.0)
+    v2 = skin_bend(v0, -1.2)
+    base = MeshClosure(v0, v1, tris)
+    again = base.rekeyed(v1, v2)
+    rng = np.random.default_rng(4)
+    for closure, k0, k1 in ((base, v0, v1), (again, v1, v2)):
+        fresh = QualityMeter(k0, k1, tris)
+        x = closure.solve(0.4)
+        folded = x.copy()
+        folded[tris[5]] = folded[tris[5, [1, 0, 2]]]  # two corners swapped: a fold
+        for points in (x, folded, x + 0.01 * rng.standard_normal(x.shape)):
+            assert closure.meter.report(points, 0.4) == fresh.report(points, 0.4)
+        assert closure.meter.report(folded, 0.4)["flipped"] > 0
+    with pytest.raises(MorphError, match="like="):
+        QualityMeter(v0[:-1], v1[:-1], tris[:3], like=base.meter)
 
 
 @pytest.mark.parametrize("f", [0.0, 1.0])
