@@ -7,6 +7,7 @@ from addon.core import marching
 from addon.core.errors import MorphError
 from addon.core.frames import rigid_fit
 from addon.core.topology import triangulate
+from tests.core.graph_checks import queue_bfs_distances
 
 
 def quad_grid(m, n, size=1.0):
@@ -202,28 +203,6 @@ def test_interpolator_equals_interpolate():
         assert np.allclose(marching.decode(plan, a), marching.decode(plan, b), atol=1e-12)
 
 
-def _bfs_by_queue(n, edges, sources):
-    """Hop distances by a plain queue BFS (the independent reference)."""
-    from collections import deque
-
-    nbrs = [[] for _ in range(n)]
-    for a, b in edges.tolist():
-        nbrs[a].append(b)
-        nbrs[b].append(a)
-    dist = [-1] * n
-    queue = deque()
-    for s in sources:
-        dist[s] = 0
-        queue.append(s)
-    while queue:
-        v = queue.popleft()
-        for w in nbrs[v]:
-            if dist[w] < 0:
-                dist[w] = dist[v] + 1
-                queue.append(w)
-    return np.array(dist)
-
-
 @pytest.mark.parametrize("hub_degree", [5, 13, 40])
 def test_bfs_with_wide_rows_equals_a_queue_bfs(hub_degree):
     """The neighbour table holds TABLE_MAX_DEGREE neighbours per row; wider rows (hubs)
@@ -243,7 +222,7 @@ def test_bfs_with_wide_rows_equals_a_queue_bfs(hub_degree):
     wide = np.diff(v_ptr) > marching.TABLE_MAX_DEGREE
     assert table is not None and (table.wide is not None) == wide.any() == (hub_degree > 12)
     for sources in ([0], [n_grid + 1], [3, 40, n_grid]):
-        expected = _bfs_by_queue(n, np.c_[lo, hi], sources)
+        expected = queue_bfs_distances(np.r_[lo, hi], np.r_[hi, lo], n, sources)
         np.testing.assert_array_equal(marching._bfs(v_ptr, v_idx, sources, n, table), expected)
         np.testing.assert_array_equal(marching._bfs(v_ptr, v_idx, sources, n), expected)
 

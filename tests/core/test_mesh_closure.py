@@ -1,7 +1,5 @@
 """Mesh closure: exact keys, invariance, shapes whose in-between is known in closed form."""
 
-from collections import deque
-
 import numpy as np
 import pytest
 
@@ -16,6 +14,7 @@ from addon.core.mesh_closure import (
     side_lengths,
 )
 from addon.core.quality import QualityMeter, quality_report
+from tests.core.graph_checks import queue_bfs_distances
 from tests.shapes import cylinder_grid, quads_to_triangles
 
 
@@ -113,25 +112,6 @@ def test_graph_centres_halve_the_depth_of_a_path():
     assert centres.tolist() == [5, 11, 12, 13, 14, 17]
 
 
-def _hop_distances_one_at_a_time(rows, cols, n, sources):
-    """Hop distances by a textbook queue BFS, one node at a time (the reference)."""
-    neighbours = [[] for _ in range(n)]
-    for r, c in zip(rows.tolist(), cols.tolist()):
-        neighbours[r].append(c)
-    dist = [-1] * n
-    queue = deque()
-    for s in sources:
-        dist[s] = 0
-        queue.append(s)
-    while queue:
-        node = queue.popleft()
-        for other in neighbours[node]:
-            if dist[other] < 0:
-                dist[other] = dist[node] + 1
-                queue.append(other)
-    return np.array(dist)
-
-
 @pytest.mark.parametrize("hub", [False, True])
 def test_graph_distances_match_a_queue_bfs(hub):
     """On a mesh's vertex graph with repeated entries, an unreachable part and (``hub``) one
@@ -146,7 +126,7 @@ def test_graph_distances_match_a_queue_bfs(hub):
                                                                        np.zeros_like(others)]
     assert (mesh_closure._neighbour_table(rows, cols, n) is None) == hub
     for sources in ([0], [7, 7, 50], [pts.shape[0] - 1]):
-        expected = _hop_distances_one_at_a_time(rows, cols, n, sources)
+        expected = queue_bfs_distances(rows, cols, n, sources)
         assert np.array_equal(mesh_closure.graph_distances(rows, cols, n, sources), expected)
 
 
