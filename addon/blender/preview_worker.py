@@ -9,11 +9,19 @@ start only the keys, so the first drag shows the straight line). The last reques
 solved first; when nothing is asked for, a few evenly spaced times are filled in, so later
 drags interpolate between close exact shapes.
 
+A solve that a newer request makes useless is abandoned at once instead of finishing (a
+solve at 1e5 vertices takes seconds, and the slider's resting value would wait for it): the
+worker thread runs under a trace function that raises ``_Superseded`` at the next Python
+call once its solve is no longer wanted. The trace costs one call of a tiny function per
+Python call of the core, next to nothing beside numpy's work on big arrays. A superseded fill
+time goes back to the front of the fill list.
+
 No bpy here: the preview operator writes what ``shape`` returns and polls ``exact_ready``
 from a timer.
 """
 
 import bisect
+import sys
 import threading
 
 import numpy as np
@@ -23,6 +31,11 @@ import numpy as np
 FILL_TIMES = (0.5, 0.25, 0.75, 0.125, 0.375, 0.625, 0.875)
 # Exact in-betweens kept besides the keys and FILL_TIMES (the slider's last requests).
 KEEP_REQUESTED = 16
+
+
+class _Superseded(BaseException):
+    """Raised inside the worker's solve when its result is no longer wanted. A
+    BaseException, so that no ``except Exception`` of the engine takes it for a failure."""
 
 
 class PreviewWorker:
@@ -39,8 +52,13 @@ class PreviewWorker:
         self._exact = {float(t): np.asarray(p, dtype=np.float64) for t, p in known.items()}
         self._fixed = set(self._exact)  # never evicted
         self._requested = []  # order of requested times, for eviction
+        self._fill_times = {float(t) for t in fill_times}
         self._fill = [float(t) for t in fill_times if float(t) not in self._exact]
         self._wanted = None
+        self._solving = None  # the time being solved (None while building or waiting)
+        self._abandon = False  # the running solve is superseded: the trace ends it
+        self._in_solve = False  # engine.at is running on the worker thread
+        self.abandoned = 0  # solves ended early by a newer request (for the benchmarks)
         self._stopped = False
         self.ready = False  # the engine is built
         self.error = None
@@ -56,6 +74,8 @@ class PreviewWorker:
         with self._lock:
             if t not in self._exact:
                 self._wanted = t
+                if self._solving is not None and self._solving != t:
+                    self._abandon = True
                 self._lock.notify()
 
     def shape(self, t):
@@ -88,6 +108,7 @@ class PreviewWorker:
         """End the thread after the solve it is running (whose result is dropped)."""
         with self._lock:
             self._stopped = True
+            self._abandon = True
             self._lock.notify()
 
     def join(self, timeout=None):
@@ -109,29 +130,50 @@ class PreviewWorker:
     # ----------------------------------------------------------------- worker thread
 
     def _next_time(self):
-        """The time to solve next (the newest request, else a fill time), or None to stop."""
+        """The time to solve next (the newest request, else a fill time), or None to stop;
+        marked as being solved."""
         with self._lock:
+            self._solving, self._abandon = None, False
             while True:
                 if self._stopped:
                     return None
                 if self._wanted is not None:
                     t, self._wanted = self._wanted, None
                     if t not in self._exact:
-                        self._requested.append(t)
+                        if t not in self._requested:
+                            self._requested.append(t)
+                        self._solving = t
                         return t
                     continue
                 while self._fill and self._fill[0] in self._exact:
                     self._fill.pop(0)
                 if self._fill:
-                    return self._fill.pop(0)
+                    self._solving = self._fill.pop(0)
+                    return self._solving
                 self._lock.wait()
+
+    def _superseded(self, t):
+        """After a solve of t was abandoned: a fill time goes back to the front of the
+        fill list (a request is dropped: a newer one replaced it)."""
+        with self._lock:
+            self.abandoned += 1
+            if t in self._fill_times and t not in self._exact and t not in self._fill:
+                self._fill.insert(0, t)
+
+    def _trace(self, frame, event, arg):
+        """The worker thread's trace function: called at each Python call (never per line:
+        it returns None), it ends a superseded solve there."""
+        if self._abandon and self._in_solve:
+            raise _Superseded
+        return None
 
     def _store(self, t, positions):
         with self._lock:
             if self._stopped:
                 return
             self._exact[t] = positions
-            self._fixed.update(x for x in FILL_TIMES if x == t)
+            if t in self._fill_times:
+                self._fixed.add(t)
             evictable = [x for x in self._requested if x not in self._fixed]
             for old in evictable[:-KEEP_REQUESTED]:
                 self._exact.pop(old, None)
@@ -142,12 +184,23 @@ class PreviewWorker:
         try:
             engine = self._build()
             self.ready = True
+            sys.settrace(self._trace)  # this thread only
             while True:
                 t = self._next_time()
                 if t is None:
                     return
-                self._store(t, np.asarray(engine.at(t), dtype=np.float64).reshape(-1, 3))
+                self._in_solve = True  # (no Python call until engine.at's own)
+                try:
+                    shape = engine.at(t)
+                except _Superseded:
+                    self._in_solve = False
+                    self._superseded(t)
+                    continue
+                self._in_solve = False
+                self._store(t, np.asarray(shape, dtype=np.float64).reshape(-1, 3))
         except Exception as err:  # handed to the main thread, which reports it
             with self._lock:
                 self.error = err
                 self._lock.notify_all()
+        finally:
+            sys.settrace(None)

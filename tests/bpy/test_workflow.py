@@ -467,6 +467,75 @@ def test_preview_worker_answers_at_once_then_exactly_then_between_exact_shapes(e
     assert not worker.alive
 
 
+def _spin():
+    """One step of a slow solve: a Python call, where a superseded solve can end."""
+    time.sleep(0.001)
+
+
+class _HeldEngine:
+    """An engine whose solve at ``held`` runs until ``release`` is set; any other t is
+    solved at once. Records the solves started and finished."""
+
+    def __init__(self, held):
+        self.held, self.release = held, threading.Event()
+        self.started, self.finished = [], []
+
+    def at(self, t):
+        self.started.append(t)
+        while t == self.held and not self.release.is_set():
+            _spin()
+        self.finished.append(t)
+        return np.full((4, 3), t)
+
+
+def _wait_for(condition, timeout=30):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+
+
+def test_a_newer_request_ends_the_solve_it_makes_useless(extension):
+    """The slider rests at 0.3 while a solve of 0.5 (a fill time) runs: that solve ends at
+    once, 0.3 is solved, and 0.5 is solved again later. Without it the resting slider
+    waits for the useless solve to finish (seconds at 1e5 vertices)."""
+    preview_worker = _module(extension, "preview_worker")
+    engine = _HeldEngine(held=0.5)
+    worker = preview_worker.PreviewWorker(lambda: engine, {0.0: np.zeros((4, 3)),
+                                                           1.0: np.ones((4, 3))},
+                                          fill_times=(0.5,))
+    try:
+        _wait_for(lambda: engine.started == [0.5])  # the fill's solve is running
+        assert worker.wait_exact(0.3, timeout=30)
+        assert engine.finished == [0.3] and worker.abandoned == 1
+        shown, exact = worker.shape(0.3)
+        assert exact
+        np.testing.assert_array_equal(shown, np.full((4, 3), 0.3))
+        engine.release.set()
+        _wait_for(lambda: 0.5 in worker.known_times())  # the fill time comes back
+        assert engine.started == [0.5, 0.3, 0.5] and engine.finished == [0.3, 0.5]
+    finally:
+        engine.release.set()
+        worker.stop()
+    worker.join(60)
+    assert not worker.alive and worker.error is None
+
+
+def test_stopping_the_preview_ends_the_running_solve(extension):
+    preview_worker = _module(extension, "preview_worker")
+    engine = _HeldEngine(held=0.5)
+    worker = preview_worker.PreviewWorker(lambda: engine, {0.0: np.zeros((4, 3)),
+                                                           1.0: np.ones((4, 3))},
+                                          fill_times=(0.5,))
+    try:
+        _wait_for(lambda: engine.started == [0.5])
+        worker.stop()
+        worker.join(30)
+        assert not worker.alive and engine.finished == [] and worker.error is None
+    finally:
+        engine.release.set()
+
+
 def test_preview_worker_hands_a_failed_engine_to_the_main_thread(extension):
     preview_worker = _module(extension, "preview_worker")
 
