@@ -6,24 +6,55 @@ Everything the bake would refuse or do silently is said in the panel before the 
 
 import textwrap
 
+import blf
 import bpy
 
 from . import bake_job, bake_keys, ops_bake, ops_preview, options, preferences
 from .options_ui import draw_options
 from .pair import selection_pair
 
-# Width of an average character of the UI font at UI scale 1, in pixels (a little wide, so
-# a wrapped line never runs under the sidebar's edge), and the panel's margins + icon.
+# The part of the sidebar's width a label in a box does not get, in pixels at UI scale 1:
+# on the left the panel's and the box's margins and the icon (the text starts 47 px from
+# the region's edge), on the right the tab strip, the scroll bar and the box's padding
+# (Blender cuts a label with "..." 46 px before the region's edge). Measured in Blender 4.3;
+# tests/blender/test_gui_operators.py checks the wrapped lines against a screenshot's.
+_MARGIN_PX = 96
+# Width of an average character of the UI font at UI scale 1, in pixels (a little wide),
+# where the font cannot be measured.
 _CHAR_PX = 6.5
-_MARGIN_PX = 48
+_MIN_CHARS = 16  # a line gets at least this many characters, however narrow the sidebar
+
+
+def _text_px(text, ui_scale):
+    """Pixels of ``text`` in the UI's widget font at ``ui_scale`` (blf: the font Blender
+    draws labels with; setting font 0's size is safe, Blender sets it before each draw)."""
+    blf.size(0, bpy.context.preferences.ui_styles[0].widget.points * ui_scale)
+    return blf.dimensions(0, text)[0]
 
 
 def wrap(text, width_px, ui_scale=1.0):
-    """``text`` cut into lines that fit ``width_px`` pixels of the sidebar (at least 16
-    characters a line)."""
+    """``text`` cut at spaces into lines that fit ``width_px`` pixels of the sidebar, each
+    line measured in the UI font (at least 16 characters a line; a longer word is cut)."""
     ui_scale = ui_scale or 1.0  # 0 without a window (background)
-    chars = max(int((width_px - _MARGIN_PX * ui_scale) / (_CHAR_PX * ui_scale)), 16)
-    return textwrap.wrap(text, chars) or [""]
+    room = width_px - _MARGIN_PX * ui_scale
+    words = text.split()
+    try:
+        fits = [_text_px(w, ui_scale) <= room for w in words]
+    except (AttributeError, IndexError, RuntimeError):  # no UI font or style to measure
+        chars = max(int(room / (_CHAR_PX * ui_scale)), _MIN_CHARS)
+        return textwrap.wrap(text, chars, break_on_hyphens=False) or [""]
+    if not all(fits):  # a word wider than the sidebar: cut into pieces that fit
+        chars = max(int(room / (_CHAR_PX * ui_scale)), _MIN_CHARS)
+        words = [piece for w, ok in zip(words, fits)
+                 for piece in ([w] if ok else textwrap.wrap(w, chars))]
+    lines = []
+    for word in words:
+        joined = f"{lines[-1]} {word}" if lines else word
+        if lines and (len(joined) <= _MIN_CHARS or _text_px(joined, ui_scale) <= room):
+            lines[-1] = joined
+        else:
+            lines.append(word)
+    return lines or [""]
 
 
 def draw_wrapped(layout, context, text, icon="NONE"):

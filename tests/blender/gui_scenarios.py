@@ -12,7 +12,8 @@ for a screenshot; the caller takes it and ends Blender), ``undo_preview`` (previ
 bake, undo), ``edit_pair`` (Tab on the pair, the source made active as a click does, Tab back,
 bake), ``pick`` (the anchor picker: a real click by xdotool on a vertex of the source), ``keys``
 (the panel drawn with the Shape keys and Object list sources; a bake through shape keys,
-undone and redone).
+undone and redone), ``panel_states`` (warnings wrapped at the sidebar's width, measured in
+the UI font, and the progress of a modal bake in the panel, both screenshot).
 """
 
 import hashlib
@@ -419,9 +420,126 @@ def scenario_keys():
     yield from undo_then_redo("bake")
 
 
+def wait_for_morph_tab():
+    """Until gui_startup.py's timer has opened the Morph tab (a generator); whether it did."""
+    ready = os.environ["INTRINSIC_MORPH_GUI_READY"]
+    while not os.path.isfile(ready) and not os.path.isfile(ready + ".failed"):
+        yield 0.2
+    return os.path.isfile(ready)
+
+
+def redraw_all():
+    for window in bpy.context.window_manager.windows:
+        for area in window.screen.areas:
+            area.tag_redraw()
+
+
+def ui_text_width(text):
+    """The pixel width of ``text`` in the UI's widget font at the UI scale (blf, the font
+    the labels are drawn with)."""
+    import blf
+
+    scale = bpy.context.preferences.system.ui_scale
+    points = bpy.context.preferences.ui_styles[0].widget.points
+    blf.size(0, points * scale)
+    return blf.dimensions(0, text)[0]
+
+
+def screenshot_png(out_dir, name):
+    """An X screenshot as ``name``.ppm (for the test) and ``name``.png (to keep)."""
+    ppm = os.path.join(out_dir, name + ".ppm")
+    screenshot(ppm)
+    subprocess.run(["convert", ppm, os.path.join(out_dir, name + ".png")], check=True,
+                   timeout=60)
+
+
+def scenario_panel_states():
+    """The Morph panel at the default sidebar width with warnings (a modifier on the
+    target, keys between whole frames, an earlier output): every wrapped line measured in
+    the UI font; then the progress of a running modal bake in the panel, and Esc."""
+    out_dir = os.path.dirname(RESULT)
+    result["ready"] = yield from wait_for_morph_tab()
+    panel_module = sys.modules[PACKAGE + ".blender.panel"]
+    ops_bake = sys.modules[PACKAGE + ".blender.ops_bake"]
+    wrapped, progress_draws = [], []
+    draw_wrapped = panel_module.draw_wrapped
+
+    def recording(layout, context, text, icon="NONE"):
+        lines = panel_module.wrap(text, context.region.width,
+                                  context.preferences.system.ui_scale)
+        wrapped.append({"text": text, "lines": lines, "icon": icon,
+                        "region_width": context.region.width})
+        return draw_wrapped(layout, context, text, icon)
+
+    panel_module.draw_wrapped = recording
+    cls = bpy.types.VIEW3D_PT_intrinsic_morph
+    draw = cls.draw
+
+    def draw_recording_progress(self, context):
+        draw(self, context)
+        if ops_bake.progress_state:
+            progress_draws.append(dict(ops_bake.progress_state))
+
+    cls.draw = draw_recording_progress
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    select_pair(source, target)
+    settings = bpy.context.scene.intrinsic_morph
+    run_op(bpy.ops.intrinsic_morph.bake, method="LINEAR", count=1, output="SHAPE_KEYS")
+    target.modifiers.new("Twist", "SIMPLE_DEFORM")
+    settings.frame_start, settings.frame_end, settings.count = 1, 10, 100
+    settings.output = "FRAMES"  # its Hide Source and Target checkbox shows
+    wrapped.clear()
+    redraw_all()
+    yield 1.5
+    _, _, sidebar = next((w, a, r) for w in bpy.context.window_manager.windows
+                         for a in w.screen.areas if a.type == "VIEW_3D"
+                         for r in a.regions if r.type == "UI")
+    drawn = {}
+    for call in wrapped:  # the last draw's calls, one per text
+        drawn[call["text"]] = dict(call, widths=[ui_text_width(x) for x in call["lines"]])
+    checkboxes = {name: ui_text_width(settings.bl_rna.properties[name].name)
+                  for name in ("use_evaluated", "hide_keys", "keep_outputs")}
+    screenshot_png(out_dir, "panel_warnings")
+    record("warnings", wrapped=list(drawn.values()), checkboxes=checkboxes,
+           sidebar_width=sidebar.width, ui_scale=bpy.context.preferences.system.ui_scale,
+           warnings=sys.modules[PACKAGE + ".blender.bake_job"].pair_warnings(
+               bpy.context, source, target,
+               sys.modules[PACKAGE + ".blender.options"].options_of(settings)))
+    # A bake that takes seconds: its progress in the panel.
+    target.modifiers.clear()
+    for obj in list(bpy.data.objects):
+        bpy.data.objects.remove(obj)
+    settings.frame_start, settings.frame_end, settings.count = 1, 121, 119
+    settings.output, settings.method = "SHAPE_KEYS", "MSI"
+    make_grid_pair(60)
+    with ui_context():
+        bpy.ops.view3d.view_all()
+    yield 1.0
+    screenshot(os.path.join(out_dir, "before_bake.ppm"))
+    with ui_context():
+        returned = sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT"))
+    begun = time.perf_counter()
+    while not any(d.get("phase") == "Computing" and d.get("done") for d in progress_draws) \
+            and time.perf_counter() - begun < 60 and ops_bake.progress_state:
+        yield 0.1
+    yield 0.3
+    screenshot_png(out_dir, "bake_progress")
+    drawn_progress = list(progress_draws)
+    window, area, _ = view3d()
+    x = window.x + area.x + area.width // 2
+    y = window.y + window.height - (area.y + area.height // 2)
+    subprocess.run(["xdotool", "mousemove", str(x), str(y), "key", "Escape"],
+                   check=True, timeout=10)
+    yield 0.5
+    record("progress", returned=returned, progress_draws=drawn_progress,
+           modal=modal_running(), vertices=len(bpy.data.objects["Source"].data.vertices))
+    cls.draw, panel_module.draw_wrapped = draw, draw_wrapped
+
+
 SCENARIOS = {"undo": scenario_undo, "modal": scenario_modal, "preview": scenario_preview,
              "report": scenario_report, "undo_preview": scenario_undo_preview,
-             "edit_pair": scenario_edit_pair, "pick": scenario_pick, "keys": scenario_keys}
+             "edit_pair": scenario_edit_pair, "pick": scenario_pick, "keys": scenario_keys,
+             "panel_states": scenario_panel_states}
 # "report" stays open: the caller takes a screenshot of the panel and ends Blender
 run_steps(SCENARIOS[SCENARIO], result, RESULT,
           quit_after=lambda result: SCENARIO != "report" or "error" in result)

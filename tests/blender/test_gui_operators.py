@@ -183,3 +183,63 @@ def test_keys_panel_draws_and_a_keys_bake_undoes(blender, installed_user, tmp_pa
                            "Morph 02", "Morph 03", "Morph 04", "Morph 05", "Morph Target"]
     assert steps["bake undone"]["state"] == before
     assert steps["bake redone"]["state"] == baked
+
+
+
+def text_rows(image, x0):
+    """Rows of text in an (h, w, 3) screenshot crop, right of column x0: (top, bottom,
+    width in pixels from the first to the last bright column) per band of rows with
+    label-coloured pixels (the default theme draws text light on dark grey)."""
+    bright = image[:, x0:].sum(axis=2) > 450
+    rows, top = [], None
+    for y, any_bright in enumerate(np.append(bright.any(axis=1), False)):
+        if any_bright and top is None:
+            top = y
+        elif not any_bright and top is not None:
+            columns = np.flatnonzero(bright[top:y].any(axis=0))
+            rows.append((top, y, int(columns.max() - columns.min() + 1)))
+            top = None
+    return rows
+
+
+@pytest.mark.gui
+def test_panel_wraps_its_warnings_to_the_sidebar_and_shows_the_bake_progress(
+        blender, installed_user, tmp_path):
+    data, steps = run_scenario(blender, installed_user, tmp_path, "panel_states", SCENE)
+    assert data["ready"], "the Morph tab never opened"
+    warnings = steps["warnings"]
+    scale, width = warnings["ui_scale"], warnings["sidebar_width"]
+    assert len(warnings["warnings"]) == 3, warnings["warnings"]  # modifier, output, frames
+    x, y, w, h = json.loads((tmp_path / "ready.json").read_text())["sidebar_xywh"]
+    shot = read_ppm(tmp_path / "panel_warnings.ppm")[max(y, 0):y + h, max(x, 0):x + w]
+    assert shot.size and shot.std() > 5, "the sidebar region of the screenshot is uniform"
+    drawn = {call["text"]: call for call in warnings["wrapped"]}
+    lines = []
+    for text in warnings["warnings"]:
+        call = drawn[text]  # each warning drawn wrapped, whole, at the sidebar's width
+        assert " ".join(call["lines"]) == text and call["region_width"] == width, call
+        assert len(call["lines"]) > 1, call  # none of them fits one line of the sidebar
+        lines += zip(call["lines"], call["widths"])
+    # On screen, the warnings' lines follow each other, each as long as the UI font makes
+    # it (blf): a line Blender had to cut ("...") is drawn shorter. Text starts 47 px into
+    # the region at scale 1, right of the boxes' icons; bits under 10 px are no text.
+    rows = [row for row in text_rows(shot, int(44 * scale)) if row[2] >= 10]
+
+    def drawn_from(i):
+        return all(abs(rows[i + k][2] - px) <= 4 for k, (_, px) in enumerate(lines))
+
+    assert any(drawn_from(i) for i in range(len(rows) - len(lines) + 1)), (lines, rows)
+    keep_screenshot(tmp_path / "panel_warnings.png", "panel_warnings.png")
+
+    progress = steps["progress"]
+    assert progress["returned"] == ["RUNNING_MODAL"], progress
+    computing = [d for d in progress["progress_draws"] if d.get("phase") == "Computing"]
+    assert computing, progress["progress_draws"]  # the panel drew frame n of N
+    assert all(0 < d["done"] <= d["total"] == 121 and d["left"] is not None
+               for d in computing), computing
+    assert "INTRINSIC_MORPH_OT_bake" not in progress["modal"], "Esc did not end the bake"
+    before = read_ppm(tmp_path / "before_bake.ppm")[max(y, 0):y + h, max(x, 0):x + w]
+    running = read_ppm(tmp_path / "bake_progress.ppm")[max(y, 0):y + h, max(x, 0):x + w]
+    changed = np.flatnonzero(np.abs(running - before).mean(axis=(1, 2)) > 2.0)
+    assert changed.size > 10, "the sidebar looks the same while the bake runs"
+    keep_screenshot(tmp_path / "bake_progress.png", "bake_progress.png")

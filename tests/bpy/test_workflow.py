@@ -206,6 +206,20 @@ def test_long_checkbox_labels_span_the_panel(empty_scene):
         assert record["split"][name] is False, name
 
 
+def _ui_text_px(text):
+    """Pixels of ``text`` in the UI's widget font at scale 1 (blf works without a window)."""
+    import blf
+
+    blf.size(0, bpy.context.preferences.ui_styles[0].widget.points)
+    return blf.dimensions(0, text)[0]
+
+
+# What a label in a box of the sidebar does not get of the region's width at UI scale 1,
+# read off a screenshot of Blender 4.3 (text from 47 px, cut at 46 px before the edge):
+# tests/blender/test_gui_operators.py checks the drawn lines themselves.
+SIDEBAR_LABEL_MARGIN_PX = 93
+
+
 def test_messages_wrap_to_the_sidebar_width(empty_scene, extension):
     source, target = build_scene("bending_bar")
     select([target], target)
@@ -214,10 +228,23 @@ def test_messages_wrap_to_the_sidebar_width(empty_scene, extension):
         labels = draw_panel(width)["labels"]
         lines = [line for line in labels if line and line in problem]
         assert " ".join(lines) == problem, (width, labels)
-        # at the width the panel assumes per character, no line runs past the edge
-        assert max(len(line) for line in lines) * 6.5 + 48 <= max(width, 16 * 6.5 + 48)
+        # in the UI font, no line of more than one word runs past the label's room
+        for line in lines:
+            assert " " not in line or _ui_text_px(line) + SIDEBAR_LABEL_MARGIN_PX <= width, (
+                width, line)
         if width == 200:
             assert len(lines) >= 4
+
+
+def test_wrapped_messages_keep_hyphenated_words_whole(empty_scene):
+    """"In-betweens" was cut after "In-" (textwrap breaks on hyphens)."""
+    build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    settings.frame_start, settings.frame_end, settings.count = 1, 10, 100
+    for width in (240, 291, 330, 400):
+        labels = draw_panel(width)["labels"]
+        assert not any(line.endswith("-") for line in labels), (width, labels)
+        assert "In-betweens 8" in " ".join(labels)
 
 
 def test_vertex_count_mismatch_greys_out_bake_and_preview(empty_scene):
