@@ -316,19 +316,25 @@ def test_a_new_bake_replaces_outputs_of_every_kind(empty_scene, tmp_path):
     assert our_outputs(source) == ["CACHE", "FRAME"]
 
 
-def test_frames_hide_source_and_target_until_clear_or_a_shape_key_bake(empty_scene):
+@pytest.mark.parametrize("output", ["FRAMES", "PC2"])
+def test_frames_and_point_cache_hide_source_and_target_until_clear_or_a_shape_key_bake(
+        empty_scene, tmp_path, output):
     source, target = build_scene("bending_bar")
+    extra = {"cache_path": str(tmp_path / "c.pc2")} if output == "PC2" else {"count": 2}
     before = fingerprint()
-    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2,
-                                        output="FRAMES") == {"FINISHED"}
-    assert source.hide_get() and target.hide_get() and source.hide_render
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", output=output,
+                                        **extra) == {"FINISHED"}
+    assert source.hide_get() and target.hide_get()
+    assert source.hide_render and target.hide_render
+    made = [o for o in bpy.data.objects if o.get("intrinsic_morph_kind")]
+    assert made and all(not o.hide_get() for o in made)  # what plays is what shows
     # hidden objects cannot stay selected: the fields keep the pair, so a re-bake works
     assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1) == {"FINISHED"}
     assert not source.hide_get() and not target.hide_get() and not source.hide_render
-    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", output=output, **extra)
     bpy.ops.intrinsic_morph.clear()
     assert fingerprint() == before
-    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES", hide_keys=False)
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", output=output, hide_keys=False, **extra)
     assert not source.hide_get() and not target.hide_get()
 
 
