@@ -108,7 +108,32 @@ def source_and_target(context, names=None):
 
 
 def _live_modifiers(obj):
-    return [m.name for m in obj.modifiers if m.show_viewport]
+    return [m for m in obj.modifiers if m.show_viewport]
+
+
+def modifier_warnings(source, target, options):
+    """Sentences on modifiers the bake ignores (Use evaluated meshes off): the target's
+    (the morph ends on its base mesh, not on what the viewport shows) and those of the
+    source that the target does not have too (they act again on every baked shape, the
+    last one included, so the end does not look like the target)."""
+    if source.type != "MESH" or options["use_evaluated"]:
+        return []
+    out = []
+    on_target = _live_modifiers(target)
+    if on_target:
+        out.append(f"Target '{target.name}' has modifiers "
+                   f"({', '.join(m.name for m in on_target)}) that the bake ignores: turn on "
+                   "Use evaluated meshes to morph to what you see")
+    target_types = {m.type for m in on_target}
+    extra = [m.name for m in _live_modifiers(source) if m.type not in target_types]
+    if extra:
+        way = ("Use evaluated meshes with output Frames or Point cache"
+               if options["output"] == "SHAPE_KEYS" else "Use evaluated meshes")
+        out.append(f"Source '{source.name}' has modifiers ({', '.join(extra)}) that the "
+                   f"target has not: they act on every baked shape, the last one too, so the "
+                   f"morph does not end on the target as you see it; {way} morphs what you "
+                   "see")
+    return out
 
 
 def pair_warnings(context, source, target, options, frames=None):
@@ -116,12 +141,7 @@ def pair_warnings(context, source, target, options, frames=None):
     bake would silently do differently from what the viewport shows. ``frames``: the frame
     numbers a bake through several keys writes (their spacing is the keys', not the
     range's)."""
-    out = []
-    if source.type == "MESH" and not options["use_evaluated"]:
-        mods = _live_modifiers(target)
-        if mods:
-            out.append(f"Target '{target.name}' has modifiers ({', '.join(mods)}) that the "
-                       "bake ignores: turn on Use evaluated meshes to morph to what you see")
+    out = modifier_warnings(source, target, options)
     kinds = outputs.output_kinds(source)
     if kinds:
         listed = ", ".join(outputs.KIND_LABELS[k] for k in kinds)

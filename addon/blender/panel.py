@@ -160,11 +160,14 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
         else:
             _draw_keys(layout, context, settings)
         if pair is not None:
-            warnings = bake_job.pair_warnings(context, *pair, options.options_of(settings))
+            chosen = options.options_of(settings)
+            warnings = bake_job.pair_warnings(context, *pair, chosen)
             if warnings:
                 box = layout.box()
                 for text in warnings:
                     draw_wrapped(box, context, text, icon="ERROR")
+                if bake_job.modifier_warnings(*pair, chosen):  # the remedy, one click away
+                    box.prop(settings, "use_evaluated")
 
         draw_options(layout, settings, context, in_panel=True)
 

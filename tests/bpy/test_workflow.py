@@ -54,6 +54,7 @@ class Layout:
     def prop(self, holder, name, **kwargs):
         assert name in holder.bl_rna.properties, name
         self.record.setdefault("props", {})[name] = self._active()
+        self.record.setdefault("sequence", []).append(("prop", name))
         self.record.setdefault("split", {})[name] = self.use_property_split
 
     def operator(self, idname, **kwargs):
@@ -64,6 +65,7 @@ class Layout:
 
     def label(self, text="", **kwargs):
         self.record.setdefault("labels", []).append(text)
+        self.record.setdefault("sequence", []).append(("label", text))
 
     def separator(self, **kwargs):
         pass
@@ -193,6 +195,36 @@ def test_target_modifiers_are_named_before_and_after_the_bake(empty_scene, exten
     assert warning and "Target 'Target' has modifiers (Twist)" in warning
     empty_scene.intrinsic_morph.use_evaluated = True
     assert "Twist" not in " ".join(draw_panel()["labels"])
+
+
+def test_source_modifiers_the_target_lacks_are_named_with_the_remedy_at_hand(empty_scene,
+                                                                             extension):
+    """A source modifier acts again on every baked shape key, the last one too: the morph
+    would not end on the target as the viewport shows it."""
+    source, target = build_scene("bending_bar")
+    source.modifiers.new("Bend", "SIMPLE_DEFORM")
+    record = draw_panel(600)
+    text = " ".join(record["labels"])
+    assert "Source 'Source' has modifiers (Bend)" in text, text
+    assert "Use evaluated meshes with output Frames or Point cache" in text
+    # Use evaluated meshes is offered in the warnings' box, above the options.
+    sequence = record["sequence"]
+    assert sequence.index(("prop", "use_evaluated")) < sequence.index(("prop", "method"))
+    bake_job = _module(extension, "bake_job")
+    options = _module(extension, "options").options_of(empty_scene.intrinsic_morph)
+    options.update(method="LINEAR", count=1)
+    _, warning = bake_job.bake(bpy.context, options)
+    assert warning and "Source 'Source' has modifiers (Bend)" in warning
+    # The same kind of modifier on both: the morph of the base meshes ends on the target.
+    bpy.ops.intrinsic_morph.clear()
+    target.modifiers.new("Bend", "SIMPLE_DEFORM")
+    text = " ".join(draw_panel(600)["labels"])
+    assert "Source 'Source' has modifiers" not in text and "Target 'Target'" in text
+    empty_scene.intrinsic_morph.use_evaluated = True
+    record = draw_panel(600)
+    assert "modifiers" not in " ".join(record["labels"])
+    assert record["sequence"].index(("prop", "use_evaluated")) > record["sequence"].index(
+        ("prop", "method"))
 
 
 def test_long_checkbox_labels_span_the_panel(empty_scene):
