@@ -62,6 +62,25 @@ def blender_command(result, cases):
             str(OUT), "--", *args]
 
 
+def print_schedule(row):
+    """Where the computing thread's wall time went (medians of the rounds): CPU, queued for a
+    CPU (the machine's load) and asleep (waiting for the GIL or a lock): the blocking bake's
+    main thread beside the modal bake's worker."""
+    print(f"{'':>9} {'computing thread':<22} {'wall s':>8} {'CPU s':>7} {'queued s':>8} "
+          f"{'asleep s':>8} {'sleeps':>7}")
+    for mode, timings in row["worker"].items():
+        timings = [t for t in timings if "asleep_s" in t]
+        if not timings:
+            continue
+
+        def median(key):
+            values = sorted(t[key] for t in timings)
+            return values[len(values) // 2]
+        print(f"{'':>9} {mode:<22} {median('wall_s'):>8.2f} {median('cpu_s'):>7.2f} "
+              f"{median('queued_s'):>8.2f} {median('asleep_s'):>8.2f} "
+              f"{median('voluntary_switches'):>7}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--case", action="append", metavar="CELLS,COUNT",
@@ -118,6 +137,7 @@ def main():
                                    "cpu_s": cpu, "cpu_ratio_to_blocking": cpu / base_cpu,
                                    "worker_cpu_s": worker_cpu, "max_gap_s": gap})
         rows.append(entry)
+        print_schedule(row)
     table = [dict(vertices=r["vertices"], frames=r["frames"], mode=m["mode"], time_s=m["time_s"],
                   ratio=m["ratio_to_blocking"], cpu_ratio=m["cpu_ratio_to_blocking"],
                   gap=m["max_gap_s"], blocking_s=r["blocking_s"],

@@ -17,6 +17,9 @@ rolled into a half cylinder. Rows (best of ``--repeat`` unless noted):
   written at once; worst of the drag's steps, not best);
 - ``exact after rest``: from the slider's last move to the exact in-between shown (waited
   for as the GUI timer would; once per t of the drag's end, best of the repeats);
+- ``exact after rest, engine ready``: the same once the engine is ready, the drag coming
+  while the worker solves the t the preview started at (best of the repeats; with
+  ``--baseline-worker FILE`` also an older preview_worker.py, interleaved);
 - ``main-thread start`` and ``main-thread step``: the same engine prepared and solved on
   the caller's thread, what Live Preview cost when it waited for the engine (same run);
 - ``bake MSI 24 frames``: the bake operator, shape keys output.
@@ -26,6 +29,7 @@ ratios against the straight-line preview.
 """
 
 import argparse
+import importlib.util
 import os
 import sys
 import tempfile
@@ -66,11 +70,21 @@ def build(cells):
     return objects, flat, rolled
 
 
+def load_worker_class(path):
+    """PreviewWorker of another preview_worker.py (it imports numpy only)."""
+    spec = importlib.util.spec_from_file_location("baseline_preview_worker", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.PreviewWorker
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--cells", type=int, default=100)
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--no-bake", action="store_true", help="skip the 24-frame bake row")
+    parser.add_argument("--baseline-worker", metavar="FILE",
+                        help="an older preview_worker.py to measure beside the shipped one")
     args = parser.parse_args()
     cleanup = batch_bake.enable_extension(False)
     (source, target), flat, rolled = build(args.cells)
@@ -124,6 +138,37 @@ def main():
     rows["engine ready (once)"] = ready
     rows["slider step MSI (worst)"] = max(steps)
     rows["exact after rest"] = min(exact)
+
+    # The usual case: a drag once the engine is ready, while the worker solves the t it was
+    # started at. Interleaved rounds of the shipped worker and, with --baseline-worker, an
+    # older preview_worker.py (same run, same engine).
+    variants = {"": ops_preview.PreviewWorker}
+    if args.baseline_worker:
+        variants[" (baseline worker)"] = load_worker_class(args.baseline_worker)
+    ready_exact = {name: [] for name in variants}
+    superseded = {name: [] for name in variants}
+    for round_ in range(args.repeat):
+        for name, worker_class in variants.items():
+            ops_preview.PreviewWorker = worker_class
+            settings.preview_t = 0.5
+            bpy.ops.intrinsic_morph.preview(action="START")
+            worker = ops_preview._cache[bpy.context.scene.name]["worker"]
+            while not worker.ready:
+                time.sleep(0.05)
+            time.sleep(0.5)  # the solve of t = 0.5 is under way
+            for t in np.linspace(0.1, 0.9, 9) + 0.01 * round_:
+                settings.preview_t = float(t)
+                time.sleep(0.05)
+            rested = time.perf_counter()
+            ops_preview.wait_preview(bpy.context.scene, timeout=600)
+            ready_exact[name].append(time.perf_counter() - rested)
+            superseded[name].append(getattr(worker, "abandoned", 0))
+            bpy.ops.intrinsic_morph.preview(action="STOP")
+    ops_preview.PreviewWorker = variants[""]
+    for name, times in ready_exact.items():
+        rows["exact after rest, engine ready" + name] = min(times)
+        print(f"exact after rest, engine ready{name}: {[round(x, 2) for x in times]} s, "
+              f"solves superseded {superseded[name]}", flush=True)
 
     # The same engine on the caller's thread: what a preview that waits for it costs.
     started = time.perf_counter()

@@ -39,6 +39,19 @@ for _poll in os.environ.get("INTRINSIC_MORPH_BENCH_POLLS", "").split(","):
 # The session's own timer (the longest gap's clock) runs Python on the main thread, which
 # takes the GIL from the worker: as rarely as the gaps need measuring.
 HEARTBEAT_S = float(os.environ.get("INTRINSIC_MORPH_BENCH_HEARTBEAT", "0.1"))
+# Diagnosis of what the worker waits for besides the CPU: the session's own heartbeat at
+# another period (INTRINSIC_MORPH_BENCH_HEARTBEATS=1.0,...: fewer main-thread wake-ups), the
+# interpreter's switch interval (INTRINSIC_MORPH_BENCH_SWITCH=0.05,...: how long a thread
+# that wants the GIL waits before it asks the holder to drop it).
+VARIANT = {}  # mode name -> {"heartbeat": s, "switch": s}
+for _beat in os.environ.get("INTRINSIC_MORPH_BENCH_HEARTBEATS", "").split(","):
+    if _beat:
+        MODES = MODES + ((f"worker heartbeat {_beat}", True, 0.15, None),)
+        VARIANT[MODES[-1][0]] = {"heartbeat": float(_beat)}
+for _switch in os.environ.get("INTRINSIC_MORPH_BENCH_SWITCH", "").split(","):
+    if _switch:
+        MODES = MODES + ((f"worker switch {_switch}", True, 0.15, None),)
+        VARIANT[MODES[-1][0]] = {"switch": float(_switch)}
 if os.environ.get("INTRINSIC_MORPH_BENCH_MODES"):  # e.g. "worker" to measure only that one
     _wanted = os.environ["INTRINSIC_MORPH_BENCH_MODES"].split(",")
     MODES = tuple(m for m in MODES if m[0] in _wanted)
@@ -66,15 +79,41 @@ def timed_worker_runs(ops_bake):
 
     def run(self):
         cpu, wall = time.thread_time(), time.perf_counter()
+        sched = own_schedule()
         try:
             worker_class._untimed_run(self)
         finally:
             ready = self.computing_since
-            self.timing = {"cpu_s": time.thread_time() - cpu, "ended_at": time.perf_counter(),
-                           "wall_s": time.perf_counter() - wall,
+            wall_s, cpu_s = time.perf_counter() - wall, time.thread_time() - cpu
+            after = own_schedule()
+            self.timing = {"cpu_s": cpu_s, "ended_at": time.perf_counter(), "wall_s": wall_s,
                            "prepare_wall_s": None if ready is None else ready - wall}
+            if sched and after:
+                queued = after["queued_s"] - sched["queued_s"]
+                self.timing.update(
+                    queued_s=queued, asleep_s=wall_s - cpu_s - queued,
+                    voluntary_switches=after["voluntary"] - sched["voluntary"],
+                    forced_switches=after["forced"] - sched["forced"])
 
     worker_class.run = run
+
+
+def own_schedule():
+    """The calling thread's time waiting for a CPU on the run queue and its context
+    switches (Linux /proc; None elsewhere). A thread's wall time is its CPU time, its time
+    queued for a CPU (the machine's load) and its time asleep: waiting for the GIL (or a
+    lock) is sleep, so asleep = wall - CPU - queued tells GIL waits from CPU contention."""
+    tid = threading.get_native_id()
+    try:
+        with open(f"/proc/self/task/{tid}/schedstat") as stream:
+            _, queued_ns, _ = stream.read().split()
+        with open(f"/proc/self/task/{tid}/status") as stream:
+            status = dict(line.split(":", 1) for line in stream if ":" in line)
+    except (OSError, ValueError):
+        return None
+    return {"queued_s": int(queued_ns) / 1e9,
+            "voluntary": int(status["voluntary_ctxt_switches"]),
+            "forced": int(status["nonvoluntary_ctxt_switches"])}
 
 
 def thread_cpu():
@@ -183,7 +222,17 @@ def session():
                 threads = thread_cpu()
                 started, cpu, main_cpu = time.perf_counter(), time.process_time(), \
                     time.thread_time()
+                sched = own_schedule()
                 bpy.ops.intrinsic_morph.bake("EXEC_DEFAULT", **options(count))
+                after, wall_s = own_schedule(), time.perf_counter() - started
+                if sched and after:  # the main thread computes: its share as a worker's
+                    queued = after["queued_s"] - sched["queued_s"]
+                    main_s = time.thread_time() - main_cpu
+                    workers_of.setdefault("blocking", []).append(
+                        {"cpu_s": main_s, "wall_s": wall_s, "queued_s": queued,
+                         "asleep_s": wall_s - main_s - queued,
+                         "voluntary_switches": after["voluntary"] - sched["voluntary"],
+                         "forced_switches": after["forced"] - sched["forced"]})
                 threads_of.setdefault("blocking", []).append(thread_cpu_since(threads))
                 times["blocking"].append(time.perf_counter() - started)
                 cpu_of["blocking"].append(time.process_time() - cpu)
@@ -205,7 +254,11 @@ def session():
                 if not name.endswith("quiet") and hasattr(op_class, "_loud"):
                     op_class._status = op_class._loud
                 ticks = []
+                variant = VARIANT.get(name, {})
+                heartbeat = variant.get("heartbeat", HEARTBEAT_S)
                 yield from settled()
+                switch = sys.getswitchinterval()
+                sys.setswitchinterval(variant.get("switch", switch))
                 threads = thread_cpu()
                 with ui_context():
                     started, cpu, main_cpu = time.perf_counter(), time.process_time(), \
@@ -220,7 +273,8 @@ def session():
                     if state != last:
                         trace.append((round(ticks[-1] - started, 3), *state))
                         last = state
-                    yield HEARTBEAT_S
+                    yield heartbeat
+                sys.setswitchinterval(switch)
                 row.setdefault("trace", {}).setdefault(name, trace)
                 done = time.perf_counter()
                 times.setdefault(name, []).append(written[-1] - started)
