@@ -194,6 +194,7 @@ class PreviewWorker:
                     shape = engine.at(t)
                 except _Superseded:
                     self._in_solve = False
+                    sys.settrace(self._trace)  # Python unsets a trace function that raised
                     self._superseded(t)
                     continue
                 self._in_solve = False

@@ -19,7 +19,9 @@ rolled into a half cylinder. Rows (best of ``--repeat`` unless noted):
   for as the GUI timer would; once per t of the drag's end, best of the repeats);
 - ``exact after rest, engine ready``: the same once the engine is ready, the drag coming
   while the worker solves the t the preview started at (best of the repeats; with
-  ``--baseline-worker FILE`` also an older preview_worker.py, interleaved);
+  ``--baseline-worker FILE`` also an older preview_worker.py, interleaved), and ``its
+  worker CPU``: the worker thread's CPU over that span, beside ``one solve CPU`` (the
+  process's CPU of one solve on the main thread; CPU figures hold under load);
 - ``main-thread start`` and ``main-thread step``: the same engine prepared and solved on
   the caller's thread, what Live Preview cost when it waited for the engine (same run);
 - ``bake MSI 24 frames``: the bake operator, shape keys output.
@@ -147,6 +149,7 @@ def main():
         variants[" (baseline worker)"] = load_worker_class(args.baseline_worker)
     ready_exact = {name: [] for name in variants}
     superseded = {name: [] for name in variants}
+    ready_cpu = {name: [] for name in variants}  # the worker thread's CPU over the same span
     for round_ in range(args.repeat):
         for name, worker_class in variants.items():
             ops_preview.PreviewWorker = worker_class
@@ -159,15 +162,19 @@ def main():
             for t in np.linspace(0.1, 0.9, 9) + 0.01 * round_:
                 settings.preview_t = float(t)
                 time.sleep(0.05)
-            rested = time.perf_counter()
+            clock = time.pthread_getcpuclockid(worker._thread.ident)
+            rested, rested_cpu = time.perf_counter(), time.clock_gettime(clock)
             ops_preview.wait_preview(bpy.context.scene, timeout=600)
             ready_exact[name].append(time.perf_counter() - rested)
+            ready_cpu[name].append(time.clock_gettime(clock) - rested_cpu)
             superseded[name].append(getattr(worker, "abandoned", 0))
             bpy.ops.intrinsic_morph.preview(action="STOP")
     ops_preview.PreviewWorker = variants[""]
     for name, times in ready_exact.items():
         rows["exact after rest, engine ready" + name] = min(times)
+        rows["  its worker CPU" + name] = min(ready_cpu[name])
         print(f"exact after rest, engine ready{name}: {[round(x, 2) for x in times]} s, "
+              f"worker CPU {[round(x, 2) for x in ready_cpu[name]]} s, "
               f"solves superseded {superseded[name]}", flush=True)
 
     # The same engine on the caller's thread: what a preview that waits for it costs.
@@ -178,6 +185,12 @@ def main():
     rows["main-thread step"] = best_of(
         lambda: io_mesh.set_positions(mesh, job.blender.at(float(next(ts)))),
         min(args.repeat, 3))
+    solve_cpu = []
+    for _ in range(min(args.repeat, 3)):  # one solve's CPU: what a resting slider must wait
+        begun = time.process_time()
+        job.blender.at(float(next(ts)))
+        solve_cpu.append(time.process_time() - begun)
+    rows["  one solve CPU"] = min(solve_cpu)
 
     if not args.no_bake:
         print("baking 24 frames (one progress line per frame follows)", flush=True)

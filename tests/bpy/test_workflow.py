@@ -538,16 +538,16 @@ def _spin():
 
 
 class _HeldEngine:
-    """An engine whose solve at ``held`` runs until ``release`` is set; any other t is
-    solved at once. Records the solves started and finished."""
+    """An engine whose solves at the times ``held`` run until ``release`` is set; any other
+    t is solved at once. Records the solves started and finished."""
 
-    def __init__(self, held):
+    def __init__(self, *held):
         self.held, self.release = held, threading.Event()
         self.started, self.finished = [], []
 
     def at(self, t):
         self.started.append(t)
-        while t == self.held and not self.release.is_set():
+        while t in self.held and not self.release.is_set():
             _spin()
         self.finished.append(t)
         return np.full((4, 3), t)
@@ -561,24 +561,27 @@ def _wait_for(condition, timeout=30):
 
 
 def test_a_newer_request_ends_the_solve_it_makes_useless(extension):
-    """The slider rests at 0.3 while a solve of 0.5 (a fill time) runs: that solve ends at
-    once, 0.3 is solved, and 0.5 is solved again later. Without it the resting slider
-    waits for the useless solve to finish (seconds at 1e5 vertices)."""
+    """The slider moves to 0.4 and rests at 0.3 while a solve of 0.5 (a fill time) runs:
+    each solve a newer value makes useless ends at once, 0.3 is solved, and 0.5 is solved
+    again later. Without it the resting slider waits for the useless solves to finish
+    (seconds each at 1e5 vertices)."""
     preview_worker = _module(extension, "preview_worker")
-    engine = _HeldEngine(held=0.5)
+    engine = _HeldEngine(0.5, 0.4)
     worker = preview_worker.PreviewWorker(lambda: engine, {0.0: np.zeros((4, 3)),
                                                            1.0: np.ones((4, 3))},
                                           fill_times=(0.5,))
     try:
         _wait_for(lambda: engine.started == [0.5])  # the fill's solve is running
-        assert worker.wait_exact(0.3, timeout=30)
-        assert engine.finished == [0.3] and worker.abandoned == 1
+        worker.request(0.4)  # the slider moves on: that solve ends...
+        _wait_for(lambda: engine.started == [0.5, 0.4])
+        assert worker.wait_exact(0.3, timeout=30)  # ...and so does the next one
+        assert engine.finished == [0.3] and worker.abandoned == 2
         shown, exact = worker.shape(0.3)
         assert exact
         np.testing.assert_array_equal(shown, np.full((4, 3), 0.3))
         engine.release.set()
         _wait_for(lambda: 0.5 in worker.known_times())  # the fill time comes back
-        assert engine.started == [0.5, 0.3, 0.5] and engine.finished == [0.3, 0.5]
+        assert engine.started == [0.5, 0.4, 0.3, 0.5] and engine.finished == [0.3, 0.5]
     finally:
         engine.release.set()
         worker.stop()
@@ -588,7 +591,7 @@ def test_a_newer_request_ends_the_solve_it_makes_useless(extension):
 
 def test_stopping_the_preview_ends_the_running_solve(extension):
     preview_worker = _module(extension, "preview_worker")
-    engine = _HeldEngine(held=0.5)
+    engine = _HeldEngine(0.5)
     worker = preview_worker.PreviewWorker(lambda: engine, {0.0: np.zeros((4, 3)),
                                                            1.0: np.ones((4, 3))},
                                           fill_times=(0.5,))
