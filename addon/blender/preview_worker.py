@@ -105,7 +105,7 @@ class PreviewWorker:
             return sorted(self._exact)
 
     def stop(self):
-        """End the thread after the solve it is running (whose result is dropped)."""
+        """End the thread; a running solve ends at its next Python call (dropped)."""
         with self._lock:
             self._stopped = True
             self._abandon = True
