@@ -280,6 +280,15 @@ def scenario_report():
     record("bake", returned=run_op(bpy.ops.intrinsic_morph.bake, output="SHAPE_KEYS"),
            report=bpy.context.scene.intrinsic_morph.report)
     yield 1.0  # a redraw with the report
+    # The panel is taller than the window: scroll the sidebar to its end, where the report
+    # is, as a user's mouse wheel does.
+    window, area, _ = view3d()
+    sidebar = next(r for r in area.regions if r.type == "UI")
+    x = window.x + sidebar.x + sidebar.width // 2
+    y = window.y + window.height - (sidebar.y + sidebar.height // 2)
+    subprocess.run(["xdotool", "mousemove", str(x), str(y), "click", "--repeat", "15",
+                    "--delay", "50", "5"], check=True, timeout=30)
+    yield 1.5
     result["finished"] = True
     save()
     return  # the caller takes the screenshot and ends Blender
