@@ -54,6 +54,7 @@ class Layout:
     def prop(self, holder, name, **kwargs):
         assert name in holder.bl_rna.properties, name
         self.record.setdefault("props", {})[name] = self._active()
+        self.record.setdefault("sequence", []).append(("prop", name))
         self.record.setdefault("split", {})[name] = self.use_property_split
 
     def operator(self, idname, **kwargs):
@@ -64,6 +65,7 @@ class Layout:
 
     def label(self, text="", **kwargs):
         self.record.setdefault("labels", []).append(text)
+        self.record.setdefault("sequence", []).append(("label", text))
 
     def separator(self, **kwargs):
         pass
@@ -195,6 +197,36 @@ def test_target_modifiers_are_named_before_and_after_the_bake(empty_scene, exten
     assert "Twist" not in " ".join(draw_panel()["labels"])
 
 
+def test_source_modifiers_the_target_lacks_are_named_with_the_remedy_at_hand(empty_scene,
+                                                                             extension):
+    """A source modifier acts again on every baked shape key, the last one too: the morph
+    would not end on the target as the viewport shows it."""
+    source, target = build_scene("bending_bar")
+    source.modifiers.new("Bend", "SIMPLE_DEFORM")
+    record = draw_panel(600)
+    text = " ".join(record["labels"])
+    assert "Source 'Source' has modifiers (Bend)" in text, text
+    assert "Use evaluated meshes with output Frames or Point cache" in text
+    # Use evaluated meshes is offered in the warnings' box, above the options.
+    sequence = record["sequence"]
+    assert sequence.index(("prop", "use_evaluated")) < sequence.index(("prop", "method"))
+    bake_job = _module(extension, "bake_job")
+    options = _module(extension, "options").options_of(empty_scene.intrinsic_morph)
+    options.update(method="LINEAR", count=1)
+    _, warning = bake_job.bake(bpy.context, options)
+    assert warning and "Source 'Source' has modifiers (Bend)" in warning
+    # The same kind of modifier on both: the morph of the base meshes ends on the target.
+    bpy.ops.intrinsic_morph.clear()
+    target.modifiers.new("Bend", "SIMPLE_DEFORM")
+    text = " ".join(draw_panel(600)["labels"])
+    assert "Source 'Source' has modifiers" not in text and "Target 'Target'" in text
+    empty_scene.intrinsic_morph.use_evaluated = True
+    record = draw_panel(600)
+    assert "modifiers" not in " ".join(record["labels"])
+    assert record["sequence"].index(("prop", "use_evaluated")) > record["sequence"].index(
+        ("prop", "method"))
+
+
 def test_long_checkbox_labels_span_the_panel(empty_scene):
     """In the split layout's right half "Use evaluated meshes" was cut to "Use evaluated
     mes..." at the default sidebar width."""
@@ -206,6 +238,20 @@ def test_long_checkbox_labels_span_the_panel(empty_scene):
         assert record["split"][name] is False, name
 
 
+def _ui_text_px(text):
+    """Pixels of ``text`` in the UI's widget font at scale 1 (blf works without a window)."""
+    import blf
+
+    blf.size(0, bpy.context.preferences.ui_styles[0].widget.points)
+    return blf.dimensions(0, text)[0]
+
+
+# What a label in a box of the sidebar does not get of the region's width at UI scale 1,
+# read off a screenshot of Blender 4.3 (text from 47 px, cut at 46 px before the edge):
+# tests/blender/test_gui_operators.py checks the drawn lines themselves.
+SIDEBAR_LABEL_MARGIN_PX = 93
+
+
 def test_messages_wrap_to_the_sidebar_width(empty_scene, extension):
     source, target = build_scene("bending_bar")
     select([target], target)
@@ -214,10 +260,23 @@ def test_messages_wrap_to_the_sidebar_width(empty_scene, extension):
         labels = draw_panel(width)["labels"]
         lines = [line for line in labels if line and line in problem]
         assert " ".join(lines) == problem, (width, labels)
-        # at the width the panel assumes per character, no line runs past the edge
-        assert max(len(line) for line in lines) * 6.5 + 48 <= max(width, 16 * 6.5 + 48)
+        # in the UI font, no line of more than one word runs past the label's room
+        for line in lines:
+            assert " " not in line or _ui_text_px(line) + SIDEBAR_LABEL_MARGIN_PX <= width, (
+                width, line)
         if width == 200:
             assert len(lines) >= 4
+
+
+def test_wrapped_messages_keep_hyphenated_words_whole(empty_scene):
+    """"In-betweens" was cut after "In-" (textwrap breaks on hyphens)."""
+    build_scene("bending_bar")
+    settings = empty_scene.intrinsic_morph
+    settings.frame_start, settings.frame_end, settings.count = 1, 10, 100
+    for width in (240, 291, 330, 400):
+        labels = draw_panel(width)["labels"]
+        assert not any(line.endswith("-") for line in labels), (width, labels)
+        assert "In-betweens 8" in " ".join(labels)
 
 
 def test_vertex_count_mismatch_greys_out_bake_and_preview(empty_scene):
@@ -289,19 +348,25 @@ def test_a_new_bake_replaces_outputs_of_every_kind(empty_scene, tmp_path):
     assert our_outputs(source) == ["CACHE", "FRAME"]
 
 
-def test_frames_hide_source_and_target_until_clear_or_a_shape_key_bake(empty_scene):
+@pytest.mark.parametrize("output", ["FRAMES", "PC2"])
+def test_frames_and_point_cache_hide_source_and_target_until_clear_or_a_shape_key_bake(
+        empty_scene, tmp_path, output):
     source, target = build_scene("bending_bar")
+    extra = {"cache_path": str(tmp_path / "c.pc2")} if output == "PC2" else {"count": 2}
     before = fingerprint()
-    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2,
-                                        output="FRAMES") == {"FINISHED"}
-    assert source.hide_get() and target.hide_get() and source.hide_render
+    assert bpy.ops.intrinsic_morph.bake(method="LINEAR", output=output,
+                                        **extra) == {"FINISHED"}
+    assert source.hide_get() and target.hide_get()
+    assert source.hide_render and target.hide_render
+    made = [o for o in bpy.data.objects if o.get("intrinsic_morph_kind")]
+    assert made and all(not o.hide_get() for o in made)  # what plays is what shows
     # hidden objects cannot stay selected: the fields keep the pair, so a re-bake works
     assert bpy.ops.intrinsic_morph.bake(method="LINEAR", count=1) == {"FINISHED"}
     assert not source.hide_get() and not target.hide_get() and not source.hide_render
-    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES")
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", output=output, **extra)
     bpy.ops.intrinsic_morph.clear()
     assert fingerprint() == before
-    bpy.ops.intrinsic_morph.bake(method="LINEAR", count=2, output="FRAMES", hide_keys=False)
+    bpy.ops.intrinsic_morph.bake(method="LINEAR", output=output, hide_keys=False, **extra)
     assert not source.hide_get() and not target.hide_get()
 
 
@@ -465,6 +530,78 @@ def test_preview_worker_answers_at_once_then_exactly_then_between_exact_shapes(e
         worker.stop()
     worker.join(60)
     assert not worker.alive
+
+
+def _spin():
+    """One step of a slow solve: a Python call, where a superseded solve can end."""
+    time.sleep(0.001)
+
+
+class _HeldEngine:
+    """An engine whose solves at the times ``held`` run until ``release`` is set; any other
+    t is solved at once. Records the solves started and finished."""
+
+    def __init__(self, *held):
+        self.held, self.release = held, threading.Event()
+        self.started, self.finished = [], []
+
+    def at(self, t):
+        self.started.append(t)
+        while t in self.held and not self.release.is_set():
+            _spin()
+        self.finished.append(t)
+        return np.full((4, 3), t)
+
+
+def _wait_for(condition, timeout=30):
+    deadline = time.monotonic() + timeout
+    while not condition():
+        assert time.monotonic() < deadline
+        time.sleep(0.01)
+
+
+def test_a_newer_request_ends_the_solve_it_makes_useless(extension):
+    """The slider moves to 0.4 and rests at 0.3 while a solve of 0.5 (a fill time) runs:
+    each solve a newer value makes useless ends at once, 0.3 is solved, and 0.5 is solved
+    again later. Without it the resting slider waits for the useless solves to finish
+    (seconds each at 1e5 vertices)."""
+    preview_worker = _module(extension, "preview_worker")
+    engine = _HeldEngine(0.5, 0.4)
+    worker = preview_worker.PreviewWorker(lambda: engine, {0.0: np.zeros((4, 3)),
+                                                           1.0: np.ones((4, 3))},
+                                          fill_times=(0.5,))
+    try:
+        _wait_for(lambda: engine.started == [0.5])  # the fill's solve is running
+        worker.request(0.4)  # the slider moves on: that solve ends...
+        _wait_for(lambda: engine.started == [0.5, 0.4])
+        assert worker.wait_exact(0.3, timeout=30)  # ...and so does the next one
+        assert engine.finished == [0.3] and worker.abandoned == 2
+        shown, exact = worker.shape(0.3)
+        assert exact
+        np.testing.assert_array_equal(shown, np.full((4, 3), 0.3))
+        engine.release.set()
+        _wait_for(lambda: 0.5 in worker.known_times())  # the fill time comes back
+        assert engine.started == [0.5, 0.4, 0.3, 0.5] and engine.finished == [0.3, 0.5]
+    finally:
+        engine.release.set()
+        worker.stop()
+    worker.join(60)
+    assert not worker.alive and worker.error is None
+
+
+def test_stopping_the_preview_ends_the_running_solve(extension):
+    preview_worker = _module(extension, "preview_worker")
+    engine = _HeldEngine(0.5)
+    worker = preview_worker.PreviewWorker(lambda: engine, {0.0: np.zeros((4, 3)),
+                                                           1.0: np.ones((4, 3))},
+                                          fill_times=(0.5,))
+    try:
+        _wait_for(lambda: engine.started == [0.5])
+        worker.stop()
+        worker.join(30)
+        assert not worker.alive and engine.finished == [] and worker.error is None
+    finally:
+        engine.release.set()
 
 
 def test_preview_worker_hands_a_failed_engine_to_the_main_thread(extension):
