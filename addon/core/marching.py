@@ -57,6 +57,7 @@ import numpy as np
 from . import frames, parallel
 from .anchor import frame_from_nodes, shorter_turn, slerp_rotations
 from .errors import MorphError
+from .graph import bfs_distances, csr_of_sorted_edges, neighbour_table
 from .tolerances import tol
 from .topology import connected_components
 
@@ -196,7 +197,7 @@ def _product_quality(p, tris):
     for k in range(0, tris.shape[0], QUALITY_BLOCK):
         t = tris[k:k + QUALITY_BLOCK]
         i0, i1, i2 = t[:, 0], t[:, 1], t[:, 2]
-        ax, ay, az = x[i0], y[i0], z[i0]  # 1-D gathers by intp indices (see ``_bfs``)
+        ax, ay, az = x[i0], y[i0], z[i0]  # 1-D gathers by intp indices (see ``graph.bfs_distances``)
         u = (x[i1] - ax, y[i1] - ay, z[i1] - az)
         v = (x[i2] - ax, y[i2] - ay, z[i2] - az)
         out[k:k + t.shape[0]] = _quality_from_products(
@@ -303,103 +304,7 @@ def fallback_frames(rot, valid, x_new, ref, min_length=0.0):
     return rot
 
 
-# --- graph helpers (vectorized BFS over CSR) --------------------------------------------------
-
-
-def _gather(indptr, indices, nodes, skip=0):
-    """(source, neighbour) pairs of the CSR rows of ``nodes``, concatenated; ``skip``: leave
-    out the first entries of each row (those in the neighbour table)."""
-    starts = indptr[nodes] + skip
-    counts = indptr[nodes + 1] - starts
-    total = int(counts.sum())
-    if total == 0:
-        empty = np.zeros(0, dtype=np.int64)
-        return empty, empty
-    offsets = np.repeat(starts - np.cumsum(counts) + counts, counts)
-    return np.repeat(nodes, counts), indices[offsets + np.arange(total, dtype=np.int64)]
-
-
-#: Width of the neighbour table of the BFS: rows of higher degree keep the rest of their
-#: neighbours in the CSR (gathered for the few such vertices of a frontier).
-TABLE_MAX_DEGREE = 12
-
-#: Without a table when more than this fraction of the vertices has a higher degree.
-TABLE_MAX_WIDE_SHARE = 1.0 / 16.0
-
-
-@dataclass(frozen=True)
-class NeighbourTable:
-    """The vertex graph's first ``width`` neighbours per row, padded with the sentinel n
-    (row n: all sentinel); ``wide`` flags rows with more (None: there are none)."""
-
-    rows: np.ndarray  # (n + 1, width) int32
-    wide: object  # (n + 1,) bool or None
-
-    @property
-    def width(self):
-        return self.rows.shape[1]
-
-
-def _neighbour_table(indptr, indices, n):
-    """``NeighbourTable`` of the CSR graph, or None (too many wide rows, or too many
-    vertices for int32): one gather per BFS level instead of the CSR expansion's half
-    dozen calls."""
-    counts = np.diff(indptr)
-    width = max(1, min(int(counts.max(initial=0)), TABLE_MAX_DEGREE))
-    wide = counts > width
-    n_wide = int(np.count_nonzero(wide))
-    if n >= 2**31 - 1 or n_wide > TABLE_MAX_WIDE_SHARE * n:
-        return None
-    table = np.full((n + 1, width), n, dtype=np.int32)
-    # flat slot of CSR entry j of row r: r * width + (j - indptr[r]); a wide row's entries
-    # from the width-th on stay in the CSR
-    kind = np.int32 if (n + 1) * width < 2**31 and indices.size < 2**31 else np.int64
-    row_start = np.arange(n, dtype=kind) * kind(width)
-    slot = np.repeat(row_start - indptr[:-1].astype(kind), counts)
-    slot += np.arange(indices.size, dtype=kind)
-    if n_wide:
-        keep = slot < np.repeat(row_start + kind(width), counts)
-        table.reshape(-1)[slot[keep]] = indices[keep]
-    else:
-        table.reshape(-1)[slot] = indices
-    return NeighbourTable(table, np.append(wide, False) if n_wide else None)
-
-
-def _bfs(indptr, indices, sources, n, table=None):
-    """Hop distances from the nearest source (-1 where unreachable); loop over levels.
-    ``table``: ``_neighbour_table`` of the same graph, if at hand."""
-    dist = np.full(n + 1, -1, dtype=np.int32)  # int32: half the cache lines per lookup
-    dist[n] = 0  # the table's sentinel counts as visited
-    stamp = np.empty(n + 1, dtype=np.int32)  # dedupe without sorting: keep one copy of each
-    # One slot per gathered neighbour (with repeats: a vertex reached from several frontier
-    # vertices), grown when a level needs more.
-    slots_all = np.arange(1 << 16, dtype=np.int32)
-    frontier = np.unique(sources)
-    dist[frontier] = 0
-    d = 0
-    while frontier.size:
-        # Rows of the table by take() (3-4x faster than fancy indexing), then the 1-D lookups
-        # by fancy indexing with intp indices: numpy's fastest gather in 1.26 and in 2.x
-        # (int32 indices are converted on every call; 1-D take() is slow in numpy 2).
-        if table is not None:
-            nbr = table.rows.take(frontier, axis=0).ravel()
-            if table.wide is not None:  # the rest of the wide rows, from the CSR
-                wide = frontier[table.wide[frontier]]
-                if wide.size:
-                    nbr = np.concatenate([nbr, _gather(indptr, indices, wide, table.width)[1]])
-        else:
-            nbr = _gather(indptr, indices, frontier)[1]
-        nbr = nbr.astype(np.intp)
-        nbr = nbr[dist[nbr] < 0]
-        if nbr.size > slots_all.size:
-            slots_all = np.arange(2 * nbr.size, dtype=np.int32)
-        slots = slots_all[:nbr.size]
-        stamp[nbr] = slots
-        nbr = nbr[stamp[nbr] == slots]
-        d += 1
-        dist[nbr] = d
-        frontier = nbr
-    return dist[:n].astype(np.int64)
+# --- centres of the plan (BFS sweeps: graph.bfs_distances) -----------------------------------
 
 
 def _first_per_group(sorted_items, group_of_sorted):
@@ -439,9 +344,10 @@ def _centres(v_ptr, v_idx, labels, members, n, table=None, first=None):
     for sweep in range(CENTRE_SWEEPS):
         if sweep == 0 and first is not None:  # members[0]'s part is done: the others only
             rest = source[source != members[0]]
-            d = first if not rest.size else np.maximum(first, _bfs(v_ptr, v_idx, rest, n, table))
+            d = first if not rest.size else np.maximum(
+                first, bfs_distances(v_ptr, v_idx, rest, n, table))
         else:
-            d = _bfs(v_ptr, v_idx, source, n, table)
+            d = bfs_distances(v_ptr, v_idx, source, n, table)
         nearest = np.minimum(nearest, d)
         ecc = np.maximum(ecc, d)
         spread += d.astype(np.float64) ** 2
@@ -500,7 +406,7 @@ def plan_mesh(n_vertices, tris, keys=None, anchor_vertex=0):
     main_label = labels[anchor_vertex]
     centre = centre[np.argsort(labels[centre] != main_label, kind="stable")]
     roots = _root_triangles(tris, centre, quality if keys is not None else None)
-    level = _bfs(v_ptr, v_idx, roots.reshape(-1), n, table)
+    level = bfs_distances(v_ptr, v_idx, roots.reshape(-1), n, table)
     del table
     order, parents, level_starts = _march(tris, quality, roots, level, v_ptr, v_idx, n)
     known = np.zeros(n, dtype=bool)
@@ -533,10 +439,10 @@ def _vertex_graph(tris, n, in_tri):
     None), component labels, and the BFS distances from the lowest vertex in a triangle
     (-1 outside its component)."""
     lo, hi = _tri_edges(tris, n)
-    v_ptr, v_idx = _neighbour_csr(lo, hi, n)
-    table = _neighbour_table(v_ptr, v_idx, n)
+    v_ptr, v_idx = csr_of_sorted_edges(lo, hi, n)
+    table = neighbour_table(v_ptr, v_idx, n)
     members = np.flatnonzero(in_tri)
-    first = _bfs(v_ptr, v_idx, members[:1], n, table)
+    first = bfs_distances(v_ptr, v_idx, members[:1], n, table)
     if (first[members] >= 0).all():  # one component (the common case): no union-find
         return v_ptr, v_idx, table, np.zeros(n, dtype=np.int64), first
     _, labels = connected_components(n, np.stack([lo, hi], axis=1))
@@ -690,32 +596,6 @@ def _tri_edges(tris, n):
     return np.divmod(key[keep], n)
 
 
-def _neighbour_csr(lo, hi, n):
-    """CSR (indptr, indices) of the vertex graph of the edges ``(lo, hi)`` (sorted by lo,
-    then hi, as ``_tri_edges`` gives them): each row lists its neighbours ascending, the
-    smaller ones (edges ending at the row) before the larger ones (edges starting there).
-    Placed by counts rather than by sorting all 2E entries: only the edges are re-sorted by
-    their larger end."""
-    n_small = np.bincount(hi, minlength=n)
-    n_large = np.bincount(lo, minlength=n)
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(n_small + n_large, out=indptr[1:])
-    # int32 neighbours when they fit: half the traffic of every pass over the graph
-    indices = np.empty(2 * lo.size, dtype=np.int32 if n < 2**31 - 1 else np.int64)
-    run = np.arange(lo.size, dtype=np.int64)
-    # edge j is the (j - start of lo's run)-th larger neighbour of lo
-    larger_start = np.cumsum(n_large) - n_large
-    pos = (indptr[:-1] + n_small - larger_start)[lo]
-    pos += run
-    indices[pos] = hi
-    by_hi = np.argsort(hi, kind="stable")  # lo ascending within each hi
-    smaller_start = np.cumsum(n_small) - n_small
-    pos = (indptr[:-1] - smaller_start)[hi[by_hi]]
-    pos += run
-    indices[pos] = lo[by_hi]
-    return indptr, indices
-
-
 def _root_triangles(tris, centre, quality):
     """For each centre vertex, its lowest-index triangle that is not degenerate in either key
     (``quality`` (T,) > ROOT_MIN; the best one if none is), rolled so that the centre comes
@@ -819,7 +699,7 @@ def _local_block(x, y, z, ia, ib, ic, iw):
     edges are not collinear, ``shortest`` is the smaller squared frame edge (for the length
     floor, which needs every rho first; see ``_local_spherical``) and ``quat`` (k, 4) the
     frames as quaternions."""
-    ax, ay, az = x[ia], y[ia], z[ia]  # 1-D gathers by intp indices (see ``_bfs``)
+    ax, ay, az = x[ia], y[ia], z[ia]  # 1-D gathers by intp indices (see ``graph.bfs_distances``)
     bx, by, bz = x[ib], y[ib], z[ib]
     cx, cy, cz = x[ic], y[ic], z[ic]
     dx, dy, dz = x[iw], y[iw], z[iw]

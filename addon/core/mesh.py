@@ -44,7 +44,8 @@ from . import anchor as anc
 from . import frames, marching, parallel
 from .blend_functions import blend_function
 from .errors import MorphError
-from .mesh_closure import MeshClosure, graph_distances
+from .graph import graph_distances
+from .mesh_closure import MeshClosure
 from .topology import (
     check_has_faces,
     check_same_topology,

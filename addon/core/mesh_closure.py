@@ -50,6 +50,7 @@ import numpy as np
 from . import anchor, marching, sparse
 from . import frames as fr
 from .errors import MorphError
+from .graph import bfs_tree, graph_centres
 from .quality import QualityMeter
 from .tolerances import tol
 from .topology import connected_components, triangle_adjacency
@@ -153,125 +154,6 @@ def local_edges_from_lengths(lengths):
     out[:, 1, 0] = x
     out[:, 1, 1] = y
     return out
-
-
-def bfs_tree(rows, cols, n, sources, all_parents=False):
-    """Breadth-first spanning tree of the graph of directed entries rows[e] -> cols[e].
-
-    Returns a list, one item per level, of (child, parent, entry) arrays: each child is first
-    reached at that level from parent through entry e. With ``all_parents`` every entry from
-    the previous level into a new child is listed (children repeat). Loops over levels only.
-    """
-    order = np.argsort(rows, kind="stable")
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    visited = np.zeros(n, dtype=bool)
-    frontier = np.unique(sources)
-    visited[frontier] = True
-    levels = []
-    while frontier.size:  # loop over BFS levels
-        starts, counts = indptr[frontier], indptr[frontier + 1] - indptr[frontier]
-        total = int(counts.sum())
-        if total == 0:
-            break
-        pos = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total)
-        e = order[pos]
-        e = e[~visited[cols[e]]]
-        if e.size == 0:
-            break
-        child, first = np.unique(cols[e], return_index=True)
-        if not all_parents:
-            e = e[first]
-        visited[child] = True
-        levels.append((cols[e], rows[e], e))
-        frontier = child
-    return levels
-
-
-#: The padded neighbour table of a breadth-first sweep is used while its slots are at most
-#: this multiple of the graph's distinct entries (one node of very high degree would pad
-#: every row).
-NEIGHBOUR_TABLE_MAX_PADDING = 8
-
-
-def _neighbour_table(rows, cols, n):
-    """The graph's distinct neighbours as an (n, degree) table, padded with n (a sentinel
-    node), or None when one node's degree would pad the table beyond
-    NEIGHBOUR_TABLE_MAX_PADDING. Repeated entries are dropped: they change no distance."""
-    # one plain sort of the entries' keys: sorted by row, repeats adjacent
-    key = np.unique(np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64))
-    rows, cols = key // n, key % n
-    counts = np.bincount(rows, minlength=n)
-    width = int(counts.max()) if counts.size else 0
-    if width * n > NEIGHBOUR_TABLE_MAX_PADDING * max(key.size, 1):
-        return None
-    start = np.zeros(n, dtype=np.int64)
-    np.cumsum(counts[:-1], out=start[1:])
-    table = np.full((n, max(width, 1)), n, dtype=np.int64)
-    table[rows, np.arange(key.size) - start[rows]] = cols
-    return table
-
-
-def _sweep_distances(table, rows, cols, n, sources):
-    """Hop distances as graph_distances, from a prepared ``_neighbour_table`` (or None)."""
-    if table is None:
-        dist = np.full(n, -1, dtype=np.int64)
-        dist[np.asarray(sources)] = 0
-        for depth, (child, _, _) in enumerate(bfs_tree(rows, cols, n, sources), start=1):
-            dist[child] = depth
-        return dist
-    # one slot more: the sentinel n counts as reached, so padding never enters a frontier
-    dist = np.full(n + 1, -1, dtype=np.int64)
-    dist[n] = 0
-    frontier = np.unique(np.asarray(sources, dtype=np.int64))
-    dist[frontier] = 0
-    slot = np.zeros(n + 1, dtype=np.int64)
-    depth = 0
-    while frontier.size:  # loop over BFS levels
-        depth += 1
-        reached = table[frontier].reshape(-1)
-        reached = reached[dist[reached] < 0]
-        if reached.size == 0:
-            break
-        dist[reached] = depth
-        # each newly reached node once (which of its copies stays does not matter: a
-        # distance does not depend on the order of the frontier)
-        index = np.arange(reached.size)
-        slot[reached] = index
-        frontier = reached[slot[reached] == index]
-    return dist[:n]
-
-
-def graph_distances(rows, cols, n, sources):
-    """Hop distances (n,) from the nearest source (-1 where unreachable)."""
-    return _sweep_distances(_neighbour_table(rows, cols, n), rows, cols, n, sources)
-
-
-def _farthest(dist, labels, n_comp):
-    """Per component, the node of largest distance (lowest index on ties)."""
-    order = np.lexsort((np.arange(dist.size), -dist, labels))
-    first = np.r_[True, labels[order][1:] != labels[order][:-1]]
-    out = np.zeros(n_comp, dtype=np.int64)
-    out[labels[order][first]] = order[first]
-    return out
-
-
-def graph_centres(rows, cols, n, labels, n_comp):
-    """An approximate centre of each connected component of a graph (one node each).
-
-    Two sweeps (lowest node -> farthest u -> farthest v), then the node minimizing
-    max(d(u, .), d(v, .)): about the middle of a longest path, so breadth-first trees from it
-    are about half as deep as from an end (less error accumulates along them).
-    Topology only; vectorized over components.
-    """
-    first = np.full(n_comp, n, dtype=np.int64)
-    np.minimum.at(first, labels, np.arange(n))
-    table = _neighbour_table(rows, cols, n)  # the three sweeps share it
-    u = _farthest(_sweep_distances(table, rows, cols, n, first), labels, n_comp)
-    dist_u = _sweep_distances(table, rows, cols, n, u)
-    v = _farthest(dist_u, labels, n_comp)
-    dist_v = _sweep_distances(table, rows, cols, n, v)
-    return _farthest(-np.maximum(dist_u, dist_v), labels, n_comp)
 
 
 def _host_triangles(bad, pairs):

@@ -7,7 +7,6 @@ from addon.core import marching
 from addon.core.errors import MorphError
 from addon.core.frames import rigid_fit
 from addon.core.topology import triangulate
-from tests.core.graph_checks import queue_bfs_distances
 
 
 def quad_grid(m, n, size=1.0):
@@ -201,30 +200,6 @@ def test_interpolator_equals_interpolate():
         assert np.allclose(np.cos(a.local[:, 1]), np.cos(b.local[:, 1]), atol=1e-14)
         assert np.allclose(np.sin(a.local[:, 1]), np.sin(b.local[:, 1]), atol=1e-14)
         assert np.allclose(marching.decode(plan, a), marching.decode(plan, b), atol=1e-12)
-
-
-@pytest.mark.parametrize("hub_degree", [5, 13, 40])
-def test_bfs_with_wide_rows_equals_a_queue_bfs(hub_degree):
-    """The neighbour table holds TABLE_MAX_DEGREE neighbours per row; wider rows (hubs)
-    fetch the rest from the CSR. Distances must equal a plain BFS either way."""
-    rng = np.random.default_rng(hub_degree)
-    v, quads = quad_grid(30, 30)
-    tris, _ = triangulate(quads)
-    n_grid = len(v)
-    hubs = np.arange(n_grid, n_grid + 3)  # three fans of `hub_degree` triangles each
-    ring = [rng.choice(n_grid, hub_degree + 1, replace=False) for _ in hubs]
-    fans = np.concatenate([np.c_[r[:-1], r[1:], np.full(hub_degree, h)] for h, r in zip(hubs, ring)])
-    tris = np.concatenate([tris, fans])
-    n = n_grid + 3 + 2  # two isolated vertices: unreachable
-    lo, hi = marching._tri_edges(tris, n)
-    v_ptr, v_idx = marching._neighbour_csr(lo, hi, n)
-    table = marching._neighbour_table(v_ptr, v_idx, n)
-    wide = np.diff(v_ptr) > marching.TABLE_MAX_DEGREE
-    assert table is not None and (table.wide is not None) == wide.any() == (hub_degree > 12)
-    for sources in ([0], [n_grid + 1], [3, 40, n_grid]):
-        expected = queue_bfs_distances(np.r_[lo, hi], np.r_[hi, lo], n, sources)
-        np.testing.assert_array_equal(marching._bfs(v_ptr, v_idx, sources, n, table), expected)
-        np.testing.assert_array_equal(marching._bfs(v_ptr, v_idx, sources, n), expected)
 
 
 def test_interpolator_takes_the_short_way_across_the_cut():

@@ -10,6 +10,7 @@ vertices, and hubs (vertices with many neighbours one level down).
 import numpy as np
 import pytest
 
+from addon.core import graph
 from addon.core import marching as mc
 from addon.core.topology import triangulate, unique_edges
 
@@ -33,7 +34,7 @@ def reference_march(n, tris, quality, roots):
     order, parents, sizes = [], [], []
     edge_set = set(map(tuple, edges.tolist()))
     while frontier.size:
-        src, dst = mc._gather(v_ptr, v_idx, frontier)
+        src, dst = graph.gather(v_ptr, v_idx, frontier)
         keep = ~known[dst]
         src, dst = src[keep], dst[keep]
         if not dst.size:

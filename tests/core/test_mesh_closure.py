@@ -8,13 +8,11 @@ from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit
 from addon.core.mesh_closure import (
     MeshClosure,
-    graph_centres,
     local_edges_from_lengths,
     rotations_from_two_rows,
     side_lengths,
 )
 from addon.core.quality import QualityMeter, quality_report
-from tests.core.graph_checks import queue_bfs_distances
 from tests.shapes import cylinder_grid, quads_to_triangles
 
 
@@ -97,37 +95,6 @@ def test_rotations_from_two_rows_is_the_polar_factor():
     assert np.allclose(np.linalg.det(out), 1.0)
     degenerate = rotations_from_two_rows(np.zeros((1, 2, 3)))
     assert np.allclose(degenerate, np.eye(3))
-
-
-def test_graph_centres_halve_the_depth_of_a_path():
-    n = 11
-    rows = np.r_[np.arange(n - 1), np.arange(1, n)]
-    cols = np.r_[np.arange(1, n), np.arange(n - 1)]
-    # two components: a path of 11 nodes and one of 5 nodes (15 .. 19), 11 .. 14 alone
-    rows2, cols2 = rows[rows < 4] + 15, cols[rows < 4] + 15
-    rows2 = np.r_[rows2, np.arange(16, 20)]
-    cols2 = np.r_[cols2, np.arange(15, 19)]
-    labels = np.r_[np.zeros(n, int), 1, 2, 3, 4, np.full(5, 5)]
-    centres = graph_centres(np.r_[rows, rows2], np.r_[cols, cols2], 20, labels, 6)
-    assert centres.tolist() == [5, 11, 12, 13, 14, 17]
-
-
-@pytest.mark.parametrize("hub", [False, True])
-def test_graph_distances_match_a_queue_bfs(hub):
-    """On a mesh's vertex graph with repeated entries, an unreachable part and (``hub``) one
-    node joined to every other, which makes the padded neighbour table too wide."""
-    pts, tris = cylinder(10, 12)
-    n = pts.shape[0] + 3  # three lone nodes, never reached
-    a, b = tris[:, [0, 0, 1]].reshape(-1), tris[:, [1, 2, 2]].reshape(-1)
-    rows, cols = np.r_[a, b], np.r_[b, a]
-    if hub:
-        others = np.arange(1, pts.shape[0])
-        rows, cols = np.r_[rows, np.zeros_like(others), others], np.r_[cols, others,
-                                                                       np.zeros_like(others)]
-    assert (mesh_closure._neighbour_table(rows, cols, n) is None) == hub
-    for sources in ([0], [7, 7, 50], [pts.shape[0] - 1]):
-        expected = queue_bfs_distances(rows, cols, n, sources)
-        assert np.array_equal(mesh_closure.graph_distances(rows, cols, n, sources), expected)
 
 
 def test_the_closures_quality_meter_measures_as_a_fresh_one():
