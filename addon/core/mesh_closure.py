@@ -1416,10 +1416,18 @@ class MeshClosure:
     def intrinsic_code(self, points):
         """The code the solves use, measured on a shape: relative rotations F_k^T F_l (P, 3, 3)
         of the adjacent pairs and in-frame edges (T, 2, 3) (degenerate triangles in their
-        hosts' frames, as in the keys)."""
-        rot = triangle_frames(points, self.tris)
+        hosts' frames, and those without a host in frames of the shape's own geometry, as
+        in the keys: ``_frames_without_host``)."""
+        rot, valid = triangle_frames(points, self.tris, return_valid=True)
         if self._degenerate.size:
-            rot[self._degenerate] = rot[self.frame_host[self._degenerate]]
+            host = self.frame_host[self._degenerate]
+            rot[self._degenerate] = rot[host]
+            orphan = np.zeros(self.n_triangles, dtype=bool)
+            orphan[self._degenerate[host == self._degenerate]] = True
+            if orphan.any():
+                good = valid & (marching.triangle_quality(points, self.tris)
+                                >= tol.degenerate_quality)
+                rot = _frames_without_host(points, self.tris, self.pairs, orphan, good, rot)
         return _pair_rotations(rot, self.pairs), _in_frame_edges(points, self.tris, rot)
 
     def solve(self, f, initial=None, *, fit_initial=True, target=None):

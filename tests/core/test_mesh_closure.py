@@ -338,6 +338,28 @@ def test_a_key_without_a_single_good_triangle_follows_rigid_motions(kind, swap):
             assert shape_error(moved.solve(f), x) < 1e-7, f
 
 
+@pytest.mark.parametrize("kind", ["curve", "line"])
+def test_the_code_of_a_shape_without_a_good_triangle_is_the_keys_code(kind):
+    """``intrinsic_code`` (the repair's straight-line code) measured on a key in which no
+    triangle is good is the code the closure holds for that key (its frames from the
+    key's geometry), not the triangles' own frames there (rounding noise: the relative
+    rotations changed under a rigid motion of the shape); so it is the same for every
+    placement of the shape."""
+    good, collapsed, tris = _collapsed_keys(kind)
+    mc = MeshClosure(collapsed, good, tris)
+    rel, local = mc.intrinsic_code(collapsed)
+    held = np.swapaxes(mc.frames0[mc.pairs[:, 0]], 1, 2) @ mc.frames0[mc.pairs[:, 1]]
+    edges = collapsed[tris[:, 1:]] - collapsed[tris[:, :1]]  # p1 - p0, p2 - p0
+    assert np.abs(rel - held).max() < 1e-12
+    assert np.abs(local - np.einsum("tji,tkj->tki", mc.frames0, edges)).max() < 1e-12
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        rot, shift = random_rigid(rng)
+        moved_rel, moved_local = mc.intrinsic_code(collapsed @ rot.T + shift)
+        assert np.abs(moved_rel - rel).max() < 1e-9
+        assert np.abs(moved_local - local).max() < 1e-9
+
+
 def test_thousands_of_loose_parts():
     """1500 tetrahedra, each turned rigidly between the keys: every in-between part is its
     key shape (intrinsic data unchanged). The multigrid stalls at one aggregate per part and
