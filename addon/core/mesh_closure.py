@@ -264,6 +264,26 @@ def _segment_rigid_fit(src, dst, label, m):
     return rot, c_src, c_dst
 
 
+def _slerp_near(q0, q1, way, f):
+    """Slerps (m, 4) from q0 to q1 at f the way round whose relative turn q0^-1 q1 is the
+    branch nearer ``way`` (m, 4), a turn in the same coordinates (the keys' own): longer
+    than half a turn where the in-between's fits have passed it; ``anchor.shorter_turn``
+    where both branches are as near (the relative turn half a turn from ``way``).
+    Exact at f = 0, q1 (up to sign and rounding) at f = 1."""
+    q0 = fr.unit(q0)
+    rel = fr.quat_mul(fr.quat_conj(q0), fr.unit(q1))
+    near = np.einsum("mi,mi->m", rel, way)
+    tie = np.abs(near) <= anchor.HALF_TURN_COS
+    rel = np.where((near < 0.0)[:, None], -rel, rel)
+    if tie.any():
+        rel[tie] = anchor.shorter_turn(rel[tie])
+    vec_len = fr.row_norm(rel[:, 1:])
+    half = np.arctan2(vec_len, rel[:, 0])
+    axis = rel[:, 1:] / np.where(vec_len > 0.0, vec_len, 1.0)[:, None]
+    step = np.concatenate([np.cos(f * half)[:, None], np.sin(f * half)[:, None] * axis], axis=1)
+    return fr.unit(fr.quat_mul(q0, step))
+
+
 def _unit_quat_to_matrix(q):
     """Rotation matrices (P, 3, 3) of quaternions (P, 4) (w, x, y, z), renormalized.
 
@@ -1583,18 +1603,26 @@ class MeshClosure:
         label = self._comp_rank[others] - 1
         m = self._n_rigid - 1
         pts = x[others]
-        rots, centres = [], []
+        rots, centres, placed = [], [], []
         for key, rot_k, shift_k in zip(keys, fits, shifts):
-            placed = key[others] @ rot_k.T + shift_k
-            rot, centre, target = _segment_rigid_fit(pts, placed, label, m)
+            placed.append(key[others] @ rot_k.T + shift_k)
+            rot, centre, target = _segment_rigid_fit(pts, placed[-1], label, m)
             rots.append(rot)
             centres.append(target)
-        # slerped in a frame of each component's own geometry: the way of a half turn
-        # (both as short; the quaternions' signs, rounding, would choose) is then decided
-        # by the shape (``anchor.shorter_turn``), the same for every placement of the keys
-        own = _labelled_frames(pts, label, m)
+        # Slerped in a frame of key 0's part (as placed, carried onto the in-between by the
+        # fit), the way round chosen by the keys alone: the one nearer the keys' own turn
+        # between their placed parts, itself the shorter way, a half turn's way (both as
+        # short; the quaternions' signs, rounding, would choose) decided by key 0's shape
+        # (``anchor.shorter_turn``). The same for every placement of the keys and every f:
+        # a frame of the in-between's own shape changed with f, and a part curling through
+        # straight while turning half a turn switched its way round there.
+        key_frame = _labelled_frames(placed[0], label, m)
+        own = np.swapaxes(rots[0], 1, 2) @ key_frame
         own_t = np.swapaxes(own, 1, 2)
-        turn = anchor.slerp_rotations(*(fr.quat_from_matrix(own_t @ r @ own) for r in rots), f)
+        key_turn = _segment_rigid_fit(placed[0], placed[1], label, m)[0]
+        way = anchor.shorter_turn(fr.quat_from_matrix(
+            np.swapaxes(key_frame, 1, 2) @ key_turn @ key_frame))
+        turn = _slerp_near(*(fr.quat_from_matrix(own_t @ r @ own) for r in rots), way, f)
         rot_f = own @ fr.matrix_from_quat(turn) @ own_t
         moved = np.einsum("nij,nj->ni", rot_f[label], pts - centre[label])
         out[others] = moved + ((1.0 - f) * centres[0] + f * centres[1])[label]

@@ -448,6 +448,51 @@ def test_a_part_turned_half_a_turn_turns_a_quarter_at_half_the_same_way_for_ever
     assert _follows_rigid_motions(v0, v1, both) < 1e-7
 
 
+def _curled_sheet(curvature, nx=5, ny=3):
+    """A 2 x 1 sheet of nx x ny vertices whose rows (along x) are curled isometrically into
+    arcs of ``curvature`` (bent down for negative), and its triangles."""
+    x, y = (a.ravel() for a in np.meshgrid(np.linspace(-1, 1, nx), np.linspace(-0.5, 0.5, ny)))
+    if curvature == 0.0:
+        pts = np.c_[x, y, np.zeros_like(x)]
+    else:
+        pts = np.c_[np.sin(curvature * x) / curvature, y,
+                    (1.0 - np.cos(curvature * x)) / curvature]
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
+    return pts, np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+
+
+def test_a_part_turning_half_a_turn_while_it_curls_keeps_its_way_round():
+    """The second part turns by exactly half a turn about z relative to the first while it
+    curls from bent down to bent up (straight at f = 0.5). By symmetry it is turned by
+    180 f degrees about z at f, one way for every f: the way was decided in a frame of the
+    in-between's own shape, whose normal flips as the rows pass straight, so the part
+    jumped from +90 to -99 degrees between f = 0.5 and 0.55."""
+    pts, tris = cylinder(8, 6)
+    n = len(pts)
+    down, sheet_tris = _curled_sheet(-1.2)
+    up, _ = _curled_sheet(1.2)
+    centre = np.array([3.0, 0.0, 1.5])
+    half_turn = np.diag([-1.0, -1.0, 1.0])
+    v0 = np.r_[pts, down - down.mean(0) + centre]
+    v1 = np.r_[pts, (up - up.mean(0)) @ half_turn.T + centre]
+    both = np.r_[tris, sheet_tris + n]
+    rng = np.random.default_rng(3)
+    ways = set()
+    for rot, shift in [(np.eye(3), np.zeros(3)), random_rigid(rng)]:
+        mc = MeshClosure(v0 @ rot.T + shift, v1 @ rot.T + shift, both)
+        for f in np.linspace(0.1, 0.9, 9):
+            x = mc.solve(f)
+            main_rot, main_shift = rigid_fit(x[:n], pts @ rot.T + shift)
+            part = (x[n:] @ main_rot.T + main_shift) @ rot  # in the unmoved keys' frame
+            turn, _ = rigid_fit(down - down.mean(0), part - part.mean(0))
+            degrees = np.degrees(np.arctan2(turn[1, 0], turn[0, 0]))
+            way = np.sign(degrees)
+            assert abs(degrees - way * 180.0 * f) < 1e-3, (f, degrees)
+            ways.add(way)
+    assert len(ways) == 1
+
+
 @pytest.mark.parametrize("swap", [False, True])
 def test_a_second_part_follows_rigid_motions_when_the_first_is_one_line_in_a_key(swap):
     """The largest part is a strip whose columns collapse onto one line in a key: fitted onto
