@@ -6,6 +6,7 @@ import pytest
 from addon.core import marching, mesh_closure
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit
+from addon.core.mesh import MeshBlender
 from addon.core.mesh_closure import (
     MeshClosure,
     local_edges_from_lengths,
@@ -202,6 +203,23 @@ def test_closure_beats_marching_and_linear_on_a_bent_cylinder():
         q = quality_report(x, v0, v1, tris, 0.5)
         assert q["edge_rms"] < 0.05 and q["edge_max"] < 0.5, (degrees, q)
         assert q["edge_rms"] < quality_report(guess, v0, v1, tris, 0.5)["edge_rms"]
+
+
+@pytest.mark.parametrize("rings", [3, 4])
+def test_a_coarse_cylinder_bent_far_keeps_every_edge_within_the_polygon_bounds(rings):
+    """A 14 x 3 cylinder bent 342 degrees (rings of 14 edges of 0.134): a ring edge had
+    shrunk to 0.036. Every edge of every in-between stays within the bounds the polygon
+    closure keeps, [0.5 min(l0, l1), 2 max(l0, l1)] of the keys' lengths."""
+    pts, tris = cylinder(14, rings)
+    bent = skin_bend(pts, np.radians(342.0))
+    a, b = tris[:, [0, 0, 1]].reshape(-1), tris[:, [1, 2, 2]].reshape(-1)
+    l0 = np.linalg.norm(pts[a] - pts[b], axis=1)
+    l1 = np.linalg.norm(bent[a] - bent[b], axis=1)
+    blender = MeshBlender(pts, bent, tris)
+    for x in blender.at(np.linspace(0.05, 0.95, 19)):
+        length = np.linalg.norm(x[a] - x[b], axis=1)
+        assert np.all(length >= 0.5 * np.minimum(l0, l1))
+        assert np.all(length <= 2.0 * np.maximum(l0, l1))
 
 
 def test_a_solve_does_not_depend_on_the_solves_before_it():
