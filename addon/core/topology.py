@@ -34,9 +34,9 @@ __all__ = [
 ]
 
 
-def _is_flat_sizes(faces):
-    """True if ``faces`` is the ``(flat, sizes)`` spelling: two 1-D integer numpy arrays
-    whose sizes add up to the length of the flat array."""
+def _two_index_arrays(faces):
+    """True if ``faces`` is a tuple of two 1-D integer numpy arrays: the ``(flat, sizes)``
+    spelling, or two faces."""
     if not (isinstance(faces, tuple) and len(faces) == 2):
         return False
     flat, sizes = faces
@@ -44,8 +44,15 @@ def _is_flat_sizes(faces):
         return False
     if flat.ndim != 1 or sizes.ndim != 1:
         return False
-    if flat.dtype.kind not in "iu" or sizes.dtype.kind not in "iu":
+    return flat.dtype.kind in "iu" and sizes.dtype.kind in "iu"
+
+
+def _is_flat_sizes(faces):
+    """True if ``faces`` is the ``(flat, sizes)`` spelling: two 1-D integer numpy arrays
+    whose sizes add up to the length of the flat array."""
+    if not _two_index_arrays(faces):
         return False
+    flat, sizes = faces
     return int(sizes.sum()) == flat.shape[0] if sizes.size else flat.size == 0
 
 
@@ -98,6 +105,16 @@ def as_faces(faces, n_vertices=None):
             raise MorphError(f"faces must be sequences of integer vertex indices ({err})") from None
         sizes = np.array([f.size for f in face_list], dtype=np.int64)
         flat = np.concatenate(face_list) if face_list else np.zeros(0, dtype=np.int64)
+        if _two_index_arrays(faces):  # (flat, sizes) whose sizes do not add up?
+            try:
+                _validate(flat, sizes, n_vertices)
+            except MorphError as err:
+                raise MorphError(
+                    f"faces were read as a tuple of two faces: {err}. For Blender's loop "
+                    f"spelling (flat vertex indices, face sizes) the sizes must add up to the "
+                    f"flat length: they add up to {int(faces[1].sum())}, not the flat length "
+                    f"{faces[0].size}") from None
+            return flat, sizes
     _validate(flat, sizes, n_vertices)
     return flat, sizes
 

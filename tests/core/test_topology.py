@@ -210,6 +210,17 @@ def test_a_tuple_of_two_faces_read_as_flat_and_sizes_says_so():
     assert sizes.tolist() == [3, 3]
 
 
+def test_flat_and_sizes_that_do_not_add_up_are_named_as_that_spelling():
+    """(flat, sizes) whose sizes do not add up to the flat length reads as a tuple of two
+    faces; where that fails (here: a "face" [3, 3]), the error says how it was read and
+    what the (flat, sizes) spelling needs, not only that face 1 has 2 vertices."""
+    from addon.core.topology import as_faces
+
+    said = r"read as a tuple of two faces: face 1 has 2 vertices.*add up to 6, not the flat length 4"
+    with pytest.raises(MorphError, match=said):
+        as_faces((np.array([0, 1, 2, 3]), np.array([3, 3])), 4)
+
+
 @pytest.mark.parametrize("closed", [True, False])
 def test_chain_order_walks_a_shuffled_ring_or_chain(closed):
     """A ring or chain of edges numbered at random and listed in random directions: the order
