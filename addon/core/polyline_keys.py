@@ -564,6 +564,12 @@ class PolylineKeysBlender:
         """
         W, omega, seg, u, f = weights
         c0 = self.codes[0]
+        if len(times) == 0:  # no times, no in-betweens (the codes' blend needs a time)
+            none = np.zeros(0)
+            self._latest = None
+            self._report = {"segment": seg, "u": u, "f": f, "weights": W,
+                            "edge_rms": none, "edge_max": none}
+            return np.zeros((0,) + self.keys[0].shape)
         rho, theta, phi, twist = self._codes_at(W, omega, seg, f)
         chains, anchor_frame = plc.reconstruct_chain(rho, theta, phi, twist, self.frame,
                                                     frame_index=c0.anchor_frame_index)

@@ -244,3 +244,26 @@ def test_bad_bezier_keys_name_the_argument():
         blend_bezier_keys([g2_key(0), g2_key(1, k=6)], 0.5)
     with pytest.raises(MorphError, match="continuity must be"):
         blend_bezier_keys([g2_key(0), g2_key(1)], 0.5, continuity="C2")
+
+
+@pytest.mark.parametrize("continuity", [None, "G1", "G2"])
+def test_no_times_give_no_in_betweens(continuity):
+    """An empty array of times gives an empty stack (as meshes and grids do), not a numpy
+    error from blending codes at no time: K-key polylines, Bezier splines (two keys and K
+    keys) and curve objects, whose splines are polylines underneath."""
+    from addon import core
+
+    rng = np.random.default_rng(0)
+    chain = rng.normal(size=(6, 3))
+    spline = rng.normal(size=(4, 3, 3))
+    none = np.array([])
+    assert core.blend_polyline_keys([chain, chain + 0.3, 1.1 * chain], none).shape == (0, 6, 3)
+    assert core.blend_bezier_spline(spline, spline + 0.1, none,
+                                    continuity=continuity).shape == (0, 4, 3, 3)
+    assert core.blend_bezier_keys([spline, spline + 0.1, 1.2 * spline], none,
+                                  continuity=continuity).shape == (0, 4, 3, 3)
+    frames, _ = core.blend_splines([core.Spline("POLY", chain)],
+                                   [core.Spline("POLY", chain + 0.5)], none)
+    assert frames == []
+    assert core.blend_spline_keys([[core.Spline("POLY", chain)], [core.Spline("POLY", chain + 0.5)],
+                                   [core.Spline("POLY", 1.1 * chain)]], none) == []
