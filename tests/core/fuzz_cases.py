@@ -9,7 +9,8 @@ them at times t, and what else goes in (faces, options), so that the checks of
 ``check_case`` can be written once for every engine:
 
 * the keys come back at t = 0 and 1 to ``KEY_REL`` of the size;
-* the output is finite and has the keys' shape (with a leading time axis for an array t);
+* the output is finite and has the keys' shape (with a leading time axis for an array t,
+  empty for no times);
 * a rigid motion of both keys moves the in-between by the same motion (``RIGID_REL``);
 * no input array is modified;
 * a case either gives a result or raises ``MorphError`` (never another exception), and a
@@ -355,7 +356,9 @@ def splines_case(seed):
         frames, _ = core.blend_splines(splines(keys[0], key0), splines(keys[1], key1), t, **opts)
         rows = [np.concatenate([s.points.reshape(-1, 3) for s in fr])
                 for fr in (frames if np.ndim(t) else [frames])]
-        return rows[0] if np.ndim(t) == 0 else np.stack(rows)
+        if np.ndim(t) == 0:
+            return rows[0]
+        return np.stack(rows) if rows else np.zeros((0,) + keys[0].shape)
 
     flat0 = np.concatenate([a.reshape(-1, 3) for _, _, a in key0])
     flat1 = np.concatenate([a.reshape(-1, 3) for _, _, a in key1])
@@ -467,6 +470,9 @@ def check_case(case, *, rigid=True):
     if not np.isfinite(out).all():
         fails.append("non-finite output")
         return fails
+    empty = _run(case, keys, np.zeros(0))
+    if isinstance(empty, MorphError) or empty.shape != (0,) + keys[0].shape:
+        fails.append(f"no times: {empty if isinstance(empty, MorphError) else empty.shape}")
     one = _run(case, keys, 0.5)
     if isinstance(one, MorphError) or one.shape != keys[0].shape:
         fails.append(f"scalar t: {one if isinstance(one, MorphError) else one.shape}")
