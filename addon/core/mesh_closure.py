@@ -50,6 +50,7 @@ import numpy as np
 from . import anchor, marching, sparse
 from . import frames as fr
 from .errors import MorphError
+from .graph import bfs_tree, graph_centres
 from .quality import QualityMeter
 from .tolerances import tol
 from .topology import connected_components, triangle_adjacency
@@ -153,125 +154,6 @@ def local_edges_from_lengths(lengths):
     out[:, 1, 0] = x
     out[:, 1, 1] = y
     return out
-
-
-def bfs_tree(rows, cols, n, sources, all_parents=False):
-    """Breadth-first spanning tree of the graph of directed entries rows[e] -> cols[e].
-
-    Returns a list, one item per level, of (child, parent, entry) arrays: each child is first
-    reached at that level from parent through entry e. With ``all_parents`` every entry from
-    the previous level into a new child is listed (children repeat). Loops over levels only.
-    """
-    order = np.argsort(rows, kind="stable")
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
-    visited = np.zeros(n, dtype=bool)
-    frontier = np.unique(sources)
-    visited[frontier] = True
-    levels = []
-    while frontier.size:  # loop over BFS levels
-        starts, counts = indptr[frontier], indptr[frontier + 1] - indptr[frontier]
-        total = int(counts.sum())
-        if total == 0:
-            break
-        pos = np.repeat(starts - np.cumsum(counts) + counts, counts) + np.arange(total)
-        e = order[pos]
-        e = e[~visited[cols[e]]]
-        if e.size == 0:
-            break
-        child, first = np.unique(cols[e], return_index=True)
-        if not all_parents:
-            e = e[first]
-        visited[child] = True
-        levels.append((cols[e], rows[e], e))
-        frontier = child
-    return levels
-
-
-#: The padded neighbour table of a breadth-first sweep is used while its slots are at most
-#: this multiple of the graph's distinct entries (one node of very high degree would pad
-#: every row).
-NEIGHBOUR_TABLE_MAX_PADDING = 8
-
-
-def _neighbour_table(rows, cols, n):
-    """The graph's distinct neighbours as an (n, degree) table, padded with n (a sentinel
-    node), or None when one node's degree would pad the table beyond
-    NEIGHBOUR_TABLE_MAX_PADDING. Repeated entries are dropped: they change no distance."""
-    # one plain sort of the entries' keys: sorted by row, repeats adjacent
-    key = np.unique(np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64))
-    rows, cols = key // n, key % n
-    counts = np.bincount(rows, minlength=n)
-    width = int(counts.max()) if counts.size else 0
-    if width * n > NEIGHBOUR_TABLE_MAX_PADDING * max(key.size, 1):
-        return None
-    start = np.zeros(n, dtype=np.int64)
-    np.cumsum(counts[:-1], out=start[1:])
-    table = np.full((n, max(width, 1)), n, dtype=np.int64)
-    table[rows, np.arange(key.size) - start[rows]] = cols
-    return table
-
-
-def _sweep_distances(table, rows, cols, n, sources):
-    """Hop distances as graph_distances, from a prepared ``_neighbour_table`` (or None)."""
-    if table is None:
-        dist = np.full(n, -1, dtype=np.int64)
-        dist[np.asarray(sources)] = 0
-        for depth, (child, _, _) in enumerate(bfs_tree(rows, cols, n, sources), start=1):
-            dist[child] = depth
-        return dist
-    # one slot more: the sentinel n counts as reached, so padding never enters a frontier
-    dist = np.full(n + 1, -1, dtype=np.int64)
-    dist[n] = 0
-    frontier = np.unique(np.asarray(sources, dtype=np.int64))
-    dist[frontier] = 0
-    slot = np.zeros(n + 1, dtype=np.int64)
-    depth = 0
-    while frontier.size:  # loop over BFS levels
-        depth += 1
-        reached = table[frontier].reshape(-1)
-        reached = reached[dist[reached] < 0]
-        if reached.size == 0:
-            break
-        dist[reached] = depth
-        # each newly reached node once (which of its copies stays does not matter: a
-        # distance does not depend on the order of the frontier)
-        index = np.arange(reached.size)
-        slot[reached] = index
-        frontier = reached[slot[reached] == index]
-    return dist[:n]
-
-
-def graph_distances(rows, cols, n, sources):
-    """Hop distances (n,) from the nearest source (-1 where unreachable)."""
-    return _sweep_distances(_neighbour_table(rows, cols, n), rows, cols, n, sources)
-
-
-def _farthest(dist, labels, n_comp):
-    """Per component, the node of largest distance (lowest index on ties)."""
-    order = np.lexsort((np.arange(dist.size), -dist, labels))
-    first = np.r_[True, labels[order][1:] != labels[order][:-1]]
-    out = np.zeros(n_comp, dtype=np.int64)
-    out[labels[order][first]] = order[first]
-    return out
-
-
-def graph_centres(rows, cols, n, labels, n_comp):
-    """An approximate centre of each connected component of a graph (one node each).
-
-    Two sweeps (lowest node -> farthest u -> farthest v), then the node minimizing
-    max(d(u, .), d(v, .)): about the middle of a longest path, so breadth-first trees from it
-    are about half as deep as from an end (less error accumulates along them).
-    Topology only; vectorized over components.
-    """
-    first = np.full(n_comp, n, dtype=np.int64)
-    np.minimum.at(first, labels, np.arange(n))
-    table = _neighbour_table(rows, cols, n)  # the three sweeps share it
-    u = _farthest(_sweep_distances(table, rows, cols, n, first), labels, n_comp)
-    dist_u = _sweep_distances(table, rows, cols, n, u)
-    v = _farthest(dist_u, labels, n_comp)
-    dist_v = _sweep_distances(table, rows, cols, n, v)
-    return _farthest(-np.maximum(dist_u, dist_v), labels, n_comp)
 
 
 def _host_triangles(bad, pairs):
@@ -380,6 +262,26 @@ def _segment_rigid_fit(src, dst, label, m):
     corr[:, 2] = d
     rot = np.swapaxes(vt, 1, 2) @ (corr[:, :, None] * np.swapaxes(u, 1, 2))
     return rot, c_src, c_dst
+
+
+def _slerp_near(q0, q1, way, f):
+    """Slerps (m, 4) from q0 to q1 at f the way round whose relative turn q0^-1 q1 is the
+    branch nearer ``way`` (m, 4), a turn in the same coordinates (the keys' own): longer
+    than half a turn where the in-between's fits have passed it; ``anchor.shorter_turn``
+    where both branches are as near (the relative turn half a turn from ``way``).
+    Exact at f = 0, q1 (up to sign and rounding) at f = 1."""
+    q0 = fr.unit(q0)
+    rel = fr.quat_mul(fr.quat_conj(q0), fr.unit(q1))
+    near = np.einsum("mi,mi->m", rel, way)
+    tie = np.abs(near) <= anchor.HALF_TURN_COS
+    rel = np.where((near < 0.0)[:, None], -rel, rel)
+    if tie.any():
+        rel[tie] = anchor.shorter_turn(rel[tie])
+    vec_len = fr.row_norm(rel[:, 1:])
+    half = np.arctan2(vec_len, rel[:, 0])
+    axis = rel[:, 1:] / np.where(vec_len > 0.0, vec_len, 1.0)[:, None]
+    step = np.concatenate([np.cos(f * half)[:, None], np.sin(f * half)[:, None] * axis], axis=1)
+    return fr.unit(fr.quat_mul(q0, step))
 
 
 def _unit_quat_to_matrix(q):
@@ -1534,10 +1436,18 @@ class MeshClosure:
     def intrinsic_code(self, points):
         """The code the solves use, measured on a shape: relative rotations F_k^T F_l (P, 3, 3)
         of the adjacent pairs and in-frame edges (T, 2, 3) (degenerate triangles in their
-        hosts' frames, as in the keys)."""
-        rot = triangle_frames(points, self.tris)
+        hosts' frames, and those without a host in frames of the shape's own geometry, as
+        in the keys: ``_frames_without_host``)."""
+        rot, valid = triangle_frames(points, self.tris, return_valid=True)
         if self._degenerate.size:
-            rot[self._degenerate] = rot[self.frame_host[self._degenerate]]
+            host = self.frame_host[self._degenerate]
+            rot[self._degenerate] = rot[host]
+            orphan = np.zeros(self.n_triangles, dtype=bool)
+            orphan[self._degenerate[host == self._degenerate]] = True
+            if orphan.any():
+                good = valid & (marching.triangle_quality(points, self.tris)
+                                >= tol.degenerate_quality)
+                rot = _frames_without_host(points, self.tris, self.pairs, orphan, good, rot)
         return _pair_rotations(rot, self.pairs), _in_frame_edges(points, self.tris, rot)
 
     def solve(self, f, initial=None, *, fit_initial=True, target=None):
@@ -1693,18 +1603,26 @@ class MeshClosure:
         label = self._comp_rank[others] - 1
         m = self._n_rigid - 1
         pts = x[others]
-        rots, centres = [], []
+        rots, centres, placed = [], [], []
         for key, rot_k, shift_k in zip(keys, fits, shifts):
-            placed = key[others] @ rot_k.T + shift_k
-            rot, centre, target = _segment_rigid_fit(pts, placed, label, m)
+            placed.append(key[others] @ rot_k.T + shift_k)
+            rot, centre, target = _segment_rigid_fit(pts, placed[-1], label, m)
             rots.append(rot)
             centres.append(target)
-        # slerped in a frame of each component's own geometry: the way of a half turn
-        # (both as short; the quaternions' signs, rounding, would choose) is then decided
-        # by the shape (``anchor.shorter_turn``), the same for every placement of the keys
-        own = _labelled_frames(pts, label, m)
+        # Slerped in a frame of key 0's part (as placed, carried onto the in-between by the
+        # fit), the way round chosen by the keys alone: the one nearer the keys' own turn
+        # between their placed parts, itself the shorter way, a half turn's way (both as
+        # short; the quaternions' signs, rounding, would choose) decided by key 0's shape
+        # (``anchor.shorter_turn``). The same for every placement of the keys and every f:
+        # a frame of the in-between's own shape changed with f, and a part curling through
+        # straight while turning half a turn switched its way round there.
+        key_frame = _labelled_frames(placed[0], label, m)
+        own = np.swapaxes(rots[0], 1, 2) @ key_frame
         own_t = np.swapaxes(own, 1, 2)
-        turn = anchor.slerp_rotations(*(fr.quat_from_matrix(own_t @ r @ own) for r in rots), f)
+        key_turn = _segment_rigid_fit(placed[0], placed[1], label, m)[0]
+        way = anchor.shorter_turn(fr.quat_from_matrix(
+            np.swapaxes(key_frame, 1, 2) @ key_turn @ key_frame))
+        turn = _slerp_near(*(fr.quat_from_matrix(own_t @ r @ own) for r in rots), way, f)
         rot_f = own @ fr.matrix_from_quat(turn) @ own_t
         moved = np.einsum("nij,nj->ni", rot_f[label], pts - centre[label])
         out[others] = moved + ((1.0 - f) * centres[0] + f * centres[1])[label]

@@ -6,15 +6,14 @@ import pytest
 from addon.core import marching, mesh_closure
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit
+from addon.core.mesh import MeshBlender
 from addon.core.mesh_closure import (
     MeshClosure,
-    graph_centres,
     local_edges_from_lengths,
     rotations_from_two_rows,
     side_lengths,
 )
 from addon.core.quality import QualityMeter, quality_report
-from tests.core.graph_checks import queue_bfs_distances
 from tests.shapes import cylinder_grid, quads_to_triangles
 
 
@@ -97,37 +96,6 @@ def test_rotations_from_two_rows_is_the_polar_factor():
     assert np.allclose(np.linalg.det(out), 1.0)
     degenerate = rotations_from_two_rows(np.zeros((1, 2, 3)))
     assert np.allclose(degenerate, np.eye(3))
-
-
-def test_graph_centres_halve_the_depth_of_a_path():
-    n = 11
-    rows = np.r_[np.arange(n - 1), np.arange(1, n)]
-    cols = np.r_[np.arange(1, n), np.arange(n - 1)]
-    # two components: a path of 11 nodes and one of 5 nodes (15 .. 19), 11 .. 14 alone
-    rows2, cols2 = rows[rows < 4] + 15, cols[rows < 4] + 15
-    rows2 = np.r_[rows2, np.arange(16, 20)]
-    cols2 = np.r_[cols2, np.arange(15, 19)]
-    labels = np.r_[np.zeros(n, int), 1, 2, 3, 4, np.full(5, 5)]
-    centres = graph_centres(np.r_[rows, rows2], np.r_[cols, cols2], 20, labels, 6)
-    assert centres.tolist() == [5, 11, 12, 13, 14, 17]
-
-
-@pytest.mark.parametrize("hub", [False, True])
-def test_graph_distances_match_a_queue_bfs(hub):
-    """On a mesh's vertex graph with repeated entries, an unreachable part and (``hub``) one
-    node joined to every other, which makes the padded neighbour table too wide."""
-    pts, tris = cylinder(10, 12)
-    n = pts.shape[0] + 3  # three lone nodes, never reached
-    a, b = tris[:, [0, 0, 1]].reshape(-1), tris[:, [1, 2, 2]].reshape(-1)
-    rows, cols = np.r_[a, b], np.r_[b, a]
-    if hub:
-        others = np.arange(1, pts.shape[0])
-        rows, cols = np.r_[rows, np.zeros_like(others), others], np.r_[cols, others,
-                                                                       np.zeros_like(others)]
-    assert (mesh_closure._neighbour_table(rows, cols, n) is None) == hub
-    for sources in ([0], [7, 7, 50], [pts.shape[0] - 1]):
-        expected = queue_bfs_distances(rows, cols, n, sources)
-        assert np.array_equal(mesh_closure.graph_distances(rows, cols, n, sources), expected)
 
 
 def test_the_closures_quality_meter_measures_as_a_fresh_one():
@@ -235,6 +203,23 @@ def test_closure_beats_marching_and_linear_on_a_bent_cylinder():
         q = quality_report(x, v0, v1, tris, 0.5)
         assert q["edge_rms"] < 0.05 and q["edge_max"] < 0.5, (degrees, q)
         assert q["edge_rms"] < quality_report(guess, v0, v1, tris, 0.5)["edge_rms"]
+
+
+@pytest.mark.parametrize("rings", [3, 4])
+def test_a_coarse_cylinder_bent_far_keeps_every_edge_within_the_polygon_bounds(rings):
+    """A 14 x 3 cylinder bent 342 degrees (rings of 14 edges of 0.134): a ring edge had
+    shrunk to 0.036. Every edge of every in-between stays within the bounds the polygon
+    closure keeps, [0.5 min(l0, l1), 2 max(l0, l1)] of the keys' lengths."""
+    pts, tris = cylinder(14, rings)
+    bent = skin_bend(pts, np.radians(342.0))
+    a, b = tris[:, [0, 0, 1]].reshape(-1), tris[:, [1, 2, 2]].reshape(-1)
+    l0 = np.linalg.norm(pts[a] - pts[b], axis=1)
+    l1 = np.linalg.norm(bent[a] - bent[b], axis=1)
+    blender = MeshBlender(pts, bent, tris)
+    for x in blender.at(np.linspace(0.05, 0.95, 19)):
+        length = np.linalg.norm(x[a] - x[b], axis=1)
+        assert np.all(length >= 0.5 * np.minimum(l0, l1))
+        assert np.all(length <= 2.0 * np.maximum(l0, l1))
 
 
 def test_a_solve_does_not_depend_on_the_solves_before_it():
@@ -371,6 +356,28 @@ def test_a_key_without_a_single_good_triangle_follows_rigid_motions(kind, swap):
             assert shape_error(moved.solve(f), x) < 1e-7, f
 
 
+@pytest.mark.parametrize("kind", ["curve", "line"])
+def test_the_code_of_a_shape_without_a_good_triangle_is_the_keys_code(kind):
+    """``intrinsic_code`` (the repair's straight-line code) measured on a key in which no
+    triangle is good is the code the closure holds for that key (its frames from the
+    key's geometry), not the triangles' own frames there (rounding noise: the relative
+    rotations changed under a rigid motion of the shape); so it is the same for every
+    placement of the shape."""
+    good, collapsed, tris = _collapsed_keys(kind)
+    mc = MeshClosure(collapsed, good, tris)
+    rel, local = mc.intrinsic_code(collapsed)
+    held = np.swapaxes(mc.frames0[mc.pairs[:, 0]], 1, 2) @ mc.frames0[mc.pairs[:, 1]]
+    edges = collapsed[tris[:, 1:]] - collapsed[tris[:, :1]]  # p1 - p0, p2 - p0
+    assert np.abs(rel - held).max() < 1e-12
+    assert np.abs(local - np.einsum("tji,tkj->tki", mc.frames0, edges)).max() < 1e-12
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        rot, shift = random_rigid(rng)
+        moved_rel, moved_local = mc.intrinsic_code(collapsed @ rot.T + shift)
+        assert np.abs(moved_rel - rel).max() < 1e-9
+        assert np.abs(moved_local - local).max() < 1e-9
+
+
 def test_thousands_of_loose_parts():
     """1500 tetrahedra, each turned rigidly between the keys: every in-between part is its
     key shape (intrinsic data unchanged). The multigrid stalls at one aggregate per part and
@@ -457,6 +464,51 @@ def test_a_part_turned_half_a_turn_turns_a_quarter_at_half_the_same_way_for_ever
     assert abs(rel[2, 2] - 1.0) < 1e-8  # about z
     assert np.allclose(second.mean(0), centre + [0.0, 0.25, 0.0], atol=1e-8)
     assert _follows_rigid_motions(v0, v1, both) < 1e-7
+
+
+def _curled_sheet(curvature, nx=5, ny=3):
+    """A 2 x 1 sheet of nx x ny vertices whose rows (along x) are curled isometrically into
+    arcs of ``curvature`` (bent down for negative), and its triangles."""
+    x, y = (a.ravel() for a in np.meshgrid(np.linspace(-1, 1, nx), np.linspace(-0.5, 0.5, ny)))
+    if curvature == 0.0:
+        pts = np.c_[x, y, np.zeros_like(x)]
+    else:
+        pts = np.c_[np.sin(curvature * x) / curvature, y,
+                    (1.0 - np.cos(curvature * x)) / curvature]
+    idx = np.arange(nx * ny).reshape(ny, nx)
+    a, b, c, d = idx[:-1, :-1], idx[:-1, 1:], idx[1:, 1:], idx[1:, :-1]
+    return pts, np.r_[np.c_[a.ravel(), b.ravel(), c.ravel()], np.c_[a.ravel(), c.ravel(), d.ravel()]]
+
+
+def test_a_part_turning_half_a_turn_while_it_curls_keeps_its_way_round():
+    """The second part turns by exactly half a turn about z relative to the first while it
+    curls from bent down to bent up (straight at f = 0.5). By symmetry it is turned by
+    180 f degrees about z at f, one way for every f: the way was decided in a frame of the
+    in-between's own shape, whose normal flips as the rows pass straight, so the part
+    jumped from +90 to -99 degrees between f = 0.5 and 0.55."""
+    pts, tris = cylinder(8, 6)
+    n = len(pts)
+    down, sheet_tris = _curled_sheet(-1.2)
+    up, _ = _curled_sheet(1.2)
+    centre = np.array([3.0, 0.0, 1.5])
+    half_turn = np.diag([-1.0, -1.0, 1.0])
+    v0 = np.r_[pts, down - down.mean(0) + centre]
+    v1 = np.r_[pts, (up - up.mean(0)) @ half_turn.T + centre]
+    both = np.r_[tris, sheet_tris + n]
+    rng = np.random.default_rng(3)
+    ways = set()
+    for rot, shift in [(np.eye(3), np.zeros(3)), random_rigid(rng)]:
+        mc = MeshClosure(v0 @ rot.T + shift, v1 @ rot.T + shift, both)
+        for f in np.linspace(0.1, 0.9, 9):
+            x = mc.solve(f)
+            main_rot, main_shift = rigid_fit(x[:n], pts @ rot.T + shift)
+            part = (x[n:] @ main_rot.T + main_shift) @ rot  # in the unmoved keys' frame
+            turn, _ = rigid_fit(down - down.mean(0), part - part.mean(0))
+            degrees = np.degrees(np.arctan2(turn[1, 0], turn[0, 0]))
+            way = np.sign(degrees)
+            assert abs(degrees - way * 180.0 * f) < 1e-3, (f, degrees)
+            ways.add(way)
+    assert len(ways) == 1
 
 
 @pytest.mark.parametrize("swap", [False, True])
