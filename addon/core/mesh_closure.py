@@ -511,18 +511,38 @@ class SharedPreconditioners(NamedTuple):
 class KeyMeasures(NamedTuple):
     """What a closure measures on each of its keys alone (``measure_key``): side lengths
     (T, 3), triangle frames (T, 3, 3) and whether each is valid (T,), triangle qualities
-    (T,). A K-key bake measures a key once for the segments it ends and starts."""
+    (T,), the in-frame edges p1 - p0, p2 - p0 (T, 2, 3) in those frames and what the
+    side-length formula misses of them (float32, ``local_edges_from_lengths``), and
+    optionally the signed dihedral angles (P,) of the closure's adjacent pairs in those
+    frames (``MeshClosure.dihedrals``). A K-key bake measures a key once for the segments it
+    ends and starts; a closure recomputes only the rows of its degenerate triangles, whose
+    frames are their hosts' (which depend on both keys)."""
     lengths: np.ndarray
     frames: np.ndarray
     valid: np.ndarray
     quality: np.ndarray
+    local: np.ndarray = None
+    length_fix: np.ndarray = None
+    dihedrals: np.ndarray = None
 
 
-def measure_key(points, tris):
-    """``KeyMeasures`` of one key (n, 3) of the triangles (T, 3)."""
+def measure_key(points, tris, dihedrals=None):
+    """``KeyMeasures`` of one key (n, 3) of the triangles (T, 3); ``dihedrals``: the key's
+    signed dihedral angles (P,) when measured already (kept as they are)."""
+    points = np.asarray(points, dtype=np.float64)
     frames, valid = triangle_frames(points, tris, return_valid=True)
-    return KeyMeasures(side_lengths(points, tris), frames, valid,
-                       marching.triangle_quality(points, tris))
+    lengths = side_lengths(points, tris)
+    local = _in_frame_edges(points, tris, frames)
+    return KeyMeasures(lengths, frames, valid, marching.triangle_quality(points, tris), local,
+                       _length_fix(local, lengths), dihedrals)
+
+
+def _length_fix(exact, lengths):
+    """What the side-length formula misses of the in-frame edges ``exact`` (T, 2, 3) (the
+    rounding of slivers: the sqrt of a difference of squares), blended in so that both keys
+    come back exactly. Stored in float32: the correction is tiny, so its own rounding (1e-7
+    of it) lies far below the keys' float64 rounding, at half the memory."""
+    return (exact - local_edges_from_lengths(lengths)).astype(np.float32)
 
 
 #: A closure lent a multigrid (``preconditioners=``) builds its own instead when the ratio of
@@ -580,6 +600,40 @@ def key_pair_weights(points, tris, pairs):
     triangle qualities; ``MeshClosure`` takes each triangle's worse quality of its two keys)."""
     quality = marching.triangle_quality(points, tris)
     return pair_weights_of_quality(quality, quality >= tol.degenerate_quality, pairs)
+
+
+class AnchoredPattern:
+    """The sparsity of ``CSRMatrix.from_coo(rows, cols, values, (n, n)).with_fixed(fixed)``,
+    kept for matrices of one graph with other values: ``anchored(values)`` builds the same
+    matrix, to the bit (duplicates summed in the same order), without sorting again."""
+
+    def __init__(self, rows, cols, n, fixed):
+        key = np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64)
+        self._order = np.argsort(key, kind="stable")
+        key = key[self._order]
+        self._start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        rows, cols = key[self._start] // n, key[self._start] % n
+        fixed_mask = np.zeros(n, dtype=bool)
+        fixed_mask[np.asarray(fixed, dtype=np.int64)] = True
+        self._keep = ~(fixed_mask[rows] | fixed_mask[cols])
+        fixed_idx = np.flatnonzero(fixed_mask)
+        key = np.r_[rows[self._keep], fixed_idx] * n + np.r_[cols[self._keep], fixed_idx]
+        self._fixed_order = np.argsort(key, kind="stable")
+        key = key[self._fixed_order]
+        self._fixed_start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        self._ones = np.ones(fixed_idx.size)
+        key = key[self._fixed_start]
+        self._indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(key // n, minlength=n), out=self._indptr[1:])
+        self._indices = key % n
+        self.n = n
+
+    def anchored(self, values):
+        """The anchored matrix (n, n) of COO ``values`` in the order of the pattern's entries."""
+        data = np.add.reduceat(np.asarray(values, dtype=np.float64)[self._order], self._start)
+        data = np.r_[data[self._keep], self._ones][self._fixed_order]
+        return sparse.CSRMatrix(self._indptr, self._indices,
+                                np.add.reduceat(data, self._fixed_start), (self.n, self.n))
 
 
 class MeshClosure:
@@ -661,7 +715,8 @@ class MeshClosure:
         if key_measures is not None:
             if len(key_measures) != 2 or any(
                     not isinstance(m, KeyMeasures) or m.lengths.shape != tris.shape
-                    or m.frames.shape != (tris.shape[0], 3, 3) for m in key_measures):
+                    or m.frames.shape != (tris.shape[0], 3, 3) or m.local is None
+                    or m.local.shape != (tris.shape[0], 2, 3) for m in key_measures):
                 raise MorphError("MeshClosure: key_measures= must be measure_key() of v0 and "
                                  "of v1 with these triangles")
         self._key_measures = key_measures
@@ -794,17 +849,20 @@ class MeshClosure:
         self._deg_local = []
         self._length_fix = []
         key_local = []
-        for key, rot, lengths in ((self.v0, self.frames0, self.lengths0),
-                                  (self.v1, self.frames1, self.lengths1)):
-            exact = _in_frame_edges(key, tris, rot)  # the key's in-frame edges
+        deg = self._degenerate
+        for key, rot, m in ((self.v0, self.frames0, m0), (self.v1, self.frames1, m1)):
+            # the key's in-frame edges and what the side-length formula misses of them, as
+            # measured in the key's own frames; degenerate triangles, in their hosts' frames,
+            # measured again (a row depends on its own triangle alone)
+            exact, fix = m.local, m.length_fix
+            if deg.size:
+                exact, fix = exact.copy(), fix.copy()
+                exact[deg] = _in_frame_edges(key, tris[deg], rot[deg])
+                fix[deg] = _length_fix(exact[deg], m.lengths[deg])
             key_local.append(exact)
-            self._deg_local.append(exact[self._degenerate])
-            # what the side-length formula misses at this key (rounding in slivers: the
-            # sqrt of a difference of squares); blended in, so both keys come back exactly.
-            # Stored in float32: the correction is tiny, so its own rounding (1e-7 of it)
-            # lies far below the keys' float64 rounding, at half the memory
-            self._length_fix.append((exact - local_edges_from_lengths(lengths))
-                                    .astype(np.float32))
+            self._deg_local.append(exact[deg])
+            self._length_fix.append(fix)
+        self._key_dihedrals = (m0.dihedrals, m1.dihedrals)
         self._prepare_hinges(adj, bad)
         self._prepare_polar(key_local)
         self.pair_weight = pair_weights_of_quality(quality, ~bad, pairs)
@@ -835,6 +893,7 @@ class MeshClosure:
         shared = self._shared
         if shared is not None and not np.array_equal(self.anchor_tris, shared.anchor_tris):
             shared = None  # its multigrid fixes other triangles: this closure builds its own
+        self._dual_pattern = like._dual_pattern if same_anchors else None
         if same_anchors and np.array_equal(self.pair_weight, like.pair_weight):
             self._dual_fixed = like._dual_fixed
             self.frame_precond_scalar = (like.frame_precond_scalar if shared is None
@@ -843,11 +902,19 @@ class MeshClosure:
             # the weighted scalar Laplacian of the dual graph (anchors fixed): in the frames
             # of a good warm start the connection Laplacian is close to it, so its multigrid
             # preconditions the frame solve (topology and keys only: built once)
-            dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
-                                             np.r_[-weights, weights], (n_tri, n_tri))
+            values = np.r_[-weights, weights]
+            if like is not None and same_anchors and pairs.size:
+                # the segments of a K-key bake: one sparsity for all, only the weights change
+                self._dual_pattern = (like._dual_pattern if like._dual_pattern is not None
+                                      else AnchoredPattern(np.r_[rows, rows], np.r_[cols, rows],
+                                                           n_tri, self.anchor_tris))
+                self._dual_fixed = self._dual_pattern.anchored(values)
+            else:
+                dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows], values,
+                                                 (n_tri, n_tri))
+                self._dual_fixed = dual.with_fixed(self.anchor_tris)
             # float32, as the whole frame preconditioner: half the memory traffic of its
             # products for a few more PCG iterations (elephant t = 0.5: 67 against 63)
-            self._dual_fixed = dual.with_fixed(self.anchor_tris)
             if shared is not None:
                 self.frame_precond_scalar = shared.frame
             else:
@@ -877,9 +944,13 @@ class MeshClosure:
         # a hinge folded flat (+-180 degrees, as in a flat key's folded rows) has its sign by
         # rounding, which a rigid motion of the keys changes: both signs are the same fold,
         # taken as +180 degrees
+        bad_pair = bad[pairs[:, 0]] | bad[pairs[:, 1]] if pairs.size else np.zeros(0, bool)
         self.dihedral0, self.dihedral1 = (
             np.where(d < HALF_TURN_TIE - np.pi, d + 2.0 * np.pi, d)
-            for d in (self.dihedrals(self.v0, self.frames0), self.dihedrals(self.v1, self.frames1)))
+            for d in (self._key_dihedral(self.v0, self.frames0, self._key_dihedrals[0], bad_pair),
+                      self._key_dihedral(self.v1, self.frames1, self._key_dihedrals[1],
+                                         bad_pair)))
+        self._key_dihedrals = None
         delta = self.dihedral1 - self.dihedral0
         # the shorter way round; half a turn either way is as short, and then the way through
         # the flatter hinge is taken (the rule of the marching code's angles)
@@ -890,10 +961,21 @@ class MeshClosure:
         self._ambiguous = np.flatnonzero(np.abs(delta) > np.pi + HALF_TURN_TIE)
         # pairs with a degenerate triangle have no hinge geometry: their relative rotation is
         # the keys' slerped (their frames are a neighbour's)
-        bad_pair = bad[pairs[:, 0]] | bad[pairs[:, 1]] if pairs.size else np.zeros(0, bool)
         self._slerp_pairs = np.flatnonzero(bad_pair)
         self._slerp_q = tuple(fr.quat_from_matrix(_pair_rotations(rot, pairs[self._slerp_pairs]))
                               for rot in (self.frames0, self.frames1))
+
+    def _key_dihedral(self, points, frames, measured, bad_pair):
+        """A key's dihedral angles (P,) in its closure frames ``frames``: ``measured`` (in the
+        key's own frames, ``KeyMeasures.dihedrals``) with the pairs of a degenerate triangle
+        (``bad_pair``, whose frames are their hosts') measured again; all measured without."""
+        if measured is None:
+            return self.dihedrals(points, frames)
+        out = np.array(measured, dtype=np.float64)
+        again = np.flatnonzero(bad_pair)
+        if again.size:
+            out[again] = self.dihedrals(points, frames, pair_index=again)
+        return out
 
     def dihedrals(self, points, frames=None, pair_index=None):
         """Signed dihedral angles (P,) of the adjacent pairs (or of ``pair_index``) in

@@ -140,6 +140,7 @@ class MeshKeysBlender:
         # what a closure measures on one key alone, for the latest keys: a segment's first
         # key is the previous segment's last, measured once for both
         self._measures = OrderedDict()
+        self._key_dihedrals = None  # each key's, once measured (below)
         kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
         template = MeshClosure(self._keys[0], self._keys[1], self._tris, **kwargs,
                                key_measures=(self._measure(0), self._measure(1)))
@@ -148,13 +149,18 @@ class MeshKeysBlender:
         # not depend on which segments were solved before it
         self._preconditioners = (template.shared_preconditioners(self._keys) if self.count > 2
                                  else template.shared_preconditioners())
+        # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
+        self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
+        dihedrals = np.stack([template.dihedrals(v) for v in self._keys])
+        # each key's own (not unwrapped): a segment's closure takes them instead of measuring
+        # its keys' hinges again
+        self._key_dihedrals = dihedrals
+        for key, measures in self._measures.items():
+            self._measures[key] = measures._replace(dihedrals=dihedrals[key])
         self._closures[0] = (template.rekeyed(self._keys[0], self._keys[1],
                                               preconditioners=self._preconditioners,
                                               key_measures=(self._measure(0), self._measure(1)))
                              if self.count > 2 else template)
-        # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
-        self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
-        dihedrals = np.stack([template.dihedrals(v) for v in self._keys])
         del template
         self._dihedrals, self._dihedral_period = kf.unwrap_sequence(dihedrals,
                                                                     self.timeline.cyclic)
@@ -187,7 +193,9 @@ class MeshKeysBlender:
         if key in self._measures:
             self._measures.move_to_end(key)
             return self._measures[key]
-        measures = measure_key(self._keys[key], self._tris)
+        dihedrals = self._key_dihedrals
+        measures = measure_key(self._keys[key], self._tris,
+                               dihedrals=None if dihedrals is None else dihedrals[key])
         self._measures[key] = measures
         while len(self._measures) > 2 * self._cache_size + 1:
             self._measures.popitem(last=False)
