@@ -305,8 +305,11 @@ class KeysJob(BakeJob):
                     continue  # a key
                 a, b = int(seg[i]), int(seg[i] + 1) % count
                 if (a, b) not in meters:
+                    # the segments share the faces (or edges), and neighbours a key: like=
+                    # the latest meter measures neither again
+                    latest = next(reversed(meters.values()), None)
                     meters[(a, b)] = QualityMeter(self.keys[a], self.keys[b], self.faces,
-                                                  edges=self.edges)
+                                                  edges=self.edges, like=latest)
                 yield i, meters[(a, b)].against_line(positions[i], float(f[i]))
 
         return worst_of(reports(), self.times, self.frame_numbers)

@@ -129,6 +129,7 @@ class MeshKeysBlender:
         self.keys = arrays
         self.faces = faces
         self._report, self._last = {}, None
+        self._meter = None  # the latest segment's quality meter (``report``)
         if method == "linear":
             self._stack = np.stack([a[:n] for a in arrays])
             return
@@ -267,7 +268,11 @@ class MeshKeysBlender:
             for entry, shape in zip(self._report["times"], self._last):  # loop over times
                 a, b = self._segment_keys(entry["segment"])
                 if (a, b) not in meters:
-                    meters[(a, b)] = QualityMeter(self.keys[a][:n], self.keys[b][:n], self.faces)
+                    # the segments share the faces, and neighbours a key: like= the latest
+                    # meter measures neither again
+                    self._meter = QualityMeter(self.keys[a][:n], self.keys[b][:n], self.faces,
+                                               like=self._meter)
+                    meters[(a, b)] = self._meter
                 quality = meters[(a, b)].against_line(shape, entry["f"])
                 entry["quality"] = {k: v for k, v in quality.items()
                                     if k not in ("n_edges", "n_triangles", "closed")}

@@ -124,25 +124,38 @@ class QualityMeter:
         else:
             self.edges = unique_edges(faces, n)
             self.tris, _ = triangulate(faces, n)
-        self.lengths0, self.lengths1 = self._lengths(self.v0), self._lengths(self.v1)
-        (normal0, length0, shaped0), (normal1, length1, shaped1) = (
-            _triangle_geometry(v, self.tris) for v in (self.v0, self.v1))
-        self.area0, self.area1 = 0.5 * length0, 0.5 * length1
         if like is not None:
             self.closed, self.pairs = like.closed, like.pairs
         else:
             adj = triangle_adjacency(self.tris) if adjacency is None else adjacency
             self.closed = bool(adj.edges.shape[0] > 0 and np.all(adj.edge_triangle_count == 2))
             self.pairs = adj.pairs
-        self.volumes = ((_volume(self.v0, self.tris), _volume(self.v1, self.tris))
-                        if self.closed else None)
+        # what each key alone gives; a key that is one of like's (the key two neighbouring
+        # segments of a K-key bake share) is taken from it, measured once
+        self._key_parts = tuple(self._key_part(key, like) for key in (self.v0, self.v1))
+        (self.lengths0, self.area0, facing0, shaped0, volume0), \
+            (self.lengths1, self.area1, facing1, shaped1, volume1) = self._key_parts
+        self.volumes = (volume0, volume1) if self.closed else None
         if self.pairs.size:
             # pairs of neighbours facing the same way in both keys (may fold in between)
-            self.same_in_keys = ((self._facing(normal0, length0) > 0)
-                                 & (self._facing(normal1, length1) > 0))
+            self.same_in_keys = facing0 & facing1
             shaped = shaped0 & shaped1
             self.same_in_keys &= shaped[self.pairs[:, 0]] & shaped[self.pairs[:, 1]]
             self.degree = np.bincount(self.pairs.reshape(-1), minlength=self.tris.shape[0])
+
+    def _key_part(self, key, like=None):
+        """Of one key: its edges' lengths (E,), triangle areas (T,), whether each adjacent
+        pair faces the same way (P,), whether each triangle has a normal (T,), and its
+        volume (closed meshes; else None). Taken from ``like`` when ``key`` equals one of its
+        keys (the figures are those of the same key)."""
+        if like is not None:
+            for own, part in zip((like.v0, like.v1), like._key_parts):
+                if own is key or np.array_equal(own, key):
+                    return part
+        normal, length, shaped = _triangle_geometry(key, self.tris)
+        facing = (self._facing(normal, length) > 0) if self.pairs.size else None
+        volume = _volume(key, self.tris) if self.closed else None
+        return self._lengths(key), 0.5 * length, facing, shaped, volume
 
     def _lengths(self, p):
         return np.linalg.norm(p[self.edges[:, 1]] - p[self.edges[:, 0]], axis=1)
