@@ -220,6 +220,7 @@ class MeshBlender:
         self.closure = bool(closure)
         self._workspace = {}
         self._closure = None
+        self._key_report = None
         if method == "linear":
             return
         self._weld(self.closure if weld is None else weld)
@@ -248,8 +249,11 @@ class MeshBlender:
     @property
     def last_report(self):
         """The closure's solver figures of the latest in-between (iterations, residuals, the
-        repaired region); empty without closure."""
-        return dict(self._closure.last_report) if self._closure is not None else {}
+        repaired region; ``key_report`` at a key); empty without closure."""
+        if self._closure is None:
+            return {}
+        return dict(self._key_report if self._key_report is not None
+                    else self._closure.last_report)
 
     def _weld(self, weld):
         """The solve's mesh: coincident vertices merged (``weld``), their offsets kept."""
@@ -270,6 +274,13 @@ class MeshBlender:
 
     def _solve_shape(self, f):
         if self._closure is not None:
+            key = key_of_blend(f)
+            self._key_report = None if key is None else key_report(f, key)
+            if key is not None:
+                # the closure's solve there is the key itself (its warm start is exact,
+                # so its PCG stops at once; tests/core/test_mesh_keys_exact.py compares them):
+                # in another placement, which the anchor modes below do not depend on
+                return self._keys[key]
             return self._closure.solve(float(f))
         code = self._interpolator.at(float(f))
         return marching.decode(self.plan, code, self._workspace)
@@ -323,6 +334,22 @@ class MeshBlender:
                                           + fs[:, None, None] * off1)
         out = out[:, :self.n_original]  # the n-gons' centres served the solve only
         return out[0] if scalar else out
+
+
+def key_of_blend(f):
+    """0 or 1 when the blend value f is exactly that key's (its code is then the key's own,
+    and the closure's solve gives the key: its warm start, each triangle's polar rotation
+    and the straight line at f, is the key, with zero residual), else None."""
+    f = float(f)
+    return 0 if f == 0.0 else 1 if f == 1.0 else None
+
+
+def key_report(f, key):
+    """The ``last_report`` of an in-between that is key ``key`` itself: no iteration, no
+    residual, nothing repaired (what the closure's solve reports there)."""
+    exact = {"iterations": 0, "converged": True, "initial_residual": 0.0, "residual": 0.0}
+    return {"f": float(f), "key": int(key), "repaired_triangles": 0, "unfolded_vertices": 0,
+            "frames": dict(exact), "positions": dict(exact)}
 
 
 def whole_shape_turns(shapes, key0, key1, fs):

@@ -34,8 +34,10 @@ OWN_MULTIGRID_SPREAD``: a strongly bent limb's) builds its own instead, as its P
 otherwise need many times the iterations. The preconditioner only changes the rounding of a
 converged solve, and which one a segment takes depends on its keys and all keys alone, so a
 frame comes out the same whichever segments were solved before it. What a closure measures
-on one key alone (``mesh_closure.measure_key``) is kept for the latest keys, so a key that
-ends one segment and starts the next is measured once.
+on one key alone (``mesh_closure.measure_key``: with its dihedral angles, measured with
+the code) is kept for the latest keys, so a key that ends one segment and starts the next is
+measured once; so is what a segment's quality meter measures on it (``QualityMeter(like=)``).
+At a key's own time the in-between is that key (its code is the key's), without a solve.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from . import anchor as anc
 from . import frames as fr
 from . import keyframes as kf
 from .errors import MorphError
-from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
+from .mesh import METHODS, anchor_frame, anchor_triangle, key_report, whole_shape_turns
 from .mesh_closure import MeshClosure, measure_key, side_lengths
 from .quality import QualityMeter
 from .topology import check_has_faces, face_centres, triangulate_with_centres, weld_groups
@@ -218,6 +220,13 @@ class MeshKeysBlender:
             self._closures.popitem(last=False)
         return closure
 
+    @staticmethod
+    def _key_of_weights(w):
+        """The key whose weight is exactly 1 with all others 0 (the time is that key's), or
+        None."""
+        used = np.flatnonzero(w != 0.0)
+        return int(used[0]) if used.size == 1 and w[used[0]] == 1.0 else None
+
     def code_at(self, w, omega):
         """Target code (side lengths (T_tri, 3), dihedrals (P,)) of key weights w (K,)."""
         used = np.flatnonzero(w != 0.0)
@@ -237,13 +246,20 @@ class MeshKeysBlender:
         out = np.empty((times.size, self.n_original, 3))
         reports = []
         for i in range(times.size):  # loop over times
-            closure = self.closure_for(seg[i])
-            if linear:
-                shape = closure.solve(float(f[i]))
+            key = self._key_of_weights(W[i])
+            if key is not None:
+                # the code is that key's own (its dihedrals up to whole turns, which give
+                # the same rotations): the solve gives the key, as for two keys
+                # (``mesh.key_of_blend``), in another placement, which ``_place`` undoes
+                shape, solved = self._keys[key], key_report(f[i], key)
             else:
-                shape = closure.solve(float(f[i]), target=self.code_at(W[i], omega[i]))
-            reports.append(dict(closure.last_report, segment=int(seg[i]), u=float(u[i]),
-                                f=float(f[i])))
+                closure = self.closure_for(seg[i])
+                if linear:
+                    shape = closure.solve(float(f[i]))
+                else:
+                    shape = closure.solve(float(f[i]), target=self.code_at(W[i], omega[i]))
+                solved = closure.last_report
+            reports.append(dict(solved, segment=int(seg[i]), u=float(u[i]), f=float(f[i])))
             placed = self._place(shape[None], W[i:i + 1], omega[i:i + 1], seg[i:i + 1],
                                  u[i:i + 1], f[i:i + 1])
             if self.welded:
