@@ -212,6 +212,12 @@ class KeyTimeline:
             np.add.at(W, (rows[out], mirror[out]), -wt[out])
         return W, omega, seg, u, f
 
+    def stencil_weights(self, seg, f):
+        """"smooth" weights (T, 4) of the extended keys seg - 1 .. seg + 2 at blend values f
+        (T,) of segments seg (T,), position by position: ``weights`` sums them per key, which
+        for a cycle of fewer than four keys adds two positions into one key."""
+        return self._hermite(np.asarray(seg), np.asarray(f, dtype=np.float64))[1]
+
     def _tangent_stencil(self, key):
         """Coefficients (T, 3) on extended keys (key - 1, key, key + 1) of the tangent at
         ``key`` (T,): the slope of the parabola through the three (open ends: the chord)."""

@@ -371,11 +371,9 @@ class PolylineKeysBlender:
         if self._segments is None:
             # the weighted keys' codes ("linear" blends each segment's own pair instead)
             cyc = self.timeline.cyclic
-            if (frame == "osculating" and c0.dim == 3 and self.timeline.interpolation == "smooth"
-                    and (not cyc or self.count >= 4)):
+            if (frame == "osculating" and c0.dim == 3 and self.timeline.interpolation == "smooth"):
                 # only where the curve meets its keys: "bspline" passes them at a distance,
-                # where a change of code would be a jump (and a cycle of fewer than four
-                # keys has a key twice in one segment's stencil, on both sides)
+                # where a change of code would be a jump
                 enc = dict(closed=self.closed, anchor_index=anchor_index, frame=frame,
                            start=self.start)
                 before = _osculating_sides(arrays, self.codes, self.timeline, enc)
@@ -424,9 +422,16 @@ class PolylineKeysBlender:
         (S, K, ...), (S, m) for the period."""
         count, timeline = self.count, self.timeline
         parts = {"theta": [], "period": [], "phi": [], "twist": [], "quats": []}
+        # a cycle of fewer than four keys has a key at two positions of a segment's stencil
+        # (seg - 1 .. seg + 2), behind the segment and ahead of it: its two codes then enter
+        # per position (``_position_codes``), so that neither side's is wrong in either
+        by_position = timeline.cyclic and count < 4
+        if by_position:
+            parts.update(theta_at=[], phi_at=[])
         for s in range(timeline.segments):  # loop over segments
             if timeline.cyclic:
-                # key k at the stencil position seg - 1 .. seg + 2 it has (unique: K >= 4)
+                # key k at the stencil position seg - 1 .. seg + 2 it has (the first of two
+                # ahead of the segment, where a cycle of fewer than four keys has two)
                 ahead = [(k - s) % count in (1, 2) for k in range(count)]
             else:
                 ahead = [k > s for k in range(count)]
@@ -437,10 +442,33 @@ class PolylineKeysBlender:
             parts["theta"].append(theta)
             parts["period"].append(period)
             parts["phi"].append(np.stack([c.phi for c in codes]))
+            if by_position:
+                theta_at, phi_at = self._position_codes(s, codes, theta, period, before)
+                parts["theta_at"].append(theta_at)
+                parts["phi_at"].append(phi_at)
             parts["twist"].append(np.stack([c.twist for c in codes]))
             parts["quats"].append(fr.quat_from_matrix(np.stack([c.anchor_frame
                                                                 for c in codes])))
         return {name: np.stack(v) for name, v in parts.items()}
+
+    def _position_codes(self, s, codes, theta, period, before):
+        """theta (4, m) (unwrapped, whole periods of the cycle added) and phi (4, m) of the
+        keys at the stencil positions seg - 1 .. seg + 2 of segment ``s`` of a cycle of fewer
+        than four keys: behind the segment (seg - 1, seg) a key's own code, which continues
+        the in-between after it, ahead (seg + 1, seg + 2) its "before" code. ``codes``,
+        ``theta`` and ``period``: the segment's per-key choice (``_side_stacks``); a position
+        whose side is the other code's takes that one, unwrapped next to the chosen one."""
+        count = self.count
+        theta_at, phi_at = [], []
+        for j, e in enumerate(range(s - 1, s + 3)):  # the four positions
+            k = e % count
+            wanted = before[k] if j >= 2 and k in before else self.codes[k]
+            th = theta[k] + (e // count) * period
+            if wanted is not codes[k]:
+                th = th + kf.wrap(wanted.theta - codes[k].theta)
+            theta_at.append(th)
+            phi_at.append(wanted.phi)
+        return np.stack(theta_at), np.stack(phi_at)
 
     def _pair(self, seg):
         """The two-key codes of segment ``seg`` ("linear")."""
@@ -478,6 +506,11 @@ class PolylineKeysBlender:
         near = np.where(f < 0.5, seg, (seg + 1) % self.count)
         if self._sides is not None:  # each segment its own codes of the keys
             sides = self._sides
+            if "theta_at" in sides:  # per stencil position (a cycle of fewer than 4 keys)
+                w = self.timeline.stencil_weights(seg, f)
+                theta = np.einsum("tj,tjm->tm", w, sides["theta_at"][seg])
+                phi = np.einsum("tj,tjm->tm", w, sides["phi_at"][seg])
+                return rho, theta, phi, sides["twist"][seg, near]
             theta = (np.einsum("tk,tkm->tm", W, sides["theta"][seg])
                      + omega[:, None] * sides["period"][seg])
             phi = np.einsum("tk,tkm->tm", W, sides["phi"][seg])

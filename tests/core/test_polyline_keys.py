@@ -482,3 +482,29 @@ def test_smooth_osculating_frames_are_continuous_through_a_straight_run(cyclic, 
     back = PolylineKeysBlender(back_keys, times=back_times, **opts)
     t = np.array([0.1, tk - 0.05, tk + 0.05, 0.6])
     assert np.abs(blender.at(t) - back.at((1.0 - t) % 1.0)).max() < 1e-9 * size
+
+
+@pytest.mark.parametrize("count, times", [(2, [0.0, 0.35]), (3, None), (3, [0.0, 0.3, 0.55])])
+@pytest.mark.parametrize("anchor", ["interpolate", "fit"])
+def test_short_cycles_are_continuous_through_a_straight_run(count, times, anchor):
+    """A cycle of two or three keys has a key at two positions of a segment's stencil,
+    behind the segment and ahead of it, so its two codes (one per side of its time) enter
+    per position: with one code per key (the twist towards the next key), the chain after
+    the run jumped by 0.13 to 0.79 of the size just before or after the keys. Continuous at
+    every key (key 2's run as well), and the cycle backwards gives the same in-betweens."""
+    keys = _keys_with_a_straight_run()[:count]
+    if count == 3:
+        keys[2][5] = 2 * keys[2][4] - keys[2][3]
+    opts = dict(interpolation="smooth", frame="osculating", anchor=anchor, cyclic=True)
+    blender = PolylineKeysBlender(keys, times=times, **opts)
+    assert blender.codes[1].degenerate.any()
+    size = max(size_of(k) for k in keys)
+    key_times = blender.timeline.times
+    for k, tk in enumerate(key_times):
+        x = blender.at(np.array([(tk - 1e-6) % 1.0, tk, tk + 1e-6]))
+        assert np.abs(x[1] - keys[k]).max() < 1e-9 * size
+        assert np.abs(x[[0, 2]] - x[1]).max() < 1e-5 * size, k
+    back_keys, back_times = [keys[0]] + keys[:0:-1], np.r_[0.0, 1.0 - key_times[:0:-1]]
+    back = PolylineKeysBlender(back_keys, times=back_times, **opts)
+    t = np.array([0.1, key_times[1] - 0.05, key_times[1] + 0.05, 0.6, 0.93])
+    assert np.abs(blender.at(t) - back.at((1.0 - t) % 1.0)).max() < 1e-9 * size
