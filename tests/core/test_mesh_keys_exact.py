@@ -14,7 +14,7 @@ from addon.core import mesh
 from addon.core.mesh import MeshBlender
 from addon.core.mesh_keys import MeshKeysBlender
 from tests.core.poses import load_pair
-from tests.shapes import cylinder_grid, quads_to_triangles
+from tests.shapes import cylinder_grid
 
 ANCHORS = ("interpolate", "source", "target", "fit")
 
