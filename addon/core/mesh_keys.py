@@ -34,8 +34,10 @@ OWN_MULTIGRID_SPREAD``: a strongly bent limb's) builds its own instead, as its P
 otherwise need many times the iterations. The preconditioner only changes the rounding of a
 converged solve, and which one a segment takes depends on its keys and all keys alone, so a
 frame comes out the same whichever segments were solved before it. What a closure measures
-on one key alone (``mesh_closure.measure_key``) is kept for the latest keys, so a key that
-ends one segment and starts the next is measured once.
+on one key alone (``mesh_closure.measure_key``: with its dihedral angles, measured with
+the code) is kept for the latest keys, so a key that ends one segment and starts the next is
+measured once; so is what a segment's quality meter measures on it (``QualityMeter(like=)``).
+At a key's own time the in-between is that key (its code is the key's), without a solve.
 """
 
 from __future__ import annotations
@@ -50,7 +52,7 @@ from . import anchor as anc
 from . import frames as fr
 from . import keyframes as kf
 from .errors import MorphError
-from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
+from .mesh import METHODS, anchor_frame, anchor_triangle, key_report, whole_shape_turns
 from .mesh_closure import MeshClosure, measure_key, side_lengths
 from .quality import QualityMeter
 from .topology import check_has_faces, face_centres, triangulate_with_centres, weld_groups
@@ -129,6 +131,7 @@ class MeshKeysBlender:
         self.keys = arrays
         self.faces = faces
         self._report, self._last = {}, None
+        self._meter = None  # the latest segment's quality meter (``report``)
         if method == "linear":
             self._stack = np.stack([a[:n] for a in arrays])
             return
@@ -140,6 +143,7 @@ class MeshKeysBlender:
         # what a closure measures on one key alone, for the latest keys: a segment's first
         # key is the previous segment's last, measured once for both
         self._measures = OrderedDict()
+        self._key_dihedrals = None  # each key's, once measured (below)
         kwargs = {} if self.closure_tol is None else {"tol": float(self.closure_tol)}
         template = MeshClosure(self._keys[0], self._keys[1], self._tris, **kwargs,
                                key_measures=(self._measure(0), self._measure(1)))
@@ -148,13 +152,18 @@ class MeshKeysBlender:
         # not depend on which segments were solved before it
         self._preconditioners = (template.shared_preconditioners(self._keys) if self.count > 2
                                  else template.shared_preconditioners())
+        # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
+        self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
+        dihedrals = np.stack([template.dihedrals(v) for v in self._keys])
+        # each key's own (not unwrapped): a segment's closure takes them instead of measuring
+        # its keys' hinges again
+        self._key_dihedrals = dihedrals
+        for key, measures in self._measures.items():
+            self._measures[key] = measures._replace(dihedrals=dihedrals[key])
         self._closures[0] = (template.rekeyed(self._keys[0], self._keys[1],
                                               preconditioners=self._preconditioners,
                                               key_measures=(self._measure(0), self._measure(1)))
                              if self.count > 2 else template)
-        # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
-        self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
-        dihedrals = np.stack([template.dihedrals(v) for v in self._keys])
         del template
         self._dihedrals, self._dihedral_period = kf.unwrap_sequence(dihedrals,
                                                                     self.timeline.cyclic)
@@ -187,7 +196,9 @@ class MeshKeysBlender:
         if key in self._measures:
             self._measures.move_to_end(key)
             return self._measures[key]
-        measures = measure_key(self._keys[key], self._tris)
+        dihedrals = self._key_dihedrals
+        measures = measure_key(self._keys[key], self._tris,
+                               dihedrals=None if dihedrals is None else dihedrals[key])
         self._measures[key] = measures
         while len(self._measures) > 2 * self._cache_size + 1:
             self._measures.popitem(last=False)
@@ -209,6 +220,13 @@ class MeshKeysBlender:
             self._closures.popitem(last=False)
         return closure
 
+    @staticmethod
+    def _key_of_weights(w):
+        """The key whose weight is exactly 1 with all others 0 (the time is that key's), or
+        None."""
+        used = np.flatnonzero(w != 0.0)
+        return int(used[0]) if used.size == 1 and w[used[0]] == 1.0 else None
+
     def code_at(self, w, omega):
         """Target code (side lengths (T_tri, 3), dihedrals (P,)) of key weights w (K,)."""
         used = np.flatnonzero(w != 0.0)
@@ -228,13 +246,20 @@ class MeshKeysBlender:
         out = np.empty((times.size, self.n_original, 3))
         reports = []
         for i in range(times.size):  # loop over times
-            closure = self.closure_for(seg[i])
-            if linear:
-                shape = closure.solve(float(f[i]))
+            key = self._key_of_weights(W[i])
+            if key is not None:
+                # the code is that key's own (its dihedrals up to whole turns, which give
+                # the same rotations): the solve gives the key, as for two keys
+                # (``mesh.key_of_blend``), in another placement, which ``_place`` undoes
+                shape, solved = self._keys[key], key_report(f[i], key)
             else:
-                shape = closure.solve(float(f[i]), target=self.code_at(W[i], omega[i]))
-            reports.append(dict(closure.last_report, segment=int(seg[i]), u=float(u[i]),
-                                f=float(f[i])))
+                closure = self.closure_for(seg[i])
+                if linear:
+                    shape = closure.solve(float(f[i]))
+                else:
+                    shape = closure.solve(float(f[i]), target=self.code_at(W[i], omega[i]))
+                solved = closure.last_report
+            reports.append(dict(solved, segment=int(seg[i]), u=float(u[i]), f=float(f[i])))
             placed = self._place(shape[None], W[i:i + 1], omega[i:i + 1], seg[i:i + 1],
                                  u[i:i + 1], f[i:i + 1])
             if self.welded:
@@ -259,7 +284,11 @@ class MeshKeysBlender:
             for entry, shape in zip(self._report["times"], self._last):  # loop over times
                 a, b = self._segment_keys(entry["segment"])
                 if (a, b) not in meters:
-                    meters[(a, b)] = QualityMeter(self.keys[a][:n], self.keys[b][:n], self.faces)
+                    # the segments share the faces, and neighbours a key: like= the latest
+                    # meter measures neither again
+                    self._meter = QualityMeter(self.keys[a][:n], self.keys[b][:n], self.faces,
+                                               like=self._meter)
+                    meters[(a, b)] = self._meter
                 quality = meters[(a, b)].against_line(shape, entry["f"])
                 entry["quality"] = {k: v for k, v in quality.items()
                                     if k not in ("n_edges", "n_triangles", "closed")}
