@@ -38,9 +38,21 @@ def _coo_sum_duplicates(rows, cols, vals, n_cols):
     return key[start] // n_cols, key[start] % n_cols, summed
 
 
-#: A multigrid level that coarsens by less than this factor is aggregated again by the
-#: graph's shape alone.
+#: A multigrid level that coarsens by less than this factor is aggregated again with the
+#: strengths perturbed by ``GRADIENT_JITTER``, and if that coarsens too little as well, by
+#: the graph's shape alone.
 MIN_COARSENING = 3.0
+#: Relative random perturbation of the connection strengths that only breaks ties in the
+#: pairwise matching.
+TIE_JITTER = 1e-3
+#: Relative random perturbation of the strengths when the matching stalls. Mutual strongest
+#: neighbours are rare where the strengths change smoothly across the mesh (a bent
+#: cylinder's edge weights: every node's strongest connection lies uphill), so most nodes
+#: stay unmatched; letting connections within about 1.4x of each other compete restores
+#: the usual coarsening by 4-5, where the graph's shape alone (the next fallback) made
+#: aggregates of 12 that interpolate poorly (1e5-vertex cylinder positions: 16 PCG
+#: iterations, 8 with this).
+GRADIENT_JITTER = 0.2
 #: The padded (ELL) product is used while the padded slots are at most this multiple of the
 #: stored entries.
 ELL_MAX_PADDING = 2.0
@@ -490,7 +502,7 @@ def _strongest(rows, cols, score, n):
     return choice
 
 
-def _pairwise_aggregates(a, rounds=3, seed=0, by_pattern=False):
+def _pairwise_aggregates(a, rounds=3, seed=0, by_pattern=False, jitter=TIE_JITTER):
     """Aggregate the nodes of a's graph into pairs (a few triples and singletons).
 
     Rounds of mutual strongest-neighbour matching (vectorized, like Luby's algorithm), then
@@ -500,7 +512,9 @@ def _pairwise_aggregates(a, rounds=3, seed=0, by_pattern=False):
     pair up alike; raw ``|a_ij|`` let the small ones' strong edges take every matching and
     left the coarse levels poor (face positions: 74 PCG iterations against 27).
     ``by_pattern``: every connection counts as equally strong (the graph's shape decides,
-    not the values). Returns (agg (n,), n_agg).
+    not the values). ``jitter``: the relative random perturbation of the strengths (a fixed
+    seed): ``TIE_JITTER`` breaks ties only, ``GRADIENT_JITTER`` lets connections within
+    about that factor of each other compete (see there). Returns (agg (n,), n_agg).
     """
     n = a.shape[0]
     rows, cols, vals = a.to_coo()  # CSR order: rows ascending
@@ -514,9 +528,9 @@ def _pairwise_aggregates(a, rounds=3, seed=0, by_pattern=False):
     else:
         scale = np.sqrt(diag[rows] * diag[cols])
         strength = np.abs(vals[off]) / np.where(scale > 0, scale, 1.0)
-    # a fixed random tie-break keeps the matching deterministic and well spread
-    jitter = np.random.default_rng(seed).random(n)
-    score = strength * (1.0 + 1e-3 * (jitter[rows] + jitter[cols]))
+    # a fixed random perturbation keeps the matching deterministic and well spread
+    noise = np.random.default_rng(seed).random(n)
+    score = strength * (1.0 + jitter * (noise[rows] + noise[cols]))
     partner = np.full(n, -1, dtype=np.int64)
     for _ in range(rounds):
         free = (partner[rows] < 0) & (partner[cols] < 0)
@@ -608,6 +622,10 @@ class AggregationAMG:
             rho = _spectral_radius_dinv_a(current, dinv)
             agg, n_agg = self._aggregates(current, len(self.levels), by_pattern=False)
             if n_agg > current.shape[0] / MIN_COARSENING:
+                # strengths graded smoothly leave mutual strongest neighbours rare
+                agg, n_agg = self._aggregates(current, len(self.levels), by_pattern=False,
+                                              jitter=GRADIENT_JITTER)
+            if n_agg > current.shape[0] / MIN_COARSENING:
                 # strong connections all along one direction (an anisotropic mesh) pair up
                 # nodes in lines, and the levels densify: let the graph's shape decide
                 agg, n_agg = self._aggregates(current, len(self.levels), by_pattern=True)
@@ -637,14 +655,15 @@ class AggregationAMG:
         self.coarse_n = current.shape[0]
 
     @staticmethod
-    def _aggregates(a, level, by_pattern):
+    def _aggregates(a, level, by_pattern, jitter=TIE_JITTER):
         """Two pairwise matchings: about 4 nodes per aggregate. The second matches on the
         aggregated graph (P0^T A P0 for the indicator P0 is the matrix with indices
         relabelled)."""
-        agg, n_agg = _pairwise_aggregates(a, by_pattern=by_pattern)
+        agg, n_agg = _pairwise_aggregates(a, by_pattern=by_pattern, jitter=jitter)
         rows, cols, vals = a.to_coo()
         coarse_a = CSRMatrix.from_coo(agg[rows], agg[cols], vals, (n_agg, n_agg))
-        agg2, n_agg2 = _pairwise_aggregates(coarse_a, seed=level + 1, by_pattern=by_pattern)
+        agg2, n_agg2 = _pairwise_aggregates(coarse_a, seed=level + 1, by_pattern=by_pattern,
+                                            jitter=jitter)
         return agg2[agg], n_agg2
 
     @staticmethod

@@ -365,3 +365,40 @@ def test_multigrid_on_a_graded_mesh_aggregates_by_relative_strength():
     dense = np.linalg.solve(lap.toarray(), b)
     assert np.abs(x[:, 0] - dense).max() < 1e-5 * np.abs(dense).max()
     assert info.iterations <= 18, info.iterations
+
+
+def graded_grid_laplacian(k, growth):
+    """A k x k triangulated grid whose spacing grows by ``growth`` per row and column (edge
+    weights 1 / l^2 changing smoothly across it), one Dirichlet row."""
+    steps = growth ** np.arange(k)
+    xs, ys = np.meshgrid(np.cumsum(steps), 1.3 * np.cumsum(steps))
+    pts = np.c_[xs.ravel(), ys.ravel()]
+    idx = np.arange(k * k).reshape(k, k)
+    e = np.r_[np.c_[idx[:, :-1].ravel(), idx[:, 1:].ravel()],
+              np.c_[idx[:-1].ravel(), idx[1:].ravel()],
+              np.c_[idx[:-1, :-1].ravel(), idx[1:, 1:].ravel()]]
+    w = 1.0 / np.sum((pts[e[:, 0]] - pts[e[:, 1]]) ** 2, axis=1)
+    return CSRMatrix.from_coo(np.r_[e[:, 0], e[:, 1], e[:, 0], e[:, 1]],
+                              np.r_[e[:, 1], e[:, 0], e[:, 0], e[:, 1]],
+                              np.r_[-w, -w, w, w], (k * k, k * k)).with_fixed([0])
+
+
+def test_multigrid_coarsens_evenly_where_the_strengths_change_smoothly():
+    """Edge weights graded smoothly (1 % per row): every node's strongest connection lies
+    uphill, so mutual strongest neighbours are rare and the matching by strength stalls. The
+    level must still coarsen by about 4, not by the graph's shape alone into aggregates of
+    a dozen, and the V-cycle must converge about as on the same grid spaced evenly."""
+    k = 60
+    b = np.random.default_rng(41).standard_normal(k * k)
+    b[0] = 0.0
+    iterations = {}
+    for growth in (1.0, 1.01):
+        lap = graded_grid_laplacian(k, growth)
+        amg = AggregationAMG(lap, coarse_size=20, dtype=np.float64)
+        x, info = pcg(lap.matvec, b[:, None], precond=amg, tol=1e-8, maxiter=200)
+        dense = np.linalg.solve(lap.toarray(), b)
+        assert np.abs(x[:, 0] - dense).max() < 1e-5 * np.abs(dense).max()
+        coarsening = k * k / amg.levels[0][3].shape[1]
+        assert 3.0 <= coarsening <= 7.0, (growth, coarsening)
+        iterations[growth] = info.iterations
+    assert iterations[1.01] <= 1.5 * iterations[1.0] + 2, iterations
