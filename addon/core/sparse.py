@@ -53,9 +53,6 @@ TIE_JITTER = 1e-3
 #: aggregates of 12 that interpolate poorly (1e5-vertex cylinder positions: 16 PCG
 #: iterations, 8 with this).
 GRADIENT_JITTER = 0.2
-#: The padded (ELL) product is used while the padded slots are at most this multiple of the
-#: stored entries.
-ELL_MAX_PADDING = 2.0
 
 
 class CSRMatrix:
@@ -95,6 +92,27 @@ class CSRMatrix:
         return cls._from_sorted(*_coo_sum_duplicates(rows, cols, vals, n_cols), (n_rows, n_cols))
 
     @classmethod
+    def edge_laplacian(cls, a, b, weight, n):
+        """The weighted graph Laplacian (n, n) of edges (a[i], b[i]) with weights weight[i]:
+        ``-w`` off the diagonal (repeated edges summed), the weighted degree on it; nodes on
+        no edge have no entry. As ``from_coo`` of the four triplet blocks (a, b, -w),
+        (b, a, -w), (a, a, w), (b, b, w), but only the off-diagonal half is sorted: the
+        degrees are one bincount, put in at each row's place among its sorted entries."""
+        a = np.asarray(a, dtype=np.int64).ravel()
+        b = np.asarray(b, dtype=np.int64).ravel()
+        weight = np.asarray(weight, dtype=np.float64).ravel()
+        ends = np.r_[a, b]
+        if ends.size and (ends.min() < 0 or ends.max() >= n):
+            raise ValueError(f"CSRMatrix.edge_laplacian: an edge end outside 0..{n - 1}")
+        rows, cols, vals = _coo_sum_duplicates(ends, np.r_[b, a], -np.r_[weight, weight], n)
+        degree = np.bincount(ends, weights=np.r_[weight, weight], minlength=n)
+        nodes = np.flatnonzero(np.bincount(ends, minlength=n) > 0)
+        # each degree goes before the first entry of its row right of the diagonal
+        at = np.searchsorted(rows * n + cols, nodes * (n + 1))
+        return cls._from_sorted(np.insert(rows, at, nodes), np.insert(cols, at, nodes),
+                                np.insert(vals, at, degree[nodes]), (n, n))
+
+    @classmethod
     def _from_sorted(cls, rows, cols, vals, shape):
         """Build from triplets already sorted by (row, col) without duplicates."""
         indptr = np.zeros(int(shape[0]) + 1, dtype=np.int64)
@@ -105,28 +123,52 @@ class CSRMatrix:
     def nnz(self):
         return int(self.data.size)
 
-    #: Rows with at most this many entries use the padded (ELL) product: a few gathers and
-    #: multiply-adds, 2-3x faster than np.add.reduceat on multi-column arrays.
+    #: The padded (ELL) product holds at most this many slots a row: a few gathers and
+    #: multiply-adds per slot, 2-4x faster than np.add.reduceat on the same entries.
     ELL_MAX_ROW = 32
+    #: Cost of an entry left to np.add.reduceat (the entries of rows longer than the slots)
+    #: against a padded slot's: the slot count minimises slots plus this times the overflow.
+    ELL_OVERFLOW_COST = 4.0
 
     def _ell(self):
+        """The padded layout, (cols (S, n_rows), vals (S, n_rows), overflow) or None: each
+        row's first S entries in slots (padding: column 0, value 0), the entries past them
+        in ``overflow`` = (rows with any, their starts in the overflow arrays, columns,
+        values) or None. S is chosen per matrix: a few long rows (high-valence vertices,
+        the coarse levels of a multigrid) overflow instead of padding every row to them."""
         if not hasattr(self, "_ell_cache"):
-            counts = np.diff(self.indptr)
-            # padded slots cost as much as real ones: rows of very different lengths (the
-            # coarse levels of a multigrid) go through reduceat instead
-            if (counts.size == 0 or counts.max() > self.ELL_MAX_ROW
-                    or counts.max() * counts.size > ELL_MAX_PADDING * max(self.nnz, 1)):
-                self._ell_cache = None
-            else:
-                slot = np.arange(self.nnz) - np.repeat(self.indptr[:-1], counts)
-                n_slots = int(counts.max())
-                cols = np.zeros((n_slots, self.shape[0]), dtype=np.int64)
-                vals = np.zeros((n_slots, self.shape[0]), dtype=self.data.dtype)
-                row_of = self._row_of
-                cols[slot, row_of] = self.indices
-                vals[slot, row_of] = self.data
-                self._ell_cache = (cols, vals)
+            self._ell_cache = self._build_ell()
         return self._ell_cache
+
+    def _build_ell(self):
+        counts = np.diff(self.indptr)
+        n_rows = self.shape[0]
+        if self.nnz == 0:
+            return None
+        # entries past s slots, for every s up to the cap, from the histogram of row lengths
+        lengths = np.arange(int(counts.max()) + 1)
+        histogram = np.bincount(counts)
+        slots = np.arange(1, min(int(counts.max()), self.ELL_MAX_ROW) + 1)
+        overflow = (histogram * np.maximum(lengths[None, :] - slots[:, None], 0)).sum(axis=1)
+        cost = slots * n_rows + self.ELL_OVERFLOW_COST * overflow
+        best = int(np.argmin(cost))
+        if cost[best] >= self.ELL_OVERFLOW_COST * self.nnz:
+            return None  # all through reduceat
+        n_slots = int(slots[best])
+        slot = np.arange(self.nnz) - np.repeat(self.indptr[:-1], counts)
+        row_of = self._row_of
+        padded = slot < n_slots
+        cols = np.zeros((n_slots, n_rows), dtype=np.int64)
+        vals = np.zeros((n_slots, n_rows), dtype=self.data.dtype)
+        cols[slot[padded], row_of[padded]] = self.indices[padded]
+        vals[slot[padded], row_of[padded]] = self.data[padded]
+        rest = None
+        if overflow[best]:
+            over = np.flatnonzero(~padded)  # in row order: each row's overflow is one run
+            over_rows = row_of[over]
+            start = np.flatnonzero(np.r_[True, over_rows[1:] != over_rows[:-1]])
+            rest = (over_rows[start], start, self.indices[over], self.data[over])
+        return cols, vals, rest
 
     def astype(self, dtype):
         """A copy with data of another float type (float32 for cheap preconditioners); the
@@ -147,10 +189,15 @@ class CSRMatrix:
         tail = (1,) * (x.ndim - 1)
         ell = self._ell()
         if ell is not None:
-            cols, vals = ell
+            cols, vals, rest = ell
             out = vals[0].reshape((-1,) + tail) * np.take(x, cols[0], axis=0)
             for s in range(1, cols.shape[0]):
                 out += vals[s].reshape((-1,) + tail) * np.take(x, cols[s], axis=0)
+            if rest is not None:
+                rest_rows, rest_start, rest_cols, rest_vals = rest
+                out[rest_rows] += np.add.reduceat(
+                    rest_vals.reshape((-1,) + tail) * np.take(x, rest_cols, axis=0),
+                    rest_start, axis=0)
             return out
         # np.take is several times faster than fancy indexing on multi-column arrays
         prod = self.data.reshape((-1,) + tail) * np.take(x, self.indices, axis=0)
@@ -172,10 +219,13 @@ class CSRMatrix:
         for j in range(xt.shape[0]):  # loop over right-hand sides
             xj = xt[j]
             if ell is not None:
-                cols, vals = ell
+                cols, vals, rest = ell
                 o = vals[0] * xj[cols[0]]
                 for s in range(1, cols.shape[0]):
                     o += vals[s] * xj[cols[s]]
+                if rest is not None:
+                    rest_rows, rest_start, rest_cols, rest_vals = rest
+                    o[rest_rows] += np.add.reduceat(rest_vals * xj[rest_cols], rest_start)
                 out[j] = o
             else:
                 prod = self.data * xj[self.indices]
@@ -213,10 +263,13 @@ class CSRMatrix:
         row_of = self._row_of
         keep = ~(fixed_mask[row_of] | fixed_mask[self.indices])
         fixed_idx = np.flatnonzero(fixed_mask)
-        rows = np.r_[row_of[keep], fixed_idx]
-        cols = np.r_[self.indices[keep], fixed_idx]
-        vals = np.r_[self.data[keep], np.ones(fixed_idx.size)]
-        return CSRMatrix.from_coo(rows, cols, vals, self.shape)
+        # the kept entries stay sorted; a fixed row has none left, so its identity entry
+        # goes where the kept entries of the rows after it begin (no sort)
+        rows, cols, vals = row_of[keep], self.indices[keep], self.data[keep]
+        at = np.searchsorted(rows, fixed_idx)
+        return CSRMatrix._from_sorted(np.insert(rows, at, fixed_idx),
+                                      np.insert(cols, at, fixed_idx),
+                                      np.insert(vals, at, 1.0), self.shape)
 
 
 @dataclass
@@ -472,9 +525,10 @@ def spmatmul(a, b):
         reps = b_counts[a_cols]  # each a entry (i, k) meets every entry of b's row k
         total = int(reps.sum())
         out_rows = np.repeat(a_rows, reps)
-        # position inside b's row k for every expanded entry, then the global b index
-        first = np.repeat(np.cumsum(reps) - reps, reps)
-        b_index = np.repeat(b.indptr[a_cols], reps) + (np.arange(total) - first)
+        # the global b index of every expanded entry: the start of b's row k, plus its
+        # position inside that row (its position in the expansion less its run's start)
+        b_index = np.repeat(b.indptr[a_cols] - (np.cumsum(reps) - reps), reps)
+        b_index += np.arange(total)
         out_vals = np.repeat(a_vals, reps) * b.data[b_index]
         parts.append(_coo_sum_duplicates(out_rows, b.indices[b_index], out_vals, b.shape[1]))
     rows = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)

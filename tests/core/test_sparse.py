@@ -55,15 +55,29 @@ def test_from_coo_sums_duplicates_and_matvec_matches_dense():
     assert np.allclose(a.matvec(x[:, :1]), dense @ x[:, :1])
 
 
-def test_long_rows_take_the_reduceat_path():
+def test_long_rows_overflow_the_padded_slots():
+    """A few long rows (high-valence vertices, a coarse level's rows) do not pad every row to
+    their length: the padded product keeps a few slots a row and sums the rest by reduceat;
+    a matrix of mostly empty rows goes through reduceat alone. Both against the dense product."""
     rng = np.random.default_rng(1)
-    rows = np.r_[np.zeros(100, int), rng.integers(0, 5, 20)]  # row 0 has > ELL_MAX_ROW entries
+    rows = np.r_[np.zeros(100, int), rng.integers(1, 60, 240)]  # row 0: > ELL_MAX_ROW
     cols = rng.integers(0, 50, rows.size)
     vals = rng.standard_normal(rows.size)
-    a = CSRMatrix.from_coo(rows, cols, vals, (5, 50))
-    assert a._ell() is None
+    a = CSRMatrix.from_coo(rows, cols, vals, (60, 50))
+    n_slots = a._ell()[0].shape[0]
+    assert a._ell()[2] is not None and n_slots < np.diff(a.indptr).max()
+    dense = dense_of(rows, cols, vals, (60, 50))
     x = rng.standard_normal((50, 3))
-    assert np.allclose(a.matvec(x), dense_of(rows, cols, vals, (5, 50)) @ x)
+    assert np.allclose(a.matvec(x), dense @ x)
+    assert np.allclose(a.matvec(x[:, 0]), dense @ x[:, 0])
+    assert np.allclose(a.matvec(x.reshape(50, 3, 1)), (dense @ x).reshape(60, 3, 1))
+    assert np.allclose(a.matvec_columns(x.T), (dense @ x).T)
+    # one long row among empty ones: slots would be mostly padding
+    one_row = CSRMatrix.from_coo(np.zeros(40, int), np.arange(40), rng.standard_normal(40),
+                                 (100, 50))
+    assert one_row._ell() is None
+    assert np.allclose(one_row.matvec(x), one_row.toarray() @ x)
+    assert np.allclose(one_row.matvec_columns(x.T), (one_row.toarray() @ x).T)
 
 
 def test_from_coo_rejects_out_of_range():
@@ -79,6 +93,36 @@ def test_diagonal_transpose_spmatmul():
     assert np.allclose(spmatmul(a, b).toarray(), a.toarray() @ b.toarray())
     sq = CSRMatrix.from_coo(*random_coo(rng, 10, 10, 50), (10, 10))
     assert np.allclose(sq.diagonal(), np.diag(sq.toarray()))
+
+
+def test_edge_laplacian_and_with_fixed_equal_their_coo_builds():
+    """The Laplacian built from its off-diagonal half and the Dirichlet elimination without a
+    sort give the matrices that from_coo builds from all their triplets: the same pattern,
+    the same entries to rounding (repeated edges, a node on no edge, fixed rows next to each
+    other and the last row fixed)."""
+    rng = np.random.default_rng(12)
+    n = 30
+    a = rng.integers(0, n - 1, 120)  # node n - 1 is on no edge
+    b = (a + rng.integers(1, 4, a.size)) % (n - 1)
+    w = rng.random(a.size) + 0.1
+    lap = CSRMatrix.edge_laplacian(a, b, w, n)
+    ref = CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b], np.r_[-w, -w, w, w], (n, n))
+    assert np.array_equal(lap.indptr, ref.indptr) and np.array_equal(lap.indices, ref.indices)
+    assert np.allclose(lap.data, ref.data, rtol=1e-14, atol=0.0)
+    assert np.diff(lap.indptr)[n - 1] == 0
+    fixed = [3, 4, 5, 17, n - 1]
+    constrained = lap.with_fixed(fixed)
+    dense = ref.toarray()
+    dense[fixed] = 0.0
+    dense[:, fixed] = 0.0
+    dense[fixed, fixed] = 1.0
+    rows, cols = np.nonzero(dense)
+    expected = CSRMatrix.from_coo(rows, cols, dense[rows, cols], (n, n))
+    assert np.array_equal(constrained.indptr, expected.indptr)
+    assert np.array_equal(constrained.indices, expected.indices)
+    assert np.allclose(constrained.toarray(), dense, rtol=1e-14, atol=0.0)
+    with pytest.raises(ValueError, match="edge end outside"):
+        CSRMatrix.edge_laplacian([0], [n], [1.0], n)
 
 
 def test_with_fixed_gives_the_constrained_solution():
