@@ -1053,10 +1053,8 @@ class MeshClosure:
     def laplacian(self):
         """The position solve's Laplacian of the edge weights (n, n), without the fixed
         vertices eliminated: built on demand (the solves use ``laplacian_fixed``)."""
-        a, b, w = self._edge_a, self._edge_b, self._edge_weight
-        n = self.n_vertices
-        return sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
-                                         np.r_[-w, -w, w, w], (n, n))
+        return sparse.CSRMatrix.edge_laplacian(self._edge_a, self._edge_b, self._edge_weight,
+                                               self.n_vertices)
 
     # -- per in-between -------------------------------------------------------------------
 
@@ -1327,12 +1325,16 @@ class MeshClosure:
             if norm < best_norm:
                 best, best_res, best_norm = cand, res, norm
         scale = max(float(np.sqrt(np.sum(rhs * rhs))), 1e-300)
-        delta, info = sparse.pcg(self.laplacian_fixed.matvec, best_res,
-                                 precond=self.position_precond, tol=0.0,
+        # the three coordinates as rows (3, n) throughout: the products and the multigrid
+        # work on contiguous rows, with no transposes per iteration
+        amg = self.position_precond
+        delta, info = sparse.pcg(self.laplacian_fixed.matvec_columns,
+                                 np.ascontiguousarray(best_res.T),
+                                 precond=lambda r: amg.apply_rows(r), tol=0.0,
                                  atol=POSITION_TOL_FACTOR * self.tol * scale,
-                                 maxiter=self.maxiter, overwrite_b=True)
+                                 maxiter=self.maxiter, rhs_first=True, overwrite_b=True)
         self._record("positions", info, best_norm, scale)
-        return (best + delta) @ turn.T
+        return (best + delta.T) @ turn.T
 
     def _repair_weights(self, x, f, line_dev, line_folded):
         """Per triangle, how far its code moves to the straight line's (0..1), or None when
