@@ -158,7 +158,12 @@ class CSRMatrix:
         slot = np.arange(self.nnz) - np.repeat(self.indptr[:-1], counts)
         row_of = self._row_of
         padded = slot < n_slots
-        cols = np.zeros((n_slots, n_rows), dtype=np.int64)
+        # a preconditioner's float32 matrices (a multigrid's levels, whose padded layouts are
+        # its largest arrays) keep their slots' columns in int32 too: 4 bytes less a slot
+        # keep the closure within its memory bound, for about 10 % more time in their
+        # gathers (np.take converts the indices); the solves' float64 operators keep intp
+        small = self.data.dtype == np.float32 and self.shape[1] < 2 ** 31
+        cols = np.zeros((n_slots, n_rows), dtype=np.int32 if small else np.intp)
         vals = np.zeros((n_slots, n_rows), dtype=self.data.dtype)
         cols[slot[padded], row_of[padded]] = self.indices[padded]
         vals[slot[padded], row_of[padded]] = self.data[padded]
@@ -220,9 +225,11 @@ class CSRMatrix:
             xj = xt[j]
             if ell is not None:
                 cols, vals, rest = ell
-                o = vals[0] * xj[cols[0]]
+                # fancy indexing is the faster gather with intp indices, np.take with int32
+                gather = np.take if cols.dtype != np.intp else np.ndarray.__getitem__
+                o = vals[0] * gather(xj, cols[0])
                 for s in range(1, cols.shape[0]):
-                    o += vals[s] * xj[cols[s]]
+                    o += vals[s] * gather(xj, cols[s])
                 if rest is not None:
                     rest_rows, rest_start, rest_cols, rest_vals = rest
                     o[rest_rows] += np.add.reduceat(rest_vals * xj[rest_cols], rest_start)

@@ -72,7 +72,9 @@ def test_repair_pulls_a_crumpled_sheet_toward_the_straight_line():
     v0 = pts + 0.025 * rng.standard_normal(pts.shape)
     v1 = folded(pts, np.radians(100)) + 0.05 * rng.standard_normal(pts.shape)
     line = quality_report(0.5 * (v0 + v1), v0, v1, tris, 0.5)
-    plain = MeshClosure(v0, v1, tris, repair_passes=0).solve(0.5)
+    # the premise on the least-squares solution itself: at the default tolerance the plain
+    # solve of this small sheet stops where the rounding of its preconditioner puts it
+    plain = MeshClosure(v0, v1, tris, repair_passes=0, tol=1e-9).solve(0.5)
     assert quality_report(plain, v0, v1, tris, 0.5)["flipped"] > line["flipped"]
     mc = MeshClosure(v0, v1, tris)
     q = quality_report(mc.solve(0.5), v0, v1, tris, 0.5)

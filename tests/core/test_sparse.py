@@ -72,6 +72,10 @@ def test_long_rows_overflow_the_padded_slots():
     assert np.allclose(a.matvec(x[:, 0]), dense @ x[:, 0])
     assert np.allclose(a.matvec(x.reshape(50, 3, 1)), (dense @ x).reshape(60, 3, 1))
     assert np.allclose(a.matvec_columns(x.T), (dense @ x).T)
+    low = a.astype(np.float32)  # a preconditioner's copy: int32 slot columns, same product
+    assert low._ell()[0].dtype == np.int32 and a._ell()[0].dtype == np.intp
+    assert np.allclose(low.matvec_columns(x.T.astype(np.float32)), (dense @ x).T, rtol=1e-4,
+                       atol=1e-4 * np.abs(dense @ x).max())
     # one long row among empty ones: slots would be mostly padding
     one_row = CSRMatrix.from_coo(np.zeros(40, int), np.arange(40), rng.standard_normal(40),
                                  (100, 50))
