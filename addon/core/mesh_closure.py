@@ -83,6 +83,22 @@ EDGE_WEIGHT_FLOOR = 0.05
 #: Damping of the Jacobi steps in the frame preconditioner (the weighted connection
 #: Laplacian's D^-1 A has eigenvalues in [0, 2]).
 FRAME_JACOBI = 0.7
+#: Where the frame solve's warm start is far from consistent (frustrated hinges: relative
+#: rotations that no frames satisfy, where a character stretches or folds most), the
+#: connection Laplacian has slow modes of a few hundred triangles that the dual-graph
+#: multigrid in the warm start's frames does not see (elephant at t = 0.5: 28 PCG
+#: iterations against 8 at t = 0.25; lion 59 against 12). The preconditioner therefore
+#: solves such a patch on its own before and after its other steps: the triangles whose
+#: start residual is at least ``FRAME_PATCH_RESIDUAL`` of their degree, grown by
+#: ``FRAME_PATCH_RINGS`` rings of vertices, by ``FRAME_PATCH_STEPS`` Chebyshev steps on
+#: [``FRAME_PATCH_LOWER``, 2] (the spectrum of D^-1 A of such patches starts at 0.02 to 0.06).
+FRAME_PATCH_RESIDUAL = 0.05
+FRAME_PATCH_RINGS = 1
+FRAME_PATCH_STEPS = 30
+FRAME_PATCH_LOWER = 0.01
+#: ... with at most this share of the triangles as seeds (the most inconsistent ones; the
+#: patch costs about 2 FRAME_PATCH_STEPS products of its size per application).
+FRAME_PATCH_SHARE = 0.01
 #: The linearized rotation-averaging step that improves the frame solve's warm start
 #: (``MeshClosure._lie_step``): clip of a pair's disagreement (radians), relative tolerance
 #: and iteration cap of its scalar solve.
@@ -1135,7 +1151,38 @@ class MeshClosure:
                   np.bincount(row, weights=np.r_[weight, weight], minlength=self.n_triangles))
         return sparse.ComponentBlockMatrix(degree, self._nbr, self._blocks)
 
-    def _frame_precond(self, w, matvec, free, degree, amg=None, dtype=np.float64):
+    def _frame_patch(self, full, residual, free):
+        """The patch of the frame preconditioner (see ``FRAME_PATCH_RESIDUAL``) for the frame
+        matrix ``full`` and the warm start's residual (2, 3, T), or None where the start is
+        consistent everywhere. Returns (patch triangles (k,), its ``sparse.ChebyshevSolve``,
+        the triangles it touches (patch and their neighbours, (e,)), the matrix restricted to
+        those, where the patch sits among them (k,)) and the touched triangles' free mask."""
+        degree = full.diag
+        ratio = np.sqrt(np.sum(residual * residual, axis=(0, 1))) / np.where(degree > 0, degree,
+                                                                             1.0)
+        seeds = np.flatnonzero(ratio > FRAME_PATCH_RESIDUAL)
+        cap = max(int(FRAME_PATCH_SHARE * self.n_triangles), 1)
+        if seeds.size > cap:  # the most inconsistent ones (ties by index: stable)
+            seeds = seeds[np.argsort(-ratio[seeds], kind="stable")[:cap]]
+        if seeds.size == 0:
+            return None
+        mask = np.zeros(self.n_vertices, dtype=bool)
+        mask[self.tris[seeds].reshape(-1)] = True
+        mask = _dilate(mask, self.tris, FRAME_PATCH_RINGS)
+        patch = np.flatnonzero(mask[self.tris].any(axis=1) & ~self._fixed_tri)
+        if patch.size == 0:
+            return None
+        touched = np.zeros(self.n_triangles, dtype=bool)
+        touched[full.neighbours[:, patch].reshape(-1)] = True
+        touched[patch] = True
+        touched = np.flatnonzero(touched)
+        solve = sparse.ChebyshevSolve(full.restricted(patch), FRAME_PATCH_STEPS,
+                                      FRAME_PATCH_LOWER)
+        return (patch, solve, touched, full.restricted(touched),
+                np.searchsorted(touched, patch), free[touched])
+
+    def _frame_precond(self, w, matvec, free, degree, amg=None, dtype=np.float64,
+                       patch=None):
         """M^-1 r: a damped Jacobi step on the frame system, the dual-graph multigrid in the
         frames w (G = F^T of the warm start, component-major (3, 3, T): w[i, a, t] = F_t[a, i])
         on what is left, and a Jacobi step again (symmetric). The multigrid sees the mesh as
@@ -1143,7 +1190,10 @@ class MeshClosure:
         it is not (folds, creases). Vectors (2, 3, T) as ``_frame_matrix``'s. ``amg``: the
         scalar multigrid of the system's dual Laplacian (default the whole mesh's; a repair's
         local system brings its own). ``dtype``: the float type the preconditioner computes
-        in (``matvec`` must take and return it); PCG's own recurrences stay float64."""
+        in (``matvec`` must take and return it); PCG's own recurrences stay float64.
+        ``patch``: ``_frame_patch``'s, solved on its own first and last (a symmetric
+        product of corrections, each with the residual of the ones before: an SPD
+        preconditioner again, and never a worse one)."""
         amg = self.frame_precond_scalar if amg is None else amg
         n_tri = w.shape[2]
         dtype = np.dtype(dtype)
@@ -1163,7 +1213,26 @@ class MeshClosure:
             z += dinv * (r - matvec(z))
             return z.astype(np.float64, copy=False)
 
-        return apply
+        if patch is None:
+            return apply
+        tris, solve, touched, near, at, near_free = patch
+
+        def apply_with_patch(r):
+            # float64 around the patch (small): z = S r; z += M (r - A z); z += S (r - A z),
+            # each residual formed only where z has changed it (the touched triangles)
+            r = np.asarray(r, dtype=np.float64)
+            first = solve(r[:, :, tris])
+            near_z = np.zeros(r.shape[:2] + (touched.size,))
+            near_z[:, :, at] = first
+            rest = r.copy()
+            rest[:, :, touched] -= near.matvec(near_z) * near_free
+            z = apply(rest)
+            z[:, :, tris] += first
+            near_r = r[:, :, touched] - near.matvec(z[:, :, touched])
+            z[:, :, tris] += solve(near_r[:, :, at])
+            return z
+
+        return apply_with_patch
 
     def solve_frames(self, f, rel, gauge=None, weight=None):
         """Least-squares frames at blend value f for relative rotations ``rel`` (P, 3, 3).
@@ -1228,7 +1297,10 @@ class MeshClosure:
             out *= free_low
             return out
 
-        precond = self._frame_precond(best, low_matvec, free, full.diag, dtype=np.float32)
+        patch = self._frame_patch(full, best_res, free)
+        self.last_report["frame_patch_triangles"] = 0 if patch is None else int(patch[0].size)
+        precond = self._frame_precond(best, low_matvec, free, full.diag, dtype=np.float32,
+                                      patch=patch)
         # the start's two solved rows only (the preconditioner holds its own copy of the
         # gauge): a third less of the warm start alive during the PCG
         start_rows = np.ascontiguousarray(np.swapaxes(best[:, :2], 0, 1))

@@ -303,6 +303,61 @@ class ComponentBlockMatrix:
 
     __matmul__ = matvec
 
+    def restricted(self, index):
+        """The principal submatrix on the rows and columns ``index`` (k,), as a
+        ``ComponentBlockMatrix`` of k rows: vectors (m, b, k) hold the entries at ``index``,
+        and the entries of the other rows count as zero (a Dirichlet subproblem). The
+        diagonal blocks are the full matrix's, couplings to rows outside ``index`` dropped."""
+        index = np.asarray(index, dtype=np.int64)
+        k = index.size
+        local = np.full(self.n, -1, dtype=np.int64)
+        local[index] = np.arange(k)
+        neighbours = local[self.neighbours[:, index]]
+        outside = neighbours < 0
+        own = np.broadcast_to(np.arange(k), neighbours.shape)
+        blocks = self.blocks[:, :, :, index]  # a copy (fancy index): zeroed where outside
+        blocks[:, :, outside] = 0.0
+        return ComponentBlockMatrix(self.diag[..., index], np.where(outside, own, neighbours),
+                                    blocks)
+
+
+class ChebyshevSolve:
+    """A fixed number of Chebyshev steps for ``A z = r`` with Jacobi scaling, from z = 0:
+    ``z = q(D^-1 A) D^-1 r`` for a fixed polynomial q, so the map r -> z is linear and
+    symmetric, and positive definite while the spectrum of ``D^-1 A`` lies in (0, ``upper``]
+    (a preconditioner's building block, unlike a few steps of CG, which depend on r).
+
+    Error components of ``D^-1 A``-eigenvalues in [``lower``, ``upper``] shrink by about
+    ``2 ((sqrt(kappa) - 1) / (sqrt(kappa) + 1))^steps``, kappa = upper / lower; those below
+    ``lower`` shrink less but never grow. ``matrix``: a ``ComponentBlockMatrix`` whose
+    diagonal blocks are multiples of the identity (``diag`` (n,)); vectors (m, b, n).
+    """
+
+    def __init__(self, matrix, steps, lower, upper=2.0):
+        if matrix.diag.ndim != 1 or np.any(matrix.diag <= 0):
+            raise ValueError("ChebyshevSolve: the matrix needs positive scalar diagonal blocks")
+        if not 0.0 < lower < upper:
+            raise ValueError(f"ChebyshevSolve: need 0 < lower < upper, got {lower}, {upper}")
+        self.matrix, self.steps = matrix, int(steps)
+        self.lower, self.upper = float(lower), float(upper)
+        self.dinv = 1.0 / matrix.diag
+
+    def __call__(self, r):
+        centre, half_width = 0.5 * (self.upper + self.lower), 0.5 * (self.upper - self.lower)
+        sigma = centre / half_width
+        rho = 1.0 / sigma
+        residual = np.array(r, dtype=np.float64)
+        step = self.dinv * residual / centre
+        z = np.zeros_like(residual)
+        for _ in range(self.steps):  # loop over Chebyshev steps (the three-term recurrence)
+            z += step
+            residual -= self.matrix.matvec(step)
+            rho_next = 1.0 / (2.0 * sigma - rho)
+            step *= rho_next * rho
+            step += (2.0 * rho_next / half_width) * (self.dinv * residual)
+            rho = rho_next
+        return z
+
 
 @dataclass
 class CGInfo:

@@ -572,3 +572,69 @@ def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(mon
         np.swapaxes(g_free.reshape(free.size, 3, 2), 1, 2))
     assert np.abs(out[free] - want).max() < 1e-9
     assert np.abs(out[free] - frames[free]).max() > 1e-3  # the changed code moved them
+
+
+def bent_cylinder_closure(**options):
+    v0, quads = cylinder_grid(12, 10, 0.3, 2.0)
+    tris = quads_to_triangles(quads)
+    th = np.radians(150.0) * np.clip(v0[:, 2] / 2.0, 0.0, 1.0) ** 2
+    v1 = np.c_[v0[:, 0], np.cos(th) * v0[:, 1] - np.sin(th) * v0[:, 2],
+               np.sin(th) * v0[:, 1] + np.cos(th) * v0[:, 2]]
+    return MeshClosure(v0, v1, tris, **options)
+
+
+def test_the_frame_preconditioner_with_its_patch_is_symmetric_and_definite(monkeypatch):
+    """The frame preconditioner with a patch solved on its own first and last, measured as
+    a matrix (its columns: the images of the unit vectors of the free triangles), is
+    symmetric and positive definite: what PCG needs of it. Every triangle may seed the
+    patch here, so that the small mesh has one."""
+    monkeypatch.setattr(mesh_closure, "FRAME_PATCH_RESIDUAL", 0.0)
+    monkeypatch.setattr(mesh_closure, "FRAME_PATCH_SHARE", 0.02)
+    mc = bent_cylinder_closure()
+    f = 0.5
+    rel = mc.relative_rotations(f)
+    full = mc._frame_matrix(rel, mc.pair_weight)
+    free = (~mc._fixed_tri).astype(np.float64)
+    frames = mc.polar_frames(f)
+    gauge = np.ascontiguousarray(np.transpose(frames, (2, 1, 0)))
+    residual = -full.matvec(np.ascontiguousarray(np.swapaxes(gauge[:, :2], 0, 1))) * free
+    patch = mc._frame_patch(full, residual, free)
+    assert patch is not None and 0 < patch[0].size < mc.n_triangles // 2
+
+    def matvec(x):
+        return full.matvec(x) * free
+
+    precond = mc._frame_precond(gauge, matvec, free, full.diag, patch=patch)
+    rows = np.flatnonzero(np.repeat(free, 3))  # unknowns t * 3 + i of the free triangles
+    n = mc.n_triangles
+    units = np.zeros((rows.size, 3 * n))
+    units[np.arange(rows.size), rows] = 1.0
+    images = precond(np.ascontiguousarray(np.swapaxes(units.reshape(-1, n, 3), 1, 2)))
+    op = np.swapaxes(images, 1, 2).reshape(rows.size, 3 * n)[:, rows]
+    # to the rounding of the float32 multigrid
+    assert np.allclose(op, op.T, rtol=0.0, atol=1e-6 * np.abs(op).max())
+    assert np.linalg.eigvalsh(0.5 * (op + op.T))[0] > 0
+    without = mc._frame_precond(gauge, matvec, free, full.diag)
+    other = np.swapaxes(without(np.ascontiguousarray(np.swapaxes(units.reshape(-1, n, 3), 1,
+                                                                 2))), 1, 2)
+    assert np.abs(other.reshape(rows.size, 3 * n)[:, rows] - op).max() > 1e-3 * np.abs(op).max()
+
+
+def test_the_frame_patch_changes_the_iterations_not_the_solution(monkeypatch):
+    """On the lion at f = 0.5 (frustrated hinges where it stretches most) the frame solve
+    takes a patch, and solves to the frames it solves to without one (to 1e-5: the frames of
+    the frustrated triangles are sensitive: a relative residual of 1e-10 moves them by 1e-6)."""
+    from tests.core.poses import load_pair
+
+    v0, v1, faces = load_pair("lion")
+    mc = MeshClosure(v0, v1, faces, tol=1e-10, frame_maxiter=3000)
+    rel = mc.relative_rotations(0.5)
+    with_patch = mc.solve_frames(0.5, rel)
+    assert mc.last_report["frame_patch_triangles"] > 0
+    assert mc.last_report["frames"]["converged"]
+    monkeypatch.setattr(mesh_closure, "FRAME_PATCH_RESIDUAL", np.inf)
+    mc.last_report = {}
+    without = mc.solve_frames(0.5, rel)
+    assert mc.last_report["frame_patch_triangles"] == 0
+    assert mc.last_report["frames"]["converged"]
+    assert np.abs(with_patch - without).max() < 1e-5

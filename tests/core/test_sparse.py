@@ -6,6 +6,7 @@ import pytest
 from addon.core.sparse import (
     AggregationAMG,
     BlockELLMatrix,
+    ChebyshevSolve,
     ComponentBlockMatrix,
     CSRMatrix,
     block_jacobi,
@@ -151,6 +152,82 @@ def test_component_block_matrix_matches_dense():
         got = ComponentBlockMatrix(diag, nbr, blocks).matvec(x)
         want = (dense_diag + dense_off) @ flat
         assert np.allclose(np.transpose(got, (2, 1, 0)).reshape(n * b, 2), want)
+
+
+def random_rotations(rng, n):
+    q, r = np.linalg.qr(rng.standard_normal((n, 3, 3)))
+    q *= np.sign(np.diagonal(r, axis1=1, axis2=2))[:, None, :]
+    return q * np.sign(np.linalg.det(q))[:, None, None]
+
+
+def connection_laplacian(rng, n, n_pairs, extra=0.3):
+    """A weighted connection Laplacian of random rotations on a random graph, with some
+    weight to a held outside added to the degrees (SPD, D^-1 A in (0, 2)), as a
+    ComponentBlockMatrix and densely (n 3, n 3), row t * 3 + i."""
+    k = rng.integers(0, n, n_pairs)
+    l = (k + rng.integers(1, n, n_pairs)) % n
+    keep = np.unique(np.minimum(k, l) * n + np.maximum(k, l), return_index=True)[1]
+    k, l = k[keep], l[keep]
+    w = rng.random(k.size) + 0.1
+    rot = random_rotations(rng, k.size)
+    degree = np.bincount(np.r_[k, l], np.r_[w, w], n) + extra * (rng.random(n) + 0.1)
+    nbr, slot, row = BlockELLMatrix.slots(np.r_[k, l], np.r_[l, k], n)
+    blocks = np.zeros((3, 3, nbr.shape[0], n))
+    off = -w[:, None, None] * rot
+    blocks[:, :, slot, row] = np.transpose(np.r_[off, np.swapaxes(off, 1, 2)], (1, 2, 0))
+    dense = np.kron(np.diag(degree), np.eye(3))
+    for a, b, block in zip(k, l, off):
+        dense[3 * a:3 * a + 3, 3 * b:3 * b + 3] += block
+        dense[3 * b:3 * b + 3, 3 * a:3 * a + 3] += block.T
+    return ComponentBlockMatrix(degree, nbr, blocks), dense
+
+
+def as_component(flat, m):
+    """(n 3, m) dense vectors as ComponentBlockMatrix vectors (m, 3, n)."""
+    return np.transpose(flat.reshape(-1, 3, m), (2, 1, 0))
+
+
+def test_restricted_is_the_principal_submatrix():
+    rng = np.random.default_rng(31)
+    matrix, dense = connection_laplacian(rng, 30, 70)
+    index = np.sort(rng.choice(30, 12, replace=False))
+    sub = matrix.restricted(index)
+    rows = (3 * index[:, None] + np.arange(3)).ravel()
+    x = rng.standard_normal((2, 3, index.size))
+    flat = np.transpose(x, (2, 1, 0)).reshape(-1, 2)
+    assert np.allclose(sub.matvec(x), as_component(dense[np.ix_(rows, rows)] @ flat, 2))
+
+
+def test_chebyshev_solve_is_symmetric_definite_and_within_its_bound():
+    """The map r -> z, measured column by column, is symmetric and positive definite, and
+    its error in the A-norm is within the Chebyshev bound of the interval holding the
+    spectrum of D^-1 A (computed densely), against a direct solve."""
+    rng = np.random.default_rng(32)
+    matrix, dense = connection_laplacian(rng, 25, 60)
+    d = np.repeat(matrix.diag, 3)
+    spectrum = np.linalg.eigvalsh(dense / np.sqrt(d[:, None] * d[None, :]))
+    lower, upper = spectrum[0], spectrum[-1]
+    assert 0 < lower and upper < 2
+    steps = 12
+    solve = ChebyshevSolve(matrix, steps, lower, 2.0)
+    n3 = dense.shape[0]
+    columns = np.transpose(solve(as_component(np.eye(n3), n3)), (2, 1, 0)).reshape(n3, n3)
+    assert np.allclose(columns, columns.T, atol=1e-12)
+    assert np.linalg.eigvalsh(0.5 * (columns + columns.T))[0] > 0
+    r = rng.standard_normal((n3, 2))
+    exact = np.linalg.solve(dense, r)
+    got = np.transpose(solve(as_component(r, 2)), (2, 1, 0)).reshape(n3, 2)
+    kappa = 2.0 / lower
+    bound = 2.0 * ((np.sqrt(kappa) - 1.0) / (np.sqrt(kappa) + 1.0)) ** steps
+    for j in range(2):
+        err = got[:, j] - exact[:, j]
+        assert np.sqrt(err @ dense @ err) <= bound * np.sqrt(exact[:, j] @ dense @ exact[:, j])
+    # more steps, closer
+    many = ChebyshevSolve(matrix, 60, lower, 2.0)
+    got = np.transpose(many(as_component(r, 2)), (2, 1, 0)).reshape(n3, 2)
+    assert np.allclose(got, exact, rtol=1e-6, atol=1e-9)
+    with pytest.raises(ValueError, match="lower"):
+        ChebyshevSolve(matrix, 4, 0.0)
 
 
 def test_pcg_right_hand_sides_first_axis():
