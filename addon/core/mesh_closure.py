@@ -91,14 +91,20 @@ FRAME_JACOBI = 0.7
 #: solves such a patch on its own before and after its other steps: the triangles whose
 #: start residual is at least ``FRAME_PATCH_RESIDUAL`` of their degree, grown by
 #: ``FRAME_PATCH_RINGS`` rings of vertices, by ``FRAME_PATCH_STEPS`` Chebyshev steps on
-#: [``FRAME_PATCH_LOWER``, 2] (the spectrum of D^-1 A of such patches starts at 0.02 to 0.06).
+#: [``FRAME_PATCH_LOWER``, 2] (the spectrum of D^-1 A of such patches starts at 0.02 to 0.06;
+#: 30 steps measured no fewer iterations than 20 on the elephant, face and lion).
 FRAME_PATCH_RESIDUAL = 0.05
 FRAME_PATCH_RINGS = 1
-FRAME_PATCH_STEPS = 30
+FRAME_PATCH_STEPS = 20
 FRAME_PATCH_LOWER = 0.01
-#: ... with at most this share of the triangles as seeds (the most inconsistent ones; the
-#: patch costs about 2 FRAME_PATCH_STEPS products of its size per application).
+#: ... with at most this share of the triangles as seeds (the most inconsistent ones) ...
 FRAME_PATCH_SHARE = 0.01
+#: ... and only while its steps cost at most this many products of the whole matrix per
+#: application (2 FRAME_PATCH_STEPS products of its size, each with numpy's per-call cost):
+#: on a small mesh a large patch costs more than the iterations it saves (lion, 10^4
+#: triangles: a patch of 865 took 59 iterations to 18 at t = 0.5 but made each 5 times
+#: dearer).
+FRAME_PATCH_BUDGET = 1.0
 #: The linearized rotation-averaging step that improves the frame solve's warm start
 #: (``MeshClosure._lie_step``): clip of a pair's disagreement (radians), relative tolerance
 #: and iteration cap of its scalar solve.
@@ -1170,7 +1176,8 @@ class MeshClosure:
         mask[self.tris[seeds].reshape(-1)] = True
         mask = _dilate(mask, self.tris, FRAME_PATCH_RINGS)
         patch = np.flatnonzero(mask[self.tris].any(axis=1) & ~self._fixed_tri)
-        if patch.size == 0:
+        if (patch.size == 0
+                or 2 * FRAME_PATCH_STEPS * patch.size > FRAME_PATCH_BUDGET * self.n_triangles):
             return None
         touched = np.zeros(self.n_triangles, dtype=bool)
         touched[full.neighbours[:, patch].reshape(-1)] = True

@@ -587,9 +587,10 @@ def test_the_frame_preconditioner_with_its_patch_is_symmetric_and_definite(monke
     """The frame preconditioner with a patch solved on its own first and last, measured as
     a matrix (its columns: the images of the unit vectors of the free triangles), is
     symmetric and positive definite: what PCG needs of it. Every triangle may seed the
-    patch here, so that the small mesh has one."""
+    patch here, whatever its cost, so that the small mesh has one."""
     monkeypatch.setattr(mesh_closure, "FRAME_PATCH_RESIDUAL", 0.0)
     monkeypatch.setattr(mesh_closure, "FRAME_PATCH_SHARE", 0.02)
+    monkeypatch.setattr(mesh_closure, "FRAME_PATCH_BUDGET", np.inf)
     mc = bent_cylinder_closure()
     f = 0.5
     rel = mc.relative_rotations(f)
@@ -622,10 +623,12 @@ def test_the_frame_preconditioner_with_its_patch_is_symmetric_and_definite(monke
 
 def test_the_frame_patch_changes_the_iterations_not_the_solution(monkeypatch):
     """On the lion at f = 0.5 (frustrated hinges where it stretches most) the frame solve
-    takes a patch, and solves to the frames it solves to without one (to 1e-5: the frames of
-    the frustrated triangles are sensitive: a relative residual of 1e-10 moves them by 1e-6)."""
+    takes a patch (when its cost is no object: on so small a mesh the default leaves it out),
+    and solves to the frames it solves to without one (to 1e-5: the frames of the
+    frustrated triangles are sensitive: a relative residual of 1e-10 moves them by 1e-6)."""
     from tests.core.poses import load_pair
 
+    monkeypatch.setattr(mesh_closure, "FRAME_PATCH_BUDGET", np.inf)
     v0, v1, faces = load_pair("lion")
     mc = MeshClosure(v0, v1, faces, tol=1e-10, frame_maxiter=3000)
     rel = mc.relative_rotations(0.5)
