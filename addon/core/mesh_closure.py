@@ -481,13 +481,31 @@ def _pair_rotations(rot, pairs):
     return np.matmul(np.swapaxes(rot[pairs[:, 0]], 1, 2), rot[pairs[:, 1]])
 
 
+#: ``_rotation_log`` takes the axis from the skew part of a rotation while the cosine of its
+#: angle is above this (about 150 degrees: the skew part, sin(angle) times the axis, is then
+#: at least half the axis), from its quaternion beyond.
+LOG_SKEW_COS = -0.85
+
+
 def _rotation_log(m):
-    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3)."""
-    q = fr.quat_from_matrix(m)
-    q = np.where(q[:, :1] < 0, -q, q)
-    vec_norm = fr.row_norm(q[:, 1:])
-    angle = 2.0 * np.arctan2(vec_norm, q[:, 0])
-    return q[:, 1:] * (angle / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
+    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3).
+
+    The skew part and the trace give them in a few elementwise operations; only rotations
+    near a half turn, whose skew part vanishes, go through the quaternion."""
+    skew = 0.5 * np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0],
+                           m[:, 1, 0] - m[:, 0, 1]], axis=1)  # sin(angle) axis
+    cos = 0.5 * (m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2] - 1.0)
+    sin = fr.row_norm(skew)
+    angle = np.arctan2(sin, cos)
+    out = skew * (angle / np.where(sin > 0, sin, 1.0))[:, None]
+    far = np.flatnonzero(cos <= LOG_SKEW_COS)
+    if far.size:
+        q = fr.quat_from_matrix(m[far])
+        q = np.where(q[:, :1] < 0, -q, q)
+        vec_norm = fr.row_norm(q[:, 1:])
+        half_turns = 2.0 * np.arctan2(vec_norm, q[:, 0])
+        out[far] = q[:, 1:] * (half_turns / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
+    return out
 
 
 def _rotation_exp(u):
@@ -1128,11 +1146,20 @@ class MeshClosure:
             d /= np.maximum(fr.row_norm(d), 1e-300)[:, None]
             turns.append(d)
         (ck, sk), (cl, sl) = turns[0].T, turns[1].T
-        hinge = np.zeros((theta.size, 3, 3))
-        hinge[:, 0, 0] = 1.0
-        hinge[:, 1, 1], hinge[:, 1, 2] = np.cos(theta), -np.sin(theta)
-        hinge[:, 2, 1], hinge[:, 2, 2] = np.sin(theta), np.cos(theta)
-        rel = _rz(ck, sk) @ hinge @ _rz(cl, -sl)
+        # Rz(g_k) Rx(theta) Rz(-g_l) written out (two batched 3 x 3 matmuls cost several
+        # times these elementwise products)
+        ct, st = np.cos(theta), np.sin(theta)
+        rel = np.empty((theta.size, 3, 3))
+        sk_ct, ck_ct = sk * ct, ck * ct
+        rel[:, 0, 0] = ck * cl + sk_ct * sl
+        rel[:, 0, 1] = ck * sl - sk_ct * cl
+        rel[:, 0, 2] = sk * st
+        rel[:, 1, 0] = sk * cl - ck_ct * sl
+        rel[:, 1, 1] = sk * sl + ck_ct * cl
+        rel[:, 1, 2] = -ck * st
+        rel[:, 2, 0] = -st * sl
+        rel[:, 2, 1] = st * cl
+        rel[:, 2, 2] = ct
         if self._slerp_pairs.size:
             q0, q1 = self._slerp_q
             rel[self._slerp_pairs] = fr.matrix_from_quat(anchor.slerp_rotations(q0, q1, f))
