@@ -92,18 +92,19 @@ FRAME_JACOBI = 0.7
 #: start residual is at least ``FRAME_PATCH_RESIDUAL`` of their degree, grown by
 #: ``FRAME_PATCH_RINGS`` rings of vertices, by ``FRAME_PATCH_STEPS`` Chebyshev steps on
 #: [``FRAME_PATCH_LOWER``, 2] (the spectrum of D^-1 A of such patches starts at 0.02 to 0.06;
-#: 30 steps measured no fewer iterations than 20 on the elephant, face and lion).
+#: with 20 steps the elephant's default at t = 0.5 stopped where its repair took 200
+#: triangles instead of the converged solve's 120: edge RMS 8 % above the converged).
 FRAME_PATCH_RESIDUAL = 0.05
 FRAME_PATCH_RINGS = 1
-FRAME_PATCH_STEPS = 20
+FRAME_PATCH_STEPS = 30
 FRAME_PATCH_LOWER = 0.01
 #: ... with at most this share of the triangles as seeds (the most inconsistent ones) ...
 FRAME_PATCH_SHARE = 0.01
 #: ... and only while its steps cost at most this many products of the whole matrix per
 #: application (2 FRAME_PATCH_STEPS products of its size, each with numpy's per-call cost):
 #: on a small mesh a large patch costs more than the iterations it saves (lion, 10^4
-#: triangles: a patch of 865 took 59 iterations to 18 at t = 0.5 but made each 5 times
-#: dearer).
+#: triangles: a patch of 865 took 59 iterations to 18 at t = 0.5 but made each 5 to 6
+#: times dearer).
 FRAME_PATCH_BUDGET = 1.0
 #: The linearized rotation-averaging step that improves the frame solve's warm start
 #: (``MeshClosure._lie_step``): clip of a pair's disagreement (radians), relative tolerance
