@@ -84,6 +84,29 @@ EDGE_WEIGHT_FLOOR = 0.05
 #: Damping of the Jacobi steps in the frame preconditioner (the weighted connection
 #: Laplacian's D^-1 A has eigenvalues in [0, 2]).
 FRAME_JACOBI = 0.7
+#: Where the frame solve's warm start is far from consistent (frustrated hinges: relative
+#: rotations that no frames satisfy, where a character stretches or folds most), the
+#: connection Laplacian has slow modes of a few hundred triangles that the dual-graph
+#: multigrid in the warm start's frames does not see (elephant at t = 0.5: 28 PCG
+#: iterations against 8 at t = 0.25; lion 59 against 12). The preconditioner therefore
+#: solves such a patch on its own before and after its other steps: the triangles whose
+#: start residual is at least ``FRAME_PATCH_RESIDUAL`` of their degree, grown by
+#: ``FRAME_PATCH_RINGS`` rings of vertices, by ``FRAME_PATCH_STEPS`` Chebyshev steps on
+#: [``FRAME_PATCH_LOWER``, 2] (the spectrum of D^-1 A of such patches starts at 0.02 to 0.06;
+#: with 20 steps the elephant's default at t = 0.5 stopped where its repair took 200
+#: triangles instead of the converged solve's 120: edge RMS 8 % above the converged).
+FRAME_PATCH_RESIDUAL = 0.05
+FRAME_PATCH_RINGS = 1
+FRAME_PATCH_STEPS = 30
+FRAME_PATCH_LOWER = 0.01
+#: ... with at most this share of the triangles as seeds (the most inconsistent ones) ...
+FRAME_PATCH_SHARE = 0.01
+#: ... and only while its steps cost at most this many products of the whole matrix per
+#: application (2 FRAME_PATCH_STEPS products of its size, each with numpy's per-call cost):
+#: on a small mesh a large patch costs more than the iterations it saves (lion, 10^4
+#: triangles: a patch of 865 took 59 iterations to 18 at t = 0.5 but made each 5 to 6
+#: times dearer).
+FRAME_PATCH_BUDGET = 1.0
 #: The linearized rotation-averaging step that improves the frame solve's warm start
 #: (``MeshClosure._lie_step``): clip of a pair's disagreement (radians), relative tolerance
 #: and iteration cap of its scalar solve.
@@ -361,13 +384,31 @@ def _pair_rotations(rot, pairs):
     return np.matmul(np.swapaxes(rot[pairs[:, 0]], 1, 2), rot[pairs[:, 1]])
 
 
+#: ``_rotation_log`` takes the axis from the skew part of a rotation while the cosine of its
+#: angle is above this (about 150 degrees: the skew part, sin(angle) times the axis, is then
+#: at least half the axis), from its quaternion beyond.
+LOG_SKEW_COS = -0.85
+
+
 def _rotation_log(m):
-    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3)."""
-    q = fr.quat_from_matrix(m)
-    q = np.where(q[:, :1] < 0, -q, q)
-    vec_norm = fr.row_norm(q[:, 1:])
-    angle = 2.0 * np.arctan2(vec_norm, q[:, 0])
-    return q[:, 1:] * (angle / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
+    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3).
+
+    The skew part and the trace give them in a few elementwise operations; only rotations
+    near a half turn, whose skew part vanishes, go through the quaternion."""
+    skew = 0.5 * np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0],
+                           m[:, 1, 0] - m[:, 0, 1]], axis=1)  # sin(angle) axis
+    cos = 0.5 * (m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2] - 1.0)
+    sin = fr.row_norm(skew)
+    angle = np.arctan2(sin, cos)
+    out = skew * (angle / np.where(sin > 0, sin, 1.0))[:, None]
+    far = np.flatnonzero(cos <= LOG_SKEW_COS)
+    if far.size:
+        q = fr.quat_from_matrix(m[far])
+        q = np.where(q[:, :1] < 0, -q, q)
+        vec_norm = fr.row_norm(q[:, 1:])
+        half_turns = 2.0 * np.arctan2(vec_norm, q[:, 0])
+        out[far] = q[:, 1:] * (half_turns / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
+    return out
 
 
 def _rotation_exp(u):
@@ -1088,11 +1129,20 @@ class MeshClosure:
             d /= np.maximum(fr.row_norm(d), 1e-300)[:, None]
             turns.append(d)
         (ck, sk), (cl, sl) = turns[0].T, turns[1].T
-        hinge = np.zeros((theta.size, 3, 3))
-        hinge[:, 0, 0] = 1.0
-        hinge[:, 1, 1], hinge[:, 1, 2] = np.cos(theta), -np.sin(theta)
-        hinge[:, 2, 1], hinge[:, 2, 2] = np.sin(theta), np.cos(theta)
-        rel = _rz(ck, sk) @ hinge @ _rz(cl, -sl)
+        # Rz(g_k) Rx(theta) Rz(-g_l) written out (two batched 3 x 3 matmuls cost several
+        # times these elementwise products)
+        ct, st = np.cos(theta), np.sin(theta)
+        rel = np.empty((theta.size, 3, 3))
+        sk_ct, ck_ct = sk * ct, ck * ct
+        rel[:, 0, 0] = ck * cl + sk_ct * sl
+        rel[:, 0, 1] = ck * sl - sk_ct * cl
+        rel[:, 0, 2] = sk * st
+        rel[:, 1, 0] = sk * cl - ck_ct * sl
+        rel[:, 1, 1] = sk * sl + ck_ct * cl
+        rel[:, 1, 2] = -ck * st
+        rel[:, 2, 0] = -st * sl
+        rel[:, 2, 1] = st * cl
+        rel[:, 2, 2] = ct
         if self._slerp_pairs.size:
             q0, q1 = self._slerp_q
             rel[self._slerp_pairs] = fr.matrix_from_quat(anchor.slerp_rotations(q0, q1, f))
@@ -1117,7 +1167,39 @@ class MeshClosure:
                   np.bincount(row, weights=np.r_[weight, weight], minlength=self.n_triangles))
         return sparse.ComponentBlockMatrix(degree, self._nbr, self._blocks)
 
-    def _frame_precond(self, w, matvec, free, degree, amg=None, dtype=np.float64):
+    def _frame_patch(self, full, residual, free):
+        """The patch of the frame preconditioner (see ``FRAME_PATCH_RESIDUAL``) for the frame
+        matrix ``full`` and the warm start's residual (2, 3, T), or None where the start is
+        consistent everywhere. Returns (patch triangles (k,), its ``sparse.ChebyshevSolve``,
+        the triangles it touches (patch and their neighbours, (e,)), the matrix restricted to
+        those, where the patch sits among them (k,)) and the touched triangles' free mask."""
+        degree = full.diag
+        ratio = np.sqrt(np.sum(residual * residual, axis=(0, 1))) / np.where(degree > 0, degree,
+                                                                             1.0)
+        seeds = np.flatnonzero(ratio > FRAME_PATCH_RESIDUAL)
+        cap = max(int(FRAME_PATCH_SHARE * self.n_triangles), 1)
+        if seeds.size > cap:  # the most inconsistent ones (ties by index: stable)
+            seeds = seeds[np.argsort(-ratio[seeds], kind="stable")[:cap]]
+        if seeds.size == 0:
+            return None
+        mask = np.zeros(self.n_vertices, dtype=bool)
+        mask[self.tris[seeds].reshape(-1)] = True
+        mask = _dilate(mask, self.tris, FRAME_PATCH_RINGS)
+        patch = np.flatnonzero(mask[self.tris].any(axis=1) & ~self._fixed_tri)
+        if (patch.size == 0
+                or 2 * FRAME_PATCH_STEPS * patch.size > FRAME_PATCH_BUDGET * self.n_triangles):
+            return None
+        touched = np.zeros(self.n_triangles, dtype=bool)
+        touched[full.neighbours[:, patch].reshape(-1)] = True
+        touched[patch] = True
+        touched = np.flatnonzero(touched)
+        solve = sparse.ChebyshevSolve(full.restricted(patch), FRAME_PATCH_STEPS,
+                                      FRAME_PATCH_LOWER)
+        return (patch, solve, touched, full.restricted(touched),
+                np.searchsorted(touched, patch), free[touched])
+
+    def _frame_precond(self, w, matvec, free, degree, amg=None, dtype=np.float64,
+                       patch=None):
         """M^-1 r: a damped Jacobi step on the frame system, the dual-graph multigrid in the
         frames w (G = F^T of the warm start, component-major (3, 3, T): w[i, a, t] = F_t[a, i])
         on what is left, and a Jacobi step again (symmetric). The multigrid sees the mesh as
@@ -1125,7 +1207,10 @@ class MeshClosure:
         it is not (folds, creases). Vectors (2, 3, T) as ``_frame_matrix``'s. ``amg``: the
         scalar multigrid of the system's dual Laplacian (default the whole mesh's; a repair's
         local system brings its own). ``dtype``: the float type the preconditioner computes
-        in (``matvec`` must take and return it); PCG's own recurrences stay float64."""
+        in (``matvec`` must take and return it); PCG's own recurrences stay float64.
+        ``patch``: ``_frame_patch``'s, solved on its own first and last (a symmetric
+        product of corrections, each with the residual of the ones before: an SPD
+        preconditioner again, and never a worse one)."""
         amg = self.frame_precond_scalar if amg is None else amg
         n_tri = w.shape[2]
         dtype = np.dtype(dtype)
@@ -1145,7 +1230,26 @@ class MeshClosure:
             z += dinv * (r - matvec(z))
             return z.astype(np.float64, copy=False)
 
-        return apply
+        if patch is None:
+            return apply
+        tris, solve, touched, near, at, near_free = patch
+
+        def apply_with_patch(r):
+            # float64 around the patch (small): z = S r; z += M (r - A z); z += S (r - A z),
+            # each residual formed only where z has changed it (the touched triangles)
+            r = np.asarray(r, dtype=np.float64)
+            first = solve(r[:, :, tris])
+            near_z = np.zeros(r.shape[:2] + (touched.size,))
+            near_z[:, :, at] = first
+            rest = r.copy()
+            rest[:, :, touched] -= near.matvec(near_z) * near_free
+            z = apply(rest)
+            z[:, :, tris] += first
+            near_r = r[:, :, touched] - near.matvec(z[:, :, touched])
+            z[:, :, tris] += solve(near_r[:, :, at])
+            return z
+
+        return apply_with_patch
 
     def solve_frames(self, f, rel, gauge=None, weight=None):
         """Least-squares frames at blend value f for relative rotations ``rel`` (P, 3, 3).
@@ -1210,7 +1314,10 @@ class MeshClosure:
             out *= free_low
             return out
 
-        precond = self._frame_precond(best, low_matvec, free, full.diag, dtype=np.float32)
+        patch = self._frame_patch(full, best_res, free)
+        self.last_report["frame_patch_triangles"] = 0 if patch is None else int(patch[0].size)
+        precond = self._frame_precond(best, low_matvec, free, full.diag, dtype=np.float32,
+                                      patch=patch)
         # the start's two solved rows only (the preconditioner holds its own copy of the
         # gauge): a third less of the warm start alive during the PCG
         start_rows = np.ascontiguousarray(np.swapaxes(best[:, :2], 0, 1))
