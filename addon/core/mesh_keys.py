@@ -49,10 +49,12 @@ import numpy as np
 from . import anchor as anc
 from . import frames as fr
 from . import keyframes as kf
+from . import marching
 from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, whole_shape_turns
 from .mesh_closure import MeshClosure, measure_key, side_lengths
 from .quality import QualityMeter
+from .tolerances import tol
 from .topology import check_has_faces, face_centres, triangulate_with_centres, weld_groups
 from .types import Faces, Points, Shapes, Times
 
@@ -155,10 +157,13 @@ class MeshKeysBlender:
         # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
         self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
         dihedrals = np.stack([template.dihedrals(v) for v in self._keys])
+        dihedrals = dihedrals_where_defined(dihedrals, self._keys, self._tris, template.pairs,
+                                            self.timeline)
         del template
         self._dihedrals, self._dihedral_period = kf.unwrap_sequence(dihedrals,
                                                                     self.timeline.cyclic)
         self._anchor_points = np.stack([a[0] for a in self._key_anchors])
+        self._anchor_qualities = [anc.anchor_quality(v, self.anchor_tri) for v in self._keys]
         self._key_stack = np.stack(self._keys)
 
     @property
@@ -278,8 +283,7 @@ class MeshKeysBlender:
             else:
                 used = np.flatnonzero(W[0] != 0.0)
                 quats = np.tile(np.array([1.0, 0.0, 0.0, 0.0]), (self.count, 1))
-                for j in set(used.tolist()) | {a, b}:  # the keys in play (at most 4 + 2)
-                    rot_j = fr.rigid_fit(shapes[0], self._keys[j])[0]
+                for j, rot_j in self._settled_fits(shapes, set(used.tolist()), a, b).items():
                     quats[j] = fr.quat_from_matrix(rot_j)
                 rot = fr.matrix_from_quat(kf.blend_rotations(quats, W, seg, u, self.count,
                                                              self.timeline.cyclic))
@@ -292,10 +296,69 @@ class MeshKeysBlender:
             target = np.einsum("tk,kni->tni", W, self._key_stack)
             rot, shift = fr.rigid_fit(shapes, target)
             return np.einsum("tij,tnj->tni", rot, shapes) + shift[:, None, :]
+        # an anchor triangle without a frame in a key (a key that is one line): placed by the
+        # rigid fit onto the mode's key, as ``mesh.MeshBlender`` does; where that fit is free
+        # to turn about the line, the turn nearest the fit onto the keys' weighted blend
+        mode, key, _, _ = anc.frameless_fallback(
+            self.anchor_mode, self._key_anchors[0], self._key_anchors[-1],
+            self._anchor_qualities)
+        if mode == "fit":
+            blend = np.einsum("tk,kni->tni", W, self._key_stack)[0]
+            return anc.fit_to_linear_blend(shapes, key[2], key[2], f, (blend, blend))
         point, frame = anchor_frame(shapes, self.anchor_tri)
-        key = self._key_anchors[0 if self.anchor_mode == "source" else -1]
         rot = key[1] @ np.swapaxes(frame, -1, -2)
         return (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + key[0]
+
+    def _settled_fits(self, shapes, used, a, b):
+        """Rigid fits {key: (3, 3)} of the shape (1, m, 3) onto the keys in play (``used``
+        and the segment's a, b). A fit onto a key that is one line is free to turn about
+        the line: settled (``anchor.settle_free_fits``) to the turn nearest the fit onto the
+        other key of the segment, as ``mesh.whole_shape_turns`` settles the two keys', and
+        a neighbour's to the nearer segment key's, so rounding never chooses."""
+        def fit(j):
+            return fr.rigid_fit(shapes[0], self._keys[j])[0][None]
+
+        def settled(j, rot, reference):
+            return anc.settle_free_fits(rot, shapes, self._keys[j], reference)
+
+        fit_b = fit(b)
+        fits = {a: settled(a, fit(a), fit_b)}
+        fits[b] = settled(b, fit_b, fits[a])
+        for j in sorted(used - {a, b}):  # the stencil's other keys (at most 4)
+            before = (a - j) % self.count <= (j - b) % self.count
+            fits[j] = settled(j, fit(j), fits[a if before else b])
+        return {j: rot[0] for j, rot in fits.items()}
+
+
+def dihedrals_where_defined(dihedrals, keys, tris, pairs, timeline):
+    """Key dihedrals (K, P) with each angle a key does not define taken from the nearest key
+    (in key time; the earlier one at a tie) that does: a pair with a degenerate triangle
+    (``tol.degenerate_quality``; every pair of a key that is one line) has no hinge, and
+    its measured angle is rounding noise, which a rigid motion of the keys changes. A
+    segment's closure replaces such pairs of its own keys by the keys' slerped relative
+    rotations, but a smooth code also weights its neighbours' keys. Angles defined in no
+    key are left as measured (every closure slerps those pairs). Unchanged (the same
+    array) when every key defines every angle."""
+    defined = []
+    for v in keys:  # loop over keys
+        good = marching.triangle_quality(v, tris) >= tol.degenerate_quality
+        defined.append(good[pairs[:, 0]] & good[pairs[:, 1]] if pairs.size else good[:0])
+    defined = np.stack(defined)
+    if defined.all():
+        return dihedrals
+    out = dihedrals.copy()
+    times = timeline.times
+    for j in np.flatnonzero(~defined.all(axis=1)):  # loop over keys with undefined angles
+        gap = np.abs(times - times[j])
+        if timeline.cyclic:
+            gap = np.minimum(gap, 1.0 - gap)
+        order = np.lexsort((np.arange(times.size), gap))  # nearest first, earlier at ties
+        missing = ~defined[j]
+        for i in order[1:]:  # loop over keys
+            take = missing & defined[i]
+            out[j, take] = dihedrals[i, take]
+            missing &= ~take
+    return out
 
 
 def blend_mesh_keys(keys: Sequence[Points], faces: Faces, t: Times, *,
