@@ -302,9 +302,10 @@ class MeshKeysBlender:
         mode, key, _, _ = anc.frameless_fallback(
             self.anchor_mode, self._key_anchors[0], self._key_anchors[-1],
             self._anchor_qualities)
-        if mode == "fit":
+        if mode == "fit":  # key: the mode's key
             blend = np.einsum("tk,kni->tni", W, self._key_stack)[0]
             return anc.fit_to_linear_blend(shapes, key[2], key[2], f, (blend, blend))
+        key = self._key_anchors[0 if self.anchor_mode == "source" else -1]
         point, frame = anchor_frame(shapes, self.anchor_tri)
         rot = key[1] @ np.swapaxes(frame, -1, -2)
         return (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + key[0]
