@@ -38,7 +38,7 @@ import numbers
 import numpy as np
 
 from . import frames as fr
-from .blend_functions import blend_function
+from .blend_functions import blend_function, check_times
 from .errors import MorphError
 
 INTERPOLATIONS = ("linear", "smooth", "bspline")
@@ -350,11 +350,10 @@ def check_keys_sequence(keys, what="keys"):
 
 
 def as_times_array(t):
-    """(times (T,), scalar?) of t; MorphError for more than one dimension."""
-    arr = np.asarray(t, dtype=np.float64)
-    if arr.ndim > 1:
-        raise MorphError(f"t must be a number or a 1-D array of times, got shape {arr.shape}")
-    return np.atleast_1d(arr), arr.ndim == 0
+    """(times (T,), scalar?) of t; MorphError naming t for more than one dimension and for
+    anything but real numbers (strings, complex, None), as the two-key engines
+    (``blend_functions.check_times``)."""
+    return check_times(t, "through K keys")
 
 
 def is_real(x):

@@ -56,6 +56,9 @@ class Case:
     info: dict = field(default_factory=dict)
     key_check: bool = True  # False where the placement does not end on the keys
     rigid_rel: float = RIGID_REL
+    # (time, index of the key) pairs the result must reproduce (K keys: each key at its time)
+    key_times: tuple = ((0.0, 0), (1.0, 1))
+    rigid_times: tuple = (0.3, 0.5)  # the times the rigid motion is checked at
 
 
 def size_of(*arrays):
@@ -429,6 +432,73 @@ def degenerate_case(seed):
                 key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
 
 
+def _line_key(rng, key):
+    """``key`` flattened onto one straight line (every triangle degenerate): its points
+    projected onto a random direction, laid along another, anywhere."""
+    along = key @ _unit_vector(rng.normal(size=3))
+    return along[:, None] * _unit_vector(rng.normal(size=3)) + rng.normal(size=3)
+
+
+def _pinched_key(rng, key):
+    """``key`` with a patch of vertices (a random vertex and its nearest few) moved onto one
+    point: the patch's triangles are degenerate in this key only."""
+    centre = key[rng.integers(len(key))]
+    near = np.argsort(np.linalg.norm(key - centre, axis=1), kind="stable")
+    out = key.copy()
+    out[near[:int(rng.integers(2, max(3, len(key) // 4)))]] = centre
+    return out
+
+
+def mesh_keys_case(seed):
+    """A mesh through K = 3..5 keys (``blend_mesh_keys``): ``mesh_case``'s mesh and its two
+    keys with deformations between and beyond them, sometimes a key that is one straight
+    line or has a pinched patch of degenerate triangles; linear, smooth or B-spline, open or
+    cyclic, any anchor, key times evenly spaced or random."""
+    base = mesh_case(seed)
+    rng = np.random.default_rng(seed + 2750159)
+    v0, v1 = base.keys
+    faces = base.extra[0]
+    count = int(rng.integers(3, 6))
+    keys = [v0]
+    for k in range(1, count - 1):  # loop over the middle keys
+        f = k / (count - 1)
+        keys.append(_deform(rng, (1 - f) * v0 + f * v1, rng.uniform(0.0, 0.3)))
+    keys.append(v1)
+    special, draw = "plain", rng.random()
+    if draw < 0.45:
+        j = int(rng.integers(count))
+        line = draw < 0.3
+        keys[j] = (_line_key if line else _pinched_key)(rng, keys[j])
+        special = f"{'line' if line else 'pinched'} key {j}"
+    interpolation = str(rng.choice(["linear", "smooth", "bspline"]))
+    cyclic = bool(rng.random() < 0.3)
+    opts = dict(interpolation=interpolation, cyclic=cyclic,
+                blend=BLENDS[rng.integers(len(BLENDS))],
+                anchor=str(rng.choice(["interpolate", "fit", "source", "target"])),
+                anchor_index=int(rng.integers(v0.shape[0])))
+    if rng.random() < 0.5:
+        span = rng.uniform(0.5, 0.95) if cyclic else 1.0
+        inner = np.sort(rng.uniform(0.05, 0.95, count - 2)) * span
+        times = np.r_[0.0, inner, span]
+        if np.all(np.diff(times) > 0.02):
+            opts["times"] = times.tolist()
+    times = np.asarray(opts.get("times", np.arange(count) / (count if cyclic else count - 1)))
+    if interpolation == "bspline":  # approximating: only an open sequence's ends are kept
+        key_times = () if cyclic else ((0.0, 0), (1.0, count - 1))
+    else:
+        key_times = tuple((float(t), j) for j, t in enumerate(times))
+        if cyclic:
+            key_times += ((1.0, 0),) if times[0] == 0.0 else ()
+
+    def run(keys, t):
+        return core.blend_mesh_keys(list(keys), faces, t, **opts)
+
+    return Case("mesh_keys", seed, tuple(keys), run, extra=(faces,),
+                info=dict(opts, kind=base.info["kind"], special=special, count=count),
+                key_check=_key_check(opts), rigid_rel=RIGID_REL_CLOSURE, key_times=key_times,
+                rigid_times=(0.15, 0.3, 0.5, 0.8))
+
+
 GENERATORS = {
     "polyline": polyline_case,
     "mesh": mesh_case,
@@ -438,6 +508,7 @@ GENERATORS = {
     "bezier_spline": bezier_spline_case,
     "splines": splines_case,
     "degenerate": degenerate_case,
+    "mesh_keys": mesh_keys_case,
 }
 
 
@@ -460,7 +531,12 @@ def check_case(case, *, rigid=True):
     keys = tuple(np.asarray(k, dtype=np.float64) for k in case.keys)
     copies = [k.copy() for k in keys] + [np.array(e, copy=True) for e in case.extra]
     size = size_of(*keys) or 1.0
-    times = np.array([0.0, 0.3, 0.5, 1.0])
+    times = np.unique(np.r_[0.0, 0.3, 0.5, 1.0, [t for t, _ in case.key_times],
+                            case.rigid_times])
+
+    def at(t):
+        return int(np.flatnonzero(times == t)[0])
+
     out = _run(case, keys, times)
     if isinstance(out, MorphError):
         return [f"refused valid keys: {out}"]
@@ -476,13 +552,13 @@ def check_case(case, *, rigid=True):
     one = _run(case, keys, 0.5)
     if isinstance(one, MorphError) or one.shape != keys[0].shape:
         fails.append(f"scalar t: {one if isinstance(one, MorphError) else one.shape}")
-    elif np.max(np.abs(one - out[2])) > KEY_REL * size:
+    elif np.max(np.abs(one - out[at(0.5)])) > KEY_REL * size:
         fails.append("scalar t differs from the same t in an array")
     if case.key_check:
-        for i, k in ((0, keys[0]), (3, keys[1])):
-            err = np.max(np.abs(out[i] - k)) / size
+        for t, j in case.key_times:
+            err = np.max(np.abs(out[at(t)] - keys[j])) / size
             if err > KEY_REL:
-                fails.append(f"key at t={times[i]:g} off by {err:.2e} of the size")
+                fails.append(f"key {j} at t={t:g} off by {err:.2e} of the size")
     for c, k in zip(copies, list(keys) + [np.asarray(e) for e in case.extra]):
         if not np.array_equal(c, k):
             fails.append("an input was modified")
@@ -491,11 +567,12 @@ def check_case(case, *, rigid=True):
         rot = random_rotation(rng, case.dim)
         shift = rng.normal(size=case.dim) * size
         moved = tuple(k @ rot.T + shift for k in keys)
-        out_m = _run(case, moved, times[1:3])
+        rigid_at = [at(t) for t in case.rigid_times]
+        out_m = _run(case, moved, times[rigid_at])
         if isinstance(out_m, MorphError):
             fails.append(f"refused the keys after a rigid motion: {out_m}")
         else:
-            err = np.max(np.abs(out_m - (out[1:3] @ rot.T + shift))) / size
+            err = np.max(np.abs(out_m - (out[rigid_at] @ rot.T + shift))) / size
             if not err <= case.rigid_rel:
                 fails.append(f"not rigid-equivariant: {err:.2e} of the size")
     return fails

@@ -95,6 +95,6 @@ def test_the_checks_catch_a_broken_engine():
     case.run = bad
     case.key_check = True
     fails = " ".join(fc.check_case(case))
-    assert "key at t=0 " in fails and "key at t=1 " in fails
+    assert "key 0 at t=0 " in fails and "key 1 at t=1 " in fails
     assert "modified" in fails
     assert "rigid" in fails

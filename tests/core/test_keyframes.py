@@ -3,7 +3,9 @@
 import numpy as np
 import pytest
 
+from addon.core import blend_mesh_keys
 from addon.core import frames as fr
+from addon.core import keyframes as kf
 from addon.core.errors import MorphError
 from addon.core.keyframes import KeyTimeline, blend_rotations, quat_exp, quat_log, unwrap_sequence
 from tests.core.keys_checks import one_sided
@@ -154,3 +156,14 @@ def test_rotation_spline_is_c1_at_interior_keys(cyclic):
         kink = np.abs(np.subtract(*one_sided(rl, h))).max()
         assert np.abs(left - right).max() < 1e-4 * max(1.0, np.abs(left).max()), tk
         assert kink > 0.1  # the control: the slerp has a corner at the key
+
+
+@pytest.mark.parametrize("t", ["abc", 0.5 + 1j, None, [0.2, "x"]])
+def test_a_time_that_is_not_a_real_number_is_named(t):
+    """Every K-key engine reads t through ``as_times_array``: a string, complex number or
+    None is a MorphError naming t (it was numpy's ValueError or TypeError), as for two keys."""
+    with pytest.raises(MorphError, match="time t"):
+        kf.as_times_array(t)
+    square = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
+    with pytest.raises(MorphError, match="time t"):
+        blend_mesh_keys([square, square * 2.0, square * 3.0], [[0, 1, 2, 3]], t)
