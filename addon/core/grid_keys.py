@@ -138,9 +138,16 @@ class _LatticePlacement:
         """The in-betweens ``shapes`` (T, N, 3) in any placement, placed at ``times``."""
         W, _, seg, u, _ = self.timeline.weights(times)
         if self.mode == "fit":
-            target = (self.keys[self.fit_key][None] if self.fit_key is not None
-                      else np.einsum("tk,kni->tni", W, self.keys))
-            rot, shift = fr.rigid_fit(shapes, target)
+            blend = np.einsum("tk,kni->tni", W, self.keys)
+            if self.fit_key is None:
+                rot, shift = fr.rigid_fit(shapes, blend)
+            else:
+                # onto that key at every time; a key that is one line leaves the fit free to
+                # turn about the line: the turn nearest the fit onto the keys' blend
+                key = np.broadcast_to(self.keys[self.fit_key], shapes.shape)
+                rot = anc.settle_free_fits(fr.rigid_fit(shapes, key)[0], shapes, key,
+                                           fr.rigid_fit(shapes, blend)[0])
+                shift = key.mean(axis=1) - np.einsum("tij,tj->ti", rot, shapes.mean(axis=1))
             return np.einsum("tij,tnj->tni", rot, shapes) + shift[:, None, :]
         T = len(times)
         if self.mode == "interpolate":

@@ -109,3 +109,27 @@ def test_undefined_angles_come_from_the_nearest_key_that_defines_them():
     assert np.array_equal(even[1], angles[0])  # a tie: the earlier key
     unchanged = dihedrals_where_defined(angles, [strip, bent, strip], tris, pairs, timeline)
     assert unchanged is angles
+
+
+@pytest.mark.parametrize("anchor", ["source", "target"])
+def test_a_grid_through_keys_placed_on_a_line_key(anchor):
+    """A grid through three keys whose "source" / "target" key is one line: placed by the
+    fit onto that key at every time (it raised rigid_fit's shape error for more than one
+    time), settled about the line, so rigid motions of the keys move it along."""
+    strip, bent, line, _ = strip_keys()
+    grids = [k.reshape(11, 2, 3) for k in (strip, bent, line)]
+    keys = grids[::-1] if anchor == "source" else grids
+    size = float(np.linalg.norm(np.ptp(np.concatenate(keys).reshape(-1, 3), axis=0)))
+    for interpolation in ("linear", "smooth"):
+        out = core.blend_grid_keys(keys, TIMES, interpolation=interpolation, anchor=anchor)
+        assert out.shape == (TIMES.size, 11, 2, 3)
+        key = keys[0 if anchor == "source" else -1].reshape(-1, 3)
+        # the fit onto the key puts the centroid on the key's
+        centroids = out.reshape(TIMES.size, -1, 3).mean(axis=1)
+        assert np.abs(centroids - key.mean(axis=0)).max() < 1e-9 * size
+        for seed in range(2):
+            moved = core.blend_grid_keys([rigid(k.reshape(-1, 3), seed).reshape(k.shape)
+                                          for k in keys], TIMES, interpolation=interpolation,
+                                         anchor=anchor)
+            expected = rigid(out.reshape(-1, 3), seed).reshape(out.shape)
+            assert np.abs(moved - expected).max() < 1e-7 * size, (interpolation, seed)
