@@ -12,6 +12,8 @@ or surface pair (``bake_curves``), several keys or a cyclic pair (``bake_keys``)
 geometry is the core's; everything is computed in world space.
 """
 
+import re
+
 import numpy as np
 
 from ..core.errors import MorphError
@@ -233,30 +235,57 @@ def prepare_job(context, options, defer_engine=False):
     return job
 
 
+def _percent(value):
+    """A relative figure as an artist reads it: "1.2%" (two decimals below 1%)."""
+    return f"{abs(value):.2%}" if abs(value) < 0.01 else f"{abs(value):.1%}"
+
+
+def _count(n, one, many):
+    return f"{n} {one if n == 1 else many}"
+
+
+def _change(what, value):
+    """ "Area 0.03% larger" / "smaller" / "unchanged": a change against the keys' blend."""
+    if abs(value) < 5e-5:  # shows as 0.00%
+        return f"{what} unchanged"
+    return f"{what} {_percent(value)} {'larger' if value > 0 else 'smaller'}"
+
+
 def format_report(report):
-    """One line for the panel (parts separated by ", "): the worst frame's quality."""
+    """The worst frame's quality in sentences an artist reads (each ends with "."; the
+    panel draws one sentence a paragraph, see ``report_sentences``)."""
     if report is not None and report.get("curve"):
         splines = report["splines"]
         resampled = sum(bool(r.get("resampled")) for r in splines)
-        parts = [f"splines {len(splines)}", f"resampled {resampled}"]
+        sentences = [f"{_count(len(splines), 'spline', 'splines')}, "
+                     f"{resampled or 'none'} resampled"]
         if any(r.get("kind") == "BEZIER" for r in splines):
-            parts += [f"joints G2 {report['G2']}", f"joints G1 {report['G1']}",
-                      f"joints broken {report['none']}"]
-        return ", ".join(parts)
+            sentences.append(f"Joints: {report['G2']} with smooth curvature (G2), "
+                             f"{report['G1']} with smooth tangents (G1), "
+                             f"{report['none']} not balanced")
+        return " ".join(s + "." for s in sentences)
     if report is None:
-        return "no quality report (it measures meshes with faces)"
-    if report.get("n_triangles") == 0:  # a polygon: edges are all it has
-        line = (f"worst t={report['frame']:.3f}, edge rms {report['edge_rms']:.2%}, "
-                f"edge max {report['edge_max']:.2%}")
-        return line + (f", {report['warning']}" if report.get("warning") else "")
-    volume = report.get("volume_change")
-    volume = "n/a (open surface)" if volume is None else f"{volume:+.2%}"
-    line = (f"worst t={report['frame']:.3f}, edge rms {report['edge_rms']:.2%}, "
-            f"edge max {report['edge_max']:.2%}, area {report['area_change']:+.2%}, "
-            f"volume {volume}, flipped {int(report['flipped'])}")
+        return "No in-between to measure."
+    sentences = [f"Edge lengths off by {_percent(report['edge_rms'])} on average, "
+                 f"{_percent(report['edge_max'])} at most (vertex {report['worst_vertex']})"]
+    if report.get("n_triangles") != 0:  # a polygon has edges only
+        volume = report.get("volume_change")
+        area = _change("Area", report["area_change"])
+        sentences.append(f"{area} (an open mesh has no volume)" if volume is None
+                         else f"{area}, {_change('volume', volume)}")
+        folded = int(report["flipped"])
+        sentences.append(f"{_count(folded, 'triangle', 'triangles')} folded over (near vertex "
+                         f"{report['flipped_vertex']})" if folded
+                         else "No triangle folded over")
     if report.get("warning"):
-        line += f", {report['warning']}"
-    return line
+        sentences.append(report["warning"][0].upper() + report["warning"][1:])
+    return " ".join(s + "." for s in sentences)
+
+
+def report_sentences(text):
+    """The sentences of a stored report (``format_report``), one a paragraph in the panel
+    (a sentence starts with a capital or a figure: "e.g. one" goes on)."""
+    return [s for s in re.split(r"(?<=\.) +(?=[A-Z0-9])", text) if s]
 
 
 def bake(context, options, progress=None):

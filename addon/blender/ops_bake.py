@@ -270,7 +270,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             progress_state.clear()
             self._failed(context, err)
             return {"CANCELLED"}
-        self._status(context, "Morph: preparing the engine... (Esc to cancel)")
+        self._status(context, "Morph: preparing the in-betweens... (Esc to cancel)")
         wm.progress_begin(0, 1)
         self._timer_interval = POLL_INTERVAL if USE_WORKER else 0.001
         self._timer = wm.event_timer_add(self._timer_interval, window=context.window)

@@ -135,7 +135,7 @@ def _draw_keys(layout, context, settings):
 
 # What the preview shows while its worker solves (ops_preview.preview_status).
 _PREVIEW_NOTES = {
-    "preparing": "Preparing the engine; meanwhile the preview blends the keys straight",
+    "preparing": "Preparing the morph; meanwhile the preview shows the straight line",
     "approximate": "Shown: a blend of nearby in-betweens; the exact one follows",
 }
 
@@ -198,8 +198,8 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
             else:
                 box.label(text="Last bake (worst frame):", icon="INFO")
             col = box.column(align=True)
-            for part in settings.report.split(", "):
-                draw_wrapped(col, context, part)
+            for sentence in bake_job.report_sentences(settings.report):
+                draw_wrapped(col, context, sentence)
             if settings.report_title:
                 box.operator("intrinsic_morph.jump_to_worst", icon="FRAME_NEXT")
 

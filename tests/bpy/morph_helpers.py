@@ -6,6 +6,7 @@ before conftest.py has set up the temporary user resources, because tests import
 
 import hashlib
 import importlib.util
+import re
 import sys
 from pathlib import Path
 
@@ -120,3 +121,38 @@ def make_active_vertex(obj, index):
     bm.select_history.add(bm.verts[index])
     bmesh.update_edit_mesh(obj.data)
     bpy.ops.object.mode_set(mode="OBJECT")
+
+
+def shown_percent(text):
+    """A figure the report shows ("1.2%") as a fraction, and how far it may be from the
+    exact value after rounding to the digits shown: half a unit of the last one, and a
+    little more for the float32 of Blender's coordinates at a rounding boundary."""
+    digits = text.split(".")[1] if "." in text else ""
+    return float(text) / 100, 0.51 * 10.0 ** -len(digits) / 100
+
+
+def read_report(text):
+    """The figures of the panel's report (Scene.intrinsic_morph.report) as it words them:
+    {"edge_rms", "edge_max": (fraction, rounding), "worst_vertex", "area", "volume"
+    (a signed (fraction, rounding), 0 when "unchanged"; volume None on an open mesh),
+    "folded", "folded_vertex"}; a key is missing when the report does not say it."""
+    out = {}
+    edges = re.search(r"Edge lengths off by ([\d.]+)% on average, ([\d.]+)% at most "
+                      r"\(vertex (\d+)\)\.", text)
+    if edges:
+        out["edge_rms"], out["edge_max"] = shown_percent(edges[1]), shown_percent(edges[2])
+        out["worst_vertex"] = int(edges[3])
+    for key, word in (("area", "Area"), ("volume", "volume")):
+        said = re.search(word + r" (?:([\d.]+)% (larger|smaller)|(unchanged))", text)
+        if said and said[3]:
+            out[key] = (0.0, 5e-5)
+        elif said:
+            value, rounding = shown_percent(said[1])
+            out[key] = (value if said[2] == "larger" else -value, rounding)
+    if "(an open mesh has no volume)" in text:
+        out["volume"] = None
+    if "No triangle folded over." in text:
+        out["folded"] = 0
+    elif folded := re.search(r"(\d+) triangles? folded over \(near vertex (\d+)\)\.", text):
+        out["folded"], out["folded_vertex"] = int(folded[1]), int(folded[2])
+    return out

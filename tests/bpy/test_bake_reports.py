@@ -74,9 +74,11 @@ FOLDS_SAID = re.compile(r"(\d+) triangles? folded over where the straight line h
 
 
 def said_by_frame(warning):
-    """{frame number: text said of it} of a bake's 'worse than the straight line' warning,
-    and the count of in-betweens it says are worse."""
-    text = warning.split("worse than the straight line ", 1)[1]
+    """{frame number: text said of it} of a bake's 'worse than the straight line' warning
+    (alone, or the last sentence of the panel's report), and the count of in-betweens it
+    says are worse."""
+    text = re.split(r"[wW]orse than the straight line ", warning, maxsplit=1)[1]
+    text = text.removesuffix(".")
     total = re.search(r" \((\d+) in-betweens in all\)$", text)
     text = text[:total.start()] if total else text
     said = {}
@@ -97,7 +99,7 @@ def test_a_bake_worse_than_the_straight_line_says_what_where_and_when(empty_scen
     assert bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3,
                                         output="FRAMES") == {"FINISHED"}
     report = bpy.context.scene.intrinsic_morph.report
-    assert "worse than the straight line at frame " in report, report
+    assert "Worse than the straight line at frame " in report, report
     said, total = said_by_frame(report)
     shapes = baked_world_shapes(source, "FRAMES", None)
     measured = {}  # frame -> what this test measures of the in-between there
@@ -176,7 +178,9 @@ def test_a_bake_no_worse_than_the_straight_line_has_no_warning(empty_scene):
     select_pair(source, target)
     assert bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3,
                                         output="FRAMES") == {"FINISHED"}
-    assert "worse than the straight line" not in bpy.context.scene.intrinsic_morph.report
+    report = bpy.context.scene.intrinsic_morph.report
+    assert report.startswith("Edge lengths off by"), report
+    assert "worse than the straight line" not in report.lower(), report
 
 
 def chain_object(name, points):

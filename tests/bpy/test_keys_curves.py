@@ -55,7 +55,7 @@ def test_bezier_shape_keys_bake_to_shape_keys_as_the_core_blends(empty_scene):
                                    frame[0].points, atol=1e-5)
     np.testing.assert_allclose(expected[2][0].points, keys[1][0].points, atol=1e-9)
     assert all(shape_keys.key_blocks[f"Lift {i}"].mute for i in (1, 2, 3))
-    assert "splines 1" in empty_scene.intrinsic_morph.report
+    assert empty_scene.intrinsic_morph.report.startswith("1 spline, none resampled.")
 
 
 def _poly_waves(scene, counts, bows):

@@ -9,7 +9,7 @@ removed by Clear without a trace.
 import bpy
 import numpy as np
 import pytest
-from morph_helpers import fingerprint, make_active_vertex
+from morph_helpers import fingerprint, make_active_vertex, read_report
 from real_meshes import (
     add_primitive,
     baked_world_shapes,
@@ -186,7 +186,7 @@ def test_msi_keeps_edge_lengths_better_than_linear_on_a_bend(empty_scene, primit
         deviation[method] = np.abs(lengths[1:-1] / rest - 1).max()
         reports[method] = bpy.context.scene.intrinsic_morph.report
     assert deviation["MSI"] < 0.9 * deviation["LINEAR"]
-    rms = {m: float(r.split("edge rms ")[1].split("%")[0]) for m, r in reports.items()}
+    rms = {m: read_report(r)["edge_rms"][0] for m, r in reports.items()}
     assert rms["MSI"] < rms["LINEAR"]
 
 
@@ -374,7 +374,7 @@ def test_mirrored_source_and_no_in_betweens(empty_scene, tmp_path, output):
     assert len(shapes) == (2 if output != "PC2" else 11)
     assert bake(output, tmp_path, count=2) == {"FINISHED"}
     shapes = assert_ends_reproduced(source, target, output, v0)
-    assert "flipped 0" in bpy.context.scene.intrinsic_morph.report
+    assert read_report(bpy.context.scene.intrinsic_morph.report)["folded"] == 0
 
 
 def test_bake_while_the_preview_runs_then_stop_leaves_only_the_bake(empty_scene):
@@ -430,8 +430,10 @@ def test_deleting_the_source_after_a_frames_bake_deletes_it(empty_scene):
 
 
 def test_panel_report_is_the_worst_baked_frame_measured_independently(empty_scene):
-    """The report's edge max is the largest |l - l_f| / l_f over the baked in-betweens
-    (l_f = (1 - f) l0 + f l1), recomputed here from the frame objects' edges."""
+    """The report's worst frame is the in-between with the largest |l - l_f| / l_f over
+    the baked in-betweens (l_f = (1 - f) l0 + f l1), and its figures (edges off on
+    average and at most, and where) are those of that frame, recomputed here from the
+    frame objects' edges."""
     source, target = make_pair("suzanne", "armature")
     assert bake("FRAMES", count=4, blend="SMOOTHSTEP") == {"FINISHED"}
     shapes = baked_world_shapes(source, "FRAMES", None)
@@ -442,12 +444,17 @@ def test_panel_report_is_the_worst_baked_frame_measured_independently(empty_scen
     rest = (1 - f)[:, None] * lengths[0] + f[:, None] * lengths[-1]
     deviation = np.abs(lengths / rest - 1)[1:-1]
     worst = int(np.argmax(deviation.max(axis=1)))
-    report = bpy.context.scene.intrinsic_morph.report
-    assert f"worst t={t[worst + 1]:.3f}" in report
-    edge_max = float(report.split("edge max ")[1].split("%")[0]) / 100
-    assert edge_max == pytest.approx(deviation[worst].max(), abs=1e-4)
-    edge_rms = float(report.split("edge rms ")[1].split("%")[0]) / 100
-    assert edge_rms == pytest.approx(np.sqrt(np.mean(deviation[worst] ** 2)), abs=1e-4)
+    frames = 1 + 10 * t  # frames 1..11 of bake()
+    settings = bpy.context.scene.intrinsic_morph
+    assert settings.report_frame == pytest.approx(frames[worst + 1]), settings.report_title
+    said = read_report(settings.report)
+    edge_max, rounding = said["edge_max"]
+    assert abs(edge_max - deviation[worst].max()) <= rounding, settings.report
+    edge_rms, rounding = said["edge_rms"]
+    assert abs(edge_rms - np.sqrt(np.mean(deviation[worst] ** 2))) <= rounding, settings.report
+    # the vertex named is on an edge as far off as the worst (within the rounding)
+    near_worst = edges[deviation[worst] >= deviation[worst].max() - 2e-6]
+    assert said["worst_vertex"] in near_worst, (said, near_worst)
 
 
 def test_linked_duplicate_target_is_refused_for_shape_keys_only(empty_scene, tmp_path):

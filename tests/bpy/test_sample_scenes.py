@@ -116,7 +116,9 @@ def test_bezier_pair_with_balancing_keeps_joints_smooth(empty_scene, continuity)
         right = mid[joint, 2] - mid[joint, 1]
         cosine = left @ right / (np.linalg.norm(left) * np.linalg.norm(right))
         assert cosine == pytest.approx(1.0, abs=1e-5), (continuity, joint)
-    expected = "joints G2 1, joints G1 1" if continuity == "G2" else "joints G2 0, joints G1 2"
+    expected = ("Joints: 1 with smooth curvature (G2), 1 with smooth tangents (G1)"
+                if continuity == "G2" else
+                "Joints: 0 with smooth curvature (G2), 2 with smooth tangents (G1)")
     assert expected in bpy.context.scene.intrinsic_morph.report
     if continuity == "G2":  # joint 2 is G2 in both keys: equal curvature vectors half way
         left, right = _side_curvatures(mid, 2)

@@ -5,14 +5,13 @@ outputs that replace each other, hiding, the scene range, the report, tooltips.
 """
 
 import importlib
-import re
 import threading
 import time
 
 import bpy
 import numpy as np
 import pytest
-from morph_helpers import build_scene, fingerprint, world_positions
+from morph_helpers import build_scene, fingerprint, read_report, world_positions
 
 from addon.core import MeshBlender, MeshKeysBlender
 from addon.core.errors import MorphError
@@ -408,7 +407,7 @@ def test_report_names_method_range_and_worst_frame_and_jumps_there(empty_scene):
 def test_volume_reads_as_not_applicable_on_an_open_mesh(empty_scene, name):
     source, _ = build_scene(name)
     bpy.ops.intrinsic_morph.bake(method="MSI", count=1)
-    volume = re.search(r"volume ([^,]*)", empty_scene.intrinsic_morph.report).group(1)
+    volume = read_report(empty_scene.intrinsic_morph.report)["volume"]
     edges = np.array([e.vertices[:] for e in source.data.edges])
     faces_per_edge = {}
     for p in source.data.polygons:
@@ -416,9 +415,9 @@ def test_volume_reads_as_not_applicable_on_an_open_mesh(empty_scene, name):
             faces_per_edge[key] = faces_per_edge.get(key, 0) + 1
     is_open = any(n == 1 for n in faces_per_edge.values()) and len(edges)
     if is_open:
-        assert volume == "n/a (open surface)"
+        assert volume is None, empty_scene.intrinsic_morph.report
     else:
-        assert re.fullmatch(r"[+-]\d+\.\d\d%", volume), volume
+        assert volume is not None, empty_scene.intrinsic_morph.report
 
 
 @pytest.mark.parametrize("stale_by", ["clear", "method", "failed bake"])
@@ -756,9 +755,9 @@ def test_a_polygon_bake_reports_its_edges(empty_scene):
     count = 3
     assert bpy.ops.intrinsic_morph.bake(method="MSI", count=count, frame_start=1, frame_end=9,
                                         output="SHAPE_KEYS") == {"FINISHED"}
-    match = re.search(r"edge rms ([\d.]+)%, edge max ([\d.]+)%", settings.report)
-    assert match, settings.report
-    assert "area" not in settings.report and "flipped" not in settings.report
+    said = read_report(settings.report)
+    assert "edge_max" in said, settings.report
+    assert not {"area", "volume", "folded"} & set(said), settings.report
     edges = np.array([e.vertices[:] for e in source.data.edges])
     key = source.data.shape_keys
     names = list(key["intrinsic_morph_keys"])
@@ -778,4 +777,5 @@ def test_a_polygon_bake_reports_its_edges(empty_scene):
         f = i / (count + 1)
         target_len = (1 - f) * l0 + f * l1
         worst.append(np.max(np.abs(lengths(world(key.key_blocks[name])) - target_len) / target_len))
-    assert abs(float(match.group(2)) - 100 * max(worst)) < 0.01 + 1e-4 * 100 * max(worst)
+    edge_max, rounding = said["edge_max"]
+    assert abs(edge_max - max(worst)) <= rounding, (settings.report, worst)
