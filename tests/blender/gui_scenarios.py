@@ -9,8 +9,9 @@ Scenarios: ``undo`` (bake, undo, redo; clear, undo, redo), ``modal`` (an INVOKE 
 with Esc sent by xdotool, then one run to the end), ``preview`` (toggle, set t, compare with
 core.blend_mesh, stop), ``report`` (bake, show the Morph tab, report the panel's position
 for a screenshot; the caller takes it and ends Blender), ``undo_preview`` (preview, t, stop,
-bake, undo), ``edit_pair`` (Tab on the pair, the source made active as a click does, Tab back,
-bake), ``pick`` (the anchor picker: a real click by xdotool on a vertex of the source), ``keys``
+bake, undo; screenshots), ``edit_pair`` (Tab on the pair, the source made active as a click
+does, Tab back, bake), ``pick`` (the anchor picker: a real click by xdotool on a vertex of the
+source; screenshots), ``keys``
 (the panel drawn with the Shape keys and Object list sources; a bake through shape keys,
 undone and redone), ``panel_states`` (warnings wrapped at the sidebar's width, measured in
 the UI font, and the progress of a modal bake in the panel, both screenshot).
@@ -294,20 +295,41 @@ def scenario_report():
     return  # the caller takes the screenshot and ends Blender
 
 
+def viewport_xywh():
+    """The 3D viewport's drawing left of its sidebar, in screen pixels from the top left
+    ([x, y, width, height]: the sidebar overlaps the main region)."""
+    window, area, region = view3d()
+    sidebar = next((r for r in area.regions if r.type == "UI" and r.width > 1), None)
+    width = region.width if sidebar is None else sidebar.x - region.x
+    top = window.y + window.height - (region.y + region.height)
+    return [window.x + region.x, top, width, region.height]
+
+
 def scenario_undo_preview():
+    """Preview, drag t, stop, bake, undo; screenshots before the preview, while it shows,
+    and after the undo (kept: the viewport and the panel as the undo leaves them)."""
+    out_dir = os.path.dirname(RESULT)
+    result["ready"] = yield from wait_for_morph_tab()
     source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
     select_pair(source, target)
     settings = bpy.context.scene.intrinsic_morph
     settings.method = "LINEAR"
     push_undo("user setup")
-    yield 0.2
-    record("before", preview=preview_objects(), active=settings.preview_active)
+    # the pointer off the tab strip, over the viewport's empty lower left
+    viewport = viewport_xywh()
+    subprocess.run(["xdotool", "mousemove", str(viewport[0] + 60),
+                    str(viewport[1] + viewport[3] - 60)], check=True, timeout=10)
+    yield 1.0
+    screenshot(os.path.join(out_dir, "before_preview.ppm"))
+    record("before", preview=preview_objects(), active=settings.preview_active,
+           viewport_xywh=viewport)
     record("preview on", returned=run_op(bpy.ops.intrinsic_morph.preview, action="START"),
            preview=preview_objects(), active=settings.preview_active)
     yield 0.2
     settings.preview_t = 0.3
     push_undo("Preview t")  # what dragging the slider pushes
-    yield 0.2
+    yield 1.0
+    screenshot(os.path.join(out_dir, "preview_on.ppm"))
     record("preview off", returned=run_op(bpy.ops.intrinsic_morph.preview, action="STOP"),
            preview=preview_objects(), active=settings.preview_active)
     yield 0.2
@@ -319,6 +341,9 @@ def scenario_undo_preview():
     settings = bpy.context.scene.intrinsic_morph
     record("bake undone", preview=preview_objects(), active=settings.preview_active,
            hidden={o.name: o.hide_get() for o in bpy.context.view_layer.objects})
+    redraw_all()
+    yield 1.0
+    screenshot_png(out_dir, "undo_after_stop_preview")
 
 
 def baked_on():
@@ -346,12 +371,17 @@ def scenario_edit_pair():
 
 
 def scenario_pick():
+    """The anchor picker clicked on a vertex of the source (xdotool), the sidebar open on
+    the Morph tab; screenshots before, while it waits for the click, and after (kept)."""
+    out_dir = os.path.dirname(RESULT)
+    result["ready"] = yield from wait_for_morph_tab()
     source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
     select_pair(source, target)
     window, area, region = view3d()
     with ui_context():
         bpy.ops.view3d.view_all()
-    yield 0.5
+    yield 1.0
+    viewport = viewport_xywh()
     rv3d = area.spaces.active.region_3d
     m = np.array(source.matrix_world)
     co = np.array([v.co[:] for v in source.data.vertices]) @ m[:3, :3].T + m[:3, 3]
@@ -359,23 +389,38 @@ def scenario_pick():
     pixel = (clip[:, :2] / clip[:, 3:] * 0.5 + 0.5) * (region.width, region.height)
     # a vertex well apart from the others on screen, away from the region's edges
     gaps = np.linalg.norm(pixel[:, None] - pixel[None], axis=2) + np.eye(len(pixel)) * 1e9
-    inside = ((pixel > 40) & (pixel < np.array([region.width, region.height]) - 40)).all(1)
+    # (left of the sidebar, which is drawn over the region)
+    inside = ((pixel > 40) & (pixel < np.array([viewport[2], region.height]) - 40)).all(1)
     score = np.where(inside, gaps.min(axis=1), -1)
     k = int(np.argmax(score))
     x = window.x + region.x + int(pixel[k, 0])
     y = window.y + window.height - (region.y + int(pixel[k, 1]))
+    settings = bpy.context.scene.intrinsic_morph
+    settings.anchor_index = 1 if k == 0 else 0  # so the field shows the pick
+    # the pointer off the tab strip (no hover highlight in the screenshots)
+    subprocess.run(["xdotool", "mousemove", str(x), str(y)], check=True, timeout=10)
+    redraw_all()
+    yield 1.0
+    screenshot(os.path.join(out_dir, "before_pick.ppm"))
     with ui_context():
         returned = sorted(bpy.ops.intrinsic_morph.pick_anchor("INVOKE_DEFAULT"))
     yield 0.3
+    subprocess.run(["xdotool", "mousemove", str(x + 1), str(y)], check=True, timeout=10)
     subprocess.run(["xdotool", "mousemove", str(x), str(y)], check=True, timeout=10)
-    yield 0.3
+    yield 1.0
+    screenshot(os.path.join(out_dir, "picking.ppm"))  # the status bar says what to do
     subprocess.run(["xdotool", "click", "1"], check=True, timeout=10)
     yield 0.5
     settings = bpy.context.scene.intrinsic_morph
     record("picked", returned=returned, vertex=k, gap=float(score[k]),
            anchor_vertex=settings.anchor_vertex, anchor_index=settings.anchor_index,
            active=bpy.context.view_layer.objects.active.name, mode=bpy.context.mode,
-           selected=sorted(o.name for o in bpy.context.selected_objects))
+           selected=sorted(o.name for o in bpy.context.selected_objects),
+           viewport_xywh=viewport, clicked_xy=[x, y],
+           ui_scale=bpy.context.preferences.system.ui_scale)
+    redraw_all()
+    yield 1.0
+    screenshot_png(out_dir, "anchor_picker")
 
 
 def scenario_keys():

@@ -131,10 +131,21 @@ def test_panel_screenshot_shows_the_last_report(blender, installed_user, tmp_pat
     keep_screenshot(tmp_path / "screen.png", "panel_report.png")
 
 
+def crop(image, xywh):
+    x, y, w, h = xywh
+    return image[max(y, 0):y + h, max(x, 0):x + w]
+
+
+def changed_pixels(a, b):
+    """The fraction of the pixels of two same-sized screenshot crops that differ visibly
+    (by more than 24 of 255 in a channel)."""
+    return float((np.abs(a - b).max(axis=2) > 24).mean())
+
+
 @pytest.mark.gui
 def test_undo_after_stop_preview_does_not_bring_the_preview_back(blender, installed_user,
                                                                   tmp_path):
-    _, steps = run_scenario(blender, installed_user, tmp_path, "undo_preview", SCENE)
+    data, steps = run_scenario(blender, installed_user, tmp_path, "undo_preview", SCENE)
     assert steps["preview on"]["preview"] and steps["preview on"]["active"]
     assert steps["preview off"]["preview"] == [] and not steps["preview off"]["active"]
     assert steps["bake"]["returned"] == ["FINISHED"]
@@ -142,6 +153,18 @@ def test_undo_after_stop_preview_does_not_bring_the_preview_back(blender, instal
     assert undone["preview"] == [] and not undone["active"], undone
     assert not any(undone["hidden"].values()), undone["hidden"]  # the source shows again
     assert ours(undone["state"]) == [], "the undo did not undo the bake"
+    # On screen: the viewport after the undo looks as it did before the preview (the
+    # source where it was, no preview copy), not as it did while the preview showed t=0.3.
+    assert data["ready"], "the Morph tab never opened"
+    viewport = steps["before"]["viewport_xywh"]
+    before = crop(read_ppm(tmp_path / "before_preview.ppm"), viewport)
+    previewing = changed_pixels(crop(read_ppm(tmp_path / "preview_on.ppm"), viewport), before)
+    after = changed_pixels(crop(read_ppm(tmp_path / "undo_after_stop_preview.ppm"), viewport),
+                           before)
+    assert previewing > 0.002, ("the preview did not show in the viewport", previewing)
+    assert after < 0.1 * previewing, ("the viewport after the undo is not as before the "
+                                      "preview", after, previewing)
+    keep_screenshot(tmp_path / "undo_after_stop_preview.png", "undo_after_stop_preview.png")
 
 
 @pytest.mark.gui
@@ -158,13 +181,29 @@ def test_edit_mode_on_the_source_keeps_the_direction_of_the_morph(blender, insta
 def test_anchor_picker_takes_the_clicked_vertex_and_keeps_the_selection(blender,
                                                                         installed_user,
                                                                         tmp_path):
-    _, steps = run_scenario(blender, installed_user, tmp_path, "pick", SCENE)
+    data, steps = run_scenario(blender, installed_user, tmp_path, "pick", SCENE)
     picked = steps["picked"]
     assert picked["returned"] == ["RUNNING_MODAL"], picked
     assert picked["gap"] > 4, "no vertex stands apart on screen"
     assert (picked["anchor_vertex"], picked["anchor_index"]) == ("INDEX", picked["vertex"])
     assert picked["active"] == "Target" and picked["mode"] == "OBJECT"
     assert picked["selected"] == ["Source", "Target"]
+    # On screen: while the picker waits, the status bar says what to click; after the
+    # click the viewport is as before (same selection outlines, still Object Mode) and in
+    # the sidebar only the Anchor index field changed (one row of widgets).
+    assert data["ready"], "the Morph tab never opened"
+    before = read_ppm(tmp_path / "before_pick.ppm")
+    picking = read_ppm(tmp_path / "picking.ppm")
+    after = read_ppm(tmp_path / "anchor_picker.ppm")
+    status = (slice(-26, None), slice(None))
+    assert changed_pixels(picking[status], before[status]) > 0.01, "no prompt in the status bar"
+    viewport = picked["viewport_xywh"]
+    assert changed_pixels(crop(after, viewport), crop(before, viewport)) < 1e-3
+    sidebar_xywh = json.loads((tmp_path / "ready.json").read_text())["sidebar_xywh"]
+    sidebar_before, sidebar_after = crop(before, sidebar_xywh), crop(after, sidebar_xywh)
+    rows = np.flatnonzero((np.abs(sidebar_after - sidebar_before).max(axis=2) > 24).any(axis=1))
+    assert rows.size and rows.max() - rows.min() < 24 * picked["ui_scale"], ("not one row changed", rows)
+    keep_screenshot(tmp_path / "anchor_picker.png", "anchor_picker.png")
 
 
 @pytest.mark.gui
@@ -178,7 +217,7 @@ def test_keys_panel_draws_and_a_keys_bake_undoes(blender, installed_user, tmp_pa
     assert data["list"] == [["Source", 1], ["Target", 25]], data["list"]
     before, baked = steps["before"]["state"], steps["bake"]["state"]
     assert steps["bake"]["returned"] == ["FINISHED"]
-    assert "worst" in steps["bake"]["report"]
+    assert "Edge lengths off by" in steps["bake"]["report"]
     assert ours(baked) == ["Basis", "Bend 120", "Bend 240", "Bend 360", "Morph 01",
                            "Morph 02", "Morph 03", "Morph 04", "Morph 05", "Morph Target"]
     assert steps["bake undone"]["state"] == before
