@@ -244,11 +244,9 @@ def _count(n, one, many):
     return f"{n} {one if n == 1 else many}"
 
 
-def _change(what, value):
-    """ "Area 0.03% larger" / "smaller" / "unchanged": a change against the keys' blend."""
-    if abs(value) < 5e-5:  # shows as 0.00%
-        return f"{what} unchanged"
-    return f"{what} {_percent(value)} {'larger' if value > 0 else 'smaller'}"
+def _change(value):
+    """A change against the keys' blend, signed: "+0.03%", "-1.2%"."""
+    return ("-" if value < 0 else "+") + _percent(value)
 
 
 def format_report(report):
@@ -266,13 +264,13 @@ def format_report(report):
         return " ".join(s + "." for s in sentences)
     if report is None:
         return "No in-between to measure."
-    sentences = [f"Edge lengths off by {_percent(report['edge_rms'])} on average, "
+    sentences = [f"Edges off by {_percent(report['edge_rms'])} on average, "
                  f"{_percent(report['edge_max'])} at most (vertex {report['worst_vertex']})"]
     if report.get("n_triangles") != 0:  # a polygon has edges only
         volume = report.get("volume_change")
-        area = _change("Area", report["area_change"])
+        area = f"Area {_change(report['area_change'])}"
         sentences.append(f"{area} (an open mesh has no volume)" if volume is None
-                         else f"{area}, {_change('volume', volume)}")
+                         else f"{area}, volume {_change(volume)}")
         folded = int(report["flipped"])
         sentences.append(f"{_count(folded, 'triangle', 'triangles')} folded over (near vertex "
                          f"{report['flipped_vertex']})" if folded

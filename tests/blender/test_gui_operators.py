@@ -217,7 +217,7 @@ def test_keys_panel_draws_and_a_keys_bake_undoes(blender, installed_user, tmp_pa
     assert data["list"] == [["Source", 1], ["Target", 25]], data["list"]
     before, baked = steps["before"]["state"], steps["bake"]["state"]
     assert steps["bake"]["returned"] == ["FINISHED"]
-    assert "Edge lengths off by" in steps["bake"]["report"]
+    assert "Edges off by" in steps["bake"]["report"]
     assert ours(baked) == ["Basis", "Bend 120", "Bend 240", "Bend 360", "Morph 01",
                            "Morph 02", "Morph 03", "Morph 04", "Morph 05", "Morph Target"]
     assert steps["bake undone"]["state"] == before

@@ -68,4 +68,4 @@ def test_arm_bakes_through_its_four_shape_keys(blender, installed_user, tmp_path
     assert np.abs(played - expected).max() / size < 1e-5
     for i, frame in enumerate(KEY_FRAMES):  # each key at its frame
         np.testing.assert_allclose(played[int(frame - 1) // 2], keys[i], atol=1e-4 * size)
-    assert "Edge lengths off by" in result["report"]
+    assert "Edges off by" in result["report"]

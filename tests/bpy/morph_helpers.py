@@ -134,21 +134,18 @@ def shown_percent(text):
 def read_report(text):
     """The figures of the panel's report (Scene.intrinsic_morph.report) as it words them:
     {"edge_rms", "edge_max": (fraction, rounding), "worst_vertex", "area", "volume"
-    (a signed (fraction, rounding), 0 when "unchanged"; volume None on an open mesh),
+    (signed (fraction, rounding); volume None on an open mesh),
     "folded", "folded_vertex"}; a key is missing when the report does not say it."""
     out = {}
-    edges = re.search(r"Edge lengths off by ([\d.]+)% on average, ([\d.]+)% at most "
+    edges = re.search(r"Edges off by ([\d.]+)% on average, ([\d.]+)% at most "
                       r"\(vertex (\d+)\)\.", text)
     if edges:
         out["edge_rms"], out["edge_max"] = shown_percent(edges[1]), shown_percent(edges[2])
         out["worst_vertex"] = int(edges[3])
     for key, word in (("area", "Area"), ("volume", "volume")):
-        said = re.search(word + r" (?:([\d.]+)% (larger|smaller)|(unchanged))", text)
-        if said and said[3]:
-            out[key] = (0.0, 5e-5)
-        elif said:
-            value, rounding = shown_percent(said[1])
-            out[key] = (value if said[2] == "larger" else -value, rounding)
+        if said := re.search(word + r" ([+-])([\d.]+)%", text):
+            value, rounding = shown_percent(said[2])
+            out[key] = (-value if said[1] == "-" else value, rounding)
     if "(an open mesh has no volume)" in text:
         out["volume"] = None
     if "No triangle folded over." in text:

@@ -179,7 +179,7 @@ def test_a_bake_no_worse_than_the_straight_line_has_no_warning(empty_scene):
     assert bpy.ops.intrinsic_morph.bake(frame_start=1, frame_end=5, count=3,
                                         output="FRAMES") == {"FINISHED"}
     report = bpy.context.scene.intrinsic_morph.report
-    assert report.startswith("Edge lengths off by"), report
+    assert report.startswith("Edges off by"), report
     assert "worse than the straight line" not in report.lower(), report
 
 

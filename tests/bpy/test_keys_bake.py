@@ -487,7 +487,7 @@ def test_sample_scene_bakes_its_shape_keys_with_the_pair_selected(empty_scene):
     full = length(keys[0])
     assert max(abs(length(s) / full - 1) for s in baked) < 0.01
     assert min(length(s) / full for s in line) < 0.99
-    assert "Edge lengths off by" in bpy.context.scene.intrinsic_morph.report
+    assert "Edges off by" in bpy.context.scene.intrinsic_morph.report
 
 
 # --------------------------------------------------------------------------- panel

@@ -89,7 +89,7 @@ def test_panel_explains_a_bad_selection_and_shows_the_report(empty_scene):
     source.select_set(True)
     bpy.ops.intrinsic_morph.bake(method="LINEAR", count=3)
     record = _draw(_panel_class())
-    assert any(text.startswith("Edge lengths off by") for text in record["labels"])
+    assert any(text.startswith("Edges off by") for text in record["labels"])
 
 
 def test_cubic_bezier_parameters_shown_when_chosen(empty_scene):
