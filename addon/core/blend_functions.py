@@ -109,23 +109,31 @@ def solve_bezier_x(x, x1, x2, tol=1e-14, max_iter=100):
     Newton's method inside a shrinking bracket [lo, hi]; a step that leaves the bracket (or
     meets a zero slope) is replaced by bisection, so the iteration always converges because
     x(s) is monotone for x1, x2 in [0, 1]. Accurate to about 1e-14 in x.
+
+    Each x stops iterating as soon as it has converged, so its s does not depend on the other
+    times in the array: a time alone and the same time in a batch give the same s bit for bit
+    (iterating a converged time further until the slowest one is done would move it by
+    rounding, which the mesh closure magnifies).
     """
     x = np.asarray(x, dtype=np.float64)
     lo = np.zeros_like(x)
     hi = np.ones_like(x)
     s = x.copy()  # x(s) ~ s is a good start
+    active = np.ones(x.shape, dtype=bool)
     for _ in range(max_iter):
         err = _bezier_1d(s, x1, x2) - x
-        if np.all(np.abs(err) <= tol):
+        active &= ~(np.abs(err) <= tol)
+        if not np.any(active):
             break
         # keep the bracket: x(s) is non-decreasing
-        lo = np.where(err < 0.0, s, lo)
-        hi = np.where(err > 0.0, s, hi)
+        lo = np.where(active & (err < 0.0), s, lo)
+        hi = np.where(active & (err > 0.0), s, hi)
         slope = _bezier_1d_deriv(s, x1, x2)
         with np.errstate(divide="ignore", invalid="ignore"):
             newton = s - err / slope
         ok = np.isfinite(newton) & (newton > lo) & (newton < hi)
-        s = np.where(err == 0.0, s, np.where(ok, newton, 0.5 * (lo + hi)))
+        step = np.where(ok, newton, 0.5 * (lo + hi))
+        s = np.where(~active | (err == 0.0), s, step)
     return s
 
 

@@ -31,6 +31,22 @@ def test_weights_sum_to_one(interpolation, cyclic):
     assert np.abs(W.sum(axis=1) - 1.0).max() < 1e-12
 
 
+@pytest.mark.parametrize("interpolation", ["linear", "smooth", "bspline"])
+@pytest.mark.parametrize("blend", ["linear", "smoothstep", "ease_in", "ease_in_out",
+                                   (0.1, 0.9, 0.7, 0.2)])
+@pytest.mark.parametrize("cyclic", [False, True])
+def test_weights_of_a_time_do_not_depend_on_the_other_times(interpolation, blend, cyclic):
+    # an in-between at t must not change by rounding with the times asked for beside it
+    # (the closure magnifies a difference in the weights)
+    tl = KeyTimeline(5, UNEVEN[:4] + [0.9] if cyclic else UNEVEN, interpolation, cyclic,
+                     blend)
+    times = np.random.default_rng(3).random(60)
+    batch = tl.weights(times)
+    for i, t in enumerate(times):
+        for together, alone in zip(batch, tl.weights(float(t))):
+            assert np.array_equal(together[i], alone[0])
+
+
 @pytest.mark.parametrize("interpolation", ["linear", "smooth"])
 def test_interpolating_modes_meet_every_key_exactly(interpolation):
     tl = KeyTimeline(5, UNEVEN, interpolation)
