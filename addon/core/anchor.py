@@ -258,16 +258,16 @@ def frameless_fallback(mode, key0, key1, qualities):
 def fit_to_linear_blend(points, k0, k1, f, line_reference=None):
     """Rigidly place each in-between (T, n, d) onto the straight-line blend of keys k0, k1.
 
-    ``line_reference`` (both keys' points (n, d), in order), with k0 and k1 the same key:
-    where the fit onto that key is free to turn about an axis (``settle_free_fits``: the key
-    is one line, say), the turn is the one nearest the fit onto the straight line of the
-    two keys, not rounding."""
+    ``line_reference`` (both keys' points (n, d), in order, or per time (T, n, d)), with k0
+    and k1 the same key: where the fit onto that key is free to turn about an axis
+    (``settle_free_fits``: the key is one line, say), the turn is the one nearest the fit
+    onto the straight line of the two references, not rounding."""
     f = np.asarray(f, dtype=np.float64).reshape(-1)
     target = (1.0 - f)[:, None, None] * k0[None] + f[:, None, None] * k1[None]
     rot, trans = fr.rigid_fit(points, target)
     if line_reference is not None and points.shape[-1] == 3:
         a, b = line_reference
-        straight = (1.0 - f)[:, None, None] * a[None] + f[:, None, None] * b[None]
+        straight = (1.0 - f)[:, None, None] * a + f[:, None, None] * b
         rot = settle_free_fits(rot, points, target, fr.rigid_fit(points, straight)[0])
         trans = target.mean(axis=1) - np.einsum("tij,tj->ti", rot, points.mean(axis=1))
     return np.einsum("tij,tnj->tni", rot, points) + trans[:, None, :]

@@ -40,7 +40,10 @@ the keys' anchor points and turns the anchor frame by ``keyframes.blend_rotation
 "smooth"; the slerp of the segment's keys for "linear"); "source" and "target" keep the
 first and the last key's anchor (for "linear" its frame carried into each segment's gauge:
 ``PolylineKeysBlender._carried_anchor``); "fit" fits each in-between onto the same weighted
-combination of the keys' points.
+combination of the keys' points. A 3-D "source" / "target" key that is one line has no
+anchor frame: the in-between is then fitted rigidly onto that key, its free turn about the
+line settled by the fit onto the weighted keys (``anchor.frameless_fallback``, as for K-key
+meshes). Keys that are all one line share the normal of the first two non-parallel ones.
 """
 
 from __future__ import annotations
@@ -105,7 +108,15 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
     if plane is not None:
         return codes
     solid = [k for k in range(count) if not codes[k].free]
-    if solid:
+    if not solid:
+        # every key is one line: the normal of the first two directions along the sequence
+        # that are not parallel is the one axis they define, as ``polygon.encode_pair``
+        # takes for two straight keys (any_perpendicular would depend on the world axes)
+        normal = _first_normal([c.start_frame[:, 0] for c in codes])
+        if normal is not None:
+            codes = [plc.encode_polyline(p, twist=tw, z0_hint=normal, name=nm, **enc)
+                     for p, tw, nm in zip(keys, twists, names)]
+    else:
         for k in range(count):
             if codes[k].free:
                 near = min(solid, key=lambda j: (_key_distance(j, k, count, cyclic), j < k))
@@ -113,6 +124,18 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
                 codes[k] = plc.encode_polyline(keys[k], twist=twists[k], z0_hint=hint,
                                               name=names[k], **enc)
     return codes
+
+
+def _first_normal(directions):
+    """The unit normal of the first two directions (3,) of the list that are not parallel
+    (to ``pg.FRAME_SIN``), in list order; None if all are."""
+    for k, a in enumerate(directions):
+        for b in directions[k + 1:]:
+            z = np.cross(a, b)
+            length = np.linalg.norm(z)
+            if length > pg.FRAME_SIN:
+                return z / length
+    return None
 
 
 def _key_distance(j, k, count, cyclic):
@@ -393,9 +416,9 @@ class PolylineKeysBlender:
         self._size = max(c.size for c in self.codes)
         n = arrays[0].shape[0]
         self._order = c0.order[:n]
-        # the keys in chain order, which only "fit" reads
-        self._ordered_keys = (np.stack([a[self._order] for a in arrays])
-                              if self.mode == "fit" else None)
+        # the keys in chain order, which "fit" reads, and "source" / "target" where the
+        # mode's key has no anchor frame (``_frameless_place``)
+        self._ordered_keys = np.stack([a[self._order] for a in arrays])
         self._report, self._latest = {}, None
 
     @property
@@ -584,6 +607,28 @@ class PolylineKeysBlender:
                 frame[sel] = anc.interpolate_frames(carried[0], carried[1], f[sel])
         return point, frame
 
+    def _frameless_key(self):
+        """The ordered points of the "source" / "target" key when that key has no anchor
+        frame (a 3-D key that is one line, or folds back on one: its frame's turn about
+        the line is arbitrary, chosen by rounding that a rigid motion of the keys changes),
+        else None."""
+        if self.mode not in ("source", "target") or self.codes[0].dim != 3:
+            return None
+        r = 0 if self.mode == "source" else self.count - 1
+        quality = 0.0 if self.codes[r].free else 1.0
+        key = (None, None, self._ordered_keys[r])
+        mode, key, _, _ = anc.frameless_fallback(self.mode, key, key, [quality])
+        return key[2] if mode == "fit" else None
+
+    def _frameless_place(self, chains, W, f):
+        """Chains (T, n, d) placed by the rigid fit onto the mode's key, which has no anchor
+        frame (``_frameless_key``), as ``mesh_keys`` places a frameless key; where that fit
+        is free to turn about the key's line, the turn nearest the fit onto the keys'
+        weighted blend at each time."""
+        key = self._frameless_key()
+        blend = np.einsum("tk,kni->tni", W, self._ordered_keys)
+        return anc.fit_to_linear_blend(chains, key, key, f, (blend, blend))
+
     def at(self, t):
         """In-between(s) at time t (a number -> (n, d); a 1-D array -> (len(t), n, d))."""
         times, scalar = kf.as_times_array(t)
@@ -625,6 +670,8 @@ class PolylineKeysBlender:
                 target = np.einsum("tk,kni->tni", W, self._ordered_keys)
                 rot, shift = fr.rigid_fit(chains, target)
                 placed = np.einsum("tij,tnj->tni", rot, chains) + shift[:, None, :]
+        elif self._frameless_key() is not None:
+            placed = self._frameless_place(chains, W, f)
         else:
             to_point, to_frame = self._anchor_targets(W, omega, seg, u, f)
             rot = to_frame @ np.swapaxes(anchor_frame, -1, -2)

@@ -508,3 +508,48 @@ def test_short_cycles_are_continuous_through_a_straight_run(count, times, anchor
     back = PolylineKeysBlender(back_keys, times=back_times, **opts)
     t = np.array([0.1, key_times[1] - 0.05, key_times[1] + 0.05, 0.6, 0.93])
     assert np.abs(blender.at(t) - back.at((1.0 - t) % 1.0)).max() < 1e-9 * size
+
+
+# --- keys that are one line under a rigid motion --------------------------------------------
+
+
+def _triangle(a, b, c):
+    return np.array([a, b, c], dtype=np.float64)
+
+
+# A closed triangle folded onto one line has no anchor frame (its turn about the line is
+# arbitrary), nor has a 2-point chain: the placement must still follow the keys' motion.
+FOLDED = np.array([0.0, 0.38, 1.0])[:, None] * (np.array([-0.88, 0.11, -0.44])
+                                                / np.linalg.norm([-0.88, 0.11, -0.44]))
+TRIANGLES = [_triangle([-0.913, -0.243, -0.164], [-0.256, 0.048, -1.317], [-0.385, -0.92, -1.029]),
+             _triangle([1.984, 0.359, 0.127], [2.031, 0.488, 1.497], [2.706, 0.964, 0.933]),
+             _triangle([-0.716, -0.601, -1.24], [-1.833, 0.98, -0.862], [-2.474, -0.301, -1.289])]
+STRAIGHT_CASES = {
+    "source key folded": ([FOLDED] + TRIANGLES, dict(
+        interpolation="linear", cyclic=True, closed=True, closure=False, anchor="source",
+        anchor_index=-1)),
+    "target key folded": (TRIANGLES[:2] + [FOLDED], dict(
+        interpolation="linear", closed=True, blend="ease_in_out", anchor="target",
+        anchor_index=-1)),
+    "every key one edge": ([np.array([[0.0, 0.0, 0.0], [0.369, 0.187, -0.069]]),
+                            np.array([[-0.747, -1.109, -0.7], [-0.095, -0.852, -0.597]]),
+                            np.array([[0.0, 0.0, 0.0], [0.489, -0.343, -0.246]])], dict(
+        interpolation="bspline", cyclic=True, anchor="interpolate", anchor_index=1)),
+}
+
+
+@pytest.mark.parametrize("case", sorted(STRAIGHT_CASES))
+def test_keys_that_are_one_line_follow_a_rigid_motion_of_the_keys(case):
+    keys, options = STRAIGHT_CASES[case]
+    t = np.array([0.0, 0.15, 0.3, 0.5, 0.8, 1.0])
+    plain = blend_polyline_keys(keys, t, **options)
+    size = max(size_of(k) for k in keys)
+    for seed in range(4):
+        moved = blend_polyline_keys([rigid(k, seed) for k in keys], t, **options)
+        # the same motion applied to the in-betweens (rigid() is one motion per seed)
+        assert np.abs(moved - rigid(plain.reshape(-1, 3), seed).reshape(plain.shape)).max() \
+            < 1e-9 * size
+    if options["anchor"] != "interpolate":
+        # the anchored key is still met at its own time
+        k = 0 if options["anchor"] == "source" else -1
+        assert np.abs(plain[k] - keys[k]).max() < 1e-9 * size
