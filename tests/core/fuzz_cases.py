@@ -499,6 +499,46 @@ def mesh_keys_case(seed):
                 rigid_times=(0.15, 0.3, 0.5, 0.8))
 
 
+def polyline_keys_case(seed):
+    """A polyline through K = 3..4 keys (``blend_polyline_keys``): ``polyline_case``'s chain
+    and its two keys with deformations between them, sometimes a key that is one straight
+    line (a closed one folded onto it); linear, smooth or B-spline, open or cyclic."""
+    base = polyline_case(seed)
+    rng = np.random.default_rng(seed + 31)
+    p0, p1 = base.keys
+    dim = p0.shape[-1]
+    count = int(rng.integers(3, 5))
+    keys = [p0]
+    for k in range(1, count - 1):  # loop over the middle keys
+        f = k / (count - 1)
+        keys.append(_deform(rng, (1 - f) * p0 + f * p1, 0.2))
+    keys.append(p1)
+    special = "plain"
+    if rng.random() < 0.4:
+        j = int(rng.integers(count))
+        steps = np.r_[0.0, rng.uniform(0.2, 1.0, len(p0) - 1)]
+        keys[j] = np.cumsum(steps)[:, None] * _unit_vector(rng.normal(size=dim))
+        special = f"line key {j}"
+    interpolation = str(rng.choice(["linear", "smooth", "bspline"]))
+    cyclic = bool(rng.random() < 0.3)
+    opts = dict(base.info, interpolation=interpolation, cyclic=cyclic)
+    times = np.arange(count) / (count if cyclic else count - 1)
+    if interpolation == "bspline":  # approximating: only an open sequence's ends are kept
+        key_times = () if cyclic else ((0.0, 0), (1.0, count - 1))
+    else:
+        key_times = tuple((float(t), j) for j, t in enumerate(times))
+        key_times += ((1.0, 0),) if cyclic else ()
+
+    def run(keys, t):
+        return core.blend_polyline_keys(list(keys), t, **opts)
+
+    closure = opts.get("closed") and opts.get("closure", True)
+    return Case("polyline_keys", seed, tuple(keys), run, dim=dim,
+                info=dict(opts, special=special, count=count), key_check=_key_check(opts),
+                rigid_rel=RIGID_REL_CLOSURE if closure else RIGID_REL, key_times=key_times,
+                rigid_times=(0.15, 0.3, 0.5, 0.8))
+
+
 GENERATORS = {
     "polyline": polyline_case,
     "mesh": mesh_case,
@@ -509,6 +549,7 @@ GENERATORS = {
     "splines": splines_case,
     "degenerate": degenerate_case,
     "mesh_keys": mesh_keys_case,
+    "polyline_keys": polyline_keys_case,
 }
 
 
