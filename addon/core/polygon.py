@@ -187,8 +187,8 @@ def encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
     if c0.free and c1.free:
         # two straight keys off one plane: the normal of their directions is the one axis
         # both define (any_perpendicular would depend on the world axes)
-        z = np.cross(c0.start_frame[:, 0], c1.start_frame[:, 0])
-        if np.linalg.norm(z) > FRAME_SIN:
+        z = straight_keys_normal([c0.start_frame[:, 0], c1.start_frame[:, 0]])
+        if z is not None:
             c0 = encode_polyline(p0, twist=tw0, z0_hint=z, name="key 0", **enc)
             c1 = encode_polyline(p1, twist=tw1, z0_hint=z, name="key 1", **enc)
     elif c0.free and not c1.free:
@@ -293,6 +293,18 @@ def turn_transport_code(code, psi, steps=None):
     rot = np.array([[1.0, 0.0, 0.0], [0.0, c, -sn], [0.0, sn, c]])
     return replace(code, theta=theta, phi=phi, start_frame=code.start_frame @ rot,
                    anchor_frame=code.anchor_frame @ rot, steps=turned)
+
+
+def straight_keys_normal(directions):
+    """The normal (3,), not unit, of the first two directions (3,) of the list that are not
+    parallel (to ``FRAME_SIN``), in list order; None if all are: the one axis that straight
+    keys off one plane define (any_perpendicular would depend on the world axes)."""
+    for k, a in enumerate(directions):
+        for b in directions[k + 1:]:
+            z = np.cross(a, b)
+            if np.linalg.norm(z) > FRAME_SIN:
+                return z
+    return None
 
 
 def start_hint(code, anchor_z):

@@ -109,11 +109,10 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
         return codes
     solid = [k for k in range(count) if not codes[k].free]
     if not solid:
-        # every key is one line: the normal of the first two directions along the sequence
-        # that are not parallel is the one axis they define, as ``polygon.encode_pair``
-        # takes for two straight keys (any_perpendicular would depend on the world axes)
-        normal = _first_normal([c.start_frame[:, 0] for c in codes])
+        # every key is one line: the one axis they define, as for two straight keys
+        normal = pg.straight_keys_normal([c.start_frame[:, 0] for c in codes])
         if normal is not None:
+            normal = normal / np.linalg.norm(normal)
             codes = [plc.encode_polyline(p, twist=tw, z0_hint=normal, name=nm, **enc)
                      for p, tw, nm in zip(keys, twists, names)]
     else:
@@ -124,18 +123,6 @@ def _encode_sequence(keys, closed, anchor_index, frame, start, timeline=None):
                 codes[k] = plc.encode_polyline(keys[k], twist=twists[k], z0_hint=hint,
                                               name=names[k], **enc)
     return codes
-
-
-def _first_normal(directions):
-    """The unit normal of the first two directions (3,) of the list that are not parallel
-    (to ``pg.FRAME_SIN``), in list order; None if all are."""
-    for k, a in enumerate(directions):
-        for b in directions[k + 1:]:
-            z = np.cross(a, b)
-            length = np.linalg.norm(z)
-            if length > pg.FRAME_SIN:
-                return z / length
-    return None
 
 
 def _key_distance(j, k, count, cyclic):
