@@ -14,7 +14,10 @@ does, Tab back, bake), ``pick`` (the anchor picker: a real click by xdotool on a
 source; screenshots), ``keys``
 (the panel drawn with the Shape keys and Object list sources; a bake through shape keys,
 undone and redone), ``panel_states`` (warnings wrapped at the sidebar's width, measured in
-the UI font, and the progress of a modal bake in the panel, both screenshot).
+the UI font, and the progress of a modal bake in the panel, both screenshot), ``redo`` (F9
+after the Bake button: In-betweens changed in the redo panel by Ctrl+C / Ctrl+V over its
+field, then the sidebar and the next bake), ``eyedropper`` (E over the Target field, a click
+on a third object in the viewport; the selection is left alone).
 """
 
 import hashlib
@@ -26,6 +29,7 @@ import traceback
 
 import bpy
 import numpy as np
+from mathutils import Vector
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from gui_timers import run_steps, save_json, ui_context, view3d  # noqa: E402
@@ -590,10 +594,196 @@ def scenario_panel_states():
     cls.draw, panel_module.draw_wrapped = draw, draw_wrapped
 
 
+def clipboard_under(x, y):
+    """Copy the value of the button under screen point (x, y) with Ctrl+C, as a user can
+    (a generator: the copy needs an event loop turn); the clipboard's text after it."""
+    bpy.context.window_manager.clipboard = "\x01nothing copied"
+    subprocess.run(["xdotool", "mousemove", str(x), str(y), "key", "ctrl+c"], check=True,
+                   timeout=10)
+    yield 0.15
+    return bpy.context.window_manager.clipboard
+
+
+def find_button(x, top, bottom, value, step=8):
+    """The screen y of the first button between rows ``top`` and ``bottom`` of column ``x``
+    whose value Ctrl+C copies as ``value`` (a generator), or None: where a user's pointer
+    has to be to edit that field (Blender tells no script where it drew a button)."""
+    for y in range(int(top), int(bottom), step):
+        copied = yield from clipboard_under(x, y)
+        if copied == value:
+            return y
+    return None
+
+
+def changed_box(a, b, within):
+    """[x, y, w, h] (screen pixels) of the pixels that differ between screenshots ``a`` and
+    ``b`` inside ``within`` ([x, y, w, h]), or None."""
+    x0, y0, w, h = within
+    diff = np.abs(crop_image(a, within).astype(int) - crop_image(b, within).astype(int))
+    mask = diff.max(axis=2) > 24
+    if not mask.any():
+        return None
+    rows, cols = np.flatnonzero(mask.any(axis=1)), np.flatnonzero(mask.any(axis=0))
+    return [x0 + int(cols[0]), y0 + int(rows[0]), int(cols[-1] - cols[0] + 1),
+            int(rows[-1] - rows[0] + 1)]
+
+
+def read_ppm(path):
+    data = open(path, "rb").read()
+    magic, width, height, _maxval, pixels = data.split(maxsplit=4)
+    assert magic == b"P6", path
+    return np.frombuffer(pixels, np.uint8, int(width) * int(height) * 3).reshape(
+        int(height), int(width), 3)
+
+
+def crop_image(image, xywh):
+    x, y, w, h = xywh
+    return image[max(y, 0):y + h, max(x, 0):x + w]
+
+
+def key_names(obj):
+    keys = obj.data.shape_keys
+    return [] if keys is None else [k.name for k in keys.key_blocks]
+
+
+def scenario_redo():
+    """The redo panel (F9) after a bake from the Bake button: In-betweens changed there by a
+    user's keys (the field found by Ctrl+C, the new value pasted with Ctrl+V), then the
+    sidebar's field and the next bake."""
+    out_dir = os.path.dirname(RESULT)
+    result["ready"] = yield from wait_for_morph_tab()
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    select_pair(source, target)
+    settings = bpy.context.scene.intrinsic_morph
+    settings.method, settings.count = "LINEAR", 3  # a quick bake; 3 is no other field's value
+    push_undo("user setup")
+    with ui_context():  # the Bake button: INVOKE (modal) with the panel's options
+        returned = sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", True))
+    ops_bake = sys.modules[PACKAGE + ".blender.ops_bake"]
+    begun = time.perf_counter()
+    while ops_bake.progress_state and time.perf_counter() - begun < 60:
+        yield 0.1
+    yield 0.5
+    record("baked", returned=returned, keys=key_names(source), count=settings.count)
+    viewport = viewport_xywh()
+    x, y = viewport[0] + viewport[2] // 3, viewport[1] + 60
+    subprocess.run(["xdotool", "mousemove", str(x), str(y)], check=True, timeout=10)
+    redraw_all()
+    yield 1.0
+    screenshot(os.path.join(out_dir, "before_f9.ppm"))
+    subprocess.run(["xdotool", "mousemove", str(x), str(y), "key", "F9"], check=True,
+                   timeout=10)
+    popup, begun = None, time.perf_counter()
+    while time.perf_counter() - begun < 30:  # a loaded software GL may take seconds to draw it
+        yield 1.0
+        screenshot(os.path.join(out_dir, "f9.ppm"))
+        drawn = changed_box(read_ppm(os.path.join(out_dir, "before_f9.ppm")),
+                            read_ppm(os.path.join(out_dir, "f9.ppm")), viewport)
+        if drawn is not None and drawn == popup:  # drawn whole: the same twice
+            break
+        popup = drawn
+    record("f9", popup=popup)
+    if popup is None:
+        return
+    # the values sit in the right part of a split row (label left, field right)
+    column = popup[0] + int(0.75 * popup[2])
+    row = yield from find_button(column, popup[1] + 4, popup[1] + popup[3] - 4, "3")
+    record("field found", column=column, row=row, keys=key_names(source))
+    if row is None:
+        return
+    bpy.context.window_manager.clipboard = "11"
+    subprocess.run(["xdotool", "mousemove", str(column), str(row), "key", "ctrl+v"],
+                   check=True, timeout=10)
+    yield 1.5  # the redo: undo the bake, bake again with In-betweens 11
+    redraw_all()
+    yield 1.0
+    screenshot_png(out_dir, "redo_panel")
+    source = bpy.data.objects["Source"]  # (undo gives new Python objects)
+    settings = bpy.context.scene.intrinsic_morph
+    record("redone", keys=key_names(source), count=settings.count,
+           last_operator=[op.bl_idname for op in bpy.context.window_manager.operators][-1:])
+    subprocess.run(["xdotool", "key", "Escape"], check=True, timeout=10)  # the popup closes
+    yield 0.5
+    with ui_context():
+        bpy.ops.intrinsic_morph.clear()
+        returned = sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", True))
+    begun = time.perf_counter()
+    while ops_bake.progress_state and time.perf_counter() - begun < 60:
+        yield 0.1
+    yield 0.5
+    source = bpy.data.objects["Source"]
+    record("next bake", returned=returned, keys=key_names(source),
+           count=bpy.context.scene.intrinsic_morph.count)
+
+
+def object_pixel(obj):
+    """Screen pixel (x, y from the top left) of an object's bounding box centre in the 3D
+    viewport."""
+    window, area, region = view3d()
+    rv3d = area.spaces.active.region_3d
+    corners = np.array([obj.matrix_world @ Vector(c) for c in obj.bound_box])
+    centre = np.append(corners.mean(axis=0), 1.0)
+    clip = np.array(rv3d.perspective_matrix) @ centre
+    px = (clip[:2] / clip[3] * 0.5 + 0.5) * (region.width, region.height)
+    return (window.x + region.x + int(px[0]),
+            window.y + window.height - (region.y + int(px[1])))
+
+
+def scenario_eyedropper():
+    """The Target field's eyedropper (E over the field, then a click on an object in the
+    viewport), with Source and Target selected and a third object to pick."""
+    out_dir = os.path.dirname(RESULT)
+    result["ready"] = yield from wait_for_morph_tab()
+    source, target = bpy.data.objects["Source"], bpy.data.objects["Target"]
+    other = target.copy()
+    other.data = target.data.copy()
+    other.name = "Other"
+    other.location = target.location + Vector((0.0, 0.0, 2.5))
+    bpy.context.scene.collection.objects.link(other)
+    select_pair(source, target)
+    settings = bpy.context.scene.intrinsic_morph
+    settings.source, settings.target = source, target
+    push_undo("user setup")
+    with ui_context():
+        bpy.ops.view3d.view_all()
+    yield 1.0
+    window, area, _ = view3d()
+    sidebar = next(r for r in area.regions if r.type == "UI")
+    top = window.y + window.height - (sidebar.y + sidebar.height)
+    column = window.x + sidebar.x + int(0.7 * sidebar.width)
+    row = yield from find_button(column, top + 10, top + 300, "Target")
+    aim = object_pixel(other)
+    record("field found", column=column, row=row, aim=aim, viewport_xywh=viewport_xywh())
+    if row is None:
+        return
+    subprocess.run(["xdotool", "mousemove", str(aim[0]), str(aim[1])], check=True, timeout=10)
+    redraw_all()
+    yield 1.0
+    screenshot(os.path.join(out_dir, "before_eyedropper.ppm"))
+    subprocess.run(["xdotool", "mousemove", str(column), str(row), "key", "e"], check=True,
+                   timeout=10)
+    yield 0.5
+    subprocess.run(["xdotool", "mousemove", str(aim[0]), str(aim[1])], check=True, timeout=10)
+    yield 0.5
+    subprocess.run(["xdotool", "click", "1"], check=True, timeout=10)
+    yield 0.5
+    settings = bpy.context.scene.intrinsic_morph
+    layer = bpy.context.view_layer
+    record("picked", source=getattr(settings.source, "name", None),
+           target=getattr(settings.target, "name", None),
+           active=layer.objects.active.name if layer.objects.active else None,
+           selected=sorted(o.name for o in bpy.context.selected_objects),
+           mode=bpy.context.mode)
+    redraw_all()
+    yield 1.0
+    screenshot_png(out_dir, "eyedropper")
+
+
 SCENARIOS = {"undo": scenario_undo, "modal": scenario_modal, "preview": scenario_preview,
              "report": scenario_report, "undo_preview": scenario_undo_preview,
              "edit_pair": scenario_edit_pair, "pick": scenario_pick, "keys": scenario_keys,
-             "panel_states": scenario_panel_states}
+             "panel_states": scenario_panel_states, "redo": scenario_redo,
+             "eyedropper": scenario_eyedropper}
 # "report" stays open: the caller takes a screenshot of the panel and ends Blender
 run_steps(SCENARIOS[SCENARIO], result, RESULT,
           quit_after=lambda result: SCENARIO != "report" or "error" in result)

@@ -282,3 +282,47 @@ def test_panel_wraps_its_warnings_to_the_sidebar_and_shows_the_bake_progress(
     changed = np.flatnonzero(np.abs(running - before).mean(axis=(1, 2)) > 2.0)
     assert changed.size > 10, "the sidebar looks the same while the bake runs"
     keep_screenshot(tmp_path / "bake_progress.png", "bake_progress.png")
+
+
+@pytest.mark.gui
+def test_redo_panel_in_betweens_reach_the_sidebar_and_the_next_bake(blender, installed_user,
+                                                                   tmp_path):
+    data, steps = run_scenario(blender, installed_user, tmp_path, "redo", SCENE)
+    assert data["ready"], "the Morph tab never opened"
+    baked = steps["baked"]
+    assert baked["returned"] == ["RUNNING_MODAL"] and baked["count"] == 3, baked
+    assert len(baked["keys"]) == 3 + 2, baked  # Basis, 3 in-betweens, Target
+    assert steps["f9"]["popup"], "F9 opened no redo panel over the viewport"
+    found = steps["field found"]
+    assert found["row"] is not None, ("no field of the redo panel holds In-betweens 3", found)
+    # The redo panel re-baked with 11 in-betweens (what it shows is the operator's run)...
+    redone = steps["redone"]
+    assert redone["last_operator"] == ["INTRINSIC_MORPH_OT_bake"], redone
+    assert len(redone["keys"]) == 11 + 2, redone["keys"]
+    # ...the sidebar's In-betweens follows it, and the next Bake uses it.
+    assert redone["count"] == 11, redone
+    after = steps["next bake"]
+    assert after["returned"] == ["RUNNING_MODAL"] and after["count"] == 11, after
+    assert len(after["keys"]) == 11 + 2, after["keys"]
+    keep_screenshot(tmp_path / "redo_panel.png", "redo_panel.png")
+
+
+@pytest.mark.gui
+def test_eyedropper_of_the_target_field_sets_it_and_keeps_the_selection(blender,
+                                                                       installed_user,
+                                                                       tmp_path):
+    data, steps = run_scenario(blender, installed_user, tmp_path, "eyedropper", SCENE)
+    assert data["ready"], "the Morph tab never opened"
+    found = steps["field found"]
+    assert found["row"] is not None, ("no field of the sidebar holds 'Target'", found)
+    picked = steps["picked"]
+    # The field took the clicked object; the selection and the active object did not change.
+    assert (picked["source"], picked["target"]) == ("Source", "Other"), picked
+    assert picked["selected"] == ["Source", "Target"] and picked["active"] == "Target", picked
+    assert picked["mode"] == "OBJECT"
+    # On screen: the viewport is as before the pick (same outlines: nothing got selected).
+    viewport = found["viewport_xywh"]
+    before = crop(read_ppm(tmp_path / "before_eyedropper.ppm"), viewport)
+    after = crop(read_ppm(tmp_path / "eyedropper.ppm"), viewport)
+    assert changed_pixels(after, before) < 1e-3
+    keep_screenshot(tmp_path / "eyedropper.png", "eyedropper.png")
