@@ -20,10 +20,14 @@ keys output, COUNT in-betweens (COUNT + 2 shapes). Rows per case:
 
 Columns: ``time s`` from the click to the output written (both bakes redraw the result
 after that), ``ratio`` = time / blocking; ``CPU s`` the Blender process's CPU over the same
-span (all threads: the worker, the main thread, a software GL's render threads),
+span (``CPU s seen``: until this session's timer saw the modal bake's output, which is after
+the window's redraw of the result) (all threads: the worker, the main thread, a software GL's render threads),
 ``CPU ratio`` against the blocking bake's, ``worker CPU s`` the worker thread's own; ``max
 gap`` the longest time the session's 0.1 s timer waited to run while the modal bake ran
-(how long the window did not answer). On a loaded machine the wall times stretch with the
+(how long the window did not answer). Below each case: one full window redraw (wall and
+process CPU) with the case's scene and with an empty scene (the software GL's own cost, the
+baseline of a freeze), and how long the modal bake held the window itself: its invoke
+(reading and checking) and its write (outputs and report). On a loaded machine the wall times stretch with the
 load and the CPU figures say what the modal bake itself adds. Each bake starts once the
 window has stopped redrawing (the viewport's anti-aliasing draws several full samples
 after every change). Times are the best of ``INTRINSIC_MORPH_BENCH_REPEAT`` (2)
@@ -111,14 +115,23 @@ def main():
     print(f"Blender {data['version']} under X; modal bake vs blocking bake, same run "
           f"({wall:.0f} s in all; load average {os.getloadavg()[0]:.1f})")
     print(f"{'vertices':>9} {'frames':>6} {'bake':<22} {'time s':>8} {'ratio':>6} "
-          f"{'CPU s':>7} {'CPU ratio':>9} {'worker CPU s':>12} {'max gap s':>9}")
+          f"{'CPU s':>7} {'CPU ratio':>9} {'worker CPU s':>12} {'max gap s':>9} "
+          f"{'CPU s seen':>10}")
     for row in data["rows"]:
         base = min(row["times_s"]["blocking"])
         base_cpu = min(row["cpu_s"]["blocking"])
         print(f"{row['vertices']:>9} {row['frames']:>6} {'blocking':<22} {base:>8.2f} "
               f"{1.0:>6.2f} {base_cpu:>7.2f} {1.0:>9.2f}")
-        print(f"{'':>9} {'':>6} {'(one window redraw)':<22} {row['window_redraw_s']:>8.3f}")
+        print(f"{'':>9} {'':>6} {'(one window redraw)':<22} {row['window_redraw_s']:>8.3f} "
+              f"{'':>6} {row.get('window_redraw_cpu_s', float('nan')):>7.3f}")
+        print(f"{'':>9} {'':>6} {'(empty window redraw)':<22} "
+              f"{row.get('empty_redraw_s', float('nan')):>8.3f} {'':>6} "
+              f"{row.get('empty_redraw_cpu_s', float('nan')):>7.3f}")
         entry = {"vertices": row["vertices"], "frames": row["frames"], "blocking_s": base,
+                 "window_redraw_cpu_s": row.get("window_redraw_cpu_s"),
+                 "empty_redraw_s": row.get("empty_redraw_s"),
+                 "empty_redraw_cpu_s": row.get("empty_redraw_cpu_s"),
+                 "main_blocks": row.get("main_blocks"), "seen_cpu_s": row.get("seen_cpu_s"),
                  "blocking_cpu_s": base_cpu, "window_redraw_s": row["window_redraw_s"],
                  "repeat": row["repeat"], "all_times_s": row["times_s"],
                  "all_cpu_s": row["cpu_s"], "main_cpu_s": row["main_cpu_s"],
@@ -131,13 +144,18 @@ def main():
             gap = max(row["max_gap_s"][mode])
             workers = [w["cpu_s"] for w in row["worker"].get(mode, []) if w]
             worker_cpu = min(workers) if workers else float("nan")
+            seen = min(row.get("seen_cpu_s", {}).get(mode, [float("nan")]))
             print(f"{'':>9} {'':>6} {'modal ' + mode:<22} {t:>8.2f} {t / base:>6.2f} "
-                  f"{cpu:>7.2f} {cpu / base_cpu:>9.2f} {worker_cpu:>12.2f} {gap:>9.2f}")
+                  f"{cpu:>7.2f} {cpu / base_cpu:>9.2f} {worker_cpu:>12.2f} {gap:>9.2f} "
+                  f"{seen:>10.2f}")
             entry["modal"].append({"mode": mode, "time_s": t, "ratio_to_blocking": t / base,
                                    "cpu_s": cpu, "cpu_ratio_to_blocking": cpu / base_cpu,
                                    "worker_cpu_s": worker_cpu, "max_gap_s": gap})
         rows.append(entry)
         print_schedule(row)
+        for mode, blocks in row.get("main_blocks", {}).items():  # the window held by our code
+            print(f"{'':>9} {mode:<22} invoke s {[b['invoke_s'] for b in blocks]}, "
+                  f"write s {[b['write_s'] for b in blocks]}")
     table = [dict(vertices=r["vertices"], frames=r["frames"], mode=m["mode"], time_s=m["time_s"],
                   ratio=m["ratio_to_blocking"], cpu_ratio=m["cpu_ratio_to_blocking"],
                   gap=m["max_gap_s"], blocking_s=r["blocking_s"],

@@ -175,19 +175,24 @@ def settled():
         yield 0.1
 
 
-written = []  # when each modal bake's write ended
+written = []  # when each modal bake's write ended: (wall, process CPU, main thread CPU)
 
 
 def timed_writes(ops_bake):
-    """Record when the modal bake's write ends: the bake's time is from the click to its
-    output written, as the blocking bake's (the redraw of the result comes after both)."""
+    """Record when the modal bake's write ends, and the CPU spent by then: the bake's time
+    and CPU are from the click to its output written, as the blocking bake's. The redraw of
+    the result comes after both; the session's timer sees a modal bake's output only after
+    that redraw (a full window under a software GL, tenths of a CPU second), which the
+    blocking bake's figures do not hold either."""
     write_job = ops_bake.write_job
 
     def timed(*args, **kwargs):
+        begun = time.perf_counter()
         try:
             return write_job(*args, **kwargs)
         finally:
-            written.append(time.perf_counter())
+            written.append((time.perf_counter(), time.process_time(), time.thread_time(),
+                            time.perf_counter() - begun))
 
     ops_bake.write_job = timed
 
@@ -196,22 +201,35 @@ def bake_workers():
     return [t for t in threading.enumerate() if t.name == "intrinsic_morph bake"]
 
 
+def window_redraw(iterations=3):
+    """(wall s, process CPU s) of one full redraw of the window (every region, swapped),
+    the mean of ``iterations``: what the window costs Blender to draw here."""
+    with ui_context():
+        started, cpu = time.perf_counter(), time.process_time()
+        bpy.ops.wm.redraw_timer(type="DRAW_WIN_SWAP", iterations=iterations)
+        return ((time.perf_counter() - started) / iterations,
+                (time.process_time() - cpu) / iterations)
+
+
 def session():
     ops_bake = sys.modules[f"bl_ext.{batch_bake.REPO_MODULE}.intrinsic_morph.blender.ops_bake"]
     timed_worker_runs(ops_bake)
     shipped_poll = ops_bake.POLL_INTERVAL, ops_bake.POLL_INTERVAL_MAX
     timed_writes(ops_bake)
+    for obj in list(bpy.data.objects):  # the baseline: a redraw of the empty window
+        bpy.data.objects.remove(obj)
+    yield 0.5
+    empty_redraw = window_redraw()
     for cells, count in CASES:
         (source, target), _ = rolled_grid_pair(cells)
         yield 0.5
         row = {"vertices": len(source.data.vertices), "frames": count + 2, "repeat": REPEAT}
-        with ui_context():  # what one full redraw of the window costs here
-            started = time.perf_counter()
-            bpy.ops.wm.redraw_timer(type="DRAW_WIN_SWAP", iterations=3)
-            row["window_redraw_s"] = (time.perf_counter() - started) / 3
+        row["window_redraw_s"], row["window_redraw_cpu_s"] = window_redraw()
         times = {"blocking": []}
         gaps_of = {}
         cpu_of = {"blocking": []}  # CPU seconds of the whole process and of its main thread
+        seen_cpu_of = {}  # a modal bake's process CPU until the session saw its output
+        main_blocks_of = {}  # how long a modal bake's invoke and its write held the window
         main_cpu_of = {"blocking": []}
         workers_of = {}
         threads_of = {}
@@ -264,6 +282,7 @@ def session():
                     started, cpu, main_cpu = time.perf_counter(), time.process_time(), \
                         time.thread_time()
                     bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", **options(count))
+                    invoked_s = time.perf_counter() - started
                 workers = bake_workers()
                 trace, last = [], None
                 while source.data.shape_keys is None and time.perf_counter() - started < 900:
@@ -277,9 +296,13 @@ def session():
                 sys.setswitchinterval(switch)
                 row.setdefault("trace", {}).setdefault(name, trace)
                 done = time.perf_counter()
-                times.setdefault(name, []).append(written[-1] - started)
-                cpu_of.setdefault(name, []).append(time.process_time() - cpu)
-                main_cpu_of.setdefault(name, []).append(time.thread_time() - main_cpu)
+                written_at, written_cpu, written_main_cpu, write_s = written[-1]
+                main_blocks_of.setdefault(name, []).append(
+                    {"invoke_s": round(invoked_s, 3), "write_s": round(write_s, 3)})
+                times.setdefault(name, []).append(written_at - started)
+                cpu_of.setdefault(name, []).append(written_cpu - cpu)
+                main_cpu_of.setdefault(name, []).append(written_main_cpu - main_cpu)
+                seen_cpu_of.setdefault(name, []).append(time.process_time() - cpu)
                 threads_of.setdefault(name, []).append(thread_cpu_since(threads))
                 yield 0.5
                 draws_of.setdefault(name, []).append(draws_between(started, time.perf_counter()))
@@ -296,6 +319,8 @@ def session():
         row["times_s"] = times
         row["max_gap_s"] = gaps_of
         row["cpu_s"], row["main_cpu_s"], row["worker"] = cpu_of, main_cpu_of, workers_of
+        row["seen_cpu_s"], row["main_blocks"] = seen_cpu_of, main_blocks_of
+        row["empty_redraw_s"], row["empty_redraw_cpu_s"] = empty_redraw
         row["thread_cpu_s"], row["draws"] = threads_of, draws_of
         result["rows"].append(row)
         save()
