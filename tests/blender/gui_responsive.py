@@ -160,11 +160,73 @@ def scenario_esc_prepare():
            modal=modal_running(), longest_wait_s=longest_wait(started, time.perf_counter()))
 
 
+def thread_cpu():
+    """CPU seconds of this process's threads by name (Linux /proc; {} elsewhere): the
+    preview's worker beside the main thread and a software GL's render threads."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for tid in tasks:
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as stream:
+                stat = stream.read()
+        except OSError:
+            continue
+        name = stat[stat.index("(") + 1:stat.rindex(")")]
+        fields = stat[stat.rindex(")") + 2:].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def traced_preview(ops_preview, events):
+    """Record in ``events`` ((seconds, what, detail) tuples) what the live preview does: the
+    worker's requests, the solves it starts and stores (with the worker thread's CPU), the
+    main thread's writes (with their duration): where the time from the slider's rest to the
+    exact shape goes."""
+    worker_class = ops_preview.PreviewWorker
+    next_time, store, request = (worker_class._next_time, worker_class._store,
+                                 worker_class.request)
+
+    def cpu():
+        return round(time.thread_time(), 3)
+
+    def traced_next_time(self):
+        t = next_time(self)
+        events.append((time.perf_counter(), "solve", t, cpu()))
+        return t
+
+    def traced_store(self, t, positions):
+        events.append((time.perf_counter(), "stored", t, cpu()))
+        return store(self, t, positions)
+
+    def traced_request(self, t):
+        events.append((time.perf_counter(), "request", float(t), None))
+        return request(self, t)
+
+    worker_class._next_time, worker_class._store = traced_next_time, traced_store
+    worker_class.request = traced_request
+    write = ops_preview._write
+
+    def traced_write(obj, entry, world):
+        begun = time.perf_counter()
+        write(obj, entry, world)
+        events.append((begun, "write", round(time.perf_counter() - begun, 3), None))
+
+    ops_preview._write = traced_write
+
+
 def scenario_preview():
     (source, target), quads = rolled_grid_pair(CELLS)
+    bpy.types.SpaceView3D.draw_handler_add(lambda: view_draws.append(time.perf_counter()), (),
+                                           "WINDOW", "POST_PIXEL")
+    events = []
     yield 0.5
     settings = bpy.context.scene.intrinsic_morph
     ops_preview = sys.modules[PACKAGE + ".blender.ops_preview"]
+    traced_preview(ops_preview, events)
     core = sys.modules.get(PACKAGE + ".core") or __import__(PACKAGE + ".core",
                                                               fromlist=["MeshBlender"])
     v0, v1 = world(source), world(target)
@@ -189,10 +251,19 @@ def scenario_preview():
                       "from_target": float(np.abs(shown - v1).max())})
         yield 0.05
     rested = time.perf_counter()
+    cpu_at_rest = thread_cpu()
     while ops_preview.preview_status(bpy.context.scene) != "exact" and \
             time.perf_counter() - rested < 300:
         yield 0.05
     exact_after_s = time.perf_counter() - rested
+    cpu_after = thread_cpu()
+    result["rest_cpu_s"] = {name: round(cpu_after[name] - cpu_at_rest.get(name, 0.0), 2)
+                            for name in cpu_after if cpu_after[name] > cpu_at_rest.get(name, 0)}
+    result["trace"] = [(round(when - rested, 3), what, detail, cpu)
+                       for when, what, detail, cpu in events if when >= drag_started]
+    result["view_draws_after_rest"] = [round(t - rested, 3) for t in view_draws if t >= rested]
+    result["view_draws_in_drag"] = [round(t - rested, 3) for t in view_draws
+                                    if drag_started <= t < rested]
     shown = world(ops_preview.preview_object(bpy.context.scene))
     faces = quads.tolist()
     expected = core.MeshBlender(v0, v1, faces).at(float(settings.preview_t))

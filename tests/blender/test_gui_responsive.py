@@ -67,6 +67,12 @@ def test_live_preview_answers_each_slider_step_and_then_shows_the_exact_in_betwe
           f"{sorted(s['step_s'] for s in drag)[len(drag) // 2]:.3f} s; exact "
           f"{rested['exact_after_s']:.2f} s after the slider rested; longest wait of the "
           f"window during the drag {rested['longest_wait_s']:.2f} s")
+    # Where the wait after the rest went (seconds from the rest): the worker's solves and
+    # stores (its CPU), the main thread's writes, the viewport's redraws, CPU per thread.
+    print("trace after the drag began:", data["trace"])
+    print("viewport redraws during the drag:", data["view_draws_in_drag"])
+    print("viewport redraws after the rest:", data["view_draws_after_rest"])
+    print("CPU s per thread from the rest to the exact shape:", data["rest_cpu_s"])
     for step in drag:  # every step moved the copy off both keys
         assert step["status"] is not None, step
         assert step["from_source"] > 1e-3 and step["from_target"] > 1e-3, step
