@@ -20,7 +20,8 @@ rolled into a half cylinder. Rows (best of ``--repeat`` unless noted):
 - ``exact after rest, engine ready``: the same once the engine is ready, the drag coming
   while the worker solves the t the preview started at (best of the repeats; with
   ``--baseline-worker FILE`` also an older preview_worker.py, interleaved), and ``its
-  worker CPU``: the worker thread's CPU over that span, beside ``one solve CPU`` (the
+  worker CPU`` and ``its worker queued``: the worker thread's CPU and its time queued for
+  a CPU (Linux schedstat: the machine's load) over that span, beside ``one solve CPU`` (the
   process's CPU of one solve on the main thread; CPU figures hold under load);
 - ``main-thread start`` and ``main-thread step``: the same engine prepared and solved on
   the caller's thread, what Live Preview cost when it waited for the engine (same run);
@@ -70,6 +71,18 @@ def build(cells):
         objects.append(obj)
     bpy.context.view_layer.objects.active = objects[1]
     return objects, flat, rolled
+
+
+def schedule(thread):
+    """(CPU s, queued for a CPU s) of a running thread so far (Linux /proc schedstat), or
+    None elsewhere: a wait's wall time is its CPU, its time queued (the machine's load) and
+    its time asleep (locks, the GIL, nothing to do)."""
+    try:
+        with open(f"/proc/self/task/{thread.native_id}/schedstat") as stream:
+            run_ns, queued_ns, _ = stream.read().split()
+    except (OSError, ValueError, AttributeError):
+        return None
+    return int(run_ns) / 1e9, int(queued_ns) / 1e9
 
 
 def load_worker_class(path):
@@ -150,6 +163,7 @@ def main():
     ready_exact = {name: [] for name in variants}
     superseded = {name: [] for name in variants}
     ready_cpu = {name: [] for name in variants}  # the worker thread's CPU over the same span
+    ready_queued = {name: [] for name in variants}  # ... and its time queued for a CPU
     for round_ in range(args.repeat):
         for name, worker_class in variants.items():
             ops_preview.PreviewWorker = worker_class
@@ -164,17 +178,25 @@ def main():
                 time.sleep(0.05)
             clock = time.pthread_getcpuclockid(worker._thread.ident)
             rested, rested_cpu = time.perf_counter(), time.clock_gettime(clock)
+            rested_schedule = schedule(worker._thread)
             ops_preview.wait_preview(bpy.context.scene, timeout=600)
             ready_exact[name].append(time.perf_counter() - rested)
             ready_cpu[name].append(time.clock_gettime(clock) - rested_cpu)
+            exact_schedule = schedule(worker._thread)
+            if rested_schedule and exact_schedule:
+                ready_queued[name].append(exact_schedule[1] - rested_schedule[1])
             superseded[name].append(getattr(worker, "abandoned", 0))
             bpy.ops.intrinsic_morph.preview(action="STOP")
     ops_preview.PreviewWorker = variants[""]
     for name, times in ready_exact.items():
         rows["exact after rest, engine ready" + name] = min(times)
         rows["  its worker CPU" + name] = min(ready_cpu[name])
+        if ready_queued[name]:  # the same round as the fastest wait
+            fastest = times.index(min(times))
+            rows["  its worker queued" + name] = ready_queued[name][fastest]
         print(f"exact after rest, engine ready{name}: {[round(x, 2) for x in times]} s, "
               f"worker CPU {[round(x, 2) for x in ready_cpu[name]]} s, "
+              f"queued for a CPU {[round(x, 2) for x in ready_queued[name]]} s, "
               f"solves superseded {superseded[name]}", flush=True)
 
     # The same engine on the caller's thread: what a preview that waits for it costs.

@@ -262,6 +262,15 @@ def scenario_preview():
     result["trace"] = [(round(when - rested, 3), what, detail, cpu)
                        for when, what, detail, cpu in events if when >= drag_started]
     result["view_draws_after_rest"] = [round(t - rested, 3) for t in view_draws if t >= rested]
+    # The exact shape's arrival: the worker stored the rested t, then the main thread wrote
+    # it (the scenario itself sees the status only after the redraw that follows).
+    final_t = float(settings.preview_t)
+    stored = next((when for when, what, detail, _ in events
+                   if what == "stored" and detail == final_t and when >= rested), None)
+    written = next((when for when, what, _, _ in events
+                    if what == "write" and stored is not None and when >= stored), None)
+    result["exact_stored_after_s"] = None if stored is None else stored - rested
+    result["exact_written_after_s"] = None if written is None else written - rested
     result["view_draws_in_drag"] = [round(t - rested, 3) for t in view_draws
                                     if drag_started <= t < rested]
     shown = world(ops_preview.preview_object(bpy.context.scene))

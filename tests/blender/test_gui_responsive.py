@@ -69,6 +69,8 @@ def test_live_preview_answers_each_slider_step_and_then_shows_the_exact_in_betwe
           f"window during the drag {rested['longest_wait_s']:.2f} s")
     # Where the wait after the rest went (seconds from the rest): the worker's solves and
     # stores (its CPU), the main thread's writes, the viewport's redraws, CPU per thread.
+    print(f"rest to the exact shape stored by the worker {data['exact_stored_after_s']} s, "
+          f"written by the main thread {data['exact_written_after_s']} s")
     print("trace after the drag began:", data["trace"])
     print("viewport redraws during the drag:", data["view_draws_in_drag"])
     print("viewport redraws after the rest:", data["view_draws_after_rest"])
