@@ -205,11 +205,16 @@ def scenario_modal():
     esc_after = time.perf_counter() - started
     yield 0.5
     record("after esc", modal=modal_running(), esc_after=esc_after)
-    # Wait as long as a full bake would need, so a bake that ignored Esc would show by now.
+    # Wait as long as a full bake needs (until it has written, or ended without writing),
+    # so a bake that ignored Esc would show by now; on a loaded machine that takes longer
+    # than on a quiet one, so no fixed time, only the scenario's own limit.
     started = time.perf_counter()
     record("invoke again", returned=start_modal(count))
     while bpy.data.objects["Source"].data.shape_keys is None:
-        if time.perf_counter() - started > 40:
+        running = modal_running()  # (None: this Blender cannot tell; wait for the keys)
+        if running is not None and "INTRINSIC_MORPH_OT_bake" not in running:
+            break  # ended without writing: the assertions below say so
+        if time.perf_counter() - started > 120:
             break
         yield 0.1
     finished_after = time.perf_counter() - started
