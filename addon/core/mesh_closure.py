@@ -442,7 +442,8 @@ class SharedPreconditioners(NamedTuple):
     """Multigrids lent to the closures of one set of triangles: the frame solve's (dual
     graph, ``anchor_tris`` fixed) and the position solve's, with the weights they were built
     from (pair weights (P,) and edge weights (3T,)): a closure whose own weights stray from
-    those by more than ``OWN_MULTIGRID_SPREAD`` builds its own multigrid instead."""
+    those by more than ``OWN_MULTIGRID_SPREAD`` builds one of its own matrix instead
+    (``stray_multigrid``)."""
     n_vertices: int
     anchor_tris: np.ndarray
     frame: object
@@ -488,11 +489,12 @@ def _length_fix(exact, lengths):
     return (exact - local_edges_from_lengths(lengths)).astype(np.float32)
 
 
-#: A closure lent a multigrid (``preconditioners=``) builds its own instead when the ratio of
-#: its weights to the multigrid's spreads by more than this factor (largest over smallest):
-#: PCG's iterations grow about as the square root of that spread (on a tube bent through
-#: 270 degrees in ten keys, position iterations 7 at a spread of 8, 22 at 45, 92 at 1000,
-#: against 8 to 11 with a multigrid of its own, which costs as much as about 16 of them).
+#: A closure lent a multigrid (``preconditioners=``) builds its own (``stray_multigrid``)
+#: instead when the ratio of its weights to the multigrid's spreads by more than this factor
+#: (largest over smallest): PCG's iterations grow about as the square root of that spread
+#: (on a tube bent through 270 degrees in ten keys, position iterations 7 at a spread of 8,
+#: 22 at 45, 92 at 1000, against 8 to 11 with a multigrid of its own, which costs as much as
+#: about 16 of them built from scratch, half that on the lent one's aggregates).
 OWN_MULTIGRID_SPREAD = 10.0
 
 
@@ -507,6 +509,16 @@ def weights_stray(weight, reference):
         return False
     ratio = weight / reference
     return bool(ratio.max() > OWN_MULTIGRID_SPREAD * ratio.min())
+
+
+def stray_multigrid(lent, matrix):
+    """The multigrid of a closure whose weights stray from the lent multigrid's: ``matrix``'s
+    own Galerkin operators on the lent one's aggregates (``AggregationAMG.with_matrix``),
+    as good a preconditioner as a multigrid built for ``matrix`` (position PCG on a tube bent
+    through 270 degrees in ten keys: 16 and 24 iterations against 14 and 16, the lent one's
+    48 and 95) at about half its cost. It depends on the lent multigrid and ``matrix``
+    alone: a segment's preconditioner does not depend on the segments solved before it."""
+    return lent.with_matrix(matrix)
 
 
 def _multigrid_weight(multigrid, own_weight, lenders):
@@ -674,7 +686,7 @@ class MeshClosure:
         if (shared is not None and self.frame_precond_scalar is shared.frame
                 and weights_stray(self.pair_weight, shared.frame_weight)):
             # keys far from the lent multigrid's weights: PCG would need many more iterations
-            self.frame_precond_scalar = sparse.AggregationAMG(self._dual_fixed, dtype=np.float32)
+            self.frame_precond_scalar = stray_multigrid(shared.frame, self._dual_fixed)
         self._prepare_positions()
         if (shared is not None and self.position_precond is shared.position
                 and weights_stray(self._edge_weight, shared.position_weight)):
@@ -683,7 +695,7 @@ class MeshClosure:
                    and np.array_equal(self._edge_weight, like._edge_weight))
             # a multigrid of the same matrix is the same multigrid: reuse like's
             self.position_precond = (like.position_precond if own
-                                     else sparse.AggregationAMG(self.laplacian_fixed))
+                                     else stray_multigrid(shared.position, self.laplacian_fixed))
         # the weights each multigrid was built from (lent ones: the lender's), which
         # ``shared_preconditioners()`` passes on with it
         lenders = [] if like is None else [like.shared_preconditioners()]

@@ -770,6 +770,42 @@ class AggregationAMG:
                                         0.0).astype(self.dtype)
         self.coarse_n = current.shape[0]
 
+    def with_matrix(self, a):
+        """A multigrid of another matrix ``a`` of the same graph (other weights) on this one's
+        aggregates and prolongators: its Galerkin operators R A P, Jacobi damping and coarsest
+        solve are ``a``'s own, so it preconditions ``a`` about as well as a multigrid built
+        for it (the aggregates of a mesh's graph follow its shape more than its weights), at
+        about half the cost (no matchings, no prolongator smoothing). The prolongators are
+        shared, not copied. SPD for SPD ``a``, as the Galerkin products of any full-rank P
+        are."""
+        if a.shape != (self.levels[0][0].shape if self.levels else (self.coarse_n,) * 2):
+            raise ValueError(f"AggregationAMG.with_matrix: a has shape {a.shape}, the "
+                             f"multigrid's finest level another")
+        out = AggregationAMG.__new__(AggregationAMG)
+        out.levels, out.dtype, out.smooth_steps = [], self.dtype, self.smooth_steps
+        dt = self.dtype
+        current = a
+        for _, _, _, p, r in self.levels:  # loop over levels
+            diag = current.diagonal()
+            if np.any(diag <= 0):
+                raise ValueError("AggregationAMG: the matrix must have a positive diagonal")
+            dinv = 1.0 / diag
+            rho = _spectral_radius_dinv_a(current, dinv)
+            coarse = spmatmul(r, spmatmul(current, p))
+            out.levels.append((current.astype(dt), dinv.astype(dt), dt.type(4.0 / (3.0 * rho)),
+                               p, r))
+            current = coarse
+        if self.coarse_inverse is not None:
+            out.coarse_inverse = np.linalg.pinv(current.toarray()).astype(dt)
+        else:
+            out.coarse_inverse = None
+            out.coarse_matrix = current.astype(dt)
+            diag = current.diagonal()
+            out.coarse_dinv = np.where(diag > 0, 1.0 / np.where(diag > 0, diag, 1.0),
+                                       0.0).astype(dt)
+        out.coarse_n = current.shape[0]
+        return out
+
     @staticmethod
     def _aggregates(a, level, by_pattern, jitter=TIE_JITTER):
         """Two pairwise matchings: about 4 nodes per aggregate. The second matches on the

@@ -355,6 +355,9 @@ def test_multigrids_of_all_keys_favour_no_segment():
 
 
 def test_a_segment_whose_weights_stray_builds_its_own_multigrid():
+    """A segment whose edge weights stray from the lent multigrid's gets a multigrid of its
+    own matrix (its finest level and Galerkin operators) on the lent one's prolongators, and
+    solves to the tolerance of a fresh closure."""
     blender = MeshKeysBlender(BENT, BENT_TRIS, interpolation="linear")
     shared = blender.closure_for(0).shared_preconditioners()
     size = size_of(BENT[0])
@@ -365,6 +368,11 @@ def test_a_segment_whose_weights_stray_builds_its_own_multigrid():
         strays = ratio.max() > OWN_MULTIGRID_SPREAD * ratio.min()
         own = closure.shared_preconditioners().position is not shared.position
         assert own == strays, seg
+        if own:
+            amg = closure.shared_preconditioners().position
+            assert amg.levels[0][3] is shared.position.levels[0][3]
+            assert np.array_equal(amg.levels[0][0].data,
+                                  closure.laplacian_fixed.data.astype(amg.dtype))
         owns.append(own)
         fresh = MeshClosure(closure.v0, closure.v1, closure.tris)
         exact = MeshClosure(closure.v0, closure.v1, closure.tris, tol=1e-12)

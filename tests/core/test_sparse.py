@@ -527,3 +527,50 @@ def test_multigrid_coarsens_evenly_where_the_strengths_change_smoothly():
         assert 3.0 <= coarsening <= 7.0, (growth, coarsening)
         iterations[growth] = info.iterations
     assert iterations[1.01] <= 1.5 * iterations[1.0] + 2, iterations
+
+
+def weighted_grid_laplacian(k, weights):
+    idx = np.arange(k * k).reshape(k, k)
+    e = np.r_[np.c_[idx[:, :-1].ravel(), idx[:, 1:].ravel()],
+              np.c_[idx[:-1].ravel(), idx[1:].ravel()],
+              np.c_[idx[:-1, :-1].ravel(), idx[1:, 1:].ravel()]]
+    w = weights(len(e))
+    return CSRMatrix.from_coo(np.r_[e[:, 0], e[:, 1], e[:, 0], e[:, 1]],
+                              np.r_[e[:, 1], e[:, 0], e[:, 0], e[:, 1]],
+                              np.r_[-w, -w, w, w], (k * k, k * k)).with_fixed([0])
+
+
+def test_multigrid_with_another_matrix_keeps_the_prolongators_and_is_galerkin():
+    """``with_matrix``: the lent multigrid's prolongators (the same objects), every level's
+    operator the Galerkin product R A P of the new matrix (dense check, SPD), the Jacobi
+    steps from the new matrix's own diagonal and spectrum, the coarsest solve its
+    pseudo-inverse; PCG
+    with it reaches the dense solution of the new matrix, and in no more iterations than
+    with the lent multigrid, whose weights differ by up to a factor 1e4."""
+    k = 30
+    rng = np.random.default_rng(31)
+    lent_matrix = weighted_grid_laplacian(k, np.ones)
+    other = weighted_grid_laplacian(k, lambda m: 10.0 ** rng.uniform(-2.0, 2.0, m))
+    lent = AggregationAMG(lent_matrix, coarse_size=20, dtype=np.float64)
+    amg = lent.with_matrix(other)
+    assert len(amg.levels) == len(lent.levels) >= 2
+    fine = other.toarray()
+    for (a_l, dinv, _, p_l, r_l), lent_level in zip(amg.levels, lent.levels):
+        assert p_l is lent_level[3] and r_l is lent_level[4]
+        assert np.allclose(a_l.toarray(), fine, rtol=1e-12, atol=1e-12 * np.abs(fine).max())
+        assert np.allclose(dinv, 1.0 / np.diag(fine))
+        fine = p_l.toarray().T @ fine @ p_l.toarray()
+        assert np.linalg.eigvalsh(fine).min() > 0
+    assert np.allclose(amg.coarse_inverse, np.linalg.pinv(fine), atol=1e-10)
+    # the finest level's damping: the new matrix's spectral estimate, as its own multigrid's
+    own = AggregationAMG(other, coarse_size=20, dtype=np.float64)
+    assert amg.levels[0][2] == own.levels[0][2] != lent.levels[0][2]
+    b = rng.standard_normal(k * k)
+    b[0] = 0.0
+    x, info = pcg(other.matvec, b[:, None], precond=amg, tol=1e-12)
+    _, lent_info = pcg(other.matvec, b[:, None], precond=lent, tol=1e-12, maxiter=2000)
+    assert info.converged
+    assert np.allclose(x[:, 0], np.linalg.solve(other.toarray(), b), atol=1e-8)
+    assert info.iterations <= lent_info.iterations
+    with pytest.raises(ValueError, match="with_matrix"):
+        lent.with_matrix(weighted_grid_laplacian(k - 1, np.ones))
