@@ -30,8 +30,9 @@ and so are a frame and a position multigrid built with the blender from all keys
 pair weights the geometric mean of each key's; kept for the blender's life), so no segment
 is favoured. They precondition every segment's solves, which then need no multigrid build
 of their own; a segment whose weights stray far from them (``mesh_closure.
-OWN_MULTIGRID_SPREAD``: a strongly bent limb's) builds its own instead, as its PCG would
-otherwise need many times the iterations. The preconditioner only changes the rounding of a
+OWN_MULTIGRID_SPREAD``: a strongly bent limb's) builds one of its own matrix on their
+aggregates instead (``mesh_closure.stray_multigrid``), as its PCG would otherwise need many
+times the iterations. The preconditioner only changes the rounding of a
 converged solve, and which one a segment takes depends on its keys and all keys alone, so a
 frame comes out the same whichever segments were solved before it. What a closure measures
 on one key alone (``mesh_closure.measure_key``: with its dihedral angles, measured with
@@ -54,7 +55,7 @@ from . import keyframes as kf
 from . import marching
 from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, key_report, whole_shape_turns
-from .mesh_closure import MeshClosure, measure_key, side_lengths
+from .mesh_closure import MeshClosure, measure_key, side_lengths, triangle_frames
 from .quality import QualityMeter
 from .tolerances import tol
 from .topology import check_has_faces, face_centres, triangulate_with_centres, weld_groups
@@ -150,13 +151,19 @@ class MeshKeysBlender:
         template = MeshClosure(self._keys[0], self._keys[1], self._tris, **kwargs,
                                key_measures=(self._measure(0), self._measure(1)))
         # multigrids of weights from all keys, shared by every segment's closure (one whose
-        # keys stray far from them builds its own): no segment is favoured, and a frame does
-        # not depend on which segments were solved before it
+        # keys stray far from them builds one of its own matrix): no segment is favoured, and
+        # a frame does not depend on which segments were solved before it
         self._preconditioners = (template.shared_preconditioners(self._keys) if self.count > 2
                                  else template.shared_preconditioners())
         # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
         self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
-        dihedrals = np.stack([template.dihedrals(v) for v in self._keys])
+        # in each key's triangle frames (measured once for all its pairs: a third of the
+        # frames per pair, the same angles to the bit), those of the keys measured already
+        # taken from their measures
+        dihedrals = np.stack([template.dihedrals(v, self._measures[k].frames
+                                                 if k in self._measures
+                                                 else triangle_frames(v, self._tris))
+                              for k, v in enumerate(self._keys)])
         # each key's own (not unwrapped): a segment's closure takes them instead of measuring
         # its keys' hinges again
         self._key_dihedrals = dihedrals
@@ -347,6 +354,10 @@ class MeshKeysBlender:
         the line: settled (``anchor.settle_free_fits``) to the turn nearest the fit onto the
         other key of the segment, as ``mesh.whole_shape_turns`` settles the two keys', and
         a neighbour's to the nearer segment key's, so rounding never chooses."""
+        fits = self._plain_fits(shapes[0], sorted(used | {a, b}))
+        if fits is not None:
+            return fits
+
         def fit(j):
             return fr.rigid_fit(shapes[0], self._keys[j])[0][None]
 
@@ -360,6 +371,26 @@ class MeshKeysBlender:
             before = (a - j) % self.count <= (j - b) % self.count
             fits[j] = settled(j, fit(j), fits[a if before else b])
         return {j: rot[0] for j, rot in fits.items()}
+
+    def _plain_fits(self, shape, keys):
+        """Rotations {key: (3, 3)} of the least-squares rigid fits of ``shape`` (m, 3) onto
+        the ``keys`` (Kabsch, as ``frames.rigid_fit``), or None when one of them is free to
+        turn about a line (``anchor.settle_free_fits``'s test), which ``_settled_fits``
+        settles. One centring of the shape and one cross-covariance per key serve both the
+        fit and the test (``rigid_fit`` and the test each centred both again)."""
+        src = shape - shape.mean(axis=0)
+        fits = {}
+        for j in keys:  # the stencil's keys (at most 4)
+            key = self._keys[j]
+            cov = src.T @ (key - key.mean(axis=0))  # sum a b^T, a on the shape, b on the key
+            u, sing, vt = np.linalg.svd(cov)
+            if not (sing[0] > 0.0 and sing[1] > tol.collinear_sin * sing[0]):
+                return None
+            turn = vt.T @ u.T
+            if np.linalg.det(turn) < 0.0:  # a reflection: the smallest direction turned back
+                turn = vt.T @ (np.array([1.0, 1.0, -1.0])[:, None] * u.T)
+            fits[j] = turn
+        return fits
 
 
 def dihedrals_where_defined(dihedrals, keys, tris, pairs, timeline):
