@@ -7,12 +7,15 @@ Run from the repository root (core venv):
 Mesh: a cylinder of 1e5 vertices (2.5e3 with --quick) bent by up to 270 degrees with
 smooth skinning-like weights; ten keys bend it by 0, 30, .., 270 degrees. Bakes of the same
 frame count: the two-key bake (``MeshBlender`` of the first and the last key, the baseline)
-and of the first two keys (30 degrees, the motion of one segment), and the ten-key bakes
+and of the first two keys (30 degrees, the motion of one segment, the least bent), the keys
+baked pair by pair as today (one ``MeshBlender`` per segment, at the segment's local time:
+the same frames; each segment's preparation counted apart), and the ten-key bakes
 (``MeshKeysBlender``, "smooth" and "linear"). Per bake: preparation (encoding every key
 once, the first closure), the time per frame including the closures later segments build,
 the steady time per frame (frames that built no closure), what a closure build adds, and
 the quality of the middle frame against the straight line of its segment's keys (the
-two-key bakes: of their keys). Ratios are of CPU time (``time.process_time``), which the
+two-key bakes: of their keys). Against the pairwise bakes, also the whole bake's CPU time
+with all preparations ("bake"). Ratios are of CPU time (``time.process_time``), which the
 other processes of a shared machine do not inflate as much as wall time.
 ``--no-whole-motion`` skips the two-key bake of all 270 degrees (the slowest, at 1e5
 vertices). Writes out/bench/keys.json.
@@ -28,6 +31,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
+from addon.core.keyframes import KeyTimeline  # noqa: E402
 from addon.core.mesh import MeshBlender  # noqa: E402
 from addon.core.mesh_keys import MeshKeysBlender  # noqa: E402
 from addon.core.quality import QualityMeter  # noqa: E402
@@ -85,6 +89,40 @@ def bake(label, make, frames, meter_for):
     }
 
 
+def pairwise_bake(keys, tris, frames):
+    """The ten keys baked as today, one two-key bake per segment (``MeshBlender`` of the
+    segment's keys at its linear local time u, one segment's blender alive at a time): the
+    solves per frame, and beside them every segment's preparation, which a K-key bake
+    replaces by re-keying its closure."""
+    timeline = KeyTimeline(len(keys), None, "linear", False, "linear")
+    _, _, seg, u, _ = timeline.weights(frames)
+    prep_cpu, cpus, current, blender, shapes = 0.0, [], None, None, []
+    for s, t in zip(seg, u):  # one frame at a time, in time order
+        if s != current:
+            blender = None  # the previous segment's closure is freed first (memory)
+            _, cpu, blender = timed(lambda: MeshBlender(keys[s], keys[s + 1], tris))
+            prep_cpu, current = prep_cpu + cpu, s
+        _, cpu, x = timed(lambda: blender.at(float(t)))
+        cpus.append(cpu)
+        shapes.append(x)
+    cpus = np.array(cpus)
+    mid = len(frames) // 2
+    q = QualityMeter(keys[seg[mid]], keys[seg[mid] + 1], tris).against_line(shapes[mid],
+                                                                             float(u[mid]))
+    label = f"two keys per segment ({len(keys) - 1} MeshBlender bakes)"
+    print(f"  {label}: prepared in {prep_cpu:.2f} s cpu, {np.mean(cpus):.3f} s cpu per frame",
+          flush=True)
+    return {
+        "bake": label, "prepare_s": float("nan"), "prepare_cpu_s": prep_cpu,
+        "per_frame_s": float("nan"), "per_frame_cpu_s": float(np.mean(cpus)),
+        "best_frame_s": float("nan"), "frames": len(frames), "frames_building_a_closure": 0,
+        "steady_frame_s": float("nan"), "steady_frame_cpu_s": float(np.mean(cpus)),
+        "closure_build_s": 0.0,
+        "middle_edge_rms": q["edge_rms"], "middle_line_edge_rms": q["line_edge_rms"],
+        "middle_flipped": q["flipped"], "middle_line_flipped": q["line_flipped"],
+    }
+
+
 def run(n_around, n_along, n_frames, whole_motion=True):
     angles = np.linspace(0.0, 270.0, 10)
     keys, tris = bent_cylinder_keys(n_around, n_along, angles)
@@ -111,6 +149,8 @@ def run(n_around, n_along, n_frames, whole_motion=True):
         f = float(blender.timeline.f_of_u(u)[0])
         return QualityMeter(keys[a], keys[b], tris), f
 
+    rows.append(pairwise_bake(keys, tris, frames))
+    pairwise = rows[-1]
     for interp in ("smooth", "linear"):
         rows.append(bake(f"ten keys, {interp} (MeshKeysBlender)",
                          lambda: MeshKeysBlender(keys, tris, interpolation=interp), frames,
@@ -123,6 +163,11 @@ def run(n_around, n_along, n_frames, whole_motion=True):
                                           if whole else float("nan"))
         r["per_frame_vs_two_keys_30"] = r["per_frame_cpu_s"] / segment["per_frame_cpu_s"]
         r["steady_vs_two_keys_30"] = r["steady_frame_cpu_s"] / segment["steady_frame_cpu_s"]
+        r["per_frame_vs_pairwise"] = r["per_frame_cpu_s"] / pairwise["per_frame_cpu_s"]
+        # the whole bake, preparations included: what baking the keys pair by pair costs
+        r["bake_vs_pairwise"] = ((r["prepare_cpu_s"] + n_frames * r["per_frame_cpu_s"])
+                                 / (pairwise["prepare_cpu_s"]
+                                    + n_frames * pairwise["per_frame_cpu_s"]))
         r["vertices"] = n
     return rows
 
@@ -141,15 +186,17 @@ def main():
     rows = run(around, along, args.frames, whole_motion=not args.no_whole_motion)
     head = (f"{'bake':46s} {'verts':>7s} {'prep s':>7s} {'frame s':>8s} {'cpu s':>7s} "
             f"{'st cpu':>7s} {'build':>6s} {'x270':>5s} {'x30':>5s} {'st x30':>6s} "
-            f"{'rms':>7s} {'line':>7s} {'folds':>5s}")
+            f"{'xpair':>5s} {'bake':>5s} {'rms':>7s} {'line':>7s} {'folds':>5s}")
     print(head)
-    print("(ratios x270, x30, st x30: CPU time per frame against the two-key bakes)")
+    print("(ratios x270, x30, st x30, xpair: CPU time per frame against the two-key bakes; "
+          "bake: the whole bake's CPU, preparation included, against the pairwise bakes')")
     for r in rows:
         print(f"{r['bake']:46s} {r['vertices']:7d} {r['prepare_cpu_s']:7.2f} "
               f"{r['per_frame_s']:8.3f} {r['per_frame_cpu_s']:7.3f} "
               f"{r['steady_frame_cpu_s']:7.3f} {r['closure_build_s']:6.2f} "
               f"{r['per_frame_vs_two_keys_270']:5.2f} {r['per_frame_vs_two_keys_30']:5.2f} "
-              f"{r['steady_vs_two_keys_30']:6.2f} {r['middle_edge_rms']:7.4f} "
+              f"{r['steady_vs_two_keys_30']:6.2f} {r['per_frame_vs_pairwise']:5.2f} "
+              f"{r['bake_vs_pairwise']:5.2f} {r['middle_edge_rms']:7.4f} "
               f"{r['middle_line_edge_rms']:7.4f} {r['middle_flipped']:5d}")
     publish("keys", f"Meshes through ten keys against two-key bakes ({rows[0]['vertices']} vertices, "
             f"{args.frames} frames)", {"rows": rows, "frames": args.frames, "quick": bool(args.quick)},
@@ -159,10 +206,14 @@ def main():
              ("closure build cpu s", "closure_build_s", ".2f"),
              ("cpu x two keys 270 deg", "per_frame_vs_two_keys_270", ".2f"),
              ("cpu x two keys 30 deg", "per_frame_vs_two_keys_30", ".2f"),
+             ("cpu x two keys per segment", "per_frame_vs_pairwise", ".2f"),
+             ("whole bake x two keys per segment", "bake_vs_pairwise", ".2f"),
              ("middle edge rms", "middle_edge_rms", ".4f"), ("straight line", "middle_line_edge_rms", ".4f"),
              ("folds", "middle_flipped", "")],
             notes="A bent tube, ten keys from 0 to 270 degrees. Baselines of the same run: the two-key "
-                  "bake of the whole motion (first and last key) and of one segment (keys 0 and 1).")
+                  "bake of the whole motion (first and last key), of one segment (keys 0 and 1, the "
+                  "least bent) and the keys baked pair by pair (one two-key bake per segment, "
+                  "preparations in their own column).")
 
 
 if __name__ == "__main__":
