@@ -14,7 +14,8 @@ the same frames; each segment's preparation counted apart), and the ten-key bake
 once, the first closure), the time per frame including the closures later segments build,
 the steady time per frame (frames that built no closure), what a closure build adds, and
 the quality of the middle frame against the straight line of its segment's keys (the
-two-key bakes: of their keys). Against the pairwise bakes, also the whole bake's CPU time
+two-key bakes: of their keys). The bakes advance in turn, a frame each, so that the load of
+a shared machine weighs on all alike. Against the pairwise bakes, also the whole bake's CPU time
 with all preparations ("bake"). Ratios are of CPU time (``time.process_time``), which the
 other processes of a shared machine do not inflate as much as wall time.
 ``--no-whole-motion`` skips the two-key bake of all 270 degrees (the slowest, at 1e5
@@ -58,69 +59,75 @@ def timed(fn):
     return time.perf_counter() - t0, time.process_time() - c0, out
 
 
-def bake(label, make, frames, meter_for):
-    prep_wall, prep_cpu, blender = timed(make)
-    walls, cpus, shapes, built = [], [], [], []
-    for t in frames:  # one frame at a time, as the bake operator calls it
-        before = set(getattr(blender, "_closures", {}))
-        wall, cpu, x = timed(lambda: blender.at(float(t)))
-        built.append(bool(set(getattr(blender, "_closures", {})) - before))
-        walls.append(wall)
-        cpus.append(cpu)
-        shapes.append(x)
-    walls, cpus, built = np.array(walls), np.array(cpus), np.array(built)
-    steady = walls[~built] if (~built).any() else walls
-    steady_cpu = cpus[~built] if (~built).any() else cpus
-    mid = len(frames) // 2
-    print(f"  {label}: prepared in {prep_wall:.2f} s, {np.mean(walls):.3f} s per frame",
-          flush=True)
-    meter, f = meter_for(blender, frames[mid])
-    q = meter.against_line(shapes[mid], f)
-    return {
-        "bake": label, "prepare_s": prep_wall, "prepare_cpu_s": prep_cpu,
-        "per_frame_s": float(np.mean(walls)), "per_frame_cpu_s": float(np.mean(cpus)),
-        "best_frame_s": float(np.min(walls)), "frames": len(frames),
-        "frames_building_a_closure": int(built.sum()),
-        "steady_frame_s": float(np.mean(steady)), "steady_frame_cpu_s": float(np.mean(steady_cpu)),
-        "closure_build_s": (float(np.mean(cpus[built]) - np.mean(steady_cpu)) if built.any()
-                            else 0.0),
-        "middle_edge_rms": q["edge_rms"], "middle_line_edge_rms": q["line_edge_rms"],
-        "middle_flipped": q["flipped"], "middle_line_flipped": q["line_flipped"],
-    }
+class Bake:
+    """One bake of the comparison, advanced a frame at a time (``frame``) in turn with the
+    others, so that every bake's frames see the same load of a shared machine."""
+
+    def __init__(self, label, make, meter_for):
+        self.label, self.meter_for = label, meter_for
+        self.prep_wall, self.prep_cpu, self.blender = timed(make)
+        self.walls, self.cpus, self.shapes, self.built = [], [], [], []
+
+    def frame(self, t):
+        """The in-between at t, timed (as the bake operator calls it, one time per call)."""
+        before = set(getattr(self.blender, "_closures", {}))
+        wall, cpu, x = timed(lambda: self.blender.at(float(t)))
+        self.built.append(bool(set(getattr(self.blender, "_closures", {})) - before))
+        self.walls.append(wall)
+        self.cpus.append(cpu)
+        self.shapes.append(x)
+
+    def row(self, frames):
+        walls, cpus, built = np.array(self.walls), np.array(self.cpus), np.array(self.built)
+        steady = walls[~built] if (~built).any() else walls
+        steady_cpu = cpus[~built] if (~built).any() else cpus
+        mid = len(frames) // 2
+        print(f"  {self.label}: prepared in {self.prep_cpu:.2f} s cpu, {np.mean(cpus):.3f} s "
+              f"cpu per frame", flush=True)
+        meter, f = self.meter_for(self.blender, frames[mid])
+        q = meter.against_line(self.shapes[mid], f)
+        return {
+            "bake": self.label, "prepare_s": self.prep_wall, "prepare_cpu_s": self.prep_cpu,
+            "per_frame_s": float(np.mean(walls)), "per_frame_cpu_s": float(np.mean(cpus)),
+            "best_frame_s": float(np.min(walls)), "frames": len(frames),
+            "frames_building_a_closure": int(built.sum()),
+            "steady_frame_s": float(np.mean(steady)),
+            "steady_frame_cpu_s": float(np.mean(steady_cpu)),
+            "closure_build_s": (float(np.mean(cpus[built]) - np.mean(steady_cpu)) if built.any()
+                                else 0.0),
+            "middle_edge_rms": q["edge_rms"], "middle_line_edge_rms": q["line_edge_rms"],
+            "middle_flipped": q["flipped"], "middle_line_flipped": q["line_flipped"],
+        }
 
 
-def pairwise_bake(keys, tris, frames):
+class PairwiseBake(Bake):
     """The ten keys baked as today, one two-key bake per segment (``MeshBlender`` of the
     segment's keys at its linear local time u, one segment's blender alive at a time): the
-    solves per frame, and beside them every segment's preparation, which a K-key bake
+    solves per frame, and apart from them every segment's preparation, which a K-key bake
     replaces by re-keying its closure."""
-    timeline = KeyTimeline(len(keys), None, "linear", False, "linear")
-    _, _, seg, u, _ = timeline.weights(frames)
-    prep_cpu, cpus, current, blender, shapes = 0.0, [], None, None, []
-    for s, t in zip(seg, u):  # one frame at a time, in time order
-        if s != current:
-            blender = None  # the previous segment's closure is freed first (memory)
-            _, cpu, blender = timed(lambda: MeshBlender(keys[s], keys[s + 1], tris))
-            prep_cpu, current = prep_cpu + cpu, s
-        _, cpu, x = timed(lambda: blender.at(float(t)))
-        cpus.append(cpu)
-        shapes.append(x)
-    cpus = np.array(cpus)
-    mid = len(frames) // 2
-    q = QualityMeter(keys[seg[mid]], keys[seg[mid] + 1], tris).against_line(shapes[mid],
-                                                                             float(u[mid]))
-    label = f"two keys per segment ({len(keys) - 1} MeshBlender bakes)"
-    print(f"  {label}: prepared in {prep_cpu:.2f} s cpu, {np.mean(cpus):.3f} s cpu per frame",
-          flush=True)
-    return {
-        "bake": label, "prepare_s": float("nan"), "prepare_cpu_s": prep_cpu,
-        "per_frame_s": float("nan"), "per_frame_cpu_s": float(np.mean(cpus)),
-        "best_frame_s": float("nan"), "frames": len(frames), "frames_building_a_closure": 0,
-        "steady_frame_s": float("nan"), "steady_frame_cpu_s": float(np.mean(cpus)),
-        "closure_build_s": 0.0,
-        "middle_edge_rms": q["edge_rms"], "middle_line_edge_rms": q["line_edge_rms"],
-        "middle_flipped": q["flipped"], "middle_line_flipped": q["line_flipped"],
-    }
+
+    def __init__(self, keys, tris):
+        super().__init__(f"two keys per segment ({len(keys) - 1} MeshBlender bakes)",
+                         lambda: None, self._meter)
+        self.keys, self.tris = keys, tris
+        self.timeline = KeyTimeline(len(keys), None, "linear", False, "linear")
+        self.segment, self.prep_wall = None, float("nan")
+        self.located = []
+
+    def frame(self, t):
+        seg, u = (int(x[0]) if i == 0 else float(x[0])
+                  for i, x in enumerate(self.timeline.weights(np.array([t]))[2:4]))
+        if seg != self.segment:
+            self.blender = None  # the previous segment's closure is freed first (memory)
+            _, cpu, self.blender = timed(
+                lambda: MeshBlender(self.keys[seg], self.keys[seg + 1], self.tris))
+            self.prep_cpu, self.segment = self.prep_cpu + cpu, seg
+        self.located.append((seg, u))
+        super().frame(u)
+
+    def _meter(self, blender, t):
+        seg, u = self.located[len(self.located) // 2]
+        return QualityMeter(self.keys[seg], self.keys[seg + 1], self.tris), u
 
 
 def run(n_around, n_along, n_frames, whole_motion=True):
@@ -128,20 +135,20 @@ def run(n_around, n_along, n_frames, whole_motion=True):
     keys, tris = bent_cylinder_keys(n_around, n_along, angles)
     n = keys[0].shape[0]
     frames = np.linspace(0.0, 1.0, n_frames)
-    rows = []
+    bakes = []
 
     def pair_meter(blender, t):
         return QualityMeter(keys[0], keys[-1], tris), t
 
     if whole_motion:
-        rows.append(bake("two keys, 270 deg (MeshBlender, first, last)",
-                         lambda: MeshBlender(keys[0], keys[-1], tris), frames, pair_meter))
+        bakes.append(Bake("two keys, 270 deg (MeshBlender, first, last)",
+                          lambda: MeshBlender(keys[0], keys[-1], tris), pair_meter))
 
     def first_pair_meter(blender, t):
         return QualityMeter(keys[0], keys[1], tris), t
 
-    rows.append(bake("two keys, 30 deg (MeshBlender, keys 0, 1)",
-                     lambda: MeshBlender(keys[0], keys[1], tris), frames, first_pair_meter))
+    bakes.append(Bake("two keys, 30 deg (MeshBlender, keys 0, 1)",
+                      lambda: MeshBlender(keys[0], keys[1], tris), first_pair_meter))
 
     def segment_meter(blender, t):
         seg, u = blender.timeline.locate(np.array([t]))
@@ -149,15 +156,19 @@ def run(n_around, n_along, n_frames, whole_motion=True):
         f = float(blender.timeline.f_of_u(u)[0])
         return QualityMeter(keys[a], keys[b], tris), f
 
-    rows.append(pairwise_bake(keys, tris, frames))
-    pairwise = rows[-1]
+    bakes.append(PairwiseBake(keys, tris))
     for interp in ("smooth", "linear"):
-        rows.append(bake(f"ten keys, {interp} (MeshKeysBlender)",
-                         lambda: MeshKeysBlender(keys, tris, interpolation=interp), frames,
-                         segment_meter))
+        bakes.append(Bake(f"ten keys, {interp} (MeshKeysBlender)",
+                          lambda: MeshKeysBlender(keys, tris, interpolation=interp),
+                          segment_meter))
+    for t in frames:  # the bakes in turn, a frame each: the same load for all
+        for bake in bakes:
+            bake.frame(t)
+    rows = [bake.row(frames) for bake in bakes]
     # CPU time is the measure: wall time on a shared machine measures the other processes
     whole = rows[0] if whole_motion else None
     segment = rows[1] if whole_motion else rows[0]
+    pairwise = rows[2] if whole_motion else rows[1]
     for r in rows:
         r["per_frame_vs_two_keys_270"] = (r["per_frame_cpu_s"] / whole["per_frame_cpu_s"]
                                           if whole else float("nan"))
