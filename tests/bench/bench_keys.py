@@ -19,7 +19,8 @@ a shared machine weighs on all alike. Against the pairwise bakes, also the whole
 with all preparations ("bake"). Ratios are of CPU time (``time.process_time``), which the
 other processes of a shared machine do not inflate as much as wall time.
 ``--no-whole-motion`` skips the two-key bake of all 270 degrees (the slowest, at 1e5
-vertices). Writes out/bench/keys.json.
+vertices), ``--no-pairwise`` the pairwise bakes, ``--interpolations smooth`` the linear
+ten-key bake. Writes out/bench/keys.json.
 """
 
 import argparse
@@ -130,7 +131,8 @@ class PairwiseBake(Bake):
         return QualityMeter(self.keys[seg], self.keys[seg + 1], self.tris), u
 
 
-def run(n_around, n_along, n_frames, whole_motion=True):
+def run(n_around, n_along, n_frames, whole_motion=True, pairwise=True,
+        interpolations=("smooth", "linear")):
     angles = np.linspace(0.0, 270.0, 10)
     keys, tris = bent_cylinder_keys(n_around, n_along, angles)
     n = keys[0].shape[0]
@@ -156,8 +158,9 @@ def run(n_around, n_along, n_frames, whole_motion=True):
         f = float(blender.timeline.f_of_u(u)[0])
         return QualityMeter(keys[a], keys[b], tris), f
 
-    bakes.append(PairwiseBake(keys, tris))
-    for interp in ("smooth", "linear"):
+    if pairwise:
+        bakes.append(PairwiseBake(keys, tris))
+    for interp in interpolations:
         bakes.append(Bake(f"ten keys, {interp} (MeshKeysBlender)",
                           lambda: MeshKeysBlender(keys, tris, interpolation=interp),
                           segment_meter))
@@ -168,17 +171,20 @@ def run(n_around, n_along, n_frames, whole_motion=True):
     # CPU time is the measure: wall time on a shared machine measures the other processes
     whole = rows[0] if whole_motion else None
     segment = rows[1] if whole_motion else rows[0]
-    pairwise = rows[2] if whole_motion else rows[1]
+    pairwise = (rows[2] if whole_motion else rows[1]) if pairwise else None
+    nan = float("nan")
     for r in rows:
         r["per_frame_vs_two_keys_270"] = (r["per_frame_cpu_s"] / whole["per_frame_cpu_s"]
                                           if whole else float("nan"))
         r["per_frame_vs_two_keys_30"] = r["per_frame_cpu_s"] / segment["per_frame_cpu_s"]
         r["steady_vs_two_keys_30"] = r["steady_frame_cpu_s"] / segment["steady_frame_cpu_s"]
-        r["per_frame_vs_pairwise"] = r["per_frame_cpu_s"] / pairwise["per_frame_cpu_s"]
+        r["per_frame_vs_pairwise"] = (r["per_frame_cpu_s"] / pairwise["per_frame_cpu_s"]
+                                      if pairwise else nan)
         # the whole bake, preparations included: what baking the keys pair by pair costs
         r["bake_vs_pairwise"] = ((r["prepare_cpu_s"] + n_frames * r["per_frame_cpu_s"])
                                  / (pairwise["prepare_cpu_s"]
-                                    + n_frames * pairwise["per_frame_cpu_s"]))
+                                    + n_frames * pairwise["per_frame_cpu_s"])
+                                 if pairwise else nan)
         r["vertices"] = n
     return rows
 
@@ -191,10 +197,16 @@ def main():
     parser.add_argument("--frames", type=int, default=28)
     parser.add_argument("--no-whole-motion", action="store_true",
                         help="skip the two-key bake of the whole 270 degrees (the slowest)")
+    parser.add_argument("--no-pairwise", action="store_true",
+                        help="skip the pairwise bakes (one two-key bake per segment)")
+    parser.add_argument("--interpolations", default="smooth,linear",
+                        help="the ten-key bakes' interpolations, comma-separated")
     args = parser.parse_args()
     around, along = (50, 50) if args.quick else (250, 400)
     around, along = args.around or around, args.along or along
-    rows = run(around, along, args.frames, whole_motion=not args.no_whole_motion)
+    rows = run(around, along, args.frames, whole_motion=not args.no_whole_motion,
+               pairwise=not args.no_pairwise,
+               interpolations=tuple(args.interpolations.split(",")))
     head = (f"{'bake':46s} {'verts':>7s} {'prep s':>7s} {'frame s':>8s} {'cpu s':>7s} "
             f"{'st cpu':>7s} {'build':>6s} {'x270':>5s} {'x30':>5s} {'st x30':>6s} "
             f"{'xpair':>5s} {'bake':>5s} {'rms':>7s} {'line':>7s} {'folds':>5s}")
