@@ -514,10 +514,13 @@ def weights_stray(weight, reference):
 def stray_multigrid(lent, matrix):
     """The multigrid of a closure whose weights stray from the lent multigrid's: ``matrix``'s
     own Galerkin operators on the lent one's aggregates (``AggregationAMG.with_matrix``),
-    as good a preconditioner as a multigrid built for ``matrix`` (position PCG on a tube bent
-    through 270 degrees in ten keys: 16 and 24 iterations against 14 and 16, the lent one's
-    48 and 95) at about half its cost. It depends on the lent multigrid and ``matrix``
-    alone: a segment's preconditioner does not depend on the segments solved before it."""
+    nearly as good a preconditioner as a multigrid built for ``matrix`` at about half its
+    cost (a tube bent through 270 degrees in ten keys, 2.4e4 vertices, PCG to 1e-6 from
+    random right-hand sides: the last two segments' position solves 16 and 24 iterations
+    against 14 and 16 with multigrids of their own and 48 and 95 with the lent one; the last
+    segment's frame multigrid 19 against 20 and 28). It depends on the lent multigrid and
+    ``matrix`` alone: a segment's preconditioner does not depend on the segments solved
+    before it."""
     return lent.with_matrix(matrix)
 
 
