@@ -50,7 +50,7 @@ import numpy as np
 from . import anchor, marching, sparse
 from . import frames as fr
 from .errors import MorphError
-from .graph import bfs_tree, graph_centres
+from .graph import bfs_tree, csr_of_sorted_edges, gather, graph_centres
 from .quality import QualityMeter
 from .tolerances import tol
 from .topology import connected_components, triangle_adjacency
@@ -1441,9 +1441,9 @@ class MeshClosure:
         region = np.zeros(self.n_vertices, dtype=bool)
         region[self.meter.edges[bad_edge].reshape(-1)] = True
         region[self.tris[folded].reshape(-1)] = True
-        region = _dilate(region, self.tris, REPAIR_RINGS)
+        region = self._grow_region(region, REPAIR_RINGS)
         inner = region[self.tris].any(axis=1)
-        outer = _dilate(region, self.tris, 1)[self.tris].any(axis=1)
+        outer = self._grow_region(region, 1)[self.tris].any(axis=1)
         return np.where(inner, 1.0, np.where(outer, 0.5, 0.0))
 
     def _unfold(self, x, f, line, line_folded, line_worst):
@@ -1504,7 +1504,7 @@ class MeshClosure:
         than ``UNFOLD_MAX_VERTICES`` vertices."""
         mask = np.zeros(self.n_vertices, dtype=bool)
         mask[self.tris[folded].reshape(-1)] = True
-        mask = _dilate(mask, self.tris, rings) & ~self._fixed_vert
+        mask = self._grow_region(mask, rings) & ~self._fixed_vert
         patch = np.flatnonzero(mask)
         m = patch.size
         if m == 0 or m > UNFOLD_MAX_VERTICES:
@@ -1562,8 +1562,29 @@ class MeshClosure:
         solve's cost."""
         region = np.zeros(self.n_vertices, dtype=bool)
         region[self.tris[tri_pull > 0].reshape(-1)] = True
-        region = _dilate(region, self.tris, REPAIR_HALO)
+        region = self._grow_region(region, REPAIR_HALO)
         return np.flatnonzero(region[self.tris].any(axis=1) & ~self._fixed_tri)
+
+    def _grow_region(self, mask, rings):
+        """Vertex mask (n,) grown by ``rings`` rings of neighbours: ``_dilate``'s result (the
+        corners of the triangles at a vertex are its edge neighbours), by a breadth-first
+        search that touches only each ring's new vertices instead of every triangle per
+        ring (the repair's halo of 16 rings cost 30 ms a pass on the elephant)."""
+        if getattr(self, "_vertex_graph", None) is None:  # the meter's edges: sorted, unique
+            edges = self.meter.edges
+            self._vertex_graph = csr_of_sorted_edges(edges[:, 0], edges[:, 1],
+                                                     self.n_vertices)
+        indptr, indices = self._vertex_graph
+        out = np.array(mask, dtype=bool, copy=True)
+        frontier = np.flatnonzero(out)
+        for _ in range(rings):  # loop over rings
+            if frontier.size == 0:
+                break
+            reached = gather(indptr, indices, frontier)[1].astype(np.intp)
+            reached = np.unique(reached[~out[reached]])
+            out[reached] = True
+            frontier = reached
+        return out
 
     def _solve_frames_local(self, rel, weight, frames, free):
         """Frames (T, 3, 3) after re-solving the frame system with relative rotations ``rel``
@@ -1722,23 +1743,22 @@ class MeshClosure:
         if self.repair_passes > 0 and self.pairs.size:
             line_dev, _ = self.meter.edge_deviation(line, f)
             line_folded = self.meter.folded_triangles(line)
-            line_code, tri_pull = None, np.zeros(self.n_triangles)
+            line_code, tri_pull = _RegionCode(self, line, local), np.zeros(self.n_triangles)
             for _ in range(self.repair_passes):  # a pass or two; most frames need none
                 more = self._repair_weights(x, f, line_dev, line_folded)
                 if more is None:
                     break
                 tri_pull = np.maximum(tri_pull, more)  # regions only grow
-                if line_code is None:
-                    line_code = self.intrinsic_code(line)
                 pull = np.maximum(tri_pull[self.pairs[:, 0]], tri_pull[self.pairs[:, 1]])
                 # the region's code moves to the straight line's: its relative rotations and
                 # its triangles' shapes
                 sel = np.flatnonzero(pull > 0)
+                line_rel, line_local = line_code.rows(sel, tri_pull > 0)
                 rel_r = rel.copy()
                 rel_r[sel] = fr.matrix_from_quat(anchor.slerp_rotations(
-                    fr.quat_from_matrix(rel[sel]), fr.quat_from_matrix(line_code[0][sel]),
+                    fr.quat_from_matrix(rel[sel]), fr.quat_from_matrix(line_rel),
                     pull[sel]))
-                local_r = local + tri_pull[:, None, None] * (line_code[1] - local)
+                local_r = local + tri_pull[:, None, None] * (line_local - local)
                 # a repaired hinge is trusted in full, sliver or not: folds sit in slivers
                 weight_r = np.maximum(self.pair_weight, pull)
                 # the frames again on the region and its halo only; the positions integrate
@@ -1823,3 +1843,55 @@ class MeshClosure:
         """Rigid motion of the whole shape fitting its largest component onto ``target``."""
         rot, shift = fr.rigid_fit(x[self._main], target[self._main])
         return x @ rot.T + shift
+
+
+class _RegionCode:
+    """The straight line's intrinsic code (``MeshClosure.intrinsic_code``) measured only
+    where a repair needs it: the relative rotations of the pulled pairs and the in-frame
+    edges of the pulled triangles, each row measured once and when first asked for (a
+    repair's region is a few hundred of the mesh's triangles; the whole code cost the
+    elephant 80 ms a repaired frame). Every row is the whole code's, bit for bit: a row
+    depends on its own triangles (and a degenerate one's host) alone. Where a degenerate
+    triangle without a host (``_frames_without_host``, which looks across its component)
+    is involved, the whole code is measured instead."""
+
+    def __init__(self, closure, line, local):
+        self.closure, self.line = closure, line
+        self.frames = np.zeros((closure.n_triangles, 3, 3))
+        self.measured = np.zeros(closure.n_triangles, dtype=bool)
+        self.local = np.array(local, copy=True)  # unpulled rows: the target's own
+        self.whole = None
+
+    def rows(self, pair_index, tri_mask):
+        """(relative rotations (len(pair_index), 3, 3) of those pairs, in-frame edges (T, 2, 3)
+        with the straight line's rows where ``tri_mask`` and the target's elsewhere)."""
+        c = self.closure
+        if self.whole is None:
+            need = np.zeros(c.n_triangles, dtype=bool)
+            need[c.pairs[pair_index].reshape(-1)] = True
+            need |= tri_mask
+            if c._degenerate.size:
+                deg = np.zeros(c.n_triangles, dtype=bool)
+                deg[c._degenerate] = True
+                if np.any(need & deg & (c.frame_host == np.arange(c.n_triangles))):
+                    self.whole = c.intrinsic_code(self.line)
+            if self.whole is None:
+                self._measure(np.flatnonzero(need & ~self.measured))
+        if self.whole is not None:
+            rel, local = self.whole
+            return rel[pair_index], np.where(tri_mask[:, None, None], local, self.local)
+        pairs = c.pairs[pair_index]
+        rel = _pair_rotations(self.frames, pairs) if pairs.size else np.zeros((0, 3, 3))
+        return rel, self.local
+
+    def _measure(self, new):
+        """Frames and in-frame edges of the triangles ``new`` (as ``intrinsic_code``)."""
+        if new.size == 0:
+            return
+        c = self.closure
+        source = new
+        if c._degenerate.size:  # a degenerate triangle takes its host's frame
+            source = c.frame_host[new]
+        self.frames[new] = triangle_frames(self.line, c.tris[source])
+        self.local[new] = _in_frame_edges(self.line, c.tris[new], self.frames[new])
+        self.measured[new] = True
