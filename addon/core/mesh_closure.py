@@ -1427,15 +1427,21 @@ class MeshClosure:
         self._record("positions", info, best_norm, scale)
         return (best + delta.T) @ turn.T
 
-    def _repair_weights(self, x, f, line_dev, line_folded):
+    def _repair_weights(self, x, f, line):
         """Per triangle, how far its code moves to the straight line's (0..1), or None when
-        ``x`` has nothing worse than the straight line: edges off by more than
-        ``REPAIR_EDGE`` and more than the straight line's, triangles folded where the
-        straight line's are not. The region is grown by ``REPAIR_RINGS`` rings (weight 1),
-        then fades over one more ring (weight 0.5)."""
+        ``x`` has nothing worse than the straight line (``line``: its ``_LineMeasures``):
+        edges off by more than ``REPAIR_EDGE`` and more than the straight line's, triangles
+        folded where the straight line's are not. The region is grown by ``REPAIR_RINGS``
+        rings (weight 1), then fades over one more ring (weight 0.5). The straight line is
+        measured only where ``x`` has such an edge or a fold (most frames have neither); the
+        folds of ``x`` are kept for ``_unfold`` (``self._folds_of``)."""
         dev, ok = self.meter.edge_deviation(x, f)
-        bad_edge = ok & (dev > np.maximum(line_dev, REPAIR_EDGE))
-        folded = self.meter.folded_triangles(x) & ~line_folded
+        bad_edge = ok & (dev > REPAIR_EDGE)
+        if bad_edge.any():
+            bad_edge &= dev > line.dev
+        x_folded = self.meter.folded_triangles(x)
+        self._folds_of = (x, x_folded)
+        folded = x_folded & ~line.folded if x_folded.any() else x_folded
         if not bad_edge.any() and not folded.any():
             return None
         region = np.zeros(self.n_vertices, dtype=bool)
@@ -1446,11 +1452,13 @@ class MeshClosure:
         outer = self._grow_region(region, 1)[self.tris].any(axis=1)
         return np.where(inner, 1.0, np.where(outer, 0.5, 0.0))
 
-    def _unfold(self, x, f, line, line_folded, line_worst):
+    def _unfold(self, x, f, line, line_folded, line_worst, x_folded=None):
         """``x`` with the folds the straight line does not have unfolded where that can be
         done without a worse edge (``UNFOLD_*``); the count of vertices moved goes into
-        ``last_report["unfolded_vertices"]``."""
-        folded = self.meter.folded_triangles(x) & ~line_folded
+        ``last_report["unfolded_vertices"]``. ``x_folded``: the folds of ``x``
+        (``meter.folded_triangles``) when measured already."""
+        x_folded = self.meter.folded_triangles(x) if x_folded is None else x_folded
+        folded = x_folded & ~line_folded
         if not folded.any():
             return x
         best, best_count = x, int(np.count_nonzero(folded))
@@ -1741,14 +1749,15 @@ class MeshClosure:
         frames = self.solve_frames(f, rel)
         x = self.solve_positions(f, frames, local, initial)
         if self.repair_passes > 0 and self.pairs.size:
-            line_dev, _ = self.meter.edge_deviation(line, f)
-            line_folded = self.meter.folded_triangles(line)
-            line_code, tri_pull = _RegionCode(self, line, local), np.zeros(self.n_triangles)
+            measures = _LineMeasures(self.meter, line, f)
+            line_code, tri_pull = None, np.zeros(self.n_triangles)
             for _ in range(self.repair_passes):  # a pass or two; most frames need none
-                more = self._repair_weights(x, f, line_dev, line_folded)
+                more = self._repair_weights(x, f, measures)
                 if more is None:
                     break
                 tri_pull = np.maximum(tri_pull, more)  # regions only grow
+                if line_code is None:
+                    line_code = _RegionCode(self, line, local)
                 pull = np.maximum(tri_pull[self.pairs[:, 0]], tri_pull[self.pairs[:, 1]])
                 # the region's code moves to the straight line's: its relative rotations and
                 # its triangles' shapes
@@ -1768,7 +1777,11 @@ class MeshClosure:
                                                   self._repair_domain(tri_pull))
                 x = self.solve_positions(f, frames, local_r, initial, previous=x)
                 self.last_report["repaired_triangles"] = int(np.count_nonzero(tri_pull))
-            x = self._unfold(x, f, line, line_folded, float(line_dev.max(initial=0.0)))
+            seen, x_folded = self._folds_of
+            self._folds_of = None  # not kept alive between solves
+            x_folded = x_folded if seen is x else self.meter.folded_triangles(x)
+            if x_folded.any():  # else there is nothing to unfold (and no line to measure)
+                x = self._unfold(x, f, line, measures.folded, measures.worst, x_folded)
         x = self._arrange_components(x, f)
         if initial is not None and fit_initial:
             x = self._fit_to(x, initial)
@@ -1859,7 +1872,8 @@ class _RegionCode:
         self.closure, self.line = closure, line
         self.frames = np.zeros((closure.n_triangles, 3, 3))
         self.measured = np.zeros(closure.n_triangles, dtype=bool)
-        self.local = np.array(local, copy=True)  # unpulled rows: the target's own
+        self.target = local
+        self.local = np.array(local, copy=True)  # the straight line's rows once measured
         self.whole = None
 
     def rows(self, pair_index, tri_mask):
@@ -1879,10 +1893,10 @@ class _RegionCode:
                 self._measure(np.flatnonzero(need & ~self.measured))
         if self.whole is not None:
             rel, local = self.whole
-            return rel[pair_index], np.where(tri_mask[:, None, None], local, self.local)
+            return rel[pair_index], np.where(tri_mask[:, None, None], local, self.target)
         pairs = c.pairs[pair_index]
         rel = _pair_rotations(self.frames, pairs) if pairs.size else np.zeros((0, 3, 3))
-        return rel, self.local
+        return rel, np.where(tri_mask[:, None, None], self.local, self.target)
 
     def _measure(self, new):
         """Frames and in-frame edges of the triangles ``new`` (as ``intrinsic_code``)."""
@@ -1895,3 +1909,29 @@ class _RegionCode:
         self.frames[new] = triangle_frames(self.line, c.tris[source])
         self.local[new] = _in_frame_edges(self.line, c.tris[new], self.frames[new])
         self.measured[new] = True
+
+
+class _LineMeasures:
+    """What the repair compares with on the straight line at blend value f, measured when
+    first needed: its edges' relative deviations ``dev`` (E,) (the meter's
+    ``edge_deviation``), their largest ``worst`` and its folded triangles ``folded`` (T,)."""
+
+    def __init__(self, meter, line, f):
+        self.meter, self.line, self.f = meter, line, f
+        self._dev = self._folded = None
+
+    @property
+    def dev(self):
+        if self._dev is None:
+            self._dev = self.meter.edge_deviation(self.line, self.f)[0]
+        return self._dev
+
+    @property
+    def worst(self):
+        return float(self.dev.max(initial=0.0))
+
+    @property
+    def folded(self):
+        if self._folded is None:
+            self._folded = self.meter.folded_triangles(self.line)
+        return self._folded
