@@ -21,18 +21,31 @@ def _triangle_geometry(points, tris):
     length, and whether the triangle has a normal at all (not collinear within
     ``tol.normal`` of its sides' squared lengths). One gather of the corners serves all
     three: a report measures them on every frame."""
-    p = points[tris]
+    return _corner_geometry(points[tris])
+
+
+def _corner_geometry(p):
+    """``_triangle_geometry`` of the gathered corners p (T, 3, 3)."""
     u, v = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    cross = np.cross(u, v)
+    cross = _cross(u, v)
     length = np.linalg.norm(cross, axis=1)
     scale = np.einsum("ij,ij->i", u, u) + np.einsum("ij,ij->i", v, v)
     return cross, length, length > tol.normal * scale
 
 
-def _volume(points, tris):
-    """Signed volume of a closed triangle mesh (divergence theorem, origin-independent)."""
-    p = points[tris] - points.mean(axis=0)
-    return float(np.sum(np.einsum("ij,ij->i", p[:, 0], np.cross(p[:, 1], p[:, 2]))) / 6.0)
+def _cross(a, b):
+    """Cross products of (m, 3) arrays: np.cross's values, without its per-call reshaping
+    (a report takes two or three per frame)."""
+    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
+                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
+                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
+
+
+def _volume(points, tris, corners=None):
+    """Signed volume of a closed triangle mesh (divergence theorem, origin-independent).
+    ``corners``: ``points[tris]`` when gathered already."""
+    p = (points[tris] if corners is None else corners) - points.mean(axis=0)
+    return float(np.sum(np.einsum("ij,ij->i", p[:, 0], _cross(p[:, 1], p[:, 2]))) / 6.0)
 
 
 def _blend_value(f):
@@ -237,7 +250,8 @@ class QualityMeter:
             if mean_len > 0:
                 zero_max = float(self._lengths(points)[zero].max()) / mean_len
 
-        geometry = _triangle_geometry(points, self.tris)
+        corners = points[self.tris]
+        geometry = _corner_geometry(corners)
         area = 0.5 * geometry[1]
         area_change = (_relative_change(area.sum(),
                                         (1.0 - f) * self.area0.sum() + f * self.area1.sum())
@@ -245,7 +259,8 @@ class QualityMeter:
         volume_change = None
         if self.closed:
             vol_target = (1.0 - f) * self.volumes[0] + f * self.volumes[1]
-            volume_change = _relative_change(abs(_volume(points, self.tris)), abs(vol_target))
+            volume_change = _relative_change(abs(_volume(points, self.tris, corners)),
+                                             abs(vol_target))
 
         folded = self._folded(geometry)
         flipped = int(np.count_nonzero(folded))
