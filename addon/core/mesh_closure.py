@@ -1599,7 +1599,12 @@ class MeshClosure:
         and pair weights ``weight`` (both (P, ...)) on the triangles ``free`` only, the others
         held at ``frames`` (their Dirichlet data). The same solve as ``solve_frames`` (anchor
         gauge, two columns of G = F^T, Jacobi-multigrid-Jacobi) on the extracted subsystem,
-        whose dual-Laplacian multigrid is built here (it is small)."""
+        whose dual-Laplacian multigrid is built here (it is small). The global solve's
+        frustrated patch (``_frame_patch``), restricted to this system, halves its PCG
+        iterations (face, lion, elephant: 404 to 180 over their repaired frames) but its
+        Chebyshev steps on a few thousand triangles cost as much as the iterations saved
+        (numpy's per-call cost dominates there: 2.80 s against 2.84 s of CPU), in float32
+        too: so not here."""
         m = free.size
         if m == 0:
             return frames
