@@ -438,6 +438,85 @@ def _dilate(mask, tris, rings):
     return mask
 
 
+class _RegionCode:
+    """The straight line's intrinsic code (``MeshClosure.intrinsic_code``) measured only
+    where a repair needs it: the relative rotations of the pulled pairs and the in-frame
+    edges of the pulled triangles, each row measured once and when first asked for (a
+    repair's region is a few hundred of the mesh's triangles; the whole code cost the
+    elephant 80 ms a repaired frame). Every row is the whole code's, bit for bit: a row
+    depends on its own triangles (and a degenerate one's host) alone. Where a degenerate
+    triangle without a host (``_frames_without_host``, which looks across its component)
+    is involved, the whole code is measured instead."""
+
+    def __init__(self, closure, line, local):
+        self.closure, self.line = closure, line
+        self.frames = np.zeros((closure.n_triangles, 3, 3))
+        self.measured = np.zeros(closure.n_triangles, dtype=bool)
+        self.target = local
+        self.local = np.array(local, copy=True)  # the straight line's rows once measured
+        self.whole = None
+
+    def rows(self, pair_index, tri_mask):
+        """(relative rotations (len(pair_index), 3, 3) of those pairs, in-frame edges (T, 2, 3)
+        with the straight line's rows where ``tri_mask`` and the target's elsewhere)."""
+        c = self.closure
+        if self.whole is None:
+            need = np.zeros(c.n_triangles, dtype=bool)
+            need[c.pairs[pair_index].reshape(-1)] = True
+            need |= tri_mask
+            if c._degenerate.size:
+                deg = np.zeros(c.n_triangles, dtype=bool)
+                deg[c._degenerate] = True
+                if np.any(need & deg & (c.frame_host == np.arange(c.n_triangles))):
+                    self.whole = c.intrinsic_code(self.line)
+            if self.whole is None:
+                self._measure(np.flatnonzero(need & ~self.measured))
+        if self.whole is not None:
+            rel, local = self.whole
+            return rel[pair_index], np.where(tri_mask[:, None, None], local, self.target)
+        pairs = c.pairs[pair_index]
+        rel = _pair_rotations(self.frames, pairs) if pairs.size else np.zeros((0, 3, 3))
+        return rel, np.where(tri_mask[:, None, None], self.local, self.target)
+
+    def _measure(self, new):
+        """Frames and in-frame edges of the triangles ``new`` (as ``intrinsic_code``)."""
+        if new.size == 0:
+            return
+        c = self.closure
+        source = new
+        if c._degenerate.size:  # a degenerate triangle takes its host's frame
+            source = c.frame_host[new]
+        self.frames[new] = triangle_frames(self.line, c.tris[source])
+        self.local[new] = _in_frame_edges(self.line, c.tris[new], self.frames[new])
+        self.measured[new] = True
+
+
+class _LineMeasures:
+    """What the repair compares with on the straight line at blend value f, measured when
+    first needed: its edges' relative deviations ``dev`` (E,) (the meter's
+    ``edge_deviation``), their largest ``worst`` and its folded triangles ``folded`` (T,)."""
+
+    def __init__(self, meter, line, f):
+        self.meter, self.line, self.f = meter, line, f
+        self._dev = self._folded = None
+
+    @property
+    def dev(self):
+        if self._dev is None:
+            self._dev = self.meter.edge_deviation(self.line, self.f)[0]
+        return self._dev
+
+    @property
+    def worst(self):
+        return float(self.dev.max(initial=0.0))
+
+    @property
+    def folded(self):
+        if self._folded is None:
+            self._folded = self.meter.folded_triangles(self.line)
+        return self._folded
+
+
 class SharedPreconditioners(NamedTuple):
     """Multigrids lent to the closures of one set of triangles: the frame solve's (dual
     graph, ``anchor_tris`` fixed) and the position solve's, with the weights they were built
@@ -1862,81 +1941,3 @@ class MeshClosure:
         rot, shift = fr.rigid_fit(x[self._main], target[self._main])
         return x @ rot.T + shift
 
-
-class _RegionCode:
-    """The straight line's intrinsic code (``MeshClosure.intrinsic_code``) measured only
-    where a repair needs it: the relative rotations of the pulled pairs and the in-frame
-    edges of the pulled triangles, each row measured once and when first asked for (a
-    repair's region is a few hundred of the mesh's triangles; the whole code cost the
-    elephant 80 ms a repaired frame). Every row is the whole code's, bit for bit: a row
-    depends on its own triangles (and a degenerate one's host) alone. Where a degenerate
-    triangle without a host (``_frames_without_host``, which looks across its component)
-    is involved, the whole code is measured instead."""
-
-    def __init__(self, closure, line, local):
-        self.closure, self.line = closure, line
-        self.frames = np.zeros((closure.n_triangles, 3, 3))
-        self.measured = np.zeros(closure.n_triangles, dtype=bool)
-        self.target = local
-        self.local = np.array(local, copy=True)  # the straight line's rows once measured
-        self.whole = None
-
-    def rows(self, pair_index, tri_mask):
-        """(relative rotations (len(pair_index), 3, 3) of those pairs, in-frame edges (T, 2, 3)
-        with the straight line's rows where ``tri_mask`` and the target's elsewhere)."""
-        c = self.closure
-        if self.whole is None:
-            need = np.zeros(c.n_triangles, dtype=bool)
-            need[c.pairs[pair_index].reshape(-1)] = True
-            need |= tri_mask
-            if c._degenerate.size:
-                deg = np.zeros(c.n_triangles, dtype=bool)
-                deg[c._degenerate] = True
-                if np.any(need & deg & (c.frame_host == np.arange(c.n_triangles))):
-                    self.whole = c.intrinsic_code(self.line)
-            if self.whole is None:
-                self._measure(np.flatnonzero(need & ~self.measured))
-        if self.whole is not None:
-            rel, local = self.whole
-            return rel[pair_index], np.where(tri_mask[:, None, None], local, self.target)
-        pairs = c.pairs[pair_index]
-        rel = _pair_rotations(self.frames, pairs) if pairs.size else np.zeros((0, 3, 3))
-        return rel, np.where(tri_mask[:, None, None], self.local, self.target)
-
-    def _measure(self, new):
-        """Frames and in-frame edges of the triangles ``new`` (as ``intrinsic_code``)."""
-        if new.size == 0:
-            return
-        c = self.closure
-        source = new
-        if c._degenerate.size:  # a degenerate triangle takes its host's frame
-            source = c.frame_host[new]
-        self.frames[new] = triangle_frames(self.line, c.tris[source])
-        self.local[new] = _in_frame_edges(self.line, c.tris[new], self.frames[new])
-        self.measured[new] = True
-
-
-class _LineMeasures:
-    """What the repair compares with on the straight line at blend value f, measured when
-    first needed: its edges' relative deviations ``dev`` (E,) (the meter's
-    ``edge_deviation``), their largest ``worst`` and its folded triangles ``folded`` (T,)."""
-
-    def __init__(self, meter, line, f):
-        self.meter, self.line, self.f = meter, line, f
-        self._dev = self._folded = None
-
-    @property
-    def dev(self):
-        if self._dev is None:
-            self._dev = self.meter.edge_deviation(self.line, self.f)[0]
-        return self._dev
-
-    @property
-    def worst(self):
-        return float(self.dev.max(initial=0.0))
-
-    @property
-    def folded(self):
-        if self._folded is None:
-            self._folded = self.meter.folded_triangles(self.line)
-        return self._folded
