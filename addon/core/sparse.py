@@ -213,32 +213,40 @@ class CSRMatrix:
 
     __matmul__ = matvec
 
+    #: The padded products gather and sum this many rows at a time: the (m, S, chunk)
+    #: gathered entries of a chunk stay in cache and add no memory worth counting, where the
+    #: whole (m, S, n) would add a fifth to a large solve's peak.
+    MATVEC_CHUNK = 4096
+
     def matvec_columns(self, xt):
         """Return ``(A @ xt.T).T`` for xt of shape (m, n_cols): the right-hand sides as
-        contiguous rows. Each is gathered and summed on its own (1-D gathers and bincount are
-        two to three times faster than the same work on (n, m) rows); a multigrid cycle keeps
-        its vectors in this layout throughout."""
+        contiguous rows (a multigrid cycle keeps its vectors in this layout throughout).
+        Rows of the matrix are taken a chunk at a time: one gather of every slot's column of
+        every right-hand side, one multiply-sum over the slots (einsum), instead of a gather
+        and a multiply-add per slot and right-hand side (a third to a half less time on a
+        multigrid's levels; most on the coarse ones, whose many slots and few rows made the
+        per-call cost of numpy the bulk)."""
         xt = np.asarray(xt, dtype=self.data.dtype)
-        out = np.empty((xt.shape[0], self.shape[0]), dtype=xt.dtype)
+        m = xt.shape[0]
         ell = self._ell()
-        for j in range(xt.shape[0]):  # loop over right-hand sides
-            xj = xt[j]
-            if ell is not None:
-                cols, vals, rest = ell
-                # fancy indexing is the faster gather with intp indices, np.take with int32
-                gather = np.take if cols.dtype != np.intp else np.ndarray.__getitem__
-                o = vals[0] * gather(xj, cols[0])
-                for s in range(1, cols.shape[0]):
-                    o += vals[s] * gather(xj, cols[s])
-                if rest is not None:
-                    rest_rows, rest_start, rest_cols, rest_vals = rest
-                    o[rest_rows] += np.add.reduceat(rest_vals * xj[rest_cols], rest_start)
-                out[j] = o
-            else:
-                prod = self.data * xj[self.indices]
-                out[j] = 0.0
-                if self._nonempty.size:
-                    out[j, self._nonempty] = np.add.reduceat(prod, self.indptr[self._nonempty])
+        if ell is None:
+            prod = self.data * np.take(xt, self.indices, axis=1)
+            out = np.zeros((m, self.shape[0]), dtype=prod.dtype)
+            if self._nonempty.size:
+                out[:, self._nonempty] = np.add.reduceat(prod, self.indptr[self._nonempty],
+                                                         axis=1)
+            return out
+        cols, vals, rest = ell
+        n_rows = self.shape[0]
+        out = np.empty((m, n_rows), dtype=xt.dtype)
+        for lo in range(0, n_rows, self.MATVEC_CHUNK):  # loop over chunks of rows
+            hi = min(lo + self.MATVEC_CHUNK, n_rows)
+            gathered = np.take(xt, cols[:, lo:hi], axis=1)  # (m, S, hi - lo)
+            np.einsum("st,mst->mt", vals[:, lo:hi], gathered, out=out[:, lo:hi])
+        if rest is not None:
+            rest_rows, rest_start, rest_cols, rest_vals = rest
+            out[:, rest_rows] += np.add.reduceat(rest_vals * np.take(xt, rest_cols, axis=1),
+                                                 rest_start, axis=1)
         return out
 
     def diagonal(self):
@@ -360,17 +368,26 @@ class ComponentBlockMatrix:
         return ComponentBlockMatrix(self.diag.astype(dtype), self.neighbours,
                                     self.blocks.astype(dtype))
 
+    #: Rows per chunk of the product (as ``CSRMatrix.MATVEC_CHUNK``): a chunk's gathered
+    #: neighbours, m b S rows of it, stay in cache.
+    MATVEC_CHUNK = 4096
+
     def matvec(self, x):
-        """Return ``A @ x`` for x of shape (m, b, n)."""
+        """Return ``A @ x`` for x of shape (m, b, n). A chunk of rows at a time, one gather of
+        all its slots' neighbours and one multiply-sum over slots and block columns (einsum):
+        a third less time in float64 than a gather and an einsum per slot."""
         m, b, n = x.shape
         flat = x.reshape(m * b, n)
         if self.diag.ndim == 1:
             out = self.diag * x
         else:
             out = np.einsum("ijt,mjt->mit", self.diag, x)
-        for s in range(self.neighbours.shape[0]):  # loop over slots
-            gathered = np.take(flat, self.neighbours[s], axis=1).reshape(m, b, n)
-            out += np.einsum("ijt,mjt->mit", self.blocks[:, :, s], gathered)
+        n_slots = self.neighbours.shape[0]
+        for lo in range(0, n, self.MATVEC_CHUNK):  # loop over chunks of rows
+            hi = min(lo + self.MATVEC_CHUNK, n)
+            gathered = np.take(flat, self.neighbours[:, lo:hi], axis=1)  # (m b, S, hi - lo)
+            out[:, :, lo:hi] += np.einsum("ijst,mjst->mit", self.blocks[:, :, :, lo:hi],
+                                          gathered.reshape(m, b, n_slots, hi - lo))
         return out
 
     __matmul__ = matvec
@@ -413,22 +430,39 @@ class ChebyshevSolve:
         self.matrix, self.steps = matrix, int(steps)
         self.lower, self.upper = float(lower), float(upper)
         self.dinv = 1.0 / matrix.diag
+        # The steps run with the vectors row-major, (n, b, m): a product is then one gather
+        # of the neighbours' (b, m) blocks and one batched (b, S b) x (S b, m) matmul. A
+        # patch of a few hundred rows costs numpy's per-call overhead above all, and this
+        # takes half the calls of the component-major product.
+        n_slots, b = matrix.neighbours.shape[0], matrix.blocks.shape[0]
+        self._rows_blocks = np.ascontiguousarray(  # [t, i, s b + j] = blocks[i, j, s, t]
+            np.transpose(matrix.blocks, (3, 0, 2, 1)).reshape(matrix.n, b, n_slots * b))
+        self._rows_neighbours = np.ascontiguousarray(matrix.neighbours.T)  # (n, S)
+
+    def _rows_matvec(self, x):
+        """The matrix times x (n, b, m), row-major."""
+        n, b, m = x.shape
+        gathered = x[self._rows_neighbours].reshape(n, -1, m)  # (n, S b, m)
+        out = np.matmul(self._rows_blocks, gathered)
+        out += self.matrix.diag[:, None, None] * x
+        return out
 
     def __call__(self, r):
         centre, half_width = 0.5 * (self.upper + self.lower), 0.5 * (self.upper - self.lower)
         sigma = centre / half_width
         rho = 1.0 / sigma
-        residual = np.array(r, dtype=np.float64)
-        step = self.dinv * residual / centre
+        residual = np.array(np.transpose(r, (2, 1, 0)), dtype=np.float64)  # (n, b, m)
+        dinv = self.dinv[:, None, None]
+        step = dinv * residual / centre
         z = np.zeros_like(residual)
         for _ in range(self.steps):  # loop over Chebyshev steps (the three-term recurrence)
             z += step
-            residual -= self.matrix.matvec(step)
+            residual -= self._rows_matvec(step)
             rho_next = 1.0 / (2.0 * sigma - rho)
             step *= rho_next * rho
-            step += (2.0 * rho_next / half_width) * (self.dinv * residual)
+            step += (2.0 * rho_next / half_width) * (dinv * residual)
             rho = rho_next
-        return z
+        return np.ascontiguousarray(np.transpose(z, (2, 1, 0)))
 
 
 @dataclass
