@@ -325,6 +325,32 @@ def _unit_quat_to_matrix(q):
     return np.ascontiguousarray(m.T).reshape(-1, 3, 3)
 
 
+def _rotation_quat_rows(m):
+    """Quaternions (4, P) (component rows w, x, y, z; unit, sign free) of rotations
+    m (P, 3, 3): Shepperd's method as ``frames.quat_from_matrix`` (per matrix the formula of
+    the largest pivot, accurate at every angle), on contiguous component rows."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = np.ascontiguousarray(m.reshape(-1, 9).T)
+    pivots = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22,
+                       1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22])
+    best = np.argmax(pivots, axis=0)
+    a, b, c = m21 - m12, m02 - m20, m10 - m01
+    d, e, g = m01 + m10, m02 + m20, m12 + m21
+    q = np.stack([np.choose(best, (pivots[0], a, b, c)), np.choose(best, (a, pivots[1], d, e)),
+                  np.choose(best, (b, d, pivots[2], g)), np.choose(best, (c, e, g, pivots[3]))])
+    q /= np.sqrt(np.einsum("ip,ip->p", q, q))
+    return q
+
+
+def _quat_mul_rows(a, b):
+    """Hamilton products a * b of quaternions given as component rows (4, k)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw])
+
+
 def _cross(a, b):
     """Cross products of (..., 3) arrays (np.cross is slow on many short vectors)."""
     return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
@@ -992,17 +1018,25 @@ class MeshClosure:
         """Frames (T, 3, 3) by chaining the relative rotations ``rel`` (P, 3, 3) along the
         tree from the anchors. Exact at the keys; in between, the small inconsistency of the
         blended relative rotations accumulates along the tree. A warm start for rotations
-        past 180 degrees, which the polar frames cannot follow."""
-        q = np.zeros((self.n_triangles, 4))
-        q[:, 0] = 1.0
-        q[self.anchor_tris] = fr.quat_from_matrix(anchor_frames)
-        rel_q = fr.quat_from_matrix(rel)
-        conj = np.array([1.0, -1.0, -1.0, -1.0])
-        for child, parent, pair, transposed in self._tree_levels:  # loop over levels
-            r = rel_q[pair]
-            r = np.where(transposed[:, None], r * conj, r)  # R^T: the conjugate
-            q[child] = fr.quat_mul(q[parent], r)
-        return _unit_quat_to_matrix(q)
+        past 180 degrees, which the polar frames cannot follow.
+
+        Only the tree's pairs are turned into quaternions (two thirds of the pairs), as
+        component rows, and a transposed tree edge's conjugate is taken once for all; each
+        level is then one gather of its parents and a Hamilton product of rows."""
+        q = np.zeros((4, self.n_triangles))
+        q[0] = 1.0
+        q[:, self.anchor_tris] = fr.quat_from_matrix(anchor_frames).T
+        if self._tree_levels:
+            pair = np.concatenate([level[2] for level in self._tree_levels])
+            transposed = np.concatenate([level[3] for level in self._tree_levels])
+            tree_q = _rotation_quat_rows(rel[pair])
+            tree_q[1:, transposed] *= -1.0  # F_child = F_parent R^T: the conjugate
+        start = 0
+        for child, parent, _, _ in self._tree_levels:  # loop over levels
+            stop = start + child.size
+            q[:, child] = _quat_mul_rows(np.take(q, parent, axis=1), tree_q[:, start:stop])
+            start = stop
+        return _unit_quat_to_matrix(q.T)
 
     def _prepare_positions(self):
         n, tris = self.n_vertices, self.tris
