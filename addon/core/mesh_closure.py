@@ -1388,14 +1388,17 @@ class MeshClosure:
         c *= (self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle,
                                                                          1.0)))[:, None]
         n_tri = self.n_triangles
+        # the three components as rows (3, T), the multigrid's own layout: no transposes
+        # of the vectors at every product and preconditioner step
         rhs = np.stack([np.bincount(l, c[:, j], n_tri) - np.bincount(k, c[:, j], n_tri)
-                        for j in range(3)], axis=1)
-        rhs[self._fixed_tri] = 0.0
-        u, info = sparse.pcg(self._dual_fixed.matvec, rhs, precond=self.frame_precond_scalar,
-                             tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER)
+                        for j in range(3)])
+        rhs[:, self._fixed_tri] = 0.0
+        amg = self.frame_precond_scalar
+        u, info = sparse.pcg(self._dual_fixed.matvec_columns, rhs, precond=amg.apply_rows,
+                             tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER, rhs_first=True)
         previous = self.last_report.get("lie_step_iterations", 0)
         self.last_report["lie_step_iterations"] = previous + info.iterations
-        return _rotation_exp(u) @ frames
+        return _rotation_exp(np.ascontiguousarray(u.T)) @ frames
 
     def _record(self, solve, info, start_norm, scale):
         """Iterations and residuals (both relative to the same scale) of one PCG solve into
