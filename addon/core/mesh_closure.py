@@ -1275,7 +1275,8 @@ class MeshClosure:
             first = solve(r[:, :, tris])
             near_z = np.zeros(r.shape[:2] + (touched.size,))
             near_z[:, :, at] = first
-            rest = r.copy()
+            # the rest goes to the float32 steps at once: no float64 copy of the whole r
+            rest = r.astype(dtype)
             rest[:, :, touched] -= near.matvec(near_z) * near_free
             z = apply(rest)
             z[:, :, tris] += first
