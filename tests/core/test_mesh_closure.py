@@ -693,3 +693,40 @@ def test_the_frame_patch_changes_the_iterations_not_the_solution(monkeypatch):
     assert mc.last_report["frame_patch_triangles"] == 0
     assert mc.last_report["frames"]["converged"]
     assert np.abs(with_patch - without).max() < 1e-5
+
+
+def test_the_chained_warm_start_is_the_product_of_the_relative_rotations_along_the_tree():
+    """propagated_frames (quaternions of the tree's pairs, conjugated where the tree runs
+    against a pair) against the matrix products along the same tree, one level after
+    another; at f = 0 the chain is key 0's frames in the anchor's gauge (exact at the keys)."""
+    pts, tris = cylinder(12, 20, h=3.0)
+    closure = MeshClosure(pts, skin_bend(pts, np.radians(200), h=3.0, width=1.5), tris)
+    identity = np.broadcast_to(np.eye(3), (closure.anchor_tris.size, 3, 3))
+    for f in (0.0, 0.6):
+        rel = closure.relative_rotations(f)
+        chained = closure.propagated_frames(identity, rel)
+        expected = np.broadcast_to(np.eye(3), chained.shape).copy()
+        for child, parent, pair, transposed in closure._tree_levels:
+            step = np.where(transposed[:, None, None], np.swapaxes(rel[pair], 1, 2), rel[pair])
+            expected[child] = expected[parent] @ step
+        assert np.allclose(chained, expected, atol=1e-12)
+    anchor = closure.frames0[closure.anchor_tris[closure.tri_comp]]
+    rel0 = closure.relative_rotations(0.0)
+    assert np.allclose(closure.propagated_frames(identity, rel0),
+                       np.swapaxes(anchor, 1, 2) @ closure.frames0, atol=1e-9)
+
+
+def test_quaternion_rows_of_rotations_at_every_angle():
+    """_rotation_quat_rows turns rotations back into quaternions of the same rotation,
+    near and at half turns (where the trace formula alone loses its accuracy) as well."""
+    rng = np.random.default_rng(3)
+    axes = rng.standard_normal((40, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    angles = np.r_[np.zeros(4), 1e-9, rng.uniform(0, np.pi, 25), np.pi - 1e-9,
+                   np.full(9, np.pi)]
+    quats = np.c_[np.cos(angles / 2), np.sin(angles / 2)[:, None] * axes]
+    rotations = matrix_from_quat(quats)
+    back = mesh_closure._rotation_quat_rows(rotations)
+    assert back.shape == (4, 40)
+    assert np.allclose(np.linalg.norm(back, axis=0), 1.0)
+    assert np.allclose(matrix_from_quat(back.T), rotations, atol=1e-12)

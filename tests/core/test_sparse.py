@@ -85,6 +85,31 @@ def test_long_rows_overflow_the_padded_slots():
     assert np.allclose(one_row.matvec_columns(x.T), (one_row.toarray() @ x).T)
 
 
+@pytest.mark.parametrize("chunk", [1, 7, 64, 10 ** 6])
+def test_products_in_chunks_of_rows_are_the_dense_products(monkeypatch, chunk):
+    """The products work a chunk of rows at a time: whatever the chunk (one row, a chunk
+    that does not divide the rows, one chunk for all), the padded scalar product with its
+    overflow, in float64 and float32, and the component-major block product, each with
+    several right-hand sides, equal the dense products."""
+    monkeypatch.setattr(CSRMatrix, "MATVEC_CHUNK", chunk)
+    monkeypatch.setattr(ComponentBlockMatrix, "MATVEC_CHUNK", chunk)
+    rng = np.random.default_rng(7)
+    rows = np.r_[np.full(50, 3), rng.integers(0, 90, 400)]  # row 3 overflows its slots
+    cols = rng.integers(0, 70, rows.size)
+    vals = rng.standard_normal(rows.size)
+    a = CSRMatrix.from_coo(rows, cols, vals, (90, 70))
+    assert a._ell()[2] is not None
+    dense = dense_of(rows, cols, vals, (90, 70))
+    xt = rng.standard_normal((5, 70))
+    assert np.allclose(a.matvec_columns(xt), xt @ dense.T)
+    low = a.astype(np.float32)
+    assert np.allclose(low.matvec_columns(xt.astype(np.float32)), xt @ dense.T, rtol=1e-4,
+                       atol=1e-4 * np.abs(xt @ dense.T).max())
+    matrix, block_dense = connection_laplacian(rng, 45, 120)
+    x = rng.standard_normal((45 * 3, 2))
+    assert np.allclose(matrix.matvec(as_component(x, 2)), as_component(block_dense @ x, 2))
+
+
 def test_from_coo_rejects_out_of_range():
     with pytest.raises(ValueError, match="outside the shape"):
         CSRMatrix.from_coo([0, 3], [0, 0], [1.0, 1.0], (3, 3))
