@@ -230,7 +230,7 @@ class CSRMatrix:
         m = xt.shape[0]
         ell = self._ell()
         if ell is None:
-            prod = self.data * np.take(xt, self.indices, axis=1)
+            prod = self.data * np.take(xt, self.indices, axis=1, mode="clip")
             out = np.zeros((m, self.shape[0]), dtype=prod.dtype)
             if self._nonempty.size:
                 out[:, self._nonempty] = np.add.reduceat(prod, self.indptr[self._nonempty],
@@ -241,12 +241,14 @@ class CSRMatrix:
         out = np.empty((m, n_rows), dtype=xt.dtype)
         for lo in range(0, n_rows, self.MATVEC_CHUNK):  # loop over chunks of rows
             hi = min(lo + self.MATVEC_CHUNK, n_rows)
-            gathered = np.take(xt, cols[:, lo:hi], axis=1)  # (m, S, hi - lo)
+            # the columns are the matrix's own, in range: "clip" skips the bounds check of
+            # "raise", a quarter of a gather's time
+            gathered = np.take(xt, cols[:, lo:hi], axis=1, mode="clip")  # (m, S, hi - lo)
             np.einsum("st,mst->mt", vals[:, lo:hi], gathered, out=out[:, lo:hi])
         if rest is not None:
             rest_rows, rest_start, rest_cols, rest_vals = rest
-            out[:, rest_rows] += np.add.reduceat(rest_vals * np.take(xt, rest_cols, axis=1),
-                                                 rest_start, axis=1)
+            out[:, rest_rows] += np.add.reduceat(
+                rest_vals * np.take(xt, rest_cols, axis=1, mode="clip"), rest_start, axis=1)
         return out
 
     def diagonal(self):
@@ -385,7 +387,8 @@ class ComponentBlockMatrix:
         n_slots = self.neighbours.shape[0]
         for lo in range(0, n, self.MATVEC_CHUNK):  # loop over chunks of rows
             hi = min(lo + self.MATVEC_CHUNK, n)
-            gathered = np.take(flat, self.neighbours[:, lo:hi], axis=1)  # (m b, S, hi - lo)
+            # neighbours in range (as CSRMatrix's columns): "clip" skips the bounds check
+            gathered = np.take(flat, self.neighbours[:, lo:hi], axis=1, mode="clip")
             out[:, :, lo:hi] += np.einsum("ijst,mjst->mit", self.blocks[:, :, :, lo:hi],
                                           gathered.reshape(m, b, n_slots, hi - lo))
         return out
