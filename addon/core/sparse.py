@@ -445,7 +445,7 @@ class ChebyshevSolve:
     def _rows_matvec(self, x):
         """The matrix times x (n, b, m), row-major."""
         n, b, m = x.shape
-        gathered = x[self._rows_neighbours].reshape(n, -1, m)  # (n, S b, m)
+        gathered = x[self._rows_neighbours].reshape(n, self._rows_blocks.shape[2], m)  # S b
         out = np.matmul(self._rows_blocks, gathered)
         out += self.matrix.diag[:, None, None] * x
         return out
