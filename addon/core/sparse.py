@@ -370,14 +370,18 @@ class ComponentBlockMatrix:
         return ComponentBlockMatrix(self.diag.astype(dtype), self.neighbours,
                                     self.blocks.astype(dtype))
 
-    #: Rows per chunk of the product (as ``CSRMatrix.MATVEC_CHUNK``): a chunk's gathered
-    #: neighbours, m b S rows of it, stay in cache.
-    MATVEC_CHUNK = 4096
+    #: Rows per chunk of the product: a chunk's gathered neighbours, m b S rows of it, stay
+    #: in cache.
+    MATVEC_CHUNK = 8192
 
     def matvec(self, x):
-        """Return ``A @ x`` for x of shape (m, b, n). A chunk of rows at a time, one gather of
-        all its slots' neighbours and one multiply-sum over slots and block columns (einsum):
-        a third less time in float64 than a gather and an einsum per slot."""
+        """Return ``A @ x`` for x of shape (m, b, n). A chunk of rows at a time: one gather of
+        all its slots' neighbours, then a multiply-sum over the block columns per slot
+        (einsum), added slot after slot. That is the rounding of a whole-length product per
+        slot, bit for bit, in three quarters of its time; one einsum over slots and block
+        columns together was a little faster but rounded otherwise, and the in-betweens of
+        a sphere with collapsed poles (tests/core/test_mesh_keys_degenerate.py) then followed
+        a rigid motion of the keys to 5e-9 of their size instead of 3e-10."""
         m, b, n = x.shape
         flat = x.reshape(m * b, n)
         if self.diag.ndim == 1:
@@ -388,9 +392,12 @@ class ComponentBlockMatrix:
         for lo in range(0, n, self.MATVEC_CHUNK):  # loop over chunks of rows
             hi = min(lo + self.MATVEC_CHUNK, n)
             # neighbours in range (as CSRMatrix's columns): "clip" skips the bounds check
-            gathered = np.take(flat, self.neighbours[:, lo:hi], axis=1, mode="clip")
-            out[:, :, lo:hi] += np.einsum("ijst,mjst->mit", self.blocks[:, :, :, lo:hi],
-                                          gathered.reshape(m, b, n_slots, hi - lo))
+            gathered = np.take(flat, self.neighbours[:, lo:hi], axis=1, mode="clip").reshape(
+                m, b, n_slots, hi - lo)
+            chunk = out[:, :, lo:hi]
+            for s in range(n_slots):  # loop over slots
+                chunk += np.einsum("ijt,mjt->mit", self.blocks[:, :, s, lo:hi],
+                                   gathered[:, :, s])
         return out
 
     __matmul__ = matvec
