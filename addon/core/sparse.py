@@ -566,30 +566,37 @@ def transpose(a):
 SPMATMUL_CHUNK = 1 << 22
 
 
-def spmatmul(a, b):
+def spmatmul(a, b, upper=False):
     """Sparse product ``a @ b`` of two CSRMatrix (vectorized row expansion, then COO sum),
-    in blocks of a's rows so that the expansion's memory stays bounded."""
+    in blocks of a's rows so that the expansion's memory stays bounded. ``upper``: only the
+    entries on and above the diagonal (``symmetric_product`` mirrors them), each b row's
+    entries left of the a entry's row skipped before the expansion."""
     if a.shape[1] != b.shape[0]:
         raise ValueError(f"spmatmul: shapes {a.shape} and {b.shape} do not chain")
-    b_counts = np.diff(b.indptr)
-    # expanded entries per row of a, and row blocks of about SPMATMUL_CHUNK of them
     a_row_of = a._row_of
-    per_row = np.bincount(a_row_of, weights=b_counts[a.indices],
-                          minlength=a.shape[0]).astype(np.int64)
+    # the b entries each a entry (i, k) meets: b's row k from its first column >= i (upper)
+    # or all of it; b's rows are sorted, so that start is one search of the global keys
+    b_first = b.indptr[:-1][a.indices]
+    if upper:
+        b_keys = b._row_of * b.shape[1] + b.indices
+        b_first = np.searchsorted(b_keys, a.indices * b.shape[1] + a_row_of)
+    reps_all = b.indptr[1:][a.indices] - b_first
+    # expanded entries per row of a, and row blocks of about SPMATMUL_CHUNK of them
+    per_row = np.bincount(a_row_of, weights=reps_all, minlength=a.shape[0]).astype(np.int64)
     bounds = np.searchsorted(np.cumsum(per_row), np.arange(1, 1 + int(per_row.sum())
                                                           // SPMATMUL_CHUNK) * SPMATMUL_CHUNK)
     starts = np.unique(np.r_[0, bounds, a.shape[0]])
     parts = []
     for lo, hi in zip(starts[:-1], starts[1:]):  # loop over row blocks (one for small products)
         e0, e1 = a.indptr[lo], a.indptr[hi]
-        a_cols, a_vals = a.indices[e0:e1], a.data[e0:e1]
+        a_vals = a.data[e0:e1]
         a_rows = a_row_of[e0:e1]
-        reps = b_counts[a_cols]  # each a entry (i, k) meets every entry of b's row k
+        reps = reps_all[e0:e1]
         total = int(reps.sum())
         out_rows = np.repeat(a_rows, reps)
-        # the global b index of every expanded entry: the start of b's row k, plus its
-        # position inside that row (its position in the expansion less its run's start)
-        b_index = np.repeat(b.indptr[a_cols] - (np.cumsum(reps) - reps), reps)
+        # the global b index of every expanded entry: its run's first b entry, plus its
+        # position inside that run (its position in the expansion less its run's start)
+        b_index = np.repeat(b_first[e0:e1] - (np.cumsum(reps) - reps), reps)
         b_index += np.arange(total)
         out_vals = np.repeat(a_vals, reps) * b.data[b_index]
         parts.append(_coo_sum_duplicates(out_rows, b.indices[b_index], out_vals, b.shape[1]))
@@ -598,6 +605,34 @@ def spmatmul(a, b):
     vals = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
     # the blocks are consecutive row ranges, each sorted and summed: so is their concatenation
     return CSRMatrix._from_sorted(rows, cols, vals, (a.shape[0], b.shape[1]))
+
+
+def symmetric_product(a, b):
+    """``a @ b`` for a product known to be symmetric (a multigrid's Galerkin product
+    ``R (A P)`` with ``R = P^T``): only the upper triangle is expanded and summed (about half
+    the expansion, which sets the cost of building a multigrid), the lower one is its mirror,
+    so the result is symmetric to the bit."""
+    upper = spmatmul(a, b, upper=True)
+    rows, cols, vals = upper._row_of, upper.indices, upper.data
+    strict = np.flatnonzero(cols > rows)
+    # the mirrored entries (c, r) sorted by (c, r): stable by c, as r ascends already
+    mirror = strict[np.argsort(cols[strict], kind="stable")]
+    n = upper.shape[0]
+    lower_count = np.bincount(cols[strict], minlength=n)
+    upper_count = np.diff(upper.indptr)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(lower_count + upper_count, out=indptr[1:])
+    # per row its mirrored entries (all left of the diagonal) first, then its own
+    lower_at = (np.repeat(indptr[:-1], lower_count)
+                + np.arange(mirror.size) - np.repeat(np.cumsum(lower_count) - lower_count,
+                                                     lower_count))
+    upper_at = (np.repeat(indptr[:-1] + lower_count - upper.indptr[:-1], upper_count)
+                + np.arange(rows.size))
+    indices = np.empty(indptr[-1], dtype=np.int64)
+    data = np.empty(indptr[-1], dtype=upper.data.dtype)
+    indices[lower_at], data[lower_at] = rows[mirror], vals[mirror]
+    indices[upper_at], data[upper_at] = cols, vals
+    return CSRMatrix(indptr, indices, data, upper.shape)
 
 
 # --------------------------------------------------------------------------------------------
@@ -673,7 +708,8 @@ def _pairwise_aggregates(a, rounds=3, seed=0, by_pattern=False, jitter=TIE_JITTE
 
 
 def _spectral_radius_dinv_a(a, dinv, iters=12, seed=1):
-    """Power-iteration estimate of rho(D^-1 A) (slightly inflated, for safe damping)."""
+    """Power-iteration estimate of rho(D^-1 A) (slightly inflated, for safe damping); ``a``
+    may be a float32 copy (the products round to 1e-7, far below the 5 % inflation)."""
     x = np.random.default_rng(seed).standard_normal(a.shape[0])
     rho = 1.0
     for _ in range(iters):
@@ -685,6 +721,13 @@ def _spectral_radius_dinv_a(a, dinv, iters=12, seed=1):
 
 #: Damped Jacobi steps on a coarsest level too large for a dense inverse.
 COARSE_JACOBI_STEPS = 8
+#: The hierarchy coarsens until at most this many nodes are left, which are solved densely.
+#: LAPACK's pseudo-inverse starts OpenBLAS's worker threads from about 40 unknowns on, and
+#: those spin for a while after every call: a coarsest level of 124 cost the elephant's
+#: preparation 40 to 50 ms of CPU per multigrid on a loaded machine and more on an idle one,
+#: for a 5 ms inverse; one more level down to a few tens of nodes costs nothing measurable
+#: per cycle and the same PCG iterations.
+DENSE_COARSE_SIZE = 32
 #: The prolongator is smoothed with the level's matrix less its off-diagonal entries weaker
 #: than this fraction of sqrt(a_ii a_jj) (see ``filter_weak``): smoothing with the full
 #: matrix densifies the Galerkin products level by level (up to 140 entries a row on a bent
@@ -724,7 +767,8 @@ class AggregationAMG:
     ``PROLONGATOR_FILTER``; 0 smooths with the full matrix).
     """
 
-    def __init__(self, a, *, coarse_size=200, max_levels=20, smooth_steps=1, dtype=np.float32,
+    def __init__(self, a, *, coarse_size=DENSE_COARSE_SIZE, max_levels=20, smooth_steps=1,
+                 dtype=np.float32,
                  prolongator_filter=PROLONGATOR_FILTER):
         self.levels = []  # (A, dinv, omega, P, R) per fine level
         self.dtype = np.dtype(dtype)
@@ -735,7 +779,11 @@ class AggregationAMG:
             if np.any(diag <= 0):
                 raise ValueError("AggregationAMG: the matrix must have a positive diagonal")
             dinv = 1.0 / diag
-            rho = _spectral_radius_dinv_a(current, dinv)
+            # the level's matrix in the cycle's float type: the power iteration runs on it,
+            # so the padded layout it builds is the one the cycles use (no float64 one for a
+            # coarse level that only the estimate would need)
+            level_matrix = current.astype(self.dtype)
+            rho = _spectral_radius_dinv_a(level_matrix, dinv)
             agg, n_agg = self._aggregates(current, len(self.levels), by_pattern=False)
             if n_agg > current.shape[0] / MIN_COARSENING:
                 # strengths graded smoothly leave mutual strongest neighbours rare
@@ -752,9 +800,9 @@ class AggregationAMG:
             smoother = filter_weak(current, prolongator_filter) if prolongator_filter > 0 else current
             p = self._smoothed_prolongator(smoother, dinv, rho, agg, n_agg)
             r = transpose(p)
-            coarse = spmatmul(r, spmatmul(current, p))
+            coarse = symmetric_product(r, spmatmul(current, p))
             dt = self.dtype
-            self.levels.append((current.astype(dt), dinv.astype(dt), dt.type(4.0 / (3.0 * rho)),
+            self.levels.append((level_matrix, dinv.astype(dt), dt.type(4.0 / (3.0 * rho)),
                                 p.astype(dt), r.astype(dt)))
             current = coarse
         # Coarsest level: dense pseudo-inverse when small. Coarsening stalls on graphs of

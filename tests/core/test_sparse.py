@@ -14,6 +14,7 @@ from addon.core.sparse import (
     jacobi,
     pcg,
     spmatmul,
+    symmetric_product,
     transpose,
 )
 
@@ -395,6 +396,46 @@ def test_spmatmul_in_row_blocks_equals_one_block(monkeypatch):
     monkeypatch.setattr(sp, "SPMATMUL_CHUNK", 37)  # many small blocks
     assert np.allclose(spmatmul(a, b).toarray(), whole)
     assert np.allclose(whole, a.toarray() @ b.toarray())
+
+
+def test_symmetric_product_is_the_galerkin_product_and_symmetric(monkeypatch):
+    """The upper-triangle Galerkin product R (A P) mirrored equals the dense P^T A P (with
+    zero sums kept as entries where the full product has them), symmetric to the bit, also
+    when the expansion runs in many row blocks."""
+    from addon.core import sparse as sp
+
+    rng = np.random.default_rng(12)
+    lap = grid_laplacian(12)
+    n = lap.shape[0]
+    agg = rng.integers(0, 30, n)
+    agg[:30] = np.arange(30)  # every aggregate used
+    p = CSRMatrix.from_coo(np.r_[np.arange(n), rng.integers(0, n, 200)],
+                           np.r_[agg, rng.integers(0, 30, 200)], rng.random(n + 200), (n, 30))
+    r, ap = transpose(p), spmatmul(lap, p)
+    full = spmatmul(r, ap)
+    for chunk in (sp.SPMATMUL_CHUNK, 17):
+        monkeypatch.setattr(sp, "SPMATMUL_CHUNK", chunk)
+        sym = symmetric_product(r, ap)
+        dense = sym.toarray()
+        assert np.allclose(dense, p.toarray().T @ lap.toarray() @ p.toarray(), atol=1e-12)
+        assert np.array_equal(dense, dense.T)
+        assert np.array_equal(sym.indptr, full.indptr)
+        assert np.array_equal(sym.indices, full.indices)
+
+
+def test_amg_coarsest_level_is_small():
+    """The default hierarchy goes down to a dense level of at most DENSE_COARSE_SIZE nodes
+    and still solves: the dense pseudo-inverse is the coarsest level's."""
+    from addon.core.sparse import DENSE_COARSE_SIZE
+
+    lap = grid_laplacian(40)
+    amg = AggregationAMG(lap, dtype=np.float64)
+    assert amg.coarse_n <= DENSE_COARSE_SIZE and amg.coarse_inverse is not None
+    b = np.random.default_rng(13).standard_normal((1600, 2))
+    b[0] = 0.0
+    x, info = pcg(lap.matvec, b, precond=amg, tol=1e-10)
+    assert info.converged and info.iterations < 20
+    assert np.allclose(x, np.linalg.solve(lap.toarray(), b), atol=1e-7)
 
 
 def test_filter_weak_moves_weak_entries_onto_the_diagonal():
