@@ -473,9 +473,17 @@ def measure_key(points, tris, dihedrals=None):
     """``KeyMeasures`` of one key (n, 3) of the triangles (T, 3); ``dihedrals``: the key's
     signed dihedral angles (P,) when measured already (kept as they are)."""
     points = np.asarray(points, dtype=np.float64)
-    frames, valid = triangle_frames(points, tris, return_valid=True)
-    lengths = side_lengths(points, tris)
-    local = _in_frame_edges(points, tris, frames)
+    # the corners gathered once (np.take: three times faster than fancy indexing here) for
+    # what triangle_frames, side_lengths and _in_frame_edges would each gather again
+    p = np.take(points, tris, axis=0)
+    frames, valid = fr.frame_from_points(p[:, 2], p[:, 0], p[:, 1])  # triangle_frames'
+    edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
+    third = p[:, 2] - p[:, 1]
+    # side_lengths' values to the bit (np.linalg.norm's own sum of squares)
+    lengths = np.stack([np.sqrt(np.add.reduce(e * e, axis=1))
+                        for e in (edges[:, 0], edges[:, 1], third)], axis=1)
+    # F^T e per triangle as e^T F: one batched matmul, several times faster than einsum
+    local = np.matmul(edges, frames)
     return KeyMeasures(lengths, frames, valid, marching.triangle_quality(points, tris), local,
                        _length_fix(local, lengths), dihedrals)
 
