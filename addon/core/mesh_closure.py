@@ -553,6 +553,32 @@ def key_pair_weights(points, tris, pairs):
     return pair_weights_of_quality(quality, quality >= tol.degenerate_quality, pairs)
 
 
+def _vertex_tree_levels(levels, n, n_edges):
+    """The vertex tree of the position solve's warm start from ``bfs_tree`` levels (child,
+    parent, entry) with all parents: per level (children (c,), starts of their runs of
+    entries (c,), 1 / run lengths (c,), parents, edges (mod ``n_edges``), signs (+1 where the
+    entry walks its edge forwards)), the entries grouped by child. Grouped for all levels in
+    one sort, then cut per level: a thin strip has ten thousand levels, and a sort per level
+    cost a tenth of its preparation."""
+    if not levels:
+        return []
+    sizes = np.array([level[0].size for level in levels])
+    child, parent, e = (np.concatenate([level[k] for level in levels]) for k in range(3))
+    level_of = np.repeat(np.arange(sizes.size), sizes)
+    order = np.argsort(level_of * n + child, kind="stable")  # by level, then child
+    child, parent, e, level_of = child[order], parent[order], e[order], level_of[order]
+    new_run = np.r_[True, (child[1:] != child[:-1]) | (level_of[1:] != level_of[:-1])]
+    start = np.flatnonzero(new_run)
+    weight = 1.0 / np.diff(np.r_[start, child.size]).astype(np.float64)
+    entry_at = np.r_[0, np.cumsum(sizes)]
+    run_at = np.searchsorted(start, entry_at)  # each level's first run
+    start_in_level = start - np.repeat(entry_at[:-1], np.diff(run_at))
+    runs_child, edge, sign = child[start], e % n_edges, np.where(e < n_edges, 1.0, -1.0)
+    return [(runs_child[r0:r1], start_in_level[r0:r1], weight[r0:r1], parent[e0:e1],
+             edge[e0:e1], sign[e0:e1])
+            for r0, r1, e0, e1 in zip(run_at[:-1], run_at[1:], entry_at[:-1], entry_at[1:])]
+
+
 class AnchoredPattern:
     """The sparsity of ``CSRMatrix.from_coo(rows, cols, values, (n, n)).with_fixed(fixed)``,
     kept for matrices of one graph with other values: ``anchored(values)`` builds the same
@@ -1057,14 +1083,8 @@ class MeshClosure:
         # vertex spanning tree over the triangle edges: entry e < 3T walks edge e forwards
         # every edge from the previous level counts: a vertex is placed at the mean of its
         # parents' predictions, which smooths the seams where tree branches meet
-        self._vertex_tree = []
-        for child, parent, e in bfs_tree(np.r_[a, b], np.r_[b, a], n, fixed, all_parents=True):
-            order = np.argsort(child, kind="stable")  # entries grouped by child
-            child, parent, e = child[order], parent[order], e[order]
-            start = np.flatnonzero(np.r_[True, child[1:] != child[:-1]])
-            count = np.diff(np.r_[start, child.size]).astype(np.float64)
-            self._vertex_tree.append((child[start], start, 1.0 / count, parent, e % a.size,
-                                      np.where(e < a.size, 1.0, -1.0)))
+        self._vertex_tree = _vertex_tree_levels(
+            bfs_tree(np.r_[a, b], np.r_[b, a], n, fixed, all_parents=True), n, a.size)
         self._prepare_position_matrix()
 
     def _prepare_position_matrix(self):
