@@ -721,13 +721,35 @@ def _spectral_radius_dinv_a(a, dinv, iters=12, seed=1):
 
 #: Damped Jacobi steps on a coarsest level too large for a dense inverse.
 COARSE_JACOBI_STEPS = 8
-#: The hierarchy coarsens until at most this many nodes are left, which are solved densely.
-#: LAPACK's pseudo-inverse starts OpenBLAS's worker threads from about 40 unknowns on, and
-#: those spin for a while after every call: a coarsest level of 124 cost the elephant's
-#: preparation 40 to 50 ms of CPU per multigrid on a loaded machine and more on an idle one,
-#: for a 5 ms inverse; one more level down to a few tens of nodes costs nothing measurable
-#: per cycle and the same PCG iterations.
-DENSE_COARSE_SIZE = 32
+#: A coarsest level of at most this many nodes is inverted by ``_spd_inverse`` (elementwise
+#: Gauss-Jordan steps) rather than LAPACK: numpy's pseudo-inverse and inverse wake
+#: OpenBLAS's worker threads, which then spin for tens of milliseconds of CPU after every
+#: call (40 to 50 ms per multigrid on a loaded machine, more on an idle one), for a 5 ms
+#: inverse of the usual 60 to 200 nodes.
+ELEMENTWISE_INVERSE_MAX = 256
+
+
+def _spd_inverse(dense):
+    """Inverse of a symmetric positive definite matrix (n, n) by Gauss-Jordan elimination
+    on the diagonal pivots, in elementwise numpy (no BLAS: see ``ELEMENTWISE_INVERSE_MAX``),
+    or None when a pivot is not clearly positive (semi-definite: the caller takes the
+    pseudo-inverse). In place on a copy: after step k, row and column k hold those of the
+    inverse of the leading block and the Schur complement fills the rest."""
+    m = np.array(dense, dtype=np.float64)
+    n = m.shape[0]
+    floor = 1e-12 * max(float(np.abs(np.diagonal(m)).max()) if n else 0.0, 1e-300)
+    for k in range(n):  # loop over pivots (a coarsest level: at most a few hundred)
+        pivot = m[k, k]
+        if not pivot > floor:
+            return None
+        row = m[k].copy()
+        row[k] = -1.0
+        col = row / pivot  # the pivot column, by symmetry the pivot row over the pivot
+        m -= np.multiply.outer(col, row)
+        m[k] = col
+        m[:, k] = col
+        m[k, k] = -1.0 / pivot
+    return -m
 #: The prolongator is smoothed with the level's matrix less its off-diagonal entries weaker
 #: than this fraction of sqrt(a_ii a_jj) (see ``filter_weak``): smoothing with the full
 #: matrix densifies the Galerkin products level by level (up to 140 entries a row on a bent
@@ -767,8 +789,7 @@ class AggregationAMG:
     ``PROLONGATOR_FILTER``; 0 smooths with the full matrix).
     """
 
-    def __init__(self, a, *, coarse_size=DENSE_COARSE_SIZE, max_levels=20, smooth_steps=1,
-                 dtype=np.float32,
+    def __init__(self, a, *, coarse_size=200, max_levels=20, smooth_steps=1, dtype=np.float32,
                  prolongator_filter=PROLONGATOR_FILTER):
         self.levels = []  # (A, dinv, omega, P, R) per fine level
         self.dtype = np.dtype(dtype)
@@ -809,7 +830,11 @@ class AggregationAMG:
         # many tiny components (one aggregate each, no edges left): then the level is
         # (nearly) diagonal and a few Jacobi steps solve it, never an O(n^3) dense inverse.
         if current.shape[0] <= max(4 * coarse_size, 1000):
-            self.coarse_inverse = np.linalg.pinv(current.toarray()).astype(self.dtype)
+            dense = current.toarray()
+            inverse = _spd_inverse(dense) if dense.shape[0] <= ELEMENTWISE_INVERSE_MAX else None
+            if inverse is None:
+                inverse = np.linalg.pinv(dense)
+            self.coarse_inverse = inverse.astype(self.dtype)
         else:
             self.coarse_inverse = None
             self.coarse_matrix = current.astype(self.dtype)

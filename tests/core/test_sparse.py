@@ -423,19 +423,43 @@ def test_symmetric_product_is_the_galerkin_product_and_symmetric(monkeypatch):
         assert np.array_equal(sym.indices, full.indices)
 
 
-def test_amg_coarsest_level_is_small():
-    """The default hierarchy goes down to a dense level of at most DENSE_COARSE_SIZE nodes
-    and still solves: the dense pseudo-inverse is the coarsest level's."""
-    from addon.core.sparse import DENSE_COARSE_SIZE
+def test_coarsest_inverse_without_lapack_is_the_inverse():
+    """The elementwise Gauss-Jordan inverse of the coarsest level equals LAPACK's on definite
+    matrices (a multigrid's coarsest level among them) and declines semi-definite ones,
+    which then take the pseudo-inverse."""
+    from addon.core.sparse import _spd_inverse
 
+    rng = np.random.default_rng(13)
+    for n in (1, 3, 40, 150):
+        m = rng.standard_normal((n, n))
+        spd = m @ m.T + 1e-3 * n * np.eye(n)
+        assert np.allclose(_spd_inverse(spd), np.linalg.inv(spd), rtol=1e-9,
+                           atol=1e-9 * np.abs(np.linalg.inv(spd)).max())
+    free = grid_laplacian(6, fixed=()).toarray()  # no Dirichlet row: singular
+    assert _spd_inverse(free) is None
     lap = grid_laplacian(40)
     amg = AggregationAMG(lap, dtype=np.float64)
-    assert amg.coarse_n <= DENSE_COARSE_SIZE and amg.coarse_inverse is not None
-    b = np.random.default_rng(13).standard_normal((1600, 2))
-    b[0] = 0.0
-    x, info = pcg(lap.matvec, b, precond=amg, tol=1e-10)
-    assert info.converged and info.iterations < 20
-    assert np.allclose(x, np.linalg.solve(lap.toarray(), b), atol=1e-7)
+    coarse = lap
+    for level in amg.levels:
+        p = level[3]
+        coarse = transpose(p).toarray() @ coarse.toarray() @ p.toarray()
+        coarse = CSRMatrix.from_coo(*np.nonzero(coarse), coarse[np.nonzero(coarse)],
+                                    coarse.shape)
+    dense = coarse.toarray()
+    assert dense.shape[0] == amg.coarse_n
+    assert np.allclose(amg.coarse_inverse, np.linalg.inv(dense), rtol=1e-8,
+                       atol=1e-8 * np.abs(np.linalg.inv(dense)).max())
+    singular = AggregationAMG(grid_laplacian(12, fixed=()), dtype=np.float64)
+    ref = np.linalg.pinv(singular_coarsest(singular, grid_laplacian(12, fixed=())))
+    assert np.allclose(singular.coarse_inverse, ref, atol=1e-8 * np.abs(ref).max())
+
+
+def singular_coarsest(amg, lap):
+    coarse = lap.toarray()
+    for level in amg.levels:
+        p = level[3].toarray()
+        coarse = p.T @ coarse @ p
+    return coarse
 
 
 def test_filter_weak_moves_weak_entries_onto_the_diagonal():
