@@ -887,9 +887,8 @@ class MeshClosure:
                                                            n_tri, self.anchor_tris))
                 self._dual_fixed = self._dual_pattern.anchored(values)
             else:
-                # the same matrix as from_coo of those triplets, sorting only half of them
-                dual = sparse.CSRMatrix.edge_laplacian(pairs[:, 0], pairs[:, 1],
-                                                       self.pair_weight, n_tri)
+                dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows], values,
+                                                 (n_tri, n_tri))
                 self._dual_fixed = dual.with_fixed(self.anchor_tris)
             # float32, as the whole frame preconditioner: half the memory traffic of its
             # products for a few more PCG iterations (elephant t = 0.5: 67 against 63)
