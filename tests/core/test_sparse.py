@@ -14,6 +14,7 @@ from addon.core.sparse import (
     jacobi,
     pcg,
     spmatmul,
+    symmetric_product,
     transpose,
 )
 
@@ -420,6 +421,70 @@ def test_spmatmul_in_row_blocks_equals_one_block(monkeypatch):
     monkeypatch.setattr(sp, "SPMATMUL_CHUNK", 37)  # many small blocks
     assert np.allclose(spmatmul(a, b).toarray(), whole)
     assert np.allclose(whole, a.toarray() @ b.toarray())
+
+
+def test_symmetric_product_is_the_galerkin_product_and_symmetric(monkeypatch):
+    """The upper-triangle Galerkin product R (A P) mirrored equals the dense P^T A P (with
+    zero sums kept as entries where the full product has them), symmetric to the bit, also
+    when the expansion runs in many row blocks."""
+    from addon.core import sparse as sp
+
+    rng = np.random.default_rng(12)
+    lap = grid_laplacian(12)
+    n = lap.shape[0]
+    agg = rng.integers(0, 30, n)
+    agg[:30] = np.arange(30)  # every aggregate used
+    p = CSRMatrix.from_coo(np.r_[np.arange(n), rng.integers(0, n, 200)],
+                           np.r_[agg, rng.integers(0, 30, 200)], rng.random(n + 200), (n, 30))
+    r, ap = transpose(p), spmatmul(lap, p)
+    full = spmatmul(r, ap)
+    for chunk in (sp.SPMATMUL_CHUNK, 17):
+        monkeypatch.setattr(sp, "SPMATMUL_CHUNK", chunk)
+        sym = symmetric_product(r, ap)
+        dense = sym.toarray()
+        assert np.allclose(dense, p.toarray().T @ lap.toarray() @ p.toarray(), atol=1e-12)
+        assert np.array_equal(dense, dense.T)
+        assert np.array_equal(sym.indptr, full.indptr)
+        assert np.array_equal(sym.indices, full.indices)
+
+
+def test_coarsest_inverse_without_lapack_is_the_inverse():
+    """The elementwise Gauss-Jordan inverse of the coarsest level equals LAPACK's on definite
+    matrices (a multigrid's coarsest level among them) and declines semi-definite ones,
+    which then take the pseudo-inverse."""
+    from addon.core.sparse import _spd_inverse
+
+    rng = np.random.default_rng(13)
+    for n in (1, 3, 40, 150):
+        m = rng.standard_normal((n, n))
+        spd = m @ m.T + 1e-3 * n * np.eye(n)
+        assert np.allclose(_spd_inverse(spd), np.linalg.inv(spd), rtol=1e-9,
+                           atol=1e-9 * np.abs(np.linalg.inv(spd)).max())
+    free = grid_laplacian(6, fixed=()).toarray()  # no Dirichlet row: singular
+    assert _spd_inverse(free) is None
+    lap = grid_laplacian(40)
+    amg = AggregationAMG(lap, dtype=np.float64)
+    coarse = lap
+    for level in amg.levels:
+        p = level[3]
+        coarse = transpose(p).toarray() @ coarse.toarray() @ p.toarray()
+        coarse = CSRMatrix.from_coo(*np.nonzero(coarse), coarse[np.nonzero(coarse)],
+                                    coarse.shape)
+    dense = coarse.toarray()
+    assert dense.shape[0] == amg.coarse_n
+    assert np.allclose(amg.coarse_inverse, np.linalg.inv(dense), rtol=1e-8,
+                       atol=1e-8 * np.abs(np.linalg.inv(dense)).max())
+    singular = AggregationAMG(grid_laplacian(12, fixed=()), dtype=np.float64)
+    ref = np.linalg.pinv(singular_coarsest(singular, grid_laplacian(12, fixed=())))
+    assert np.allclose(singular.coarse_inverse, ref, atol=1e-8 * np.abs(ref).max())
+
+
+def singular_coarsest(amg, lap):
+    coarse = lap.toarray()
+    for level in amg.levels:
+        p = level[3].toarray()
+        coarse = p.T @ coarse @ p
+    return coarse
 
 
 def test_filter_weak_moves_weak_entries_onto_the_diagonal():
