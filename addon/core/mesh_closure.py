@@ -52,6 +52,18 @@ from . import frames as fr
 from .errors import MorphError
 from .graph import bfs_tree, csr_of_sorted_edges, gather, graph_centres
 from .quality import QualityMeter
+from .rotations import (
+    proper_polar,
+    quat_mul_rows,
+    quat_rows_from_matrix,
+    rotation_exp,
+    rotation_log,
+    rotations_from_two_rows,
+    rz,
+    slerp_near,
+    unit_quat_to_matrix,
+    wrap_angle,
+)
 from .tolerances import tol
 from .topology import connected_components, triangle_adjacency
 
@@ -254,13 +266,13 @@ def _labelled_frames(points, label, m):
     has_far = far < n
     x = np.tile([1.0, 0.0, 0.0], (m, 1))
     x[has_far] = d[far[has_far]] / length[far[has_far], None]
-    off = _cross(x[label], d)
+    off = fr.cross3(x[label], d)
     off_len = fr.row_norm(off)
     side = first_where(has_far[label] & (off_len > np.maximum(tol.collinear_sin * length, floor)))
     has_side = side < n
     z = fr.any_perpendicular(x)
     z[has_side] = off[side[has_side]] / off_len[side[has_side], None]
-    return np.stack([x, _cross(z, x), z], axis=-1)
+    return np.stack([x, fr.cross3(z, x), z], axis=-1)
 
 
 def _segment_rigid_fit(src, dst, label, m):
@@ -287,117 +299,6 @@ def _segment_rigid_fit(src, dst, label, m):
     return rot, c_src, c_dst
 
 
-def _slerp_near(q0, q1, way, f):
-    """Slerps (m, 4) from q0 to q1 at f the way round whose relative turn q0^-1 q1 is the
-    branch nearer ``way`` (m, 4), a turn in the same coordinates (the keys' own): longer
-    than half a turn where the in-between's fits have passed it; ``anchor.shorter_turn``
-    where both branches are as near (the relative turn half a turn from ``way``).
-    Exact at f = 0, q1 (up to sign and rounding) at f = 1."""
-    q0 = fr.unit(q0)
-    rel = fr.quat_mul(fr.quat_conj(q0), fr.unit(q1))
-    near = np.einsum("mi,mi->m", rel, way)
-    tie = np.abs(near) <= anchor.HALF_TURN_COS
-    rel = np.where((near < 0.0)[:, None], -rel, rel)
-    if tie.any():
-        rel[tie] = anchor.shorter_turn(rel[tie])
-    vec_len = fr.row_norm(rel[:, 1:])
-    half = np.arctan2(vec_len, rel[:, 0])
-    axis = rel[:, 1:] / np.where(vec_len > 0.0, vec_len, 1.0)[:, None]
-    step = np.concatenate([np.cos(f * half)[:, None], np.sin(f * half)[:, None] * axis], axis=1)
-    return fr.unit(fr.quat_mul(q0, step))
-
-
-def _unit_quat_to_matrix(q):
-    """Rotation matrices (P, 3, 3) of quaternions (P, 4) (w, x, y, z), renormalized.
-
-    As ``frames.matrix_from_quat``, computed on contiguous component rows (it runs for every
-    pair of adjacent triangles at every in-between).
-    """
-    q = np.asarray(q, dtype=np.float64)
-    w, x, y, z = np.ascontiguousarray(q.T) / np.sqrt(np.einsum("ij,ij->i", q, q))
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz = x * y, x * z, y * z
-    wx, wy, wz = w * x, w * y, w * z
-    m = np.empty((9, q.shape[0]))
-    m[0], m[1], m[2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-    m[3], m[4], m[5] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-    m[6], m[7], m[8] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
-    return np.ascontiguousarray(m.T).reshape(-1, 3, 3)
-
-
-def _rotation_quat_rows(m):
-    """Quaternions (4, P) (component rows w, x, y, z; unit, sign free) of rotations
-    m (P, 3, 3): Shepperd's method as ``frames.quat_from_matrix`` (per matrix the formula of
-    the largest pivot, accurate at every angle), on contiguous component rows."""
-    m00, m01, m02, m10, m11, m12, m20, m21, m22 = np.ascontiguousarray(m.reshape(-1, 9).T)
-    pivots = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22,
-                       1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22])
-    best = np.argmax(pivots, axis=0)
-    a, b, c = m21 - m12, m02 - m20, m10 - m01
-    d, e, g = m01 + m10, m02 + m20, m12 + m21
-    q = np.stack([np.choose(best, (pivots[0], a, b, c)), np.choose(best, (a, pivots[1], d, e)),
-                  np.choose(best, (b, d, pivots[2], g)), np.choose(best, (c, e, g, pivots[3]))])
-    q /= np.sqrt(np.einsum("ip,ip->p", q, q))
-    return q
-
-
-def _quat_mul_rows(a, b):
-    """Hamilton products a * b of quaternions given as component rows (4, k)."""
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
-                     aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx,
-                     aw * bz + ax * by - ay * bx + az * bw])
-
-
-def _cross(a, b):
-    """Cross products of (..., 3) arrays (np.cross is slow on many short vectors)."""
-    return np.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                     a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                     a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], axis=-1)
-
-
-def rotations_from_two_rows(rows):
-    """Nearest rotations (T, 3, 3) to first-two-rows estimates rows (T, 2, 3).
-
-    The two rows are replaced by their polar factor (the nearest orthonormal pair,
-    M (M^T M)^-1/2 with a closed-form 2 x 2 inverse square root), the third row is their
-    cross product. Degenerate estimates (rank < 2) fall back to the identity.
-    """
-    r0, r1 = rows[:, 0], rows[:, 1]
-    a = np.sum(r0 * r0, axis=1)
-    b = np.sum(r0 * r1, axis=1)
-    c = np.sum(r1 * r1, axis=1)
-    det = a * c - b * b
-    ok = det > 1e-24 * np.maximum(a * c, 1e-300)
-    sdet = np.sqrt(np.where(ok, det, 1.0))
-    # sqrt(S) = (S + sqrt(det) I) / sqrt(tr S + 2 sqrt(det)) for S = [[a, b], [b, c]]
-    tau = np.sqrt(np.where(ok, a + c + 2.0 * sdet, 1.0))
-    sa, sb, sc = (a + sdet) / tau, b / tau, (c + sdet) / tau
-    sdet_root = sa * sc - sb * sb  # det of sqrt(S)
-    ia, ib, ic = sc / sdet_root, -sb / sdet_root, sa / sdet_root  # S^-1/2
-    q0 = ia[:, None] * r0 + ib[:, None] * r1
-    q1 = ib[:, None] * r0 + ic[:, None] * r1
-    out = np.stack([q0, q1, _cross(q0, q1)], axis=1)
-    out[~ok] = np.eye(3)
-    return out
-
-
-def _rz(c, s):
-    """Rotations (..., 3, 3) about the z axis by the angles with cosines c and sines s."""
-    out = np.zeros(np.shape(c) + (3, 3))
-    out[..., 0, 0], out[..., 0, 1] = c, -s
-    out[..., 1, 0], out[..., 1, 1] = s, c
-    out[..., 2, 2] = 1.0
-    return out
-
-
-def _wrap(angle):
-    """Angles wrapped to [-pi, pi)."""
-    return np.mod(angle + np.pi, 2.0 * np.pi) - np.pi
-
-
 def _in_frame_edges(points, tris, rot):
     """Edge vectors p1 - p0, p2 - p0 of triangles (T, 2, 3) in their frames rot (F^T e)."""
     p = points[tris]
@@ -408,52 +309,6 @@ def _in_frame_edges(points, tris, rot):
 def _pair_rotations(rot, pairs):
     """Relative rotations F_k^T F_l (P, 3, 3) of triangle pairs (k, l) with frames rot."""
     return np.matmul(np.swapaxes(rot[pairs[:, 0]], 1, 2), rot[pairs[:, 1]])
-
-
-#: ``_rotation_log`` takes the axis from the skew part of a rotation while the cosine of its
-#: angle is above this (about 150 degrees: the skew part, sin(angle) times the axis, is then
-#: at least half the axis), from its quaternion beyond.
-LOG_SKEW_COS = -0.85
-
-
-def _rotation_log(m):
-    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3).
-
-    The skew part and the trace give them in a few elementwise operations; only rotations
-    near a half turn, whose skew part vanishes, go through the quaternion."""
-    skew = 0.5 * np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0],
-                           m[:, 1, 0] - m[:, 0, 1]], axis=1)  # sin(angle) axis
-    cos = 0.5 * (m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2] - 1.0)
-    sin = fr.row_norm(skew)
-    angle = np.arctan2(sin, cos)
-    out = skew * (angle / np.where(sin > 0, sin, 1.0))[:, None]
-    far = np.flatnonzero(cos <= LOG_SKEW_COS)
-    if far.size:
-        q = fr.quat_from_matrix(m[far])
-        q = np.where(q[:, :1] < 0, -q, q)
-        vec_norm = fr.row_norm(q[:, 1:])
-        half_turns = 2.0 * np.arctan2(vec_norm, q[:, 0])
-        out[far] = q[:, 1:] * (half_turns / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
-    return out
-
-
-def _rotation_exp(u):
-    """Rotations (T, 3, 3) of rotation vectors u (T, 3)."""
-    angle = fr.row_norm(u)
-    s = np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0)
-    return _unit_quat_to_matrix(np.concatenate([np.cos(0.5 * angle)[:, None],
-                                                u * s[:, None]], axis=1))
-
-
-def _proper_polar(cov):
-    """Rotations (m, 3, 3) R maximizing tr(R^T sum dst src^T) for covariances
-    cov = sum src dst^T (m, 3, 3): the Kabsch solution, reflections excluded."""
-    u, _, vt = np.linalg.svd(cov)
-    v, ut = np.swapaxes(vt, 1, 2), np.swapaxes(u, 1, 2)
-    d = np.sign(np.linalg.det(v @ ut))
-    corr = np.ones((cov.shape[0], 3))
-    corr[:, 2] = np.where(d == 0, 1.0, d)
-    return v @ (corr[:, :, None] * ut)
 
 
 def _dilate(mask, tris, rings):
@@ -1086,7 +941,7 @@ class MeshClosure:
         else:
             nk, nl = frames[pairs[:, 0], :, 2], frames[pairs[:, 1], :, 2]
         u = points[hinge[:, 1]] - points[hinge[:, 0]]
-        return np.arctan2(np.sum(u * _cross(nk, nl), axis=1),
+        return np.arctan2(np.sum(u * fr.cross3(nk, nl), axis=1),
                           fr.row_norm(u) * np.sum(nk * nl, axis=1))
 
     def _prepare_polar(self, key_local):
@@ -1104,7 +959,7 @@ class MeshClosure:
         b = m1 @ inv  # in-plane map, key 0's frame to key 1's
         psi = np.arctan2(b[:, 1, 0] - b[:, 0, 1], b[:, 0, 0] + b[:, 1, 1])
         frames1 = self._turn_1_to_0 @ self.frames1  # key 1's frames, aligned onto key 0
-        rot = frames1 @ _rz(np.cos(psi), np.sin(psi)) @ np.swapaxes(self.frames0, 1, 2)
+        rot = frames1 @ rz(np.cos(psi), np.sin(psi)) @ np.swapaxes(self.frames0, 1, 2)
         # in the triangle's key-0 frame: a half turn's way (its axis sign, by rounding of the
         # quaternion) is then chosen by the shape (anchor.shorter_turn), not by the placement
         q = fr.quat_from_matrix(rot)
@@ -1127,7 +982,7 @@ class MeshClosure:
         the solve carry rotations beyond 180 degrees."""
         half, axis, psi = self._polar
         q = np.concatenate([np.cos(f * half)[:, None], np.sin(f * half)[:, None] * axis], 1)
-        return _unit_quat_to_matrix(q) @ self.frames0 @ _rz(np.cos(f * psi), -np.sin(f * psi))
+        return unit_quat_to_matrix(q) @ self.frames0 @ rz(np.cos(f * psi), -np.sin(f * psi))
 
     def _spanning_tree(self, rows, cols, n_tri):
         """Breadth-first spanning tree of the dual graph from the anchors (see bfs_tree).
@@ -1157,14 +1012,14 @@ class MeshClosure:
         if self._tree_levels:
             pair = np.concatenate([level[2] for level in self._tree_levels])
             transposed = np.concatenate([level[3] for level in self._tree_levels])
-            tree_q = _rotation_quat_rows(rel[pair])
+            tree_q = quat_rows_from_matrix(rel[pair])
             tree_q[1:, transposed] *= -1.0  # F_child = F_parent R^T: the conjugate
         start = 0
         for child, parent, _, _ in self._tree_levels:  # loop over levels
             stop = start + child.size
-            q[:, child] = _quat_mul_rows(np.take(q, parent, axis=1), tree_q[:, start:stop])
+            q[:, child] = quat_mul_rows(np.take(q, parent, axis=1), tree_q[:, start:stop])
             start = stop
-        return _unit_quat_to_matrix(q.T)
+        return unit_quat_to_matrix(q.T)
 
     def _prepare_positions(self):
         n, tris = self.n_vertices, self.tris
@@ -1266,7 +1121,7 @@ class MeshClosure:
             if line is None:
                 line = self.straight_line(f)
             seen = self.dihedrals(line, pair_index=amb)
-            near = np.abs(_wrap(straight - seen)) < np.abs(_wrap(theta[amb] - seen))
+            near = np.abs(wrap_angle(straight - seen)) < np.abs(wrap_angle(theta[amb] - seen))
             theta[amb] = np.where(near, straight, theta[amb])
         return theta
 
@@ -1505,7 +1360,7 @@ class MeshClosure:
         c = np.empty((k.size, 3))
         for lo in range(0, k.size, PAIR_CHUNK):  # loop over blocks: bounded temporaries
             hi = lo + PAIR_CHUNK
-            c[lo:hi] = _rotation_log(np.matmul(frames[k[lo:hi]] @ rel[lo:hi],
+            c[lo:hi] = rotation_log(np.matmul(frames[k[lo:hi]] @ rel[lo:hi],
                                                np.swapaxes(frames[l[lo:hi]], 1, 2)))
         angle = fr.row_norm(c)
         c *= (self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle,
@@ -1521,7 +1376,7 @@ class MeshClosure:
                              tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER, rhs_first=True)
         previous = self.last_report.get("lie_step_iterations", 0)
         self.last_report["lie_step_iterations"] = previous + info.iterations
-        return _rotation_exp(np.ascontiguousarray(u.T)) @ frames
+        return rotation_exp(np.ascontiguousarray(u.T)) @ frames
 
     def _record(self, solve, info, start_norm, scale):
         """Iterations and residuals (both relative to the same scale) of one PCG solve into
@@ -1719,7 +1574,7 @@ class MeshClosure:
             h = np.zeros((ends.size, 3, 3))
             np.add.at(h, ea, cov)
             np.add.at(h, eb, cov)
-            turns = _proper_polar(h)
+            turns = proper_polar(h)
         return out, patch
 
     def _repair_domain(self, tri_pull):
@@ -2011,7 +1866,7 @@ class MeshClosure:
         key_turn = _segment_rigid_fit(placed[0], placed[1], label, m)[0]
         way = anchor.shorter_turn(fr.quat_from_matrix(
             np.swapaxes(key_frame, 1, 2) @ key_turn @ key_frame))
-        turn = _slerp_near(*(fr.quat_from_matrix(own_t @ r @ own) for r in rots), way, f)
+        turn = slerp_near(*(fr.quat_from_matrix(own_t @ r @ own) for r in rots), way, f)
         rot_f = own @ fr.matrix_from_quat(turn) @ own_t
         moved = np.einsum("nij,nj->ni", rot_f[label], pts - centre[label])
         out[others] = moved + ((1.0 - f) * centres[0] + f * centres[1])[label]

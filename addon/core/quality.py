@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import MorphError
+from .frames import cross3
 from .tolerances import tol
 from .topology import triangle_adjacency, triangulate, unique_edges
 from .types import Faces, Points, Report
@@ -27,25 +28,17 @@ def _triangle_geometry(points, tris):
 def _corner_geometry(p):
     """``_triangle_geometry`` of the gathered corners p (T, 3, 3)."""
     u, v = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    cross = _cross(u, v)
+    cross = cross3(u, v)
     length = np.linalg.norm(cross, axis=1)
     scale = np.einsum("ij,ij->i", u, u) + np.einsum("ij,ij->i", v, v)
     return cross, length, length > tol.normal * scale
-
-
-def _cross(a, b):
-    """Cross products of (m, 3) arrays: np.cross's values, without its per-call reshaping
-    (a report takes two or three per frame)."""
-    return np.stack([a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1],
-                     a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2],
-                     a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]], axis=1)
 
 
 def _volume(points, tris, corners=None):
     """Signed volume of a closed triangle mesh (divergence theorem, origin-independent).
     ``corners``: ``points[tris]`` when gathered already."""
     p = (points[tris] if corners is None else corners) - points.mean(axis=0)
-    return float(np.sum(np.einsum("ij,ij->i", p[:, 0], _cross(p[:, 1], p[:, 2]))) / 6.0)
+    return float(np.sum(np.einsum("ij,ij->i", p[:, 0], cross3(p[:, 1], p[:, 2]))) / 6.0)
 
 
 def _blend_value(f):

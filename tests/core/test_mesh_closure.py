@@ -10,10 +10,10 @@ from addon.core.mesh import MeshBlender
 from addon.core.mesh_closure import (
     MeshClosure,
     local_edges_from_lengths,
-    rotations_from_two_rows,
     side_lengths,
 )
 from addon.core.quality import QualityMeter, quality_report
+from addon.core.rotations import rotations_from_two_rows
 from tests.shapes import cylinder_grid, quads_to_triangles
 
 
@@ -79,23 +79,6 @@ def test_local_edges_rebuild_the_triangle():
     assert np.allclose(np.sum(local[:, 0] * local[:, 1], 1), np.sum(e1 * e2, 1))
     assert np.allclose(np.linalg.norm(local[:, 1], axis=1), np.linalg.norm(e2, axis=1))
     assert np.all(local[:, 1, 1] >= 0)
-
-
-def test_rotations_from_two_rows_is_the_polar_factor():
-    """The two rows become the nearest orthonormal pair (thin SVD U V^T), the third their
-    cross product: a proper rotation."""
-    rng = np.random.default_rng(1)
-    q = rng.standard_normal((50, 4))
-    rot = matrix_from_quat(q / np.linalg.norm(q, axis=1, keepdims=True))
-    rows = rot[:, :2] + 0.2 * rng.standard_normal((50, 2, 3))
-    out = rotations_from_two_rows(rows)
-    u, _, vt = np.linalg.svd(np.swapaxes(rows, 1, 2), full_matrices=False)  # (50, 3, 2)
-    nearest = np.swapaxes(u @ vt, 1, 2)
-    assert np.allclose(out[:, :2], nearest, atol=1e-10)
-    assert np.allclose(out @ np.swapaxes(out, 1, 2), np.eye(3), atol=1e-12)
-    assert np.allclose(np.linalg.det(out), 1.0)
-    degenerate = rotations_from_two_rows(np.zeros((1, 2, 3)))
-    assert np.allclose(degenerate, np.eye(3))
 
 
 def test_the_closures_quality_meter_measures_as_a_fresh_one():
@@ -714,19 +697,3 @@ def test_the_chained_warm_start_is_the_product_of_the_relative_rotations_along_t
     rel0 = closure.relative_rotations(0.0)
     assert np.allclose(closure.propagated_frames(identity, rel0),
                        np.swapaxes(anchor, 1, 2) @ closure.frames0, atol=1e-9)
-
-
-def test_quaternion_rows_of_rotations_at_every_angle():
-    """_rotation_quat_rows turns rotations back into quaternions of the same rotation,
-    near and at half turns (where the trace formula alone loses its accuracy) as well."""
-    rng = np.random.default_rng(3)
-    axes = rng.standard_normal((40, 3))
-    axes /= np.linalg.norm(axes, axis=1)[:, None]
-    angles = np.r_[np.zeros(4), 1e-9, rng.uniform(0, np.pi, 25), np.pi - 1e-9,
-                   np.full(9, np.pi)]
-    quats = np.c_[np.cos(angles / 2), np.sin(angles / 2)[:, None] * axes]
-    rotations = matrix_from_quat(quats)
-    back = mesh_closure._rotation_quat_rows(rotations)
-    assert back.shape == (4, 40)
-    assert np.allclose(np.linalg.norm(back, axis=0), 1.0)
-    assert np.allclose(matrix_from_quat(back.T), rotations, atol=1e-12)

@@ -1,0 +1,163 @@
+"""Batched rotations for the mesh closure: quaternion slerp on a chosen branch, matrices and
+quaternions on contiguous component rows, the rotation log and exp, and the nearest rotation
+to a first-two-rows estimate or a covariance (numpy only).
+
+They run for every triangle or every pair of adjacent triangles at every in-between, so they
+work on component rows and closed forms rather than per-matrix calls; ``frames`` holds the
+general quaternion and frame conventions they follow.
+"""
+
+import numpy as np
+
+from . import anchor
+from . import frames as fr
+
+
+def slerp_near(q0, q1, way, f):
+    """Slerps (m, 4) from q0 to q1 at f the way round whose relative turn q0^-1 q1 is the
+    branch nearer ``way`` (m, 4), a turn in the same coordinates (the keys' own): longer
+    than half a turn where the in-between's fits have passed it; ``anchor.shorter_turn``
+    where both branches are as near (the relative turn half a turn from ``way``).
+    Exact at f = 0, q1 (up to sign and rounding) at f = 1."""
+    q0 = fr.unit(q0)
+    rel = fr.quat_mul(fr.quat_conj(q0), fr.unit(q1))
+    near = np.einsum("mi,mi->m", rel, way)
+    tie = np.abs(near) <= anchor.HALF_TURN_COS
+    rel = np.where((near < 0.0)[:, None], -rel, rel)
+    if tie.any():
+        rel[tie] = anchor.shorter_turn(rel[tie])
+    vec_len = fr.row_norm(rel[:, 1:])
+    half = np.arctan2(vec_len, rel[:, 0])
+    axis = rel[:, 1:] / np.where(vec_len > 0.0, vec_len, 1.0)[:, None]
+    step = np.concatenate([np.cos(f * half)[:, None], np.sin(f * half)[:, None] * axis], axis=1)
+    return fr.unit(fr.quat_mul(q0, step))
+
+
+def unit_quat_to_matrix(q):
+    """Rotation matrices (P, 3, 3) of quaternions (P, 4) (w, x, y, z), renormalized.
+
+    As ``frames.matrix_from_quat``, computed on contiguous component rows (it runs for every
+    pair of adjacent triangles at every in-between).
+    """
+    q = np.asarray(q, dtype=np.float64)
+    w, x, y, z = np.ascontiguousarray(q.T) / np.sqrt(np.einsum("ij,ij->i", q, q))
+    xx, yy, zz = x * x, y * y, z * z
+    xy, xz, yz = x * y, x * z, y * z
+    wx, wy, wz = w * x, w * y, w * z
+    m = np.empty((9, q.shape[0]))
+    m[0], m[1], m[2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+    m[3], m[4], m[5] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+    m[6], m[7], m[8] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+    return np.ascontiguousarray(m.T).reshape(-1, 3, 3)
+
+
+def quat_rows_from_matrix(m):
+    """Quaternions (4, P) (component rows w, x, y, z; unit, sign free) of rotations
+    m (P, 3, 3): Shepperd's method as ``frames.quat_from_matrix`` (per matrix the formula of
+    the largest pivot, accurate at every angle), on contiguous component rows."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = np.ascontiguousarray(m.reshape(-1, 9).T)
+    pivots = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22,
+                       1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22])
+    best = np.argmax(pivots, axis=0)
+    a, b, c = m21 - m12, m02 - m20, m10 - m01
+    d, e, g = m01 + m10, m02 + m20, m12 + m21
+    q = np.stack([np.choose(best, (pivots[0], a, b, c)), np.choose(best, (a, pivots[1], d, e)),
+                  np.choose(best, (b, d, pivots[2], g)), np.choose(best, (c, e, g, pivots[3]))])
+    q /= np.sqrt(np.einsum("ip,ip->p", q, q))
+    return q
+
+
+def quat_mul_rows(a, b):
+    """Hamilton products a * b of quaternions given as component rows (4, k)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz,
+                     aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx,
+                     aw * bz + ax * by - ay * bx + az * bw])
+
+
+def rotations_from_two_rows(rows):
+    """Nearest rotations (T, 3, 3) to first-two-rows estimates rows (T, 2, 3).
+
+    The two rows are replaced by their polar factor (the nearest orthonormal pair,
+    M (M^T M)^-1/2 with a closed-form 2 x 2 inverse square root), the third row is their
+    cross product. Degenerate estimates (rank < 2) fall back to the identity.
+    """
+    r0, r1 = rows[:, 0], rows[:, 1]
+    a = np.sum(r0 * r0, axis=1)
+    b = np.sum(r0 * r1, axis=1)
+    c = np.sum(r1 * r1, axis=1)
+    det = a * c - b * b
+    ok = det > 1e-24 * np.maximum(a * c, 1e-300)
+    sdet = np.sqrt(np.where(ok, det, 1.0))
+    # sqrt(S) = (S + sqrt(det) I) / sqrt(tr S + 2 sqrt(det)) for S = [[a, b], [b, c]]
+    tau = np.sqrt(np.where(ok, a + c + 2.0 * sdet, 1.0))
+    sa, sb, sc = (a + sdet) / tau, b / tau, (c + sdet) / tau
+    sdet_root = sa * sc - sb * sb  # det of sqrt(S)
+    ia, ib, ic = sc / sdet_root, -sb / sdet_root, sa / sdet_root  # S^-1/2
+    q0 = ia[:, None] * r0 + ib[:, None] * r1
+    q1 = ib[:, None] * r0 + ic[:, None] * r1
+    out = np.stack([q0, q1, fr.cross3(q0, q1)], axis=1)
+    out[~ok] = np.eye(3)
+    return out
+
+
+def rz(c, s):
+    """Rotations (..., 3, 3) about the z axis by the angles with cosines c and sines s."""
+    out = np.zeros(np.shape(c) + (3, 3))
+    out[..., 0, 0], out[..., 0, 1] = c, -s
+    out[..., 1, 0], out[..., 1, 1] = s, c
+    out[..., 2, 2] = 1.0
+    return out
+
+
+def wrap_angle(angle):
+    """Angles wrapped to [-pi, pi)."""
+    return np.mod(angle + np.pi, 2.0 * np.pi) - np.pi
+
+
+#: ``rotation_log`` takes the axis from the skew part of a rotation while the cosine of its
+#: angle is above this (about 150 degrees: the skew part, sin(angle) times the axis, is then
+#: at least half the axis), from its quaternion beyond.
+LOG_SKEW_COS = -0.85
+
+
+def rotation_log(m):
+    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3).
+
+    The skew part and the trace give them in a few elementwise operations; only rotations
+    near a half turn, whose skew part vanishes, go through the quaternion."""
+    skew = 0.5 * np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0],
+                           m[:, 1, 0] - m[:, 0, 1]], axis=1)  # sin(angle) axis
+    cos = 0.5 * (m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2] - 1.0)
+    sin = fr.row_norm(skew)
+    angle = np.arctan2(sin, cos)
+    out = skew * (angle / np.where(sin > 0, sin, 1.0))[:, None]
+    far = np.flatnonzero(cos <= LOG_SKEW_COS)
+    if far.size:
+        q = fr.quat_from_matrix(m[far])
+        q = np.where(q[:, :1] < 0, -q, q)
+        vec_norm = fr.row_norm(q[:, 1:])
+        half_turns = 2.0 * np.arctan2(vec_norm, q[:, 0])
+        out[far] = q[:, 1:] * (half_turns / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
+    return out
+
+
+def rotation_exp(u):
+    """Rotations (T, 3, 3) of rotation vectors u (T, 3)."""
+    angle = fr.row_norm(u)
+    s = np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0)
+    return unit_quat_to_matrix(np.concatenate([np.cos(0.5 * angle)[:, None],
+                                                u * s[:, None]], axis=1))
+
+
+def proper_polar(cov):
+    """Rotations (m, 3, 3) R maximizing tr(R^T sum dst src^T) for covariances
+    cov = sum src dst^T (m, 3, 3): the Kabsch solution, reflections excluded."""
+    u, _, vt = np.linalg.svd(cov)
+    v, ut = np.swapaxes(vt, 1, 2), np.swapaxes(u, 1, 2)
+    d = np.sign(np.linalg.det(v @ ut))
+    corr = np.ones((cov.shape[0], 3))
+    corr[:, 2] = np.where(d == 0, 1.0, d)
+    return v @ (corr[:, :, None] * ut)

@@ -1,0 +1,62 @@
+"""Batched rotations of the mesh closure, against the general conventions of ``frames``."""
+
+import numpy as np
+
+from addon.core.frames import matrix_from_quat
+from addon.core.rotations import (
+    quat_rows_from_matrix,
+    rotation_exp,
+    rotation_log,
+    rotations_from_two_rows,
+)
+
+
+def test_rotations_from_two_rows_is_the_polar_factor():
+    """The two rows become the nearest orthonormal pair (thin SVD U V^T), the third their
+    cross product: a proper rotation."""
+    rng = np.random.default_rng(1)
+    q = rng.standard_normal((50, 4))
+    rot = matrix_from_quat(q / np.linalg.norm(q, axis=1, keepdims=True))
+    rows = rot[:, :2] + 0.2 * rng.standard_normal((50, 2, 3))
+    out = rotations_from_two_rows(rows)
+    u, _, vt = np.linalg.svd(np.swapaxes(rows, 1, 2), full_matrices=False)  # (50, 3, 2)
+    nearest = np.swapaxes(u @ vt, 1, 2)
+    assert np.allclose(out[:, :2], nearest, atol=1e-10)
+    assert np.allclose(out @ np.swapaxes(out, 1, 2), np.eye(3), atol=1e-12)
+    assert np.allclose(np.linalg.det(out), 1.0)
+    degenerate = rotations_from_two_rows(np.zeros((1, 2, 3)))
+    assert np.allclose(degenerate, np.eye(3))
+
+
+def test_quaternion_rows_of_rotations_at_every_angle():
+    """quat_rows_from_matrix turns rotations back into quaternions of the same rotation,
+    near and at half turns (where the trace formula alone loses its accuracy) as well."""
+    rng = np.random.default_rng(3)
+    axes = rng.standard_normal((40, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    angles = np.r_[np.zeros(4), 1e-9, rng.uniform(0, np.pi, 25), np.pi - 1e-9,
+                   np.full(9, np.pi)]
+    quats = np.c_[np.cos(angles / 2), np.sin(angles / 2)[:, None] * axes]
+    rotations = matrix_from_quat(quats)
+    back = quat_rows_from_matrix(rotations)
+    assert back.shape == (4, 40)
+    assert np.allclose(np.linalg.norm(back, axis=0), 1.0)
+    assert np.allclose(matrix_from_quat(back.T), rotations, atol=1e-12)
+
+
+def test_rotation_log_is_axis_times_angle_and_exp_inverts_it():
+    """The log of a rotation built from an axis and an angle in [0, pi] is that axis times
+    that angle (at a half turn up to the axis' sign), on either side of the switch from the
+    skew part to the quaternion; exp turns it back into the rotation."""
+    rng = np.random.default_rng(5)
+    angles = np.r_[0.0, 1e-8, rng.uniform(0, np.pi, 40), np.arccos(-0.85) + 1e-9,
+                   np.arccos(-0.85) - 1e-9, np.pi - 1e-7, np.full(14, np.pi)]
+    axes = rng.standard_normal((angles.size, 3))
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    rotations = matrix_from_quat(np.c_[np.cos(angles / 2), np.sin(angles / 2)[:, None] * axes])
+    log = rotation_log(rotations)
+    want = axes * angles[:, None]
+    half = angles == np.pi
+    assert np.allclose(log[~half], want[~half], atol=1e-7)
+    assert np.allclose(np.abs(np.einsum("ij,ij->i", log[half], axes[half])), np.pi)
+    assert np.allclose(rotation_exp(log), rotations, atol=1e-7)
