@@ -311,10 +311,16 @@ def start_hint(code, anchor_z):
     """Z0 of a free chain such that its anchor frame's Z turns (about X) onto anchor_z.
 
     All steps of a free chain are degenerate, and a turn of F_2 by psi about its X turns
-    every later frame by psi about its own X, so psi is read off at the anchor frame.
+    the whole chain of frames by psi about the chain's line (the encode commutes with that
+    world rotation, twists included), so psi is read off at the anchor frame. Its X runs
+    along X0 or against it (a polygon folded onto its line runs back along the closing
+    edge): against it, the world turn about X0 is the anchor frame's turn about its own X
+    reversed, and without that sign the result kept part of the start frame's arbitrary
+    turn (which a rigid motion of the keys changes).
     """
     ya, za = code.anchor_frame[:, 1], code.anchor_frame[:, 2]
-    psi = np.arctan2(-np.dot(anchor_z, ya), np.dot(anchor_z, za))
+    along = np.sign(np.dot(code.start_frame[:, 0], code.anchor_frame[:, 0]))
+    psi = along * np.arctan2(-np.dot(anchor_z, ya), np.dot(anchor_z, za))
     y0, z0 = code.start_frame[:, 1], code.start_frame[:, 2]
     return np.cos(psi) * z0 - np.sin(psi) * y0
 

@@ -60,7 +60,11 @@ FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
          "bezier_spline": (173, 250, 331),
          # without closure, a main part that is one line in a key (in both: 239) beside a
          # part turned half a turn: the main root frame's free turn placed the part
-         "degenerate": (26, 53, 66, 99, 124, 132, 136, 169, 239)}
+         "degenerate": (26, 53, 66, 99, 124, 132, 136, 169, 239),
+         # a closed polygon folded onto its line as the middle key, anchored on the closing
+         # edge (its frame runs back along the line): the turn taken from the neighbour key
+         # had the wrong sign and kept the arbitrary start frame's turn
+         "polyline_keys": (7133,)}
 
 
 @pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()

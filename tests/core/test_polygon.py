@@ -613,6 +613,36 @@ def test_two_straight_keys_turn_in_their_plane():
     assert np.allclose(out[1], [np.sqrt(0.5), np.sqrt(0.5), 0.0], atol=1e-12)
 
 
+@pytest.mark.parametrize("frame", FRAMES)
+@pytest.mark.parametrize("anchor_index", [0, 4, -1])
+def test_a_folded_closed_key_turns_like_the_other_key(frame, anchor_index):
+    """A closed polygon folded onto one line takes its turn about the line from the other
+    key: its anchor frame's Z is the other key's anchor Z made perpendicular to the line (a
+    direct projection), also where that frame's X is the closing edge, which runs back
+    against the chain's first edge (anchor_index -1); and a rigid motion of both keys moves
+    the in-between by that motion."""
+    n = 10
+    a = np.arange(n) * 2 * np.pi / n
+    loop = np.c_[np.cos(a), np.sin(a), 0.3 * np.sin(2 * a + 1.0)]
+    direction = fr.unit(np.array([0.5, 0.8, 0.25]))
+    folded = np.cumsum(np.r_[0.0, np.linspace(0.3, 1.0, n - 1)])[:, None] * direction
+    options = dict(closed=True, closure=False, frame=frame, anchor_index=anchor_index)
+    c_folded, c_loop = pg.encode_pair(folded, loop, True, anchor_index, frame,
+                                      start=pg.closed_chain_start(folded, loop, frame))
+    assert c_folded.free and not c_loop.free
+    line = c_folded.anchor_frame[:, 0]
+    expected = fr.unit(c_loop.anchor_frame[:, 2] - np.dot(c_loop.anchor_frame[:, 2], line) * line)
+    assert np.abs(c_folded.anchor_frame[:, 2] - expected).max() < 1e-12
+    t = np.array([0.3, 0.5, 0.8])
+    plain = blend_polyline(folded, loop, t, **options)
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        rot = fr.matrix_from_quat(fr.unit(rng.normal(size=4)))
+        shift = rng.normal(size=3)
+        moved = blend_polyline(folded @ rot.T + shift, loop @ rot.T + shift, t, **options)
+        assert np.abs(moved - (plain @ rot.T + shift)).max() < 1e-9 * size_of(loop)
+
+
 @pytest.mark.parametrize("scale", [1e200, 1e-200])
 def test_polylines_of_extreme_size_blend_like_unit_ones(scale):
     """They were refused as 'all points coincide' (squared lengths over- or underflowed)."""

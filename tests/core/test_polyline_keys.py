@@ -553,3 +553,38 @@ def test_keys_that_are_one_line_follow_a_rigid_motion_of_the_keys(case):
         # the anchored key is still met at its own time
         k = 0 if options["anchor"] == "source" else -1
         assert np.abs(plain[k] - keys[k]).max() < 1e-9 * size
+
+
+# A closed polygon folded onto its line, anchored at its last vertex: the anchor frame's X
+# is the closing edge, which runs back along the line against the chain's X0.
+FOLD_COUNT = 10
+FOLD_LOOP = np.c_[np.cos(np.arange(FOLD_COUNT) * 2 * np.pi / FOLD_COUNT),
+                  np.sin(np.arange(FOLD_COUNT) * 2 * np.pi / FOLD_COUNT),
+                  0.3 * np.sin(2 * np.arange(FOLD_COUNT) * 2 * np.pi / FOLD_COUNT + 1.0)]
+FOLD_LINE = (np.cumsum(np.r_[0.0, np.linspace(0.3, 1.0, FOLD_COUNT - 1)])[:, None]
+             * np.array([0.5, 0.8, 0.25]) / np.linalg.norm([0.5, 0.8, 0.25]))
+
+
+@pytest.mark.parametrize("frame", ["osculating", "transport"])
+@pytest.mark.parametrize("interpolation", ["smooth", "linear"])
+def test_a_folded_key_anchored_on_its_closing_edge_follows_a_rigid_motion(frame, interpolation):
+    """The folded key's turn about its line comes from its neighbour: its anchor frame's Z
+    is the neighbour's anchor Z made perpendicular to the line (a direct projection), and a
+    rigid motion of the keys moves the in-betweens by that motion."""
+    keys = [FOLD_LOOP, FOLD_LINE, 1.2 * FOLD_LOOP[:, [1, 2, 0]]]
+    options = dict(closed=True, closure=False, frame=frame, anchor_index=-1,
+                   interpolation=interpolation)
+    blender = PolylineKeysBlender(keys, **options)
+    if interpolation == "smooth":
+        folded, near = blender.codes[1], blender.codes[2]  # the later key on a tie
+        line = folded.anchor_frame[:, 0]
+        expected = near.anchor_frame[:, 2] - np.dot(near.anchor_frame[:, 2], line) * line
+        expected /= np.linalg.norm(expected)
+        assert np.abs(folded.anchor_frame[:, 2] - expected).max() < 1e-12
+    t = np.array([0.15, 0.3, 0.5, 0.8])
+    plain = blender.at(t)
+    size = max(size_of(k) for k in keys)
+    for seed in range(3):
+        moved = blend_polyline_keys([rigid(k, seed) for k in keys], t, **options)
+        assert np.abs(moved - rigid(plain.reshape(-1, 3), seed).reshape(plain.shape)).max() \
+            < 1e-9 * size
