@@ -11,7 +11,9 @@ them at times t, and what else goes in (faces, options), so that the checks of
 * the keys come back at t = 0 and 1 to ``KEY_REL`` of the size;
 * the output is finite and has the keys' shape (with a leading time axis for an array t,
   empty for no times);
-* a rigid motion of both keys moves the in-between by the same motion (``RIGID_REL``);
+* a rigid motion of both keys moves the in-between by the same motion (``RIGID_REL``; with
+  the mesh closure on ``RIGID_REL_CLOSURE``, and beyond it the converged solves to
+  ``RIGID_REL``);
 * no input array is modified;
 * a case either gives a result or raises ``MorphError`` (never another exception), and a
   broken input (``broken_cases``) raises ``MorphError`` whose message names the argument.
@@ -22,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from addon import core
-from addon.core import surfaces
+from addon.core import mesh_closure, surfaces
 from addon.core.errors import MorphError
 
 #: Keys reproduced at t = 0 and 1 to this fraction of the size (tol.key_exact).
@@ -34,10 +36,19 @@ KEY_REL = 1e-9
 #: change of plan or chain start, which moves points by a visible fraction of the size.
 RIGID_REL = 1e-7
 
-#: The same with the mesh closure on (meshes and grids): its solves stop at a relative
-#: residual of 1e-5 (``mesh_closure.DEFAULT_TOL``) from a start that depends on the
-#: placement, so two placements agree only to about that.
-RIGID_REL_CLOSURE = 1e-4
+#: The mesh closure's solves stop at a relative residual (``mesh_closure.DEFAULT_TOL``),
+#: and two placements of the keys stop at iterates that differ by the rounding the solves
+#: amplify (a float32 preconditioner; the repair's passes), so with the closure on (meshes
+#: and grids) two placements agree to a multiple of that tolerance, not to rounding.
+#: Where they do not even agree to this bar, ``CONVERGED_CLOSURE_TOL`` tells the tolerance
+#: from a real non-equivariance (``check_case``).
+RIGID_REL_CLOSURE = 20.0 * mesh_closure.DEFAULT_TOL
+
+#: The closure tolerance of a case's ``converged`` run: the solves run until the in-between
+#: no longer depends on where they stopped. A choice decided by rounding (a tie, a branch,
+#: a warm start that depends on the placement) does not go away as the solves converge, so
+#: the converged in-betweens of two placements must agree to ``RIGID_REL``.
+CONVERGED_CLOSURE_TOL = 1e-12
 
 BLENDS = ("linear", "smoothstep", "ease_in", "ease_out", "ease_in_out", (0.3, 0.1, 0.6, 1.0))
 
@@ -59,6 +70,9 @@ class Case:
     # (time, index of the key) pairs the result must reproduce (K keys: each key at its time)
     key_times: tuple = ((0.0, 0), (1.0, 1))
     rigid_times: tuple = (0.3, 0.5)  # the times the rigid motion is checked at
+    # run with the closure's solves converged (closure cases): ``run(keys, t)`` at
+    # ``CONVERGED_CLOSURE_TOL``, else None
+    converged: object = None
 
 
 def size_of(*arrays):
@@ -94,6 +108,14 @@ def _key_check(opts):
 
 def _rigid_bar(opts):
     return RIGID_REL_CLOSURE if opts.get("closure") else RIGID_REL
+
+
+def _converged_run(opts, blend_converged):
+    """``blend_converged(keys, t, closure_tol)`` as a case's ``converged`` run where the
+    closure is on (``CONVERGED_CLOSURE_TOL``), else None."""
+    if not opts.get("closure", True):
+        return None
+    return lambda keys, t: blend_converged(keys, t, CONVERGED_CLOSURE_TOL)
 
 
 def _walk(rng, n, dim, turn):
@@ -200,8 +222,12 @@ def mesh_case(seed):
     def run(keys, t):
         return core.blend_mesh(keys[0], keys[1], faces, t, **opts)
 
+    def converged(keys, t, closure_tol):
+        return core.blend_mesh(keys[0], keys[1], faces, t, closure_tol=closure_tol, **opts)
+
     return Case("mesh", seed, (v0, v1), run, extra=(faces,), info=dict(opts, kind=kind),
-                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts),
+                converged=_converged_run(opts, converged))
 
 
 def mesh_parts_case(seed):
@@ -245,8 +271,23 @@ def mesh_parts_case(seed):
     def run(keys, t):
         return core.blend_mesh(keys[0], keys[1], faces, t, **opts)
 
+    def converged(keys, t, closure_tol):
+        return core.blend_mesh(keys[0], keys[1], faces, t, closure_tol=closure_tol, **opts)
+
     return Case("mesh_parts", seed, (v0, v1), run, extra=(faces,), info=dict(opts, kind=kind),
-                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts),
+                converged=_converged_run(opts, converged))
+
+
+def _grid_converged(opts):
+    """``blend_grid``'s engine with a closure tolerance (the front door takes none)."""
+    rest = {k: v for k, v in opts.items() if k != "seams"}
+
+    def converged(keys, t, closure_tol):
+        return core.GridKeysBlender(list(keys), interpolation="linear",
+                                    seams=opts.get("seams", "auto"), closure_tol=closure_tol,
+                                    **rest).at(t)
+    return converged
 
 
 def grid_case(seed):
@@ -270,7 +311,8 @@ def grid_case(seed):
         return core.blend_grid(keys[0], keys[1], t, **opts)
 
     return Case("grid", seed, (g0, g1), run, info=dict(opts, kinds=kinds),
-                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts),
+                converged=_converged_run(opts, _grid_converged(opts)))
 
 
 def bezier_net_case(seed):
@@ -290,8 +332,14 @@ def bezier_net_case(seed):
     def run(keys, t):
         return core.blend_bezier_net(keys[0], keys[1], degree, t, **opts)
 
+    def converged(keys, t, closure_tol):
+        # blend_bezier_net's engine (it takes no closure_tol itself)
+        return core.BezierNetKeysBlender(list(keys), degree, interpolation="linear",
+                                         closure_tol=closure_tol, **opts).at(t)
+
     return Case("bezier_net", seed, (p0, p1), run, info=dict(opts, degree=degree),
-                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts),
+                converged=_converged_run(opts, converged))
 
 
 def _bezier(rng, k, cyclic):
@@ -409,7 +457,8 @@ def degenerate_case(seed):
             return core.blend_grid(keys[0], keys[1], t, **opts)
 
         return Case("degenerate", seed, (g0, g1), run, info=dict(opts, kind="grid"),
-                    key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+                    key_check=_key_check(opts), rigid_rel=_rigid_bar(opts),
+                    converged=_converged_run(opts, _grid_converged(opts)))
     v0, faces = surfaces.grid_mesh(g0)
     v1 = np.asarray(g1, dtype=np.float64).reshape(-1, 3)
     v0 = np.asarray(v0, dtype=np.float64)
@@ -428,8 +477,12 @@ def degenerate_case(seed):
     def run(keys, t):
         return core.blend_mesh(keys[0], keys[1], faces, t, **opts)
 
+    def converged(keys, t, closure_tol):
+        return core.blend_mesh(keys[0], keys[1], faces, t, closure_tol=closure_tol, **opts)
+
     return Case("degenerate", seed, (v0, v1), run, extra=(faces,), info=dict(opts, kind="mesh"),
-                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts))
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts),
+                converged=_converged_run(opts, converged))
 
 
 def _line_key(rng, key):
@@ -493,10 +546,13 @@ def mesh_keys_case(seed):
     def run(keys, t):
         return core.blend_mesh_keys(list(keys), faces, t, **opts)
 
+    def converged(keys, t, closure_tol):
+        return core.blend_mesh_keys(list(keys), faces, t, closure_tol=closure_tol, **opts)
+
     return Case("mesh_keys", seed, tuple(keys), run, extra=(faces,),
                 info=dict(opts, kind=base.info["kind"], special=special, count=count),
                 key_check=_key_check(opts), rigid_rel=RIGID_REL_CLOSURE, key_times=key_times,
-                rigid_times=(0.15, 0.3, 0.5, 0.8))
+                rigid_times=(0.15, 0.3, 0.5, 0.8), converged=_converged_run(opts, converged))
 
 
 def polyline_keys_case(seed):
@@ -615,8 +671,32 @@ def check_case(case, *, rigid=True):
         else:
             err = np.max(np.abs(out_m - (out[rigid_at] @ rot.T + shift))) / size
             if not err <= case.rigid_rel:
-                fails.append(f"not rigid-equivariant: {err:.2e} of the size")
+                fails += _rigid_beyond_the_bar(case, keys, moved, times[rigid_at], rot,
+                                               shift, size, err)
     return fails
+
+
+def _rigid_beyond_the_bar(case, keys, moved, times, rot, shift, size, err):
+    """Failures of a case whose two placements disagree by ``err`` (of the size), more than
+    its bar. A closure case is run again with its solves converged: if the two placements'
+    converged in-betweens agree to ``RIGID_REL``, the disagreement was where the default
+    solves stopped (it vanishes as they converge), not a choice decided by rounding."""
+    if case.converged is None:
+        return [f"not rigid-equivariant: {err:.2e} of the size"]
+    plain, turned = (_converged(case, k, times) for k in (keys, moved))
+    if isinstance(plain, MorphError) or isinstance(turned, MorphError):
+        return [f"not rigid-equivariant: {err:.2e} of the size; converged: refused"]
+    conv = np.max(np.abs(turned - (plain @ rot.T + shift))) / size
+    if not conv <= RIGID_REL:
+        return [f"not rigid-equivariant: {err:.2e} of the size, {conv:.2e} converged"]
+    return []
+
+
+def _converged(case, keys, t):
+    try:
+        return np.asarray(case.converged(keys, t), dtype=np.float64)
+    except MorphError as err:
+        return err
 
 
 #: What a broken input's error must mention (any of these words, case-insensitive).

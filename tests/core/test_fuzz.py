@@ -64,7 +64,10 @@ FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
          # a closed polygon folded onto its line as the middle key, anchored on the closing
          # edge (its frame runs back along the line): the turn taken from the neighbour key
          # had the wrong sign and kept the arbitrary start frame's turn
-         "polyline_keys": (7133,)}
+         "polyline_keys": (7133,),
+         # closure on, a repaired region: the default solves of two placements stop 2.6e-4
+         # and 6.8e-5 of the size from the one converged shape (the tolerance, not a choice)
+         "mesh": (31071,)}
 
 
 @pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()
@@ -102,3 +105,19 @@ def test_the_checks_catch_a_broken_engine():
     assert "key 0 at t=0 " in fails and "key 1 at t=1 " in fails
     assert "modified" in fails
     assert "rigid" in fails
+
+
+def test_a_closure_case_beyond_its_bar_is_judged_by_its_converged_solves():
+    """The harness: where a closure case's placements disagree by more than its bar, the
+    check passes only if the converged solves of both placements agree to RIGID_REL. With
+    the bar at zero the converged runs decide: the engine's own pass, a converged run that
+    depends on the placement (a fixed world turn) fails."""
+    case = fc.GENERATORS["mesh"](31071)
+    assert case.converged is not None
+    case.rigid_rel = 0.0
+    assert not fc.check_case(case)
+    turn = fc.random_rotation(np.random.default_rng(1))
+    good = case.converged
+    case.converged = lambda keys, t: good(keys, t) @ turn.T
+    fails = " ".join(fc.check_case(case))
+    assert "not rigid-equivariant" in fails and "converged" in fails
