@@ -79,3 +79,16 @@ def icosphere(level):
         f = np.r_[np.c_[f[:, 0], a, c], np.c_[a, f[:, 1], b], np.c_[c, b, f[:, 2]],
                   np.c_[a, b, c]]
     return v, f
+
+
+def straight_steps_against_reversals():
+    """A closed wobbly ring with two straight steps (vertices 3 and 8 on the segments of
+    their neighbours) and a polygon folded onto one line that reverses at 3, 5 and 8: at
+    vertices 3 and 8 one key goes straight on and the other folds back, half a turn apart."""
+    n = 12
+    a = np.arange(n) * 2 * np.pi / n
+    loop = np.c_[np.cos(a), np.sin(a), 0.3 * np.sin(2 * a + 1.0)]
+    loop[3] = 0.5 * (loop[2] + loop[4])
+    loop[8] = 0.4 * loop[7] + 0.6 * loop[9]
+    along = np.array([0.0, 1.0, 2.0, 3.0, 2.5, 2.0, 3.0, 4.0, 5.0, 4.0, 3.0, 1.5])
+    return loop, along[:, None] * np.array([0.5, 0.8, 0.25]) / np.linalg.norm([0.5, 0.8, 0.25])

@@ -40,6 +40,7 @@ import numpy as np
 from . import frames as fr
 from .blend_functions import blend_function, check_times
 from .errors import MorphError
+from .marching import shortest_angle
 
 INTERPOLATIONS = ("linear", "smooth", "bspline")
 
@@ -66,17 +67,18 @@ def wrap(angle):
 def unwrap_sequence(angles, cyclic=False):
     """Angles (K, ...) of K keys made continuous along the sequence: each key's angle moves
     by a multiple of 2 pi to lie within pi of the previous key's (the shorter arc between
-    consecutive keys). Returns (unwrapped (K, ...), period_offset (...)): for a cyclic
-    sequence the multiple of 2 pi by which key 0 comes back after the closing segment
-    (zero for an open one)."""
+    consecutive keys; half a turn apart, where both arcs are as short and rounding would
+    pick one, ``marching.shortest_angle``'s rule, as the two-key engines take). Returns
+    (unwrapped (K, ...), period_offset (...)): for a cyclic sequence the multiple of 2 pi by
+    which key 0 comes back after the closing segment (zero for an open one)."""
     a = np.asarray(angles, dtype=np.float64)
     out = np.empty_like(a)
     out[0] = a[0]
     for k in range(1, a.shape[0]):  # loop over keys
-        out[k] = out[k - 1] + wrap(a[k] - out[k - 1])
+        out[k] = out[k - 1] + shortest_angle(out[k - 1], a[k])
     if not cyclic:
         return out, np.zeros(a.shape[1:])
-    back = out[-1] + wrap(a[0] - out[-1])
+    back = out[-1] + shortest_angle(out[-1], a[0])
     return out, back - a[0]
 
 

@@ -67,6 +67,7 @@ from . import anchor as anc
 from . import frames as fr
 from .blend_functions import blend_function, check_times
 from .errors import MorphError
+from .marching import shortest_angle
 from .polyline_closure import close_chains
 from .polyline_code import (
     angles_of_rows,
@@ -88,8 +89,13 @@ CLOSURE_GROW = 2.0
 
 
 def _interpolate_angle(a0, a1, f):
-    """(1 - f) a0 + f a1 along the shorter signed difference, exact at both ends."""
-    delta = anc.wrap_angle(a1 - a0)
+    """(1 - f) a0 + f a1 along the shorter signed difference, exact at both ends.
+
+    Half a turn apart (a step that folds back in one key and goes straight on in the
+    other: the reversal's theta is +-pi by the rounding of its tiny y component, which a
+    rigid motion changes) both ways are as short: ``marching.shortest_angle`` picks the way
+    by where it passes, as the mesh engines do."""
+    delta = shortest_angle(a0, a1)
     f = np.asarray(f, dtype=np.float64)
     if f.ndim == 2 and f.shape[1] == 1:  # one blend value per row: one formula per row
         out = np.empty(f.shape[:1] + delta.shape)
@@ -111,7 +117,7 @@ def pair_twists(c0, c1, frame="osculating"):
     frames near +e1 (R_x(-b) after the half turn of a reversal), and the half turn about
     (0, -sin b, cos b) = R_z(pi) R_x(-2 b) for transport frames at a reversal.
     """
-    dth = anc.wrap_angle(c1.theta - c0.theta)
+    dth = shortest_angle(c0.theta, c1.theta)  # the way the in-between turns
     dph = c1.phi - c0.phi
     only0 = c0.degenerate & ~c1.degenerate
     only1 = c1.degenerate & ~c0.degenerate

@@ -60,6 +60,7 @@ from . import polyline_closure as plz
 from . import polyline_code as plc
 from . import polyline_rotations as plr
 from .errors import MorphError
+from .marching import shortest_angle
 from .types import Points, Shapes, Times
 
 
@@ -241,7 +242,7 @@ def _tangent_direction(codes, k, timeline):
         if w == 0.0 or not (timeline.cyclic or 0 <= j < count):
             continue
         other = codes[j % count]
-        dth = dth + w * kf.wrap(other.theta - c.theta)
+        dth = dth + w * shortest_angle(c.theta, other.theta)
         dph = dph + w * (other.phi - c.phi)
     return dth, dph
 

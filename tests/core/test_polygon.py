@@ -12,6 +12,7 @@ from addon.core import polyline_closure as plz
 from addon.core import polyline_code as plc
 from addon.core.blend_functions import blend_function
 from addon.core.errors import MorphError
+from tests.shapes import straight_steps_against_reversals
 
 RNG = np.random.default_rng(2024)
 FRAMES = ["transport", "osculating"]
@@ -641,6 +642,25 @@ def test_a_folded_closed_key_turns_like_the_other_key(frame, anchor_index):
         shift = rng.normal(size=3)
         moved = blend_polyline(folded @ rot.T + shift, loop @ rot.T + shift, t, **options)
         assert np.abs(moved - (plain @ rot.T + shift)).max() < 1e-9 * size_of(loop)
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+@pytest.mark.parametrize("closure", [True, False])
+def test_a_step_half_a_turn_apart_turns_the_same_way_after_a_rigid_motion(frame, closure):
+    """Where a step goes straight on in one key and folds back in the other, both ways
+    round are as short and the reversal's theta is +-pi by rounding: the way must come from
+    the keys (the mesh engines' shortest_angle rule), so a rigid motion of both keys moves
+    the in-between by that motion (the way flipped with the motion: 1.4 to 2.8 units)."""
+    loop, folded = straight_steps_against_reversals()
+    options = dict(closed=True, closure=closure, frame=frame)
+    t = np.array([0.2, 0.4, 0.5, 0.7])
+    plain = blend_polyline(loop, folded, t, **options)
+    for seed in range(16):
+        rng = np.random.default_rng(seed)
+        rot = fr.matrix_from_quat(fr.unit(rng.normal(size=4)))
+        shift = rng.normal(size=3)
+        moved = blend_polyline(loop @ rot.T + shift, folded @ rot.T + shift, t, **options)
+        assert np.abs(moved - (plain @ rot.T + shift)).max() < 1e-9 * size_of(loop), seed
 
 
 @pytest.mark.parametrize("scale", [1e200, 1e-200])

@@ -10,6 +10,7 @@ from addon.core.errors import MorphError
 from addon.core.frames import rigid_fit
 from addon.core.keyframes import KeyTimeline
 from tests.core.keys_checks import derivative_jumps, rigid
+from tests.shapes import straight_steps_against_reversals
 
 UNEVEN = [0.0, 0.2, 0.55, 0.7, 1.0]
 
@@ -588,3 +589,22 @@ def test_a_folded_key_anchored_on_its_closing_edge_follows_a_rigid_motion(frame,
         moved = blend_polyline_keys([rigid(k, seed) for k in keys], t, **options)
         assert np.abs(moved - rigid(plain.reshape(-1, 3), seed).reshape(plain.shape)).max() \
             < 1e-9 * size
+
+
+@pytest.mark.parametrize("frame", ["osculating", "transport"])
+@pytest.mark.parametrize("interpolation", ["smooth", "bspline", "linear"])
+def test_a_step_half_a_turn_apart_between_keys_follows_a_rigid_motion(frame, interpolation):
+    """A step straight in one key and folded back in the next (``straight_steps_against_
+    reversals``): the keys' theta there are unwrapped along the sequence by the two-key
+    engines' tie rule, not by the rounding of +-pi, so a rigid motion of the keys moves the
+    in-betweens by that motion."""
+    loop, folded = straight_steps_against_reversals()
+    keys = [loop, folded, 1.2 * loop]
+    options = dict(closed=True, frame=frame, interpolation=interpolation)
+    t = np.array([0.15, 0.3, 0.5, 0.8])
+    plain = blend_polyline_keys(keys, t, **options)
+    size = max(size_of(k) for k in keys)
+    for seed in range(8):
+        moved = blend_polyline_keys([rigid(k, seed) for k in keys], t, **options)
+        assert np.abs(moved - rigid(plain.reshape(-1, 3), seed).reshape(plain.shape)).max() \
+            < 1e-9 * size, seed
