@@ -73,6 +73,8 @@ class Case:
     # run with the closure's solves converged (closure cases): ``run(keys, t)`` at
     # ``CONVERGED_CLOSURE_TOL``, else None
     converged: object = None
+    # curve objects: ``layout(keys, t, blend)`` cuts flat keys into Splines (``_curve_layout``)
+    layout: object = None
 
 
 def size_of(*arrays):
@@ -393,9 +395,24 @@ def splines_case(seed):
     opts = dict(method=str(rng.choice(["msi", "msi", "linear"])), closure=bool(rng.random() < 0.7),
                 blend=BLENDS[rng.integers(len(BLENDS))],
                 continuity=[None, "G1", "G2"][rng.integers(3)])
+    layout = _curve_layout(key0, sizes)
+
+    def run(keys, t):
+        return layout(keys, t, lambda ks, tt: core.blend_splines(ks[0], ks[1], tt, **opts)[0])
+
+    flat0 = np.concatenate([a.reshape(-1, 3) for _, _, a in key0])
+    flat1 = np.concatenate([a.reshape(-1, 3) for _, _, a in key1])
+    return Case("splines", seed, (flat0, flat1), run, info=dict(opts, kinds=kinds),
+                layout=layout)
+
+
+def _curve_layout(spec, sizes):
+    """``layout(keys, t, blend)``: each flat key (N, 3) cut into the Splines of ``spec``
+    ((kind, cyclic, points) per spline), ``blend(key lists, t)`` run on them, and its frames'
+    points flattened back: (N, 3) for a number t, (len(t), N, 3) for an array."""
     offsets = np.cumsum([0] + sizes)
 
-    def splines(flat, spec):
+    def splines(flat):
         out = []
         for (kind, cyclic, a), lo in zip(spec, offsets):
             pts = flat[lo // 3:(lo + a.size) // 3].reshape(a.shape)
@@ -403,17 +420,14 @@ def splines_case(seed):
             out.append(core.Spline(kind=kind, points=pts, cyclic=cyclic, weights=w))
         return out
 
-    def run(keys, t):
-        frames, _ = core.blend_splines(splines(keys[0], key0), splines(keys[1], key1), t, **opts)
+    def layout(keys, t, blend):
+        frames = blend([splines(k) for k in keys], t)
         rows = [np.concatenate([s.points.reshape(-1, 3) for s in fr])
                 for fr in (frames if np.ndim(t) else [frames])]
         if np.ndim(t) == 0:
             return rows[0]
         return np.stack(rows) if rows else np.zeros((0,) + keys[0].shape)
-
-    flat0 = np.concatenate([a.reshape(-1, 3) for _, _, a in key0])
-    flat1 = np.concatenate([a.reshape(-1, 3) for _, _, a in key1])
-    return Case("splines", seed, (flat0, flat1), run, info=dict(opts, kinds=kinds))
+    return layout
 
 
 def _unit_vector(v):
@@ -595,6 +609,143 @@ def polyline_keys_case(seed):
                 rigid_times=(0.15, 0.3, 0.5, 0.8))
 
 
+def _key_times(count, cyclic, interpolation, times=None):
+    """(time, key) pairs a K-key sequence reproduces: every key at its time for "linear" and
+    "smooth" (a cyclic sequence's first key at 1 too, when it sits at 0), an open "bspline"
+    sequence its end keys only (it approximates the others)."""
+    times = np.arange(count) / (count if cyclic else count - 1) if times is None else \
+        np.asarray(times)
+    if interpolation == "bspline":
+        return () if cyclic else ((0.0, 0), (1.0, count - 1))
+    out = tuple((float(t), j) for j, t in enumerate(times))
+    return out + ((1.0, 0),) if cyclic and times[0] == 0.0 else out
+
+
+def _sequence_options(rng, count):
+    """Interpolation, cyclic flag and (sometimes) uneven key times of a K-key case."""
+    interpolation = str(rng.choice(["linear", "smooth", "bspline"]))
+    cyclic = bool(rng.random() < 0.3)
+    opts = dict(interpolation=interpolation, cyclic=cyclic)
+    if rng.random() < 0.4:
+        span = rng.uniform(0.5, 0.95) if cyclic else 1.0
+        times = np.r_[0.0, np.sort(rng.uniform(0.05, 0.95, count - 2)) * span, span]
+        if np.all(np.diff(times) > 0.02):
+            opts["times"] = times.tolist()
+    return opts
+
+
+def grid_keys_case(seed):
+    """A quad grid through K = 3..4 keys (``blend_grid_keys``): ``grid_case``'s two keys with
+    deformations between them, sometimes a key whose rows or columns collapse (no triangle
+    has a frame), one that is one straight line or one with a pinched patch; linear, smooth
+    or B-spline, an open or cyclic key sequence; sometimes a grid closed along i (a
+    cylinder, cone, sphere or box stored with ``seam="cyclic"``, or a torus closed both
+    ways), any anchor. Closure off only where K keys allow it (linear segments, anchored
+    by their own keys)."""
+    base = grid_case(seed)
+    rng = np.random.default_rng(seed + 4256249)
+    g0, g1 = base.keys
+    opts = {k: v for k, v in base.info.items() if k != "kinds"}
+    closed = (False, False)
+    if rng.random() < 0.25:  # surfaces stored cyclically (no duplicated seam line)
+        kind = str(rng.choice(["cylinder", "cone", "sphere", "box", "torus"]))
+        m, n = int(rng.integers(3, 7)), int(rng.integers(2, 6))
+        g0 = core.sample_surface(kind, m, n, seam="cyclic")
+        g1 = (_deform(rng, g0.reshape(-1, 3), rng.uniform(0, 0.5))).reshape(g0.shape)
+        closed = (True, kind == "torus")
+        opts["anchor_index"] = int(rng.integers(g0.shape[0] * g0.shape[1]))
+    count = int(rng.integers(3, 5))
+    keys = [g0]
+    for k in range(1, count - 1):  # loop over the middle keys
+        f = k / (count - 1)
+        mid = (1 - f) * g0 + f * g1
+        keys.append(_deform(rng, mid.reshape(-1, 3), rng.uniform(0.0, 0.3)).reshape(g0.shape))
+    keys.append(g1)
+    special, draw = "plain", rng.random()
+    if draw < 0.4:
+        j = int(rng.integers(count))
+        if draw < 0.15:
+            keys[j] = _collapsed(rng, keys[j])
+            special = f"collapsed key {j}"
+        elif draw < 0.25:
+            keys[j] = _line_key(rng, keys[j].reshape(-1, 3)).reshape(g0.shape)
+            special = f"line key {j}"
+        else:
+            keys[j] = _pinched_key(rng, keys[j].reshape(-1, 3)).reshape(g0.shape)
+            special = f"pinched key {j}"
+    opts.update(_sequence_options(rng, count), closed=closed)
+    if not opts["closure"] and (opts["interpolation"] != "linear"
+                                or opts["anchor"] in ("source", "target")):
+        opts["closure"] = True  # plain marching has no K-key form (MeshKeysBlender)
+
+    def run(keys, t):
+        return core.blend_grid_keys(list(keys), t, **opts)
+
+    def converged(keys, t, closure_tol):
+        return core.blend_grid_keys(list(keys), t, closure_tol=closure_tol, **opts)
+
+    return Case("grid_keys", seed, tuple(keys), run,
+                info=dict(opts, kinds=base.info["kinds"], special=special, count=count),
+                key_check=_key_check(opts), rigid_rel=_rigid_bar(opts),
+                key_times=_key_times(count, opts["cyclic"], opts["interpolation"],
+                                     opts.get("times")),
+                rigid_times=(0.15, 0.3, 0.5, 0.8), converged=_converged_run(opts, converged))
+
+
+def _straight_bezier(rng, shape):
+    """A Bezier spline (k, 3, 3) whose control points all lie on one line, in order."""
+    steps = np.cumsum(rng.uniform(0.1, 0.6, shape[0] * 3))
+    return steps.reshape(shape[:2])[..., None] * _unit_vector(rng.normal(size=3)) \
+        + rng.normal(size=3)
+
+
+def spline_keys_case(seed):
+    """Curves through K = 3..4 keys: half the seeds a bare Bezier spline
+    (``blend_bezier_keys``, ``bezier_spline_case``'s keys), half a curve object of POLY,
+    NURBS and Bezier splines (``blend_spline_keys``, ``splines_case``'s), with
+    deformations between the two keys; sometimes a key that is one straight line; linear,
+    smooth or B-spline, an open or cyclic key sequence, cyclic splines as the two-key cases
+    draw them, G1 / G2 balancing or none."""
+    rng = np.random.default_rng(seed + 9369319)
+    bare = bool(rng.random() < 0.5)
+    base = (bezier_spline_case if bare else splines_case)(seed)
+    k0, k1 = base.keys
+    count = int(rng.integers(3, 5))
+    keys = [k0]
+    for k in range(1, count - 1):  # loop over the middle keys
+        f = k / (count - 1)
+        mid = ((1 - f) * k0 + f * k1).reshape(-1, 3)
+        keys.append(_deform(rng, mid, rng.uniform(0.0, 0.3)).reshape(k0.shape))
+    keys.append(k1)
+    special = "plain"
+    if rng.random() < 0.3:
+        j = int(rng.integers(count))
+        if bare:
+            keys[j] = _straight_bezier(rng, k0.shape)
+        else:
+            keys[j] = _line_key(rng, keys[j])
+        special = f"line key {j}"
+    seq = _sequence_options(rng, count)
+    if bare:
+        opts = dict(base.info)
+        opts["closed"] = opts.pop("cyclic")
+
+        def run(keys, t):
+            return core.blend_bezier_keys(list(keys), t, **seq, **opts)
+    else:
+        opts = {k: v for k, v in base.info.items() if k != "kinds"}
+        layout = base.layout
+
+        def run(keys, t):
+            return layout(keys, t, lambda ks, tt: core.blend_spline_keys(ks, tt, **seq,
+                                                                           **opts))
+    info = dict(base.info, **seq, bare=bare, special=special, count=count)
+    return Case("spline_keys", seed, tuple(keys), run, info=info, layout=base.layout,
+                key_times=_key_times(count, seq["cyclic"], seq["interpolation"],
+                                     seq.get("times")),
+                rigid_times=(0.15, 0.3, 0.5, 0.8))
+
+
 GENERATORS = {
     "polyline": polyline_case,
     "mesh": mesh_case,
@@ -606,6 +757,8 @@ GENERATORS = {
     "degenerate": degenerate_case,
     "mesh_keys": mesh_keys_case,
     "polyline_keys": polyline_keys_case,
+    "grid_keys": grid_keys_case,
+    "spline_keys": spline_keys_case,
 }
 
 
@@ -814,7 +967,7 @@ def run_all(n_cases, first_seed=0, engines=None, broken=True, seeds=None):
                 fails = check_case(case)
                 if broken:
                     rng = np.random.default_rng(seed)
-                    for what in broken_inputs(engine):
+                    for what in broken_inputs(engine, case):
                         fails += check_broken(case, what, rng)
             if fails:
                 found[seed] = fails
@@ -822,7 +975,9 @@ def run_all(n_cases, first_seed=0, engines=None, broken=True, seeds=None):
     return out
 
 
-def broken_inputs(engine):
-    """The ``BROKEN`` inputs that apply to an engine (the splines' keys are cut into
-    splines by the case itself, so a short key is the case's error, not the engine's)."""
-    return [w for w in BROKEN if not (engine == "splines" and w == "short_key1")]
+def broken_inputs(engine, case=None):
+    """The ``BROKEN`` inputs that apply to an engine's case (a curve object's keys are cut
+    into splines by the case itself (``Case.layout``), so a short key is the case's error,
+    not the engine's)."""
+    cut = engine == "splines" or (case is not None and case.layout is not None)
+    return [w for w in BROKEN if not (cut and w == "short_key1")]

@@ -45,7 +45,7 @@ def test_broken_inputs_are_named(engine):
     for seed in SEEDS:
         case = fc.GENERATORS[engine](seed)
         rng = np.random.default_rng(seed)
-        for what in fc.broken_inputs(engine):
+        for what in fc.broken_inputs(engine, case):
             fails += [f"seed {seed}: {f}" for f in fc.check_broken(case, what, rng)]
     assert not fails, fails[:10]
 
@@ -67,7 +67,10 @@ FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
          "polyline_keys": (7133,),
          # closure on, a repaired region: the default solves of two placements stop 2.6e-4
          # and 6.8e-5 of the size from the one converged shape (the tolerance, not a choice)
-         "mesh": (31071,)}
+         "mesh": (31071,),
+         # a closed Bezier spline (in a curve object) through a key that is one line and
+         # folds back where the others go straight on: half a turn either way, by rounding
+         "spline_keys": (82,)}
 
 
 @pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()
