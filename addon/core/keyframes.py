@@ -64,21 +64,28 @@ def wrap(angle):
     return np.where(a == -np.pi, np.pi, a)
 
 
-def unwrap_sequence(angles, cyclic=False):
+def _wrapped_difference(a0, a1):
+    return wrap(a1 - a0)
+
+
+def unwrap_sequence(angles, cyclic=False, half_turns=False):
     """Angles (K, ...) of K keys made continuous along the sequence: each key's angle moves
     by a multiple of 2 pi to lie within pi of the previous key's (the shorter arc between
-    consecutive keys; half a turn apart, where both arcs are as short and rounding would
-    pick one, ``marching.shortest_angle``'s rule, as the two-key engines take). Returns
-    (unwrapped (K, ...), period_offset (...)): for a cyclic sequence the multiple of 2 pi by
-    which key 0 comes back after the closing segment (zero for an open one)."""
+    consecutive keys). ``half_turns``: where two keys are half a turn apart, both arcs as
+    short and rounding would pick one, take ``marching.shortest_angle``'s rule, as the
+    two-key polyline engine does (a polyline step that folds back in one key and goes
+    straight on in the next). Returns (unwrapped (K, ...), period_offset (...)): for a
+    cyclic sequence the multiple of 2 pi by which key 0 comes back after the closing
+    segment (zero for an open one)."""
+    step = shortest_angle if half_turns else _wrapped_difference
     a = np.asarray(angles, dtype=np.float64)
     out = np.empty_like(a)
     out[0] = a[0]
     for k in range(1, a.shape[0]):  # loop over keys
-        out[k] = out[k - 1] + shortest_angle(out[k - 1], a[k])
+        out[k] = out[k - 1] + step(out[k - 1], a[k])
     if not cyclic:
         return out, np.zeros(a.shape[1:])
-    back = out[-1] + shortest_angle(out[-1], a[0])
+    back = out[-1] + step(out[-1], a[0])
     return out, back - a[0]
 
 

@@ -391,7 +391,7 @@ class PolylineKeysBlender:
                 self._sides = self._side_stacks(before) if before else None
             self._rho = np.stack([c.rho for c in self.codes])
             self._theta, self._theta_period = kf.unwrap_sequence(
-                np.stack([c.theta for c in self.codes]), cyc)
+                np.stack([c.theta for c in self.codes]), cyc, half_turns=True)
             self._phi = None if c0.dim == 2 else np.stack([c.phi for c in self.codes])
             self._anchor_points = np.stack([c.anchor_point for c in self.codes])
             if c0.dim == 2:
@@ -449,7 +449,7 @@ class PolylineKeysBlender:
             codes = [before[k] if ahead[k] and k in before else c
                      for k, c in enumerate(self.codes)]
             theta, period = kf.unwrap_sequence(np.stack([c.theta for c in codes]),
-                                               timeline.cyclic)
+                                               timeline.cyclic, half_turns=True)
             parts["theta"].append(theta)
             parts["period"].append(period)
             parts["phi"].append(np.stack([c.phi for c in codes]))
