@@ -67,6 +67,7 @@ from . import anchor as anc
 from . import frames as fr
 from .blend_functions import blend_function, check_times
 from .errors import MorphError
+from .marching import shortest_angle
 from .polyline_closure import close_chains
 from .polyline_code import (
     angles_of_rows,
@@ -88,8 +89,13 @@ CLOSURE_GROW = 2.0
 
 
 def _interpolate_angle(a0, a1, f):
-    """(1 - f) a0 + f a1 along the shorter signed difference, exact at both ends."""
-    delta = anc.wrap_angle(a1 - a0)
+    """(1 - f) a0 + f a1 along the shorter signed difference, exact at both ends.
+
+    Half a turn apart (a step that folds back in one key and goes straight on in the
+    other: the reversal's theta is +-pi by the rounding of its tiny y component, which a
+    rigid motion changes) both ways are as short: ``marching.shortest_angle`` picks the way
+    by where it passes, as the mesh engines do."""
+    delta = shortest_angle(a0, a1)
     f = np.asarray(f, dtype=np.float64)
     if f.ndim == 2 and f.shape[1] == 1:  # one blend value per row: one formula per row
         out = np.empty(f.shape[:1] + delta.shape)
@@ -111,7 +117,7 @@ def pair_twists(c0, c1, frame="osculating"):
     frames near +e1 (R_x(-b) after the half turn of a reversal), and the half turn about
     (0, -sin b, cos b) = R_z(pi) R_x(-2 b) for transport frames at a reversal.
     """
-    dth = anc.wrap_angle(c1.theta - c0.theta)
+    dth = shortest_angle(c0.theta, c1.theta)  # the way the in-between turns
     dph = c1.phi - c0.phi
     only0 = c0.degenerate & ~c1.degenerate
     only1 = c1.degenerate & ~c0.degenerate
@@ -311,10 +317,16 @@ def start_hint(code, anchor_z):
     """Z0 of a free chain such that its anchor frame's Z turns (about X) onto anchor_z.
 
     All steps of a free chain are degenerate, and a turn of F_2 by psi about its X turns
-    every later frame by psi about its own X, so psi is read off at the anchor frame.
+    the whole chain of frames by psi about the chain's line (the encode commutes with that
+    world rotation, twists included), so psi is read off at the anchor frame. Its X runs
+    along X0 or against it (a polygon folded onto its line runs back along the closing
+    edge): against it, the world turn about X0 is the anchor frame's turn about its own X
+    reversed, and without that sign the result kept part of the start frame's arbitrary
+    turn (which a rigid motion of the keys changes).
     """
     ya, za = code.anchor_frame[:, 1], code.anchor_frame[:, 2]
-    psi = np.arctan2(-np.dot(anchor_z, ya), np.dot(anchor_z, za))
+    along = np.sign(np.dot(code.start_frame[:, 0], code.anchor_frame[:, 0]))
+    psi = along * np.arctan2(-np.dot(anchor_z, ya), np.dot(anchor_z, za))
     y0, z0 = code.start_frame[:, 1], code.start_frame[:, 2]
     return np.cos(psi) * z0 - np.sin(psi) * y0
 

@@ -12,6 +12,7 @@ from addon.core import polyline_closure as plz
 from addon.core import polyline_code as plc
 from addon.core.blend_functions import blend_function
 from addon.core.errors import MorphError
+from tests.shapes import straight_steps_against_reversals
 
 RNG = np.random.default_rng(2024)
 FRAMES = ["transport", "osculating"]
@@ -611,6 +612,55 @@ def test_two_straight_keys_turn_in_their_plane():
     in their plane (a free chain's frame used to be arbitrary: (0.5, 0.5, -0.707))."""
     out = blend_polyline([[0, 0, 0], [1, 0, 0]], [[0, 0, 0], [0, 1, 0]], 0.5)
     assert np.allclose(out[1], [np.sqrt(0.5), np.sqrt(0.5), 0.0], atol=1e-12)
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+@pytest.mark.parametrize("anchor_index", [0, 4, -1])
+def test_a_folded_closed_key_turns_like_the_other_key(frame, anchor_index):
+    """A closed polygon folded onto one line takes its turn about the line from the other
+    key: its anchor frame's Z is the other key's anchor Z made perpendicular to the line (a
+    direct projection), also where that frame's X is the closing edge, which runs back
+    against the chain's first edge (anchor_index -1); and a rigid motion of both keys moves
+    the in-between by that motion."""
+    n = 10
+    a = np.arange(n) * 2 * np.pi / n
+    loop = np.c_[np.cos(a), np.sin(a), 0.3 * np.sin(2 * a + 1.0)]
+    direction = fr.unit(np.array([0.5, 0.8, 0.25]))
+    folded = np.cumsum(np.r_[0.0, np.linspace(0.3, 1.0, n - 1)])[:, None] * direction
+    options = dict(closed=True, closure=False, frame=frame, anchor_index=anchor_index)
+    c_folded, c_loop = pg.encode_pair(folded, loop, True, anchor_index, frame,
+                                      start=pg.closed_chain_start(folded, loop, frame))
+    assert c_folded.free and not c_loop.free
+    line = c_folded.anchor_frame[:, 0]
+    expected = fr.unit(c_loop.anchor_frame[:, 2] - np.dot(c_loop.anchor_frame[:, 2], line) * line)
+    assert np.abs(c_folded.anchor_frame[:, 2] - expected).max() < 1e-12
+    t = np.array([0.3, 0.5, 0.8])
+    plain = blend_polyline(folded, loop, t, **options)
+    for seed in range(3):
+        rng = np.random.default_rng(seed)
+        rot = fr.matrix_from_quat(fr.unit(rng.normal(size=4)))
+        shift = rng.normal(size=3)
+        moved = blend_polyline(folded @ rot.T + shift, loop @ rot.T + shift, t, **options)
+        assert np.abs(moved - (plain @ rot.T + shift)).max() < 1e-9 * size_of(loop)
+
+
+@pytest.mark.parametrize("frame", FRAMES)
+@pytest.mark.parametrize("closure", [True, False])
+def test_a_step_half_a_turn_apart_turns_the_same_way_after_a_rigid_motion(frame, closure):
+    """Where a step goes straight on in one key and folds back in the other, both ways
+    round are as short and the reversal's theta is +-pi by rounding: the way must come from
+    the keys (the mesh engines' shortest_angle rule), so a rigid motion of both keys moves
+    the in-between by that motion (the way flipped with the motion: 1.4 to 2.8 units)."""
+    loop, folded = straight_steps_against_reversals()
+    options = dict(closed=True, closure=closure, frame=frame)
+    t = np.array([0.2, 0.4, 0.5, 0.7])
+    plain = blend_polyline(loop, folded, t, **options)
+    for seed in range(16):
+        rng = np.random.default_rng(seed)
+        rot = fr.matrix_from_quat(fr.unit(rng.normal(size=4)))
+        shift = rng.normal(size=3)
+        moved = blend_polyline(loop @ rot.T + shift, folded @ rot.T + shift, t, **options)
+        assert np.abs(moved - (plain @ rot.T + shift)).max() < 1e-9 * size_of(loop), seed
 
 
 @pytest.mark.parametrize("scale", [1e200, 1e-200])
