@@ -311,14 +311,6 @@ def _pair_rotations(rot, pairs):
     return np.matmul(np.swapaxes(rot[pairs[:, 0]], 1, 2), rot[pairs[:, 1]])
 
 
-def _dilate(mask, tris, rings):
-    """Vertex mask grown by ``rings`` rings of neighbours over the triangles."""
-    for _ in range(rings):  # loop over rings
-        mask = mask.copy()
-        mask[tris[mask[tris].any(axis=1)].reshape(-1)] = True
-    return mask
-
-
 class _RegionCode:
     """The straight line's intrinsic code (``MeshClosure.intrinsic_code``) measured only
     where a repair needs it: the relative rotations of the pulled pairs and the in-frame
@@ -1195,7 +1187,7 @@ class MeshClosure:
             return None
         mask = np.zeros(self.n_vertices, dtype=bool)
         mask[self.tris[seeds].reshape(-1)] = True
-        mask = _dilate(mask, self.tris, FRAME_PATCH_RINGS)
+        mask = self._grow_region(mask, FRAME_PATCH_RINGS)
         patch = np.flatnonzero(mask[self.tris].any(axis=1) & ~self._fixed_tri)
         if (patch.size == 0
                 or 2 * FRAME_PATCH_STEPS * patch.size > FRAME_PATCH_BUDGET * self.n_triangles):
@@ -1448,24 +1440,23 @@ class MeshClosure:
         edges off by more than ``REPAIR_EDGE`` and more than the straight line's, triangles
         folded where the straight line's are not. The region is grown by ``REPAIR_RINGS``
         rings (weight 1), then fades over one more ring (weight 0.5). The straight line is
-        measured only where ``x`` has such an edge or a fold (most frames have neither); the
-        folds of ``x`` are kept for ``_unfold`` (``self._folds_of``)."""
+        measured only where ``x`` has such an edge or a fold (most frames have neither).
+        Returned with the folded triangles of ``x`` (T,), which ``_unfold`` needs too."""
         dev, ok = self.meter.edge_deviation(x, f)
         bad_edge = ok & (dev > REPAIR_EDGE)
         if bad_edge.any():
             bad_edge &= dev > line.dev
         x_folded = self.meter.folded_triangles(x)
-        self._folds_of = (x, x_folded)
         folded = x_folded & ~line.folded if x_folded.any() else x_folded
         if not bad_edge.any() and not folded.any():
-            return None
+            return None, x_folded
         region = np.zeros(self.n_vertices, dtype=bool)
         region[self.meter.edges[bad_edge].reshape(-1)] = True
         region[self.tris[folded].reshape(-1)] = True
         region = self._grow_region(region, REPAIR_RINGS)
         inner = region[self.tris].any(axis=1)
         outer = self._grow_region(region, 1)[self.tris].any(axis=1)
-        return np.where(inner, 1.0, np.where(outer, 0.5, 0.0))
+        return np.where(inner, 1.0, np.where(outer, 0.5, 0.0)), x_folded
 
     def _unfold(self, x, f, line, line_folded, line_worst, x_folded=None):
         """``x`` with the folds the straight line does not have unfolded where that can be
@@ -1589,7 +1580,7 @@ class MeshClosure:
         return np.flatnonzero(region[self.tris].any(axis=1) & ~self._fixed_tri)
 
     def _grow_region(self, mask, rings):
-        """Vertex mask (n,) grown by ``rings`` rings of neighbours: ``_dilate``'s result (the
+        """Vertex mask (n,) grown by ``rings`` rings of neighbours: the dilation over the triangles (the
         corners of the triangles at a vertex are its edge neighbours), by a breadth-first
         search that touches only each ring's new vertices instead of every triangle per
         ring (the repair's halo of 16 rings cost 30 ms a pass on the elephant)."""
@@ -1772,9 +1763,10 @@ class MeshClosure:
             measures = _LineMeasures(self.meter, line, f)
             line_code, tri_pull = None, np.zeros(self.n_triangles)
             for _ in range(self.repair_passes):  # a pass or two; most frames need none
-                more = self._repair_weights(x, f, measures)
+                more, x_folded = self._repair_weights(x, f, measures)
                 if more is None:
                     break
+                x_folded = None  # x is solved again below
                 tri_pull = np.maximum(tri_pull, more)  # regions only grow
                 if line_code is None:
                     line_code = _RegionCode(self, line, local)
@@ -1797,9 +1789,8 @@ class MeshClosure:
                                                   self._repair_domain(tri_pull))
                 x = self.solve_positions(f, frames, local_r, initial, previous=x)
                 self.last_report["repaired_triangles"] = int(np.count_nonzero(tri_pull))
-            seen, x_folded = self._folds_of
-            self._folds_of = None  # not kept alive between solves
-            x_folded = x_folded if seen is x else self.meter.folded_triangles(x)
+            if x_folded is None:
+                x_folded = self.meter.folded_triangles(x)
             if x_folded.any():  # else there is nothing to unfold (and no line to measure)
                 x = self._unfold(x, f, line, measures.folded, measures.worst, x_folded)
         x = self._arrange_components(x, f)
@@ -1876,4 +1867,3 @@ class MeshClosure:
         """Rigid motion of the whole shape fitting its largest component onto ``target``."""
         rot, shift = fr.rigid_fit(x[self._main], target[self._main])
         return x @ rot.T + shift
-

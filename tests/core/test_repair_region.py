@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from addon.core import mesh_closure as mc
-from addon.core.mesh_closure import MeshClosure, _dilate, _RegionCode
+from addon.core.mesh_closure import MeshClosure, _RegionCode
 from tests.core.poses import load_pair
 
 
@@ -28,6 +28,14 @@ def grid_keys(n=9):
     v0[idx[4, 4]] = v0[idx[4, 5]]
     tris = np.r_[tris, [[n * n, n * n + 1, n * n + 2]]]
     return v0, v1, tris
+
+
+def _dilate(mask, tris, rings):
+    """The plain dilation: a vertex joins when a triangle at it has a vertex in the mask."""
+    for _ in range(rings):  # loop over rings
+        mask = mask.copy()
+        mask[tris[mask[tris].any(axis=1)].reshape(-1)] = True
+    return mask
 
 
 @pytest.mark.parametrize("rings", [1, 2, 5, 16])
