@@ -840,15 +840,7 @@ class AggregationAMG:
         self.smooth_steps = smooth_steps
         current = a
         while current.shape[0] > coarse_size and len(self.levels) < max_levels:
-            diag = current.diagonal()
-            if np.any(diag <= 0):
-                raise ValueError("AggregationAMG: the matrix must have a positive diagonal")
-            dinv = 1.0 / diag
-            # the level's matrix in the cycle's float type: the power iteration runs on it,
-            # so the padded layout it builds is the one the cycles use (no float64 one for a
-            # coarse level that only the estimate would need)
-            level_matrix = current.astype(self.dtype)
-            rho = _spectral_radius_dinv_a(level_matrix, dinv)
+            level_matrix, dinv, rho = self._damping(current)
             agg, n_agg = self._aggregates(current, len(self.levels), by_pattern=False)
             if n_agg > current.shape[0] / MIN_COARSENING:
                 # strengths graded smoothly leave mutual strongest neighbours rare
@@ -870,14 +862,32 @@ class AggregationAMG:
             self.levels.append((level_matrix, dinv.astype(dt), dt.type(4.0 / (3.0 * rho)),
                                 p.astype(dt), r.astype(dt)))
             current = coarse
-        # Coarsest level: dense pseudo-inverse when small. Coarsening stalls on graphs of
-        # many tiny components (one aggregate each, no edges left): then the level is
-        # (nearly) diagonal and a few Jacobi steps solve it, never an O(n^3) dense inverse.
-        if current.shape[0] <= max(4 * coarse_size, 1000):
-            dense = current.toarray()
-            inverse = _spd_inverse(dense) if dense.shape[0] <= ELEMENTWISE_INVERSE_MAX else None
+        # Coarsening stalls on graphs of many tiny components (one aggregate each, no edges
+        # left): then the level is (nearly) diagonal and a few Jacobi steps solve it, never
+        # an O(n^3) dense inverse.
+        self._set_coarsest(current, dense=current.shape[0] <= max(4 * coarse_size, 1000))
+
+    def _damping(self, current):
+        """A level's matrix in the cycle's float type, its inverse diagonal and the spectral
+        radius of D^-1 A. The power iteration runs on the float copy, so the padded layout
+        it builds is the one the cycles use (no float64 one for a coarse level that only
+        the estimate would need)."""
+        diag = current.diagonal()
+        if np.any(diag <= 0):
+            raise ValueError("AggregationAMG: the matrix must have a positive diagonal")
+        dinv = 1.0 / diag
+        level_matrix = current.astype(self.dtype)
+        return level_matrix, dinv, _spectral_radius_dinv_a(level_matrix, dinv)
+
+    def _set_coarsest(self, current, dense):
+        """The coarsest level's solve: its dense inverse (pseudo-inverse when semi-definite)
+        or, when not ``dense``, the matrix and inverse diagonal of its Jacobi steps."""
+        if dense:
+            matrix = current.toarray()
+            inverse = (_spd_inverse(matrix) if matrix.shape[0] <= ELEMENTWISE_INVERSE_MAX
+                       else None)
             if inverse is None:
-                inverse = np.linalg.pinv(dense)
+                inverse = np.linalg.pinv(matrix)
             self.coarse_inverse = inverse.astype(self.dtype)
         else:
             self.coarse_inverse = None
@@ -903,24 +913,11 @@ class AggregationAMG:
         dt = self.dtype
         current = a
         for _, _, _, p, r in self.levels:  # loop over levels
-            diag = current.diagonal()
-            if np.any(diag <= 0):
-                raise ValueError("AggregationAMG: the matrix must have a positive diagonal")
-            dinv = 1.0 / diag
-            rho = _spectral_radius_dinv_a(current, dinv)
-            coarse = spmatmul(r, spmatmul(current, p))
-            out.levels.append((current.astype(dt), dinv.astype(dt), dt.type(4.0 / (3.0 * rho)),
-                               p, r))
+            level_matrix, dinv, rho = out._damping(current)
+            coarse = symmetric_product(r, spmatmul(current, p))
+            out.levels.append((level_matrix, dinv.astype(dt), dt.type(4.0 / (3.0 * rho)), p, r))
             current = coarse
-        if self.coarse_inverse is not None:
-            out.coarse_inverse = np.linalg.pinv(current.toarray()).astype(dt)
-        else:
-            out.coarse_inverse = None
-            out.coarse_matrix = current.astype(dt)
-            diag = current.diagonal()
-            out.coarse_dinv = np.where(diag > 0, 1.0 / np.where(diag > 0, diag, 1.0),
-                                       0.0).astype(dt)
-        out.coarse_n = current.shape[0]
+        out._set_coarsest(current, dense=self.coarse_inverse is not None)
         return out
 
     @staticmethod
