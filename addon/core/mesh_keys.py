@@ -178,8 +178,13 @@ class MeshKeysBlender:
         dihedrals = dihedrals_where_defined(dihedrals, self._keys, self._tris, template.pairs,
                                             self.timeline)
         del template
-        self._dihedrals, self._dihedral_period = kf.unwrap_sequence(dihedrals,
-                                                                    self.timeline.cyclic)
+        # a hinge folded flat (+-180 degrees) has its sign by rounding, which a rigid motion
+        # of the keys changes: taken as +180 degrees, and keys half a turn apart unwrapped by
+        # the marching code's tie rule, as a segment's closure takes its two keys' angles
+        dihedrals = np.where(dihedrals < marching.HALF_TURN_TIE - np.pi,
+                             dihedrals + 2.0 * np.pi, dihedrals)
+        self._dihedrals, self._dihedral_period = kf.unwrap_sequence(
+            dihedrals, self.timeline.cyclic, half_turns=True)
         self._anchor_points = np.stack([a[0] for a in self._key_anchors])
         self._anchor_qualities = [anc.anchor_quality(v, self.anchor_tri) for v in self._keys]
         self._key_stack = np.stack(self._keys)

@@ -70,7 +70,11 @@ FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
          "mesh": (31071,),
          # a closed Bezier spline (in a curve object) through a key that is one line and
          # folds back where the others go straight on: half a turn either way, by rounding
-         "spline_keys": (82,)}
+         "spline_keys": (82,),
+         # closure on, smooth or B-spline, a key folded flat (a 3-row torus, ellipsoid or
+         # sphere: hinges at +-180 degrees, the sign by rounding): the code's unwrap along
+         # the keys started a whole turn apart in two placements
+         "grid_keys": (200197, 200415, 200918, 201186, 201273, 201416, 201817)}
 
 
 @pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()

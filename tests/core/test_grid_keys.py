@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from addon.core import GridKeysBlender, blend_bezier_net_keys, blend_grid_keys
+from addon.core import GridKeysBlender, blend_bezier_net_keys, blend_grid_keys, sample_surface
 from addon.core.errors import MorphError
 from addon.core.grid import (
     LatticeBlender,
@@ -14,6 +14,7 @@ from addon.core.grid import (
     net_triangles,
 )
 from addon.core.mesh import MeshBlender
+from tests.core.keys_checks import rigid
 
 UNEVEN = [0.0, 0.35, 0.6, 1.0]
 
@@ -112,6 +113,28 @@ def test_smooth_lattices_follow_the_anchor_triangle_through_four_keys():
     weights = blender.timeline.weights(t)[0]
     nodes = np.stack([g.reshape(-1, 3)[9] for g in SHEETS])
     assert np.abs(out[:, 9] - weights @ nodes).max() < 1e-12
+
+
+@pytest.mark.parametrize("interpolation", ["smooth", "bspline"])
+@pytest.mark.parametrize("anchor", ["fit", "source", "target"])
+def test_a_key_folded_flat_starts_a_cyclic_sequence_alike_in_any_placement(interpolation,
+                                                                          anchor):
+    """A 3-row ellipsoid grid is folded flat (its hinges at +-180 degrees, the sign by
+    rounding): as the first key of a cyclic smooth sequence its angles started the unwrap
+    a whole turn apart in two placements while the next key's did not, so the code (and the
+    in-between) differed by up to a third of the size under a rigid motion of the keys."""
+    folded, torus = sample_surface("ellipsoid", 2, 3), sample_surface("torus", 2, 3)
+    middle = 0.5 * (folded + torus) + 0.05 * np.random.default_rng(3).normal(size=folded.shape)
+    keys = [folded, middle, torus]
+    times = np.array([0.15, 0.3, 0.5, 0.8])
+    options = dict(interpolation=interpolation, cyclic=True, anchor=anchor)
+    out = blend_grid_keys(keys, times, **options)
+    size = float(np.linalg.norm(np.ptp(np.concatenate([k.reshape(-1, 3) for k in keys]), 0)))
+    for seed in range(5):  # loop over rigid motions
+        moved = blend_grid_keys([rigid(k.reshape(-1, 3), seed).reshape(k.shape) for k in keys],
+                                times, **options)
+        expected = rigid(out.reshape(-1, 3), seed).reshape(out.shape)
+        assert np.abs(moved - expected).max() < 1e-9 * size
 
 
 @pytest.mark.parametrize("closed, keys", [((False, True), TUBES), ((False, False), SHEETS)])
