@@ -645,6 +645,12 @@ class MeshClosure:
         # the repair compares with are built from it, so that nothing depends on where the
         # keys are placed
         self._turn_1_to_0 = fr.rigid_fit(v1, v0)[0] if n >= 3 else np.eye(3)
+        if n >= 3:
+            # a fit free to turn about one axis (a key whose rows collapse to points, one
+            # line, square to the other's second direction) has that turn by rounding:
+            # settled to the smallest turn, which moves with the keys as the identity does
+            self._turn_1_to_0 = anchor.settle_free_fits(self._turn_1_to_0[None], v1[None], v0,
+                                                        np.eye(3)[None])[0]
         self.v1_aligned = (v1 - v1.mean(0)) @ self._turn_1_to_0.T + v0.mean(0) if n else v1
         self.tol, self.maxiter = tol, maxiter
         self.frame_maxiter = maxiter if frame_maxiter is None else frame_maxiter

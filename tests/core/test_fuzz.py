@@ -74,7 +74,12 @@ FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
          # closure on, smooth or B-spline, a key folded flat (a 3-row torus, ellipsoid or
          # sphere: hinges at +-180 degrees, the sign by rounding): the code's unwrap along
          # the keys started a whole turn apart in two placements
-         "grid_keys": (200197, 200415, 200918, 201186, 201273, 201416, 201817)}
+         "grid_keys": (200197, 200415, 200918, 201186, 201273, 201416, 201817,
+                       # closure on, a key whose rows collapse each to a point beside a
+                       # flat-folded or poled key: the cross-covariance of the segment's two
+                       # keys has rank one, and rounding chose the free turn of key 1 onto
+                       # key 0 (linear: 200594)
+                       200486, 200594, 201137, 201606)}
 
 
 @pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()

@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from addon.core import GridKeysBlender, blend_bezier_net_keys, blend_grid_keys, sample_surface
+from addon.core import (
+    GridKeysBlender,
+    blend_bezier_net_keys,
+    blend_grid,
+    blend_grid_keys,
+    mesh_closure,
+    sample_surface,
+)
 from addon.core.errors import MorphError
 from addon.core.grid import (
     LatticeBlender,
@@ -135,6 +142,27 @@ def test_a_key_folded_flat_starts_a_cyclic_sequence_alike_in_any_placement(inter
                                 times, **options)
         expected = rigid(out.reshape(-1, 3), seed).reshape(out.shape)
         assert np.abs(moved - expected).max() < 1e-9 * size
+
+
+@pytest.mark.parametrize("collapsed_first", [False, True])
+def test_a_key_of_points_is_turned_onto_the_other_alike_in_any_placement(collapsed_first):
+    """A folded 3-row torus grid and a key whose rows collapse each to a point (no triangle
+    has a frame): their cross-covariance has rank one, so the closure's least-squares turn
+    of key 1 onto key 0 is free about one axis and rounding chose it, which moved the
+    in-between by a third of the size under a rigid motion of the keys."""
+    torus = sample_surface("torus", 2, 6)
+    rows = np.array([[0.6, -0.2, 0.4], [0.4, -1.2, 0.6], [0.6, -0.25, 0.7]])
+    collapsed = np.broadcast_to(rows[:, None, :], torus.shape).copy()
+    pair = (collapsed, torus) if collapsed_first else (torus, collapsed)
+    f = np.array([0.2, 0.5, 0.8])
+    out = blend_grid(*pair, f, closure=True)
+    size = float(np.linalg.norm(np.ptp(np.concatenate([torus.reshape(-1, 3), rows]), 0)))
+    for seed in range(5):  # loop over rigid motions
+        moved = blend_grid(*[rigid(k.reshape(-1, 3), seed).reshape(k.shape) for k in pair], f,
+                           closure=True)
+        expected = rigid(out.reshape(-1, 3), seed).reshape(out.shape)
+        # the default solves stop within their tolerance of one shape, wherever placed
+        assert np.abs(moved - expected).max() < 20.0 * mesh_closure.DEFAULT_TOL * size
 
 
 @pytest.mark.parametrize("closed, keys", [((False, True), TUBES), ((False, False), SHEETS)])
