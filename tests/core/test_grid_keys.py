@@ -3,7 +3,14 @@
 import numpy as np
 import pytest
 
-from addon.core import GridKeysBlender, blend_bezier_net_keys, blend_grid_keys
+from addon.core import (
+    GridKeysBlender,
+    blend_bezier_net_keys,
+    blend_grid,
+    blend_grid_keys,
+    mesh_closure,
+    sample_surface,
+)
 from addon.core.errors import MorphError
 from addon.core.grid import (
     LatticeBlender,
@@ -14,6 +21,7 @@ from addon.core.grid import (
     net_triangles,
 )
 from addon.core.mesh import MeshBlender
+from tests.core.keys_checks import rigid
 
 UNEVEN = [0.0, 0.35, 0.6, 1.0]
 
@@ -112,6 +120,49 @@ def test_smooth_lattices_follow_the_anchor_triangle_through_four_keys():
     weights = blender.timeline.weights(t)[0]
     nodes = np.stack([g.reshape(-1, 3)[9] for g in SHEETS])
     assert np.abs(out[:, 9] - weights @ nodes).max() < 1e-12
+
+
+@pytest.mark.parametrize("interpolation", ["smooth", "bspline"])
+@pytest.mark.parametrize("anchor", ["fit", "source", "target"])
+def test_a_key_folded_flat_starts_a_cyclic_sequence_alike_in_any_placement(interpolation,
+                                                                          anchor):
+    """A 3-row ellipsoid grid is folded flat (its hinges at +-180 degrees, the sign by
+    rounding): as the first key of a cyclic smooth sequence its angles started the unwrap
+    a whole turn apart in two placements while the next key's did not, so the code (and the
+    in-between) differed by up to a third of the size under a rigid motion of the keys."""
+    folded, torus = sample_surface("ellipsoid", 2, 3), sample_surface("torus", 2, 3)
+    middle = 0.5 * (folded + torus) + 0.05 * np.random.default_rng(3).normal(size=folded.shape)
+    keys = [folded, middle, torus]
+    times = np.array([0.15, 0.3, 0.5, 0.8])
+    options = dict(interpolation=interpolation, cyclic=True, anchor=anchor)
+    out = blend_grid_keys(keys, times, **options)
+    size = float(np.linalg.norm(np.ptp(np.concatenate([k.reshape(-1, 3) for k in keys]), 0)))
+    for seed in range(5):  # loop over rigid motions
+        moved = blend_grid_keys([rigid(k.reshape(-1, 3), seed).reshape(k.shape) for k in keys],
+                                times, **options)
+        expected = rigid(out.reshape(-1, 3), seed).reshape(out.shape)
+        assert np.abs(moved - expected).max() < 1e-9 * size
+
+
+@pytest.mark.parametrize("collapsed_first", [False, True])
+def test_a_key_of_points_is_turned_onto_the_other_alike_in_any_placement(collapsed_first):
+    """A folded 3-row torus grid and a key whose rows collapse each to a point (no triangle
+    has a frame): their cross-covariance has rank one, so the closure's least-squares turn
+    of key 1 onto key 0 is free about one axis and rounding chose it, which moved the
+    in-between by a third of the size under a rigid motion of the keys."""
+    torus = sample_surface("torus", 2, 6)
+    rows = np.array([[0.6, -0.2, 0.4], [0.4, -1.2, 0.6], [0.6, -0.25, 0.7]])
+    collapsed = np.broadcast_to(rows[:, None, :], torus.shape).copy()
+    pair = (collapsed, torus) if collapsed_first else (torus, collapsed)
+    f = np.array([0.2, 0.5, 0.8])
+    out = blend_grid(*pair, f, closure=True)
+    size = float(np.linalg.norm(np.ptp(np.concatenate([torus.reshape(-1, 3), rows]), 0)))
+    for seed in range(5):  # loop over rigid motions
+        moved = blend_grid(*[rigid(k.reshape(-1, 3), seed).reshape(k.shape) for k in pair], f,
+                           closure=True)
+        expected = rigid(out.reshape(-1, 3), seed).reshape(out.shape)
+        # the default solves stop within their tolerance of one shape, wherever placed
+        assert np.abs(moved - expected).max() < 20.0 * mesh_closure.DEFAULT_TOL * size
 
 
 @pytest.mark.parametrize("closed, keys", [((False, True), TUBES), ((False, False), SHEETS)])
