@@ -37,6 +37,7 @@ import numbers
 
 import numpy as np
 
+from . import anchor as anc
 from . import frames as fr
 from .blend_functions import blend_function, check_times
 from .errors import MorphError
@@ -324,7 +325,7 @@ def blend_rotations(quats, W, seg, u, count, cyclic):
     it is the slerp of the segment's keys.
     """
     T = W.shape[0]
-    q = np.asarray(quats, dtype=np.float64)
+    q = _signs_along_keys(np.asarray(quats, dtype=np.float64))
     q = np.broadcast_to(q, (T,) + q.shape[-2:])
     rows = np.arange(T)
     nxt = (seg + 1) % count if cyclic else seg + 1
@@ -332,11 +333,30 @@ def blend_rotations(quats, W, seg, u, count, cyclic):
     def chart(base):
         qb = q[rows, base]  # (T, 4)
         rel = fr.quat_mul(fr.quat_conj(qb)[:, None, :], q)  # (T, K, 4)
+        # a key half a turn from the chart's key keeps the way the key sequence gave it
+        # (quat_log would take the sign of a w of rounding size): charts at both ends of
+        # a segment then see one path between its keys, and it moves with the keys
+        w = rel[..., 0]
+        rel[..., 0] = np.where(np.abs(w) <= anc.HALF_TURN_COS, np.abs(w), w)
         mean = np.einsum("tk,tki->ti", W, quat_log(rel))
         return fr.quat_mul(qb, quat_exp(mean))
 
     a, b = chart(seg), chart(nxt)
     return fr.quat_slerp(a, b, _smoothstep(u))
+
+
+def _signs_along_keys(q):
+    """Key rotations (..., K, 4) with each quaternion's sign taken so that it is the shorter
+    way on from the previous key's (half-turn ties by ``anchor.shorter_turn`` of the
+    relative rotation, a property of the keys' shapes): the key sequence's path, the same
+    in any placement of the keys. Only signs change (exactly)."""
+    q = np.array(q, dtype=np.float64, copy=True)
+    for k in range(1, q.shape[-2]):  # loop over keys
+        rel = fr.quat_mul(fr.quat_conj(q[..., k - 1, :]), q[..., k, :])
+        way = anc.shorter_turn(rel)
+        flip = np.einsum("...i,...i->...", way, rel) < 0.0
+        q[..., k, :] = np.where(flip[..., None], -q[..., k, :], q[..., k, :])
+    return q
 
 
 def check_keys_sequence(keys, what="keys"):

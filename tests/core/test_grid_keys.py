@@ -123,13 +123,15 @@ def test_smooth_lattices_follow_the_anchor_triangle_through_four_keys():
 
 
 @pytest.mark.parametrize("interpolation", ["smooth", "bspline"])
-@pytest.mark.parametrize("anchor", ["fit", "source", "target"])
+@pytest.mark.parametrize("anchor", ["fit", "source", "target", "interpolate"])
 def test_a_key_folded_flat_starts_a_cyclic_sequence_alike_in_any_placement(interpolation,
                                                                           anchor):
     """A 3-row ellipsoid grid is folded flat (its hinges at +-180 degrees, the sign by
     rounding): as the first key of a cyclic smooth sequence its angles started the unwrap
     a whole turn apart in two placements while the next key's did not, so the code (and the
-    in-between) differed by up to a third of the size under a rigid motion of the keys."""
+    in-between) differed by up to a third of the size under a rigid motion of the keys.
+    Its anchor frame is also exactly half a turn from the torus key's: "interpolate" blended
+    the keys' frames along a way chosen by rounding (0.6 of the size)."""
     folded, torus = sample_surface("ellipsoid", 2, 3), sample_surface("torus", 2, 3)
     middle = 0.5 * (folded + torus) + 0.05 * np.random.default_rng(3).normal(size=folded.shape)
     keys = [folded, middle, torus]

@@ -183,3 +183,23 @@ def test_a_time_that_is_not_a_real_number_is_named(t):
     square = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 1.0, 0.0], [0.0, 1.0, 0.0]])
     with pytest.raises(MorphError, match="time t"):
         blend_mesh_keys([square, square * 2.0, square * 3.0], [[0, 1, 2, 3]], t)
+
+
+@pytest.mark.parametrize("cyclic", [False, True])
+def test_keys_half_a_turn_apart_blend_alike_in_any_placement(cyclic):
+    """Key rotations 0 and 2 exactly half a turn apart (about y), key 1 off that axis:
+    turning every key by one rotation turns the blend by it (the way round a half turn is
+    the keys' own, not the rounding of a quaternion component that should be zero)."""
+    half = np.array([0.0, 0.0, 1.0, 0.0])
+    mid = fr.unit(np.array([0.99, -0.011, 0.02, 0.14]))
+    keys = np.stack([[1.0, 0.0, 0.0, 0.0], mid, half])
+    timeline = KeyTimeline(3, interpolation="smooth", cyclic=cyclic)
+    t = np.linspace(0.0, 1.0, 23)
+    W, _, seg, u, _ = timeline.weights(t)
+    base = fr.matrix_from_quat(blend_rotations(keys, W, seg, u, 3, cyclic))
+    rng = np.random.default_rng(11)
+    for _ in range(8):  # loop over rigid turns of the keys
+        turn = fr.unit(rng.standard_normal(4))
+        moved = fr.matrix_from_quat(blend_rotations(fr.quat_mul(turn[None], keys), W, seg, u,
+                                                    3, cyclic))
+        assert np.abs(moved - fr.matrix_from_quat(turn) @ base).max() < 1e-9
