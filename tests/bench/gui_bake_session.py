@@ -22,7 +22,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(os.path.dirname(HERE))
 sys.path[:0] = [os.path.join(ROOT, "scripts"), os.path.join(ROOT, "tests", "blender")]
 import batch_bake  # noqa: E402
-from gui_timers import rolled_grid_pair, run_steps, save_json, ui_context  # noqa: E402
+from gui_timers import rolled_grid_pair, run_steps, save_json, thread_cpu, ui_context  # noqa: E402
 
 ARGS = sys.argv[sys.argv.index("--") + 1:]
 RESULT = ARGS[0]
@@ -114,27 +114,6 @@ def own_schedule():
     return {"queued_s": int(queued_ns) / 1e9,
             "voluntary": int(status["voluntary_ctxt_switches"]),
             "forced": int(status["nonvoluntary_ctxt_switches"])}
-
-
-def thread_cpu():
-    """CPU seconds of each thread of this process by name (Linux /proc; {} elsewhere):
-    which threads besides the main one and the bake's worker spend CPU during a bake."""
-    out = {}
-    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
-    try:
-        tasks = os.listdir("/proc/self/task")
-    except OSError:
-        return out
-    for tid in tasks:
-        try:
-            with open(f"/proc/self/task/{tid}/stat") as stream:
-                stat = stream.read()
-        except OSError:
-            continue
-        name = stat[stat.index("(") + 1:stat.rindex(")")]
-        fields = stat[stat.rindex(")") + 2:].split()
-        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
-    return out
 
 
 def thread_cpu_since(before):

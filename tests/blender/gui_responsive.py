@@ -23,7 +23,14 @@ import bpy
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from gui_timers import rolled_grid_pair, run_steps, save_json, ui_context, view3d  # noqa: E402
+from gui_timers import (  # noqa: E402
+    rolled_grid_pair,
+    run_steps,
+    save_json,
+    thread_cpu,
+    ui_context,
+    view3d,
+)
 
 SCENARIO, RESULT, CELLS = sys.argv[sys.argv.index("--") + 1:][:3]
 CELLS = int(CELLS)
@@ -158,27 +165,6 @@ def scenario_esc_prepare():
     yield 0.5  # a write after the worker ended would show now
     record("worker ended", alive=worker is not None and worker.is_alive(),
            modal=modal_running(), longest_wait_s=longest_wait(started, time.perf_counter()))
-
-
-def thread_cpu():
-    """CPU seconds of this process's threads by name (Linux /proc; {} elsewhere): the
-    preview's worker beside the main thread and a software GL's render threads."""
-    out = {}
-    tick = os.sysconf("SC_CLK_TCK")
-    try:
-        tasks = os.listdir("/proc/self/task")
-    except OSError:
-        return out
-    for tid in tasks:
-        try:
-            with open(f"/proc/self/task/{tid}/stat") as stream:
-                stat = stream.read()
-        except OSError:
-            continue
-        name = stat[stat.index("(") + 1:stat.rindex(")")]
-        fields = stat[stat.rindex(")") + 2:].split()
-        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
-    return out
 
 
 def traced_preview(ops_preview, events):

@@ -85,3 +85,24 @@ def rolled_grid_pair(cells):
         objects.append(obj)
     bpy.context.view_layer.objects.active = objects[1]
     return tuple(objects), quads
+
+
+def thread_cpu():
+    """CPU seconds of each thread of this process by name (Linux /proc; {} elsewhere): the
+    main thread, a bake's or the preview's worker, a software GL's render threads."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    try:
+        tasks = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for tid in tasks:
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as stream:
+                stat = stream.read()
+        except OSError:
+            continue
+        name = stat[stat.index("(") + 1:stat.rindex(")")]
+        fields = stat[stat.rindex(")") + 2:].split()
+        out[name] = out.get(name, 0.0) + (int(fields[11]) + int(fields[12])) / tick
+    return out
