@@ -614,6 +614,18 @@ def test_two_straight_keys_turn_in_their_plane():
     assert np.allclose(out[1], [np.sqrt(0.5), np.sqrt(0.5), 0.0], atol=1e-12)
 
 
+def assert_follows_rigid_motions(p0, p1, t, options, motions, size):
+    """blend_polyline of the keys p0, p1 moved by each of ``motions`` random rigid motions is
+    the in-between moved by it, to 1e-9 of ``size``."""
+    plain = blend_polyline(p0, p1, t, **options)
+    for seed in range(motions):  # loop over rigid motions
+        rng = np.random.default_rng(seed)
+        rot = fr.matrix_from_quat(fr.unit(rng.normal(size=4)))
+        shift = rng.normal(size=3)
+        moved = blend_polyline(p0 @ rot.T + shift, p1 @ rot.T + shift, t, **options)
+        assert np.abs(moved - (plain @ rot.T + shift)).max() < 1e-9 * size, seed
+
+
 @pytest.mark.parametrize("frame", FRAMES)
 @pytest.mark.parametrize("anchor_index", [0, 4, -1])
 def test_a_folded_closed_key_turns_like_the_other_key(frame, anchor_index):
@@ -635,13 +647,7 @@ def test_a_folded_closed_key_turns_like_the_other_key(frame, anchor_index):
     expected = fr.unit(c_loop.anchor_frame[:, 2] - np.dot(c_loop.anchor_frame[:, 2], line) * line)
     assert np.abs(c_folded.anchor_frame[:, 2] - expected).max() < 1e-12
     t = np.array([0.3, 0.5, 0.8])
-    plain = blend_polyline(folded, loop, t, **options)
-    for seed in range(3):
-        rng = np.random.default_rng(seed)
-        rot = fr.matrix_from_quat(fr.unit(rng.normal(size=4)))
-        shift = rng.normal(size=3)
-        moved = blend_polyline(folded @ rot.T + shift, loop @ rot.T + shift, t, **options)
-        assert np.abs(moved - (plain @ rot.T + shift)).max() < 1e-9 * size_of(loop)
+    assert_follows_rigid_motions(folded, loop, t, options, motions=3, size=size_of(loop))
 
 
 @pytest.mark.parametrize("frame", FRAMES)
@@ -654,13 +660,7 @@ def test_a_step_half_a_turn_apart_turns_the_same_way_after_a_rigid_motion(frame,
     loop, folded = straight_steps_against_reversals()
     options = dict(closed=True, closure=closure, frame=frame)
     t = np.array([0.2, 0.4, 0.5, 0.7])
-    plain = blend_polyline(loop, folded, t, **options)
-    for seed in range(16):
-        rng = np.random.default_rng(seed)
-        rot = fr.matrix_from_quat(fr.unit(rng.normal(size=4)))
-        shift = rng.normal(size=3)
-        moved = blend_polyline(loop @ rot.T + shift, folded @ rot.T + shift, t, **options)
-        assert np.abs(moved - (plain @ rot.T + shift)).max() < 1e-9 * size_of(loop), seed
+    assert_follows_rigid_motions(loop, folded, t, options, motions=16, size=size_of(loop))
 
 
 @pytest.mark.parametrize("scale", [1e200, 1e-200])
