@@ -22,6 +22,7 @@ Module map:
 ``grid``               quad grids (19.4) and Bezier triangle nets (19.5.1)
 ``marching``           general triangle meshes by marching (19.5.2)
 ``mesh``               ``blend_mesh``: the mesh front door (marching + closure)
+``mesh_measures``      a mesh's triangle frames, side lengths, in-frame edges; solve weights
 ``mesh_closure``       least-squares closure over all edges of a mesh
 ``quality``            edge-length, area, volume and flip report of an in-between
 ``bezier``             Bezier spline blending with G1/G2 balancing (19.7)

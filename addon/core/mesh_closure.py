@@ -51,6 +51,17 @@ from . import anchor, marching, sparse
 from . import frames as fr
 from .errors import MorphError
 from .graph import bfs_tree, csr_of_sorted_edges, gather, graph_centres
+from .mesh_measures import (
+    SLIVER_WEIGHT_MIN,
+    edge_weights_of_lengths,
+    in_frame_edges,
+    key_pair_weights,
+    local_edges_from_lengths,
+    pair_rotations,
+    pair_weights_of_quality,
+    side_lengths,
+    triangle_frames,
+)
 from .quality import QualityMeter
 from .rotations import (
     proper_polar,
@@ -87,12 +98,6 @@ DEFAULT_TOL = 5e-6
 POSITION_TOL_FACTOR = 10.0
 #: Iteration caps of the frame and position solves.
 DEFAULT_MAXITER = 500
-#: Pair weight of the frame solve: the pair's worse triangle quality over the median,
-#: clipped to [SLIVER_WEIGHT_MIN, 1].
-SLIVER_WEIGHT_MIN = 0.05
-#: Edge weights 1 / l^2 of the position solve, with l at least this fraction of the median
-#: edge (zero-length edges of poles and seams would otherwise dominate the matrix).
-EDGE_WEIGHT_FLOOR = 0.05
 #: Damping of the Jacobi steps in the frame preconditioner (the weighted connection
 #: Laplacian's D^-1 A has eigenvalues in [0, 2]).
 FRAME_JACOBI = 0.7
@@ -152,43 +157,6 @@ UNFOLD_ITERATIONS = 10
 #: ... on at most this many vertices (the patch's system is solved densely; the folds of
 #: the real characters take patches of 30 to 250).
 UNFOLD_MAX_VERTICES = 1000
-
-
-def triangle_frames(points, tris, return_valid=False):
-    """Frames of triangles (T, 3, 3), columns X = unit(p1 - p0), Y = Z x X, Z = unit normal.
-
-    Degenerate triangles get a finite rotation (X along p1 - p0 or the world x axis, Z an
-    arbitrary perpendicular), so the solves stay defined; ``return_valid`` also returns the
-    (T,) mask of non-degenerate triangles.
-    """
-    p = np.asarray(points, dtype=np.float64)[tris]
-    # frame_from_points(a, b, c): X = unit(c - b), Z = unit((b - a) x (c - b))
-    rot, valid = fr.frame_from_points(p[:, 2], p[:, 0], p[:, 1])
-    return (rot, valid) if return_valid else rot
-
-
-def side_lengths(points, tris):
-    """Side lengths (T, 3) of triangles: |p1 - p0|, |p2 - p0|, |p2 - p1|."""
-    p = np.asarray(points, dtype=np.float64)[tris]
-    return np.stack([np.linalg.norm(p[:, 1] - p[:, 0], axis=1),
-                     np.linalg.norm(p[:, 2] - p[:, 0], axis=1),
-                     np.linalg.norm(p[:, 2] - p[:, 1], axis=1)], axis=1)
-
-
-def local_edges_from_lengths(lengths):
-    """In-frame edge vectors (T, 2, 3) of p1 - p0 and p2 - p0 from side lengths (T, 3).
-
-    p1 - p0 = (a, 0, 0); p2 - p0 = (x, y, 0) with x = (a^2 + b^2 - c^2) / 2a, y >= 0.
-    """
-    a, b, c = lengths[:, 0], lengths[:, 1], lengths[:, 2]
-    safe_a = np.where(a > 0, a, 1.0)
-    x = np.where(a > 0, (a * a + b * b - c * c) / (2.0 * safe_a), 0.0)
-    y = np.sqrt(np.maximum(b * b - x * x, 0.0))
-    out = np.zeros((lengths.shape[0], 2, 3))
-    out[:, 0, 0] = a
-    out[:, 1, 0] = x
-    out[:, 1, 1] = y
-    return out
 
 
 def _host_triangles(bad, pairs):
@@ -299,18 +267,6 @@ def _segment_rigid_fit(src, dst, label, m):
     return rot, c_src, c_dst
 
 
-def _in_frame_edges(points, tris, rot):
-    """Edge vectors p1 - p0, p2 - p0 of triangles (T, 2, 3) in their frames rot (F^T e)."""
-    p = points[tris]
-    e = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
-    return np.einsum("tji,tkj->tki", rot, e)
-
-
-def _pair_rotations(rot, pairs):
-    """Relative rotations F_k^T F_l (P, 3, 3) of triangle pairs (k, l) with frames rot."""
-    return np.matmul(np.swapaxes(rot[pairs[:, 0]], 1, 2), rot[pairs[:, 1]])
-
-
 class _RegionCode:
     """The straight line's intrinsic code (``MeshClosure.intrinsic_code``) measured only
     where a repair needs it: the relative rotations of the pulled pairs and the in-frame
@@ -348,7 +304,7 @@ class _RegionCode:
             rel, local = self.whole
             return rel[pair_index], np.where(tri_mask[:, None, None], local, self.target)
         pairs = c.pairs[pair_index]
-        rel = _pair_rotations(self.frames, pairs) if pairs.size else np.zeros((0, 3, 3))
+        rel = pair_rotations(self.frames, pairs) if pairs.size else np.zeros((0, 3, 3))
         return rel, np.where(tri_mask[:, None, None], self.local, self.target)
 
     def _measure(self, new):
@@ -360,7 +316,7 @@ class _RegionCode:
         if c._degenerate.size:  # a degenerate triangle takes its host's frame
             source = c.frame_host[new]
         self.frames[new] = triangle_frames(self.line, c.tris[source])
-        self.local[new] = _in_frame_edges(self.line, c.tris[new], self.frames[new])
+        self.local[new] = in_frame_edges(self.line, c.tris[new], self.frames[new])
         self.measured[new] = True
 
 
@@ -427,7 +383,7 @@ def measure_key(points, tris, dihedrals=None):
     signed dihedral angles (P,) when measured already (kept as they are)."""
     points = np.asarray(points, dtype=np.float64)
     # the corners gathered once (np.take: three times faster than fancy indexing here) for
-    # what triangle_frames, side_lengths and _in_frame_edges would each gather again
+    # what triangle_frames, side_lengths and in_frame_edges would each gather again
     p = np.take(points, tris, axis=0)
     frames, valid = fr.frame_from_points(p[:, 2], p[:, 0], p[:, 1])  # triangle_frames'
     edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
@@ -491,33 +447,6 @@ def _multigrid_weight(multigrid, own_weight, lenders):
         if multigrid is lent:
             return weight
     return own_weight
-
-
-def edge_weights_of_lengths(mean_lengths):
-    """Position-solve edge weights (3T,) of side lengths (T, 3): 1 / l^2 relative to the
-    median, each l at least ``EDGE_WEIGHT_FLOOR`` of the median (``MeshClosure``'s rule)."""
-    mean_len = np.asarray(mean_lengths, dtype=np.float64).reshape(-1)
-    ref = float(np.median(mean_len)) if mean_len.size else 1.0
-    ref = ref if ref > 0 else 1.0
-    return (ref / np.maximum(mean_len, EDGE_WEIGHT_FLOOR * ref)) ** 2
-
-
-def pair_weights_of_quality(quality, good, pairs):
-    """Frame-solve pair weights (P,): the worse triangle quality (T,) of each pair over the
-    median quality of the ``good`` triangles, clipped to [SLIVER_WEIGHT_MIN, 1]. A sliver's
-    in-plane angles swing with tiny changes of its sides, so its relative rotations are the
-    least reliable data of the solve."""
-    good_q = quality[good]
-    median_q = float(np.median(good_q)) if good_q.size else 1.0
-    pq = np.minimum(quality[pairs[:, 0]], quality[pairs[:, 1]]) if pairs.size else quality[:0]
-    return np.clip(pq / max(median_q, 1e-300), SLIVER_WEIGHT_MIN, 1.0)
-
-
-def key_pair_weights(points, tris, pairs):
-    """Frame-solve pair weights (P,) of one shape (``pair_weights_of_quality`` of its own
-    triangle qualities; ``MeshClosure`` takes each triangle's worse quality of its two keys)."""
-    quality = marching.triangle_quality(points, tris)
-    return pair_weights_of_quality(quality, quality >= tol.degenerate_quality, pairs)
 
 
 def _vertex_tree_levels(levels, n, n_edges):
@@ -807,7 +736,7 @@ class MeshClosure:
             exact, fix = m.local, m.length_fix
             if deg.size:
                 exact, fix = exact.copy(), fix.copy()
-                exact[deg] = _in_frame_edges(key, tris[deg], rot[deg])
+                exact[deg] = in_frame_edges(key, tris[deg], rot[deg])
                 fix[deg] = _length_fix(exact[deg], m.lengths[deg])
             key_local.append(exact)
             self._deg_local.append(exact[deg])
@@ -912,7 +841,7 @@ class MeshClosure:
         # pairs with a degenerate triangle have no hinge geometry: their relative rotation is
         # the keys' slerped (their frames are a neighbour's)
         self._slerp_pairs = np.flatnonzero(bad_pair)
-        self._slerp_q = tuple(fr.quat_from_matrix(_pair_rotations(rot, pairs[self._slerp_pairs]))
+        self._slerp_q = tuple(fr.quat_from_matrix(pair_rotations(rot, pairs[self._slerp_pairs]))
                               for rot in (self.frames0, self.frames1))
 
     def _key_dihedral(self, points, frames, measured, bad_pair):
@@ -1685,7 +1614,7 @@ class MeshClosure:
                 good = valid & (marching.triangle_quality(points, self.tris)
                                 >= tol.degenerate_quality)
                 rot = _frames_without_host(points, self.tris, self.pairs, orphan, good, rot)
-        return _pair_rotations(rot, self.pairs), _in_frame_edges(points, self.tris, rot)
+        return pair_rotations(rot, self.pairs), in_frame_edges(points, self.tris, rot)
 
     def solve(self, f, initial=None, *, fit_initial=True, target=None):
         """Closed in-between at blend value f (a float; f(t), not t).

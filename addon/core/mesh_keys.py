@@ -55,7 +55,8 @@ from . import keyframes as kf
 from . import marching
 from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, key_report, whole_shape_turns
-from .mesh_closure import MeshClosure, measure_key, side_lengths, triangle_frames
+from .mesh_closure import MeshClosure, measure_key
+from .mesh_measures import side_lengths, triangle_frames
 from .quality import QualityMeter
 from .tolerances import tol
 from .topology import check_has_faces, face_centres, triangulate_with_centres, weld_groups

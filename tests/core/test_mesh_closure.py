@@ -7,11 +7,8 @@ from addon.core import marching, mesh_closure
 from addon.core.errors import MorphError
 from addon.core.frames import matrix_from_quat, rigid_fit
 from addon.core.mesh import MeshBlender
-from addon.core.mesh_closure import (
-    MeshClosure,
-    local_edges_from_lengths,
-    side_lengths,
-)
+from addon.core.mesh_closure import MeshClosure
+from addon.core.mesh_measures import local_edges_from_lengths, side_lengths
 from addon.core.quality import QualityMeter, quality_report
 from addon.core.rotations import rotations_from_two_rows
 from tests.shapes import cylinder_grid, quads_to_triangles
