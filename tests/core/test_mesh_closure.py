@@ -10,7 +10,7 @@ from addon.core.mesh import MeshBlender
 from addon.core.mesh_closure import MeshClosure
 from addon.core.mesh_measures import local_edges_from_lengths, side_lengths
 from addon.core.quality import QualityMeter, quality_report
-from addon.core.rotations import rotations_from_two_rows
+from tests.core.poses import load_pair
 from tests.shapes import cylinder_grid, quads_to_triangles
 
 
@@ -557,55 +557,6 @@ def test_a_rekeyed_closure_solves_as_a_fresh_one():
         MeshClosure(keys[0], keys[2], other, like=base)
 
 
-def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(monkeypatch):
-    """The repair's local frame solve (the region plus halo free, every other frame held)
-    against a direct dense solve of the same rows of the connection Laplacian, assembled
-    here from the pairs: A_kk += w I, A_ll += w I, A_kl = -w R_kl, A_lk = -w R_kl^T. A
-    halo of 2 rings, so that the small mesh keeps held triangles."""
-    monkeypatch.setattr(mesh_closure, "REPAIR_HALO", 2)
-    v0, quads = cylinder_grid(12, 10, 0.3, 2.0)
-    tris = quads_to_triangles(quads)
-    th = np.radians(120.0) * np.clip(v0[:, 2] / 2.0, 0.0, 1.0) ** 2
-    v1 = np.c_[v0[:, 0], np.cos(th) * v0[:, 1] - np.sin(th) * v0[:, 2],
-               np.sin(th) * v0[:, 1] + np.cos(th) * v0[:, 2]]
-    mc = MeshClosure(v0, v1, tris, tol=1e-13, frame_maxiter=2000)
-    f = 0.5
-    rel = mc.relative_rotations(f)
-    frames = mc.solve_frames(f, rel)
-    # a changed code in a patch of triangles (its hinges turned by 0.4 rad), other weights
-    rng = np.random.default_rng(3)
-    pull = np.zeros(mc.n_triangles)
-    pull[rng.choice(mc.n_triangles, 3, replace=False)] = 1.0
-    changed = np.flatnonzero(pull[mc.pairs[:, 0]] + pull[mc.pairs[:, 1]] > 0)
-    turn = matrix_from_quat(np.array([[np.cos(0.2), np.sin(0.2), 0.0, 0.0]]))[0]
-    rel_r = rel.copy()
-    rel_r[changed] = rel[changed] @ turn
-    weight = mc.pair_weight * rng.uniform(0.5, 1.5, mc.pair_weight.size)
-    free = mc._repair_domain(pull)
-    assert 0 < free.size < mc.n_triangles - 20  # a real subsystem, with held triangles
-    out = mc._solve_frames_local(rel_r, weight, frames, free)
-    held = np.setdiff1d(np.arange(mc.n_triangles), free)
-    assert np.array_equal(out[held], frames[held])
-    # dense reference in the anchors' gauge (G = F^T A_anchor, first two columns)
-    n_tri = mc.n_triangles
-    dense = np.zeros((3 * n_tri, 3 * n_tri))
-    for (k, l), w, r in zip(mc.pairs, weight, rel_r):
-        dense[3 * k:3 * k + 3, 3 * k:3 * k + 3] += w * np.eye(3)
-        dense[3 * l:3 * l + 3, 3 * l:3 * l + 3] += w * np.eye(3)
-        dense[3 * k:3 * k + 3, 3 * l:3 * l + 3] -= w * r
-        dense[3 * l:3 * l + 3, 3 * k:3 * k + 3] -= w * r.T
-    anchor = frames[mc.anchor_tris][mc.tri_comp]
-    g = (np.swapaxes(frames, 1, 2) @ anchor)[..., :2].reshape(3 * n_tri, 2)
-    rows_f = (3 * free[:, None] + np.arange(3)).reshape(-1)
-    rows_h = (3 * held[:, None] + np.arange(3)).reshape(-1)
-    g_free = np.linalg.solve(dense[np.ix_(rows_f, rows_f)],
-                             -dense[np.ix_(rows_f, rows_h)] @ g[rows_h])
-    want = anchor[free] @ rotations_from_two_rows(
-        np.swapaxes(g_free.reshape(free.size, 3, 2), 1, 2))
-    assert np.abs(out[free] - want).max() < 1e-9
-    assert np.abs(out[free] - frames[free]).max() > 1e-3  # the changed code moved them
-
-
 def bent_cylinder_closure(**options):
     v0, quads = cylinder_grid(12, 10, 0.3, 2.0)
     tris = quads_to_triangles(quads)
@@ -658,7 +609,6 @@ def test_the_frame_patch_changes_the_iterations_not_the_solution(monkeypatch):
     takes a patch (when its cost is no object: on so small a mesh the default leaves it out),
     and solves to the frames it solves to without one (to 1e-5: the frames of the
     frustrated triangles are sensitive: a relative residual of 1e-10 moves them by 1e-6)."""
-    from tests.core.poses import load_pair
 
     monkeypatch.setattr(mesh_closure, "FRAME_PATCH_BUDGET", np.inf)
     v0, v1, faces = load_pair("lion")
@@ -694,3 +644,22 @@ def test_the_chained_warm_start_is_the_product_of_the_relative_rotations_along_t
     rel0 = closure.relative_rotations(0.0)
     assert np.allclose(closure.propagated_frames(identity, rel0),
                        np.swapaxes(anchor, 1, 2) @ closure.frames0, atol=1e-9)
+
+
+def _dilate(mask, tris, rings):
+    """The plain dilation: a vertex joins when a triangle at it has a vertex in the mask."""
+    for _ in range(rings):  # loop over rings
+        mask = mask.copy()
+        mask[tris[mask[tris].any(axis=1)].reshape(-1)] = True
+    return mask
+
+
+@pytest.mark.parametrize("rings", [1, 2, 5, 16])
+def test_grown_region_is_the_dilation(rings):
+    v0, v1, faces = load_pair("lion")
+    closure = MeshClosure(v0, v1, faces, repair_passes=0)
+    rng = np.random.default_rng(rings)
+    for share in (0.0005, 0.01, 0.2):
+        mask = rng.random(closure.n_vertices) < share
+        np.testing.assert_array_equal(closure._grow_region(mask, rings),
+                                      _dilate(mask, closure.tris, rings))

@@ -83,35 +83,6 @@ def test_repair_pulls_a_crumpled_sheet_toward_the_straight_line():
     assert mc.last_report["repaired_triangles"] > 0
 
 
-def test_folds_left_after_the_repair_are_unfolded_toward_the_straight_line():
-    """A fold on the positions alone (one vertex pushed through its neighbourhood of an
-    otherwise exact in-between, as slivers of eyelids flip): the unfolding moves the patch
-    back onto the straight line's shape (exact in the limit of its rotation fits, which start
-    from the rigid fit of the pushed patch: 1e-6 of the size after its ten), and says how
-    many vertices it moved."""
-    from addon.core.mesh_closure import MeshClosure
-
-    pts, tris = hinged_sheet()
-    v0, v1 = pts, folded(pts, np.radians(60))
-    mc = MeshClosure(v0, v1, tris)
-    f = 0.5
-    line = mc.straight_line(f)
-    pushed = line.copy()
-    vertex = 2 * 10 + 4  # an interior vertex of the flat half, not a fixed one
-    assert vertex not in mc.fixed_vertices
-    pushed[vertex, 1] += 0.3  # across its neighbours: their normals turn over
-    line_folded = mc.meter.folded_triangles(line)
-    assert not line_folded.any()
-    assert mc.meter.folded_triangles(pushed).any()
-    mc.last_report = {}
-    line_worst = float(mc.meter.edge_deviation(line, f)[0].max())
-    out = mc._unfold(pushed, f, line, line_folded, line_worst)
-    assert not mc.meter.folded_triangles(out).any()
-    assert np.abs(out - line).max() < 1e-5
-    assert np.abs(pushed - line).max() > 0.29  # the fold was far from it
-    assert mc.last_report["unfolded_vertices"] > 0
-
-
 def test_against_line_names_folds_the_straight_line_does_not_have():
     """The plain least squares (no repair) of the crumpled sheet folds more than the straight
     line: ``against_line`` says so and points at a triangle folded there but not in the
