@@ -25,6 +25,7 @@ Module map:
 ``mesh_measures``      a mesh's triangle frames, side lengths, in-frame edges; solve weights
 ``mesh_closure``       least-squares closure over all edges of a mesh
 ``mesh_repair``        the closure's repair where it is worse than the straight line
+``shared_multigrids``  multigrids lent between the closures of one mesh (K-key segments)
 ``quality``            edge-length, area, volume and flip report of an in-between
 ``bezier``             Bezier spline blending with G1/G2 balancing (19.7)
 ``nurbs``              Blender's NURBS knots and basis functions

@@ -54,11 +54,9 @@ from .graph import bfs_tree, csr_of_sorted_edges, gather, graph_centres
 from .mesh_measures import (
     edge_weights_of_lengths,
     in_frame_edges,
-    key_pair_weights,
     local_edges_from_lengths,
     pair_rotations,
     pair_weights_of_quality,
-    side_lengths,
     triangle_frames,
 )
 from .mesh_repair import REPAIR_PASSES, repair
@@ -73,6 +71,13 @@ from .rotations import (
     slerp_near,
     unit_quat_to_matrix,
     wrap_angle,
+)
+from .shared_multigrids import (
+    SharedPreconditioners,
+    multigrid_weight,
+    preconditioners_of_keys,
+    stray_multigrid,
+    weights_stray,
 )
 from .tolerances import tol
 from .topology import connected_components, triangle_adjacency
@@ -242,20 +247,6 @@ def _segment_rigid_fit(src, dst, label, m):
     return rot, c_src, c_dst
 
 
-class SharedPreconditioners(NamedTuple):
-    """Multigrids lent to the closures of one set of triangles: the frame solve's (dual
-    graph, ``anchor_tris`` fixed) and the position solve's, with the weights they were built
-    from (pair weights (P,) and edge weights (3T,)): a closure whose own weights stray from
-    those by more than ``OWN_MULTIGRID_SPREAD`` builds one of its own matrix instead
-    (``stray_multigrid``)."""
-    n_vertices: int
-    anchor_tris: np.ndarray
-    frame: object
-    position: object
-    frame_weight: np.ndarray = None
-    position_weight: np.ndarray = None
-
-
 class KeyMeasures(NamedTuple):
     """What a closure measures on each of its keys alone (``measure_key``): side lengths
     (T, 3), triangle frames (T, 3, 3) and whether each is valid (T,), triangle qualities
@@ -299,50 +290,6 @@ def _length_fix(exact, lengths):
     come back exactly. Stored in float32: the correction is tiny, so its own rounding (1e-7
     of it) lies far below the keys' float64 rounding, at half the memory."""
     return (exact - local_edges_from_lengths(lengths)).astype(np.float32)
-
-
-#: A closure lent a multigrid (``preconditioners=``) builds its own (``stray_multigrid``)
-#: instead when the ratio of its weights to the multigrid's spreads by more than this factor
-#: (largest over smallest): PCG's iterations grow about as the square root of that spread
-#: (on a tube bent through 270 degrees in ten keys, position iterations 7 at a spread of 8,
-#: 22 at 45, 92 at 1000, against 8 to 11 with a multigrid of its own, which costs as much as
-#: about 16 of them built from scratch, half that on the lent one's aggregates).
-OWN_MULTIGRID_SPREAD = 10.0
-
-
-def weights_stray(weight, reference):
-    """Whether ``weight`` / ``reference`` (positive arrays of one shape) spread by more than
-    ``OWN_MULTIGRID_SPREAD``."""
-    if reference is None:
-        return False
-    if weight.shape != reference.shape:
-        return True
-    if weight.size == 0:
-        return False
-    ratio = weight / reference
-    return bool(ratio.max() > OWN_MULTIGRID_SPREAD * ratio.min())
-
-
-def stray_multigrid(lent, matrix):
-    """The multigrid of a closure whose weights stray from the lent multigrid's: ``matrix``'s
-    own Galerkin operators on the lent one's aggregates (``AggregationAMG.with_matrix``),
-    nearly as good a preconditioner as a multigrid built for ``matrix`` at about half its
-    cost (a tube bent through 270 degrees in ten keys, 2.4e4 vertices, PCG to 1e-6 from
-    random right-hand sides: the last two segments' position solves 16 and 24 iterations
-    against 14 and 16 with multigrids of their own and 48 and 95 with the lent one; the last
-    segment's frame multigrid 19 against 20 and 28). It depends on the lent multigrid and
-    ``matrix`` alone: a segment's preconditioner does not depend on the segments solved
-    before it."""
-    return lent.with_matrix(matrix)
-
-
-def _multigrid_weight(multigrid, own_weight, lenders):
-    """The weights ``multigrid`` was built from: a lender's (pairs (multigrid, weights)) when
-    it is that lender's, else ``own_weight``."""
-    for lent, weight in lenders:
-        if multigrid is lent:
-            return weight
-    return own_weight
 
 
 def _vertex_tree_levels(levels, n, n_edges):
@@ -521,9 +468,9 @@ class MeshClosure:
         lenders = [] if like is None else [like.shared_preconditioners()]
         lenders += [] if shared is None else [shared]
         self._multigrid_weights = (
-            _multigrid_weight(self.frame_precond_scalar, self.pair_weight,
+            multigrid_weight(self.frame_precond_scalar, self.pair_weight,
                               [(lent.frame, lent.frame_weight) for lent in lenders]),
-            _multigrid_weight(self.position_precond, self._edge_weight,
+            multigrid_weight(self.position_precond, self._edge_weight,
                               [(lent.position, lent.position_weight) for lent in lenders]))
         self._like = self._shared = self._key_measures = None
 
@@ -553,34 +500,14 @@ class MeshClosure:
         these triangles, for example all keys of a K-key bake) new ones whose weights favour
         no pair of keys: the position solve's edge weights of the keys' mean side lengths,
         the frame solve's pair weights the geometric mean of each key's (this closure's
-        anchor triangles fixed). Raises MorphError for keys of another shape.
+        anchor triangles fixed; ``shared_multigrids.preconditioners_of_keys``). Raises
+        MorphError for keys of another shape.
         """
         if keys is None:
             return SharedPreconditioners(self.n_vertices, self.anchor_tris,
                                          self.frame_precond_scalar, self.position_precond,
                                          *self._multigrid_weights)
-        keys = [np.asarray(k, dtype=np.float64) for k in keys]
-        if not keys or any(k.shape != self.v0.shape for k in keys):
-            raise MorphError(f"shared_preconditioners: keys must be shapes {self.v0.shape}")
-        n, n_tri, pairs = self.n_vertices, self.n_triangles, self.pairs
-        lengths = np.mean([side_lengths(k, self.tris) for k in keys], axis=0)
-        edge_weight = edge_weights_of_lengths(lengths)
-        a, b = self._edge_a, self._edge_b
-        laplacian = sparse.CSRMatrix.from_coo(np.r_[a, b, a, b], np.r_[b, a, a, b],
-                                              np.r_[-edge_weight, -edge_weight, edge_weight,
-                                                    edge_weight], (n, n))
-        position = sparse.AggregationAMG(laplacian.with_fixed(self.fixed_vertices))
-        pair_weight = np.exp(np.mean([np.log(key_pair_weights(k, self.tris, pairs))
-                                      for k in keys], axis=0)) if pairs.size else self.pair_weight
-        frame = None
-        if n_tri:
-            rows, cols = np.r_[pairs[:, 0], pairs[:, 1]], np.r_[pairs[:, 1], pairs[:, 0]]
-            weights = np.r_[pair_weight, pair_weight]
-            dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows],
-                                             np.r_[-weights, weights], (n_tri, n_tri))
-            frame = sparse.AggregationAMG(dual.with_fixed(self.anchor_tris), dtype=np.float32)
-        return SharedPreconditioners(n, self.anchor_tris, frame, position, pair_weight,
-                                     edge_weight)
+        return preconditioners_of_keys(self, keys)
 
     # -- preparation (topology and keys only) ------------------------------------------------
 

@@ -29,9 +29,9 @@ and so are a frame and a position multigrid built with the blender from all keys
 (``MeshClosure.shared_preconditioners(keys)``: edge weights of the keys' mean side lengths,
 pair weights the geometric mean of each key's; kept for the blender's life), so no segment
 is favoured. They precondition every segment's solves, which then need no multigrid build
-of their own; a segment whose weights stray far from them (``mesh_closure.
+of their own; a segment whose weights stray far from them (``shared_multigrids.
 OWN_MULTIGRID_SPREAD``: a strongly bent limb's) builds one of its own matrix on their
-aggregates instead (``mesh_closure.stray_multigrid``), as its PCG would otherwise need many
+aggregates instead (``shared_multigrids.stray_multigrid``), as its PCG would otherwise need many
 times the iterations. The preconditioner only changes the rounding of a
 converged solve, and which one a segment takes depends on its keys and all keys alone, so a
 frame comes out the same whichever segments were solved before it. What a closure measures
