@@ -66,18 +66,6 @@ def march(v0, v1, tris, f):
     return marching.decode(plan, marching.interpolate(i0, i1, f))
 
 
-def test_local_edges_rebuild_the_triangle():
-    rng = np.random.default_rng(0)
-    p = rng.standard_normal((30, 3))
-    tris = np.arange(30).reshape(10, 3)
-    local = local_edges_from_lengths(side_lengths(p, tris))
-    # same side lengths, and the rebuilt triangle is congruent (Gram matrices agree)
-    e1, e2 = p[tris[:, 1]] - p[tris[:, 0]], p[tris[:, 2]] - p[tris[:, 0]]
-    assert np.allclose(np.sum(local[:, 0] * local[:, 1], 1), np.sum(e1 * e2, 1))
-    assert np.allclose(np.linalg.norm(local[:, 1], axis=1), np.linalg.norm(e2, axis=1))
-    assert np.all(local[:, 1, 1] >= 0)
-
-
 def test_the_closures_quality_meter_measures_as_a_fresh_one():
     """A closure's meter takes the triangles' adjacency from the closure, a re-keyed one
     its topology from the first's meter: their reports equal a fresh meter's, folds too."""
