@@ -74,7 +74,7 @@ from .rotations import (
 )
 from .shared_multigrids import (
     SharedPreconditioners,
-    multigrid_weight,
+    multigrid_weights,
     preconditioners_of_keys,
     stray_multigrid,
     weights_stray,
@@ -468,9 +468,9 @@ class MeshClosure:
         lenders = [] if like is None else [like.shared_preconditioners()]
         lenders += [] if shared is None else [shared]
         self._multigrid_weights = (
-            multigrid_weight(self.frame_precond_scalar, self.pair_weight,
+            multigrid_weights(self.frame_precond_scalar, self.pair_weight,
                               [(lent.frame, lent.frame_weight) for lent in lenders]),
-            multigrid_weight(self.position_precond, self._edge_weight,
+            multigrid_weights(self.position_precond, self._edge_weight,
                               [(lent.position, lent.position_weight) for lent in lenders]))
         self._like = self._shared = self._key_measures = None
 

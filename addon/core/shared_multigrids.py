@@ -68,7 +68,7 @@ def stray_multigrid(lent, matrix):
     return lent.with_matrix(matrix)
 
 
-def multigrid_weight(multigrid, own_weight, lenders):
+def multigrid_weights(multigrid, own_weight, lenders):
     """The weights ``multigrid`` was built from: a lender's (pairs (multigrid, weights)) when
     it is that lender's, else ``own_weight``."""
     for lent, weight in lenders:
