@@ -22,7 +22,10 @@ Module map:
 ``grid``               quad grids (19.4) and Bezier triangle nets (19.5.1)
 ``marching``           general triangle meshes by marching (19.5.2)
 ``mesh``               ``blend_mesh``: the mesh front door (marching + closure)
+``mesh_measures``      a mesh's triangle frames, side lengths, in-frame edges; solve weights
 ``mesh_closure``       least-squares closure over all edges of a mesh
+``mesh_repair``        the closure's repair where it is worse than the straight line
+``shared_multigrids``  multigrids lent between the closures of one mesh (K-key segments)
 ``quality``            edge-length, area, volume and flip report of an in-between
 ``bezier``             Bezier spline blending with G1/G2 balancing (19.7)
 ``nurbs``              Blender's NURBS knots and basis functions

@@ -29,9 +29,9 @@ and so are a frame and a position multigrid built with the blender from all keys
 (``MeshClosure.shared_preconditioners(keys)``: edge weights of the keys' mean side lengths,
 pair weights the geometric mean of each key's; kept for the blender's life), so no segment
 is favoured. They precondition every segment's solves, which then need no multigrid build
-of their own; a segment whose weights stray far from them (``mesh_closure.
+of their own; a segment whose weights stray far from them (``shared_multigrids.
 OWN_MULTIGRID_SPREAD``: a strongly bent limb's) builds one of its own matrix on their
-aggregates instead (``mesh_closure.stray_multigrid``), as its PCG would otherwise need many
+aggregates instead (``shared_multigrids.stray_multigrid``), as its PCG would otherwise need many
 times the iterations. The preconditioner only changes the rounding of a
 converged solve, and which one a segment takes depends on its keys and all keys alone, so a
 frame comes out the same whichever segments were solved before it. What a closure measures
@@ -55,7 +55,8 @@ from . import keyframes as kf
 from . import marching
 from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, key_report, whole_shape_turns
-from .mesh_closure import MeshClosure, measure_key, side_lengths, triangle_frames
+from .mesh_closure import MeshClosure, measure_key
+from .mesh_measures import side_lengths, triangle_frames
 from .quality import QualityMeter
 from .tolerances import tol
 from .topology import check_has_faces, face_centres, triangulate_with_centres, weld_groups
