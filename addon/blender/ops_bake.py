@@ -2,11 +2,13 @@
 
 ``execute()`` (scripts, ``blender -b``, F3 with Redo) runs the plain ``bake_job.bake()``:
 prepare, compute, write, with a printed line per frame in the background. ``invoke()`` in
-the GUI is a modal operator: it reads and checks the scene at once (milliseconds), then a
-worker thread prepares the engine and computes the frames (the core touches no Blender data
-and numpy releases the GIL in its array operations) while the modal loop on the main thread
-only shows the progress, throttled by time, and answers Esc at any moment, preparation
-included (the worker's result is then dropped). It writes once every frame is computed, so a
+the GUI is a modal operator: it only says "Reading meshes" (panel and status bar), so the
+redraw that follows the click shows it; its first timer tick reads and checks the scene
+(bpy data, a tenth of a second at 10^5 vertices), then a worker thread prepares the engine
+and computes the frames (the core touches no Blender data and numpy releases the GIL in its
+array operations) while the modal loop on the main thread only shows the progress,
+throttled by time, and answers Esc at any moment, reading and preparation included (the
+worker's result is then dropped). It writes once every frame is computed, so a
 cancelled or failed bake writes nothing.
 
 The options an operator ran with go back to the panel's settings, so the sidebar, the redo
@@ -61,6 +63,10 @@ STATUS_INTERVAL = PROGRESS_INTERVAL  # the main-thread mode's progress interval
 
 # Progress of the running modal bake, for the panel: {"done", "total", "left", "phase"}.
 progress_state = {}
+# Its phases, in order ("phase" of progress_state).
+PHASE_READING = "Reading meshes"
+PHASE_PREPARING = "Preparing the morph"
+PHASE_COMPUTING = "Computing"
 
 
 # --------------------------------------------------------------------------- operators
@@ -121,7 +127,7 @@ class _ProgressPacing:
         self._last_cpu = 0.0
         self.shown_at = now
         self._cost = 0.0
-        self._mark = self._measure()  # the status text of invoke() is drawn before a poll
+        self._mark = self._measure()  # _prepare()'s status text is drawn before a poll
         self._measuring = True
 
     def _worker_cpu(self):
@@ -263,14 +269,12 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             return {"CANCELLED"}
         self._job = self._steps = self._worker = None
         progress_state.clear()
+        # The meshes are read at the first timer tick, not here: the window redraws between
+        # this click and that tick, so the panel already says what the bake is doing while
+        # it reads (a tenth of a second of CPU at 10^5 vertices, more under load)
+        progress_state.update(done=0, total=0, left=None, phase=PHASE_READING)
+        self._status(context, "Morph: reading the meshes... (Esc to cancel)")
         wm = context.window_manager
-        try:  # reading and checking on the main thread: bpy data, milliseconds
-            self._prepare(context)
-        except BAKE_ERRORS as err:
-            progress_state.clear()
-            self._failed(context, err)
-            return {"CANCELLED"}
-        self._status(context, "Morph: preparing the in-betweens... (Esc to cancel)")
         wm.progress_begin(0, 1)
         self._timer_interval = POLL_INTERVAL if USE_WORKER else 0.001
         self._timer = wm.event_timer_add(self._timer_interval, window=context.window)
@@ -304,12 +308,13 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         _redraw_panels(context)
 
     def _prepare(self, context):
-        """Read and check on the main thread; the engine is prepared by the first step (on
-        the worker thread)."""
+        """Read and check on the main thread (the first timer tick); the engine is prepared
+        by the first step (on the worker thread)."""
         self._job = prepare_job(context, options_of(self), defer_engine=True)
         self._computing = self._shown = self._polled = time.perf_counter()
         progress_state.update(done=0, total=len(self._job.times), left=None,
-                              phase="Preparing the engine")
+                              phase=PHASE_PREPARING)
+        self._status(context, "Morph: preparing the in-betweens... (Esc to cancel)")
         if USE_WORKER:
             self._worker = _Worker(self._job)
             self._worker.start()
@@ -326,7 +331,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         since = self._worker.computing_since if self._worker is not None else None
         spent = time.perf_counter() - (since or self._computing)
         left = spent / done * (total - done)
-        progress_state.update(left=left, phase="Computing")
+        progress_state.update(left=left, phase=PHASE_COMPUTING)
         self._status(context, f"Morph: frame {done} of {total} computed, about "
                               f"{left:.0f} s left (Esc to cancel)")
 
@@ -349,6 +354,14 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             return {"CANCELLED"}
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
+        if self._job is None:  # the first tick: read and check (invoke only said so)
+            try:
+                self._prepare(context)
+            except BAKE_ERRORS as err:
+                self._finish(context)
+                self._failed(context, err)
+                return {"CANCELLED"}
+            return {"RUNNING_MODAL"}
         try:
             now = time.perf_counter()
             if self._worker is not None:

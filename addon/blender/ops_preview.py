@@ -19,7 +19,7 @@ import bpy
 import numpy as np
 from bpy.props import EnumProperty
 
-from . import bake_job, io_mesh, pair, properties
+from . import bake_job, io_mesh, ops_bake, pair, properties
 from .options import options_of
 from .outputs import copies
 from .preview_worker import PreviewWorker
@@ -270,6 +270,20 @@ def _stop_scene_preview(scene):
         settings.preview_active = False
 
 
+# A preview being started from the GUI (the operator's modal part), by scene name: the
+# phase the panel shows, "Reading meshes" until the copy exists, then "Preparing the morph"
+# while the worker prepares the engine (ops_bake's phase names), and "cancel" when the
+# button was pressed again meanwhile.
+starting = {}
+START_POLL_INTERVAL = 0.05
+
+
+def _panel_state(settings):
+    """What starting a preview may change in the panel's settings (a cancel puts it back)."""
+    return {name: getattr(settings, name)
+            for name in ("source", "target", "report", "report_title", "report_frame")}
+
+
 class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
     """Show (or hide) a live preview copy of the in-between at the panel's t"""
 
@@ -282,10 +296,12 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
         items=(("TOGGLE", "Toggle", ""), ("START", "Start", ""), ("STOP", "Stop", "")),
         default="TOGGLE")
 
+    _timer = None
+
     @classmethod
     def poll(cls, context):
         settings = context.scene.intrinsic_morph
-        if settings.preview_active:
+        if settings.preview_active or context.scene.name in starting:
             return True
         problem = bake_job.selection_problem(context)
         if problem:
@@ -293,10 +309,16 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
             return False
         return True
 
+    def _starts(self, context):
+        settings = context.scene.intrinsic_morph
+        active = settings.preview_active or context.scene.name in starting
+        return self.action == "START" or (self.action == "TOGGLE" and not active)
+
     def execute(self, context):
         settings = context.scene.intrinsic_morph
-        start = self.action == "START" or (self.action == "TOGGLE" and not settings.preview_active)
-        if not start:
+        if not self._starts(context):
+            if context.scene.name in starting:  # the button again while it starts
+                starting[context.scene.name]["cancel"] = True
             stop_preview(context)
             return {"FINISHED"}
         try:
@@ -305,6 +327,70 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
             self.report({"ERROR"}, bake_job.error_message(err))
             return {"CANCELLED"}
         return {"FINISHED"}
+
+    def invoke(self, context, event):
+        """The GUI's start: modal until the engine is ready, so that the redraw after the
+        click already says "Reading meshes" (the copy is made at the first timer tick) and
+        Esc cancels the start, reading and preparation included. Every other event passes
+        through: the slider works meanwhile."""
+        wm = context.window_manager
+        if (not self._starts(context) or context.window is None or wm is None
+                or context.scene.name in starting):
+            return self.execute(context)
+        settings = context.scene.intrinsic_morph
+        self._before = _panel_state(settings)
+        self._scene = context.scene.name
+        starting[self._scene] = {"phase": ops_bake.PHASE_READING, "cancel": False}
+        self._status(context, "Morph preview: reading the meshes... (Esc to cancel)")
+        self._timer = wm.event_timer_add(START_POLL_INTERVAL, window=context.window)
+        wm.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def _status(self, context, text):
+        if context.workspace is not None:
+            context.workspace.status_text_set(text)
+        _redraw_sidebars()
+
+    def modal(self, context, event):
+        state = starting.get(self._scene)
+        if event.type == "ESC" or state is None or state["cancel"]:
+            self._cancel(context)
+            if event.type == "ESC":
+                self.report({"WARNING"}, "Morph preview cancelled: nothing was changed")
+            return {"CANCELLED"}
+        if event.type != "TIMER":
+            return {"PASS_THROUGH"}
+        if state["phase"] == ops_bake.PHASE_READING:
+            try:  # the options as they are now (the slider and fields work meanwhile)
+                start_preview(context, options_of(context.scene.intrinsic_morph))
+            except bake_job.BAKE_ERRORS as err:
+                self._finish(context)
+                self.report({"ERROR"}, bake_job.error_message(err))
+                return {"CANCELLED"}
+            state["phase"] = ops_bake.PHASE_PREPARING
+            self._status(context, "Morph preview: preparing the morph... (Esc to cancel)")
+            return {"PASS_THROUGH"}
+        if preview_status(context.scene) == "preparing":
+            return {"PASS_THROUGH"}
+        self._finish(context)  # the engine is ready, or the preview was stopped
+        return {"FINISHED"}
+
+    def _cancel(self, context):
+        """Esc (or the button again) while starting: the preview goes, and the panel's
+        Source, Target and report are as before the click."""
+        stop_preview(context)
+        settings = context.scene.intrinsic_morph
+        for name, value in self._before.items():
+            if getattr(settings, name) != value:
+                setattr(settings, name, value)
+        self._finish(context)
+
+    def _finish(self, context):
+        starting.pop(self._scene, None)
+        if self._timer is not None:
+            context.window_manager.event_timer_remove(self._timer)
+            self._timer = None
+        self._status(context, None)
 
 
 classes = (INTRINSIC_MORPH_OT_preview,)

@@ -133,9 +133,12 @@ def _draw_keys(layout, context, settings):
         draw_wrapped(box, context, problem, icon="INFO")
 
 
-# What the preview shows while its worker solves (ops_preview.preview_status).
+# What the preview shows while its worker solves (ops_preview.preview_status; "starting":
+# preparing, with the Live Preview button's start still waiting for it, so Esc cancels).
 _PREVIEW_NOTES = {
     "preparing": "Preparing the morph; meanwhile the preview shows the straight line",
+    "starting": "Preparing the morph (Esc cancels); meanwhile the preview shows the "
+                "straight line",
     "approximate": "Shown: a blend of nearby in-betweens; the exact one follows",
 }
 
@@ -181,14 +184,20 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
         row.operator("intrinsic_morph.clear", icon="TRASH", text="Clear")
 
         col = layout.column(align=True)
-        label = "Stop Preview" if settings.preview_active else "Live Preview"
-        col.operator("intrinsic_morph.preview", text=label, icon="HIDE_OFF",
-                     depress=settings.preview_active)
+        starting = ops_preview.starting.get(context.scene.name)
+        on = settings.preview_active or starting is not None
+        col.operator("intrinsic_morph.preview", text="Stop Preview" if on else "Live Preview",
+                     icon="HIDE_OFF", depress=on)
         sub = col.row()
         sub.active = settings.preview_active
         sub.prop(settings, "preview_t", slider=True)
         status = ops_preview.preview_status(context.scene) if settings.preview_active else None
-        if status in _PREVIEW_NOTES:
+        if starting is not None and starting["phase"] == ops_bake.PHASE_READING:
+            draw_wrapped(col, context, f"{ops_bake.PHASE_READING}... (Esc cancels)",
+                         icon="TIME")
+        elif status in _PREVIEW_NOTES:
+            if starting is not None and status == "preparing":
+                status = "starting"
             draw_wrapped(col, context, _PREVIEW_NOTES[status], icon="TIME")
 
         if settings.report:
@@ -207,8 +216,9 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
     def _draw_progress(layout, running):
         box = layout.box()
         total, done = running.get("total") or 0, running.get("done", 0)
-        if not total:
-            text = f"{running.get('phase', 'Preparing')}... (Esc cancels)"
+        if not total or running.get("phase") != ops_bake.PHASE_COMPUTING:
+            # reading the meshes, then preparing the engine: no frame computed yet
+            text = f"{running.get('phase', ops_bake.PHASE_PREPARING)}... (Esc cancels)"
             factor = 0.0
         else:
             left = running.get("left")

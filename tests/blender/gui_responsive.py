@@ -140,9 +140,13 @@ def scenario_esc_prepare():
         returned = sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", count=10,
                                                        output="SHAPE_KEYS"))
     invoked = time.perf_counter()
-    workers = bake_workers()
     record("invoke", returned=returned, invoke_s=invoked - started,
-           progress=dict(ops_bake.progress_state), workers=len(workers))
+           progress=dict(ops_bake.progress_state), workers=len(bake_workers()))
+    while not bake_workers() and time.perf_counter() - invoked < 60:  # the read, a tick on
+        yield 0.02
+    workers = bake_workers()
+    record("preparing", progress=dict(ops_bake.progress_state), workers=len(workers),
+           read_s=time.perf_counter() - invoked)
     yield 0.3
     worker = workers[0] if workers else None
     preparing = worker is not None and worker.is_alive() and worker.job.blender is None

@@ -2,7 +2,7 @@
 # One GUI scenario of tests/blender/gui_scenarios.py, run where an X server is (DISPLAY set).
 # Usage: gui_scenario.sh OUT_DIR SCENARIO [SCENE]   (BLENDER defaults to "blender")
 # Writes OUT_DIR/result.json and OUT_DIR/blender.log; scenarios "report", "keys",
-# "panel_states", "undo_preview", "pick", "redo" and "eyedropper" also open the Morph tab (gui_startup.py);
+# "panel_states", "undo_preview", "pick", "redo", "eyedropper" and "first_feedback" also open the Morph tab (gui_startup.py);
 # "report" writes OUT_DIR/screen.ppm
 # and screen.png. Blender is ended here
 # whatever happens (180 s at most: a loaded machine runs software GL slowly). Exit 0 when result.json says the scenario finished.
@@ -15,7 +15,7 @@ export INTRINSIC_MORPH_DRAW_LOG="$out/draw.log"
 export INTRINSIC_MORPH_GUI_READY="$out/ready.json"
 rm -f "$out/result.json" "$out/draw.log" "$out/ready.json" "$out/ready.json.failed"
 startup=""
-case "$scenario" in report|keys|panel_states|undo_preview|pick|redo|eyedropper) startup="--python $here/gui_startup.py" ;; esac
+case "$scenario" in report|keys|panel_states|undo_preview|pick|redo|eyedropper|first_feedback) startup="--python $here/gui_startup.py" ;; esac
 # shellcheck disable=SC2086  # $scene and $startup are empty or words on purpose
 "${BLENDER:-blender}" --window-geometry 0 0 1280 800 $scene $startup \
     --python "$here/gui_scenarios.py" -- "$scenario" "$out/result.json" >"$out/blender.log" 2>&1 &

@@ -17,7 +17,9 @@ undone and redone), ``panel_states`` (warnings wrapped at the sidebar's width, m
 the UI font, and the progress of a modal bake in the panel, both screenshot), ``redo`` (F9
 after the Bake button: In-betweens changed in the redo panel by Ctrl+C / Ctrl+V over its
 field, then the sidebar and the next bake), ``eyedropper`` (E over the Target field, a click
-on a third object in the viewport; the selection is left alone).
+on a third object in the viewport; the selection is left alone), ``first_feedback`` (the Bake
+button and Live Preview: what the panel draws before the meshes are read, screenshots; Esc
+while the preview's engine is prepared).
 """
 
 import hashlib
@@ -784,11 +786,135 @@ def scenario_eyedropper():
     screenshot_png(out_dir, "eyedropper")
 
 
+def panel_fields():
+    """The panel's settings a preview's start may change, and what is hidden."""
+    settings = bpy.context.scene.intrinsic_morph
+    return {"source": getattr(settings.source, "name", None),
+            "target": getattr(settings.target, "name", None),
+            "report": settings.report, "active": settings.preview_active,
+            "hidden": sorted(o.name for o in bpy.context.view_layer.objects if o.hide_get())}
+
+
+def scenario_first_feedback():
+    """The Bake button, then Live Preview, on a 101 x 101 grid with the Morph tab open: what
+    the panel draws after each click, and a screenshot taken when the meshes are about to be
+    read (the screen then shows the last redraw before the read); then Esc while the
+    preview's engine is prepared (held by this script until the Esc has been handled, so the
+    Esc comes during the preparation however fast the machine)."""
+    import threading
+
+    out_dir = os.path.dirname(RESULT)
+    result["ready"] = yield from wait_for_morph_tab()
+    make_grid_pair(100)
+    settings = bpy.context.scene.intrinsic_morph
+    settings.count, settings.frame_start, settings.frame_end = 3, 1, 5
+    with ui_context():
+        bpy.ops.view3d.view_all()
+    viewport = viewport_xywh()  # the pointer over the viewport's empty lower left
+    subprocess.run(["xdotool", "mousemove", str(viewport[0] + 60),
+                    str(viewport[1] + viewport[3] - 60)], check=True, timeout=10)
+    ops_bake = sys.modules[PACKAGE + ".blender.ops_bake"]
+    ops_preview = sys.modules[PACKAGE + ".blender.ops_preview"]
+    cls = bpy.types.VIEW3D_PT_intrinsic_morph
+    draw = cls.draw
+    draws = []  # [seconds, the bake's phase, the preview start's phase] per panel draw
+
+    def recording_draw(self, context):
+        draw(self, context)
+        starting = ops_preview.starting.get(context.scene.name)
+        draws.append([time.perf_counter(), ops_bake.progress_state.get("phase"),
+                      starting["phase"] if starting else None])
+
+    cls.draw = recording_draw
+    reads = []  # when each read began and ended, and the panel draws before it
+
+    def read_after_screenshot(real, name):
+        def read(*args, **kwargs):
+            reads.append({"what": name, "begun": time.perf_counter(), "draws": len(draws)})
+            screenshot_png(out_dir, name)
+            out = real(*args, **kwargs)
+            reads[-1]["ended"] = time.perf_counter()
+            return out
+        return read
+
+    prepare_job, start_preview = ops_bake.prepare_job, ops_preview.start_preview
+    ops_bake.prepare_job = read_after_screenshot(prepare_job, "bake_first_redraw")
+    ops_preview.start_preview = read_after_screenshot(start_preview, "preview_first_redraw")
+    redraw_all()
+    yield 1.5
+    screenshot(os.path.join(out_dir, "before.ppm"))
+    record("before bake", fields=panel_fields())
+    with ui_context():
+        clicked = time.perf_counter()
+        returned = sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", True))
+        invoked = time.perf_counter()
+    begun = time.perf_counter()
+    while (not reads or ops_bake.progress_state) and time.perf_counter() - begun < 120:
+        yield 0.1
+    yield 0.5
+    record("bake", returned=returned, clicked=clicked, invoked=invoked, reads=list(reads),
+           draws=[d for d in draws if d[0] >= clicked], keys=key_names(bpy.data.objects["Source"]))
+
+    # Live Preview: its engine's preparation waits for the gate, opened after the Esc.
+    gate, workers = threading.Event(), []
+    worker_class = ops_preview.PreviewWorker
+
+    class HeldWorker(worker_class):
+        def __init__(self, build, known, *args, **kwargs):
+            def held():
+                gate.wait(120)
+                return build()
+            super().__init__(held, known, *args, **kwargs)
+            workers.append(self)
+
+    ops_preview.PreviewWorker = HeldWorker
+    reads.clear()
+    yield 1.0
+    record("before preview", fields=panel_fields(), preview=preview_objects())
+    with ui_context():
+        clicked = time.perf_counter()
+        returned = sorted(bpy.ops.intrinsic_morph.preview("INVOKE_DEFAULT", True,
+                                                          action="START"))
+        invoked = time.perf_counter()
+    begun = time.perf_counter()
+    while not (reads and "ended" in reads[0] and draws and draws[-1][0] > reads[0]["ended"]) \
+            and \
+            time.perf_counter() - begun < 60:
+        yield 0.1
+    yield 1.0
+    screenshot_png(out_dir, "preview_preparing")
+    record("preview preparing", returned=returned, clicked=clicked, invoked=invoked,
+           reads=list(reads), draws=[d for d in draws if d[0] >= clicked],
+           fields=panel_fields(), preview=preview_objects(), modal=modal_running(),
+           workers=len(workers), building=bool(workers) and not workers[0].ready)
+    window, area, _ = view3d()
+    subprocess.run(["xdotool", "mousemove", str(viewport[0] + 60),
+                    str(viewport[1] + viewport[3] - 60), "key", "Escape"],
+                   check=True, timeout=10)
+    pressed = time.perf_counter()
+    while "INTRINSIC_MORPH_OT_preview" in (modal_running() or []) and \
+            time.perf_counter() - pressed < 60:
+        yield 0.05
+    yield 0.3
+    record("preview esc", fields=panel_fields(), preview=preview_objects(),
+           modal=modal_running(), starting=sorted(ops_preview.starting),
+           building=bool(workers) and not workers[0].ready)
+    gate.set()
+    while workers and workers[0].alive and time.perf_counter() - pressed < 120:
+        yield 0.1
+    yield 0.5  # a write after the worker ended would show now
+    record("preview worker ended", fields=panel_fields(), preview=preview_objects(),
+           alive=bool(workers) and workers[0].alive)
+    ops_preview.PreviewWorker = worker_class
+    ops_bake.prepare_job, ops_preview.start_preview = prepare_job, start_preview
+    cls.draw = draw
+
+
 SCENARIOS = {"undo": scenario_undo, "modal": scenario_modal, "preview": scenario_preview,
              "report": scenario_report, "undo_preview": scenario_undo_preview,
              "edit_pair": scenario_edit_pair, "pick": scenario_pick, "keys": scenario_keys,
              "panel_states": scenario_panel_states, "redo": scenario_redo,
-             "eyedropper": scenario_eyedropper}
+             "eyedropper": scenario_eyedropper, "first_feedback": scenario_first_feedback}
 # "report" stays open: the caller takes a screenshot of the panel and ends Blender
 run_steps(SCENARIOS[SCENARIO], result, RESULT,
           quit_after=lambda result: SCENARIO != "report" or "error" in result)

@@ -66,7 +66,8 @@ def test_modal_bake_shows_progress_esc_cancels_and_a_full_run_writes(
     assert "INTRINSIC_MORPH_OT_bake" not in after_esc["modal"], after_esc["modal"]
     # The panel's progress: the phase, and once computing, frame n of N.
     progress = running["progress"]
-    assert progress.get("phase") in {"Reading", "Preparing the engine", "Computing"}, progress
+    assert progress.get("phase") in {"Reading meshes", "Preparing the morph", "Computing"}, \
+        progress
     frames = 60 + 2
     assert progress["total"] in (0, frames), progress
     if progress["phase"] == "Computing":
@@ -326,3 +327,55 @@ def test_eyedropper_of_the_target_field_sets_it_and_keeps_the_selection(blender,
     after = crop(read_ppm(tmp_path / "eyedropper.ppm"), viewport)
     assert changed_pixels(after, before) < 1e-3
     keep_screenshot(tmp_path / "eyedropper.png", "eyedropper.png")
+
+
+def first_draw_after(step):
+    """The panel's first draw after a click's invoke returned: [seconds, bake phase,
+    preview start phase]."""
+    return next((d for d in step["draws"] if d[0] >= step["invoked"]), None)
+
+
+@pytest.mark.gui
+def test_the_panel_says_what_a_click_does_before_the_meshes_are_read_and_esc_ends_a_preview_start(
+        blender, installed_user, tmp_path):
+    data, steps = run_scenario(blender, installed_user, tmp_path, "first_feedback")
+    assert data["ready"], "the Morph tab never opened"
+    x, y, w, h = json.loads((tmp_path / "ready.json").read_text())["sidebar_xywh"]
+    before = read_ppm(tmp_path / "before.ppm")[max(y, 0):y + h, max(x, 0):x + w]
+    # The Bake button: the window redrew the panel saying "Reading meshes" after the click
+    # and before the read began (the read waits for that redraw), then the bake ran through.
+    bake = steps["bake"]
+    assert bake["returned"] == ["RUNNING_MODAL"], bake
+    assert len(bake["reads"]) == 1, bake["reads"]
+    read = bake["reads"][0]
+    first = first_draw_after(bake)
+    assert first is not None and first[1] == "Reading meshes", bake["draws"][:3]
+    assert first[0] < read["begun"], (first, read)
+    assert len(bake["keys"]) == 3 + 2, bake["keys"]
+    # On screen at the read: the progress row, which the panel did not have before.
+    shot = read_ppm(tmp_path / "bake_first_redraw.ppm")[max(y, 0):y + h, max(x, 0):x + w]
+    changed = np.flatnonzero(np.abs(shot - before).mean(axis=(1, 2)) > 2.0)
+    assert changed.size > 10, "the sidebar looked as before the click when the read began"
+    keep_screenshot(tmp_path / "bake_first_redraw.png", "bake_first_redraw.png")
+    # Live Preview: the same, then "Preparing the morph" while its engine is prepared.
+    preparing = steps["preview preparing"]
+    assert preparing["returned"] == ["RUNNING_MODAL"], preparing
+    first = first_draw_after(preparing)
+    assert first is not None and first[2] == "Reading meshes", preparing["draws"][:3]
+    assert first[0] < preparing["reads"][0]["begun"], (first, preparing["reads"])
+    assert any(d[2] == "Preparing the morph" for d in preparing["draws"]), preparing["draws"]
+    assert preparing["building"] and preparing["preview"], preparing
+    assert "INTRINSIC_MORPH_OT_preview" in preparing["modal"], preparing["modal"]
+    assert "Source" in preparing["fields"]["hidden"], preparing["fields"]
+    keep_screenshot(tmp_path / "preview_first_redraw.png", "preview_first_redraw.png")
+    # Esc while the engine was being prepared: the preview start ends, and the scene and
+    # the panel's fields are as before the click (the copy gone, the source shown again).
+    before_preview, esc = steps["before preview"], steps["preview esc"]
+    assert esc["building"], "the engine was ready before the Esc was handled"
+    assert "INTRINSIC_MORPH_OT_preview" not in esc["modal"] and esc["starting"] == [], esc
+    assert esc["preview"] == [] and esc["fields"] == before_preview["fields"], esc
+    assert esc["state"] == before_preview["state"]
+    ended = steps["preview worker ended"]
+    assert not ended["alive"], "the preview's worker did not end"
+    assert ended["state"] == before_preview["state"] and ended["preview"] == []
+    assert ended["fields"] == before_preview["fields"]

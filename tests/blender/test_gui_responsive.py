@@ -30,11 +30,17 @@ def test_esc_while_the_engine_is_prepared_cancels_at_once_and_writes_nothing(
     before = steps["before"]["state"]
     assert steps["before"]["vertices"] == (CELLS + 1) ** 2
     invoke = steps["invoke"]
-    assert invoke["returned"] == ["RUNNING_MODAL"] and invoke["workers"] == 1, invoke
-    assert invoke["progress"]["phase"] == "Preparing the engine", invoke["progress"]
+    # The click only says what comes; the meshes are read at the modal bake's first tick
+    # (after a redraw), then the worker prepares the engine.
+    assert invoke["returned"] == ["RUNNING_MODAL"] and invoke["workers"] == 0, invoke
+    assert invoke["progress"]["phase"] == "Reading meshes", invoke["progress"]
+    preparing = steps["preparing"]
+    assert preparing["workers"] == 1, preparing
+    assert preparing["progress"]["phase"] == "Preparing the morph", preparing["progress"]
     esc = steps["after esc"]
-    print(f"invoke {invoke['invoke_s']:.2f} s; Esc to the end of the modal bake "
-          f"{esc['esc_to_end_s']:.2f} s, to the scenario seeing it {esc['esc_to_seen_s']:.2f} s "
+    print(f"invoke {invoke['invoke_s']:.2f} s, then to the worker {preparing['read_s']:.2f} s; "
+          f"Esc to the end of the modal bake {esc['esc_to_end_s']:.2f} s, to the scenario "
+          f"seeing it {esc['esc_to_seen_s']:.2f} s "
           f"({esc['draws_after_esc']} viewport redraws in between; one window redraw "
           f"{steps['before']['window_redraw_s']:.2f} s); longest wait of the window "
           f"{steps['worker ended']['longest_wait_s']:.2f} s")
