@@ -173,6 +173,8 @@ def update_preview(context):
             worker.request(t)
     _write(obj, entry, world)
     entry["shown"] = (t, exact)
+    if worker is not None:
+        worker.shown(exact)
     if not exact and bpy.app.background and WAIT_IN_BACKGROUND:
         wait_preview(scene)
 
@@ -203,6 +205,7 @@ def _show_ready(scene, entry):
     world, exact = worker.shape(t)
     _write(obj, entry, world)
     entry["shown"] = (t, exact)
+    worker.shown(exact)  # the fills may go on
     _redraw_sidebars()  # the panel's "approximate" note goes
 
 

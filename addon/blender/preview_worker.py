@@ -7,7 +7,10 @@ slider reads ``shape(t)`` at once: the exact in-between when it has been compute
 a per-vertex linear interpolation between the two nearest exact in-betweens known (at the
 start only the keys, so the first drag shows the straight line). The last requested t is
 solved first; when nothing is asked for, a few evenly spaced times are filled in, so later
-drags interpolate between close exact shapes.
+drags interpolate between close exact shapes. A fill waits while the preview shows an
+approximate shape (the main thread says what it shows, ``shown``): once the slider rests,
+the solve of its t and then the main thread's write of it get the CPU alone, and the fills
+come after.
 
 A solve that a newer request makes useless is abandoned at once instead of finishing (a
 solve at 1e5 vertices takes seconds, and the slider's resting value would wait for it): the
@@ -55,6 +58,9 @@ class PreviewWorker:
         self._fill_times = {float(t) for t in fill_times}
         self._fill = [float(t) for t in fill_times if float(t) not in self._exact]
         self._wanted = None
+        # The preview shows an exact shape (``shown``); until the main thread says otherwise
+        # (a worker without a preview), fills run whenever nothing is requested.
+        self._shown_exact = True
         self._solving = None  # the time being solved (None while building or waiting)
         self._abandon = False  # the running solve is superseded: the trace ends it
         self._in_solve = False  # engine.at is running on the worker thread
@@ -94,6 +100,14 @@ class PreviewWorker:
             return a, False
         u = (t - below) / (above - below)
         return a + u * (b - a), False
+
+    def shown(self, exact):
+        """The main thread wrote a shape: ``exact`` or an interpolation (whose exact t it
+        has requested). Fills wait until an exact one is shown."""
+        with self._lock:
+            self._shown_exact = bool(exact)
+            if exact:
+                self._lock.notify()
 
     def exact_ready(self, t):
         """Whether the exact in-between at t has been computed."""
@@ -147,7 +161,7 @@ class PreviewWorker:
                     continue
                 while self._fill and self._fill[0] in self._exact:
                     self._fill.pop(0)
-                if self._fill:
+                if self._fill and self._shown_exact:
                     self._solving = self._fill.pop(0)
                     return self._solving
                 self._lock.wait()

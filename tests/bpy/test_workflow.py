@@ -588,6 +588,36 @@ def test_a_newer_request_ends_the_solve_it_makes_useless(extension):
     assert not worker.alive and worker.error is None
 
 
+def test_fills_wait_until_the_rested_slider_shows_its_exact_in_between(extension):
+    """The slider rests at 0.3 with an interpolated shape shown: its solve runs, then no fill
+    competes with the main thread's write of it; once the exact 0.3 is shown the fills go on
+    (a fill started at once would take the CPU the write and its redraw need)."""
+    preview_worker = _module(extension, "preview_worker")
+    engine = _HeldEngine()
+    gate = threading.Event()
+
+    def build():
+        assert gate.wait(60)
+        return engine
+
+    worker = preview_worker.PreviewWorker(build, {0.0: np.zeros((4, 3)),
+                                                  1.0: np.ones((4, 3))}, fill_times=(0.5,))
+    try:
+        worker.shown(False)  # the slider's step wrote the interpolation at 0.3...
+        worker.request(0.3)  # ...and asked for the exact one
+        gate.set()
+        assert worker.wait_exact(0.3, timeout=30)
+        time.sleep(0.5)  # time enough for the fill to start if it did not wait
+        assert engine.started == [0.3], engine.started
+        worker.shown(True)  # the timer wrote the exact 0.3
+        _wait_for(lambda: 0.5 in worker.known_times())
+        assert engine.started == [0.3, 0.5]
+    finally:
+        worker.stop()
+    worker.join(60)
+    assert not worker.alive and worker.error is None
+
+
 def test_stopping_the_preview_ends_the_running_solve(extension):
     preview_worker = _module(extension, "preview_worker")
     engine = _HeldEngine(0.5)
