@@ -8,9 +8,10 @@ a per-vertex linear interpolation between the two nearest exact in-betweens know
 start only the keys, so the first drag shows the straight line). The last requested t is
 solved first; when nothing is asked for, a few evenly spaced times are filled in, so later
 drags interpolate between close exact shapes. A fill waits while the preview shows an
-approximate shape (the main thread says what it shows, ``shown``): once the slider rests,
-the solve of its t and then the main thread's write of it get the CPU alone, and the fills
-come after.
+approximate shape (the main thread says what it shows, ``shown``) and for FILL_DELAY after
+the last request or exact shape shown: once the slider rests, the solve of its t, the main
+thread's write of it and the viewport's redraws of the new shape get the CPU without a fill
+beside them, and the fills come after.
 
 A solve that a newer request makes useless is abandoned at once instead of finishing (a
 solve at 1e5 vertices takes seconds, and the slider's resting value would wait for it): the
@@ -26,6 +27,7 @@ from a timer.
 import bisect
 import sys
 import threading
+import time
 
 import numpy as np
 
@@ -34,6 +36,10 @@ import numpy as np
 FILL_TIMES = (0.5, 0.25, 0.75, 0.125, 0.375, 0.625, 0.875)
 # Exact in-betweens kept besides the keys and FILL_TIMES (the slider's last requests).
 KEEP_REQUESTED = 16
+# Seconds a fill waits after the slider's last request and after an exact shape is shown:
+# a new shape is redrawn several times (anti-aliasing samples), each a full redraw that takes
+# a tenth of a second or more of CPU at 10^5 vertices under a software GL.
+FILL_DELAY = 1.0
 
 
 class _Superseded(BaseException):
@@ -61,6 +67,7 @@ class PreviewWorker:
         # The preview shows an exact shape (``shown``); until the main thread says otherwise
         # (a worker without a preview), fills run whenever nothing is requested.
         self._shown_exact = True
+        self._quiet_from = 0.0  # time.monotonic() from which a fill may start
         self._solving = None  # the time being solved (None while building or waiting)
         self._abandon = False  # the running solve is superseded: the trace ends it
         self._in_solve = False  # engine.at is running on the worker thread
@@ -78,6 +85,7 @@ class PreviewWorker:
         """Ask for the exact in-between at t (the newest request replaces an older one)."""
         t = float(t)
         with self._lock:
+            self._quiet_from = time.monotonic() + FILL_DELAY
             if t not in self._exact:
                 self._wanted = t
                 if self._solving is not None and self._solving != t:
@@ -107,6 +115,7 @@ class PreviewWorker:
         with self._lock:
             self._shown_exact = bool(exact)
             if exact:
+                self._quiet_from = time.monotonic() + FILL_DELAY
                 self._lock.notify()
 
     def exact_ready(self, t):
@@ -161,10 +170,11 @@ class PreviewWorker:
                     continue
                 while self._fill and self._fill[0] in self._exact:
                     self._fill.pop(0)
-                if self._fill and self._shown_exact:
+                quiet_in = self._quiet_from - time.monotonic()
+                if self._fill and self._shown_exact and quiet_in <= 0:
                     self._solving = self._fill.pop(0)
                     return self._solving
-                self._lock.wait()
+                self._lock.wait(quiet_in if self._fill and self._shown_exact else None)
 
     def _superseded(self, t):
         """After a solve of t was abandoned: a fill time goes back to the front of the
