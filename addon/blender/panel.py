@@ -133,6 +133,25 @@ def _draw_keys(layout, context, settings):
         draw_wrapped(box, context, problem, icon="INFO")
 
 
+def _draw_progress(layout, running):
+    """The modal bake's progress row: its phase, then frame n of N with the time left."""
+    box = layout.box()
+    total, done = running.get("total") or 0, running.get("done", 0)
+    if not total or running.get("phase") != ops_bake.PHASE_COMPUTING:
+        # reading the meshes, then preparing the engine: no frame computed yet
+        text = f"{running.get('phase', ops_bake.PHASE_PREPARING)}... (Esc cancels)"
+        factor = 0.0
+    else:
+        left = running.get("left")
+        text = f"Frame {done} of {total}" + (f", about {left:.0f} s left"
+                                             if left is not None else "")
+        factor = done / total
+    if hasattr(box, "progress"):
+        box.progress(factor=factor, type="BAR", text=text)
+    else:
+        box.label(text=text, icon="TIME")
+
+
 # What the preview shows while its worker solves (ops_preview.preview_status; "starting":
 # preparing, with the Live Preview button's start still waiting for it, so Esc cancels).
 _PREVIEW_NOTES = {
@@ -176,7 +195,7 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
 
         running = ops_bake.progress_state
         if running:
-            self._draw_progress(layout, running)
+            _draw_progress(layout, running)
         row = layout.row(align=True)
         row.scale_y = 1.4
         op = row.operator("intrinsic_morph.bake", icon="RENDER_ANIMATION")
@@ -211,24 +230,6 @@ class VIEW3D_PT_intrinsic_morph(bpy.types.Panel):
                 draw_wrapped(col, context, sentence)
             if settings.report_title:
                 box.operator("intrinsic_morph.jump_to_worst", icon="FRAME_NEXT")
-
-    @staticmethod
-    def _draw_progress(layout, running):
-        box = layout.box()
-        total, done = running.get("total") or 0, running.get("done", 0)
-        if not total or running.get("phase") != ops_bake.PHASE_COMPUTING:
-            # reading the meshes, then preparing the engine: no frame computed yet
-            text = f"{running.get('phase', ops_bake.PHASE_PREPARING)}... (Esc cancels)"
-            factor = 0.0
-        else:
-            left = running.get("left")
-            text = f"Frame {done} of {total}" + (f", about {left:.0f} s left"
-                                                 if left is not None else "")
-            factor = done / total
-        if hasattr(box, "progress"):
-            box.progress(factor=factor, type="BAR", text=text)
-        else:
-            box.label(text=text, icon="TIME")
 
 
 class INTRINSIC_MORPH_OT_load_defaults(bpy.types.Operator):

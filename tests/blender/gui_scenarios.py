@@ -581,6 +581,7 @@ def scenario_panel_states():
         bpy.ops.view3d.view_all()
     yield 1.0
     screenshot(os.path.join(out_dir, "before_bake.ppm"))
+    record("before bake")
     with ui_context():
         returned = sorted(bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT"))
     begun = time.perf_counter()

@@ -278,6 +278,8 @@ def test_panel_wraps_its_warnings_to_the_sidebar_and_shows_the_bake_progress(
     assert all(0 < d["done"] <= d["total"] == 121 and d["left"] is not None
                for d in computing), computing
     assert "INTRINSIC_MORPH_OT_bake" not in progress["modal"], "Esc did not end the bake"
+    # Esc came while frames were being computed: nothing of the bake was written.
+    assert progress["state"] == steps["before bake"]["state"]
     before = read_ppm(tmp_path / "before_bake.ppm")[max(y, 0):y + h, max(x, 0):x + w]
     running = read_ppm(tmp_path / "bake_progress.ppm")[max(y, 0):y + h, max(x, 0):x + w]
     changed = np.flatnonzero(np.abs(running - before).mean(axis=(1, 2)) > 2.0)

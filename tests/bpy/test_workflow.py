@@ -588,11 +588,13 @@ def test_a_newer_request_ends_the_solve_it_makes_useless(extension):
     assert not worker.alive and worker.error is None
 
 
-def test_fills_wait_until_the_rested_slider_shows_its_exact_in_between(extension):
+def test_fills_wait_until_the_rested_slider_shows_its_exact_in_between(extension,
+                                                                     monkeypatch):
     """The slider rests at 0.3 with an interpolated shape shown: its solve runs, then no fill
-    competes with the main thread's write of it; once the exact 0.3 is shown the fills go on
-    (a fill started at once would take the CPU the write and its redraw need)."""
+    competes with the main thread's write of it, nor for FILL_DELAY after the exact 0.3 is
+    shown (its redraws); then the fills go on."""
     preview_worker = _module(extension, "preview_worker")
+    monkeypatch.setattr(preview_worker, "FILL_DELAY", 0.6)
     engine = _HeldEngine()
     gate = threading.Event()
 
@@ -610,8 +612,11 @@ def test_fills_wait_until_the_rested_slider_shows_its_exact_in_between(extension
         time.sleep(0.5)  # time enough for the fill to start if it did not wait
         assert engine.started == [0.3], engine.started
         worker.shown(True)  # the timer wrote the exact 0.3
+        shown_at = time.monotonic()
+        time.sleep(0.3)  # its redraws
+        assert engine.started == [0.3], engine.started
         _wait_for(lambda: 0.5 in worker.known_times())
-        assert engine.started == [0.3, 0.5]
+        assert engine.started == [0.3, 0.5] and time.monotonic() - shown_at >= 0.6
     finally:
         worker.stop()
     worker.join(60)
@@ -761,6 +766,33 @@ def test_the_user_guide_ships_in_the_package_and_the_panel_opens_it(empty_scene,
         assert words in text, words
     record = draw_panel()
     assert "intrinsic_morph.open_guide" in record["operators"]
+
+
+def test_panel_says_each_phase_of_a_bake_and_of_a_preview_start(empty_scene, extension):
+    """The progress row while the Bake button's modal bake runs: reading the meshes and
+    preparing say so (not "frame 0 of N"), computing says frame n of N and the time left;
+    a preview being started says it reads the meshes."""
+    ops_bake, ops_preview = _module(extension, "ops_bake"), _module(extension, "ops_preview")
+    build_scene("bending_bar")
+    phases = [({"phase": ops_bake.PHASE_READING, "done": 0, "total": 0, "left": None},
+               "Reading meshes... (Esc cancels)"),
+              ({"phase": ops_bake.PHASE_PREPARING, "done": 0, "total": 7, "left": None},
+               "Preparing the morph... (Esc cancels)"),
+              ({"phase": ops_bake.PHASE_COMPUTING, "done": 3, "total": 7, "left": 12.0},
+               "Frame 3 of 7, about 12 s left")]
+    try:
+        for state, text in phases:
+            ops_bake.progress_state.clear()
+            ops_bake.progress_state.update(state)
+            assert text in draw_panel()["labels"], (state, draw_panel()["labels"])
+        ops_bake.progress_state.clear()
+        assert not any("Esc cancels" in x for x in draw_panel()["labels"])
+        ops_preview.starting[empty_scene.name] = {"phase": ops_bake.PHASE_READING,
+                                                  "cancel": False}
+        assert "Reading meshes... (Esc cancels)" in draw_panel()["labels"]
+    finally:
+        ops_bake.progress_state.clear()
+        ops_preview.starting.pop(empty_scene.name, None)
 
 
 def test_panel_points_at_a_selection_that_differs_from_the_fields(empty_scene):
