@@ -22,7 +22,11 @@ rolled into a half cylinder. Rows (best of ``--repeat`` unless noted):
   ``--baseline-worker FILE`` also an older preview_worker.py, interleaved), and ``its
   worker CPU`` and ``its worker queued``: the worker thread's CPU and its time queued for
   a CPU (Linux schedstat: the machine's load) over that span, beside ``one solve CPU`` (the
-  process's CPU of one solve on the main thread; CPU figures hold under load);
+  process's CPU of one solve on the main thread; CPU figures hold under load); the exact
+  shape is looked for every POLL_INTERVAL and written as the GUI's timer does (``its
+  write``: from that poll to the write's end), and ``worker CPU 1 s after``: what the worker
+  computes in the second after the write (the redraw's time in the GUI: a fill, or
+  nothing while the slider rests);
 - ``main-thread start`` and ``main-thread step``: the same engine prepared and solved on
   the caller's thread, what Live Preview cost when it waited for the engine (same run);
 - ``bake MSI 24 frames``: the bake operator, shape keys output.
@@ -86,11 +90,28 @@ def schedule(thread):
 
 
 def load_worker_class(path):
-    """PreviewWorker of another preview_worker.py (it imports numpy only)."""
+    """PreviewWorker of another preview_worker.py (it imports numpy only); one from before
+    the main thread told the worker what it shows gets a ``shown`` that does nothing."""
     spec = importlib.util.spec_from_file_location("baseline_preview_worker", path)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
-    return module.PreviewWorker
+    worker_class = module.PreviewWorker
+    if not hasattr(worker_class, "shown"):
+        worker_class = type("PreviewWorker", (worker_class,), {"shown": lambda self, exact: None})
+    return worker_class
+
+
+def wait_as_the_timer_does(ops_preview, scene, t, timeout=600):
+    """Until the exact in-between at t is written, looked for every POLL_INTERVAL as the
+    GUI's timer does (not woken by the worker). Returns (stored, written): perf_counter
+    seconds when the poll found it stored and when its write had ended."""
+    entry = ops_preview._cache[scene.name]
+    worker, begun = entry["worker"], time.perf_counter()
+    while not worker.exact_ready(t) and time.perf_counter() - begun < timeout:
+        time.sleep(ops_preview.POLL_INTERVAL)
+    stored = time.perf_counter()
+    ops_preview._show_ready(scene, entry)
+    return stored, time.perf_counter()
 
 
 def main():
@@ -164,6 +185,9 @@ def main():
     superseded = {name: [] for name in variants}
     ready_cpu = {name: [] for name in variants}  # the worker thread's CPU over the same span
     ready_queued = {name: [] for name in variants}  # ... and its time queued for a CPU
+    ready_write = {name: [] for name in variants}  # from the poll that found it to written
+    ready_main = {name: [] for name in variants}  # the main thread's CPU over the span
+    ready_after = {name: [] for name in variants}  # the worker's CPU the second after it
     for round_ in range(args.repeat):
         for name, worker_class in variants.items():
             ops_preview.PreviewWorker = worker_class
@@ -179,24 +203,39 @@ def main():
             clock = time.pthread_getcpuclockid(worker._thread.ident)
             rested, rested_cpu = time.perf_counter(), time.clock_gettime(clock)
             rested_schedule = schedule(worker._thread)
-            ops_preview.wait_preview(bpy.context.scene, timeout=600)
-            ready_exact[name].append(time.perf_counter() - rested)
+            main_cpu = time.thread_time()
+            stored, written = wait_as_the_timer_does(ops_preview, bpy.context.scene,
+                                                     float(settings.preview_t))
+            ready_exact[name].append(written - rested)
+            ready_write[name].append(written - stored)
+            ready_main[name].append(time.thread_time() - main_cpu)
             ready_cpu[name].append(time.clock_gettime(clock) - rested_cpu)
             exact_schedule = schedule(worker._thread)
             if rested_schedule and exact_schedule:
                 ready_queued[name].append(exact_schedule[1] - rested_schedule[1])
             superseded[name].append(getattr(worker, "abandoned", 0))
+            # the second after the write: what a viewport redraw of the new shape shares
+            # the CPU with (a fill solve, or nothing)
+            after = time.clock_gettime(clock)
+            time.sleep(1.0)
+            ready_after[name].append(time.clock_gettime(clock) - after)
             bpy.ops.intrinsic_morph.preview(action="STOP")
     ops_preview.PreviewWorker = variants[""]
     for name, times in ready_exact.items():
         rows["exact after rest, engine ready" + name] = min(times)
+        rows["  median" + name] = float(np.median(times))
         rows["  its worker CPU" + name] = min(ready_cpu[name])
         if ready_queued[name]:  # the same round as the fastest wait
             fastest = times.index(min(times))
             rows["  its worker queued" + name] = ready_queued[name][fastest]
+        rows["  its write (median)" + name] = float(np.median(ready_write[name]))
+        rows["  worker CPU 1 s after (median)" + name] = float(np.median(ready_after[name]))
         print(f"exact after rest, engine ready{name}: {[round(x, 2) for x in times]} s, "
               f"worker CPU {[round(x, 2) for x in ready_cpu[name]]} s, "
               f"queued for a CPU {[round(x, 2) for x in ready_queued[name]]} s, "
+              f"main-thread CPU {[round(x, 3) for x in ready_main[name]]} s, "
+              f"write after the poll {[round(x, 3) for x in ready_write[name]]} s, "
+              f"worker CPU in the second after {[round(x, 2) for x in ready_after[name]]} s, "
               f"solves superseded {superseded[name]}", flush=True)
 
     # The same engine on the caller's thread: what a preview that waits for it costs.
