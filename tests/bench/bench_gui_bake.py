@@ -27,8 +27,10 @@ gap`` the longest time the session's 0.1 s timer waited to run while the modal b
 (how long the window did not answer). Below each case: one full window redraw (wall and
 process CPU) with the case's scene and with an empty scene (the software GL's own cost, the
 baseline of a freeze), and how long the modal bake held the window itself: its invoke
-(reading and checking) and its write (outputs and report). On a loaded machine the wall times stretch with the
-load and the CPU figures say what the modal bake itself adds. Each bake starts once the
+(which only shows "Reading meshes"), its read and check of the meshes (the first timer
+tick, after the redraw that shows the click) and its write (outputs and report). On a
+loaded machine the wall times stretch with the load and the CPU figures say what the modal
+bake itself adds. Each bake starts once the
 window has stopped redrawing (the viewport's anti-aliasing draws several full samples
 after every change). Times are the best of ``INTRINSIC_MORPH_BENCH_REPEAT`` (2)
 interleaved rounds; max gap is the worst of them. ``INTRINSIC_MORPH_BENCH_MODES=a,b``
@@ -155,6 +157,7 @@ def main():
         print_schedule(row)
         for mode, blocks in row.get("main_blocks", {}).items():  # the window held by our code
             print(f"{'':>9} {mode:<22} invoke s {[b['invoke_s'] for b in blocks]}, "
+                  f"read s {[b.get('read_s') for b in blocks]}, "
                   f"write s {[b['write_s'] for b in blocks]}")
     table = [dict(vertices=r["vertices"], frames=r["frames"], mode=m["mode"], time_s=m["time_s"],
                   ratio=m["ratio_to_blocking"], cpu_ratio=m["cpu_ratio_to_blocking"],

@@ -176,6 +176,24 @@ def timed_writes(ops_bake):
     ops_bake.write_job = timed
 
 
+reads = []  # how long each modal bake's read and check (its first timer tick) held the window
+
+
+def timed_reads(ops_bake):
+    """Record how long the modal bake's read and check of the meshes takes: it runs on the
+    main thread at the bake's first timer tick, after the redraw that shows the click."""
+    prepare_job = ops_bake.prepare_job
+
+    def timed(*args, **kwargs):
+        begun = time.perf_counter()
+        try:
+            return prepare_job(*args, **kwargs)
+        finally:
+            reads.append(time.perf_counter() - begun)
+
+    ops_bake.prepare_job = timed
+
+
 def bake_workers():
     return [t for t in threading.enumerate() if t.name == "intrinsic_morph bake"]
 
@@ -195,6 +213,7 @@ def session():
     timed_worker_runs(ops_bake)
     shipped_poll = ops_bake.POLL_INTERVAL, ops_bake.POLL_INTERVAL_MAX
     timed_writes(ops_bake)
+    timed_reads(ops_bake)
     for obj in list(bpy.data.objects):  # the baseline: a redraw of the empty window
         bpy.data.objects.remove(obj)
     yield 0.5
@@ -262,9 +281,11 @@ def session():
                         time.thread_time()
                     bpy.ops.intrinsic_morph.bake("INVOKE_DEFAULT", **options(count))
                     invoked_s = time.perf_counter() - started
-                workers = bake_workers()
+                reads.clear()
+                workers = bake_workers()  # (started at the first tick, after the read)
                 trace, last = [], None
                 while source.data.shape_keys is None and time.perf_counter() - started < 900:
+                    workers = workers or bake_workers()
                     ticks.append(time.perf_counter())
                     state = (ops_bake.progress_state.get("phase"),
                              ops_bake.progress_state.get("done"))
@@ -277,7 +298,9 @@ def session():
                 done = time.perf_counter()
                 written_at, written_cpu, written_main_cpu, write_s = written[-1]
                 main_blocks_of.setdefault(name, []).append(
-                    {"invoke_s": round(invoked_s, 3), "write_s": round(write_s, 3)})
+                    {"invoke_s": round(invoked_s, 3),
+                     "read_s": round(reads[0], 3) if reads else None,
+                     "write_s": round(write_s, 3)})
                 times.setdefault(name, []).append(written_at - started)
                 cpu_of.setdefault(name, []).append(written_cpu - cpu)
                 main_cpu_of.setdefault(name, []).append(written_main_cpu - main_cpu)
