@@ -402,6 +402,13 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         self._report_done(summary, warning)
         return {"FINISHED"}
 
+    def cancel(self, context):
+        """Blender ends the modal bake (a file is loaded, the window closes): as Esc, nothing
+        is written."""
+        if self._worker is not None:
+            self._worker.cancel.set()
+        self._finish(context)
+
     def _finish(self, context):
         progress_state.clear()
         if context.workspace is not None:

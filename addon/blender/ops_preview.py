@@ -356,7 +356,10 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
 
     def modal(self, context, event):
         state = starting.get(self._scene)
-        if event.type == "ESC" or state is None or state["cancel"]:
+        if state is None:  # a file was loaded meanwhile: nothing of ours is left to undo
+            self._finish(context)
+            return {"CANCELLED"}
+        if event.type == "ESC" or state["cancel"]:
             self._cancel(context)
             if event.type == "ESC":
                 self.report({"WARNING"}, "Morph preview cancelled: nothing was changed")
@@ -388,6 +391,11 @@ class INTRINSIC_MORPH_OT_preview(bpy.types.Operator):
                 setattr(settings, name, value)
         self._finish(context)
 
+    def cancel(self, context):
+        """Blender ends the modal part (a file is loaded, the window closes): the start is
+        forgotten (the preview itself, if any, goes with the file)."""
+        self._finish(context)
+
     def _finish(self, context):
         starting.pop(self._scene, None)
         if self._timer is not None:
@@ -405,6 +413,7 @@ def _drop_saved_previews(*_args):
     prepared engine) does not survive loading, so the stray copy goes."""
     _stop_workers()
     _cache.clear()
+    starting.clear()
     _remove_preview_objects()
     for scene in bpy.data.scenes:  # (SKIP_SAVE does not keep a scene property out of files)
         settings = getattr(scene, "intrinsic_morph", None)
