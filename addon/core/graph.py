@@ -14,6 +14,7 @@ import numpy as np
 
 __all__ = [
     "NeighbourTable",
+    "index_dtype",
     "bfs_distances",
     "bfs_tree",
     "csr_of_entries",
@@ -23,6 +24,13 @@ __all__ = [
     "graph_distances",
     "neighbour_table",
 ]
+
+
+def index_dtype(n):
+    """The integer type of indices into n items that a closure keeps: int32 when they fit
+    (half the memory of int64; numpy converts them where it indexes, a small cost against
+    the gathers they serve), else int64."""
+    return np.int32 if n < 2**31 - 1 else np.int64
 
 
 def csr_of_sorted_edges(lo, hi, n):
@@ -35,7 +43,7 @@ def csr_of_sorted_edges(lo, hi, n):
     n_large = np.bincount(lo, minlength=n)
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(n_small + n_large, out=indptr[1:])
-    indices = np.empty(2 * lo.size, dtype=np.int32 if n < 2**31 - 1 else np.int64)
+    indices = np.empty(2 * lo.size, dtype=index_dtype(n))
     run = np.arange(lo.size, dtype=np.int64)
     # edge j is the (j - start of lo's run)-th larger neighbour of lo
     larger_start = np.cumsum(n_large) - n_large
@@ -57,7 +65,7 @@ def csr_of_entries(rows, cols, n):
     key = np.unique(np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64))
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(key // n, minlength=n), out=indptr[1:])
-    return indptr, (key % n).astype(np.int32 if n < 2**31 - 1 else np.int64)
+    return indptr, (key % n).astype(index_dtype(n))
 
 
 def gather(indptr, indices, nodes, skip=0):

@@ -50,7 +50,7 @@ import numpy as np
 from . import anchor, marching, sparse
 from . import frames as fr
 from .errors import MorphError
-from .graph import bfs_tree, csr_of_sorted_edges, gather, graph_centres
+from .graph import bfs_tree, csr_of_sorted_edges, gather, graph_centres, index_dtype
 from .quality import QualityMeter
 from .rotations import (
     proper_polar,
@@ -540,7 +540,12 @@ def _vertex_tree_levels(levels, n, n_edges):
     entry_at = np.r_[0, np.cumsum(sizes)]
     run_at = np.searchsorted(start, entry_at)  # each level's first run
     start_in_level = start - np.repeat(entry_at[:-1], np.diff(run_at))
-    runs_child, edge, sign = child[start], e % n_edges, np.where(e < n_edges, 1.0, -1.0)
+    # kept for every in-between: indices in int32, signs in int8 (a float64 times an int8
+    # +-1 is the float64 times +-1.0, to the bit)
+    kind = index_dtype(max(n, n_edges, child.size))
+    runs_child, start_in_level = child[start].astype(kind), start_in_level.astype(kind)
+    parent, edge = parent.astype(kind), (e % n_edges).astype(kind)
+    sign = np.where(e < n_edges, 1, -1).astype(np.int8)
     return [(runs_child[r0:r1], start_in_level[r0:r1], weight[r0:r1], parent[e0:e1],
              edge[e0:e1], sign[e0:e1])
             for r0, r1, e0, e1 in zip(run_at[:-1], run_at[1:], entry_at[:-1], entry_at[1:])]
@@ -674,7 +679,8 @@ class MeshClosure:
         self.frames1 = None  # key 1's frames serve the preparation only (memory)
         # the meter measures the same triangles: it takes their adjacency (dropped then,
         # before the position multigrid's peak of memory), or like's meter's topology
-        self.meter = (QualityMeter(v0, v1, tris, adjacency=self._adjacency) if like is None
+        self.meter = (QualityMeter(v0, v1, tris, adjacency=self._adjacency, triangles=True)
+                      if like is None
                       else QualityMeter(v0, v1, tris, like=like.meter))
         self._adjacency = None
         shared = preconditioners
@@ -825,7 +831,12 @@ class MeshClosure:
                                                self.n_tri_comp)
             # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -w R_kl,
             # A_lk = -w R_kl^T
-            self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
+            self._nbr, slot, row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
+            # where each pair's blocks go, kept for every solve: the slot (below the dual
+            # graph's largest degree) in int8 where it fits and the row in int32; the
+            # neighbours stay intp, as the products gather by them every iteration
+            self._slot = slot.astype(np.int8 if self._nbr.shape[0] <= 127 else np.int64)
+            self._row = row.astype(index_dtype(n_tri))
         else:
             self.n_tri_comp, self.tri_comp = like.n_tri_comp, like.tri_comp
             self._dual_centres = like._dual_centres
@@ -870,6 +881,8 @@ class MeshClosure:
             else:
                 self.frame_precond_scalar = sparse.AggregationAMG(
                     self._dual_fixed, dtype=np.float32) if n_tri else None
+            # the solves only multiply by it: its entries once, in the products' layout
+            self._dual_fixed.compact()
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
@@ -889,8 +902,10 @@ class MeshClosure:
             self._hinge_corners = []
             for side in (0, 1):
                 corner_tris = self.tris[pairs[:, side]]
-                self._hinge_corners.append((np.argmax(corner_tris == hinge[:, :1], axis=1),
-                                            np.argmax(corner_tris == hinge[:, 1:], axis=1)))
+                # corners 0..2: int8 (a third of the hinges' memory in int64)
+                self._hinge_corners.append(
+                    (np.argmax(corner_tris == hinge[:, :1], axis=1).astype(np.int8),
+                     np.argmax(corner_tris == hinge[:, 1:], axis=1).astype(np.int8)))
         # a hinge folded flat (+-180 degrees, as in a flat key's folded rows) has its sign by
         # rounding, which a rigid motion of the keys changes: both signs are the same fold,
         # taken as +180 degrees
@@ -992,7 +1007,8 @@ class MeshClosure:
         n_pairs = self.pairs.shape[0]
         pair_of = np.r_[np.arange(n_pairs), np.arange(n_pairs)]
         transposed = np.r_[np.zeros(n_pairs, bool), np.ones(n_pairs, bool)]
-        return [(child, parent, pair_of[e], transposed[e])
+        kind = index_dtype(max(n_tri, n_pairs))  # kept: int32, half the memory
+        return [(child.astype(kind), parent.astype(kind), pair_of[e].astype(kind), transposed[e])
                 for child, parent, e in bfs_tree(rows, cols, n_tri, self.anchor_tris)]
 
     def propagated_frames(self, anchor_frames, rel):
@@ -1040,8 +1056,9 @@ class MeshClosure:
                 self._prepare_position_matrix()
             return
         # directed triangle edges (a, b): p1 - p0, p2 - p0, p2 - p1 per triangle
-        self._edge_a = tris[:, [0, 0, 1]].reshape(-1)
-        self._edge_b = tris[:, [1, 2, 2]].reshape(-1)
+        kind = index_dtype(n)  # kept: int32, half the memory
+        self._edge_a = tris[:, [0, 0, 1]].reshape(-1).astype(kind)
+        self._edge_b = tris[:, [1, 2, 2]].reshape(-1).astype(kind)
         a, b = self._edge_a, self._edge_b
         self.n_vert_comp, self.vert_comp = connected_components(n, tris)
         fixed = graph_centres(np.r_[a, b], np.r_[b, a], n, self.vert_comp, self.n_vert_comp)
@@ -1080,8 +1097,10 @@ class MeshClosure:
         self._fixed_columns = (rows[cut], cols[cut], vals[cut])
         if self._shared is not None:  # its fixed vertices are these: the topology's
             self.position_precond = self._shared.position
-            return
-        self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
+        else:
+            self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
+        # the solves only multiply by it: its entries once, in the products' layout
+        self.laplacian_fixed.compact()
 
     @property
     def laplacian(self):

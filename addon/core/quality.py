@@ -102,10 +102,13 @@ class QualityMeter:
     What depends on the faces alone can be handed in instead of measured again (the same
     figures): ``adjacency``, ``topology.triangle_adjacency`` of the faces' triangles; or
     ``like``, a meter of the same faces between other keys, whose edges, triangles and
-    adjacency are taken.
+    adjacency are taken. With ``triangles`` True, ``faces`` are validated (T, 3) int64
+    triangles (a ``MeshClosure``'s) and ``adjacency`` theirs: both are kept as they are, and
+    the edges are the adjacency's (the same sorted distinct edges), not copies.
     """
 
-    def __init__(self, v0, v1, faces, edges=None, *, adjacency=None, like=None):
+    def __init__(self, v0, v1, faces, edges=None, *, adjacency=None, like=None,
+                 triangles=False):
         self.v0 = np.asarray(v0, dtype=np.float64)
         self.v1 = np.asarray(v1, dtype=np.float64)
         if self.v0.ndim != 2 or self.v0.shape[1] != 3 or self.v0.shape != self.v1.shape:
@@ -127,6 +130,8 @@ class QualityMeter:
                 raise MorphError(f"quality_report: edges must index the {n} vertices")
             self.edges = np.unique(np.sort(edges, axis=1), axis=0)
             self.tris = np.zeros((0, 3), dtype=np.int64)
+        elif triangles and adjacency is not None:
+            self.edges, self.tris = adjacency.edges, faces
         else:
             self.edges = unique_edges(faces, n)
             self.tris, _ = triangulate(faces, n)

@@ -59,16 +59,77 @@ class CSRMatrix:
     """A scalar sparse matrix in compressed sparse row form.
 
     Attributes: ``indptr`` (n_rows + 1,), ``indices`` (nnz,), ``data`` (nnz,), ``shape``.
+    A matrix kept for its products (``compact``) holds its entries in the padded layout
+    alone and rebuilds ``indices`` and ``data`` from it when they are asked for.
     """
 
     def __init__(self, indptr, indices, data, shape):
         self.indptr = np.asarray(indptr, dtype=np.int64)
-        self.indices = np.asarray(indices, dtype=np.int64)
-        self.data = np.asarray(data, dtype=np.float64)
+        self._indices = np.asarray(indices, dtype=np.int64)
+        self._data = np.asarray(data, dtype=np.float64)
         self.shape = (int(shape[0]), int(shape[1]))
-        if self.indptr.shape != (self.shape[0] + 1,) or self.indices.shape != self.data.shape:
+        if self.indptr.shape != (self.shape[0] + 1,) or self._indices.shape != self._data.shape:
             raise ValueError("CSRMatrix: inconsistent indptr / indices / data sizes")
-        self._nonempty = np.flatnonzero(np.diff(self.indptr) > 0)
+
+    @property
+    def indices(self):
+        """Column of every stored entry (nnz,) int64, row after row."""
+        return self._indices if self._indices is not None else self._entries_from_ell()[0]
+
+    @indices.setter
+    def indices(self, value):
+        self._indices = value
+
+    @property
+    def data(self):
+        """Value of every stored entry (nnz,), in the order of ``indices``."""
+        return self._data if self._data is not None else self._entries_from_ell()[1]
+
+    @data.setter
+    def data(self, value):
+        self._data = value
+
+    @property
+    def dtype(self):
+        """The float type of the entries (known without rebuilding a compacted matrix's)."""
+        return (self._data if self._data is not None else self._ell_cache[1]).dtype
+
+    def compact(self):
+        """Keep the entries in the padded layout of the products alone (built now): a
+        multigrid's levels and a solve's operators are only multiplied by, and held both
+        ways they held their entries twice (the CSR arrays and the padded slots: about 30 %
+        of a mesh closure's prepared memory). ``indices`` and ``data`` are then rebuilt
+        from the slots, to the bit, whenever asked for (set-up work: transposes, Galerkin
+        products, ``to_coo``; never a product). A matrix whose products do not pad
+        (``_build_ell`` chose reduceat) keeps its arrays. Returns the matrix."""
+        if self._ell() is not None:
+            self._indices = self._data = None
+        return self
+
+    def _entries_from_ell(self):
+        """(indices int64, data) of a compacted matrix, from its padded layout: row r's
+        entry j sits in slot j - indptr[r], or past the slots in the overflow, in order."""
+        cols, vals, rest = self._ell_cache
+        counts = np.diff(self.indptr)
+        slot = np.arange(self.nnz) - np.repeat(self.indptr[:-1], counts)
+        padded = slot < cols.shape[0]
+        rows = self._row_of[padded]
+        indices = np.empty(self.nnz, dtype=np.int64)
+        data = np.empty(self.nnz, dtype=vals.dtype)
+        indices[padded] = cols[slot[padded], rows]
+        data[padded] = vals[slot[padded], rows]
+        if rest is not None:
+            indices[~padded], data[~padded] = rest[2], rest[3]
+        return indices, data
+
+    @property
+    def _nonempty(self):
+        """Rows with any stored entry, for the products through np.add.reduceat; found when
+        first needed: the padded (ELL) products never need them, and 8 bytes a row of every
+        multigrid level add up."""
+        if not hasattr(self, "_nonempty_cache"):
+            self._nonempty_cache = np.flatnonzero(np.diff(self.indptr) > 0)
+        return self._nonempty_cache
 
     @property
     def _row_of(self):
@@ -121,7 +182,7 @@ class CSRMatrix:
 
     @property
     def nnz(self):
-        return int(self.data.size)
+        return int(self.indptr[-1])
 
     #: The padded (ELL) product holds at most this many slots a row: a few gathers and
     #: multiply-adds per slot, 2-4x faster than np.add.reduceat on the same entries.
@@ -179,7 +240,7 @@ class CSRMatrix:
         """A copy with data of another float type (float32 for cheap preconditioners); the
         matrix itself when it already has that type (a multigrid's finest level then shares
         the caller's matrix and its caches)."""
-        if np.dtype(dtype) == self.data.dtype:
+        if np.dtype(dtype) == self.dtype:
             return self
         out = CSRMatrix(self.indptr, self.indices, self.data, self.shape)
         out.data = self.data.astype(dtype)
@@ -187,7 +248,7 @@ class CSRMatrix:
 
     def matvec(self, x):
         """Return ``A @ x`` for x of shape (n_cols,) or (n_cols, m) (m right-hand sides)."""
-        x = np.asarray(x, dtype=self.data.dtype)
+        x = np.asarray(x, dtype=self.dtype)
         if x.ndim == 2:
             out = self.matvec_columns(np.ascontiguousarray(x.T))
             return np.ascontiguousarray(out.T)
@@ -226,7 +287,7 @@ class CSRMatrix:
         and a multiply-add per slot and right-hand side (a third to a half less time on a
         multigrid's levels; most on the coarse ones, whose many slots and few rows made the
         per-call cost of numpy the bulk)."""
-        xt = np.asarray(xt, dtype=self.data.dtype)
+        xt = np.asarray(xt, dtype=self.dtype)
         m = xt.shape[0]
         ell = self._ell()
         if ell is None:
@@ -618,13 +679,15 @@ def spmatmul(a, b, upper=False):
     if a.shape[1] != b.shape[0]:
         raise ValueError(f"spmatmul: shapes {a.shape} and {b.shape} do not chain")
     a_row_of = a._row_of
+    # the entries read once (a compacted matrix rebuilds them on every read)
+    a_indices, a_data, b_indices, b_data = a.indices, a.data, b.indices, b.data
     # the b entries each a entry (i, k) meets: b's row k from its first column >= i (upper)
     # or all of it; b's rows are sorted, so that start is one search of the global keys
-    b_first = b.indptr[:-1][a.indices]
+    b_first = b.indptr[:-1][a_indices]
     if upper:
-        b_keys = b._row_of * b.shape[1] + b.indices
-        b_first = np.searchsorted(b_keys, a.indices * b.shape[1] + a_row_of)
-    reps_all = b.indptr[1:][a.indices] - b_first
+        b_keys = b._row_of * b.shape[1] + b_indices
+        b_first = np.searchsorted(b_keys, a_indices * b.shape[1] + a_row_of)
+    reps_all = b.indptr[1:][a_indices] - b_first
     # expanded entries per row of a, and row blocks of about SPMATMUL_CHUNK of them
     per_row = np.bincount(a_row_of, weights=reps_all, minlength=a.shape[0]).astype(np.int64)
     bounds = np.searchsorted(np.cumsum(per_row), np.arange(1, 1 + int(per_row.sum())
@@ -633,7 +696,7 @@ def spmatmul(a, b, upper=False):
     parts = []
     for lo, hi in zip(starts[:-1], starts[1:]):  # loop over row blocks (one for small products)
         e0, e1 = a.indptr[lo], a.indptr[hi]
-        a_vals = a.data[e0:e1]
+        a_vals = a_data[e0:e1]
         a_rows = a_row_of[e0:e1]
         reps = reps_all[e0:e1]
         total = int(reps.sum())
@@ -642,8 +705,8 @@ def spmatmul(a, b, upper=False):
         # position inside that run (its position in the expansion less its run's start)
         b_index = np.repeat(b_first[e0:e1] - (np.cumsum(reps) - reps), reps)
         b_index += np.arange(total)
-        out_vals = np.repeat(a_vals, reps) * b.data[b_index]
-        parts.append(_coo_sum_duplicates(out_rows, b.indices[b_index], out_vals, b.shape[1]))
+        out_vals = np.repeat(a_vals, reps) * b_data[b_index]
+        parts.append(_coo_sum_duplicates(out_rows, b_indices[b_index], out_vals, b.shape[1]))
     rows = np.concatenate([p[0] for p in parts]) if parts else np.zeros(0, np.int64)
     cols = np.concatenate([p[1] for p in parts]) if parts else np.zeros(0, np.int64)
     vals = np.concatenate([p[2] for p in parts]) if parts else np.zeros(0)
@@ -822,6 +885,12 @@ def filter_weak(a, theta):
     return CSRMatrix._from_sorted(rows, cols, vals, a.shape)
 
 
+def _compacted(matrix, given):
+    """A multigrid's own level operator kept for its products alone (``CSRMatrix.compact``);
+    the caller's matrix ``given`` (a float64 multigrid's finest level) is left as it is."""
+    return matrix if matrix is given else matrix.compact()
+
+
 class AggregationAMG:
     """Smoothed-aggregation algebraic multigrid for a scalar SPD CSRMatrix (a preconditioner).
 
@@ -859,8 +928,9 @@ class AggregationAMG:
             r = transpose(p)
             coarse = symmetric_product(r, spmatmul(current, p))
             dt = self.dtype
-            self.levels.append((level_matrix, dinv.astype(dt), dt.type(4.0 / (3.0 * rho)),
-                                p.astype(dt), r.astype(dt)))
+            self.levels.append((_compacted(level_matrix, a), dinv.astype(dt),
+                                dt.type(4.0 / (3.0 * rho)), _compacted(p.astype(dt), a),
+                                _compacted(r.astype(dt), a)))
             current = coarse
         # Coarsening stalls on graphs of many tiny components (one aggregate each, no edges
         # left): then the level is (nearly) diagonal and a few Jacobi steps solve it, never
@@ -915,7 +985,8 @@ class AggregationAMG:
         for _, _, _, p, r in self.levels:  # loop over levels
             level_matrix, dinv, rho = out._damping(current)
             coarse = symmetric_product(r, spmatmul(current, p))
-            out.levels.append((level_matrix, dinv.astype(dt), dt.type(4.0 / (3.0 * rho)), p, r))
+            out.levels.append((_compacted(level_matrix, a), dinv.astype(dt),
+                               dt.type(4.0 / (3.0 * rho)), p, r))
             current = coarse
         out._set_coarsest(current, dense=self.coarse_inverse is not None)
         return out
