@@ -23,6 +23,7 @@ __all__ = [
     "graph_centres",
     "graph_distances",
     "neighbour_table",
+    "stable_order",
 ]
 
 
@@ -31,6 +32,27 @@ def index_dtype(n):
     (half the memory of int64; numpy converts them where it indexes, a small cost against
     the gathers they serve), else int64."""
     return np.int32 if n < 2**31 - 1 else np.int64
+
+
+def stable_order(key):
+    """``np.argsort(key, kind="stable")`` of int64 keys (k,), and the sorted keys: where
+    the keys are non-negative and leave room for the positions in their high bits, each key
+    shifted up with its position below it is unique, so an unstable sort of those (numpy's
+    vectorized one) gives the stable order itself, ties by position. Several times faster
+    than the stable argsort's timsort on keys in no particular order (a transpose's, an
+    aggregation's: 8 ms against 82 ms for 6e5 keys), as fast on keys in sorted runs.
+    Returns (order (k,) int64, key[order])."""
+    key = np.asarray(key, dtype=np.int64)
+    shift = max(int(key.size - 1).bit_length(), 1)
+    if key.size == 0 or key.min() < 0 or int(key.max()) >= 1 << (63 - shift):
+        order = np.argsort(key, kind="stable")
+        return order, key[order]
+    packed = key << shift
+    packed |= np.arange(key.size, dtype=np.int64)
+    packed.sort()
+    order = packed & ((1 << shift) - 1)
+    packed >>= shift
+    return order, packed
 
 
 def csr_of_sorted_edges(lo, hi, n):

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .graph import stable_order
+
 
 def _coo_sum_duplicates(rows, cols, vals, n_cols):
     """Sort COO triplets by (row, col) and sum duplicates; vals may carry trailing axes."""
@@ -26,10 +28,8 @@ def _coo_sum_duplicates(rows, cols, vals, n_cols):
     cols = np.asarray(cols, dtype=np.int64).ravel()
     vals = np.asarray(vals, dtype=np.float64)
     key = rows * n_cols + cols
-    # stable (timsort): the keys come in runs (rows of a product, blocks of triplets), which
-    # it merges instead of sorting afresh; duplicates keep their order, so rounding is fixed
-    order = np.argsort(key, kind="stable")
-    key = key[order]
+    # stable: duplicates keep their order, so the rounding of their sums is fixed
+    order, key = stable_order(key)
     vals = vals[order]
     if key.size == 0:
         return rows[:0], cols[:0], vals
