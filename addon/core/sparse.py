@@ -95,16 +95,22 @@ class CSRMatrix:
         return (self._data if self._data is not None else self._ell_cache[1]).dtype
 
     def compact(self):
-        """Keep the entries in the padded layout of the products alone (built now): a
-        multigrid's levels and a solve's operators are only multiplied by, and held both
-        ways they held their entries twice (the CSR arrays and the padded slots: about 30 %
-        of a mesh closure's prepared memory). ``indices`` and ``data`` are then rebuilt
-        from the slots, to the bit, whenever asked for (set-up work: transposes, Galerkin
-        products, ``to_coo``; never a product). A matrix whose products do not pad
-        (``_build_ell`` chose reduceat) keeps its arrays. Returns the matrix."""
-        if self._ell() is not None:
-            self._indices = self._data = None
+        """Keep the entries in the padded layout of the products alone, from the first
+        product on (or now, if one was made): a multigrid's levels and a solve's operators
+        are only multiplied by, and held both ways they held their entries twice (the CSR
+        arrays and the padded slots: about 30 % of a mesh closure's memory). ``indices``
+        and ``data`` are then rebuilt from the slots, to the bit, whenever asked for
+        (set-up work: transposes, Galerkin products, ``to_coo``; never a product). A matrix
+        whose products do not pad (``_build_ell`` chose reduceat) keeps its arrays.
+        Returns the matrix."""
+        self._products_only = True
+        if hasattr(self, "_ell_cache"):
+            self._drop_entries()
         return self
+
+    def _drop_entries(self):
+        if self._ell_cache is not None:
+            self._indices = self._data = None
 
     def _entries_from_ell(self):
         """(indices int64, data) of a compacted matrix, from its padded layout: row r's
@@ -199,6 +205,8 @@ class CSRMatrix:
         the coarse levels of a multigrid) overflow instead of padding every row to them."""
         if not hasattr(self, "_ell_cache"):
             self._ell_cache = self._build_ell()
+            if getattr(self, "_products_only", False):
+                self._drop_entries()
         return self._ell_cache
 
     def _build_ell(self):
