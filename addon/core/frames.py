@@ -241,6 +241,12 @@ def matrix_from_quat(q):
     return m.reshape(q.shape[:-1] + (3, 3))
 
 
+#: Per pivot choice of ``quat_from_matrix``, its candidate row (w, x, y, z) as indices into
+#: the shared entries (pivots 0-3, then m21 - m12, m02 - m20, m10 - m01, m01 + m10,
+#: m02 + m20, m12 + m21).
+_QUAT_CANDIDATE_ROWS = np.array([[0, 4, 5, 6], [4, 1, 7, 8], [5, 7, 2, 9], [6, 8, 9, 3]])
+
+
 def quat_from_matrix(m):
     """Unit quaternions (..., 4), w >= 0, of rotation matrices (..., 3, 3).
 
@@ -251,21 +257,13 @@ def quat_from_matrix(m):
     m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
     m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
     m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
-    # candidate rows: 4 * (w, x, y, z) * pivot for each pivot choice
-    cand = np.stack(
-        [
-            np.stack([1 + m00 + m11 + m22, m21 - m12, m02 - m20, m10 - m01], axis=-1),
-            np.stack([m21 - m12, 1 + m00 - m11 - m22, m01 + m10, m02 + m20], axis=-1),
-            np.stack([m02 - m20, m01 + m10, 1 - m00 + m11 - m22, m12 + m21], axis=-1),
-            np.stack([m10 - m01, m02 + m20, m12 + m21, 1 - m00 - m11 + m22], axis=-1),
-        ],
-        axis=-2,
-    )
-    pivots = np.stack(
-        [cand[..., 0, 0], cand[..., 1, 1], cand[..., 2, 2], cand[..., 3, 3]], axis=-1
-    )
-    best = np.argmax(pivots, axis=-1)
-    q = np.take_along_axis(cand, best[..., None, None], axis=-2)[..., 0, :]
+    # the candidate rows 4 * (w, x, y, z) * pivot of the four pivot choices share their
+    # entries: four pivots (the diagonal) and six sums and differences, each computed once
+    entries = np.stack([1 + m00 + m11 + m22, 1 + m00 - m11 - m22, 1 - m00 + m11 - m22,
+                        1 - m00 - m11 + m22, m21 - m12, m02 - m20, m10 - m01, m01 + m10,
+                        m02 + m20, m12 + m21], axis=-1)
+    best = np.argmax(entries[..., :4], axis=-1)
+    q = np.take_along_axis(entries, _QUAT_CANDIDATE_ROWS[best], axis=-1)
     return quat_normalize(q)
 
 

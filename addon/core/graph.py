@@ -72,7 +72,7 @@ def csr_of_sorted_edges(lo, hi, n):
     pos = (indptr[:-1] + n_small - larger_start)[lo]
     pos += run
     indices[pos] = hi
-    by_hi = np.argsort(hi, kind="stable")  # lo ascending within each hi
+    by_hi = stable_order(hi)[0]  # lo ascending within each hi
     smaller_start = np.cumsum(n_small) - n_small
     pos = (indptr[:-1] - smaller_start)[hi[by_hi]]
     pos += run
@@ -231,7 +231,7 @@ def bfs_tree(rows, cols, n, sources, all_parents=False):
     the previous level into a new child is listed (children repeat). Loops over levels only.
     """
     # CSR whose "neighbours" are the entries themselves, each row's in input order
-    order = np.argsort(rows, kind="stable")
+    order = stable_order(rows)[0]
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
     visited = np.zeros(n, dtype=bool)

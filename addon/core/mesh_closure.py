@@ -50,7 +50,14 @@ import numpy as np
 from . import anchor, marching, sparse
 from . import frames as fr
 from .errors import MorphError
-from .graph import bfs_tree, csr_of_sorted_edges, gather, graph_centres, index_dtype
+from .graph import (
+    bfs_tree,
+    csr_of_sorted_edges,
+    gather,
+    graph_centres,
+    index_dtype,
+    stable_order,
+)
 from .quality import QualityMeter
 from .rotations import (
     proper_polar,
@@ -532,7 +539,7 @@ def _vertex_tree_levels(levels, n, n_edges):
     sizes = np.array([level[0].size for level in levels])
     child, parent, e = (np.concatenate([level[k] for level in levels]) for k in range(3))
     level_of = np.repeat(np.arange(sizes.size), sizes)
-    order = np.argsort(level_of * n + child, kind="stable")  # by level, then child
+    order = stable_order(level_of * n + child)[0]  # by level, then child
     child, parent, e, level_of = child[order], parent[order], e[order], level_of[order]
     new_run = np.r_[True, (child[1:] != child[:-1]) | (level_of[1:] != level_of[:-1])]
     start = np.flatnonzero(new_run)
@@ -558,8 +565,7 @@ class AnchoredPattern:
 
     def __init__(self, rows, cols, n, fixed):
         key = np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64)
-        self._order = np.argsort(key, kind="stable")
-        key = key[self._order]
+        self._order, key = stable_order(key)
         self._start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
         rows, cols = key[self._start] // n, key[self._start] % n
         fixed_mask = np.zeros(n, dtype=bool)
@@ -567,8 +573,7 @@ class AnchoredPattern:
         self._keep = ~(fixed_mask[rows] | fixed_mask[cols])
         fixed_idx = np.flatnonzero(fixed_mask)
         key = np.r_[rows[self._keep], fixed_idx] * n + np.r_[cols[self._keep], fixed_idx]
-        self._fixed_order = np.argsort(key, kind="stable")
-        key = key[self._fixed_order]
+        self._fixed_order, key = stable_order(key)
         self._fixed_start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
         self._ones = np.ones(fixed_idx.size)
         key = key[self._fixed_start]

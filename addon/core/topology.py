@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import MorphError
+from .graph import stable_order
 from .tolerances import tol
 
 __all__ = [
@@ -361,7 +362,7 @@ def triangle_adjacency(tris):
     # one int64 key per half-edge, sorted stably: the order of lexsort((tri_of, hi, lo)),
     # as the half-edges come in triangle order, at a fraction of its cost
     span = int(hi.max()) + 1
-    order = np.argsort(lo * span + hi, kind="stable")
+    order = stable_order(lo * span + hi)[0]
     lo_s, hi_s, tri_s, apex_s = lo[order], hi[order], tri_of[order], apex[order]
     new_group = np.ones(order.size, dtype=bool)
     new_group[1:] = (lo_s[1:] != lo_s[:-1]) | (hi_s[1:] != hi_s[:-1])
