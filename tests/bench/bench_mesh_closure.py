@@ -16,7 +16,6 @@ import argparse
 import os
 import sys
 import time
-import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ from addon.core.mesh import MeshBlender  # noqa: E402
 from addon.core.mesh_closure import MeshClosure  # noqa: E402
 from addon.core.quality import quality_report  # noqa: E402
 from tests.bench.publish import publish  # noqa: E402
+from tests.bench.timing import peak_memory  # noqa: E402
 from tests.shapes import cylinder_grid, quads_to_triangles  # noqa: E402
 
 
@@ -57,14 +57,6 @@ def best_time(fn, repeat, label=None):
     if label:
         CPU[label] = best_cpu
     return best, out
-
-
-def peak_memory(fn):
-    tracemalloc.start()
-    fn()
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    return peak
 
 
 SIZES = {  # name: (around, along) -> vertices

@@ -10,7 +10,10 @@ pose 5; see tests/data/poses/README.md). Per pair and t in 0.25, 0.5, 0.75: the 
 (the baseline, same run), ``MeshBlender`` at default settings and a fully converged solve
 (``closure_tol=1e-9``), each as edge RMS / worst edge / folded triangles of
 ``quality_report``, and the CPU times (``time.process_time``: the machine is shared, wall time
-varies with its load) of preparation and of one in-between. Checks the targets
+varies with its load) of preparation and of one in-between, and the memory per vertex
+(tracemalloc peak of preparing the closure and solving one in-between at t = 0.5, measured
+as tests/bench/bench_mesh_closure.py measures the bent cylinder: ``MeshClosure`` of the
+pair's triangles; and the same of ``MeshBlender``'s default path, welded). Checks the targets
 (tests/core/test_real_characters.py holds them too) and prints a verdict per pair. Writes
 out/bench/real_characters.json and its section of docs/benchmarks.md.
 """
@@ -24,8 +27,10 @@ REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO))
 
 from addon.core.mesh import MeshBlender  # noqa: E402
+from addon.core.mesh_closure import MeshClosure  # noqa: E402
 from addon.core.quality import QualityMeter  # noqa: E402
 from tests.bench.publish import publish  # noqa: E402
+from tests.bench.timing import peak_memory  # noqa: E402
 from tests.core.poses import POSE_PAIRS, load_pair  # noqa: E402
 
 TIMES = (0.25, 0.5, 0.75)
@@ -71,7 +76,8 @@ def main():
     args = parser.parse_args()
     rows = []
     header = (f"{'pair':10s} {'t':>5s} | {'straight line':>20s} | {'default':>20s} | "
-              f"{'converged':>20s} | {'prep s':>6s} {'at s':>6s} {'conv s':>6s} (CPU) | verdict")
+              f"{'converged':>20s} | {'prep s':>6s} {'at s':>6s} {'conv s':>6s} (CPU) | "
+              f"{'B/vert':>6s} {'(blend)':>7s} | verdict")
     print(header)
     print("-" * len(header))
     all_ok = True
@@ -82,6 +88,9 @@ def main():
         blender = MeshBlender(v0, v1, faces)
         prep = time.process_time() - t0
         converged_blender = None if args.quick else MeshBlender(v0, v1, faces, closure_tol=1e-9)
+        n = v0.shape[0]
+        memory = {"closure": peak_memory(lambda: MeshClosure(v0, v1, faces).solve(0.5)) / n,
+                  "blender": peak_memory(lambda: MeshBlender(v0, v1, faces).at(0.5)) / n}
         for t in TIMES:
             line = figures(meter.report((1 - t) * v0 + t * v1, t))
             t0 = time.process_time()
@@ -98,10 +107,13 @@ def main():
             all_ok &= not fails
             print(f"{name:10s} {t:5.2f} | {fmt(line):>20s} | {fmt(default):>20s} | "
                   f"{fmt(conv):>20s} | {prep:6.2f} {at:6.2f} {conv_time:6.2f}       | "
+                  f"{memory['closure']:6.0f} {memory['blender']:7.0f} | "
                   f"{'ok' if not fails else '; '.join(fails)}", flush=True)
             rows.append({"pair": name, "t": t, "vertices": int(v0.shape[0]),
                          "line": line, "default": default, "converged": conv,
                          "prepare_s": prep, "at_s": at, "converged_s": conv_time,
+                         "closure_bytes_per_vertex": memory["closure"],
+                         "blender_bytes_per_vertex": memory["blender"],
                          "solver": iters, "failures": fails})
     out = Path(args.out)
     fig = lambda key: lambda r: fmt(r[key])  # noqa: E731
@@ -111,12 +123,17 @@ def main():
              ("straight line", fig("line"), ""), ("default", fig("default"), ""),
              ("converged (closure_tol=1e-9)", fig("converged"), ""),
              ("prepare s (CPU)", "prepare_s", ".2f"), ("in-between s (CPU)", "at_s", ".2f"),
+             ("bytes per vertex (closure / MeshBlender)",
+              lambda r: f"{r['closure_bytes_per_vertex']:.0f} / {r['blender_bytes_per_vertex']:.0f}",
+              ""),
              ("verdict", lambda r: "; ".join(r["failures"]) or "ok", "")],
             notes="Edge RMS / worst edge / folded triangles of `quality_report`. The Sumner-Popovic "
                   "poses 1 to 5 (tests/data/poses). Targets: RMS at most 0.4 x the straight "
                   "line's (0.03 where that is above 0.05), worst edge and folds no worse than "
                   "the straight line's, default within 5 % (RMS) and 10 % (worst) of converged. "
-                  "Time targets: elephant in-between 0.5 s, preparation 2 s.", json_path=out)
+                  "Time targets: elephant in-between 0.5 s, preparation 2 s. Memory: tracemalloc "
+                  "peak of preparing and one in-between at t = 0.5, at most 5 kB per vertex.",
+            json_path=out)
     print(f"\n{'all targets met' if all_ok else 'some targets missed'}; wrote {out}")
 
 

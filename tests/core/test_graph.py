@@ -118,3 +118,19 @@ def test_bfs_tree_levels_are_the_queue_bfs_distances(all_parents):
             assert sorted(child.tolist()) == expected.tolist()
         reached.update(child.tolist())
     assert reached == set(np.flatnonzero(dist >= 0).tolist())
+
+
+def test_stable_order_is_the_stable_argsort():
+    """``stable_order``: numpy's stable argsort and the sorted keys, ties in input order,
+    on keys with many ties, keys in sorted runs, keys too large to pack (the fallback) and
+    no keys."""
+    rng = np.random.default_rng(5)
+    cases = [rng.integers(0, 40, 5000),  # ties everywhere: an unstable sort would reorder
+             np.sort(rng.integers(0, 10 ** 9, 3000)).reshape(3, -1)[:, ::-1].ravel(),
+             rng.integers(0, 2 ** 62, 2000),  # no room for the positions: argsort itself
+             np.zeros(0, dtype=np.int64), np.array([7])]
+    for key in cases:
+        order, sorted_key = graph.stable_order(key)
+        expected = np.argsort(key, kind="stable")
+        assert np.array_equal(order, expected)
+        assert np.array_equal(sorted_key, key[expected])

@@ -14,6 +14,7 @@ from addon.core.mesh_closure import (
 )
 from addon.core.quality import QualityMeter, quality_report
 from addon.core.rotations import rotations_from_two_rows
+from addon.core.sparse import CSRMatrix
 from tests.shapes import cylinder_grid, quads_to_triangles
 
 
@@ -100,6 +101,44 @@ def test_the_closures_quality_meter_measures_as_a_fresh_one():
         assert closure.meter.report(folded, 0.4)["flipped"] > 0
     with pytest.raises(MorphError, match="like="):
         QualityMeter(v0[:-1], v1[:-1], tris[:3], like=base.meter)
+
+
+def test_the_closures_matrices_are_kept_once_and_are_those_of_its_weights():
+    """After a solve, the anchored position Laplacian and dual Laplacian hold their entries
+    in their products' layout alone (a hub vertex's long row in the overflow), and what
+    they give back is, to the bit, the matrices built afresh from the closure's weights;
+    the kept index arrays are int32 and int8 and index what the int64 ones did."""
+    n_ring = 48  # a double cone: each apex has 48 neighbours, more than the padded slots,
+    # and at most one of them is the fixed vertex (whose row the anchoring makes the identity)
+    angle = np.linspace(0.0, 2.0 * np.pi, n_ring, endpoint=False)
+    v0 = np.r_[[[0.0, 0.0, 1.0]], np.c_[np.cos(angle), np.sin(angle), np.zeros(n_ring)],
+               [[0.0, 0.0, -1.0]]]
+    ring, step = 1 + np.arange(n_ring), 1 + (np.arange(n_ring) + 1) % n_ring
+    tris = np.r_[np.c_[np.zeros(n_ring, int), ring, step],
+                 np.c_[np.full(n_ring, n_ring + 1), step, ring]]
+    v1 = v0 * np.r_[1.0, 1.0, 0.5] + 0.1 * np.sin(3.0 * v0[:, :1])
+    closure = MeshClosure(v0, v1, tris)
+    closure.solve(0.5)
+    lap, dual = closure.laplacian_fixed, closure._dual_fixed
+    assert lap._indices is None and dual._indices is None
+    assert lap._ell()[2] is not None  # the apex's row overflows the slots
+    fresh = closure.laplacian.with_fixed(closure.fixed_vertices)
+    for got, want in zip(lap.to_coo(), fresh.to_coo()):
+        assert np.array_equal(got, want)
+    pairs, w = closure.pairs, closure.pair_weight
+    rows, cols = np.r_[pairs[:, 0], pairs[:, 1]], np.r_[pairs[:, 1], pairs[:, 0]]
+    fresh_dual = CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows], np.r_[-w, -w, w, w],
+                                    dual.shape).with_fixed(closure.anchor_tris)
+    for got, want in zip(dual.to_coo(), fresh_dual.to_coo()):
+        assert np.array_equal(got, want)
+    assert closure._edge_a.dtype == closure._row.dtype == np.int32
+    assert np.array_equal(closure._edge_a, tris[:, [0, 0, 1]].reshape(-1))
+    assert np.array_equal(closure._row, rows)
+    assert closure._slot.dtype == closure._hinge_corners[0][0].dtype == np.int8
+    for side, (lo, hi) in enumerate(closure._hinge_corners):
+        corner = tris[pairs[:, side]]
+        assert np.array_equal(corner[np.arange(pairs.shape[0]), lo], closure._hinge[:, 0])
+        assert np.array_equal(corner[np.arange(pairs.shape[0]), hi], closure._hinge[:, 1])
 
 
 @pytest.mark.parametrize("f", [0.0, 1.0])

@@ -86,6 +86,72 @@ def test_long_rows_overflow_the_padded_slots():
     assert np.allclose(one_row.matvec_columns(x.T), (one_row.toarray() @ x).T)
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_compacted_matrix_keeps_its_entries_once_and_gives_them_back_to_the_bit(dtype):
+    """A compacted matrix (kept for its products) drops its CSR arrays at its first product,
+    padded rows and overflowing ones alike, and rebuilds them from the slots exactly as they
+    were (to_coo, toarray, diagonal, transposes and Galerkin products of a copy never
+    compacted agree to the bit); its products stay the dense ones. A matrix whose products do
+    not pad keeps its arrays."""
+    rng = np.random.default_rng(41)
+    rows = np.r_[np.zeros(100, int), rng.integers(1, 60, 400)]  # row 0 overflows the slots
+    cols = rng.integers(0, 60, rows.size)
+    vals = rng.standard_normal(rows.size)
+    plain = CSRMatrix.from_coo(rows, cols, vals, (60, 60)).astype(dtype)
+    kept = CSRMatrix.from_coo(rows, cols, vals, (60, 60)).astype(dtype).compact()
+    assert kept._indices is not None  # no product yet: nothing dropped
+    x = rng.standard_normal((3, 60)).astype(dtype)
+    dense = dense_of(rows, cols, vals, (60, 60))
+    tol = 1e-12 if dtype == np.float64 else 1e-4
+    assert np.allclose(kept.matvec_columns(x), x @ dense.T, rtol=tol, atol=tol * 60)
+    assert kept._ell()[2] is not None  # some entries in the overflow
+    assert kept._indices is None and kept._data is None
+    assert kept.dtype == dtype and kept.nnz == plain.nnz
+    for got, want in zip(kept.to_coo(), plain.to_coo()):
+        assert got.dtype == want.dtype and np.array_equal(got, want)
+    assert np.array_equal(kept.toarray(), plain.toarray())
+    assert np.array_equal(kept.diagonal(), plain.diagonal())
+    assert np.array_equal(transpose(kept).data, transpose(plain).data)
+    other = CSRMatrix.from_coo(cols, rows, rng.standard_normal(rows.size), (60, 60))
+    for a, b in ((kept, other), (other, kept)):
+        got, want = spmatmul(a, b), spmatmul(*(plain if m is kept else m for m in (a, b)))
+        assert np.array_equal(got.indices, want.indices) and np.array_equal(got.data, want.data)
+    assert np.array_equal(kept.matvec(x.T), plain.matvec(x.T))
+    # already multiplied by: dropped at once
+    again = CSRMatrix.from_coo(rows, cols, vals, (60, 60))
+    again.matvec(x[0].astype(np.float64))
+    assert again.compact()._indices is None
+    # one long row among empty ones: no padded layout, so nothing to drop
+    one_row = CSRMatrix.from_coo(np.zeros(40, int), np.arange(40), rng.standard_normal(40),
+                                 (100, 60)).compact()
+    assert np.allclose(one_row.matvec(x[0].astype(np.float64)),
+                       one_row.toarray() @ x[0].astype(np.float64))
+    assert one_row._indices is not None
+
+
+def test_multigrid_operators_are_compacted_and_the_callers_matrix_is_not():
+    """A multigrid holds its own level matrices, prolongators and restrictions for their
+    products alone; the matrix it was given stays whole (a float64 multigrid's finest level
+    is that matrix), and a multigrid of another matrix on its prolongators is still the
+    Galerkin one (dense check)."""
+    lap = weighted_grid_laplacian(30, np.ones)
+    amg = AggregationAMG(lap, coarse_size=20, dtype=np.float64)
+    b = np.random.default_rng(42).standard_normal((lap.shape[0], 2))
+    b[0] = 0.0
+    x, info = pcg(lap.matvec, b, precond=amg, tol=1e-10)
+    assert info.converged and np.allclose(lap.toarray() @ x, b, atol=1e-8)
+    assert amg.levels[0][0] is lap and lap._indices is not None
+    for level, (a_l, _, _, p_l, r_l) in enumerate(amg.levels):
+        for m in ((p_l, r_l) if level == 0 else (a_l, p_l, r_l)):
+            assert m._indices is None and m._data is None
+    rng = np.random.default_rng(43)
+    other = weighted_grid_laplacian(30, lambda m: 10.0 ** rng.uniform(-1.0, 1.0, m))
+    fine = other.toarray()
+    for a_l, _, _, p_l, _ in amg.with_matrix(other).levels:
+        assert np.allclose(a_l.toarray(), fine, rtol=1e-12, atol=1e-12 * np.abs(fine).max())
+        fine = p_l.toarray().T @ fine @ p_l.toarray()
+
+
 @pytest.mark.parametrize("chunk", [1, 7, 64, 10 ** 6])
 def test_products_in_chunks_of_rows_are_the_dense_products(monkeypatch, chunk):
     """The products work a chunk of rows at a time: whatever the chunk (one row, a chunk
