@@ -688,6 +688,8 @@ class MeshClosure:
                       if like is None
                       else QualityMeter(v0, v1, tris, like=like.meter))
         self._adjacency = None
+        if self.frame_precond_scalar is None and self.n_triangles:
+            self._prepare_frame_multigrid()
         shared = preconditioners
         if (shared is not None and self.frame_precond_scalar is shared.frame
                 and weights_stray(self.pair_weight, shared.frame_weight)):
@@ -879,15 +881,17 @@ class MeshClosure:
                 dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows], values,
                                                  (n_tri, n_tri))
                 self._dual_fixed = dual.with_fixed(self.anchor_tris)
-            # float32, as the whole frame preconditioner: half the memory traffic of its
-            # products for a few more PCG iterations (elephant t = 0.5: 67 against 63)
-            if shared is not None:
-                self.frame_precond_scalar = shared.frame
-            else:
-                self.frame_precond_scalar = sparse.AggregationAMG(
-                    self._dual_fixed, dtype=np.float32) if n_tri else None
+            # a multigrid of its own: built by _prepare_frame_multigrid, once the keys'
+            # measures here are freed (its set-up is the preparation's peak of memory)
+            self.frame_precond_scalar = shared.frame if shared is not None else None
             # the solves only multiply by it: its entries once, in the products' layout
             self._dual_fixed.compact()
+
+    def _prepare_frame_multigrid(self):
+        """The frame preconditioner's multigrid of the anchored dual Laplacian, in float32 as
+        the whole frame preconditioner: half the memory traffic of its products for a few
+        more PCG iterations (elephant t = 0.5: 67 against 63)."""
+        self.frame_precond_scalar = sparse.AggregationAMG(self._dual_fixed, dtype=np.float32)
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
