@@ -14,6 +14,7 @@ import numpy as np
 
 __all__ = [
     "NeighbourTable",
+    "index_dtype",
     "bfs_distances",
     "bfs_tree",
     "csr_of_entries",
@@ -22,7 +23,36 @@ __all__ = [
     "graph_centres",
     "graph_distances",
     "neighbour_table",
+    "stable_order",
 ]
+
+
+def index_dtype(n):
+    """The integer type of indices into n items that a closure keeps: int32 when they fit
+    (half the memory of int64; numpy converts them where it indexes, a small cost against
+    the gathers they serve), else int64."""
+    return np.int32 if n < 2**31 - 1 else np.int64
+
+
+def stable_order(key):
+    """``np.argsort(key, kind="stable")`` of int64 keys (k,), and the sorted keys: where
+    the keys are non-negative and leave room for the positions in their high bits, each key
+    shifted up with its position below it is unique, so an unstable sort of those (numpy's
+    vectorized one) gives the stable order itself, ties by position. Several times faster
+    than the stable argsort's timsort on keys in no particular order (a transpose's, an
+    aggregation's: 8 ms against 82 ms for 6e5 keys), as fast on keys in sorted runs.
+    Returns (order (k,) int64, key[order])."""
+    key = np.asarray(key, dtype=np.int64)
+    shift = max(int(key.size - 1).bit_length(), 1)
+    if key.size == 0 or key.min() < 0 or int(key.max()) >= 1 << (63 - shift):
+        order = np.argsort(key, kind="stable")
+        return order, key[order]
+    packed = key << shift
+    packed |= np.arange(key.size, dtype=np.int64)
+    packed.sort()
+    order = packed & ((1 << shift) - 1)
+    packed >>= shift
+    return order, packed
 
 
 def csr_of_sorted_edges(lo, hi, n):
@@ -35,14 +65,14 @@ def csr_of_sorted_edges(lo, hi, n):
     n_large = np.bincount(lo, minlength=n)
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(n_small + n_large, out=indptr[1:])
-    indices = np.empty(2 * lo.size, dtype=np.int32 if n < 2**31 - 1 else np.int64)
+    indices = np.empty(2 * lo.size, dtype=index_dtype(n))
     run = np.arange(lo.size, dtype=np.int64)
     # edge j is the (j - start of lo's run)-th larger neighbour of lo
     larger_start = np.cumsum(n_large) - n_large
     pos = (indptr[:-1] + n_small - larger_start)[lo]
     pos += run
     indices[pos] = hi
-    by_hi = np.argsort(hi, kind="stable")  # lo ascending within each hi
+    by_hi = stable_order(hi)[0]  # lo ascending within each hi
     smaller_start = np.cumsum(n_small) - n_small
     pos = (indptr[:-1] - smaller_start)[hi[by_hi]]
     pos += run
@@ -57,7 +87,7 @@ def csr_of_entries(rows, cols, n):
     key = np.unique(np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64))
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(key // n, minlength=n), out=indptr[1:])
-    return indptr, (key % n).astype(np.int32 if n < 2**31 - 1 else np.int64)
+    return indptr, (key % n).astype(index_dtype(n))
 
 
 def gather(indptr, indices, nodes, skip=0):
@@ -201,7 +231,7 @@ def bfs_tree(rows, cols, n, sources, all_parents=False):
     the previous level into a new child is listed (children repeat). Loops over levels only.
     """
     # CSR whose "neighbours" are the entries themselves, each row's in input order
-    order = np.argsort(rows, kind="stable")
+    order = stable_order(rows)[0]
     indptr = np.zeros(n + 1, dtype=np.int64)
     np.cumsum(np.bincount(rows, minlength=n), out=indptr[1:])
     visited = np.zeros(n, dtype=bool)

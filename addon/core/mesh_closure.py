@@ -50,7 +50,14 @@ import numpy as np
 from . import anchor, marching, sparse
 from . import frames as fr
 from .errors import MorphError
-from .graph import bfs_tree, csr_of_sorted_edges, gather, graph_centres
+from .graph import (
+    bfs_tree,
+    csr_of_sorted_edges,
+    gather,
+    graph_centres,
+    index_dtype,
+    stable_order,
+)
 from .mesh_measures import (
     edge_weights_of_lengths,
     in_frame_edges,
@@ -304,7 +311,7 @@ def _vertex_tree_levels(levels, n, n_edges):
     sizes = np.array([level[0].size for level in levels])
     child, parent, e = (np.concatenate([level[k] for level in levels]) for k in range(3))
     level_of = np.repeat(np.arange(sizes.size), sizes)
-    order = np.argsort(level_of * n + child, kind="stable")  # by level, then child
+    order = stable_order(level_of * n + child)[0]  # by level, then child
     child, parent, e, level_of = child[order], parent[order], e[order], level_of[order]
     new_run = np.r_[True, (child[1:] != child[:-1]) | (level_of[1:] != level_of[:-1])]
     start = np.flatnonzero(new_run)
@@ -312,7 +319,12 @@ def _vertex_tree_levels(levels, n, n_edges):
     entry_at = np.r_[0, np.cumsum(sizes)]
     run_at = np.searchsorted(start, entry_at)  # each level's first run
     start_in_level = start - np.repeat(entry_at[:-1], np.diff(run_at))
-    runs_child, edge, sign = child[start], e % n_edges, np.where(e < n_edges, 1.0, -1.0)
+    # kept for every in-between: indices in int32, signs in int8 (a float64 times an int8
+    # +-1 is the float64 times +-1.0, to the bit)
+    kind = index_dtype(max(n, n_edges, child.size))
+    runs_child, start_in_level = child[start].astype(kind), start_in_level.astype(kind)
+    parent, edge = parent.astype(kind), (e % n_edges).astype(kind)
+    sign = np.where(e < n_edges, 1, -1).astype(np.int8)
     return [(runs_child[r0:r1], start_in_level[r0:r1], weight[r0:r1], parent[e0:e1],
              edge[e0:e1], sign[e0:e1])
             for r0, r1, e0, e1 in zip(run_at[:-1], run_at[1:], entry_at[:-1], entry_at[1:])]
@@ -325,8 +337,7 @@ class AnchoredPattern:
 
     def __init__(self, rows, cols, n, fixed):
         key = np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64)
-        self._order = np.argsort(key, kind="stable")
-        key = key[self._order]
+        self._order, key = stable_order(key)
         self._start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
         rows, cols = key[self._start] // n, key[self._start] % n
         fixed_mask = np.zeros(n, dtype=bool)
@@ -334,8 +345,7 @@ class AnchoredPattern:
         self._keep = ~(fixed_mask[rows] | fixed_mask[cols])
         fixed_idx = np.flatnonzero(fixed_mask)
         key = np.r_[rows[self._keep], fixed_idx] * n + np.r_[cols[self._keep], fixed_idx]
-        self._fixed_order = np.argsort(key, kind="stable")
-        key = key[self._fixed_order]
+        self._fixed_order, key = stable_order(key)
         self._fixed_start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
         self._ones = np.ones(fixed_idx.size)
         key = key[self._fixed_start]
@@ -446,9 +456,12 @@ class MeshClosure:
         self.frames1 = None  # key 1's frames serve the preparation only (memory)
         # the meter measures the same triangles: it takes their adjacency (dropped then,
         # before the position multigrid's peak of memory), or like's meter's topology
-        self.meter = (QualityMeter(v0, v1, tris, adjacency=self._adjacency) if like is None
+        self.meter = (QualityMeter(v0, v1, tris, adjacency=self._adjacency, triangles=True)
+                      if like is None
                       else QualityMeter(v0, v1, tris, like=like.meter))
         self._adjacency = None
+        if self.frame_precond_scalar is None and self.n_triangles:
+            self._prepare_frame_multigrid()
         shared = preconditioners
         if (shared is not None and self.frame_precond_scalar is shared.frame
                 and weights_stray(self.pair_weight, shared.frame_weight)):
@@ -577,7 +590,12 @@ class MeshClosure:
                                                self.n_tri_comp)
             # block layout of the connection Laplacian: A_kk = deg_k I, A_kl = -w R_kl,
             # A_lk = -w R_kl^T
-            self._nbr, self._slot, self._row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
+            self._nbr, slot, row = sparse.BlockELLMatrix.slots(rows, cols, n_tri)
+            # where each pair's blocks go, kept for every solve: the slot (below the dual
+            # graph's largest degree) in int8 where it fits and the row in int32; the
+            # neighbours stay intp, as the products gather by them every iteration
+            self._slot = slot.astype(np.int8 if self._nbr.shape[0] <= 127 else np.int64)
+            self._row = row.astype(index_dtype(n_tri))
         else:
             self.n_tri_comp, self.tri_comp = like.n_tri_comp, like.tri_comp
             self._dual_centres = like._dual_centres
@@ -615,13 +633,17 @@ class MeshClosure:
                 dual = sparse.CSRMatrix.from_coo(np.r_[rows, rows], np.r_[cols, rows], values,
                                                  (n_tri, n_tri))
                 self._dual_fixed = dual.with_fixed(self.anchor_tris)
-            # float32, as the whole frame preconditioner: half the memory traffic of its
-            # products for a few more PCG iterations (elephant t = 0.5: 67 against 63)
-            if shared is not None:
-                self.frame_precond_scalar = shared.frame
-            else:
-                self.frame_precond_scalar = sparse.AggregationAMG(
-                    self._dual_fixed, dtype=np.float32) if n_tri else None
+            # a multigrid of its own: built by _prepare_frame_multigrid, once the keys'
+            # measures here are freed (its set-up is the preparation's peak of memory)
+            self.frame_precond_scalar = shared.frame if shared is not None else None
+            # the solves only multiply by it: its entries once, in the products' layout
+            self._dual_fixed.compact()
+
+    def _prepare_frame_multigrid(self):
+        """The frame preconditioner's multigrid of the anchored dual Laplacian, in float32 as
+        the whole frame preconditioner: half the memory traffic of its products for a few
+        more PCG iterations (elephant t = 0.5: 67 against 63)."""
+        self.frame_precond_scalar = sparse.AggregationAMG(self._dual_fixed, dtype=np.float32)
 
     def _prepare_hinges(self, adj, bad):
         """Per adjacent pair (k, l) the shared edge (lo, hi), where it sits in both triangles
@@ -641,8 +663,10 @@ class MeshClosure:
             self._hinge_corners = []
             for side in (0, 1):
                 corner_tris = self.tris[pairs[:, side]]
-                self._hinge_corners.append((np.argmax(corner_tris == hinge[:, :1], axis=1),
-                                            np.argmax(corner_tris == hinge[:, 1:], axis=1)))
+                # corners 0..2: int8 (a third of the hinges' memory in int64)
+                self._hinge_corners.append(
+                    (np.argmax(corner_tris == hinge[:, :1], axis=1).astype(np.int8),
+                     np.argmax(corner_tris == hinge[:, 1:], axis=1).astype(np.int8)))
         # a hinge folded flat (+-180 degrees, as in a flat key's folded rows) has its sign by
         # rounding, which a rigid motion of the keys changes: both signs are the same fold,
         # taken as +180 degrees
@@ -744,7 +768,8 @@ class MeshClosure:
         n_pairs = self.pairs.shape[0]
         pair_of = np.r_[np.arange(n_pairs), np.arange(n_pairs)]
         transposed = np.r_[np.zeros(n_pairs, bool), np.ones(n_pairs, bool)]
-        return [(child, parent, pair_of[e], transposed[e])
+        kind = index_dtype(max(n_tri, n_pairs))  # kept: int32, half the memory
+        return [(child.astype(kind), parent.astype(kind), pair_of[e].astype(kind), transposed[e])
                 for child, parent, e in bfs_tree(rows, cols, n_tri, self.anchor_tris)]
 
     def propagated_frames(self, anchor_frames, rel):
@@ -792,8 +817,9 @@ class MeshClosure:
                 self._prepare_position_matrix()
             return
         # directed triangle edges (a, b): p1 - p0, p2 - p0, p2 - p1 per triangle
-        self._edge_a = tris[:, [0, 0, 1]].reshape(-1)
-        self._edge_b = tris[:, [1, 2, 2]].reshape(-1)
+        kind = index_dtype(n)  # kept: int32, half the memory
+        self._edge_a = tris[:, [0, 0, 1]].reshape(-1).astype(kind)
+        self._edge_b = tris[:, [1, 2, 2]].reshape(-1).astype(kind)
         a, b = self._edge_a, self._edge_b
         self.n_vert_comp, self.vert_comp = connected_components(n, tris)
         fixed = graph_centres(np.r_[a, b], np.r_[b, a], n, self.vert_comp, self.n_vert_comp)
@@ -832,8 +858,10 @@ class MeshClosure:
         self._fixed_columns = (rows[cut], cols[cut], vals[cut])
         if self._shared is not None:  # its fixed vertices are these: the topology's
             self.position_precond = self._shared.position
-            return
-        self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
+        else:
+            self.position_precond = sparse.AggregationAMG(self.laplacian_fixed)
+        # the solves only multiply by it: its entries once, in the products' layout
+        self.laplacian_fixed.compact()
 
     @property
     def laplacian(self):
