@@ -4,7 +4,7 @@ Every K-key engine (``polyline_keys``, ``mesh_keys``) works in three steps: enco
 once into its intrinsic code (lengths, angles, relative rotations), combine the codes with
 weights for time t, decode. This module holds the middle step, which knows nothing about
 shapes: where t falls among the key times, the weights of the keys there, angle unwrapping
-along the key sequence, and a C1 spline of rotations.
+along the key sequence, combined lengths kept positive, and a C1 spline of rotations.
 
 Interpolation (``INTERPOLATIONS``), for key times t_0 < .. < t_{K-1}:
 
@@ -283,6 +283,38 @@ class KeyTimeline:
             n[:, j] = saved
         ext = seg[:, None] + np.arange(-1, 3)
         return ext, n
+
+
+# --- lengths -------------------------------------------------------------------------------
+
+#: A combined length is bent up below this fraction of the shortest length the keys give it
+#: (``positive_lengths``); the fraction the bounded polygon closure lets an edge shrink to
+#: (``polygon.CLOSURE_SHRINK``).
+LENGTH_KNEE = 0.5
+
+
+def positive_lengths(lengths, knee):
+    """Lengths combined with weights (..., any shape), kept positive: unchanged at or above
+    ``knee`` (broadcast against them, >= 0); below it bent up towards knee / 2 (reached only
+    far below zero): knee (1 + exp(2 (x / knee - 1))) / 2, whose value and slope at the
+    knee are the length's own (C1), so a C1 code stays C1. Where the knee is zero they are
+    clipped at zero.
+
+    "smooth" and open "bspline" weights reach below zero and above one, so a side that is
+    short in one key and long in its neighbours can come out negative; clipped to zero it
+    has no direction, and a decoder that turns a neighbour about it would take the turn
+    from rounding, which a rigid motion of the keys changes. A knee of ``LENGTH_KNEE``
+    times the shortest of the keys' own lengths (one for all times, so the code stays
+    continuous wherever the weights are) leaves every key's length, and all others above
+    it, as they were."""
+    x = np.asarray(lengths, dtype=np.float64)
+    knee = np.broadcast_to(np.asarray(knee, dtype=np.float64), x.shape)
+    bent = x < knee
+    if not bent.any():
+        return x
+    safe = np.where(knee > 0.0, knee, 1.0)
+    soft = 0.5 * knee * (1.0 + np.exp(2.0 * (np.minimum(x, knee) / safe - 1.0)))
+    return np.where(bent, soft, np.maximum(x, 0.0))
 
 
 # --- rotations -----------------------------------------------------------------------------

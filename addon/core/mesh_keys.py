@@ -4,7 +4,8 @@ The mesh closure (``mesh_closure.MeshClosure``) rebuilds an in-between from two 
 variables: each triangle's three side lengths and each interior edge's signed dihedral
 angle. Here every key is encoded once into those variables, the dihedrals unwrapped along
 the key sequence (each within pi of the previous key's: the shorter arc between consecutive
-keys), and the codes are combined with the weights of ``keyframes.KeyTimeline``. The
+keys), and the codes are combined with the weights of ``keyframes.KeyTimeline`` (side
+lengths kept positive where smooth weights overshoot: ``keyframes.positive_lengths``). The
 combined code is closed by the ``MeshClosure`` of the segment's two keys, which supplies
 what only a pair of keys has: the warm start and gauge (each triangle's polar rotation
 between them), the straight line and the repair's reference, at the segment's local blend
@@ -157,6 +158,12 @@ class MeshKeysBlender:
                                  else template.shared_preconditioners())
         # the code of every key: side lengths per triangle, dihedral angle per adjacent pair
         self._lengths = np.stack([side_lengths(v, self._tris).reshape(-1) for v in self._keys])
+        # combined side lengths are kept above zero below this knee: a fraction of the
+        # shortest length of each side in the keys where its triangle has a shape (a
+        # degenerate triangle's zero side is taken from its segment's keys by the closure)
+        defined = defined_triangles(self._keys, self._tris)
+        shortest = np.where(np.repeat(defined, 3, axis=1), self._lengths, np.inf).min(axis=0)
+        self._length_knee = kf.LENGTH_KNEE * np.where(np.isfinite(shortest), shortest, 0.0)
         # in each key's triangle frames (measured once for all its pairs: a third of the
         # frames per pair, the same angles to the bit), those of the keys measured already
         # taken from their measures
@@ -176,7 +183,7 @@ class MeshKeysBlender:
         # the code combines each angle a key does not define from the nearest key that does
         # (the segments' closures keep the keys' own angles above: they slerp such pairs)
         dihedrals = dihedrals_where_defined(dihedrals, self._keys, self._tris, template.pairs,
-                                            self.timeline)
+                                            self.timeline, defined)
         del template
         # a hinge folded flat (+-180 degrees) has its sign by rounding, which a rigid motion
         # of the keys changes: taken as +180 degrees, and keys half a turn apart unwrapped by
@@ -247,9 +254,10 @@ class MeshKeysBlender:
         return int(used[0]) if used.size == 1 and w[used[0]] == 1.0 else None
 
     def code_at(self, w, omega):
-        """Target code (side lengths (T_tri, 3), dihedrals (P,)) of key weights w (K,)."""
+        """Target code (side lengths (T_tri, 3), dihedrals (P,)) of key weights w (K,): the
+        weighted keys' codes, side lengths kept positive (``keyframes.positive_lengths``)."""
         used = np.flatnonzero(w != 0.0)
-        lengths = w[used] @ self._lengths[used]
+        lengths = kf.positive_lengths(w[used] @ self._lengths[used], self._length_knee)
         dihedral = w[used] @ self._dihedrals[used] + omega * self._dihedral_period
         return lengths.reshape(-1, 3), dihedral
 
@@ -398,7 +406,14 @@ class MeshKeysBlender:
         return fits
 
 
-def dihedrals_where_defined(dihedrals, keys, tris, pairs, timeline):
+def defined_triangles(keys, tris):
+    """(K, T) bool: the triangles with a shape in each key (quality at least
+    ``tol.degenerate_quality``, as the closure's test of a degenerate triangle)."""
+    return np.stack([marching.triangle_quality(v, tris) >= tol.degenerate_quality
+                     for v in keys])
+
+
+def dihedrals_where_defined(dihedrals, keys, tris, pairs, timeline, defined=None):
     """Key dihedrals (K, P) with each angle a key does not define taken from the nearest key
     (in key time; the earlier one at a tie) that does: a pair with a degenerate triangle
     (``tol.degenerate_quality``; every pair of a key that is one line) has no hinge, and
@@ -406,12 +421,11 @@ def dihedrals_where_defined(dihedrals, keys, tris, pairs, timeline):
     segment's closure replaces such pairs of its own keys by the keys' slerped relative
     rotations, but a smooth code also weights its neighbours' keys. Angles defined in no
     key are left as measured (every closure slerps those pairs). Unchanged (the same
-    array) when every key defines every angle."""
-    defined = []
-    for v in keys:  # loop over keys
-        good = marching.triangle_quality(v, tris) >= tol.degenerate_quality
-        defined.append(good[pairs[:, 0]] & good[pairs[:, 1]] if pairs.size else good[:0])
-    defined = np.stack(defined)
+    array) when every key defines every angle. ``defined``: ``defined_triangles(keys,
+    tris)`` if already known."""
+    good = defined_triangles(keys, tris) if defined is None else defined
+    defined = (good[:, pairs[:, 0]] & good[:, pairs[:, 1]] if pairs.size
+               else np.zeros((len(keys), 0), dtype=bool))
     if defined.all():
         return dihedrals
     out = dihedrals.copy()

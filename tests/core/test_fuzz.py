@@ -68,6 +68,10 @@ FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
          # closure on, a repaired region: the default solves of two placements stop 2.6e-4
          # and 6.8e-5 of the size from the one converged shape (the tolerance, not a choice)
          "mesh": (31071,),
+         # smooth, a sphere key with pole triangles, uneven times: the weights drove a side
+         # below zero, clipped to zero it had no direction, and the turn about it came from
+         # rounding (1.5e-3 of the size between placements, converged too)
+         "mesh_keys": (204061,),
          # a closed Bezier spline (in a curve object) through a key that is one line and
          # folds back where the others go straight on: half a turn either way, by rounding
          "spline_keys": (82,),

@@ -121,6 +121,28 @@ def test_unwrap_takes_the_shorter_arc_between_consecutive_keys():
     assert np.allclose(np.mod(out - a[:, None], 2 * np.pi) % (2 * np.pi), 0, atol=1e-12)
 
 
+def test_positive_lengths_bend_only_below_the_knee_and_stay_c1():
+    """Above the knee a length is kept to the bit; below it (down to ten knees below zero)
+    the bent length lies strictly between knee / 2 and the knee, grows with the length,
+    and meets the straight line at the knee with its slope (second-order one-sided
+    differences on both sides); a zero knee only clips at zero."""
+    knee = 0.4
+    above = np.array([knee, 0.41, 3.0])
+    assert np.array_equal(kf.positive_lengths(above, knee), above)
+    x = np.linspace(-4.0, knee, 2001)[:-1]
+    bent = kf.positive_lengths(x, knee)
+    assert np.all((bent > 0.5 * knee) & (bent < knee))
+    assert np.all(np.diff(bent) > 0.0)
+    h = 1e-6
+    at = kf.positive_lengths(knee + h * np.arange(-2, 3), knee)
+    left, right = one_sided(at, h)
+    assert abs(left - 1.0) < 1e-6 and abs(right - 1.0) < 1e-6
+    assert abs(at[2] - knee) == 0.0
+    # per length knees, broadcast; zero knee: clipped
+    out = kf.positive_lengths(np.array([[-1.0, 0.2], [-1.0, 0.2]]), np.array([0.0, 0.5]))
+    assert out[0, 0] == 0.0 and 0.25 < out[0, 1] < 0.5
+
+
 @pytest.mark.parametrize("bad, match", [
     (dict(count=1), "at least 2 keys"),
     (dict(count=3, times=[0.0, 0.5, 0.5]), "times must be increasing"),

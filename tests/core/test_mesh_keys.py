@@ -131,6 +131,33 @@ def test_rigid_motion_of_each_key_moves_nothing_but_the_placement():
         assert np.abs(a @ rot.T + shift - b).max() < 1e-7 * size
 
 
+def test_a_side_that_smooth_weights_drive_below_zero_keeps_an_intrinsic_code():
+    """A middle key whose rings are squeezed to a twentieth, nearer the end key: "smooth"
+    weights (up to 1.1 on it, -0.2 on the end key) drive its ring sides below zero. They
+    come out positive, and the closure's relative rotations of the code (frame to frame, so
+    intrinsic) are the same in every placement of the keys. Clipped at zero, a ring side
+    had no direction, and the rotation about it was taken from rounding: off by up to a
+    half turn between placements."""
+    squeezed = curl(0, 40) * [0.05, 0.05, 1.0]
+    keys = [rigid(k, i) for i, k in enumerate([curl(0, 0), squeezed, curl(150, -30)])]
+    options = dict(times=[0.0, 0.7, 1.0], blend="ease_in_out")
+    t = 0.5
+    rel, weighted = [], None
+    for seed in (None, 10, 11):
+        placed = keys if seed is None else [rigid(k, seed) for k in keys]
+        blender = MeshKeysBlender(placed, QUADS, **options)
+        W, omega, seg, _, f = blender.timeline.weights([t])
+        weighted = W[0] @ blender._lengths
+        lengths, dihedral = blender.code_at(W[0], omega[0])
+        closure = blender.closure_for(seg[0])
+        local = closure.local_edges(float(f[0]), lengths)
+        rel.append(closure.relative_rotations(float(f[0]), local, dihedral))
+        assert lengths.min() > 0.0
+    assert weighted.min() < 0.0  # the case: weighted sides below zero
+    for other in rel[1:]:
+        assert np.abs(other - rel[0]).max() < 1e-9
+
+
 # --- a limb curled through a full turn -----------------------------------------------------
 
 
