@@ -83,7 +83,10 @@ FOUND = {"quality": (168, 185, 250), "polyline": (31, 72, 83, 166, 203, 224),
                        # flat-folded or poled key: the cross-covariance of the segment's two
                        # keys has rank one, and rounding chose the free turn of key 1 onto
                        # key 0 (linear: 200594)
-                       200486, 200594, 201137, 201606)}
+                       200486, 200594, 201137, 201606,
+                       # smooth, key times 0.33 and 0.36 (weights -2.1 and 3.0): a side
+                       # driven below zero, its turn from rounding, as mesh_keys 204061
+                       206197)}
 
 
 @pytest.mark.parametrize("engine, seed", [(e, s) for e, seeds in FOUND.items()
