@@ -58,6 +58,7 @@ from .graph import (
     index_dtype,
     stable_order,
 )
+from .keyframes import LENGTH_KNEE, positive_lengths
 from .mesh_measures import (
     edge_weights_of_lengths,
     in_frame_edges,
@@ -881,6 +882,12 @@ class MeshClosure:
         the given side lengths (T, 3) of a target code)."""
         if lengths is None:
             lengths = (1.0 - f) * self.lengths0 + f * self.lengths1
+            if not 0.0 <= f <= 1.0:
+                # an overshooting blend takes a side that shrinks between the keys below
+                # zero; clipped there it has no direction and the turn about it would come
+                # from rounding, so it is bent up as the K-key codes bend theirs
+                lengths = positive_lengths(
+                    lengths, LENGTH_KNEE * np.minimum(self.lengths0, self.lengths1))
         lengths = np.maximum(lengths, 0.0)
         local = local_edges_from_lengths(lengths)
         local += (1.0 - f) * self._length_fix[0] + f * self._length_fix[1]

@@ -690,3 +690,39 @@ def test_grown_region_is_the_dilation(rings):
         mask = rng.random(closure.n_vertices) < share
         np.testing.assert_array_equal(closure._grow_region(mask, rings),
                                       _dilate(mask, closure.tris, rings))
+
+
+def test_an_overshooting_blend_keeps_the_relative_rotations_intrinsic():
+    """A tube whose rings shrink to a twentieth in key 1, blended at f = 1.4 (a timing
+    curve that overshoots): the straight blend of a ring side is below zero there. The
+    closure bends it up instead (positive, C1 at half the keys' shorter length), so each
+    side keeps a direction of its own and the relative rotations, frame to frame, are the
+    same in every placement of the keys. Clipped at zero, the turn about such a side came
+    from rounding: half a turn apart between placements."""
+    tube, quads = cylinder_grid(10, 12, 0.15, 4.0)
+    tris = quads_to_triangles(quads)
+    squeezed = tube * [0.05, 0.05, 1.0]
+    rng = np.random.default_rng(5)
+    rels = []
+    for _ in range(3):
+        rot, shift = random_rigid(rng)
+        closure = MeshClosure(tube @ rot.T + shift, squeezed @ rot.T - shift, tris)
+        f = 1.4
+        assert ((1.0 - f) * closure.lengths0 + f * closure.lengths1).min() < 0.0  # the case
+        # above half the knee (half the keys' shorter length), not merely above zero
+        shorter = np.minimum(closure.lengths0, closure.lengths1)
+        assert (side_lengths_of(closure.local_edges(f)) > 0.24 * shorter).all()
+        rels.append(closure.relative_rotations(f))
+    for other in rels[1:]:
+        assert np.abs(other - rels[0]).max() < 1e-9
+    # within [0, 1] the blend is the keys' straight one
+    closure = MeshClosure(tube, squeezed, tris)
+    want = 0.7 * closure.lengths0 + 0.3 * closure.lengths1
+    assert np.abs(side_lengths_of(closure.local_edges(0.3)) - want).max() < 1e-6
+
+
+def side_lengths_of(local):
+    """Side lengths (T, 3) of in-frame edges (T, 2, 3) p1 - p0, p2 - p0 in the order of
+    ``side_lengths``: |p1 - p0|, |p2 - p0|, |p2 - p1|."""
+    e1, e2 = local[:, 0], local[:, 1]
+    return np.linalg.norm(np.stack([e1, e2, e2 - e1], axis=1), axis=2)
