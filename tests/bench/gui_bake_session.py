@@ -154,6 +154,21 @@ def settled():
         yield 0.1
 
 
+def on_return(module, name, record):
+    """Wrap ``module.name`` so that ``record(begun)`` runs when a call of it returns or
+    raises (``begun``: its perf_counter at the call)."""
+    inner = getattr(module, name)
+
+    def timed(*args, **kwargs):
+        begun = time.perf_counter()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            record(begun)
+
+    setattr(module, name, timed)
+
+
 written = []  # when each modal bake's write ended: (wall, process CPU, main thread CPU)
 
 
@@ -163,17 +178,9 @@ def timed_writes(ops_bake):
     the result comes after both; the session's timer sees a modal bake's output only after
     that redraw (a full window under a software GL, tenths of a CPU second), which the
     blocking bake's figures do not hold either."""
-    write_job = ops_bake.write_job
-
-    def timed(*args, **kwargs):
-        begun = time.perf_counter()
-        try:
-            return write_job(*args, **kwargs)
-        finally:
-            written.append((time.perf_counter(), time.process_time(), time.thread_time(),
-                            time.perf_counter() - begun))
-
-    ops_bake.write_job = timed
+    on_return(ops_bake, "write_job", lambda begun: written.append(
+        (time.perf_counter(), time.process_time(), time.thread_time(),
+         time.perf_counter() - begun)))
 
 
 reads = []  # how long each modal bake's read and check (its first timer tick) held the window
@@ -182,16 +189,7 @@ reads = []  # how long each modal bake's read and check (its first timer tick) h
 def timed_reads(ops_bake):
     """Record how long the modal bake's read and check of the meshes takes: it runs on the
     main thread at the bake's first timer tick, after the redraw that shows the click."""
-    prepare_job = ops_bake.prepare_job
-
-    def timed(*args, **kwargs):
-        begun = time.perf_counter()
-        try:
-            return prepare_job(*args, **kwargs)
-        finally:
-            reads.append(time.perf_counter() - begun)
-
-    ops_bake.prepare_job = timed
+    on_return(ops_bake, "prepare_job", lambda begun: reads.append(time.perf_counter() - begun))
 
 
 def bake_workers():
