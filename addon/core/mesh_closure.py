@@ -43,12 +43,11 @@ one-off calls). Separate components are placed relative to the largest one from 
 the whole comes back fitted rigidly to ``initial`` when given, and ``mesh.py`` places it.
 """
 
-from typing import NamedTuple
-
 import numpy as np
 
 from . import anchor, marching, sparse
 from . import frames as fr
+from .degenerate_frames import frames_without_host, host_triangles, labelled_frames
 from .errors import MorphError
 from .graph import (
     bfs_tree,
@@ -60,9 +59,12 @@ from .graph import (
 )
 from .keyframes import LENGTH_KNEE, positive_lengths
 from .mesh_measures import (
+    KeyMeasures,
     edge_weights_of_lengths,
     in_frame_edges,
+    length_formula_fix,
     local_edges_from_lengths,
+    measure_key,
     pair_rotations,
     pair_weights_of_quality,
     triangle_frames,
@@ -70,6 +72,7 @@ from .mesh_measures import (
 from .mesh_repair import REPAIR_PASSES, repair
 from .quality import QualityMeter
 from .rotations import (
+    proper_polar,
     quat_mul_rows,
     quat_rows_from_matrix,
     rotation_exp,
@@ -87,6 +90,7 @@ from .shared_multigrids import (
     stray_multigrid,
     weights_stray,
 )
+from .sparse import AnchoredPattern
 from .tolerances import tol
 from .topology import connected_components, triangle_adjacency
 
@@ -147,95 +151,11 @@ LIE_STEP_MAXITER = 20
 PAIR_CHUNK = 1 << 15
 
 
-def _host_triangles(bad, pairs):
-    """Per triangle, the nearest triangle with ``bad`` False across adjacent pairs (itself
-    if good; itself too if its component has no good triangle). Topology and mask only."""
-    n_tri = bad.size
-    host = np.arange(n_tri)
-    if not bad.any() or bad.all():
-        return host
-    rows = np.r_[pairs[:, 0], pairs[:, 1]]
-    cols = np.r_[pairs[:, 1], pairs[:, 0]]
-    for child, parent, _ in bfs_tree(rows, cols, n_tri, np.flatnonzero(~bad)):
-        host[child] = host[parent]  # loop over BFS levels
-    return host
-
-
-def _frames_without_host(points, tris, pairs, orphan, good, frames):
-    """One key's frames (T, 3, 3) with those of the triangles ``orphan`` replaced: triangles
-    whose edge-connected component has no triangle good in both keys, so that
-    ``_host_triangles`` leaves them their own frame (rounding noise where their corners are
-    collinear or coincide, which a rigid motion of the keys changes). Each takes the frame
-    of the nearest triangle good in this key (``good``), or, in a component with none (the
-    key is one line there, or every triangle has coincident corners), one frame of the
-    whole component built from its geometry (``_component_frames``). Other triangles keep
-    ``frames``. Topology, masks and the key's points only."""
-    out = np.array(frames, copy=True)
-    host = _host_triangles(~(orphan & good), pairs)
-    reached = orphan & good[host]
-    out[reached] = frames[host[reached]]
-    rest = np.flatnonzero(orphan & ~good[host])
-    if rest.size:
-        out[rest] = _component_frames(points, tris, pairs, rest)
-    return out
-
-
-def _component_frames(points, tris, pairs, sel):
-    """Per triangle of ``sel`` (sorted indices), a frame (k, 3, 3) shared by all triangles
-    of ``sel`` in its edge-connected component: ``_labelled_frames`` of the component's
-    corners (triangles in index order, corners in order). Where every corner is on one line
-    the turn about X is free (any perpendicular): in that key each such triangle's edges
-    lie along X and the relative rotations of the component are the identity, whatever
-    the turn."""
-    comp = connected_components(tris.shape[0], pairs.reshape(-1, 2))[1][sel]
-    _, comp = np.unique(comp, return_inverse=True)
-    m = int(comp.max()) + 1
-    nodes = tris[sel].reshape(-1)
-    frames = _labelled_frames(np.asarray(points, dtype=np.float64)[nodes],
-                              np.repeat(comp, 3), m)
-    return frames[comp]
-
-
-def _labelled_frames(points, label, m):
-    """Per label j (0..m-1), a frame (m, 3, 3) built from the geometry of the points with
-    that label, taken in their order (``anchor.frame_from_nodes`` at the first point, all
-    sets at once): X towards the first point farther than ``tol.coincident`` of the set's
-    reach, Z the normal of X and the first point after it off that line. It turns along
-    with any rigid motion of the points, so quantities measured in it do not depend on the
-    placement. A set on one line gets any perpendicular Z, a set at one point the world
-    axes."""
-    n = label.size
-    position = np.arange(n)
-
-    def first_where(mask):
-        pick = np.full(m, n, dtype=np.int64)
-        np.minimum.at(pick, label[mask], position[mask])
-        return pick
-
-    first = first_where(np.ones(n, dtype=bool))
-    d = points - points[np.minimum(first, n - 1)][label]
-    length = fr.row_norm(d)
-    reach = np.zeros(m)
-    np.maximum.at(reach, label, length)
-    floor = (tol.coincident * reach)[label]
-    far = first_where(length > floor)
-    has_far = far < n
-    x = np.tile([1.0, 0.0, 0.0], (m, 1))
-    x[has_far] = d[far[has_far]] / length[far[has_far], None]
-    off = fr.cross3(x[label], d)
-    off_len = fr.row_norm(off)
-    side = first_where(has_far[label] & (off_len > np.maximum(tol.collinear_sin * length, floor)))
-    has_side = side < n
-    z = fr.any_perpendicular(x)
-    z[has_side] = off[side[has_side]] / off_len[side[has_side], None]
-    return np.stack([x, fr.cross3(z, x), z], axis=-1)
-
-
 def _segment_rigid_fit(src, dst, label, m):
     """Kabsch fits of many point sets at once: segment j = points with label j (0..m-1).
 
     Returns (R (m, 3, 3) proper rotations with dst ~ R (src - c_src) + c_dst, c_src (m, 3),
-    c_dst (m, 3)). Covariances by bincount, one batched SVD.
+    c_dst (m, 3)). Covariances by bincount, one batched SVD (``rotations.proper_polar``).
     """
     count = np.maximum(np.bincount(label, minlength=m), 1).astype(np.float64)
 
@@ -246,58 +166,7 @@ def _segment_rigid_fit(src, dst, label, m):
     a, b = src - c_src[label], dst - c_dst[label]
     h = np.stack([np.bincount(label, a[:, i] * b[:, j], m) for i in range(3) for j in range(3)],
                  axis=1).reshape(m, 3, 3)  # sum a b^T
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(np.swapaxes(vt, 1, 2) @ np.swapaxes(u, 1, 2)))
-    d = np.where(d == 0, 1.0, d)
-    corr = np.ones((m, 3))
-    corr[:, 2] = d
-    rot = np.swapaxes(vt, 1, 2) @ (corr[:, :, None] * np.swapaxes(u, 1, 2))
-    return rot, c_src, c_dst
-
-
-class KeyMeasures(NamedTuple):
-    """What a closure measures on each of its keys alone (``measure_key``): side lengths
-    (T, 3), triangle frames (T, 3, 3) and whether each is valid (T,), triangle qualities
-    (T,), the in-frame edges p1 - p0, p2 - p0 (T, 2, 3) in those frames and what the
-    side-length formula misses of them (float32, ``local_edges_from_lengths``), and
-    optionally the signed dihedral angles (P,) of the closure's adjacent pairs in those
-    frames (``MeshClosure.dihedrals``). A K-key bake measures a key once for the segments it
-    ends and starts; a closure recomputes only the rows of its degenerate triangles, whose
-    frames are their hosts' (which depend on both keys)."""
-    lengths: np.ndarray
-    frames: np.ndarray
-    valid: np.ndarray
-    quality: np.ndarray
-    local: np.ndarray = None
-    length_fix: np.ndarray = None
-    dihedrals: np.ndarray = None
-
-
-def measure_key(points, tris, dihedrals=None):
-    """``KeyMeasures`` of one key (n, 3) of the triangles (T, 3); ``dihedrals``: the key's
-    signed dihedral angles (P,) when measured already (kept as they are)."""
-    points = np.asarray(points, dtype=np.float64)
-    # the corners gathered once (np.take: three times faster than fancy indexing here) for
-    # what triangle_frames, side_lengths and in_frame_edges would each gather again
-    p = np.take(points, tris, axis=0)
-    frames, valid = fr.frame_from_points(p[:, 2], p[:, 0], p[:, 1])  # triangle_frames'
-    edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
-    third = p[:, 2] - p[:, 1]
-    # side_lengths' values to the bit (np.linalg.norm's own sum of squares)
-    lengths = np.stack([np.sqrt(np.add.reduce(e * e, axis=1))
-                        for e in (edges[:, 0], edges[:, 1], third)], axis=1)
-    # F^T e per triangle as e^T F: one batched matmul, several times faster than einsum
-    local = np.matmul(edges, frames)
-    return KeyMeasures(lengths, frames, valid, marching.triangle_quality(points, tris), local,
-                       _length_fix(local, lengths), dihedrals)
-
-
-def _length_fix(exact, lengths):
-    """What the side-length formula misses of the in-frame edges ``exact`` (T, 2, 3) (the
-    rounding of slivers: the sqrt of a difference of squares), blended in so that both keys
-    come back exactly. Stored in float32: the correction is tiny, so its own rounding (1e-7
-    of it) lies far below the keys' float64 rounding, at half the memory."""
-    return (exact - local_edges_from_lengths(lengths)).astype(np.float32)
+    return proper_polar(h), c_src, c_dst
 
 
 def _vertex_tree_levels(levels, n, n_edges):
@@ -329,38 +198,6 @@ def _vertex_tree_levels(levels, n, n_edges):
     return [(runs_child[r0:r1], start_in_level[r0:r1], weight[r0:r1], parent[e0:e1],
              edge[e0:e1], sign[e0:e1])
             for r0, r1, e0, e1 in zip(run_at[:-1], run_at[1:], entry_at[:-1], entry_at[1:])]
-
-
-class AnchoredPattern:
-    """The sparsity of ``CSRMatrix.from_coo(rows, cols, values, (n, n)).with_fixed(fixed)``,
-    kept for matrices of one graph with other values: ``anchored(values)`` builds the same
-    matrix, to the bit (duplicates summed in the same order), without sorting again."""
-
-    def __init__(self, rows, cols, n, fixed):
-        key = np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64)
-        self._order, key = stable_order(key)
-        self._start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        rows, cols = key[self._start] // n, key[self._start] % n
-        fixed_mask = np.zeros(n, dtype=bool)
-        fixed_mask[np.asarray(fixed, dtype=np.int64)] = True
-        self._keep = ~(fixed_mask[rows] | fixed_mask[cols])
-        fixed_idx = np.flatnonzero(fixed_mask)
-        key = np.r_[rows[self._keep], fixed_idx] * n + np.r_[cols[self._keep], fixed_idx]
-        self._fixed_order, key = stable_order(key)
-        self._fixed_start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
-        self._ones = np.ones(fixed_idx.size)
-        key = key[self._fixed_start]
-        self._indptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(np.bincount(key // n, minlength=n), out=self._indptr[1:])
-        self._indices = key % n
-        self.n = n
-
-    def anchored(self, values):
-        """The anchored matrix (n, n) of COO ``values`` in the order of the pattern's entries."""
-        data = np.add.reduceat(np.asarray(values, dtype=np.float64)[self._order], self._start)
-        data = np.r_[data[self._keep], self._ones][self._fixed_order]
-        return sparse.CSRMatrix(self._indptr, self._indices,
-                                np.add.reduceat(data, self._fixed_start), (self.n, self.n))
 
 
 class MeshClosure:
@@ -549,7 +386,7 @@ class MeshClosure:
         quality = np.minimum(m0.quality, m1.quality)
         bad = ~(good0 & good1)
         self._degenerate = np.flatnonzero(bad)
-        self.frame_host = _host_triangles(bad, pairs)
+        self.frame_host = host_triangles(bad, pairs)
         if self._degenerate.size:
             host = self.frame_host[self._degenerate]
             self.frames0[self._degenerate] = self.frames0[host]
@@ -558,10 +395,10 @@ class MeshClosure:
             # frames from each key's own geometry instead of rounding noise
             orphan = bad & (self.frame_host == np.arange(n_tri))
             if orphan.any():
-                self.frames0 = _frames_without_host(self.v0, tris, pairs, orphan, good0,
-                                                    self.frames0)
-                self.frames1 = _frames_without_host(self.v1, tris, pairs, orphan, good1,
-                                                    self.frames1)
+                self.frames0 = frames_without_host(self.v0, tris, pairs, orphan, good0,
+                                                   self.frames0)
+                self.frames1 = frames_without_host(self.v1, tris, pairs, orphan, good1,
+                                                   self.frames1)
         self._deg_local = []
         self._length_fix = []
         key_local = []
@@ -574,7 +411,7 @@ class MeshClosure:
             if deg.size:
                 exact, fix = exact.copy(), fix.copy()
                 exact[deg] = in_frame_edges(key, tris[deg], rot[deg])
-                fix[deg] = _length_fix(exact[deg], m.lengths[deg])
+                fix[deg] = length_formula_fix(exact[deg], m.lengths[deg])
             key_local.append(exact)
             self._deg_local.append(exact[deg])
             self._length_fix.append(fix)
@@ -1254,7 +1091,7 @@ class MeshClosure:
         """The code the solves use, measured on a shape: relative rotations F_k^T F_l (P, 3, 3)
         of the adjacent pairs and in-frame edges (T, 2, 3) (degenerate triangles in their
         hosts' frames, and those without a host in frames of the shape's own geometry, as
-        in the keys: ``_frames_without_host``)."""
+        in the keys: ``frames_without_host``)."""
         rot, valid = triangle_frames(points, self.tris, return_valid=True)
         if self._degenerate.size:
             host = self.frame_host[self._degenerate]
@@ -1264,7 +1101,7 @@ class MeshClosure:
             if orphan.any():
                 good = valid & (marching.triangle_quality(points, self.tris)
                                 >= tol.degenerate_quality)
-                rot = _frames_without_host(points, self.tris, self.pairs, orphan, good, rot)
+                rot = frames_without_host(points, self.tris, self.pairs, orphan, good, rot)
         return pair_rotations(rot, self.pairs), in_frame_edges(points, self.tris, rot)
 
     def solve(self, f, initial=None, *, fit_initial=True, target=None):
@@ -1405,7 +1242,7 @@ class MeshClosure:
         # (``anchor.shorter_turn``). The same for every placement of the keys and every f:
         # a frame of the in-between's own shape changed with f, and a part curling through
         # straight while turning half a turn switched its way round there.
-        key_frame = _labelled_frames(placed[0], label, m)
+        key_frame = labelled_frames(placed[0], label, m)
         own = np.swapaxes(rots[0], 1, 2) @ key_frame
         own_t = np.swapaxes(own, 1, 2)
         key_turn = _segment_rigid_fit(placed[0], placed[1], label, m)[0]

@@ -36,7 +36,7 @@ aggregates instead (``shared_multigrids.stray_multigrid``), as its PCG would oth
 times the iterations. The preconditioner only changes the rounding of a
 converged solve, and which one a segment takes depends on its keys and all keys alone, so a
 frame comes out the same whichever segments were solved before it. What a closure measures
-on one key alone (``mesh_closure.measure_key``: with its dihedral angles, measured with
+on one key alone (``mesh_measures.measure_key``: with its dihedral angles, measured with
 the code) is kept for the latest keys, so a key that ends one segment and starts the next is
 measured once; so is what a segment's quality meter measures on it (``QualityMeter(like=)``).
 At a key's own time the in-between is that key (its code is the key's), without a solve.
@@ -56,8 +56,8 @@ from . import keyframes as kf
 from . import marching
 from .errors import MorphError
 from .mesh import METHODS, anchor_frame, anchor_triangle, key_report, whole_shape_turns
-from .mesh_closure import MeshClosure, measure_key
-from .mesh_measures import side_lengths, triangle_frames
+from .mesh_closure import MeshClosure
+from .mesh_measures import measure_key, side_lengths, triangle_frames
 from .quality import QualityMeter
 from .tolerances import tol
 from .topology import check_has_faces, face_centres, triangulate_with_centres, weld_groups
@@ -218,7 +218,7 @@ class MeshKeysBlender:
         return int(seg), int((seg + 1) % self.count)
 
     def _measure(self, key):
-        """``mesh_closure.measure_key`` of key ``key``, kept for the keys of the latest
+        """``mesh_measures.measure_key`` of key ``key``, kept for the keys of the latest
         segments (those of the cached closures and the next one's)."""
         if key in self._measures:
             self._measures.move_to_end(key)

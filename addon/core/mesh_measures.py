@@ -6,9 +6,13 @@ lengths, ``local_edges_from_lengths``), and the relative rotations F_k^T F_l of 
 pairs (``pair_rotations``): the intrinsic code that ``mesh_closure`` blends and closes, and
 that its repair (``mesh_repair``) measures on the straight line. The weights of the two
 solves come from the keys' side lengths (the position solve's, ``edge_weights_of_lengths``)
-and triangle qualities (the frame solve's, ``pair_weights_of_quality``). Functions of the
-points and triangles alone: no closure state.
+and triangle qualities (the frame solve's, ``pair_weights_of_quality``). All a closure
+measures on one key alone is one ``KeyMeasures`` (``measure_key``), so that the segments of a
+K-key bake that meet at a key measure it once. Functions of the points and triangles alone: no
+closure state.
 """
+
+from typing import NamedTuple
 
 import numpy as np
 
@@ -98,3 +102,48 @@ def key_pair_weights(points, tris, pairs):
     triangle qualities; ``MeshClosure`` takes each triangle's worse quality of its two keys)."""
     quality = marching.triangle_quality(points, tris)
     return pair_weights_of_quality(quality, quality >= tol.degenerate_quality, pairs)
+
+
+class KeyMeasures(NamedTuple):
+    """What a closure measures on each of its keys alone (``measure_key``): side lengths
+    (T, 3), triangle frames (T, 3, 3) and whether each is valid (T,), triangle qualities
+    (T,), the in-frame edges p1 - p0, p2 - p0 (T, 2, 3) in those frames and what the
+    side-length formula misses of them (float32, ``local_edges_from_lengths``), and
+    optionally the signed dihedral angles (P,) of the closure's adjacent pairs in those
+    frames (``MeshClosure.dihedrals``). A K-key bake measures a key once for the segments it
+    ends and starts; a closure recomputes only the rows of its degenerate triangles, whose
+    frames are their hosts' (which depend on both keys)."""
+    lengths: np.ndarray
+    frames: np.ndarray
+    valid: np.ndarray
+    quality: np.ndarray
+    local: np.ndarray = None
+    length_fix: np.ndarray = None
+    dihedrals: np.ndarray = None
+
+
+def measure_key(points, tris, dihedrals=None):
+    """``KeyMeasures`` of one key (n, 3) of the triangles (T, 3); ``dihedrals``: the key's
+    signed dihedral angles (P,) when measured already (kept as they are)."""
+    points = np.asarray(points, dtype=np.float64)
+    # the corners gathered once (np.take: three times faster than fancy indexing here) for
+    # what triangle_frames, side_lengths and in_frame_edges would each gather again
+    p = np.take(points, tris, axis=0)
+    frames, valid = fr.frame_from_points(p[:, 2], p[:, 0], p[:, 1])  # triangle_frames'
+    edges = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=1)
+    third = p[:, 2] - p[:, 1]
+    # side_lengths' values to the bit (np.linalg.norm's own sum of squares)
+    lengths = np.stack([np.sqrt(np.add.reduce(e * e, axis=1))
+                        for e in (edges[:, 0], edges[:, 1], third)], axis=1)
+    # F^T e per triangle as e^T F: one batched matmul, several times faster than einsum
+    local = np.matmul(edges, frames)
+    return KeyMeasures(lengths, frames, valid, marching.triangle_quality(points, tris), local,
+                       length_formula_fix(local, lengths), dihedrals)
+
+
+def length_formula_fix(exact, lengths):
+    """What the side-length formula misses of the in-frame edges ``exact`` (T, 2, 3) (the
+    rounding of slivers: the sqrt of a difference of squares), blended in so that both keys
+    come back exactly. Stored in float32: the correction is tiny, so its own rounding (1e-7
+    of it) lies far below the keys' float64 rounding, at half the memory."""
+    return (exact - local_edges_from_lengths(lengths)).astype(np.float32)

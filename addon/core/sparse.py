@@ -6,7 +6,9 @@ is an array whose *last* axis indexes the right-hand sides (``(n, m)`` for a sca
 ``(n, b, m)`` for a matrix of ``b x b`` blocks), and CG runs one independent recurrence per
 right-hand side, vectorized.
 
-- ``CSRMatrix``: scalar entries, built from COO triplets (duplicates are summed).
+- ``CSRMatrix``: scalar entries, built from COO triplets (duplicates are summed);
+  ``AnchoredPattern`` keeps the sparsity of one with fixed rows (``with_fixed``) for other
+  values on the same graph.
 - ``BlockELLMatrix``: ``b x b`` blocks, each row a diagonal block plus a few off-diagonal
   slots (ELLPACK layout: a triangle has at most a few neighbours, so padding is cheap and the
   product is a handful of batched matmuls, no scatter).
@@ -356,6 +358,38 @@ class CSRMatrix:
         return CSRMatrix._from_sorted(np.insert(rows, at, fixed_idx),
                                       np.insert(cols, at, fixed_idx),
                                       np.insert(vals, at, 1.0), self.shape)
+
+
+class AnchoredPattern:
+    """The sparsity of ``CSRMatrix.from_coo(rows, cols, values, (n, n)).with_fixed(fixed)``,
+    kept for matrices of one graph with other values: ``anchored(values)`` builds the same
+    matrix, to the bit (duplicates summed in the same order), without sorting again."""
+
+    def __init__(self, rows, cols, n, fixed):
+        key = np.asarray(rows, dtype=np.int64) * n + np.asarray(cols, dtype=np.int64)
+        self._order, key = stable_order(key)
+        self._start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        rows, cols = key[self._start] // n, key[self._start] % n
+        fixed_mask = np.zeros(n, dtype=bool)
+        fixed_mask[np.asarray(fixed, dtype=np.int64)] = True
+        self._keep = ~(fixed_mask[rows] | fixed_mask[cols])
+        fixed_idx = np.flatnonzero(fixed_mask)
+        key = np.r_[rows[self._keep], fixed_idx] * n + np.r_[cols[self._keep], fixed_idx]
+        self._fixed_order, key = stable_order(key)
+        self._fixed_start = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+        self._ones = np.ones(fixed_idx.size)
+        key = key[self._fixed_start]
+        self._indptr = np.zeros(n + 1, dtype=np.int64)
+        np.cumsum(np.bincount(key // n, minlength=n), out=self._indptr[1:])
+        self._indices = key % n
+        self.n = n
+
+    def anchored(self, values):
+        """The anchored matrix (n, n) of COO ``values`` in the order of the pattern's entries."""
+        data = np.add.reduceat(np.asarray(values, dtype=np.float64)[self._order], self._start)
+        data = np.r_[data[self._keep], self._ones][self._fixed_order]
+        return CSRMatrix(self._indptr, self._indices,
+                         np.add.reduceat(data, self._fixed_start), (self.n, self.n))
 
 
 @dataclass

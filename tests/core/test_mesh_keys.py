@@ -8,7 +8,8 @@ import pytest
 from addon.core import MeshKeysBlender, blend_mesh, blend_mesh_keys
 from addon.core.errors import MorphError
 from addon.core.frames import rigid_fit, unit
-from addon.core.mesh_closure import MeshClosure, measure_key
+from addon.core.mesh_closure import MeshClosure
+from addon.core.mesh_measures import measure_key
 from addon.core.quality import QualityMeter
 from addon.core.topology import triangle_adjacency
 from tests.core.keys_checks import derivative_jumps, rigid
