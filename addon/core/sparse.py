@@ -78,18 +78,10 @@ class CSRMatrix:
         """Column of every stored entry (nnz,) int64, row after row."""
         return self._indices if self._indices is not None else self._entries_from_ell()[0]
 
-    @indices.setter
-    def indices(self, value):
-        self._indices = value
-
     @property
     def data(self):
         """Value of every stored entry (nnz,), in the order of ``indices``."""
         return self._data if self._data is not None else self._entries_from_ell()[1]
-
-    @data.setter
-    def data(self, value):
-        self._data = value
 
     @property
     def dtype(self):
@@ -252,8 +244,9 @@ class CSRMatrix:
         the caller's matrix and its caches)."""
         if np.dtype(dtype) == self.dtype:
             return self
-        out = CSRMatrix(self.indptr, self.indices, self.data, self.shape)
-        out.data = self.data.astype(dtype)
+        data = self.data
+        out = CSRMatrix(self.indptr, self.indices, data, self.shape)
+        out._data = data.astype(dtype)  # the constructor's entries are float64
         return out
 
     def matvec(self, x):
