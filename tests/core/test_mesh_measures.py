@@ -4,9 +4,11 @@ those rebuilt ones; pair rotations carry one triangle's frame onto its neighbour
 
 import numpy as np
 
+from addon.core.marching import triangle_quality
 from addon.core.mesh_measures import (
     in_frame_edges,
     local_edges_from_lengths,
+    measure_key,
     pair_rotations,
     side_lengths,
     triangle_frames,
@@ -40,3 +42,30 @@ def test_edges_measured_in_the_own_frame_are_those_rebuilt_from_the_side_lengths
     pairs = rng.integers(0, 20, (15, 2))
     rel = pair_rotations(frames, pairs)
     assert np.allclose(frames[pairs[:, 0]] @ rel, frames[pairs[:, 1]], atol=1e-12)
+
+
+def test_a_key_measured_at_once_is_each_measure_taken_alone():
+    """measure_key gathers the corners once for all its measures: the side lengths, frames
+    and qualities are those measured alone, to the bit; the in-frame edges are
+    ``in_frame_edges``' to rounding, and the length fix brings the edges rebuilt from the
+    side lengths back to them, to its float32 rounding (a sliver and a collapsed triangle
+    among generic ones)."""
+    rng = np.random.default_rng(2)
+    p = rng.standard_normal((40, 3))
+    tris = rng.permutation(40)[:39].reshape(13, 3)
+    p[tris[3, 2]] = 0.5 * (p[tris[3, 0]] + p[tris[3, 1]]) + 1e-9  # a sliver
+    p[tris[7, 1]] = p[tris[7, 0]]  # two corners coincide
+    dihedrals = rng.standard_normal(5)
+    m = measure_key(p, tris, dihedrals=dihedrals)
+    frames, valid = triangle_frames(p, tris, return_valid=True)
+    assert np.array_equal(m.lengths, side_lengths(p, tris))
+    assert np.array_equal(m.frames, frames) and np.array_equal(m.valid, valid)
+    assert np.array_equal(m.quality, triangle_quality(p, tris))
+    assert not m.valid[7]
+    np.testing.assert_allclose(m.local, in_frame_edges(p, tris, frames), rtol=0, atol=1e-14)
+    assert m.length_fix.dtype == np.float32
+    rebuilt = local_edges_from_lengths(m.lengths) + m.length_fix
+    scale = np.abs(m.local - local_edges_from_lengths(m.lengths)).max()
+    assert scale > 0  # the sliver's rebuilt edges do miss something
+    np.testing.assert_allclose(rebuilt, m.local, rtol=0, atol=1e-6 * scale + 1e-15)
+    assert m.dihedrals is dihedrals

@@ -5,6 +5,7 @@ import pytest
 
 from addon.core.sparse import (
     AggregationAMG,
+    AnchoredPattern,
     BlockELLMatrix,
     ChebyshevSolve,
     ComponentBlockMatrix,
@@ -220,6 +221,25 @@ def test_edge_laplacian_and_with_fixed_equal_their_coo_builds():
     assert np.allclose(constrained.toarray(), dense, rtol=1e-14, atol=0.0)
     with pytest.raises(ValueError, match="edge end outside"):
         CSRMatrix.edge_laplacian([0], [n], [1.0], n)
+
+
+def test_anchored_pattern_builds_from_coo_with_fixed_to_the_bit():
+    """The pattern kept for one graph gives, for any values on its entries, the matrix that
+    from_coo and with_fixed build from scratch, bit for bit (repeated entries, a fixed row
+    with entries and one without, a node on no entry)."""
+    rng = np.random.default_rng(21)
+    n = 25
+    rows = rng.integers(0, n - 1, 150)  # node n - 1 is on no entry
+    cols = rng.integers(0, n - 1, 150)
+    fixed = [0, 7, 8, n - 1]
+    pattern = AnchoredPattern(rows, cols, n, fixed)
+    for _ in range(3):
+        values = rng.standard_normal(rows.size)
+        got = pattern.anchored(values)
+        ref = CSRMatrix.from_coo(rows, cols, values, (n, n)).with_fixed(fixed)
+        for name in ("indptr", "indices", "data"):
+            assert np.array_equal(getattr(got, name), getattr(ref, name)), name
+        assert got.shape == ref.shape
 
 
 def test_with_fixed_gives_the_constrained_solution():
