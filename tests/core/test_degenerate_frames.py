@@ -2,8 +2,6 @@
 good triangle across the dual graph, a set's frame is ``anchor.frame_from_nodes`` of the set
 at its first point, and a component's frame turns with a rigid motion of its points."""
 
-from collections import deque
-
 import numpy as np
 
 from addon.core.anchor import frame_from_nodes
@@ -16,6 +14,7 @@ from addon.core.degenerate_frames import (
 from addon.core.frames import matrix_from_quat
 from addon.core.tolerances import tol
 from addon.core.topology import triangle_adjacency
+from tests.core.graph_checks import queue_bfs_distances
 
 
 def grid_triangles(n, offset=0):
@@ -30,28 +29,10 @@ def grid_points(n, rng):
     return np.c_[u.ravel(), v.ravel(), 0.3 * rng.standard_normal(n * n)]
 
 
-def hop_distances(pairs, n_tri, source):
-    """Hops from ``source`` to every triangle across adjacent pairs (-1: not reached), one
-    plain breadth-first search."""
-    neighbours = [[] for _ in range(n_tri)]
-    for k, l in pairs:
-        neighbours[k].append(l)
-        neighbours[l].append(k)
-    dist = np.full(n_tri, -1)
-    dist[source] = 0
-    queue = deque([source])
-    while queue:
-        k = queue.popleft()
-        for l in neighbours[k]:
-            if dist[l] < 0:
-                dist[l] = dist[k] + 1
-                queue.append(l)
-    return dist
-
-
 def test_a_bad_triangle_is_hosted_by_a_nearest_good_one_of_its_component():
     """Two grids: one with a few good triangles, one all bad (its triangles host
-    themselves). Each host is good and no good triangle is nearer (plain BFS per triangle)."""
+    themselves). Each host is good and no good triangle is nearer (a textbook queue BFS
+    from each triangle)."""
     tris = np.r_[grid_triangles(7), grid_triangles(4, offset=49)]
     pairs = triangle_adjacency(tris).pairs
     n_tri = tris.shape[0]
@@ -59,8 +40,9 @@ def test_a_bad_triangle_is_hosted_by_a_nearest_good_one_of_its_component():
     bad = np.ones(n_tri, dtype=bool)
     bad[[3, 40, 61]] = False
     host = host_triangles(bad, pairs)
+    rows, cols = np.r_[pairs[:, 0], pairs[:, 1]], np.r_[pairs[:, 1], pairs[:, 0]]
     for k in range(n_tri):
-        dist = hop_distances(pairs, n_tri, k)
+        dist = queue_bfs_distances(rows, cols, n_tri, [k])
         if k >= first:  # the all-bad grid
             assert host[k] == k
             continue
