@@ -46,6 +46,24 @@ def dot3(a, b):
     return total
 
 
+# Products on long arrays go through einsum (without ``optimize``), never through 2-D
+# ``@`` / np.dot / vdot / inner / linalg.norm of a vector: numpy hands those to BLAS, and
+# OpenBLAS, given enough work, wakes its worker thread, which then spins for tens of
+# milliseconds of CPU (and system time) after every call, more than the product costs.
+# In Blender numpy is imported before the add-on, so OPENBLAS_NUM_THREADS cannot be relied
+# on. Batched (N, 3, 3) matmuls are fine: each 3 x 3 product is too small to be threaded.
+
+def rotate_points(points, rot):
+    """``points @ swapaxes(rot, -1, -2)``: rows (..., n, d) turned by rotations (..., d, d)
+    (batch axes broadcast), without BLAS (see above); equal to matmul up to rounding."""
+    return np.einsum("...ij,...nj->...ni", rot, points)
+
+
+def long_dot(a, b):
+    """The dot product of two 1-D arrays, without BLAS (see above)."""
+    return float(np.einsum("i,i->", a, b))
+
+
 def hypot_unit(x, y):
     """sqrt(x^2 + y^2) for components of unit vectors (nothing to overflow): several times
     faster than np.hypot, to rounding the same."""

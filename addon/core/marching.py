@@ -858,9 +858,9 @@ def encode(plan, p):
     turn = _frame_turns(plan, rf, quat)
     del quat
     main_rot, main_org = rf[0], r0[0]
-    root_offset = (r0 - main_org) @ main_rot
+    root_offset = frames.rotate_points(r0 - main_org, main_rot.T)
     root_rotation = frames.quat_from_matrix(np.einsum("ji,kjl->kil", main_rot, rf))
-    loose = (p[plan.loose] - main_org) @ main_rot
+    loose = frames.rotate_points(p[plan.loose] - main_org, main_rot.T)
 
     def sph(v):
         return np.stack(frames.to_spherical(v), axis=1).reshape(-1, 3)

@@ -320,15 +320,15 @@ class MeshBlender:
             rot = whole_shape_turns(shapes, k0[2], k1[2], fs)
             point = shapes[:, self.anchor_tri[0]]
             to_point, _ = anc.anchor_targets("interpolate", k0[0], k0[1], k1[0], k1[1], fs)
-            out = (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
+            out = frames.rotate_points(shapes - point[:, None, :], rot) + to_point[:, None, :]
         elif mode == "fit":
             out = anc.fit_to_linear_blend(shapes, k0[2], k1[2], fs, line_reference)
         else:
-            # anchor.place's motion, with the rotation applied by matmul (BLAS) for speed
+            # anchor.place's motion
             point, frame = anchor_frame(shapes, self.anchor_tri)
             to_point, to_frame = anc.anchor_targets(mode, k0[0], k0[1], k1[0], k1[1], fs)
             rot = to_frame @ np.swapaxes(frame, -1, -2)
-            out = (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
+            out = frames.rotate_points(shapes - point[:, None, :], rot) + to_point[:, None, :]
         if self.welded:  # back to every vertex, each with its own (tiny) key offset
             off0, off1 = self._offsets
             out = out[:, self._expand] + ((1.0 - fs)[:, None, None] * off0

@@ -426,7 +426,8 @@ class MeshClosure:
             # settled to the smallest turn, which moves with the keys as the identity does
             self._turn_1_to_0 = anchor.settle_free_fits(self._turn_1_to_0[None], v1[None], v0,
                                                         np.eye(3)[None])[0]
-        self.v1_aligned = (v1 - v1.mean(0)) @ self._turn_1_to_0.T + v0.mean(0) if n else v1
+        self.v1_aligned = (fr.rotate_points(v1 - v1.mean(0), self._turn_1_to_0) + v0.mean(0)
+                           if n else v1)
         self.tol, self.maxiter = tol, maxiter
         self.frame_maxiter = maxiter if frame_maxiter is None else frame_maxiter
         self.repair_passes = int(repair_passes)
@@ -1193,7 +1194,8 @@ class MeshClosure:
         # solved in the main anchor's frame: PCG stops each coordinate column on its own,
         # so world columns would make the result depend on the keys' orientation
         turn = self._anchor_final[self._main_comp]
-        d, rhs, x0 = d @ turn, rhs @ turn, x0 @ turn
+        turn_t = turn.T  # rows @ turn, as einsum: matmul would wake BLAS threads
+        d, rhs, x0 = (fr.rotate_points(a, turn_t) for a in (d, rhs, x0))
         # candidates (fixed vertices at x0's): x0 itself and the frames' edge vectors
         # integrated along the vertex tree
         tree = np.array(x0, dtype=np.float64)
@@ -1202,7 +1204,7 @@ class MeshClosure:
             tree[child] = np.add.reduceat(pred, start, axis=0) * weight[:, None]
         cands = [x0, tree]
         if previous is not None:  # moved so that its fixed vertices sit where x0's do
-            previous = previous @ turn
+            previous = fr.rotate_points(previous, turn_t)
             fixed = self.fixed_vertices  # one per component, in label order
             cands.append(previous + (x0[fixed] - previous[fixed])[self.vert_comp])
         best, best_res, best_norm = None, None, np.inf
@@ -1225,7 +1227,7 @@ class MeshClosure:
                                  atol=POSITION_TOL_FACTOR * self.tol * scale,
                                  maxiter=self.maxiter, rhs_first=True, overwrite_b=True)
         self._record("positions", info, best_norm, scale)
-        return (best + delta.T) @ turn.T
+        return fr.rotate_points(best + delta.T, turn)
 
 
     def _grow_region(self, mask, rings):
@@ -1384,8 +1386,8 @@ class MeshClosure:
                   for key, rot_k in zip(keys, fits)]
         out = x.copy()
         if loose.size:
-            out[loose] = ((1.0 - f) * (self.v0[loose] @ fits[0].T + shifts[0])
-                          + f * (self.v1[loose] @ fits[1].T + shifts[1]))
+            out[loose] = ((1.0 - f) * (fr.rotate_points(self.v0[loose], fits[0]) + shifts[0])
+                          + f * (fr.rotate_points(self.v1[loose], fits[1]) + shifts[1]))
         if self._n_rigid < 2:
             return out
         others = np.flatnonzero(self._comp_rank > 0)
@@ -1394,7 +1396,7 @@ class MeshClosure:
         pts = x[others]
         rots, centres, placed = [], [], []
         for key, rot_k, shift_k in zip(keys, fits, shifts):
-            placed.append(key[others] @ rot_k.T + shift_k)
+            placed.append(fr.rotate_points(key[others], rot_k) + shift_k)
             rot, centre, target = _segment_rigid_fit(pts, placed[-1], label, m)
             rots.append(rot)
             centres.append(target)
@@ -1420,4 +1422,4 @@ class MeshClosure:
     def _fit_to(self, x, target):
         """Rigid motion of the whole shape fitting its largest component onto ``target``."""
         rot, shift = fr.rigid_fit(x[self._main], target[self._main])
-        return x @ rot.T + shift
+        return fr.rotate_points(x, rot) + shift

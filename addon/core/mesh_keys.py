@@ -258,8 +258,11 @@ class MeshKeysBlender:
         """Target code (side lengths (T_tri, 3), dihedrals (P,)) of key weights w (K,): the
         weighted keys' codes, side lengths kept positive (``keyframes.positive_lengths``)."""
         used = np.flatnonzero(w != 0.0)
-        lengths = kf.positive_lengths(w[used] @ self._lengths[used], self._length_knee)
-        dihedral = w[used] @ self._dihedrals[used] + omega * self._dihedral_period
+        # weighted sums as einsum: a vector-matrix product would wake BLAS threads
+        lengths = kf.positive_lengths(np.einsum("k,kj->j", w[used], self._lengths[used]),
+                                      self._length_knee)
+        dihedral = (np.einsum("k,kj->j", w[used], self._dihedrals[used])
+                    + omega * self._dihedral_period)
         return lengths.reshape(-1, 3), dihedral
 
     def at(self, t):
@@ -341,7 +344,7 @@ class MeshKeysBlender:
                                                              self.timeline.cyclic))
                 to_point = W @ self._anchor_points
             point = shapes[:, self.anchor_tri[0]]
-            return (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + to_point[:, None, :]
+            return fr.rotate_points(shapes - point[:, None, :], rot) + to_point[:, None, :]
         if self.anchor_mode == "fit":
             if linear:
                 return anc.fit_to_linear_blend(shapes, ka[2], kb[2], f)
@@ -360,7 +363,7 @@ class MeshKeysBlender:
         key = self._key_anchors[0 if self.anchor_mode == "source" else -1]
         point, frame = anchor_frame(shapes, self.anchor_tri)
         rot = key[1] @ np.swapaxes(frame, -1, -2)
-        return (shapes - point[:, None, :]) @ np.swapaxes(rot, -1, -2) + key[0]
+        return fr.rotate_points(shapes - point[:, None, :], rot) + key[0]
 
     def _settled_fits(self, shapes, used, a, b):
         """Rigid fits {key: (3, 3)} of the shape (1, m, 3) onto the keys in play (``used``

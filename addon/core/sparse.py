@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .frames import long_dot
 from .graph import stable_order
 
 
@@ -562,7 +563,7 @@ class CGInfo:
 def _dot(a, b):
     """Per-right-hand-side dot products: sum over every axis but the last."""
     if a.ndim == 1:
-        return np.dot(a, b)
+        return long_dot(a, b)
     m = a.shape[-1]
     return np.einsum("ij,ij->j", a.reshape(-1, m), b.reshape(-1, m))
 
@@ -829,8 +830,9 @@ def _spectral_radius_dinv_a(a, dinv, iters=12, seed=1):
     rho = 1.0
     for _ in range(iters):
         y = dinv * a.matvec(x)
-        rho = np.linalg.norm(y) / max(np.linalg.norm(x), 1e-300)
-        x = y / max(np.linalg.norm(y), 1e-300)
+        y_norm = np.sqrt(long_dot(y, y))  # np.linalg.norm would wake BLAS threads
+        rho = y_norm / max(np.sqrt(long_dot(x, x)), 1e-300)
+        x = y / max(y_norm, 1e-300)
     return 1.05 * rho
 
 

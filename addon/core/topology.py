@@ -503,7 +503,9 @@ def coincident_vertices(keys, tol_rel=tol.weld):
     # coincident pair each differs by at most its direction's 1-norm (times the key count)
     dirs = np.array([[0.5773, 0.6151, 0.5369], [0.3813, -0.7012, 0.6024],
                      [-0.6658, 0.2461, 0.7044], [0.7236, 0.5522, -0.4140]])
-    proj = [sum(k @ dirs[(2 * p + i) % 4] / t for i, (k, t) in enumerate(zip(keys, tols)))
+    # (einsum, not k @ dir: a matrix-vector product would wake BLAS threads)
+    proj = [sum(np.einsum("nj,j->n", k, dirs[(2 * p + i) % 4]) / t
+                for i, (k, t) in enumerate(zip(keys, tols)))
             for p in (0, 1)]
     window = [sum(float(np.abs(dirs[(2 * p + i) % 4]).sum()) for i in range(len(keys)))
               * (1.0 + 1e-9) + 1e-12 * float(np.abs(proj[p]).max()) for p in (0, 1)]
