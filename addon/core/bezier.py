@@ -505,9 +505,10 @@ class JointBalancer:
                 coords = coords * length[:, None, :]
                 t_point = (o + _scale(coords[:, 0], x) + _scale(coords[:, 1], y)
                            + _scale(coords[:, 2], z))
-            r, s = W @ self.r, W @ self.s
+            r, s = (np.einsum("tk,k...->t...", W, v) for v in (self.r, self.s))
         if self.any_g1:
-            beta = (W @ self.right) / np.maximum(W @ self.left, _TINY)
+            beta = (np.einsum("tk,k...->t...", W, self.right)
+                    / np.maximum(np.einsum("tk,k...->t...", W, self.left), _TINY))
         out = self._balanced(plain_rows, t_point, r, s, beta)
         # Balancing adds d(t) - sum_k W_k d(k), d = balanced - plain, with the d(k) taken on
         # the keys: nothing is added at the keys.

@@ -162,8 +162,8 @@ def encode_pair(p0, p1, closed, anchor_index, frame="transport", start=None):
         s1 = step_rows(c1)
         _, a_y, a_z = s1
         _, b_y, b_z = step_rows(c0)
-        cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
-        dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
+        cross = fr.long_dot(a_y, b_z) - fr.long_dot(a_z, b_y)
+        dot = fr.long_dot(a_y, b_y) + fr.long_dot(a_z, b_z)
         if abs(cross) + abs(dot) > 0.0:
             # half the turn on each key, so that swapping the keys (psi -> -psi) gives the
             # same pair of codes: blend(p1, p0, 1 - t) = blend(p0, p1, t)
@@ -459,7 +459,7 @@ class PolylineBlender:
                                                     c1.anchor_point, c1.anchor_frame, f)
             rot = to_frame @ np.swapaxes(anchor_frame, -1, -2)
             shift = to_point - np.einsum("tij,tj->ti", rot, canon_point)
-            placed = chains @ np.swapaxes(rot, -1, -2) + shift[:, None, :]
+            placed = fr.rotate_points(chains, rot) + shift[:, None, :]
         if self._unit != 1.0:
             placed = placed * self._unit
         if not self.closed:  # an open chain is in vertex order already

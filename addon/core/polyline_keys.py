@@ -143,8 +143,8 @@ def _fit_angle(code, ref):
     it is undefined (no turn vector of one is off X in the other's sense)."""
     _, a_y, a_z = pg.step_rows(code)
     _, b_y, b_z = pg.step_rows(ref)
-    cross = np.dot(a_y, b_z) - np.dot(a_z, b_y)
-    dot = np.dot(a_y, b_y) + np.dot(a_z, b_z)
+    cross = fr.long_dot(a_y, b_z) - fr.long_dot(a_z, b_y)
+    dot = fr.long_dot(a_y, b_y) + fr.long_dot(a_z, b_z)
     if not abs(cross) + abs(dot) > 0.0:
         return None
     return -np.arctan2(cross, dot)
@@ -512,7 +512,8 @@ class PolylineKeysBlender:
                         parts[i] = np.empty((T,) + v.shape[1:])
                     parts[i][sel] = v
             return tuple(parts)
-        rho = np.maximum(W @ self._rho, 0.0)
+        # the keys' codes weighted by einsum: W @ codes would wake BLAS threads
+        rho = np.maximum(np.einsum("tk,kn->tn", W, self._rho), 0.0)
         # a twist belongs to a degenerate step of one key: the nearer key's of the segment
         near = np.where(f < 0.5, seg, (seg + 1) % self.count)
         if self._sides is not None:  # each segment its own codes of the keys
@@ -526,10 +527,10 @@ class PolylineKeysBlender:
                      + omega[:, None] * sides["period"][seg])
             phi = np.einsum("tk,tkm->tm", W, sides["phi"][seg])
             return rho, theta, phi, sides["twist"][seg, near]
-        theta = W @ self._theta + omega[:, None] * self._theta_period
+        theta = np.einsum("tk,kn->tn", W, self._theta) + omega[:, None] * self._theta_period
         if self._phi is None:
             return rho, theta, None, None
-        phi = W @ self._phi
+        phi = np.einsum("tk,kn->tn", W, self._phi)
         twist = np.stack([self.codes[j].twist for j in near])
         return rho, theta, phi, twist
 
@@ -664,7 +665,7 @@ class PolylineKeysBlender:
             to_point, to_frame = self._anchor_targets(W, omega, seg, u, f)
             rot = to_frame @ np.swapaxes(anchor_frame, -1, -2)
             shift = to_point - np.einsum("tij,tj->ti", rot, canon_point)
-            placed = chains @ np.swapaxes(rot, -1, -2) + shift[:, None, :]
+            placed = fr.rotate_points(chains, rot) + shift[:, None, :]
         if self._unit != 1.0:
             placed = placed * self._unit
         self._report = None

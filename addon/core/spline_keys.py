@@ -316,7 +316,7 @@ class SplineKeysBlender:
                 pts = np.einsum("tk,k...->t...", W, self._points[i])
             else:
                 pts = np.asarray(eng.at(times), dtype=np.float64)
-            radius, tilt, weights = (W @ v for v in self._attrs[i])
+            radius, tilt, weights = (np.einsum("tk,k...->t...", W, v) for v in self._attrs[i])
             rep = {"kind": a.kind, "resampled": i in self._resampled}
             if i in self._planar:
                 rep["planar"] = self._planar[i]
