@@ -37,5 +37,6 @@ if [ "$scenario" = report ] && finished; then
 fi
 kill "$pid" 2>/dev/null
 wait "$pid" 2>/dev/null
+cp /tmp/*.crash.txt "$out/" 2>/dev/null  # Blender's backtrace if it crashed
 finished || { echo "gui_scenario: $scenario did not finish (see $out/result.json, $out/blender.log)" >&2; rc=4; }
 exit $rc

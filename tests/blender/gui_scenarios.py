@@ -19,7 +19,9 @@ after the Bake button: In-betweens changed in the redo panel by Ctrl+C / Ctrl+V 
 field, then the sidebar and the next bake), ``eyedropper`` (E over the Target field, a click
 on a third object in the viewport; the selection is left alone), ``first_feedback`` (the Bake
 button and Live Preview: what the panel draws before the meshes are read, screenshots; Esc
-while the preview's engine is prepared).
+while the preview's engine is prepared), ``cancel`` (Blender ending our running modals: a
+file loaded, File > New, while the Bake button's bake computes and while Live Preview starts,
+each after a save mid-way, then the same two in a second window that is closed).
 """
 
 import hashlib
@@ -911,11 +913,264 @@ def scenario_first_feedback():
     cls.draw = draw
 
 
+class TimerSpy(bpy.types.Operator):
+    """A modal operator of the scenario that counts the TIMER events of its window: a modal
+    handler added later sees an event before the older ones do, so it sees every window
+    timer's events, and a modal operator that ended without removing its timer leaves them
+    coming."""
+
+    bl_idname = "wm.intrinsic_morph_test_timer_spy"
+    bl_label = "Timer spy (test)"
+    seen = {"timer": 0, "spy": 0}  # "spy": which spy counts now (an older one ends)
+
+    def invoke(self, context, event):
+        TimerSpy.seen.update(timer=0, spy=TimerSpy.seen["spy"] + 1)
+        self.spy = TimerSpy.seen["spy"]
+        context.window_manager.modal_handler_add(self)
+        return {"RUNNING_MODAL"}
+
+    def modal(self, context, event):
+        if self.spy != TimerSpy.seen["spy"]:
+            return {"CANCELLED", "PASS_THROUGH"}
+        if event.type == "TIMER":
+            TimerSpy.seen["timer"] += 1
+        return {"PASS_THROUGH"}
+
+
+def timer_events_over(seconds):
+    """TIMER events the first window gets in the next ``seconds`` (a generator), counted by
+    a new TimerSpy (a file load ends it with every other modal operator)."""
+    with ui_context():
+        bpy.ops.wm.intrinsic_morph_test_timer_spy("INVOKE_DEFAULT")
+    yield seconds
+    seen = TimerSpy.seen["timer"]
+    TimerSpy.seen["spy"] += 1  # the spy ends at its next event
+    return seen
+
+
+def threads_named(name):
+    import threading
+
+    return [t for t in threading.enumerate() if t.name == name]
+
+
+def view3d_context(window):
+    """A context override of the 3D viewport of ``window``."""
+    area = next(a for a in window.screen.areas if a.type == "VIEW_3D")
+    region = next(r for r in area.regions if r.type == "WINDOW")
+    return bpy.context.temp_override(window=window, area=area, region=region)
+
+
+def new_window():
+    """A second main window (Window > New Main Window), as a user opens one."""
+    before = list(bpy.context.window_manager.windows)
+    with ui_context():
+        bpy.ops.wm.window_new_main()
+    return next(w for w in bpy.context.window_manager.windows if w not in before)
+
+
+def close_window(window):
+    with bpy.context.temp_override(window=window):
+        bpy.ops.wm.window_close()
+
+
+def scenario_cancel():
+    """Blender ends a running modal of ours (``cancel()``): a file loaded while the Bake
+    button's bake computes and while Live Preview's engine is being prepared (each after a
+    save of the file mid-way), then the same two in a second window that is closed. The
+    preview's engine preparation is held (as in first_feedback) until the cancel is over,
+    so the cancel always comes while it is preparing."""
+    import threading
+
+    out_dir = os.path.dirname(RESULT)
+    user_file = os.path.join(out_dir, "user.blend")
+    bpy.utils.register_class(TimerSpy)
+    ops_bake = sys.modules[PACKAGE + ".blender.ops_bake"]
+    ops_preview = sys.modules[PACKAGE + ".blender.ops_preview"]
+    cancels = []  # the operators whose cancel() Blender called, in order
+    originals = {}
+
+    def logging_cancel(real, name):
+        # exactly (self, context): Blender passes as many arguments as the method declares
+        def cancel(self, context):
+            cancels.append(name)
+            return real(self, context)
+        return cancel
+
+    for cls in (bpy.types.INTRINSIC_MORPH_OT_bake, bpy.types.INTRINSIC_MORPH_OT_preview):
+        originals[cls] = cls.cancel
+        cls.cancel = logging_cancel(cls.cancel, cls.__name__)
+    gate, workers = threading.Event(), []
+    worker_class = ops_preview.PreviewWorker
+
+    class HeldWorker(worker_class):
+        def __init__(self, build, known, *args, **kwargs):
+            def held():
+                gate.wait(120)
+                return build()
+            super().__init__(held, known, *args, **kwargs)
+            workers.append(self)
+
+    ops_preview.PreviewWorker = HeldWorker
+    count = 60  # in-betweens: seconds of computing on a 61 x 61 grid
+
+    def bake_state(**extra):
+        bakers = threads_named("intrinsic_morph bake")
+        return dict(extra, modal=modal_running(), progress=dict(ops_bake.progress_state),
+                    cancels=list(cancels), bakers=len(bakers),
+                    done=[w.done for w in bakers], total=count + 2)
+
+    def preview_state(**extra):
+        return dict(extra, modal=modal_running(), starting=sorted(ops_preview.starting),
+                    cached=sorted(ops_preview._cache), cancels=list(cancels),
+                    preview=preview_objects(), fields=panel_fields(),
+                    alive=[w.alive for w in workers],
+                    polling=bpy.app.timers.is_registered(ops_preview._poll_workers))
+
+    def start_bake(context):
+        with context:
+            return sorted(bpy.ops.intrinsic_morph.bake(
+                "INVOKE_DEFAULT", count=count, frame_start=1, frame_end=count + 1,
+                output="SHAPE_KEYS"))
+
+    def until_computing():
+        begun = time.perf_counter()
+        while not (ops_bake.progress_state.get("phase") == "Computing"
+                   and ops_bake.progress_state.get("done")) and \
+                time.perf_counter() - begun < 60:
+            yield 0.05
+
+    def until_baker_ended(baker):
+        begun = time.perf_counter()
+        while baker.is_alive() and time.perf_counter() - begun < 120:
+            yield 0.1
+
+    def start_preview(context):
+        with context:
+            return sorted(bpy.ops.intrinsic_morph.preview("INVOKE_DEFAULT", action="START"))
+
+    def until_preparing():
+        begun = time.perf_counter()
+        while (ops_preview.starting.get(bpy.context.scene.name, {}).get("phase")
+               != ops_bake.PHASE_PREPARING) and time.perf_counter() - begun < 60:
+            yield 0.05
+
+    # (not under a context override: the load frees the area and region it names)
+    def load_home():
+        bpy.ops.wm.read_homefile()
+
+    def open_user_file():
+        bpy.ops.wm.open_mainfile(filepath=user_file)
+        select_pair(bpy.data.objects["Source"], bpy.data.objects["Target"])
+
+    # --- the Bake button's bake, then a file is loaded (File > New)
+    make_grid_pair(60)
+    window, _, _ = view3d()
+    subprocess.run(["xdotool", "mousemove", str(window.x + 300), str(window.y + 500)],
+                   check=True, timeout=10)  # over the viewport: no tooltip's timer
+    with ui_context():
+        bpy.ops.wm.save_as_mainfile(filepath=user_file)
+    yield 0.5
+    idle = yield from timer_events_over(1.0)
+    record("bake before", idle_timer_events=idle)
+    returned = start_bake(ui_context())
+    yield from until_computing()
+    running = yield from timer_events_over(0.5)  # the bake's own poll timer
+    with ui_context():
+        bpy.ops.wm.save_mainfile()  # the user saves while it computes
+    bakers = threads_named("intrinsic_morph bake")
+    record("bake running", **bake_state(returned=returned, timer_events=running))
+    load_home()
+    yield 0.5
+    after = yield from timer_events_over(1.0)
+    record("bake file loaded", **bake_state(timer_events=after))
+    for baker in bakers:
+        yield from until_baker_ended(baker)
+    record("bake worker ended", **bake_state(), ended=[not b.is_alive() for b in bakers],
+           final_done=[b.done for b in bakers])
+    open_user_file()
+    yield 0.5
+    record("bake file reopened", **bake_state())
+
+    # --- Live Preview's start (its engine being prepared), then a file is loaded
+    push_undo("selected")
+    yield 0.5
+    record("preview before", **preview_state())
+    returned = start_preview(ui_context())
+    yield from until_preparing()
+    running = yield from timer_events_over(0.5)  # the preview start's timer
+    with ui_context():
+        bpy.ops.wm.save_mainfile()  # the file now holds the preview copy, the source hidden
+    record("preview preparing", **preview_state(returned=returned, timer_events=running,
+                                                 building=bool(workers) and not workers[-1].ready))
+    load_home()
+    yield 0.5
+    after = yield from timer_events_over(1.0)
+    record("preview file loaded", **preview_state(timer_events=after))
+    gate.set()
+    begun = time.perf_counter()
+    while any(w.alive for w in workers) and time.perf_counter() - begun < 120:
+        yield 0.1
+    yield 0.5
+    record("preview worker ended", **preview_state())
+    open_user_file()
+    yield 0.5
+    record("preview file reopened", **preview_state())
+
+    # --- the same two in a second window, which the user closes
+    gate.clear()
+    push_undo("reopened")
+    yield 0.5
+    record("window bake before", **bake_state())
+    second = new_window()
+    yield 1.0
+    returned = start_bake(view3d_context(second))
+    yield from until_computing()
+    bakers = threads_named("intrinsic_morph bake")
+    record("window bake running", **bake_state(returned=returned, windows=len(
+        bpy.context.window_manager.windows)))
+    close_window(second)
+    yield 0.5
+    record("window bake closed", **bake_state(windows=len(bpy.context.window_manager.windows)))
+    for baker in bakers:
+        yield from until_baker_ended(baker)
+    yield 0.5
+    record("window bake worker ended", **bake_state(), ended=[not b.is_alive() for b in bakers],
+           final_done=[b.done for b in bakers])
+
+    record("window preview before", **preview_state())
+    second = new_window()
+    yield 1.0
+    returned = start_preview(view3d_context(second))
+    yield from until_preparing()
+    record("window preview preparing", **preview_state(returned=returned))
+    close_window(second)
+    yield 0.5
+    record("window preview closed", **preview_state())
+    gate.set()  # the engine is prepared: the preview goes on in the first window
+    begun = time.perf_counter()
+    while ops_preview.preview_status(bpy.context.scene) != "exact" and \
+            time.perf_counter() - begun < 120:
+        yield 0.1
+    record("window preview ready", **preview_state(
+        status=ops_preview.preview_status(bpy.context.scene)))
+    # the Live Preview button as a user clicks it: off, then on again, then off
+    for label in ("toggle off", "toggle on", "toggle off again"):
+        returned = run_op(bpy.ops.intrinsic_morph.preview, action="TOGGLE")
+        yield 0.3
+        record(f"window preview {label}", **preview_state(returned=returned))
+    ops_preview.PreviewWorker = worker_class
+    for cls, real in originals.items():
+        cls.cancel = real
+
+
 SCENARIOS = {"undo": scenario_undo, "modal": scenario_modal, "preview": scenario_preview,
              "report": scenario_report, "undo_preview": scenario_undo_preview,
              "edit_pair": scenario_edit_pair, "pick": scenario_pick, "keys": scenario_keys,
              "panel_states": scenario_panel_states, "redo": scenario_redo,
-             "eyedropper": scenario_eyedropper, "first_feedback": scenario_first_feedback}
+             "eyedropper": scenario_eyedropper, "first_feedback": scenario_first_feedback,
+             "cancel": scenario_cancel}
 # "report" stays open: the caller takes a screenshot of the panel and ends Blender
 run_steps(SCENARIOS[SCENARIO], result, RESULT,
-          quit_after=lambda result: SCENARIO != "report" or "error" in result)
+          quit_after=lambda result: SCENARIO != "report" or "error" in result,
+          persistent=SCENARIO == "cancel")  # (it loads files)

@@ -35,10 +35,12 @@ def save_json(result, path):
     os.replace(path + ".tmp", path)
 
 
-def run_steps(start, result, path, quit_after=lambda result: True):
+def run_steps(start, result, path, quit_after=lambda result: True, persistent=False):
     """Run the generator ``start()`` from timers once Blender has a window. At its end
     ``result["finished"]`` is set (on an exception ``result["error"]`` holds the traceback),
-    ``result`` is saved to ``path`` and Blender quits if ``quit_after(result)``."""
+    ``result`` is saved to ``path`` and Blender quits if ``quit_after(result)``.
+    ``persistent``: the steps go on after a step loads a file (Blender drops other timers
+    then)."""
     state = {}
 
     def tick():
@@ -57,7 +59,7 @@ def run_steps(start, result, path, quit_after=lambda result: True):
             bpy.ops.wm.quit_blender()
         return None
 
-    bpy.app.timers.register(tick, first_interval=1.0)
+    bpy.app.timers.register(tick, first_interval=1.0, persistent=persistent)
 
 
 def rolled_grid_pair(cells):

@@ -381,3 +381,72 @@ def test_the_panel_says_what_a_click_does_before_the_meshes_are_read_and_esc_end
     assert not ended["alive"], "the preview's worker did not end"
     assert ended["state"] == before_preview["state"] and ended["preview"] == []
     assert ended["fields"] == before_preview["fields"]
+
+
+@pytest.mark.gui
+def test_a_file_load_or_a_closed_window_ends_a_running_bake_or_preview_start_cleanly(
+        blender, installed_user, tmp_path):
+    """Blender ends a running modal itself (cancel()) when a file is loaded or its window
+    closes: nothing may keep running or stay behind, in the new file or the old one."""
+    _, steps = run_scenario(blender, installed_user, tmp_path, "cancel")
+    bake, preview = "INTRINSIC_MORPH_OT_bake", "INTRINSIC_MORPH_OT_preview"
+
+    # File > New while the Bake button's bake computes (the file saved meanwhile).
+    before, running = steps["bake before"], steps["bake running"]
+    assert before["idle_timer_events"] == 0, before  # the spy sees no timer when none runs
+    assert running["returned"] == ["RUNNING_MODAL"] and bake in running["modal"], running
+    assert running["timer_events"] > 0, running  # ... and sees a running modal's timer
+    assert running["bakers"] == 1 and running["done"][0] < running["total"], running
+    loaded = steps["bake file loaded"]
+    assert loaded["cancels"] == [bake], loaded  # Blender called the bake's cancel()
+    assert bake not in loaded["modal"] and loaded["progress"] == {}, loaded  # no stale progress
+    assert loaded["timer_events"] == 0, loaded  # its timer went with it
+    ended = steps["bake worker ended"]
+    # the worker stopped after its frame instead of computing the rest for nothing
+    assert ended["ended"] == [True] and ended["final_done"][0] < ended["total"], ended
+    assert not any(o.get("keys") for o in ended["state"]["objects"].values()), ended["state"]
+    # the file saved while it computed holds nothing of the bake
+    assert steps["bake file reopened"]["state"] == before["state"]
+
+    # File > New while Live Preview's engine is being prepared (the file saved meanwhile).
+    preparing = steps["preview preparing"]
+    assert preparing["returned"] == ["RUNNING_MODAL"] and preview in preparing["modal"]
+    assert preparing["building"] and len(preparing["preview"]) == 1, preparing
+    assert "Source" in preparing["fields"]["hidden"] and preparing["timer_events"] > 0
+    loaded = steps["preview file loaded"]
+    assert loaded["cancels"][-1:] == [preview], loaded
+    assert preview not in loaded["modal"] and loaded["starting"] == [], loaded
+    assert loaded["cached"] == [] and loaded["preview"] == [], loaded
+    assert not loaded["fields"]["active"] and loaded["timer_events"] == 0, loaded
+    ended = steps["preview worker ended"]
+    assert ended["alive"] == [False] and ended["preview"] == [] and not ended["polling"], ended
+    # the file saved with the preview copy opens without it, the source shown
+    reopened, before = steps["preview file reopened"], steps["preview before"]
+    assert reopened["preview"] == [] and reopened["fields"]["hidden"] == [], reopened
+    assert not reopened["fields"]["active"] and reopened["state"] == before["state"]
+
+    # The bake in a second window, which is closed while it computes.
+    before, running = steps["window bake before"], steps["window bake running"]
+    assert running["returned"] == ["RUNNING_MODAL"] and running["windows"] == 2, running
+    assert running["bakers"] == 1 and running["done"][0] < running["total"], running
+    closed = steps["window bake closed"]
+    assert closed["cancels"][-1:] == [bake] and closed["windows"] == 1, closed
+    assert closed["progress"] == {}, closed  # the first window's panel shows no bake
+    ended = steps["window bake worker ended"]
+    assert ended["ended"] == [True] and ended["final_done"][0] < ended["total"], ended
+    assert ended["state"] == before["state"], "the cancelled bake wrote something"
+
+    # Live Preview started in a second window, closed while the engine is prepared: the
+    # preview goes on in the first window, and its button works as ever.
+    before, preparing = steps["window preview before"], steps["window preview preparing"]
+    assert preparing["returned"] == ["RUNNING_MODAL"] and preparing["starting"], preparing
+    closed = steps["window preview closed"]
+    assert closed["cancels"][-1:] == [preview] and closed["starting"] == [], closed
+    assert len(closed["preview"]) == 1, closed
+    assert steps["window preview ready"]["status"] == "exact", steps["window preview ready"]
+    off, on = steps["window preview toggle off"], steps["window preview toggle on"]
+    assert off["returned"] == ["FINISHED"] and off["preview"] == [], off
+    assert off["state"] == before["state"] and not off["fields"]["active"], off
+    assert on["returned"] == ["FINISHED"] and len(on["preview"]) == 1, on
+    assert on["fields"]["active"], on
+    assert steps["window preview toggle off again"]["preview"] == []
