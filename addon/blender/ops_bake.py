@@ -4,7 +4,8 @@
 prepare, compute, write, with a printed line per frame in the background. ``invoke()`` in
 the GUI is a modal operator: it only says "Reading meshes" (panel and status bar), so the
 redraw that follows the click shows it; its first timer tick reads and checks the scene
-(bpy data, a tenth of a second at 10^5 vertices), then a worker thread prepares the engine
+(bpy data, a tenth of a second at 10^5 vertices; a small pair is read in invoke itself,
+READ_IN_INVOKE_VERTICES), then a worker thread prepares the engine
 and computes the frames (the core touches no Blender data and numpy releases the GIL in its
 array operations) while the modal loop on the main thread only shows the progress,
 throttled by time, and answers Esc at any moment, reading and preparation included (the
@@ -30,6 +31,7 @@ from .bake_job import (
     prepare_job,
     print_progress,
     selection_problem,
+    source_and_target,
     write_job,
 )
 from .options import options_of
@@ -60,6 +62,12 @@ PROGRESS_INTERVAL = 1.0
 PROGRESS_SHARE = 0.1
 PROGRESS_MAX_INTERVAL = 5.0
 STATUS_INTERVAL = PROGRESS_INTERVAL  # the main-thread mode's progress interval
+# A mesh pair of at most this many vertices each (their base meshes: Use evaluated meshes
+# off) is read and checked in invoke itself, in milliseconds: the redraw that would say
+# "Reading meshes" first costs a tenth of a second or more under a software GL, a tenth of a
+# one-second bake, for a read nobody would see. Bigger pairs, evaluated meshes (modifiers
+# can make a small mesh big) and keys sources are read at the first timer tick.
+READ_IN_INVOKE_VERTICES = 5000
 
 # Progress of the running modal bake, for the panel: {"done", "total", "left", "phase"}.
 progress_state = {}
@@ -152,12 +160,17 @@ class _ProgressPacing:
         process, worker = self._measure()
         self._cost = max((process - self._mark[0]) - (worker - self._mark[1]), 0.0)
 
-    def due(self, now):
+    def due(self, now, left):
+        """Whether to show the progress now; ``left``: the seconds the bake is expected to
+        need still (an update the result would follow within PROGRESS_INTERVAL is left
+        out: its redraw would only take CPU from the last frames)."""
         waited = now - self.shown_at
         if waited < PROGRESS_INTERVAL:
             return False
         if waited >= PROGRESS_MAX_INTERVAL:
             return True
+        if left < PROGRESS_INTERVAL:
+            return False
         if self._clock is None:
             return waited >= self._cost / PROGRESS_SHARE
         return self._worker_cpu() - self._mark[1] >= self._cost / PROGRESS_SHARE
@@ -269,29 +282,49 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             return {"CANCELLED"}
         self._job = self._steps = self._worker = None
         progress_state.clear()
-        # The meshes are read at the first timer tick, not here: the window redraws between
-        # this click and that tick, so the panel already says what the bake is doing while
-        # it reads (a tenth of a second of CPU at 10^5 vertices, more under load)
-        progress_state.update(done=0, total=0, left=None, phase=PHASE_READING)
-        self._status(context, "Morph: reading the meshes... (Esc to cancel)")
         wm = context.window_manager
         wm.progress_begin(0, 1)
+        if self._reads_at_once(context):
+            try:
+                self._prepare(context)
+            except BAKE_ERRORS as err:
+                self._finish(context)
+                self._failed(context, err)
+                return {"CANCELLED"}
+        else:
+            # The meshes are read at the first timer tick, not here: the window redraws
+            # between this click and that tick, so the panel already says what the bake is
+            # doing while it reads (a tenth of a second of CPU at 10^5 vertices, more under
+            # load)
+            progress_state.update(done=0, total=0, left=None, phase=PHASE_READING)
+            self._status(context, "Morph: reading the meshes... (Esc to cancel)")
         self._timer_interval = POLL_INTERVAL if USE_WORKER else 0.001
         self._timer = wm.event_timer_add(self._timer_interval, window=context.window)
         wm.modal_handler_add(self)
         return {"RUNNING_MODAL"}
 
-    def _poll_interval(self, now):
-        """Seconds until the next look at the worker: a share of the time it is expected
-        to need still (from the frames done so far; while it prepares, from the time it has
-        taken so far), within POLL_INTERVAL..POLL_INTERVAL_MAX."""
+    def _reads_at_once(self, context):
+        """Whether the pair is small enough to be read in invoke (READ_IN_INVOKE_VERTICES)."""
+        if self.key_source != "PAIR" or self.use_evaluated:
+            return False
+        options = options_of(self)
+        source, target = source_and_target(context, (options["source"], options["target"]))
+        return all(o.type == "MESH" and len(o.data.vertices) <= READ_IN_INVOKE_VERTICES
+                   for o in (source, target))
+
+    def _time_left(self, now):
+        """Seconds the worker is expected to need still: from the frames done so far; while
+        it prepares, as long again as it has taken so far."""
         worker = self._worker
         since, done = worker.computing_since, worker.done
         if since is None or done == 0:
-            left = now - self._computing
-        else:
-            left = (now - since) / done * (len(self._job.times) - done)
-        return min(max(POLL_SHARE * left, POLL_INTERVAL), POLL_INTERVAL_MAX)
+            return now - self._computing
+        return (now - since) / done * (len(self._job.times) - done)
+
+    def _poll_interval(self, now):
+        """Seconds until the next look at the worker: a share of the time it is expected
+        to need still, within POLL_INTERVAL..POLL_INTERVAL_MAX."""
+        return min(max(POLL_SHARE * self._time_left(now), POLL_INTERVAL), POLL_INTERVAL_MAX)
 
     def _retime(self, context, interval):
         """Replace the poll timer when the wanted interval differs enough from its own."""
@@ -368,7 +401,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
                 self._pacing.polled(max(now - self._polled - self._timer_interval, 0.0))
                 self._polled = now
                 if self._worker.is_alive():
-                    if self._pacing.due(now):
+                    if self._pacing.due(now, self._time_left(now)):
                         self._show_progress(context, self._worker.done)
                         self._pacing.shown(now)
                     self._retime(context, self._poll_interval(now))

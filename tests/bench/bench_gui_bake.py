@@ -138,7 +138,8 @@ def main():
                  "repeat": row["repeat"], "all_times_s": row["times_s"],
                  "all_cpu_s": row["cpu_s"], "main_cpu_s": row["main_cpu_s"],
                  "thread_cpu_s": row["thread_cpu_s"], "worker": row["worker"],
-                 "draws": row["draws"], "modal": []}
+                 "draws": row["draws"], "draws_during": row.get("draws_during"),
+                 "modal": []}
         for mode in [m for m in MODES if m in row["times_s"]] + sorted(
                 m for m in row["times_s"] if m not in MODES and m != "blocking"):
             t = min(row["times_s"][mode])
@@ -155,6 +156,8 @@ def main():
                                    "worker_cpu_s": worker_cpu, "max_gap_s": gap})
         rows.append(entry)
         print_schedule(row)
+        for mode, counts in row.get("draws_during", {}).items():  # the bake's own redraws
+            print(f"{'':>9} {mode:<22} region redraws from the click to the write {counts}")
         for mode, blocks in row.get("main_blocks", {}).items():  # the window held by our code
             print(f"{'':>9} {mode:<22} invoke s {[b['invoke_s'] for b in blocks]}, "
                   f"read s {[b.get('read_s') for b in blocks]}, "

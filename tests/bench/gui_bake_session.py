@@ -52,6 +52,12 @@ for _switch in os.environ.get("INTRINSIC_MORPH_BENCH_SWITCH", "").split(","):
     if _switch:
         MODES = MODES + ((f"worker switch {_switch}", True, 0.15, None),)
         VARIANT[MODES[-1][0]] = {"switch": float(_switch)}
+if os.environ.get("INTRINSIC_MORPH_BENCH_READ_AT_TICK"):  # the read after the first redraw
+    MODES = MODES + (("worker read at tick", True, 0.15, None),)  # whatever the mesh's size
+    VARIANT[MODES[-1][0]] = {"read_at_tick": True}
+    # ... and the progress shown however soon the result comes (the bake of before)
+    MODES = MODES + (("worker read at tick all updates", True, 0.15, None),)
+    VARIANT[MODES[-1][0]] = {"read_at_tick": True, "every_update": True}
 if os.environ.get("INTRINSIC_MORPH_BENCH_MODES"):  # e.g. "worker" to measure only that one
     _wanted = os.environ["INTRINSIC_MORPH_BENCH_MODES"].split(",")
     MODES = tuple(m for m in MODES if m[0] in _wanted)
@@ -125,13 +131,47 @@ def thread_cpu_since(before):
 draws = []  # (time, space) of every redraw of a space of the window
 
 
+# (space type, region type) of the window's redraws that are recorded; the viewport's main
+# region is named by its space alone
+DRAWN_REGIONS = (("SpaceView3D", "WINDOW"), ("SpaceView3D", "UI"), ("SpaceView3D", "HEADER"),
+                 ("SpaceStatusBar", "HEADER"), ("SpaceTopBar", "HEADER"),
+                 ("SpaceProperties", "WINDOW"), ("SpaceOutliner", "WINDOW"),
+                 ("SpaceDopeSheetEditor", "WINDOW"))
+
+
 def count_draws():
-    """Record when each editor of the window redraws (a POST_PIXEL draw handler per space
-    type): which redraws a bake causes, and when."""
-    for space in (bpy.types.SpaceView3D, bpy.types.SpaceProperties, bpy.types.SpaceOutliner,
-                  bpy.types.SpaceDopeSheetEditor):
-        space.draw_handler_add(lambda name=space.__name__: draws.append(
-            (time.perf_counter(), name)), (), "WINDOW", "POST_PIXEL")
+    """Record when each region of the window redraws (a POST_PIXEL draw handler per space
+    and region type; the sidebar and the status bar are where the bake's progress shows):
+    which redraws a bake causes, and when."""
+    for space_name, region in DRAWN_REGIONS:
+        space = getattr(bpy.types, space_name, None)
+        if space is None:  # (not every Blender has every space type)
+            continue
+        name = space_name if region == "WINDOW" else f"{space_name} {region}"
+        try:
+            space.draw_handler_add(lambda name=name: draws.append((time.perf_counter(), name)),
+                                   (), region, "POST_PIXEL")
+        except (TypeError, ValueError):  # a region type this space has not
+            continue
+    # the status bar has no space type of its own: its header's draw is wrapped (Blender
+    # looks a draw method up on the class at each draw)
+    header = bpy.types.STATUSBAR_HT_header
+    drawn = header.draw
+
+    def draw(self, context):
+        draws.append((time.perf_counter(), "status bar"))
+        drawn(self, context)
+
+    header.draw = draw
+
+
+def show_sidebars():
+    """Open the 3D viewport's sidebar, where the Bake button is (the bake redraws it with its
+    progress; closed, it costs nothing)."""
+    for window in bpy.context.window_manager.windows:
+        for area in window.screen.areas:
+            if area.type == "VIEW_3D":
+                area.spaces.active.show_region_ui = True
 
 
 def draws_between(start, end):
@@ -210,6 +250,8 @@ def session():
     ops_bake = sys.modules[f"bl_ext.{batch_bake.REPO_MODULE}.intrinsic_morph.blender.ops_bake"]
     timed_worker_runs(ops_bake)
     shipped_poll = ops_bake.POLL_INTERVAL, ops_bake.POLL_INTERVAL_MAX
+    shipped_read = ops_bake.READ_IN_INVOKE_VERTICES
+    shipped_due = ops_bake._ProgressPacing.due
     timed_writes(ops_bake)
     timed_reads(ops_bake)
     for obj in list(bpy.data.objects):  # the baseline: a redraw of the empty window
@@ -230,6 +272,7 @@ def session():
         workers_of = {}
         threads_of = {}
         draws_of = {}
+        during_of = {}  # redraws from the click to the output written (before the result's)
         for _ in range(REPEAT):
             yield from settled()
             with ui_context():
@@ -269,6 +312,11 @@ def session():
                     op_class._status = op_class._loud
                 ticks = []
                 variant = VARIANT.get(name, {})
+                ops_bake.READ_IN_INVOKE_VERTICES = -1 if variant.get("read_at_tick") \
+                    else shipped_read
+                pacing = ops_bake._ProgressPacing
+                pacing.due = (lambda self, now, left: shipped_due(self, now, float("inf"))) \
+                    if variant.get("every_update") else shipped_due
                 heartbeat = variant.get("heartbeat", HEARTBEAT_S)
                 yield from settled()
                 switch = sys.getswitchinterval()
@@ -306,6 +354,7 @@ def session():
                 threads_of.setdefault(name, []).append(thread_cpu_since(threads))
                 yield 0.5
                 draws_of.setdefault(name, []).append(draws_between(started, time.perf_counter()))
+                during_of.setdefault(name, []).append(len(draws_between(started, written_at)))
                 if workers:
                     workers[0].join(5)
                     timing = dict(getattr(workers[0], "timing", {}))
@@ -322,6 +371,7 @@ def session():
         row["seen_cpu_s"], row["main_blocks"] = seen_cpu_of, main_blocks_of
         row["empty_redraw_s"], row["empty_redraw_cpu_s"] = empty_redraw
         row["thread_cpu_s"], row["draws"] = threads_of, draws_of
+        row["draws_during"] = during_of
         result["rows"].append(row)
         save()
 
@@ -334,6 +384,8 @@ def start():
     bpy.context.preferences.use_preferences_save = False  # the temp repo must not stay
     batch_bake.enable_extension(False)
     count_draws()
+    if os.environ.get("INTRINSIC_MORPH_BENCH_SIDEBAR"):
+        show_sidebars()
     return session()
 
 

@@ -190,7 +190,10 @@ def scenario_modal():
     screenshot(os.path.join(out_dir, "before.ppm"))
     record("before", vertices=len(bpy.data.objects["Source"].data.vertices))
     started = time.perf_counter()
-    record("invoke", returned=start_modal(count))
+    ops_bake = sys.modules[PACKAGE + ".blender.ops_bake"]
+    record("invoke", returned=start_modal(count),
+           phase_after_invoke=ops_bake.progress_state.get("phase"),
+           read_in_invoke_vertices=ops_bake.READ_IN_INVOKE_VERTICES)
     # Wait (a loaded machine may be slow to draw) until the status bar shows the progress.
     status_before = status_bar(os.path.join(out_dir, "before.ppm"))
     for tries in range(40):  # noqa: B007 (read after the loop)
@@ -198,7 +201,6 @@ def scenario_modal():
         screenshot(os.path.join(out_dir, "running.ppm"))
         if np.abs(status_bar(os.path.join(out_dir, "running.ppm")) - status_before).mean() > 1:
             break
-    ops_bake = sys.modules[PACKAGE + ".blender.ops_bake"]
     record("running", modal=modal_running(), tries=tries + 1,
            progress=dict(ops_bake.progress_state))
     window, area, _ = view3d()

@@ -60,6 +60,10 @@ def test_modal_bake_shows_progress_esc_cancels_and_a_full_run_writes(
     before = steps["before"]["state"]
     assert steps["before"]["vertices"] == 61 * 61
     assert steps["invoke"]["returned"] == ["RUNNING_MODAL"]
+    # a pair this small is read in invoke itself (no redraw saying "Reading meshes" first:
+    # test_the_panel_says_what_a_click_does... has the bigger pair that gets one)
+    assert steps["before"]["vertices"] <= steps["invoke"]["read_in_invoke_vertices"]
+    assert steps["invoke"]["phase_after_invoke"] == "Preparing the morph", steps["invoke"]
     running, after_esc = steps["running"], steps["after esc"]
     assert running["modal"] is not None, "this Blender has no Window.modal_operators"
     assert "INTRINSIC_MORPH_OT_bake" in running["modal"], running["modal"]
