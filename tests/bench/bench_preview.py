@@ -26,7 +26,8 @@ rolled into a half cylinder. Rows (best of ``--repeat`` unless noted):
   shape is looked for every POLL_INTERVAL and written as the GUI's timer does (``its
   write``: from that poll to the write's end), and ``worker CPU 1 s after``: what the worker
   computes in the second after the write (the redraw's time in the GUI: a fill, or
-  nothing while the slider rests);
+  nothing while the slider rests), and whether at the rest the worker was already solving
+  the rested t (it begins at the drag's last request) rather than an earlier t's solve;
 - ``main-thread start`` and ``main-thread step``: the same engine prepared and solved on
   the caller's thread, what Live Preview cost when it waited for the engine (same run);
 - ``bake MSI 24 frames``: the bake operator, shape keys output.
@@ -188,6 +189,7 @@ def main():
     ready_write = {name: [] for name in variants}  # from the poll that found it to written
     ready_main = {name: [] for name in variants}  # the main thread's CPU over the span
     ready_after = {name: [] for name in variants}  # the worker's CPU the second after it
+    solving_at_rest = {name: [] for name in variants}  # the rested t being solved at the rest
     for round_ in range(args.repeat):
         for name, worker_class in variants.items():
             ops_preview.PreviewWorker = worker_class
@@ -202,6 +204,10 @@ def main():
                 time.sleep(0.05)
             clock = time.pthread_getcpuclockid(worker._thread.ident)
             rested, rested_cpu = time.perf_counter(), time.clock_gettime(clock)
+            # what the worker does when the slider rests: the rested t's solve already (it
+            # begins at the drag's last request), or an earlier t's that it must abandon
+            solving_at_rest[name].append(getattr(worker, "_solving", None)
+                                         == float(settings.preview_t))
             rested_schedule = schedule(worker._thread)
             main_cpu = time.thread_time()
             stored, written = wait_as_the_timer_does(ops_preview, bpy.context.scene,
@@ -236,7 +242,9 @@ def main():
               f"main-thread CPU {[round(x, 3) for x in ready_main[name]]} s, "
               f"write after the poll {[round(x, 3) for x in ready_write[name]]} s, "
               f"worker CPU in the second after {[round(x, 2) for x in ready_after[name]]} s, "
-              f"solves superseded {superseded[name]}", flush=True)
+              f"solves superseded {superseded[name]}, "
+              f"the rested t already being solved at the rest {solving_at_rest[name]}",
+              flush=True)
 
     # The same engine on the caller's thread: what a preview that waits for it costs.
     started = time.perf_counter()
