@@ -70,10 +70,12 @@ from .mesh_measures import (
 from .mesh_repair import REPAIR_PASSES, repair
 from .quality import QualityMeter
 from .rotations import (
+    quat_conj_rows,
     quat_mul_rows,
+    quat_rows_exp,
     quat_rows_from_matrix,
-    rotation_exp,
-    rotation_log,
+    rotation_log_rows,
+    rotation_rows,
     rotations_from_two_rows,
     rz,
     slerp_near,
@@ -749,15 +751,27 @@ class MeshClosure:
             half[self._degenerate], axis[self._degenerate] = half[host], axis[host]
             psi[self._degenerate] = psi[host]
         self._polar = (half, axis, psi)
+        # key 0's frames as quaternion rows (4, T): the polar frames are built as quaternions
+        self._frames0_q = quat_rows_from_matrix(self.frames0)
 
     def polar_frames(self, f):
         """Frames (T, 3, 3) of the triangles turned by their own polar rotation, slerped from
         the identity, and by f psi in their plane: key 0's at f = 0, key 1's at f = 1. Takes
         the shorter arc per triangle, so it is a warm start only: the relative rotations of
         the solve carry rotations beyond 180 degrees."""
+        return unit_quat_to_matrix(self._polar_quats(f).T)
+
+    def _polar_quats(self, f):
+        """``polar_frames(f)`` as quaternion rows (4, T): the slerped polar turn times key
+        0's frame times the in-plane turn by -f psi, as Hamilton products of rows (two
+        batched 3 x 3 matmuls cost several times as much)."""
         half, axis, psi = self._polar
-        q = np.concatenate([np.cos(f * half)[:, None], np.sin(f * half)[:, None] * axis], 1)
-        return unit_quat_to_matrix(q) @ self.frames0 @ rz(np.cos(f * psi), -np.sin(f * psi))
+        turn = np.concatenate([np.cos(f * half)[None], np.sin(f * half) * axis.T], axis=0)
+        q = quat_mul_rows(turn, self._frames0_q)
+        # times the turn about z by -f psi, (cos, 0, 0, -sin) of f psi / 2, written out
+        c, s = np.cos(0.5 * f * psi), -np.sin(0.5 * f * psi)
+        w, x, y, z = q
+        return np.stack([w * c - z * s, x * c + y * s, y * c - x * s, w * s + z * c])
 
     def _spanning_tree(self, rows, cols, n_tri):
         """Breadth-first spanning tree of the dual graph from the anchors (see bfs_tree).
@@ -777,25 +791,37 @@ class MeshClosure:
         """Frames (T, 3, 3) by chaining the relative rotations ``rel`` (P, 3, 3) along the
         tree from the anchors. Exact at the keys; in between, the small inconsistency of the
         blended relative rotations accumulates along the tree. A warm start for rotations
-        past 180 degrees, which the polar frames cannot follow.
+        past 180 degrees, which the polar frames cannot follow."""
+        return unit_quat_to_matrix(self._propagated_quats(
+            fr.quat_from_matrix(anchor_frames).T, self._pair_quats(rel)).T)
 
-        Only the tree's pairs are turned into quaternions (two thirds of the pairs), as
-        component rows, and a transposed tree edge's conjugate is taken once for all; each
-        level is then one gather of its parents and a Hamilton product of rows."""
+    def _pair_quats(self, rel):
+        """Quaternion rows (4, P) of relative rotations (P, 3, 3), a block of pairs at a time
+        (the conversion's temporaries are several times the result)."""
+        out = np.empty((4, rel.shape[0]))
+        for lo in range(0, rel.shape[0], PAIR_CHUNK):  # loop over blocks: bounded temporaries
+            out[:, lo:lo + PAIR_CHUNK] = quat_rows_from_matrix(rel[lo:lo + PAIR_CHUNK])
+        return out
+
+    def _propagated_quats(self, anchor_q, rel_q):
+        """``propagated_frames`` on quaternion rows: anchors' (4, components), the pairs'
+        relative rotations (4, P); returns (4, T). A transposed tree edge's conjugate is
+        taken once for all; each level is then one gather of its parents and a Hamilton
+        product of rows."""
         q = np.zeros((4, self.n_triangles))
         q[0] = 1.0
-        q[:, self.anchor_tris] = fr.quat_from_matrix(anchor_frames).T
+        q[:, self.anchor_tris] = anchor_q
         if self._tree_levels:
             pair = np.concatenate([level[2] for level in self._tree_levels])
             transposed = np.concatenate([level[3] for level in self._tree_levels])
-            tree_q = quat_rows_from_matrix(rel[pair])
+            tree_q = np.take(rel_q, pair, axis=1)
             tree_q[1:, transposed] *= -1.0  # F_child = F_parent R^T: the conjugate
         start = 0
         for child, parent, _, _ in self._tree_levels:  # loop over levels
             stop = start + child.size
             q[:, child] = quat_mul_rows(np.take(q, parent, axis=1), tree_q[:, start:stop])
             start = stop
-        return unit_quat_to_matrix(q.T)
+        return q
 
     def _prepare_positions(self):
         n, tris = self.n_vertices, self.tris
@@ -1069,25 +1095,31 @@ class MeshClosure:
         # Solve in the anchors' own frames (anchor = identity), rotate at the end.
         # The rows of F decouple (columns of G = F^T): solve for two, the third is their
         # cross product, which the projection onto SO(3) needs anyway. Two thirds of the work.
+        # The warm starts are quaternion rows (4, T) until a residual needs their matrices:
+        # turning, chaining and stepping them are then Hamilton products of rows.
         first = gauge is None
-        if first:
-            gauge = self.polar_frames(f)
-        anchor_final = gauge[self.anchor_tris]
-        to_anchor = np.swapaxes(anchor_final, 1, 2)[self.tri_comp]
-        candidates = [to_anchor @ gauge]
+        gauge_q = self._polar_quats(f) if first else quat_rows_from_matrix(gauge)
+        anchor_q = gauge_q[:, self.anchor_tris]
+        anchor_final = unit_quat_to_matrix(anchor_q.T)
+        to_anchor = quat_conj_rows(anchor_q)
+        candidates = [quat_mul_rows(np.take(to_anchor, self.tri_comp, axis=1), gauge_q)]
+        del gauge_q
+        rel_q = self._pair_quats(rel) if self.pairs.size else None
         if first and self._tree_levels:  # past 180 degrees: the chained relative rotations
-            identity = np.broadcast_to(np.eye(3), anchor_final.shape)
-            candidates.append(self.propagated_frames(identity, rel))
+            identity = np.zeros((4, self.anchor_tris.size))
+            identity[0] = 1.0
+            candidates.append(self._propagated_quats(identity, rel_q))
         best, best_res, best_norm = None, None, np.inf
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
 
         def consider(cand):
             nonlocal best, best_res, best_norm
-            g = np.ascontiguousarray(np.transpose(cand, (2, 1, 0)))  # g[i, a, t] = F_t[a, i]
-            res = -full.matvec(np.swapaxes(g[:, :2], 0, 1)) * free
-            norm = float(np.sqrt(np.sum(res * res)))
+            rows = rotation_rows(cand)  # rows[a, i, t] = F_t[a, i]; rows[:2]: the unknowns
+            res = -full.matvec(rows[:2]) * free
+            flat = res.reshape(-1)
+            norm = float(np.sqrt(np.einsum("i,i->", flat, flat)))
             if best is None or norm < best_norm - WARM_START_MARGIN * (best_norm + scale):
-                best, best_res, best_norm = g, res, norm
+                best, best_res, best_norm = rows, res, norm
             return norm
 
         # the chain replaces the polar start only when clearly better: two candidates as good
@@ -1097,10 +1129,10 @@ class MeshClosure:
         for cand, norm in zip(candidates[1:], norms[1:]):
             if norm < norms[0] - WARM_START_MARGIN * (norms[0] + scale):
                 start = cand
-        del candidates, gauge, to_anchor  # not needed during the PCG (memory peak)
+        del candidates  # not needed during the PCG (memory peak)
         if self.pairs.size:
-            consider(self._lie_step(start, rel))
-        del start
+            consider(self._lie_step(start, rel_q))
+        del start, rel_q
         # the preconditioner computes in float32 (its products are the solve's bulk; PCG's
         # residuals and steps stay float64, so only M^-1 is approximate)
         low = full.astype(np.float32)
@@ -1113,11 +1145,12 @@ class MeshClosure:
 
         patch = self._frame_patch(full, best_res, free)
         self.last_report["frame_patch_triangles"] = 0 if patch is None else int(patch[0].size)
-        precond = self._frame_precond(best, low_matvec, free, full.diag, dtype=np.float32,
-                                      patch=patch)
+        # the gauge G = F^T of the start, g[i, a, t] = F_t[a, i]
+        precond = self._frame_precond(np.swapaxes(best, 0, 1), low_matvec, free, full.diag,
+                                      dtype=np.float32, patch=patch)
         # the start's two solved rows only (the preconditioner holds its own copy of the
         # gauge): a third less of the warm start alive during the PCG
-        start_rows = np.ascontiguousarray(np.swapaxes(best[:, :2], 0, 1))
+        start_rows = best[:2].copy()
         del best
         delta, info = sparse.pcg(fixed_matvec, best_res, precond=precond,
                                  tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter,
@@ -1132,8 +1165,9 @@ class MeshClosure:
         return np.matmul(anchor_final[self.tri_comp], frames)
 
     def _lie_step(self, frames, rel):
-        """One linearized step of rotation averaging from ``frames`` (T, 3, 3, anchors at the
-        identity): each pair's disagreement C_kl = F_k R_kl F_l^T as a rotation vector c_kl,
+        """One linearized step of rotation averaging from ``frames`` (quaternion rows (4, T),
+        anchors at the identity) for the relative rotations ``rel`` (quaternion rows (4, P)):
+        each pair's disagreement C_kl = F_k R_kl F_l^T as a rotation vector c_kl,
         then world-frame turns u minimizing sum w_kl |u_l - u_k - c_kl|^2 (anchors fixed),
         F <- exp(u) F. That is the scalar weighted dual Laplacian, fixed per MeshClosure with
         its multigrid, for three right-hand sides, solved loosely: a warm start only (the
@@ -1142,18 +1176,19 @@ class MeshClosure:
         slowest. Disagreements are clipped to ``LIE_STEP_CLIP`` radians so that a fold's
         pair (up to 180 degrees) does not turn its neighbourhood."""
         k, l = self.pairs[:, 0], self.pairs[:, 1]
-        c = np.empty((k.size, 3))
+        c = np.empty((3, k.size))
         for lo in range(0, k.size, PAIR_CHUNK):  # loop over blocks: bounded temporaries
             hi = lo + PAIR_CHUNK
-            c[lo:hi] = rotation_log(np.matmul(frames[k[lo:hi]] @ rel[lo:hi],
-                                               np.swapaxes(frames[l[lo:hi]], 1, 2)))
-        angle = fr.row_norm(c)
-        c *= (self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle,
-                                                                         1.0)))[:, None]
+            disagreement = quat_mul_rows(
+                quat_mul_rows(np.take(frames, k[lo:hi], axis=1), rel[:, lo:hi]),
+                quat_conj_rows(np.take(frames, l[lo:hi], axis=1)))
+            c[:, lo:hi] = rotation_log_rows(disagreement)
+        angle = np.sqrt(np.einsum("it,it->t", c, c))
+        c *= self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle, 1.0))
         n_tri = self.n_triangles
         # the three components as rows (3, T), the multigrid's own layout: no transposes
         # of the vectors at every product and preconditioner step
-        rhs = np.stack([np.bincount(l, c[:, j], n_tri) - np.bincount(k, c[:, j], n_tri)
+        rhs = np.stack([np.bincount(l, c[j], n_tri) - np.bincount(k, c[j], n_tri)
                         for j in range(3)])
         rhs[:, self._fixed_tri] = 0.0
         amg = self.frame_precond_scalar
@@ -1161,7 +1196,7 @@ class MeshClosure:
                              tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER, rhs_first=True)
         previous = self.last_report.get("lie_step_iterations", 0)
         self.last_report["lie_step_iterations"] = previous + info.iterations
-        return rotation_exp(np.ascontiguousarray(u.T)) @ frames
+        return quat_mul_rows(quat_rows_exp(u), frames)
 
     def _record(self, solve, info, start_norm, scale):
         """Iterations and residuals (both relative to the same scale) of one PCG solve into

@@ -40,15 +40,24 @@ def unit_quat_to_matrix(q):
     pair of adjacent triangles at every in-between).
     """
     q = np.asarray(q, dtype=np.float64)
-    w, x, y, z = np.ascontiguousarray(q.T) / np.sqrt(np.einsum("ij,ij->i", q, q))
+    m = rotation_rows(np.ascontiguousarray(q.T)).reshape(9, -1)
+    return np.ascontiguousarray(m.T).reshape(-1, 3, 3)
+
+
+def rotation_rows(q):
+    """Rotation matrices of quaternions given as component rows q (4, T) (w, x, y, z;
+    renormalized), as entry rows (3, 3, T): ``out[a, b, t]`` is entry (a, b) of rotation t.
+    ``out[:2]`` are then the first two rows of every matrix, contiguous: the vectors of the
+    frame solve's component-major layout."""
+    w, x, y, z = q / np.sqrt(np.einsum("it,it->t", q, q))
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
-    m = np.empty((9, q.shape[0]))
-    m[0], m[1], m[2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-    m[3], m[4], m[5] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-    m[6], m[7], m[8] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
-    return np.ascontiguousarray(m.T).reshape(-1, 3, 3)
+    m = np.empty((3, 3, q.shape[1]))
+    m[0, 0], m[0, 1], m[0, 2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+    m[1, 0], m[1, 1], m[1, 2] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+    m[2, 0], m[2, 1], m[2, 2] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+    return m
 
 
 def quat_rows_from_matrix(m):
@@ -65,6 +74,13 @@ def quat_rows_from_matrix(m):
                   np.choose(best, (b, d, pivots[2], g)), np.choose(best, (c, e, g, pivots[3]))])
     q /= np.sqrt(np.einsum("ip,ip->p", q, q))
     return q
+
+
+def quat_conj_rows(q):
+    """Conjugates (4, k) of quaternions given as component rows (4, k)."""
+    out = -q
+    out[0] = q[0]
+    return out
 
 
 def quat_mul_rows(a, b):
@@ -142,6 +158,24 @@ def rotation_log(m):
         half_turns = 2.0 * np.arctan2(vec_norm, q[:, 0])
         out[far] = q[:, 1:] * (half_turns / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
     return out
+
+
+def rotation_log_rows(q):
+    """Rotation vectors (3, k) (axis times angle in [0, pi]) of quaternions given as
+    component rows q (4, k) (unit, sign free): the vector part, turned to the half with
+    w >= 0, scaled by angle / |vector part|, which is accurate from zero to half a turn
+    (unlike the skew part and trace of the matrix, which lose the axis near half a turn)."""
+    vec_norm = np.sqrt(np.einsum("it,it->t", q[1:], q[1:]))
+    half = np.arctan2(vec_norm, np.abs(q[0]))
+    scale = 2.0 * half / np.where(vec_norm > 0, vec_norm, 1.0)  # 0 where the turn is
+    return q[1:] * np.where(q[0] < 0, -scale, scale)
+
+
+def quat_rows_exp(u):
+    """Unit quaternions (4, k) (component rows) of rotation vectors u (3, k)."""
+    angle = np.sqrt(np.einsum("it,it->t", u, u))
+    s = np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0)
+    return np.concatenate([np.cos(0.5 * angle)[None], u * s], axis=0)
 
 
 def rotation_exp(u):

@@ -349,22 +349,33 @@ def test_degenerate_pairs_slerp_a_half_turn_one_way():
 def test_a_warm_start_as_good_within_rounding_does_not_replace_the_first(monkeypatch):
     # the frame solve starts from the polar frames or the chained relative rotations,
     # whichever has the lower residual; one lower by rounding alone must not win
+    from addon.core import mesh_closure
     from addon.core.grid import grid_triangles
     from addon.core.mesh_closure import MeshClosure
+    from addon.core.rotations import quat_conj_rows, quat_mul_rows
 
     g0, g1 = core.sample_surface("cylinder", 4, 5), core.sample_surface("torus", 4, 5)
     closure = MeshClosure(g0.reshape(-1, 3), g1.reshape(-1, 3), grid_triangles(4, 5))
     f = 0.4
-    polar = closure.polar_frames(f)
-    to_anchor = np.swapaxes(polar[closure.anchor_tris], 1, 2)[closure.tri_comp]
-    first = to_anchor @ polar
-    # the same frames, lower in residual by a rounding-sized factor
-    monkeypatch.setattr(MeshClosure, "propagated_frames",
-                        lambda self, anchor_frames, rel: first * (1.0 - 1e-13))
+    # the warm starts are quaternion rows (4, T) in the anchors' frames
+    polar = closure._polar_quats(f)
+    to_anchor = quat_conj_rows(polar[:, closure.anchor_tris])
+    first = quat_mul_rows(np.take(to_anchor, closure.tri_comp, axis=1), polar)
+    # the same frames as the chained start, whose matrices are lower in residual by a
+    # rounding-sized factor
+    chained = first.copy()
+    monkeypatch.setattr(MeshClosure, "_propagated_quats", lambda self, anchor_q, rel_q: chained)
+    real_rows = mesh_closure.rotation_rows
+    scaled = []
+    monkeypatch.setattr(mesh_closure, "rotation_rows",
+                        lambda q: (scaled.append(q) or real_rows(q) * (1.0 - 1e-13))
+                        if q is chained else real_rows(q))
     started = []
     real_step = MeshClosure._lie_step
     monkeypatch.setattr(MeshClosure, "_lie_step",
                         lambda self, frames, rel: started.append(frames) or real_step(
                             self, frames, rel))
     closure.solve_frames(f, closure.relative_rotations(f))
+    assert len(scaled) == 1  # the chained start was weighed
+    assert started[0] is not chained
     np.testing.assert_array_equal(started[0], first)
