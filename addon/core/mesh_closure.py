@@ -1109,30 +1109,7 @@ class MeshClosure:
             identity = np.zeros((4, self.anchor_tris.size))
             identity[0] = 1.0
             candidates.append(self._propagated_quats(identity, rel_q))
-        best, best_res, best_norm = None, None, np.inf
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
-
-        def consider(cand):
-            nonlocal best, best_res, best_norm
-            rows = rotation_rows(cand)  # rows[a, i, t] = F_t[a, i]; rows[:2]: the unknowns
-            res = -full.matvec(rows[:2]) * free
-            flat = res.reshape(-1)
-            norm = float(np.sqrt(np.einsum("i,i->", flat, flat)))
-            if best is None or norm < best_norm - WARM_START_MARGIN * (best_norm + scale):
-                best, best_res, best_norm = rows, res, norm
-            return norm
-
-        # the chain replaces the polar start only when clearly better: two candidates as good
-        # within rounding (a rigid motion of the keys changes which is lower) keep the first
-        norms = [consider(cand) for cand in candidates]
-        start = candidates[0]
-        for cand, norm in zip(candidates[1:], norms[1:]):
-            if norm < norms[0] - WARM_START_MARGIN * (norms[0] + scale):
-                start = cand
-        del candidates  # not needed during the PCG (memory peak)
-        if self.pairs.size:
-            consider(self._lie_step(start, rel_q))
-        del start, rel_q
         # the preconditioner computes in float32 (its products are the solve's bulk; PCG's
         # residuals and steps stay float64, so only M^-1 is approximate)
         low = full.astype(np.float32)
@@ -1143,6 +1120,36 @@ class MeshClosure:
             out *= free_low
             return out
 
+        def residual(rows):
+            """-A x on the free rows for rows (3, 3, T) of frames (x: their first two) and
+            its norm, in the float type of ``rows``."""
+            res = low_matvec(rows[:2]) if rows.dtype == np.float32 else full.matvec(rows[:2])
+            res *= -(free_low if rows.dtype == np.float32 else free)
+            flat = res.reshape(-1)
+            return res, float(np.sqrt(np.einsum("i,i->", flat, flat, dtype=np.float64)))
+
+        def clearly_lower(norm, than):
+            return norm < than - WARM_START_MARGIN * (than + scale)
+
+        # the chain replaces the polar start only when clearly better: two candidates as good
+        # within rounding (a rigid motion of the keys changes which is lower) keep the first.
+        # Weighed in float32: its rounding of a residual's norm (1e-7 of the scale) is far
+        # below the margin, and only the start that is kept needs its float64 residual.
+        norms = [residual(rotation_rows(cand).astype(np.float32))[1] for cand in candidates]
+        start, start_norm = candidates[0], norms[0]
+        for cand, norm in zip(candidates[1:], norms[1:]):
+            if clearly_lower(norm, norms[0]):
+                start, start_norm = cand, norm
+        del candidates  # not needed during the PCG (memory peak)
+        best = self._lie_step(start, rel_q) if self.pairs.size else None
+        del rel_q
+        if best is not None:
+            best = rotation_rows(best)  # best[a, i, t] = F_t[a, i]; best[:2]: the unknowns
+            best_res, best_norm = residual(best)
+        if best is None or not clearly_lower(best_norm, start_norm):
+            best = rotation_rows(start)
+            best_res, best_norm = residual(best)
+        del start
         patch = self._frame_patch(full, best_res, free)
         self.last_report["frame_patch_triangles"] = 0 if patch is None else int(patch[0].size)
         # the gauge G = F^T of the start, g[i, a, t] = F_t[a, i]

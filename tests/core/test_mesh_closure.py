@@ -673,6 +673,68 @@ def test_the_chained_warm_start_is_the_product_of_the_relative_rotations_along_t
                        np.swapaxes(anchor, 1, 2) @ closure.frames0, atol=1e-9)
 
 
+def _warm_starts(closure, f):
+    """The frame solve's two candidate starts at f as quaternion rows (polar, chained), in
+    the anchors' frames, and their residual norms in float64 (the frame matrix's product)."""
+    from addon.core.rotations import quat_conj_rows, quat_mul_rows, rotation_rows
+
+    rel = closure.relative_rotations(f)
+    full = closure._frame_matrix(rel, closure.pair_weight)
+    free = (~closure._fixed_tri).astype(np.float64)
+    polar = closure._polar_quats(f)
+    to_anchor = quat_conj_rows(polar[:, closure.anchor_tris])
+    polar = quat_mul_rows(np.take(to_anchor, closure.tri_comp, axis=1), polar)
+    identity = np.zeros((4, closure.anchor_tris.size))
+    identity[0] = 1.0
+    chained = closure._propagated_quats(identity, closure._pair_quats(rel))
+    norms = [np.linalg.norm(full.matvec(rotation_rows(q)[:2]) * free) for q in (polar, chained)]
+    return (polar, chained), norms, rel
+
+
+@pytest.mark.parametrize("angle, chained_wins", [(60, False), (200, True)])
+def test_the_start_weighed_in_float32_is_the_one_float64_residuals_choose(monkeypatch, angle,
+                                                                          chained_wins):
+    """The frame solve weighs its polar and chained starts by float32 residuals: on a
+    cylinder bent 60 degrees the polar start is the better one, bent 200 degrees (past half a
+    turn, which the polar frames cannot follow) the chained one, by the float64 residuals;
+    the Lie step must start from that one."""
+    pts, tris = cylinder(12, 20, h=3.0)
+    closure = MeshClosure(pts, skin_bend(pts, np.radians(angle), h=3.0, width=1.5), tris)
+    started = []
+    real_step = MeshClosure._lie_step
+    monkeypatch.setattr(MeshClosure, "_lie_step",
+                        lambda self, frames, rel: started.append(frames) or real_step(
+                            self, frames, rel))
+    for f in (0.3, 0.6):
+        starts, norms, rel = _warm_starts(closure, f)
+        assert (norms[1] < 0.9 * norms[0]) == chained_wins  # clearly apart
+        started.clear()
+        closure.solve_frames(f, rel)
+        np.testing.assert_allclose(started[0], starts[int(norms[1] < norms[0])], atol=1e-15)
+
+
+def test_a_lie_step_that_does_not_lower_the_residual_leaves_the_start(monkeypatch):
+    """When the Lie step's result is no better than its start (here: made worse, every
+    triangle turned by 0.3 radians about an axis of its own), the PCG starts from the start, with its float64
+    residual (the reported initial residual is the start's)."""
+    from addon.core.rotations import quat_mul_rows
+
+    pts, tris = cylinder(12, 20, h=3.0)
+    closure = MeshClosure(pts, skin_bend(pts, np.radians(60), h=3.0, width=1.5), tris)
+    axis = np.random.default_rng(3).standard_normal((3, closure.n_triangles))
+    axis /= np.linalg.norm(axis, axis=0)
+    turn = np.r_[np.full((1, closure.n_triangles), np.cos(0.15)), np.sin(0.15) * axis]
+    monkeypatch.setattr(MeshClosure, "_lie_step",
+                        lambda self, frames, rel: quat_mul_rows(turn, frames))
+    f = 0.4
+    starts, norms, rel = _warm_starts(closure, f)
+    closure.solve_frames(f, rel)
+    scale = np.sqrt(2.0 * closure.n_triangles)
+    report = closure.last_report["frames"]
+    assert report["converged"]
+    assert report["initial_residual"] == pytest.approx(norms[0] / scale, rel=1e-12)
+
+
 def _dilate(mask, tris, rings):
     """The plain dilation: a vertex joins when a triangle at it has a vertex in the mask."""
     for _ in range(rings):  # loop over rings

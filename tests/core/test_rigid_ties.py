@@ -362,13 +362,13 @@ def test_a_warm_start_as_good_within_rounding_does_not_replace_the_first(monkeyp
     to_anchor = quat_conj_rows(polar[:, closure.anchor_tris])
     first = quat_mul_rows(np.take(to_anchor, closure.tri_comp, axis=1), polar)
     # the same frames as the chained start, whose matrices are lower in residual by a
-    # rounding-sized factor
+    # factor of the size of float32's rounding (the starts are weighed in float32)
     chained = first.copy()
     monkeypatch.setattr(MeshClosure, "_propagated_quats", lambda self, anchor_q, rel_q: chained)
     real_rows = mesh_closure.rotation_rows
     scaled = []
     monkeypatch.setattr(mesh_closure, "rotation_rows",
-                        lambda q: (scaled.append(q) or real_rows(q) * (1.0 - 1e-13))
+                        lambda q: (scaled.append(q) or real_rows(q) * (1.0 - 3e-7))
                         if q is chained else real_rows(q))
     started = []
     real_step = MeshClosure._lie_step
