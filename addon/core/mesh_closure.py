@@ -76,7 +76,7 @@ from .rotations import (
     quat_rows_from_matrix,
     rotation_log_rows,
     rotation_rows,
-    rotations_from_two_rows,
+    rotation_rows_from_two_rows,
     rz,
     slerp_near,
     unit_quat_to_matrix,
@@ -1168,8 +1168,17 @@ class MeshClosure:
         del start_rows
         self._anchor_final = anchor_final
         self._record("frames", info, best_norm, scale)
-        frames = rotations_from_two_rows(np.ascontiguousarray(np.transpose(solution, (2, 0, 1))))
-        return np.matmul(anchor_final[self.tri_comp], frames)
+        frames = rotation_rows_from_two_rows(solution)  # (3, 3, T) rows, anchors' frames
+        del solution
+        # turned into the world by the anchors' final frames: F <- A F, three broadcast
+        # products of rows (one component: by one matrix's entries)
+        turn = np.moveaxis(anchor_final, 0, 2)  # turn[a, b, c] = A_c[a, b]
+        if turn.shape[2] > 1:
+            turn = np.take(turn, self.tri_comp, axis=2)
+        world = turn[:, 0, None] * frames[0]
+        world += turn[:, 1, None] * frames[1]
+        world += turn[:, 2, None] * frames[2]
+        return np.ascontiguousarray(np.moveaxis(world, 2, 0))
 
     def _lie_step(self, frames, rel):
         """One linearized step of rotation averaging from ``frames`` (quaternion rows (4, T),

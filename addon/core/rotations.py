@@ -100,10 +100,18 @@ def rotations_from_two_rows(rows):
     M (M^T M)^-1/2 with a closed-form 2 x 2 inverse square root), the third row is their
     cross product. Degenerate estimates (rank < 2) fall back to the identity.
     """
-    r0, r1 = rows[:, 0], rows[:, 1]
-    a = np.sum(r0 * r0, axis=1)
-    b = np.sum(r0 * r1, axis=1)
-    c = np.sum(r1 * r1, axis=1)
+    out = rotation_rows_from_two_rows(np.transpose(rows, (1, 2, 0)))
+    return np.ascontiguousarray(np.moveaxis(out, 2, 0))
+
+
+def rotation_rows_from_two_rows(x):
+    """``rotations_from_two_rows`` in the frame solve's component-major layout: estimates
+    x (2, 3, T), ``x[a, i, t]`` entry (a, i) of estimate t, to rotations as entry rows
+    (3, 3, T) (``rotation_rows``' layout), elementwise on contiguous rows."""
+    r0, r1 = x[0], x[1]
+    a = np.einsum("it,it->t", r0, r0)
+    b = np.einsum("it,it->t", r0, r1)
+    c = np.einsum("it,it->t", r1, r1)
     det = a * c - b * b
     ok = det > 1e-24 * np.maximum(a * c, 1e-300)
     sdet = np.sqrt(np.where(ok, det, 1.0))
@@ -112,10 +120,17 @@ def rotations_from_two_rows(rows):
     sa, sb, sc = (a + sdet) / tau, b / tau, (c + sdet) / tau
     sdet_root = sa * sc - sb * sb  # det of sqrt(S)
     ia, ib, ic = sc / sdet_root, -sb / sdet_root, sa / sdet_root  # S^-1/2
-    q0 = ia[:, None] * r0 + ib[:, None] * r1
-    q1 = ib[:, None] * r0 + ic[:, None] * r1
-    out = np.stack([q0, q1, fr.cross3(q0, q1)], axis=1)
-    out[~ok] = np.eye(3)
+    out = np.empty((3,) + x.shape[1:])
+    q0, q1 = out[0], out[1]
+    np.multiply(ia, r0, out=q0)
+    q0 += ib * r1
+    np.multiply(ib, r0, out=q1)
+    q1 += ic * r1
+    out[2, 0] = q0[1] * q1[2] - q0[2] * q1[1]
+    out[2, 1] = q0[2] * q1[0] - q0[0] * q1[2]
+    out[2, 2] = q0[0] * q1[1] - q0[1] * q1[0]
+    if not ok.all():
+        out[:, :, ~ok] = np.eye(3)[:, :, None]
     return out
 
 
