@@ -807,21 +807,25 @@ class MeshClosure:
         """``propagated_frames`` on quaternion rows: anchors' (4, components), the pairs'
         relative rotations (4, P); returns (4, T). A transposed tree edge's conjugate is
         taken once for all; each level is then one gather of its parents and a Hamilton
-        product of rows."""
-        q = np.zeros((4, self.n_triangles))
+        product, of complex pairs (``frames.quat_mul_pairs``: a level averages a few hundred
+        triangles, so numpy's calls, half as many as on four rows, are its cost)."""
+        q = np.zeros((2, self.n_triangles), dtype=np.complex128)
         q[0] = 1.0
-        q[:, self.anchor_tris] = anchor_q
+        q[:, self.anchor_tris] = anchor_q[0::2] + 1j * anchor_q[1::2]
         if self._tree_levels:
             pair = np.concatenate([level[2] for level in self._tree_levels])
             transposed = np.concatenate([level[3] for level in self._tree_levels])
             tree_q = np.take(rel_q, pair, axis=1)
             tree_q[1:, transposed] *= -1.0  # F_child = F_parent R^T: the conjugate
+            tree = tree_q[0::2] + 1j * tree_q[1::2]  # pairs (w + x i, y + z i)
+            del tree_q
         start = 0
         for child, parent, _, _ in self._tree_levels:  # loop over levels
             stop = start + child.size
-            q[:, child] = quat_mul_rows(np.take(q, parent, axis=1), tree_q[:, start:stop])
+            step = tree[:, start:stop]
+            q[:, child] = fr.quat_mul_pairs(np.take(q, parent, axis=1), step, out=step)
             start = stop
-        return q
+        return np.stack([q[0].real, q[0].imag, q[1].real, q[1].imag])
 
     def _prepare_positions(self):
         n, tris = self.n_vertices, self.tris
