@@ -73,6 +73,7 @@ from .rotations import (
     quat_conj_rows,
     quat_mul_rows,
     quat_rows_exp,
+    quat_rows_from_entries,
     quat_rows_from_matrix,
     rotation_log_rows,
     rotation_rows,
@@ -797,10 +798,12 @@ class MeshClosure:
 
     def _pair_quats(self, rel):
         """Quaternion rows (4, P) of relative rotations (P, 3, 3), a block of pairs at a time
-        (the conversion's temporaries are several times the result)."""
+        (the conversion's temporaries are several times the result). The entries are read
+        as rows (9, P): a view for ``relative_rotations``' own layout."""
+        entries = np.transpose(rel, (1, 2, 0)).reshape(9, -1)
         out = np.empty((4, rel.shape[0]))
         for lo in range(0, rel.shape[0], PAIR_CHUNK):  # loop over blocks: bounded temporaries
-            out[:, lo:lo + PAIR_CHUNK] = quat_rows_from_matrix(rel[lo:lo + PAIR_CHUNK])
+            out[:, lo:lo + PAIR_CHUNK] = quat_rows_from_entries(entries[:, lo:lo + PAIR_CHUNK])
         return out
 
     def _propagated_quats(self, anchor_q, rel_q):
@@ -946,29 +949,36 @@ class MeshClosure:
         dihedral angles (``dihedral``: ``blended_dihedrals(f)``)."""
         local = self.local_edges(f) if local is None else local
         theta = self.blended_dihedrals(f) if dihedral is None else dihedral
-        corners = np.zeros((self.n_triangles, 3, 2))
-        corners[:, 1], corners[:, 2] = local[:, 0, :2], local[:, 1, :2]
+        # the corners' in-frame coordinates as rows (x or y, 3 T) (corner 0 at the origin):
+        # one flat gather per hinge end, where a gather by triangle and corner together cost
+        # two thirds of this function
+        corners = np.zeros((2, self.n_triangles, 3))
+        corners[:, :, 1:] = np.transpose(local[:, :, :2], (2, 0, 1))
+        corners = corners.reshape(2, -1)
         turns = []
         for side, (c_lo, c_hi) in enumerate(self._hinge_corners):
-            tri = self.pairs[:, side]
-            d = corners[tri, c_hi] - corners[tri, c_lo]  # the shared edge in the own frame
-            d /= np.maximum(fr.row_norm(d), 1e-300)[:, None]
+            at = 3 * self.pairs[:, side]
+            # the shared edge in the own frame
+            d = (np.take(corners, at + c_hi, axis=1) - np.take(corners, at + c_lo, axis=1))
+            d /= np.maximum(np.sqrt(np.einsum("ip,ip->p", d, d)), 1e-300)
             turns.append(d)
-        (ck, sk), (cl, sl) = turns[0].T, turns[1].T
+        (ck, sk), (cl, sl) = turns
         # Rz(g_k) Rx(theta) Rz(-g_l) written out (two batched 3 x 3 matmuls cost several
-        # times these elementwise products)
+        # times these elementwise products), into entry rows (3, 3, P): contiguous writes,
+        # and the frame matrix and the quaternions read them as rows
         ct, st = np.cos(theta), np.sin(theta)
-        rel = np.empty((theta.size, 3, 3))
+        rel = np.empty((3, 3, theta.size))
         sk_ct, ck_ct = sk * ct, ck * ct
-        rel[:, 0, 0] = ck * cl + sk_ct * sl
-        rel[:, 0, 1] = ck * sl - sk_ct * cl
-        rel[:, 0, 2] = sk * st
-        rel[:, 1, 0] = sk * cl - ck_ct * sl
-        rel[:, 1, 1] = sk * sl + ck_ct * cl
-        rel[:, 1, 2] = -ck * st
-        rel[:, 2, 0] = -st * sl
-        rel[:, 2, 1] = st * cl
-        rel[:, 2, 2] = ct
+        rel[0, 0] = ck * cl + sk_ct * sl
+        rel[0, 1] = ck * sl - sk_ct * cl
+        rel[0, 2] = sk * st
+        rel[1, 0] = sk * cl - ck_ct * sl
+        rel[1, 1] = sk * sl + ck_ct * cl
+        rel[1, 2] = -ck * st
+        rel[2, 0] = -st * sl
+        rel[2, 1] = st * cl
+        rel[2, 2] = ct
+        rel = np.moveaxis(rel, 2, 0)  # (P, 3, 3), a view of the rows
         if self._slerp_pairs.size:
             q0, q1 = self._slerp_q
             rel[self._slerp_pairs] = fr.matrix_from_quat(anchor.slerp_rotations(q0, q1, f))

@@ -64,7 +64,13 @@ def quat_rows_from_matrix(m):
     """Quaternions (4, P) (component rows w, x, y, z; unit, sign free) of rotations
     m (P, 3, 3): Shepperd's method as ``frames.quat_from_matrix`` (per matrix the formula of
     the largest pivot, accurate at every angle), on contiguous component rows."""
-    m00, m01, m02, m10, m11, m12, m20, m21, m22 = np.ascontiguousarray(m.reshape(-1, 9).T)
+    return quat_rows_from_entries(np.ascontiguousarray(m.reshape(-1, 9).T))
+
+
+def quat_rows_from_entries(entries):
+    """``quat_rows_from_matrix`` of rotations given as entry rows (9, P) (row-major entries
+    m00, m01, ..., m22 of each matrix)."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = entries
     pivots = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22,
                        1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22])
     best = np.argmax(pivots, axis=0)
