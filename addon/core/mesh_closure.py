@@ -1057,13 +1057,22 @@ class MeshClosure:
         def gauge_amg(r):
             rh = np.einsum("iat,mit->mat", w, r)  # G^T r per triangle
             u = amg.apply_rows(rh.reshape(-1, n_tri), dtype=dtype).reshape(r.shape)
-            return np.einsum("iat,mat->mit", w, u) * free
+            out = np.einsum("iat,mat->mit", w, u)
+            out *= free
+            return out
+
+        def residual(r, z):
+            """r - A z, in the product's own storage (no temporaries of the vectors' size)."""
+            out = matvec(z)
+            return np.subtract(r, out, out=out)
 
         def apply(r):
             r = np.asarray(r, dtype=dtype)
             z = dinv * r
-            z += gauge_amg(r - matvec(z))
-            z += dinv * (r - matvec(z))
+            z += gauge_amg(residual(r, z))
+            step = residual(r, z)
+            step *= dinv
+            z += step
             return z.astype(np.float64, copy=False)
 
         if patch is None:
