@@ -735,6 +735,31 @@ def test_a_lie_step_that_does_not_lower_the_residual_leaves_the_start(monkeypatc
     assert report["initial_residual"] == pytest.approx(norms[0] / scale, rel=1e-12)
 
 
+def test_a_pair_half_a_turn_apart_turns_the_lie_step_the_same_way_whatever_the_rounding():
+    """The Lie step's disagreement of a pair half a turn apart has w = +-0 by rounding, which
+    a rigid motion of the keys changes; both signs must give the same step (the way whose
+    axis has its largest component positive), and the pair must still turn the step."""
+    pts, tris = cylinder(8, 10, h=3.0)
+    closure = MeshClosure(pts, skin_bend(pts, np.radians(60), h=3.0, width=1.5), tris)
+    n_tri, n_pairs = closure.n_triangles, closure.pairs.shape[0]
+    frames = np.zeros((4, n_tri))
+    frames[0] = 1.0
+    axis = np.array([0.36, -0.48, 0.8])  # largest component positive
+    steps = []
+    for w, sign in ((1e-17, 1.0), (-1e-17, -1.0)):  # the same rotation, either sign
+        rel = np.zeros((4, n_pairs))
+        rel[0] = 1.0
+        rel[:, 5] = sign * np.r_[abs(w), axis] * np.r_[np.sign(w), 1.0, 1.0, 1.0]
+        steps.append(closure._lie_step(frames, rel))
+    matrices = [matrix_from_quat(q.T) for q in steps]
+    np.testing.assert_allclose(matrices[0], matrices[1], atol=1e-12)
+    assert np.abs(matrices[0] - np.eye(3)).max() > 0.1  # the pair did turn its neighbours
+    # the way taken: u_l - u_k along +axis (the pair's second triangle turns about it)
+    k, l = closure.pairs[5]
+    turn_k, turn_l = (steps[0][:, t] * np.sign(steps[0][0, t]) for t in (k, l))
+    assert turn_l[1:] @ axis > 0.1 and turn_k[1:] @ axis < -0.1
+
+
 def _dilate(mask, tris, rings):
     """The plain dilation: a vertex joins when a triangle at it has a vertex in the mask."""
     for _ in range(rings):  # loop over rings
