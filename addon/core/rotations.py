@@ -154,33 +154,6 @@ def wrap_angle(angle):
     return np.mod(angle + np.pi, 2.0 * np.pi) - np.pi
 
 
-#: ``rotation_log`` takes the axis from the skew part of a rotation while the cosine of its
-#: angle is above this (about 150 degrees: the skew part, sin(angle) times the axis, is then
-#: at least half the axis), from its quaternion beyond.
-LOG_SKEW_COS = -0.85
-
-
-def rotation_log(m):
-    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3).
-
-    The skew part and the trace give them in a few elementwise operations; only rotations
-    near a half turn, whose skew part vanishes, go through the quaternion."""
-    skew = 0.5 * np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0],
-                           m[:, 1, 0] - m[:, 0, 1]], axis=1)  # sin(angle) axis
-    cos = 0.5 * (m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2] - 1.0)
-    sin = fr.row_norm(skew)
-    angle = np.arctan2(sin, cos)
-    out = skew * (angle / np.where(sin > 0, sin, 1.0))[:, None]
-    far = np.flatnonzero(cos <= LOG_SKEW_COS)
-    if far.size:
-        q = fr.quat_from_matrix(m[far])
-        q = np.where(q[:, :1] < 0, -q, q)
-        vec_norm = fr.row_norm(q[:, 1:])
-        half_turns = 2.0 * np.arctan2(vec_norm, q[:, 0])
-        out[far] = q[:, 1:] * (half_turns / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
-    return out
-
-
 def rotation_log_rows(q):
     """Rotation vectors (3, k) (axis times angle in [0, pi]) of quaternions given as
     component rows q (4, k) (unit, sign free): the vector part, turned to the half with
@@ -197,14 +170,6 @@ def quat_rows_exp(u):
     angle = np.sqrt(np.einsum("it,it->t", u, u))
     s = np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0)
     return np.concatenate([np.cos(0.5 * angle)[None], u * s], axis=0)
-
-
-def rotation_exp(u):
-    """Rotations (T, 3, 3) of rotation vectors u (T, 3)."""
-    angle = fr.row_norm(u)
-    s = np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0)
-    return unit_quat_to_matrix(np.concatenate([np.cos(0.5 * angle)[:, None],
-                                                u * s[:, None]], axis=1))
 
 
 def proper_polar(cov):

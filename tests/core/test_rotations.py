@@ -4,9 +4,9 @@ import numpy as np
 
 from addon.core.frames import matrix_from_quat
 from addon.core.rotations import (
+    quat_rows_exp,
     quat_rows_from_matrix,
-    rotation_exp,
-    rotation_log,
+    rotation_log_rows,
     rotations_from_two_rows,
 )
 
@@ -45,18 +45,19 @@ def test_quaternion_rows_of_rotations_at_every_angle():
 
 
 def test_rotation_log_is_axis_times_angle_and_exp_inverts_it():
-    """The log of a rotation built from an axis and an angle in [0, pi] is that axis times
-    that angle (at a half turn up to the axis' sign), on either side of the switch from the
-    skew part to the quaternion; exp turns it back into the rotation."""
+    """The log of a rotation built from an axis and an angle in [0, pi], given as quaternion
+    rows of either sign, is that axis times that angle (at a half turn up to the axis'
+    sign); exp turns it back into the rotation."""
     rng = np.random.default_rng(5)
-    angles = np.r_[0.0, 1e-8, rng.uniform(0, np.pi, 40), np.arccos(-0.85) + 1e-9,
-                   np.arccos(-0.85) - 1e-9, np.pi - 1e-7, np.full(14, np.pi)]
+    angles = np.r_[0.0, 1e-8, rng.uniform(0, np.pi, 40), np.pi - 1e-7, np.full(14, np.pi)]
     axes = rng.standard_normal((angles.size, 3))
     axes /= np.linalg.norm(axes, axis=1)[:, None]
-    rotations = matrix_from_quat(np.c_[np.cos(angles / 2), np.sin(angles / 2)[:, None] * axes])
-    log = rotation_log(rotations)
+    quats = np.c_[np.cos(angles / 2), np.sin(angles / 2)[:, None] * axes]
+    signs = np.where(rng.random(angles.size) < 0.5, -1.0, 1.0)  # q and -q: one rotation
+    log = rotation_log_rows(np.ascontiguousarray((signs[:, None] * quats).T)).T
     want = axes * angles[:, None]
     half = angles == np.pi
     assert np.allclose(log[~half], want[~half], atol=1e-7)
     assert np.allclose(np.abs(np.einsum("ij,ij->i", log[half], axes[half])), np.pi)
-    assert np.allclose(rotation_exp(log), rotations, atol=1e-7)
+    back = quat_rows_exp(np.ascontiguousarray(log.T))
+    assert np.allclose(matrix_from_quat(back.T), matrix_from_quat(quats), atol=1e-7)
