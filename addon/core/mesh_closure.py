@@ -457,7 +457,8 @@ class MeshClosure:
                                  "of v1 with these triangles")
         self._key_measures = key_measures
         self._prepare_frames()
-        self.frames1 = None  # key 1's frames serve the preparation only (memory)
+        # key 1's frames serve the preparation only, key 0's stay as quaternion rows (memory)
+        self.frames1 = self._frames0 = None
         # the meter measures the same triangles: it takes their adjacency (dropped then,
         # before the position multigrid's peak of memory), or like's meter's topology
         self.meter = (QualityMeter(v0, v1, tris, adjacency=self._adjacency, triangles=True)
@@ -490,6 +491,19 @@ class MeshClosure:
             multigrid_weights(self.position_precond, self._edge_weight,
                               [(lent.position, lent.position_weight) for lent in lenders]))
         self._like = self._shared = self._key_measures = None
+
+    @property
+    def frames0(self):
+        """Key 0's triangle frames (T, 3, 3), degenerate triangles' their hosts': after the
+        preparation rebuilt from the quaternion rows the polar frames start from (less than
+        half the memory of the matrices)."""
+        if self._frames0 is not None:
+            return self._frames0
+        return unit_quat_to_matrix(self._frames0_q.T)
+
+    @frames0.setter
+    def frames0(self, value):
+        self._frames0 = value
 
     def rekeyed(self, v0, v1, preconditioners=None, key_measures=None):
         """A closure between other keys (n, 3) of the same triangles, with this one's options.
