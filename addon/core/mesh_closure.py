@@ -73,11 +73,14 @@ from .mesh_repair import REPAIR_PASSES, repair
 from .quality import QualityMeter
 from .rotations import (
     proper_polar,
+    quat_conj_rows,
     quat_mul_rows,
+    quat_rows_exp,
+    quat_rows_from_entries,
     quat_rows_from_matrix,
-    rotation_exp,
-    rotation_log,
-    rotations_from_two_rows,
+    rotation_log_rows,
+    rotation_rows,
+    rotation_rows_from_two_rows,
     rz,
     slerp_near,
     unit_quat_to_matrix,
@@ -292,7 +295,8 @@ class MeshClosure:
                                  "of v1 with these triangles")
         self._key_measures = key_measures
         self._prepare_frames()
-        self.frames1 = None  # key 1's frames serve the preparation only (memory)
+        # key 1's frames serve the preparation only, key 0's stay as quaternion rows (memory)
+        self.frames1 = self._frames0 = None
         # the meter measures the same triangles: it takes their adjacency (dropped then,
         # before the position multigrid's peak of memory), or like's meter's topology
         self.meter = (QualityMeter(v0, v1, tris, adjacency=self._adjacency, triangles=True)
@@ -325,6 +329,19 @@ class MeshClosure:
             multigrid_weights(self.position_precond, self._edge_weight,
                               [(lent.position, lent.position_weight) for lent in lenders]))
         self._like = self._shared = self._key_measures = None
+
+    @property
+    def frames0(self):
+        """Key 0's triangle frames (T, 3, 3), degenerate triangles' their hosts': after the
+        preparation rebuilt from the quaternion rows the polar frames start from (less than
+        half the memory of the matrices)."""
+        if self._frames0 is not None:
+            return self._frames0
+        return unit_quat_to_matrix(self._frames0_q.T)
+
+    @frames0.setter
+    def frames0(self, value):
+        self._frames0 = value
 
     def rekeyed(self, v0, v1, preconditioners=None, key_measures=None):
         """A closure between other keys (n, 3) of the same triangles, with this one's options.
@@ -587,15 +604,27 @@ class MeshClosure:
             half[self._degenerate], axis[self._degenerate] = half[host], axis[host]
             psi[self._degenerate] = psi[host]
         self._polar = (half, axis, psi)
+        # key 0's frames as quaternion rows (4, T): the polar frames are built as quaternions
+        self._frames0_q = quat_rows_from_matrix(self.frames0)
 
     def polar_frames(self, f):
         """Frames (T, 3, 3) of the triangles turned by their own polar rotation, slerped from
         the identity, and by f psi in their plane: key 0's at f = 0, key 1's at f = 1. Takes
         the shorter arc per triangle, so it is a warm start only: the relative rotations of
         the solve carry rotations beyond 180 degrees."""
+        return unit_quat_to_matrix(self._polar_quats(f).T)
+
+    def _polar_quats(self, f):
+        """``polar_frames(f)`` as quaternion rows (4, T): the slerped polar turn times key
+        0's frame times the in-plane turn by -f psi, as Hamilton products of rows (two
+        batched 3 x 3 matmuls cost several times as much)."""
         half, axis, psi = self._polar
-        q = np.concatenate([np.cos(f * half)[:, None], np.sin(f * half)[:, None] * axis], 1)
-        return unit_quat_to_matrix(q) @ self.frames0 @ rz(np.cos(f * psi), -np.sin(f * psi))
+        turn = np.concatenate([np.cos(f * half)[None], np.sin(f * half) * axis.T], axis=0)
+        q = quat_mul_rows(turn, self._frames0_q)
+        # times the turn about z by -f psi, (cos, 0, 0, -sin) of f psi / 2, written out
+        c, s = np.cos(0.5 * f * psi), -np.sin(0.5 * f * psi)
+        w, x, y, z = q
+        return np.stack([w * c - z * s, x * c + y * s, y * c - x * s, w * s + z * c])
 
     def _spanning_tree(self, rows, cols, n_tri):
         """Breadth-first spanning tree of the dual graph from the anchors (see bfs_tree).
@@ -615,25 +644,43 @@ class MeshClosure:
         """Frames (T, 3, 3) by chaining the relative rotations ``rel`` (P, 3, 3) along the
         tree from the anchors. Exact at the keys; in between, the small inconsistency of the
         blended relative rotations accumulates along the tree. A warm start for rotations
-        past 180 degrees, which the polar frames cannot follow.
+        past 180 degrees, which the polar frames cannot follow."""
+        return unit_quat_to_matrix(self._propagated_quats(
+            fr.quat_from_matrix(anchor_frames).T, self._pair_quats(rel)).T)
 
-        Only the tree's pairs are turned into quaternions (two thirds of the pairs), as
-        component rows, and a transposed tree edge's conjugate is taken once for all; each
-        level is then one gather of its parents and a Hamilton product of rows."""
-        q = np.zeros((4, self.n_triangles))
+    def _pair_quats(self, rel):
+        """Quaternion rows (4, P) of relative rotations (P, 3, 3), a block of pairs at a time
+        (the conversion's temporaries are several times the result). The entries are read
+        as rows (9, P): a view for ``relative_rotations``' own layout."""
+        entries = np.transpose(rel, (1, 2, 0)).reshape(9, -1)
+        out = np.empty((4, rel.shape[0]))
+        for lo in range(0, rel.shape[0], PAIR_CHUNK):  # loop over blocks: bounded temporaries
+            out[:, lo:lo + PAIR_CHUNK] = quat_rows_from_entries(entries[:, lo:lo + PAIR_CHUNK])
+        return out
+
+    def _propagated_quats(self, anchor_q, rel_q):
+        """``propagated_frames`` on quaternion rows: anchors' (4, components), the pairs'
+        relative rotations (4, P); returns (4, T). A transposed tree edge's conjugate is
+        taken once for all; each level is then one gather of its parents and a Hamilton
+        product, of complex pairs (``frames.quat_mul_pairs``: a level averages a few hundred
+        triangles, so numpy's calls, half as many as on four rows, are its cost)."""
+        q = np.zeros((2, self.n_triangles), dtype=np.complex128)
         q[0] = 1.0
-        q[:, self.anchor_tris] = fr.quat_from_matrix(anchor_frames).T
+        q[:, self.anchor_tris] = anchor_q[0::2] + 1j * anchor_q[1::2]
         if self._tree_levels:
             pair = np.concatenate([level[2] for level in self._tree_levels])
             transposed = np.concatenate([level[3] for level in self._tree_levels])
-            tree_q = quat_rows_from_matrix(rel[pair])
+            tree_q = np.take(rel_q, pair, axis=1)
             tree_q[1:, transposed] *= -1.0  # F_child = F_parent R^T: the conjugate
+            tree = tree_q[0::2] + 1j * tree_q[1::2]  # pairs (w + x i, y + z i)
+            del tree_q
         start = 0
         for child, parent, _, _ in self._tree_levels:  # loop over levels
             stop = start + child.size
-            q[:, child] = quat_mul_rows(np.take(q, parent, axis=1), tree_q[:, start:stop])
+            step = tree[:, start:stop]
+            q[:, child] = fr.quat_mul_pairs(np.take(q, parent, axis=1), step, out=step)
             start = stop
-        return unit_quat_to_matrix(q.T)
+        return np.stack([q[0].real, q[0].imag, q[1].real, q[1].imag])
 
     def _prepare_positions(self):
         n, tris = self.n_vertices, self.tris
@@ -754,29 +801,36 @@ class MeshClosure:
         dihedral angles (``dihedral``: ``blended_dihedrals(f)``)."""
         local = self.local_edges(f) if local is None else local
         theta = self.blended_dihedrals(f) if dihedral is None else dihedral
-        corners = np.zeros((self.n_triangles, 3, 2))
-        corners[:, 1], corners[:, 2] = local[:, 0, :2], local[:, 1, :2]
+        # the corners' in-frame coordinates as rows (x or y, 3 T) (corner 0 at the origin):
+        # one flat gather per hinge end, where a gather by triangle and corner together cost
+        # two thirds of this function
+        corners = np.zeros((2, self.n_triangles, 3))
+        corners[:, :, 1:] = np.transpose(local[:, :, :2], (2, 0, 1))
+        corners = corners.reshape(2, -1)
         turns = []
         for side, (c_lo, c_hi) in enumerate(self._hinge_corners):
-            tri = self.pairs[:, side]
-            d = corners[tri, c_hi] - corners[tri, c_lo]  # the shared edge in the own frame
-            d /= np.maximum(fr.row_norm(d), 1e-300)[:, None]
+            at = 3 * self.pairs[:, side]
+            # the shared edge in the own frame
+            d = (np.take(corners, at + c_hi, axis=1) - np.take(corners, at + c_lo, axis=1))
+            d /= np.maximum(np.sqrt(np.einsum("ip,ip->p", d, d)), 1e-300)
             turns.append(d)
-        (ck, sk), (cl, sl) = turns[0].T, turns[1].T
+        (ck, sk), (cl, sl) = turns
         # Rz(g_k) Rx(theta) Rz(-g_l) written out (two batched 3 x 3 matmuls cost several
-        # times these elementwise products)
+        # times these elementwise products), into entry rows (3, 3, P): contiguous writes,
+        # and the frame matrix and the quaternions read them as rows
         ct, st = np.cos(theta), np.sin(theta)
-        rel = np.empty((theta.size, 3, 3))
+        rel = np.empty((3, 3, theta.size))
         sk_ct, ck_ct = sk * ct, ck * ct
-        rel[:, 0, 0] = ck * cl + sk_ct * sl
-        rel[:, 0, 1] = ck * sl - sk_ct * cl
-        rel[:, 0, 2] = sk * st
-        rel[:, 1, 0] = sk * cl - ck_ct * sl
-        rel[:, 1, 1] = sk * sl + ck_ct * cl
-        rel[:, 1, 2] = -ck * st
-        rel[:, 2, 0] = -st * sl
-        rel[:, 2, 1] = st * cl
-        rel[:, 2, 2] = ct
+        rel[0, 0] = ck * cl + sk_ct * sl
+        rel[0, 1] = ck * sl - sk_ct * cl
+        rel[0, 2] = sk * st
+        rel[1, 0] = sk * cl - ck_ct * sl
+        rel[1, 1] = sk * sl + ck_ct * cl
+        rel[1, 2] = -ck * st
+        rel[2, 0] = -st * sl
+        rel[2, 1] = st * cl
+        rel[2, 2] = ct
+        rel = np.moveaxis(rel, 2, 0)  # (P, 3, 3), a view of the rows
         if self._slerp_pairs.size:
             q0, q1 = self._slerp_q
             rel[self._slerp_pairs] = fr.matrix_from_quat(anchor.slerp_rotations(q0, q1, f))
@@ -855,13 +909,22 @@ class MeshClosure:
         def gauge_amg(r):
             rh = np.einsum("iat,mit->mat", w, r)  # G^T r per triangle
             u = amg.apply_rows(rh.reshape(-1, n_tri), dtype=dtype).reshape(r.shape)
-            return np.einsum("iat,mat->mit", w, u) * free
+            out = np.einsum("iat,mat->mit", w, u)
+            out *= free
+            return out
+
+        def residual(r, z):
+            """r - A z, in the product's own storage (no temporaries of the vectors' size)."""
+            out = matvec(z)
+            return np.subtract(r, out, out=out)
 
         def apply(r):
             r = np.asarray(r, dtype=dtype)
             z = dinv * r
-            z += gauge_amg(r - matvec(z))
-            z += dinv * (r - matvec(z))
+            z += gauge_amg(residual(r, z))
+            step = residual(r, z)
+            step *= dinv
+            z += step
             return z.astype(np.float64, copy=False)
 
         if patch is None:
@@ -907,38 +970,21 @@ class MeshClosure:
         # Solve in the anchors' own frames (anchor = identity), rotate at the end.
         # The rows of F decouple (columns of G = F^T): solve for two, the third is their
         # cross product, which the projection onto SO(3) needs anyway. Two thirds of the work.
+        # The warm starts are quaternion rows (4, T) until a residual needs their matrices:
+        # turning, chaining and stepping them are then Hamilton products of rows.
         first = gauge is None
-        if first:
-            gauge = self.polar_frames(f)
-        anchor_final = gauge[self.anchor_tris]
-        to_anchor = np.swapaxes(anchor_final, 1, 2)[self.tri_comp]
-        candidates = [to_anchor @ gauge]
+        gauge_q = self._polar_quats(f) if first else quat_rows_from_matrix(gauge)
+        anchor_q = gauge_q[:, self.anchor_tris]
+        anchor_final = unit_quat_to_matrix(anchor_q.T)
+        to_anchor = quat_conj_rows(anchor_q)
+        candidates = [quat_mul_rows(np.take(to_anchor, self.tri_comp, axis=1), gauge_q)]
+        del gauge_q
+        rel_q = self._pair_quats(rel) if self.pairs.size else None
         if first and self._tree_levels:  # past 180 degrees: the chained relative rotations
-            identity = np.broadcast_to(np.eye(3), anchor_final.shape)
-            candidates.append(self.propagated_frames(identity, rel))
-        best, best_res, best_norm = None, None, np.inf
+            identity = np.zeros((4, self.anchor_tris.size))
+            identity[0] = 1.0
+            candidates.append(self._propagated_quats(identity, rel_q))
         scale = max(np.sqrt(self.n_triangles * 2.0), 1.0)  # ||A G|| scale of a unit residual
-
-        def consider(cand):
-            nonlocal best, best_res, best_norm
-            g = np.ascontiguousarray(np.transpose(cand, (2, 1, 0)))  # g[i, a, t] = F_t[a, i]
-            res = -full.matvec(np.swapaxes(g[:, :2], 0, 1)) * free
-            norm = float(np.sqrt(np.sum(res * res)))
-            if best is None or norm < best_norm - WARM_START_MARGIN * (best_norm + scale):
-                best, best_res, best_norm = g, res, norm
-            return norm
-
-        # the chain replaces the polar start only when clearly better: two candidates as good
-        # within rounding (a rigid motion of the keys changes which is lower) keep the first
-        norms = [consider(cand) for cand in candidates]
-        start = candidates[0]
-        for cand, norm in zip(candidates[1:], norms[1:]):
-            if norm < norms[0] - WARM_START_MARGIN * (norms[0] + scale):
-                start = cand
-        del candidates, gauge, to_anchor  # not needed during the PCG (memory peak)
-        if self.pairs.size:
-            consider(self._lie_step(start, rel))
-        del start
         # the preconditioner computes in float32 (its products are the solve's bulk; PCG's
         # residuals and steps stay float64, so only M^-1 is approximate)
         low = full.astype(np.float32)
@@ -949,13 +995,44 @@ class MeshClosure:
             out *= free_low
             return out
 
+        def residual(rows):
+            """-A x on the free rows for rows (3, 3, T) of frames (x: their first two) and
+            its norm, in the float type of ``rows``."""
+            res = low_matvec(rows[:2]) if rows.dtype == np.float32 else full.matvec(rows[:2])
+            res *= -(free_low if rows.dtype == np.float32 else free)
+            flat = res.reshape(-1)
+            return res, float(np.sqrt(np.einsum("i,i->", flat, flat, dtype=np.float64)))
+
+        def clearly_lower(norm, than):
+            return norm < than - WARM_START_MARGIN * (than + scale)
+
+        # the chain replaces the polar start only when clearly better: two candidates as good
+        # within rounding (a rigid motion of the keys changes which is lower) keep the first.
+        # Weighed in float32: its rounding of a residual's norm (1e-7 of the scale) is far
+        # below the margin, and only the start that is kept needs its float64 residual.
+        norms = [residual(rotation_rows(cand).astype(np.float32))[1] for cand in candidates]
+        start, start_norm = candidates[0], norms[0]
+        for cand, norm in zip(candidates[1:], norms[1:]):
+            if clearly_lower(norm, norms[0]):
+                start, start_norm = cand, norm
+        del candidates  # not needed during the PCG (memory peak)
+        best = self._lie_step(start, rel_q) if self.pairs.size else None
+        del rel_q
+        if best is not None:
+            best = rotation_rows(best)  # best[a, i, t] = F_t[a, i]; best[:2]: the unknowns
+            best_res, best_norm = residual(best)
+        if best is None or not clearly_lower(best_norm, start_norm):
+            best = rotation_rows(start)
+            best_res, best_norm = residual(best)
+        del start
         patch = self._frame_patch(full, best_res, free)
         self.last_report["frame_patch_triangles"] = 0 if patch is None else int(patch[0].size)
-        precond = self._frame_precond(best, low_matvec, free, full.diag, dtype=np.float32,
-                                      patch=patch)
+        # the gauge G = F^T of the start, g[i, a, t] = F_t[a, i]
+        precond = self._frame_precond(np.swapaxes(best, 0, 1), low_matvec, free, full.diag,
+                                      dtype=np.float32, patch=patch)
         # the start's two solved rows only (the preconditioner holds its own copy of the
         # gauge): a third less of the warm start alive during the PCG
-        start_rows = np.ascontiguousarray(np.swapaxes(best[:, :2], 0, 1))
+        start_rows = best[:2].copy()
         del best
         delta, info = sparse.pcg(fixed_matvec, best_res, precond=precond,
                                  tol=0.0, atol=self.tol * scale, maxiter=self.frame_maxiter,
@@ -966,12 +1043,22 @@ class MeshClosure:
         del start_rows
         self._anchor_final = anchor_final
         self._record("frames", info, best_norm, scale)
-        frames = rotations_from_two_rows(np.ascontiguousarray(np.transpose(solution, (2, 0, 1))))
-        return np.matmul(anchor_final[self.tri_comp], frames)
+        frames = rotation_rows_from_two_rows(solution)  # (3, 3, T) rows, anchors' frames
+        del solution
+        # turned into the world by the anchors' final frames: F <- A F, three broadcast
+        # products of rows (one component: by one matrix's entries)
+        turn = np.moveaxis(anchor_final, 0, 2)  # turn[a, b, c] = A_c[a, b]
+        if turn.shape[2] > 1:
+            turn = np.take(turn, self.tri_comp, axis=2)
+        world = turn[:, 0, None] * frames[0]
+        world += turn[:, 1, None] * frames[1]
+        world += turn[:, 2, None] * frames[2]
+        return np.ascontiguousarray(np.moveaxis(world, 2, 0))
 
     def _lie_step(self, frames, rel):
-        """One linearized step of rotation averaging from ``frames`` (T, 3, 3, anchors at the
-        identity): each pair's disagreement C_kl = F_k R_kl F_l^T as a rotation vector c_kl,
+        """One linearized step of rotation averaging from ``frames`` (quaternion rows (4, T),
+        anchors at the identity) for the relative rotations ``rel`` (quaternion rows (4, P)):
+        each pair's disagreement C_kl = F_k R_kl F_l^T as a rotation vector c_kl,
         then world-frame turns u minimizing sum w_kl |u_l - u_k - c_kl|^2 (anchors fixed),
         F <- exp(u) F. That is the scalar weighted dual Laplacian, fixed per MeshClosure with
         its multigrid, for three right-hand sides, solved loosely: a warm start only (the
@@ -980,18 +1067,28 @@ class MeshClosure:
         slowest. Disagreements are clipped to ``LIE_STEP_CLIP`` radians so that a fold's
         pair (up to 180 degrees) does not turn its neighbourhood."""
         k, l = self.pairs[:, 0], self.pairs[:, 1]
-        c = np.empty((k.size, 3))
+        c = np.empty((3, k.size))
         for lo in range(0, k.size, PAIR_CHUNK):  # loop over blocks: bounded temporaries
             hi = lo + PAIR_CHUNK
-            c[lo:hi] = rotation_log(np.matmul(frames[k[lo:hi]] @ rel[lo:hi],
-                                               np.swapaxes(frames[l[lo:hi]], 1, 2)))
-        angle = fr.row_norm(c)
-        c *= (self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle,
-                                                                         1.0)))[:, None]
+            disagreement = quat_mul_rows(
+                quat_mul_rows(np.take(frames, k[lo:hi], axis=1), rel[:, lo:hi]),
+                quat_conj_rows(np.take(frames, l[lo:hi], axis=1)))
+            c[:, lo:hi] = rotation_log_rows(disagreement)
+            # half a turn apart both ways round are as long, and the sign of w (rounding,
+            # which a rigid motion of the keys changes) would choose: the way whose axis has
+            # its largest component positive is taken (the frames are the anchors', which
+            # do not depend on the keys' placement)
+            tie = lo + np.flatnonzero(np.abs(disagreement[0]) <= anchor.HALF_TURN_COS)
+            if tie.size:
+                turn = c[:, tie]
+                largest = np.take_along_axis(turn, np.argmax(np.abs(turn), axis=0)[None], 0)
+                c[:, tie] = np.where(largest < 0, -turn, turn)
+        angle = np.sqrt(np.einsum("it,it->t", c, c))
+        c *= self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle, 1.0))
         n_tri = self.n_triangles
         # the three components as rows (3, T), the multigrid's own layout: no transposes
         # of the vectors at every product and preconditioner step
-        rhs = np.stack([np.bincount(l, c[:, j], n_tri) - np.bincount(k, c[:, j], n_tri)
+        rhs = np.stack([np.bincount(l, c[j], n_tri) - np.bincount(k, c[j], n_tri)
                         for j in range(3)])
         rhs[:, self._fixed_tri] = 0.0
         amg = self.frame_precond_scalar
@@ -999,7 +1096,7 @@ class MeshClosure:
                              tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER, rhs_first=True)
         previous = self.last_report.get("lie_step_iterations", 0)
         self.last_report["lie_step_iterations"] = previous + info.iterations
-        return rotation_exp(np.ascontiguousarray(u.T)) @ frames
+        return quat_mul_rows(quat_rows_exp(u), frames)
 
     def _record(self, solve, info, start_norm, scale):
         """Iterations and residuals (both relative to the same scale) of one PCG solve into

@@ -40,22 +40,37 @@ def unit_quat_to_matrix(q):
     pair of adjacent triangles at every in-between).
     """
     q = np.asarray(q, dtype=np.float64)
-    w, x, y, z = np.ascontiguousarray(q.T) / np.sqrt(np.einsum("ij,ij->i", q, q))
+    m = rotation_rows(np.ascontiguousarray(q.T)).reshape(9, -1)
+    return np.ascontiguousarray(m.T).reshape(-1, 3, 3)
+
+
+def rotation_rows(q):
+    """Rotation matrices of quaternions given as component rows q (4, T) (w, x, y, z;
+    renormalized), as entry rows (3, 3, T): ``out[a, b, t]`` is entry (a, b) of rotation t.
+    ``out[:2]`` are then the first two rows of every matrix, contiguous: the vectors of the
+    frame solve's component-major layout."""
+    w, x, y, z = q / np.sqrt(np.einsum("it,it->t", q, q))
     xx, yy, zz = x * x, y * y, z * z
     xy, xz, yz = x * y, x * z, y * z
     wx, wy, wz = w * x, w * y, w * z
-    m = np.empty((9, q.shape[0]))
-    m[0], m[1], m[2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
-    m[3], m[4], m[5] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
-    m[6], m[7], m[8] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
-    return np.ascontiguousarray(m.T).reshape(-1, 3, 3)
+    m = np.empty((3, 3, q.shape[1]))
+    m[0, 0], m[0, 1], m[0, 2] = 1.0 - 2.0 * (yy + zz), 2.0 * (xy - wz), 2.0 * (xz + wy)
+    m[1, 0], m[1, 1], m[1, 2] = 2.0 * (xy + wz), 1.0 - 2.0 * (xx + zz), 2.0 * (yz - wx)
+    m[2, 0], m[2, 1], m[2, 2] = 2.0 * (xz - wy), 2.0 * (yz + wx), 1.0 - 2.0 * (xx + yy)
+    return m
 
 
 def quat_rows_from_matrix(m):
     """Quaternions (4, P) (component rows w, x, y, z; unit, sign free) of rotations
     m (P, 3, 3): Shepperd's method as ``frames.quat_from_matrix`` (per matrix the formula of
     the largest pivot, accurate at every angle), on contiguous component rows."""
-    m00, m01, m02, m10, m11, m12, m20, m21, m22 = np.ascontiguousarray(m.reshape(-1, 9).T)
+    return quat_rows_from_entries(np.ascontiguousarray(m.reshape(-1, 9).T))
+
+
+def quat_rows_from_entries(entries):
+    """``quat_rows_from_matrix`` of rotations given as entry rows (9, P) (row-major entries
+    m00, m01, ..., m22 of each matrix)."""
+    m00, m01, m02, m10, m11, m12, m20, m21, m22 = entries
     pivots = np.stack([1.0 + m00 + m11 + m22, 1.0 + m00 - m11 - m22,
                        1.0 - m00 + m11 - m22, 1.0 - m00 - m11 + m22])
     best = np.argmax(pivots, axis=0)
@@ -65,6 +80,13 @@ def quat_rows_from_matrix(m):
                   np.choose(best, (b, d, pivots[2], g)), np.choose(best, (c, e, g, pivots[3]))])
     q /= np.sqrt(np.einsum("ip,ip->p", q, q))
     return q
+
+
+def quat_conj_rows(q):
+    """Conjugates (4, k) of quaternions given as component rows (4, k)."""
+    out = -q
+    out[0] = q[0]
+    return out
 
 
 def quat_mul_rows(a, b):
@@ -84,10 +106,18 @@ def rotations_from_two_rows(rows):
     M (M^T M)^-1/2 with a closed-form 2 x 2 inverse square root), the third row is their
     cross product. Degenerate estimates (rank < 2) fall back to the identity.
     """
-    r0, r1 = rows[:, 0], rows[:, 1]
-    a = np.sum(r0 * r0, axis=1)
-    b = np.sum(r0 * r1, axis=1)
-    c = np.sum(r1 * r1, axis=1)
+    out = rotation_rows_from_two_rows(np.transpose(rows, (1, 2, 0)))
+    return np.ascontiguousarray(np.moveaxis(out, 2, 0))
+
+
+def rotation_rows_from_two_rows(x):
+    """``rotations_from_two_rows`` in the frame solve's component-major layout: estimates
+    x (2, 3, T), ``x[a, i, t]`` entry (a, i) of estimate t, to rotations as entry rows
+    (3, 3, T) (``rotation_rows``' layout), elementwise on contiguous rows."""
+    r0, r1 = x[0], x[1]
+    a = np.einsum("it,it->t", r0, r0)
+    b = np.einsum("it,it->t", r0, r1)
+    c = np.einsum("it,it->t", r1, r1)
     det = a * c - b * b
     ok = det > 1e-24 * np.maximum(a * c, 1e-300)
     sdet = np.sqrt(np.where(ok, det, 1.0))
@@ -96,10 +126,17 @@ def rotations_from_two_rows(rows):
     sa, sb, sc = (a + sdet) / tau, b / tau, (c + sdet) / tau
     sdet_root = sa * sc - sb * sb  # det of sqrt(S)
     ia, ib, ic = sc / sdet_root, -sb / sdet_root, sa / sdet_root  # S^-1/2
-    q0 = ia[:, None] * r0 + ib[:, None] * r1
-    q1 = ib[:, None] * r0 + ic[:, None] * r1
-    out = np.stack([q0, q1, fr.cross3(q0, q1)], axis=1)
-    out[~ok] = np.eye(3)
+    out = np.empty((3,) + x.shape[1:])
+    q0, q1 = out[0], out[1]
+    np.multiply(ia, r0, out=q0)
+    q0 += ib * r1
+    np.multiply(ib, r0, out=q1)
+    q1 += ic * r1
+    out[2, 0] = q0[1] * q1[2] - q0[2] * q1[1]
+    out[2, 1] = q0[2] * q1[0] - q0[0] * q1[2]
+    out[2, 2] = q0[0] * q1[1] - q0[1] * q1[0]
+    if not ok.all():
+        out[:, :, ~ok] = np.eye(3)[:, :, None]
     return out
 
 
@@ -117,39 +154,22 @@ def wrap_angle(angle):
     return np.mod(angle + np.pi, 2.0 * np.pi) - np.pi
 
 
-#: ``rotation_log`` takes the axis from the skew part of a rotation while the cosine of its
-#: angle is above this (about 150 degrees: the skew part, sin(angle) times the axis, is then
-#: at least half the axis), from its quaternion beyond.
-LOG_SKEW_COS = -0.85
+def rotation_log_rows(q):
+    """Rotation vectors (3, k) (axis times angle in [0, pi]) of quaternions given as
+    component rows q (4, k) (unit, sign free): the vector part, turned to the half with
+    w >= 0, scaled by angle / |vector part|, which is accurate from zero to half a turn
+    (unlike the skew part and trace of the matrix, which lose the axis near half a turn)."""
+    vec_norm = np.sqrt(np.einsum("it,it->t", q[1:], q[1:]))
+    half = np.arctan2(vec_norm, np.abs(q[0]))
+    scale = 2.0 * half / np.where(vec_norm > 0, vec_norm, 1.0)  # 0 where the turn is
+    return q[1:] * np.where(q[0] < 0, -scale, scale)
 
 
-def rotation_log(m):
-    """Rotation vectors (P, 3) (axis times angle in [0, pi]) of rotations m (P, 3, 3).
-
-    The skew part and the trace give them in a few elementwise operations; only rotations
-    near a half turn, whose skew part vanishes, go through the quaternion."""
-    skew = 0.5 * np.stack([m[:, 2, 1] - m[:, 1, 2], m[:, 0, 2] - m[:, 2, 0],
-                           m[:, 1, 0] - m[:, 0, 1]], axis=1)  # sin(angle) axis
-    cos = 0.5 * (m[:, 0, 0] + m[:, 1, 1] + m[:, 2, 2] - 1.0)
-    sin = fr.row_norm(skew)
-    angle = np.arctan2(sin, cos)
-    out = skew * (angle / np.where(sin > 0, sin, 1.0))[:, None]
-    far = np.flatnonzero(cos <= LOG_SKEW_COS)
-    if far.size:
-        q = fr.quat_from_matrix(m[far])
-        q = np.where(q[:, :1] < 0, -q, q)
-        vec_norm = fr.row_norm(q[:, 1:])
-        half_turns = 2.0 * np.arctan2(vec_norm, q[:, 0])
-        out[far] = q[:, 1:] * (half_turns / np.where(vec_norm > 0, vec_norm, 1.0))[:, None]
-    return out
-
-
-def rotation_exp(u):
-    """Rotations (T, 3, 3) of rotation vectors u (T, 3)."""
-    angle = fr.row_norm(u)
+def quat_rows_exp(u):
+    """Unit quaternions (4, k) (component rows) of rotation vectors u (3, k)."""
+    angle = np.sqrt(np.einsum("it,it->t", u, u))
     s = np.sin(0.5 * angle) / np.where(angle > 0, angle, 1.0)
-    return unit_quat_to_matrix(np.concatenate([np.cos(0.5 * angle)[:, None],
-                                                u * s[:, None]], axis=1))
+    return np.concatenate([np.cos(0.5 * angle)[None], u * s], axis=0)
 
 
 def proper_polar(cov):
