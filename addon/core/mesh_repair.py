@@ -47,42 +47,43 @@ UNFOLD_MAX_VERTICES = 1000
 class RegionCode:
     """The straight line's intrinsic code (``MeshClosure.intrinsic_code``) measured only
     where a repair needs it: the relative rotations of the pulled pairs and the in-frame
-    edges of the pulled triangles, each row measured once and when first asked for (a
-    repair's region is a few hundred of the mesh's triangles; the whole code cost the
-    elephant 80 ms a repaired frame). Every row is the whole code's, bit for bit: a row
-    depends on its own triangles (and a degenerate one's host) alone. Where a degenerate
-    triangle without a host (``mesh_closure._frames_without_host``, which looks across its component)
-    is involved, the whole code is measured instead."""
+    edges of the pulled triangles, each triangle measured once and when first asked for,
+    and kept in arrays of the measured triangles only (a repair's region is a few hundred
+    of the mesh's triangles; the whole code cost the elephant 80 ms a repaired frame).
+    Every row is the whole code's, bit for bit: a row depends on its own triangles (and a
+    degenerate one's host) alone. Where a degenerate triangle without a host
+    (``mesh_closure._frames_without_host``, which looks across its component) is involved,
+    the whole code is measured instead."""
 
-    def __init__(self, closure, line, local):
+    def __init__(self, closure, line):
         self.closure, self.line = closure, line
-        self.frames = np.zeros((closure.n_triangles, 3, 3))
-        self.measured = np.zeros(closure.n_triangles, dtype=bool)
-        self.target = local
-        self.local = np.array(local, copy=True)  # the straight line's rows once measured
+        # row of each measured triangle in ``frames`` and ``local`` (-1: not measured)
+        self.row_of = np.full(closure.n_triangles, -1, dtype=np.intp)
+        self.frames = np.zeros((0, 3, 3))
+        self.local = np.zeros((0, 2, 3))
         self.whole = None
 
-    def rows(self, pair_index, tri_mask):
-        """(relative rotations (len(pair_index), 3, 3) of those pairs, in-frame edges (T, 2, 3)
-        with the straight line's rows where ``tri_mask`` and the target's elsewhere)."""
+    def rows(self, pair_index, tri_index):
+        """(relative rotations (len(pair_index), 3, 3) of those pairs, in-frame edges
+        (len(tri_index), 2, 3) of those triangles), the straight line's."""
         c = self.closure
         if self.whole is None:
             need = np.zeros(c.n_triangles, dtype=bool)
             need[c.pairs[pair_index].reshape(-1)] = True
-            need |= tri_mask
+            need[tri_index] = True
             if c._degenerate.size:
                 deg = np.zeros(c.n_triangles, dtype=bool)
                 deg[c._degenerate] = True
                 if np.any(need & deg & (c.frame_host == np.arange(c.n_triangles))):
                     self.whole = c.intrinsic_code(self.line)
             if self.whole is None:
-                self._measure(np.flatnonzero(need & ~self.measured))
+                self._measure(np.flatnonzero(need & (self.row_of < 0)))
         if self.whole is not None:
             rel, local = self.whole
-            return rel[pair_index], np.where(tri_mask[:, None, None], local, self.target)
-        pairs = c.pairs[pair_index]
+            return rel[pair_index], local[tri_index]
+        pairs = self.row_of[c.pairs[pair_index]]
         rel = pair_rotations(self.frames, pairs) if pairs.size else np.zeros((0, 3, 3))
-        return rel, np.where(tri_mask[:, None, None], self.local, self.target)
+        return rel, self.local[self.row_of[tri_index]]
 
     def _measure(self, new):
         """Frames and in-frame edges of the triangles ``new`` (as ``MeshClosure.intrinsic_code``)."""
@@ -92,9 +93,10 @@ class RegionCode:
         source = new
         if c._degenerate.size:  # a degenerate triangle takes its host's frame
             source = c.frame_host[new]
-        self.frames[new] = triangle_frames(self.line, c.tris[source])
-        self.local[new] = in_frame_edges(self.line, c.tris[new], self.frames[new])
-        self.measured[new] = True
+        frames = triangle_frames(self.line, c.tris[source])
+        self.row_of[new] = self.frames.shape[0] + np.arange(new.size)
+        self.frames = np.concatenate([self.frames, frames])
+        self.local = np.concatenate([self.local, in_frame_edges(self.line, c.tris[new], frames)])
 
 
 class LineMeasures:
@@ -130,7 +132,9 @@ def repair(closure, f, line, local, rel, frames, x, initial):
     times its worst region takes the straight line's code and is solved again, and the folds
     left are unfolded toward the straight line's shape. ``initial``: the position solve's
     candidate warm start, as in ``MeshClosure.solve``. The sizes of the repaired region and of
-    the unfolded patches go into ``closure.last_report``."""
+    the unfolded patches go into ``closure.last_report``. ``frames`` is overwritten (the
+    repaired frames go into it: one array of frames less at the repair's memory peak);
+    ``local`` and ``rel`` are only read."""
     measures = LineMeasures(closure.meter, line, f)
     line_code, tri_pull = None, np.zeros(closure.n_triangles)
     for _ in range(closure.repair_passes):  # a pass or two; most frames need none
@@ -140,26 +144,36 @@ def repair(closure, f, line, local, rel, frames, x, initial):
         x_folded = None  # x is solved again below
         tri_pull = np.maximum(tri_pull, more)  # regions only grow
         if line_code is None:
-            line_code = RegionCode(closure, line, local)
+            line_code = RegionCode(closure, line)
         pull = np.maximum(tri_pull[closure.pairs[:, 0]], tri_pull[closure.pairs[:, 1]])
         # the region's code moves to the straight line's: its relative rotations and
-        # its triangles' shapes
+        # its triangles' shapes (rows of the region only; the rest is the solve's own)
         sel = np.flatnonzero(pull > 0)
-        line_rel, line_local = line_code.rows(sel, tri_pull > 0)
-        rel_r = rel.copy()
-        rel_r[sel] = fr.matrix_from_quat(anchor.slerp_rotations(
-            fr.quat_from_matrix(rel[sel]), fr.quat_from_matrix(line_rel),
-            pull[sel]))
-        local_r = local + tri_pull[:, None, None] * (line_local - local)
-        # a repaired hinge is trusted in full, sliver or not: folds sit in slivers
-        weight_r = np.maximum(closure.pair_weight, pull)
+        pulled = np.flatnonzero(tri_pull)
+        line_rel, line_local = line_code.rows(sel, pulled)
+        sel_rel = fr.matrix_from_quat(anchor.slerp_rotations(
+            fr.quat_from_matrix(rel[sel]), fr.quat_from_matrix(line_rel), pull[sel]))
+
+        def pair_code(index, sel=sel, sel_rel=sel_rel, pull=pull):
+            """The repaired code of the pairs ``index`` (sorted): relative rotations, the
+            region's moved toward the straight line's, and weights (a repaired hinge is
+            trusted in full, sliver or not: folds sit in slivers)."""
+            rel_rows = rel[index]
+            at = np.minimum(np.searchsorted(index, sel), max(index.size - 1, 0))
+            hit = index[at] == sel if index.size else np.zeros(sel.size, dtype=bool)
+            rel_rows[at[hit]] = sel_rel[hit]
+            return rel_rows, np.maximum(closure.pair_weight[index], pull[index])
+
         # the frames again on the region and its halo only; the positions integrate
         # them over the whole mesh (cheap, and held positions cost quality: the
         # elephant's rms at t = 0.5 went from 0.0116 to 0.0131 with 8 rings)
-        frames = solve_frames_local(closure, rel_r, weight_r, frames,
-                                    repair_domain(closure, tri_pull))
+        frames = solve_frames_local(closure, pair_code, frames,
+                                    repair_domain(closure, tri_pull), in_place=True)
+        local_r = local.copy()
+        local_r[pulled] += tri_pull[pulled, None, None] * (line_local - local[pulled])
         x = closure.solve_positions(f, frames, local_r, initial, previous=x)
-        closure.last_report["repaired_triangles"] = int(np.count_nonzero(tri_pull))
+        del local_r
+        closure.last_report["repaired_triangles"] = int(pulled.size)
     if x_folded is None:
         x_folded = closure.meter.folded_triangles(x)
     if x_folded.any():  # else there is nothing to unfold (and no line to measure)
@@ -318,66 +332,97 @@ def repair_domain(closure, tri_pull):
     return np.flatnonzero(region[closure.tris].any(axis=1) & ~closure._fixed_tri)
 
 
-def solve_frames_local(closure, rel, weight, frames, free):
-    """Frames (T, 3, 3) after re-solving the frame system with relative rotations ``rel``
-    and pair weights ``weight`` (both (P, ...)) on the triangles ``free`` only, the others
-    held at ``frames`` (their Dirichlet data). The same solve as ``MeshClosure.solve_frames`` (anchor
-    gauge, two columns of G = F^T, Jacobi-multigrid-Jacobi) on the extracted subsystem,
-    whose dual-Laplacian multigrid is built here (it is small). The global solve's
+def solve_frames_local(closure, pair_code, frames, free, in_place=False):
+    """Frames (T, 3, 3) after re-solving the frame system on the triangles ``free`` only, the
+    others held at ``frames`` (their Dirichlet data). ``pair_code(index)``: the relative
+    rotations (len(index), 3, 3) and pair weights (len(index),) of the pairs ``index`` (sorted;
+    the pairs touching ``free``, the only ones the solve reads), fresh arrays this function
+    may overwrite. ``in_place``: the solved frames go into ``frames`` itself (else a copy).
+    The same solve as ``MeshClosure.solve_frames`` (anchor gauge, two columns of G = F^T,
+    Jacobi-multigrid-Jacobi) on the extracted subsystem (``_local_frame_system``), whose
+    dual-Laplacian multigrid is built here (it is small). The global solve's
     frustrated patch (``MeshClosure._frame_patch``), restricted to this system, halves its PCG
     iterations (face, lion, elephant: 404 to 180 over their repaired frames) but its
     Chebyshev steps on a few thousand triangles cost as much as the iterations saved
     (numpy's per-call cost dominates there: 2.80 s against 2.84 s of CPU), in float32
     too: so not here."""
+    out = frames if in_place else frames.copy()
     m = free.size
     if m == 0:
-        return frames
-    n_tri = closure.n_triangles
-    loc = np.full(n_tri, -1, dtype=np.int64)
+        return out
+    anchor_final = frames[closure.anchor_tris]
+    matrix, amg, gauge, res, start_norm = _local_frame_system(closure, pair_code, frames, free,
+                                                              anchor_final)
+    precond = closure._frame_precond(gauge, matrix.matvec, 1.0, matrix.diag, amg=amg)
+    scale = max(np.sqrt(m * 2.0), 1.0)
+    delta, info = sparse.pcg(matrix.matvec, res, precond=precond, tol=0.0,
+                             atol=closure.tol * scale, maxiter=closure.frame_maxiter,
+                             rhs_first=True, overwrite_b=True)
+    closure._record("frames", info, start_norm, scale)
+    start = np.transpose(gauge[:, :2], (2, 0, 1))  # the warm start's two columns, (m, 3, 2)
+    solved = rotations_from_two_rows(np.swapaxes(start + np.transpose(delta, (2, 1, 0)), 1, 2))
+    out[free] = np.matmul(anchor_final[closure.tri_comp[free]], solved)
+    return out
+
+
+def _local_frame_system(closure, pair_code, frames, free, anchor_final):
+    """The frame system of ``solve_frames_local`` on the triangles ``free`` (m,), the other
+    frames held: (its matrix (``sparse.ComponentBlockMatrix`` of the free triangles), the
+    multigrid of its dual Laplacian, the held frames' gauge G = F^T A of the free triangles
+    (3, 3, m) (A: ``anchor_final`` of their components), the residual of the warm start G
+    on its two solved columns (2, 3, m) and that residual's norm). Every array is of the
+    free triangles, their pairs and the triangles those reach (the temporaries end here,
+    before the solve's own vectors)."""
+    m, n_tri = free.size, closure.n_triangles
+    loc = np.full(n_tri, -1, dtype=np.intp)
     loc[free] = np.arange(m)
     k, l = closure.pairs[:, 0], closure.pairs[:, 1]
     touch = np.flatnonzero((loc[k] >= 0) | (loc[l] >= 0))
-    k, l, w = k[touch], l[touch], weight[touch]
-    blocks = rel[touch] * (-w)[:, None, None]  # A_kl = -w R_kl, A_lk its transpose
+    k, l = k[touch], l[touch]
+    blocks, w = pair_code(touch)
+    blocks *= (-w)[:, None, None]  # A_kl = -w R_kl, A_lk its transpose
     lk, ll = loc[k], loc[l]
     degree = (np.bincount(lk[lk >= 0], w[lk >= 0], m)
               + np.bincount(ll[ll >= 0], w[ll >= 0], m))
-    # in the anchors' gauge, as the global solve (G = F^T, first two columns)
-    anchor_final = frames[closure.anchor_tris]
-    g = np.swapaxes(frames, 1, 2) @ anchor_final[closure.tri_comp]
-    g2 = np.ascontiguousarray(g[..., :2])
-    # residual of the free rows: -(deg G_k + sum_l A_kl G_l) over every incident pair
-    res = -degree[:, None, None] * g2[free]
-    from_l = np.matmul(blocks, g2[l])  # row k's term from l
-    from_k = np.matmul(np.swapaxes(blocks, 1, 2), g2[k])  # row l's term from k
-    for rows, term in ((lk, from_l), (ll, from_k)):
-        sel = rows >= 0
-        flat = term[sel].reshape(-1, 6)
-        for j in range(6):  # loop over the six entries of a 3 x 2 block
-            res.reshape(m, 6)[:, j] -= np.bincount(rows[sel], flat[:, j], m)
+    # the pairs between free triangles: the matrix's off-diagonal blocks, and the dual
+    # Laplacian's multigrid (built first: its set-up is the largest of the temporaries)
     inner = np.flatnonzero((lk >= 0) & (ll >= 0))
     rows = np.r_[lk[inner], ll[inner]]
     cols = np.r_[ll[inner], lk[inner]]
-    nbr, slot, row = sparse.BlockELLMatrix.slots(rows, cols, m)
-    local_blocks = np.zeros((3, 3, nbr.shape[0], m))
-    inner_blocks = np.transpose(blocks[inner], (1, 2, 0))
-    local_blocks[:, :, slot, row] = np.concatenate(
-        [inner_blocks, np.swapaxes(inner_blocks, 0, 1)], axis=2)
-    matrix = sparse.ComponentBlockMatrix(degree, nbr, local_blocks)
     w_in = np.r_[w[inner], w[inner]]
     dual = sparse.CSRMatrix.from_coo(np.r_[rows, np.arange(m)], np.r_[cols, np.arange(m)],
                                      np.r_[-w_in, degree], (m, m))
     amg = sparse.AggregationAMG(dual, dtype=np.float64)
-    gauge = np.ascontiguousarray(np.transpose(g[free], (1, 2, 0)))  # (3, 3, m)
-    precond = closure._frame_precond(gauge, matrix.matvec, 1.0, degree, amg=amg)
-    scale = max(np.sqrt(m * 2.0), 1.0)
+    del dual, w_in
+    # in the anchors' gauge, as the global solve (G = F^T, first two columns), on the free
+    # triangles and the held ones their pairs reach
+    near = np.zeros(n_tri, dtype=bool)
+    near[k] = near[l] = True
+    near[free] = True
+    near = np.flatnonzero(near)
+    at = np.full(n_tri, -1, dtype=np.intp)
+    at[near] = np.arange(near.size)
+    g = np.swapaxes(frames[near], 1, 2) @ anchor_final[closure.tri_comp[near]]
+    g2 = np.ascontiguousarray(g[..., :2])
+    gauge = np.ascontiguousarray(np.transpose(g[at[free]], (1, 2, 0)))  # (3, 3, m)
+    del g
+    # residual of the free rows: -(deg G_k + sum_l A_kl G_l) over every incident pair
+    res = -degree[:, None, None] * g2[at[free]]
+    for side, other, transposed in ((lk, l, False), (ll, k, True)):
+        sel = np.flatnonzero(side >= 0)
+        block = np.swapaxes(blocks[sel], 1, 2) if transposed else blocks[sel]  # A_lk, A_kl
+        term = np.matmul(block, g2[at[other[sel]]]).reshape(-1, 6)  # row's term from other
+        for j in range(6):  # loop over the six entries of a 3 x 2 block
+            res.reshape(m, 6)[:, j] -= np.bincount(side[sel], term[:, j], m)
+    del g2, block, term
+    nbr, slot, row = sparse.BlockELLMatrix.slots(rows, cols, m)
+    local_blocks = np.zeros((3, 3, nbr.shape[0], m))
+    half = inner.size  # A_kl in the first half of the slots, A_lk = A_kl^T in the second
+    for i in range(3):  # loop over the nine entries of a block
+        for j in range(3):
+            entry = blocks[inner, i, j]
+            local_blocks[i, j, slot[:half], row[:half]] = entry
+            local_blocks[j, i, slot[half:], row[half:]] = entry
+    matrix = sparse.ComponentBlockMatrix(degree, nbr, local_blocks)
     start_norm = float(np.sqrt(np.sum(res * res)))
-    delta, info = sparse.pcg(matrix.matvec, np.ascontiguousarray(np.transpose(res, (2, 1, 0))),
-                             precond=precond, tol=0.0, atol=closure.tol * scale,
-                             maxiter=closure.frame_maxiter, rhs_first=True)
-    closure._record("frames", info, start_norm, scale)
-    out = frames.copy()
-    solved = rotations_from_two_rows(np.swapaxes(g2[free] + np.transpose(delta, (2, 1, 0)),
-                                                 1, 2))
-    out[free] = np.matmul(anchor_final[closure.tri_comp[free]], solved)
-    return out
+    return matrix, amg, gauge, np.ascontiguousarray(np.transpose(res, (2, 1, 0))), start_norm

@@ -42,9 +42,8 @@ def test_region_code_is_the_whole_code(with_orphan):
     assert closure._degenerate.size >= 2  # the collapsed vertex's triangles and the line
     f = 0.4
     line = closure.straight_line(f)
-    local = closure.local_edges(f)
     whole_rel, whole_local = closure.intrinsic_code(line)
-    code = mesh_repair.RegionCode(closure, line, local)
+    code = mesh_repair.RegionCode(closure, line)
     n_grid = tris.shape[0] - 1
     rng = np.random.default_rng(3)
     mask = np.zeros(closure.n_triangles, dtype=bool)
@@ -53,10 +52,9 @@ def test_region_code_is_the_whole_code(with_orphan):
         mask[n_grid] = with_orphan and step == 2
         pulled = mask[closure.pairs[:, 0]] | mask[closure.pairs[:, 1]]
         sel = np.flatnonzero(pulled)
-        rel, got_local = code.rows(sel, mask)
+        rel, got_local = code.rows(sel, np.flatnonzero(mask))
         np.testing.assert_array_equal(rel, whole_rel[sel])
-        np.testing.assert_array_equal(got_local[mask], whole_local[mask])
-        np.testing.assert_array_equal(got_local[~mask], local[~mask])
+        np.testing.assert_array_equal(got_local, whole_local[mask])
     assert (code.whole is not None) == with_orphan
 
 
@@ -108,7 +106,8 @@ def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(mon
     weight = mc.pair_weight * rng.uniform(0.5, 1.5, mc.pair_weight.size)
     free = mesh_repair.repair_domain(mc, pull)
     assert 0 < free.size < mc.n_triangles - 20  # a real subsystem, with held triangles
-    out = mesh_repair.solve_frames_local(mc, rel_r, weight, frames, free)
+    out = mesh_repair.solve_frames_local(mc, lambda index: (rel_r[index], weight[index]),
+                                         frames, free)
     held = np.setdiff1d(np.arange(mc.n_triangles), free)
     assert np.array_equal(out[held], frames[held])
     # dense reference in the anchors' gauge (G = F^T A_anchor, first two columns)
