@@ -141,8 +141,11 @@ def repair(closure, f, line, local, rel, frames, x, initial):
         more, x_folded = repair_weights(closure, x, f, measures)
         if more is None:
             break
+        more = np.maximum(tri_pull, more)  # regions only grow
+        if line_code is not None and np.array_equal(more, tri_pull):
+            break  # the same code again: the pass would only re-solve what it solved
+        tri_pull = more
         x_folded = None  # x is solved again below
-        tri_pull = np.maximum(tri_pull, more)  # regions only grow
         if line_code is None:
             line_code = RegionCode(closure, line)
         pull = np.maximum(tri_pull[closure.pairs[:, 0]], tri_pull[closure.pairs[:, 1]])

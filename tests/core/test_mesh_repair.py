@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from addon.core import mesh_closure, mesh_repair
-from addon.core.frames import matrix_from_quat
+from addon.core.anchor import slerp_rotations
+from addon.core.frames import matrix_from_quat, quat_from_matrix
 from addon.core.mesh_closure import MeshClosure
 from addon.core.rotations import rotations_from_two_rows
 from tests.core.poses import load_pair
@@ -106,10 +107,13 @@ def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(mon
     weight = mc.pair_weight * rng.uniform(0.5, 1.5, mc.pair_weight.size)
     free = mesh_repair.repair_domain(mc, pull)
     assert 0 < free.size < mc.n_triangles - 20  # a real subsystem, with held triangles
-    out = mesh_repair.solve_frames_local(mc, lambda index: (rel_r[index], weight[index]),
-                                         frames, free)
+    code = lambda index: (rel_r[index], weight[index])  # noqa: E731
+    out = mesh_repair.solve_frames_local(mc, code, frames, free)
     held = np.setdiff1d(np.arange(mc.n_triangles), free)
     assert np.array_equal(out[held], frames[held])
+    into = frames.copy()  # in place: the same frames, in the array handed in
+    assert mesh_repair.solve_frames_local(mc, code, into, free, in_place=True) is into
+    np.testing.assert_array_equal(into, out)
     # dense reference in the anchors' gauge (G = F^T A_anchor, first two columns)
     n_tri = mc.n_triangles
     dense = np.zeros((3 * n_tri, 3 * n_tri))
@@ -155,3 +159,70 @@ def test_folds_left_after_the_repair_are_unfolded_toward_the_straight_line():
     assert np.abs(out - line).max() < 1e-5
     assert np.abs(pushed - line).max() > 0.29  # the fold was far from it
     assert mc.last_report["unfolded_vertices"] > 0
+
+
+def whole_mesh_repair(closure, f, line, local, rel, frames, x, initial):
+    """The repair's passes computed on whole-mesh arrays, as they were before the repair
+    kept its code and its frame system region-sized: the straight line's whole code
+    (``intrinsic_code``), full copies of the relative rotations, in-frame edges and pair
+    weights with the region's rows moved, and a fresh frames array per pass."""
+    line_rel, line_local = closure.intrinsic_code(line)
+    measures = mesh_repair.LineMeasures(closure.meter, line, f)
+    tri_pull = np.zeros(closure.n_triangles)
+    x_folded = None
+    for step in range(closure.repair_passes):
+        more, x_folded = mesh_repair.repair_weights(closure, x, f, measures)
+        if more is None:
+            break
+        more = np.maximum(tri_pull, more)
+        if step > 0 and np.array_equal(more, tri_pull):
+            break
+        tri_pull, x_folded = more, None
+        pull = np.maximum(tri_pull[closure.pairs[:, 0]], tri_pull[closure.pairs[:, 1]])
+        sel = np.flatnonzero(pull > 0)
+        rel_r = rel.copy()
+        rel_r[sel] = matrix_from_quat(slerp_rotations(
+            quat_from_matrix(rel[sel]), quat_from_matrix(line_rel[sel]), pull[sel]))
+        pulled = tri_pull > 0
+        local_r = local + tri_pull[:, None, None] * (
+            np.where(pulled[:, None, None], line_local, local) - local)
+        weight_r = np.maximum(closure.pair_weight, pull)
+        frames = mesh_repair.solve_frames_local(
+            closure, lambda index: (rel_r[index], weight_r[index]), frames,
+            mesh_repair.repair_domain(closure, tri_pull))
+        x = closure.solve_positions(f, frames, local_r, initial, previous=x)
+    if x_folded is None:
+        x_folded = closure.meter.folded_triangles(x)
+    if x_folded.any():
+        x = mesh_repair.unfold(closure, x, f, line, measures.folded, measures.worst, x_folded)
+    return x
+
+
+@pytest.mark.parametrize("seed, f", [(0, 0.4), (1, 0.3), (2, 0.6)])
+def test_the_region_sized_repair_is_the_whole_mesh_computation(seed, f, monkeypatch):
+    """The repair (region-sized code, the pairs touching its domain only, frames updated in
+    place) gives bit for bit what its passes give computed on whole-mesh arrays, on a
+    crumpled sheet that the repair pulls toward the straight line over two passes (and
+    then unfolds, seed 2). A halo of 2 rings, so that each pass holds triangles."""
+    monkeypatch.setattr(mesh_repair, "REPAIR_HALO", 2)
+    pts, tris = hinged_sheet(12)
+    rng = np.random.default_rng(seed)
+    v0 = pts + 0.025 * rng.standard_normal(pts.shape)
+    v1 = folded(pts, np.radians(100)) + 0.05 * rng.standard_normal(pts.shape)
+    domains = []
+    domain = mesh_repair.repair_domain
+
+    def recorded(closure, tri_pull):
+        out = domain(closure, tri_pull)
+        domains.append((np.count_nonzero(tri_pull), out.size))
+        return out
+
+    monkeypatch.setattr(mesh_repair, "repair_domain", recorded)
+    closure = MeshClosure(v0, v1, tris)
+    got = closure.solve(f)
+    assert len(domains) == 2 and 0 < domains[0][0] < domains[1][0]  # two passes, grown
+    assert all(size < tris.shape[0] - 50 for _, size in domains)  # with held triangles
+    assert (closure.last_report["unfolded_vertices"] > 0) == (seed == 2)
+    monkeypatch.setattr(mesh_closure, "repair", whole_mesh_repair)
+    want = MeshClosure(v0, v1, tris).solve(f)
+    np.testing.assert_array_equal(got, want)
