@@ -15,7 +15,7 @@ import numpy as np
 from . import anchor, marching, sparse
 from . import frames as fr
 from .mesh_measures import SLIVER_WEIGHT_MIN, in_frame_edges, pair_rotations, triangle_frames
-from .rotations import proper_polar, rotations_from_two_rows
+from .rotations import proper_polar, rotation_exp, rotation_log, rotations_from_two_rows
 from .tolerances import tol
 
 #: Repair: at most this many extra solves per in-between ...
@@ -371,9 +371,10 @@ def solve_frames_local(closure, pair_code, frames, free, in_place=False):
 def _local_frame_system(closure, pair_code, frames, free, anchor_final):
     """The frame system of ``solve_frames_local`` on the triangles ``free`` (m,), the other
     frames held: (its matrix (``sparse.ComponentBlockMatrix`` of the free triangles), the
-    multigrid of its dual Laplacian, the held frames' gauge G = F^T A of the free triangles
-    (3, 3, m) (A: ``anchor_final`` of their components), the residual of the warm start G
-    on its two solved columns (2, 3, m) and that residual's norm). Every array is of the
+    multigrid of its dual Laplacian, the warm start's gauge G = F^T A of the free triangles
+    (3, 3, m) (A: ``anchor_final`` of their components; F the held frames or their Lie step,
+    ``_lie_turns``), the residual of G on its two solved columns (2, 3, m) and that
+    residual's norm). Every array is of the
     free triangles, their pairs and the triangles those reach (the temporaries end here,
     before the solve's own vectors)."""
     m, n_tri = free.size, closure.n_triangles
@@ -382,8 +383,7 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
     k, l = closure.pairs[:, 0], closure.pairs[:, 1]
     touch = np.flatnonzero((loc[k] >= 0) | (loc[l] >= 0))
     k, l = k[touch], l[touch]
-    blocks, w = pair_code(touch)
-    blocks *= (-w)[:, None, None]  # A_kl = -w R_kl, A_lk its transpose
+    blocks, w = pair_code(touch)  # the relative rotations, scaled into blocks below
     lk, ll = loc[k], loc[l]
     degree = (np.bincount(lk[lk >= 0], w[lk >= 0], m)
               + np.bincount(ll[ll >= 0], w[ll >= 0], m))
@@ -396,7 +396,7 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
     dual = sparse.CSRMatrix.from_coo(np.r_[rows, np.arange(m)], np.r_[cols, np.arange(m)],
                                      np.r_[-w_in, degree], (m, m))
     amg = sparse.AggregationAMG(dual, dtype=np.float64)
-    del dual, w_in
+    del w_in
     # in the anchors' gauge, as the global solve (G = F^T, first two columns), on the free
     # triangles and the held ones their pairs reach
     near = np.zeros(n_tri, dtype=bool)
@@ -406,18 +406,40 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
     at = np.full(n_tri, -1, dtype=np.intp)
     at[near] = np.arange(near.size)
     g = np.swapaxes(frames[near], 1, 2) @ anchor_final[closure.tri_comp[near]]
-    g2 = np.ascontiguousarray(g[..., :2])
+    turns = _lie_turns(closure, g, blocks, w, at[k], at[l], lk, ll, dual, amg)
+    del dual
+    blocks *= (-w)[:, None, None]  # A_kl = -w R_kl, A_lk its transpose
+
+    def residual(g):
+        """-(deg G_k + sum_l A_kl G_l) on the free rows, over every incident pair."""
+        g2 = np.ascontiguousarray(g[..., :2])
+        res = -degree[:, None, None] * g2[at[free]]
+        for side, other, transposed in ((lk, l, False), (ll, k, True)):
+            sel = np.flatnonzero(side >= 0)
+            block = np.swapaxes(blocks[sel], 1, 2) if transposed else blocks[sel]  # A_lk, A_kl
+            term = np.matmul(block, g2[at[other[sel]]]).reshape(-1, 6)  # row's from other
+            for j in range(6):  # loop over the six entries of a 3 x 2 block
+                res.reshape(m, 6)[:, j] -= np.bincount(side[sel], term[:, j], m)
+        return res
+
+    # the warm start: the held frames, or their Lie step where its residual is clearly
+    # lower (the rule of ``MeshClosure.solve_frames``)
+    from .mesh_closure import WARM_START_MARGIN  # (mesh_closure imports this module)
+
+    res = residual(g)
+    start_norm = float(np.sqrt(np.sum(res * res)))
+    held = g[at[free]]
+    g[at[free]] = held @ np.swapaxes(turns, 1, 2)  # F <- exp(u) F, G = F^T
+    res_turned = residual(g)
+    turned_norm = float(np.sqrt(np.sum(res_turned * res_turned)))
+    scale = max(np.sqrt(m * 2.0), 1.0)
+    if turned_norm < start_norm - WARM_START_MARGIN * (start_norm + scale):
+        res, start_norm = res_turned, turned_norm
+    else:
+        g[at[free]] = held
+    del res_turned, held
     gauge = np.ascontiguousarray(np.transpose(g[at[free]], (1, 2, 0)))  # (3, 3, m)
     del g
-    # residual of the free rows: -(deg G_k + sum_l A_kl G_l) over every incident pair
-    res = -degree[:, None, None] * g2[at[free]]
-    for side, other, transposed in ((lk, l, False), (ll, k, True)):
-        sel = np.flatnonzero(side >= 0)
-        block = np.swapaxes(blocks[sel], 1, 2) if transposed else blocks[sel]  # A_lk, A_kl
-        term = np.matmul(block, g2[at[other[sel]]]).reshape(-1, 6)  # row's term from other
-        for j in range(6):  # loop over the six entries of a 3 x 2 block
-            res.reshape(m, 6)[:, j] -= np.bincount(side[sel], term[:, j], m)
-    del g2, block, term
     nbr, slot, row = sparse.BlockELLMatrix.slots(rows, cols, m)
     local_blocks = np.zeros((3, 3, nbr.shape[0], m))
     half = inner.size  # A_kl in the first half of the slots, A_lk = A_kl^T in the second
@@ -427,5 +449,38 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
             local_blocks[i, j, slot[:half], row[:half]] = entry
             local_blocks[j, i, slot[half:], row[half:]] = entry
     matrix = sparse.ComponentBlockMatrix(degree, nbr, local_blocks)
-    start_norm = float(np.sqrt(np.sum(res * res)))
     return matrix, amg, gauge, np.ascontiguousarray(np.transpose(res, (2, 1, 0))), start_norm
+
+
+def _lie_turns(closure, g, rel, w, at_k, at_l, lk, ll, dual, amg):
+    """Turns (m, 3, 3) of the free triangles: one linearized step of rotation averaging
+    from the frames in the anchors' gauge, ``MeshClosure._lie_step`` on the local system.
+    Each pair's disagreement C_kl = F_k R_kl F_l^T (F = G^T, ``g`` (N, 3, 3) of the
+    triangles ``at_k``, ``at_l`` index, ``rel`` the pairs' relative rotations) as a rotation
+    vector c_kl, clipped to ``LIE_STEP_CLIP`` radians, then u minimizing sum w_kl
+    |u_l - u_k - c_kl|^2 with the held triangles' u = 0: the local dual Laplacian ``dual``
+    with its multigrid ``amg`` (``lk``, ``ll``: the pairs' free rows, -1 if held), solved
+    as loosely as the global step. Measured over the repaired frames: 22 + 15 PCG
+    iterations of the elephant's frames at t = 0.5 became 15 + 11, the lion's 53 + 18
+    became 36 + 16, the face's at t = 0.5 25 became 14."""
+    from .mesh_closure import (  # (mesh_closure imports this module)
+        LIE_STEP_CLIP,
+        LIE_STEP_MAXITER,
+        LIE_STEP_TOL,
+        PAIR_CHUNK,
+    )
+
+    m = dual.shape[0]
+    c = np.empty((rel.shape[0], 3))
+    for lo in range(0, rel.shape[0], PAIR_CHUNK):  # loop over blocks: bounded temporaries
+        hi = lo + PAIR_CHUNK
+        c[lo:hi] = rotation_log(np.matmul(np.swapaxes(g[at_k[lo:hi]], 1, 2) @ rel[lo:hi],
+                                          g[at_l[lo:hi]]))
+    angle = fr.row_norm(c)
+    c *= (w * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle, 1.0)))[:, None]
+    to_l, to_k = ll >= 0, lk >= 0
+    rhs = np.stack([np.bincount(ll[to_l], c[to_l, j], m) - np.bincount(lk[to_k], c[to_k, j], m)
+                    for j in range(3)])  # (3, m): the multigrid's layout
+    u, _ = sparse.pcg(dual.matvec_columns, rhs, precond=amg.apply_rows, tol=LIE_STEP_TOL,
+                      maxiter=LIE_STEP_MAXITER, rhs_first=True)
+    return rotation_exp(np.ascontiguousarray(u.T))
