@@ -374,9 +374,8 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
     multigrid of its dual Laplacian, the warm start's gauge G = F^T A of the free triangles
     (3, 3, m) (A: ``anchor_final`` of their components; F the held frames or their Lie step,
     ``_lie_turns``), the residual of G on its two solved columns (2, 3, m) and that
-    residual's norm). Every array is of the
-    free triangles, their pairs and the triangles those reach (the temporaries end here,
-    before the solve's own vectors)."""
+    residual's norm). Every array is of the free triangles, their pairs and the triangles
+    those reach (the temporaries end here, before the solve's own vectors)."""
     m, n_tri = free.size, closure.n_triangles
     loc = np.full(n_tri, -1, dtype=np.intp)
     loc[free] = np.arange(m)
@@ -406,7 +405,7 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
     at = np.full(n_tri, -1, dtype=np.intp)
     at[near] = np.arange(near.size)
     g = np.swapaxes(frames[near], 1, 2) @ anchor_final[closure.tri_comp[near]]
-    turns = _lie_turns(closure, g, blocks, w, at[k], at[l], lk, ll, dual, amg)
+    turns = _lie_turns(g, blocks, w, at[k], at[l], lk, ll, dual, amg)
     del dual
     blocks *= (-w)[:, None, None]  # A_kl = -w R_kl, A_lk its transpose
 
@@ -452,7 +451,7 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
     return matrix, amg, gauge, np.ascontiguousarray(np.transpose(res, (2, 1, 0))), start_norm
 
 
-def _lie_turns(closure, g, rel, w, at_k, at_l, lk, ll, dual, amg):
+def _lie_turns(g, rel, w, at_k, at_l, lk, ll, dual, amg):
     """Turns (m, 3, 3) of the free triangles: one linearized step of rotation averaging
     from the frames in the anchors' gauge, ``MeshClosure._lie_step`` on the local system.
     Each pair's disagreement C_kl = F_k R_kl F_l^T (F = G^T, ``g`` (N, 3, 3) of the
