@@ -29,6 +29,12 @@ REPAIR_RINGS = 1
 #: lion at t = 0.5 (rms / worst / folded): 2 rings 0.071 / 0.79 / 1, 4 0.079 / 0.85 / 7,
 #: 8 0.081 / 0.90 / 4, 16 0.064 / 0.92 / 2, the whole mesh 0.064 / 0.92 / 2.
 REPAIR_HALO = 16
+#: A repair pass's frame solve on at least this many triangles starts from the Lie step of
+#: the held frames where that is clearly better (``_lie_turns``). Smaller ones start from
+#: the held frames: their iterations cost little, and there the step's rounding moves
+#: where PCG stops within its tolerance (a rigid motion of the keys of a 19-triangle strip
+#: then moved its in-between by 3e-6 of its size; without the step, by 1e-15).
+LIE_STEP_MIN_TRIANGLES = 500
 #: Folds the repair leaves (slivers of closed eyelids and lips: the frames follow the
 #: straight line's code there, but a sliver's apex crosses its long edge for a position
 #: error of a fraction of its small height) are unfolded on the positions: each such patch,
@@ -405,7 +411,8 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
     at = np.full(n_tri, -1, dtype=np.intp)
     at[near] = np.arange(near.size)
     g = np.swapaxes(frames[near], 1, 2) @ anchor_final[closure.tri_comp[near]]
-    turns = _lie_turns(g, blocks, w, at[k], at[l], lk, ll, dual, amg)
+    turns = (_lie_turns(g, blocks, w, at[k], at[l], lk, ll, dual, amg)
+             if m >= LIE_STEP_MIN_TRIANGLES else None)
     del dual
     blocks *= (-w)[:, None, None]  # A_kl = -w R_kl, A_lk its transpose
 
@@ -427,16 +434,17 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
 
     res = residual(g)
     start_norm = float(np.sqrt(np.sum(res * res)))
-    held = g[at[free]]
-    g[at[free]] = held @ np.swapaxes(turns, 1, 2)  # F <- exp(u) F, G = F^T
-    res_turned = residual(g)
-    turned_norm = float(np.sqrt(np.sum(res_turned * res_turned)))
-    scale = max(np.sqrt(m * 2.0), 1.0)
-    if turned_norm < start_norm - WARM_START_MARGIN * (start_norm + scale):
-        res, start_norm = res_turned, turned_norm
-    else:
-        g[at[free]] = held
-    del res_turned, held
+    if turns is not None:
+        held = g[at[free]]
+        g[at[free]] = held @ np.swapaxes(turns, 1, 2)  # F <- exp(u) F, G = F^T
+        res_turned = residual(g)
+        turned_norm = float(np.sqrt(np.sum(res_turned * res_turned)))
+        scale = max(np.sqrt(m * 2.0), 1.0)
+        if turned_norm < start_norm - WARM_START_MARGIN * (start_norm + scale):
+            res, start_norm = res_turned, turned_norm
+        else:
+            g[at[free]] = held
+        del res_turned, held
     gauge = np.ascontiguousarray(np.transpose(g[at[free]], (1, 2, 0)))  # (3, 3, m)
     del g
     nbr, slot, row = sparse.BlockELLMatrix.slots(rows, cols, m)

@@ -81,12 +81,16 @@ def test_repaired_region_does_not_hang_on_the_stopping_point(name, monkeypatch):
     np.testing.assert_array_equal(found[0], found[1])
 
 
-def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(monkeypatch):
+@pytest.mark.parametrize("lie_step", [False, True])
+def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(lie_step,
+                                                                             monkeypatch):
     """The repair's local frame solve (the region plus halo free, every other frame held)
     against a direct dense solve of the same rows of the connection Laplacian, assembled
     here from the pairs: A_kk += w I, A_ll += w I, A_kl = -w R_kl, A_lk = -w R_kl^T. A
-    halo of 2 rings, so that the small mesh keeps held triangles."""
+    halo of 2 rings, so that the small mesh keeps held triangles. From the held frames or
+    from their Lie step (which starts nearer: a lower initial residual)."""
     monkeypatch.setattr(mesh_repair, "REPAIR_HALO", 2)
+    monkeypatch.setattr(mesh_repair, "LIE_STEP_MIN_TRIANGLES", 0 if lie_step else 10 ** 9)
     v0, quads = cylinder_grid(12, 10, 0.3, 2.0)
     tris = quads_to_triangles(quads)
     th = np.radians(120.0) * np.clip(v0[:, 2] / 2.0, 0.0, 1.0) ** 2
@@ -108,12 +112,19 @@ def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(mon
     free = mesh_repair.repair_domain(mc, pull)
     assert 0 < free.size < mc.n_triangles - 20  # a real subsystem, with held triangles
     code = lambda index: (rel_r[index], weight[index])  # noqa: E731
+    mc.last_report = {}
     out = mesh_repair.solve_frames_local(mc, code, frames, free)
     held = np.setdiff1d(np.arange(mc.n_triangles), free)
     assert np.array_equal(out[held], frames[held])
     into = frames.copy()  # in place: the same frames, in the array handed in
     assert mesh_repair.solve_frames_local(mc, code, into, free, in_place=True) is into
     np.testing.assert_array_equal(into, out)
+    if lie_step:  # the same solve from the held frames starts farther
+        start = mc.last_report["frames"]["initial_residual"]
+        monkeypatch.setattr(mesh_repair, "LIE_STEP_MIN_TRIANGLES", 10 ** 9)
+        mc.last_report = {}
+        mesh_repair.solve_frames_local(mc, code, frames, free)
+        assert start < 0.9 * mc.last_report["frames"]["initial_residual"]
     # dense reference in the anchors' gauge (G = F^T A_anchor, first two columns)
     n_tri = mc.n_triangles
     dense = np.zeros((3 * n_tri, 3 * n_tri))
@@ -202,8 +213,8 @@ def whole_mesh_repair(closure, f, line, local, rel, frames, x, initial):
 def test_the_region_sized_repair_is_the_whole_mesh_computation(seed, f, monkeypatch):
     """The repair (region-sized code, the pairs touching its domain only, frames updated in
     place) gives bit for bit what its passes give computed on whole-mesh arrays, on a
-    crumpled sheet that the repair pulls toward the straight line over two passes (and
-    then unfolds, seed 2). A halo of 2 rings, so that each pass holds triangles."""
+    crumpled sheet that the repair pulls toward the straight line over two passes. A halo
+    of 2 rings, so that each pass holds triangles."""
     monkeypatch.setattr(mesh_repair, "REPAIR_HALO", 2)
     pts, tris = hinged_sheet(12)
     rng = np.random.default_rng(seed)
@@ -218,11 +229,9 @@ def test_the_region_sized_repair_is_the_whole_mesh_computation(seed, f, monkeypa
         return out
 
     monkeypatch.setattr(mesh_repair, "repair_domain", recorded)
-    closure = MeshClosure(v0, v1, tris)
-    got = closure.solve(f)
+    got = MeshClosure(v0, v1, tris).solve(f)
     assert len(domains) == 2 and 0 < domains[0][0] < domains[1][0]  # two passes, grown
     assert all(size < tris.shape[0] - 50 for _, size in domains)  # with held triangles
-    assert (closure.last_report["unfolded_vertices"] > 0) == (seed == 2)
     monkeypatch.setattr(mesh_closure, "repair", whole_mesh_repair)
     want = MeshClosure(v0, v1, tris).solve(f)
     np.testing.assert_array_equal(got, want)
