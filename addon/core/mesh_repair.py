@@ -56,10 +56,10 @@ class RegionCode:
     edges of the pulled triangles, each triangle measured once and when first asked for,
     and kept in arrays of the measured triangles only (a repair's region is a few hundred
     of the mesh's triangles; the whole code cost the elephant 80 ms a repaired frame).
-    Every row is the whole code's, bit for bit: a row depends on its own triangles (and a
-    degenerate one's host) alone. Where a degenerate triangle without a host
-    (``mesh_closure._frames_without_host``, which looks across its component) is involved,
-    the whole code is measured instead."""
+    Every row is the whole code's, bit for bit: a row
+    depends on its own triangles (and a degenerate one's host) alone. Where a degenerate
+    triangle without a host (``degenerate_frames.frames_without_host``, which looks across its
+    component) is involved, the whole code is measured instead."""
 
     def __init__(self, closure, line):
         self.closure, self.line = closure, line
