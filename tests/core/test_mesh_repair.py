@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from addon.core import mesh_closure, mesh_repair
-from addon.core.frames import matrix_from_quat
+from addon.core.anchor import slerp_rotations
+from addon.core.frames import matrix_from_quat, quat_from_matrix
 from addon.core.mesh_closure import MeshClosure
 from addon.core.rotations import rotations_from_two_rows
 from tests.core.poses import load_pair
@@ -42,9 +43,8 @@ def test_region_code_is_the_whole_code(with_orphan):
     assert closure._degenerate.size >= 2  # the collapsed vertex's triangles and the line
     f = 0.4
     line = closure.straight_line(f)
-    local = closure.local_edges(f)
     whole_rel, whole_local = closure.intrinsic_code(line)
-    code = mesh_repair.RegionCode(closure, line, local)
+    code = mesh_repair.RegionCode(closure, line)
     n_grid = tris.shape[0] - 1
     rng = np.random.default_rng(3)
     mask = np.zeros(closure.n_triangles, dtype=bool)
@@ -53,10 +53,9 @@ def test_region_code_is_the_whole_code(with_orphan):
         mask[n_grid] = with_orphan and step == 2
         pulled = mask[closure.pairs[:, 0]] | mask[closure.pairs[:, 1]]
         sel = np.flatnonzero(pulled)
-        rel, got_local = code.rows(sel, mask)
+        rel, got_local = code.rows(sel, np.flatnonzero(mask))
         np.testing.assert_array_equal(rel, whole_rel[sel])
-        np.testing.assert_array_equal(got_local[mask], whole_local[mask])
-        np.testing.assert_array_equal(got_local[~mask], local[~mask])
+        np.testing.assert_array_equal(got_local, whole_local[mask])
     assert (code.whole is not None) == with_orphan
 
 
@@ -82,12 +81,16 @@ def test_repaired_region_does_not_hang_on_the_stopping_point(name, monkeypatch):
     np.testing.assert_array_equal(found[0], found[1])
 
 
-def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(monkeypatch):
+@pytest.mark.parametrize("lie_step", [False, True])
+def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(lie_step,
+                                                                             monkeypatch):
     """The repair's local frame solve (the region plus halo free, every other frame held)
     against a direct dense solve of the same rows of the connection Laplacian, assembled
     here from the pairs: A_kk += w I, A_ll += w I, A_kl = -w R_kl, A_lk = -w R_kl^T. A
-    halo of 2 rings, so that the small mesh keeps held triangles."""
+    halo of 2 rings, so that the small mesh keeps held triangles. From the held frames or
+    from their Lie step (which starts nearer: a lower initial residual)."""
     monkeypatch.setattr(mesh_repair, "REPAIR_HALO", 2)
+    monkeypatch.setattr(mesh_repair, "LIE_STEP_MIN_TRIANGLES", 0 if lie_step else 10 ** 9)
     v0, quads = cylinder_grid(12, 10, 0.3, 2.0)
     tris = quads_to_triangles(quads)
     th = np.radians(120.0) * np.clip(v0[:, 2] / 2.0, 0.0, 1.0) ** 2
@@ -108,9 +111,20 @@ def test_a_repair_pass_solves_the_frames_of_its_domain_against_the_rest_held(mon
     weight = mc.pair_weight * rng.uniform(0.5, 1.5, mc.pair_weight.size)
     free = mesh_repair.repair_domain(mc, pull)
     assert 0 < free.size < mc.n_triangles - 20  # a real subsystem, with held triangles
-    out = mesh_repair.solve_frames_local(mc, rel_r, weight, frames, free)
+    code = lambda index: (rel_r[index], weight[index])  # noqa: E731
+    mc.last_report = {}
+    out = mesh_repair.solve_frames_local(mc, code, frames, free)
     held = np.setdiff1d(np.arange(mc.n_triangles), free)
     assert np.array_equal(out[held], frames[held])
+    into = frames.copy()  # in place: the same frames, in the array handed in
+    assert mesh_repair.solve_frames_local(mc, code, into, free, in_place=True) is into
+    np.testing.assert_array_equal(into, out)
+    if lie_step:  # the same solve from the held frames starts farther
+        start = mc.last_report["frames"]["initial_residual"]
+        monkeypatch.setattr(mesh_repair, "LIE_STEP_MIN_TRIANGLES", 10 ** 9)
+        mc.last_report = {}
+        mesh_repair.solve_frames_local(mc, code, frames, free)
+        assert start < 0.9 * mc.last_report["frames"]["initial_residual"]
     # dense reference in the anchors' gauge (G = F^T A_anchor, first two columns)
     n_tri = mc.n_triangles
     dense = np.zeros((3 * n_tri, 3 * n_tri))
@@ -156,3 +170,68 @@ def test_folds_left_after_the_repair_are_unfolded_toward_the_straight_line():
     assert np.abs(out - line).max() < 1e-5
     assert np.abs(pushed - line).max() > 0.29  # the fold was far from it
     assert mc.last_report["unfolded_vertices"] > 0
+
+
+def whole_mesh_repair(closure, f, line, local, rel, frames, x, initial):
+    """The repair's passes computed on whole-mesh arrays, as they were before the repair
+    kept its code and its frame system region-sized: the straight line's whole code
+    (``intrinsic_code``), full copies of the relative rotations, in-frame edges and pair
+    weights with the region's rows moved, and a fresh frames array per pass."""
+    line_rel, line_local = closure.intrinsic_code(line)
+    measures = mesh_repair.LineMeasures(closure.meter, line, f)
+    tri_pull = np.zeros(closure.n_triangles)
+    x_folded = None
+    for step in range(closure.repair_passes):
+        more, x_folded = mesh_repair.repair_weights(closure, x, f, measures)
+        if more is None:
+            break
+        more = np.maximum(tri_pull, more)
+        if step > 0 and np.array_equal(more, tri_pull):
+            break
+        tri_pull, x_folded = more, None
+        pull = np.maximum(tri_pull[closure.pairs[:, 0]], tri_pull[closure.pairs[:, 1]])
+        sel = np.flatnonzero(pull > 0)
+        rel_r = rel.copy()
+        rel_r[sel] = matrix_from_quat(slerp_rotations(
+            quat_from_matrix(rel[sel]), quat_from_matrix(line_rel[sel]), pull[sel]))
+        pulled = tri_pull > 0
+        local_r = local + tri_pull[:, None, None] * (
+            np.where(pulled[:, None, None], line_local, local) - local)
+        weight_r = np.maximum(closure.pair_weight, pull)
+        frames = mesh_repair.solve_frames_local(
+            closure, lambda index: (rel_r[index], weight_r[index]), frames,
+            mesh_repair.repair_domain(closure, tri_pull))
+        x = closure.solve_positions(f, frames, local_r, initial, previous=x)
+    if x_folded is None:
+        x_folded = closure.meter.folded_triangles(x)
+    if x_folded.any():
+        x = mesh_repair.unfold(closure, x, f, line, measures.folded, measures.worst, x_folded)
+    return x
+
+
+@pytest.mark.parametrize("seed, f", [(0, 0.4), (1, 0.3), (2, 0.6)])
+def test_the_region_sized_repair_is_the_whole_mesh_computation(seed, f, monkeypatch):
+    """The repair (region-sized code, the pairs touching its domain only, frames updated in
+    place) gives bit for bit what its passes give computed on whole-mesh arrays, on a
+    crumpled sheet that the repair pulls toward the straight line over two passes. A halo
+    of 2 rings, so that each pass holds triangles."""
+    monkeypatch.setattr(mesh_repair, "REPAIR_HALO", 2)
+    pts, tris = hinged_sheet(12)
+    rng = np.random.default_rng(seed)
+    v0 = pts + 0.025 * rng.standard_normal(pts.shape)
+    v1 = folded(pts, np.radians(100)) + 0.05 * rng.standard_normal(pts.shape)
+    domains = []
+    domain = mesh_repair.repair_domain
+
+    def recorded(closure, tri_pull):
+        out = domain(closure, tri_pull)
+        domains.append((np.count_nonzero(tri_pull), out.size))
+        return out
+
+    monkeypatch.setattr(mesh_repair, "repair_domain", recorded)
+    got = MeshClosure(v0, v1, tris).solve(f)
+    assert len(domains) == 2 and 0 < domains[0][0] < domains[1][0]  # two passes, grown
+    assert all(size < tris.shape[0] - 50 for _, size in domains)  # with held triangles
+    monkeypatch.setattr(mesh_closure, "repair", whole_mesh_repair)
+    want = MeshClosure(v0, v1, tris).solve(f)
+    np.testing.assert_array_equal(got, want)
