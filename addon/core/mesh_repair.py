@@ -15,7 +15,14 @@ import numpy as np
 from . import anchor, marching, sparse
 from . import frames as fr
 from .mesh_measures import SLIVER_WEIGHT_MIN, in_frame_edges, pair_rotations, triangle_frames
-from .rotations import proper_polar, rotation_exp, rotation_log, rotations_from_two_rows
+from .rotations import (
+    proper_polar,
+    quat_rows_exp,
+    quat_rows_from_matrix,
+    rotation_log_rows,
+    rotations_from_two_rows,
+    unit_quat_to_matrix,
+)
 from .tolerances import tol
 
 #: Repair: at most this many extra solves per in-between ...
@@ -481,8 +488,8 @@ def _lie_turns(g, rel, w, at_k, at_l, lk, ll, dual, amg):
     c = np.empty((rel.shape[0], 3))
     for lo in range(0, rel.shape[0], PAIR_CHUNK):  # loop over blocks: bounded temporaries
         hi = lo + PAIR_CHUNK
-        c[lo:hi] = rotation_log(np.matmul(np.swapaxes(g[at_k[lo:hi]], 1, 2) @ rel[lo:hi],
-                                          g[at_l[lo:hi]]))
+        disagreement = np.matmul(np.swapaxes(g[at_k[lo:hi]], 1, 2) @ rel[lo:hi], g[at_l[lo:hi]])
+        c[lo:hi] = rotation_log_rows(quat_rows_from_matrix(disagreement)).T
     angle = fr.row_norm(c)
     c *= (w * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle, 1.0)))[:, None]
     to_l, to_k = ll >= 0, lk >= 0
@@ -490,4 +497,4 @@ def _lie_turns(g, rel, w, at_k, at_l, lk, ll, dual, amg):
                     for j in range(3)])  # (3, m): the multigrid's layout
     u, _ = sparse.pcg(dual.matvec_columns, rhs, precond=amg.apply_rows, tol=LIE_STEP_TOL,
                       maxiter=LIE_STEP_MAXITER, rhs_first=True)
-    return rotation_exp(np.ascontiguousarray(u.T))
+    return unit_quat_to_matrix(quat_rows_exp(u).T)

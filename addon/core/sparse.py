@@ -894,6 +894,8 @@ def _spd_inverse(dense):
         m[:, k] = col
         m[k, k] = -1.0 / pivot
     return -m
+
+
 #: The prolongator is smoothed with the level's matrix less its off-diagonal entries weaker
 #: than this fraction of sqrt(a_ii a_jj) (see ``filter_weak``): smoothing with the full
 #: matrix densifies the Galerkin products level by level (up to 140 entries a row on a bent
