@@ -50,6 +50,23 @@ def cylinder_grid(n_around, n_along, radius, height):
     return verts, quads
 
 
+def bent_tube_keys(n_around, n_along, angles_deg, radius=0.3, height=4.0):
+    """Keys of a ``cylinder_grid`` tube bent by each angle (degrees) about x within a short
+    region of its middle (smooth skinning weights: a logistic step along z), one key per
+    angle (0 gives the straight tube): the inner side of a strong bend shortens many times.
+
+    Returns (keys, a list of (n, 3); triangles (T, 3))."""
+    tube, quads = cylinder_grid(n_around, n_along, radius, height)
+    w = 1.0 / (1.0 + np.exp(-(tube[:, 2] - height / 2) / (height / 12)))
+    y, z = tube[:, 1], tube[:, 2] - height / 2
+    keys = []
+    for angle in angles_deg:
+        th = np.radians(angle) * w
+        keys.append(np.c_[tube[:, 0], np.cos(th) * y - np.sin(th) * z,
+                          np.sin(th) * y + np.cos(th) * z + height / 2])
+    return keys, quads_to_triangles(quads)
+
+
 def quads_to_triangles(quads):
     """Each quad (a, b, c, d) as triangles (a, b, c), then all (a, c, d): (2 Q, 3)."""
     quads = np.asarray(quads)

@@ -38,20 +38,7 @@ from addon.core.mesh import MeshBlender  # noqa: E402
 from addon.core.mesh_keys import MeshKeysBlender  # noqa: E402
 from addon.core.quality import QualityMeter  # noqa: E402
 from tests.bench.publish import publish  # noqa: E402
-from tests.shapes import cylinder_grid, quads_to_triangles  # noqa: E402
-
-
-def bent_cylinder_keys(n_around, n_along, angles_deg, radius=0.3, height=4.0):
-    v0, quads = cylinder_grid(n_around, n_along, radius, height)
-    tris = quads_to_triangles(quads)
-    w = 1.0 / (1.0 + np.exp(-(v0[:, 2] - height / 2) / (height / 12)))
-    y, zc = v0[:, 1], v0[:, 2] - height / 2
-    keys = []
-    for angle in angles_deg:
-        th = np.radians(angle) * w
-        keys.append(np.c_[v0[:, 0], np.cos(th) * y - np.sin(th) * zc,
-                          np.sin(th) * y + np.cos(th) * zc + height / 2])
-    return keys, tris
+from tests.shapes import bent_tube_keys  # noqa: E402
 
 
 def timed(fn):
@@ -134,7 +121,7 @@ class PairwiseBake(Bake):
 def run(n_around, n_along, n_frames, whole_motion=True, pairwise=True,
         interpolations=("smooth", "linear")):
     angles = np.linspace(0.0, 270.0, 10)
-    keys, tris = bent_cylinder_keys(n_around, n_along, angles)
+    keys, tris = bent_tube_keys(n_around, n_along, angles)
     n = keys[0].shape[0]
     frames = np.linspace(0.0, 1.0, n_frames)
     bakes = []

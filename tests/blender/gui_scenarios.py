@@ -800,6 +800,23 @@ def panel_fields():
             "hidden": sorted(o.name for o in bpy.context.view_layer.objects if o.hide_get())}
 
 
+def hold_preview_engines(ops_preview, gate, workers):
+    """Live Preview's engine preparations wait for ``gate`` (a threading.Event) from now on,
+    each new worker appended to ``workers``; returns the worker class to put back."""
+    worker_class = ops_preview.PreviewWorker
+
+    class HeldWorker(worker_class):
+        def __init__(self, build, known, *args, **kwargs):
+            def held():
+                gate.wait(120)
+                return build()
+            super().__init__(held, known, *args, **kwargs)
+            workers.append(self)
+
+    ops_preview.PreviewWorker = HeldWorker
+    return worker_class
+
+
 def scenario_first_feedback():
     """The Bake button, then Live Preview, on a 101 x 101 grid with the Morph tab open: what
     the panel draws after each click, and a screenshot taken when the meshes are about to be
@@ -862,17 +879,7 @@ def scenario_first_feedback():
 
     # Live Preview: its engine's preparation waits for the gate, opened after the Esc.
     gate, workers = threading.Event(), []
-    worker_class = ops_preview.PreviewWorker
-
-    class HeldWorker(worker_class):
-        def __init__(self, build, known, *args, **kwargs):
-            def held():
-                gate.wait(120)
-                return build()
-            super().__init__(held, known, *args, **kwargs)
-            workers.append(self)
-
-    ops_preview.PreviewWorker = HeldWorker
+    worker_class = hold_preview_engines(ops_preview, gate, workers)
     reads.clear()
     yield 1.0
     record("before preview", fields=panel_fields(), preview=preview_objects())
@@ -1003,17 +1010,7 @@ def scenario_cancel():
         originals[cls] = cls.cancel
         cls.cancel = logging_cancel(cls.cancel, cls.__name__)
     gate, workers = threading.Event(), []
-    worker_class = ops_preview.PreviewWorker
-
-    class HeldWorker(worker_class):
-        def __init__(self, build, known, *args, **kwargs):
-            def held():
-                gate.wait(120)
-                return build()
-            super().__init__(held, known, *args, **kwargs)
-            workers.append(self)
-
-    ops_preview.PreviewWorker = HeldWorker
+    worker_class = hold_preview_engines(ops_preview, gate, workers)
     count = 60  # in-betweens: seconds of computing on a 61 x 61 grid
 
     def bake_state(**extra):

@@ -21,7 +21,7 @@ from addon.core.mesh_keys import MeshKeysBlender
 from addon.core.polygon import blend_polyline
 from addon.core.polyline_keys import blend_polyline_keys
 from tests.core import blas_probe
-from tests.shapes import cylinder_grid, quads_to_triangles
+from tests.shapes import bent_tube_keys
 
 
 @pytest.fixture(scope="module")
@@ -46,23 +46,10 @@ def assert_no_wakes(probe, fn):
     return result
 
 
-def bent_cylinder(n_around, n_along, angles=(150.0,), height=4.0):
-    """A cylinder and copies bent by ``angles`` (degrees) about x, with smooth weights."""
-    v0, quads = cylinder_grid(n_around, n_along, 0.3, height)
-    w = 1.0 / (1.0 + np.exp(-(v0[:, 2] - height / 2) / (height / 12)))
-    y, z = v0[:, 1], v0[:, 2] - height / 2
-    bends = []
-    for angle in angles:
-        th = np.radians(angle) * w
-        bends.append(np.c_[v0[:, 0], np.cos(th) * y - np.sin(th) * z,
-                           np.sin(th) * y + np.cos(th) * z + height / 2])
-    return [v0, *bends], quads_to_triangles(quads)
-
-
 def test_a_mesh_in_between_of_two_keys_wakes_no_blas_thread(probe):
     """Preparation (weld, frame and position multigrids, the keys' alignment), solves at one
     and at several times and the placement, on 3.2e4 vertices (6.4e4 triangles)."""
-    (v0, v1), tris = bent_cylinder(160, 200)
+    (v0, v1), tris = bent_tube_keys(160, 200, (0.0, 150.0))
     blender = assert_no_wakes(probe, lambda: MeshBlender(v0, v1, tris))
     one = assert_no_wakes(probe, lambda: blender.at(0.5))
     several = assert_no_wakes(probe, lambda: blender.at(np.array([0.25, 0.5])))
@@ -71,7 +58,7 @@ def test_a_mesh_in_between_of_two_keys_wakes_no_blas_thread(probe):
 
 
 def test_a_mesh_through_three_keys_wakes_no_blas_thread(probe):
-    keys, tris = bent_cylinder(100, 100, angles=(90.0, 200.0))
+    keys, tris = bent_tube_keys(100, 100, (0.0, 90.0, 200.0))
     blender = assert_no_wakes(probe, lambda: MeshKeysBlender(keys, tris))
     assert_no_wakes(probe, lambda: blender.at(np.array([0.3, 0.8])))
 

@@ -14,7 +14,7 @@ from addon.core.quality import QualityMeter
 from addon.core.topology import triangle_adjacency
 from tests.core.keys_checks import derivative_jumps, rigid
 from tests.core.poses import load_poses
-from tests.shapes import cylinder_grid, quads_to_triangles
+from tests.shapes import bent_tube_keys, cylinder_grid, quads_to_triangles
 
 AROUND, ALONG, HEIGHT, RADIUS = 10, 31, 4.0, 0.15
 TUBE, QUADS = cylinder_grid(AROUND, ALONG, RADIUS, HEIGHT)
@@ -319,22 +319,7 @@ def test_bspline_starts_and_ends_at_the_end_keys_and_smooths_the_middle():
 # --- segments share multigrids built from all keys -----------------------------------------
 
 
-def sharp_bend(angles_deg, around=16, along=60, height=4.0, radius=0.3):
-    """A tube bent by each angle within a short region of its middle (smooth skinning
-    weights): the inner side of a strong bend shortens many times, so the position solve's
-    edge weights of a strongly bent segment are far from a straight one's."""
-    tube, quads = cylinder_grid(around, along, radius, height)
-    w = 1.0 / (1.0 + np.exp(-(tube[:, 2] - height / 2) / (height / 12)))
-    y, z = tube[:, 1], tube[:, 2] - height / 2
-    keys = []
-    for angle in angles_deg:
-        th = np.radians(angle) * w
-        keys.append(np.c_[tube[:, 0], np.cos(th) * y - np.sin(th) * z,
-                          np.sin(th) * y + np.cos(th) * z + height / 2])
-    return keys, quads_to_triangles(quads)
-
-
-BENT, BENT_TRIS = sharp_bend([0, 90, 180, 270])
+BENT, BENT_TRIS = bent_tube_keys(16, 60, [0, 90, 180, 270])
 
 
 @pytest.mark.parametrize("keys, faces", [(GENERIC, QUADS), (BENT, BENT_TRIS)],
