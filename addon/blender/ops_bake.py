@@ -285,11 +285,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         wm = context.window_manager
         wm.progress_begin(0, 1)
         if self._reads_at_once(context):
-            try:
-                self._prepare(context)
-            except BAKE_ERRORS as err:
-                self._finish(context)
-                self._failed(context, err)
+            if not self._prepared(context):
                 return {"CANCELLED"}
         else:
             # The meshes are read at the first timer tick, not here: the window redraws
@@ -340,6 +336,16 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
             context.workspace.status_text_set(text)
         _redraw_panels(context)
 
+    def _prepared(self, context):
+        """``_prepare``, or on bad input the bake ended and the error reported: False."""
+        try:
+            self._prepare(context)
+        except BAKE_ERRORS as err:
+            self._finish(context)
+            self._failed(context, err)
+            return False
+        return True
+
     def _prepare(self, context):
         """Read and check on the main thread (the first timer tick); the engine is prepared
         by the first step (on the worker thread)."""
@@ -388,13 +394,7 @@ class INTRINSIC_MORPH_OT_bake(bpy.types.Operator):
         if event.type != "TIMER":
             return {"PASS_THROUGH"}
         if self._job is None:  # the first tick: read and check (invoke only said so)
-            try:
-                self._prepare(context)
-            except BAKE_ERRORS as err:
-                self._finish(context)
-                self._failed(context, err)
-                return {"CANCELLED"}
-            return {"RUNNING_MODAL"}
+            return {"RUNNING_MODAL"} if self._prepared(context) else {"CANCELLED"}
         try:
             now = time.perf_counter()
             if self._worker is not None:
