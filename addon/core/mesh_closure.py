@@ -1073,16 +1073,9 @@ class MeshClosure:
             disagreement = quat_mul_rows(
                 quat_mul_rows(np.take(frames, k[lo:hi], axis=1), rel[:, lo:hi]),
                 quat_conj_rows(np.take(frames, l[lo:hi], axis=1)))
+            # (half a turn apart: the way the rotation itself gives, in the anchors' frames,
+            # which do not depend on the keys' placement)
             c[:, lo:hi] = rotation_log_rows(disagreement)
-            # half a turn apart both ways round are as long, and the sign of w (rounding,
-            # which a rigid motion of the keys changes) would choose: the way whose axis has
-            # its largest component positive is taken (the frames are the anchors', which
-            # do not depend on the keys' placement)
-            tie = lo + np.flatnonzero(np.abs(disagreement[0]) <= anchor.HALF_TURN_COS)
-            if tie.size:
-                turn = c[:, tie]
-                largest = np.take_along_axis(turn, np.argmax(np.abs(turn), axis=0)[None], 0)
-                c[:, tie] = np.where(largest < 0, -turn, turn)
         angle = np.sqrt(np.einsum("it,it->t", c, c))
         c *= self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle, 1.0))
         n_tri = self.n_triangles

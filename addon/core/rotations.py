@@ -158,11 +158,20 @@ def rotation_log_rows(q):
     """Rotation vectors (3, k) (axis times angle in [0, pi]) of quaternions given as
     component rows q (4, k) (unit, sign free): the vector part, turned to the half with
     w >= 0, scaled by angle / |vector part|, which is accurate from zero to half a turn
-    (unlike the skew part and trace of the matrix, which lose the axis near half a turn)."""
+    (unlike the skew part and trace of the matrix, which lose the axis near half a turn).
+    Half a turn either way (|w| at most ``anchor.HALF_TURN_COS``) is the way
+    ``anchor.shorter_turn`` takes: a property of the rotation, not of w's rounding, which a
+    rigid motion of the keys changes."""
     vec_norm = np.sqrt(np.einsum("it,it->t", q[1:], q[1:]))
     half = np.arctan2(vec_norm, np.abs(q[0]))
     scale = 2.0 * half / np.where(vec_norm > 0, vec_norm, 1.0)  # 0 where the turn is
-    return q[1:] * np.where(q[0] < 0, -scale, scale)
+    flip = q[0] < 0
+    tie = np.flatnonzero(np.abs(q[0]) <= anchor.HALF_TURN_COS)
+    if tie.size:
+        vec = q[1:, tie]
+        first = np.argmax(np.abs(vec) > anchor.HALF_TURN_COS, axis=0)
+        flip[tie] = vec[first, np.arange(tie.size)] < 0
+    return q[1:] * np.where(flip, -scale, scale)
 
 
 def quat_rows_exp(u):

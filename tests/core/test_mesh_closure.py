@@ -738,13 +738,14 @@ def test_a_lie_step_that_does_not_lower_the_residual_leaves_the_start(monkeypatc
 def test_a_pair_half_a_turn_apart_turns_the_lie_step_the_same_way_whatever_the_rounding():
     """The Lie step's disagreement of a pair half a turn apart has w = +-0 by rounding, which
     a rigid motion of the keys changes; both signs must give the same step (the way whose
-    axis has its largest component positive), and the pair must still turn the step."""
+    axis has its first clearly nonzero component positive, ``anchor.shorter_turn``'s), and
+    the pair must still turn the step."""
     pts, tris = cylinder(8, 10, h=3.0)
     closure = MeshClosure(pts, skin_bend(pts, np.radians(60), h=3.0, width=1.5), tris)
     n_tri, n_pairs = closure.n_triangles, closure.pairs.shape[0]
     frames = np.zeros((4, n_tri))
     frames[0] = 1.0
-    axis = np.array([0.36, -0.48, 0.8])  # largest component positive
+    axis = np.array([0.36, -0.48, 0.8])  # first component positive
     steps = []
     for w, sign in ((1e-17, 1.0), (-1e-17, -1.0)):  # the same rotation, either sign
         rel = np.zeros((4, n_pairs))

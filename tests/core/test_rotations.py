@@ -2,6 +2,7 @@
 
 import numpy as np
 
+from addon.core.anchor import shorter_turn
 from addon.core.frames import matrix_from_quat
 from addon.core.rotations import (
     quat_rows_exp,
@@ -61,3 +62,19 @@ def test_rotation_log_is_axis_times_angle_and_exp_inverts_it():
     assert np.allclose(np.abs(np.einsum("ij,ij->i", log[half], axes[half])), np.pi)
     back = quat_rows_exp(np.ascontiguousarray(log.T))
     assert np.allclose(matrix_from_quat(back.T), matrix_from_quat(quats), atol=1e-7)
+
+
+def test_rotation_log_takes_one_way_round_at_half_a_turn_whatever_the_rounding():
+    """Half a turn with w = +-0 by rounding (a rigid motion of the keys flips it): either
+    sign of the quaternion gives the same rotation vector, the one anchor.shorter_turn's
+    quaternion gives (its axis' first clearly nonzero component positive)."""
+    rng = np.random.default_rng(11)
+    axes = rng.standard_normal((30, 3))
+    axes[:10, 0] = 0.0  # the first component zero: the second decides
+    axes /= np.linalg.norm(axes, axis=1)[:, None]
+    for w in (1e-17, -1e-17, 0.0):
+        quats = np.c_[np.full(30, w), axes]
+        logs = [rotation_log_rows(np.ascontiguousarray((s * quats).T)).T for s in (1.0, -1.0)]
+        np.testing.assert_array_equal(logs[0], logs[1])
+        way = shorter_turn(quats)[:, 1:]
+        np.testing.assert_allclose(logs[0], np.pi * way, atol=1e-12)
