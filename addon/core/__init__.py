@@ -24,6 +24,7 @@ Module map:
 ``mesh``               ``blend_mesh``: the mesh front door (marching + closure)
 ``mesh_measures``      a mesh's triangle frames, side lengths, in-frame edges; solve weights
 ``degenerate_frames``  where a degenerate triangle gets its frame (a neighbour's, its part's)
+``lie_step``           the frame solves' warm-start rule and rotation-averaging step
 ``mesh_closure``       least-squares closure over all edges of a mesh
 ``mesh_repair``        the closure's repair where it is worse than the straight line
 ``shared_multigrids``  multigrids lent between the closures of one mesh (K-key segments)

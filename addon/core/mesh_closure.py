@@ -58,6 +58,7 @@ from .graph import (
     stable_order,
 )
 from .keyframes import LENGTH_KNEE, positive_lengths
+from .lie_step import PAIR_CHUNK, averaging_turns, clearly_lower
 from .mesh_measures import (
     KeyMeasures,
     edge_weights_of_lengths,
@@ -101,11 +102,6 @@ from .topology import connected_components, triangle_adjacency
 #: motion of the keys changes, would choose): the marching code's bar.
 HALF_TURN_TIE = marching.HALF_TURN_TIE
 
-#: A later warm start of the frame solve replaces an earlier one only when its residual is
-#: lower by this fraction (of the earlier's, plus this of a unit residual's scale): far above
-#: the rounding of a residual, far below a difference the solve would notice.
-WARM_START_MARGIN = 1e-6
-
 #: Relative residual at which the frame solve stops (per right-hand side). Chosen on the
 #: real character poses (tests/bench/bench_real_characters.py): the default in-between is
 #: the converged one to within a few per cent in edge RMS and worst edge, and folds the same
@@ -143,15 +139,6 @@ FRAME_PATCH_SHARE = 0.01
 #: triangles: a patch of 865 took 59 iterations to 18 at t = 0.5 but made each 5 to 6
 #: times dearer).
 FRAME_PATCH_BUDGET = 1.0
-#: The linearized rotation-averaging step that improves the frame solve's warm start
-#: (``MeshClosure._lie_step``): clip of a pair's disagreement (radians), relative tolerance
-#: and iteration cap of its scalar solve.
-LIE_STEP_CLIP = 1.5
-LIE_STEP_TOL = 1e-2
-LIE_STEP_MAXITER = 20
-#: Per-pair 3 x 3 products are formed in blocks of this many pairs (their temporaries would
-#: otherwise set the memory peak of a solve).
-PAIR_CHUNK = 1 << 15
 
 
 def _segment_rigid_fit(src, dst, label, m):
@@ -1003,9 +990,6 @@ class MeshClosure:
             flat = res.reshape(-1)
             return res, float(np.sqrt(np.einsum("i,i->", flat, flat, dtype=np.float64)))
 
-        def clearly_lower(norm, than):
-            return norm < than - WARM_START_MARGIN * (than + scale)
-
         # the chain replaces the polar start only when clearly better: two candidates as good
         # within rounding (a rigid motion of the keys changes which is lower) keep the first.
         # Weighed in float32: its rounding of a residual's norm (1e-7 of the scale) is far
@@ -1013,7 +997,7 @@ class MeshClosure:
         norms = [residual(rotation_rows(cand).astype(np.float32))[1] for cand in candidates]
         start, start_norm = candidates[0], norms[0]
         for cand, norm in zip(candidates[1:], norms[1:]):
-            if clearly_lower(norm, norms[0]):
+            if clearly_lower(norm, norms[0], scale):
                 start, start_norm = cand, norm
         del candidates  # not needed during the PCG (memory peak)
         best = self._lie_step(start, rel_q) if self.pairs.size else None
@@ -1021,7 +1005,7 @@ class MeshClosure:
         if best is not None:
             best = rotation_rows(best)  # best[a, i, t] = F_t[a, i]; best[:2]: the unknowns
             best_res, best_norm = residual(best)
-        if best is None or not clearly_lower(best_norm, start_norm):
+        if best is None or not clearly_lower(best_norm, start_norm, scale):
             best = rotation_rows(start)
             best_res, best_norm = residual(best)
         del start
@@ -1076,17 +1060,11 @@ class MeshClosure:
             # (half a turn apart: the way the rotation itself gives, in the anchors' frames,
             # which do not depend on the keys' placement)
             c[:, lo:hi] = rotation_log_rows(disagreement)
-        angle = np.sqrt(np.einsum("it,it->t", c, c))
-        c *= self.pair_weight * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle, 1.0))
-        n_tri = self.n_triangles
         # the three components as rows (3, T), the multigrid's own layout: no transposes
         # of the vectors at every product and preconditioner step
-        rhs = np.stack([np.bincount(l, c[j], n_tri) - np.bincount(k, c[j], n_tri)
-                        for j in range(3)])
-        rhs[:, self._fixed_tri] = 0.0
-        amg = self.frame_precond_scalar
-        u, info = sparse.pcg(self._dual_fixed.matvec_columns, rhs, precond=amg.apply_rows,
-                             tol=LIE_STEP_TOL, maxiter=LIE_STEP_MAXITER, rhs_first=True)
+        u, info = averaging_turns(c, self.pair_weight, k, l, self.n_triangles,
+                                  self._dual_fixed.matvec_columns,
+                                  self.frame_precond_scalar.apply_rows, held=self._fixed_tri)
         previous = self.last_report.get("lie_step_iterations", 0)
         self.last_report["lie_step_iterations"] = previous + info.iterations
         return quat_mul_rows(quat_rows_exp(u), frames)

@@ -14,6 +14,7 @@ import numpy as np
 
 from . import anchor, marching, sparse
 from . import frames as fr
+from .lie_step import PAIR_CHUNK, averaging_turns, clearly_lower
 from .mesh_measures import SLIVER_WEIGHT_MIN, in_frame_edges, pair_rotations, triangle_frames
 from .rotations import (
     proper_polar,
@@ -437,8 +438,6 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
 
     # the warm start: the held frames, or their Lie step where its residual is clearly
     # lower (the rule of ``MeshClosure.solve_frames``)
-    from .mesh_closure import WARM_START_MARGIN  # (mesh_closure imports this module)
-
     res = residual(g)
     start_norm = float(np.sqrt(np.sum(res * res)))
     if turns is not None:
@@ -447,7 +446,7 @@ def _local_frame_system(closure, pair_code, frames, free, anchor_final):
         res_turned = residual(g)
         turned_norm = float(np.sqrt(np.sum(res_turned * res_turned)))
         scale = max(np.sqrt(m * 2.0), 1.0)
-        if turned_norm < start_norm - WARM_START_MARGIN * (start_norm + scale):
+        if clearly_lower(turned_norm, start_norm, scale):
             res, start_norm = res_turned, turned_norm
         else:
             g[at[free]] = held
@@ -477,24 +476,11 @@ def _lie_turns(g, rel, w, at_k, at_l, lk, ll, dual, amg):
     as loosely as the global step. Measured over the repaired frames: 22 + 15 PCG
     iterations of the elephant's frames at t = 0.5 became 15 + 11, the lion's 53 + 18
     became 36 + 16, the face's at t = 0.5 25 became 14."""
-    from .mesh_closure import (  # (mesh_closure imports this module)
-        LIE_STEP_CLIP,
-        LIE_STEP_MAXITER,
-        LIE_STEP_TOL,
-        PAIR_CHUNK,
-    )
-
     m = dual.shape[0]
-    c = np.empty((rel.shape[0], 3))
+    c = np.empty((3, rel.shape[0]))
     for lo in range(0, rel.shape[0], PAIR_CHUNK):  # loop over blocks: bounded temporaries
         hi = lo + PAIR_CHUNK
         disagreement = np.matmul(np.swapaxes(g[at_k[lo:hi]], 1, 2) @ rel[lo:hi], g[at_l[lo:hi]])
-        c[lo:hi] = rotation_log_rows(quat_rows_from_matrix(disagreement)).T
-    angle = fr.row_norm(c)
-    c *= (w * np.minimum(1.0, LIE_STEP_CLIP / np.where(angle > 0, angle, 1.0)))[:, None]
-    to_l, to_k = ll >= 0, lk >= 0
-    rhs = np.stack([np.bincount(ll[to_l], c[to_l, j], m) - np.bincount(lk[to_k], c[to_k, j], m)
-                    for j in range(3)])  # (3, m): the multigrid's layout
-    u, _ = sparse.pcg(dual.matvec_columns, rhs, precond=amg.apply_rows, tol=LIE_STEP_TOL,
-                      maxiter=LIE_STEP_MAXITER, rhs_first=True)
+        c[:, lo:hi] = rotation_log_rows(quat_rows_from_matrix(disagreement))
+    u, _ = averaging_turns(c, w, lk, ll, m, dual.matvec_columns, amg.apply_rows)
     return unit_quat_to_matrix(quat_rows_exp(u).T)
