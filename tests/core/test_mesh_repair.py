@@ -59,26 +59,45 @@ def test_region_code_is_the_whole_code(with_orphan):
     assert (code.whole is not None) == with_orphan
 
 
+#: How far an edge's relative deviation moves between the default tolerance and a tighter
+#: one (the frame solve stopped later): the lion's worst at t = 0.5 moves 0.007.
+STOPPING_POINT_SHIFT = 0.02
+
+
 @pytest.mark.parametrize("name", ["elephant", "lion"])
 def test_repaired_region_does_not_hang_on_the_stopping_point(name, monkeypatch):
     """The default tolerance and a tighter one (the frame solve stopped later) repair the
-    same triangles at t = 0.5, where both characters need a repair."""
-    regions = []
-    domain = mesh_repair.repair_domain
+    same triangles at t = 0.5, where both characters need a repair, but for edges whose
+    deviation sits at the repair's threshold (``REPAIR_EDGE``, or the straight line's own
+    deviation where that is larger): an edge off by 0.4998 at one stopping point and 0.5068
+    at the other (the lion's, under numpy 2's roundings) is in one region and not the other.
+    So pass by pass, the edges that call for a repair are the same in both solves except
+    such edges, and so are the folds."""
+    passes = []
+    weights = mesh_repair.repair_weights
 
-    def recorded(closure, tri_pull):
-        regions.append(np.flatnonzero(tri_pull > 0))
-        return domain(closure, tri_pull)
+    def recorded(closure, x, f, line):
+        dev, ok = closure.meter.edge_deviation(x, f)
+        bad = ok & (dev > mesh_repair.REPAIR_EDGE) & (dev > line.dev)
+        folds = closure.meter.folded_triangles(x) & ~line.folded
+        # the two thresholds an edge's deviation is held against
+        passes[-1].append((bad, dev, np.maximum(line.dev, mesh_repair.REPAIR_EDGE), folds))
+        return weights(closure, x, f, line)
 
-    monkeypatch.setattr(mesh_repair, "repair_domain", recorded)
+    monkeypatch.setattr(mesh_repair, "repair_weights", recorded)
     v0, v1, faces = load_pair(name)
-    found = []
     for tol in (mesh_closure.DEFAULT_TOL, 0.4 * mesh_closure.DEFAULT_TOL):
-        regions.clear()
+        passes.append([])
         MeshClosure(v0, v1, faces, tol=tol).solve(0.5)
-        assert regions, (name, tol)
-        found.append(regions[-1])
-    np.testing.assert_array_equal(found[0], found[1])
+        assert passes[-1][0][0].any() or passes[-1][0][2].any(), (name, tol)
+    assert len(passes[0]) == len(passes[1])
+    for (bad0, dev0, bar, folds0), (bad1, dev1, _, folds1) in zip(*passes):
+        differ = np.flatnonzero(bad0 != bad1)
+        at_threshold = np.minimum(np.abs(dev0[differ] - bar[differ]),
+                                  np.abs(dev1[differ] - bar[differ]))
+        assert np.all(at_threshold < STOPPING_POINT_SHIFT), (name, differ, dev0[differ],
+                                                             dev1[differ], bar[differ])
+        np.testing.assert_array_equal(folds0, folds1)
 
 
 @pytest.mark.parametrize("lie_step", [False, True])
