@@ -1011,7 +1011,26 @@ def scenario_cancel():
         cls.cancel = logging_cancel(cls.cancel, cls.__name__)
     gate, workers = threading.Event(), []
     worker_class = hold_preview_engines(ops_preview, gate, workers)
-    count = 60  # in-betweens: seconds of computing on a 61 x 61 grid
+    count = 60  # in-betweens on a 61 x 61 grid, paced by the baker below
+    baker_class = ops_bake._Worker
+
+    class PacedBaker(baker_class):
+        """The bake's worker, a tenth of a second a frame at least: the bake still
+        computes when the file is loaded or the window closed, however fast the machine
+        solves the grid's in-betweens (a bake that ended first would leave nothing to
+        cancel)."""
+
+        def run(self):
+            steps = self.job.steps
+
+            def paced():
+                for i in steps():
+                    time.sleep(0.1)
+                    yield i
+            self.job.steps = paced
+            super().run()
+
+    ops_bake._Worker = PacedBaker
 
     def bake_state(**extra):
         bakers = threads_named("intrinsic_morph bake")
@@ -1159,6 +1178,7 @@ def scenario_cancel():
         yield 0.3
         record(f"window preview {label}", **preview_state(returned=returned))
     ops_preview.PreviewWorker = worker_class
+    ops_bake._Worker = baker_class
     for cls, real in originals.items():
         cls.cancel = real
 
